@@ -1,0 +1,125 @@
+//! Compiles every shader under `glsl/` (except `glsl/include/`) to SPIR-V with
+//! shaderc (glslang) and writes `shaders.rs` into OUT_DIR, which embeds each
+//! module as `pub const NAME: &[u8]` (NAME = path with separators replaced).
+//! A compile error fails the build and names the file and line.
+
+use std::path::{Path, PathBuf};
+
+fn collect(dir: &Path, out: &mut Vec<PathBuf>) {
+    let mut entries: Vec<_> = std::fs::read_dir(dir)
+        .unwrap_or_else(|e| panic!("cannot read {}: {e}", dir.display()))
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .collect();
+    entries.sort();
+    for p in entries {
+        if p.is_dir() {
+            if p.file_name().map(|n| n == "include").unwrap_or(false) {
+                continue;
+            }
+            collect(&p, out);
+        } else if matches!(
+            p.extension().and_then(|e| e.to_str()),
+            Some("comp" | "vert" | "frag")
+        ) {
+            out.push(p);
+        }
+    }
+}
+
+fn main() {
+    let root = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").unwrap());
+    let glsl = root.join("glsl");
+    let include_dir = glsl.join("include");
+    println!("cargo:rerun-if-changed=glsl");
+    println!("cargo:rerun-if-changed=build.rs");
+
+    let mut files = Vec::new();
+    collect(&glsl, &mut files);
+    // Every file (includes too) retriggers the build when it changes.
+    let mut all = Vec::new();
+    fn walk_all(dir: &Path, out: &mut Vec<PathBuf>) {
+        for e in std::fs::read_dir(dir).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk_all(&p, out);
+            } else {
+                out.push(p);
+            }
+        }
+    }
+    walk_all(&glsl, &mut all);
+    for p in &all {
+        println!("cargo:rerun-if-changed={}", p.display());
+    }
+
+    let compiler = shaderc::Compiler::new().expect("shaderc compiler");
+    let mut out_rs = String::new();
+    let mut errors = Vec::new();
+    for path in &files {
+        let rel = path.strip_prefix(&glsl).unwrap();
+        let kind = match path.extension().and_then(|e| e.to_str()).unwrap() {
+            "comp" => shaderc::ShaderKind::Compute,
+            "vert" => shaderc::ShaderKind::Vertex,
+            "frag" => shaderc::ShaderKind::Fragment,
+            _ => unreachable!(),
+        };
+        let source = std::fs::read_to_string(path).expect("read shader");
+        let mut opts = shaderc::CompileOptions::new().unwrap();
+        opts.set_target_env(
+            shaderc::TargetEnv::Vulkan,
+            shaderc::EnvVersion::Vulkan1_3 as u32,
+        );
+        opts.set_optimization_level(shaderc::OptimizationLevel::Performance);
+        opts.set_generate_debug_info();
+        let inc_dir = include_dir.clone();
+        let glsl_dir = glsl.clone();
+        opts.set_include_callback(move |name, ty, from, _depth| {
+            let candidates = match ty {
+                shaderc::IncludeType::Relative => vec![
+                    Path::new(from).parent().map(|p| p.join(name)).unwrap_or_default(),
+                    inc_dir.join(name),
+                ],
+                shaderc::IncludeType::Standard => vec![inc_dir.join(name), glsl_dir.join(name)],
+            };
+            for c in candidates {
+                if let Ok(content) = std::fs::read_to_string(&c) {
+                    return Ok(shaderc::ResolvedInclude {
+                        resolved_name: c.display().to_string(),
+                        content,
+                    });
+                }
+            }
+            Err(format!("#include \"{name}\" not found (searched glsl/include/)"))
+        });
+        match compiler.compile_into_spirv(&source, kind, &path.display().to_string(), "main", Some(&opts)) {
+            Ok(art) => {
+                let ident = rel
+                    .to_string_lossy()
+                    .replace(['/', '\\', '.', '-'], "_")
+                    .to_uppercase();
+                let spv = PathBuf::from(std::env::var("OUT_DIR").unwrap())
+                    .join(format!("{}.spv", ident.to_lowercase()));
+                std::fs::write(&spv, art.as_binary_u8()).unwrap();
+                out_rs.push_str(&format!(
+                    "/// SPIR-V of `glsl/{}`.\npub const {}: &[u8] = include_bytes!(\"{}\");\n",
+                    rel.display(),
+                    ident,
+                    spv.display()
+                ));
+            }
+            Err(e) => errors.push(format!("{e}")),
+        }
+    }
+    if !errors.is_empty() {
+        for e in &errors {
+            // glslang messages are "file:line: error: ...": print as-is so the
+            // build log names the file and line.
+            eprintln!("{e}");
+            println!("cargo:warning=shader compile error: {}", e.lines().next().unwrap_or(""));
+        }
+        panic!("{} shader(s) failed to compile:\n{}", errors.len(), errors.join("\n"));
+    }
+    let out = PathBuf::from(std::env::var("OUT_DIR").unwrap()).join("shaders.rs");
+    std::fs::write(out, out_rs).unwrap();
+}

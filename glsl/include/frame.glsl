@@ -1,0 +1,18 @@
+// Per-frame parameters shared by every pass (std140; mirrored by
+// `FrameUniforms` in src/render/frame.rs — keep the two in step).
+layout(std140, set = 0, binding = 0) uniform Frame {
+    mat4 view_proj;      // world -> Vulkan clip space
+    mat4 inv_view_proj;  // clip -> world
+    vec4 eye;            // xyz: camera position (world); w: near distance
+    vec4 box_min;        // xyz: world min corner of the volume box
+    vec4 box_max;        // xyz: world max corner
+    vec4 spacing;        // xyz: voxel spacing (world); w: zero-gradient threshold
+    ivec4 dims;          // xyz: voxel dims; w: TF table size
+    vec4 tf_map;         // x: TF domain lo, y: 1/(hi-lo), z: slope, w: intercept (physical = slope*raw + intercept)
+    vec4 march;          // x: step h (world), y: opacity unit (world), z: early-termination alpha, w: max steps
+    vec4 light_dir;      // xyz: unit vector toward the light (world); w: intensity
+    vec4 light_k;        // x: ambient, y: diffuse, z: specular, w: shininess
+    vec4 background;     // rgba, linear
+    vec4 post;           // x: exposure, y: tone-map operator, z: pre-integration table size, w: frame index
+    uvec4 size;          // x: width, y: height
+};

@@ -1,0 +1,261 @@
+//! `rtvg bench`: speed against error. For each step size (and with and
+//! without pre-integration) it renders warm-up frames, then N frames with a
+//! slowly orbiting camera, and reports per-pass and per-frame milliseconds,
+//! samples per second and the error of the first camera's frame against the
+//! CPU reference.
+
+use crate::gpu::{Gpu, GpuResult};
+use crate::reference::{self, compare, FieldSource, ImageError, ReferenceOptions};
+use crate::render::{Frame, Renderer};
+use crate::scene::Scene;
+
+#[derive(Clone, Debug)]
+pub struct BenchOptions {
+    pub steps: Vec<f64>,
+    pub frames: usize,
+    pub warmup: usize,
+    /// Also run every step with the pre-integrated table.
+    pub preintegrated: bool,
+    pub reference: ReferenceOptions,
+    /// Degrees the camera turns per frame.
+    pub orbit_per_frame: f64,
+}
+
+impl Default for BenchOptions {
+    fn default() -> Self {
+        BenchOptions {
+            steps: vec![0.25, 0.5, 1.0, 2.0],
+            frames: 8,
+            warmup: 2,
+            preintegrated: true,
+            reference: ReferenceOptions::default(),
+            orbit_per_frame: 0.5,
+        }
+    }
+}
+
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct BenchRow {
+    pub step: f64,
+    pub preintegrated: bool,
+    pub frame_ms: f64,
+    pub raysetup_ms: f64,
+    pub raycast_ms: f64,
+    pub tonemap_ms: f64,
+    pub readback_ms: f64,
+    /// GPU timestamps of the same passes (real GPUs; lavapipe's read ~0 for compute).
+    pub gpu_raycast_ms: Option<f64>,
+    pub samples_per_frame: u64,
+    pub msamples_per_s: f64,
+    pub error: ImageError,
+}
+
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct BenchReport {
+    pub scene: String,
+    pub device: String,
+    pub width: u32,
+    pub height: u32,
+    pub shading: bool,
+    pub blend: String,
+    pub reference_step: f64,
+    pub reference_stride: u32,
+    pub reference_field: String,
+    pub rows: Vec<BenchRow>,
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Progress events for the CLI's bars.
+pub trait Progress: Sync {
+    fn reference_rows(&self, _done: u32, _total: u32) {}
+    fn config(&self, _done: usize, _total: usize, _label: &str) {}
+}
+
+pub fn run(gpu: &Gpu, scene: &Scene, opts: &BenchOptions, progress: &dyn Progress) -> anyhow::Result<BenchReport> {
+    let ref_img = {
+        let rows = scene.settings.height.div_ceil(opts.reference.stride);
+        let cb = |n: u32| progress.reference_rows(n, rows);
+        reference::render(
+            &scene.volume,
+            &scene.tf,
+            scene.value_map,
+            &scene.camera,
+            &scene.light,
+            &scene.settings,
+            &opts.reference,
+            &cb,
+        )
+        .map_err(anyhow::Error::msg)?
+    };
+    let mut renderer = Renderer::new(gpu, &scene.volume)?;
+    let mut rows = Vec::new();
+    let modes: Vec<bool> = if opts.preintegrated { vec![false, true] } else { vec![false] };
+    let total = opts.steps.len() * modes.len();
+    let mut done = 0;
+    for &step in &opts.steps {
+        for &pre in &modes {
+            progress.config(done, total, &format!("step {step}{}", if pre { " pre-integrated" } else { "" }));
+            let row = bench_one(&mut renderer, scene, opts, step, pre, &ref_img)?;
+            rows.push(row);
+            done += 1;
+            progress.config(done, total, "");
+        }
+    }
+    Ok(BenchReport {
+        scene: scene.name.clone(),
+        device: gpu.device_name.clone(),
+        width: scene.settings.width,
+        height: scene.settings.height,
+        shading: scene.settings.shading,
+        blend: format!("{:?}", scene.settings.blend).to_lowercase(),
+        reference_step: opts.reference.step,
+        reference_stride: opts.reference.stride,
+        reference_field: match opts.reference.field {
+            FieldSource::Trilinear => "trilinear".into(),
+            FieldSource::Analytic => "analytic".into(),
+        },
+        rows,
+    })
+}
+
+fn bench_one(
+    renderer: &mut Renderer,
+    scene: &Scene,
+    opts: &BenchOptions,
+    step: f64,
+    pre: bool,
+    ref_img: &reference::ReferenceImage,
+) -> GpuResult<BenchRow> {
+    let mut settings = scene.settings.clone();
+    settings.step = step;
+    settings.preintegrated = pre;
+    let frame = |renderer: &mut Renderer, i: usize, split: bool| {
+        let mut s = settings.clone();
+        s.frame_index = i as u32;
+        let cam = scene.orbited(i as f64 * opts.orbit_per_frame);
+        renderer.render(&Frame {
+            volume: &scene.volume,
+            tf: &scene.tf,
+            value_map: scene.value_map,
+            camera: &cam,
+            light: &scene.light,
+            settings: &s,
+            split_passes: split,
+        })
+    };
+    // Error: the first camera (the reference's), jitter as configured.
+    let first = frame(renderer, 0, false)?;
+    let error = compare(&first.hdr, first.width, ref_img, scene.settings.background);
+    for i in 0..opts.warmup {
+        frame(renderer, i + 1, false)?;
+    }
+    let mut ms = Vec::new();
+    let mut samples = Vec::new();
+    let mut gpu_rc = Vec::new();
+    for i in 0..opts.frames {
+        let out = frame(renderer, i, false)?;
+        ms.push(out.frame_ms);
+        samples.push(out.total_samples() as f64);
+        if let Some((_, t)) = out.gpu_ms.iter().find(|(n, _)| n == "ray cast") {
+            gpu_rc.push(*t);
+        }
+    }
+    let mut passes: [Vec<f64>; 4] = Default::default();
+    for i in 0..opts.frames.clamp(1, 3) {
+        let out = frame(renderer, i, true)?;
+        for (k, (_, t)) in out.pass_ms.iter().enumerate().take(4) {
+            passes[k].push(*t);
+        }
+    }
+    let frame_ms = median(&mut ms);
+    let spf = median(&mut samples);
+    Ok(BenchRow {
+        step,
+        preintegrated: pre,
+        frame_ms,
+        raysetup_ms: median(&mut passes[0]),
+        raycast_ms: median(&mut passes[1]),
+        tonemap_ms: median(&mut passes[2]),
+        readback_ms: median(&mut passes[3]),
+        gpu_raycast_ms: if gpu_rc.is_empty() { None } else { Some(median(&mut gpu_rc)) },
+        samples_per_frame: spf as u64,
+        msamples_per_s: spf / (frame_ms * 1e-3) / 1e6,
+        error,
+    })
+}
+
+impl BenchReport {
+    pub fn table(&self) -> String {
+        let mut s = format!(
+            "rtvg bench: {} on {} at {}x{}, {}{}; reference: {} field, step {} voxel, every {} px\n",
+            self.scene,
+            self.device,
+            self.width,
+            self.height,
+            self.blend,
+            if self.shading { ", shaded" } else { "" },
+            self.reference_field,
+            self.reference_step,
+            self.reference_stride
+        );
+        s += "  step  preint  frame ms  setup ms  cast ms  tonemap ms  readback ms  Msamples/frame  Msamples/s      RMSE       max  PSNR dB\n";
+        for r in &self.rows {
+            s += &format!(
+                "{:>6} {:>7} {:>9.1} {:>9.1} {:>8.1} {:>11.1} {:>12.1} {:>15.2} {:>11.1} {:>9.5} {:>9.4} {:>8.2}\n",
+                r.step,
+                if r.preintegrated { "yes" } else { "no" },
+                r.frame_ms,
+                r.raysetup_ms,
+                r.raycast_ms,
+                r.tonemap_ms,
+                r.readback_ms,
+                r.samples_per_frame as f64 / 1e6,
+                r.msamples_per_s,
+                r.error.rmse,
+                r.error.max,
+                r.error.psnr
+            );
+        }
+        s
+    }
+
+    pub fn csv(&self) -> String {
+        let mut s = String::from(
+            "scene,device,width,height,step,preintegrated,frame_ms,raysetup_ms,raycast_ms,tonemap_ms,readback_ms,samples_per_frame,msamples_per_s,rmse,max_error,psnr_db\n",
+        );
+        for r in &self.rows {
+            s += &format!(
+                "{},{},{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.3},{},{:.3},{:.6},{:.6},{:.3}\n",
+                self.scene.replace(',', ";"),
+                self.device.replace(',', ";"),
+                self.width,
+                self.height,
+                r.step,
+                r.preintegrated,
+                r.frame_ms,
+                r.raysetup_ms,
+                r.raycast_ms,
+                r.tonemap_ms,
+                r.readback_ms,
+                r.samples_per_frame,
+                r.msamples_per_s,
+                r.error.rmse,
+                r.error.max,
+                r.error.psnr
+            );
+        }
+        s
+    }
+}

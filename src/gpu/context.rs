@@ -1,0 +1,650 @@
+//! Instance, device selection, validation messenger, allocator and command
+//! submission.
+
+use super::{vk_err, GpuError, GpuResult};
+use ash::vk;
+use gpu_allocator::vulkan::{Allocator, AllocatorCreateDesc};
+use std::ffi::{c_void, CStr, CString};
+use std::mem::ManuallyDrop;
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
+
+/// Options for creating the GPU context.
+#[derive(Clone, Debug, Default)]
+pub struct GpuOptions {
+    /// Enable the Khronos validation layer with synchronization validation.
+    pub validate: bool,
+    /// Device index or case-insensitive name substring; `None` picks a
+    /// discrete or integrated GPU first and lavapipe otherwise.
+    pub device: Option<String>,
+}
+
+impl GpuOptions {
+    /// Options from the environment: `RTVG_VALIDATE=1`, `RTVG_DEVICE=...`.
+    pub fn from_env() -> Self {
+        let validate = std::env::var("RTVG_VALIDATE")
+            .map(|v| !v.is_empty() && v != "0")
+            .unwrap_or(false);
+        let device = std::env::var("RTVG_DEVICE").ok().filter(|s| !s.is_empty());
+        Self { validate, device }
+    }
+}
+
+/// Counts of validation messages since the context was created.
+#[derive(Default, Debug)]
+pub struct ValidationCounters {
+    pub errors: AtomicU32,
+    pub warnings: AtomicU32,
+    pub performance_warnings: AtomicU32,
+    pub messages: Mutex<Vec<String>>,
+}
+
+/// A snapshot of [`ValidationCounters`].
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct ValidationReport {
+    pub enabled: bool,
+    pub errors: u32,
+    pub warnings: u32,
+    pub performance_warnings: u32,
+    pub messages: Vec<String>,
+}
+
+impl ValidationReport {
+    pub fn is_clean(&self) -> bool {
+        self.errors == 0 && self.warnings == 0 && self.performance_warnings == 0
+    }
+}
+
+unsafe extern "system" fn debug_callback(
+    severity: vk::DebugUtilsMessageSeverityFlagsEXT,
+    types: vk::DebugUtilsMessageTypeFlagsEXT,
+    data: *const vk::DebugUtilsMessengerCallbackDataEXT<'_>,
+    user: *mut c_void,
+) -> vk::Bool32 {
+    let counters = &*(user as *const ValidationCounters);
+    let msg = if data.is_null() || (*data).p_message.is_null() {
+        String::from("(no message)")
+    } else {
+        CStr::from_ptr((*data).p_message).to_string_lossy().into_owned()
+    };
+    let kind = if severity.contains(vk::DebugUtilsMessageSeverityFlagsEXT::ERROR) {
+        counters.errors.fetch_add(1, Ordering::SeqCst);
+        "error"
+    } else if severity.contains(vk::DebugUtilsMessageSeverityFlagsEXT::WARNING) {
+        if types.contains(vk::DebugUtilsMessageTypeFlagsEXT::PERFORMANCE) {
+            counters.performance_warnings.fetch_add(1, Ordering::SeqCst);
+            "performance warning"
+        } else {
+            counters.warnings.fetch_add(1, Ordering::SeqCst);
+            "warning"
+        }
+    } else {
+        return vk::FALSE;
+    };
+    eprintln!("[validation {kind}] {msg}");
+    if let Ok(mut m) = counters.messages.lock() {
+        if m.len() < 64 {
+            m.push(format!("{kind}: {msg}"));
+        }
+    }
+    vk::FALSE
+}
+
+/// What `rtvg devices` prints about one physical device.
+#[derive(Clone, Debug)]
+pub struct DeviceInfo {
+    pub index: usize,
+    pub name: String,
+    pub kind: String,
+    pub api_version: String,
+    pub driver_version: u32,
+    pub supported: Result<(), String>,
+    pub max_image_dimension_3d: u32,
+    pub max_storage_buffer_range: u32,
+}
+
+/// The shared context every resource keeps alive.
+pub struct GpuShared {
+    _entry: ash::Entry,
+    pub instance: ash::Instance,
+    debug_instance: Option<ash::ext::debug_utils::Instance>,
+    messenger: vk::DebugUtilsMessengerEXT,
+    debug_device: Option<ash::ext::debug_utils::Device>,
+    pub physical: vk::PhysicalDevice,
+    pub device: ash::Device,
+    pub queue: vk::Queue,
+    pub queue_family: u32,
+    pub allocator: ManuallyDrop<Mutex<Allocator>>,
+    pub properties: vk::PhysicalDeviceProperties,
+    pub device_name: String,
+    pub is_cpu: bool,
+    pub timestamp_valid_bits: u32,
+    counters: Box<ValidationCounters>,
+    validation: bool,
+    command_pool: Mutex<vk::CommandPool>,
+}
+
+/// The GPU context: cheap to clone.
+#[derive(Clone)]
+pub struct Gpu(pub Arc<GpuShared>);
+
+impl std::ops::Deref for Gpu {
+    type Target = GpuShared;
+    fn deref(&self) -> &GpuShared {
+        &self.0
+    }
+}
+
+fn device_kind(t: vk::PhysicalDeviceType) -> &'static str {
+    match t {
+        vk::PhysicalDeviceType::DISCRETE_GPU => "discrete GPU",
+        vk::PhysicalDeviceType::INTEGRATED_GPU => "integrated GPU",
+        vk::PhysicalDeviceType::VIRTUAL_GPU => "virtual GPU",
+        vk::PhysicalDeviceType::CPU => "CPU",
+        _ => "other",
+    }
+}
+
+fn rank(t: vk::PhysicalDeviceType) -> u32 {
+    match t {
+        vk::PhysicalDeviceType::DISCRETE_GPU => 0,
+        vk::PhysicalDeviceType::INTEGRATED_GPU => 1,
+        vk::PhysicalDeviceType::VIRTUAL_GPU => 2,
+        vk::PhysicalDeviceType::CPU => 3,
+        _ => 4,
+    }
+}
+
+unsafe fn check_support(instance: &ash::Instance, pd: vk::PhysicalDevice) -> Result<u32, String> {
+    let props = instance.get_physical_device_properties(pd);
+    if vk::api_version_major(props.api_version) < 1
+        || (vk::api_version_major(props.api_version) == 1 && vk::api_version_minor(props.api_version) < 3)
+    {
+        return Err("Vulkan 1.3".into());
+    }
+    let mut f13 = vk::PhysicalDeviceVulkan13Features::default();
+    let mut f2 = vk::PhysicalDeviceFeatures2::default().push_next(&mut f13);
+    instance.get_physical_device_features2(pd, &mut f2);
+    if f13.synchronization2 == vk::FALSE {
+        return Err("synchronization2".into());
+    }
+    if f13.dynamic_rendering == vk::FALSE {
+        return Err("dynamicRendering".into());
+    }
+    if f13.maintenance4 == vk::FALSE {
+        return Err("maintenance4".into());
+    }
+    let families = instance.get_physical_device_queue_family_properties(pd);
+    families
+        .iter()
+        .position(|f| f.queue_flags.contains(vk::QueueFlags::GRAPHICS | vk::QueueFlags::COMPUTE))
+        .map(|i| i as u32)
+        .ok_or_else(|| "a graphics+compute queue".to_string())
+}
+
+fn load_entry() -> GpuResult<ash::Entry> {
+    unsafe { ash::Entry::load() }.map_err(|e| GpuError::Loader(e.to_string()))
+}
+
+unsafe fn create_instance(entry: &ash::Entry, validate: bool) -> GpuResult<ash::Instance> {
+    let app = vk::ApplicationInfo::default()
+        .application_name(c"rtvg")
+        .engine_name(c"rtvg")
+        .api_version(vk::API_VERSION_1_3);
+    let mut layers = Vec::new();
+    let mut exts: Vec<*const i8> = Vec::new();
+    if validate {
+        let available = entry
+            .enumerate_instance_layer_properties()
+            .map_err(vk_err("enumerating instance layers"))?;
+        let found = available
+            .iter()
+            .any(|l| l.layer_name_as_c_str().map(|n| n == VALIDATION_LAYER).unwrap_or(false));
+        if !found {
+            return Err(GpuError::NoValidationLayer);
+        }
+        layers.push(VALIDATION_LAYER.as_ptr());
+        exts.push(ash::ext::debug_utils::NAME.as_ptr());
+        exts.push(ash::ext::validation_features::NAME.as_ptr());
+    } else {
+        let available = entry
+            .enumerate_instance_extension_properties(None)
+            .map_err(vk_err("enumerating instance extensions"))?;
+        if available.iter().any(|e| {
+            e.extension_name_as_c_str()
+                .map(|n| n == ash::ext::debug_utils::NAME)
+                .unwrap_or(false)
+        }) {
+            exts.push(ash::ext::debug_utils::NAME.as_ptr());
+        }
+    }
+    let enables = [vk::ValidationFeatureEnableEXT::SYNCHRONIZATION_VALIDATION];
+    let mut features = vk::ValidationFeaturesEXT::default().enabled_validation_features(&enables);
+    let mut info = vk::InstanceCreateInfo::default()
+        .application_info(&app)
+        .enabled_layer_names(&layers)
+        .enabled_extension_names(&exts);
+    if validate {
+        info = info.push_next(&mut features);
+    }
+    entry.create_instance(&info, None).map_err(vk_err("creating the Vulkan instance"))
+}
+
+/// Lists the physical devices (for `rtvg devices`).
+pub fn list_devices() -> GpuResult<Vec<DeviceInfo>> {
+    let entry = load_entry()?;
+    unsafe {
+        let instance = create_instance(&entry, false)?;
+        let pds = instance.enumerate_physical_devices();
+        let out = pds.map(|pds| {
+            pds.iter()
+                .enumerate()
+                .map(|(index, &pd)| {
+                    let p = instance.get_physical_device_properties(pd);
+                    DeviceInfo {
+                        index,
+                        name: p.device_name_as_c_str().unwrap_or(c"?").to_string_lossy().into_owned(),
+                        kind: device_kind(p.device_type).into(),
+                        api_version: format!(
+                            "{}.{}.{}",
+                            vk::api_version_major(p.api_version),
+                            vk::api_version_minor(p.api_version),
+                            vk::api_version_patch(p.api_version)
+                        ),
+                        driver_version: p.driver_version,
+                        supported: check_support(&instance, pd).map(|_| ()),
+                        max_image_dimension_3d: p.limits.max_image_dimension3_d,
+                        max_storage_buffer_range: p.limits.max_storage_buffer_range,
+                    }
+                })
+                .collect()
+        });
+        instance.destroy_instance(None);
+        out.map_err(vk_err("enumerating physical devices"))
+    }
+}
+
+impl Gpu {
+    /// Creates the context: instance (+ validation), device, queue, allocator.
+    pub fn new(opts: &GpuOptions) -> GpuResult<Gpu> {
+        let entry = load_entry()?;
+        unsafe {
+            let instance = create_instance(&entry, opts.validate)?;
+            // From here on, clean up the instance on any error.
+            match Self::with_instance(entry, instance.clone(), opts) {
+                Ok(g) => Ok(g),
+                Err(e) => {
+                    instance.destroy_instance(None);
+                    Err(e)
+                }
+            }
+        }
+    }
+
+    unsafe fn with_instance(entry: ash::Entry, instance: ash::Instance, opts: &GpuOptions) -> GpuResult<Gpu> {
+        let counters = Box::new(ValidationCounters::default());
+        let has_debug_utils = opts.validate
+            || entry
+                .enumerate_instance_extension_properties(None)
+                .map(|v| {
+                    v.iter().any(|e| {
+                        e.extension_name_as_c_str()
+                            .map(|n| n == ash::ext::debug_utils::NAME)
+                            .unwrap_or(false)
+                    })
+                })
+                .unwrap_or(false);
+        let debug_instance = has_debug_utils.then(|| ash::ext::debug_utils::Instance::new(&entry, &instance));
+        let mut messenger = vk::DebugUtilsMessengerEXT::null();
+        if opts.validate {
+            let info = vk::DebugUtilsMessengerCreateInfoEXT::default()
+                .message_severity(
+                    vk::DebugUtilsMessageSeverityFlagsEXT::ERROR | vk::DebugUtilsMessageSeverityFlagsEXT::WARNING,
+                )
+                .message_type(
+                    vk::DebugUtilsMessageTypeFlagsEXT::GENERAL
+                        | vk::DebugUtilsMessageTypeFlagsEXT::VALIDATION
+                        | vk::DebugUtilsMessageTypeFlagsEXT::PERFORMANCE,
+                )
+                .pfn_user_callback(Some(debug_callback))
+                .user_data(&*counters as *const ValidationCounters as *mut c_void);
+            messenger = debug_instance
+                .as_ref()
+                .unwrap()
+                .create_debug_utils_messenger(&info, None)
+                .map_err(vk_err("creating the debug messenger"))?;
+        }
+        let destroy_messenger = |di: &Option<ash::ext::debug_utils::Instance>| {
+            if messenger != vk::DebugUtilsMessengerEXT::null() {
+                di.as_ref().unwrap().destroy_debug_utils_messenger(messenger, None);
+            }
+        };
+
+        let pds = instance
+            .enumerate_physical_devices()
+            .map_err(vk_err("enumerating physical devices"))?;
+        if pds.is_empty() {
+            destroy_messenger(&debug_instance);
+            return Err(GpuError::NoDevice);
+        }
+        let names: Vec<String> = pds
+            .iter()
+            .map(|&pd| {
+                instance
+                    .get_physical_device_properties(pd)
+                    .device_name_as_c_str()
+                    .unwrap_or(c"?")
+                    .to_string_lossy()
+                    .into_owned()
+            })
+            .collect();
+        let chosen = match &opts.device {
+            Some(sel) => {
+                let by_index = sel.parse::<usize>().ok().filter(|&i| i < pds.len());
+                let by_name = names.iter().position(|n| n.to_lowercase().contains(&sel.to_lowercase()));
+                match by_index.or(by_name) {
+                    Some(i) => i,
+                    None => {
+                        destroy_messenger(&debug_instance);
+                        return Err(GpuError::NoSuchDevice(sel.clone()));
+                    }
+                }
+            }
+            None => {
+                let mut order: Vec<usize> = (0..pds.len())
+                    .filter(|&i| check_support(&instance, pds[i]).is_ok())
+                    .collect();
+                order.sort_by_key(|&i| rank(instance.get_physical_device_properties(pds[i]).device_type));
+                match order.first() {
+                    Some(&i) => i,
+                    None => {
+                        destroy_messenger(&debug_instance);
+                        return Err(GpuError::Unsupported {
+                            device: names.join(", "),
+                            feature: check_support(&instance, pds[0]).err().unwrap_or_default(),
+                        });
+                    }
+                }
+            }
+        };
+        let physical = pds[chosen];
+        let queue_family = match check_support(&instance, physical) {
+            Ok(q) => q,
+            Err(feature) => {
+                destroy_messenger(&debug_instance);
+                return Err(GpuError::Unsupported { device: names[chosen].clone(), feature });
+            }
+        };
+        let properties = instance.get_physical_device_properties(physical);
+        let families = instance.get_physical_device_queue_family_properties(physical);
+        let timestamp_valid_bits = families[queue_family as usize].timestamp_valid_bits;
+
+        let prio = [1.0f32];
+        let qinfo = [vk::DeviceQueueCreateInfo::default()
+            .queue_family_index(queue_family)
+            .queue_priorities(&prio)];
+        let mut f13 = vk::PhysicalDeviceVulkan13Features::default()
+            .synchronization2(true)
+            .dynamic_rendering(true)
+            .maintenance4(true);
+        let base = vk::PhysicalDeviceFeatures::default();
+        let dinfo = vk::DeviceCreateInfo::default()
+            .queue_create_infos(&qinfo)
+            .enabled_features(&base)
+            .push_next(&mut f13);
+        let device = match instance.create_device(physical, &dinfo, None) {
+            Ok(d) => d,
+            Err(e) => {
+                destroy_messenger(&debug_instance);
+                return Err(vk_err("creating the logical device")(e));
+            }
+        };
+        let queue = device.get_device_queue(queue_family, 0);
+        let debug_device = has_debug_utils.then(|| ash::ext::debug_utils::Device::new(&instance, &device));
+        let allocator = Allocator::new(&AllocatorCreateDesc {
+            instance: instance.clone(),
+            device: device.clone(),
+            physical_device: physical,
+            debug_settings: {
+                let mut d = gpu_allocator::AllocatorDebugSettings::default();
+                d.log_leaks_on_shutdown = true;
+                d
+            },
+            buffer_device_address: false,
+            allocation_sizes: Default::default(),
+        })
+        .map_err(|source| GpuError::Alloc { what: "the allocator".into(), source })?;
+        let pool = device
+            .create_command_pool(
+                &vk::CommandPoolCreateInfo::default()
+                    .queue_family_index(queue_family)
+                    .flags(vk::CommandPoolCreateFlags::RESET_COMMAND_BUFFER),
+                None,
+            )
+            .map_err(vk_err("creating the command pool"))?;
+        let gpu = Gpu(Arc::new(GpuShared {
+            _entry: entry,
+            instance,
+            debug_instance,
+            messenger,
+            debug_device,
+            physical,
+            device,
+            queue,
+            queue_family,
+            allocator: ManuallyDrop::new(Mutex::new(allocator)),
+            is_cpu: properties.device_type == vk::PhysicalDeviceType::CPU,
+            properties,
+            device_name: names[chosen].clone(),
+            timestamp_valid_bits,
+            counters,
+            validation: opts.validate,
+            command_pool: Mutex::new(pool),
+        }));
+        gpu.set_name(pool, "command_pool");
+        Ok(gpu)
+    }
+
+    /// Gives a Vulkan object a debug name, so validation messages name it.
+    pub fn set_name<H: vk::Handle>(&self, handle: H, name: &str) {
+        if let Some(dd) = &self.debug_device {
+            if let Ok(c) = CString::new(name) {
+                let info = vk::DebugUtilsObjectNameInfoEXT::default().object_handle(handle).object_name(&c);
+                unsafe {
+                    let _ = dd.set_debug_utils_object_name(&info);
+                }
+            }
+        }
+    }
+
+    /// A snapshot of validation message counts.
+    pub fn validation_report(&self) -> ValidationReport {
+        let c = &self.counters;
+        ValidationReport {
+            enabled: self.validation,
+            errors: c.errors.load(Ordering::SeqCst),
+            warnings: c.warnings.load(Ordering::SeqCst),
+            performance_warnings: c.performance_warnings.load(Ordering::SeqCst),
+            messages: c.messages.lock().map(|m| m.clone()).unwrap_or_default(),
+        }
+    }
+
+    pub fn validation_enabled(&self) -> bool {
+        self.validation
+    }
+
+    pub fn limits(&self) -> &vk::PhysicalDeviceLimits {
+        &self.properties.limits
+    }
+
+    /// Records commands with `record`, submits them, waits for completion and
+    /// returns the wall time from submit to fence. `pass` names the work for
+    /// error messages (device loss, out of memory).
+    pub fn submit<F>(&self, pass: &str, record: F) -> GpuResult<Duration>
+    where
+        F: FnOnce(vk::CommandBuffer),
+    {
+        let d = &self.device;
+        unsafe {
+            let pool = self.command_pool.lock().unwrap();
+            let cmd = d
+                .allocate_command_buffers(
+                    &vk::CommandBufferAllocateInfo::default()
+                        .command_pool(*pool)
+                        .level(vk::CommandBufferLevel::PRIMARY)
+                        .command_buffer_count(1),
+                )
+                .map_err(vk_err(format!("allocating a command buffer for {pass}")))?[0];
+            let fence = match d.create_fence(&vk::FenceCreateInfo::default(), None) {
+                Ok(f) => f,
+                Err(e) => {
+                    d.free_command_buffers(*pool, &[cmd]);
+                    return Err(vk_err(format!("creating a fence for {pass}"))(e));
+                }
+            };
+            let result = (|| {
+                d.begin_command_buffer(
+                    cmd,
+                    &vk::CommandBufferBeginInfo::default().flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT),
+                )
+                .map_err(vk_err(pass))?;
+                record(cmd);
+                d.end_command_buffer(cmd).map_err(vk_err(pass))?;
+                let cmds = [vk::CommandBufferSubmitInfo::default().command_buffer(cmd)];
+                let submit = [vk::SubmitInfo2::default().command_buffer_infos(&cmds)];
+                let t0 = Instant::now();
+                d.queue_submit2(self.queue, &submit, fence).map_err(vk_err(pass))?;
+                // A bounded wait: a hung device becomes an error, not a hang.
+                match d.wait_for_fences(&[fence], true, 600_000_000_000) {
+                    Ok(()) => Ok(t0.elapsed()),
+                    Err(vk::Result::TIMEOUT) => Err(GpuError::DeviceLost {
+                        pass: format!("{pass} (no completion after 600 s)"),
+                    }),
+                    Err(e) => Err(vk_err(pass)(e)),
+                }
+            })();
+            d.destroy_fence(fence, None);
+            d.free_command_buffers(*pool, &[cmd]);
+            result
+        }
+    }
+}
+
+impl Drop for GpuShared {
+    fn drop(&mut self) {
+        unsafe {
+            let _ = self.device.device_wait_idle();
+            let pool = *self.command_pool.lock().unwrap();
+            self.device.destroy_command_pool(pool, None);
+            // The allocator must go before the device (its leak report runs here).
+            ManuallyDrop::drop(&mut self.allocator);
+            self.device.destroy_device(None);
+            if let Some(di) = &self.debug_instance {
+                if self.messenger != vk::DebugUtilsMessengerEXT::null() {
+                    di.destroy_debug_utils_messenger(self.messenger, None);
+                }
+            }
+            self.instance.destroy_instance(None);
+        }
+    }
+}
+
+/// Timestamp queries around passes. On lavapipe timestamps around compute
+/// dispatches read near zero once a draw has run, so callers also time passes
+/// by wall clock (see `Gpu::submit`); on real GPUs these are the pass times.
+pub struct Timestamps {
+    gpu: Gpu,
+    pool: vk::QueryPool,
+    count: u32,
+    pub labels: Vec<String>,
+}
+
+impl Timestamps {
+    pub fn new(gpu: &Gpu, max_passes: u32) -> GpuResult<Self> {
+        let count = max_passes * 2;
+        let pool = unsafe {
+            gpu.device
+                .create_query_pool(
+                    &vk::QueryPoolCreateInfo::default()
+                        .query_type(vk::QueryType::TIMESTAMP)
+                        .query_count(count),
+                    None,
+                )
+                .map_err(vk_err("creating the timestamp query pool"))?
+        };
+        gpu.set_name(pool, "timestamp_queries");
+        Ok(Self { gpu: gpu.clone(), pool, count, labels: Vec::new() })
+    }
+
+    pub fn supported(&self) -> bool {
+        self.gpu.timestamp_valid_bits > 0 && self.gpu.properties.limits.timestamp_compute_and_graphics == vk::TRUE
+    }
+
+    /// Resets all queries; record before the first pass.
+    pub fn reset(&mut self, cmd: vk::CommandBuffer) {
+        self.labels.clear();
+        unsafe { self.gpu.device.cmd_reset_query_pool(cmd, self.pool, 0, self.count) };
+    }
+
+    /// Writes the start (`end == false`) or end timestamp of pass `label`.
+    pub fn write(&mut self, cmd: vk::CommandBuffer, label: &str, end: bool) {
+        if !self.supported() {
+            return;
+        }
+        let idx = if end {
+            (self.labels.len() as u32 - 1) * 2 + 1
+        } else {
+            self.labels.push(label.to_string());
+            (self.labels.len() as u32 - 1) * 2
+        };
+        if idx >= self.count {
+            return;
+        }
+        let stage = if end {
+            vk::PipelineStageFlags2::ALL_COMMANDS
+        } else {
+            vk::PipelineStageFlags2::TOP_OF_PIPE
+        };
+        unsafe { self.gpu.device.cmd_write_timestamp2(cmd, stage, self.pool, idx) };
+    }
+
+    /// Per-pass GPU milliseconds, after the submission completed.
+    pub fn read_ms(&self) -> Vec<(String, f64)> {
+        if !self.supported() || self.labels.is_empty() {
+            return Vec::new();
+        }
+        let n = (self.labels.len() * 2) as usize;
+        let mut data = vec![0u64; n];
+        let ok = unsafe {
+            self.gpu
+                .device
+                .get_query_pool_results(self.pool, 0, &mut data, vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT)
+        };
+        if ok.is_err() {
+            return Vec::new();
+        }
+        let period = self.gpu.properties.limits.timestamp_period as f64;
+        let mask = if self.gpu.timestamp_valid_bits >= 64 {
+            u64::MAX
+        } else {
+            (1u64 << self.gpu.timestamp_valid_bits) - 1
+        };
+        self.labels
+            .iter()
+            .enumerate()
+            .map(|(i, l)| {
+                let dt = (data[2 * i + 1] & mask).wrapping_sub(data[2 * i] & mask) & mask;
+                (l.clone(), dt as f64 * period * 1e-6)
+            })
+            .collect()
+    }
+}
+
+impl Drop for Timestamps {
+    fn drop(&mut self) {
+        unsafe { self.gpu.device.destroy_query_pool(self.pool, None) };
+    }
+}

@@ -1,0 +1,321 @@
+//! Buffers and images with owned lifetimes; every allocation goes through
+//! gpu-allocator and every object gets a debug name.
+
+use super::{vk_err, Gpu, GpuError, GpuResult};
+use ash::vk;
+use gpu_allocator::vulkan::{Allocation, AllocationCreateDesc, AllocationScheme};
+use gpu_allocator::MemoryLocation;
+
+/// A buffer and its allocation.
+pub struct Buffer {
+    gpu: Gpu,
+    pub raw: vk::Buffer,
+    alloc: Option<Allocation>,
+    pub size: u64,
+    pub name: String,
+}
+
+fn alloc_err(what: &str) -> impl FnOnce(gpu_allocator::AllocationError) -> GpuError + '_ {
+    move |source| match source {
+        gpu_allocator::AllocationError::OutOfMemory => GpuError::OutOfMemory {
+            what: format!("allocating '{what}'"),
+        },
+        source => GpuError::Alloc { what: what.to_string(), source },
+    }
+}
+
+impl Buffer {
+    pub fn new(gpu: &Gpu, name: &str, size: u64, usage: vk::BufferUsageFlags, location: MemoryLocation) -> GpuResult<Self> {
+        let size = size.max(4);
+        if usage.contains(vk::BufferUsageFlags::STORAGE_BUFFER) && size > gpu.limits().max_storage_buffer_range as u64 {
+            return Err(GpuError::Limit(format!(
+                "'{name}' needs {size} bytes but this device binds at most {} bytes as one storage buffer (maxStorageBufferRange)",
+                gpu.limits().max_storage_buffer_range
+            )));
+        }
+        let d = &gpu.device;
+        unsafe {
+            let raw = d
+                .create_buffer(
+                    &vk::BufferCreateInfo::default()
+                        .size(size)
+                        .usage(usage)
+                        .sharing_mode(vk::SharingMode::EXCLUSIVE),
+                    None,
+                )
+                .map_err(vk_err(format!("creating buffer '{name}'")))?;
+            let req = d.get_buffer_memory_requirements(raw);
+            let alloc = gpu.allocator.lock().unwrap().allocate(&AllocationCreateDesc {
+                name,
+                requirements: req,
+                location,
+                linear: true,
+                allocation_scheme: AllocationScheme::GpuAllocatorManaged,
+            });
+            let alloc = match alloc {
+                Ok(a) => a,
+                Err(e) => {
+                    d.destroy_buffer(raw, None);
+                    return Err(alloc_err(name)(e));
+                }
+            };
+            if let Err(e) = d.bind_buffer_memory(raw, alloc.memory(), alloc.offset()) {
+                d.destroy_buffer(raw, None);
+                let _ = gpu.allocator.lock().unwrap().free(alloc);
+                return Err(vk_err(format!("binding memory of '{name}'"))(e));
+            }
+            gpu.set_name(raw, name);
+            Ok(Self { gpu: gpu.clone(), raw, alloc: Some(alloc), size, name: name.to_string() })
+        }
+    }
+
+    /// A device-local buffer filled from `data` through a staging buffer.
+    pub fn upload(gpu: &Gpu, name: &str, data: &[u8], usage: vk::BufferUsageFlags) -> GpuResult<Self> {
+        let buf = Buffer::new(gpu, name, data.len() as u64, usage | vk::BufferUsageFlags::TRANSFER_DST, MemoryLocation::GpuOnly)?;
+        buf.fill_from(data)?;
+        Ok(buf)
+    }
+
+    /// Copies `data` into this (device-local) buffer through a staging buffer.
+    pub fn fill_from(&self, data: &[u8]) -> GpuResult<()> {
+        if data.is_empty() {
+            return Ok(());
+        }
+        let mut staging = Buffer::new(
+            &self.gpu,
+            &format!("{} (staging)", self.name),
+            data.len() as u64,
+            vk::BufferUsageFlags::TRANSFER_SRC,
+            MemoryLocation::CpuToGpu,
+        )?;
+        staging.write(0, data)?;
+        let (src, dst, n) = (staging.raw, self.raw, data.len() as u64);
+        self.gpu.submit(&format!("upload of '{}'", self.name), |cmd| unsafe {
+            self.gpu
+                .device
+                .cmd_copy_buffer(cmd, src, dst, &[vk::BufferCopy { src_offset: 0, dst_offset: 0, size: n }]);
+        })?;
+        Ok(())
+    }
+
+    /// Writes into a host-visible buffer.
+    pub fn write(&mut self, offset: usize, data: &[u8]) -> GpuResult<()> {
+        let name = self.name.clone();
+        let slice = self
+            .alloc
+            .as_mut()
+            .and_then(|a| a.mapped_slice_mut())
+            .ok_or_else(|| GpuError::Limit(format!("buffer '{name}' is not host-visible")))?;
+        slice[offset..offset + data.len()].copy_from_slice(data);
+        Ok(())
+    }
+
+    /// Reads a host-visible buffer.
+    pub fn read(&self) -> GpuResult<&[u8]> {
+        self.alloc
+            .as_ref()
+            .and_then(|a| a.mapped_slice())
+            .map(|s| &s[..self.size as usize])
+            .ok_or_else(|| GpuError::Limit(format!("buffer '{}' is not host-visible", self.name)))
+    }
+
+    pub fn descriptor(&self) -> vk::DescriptorBufferInfo {
+        vk::DescriptorBufferInfo { buffer: self.raw, offset: 0, range: vk::WHOLE_SIZE }
+    }
+}
+
+impl Drop for Buffer {
+    fn drop(&mut self) {
+        unsafe { self.gpu.device.destroy_buffer(self.raw, None) };
+        if let Some(a) = self.alloc.take() {
+            let _ = self.gpu.allocator.lock().unwrap().free(a);
+        }
+    }
+}
+
+/// A 2D image with one mip level and a view.
+pub struct Image {
+    gpu: Gpu,
+    pub raw: vk::Image,
+    pub view: vk::ImageView,
+    alloc: Option<Allocation>,
+    pub width: u32,
+    pub height: u32,
+    pub format: vk::Format,
+    pub aspect: vk::ImageAspectFlags,
+    pub name: String,
+}
+
+impl Image {
+    pub fn new_2d(
+        gpu: &Gpu,
+        name: &str,
+        width: u32,
+        height: u32,
+        format: vk::Format,
+        usage: vk::ImageUsageFlags,
+    ) -> GpuResult<Self> {
+        let max = gpu.limits().max_image_dimension2_d;
+        if width == 0 || height == 0 || width > max || height > max {
+            return Err(GpuError::Limit(format!(
+                "image '{name}' of {width}x{height} is outside this device's 1..={max} range"
+            )));
+        }
+        let aspect = if format == vk::Format::D32_SFLOAT {
+            vk::ImageAspectFlags::DEPTH
+        } else {
+            vk::ImageAspectFlags::COLOR
+        };
+        let d = &gpu.device;
+        unsafe {
+            let raw = d
+                .create_image(
+                    &vk::ImageCreateInfo::default()
+                        .image_type(vk::ImageType::TYPE_2D)
+                        .format(format)
+                        .extent(vk::Extent3D { width, height, depth: 1 })
+                        .mip_levels(1)
+                        .array_layers(1)
+                        .samples(vk::SampleCountFlags::TYPE_1)
+                        .tiling(vk::ImageTiling::OPTIMAL)
+                        .usage(usage)
+                        .initial_layout(vk::ImageLayout::UNDEFINED),
+                    None,
+                )
+                .map_err(vk_err(format!("creating image '{name}'")))?;
+            let req = d.get_image_memory_requirements(raw);
+            let alloc = match gpu.allocator.lock().unwrap().allocate(&AllocationCreateDesc {
+                name,
+                requirements: req,
+                location: MemoryLocation::GpuOnly,
+                linear: false,
+                allocation_scheme: AllocationScheme::GpuAllocatorManaged,
+            }) {
+                Ok(a) => a,
+                Err(e) => {
+                    d.destroy_image(raw, None);
+                    return Err(alloc_err(name)(e));
+                }
+            };
+            let bound = d.bind_image_memory(raw, alloc.memory(), alloc.offset());
+            let view = bound.and_then(|_| {
+                d.create_image_view(
+                    &vk::ImageViewCreateInfo::default()
+                        .image(raw)
+                        .view_type(vk::ImageViewType::TYPE_2D)
+                        .format(format)
+                        .subresource_range(subresource(aspect)),
+                    None,
+                )
+            });
+            let view = match view {
+                Ok(v) => v,
+                Err(e) => {
+                    d.destroy_image(raw, None);
+                    let _ = gpu.allocator.lock().unwrap().free(alloc);
+                    return Err(vk_err(format!("binding/viewing image '{name}'"))(e));
+                }
+            };
+            gpu.set_name(raw, name);
+            gpu.set_name(view, &format!("{name} (view)"));
+            Ok(Self {
+                gpu: gpu.clone(),
+                raw,
+                view,
+                alloc: Some(alloc),
+                width,
+                height,
+                format,
+                aspect,
+                name: name.to_string(),
+            })
+        }
+    }
+
+    /// Records a layout transition with a full synchronization2 barrier
+    /// between the given stages/accesses.
+    #[allow(clippy::too_many_arguments)]
+    pub fn barrier(
+        &self,
+        cmd: vk::CommandBuffer,
+        old: vk::ImageLayout,
+        new: vk::ImageLayout,
+        src_stage: vk::PipelineStageFlags2,
+        src_access: vk::AccessFlags2,
+        dst_stage: vk::PipelineStageFlags2,
+        dst_access: vk::AccessFlags2,
+    ) {
+        let b = [vk::ImageMemoryBarrier2::default()
+            .src_stage_mask(src_stage)
+            .src_access_mask(src_access)
+            .dst_stage_mask(dst_stage)
+            .dst_access_mask(dst_access)
+            .old_layout(old)
+            .new_layout(new)
+            .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+            .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+            .image(self.raw)
+            .subresource_range(subresource(self.aspect))];
+        unsafe {
+            self.gpu
+                .device
+                .cmd_pipeline_barrier2(cmd, &vk::DependencyInfo::default().image_memory_barriers(&b))
+        };
+    }
+
+    /// Records a copy of the whole image (in TRANSFER_SRC_OPTIMAL) into `buf`.
+    pub fn copy_to_buffer(&self, cmd: vk::CommandBuffer, buf: &Buffer) {
+        let region = vk::BufferImageCopy::default()
+            .image_subresource(vk::ImageSubresourceLayers {
+                aspect_mask: self.aspect,
+                mip_level: 0,
+                base_array_layer: 0,
+                layer_count: 1,
+            })
+            .image_extent(vk::Extent3D { width: self.width, height: self.height, depth: 1 });
+        unsafe {
+            self.gpu
+                .device
+                .cmd_copy_image_to_buffer(cmd, self.raw, vk::ImageLayout::TRANSFER_SRC_OPTIMAL, buf.raw, &[region])
+        };
+    }
+}
+
+pub fn subresource(aspect: vk::ImageAspectFlags) -> vk::ImageSubresourceRange {
+    vk::ImageSubresourceRange {
+        aspect_mask: aspect,
+        base_mip_level: 0,
+        level_count: 1,
+        base_array_layer: 0,
+        layer_count: 1,
+    }
+}
+
+impl Drop for Image {
+    fn drop(&mut self) {
+        unsafe {
+            self.gpu.device.destroy_image_view(self.view, None);
+            self.gpu.device.destroy_image(self.raw, None);
+        }
+        if let Some(a) = self.alloc.take() {
+            let _ = self.gpu.allocator.lock().unwrap().free(a);
+        }
+    }
+}
+
+/// A global memory barrier (buffers written by one pass, read by the next).
+pub fn memory_barrier(
+    gpu: &Gpu,
+    cmd: vk::CommandBuffer,
+    src_stage: vk::PipelineStageFlags2,
+    src_access: vk::AccessFlags2,
+    dst_stage: vk::PipelineStageFlags2,
+    dst_access: vk::AccessFlags2,
+) {
+    let b = [vk::MemoryBarrier2::default()
+        .src_stage_mask(src_stage)
+        .src_access_mask(src_access)
+        .dst_stage_mask(dst_stage)
+        .dst_access_mask(dst_access)];
+    unsafe { gpu.device.cmd_pipeline_barrier2(cmd, &vk::DependencyInfo::default().memory_barriers(&b)) };
+}

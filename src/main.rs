@@ -1,0 +1,370 @@
+//! The `rtvg` command line: render, bench, info, devices.
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use rtvg::bench::{self, BenchOptions};
+use rtvg::gpu::{Gpu, GpuOptions};
+use rtvg::reference::{FieldSource, ReferenceOptions};
+use rtvg::render::{BlendMode, Frame, Renderer};
+use rtvg::scene::Scene;
+use rtvg::volume::{DType, RawSpec, Volume};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(Parser)]
+#[command(name = "rtvg", version, about = "Vulkan-native real-time volume renderer")]
+struct Cli {
+    #[command(flatten)]
+    gpu: GpuArgs,
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Args, Clone)]
+struct GpuArgs {
+    /// Device index or name substring (see `rtvg devices`); default: a GPU, else lavapipe.
+    #[arg(long, global = true, env = "RTVG_DEVICE")]
+    gpu: Option<String>,
+    /// Enable the Khronos validation layer (+ synchronization validation); also RTVG_VALIDATE=1.
+    #[arg(long, global = true)]
+    validate: bool,
+}
+
+#[derive(Args, Clone, Default)]
+struct Overrides {
+    /// Image size WxH (overrides the scene's [render] width/height).
+    #[arg(long, value_parser = parse_size)]
+    size: Option<(u32, u32)>,
+    /// Sample distance in voxels (overrides [render] step).
+    #[arg(long)]
+    step: Option<f64>,
+    /// Shading on/off (overrides [render] shading).
+    #[arg(long)]
+    shading: Option<bool>,
+    /// Blend mode dvr|mip (overrides [render] blend).
+    #[arg(long, value_parser = parse_blend)]
+    blend: Option<BlendMode>,
+    /// Pre-integrated TF on/off (overrides [render] preintegrated).
+    #[arg(long)]
+    preintegrated: Option<bool>,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Render a scene (default: the built-in scene) to PNG or EXR.
+    Render {
+        /// Scene TOML; omitted: the built-in default scene.
+        scene: Option<PathBuf>,
+        /// Output image (.png 8-bit sRGB, .exr linear float).
+        #[arg(short, long, default_value = "rtvg.png")]
+        output: PathBuf,
+        #[command(flatten)]
+        over: Overrides,
+    },
+    /// Speed against error: step sweep with per-pass timings and error vs the CPU reference.
+    Bench {
+        scene: Option<PathBuf>,
+        /// Step sizes in voxels, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "0.25,0.5,1,2")]
+        steps: Vec<f64>,
+        /// Timed frames per configuration (after warm-up).
+        #[arg(long, default_value_t = 8)]
+        frames: usize,
+        /// Warm-up frames per configuration.
+        #[arg(long, default_value_t = 2)]
+        warmup: usize,
+        /// Skip the pre-integrated rows.
+        #[arg(long)]
+        no_preint: bool,
+        /// Reference step in voxels.
+        #[arg(long, default_value_t = 1.0 / 16.0)]
+        ref_step: f64,
+        /// Reference at every N-th pixel (default: about 128 x 128 reference pixels).
+        #[arg(long)]
+        ref_stride: Option<u32>,
+        /// Reference field: trilinear (the voxels) or analytic (generated volumes only).
+        #[arg(long, default_value = "trilinear")]
+        ref_field: String,
+        /// Write the table as CSV here.
+        #[arg(long)]
+        csv: Option<PathBuf>,
+        /// Write the report as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        #[command(flatten)]
+        over: Overrides,
+    },
+    /// Print a volume's dims, type, spacing, value range and histogram.
+    Info {
+        volume: PathBuf,
+        /// Dims X,Y,Z of a headerless raw file.
+        #[arg(long, value_delimiter = ',')]
+        dims: Option<Vec<usize>>,
+        /// Voxel type of a headerless raw file (u8, u16, i16, f32).
+        #[arg(long)]
+        dtype: Option<String>,
+        /// Spacing X,Y,Z of a headerless raw file.
+        #[arg(long, value_delimiter = ',')]
+        spacing: Option<Vec<f64>>,
+    },
+    /// List Vulkan devices and whether rtvg can use them.
+    Devices,
+    /// Convert a volume (any supported reader) to gzip NRRD.
+    Convert { input: PathBuf, output: PathBuf },
+}
+
+fn parse_size(s: &str) -> std::result::Result<(u32, u32), String> {
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("size '{s}' must be WxH, e.g. 512x512"))?;
+    Ok((
+        w.parse().map_err(|_| format!("width '{w}' is not a number"))?,
+        h.parse().map_err(|_| format!("height '{h}' is not a number"))?,
+    ))
+}
+
+fn parse_blend(s: &str) -> std::result::Result<BlendMode, String> {
+    match s {
+        "dvr" => Ok(BlendMode::Dvr),
+        "mip" => Ok(BlendMode::Mip),
+        _ => Err(format!("blend '{s}' must be dvr or mip")),
+    }
+}
+
+fn spinner(msg: &str) -> ProgressBar {
+    let pb = ProgressBar::new_spinner();
+    pb.set_style(ProgressStyle::with_template("{spinner} {msg} ({elapsed})").unwrap());
+    pb.set_message(msg.to_string());
+    pb.enable_steady_tick(std::time::Duration::from_millis(120));
+    pb
+}
+
+fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
+    let pb = spinner("loading scene");
+    let mut scene = match path {
+        Some(p) => Scene::load(p)?,
+        None => Scene::default_scene()?,
+    };
+    pb.finish_and_clear();
+    if let Some((w, h)) = over.size {
+        scene.settings.width = w;
+        scene.settings.height = h;
+    }
+    if let Some(s) = over.step {
+        scene.settings.step = s;
+    }
+    if let Some(s) = over.shading {
+        scene.settings.shading = s;
+    }
+    if let Some(b) = over.blend {
+        scene.settings.blend = b;
+    }
+    if let Some(p) = over.preintegrated {
+        scene.settings.preintegrated = p;
+    }
+    scene.settings.validate().map_err(|e| anyhow::anyhow!("command line: {e}"))?;
+    Ok(scene)
+}
+
+fn gpu_from(args: &GpuArgs) -> Result<Gpu> {
+    let mut opts = GpuOptions::from_env();
+    opts.validate |= args.validate;
+    if args.gpu.is_some() {
+        opts.device = args.gpu.clone();
+    }
+    Ok(Gpu::new(&opts)?)
+}
+
+/// Reports validation messages; an error if any were counted.
+fn finish(gpu: Gpu) -> Result<()> {
+    let rep = gpu.validation_report();
+    drop(gpu);
+    if rep.enabled {
+        eprintln!(
+            "validation: {} errors, {} warnings, {} performance warnings",
+            rep.errors, rep.warnings, rep.performance_warnings
+        );
+        if !rep.is_clean() {
+            bail!("validation reported problems");
+        }
+    }
+    Ok(())
+}
+
+fn main() {
+    let cli = Cli::parse();
+    if let Err(e) = run(cli) {
+        eprintln!("rtvg: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.cmd {
+        Cmd::Devices => {
+            let devs = rtvg::gpu::list_devices()?;
+            if devs.is_empty() {
+                println!("no Vulkan devices (install mesa-vulkan-drivers: tools/setup.sh)");
+            }
+            for d in devs {
+                println!(
+                    "[{}] {} ({}, Vulkan {}) maxImageDimension3D {} maxStorageBufferRange {} MiB: {}",
+                    d.index,
+                    d.name,
+                    d.kind,
+                    d.api_version,
+                    d.max_image_dimension_3d,
+                    d.max_storage_buffer_range >> 20,
+                    match d.supported {
+                        Ok(()) => "usable".to_string(),
+                        Err(f) => format!("not usable (lacks {f})"),
+                    }
+                );
+            }
+            Ok(())
+        }
+        Cmd::Info { volume, dims, dtype, spacing } => {
+            let raw = match (dims, dtype) {
+                (Some(d), Some(t)) => {
+                    if d.len() != 3 {
+                        bail!("--dims needs three values X,Y,Z");
+                    }
+                    let dtype = DType::parse(&t).with_context(|| format!("--dtype '{t}': use u8, u16, i16 or f32"))?;
+                    let sp = spacing.unwrap_or(vec![1.0; 3]);
+                    if sp.len() != 3 {
+                        bail!("--spacing needs three values");
+                    }
+                    Some(RawSpec { dims: [d[0], d[1], d[2]], dtype, spacing: [sp[0], sp[1], sp[2]], endian: "little".into(), offset: 0 })
+                }
+                (None, None) => None,
+                _ => bail!("--dims and --dtype go together"),
+            };
+            let pb = spinner(&format!("reading {}", volume.display()));
+            let v = Volume::open(&volume, raw.as_ref())?;
+            pb.finish_and_clear();
+            println!("{}", volume.display());
+            println!("  dims      {} x {} x {} ({} voxels)", v.dims[0], v.dims[1], v.dims[2], v.voxel_count());
+            println!("  type      {} ({} MiB)", v.dtype(), (v.voxel_count() * v.dtype().size()) >> 20);
+            println!("  spacing   {} x {} x {}", v.spacing[0], v.spacing[1], v.spacing[2]);
+            let e = v.extent();
+            println!("  extent    {:.3} x {:.3} x {:.3} (world units)", e.x, e.y, e.z);
+            println!("  range     {} .. {}", v.range.0, v.range.1);
+            let h = v.histogram(16);
+            let n = v.voxel_count() as f64;
+            let w = (v.range.1 - v.range.0) / 16.0;
+            println!("  histogram (16 bins):");
+            for (i, c) in h.iter().enumerate() {
+                let lo = v.range.0 + w * i as f64;
+                let bar = "#".repeat(((*c as f64 / n) * 200.0).ceil().min(50.0) as usize);
+                println!("    {:>12.2} .. {:>12.2} {:>6.2}% {bar}", lo, lo + w, 100.0 * *c as f64 / n);
+            }
+            Ok(())
+        }
+        Cmd::Convert { input, output } => {
+            let pb = spinner(&format!("reading {}", input.display()));
+            let v = Volume::open(&input, None)?;
+            pb.set_message(format!("writing {}", output.display()));
+            v.write_nrrd(&output, true)?;
+            pb.finish_and_clear();
+            println!("wrote {} ({:?} {})", output.display(), v.dims, v.dtype());
+            Ok(())
+        }
+        Cmd::Render { scene, output, over } => {
+            let scene = load_scene(scene.as_deref(), &over)?;
+            let gpu = gpu_from(&cli.gpu)?;
+            let t0 = Instant::now();
+            let out = {
+                let mut r = Renderer::new(&gpu, &scene.volume)?;
+                let upload_ms = t0.elapsed().as_secs_f64() * 1e3;
+                let frame = Frame {
+                    volume: &scene.volume,
+                    tf: &scene.tf,
+                    value_map: scene.value_map,
+                    camera: &scene.camera,
+                    light: &scene.light,
+                    settings: &scene.settings,
+                    split_passes: false,
+                };
+                let pb = spinner("rendering (first frame compiles pipelines)");
+                let first = r.render(&frame)?;
+                pb.finish_and_clear();
+                // A second frame shows the steady-state time (pipelines compiled).
+                let second = r.render(&frame)?;
+                println!(
+                    "rendered {} at {}x{} on {}: upload {:.1} ms, first frame {:.1} ms, frame {:.1} ms, {:.2} M samples",
+                    scene.name,
+                    second.width,
+                    second.height,
+                    gpu.device_name,
+                    upload_ms,
+                    first.frame_ms,
+                    second.frame_ms,
+                    second.total_samples() as f64 / 1e6
+                );
+                for (n, t) in &second.gpu_ms {
+                    println!("  gpu {n}: {t:.2} ms");
+                }
+                second
+            };
+            rtvg::output::write_image(&output, &out, scene.settings.background)?;
+            println!("wrote {}", output.display());
+            finish(gpu)
+        }
+        Cmd::Bench { scene, steps, frames, warmup, no_preint, ref_step, ref_stride, ref_field, csv, json, over } => {
+            let scene = load_scene(scene.as_deref(), &over)?;
+            if steps.is_empty() || steps.iter().any(|s| !(*s >= 1e-3)) {
+                bail!("--steps must be positive numbers (voxels)");
+            }
+            let field = match ref_field.as_str() {
+                "trilinear" => FieldSource::Trilinear,
+                "analytic" => FieldSource::Analytic,
+                f => bail!("--ref-field '{f}': use trilinear or analytic"),
+            };
+            let stride = ref_stride.unwrap_or((scene.settings.width.max(scene.settings.height) / 128).max(1));
+            let opts = BenchOptions {
+                steps,
+                frames: frames.max(1),
+                warmup,
+                preintegrated: !no_preint && scene.settings.blend == BlendMode::Dvr,
+                reference: ReferenceOptions { step: ref_step, field, stride, ..Default::default() },
+                ..Default::default()
+            };
+            let gpu = gpu_from(&cli.gpu)?;
+            struct Bars {
+                reference: ProgressBar,
+                configs: ProgressBar,
+            }
+            impl bench::Progress for Bars {
+                fn reference_rows(&self, done: u32, total: u32) {
+                    self.reference.set_length(total as u64);
+                    self.reference.set_position(done as u64);
+                }
+                fn config(&self, done: usize, total: usize, label: &str) {
+                    self.reference.finish_and_clear();
+                    self.configs.set_length(total as u64);
+                    self.configs.set_position(done as u64);
+                    if !label.is_empty() {
+                        self.configs.set_message(label.to_string());
+                    }
+                }
+            }
+            let style = ProgressStyle::with_template("{msg:24} [{bar:30}] {pos}/{len} ({elapsed})").unwrap();
+            let bars = Bars {
+                reference: ProgressBar::new(1).with_style(style.clone()).with_message("CPU reference rows"),
+                configs: ProgressBar::new(1).with_style(style).with_message("configurations"),
+            };
+            let report = bench::run(&gpu, &scene, &opts, &bars)?;
+            bars.configs.finish_and_clear();
+            print!("{}", report.table());
+            if let Some(p) = csv {
+                std::fs::write(&p, report.csv()).with_context(|| format!("{}: cannot write CSV", p.display()))?;
+                println!("wrote {}", p.display());
+            }
+            if let Some(p) = json {
+                std::fs::write(&p, serde_json::to_string_pretty(&report)?)
+                    .with_context(|| format!("{}: cannot write JSON", p.display()))?;
+                println!("wrote {}", p.display());
+            }
+            finish(gpu)
+        }
+    }
+}

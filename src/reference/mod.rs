@@ -1,0 +1,276 @@
+//! The CPU reference renderer: the GPU's optical model in f64.
+//!
+//! Rays are the camera's pixel-centre rays, clipped exactly against the
+//! volume box and the near plane (the analytic twin of the rasterized ray
+//! start and ray length images). Each ray's length L is cut into
+//! n = ceil(L / h_ref) equal segments, each sampled at its midpoint:
+//! alpha = 1 - (1 - a)^(L/n / unit), colour TF(s) * alpha, optionally
+//! Blinn-Phong shaded with central-difference gradients (one voxel spacing,
+//! as on the GPU), composited front to back with no early termination. The
+//! TF is evaluated exactly (no table). The field is either the trilinear
+//! reconstruction of the voxels (the GPU's convention exactly: cell-centred,
+//! clamp-to-edge) or, for generated volumes, the exact analytic field.
+//!
+//! Accuracy of the reference itself: the midpoint rule on a smooth
+//! integrand has error O(h_ref^2); for piecewise-linear TFs with kinks and
+//! trilinear fields the error is O(h_ref) at the kinks. The default h_ref =
+//! 1/16 voxel is 8x finer than the finest step the bench sweeps (0.5 voxel),
+//! so its own error is at most ~1/8 of that step's error; the test
+//! `reference_converges` measures it by halving h_ref (Richardson).
+
+use crate::render::{gradient_eps, light_direction, shading, BlendMode, Camera, Light, RenderSettings, ValueMap};
+use crate::tf::TransferFunction;
+use crate::volume::Volume;
+use glam::DVec3;
+
+/// Which field the reference integrates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FieldSource {
+    /// Trilinear reconstruction of the voxels (GPU convention).
+    Trilinear,
+    /// The exact analytic field of a generated volume.
+    Analytic,
+}
+
+#[derive(Clone, Debug)]
+pub struct ReferenceOptions {
+    /// Reference step in voxels of the smallest spacing.
+    pub step: f64,
+    pub field: FieldSource,
+    /// Render every `stride`-th pixel in x and y (1 = all).
+    pub stride: u32,
+    pub threads: usize,
+}
+
+impl Default for ReferenceOptions {
+    fn default() -> Self {
+        ReferenceOptions {
+            step: 1.0 / 16.0,
+            field: FieldSource::Trilinear,
+            stride: 1,
+            threads: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2),
+        }
+    }
+}
+
+/// A reference image: associated colour and alpha (before background) at
+/// pixels (x, y) with x, y multiples of `stride`.
+#[derive(Clone, Debug)]
+pub struct ReferenceImage {
+    pub width: u32,
+    pub height: u32,
+    pub stride: u32,
+    /// Row-major over the strided grid.
+    pub pixels: Vec<[f64; 4]>,
+}
+
+impl ReferenceImage {
+    pub fn cols(&self) -> u32 {
+        self.width.div_ceil(self.stride)
+    }
+    pub fn rows(&self) -> u32 {
+        self.height.div_ceil(self.stride)
+    }
+}
+
+/// Exact entry and exit distances of a ray against the box, or None.
+pub fn ray_box(origin: DVec3, dir: DVec3, lo: DVec3, hi: DVec3) -> Option<(f64, f64)> {
+    let mut t0 = f64::NEG_INFINITY;
+    let mut t1 = f64::INFINITY;
+    for a in 0..3 {
+        let (o, d) = (origin[a], dir[a]);
+        if d.abs() < 1e-300 {
+            if o < lo[a] || o > hi[a] {
+                return None;
+            }
+        } else {
+            let (mut ta, mut tb) = ((lo[a] - o) / d, (hi[a] - o) / d);
+            if ta > tb {
+                std::mem::swap(&mut ta, &mut tb);
+            }
+            t0 = t0.max(ta);
+            t1 = t1.min(tb);
+        }
+    }
+    (t1 > t0).then_some((t0, t1))
+}
+
+/// Renders the reference image. `progress` is called with the number of
+/// rows finished so far.
+#[allow(clippy::too_many_arguments)]
+pub fn render(
+    volume: &Volume,
+    tf: &TransferFunction,
+    value_map: ValueMap,
+    camera: &Camera,
+    light: &Light,
+    settings: &RenderSettings,
+    opts: &ReferenceOptions,
+    progress: &(dyn Fn(u32) + Sync),
+) -> Result<ReferenceImage, String> {
+    if opts.field == FieldSource::Analytic && volume.analytic.is_none() {
+        return Err(format!("{}: the analytic reference needs a generated volume", volume.name));
+    }
+    if !(opts.step > 0.0) || opts.stride == 0 {
+        return Err("reference step must be positive and stride at least 1".into());
+    }
+    let stride = opts.stride;
+    let (w, h) = (settings.width, settings.height);
+    let cols = w.div_ceil(stride);
+    let rows = h.div_ceil(stride);
+    let mut pixels = vec![[0f64; 4]; (cols * rows) as usize];
+    let threads = opts.threads.max(1);
+    let done = std::sync::atomic::AtomicU32::new(0);
+    let chunk_rows = rows.div_ceil(threads as u32).max(1) as usize;
+    std::thread::scope(|scope| {
+        for (ci, chunk) in pixels.chunks_mut(chunk_rows * cols as usize).enumerate() {
+            let done = &done;
+            scope.spawn(move || {
+                for (ri, row) in chunk.chunks_mut(cols as usize).enumerate() {
+                    let y = ((ci * chunk_rows + ri) as u32) * stride;
+                    for (xi, px) in row.iter_mut().enumerate() {
+                        let x = xi as u32 * stride;
+                        *px = trace(volume, tf, value_map, camera, light, settings, opts, x, y);
+                    }
+                    let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                    progress(n);
+                }
+            });
+        }
+    });
+    Ok(ReferenceImage { width: w, height: h, stride, pixels })
+}
+
+/// One pixel of the reference image.
+#[allow(clippy::too_many_arguments)]
+pub fn trace(
+    volume: &Volume,
+    tf: &TransferFunction,
+    vm: ValueMap,
+    camera: &Camera,
+    light: &Light,
+    s: &RenderSettings,
+    opts: &ReferenceOptions,
+    x: u32,
+    y: u32,
+) -> [f64; 4] {
+    let dir = camera.ray_dir(x as f64, y as f64, s.width, s.height);
+    let fwd = camera.basis().2;
+    let Some((t_in, t_out)) = ray_box(camera.eye, dir, volume.box_min(), volume.box_max()) else {
+        return [0.0; 4];
+    };
+    // The near plane is at distance `near` along the view axis.
+    let t_near = camera.near / dir.dot(fwd);
+    let t0 = t_in.max(t_near);
+    if t_out <= t0 {
+        return [0.0; 4];
+    }
+    let field = |p: DVec3| -> f64 {
+        match (opts.field, &volume.analytic) {
+            (FieldSource::Analytic, Some(g)) => g.eval_world(p),
+            _ => volume.sample(p),
+        }
+    };
+    let len = t_out - t0;
+    let h_ref = opts.step * crate::render::min_spacing(volume);
+    let n = (len / h_ref).ceil().max(1.0) as usize;
+    let seg = len / n as f64;
+    let unit = s.unit(volume);
+    let to_phys = |raw: f64| vm.slope * raw + vm.intercept;
+    if s.blend == BlendMode::Mip {
+        let mut mx = f64::NEG_INFINITY;
+        for k in 0..=n {
+            // Endpoints included: the max over the whole segment.
+            let t = t0 + len * k as f64 / n as f64;
+            mx = mx.max(field(camera.eye + dir * t));
+        }
+        let (c, a) = tf.eval(to_phys(mx));
+        return [c[0] * a, c[1] * a, c[2] * a, a];
+    }
+    let l = light_direction(light, camera);
+    let eps = gradient_eps(volume);
+    let sp = volume.spacing;
+    let view = -dir;
+    let mut acc = [0f64; 4];
+    for k in 0..n {
+        let p = camera.eye + dir * (t0 + (k as f64 + 0.5) * seg);
+        let raw = field(p);
+        let (c, a) = tf.eval(to_phys(raw));
+        let alpha = crate::tf::correct_opacity(a, seg, unit);
+        if alpha <= 0.0 {
+            continue;
+        }
+        let mut col = [c[0] * alpha, c[1] * alpha, c[2] * alpha];
+        if s.shading {
+            let g = DVec3::new(
+                (field(p + DVec3::X * sp[0]) - field(p - DVec3::X * sp[0])) / (2.0 * sp[0]),
+                (field(p + DVec3::Y * sp[1]) - field(p - DVec3::Y * sp[1])) / (2.0 * sp[1]),
+                (field(p + DVec3::Z * sp[2]) - field(p - DVec3::Z * sp[2])) / (2.0 * sp[2]),
+            );
+            col = shading::shade(col, alpha, g, view, l, light, eps);
+        }
+        let t = 1.0 - acc[3];
+        acc[0] += t * col[0];
+        acc[1] += t * col[1];
+        acc[2] += t * col[2];
+        acc[3] += t * alpha;
+        if 1.0 - acc[3] < 1e-9 {
+            break;
+        }
+    }
+    acc
+}
+
+/// Error of a GPU frame (associated RGBA, before background) against a
+/// reference image, over the reference's pixels.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct ImageError {
+    /// Root-mean-square error over all channels of linear RGBA.
+    pub rmse: f64,
+    /// Largest absolute channel error.
+    pub max: f64,
+    /// PSNR of the 8-bit sRGB output over the background, in dB.
+    pub psnr: f64,
+    pub pixels: usize,
+}
+
+/// sRGB encoding of a linear value in [0, 1] (as the tone-map pass).
+pub fn srgb_encode(c: f64) -> f64 {
+    let c = c.clamp(0.0, 1.0);
+    if c < 0.0031308 {
+        12.92 * c
+    } else {
+        1.055 * c.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+/// Compares `gpu` (full-resolution associated RGBA) with `reference`.
+pub fn compare(gpu: &[[f32; 4]], width: u32, reference: &ReferenceImage, background: [f64; 4]) -> ImageError {
+    let mut se = 0.0;
+    let mut mx: f64 = 0.0;
+    let mut se8 = 0.0;
+    let mut count = 0usize;
+    for r in 0..reference.rows() {
+        for c in 0..reference.cols() {
+            let (x, y) = (c * reference.stride, r * reference.stride);
+            let g = gpu[(y * width + x) as usize];
+            let rf = reference.pixels[(r * reference.cols() + c) as usize];
+            for ch in 0..4 {
+                let d = g[ch] as f64 - rf[ch];
+                se += d * d;
+                mx = mx.max(d.abs());
+            }
+            for ch in 0..3 {
+                let over = |v: f64, a: f64| srgb_encode(v + (1.0 - a) * background[ch]);
+                let a8 = (over(g[ch] as f64, g[3] as f64) * 255.0).round();
+                let b8 = (over(rf[ch], rf[3]) * 255.0).round();
+                se8 += (a8 - b8) * (a8 - b8);
+            }
+            count += 1;
+        }
+    }
+    let rmse = (se / (4 * count.max(1)) as f64).sqrt();
+    let mse8 = se8 / (3 * count.max(1)) as f64;
+    let psnr = if mse8 == 0.0 { f64::INFINITY } else { 10.0 * (255.0f64 * 255.0 / mse8).log10() };
+    ImageError { rmse, max: mx, psnr, pixels: count }
+}

@@ -1,0 +1,821 @@
+//! The frame: ray setup (ray start position and ray length images from the
+//! proxy geometry, with near-plane fill), ray casting into the HDR
+//! compositing buffer, tone mapping, readback.
+//!
+//! Lecture: "Enhancements (1)/(2)", "Moving Into The Volume (1)/(2)",
+//! "HDR Volume Rendering". Pipelines are created lazily for the modes a
+//! frame uses and cached by their specialization constants.
+
+pub mod camera;
+pub mod shading;
+
+pub use camera::Camera;
+pub use shading::Light;
+
+use crate::gpu::{
+    memory_barrier, Bind, BindingKind as BK, Buffer, GraphicsDesc, Gpu, GpuResult, Image, Pipeline, Spec, Timestamps,
+};
+use crate::shaders;
+use crate::tf::TransferFunction;
+use crate::volume::Volume;
+use ash::vk;
+use glam::DVec3;
+use gpu_allocator::MemoryLocation;
+use std::collections::HashMap;
+use std::time::Instant;
+
+/// How samples along a ray are combined.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BlendMode {
+    /// Front-to-back emission-absorption compositing.
+    Dvr,
+    /// Maximum intensity projection (the TF colours the maximum).
+    Mip,
+}
+
+/// Tone-map operator applied to the HDR image before 8-bit output.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ToneMap {
+    Clamp,
+    Reinhard,
+    Aces,
+}
+
+impl ToneMap {
+    fn code(self) -> f32 {
+        match self {
+            ToneMap::Clamp => 0.0,
+            ToneMap::Reinhard => 1.0,
+            ToneMap::Aces => 2.0,
+        }
+    }
+}
+
+/// Everything about a frame except the volume, the TF and the camera.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RenderSettings {
+    pub width: u32,
+    pub height: u32,
+    /// Sample distance in voxels (of the smallest spacing).
+    pub step: f64,
+    pub blend: BlendMode,
+    pub shading: bool,
+    pub preintegrated: bool,
+    pub jitter: bool,
+    /// Rays stop once their accumulated alpha reaches this.
+    pub early_termination: f64,
+    pub background: [f64; 4],
+    pub exposure: f64,
+    pub tonemap: ToneMap,
+    /// World length the TF opacities refer to; `None` = smallest spacing.
+    pub opacity_unit: Option<f64>,
+    /// Seeds the jitter pattern (the bench varies it per frame).
+    pub frame_index: u32,
+    /// Entries of the 1D TF table.
+    pub tf_size: usize,
+    /// Side of the pre-integrated table.
+    pub preint_size: usize,
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        RenderSettings {
+            width: 512,
+            height: 512,
+            step: 0.5,
+            blend: BlendMode::Dvr,
+            shading: true,
+            preintegrated: false,
+            jitter: true,
+            early_termination: 0.99,
+            background: [0.0, 0.0, 0.0, 1.0],
+            exposure: 1.0,
+            tonemap: ToneMap::Clamp,
+            opacity_unit: None,
+            frame_index: 0,
+            tf_size: 4096,
+            preint_size: 256,
+        }
+    }
+}
+
+/// The mapping of stored voxel values to the TF's data values
+/// (physical = slope * stored + intercept, e.g. DICOM rescale to HU).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ValueMap {
+    pub slope: f64,
+    pub intercept: f64,
+}
+
+impl Default for ValueMap {
+    fn default() -> Self {
+        ValueMap { slope: 1.0, intercept: 0.0 }
+    }
+}
+
+impl RenderSettings {
+    pub fn step_world(&self, volume: &Volume) -> f64 {
+        self.step * min_spacing(volume)
+    }
+    pub fn unit(&self, volume: &Volume) -> f64 {
+        self.opacity_unit.unwrap_or_else(|| min_spacing(volume))
+    }
+    pub fn validate(&self) -> Result<(), String> {
+        if self.width == 0 || self.height == 0 || self.width > 16384 || self.height > 16384 {
+            return Err(format!("image size {}x{} must be within 1..=16384", self.width, self.height));
+        }
+        if !(self.step > 0.0 && self.step.is_finite() && self.step >= 1e-3) {
+            return Err(format!("step {} must be a finite number >= 0.001 voxels", self.step));
+        }
+        if !(self.early_termination > 0.0 && self.early_termination <= 1.0) {
+            return Err(format!("early_termination {} must be in (0, 1]", self.early_termination));
+        }
+        if !(self.exposure.is_finite() && self.exposure > 0.0) {
+            return Err(format!("exposure {} must be positive", self.exposure));
+        }
+        if let Some(u) = self.opacity_unit {
+            if !(u > 0.0 && u.is_finite()) {
+                return Err(format!("opacity_unit {u} must be positive"));
+            }
+        }
+        if self.tf_size < 2 || self.preint_size < 2 {
+            return Err("table sizes must be at least 2".into());
+        }
+        Ok(())
+    }
+}
+
+pub fn min_spacing(v: &Volume) -> f64 {
+    v.spacing.iter().cloned().fold(f64::INFINITY, f64::min)
+}
+
+/// Light direction toward the light for a camera (headlight when unset).
+pub fn light_direction(light: &Light, camera: &Camera) -> DVec3 {
+    light.direction.map(|d| d.normalize()).unwrap_or_else(|| -camera.basis().2)
+}
+
+/// Zero-gradient threshold: a gradient below 1e-6 of the value range per
+/// voxel has no meaningful direction (f32 differences of equal values are
+/// exactly zero; rounding noise of large values stays below this).
+pub fn gradient_eps(v: &Volume) -> f64 {
+    let r = (v.range.1 - v.range.0).abs().max(v.range.1.abs()).max(1e-30);
+    1e-6 * r / min_spacing(v)
+}
+
+/// Result of one frame.
+#[derive(Clone, Debug, Default)]
+pub struct FrameOutput {
+    pub width: u32,
+    pub height: u32,
+    /// Compositing buffer: associated colour and alpha, before background.
+    pub hdr: Vec<[f32; 4]>,
+    /// 8-bit sRGB RGBA after background, exposure and tone map.
+    pub ldr: Vec<u8>,
+    /// Samples taken per pixel.
+    pub samples: Vec<u32>,
+    /// Wall milliseconds per pass (submit to fence) when passes were split.
+    pub pass_ms: Vec<(String, f64)>,
+    /// GPU timestamp milliseconds per pass (meaningful on real GPUs).
+    pub gpu_ms: Vec<(String, f64)>,
+    /// Wall milliseconds of the whole frame (record, submit, wait, readback).
+    pub frame_ms: f64,
+}
+
+impl FrameOutput {
+    pub fn total_samples(&self) -> u64 {
+        self.samples.iter().map(|&s| s as u64).sum()
+    }
+    /// The HDR image composited over `bg` (linear RGBA).
+    pub fn over_background(&self, bg: [f64; 4]) -> Vec<[f32; 4]> {
+        self.hdr
+            .iter()
+            .map(|c| {
+                let t = 1.0 - c[3];
+                [
+                    c[0] + t * bg[0] as f32,
+                    c[1] + t * bg[1] as f32,
+                    c[2] + t * bg[2] as f32,
+                    c[3] + t * bg[3] as f32,
+                ]
+            })
+            .collect()
+    }
+}
+
+struct Targets {
+    width: u32,
+    height: u32,
+    ray_start: Image,
+    ray_length: Image,
+    depth: Image,
+    compositing: Image,
+    output: Image,
+    samples: Buffer,
+    readback_hdr: Buffer,
+    readback_ldr: Buffer,
+}
+
+impl Targets {
+    fn new(gpu: &Gpu, width: u32, height: u32) -> GpuResult<Self> {
+        let att_storage = vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::STORAGE;
+        let px = width as u64 * height as u64;
+        Ok(Targets {
+            width,
+            height,
+            ray_start: Image::new_2d(gpu, "ray_start_image", width, height, vk::Format::R32G32B32A32_SFLOAT, att_storage)?,
+            ray_length: Image::new_2d(gpu, "ray_length_image", width, height, vk::Format::R32_SFLOAT, att_storage)?,
+            depth: Image::new_2d(
+                gpu,
+                "raysetup_depth",
+                width,
+                height,
+                vk::Format::D32_SFLOAT,
+                vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT,
+            )?,
+            compositing: Image::new_2d(
+                gpu,
+                "compositing_buffer",
+                width,
+                height,
+                vk::Format::R32G32B32A32_SFLOAT,
+                vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::TRANSFER_SRC,
+            )?,
+            output: Image::new_2d(
+                gpu,
+                "output_image",
+                width,
+                height,
+                vk::Format::R8G8B8A8_UNORM,
+                vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::TRANSFER_SRC,
+            )?,
+            samples: Buffer::new(gpu, "samples_taken", px * 4, vk::BufferUsageFlags::STORAGE_BUFFER, MemoryLocation::GpuToCpu)?,
+            readback_hdr: Buffer::new(gpu, "readback_hdr", px * 16, vk::BufferUsageFlags::TRANSFER_DST, MemoryLocation::GpuToCpu)?,
+            readback_ldr: Buffer::new(gpu, "readback_ldr", px * 4, vk::BufferUsageFlags::TRANSFER_DST, MemoryLocation::GpuToCpu)?,
+        })
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+struct RaycastKey {
+    blend: BlendMode,
+    shading: bool,
+    preint: bool,
+    jitter: bool,
+}
+
+/// GPU volume renderer for one volume; lazily builds what frames need.
+pub struct Renderer {
+    gpu: Gpu,
+    volume_dims: [usize; 3],
+    volume_spacing: [f64; 3],
+    dtype_code: u32,
+    voxels: Buffer,
+    boxes: Buffer,
+    box_count: u32,
+    frame_ubo: Buffer,
+    tf_table: Option<(Buffer, usize)>,
+    tf_cache: Option<(TransferFunction, (f64, f64), usize)>,
+    preint_table: Option<Buffer>,
+    preint_cache: Option<(TransferFunction, (f64, f64), usize, u64, u64)>,
+    dummy: Buffer,
+    targets: Option<Targets>,
+    raysetup: Option<[Pipeline; 4]>,
+    raycast: HashMap<RaycastKey, Pipeline>,
+    tonemap: Option<Pipeline>,
+    timestamps: Timestamps,
+}
+
+/// What one frame renders.
+pub struct Frame<'a> {
+    pub volume: &'a Volume,
+    pub tf: &'a TransferFunction,
+    pub value_map: ValueMap,
+    pub camera: &'a Camera,
+    pub light: &'a Light,
+    pub settings: &'a RenderSettings,
+    /// Submit each pass separately and time it by wall clock (benchmarks).
+    pub split_passes: bool,
+}
+
+const UBO_WORDS: usize = 80;
+
+impl Renderer {
+    /// Uploads the volume and creates the per-volume resources.
+    pub fn new(gpu: &Gpu, volume: &Volume) -> GpuResult<Self> {
+        let bytes = volume.data.to_gpu_bytes();
+        let voxels = Buffer::upload(gpu, "volume_voxels", &bytes, vk::BufferUsageFlags::STORAGE_BUFFER)?;
+        let (lo, hi) = (volume.box_min(), volume.box_max());
+        let boxes_data: Vec<f32> = vec![lo.x as f32, lo.y as f32, lo.z as f32, 0.0, hi.x as f32, hi.y as f32, hi.z as f32, 0.0];
+        let boxes = Buffer::upload(gpu, "proxy_boxes", &f32_bytes(&boxes_data), vk::BufferUsageFlags::STORAGE_BUFFER)?;
+        let frame_ubo = Buffer::new(
+            gpu,
+            "frame_uniforms",
+            (UBO_WORDS * 4) as u64,
+            vk::BufferUsageFlags::UNIFORM_BUFFER,
+            MemoryLocation::CpuToGpu,
+        )?;
+        let dummy = Buffer::new(gpu, "unused_binding", 16, vk::BufferUsageFlags::STORAGE_BUFFER, MemoryLocation::GpuOnly)?;
+        Ok(Renderer {
+            gpu: gpu.clone(),
+            volume_dims: volume.dims,
+            volume_spacing: volume.spacing,
+            dtype_code: volume.dtype().gpu_code(),
+            voxels,
+            boxes,
+            box_count: 1,
+            frame_ubo,
+            tf_table: None,
+            tf_cache: None,
+            preint_table: None,
+            preint_cache: None,
+            dummy,
+            targets: None,
+            raysetup: None,
+            raycast: HashMap::new(),
+            tonemap: None,
+            timestamps: Timestamps::new(gpu, 8)?,
+        })
+    }
+
+    fn ensure_tf(&mut self, tf: &TransferFunction, n: usize) -> GpuResult<()> {
+        let domain = tf.domain();
+        if self.tf_cache.as_ref().map(|(t, d, m)| t == tf && *d == domain && *m == n).unwrap_or(false) {
+            return Ok(());
+        }
+        let table: Vec<f32> = tf.table(n, domain).into_iter().flatten().collect();
+        let bytes = f32_bytes(&table);
+        match &self.tf_table {
+            Some((buf, m)) if *m == n => buf.fill_from(&bytes)?,
+            _ => self.tf_table = Some((Buffer::upload(&self.gpu, "tf_table", &bytes, vk::BufferUsageFlags::STORAGE_BUFFER)?, n)),
+        }
+        self.tf_cache = Some((tf.clone(), domain, n));
+        Ok(())
+    }
+
+    fn ensure_preint(&mut self, tf: &TransferFunction, n: usize, step: f64, unit: f64) -> GpuResult<()> {
+        let domain = tf.domain();
+        let key = (tf.clone(), domain, n, step.to_bits(), unit.to_bits());
+        if self.preint_cache.as_ref() == Some(&key) {
+            return Ok(());
+        }
+        // 32 sub-steps per segment: the table's own integration error is
+        // O((1/32)^2) relative for smooth TFs (midpoint rule).
+        let table: Vec<f32> = tf.preintegrated(n, domain, step, unit, 32).into_iter().flatten().collect();
+        self.preint_table = Some(Buffer::upload(&self.gpu, "preintegration_table", &f32_bytes(&table), vk::BufferUsageFlags::STORAGE_BUFFER)?);
+        self.preint_cache = Some(key);
+        Ok(())
+    }
+
+    fn ensure_pipelines(&mut self, key: RaycastKey) -> GpuResult<()> {
+        let gpu = &self.gpu;
+        if self.raysetup.is_none() {
+            let rgba = vk::Format::R32G32B32A32_SFLOAT;
+            let d32 = Some(vk::Format::D32_SFLOAT);
+            let near = Pipeline::graphics(
+                gpu,
+                "raysetup_near_plane",
+                shaders::RAYSETUP_NEAR_VERT,
+                shaders::RAYSETUP_NEAR_FRAG,
+                &[BK::UniformBuffer],
+                &[],
+                &GraphicsDesc {
+                    cull: vk::CullModeFlags::NONE,
+                    depth_test: false,
+                    depth_write: false,
+                    depth_compare: vk::CompareOp::ALWAYS,
+                    color_formats: vec![rgba],
+                    color_write: true,
+                    depth_format: d32,
+                },
+            )?;
+            let back = Pipeline::graphics(
+                gpu,
+                "raysetup_nearest_back_faces",
+                shaders::RAYSETUP_BOX_VERT,
+                shaders::RAYSETUP_START_FRAG,
+                &[BK::UniformBuffer, BK::StorageBuffer],
+                &[],
+                &GraphicsDesc {
+                    cull: vk::CullModeFlags::FRONT,
+                    depth_test: true,
+                    depth_write: true,
+                    depth_compare: vk::CompareOp::LESS,
+                    color_formats: vec![rgba],
+                    color_write: false,
+                    depth_format: d32,
+                },
+            )?;
+            let front = Pipeline::graphics(
+                gpu,
+                "raysetup_nearest_front_faces",
+                shaders::RAYSETUP_BOX_VERT,
+                shaders::RAYSETUP_START_FRAG,
+                &[BK::UniformBuffer, BK::StorageBuffer],
+                &[],
+                &GraphicsDesc {
+                    cull: vk::CullModeFlags::BACK,
+                    depth_test: true,
+                    depth_write: true,
+                    depth_compare: vk::CompareOp::LESS,
+                    color_formats: vec![rgba],
+                    color_write: true,
+                    depth_format: d32,
+                },
+            )?;
+            let length = Pipeline::graphics(
+                gpu,
+                "raysetup_ray_length",
+                shaders::RAYSETUP_BOX_VERT,
+                shaders::RAYSETUP_LENGTH_FRAG,
+                &[BK::UniformBuffer, BK::StorageBuffer, BK::StorageImage],
+                &[],
+                &GraphicsDesc {
+                    cull: vk::CullModeFlags::FRONT,
+                    depth_test: true,
+                    depth_write: true,
+                    depth_compare: vk::CompareOp::GREATER,
+                    color_formats: vec![vk::Format::R32_SFLOAT],
+                    color_write: true,
+                    depth_format: d32,
+                },
+            )?;
+            self.raysetup = Some([near, back, front, length]);
+        }
+        if !self.raycast.contains_key(&key) {
+            let spec: Vec<Spec> = vec![
+                (0, self.dtype_code),
+                (1, if key.blend == BlendMode::Mip { 1 } else { 0 }),
+                (2, key.shading as u32),
+                (3, key.preint as u32),
+                (4, key.jitter as u32),
+            ];
+            let name = format!(
+                "raycast ({:?}{}{}{})",
+                key.blend,
+                if key.shading { ", shaded" } else { "" },
+                if key.preint { ", pre-integrated" } else { "" },
+                if key.jitter { ", jittered" } else { "" }
+            );
+            let p = Pipeline::compute(
+                gpu,
+                &name,
+                shaders::RAYCAST_RAYCAST_COMP,
+                &[
+                    BK::UniformBuffer,
+                    BK::StorageBuffer,
+                    BK::StorageBuffer,
+                    BK::StorageBuffer,
+                    BK::StorageImage,
+                    BK::StorageImage,
+                    BK::StorageImage,
+                    BK::StorageBuffer,
+                ],
+                &spec,
+            )?;
+            self.raycast.insert(key, p);
+        }
+        if self.tonemap.is_none() {
+            self.tonemap = Some(Pipeline::compute(
+                gpu,
+                "tonemap",
+                shaders::POST_TONEMAP_COMP,
+                &[BK::UniformBuffer, BK::StorageImage, BK::StorageImage],
+                &[],
+            )?);
+        }
+        Ok(())
+    }
+
+    fn write_uniforms(&mut self, f: &Frame) -> GpuResult<()> {
+        let s = f.settings;
+        let v = f.volume;
+        let mut w = [0u32; UBO_WORDS];
+        let mut put = |i: usize, x: f64| w[i] = (x as f32).to_bits();
+        let vp = f.camera.view_proj(s.width, s.height);
+        let inv = vp.inverse();
+        for (i, x) in vp.to_cols_array().iter().enumerate() {
+            put(i, *x);
+        }
+        for (i, x) in inv.to_cols_array().iter().enumerate() {
+            put(16 + i, *x);
+        }
+        let e = f.camera.eye;
+        let (lo, hi) = (v.box_min(), v.box_max());
+        for (o, vals) in [
+            (32, [e.x, e.y, e.z, f.camera.near]),
+            (36, [lo.x, lo.y, lo.z, 0.0]),
+            (40, [hi.x, hi.y, hi.z, 0.0]),
+            (44, [v.spacing[0], v.spacing[1], v.spacing[2], gradient_eps(v)]),
+        ] {
+            for (k, x) in vals.iter().enumerate() {
+                put(o + k, *x);
+            }
+        }
+        let (d0, d1) = f.tf.domain();
+        let h = s.step_world(v);
+        let max_steps = (v.extent().length() / h).ceil() + 2.0;
+        let l = light_direction(f.light, f.camera);
+        let lt = f.light;
+        for (o, vals) in [
+            (52, [d0, 1.0 / (d1 - d0), f.value_map.slope, f.value_map.intercept]),
+            (56, [h, s.unit(v), s.early_termination, max_steps]),
+            (60, [l.x, l.y, l.z, lt.intensity]),
+            (64, [lt.ambient, lt.diffuse, lt.specular, lt.shininess]),
+            (68, s.background),
+            (72, [s.exposure, s.tonemap.code() as f64, s.preint_size as f64, s.frame_index as f64]),
+        ] {
+            for (k, x) in vals.iter().enumerate() {
+                put(o + k, *x);
+            }
+        }
+        w[48] = v.dims[0] as u32;
+        w[49] = v.dims[1] as u32;
+        w[50] = v.dims[2] as u32;
+        w[51] = s.tf_size as u32;
+        w[76] = s.width;
+        w[77] = s.height;
+        let bytes: Vec<u8> = w.iter().flat_map(|x| x.to_le_bytes()).collect();
+        self.frame_ubo.write(0, &bytes)
+    }
+
+    /// Renders one frame and reads it back.
+    pub fn render(&mut self, f: &Frame) -> GpuResult<FrameOutput> {
+        assert_eq!(f.volume.dims, self.volume_dims, "Renderer::render: a different volume than the one uploaded");
+        assert_eq!(f.volume.spacing, self.volume_spacing, "Renderer::render: volume spacing changed");
+        let t_frame = Instant::now();
+        let s = f.settings;
+        let key = RaycastKey {
+            blend: s.blend,
+            shading: s.shading && s.blend == BlendMode::Dvr,
+            preint: s.preintegrated && s.blend == BlendMode::Dvr,
+            jitter: s.jitter,
+        };
+        self.ensure_tf(f.tf, s.tf_size)?;
+        if key.preint {
+            self.ensure_preint(f.tf, s.preint_size, s.step_world(f.volume), s.unit(f.volume))?;
+        }
+        self.ensure_pipelines(key)?;
+        if self.targets.as_ref().map(|t| (t.width, t.height)) != Some((s.width, s.height)) {
+            self.targets = None;
+            self.targets = Some(Targets::new(&self.gpu, s.width, s.height)?);
+        }
+        self.write_uniforms(f)?;
+
+        let t = self.targets.as_ref().unwrap();
+        let [near, back, front, length] = self.raysetup.as_ref().unwrap();
+        let raycast = &self.raycast[&key];
+        let tonemap = self.tonemap.as_ref().unwrap();
+        let ubo = &self.frame_ubo;
+        near.bind_resources(&[Bind::Buffer(ubo)]);
+        back.bind_resources(&[Bind::Buffer(ubo), Bind::Buffer(&self.boxes)]);
+        front.bind_resources(&[Bind::Buffer(ubo), Bind::Buffer(&self.boxes)]);
+        length.bind_resources(&[Bind::Buffer(ubo), Bind::Buffer(&self.boxes), Bind::Image(&t.ray_start)]);
+        let pre = if key.preint { self.preint_table.as_ref().unwrap() } else { &self.dummy };
+        raycast.bind_resources(&[
+            Bind::Buffer(ubo),
+            Bind::Buffer(&self.voxels),
+            Bind::Buffer(&self.tf_table.as_ref().unwrap().0),
+            Bind::Buffer(pre),
+            Bind::Image(&t.ray_start),
+            Bind::Image(&t.ray_length),
+            Bind::Image(&t.compositing),
+            Bind::Buffer(&t.samples),
+        ]);
+        tonemap.bind_resources(&[Bind::Buffer(ubo), Bind::Image(&t.compositing), Bind::Image(&t.output)]);
+
+        let gpu = self.gpu.clone();
+        let d = &gpu.device;
+        let ts = &mut self.timestamps;
+        let boxes = self.box_count;
+        let (w, h) = (s.width, s.height);
+        let area = vk::Rect2D { offset: vk::Offset2D { x: 0, y: 0 }, extent: vk::Extent2D { width: w, height: h } };
+        let viewport = vk::Viewport { x: 0.0, y: 0.0, width: w as f32, height: h as f32, min_depth: 0.0, max_depth: 1.0 };
+        use vk::AccessFlags2 as A;
+        use vk::PipelineStageFlags2 as S;
+
+        let rec_raysetup = |cmd: vk::CommandBuffer, ts: &mut Timestamps| unsafe {
+            ts.write(cmd, "ray setup", false);
+            for img in [&t.ray_start, &t.ray_length] {
+                img.barrier(
+                    cmd,
+                    vk::ImageLayout::UNDEFINED,
+                    vk::ImageLayout::GENERAL,
+                    S::ALL_COMMANDS,
+                    A::MEMORY_READ | A::MEMORY_WRITE,
+                    S::COLOR_ATTACHMENT_OUTPUT,
+                    A::COLOR_ATTACHMENT_WRITE | A::COLOR_ATTACHMENT_READ,
+                );
+            }
+            let depth_barrier = |cmd| {
+                t.depth.barrier(
+                    cmd,
+                    vk::ImageLayout::UNDEFINED,
+                    vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL,
+                    S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
+                    A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
+                    S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
+                    A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
+                )
+            };
+            depth_barrier(cmd);
+            let begin = |cmd, color: &Image, clear_depth: f32| {
+                let ca = [vk::RenderingAttachmentInfo::default()
+                    .image_view(color.view)
+                    .image_layout(vk::ImageLayout::GENERAL)
+                    .load_op(vk::AttachmentLoadOp::CLEAR)
+                    .store_op(vk::AttachmentStoreOp::STORE)
+                    .clear_value(vk::ClearValue { color: vk::ClearColorValue { float32: [0.0; 4] } })];
+                let da = vk::RenderingAttachmentInfo::default()
+                    .image_view(t.depth.view)
+                    .image_layout(vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL)
+                    .load_op(vk::AttachmentLoadOp::CLEAR)
+                    .store_op(vk::AttachmentStoreOp::DONT_CARE)
+                    .clear_value(vk::ClearValue {
+                        depth_stencil: vk::ClearDepthStencilValue { depth: clear_depth, stencil: 0 },
+                    });
+                d.cmd_begin_rendering(
+                    cmd,
+                    &vk::RenderingInfo::default()
+                        .render_area(area)
+                        .layer_count(1)
+                        .color_attachments(&ca)
+                        .depth_attachment(&da),
+                );
+                d.cmd_set_viewport(cmd, 0, &[viewport]);
+                d.cmd_set_scissor(cmd, 0, &[area]);
+            };
+            // Ray start position image (lecture: "Moving Into The Volume (2)"):
+            // 1. the whole near plane, 2. nearest back faces into depth only,
+            // 3. nearest front faces in front of them overwrite the start.
+            begin(cmd, &t.ray_start, 1.0);
+            near.bind(cmd);
+            d.cmd_draw(cmd, 3, 1, 0, 0);
+            back.bind(cmd);
+            d.cmd_draw(cmd, 36, boxes, 0, 0);
+            front.bind(cmd);
+            d.cmd_draw(cmd, 36, boxes, 0, 0);
+            d.cmd_end_rendering(cmd);
+            t.ray_start.barrier(
+                cmd,
+                vk::ImageLayout::GENERAL,
+                vk::ImageLayout::GENERAL,
+                S::COLOR_ATTACHMENT_OUTPUT,
+                A::COLOR_ATTACHMENT_WRITE,
+                S::FRAGMENT_SHADER | S::COMPUTE_SHADER,
+                A::SHADER_STORAGE_READ,
+            );
+            depth_barrier(cmd);
+            // Ray length image: farthest back faces (the exit point).
+            begin(cmd, &t.ray_length, 0.0);
+            length.bind(cmd);
+            d.cmd_draw(cmd, 36, boxes, 0, 0);
+            d.cmd_end_rendering(cmd);
+            t.ray_length.barrier(
+                cmd,
+                vk::ImageLayout::GENERAL,
+                vk::ImageLayout::GENERAL,
+                S::COLOR_ATTACHMENT_OUTPUT,
+                A::COLOR_ATTACHMENT_WRITE,
+                S::COMPUTE_SHADER,
+                A::SHADER_STORAGE_READ,
+            );
+            ts.write(cmd, "ray setup", true);
+        };
+        let groups = ((w + 7) / 8, (h + 7) / 8);
+        let rec_raycast = |cmd: vk::CommandBuffer, ts: &mut Timestamps| unsafe {
+            ts.write(cmd, "ray cast", false);
+            t.compositing.barrier(
+                cmd,
+                vk::ImageLayout::UNDEFINED,
+                vk::ImageLayout::GENERAL,
+                S::ALL_COMMANDS,
+                A::MEMORY_READ | A::MEMORY_WRITE,
+                S::COMPUTE_SHADER,
+                A::SHADER_STORAGE_WRITE,
+            );
+            memory_barrier(&gpu, cmd, S::ALL_COMMANDS, A::MEMORY_READ | A::MEMORY_WRITE, S::COMPUTE_SHADER, A::SHADER_STORAGE_WRITE);
+            raycast.bind(cmd);
+            d.cmd_dispatch(cmd, groups.0, groups.1, 1);
+            t.compositing.barrier(
+                cmd,
+                vk::ImageLayout::GENERAL,
+                vk::ImageLayout::GENERAL,
+                S::COMPUTE_SHADER,
+                A::SHADER_STORAGE_WRITE,
+                S::COMPUTE_SHADER,
+                A::SHADER_STORAGE_READ,
+            );
+            ts.write(cmd, "ray cast", true);
+        };
+        let rec_post = |cmd: vk::CommandBuffer, ts: &mut Timestamps| unsafe {
+            ts.write(cmd, "tone map", false);
+            t.output.barrier(
+                cmd,
+                vk::ImageLayout::UNDEFINED,
+                vk::ImageLayout::GENERAL,
+                S::ALL_COMMANDS,
+                A::MEMORY_READ | A::MEMORY_WRITE,
+                S::COMPUTE_SHADER,
+                A::SHADER_STORAGE_WRITE,
+            );
+            tonemap.bind(cmd);
+            d.cmd_dispatch(cmd, groups.0, groups.1, 1);
+            ts.write(cmd, "tone map", true);
+        };
+        let rec_readback = |cmd: vk::CommandBuffer, ts: &mut Timestamps| {
+            ts.write(cmd, "readback", false);
+            for img in [&t.compositing, &t.output] {
+                img.barrier(
+                    cmd,
+                    vk::ImageLayout::GENERAL,
+                    vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+                    S::COMPUTE_SHADER,
+                    A::SHADER_STORAGE_WRITE | A::SHADER_STORAGE_READ,
+                    S::COPY,
+                    A::TRANSFER_READ,
+                );
+            }
+            t.compositing.copy_to_buffer(cmd, &t.readback_hdr);
+            t.output.copy_to_buffer(cmd, &t.readback_ldr);
+            memory_barrier(
+                &gpu,
+                cmd,
+                S::COPY | S::COMPUTE_SHADER,
+                A::TRANSFER_WRITE | A::SHADER_STORAGE_WRITE,
+                S::HOST,
+                A::HOST_READ,
+            );
+            ts.write(cmd, "readback", true);
+        };
+
+        let mut pass_ms = Vec::new();
+        if f.split_passes {
+            let passes: [(&str, &dyn Fn(vk::CommandBuffer, &mut Timestamps)); 4] =
+                [("ray setup", &rec_raysetup), ("ray cast", &rec_raycast), ("tone map", &rec_post), ("readback", &rec_readback)];
+            for (name, rec) in passes {
+                let dt = gpu.submit(name, |cmd| {
+                    ts.reset(cmd);
+                    rec(cmd, ts)
+                })?;
+                pass_ms.push((name.to_string(), dt.as_secs_f64() * 1e3));
+            }
+        } else {
+            gpu.submit("frame (ray setup, ray cast, tone map, readback)", |cmd| {
+                ts.reset(cmd);
+                rec_raysetup(cmd, ts);
+                rec_raycast(cmd, ts);
+                rec_post(cmd, ts);
+                rec_readback(cmd, ts);
+            })?;
+        }
+        let gpu_ms = if f.split_passes { Vec::new() } else { ts.read_ms() };
+
+        let hdr_bytes = t.readback_hdr.read()?;
+        let hdr: Vec<[f32; 4]> = hdr_bytes
+            .chunks_exact(16)
+            .map(|c| {
+                let g = |k: usize| f32::from_le_bytes([c[4 * k], c[4 * k + 1], c[4 * k + 2], c[4 * k + 3]]);
+                [g(0), g(1), g(2), g(3)]
+            })
+            .collect();
+        let ldr = t.readback_ldr.read()?.to_vec();
+        let samples: Vec<u32> = t
+            .samples
+            .read()?
+            .chunks_exact(4)
+            .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        Ok(FrameOutput {
+            width: w,
+            height: h,
+            hdr,
+            ldr,
+            samples,
+            pass_ms,
+            gpu_ms,
+            frame_ms: t_frame.elapsed().as_secs_f64() * 1e3,
+        })
+    }
+
+    /// Bytes held on the device by this renderer, by name.
+    pub fn memory_report(&self) -> Vec<(String, u64)> {
+        let mut v = vec![
+            (self.voxels.name.clone(), self.voxels.size),
+            (self.boxes.name.clone(), self.boxes.size),
+            (self.frame_ubo.name.clone(), self.frame_ubo.size),
+        ];
+        if let Some((b, _)) = &self.tf_table {
+            v.push((b.name.clone(), b.size));
+        }
+        if let Some(b) = &self.preint_table {
+            v.push((b.name.clone(), b.size));
+        }
+        v
+    }
+}
+
+pub(crate) fn f32_bytes(v: &[f32]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}

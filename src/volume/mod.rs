@@ -1,0 +1,412 @@
+//! CPU-side volumes: `Volume` (dims, spacing, voxel type, value range), the
+//! readers (NRRD, MHD/MHA, headerless raw with a JSON sidecar) and the
+//! analytic generated fields used by tests and demos.
+//!
+//! Conventions (shared with the GPU and the CPU reference): x fastest, then y,
+//! then z; cell-centred samples — voxel (i, j, k) sits at the centre of its
+//! cell, so the volume fills the world box of extent `dims * spacing` centred
+//! on the origin; trilinear reconstruction clamps to the edge voxels.
+
+pub mod generate;
+mod mhd;
+mod nrrd;
+mod raw;
+
+pub use generate::{Generated, GeneratedKind};
+pub use raw::RawSpec;
+
+use glam::DVec3;
+use std::path::{Path, PathBuf};
+
+/// A voxel type rtvg reads and renders.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DType {
+    U8,
+    U16,
+    I16,
+    F32,
+}
+
+impl DType {
+    pub fn size(self) -> usize {
+        match self {
+            DType::U8 => 1,
+            DType::U16 | DType::I16 => 2,
+            DType::F32 => 4,
+        }
+    }
+    pub fn parse(s: &str) -> Option<DType> {
+        Some(match s.trim().to_ascii_lowercase().as_str() {
+            "u8" | "uint8" | "uchar" | "unsigned char" | "uint8_t" | "met_uchar" => DType::U8,
+            "u16" | "uint16" | "ushort" | "unsigned short" | "uint16_t" | "unsigned short int" | "met_ushort" => DType::U16,
+            "i16" | "int16" | "short" | "signed short" | "int16_t" | "short int" | "signed short int" | "met_short" => {
+                DType::I16
+            }
+            "f32" | "float" | "float32" | "met_float" => DType::F32,
+            _ => return None,
+        })
+    }
+    /// The shader's DTYPE specialization constant.
+    pub fn gpu_code(self) -> u32 {
+        match self {
+            DType::U8 => 0,
+            DType::U16 => 1,
+            DType::I16 => 2,
+            DType::F32 => 3,
+        }
+    }
+}
+
+impl std::fmt::Display for DType {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            DType::U8 => "u8",
+            DType::U16 => "u16",
+            DType::I16 => "i16",
+            DType::F32 => "f32",
+        })
+    }
+}
+
+/// Voxel storage, in the file's type.
+#[derive(Clone, Debug)]
+pub enum VoxelData {
+    U8(Vec<u8>),
+    U16(Vec<u16>),
+    I16(Vec<i16>),
+    F32(Vec<f32>),
+}
+
+impl VoxelData {
+    pub fn dtype(&self) -> DType {
+        match self {
+            VoxelData::U8(_) => DType::U8,
+            VoxelData::U16(_) => DType::U16,
+            VoxelData::I16(_) => DType::I16,
+            VoxelData::F32(_) => DType::F32,
+        }
+    }
+    pub fn len(&self) -> usize {
+        match self {
+            VoxelData::U8(v) => v.len(),
+            VoxelData::U16(v) => v.len(),
+            VoxelData::I16(v) => v.len(),
+            VoxelData::F32(v) => v.len(),
+        }
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    #[inline]
+    pub fn get(&self, i: usize) -> f64 {
+        match self {
+            VoxelData::U8(v) => v[i] as f64,
+            VoxelData::U16(v) => v[i] as f64,
+            VoxelData::I16(v) => v[i] as f64,
+            VoxelData::F32(v) => v[i] as f64,
+        }
+    }
+    /// Little-endian bytes, padded to a multiple of 4 (the GPU reads words).
+    pub fn to_gpu_bytes(&self) -> Vec<u8> {
+        let mut out: Vec<u8> = match self {
+            VoxelData::U8(v) => v.clone(),
+            VoxelData::U16(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+            VoxelData::I16(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+            VoxelData::F32(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+        };
+        while out.len() % 4 != 0 {
+            out.push(0);
+        }
+        out
+    }
+    /// Decodes `bytes` (exactly n voxels of `dtype`) with the given byte order.
+    pub fn from_bytes(dtype: DType, bytes: &[u8], big_endian: bool) -> VoxelData {
+        match dtype {
+            DType::U8 => VoxelData::U8(bytes.to_vec()),
+            DType::U16 => VoxelData::U16(
+                bytes
+                    .chunks_exact(2)
+                    .map(|c| if big_endian { u16::from_be_bytes([c[0], c[1]]) } else { u16::from_le_bytes([c[0], c[1]]) })
+                    .collect(),
+            ),
+            DType::I16 => VoxelData::I16(
+                bytes
+                    .chunks_exact(2)
+                    .map(|c| if big_endian { i16::from_be_bytes([c[0], c[1]]) } else { i16::from_le_bytes([c[0], c[1]]) })
+                    .collect(),
+            ),
+            DType::F32 => VoxelData::F32(
+                bytes
+                    .chunks_exact(4)
+                    .map(|c| {
+                        let a = [c[0], c[1], c[2], c[3]];
+                        if big_endian {
+                            f32::from_be_bytes(a)
+                        } else {
+                            f32::from_le_bytes(a)
+                        }
+                    })
+                    .collect(),
+            ),
+        }
+    }
+}
+
+/// Errors reading or making a volume; each names the file and the problem.
+#[derive(Debug, thiserror::Error)]
+pub enum VolumeError {
+    #[error("{path}: {msg}")]
+    Invalid { path: String, msg: String },
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+pub type VolumeResult<T> = std::result::Result<T, VolumeError>;
+
+pub(crate) fn invalid(path: &Path, msg: impl Into<String>) -> VolumeError {
+    VolumeError::Invalid { path: path.display().to_string(), msg: msg.into() }
+}
+
+pub(crate) fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> VolumeError + '_ {
+    move |source| VolumeError::Io { path: path.display().to_string(), source }
+}
+
+/// Largest accepted extent along one axis (also bounded by the device).
+pub const MAX_DIM: usize = 1 << 16;
+
+/// Bytes of memory this process may use for one volume: MemAvailable from
+/// /proc/meminfo where present (minus a margin), else 16 GiB.
+pub fn memory_limit_bytes() -> u64 {
+    if let Ok(s) = std::env::var("RTVG_MAX_VOLUME_BYTES") {
+        if let Ok(v) = s.trim().parse::<u64>() {
+            return v;
+        }
+    }
+    if let Ok(info) = std::fs::read_to_string("/proc/meminfo") {
+        for line in info.lines() {
+            if let Some(rest) = line.strip_prefix("MemAvailable:") {
+                let kb: u64 = rest.trim().trim_end_matches("kB").trim().parse().unwrap_or(0);
+                if kb > 0 {
+                    return kb * 1024 / 10 * 8;
+                }
+            }
+        }
+    }
+    16 << 30
+}
+
+/// Checks dims and returns the voxel count, or an error naming the file.
+pub fn check_dims(path: &Path, dims: [usize; 3], dtype: DType) -> VolumeResult<usize> {
+    for (axis, &d) in dims.iter().enumerate() {
+        if d == 0 {
+            return Err(invalid(path, format!("size along axis {axis} is zero (dims {dims:?})")));
+        }
+        if d > MAX_DIM {
+            return Err(invalid(path, format!("size {d} along axis {axis} exceeds the maximum {MAX_DIM}")));
+        }
+    }
+    let n = dims[0]
+        .checked_mul(dims[1])
+        .and_then(|v| v.checked_mul(dims[2]))
+        .ok_or_else(|| invalid(path, format!("dims {dims:?} overflow")))?;
+    let bytes = (n as u64).saturating_mul(dtype.size() as u64);
+    let limit = memory_limit_bytes();
+    if bytes > limit {
+        return Err(invalid(
+            path,
+            format!(
+                "volume of {dims:?} {dtype} needs {} MiB but only {} MiB of memory is available",
+                bytes >> 20,
+                limit >> 20
+            ),
+        ));
+    }
+    Ok(n)
+}
+
+pub(crate) fn check_spacing(path: &Path, spacing: [f64; 3]) -> VolumeResult<()> {
+    for (axis, &s) in spacing.iter().enumerate() {
+        if !s.is_finite() || s <= 0.0 {
+            return Err(invalid(path, format!("spacing {s} along axis {axis} must be a positive finite number")));
+        }
+    }
+    Ok(())
+}
+
+/// A scalar volume on a regular grid.
+#[derive(Clone, Debug)]
+pub struct Volume {
+    pub name: String,
+    pub dims: [usize; 3],
+    /// World units per voxel along x, y, z.
+    pub spacing: [f64; 3],
+    pub data: VoxelData,
+    /// (min, max) of the stored values.
+    pub range: (f64, f64),
+    /// Present for generated volumes: the exact field the voxels sample.
+    pub analytic: Option<Generated>,
+}
+
+impl Volume {
+    /// Builds a volume, checking sizes and values; `path` names the source.
+    pub fn new(path: &Path, dims: [usize; 3], spacing: [f64; 3], data: VoxelData) -> VolumeResult<Volume> {
+        let n = check_dims(path, dims, data.dtype())?;
+        check_spacing(path, spacing)?;
+        if data.len() != n {
+            return Err(invalid(path, format!("expected {n} voxels for dims {dims:?}, got {}", data.len())));
+        }
+        let range = value_range(path, &data)?;
+        Ok(Volume {
+            name: path.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default(),
+            dims,
+            spacing,
+            data,
+            range,
+            analytic: None,
+        })
+    }
+
+    /// Reads a volume file, choosing the reader by extension
+    /// (.nrrd/.nhdr, .mhd/.mha, otherwise raw with a JSON sidecar).
+    pub fn open(path: &Path, raw: Option<&RawSpec>) -> VolumeResult<Volume> {
+        if !path.exists() {
+            return Err(invalid(path, "file not found"));
+        }
+        let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+        match ext.as_str() {
+            "nrrd" | "nhdr" => nrrd::read(path),
+            "mhd" | "mha" => mhd::read(path),
+            _ => raw::read(path, raw),
+        }
+    }
+
+    pub fn dtype(&self) -> DType {
+        self.data.dtype()
+    }
+
+    pub fn voxel_count(&self) -> usize {
+        self.dims[0] * self.dims[1] * self.dims[2]
+    }
+
+    /// World extent of the box the volume fills.
+    pub fn extent(&self) -> DVec3 {
+        DVec3::new(
+            self.dims[0] as f64 * self.spacing[0],
+            self.dims[1] as f64 * self.spacing[1],
+            self.dims[2] as f64 * self.spacing[2],
+        )
+    }
+
+    pub fn box_min(&self) -> DVec3 {
+        -0.5 * self.extent()
+    }
+
+    pub fn box_max(&self) -> DVec3 {
+        0.5 * self.extent()
+    }
+
+    #[inline]
+    pub fn voxel(&self, i: usize, j: usize, k: usize) -> f64 {
+        self.data.get(i + self.dims[0] * (j + self.dims[1] * k))
+    }
+
+    /// Trilinear reconstruction at world position `p` (cell-centred,
+    /// clamp-to-edge), in f64 — the GPU's convention exactly.
+    pub fn sample(&self, p: DVec3) -> f64 {
+        let e = self.extent();
+        let u = (p + 0.5 * e) / e;
+        let x = [
+            u.x * self.dims[0] as f64 - 0.5,
+            u.y * self.dims[1] as f64 - 0.5,
+            u.z * self.dims[2] as f64 - 0.5,
+        ];
+        let mut i0 = [0usize; 3];
+        let mut i1 = [0usize; 3];
+        let mut f = [0f64; 3];
+        for a in 0..3 {
+            let max = (self.dims[a] - 1) as f64;
+            let xa = x[a].clamp(0.0, max);
+            let fl = xa.floor();
+            i0[a] = fl as usize;
+            i1[a] = (i0[a] + 1).min(self.dims[a] - 1);
+            f[a] = xa - fl;
+        }
+        let v = |i: usize, j: usize, k: usize| self.voxel(i, j, k);
+        let c00 = v(i0[0], i0[1], i0[2]) * (1.0 - f[0]) + v(i1[0], i0[1], i0[2]) * f[0];
+        let c10 = v(i0[0], i1[1], i0[2]) * (1.0 - f[0]) + v(i1[0], i1[1], i0[2]) * f[0];
+        let c01 = v(i0[0], i0[1], i1[2]) * (1.0 - f[0]) + v(i1[0], i0[1], i1[2]) * f[0];
+        let c11 = v(i0[0], i1[1], i1[2]) * (1.0 - f[0]) + v(i1[0], i1[1], i1[2]) * f[0];
+        let c0 = c00 * (1.0 - f[1]) + c10 * f[1];
+        let c1 = c01 * (1.0 - f[1]) + c11 * f[1];
+        c0 * (1.0 - f[2]) + c1 * f[2]
+    }
+
+    /// A histogram of `bins` bins over the value range.
+    pub fn histogram(&self, bins: usize) -> Vec<u64> {
+        let mut h = vec![0u64; bins.max(1)];
+        let (lo, hi) = self.range;
+        let scale = if hi > lo { (bins as f64) / (hi - lo) } else { 0.0 };
+        for i in 0..self.data.len() {
+            let b = ((self.data.get(i) - lo) * scale) as usize;
+            h[b.min(bins - 1)] += 1;
+        }
+        h
+    }
+
+    /// Writes the volume as an NRRD file (raw or gzip); used by `rtvg convert`
+    /// and by the tests to make files for the readers.
+    pub fn write_nrrd(&self, path: &Path, gzip: bool) -> VolumeResult<()> {
+        nrrd::write(self, path, gzip)
+    }
+}
+
+fn value_range(path: &Path, data: &VoxelData) -> VolumeResult<(f64, f64)> {
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    if let VoxelData::F32(v) = data {
+        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+            let n = v.iter().filter(|x| !x.is_finite()).count();
+            return Err(invalid(
+                path,
+                format!("{n} voxel(s) are NaN or infinite (first at linear index {i}, value {})", v[i]),
+            ));
+        }
+    }
+    for i in 0..data.len() {
+        let x = data.get(i);
+        lo = lo.min(x);
+        hi = hi.max(x);
+    }
+    if data.is_empty() {
+        lo = 0.0;
+        hi = 0.0;
+    }
+    Ok((lo, hi))
+}
+
+/// Resolves a path relative to the directory of `base` (a header or scene).
+pub(crate) fn relative_to(base: &Path, p: &str) -> PathBuf {
+    let pp = Path::new(p);
+    if pp.is_absolute() {
+        pp.to_path_buf()
+    } else {
+        base.parent().unwrap_or(Path::new(".")).join(pp)
+    }
+}
+
+/// Reads exactly `n` bytes from `r`, naming the file on a short read.
+pub(crate) fn read_exact_named(path: &Path, r: &mut dyn std::io::Read, n: usize) -> VolumeResult<Vec<u8>> {
+    let mut buf = Vec::new();
+    buf.try_reserve_exact(n)
+        .map_err(|_| invalid(path, format!("cannot allocate {n} bytes for the voxel data")))?;
+    let got = std::io::Read::read_to_end(&mut std::io::Read::take(r, n as u64), &mut buf).map_err(io_err(path))?;
+    if got < n {
+        return Err(invalid(path, format!("truncated data: expected {n} bytes of voxels, found {got}")));
+    }
+    Ok(buf)
+}

@@ -1,0 +1,83 @@
+//! Headerless raw volumes described by a JSON sidecar (`FILE.json` or
+//! `FILE.raw.json` beside `FILE.raw`) or by the command line:
+//! `{"dims": [x, y, z], "dtype": "u8|u16|i16|f32", "spacing": [sx, sy, sz],
+//!   "endian": "little|big", "offset": 0}`.
+
+use super::{check_dims, invalid, io_err, read_exact_named, DType, Volume, VolumeResult, VoxelData};
+use std::io::{Read, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
+
+/// How to interpret a headerless file.
+#[derive(Clone, Debug, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawSpec {
+    pub dims: [usize; 3],
+    pub dtype: DType,
+    #[serde(default = "one3")]
+    pub spacing: [f64; 3],
+    #[serde(default = "little")]
+    pub endian: String,
+    /// Bytes to skip at the start of the file.
+    #[serde(default)]
+    pub offset: u64,
+}
+
+fn one3() -> [f64; 3] {
+    [1.0; 3]
+}
+fn little() -> String {
+    "little".into()
+}
+
+fn sidecar(path: &Path) -> Option<PathBuf> {
+    let a = PathBuf::from(format!("{}.json", path.display()));
+    if a.exists() {
+        return Some(a);
+    }
+    let b = path.with_extension("json");
+    b.exists().then_some(b)
+}
+
+pub fn read(path: &Path, spec: Option<&RawSpec>) -> VolumeResult<Volume> {
+    let owned;
+    let spec = match spec {
+        Some(s) => s,
+        None => {
+            let sc = sidecar(path).ok_or_else(|| {
+                invalid(
+                    path,
+                    "unknown format: not .nrrd/.nhdr/.mhd/.mha and no JSON sidecar (FILE.json) found; \
+                     give --dims X,Y,Z --dtype u8|u16|i16|f32 for a headerless raw file",
+                )
+            })?;
+            let text = std::fs::read_to_string(&sc).map_err(io_err(&sc))?;
+            owned = serde_json::from_str::<RawSpec>(&text)
+                .map_err(|e| invalid(&sc, format!("bad raw sidecar: {e}")))?;
+            &owned
+        }
+    };
+    let big = match spec.endian.to_ascii_lowercase().as_str() {
+        "little" => false,
+        "big" => true,
+        e => return Err(invalid(path, format!("endian '{e}' must be 'little' or 'big'"))),
+    };
+    let n = check_dims(path, spec.dims, spec.dtype)?;
+    let nbytes = n * spec.dtype.size();
+    let mut f = std::fs::File::open(path).map_err(io_err(path))?;
+    let len = f.metadata().map_err(io_err(path))?.len();
+    if len != spec.offset + nbytes as u64 {
+        return Err(invalid(
+            path,
+            format!(
+                "size mismatch: {:?} {} at offset {} needs {} bytes, the file has {len}",
+                spec.dims,
+                spec.dtype,
+                spec.offset,
+                spec.offset + nbytes as u64
+            ),
+        ));
+    }
+    f.seek(SeekFrom::Start(spec.offset)).map_err(io_err(path))?;
+    let bytes = read_exact_named(path, &mut (&mut f as &mut dyn Read), nbytes)?;
+    Volume::new(path, spec.dims, spec.spacing, VoxelData::from_bytes(spec.dtype, &bytes, big))
+}
