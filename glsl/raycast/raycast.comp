@@ -53,21 +53,24 @@ void main() {
     uint max_steps = uint(march.w);
     vec4 acc = vec4(0.0);
     float mx = -3.4e38;
-    float prev = PREINT ? sample_volume(start.xyz + dir * (t - h)) : 0.0;
+    // Pre-integration: the sample at t stands for the segment
+    // [t - h/2, t + h/2] (as a point sample does), looked up by its end values.
+    float prev = PREINT ? sample_volume(start.xyz + dir * (t - 0.5 * h)) : 0.0;
     for (; t < len && n < max_steps; t += h) {
         vec3 p = start.xyz + dir * t;
-        float raw = sample_volume(p);
         n++;
         if (BLEND == 1u) {
-            mx = max(mx, raw);
+            mx = max(mx, sample_volume(p));
             continue;
         }
         vec4 c;
         if (PREINT) {
+            p += dir * (0.5 * h);
+            float raw = sample_volume(p);
             c = preint_lookup(prev, raw);
             prev = raw;
         } else {
-            vec4 tf = tf_lookup(raw);
+            vec4 tf = tf_lookup(sample_volume(p));
             float a = correct_opacity(tf.a, h);
             c = vec4(tf.rgb * a, a);
         }

@@ -472,6 +472,13 @@ impl Gpu {
         }
     }
 
+    /// Live gpu-allocator allocations (name, bytes): empty once every
+    /// resource is dropped — the tests' leak check.
+    pub fn live_allocations(&self) -> Vec<(String, u64)> {
+        let rep = self.allocator.lock().unwrap().generate_report();
+        rep.allocations.into_iter().map(|a| (a.name, a.size)).collect()
+    }
+
     pub fn validation_enabled(&self) -> bool {
         self.validation
     }
@@ -539,7 +546,13 @@ impl Drop for GpuShared {
             let _ = self.device.device_wait_idle();
             let pool = *self.command_pool.lock().unwrap();
             self.device.destroy_command_pool(pool, None);
-            // The allocator must go before the device (its leak report runs here).
+            // The allocator must go before the device. Report leaks ourselves:
+            // gpu-allocator logs them through `log`, which has no sink here.
+            if let Ok(a) = self.allocator.lock() {
+                for l in a.generate_report().allocations {
+                    eprintln!("rtvg: leaked GPU allocation '{}' ({} bytes)", l.name, l.size);
+                }
+            }
             ManuallyDrop::drop(&mut self.allocator);
             self.device.destroy_device(None);
             if let Some(di) = &self.debug_instance {

@@ -40,6 +40,11 @@ pub struct ReferenceOptions {
     /// Render every `stride`-th pixel in x and y (1 = all).
     pub stride: u32,
     pub threads: usize,
+    /// `Some(step in voxels)`: sample exactly as the GPU does without jitter
+    /// (midpoints t_k = (k + 1/2) h while t_k < L, stop at the settings'
+    /// early-termination alpha) instead of integrating the continuous
+    /// model. For parity tests that isolate everything but the sampling.
+    pub discrete: Option<f64>,
 }
 
 impl Default for ReferenceOptions {
@@ -49,6 +54,7 @@ impl Default for ReferenceOptions {
             field: FieldSource::Trilinear,
             stride: 1,
             threads: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2),
+            discrete: None,
         }
     }
 }
@@ -173,16 +179,38 @@ pub fn trace(
     };
     let len = t_out - t0;
     let h_ref = opts.step * crate::render::min_spacing(volume);
-    let n = (len / h_ref).ceil().max(1.0) as usize;
-    let seg = len / n as f64;
+    // Sample positions (distance from t0) and the segment length each stands for.
+    let (n, seg, first) = match opts.discrete {
+        Some(hd) => {
+            let h = hd * crate::render::min_spacing(volume);
+            // t_k = (k + 1/2) h < len  <=>  k < len/h - 1/2
+            let n = (len / h - 0.5).ceil().max(0.0) as usize;
+            (n, h, 0.5 * h)
+        }
+        None => {
+            let n = (len / h_ref).ceil().max(1.0) as usize;
+            let seg = len / n as f64;
+            (n, seg, 0.5 * seg)
+        }
+    };
+    let stop = if opts.discrete.is_some() { s.early_termination } else { 1.0 - 1e-9 };
     let unit = s.unit(volume);
     let to_phys = |raw: f64| vm.slope * raw + vm.intercept;
     if s.blend == BlendMode::Mip {
         let mut mx = f64::NEG_INFINITY;
-        for k in 0..=n {
-            // Endpoints included: the max over the whole segment.
-            let t = t0 + len * k as f64 / n as f64;
-            mx = mx.max(field(camera.eye + dir * t));
+        if opts.discrete.is_some() {
+            for k in 0..n {
+                mx = mx.max(field(camera.eye + dir * (t0 + first + k as f64 * seg)));
+            }
+            if n == 0 {
+                return [0.0; 4];
+            }
+        } else {
+            for k in 0..=n {
+                // Endpoints included: the max over the whole segment.
+                let t = t0 + len * k as f64 / n as f64;
+                mx = mx.max(field(camera.eye + dir * t));
+            }
         }
         let (c, a) = tf.eval(to_phys(mx));
         return [c[0] * a, c[1] * a, c[2] * a, a];
@@ -193,7 +221,7 @@ pub fn trace(
     let view = -dir;
     let mut acc = [0f64; 4];
     for k in 0..n {
-        let p = camera.eye + dir * (t0 + (k as f64 + 0.5) * seg);
+        let p = camera.eye + dir * (t0 + first + k as f64 * seg);
         let raw = field(p);
         let (c, a) = tf.eval(to_phys(raw));
         let alpha = crate::tf::correct_opacity(a, seg, unit);
@@ -214,7 +242,7 @@ pub fn trace(
         acc[1] += t * col[1];
         acc[2] += t * col[2];
         acc[3] += t * alpha;
-        if 1.0 - acc[3] < 1e-9 {
+        if acc[3] >= stop {
             break;
         }
     }
@@ -273,4 +301,36 @@ pub fn compare(gpu: &[[f32; 4]], width: u32, reference: &ReferenceImage, backgro
     let mse8 = se8 / (3 * count.max(1)) as f64;
     let psnr = if mse8 == 0.0 { f64::INFINITY } else { 10.0 * (255.0f64 * 255.0 / mse8).log10() };
     ImageError { rmse, max: mx, psnr, pixels: count }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tf::ControlPoint;
+    use crate::volume::{Generated, GeneratedKind};
+
+    /// The reference's own error at the default h_ref = 1/16 voxel,
+    /// estimated by halving h_ref: for a first-order (kinked TF) integrand
+    /// err(h) ~ C h, so err(1/16) ~ |I(1/16) - I(1/32)|. It must be a small
+    /// fraction of the GPU's error at the bench's finest step (0.25 voxel).
+    #[test]
+    fn reference_converges() {
+        let v = Generated { kind: GeneratedKind::MarschnerLobb, dims: [24; 3], spacing: [1.0; 3] }.build().unwrap();
+        let cp = |x: f64, a: f64| ControlPoint { value: x, color: [1.0, 0.7, 0.4], opacity: a };
+        let tf = TransferFunction::new(vec![cp(0.0, 0.0), cp(0.5, 0.4), cp(1.0, 0.1)]).unwrap();
+        let cam = Camera::orbit(DVec3::ZERO, 30.0, 20.0, 80.0, 30.0);
+        let s = RenderSettings { width: 16, height: 16, shading: true, ..Default::default() };
+        let run = |step: f64| {
+            let o = ReferenceOptions { step, threads: 2, ..Default::default() };
+            render(&v, &tf, ValueMap::default(), &cam, &Light::default(), &s, &o, &|_| {}).unwrap()
+        };
+        let (a, b, c) = (run(0.25), run(1.0 / 16.0), run(1.0 / 32.0));
+        let err = |x: &ReferenceImage, y: &ReferenceImage| {
+            x.pixels.iter().zip(&y.pixels).flat_map(|(p, q)| (0..4).map(move |i| (p[i] - q[i]).abs())).fold(0.0, f64::max)
+        };
+        let e_ref = err(&b, &c);
+        let e_quarter = err(&a, &c);
+        assert!(e_ref < 0.25 * e_quarter + 1e-6, "reference error {e_ref} vs step-0.25 error {e_quarter}");
+        assert!(e_ref < 5e-3, "reference error {e_ref}");
+    }
 }

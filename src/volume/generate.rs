@@ -134,6 +134,26 @@ impl Generated {
         self.kind.eval(2.0 * p / self.extent())
     }
 
+    /// The voxel value at normalized centre q: the field there, except for
+    /// the piecewise-constant Shepp-Logan phantom, whose voxels average 2^3
+    /// sub-samples (a box prefilter, so edges are not staircases).
+    fn voxel_value(&self, q: DVec3, n: [usize; 3]) -> f64 {
+        if self.kind != GeneratedKind::SheppLogan {
+            return self.kind.eval(q);
+        }
+        let h = DVec3::new(0.5 / n[0] as f64, 0.5 / n[1] as f64, 0.5 / n[2] as f64);
+        let mut s = 0.0;
+        for c in 0..8 {
+            let o = DVec3::new(
+                if c & 1 == 0 { -0.5 } else { 0.5 },
+                if c & 2 == 0 { -0.5 } else { 0.5 },
+                if c & 4 == 0 { -0.5 } else { 0.5 },
+            );
+            s += self.kind.eval(q + o * h);
+        }
+        s / 8.0
+    }
+
     /// Samples the field at the voxel centres into an f32 volume.
     pub fn build(&self) -> VolumeResult<Volume> {
         let label = format!("generated:{}", self.kind.name());
@@ -150,7 +170,7 @@ impl Generated {
                         2.0 * (j as f64 + 0.5) / ny as f64 - 1.0,
                         2.0 * (k as f64 + 0.5) / nz as f64 - 1.0,
                     );
-                    data.push(self.kind.eval(q) as f32);
+                    data.push(self.voxel_value(q, [nx, ny, nz]) as f32);
                 }
             }
         }

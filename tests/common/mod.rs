@@ -1,0 +1,127 @@
+//! Shared helpers for the GPU tests: a validated context, a frame helper,
+//! image statistics and the teardown check (validation clean, no leaks).
+#![allow(dead_code)]
+
+use rtvg::gpu::{Gpu, GpuOptions};
+use rtvg::reference::{self, ReferenceImage, ReferenceOptions};
+use rtvg::render::{Camera, Frame, FrameOutput, Light, RenderSettings, Renderer, ValueMap};
+use rtvg::tf::{ControlPoint, TransferFunction};
+use rtvg::volume::Volume;
+
+/// A GPU context with the Khronos validation layer (and synchronization
+/// validation) on. Tests fail if the layer is missing: tools/test.sh
+/// installs it.
+pub fn gpu() -> Gpu {
+    let device = std::env::var("RTVG_DEVICE").ok().filter(|s| !s.is_empty());
+    match Gpu::new(&GpuOptions { validate: true, device }) {
+        Ok(g) => g,
+        Err(e) => panic!("cannot create a validated Vulkan context: {e} (run tools/setup.sh)"),
+    }
+}
+
+/// Asserts zero validation messages and no live allocations, then drops the
+/// context (device, allocator, instance).
+pub fn finish(gpu: Gpu) {
+    let leaks = gpu.live_allocations();
+    assert!(leaks.is_empty(), "leaked GPU allocations: {leaks:?}");
+    let rep = gpu.validation_report();
+    assert!(rep.enabled, "validation was not enabled");
+    assert!(rep.is_clean(), "validation messages: {:#?}", rep.messages);
+    drop(gpu);
+}
+
+pub struct Case<'a> {
+    pub volume: &'a Volume,
+    pub tf: &'a TransferFunction,
+    pub value_map: ValueMap,
+    pub camera: Camera,
+    pub light: Light,
+    pub settings: RenderSettings,
+}
+
+impl<'a> Case<'a> {
+    pub fn new(volume: &'a Volume, tf: &'a TransferFunction, camera: Camera, settings: RenderSettings) -> Self {
+        Case { volume, tf, value_map: ValueMap::default(), camera, light: Light::default(), settings }
+    }
+
+    pub fn render(&self, r: &mut Renderer) -> FrameOutput {
+        r.render(&Frame {
+            volume: self.volume,
+            tf: self.tf,
+            value_map: self.value_map,
+            camera: &self.camera,
+            light: &self.light,
+            settings: &self.settings,
+            split_passes: false,
+        })
+        .expect("render")
+    }
+
+    pub fn reference(&self, opts: &ReferenceOptions) -> ReferenceImage {
+        reference::render(
+            self.volume,
+            self.tf,
+            self.value_map,
+            &self.camera,
+            &self.light,
+            &self.settings,
+            opts,
+            &|_| {},
+        )
+        .expect("reference")
+    }
+}
+
+/// Test settings: small image, no jitter, no early termination.
+pub fn settings(w: u32, h: u32, step: f64) -> RenderSettings {
+    RenderSettings {
+        width: w,
+        height: h,
+        step,
+        shading: false,
+        jitter: false,
+        early_termination: 1.0,
+        ..Default::default()
+    }
+}
+
+/// Per-channel absolute differences between a GPU frame and a reference.
+pub fn diffs(gpu: &FrameOutput, r: &ReferenceImage) -> Vec<f64> {
+    let mut d = Vec::new();
+    for row in 0..r.rows() {
+        for col in 0..r.cols() {
+            let (x, y) = (col * r.stride, row * r.stride);
+            let g = gpu.hdr[(y * gpu.width + x) as usize];
+            let rf = r.pixels[(row * r.cols() + col) as usize];
+            for c in 0..4 {
+                d.push((g[c] as f64 - rf[c]).abs());
+            }
+        }
+    }
+    d
+}
+
+pub struct Stats {
+    pub rmse: f64,
+    pub p99: f64,
+    pub max: f64,
+}
+
+pub fn stats(mut d: Vec<f64>) -> Stats {
+    let rmse = (d.iter().map(|x| x * x).sum::<f64>() / d.len() as f64).sqrt();
+    d.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    let p99 = d[((d.len() as f64 * 0.99) as usize).min(d.len() - 1)];
+    Stats { rmse, p99, max: *d.last().unwrap() }
+}
+
+/// A smooth colourful TF over [lo, hi] with opacity up to `amax`.
+pub fn smooth_tf(lo: f64, hi: f64, amax: f64) -> TransferFunction {
+    let cp = |t: f64, r: f64, g: f64, b: f64, a: f64| ControlPoint { value: lo + t * (hi - lo), color: [r, g, b], opacity: a };
+    TransferFunction::new(vec![
+        cp(0.0, 0.1, 0.1, 0.8, 0.0),
+        cp(0.3, 0.2, 0.6, 0.9, 0.05 * amax / 0.3),
+        cp(0.6, 0.9, 0.6, 0.2, 0.5 * amax),
+        cp(1.0, 1.0, 0.9, 0.8, amax),
+    ])
+    .unwrap()
+}

@@ -1,0 +1,225 @@
+//! Readers on files the tests write, and every bad-input case: each must be
+//! a clear error naming the file and the problem (no panic, no hang).
+
+use rtvg::volume::{DType, Generated, GeneratedKind, RawSpec, Volume, VoxelData};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("rtvg-test-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+fn sample() -> Volume {
+    // Distinct values per voxel so any axis or byte-order mix-up shows.
+    let dims = [5, 4, 3];
+    let data: Vec<i16> = (0..60).map(|i| (i * 523 - 15000) as i16).collect();
+    Volume::new(Path::new("sample"), dims, [0.5, 1.5, 2.0], VoxelData::I16(data)).unwrap()
+}
+
+fn same(a: &Volume, b: &Volume) {
+    assert_eq!(a.dims, b.dims);
+    assert_eq!(a.spacing, b.spacing);
+    assert_eq!(a.dtype(), b.dtype());
+    for i in 0..a.voxel_count() {
+        assert_eq!(a.data.get(i), b.data.get(i), "voxel {i}");
+    }
+}
+
+fn err_of(path: &Path) -> String {
+    match Volume::open(path, None) {
+        Ok(_) => panic!("{} should fail", path.display()),
+        Err(e) => e.to_string(),
+    }
+}
+
+fn bytes_le(v: &Volume) -> Vec<u8> {
+    let mut b = v.data.to_gpu_bytes();
+    b.truncate(v.voxel_count() * v.dtype().size());
+    b
+}
+
+#[test]
+fn nrrd_raw_and_gzip_roundtrip() {
+    let v = sample();
+    for gz in [false, true] {
+        let p = tmp(&format!("rt{gz}.nrrd"));
+        v.write_nrrd(&p, gz).unwrap();
+        same(&v, &Volume::open(&p, None).unwrap());
+    }
+}
+
+#[test]
+fn nrrd_detached_big_endian_space_directions() {
+    let v = sample();
+    let raw = tmp("det.raw");
+    let be: Vec<u8> = (0..60).map(|i| v.data.get(i) as i16).flat_map(|x| x.to_be_bytes()).collect();
+    std::fs::write(&raw, be).unwrap();
+    let hdr = tmp("det.nhdr");
+    std::fs::write(
+        &hdr,
+        "NRRD0005\n# a comment\ntype: short\ndimension: 3\nsizes: 5 4 3\nspace: left-posterior-superior\n\
+         space directions: (0.5,0,0) (0,1.5,0) (0,0,2)\nendian: big\nencoding: raw\ndata file: det.raw\n",
+    )
+    .unwrap();
+    same(&v, &Volume::open(&hdr, None).unwrap());
+}
+
+#[test]
+fn mhd_mha_and_compressed() {
+    let v = sample();
+    let raw = tmp("m.raw");
+    std::fs::write(&raw, bytes_le(&v)).unwrap();
+    let mhd = tmp("m.mhd");
+    std::fs::write(
+        &mhd,
+        "ObjectType = Image\nNDims = 3\nDimSize = 5 4 3\nElementSpacing = 0.5 1.5 2\nElementType = MET_SHORT\n\
+         BinaryDataByteOrderMSB = False\nElementDataFile = m.raw\n",
+    )
+    .unwrap();
+    same(&v, &Volume::open(&mhd, None).unwrap());
+    let mha = tmp("m.mha");
+    let mut f = std::fs::File::create(&mha).unwrap();
+    f.write_all(b"ObjectType = Image\nNDims = 3\nDimSize = 5 4 3\nElementSpacing = 0.5 1.5 2\nElementType = MET_SHORT\nCompressedData = True\nElementDataFile = LOCAL\n").unwrap();
+    let mut enc = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::default());
+    enc.write_all(&bytes_le(&v)).unwrap();
+    f.write_all(&enc.finish().unwrap()).unwrap();
+    drop(f);
+    same(&v, &Volume::open(&mha, None).unwrap());
+}
+
+#[test]
+fn raw_with_sidecar_and_cli_spec_all_types() {
+    let dims = [3, 2, 2];
+    let n = 12;
+    for (dtype, data) in [
+        (DType::U8, VoxelData::U8((0..n).map(|i| (i * 20) as u8).collect())),
+        (DType::U16, VoxelData::U16((0..n).map(|i| (i * 5000) as u16).collect())),
+        (DType::I16, VoxelData::I16((0..n).map(|i| (i * 3000 - 20000) as i16).collect())),
+        (DType::F32, VoxelData::F32((0..n).map(|i| i as f32 * 0.25 - 1.0).collect())),
+    ] {
+        let v = Volume::new(Path::new("x"), dims, [1.0, 2.0, 3.0], data).unwrap();
+        let p = tmp(&format!("r_{dtype}.raw"));
+        std::fs::write(&p, bytes_le(&v)).unwrap();
+        std::fs::write(
+            format!("{}.json", p.display()),
+            format!(r#"{{"dims": [3, 2, 2], "dtype": "{dtype}", "spacing": [1, 2, 3]}}"#),
+        )
+        .unwrap();
+        same(&v, &Volume::open(&p, None).unwrap());
+        let spec = RawSpec { dims, dtype, spacing: [1.0, 2.0, 3.0], endian: "little".into(), offset: 0 };
+        same(&v, &Volume::open(&p, Some(&spec)).unwrap());
+    }
+}
+
+#[test]
+fn bad_inputs_give_clear_errors() {
+    let v = sample();
+    let good = tmp("good.nrrd");
+    v.write_nrrd(&good, false).unwrap();
+    let full = std::fs::read(&good).unwrap();
+
+    // Truncated data.
+    let p = tmp("trunc.nrrd");
+    std::fs::write(&p, &full[..full.len() - 7]).unwrap();
+    let e = err_of(&p);
+    assert!(e.contains("trunc.nrrd") && e.contains("truncated"), "{e}");
+
+    // Extra bytes after the voxels: header/size mismatch.
+    let p = tmp("long.nrrd");
+    let mut long = full.clone();
+    long.extend_from_slice(&[1, 2, 3, 4]);
+    std::fs::write(&p, long).unwrap();
+    let e = err_of(&p);
+    assert!(e.contains("long.nrrd") && e.contains("mismatch"), "{e}");
+
+    // Truncated gzip.
+    let p = tmp("gz.nrrd");
+    v.write_nrrd(&p, true).unwrap();
+    let g = std::fs::read(&p).unwrap();
+    std::fs::write(&p, &g[..g.len() - 20]).unwrap();
+    let e = err_of(&p);
+    assert!(e.contains("gz.nrrd") && (e.contains("truncated") || e.contains("corrupt")), "{e}");
+
+    let header = |name: &str, body: &str| {
+        let p = tmp(name);
+        std::fs::write(&p, format!("NRRD0004\n{body}\n\n")).unwrap();
+        p
+    };
+    let e = err_of(&header("type.nrrd", "type: double\ndimension: 3\nsizes: 2 2 2\nencoding: raw"));
+    assert!(e.contains("type.nrrd") && e.contains("double"), "{e}");
+    let e = err_of(&header("zero.nrrd", "type: uchar\ndimension: 3\nsizes: 4 0 4\nencoding: raw"));
+    assert!(e.contains("zero.nrrd") && e.contains("zero"), "{e}");
+    let e = err_of(&header("absurd.nrrd", "type: uchar\ndimension: 3\nsizes: 100000 2 2\nencoding: raw"));
+    assert!(e.contains("absurd.nrrd") && e.contains("exceeds"), "{e}");
+    let e = err_of(&header("huge.nrrd", "type: float\ndimension: 3\nsizes: 65536 65536 65536\nencoding: raw"));
+    assert!(e.contains("huge.nrrd") && e.contains("memory"), "{e}");
+    let e = err_of(&header("enc.nrrd", "type: uchar\ndimension: 3\nsizes: 2 2 2\nencoding: bzip2"));
+    assert!(e.contains("enc.nrrd") && e.contains("bzip2"), "{e}");
+    let e = err_of(&header("sp.nrrd", "type: uchar\ndimension: 3\nsizes: 2 2 2\nspacings: 1 -2 1\nencoding: raw"));
+    assert!(e.contains("sp.nrrd") && e.contains("spacing"), "{e}");
+    let e = err_of(&header("dim2.nrrd", "type: uchar\ndimension: 2\nsizes: 2 2\nencoding: raw"));
+    assert!(e.contains("dim2.nrrd") && e.contains("3D"), "{e}");
+    let p = tmp("magic.nrrd");
+    std::fs::write(&p, "hello\n").unwrap();
+    assert!(err_of(&p).contains("not an NRRD"));
+
+    // NaN / Inf voxels.
+    let p = tmp("nan.nrrd");
+    let mut f = std::fs::File::create(&p).unwrap();
+    f.write_all(b"NRRD0004\ntype: float\ndimension: 3\nsizes: 2 1 1\nencoding: raw\n\n").unwrap();
+    f.write_all(&1.0f32.to_le_bytes()).unwrap();
+    f.write_all(&f32::NAN.to_le_bytes()).unwrap();
+    drop(f);
+    let e = err_of(&p);
+    assert!(e.contains("nan.nrrd") && e.contains("NaN"), "{e}");
+
+    // Missing file, unknown format, raw size mismatch.
+    assert!(err_of(&tmp("missing.nrrd")).contains("not found"));
+    let p = tmp("what.bin");
+    std::fs::write(&p, [0u8; 8]).unwrap();
+    assert!(err_of(&p).contains("--dims"));
+    let spec = RawSpec { dims: [3, 3, 3], dtype: DType::U8, spacing: [1.0; 3], endian: "little".into(), offset: 0 };
+    let e = Volume::open(&p, Some(&spec)).unwrap_err().to_string();
+    assert!(e.contains("what.bin") && e.contains("size mismatch"), "{e}");
+
+    // MHD with a missing data file and a bad ElementType.
+    let p = tmp("bad.mhd");
+    std::fs::write(&p, "NDims = 3\nDimSize = 2 2 2\nElementType = MET_DOUBLE\nElementDataFile = nothere.raw\n").unwrap();
+    assert!(err_of(&p).contains("MET_DOUBLE"));
+    std::fs::write(&p, "NDims = 3\nDimSize = 2 2 2\nElementType = MET_UCHAR\nElementDataFile = nothere.raw\n").unwrap();
+    assert!(err_of(&p).contains("nothere.raw"));
+}
+
+#[test]
+fn generated_fields_are_exact_at_voxel_centres() {
+    let g = Generated { kind: GeneratedKind::Sphere { radius: 0.5 }, dims: [8, 8, 8], spacing: [1.0; 3] };
+    let v = g.build().unwrap();
+    // Voxel (4,4,4) centre is at world (0.5, 0.5, 0.5): q = 2p/8 = 0.125.
+    let q = (3.0f64 * 0.125 * 0.125).sqrt();
+    assert!((v.voxel(4, 4, 4) - (q - 0.5)).abs() < 1e-6);
+    // Trilinear at a voxel centre returns the voxel.
+    let p = glam::DVec3::new(0.5, 0.5, 0.5);
+    assert!((v.sample(p) - v.voxel(4, 4, 4)).abs() < 1e-12);
+    let ml = Generated { kind: GeneratedKind::MarschnerLobb, dims: [16; 3], spacing: [1.0; 3] }.build().unwrap();
+    assert!(ml.range.0 >= 0.0 && ml.range.1 <= 1.0);
+    let sl = Generated { kind: GeneratedKind::SheppLogan, dims: [32; 3], spacing: [1.0; 3] }.build().unwrap();
+    assert!(sl.range.1 > 0.9 && sl.range.0 >= -1e-6);
+}
+
+#[test]
+fn shared_data_volumes_load_when_present() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
+    let p = dir.join("ironprot.nrrd");
+    if !p.exists() {
+        eprintln!("skipped: {} is absent (the same reader paths are covered on generated files above)", p.display());
+        return;
+    }
+    let v = Volume::open(&p, None).unwrap();
+    assert_eq!(v.dims, [68, 68, 68]);
+    assert_eq!(v.dtype(), DType::U8);
+    let h = Volume::open(&dir.join("headsq.nrrd"), None).unwrap();
+    assert_eq!(h.dims, [64, 64, 93]);
+    assert_eq!(h.spacing, [3.2, 3.2, 1.5]);
+}
