@@ -77,7 +77,10 @@ fn main() {
         opts.set_include_callback(move |name, ty, from, _depth| {
             let candidates = match ty {
                 shaderc::IncludeType::Relative => vec![
-                    Path::new(from).parent().map(|p| p.join(name)).unwrap_or_default(),
+                    Path::new(from)
+                        .parent()
+                        .map(|p| p.join(name))
+                        .unwrap_or_default(),
                     inc_dir.join(name),
                 ],
                 shaderc::IncludeType::Standard => vec![inc_dir.join(name), glsl_dir.join(name)],
@@ -90,9 +93,17 @@ fn main() {
                     });
                 }
             }
-            Err(format!("#include \"{name}\" not found (searched glsl/include/)"))
+            Err(format!(
+                "#include \"{name}\" not found (searched glsl/include/)"
+            ))
         });
-        match compiler.compile_into_spirv(&source, kind, &path.display().to_string(), "main", Some(&opts)) {
+        match compiler.compile_into_spirv(
+            &source,
+            kind,
+            &path.display().to_string(),
+            "main",
+            Some(&opts),
+        ) {
             Ok(art) => {
                 let ident = rel
                     .to_string_lossy()
@@ -116,9 +127,16 @@ fn main() {
             // glslang messages are "file:line: error: ...": print as-is so the
             // build log names the file and line.
             eprintln!("{e}");
-            println!("cargo:warning=shader compile error: {}", e.lines().next().unwrap_or(""));
+            println!(
+                "cargo:warning=shader compile error: {}",
+                e.lines().next().unwrap_or("")
+            );
         }
-        panic!("{} shader(s) failed to compile:\n{}", errors.len(), errors.join("\n"));
+        panic!(
+            "{} shader(s) failed to compile:\n{}",
+            errors.len(),
+            errors.join("\n")
+        );
     }
     let out = PathBuf::from(std::env::var("OUT_DIR").unwrap()).join("shaders.rs");
     std::fs::write(out, out_rs).unwrap();

@@ -83,7 +83,12 @@ pub trait Progress: Sync {
     fn config(&self, _done: usize, _total: usize, _label: &str) {}
 }
 
-pub fn run(gpu: &Gpu, scene: &Scene, opts: &BenchOptions, progress: &dyn Progress) -> anyhow::Result<BenchReport> {
+pub fn run(
+    gpu: &Gpu,
+    scene: &Scene,
+    opts: &BenchOptions,
+    progress: &dyn Progress,
+) -> anyhow::Result<BenchReport> {
     let ref_img = {
         let rows = scene.settings.height.div_ceil(opts.reference.stride);
         let cb = |n: u32| progress.reference_rows(n, rows);
@@ -101,12 +106,20 @@ pub fn run(gpu: &Gpu, scene: &Scene, opts: &BenchOptions, progress: &dyn Progres
     };
     let mut renderer = Renderer::new(gpu, &scene.volume)?;
     let mut rows = Vec::new();
-    let modes: Vec<bool> = if opts.preintegrated { vec![false, true] } else { vec![false] };
+    let modes: Vec<bool> = if opts.preintegrated {
+        vec![false, true]
+    } else {
+        vec![false]
+    };
     let total = opts.steps.len() * modes.len();
     let mut done = 0;
     for &step in &opts.steps {
         for &pre in &modes {
-            progress.config(done, total, &format!("step {step}{}", if pre { " pre-integrated" } else { "" }));
+            progress.config(
+                done,
+                total,
+                &format!("step {step}{}", if pre { " pre-integrated" } else { "" }),
+            );
             let row = bench_one(&mut renderer, scene, opts, step, pre, &ref_img)?;
             rows.push(row);
             done += 1;
@@ -189,7 +202,11 @@ fn bench_one(
         raycast_ms: median(&mut passes[1]),
         tonemap_ms: median(&mut passes[2]),
         readback_ms: median(&mut passes[3]),
-        gpu_raycast_ms: if gpu_rc.is_empty() { None } else { Some(median(&mut gpu_rc)) },
+        gpu_raycast_ms: if gpu_rc.is_empty() {
+            None
+        } else {
+            Some(median(&mut gpu_rc))
+        },
         samples_per_frame: spf as u64,
         msamples_per_s: spf / (frame_ms * 1e-3) / 1e6,
         error,

@@ -13,7 +13,11 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 #[derive(Parser)]
-#[command(name = "rtvg", version, about = "Vulkan-native real-time volume renderer")]
+#[command(
+    name = "rtvg",
+    version,
+    about = "Vulkan-native real-time volume renderer"
+)]
 struct Cli {
     #[command(flatten)]
     gpu: GpuArgs,
@@ -115,10 +119,14 @@ enum Cmd {
 }
 
 fn parse_size(s: &str) -> std::result::Result<(u32, u32), String> {
-    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("size '{s}' must be WxH, e.g. 512x512"))?;
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("size '{s}' must be WxH, e.g. 512x512"))?;
     Ok((
-        w.parse().map_err(|_| format!("width '{w}' is not a number"))?,
-        h.parse().map_err(|_| format!("height '{h}' is not a number"))?,
+        w.parse()
+            .map_err(|_| format!("width '{w}' is not a number"))?,
+        h.parse()
+            .map_err(|_| format!("height '{h}' is not a number"))?,
     ))
 }
 
@@ -161,7 +169,10 @@ fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
     if let Some(p) = over.preintegrated {
         scene.settings.preintegrated = p;
     }
-    scene.settings.validate().map_err(|e| anyhow::anyhow!("command line: {e}"))?;
+    scene
+        .settings
+        .validate()
+        .map_err(|e| anyhow::anyhow!("command line: {e}"))?;
     Ok(scene)
 }
 
@@ -222,18 +233,30 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Cmd::Info { volume, dims, dtype, spacing } => {
+        Cmd::Info {
+            volume,
+            dims,
+            dtype,
+            spacing,
+        } => {
             let raw = match (dims, dtype) {
                 (Some(d), Some(t)) => {
                     if d.len() != 3 {
                         bail!("--dims needs three values X,Y,Z");
                     }
-                    let dtype = DType::parse(&t).with_context(|| format!("--dtype '{t}': use u8, u16, i16 or f32"))?;
+                    let dtype = DType::parse(&t)
+                        .with_context(|| format!("--dtype '{t}': use u8, u16, i16 or f32"))?;
                     let sp = spacing.unwrap_or(vec![1.0; 3]);
                     if sp.len() != 3 {
                         bail!("--spacing needs three values");
                     }
-                    Some(RawSpec { dims: [d[0], d[1], d[2]], dtype, spacing: [sp[0], sp[1], sp[2]], endian: "little".into(), offset: 0 })
+                    Some(RawSpec {
+                        dims: [d[0], d[1], d[2]],
+                        dtype,
+                        spacing: [sp[0], sp[1], sp[2]],
+                        endian: "little".into(),
+                        offset: 0,
+                    })
                 }
                 (None, None) => None,
                 _ => bail!("--dims and --dtype go together"),
@@ -242,11 +265,27 @@ fn run(cli: Cli) -> Result<()> {
             let v = Volume::open(&volume, raw.as_ref())?;
             pb.finish_and_clear();
             println!("{}", volume.display());
-            println!("  dims      {} x {} x {} ({} voxels)", v.dims[0], v.dims[1], v.dims[2], v.voxel_count());
-            println!("  type      {} ({} MiB)", v.dtype(), (v.voxel_count() * v.dtype().size()) >> 20);
-            println!("  spacing   {} x {} x {}", v.spacing[0], v.spacing[1], v.spacing[2]);
+            println!(
+                "  dims      {} x {} x {} ({} voxels)",
+                v.dims[0],
+                v.dims[1],
+                v.dims[2],
+                v.voxel_count()
+            );
+            println!(
+                "  type      {} ({} MiB)",
+                v.dtype(),
+                (v.voxel_count() * v.dtype().size()) >> 20
+            );
+            println!(
+                "  spacing   {} x {} x {}",
+                v.spacing[0], v.spacing[1], v.spacing[2]
+            );
             let e = v.extent();
-            println!("  extent    {:.3} x {:.3} x {:.3} (world units)", e.x, e.y, e.z);
+            println!(
+                "  extent    {:.3} x {:.3} x {:.3} (world units)",
+                e.x, e.y, e.z
+            );
             println!("  range     {} .. {}", v.range.0, v.range.1);
             let h = v.histogram(16);
             let n = v.voxel_count() as f64;
@@ -255,7 +294,12 @@ fn run(cli: Cli) -> Result<()> {
             for (i, c) in h.iter().enumerate() {
                 let lo = v.range.0 + w * i as f64;
                 let bar = "#".repeat(((*c as f64 / n) * 200.0).ceil().min(50.0) as usize);
-                println!("    {:>12.2} .. {:>12.2} {:>6.2}% {bar}", lo, lo + w, 100.0 * *c as f64 / n);
+                println!(
+                    "    {:>12.2} .. {:>12.2} {:>6.2}% {bar}",
+                    lo,
+                    lo + w,
+                    100.0 * *c as f64 / n
+                );
             }
             Ok(())
         }
@@ -268,7 +312,11 @@ fn run(cli: Cli) -> Result<()> {
             println!("wrote {} ({:?} {})", output.display(), v.dims, v.dtype());
             Ok(())
         }
-        Cmd::Render { scene, output, over } => {
+        Cmd::Render {
+            scene,
+            output,
+            over,
+        } => {
             let scene = load_scene(scene.as_deref(), &over)?;
             let gpu = gpu_from(&cli.gpu)?;
             let t0 = Instant::now();
@@ -309,7 +357,19 @@ fn run(cli: Cli) -> Result<()> {
             println!("wrote {}", output.display());
             finish(gpu)
         }
-        Cmd::Bench { scene, steps, frames, warmup, no_preint, ref_step, ref_stride, ref_field, csv, json, over } => {
+        Cmd::Bench {
+            scene,
+            steps,
+            frames,
+            warmup,
+            no_preint,
+            ref_step,
+            ref_stride,
+            ref_field,
+            csv,
+            json,
+            over,
+        } => {
             let scene = load_scene(scene.as_deref(), &over)?;
             if steps.is_empty() || steps.iter().any(|s| !(*s >= 1e-3)) {
                 bail!("--steps must be positive numbers (voxels)");
@@ -319,13 +379,19 @@ fn run(cli: Cli) -> Result<()> {
                 "analytic" => FieldSource::Analytic,
                 f => bail!("--ref-field '{f}': use trilinear or analytic"),
             };
-            let stride = ref_stride.unwrap_or((scene.settings.width.max(scene.settings.height) / 128).max(1));
+            let stride = ref_stride
+                .unwrap_or((scene.settings.width.max(scene.settings.height) / 128).max(1));
             let opts = BenchOptions {
                 steps,
                 frames: frames.max(1),
                 warmup,
                 preintegrated: !no_preint && scene.settings.blend == BlendMode::Dvr,
-                reference: ReferenceOptions { step: ref_step, field, stride, ..Default::default() },
+                reference: ReferenceOptions {
+                    step: ref_step,
+                    field,
+                    stride,
+                    ..Default::default()
+                },
                 ..Default::default()
             };
             let gpu = gpu_from(&cli.gpu)?;
@@ -347,16 +413,22 @@ fn run(cli: Cli) -> Result<()> {
                     }
                 }
             }
-            let style = ProgressStyle::with_template("{msg:24} [{bar:30}] {pos}/{len} ({elapsed})").unwrap();
+            let style = ProgressStyle::with_template("{msg:24} [{bar:30}] {pos}/{len} ({elapsed})")
+                .unwrap();
             let bars = Bars {
-                reference: ProgressBar::new(1).with_style(style.clone()).with_message("CPU reference rows"),
-                configs: ProgressBar::new(1).with_style(style).with_message("configurations"),
+                reference: ProgressBar::new(1)
+                    .with_style(style.clone())
+                    .with_message("CPU reference rows"),
+                configs: ProgressBar::new(1)
+                    .with_style(style)
+                    .with_message("configurations"),
             };
             let report = bench::run(&gpu, &scene, &opts, &bars)?;
             bars.configs.finish_and_clear();
             print!("{}", report.table());
             if let Some(p) = csv {
-                std::fs::write(&p, report.csv()).with_context(|| format!("{}: cannot write CSV", p.display()))?;
+                std::fs::write(&p, report.csv())
+                    .with_context(|| format!("{}: cannot write CSV", p.display()))?;
                 println!("wrote {}", p.display());
             }
             if let Some(p) = json {

@@ -11,13 +11,25 @@ use crate::render::FrameOutput;
 pub fn write_image(path: &Path, frame: &FrameOutput, background: [f64; 4]) -> Result<()> {
     if let Some(dir) = path.parent() {
         if !dir.as_os_str().is_empty() && !dir.exists() {
-            bail!("{}: output directory {} does not exist", path.display(), dir.display());
+            bail!(
+                "{}: output directory {} does not exist",
+                path.display(),
+                dir.display()
+            );
         }
     }
-    match path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref() {
+    match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase())
+        .as_deref()
+    {
         Some("png") => write_png(path, frame),
         Some("exr") => write_exr(path, frame, background),
-        _ => bail!("{}: unknown output format (use .png or .exr)", path.display()),
+        _ => bail!(
+            "{}: unknown output format (use .png or .exr)",
+            path.display()
+        ),
     }
 }
 

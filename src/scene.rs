@@ -194,6 +194,27 @@ shading = true
 background = [0.02, 0.02, 0.03, 1.0]
 "#;
 
+/// Expands `${NAME}` from the environment (scenes for shared data use
+/// `${RTVG_DATA}`); an unset variable is an error naming it.
+fn expand_env(p: &str) -> std::result::Result<String, String> {
+    let mut out = String::new();
+    let mut rest = p;
+    while let Some(i) = rest.find("${") {
+        out.push_str(&rest[..i]);
+        let end = rest[i..]
+            .find('}')
+            .ok_or_else(|| format!("unclosed '${{' in path '{p}'"))?;
+        let var = &rest[i + 2..i + end];
+        let val = std::env::var(var).map_err(|_| {
+            format!("path '{p}' uses ${{{var}}}, which is not set (e.g. export {var}=/path/to/volumes; see tools/fetch-data.sh)")
+        })?;
+        out.push_str(&val);
+        rest = &rest[i + end + 1..];
+    }
+    out.push_str(rest);
+    Ok(out)
+}
+
 /// Finds the 1-based line of `key` inside `[section]` of a TOML text.
 fn line_of(text: &str, section: &str, key: &str) -> Option<usize> {
     let mut in_section = section.is_empty();
@@ -231,8 +252,13 @@ impl Ctx<'_> {
 impl Scene {
     /// Loads a scene file.
     pub fn load(path: &Path) -> Result<Scene> {
-        let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read scene", path.display()))?;
-        Self::parse(&text, &path.display().to_string(), path.parent().unwrap_or(Path::new(".")))
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("{}: cannot read scene", path.display()))?;
+        Self::parse(
+            &text,
+            &path.display().to_string(),
+            path.parent().unwrap_or(Path::new(".")),
+        )
     }
 
     /// The built-in default scene.
@@ -247,27 +273,36 @@ impl Scene {
             anyhow!("{name}: {}", e.to_string().trim_end())
         })?;
         let cx = Ctx { name, text };
-        let resolve = |p: &str| -> PathBuf {
+        let resolve = |p: &str| -> Result<PathBuf> {
+            let p = &expand_env(p).map_err(|e| anyhow!("{name}: {e}"))?;
             let pp = Path::new(p);
-            if pp.is_absolute() {
+            Ok(if pp.is_absolute() {
                 pp.to_path_buf()
             } else {
                 dir.join(pp)
-            }
+            })
         };
 
         // Volume.
         let v = &file.volume;
         let mut volume = match (&v.file, &v.generate) {
-            (Some(_), Some(_)) => bail!(cx.err("volume", "generate", "give either `file` or `generate`, not both")),
+            (Some(_), Some(_)) => bail!(cx.err(
+                "volume",
+                "generate",
+                "give either `file` or `generate`, not both"
+            )),
             (None, None) => bail!("{name}: [volume] needs `file` or `generate`"),
             (None, Some(kind)) => {
                 let dims = v.dims.unwrap_or([128, 128, 128]);
-                let g = Generated { kind: *kind, dims, spacing: v.spacing.unwrap_or([1.0; 3]) };
+                let g = Generated {
+                    kind: *kind,
+                    dims,
+                    spacing: v.spacing.unwrap_or([1.0; 3]),
+                };
                 g.build().map_err(|e| cx.err("volume", "dims", e))?
             }
             (Some(f), None) => {
-                let path = resolve(f);
+                let path = resolve(f)?;
                 let raw = match (v.dims, v.dtype) {
                     (Some(dims), Some(dtype)) => Some(RawSpec {
                         dims,
@@ -277,11 +312,17 @@ impl Scene {
                         offset: v.offset.unwrap_or(0),
                     }),
                     (None, None) => None,
-                    _ => bail!(cx.err("volume", "dims", "a headerless raw file needs both `dims` and `dtype`")),
+                    _ => bail!(cx.err(
+                        "volume",
+                        "dims",
+                        "a headerless raw file needs both `dims` and `dtype`"
+                    )),
                 };
-                let mut vol = Volume::open(&path, raw.as_ref()).map_err(|e| cx.err("volume", "file", e))?;
+                let mut vol =
+                    Volume::open(&path, raw.as_ref()).map_err(|e| cx.err("volume", "file", e))?;
                 if let Some(sp) = v.spacing {
-                    crate::volume::check_spacing(&path, sp).map_err(|e| cx.err("volume", "spacing", e))?;
+                    crate::volume::check_spacing(&path, sp)
+                        .map_err(|e| cx.err("volume", "spacing", e))?;
                     vol.spacing = sp;
                 }
                 vol
@@ -290,7 +331,10 @@ impl Scene {
         if volume.name.is_empty() {
             volume.name = name.to_string();
         }
-        let value_map = ValueMap { slope: v.slope.unwrap_or(1.0), intercept: v.intercept.unwrap_or(0.0) };
+        let value_map = ValueMap {
+            slope: v.slope.unwrap_or(1.0),
+            intercept: v.intercept.unwrap_or(0.0),
+        };
         if !(value_map.slope.is_finite() && value_map.slope != 0.0) {
             bail!(cx.err("volume", "slope", "must be finite and non-zero"));
         }
@@ -305,25 +349,44 @@ impl Scene {
 
         // Transfer function.
         let t = &file.transfer_function;
-        let count = [t.preset.is_some(), t.points.is_some(), t.file.is_some()].iter().filter(|&&b| b).count();
+        let count = [t.preset.is_some(), t.points.is_some(), t.file.is_some()]
+            .iter()
+            .filter(|&&b| b)
+            .count();
         if count > 1 {
             bail!("{name}: [transfer_function] give only one of `preset`, `points`, `file`");
         }
         let wl = match (t.window, t.level) {
             (Some(w), Some(l)) => Some((w, l)),
             (None, None) => None,
-            _ => bail!(cx.err("transfer_function", "window", "`window` and `level` go together")),
+            _ => bail!(cx.err(
+                "transfer_function",
+                "window",
+                "`window` and `level` go together"
+            )),
         };
         let tf = if let Some(p) = &t.preset {
             let (pts, w0, l0) = TransferFunction::preset(p, phys_range).ok_or_else(|| {
-                cx.err("transfer_function", "preset", format!("unknown preset '{p}' (known: {})", crate::tf::PRESETS.join(", ")))
+                cx.err(
+                    "transfer_function",
+                    "preset",
+                    format!(
+                        "unknown preset '{p}' (known: {})",
+                        crate::tf::PRESETS.join(", ")
+                    ),
+                )
             })?;
             let (w, l) = wl.unwrap_or((w0, l0));
-            TransferFunction::windowed(&pts, w, l).map_err(|e| cx.err("transfer_function", "window", e))?
+            TransferFunction::windowed(&pts, w, l)
+                .map_err(|e| cx.err("transfer_function", "window", e))?
         } else if let Some(points) = &t.points {
             let pts: Vec<ControlPoint> = points
                 .iter()
-                .map(|p| ControlPoint { value: p[0], color: [p[1], p[2], p[3]], opacity: p[4] })
+                .map(|p| ControlPoint {
+                    value: p[0],
+                    color: [p[1], p[2], p[3]],
+                    opacity: p[4],
+                })
                 .collect();
             match wl {
                 Some((w, l)) => TransferFunction::windowed(&pts, w, l),
@@ -331,9 +394,13 @@ impl Scene {
             }
             .map_err(|e| cx.err("transfer_function", "points", e))?
         } else if let Some(f) = &t.file {
-            let tfp = resolve(f);
-            let mut tf = TransferFunction::from_paraview_json(&tfp, t.name.as_deref(), t.opacity.unwrap_or(0.5))
-                .map_err(|e| cx.err("transfer_function", "file", e))?;
+            let tfp = resolve(f)?;
+            let mut tf = TransferFunction::from_paraview_json(
+                &tfp,
+                t.name.as_deref(),
+                t.opacity.unwrap_or(0.5),
+            )
+            .map_err(|e| cx.err("transfer_function", "file", e))?;
             if let Some((w, l)) = wl {
                 // Re-map the colour map's own range onto the window.
                 let (lo, hi) = tf.domain();
@@ -366,13 +433,24 @@ impl Scene {
             ..d
         };
         if let Err(e) = settings.validate() {
-            let key = ["width", "height", "step", "early_termination", "exposure", "opacity_unit"]
-                .into_iter()
-                .find(|k| e.contains(k))
-                .unwrap_or("width");
+            let key = [
+                "width",
+                "height",
+                "step",
+                "early_termination",
+                "exposure",
+                "opacity_unit",
+            ]
+            .into_iter()
+            .find(|k| e.contains(k))
+            .unwrap_or("width");
             bail!(cx.err("render", key, e));
         }
-        if settings.background.iter().any(|c| !c.is_finite() || *c < 0.0) {
+        if settings
+            .background
+            .iter()
+            .any(|c| !c.is_finite() || *c < 0.0)
+        {
             bail!(cx.err("render", "background", "components must be finite and >= 0"));
         }
 
@@ -409,7 +487,8 @@ impl Scene {
             }
         }
 
-        let camera = camera_from(&file.camera, &volume, 0.0).map_err(|e| cx.err("camera", e.0, e.1))?;
+        let camera =
+            camera_from(&file.camera, &volume, 0.0).map_err(|e| cx.err("camera", e.0, e.1))?;
         Ok(Scene {
             name: name.to_string(),
             volume,
@@ -430,7 +509,11 @@ impl Scene {
 }
 
 /// Builds the camera; errors name the key.
-pub fn camera_from(c: &CameraSection, volume: &Volume, extra_azimuth: f64) -> std::result::Result<Camera, (&'static str, String)> {
+pub fn camera_from(
+    c: &CameraSection,
+    volume: &Volume,
+    extra_azimuth: f64,
+) -> std::result::Result<Camera, (&'static str, String)> {
     let fov = c.fov.unwrap_or(30.0);
     if !(fov > 0.0 && fov < 179.0) {
         return Err(("fov", format!("{fov} must be in (0, 179) degrees")));
@@ -454,12 +537,19 @@ pub fn camera_from(c: &CameraSection, volume: &Volume, extra_azimuth: f64) -> st
         if c.up.is_some() {
             return Err(("up", "`up` is only used with `eye` (look-at mode)".into()));
         }
-        let dist = c.distance.unwrap_or_else(|| 1.05 * radius / (0.5 * fov.to_radians()).sin());
+        let dist = c
+            .distance
+            .unwrap_or_else(|| 1.05 * radius / (0.5 * fov.to_radians()).sin());
         if !(dist > 0.0 && dist.is_finite()) {
             return Err(("distance", format!("{dist} must be positive")));
         }
-        let mut cam =
-            Camera::orbit(target, c.azimuth.unwrap_or(30.0) + extra_azimuth, c.elevation.unwrap_or(20.0), dist, fov);
+        let mut cam = Camera::orbit(
+            target,
+            c.azimuth.unwrap_or(30.0) + extra_azimuth,
+            c.elevation.unwrap_or(20.0),
+            dist,
+            fov,
+        );
         cam.far = dist * 10.0 + 2.0 * radius + 1.0;
         cam
     };

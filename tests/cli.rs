@@ -19,10 +19,17 @@ fn tmp(name: &str) -> PathBuf {
 fn render_default_scene_png_and_exr() {
     for ext in ["png", "exr"] {
         let out = tmp(&format!("default.{ext}"));
-        let o = rtvg().args(["render", "--size", "96x80", "-o"]).arg(&out).output().unwrap();
+        let o = rtvg()
+            .args(["render", "--size", "96x80", "-o"])
+            .arg(&out)
+            .output()
+            .unwrap();
         let stderr = String::from_utf8_lossy(&o.stderr);
         assert!(o.status.success(), "rtvg render failed: {stderr}");
-        assert!(stderr.contains("validation: 0 errors, 0 warnings, 0 performance warnings"), "{stderr}");
+        assert!(
+            stderr.contains("validation: 0 errors, 0 warnings, 0 performance warnings"),
+            "{stderr}"
+        );
         if ext == "png" {
             let img = image::open(&out).unwrap().to_rgba8();
             assert_eq!(img.dimensions(), (96, 80));
@@ -34,7 +41,9 @@ fn render_default_scene_png_and_exr() {
             let img = exr::prelude::read_first_rgba_layer_from_file(
                 &out,
                 |res, _| vec![[0f32; 4]; res.width() * res.height()],
-                |px: &mut Vec<[f32; 4]>, pos, (r, g, b, a): (f32, f32, f32, f32)| px[pos.y() * 96 + pos.x()] = [r, g, b, a],
+                |px: &mut Vec<[f32; 4]>, pos, (r, g, b, a): (f32, f32, f32, f32)| {
+                    px[pos.y() * 96 + pos.x()] = [r, g, b, a]
+                },
             )
             .unwrap();
             let px = &img.layer_data.channel_data.pixels;
@@ -47,36 +56,80 @@ fn render_default_scene_png_and_exr() {
 #[test]
 fn scene_typo_and_bad_values_name_key_and_line() {
     let p = tmp("typo.toml");
-    std::fs::write(&p, "[volume]\ngenerate = { kind = \"sphere\" }\ndims = [8, 8, 8]\n\n[render]\nstpe = 0.5\n").unwrap();
-    let o = rtvg().args(["render", "-o"]).arg(tmp("x.png")).arg(&p).output().unwrap();
+    std::fs::write(
+        &p,
+        "[volume]\ngenerate = { kind = \"sphere\" }\ndims = [8, 8, 8]\n\n[render]\nstpe = 0.5\n",
+    )
+    .unwrap();
+    let o = rtvg()
+        .args(["render", "-o"])
+        .arg(tmp("x.png"))
+        .arg(&p)
+        .output()
+        .unwrap();
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
-    assert!(e.contains("typo.toml") && e.contains("stpe") && e.contains("line 6"), "{e}");
+    assert!(
+        e.contains("typo.toml") && e.contains("stpe") && e.contains("line 6"),
+        "{e}"
+    );
 
-    std::fs::write(&p, "[volume]\ngenerate = { kind = \"sphere\" }\ndims = [8, 8, 8]\n[render]\nstep = -1.0\n").unwrap();
-    let o = rtvg().args(["render", "-o"]).arg(tmp("x.png")).arg(&p).output().unwrap();
+    std::fs::write(
+        &p,
+        "[volume]\ngenerate = { kind = \"sphere\" }\ndims = [8, 8, 8]\n[render]\nstep = -1.0\n",
+    )
+    .unwrap();
+    let o = rtvg()
+        .args(["render", "-o"])
+        .arg(tmp("x.png"))
+        .arg(&p)
+        .output()
+        .unwrap();
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
-    assert!(e.contains("typo.toml") && e.contains("line 5") && e.contains("step"), "{e}");
+    assert!(
+        e.contains("typo.toml") && e.contains("line 5") && e.contains("step"),
+        "{e}"
+    );
 
     std::fs::write(&p, "[volume]\nfile = \"nothere.nrrd\"\n").unwrap();
-    let o = rtvg().args(["render", "-o"]).arg(tmp("x.png")).arg(&p).output().unwrap();
+    let o = rtvg()
+        .args(["render", "-o"])
+        .arg(tmp("x.png"))
+        .arg(&p)
+        .output()
+        .unwrap();
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
     assert!(e.contains("nothere.nrrd") && e.contains("not found"), "{e}");
 
-    std::fs::write(&p, "[volume]\ngenerate = { kind = \"sphere\" }\n[transfer_function]\npreset = \"ct-bones\"\n").unwrap();
-    let o = rtvg().args(["render", "-o"]).arg(tmp("x.png")).arg(&p).output().unwrap();
+    std::fs::write(
+        &p,
+        "[volume]\ngenerate = { kind = \"sphere\" }\n[transfer_function]\npreset = \"ct-bones\"\n",
+    )
+    .unwrap();
+    let o = rtvg()
+        .args(["render", "-o"])
+        .arg(tmp("x.png"))
+        .arg(&p)
+        .output()
+        .unwrap();
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
-    assert!(e.contains("ct-bones") && e.contains("line 4") && e.contains("ct-bone,"), "{e}");
+    assert!(
+        e.contains("ct-bones") && e.contains("line 4") && e.contains("ct-bone,"),
+        "{e}"
+    );
 }
 
 #[test]
 fn info_and_devices() {
     let p = tmp("info.nrrd");
     let v = rtvg::volume::Generated {
-        kind: rtvg::volume::GeneratedKind::Torus { major: 0.5, minor: 0.2 },
+        kind: rtvg::volume::GeneratedKind::Torus {
+            major: 0.5,
+            minor: 0.2,
+        },
         dims: [12, 10, 8],
         spacing: [1.0, 1.0, 2.0],
     }
@@ -86,8 +139,17 @@ fn info_and_devices() {
     let o = rtvg().arg("info").arg(&p).output().unwrap();
     let s = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(s.contains("12 x 10 x 8") && s.contains("f32") && s.contains("1 x 1 x 2") && s.contains("histogram"), "{s}");
-    let o = Command::new(env!("CARGO_BIN_EXE_rtvg")).arg("devices").output().unwrap();
+    assert!(
+        s.contains("12 x 10 x 8")
+            && s.contains("f32")
+            && s.contains("1 x 1 x 2")
+            && s.contains("histogram"),
+        "{s}"
+    );
+    let o = Command::new(env!("CARGO_BIN_EXE_rtvg"))
+        .arg("devices")
+        .output()
+        .unwrap();
     assert!(o.status.success());
     assert!(String::from_utf8_lossy(&o.stdout).contains("usable"));
 }
@@ -96,7 +158,9 @@ fn info_and_devices() {
 fn bench_prints_table_and_csv() {
     let csv = tmp("bench.csv");
     let o = rtvg()
-        .args(["bench", "--size", "48x48", "--steps", "1,2", "--frames", "2", "--warmup", "1", "--csv"])
+        .args([
+            "bench", "--size", "48x48", "--steps", "1,2", "--frames", "2", "--warmup", "1", "--csv",
+        ])
         .arg(&csv)
         .output()
         .unwrap();

@@ -12,12 +12,24 @@ use rtvg::volume::{Generated, GeneratedKind, Volume, VoxelData};
 use std::path::Path;
 
 fn ml(dims: [usize; 3], spacing: [f64; 3]) -> Volume {
-    Generated { kind: GeneratedKind::MarschnerLobb, dims, spacing }.build().unwrap()
+    Generated {
+        kind: GeneratedKind::MarschnerLobb,
+        dims,
+        spacing,
+    }
+    .build()
+    .unwrap()
 }
 
 fn orbit(v: &Volume, az: f64, el: f64) -> Camera {
     let r = 0.5 * v.extent().length();
-    Camera::orbit(DVec3::ZERO, az, el, 1.1 * r / (15f64.to_radians()).sin(), 30.0)
+    Camera::orbit(
+        DVec3::ZERO,
+        az,
+        el,
+        1.1 * r / (15f64.to_radians()).sin(),
+        30.0,
+    )
 }
 
 // Parity tolerances for the GPU against the reference sampling the same
@@ -40,7 +52,11 @@ const PARITY_RMSE: f64 = 2e-3;
 const PARITY_P99: f64 = 5e-3;
 
 fn discrete(step: f64) -> ReferenceOptions {
-    ReferenceOptions { discrete: Some(step), threads: 2, ..Default::default() }
+    ReferenceOptions {
+        discrete: Some(step),
+        threads: 2,
+        ..Default::default()
+    }
 }
 
 #[test]
@@ -55,10 +71,18 @@ fn dvr_matches_reference_marschner_lobb_unshaded_and_shaded() {
         let case = Case::new(&v, &tf, orbit(&v, 30.0, 20.0), s);
         let out = case.render(&mut r);
         let st = stats(diffs(&out, &case.reference(&discrete(0.5))));
-        eprintln!("ML shading={shading}: rmse {:.2e} p99 {:.2e} max {:.2e}", st.rmse, st.p99, st.max);
+        eprintln!(
+            "ML shading={shading}: rmse {:.2e} p99 {:.2e} max {:.2e}",
+            st.rmse, st.p99, st.max
+        );
         assert!(out.hdr.iter().any(|p| p[3] > 0.2), "image is empty");
         // Shading multiplies colours by at most ka + kd + ks = 1.25: same bounds.
-        assert!(st.rmse < PARITY_RMSE && st.p99 < PARITY_P99, "rmse {} p99 {}", st.rmse, st.p99);
+        assert!(
+            st.rmse < PARITY_RMSE && st.p99 < PARITY_P99,
+            "rmse {} p99 {}",
+            st.rmse,
+            st.p99
+        );
     }
     drop(r);
     finish(gpu);
@@ -87,17 +111,56 @@ fn mip_matches_reference() {
 fn every_voxel_type_and_anisotropic_spacing() {
     let gpu = gpu();
     let base = ml([29, 23, 37], [1.0, 2.0, 0.5]);
-    let VoxelData::F32(f) = &base.data else { unreachable!() };
+    let VoxelData::F32(f) = &base.data else {
+        unreachable!()
+    };
     let p = Path::new("test");
     // The same field stored four ways; the value map takes stored values
     // back to [0, 1] so one TF serves all.
     let vols: Vec<(Volume, ValueMap)> = vec![
-        (Volume::new(p, base.dims, base.spacing, VoxelData::U8(f.iter().map(|x| (x * 255.0).round() as u8).collect())).unwrap(),
-         ValueMap { slope: 1.0 / 255.0, intercept: 0.0 }),
-        (Volume::new(p, base.dims, base.spacing, VoxelData::U16(f.iter().map(|x| (x * 65535.0).round() as u16).collect())).unwrap(),
-         ValueMap { slope: 1.0 / 65535.0, intercept: 0.0 }),
-        (Volume::new(p, base.dims, base.spacing, VoxelData::I16(f.iter().map(|x| (x * 60000.0 - 30000.0).round() as i16).collect())).unwrap(),
-         ValueMap { slope: 1.0 / 60000.0, intercept: 0.5 }),
+        (
+            Volume::new(
+                p,
+                base.dims,
+                base.spacing,
+                VoxelData::U8(f.iter().map(|x| (x * 255.0).round() as u8).collect()),
+            )
+            .unwrap(),
+            ValueMap {
+                slope: 1.0 / 255.0,
+                intercept: 0.0,
+            },
+        ),
+        (
+            Volume::new(
+                p,
+                base.dims,
+                base.spacing,
+                VoxelData::U16(f.iter().map(|x| (x * 65535.0).round() as u16).collect()),
+            )
+            .unwrap(),
+            ValueMap {
+                slope: 1.0 / 65535.0,
+                intercept: 0.0,
+            },
+        ),
+        (
+            Volume::new(
+                p,
+                base.dims,
+                base.spacing,
+                VoxelData::I16(
+                    f.iter()
+                        .map(|x| (x * 60000.0 - 30000.0).round() as i16)
+                        .collect(),
+                ),
+            )
+            .unwrap(),
+            ValueMap {
+                slope: 1.0 / 60000.0,
+                intercept: 0.5,
+            },
+        ),
         (base.clone(), ValueMap::default()),
     ];
     let tf = smooth_tf(0.0, 1.0, 0.4);
@@ -108,8 +171,18 @@ fn every_voxel_type_and_anisotropic_spacing() {
         let out = case.render(&mut r);
         let st = stats(diffs(&out, &case.reference(&discrete(0.5))));
         eprintln!("{}: rmse {:.2e} p99 {:.2e}", v.dtype(), st.rmse, st.p99);
-        assert!(out.hdr.iter().any(|p| p[3] > 0.1), "{}: empty image", v.dtype());
-        assert!(st.rmse < PARITY_RMSE && st.p99 < PARITY_P99, "{}: rmse {} p99 {}", v.dtype(), st.rmse, st.p99);
+        assert!(
+            out.hdr.iter().any(|p| p[3] > 0.1),
+            "{}: empty image",
+            v.dtype()
+        );
+        assert!(
+            st.rmse < PARITY_RMSE && st.p99 < PARITY_P99,
+            "{}: rmse {} p99 {}",
+            v.dtype(),
+            st.rmse,
+            st.p99
+        );
     }
     finish(gpu);
 }
@@ -132,11 +205,25 @@ fn slab_transmittance_camera_outside_on_face_and_inside() {
     // plus f32 rounding (1e-5).
     let gpu = gpu();
     for spacing in [[1.0, 1.0, 1.0], [1.0, 2.0, 0.5]] {
-        let v = Generated { kind: GeneratedKind::Slab { density: 1.0 }, dims: [16, 12, 20], spacing }.build().unwrap();
+        let v = Generated {
+            kind: GeneratedKind::Slab { density: 1.0 },
+            dims: [16, 12, 20],
+            spacing,
+        }
+        .build()
+        .unwrap();
         let a = 0.1;
         let tf = TransferFunction::new(vec![
-            ControlPoint { value: 0.0, color: [1.0; 3], opacity: a },
-            ControlPoint { value: 2.0, color: [1.0; 3], opacity: a },
+            ControlPoint {
+                value: 0.0,
+                color: [1.0; 3],
+                opacity: a,
+            },
+            ControlPoint {
+                value: 2.0,
+                color: [1.0; 3],
+                opacity: a,
+            },
         ])
         .unwrap();
         let mut r = Renderer::new(&gpu, &v).unwrap();
@@ -147,7 +234,14 @@ fn slab_transmittance_camera_outside_on_face_and_inside() {
         let mut centre_alpha = Vec::new();
         for ex in [3.0, 1.5, 1.0 + 1e-4, 1.0, 1.0 - 1e-4, 0.5, 0.0] {
             let eye = DVec3::new(ex * half, 0.3, -0.2);
-            let mut cam = Camera { eye, target: eye - DVec3::new(1.0, 0.1, 0.05), up: DVec3::Z, fov_y: 60.0, near: 1e-3, far: 1e3 };
+            let mut cam = Camera {
+                eye,
+                target: eye - DVec3::new(1.0, 0.1, 0.05),
+                up: DVec3::Z,
+                fov_y: 60.0,
+                near: 1e-3,
+                far: 1e3,
+            };
             cam.far = 1e3;
             let mut s = settings(w, h, 0.5);
             s.opacity_unit = Some(1.0);
@@ -176,18 +270,28 @@ fn slab_transmittance_camera_outside_on_face_and_inside() {
                             // White emission: colour equals alpha.
                             assert!((g[0] - g[3]).abs() < 1e-5);
                         }
-                        None => assert!(g[3] <= 1e-6, "eye x {ex}: pixel ({x},{y}) outside the box has alpha {}", g[3]),
+                        None => assert!(
+                            g[3] <= 1e-6,
+                            "eye x {ex}: pixel ({x},{y}) outside the box has alpha {}",
+                            g[3]
+                        ),
                     }
                 }
             }
-            assert_eq!(holes, 0, "eye x {ex}: pixels with no volume where the ray crosses it");
+            assert_eq!(
+                holes, 0,
+                "eye x {ex}: pixels with no volume where the ray crosses it"
+            );
             centre_alpha.push(out.hdr[((h / 2) * w + w / 2) as usize][3] as f64);
         }
         // Continuity as the camera crosses the face: the steps 1+1e-4 -> 1 ->
         // 1-1e-4 change the chord by 1e-4 * half, so alpha may change by at
         // most one sample's opacity (a sample entering) plus that.
         for k in 2..4 {
-            assert!((centre_alpha[k] - centre_alpha[k + 1]).abs() < 0.06, "jump at the face: {centre_alpha:?}");
+            assert!(
+                (centre_alpha[k] - centre_alpha[k + 1]).abs() < 0.06,
+                "jump at the face: {centre_alpha:?}"
+            );
         }
         drop(r);
     }
@@ -205,19 +309,48 @@ fn jittered_and_preintegrated_converge_to_continuous_reference() {
     // sharp TF peak: the case pre-integration is for (high frequencies from
     // the TF, not from the data). Point sampling at large steps misses the
     // peak; the table integrates it.
-    let v = Generated { kind: GeneratedKind::Sphere { radius: 0.6 }, dims: [40; 3], spacing: [1.0; 3] }.build().unwrap();
+    let v = Generated {
+        kind: GeneratedKind::Sphere { radius: 0.6 },
+        dims: [40; 3],
+        spacing: [1.0; 3],
+    }
+    .build()
+    .unwrap();
     let tf = TransferFunction::new(vec![
-        ControlPoint { value: -0.2, color: [0.2, 0.3, 0.9], opacity: 0.02 },
-        ControlPoint { value: -0.03, color: [0.2, 0.3, 0.9], opacity: 0.02 },
-        ControlPoint { value: 0.0, color: [1.0, 0.8, 0.3], opacity: 0.7 },
-        ControlPoint { value: 0.03, color: [0.2, 0.3, 0.9], opacity: 0.0 },
-        ControlPoint { value: 1.0, color: [0.2, 0.3, 0.9], opacity: 0.0 },
+        ControlPoint {
+            value: -0.2,
+            color: [0.2, 0.3, 0.9],
+            opacity: 0.02,
+        },
+        ControlPoint {
+            value: -0.03,
+            color: [0.2, 0.3, 0.9],
+            opacity: 0.02,
+        },
+        ControlPoint {
+            value: 0.0,
+            color: [1.0, 0.8, 0.3],
+            opacity: 0.7,
+        },
+        ControlPoint {
+            value: 0.03,
+            color: [0.2, 0.3, 0.9],
+            opacity: 0.0,
+        },
+        ControlPoint {
+            value: 1.0,
+            color: [0.2, 0.3, 0.9],
+            opacity: 0.0,
+        },
     ])
     .unwrap();
     let mut r = Renderer::new(&gpu, &v).unwrap();
     let cam = orbit(&v, 20.0, 30.0);
-    let reference = Case::new(&v, &tf, cam, settings(48, 48, 1.0))
-        .reference(&ReferenceOptions { field: FieldSource::Trilinear, threads: 2, ..Default::default() });
+    let reference = Case::new(&v, &tf, cam, settings(48, 48, 1.0)).reference(&ReferenceOptions {
+        field: FieldSource::Trilinear,
+        threads: 2,
+        ..Default::default()
+    });
     let mut err = |step: f64, pre: bool, jitter: bool| {
         let mut s = settings(48, 48, step);
         s.preintegrated = pre;
@@ -230,7 +363,10 @@ fn jittered_and_preintegrated_converge_to_continuous_reference() {
     let e_jit = err(0.25, false, true);
     eprintln!("rmse: point 0.25 {e_small:.4}, point 2.0 {e_large:.4}, preint 2.0 {e_pre:.4}, jittered 0.25 {e_jit:.4}");
     assert!(e_small < 0.5 * e_large, "error does not fall with the step");
-    assert!(e_pre < 0.5 * e_large, "pre-integration does not beat point sampling at step 2");
+    assert!(
+        e_pre < 0.5 * e_large,
+        "pre-integration does not beat point sampling at step 2"
+    );
     // Jitter trades the bias for noise of the same order: within 2x.
     assert!(e_jit < 2.0 * e_small + 1e-3);
     drop(r);
@@ -242,7 +378,13 @@ fn tiny_volume_and_transparent_and_opaque_tfs() {
     let gpu = gpu();
     // A 1x1x1 volume, a 2x1x1 one: clamp-to-edge everywhere, no NaN.
     for dims in [[1, 1, 1], [2, 1, 1], [1, 3, 1]] {
-        let v = Volume::new(Path::new("tiny"), dims, [1.0; 3], VoxelData::F32(vec![0.7; dims[0] * dims[1] * dims[2]])).unwrap();
+        let v = Volume::new(
+            Path::new("tiny"),
+            dims,
+            [1.0; 3],
+            VoxelData::F32(vec![0.7; dims[0] * dims[1] * dims[2]]),
+        )
+        .unwrap();
         let tf = smooth_tf(0.0, 1.0, 0.5);
         let mut r = Renderer::new(&gpu, &v).unwrap();
         let mut s = settings(16, 16, 0.5);
@@ -256,19 +398,36 @@ fn tiny_volume_and_transparent_and_opaque_tfs() {
     let v = ml([24, 24, 24], [1.0; 3]);
     let mut r = Renderer::new(&gpu, &v).unwrap();
     // Fully transparent TF: nothing.
-    let clear = TransferFunction::new(vec![ControlPoint { value: 0.0, color: [1.0; 3], opacity: 0.0 }]).unwrap();
+    let clear = TransferFunction::new(vec![ControlPoint {
+        value: 0.0,
+        color: [1.0; 3],
+        opacity: 0.0,
+    }])
+    .unwrap();
     let out = Case::new(&v, &clear, orbit(&v, 0.0, 0.0), settings(24, 24, 0.5)).render(&mut r);
     assert!(out.hdr.iter().all(|p| p[3] == 0.0 && p[0] == 0.0));
     // Fully opaque TF: every ray that enters is opaque after its first
     // sample; with early termination rays take exactly one sample.
-    let opaque = TransferFunction::new(vec![ControlPoint { value: 0.0, color: [0.5; 3], opacity: 1.0 }]).unwrap();
+    let opaque = TransferFunction::new(vec![ControlPoint {
+        value: 0.0,
+        color: [0.5; 3],
+        opacity: 1.0,
+    }])
+    .unwrap();
     let mut s = settings(24, 24, 0.5);
     s.early_termination = 0.99;
     s.shading = true;
     let out = Case::new(&v, &opaque, orbit(&v, 0.0, 0.0), s).render(&mut r);
-    let hit: Vec<_> = out.hdr.iter().zip(&out.samples).filter(|(p, _)| p[3] > 0.0).collect();
+    let hit: Vec<_> = out
+        .hdr
+        .iter()
+        .zip(&out.samples)
+        .filter(|(p, _)| p[3] > 0.0)
+        .collect();
     assert!(!hit.is_empty());
-    assert!(hit.iter().all(|(p, &n)| p[3] == 1.0 && n == 1 && p.iter().all(|c| c.is_finite())));
+    assert!(hit
+        .iter()
+        .all(|(p, &n)| p[3] == 1.0 && n == 1 && p.iter().all(|c| c.is_finite())));
     drop(r);
     finish(gpu);
 }

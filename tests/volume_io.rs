@@ -15,7 +15,13 @@ fn sample() -> Volume {
     // Distinct values per voxel so any axis or byte-order mix-up shows.
     let dims = [5, 4, 3];
     let data: Vec<i16> = (0..60).map(|i| (i * 523 - 15000) as i16).collect();
-    Volume::new(Path::new("sample"), dims, [0.5, 1.5, 2.0], VoxelData::I16(data)).unwrap()
+    Volume::new(
+        Path::new("sample"),
+        dims,
+        [0.5, 1.5, 2.0],
+        VoxelData::I16(data),
+    )
+    .unwrap()
 }
 
 fn same(a: &Volume, b: &Volume) {
@@ -54,7 +60,10 @@ fn nrrd_raw_and_gzip_roundtrip() {
 fn nrrd_detached_big_endian_space_directions() {
     let v = sample();
     let raw = tmp("det.raw");
-    let be: Vec<u8> = (0..60).map(|i| v.data.get(i) as i16).flat_map(|x| x.to_be_bytes()).collect();
+    let be: Vec<u8> = (0..60)
+        .map(|i| v.data.get(i) as i16)
+        .flat_map(|x| x.to_be_bytes())
+        .collect();
     std::fs::write(&raw, be).unwrap();
     let hdr = tmp("det.nhdr");
     std::fs::write(
@@ -94,10 +103,22 @@ fn raw_with_sidecar_and_cli_spec_all_types() {
     let dims = [3, 2, 2];
     let n = 12;
     for (dtype, data) in [
-        (DType::U8, VoxelData::U8((0..n).map(|i| (i * 20) as u8).collect())),
-        (DType::U16, VoxelData::U16((0..n).map(|i| (i * 5000) as u16).collect())),
-        (DType::I16, VoxelData::I16((0..n).map(|i| (i * 3000 - 20000) as i16).collect())),
-        (DType::F32, VoxelData::F32((0..n).map(|i| i as f32 * 0.25 - 1.0).collect())),
+        (
+            DType::U8,
+            VoxelData::U8((0..n).map(|i| (i * 20) as u8).collect()),
+        ),
+        (
+            DType::U16,
+            VoxelData::U16((0..n).map(|i| (i * 5000) as u16).collect()),
+        ),
+        (
+            DType::I16,
+            VoxelData::I16((0..n).map(|i| (i * 3000 - 20000) as i16).collect()),
+        ),
+        (
+            DType::F32,
+            VoxelData::F32((0..n).map(|i| i as f32 * 0.25 - 1.0).collect()),
+        ),
     ] {
         let v = Volume::new(Path::new("x"), dims, [1.0, 2.0, 3.0], data).unwrap();
         let p = tmp(&format!("r_{dtype}.raw"));
@@ -108,7 +129,13 @@ fn raw_with_sidecar_and_cli_spec_all_types() {
         )
         .unwrap();
         same(&v, &Volume::open(&p, None).unwrap());
-        let spec = RawSpec { dims, dtype, spacing: [1.0, 2.0, 3.0], endian: "little".into(), offset: 0 };
+        let spec = RawSpec {
+            dims,
+            dtype,
+            spacing: [1.0, 2.0, 3.0],
+            endian: "little".into(),
+            offset: 0,
+        };
         same(&v, &Volume::open(&p, Some(&spec)).unwrap());
     }
 }
@@ -140,26 +167,50 @@ fn bad_inputs_give_clear_errors() {
     let g = std::fs::read(&p).unwrap();
     std::fs::write(&p, &g[..g.len() - 20]).unwrap();
     let e = err_of(&p);
-    assert!(e.contains("gz.nrrd") && (e.contains("truncated") || e.contains("corrupt")), "{e}");
+    assert!(
+        e.contains("gz.nrrd") && (e.contains("truncated") || e.contains("corrupt")),
+        "{e}"
+    );
 
     let header = |name: &str, body: &str| {
         let p = tmp(name);
         std::fs::write(&p, format!("NRRD0004\n{body}\n\n")).unwrap();
         p
     };
-    let e = err_of(&header("type.nrrd", "type: double\ndimension: 3\nsizes: 2 2 2\nencoding: raw"));
+    let e = err_of(&header(
+        "type.nrrd",
+        "type: double\ndimension: 3\nsizes: 2 2 2\nencoding: raw",
+    ));
     assert!(e.contains("type.nrrd") && e.contains("double"), "{e}");
-    let e = err_of(&header("zero.nrrd", "type: uchar\ndimension: 3\nsizes: 4 0 4\nencoding: raw"));
+    let e = err_of(&header(
+        "zero.nrrd",
+        "type: uchar\ndimension: 3\nsizes: 4 0 4\nencoding: raw",
+    ));
     assert!(e.contains("zero.nrrd") && e.contains("zero"), "{e}");
-    let e = err_of(&header("absurd.nrrd", "type: uchar\ndimension: 3\nsizes: 100000 2 2\nencoding: raw"));
+    let e = err_of(&header(
+        "absurd.nrrd",
+        "type: uchar\ndimension: 3\nsizes: 100000 2 2\nencoding: raw",
+    ));
     assert!(e.contains("absurd.nrrd") && e.contains("exceeds"), "{e}");
-    let e = err_of(&header("huge.nrrd", "type: float\ndimension: 3\nsizes: 65536 65536 65536\nencoding: raw"));
+    let e = err_of(&header(
+        "huge.nrrd",
+        "type: float\ndimension: 3\nsizes: 65536 65536 65536\nencoding: raw",
+    ));
     assert!(e.contains("huge.nrrd") && e.contains("memory"), "{e}");
-    let e = err_of(&header("enc.nrrd", "type: uchar\ndimension: 3\nsizes: 2 2 2\nencoding: bzip2"));
+    let e = err_of(&header(
+        "enc.nrrd",
+        "type: uchar\ndimension: 3\nsizes: 2 2 2\nencoding: bzip2",
+    ));
     assert!(e.contains("enc.nrrd") && e.contains("bzip2"), "{e}");
-    let e = err_of(&header("sp.nrrd", "type: uchar\ndimension: 3\nsizes: 2 2 2\nspacings: 1 -2 1\nencoding: raw"));
+    let e = err_of(&header(
+        "sp.nrrd",
+        "type: uchar\ndimension: 3\nsizes: 2 2 2\nspacings: 1 -2 1\nencoding: raw",
+    ));
     assert!(e.contains("sp.nrrd") && e.contains("spacing"), "{e}");
-    let e = err_of(&header("dim2.nrrd", "type: uchar\ndimension: 2\nsizes: 2 2\nencoding: raw"));
+    let e = err_of(&header(
+        "dim2.nrrd",
+        "type: uchar\ndimension: 2\nsizes: 2 2\nencoding: raw",
+    ));
     assert!(e.contains("dim2.nrrd") && e.contains("3D"), "{e}");
     let p = tmp("magic.nrrd");
     std::fs::write(&p, "hello\n").unwrap();
@@ -168,7 +219,8 @@ fn bad_inputs_give_clear_errors() {
     // NaN / Inf voxels.
     let p = tmp("nan.nrrd");
     let mut f = std::fs::File::create(&p).unwrap();
-    f.write_all(b"NRRD0004\ntype: float\ndimension: 3\nsizes: 2 1 1\nencoding: raw\n\n").unwrap();
+    f.write_all(b"NRRD0004\ntype: float\ndimension: 3\nsizes: 2 1 1\nencoding: raw\n\n")
+        .unwrap();
     f.write_all(&1.0f32.to_le_bytes()).unwrap();
     f.write_all(&f32::NAN.to_le_bytes()).unwrap();
     drop(f);
@@ -180,21 +232,39 @@ fn bad_inputs_give_clear_errors() {
     let p = tmp("what.bin");
     std::fs::write(&p, [0u8; 8]).unwrap();
     assert!(err_of(&p).contains("--dims"));
-    let spec = RawSpec { dims: [3, 3, 3], dtype: DType::U8, spacing: [1.0; 3], endian: "little".into(), offset: 0 };
+    let spec = RawSpec {
+        dims: [3, 3, 3],
+        dtype: DType::U8,
+        spacing: [1.0; 3],
+        endian: "little".into(),
+        offset: 0,
+    };
     let e = Volume::open(&p, Some(&spec)).unwrap_err().to_string();
     assert!(e.contains("what.bin") && e.contains("size mismatch"), "{e}");
 
     // MHD with a missing data file and a bad ElementType.
     let p = tmp("bad.mhd");
-    std::fs::write(&p, "NDims = 3\nDimSize = 2 2 2\nElementType = MET_DOUBLE\nElementDataFile = nothere.raw\n").unwrap();
+    std::fs::write(
+        &p,
+        "NDims = 3\nDimSize = 2 2 2\nElementType = MET_DOUBLE\nElementDataFile = nothere.raw\n",
+    )
+    .unwrap();
     assert!(err_of(&p).contains("MET_DOUBLE"));
-    std::fs::write(&p, "NDims = 3\nDimSize = 2 2 2\nElementType = MET_UCHAR\nElementDataFile = nothere.raw\n").unwrap();
+    std::fs::write(
+        &p,
+        "NDims = 3\nDimSize = 2 2 2\nElementType = MET_UCHAR\nElementDataFile = nothere.raw\n",
+    )
+    .unwrap();
     assert!(err_of(&p).contains("nothere.raw"));
 }
 
 #[test]
 fn generated_fields_are_exact_at_voxel_centres() {
-    let g = Generated { kind: GeneratedKind::Sphere { radius: 0.5 }, dims: [8, 8, 8], spacing: [1.0; 3] };
+    let g = Generated {
+        kind: GeneratedKind::Sphere { radius: 0.5 },
+        dims: [8, 8, 8],
+        spacing: [1.0; 3],
+    };
     let v = g.build().unwrap();
     // Voxel (4,4,4) centre is at world (0.5, 0.5, 0.5): q = 2p/8 = 0.125.
     let q = (3.0f64 * 0.125 * 0.125).sqrt();
@@ -202,9 +272,21 @@ fn generated_fields_are_exact_at_voxel_centres() {
     // Trilinear at a voxel centre returns the voxel.
     let p = glam::DVec3::new(0.5, 0.5, 0.5);
     assert!((v.sample(p) - v.voxel(4, 4, 4)).abs() < 1e-12);
-    let ml = Generated { kind: GeneratedKind::MarschnerLobb, dims: [16; 3], spacing: [1.0; 3] }.build().unwrap();
+    let ml = Generated {
+        kind: GeneratedKind::MarschnerLobb,
+        dims: [16; 3],
+        spacing: [1.0; 3],
+    }
+    .build()
+    .unwrap();
     assert!(ml.range.0 >= 0.0 && ml.range.1 <= 1.0);
-    let sl = Generated { kind: GeneratedKind::SheppLogan, dims: [32; 3], spacing: [1.0; 3] }.build().unwrap();
+    let sl = Generated {
+        kind: GeneratedKind::SheppLogan,
+        dims: [32; 3],
+        spacing: [1.0; 3],
+    }
+    .build()
+    .unwrap();
     assert!(sl.range.1 > 0.9 && sl.range.0 >= -1e-6);
 }
 
@@ -213,7 +295,10 @@ fn shared_data_volumes_load_when_present() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
     let p = dir.join("ironprot.nrrd");
     if !p.exists() {
-        eprintln!("skipped: {} is absent (the same reader paths are covered on generated files above)", p.display());
+        eprintln!(
+            "skipped: {} is absent (the same reader paths are covered on generated files above)",
+            p.display()
+        );
         return;
     }
     let v = Volume::open(&p, None).unwrap();

@@ -68,7 +68,9 @@ unsafe extern "system" fn debug_callback(
     let msg = if data.is_null() || (*data).p_message.is_null() {
         String::from("(no message)")
     } else {
-        CStr::from_ptr((*data).p_message).to_string_lossy().into_owned()
+        CStr::from_ptr((*data).p_message)
+            .to_string_lossy()
+            .into_owned()
     };
     let kind = if severity.contains(vk::DebugUtilsMessageSeverityFlagsEXT::ERROR) {
         counters.errors.fetch_add(1, Ordering::SeqCst);
@@ -161,7 +163,8 @@ fn rank(t: vk::PhysicalDeviceType) -> u32 {
 unsafe fn check_support(instance: &ash::Instance, pd: vk::PhysicalDevice) -> Result<u32, String> {
     let props = instance.get_physical_device_properties(pd);
     if vk::api_version_major(props.api_version) < 1
-        || (vk::api_version_major(props.api_version) == 1 && vk::api_version_minor(props.api_version) < 3)
+        || (vk::api_version_major(props.api_version) == 1
+            && vk::api_version_minor(props.api_version) < 3)
     {
         return Err("Vulkan 1.3".into());
     }
@@ -180,7 +183,10 @@ unsafe fn check_support(instance: &ash::Instance, pd: vk::PhysicalDevice) -> Res
     let families = instance.get_physical_device_queue_family_properties(pd);
     families
         .iter()
-        .position(|f| f.queue_flags.contains(vk::QueueFlags::GRAPHICS | vk::QueueFlags::COMPUTE))
+        .position(|f| {
+            f.queue_flags
+                .contains(vk::QueueFlags::GRAPHICS | vk::QueueFlags::COMPUTE)
+        })
         .map(|i| i as u32)
         .ok_or_else(|| "a graphics+compute queue".to_string())
 }
@@ -200,9 +206,11 @@ unsafe fn create_instance(entry: &ash::Entry, validate: bool) -> GpuResult<ash::
         let available = entry
             .enumerate_instance_layer_properties()
             .map_err(vk_err("enumerating instance layers"))?;
-        let found = available
-            .iter()
-            .any(|l| l.layer_name_as_c_str().map(|n| n == VALIDATION_LAYER).unwrap_or(false));
+        let found = available.iter().any(|l| {
+            l.layer_name_as_c_str()
+                .map(|n| n == VALIDATION_LAYER)
+                .unwrap_or(false)
+        });
         if !found {
             return Err(GpuError::NoValidationLayer);
         }
@@ -230,7 +238,9 @@ unsafe fn create_instance(entry: &ash::Entry, validate: bool) -> GpuResult<ash::
     if validate {
         info = info.push_next(&mut features);
     }
-    entry.create_instance(&info, None).map_err(vk_err("creating the Vulkan instance"))
+    entry
+        .create_instance(&info, None)
+        .map_err(vk_err("creating the Vulkan instance"))
 }
 
 /// Lists the physical devices (for `rtvg devices`).
@@ -246,7 +256,11 @@ pub fn list_devices() -> GpuResult<Vec<DeviceInfo>> {
                     let p = instance.get_physical_device_properties(pd);
                     DeviceInfo {
                         index,
-                        name: p.device_name_as_c_str().unwrap_or(c"?").to_string_lossy().into_owned(),
+                        name: p
+                            .device_name_as_c_str()
+                            .unwrap_or(c"?")
+                            .to_string_lossy()
+                            .into_owned(),
                         kind: device_kind(p.device_type).into(),
                         api_version: format!(
                             "{}.{}.{}",
@@ -284,7 +298,11 @@ impl Gpu {
         }
     }
 
-    unsafe fn with_instance(entry: ash::Entry, instance: ash::Instance, opts: &GpuOptions) -> GpuResult<Gpu> {
+    unsafe fn with_instance(
+        entry: ash::Entry,
+        instance: ash::Instance,
+        opts: &GpuOptions,
+    ) -> GpuResult<Gpu> {
         let counters = Box::new(ValidationCounters::default());
         let has_debug_utils = opts.validate
             || entry
@@ -297,12 +315,14 @@ impl Gpu {
                     })
                 })
                 .unwrap_or(false);
-        let debug_instance = has_debug_utils.then(|| ash::ext::debug_utils::Instance::new(&entry, &instance));
+        let debug_instance =
+            has_debug_utils.then(|| ash::ext::debug_utils::Instance::new(&entry, &instance));
         let mut messenger = vk::DebugUtilsMessengerEXT::null();
         if opts.validate {
             let info = vk::DebugUtilsMessengerCreateInfoEXT::default()
                 .message_severity(
-                    vk::DebugUtilsMessageSeverityFlagsEXT::ERROR | vk::DebugUtilsMessageSeverityFlagsEXT::WARNING,
+                    vk::DebugUtilsMessageSeverityFlagsEXT::ERROR
+                        | vk::DebugUtilsMessageSeverityFlagsEXT::WARNING,
                 )
                 .message_type(
                     vk::DebugUtilsMessageTypeFlagsEXT::GENERAL
@@ -319,7 +339,9 @@ impl Gpu {
         }
         let destroy_messenger = |di: &Option<ash::ext::debug_utils::Instance>| {
             if messenger != vk::DebugUtilsMessengerEXT::null() {
-                di.as_ref().unwrap().destroy_debug_utils_messenger(messenger, None);
+                di.as_ref()
+                    .unwrap()
+                    .destroy_debug_utils_messenger(messenger, None);
             }
         };
 
@@ -344,7 +366,9 @@ impl Gpu {
         let chosen = match &opts.device {
             Some(sel) => {
                 let by_index = sel.parse::<usize>().ok().filter(|&i| i < pds.len());
-                let by_name = names.iter().position(|n| n.to_lowercase().contains(&sel.to_lowercase()));
+                let by_name = names
+                    .iter()
+                    .position(|n| n.to_lowercase().contains(&sel.to_lowercase()));
                 match by_index.or(by_name) {
                     Some(i) => i,
                     None => {
@@ -357,7 +381,9 @@ impl Gpu {
                 let mut order: Vec<usize> = (0..pds.len())
                     .filter(|&i| check_support(&instance, pds[i]).is_ok())
                     .collect();
-                order.sort_by_key(|&i| rank(instance.get_physical_device_properties(pds[i]).device_type));
+                order.sort_by_key(|&i| {
+                    rank(instance.get_physical_device_properties(pds[i]).device_type)
+                });
                 match order.first() {
                     Some(&i) => i,
                     None => {
@@ -375,7 +401,10 @@ impl Gpu {
             Ok(q) => q,
             Err(feature) => {
                 destroy_messenger(&debug_instance);
-                return Err(GpuError::Unsupported { device: names[chosen].clone(), feature });
+                return Err(GpuError::Unsupported {
+                    device: names[chosen].clone(),
+                    feature,
+                });
             }
         };
         let properties = instance.get_physical_device_properties(physical);
@@ -403,7 +432,8 @@ impl Gpu {
             }
         };
         let queue = device.get_device_queue(queue_family, 0);
-        let debug_device = has_debug_utils.then(|| ash::ext::debug_utils::Device::new(&instance, &device));
+        let debug_device =
+            has_debug_utils.then(|| ash::ext::debug_utils::Device::new(&instance, &device));
         let allocator = Allocator::new(&AllocatorCreateDesc {
             instance: instance.clone(),
             device: device.clone(),
@@ -416,7 +446,10 @@ impl Gpu {
             buffer_device_address: false,
             allocation_sizes: Default::default(),
         })
-        .map_err(|source| GpuError::Alloc { what: "the allocator".into(), source })?;
+        .map_err(|source| GpuError::Alloc {
+            what: "the allocator".into(),
+            source,
+        })?;
         let pool = device
             .create_command_pool(
                 &vk::CommandPoolCreateInfo::default()
@@ -452,7 +485,9 @@ impl Gpu {
     pub fn set_name<H: vk::Handle>(&self, handle: H, name: &str) {
         if let Some(dd) = &self.debug_device {
             if let Ok(c) = CString::new(name) {
-                let info = vk::DebugUtilsObjectNameInfoEXT::default().object_handle(handle).object_name(&c);
+                let info = vk::DebugUtilsObjectNameInfoEXT::default()
+                    .object_handle(handle)
+                    .object_name(&c);
                 unsafe {
                     let _ = dd.set_debug_utils_object_name(&info);
                 }
@@ -476,7 +511,10 @@ impl Gpu {
     /// resource is dropped — the tests' leak check.
     pub fn live_allocations(&self) -> Vec<(String, u64)> {
         let rep = self.allocator.lock().unwrap().generate_report();
-        rep.allocations.into_iter().map(|a| (a.name, a.size)).collect()
+        rep.allocations
+            .into_iter()
+            .map(|a| (a.name, a.size))
+            .collect()
     }
 
     pub fn validation_enabled(&self) -> bool {
@@ -515,7 +553,8 @@ impl Gpu {
             let result = (|| {
                 d.begin_command_buffer(
                     cmd,
-                    &vk::CommandBufferBeginInfo::default().flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT),
+                    &vk::CommandBufferBeginInfo::default()
+                        .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT),
                 )
                 .map_err(vk_err(pass))?;
                 record(cmd);
@@ -523,7 +562,8 @@ impl Gpu {
                 let cmds = [vk::CommandBufferSubmitInfo::default().command_buffer(cmd)];
                 let submit = [vk::SubmitInfo2::default().command_buffer_infos(&cmds)];
                 let t0 = Instant::now();
-                d.queue_submit2(self.queue, &submit, fence).map_err(vk_err(pass))?;
+                d.queue_submit2(self.queue, &submit, fence)
+                    .map_err(vk_err(pass))?;
                 // A bounded wait: a hung device becomes an error, not a hang.
                 match d.wait_for_fences(&[fence], true, 600_000_000_000) {
                     Ok(()) => Ok(t0.elapsed()),
@@ -550,7 +590,10 @@ impl Drop for GpuShared {
             // gpu-allocator logs them through `log`, which has no sink here.
             if let Ok(a) = self.allocator.lock() {
                 for l in a.generate_report().allocations {
-                    eprintln!("rtvg: leaked GPU allocation '{}' ({} bytes)", l.name, l.size);
+                    eprintln!(
+                        "rtvg: leaked GPU allocation '{}' ({} bytes)",
+                        l.name, l.size
+                    );
                 }
             }
             ManuallyDrop::drop(&mut self.allocator);
@@ -589,17 +632,27 @@ impl Timestamps {
                 .map_err(vk_err("creating the timestamp query pool"))?
         };
         gpu.set_name(pool, "timestamp_queries");
-        Ok(Self { gpu: gpu.clone(), pool, count, labels: Vec::new() })
+        Ok(Self {
+            gpu: gpu.clone(),
+            pool,
+            count,
+            labels: Vec::new(),
+        })
     }
 
     pub fn supported(&self) -> bool {
-        self.gpu.timestamp_valid_bits > 0 && self.gpu.properties.limits.timestamp_compute_and_graphics == vk::TRUE
+        self.gpu.timestamp_valid_bits > 0
+            && self.gpu.properties.limits.timestamp_compute_and_graphics == vk::TRUE
     }
 
     /// Resets all queries; record before the first pass.
     pub fn reset(&mut self, cmd: vk::CommandBuffer) {
         self.labels.clear();
-        unsafe { self.gpu.device.cmd_reset_query_pool(cmd, self.pool, 0, self.count) };
+        unsafe {
+            self.gpu
+                .device
+                .cmd_reset_query_pool(cmd, self.pool, 0, self.count)
+        };
     }
 
     /// Writes the start (`end == false`) or end timestamp of pass `label`.
@@ -621,7 +674,11 @@ impl Timestamps {
         } else {
             vk::PipelineStageFlags2::TOP_OF_PIPE
         };
-        unsafe { self.gpu.device.cmd_write_timestamp2(cmd, stage, self.pool, idx) };
+        unsafe {
+            self.gpu
+                .device
+                .cmd_write_timestamp2(cmd, stage, self.pool, idx)
+        };
     }
 
     /// Per-pass GPU milliseconds, after the submission completed.
@@ -632,9 +689,12 @@ impl Timestamps {
         let n = (self.labels.len() * 2) as usize;
         let mut data = vec![0u64; n];
         let ok = unsafe {
-            self.gpu
-                .device
-                .get_query_pool_results(self.pool, 0, &mut data, vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT)
+            self.gpu.device.get_query_pool_results(
+                self.pool,
+                0,
+                &mut data,
+                vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT,
+            )
         };
         if ok.is_err() {
             return Vec::new();

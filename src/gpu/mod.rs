@@ -18,7 +18,9 @@ pub use resources::*;
 /// Errors the caller cannot foresee: the driver, the device or its memory.
 #[derive(Debug, thiserror::Error)]
 pub enum GpuError {
-    #[error("Vulkan loader not found: {0} (install libvulkan1 and mesa-vulkan-drivers: tools/setup.sh)")]
+    #[error(
+        "Vulkan loader not found: {0} (install libvulkan1 and mesa-vulkan-drivers: tools/setup.sh)"
+    )]
     Loader(String),
     #[error("no Vulkan device found (install mesa-vulkan-drivers for lavapipe: tools/setup.sh)")]
     NoDevice,
@@ -33,7 +35,10 @@ pub enum GpuError {
     #[error("out of GPU memory while {what}")]
     OutOfMemory { what: String },
     #[error("{what}: {result}")]
-    Vk { what: String, result: ash::vk::Result },
+    Vk {
+        what: String,
+        result: ash::vk::Result,
+    },
     #[error("gpu-allocator failed while allocating '{what}': {source}")]
     Alloc {
         what: String,

@@ -55,7 +55,9 @@ fn descriptor_type(k: BindingKind) -> vk::DescriptorType {
 }
 
 fn spirv_words(spv: &[u8]) -> Vec<u32> {
-    spv.chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
+    spv.chunks_exact(4)
+        .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect()
 }
 
 struct ShaderModule<'g> {
@@ -89,7 +91,12 @@ struct Layouts {
     set: vk::DescriptorSet,
 }
 
-unsafe fn make_layouts(gpu: &Gpu, name: &str, kinds: &[BindingKind], stages: vk::ShaderStageFlags) -> GpuResult<Layouts> {
+unsafe fn make_layouts(
+    gpu: &Gpu,
+    name: &str,
+    kinds: &[BindingKind],
+    stages: vk::ShaderStageFlags,
+) -> GpuResult<Layouts> {
     let d = &gpu.device;
     let bindings: Vec<_> = kinds
         .iter()
@@ -103,10 +110,18 @@ unsafe fn make_layouts(gpu: &Gpu, name: &str, kinds: &[BindingKind], stages: vk:
         })
         .collect();
     let set_layout = d
-        .create_descriptor_set_layout(&vk::DescriptorSetLayoutCreateInfo::default().bindings(&bindings), None)
-        .map_err(vk_err(format!("creating descriptor set layout of '{name}'")))?;
+        .create_descriptor_set_layout(
+            &vk::DescriptorSetLayoutCreateInfo::default().bindings(&bindings),
+            None,
+        )
+        .map_err(vk_err(format!(
+            "creating descriptor set layout of '{name}'"
+        )))?;
     let sl = [set_layout];
-    let layout = match d.create_pipeline_layout(&vk::PipelineLayoutCreateInfo::default().set_layouts(&sl), None) {
+    let layout = match d.create_pipeline_layout(
+        &vk::PipelineLayoutCreateInfo::default().set_layouts(&sl),
+        None,
+    ) {
         Ok(l) => l,
         Err(e) => {
             d.destroy_descriptor_set_layout(set_layout, None);
@@ -118,13 +133,24 @@ unsafe fn make_layouts(gpu: &Gpu, name: &str, kinds: &[BindingKind], stages: vk:
         let ty = descriptor_type(k);
         match sizes.iter_mut().find(|s| s.ty == ty) {
             Some(s) => s.descriptor_count += 1,
-            None => sizes.push(vk::DescriptorPoolSize { ty, descriptor_count: 1 }),
+            None => sizes.push(vk::DescriptorPoolSize {
+                ty,
+                descriptor_count: 1,
+            }),
         }
     }
     if sizes.is_empty() {
-        sizes.push(vk::DescriptorPoolSize { ty: vk::DescriptorType::STORAGE_BUFFER, descriptor_count: 1 });
+        sizes.push(vk::DescriptorPoolSize {
+            ty: vk::DescriptorType::STORAGE_BUFFER,
+            descriptor_count: 1,
+        });
     }
-    let pool = match d.create_descriptor_pool(&vk::DescriptorPoolCreateInfo::default().max_sets(1).pool_sizes(&sizes), None) {
+    let pool = match d.create_descriptor_pool(
+        &vk::DescriptorPoolCreateInfo::default()
+            .max_sets(1)
+            .pool_sizes(&sizes),
+        None,
+    ) {
         Ok(p) => p,
         Err(e) => {
             d.destroy_pipeline_layout(layout, None);
@@ -132,7 +158,11 @@ unsafe fn make_layouts(gpu: &Gpu, name: &str, kinds: &[BindingKind], stages: vk:
             return Err(vk_err(format!("creating descriptor pool of '{name}'"))(e));
         }
     };
-    let set = match d.allocate_descriptor_sets(&vk::DescriptorSetAllocateInfo::default().descriptor_pool(pool).set_layouts(&sl)) {
+    let set = match d.allocate_descriptor_sets(
+        &vk::DescriptorSetAllocateInfo::default()
+            .descriptor_pool(pool)
+            .set_layouts(&sl),
+    ) {
         Ok(s) => s[0],
         Err(e) => {
             d.destroy_descriptor_pool(pool, None);
@@ -145,7 +175,12 @@ unsafe fn make_layouts(gpu: &Gpu, name: &str, kinds: &[BindingKind], stages: vk:
     gpu.set_name(layout, &format!("{name} (layout)"));
     gpu.set_name(pool, &format!("{name} (descriptor pool)"));
     gpu.set_name(set, &format!("{name} (descriptor set)"));
-    Ok(Layouts { set_layout, layout, pool, set })
+    Ok(Layouts {
+        set_layout,
+        layout,
+        pool,
+        set,
+    })
 }
 
 unsafe fn destroy_layouts(gpu: &Gpu, l: &Layouts) {
@@ -163,7 +198,11 @@ fn spec_data(spec: &[Spec]) -> SpecData {
     let mut entries = Vec::new();
     let mut data = Vec::new();
     for (i, &(id, v)) in spec.iter().enumerate() {
-        entries.push(vk::SpecializationMapEntry { constant_id: id, offset: (i * 4) as u32, size: 4 });
+        entries.push(vk::SpecializationMapEntry {
+            constant_id: id,
+            offset: (i * 4) as u32,
+            size: 4,
+        });
         data.extend_from_slice(&v.to_le_bytes());
     }
     SpecData { entries, data }
@@ -171,25 +210,39 @@ fn spec_data(spec: &[Spec]) -> SpecData {
 
 impl Pipeline {
     /// A compute pipeline from SPIR-V with the given bindings and constants.
-    pub fn compute(gpu: &Gpu, name: &str, spv: &[u8], kinds: &[BindingKind], spec: &[Spec]) -> GpuResult<Self> {
+    pub fn compute(
+        gpu: &Gpu,
+        name: &str,
+        spv: &[u8],
+        kinds: &[BindingKind],
+        spec: &[Spec],
+    ) -> GpuResult<Self> {
         let module = ShaderModule::new(gpu, name, spv)?;
         unsafe {
             let l = make_layouts(gpu, name, kinds, vk::ShaderStageFlags::COMPUTE)?;
             let sd = spec_data(spec);
-            let si = vk::SpecializationInfo::default().map_entries(&sd.entries).data(&sd.data);
+            let si = vk::SpecializationInfo::default()
+                .map_entries(&sd.entries)
+                .data(&sd.data);
             let stage = vk::PipelineShaderStageCreateInfo::default()
                 .stage(vk::ShaderStageFlags::COMPUTE)
                 .module(module.raw)
                 .name(c"main")
                 .specialization_info(&si);
-            let info = [vk::ComputePipelineCreateInfo::default().stage(stage).layout(l.layout)];
-            let raw = match gpu.device.create_compute_pipelines(vk::PipelineCache::null(), &info, None) {
-                Ok(p) => p[0],
-                Err((_, e)) => {
-                    destroy_layouts(gpu, &l);
-                    return Err(vk_err(format!("creating compute pipeline '{name}'"))(e));
-                }
-            };
+            let info = [vk::ComputePipelineCreateInfo::default()
+                .stage(stage)
+                .layout(l.layout)];
+            let raw =
+                match gpu
+                    .device
+                    .create_compute_pipelines(vk::PipelineCache::null(), &info, None)
+                {
+                    Ok(p) => p[0],
+                    Err((_, e)) => {
+                        destroy_layouts(gpu, &l);
+                        return Err(vk_err(format!("creating compute pipeline '{name}'"))(e));
+                    }
+                };
             gpu.set_name(raw, name);
             Ok(Self {
                 gpu: gpu.clone(),
@@ -220,9 +273,16 @@ impl Pipeline {
         let vmod = ShaderModule::new(gpu, &format!("{name} (vs)"), vs)?;
         let fmod = ShaderModule::new(gpu, &format!("{name} (fs)"), fs)?;
         unsafe {
-            let l = make_layouts(gpu, name, kinds, vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT)?;
+            let l = make_layouts(
+                gpu,
+                name,
+                kinds,
+                vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
+            )?;
             let sd = spec_data(spec);
-            let si = vk::SpecializationInfo::default().map_entries(&sd.entries).data(&sd.data);
+            let si = vk::SpecializationInfo::default()
+                .map_entries(&sd.entries)
+                .data(&sd.data);
             let stages = [
                 vk::PipelineShaderStageCreateInfo::default()
                     .stage(vk::ShaderStageFlags::VERTEX)
@@ -236,14 +296,18 @@ impl Pipeline {
                     .specialization_info(&si),
             ];
             let vi = vk::PipelineVertexInputStateCreateInfo::default();
-            let ia = vk::PipelineInputAssemblyStateCreateInfo::default().topology(vk::PrimitiveTopology::TRIANGLE_LIST);
-            let vp = vk::PipelineViewportStateCreateInfo::default().viewport_count(1).scissor_count(1);
+            let ia = vk::PipelineInputAssemblyStateCreateInfo::default()
+                .topology(vk::PrimitiveTopology::TRIANGLE_LIST);
+            let vp = vk::PipelineViewportStateCreateInfo::default()
+                .viewport_count(1)
+                .scissor_count(1);
             let rs = vk::PipelineRasterizationStateCreateInfo::default()
                 .polygon_mode(vk::PolygonMode::FILL)
                 .cull_mode(desc.cull)
                 .front_face(vk::FrontFace::COUNTER_CLOCKWISE)
                 .line_width(1.0);
-            let ms = vk::PipelineMultisampleStateCreateInfo::default().rasterization_samples(vk::SampleCountFlags::TYPE_1);
+            let ms = vk::PipelineMultisampleStateCreateInfo::default()
+                .rasterization_samples(vk::SampleCountFlags::TYPE_1);
             let ds = vk::PipelineDepthStencilStateCreateInfo::default()
                 .depth_test_enable(desc.depth_test)
                 .depth_write_enable(desc.depth_write)
@@ -276,13 +340,17 @@ impl Pipeline {
                 .dynamic_state(&dy)
                 .layout(l.layout)
                 .push_next(&mut ri)];
-            let raw = match gpu.device.create_graphics_pipelines(vk::PipelineCache::null(), &info, None) {
-                Ok(p) => p[0],
-                Err((_, e)) => {
-                    destroy_layouts(gpu, &l);
-                    return Err(vk_err(format!("creating graphics pipeline '{name}'"))(e));
-                }
-            };
+            let raw =
+                match gpu
+                    .device
+                    .create_graphics_pipelines(vk::PipelineCache::null(), &info, None)
+                {
+                    Ok(p) => p[0],
+                    Err((_, e)) => {
+                        destroy_layouts(gpu, &l);
+                        return Err(vk_err(format!("creating graphics pipeline '{name}'"))(e));
+                    }
+                };
             gpu.set_name(raw, name);
             Ok(Self {
                 gpu: gpu.clone(),
@@ -301,7 +369,12 @@ impl Pipeline {
     /// Points the descriptor set at `binds` (binding i = binds[i]). Only call
     /// while no submitted work uses this pipeline (rtvg waits per submit).
     pub fn bind_resources(&self, binds: &[Bind]) {
-        assert_eq!(binds.len(), self.kinds.len(), "pipeline '{}': binding count mismatch", self.name);
+        assert_eq!(
+            binds.len(),
+            self.kinds.len(),
+            "pipeline '{}': binding count mismatch",
+            self.name
+        );
         let mut buf_infos = Vec::new();
         let mut img_infos = Vec::new();
         for b in binds {
@@ -323,12 +396,20 @@ impl Pipeline {
                 .descriptor_type(descriptor_type(k));
             let w = match b {
                 Bind::Buffer(_) => {
-                    assert!(k != BindingKind::StorageImage, "pipeline '{}': binding {i} wants an image", self.name);
+                    assert!(
+                        k != BindingKind::StorageImage,
+                        "pipeline '{}': binding {i} wants an image",
+                        self.name
+                    );
                     bi += 1;
                     w.buffer_info(&buf_infos[bi - 1])
                 }
                 Bind::Image(_) => {
-                    assert!(k == BindingKind::StorageImage, "pipeline '{}': binding {i} wants a buffer", self.name);
+                    assert!(
+                        k == BindingKind::StorageImage,
+                        "pipeline '{}': binding {i} wants a buffer",
+                        self.name
+                    );
                     ii += 1;
                     w.image_info(&img_infos[ii - 1])
                 }
@@ -341,10 +422,17 @@ impl Pipeline {
     /// Binds the pipeline and its descriptor set.
     pub fn bind(&self, cmd: vk::CommandBuffer) {
         unsafe {
-            self.gpu.device.cmd_bind_pipeline(cmd, self.bind_point, self.raw);
             self.gpu
                 .device
-                .cmd_bind_descriptor_sets(cmd, self.bind_point, self.layout, 0, &[self.set], &[]);
+                .cmd_bind_pipeline(cmd, self.bind_point, self.raw);
+            self.gpu.device.cmd_bind_descriptor_sets(
+                cmd,
+                self.bind_point,
+                self.layout,
+                0,
+                &[self.set],
+                &[],
+            );
         }
     }
 }
@@ -355,7 +443,12 @@ impl Drop for Pipeline {
             self.gpu.device.destroy_pipeline(self.raw, None);
             destroy_layouts(
                 &self.gpu,
-                &Layouts { set_layout: self.set_layout, layout: self.layout, pool: self.pool, set: self.set },
+                &Layouts {
+                    set_layout: self.set_layout,
+                    layout: self.layout,
+                    pool: self.pool,
+                    set: self.set,
+                },
             );
         }
     }

@@ -20,14 +20,25 @@ fn alloc_err(what: &str) -> impl FnOnce(gpu_allocator::AllocationError) -> GpuEr
         gpu_allocator::AllocationError::OutOfMemory => GpuError::OutOfMemory {
             what: format!("allocating '{what}'"),
         },
-        source => GpuError::Alloc { what: what.to_string(), source },
+        source => GpuError::Alloc {
+            what: what.to_string(),
+            source,
+        },
     }
 }
 
 impl Buffer {
-    pub fn new(gpu: &Gpu, name: &str, size: u64, usage: vk::BufferUsageFlags, location: MemoryLocation) -> GpuResult<Self> {
+    pub fn new(
+        gpu: &Gpu,
+        name: &str,
+        size: u64,
+        usage: vk::BufferUsageFlags,
+        location: MemoryLocation,
+    ) -> GpuResult<Self> {
         let size = size.max(4);
-        if usage.contains(vk::BufferUsageFlags::STORAGE_BUFFER) && size > gpu.limits().max_storage_buffer_range as u64 {
+        if usage.contains(vk::BufferUsageFlags::STORAGE_BUFFER)
+            && size > gpu.limits().max_storage_buffer_range as u64
+        {
             return Err(GpuError::Limit(format!(
                 "'{name}' needs {size} bytes but this device binds at most {} bytes as one storage buffer (maxStorageBufferRange)",
                 gpu.limits().max_storage_buffer_range
@@ -45,13 +56,17 @@ impl Buffer {
                 )
                 .map_err(vk_err(format!("creating buffer '{name}'")))?;
             let req = d.get_buffer_memory_requirements(raw);
-            let alloc = gpu.allocator.lock().unwrap().allocate(&AllocationCreateDesc {
-                name,
-                requirements: req,
-                location,
-                linear: true,
-                allocation_scheme: AllocationScheme::GpuAllocatorManaged,
-            });
+            let alloc = gpu
+                .allocator
+                .lock()
+                .unwrap()
+                .allocate(&AllocationCreateDesc {
+                    name,
+                    requirements: req,
+                    location,
+                    linear: true,
+                    allocation_scheme: AllocationScheme::GpuAllocatorManaged,
+                });
             let alloc = match alloc {
                 Ok(a) => a,
                 Err(e) => {
@@ -65,13 +80,30 @@ impl Buffer {
                 return Err(vk_err(format!("binding memory of '{name}'"))(e));
             }
             gpu.set_name(raw, name);
-            Ok(Self { gpu: gpu.clone(), raw, alloc: Some(alloc), size, name: name.to_string() })
+            Ok(Self {
+                gpu: gpu.clone(),
+                raw,
+                alloc: Some(alloc),
+                size,
+                name: name.to_string(),
+            })
         }
     }
 
     /// A device-local buffer filled from `data` through a staging buffer.
-    pub fn upload(gpu: &Gpu, name: &str, data: &[u8], usage: vk::BufferUsageFlags) -> GpuResult<Self> {
-        let buf = Buffer::new(gpu, name, data.len() as u64, usage | vk::BufferUsageFlags::TRANSFER_DST, MemoryLocation::GpuOnly)?;
+    pub fn upload(
+        gpu: &Gpu,
+        name: &str,
+        data: &[u8],
+        usage: vk::BufferUsageFlags,
+    ) -> GpuResult<Self> {
+        let buf = Buffer::new(
+            gpu,
+            name,
+            data.len() as u64,
+            usage | vk::BufferUsageFlags::TRANSFER_DST,
+            MemoryLocation::GpuOnly,
+        )?;
         buf.fill_from(data)?;
         Ok(buf)
     }
@@ -90,11 +122,19 @@ impl Buffer {
         )?;
         staging.write(0, data)?;
         let (src, dst, n) = (staging.raw, self.raw, data.len() as u64);
-        self.gpu.submit(&format!("upload of '{}'", self.name), |cmd| unsafe {
-            self.gpu
-                .device
-                .cmd_copy_buffer(cmd, src, dst, &[vk::BufferCopy { src_offset: 0, dst_offset: 0, size: n }]);
-        })?;
+        self.gpu
+            .submit(&format!("upload of '{}'", self.name), |cmd| unsafe {
+                self.gpu.device.cmd_copy_buffer(
+                    cmd,
+                    src,
+                    dst,
+                    &[vk::BufferCopy {
+                        src_offset: 0,
+                        dst_offset: 0,
+                        size: n,
+                    }],
+                );
+            })?;
         Ok(())
     }
 
@@ -120,7 +160,11 @@ impl Buffer {
     }
 
     pub fn descriptor(&self) -> vk::DescriptorBufferInfo {
-        vk::DescriptorBufferInfo { buffer: self.raw, offset: 0, range: vk::WHOLE_SIZE }
+        vk::DescriptorBufferInfo {
+            buffer: self.raw,
+            offset: 0,
+            range: vk::WHOLE_SIZE,
+        }
     }
 }
 
@@ -173,7 +217,11 @@ impl Image {
                     &vk::ImageCreateInfo::default()
                         .image_type(vk::ImageType::TYPE_2D)
                         .format(format)
-                        .extent(vk::Extent3D { width, height, depth: 1 })
+                        .extent(vk::Extent3D {
+                            width,
+                            height,
+                            depth: 1,
+                        })
                         .mip_levels(1)
                         .array_layers(1)
                         .samples(vk::SampleCountFlags::TYPE_1)
@@ -184,13 +232,17 @@ impl Image {
                 )
                 .map_err(vk_err(format!("creating image '{name}'")))?;
             let req = d.get_image_memory_requirements(raw);
-            let alloc = match gpu.allocator.lock().unwrap().allocate(&AllocationCreateDesc {
-                name,
-                requirements: req,
-                location: MemoryLocation::GpuOnly,
-                linear: false,
-                allocation_scheme: AllocationScheme::GpuAllocatorManaged,
-            }) {
+            let alloc = match gpu
+                .allocator
+                .lock()
+                .unwrap()
+                .allocate(&AllocationCreateDesc {
+                    name,
+                    requirements: req,
+                    location: MemoryLocation::GpuOnly,
+                    linear: false,
+                    allocation_scheme: AllocationScheme::GpuAllocatorManaged,
+                }) {
                 Ok(a) => a,
                 Err(e) => {
                     d.destroy_image(raw, None);
@@ -257,9 +309,10 @@ impl Image {
             .image(self.raw)
             .subresource_range(subresource(self.aspect))];
         unsafe {
-            self.gpu
-                .device
-                .cmd_pipeline_barrier2(cmd, &vk::DependencyInfo::default().image_memory_barriers(&b))
+            self.gpu.device.cmd_pipeline_barrier2(
+                cmd,
+                &vk::DependencyInfo::default().image_memory_barriers(&b),
+            )
         };
     }
 
@@ -272,11 +325,19 @@ impl Image {
                 base_array_layer: 0,
                 layer_count: 1,
             })
-            .image_extent(vk::Extent3D { width: self.width, height: self.height, depth: 1 });
+            .image_extent(vk::Extent3D {
+                width: self.width,
+                height: self.height,
+                depth: 1,
+            });
         unsafe {
-            self.gpu
-                .device
-                .cmd_copy_image_to_buffer(cmd, self.raw, vk::ImageLayout::TRANSFER_SRC_OPTIMAL, buf.raw, &[region])
+            self.gpu.device.cmd_copy_image_to_buffer(
+                cmd,
+                self.raw,
+                vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+                buf.raw,
+                &[region],
+            )
         };
     }
 }
@@ -317,5 +378,8 @@ pub fn memory_barrier(
         .src_access_mask(src_access)
         .dst_stage_mask(dst_stage)
         .dst_access_mask(dst_access)];
-    unsafe { gpu.device.cmd_pipeline_barrier2(cmd, &vk::DependencyInfo::default().memory_barriers(&b)) };
+    unsafe {
+        gpu.device
+            .cmd_pipeline_barrier2(cmd, &vk::DependencyInfo::default().memory_barriers(&b))
+    };
 }

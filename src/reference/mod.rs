@@ -18,7 +18,9 @@
 //! so its own error is at most ~1/8 of that step's error; the test
 //! `reference_converges` measures it by halving h_ref (Richardson).
 
-use crate::render::{gradient_eps, light_direction, shading, BlendMode, Camera, Light, RenderSettings, ValueMap};
+use crate::render::{
+    gradient_eps, light_direction, shading, BlendMode, Camera, Light, RenderSettings, ValueMap,
+};
 use crate::tf::TransferFunction;
 use crate::volume::Volume;
 use glam::DVec3;
@@ -53,7 +55,9 @@ impl Default for ReferenceOptions {
             step: 1.0 / 16.0,
             field: FieldSource::Trilinear,
             stride: 1,
-            threads: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2),
+            threads: std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(2),
             discrete: None,
         }
     }
@@ -115,7 +119,10 @@ pub fn render(
     progress: &(dyn Fn(u32) + Sync),
 ) -> Result<ReferenceImage, String> {
     if opts.field == FieldSource::Analytic && volume.analytic.is_none() {
-        return Err(format!("{}: the analytic reference needs a generated volume", volume.name));
+        return Err(format!(
+            "{}: the analytic reference needs a generated volume",
+            volume.name
+        ));
     }
     if !(opts.step > 0.0) || opts.stride == 0 {
         return Err("reference step must be positive and stride at least 1".into());
@@ -144,7 +151,12 @@ pub fn render(
             });
         }
     });
-    Ok(ReferenceImage { width: w, height: h, stride, pixels })
+    Ok(ReferenceImage {
+        width: w,
+        height: h,
+        stride,
+        pixels,
+    })
 }
 
 /// One pixel of the reference image.
@@ -193,7 +205,11 @@ pub fn trace(
             (n, seg, 0.5 * seg)
         }
     };
-    let stop = if opts.discrete.is_some() { s.early_termination } else { 1.0 - 1e-9 };
+    let stop = if opts.discrete.is_some() {
+        s.early_termination
+    } else {
+        1.0 - 1e-9
+    };
     let unit = s.unit(volume);
     let to_phys = |raw: f64| vm.slope * raw + vm.intercept;
     if s.blend == BlendMode::Mip {
@@ -273,7 +289,12 @@ pub fn srgb_encode(c: f64) -> f64 {
 }
 
 /// Compares `gpu` (full-resolution associated RGBA) with `reference`.
-pub fn compare(gpu: &[[f32; 4]], width: u32, reference: &ReferenceImage, background: [f64; 4]) -> ImageError {
+pub fn compare(
+    gpu: &[[f32; 4]],
+    width: u32,
+    reference: &ReferenceImage,
+    background: [f64; 4],
+) -> ImageError {
     let mut se = 0.0;
     let mut mx: f64 = 0.0;
     let mut se8 = 0.0;
@@ -299,8 +320,17 @@ pub fn compare(gpu: &[[f32; 4]], width: u32, reference: &ReferenceImage, backgro
     }
     let rmse = (se / (4 * count.max(1)) as f64).sqrt();
     let mse8 = se8 / (3 * count.max(1)) as f64;
-    let psnr = if mse8 == 0.0 { f64::INFINITY } else { 10.0 * (255.0f64 * 255.0 / mse8).log10() };
-    ImageError { rmse, max: mx, psnr, pixels: count }
+    let psnr = if mse8 == 0.0 {
+        f64::INFINITY
+    } else {
+        10.0 * (255.0f64 * 255.0 / mse8).log10()
+    };
+    ImageError {
+        rmse,
+        max: mx,
+        psnr,
+        pixels: count,
+    }
 }
 
 #[cfg(test)]
@@ -315,22 +345,58 @@ mod tests {
     /// fraction of the GPU's error at the bench's finest step (0.25 voxel).
     #[test]
     fn reference_converges() {
-        let v = Generated { kind: GeneratedKind::MarschnerLobb, dims: [24; 3], spacing: [1.0; 3] }.build().unwrap();
-        let cp = |x: f64, a: f64| ControlPoint { value: x, color: [1.0, 0.7, 0.4], opacity: a };
+        let v = Generated {
+            kind: GeneratedKind::MarschnerLobb,
+            dims: [24; 3],
+            spacing: [1.0; 3],
+        }
+        .build()
+        .unwrap();
+        let cp = |x: f64, a: f64| ControlPoint {
+            value: x,
+            color: [1.0, 0.7, 0.4],
+            opacity: a,
+        };
         let tf = TransferFunction::new(vec![cp(0.0, 0.0), cp(0.5, 0.4), cp(1.0, 0.1)]).unwrap();
         let cam = Camera::orbit(DVec3::ZERO, 30.0, 20.0, 80.0, 30.0);
-        let s = RenderSettings { width: 16, height: 16, shading: true, ..Default::default() };
+        let s = RenderSettings {
+            width: 16,
+            height: 16,
+            shading: true,
+            ..Default::default()
+        };
         let run = |step: f64| {
-            let o = ReferenceOptions { step, threads: 2, ..Default::default() };
-            render(&v, &tf, ValueMap::default(), &cam, &Light::default(), &s, &o, &|_| {}).unwrap()
+            let o = ReferenceOptions {
+                step,
+                threads: 2,
+                ..Default::default()
+            };
+            render(
+                &v,
+                &tf,
+                ValueMap::default(),
+                &cam,
+                &Light::default(),
+                &s,
+                &o,
+                &|_| {},
+            )
+            .unwrap()
         };
         let (a, b, c) = (run(0.25), run(1.0 / 16.0), run(1.0 / 32.0));
         let err = |x: &ReferenceImage, y: &ReferenceImage| {
-            x.pixels.iter().zip(&y.pixels).flat_map(|(p, q)| (0..4).map(move |i| (p[i] - q[i]).abs())).fold(0.0, f64::max)
+            x.pixels
+                .iter()
+                .zip(&y.pixels)
+                .flat_map(|(p, q)| (0..4).map(move |i| (p[i] - q[i]).abs()))
+                .fold(0.0, f64::max)
         };
         let e_ref = err(&b, &c);
         let e_quarter = err(&a, &c);
-        assert!(e_ref < 0.25 * e_quarter + 1e-6, "reference error {e_ref} vs step-0.25 error {e_quarter}");
+        assert!(
+            e_ref < 0.25 * e_quarter + 1e-6,
+            "reference error {e_ref} vs step-0.25 error {e_quarter}"
+        );
         assert!(e_ref < 5e-3, "reference error {e_ref}");
     }
 }

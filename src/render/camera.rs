@@ -25,8 +25,19 @@ impl Camera {
         let (az, el) = (azimuth.to_radians(), elevation.to_radians());
         let dir = DVec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
         let eye = target + dir * distance;
-        let up = if el.cos().abs() < 1e-6 { DVec3::new(-az.cos(), -az.sin(), 0.0) * el.sin().signum() } else { DVec3::Z };
-        Camera { eye, target, up, fov_y, near: (distance * 1e-3).max(1e-4), far: distance * 10.0 + 1.0 }
+        let up = if el.cos().abs() < 1e-6 {
+            DVec3::new(-az.cos(), -az.sin(), 0.0) * el.sin().signum()
+        } else {
+            DVec3::Z
+        };
+        Camera {
+            eye,
+            target,
+            up,
+            fov_y,
+            near: (distance * 1e-3).max(1e-4),
+            far: distance * 10.0 + 1.0,
+        }
     }
 
     /// Orthonormal (right, up, forward) frame.
@@ -88,10 +99,16 @@ impl Camera {
             return Err("camera eye and target coincide".into());
         }
         if !(self.fov_y > 0.0 && self.fov_y < 179.0) {
-            return Err(format!("camera fov {} must be in (0, 179) degrees", self.fov_y));
+            return Err(format!(
+                "camera fov {} must be in (0, 179) degrees",
+                self.fov_y
+            ));
         }
         if !(self.near > 0.0 && self.far > self.near && self.far.is_finite()) {
-            return Err(format!("camera near {} and far {} must satisfy 0 < near < far", self.near, self.far));
+            return Err(format!(
+                "camera near {} and far {} must satisfy 0 < near < far",
+                self.near, self.far
+            ));
         }
         Ok(())
     }

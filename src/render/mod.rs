@@ -13,7 +13,8 @@ pub use camera::Camera;
 pub use shading::Light;
 
 use crate::gpu::{
-    memory_barrier, Bind, BindingKind as BK, Buffer, GraphicsDesc, Gpu, GpuResult, Image, Pipeline, Spec, Timestamps,
+    memory_barrier, Bind, BindingKind as BK, Buffer, Gpu, GpuResult, GraphicsDesc, Image, Pipeline,
+    Spec, Timestamps,
 };
 use crate::shaders;
 use crate::tf::TransferFunction;
@@ -111,7 +112,10 @@ pub struct ValueMap {
 
 impl Default for ValueMap {
     fn default() -> Self {
-        ValueMap { slope: 1.0, intercept: 0.0 }
+        ValueMap {
+            slope: 1.0,
+            intercept: 0.0,
+        }
     }
 }
 
@@ -124,13 +128,22 @@ impl RenderSettings {
     }
     pub fn validate(&self) -> Result<(), String> {
         if self.width == 0 || self.height == 0 || self.width > 16384 || self.height > 16384 {
-            return Err(format!("image size {}x{} must be within 1..=16384", self.width, self.height));
+            return Err(format!(
+                "image size {}x{} must be within 1..=16384",
+                self.width, self.height
+            ));
         }
         if !(self.step > 0.0 && self.step.is_finite() && self.step >= 1e-3) {
-            return Err(format!("step {} must be a finite number >= 0.001 voxels", self.step));
+            return Err(format!(
+                "step {} must be a finite number >= 0.001 voxels",
+                self.step
+            ));
         }
         if !(self.early_termination > 0.0 && self.early_termination <= 1.0) {
-            return Err(format!("early_termination {} must be in (0, 1]", self.early_termination));
+            return Err(format!(
+                "early_termination {} must be in (0, 1]",
+                self.early_termination
+            ));
         }
         if !(self.exposure.is_finite() && self.exposure > 0.0) {
             return Err(format!("exposure {} must be positive", self.exposure));
@@ -153,14 +166,20 @@ pub fn min_spacing(v: &Volume) -> f64 {
 
 /// Light direction toward the light for a camera (headlight when unset).
 pub fn light_direction(light: &Light, camera: &Camera) -> DVec3 {
-    light.direction.map(|d| d.normalize()).unwrap_or_else(|| -camera.basis().2)
+    light
+        .direction
+        .map(|d| d.normalize())
+        .unwrap_or_else(|| -camera.basis().2)
 }
 
 /// Zero-gradient threshold: a gradient below 1e-6 of the value range per
 /// voxel has no meaningful direction (f32 differences of equal values are
 /// exactly zero; rounding noise of large values stays below this).
 pub fn gradient_eps(v: &Volume) -> f64 {
-    let r = (v.range.1 - v.range.0).abs().max(v.range.1.abs()).max(1e-30);
+    let r = (v.range.1 - v.range.0)
+        .abs()
+        .max(v.range.1.abs())
+        .max(1e-30);
     1e-6 * r / min_spacing(v)
 }
 
@@ -224,8 +243,22 @@ impl Targets {
         Ok(Targets {
             width,
             height,
-            ray_start: Image::new_2d(gpu, "ray_start_image", width, height, vk::Format::R32G32B32A32_SFLOAT, att_storage)?,
-            ray_length: Image::new_2d(gpu, "ray_length_image", width, height, vk::Format::R32_SFLOAT, att_storage)?,
+            ray_start: Image::new_2d(
+                gpu,
+                "ray_start_image",
+                width,
+                height,
+                vk::Format::R32G32B32A32_SFLOAT,
+                att_storage,
+            )?,
+            ray_length: Image::new_2d(
+                gpu,
+                "ray_length_image",
+                width,
+                height,
+                vk::Format::R32_SFLOAT,
+                att_storage,
+            )?,
             depth: Image::new_2d(
                 gpu,
                 "raysetup_depth",
@@ -250,9 +283,27 @@ impl Targets {
                 vk::Format::R8G8B8A8_UNORM,
                 vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::TRANSFER_SRC,
             )?,
-            samples: Buffer::new(gpu, "samples_taken", px * 4, vk::BufferUsageFlags::STORAGE_BUFFER, MemoryLocation::GpuToCpu)?,
-            readback_hdr: Buffer::new(gpu, "readback_hdr", px * 16, vk::BufferUsageFlags::TRANSFER_DST, MemoryLocation::GpuToCpu)?,
-            readback_ldr: Buffer::new(gpu, "readback_ldr", px * 4, vk::BufferUsageFlags::TRANSFER_DST, MemoryLocation::GpuToCpu)?,
+            samples: Buffer::new(
+                gpu,
+                "samples_taken",
+                px * 4,
+                vk::BufferUsageFlags::STORAGE_BUFFER,
+                MemoryLocation::GpuToCpu,
+            )?,
+            readback_hdr: Buffer::new(
+                gpu,
+                "readback_hdr",
+                px * 16,
+                vk::BufferUsageFlags::TRANSFER_DST,
+                MemoryLocation::GpuToCpu,
+            )?,
+            readback_ldr: Buffer::new(
+                gpu,
+                "readback_ldr",
+                px * 4,
+                vk::BufferUsageFlags::TRANSFER_DST,
+                MemoryLocation::GpuToCpu,
+            )?,
         })
     }
 }
@@ -305,10 +356,29 @@ impl Renderer {
     /// Uploads the volume and creates the per-volume resources.
     pub fn new(gpu: &Gpu, volume: &Volume) -> GpuResult<Self> {
         let bytes = volume.data.to_gpu_bytes();
-        let voxels = Buffer::upload(gpu, "volume_voxels", &bytes, vk::BufferUsageFlags::STORAGE_BUFFER)?;
+        let voxels = Buffer::upload(
+            gpu,
+            "volume_voxels",
+            &bytes,
+            vk::BufferUsageFlags::STORAGE_BUFFER,
+        )?;
         let (lo, hi) = (volume.box_min(), volume.box_max());
-        let boxes_data: Vec<f32> = vec![lo.x as f32, lo.y as f32, lo.z as f32, 0.0, hi.x as f32, hi.y as f32, hi.z as f32, 0.0];
-        let boxes = Buffer::upload(gpu, "proxy_boxes", &f32_bytes(&boxes_data), vk::BufferUsageFlags::STORAGE_BUFFER)?;
+        let boxes_data: Vec<f32> = vec![
+            lo.x as f32,
+            lo.y as f32,
+            lo.z as f32,
+            0.0,
+            hi.x as f32,
+            hi.y as f32,
+            hi.z as f32,
+            0.0,
+        ];
+        let boxes = Buffer::upload(
+            gpu,
+            "proxy_boxes",
+            &f32_bytes(&boxes_data),
+            vk::BufferUsageFlags::STORAGE_BUFFER,
+        )?;
         let frame_ubo = Buffer::new(
             gpu,
             "frame_uniforms",
@@ -316,7 +386,13 @@ impl Renderer {
             vk::BufferUsageFlags::UNIFORM_BUFFER,
             MemoryLocation::CpuToGpu,
         )?;
-        let dummy = Buffer::new(gpu, "unused_binding", 16, vk::BufferUsageFlags::STORAGE_BUFFER, MemoryLocation::GpuOnly)?;
+        let dummy = Buffer::new(
+            gpu,
+            "unused_binding",
+            16,
+            vk::BufferUsageFlags::STORAGE_BUFFER,
+            MemoryLocation::GpuOnly,
+        )?;
         Ok(Renderer {
             gpu: gpu.clone(),
             volume_dims: volume.dims,
@@ -341,20 +417,41 @@ impl Renderer {
 
     fn ensure_tf(&mut self, tf: &TransferFunction, n: usize) -> GpuResult<()> {
         let domain = tf.domain();
-        if self.tf_cache.as_ref().map(|(t, d, m)| t == tf && *d == domain && *m == n).unwrap_or(false) {
+        if self
+            .tf_cache
+            .as_ref()
+            .map(|(t, d, m)| t == tf && *d == domain && *m == n)
+            .unwrap_or(false)
+        {
             return Ok(());
         }
         let table: Vec<f32> = tf.table(n, domain).into_iter().flatten().collect();
         let bytes = f32_bytes(&table);
         match &self.tf_table {
             Some((buf, m)) if *m == n => buf.fill_from(&bytes)?,
-            _ => self.tf_table = Some((Buffer::upload(&self.gpu, "tf_table", &bytes, vk::BufferUsageFlags::STORAGE_BUFFER)?, n)),
+            _ => {
+                self.tf_table = Some((
+                    Buffer::upload(
+                        &self.gpu,
+                        "tf_table",
+                        &bytes,
+                        vk::BufferUsageFlags::STORAGE_BUFFER,
+                    )?,
+                    n,
+                ))
+            }
         }
         self.tf_cache = Some((tf.clone(), domain, n));
         Ok(())
     }
 
-    fn ensure_preint(&mut self, tf: &TransferFunction, n: usize, step: f64, unit: f64) -> GpuResult<()> {
+    fn ensure_preint(
+        &mut self,
+        tf: &TransferFunction,
+        n: usize,
+        step: f64,
+        unit: f64,
+    ) -> GpuResult<()> {
         let domain = tf.domain();
         let key = (tf.clone(), domain, n, step.to_bits(), unit.to_bits());
         if self.preint_cache.as_ref() == Some(&key) {
@@ -362,8 +459,17 @@ impl Renderer {
         }
         // 32 sub-steps per segment: the table's own integration error is
         // O((1/32)^2) relative for smooth TFs (midpoint rule).
-        let table: Vec<f32> = tf.preintegrated(n, domain, step, unit, 32).into_iter().flatten().collect();
-        self.preint_table = Some(Buffer::upload(&self.gpu, "preintegration_table", &f32_bytes(&table), vk::BufferUsageFlags::STORAGE_BUFFER)?);
+        let table: Vec<f32> = tf
+            .preintegrated(n, domain, step, unit, 32)
+            .into_iter()
+            .flatten()
+            .collect();
+        self.preint_table = Some(Buffer::upload(
+            &self.gpu,
+            "preintegration_table",
+            &f32_bytes(&table),
+            vk::BufferUsageFlags::STORAGE_BUFFER,
+        )?);
         self.preint_cache = Some(key);
         Ok(())
     }
@@ -507,7 +613,10 @@ impl Renderer {
             (32, [e.x, e.y, e.z, f.camera.near]),
             (36, [lo.x, lo.y, lo.z, 0.0]),
             (40, [hi.x, hi.y, hi.z, 0.0]),
-            (44, [v.spacing[0], v.spacing[1], v.spacing[2], gradient_eps(v)]),
+            (
+                44,
+                [v.spacing[0], v.spacing[1], v.spacing[2], gradient_eps(v)],
+            ),
         ] {
             for (k, x) in vals.iter().enumerate() {
                 put(o + k, *x);
@@ -519,12 +628,28 @@ impl Renderer {
         let l = light_direction(f.light, f.camera);
         let lt = f.light;
         for (o, vals) in [
-            (52, [d0, 1.0 / (d1 - d0), f.value_map.slope, f.value_map.intercept]),
+            (
+                52,
+                [
+                    d0,
+                    1.0 / (d1 - d0),
+                    f.value_map.slope,
+                    f.value_map.intercept,
+                ],
+            ),
             (56, [h, s.unit(v), s.early_termination, max_steps]),
             (60, [l.x, l.y, l.z, lt.intensity]),
             (64, [lt.ambient, lt.diffuse, lt.specular, lt.shininess]),
             (68, s.background),
-            (72, [s.exposure, s.tonemap.code() as f64, s.preint_size as f64, s.frame_index as f64]),
+            (
+                72,
+                [
+                    s.exposure,
+                    s.tonemap.code() as f64,
+                    s.preint_size as f64,
+                    s.frame_index as f64,
+                ],
+            ),
         ] {
             for (k, x) in vals.iter().enumerate() {
                 put(o + k, *x);
@@ -542,8 +667,14 @@ impl Renderer {
 
     /// Renders one frame and reads it back.
     pub fn render(&mut self, f: &Frame) -> GpuResult<FrameOutput> {
-        assert_eq!(f.volume.dims, self.volume_dims, "Renderer::render: a different volume than the one uploaded");
-        assert_eq!(f.volume.spacing, self.volume_spacing, "Renderer::render: volume spacing changed");
+        assert_eq!(
+            f.volume.dims, self.volume_dims,
+            "Renderer::render: a different volume than the one uploaded"
+        );
+        assert_eq!(
+            f.volume.spacing, self.volume_spacing,
+            "Renderer::render: volume spacing changed"
+        );
         let t_frame = Instant::now();
         let s = f.settings;
         let key = RaycastKey {
@@ -554,7 +685,12 @@ impl Renderer {
         };
         self.ensure_tf(f.tf, s.tf_size)?;
         if key.preint {
-            self.ensure_preint(f.tf, s.preint_size, s.step_world(f.volume), s.unit(f.volume))?;
+            self.ensure_preint(
+                f.tf,
+                s.preint_size,
+                s.step_world(f.volume),
+                s.unit(f.volume),
+            )?;
         }
         self.ensure_pipelines(key)?;
         if self.targets.as_ref().map(|t| (t.width, t.height)) != Some((s.width, s.height)) {
@@ -571,8 +707,16 @@ impl Renderer {
         near.bind_resources(&[Bind::Buffer(ubo)]);
         back.bind_resources(&[Bind::Buffer(ubo), Bind::Buffer(&self.boxes)]);
         front.bind_resources(&[Bind::Buffer(ubo), Bind::Buffer(&self.boxes)]);
-        length.bind_resources(&[Bind::Buffer(ubo), Bind::Buffer(&self.boxes), Bind::Image(&t.ray_start)]);
-        let pre = if key.preint { self.preint_table.as_ref().unwrap() } else { &self.dummy };
+        length.bind_resources(&[
+            Bind::Buffer(ubo),
+            Bind::Buffer(&self.boxes),
+            Bind::Image(&t.ray_start),
+        ]);
+        let pre = if key.preint {
+            self.preint_table.as_ref().unwrap()
+        } else {
+            &self.dummy
+        };
         raycast.bind_resources(&[
             Bind::Buffer(ubo),
             Bind::Buffer(&self.voxels),
@@ -583,15 +727,32 @@ impl Renderer {
             Bind::Image(&t.compositing),
             Bind::Buffer(&t.samples),
         ]);
-        tonemap.bind_resources(&[Bind::Buffer(ubo), Bind::Image(&t.compositing), Bind::Image(&t.output)]);
+        tonemap.bind_resources(&[
+            Bind::Buffer(ubo),
+            Bind::Image(&t.compositing),
+            Bind::Image(&t.output),
+        ]);
 
         let gpu = self.gpu.clone();
         let d = &gpu.device;
         let ts = &mut self.timestamps;
         let boxes = self.box_count;
         let (w, h) = (s.width, s.height);
-        let area = vk::Rect2D { offset: vk::Offset2D { x: 0, y: 0 }, extent: vk::Extent2D { width: w, height: h } };
-        let viewport = vk::Viewport { x: 0.0, y: 0.0, width: w as f32, height: h as f32, min_depth: 0.0, max_depth: 1.0 };
+        let area = vk::Rect2D {
+            offset: vk::Offset2D { x: 0, y: 0 },
+            extent: vk::Extent2D {
+                width: w,
+                height: h,
+            },
+        };
+        let viewport = vk::Viewport {
+            x: 0.0,
+            y: 0.0,
+            width: w as f32,
+            height: h as f32,
+            min_depth: 0.0,
+            max_depth: 1.0,
+        };
         use vk::AccessFlags2 as A;
         use vk::PipelineStageFlags2 as S;
 
@@ -626,14 +787,19 @@ impl Renderer {
                     .image_layout(vk::ImageLayout::GENERAL)
                     .load_op(vk::AttachmentLoadOp::CLEAR)
                     .store_op(vk::AttachmentStoreOp::STORE)
-                    .clear_value(vk::ClearValue { color: vk::ClearColorValue { float32: [0.0; 4] } })];
+                    .clear_value(vk::ClearValue {
+                        color: vk::ClearColorValue { float32: [0.0; 4] },
+                    })];
                 let da = vk::RenderingAttachmentInfo::default()
                     .image_view(t.depth.view)
                     .image_layout(vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL)
                     .load_op(vk::AttachmentLoadOp::CLEAR)
                     .store_op(vk::AttachmentStoreOp::DONT_CARE)
                     .clear_value(vk::ClearValue {
-                        depth_stencil: vk::ClearDepthStencilValue { depth: clear_depth, stencil: 0 },
+                        depth_stencil: vk::ClearDepthStencilValue {
+                            depth: clear_depth,
+                            stencil: 0,
+                        },
                     });
                 d.cmd_begin_rendering(
                     cmd,
@@ -695,7 +861,14 @@ impl Renderer {
                 S::COMPUTE_SHADER,
                 A::SHADER_STORAGE_WRITE,
             );
-            memory_barrier(&gpu, cmd, S::ALL_COMMANDS, A::MEMORY_READ | A::MEMORY_WRITE, S::COMPUTE_SHADER, A::SHADER_STORAGE_WRITE);
+            memory_barrier(
+                &gpu,
+                cmd,
+                S::ALL_COMMANDS,
+                A::MEMORY_READ | A::MEMORY_WRITE,
+                S::COMPUTE_SHADER,
+                A::SHADER_STORAGE_WRITE,
+            );
             raycast.bind(cmd);
             d.cmd_dispatch(cmd, groups.0, groups.1, 1);
             t.compositing.barrier(
@@ -752,8 +925,12 @@ impl Renderer {
 
         let mut pass_ms = Vec::new();
         if f.split_passes {
-            let passes: [(&str, &dyn Fn(vk::CommandBuffer, &mut Timestamps)); 4] =
-                [("ray setup", &rec_raysetup), ("ray cast", &rec_raycast), ("tone map", &rec_post), ("readback", &rec_readback)];
+            let passes: [(&str, &dyn Fn(vk::CommandBuffer, &mut Timestamps)); 4] = [
+                ("ray setup", &rec_raysetup),
+                ("ray cast", &rec_raycast),
+                ("tone map", &rec_post),
+                ("readback", &rec_readback),
+            ];
             for (name, rec) in passes {
                 let dt = gpu.submit(name, |cmd| {
                     ts.reset(cmd);
@@ -770,13 +947,19 @@ impl Renderer {
                 rec_readback(cmd, ts);
             })?;
         }
-        let gpu_ms = if f.split_passes { Vec::new() } else { ts.read_ms() };
+        let gpu_ms = if f.split_passes {
+            Vec::new()
+        } else {
+            ts.read_ms()
+        };
 
         let hdr_bytes = t.readback_hdr.read()?;
         let hdr: Vec<[f32; 4]> = hdr_bytes
             .chunks_exact(16)
             .map(|c| {
-                let g = |k: usize| f32::from_le_bytes([c[4 * k], c[4 * k + 1], c[4 * k + 2], c[4 * k + 3]]);
+                let g = |k: usize| {
+                    f32::from_le_bytes([c[4 * k], c[4 * k + 1], c[4 * k + 2], c[4 * k + 3]])
+                };
                 [g(0), g(1), g(2), g(3)]
             })
             .collect();

@@ -17,14 +17,29 @@ pub struct Light {
 
 impl Default for Light {
     fn default() -> Self {
-        Light { direction: None, intensity: 1.0, ambient: 0.25, diffuse: 0.7, specular: 0.3, shininess: 32.0 }
+        Light {
+            direction: None,
+            intensity: 1.0,
+            ambient: 0.25,
+            diffuse: 0.7,
+            specular: 0.3,
+            shininess: 32.0,
+        }
     }
 }
 
 /// Shades associated colour `c` with alpha `a` at a sample with gradient
 /// `grad`; `view` points toward the eye, `l` toward the light;
 /// gradients of length <= `eps` have no direction.
-pub fn shade(c: [f64; 3], a: f64, grad: DVec3, view: DVec3, l: DVec3, light: &Light, eps: f64) -> [f64; 3] {
+pub fn shade(
+    c: [f64; 3],
+    a: f64,
+    grad: DVec3,
+    view: DVec3,
+    l: DVec3,
+    light: &Light,
+    eps: f64,
+) -> [f64; 3] {
     let i = light.intensity;
     let g = grad.length();
     if g <= eps {

@@ -45,7 +45,15 @@ pub fn extinction(a: f64, unit: f64) -> f64 {
 }
 
 /// The names `preset` accepts.
-pub const PRESETS: &[&str] = &["ct-bone", "ct-soft-tissue", "ct-lung", "ct-skin", "grayscale", "hot", "sdf-shell"];
+pub const PRESETS: &[&str] = &[
+    "ct-bone",
+    "ct-soft-tissue",
+    "ct-lung",
+    "ct-skin",
+    "grayscale",
+    "hot",
+    "sdf-shell",
+];
 
 impl TransferFunction {
     pub fn new(mut points: Vec<ControlPoint>) -> Result<Self, String> {
@@ -58,11 +66,17 @@ impl TransferFunction {
             }
             for c in p.color {
                 if !(0.0..=1e6).contains(&c) || !c.is_finite() {
-                    return Err(format!("control point at {}: colour component {c} must be finite and >= 0", p.value));
+                    return Err(format!(
+                        "control point at {}: colour component {c} must be finite and >= 0",
+                        p.value
+                    ));
                 }
             }
             if !(0.0..=1.0).contains(&p.opacity) {
-                return Err(format!("control point at {}: opacity {} must be in [0, 1]", p.value, p.opacity));
+                return Err(format!(
+                    "control point at {}: opacity {} must be in [0, 1]",
+                    p.value, p.opacity
+                ));
             }
         }
         points.sort_by(|a, b| a.value.partial_cmp(&b.value).unwrap());
@@ -73,11 +87,16 @@ impl TransferFunction {
     /// [level - window/2, level + window/2].
     pub fn windowed(norm: &[ControlPoint], window: f64, level: f64) -> Result<Self, String> {
         if !(window > 0.0) || !window.is_finite() || !level.is_finite() {
-            return Err(format!("window {window} must be positive and level {level} finite"));
+            return Err(format!(
+                "window {window} must be positive and level {level} finite"
+            ));
         }
         Self::new(
             norm.iter()
-                .map(|p| ControlPoint { value: level - 0.5 * window + p.value * window, ..*p })
+                .map(|p| ControlPoint {
+                    value: level - 0.5 * window + p.value * window,
+                    ..*p
+                })
                 .collect(),
         )
     }
@@ -86,7 +105,11 @@ impl TransferFunction {
     /// default (window, level). CT presets are in Hounsfield units; the
     /// others default to the volume's value range.
     pub fn preset(name: &str, range: (f64, f64)) -> Option<(Vec<ControlPoint>, f64, f64)> {
-        let cp = |x: f64, r: f64, g: f64, b: f64, a: f64| ControlPoint { value: x, color: [r, g, b], opacity: a };
+        let cp = |x: f64, r: f64, g: f64, b: f64, a: f64| ControlPoint {
+            value: x,
+            color: [r, g, b],
+            opacity: a,
+        };
         let full = ((range.1 - range.0).max(1e-12), 0.5 * (range.0 + range.1));
         Some(match name {
             // Window [-200, 1800] HU: soft tissue transparent, bone opaque white.
@@ -137,7 +160,11 @@ impl TransferFunction {
                 1000.0,
                 -100.0,
             ),
-            "grayscale" => (vec![cp(0.0, 0.0, 0.0, 0.0, 0.0), cp(1.0, 1.0, 1.0, 1.0, 0.5)], full.0, full.1),
+            "grayscale" => (
+                vec![cp(0.0, 0.0, 0.0, 0.0, 0.0), cp(1.0, 1.0, 1.0, 1.0, 0.5)],
+                full.0,
+                full.1,
+            ),
             "hot" => (
                 vec![
                     cp(0.0, 0.0, 0.0, 0.0, 0.0),
@@ -170,10 +197,14 @@ impl TransferFunction {
     /// from `RGBPoints` (x r g b ...), opacity from `Points` (x o mid sharp
     /// ...) when present, otherwise a 0 -> `default_opacity` ramp over the
     /// colour map's range. `name` picks a preset from an array.
-    pub fn from_paraview_json(path: &Path, name: Option<&str>, default_opacity: f64) -> Result<Self, String> {
+    pub fn from_paraview_json(
+        path: &Path,
+        name: Option<&str>,
+        default_opacity: f64,
+    ) -> Result<Self, String> {
         let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        let json: serde_json::Value =
-            serde_json::from_str(&text).map_err(|e| format!("{}: not valid JSON: {e}", path.display()))?;
+        let json: serde_json::Value = serde_json::from_str(&text)
+            .map_err(|e| format!("{}: not valid JSON: {e}", path.display()))?;
         let entries: Vec<&serde_json::Value> = match &json {
             serde_json::Value::Array(a) => a.iter().collect(),
             v => vec![v],
@@ -188,39 +219,78 @@ impl TransferFunction {
                 .iter()
                 .find(|e| e.get("RGBPoints").is_some())
                 .copied()
-                .ok_or_else(|| format!("{}: no entry with RGBPoints (not a ParaView colour map)", path.display()))?,
+                .ok_or_else(|| {
+                    format!(
+                        "{}: no entry with RGBPoints (not a ParaView colour map)",
+                        path.display()
+                    )
+                })?,
         };
         let nums = |key: &str| -> Result<Option<Vec<f64>>, String> {
             match entry.get(key) {
                 None => Ok(None),
                 Some(serde_json::Value::Array(a)) => a
                     .iter()
-                    .map(|v| v.as_f64().ok_or_else(|| format!("{}: {key} holds a non-number", path.display())))
+                    .map(|v| {
+                        v.as_f64()
+                            .ok_or_else(|| format!("{}: {key} holds a non-number", path.display()))
+                    })
                     .collect::<Result<Vec<_>, _>>()
                     .map(Some),
                 Some(_) => Err(format!("{}: {key} is not an array", path.display())),
             }
         };
-        let rgb = nums("RGBPoints")?.ok_or_else(|| format!("{}: missing RGBPoints", path.display()))?;
+        let rgb =
+            nums("RGBPoints")?.ok_or_else(|| format!("{}: missing RGBPoints", path.display()))?;
         if rgb.len() < 4 || rgb.len() % 4 != 0 {
-            return Err(format!("{}: RGBPoints must hold x r g b quadruples ({} numbers)", path.display(), rgb.len()));
+            return Err(format!(
+                "{}: RGBPoints must hold x r g b quadruples ({} numbers)",
+                path.display(),
+                rgb.len()
+            ));
         }
-        let colors: Vec<(f64, [f64; 3])> = rgb.chunks(4).map(|c| (c[0], [c[1], c[2], c[3]])).collect();
+        let colors: Vec<(f64, [f64; 3])> =
+            rgb.chunks(4).map(|c| (c[0], [c[1], c[2], c[3]])).collect();
         let (x0, x1) = (colors[0].0, colors[colors.len() - 1].0);
         let opac: Vec<(f64, f64)> = match nums("Points")? {
-            Some(p) if p.len() >= 4 && p.len() % 4 == 0 => p.chunks(4).map(|c| (c[0], c[1])).collect(),
-            Some(p) if p.len() >= 2 && p.len() % 2 == 0 => p.chunks(2).map(|c| (c[0], c[1])).collect(),
-            Some(_) => return Err(format!("{}: Points must hold x o mid sharp quadruples", path.display())),
+            Some(p) if p.len() >= 4 && p.len() % 4 == 0 => {
+                p.chunks(4).map(|c| (c[0], c[1])).collect()
+            }
+            Some(p) if p.len() >= 2 && p.len() % 2 == 0 => {
+                p.chunks(2).map(|c| (c[0], c[1])).collect()
+            }
+            Some(_) => {
+                return Err(format!(
+                    "{}: Points must hold x o mid sharp quadruples",
+                    path.display()
+                ))
+            }
             None => vec![(x0, 0.0), (x1, default_opacity)],
         };
         let lerp_c = |x: f64| -> [f64; 3] { lerp_table(&colors, x) };
-        let lerp_o = |x: f64| -> f64 { lerp_table(&opac.iter().map(|&(x, o)| (x, [o, 0.0, 0.0])).collect::<Vec<_>>(), x)[0] };
-        let mut xs: Vec<f64> = colors.iter().map(|c| c.0).chain(opac.iter().map(|o| o.0)).collect();
+        let lerp_o = |x: f64| -> f64 {
+            lerp_table(
+                &opac
+                    .iter()
+                    .map(|&(x, o)| (x, [o, 0.0, 0.0]))
+                    .collect::<Vec<_>>(),
+                x,
+            )[0]
+        };
+        let mut xs: Vec<f64> = colors
+            .iter()
+            .map(|c| c.0)
+            .chain(opac.iter().map(|o| o.0))
+            .collect();
         xs.sort_by(|a, b| a.partial_cmp(b).unwrap());
         xs.dedup();
         Self::new(
             xs.into_iter()
-                .map(|x| ControlPoint { value: x, color: lerp_c(x), opacity: lerp_o(x).clamp(0.0, 1.0) })
+                .map(|x| ControlPoint {
+                    value: x,
+                    color: lerp_c(x),
+                    opacity: lerp_o(x).clamp(0.0, 1.0),
+                })
                 .collect(),
         )
         .map_err(|e| format!("{}: {e}", path.display()))
@@ -238,7 +308,11 @@ impl TransferFunction {
         }
         let i = p.partition_point(|c| c.value <= v);
         let (a, b) = (p[i - 1], p[i]);
-        let t = if b.value > a.value { (v - a.value) / (b.value - a.value) } else { 1.0 };
+        let t = if b.value > a.value {
+            (v - a.value) / (b.value - a.value)
+        } else {
+            1.0
+        };
         (
             [
                 a.color[0] + t * (b.color[0] - a.color[0]),
@@ -278,7 +352,14 @@ impl TransferFunction {
     /// goes linearly from s_i to s_j, integrated with `sub` midpoint
     /// sub-steps of the same optical model (alpha_k = 1 - exp(-tau h/sub),
     /// C += T c alpha_k). Row-major by back value: index = j * n + i.
-    pub fn preintegrated(&self, n: usize, domain: (f64, f64), step: f64, unit: f64, sub: usize) -> Vec<[f32; 4]> {
+    pub fn preintegrated(
+        &self,
+        n: usize,
+        domain: (f64, f64),
+        step: f64,
+        unit: f64,
+        sub: usize,
+    ) -> Vec<[f32; 4]> {
         let h = step / sub as f64;
         let mut out = vec![[0f32; 4]; n * n];
         let val = |i: usize| domain.0 + (domain.1 - domain.0) * i as f64 / (n - 1) as f64;
@@ -313,8 +394,16 @@ fn lerp_table(t: &[(f64, [f64; 3])], x: f64) -> [f64; 3] {
     }
     let i = t.partition_point(|p| p.0 <= x);
     let (a, b) = (t[i - 1], t[i]);
-    let f = if b.0 > a.0 { (x - a.0) / (b.0 - a.0) } else { 1.0 };
-    [a.1[0] + f * (b.1[0] - a.1[0]), a.1[1] + f * (b.1[1] - a.1[1]), a.1[2] + f * (b.1[2] - a.1[2])]
+    let f = if b.0 > a.0 {
+        (x - a.0) / (b.0 - a.0)
+    } else {
+        1.0
+    };
+    [
+        a.1[0] + f * (b.1[0] - a.1[0]),
+        a.1[1] + f * (b.1[1] - a.1[1]),
+        a.1[2] + f * (b.1[2] - a.1[2]),
+    ]
 }
 
 #[cfg(test)]
@@ -334,8 +423,16 @@ mod tests {
     #[test]
     fn eval_is_piecewise_linear_and_clamped() {
         let tf = TransferFunction::new(vec![
-            ControlPoint { value: 0.0, color: [0.0; 3], opacity: 0.0 },
-            ControlPoint { value: 10.0, color: [1.0; 3], opacity: 1.0 },
+            ControlPoint {
+                value: 0.0,
+                color: [0.0; 3],
+                opacity: 0.0,
+            },
+            ControlPoint {
+                value: 10.0,
+                color: [1.0; 3],
+                opacity: 1.0,
+            },
         ])
         .unwrap();
         assert_eq!(tf.eval(-5.0).1, 0.0);
@@ -348,8 +445,16 @@ mod tests {
         // For sf == sb the segment is homogeneous: alpha = 1-(1-a)^(h/unit),
         // colour = c * alpha exactly, whatever the sub-step count.
         let tf = TransferFunction::new(vec![
-            ControlPoint { value: 0.0, color: [0.5, 0.2, 0.1], opacity: 0.4 },
-            ControlPoint { value: 1.0, color: [0.5, 0.2, 0.1], opacity: 0.4 },
+            ControlPoint {
+                value: 0.0,
+                color: [0.5, 0.2, 0.1],
+                opacity: 0.4,
+            },
+            ControlPoint {
+                value: 1.0,
+                color: [0.5, 0.2, 0.1],
+                opacity: 0.4,
+            },
         ])
         .unwrap();
         let t = tf.preintegrated(8, (0.0, 1.0), 2.0, 1.0, 16);

@@ -4,7 +4,10 @@
 //! MET_SHORT / MET_FLOAT, `BinaryDataByteOrderMSB`, `CompressedData` (zlib),
 //! `HeaderSize`.
 
-use super::{check_dims, invalid, io_err, read_exact_named, relative_to, DType, Volume, VolumeResult, VoxelData};
+use super::{
+    check_dims, invalid, io_err, read_exact_named, relative_to, DType, Volume, VolumeResult,
+    VoxelData,
+};
 use std::collections::HashMap;
 use std::io::{BufRead, BufReader, Read};
 use std::path::Path;
@@ -22,14 +25,20 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
         }
         line_no += 1;
         if line_no > 1000 {
-            return Err(invalid(path, "header has more than 1000 lines without ElementDataFile"));
+            return Err(invalid(
+                path,
+                "header has more than 1000 lines without ElementDataFile",
+            ));
         }
         let l = line.trim();
         if l.is_empty() {
             continue;
         }
         let Some((k, v)) = l.split_once('=') else {
-            return Err(invalid(path, format!("line {line_no}: expected 'Key = Value', got '{l}'")));
+            return Err(invalid(
+                path,
+                format!("line {line_no}: expected 'Key = Value', got '{l}'"),
+            ));
         };
         let key = k.trim().to_string();
         fields.insert(key.to_ascii_lowercase(), v.trim().to_string());
@@ -39,25 +48,44 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
     }
     let get = |k: &str| fields.get(&k.to_ascii_lowercase()).map(|s| s.as_str());
     let req = |k: &str| get(k).ok_or_else(|| invalid(path, format!("missing required key '{k}'")));
-    let ndims: usize = req("NDims")?.parse().map_err(|_| invalid(path, "NDims is not an integer"))?;
+    let ndims: usize = req("NDims")?
+        .parse()
+        .map_err(|_| invalid(path, "NDims is not an integer"))?;
     if ndims != 3 {
-        return Err(invalid(path, format!("only 3D volumes are supported (NDims = {ndims})")));
+        return Err(invalid(
+            path,
+            format!("only 3D volumes are supported (NDims = {ndims})"),
+        ));
     }
     let sizes: Vec<usize> = req("DimSize")?
         .split_whitespace()
-        .map(|s| s.parse::<usize>().map_err(|_| invalid(path, format!("DimSize: '{s}' is not an integer"))))
+        .map(|s| {
+            s.parse::<usize>()
+                .map_err(|_| invalid(path, format!("DimSize: '{s}' is not an integer")))
+        })
         .collect::<VolumeResult<_>>()?;
     if sizes.len() != 3 {
-        return Err(invalid(path, format!("DimSize must list 3 values, got {sizes:?}")));
+        return Err(invalid(
+            path,
+            format!("DimSize must list 3 values, got {sizes:?}"),
+        ));
     }
     let dims = [sizes[0], sizes[1], sizes[2]];
     let et = req("ElementType")?;
     let dtype = DType::parse(et).ok_or_else(|| {
-        invalid(path, format!("ElementType '{et}' is not supported (MET_UCHAR, MET_USHORT, MET_SHORT, MET_FLOAT)"))
+        invalid(
+            path,
+            format!(
+                "ElementType '{et}' is not supported (MET_UCHAR, MET_USHORT, MET_SHORT, MET_FLOAT)"
+            ),
+        )
     })?;
     if let Some(c) = get("ElementNumberOfChannels") {
         if c.trim() != "1" {
-            return Err(invalid(path, format!("ElementNumberOfChannels = {c}: only scalar volumes are supported")));
+            return Err(invalid(
+                path,
+                format!("ElementNumberOfChannels = {c}: only scalar volumes are supported"),
+            ));
         }
     }
     let n = check_dims(path, dims, dtype)?;
@@ -65,42 +93,68 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
     if let Some(s) = get("ElementSpacing").or_else(|| get("ElementSize")) {
         let v: Vec<f64> = s
             .split_whitespace()
-            .map(|x| x.parse::<f64>().map_err(|_| invalid(path, format!("ElementSpacing: '{x}' is not a number"))))
+            .map(|x| {
+                x.parse::<f64>()
+                    .map_err(|_| invalid(path, format!("ElementSpacing: '{x}' is not a number")))
+            })
             .collect::<VolumeResult<_>>()?;
         if v.len() != 3 {
-            return Err(invalid(path, format!("ElementSpacing must list 3 values, got '{s}'")));
+            return Err(invalid(
+                path,
+                format!("ElementSpacing must list 3 values, got '{s}'"),
+            ));
         }
         spacing = [v[0], v[1], v[2]];
     }
-    let truthy = |k: &str| get(k).map(|v| v.eq_ignore_ascii_case("true")).unwrap_or(false);
+    let truthy = |k: &str| {
+        get(k)
+            .map(|v| v.eq_ignore_ascii_case("true"))
+            .unwrap_or(false)
+    };
     let big_endian = truthy("BinaryDataByteOrderMSB") || truthy("ElementByteOrderMSB");
     let compressed = truthy("CompressedData");
-    let header_size: i64 = get("HeaderSize").map(|s| s.parse().unwrap_or(0)).unwrap_or(0);
+    let header_size: i64 = get("HeaderSize")
+        .map(|s| s.parse().unwrap_or(0))
+        .unwrap_or(0);
     let df = req("ElementDataFile")?;
     let mut reader: Box<dyn Read> = if df.eq_ignore_ascii_case("LOCAL") {
         Box::new(r)
     } else {
         if df.starts_with("LIST") || df.contains('%') {
-            return Err(invalid(path, format!("ElementDataFile '{df}': multi-file data is not supported")));
+            return Err(invalid(
+                path,
+                format!("ElementDataFile '{df}': multi-file data is not supported"),
+            ));
         }
         let dp = relative_to(path, df);
-        let f = std::fs::File::open(&dp).map_err(|e| invalid(path, format!("data file '{}': {e}", dp.display())))?;
+        let f = std::fs::File::open(&dp)
+            .map_err(|e| invalid(path, format!("data file '{}': {e}", dp.display())))?;
         Box::new(BufReader::new(f))
     };
     let nbytes = n * dtype.size();
     if header_size > 0 {
-        std::io::copy(&mut reader.by_ref().take(header_size as u64), &mut std::io::sink()).map_err(io_err(path))?;
+        std::io::copy(
+            &mut reader.by_ref().take(header_size as u64),
+            &mut std::io::sink(),
+        )
+        .map_err(io_err(path))?;
     }
     let bytes = if compressed {
         let mut dec = flate2::read::ZlibDecoder::new(reader);
         read_exact_named(path, &mut dec, nbytes).map_err(|e| match e {
-            super::VolumeError::Io { path, source } => {
-                super::VolumeError::Invalid { path, msg: format!("compressed data is corrupt or truncated: {source}") }
-            }
+            super::VolumeError::Io { path, source } => super::VolumeError::Invalid {
+                path,
+                msg: format!("compressed data is corrupt or truncated: {source}"),
+            },
             e => e,
         })?
     } else {
         read_exact_named(path, &mut reader, nbytes)?
     };
-    Volume::new(path, dims, spacing, VoxelData::from_bytes(dtype, &bytes, big_endian))
+    Volume::new(
+        path,
+        dims,
+        spacing,
+        VoxelData::from_bytes(dtype, &bytes, big_endian),
+    )
 }

@@ -39,10 +39,10 @@ impl DType {
     pub fn parse(s: &str) -> Option<DType> {
         Some(match s.trim().to_ascii_lowercase().as_str() {
             "u8" | "uint8" | "uchar" | "unsigned char" | "uint8_t" | "met_uchar" => DType::U8,
-            "u16" | "uint16" | "ushort" | "unsigned short" | "uint16_t" | "unsigned short int" | "met_ushort" => DType::U16,
-            "i16" | "int16" | "short" | "signed short" | "int16_t" | "short int" | "signed short int" | "met_short" => {
-                DType::I16
-            }
+            "u16" | "uint16" | "ushort" | "unsigned short" | "uint16_t" | "unsigned short int"
+            | "met_ushort" => DType::U16,
+            "i16" | "int16" | "short" | "signed short" | "int16_t" | "short int"
+            | "signed short int" | "met_short" => DType::I16,
             "f32" | "float" | "float32" | "met_float" => DType::F32,
             _ => return None,
         })
@@ -127,13 +127,25 @@ impl VoxelData {
             DType::U16 => VoxelData::U16(
                 bytes
                     .chunks_exact(2)
-                    .map(|c| if big_endian { u16::from_be_bytes([c[0], c[1]]) } else { u16::from_le_bytes([c[0], c[1]]) })
+                    .map(|c| {
+                        if big_endian {
+                            u16::from_be_bytes([c[0], c[1]])
+                        } else {
+                            u16::from_le_bytes([c[0], c[1]])
+                        }
+                    })
                     .collect(),
             ),
             DType::I16 => VoxelData::I16(
                 bytes
                     .chunks_exact(2)
-                    .map(|c| if big_endian { i16::from_be_bytes([c[0], c[1]]) } else { i16::from_le_bytes([c[0], c[1]]) })
+                    .map(|c| {
+                        if big_endian {
+                            i16::from_be_bytes([c[0], c[1]])
+                        } else {
+                            i16::from_le_bytes([c[0], c[1]])
+                        }
+                    })
                     .collect(),
             ),
             DType::F32 => VoxelData::F32(
@@ -169,11 +181,17 @@ pub enum VolumeError {
 pub type VolumeResult<T> = std::result::Result<T, VolumeError>;
 
 pub(crate) fn invalid(path: &Path, msg: impl Into<String>) -> VolumeError {
-    VolumeError::Invalid { path: path.display().to_string(), msg: msg.into() }
+    VolumeError::Invalid {
+        path: path.display().to_string(),
+        msg: msg.into(),
+    }
 }
 
 pub(crate) fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> VolumeError + '_ {
-    move |source| VolumeError::Io { path: path.display().to_string(), source }
+    move |source| VolumeError::Io {
+        path: path.display().to_string(),
+        source,
+    }
 }
 
 /// Largest accepted extent along one axis (also bounded by the device).
@@ -190,7 +208,12 @@ pub fn memory_limit_bytes() -> u64 {
     if let Ok(info) = std::fs::read_to_string("/proc/meminfo") {
         for line in info.lines() {
             if let Some(rest) = line.strip_prefix("MemAvailable:") {
-                let kb: u64 = rest.trim().trim_end_matches("kB").trim().parse().unwrap_or(0);
+                let kb: u64 = rest
+                    .trim()
+                    .trim_end_matches("kB")
+                    .trim()
+                    .parse()
+                    .unwrap_or(0);
                 if kb > 0 {
                     return kb * 1024 / 10 * 8;
                 }
@@ -204,10 +227,16 @@ pub fn memory_limit_bytes() -> u64 {
 pub fn check_dims(path: &Path, dims: [usize; 3], dtype: DType) -> VolumeResult<usize> {
     for (axis, &d) in dims.iter().enumerate() {
         if d == 0 {
-            return Err(invalid(path, format!("size along axis {axis} is zero (dims {dims:?})")));
+            return Err(invalid(
+                path,
+                format!("size along axis {axis} is zero (dims {dims:?})"),
+            ));
         }
         if d > MAX_DIM {
-            return Err(invalid(path, format!("size {d} along axis {axis} exceeds the maximum {MAX_DIM}")));
+            return Err(invalid(
+                path,
+                format!("size {d} along axis {axis} exceeds the maximum {MAX_DIM}"),
+            ));
         }
     }
     let n = dims[0]
@@ -232,7 +261,10 @@ pub fn check_dims(path: &Path, dims: [usize; 3], dtype: DType) -> VolumeResult<u
 pub(crate) fn check_spacing(path: &Path, spacing: [f64; 3]) -> VolumeResult<()> {
     for (axis, &s) in spacing.iter().enumerate() {
         if !s.is_finite() || s <= 0.0 {
-            return Err(invalid(path, format!("spacing {s} along axis {axis} must be a positive finite number")));
+            return Err(invalid(
+                path,
+                format!("spacing {s} along axis {axis} must be a positive finite number"),
+            ));
         }
     }
     Ok(())
@@ -254,15 +286,26 @@ pub struct Volume {
 
 impl Volume {
     /// Builds a volume, checking sizes and values; `path` names the source.
-    pub fn new(path: &Path, dims: [usize; 3], spacing: [f64; 3], data: VoxelData) -> VolumeResult<Volume> {
+    pub fn new(
+        path: &Path,
+        dims: [usize; 3],
+        spacing: [f64; 3],
+        data: VoxelData,
+    ) -> VolumeResult<Volume> {
         let n = check_dims(path, dims, data.dtype())?;
         check_spacing(path, spacing)?;
         if data.len() != n {
-            return Err(invalid(path, format!("expected {n} voxels for dims {dims:?}, got {}", data.len())));
+            return Err(invalid(
+                path,
+                format!("expected {n} voxels for dims {dims:?}, got {}", data.len()),
+            ));
         }
         let range = value_range(path, &data)?;
         Ok(Volume {
-            name: path.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default(),
+            name: path
+                .file_name()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default(),
             dims,
             spacing,
             data,
@@ -277,7 +320,11 @@ impl Volume {
         if !path.exists() {
             return Err(invalid(path, "file not found"));
         }
-        let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .unwrap_or("")
+            .to_ascii_lowercase();
         match ext.as_str() {
             "nrrd" | "nhdr" => nrrd::read(path),
             "mhd" | "mha" => mhd::read(path),
@@ -350,7 +397,11 @@ impl Volume {
     pub fn histogram(&self, bins: usize) -> Vec<u64> {
         let mut h = vec![0u64; bins.max(1)];
         let (lo, hi) = self.range;
-        let scale = if hi > lo { (bins as f64) / (hi - lo) } else { 0.0 };
+        let scale = if hi > lo {
+            (bins as f64) / (hi - lo)
+        } else {
+            0.0
+        };
         for i in 0..self.data.len() {
             let b = ((self.data.get(i) - lo) * scale) as usize;
             h[b.min(bins - 1)] += 1;
@@ -373,7 +424,10 @@ fn value_range(path: &Path, data: &VoxelData) -> VolumeResult<(f64, f64)> {
             let n = v.iter().filter(|x| !x.is_finite()).count();
             return Err(invalid(
                 path,
-                format!("{n} voxel(s) are NaN or infinite (first at linear index {i}, value {})", v[i]),
+                format!(
+                    "{n} voxel(s) are NaN or infinite (first at linear index {i}, value {})",
+                    v[i]
+                ),
             ));
         }
     }
@@ -400,13 +454,25 @@ pub(crate) fn relative_to(base: &Path, p: &str) -> PathBuf {
 }
 
 /// Reads exactly `n` bytes from `r`, naming the file on a short read.
-pub(crate) fn read_exact_named(path: &Path, r: &mut dyn std::io::Read, n: usize) -> VolumeResult<Vec<u8>> {
+pub(crate) fn read_exact_named(
+    path: &Path,
+    r: &mut dyn std::io::Read,
+    n: usize,
+) -> VolumeResult<Vec<u8>> {
     let mut buf = Vec::new();
-    buf.try_reserve_exact(n)
-        .map_err(|_| invalid(path, format!("cannot allocate {n} bytes for the voxel data")))?;
-    let got = std::io::Read::read_to_end(&mut std::io::Read::take(r, n as u64), &mut buf).map_err(io_err(path))?;
+    buf.try_reserve_exact(n).map_err(|_| {
+        invalid(
+            path,
+            format!("cannot allocate {n} bytes for the voxel data"),
+        )
+    })?;
+    let got = std::io::Read::read_to_end(&mut std::io::Read::take(r, n as u64), &mut buf)
+        .map_err(io_err(path))?;
     if got < n {
-        return Err(invalid(path, format!("truncated data: expected {n} bytes of voxels, found {got}")));
+        return Err(invalid(
+            path,
+            format!("truncated data: expected {n} bytes of voxels, found {got}"),
+        ));
     }
     Ok(buf)
 }

@@ -3,7 +3,10 @@
 //! raw or gzip, attached data or a detached `data file`, `byte skip`,
 //! `line skip`.
 
-use super::{check_dims, invalid, io_err, read_exact_named, relative_to, DType, Volume, VolumeResult, VoxelData};
+use super::{
+    check_dims, invalid, io_err, read_exact_named, relative_to, DType, Volume, VolumeResult,
+    VoxelData,
+};
 use std::collections::HashMap;
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::Path;
@@ -14,7 +17,10 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
     let mut magic = String::new();
     r.read_line(&mut magic).map_err(io_err(path))?;
     if !magic.starts_with("NRRD000") {
-        return Err(invalid(path, "not an NRRD file (first line must start with NRRD000)"));
+        return Err(invalid(
+            path,
+            "not an NRRD file (first line must start with NRRD000)",
+        ));
     }
     let mut fields: HashMap<String, (String, usize)> = HashMap::new();
     let mut line_no = 1;
@@ -33,29 +39,45 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
             continue;
         }
         let Some((k, v)) = line.split_once(": ") else {
-            return Err(invalid(path, format!("line {line_no}: expected 'field: value', got '{line}'")));
+            return Err(invalid(
+                path,
+                format!("line {line_no}: expected 'field: value', got '{line}'"),
+            ));
         };
-        fields.insert(k.trim().to_ascii_lowercase(), (v.trim().to_string(), line_no));
+        fields.insert(
+            k.trim().to_ascii_lowercase(),
+            (v.trim().to_string(), line_no),
+        );
         if line_no > 10_000 {
             return Err(invalid(path, "header has more than 10000 lines"));
         }
     }
     let get = |k: &str| fields.get(k).map(|(v, _)| v.as_str());
-    let req = |k: &str| get(k).ok_or_else(|| invalid(path, format!("missing required field '{k}'")));
+    let req =
+        |k: &str| get(k).ok_or_else(|| invalid(path, format!("missing required field '{k}'")));
 
     let ty = req("type")?;
     let dtype = DType::parse(ty).ok_or_else(|| {
-        invalid(path, format!("type '{ty}' is not supported (supported: uint8, uint16, int16, float)"))
+        invalid(
+            path,
+            format!("type '{ty}' is not supported (supported: uint8, uint16, int16, float)"),
+        )
     })?;
     let dim: usize = req("dimension")?
         .parse()
         .map_err(|_| invalid(path, "field 'dimension' is not an integer"))?;
     let sizes: Vec<usize> = req("sizes")?
         .split_whitespace()
-        .map(|s| s.parse::<usize>().map_err(|_| invalid(path, format!("sizes: '{s}' is not a non-negative integer"))))
+        .map(|s| {
+            s.parse::<usize>()
+                .map_err(|_| invalid(path, format!("sizes: '{s}' is not a non-negative integer")))
+        })
         .collect::<VolumeResult<_>>()?;
     if sizes.len() != dim {
-        return Err(invalid(path, format!("dimension is {dim} but sizes lists {} values", sizes.len())));
+        return Err(invalid(
+            path,
+            format!("dimension is {dim} but sizes lists {} values", sizes.len()),
+        ));
     }
     // A leading axis of size 1 (a scalar "channel" axis) is accepted.
     let (sizes, skip_axis) = if dim == 4 && sizes[0] == 1 {
@@ -63,7 +85,10 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
     } else if dim == 3 {
         (sizes, 0)
     } else {
-        return Err(invalid(path, format!("only 3D scalar volumes are supported (dimension {dim}, sizes {sizes:?})")));
+        return Err(invalid(
+            path,
+            format!("only 3D scalar volumes are supported (dimension {dim}, sizes {sizes:?})"),
+        ));
     };
     let dims = [sizes[0], sizes[1], sizes[2]];
     let n = check_dims(path, dims, dtype)?;
@@ -72,13 +97,17 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
     if let Some(s) = get("spacings") {
         let vals: Vec<&str> = s.split_whitespace().skip(skip_axis).collect();
         if vals.len() != 3 {
-            return Err(invalid(path, format!("spacings: expected 3 values, got '{s}'")));
+            return Err(invalid(
+                path,
+                format!("spacings: expected 3 values, got '{s}'"),
+            ));
         }
         for (a, v) in vals.iter().enumerate() {
             spacing[a] = if v.eq_ignore_ascii_case("nan") {
                 1.0
             } else {
-                v.parse().map_err(|_| invalid(path, format!("spacings: '{v}' is not a number")))?
+                v.parse()
+                    .map_err(|_| invalid(path, format!("spacings: '{v}' is not a number")))?
             };
         }
     } else if let Some(s) = get("space directions") {
@@ -89,19 +118,29 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
                 rest = &rest[start + 4..];
                 continue;
             }
-            let end = rest[start..]
-                .find(')')
-                .ok_or_else(|| invalid(path, format!("space directions: unbalanced '(' in '{s}'")))?;
+            let end = rest[start..].find(')').ok_or_else(|| {
+                invalid(path, format!("space directions: unbalanced '(' in '{s}'"))
+            })?;
             let inner = &rest[start + 1..start + end];
             let comps: Vec<f64> = inner
                 .split(',')
-                .map(|c| c.trim().parse::<f64>().map_err(|_| invalid(path, format!("space directions: '{c}' is not a number"))))
+                .map(|c| {
+                    c.trim().parse::<f64>().map_err(|_| {
+                        invalid(path, format!("space directions: '{c}' is not a number"))
+                    })
+                })
                 .collect::<VolumeResult<_>>()?;
             vecs.push(comps.iter().map(|c| c * c).sum::<f64>().sqrt());
             rest = &rest[start + end + 1..];
         }
         if vecs.len() != 3 {
-            return Err(invalid(path, format!("space directions: expected 3 vectors, got {} in '{s}'", vecs.len())));
+            return Err(invalid(
+                path,
+                format!(
+                    "space directions: expected 3 vectors, got {} in '{s}'",
+                    vecs.len()
+                ),
+            ));
         }
         spacing = [vecs[0], vecs[1], vecs[2]];
     }
@@ -111,22 +150,35 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
         None => false,
         Some(e) if e.eq_ignore_ascii_case("little") => false,
         Some(e) if e.eq_ignore_ascii_case("big") => true,
-        Some(e) => return Err(invalid(path, format!("endian '{e}' must be 'little' or 'big'"))),
+        Some(e) => {
+            return Err(invalid(
+                path,
+                format!("endian '{e}' must be 'little' or 'big'"),
+            ))
+        }
     };
     let encoding = get("encoding").unwrap_or("raw").to_ascii_lowercase();
-    let byte_skip: i64 = get("byte skip").map(|s| s.parse().unwrap_or(0)).unwrap_or(0);
-    let line_skip: usize = get("line skip").map(|s| s.parse().unwrap_or(0)).unwrap_or(0);
+    let byte_skip: i64 = get("byte skip")
+        .map(|s| s.parse().unwrap_or(0))
+        .unwrap_or(0);
+    let line_skip: usize = get("line skip")
+        .map(|s| s.parse().unwrap_or(0))
+        .unwrap_or(0);
     let nbytes = n * dtype.size();
 
     let data_file = get("data file").or_else(|| get("datafile"));
     let mut reader: Box<dyn Read> = match data_file {
         Some(df) => {
             if df.starts_with("LIST") || df.contains('%') {
-                return Err(invalid(path, format!("data file '{df}': multi-file data is not supported")));
+                return Err(invalid(
+                    path,
+                    format!("data file '{df}': multi-file data is not supported"),
+                ));
             }
             let dp = relative_to(path, df);
-            let f = std::fs::File::open(&dp)
-                .map_err(|e| invalid(path, format!("detached data file '{}': {e}", dp.display())))?;
+            let f = std::fs::File::open(&dp).map_err(|e| {
+                invalid(path, format!("detached data file '{}': {e}", dp.display()))
+            })?;
             Box::new(BufReader::new(f))
         }
         None => Box::new(r),
@@ -142,16 +194,31 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
     let bytes = match encoding.as_str() {
         "raw" => {
             if byte_skip > 0 {
-                std::io::copy(&mut reader.by_ref().take(byte_skip as u64), &mut std::io::sink()).map_err(io_err(path))?;
+                std::io::copy(
+                    &mut reader.by_ref().take(byte_skip as u64),
+                    &mut std::io::sink(),
+                )
+                .map_err(io_err(path))?;
             } else if byte_skip == -1 {
                 let mut all = Vec::new();
                 reader.read_to_end(&mut all).map_err(io_err(path))?;
                 if all.len() < nbytes {
-                    return Err(invalid(path, format!("truncated data: expected {nbytes} bytes, found {}", all.len())));
+                    return Err(invalid(
+                        path,
+                        format!(
+                            "truncated data: expected {nbytes} bytes, found {}",
+                            all.len()
+                        ),
+                    ));
                 }
                 let start = all.len() - nbytes;
                 all.drain(..start);
-                return super::Volume::new(path, dims, spacing, VoxelData::from_bytes(dtype, &all, big_endian));
+                return super::Volume::new(
+                    path,
+                    dims,
+                    spacing,
+                    VoxelData::from_bytes(dtype, &all, big_endian),
+                );
             }
             let b = read_exact_named(path, &mut reader, nbytes)?;
             check_trailing(path, &mut reader, data_file.is_none())?;
@@ -160,18 +227,27 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
         "gzip" | "gz" => {
             let mut dec = flate2::read::MultiGzDecoder::new(reader);
             let b = read_exact_named(path, &mut dec, nbytes).map_err(|e| match e {
-                super::VolumeError::Io { path, source } => {
-                    super::VolumeError::Invalid { path, msg: format!("gzip data is corrupt or truncated: {source}") }
-                }
+                super::VolumeError::Io { path, source } => super::VolumeError::Invalid {
+                    path,
+                    msg: format!("gzip data is corrupt or truncated: {source}"),
+                },
                 e => e,
             })?;
             b
         }
         other => {
-            return Err(invalid(path, format!("encoding '{other}' is not supported (supported: raw, gzip)")));
+            return Err(invalid(
+                path,
+                format!("encoding '{other}' is not supported (supported: raw, gzip)"),
+            ));
         }
     };
-    Volume::new(path, dims, spacing, VoxelData::from_bytes(dtype, &bytes, big_endian))
+    Volume::new(
+        path,
+        dims,
+        spacing,
+        VoxelData::from_bytes(dtype, &bytes, big_endian),
+    )
 }
 
 /// Raw attached data must not be longer than the header says (a size
@@ -180,10 +256,16 @@ fn check_trailing(path: &Path, r: &mut dyn Read, attached: bool) -> VolumeResult
     let mut extra = [0u8; 1];
     if attached && r.read(&mut extra).map_err(io_err(path))? > 0 {
         let mut rest = Vec::new();
-        let more = r.take(1 << 30).read_to_end(&mut rest).map_err(io_err(path))?;
+        let more = r
+            .take(1 << 30)
+            .read_to_end(&mut rest)
+            .map_err(io_err(path))?;
         return Err(invalid(
             path,
-            format!("header/size mismatch: {} bytes follow the voxels the header describes", more + 1),
+            format!(
+                "header/size mismatch: {} bytes follow the voxels the header describes",
+                more + 1
+            ),
         ));
     }
     Ok(())

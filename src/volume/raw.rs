@@ -3,7 +3,9 @@
 //! `{"dims": [x, y, z], "dtype": "u8|u16|i16|f32", "spacing": [sx, sy, sz],
 //!   "endian": "little|big", "offset": 0}`.
 
-use super::{check_dims, invalid, io_err, read_exact_named, DType, Volume, VolumeResult, VoxelData};
+use super::{
+    check_dims, invalid, io_err, read_exact_named, DType, Volume, VolumeResult, VoxelData,
+};
 use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
@@ -59,7 +61,12 @@ pub fn read(path: &Path, spec: Option<&RawSpec>) -> VolumeResult<Volume> {
     let big = match spec.endian.to_ascii_lowercase().as_str() {
         "little" => false,
         "big" => true,
-        e => return Err(invalid(path, format!("endian '{e}' must be 'little' or 'big'"))),
+        e => {
+            return Err(invalid(
+                path,
+                format!("endian '{e}' must be 'little' or 'big'"),
+            ))
+        }
     };
     let n = check_dims(path, spec.dims, spec.dtype)?;
     let nbytes = n * spec.dtype.size();
@@ -79,5 +86,10 @@ pub fn read(path: &Path, spec: Option<&RawSpec>) -> VolumeResult<Volume> {
     }
     f.seek(SeekFrom::Start(spec.offset)).map_err(io_err(path))?;
     let bytes = read_exact_named(path, &mut (&mut f as &mut dyn Read), nbytes)?;
-    Volume::new(path, spec.dims, spec.spacing, VoxelData::from_bytes(spec.dtype, &bytes, big))
+    Volume::new(
+        path,
+        spec.dims,
+        spec.spacing,
+        VoxelData::from_bytes(spec.dtype, &bytes, big),
+    )
 }

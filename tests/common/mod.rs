@@ -13,7 +13,10 @@ use rtvg::volume::Volume;
 /// installs it.
 pub fn gpu() -> Gpu {
     let device = std::env::var("RTVG_DEVICE").ok().filter(|s| !s.is_empty());
-    match Gpu::new(&GpuOptions { validate: true, device }) {
+    match Gpu::new(&GpuOptions {
+        validate: true,
+        device,
+    }) {
         Ok(g) => g,
         Err(e) => panic!("cannot create a validated Vulkan context: {e} (run tools/setup.sh)"),
     }
@@ -40,8 +43,20 @@ pub struct Case<'a> {
 }
 
 impl<'a> Case<'a> {
-    pub fn new(volume: &'a Volume, tf: &'a TransferFunction, camera: Camera, settings: RenderSettings) -> Self {
-        Case { volume, tf, value_map: ValueMap::default(), camera, light: Light::default(), settings }
+    pub fn new(
+        volume: &'a Volume,
+        tf: &'a TransferFunction,
+        camera: Camera,
+        settings: RenderSettings,
+    ) -> Self {
+        Case {
+            volume,
+            tf,
+            value_map: ValueMap::default(),
+            camera,
+            light: Light::default(),
+            settings,
+        }
     }
 
     pub fn render(&self, r: &mut Renderer) -> FrameOutput {
@@ -111,12 +126,20 @@ pub fn stats(mut d: Vec<f64>) -> Stats {
     let rmse = (d.iter().map(|x| x * x).sum::<f64>() / d.len() as f64).sqrt();
     d.sort_by(|a, b| a.partial_cmp(b).unwrap());
     let p99 = d[((d.len() as f64 * 0.99) as usize).min(d.len() - 1)];
-    Stats { rmse, p99, max: *d.last().unwrap() }
+    Stats {
+        rmse,
+        p99,
+        max: *d.last().unwrap(),
+    }
 }
 
 /// A smooth colourful TF over [lo, hi] with opacity up to `amax`.
 pub fn smooth_tf(lo: f64, hi: f64, amax: f64) -> TransferFunction {
-    let cp = |t: f64, r: f64, g: f64, b: f64, a: f64| ControlPoint { value: lo + t * (hi - lo), color: [r, g, b], opacity: a };
+    let cp = |t: f64, r: f64, g: f64, b: f64, a: f64| ControlPoint {
+        value: lo + t * (hi - lo),
+        color: [r, g, b],
+        opacity: a,
+    };
     TransferFunction::new(vec![
         cp(0.0, 0.1, 0.1, 0.8, 0.0),
         cp(0.3, 0.2, 0.6, 0.9, 0.05 * amax / 0.3),
