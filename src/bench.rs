@@ -19,6 +19,8 @@ pub struct BenchOptions {
     pub reference: ReferenceOptions,
     /// Degrees the camera turns per frame.
     pub orbit_per_frame: f64,
+    /// Skip the CPU reference (timing only; the error columns are NaN).
+    pub no_error: bool,
 }
 
 impl Default for BenchOptions {
@@ -30,6 +32,7 @@ impl Default for BenchOptions {
             preintegrated: true,
             reference: ReferenceOptions::default(),
             orbit_per_frame: 0.5,
+            no_error: false,
         }
     }
 }
@@ -89,7 +92,9 @@ pub fn run(
     opts: &BenchOptions,
     progress: &dyn Progress,
 ) -> anyhow::Result<BenchReport> {
-    let ref_img = {
+    let ref_img = if opts.no_error {
+        None
+    } else {
         let rows = scene.settings.height.div_ceil(opts.reference.stride);
         let cb = |n: u32| progress.reference_rows(n, rows);
         reference::render(
@@ -102,7 +107,8 @@ pub fn run(
             &opts.reference,
             &cb,
         )
-        .map_err(anyhow::Error::msg)?
+        .map_err(anyhow::Error::msg)
+        .map(Some)?
     };
     let mut renderer = Renderer::new(gpu, &scene.volume)?;
     let mut rows = Vec::new();
@@ -120,7 +126,7 @@ pub fn run(
                 total,
                 &format!("step {step}{}", if pre { " pre-integrated" } else { "" }),
             );
-            let row = bench_one(&mut renderer, scene, opts, step, pre, &ref_img)?;
+            let row = bench_one(&mut renderer, scene, opts, step, pre, ref_img.as_ref())?;
             rows.push(row);
             done += 1;
             progress.config(done, total, "");
@@ -149,7 +155,7 @@ fn bench_one(
     opts: &BenchOptions,
     step: f64,
     pre: bool,
-    ref_img: &reference::ReferenceImage,
+    ref_img: Option<&reference::ReferenceImage>,
 ) -> GpuResult<BenchRow> {
     let mut settings = scene.settings.clone();
     settings.step = step;
@@ -170,7 +176,15 @@ fn bench_one(
     };
     // Error: the first camera (the reference's), jitter as configured.
     let first = frame(renderer, 0, false)?;
-    let error = compare(&first.hdr, first.width, ref_img, scene.settings.background);
+    let error = match ref_img {
+        Some(r) => compare(&first.hdr, first.width, r, scene.settings.background),
+        None => ImageError {
+            rmse: f64::NAN,
+            max: f64::NAN,
+            psnr: f64::NAN,
+            pixels: 0,
+        },
+    };
     for i in 0..opts.warmup {
         frame(renderer, i + 1, false)?;
     }

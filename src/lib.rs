@@ -11,6 +11,7 @@ pub mod gpu;
 pub mod output;
 pub mod reference;
 pub mod render;
+pub mod residency;
 pub mod scene;
 pub mod shaders;
 pub mod tf;

@@ -6,7 +6,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rtvg::bench::{self, BenchOptions};
 use rtvg::gpu::{Gpu, GpuOptions};
 use rtvg::reference::{FieldSource, ReferenceOptions};
-use rtvg::render::{BlendMode, Frame, Renderer};
+use rtvg::render::{BlendMode, Frame, RaycastStage, Renderer};
 use rtvg::scene::Scene;
 use rtvg::volume::{DType, RawSpec, Volume};
 use std::path::{Path, PathBuf};
@@ -52,6 +52,9 @@ struct Overrides {
     /// Pre-integrated TF on/off (overrides [render] preintegrated).
     #[arg(long)]
     preintegrated: Option<bool>,
+    /// Ray-caster shader stage compute|fragment (overrides [render] raycast_stage).
+    #[arg(long, value_parser = parse_stage)]
+    stage: Option<RaycastStage>,
 }
 
 #[derive(Subcommand)]
@@ -90,6 +93,9 @@ enum Cmd {
         /// Reference field: trilinear (the voxels) or analytic (generated volumes only).
         #[arg(long, default_value = "trilinear")]
         ref_field: String,
+        /// Timing only: skip the CPU reference and the error columns.
+        #[arg(long)]
+        no_error: bool,
         /// Write the table as CSV here.
         #[arg(long)]
         csv: Option<PathBuf>,
@@ -130,6 +136,14 @@ fn parse_size(s: &str) -> std::result::Result<(u32, u32), String> {
     ))
 }
 
+fn parse_stage(s: &str) -> std::result::Result<RaycastStage, String> {
+    match s {
+        "compute" => Ok(RaycastStage::Compute),
+        "fragment" => Ok(RaycastStage::Fragment),
+        _ => Err(format!("stage '{s}' must be compute or fragment")),
+    }
+}
+
 fn parse_blend(s: &str) -> std::result::Result<BlendMode, String> {
     match s {
         "dvr" => Ok(BlendMode::Dvr),
@@ -168,6 +182,9 @@ fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
     }
     if let Some(p) = over.preintegrated {
         scene.settings.preintegrated = p;
+    }
+    if let Some(st) = over.stage {
+        scene.settings.raycast_stage = st;
     }
     scene
         .settings
@@ -366,6 +383,7 @@ fn run(cli: Cli) -> Result<()> {
             ref_step,
             ref_stride,
             ref_field,
+            no_error,
             csv,
             json,
             over,
@@ -392,6 +410,7 @@ fn run(cli: Cli) -> Result<()> {
                     stride,
                     ..Default::default()
                 },
+                no_error,
                 ..Default::default()
             };
             let gpu = gpu_from(&cli.gpu)?;

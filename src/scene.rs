@@ -54,9 +54,10 @@
 //! exposure = 1.0
 //! tonemap = "clamp"         # clamp | reinhard | aces
 //! # opacity_unit = 1.0      # world length TF opacities refer to (default: smallest spacing)
+//! # raycast_stage = "compute"  # compute | fragment: the shader stage running the ray caster
 //! ```
 
-use crate::render::{BlendMode, Camera, Light, RenderSettings, ToneMap, ValueMap};
+use crate::render::{BlendMode, Camera, Light, RaycastStage, RenderSettings, ToneMap, ValueMap};
 use crate::tf::{ControlPoint, TransferFunction};
 use crate::volume::{DType, Generated, GeneratedKind, RawSpec, Volume};
 use anyhow::{anyhow, bail, Context, Result};
@@ -130,6 +131,7 @@ pub struct RenderSection {
     pub exposure: Option<f64>,
     pub tonemap: Option<ToneMap>,
     pub opacity_unit: Option<f64>,
+    pub raycast_stage: Option<RaycastStage>,
 }
 
 /// The scene file as written.
@@ -430,6 +432,7 @@ impl Scene {
             exposure: r.exposure.unwrap_or(d.exposure),
             tonemap: r.tonemap.unwrap_or(d.tonemap),
             opacity_unit: r.opacity_unit,
+            raycast_stage: r.raycast_stage.unwrap_or(d.raycast_stage),
             ..d
         };
         if let Err(e) = settings.validate() {

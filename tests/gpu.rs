@@ -6,7 +6,7 @@ mod common;
 use common::*;
 use glam::DVec3;
 use rtvg::reference::{ray_box, FieldSource, ReferenceOptions};
-use rtvg::render::{BlendMode, Camera, Renderer, ValueMap};
+use rtvg::render::{BlendMode, Camera, RaycastStage, Renderer, ValueMap};
 use rtvg::tf::{ControlPoint, TransferFunction};
 use rtvg::volume::{Generated, GeneratedKind, Volume, VoxelData};
 use std::path::Path;
@@ -83,6 +83,38 @@ fn dvr_matches_reference_marschner_lobb_unshaded_and_shaded() {
             st.rmse,
             st.p99
         );
+    }
+    drop(r);
+    finish(gpu);
+}
+
+#[test]
+fn fragment_stage_equals_compute_stage() {
+    // The same ray caster body in two entry points: identical arithmetic, so
+    // the images agree to f32 rounding of the different position source
+    // (gl_FragCoord vs the invocation id are both exact integers): 1e-6.
+    let gpu = gpu();
+    let v = ml([30, 34, 26], [1.0, 1.0, 1.5]);
+    let tf = smooth_tf(0.0, 1.0, 0.5);
+    let mut r = Renderer::new(&gpu, &v).unwrap();
+    for (shading, pre) in [(false, false), (true, true)] {
+        let mut s = settings(40, 36, 0.7);
+        s.shading = shading;
+        s.preintegrated = pre;
+        s.jitter = true;
+        let mut case = Case::new(&v, &tf, orbit(&v, 45.0, 10.0), s.clone());
+        case.settings.raycast_stage = RaycastStage::Compute;
+        let a = case.render(&mut r);
+        case.settings.raycast_stage = RaycastStage::Fragment;
+        let b = case.render(&mut r);
+        assert_eq!(a.samples, b.samples);
+        let d = a
+            .hdr
+            .iter()
+            .zip(&b.hdr)
+            .flat_map(|(x, y)| (0..4).map(move |i| (x[i] - y[i]).abs()))
+            .fold(0.0f32, f32::max);
+        assert!(d <= 1e-6, "compute vs fragment differ by {d}");
     }
     drop(r);
     finish(gpu);

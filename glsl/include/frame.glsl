@@ -15,4 +15,6 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 background;     // rgba, linear
     vec4 post;           // x: exposure, y: tone-map operator, z: pre-integration table size, w: frame index
     uvec4 size;          // x: width, y: height
+    ivec4 bricks;        // xyz: virtual bricks per axis (finest level); w: brick payload edge B (voxels)
+    ivec4 slots;         // x: apron A; y: slot edge S = B + 2A; z: S^3
 };

@@ -1,41 +1,85 @@
-// Volume access: voxels in a storage buffer of 32-bit words (u8 packed 4 per
-// word, u16/i16 2 per word, f32 one), trilinear reconstruction by hand in
-// f32: exact weights, unlike lavapipe's 8-bit filtering of unorm textures,
-// and faster on lavapipe (fragment 374 vs 426 ms, compute 423 vs 451 ms per
-// 512x512 frame of a 256^3 u8 volume; see the project's lavapipe notes).
-// Conventions: cell-centred voxels, clamp to the edge voxels.
+// Volume access through the brick pool and the index texture (lecture:
+// "Single-Pass Octree Ray-Casting"). The pool is one storage buffer of
+// fixed-size slots, each a brick of S^3 voxels (payload B^3 + apron A on
+// every side) packed in 32-bit words (u8: 4 per word, u16/i16: 2, f32: 1).
+// The index holds one entry per virtual brick of the finest level: the pool
+// slot and pyramid level representing it, or EMPTY (skip), or CONST.
+// Filtering is trilinear by hand in f32: exact weights (lavapipe filters
+// unorm8 textures with 8-bit weights) and faster on lavapipe than a sampled
+// 3D image (423 vs 451 ms per 512x512 frame of a 256^3 u8 volume, compute).
+// Conventions: cell-centred voxels, clamp to the edge voxels (the aprons
+// outside the volume repeat the edge voxels).
 
 layout(constant_id = 0) const uint DTYPE = 0; // 0 u8, 1 u16, 2 i16, 3 f32
 
-layout(std430, set = 0, binding = 1) readonly buffer Voxels { uint voxels[]; };
+layout(std430, set = 0, binding = 1) readonly buffer BrickPool { uint brick_pool[]; };
+layout(std430, set = 0, binding = 6) readonly buffer IndexTexture { uint index_texture[]; };
+layout(std430, set = 0, binding = 7) readonly buffer IndexValues { float index_values[]; };
 
-float voxel(ivec3 c) {
-    uint idx = uint(c.x) + uint(dims.x) * (uint(c.y) + uint(dims.y) * uint(c.z));
+const uint ENTRY_EMPTY = 0xFFFFFFFFu;
+const uint ENTRY_CONST = 0x80000000u;
+
+float pool_voxel(uint g) {
     if (DTYPE == 0u) {
-        return float((voxels[idx >> 2] >> ((idx & 3u) * 8u)) & 0xffu);
+        return float((brick_pool[g >> 2] >> ((g & 3u) * 8u)) & 0xffu);
     } else if (DTYPE == 1u) {
-        return float((voxels[idx >> 1] >> ((idx & 1u) * 16u)) & 0xffffu);
+        return float((brick_pool[g >> 1] >> ((g & 1u) * 16u)) & 0xffffu);
     } else if (DTYPE == 2u) {
-        return float(bitfieldExtract(int(voxels[idx >> 1]), int((idx & 1u) * 16u), 16));
+        return float(bitfieldExtract(int(brick_pool[g >> 1]), int((g & 1u) * 16u), 16));
     }
-    return uintBitsToFloat(voxels[idx]);
+    return uintBitsToFloat(brick_pool[g]);
 }
 
-// Raw (stored) value at world position p.
-float sample_volume(vec3 p) {
-    vec3 x = (p - box_min.xyz) / spacing.xyz - 0.5;
-    x = clamp(x, vec3(0.0), vec3(dims.xyz - 1));
-    ivec3 i0 = ivec3(floor(x));
-    ivec3 i1 = min(i0 + 1, dims.xyz - 1);
+// A ray's current brick: how to turn a world position into slot coordinates.
+struct Brick {
+    uint entry;     // index entry
+    uint base;      // first voxel of the slot in the pool
+    vec3 scale;     // slot voxels per world unit
+    vec3 offset;    // slot coordinate of world position 0
+    float value;    // CONST bricks: the value
+    float step;     // slot voxels per level-0 voxel (2^-level)
+    vec3 lo, hi;    // world box of the virtual brick
+};
+
+// The virtual brick holding world position p (clamped to the grid).
+Brick brick_at(vec3 p) {
+    vec3 x0 = (p - box_min.xyz) / spacing.xyz;  // level-0 voxel units from the box corner
+    ivec3 b = clamp(ivec3(floor(x0 / float(bricks.w))), ivec3(0), bricks.xyz - 1);
+    uint i = uint(b.x) + uint(bricks.x) * (uint(b.y) + uint(bricks.y) * uint(b.z));
+    Brick k;
+    k.entry = index_texture[i];
+    k.value = index_values[i];
+    k.lo = box_min.xyz + vec3(b * bricks.w) * spacing.xyz;
+    k.hi = min(box_min.xyz + vec3((b + 1) * bricks.w) * spacing.xyz, box_max.xyz);
+    uint level = (k.entry >> 24) & 0x3fu;
+    float s = 1.0 / float(1u << level);
+    ivec3 c = b >> int(level);
+    k.base = (k.entry & 0xFFFFFFu) * uint(slots.z);
+    k.step = s;
+    // Level-l voxel coordinate: x_l = (x_0 + 1/2) / 2^l - 1/2 with x_0 the
+    // cell-centred level-0 coordinate (x0 - 1/2); slot = x_l - c B + A.
+    k.scale = s / spacing.xyz;
+    k.offset = -box_min.xyz * k.scale - 0.5 - vec3(c * bricks.w) + float(slots.x);
+    return k;
+}
+
+// Raw (stored) value at world position p inside brick k.
+float sample_brick(Brick k, vec3 p) {
+    if (k.entry == ENTRY_CONST) return k.value;
+    int S = slots.y;
+    vec3 x = clamp(p * k.scale + k.offset, vec3(0.0), vec3(float(S - 1)));
+    ivec3 i0 = min(ivec3(floor(x)), ivec3(S - 2));
     vec3 f = x - vec3(i0);
-    float c000 = voxel(i0);
-    float c100 = voxel(ivec3(i1.x, i0.y, i0.z));
-    float c010 = voxel(ivec3(i0.x, i1.y, i0.z));
-    float c110 = voxel(ivec3(i1.x, i1.y, i0.z));
-    float c001 = voxel(ivec3(i0.x, i0.y, i1.z));
-    float c101 = voxel(ivec3(i1.x, i0.y, i1.z));
-    float c011 = voxel(ivec3(i0.x, i1.y, i1.z));
-    float c111 = voxel(i1);
+    uint g = k.base + uint(i0.x) + uint(S) * (uint(i0.y) + uint(S) * uint(i0.z));
+    uint dy = uint(S), dz = uint(S * S);
+    float c000 = pool_voxel(g);
+    float c100 = pool_voxel(g + 1u);
+    float c010 = pool_voxel(g + dy);
+    float c110 = pool_voxel(g + dy + 1u);
+    float c001 = pool_voxel(g + dz);
+    float c101 = pool_voxel(g + dz + 1u);
+    float c011 = pool_voxel(g + dz + dy);
+    float c111 = pool_voxel(g + dz + dy + 1u);
     float c00 = mix(c000, c100, f.x);
     float c10 = mix(c010, c110, f.x);
     float c01 = mix(c001, c101, f.x);
@@ -43,11 +87,22 @@ float sample_volume(vec3 p) {
     return mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
 }
 
-// Central differences over one voxel spacing per axis (raw units per world unit).
-vec3 gradient(vec3 p) {
+// Central differences over one level-0 voxel spacing per axis, read within
+// brick k (its apron holds the neighbours): raw units per world unit.
+vec3 gradient_brick(Brick k, vec3 p) {
+    if (k.entry == ENTRY_CONST) return vec3(0.0);
     vec3 s = spacing.xyz;
     return vec3(
-        sample_volume(p + vec3(s.x, 0, 0)) - sample_volume(p - vec3(s.x, 0, 0)),
-        sample_volume(p + vec3(0, s.y, 0)) - sample_volume(p - vec3(0, s.y, 0)),
-        sample_volume(p + vec3(0, 0, s.z)) - sample_volume(p - vec3(0, 0, s.z))) / (2.0 * s);
+        sample_brick(k, p + vec3(s.x, 0, 0)) - sample_brick(k, p - vec3(s.x, 0, 0)),
+        sample_brick(k, p + vec3(0, s.y, 0)) - sample_brick(k, p - vec3(0, s.y, 0)),
+        sample_brick(k, p + vec3(0, 0, s.z)) - sample_brick(k, p - vec3(0, 0, s.z))) / (2.0 * s);
+}
+
+// Distance along the ray from p to where it leaves box [lo, hi].
+float exit_distance(vec3 p, vec3 dir, vec3 lo, vec3 hi) {
+    vec3 inv = 1.0 / dir;
+    vec3 t = mix((lo - p) * inv, (hi - p) * inv, greaterThan(dir, vec3(0.0)));
+    // Axes the ray runs parallel to never bound it.
+    t = mix(t, vec3(3.4e38), equal(dir, vec3(0.0)));
+    return max(min(t.x, min(t.y, t.z)), 0.0);
 }

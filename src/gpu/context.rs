@@ -124,6 +124,9 @@ pub struct GpuShared {
     pub device_name: String,
     pub is_cpu: bool,
     pub timestamp_valid_bits: u32,
+    /// fragmentStoresAndAtomics: the fragment-stage ray caster writes its
+    /// sample counts to a storage buffer.
+    pub fragment_stores: bool,
     counters: Box<ValidationCounters>,
     validation: bool,
     command_pool: Mutex<vk::CommandPool>,
@@ -419,7 +422,10 @@ impl Gpu {
             .synchronization2(true)
             .dynamic_rendering(true)
             .maintenance4(true);
-        let base = vk::PhysicalDeviceFeatures::default();
+        let supported = instance.get_physical_device_features(physical);
+        let fragment_stores = supported.fragment_stores_and_atomics == vk::TRUE;
+        let base =
+            vk::PhysicalDeviceFeatures::default().fragment_stores_and_atomics(fragment_stores);
         let dinfo = vk::DeviceCreateInfo::default()
             .queue_create_infos(&qinfo)
             .enabled_features(&base)
@@ -473,6 +479,7 @@ impl Gpu {
             properties,
             device_name: names[chosen].clone(),
             timestamp_valid_bits,
+            fragment_stores,
             counters,
             validation: opts.validate,
             command_pool: Mutex::new(pool),
@@ -550,6 +557,8 @@ impl Gpu {
                     return Err(vk_err(format!("creating a fence for {pass}"))(e));
                 }
             };
+            self.set_name(cmd, &format!("commands: {pass}"));
+            self.set_name(fence, &format!("fence: {pass}"));
             let result = (|| {
                 d.begin_command_buffer(
                     cmd,

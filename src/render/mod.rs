@@ -12,10 +12,23 @@ pub mod shading;
 pub use camera::Camera;
 pub use shading::Light;
 
+impl Default for RaycastStage {
+    /// Fragment: on lavapipe (2 cores, bonsai 256^3 u8 bricked 32^3 with
+    /// empty-space skipping, 512x512, step 0.5, unshaded, 31.8 M samples)
+    /// the fragment stage took 485 / 485 ms per frame against 639 / 622 ms
+    /// for the 8x8 compute shader (alternating runs), 1.3x faster; the
+    /// project's lavapipe notes measured the same order without bricking
+    /// (374 vs 423 ms). Both stages share glsl/include/raycast.glsl.
+    fn default() -> Self {
+        RaycastStage::Fragment
+    }
+}
+
 use crate::gpu::{
     memory_barrier, Bind, BindingKind as BK, Buffer, Gpu, GpuResult, GraphicsDesc, Image, Pipeline,
     Spec, Timestamps,
 };
+use crate::residency::Residency;
 use crate::shaders;
 use crate::tf::TransferFunction;
 use crate::volume::Volume;
@@ -33,6 +46,18 @@ pub enum BlendMode {
     Dvr,
     /// Maximum intensity projection (the TF colours the maximum).
     Mip,
+}
+
+/// Which shader stage runs the ray caster. Measured on lavapipe (2 cores,
+/// bonsai 256^3 u8 at 512x512, step 0.5, unshaded; see the comment at
+/// `RaycastStage::default`): the faster one is the default.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RaycastStage {
+    /// A compute shader in 8x8 tiles writing the compositing buffer as a storage image.
+    Compute,
+    /// A fragment shader on a full-screen triangle writing it as a colour attachment.
+    Fragment,
 }
 
 /// Tone-map operator applied to the HDR image before 8-bit output.
@@ -78,6 +103,8 @@ pub struct RenderSettings {
     pub tf_size: usize,
     /// Side of the pre-integrated table.
     pub preint_size: usize,
+    /// Shader stage of the ray caster.
+    pub raycast_stage: RaycastStage,
 }
 
 impl Default for RenderSettings {
@@ -98,6 +125,7 @@ impl Default for RenderSettings {
             frame_index: 0,
             tf_size: 4096,
             preint_size: 256,
+            raycast_stage: RaycastStage::default(),
         }
     }
 }
@@ -273,7 +301,9 @@ impl Targets {
                 width,
                 height,
                 vk::Format::R32G32B32A32_SFLOAT,
-                vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::TRANSFER_SRC,
+                vk::ImageUsageFlags::STORAGE
+                    | vk::ImageUsageFlags::TRANSFER_SRC
+                    | vk::ImageUsageFlags::COLOR_ATTACHMENT,
             )?,
             output: Image::new_2d(
                 gpu,
@@ -310,6 +340,7 @@ impl Targets {
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 struct RaycastKey {
+    stage: RaycastStage,
     blend: BlendMode,
     shading: bool,
     preint: bool,
@@ -322,9 +353,10 @@ pub struct Renderer {
     volume_dims: [usize; 3],
     volume_spacing: [f64; 3],
     dtype_code: u32,
-    voxels: Buffer,
+    pub residency: Residency,
     boxes: Buffer,
     box_count: u32,
+    boxes_generation: u64,
     frame_ubo: Buffer,
     tf_table: Option<(Buffer, usize)>,
     tf_cache: Option<(TransferFunction, (f64, f64), usize)>,
@@ -350,34 +382,49 @@ pub struct Frame<'a> {
     pub split_passes: bool,
 }
 
-const UBO_WORDS: usize = 80;
+const UBO_WORDS: usize = 88;
+
+/// How a renderer bricks and budgets its volume.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RendererOptions {
+    /// Brick payload edge in voxels (power of two); `None` picks by size.
+    pub brick_size: Option<usize>,
+    /// Brick-pool byte budget (also bounded by the device).
+    pub brick_budget: u64,
+}
+
+impl Default for RendererOptions {
+    fn default() -> Self {
+        RendererOptions {
+            brick_size: None,
+            brick_budget: 256 << 20,
+        }
+    }
+}
 
 impl Renderer {
-    /// Uploads the volume and creates the per-volume resources.
+    /// Bricks the volume and creates the per-volume resources with the
+    /// default options; bricks are uploaded by the first frame.
     pub fn new(gpu: &Gpu, volume: &Volume) -> GpuResult<Self> {
-        let bytes = volume.data.to_gpu_bytes();
-        let voxels = Buffer::upload(
-            gpu,
-            "volume_voxels",
-            &bytes,
-            vk::BufferUsageFlags::STORAGE_BUFFER,
-        )?;
-        let (lo, hi) = (volume.box_min(), volume.box_max());
-        let boxes_data: Vec<f32> = vec![
-            lo.x as f32,
-            lo.y as f32,
-            lo.z as f32,
-            0.0,
-            hi.x as f32,
-            hi.y as f32,
-            hi.z as f32,
-            0.0,
-        ];
-        let boxes = Buffer::upload(
+        Self::with_options(gpu, volume, &RendererOptions::default())
+    }
+
+    pub fn with_options(gpu: &Gpu, volume: &Volume, opts: &RendererOptions) -> GpuResult<Self> {
+        let brick = opts
+            .brick_size
+            .unwrap_or_else(|| crate::residency::default_brick_size(volume.dims));
+        if !(2..=256).contains(&brick) || !brick.is_power_of_two() {
+            return Err(crate::gpu::GpuError::Limit(format!(
+                "brick size {brick} must be a power of two in 2..=256"
+            )));
+        }
+        let residency = Residency::new(gpu, volume, brick, opts.brick_budget)?;
+        let boxes = Buffer::new(
             gpu,
             "proxy_boxes",
-            &f32_bytes(&boxes_data),
+            32,
             vk::BufferUsageFlags::STORAGE_BUFFER,
+            MemoryLocation::GpuOnly,
         )?;
         let frame_ubo = Buffer::new(
             gpu,
@@ -398,9 +445,10 @@ impl Renderer {
             volume_dims: volume.dims,
             volume_spacing: volume.spacing,
             dtype_code: volume.dtype().gpu_code(),
-            voxels,
+            residency,
             boxes,
-            box_count: 1,
+            box_count: 0,
+            boxes_generation: 0,
             frame_ubo,
             tf_table: None,
             tf_cache: None,
@@ -558,28 +606,51 @@ impl Renderer {
                 (4, key.jitter as u32),
             ];
             let name = format!(
-                "raycast ({:?}{}{}{})",
+                "raycast ({:?}, {:?}{}{}{})",
+                key.stage,
                 key.blend,
                 if key.shading { ", shaded" } else { "" },
                 if key.preint { ", pre-integrated" } else { "" },
                 if key.jitter { ", jittered" } else { "" }
             );
-            let p = Pipeline::compute(
-                gpu,
-                &name,
-                shaders::RAYCAST_RAYCAST_COMP,
-                &[
-                    BK::UniformBuffer,
-                    BK::StorageBuffer,
-                    BK::StorageBuffer,
-                    BK::StorageBuffer,
-                    BK::StorageImage,
-                    BK::StorageImage,
-                    BK::StorageImage,
-                    BK::StorageBuffer,
-                ],
-                &spec,
-            )?;
+            let common = [
+                BK::UniformBuffer,
+                BK::StorageBuffer,
+                BK::StorageBuffer,
+                BK::StorageBuffer,
+                BK::StorageImage,
+                BK::StorageImage,
+                BK::StorageBuffer,
+                BK::StorageBuffer,
+            ];
+            let p = match key.stage {
+                RaycastStage::Compute => {
+                    let mut kinds = common.to_vec();
+                    kinds.extend([BK::StorageImage, BK::StorageBuffer]);
+                    Pipeline::compute(gpu, &name, shaders::RAYCAST_RAYCAST_COMP, &kinds, &spec)?
+                }
+                RaycastStage::Fragment => {
+                    let mut kinds = common.to_vec();
+                    kinds.push(BK::StorageBuffer);
+                    Pipeline::graphics(
+                        gpu,
+                        &name,
+                        shaders::RAYCAST_FULLSCREEN_VERT,
+                        shaders::RAYCAST_RAYCAST_FRAG,
+                        &kinds,
+                        &spec,
+                        &GraphicsDesc {
+                            cull: vk::CullModeFlags::NONE,
+                            depth_test: false,
+                            depth_write: false,
+                            depth_compare: vk::CompareOp::ALWAYS,
+                            color_formats: vec![vk::Format::R32G32B32A32_SFLOAT],
+                            color_write: true,
+                            depth_format: None,
+                        },
+                    )?
+                }
+            };
             self.raycast.insert(key, p);
         }
         if self.tonemap.is_none() {
@@ -661,6 +732,15 @@ impl Renderer {
         w[51] = s.tf_size as u32;
         w[76] = s.width;
         w[77] = s.height;
+        let lay = self.residency.layout();
+        let g = lay.levels[0].grid;
+        w[80] = g[0] as u32;
+        w[81] = g[1] as u32;
+        w[82] = g[2] as u32;
+        w[83] = lay.brick as u32;
+        w[84] = lay.apron as u32;
+        w[85] = lay.slot_edge() as u32;
+        w[86] = lay.slot_voxels() as u32;
         let bytes: Vec<u8> = w.iter().flat_map(|x| x.to_le_bytes()).collect();
         self.frame_ubo.write(0, &bytes)
     }
@@ -677,13 +757,34 @@ impl Renderer {
         );
         let t_frame = Instant::now();
         let s = f.settings;
+        let stage = if s.raycast_stage == RaycastStage::Fragment && !self.gpu.fragment_stores {
+            RaycastStage::Compute
+        } else {
+            s.raycast_stage
+        };
         let key = RaycastKey {
+            stage,
             blend: s.blend,
             shading: s.shading && s.blend == BlendMode::Dvr,
             preint: s.preintegrated && s.blend == BlendMode::Dvr,
             jitter: s.jitter,
         };
         self.ensure_tf(f.tf, s.tf_size)?;
+        self.residency
+            .classify(f.volume, f.tf, f.value_map, s.blend)?;
+        if self.boxes_generation != self.residency.generation {
+            let data: Vec<f32> = self.residency.boxes.iter().flatten().cloned().collect();
+            self.box_count = self.residency.boxes.len() as u32;
+            if !data.is_empty() {
+                self.boxes = Buffer::upload(
+                    &self.gpu,
+                    "proxy_boxes",
+                    &f32_bytes(&data),
+                    vk::BufferUsageFlags::STORAGE_BUFFER,
+                )?;
+            }
+            self.boxes_generation = self.residency.generation;
+        }
         if key.preint {
             self.ensure_preint(
                 f.tf,
@@ -717,16 +818,22 @@ impl Renderer {
         } else {
             &self.dummy
         };
-        raycast.bind_resources(&[
+        let tf_buf = &self.tf_table.as_ref().unwrap().0;
+        let mut binds = vec![
             Bind::Buffer(ubo),
-            Bind::Buffer(&self.voxels),
-            Bind::Buffer(&self.tf_table.as_ref().unwrap().0),
+            Bind::Buffer(&self.residency.pool),
+            Bind::Buffer(tf_buf),
             Bind::Buffer(pre),
             Bind::Image(&t.ray_start),
             Bind::Image(&t.ray_length),
-            Bind::Image(&t.compositing),
-            Bind::Buffer(&t.samples),
-        ]);
+            Bind::Buffer(&self.residency.index),
+            Bind::Buffer(&self.residency.index_values),
+        ];
+        if key.stage == RaycastStage::Compute {
+            binds.push(Bind::Image(&t.compositing));
+        }
+        binds.push(Bind::Buffer(&t.samples));
+        raycast.bind_resources(&binds);
         tonemap.bind_resources(&[
             Bind::Buffer(ubo),
             Bind::Image(&t.compositing),
@@ -844,7 +951,7 @@ impl Renderer {
                 vk::ImageLayout::GENERAL,
                 S::COLOR_ATTACHMENT_OUTPUT,
                 A::COLOR_ATTACHMENT_WRITE,
-                S::COMPUTE_SHADER,
+                S::COMPUTE_SHADER | S::FRAGMENT_SHADER,
                 A::SHADER_STORAGE_READ,
             );
             ts.write(cmd, "ray setup", true);
@@ -858,27 +965,61 @@ impl Renderer {
                 vk::ImageLayout::GENERAL,
                 S::ALL_COMMANDS,
                 A::MEMORY_READ | A::MEMORY_WRITE,
-                S::COMPUTE_SHADER,
-                A::SHADER_STORAGE_WRITE,
+                S::COMPUTE_SHADER | S::COLOR_ATTACHMENT_OUTPUT,
+                A::SHADER_STORAGE_WRITE | A::COLOR_ATTACHMENT_WRITE,
             );
             memory_barrier(
                 &gpu,
                 cmd,
                 S::ALL_COMMANDS,
                 A::MEMORY_READ | A::MEMORY_WRITE,
-                S::COMPUTE_SHADER,
+                S::COMPUTE_SHADER | S::FRAGMENT_SHADER,
                 A::SHADER_STORAGE_WRITE,
             );
-            raycast.bind(cmd);
-            d.cmd_dispatch(cmd, groups.0, groups.1, 1);
+            let src = match key.stage {
+                RaycastStage::Compute => {
+                    raycast.bind(cmd);
+                    d.cmd_dispatch(cmd, groups.0, groups.1, 1);
+                    (S::COMPUTE_SHADER, A::SHADER_STORAGE_WRITE)
+                }
+                RaycastStage::Fragment => {
+                    let ca = [vk::RenderingAttachmentInfo::default()
+                        .image_view(t.compositing.view)
+                        .image_layout(vk::ImageLayout::GENERAL)
+                        .load_op(vk::AttachmentLoadOp::DONT_CARE)
+                        .store_op(vk::AttachmentStoreOp::STORE)];
+                    d.cmd_begin_rendering(
+                        cmd,
+                        &vk::RenderingInfo::default()
+                            .render_area(area)
+                            .layer_count(1)
+                            .color_attachments(&ca),
+                    );
+                    d.cmd_set_viewport(cmd, 0, &[viewport]);
+                    d.cmd_set_scissor(cmd, 0, &[area]);
+                    raycast.bind(cmd);
+                    d.cmd_draw(cmd, 3, 1, 0, 0);
+                    d.cmd_end_rendering(cmd);
+                    (S::COLOR_ATTACHMENT_OUTPUT, A::COLOR_ATTACHMENT_WRITE)
+                }
+            };
             t.compositing.barrier(
                 cmd,
                 vk::ImageLayout::GENERAL,
                 vk::ImageLayout::GENERAL,
-                S::COMPUTE_SHADER,
-                A::SHADER_STORAGE_WRITE,
+                src.0,
+                src.1,
                 S::COMPUTE_SHADER,
                 A::SHADER_STORAGE_READ,
+            );
+            // Samples written by the fragment stage are read by the host.
+            memory_barrier(
+                &gpu,
+                cmd,
+                S::FRAGMENT_SHADER,
+                A::SHADER_STORAGE_WRITE,
+                S::HOST,
+                A::HOST_READ,
             );
             ts.write(cmd, "ray cast", true);
         };
@@ -984,16 +1125,32 @@ impl Renderer {
 
     /// Bytes held on the device by this renderer, by name.
     pub fn memory_report(&self) -> Vec<(String, u64)> {
-        let mut v = vec![
-            (self.voxels.name.clone(), self.voxels.size),
-            (self.boxes.name.clone(), self.boxes.size),
-            (self.frame_ubo.name.clone(), self.frame_ubo.size),
-        ];
+        let mut v = self.residency.memory();
+        v.push((self.boxes.name.clone(), self.boxes.size));
+        v.push((self.frame_ubo.name.clone(), self.frame_ubo.size));
         if let Some((b, _)) = &self.tf_table {
             v.push((b.name.clone(), b.size));
         }
         if let Some(b) = &self.preint_table {
             v.push((b.name.clone(), b.size));
+        }
+        if let Some(t) = &self.targets {
+            for img in [
+                &t.ray_start,
+                &t.ray_length,
+                &t.depth,
+                &t.compositing,
+                &t.output,
+            ] {
+                let bpp = match img.format {
+                    vk::Format::R32G32B32A32_SFLOAT => 16,
+                    _ => 4,
+                };
+                v.push((img.name.clone(), img.width as u64 * img.height as u64 * bpp));
+            }
+            for b in [&t.samples, &t.readback_hdr, &t.readback_ldr] {
+                v.push((b.name.clone(), b.size));
+            }
         }
         v
     }

@@ -7,6 +7,7 @@
 //! cell, so the volume fills the world box of extent `dims * spacing` centred
 //! on the origin; trilinear reconstruction clamps to the edge voxels.
 
+pub mod brick;
 pub mod generate;
 mod mhd;
 mod nrrd;

@@ -1,0 +1,108 @@
+// The ray caster shared by the compute and fragment entry points
+// (raycast.comp, raycast.frag): reads the ray start position image and the
+// ray length image, marches front to back with opacity correction, early ray
+// termination and a jittered start; returns the associated colour and alpha
+// for the HDR compositing buffer and the number of samples taken.
+//
+// Specialization: DTYPE (volume.glsl), BLEND 0 = emission-absorption DVR,
+// 1 = maximum intensity projection; SHADING; PREINT; JITTER.
+
+#include "volume.glsl"
+#include "tf.glsl"
+#include "shading.glsl"
+
+layout(constant_id = 1) const uint BLEND = 0;
+layout(constant_id = 2) const bool SHADING = false;
+layout(constant_id = 3) const bool PREINT = false;
+layout(constant_id = 4) const bool JITTER = true;
+
+layout(set = 0, binding = 4, rgba32f) readonly uniform image2D ray_start_image;
+layout(set = 0, binding = 5, r32f) readonly uniform image2D ray_length_image;
+
+// Interleaved sampling offset in [0, 1): a hash of pixel and frame (pcg).
+float jitter(uvec2 p, uint frame) {
+    uint v = p.x * 1973u + p.y * 9277u + frame * 26699u;
+    v = v * 747796405u + 2891336453u;
+    v = ((v >> ((v >> 28u) + 4u)) ^ v) * 277803737u;
+    v = (v >> 22u) ^ v;
+    return float(v >> 8) * (1.0 / 16777216.0);
+}
+
+vec4 cast_ray(uvec2 px, out uint samples) {
+    ivec2 ip = ivec2(px);
+    vec4 start = imageLoad(ray_start_image, ip);
+    float len = imageLoad(ray_length_image, ip).r;
+    samples = 0u;
+    if (!(len > 0.0) || start.w == 0.0) {
+        return vec4(0.0);
+    }
+    vec3 dir = normalize(start.xyz - eye.xyz);
+    vec3 view = -dir;
+    float h = march.x;
+    float offset = JITTER ? jitter(px, uint(post.w)) : 0.5;
+    // Samples at t_k = (offset + k) h, k = 0, 1, ... while t_k < len, the
+    // same positions whether bricks are skipped or not.
+    float k = 0.0;
+    uint n = 0u;
+    uint max_steps = uint(march.w);
+    vec4 acc = vec4(0.0);
+    float mx = -3.4e38;
+    bool need_prev = true;
+    float prev = 0.0;
+    while (n < max_steps) {
+        float t = (offset + k) * h;
+        if (t >= len) break;
+        vec3 p = start.xyz + dir * t;
+        Brick b = brick_at(p);
+        // Samples of this brick: those with t_k < t_exit (and < len).
+        float t_exit = t + exit_distance(p, dir, b.lo, b.hi);
+        float k_end = max(ceil((min(t_exit, len)) / h - offset), k + 1.0);
+        if (b.entry == ENTRY_EMPTY) {
+            // Empty space skipping: the whole brick in one step.
+            k = k_end;
+            need_prev = true;
+            continue;
+        }
+        for (; k < k_end && n < max_steps; k += 1.0) {
+            t = (offset + k) * h;
+            p = start.xyz + dir * t;
+            n++;
+            if (BLEND == 1u) {
+                mx = max(mx, sample_brick(b, p));
+                continue;
+            }
+            vec4 c;
+            if (PREINT) {
+                // The sample at t stands for the segment [t - h/2, t + h/2]
+                // (as a point sample does), looked up by its end values.
+                if (need_prev) {
+                    prev = sample_brick(b, p - dir * (0.5 * h));
+                    need_prev = false;
+                }
+                // Shading stays at the midpoint p, where the segment is centred.
+                float raw = sample_brick(b, p + dir * (0.5 * h));
+                c = preint_lookup(prev, raw);
+                prev = raw;
+            } else {
+                vec4 tf = tf_lookup(sample_brick(b, p));
+                float a = correct_opacity(tf.a, h);
+                c = vec4(tf.rgb * a, a);
+            }
+            if (c.a <= 0.0) continue;
+            if (SHADING) {
+                c.rgb = shade(c.rgb, c.a, gradient_brick(b, p), view);
+            }
+            acc += (1.0 - acc.a) * c;
+            if (acc.a >= march.z) {
+                samples = n;
+                return acc;
+            }
+        }
+    }
+    if (BLEND == 1u) {
+        vec4 tf = n > 0u ? tf_lookup(mx) : vec4(0.0);
+        acc = vec4(tf.rgb * tf.a, tf.a);
+    }
+    samples = n;
+    return acc;
+}

@@ -1,0 +1,15 @@
+#version 460
+// GPU ray casting, fragment entry point (a full-screen triangle writes the
+// compositing buffer as its colour attachment): see glsl/include/raycast.glsl.
+#include "frame.glsl"
+#include "raycast.glsl"
+
+layout(std430, set = 0, binding = 8) buffer Samples { uint samples_taken[]; };
+layout(location = 0) out vec4 compositing_buffer;
+
+void main() {
+    uvec2 px = uvec2(gl_FragCoord.xy);
+    uint n;
+    compositing_buffer = cast_ray(px, n);
+    samples_taken[px.y * size.x + px.x] = n;
+}

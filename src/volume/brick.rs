@@ -1,0 +1,284 @@
+//! Bricking: the volume split into fixed-size bricks with aprons, per brick
+//! min/max, and a multi-resolution pyramid (each level a 2x box-filtered
+//! downsample, bricks of the same voxel size).
+//!
+//! Lecture: "Single-Pass Octree Ray-Casting" [Gobbetti et al. 2008], min-max
+//! blocks. Conventions: level-l voxel i covers level-0 voxels
+//! [2^l i, 2^l (i + 1)), so its centre sits at level-0 coordinate
+//! 2^l (i + 1/2) - 1/2, i.e. x_l = (x_0 + 1/2) / 2^l - 1/2. Brick b of level l
+//! holds the payload voxels [b B, (b + 1) B) of that level plus an apron of
+//! A voxels on every side (clamped to the volume, as the sampler clamps),
+//! so trilinear filtering (needs 1) and central-difference gradients of
+//! trilinear samples (needs 2) never leave the brick: seamless borders.
+
+use super::{DType, Volume, VoxelData};
+
+/// Apron width in voxels: trilinear (1) + central differences over one
+/// voxel (1). Tri-cubic B-spline filtering will need 3.
+pub const DEFAULT_APRON: usize = 2;
+
+/// Geometry of one pyramid level.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LevelInfo {
+    /// Voxels per axis at this level.
+    pub dims: [usize; 3],
+    /// Bricks per axis at this level.
+    pub grid: [usize; 3],
+}
+
+/// Brick size, apron and the level geometry of a volume.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct BrickLayout {
+    /// Payload edge in voxels.
+    pub brick: usize,
+    pub apron: usize,
+    pub levels: Vec<LevelInfo>,
+}
+
+impl BrickLayout {
+    pub fn new(dims: [usize; 3], brick: usize, apron: usize) -> BrickLayout {
+        assert!(
+            brick >= 2 && brick.is_power_of_two(),
+            "brick size {brick} must be a power of two >= 2"
+        );
+        let mut levels = Vec::new();
+        let mut d = dims;
+        loop {
+            let grid = [
+                d[0].div_ceil(brick),
+                d[1].div_ceil(brick),
+                d[2].div_ceil(brick),
+            ];
+            levels.push(LevelInfo { dims: d, grid });
+            if grid == [1, 1, 1] {
+                break;
+            }
+            d = [d[0].div_ceil(2), d[1].div_ceil(2), d[2].div_ceil(2)];
+        }
+        BrickLayout {
+            brick,
+            apron,
+            levels,
+        }
+    }
+
+    /// Edge of a brick slot (payload + aprons).
+    pub fn slot_edge(&self) -> usize {
+        self.brick + 2 * self.apron
+    }
+
+    pub fn slot_voxels(&self) -> usize {
+        self.slot_edge().pow(3)
+    }
+
+    /// Bricks at `level`.
+    pub fn brick_count(&self, level: usize) -> usize {
+        let g = self.levels[level].grid;
+        g[0] * g[1] * g[2]
+    }
+
+    /// Linear index of brick b in its level's grid (x fastest).
+    pub fn brick_index(&self, level: usize, b: [usize; 3]) -> usize {
+        let g = self.levels[level].grid;
+        b[0] + g[0] * (b[1] + g[1] * b[2])
+    }
+
+    pub fn brick_coords(&self, level: usize, i: usize) -> [usize; 3] {
+        let g = self.levels[level].grid;
+        [i % g[0], (i / g[0]) % g[1], i / (g[0] * g[1])]
+    }
+
+    /// Total bricks over all levels.
+    pub fn total_bricks(&self) -> usize {
+        (0..self.levels.len()).map(|l| self.brick_count(l)).sum()
+    }
+}
+
+/// Per-level voxel data of an in-memory volume (level 0 is the volume).
+#[derive(Clone, Debug)]
+pub struct Pyramid {
+    pub layout: BrickLayout,
+    pub levels: Vec<VoxelData>,
+    /// Per level, per brick: (min, max) of the stored values over the brick
+    /// including its apron (every value a sample inside the brick can see).
+    pub min_max: Vec<Vec<(f64, f64)>>,
+}
+
+fn downsample(src: &VoxelData, d: [usize; 3], nd: [usize; 3]) -> VoxelData {
+    let n = nd[0] * nd[1] * nd[2];
+    let avg = |i: usize, j: usize, k: usize, get: &dyn Fn(usize) -> f64| -> f64 {
+        let mut s = 0.0;
+        for dz in 0..2 {
+            for dy in 0..2 {
+                for dx in 0..2 {
+                    let x = (2 * i + dx).min(d[0] - 1);
+                    let y = (2 * j + dy).min(d[1] - 1);
+                    let z = (2 * k + dz).min(d[2] - 1);
+                    s += get(x + d[0] * (y + d[1] * z));
+                }
+            }
+        }
+        s / 8.0
+    };
+    let get = |i: usize| src.get(i);
+    let mut vals = Vec::with_capacity(n);
+    for k in 0..nd[2] {
+        for j in 0..nd[1] {
+            for i in 0..nd[0] {
+                vals.push(avg(i, j, k, &get));
+            }
+        }
+    }
+    match src {
+        VoxelData::U8(_) => VoxelData::U8(vals.iter().map(|v| v.round() as u8).collect()),
+        VoxelData::U16(_) => VoxelData::U16(vals.iter().map(|v| v.round() as u16).collect()),
+        VoxelData::I16(_) => VoxelData::I16(vals.iter().map(|v| v.round() as i16).collect()),
+        VoxelData::F32(_) => VoxelData::F32(vals.iter().map(|&v| v as f32).collect()),
+    }
+}
+
+impl Pyramid {
+    /// Builds every level and the per-brick min/max of an in-memory volume.
+    pub fn build(volume: &Volume, brick: usize, apron: usize) -> Pyramid {
+        let layout = BrickLayout::new(volume.dims, brick, apron);
+        let mut levels = vec![volume.data.clone()];
+        for l in 1..layout.levels.len() {
+            let prev = &levels[l - 1];
+            let next = downsample(prev, layout.levels[l - 1].dims, layout.levels[l].dims);
+            levels.push(next);
+        }
+        let mut p = Pyramid {
+            layout,
+            levels,
+            min_max: Vec::new(),
+        };
+        p.min_max = (0..p.layout.levels.len())
+            .map(|l| {
+                (0..p.layout.brick_count(l))
+                    .map(|i| p.brick_range(l, p.layout.brick_coords(l, i)))
+                    .collect()
+            })
+            .collect();
+        p
+    }
+
+    pub fn dtype(&self) -> DType {
+        self.levels[0].dtype()
+    }
+
+    /// Voxel range of brick b at level l including the apron, clamped.
+    fn voxel_box(&self, l: usize, b: [usize; 3]) -> ([usize; 3], [usize; 3]) {
+        let (bs, a) = (self.layout.brick as isize, self.layout.apron as isize);
+        let d = self.layout.levels[l].dims;
+        let mut lo = [0; 3];
+        let mut hi = [0; 3];
+        for ax in 0..3 {
+            lo[ax] = (b[ax] as isize * bs - a).clamp(0, d[ax] as isize - 1) as usize;
+            hi[ax] = ((b[ax] as isize + 1) * bs + a - 1).clamp(0, d[ax] as isize - 1) as usize;
+        }
+        (lo, hi)
+    }
+
+    fn brick_range(&self, l: usize, b: [usize; 3]) -> (f64, f64) {
+        let (lo, hi) = self.voxel_box(l, b);
+        let d = self.layout.levels[l].dims;
+        let data = &self.levels[l];
+        let (mut mn, mut mx) = (f64::INFINITY, f64::NEG_INFINITY);
+        for z in lo[2]..=hi[2] {
+            for y in lo[1]..=hi[1] {
+                for x in lo[0]..=hi[0] {
+                    let v = data.get(x + d[0] * (y + d[1] * z));
+                    mn = mn.min(v);
+                    mx = mx.max(v);
+                }
+            }
+        }
+        (mn, mx)
+    }
+
+    /// The slot contents of brick b at level l: slot_edge^3 voxels, x
+    /// fastest, little-endian in the volume's type; voxels outside the
+    /// volume repeat the edge voxel (clamp to edge).
+    pub fn brick_bytes(&self, l: usize, b: [usize; 3], out: &mut Vec<u8>) {
+        out.clear();
+        let s = self.layout.slot_edge() as isize;
+        let (bs, a) = (self.layout.brick as isize, self.layout.apron as isize);
+        let d = self.layout.levels[l].dims;
+        let data = &self.levels[l];
+        let sz = data.dtype().size();
+        out.reserve((s * s * s) as usize * sz);
+        for z in 0..s {
+            let gz = (b[2] as isize * bs - a + z).clamp(0, d[2] as isize - 1) as usize;
+            for y in 0..s {
+                let gy = (b[1] as isize * bs - a + y).clamp(0, d[1] as isize - 1) as usize;
+                let row = d[0] * (gy + d[1] * gz);
+                for x in 0..s {
+                    let gx = (b[0] as isize * bs - a + x).clamp(0, d[0] as isize - 1) as usize;
+                    let i = row + gx;
+                    match data {
+                        VoxelData::U8(v) => out.push(v[i]),
+                        VoxelData::U16(v) => out.extend_from_slice(&v[i].to_le_bytes()),
+                        VoxelData::I16(v) => out.extend_from_slice(&v[i].to_le_bytes()),
+                        VoxelData::F32(v) => out.extend_from_slice(&v[i].to_le_bytes()),
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    #[test]
+    fn layout_levels_end_in_one_brick() {
+        let l = BrickLayout::new([100, 37, 9], 16, 2);
+        assert_eq!(l.levels[0].grid, [7, 3, 1]);
+        assert_eq!(l.levels.len(), 4);
+        assert_eq!(
+            l.levels[2],
+            LevelInfo {
+                dims: [25, 10, 3],
+                grid: [2, 1, 1]
+            }
+        );
+        assert_eq!(
+            l.levels[3],
+            LevelInfo {
+                dims: [13, 5, 2],
+                grid: [1, 1, 1]
+            }
+        );
+        for w in l.levels.windows(2) {
+            assert_eq!(w[1].dims[0], w[0].dims[0].div_ceil(2));
+        }
+    }
+
+    #[test]
+    fn brick_bytes_hold_payload_and_clamped_apron() {
+        let dims = [5, 4, 3];
+        let data: Vec<f32> = (0..60).map(|i| i as f32).collect();
+        let v = Volume::new(Path::new("t"), dims, [1.0; 3], VoxelData::F32(data)).unwrap();
+        let p = Pyramid::build(&v, 2, 1);
+        let mut out = Vec::new();
+        p.brick_bytes(0, [1, 0, 0], &mut out);
+        let s = p.layout.slot_edge();
+        assert_eq!(s, 4);
+        let f: Vec<f32> = out
+            .chunks(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        // Slot (x, y, z) = level voxel (2 - 1 + x, -1 + y, -1 + z), clamped.
+        let at = |x: usize, y: usize, z: usize| f[x + s * (y + s * z)];
+        assert_eq!(at(1, 1, 1), (2 + 5 * 0 + 20 * 0) as f32);
+        assert_eq!(at(0, 0, 0), 1.0); // x=1, y,z clamped to 0
+        assert_eq!(at(3, 2, 2), (4 + 5 + 20) as f32);
+        // min/max include the apron: brick [1,0,0] spans x 1..=4, y 0..=2, z 0..=2.
+        assert_eq!(
+            p.min_max[0][p.layout.brick_index(0, [1, 0, 0])],
+            (1.0, (4 + 5 * 2 + 20 * 2) as f64)
+        );
+    }
+}
