@@ -10,6 +10,7 @@
 #include "volume.glsl"
 #include "tf.glsl"
 #include "shading.glsl"
+#include "pixel_ray.glsl"
 
 layout(constant_id = 1) const uint BLEND = 0;
 layout(constant_id = 2) const bool SHADING = false;
@@ -36,13 +37,20 @@ vec4 cast_ray(uvec2 px, out uint samples) {
     if (!(len > 0.0) || start.w == 0.0) {
         return vec4(0.0);
     }
-    vec3 dir = normalize(start.xyz - eye.xyz);
+    vec3 dir;
+    float t_near;
+    pixel_ray(vec2(px) + 0.5, dir, t_near);
     vec3 view = -dir;
     float h = march.x;
     float offset = JITTER ? jitter(px, uint(post.w)) : 0.5;
-    // Samples at t_k = (offset + k) h, k = 0, 1, ... while t_k < len, the
-    // same positions whether bricks are skipped or not.
-    float k = 0.0;
+    // The sample grid does not depend on which bricks are active: samples sit
+    // at eye distances T_k = t_in + (offset + k) h, where t_in is where the
+    // ray enters the volume box beyond the near plane (the CPU reference's
+    // convention). The ray start/length images only bound which k are taken.
+    float t_in = max(ray_box(dir, box_min.xyz, box_max.xyz).x, t_near);
+    float t_start = distance(start.xyz, eye.xyz);
+    float t_end = t_start + len;
+    float k = max(ceil((t_start - t_in) / h - offset), 0.0);
     uint n = 0u;
     uint max_steps = uint(march.w);
     vec4 acc = vec4(0.0);
@@ -50,13 +58,13 @@ vec4 cast_ray(uvec2 px, out uint samples) {
     bool need_prev = true;
     float prev = 0.0;
     while (n < max_steps) {
-        float t = (offset + k) * h;
-        if (t >= len) break;
-        vec3 p = start.xyz + dir * t;
+        float t = t_in + (offset + k) * h;
+        if (t >= t_end) break;
+        vec3 p = eye.xyz + dir * t;
         Brick b = brick_at(p);
-        // Samples of this brick: those with t_k < t_exit (and < len).
+        // Samples of this brick: those with T_k < T_exit (and < t_end).
         float t_exit = t + exit_distance(p, dir, b.lo, b.hi);
-        float k_end = max(ceil((min(t_exit, len)) / h - offset), k + 1.0);
+        float k_end = max(ceil((min(t_exit, t_end) - t_in) / h - offset), k + 1.0);
         if (b.entry == ENTRY_EMPTY) {
             // Empty space skipping: the whole brick in one step.
             k = k_end;
@@ -64,8 +72,8 @@ vec4 cast_ray(uvec2 px, out uint samples) {
             continue;
         }
         for (; k < k_end && n < max_steps; k += 1.0) {
-            t = (offset + k) * h;
-            p = start.xyz + dir * t;
+            t = t_in + (offset + k) * h;
+            p = eye.xyz + dir * t;
             n++;
             if (BLEND == 1u) {
                 mx = max(mx, sample_brick(b, p));

@@ -1,7 +1,20 @@
 #version 460
-// Ray start position image: world position of the rasterized face, w = 1.
-layout(location = 0) in vec3 world_pos;
+// Ray start position image, steps 2 and 3 of "Moving Into The Volume (2)":
+// FACE 0 (nearest front faces, colour + depth): where the ray crosses this
+// face, or the near plane if that is behind it; FACE 1 (nearest back faces,
+// depth only): where it crosses this face.
+#include "frame.glsl"
+#include "pixel_ray.glsl"
+layout(constant_id = 10) const uint FACE = 0;
+layout(location = 0) flat in int face_axis;
+layout(location = 1) flat in float face_plane;
 layout(location = 0) out vec4 ray_start;
 void main() {
-    ray_start = vec4(world_pos, 1.0);
+    vec3 dir;
+    float t_near;
+    pixel_ray(gl_FragCoord.xy, dir, t_near);
+    float t = plane_distance(dir, face_axis, face_plane);
+    vec3 p = eye.xyz + dir * (FACE == 0u ? max(t, t_near) : t);
+    ray_start = vec4(p, 1.0);
+    gl_FragDepth = depth_of(p);
 }

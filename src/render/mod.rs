@@ -382,7 +382,7 @@ pub struct Frame<'a> {
     pub split_passes: bool,
 }
 
-const UBO_WORDS: usize = 88;
+const UBO_WORDS: usize = 100;
 
 /// How a renderer bricks and budgets its volume.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -550,7 +550,7 @@ impl Renderer {
                 shaders::RAYSETUP_BOX_VERT,
                 shaders::RAYSETUP_START_FRAG,
                 &[BK::UniformBuffer, BK::StorageBuffer],
-                &[],
+                &[(10, 1)],
                 &GraphicsDesc {
                     cull: vk::CullModeFlags::FRONT,
                     depth_test: true,
@@ -741,6 +741,18 @@ impl Renderer {
         w[84] = lay.apron as u32;
         w[85] = lay.slot_edge() as u32;
         w[86] = lay.slot_voxels() as u32;
+        let (r, u, fw) = f.camera.basis();
+        let tn = (0.5 * f.camera.fov_y.to_radians()).tan();
+        let aspect = s.width as f64 / s.height as f64;
+        for (o, v) in [(88, r * (tn * aspect)), (92, u * tn)] {
+            for k in 0..3 {
+                w[o + k] = (v[k] as f32).to_bits();
+            }
+        }
+        for k in 0..3 {
+            w[96 + k] = (fw[k] as f32).to_bits();
+        }
+        w[99] = (f.camera.near as f32).to_bits();
         let bytes: Vec<u8> = w.iter().flat_map(|x| x.to_le_bytes()).collect();
         self.frame_ubo.write(0, &bytes)
     }

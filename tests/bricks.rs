@@ -1,0 +1,379 @@
+//! Bricked rendering on lavapipe, validation on: bricks must be invisible
+//! (the unbricked CPU reference is matched within the parity tolerances of
+//! tests/gpu.rs), empty space is skipped, and classification follows the TF.
+
+mod common;
+
+use common::*;
+use glam::DVec3;
+use rtvg::reference::ReferenceOptions;
+use rtvg::render::{Camera, Renderer, RendererOptions};
+use rtvg::tf::{ControlPoint, TransferFunction};
+use rtvg::volume::{Generated, GeneratedKind, Volume, VoxelData};
+use std::path::Path;
+
+// Same derivation as tests/gpu.rs (PARITY_*): the GPU samples the same
+// positions as the discrete reference; f32 arithmetic, the 4096-entry TF
+// table and rasterized ray starts bound the differences. Bricking adds no
+// error term: a slot's apron repeats the neighbour voxels exactly (clamped
+// at the volume edge as the sampler clamps), so every trilinear fetch and
+// every central difference reads the values the unbricked volume holds.
+const PARITY_RMSE: f64 = 2e-3;
+const PARITY_P99: f64 = 5e-3;
+
+fn discrete(step: f64) -> ReferenceOptions {
+    ReferenceOptions {
+        discrete: Some(step),
+        threads: 2,
+        ..Default::default()
+    }
+}
+
+fn orbit(v: &Volume, az: f64, el: f64) -> Camera {
+    let r = 0.5 * v.extent().length();
+    Camera::orbit(
+        DVec3::ZERO,
+        az,
+        el,
+        1.1 * r / (15f64.to_radians()).sin(),
+        30.0,
+    )
+}
+
+fn bricked(gpu: &rtvg::gpu::Gpu, v: &Volume, brick: usize) -> Renderer {
+    Renderer::with_options(
+        gpu,
+        v,
+        &RendererOptions {
+            brick_size: Some(brick),
+            ..Default::default()
+        },
+    )
+    .unwrap()
+}
+
+#[test]
+fn bricks_are_seamless_for_values_and_gradients() {
+    let gpu = gpu();
+    // Dims that are not multiples of the brick size; anisotropic spacing.
+    let v = Generated {
+        kind: GeneratedKind::MarschnerLobb,
+        dims: [37, 29, 23],
+        spacing: [1.0, 1.3, 0.8],
+    }
+    .build()
+    .unwrap();
+    let tf = smooth_tf(0.0, 1.0, 0.35);
+    for brick in [4, 8, 32] {
+        let mut r = bricked(&gpu, &v, brick);
+        for shading in [false, true] {
+            let mut s = settings(56, 48, 0.5);
+            s.shading = shading;
+            let case = Case::new(&v, &tf, orbit(&v, 25.0, 15.0), s);
+            let out = case.render(&mut r);
+            let st = stats(diffs(&out, &case.reference(&discrete(0.5))));
+            eprintln!(
+                "brick {brick} shading {shading}: rmse {:.2e} p99 {:.2e}",
+                st.rmse, st.p99
+            );
+            assert!(
+                st.rmse < PARITY_RMSE && st.p99 < PARITY_P99,
+                "brick {brick}: rmse {} p99 {}",
+                st.rmse,
+                st.p99
+            );
+        }
+        assert_eq!(r.residency.classification.level, 0);
+    }
+    finish(gpu);
+}
+
+/// A volume of zeros with one plane of ones at x = `plane`.
+fn plane_volume(dims: [usize; 3], plane: usize) -> Volume {
+    let mut d = vec![0f32; dims[0] * dims[1] * dims[2]];
+    for z in 0..dims[2] {
+        for y in 0..dims[1] {
+            d[plane + dims[0] * (y + dims[1] * z)] = 1.0;
+        }
+    }
+    Volume::new(Path::new("plane"), dims, [1.0; 3], VoxelData::F32(d)).unwrap()
+}
+
+fn step_tf() -> TransferFunction {
+    TransferFunction::new(vec![
+        ControlPoint {
+            value: 0.0,
+            color: [0.2, 0.4, 1.0],
+            opacity: 0.0,
+        },
+        ControlPoint {
+            value: 0.05,
+            color: [0.2, 0.4, 1.0],
+            opacity: 0.0,
+        },
+        ControlPoint {
+            value: 1.0,
+            color: [1.0, 0.8, 0.5],
+            opacity: 0.8,
+        },
+    ])
+    .unwrap()
+}
+
+#[test]
+fn one_voxel_feature_on_a_brick_face() {
+    // Brick 8: voxel x = 8 is the first voxel of the second brick column and
+    // x = 7 the last of the first; both must render like the unbricked volume.
+    let gpu = gpu();
+    let tf = step_tf();
+    for plane in [7, 8] {
+        let v = plane_volume([24, 16, 16], plane);
+        let mut r = bricked(&gpu, &v, 8);
+        let mut s = settings(48, 40, 0.25);
+        s.shading = true;
+        let case = Case::new(&v, &tf, orbit(&v, 60.0, 20.0), s);
+        let out = case.render(&mut r);
+        assert!(
+            out.hdr.iter().any(|p| p[3] > 0.3),
+            "plane {plane}: feature missing"
+        );
+        let st = stats(diffs(&out, &case.reference(&discrete(0.25))));
+        eprintln!("plane {plane}: rmse {:.2e} p99 {:.2e}", st.rmse, st.p99);
+        assert!(
+            st.rmse < PARITY_RMSE && st.p99 < PARITY_P99,
+            "plane {plane}: rmse {} p99 {}",
+            st.rmse,
+            st.p99
+        );
+        // Only the bricks whose voxels (aprons included) see the plane are active.
+        let c = r.residency.classification;
+        assert!(c.active < c.bricks && c.empty > 0, "{c:?}");
+    }
+    finish(gpu);
+}
+
+#[test]
+fn camera_on_a_brick_face_inside_an_empty_brick() {
+    // Content only in the far half; the camera sits inside the volume on the
+    // plane x = 0 (the face between brick columns 1 and 2 of 8-voxel bricks
+    // in a 32-wide volume), in empty space, looking at the content.
+    let gpu = gpu();
+    let dims = [32, 16, 16];
+    let mut d = vec![0f32; dims[0] * dims[1] * dims[2]];
+    for z in 0..16 {
+        for y in 0..16 {
+            for x in 0..32 {
+                let q = ((x as f64 - 26.0).powi(2)
+                    + (y as f64 - 7.5).powi(2)
+                    + (z as f64 - 7.5).powi(2))
+                .sqrt();
+                d[x + 32 * (y + 16 * z)] = (1.0 - q / 6.0).max(0.0) as f32;
+            }
+        }
+    }
+    let v = Volume::new(Path::new("half"), dims, [1.0; 3], VoxelData::F32(d)).unwrap();
+    let tf = step_tf();
+    let mut r = bricked(&gpu, &v, 8);
+    for eye in [
+        DVec3::new(0.0, 0.3, -0.2),
+        DVec3::new(0.0, 0.0, 0.0),
+        DVec3::new(-8.0, 0.0, 0.0),
+    ] {
+        let cam = Camera {
+            eye,
+            target: eye + DVec3::new(1.0, 0.02, 0.01),
+            up: DVec3::Z,
+            fov_y: 70.0,
+            near: 0.01,
+            far: 1e3,
+        };
+        let mut s = settings(48, 40, 0.5);
+        s.shading = true;
+        let case = Case::new(&v, &tf, cam, s);
+        let out = case.render(&mut r);
+        assert!(
+            out.hdr.iter().any(|p| p[3] > 0.3),
+            "eye {eye}: content missing"
+        );
+        let st = stats(diffs(&out, &case.reference(&discrete(0.5))));
+        eprintln!("eye {eye}: rmse {:.2e} p99 {:.2e}", st.rmse, st.p99);
+        assert!(
+            st.rmse < PARITY_RMSE && st.p99 < PARITY_P99,
+            "eye {eye}: rmse {} p99 {}",
+            st.rmse,
+            st.p99
+        );
+    }
+    drop(r);
+    finish(gpu);
+}
+
+#[test]
+fn classification_all_inactive_all_active_and_reclassify() {
+    let gpu = gpu();
+    let v = Generated {
+        kind: GeneratedKind::Sphere { radius: 0.5 },
+        dims: [32; 3],
+        spacing: [1.0; 3],
+    }
+    .build()
+    .unwrap();
+    let mut r = bricked(&gpu, &v, 8);
+    let cam = orbit(&v, 30.0, 30.0);
+    // Opacity only above every value in the volume: every brick inactive.
+    let none = TransferFunction::new(vec![
+        ControlPoint {
+            value: 10.0,
+            color: [1.0; 3],
+            opacity: 0.0,
+        },
+        ControlPoint {
+            value: 11.0,
+            color: [1.0; 3],
+            opacity: 1.0,
+        },
+    ])
+    .unwrap();
+    let out = Case::new(&v, &none, cam, settings(32, 32, 0.5)).render(&mut r);
+    let c = r.residency.classification;
+    assert_eq!((c.active, c.resident), (0, 0), "{c:?}");
+    assert!(out.hdr.iter().all(|p| p[3] == 0.0));
+    assert_eq!(out.total_samples(), 0, "no work for an all-inactive TF");
+    assert_eq!(r.residency.last_upload_bytes, 0);
+    // Opacity everywhere: every brick active.
+    let all = smooth_tf(-2.0, 2.0, 0.2);
+    let case = Case::new(&v, &all, cam, settings(32, 32, 0.5));
+    let out = case.render(&mut r);
+    let c = r.residency.classification;
+    assert_eq!(c.active, c.bricks, "{c:?}");
+    let st = stats(diffs(&out, &case.reference(&discrete(0.5))));
+    assert!(
+        st.rmse < PARITY_RMSE && st.p99 < PARITY_P99,
+        "all active: rmse {} p99 {} max {}",
+        st.rmse,
+        st.p99,
+        st.max
+    );
+    // A shell TF: only bricks the zero level crosses; the reclassification
+    // reuses the resident bricks (no upload) and matches the reference.
+    let shell = TransferFunction::new(vec![
+        ControlPoint {
+            value: -0.1,
+            color: [1.0, 0.6, 0.3],
+            opacity: 0.0,
+        },
+        ControlPoint {
+            value: 0.0,
+            color: [1.0, 0.6, 0.3],
+            opacity: 0.9,
+        },
+        ControlPoint {
+            value: 0.1,
+            color: [1.0, 0.6, 0.3],
+            opacity: 0.0,
+        },
+    ])
+    .unwrap();
+    let case = Case::new(&v, &shell, cam, settings(32, 32, 0.5));
+    let out = case.render(&mut r);
+    let c = r.residency.classification;
+    assert!(c.active < c.bricks && c.active > 0, "{c:?}");
+    assert_eq!(
+        r.residency.last_upload_bytes, 0,
+        "reclassification re-uploaded resident bricks"
+    );
+    let st = stats(diffs(&out, &case.reference(&discrete(0.5))));
+    assert!(
+        st.rmse < PARITY_RMSE && st.p99 < PARITY_P99,
+        "rmse {} p99 {}",
+        st.rmse,
+        st.p99
+    );
+    drop(r);
+    finish(gpu);
+}
+
+#[test]
+fn empty_space_skipping_takes_fewer_samples() {
+    let gpu = gpu();
+    let v = Generated {
+        kind: GeneratedKind::Sphere { radius: 0.3 },
+        dims: [48; 3],
+        spacing: [1.0; 3],
+    }
+    .build()
+    .unwrap();
+    let tf = TransferFunction::new(vec![
+        ControlPoint {
+            value: -0.3,
+            color: [1.0; 3],
+            opacity: 0.05,
+        },
+        ControlPoint {
+            value: 0.0,
+            color: [1.0; 3],
+            opacity: 0.05,
+        },
+        ControlPoint {
+            value: 0.01,
+            color: [1.0; 3],
+            opacity: 0.0,
+        },
+    ])
+    .unwrap();
+    let cam = orbit(&v, 10.0, 10.0);
+    let mut fine = bricked(&gpu, &v, 8);
+    let mut whole = bricked(&gpu, &v, 64); // one brick: nothing to skip
+    let s = settings(40, 40, 0.5);
+    let a = Case::new(&v, &tf, cam, s.clone()).render(&mut fine);
+    let b = Case::new(&v, &tf, cam, s).render(&mut whole);
+    eprintln!(
+        "samples: bricks of 8: {}, one brick: {}",
+        a.total_samples(),
+        b.total_samples()
+    );
+    assert!(a.total_samples() * 2 < b.total_samples());
+    // Same image: skipping only drops samples of zero opacity.
+    let d = a
+        .hdr
+        .iter()
+        .zip(&b.hdr)
+        .flat_map(|(x, y)| (0..4).map(move |i| (x[i] - y[i]).abs()))
+        .fold(0.0f32, f32::max);
+    assert!(d < 1e-5, "skipping changed the image by {d}");
+    drop((fine, whole));
+    finish(gpu);
+}
+
+#[test]
+fn budget_smaller_than_the_volume_uses_a_coarser_level() {
+    let gpu = gpu();
+    let v = Generated {
+        kind: GeneratedKind::MarschnerLobb,
+        dims: [64; 3],
+        spacing: [1.0; 3],
+    }
+    .build()
+    .unwrap();
+    let tf = smooth_tf(0.0, 1.0, 0.3);
+    // 64 bricks of 16^3 at level 0 (f32, 20^3 slots = 32 KB each); room for 10.
+    let slot = 20usize.pow(3) * 4;
+    let opts = RendererOptions {
+        brick_size: Some(16),
+        brick_budget: (10 * slot) as u64,
+    };
+    let mut r = Renderer::with_options(&gpu, &v, &opts).unwrap();
+    let case = Case::new(&v, &tf, orbit(&v, 30.0, 20.0), settings(40, 40, 0.5));
+    let out = case.render(&mut r);
+    let c = r.residency.classification;
+    assert!(c.level >= 1 && c.resident <= 10, "{c:?}");
+    assert!(r.residency.pool.size <= opts.brick_budget);
+    assert!(out.hdr.iter().any(|p| p[3] > 0.2));
+    // A 2x coarser Marschner-Lobb is a blurred version: error well above the
+    // parity tolerance but bounded by the signal (alpha <= 1).
+    let st = stats(diffs(&out, &case.reference(&discrete(0.5))));
+    eprintln!("coarse level {}: rmse {:.3}", c.level, st.rmse);
+    assert!(st.rmse < 0.2);
+    drop(r);
+    finish(gpu);
+}
