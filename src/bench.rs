@@ -6,7 +6,8 @@
 
 use crate::gpu::{Gpu, GpuResult};
 use crate::reference::{self, compare, FieldSource, ImageError, ReferenceOptions};
-use crate::render::{Frame, Renderer};
+use crate::render::{Frame, Renderer, RendererOptions};
+use crate::residency::{Classification, MemReport};
 use crate::scene::Scene;
 
 #[derive(Clone, Debug)]
@@ -21,6 +22,9 @@ pub struct BenchOptions {
     pub orbit_per_frame: f64,
     /// Skip the CPU reference (timing only; the error columns are NaN).
     pub no_error: bool,
+    pub renderer: RendererOptions,
+    /// Keep the memory report of the last configuration.
+    pub mem_report: bool,
 }
 
 impl Default for BenchOptions {
@@ -33,6 +37,8 @@ impl Default for BenchOptions {
             reference: ReferenceOptions::default(),
             orbit_per_frame: 0.5,
             no_error: false,
+            renderer: RendererOptions::default(),
+            mem_report: false,
         }
     }
 }
@@ -64,7 +70,10 @@ pub struct BenchReport {
     pub reference_step: f64,
     pub reference_stride: u32,
     pub reference_field: String,
+    pub bricks: Classification,
+    pub brick_size: usize,
     pub rows: Vec<BenchRow>,
+    pub memory: Option<MemReport>,
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -110,7 +119,7 @@ pub fn run(
         .map_err(anyhow::Error::msg)
         .map(Some)?
     };
-    let mut renderer = Renderer::new(gpu, &scene.volume)?;
+    let mut renderer = Renderer::with_options(gpu, &scene.volume, &opts.renderer)?;
     let mut rows = Vec::new();
     let modes: Vec<bool> = if opts.preintegrated {
         vec![false, true]
@@ -145,6 +154,9 @@ pub fn run(
             FieldSource::Trilinear => "trilinear".into(),
             FieldSource::Analytic => "analytic".into(),
         },
+        bricks: renderer.residency.classification,
+        brick_size: renderer.residency.layout().brick,
+        memory: opts.mem_report.then(|| renderer.mem_report()),
         rows,
     })
 }
@@ -230,7 +242,8 @@ fn bench_one(
 impl BenchReport {
     pub fn table(&self) -> String {
         let mut s = format!(
-            "rtvg bench: {} on {} at {}x{}, {}{}; reference: {} field, step {} voxel, every {} px\n",
+            "rtvg bench: {} on {} at {}x{}, {}{}; reference: {} field, step {} voxel, every {} px\n\
+             bricks of {}^3: {} virtual, {} active, {} empty, {} constant, {} resident at level {}\n",
             self.scene,
             self.device,
             self.width,
@@ -239,7 +252,14 @@ impl BenchReport {
             if self.shading { ", shaded" } else { "" },
             self.reference_field,
             self.reference_step,
-            self.reference_stride
+            self.reference_stride,
+            self.brick_size,
+            self.bricks.bricks,
+            self.bricks.active,
+            self.bricks.empty,
+            self.bricks.constant,
+            self.bricks.resident,
+            self.bricks.level
         );
         s += "  step  preint  frame ms  setup ms  cast ms  tonemap ms  readback ms  Msamples/frame  Msamples/s      RMSE       max  PSNR dB\n";
         for r in &self.rows {

@@ -6,7 +6,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rtvg::bench::{self, BenchOptions};
 use rtvg::gpu::{Gpu, GpuOptions};
 use rtvg::reference::{FieldSource, ReferenceOptions};
-use rtvg::render::{BlendMode, Frame, RaycastStage, Renderer};
+use rtvg::render::{BlendMode, Frame, RaycastStage, Renderer, RendererOptions};
 use rtvg::scene::Scene;
 use rtvg::volume::{DType, RawSpec, Volume};
 use std::path::{Path, PathBuf};
@@ -55,6 +55,45 @@ struct Overrides {
     /// Ray-caster shader stage compute|fragment (overrides [render] raycast_stage).
     #[arg(long, value_parser = parse_stage)]
     stage: Option<RaycastStage>,
+    /// Brick payload edge in voxels, a power of two (default: 32, smaller for tiny volumes).
+    #[arg(long)]
+    brick_size: Option<usize>,
+    /// Brick-pool budget, e.g. 256MiB, 1GiB, 64M (default 256MiB; also bounded by the device).
+    #[arg(long, value_parser = parse_bytes)]
+    brick_budget: Option<u64>,
+}
+
+impl Overrides {
+    fn renderer(&self) -> RendererOptions {
+        let d = RendererOptions::default();
+        RendererOptions {
+            brick_size: self.brick_size,
+            brick_budget: self.brick_budget.unwrap_or(d.brick_budget),
+        }
+    }
+}
+
+fn parse_bytes(s: &str) -> std::result::Result<u64, String> {
+    let t = s.trim();
+    let split = t
+        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .unwrap_or(t.len());
+    let (num, unit) = t.split_at(split);
+    let v: f64 = num
+        .parse()
+        .map_err(|_| format!("'{s}' is not a size like 256MiB"))?;
+    let mult: u64 = match unit.trim().to_ascii_lowercase().as_str() {
+        "" | "b" => 1,
+        "k" | "kb" | "kib" => 1 << 10,
+        "m" | "mb" | "mib" => 1 << 20,
+        "g" | "gb" | "gib" => 1 << 30,
+        u => return Err(format!("'{s}': unknown unit '{u}' (use B, KiB, MiB, GiB)")),
+    };
+    let b = v * mult as f64;
+    if !(b >= 1.0 && b < 1e15) {
+        return Err(format!("'{s}' is not a usable size"));
+    }
+    Ok(b as u64)
 }
 
 #[derive(Subcommand)]
@@ -66,6 +105,18 @@ enum Cmd {
         /// Output image (.png 8-bit sRGB, .exr linear float).
         #[arg(short, long, default_value = "rtvg.png")]
         output: PathBuf,
+        /// Also write the memory report (JSON) here.
+        #[arg(long)]
+        mem_report: Option<PathBuf>,
+        #[command(flatten)]
+        over: Overrides,
+    },
+    /// Memory profile of the brick pool and every device allocation after one frame.
+    Mem {
+        scene: Option<PathBuf>,
+        /// Write the report as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
         #[command(flatten)]
         over: Overrides,
     },
@@ -102,6 +153,9 @@ enum Cmd {
         /// Write the report as JSON here.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Also write the memory report (JSON) here.
+        #[arg(long)]
+        mem_report: Option<PathBuf>,
         #[command(flatten)]
         over: Overrides,
     },
@@ -218,6 +272,13 @@ fn finish(gpu: Gpu) -> Result<()> {
     Ok(())
 }
 
+fn write_json<T: serde::Serialize>(p: &Path, v: &T) -> Result<()> {
+    std::fs::write(p, serde_json::to_string_pretty(v)?)
+        .with_context(|| format!("{}: cannot write JSON", p.display()))?;
+    println!("wrote {}", p.display());
+    Ok(())
+}
+
 fn main() {
     let cli = Cli::parse();
     if let Err(e) = run(cli) {
@@ -329,16 +390,41 @@ fn run(cli: Cli) -> Result<()> {
             println!("wrote {} ({:?} {})", output.display(), v.dims, v.dtype());
             Ok(())
         }
+        Cmd::Mem { scene, json, over } => {
+            let scene = load_scene(scene.as_deref(), &over)?;
+            let gpu = gpu_from(&cli.gpu)?;
+            {
+                let mut r = Renderer::with_options(&gpu, &scene.volume, &over.renderer())?;
+                let pb = spinner("rendering one frame");
+                r.render(&Frame {
+                    volume: &scene.volume,
+                    tf: &scene.tf,
+                    value_map: scene.value_map,
+                    camera: &scene.camera,
+                    light: &scene.light,
+                    settings: &scene.settings,
+                    split_passes: false,
+                })?;
+                pb.finish_and_clear();
+                let rep = r.mem_report();
+                print!("{}", rep.text());
+                if let Some(p) = json {
+                    write_json(&p, &rep)?;
+                }
+            }
+            finish(gpu)
+        }
         Cmd::Render {
             scene,
             output,
+            mem_report,
             over,
         } => {
             let scene = load_scene(scene.as_deref(), &over)?;
             let gpu = gpu_from(&cli.gpu)?;
             let t0 = Instant::now();
             let out = {
-                let mut r = Renderer::new(&gpu, &scene.volume)?;
+                let mut r = Renderer::with_options(&gpu, &scene.volume, &over.renderer())?;
                 let upload_ms = t0.elapsed().as_secs_f64() * 1e3;
                 let frame = Frame {
                     volume: &scene.volume,
@@ -368,6 +454,14 @@ fn run(cli: Cli) -> Result<()> {
                 for (n, t) in &second.gpu_ms {
                     println!("  gpu {n}: {t:.2} ms");
                 }
+                let c = r.residency.classification;
+                println!(
+                    "  bricks: {} virtual, {} active, {} empty, {} constant, {} resident at level {}",
+                    c.bricks, c.active, c.empty, c.constant, c.resident, c.level
+                );
+                if let Some(p) = &mem_report {
+                    write_json(p, &r.mem_report())?;
+                }
                 second
             };
             rtvg::output::write_image(&output, &out, scene.settings.background)?;
@@ -386,6 +480,7 @@ fn run(cli: Cli) -> Result<()> {
             no_error,
             csv,
             json,
+            mem_report,
             over,
         } => {
             let scene = load_scene(scene.as_deref(), &over)?;
@@ -411,6 +506,8 @@ fn run(cli: Cli) -> Result<()> {
                     ..Default::default()
                 },
                 no_error,
+                renderer: over.renderer(),
+                mem_report: mem_report.is_some(),
                 ..Default::default()
             };
             let gpu = gpu_from(&cli.gpu)?;
@@ -451,9 +548,10 @@ fn run(cli: Cli) -> Result<()> {
                 println!("wrote {}", p.display());
             }
             if let Some(p) = json {
-                std::fs::write(&p, serde_json::to_string_pretty(&report)?)
-                    .with_context(|| format!("{}: cannot write JSON", p.display()))?;
-                println!("wrote {}", p.display());
+                write_json(&p, &report)?;
+            }
+            if let (Some(p), Some(m)) = (mem_report, &report.memory) {
+                write_json(&p, m)?;
             }
             finish(gpu)
         }

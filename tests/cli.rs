@@ -171,3 +171,47 @@ fn bench_prints_table_and_csv() {
     // Header + 2 steps x (point, pre-integrated).
     assert_eq!(c.lines().count(), 5, "{c}");
 }
+
+#[test]
+fn mem_report_lists_pool_and_every_allocation() {
+    let json = tmp("mem.json");
+    let o = rtvg()
+        .args([
+            "mem",
+            "--size",
+            "32x32",
+            "--brick-size",
+            "16",
+            "--brick-budget",
+            "8MiB",
+            "--json",
+        ])
+        .arg(&json)
+        .output()
+        .unwrap();
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        s.contains("brick pool") && s.contains("index texture") && s.contains("brick_pool"),
+        "{s}"
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let pool = v["pool_bytes"].as_u64().unwrap();
+    assert!(pool > 0 && pool <= 8 << 20);
+    assert_eq!(v["brick_size"].as_u64(), Some(16));
+    // The allocations listed add up to the total and include the pool.
+    let allocs = v["allocations"].as_array().unwrap();
+    let sum: u64 = allocs.iter().map(|a| a["bytes"].as_u64().unwrap()).sum();
+    assert_eq!(sum, v["allocated_bytes_total"].as_u64().unwrap());
+    assert!(allocs
+        .iter()
+        .any(|a| a["name"] == "brick_pool" && a["bytes"].as_u64() == Some(pool)));
+    // Bad sizes are rejected with a clear message.
+    let o = rtvg()
+        .args(["mem", "--brick-budget", "12XB"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("unknown unit"));
+}

@@ -1135,6 +1135,13 @@ impl Renderer {
         })
     }
 
+    /// The memory report: brick pool by level and every device allocation.
+    pub fn mem_report(&self) -> crate::residency::MemReport {
+        let bytes = (self.volume_dims.iter().product::<usize>()
+            * self.residency.pyramid.dtype().size()) as u64;
+        crate::residency::MemReport::new(&self.gpu, &self.residency, bytes)
+    }
+
     /// Bytes held on the device by this renderer, by name.
     pub fn memory_report(&self) -> Vec<(String, u64)> {
         let mut v = self.residency.memory();

@@ -22,6 +22,9 @@ use crate::volume::brick::{BrickLayout, Pyramid};
 use crate::volume::Volume;
 use ash::vk;
 
+pub mod report;
+pub use report::MemReport;
+
 /// Index entry of a virtual brick no sample needs (TF opacity zero over its
 /// value range): rays skip it in one step.
 pub const ENTRY_EMPTY: u32 = 0xFFFF_FFFF;
@@ -70,6 +73,8 @@ pub struct Residency {
     pub index: Buffer,
     pub index_values: Buffer,
     pub slots: usize,
+    /// Most slots the budget and the device allow.
+    pub max_slots: usize,
     pub slot_bytes: usize,
     pub budget: u64,
     /// CPU copy of the index.
@@ -85,6 +90,8 @@ pub struct Residency {
     classified_for: Option<(TransferFunction, ValueMap, BlendMode)>,
     /// Incremented by every classification that changed the index.
     pub generation: u64,
+    /// Bricks evicted from the pool to make room.
+    pub evictions: u64,
 }
 
 /// Picks the brick edge: the largest power of two <= 32 not above the
@@ -112,16 +119,11 @@ impl Residency {
                 layout.slot_edge()
             )));
         }
-        // No slot exists unless the volume could use it: at most every
-        // finest-level brick.
-        let slots = (cap as usize).min(layout.brick_count(0));
-        let pool = Buffer::new(
-            gpu,
-            "brick_pool",
-            (slots * slot_bytes) as u64,
-            vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_DST,
-            gpu_allocator::MemoryLocation::GpuOnly,
-        )?;
+        // No slot exists unless the scene uses it: the pool starts with one
+        // slot and grows to what the classification needs, up to the cap.
+        let max_slots = (cap as usize).min(layout.brick_count(0));
+        let slots = 1;
+        let pool = Self::make_pool(gpu, slots, slot_bytes)?;
         let n = layout.brick_count(0);
         let index = Buffer::new(
             gpu,
@@ -143,6 +145,7 @@ impl Residency {
             index,
             index_values,
             slots,
+            max_slots,
             slot_bytes,
             budget,
             entries: vec![ENTRY_EMPTY; n],
@@ -154,8 +157,19 @@ impl Residency {
             last_upload_bytes: 0,
             classified_for: None,
             generation: 0,
+            evictions: 0,
             pyramid,
         })
+    }
+
+    fn make_pool(gpu: &Gpu, slots: usize, slot_bytes: usize) -> GpuResult<Buffer> {
+        Buffer::new(
+            gpu,
+            "brick_pool",
+            (slots * slot_bytes) as u64,
+            vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_DST,
+            gpu_allocator::MemoryLocation::GpuOnly,
+        )
     }
 
     pub fn layout(&self) -> &BrickLayout {
@@ -208,16 +222,23 @@ impl Residency {
             v
         };
         let mut want = needed(0);
-        while want.len() > self.slots && level + 1 < layout.levels.len() {
+        while want.len() > self.max_slots && level + 1 < layout.levels.len() {
             level += 1;
             want = needed(level);
         }
-        if want.len() > self.slots {
+        if want.len() > self.max_slots {
             return Err(GpuError::Limit(format!(
                 "brick budget of {} slots cannot hold even the coarsest level's {} active bricks",
-                self.slots,
+                self.max_slots,
                 want.len()
             )));
+        }
+        if want.len() > self.slots {
+            // Grow the pool to what this classification needs; its bricks
+            // are uploaded again below.
+            self.pool = Self::make_pool(&self.gpu, want.len(), self.slot_bytes)?;
+            self.slots = want.len();
+            self.slot_owner = vec![None; self.slots];
         }
         // Keep bricks already resident; place the rest in free slots.
         let mut slot_of = std::collections::HashMap::new();
@@ -227,10 +248,12 @@ impl Residency {
                 Some((l, b)) if *l == level && want.binary_search(b).is_ok() => {
                     slot_of.insert(*b, s);
                 }
-                _ => {
+                Some(_) => {
+                    self.evictions += 1;
                     *owner = None;
                     free.push(s);
                 }
+                None => free.push(s),
             }
         }
         free.reverse();
@@ -327,6 +350,11 @@ impl Residency {
             self.uploaded_bytes += n;
         }
         Ok(())
+    }
+
+    /// (level, brick index) of each slot's brick, or None for a free slot.
+    pub fn slot_owners(&self) -> impl Iterator<Item = Option<(usize, usize)>> + '_ {
+        self.slot_owner.iter().copied()
     }
 
     /// Bytes held on the device, by name.

@@ -1,0 +1,159 @@
+//! The memory report of `rtvg mem` and `--mem-report`: where every device
+//! byte goes, with the brick pool broken down by level.
+
+use super::Residency;
+use crate::gpu::Gpu;
+
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct LevelReport {
+    pub level: usize,
+    pub dims: [usize; 3],
+    pub bricks: [usize; 3],
+    /// Pool slots holding bricks of this level.
+    pub resident: usize,
+}
+
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Allocation {
+    pub name: String,
+    pub bytes: u64,
+}
+
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct MemReport {
+    pub device: String,
+    pub volume_dims: [usize; 3],
+    pub volume_dtype: String,
+    /// Bytes of the volume's voxels at full resolution.
+    pub volume_bytes: u64,
+    pub brick_size: usize,
+    pub apron: usize,
+    pub slot_edge: usize,
+    pub slot_bytes: usize,
+    pub budget_bytes: u64,
+    pub pool_slots: usize,
+    pub pool_bytes: u64,
+    pub occupied_slots: usize,
+    /// Bytes of the bricks resident in the pool (occupied slots).
+    pub resident_bytes: u64,
+    pub levels: Vec<LevelReport>,
+    pub virtual_bricks: usize,
+    pub active_bricks: usize,
+    pub empty_bricks: usize,
+    pub constant_bricks: usize,
+    pub index_texture_bytes: u64,
+    pub uploaded_bytes_total: u64,
+    pub uploaded_bytes_last_frame: u64,
+    pub evictions: u64,
+    /// Every live device allocation (gpu-allocator), by name.
+    pub allocations: Vec<Allocation>,
+    pub allocated_bytes_total: u64,
+}
+
+impl MemReport {
+    pub fn new(gpu: &Gpu, r: &Residency, volume_bytes: u64) -> MemReport {
+        let lay = r.layout();
+        let mut levels: Vec<LevelReport> = lay
+            .levels
+            .iter()
+            .enumerate()
+            .map(|(level, l)| LevelReport {
+                level,
+                dims: l.dims,
+                bricks: l.grid,
+                resident: 0,
+            })
+            .collect();
+        let mut occupied = 0;
+        for (l, _) in r.slot_owners().flatten() {
+            levels[l].resident += 1;
+            occupied += 1;
+        }
+        let mut allocations: Vec<Allocation> = gpu
+            .live_allocations()
+            .into_iter()
+            .map(|(name, bytes)| Allocation { name, bytes })
+            .collect();
+        allocations.sort_by(|a, b| b.bytes.cmp(&a.bytes).then(a.name.cmp(&b.name)));
+        let c = r.classification;
+        MemReport {
+            device: gpu.device_name.clone(),
+            volume_dims: lay.levels[0].dims,
+            volume_dtype: r.pyramid.dtype().to_string(),
+            volume_bytes,
+            brick_size: lay.brick,
+            apron: lay.apron,
+            slot_edge: lay.slot_edge(),
+            slot_bytes: r.slot_bytes,
+            budget_bytes: r.budget,
+            pool_slots: r.slots,
+            pool_bytes: r.pool.size,
+            occupied_slots: occupied,
+            resident_bytes: (occupied * r.slot_bytes) as u64,
+            levels,
+            virtual_bricks: c.bricks,
+            active_bricks: c.active,
+            empty_bricks: c.empty,
+            constant_bricks: c.constant,
+            index_texture_bytes: r.index.size + r.index_values.size,
+            uploaded_bytes_total: r.uploaded_bytes,
+            uploaded_bytes_last_frame: r.last_upload_bytes,
+            evictions: r.evictions,
+            allocated_bytes_total: allocations.iter().map(|a| a.bytes).sum(),
+            allocations,
+        }
+    }
+
+    pub fn text(&self) -> String {
+        let mib = |b: u64| b as f64 / (1 << 20) as f64;
+        let mut s = format!(
+            "memory on {}\n  volume          {:?} {} = {:.2} MiB\n  bricks          {}^3 payload + {} apron = {}^3 slots of {} bytes\n",
+            self.device,
+            self.volume_dims,
+            self.volume_dtype,
+            mib(self.volume_bytes),
+            self.brick_size,
+            self.apron,
+            self.slot_edge,
+            self.slot_bytes
+        );
+        s += &format!(
+            "  brick pool      {} slots = {:.2} MiB (budget {:.2} MiB), {} occupied = {:.2} MiB resident ({:.1}% of the volume's bytes)\n",
+            self.pool_slots,
+            mib(self.pool_bytes),
+            mib(self.budget_bytes),
+            self.occupied_slots,
+            mib(self.resident_bytes),
+            100.0 * self.resident_bytes as f64 / self.volume_bytes.max(1) as f64
+        );
+        s += &format!(
+            "  classification  {} virtual bricks: {} active, {} empty (skipped), {} constant\n",
+            self.virtual_bricks, self.active_bricks, self.empty_bricks, self.constant_bricks
+        );
+        s += "  levels          level  dims              bricks        resident\n";
+        for l in &self.levels {
+            s += &format!(
+                "                  {:>5}  {:<16}  {:<12}  {:>8}\n",
+                l.level,
+                format!("{}x{}x{}", l.dims[0], l.dims[1], l.dims[2]),
+                format!("{}x{}x{}", l.bricks[0], l.bricks[1], l.bricks[2]),
+                l.resident
+            );
+        }
+        s += &format!(
+            "  index texture   {:.3} MiB\n  uploads         {:.2} MiB total, {:.2} MiB last frame, {} evictions\n",
+            mib(self.index_texture_bytes),
+            mib(self.uploaded_bytes_total),
+            mib(self.uploaded_bytes_last_frame),
+            self.evictions
+        );
+        s += &format!(
+            "  device allocations ({:.2} MiB):\n",
+            mib(self.allocated_bytes_total)
+        );
+        for a in &self.allocations {
+            s += &format!("    {:>10.3} MiB  {}\n", mib(a.bytes), a.name);
+        }
+        s
+    }
+}
