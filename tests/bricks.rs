@@ -322,26 +322,42 @@ fn empty_space_skipping_takes_fewer_samples() {
     ])
     .unwrap();
     let cam = orbit(&v, 10.0, 10.0);
-    let mut fine = bricked(&gpu, &v, 8);
-    let mut whole = bricked(&gpu, &v, 64); // one brick: nothing to skip
     let s = settings(40, 40, 0.5);
-    let a = Case::new(&v, &tf, cam, s.clone()).render(&mut fine);
-    let b = Case::new(&v, &tf, cam, s).render(&mut whole);
-    eprintln!(
-        "samples: bricks of 8: {}, one brick: {}",
-        a.total_samples(),
-        b.total_samples()
-    );
-    assert!(a.total_samples() * 2 < b.total_samples());
-    // Same image: skipping only drops samples of zero opacity.
-    let d = a
-        .hdr
-        .iter()
-        .zip(&b.hdr)
-        .flat_map(|(x, y)| (0..4).map(move |i| (x[i] - y[i]).abs()))
-        .fold(0.0f32, f32::max);
-    assert!(d < 1e-5, "skipping changed the image by {d}");
-    drop((fine, whole));
+    // Without skipping a ray takes every sample of its chord through the box:
+    // n = ceil(chord / h - 1/2) (midpoints, no jitter).
+    let mut unskipped = 0u64;
+    for y in 0..40 {
+        for x in 0..40 {
+            let dir = cam.ray_dir(x as f64, y as f64, 40, 40);
+            if let Some((t0, t1)) = rtvg::reference::ray_box(cam.eye, dir, v.box_min(), v.box_max())
+            {
+                unskipped += ((t1 - t0.max(0.0)) / 0.5 - 0.5).ceil().max(0.0) as u64;
+            }
+        }
+    }
+    for brick in [8, 64] {
+        let mut r = bricked(&gpu, &v, brick);
+        let case = Case::new(&v, &tf, cam, s.clone());
+        let out = case.render(&mut r);
+        eprintln!(
+            "samples: bricks of {brick}: {} of {unskipped} unskipped",
+            out.total_samples()
+        );
+        assert!(
+            out.total_samples() * 3 < unskipped,
+            "brick {brick}: skipping saved too little"
+        );
+        // Skipping drops only samples of zero opacity: the image matches the
+        // reference that samples everything.
+        let st = stats(diffs(&out, &case.reference(&discrete(0.5))));
+        assert!(
+            st.rmse < PARITY_RMSE && st.p99 < PARITY_P99,
+            "brick {brick}: rmse {} p99 {}",
+            st.rmse,
+            st.p99
+        );
+        drop(r);
+    }
     finish(gpu);
 }
 

@@ -61,16 +61,18 @@ vec4 cast_ray(uvec2 px, out uint samples) {
         float t = t_in + (offset + k) * h;
         if (t >= t_end) break;
         vec3 p = eye.xyz + dir * t;
-        Brick b = brick_at(p);
-        // Samples of this brick: those with T_k < T_exit (and < t_end).
-        float t_exit = t + exit_distance(p, dir, b.lo, b.hi);
+        // Empty-space skipping by cells (finer than bricks): the samples of
+        // this cell are those with T_k < T_exit (and < t_end).
+        vec3 clo, chi;
+        bool occupied = cell_at(p, clo, chi);
+        float t_exit = t + exit_distance(p, dir, clo, chi);
         float k_end = max(ceil((min(t_exit, t_end) - t_in) / h - offset), k + 1.0);
-        if (b.entry == ENTRY_EMPTY) {
-            // Empty space skipping: the whole brick in one step.
+        if (!occupied) {
             k = k_end;
             need_prev = true;
             continue;
         }
+        Brick b = brick_at(p);
         for (; k < k_end && n < max_steps; k += 1.0) {
             t = t_in + (offset + k) * h;
             p = eye.xyz + dir * t;

@@ -4,7 +4,7 @@
 #include "frame.glsl"
 #include "raycast.glsl"
 
-layout(std430, set = 0, binding = 8) buffer Samples { uint samples_taken[]; };
+layout(std430, set = 0, binding = 9) buffer Samples { uint samples_taken[]; };
 layout(location = 0) out vec4 compositing_buffer;
 
 void main() {

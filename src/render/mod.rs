@@ -382,7 +382,7 @@ pub struct Frame<'a> {
     pub split_passes: bool,
 }
 
-const UBO_WORDS: usize = 100;
+const UBO_WORDS: usize = 104;
 
 /// How a renderer bricks and budgets its volume.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -622,6 +622,7 @@ impl Renderer {
                 BK::StorageImage,
                 BK::StorageBuffer,
                 BK::StorageBuffer,
+                BK::StorageBuffer,
             ];
             let p = match key.stage {
                 RaycastStage::Compute => {
@@ -753,6 +754,11 @@ impl Renderer {
             w[96 + k] = (fw[k] as f32).to_bits();
         }
         w[99] = (f.camera.near as f32).to_bits();
+        let py = &self.residency.pyramid;
+        w[100] = py.cell_grid[0] as u32;
+        w[101] = py.cell_grid[1] as u32;
+        w[102] = py.cell_grid[2] as u32;
+        w[103] = py.cell as u32;
         let bytes: Vec<u8> = w.iter().flat_map(|x| x.to_le_bytes()).collect();
         self.frame_ubo.write(0, &bytes)
     }
@@ -840,6 +846,7 @@ impl Renderer {
             Bind::Image(&t.ray_length),
             Bind::Buffer(&self.residency.index),
             Bind::Buffer(&self.residency.index_values),
+            Bind::Buffer(&self.residency.skip_grid),
         ];
         if key.stage == RaycastStage::Compute {
             binds.push(Bind::Image(&t.compositing));

@@ -72,6 +72,8 @@ pub struct Residency {
     pub pool: Buffer,
     pub index: Buffer,
     pub index_values: Buffer,
+    /// One u32 per skipping cell: 1 where a sample can be non-transparent.
+    pub skip_grid: Buffer,
     pub slots: usize,
     /// Most slots the budget and the device allow.
     pub max_slots: usize,
@@ -94,9 +96,11 @@ pub struct Residency {
     pub evictions: u64,
 }
 
-/// Picks the brick edge: the largest power of two <= 32 not above the
-/// smallest dimension rounded up to a power of two (tiny volumes get
-/// tiny bricks). 32 voxels of payload + 2 x 2 apron: 1.42x overhead.
+/// Picks the brick edge: 32, or the volume's largest dimension rounded up
+/// to a power of two if smaller (at least 4). Measured on bonsai (512x512,
+/// step 0.5, unshaded, lavapipe, skipping by 8^3 cells): bricks of 8 / 16 /
+/// 32 took 316 / 313 / 335 ms per frame, but their slots cost 3.4x / 1.95x /
+/// 1.42x the payload (apron 2): 32 keeps the pool small for 7% of speed.
 pub fn default_brick_size(dims: [usize; 3]) -> usize {
     let m = dims.iter().cloned().max().unwrap_or(1).next_power_of_two();
     m.clamp(4, 32)
@@ -139,8 +143,17 @@ impl Residency {
             vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_DST,
             gpu_allocator::MemoryLocation::GpuOnly,
         )?;
+        let cells = pyramid.cell_min_max.len();
+        let skip_grid = Buffer::new(
+            gpu,
+            "skip_cells",
+            (cells * 4) as u64,
+            vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_DST,
+            gpu_allocator::MemoryLocation::GpuOnly,
+        )?;
         Ok(Residency {
             gpu: gpu.clone(),
+            skip_grid,
             pool,
             index,
             index_values,
@@ -295,18 +308,49 @@ impl Residency {
             };
             if active[i] {
                 c.active += 1;
-                let mut bx = [0f32; 8];
-                for a in 0..3 {
-                    bx[a] = (lo[a] + (b[a] * bs) as f64 * sp[a]) as f32;
-                    bx[4 + a] = (lo[a] + (((b[a] + 1) * bs).min(dims[a])) as f64 * sp[a]) as f32;
+            }
+        }
+        // Proxy boxes: runs of active bricks along x merge into one box, so
+        // the ray setup rasterizes no faces between neighbours (measured on
+        // bonsai with 8^3 bricks: 116 ms of ray setup with one box per brick).
+        let g = layout.levels[0].grid;
+        for z in 0..g[2] {
+            for y in 0..g[1] {
+                let mut x = 0;
+                while x < g[0] {
+                    if !active[layout.brick_index(0, [x, y, z])] {
+                        x += 1;
+                        continue;
+                    }
+                    let x0 = x;
+                    while x < g[0] && active[layout.brick_index(0, [x, y, z])] {
+                        x += 1;
+                    }
+                    let (b0, b1) = ([x0, y, z], [x, y + 1, z + 1]);
+                    let mut bx = [0f32; 8];
+                    for a in 0..3 {
+                        bx[a] = (lo[a] + (b0[a] * bs) as f64 * sp[a]) as f32;
+                        bx[4 + a] = (lo[a] + ((b1[a] * bs).min(dims[a])) as f64 * sp[a]) as f32;
+                    }
+                    self.boxes.push(bx);
                 }
-                self.boxes.push(bx);
             }
         }
         let eb: Vec<u8> = self.entries.iter().flat_map(|e| e.to_le_bytes()).collect();
         self.index.fill_from(&eb)?;
         let vb: Vec<u8> = self.values.iter().flat_map(|e| e.to_le_bytes()).collect();
         self.index_values.fill_from(&vb)?;
+        let cells: Vec<u8> = self
+            .pyramid
+            .cell_min_max
+            .iter()
+            .flat_map(|&(mn, mx)| {
+                let (a, b) = (phys(mn), phys(mx));
+                let on = blend == BlendMode::Mip || max_opacity(tf, a.min(b), a.max(b)) > 0.0;
+                (on as u32).to_le_bytes()
+            })
+            .collect();
+        self.skip_grid.fill_from(&cells)?;
         self.classification = c;
         self.classified_for = Some(key);
         self.generation += 1;
@@ -363,6 +407,7 @@ impl Residency {
             (self.pool.name.clone(), self.pool.size),
             (self.index.name.clone(), self.index.size),
             (self.index_values.name.clone(), self.index_values.size),
+            (self.skip_grid.name.clone(), self.skip_grid.size),
         ]
     }
 }

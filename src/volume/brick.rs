@@ -102,7 +102,21 @@ pub struct Pyramid {
     /// Per level, per brick: (min, max) of the stored values over the brick
     /// including its apron (every value a sample inside the brick can see).
     pub min_max: Vec<Vec<(f64, f64)>>,
+    /// Edge in voxels of the empty-space-skipping cells (divides the brick).
+    pub cell: usize,
+    /// Cells per axis over level 0.
+    pub cell_grid: [usize; 3],
+    /// Per level-0 cell: (min, max) over the cell plus one voxel on every
+    /// side (what a trilinear sample inside the cell reads).
+    pub cell_min_max: Vec<(f64, f64)>,
 }
+
+/// Edge of the skipping cells: 8 voxels (or the brick, if smaller). Finer
+/// than the bricks, so storage keeps the low apron overhead of large bricks
+/// (32^3 + 2 x 2: 1.42x) while skipping has the granularity of small ones
+/// (measured on bonsai, 512x512, step 0.5: 8^3 bricks 371 ms, 32^3 510 ms
+/// per frame before cells).
+pub const SKIP_CELL: usize = 8;
 
 fn downsample(src: &VoxelData, d: [usize; 3], nd: [usize; 3]) -> VoxelData {
     let n = nd[0] * nd[1] * nd[2];
@@ -147,11 +161,22 @@ impl Pyramid {
             let next = downsample(prev, layout.levels[l - 1].dims, layout.levels[l].dims);
             levels.push(next);
         }
+        let cell = SKIP_CELL.min(brick);
+        let d0 = layout.levels[0].dims;
+        let cell_grid = [
+            d0[0].div_ceil(cell),
+            d0[1].div_ceil(cell),
+            d0[2].div_ceil(cell),
+        ];
         let mut p = Pyramid {
             layout,
             levels,
             min_max: Vec::new(),
+            cell,
+            cell_grid,
+            cell_min_max: Vec::new(),
         };
+        p.cell_min_max = p.cell_ranges();
         p.min_max = (0..p.layout.levels.len())
             .map(|l| {
                 (0..p.layout.brick_count(l))
@@ -177,6 +202,40 @@ impl Pyramid {
             hi[ax] = ((b[ax] as isize + 1) * bs + a - 1).clamp(0, d[ax] as isize - 1) as usize;
         }
         (lo, hi)
+    }
+
+    /// Min/max of every level-0 cell (plus a one-voxel border), from
+    /// per-slab z passes so each voxel is read a few times at most.
+    fn cell_ranges(&self) -> Vec<(f64, f64)> {
+        let (c, g) = (self.cell, self.cell_grid);
+        let d = self.layout.levels[0].dims;
+        let data = &self.levels[0];
+        let mut out = vec![(f64::INFINITY, f64::NEG_INFINITY); g[0] * g[1] * g[2]];
+        for z in 0..d[2] {
+            // Cells whose extended z range [cz c - 1, (cz + 1) c] holds z.
+            let cz0 = (z + 1) / c;
+            let cz1 = if z >= 1 { (z - 1) / c } else { 0 };
+            for y in 0..d[1] {
+                let cy0 = (y + 1) / c;
+                let cy1 = if y >= 1 { (y - 1) / c } else { 0 };
+                let row = d[0] * (y + d[1] * z);
+                for x in 0..d[0] {
+                    let v = data.get(row + x);
+                    let cx0 = (x + 1) / c;
+                    let cx1 = if x >= 1 { (x - 1) / c } else { 0 };
+                    for cz in cz1.min(cz0)..=cz0.max(cz1).min(g[2] - 1) {
+                        for cy in cy1.min(cy0)..=cy0.max(cy1).min(g[1] - 1) {
+                            for cx in cx1.min(cx0)..=cx0.max(cx1).min(g[0] - 1) {
+                                let e = &mut out[cx + g[0] * (cy + g[1] * cz)];
+                                e.0 = e.0.min(v);
+                                e.1 = e.1.max(v);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        out
     }
 
     fn brick_range(&self, l: usize, b: [usize; 3]) -> (f64, f64) {
@@ -253,6 +312,39 @@ mod tests {
         );
         for w in l.levels.windows(2) {
             assert_eq!(w[1].dims[0], w[0].dims[0].div_ceil(2));
+        }
+    }
+
+    #[test]
+    fn cell_ranges_cover_the_cell_and_a_one_voxel_border() {
+        let dims = [20, 9, 17];
+        let data: Vec<f32> = (0..20 * 9 * 17)
+            .map(|i| ((i * 7919) % 1000) as f32)
+            .collect();
+        let v = Volume::new(Path::new("t"), dims, [1.0; 3], VoxelData::F32(data)).unwrap();
+        let p = Pyramid::build(&v, 16, 2);
+        assert_eq!(p.cell, 8);
+        for cz in 0..p.cell_grid[2] {
+            for cy in 0..p.cell_grid[1] {
+                for cx in 0..p.cell_grid[0] {
+                    let (mut mn, mut mx) = (f64::INFINITY, f64::NEG_INFINITY);
+                    let r =
+                        |c: usize, n: usize| (c * 8).saturating_sub(1)..((c + 1) * 8 + 1).min(n);
+                    for z in r(cz, 17) {
+                        for y in r(cy, 9) {
+                            for x in r(cx, 20) {
+                                let val = v.voxel(x, y, z);
+                                mn = mn.min(val);
+                                mx = mx.max(val);
+                            }
+                        }
+                    }
+                    assert_eq!(
+                        p.cell_min_max[cx + p.cell_grid[0] * (cy + p.cell_grid[1] * cz)],
+                        (mn, mx)
+                    );
+                }
+            }
         }
     }
 
