@@ -393,3 +393,116 @@ fn budget_smaller_than_the_volume_uses_a_coarser_level() {
     drop(r);
     finish(gpu);
 }
+
+#[test]
+fn out_of_core_converges_within_budget_to_the_reference() {
+    // 64^3 f32 Marschner-Lobb in 16^3 bricks: 64 bricks of 32 KB at level 0;
+    // the pool may hold 20 (3.2x smaller than the volume's bricks). A narrow
+    // camera (fov 2 deg) needs only the bricks along its view; the level
+    // bias asks for full resolution, so the converged frame must equal the
+    // full-resolution reference within the parity tolerance.
+    let gpu = gpu();
+    let v = Generated {
+        kind: GeneratedKind::MarschnerLobb,
+        dims: [64; 3],
+        spacing: [1.0; 3],
+    }
+    .build()
+    .unwrap();
+    let tf = smooth_tf(0.0, 1.0, 0.3);
+    let slot = 20usize.pow(3) * 4;
+    let budget = (20 * slot) as u64;
+    let mut r = Renderer::with_options(
+        &gpu,
+        &v,
+        &RendererOptions {
+            brick_size: Some(16),
+            brick_budget: budget,
+        },
+    )
+    .unwrap();
+    let cam = Camera::orbit(DVec3::ZERO, 30.0, 20.0, 250.0, 2.0);
+    let mut s = settings(32, 32, 0.5);
+    s.lod_bias = -64.0;
+    let case = Case::new(&v, &tf, cam, s);
+    let mut frames = Vec::new();
+    let mut converged_at = None;
+    for f in 0..16 {
+        let out = case.render(&mut r);
+        assert!(r.residency.classification.out_of_core);
+        assert!(
+            r.residency.pool.size <= budget,
+            "frame {f}: pool {} > budget {budget}",
+            r.residency.pool.size
+        );
+        let fb = out.feedback.expect("out-of-core frames report feedback");
+        eprintln!(
+            "frame {f}: {fb:?} level {}",
+            r.residency.classification.level
+        );
+        frames.push(out);
+        if fb.converged() {
+            converged_at = Some(f);
+            break;
+        }
+    }
+    let f = converged_at.expect("did not converge in 16 frames");
+    assert!(
+        f >= 1,
+        "the first frame cannot already be at full resolution"
+    );
+    let last = frames.last().unwrap();
+    let st = stats(diffs(last, &case.reference(&discrete(0.5))));
+    eprintln!(
+        "converged after {f} frames: rmse {:.2e} p99 {:.2e}",
+        st.rmse, st.p99
+    );
+    assert!(
+        st.rmse < PARITY_RMSE && st.p99 < PARITY_P99,
+        "rmse {} p99 {}",
+        st.rmse,
+        st.p99
+    );
+    // The first frame was drawn from the pinned coarsest level: visibly different.
+    let first = stats(diffs(&frames[0], &case.reference(&discrete(0.5))));
+    assert!(
+        first.rmse > 10.0 * st.rmse,
+        "first frame rmse {}",
+        first.rmse
+    );
+    // Orbit: other bricks come into view, least recently used ones leave,
+    // the pool never exceeds the budget, and every view converges.
+    let evictions_before = r.residency.evictions;
+    for az in [120.0, 210.0, 300.0] {
+        let mut case = Case::new(
+            &v,
+            &tf,
+            Camera::orbit(DVec3::ZERO, az, -10.0, 250.0, 2.0),
+            case.settings.clone(),
+        );
+        case.light = Default::default();
+        let mut done = false;
+        for _ in 0..16 {
+            let out = case.render(&mut r);
+            assert!(r.residency.pool.size <= budget);
+            if out.feedback.unwrap().converged() {
+                let st = stats(diffs(&out, &case.reference(&discrete(0.5))));
+                assert!(
+                    st.rmse < PARITY_RMSE && st.p99 < PARITY_P99,
+                    "az {az}: rmse {} p99 {}",
+                    st.rmse,
+                    st.p99
+                );
+                done = true;
+                break;
+            }
+        }
+        assert!(done, "az {az}: did not converge");
+    }
+    assert!(
+        r.residency.evictions > evictions_before,
+        "orbiting evicted nothing"
+    );
+    drop(r);
+    finish(gpu);
+}

@@ -21,4 +21,5 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 cam_up;         // xyz: camera up * tan(fov/2)
     vec4 cam_forward;    // xyz: unit view direction; w: near distance
     ivec4 cells;         // xyz: empty-space-skipping cells per axis; w: cell edge (voxels)
+    vec4 lod;            // x: pixel footprint per unit distance (2 tan(fov/2) / height); y: level bias; z: coarsest level; w: smallest spacing
 };

@@ -16,6 +16,11 @@ layout(constant_id = 1) const uint BLEND = 0;
 layout(constant_id = 2) const bool SHADING = false;
 layout(constant_id = 3) const bool PREINT = false;
 layout(constant_id = 4) const bool JITTER = true;
+// Out-of-core: record per visited brick the level its samples need.
+layout(constant_id = 5) const bool FEEDBACK = false;
+
+// The entry point defines FEEDBACK_BINDING (after its own bindings).
+layout(std430, set = 0, binding = FEEDBACK_BINDING) buffer BrickFeedback { uint brick_feedback[]; };
 
 layout(set = 0, binding = 4, rgba32f) readonly uniform image2D ray_start_image;
 layout(set = 0, binding = 5, r32f) readonly uniform image2D ray_length_image;
@@ -73,6 +78,13 @@ vec4 cast_ray(uvec2 px, out uint samples) {
             continue;
         }
         Brick b = brick_at(p);
+        if (FEEDBACK) {
+            // Screen-space error: the coarsest level whose voxels project to
+            // at most one pixel here (plus the bias).
+            float footprint = t * lod.x / lod.w;
+            uint want = uint(clamp(floor(log2(max(footprint, 1.0)) + lod.y), 0.0, lod.z));
+            atomicMin(brick_feedback[b.index], want);
+        }
         for (; k < k_end && n < max_steps; k += 1.0) {
             t = t_in + (offset + k) * h;
             p = eye.xyz + dir * t;

@@ -45,6 +45,7 @@ float pool_voxel(uint g) {
 
 // A ray's current brick: how to turn a world position into slot coordinates.
 struct Brick {
+    uint index;     // finest-level virtual brick
     uint entry;     // index entry
     uint base;      // first voxel of the slot in the pool
     vec3 scale;     // slot voxels per world unit
@@ -60,6 +61,7 @@ Brick brick_at(vec3 p) {
     ivec3 b = clamp(ivec3(floor(x0 / float(bricks.w))), ivec3(0), bricks.xyz - 1);
     uint i = uint(b.x) + uint(bricks.x) * (uint(b.y) + uint(bricks.y) * uint(b.z));
     Brick k;
+    k.index = i;
     k.entry = index_texture[i];
     k.value = index_values[i];
     k.lo = box_min.xyz + vec3(b * bricks.w) * spacing.xyz;

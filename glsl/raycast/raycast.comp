@@ -3,6 +3,7 @@
 layout(local_size_x = 8, local_size_y = 8) in;
 
 #include "frame.glsl"
+#define FEEDBACK_BINDING 11
 #include "raycast.glsl"
 
 layout(set = 0, binding = 9, rgba32f) writeonly uniform image2D compositing_buffer;

@@ -2,6 +2,7 @@
 // GPU ray casting, fragment entry point (a full-screen triangle writes the
 // compositing buffer as its colour attachment): see glsl/include/raycast.glsl.
 #include "frame.glsl"
+#define FEEDBACK_BINDING 10
 #include "raycast.glsl"
 
 layout(std430, set = 0, binding = 9) buffer Samples { uint samples_taken[]; };

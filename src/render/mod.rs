@@ -105,6 +105,9 @@ pub struct RenderSettings {
     pub preint_size: usize,
     /// Shader stage of the ray caster.
     pub raycast_stage: RaycastStage,
+    /// Out-of-core level bias in levels (negative: finer than one voxel per
+    /// pixel; -64 asks for full resolution everywhere).
+    pub lod_bias: f64,
 }
 
 impl Default for RenderSettings {
@@ -126,6 +129,7 @@ impl Default for RenderSettings {
             tf_size: 4096,
             preint_size: 256,
             raycast_stage: RaycastStage::default(),
+            lod_bias: 0.0,
         }
     }
 }
@@ -228,6 +232,8 @@ pub struct FrameOutput {
     pub gpu_ms: Vec<(String, f64)>,
     /// Wall milliseconds of the whole frame (record, submit, wait, readback).
     pub frame_ms: f64,
+    /// Out-of-core: what the feedback after this frame loaded for the next.
+    pub feedback: Option<crate::residency::FeedbackStats>,
 }
 
 impl FrameOutput {
@@ -341,6 +347,7 @@ impl Targets {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 struct RaycastKey {
     stage: RaycastStage,
+    feedback: bool,
     blend: BlendMode,
     shading: bool,
     preint: bool,
@@ -382,7 +389,7 @@ pub struct Frame<'a> {
     pub split_passes: bool,
 }
 
-const UBO_WORDS: usize = 104;
+const UBO_WORDS: usize = 108;
 
 /// How a renderer bricks and budgets its volume.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -604,6 +611,7 @@ impl Renderer {
                 (2, key.shading as u32),
                 (3, key.preint as u32),
                 (4, key.jitter as u32),
+                (5, key.feedback as u32),
             ];
             let name = format!(
                 "raycast ({:?}, {:?}{}{}{})",
@@ -627,12 +635,12 @@ impl Renderer {
             let p = match key.stage {
                 RaycastStage::Compute => {
                     let mut kinds = common.to_vec();
-                    kinds.extend([BK::StorageImage, BK::StorageBuffer]);
+                    kinds.extend([BK::StorageImage, BK::StorageBuffer, BK::StorageBuffer]);
                     Pipeline::compute(gpu, &name, shaders::RAYCAST_RAYCAST_COMP, &kinds, &spec)?
                 }
                 RaycastStage::Fragment => {
                     let mut kinds = common.to_vec();
-                    kinds.push(BK::StorageBuffer);
+                    kinds.extend([BK::StorageBuffer, BK::StorageBuffer]);
                     Pipeline::graphics(
                         gpu,
                         &name,
@@ -759,6 +767,14 @@ impl Renderer {
         w[101] = py.cell_grid[1] as u32;
         w[102] = py.cell_grid[2] as u32;
         w[103] = py.cell as u32;
+        let top = (py.layout.levels.len() - 1) as f64;
+        let pix = 2.0 * (0.5 * f.camera.fov_y.to_radians()).tan() / s.height as f64;
+        for (k, v) in [pix, s.lod_bias, top, min_spacing(v)]
+            .into_iter()
+            .enumerate()
+        {
+            w[104 + k] = (v as f32).to_bits();
+        }
         let bytes: Vec<u8> = w.iter().flat_map(|x| x.to_le_bytes()).collect();
         self.frame_ubo.write(0, &bytes)
     }
@@ -780,8 +796,9 @@ impl Renderer {
         } else {
             s.raycast_stage
         };
-        let key = RaycastKey {
+        let mut key = RaycastKey {
             stage,
+            feedback: false,
             blend: s.blend,
             shading: s.shading && s.blend == BlendMode::Dvr,
             preint: s.preintegrated && s.blend == BlendMode::Dvr,
@@ -790,6 +807,7 @@ impl Renderer {
         self.ensure_tf(f.tf, s.tf_size)?;
         self.residency
             .classify(f.volume, f.tf, f.value_map, s.blend)?;
+        key.feedback = self.residency.classification.out_of_core;
         if self.boxes_generation != self.residency.generation {
             let data: Vec<f32> = self.residency.boxes.iter().flatten().cloned().collect();
             self.box_count = self.residency.boxes.len() as u32;
@@ -852,6 +870,7 @@ impl Renderer {
             binds.push(Bind::Image(&t.compositing));
         }
         binds.push(Bind::Buffer(&t.samples));
+        binds.push(Bind::Buffer(&self.residency.feedback));
         raycast.bind_resources(&binds);
         tonemap.bind_resources(&[
             Bind::Buffer(ubo),
@@ -987,6 +1006,27 @@ impl Renderer {
                 S::COMPUTE_SHADER | S::COLOR_ATTACHMENT_OUTPUT,
                 A::SHADER_STORAGE_WRITE | A::COLOR_ATTACHMENT_WRITE,
             );
+            if key.feedback {
+                // Clear the feedback (u32::MAX = brick not visited).
+                let fb = &self.residency.feedback;
+                memory_barrier(
+                    &gpu,
+                    cmd,
+                    S::ALL_COMMANDS,
+                    A::MEMORY_READ | A::MEMORY_WRITE,
+                    S::ALL_TRANSFER,
+                    A::TRANSFER_WRITE,
+                );
+                d.cmd_fill_buffer(cmd, fb.raw, 0, vk::WHOLE_SIZE, u32::MAX);
+                memory_barrier(
+                    &gpu,
+                    cmd,
+                    S::ALL_TRANSFER,
+                    A::TRANSFER_WRITE,
+                    S::COMPUTE_SHADER | S::FRAGMENT_SHADER,
+                    A::SHADER_STORAGE_READ | A::SHADER_STORAGE_WRITE,
+                );
+            }
             memory_barrier(
                 &gpu,
                 cmd,
@@ -1130,6 +1170,11 @@ impl Renderer {
             .chunks_exact(4)
             .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
             .collect();
+        let feedback = if key.feedback {
+            Some(self.residency.update_from_feedback()?)
+        } else {
+            None
+        };
         Ok(FrameOutput {
             width: w,
             height: h,
@@ -1139,6 +1184,7 @@ impl Renderer {
             pass_ms,
             gpu_ms,
             frame_ms: t_frame.elapsed().as_secs_f64() * 1e3,
+            feedback,
         })
     }
 

@@ -61,8 +61,30 @@ pub struct Classification {
     pub empty: usize,
     pub constant: usize,
     pub resident: usize,
-    /// Pyramid level the resident bricks use (0 = full resolution).
+    /// Finest pyramid level in use (0 = full resolution).
     pub level: usize,
+    /// True when the active bricks do not all fit at level 0: the working
+    /// set follows the ray caster's feedback (view-dependent levels, LRU).
+    pub out_of_core: bool,
+}
+
+/// What one feedback update did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct FeedbackStats {
+    /// (level, brick) pairs the last frame asked for.
+    pub requested: usize,
+    pub uploaded_bricks: usize,
+    pub uploaded_bytes: u64,
+    pub evicted: usize,
+    /// Requested bricks still not resident after this update.
+    pub missing: usize,
+}
+
+impl FeedbackStats {
+    /// Nothing was missing and nothing moved: the image is final.
+    pub fn converged(&self) -> bool {
+        self.missing == 0 && self.uploaded_bricks == 0
+    }
 }
 
 /// Brick pool + index texture for one volume.
@@ -74,16 +96,28 @@ pub struct Residency {
     pub index_values: Buffer,
     /// One u32 per skipping cell: 1 where a sample can be non-transparent.
     pub skip_grid: Buffer,
+    /// Desired level per finest brick, written by the ray caster
+    /// (atomicMin; u32::MAX = not visited) in out-of-core mode.
+    pub feedback: Buffer,
     pub slots: usize,
     /// Most slots the budget and the device allow.
     pub max_slots: usize,
     pub slot_bytes: usize,
     pub budget: u64,
+    /// Bytes uploaded at most per feedback update (out-of-core mode).
+    pub upload_limit: u64,
     /// CPU copy of the index.
     pub entries: Vec<u32>,
     values: Vec<f32>,
-    /// Which (level, brick) occupies each slot.
+    active: Vec<bool>,
+    constant: Vec<Option<f32>>,
+    /// Which (level, brick) occupies each slot, when it was last used, and
+    /// whether it may be evicted.
     slot_owner: Vec<Option<(usize, usize)>>,
+    slot_used: Vec<u64>,
+    slot_pinned: Vec<bool>,
+    resident: std::collections::HashMap<(usize, usize), usize>,
+    frame: u64,
     /// Active finest-level bricks as world boxes (min, max).
     pub boxes: Vec<[f32; 8]>,
     pub classification: Classification,
@@ -106,6 +140,21 @@ pub fn default_brick_size(dims: [usize; 3]) -> usize {
     m.clamp(4, 32)
 }
 
+fn storage(
+    gpu: &Gpu,
+    name: &str,
+    bytes: usize,
+    location: gpu_allocator::MemoryLocation,
+) -> GpuResult<Buffer> {
+    Buffer::new(
+        gpu,
+        name,
+        bytes as u64,
+        vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_DST,
+        location,
+    )
+}
+
 impl Residency {
     /// Bricks `volume` and creates the pool for at most `budget` bytes (also
     /// bounded by the device's storage-buffer range); nothing is uploaded
@@ -126,44 +175,29 @@ impl Residency {
         // No slot exists unless the scene uses it: the pool starts with one
         // slot and grows to what the classification needs, up to the cap.
         let max_slots = (cap as usize).min(layout.brick_count(0));
-        let slots = 1;
-        let pool = Self::make_pool(gpu, slots, slot_bytes)?;
         let n = layout.brick_count(0);
-        let index = Buffer::new(
-            gpu,
-            "index_texture",
-            (n * 4) as u64,
-            vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_DST,
-            gpu_allocator::MemoryLocation::GpuOnly,
-        )?;
-        let index_values = Buffer::new(
-            gpu,
-            "index_constant_values",
-            (n * 4) as u64,
-            vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_DST,
-            gpu_allocator::MemoryLocation::GpuOnly,
-        )?;
-        let cells = pyramid.cell_min_max.len();
-        let skip_grid = Buffer::new(
-            gpu,
-            "skip_cells",
-            (cells * 4) as u64,
-            vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_DST,
-            gpu_allocator::MemoryLocation::GpuOnly,
-        )?;
+        use gpu_allocator::MemoryLocation::{GpuOnly, GpuToCpu};
         Ok(Residency {
+            pool: Self::make_pool(gpu, 1, slot_bytes)?,
+            index: storage(gpu, "index_texture", n * 4, GpuOnly)?,
+            index_values: storage(gpu, "index_constant_values", n * 4, GpuOnly)?,
+            skip_grid: storage(gpu, "skip_cells", pyramid.cell_min_max.len() * 4, GpuOnly)?,
+            feedback: storage(gpu, "brick_feedback", n * 4, GpuToCpu)?,
             gpu: gpu.clone(),
-            skip_grid,
-            pool,
-            index,
-            index_values,
-            slots,
+            slots: 1,
             max_slots,
             slot_bytes,
             budget,
+            upload_limit: 32 << 20,
             entries: vec![ENTRY_EMPTY; n],
             values: vec![0.0; n],
-            slot_owner: vec![None; slots],
+            active: vec![false; n],
+            constant: vec![None; n],
+            slot_owner: vec![None],
+            slot_used: vec![0],
+            slot_pinned: vec![false],
+            resident: Default::default(),
+            frame: 0,
             boxes: Vec::new(),
             classification: Classification::default(),
             uploaded_bytes: 0,
@@ -176,23 +210,52 @@ impl Residency {
     }
 
     fn make_pool(gpu: &Gpu, slots: usize, slot_bytes: usize) -> GpuResult<Buffer> {
-        Buffer::new(
+        storage(
             gpu,
             "brick_pool",
-            (slots * slot_bytes) as u64,
-            vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_DST,
+            slots * slot_bytes,
             gpu_allocator::MemoryLocation::GpuOnly,
         )
+    }
+
+    fn resize_pool(&mut self, slots: usize) -> GpuResult<()> {
+        self.pool = Self::make_pool(&self.gpu, slots, self.slot_bytes)?;
+        self.slots = slots;
+        self.slot_owner = vec![None; slots];
+        self.slot_used = vec![0; slots];
+        self.slot_pinned = vec![false; slots];
+        self.resident.clear();
+        Ok(())
     }
 
     pub fn layout(&self) -> &BrickLayout {
         &self.pyramid.layout
     }
 
+    /// The level-`l` brick covering finest brick `i`.
+    fn coarse(&self, i: usize, l: usize) -> usize {
+        let lay = &self.pyramid.layout;
+        let b = lay.brick_coords(0, i);
+        lay.brick_index(l, [b[0] >> l, b[1] >> l, b[2] >> l])
+    }
+
+    /// The distinct level-`l` bricks covering the active non-constant bricks.
+    fn needed(&self, l: usize) -> Vec<usize> {
+        let mut v: Vec<usize> = (0..self.active.len())
+            .filter(|&i| self.active[i] && self.constant[i].is_none())
+            .map(|i| self.coarse(i, l))
+            .collect();
+        v.sort_unstable();
+        v.dedup();
+        v
+    }
+
     /// Classifies the finest bricks with the TF (from min/max, no file
-    /// access), picks the finest pyramid level whose active bricks fit the
-    /// pool, uploads missing bricks and rewrites the index. A no-op when the
-    /// TF, value map and blend mode are unchanged.
+    /// access). If every active brick fits the budget at level 0, uploads
+    /// them all (in-core); otherwise the pool takes the whole budget, the
+    /// coarsest level is pinned as the fallback, and `update_from_feedback`
+    /// refines the working set frame by frame (out-of-core). A no-op when
+    /// the TF, value map and blend mode are unchanged.
     pub fn classify(
         &mut self,
         volume: &Volume,
@@ -208,122 +271,85 @@ impl Residency {
         let layout = self.pyramid.layout.clone();
         let n = layout.brick_count(0);
         let phys = |v: f64| vm.slope * v + vm.intercept;
-        let mut active = vec![false; n];
-        let mut constant = vec![None; n];
         for (i, &(mn, mx)) in self.pyramid.min_max[0].iter().enumerate() {
             let (a, b) = (phys(mn), phys(mx));
-            let (lo, hi) = (a.min(b), a.max(b));
             // MIP takes the maximum along the ray before the TF: every brick
             // can hold it, so MIP skips nothing.
-            active[i] = blend == BlendMode::Mip || max_opacity(tf, lo, hi) > 0.0;
-            if mn == mx {
-                constant[i] = Some(mn as f32);
+            self.active[i] = blend == BlendMode::Mip || max_opacity(tf, a.min(b), a.max(b)) > 0.0;
+            self.constant[i] = (mn == mx).then_some(mn as f32);
+        }
+        let top = layout.levels.len() - 1;
+        let want0 = self.needed(0);
+        let out_of_core = want0.len() > self.max_slots;
+        let mut uploads: Vec<(usize, usize, usize)> = Vec::new();
+        if !out_of_core {
+            if want0.len() > self.slots {
+                self.resize_pool(want0.len())?;
             }
-        }
-        // The finest level at which the non-constant active bricks fit.
-        let mut level = 0;
-        let needed = |l: usize| -> Vec<usize> {
-            let mut v: Vec<usize> = (0..n)
-                .filter(|&i| active[i] && constant[i].is_none())
-                .map(|i| {
-                    let b = layout.brick_coords(0, i);
-                    layout.brick_index(l, [b[0] >> l, b[1] >> l, b[2] >> l])
-                })
-                .collect();
-            v.sort_unstable();
-            v.dedup();
-            v
-        };
-        let mut want = needed(0);
-        while want.len() > self.max_slots && level + 1 < layout.levels.len() {
-            level += 1;
-            want = needed(level);
-        }
-        if want.len() > self.max_slots {
-            return Err(GpuError::Limit(format!(
-                "brick budget of {} slots cannot hold even the coarsest level's {} active bricks",
-                self.max_slots,
-                want.len()
-            )));
-        }
-        if want.len() > self.slots {
-            // Grow the pool to what this classification needs; its bricks
-            // are uploaded again below.
-            self.pool = Self::make_pool(&self.gpu, want.len(), self.slot_bytes)?;
-            self.slots = want.len();
-            self.slot_owner = vec![None; self.slots];
-        }
-        // Keep bricks already resident; place the rest in free slots.
-        let mut slot_of = std::collections::HashMap::new();
-        let mut free = Vec::new();
-        for (s, owner) in self.slot_owner.iter_mut().enumerate() {
-            match owner {
-                Some((l, b)) if *l == level && want.binary_search(b).is_ok() => {
-                    slot_of.insert(*b, s);
+            // Keep level-0 bricks already resident; free everything else.
+            let keep: std::collections::HashSet<usize> = want0.iter().copied().collect();
+            self.release(|l, b| l == 0 && keep.contains(&b));
+            for &b in &want0 {
+                if !self.resident.contains_key(&(0, b)) {
+                    let s = self
+                        .free_slot()
+                        .expect("free slot (pool sized to the classification)");
+                    self.place(s, 0, b, false);
+                    uploads.push((0, b, s));
                 }
-                Some(_) => {
-                    self.evictions += 1;
-                    *owner = None;
-                    free.push(s);
+            }
+        } else {
+            if self.slots < self.max_slots {
+                self.resize_pool(self.max_slots)?;
+            }
+            // The coarsest level covering the active bricks stays resident,
+            // so every brick always has some representation.
+            let pin = self.needed(top);
+            if pin.len() > self.max_slots {
+                return Err(GpuError::Limit(format!(
+                    "brick budget of {} slots cannot hold the coarsest level's {} bricks",
+                    self.max_slots,
+                    pin.len()
+                )));
+            }
+            let pinset: std::collections::HashSet<usize> = pin.iter().copied().collect();
+            for s in 0..self.slots {
+                self.slot_pinned[s] =
+                    matches!(self.slot_owner[s], Some((l, b)) if l == top && pinset.contains(&b));
+            }
+            for &b in &pin {
+                if !self.resident.contains_key(&(top, b)) {
+                    let s = match self.free_slot().or_else(|| self.lru_slot()) {
+                        Some(s) => s,
+                        None => unreachable!("pinned set checked against the pool size"),
+                    };
+                    self.evict(s);
+                    self.place(s, top, b, true);
+                    uploads.push((top, b, s));
                 }
-                None => free.push(s),
             }
         }
-        free.reverse();
-        let mut uploads: Vec<(usize, usize)> = Vec::new();
-        for &b in &want {
-            if !slot_of.contains_key(&b) {
-                let s = free
-                    .pop()
-                    .expect("free slot (checked against the pool size)");
-                slot_of.insert(b, s);
-                self.slot_owner[s] = Some((level, b));
-                uploads.push((b, s));
-            }
-        }
-        self.upload(level, &uploads)?;
-        // Index and proxy boxes.
+        self.upload(&uploads)?;
+        self.write_index()?;
+
+        // Proxy boxes: runs of active bricks along x merge into one box, so
+        // the ray setup rasterizes no faces between neighbours (measured on
+        // bonsai with 8^3 bricks: 116 ms of ray setup with one box per brick).
         let (lo, sp) = (volume.box_min(), volume.spacing);
         let dims = layout.levels[0].dims;
         let bs = layout.brick;
         self.boxes.clear();
-        let mut c = Classification {
-            bricks: n,
-            level,
-            resident: want.len(),
-            ..Default::default()
-        };
-        for i in 0..n {
-            let b = layout.brick_coords(0, i);
-            self.entries[i] = if !active[i] {
-                c.empty += 1;
-                ENTRY_EMPTY
-            } else if let Some(v) = constant[i] {
-                c.constant += 1;
-                self.values[i] = v;
-                ENTRY_CONST
-            } else {
-                let cb = layout.brick_index(level, [b[0] >> level, b[1] >> level, b[2] >> level]);
-                entry_resident(slot_of[&cb] as u32, level as u32)
-            };
-            if active[i] {
-                c.active += 1;
-            }
-        }
-        // Proxy boxes: runs of active bricks along x merge into one box, so
-        // the ray setup rasterizes no faces between neighbours (measured on
-        // bonsai with 8^3 bricks: 116 ms of ray setup with one box per brick).
         let g = layout.levels[0].grid;
         for z in 0..g[2] {
             for y in 0..g[1] {
                 let mut x = 0;
                 while x < g[0] {
-                    if !active[layout.brick_index(0, [x, y, z])] {
+                    if !self.active[layout.brick_index(0, [x, y, z])] {
                         x += 1;
                         continue;
                     }
                     let x0 = x;
-                    while x < g[0] && active[layout.brick_index(0, [x, y, z])] {
+                    while x < g[0] && self.active[layout.brick_index(0, [x, y, z])] {
                         x += 1;
                     }
                     let (b0, b1) = ([x0, y, z], [x, y + 1, z + 1]);
@@ -336,8 +362,6 @@ impl Residency {
                 }
             }
         }
-        let eb: Vec<u8> = self.entries.iter().flat_map(|e| e.to_le_bytes()).collect();
-        self.index.fill_from(&eb)?;
         let vb: Vec<u8> = self.values.iter().flat_map(|e| e.to_le_bytes()).collect();
         self.index_values.fill_from(&vb)?;
         let cells: Vec<u8> = self
@@ -351,15 +375,172 @@ impl Residency {
             })
             .collect();
         self.skip_grid.fill_from(&cells)?;
-        self.classification = c;
+        self.classification.out_of_core = out_of_core;
+        self.classification.bricks = n;
         self.classified_for = Some(key);
         self.generation += 1;
         Ok(())
     }
 
-    /// Copies bricks (level, brick index) into their slots through one
+    fn free_slot(&self) -> Option<usize> {
+        self.slot_owner.iter().position(|o| o.is_none())
+    }
+
+    /// The least recently used slot that is not pinned and was not used in
+    /// the current frame.
+    fn lru_slot(&self) -> Option<usize> {
+        (0..self.slots)
+            .filter(|&s| !self.slot_pinned[s] && self.slot_used[s] < self.frame)
+            .min_by_key(|&s| self.slot_used[s])
+    }
+
+    fn place(&mut self, s: usize, l: usize, b: usize, pinned: bool) {
+        self.slot_owner[s] = Some((l, b));
+        self.slot_used[s] = self.frame;
+        self.slot_pinned[s] = pinned;
+        self.resident.insert((l, b), s);
+    }
+
+    fn evict(&mut self, s: usize) {
+        if let Some(k) = self.slot_owner[s].take() {
+            self.resident.remove(&k);
+            self.evictions += 1;
+        }
+        self.slot_pinned[s] = false;
+    }
+
+    fn release(&mut self, keep: impl Fn(usize, usize) -> bool) {
+        for s in 0..self.slots {
+            if let Some((l, b)) = self.slot_owner[s] {
+                if !keep(l, b) {
+                    self.evict(s);
+                }
+            }
+        }
+    }
+
+    /// Rewrites the index: empty, constant, or the finest resident level of
+    /// each active brick; counts the classification.
+    fn write_index(&mut self) -> GpuResult<()> {
+        let lay = self.pyramid.layout.clone();
+        let n = lay.brick_count(0);
+        let mut c = Classification {
+            bricks: n,
+            out_of_core: self.classification.out_of_core,
+            ..Default::default()
+        };
+        let mut finest = usize::MAX;
+        for i in 0..n {
+            self.entries[i] = if !self.active[i] {
+                c.empty += 1;
+                ENTRY_EMPTY
+            } else if let Some(v) = self.constant[i] {
+                c.constant += 1;
+                self.values[i] = v;
+                ENTRY_CONST
+            } else {
+                let found = (0..lay.levels.len())
+                    .find_map(|l| self.resident.get(&(l, self.coarse(i, l))).map(|&s| (l, s)));
+                match found {
+                    Some((l, s)) => {
+                        finest = finest.min(l);
+                        entry_resident(s as u32, l as u32)
+                    }
+                    // Only while a classification is being set up.
+                    None => ENTRY_EMPTY,
+                }
+            };
+            if self.active[i] {
+                c.active += 1;
+            }
+        }
+        c.resident = self.resident.len();
+        c.level = if finest == usize::MAX { 0 } else { finest };
+        self.classification = c;
+        let eb: Vec<u8> = self.entries.iter().flat_map(|e| e.to_le_bytes()).collect();
+        self.index.fill_from(&eb)
+    }
+
+    /// Out-of-core step after a frame: reads which (brick, level) the rays
+    /// wanted, uploads missing bricks (coarse first, at most `upload_limit`
+    /// bytes), evicting the least recently used unpinned bricks that the
+    /// frame did not use, and rewrites the index.
+    pub fn update_from_feedback(&mut self) -> GpuResult<FeedbackStats> {
+        let mut st = FeedbackStats::default();
+        if !self.classification.out_of_core {
+            return Ok(st);
+        }
+        self.frame += 1;
+        let fb: Vec<u32> = self
+            .feedback
+            .read()?
+            .chunks_exact(4)
+            .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        let top = self.pyramid.layout.levels.len() - 1;
+        let mut requested: Vec<(usize, usize)> = fb
+            .iter()
+            .enumerate()
+            .filter(|&(i, &l)| l != u32::MAX && self.active[i] && self.constant[i].is_none())
+            .map(|(i, &l)| {
+                let l = (l as usize).min(top);
+                (l, self.coarse(i, l))
+            })
+            .collect();
+        requested.sort_unstable();
+        requested.dedup();
+        st.requested = requested.len();
+        // Everything a ray reads this frame counts as used: the requested
+        // bricks and the finer resident ones the index points at instead.
+        for &(l, b) in &requested {
+            if let Some(&s) = self.resident.get(&(l, b)) {
+                self.slot_used[s] = self.frame;
+            }
+        }
+        for (i, &l) in fb.iter().enumerate() {
+            if l != u32::MAX && self.entries[i] != ENTRY_EMPTY && self.entries[i] & ENTRY_CONST == 0
+            {
+                let s = (self.entries[i] & ((1 << SLOT_BITS) - 1)) as usize;
+                if s < self.slots {
+                    self.slot_used[s] = self.frame;
+                }
+            }
+        }
+        // Coarse levels first: each frame sharpens the whole view a little.
+        let mut missing: Vec<(usize, usize)> = requested
+            .iter()
+            .copied()
+            .filter(|k| !self.resident.contains_key(k))
+            .collect();
+        missing.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+        let evictions_before = self.evictions;
+        let mut uploads = Vec::new();
+        let per_frame = (self.upload_limit / self.slot_bytes as u64).max(1) as usize;
+        for &(l, b) in &missing {
+            if uploads.len() >= per_frame {
+                break;
+            }
+            let Some(s) = self.free_slot().or_else(|| self.lru_slot()) else {
+                break;
+            };
+            self.evict(s);
+            self.place(s, l, b, false);
+            uploads.push((l, b, s));
+        }
+        st.uploaded_bricks = uploads.len();
+        st.missing = missing.len() - uploads.len();
+        st.evicted = (self.evictions - evictions_before) as usize;
+        self.upload(&uploads)?;
+        st.uploaded_bytes = self.last_upload_bytes;
+        if !uploads.is_empty() {
+            self.write_index()?;
+        }
+        Ok(st)
+    }
+
+    /// Copies bricks (level, brick index, slot) into the pool through one
     /// staging buffer per batch of at most 64 MiB.
-    fn upload(&mut self, level: usize, uploads: &[(usize, usize)]) -> GpuResult<()> {
+    fn upload(&mut self, uploads: &[(usize, usize, usize)]) -> GpuResult<()> {
         self.last_upload_bytes = 0;
         if uploads.is_empty() {
             return Ok(());
@@ -375,9 +556,9 @@ impl Residency {
                 gpu_allocator::MemoryLocation::CpuToGpu,
             )?;
             let mut regions = Vec::new();
-            for (k, &(b, s)) in batch.iter().enumerate() {
-                let coords = self.pyramid.layout.brick_coords(level, b);
-                self.pyramid.brick_bytes(level, coords, &mut bytes);
+            for (k, &(l, b, s)) in batch.iter().enumerate() {
+                let coords = self.pyramid.layout.brick_coords(l, b);
+                self.pyramid.brick_bytes(l, coords, &mut bytes);
                 staging.write(k * self.slot_bytes, &bytes)?;
                 regions.push(vk::BufferCopy {
                     src_offset: (k * self.slot_bytes) as u64,
@@ -408,6 +589,7 @@ impl Residency {
             (self.index.name.clone(), self.index.size),
             (self.index_values.name.clone(), self.index_values.size),
             (self.skip_grid.name.clone(), self.skip_grid.size),
+            (self.feedback.name.clone(), self.feedback.size),
         ]
     }
 }
