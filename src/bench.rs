@@ -57,6 +57,12 @@ pub struct BenchRow {
     pub samples_per_frame: u64,
     pub msamples_per_s: f64,
     pub error: ImageError,
+    /// Out-of-core: frames from a cold pool until the feedback converged
+    /// (0 when everything is resident after classification).
+    pub frames_to_converge: usize,
+    /// Out-of-core: median and largest bytes uploaded per frame while orbiting.
+    pub upload_bytes_median: u64,
+    pub upload_bytes_max: u64,
 }
 
 #[derive(Clone, Debug, serde::Serialize)]
@@ -186,8 +192,17 @@ fn bench_one(
             split_passes: split,
         })
     };
-    // Error: the first camera (the reference's), jitter as configured.
-    let first = frame(renderer, 0, false)?;
+    // Error: the first camera (the reference's), jitter as configured, once
+    // the out-of-core working set has converged for it.
+    let mut first = frame(renderer, 0, false)?;
+    let mut frames_to_converge = 0;
+    while let Some(fb) = first.feedback {
+        if fb.converged() || frames_to_converge >= 64 {
+            break;
+        }
+        frames_to_converge += 1;
+        first = frame(renderer, 0, false)?;
+    }
     let error = match ref_img {
         Some(r) => compare(&first.hdr, first.width, r, scene.settings.background),
         None => ImageError {
@@ -203,8 +218,10 @@ fn bench_one(
     let mut ms = Vec::new();
     let mut samples = Vec::new();
     let mut gpu_rc = Vec::new();
+    let mut uploads = Vec::new();
     for i in 0..opts.frames {
         let out = frame(renderer, i, false)?;
+        uploads.push(out.feedback.map(|f| f.uploaded_bytes).unwrap_or(0) as f64);
         ms.push(out.frame_ms);
         samples.push(out.total_samples() as f64);
         if let Some((_, t)) = out.gpu_ms.iter().find(|(n, _)| n == "ray cast") {
@@ -236,6 +253,9 @@ fn bench_one(
         samples_per_frame: spf as u64,
         msamples_per_s: spf / (frame_ms * 1e-3) / 1e6,
         error,
+        frames_to_converge,
+        upload_bytes_max: uploads.iter().cloned().fold(0.0, f64::max) as u64,
+        upload_bytes_median: median(&mut uploads) as u64,
     })
 }
 
@@ -261,10 +281,10 @@ impl BenchReport {
             self.bricks.resident,
             self.bricks.level
         );
-        s += "  step  preint  frame ms  setup ms  cast ms  tonemap ms  readback ms  Msamples/frame  Msamples/s      RMSE       max  PSNR dB\n";
+        s += "  step  preint  frame ms  setup ms  cast ms  tonemap ms  readback ms  Msamples/frame  Msamples/s      RMSE       max  PSNR dB  converge  upload MiB/frame\n";
         for r in &self.rows {
             s += &format!(
-                "{:>6} {:>7} {:>9.1} {:>9.1} {:>8.1} {:>11.1} {:>12.1} {:>15.2} {:>11.1} {:>9.5} {:>9.4} {:>8.2}\n",
+                "{:>6} {:>7} {:>9.1} {:>9.1} {:>8.1} {:>11.1} {:>12.1} {:>15.2} {:>11.1} {:>9.5} {:>9.4} {:>8.2} {:>9} {:>8.2} (max {:.2})\n",
                 r.step,
                 if r.preintegrated { "yes" } else { "no" },
                 r.frame_ms,
@@ -276,7 +296,10 @@ impl BenchReport {
                 r.msamples_per_s,
                 r.error.rmse,
                 r.error.max,
-                r.error.psnr
+                r.error.psnr,
+                r.frames_to_converge,
+                r.upload_bytes_median as f64 / (1 << 20) as f64,
+                r.upload_bytes_max as f64 / (1 << 20) as f64
             );
         }
         s
@@ -284,11 +307,11 @@ impl BenchReport {
 
     pub fn csv(&self) -> String {
         let mut s = String::from(
-            "scene,device,width,height,step,preintegrated,frame_ms,raysetup_ms,raycast_ms,tonemap_ms,readback_ms,samples_per_frame,msamples_per_s,rmse,max_error,psnr_db\n",
+            "scene,device,width,height,step,preintegrated,frame_ms,raysetup_ms,raycast_ms,tonemap_ms,readback_ms,samples_per_frame,msamples_per_s,rmse,max_error,psnr_db,frames_to_converge,upload_bytes_median,upload_bytes_max\n",
         );
         for r in &self.rows {
             s += &format!(
-                "{},{},{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.3},{},{:.3},{:.6},{:.6},{:.3}\n",
+                "{},{},{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.3},{},{:.3},{:.6},{:.6},{:.3},{},{},{}\n",
                 self.scene.replace(',', ";"),
                 self.device.replace(',', ";"),
                 self.width,
@@ -304,7 +327,10 @@ impl BenchReport {
                 r.msamples_per_s,
                 r.error.rmse,
                 r.error.max,
-                r.error.psnr
+                r.error.psnr,
+                r.frames_to_converge,
+                r.upload_bytes_median as f64 / (1 << 20) as f64,
+                r.upload_bytes_max as f64 / (1 << 20) as f64
             );
         }
         s

@@ -159,6 +159,20 @@ enum Cmd {
         #[command(flatten)]
         over: Overrides,
     },
+    /// Render a scene with the CPU reference renderer (f64, fine steps) to PNG or EXR.
+    Reference {
+        scene: Option<PathBuf>,
+        #[arg(short, long, default_value = "rtvg-reference.png")]
+        output: PathBuf,
+        /// Reference step in voxels.
+        #[arg(long, default_value_t = 1.0 / 16.0)]
+        ref_step: f64,
+        /// Field: trilinear (the voxels) or analytic (generated volumes only).
+        #[arg(long, default_value = "trilinear")]
+        ref_field: String,
+        #[command(flatten)]
+        over: Overrides,
+    },
     /// Print a volume's dims, type, spacing, value range and histogram.
     Info {
         volume: PathBuf,
@@ -390,6 +404,57 @@ fn run(cli: Cli) -> Result<()> {
             println!("wrote {} ({:?} {})", output.display(), v.dims, v.dtype());
             Ok(())
         }
+        Cmd::Reference { scene, output, ref_step, ref_field, over } => {
+            let scene = load_scene(scene.as_deref(), &over)?;
+            let field = match ref_field.as_str() {
+                "trilinear" => FieldSource::Trilinear,
+                "analytic" => FieldSource::Analytic,
+                f => bail!("--ref-field '{f}': use trilinear or analytic"),
+            };
+            if !(ref_step > 0.0) {
+                bail!("--ref-step must be positive");
+            }
+            let opts = ReferenceOptions { step: ref_step, field, ..Default::default() };
+            let pb = ProgressBar::new(scene.settings.height as u64)
+                .with_style(ProgressStyle::with_template("CPU reference rows [{bar:30}] {pos}/{len} ({elapsed}, eta {eta})").unwrap());
+            let t0 = Instant::now();
+            let img = rtvg::reference::render(
+                &scene.volume,
+                &scene.tf,
+                scene.value_map,
+                &scene.camera,
+                &scene.light,
+                &scene.settings,
+                &opts,
+                &|n| pb.set_position(n as u64),
+            )
+            .map_err(anyhow::Error::msg)?;
+            pb.finish_and_clear();
+            let s = &scene.settings;
+            let hdr: Vec<[f32; 4]> =
+                img.pixels.iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32, p[3] as f32]).collect();
+            let bg = s.background;
+            let ldr: Vec<u8> = hdr
+                .iter()
+                .flat_map(|p| {
+                    let t = 1.0 - p[3] as f64;
+                    let enc = |c: f64, b: f64| (rtvg::reference::srgb_encode((c + t * b) * s.exposure) * 255.0).round() as u8;
+                    [enc(p[0] as f64, bg[0]), enc(p[1] as f64, bg[1]), enc(p[2] as f64, bg[2]), ((p[3] as f64 + t * bg[3]).clamp(0.0, 1.0) * 255.0).round() as u8]
+                })
+                .collect();
+            let frame = rtvg::render::FrameOutput { width: s.width, height: s.height, hdr, ldr, ..Default::default() };
+            rtvg::output::write_image(&output, &frame, bg)?;
+            println!(
+                "reference of {} at {}x{}, step {} voxel: {:.1} s; wrote {}",
+                scene.name,
+                s.width,
+                s.height,
+                ref_step,
+                t0.elapsed().as_secs_f64(),
+                output.display()
+            );
+            Ok(())
+        }
         Cmd::Mem { scene, json, over } => {
             let scene = load_scene(scene.as_deref(), &over)?;
             let gpu = gpu_from(&cli.gpu)?;
@@ -438,10 +503,24 @@ fn run(cli: Cli) -> Result<()> {
                 let pb = spinner("rendering (first frame compiles pipelines)");
                 let first = r.render(&frame)?;
                 pb.finish_and_clear();
-                // A second frame shows the steady-state time (pipelines compiled).
-                let second = r.render(&frame)?;
+                // A second frame shows the steady-state time (pipelines
+                // compiled); out of core, frames go on until the working set
+                // has converged for this view.
+                let mut second = r.render(&frame)?;
+                let mut frames = 2;
+                while second.feedback.map(|f| !f.converged()).unwrap_or(false) && frames < 64 {
+                    second = r.render(&frame)?;
+                    frames += 1;
+                }
+                if second.feedback.is_some() {
+                    println!(
+                        "out of core: {} frames to converge, {:.2} MiB uploaded",
+                        frames - 1,
+                        r.residency.uploaded_bytes as f64 / (1 << 20) as f64
+                    );
+                }
                 println!(
-                    "rendered {} at {}x{} on {}: upload {:.1} ms, first frame {:.1} ms, frame {:.1} ms, {:.2} M samples",
+                    "rendered {} at {}x{} on {}: bricking + setup {:.1} ms, first frame {:.1} ms, frame {:.1} ms, {:.2} M samples",
                     scene.name,
                     second.width,
                     second.height,
