@@ -106,9 +106,9 @@ vec4 cast_ray(uvec2 px, out uint samples) {
                 c = preint_lookup(prev, raw);
                 prev = raw;
             } else {
+                // The DVR table holds opacities corrected for this step.
                 vec4 tf = tf_lookup(sample_brick(b, p));
-                float a = correct_opacity(tf.a, h);
-                c = vec4(tf.rgb * a, a);
+                c = vec4(tf.rgb * tf.a, tf.a);
             }
             if (c.a <= 0.0) continue;
             if (SHADING) {

@@ -1,5 +1,6 @@
-// 1D transfer function table (colour + opacity per data value) and the
-// pre-integrated table, both in storage buffers and interpolated by hand
+// 1D transfer function table (colour + opacity per data value; for DVR the
+// opacities are already corrected for the step, 1 - (1 - a)^(h / unit)) and
+// the pre-integrated table, both in storage buffers and interpolated by hand
 // (exact weights). Same model as src/tf/mod.rs.
 
 layout(std430, set = 0, binding = 2) readonly buffer TfTable { vec4 tf_table[]; };
@@ -33,7 +34,3 @@ vec4 preint_lookup(float sf, float sb) {
     return mix(a, b, fy);
 }
 
-// 1 - (1 - a)^(h / unit): opacity of a segment of length h.
-float correct_opacity(float a, float h) {
-    return 1.0 - pow(max(1.0 - a, 0.0), h / march.y);
-}

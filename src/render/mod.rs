@@ -366,7 +366,7 @@ pub struct Renderer {
     boxes_generation: u64,
     frame_ubo: Buffer,
     tf_table: Option<(Buffer, usize)>,
-    tf_cache: Option<(TransferFunction, (f64, f64), usize)>,
+    tf_cache: Option<(TransferFunction, (f64, f64), usize, Option<(u64, u64)>)>,
     preint_table: Option<Buffer>,
     preint_cache: Option<(TransferFunction, (f64, f64), usize, u64, u64)>,
     dummy: Buffer,
@@ -470,17 +470,34 @@ impl Renderer {
         })
     }
 
-    fn ensure_tf(&mut self, tf: &TransferFunction, n: usize) -> GpuResult<()> {
+    /// The 1D TF table. For DVR the opacities are stored already corrected
+    /// for the step (`corrected = Some((h, unit))`): no pow() per sample.
+    /// Interpolating corrected opacities instead of correcting interpolated
+    /// ones differs by at most |d^2 alpha/da^2| (da)^2 / 8 with da the table's
+    /// opacity step between entries (<= 1/4095 for the TFs here): below 1e-7.
+    fn ensure_tf(
+        &mut self,
+        tf: &TransferFunction,
+        n: usize,
+        corrected: Option<(f64, f64)>,
+    ) -> GpuResult<()> {
         let domain = tf.domain();
-        if self
-            .tf_cache
-            .as_ref()
-            .map(|(t, d, m)| t == tf && *d == domain && *m == n)
-            .unwrap_or(false)
-        {
+        let key = (
+            tf.clone(),
+            domain,
+            n,
+            corrected.map(|(h, u)| (h.to_bits(), u.to_bits())),
+        );
+        if self.tf_cache.as_ref() == Some(&key) {
             return Ok(());
         }
-        let table: Vec<f32> = tf.table(n, domain).into_iter().flatten().collect();
+        let mut entries = tf.table(n, domain);
+        if let Some((h, unit)) = corrected {
+            for e in &mut entries {
+                e[3] = crate::tf::correct_opacity(e[3] as f64, h, unit) as f32;
+            }
+        }
+        let table: Vec<f32> = entries.into_iter().flatten().collect();
         let bytes = f32_bytes(&table);
         match &self.tf_table {
             Some((buf, m)) if *m == n => buf.fill_from(&bytes)?,
@@ -496,7 +513,7 @@ impl Renderer {
                 ))
             }
         }
-        self.tf_cache = Some((tf.clone(), domain, n));
+        self.tf_cache = Some(key);
         Ok(())
     }
 
@@ -804,7 +821,9 @@ impl Renderer {
             preint: s.preintegrated && s.blend == BlendMode::Dvr,
             jitter: s.jitter,
         };
-        self.ensure_tf(f.tf, s.tf_size)?;
+        let corrected =
+            (s.blend == BlendMode::Dvr).then(|| (s.step_world(f.volume), s.unit(f.volume)));
+        self.ensure_tf(f.tf, s.tf_size, corrected)?;
         self.residency
             .classify(f.volume, f.tf, f.value_map, s.blend)?;
         key.feedback = self.residency.classification.out_of_core;
