@@ -54,10 +54,14 @@
 //! exposure = 1.0
 //! tonemap = "clamp"         # clamp | reinhard | aces
 //! # opacity_unit = 1.0      # world length TF opacities refer to (default: smallest spacing)
-//! # raycast_stage = "compute"  # compute | fragment: the shader stage running the ray caster
+//! # raycast_stage = "fragment" # fragment | compute: the shader stage running the ray caster
+//! # gradients = "precomputed"  # precomputed (16-bit pool, 8 B/voxel) | on-the-fly (6 extra samples)
+//! # lod_bias = 0.0             # out of core: levels finer (<0) or coarser (>0) than 1 voxel/pixel
 //! ```
 
-use crate::render::{BlendMode, Camera, Light, RaycastStage, RenderSettings, ToneMap, ValueMap};
+use crate::render::{
+    BlendMode, Camera, Gradients, Light, RaycastStage, RenderSettings, ToneMap, ValueMap,
+};
 use crate::tf::{ControlPoint, TransferFunction};
 use crate::volume::{DType, Generated, GeneratedKind, RawSpec, Volume};
 use anyhow::{anyhow, bail, Context, Result};
@@ -132,6 +136,8 @@ pub struct RenderSection {
     pub tonemap: Option<ToneMap>,
     pub opacity_unit: Option<f64>,
     pub raycast_stage: Option<RaycastStage>,
+    pub gradients: Option<Gradients>,
+    pub lod_bias: Option<f64>,
 }
 
 /// The scene file as written.
@@ -433,6 +439,8 @@ impl Scene {
             tonemap: r.tonemap.unwrap_or(d.tonemap),
             opacity_unit: r.opacity_unit,
             raycast_stage: r.raycast_stage.unwrap_or(d.raycast_stage),
+            gradients: r.gradients.unwrap_or(d.gradients),
+            lod_bias: r.lod_bias.unwrap_or(d.lod_bias),
             ..d
         };
         if let Err(e) = settings.validate() {

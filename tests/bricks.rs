@@ -506,3 +506,63 @@ fn out_of_core_converges_within_budget_to_the_reference() {
     drop(r);
     finish(gpu);
 }
+
+#[test]
+fn precomputed_gradients_equal_on_the_fly_gradients() {
+    // Trilinear interpolation of per-voxel central differences equals the
+    // central difference of the trilinear field over one voxel (the stencil
+    // shifts whole), so the two gradient sources differ only by the 16-bit
+    // quantization: per component <= scale / 65534 with scale the slot's
+    // largest component. Shading is Lipschitz in the normal with constant
+    // <= kd + ks * shininess (the specular lobe's slope), so colours differ
+    // by ~ (0.7 + 0.3 * 32) * sqrt(3) / 65534 * (scale / |g|) per sample; on
+    // this smooth field scale / |g| stays below ~50 at the samples that
+    // carry opacity, bounding the difference by ~1.4e-2 at worst and far
+    // less on average: RMSE < 2e-3, p99 < 5e-3 (the parity bounds).
+    let gpu = gpu();
+    let v = Generated {
+        kind: GeneratedKind::MarschnerLobb,
+        dims: [40, 36, 30],
+        spacing: [1.0, 1.2, 0.9],
+    }
+    .build()
+    .unwrap();
+    let tf = smooth_tf(0.0, 1.0, 0.4);
+    let mut r = bricked(&gpu, &v, 16);
+    let mut s = settings(48, 48, 0.5);
+    s.shading = true;
+    let mut case = Case::new(&v, &tf, orbit(&v, 140.0, 25.0), s);
+    case.settings.gradients = rtvg::render::Gradients::Precomputed;
+    let a = case.render(&mut r);
+    let mem: u64 = r
+        .memory_report()
+        .iter()
+        .filter(|(n, _)| n == "gradient_pool")
+        .map(|(_, b)| *b)
+        .sum();
+    assert_eq!(
+        mem,
+        (r.residency.slots * r.residency.gradient_slot_bytes()) as u64,
+        "gradient pool not accounted"
+    );
+    case.settings.gradients = rtvg::render::Gradients::OnTheFly;
+    let b = case.render(&mut r);
+    assert!(
+        r.residency.gradient_pool.is_none(),
+        "the gradient pool must go when unused"
+    );
+    let d: Vec<f64> = a
+        .hdr
+        .iter()
+        .zip(&b.hdr)
+        .flat_map(|(x, y)| (0..4).map(move |i| (x[i] - y[i]).abs() as f64))
+        .collect();
+    let st = stats(d);
+    eprintln!(
+        "precomputed vs on-the-fly: rmse {:.2e} p99 {:.2e} max {:.2e}",
+        st.rmse, st.p99, st.max
+    );
+    assert!(st.rmse < PARITY_RMSE && st.p99 < PARITY_P99);
+    drop(r);
+    finish(gpu);
+}

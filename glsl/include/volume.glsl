@@ -19,6 +19,13 @@ layout(std430, set = 0, binding = 7) readonly buffer IndexValues { float index_v
 // inside the cell can be non-transparent under the current TF.
 layout(std430, set = 0, binding = 8) readonly buffer SkipCells { uint skip_cells[]; };
 
+// Precomputed gradients (GRAD_POOL): per slot voxel the central difference
+// in stored units per level voxel, i16 x, y, z, pad (2 words), scaled by the
+// slot's gradient_scales entry / 32767.
+layout(constant_id = 6) const bool GRAD_POOL = false;
+layout(std430, set = 0, binding = 9) readonly buffer GradientPool { uint gradient_pool[]; };
+layout(std430, set = 0, binding = 10) readonly buffer GradientScales { float gradient_scales[]; };
+
 // The skipping cell holding world position p: whether it is occupied and
 // its world box.
 bool cell_at(vec3 p, out vec3 lo, out vec3 hi) {
@@ -102,10 +109,37 @@ float sample_brick(Brick k, vec3 p) {
     return mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
 }
 
+vec3 grad_voxel(uint g) {
+    uint a = gradient_pool[2u * g];
+    uint b = gradient_pool[2u * g + 1u];
+    return vec3(float(bitfieldExtract(int(a), 0, 16)), float(bitfieldExtract(int(a), 16, 16)),
+                float(bitfieldExtract(int(b), 0, 16)));
+}
+
+// Trilinear interpolation of the precomputed gradients: equals the central
+// difference of the trilinear field over one voxel of the brick's level.
+vec3 gradient_pool_brick(Brick k, vec3 p) {
+    int S = slots.y;
+    vec3 x = clamp(p * k.scale + k.offset, vec3(0.0), vec3(float(S - 1)));
+    ivec3 i0 = min(ivec3(floor(x)), ivec3(S - 2));
+    vec3 f = x - vec3(i0);
+    uint g = k.base + uint(i0.x) + uint(S) * (uint(i0.y) + uint(S) * uint(i0.z));
+    uint dy = uint(S), dz = uint(S * S);
+    vec3 c00 = mix(grad_voxel(g), grad_voxel(g + 1u), f.x);
+    vec3 c10 = mix(grad_voxel(g + dy), grad_voxel(g + dy + 1u), f.x);
+    vec3 c01 = mix(grad_voxel(g + dz), grad_voxel(g + dz + 1u), f.x);
+    vec3 c11 = mix(grad_voxel(g + dz + dy), grad_voxel(g + dz + dy + 1u), f.x);
+    vec3 q = mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
+    float scale = gradient_scales[k.base / uint(slots.z)] / 32767.0;
+    // Stored units per level voxel -> per world unit.
+    return q * scale * k.step / spacing.xyz;
+}
+
 // Central differences over one level-0 voxel spacing per axis, read within
 // brick k (its apron holds the neighbours): raw units per world unit.
 vec3 gradient_brick(Brick k, vec3 p) {
     if (k.entry == ENTRY_CONST) return vec3(0.0);
+    if (GRAD_POOL) return gradient_pool_brick(k, p);
     vec3 s = spacing.xyz;
     return vec3(
         sample_brick(k, p + vec3(s.x, 0, 0)) - sample_brick(k, p - vec3(s.x, 0, 0)),

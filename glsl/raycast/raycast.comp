@@ -3,11 +3,11 @@
 layout(local_size_x = 8, local_size_y = 8) in;
 
 #include "frame.glsl"
-#define FEEDBACK_BINDING 11
+#define FEEDBACK_BINDING 13
 #include "raycast.glsl"
 
-layout(set = 0, binding = 9, rgba32f) writeonly uniform image2D compositing_buffer;
-layout(std430, set = 0, binding = 10) buffer Samples { uint samples_taken[]; };
+layout(set = 0, binding = 11, rgba32f) writeonly uniform image2D compositing_buffer;
+layout(std430, set = 0, binding = 12) buffer Samples { uint samples_taken[]; };
 
 void main() {
     uvec2 px = gl_GlobalInvocationID.xy;

@@ -60,6 +60,18 @@ pub enum RaycastStage {
     Fragment,
 }
 
+/// Where shading gets its gradients.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Gradients {
+    /// Central differences precomputed per voxel (16-bit) in a second pool
+    /// and filtered trilinearly: one extra fetch group per sample instead
+    /// of six trilinear samples; costs 8 bytes per voxel of the budget.
+    Precomputed,
+    /// Six extra trilinear samples per shaded sample; no extra memory.
+    OnTheFly,
+}
+
 /// Tone-map operator applied to the HDR image before 8-bit output.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -108,6 +120,8 @@ pub struct RenderSettings {
     /// Out-of-core level bias in levels (negative: finer than one voxel per
     /// pixel; -64 asks for full resolution everywhere).
     pub lod_bias: f64,
+    /// Gradient source for shading.
+    pub gradients: Gradients,
 }
 
 impl Default for RenderSettings {
@@ -130,6 +144,7 @@ impl Default for RenderSettings {
             preint_size: 256,
             raycast_stage: RaycastStage::default(),
             lod_bias: 0.0,
+            gradients: Gradients::Precomputed,
         }
     }
 }
@@ -348,6 +363,7 @@ impl Targets {
 struct RaycastKey {
     stage: RaycastStage,
     feedback: bool,
+    grad_pool: bool,
     blend: BlendMode,
     shading: bool,
     preint: bool,
@@ -629,11 +645,13 @@ impl Renderer {
                 (3, key.preint as u32),
                 (4, key.jitter as u32),
                 (5, key.feedback as u32),
+                (6, key.grad_pool as u32),
             ];
             let name = format!(
-                "raycast ({:?}, {:?}{}{}{})",
+                "raycast ({:?}, {:?}{}{}{}{})",
                 key.stage,
                 key.blend,
+                if key.grad_pool { ", gradient pool" } else { "" },
                 if key.shading { ", shaded" } else { "" },
                 if key.preint { ", pre-integrated" } else { "" },
                 if key.jitter { ", jittered" } else { "" }
@@ -645,6 +663,8 @@ impl Renderer {
                 BK::StorageBuffer,
                 BK::StorageImage,
                 BK::StorageImage,
+                BK::StorageBuffer,
+                BK::StorageBuffer,
                 BK::StorageBuffer,
                 BK::StorageBuffer,
                 BK::StorageBuffer,
@@ -816,6 +836,7 @@ impl Renderer {
         let mut key = RaycastKey {
             stage,
             feedback: false,
+            grad_pool: false,
             blend: s.blend,
             shading: s.shading && s.blend == BlendMode::Dvr,
             preint: s.preintegrated && s.blend == BlendMode::Dvr,
@@ -824,6 +845,8 @@ impl Renderer {
         let corrected =
             (s.blend == BlendMode::Dvr).then(|| (s.step_world(f.volume), s.unit(f.volume)));
         self.ensure_tf(f.tf, s.tf_size, corrected)?;
+        key.grad_pool = key.shading && s.gradients == Gradients::Precomputed;
+        self.residency.set_gradients(key.grad_pool)?;
         self.residency
             .classify(f.volume, f.tf, f.value_map, s.blend)?;
         key.feedback = self.residency.classification.out_of_core;
@@ -884,6 +907,13 @@ impl Renderer {
             Bind::Buffer(&self.residency.index),
             Bind::Buffer(&self.residency.index_values),
             Bind::Buffer(&self.residency.skip_grid),
+            Bind::Buffer(self.residency.gradient_pool.as_ref().unwrap_or(&self.dummy)),
+            Bind::Buffer(
+                self.residency
+                    .gradient_scale
+                    .as_ref()
+                    .unwrap_or(&self.dummy),
+            ),
         ];
         if key.stage == RaycastStage::Compute {
             binds.push(Bind::Image(&t.compositing));

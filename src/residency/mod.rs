@@ -103,6 +103,11 @@ pub struct Residency {
     /// Most slots the budget and the device allow.
     pub max_slots: usize,
     pub slot_bytes: usize,
+    /// Precomputed gradients (shading): a second pool with the same slots,
+    /// 8 bytes per voxel (i16 x, y, z, pad), and one f32 scale per slot.
+    pub gradients: bool,
+    pub gradient_pool: Option<Buffer>,
+    pub gradient_scale: Option<Buffer>,
     pub budget: u64,
     /// Bytes uploaded at most per feedback update (out-of-core mode).
     pub upload_limit: u64,
@@ -176,6 +181,7 @@ impl Residency {
         // slot and grows to what the classification needs, up to the cap.
         let max_slots = (cap as usize).min(layout.brick_count(0));
         let n = layout.brick_count(0);
+        let _ = range;
         use gpu_allocator::MemoryLocation::{GpuOnly, GpuToCpu};
         Ok(Residency {
             pool: Self::make_pool(gpu, 1, slot_bytes)?,
@@ -187,6 +193,9 @@ impl Residency {
             slots: 1,
             max_slots,
             slot_bytes,
+            gradients: false,
+            gradient_pool: None,
+            gradient_scale: None,
             budget,
             upload_limit: 32 << 20,
             entries: vec![ENTRY_EMPTY; n],
@@ -218,8 +227,58 @@ impl Residency {
         )
     }
 
+    /// Bytes of one gradient slot.
+    pub fn gradient_slot_bytes(&self) -> usize {
+        self.pyramid.layout.slot_voxels() * 8
+    }
+
+    /// Switches precomputed gradients on or off. The budget covers both
+    /// pools, so this changes how many slots fit; the pool is rebuilt and
+    /// the next `classify` uploads again.
+    pub fn set_gradients(&mut self, on: bool) -> GpuResult<()> {
+        if on == self.gradients {
+            return Ok(());
+        }
+        self.gradients = on;
+        let per_slot = self.slot_bytes + if on { self.gradient_slot_bytes() } else { 0 };
+        let range = self.gpu.limits().max_storage_buffer_range as u64;
+        // Each pool is one binding: both must fit the device's range.
+        let by_range = (range / self.slot_bytes as u64).min(if on {
+            range / self.gradient_slot_bytes() as u64
+        } else {
+            u64::MAX
+        });
+        let cap = (self.budget / per_slot as u64).min(by_range) as usize;
+        if cap == 0 {
+            return Err(GpuError::Limit(format!(
+                "brick budget {} bytes holds no brick slot with gradients ({per_slot} bytes)",
+                self.budget
+            )));
+        }
+        self.max_slots = cap.min(self.pyramid.layout.brick_count(0));
+        self.classified_for = None;
+        self.resize_pool(1)
+    }
+
     fn resize_pool(&mut self, slots: usize) -> GpuResult<()> {
         self.pool = Self::make_pool(&self.gpu, slots, self.slot_bytes)?;
+        if self.gradients {
+            self.gradient_pool = Some(storage(
+                &self.gpu,
+                "gradient_pool",
+                slots * self.gradient_slot_bytes(),
+                gpu_allocator::MemoryLocation::GpuOnly,
+            )?);
+            self.gradient_scale = Some(storage(
+                &self.gpu,
+                "gradient_scales",
+                slots * 4,
+                gpu_allocator::MemoryLocation::CpuToGpu,
+            )?);
+        } else {
+            self.gradient_pool = None;
+            self.gradient_scale = None;
+        }
         self.slots = slots;
         self.slot_owner = vec![None; slots];
         self.slot_used = vec![0; slots];
@@ -570,7 +629,36 @@ impl Residency {
             self.gpu.submit("brick upload", |cmd| unsafe {
                 self.gpu.device.cmd_copy_buffer(cmd, src, dst, &regions);
             })?;
-            let n = (batch.len() * self.slot_bytes) as u64;
+            let mut n = (batch.len() * self.slot_bytes) as u64;
+            if self.gradients {
+                let gb = self.gradient_slot_bytes();
+                let mut gstaging = Buffer::new(
+                    &self.gpu,
+                    "gradient_upload_staging",
+                    (batch.len() * gb) as u64,
+                    vk::BufferUsageFlags::TRANSFER_SRC,
+                    gpu_allocator::MemoryLocation::CpuToGpu,
+                )?;
+                let mut gregions = Vec::new();
+                for (k, &(l, b, s)) in batch.iter().enumerate() {
+                    let coords = self.pyramid.layout.brick_coords(l, b);
+                    let scale = self.pyramid.gradient_bytes(l, coords, &mut bytes);
+                    gstaging.write(k * gb, &bytes)?;
+                    if let Some(sc) = self.gradient_scale.as_mut() {
+                        sc.write(s * 4, &scale.to_le_bytes())?;
+                    }
+                    gregions.push(vk::BufferCopy {
+                        src_offset: (k * gb) as u64,
+                        dst_offset: (s * gb) as u64,
+                        size: gb as u64,
+                    });
+                }
+                let (gsrc, gdst) = (gstaging.raw, self.gradient_pool.as_ref().unwrap().raw);
+                self.gpu.submit("gradient upload", |cmd| unsafe {
+                    self.gpu.device.cmd_copy_buffer(cmd, gsrc, gdst, &gregions);
+                })?;
+                n += (batch.len() * gb) as u64;
+            }
             self.last_upload_bytes += n;
             self.uploaded_bytes += n;
         }
@@ -584,12 +672,19 @@ impl Residency {
 
     /// Bytes held on the device, by name.
     pub fn memory(&self) -> Vec<(String, u64)> {
-        vec![
+        let mut v = vec![
             (self.pool.name.clone(), self.pool.size),
             (self.index.name.clone(), self.index.size),
             (self.index_values.name.clone(), self.index_values.size),
             (self.skip_grid.name.clone(), self.skip_grid.size),
             (self.feedback.name.clone(), self.feedback.size),
-        ]
+        ];
+        v.extend(
+            self.gradient_pool
+                .iter()
+                .chain(self.gradient_scale.iter())
+                .map(|b| (b.name.clone(), b.size)),
+        );
+        v
     }
 }

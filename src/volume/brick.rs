@@ -286,6 +286,61 @@ impl Pyramid {
     }
 }
 
+impl Pyramid {
+    /// Precomputed gradients of brick b at level l, for shading without six
+    /// extra trilinear fetches per sample: per slot voxel (unclamped level
+    /// index u), the central difference G(u) = (v(clamp(u+1)) -
+    /// v(clamp(u-1))) / 2 per axis, in stored units per level voxel. Because
+    /// a one-voxel shift moves the whole trilinear stencil, trilinear
+    /// interpolation of G equals the central difference of the trilinear
+    /// field over one voxel (the reference's gradient) exactly, up to the
+    /// 16-bit quantization: each component is stored as round(G / scale *
+    /// 32767) with scale = the slot's largest |component| (returned), so the
+    /// error per component is at most scale / 65534. Output: x, y, z, 0 as
+    /// i16 little-endian, slot_edge^3 voxels.
+    pub fn gradient_bytes(&self, l: usize, b: [usize; 3], out: &mut Vec<u8>) -> f32 {
+        out.clear();
+        let s = self.layout.slot_edge() as isize;
+        let (bs, a) = (self.layout.brick as isize, self.layout.apron as isize);
+        let d = self.layout.levels[l].dims;
+        let data = &self.levels[l];
+        let at = |x: isize, y: isize, z: isize| -> f64 {
+            let cx = x.clamp(0, d[0] as isize - 1) as usize;
+            let cy = y.clamp(0, d[1] as isize - 1) as usize;
+            let cz = z.clamp(0, d[2] as isize - 1) as usize;
+            data.get(cx + d[0] * (cy + d[1] * cz))
+        };
+        let n = (s * s * s) as usize;
+        let mut g = Vec::with_capacity(n);
+        let mut scale = 0f64;
+        for z in 0..s {
+            let gz = b[2] as isize * bs - a + z;
+            for y in 0..s {
+                let gy = b[1] as isize * bs - a + y;
+                for x in 0..s {
+                    let gx = b[0] as isize * bs - a + x;
+                    let v = [
+                        0.5 * (at(gx + 1, gy, gz) - at(gx - 1, gy, gz)),
+                        0.5 * (at(gx, gy + 1, gz) - at(gx, gy - 1, gz)),
+                        0.5 * (at(gx, gy, gz + 1) - at(gx, gy, gz - 1)),
+                    ];
+                    scale = scale.max(v[0].abs()).max(v[1].abs()).max(v[2].abs());
+                    g.push(v);
+                }
+            }
+        }
+        let scale = if scale > 0.0 { scale } else { 1.0 };
+        out.reserve(n * 8);
+        for v in g {
+            for c in v {
+                out.extend_from_slice(&((c / scale * 32767.0).round() as i16).to_le_bytes());
+            }
+            out.extend_from_slice(&0i16.to_le_bytes());
+        }
+        scale as f32
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
