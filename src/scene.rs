@@ -10,6 +10,7 @@
 //! # dims = [128, 128, 128]  # generated grid, or a headerless raw file's dims
 //! # dtype = "u8"            # headerless raw files: u8 | u16 | i16 | f32
 //! # spacing = [1, 1, 1]     # overrides the file's spacing (world units per voxel)
+//! # virtual = true          # generated only: never store voxels, evaluate bricks on upload
 //! slope = 1.0               # data value = slope * stored + intercept (e.g. DICOM rescale to HU)
 //! intercept = 0.0
 //!
@@ -81,6 +82,10 @@ pub struct VolumeSection {
     pub offset: Option<u64>,
     pub slope: Option<f64>,
     pub intercept: Option<f64>,
+    /// Generated volumes only: never store the voxels; bricks are evaluated
+    /// from the field when uploaded (volumes far larger than memory).
+    #[serde(rename = "virtual")]
+    pub virtual_: Option<bool>,
 }
 
 #[derive(Debug, Default, Deserialize, Clone)]
@@ -310,6 +315,9 @@ impl Scene {
                 g.build().map_err(|e| cx.err("volume", "dims", e))?
             }
             (Some(f), None) => {
+                if v.virtual_.is_some() {
+                    bail!(cx.err("volume", "virtual", "only generated volumes can be virtual"));
+                }
                 let path = resolve(f)?;
                 let raw = match (v.dims, v.dtype) {
                     (Some(dims), Some(dtype)) => Some(RawSpec {

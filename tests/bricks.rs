@@ -566,3 +566,82 @@ fn precomputed_gradients_equal_on_the_fly_gradients() {
     drop(r);
     finish(gpu);
 }
+
+#[test]
+fn virtual_1024_cubed_volume_renders_within_budget_and_converges() {
+    // Marschner-Lobb at 1024^3 f32 (4 GiB of voxels, 32768 bricks of 32^3
+    // = 6 GiB of slots) is never materialized: bricks are evaluated from the
+    // field when uploaded. The pool gets 16 MiB (89 slots). At 64x64 pixels
+    // from distance 2860 a pixel covers 16..32 voxels everywhere in the
+    // volume, so the screen-space criterion wants level 4 throughout; level-4
+    // voxel centres are exactly the voxel centres of a 64^3 generated volume
+    // with spacing 16 filling the same box, which is therefore the reference.
+    let gpu = gpu();
+    let big = Generated {
+        kind: GeneratedKind::MarschnerLobb,
+        dims: [1024; 3],
+        spacing: [1.0; 3],
+    };
+    let v = big.build_virtual().unwrap();
+    assert!(v.is_virtual());
+    let tf = smooth_tf(0.0, 1.0, 0.3);
+    let budget = 16u64 << 20;
+    let mut r = Renderer::with_options(
+        &gpu,
+        &v,
+        &RendererOptions {
+            brick_size: Some(32),
+            brick_budget: budget,
+        },
+    )
+    .unwrap();
+    let cam = Camera::orbit(DVec3::ZERO, 30.0, 20.0, 2860.0, 30.0);
+    let mut s = settings(64, 64, 0.5);
+    s.opacity_unit = Some(1.0);
+    let case = Case::new(&v, &tf, cam, s.clone());
+    let mut last = None;
+    for f in 0..12 {
+        let out = case.render(&mut r);
+        assert!(r.residency.classification.out_of_core);
+        assert!(
+            r.residency.pool.size <= budget,
+            "frame {f}: pool over budget"
+        );
+        let fb = out.feedback.unwrap();
+        eprintln!(
+            "frame {f}: {fb:?}, finest level {}",
+            r.residency.classification.level
+        );
+        let done = fb.converged();
+        last = Some(out);
+        if done {
+            break;
+        }
+    }
+    let out = last.unwrap();
+    assert!(out.feedback.unwrap().converged(), "did not converge");
+    assert_eq!(r.residency.classification.level, 4);
+    let small = Generated {
+        kind: GeneratedKind::MarschnerLobb,
+        dims: [64; 3],
+        spacing: [16.0; 3],
+    }
+    .build()
+    .unwrap();
+    let mut rs = s.clone();
+    rs.step = 0.5 / 16.0; // the same world step in the reference volume's voxels
+    let reference = Case::new(&small, &tf, cam, rs).reference(&discrete(0.5 / 16.0));
+    let st = stats(diffs(&out, &reference));
+    eprintln!(
+        "virtual 1024^3 vs level-4 reference: rmse {:.2e} p99 {:.2e}",
+        st.rmse, st.p99
+    );
+    assert!(
+        st.rmse < PARITY_RMSE && st.p99 < PARITY_P99,
+        "rmse {} p99 {}",
+        st.rmse,
+        st.p99
+    );
+    drop(r);
+    finish(gpu);
+}

@@ -222,6 +222,8 @@ def main():
     ap.add_argument("scene")
     ap.add_argument("--size", default="512x512")
     ap.add_argument("--step", type=float, default=0.5, help="sample distance in voxels")
+    ap.add_argument("--rtvg-step", type=float, default=None,
+                    help="rtvg's sample distance if different (compare at equal error: rtvg's larger step against VTK's)")
     ap.add_argument("--shading", default=None, help="true|false (default: the scene's)")
     ap.add_argument("--frames", type=int, default=5)
     ap.add_argument("--rounds", type=int, default=3, help="alternating rounds of rtvg and VTK")
@@ -234,7 +236,8 @@ def main():
         scene = tomllib.load(f)
     scene_dir = os.path.dirname(os.path.abspath(args.scene))
     shading = scene.get("render", {}).get("shading", True) if args.shading is None else args.shading == "true"
-    common = ["--size", args.size, "--step", str(args.step), "--shading", "true" if shading else "false"]
+    rstep = args.rtvg_step or args.step
+    common = ["--size", args.size, "--shading", "true" if shading else "false"]
     tmp = tempfile.mkdtemp(prefix="rtvg-vtk-")
     ref_png = os.path.join(tmp, "reference.png")
     print(f"reference: rtvg reference (step {args.ref_step} voxel) ...", flush=True)
@@ -245,7 +248,7 @@ def main():
     rt_times, vtk_times = [], []
     vtk_pix = None
     for r in range(args.rounds):
-        out = subprocess.run([args.rtvg, "bench", args.scene, "--no-error", "--no-preint", "--steps", str(args.step),
+        out = subprocess.run([args.rtvg, "bench", args.scene, "--no-error", "--no-preint", "--steps", str(rstep),
                               "--frames", str(args.frames), "--json", os.path.join(tmp, "b.json")] + common,
                              check=True, capture_output=True, text=True)
         with open(os.path.join(tmp, "b.json")) as f:
@@ -253,14 +256,15 @@ def main():
         t, vtk_pix = vtk_render(scene, scene_dir, w, h, args.step, shading, args.frames, args.gpu_mapper)
         vtk_times.append(t)
         print(f"round {r + 1}: rtvg {rt_times[-1]:.3f} s/frame, VTK {t:.3f} s/frame", flush=True)
-    subprocess.run([args.rtvg, "render", args.scene, "-o", rtvg_png] + common, check=True, stdout=subprocess.DEVNULL)
+    subprocess.run([args.rtvg, "render", args.scene, "-o", rtvg_png, "--step", str(rstep)] + common, check=True,
+                   stdout=subprocess.DEVNULL)
     rt_pix = read_png(rtvg_png)
     e_rt, e_vtk, e_rv = err(rt_pix, ref), err(vtk_pix, ref), err(rt_pix, vtk_pix)
     mapper = "vtkOpenGLGPUVolumeRayCastMapper (llvmpipe)" if args.gpu_mapper else "vtkFixedPointVolumeRayCastMapper"
     mrt, mvtk = statistics.median(rt_times), statistics.median(vtk_times)
-    print(f"\nscene {args.scene} at {args.size}, step {args.step} voxel, {'shaded' if shading else 'unshaded'}")
-    print(f"  rtvg (lavapipe):  {mrt * 1e3:8.1f} ms/frame   error vs reference: RMSE {e_rt[0]:.2f}/255, PSNR {e_rt[1]:.2f} dB")
-    print(f"  VTK {mapper}: {mvtk * 1e3:8.1f} ms/frame   error vs reference: RMSE {e_vtk[0]:.2f}/255, PSNR {e_vtk[1]:.2f} dB")
+    print(f"\nscene {args.scene} at {args.size}, {'shaded' if shading else 'unshaded'}")
+    print(f"  rtvg (lavapipe), step {rstep}: {mrt * 1e3:8.1f} ms/frame   error vs reference: RMSE {e_rt[0]:.2f}/255, PSNR {e_rt[1]:.2f} dB")
+    print(f"  VTK {mapper}, step {args.step}: {mvtk * 1e3:8.1f} ms/frame   error vs reference: RMSE {e_vtk[0]:.2f}/255, PSNR {e_vtk[1]:.2f} dB")
     print(f"  rtvg vs VTK image difference: RMSE {e_rv[0]:.2f}/255, PSNR {e_rv[1]:.2f} dB")
     print(f"  speed ratio (VTK / rtvg): {mvtk / mrt:.2f}x (medians of {args.rounds} alternating rounds)")
     print(f"  images in {tmp}")

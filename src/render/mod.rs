@@ -799,12 +799,13 @@ impl Renderer {
             w[96 + k] = (fw[k] as f32).to_bits();
         }
         w[99] = (f.camera.near as f32).to_bits();
-        let py = &self.residency.pyramid;
-        w[100] = py.cell_grid[0] as u32;
-        w[101] = py.cell_grid[1] as u32;
-        w[102] = py.cell_grid[2] as u32;
-        w[103] = py.cell as u32;
-        let top = (py.layout.levels.len() - 1) as f64;
+        let src = &self.residency.source;
+        let cg = src.cell_grid();
+        w[100] = cg[0] as u32;
+        w[101] = cg[1] as u32;
+        w[102] = cg[2] as u32;
+        w[103] = src.cell() as u32;
+        let top = (src.layout().levels.len() - 1) as f64;
         let pix = 2.0 * (0.5 * f.camera.fov_y.to_radians()).tan() / s.height as f64;
         for (k, v) in [pix, s.lod_bias, top, min_spacing(v)]
             .into_iter()
@@ -1240,7 +1241,7 @@ impl Renderer {
     /// The memory report: brick pool by level and every device allocation.
     pub fn mem_report(&self) -> crate::residency::MemReport {
         let bytes = (self.volume_dims.iter().product::<usize>()
-            * self.residency.pyramid.dtype().size()) as u64;
+            * self.residency.source.dtype().size()) as u64;
         crate::residency::MemReport::new(&self.gpu, &self.residency, bytes)
     }
 

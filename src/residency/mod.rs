@@ -18,7 +18,7 @@
 use crate::gpu::{Buffer, Gpu, GpuError, GpuResult};
 use crate::render::{BlendMode, ValueMap};
 use crate::tf::TransferFunction;
-use crate::volume::brick::{BrickLayout, Pyramid};
+use crate::volume::brick::{BrickLayout, BrickSource, Pyramid};
 use crate::volume::Volume;
 use ash::vk;
 
@@ -90,7 +90,8 @@ impl FeedbackStats {
 /// Brick pool + index texture for one volume.
 pub struct Residency {
     gpu: Gpu,
-    pub pyramid: Pyramid,
+    /// Where bricks come from (in-memory pyramid or a generated field).
+    pub source: Box<dyn BrickSource>,
     pub pool: Buffer,
     pub index: Buffer,
     pub index_values: Buffer,
@@ -165,8 +166,16 @@ impl Residency {
     /// bounded by the device's storage-buffer range); nothing is uploaded
     /// until `classify`.
     pub fn new(gpu: &Gpu, volume: &Volume, brick: usize, budget: u64) -> GpuResult<Self> {
-        let pyramid = Pyramid::build(volume, brick, crate::volume::brick::DEFAULT_APRON);
-        let layout = &pyramid.layout;
+        let apron = crate::volume::brick::DEFAULT_APRON;
+        let source: Box<dyn BrickSource> = match &volume.analytic {
+            // A virtual generated volume has no voxels in memory: its bricks
+            // are evaluated from the field when uploaded.
+            Some(g) if volume.is_virtual() => Box::new(
+                crate::volume::generate::GeneratedBricks::new(*g, brick, apron),
+            ),
+            _ => Box::new(Pyramid::build(volume, brick, apron)),
+        };
+        let layout = source.layout();
         let slot_bytes = layout.slot_voxels() * volume.dtype().size();
         let range = gpu.limits().max_storage_buffer_range as u64;
         let cap = budget.min(range) / slot_bytes as u64;
@@ -187,7 +196,7 @@ impl Residency {
             pool: Self::make_pool(gpu, 1, slot_bytes)?,
             index: storage(gpu, "index_texture", n * 4, GpuOnly)?,
             index_values: storage(gpu, "index_constant_values", n * 4, GpuOnly)?,
-            skip_grid: storage(gpu, "skip_cells", pyramid.cell_min_max.len() * 4, GpuOnly)?,
+            skip_grid: storage(gpu, "skip_cells", source.cell_min_max().len() * 4, GpuOnly)?,
             feedback: storage(gpu, "brick_feedback", n * 4, GpuToCpu)?,
             gpu: gpu.clone(),
             slots: 1,
@@ -214,7 +223,7 @@ impl Residency {
             classified_for: None,
             generation: 0,
             evictions: 0,
-            pyramid,
+            source,
         })
     }
 
@@ -229,7 +238,7 @@ impl Residency {
 
     /// Bytes of one gradient slot.
     pub fn gradient_slot_bytes(&self) -> usize {
-        self.pyramid.layout.slot_voxels() * 8
+        self.source.layout().slot_voxels() * 8
     }
 
     /// Switches precomputed gradients on or off. The budget covers both
@@ -255,7 +264,7 @@ impl Residency {
                 self.budget
             )));
         }
-        self.max_slots = cap.min(self.pyramid.layout.brick_count(0));
+        self.max_slots = cap.min(self.source.layout().brick_count(0));
         self.classified_for = None;
         self.resize_pool(1)
     }
@@ -288,12 +297,12 @@ impl Residency {
     }
 
     pub fn layout(&self) -> &BrickLayout {
-        &self.pyramid.layout
+        self.source.layout()
     }
 
     /// The level-`l` brick covering finest brick `i`.
     fn coarse(&self, i: usize, l: usize) -> usize {
-        let lay = &self.pyramid.layout;
+        let lay = self.source.layout();
         let b = lay.brick_coords(0, i);
         lay.brick_index(l, [b[0] >> l, b[1] >> l, b[2] >> l])
     }
@@ -327,10 +336,10 @@ impl Residency {
             self.last_upload_bytes = 0;
             return Ok(());
         }
-        let layout = self.pyramid.layout.clone();
+        let layout = self.source.layout().clone();
         let n = layout.brick_count(0);
         let phys = |v: f64| vm.slope * v + vm.intercept;
-        for (i, &(mn, mx)) in self.pyramid.min_max[0].iter().enumerate() {
+        for (i, &(mn, mx)) in self.source.brick_min_max().iter().enumerate() {
             let (a, b) = (phys(mn), phys(mx));
             // MIP takes the maximum along the ray before the TF: every brick
             // can hold it, so MIP skips nothing.
@@ -424,8 +433,8 @@ impl Residency {
         let vb: Vec<u8> = self.values.iter().flat_map(|e| e.to_le_bytes()).collect();
         self.index_values.fill_from(&vb)?;
         let cells: Vec<u8> = self
-            .pyramid
-            .cell_min_max
+            .source
+            .cell_min_max()
             .iter()
             .flat_map(|&(mn, mx)| {
                 let (a, b) = (phys(mn), phys(mx));
@@ -481,7 +490,7 @@ impl Residency {
     /// Rewrites the index: empty, constant, or the finest resident level of
     /// each active brick; counts the classification.
     fn write_index(&mut self) -> GpuResult<()> {
-        let lay = self.pyramid.layout.clone();
+        let lay = self.source.layout().clone();
         let n = lay.brick_count(0);
         let mut c = Classification {
             bricks: n,
@@ -536,7 +545,7 @@ impl Residency {
             .chunks_exact(4)
             .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
             .collect();
-        let top = self.pyramid.layout.levels.len() - 1;
+        let top = self.source.layout().levels.len() - 1;
         let mut requested: Vec<(usize, usize)> = fb
             .iter()
             .enumerate()
@@ -616,8 +625,8 @@ impl Residency {
             )?;
             let mut regions = Vec::new();
             for (k, &(l, b, s)) in batch.iter().enumerate() {
-                let coords = self.pyramid.layout.brick_coords(l, b);
-                self.pyramid.brick_bytes(l, coords, &mut bytes);
+                let coords = self.source.layout().brick_coords(l, b);
+                self.source.brick_bytes(l, coords, &mut bytes);
                 staging.write(k * self.slot_bytes, &bytes)?;
                 regions.push(vk::BufferCopy {
                     src_offset: (k * self.slot_bytes) as u64,
@@ -641,8 +650,8 @@ impl Residency {
                 )?;
                 let mut gregions = Vec::new();
                 for (k, &(l, b, s)) in batch.iter().enumerate() {
-                    let coords = self.pyramid.layout.brick_coords(l, b);
-                    let scale = self.pyramid.gradient_bytes(l, coords, &mut bytes);
+                    let coords = self.source.layout().brick_coords(l, b);
+                    let scale = self.source.gradient_bytes(l, coords, &mut bytes);
                     gstaging.write(k * gb, &bytes)?;
                     if let Some(sc) = self.gradient_scale.as_mut() {
                         sc.write(s * 4, &scale.to_le_bytes())?;

@@ -79,7 +79,7 @@ impl MemReport {
         MemReport {
             device: gpu.device_name.clone(),
             volume_dims: lay.levels[0].dims,
-            volume_dtype: r.pyramid.dtype().to_string(),
+            volume_dtype: r.source.dtype().to_string(),
             volume_bytes,
             brick_size: lay.brick,
             apron: lay.apron,

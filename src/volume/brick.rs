@@ -151,6 +151,133 @@ fn downsample(src: &VoxelData, d: [usize; 3], nd: [usize; 3]) -> VoxelData {
     }
 }
 
+/// Where the residency gets bricks from: an in-memory pyramid, or a field
+/// evaluated brick by brick (generated volumes never materialized whole).
+pub trait BrickSource: Send + Sync {
+    fn layout(&self) -> &BrickLayout;
+    fn dtype(&self) -> DType;
+    /// Per level-0 brick: (min, max) over the brick and its apron
+    /// (conservative bounds are allowed: a brick may be kept active).
+    fn brick_min_max(&self) -> &[(f64, f64)];
+    /// Edge of the skipping cells in voxels.
+    fn cell(&self) -> usize;
+    fn cell_grid(&self) -> [usize; 3];
+    /// Per level-0 cell: (min, max) over the cell and a one-voxel border.
+    fn cell_min_max(&self) -> &[(f64, f64)];
+    /// Stored value of level-l voxel (x, y, z) (indices within the level).
+    fn voxel(&self, l: usize, x: usize, y: usize, z: usize) -> f64;
+
+    /// The slot contents of brick b at level l: slot_edge^3 voxels, x
+    /// fastest, little-endian in `dtype`; voxels outside the volume repeat
+    /// the edge voxel (clamp to edge).
+    fn brick_bytes(&self, l: usize, b: [usize; 3], out: &mut Vec<u8>) {
+        out.clear();
+        let lay = self.layout();
+        let s = lay.slot_edge() as isize;
+        let (bs, a) = (lay.brick as isize, lay.apron as isize);
+        let d = lay.levels[l].dims;
+        let dtype = self.dtype();
+        out.reserve((s * s * s) as usize * dtype.size());
+        for z in 0..s {
+            let gz = (b[2] as isize * bs - a + z).clamp(0, d[2] as isize - 1) as usize;
+            for y in 0..s {
+                let gy = (b[1] as isize * bs - a + y).clamp(0, d[1] as isize - 1) as usize;
+                for x in 0..s {
+                    let gx = (b[0] as isize * bs - a + x).clamp(0, d[0] as isize - 1) as usize;
+                    let v = self.voxel(l, gx, gy, gz);
+                    match dtype {
+                        DType::U8 => out.push(v as u8),
+                        DType::U16 => out.extend_from_slice(&(v as u16).to_le_bytes()),
+                        DType::I16 => out.extend_from_slice(&(v as i16).to_le_bytes()),
+                        DType::F32 => out.extend_from_slice(&(v as f32).to_le_bytes()),
+                    }
+                }
+            }
+        }
+    }
+
+    /// Precomputed gradients of brick b at level l, for shading without six
+    /// extra trilinear fetches per sample: per slot voxel (unclamped level
+    /// index u), the central difference G(u) = (v(clamp(u+1)) -
+    /// v(clamp(u-1))) / 2 per axis, in stored units per level voxel. Because
+    /// a one-voxel shift moves the whole trilinear stencil, trilinear
+    /// interpolation of G equals the central difference of the trilinear
+    /// field over one voxel (the reference's gradient) exactly, up to the
+    /// 16-bit quantization: each component is stored as round(G / scale *
+    /// 32767) with scale = the slot's largest |component| (returned), so the
+    /// error per component is at most scale / 65534. Output: x, y, z, 0 as
+    /// i16 little-endian, slot_edge^3 voxels.
+    fn gradient_bytes(&self, l: usize, b: [usize; 3], out: &mut Vec<u8>) -> f32 {
+        out.clear();
+        let lay = self.layout();
+        let s = lay.slot_edge() as isize;
+        let (bs, a) = (lay.brick as isize, lay.apron as isize);
+        let d = lay.levels[l].dims;
+        let at = |x: isize, y: isize, z: isize| -> f64 {
+            let cx = x.clamp(0, d[0] as isize - 1) as usize;
+            let cy = y.clamp(0, d[1] as isize - 1) as usize;
+            let cz = z.clamp(0, d[2] as isize - 1) as usize;
+            self.voxel(l, cx, cy, cz)
+        };
+        let n = (s * s * s) as usize;
+        let mut g = Vec::with_capacity(n);
+        let mut scale = 0f64;
+        for z in 0..s {
+            let gz = b[2] as isize * bs - a + z;
+            for y in 0..s {
+                let gy = b[1] as isize * bs - a + y;
+                for x in 0..s {
+                    let gx = b[0] as isize * bs - a + x;
+                    let v = [
+                        0.5 * (at(gx + 1, gy, gz) - at(gx - 1, gy, gz)),
+                        0.5 * (at(gx, gy + 1, gz) - at(gx, gy - 1, gz)),
+                        0.5 * (at(gx, gy, gz + 1) - at(gx, gy, gz - 1)),
+                    ];
+                    scale = scale.max(v[0].abs()).max(v[1].abs()).max(v[2].abs());
+                    g.push(v);
+                }
+            }
+        }
+        let scale = if scale > 0.0 { scale } else { 1.0 };
+        out.reserve(n * 8);
+        for v in g {
+            for c in v {
+                out.extend_from_slice(&((c / scale * 32767.0).round() as i16).to_le_bytes());
+            }
+            out.extend_from_slice(&0i16.to_le_bytes());
+        }
+        scale as f32
+    }
+}
+
+impl BrickSource for Pyramid {
+    fn layout(&self) -> &BrickLayout {
+        &self.layout
+    }
+    fn dtype(&self) -> DType {
+        self.levels[0].dtype()
+    }
+    fn brick_min_max(&self) -> &[(f64, f64)] {
+        &self.min_max[0]
+    }
+    fn cell(&self) -> usize {
+        self.cell
+    }
+    fn cell_grid(&self) -> [usize; 3] {
+        self.cell_grid
+    }
+    fn cell_min_max(&self) -> &[(f64, f64)] {
+        &self.cell_min_max
+    }
+    fn voxel(&self, l: usize, x: usize, y: usize, z: usize) -> f64 {
+        let d = self.layout.levels[l].dims;
+        self.levels[l].get(x + d[0] * (y + d[1] * z))
+    }
+    fn brick_bytes(&self, l: usize, b: [usize; 3], out: &mut Vec<u8>) {
+        Pyramid::brick_bytes(self, l, b, out)
+    }
+}
+
 impl Pyramid {
     /// Builds every level and the per-brick min/max of an in-memory volume.
     pub fn build(volume: &Volume, brick: usize, apron: usize) -> Pyramid {
@@ -185,10 +312,6 @@ impl Pyramid {
             })
             .collect();
         p
-    }
-
-    pub fn dtype(&self) -> DType {
-        self.levels[0].dtype()
     }
 
     /// Voxel range of brick b at level l including the apron, clamped.
@@ -283,61 +406,6 @@ impl Pyramid {
                 }
             }
         }
-    }
-}
-
-impl Pyramid {
-    /// Precomputed gradients of brick b at level l, for shading without six
-    /// extra trilinear fetches per sample: per slot voxel (unclamped level
-    /// index u), the central difference G(u) = (v(clamp(u+1)) -
-    /// v(clamp(u-1))) / 2 per axis, in stored units per level voxel. Because
-    /// a one-voxel shift moves the whole trilinear stencil, trilinear
-    /// interpolation of G equals the central difference of the trilinear
-    /// field over one voxel (the reference's gradient) exactly, up to the
-    /// 16-bit quantization: each component is stored as round(G / scale *
-    /// 32767) with scale = the slot's largest |component| (returned), so the
-    /// error per component is at most scale / 65534. Output: x, y, z, 0 as
-    /// i16 little-endian, slot_edge^3 voxels.
-    pub fn gradient_bytes(&self, l: usize, b: [usize; 3], out: &mut Vec<u8>) -> f32 {
-        out.clear();
-        let s = self.layout.slot_edge() as isize;
-        let (bs, a) = (self.layout.brick as isize, self.layout.apron as isize);
-        let d = self.layout.levels[l].dims;
-        let data = &self.levels[l];
-        let at = |x: isize, y: isize, z: isize| -> f64 {
-            let cx = x.clamp(0, d[0] as isize - 1) as usize;
-            let cy = y.clamp(0, d[1] as isize - 1) as usize;
-            let cz = z.clamp(0, d[2] as isize - 1) as usize;
-            data.get(cx + d[0] * (cy + d[1] * cz))
-        };
-        let n = (s * s * s) as usize;
-        let mut g = Vec::with_capacity(n);
-        let mut scale = 0f64;
-        for z in 0..s {
-            let gz = b[2] as isize * bs - a + z;
-            for y in 0..s {
-                let gy = b[1] as isize * bs - a + y;
-                for x in 0..s {
-                    let gx = b[0] as isize * bs - a + x;
-                    let v = [
-                        0.5 * (at(gx + 1, gy, gz) - at(gx - 1, gy, gz)),
-                        0.5 * (at(gx, gy + 1, gz) - at(gx, gy - 1, gz)),
-                        0.5 * (at(gx, gy, gz + 1) - at(gx, gy, gz - 1)),
-                    ];
-                    scale = scale.max(v[0].abs()).max(v[1].abs()).max(v[2].abs());
-                    g.push(v);
-                }
-            }
-        }
-        let scale = if scale > 0.0 { scale } else { 1.0 };
-        out.reserve(n * 8);
-        for v in g {
-            for c in v {
-                out.extend_from_slice(&((c / scale * 32767.0).round() as i16).to_le_bytes());
-            }
-            out.extend_from_slice(&0i16.to_le_bytes());
-        }
-        scale as f32
     }
 }
 

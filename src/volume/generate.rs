@@ -180,3 +180,178 @@ impl Generated {
         Ok(v)
     }
 }
+
+impl GeneratedKind {
+    /// A bound L on |grad_q f| (q the normalized coordinate), for
+    /// conservative brick min/max from one evaluation per brick; `None` for
+    /// fields with jumps (Shepp-Logan), whose bricks take the global range.
+    /// Sphere and torus distances: 1. Marschner-Lobb: |d/dz| <= pi/4 / (1 +
+    /// alpha) ... overall (pi/2 + alpha * 2 pi fM * pi/2) / (2 (1 + alpha)) <= 6.6.
+    pub fn lipschitz(&self) -> Option<f64> {
+        match self {
+            GeneratedKind::Sphere { .. } | GeneratedKind::Torus { .. } => Some(1.0),
+            GeneratedKind::MarschnerLobb => {
+                let (fm, alpha) = (6.0, 0.25);
+                Some((PI / 2.0 + alpha * 2.0 * PI * fm * PI / 2.0) / (2.0 * (1.0 + alpha)))
+            }
+            GeneratedKind::Slab { .. } => Some(0.0),
+            GeneratedKind::SheppLogan => None,
+        }
+    }
+
+    /// Bounds of the field over [-1, 1]^3.
+    pub fn value_bounds(&self) -> (f64, f64) {
+        match *self {
+            GeneratedKind::Sphere { radius } => (-radius, 3f64.sqrt() - radius),
+            GeneratedKind::Torus { major, minor } => {
+                (-minor, (2.0f64.sqrt() + major).hypot(1.0) - minor)
+            }
+            GeneratedKind::MarschnerLobb => (0.0, 1.0),
+            GeneratedKind::Slab { density } => (density, density),
+            GeneratedKind::SheppLogan => (0.0, 1.0),
+        }
+    }
+}
+
+impl Generated {
+    /// The field at the centre of level-l voxel (x, y, z) (level-l voxel i
+    /// covers level-0 voxels [2^l i, 2^l (i + 1)); a point sample, not a
+    /// box average).
+    pub fn level_voxel(&self, l: usize, x: usize, y: usize, z: usize) -> f64 {
+        let s = (1usize << l) as f64;
+        let q = DVec3::new(
+            2.0 * s * (x as f64 + 0.5) / self.dims[0] as f64 - 1.0,
+            2.0 * s * (y as f64 + 0.5) / self.dims[1] as f64 - 1.0,
+            2.0 * s * (z as f64 + 0.5) / self.dims[2] as f64 - 1.0,
+        );
+        self.kind.eval(q) as f32 as f64
+    }
+
+    /// A volume of these dims whose voxels are never stored: every access
+    /// evaluates the field at the voxel centre (exactly the voxels `build`
+    /// would store, without the shepp-logan prefilter). For out-of-core
+    /// tests and demos far larger than memory.
+    pub fn build_virtual(&self) -> VolumeResult<Volume> {
+        let label = format!("generated:{} (virtual)", self.kind.name());
+        let path = Path::new(&label);
+        for (a, &d) in self.dims.iter().enumerate() {
+            if d == 0 || d > super::MAX_DIM {
+                return Err(super::invalid(
+                    path,
+                    format!("size {d} along axis {a} must be in 1..={}", super::MAX_DIM),
+                ));
+            }
+        }
+        super::check_spacing(path, self.spacing)?;
+        Ok(Volume {
+            name: label,
+            dims: self.dims,
+            spacing: self.spacing,
+            data: VoxelData::F32(Vec::new()),
+            range: self.kind.value_bounds(),
+            analytic: Some(*self),
+        })
+    }
+}
+
+/// Bricks of a generated field, evaluated when uploaded; min/max from the
+/// field's Lipschitz bound (one evaluation per brick and per cell).
+pub struct GeneratedBricks {
+    generated: Generated,
+    layout: super::brick::BrickLayout,
+    cell: usize,
+    cell_grid: [usize; 3],
+    brick_mm: Vec<(f64, f64)>,
+    cell_mm: Vec<(f64, f64)>,
+}
+
+impl GeneratedBricks {
+    pub fn new(generated: Generated, brick: usize, apron: usize) -> GeneratedBricks {
+        let layout = super::brick::BrickLayout::new(generated.dims, brick, apron);
+        let cell = super::brick::SKIP_CELL.min(brick);
+        let d = generated.dims;
+        let cell_grid = [
+            d[0].div_ceil(cell),
+            d[1].div_ceil(cell),
+            d[2].div_ceil(cell),
+        ];
+        // A box of level-0 voxels [lo, hi) (centres inclusive of a border
+        // of `pad` voxels): the field at its centre +- L * half diagonal in q.
+        let bound = |lo: [f64; 3], hi: [f64; 3]| -> (f64, f64) {
+            let (gmin, gmax) = generated.kind.value_bounds();
+            let Some(l) = generated.kind.lipschitz() else {
+                return (gmin, gmax);
+            };
+            let mut c = DVec3::ZERO;
+            let mut half = DVec3::ZERO;
+            for a in 0..3 {
+                let (a0, a1) = (
+                    2.0 * lo[a] / d[a] as f64 - 1.0,
+                    2.0 * hi[a] / d[a] as f64 - 1.0,
+                );
+                c[a] = 0.5 * (a0 + a1);
+                half[a] = 0.5 * (a1 - a0);
+            }
+            let v = generated.kind.eval(c);
+            let r = l * half.length();
+            ((v - r).max(gmin), (v + r).min(gmax))
+        };
+        let g = layout.levels[0].grid;
+        let (bs, ap) = (brick as f64, apron as f64);
+        let mut brick_mm = Vec::with_capacity(g[0] * g[1] * g[2]);
+        for z in 0..g[2] {
+            for y in 0..g[1] {
+                for x in 0..g[0] {
+                    let b = [x, y, z];
+                    let lo = [0, 1, 2].map(|a| (b[a] as f64 * bs - ap).max(0.0));
+                    let hi = [0, 1, 2].map(|a| ((b[a] as f64 + 1.0) * bs + ap).min(d[a] as f64));
+                    brick_mm.push(bound(lo, hi));
+                }
+            }
+        }
+        let c = cell as f64;
+        let mut cell_mm = Vec::with_capacity(cell_grid.iter().product());
+        for z in 0..cell_grid[2] {
+            for y in 0..cell_grid[1] {
+                for x in 0..cell_grid[0] {
+                    let b = [x, y, z];
+                    let lo = [0, 1, 2].map(|a| (b[a] as f64 * c - 1.0).max(0.0));
+                    let hi = [0, 1, 2].map(|a| ((b[a] as f64 + 1.0) * c + 1.0).min(d[a] as f64));
+                    cell_mm.push(bound(lo, hi));
+                }
+            }
+        }
+        GeneratedBricks {
+            generated,
+            layout,
+            cell,
+            cell_grid,
+            brick_mm,
+            cell_mm,
+        }
+    }
+}
+
+impl super::brick::BrickSource for GeneratedBricks {
+    fn layout(&self) -> &super::brick::BrickLayout {
+        &self.layout
+    }
+    fn dtype(&self) -> super::DType {
+        super::DType::F32
+    }
+    fn brick_min_max(&self) -> &[(f64, f64)] {
+        &self.brick_mm
+    }
+    fn cell(&self) -> usize {
+        self.cell
+    }
+    fn cell_grid(&self) -> [usize; 3] {
+        self.cell_grid
+    }
+    fn cell_min_max(&self) -> &[(f64, f64)] {
+        &self.cell_mm
+    }
+    fn voxel(&self, l: usize, x: usize, y: usize, z: usize) -> f64 {
+        self.generated.level_voxel(l, x, y, z)
+    }
+}

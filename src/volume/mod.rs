@@ -360,7 +360,15 @@ impl Volume {
 
     #[inline]
     pub fn voxel(&self, i: usize, j: usize, k: usize) -> f64 {
-        self.data.get(i + self.dims[0] * (j + self.dims[1] * k))
+        match &self.analytic {
+            Some(g) if self.data.is_empty() => g.level_voxel(0, i, j, k),
+            _ => self.data.get(i + self.dims[0] * (j + self.dims[1] * k)),
+        }
+    }
+
+    /// A generated volume whose voxels are evaluated on access, never stored.
+    pub fn is_virtual(&self) -> bool {
+        self.data.is_empty() && self.analytic.is_some()
     }
 
     /// Trilinear reconstruction at world position `p` (cell-centred,
