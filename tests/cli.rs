@@ -215,3 +215,37 @@ fn mem_report_lists_pool_and_every_allocation() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("unknown unit"));
 }
+
+#[test]
+fn mem_camera_path_writes_series_and_plot() {
+    let json = tmp("path.json");
+    let png = tmp("path.png");
+    let scene = tmp("virtual.toml");
+    std::fs::write(
+        &scene,
+        "[volume]\ngenerate = { kind = \"marschner-lobb\" }\ndims = [256, 256, 256]\nvirtual = true\n\
+         [transfer_function]\npoints = [[0.0, 1, 1, 1, 0.0], [1.0, 1, 1, 1, 0.3]]\n[render]\nshading = false\n",
+    )
+    .unwrap();
+    let o = rtvg()
+        .args(["mem", "--size", "48x48", "--brick-budget", "2MiB", "--path", "6", "--plot"])
+        .arg(&png)
+        .arg("--json")
+        .arg(&json)
+        .arg(&scene)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let path = v["path"].as_array().unwrap();
+    assert_eq!(path.len(), 6);
+    let slots = v["pool_slots"].as_u64().unwrap();
+    assert!(v["pool_bytes"].as_u64().unwrap() <= 2 << 20);
+    for f in path {
+        assert!(f["occupied_slots"].as_u64().unwrap() <= slots);
+        let by: u64 = f["by_level"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()).sum();
+        assert_eq!(by, f["occupied_slots"].as_u64().unwrap());
+    }
+    let img = image::open(&png).unwrap();
+    assert!(img.width() > 100 && img.height() > 100);
+}

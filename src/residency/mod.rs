@@ -22,8 +22,9 @@ use crate::volume::brick::{BrickLayout, BrickSource, Pyramid};
 use crate::volume::Volume;
 use ash::vk;
 
+pub mod plot;
 pub mod report;
-pub use report::MemReport;
+pub use report::{MemReport, PathFrame};
 
 /// Index entry of a virtual brick no sample needs (TF opacity zero over its
 /// value range): rays skip it in one step.
@@ -557,6 +558,34 @@ impl Residency {
             .collect();
         requested.sort_unstable();
         requested.dedup();
+        // More than the pool holds: coarsen the finest requests a level at a
+        // time until the set fits beside the pinned bricks, so the view
+        // converges at uniform quality within the budget.
+        let pinned = self.slot_pinned.iter().filter(|&&p| p).count();
+        let capacity = self.slots.saturating_sub(pinned).max(1);
+        while requested.len() > capacity {
+            let finest = requested.iter().map(|r| r.0).min().unwrap_or(top);
+            if finest >= top {
+                break;
+            }
+            let lay = self.source.layout().clone();
+            requested = requested
+                .into_iter()
+                .map(|(l, b)| {
+                    if l == finest {
+                        let c = lay.brick_coords(l, b);
+                        (
+                            l + 1,
+                            lay.brick_index(l + 1, [c[0] >> 1, c[1] >> 1, c[2] >> 1]),
+                        )
+                    } else {
+                        (l, b)
+                    }
+                })
+                .collect();
+            requested.sort_unstable();
+            requested.dedup();
+        }
         st.requested = requested.len();
         // Everything a ray reads this frame counts as used: the requested
         // bricks and the finer resident ones the index points at instead.

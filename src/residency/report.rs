@@ -13,6 +13,44 @@ pub struct LevelReport {
     pub resident: usize,
 }
 
+/// The pool after one frame of a camera path.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct PathFrame {
+    pub frame: usize,
+    pub azimuth_offset: f64,
+    pub occupied_slots: usize,
+    /// Occupied slots per pyramid level.
+    pub by_level: Vec<usize>,
+    pub uploaded_bytes: u64,
+    pub evicted: usize,
+    pub frame_ms: f64,
+}
+
+impl PathFrame {
+    pub fn new(
+        r: &Residency,
+        frame: usize,
+        azimuth_offset: f64,
+        uploaded_bytes: u64,
+        evicted: usize,
+        frame_ms: f64,
+    ) -> Self {
+        let mut by_level = vec![0; r.layout().levels.len()];
+        for (l, _) in r.slot_owners().flatten() {
+            by_level[l] += 1;
+        }
+        PathFrame {
+            frame,
+            azimuth_offset,
+            occupied_slots: by_level.iter().sum(),
+            by_level,
+            uploaded_bytes,
+            evicted,
+            frame_ms,
+        }
+    }
+}
+
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Allocation {
     pub name: String,
@@ -45,6 +83,9 @@ pub struct MemReport {
     pub uploaded_bytes_total: u64,
     pub uploaded_bytes_last_frame: u64,
     pub evictions: u64,
+    /// Per frame of a camera path (`rtvg mem --path N`).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub path: Vec<PathFrame>,
     /// Every live device allocation (gpu-allocator), by name.
     pub allocations: Vec<Allocation>,
     pub allocated_bytes_total: u64,
@@ -101,7 +142,59 @@ impl MemReport {
             evictions: r.evictions,
             allocated_bytes_total: allocations.iter().map(|a| a.bytes).sum(),
             allocations,
+            path: Vec::new(),
         }
+    }
+
+    /// The occupancy and upload plot of the camera path.
+    pub fn plot(&self, path: &std::path::Path) -> image::ImageResult<()> {
+        use super::plot::{plot_png, Panel};
+        let levels = self.levels.len();
+        let mut occ = vec![(
+            "TOTAL",
+            self.path
+                .iter()
+                .map(|f| f.occupied_slots as f64)
+                .collect::<Vec<_>>(),
+        )];
+        let names: Vec<String> = (0..levels).map(|l| format!("LEVEL {l}")).collect();
+        for (l, name) in names.iter().enumerate() {
+            let v: Vec<f64> = self.path.iter().map(|f| f.by_level[l] as f64).collect();
+            if v.iter().any(|&x| x > 0.0) {
+                occ.push((name.as_str(), v));
+            }
+        }
+        let mib = |b: u64| b as f64 / (1 << 20) as f64;
+        let uploads = vec![
+            (
+                "UPLOAD MIB",
+                self.path.iter().map(|f| mib(f.uploaded_bytes)).collect(),
+            ),
+            (
+                "EVICTED",
+                self.path.iter().map(|f| f.evicted as f64).collect(),
+            ),
+        ];
+        let title = format!(
+            "BRICK POOL: {} SLOTS OF {} KIB, BUDGET {:.0} MIB",
+            self.pool_slots,
+            self.slot_bytes / 1024,
+            mib(self.budget_bytes)
+        );
+        plot_png(
+            path,
+            &title,
+            &[
+                Panel {
+                    title: "OCCUPIED SLOTS BY LEVEL",
+                    series: occ,
+                },
+                Panel {
+                    title: "UPLOADED MIB AND EVICTED BRICKS PER FRAME",
+                    series: uploads,
+                },
+            ],
+        )
     }
 
     pub fn text(&self) -> String {
