@@ -645,3 +645,85 @@ fn virtual_1024_cubed_volume_renders_within_budget_and_converges() {
     drop(r);
     finish(gpu);
 }
+
+#[test]
+fn occlusion_culling_finds_hidden_bricks_and_never_changes_the_converged_image() {
+    // An opaque ball (SDF < 0) in 8^3 bricks: bricks behind it are hidden
+    // from the camera. Out of core (budget below the active bricks), frames
+    // converge with culling on and off to the same image, and culling
+    // reports hidden bricks.
+    let gpu = gpu();
+    let v = Generated {
+        kind: GeneratedKind::Sphere { radius: 0.7 },
+        dims: [48; 3],
+        spacing: [1.0; 3],
+    }
+    .build()
+    .unwrap();
+    let tf = TransferFunction::new(vec![
+        ControlPoint {
+            value: -0.05,
+            color: [0.9, 0.6, 0.3],
+            opacity: 1.0,
+        },
+        ControlPoint {
+            value: 0.0,
+            color: [0.9, 0.6, 0.3],
+            opacity: 0.5,
+        },
+        ControlPoint {
+            value: 0.02,
+            color: [0.9, 0.6, 0.3],
+            opacity: 0.0,
+        },
+    ])
+    .unwrap();
+    let slot = 12usize.pow(3) * 4;
+    let opts = RendererOptions {
+        brick_size: Some(8),
+        brick_budget: (150 * slot) as u64,
+    };
+    let cam = orbit(&v, 35.0, 25.0);
+    let mut images = Vec::new();
+    for culling in [true, false] {
+        let mut r = Renderer::with_options(&gpu, &v, &opts).unwrap();
+        let mut s = settings(40, 40, 0.5);
+        s.lod_bias = -64.0;
+        s.early_termination = 0.99;
+        s.occlusion_culling = culling;
+        let case = Case::new(&v, &tf, cam, s);
+        let mut out = case.render(&mut r);
+        assert!(
+            r.residency.classification.out_of_core,
+            "{:?}",
+            r.residency.classification
+        );
+        let mut culled = out.feedback.unwrap().culled;
+        for _ in 0..20 {
+            if out.feedback.unwrap().converged() {
+                break;
+            }
+            out = case.render(&mut r);
+            culled = culled.max(out.feedback.unwrap().culled);
+        }
+        assert!(
+            out.feedback.unwrap().converged(),
+            "culling {culling}: did not converge"
+        );
+        eprintln!("culling {culling}: {:?}", out.feedback.unwrap());
+        if culling {
+            assert!(culled > 0, "no brick found hidden behind the opaque ball");
+        } else {
+            assert_eq!(culled, 0);
+        }
+        images.push(out.hdr.clone());
+        drop(r);
+    }
+    let d = images[0]
+        .iter()
+        .zip(&images[1])
+        .flat_map(|(a, b)| (0..4).map(move |i| (a[i] - b[i]).abs()))
+        .fold(0.0f32, f32::max);
+    assert!(d <= 1e-6, "culling changed the converged image by {d}");
+    finish(gpu);
+}

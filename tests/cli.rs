@@ -228,7 +228,16 @@ fn mem_camera_path_writes_series_and_plot() {
     )
     .unwrap();
     let o = rtvg()
-        .args(["mem", "--size", "48x48", "--brick-budget", "2MiB", "--path", "6", "--plot"])
+        .args([
+            "mem",
+            "--size",
+            "48x48",
+            "--brick-budget",
+            "2MiB",
+            "--path",
+            "6",
+            "--plot",
+        ])
         .arg(&png)
         .arg("--json")
         .arg(&json)
@@ -236,14 +245,20 @@ fn mem_camera_path_writes_series_and_plot() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let path = v["path"].as_array().unwrap();
     assert_eq!(path.len(), 6);
     let slots = v["pool_slots"].as_u64().unwrap();
     assert!(v["pool_bytes"].as_u64().unwrap() <= 2 << 20);
     for f in path {
         assert!(f["occupied_slots"].as_u64().unwrap() <= slots);
-        let by: u64 = f["by_level"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()).sum();
+        let by: u64 = f["by_level"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_u64().unwrap())
+            .sum();
         assert_eq!(by, f["occupied_slots"].as_u64().unwrap());
     }
     let img = image::open(&png).unwrap();

@@ -34,11 +34,12 @@ float jitter(uvec2 p, uint frame) {
     return float(v >> 8) * (1.0 / 16777216.0);
 }
 
-vec4 cast_ray(uvec2 px, out uint samples) {
+vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
     ivec2 ip = ivec2(px);
     vec4 start = imageLoad(ray_start_image, ip);
     float len = imageLoad(ray_length_image, ip).r;
     samples = 0u;
+    t_opaque = 3.4e38;
     if (!(len > 0.0) || start.w == 0.0) {
         return vec4(0.0);
     }
@@ -117,6 +118,7 @@ vec4 cast_ray(uvec2 px, out uint samples) {
             acc += (1.0 - acc.a) * c;
             if (acc.a >= march.z) {
                 samples = n;
+                t_opaque = t;
                 return acc;
             }
         }

@@ -13,7 +13,10 @@ void main() {
     uvec2 px = gl_GlobalInvocationID.xy;
     if (px.x >= size.x || px.y >= size.y) return;
     uint n;
-    vec4 acc = cast_ray(px, n);
+    float t_opaque;
+    vec4 acc = cast_ray(px, n, t_opaque);
     imageStore(compositing_buffer, ivec2(px), acc);
     samples_taken[px.y * size.x + px.x] = n;
+    // After the counts: where the ray became opaque (occlusion culling).
+    samples_taken[size.x * size.y + px.y * size.x + px.x] = floatBitsToUint(t_opaque);
 }

@@ -11,6 +11,9 @@ layout(location = 0) out vec4 compositing_buffer;
 void main() {
     uvec2 px = uvec2(gl_FragCoord.xy);
     uint n;
-    compositing_buffer = cast_ray(px, n);
+    float t_opaque;
+    compositing_buffer = cast_ray(px, n, t_opaque);
     samples_taken[px.y * size.x + px.x] = n;
+    // After the counts: where the ray became opaque (occlusion culling).
+    samples_taken[size.x * size.y + px.y * size.x + px.x] = floatBitsToUint(t_opaque);
 }

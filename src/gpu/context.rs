@@ -730,3 +730,80 @@ impl Drop for Timestamps {
         unsafe { self.gpu.device.destroy_query_pool(self.pool, None) };
     }
 }
+
+/// Occlusion queries: one per drawn object, counting the samples that pass
+/// the depth test (exact on lavapipe; non-precise queries suffice for
+/// visible / hidden).
+pub struct OcclusionQueries {
+    gpu: Gpu,
+    pool: vk::QueryPool,
+    pub count: u32,
+}
+
+impl OcclusionQueries {
+    pub fn new(gpu: &Gpu, count: u32) -> GpuResult<Self> {
+        let count = count.max(1);
+        let pool = unsafe {
+            gpu.device
+                .create_query_pool(
+                    &vk::QueryPoolCreateInfo::default()
+                        .query_type(vk::QueryType::OCCLUSION)
+                        .query_count(count),
+                    None,
+                )
+                .map_err(vk_err("creating the occlusion query pool"))?
+        };
+        gpu.set_name(pool, "occlusion_queries");
+        Ok(Self {
+            gpu: gpu.clone(),
+            pool,
+            count,
+        })
+    }
+
+    pub fn reset(&self, cmd: vk::CommandBuffer) {
+        unsafe {
+            self.gpu
+                .device
+                .cmd_reset_query_pool(cmd, self.pool, 0, self.count)
+        };
+    }
+
+    pub fn begin(&self, cmd: vk::CommandBuffer, i: u32) {
+        unsafe {
+            self.gpu
+                .device
+                .cmd_begin_query(cmd, self.pool, i, vk::QueryControlFlags::empty())
+        };
+    }
+
+    pub fn end(&self, cmd: vk::CommandBuffer, i: u32) {
+        unsafe { self.gpu.device.cmd_end_query(cmd, self.pool, i) };
+    }
+
+    /// Passed samples of the first `n` queries, after the submission completed.
+    pub fn read(&self, n: u32) -> GpuResult<Vec<u64>> {
+        let mut data = vec![0u64; n.min(self.count) as usize];
+        if data.is_empty() {
+            return Ok(data);
+        }
+        unsafe {
+            self.gpu
+                .device
+                .get_query_pool_results(
+                    self.pool,
+                    0,
+                    &mut data,
+                    vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT,
+                )
+                .map_err(vk_err("reading occlusion queries"))?;
+        }
+        Ok(data)
+    }
+}
+
+impl Drop for OcclusionQueries {
+    fn drop(&mut self) {
+        unsafe { self.gpu.device.destroy_query_pool(self.pool, None) };
+    }
+}

@@ -122,6 +122,9 @@ pub struct RenderSettings {
     pub lod_bias: f64,
     /// Gradient source for shading.
     pub gradients: Gradients,
+    /// Out of core: test brick boxes against this frame's opaque depth with
+    /// occlusion queries; hidden bricks are not requested and are evicted first.
+    pub occlusion_culling: bool,
 }
 
 impl Default for RenderSettings {
@@ -145,6 +148,7 @@ impl Default for RenderSettings {
             raycast_stage: RaycastStage::default(),
             lod_bias: 0.0,
             gradients: Gradients::Precomputed,
+            occlusion_culling: true,
         }
     }
 }
@@ -334,10 +338,12 @@ impl Targets {
                 vk::Format::R8G8B8A8_UNORM,
                 vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::TRANSFER_SRC,
             )?,
+            // Per pixel: the samples taken, then the eye distance at which the
+            // ray became opaque (occlusion culling).
             samples: Buffer::new(
                 gpu,
                 "samples_taken",
-                px * 4,
+                px * 8,
                 vk::BufferUsageFlags::STORAGE_BUFFER,
                 MemoryLocation::GpuToCpu,
             )?,
@@ -390,6 +396,7 @@ pub struct Renderer {
     raysetup: Option<[Pipeline; 4]>,
     raycast: HashMap<RaycastKey, Pipeline>,
     tonemap: Option<Pipeline>,
+    occlusion: Option<Occlusion>,
     timestamps: Timestamps,
 }
 
@@ -406,6 +413,20 @@ pub struct Frame<'a> {
 }
 
 const UBO_WORDS: usize = 108;
+
+/// Candidate bricks per frame for occlusion culling (more: culling is
+/// skipped that frame and every brick counts as visible).
+pub const MAX_OCCLUSION_QUERIES: u32 = 8192;
+
+/// Occlusion-culling pass: opaque depth from the ray caster, brick boxes
+/// tested against it with one occlusion query each.
+struct Occlusion {
+    depth: Pipeline,
+    boxes: Pipeline,
+    queries: crate::gpu::OcclusionQueries,
+    box_buffer: Buffer,
+    boxes_cpu: Vec<[f32; 8]>,
+}
 
 /// How a renderer bricks and budgets its volume.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -482,6 +503,7 @@ impl Renderer {
             raysetup: None,
             raycast: HashMap::new(),
             tonemap: None,
+            occlusion: None,
             timestamps: Timestamps::new(gpu, 8)?,
         })
     }
@@ -559,6 +581,64 @@ impl Renderer {
             vk::BufferUsageFlags::STORAGE_BUFFER,
         )?);
         self.preint_cache = Some(key);
+        Ok(())
+    }
+
+    fn ensure_occlusion(&mut self) -> GpuResult<()> {
+        if self.occlusion.is_some() {
+            return Ok(());
+        }
+        let gpu = &self.gpu;
+        let d32 = Some(vk::Format::D32_SFLOAT);
+        let depth = Pipeline::graphics(
+            gpu,
+            "occlusion_opaque_depth",
+            shaders::RAYCAST_FULLSCREEN_VERT,
+            shaders::OCCLUSION_DEPTH_FRAG,
+            &[BK::UniformBuffer, BK::StorageBuffer],
+            &[],
+            &GraphicsDesc {
+                cull: vk::CullModeFlags::NONE,
+                depth_test: true,
+                depth_write: true,
+                depth_compare: vk::CompareOp::ALWAYS,
+                color_formats: vec![],
+                color_write: false,
+                depth_format: d32,
+            },
+        )?;
+        let boxes = Pipeline::graphics(
+            gpu,
+            "occlusion_brick_boxes",
+            shaders::OCCLUSION_BOXES_VERT,
+            shaders::OCCLUSION_BOXES_FRAG,
+            &[BK::UniformBuffer, BK::StorageBuffer],
+            &[],
+            &GraphicsDesc {
+                cull: vk::CullModeFlags::NONE,
+                depth_test: true,
+                depth_write: false,
+                depth_compare: vk::CompareOp::LESS,
+                color_formats: vec![],
+                color_write: false,
+                depth_format: d32,
+            },
+        )?;
+        let queries = crate::gpu::OcclusionQueries::new(gpu, MAX_OCCLUSION_QUERIES)?;
+        let box_buffer = Buffer::new(
+            gpu,
+            "occlusion_candidate_boxes",
+            MAX_OCCLUSION_QUERIES as u64 * 32,
+            vk::BufferUsageFlags::STORAGE_BUFFER,
+            MemoryLocation::CpuToGpu,
+        )?;
+        self.occlusion = Some(Occlusion {
+            depth,
+            boxes,
+            queries,
+            box_buffer,
+            boxes_cpu: Vec::new(),
+        });
         Ok(())
     }
 
@@ -879,6 +959,40 @@ impl Renderer {
         }
         self.write_uniforms(f)?;
 
+        // Occlusion culling (out of core): every active non-constant finest
+        // brick is a candidate, up to the query pool's size.
+        let occ_candidates: Option<Vec<usize>> = if key.feedback && s.occlusion_culling {
+            let c: Vec<usize> = (0..self.residency.entries.len())
+                .filter(|&i| {
+                    let e = self.residency.entries[i];
+                    e != crate::residency::ENTRY_EMPTY && e & crate::residency::ENTRY_CONST == 0
+                })
+                .collect();
+            (!c.is_empty() && c.len() <= MAX_OCCLUSION_QUERIES as usize).then_some(c)
+        } else {
+            None
+        };
+        if let Some(c) = &occ_candidates {
+            self.ensure_occlusion()?;
+            let boxes: Vec<[f32; 8]> = c
+                .iter()
+                .map(|&i| self.residency.brick_box(f.volume, i))
+                .collect();
+            let o = self.occlusion.as_mut().unwrap();
+            let bytes: Vec<u8> = boxes
+                .iter()
+                .flatten()
+                .flat_map(|x| x.to_le_bytes())
+                .collect();
+            o.box_buffer.write(0, &bytes)?;
+            o.boxes_cpu = boxes;
+        }
+        if let (Some(o), Some(t)) = (self.occlusion.as_ref(), self.targets.as_ref()) {
+            o.depth
+                .bind_resources(&[Bind::Buffer(&self.frame_ubo), Bind::Buffer(&t.samples)]);
+            o.boxes
+                .bind_resources(&[Bind::Buffer(&self.frame_ubo), Bind::Buffer(&o.box_buffer)]);
+        }
         let t = self.targets.as_ref().unwrap();
         let [near, back, front, length] = self.raysetup.as_ref().unwrap();
         let raycast = &self.raycast[&key];
@@ -1173,11 +1287,66 @@ impl Renderer {
             ts.write(cmd, "readback", true);
         };
 
+        let rec_occlusion = |cmd: vk::CommandBuffer, ts: &mut Timestamps| unsafe {
+            let (Some(o), Some(c)) = (self.occlusion.as_ref(), occ_candidates.as_ref()) else {
+                return;
+            };
+            ts.write(cmd, "occlusion", false);
+            o.queries.reset(cmd);
+            memory_barrier(
+                &gpu,
+                cmd,
+                S::FRAGMENT_SHADER | S::COMPUTE_SHADER,
+                A::SHADER_STORAGE_WRITE,
+                S::FRAGMENT_SHADER,
+                A::SHADER_STORAGE_READ,
+            );
+            t.depth.barrier(
+                cmd,
+                vk::ImageLayout::UNDEFINED,
+                vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL,
+                S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
+                A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
+                S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
+                A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
+            );
+            let da = vk::RenderingAttachmentInfo::default()
+                .image_view(t.depth.view)
+                .image_layout(vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL)
+                .load_op(vk::AttachmentLoadOp::CLEAR)
+                .store_op(vk::AttachmentStoreOp::DONT_CARE)
+                .clear_value(vk::ClearValue {
+                    depth_stencil: vk::ClearDepthStencilValue {
+                        depth: 1.0,
+                        stencil: 0,
+                    },
+                });
+            d.cmd_begin_rendering(
+                cmd,
+                &vk::RenderingInfo::default()
+                    .render_area(area)
+                    .layer_count(1)
+                    .depth_attachment(&da),
+            );
+            d.cmd_set_viewport(cmd, 0, &[viewport]);
+            d.cmd_set_scissor(cmd, 0, &[area]);
+            o.depth.bind(cmd);
+            d.cmd_draw(cmd, 3, 1, 0, 0);
+            o.boxes.bind(cmd);
+            for k in 0..c.len() as u32 {
+                o.queries.begin(cmd, k);
+                d.cmd_draw(cmd, 36, 1, 0, k);
+                o.queries.end(cmd, k);
+            }
+            d.cmd_end_rendering(cmd);
+            ts.write(cmd, "occlusion", true);
+        };
         let mut pass_ms = Vec::new();
         if f.split_passes {
-            let passes: [(&str, &dyn Fn(vk::CommandBuffer, &mut Timestamps)); 4] = [
+            let passes: [(&str, &dyn Fn(vk::CommandBuffer, &mut Timestamps)); 5] = [
                 ("ray setup", &rec_raysetup),
                 ("ray cast", &rec_raycast),
+                ("occlusion", &rec_occlusion),
                 ("tone map", &rec_post),
                 ("readback", &rec_readback),
             ];
@@ -1193,6 +1362,7 @@ impl Renderer {
                 ts.reset(cmd);
                 rec_raysetup(cmd, ts);
                 rec_raycast(cmd, ts);
+                rec_occlusion(cmd, ts);
                 rec_post(cmd, ts);
                 rec_readback(cmd, ts);
             })?;
@@ -1214,14 +1384,30 @@ impl Renderer {
             })
             .collect();
         let ldr = t.readback_ldr.read()?.to_vec();
-        let samples: Vec<u32> = t
-            .samples
-            .read()?
+        let samples: Vec<u32> = t.samples.read()?[..(w as usize * h as usize * 4)]
             .chunks_exact(4)
             .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
             .collect();
+        let visible = match &occ_candidates {
+            Some(c) => {
+                let o = self.occlusion.as_ref().unwrap();
+                let passed = o.queries.read(c.len() as u32)?;
+                let mut vis = vec![true; self.residency.entries.len()];
+                let eye = f.camera.eye;
+                for (k, &i) in c.iter().enumerate() {
+                    let bx = &o.boxes_cpu[k];
+                    let inside = (0..3).all(|a| {
+                        eye[a] >= bx[a] as f64 - 1e-6 && eye[a] <= bx[4 + a] as f64 + 1e-6
+                    });
+                    // A box holding the eye is visible whatever its faces show.
+                    vis[i] = passed[k] > 0 || inside;
+                }
+                Some(vis)
+            }
+            None => None,
+        };
         let feedback = if key.feedback {
-            Some(self.residency.update_from_feedback()?)
+            Some(self.residency.update_from_feedback(visible.as_deref())?)
         } else {
             None
         };

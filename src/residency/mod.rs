@@ -79,6 +79,8 @@ pub struct FeedbackStats {
     pub evicted: usize,
     /// Requested bricks still not resident after this update.
     pub missing: usize,
+    /// Active bricks the occlusion queries found hidden behind opaque content.
+    pub culled: usize,
 }
 
 impl FeedbackStats {
@@ -534,18 +536,42 @@ impl Residency {
     /// wanted, uploads missing bricks (coarse first, at most `upload_limit`
     /// bytes), evicting the least recently used unpinned bricks that the
     /// frame did not use, and rewrites the index.
-    pub fn update_from_feedback(&mut self) -> GpuResult<FeedbackStats> {
+    /// `visible`: per finest brick, the occlusion queries' verdict.
+    pub fn update_from_feedback(&mut self, visible: Option<&[bool]>) -> GpuResult<FeedbackStats> {
         let mut st = FeedbackStats::default();
         if !self.classification.out_of_core {
             return Ok(st);
         }
         self.frame += 1;
-        let fb: Vec<u32> = self
+        let mut fb: Vec<u32> = self
             .feedback
             .read()?
             .chunks_exact(4)
             .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
             .collect();
+        if let Some(vis) = visible {
+            // Hidden bricks are neither requested nor kept in preference to
+            // visible ones: drop their requests and age their slots.
+            let mut used_by_visible = vec![false; self.slots];
+            for (i, e) in self.entries.iter().enumerate() {
+                if vis[i] && *e != ENTRY_EMPTY && e & ENTRY_CONST == 0 {
+                    used_by_visible[(e & ((1 << SLOT_BITS) - 1)) as usize] = true;
+                }
+            }
+            for i in 0..self.entries.len() {
+                let e = self.entries[i];
+                if !vis[i] && self.active[i] && self.constant[i].is_none() {
+                    st.culled += 1;
+                    fb[i] = u32::MAX;
+                    if e != ENTRY_EMPTY && e & ENTRY_CONST == 0 {
+                        let s = (e & ((1 << SLOT_BITS) - 1)) as usize;
+                        if !used_by_visible[s] && !self.slot_pinned[s] {
+                            self.slot_used[s] = 0;
+                        }
+                    }
+                }
+            }
+        }
         let top = self.source.layout().levels.len() - 1;
         let mut requested: Vec<(usize, usize)> = fb
             .iter()
@@ -701,6 +727,19 @@ impl Residency {
             self.uploaded_bytes += n;
         }
         Ok(())
+    }
+
+    /// World box (min, max) of finest-level brick i.
+    pub fn brick_box(&self, volume: &Volume, i: usize) -> [f32; 8] {
+        let lay = self.source.layout();
+        let b = lay.brick_coords(0, i);
+        let (lo, sp, d) = (volume.box_min(), volume.spacing, lay.levels[0].dims);
+        let mut bx = [0f32; 8];
+        for a in 0..3 {
+            bx[a] = (lo[a] + (b[a] * lay.brick) as f64 * sp[a]) as f32;
+            bx[4 + a] = (lo[a] + (((b[a] + 1) * lay.brick).min(d[a])) as f64 * sp[a]) as f32;
+        }
+        bx
     }
 
     /// (level, brick index) of each slot's brick, or None for a free slot.

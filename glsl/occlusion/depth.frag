@@ -1,0 +1,19 @@
+#version 460
+// Occlusion culling, step 1: the depth buffer of this frame's opaque
+// content, from the eye distance at which each ray reached the
+// early-termination alpha (stored after the sample counts; +inf: none).
+#include "frame.glsl"
+#include "pixel_ray.glsl"
+layout(std430, set = 0, binding = 1) readonly buffer Samples { uint samples_taken[]; };
+void main() {
+    uvec2 px = uvec2(gl_FragCoord.xy);
+    float t = uintBitsToFloat(samples_taken[size.x * size.y + px.y * size.x + px.x]);
+    if (!(t < 3.0e38)) {
+        gl_FragDepth = 1.0;
+        return;
+    }
+    vec3 dir;
+    float t_near;
+    pixel_ray(gl_FragCoord.xy, dir, t_near);
+    gl_FragDepth = depth_of(eye.xyz + dir * t);
+}
