@@ -727,3 +727,147 @@ fn occlusion_culling_finds_hidden_bricks_and_never_changes_the_converged_image()
     assert!(d <= 1e-6, "culling changed the converged image by {d}");
     finish(gpu);
 }
+
+#[test]
+fn brick_cache_matches_the_in_memory_pyramid_and_renders_the_same() {
+    use rtvg::volume::brick::{BrickSource, Pyramid};
+    let dir = std::env::temp_dir().join(format!("rtvg-cache-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let ml = Generated {
+        kind: GeneratedKind::MarschnerLobb,
+        dims: [45, 38, 29],
+        spacing: [1.0, 1.5, 0.75],
+    }
+    .build()
+    .unwrap();
+    let VoxelData::F32(f) = &ml.data else {
+        unreachable!()
+    };
+    let u8v = Volume::new(
+        Path::new("u8"),
+        ml.dims,
+        ml.spacing,
+        VoxelData::U8(f.iter().map(|x| (x * 255.0).round() as u8).collect()),
+    )
+    .unwrap();
+    for (name, v) in [("f32", &ml), ("u8", &u8v)] {
+        let nrrd = dir.join(format!("{name}.nrrd"));
+        let cache = dir.join(format!("{name}.rtvgb"));
+        v.write_nrrd(&nrrd, true).unwrap();
+        let h = rtvg::volume::cache::convert(&nrrd, &cache, None, 16, &|_, _| {}).unwrap();
+        assert_eq!((h.dims, h.spacing, h.dtype), (v.dims, v.spacing, v.dtype()));
+        let c = Volume::open(&cache, None).unwrap();
+        assert!(c.is_virtual() && c.range == v.range);
+        let src = c.cache.as_ref().unwrap();
+        let p = Pyramid::build(v, 16, 2);
+        assert_eq!(src.layout(), &p.layout);
+        assert_eq!(
+            src.brick_min_max(),
+            &p.min_max[0][..],
+            "{name}: brick min/max"
+        );
+        assert_eq!(
+            src.cell_min_max(),
+            &p.cell_min_max[..],
+            "{name}: cell min/max"
+        );
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for l in 0..p.layout.levels.len() {
+            for i in 0..p.layout.brick_count(l) {
+                let bc = p.layout.brick_coords(l, i);
+                src.brick_bytes(l, bc, &mut a);
+                BrickSource::brick_bytes(&p, l, bc, &mut b);
+                assert!(a == b, "{name}: level {l} brick {i} differs");
+                let sa = src.gradient_bytes(l, bc, &mut a);
+                let sb = p.gradient_bytes(l, bc, &mut b);
+                assert!(
+                    a == b && sa == sb,
+                    "{name}: level {l} brick {i} gradients differ"
+                );
+            }
+        }
+        // The GPU sees the same bricks: identical images, shaded.
+        let gpu = gpu();
+        let tf = smooth_tf(0.0, if name == "u8" { 255.0 } else { 1.0 }, 0.3);
+        let mut s = settings(40, 32, 0.5);
+        s.shading = true;
+        let cam = orbit(v, 40.0, 25.0);
+        let opts = RendererOptions {
+            brick_size: Some(16),
+            ..Default::default()
+        };
+        let img_mem = Case::new(v, &tf, cam, s.clone())
+            .render(&mut Renderer::with_options(&gpu, v, &opts).unwrap());
+        let img_cache = Case::new(&c, &tf, cam, s)
+            .render(&mut Renderer::with_options(&gpu, &c, &opts).unwrap());
+        assert!(
+            img_mem.hdr == img_cache.hdr,
+            "{name}: cache-backed image differs"
+        );
+        finish(gpu);
+    }
+}
+
+#[test]
+fn convert_streams_a_volume_larger_than_the_memory_limit() {
+    // With the memory limit set below the volume, loading it whole is
+    // refused, but `rtvg convert` streams it into a cache and `rtvg render`
+    // draws it out of core from the cache.
+    let dir = std::env::temp_dir().join(format!("rtvg-stream-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let v = Generated {
+        kind: GeneratedKind::Sphere { radius: 0.6 },
+        dims: [64, 64, 64],
+        spacing: [1.0; 3],
+    }
+    .build()
+    .unwrap();
+    let nrrd = dir.join("big.nrrd");
+    v.write_nrrd(&nrrd, true).unwrap();
+    let exe = env!("CARGO_BIN_EXE_rtvg");
+    let limit = "200000"; // bytes: the volume holds 1 MiB of f32
+    let o = std::process::Command::new(exe)
+        .env("RTVG_MAX_VOLUME_BYTES", limit)
+        .arg("info")
+        .arg(&nrrd)
+        .output()
+        .unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("memory"));
+    let cache = dir.join("big.rtvgb");
+    let o = std::process::Command::new(exe)
+        .env("RTVG_MAX_VOLUME_BYTES", limit)
+        .arg("convert")
+        .arg(&nrrd)
+        .arg(&cache)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let scene = dir.join("big.toml");
+    std::fs::write(
+        &scene,
+        "[volume]\nfile = \"big.rtvgb\"\n[transfer_function]\npreset = \"sdf-shell\"\n[render]\nwidth = 48\nheight = 48\n",
+    )
+    .unwrap();
+    let png = dir.join("big.png");
+    let o = std::process::Command::new(exe)
+        .env("RTVG_MAX_VOLUME_BYTES", limit)
+        .args(["--validate", "render", "--brick-budget", "2MiB", "-o"])
+        .arg(&png)
+        .arg(&scene)
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{}{}",
+        out,
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(out.contains("out of core"), "{out}");
+    let img = image::open(&png).unwrap().to_rgba8();
+    assert_ne!(
+        img.get_pixel(24, 24),
+        img.get_pixel(0, 0),
+        "the shell is missing"
+    );
+}

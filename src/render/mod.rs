@@ -488,7 +488,7 @@ impl Renderer {
             gpu: gpu.clone(),
             volume_dims: volume.dims,
             volume_spacing: volume.spacing,
-            dtype_code: volume.dtype().gpu_code(),
+            dtype_code: residency.source.dtype().gpu_code(),
             residency,
             boxes,
             box_count: 0,

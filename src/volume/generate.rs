@@ -250,6 +250,7 @@ impl Generated {
             data: VoxelData::F32(Vec::new()),
             range: self.kind.value_bounds(),
             analytic: Some(*self),
+            cache: None,
         })
     }
 }

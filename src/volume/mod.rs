@@ -8,6 +8,7 @@
 //! on the origin; trilinear reconstruction clamps to the edge voxels.
 
 pub mod brick;
+pub mod cache;
 pub mod generate;
 mod mhd;
 mod nrrd;
@@ -226,6 +227,25 @@ pub fn memory_limit_bytes() -> u64 {
 
 /// Checks dims and returns the voxel count, or an error naming the file.
 pub fn check_dims(path: &Path, dims: [usize; 3], dtype: DType) -> VolumeResult<usize> {
+    let n = check_dims_streamed(path, dims)?;
+    let bytes = (n as u64).saturating_mul(dtype.size() as u64);
+    let limit = memory_limit_bytes();
+    if bytes > limit {
+        return Err(invalid(
+            path,
+            format!(
+                "volume of {dims:?} {dtype} needs {} MiB but only {} MiB of memory is available \
+                 (`rtvg convert IN OUT.rtvgb` bricks it in one streaming pass for out-of-core rendering)",
+                bytes >> 20,
+                limit >> 20
+            ),
+        ));
+    }
+    Ok(n)
+}
+
+/// Checks dims for a volume that is streamed, not held in memory.
+pub fn check_dims_streamed(path: &Path, dims: [usize; 3]) -> VolumeResult<usize> {
     for (axis, &d) in dims.iter().enumerate() {
         if d == 0 {
             return Err(invalid(
@@ -244,18 +264,6 @@ pub fn check_dims(path: &Path, dims: [usize; 3], dtype: DType) -> VolumeResult<u
         .checked_mul(dims[1])
         .and_then(|v| v.checked_mul(dims[2]))
         .ok_or_else(|| invalid(path, format!("dims {dims:?} overflow")))?;
-    let bytes = (n as u64).saturating_mul(dtype.size() as u64);
-    let limit = memory_limit_bytes();
-    if bytes > limit {
-        return Err(invalid(
-            path,
-            format!(
-                "volume of {dims:?} {dtype} needs {} MiB but only {} MiB of memory is available",
-                bytes >> 20,
-                limit >> 20
-            ),
-        ));
-    }
     Ok(n)
 }
 
@@ -283,6 +291,9 @@ pub struct Volume {
     pub range: (f64, f64),
     /// Present for generated volumes: the exact field the voxels sample.
     pub analytic: Option<Generated>,
+    /// Present for volumes read from a brick cache (`.rtvgb`): the voxels
+    /// stay on disk and bricks are read when uploaded.
+    pub cache: Option<std::sync::Arc<cache::CacheBricks>>,
 }
 
 impl Volume {
@@ -312,6 +323,7 @@ impl Volume {
             data,
             range,
             analytic: None,
+            cache: None,
         })
     }
 
@@ -327,6 +339,7 @@ impl Volume {
             .unwrap_or("")
             .to_ascii_lowercase();
         match ext.as_str() {
+            "rtvgb" => Volume::from_cache(path),
             "nrrd" | "nhdr" => nrrd::read(path),
             "mhd" | "mha" => mhd::read(path),
             _ => raw::read(path, raw),
@@ -334,7 +347,10 @@ impl Volume {
     }
 
     pub fn dtype(&self) -> DType {
-        self.data.dtype()
+        match &self.cache {
+            Some(c) => c.header.dtype,
+            None => self.data.dtype(),
+        }
     }
 
     pub fn voxel_count(&self) -> usize {
@@ -360,15 +376,40 @@ impl Volume {
 
     #[inline]
     pub fn voxel(&self, i: usize, j: usize, k: usize) -> f64 {
-        match &self.analytic {
-            Some(g) if self.data.is_empty() => g.level_voxel(0, i, j, k),
-            _ => self.data.get(i + self.dims[0] * (j + self.dims[1] * k)),
+        if self.data.is_empty() {
+            if let Some(c) = &self.cache {
+                return brick::BrickSource::voxel(c.as_ref(), 0, i, j, k);
+            }
+            if let Some(g) = &self.analytic {
+                return g.level_voxel(0, i, j, k);
+            }
         }
+        self.data.get(i + self.dims[0] * (j + self.dims[1] * k))
     }
 
     /// A generated volume whose voxels are evaluated on access, never stored.
     pub fn is_virtual(&self) -> bool {
-        self.data.is_empty() && self.analytic.is_some()
+        self.data.is_empty() && (self.analytic.is_some() || self.cache.is_some())
+    }
+
+    /// A volume backed by a brick cache written by `rtvg convert`.
+    pub fn from_cache(path: &Path) -> VolumeResult<Volume> {
+        let c = cache::CacheBricks::open(path)?;
+        let h = c.header.clone();
+        check_dims_streamed(path, h.dims)?;
+        check_spacing(path, h.spacing)?;
+        Ok(Volume {
+            name: path
+                .file_name()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+            dims: h.dims,
+            spacing: h.spacing,
+            data: VoxelData::F32(Vec::new()),
+            range: h.range,
+            analytic: None,
+            cache: Some(std::sync::Arc::new(c)),
+        })
     }
 
     /// Trilinear reconstruction at world position `p` (cell-centred,

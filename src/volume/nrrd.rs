@@ -11,7 +11,31 @@ use std::collections::HashMap;
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::Path;
 
-pub fn read(path: &Path) -> VolumeResult<Volume> {
+/// A volume file opened for streaming: its geometry and a reader positioned
+/// at the first voxel (decoded stream for gzip).
+pub struct Stream {
+    pub dims: [usize; 3],
+    pub spacing: [f64; 3],
+    pub dtype: DType,
+    pub big_endian: bool,
+    pub reader: Box<dyn Read>,
+}
+
+/// Opens an NRRD for streaming (raw or gzip, attached or detached data).
+pub fn open_stream(path: &Path) -> VolumeResult<Stream> {
+    let (dims, spacing, dtype, big_endian, reader, _) = parse(path)?;
+    Ok(Stream {
+        dims,
+        spacing,
+        dtype,
+        big_endian,
+        reader,
+    })
+}
+
+type Parsed = ([usize; 3], [f64; 3], DType, bool, Box<dyn Read>, bool);
+
+fn parse(path: &Path) -> VolumeResult<Parsed> {
     let file = std::fs::File::open(path).map_err(io_err(path))?;
     let mut r = BufReader::new(file);
     let mut magic = String::new();
@@ -91,7 +115,7 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
         ));
     };
     let dims = [sizes[0], sizes[1], sizes[2]];
-    let n = check_dims(path, dims, dtype)?;
+    let n = super::check_dims_streamed(path, dims)?;
 
     let mut spacing = [1.0f64; 3];
     if let Some(s) = get("spacings") {
@@ -191,7 +215,8 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
             }
         }
     }
-    let bytes = match encoding.as_str() {
+    let attached = data_file.is_none();
+    let reader: Box<dyn Read> = match encoding.as_str() {
         "raw" => {
             if byte_skip > 0 {
                 std::io::copy(
@@ -213,28 +238,18 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
                 }
                 let start = all.len() - nbytes;
                 all.drain(..start);
-                return super::Volume::new(
-                    path,
+                return Ok((
                     dims,
                     spacing,
-                    VoxelData::from_bytes(dtype, &all, big_endian),
-                );
+                    dtype,
+                    big_endian,
+                    Box::new(std::io::Cursor::new(all)),
+                    false,
+                ));
             }
-            let b = read_exact_named(path, &mut reader, nbytes)?;
-            check_trailing(path, &mut reader, data_file.is_none())?;
-            b
+            reader
         }
-        "gzip" | "gz" => {
-            let mut dec = flate2::read::MultiGzDecoder::new(reader);
-            let b = read_exact_named(path, &mut dec, nbytes).map_err(|e| match e {
-                super::VolumeError::Io { path, source } => super::VolumeError::Invalid {
-                    path,
-                    msg: format!("gzip data is corrupt or truncated: {source}"),
-                },
-                e => e,
-            })?;
-            b
-        }
+        "gzip" | "gz" => Box::new(flate2::read::MultiGzDecoder::new(reader)),
         other => {
             return Err(invalid(
                 path,
@@ -242,6 +257,29 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
             ));
         }
     };
+    Ok((
+        dims,
+        spacing,
+        dtype,
+        big_endian,
+        reader,
+        attached && encoding == "raw",
+    ))
+}
+
+pub fn read(path: &Path) -> VolumeResult<Volume> {
+    let (dims, spacing, dtype, big_endian, mut reader, check_tail) = parse(path)?;
+    let nbytes = check_dims(path, dims, dtype)? * dtype.size();
+    let bytes = read_exact_named(path, &mut reader, nbytes).map_err(|e| match e {
+        super::VolumeError::Io { path, source } => super::VolumeError::Invalid {
+            path,
+            msg: format!("data is corrupt or truncated: {source}"),
+        },
+        e => e,
+    })?;
+    if check_tail {
+        check_trailing(path, &mut reader, true)?;
+    }
     Volume::new(
         path,
         dims,

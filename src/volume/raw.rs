@@ -40,6 +40,54 @@ fn sidecar(path: &Path) -> Option<PathBuf> {
     b.exists().then_some(b)
 }
 
+/// Opens a headerless raw file for streaming, if it has a sidecar or `spec`.
+pub fn open_stream(
+    path: &Path,
+    spec: Option<&RawSpec>,
+) -> VolumeResult<Option<super::nrrd::Stream>> {
+    let owned;
+    let spec = match spec {
+        Some(s) => s,
+        None => match sidecar(path) {
+            None => return Ok(None),
+            Some(sc) => {
+                let text = std::fs::read_to_string(&sc).map_err(io_err(&sc))?;
+                owned = serde_json::from_str::<RawSpec>(&text)
+                    .map_err(|e| invalid(&sc, format!("bad raw sidecar: {e}")))?;
+                &owned
+            }
+        },
+    };
+    let big = match spec.endian.to_ascii_lowercase().as_str() {
+        "little" => false,
+        "big" => true,
+        e => {
+            return Err(invalid(
+                path,
+                format!("endian '{e}' must be 'little' or 'big'"),
+            ))
+        }
+    };
+    let n = super::check_dims_streamed(path, spec.dims)?;
+    let mut f = std::fs::File::open(path).map_err(io_err(path))?;
+    let len = f.metadata().map_err(io_err(path))?.len();
+    let need = spec.offset + (n * spec.dtype.size()) as u64;
+    if len != need {
+        return Err(invalid(
+            path,
+            format!("size mismatch: the header needs {need} bytes, the file has {len}"),
+        ));
+    }
+    f.seek(SeekFrom::Start(spec.offset)).map_err(io_err(path))?;
+    Ok(Some(super::nrrd::Stream {
+        dims: spec.dims,
+        spacing: spec.spacing,
+        dtype: spec.dtype,
+        big_endian: big,
+        reader: Box::new(std::io::BufReader::new(f)),
+    }))
+}
+
 pub fn read(path: &Path, spec: Option<&RawSpec>) -> VolumeResult<Volume> {
     let owned;
     let spec = match spec {

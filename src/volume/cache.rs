@@ -1,0 +1,549 @@
+//! The bricking cache (`.rtvgb`): every pyramid level as a raw array plus
+//! the per-brick and per-cell min/max tables, written by `rtvg convert IN
+//! OUT.rtvgb` in one streaming pass over the input (z slices in, memory
+//! bounded by a few slices per level, not by the volume), and read brick by
+//! brick when the renderer uploads (`CacheBricks`), so a volume far larger
+//! than memory loads in milliseconds and renders out of core.
+//!
+//! Layout: the line `RTVGB001`, one line of JSON (`CacheHeader`), then at
+//! the offsets it names: level arrays (x fastest, little-endian, the
+//! volume's type), the brick table and the cell table ((min, max) f64 pairs).
+//! Levels are the same 2x box-filtered pyramid `Pyramid::build` makes (same
+//! rounding), so cached and in-memory bricks are byte-identical.
+
+use super::brick::{BrickLayout, BrickSource, SKIP_CELL};
+use super::{invalid, io_err, DType, VolumeResult};
+use std::io::{BufRead, Read, Seek, SeekFrom, Write};
+use std::os::unix::fs::FileExt;
+use std::path::Path;
+
+const MAGIC: &str = "RTVGB001";
+
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct CacheHeader {
+    pub dims: [usize; 3],
+    pub spacing: [f64; 3],
+    pub dtype: DType,
+    pub brick: usize,
+    pub apron: usize,
+    pub range: (f64, f64),
+    /// Byte offset of each level's array.
+    pub level_offsets: Vec<u64>,
+    pub brick_table: u64,
+    pub cell_table: u64,
+}
+
+/// Min/max of the bricks (apron A) or cells (border 1) whose extended
+/// ranges hold each streamed voxel.
+struct RangeTable {
+    edge: usize,
+    pad: usize,
+    grid: [usize; 3],
+    mm: Vec<(f64, f64)>,
+}
+
+impl RangeTable {
+    fn new(dims: [usize; 3], edge: usize, pad: usize) -> Self {
+        let grid = [
+            dims[0].div_ceil(edge),
+            dims[1].div_ceil(edge),
+            dims[2].div_ceil(edge),
+        ];
+        RangeTable {
+            edge,
+            pad,
+            grid,
+            mm: vec![(f64::INFINITY, f64::NEG_INFINITY); grid[0] * grid[1] * grid[2]],
+        }
+    }
+    /// Blocks b with b*edge - pad <= i < (b+1)*edge + pad.
+    fn span(&self, i: usize, axis: usize) -> (usize, usize) {
+        let (e, p) = (self.edge, self.pad);
+        // b e - p <= i <= (b + 1) e + p - 1
+        let lo = if i + 1 > e + p {
+            (i + 1 - e - p).div_ceil(e)
+        } else {
+            0
+        };
+        let hi = ((i + p) / e).min(self.grid[axis] - 1);
+        (lo, hi)
+    }
+    fn slice(&mut self, z: usize, dims: [usize; 3], v: &[f64]) {
+        let (z0, z1) = self.span(z, 2);
+        for y in 0..dims[1] {
+            let (y0, y1) = self.span(y, 1);
+            for x in 0..dims[0] {
+                let val = v[x + dims[0] * y];
+                let (x0, x1) = self.span(x, 0);
+                for bz in z0..=z1 {
+                    for by in y0..=y1 {
+                        for bx in x0..=x1 {
+                            let e = &mut self.mm[bx + self.grid[0] * (by + self.grid[1] * bz)];
+                            e.0 = e.0.min(val);
+                            e.1 = e.1.max(val);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn encode(dtype: DType, v: f64, out: &mut Vec<u8>) {
+    match dtype {
+        DType::U8 => out.push(v as u8),
+        DType::U16 => out.extend_from_slice(&(v as u16).to_le_bytes()),
+        DType::I16 => out.extend_from_slice(&(v as i16).to_le_bytes()),
+        DType::F32 => out.extend_from_slice(&(v as f32).to_le_bytes()),
+    }
+}
+
+fn round_to(dtype: DType, v: f64) -> f64 {
+    match dtype {
+        DType::F32 => v as f32 as f64,
+        _ => v.round(),
+    }
+}
+
+/// Streams z slices into the level arrays of the cache file.
+struct LevelWriter {
+    dims: [usize; 3],
+    offset: u64,
+    z: usize,
+    pending: Option<Vec<f64>>,
+}
+
+/// Writes a cache from a stream of voxels (x fastest, then y, then z):
+/// `next_slice` fills one z slice of `dims[0] * dims[1]` stored values and
+/// returns false at the end. `progress(z)` reports slices done.
+pub fn write_cache(
+    path: &Path,
+    dims: [usize; 3],
+    spacing: [f64; 3],
+    dtype: DType,
+    brick: usize,
+    apron: usize,
+    next_slice: &mut dyn FnMut(&mut Vec<f64>) -> VolumeResult<bool>,
+    progress: &dyn Fn(usize),
+) -> VolumeResult<CacheHeader> {
+    let layout = BrickLayout::new(dims, brick, apron);
+    let f = std::fs::File::create(path).map_err(io_err(path))?;
+    // Reserve room for the header line (rewritten at the end).
+    let header_room = 4096u64;
+    let mut offsets = Vec::new();
+    let mut off = header_room;
+    for l in &layout.levels {
+        offsets.push(off);
+        off += (l.dims[0] * l.dims[1] * l.dims[2] * dtype.size()) as u64;
+    }
+    let mut writers: Vec<LevelWriter> = layout
+        .levels
+        .iter()
+        .zip(&offsets)
+        .map(|(l, &o)| LevelWriter {
+            dims: l.dims,
+            offset: o,
+            z: 0,
+            pending: None,
+        })
+        .collect();
+    let mut bricks = RangeTable::new(dims, brick, apron);
+    let mut cells = RangeTable::new(dims, SKIP_CELL.min(brick), 1);
+    let mut range = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut buf = Vec::new();
+    let mut slice = Vec::new();
+    // Pushes a slice into level l, cascading 2x downsamples to the coarser levels.
+    fn push(
+        f: &std::fs::File,
+        path: &Path,
+        writers: &mut [LevelWriter],
+        l: usize,
+        slice: Vec<f64>,
+        dtype: DType,
+        buf: &mut Vec<u8>,
+    ) -> VolumeResult<()> {
+        let w = &mut writers[l];
+        if w.z >= w.dims[2] {
+            return Ok(());
+        }
+        buf.clear();
+        for &v in &slice {
+            encode(dtype, v, buf);
+        }
+        let slice_bytes = (w.dims[0] * w.dims[1] * dtype.size()) as u64;
+        f.write_all_at(buf, w.offset + w.z as u64 * slice_bytes)
+            .map_err(io_err(path))?;
+        w.z += 1;
+        if l + 1 >= writers.len() {
+            return Ok(());
+        }
+        let last = writers[l].z == writers[l].dims[2];
+        let pending = writers[l].pending.take();
+        let (a, b) = match pending {
+            None if !last => {
+                writers[l].pending = Some(slice);
+                return Ok(());
+            }
+            None => (slice.clone(), slice),
+            Some(p) => (p, slice),
+        };
+        let (d, nd) = (writers[l].dims, writers[l + 1].dims);
+        let mut down = Vec::with_capacity(nd[0] * nd[1]);
+        for j in 0..nd[1] {
+            for i in 0..nd[0] {
+                let mut s = 0.0;
+                for src in [&a, &b] {
+                    for dy in 0..2 {
+                        for dx in 0..2 {
+                            let x = (2 * i + dx).min(d[0] - 1);
+                            let y = (2 * j + dy).min(d[1] - 1);
+                            s += src[x + d[0] * y];
+                        }
+                    }
+                }
+                down.push(round_to(dtype, s / 8.0));
+            }
+        }
+        push(f, path, writers, l + 1, down, dtype, buf)
+    }
+    for z in 0..dims[2] {
+        if !next_slice(&mut slice)? {
+            return Err(invalid(
+                path,
+                format!("input ended after {z} of {} slices", dims[2]),
+            ));
+        }
+        if slice.len() != dims[0] * dims[1] {
+            return Err(invalid(path, "slice size mismatch"));
+        }
+        if let Some(i) = slice.iter().position(|v| !v.is_finite()) {
+            return Err(invalid(
+                path,
+                format!("voxel {} of slice {z} is NaN or infinite", i),
+            ));
+        }
+        for &v in &slice {
+            range.0 = range.0.min(v);
+            range.1 = range.1.max(v);
+        }
+        bricks.slice(z, dims, &slice);
+        cells.slice(z, dims, &slice);
+        push(
+            &f,
+            path,
+            &mut writers,
+            0,
+            std::mem::take(&mut slice),
+            dtype,
+            &mut buf,
+        )?;
+        progress(z + 1);
+    }
+    let table = |t: &RangeTable| -> Vec<u8> {
+        t.mm.iter()
+            .flat_map(|&(a, b)| a.to_le_bytes().into_iter().chain(b.to_le_bytes()))
+            .collect()
+    };
+    let bt = table(&bricks);
+    let ct = table(&cells);
+    f.write_all_at(&bt, off).map_err(io_err(path))?;
+    f.write_all_at(&ct, off + bt.len() as u64)
+        .map_err(io_err(path))?;
+    let header = CacheHeader {
+        dims,
+        spacing,
+        dtype,
+        brick,
+        apron,
+        range,
+        level_offsets: offsets,
+        brick_table: off,
+        cell_table: off + bt.len() as u64,
+    };
+    let mut line = format!("{MAGIC}\n{}\n", serde_json::to_string(&header).unwrap());
+    if line.len() as u64 > header_room {
+        return Err(invalid(path, "cache header too long"));
+    }
+    while (line.len() as u64) < header_room {
+        line.push(' ');
+    }
+    f.write_all_at(line.as_bytes(), 0).map_err(io_err(path))?;
+    let mut f = f;
+    f.flush().map_err(io_err(path))?;
+    Ok(header)
+}
+
+/// Reads a cache's header.
+pub fn read_header(path: &Path) -> VolumeResult<CacheHeader> {
+    let f = std::fs::File::open(path).map_err(io_err(path))?;
+    let mut r = std::io::BufReader::new(f);
+    let mut magic = String::new();
+    r.read_line(&mut magic).map_err(io_err(path))?;
+    if magic.trim_end() != MAGIC {
+        return Err(invalid(path, "not an rtvg brick cache (bad magic)"));
+    }
+    let mut json = String::new();
+    r.read_line(&mut json).map_err(io_err(path))?;
+    let h: CacheHeader = serde_json::from_str(json.trim())
+        .map_err(|e| invalid(path, format!("bad cache header: {e}")))?;
+    let len = r.get_mut().seek(SeekFrom::End(0)).map_err(io_err(path))?;
+    let cells = BrickLayout::new(h.dims, h.brick, h.apron);
+    let cg: usize = h
+        .dims
+        .iter()
+        .map(|d| d.div_ceil(SKIP_CELL.min(h.brick)))
+        .product();
+    let need = h.cell_table + (cg * 16) as u64;
+    if len < need || h.level_offsets.len() != cells.levels.len() {
+        return Err(invalid(
+            path,
+            format!("truncated or inconsistent cache: {len} bytes, header needs {need}"),
+        ));
+    }
+    Ok(h)
+}
+
+/// Bricks read from a cache file on demand.
+#[derive(Debug)]
+pub struct CacheBricks {
+    file: std::fs::File,
+    pub header: CacheHeader,
+    layout: BrickLayout,
+    cell: usize,
+    cell_grid: [usize; 3],
+    brick_mm: Vec<(f64, f64)>,
+    cell_mm: Vec<(f64, f64)>,
+}
+
+impl CacheBricks {
+    pub fn open(path: &Path) -> VolumeResult<CacheBricks> {
+        let header = read_header(path)?;
+        let mut file = std::fs::File::open(path).map_err(io_err(path))?;
+        let layout = BrickLayout::new(header.dims, header.brick, header.apron);
+        let cell = SKIP_CELL.min(header.brick);
+        let d = header.dims;
+        let cell_grid = [
+            d[0].div_ceil(cell),
+            d[1].div_ceil(cell),
+            d[2].div_ceil(cell),
+        ];
+        let read_table =
+            |file: &mut std::fs::File, off: u64, n: usize| -> VolumeResult<Vec<(f64, f64)>> {
+                let mut b = vec![0u8; n * 16];
+                file.seek(SeekFrom::Start(off)).map_err(io_err(path))?;
+                file.read_exact(&mut b).map_err(io_err(path))?;
+                Ok(b.chunks_exact(16)
+                    .map(|c| {
+                        let a = f64::from_le_bytes(c[0..8].try_into().unwrap());
+                        let z = f64::from_le_bytes(c[8..16].try_into().unwrap());
+                        (a, z)
+                    })
+                    .collect())
+            };
+        let brick_mm = read_table(&mut file, header.brick_table, layout.brick_count(0))?;
+        let cell_mm = read_table(&mut file, header.cell_table, cell_grid.iter().product())?;
+        Ok(CacheBricks {
+            file,
+            header,
+            layout,
+            cell,
+            cell_grid,
+            brick_mm,
+            cell_mm,
+        })
+    }
+
+    /// Level-l voxels of the box [lo, lo + n) (indices may lie outside the
+    /// level: they clamp to the edge), as f64, x fastest.
+    fn region(&self, l: usize, lo: [isize; 3], n: [usize; 3]) -> Vec<f64> {
+        let d = self.layout.levels[l].dims;
+        let sz = self.header.dtype.size();
+        let off = self.header.level_offsets[l];
+        let mut out = Vec::with_capacity(n[0] * n[1] * n[2]);
+        // Rows of the clamped x range are read once each.
+        let x0 = lo[0].clamp(0, d[0] as isize - 1) as usize;
+        let x1 = (lo[0] + n[0] as isize - 1).clamp(0, d[0] as isize - 1) as usize;
+        let mut row = vec![0u8; (x1 - x0 + 1) * sz];
+        for z in 0..n[2] {
+            let gz = (lo[2] + z as isize).clamp(0, d[2] as isize - 1) as usize;
+            for y in 0..n[1] {
+                let gy = (lo[1] + y as isize).clamp(0, d[1] as isize - 1) as usize;
+                let start = off + (((gz * d[1] + gy) * d[0] + x0) * sz) as u64;
+                if self.file.read_exact_at(&mut row, start).is_err() {
+                    row.iter_mut().for_each(|b| *b = 0);
+                }
+                for x in 0..n[0] {
+                    let gx = (lo[0] + x as isize).clamp(0, d[0] as isize - 1) as usize - x0;
+                    let c = &row[gx * sz..gx * sz + sz];
+                    out.push(match self.header.dtype {
+                        DType::U8 => c[0] as f64,
+                        DType::U16 => u16::from_le_bytes([c[0], c[1]]) as f64,
+                        DType::I16 => i16::from_le_bytes([c[0], c[1]]) as f64,
+                        DType::F32 => f32::from_le_bytes([c[0], c[1], c[2], c[3]]) as f64,
+                    });
+                }
+            }
+        }
+        out
+    }
+}
+
+impl BrickSource for CacheBricks {
+    fn layout(&self) -> &BrickLayout {
+        &self.layout
+    }
+    fn dtype(&self) -> DType {
+        self.header.dtype
+    }
+    fn brick_min_max(&self) -> &[(f64, f64)] {
+        &self.brick_mm
+    }
+    fn cell(&self) -> usize {
+        self.cell
+    }
+    fn cell_grid(&self) -> [usize; 3] {
+        self.cell_grid
+    }
+    fn cell_min_max(&self) -> &[(f64, f64)] {
+        &self.cell_mm
+    }
+    fn voxel(&self, l: usize, x: usize, y: usize, z: usize) -> f64 {
+        self.region(l, [x as isize, y as isize, z as isize], [1, 1, 1])[0]
+    }
+    fn brick_bytes(&self, l: usize, b: [usize; 3], out: &mut Vec<u8>) {
+        let s = self.layout.slot_edge();
+        let (bs, a) = (self.layout.brick as isize, self.layout.apron as isize);
+        let lo = [
+            b[0] as isize * bs - a,
+            b[1] as isize * bs - a,
+            b[2] as isize * bs - a,
+        ];
+        let v = self.region(l, lo, [s, s, s]);
+        out.clear();
+        for x in v {
+            encode(self.header.dtype, x, out);
+        }
+    }
+    fn gradient_bytes(&self, l: usize, b: [usize; 3], out: &mut Vec<u8>) -> f32 {
+        // Read the slot plus one voxel on every side once, then difference.
+        let s = self.layout.slot_edge();
+        let (bs, a) = (self.layout.brick as isize, self.layout.apron as isize);
+        let lo = [
+            b[0] as isize * bs - a - 1,
+            b[1] as isize * bs - a - 1,
+            b[2] as isize * bs - a - 1,
+        ];
+        let e = s + 2;
+        let v = self.region(l, lo, [e, e, e]);
+        let at = |x: usize, y: usize, z: usize| v[x + e * (y + e * z)];
+        let mut g = Vec::with_capacity(s * s * s);
+        let mut scale = 0f64;
+        for z in 1..=s {
+            for y in 1..=s {
+                for x in 1..=s {
+                    let c = [
+                        0.5 * (at(x + 1, y, z) - at(x - 1, y, z)),
+                        0.5 * (at(x, y + 1, z) - at(x, y - 1, z)),
+                        0.5 * (at(x, y, z + 1) - at(x, y, z - 1)),
+                    ];
+                    scale = scale.max(c[0].abs()).max(c[1].abs()).max(c[2].abs());
+                    g.push(c);
+                }
+            }
+        }
+        let scale = if scale > 0.0 { scale } else { 1.0 };
+        out.clear();
+        for c in g {
+            for k in c {
+                out.extend_from_slice(&((k / scale * 32767.0).round() as i16).to_le_bytes());
+            }
+            out.extend_from_slice(&0i16.to_le_bytes());
+        }
+        scale as f32
+    }
+}
+
+/// Converts `input` (any reader; NRRD and headerless raw stream slice by
+/// slice without loading the volume, other formats are loaded first) into a
+/// brick cache at `output`. `progress(done, total)` reports z slices.
+pub fn convert(
+    input: &Path,
+    output: &Path,
+    raw: Option<&super::RawSpec>,
+    brick: usize,
+    progress: &dyn Fn(usize, usize),
+) -> VolumeResult<CacheHeader> {
+    let ext = input
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    let apron = super::brick::DEFAULT_APRON;
+    let stream: Option<(super::nrrd::Stream, bool)> = match ext.as_str() {
+        "nrrd" | "nhdr" => Some((super::nrrd::open_stream(input)?, true)),
+        "mhd" | "mha" | "rtvgb" => None,
+        _ => super::raw::open_stream(input, raw)?.map(|s| (s, true)),
+    };
+    match stream {
+        Some((mut st, _)) => {
+            let (dims, dtype, be) = (st.dims, st.dtype, st.big_endian);
+            super::check_dims_streamed(input, dims)?;
+            let slice_bytes = dims[0] * dims[1] * dtype.size();
+            let mut bytes = vec![0u8; slice_bytes];
+            let mut z = 0usize;
+            let mut next = |out: &mut Vec<f64>| -> VolumeResult<bool> {
+                if z >= dims[2] {
+                    return Ok(false);
+                }
+                st.reader.read_exact(&mut bytes).map_err(|e| {
+                    invalid(
+                        input,
+                        format!(
+                            "data is truncated or corrupt at slice {z} of {}: {e}",
+                            dims[2]
+                        ),
+                    )
+                })?;
+                let v = super::VoxelData::from_bytes(dtype, &bytes, be);
+                out.clear();
+                out.extend((0..v.len()).map(|i| v.get(i)));
+                z += 1;
+                Ok(true)
+            };
+            write_cache(
+                output,
+                dims,
+                st.spacing,
+                dtype,
+                brick,
+                apron,
+                &mut next,
+                &|d| progress(d, dims[2]),
+            )
+        }
+        None => {
+            let v = super::Volume::open(input, raw)?;
+            let (dims, n) = (v.dims, v.dims[0] * v.dims[1]);
+            let mut z = 0usize;
+            let mut next = |out: &mut Vec<f64>| -> VolumeResult<bool> {
+                if z >= dims[2] {
+                    return Ok(false);
+                }
+                out.clear();
+                out.extend((0..n).map(|i| v.data.get(z * n + i)));
+                z += 1;
+                Ok(true)
+            };
+            write_cache(
+                output,
+                dims,
+                v.spacing,
+                v.dtype(),
+                brick,
+                apron,
+                &mut next,
+                &|d| progress(d, dims[2]),
+            )
+        }
+    }
+}
