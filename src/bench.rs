@@ -25,6 +25,9 @@ pub struct BenchOptions {
     pub renderer: RendererOptions,
     /// Keep the memory report of the last configuration.
     pub mem_report: bool,
+    /// Also run every configuration without empty-space skipping (the
+    /// plain bounding-box ray caster) for the side-by-side comparison.
+    pub compare_plain: bool,
 }
 
 impl Default for BenchOptions {
@@ -39,6 +42,7 @@ impl Default for BenchOptions {
             no_error: false,
             renderer: RendererOptions::default(),
             mem_report: false,
+            compare_plain: true,
         }
     }
 }
@@ -47,6 +51,10 @@ impl Default for BenchOptions {
 pub struct BenchRow {
     pub step: f64,
     pub preintegrated: bool,
+    /// Empty-space skipping on (false: plain bounding-box ray casting).
+    pub skipping: bool,
+    /// Samples the plain ray caster takes per sample taken here (1 = no gain).
+    pub effective_per_taken: f64,
     pub frame_ms: f64,
     pub raysetup_ms: f64,
     pub raycast_ms: f64,
@@ -132,19 +140,43 @@ pub fn run(
     } else {
         vec![false]
     };
-    let total = opts.steps.len() * modes.len();
+    let skips: Vec<bool> = if opts.compare_plain {
+        vec![true, false]
+    } else {
+        vec![true]
+    };
+    let total = opts.steps.len() * modes.len() * skips.len();
     let mut done = 0;
     for &step in &opts.steps {
         for &pre in &modes {
-            progress.config(
-                done,
-                total,
-                &format!("step {step}{}", if pre { " pre-integrated" } else { "" }),
-            );
-            let row = bench_one(&mut renderer, scene, opts, step, pre, ref_img.as_ref())?;
-            rows.push(row);
-            done += 1;
-            progress.config(done, total, "");
+            let mut pair = Vec::new();
+            for &skip in &skips {
+                progress.config(
+                    done,
+                    total,
+                    &format!(
+                        "step {step}{}{}",
+                        if pre { " pre-integrated" } else { "" },
+                        if skip { "" } else { " plain" }
+                    ),
+                );
+                pair.push(bench_one(
+                    &mut renderer,
+                    scene,
+                    opts,
+                    step,
+                    pre,
+                    skip,
+                    ref_img.as_ref(),
+                )?);
+                done += 1;
+                progress.config(done, total, "");
+            }
+            if pair.len() == 2 {
+                let plain = pair[1].samples_per_frame.max(1) as f64;
+                pair[0].effective_per_taken = plain / pair[0].samples_per_frame.max(1) as f64;
+            }
+            rows.extend(pair);
         }
     }
     Ok(BenchReport {
@@ -173,11 +205,13 @@ fn bench_one(
     opts: &BenchOptions,
     step: f64,
     pre: bool,
+    skip: bool,
     ref_img: Option<&reference::ReferenceImage>,
 ) -> GpuResult<BenchRow> {
     let mut settings = scene.settings.clone();
     settings.step = step;
     settings.preintegrated = pre;
+    settings.skipping = skip;
     let frame = |renderer: &mut Renderer, i: usize, split: bool| {
         let mut s = settings.clone();
         s.frame_index = i as u32;
@@ -240,6 +274,8 @@ fn bench_one(
     Ok(BenchRow {
         step,
         preintegrated: pre,
+        skipping: skip,
+        effective_per_taken: 1.0,
         frame_ms,
         raysetup_ms: median(&mut passes[0]),
         raycast_ms: median(&mut passes[1]),
@@ -281,12 +317,14 @@ impl BenchReport {
             self.bricks.resident,
             self.bricks.level
         );
-        s += "  step  preint  frame ms  setup ms  cast ms  tonemap ms  readback ms  Msamples/frame  Msamples/s      RMSE       max  PSNR dB  converge  upload MiB/frame\n";
+        s += "  step  preint  skip  eff/taken  frame ms  setup ms  cast ms  tonemap ms  readback ms  Msamples/frame  Msamples/s      RMSE       max  PSNR dB  converge  upload MiB/frame\n";
         for r in &self.rows {
             s += &format!(
-                "{:>6} {:>7} {:>9.1} {:>9.1} {:>8.1} {:>11.1} {:>12.1} {:>15.2} {:>11.1} {:>9.5} {:>9.4} {:>8.2} {:>9} {:>8.2} (max {:.2})\n",
+                "{:>6} {:>7} {:>5} {:>10.2} {:>9.1} {:>9.1} {:>8.1} {:>11.1} {:>12.1} {:>15.2} {:>11.1} {:>9.5} {:>9.4} {:>8.2} {:>9} {:>8.2} (max {:.2})\n",
                 r.step,
                 if r.preintegrated { "yes" } else { "no" },
+                if r.skipping { "yes" } else { "no" },
+                r.effective_per_taken,
                 r.frame_ms,
                 r.raysetup_ms,
                 r.raycast_ms,
@@ -307,17 +345,19 @@ impl BenchReport {
 
     pub fn csv(&self) -> String {
         let mut s = String::from(
-            "scene,device,width,height,step,preintegrated,frame_ms,raysetup_ms,raycast_ms,tonemap_ms,readback_ms,samples_per_frame,msamples_per_s,rmse,max_error,psnr_db,frames_to_converge,upload_bytes_median,upload_bytes_max\n",
+            "scene,device,width,height,step,preintegrated,skipping,effective_per_taken,frame_ms,raysetup_ms,raycast_ms,tonemap_ms,readback_ms,samples_per_frame,msamples_per_s,rmse,max_error,psnr_db,frames_to_converge,upload_bytes_median,upload_bytes_max\n",
         );
         for r in &self.rows {
             s += &format!(
-                "{},{},{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.3},{},{:.3},{:.6},{:.6},{:.3},{},{},{}\n",
+                "{},{},{},{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{},{:.3},{:.6},{:.6},{:.3},{},{},{}\n",
                 self.scene.replace(',', ";"),
                 self.device.replace(',', ";"),
                 self.width,
                 self.height,
                 r.step,
                 r.preintegrated,
+                r.skipping,
+                r.effective_per_taken,
                 r.frame_ms,
                 r.raysetup_ms,
                 r.raycast_ms,

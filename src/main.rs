@@ -154,6 +154,9 @@ enum Cmd {
         /// Timing only: skip the CPU reference and the error columns.
         #[arg(long)]
         no_error: bool,
+        /// Skip the plain (no empty-space skipping) comparison rows.
+        #[arg(long)]
+        no_plain: bool,
         /// Write the table as CSV here.
         #[arg(long)]
         csv: Option<PathBuf>,
@@ -695,6 +698,7 @@ fn run(cli: Cli) -> Result<()> {
             ref_stride,
             ref_field,
             no_error,
+            no_plain,
             csv,
             json,
             mem_report,
@@ -723,6 +727,7 @@ fn run(cli: Cli) -> Result<()> {
                     ..Default::default()
                 },
                 no_error,
+                compare_plain: !no_plain,
                 renderer: over.renderer(),
                 mem_report: mem_report.is_some(),
                 ..Default::default()

@@ -168,8 +168,19 @@ fn bench_prints_table_and_csv() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(s.contains("RMSE") && s.contains("PSNR"), "{s}");
     let c = std::fs::read_to_string(&csv).unwrap();
-    // Header + 2 steps x (point, pre-integrated).
-    assert_eq!(c.lines().count(), 5, "{c}");
+    // Header + 2 steps x (point, pre-integrated) x (skipping, plain).
+    assert_eq!(c.lines().count(), 9, "{c}");
+    // Skipping drops only transparent samples: the same error as plain.
+    let rows: Vec<Vec<&str>> = c.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    for pair in rows.chunks(2) {
+        assert_eq!(pair[0][6], "true");
+        assert_eq!(pair[1][6], "false");
+        let (a, b): (f64, f64) = (pair[0][15].parse().unwrap(), pair[1][15].parse().unwrap());
+        assert!(
+            (a - b).abs() < 1e-4,
+            "skipping changed the error: {a} vs {b}"
+        );
+    }
 }
 
 #[test]

@@ -125,6 +125,9 @@ pub struct RenderSettings {
     /// Out of core: test brick boxes against this frame's opaque depth with
     /// occlusion queries; hidden bricks are not requested and are evicted first.
     pub occlusion_culling: bool,
+    /// Empty-space skipping (TF classification of bricks and cells). Off:
+    /// the plain bounding-box ray caster, every sample taken.
+    pub skipping: bool,
 }
 
 impl Default for RenderSettings {
@@ -149,6 +152,7 @@ impl Default for RenderSettings {
             lod_bias: 0.0,
             gradients: Gradients::Precomputed,
             occlusion_culling: true,
+            skipping: true,
         }
     }
 }
@@ -929,7 +933,7 @@ impl Renderer {
         key.grad_pool = key.shading && s.gradients == Gradients::Precomputed;
         self.residency.set_gradients(key.grad_pool)?;
         self.residency
-            .classify(f.volume, f.tf, f.value_map, s.blend)?;
+            .classify(f.volume, f.tf, f.value_map, s.blend, s.skipping)?;
         key.feedback = self.residency.classification.out_of_core;
         if self.boxes_generation != self.residency.generation {
             let data: Vec<f32> = self.residency.boxes.iter().flatten().cloned().collect();

@@ -132,7 +132,7 @@ pub struct Residency {
     pub classification: Classification,
     pub uploaded_bytes: u64,
     pub last_upload_bytes: u64,
-    classified_for: Option<(TransferFunction, ValueMap, BlendMode)>,
+    classified_for: Option<(TransferFunction, ValueMap, BlendMode, bool)>,
     /// Incremented by every classification that changed the index.
     pub generation: u64,
     /// Bricks evicted from the pool to make room.
@@ -368,8 +368,9 @@ impl Residency {
         tf: &TransferFunction,
         vm: ValueMap,
         blend: BlendMode,
+        skipping: bool,
     ) -> GpuResult<()> {
-        let key = (tf.clone(), vm, blend);
+        let key = (tf.clone(), vm, blend, skipping);
         if self.classified_for.as_ref() == Some(&key) {
             self.last_upload_bytes = 0;
             return Ok(());
@@ -381,7 +382,11 @@ impl Residency {
             let (a, b) = (phys(mn), phys(mx));
             // MIP takes the maximum along the ray before the TF: every brick
             // can hold it, so MIP skips nothing.
-            self.active[i] = blend == BlendMode::Mip || max_opacity(tf, a.min(b), a.max(b)) > 0.0;
+            // MIP takes the maximum along the ray before the TF, and without
+            // skipping (the plain bounding-box ray caster, for comparison)
+            // every brick is sampled.
+            self.active[i] =
+                !skipping || blend == BlendMode::Mip || max_opacity(tf, a.min(b), a.max(b)) > 0.0;
             self.constant[i] = (mn == mx).then_some(mn as f32);
         }
         let top = layout.levels.len() - 1;
@@ -476,7 +481,9 @@ impl Residency {
             .iter()
             .flat_map(|&(mn, mx)| {
                 let (a, b) = (phys(mn), phys(mx));
-                let on = blend == BlendMode::Mip || max_opacity(tf, a.min(b), a.max(b)) > 0.0;
+                let on = !skipping
+                    || blend == BlendMode::Mip
+                    || max_opacity(tf, a.min(b), a.max(b)) > 0.0;
                 (on as u32).to_le_bytes()
             })
             .collect();
