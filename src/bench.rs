@@ -265,7 +265,15 @@ fn bench_one(
     let mut passes: [Vec<f64>; 4] = Default::default();
     for i in 0..opts.frames.clamp(1, 3) {
         let out = frame(renderer, i, true)?;
-        for (k, (_, t)) in out.pass_ms.iter().enumerate().take(4) {
+        // By name: out of core the split frame also has an occlusion pass.
+        for (name, t) in &out.pass_ms {
+            let k = match name.as_str() {
+                "ray setup" => 0,
+                "ray cast" => 1,
+                "tone map" => 2,
+                "readback" => 3,
+                _ => continue,
+            };
             passes[k].push(*t);
         }
     }
