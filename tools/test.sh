@@ -10,5 +10,14 @@ export PATH="$HOME/.cargo/bin:$PATH"
 export RUST_TEST_THREADS="${RUST_TEST_THREADS:-2}"
 start=$(date +%s)
 cargo build --release --locked --all-targets
-cargo test --release --locked
+log="$(mktemp)"
+set +e
+cargo test --release --locked 2>&1 | tee "$log"
+status=${PIPESTATUS[0]}
+set -e
+passed=$(awk '/^test result:/ { for (i = 1; i <= NF; i++) if ($(i+1) ~ /^passed/) s += $i } END { print s + 0 }' "$log")
+failed=$(awk '/^test result:/ { for (i = 1; i <= NF; i++) if ($(i+1) ~ /^failed/) s += $i } END { print s + 0 }' "$log")
+rm -f "$log"
 echo "tools/test.sh: suite finished in $(( $(date +%s) - start )) s"
+echo "${passed:-0} passed, ${failed:-0} failed"
+exit "$status"
