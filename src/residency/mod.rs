@@ -94,7 +94,7 @@ impl FeedbackStats {
 pub struct Residency {
     gpu: Gpu,
     /// Where bricks come from (in-memory pyramid or a generated field).
-    pub source: Box<dyn BrickSource>,
+    pub source: std::sync::Arc<dyn BrickSource>,
     pub pool: Buffer,
     pub index: Buffer,
     pub index_values: Buffer,
@@ -139,39 +139,6 @@ pub struct Residency {
     pub evictions: u64,
 }
 
-/// A brick cache shared with the `Volume` that opened it.
-struct SharedCache(std::sync::Arc<crate::volume::cache::CacheBricks>);
-
-impl BrickSource for SharedCache {
-    fn layout(&self) -> &BrickLayout {
-        self.0.layout()
-    }
-    fn dtype(&self) -> crate::volume::DType {
-        self.0.dtype()
-    }
-    fn brick_min_max(&self) -> &[(f64, f64)] {
-        self.0.brick_min_max()
-    }
-    fn cell(&self) -> usize {
-        self.0.cell()
-    }
-    fn cell_grid(&self) -> [usize; 3] {
-        self.0.cell_grid()
-    }
-    fn cell_min_max(&self) -> &[(f64, f64)] {
-        self.0.cell_min_max()
-    }
-    fn voxel(&self, l: usize, x: usize, y: usize, z: usize) -> f64 {
-        self.0.voxel(l, x, y, z)
-    }
-    fn brick_bytes(&self, l: usize, b: [usize; 3], out: &mut Vec<u8>) {
-        self.0.brick_bytes(l, b, out)
-    }
-    fn gradient_bytes(&self, l: usize, b: [usize; 3], out: &mut Vec<u8>) -> f32 {
-        self.0.gradient_bytes(l, b, out)
-    }
-}
-
 /// Picks the brick edge: 32, or the volume's largest dimension rounded up
 /// to a power of two if smaller (at least 4). Measured on bonsai (512x512,
 /// step 0.5, unshaded, lavapipe, skipping by 8^3 cells): bricks of 8 / 16 /
@@ -203,9 +170,9 @@ impl Residency {
     /// until `classify`.
     pub fn new(gpu: &Gpu, volume: &Volume, brick: usize, budget: u64) -> GpuResult<Self> {
         let apron = crate::volume::brick::DEFAULT_APRON;
-        let source: Box<dyn BrickSource> = match (&volume.cache, &volume.analytic) {
+        let source: std::sync::Arc<dyn BrickSource> = match (&volume.cache, &volume.analytic) {
             // A cache keeps its own brick size: bricks are read from disk.
-            (Some(c), _) => Box::new(SharedCache(c.clone())),
+            (Some(c), _) => c.clone(),
             // A virtual generated volume has no voxels in memory: its bricks
             // are evaluated from the field when uploaded.
             (None, Some(g)) if volume.is_virtual() => Box::new(

@@ -6,7 +6,7 @@
 use super::{
     check_dims, invalid, io_err, read_exact_named, DType, Volume, VolumeResult, VoxelData,
 };
-use std::io::{Read, Seek, SeekFrom};
+use std::io::{Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 /// How to interpret a headerless file.
@@ -89,55 +89,19 @@ pub fn open_stream(
 }
 
 pub fn read(path: &Path, spec: Option<&RawSpec>) -> VolumeResult<Volume> {
-    let owned;
-    let spec = match spec {
-        Some(s) => s,
-        None => {
-            let sc = sidecar(path).ok_or_else(|| {
-                invalid(
-                    path,
-                    "unknown format: not .nrrd/.nhdr/.mhd/.mha and no JSON sidecar (FILE.json) found; \
-                     give --dims X,Y,Z --dtype u8|u16|i16|f32 for a headerless raw file",
-                )
-            })?;
-            let text = std::fs::read_to_string(&sc).map_err(io_err(&sc))?;
-            owned = serde_json::from_str::<RawSpec>(&text)
-                .map_err(|e| invalid(&sc, format!("bad raw sidecar: {e}")))?;
-            &owned
-        }
-    };
-    let big = match spec.endian.to_ascii_lowercase().as_str() {
-        "little" => false,
-        "big" => true,
-        e => {
-            return Err(invalid(
-                path,
-                format!("endian '{e}' must be 'little' or 'big'"),
-            ))
-        }
-    };
-    let n = check_dims(path, spec.dims, spec.dtype)?;
-    let nbytes = n * spec.dtype.size();
-    let mut f = std::fs::File::open(path).map_err(io_err(path))?;
-    let len = f.metadata().map_err(io_err(path))?.len();
-    if len != spec.offset + nbytes as u64 {
-        return Err(invalid(
+    let mut st = open_stream(path, spec)?.ok_or_else(|| {
+        invalid(
             path,
-            format!(
-                "size mismatch: {:?} {} at offset {} needs {} bytes, the file has {len}",
-                spec.dims,
-                spec.dtype,
-                spec.offset,
-                spec.offset + nbytes as u64
-            ),
-        ));
-    }
-    f.seek(SeekFrom::Start(spec.offset)).map_err(io_err(path))?;
-    let bytes = read_exact_named(path, &mut (&mut f as &mut dyn Read), nbytes)?;
+            "unknown format: not .nrrd/.nhdr/.mhd/.mha/.rtvgb and no JSON sidecar (FILE.json) found; \
+             give --dims X,Y,Z --dtype u8|u16|i16|f32 for a headerless raw file",
+        )
+    })?;
+    let nbytes = check_dims(path, st.dims, st.dtype)? * st.dtype.size();
+    let bytes = read_exact_named(path, &mut st.reader, nbytes)?;
     Volume::new(
         path,
-        spec.dims,
-        spec.spacing,
-        VoxelData::from_bytes(spec.dtype, &bytes, big),
+        st.dims,
+        st.spacing,
+        VoxelData::from_bytes(st.dtype, &bytes, st.big_endian),
     )
 }
