@@ -175,10 +175,10 @@ impl Residency {
             (Some(c), _) => c.clone(),
             // A virtual generated volume has no voxels in memory: its bricks
             // are evaluated from the field when uploaded.
-            (None, Some(g)) if volume.is_virtual() => Box::new(
+            (None, Some(g)) if volume.is_virtual() => std::sync::Arc::new(
                 crate::volume::generate::GeneratedBricks::new(*g, brick, apron),
             ),
-            _ => Box::new(Pyramid::build(volume, brick, apron)),
+            _ => std::sync::Arc::new(Pyramid::build(volume, brick, apron)),
         };
         let layout = source.layout();
         let slot_bytes = layout.slot_voxels() * source.dtype().size();
