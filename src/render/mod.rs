@@ -1051,21 +1051,6 @@ impl Renderer {
         let ts = &mut self.timestamps;
         let boxes = self.box_count;
         let (w, h) = (s.width, s.height);
-        let area = vk::Rect2D {
-            offset: vk::Offset2D { x: 0, y: 0 },
-            extent: vk::Extent2D {
-                width: w,
-                height: h,
-            },
-        };
-        let viewport = vk::Viewport {
-            x: 0.0,
-            y: 0.0,
-            width: w as f32,
-            height: h as f32,
-            min_depth: 0.0,
-            max_depth: 1.0,
-        };
         use vk::AccessFlags2 as A;
         use vk::PipelineStageFlags2 as S;
 
@@ -1095,35 +1080,14 @@ impl Renderer {
             };
             depth_barrier(cmd);
             let begin = |cmd, color: &Image, clear_depth: f32| {
-                let ca = [vk::RenderingAttachmentInfo::default()
-                    .image_view(color.view)
-                    .image_layout(vk::ImageLayout::GENERAL)
-                    .load_op(vk::AttachmentLoadOp::CLEAR)
-                    .store_op(vk::AttachmentStoreOp::STORE)
-                    .clear_value(vk::ClearValue {
-                        color: vk::ClearColorValue { float32: [0.0; 4] },
-                    })];
-                let da = vk::RenderingAttachmentInfo::default()
-                    .image_view(t.depth.view)
-                    .image_layout(vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL)
-                    .load_op(vk::AttachmentLoadOp::CLEAR)
-                    .store_op(vk::AttachmentStoreOp::DONT_CARE)
-                    .clear_value(vk::ClearValue {
-                        depth_stencil: vk::ClearDepthStencilValue {
-                            depth: clear_depth,
-                            stencil: 0,
-                        },
-                    });
-                d.cmd_begin_rendering(
+                begin_pass(
+                    d,
                     cmd,
-                    &vk::RenderingInfo::default()
-                        .render_area(area)
-                        .layer_count(1)
-                        .color_attachments(&ca)
-                        .depth_attachment(&da),
-                );
-                d.cmd_set_viewport(cmd, 0, &[viewport]);
-                d.cmd_set_scissor(cmd, 0, &[area]);
+                    w,
+                    h,
+                    Some((color, true)),
+                    Some((&t.depth, clear_depth)),
+                )
             };
             // Ray start position image (lecture: "Moving Into The Volume (2)"):
             // 1. the whole near plane, 2. nearest back faces into depth only,
@@ -1210,20 +1174,7 @@ impl Renderer {
                     (S::COMPUTE_SHADER, A::SHADER_STORAGE_WRITE)
                 }
                 RaycastStage::Fragment => {
-                    let ca = [vk::RenderingAttachmentInfo::default()
-                        .image_view(t.compositing.view)
-                        .image_layout(vk::ImageLayout::GENERAL)
-                        .load_op(vk::AttachmentLoadOp::DONT_CARE)
-                        .store_op(vk::AttachmentStoreOp::STORE)];
-                    d.cmd_begin_rendering(
-                        cmd,
-                        &vk::RenderingInfo::default()
-                            .render_area(area)
-                            .layer_count(1)
-                            .color_attachments(&ca),
-                    );
-                    d.cmd_set_viewport(cmd, 0, &[viewport]);
-                    d.cmd_set_scissor(cmd, 0, &[area]);
+                    begin_pass(d, cmd, w, h, Some((&t.compositing, false)), None);
                     raycast.bind(cmd);
                     d.cmd_draw(cmd, 3, 1, 0, 0);
                     d.cmd_end_rendering(cmd);
@@ -1314,26 +1265,7 @@ impl Renderer {
                 S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
                 A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
             );
-            let da = vk::RenderingAttachmentInfo::default()
-                .image_view(t.depth.view)
-                .image_layout(vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL)
-                .load_op(vk::AttachmentLoadOp::CLEAR)
-                .store_op(vk::AttachmentStoreOp::DONT_CARE)
-                .clear_value(vk::ClearValue {
-                    depth_stencil: vk::ClearDepthStencilValue {
-                        depth: 1.0,
-                        stencil: 0,
-                    },
-                });
-            d.cmd_begin_rendering(
-                cmd,
-                &vk::RenderingInfo::default()
-                    .render_area(area)
-                    .layer_count(1)
-                    .depth_attachment(&da),
-            );
-            d.cmd_set_viewport(cmd, 0, &[viewport]);
-            d.cmd_set_scissor(cmd, 0, &[area]);
+            begin_pass(d, cmd, w, h, None, Some((&t.depth, 1.0)));
             o.depth.bind(cmd);
             d.cmd_draw(cmd, 3, 1, 0, 0);
             o.boxes.bind(cmd);
@@ -1466,6 +1398,72 @@ impl Renderer {
         }
         v
     }
+}
+
+/// Begins dynamic rendering over the whole image with an optional colour
+/// target (cleared to zero, or left undefined when every pixel is written)
+/// and an optional depth target cleared to `depth`, and sets the viewport
+/// and scissor to the image.
+unsafe fn begin_pass(
+    d: &ash::Device,
+    cmd: vk::CommandBuffer,
+    width: u32,
+    height: u32,
+    color: Option<(&Image, bool)>,
+    depth: Option<(&Image, f32)>,
+) {
+    let area = vk::Rect2D {
+        offset: vk::Offset2D { x: 0, y: 0 },
+        extent: vk::Extent2D { width, height },
+    };
+    let ca: Vec<_> = color
+        .iter()
+        .map(|(img, clear)| {
+            vk::RenderingAttachmentInfo::default()
+                .image_view(img.view)
+                .image_layout(vk::ImageLayout::GENERAL)
+                .load_op(if *clear {
+                    vk::AttachmentLoadOp::CLEAR
+                } else {
+                    vk::AttachmentLoadOp::DONT_CARE
+                })
+                .store_op(vk::AttachmentStoreOp::STORE)
+                .clear_value(vk::ClearValue {
+                    color: vk::ClearColorValue { float32: [0.0; 4] },
+                })
+        })
+        .collect();
+    let da = depth.map(|(img, value)| {
+        vk::RenderingAttachmentInfo::default()
+            .image_view(img.view)
+            .image_layout(vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL)
+            .load_op(vk::AttachmentLoadOp::CLEAR)
+            .store_op(vk::AttachmentStoreOp::DONT_CARE)
+            .clear_value(vk::ClearValue {
+                depth_stencil: vk::ClearDepthStencilValue {
+                    depth: value,
+                    stencil: 0,
+                },
+            })
+    });
+    let mut info = vk::RenderingInfo::default()
+        .render_area(area)
+        .layer_count(1)
+        .color_attachments(&ca);
+    if let Some(da) = da.as_ref() {
+        info = info.depth_attachment(da);
+    }
+    d.cmd_begin_rendering(cmd, &info);
+    let viewport = vk::Viewport {
+        x: 0.0,
+        y: 0.0,
+        width: width as f32,
+        height: height as f32,
+        min_depth: 0.0,
+        max_depth: 1.0,
+    };
+    d.cmd_set_viewport(cmd, 0, &[viewport]);
+    d.cmd_set_scissor(cmd, 0, &[area]);
 }
 
 pub(crate) fn f32_bytes(v: &[f32]) -> Vec<u8> {
