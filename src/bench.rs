@@ -384,3 +384,187 @@ impl BenchReport {
         s
     }
 }
+
+/// `rtvg bench-storage`: the plain ray caster with the volume in a storage
+/// buffer (filtered by hand) against a sampled 3D image (filtered by the
+/// sampler), alternating `frames` runs of each. Returns (variant, median ms)
+/// and the largest difference between their images (the sampler's filter
+/// weight precision).
+pub fn storage_bench(
+    gpu: &Gpu,
+    scene: &Scene,
+    frames: usize,
+) -> anyhow::Result<(Vec<(String, f64)>, f64)> {
+    use crate::gpu::{Bind, BindingKind as BK, Buffer, Image3D, Pipeline, Sampler};
+    use ash::vk;
+    use gpu_allocator::MemoryLocation;
+    let v = &scene.volume;
+    let crate::volume::VoxelData::U8(bytes) = &v.data else {
+        anyhow::bail!(
+            "{}: bench-storage measures u8 volumes (this one is {})",
+            v.name,
+            v.dtype()
+        );
+    };
+    let s = &scene.settings;
+    let mut words = bytes.clone();
+    while words.len() % 4 != 0 {
+        words.push(0);
+    }
+    let vox = Buffer::upload(
+        gpu,
+        "bench_voxels",
+        &words,
+        vk::BufferUsageFlags::STORAGE_BUFFER,
+    )?;
+    let dims = [v.dims[0] as u32, v.dims[1] as u32, v.dims[2] as u32];
+    let tex = Image3D::upload(
+        gpu,
+        "bench_volume_texture",
+        dims,
+        vk::Format::R8_UNORM,
+        bytes,
+    )?;
+    let sampler = Sampler::linear_clamp(gpu, "bench_sampler")?;
+    let h = s.step_world(v);
+    let unit = s.unit(v);
+    // Raw values are the TF's data values here (value map not applied).
+    let domain = scene.tf.domain();
+    let n = 4096;
+    let table: Vec<f32> = scene
+        .tf
+        .table(n, domain)
+        .into_iter()
+        .flat_map(|e| {
+            [
+                e[0],
+                e[1],
+                e[2],
+                crate::tf::correct_opacity(e[3] as f64, h, unit) as f32,
+            ]
+        })
+        .collect();
+    let tf = Buffer::upload(
+        gpu,
+        "bench_tf",
+        &crate::render::f32_bytes(&table),
+        vk::BufferUsageFlags::STORAGE_BUFFER,
+    )?;
+    let px = (s.width * s.height) as u64;
+    let out = Buffer::new(
+        gpu,
+        "bench_out",
+        px * 16,
+        vk::BufferUsageFlags::STORAGE_BUFFER,
+        MemoryLocation::GpuToCpu,
+    )?;
+    let mut ubo = Buffer::new(
+        gpu,
+        "bench_params",
+        160,
+        vk::BufferUsageFlags::UNIFORM_BUFFER,
+        MemoryLocation::CpuToGpu,
+    )?;
+    let cam = &scene.camera;
+    let (r, u, f) = cam.basis();
+    let tn = (0.5 * cam.fov_y.to_radians()).tan();
+    let aspect = s.width as f64 / s.height as f64;
+    let (lo, hi) = (v.box_min(), v.box_max());
+    let mut p: Vec<u8> = Vec::new();
+    let mut v4 = |a: [f64; 4]| p.extend(a.iter().flat_map(|x| (*x as f32).to_le_bytes()));
+    v4([cam.eye.x, cam.eye.y, cam.eye.z, 0.0]);
+    v4([r.x * tn * aspect, r.y * tn * aspect, r.z * tn * aspect, 0.0]);
+    v4([u.x * tn, u.y * tn, u.z * tn, 0.0]);
+    v4([f.x, f.y, f.z, cam.near]);
+    v4([lo.x, lo.y, lo.z, 0.0]);
+    v4([hi.x, hi.y, hi.z, 0.0]);
+    v4([v.spacing[0], v.spacing[1], v.spacing[2], 0.0]);
+    for d in dims {
+        p.extend_from_slice(&d.to_le_bytes());
+    }
+    p.extend_from_slice(&0u32.to_le_bytes());
+    p.extend(
+        [domain.0, 1.0 / (domain.1 - domain.0), n as f64, h]
+            .iter()
+            .flat_map(|x| (*x as f32).to_le_bytes()),
+    );
+    for x in [s.width, s.height, 0, 0] {
+        p.extend_from_slice(&x.to_le_bytes());
+    }
+    ubo.write(0, &p)?;
+    let kinds = [
+        BK::UniformBuffer,
+        BK::StorageBuffer,
+        BK::SampledImage,
+        BK::StorageBuffer,
+        BK::StorageBuffer,
+    ];
+    let names = [
+        "storage buffer, trilinear by hand",
+        "sampled 3D image, sampler trilinear",
+    ];
+    let pipes: Vec<Pipeline> = (0..2u32)
+        .map(|k| {
+            Pipeline::compute(
+                gpu,
+                names[k as usize],
+                crate::shaders::BENCH_STORAGE_COMP,
+                &kinds,
+                &[(0, k)],
+            )
+        })
+        .collect::<Result<_, _>>()?;
+    for pl in &pipes {
+        pl.bind_resources(&[
+            Bind::Buffer(&ubo),
+            Bind::Buffer(&vox),
+            Bind::Sampled(&tex, &sampler),
+            Bind::Buffer(&tf),
+            Bind::Buffer(&out),
+        ]);
+    }
+    let groups = (s.width.div_ceil(8), s.height.div_ceil(8));
+    let run = |pl: &Pipeline| -> crate::gpu::GpuResult<(f64, Vec<[f32; 4]>)> {
+        let dt = gpu.submit("bench-storage ray cast", |cmd| unsafe {
+            pl.bind(cmd);
+            gpu.device.cmd_dispatch(cmd, groups.0, groups.1, 1);
+            crate::gpu::memory_barrier(
+                gpu,
+                cmd,
+                vk::PipelineStageFlags2::COMPUTE_SHADER,
+                vk::AccessFlags2::SHADER_STORAGE_WRITE,
+                vk::PipelineStageFlags2::HOST,
+                vk::AccessFlags2::HOST_READ,
+            );
+        })?;
+        let img = out
+            .read()?
+            .chunks_exact(16)
+            .map(|c| {
+                let g = |k: usize| {
+                    f32::from_le_bytes([c[4 * k], c[4 * k + 1], c[4 * k + 2], c[4 * k + 3]])
+                };
+                [g(0), g(1), g(2), g(3)]
+            })
+            .collect();
+        Ok((dt.as_secs_f64() * 1e3, img))
+    };
+    // Warm-up (pipelines compile at the first dispatch), then alternate.
+    let a0 = run(&pipes[0])?.1;
+    let b0 = run(&pipes[1])?.1;
+    let diff = a0
+        .iter()
+        .zip(&b0)
+        .flat_map(|(x, y)| (0..4).map(move |i| (x[i] - y[i]).abs() as f64))
+        .fold(0.0, f64::max);
+    let mut times = [Vec::new(), Vec::new()];
+    for _ in 0..frames.max(1) {
+        for k in 0..2 {
+            times[k].push(run(&pipes[k])?.0);
+        }
+    }
+    let res = (0..2)
+        .map(|k| (names[k].to_string(), median(&mut times[k])))
+        .collect();
+    Ok((res, diff))
+}

@@ -183,6 +183,16 @@ enum Cmd {
         #[command(flatten)]
         over: Overrides,
     },
+    /// Measure volume storage on this device: storage buffer + trilinear by
+    /// hand (rtvg's choice) vs sampled 3D image + sampler trilinear (u8 volumes).
+    BenchStorage {
+        scene: Option<PathBuf>,
+        /// Timed runs of each variant (alternating).
+        #[arg(long, default_value_t = 5)]
+        frames: usize,
+        #[command(flatten)]
+        over: Overrides,
+    },
     /// Print a volume's dims, type, spacing, value range and histogram.
     Info {
         volume: PathBuf,
@@ -541,6 +551,24 @@ fn run(cli: Cli) -> Result<()> {
                 output.display()
             );
             Ok(())
+        }
+        Cmd::BenchStorage {
+            scene,
+            frames,
+            over,
+        } => {
+            let scene = load_scene(scene.as_deref(), &over)?;
+            let gpu = gpu_from(&cli.gpu)?;
+            let (rows, diff) = bench::storage_bench(&gpu, &scene, frames)?;
+            println!(
+                "volume storage on {} ({}x{}, step {} voxel, unshaded, no skipping, medians of {frames} alternating runs):",
+                gpu.device_name, scene.settings.width, scene.settings.height, scene.settings.step
+            );
+            for (name, ms) in &rows {
+                println!("  {name:40} {ms:8.1} ms per frame");
+            }
+            println!("  largest difference between the two images: {diff:.5} (linear RGBA)");
+            finish(gpu)
         }
         Cmd::Mem {
             scene,

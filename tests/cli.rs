@@ -275,3 +275,57 @@ fn mem_camera_path_writes_series_and_plot() {
     let img = image::open(&png).unwrap();
     assert!(img.width() > 100 && img.height() > 100);
 }
+
+#[test]
+fn bench_storage_compares_buffer_and_sampled_image() {
+    // A u8 volume (the sampled-image path is u8 only), under validation.
+    let nrrd = tmp("u8.nrrd");
+    let g = rtvg::volume::Generated {
+        kind: rtvg::volume::GeneratedKind::MarschnerLobb,
+        dims: [24, 20, 16],
+        spacing: [1.0; 3],
+    }
+    .build()
+    .unwrap();
+    let rtvg::volume::VoxelData::F32(f) = &g.data else {
+        unreachable!()
+    };
+    let data = rtvg::volume::VoxelData::U8(f.iter().map(|x| (x * 255.0).round() as u8).collect());
+    rtvg::volume::Volume::new(&nrrd, g.dims, g.spacing, data)
+        .unwrap()
+        .write_nrrd(&nrrd, false)
+        .unwrap();
+    let scene = tmp("u8.toml");
+    std::fs::write(
+        &scene,
+        "[volume]\nfile = \"u8.nrrd\"\n[render]\nwidth = 32\nheight = 32\n",
+    )
+    .unwrap();
+    let o = rtvg()
+        .args(["bench-storage", "--frames", "1"])
+        .arg(&scene)
+        .output()
+        .unwrap();
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        s.contains("storage buffer")
+            && s.contains("sampled 3D image")
+            && s.contains("largest difference"),
+        "{s}"
+    );
+    let diff: f64 = s
+        .lines()
+        .find(|l| l.contains("largest difference"))
+        .unwrap()
+        .split_whitespace()
+        .rev()
+        .nth(2)
+        .unwrap()
+        .parse()
+        .unwrap();
+    // The sampler's 8-bit filter weights: at most 1/256 of the value range
+    // per lookup, amplified by compositing; the images must still agree
+    // roughly (a wrong texture coordinate convention would not).
+    assert!(diff < 0.1, "buffer and image disagree by {diff}");
+}

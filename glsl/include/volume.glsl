@@ -4,9 +4,15 @@
 // every side) packed in 32-bit words (u8: 4 per word, u16/i16: 2, f32: 1).
 // The index holds one entry per virtual brick of the finest level: the pool
 // slot and pyramid level representing it, or EMPTY (skip), or CONST.
-// Filtering is trilinear by hand in f32: exact weights (lavapipe filters
-// unorm8 textures with 8-bit weights) and faster on lavapipe than a sampled
-// 3D image (423 vs 451 ms per 512x512 frame of a 256^3 u8 volume, compute).
+// Filtering is trilinear by hand in f32, for exact weights: lavapipe's
+// sampler filters unorm8 textures with 8-bit weights. Measured with
+// `rtvg bench-storage` (bonsai, 512x512, step 0.5, plain ray caster,
+// alternating): sampled 3D image 958-992 ms vs storage buffer 1015-1072 ms
+// per frame, 3-7% faster, but the two images differ by up to 0.030 in linear
+// RGBA, ten times rtvg's whole error at that step (RMSE 0.0034): accuracy
+// wins here. (The project's lavapipe notes had measured the buffer faster,
+// 423 vs 451 ms, on another volume.) On real GPUs, whose samplers are fast,
+// run `rtvg bench-storage` to see the trade.
 // Conventions: cell-centred voxels, clamp to the edge voxels (the aprons
 // outside the volume repeat the edge voxels).
 

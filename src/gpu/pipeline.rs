@@ -10,12 +10,15 @@ pub enum BindingKind {
     StorageBuffer,
     UniformBuffer,
     StorageImage,
+    /// A sampled image with its sampler (combined image sampler).
+    SampledImage,
 }
 
 /// A resource bound to a binding.
 pub enum Bind<'a> {
     Buffer(&'a Buffer),
     Image(&'a Image),
+    Sampled(&'a super::Image3D, &'a super::Sampler),
 }
 
 /// A specialization constant: (constant_id, 32-bit value).
@@ -51,6 +54,7 @@ fn descriptor_type(k: BindingKind) -> vk::DescriptorType {
         BindingKind::StorageBuffer => vk::DescriptorType::STORAGE_BUFFER,
         BindingKind::UniformBuffer => vk::DescriptorType::UNIFORM_BUFFER,
         BindingKind::StorageImage => vk::DescriptorType::STORAGE_IMAGE,
+        BindingKind::SampledImage => vk::DescriptorType::COMBINED_IMAGE_SAMPLER,
     }
 }
 
@@ -385,6 +389,11 @@ impl Pipeline {
                     image_view: img.view,
                     image_layout: vk::ImageLayout::GENERAL,
                 }]),
+                Bind::Sampled(img, smp) => img_infos.push([vk::DescriptorImageInfo {
+                    sampler: smp.raw,
+                    image_view: img.view,
+                    image_layout: vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+                }]),
             }
         }
         let (mut bi, mut ii) = (0, 0);
@@ -407,7 +416,16 @@ impl Pipeline {
                 Bind::Image(_) => {
                     assert!(
                         k == BindingKind::StorageImage,
-                        "pipeline '{}': binding {i} wants a buffer",
+                        "pipeline '{}': binding {i} wants a storage image",
+                        self.name
+                    );
+                    ii += 1;
+                    w.image_info(&img_infos[ii - 1])
+                }
+                Bind::Sampled(..) => {
+                    assert!(
+                        k == BindingKind::SampledImage,
+                        "pipeline '{}': binding {i} wants a sampled image",
                         self.name
                     );
                     ii += 1;

@@ -383,3 +383,219 @@ pub fn memory_barrier(
             .cmd_pipeline_barrier2(cmd, &vk::DependencyInfo::default().memory_barriers(&b))
     };
 }
+
+/// A 3D image (sampled) with a view, filled from bytes at creation.
+pub struct Image3D {
+    gpu: Gpu,
+    pub raw: vk::Image,
+    pub view: vk::ImageView,
+    alloc: Option<Allocation>,
+    pub extent: [u32; 3],
+    pub name: String,
+}
+
+impl Image3D {
+    /// Creates a sampled 3D image of `format` and uploads `data` (tightly
+    /// packed texels, x fastest) through a staging buffer; ends in
+    /// SHADER_READ_ONLY_OPTIMAL.
+    pub fn upload(
+        gpu: &Gpu,
+        name: &str,
+        extent: [u32; 3],
+        format: vk::Format,
+        data: &[u8],
+    ) -> GpuResult<Self> {
+        let max = gpu.limits().max_image_dimension3_d;
+        if extent.iter().any(|&e| e == 0 || e > max) {
+            return Err(GpuError::Limit(format!(
+                "3D image '{name}' of {extent:?} is outside this device's 1..={max} range"
+            )));
+        }
+        let d = &gpu.device;
+        unsafe {
+            let raw = d
+                .create_image(
+                    &vk::ImageCreateInfo::default()
+                        .image_type(vk::ImageType::TYPE_3D)
+                        .format(format)
+                        .extent(vk::Extent3D {
+                            width: extent[0],
+                            height: extent[1],
+                            depth: extent[2],
+                        })
+                        .mip_levels(1)
+                        .array_layers(1)
+                        .samples(vk::SampleCountFlags::TYPE_1)
+                        .tiling(vk::ImageTiling::OPTIMAL)
+                        .usage(vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST)
+                        .initial_layout(vk::ImageLayout::UNDEFINED),
+                    None,
+                )
+                .map_err(vk_err(format!("creating 3D image '{name}'")))?;
+            let req = d.get_image_memory_requirements(raw);
+            let alloc = match gpu
+                .allocator
+                .lock()
+                .unwrap()
+                .allocate(&AllocationCreateDesc {
+                    name,
+                    requirements: req,
+                    location: MemoryLocation::GpuOnly,
+                    linear: false,
+                    allocation_scheme: AllocationScheme::GpuAllocatorManaged,
+                }) {
+                Ok(a) => a,
+                Err(e) => {
+                    d.destroy_image(raw, None);
+                    return Err(alloc_err(name)(e));
+                }
+            };
+            let view = d
+                .bind_image_memory(raw, alloc.memory(), alloc.offset())
+                .and_then(|_| {
+                    d.create_image_view(
+                        &vk::ImageViewCreateInfo::default()
+                            .image(raw)
+                            .view_type(vk::ImageViewType::TYPE_3D)
+                            .format(format)
+                            .subresource_range(subresource(vk::ImageAspectFlags::COLOR)),
+                        None,
+                    )
+                });
+            let view = match view {
+                Ok(v) => v,
+                Err(e) => {
+                    d.destroy_image(raw, None);
+                    let _ = gpu.allocator.lock().unwrap().free(alloc);
+                    return Err(vk_err(format!("binding/viewing 3D image '{name}'"))(e));
+                }
+            };
+            gpu.set_name(raw, name);
+            gpu.set_name(view, &format!("{name} (view)"));
+            let img = Image3D {
+                gpu: gpu.clone(),
+                raw,
+                view,
+                alloc: Some(alloc),
+                extent,
+                name: name.to_string(),
+            };
+            let mut staging = Buffer::new(
+                gpu,
+                &format!("{name} (staging)"),
+                data.len() as u64,
+                vk::BufferUsageFlags::TRANSFER_SRC,
+                MemoryLocation::CpuToGpu,
+            )?;
+            staging.write(0, data)?;
+            let barrier = |cmd, old, new, ss, sa, ds, da| {
+                let b = [vk::ImageMemoryBarrier2::default()
+                    .src_stage_mask(ss)
+                    .src_access_mask(sa)
+                    .dst_stage_mask(ds)
+                    .dst_access_mask(da)
+                    .old_layout(old)
+                    .new_layout(new)
+                    .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+                    .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+                    .image(raw)
+                    .subresource_range(subresource(vk::ImageAspectFlags::COLOR))];
+                d.cmd_pipeline_barrier2(
+                    cmd,
+                    &vk::DependencyInfo::default().image_memory_barriers(&b),
+                );
+            };
+            gpu.submit(&format!("upload of '{name}'"), |cmd| {
+                use vk::AccessFlags2 as A;
+                use vk::PipelineStageFlags2 as S;
+                barrier(
+                    cmd,
+                    vk::ImageLayout::UNDEFINED,
+                    vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+                    S::NONE,
+                    A::NONE,
+                    S::COPY,
+                    A::TRANSFER_WRITE,
+                );
+                let region = vk::BufferImageCopy::default()
+                    .image_subresource(vk::ImageSubresourceLayers {
+                        aspect_mask: vk::ImageAspectFlags::COLOR,
+                        mip_level: 0,
+                        base_array_layer: 0,
+                        layer_count: 1,
+                    })
+                    .image_extent(vk::Extent3D {
+                        width: extent[0],
+                        height: extent[1],
+                        depth: extent[2],
+                    });
+                d.cmd_copy_buffer_to_image(
+                    cmd,
+                    staging.raw,
+                    raw,
+                    vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+                    &[region],
+                );
+                barrier(
+                    cmd,
+                    vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+                    vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+                    S::COPY,
+                    A::TRANSFER_WRITE,
+                    S::COMPUTE_SHADER,
+                    A::SHADER_SAMPLED_READ,
+                );
+            })?;
+            Ok(img)
+        }
+    }
+}
+
+impl Drop for Image3D {
+    fn drop(&mut self) {
+        unsafe {
+            self.gpu.device.destroy_image_view(self.view, None);
+            self.gpu.device.destroy_image(self.raw, None);
+        }
+        if let Some(a) = self.alloc.take() {
+            let _ = self.gpu.allocator.lock().unwrap().free(a);
+        }
+    }
+}
+
+/// A linear, clamp-to-edge sampler.
+pub struct Sampler {
+    gpu: Gpu,
+    pub raw: vk::Sampler,
+}
+
+impl Sampler {
+    pub fn linear_clamp(gpu: &Gpu, name: &str) -> GpuResult<Self> {
+        let raw = unsafe {
+            gpu.device
+                .create_sampler(
+                    &vk::SamplerCreateInfo::default()
+                        .mag_filter(vk::Filter::LINEAR)
+                        .min_filter(vk::Filter::LINEAR)
+                        .mipmap_mode(vk::SamplerMipmapMode::NEAREST)
+                        .address_mode_u(vk::SamplerAddressMode::CLAMP_TO_EDGE)
+                        .address_mode_v(vk::SamplerAddressMode::CLAMP_TO_EDGE)
+                        .address_mode_w(vk::SamplerAddressMode::CLAMP_TO_EDGE)
+                        .max_lod(0.0),
+                    None,
+                )
+                .map_err(vk_err(format!("creating sampler '{name}'")))?
+        };
+        gpu.set_name(raw, name);
+        Ok(Sampler {
+            gpu: gpu.clone(),
+            raw,
+        })
+    }
+}
+
+impl Drop for Sampler {
+    fn drop(&mut self) {
+        unsafe { self.gpu.device.destroy_sampler(self.raw, None) };
+    }
+}

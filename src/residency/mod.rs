@@ -8,10 +8,10 @@
 //! active cut), "Moving Into The Volume (2)" (faces of active bricks). No
 //! sparse residency: rtvg places every brick itself.
 //!
-//! The pool is a storage buffer rather than a 3D texture: on lavapipe buffer
-//! loads with filtering by hand are faster than a sampled 3D image (423 vs
-//! 451 ms for the same frame, see the project's lavapipe notes) and exact,
-//! where lavapipe filters 8-bit textures with 8-bit weights. Its size is
+//! The pool is a storage buffer rather than a 3D texture, filtered by hand
+//! with exact weights: lavapipe's sampler filters 8-bit textures with 8-bit
+//! weights (up to 0.030 of difference in the image), for 3-7% of speed
+//! (`rtvg bench-storage`; figures in glsl/include/volume.glsl). Its size is
 //! bounded by maxStorageBufferRange (128 MiB on lavapipe) as well as by the
 //! budget.
 
