@@ -217,13 +217,8 @@ fn bench_one(
         s.frame_index = i as u32;
         let cam = scene.orbited(i as f64 * opts.orbit_per_frame);
         renderer.render(&Frame {
-            volume: &scene.volume,
-            tf: &scene.tf,
-            value_map: scene.value_map,
-            camera: &cam,
-            light: &scene.light,
-            settings: &s,
             split_passes: split,
+            ..scene.frame(&cam, &s)
         })
     };
     // Error: the first camera (the reference's), jitter as configured, once

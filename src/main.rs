@@ -6,7 +6,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rtvg::bench::{self, BenchOptions};
 use rtvg::gpu::{Gpu, GpuOptions};
 use rtvg::reference::{FieldSource, ReferenceOptions};
-use rtvg::render::{BlendMode, Frame, RaycastStage, Renderer, RendererOptions};
+use rtvg::render::{BlendMode, RaycastStage, Renderer, RendererOptions};
 use rtvg::scene::Scene;
 use rtvg::volume::{DType, RawSpec, Volume};
 use std::path::{Path, PathBuf};
@@ -585,15 +585,7 @@ fn run(cli: Cli) -> Result<()> {
             {
                 let mut r = Renderer::with_options(&gpu, &scene.volume, &over.renderer())?;
                 let pb = spinner("rendering one frame");
-                r.render(&Frame {
-                    volume: &scene.volume,
-                    tf: &scene.tf,
-                    value_map: scene.value_map,
-                    camera: &scene.camera,
-                    light: &scene.light,
-                    settings: &scene.settings,
-                    split_passes: false,
-                })?;
+                r.render(&scene.frame(&scene.camera, &scene.settings))?;
                 pb.finish_and_clear();
                 let mut rep = r.mem_report();
                 if path > 0 {
@@ -608,15 +600,7 @@ fn run(cli: Cli) -> Result<()> {
                         let cam = scene.orbited(az);
                         let before = r.residency.uploaded_bytes;
                         let ev = r.residency.evictions;
-                        let out = r.render(&Frame {
-                            volume: &scene.volume,
-                            tf: &scene.tf,
-                            value_map: scene.value_map,
-                            camera: &cam,
-                            light: &scene.light,
-                            settings: &scene.settings,
-                            split_passes: false,
-                        })?;
+                        let out = r.render(&scene.frame(&cam, &scene.settings))?;
                         rep.path.push(rtvg::residency::PathFrame::new(
                             &r.residency,
                             i,
@@ -660,15 +644,7 @@ fn run(cli: Cli) -> Result<()> {
             let out = {
                 let mut r = Renderer::with_options(&gpu, &scene.volume, &over.renderer())?;
                 let upload_ms = t0.elapsed().as_secs_f64() * 1e3;
-                let frame = Frame {
-                    volume: &scene.volume,
-                    tf: &scene.tf,
-                    value_map: scene.value_map,
-                    camera: &scene.camera,
-                    light: &scene.light,
-                    settings: &scene.settings,
-                    split_passes: false,
-                };
+                let frame = scene.frame(&scene.camera, &scene.settings);
                 let pb = spinner("rendering (first frame compiles pipelines)");
                 let first = r.render(&frame)?;
                 pb.finish_and_clear();

@@ -520,6 +520,23 @@ impl Scene {
         })
     }
 
+    /// A frame of this scene seen by `camera` with `settings` (one submission).
+    pub fn frame<'a>(
+        &'a self,
+        camera: &'a Camera,
+        settings: &'a RenderSettings,
+    ) -> crate::render::Frame<'a> {
+        crate::render::Frame {
+            volume: &self.volume,
+            tf: &self.tf,
+            value_map: self.value_map,
+            camera,
+            light: &self.light,
+            settings,
+            split_passes: false,
+        }
+    }
+
     /// The camera turned by `extra_azimuth` degrees (orbit cameras), for
     /// the bench's slowly orbiting camera.
     pub fn orbited(&self, extra_azimuth: f64) -> Camera {

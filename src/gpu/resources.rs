@@ -177,6 +177,78 @@ impl Drop for Buffer {
     }
 }
 
+/// Creates an image with one mip level and layer, allocates and binds its
+/// memory and creates its view; on any failure frees what it made.
+unsafe fn create_image(
+    gpu: &Gpu,
+    name: &str,
+    ty: vk::ImageType,
+    view_type: vk::ImageViewType,
+    extent: vk::Extent3D,
+    format: vk::Format,
+    usage: vk::ImageUsageFlags,
+    aspect: vk::ImageAspectFlags,
+) -> GpuResult<(vk::Image, vk::ImageView, Allocation)> {
+    let d = &gpu.device;
+    let raw = d
+        .create_image(
+            &vk::ImageCreateInfo::default()
+                .image_type(ty)
+                .format(format)
+                .extent(extent)
+                .mip_levels(1)
+                .array_layers(1)
+                .samples(vk::SampleCountFlags::TYPE_1)
+                .tiling(vk::ImageTiling::OPTIMAL)
+                .usage(usage)
+                .initial_layout(vk::ImageLayout::UNDEFINED),
+            None,
+        )
+        .map_err(vk_err(format!("creating image '{name}'")))?;
+    let req = d.get_image_memory_requirements(raw);
+    let alloc = match gpu
+        .allocator
+        .lock()
+        .unwrap()
+        .allocate(&AllocationCreateDesc {
+            name,
+            requirements: req,
+            location: MemoryLocation::GpuOnly,
+            linear: false,
+            allocation_scheme: AllocationScheme::GpuAllocatorManaged,
+        }) {
+        Ok(a) => a,
+        Err(e) => {
+            d.destroy_image(raw, None);
+            return Err(alloc_err(name)(e));
+        }
+    };
+    let view = d
+        .bind_image_memory(raw, alloc.memory(), alloc.offset())
+        .and_then(|_| {
+            d.create_image_view(
+                &vk::ImageViewCreateInfo::default()
+                    .image(raw)
+                    .view_type(view_type)
+                    .format(format)
+                    .subresource_range(subresource(aspect)),
+                None,
+            )
+        });
+    match view {
+        Ok(view) => {
+            gpu.set_name(raw, name);
+            gpu.set_name(view, &format!("{name} (view)"));
+            Ok((raw, view, alloc))
+        }
+        Err(e) => {
+            d.destroy_image(raw, None);
+            let _ = gpu.allocator.lock().unwrap().free(alloc);
+            Err(vk_err(format!("binding/viewing image '{name}'"))(e))
+        }
+    }
+}
+
 /// A 2D image with one mip level and a view.
 pub struct Image {
     gpu: Gpu,
@@ -210,66 +282,21 @@ impl Image {
         } else {
             vk::ImageAspectFlags::COLOR
         };
-        let d = &gpu.device;
         unsafe {
-            let raw = d
-                .create_image(
-                    &vk::ImageCreateInfo::default()
-                        .image_type(vk::ImageType::TYPE_2D)
-                        .format(format)
-                        .extent(vk::Extent3D {
-                            width,
-                            height,
-                            depth: 1,
-                        })
-                        .mip_levels(1)
-                        .array_layers(1)
-                        .samples(vk::SampleCountFlags::TYPE_1)
-                        .tiling(vk::ImageTiling::OPTIMAL)
-                        .usage(usage)
-                        .initial_layout(vk::ImageLayout::UNDEFINED),
-                    None,
-                )
-                .map_err(vk_err(format!("creating image '{name}'")))?;
-            let req = d.get_image_memory_requirements(raw);
-            let alloc = match gpu
-                .allocator
-                .lock()
-                .unwrap()
-                .allocate(&AllocationCreateDesc {
-                    name,
-                    requirements: req,
-                    location: MemoryLocation::GpuOnly,
-                    linear: false,
-                    allocation_scheme: AllocationScheme::GpuAllocatorManaged,
-                }) {
-                Ok(a) => a,
-                Err(e) => {
-                    d.destroy_image(raw, None);
-                    return Err(alloc_err(name)(e));
-                }
-            };
-            let bound = d.bind_image_memory(raw, alloc.memory(), alloc.offset());
-            let view = bound.and_then(|_| {
-                d.create_image_view(
-                    &vk::ImageViewCreateInfo::default()
-                        .image(raw)
-                        .view_type(vk::ImageViewType::TYPE_2D)
-                        .format(format)
-                        .subresource_range(subresource(aspect)),
-                    None,
-                )
-            });
-            let view = match view {
-                Ok(v) => v,
-                Err(e) => {
-                    d.destroy_image(raw, None);
-                    let _ = gpu.allocator.lock().unwrap().free(alloc);
-                    return Err(vk_err(format!("binding/viewing image '{name}'"))(e));
-                }
-            };
-            gpu.set_name(raw, name);
-            gpu.set_name(view, &format!("{name} (view)"));
+            let (raw, view, alloc) = create_image(
+                gpu,
+                name,
+                vk::ImageType::TYPE_2D,
+                vk::ImageViewType::TYPE_2D,
+                vk::Extent3D {
+                    width,
+                    height,
+                    depth: 1,
+                },
+                format,
+                usage,
+                aspect,
+            )?;
             Ok(Self {
                 gpu: gpu.clone(),
                 raw,
@@ -413,65 +440,20 @@ impl Image3D {
         }
         let d = &gpu.device;
         unsafe {
-            let raw = d
-                .create_image(
-                    &vk::ImageCreateInfo::default()
-                        .image_type(vk::ImageType::TYPE_3D)
-                        .format(format)
-                        .extent(vk::Extent3D {
-                            width: extent[0],
-                            height: extent[1],
-                            depth: extent[2],
-                        })
-                        .mip_levels(1)
-                        .array_layers(1)
-                        .samples(vk::SampleCountFlags::TYPE_1)
-                        .tiling(vk::ImageTiling::OPTIMAL)
-                        .usage(vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST)
-                        .initial_layout(vk::ImageLayout::UNDEFINED),
-                    None,
-                )
-                .map_err(vk_err(format!("creating 3D image '{name}'")))?;
-            let req = d.get_image_memory_requirements(raw);
-            let alloc = match gpu
-                .allocator
-                .lock()
-                .unwrap()
-                .allocate(&AllocationCreateDesc {
-                    name,
-                    requirements: req,
-                    location: MemoryLocation::GpuOnly,
-                    linear: false,
-                    allocation_scheme: AllocationScheme::GpuAllocatorManaged,
-                }) {
-                Ok(a) => a,
-                Err(e) => {
-                    d.destroy_image(raw, None);
-                    return Err(alloc_err(name)(e));
-                }
-            };
-            let view = d
-                .bind_image_memory(raw, alloc.memory(), alloc.offset())
-                .and_then(|_| {
-                    d.create_image_view(
-                        &vk::ImageViewCreateInfo::default()
-                            .image(raw)
-                            .view_type(vk::ImageViewType::TYPE_3D)
-                            .format(format)
-                            .subresource_range(subresource(vk::ImageAspectFlags::COLOR)),
-                        None,
-                    )
-                });
-            let view = match view {
-                Ok(v) => v,
-                Err(e) => {
-                    d.destroy_image(raw, None);
-                    let _ = gpu.allocator.lock().unwrap().free(alloc);
-                    return Err(vk_err(format!("binding/viewing 3D image '{name}'"))(e));
-                }
-            };
-            gpu.set_name(raw, name);
-            gpu.set_name(view, &format!("{name} (view)"));
+            let (raw, view, alloc) = create_image(
+                gpu,
+                name,
+                vk::ImageType::TYPE_3D,
+                vk::ImageViewType::TYPE_3D,
+                vk::Extent3D {
+                    width: extent[0],
+                    height: extent[1],
+                    depth: extent[2],
+                },
+                format,
+                vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST,
+                vk::ImageAspectFlags::COLOR,
+            )?;
             let img = Image3D {
                 gpu: gpu.clone(),
                 raw,

@@ -294,6 +294,22 @@ struct Targets {
 }
 
 impl Targets {
+    /// Makes the depth image ready for a pass that clears it, after any
+    /// earlier depth pass (contents discarded).
+    fn discard_depth(&self, cmd: vk::CommandBuffer) {
+        use vk::AccessFlags2 as A;
+        use vk::PipelineStageFlags2 as S;
+        self.depth.barrier(
+            cmd,
+            vk::ImageLayout::UNDEFINED,
+            vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL,
+            S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
+            A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
+            S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
+            A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
+        );
+    }
+
     fn new(gpu: &Gpu, width: u32, height: u32) -> GpuResult<Self> {
         let att_storage = vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::STORAGE;
         let px = width as u64 * height as u64;
@@ -1067,17 +1083,7 @@ impl Renderer {
                     A::COLOR_ATTACHMENT_WRITE | A::COLOR_ATTACHMENT_READ,
                 );
             }
-            let depth_barrier = |cmd| {
-                t.depth.barrier(
-                    cmd,
-                    vk::ImageLayout::UNDEFINED,
-                    vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL,
-                    S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
-                    A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
-                    S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
-                    A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
-                )
-            };
+            let depth_barrier = |cmd| t.discard_depth(cmd);
             depth_barrier(cmd);
             let begin = |cmd, color: &Image, clear_depth: f32| {
                 begin_pass(
@@ -1256,15 +1262,7 @@ impl Renderer {
                 S::FRAGMENT_SHADER,
                 A::SHADER_STORAGE_READ,
             );
-            t.depth.barrier(
-                cmd,
-                vk::ImageLayout::UNDEFINED,
-                vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL,
-                S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
-                A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
-                S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
-                A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
-            );
+            t.discard_depth(cmd);
             begin_pass(d, cmd, w, h, None, Some((&t.depth, 1.0)));
             o.depth.bind(cmd);
             d.cmd_draw(cmd, 3, 1, 0, 0);
