@@ -2,6 +2,11 @@
 //! shaderc (glslang) and writes `shaders.rs` into OUT_DIR, which embeds each
 //! module as `pub const NAME: &[u8]` (NAME = path with separators replaced).
 //! A compile error fails the build and names the file and line.
+//!
+//! A shader whose first lines contain `// variants: NAME [NAME ...]` is also
+//! compiled once per NAME with `#define NAME`, as `IDENT_NAME` (for bindings
+//! that exist only in some frames: a pipeline never declares a resource the
+//! scene does not use).
 
 use std::path::{Path, PathBuf};
 
@@ -30,7 +35,6 @@ fn collect(dir: &Path, out: &mut Vec<PathBuf>) {
 fn main() {
     let root = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").unwrap());
     let glsl = root.join("glsl");
-    let include_dir = glsl.join("include");
     println!("cargo:rerun-if-changed=glsl");
     println!("cargo:rerun-if-changed=build.rs");
 
@@ -65,61 +69,36 @@ fn main() {
             _ => unreachable!(),
         };
         let source = std::fs::read_to_string(path).expect("read shader");
-        let mut opts = shaderc::CompileOptions::new().unwrap();
-        opts.set_target_env(
-            shaderc::TargetEnv::Vulkan,
-            shaderc::EnvVersion::Vulkan1_3 as u32,
-        );
-        opts.set_optimization_level(shaderc::OptimizationLevel::Performance);
-        opts.set_generate_debug_info();
-        let inc_dir = include_dir.clone();
-        let glsl_dir = glsl.clone();
-        opts.set_include_callback(move |name, ty, from, _depth| {
-            let candidates = match ty {
-                shaderc::IncludeType::Relative => vec![
-                    Path::new(from)
-                        .parent()
-                        .map(|p| p.join(name))
-                        .unwrap_or_default(),
-                    inc_dir.join(name),
-                ],
-                shaderc::IncludeType::Standard => vec![inc_dir.join(name), glsl_dir.join(name)],
-            };
-            for c in candidates {
-                if let Ok(content) = std::fs::read_to_string(&c) {
-                    return Ok(shaderc::ResolvedInclude {
-                        resolved_name: c.display().to_string(),
-                        content,
-                    });
+        let ident = rel
+            .to_string_lossy()
+            .replace(['/', '\\', '.', '-'], "_")
+            .to_uppercase();
+        let variants: Vec<String> = source
+            .lines()
+            .take(8)
+            .filter_map(|l| l.trim().strip_prefix("// variants:"))
+            .flat_map(|v| v.split_whitespace().map(str::to_string))
+            .collect();
+        let mut builds = vec![(ident.clone(), None)];
+        for v in &variants {
+            builds.push((format!("{ident}_{v}"), Some(v.clone())));
+        }
+        for (name, define) in builds {
+            match compile(&compiler, &source, kind, path, &glsl, define.as_deref()) {
+                Ok(spv_bytes) => {
+                    let spv = PathBuf::from(std::env::var("OUT_DIR").unwrap())
+                        .join(format!("{}.spv", name.to_lowercase()));
+                    std::fs::write(&spv, spv_bytes).unwrap();
+                    out_rs.push_str(&format!(
+                        "/// SPIR-V of `glsl/{}`{}.\npub const {}: &[u8] = include_bytes!(\"{}\");\n",
+                        rel.display(),
+                        define.map(|d| format!(" with `#define {d}`")).unwrap_or_default(),
+                        name,
+                        spv.display()
+                    ));
                 }
+                Err(e) => errors.push(e),
             }
-            Err(format!(
-                "#include \"{name}\" not found (searched glsl/include/)"
-            ))
-        });
-        match compiler.compile_into_spirv(
-            &source,
-            kind,
-            &path.display().to_string(),
-            "main",
-            Some(&opts),
-        ) {
-            Ok(art) => {
-                let ident = rel
-                    .to_string_lossy()
-                    .replace(['/', '\\', '.', '-'], "_")
-                    .to_uppercase();
-                let spv = PathBuf::from(std::env::var("OUT_DIR").unwrap())
-                    .join(format!("{}.spv", ident.to_lowercase()));
-                std::fs::write(&spv, art.as_binary_u8()).unwrap();
-                out_rs.push_str(&format!(
-                    "/// SPIR-V of `glsl/{}`.\npub const {}: &[u8] = include_bytes!(\"{}\");\n",
-                    rel.display(),
-                    ident,
-                    spv.display()
-                ));
-            }
-            Err(e) => errors.push(format!("{e}")),
         }
     }
     if !errors.is_empty() {
@@ -140,4 +119,57 @@ fn main() {
     }
     let out = PathBuf::from(std::env::var("OUT_DIR").unwrap()).join("shaders.rs");
     std::fs::write(out, out_rs).unwrap();
+}
+
+fn compile(
+    compiler: &shaderc::Compiler,
+    source: &str,
+    kind: shaderc::ShaderKind,
+    path: &Path,
+    glsl: &Path,
+    define: Option<&str>,
+) -> Result<Vec<u8>, String> {
+    let include_dir = glsl.join("include");
+    let mut opts = shaderc::CompileOptions::new().unwrap();
+    opts.set_target_env(
+        shaderc::TargetEnv::Vulkan,
+        shaderc::EnvVersion::Vulkan1_3 as u32,
+    );
+    opts.set_optimization_level(shaderc::OptimizationLevel::Performance);
+    opts.set_generate_debug_info();
+    if let Some(d) = define {
+        opts.add_macro_definition(d, Some("1"));
+    }
+    let inc_dir = include_dir.clone();
+    let glsl_dir = glsl.to_path_buf();
+    opts.set_include_callback(move |name, ty, from, _depth| {
+        let candidates = match ty {
+            shaderc::IncludeType::Relative => vec![
+                Path::new(from)
+                    .parent()
+                    .map(|p| p.join(name))
+                    .unwrap_or_default(),
+                inc_dir.join(name),
+            ],
+            shaderc::IncludeType::Standard => vec![inc_dir.join(name), glsl_dir.join(name)],
+        };
+        for c in candidates {
+            if let Ok(content) = std::fs::read_to_string(&c) {
+                return Ok(shaderc::ResolvedInclude {
+                    resolved_name: c.display().to_string(),
+                    content,
+                });
+            }
+        }
+        Err(format!(
+            "#include \"{name}\" not found (searched glsl/include/)"
+        ))
+    });
+    compiler
+        .compile_into_spirv(source, kind, &path.display().to_string(), "main", Some(&opts))
+        .map(|a| a.as_binary_u8().to_vec())
+        .map_err(|e| match define {
+            Some(d) => format!("{e} (with #define {d})"),
+            None => format!("{e}"),
+        })
 }

@@ -127,6 +127,7 @@ pub fn run(
             &scene.camera,
             &scene.light,
             &scene.settings,
+            scene.geometry.as_deref(),
             &opts.reference,
             &cb,
         )

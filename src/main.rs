@@ -505,6 +505,7 @@ fn run(cli: Cli) -> Result<()> {
                 &scene.camera,
                 &scene.light,
                 &scene.settings,
+                scene.geometry.as_deref(),
                 &opts,
                 &|n| pb.set_position(n as u64),
             )

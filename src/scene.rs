@@ -58,10 +58,33 @@
 //! # raycast_stage = "fragment" # fragment | compute: the shader stage running the ray caster
 //! # gradients = "precomputed"  # precomputed (16-bit pool, 8 B/voxel) | on-the-fly (6 extra samples)
 //! # lod_bias = 0.0             # out of core: levels finer (<0) or coarser (>0) than 1 voxel/pixel
+//! # iso_value = 0.5         # blend = "iso": the isosurface's data value
+//! # iso_refine = 10         # bisection steps refining each isosurface hit
+//!
+//! [[mesh]]                  # opaque triangle meshes in the volume (any number)
+//! file = "probe.obj"        # .obj or .ply (ASCII or binary); or instead:
+//! # shape = "cube"          # cube (edge 1), sphere (diameter 1), cylinder (diameter 1, height 1, along z)
+//! # segments = 48           # sphere / cylinder tessellation
+//! translate = [0, 0, 0]     # world units (the volume is centred on the origin)
+//! rotate = [0, 0, 0]        # degrees about x, then y, then z
+//! scale = 1.0               # or [sx, sy, sz]
+//! # matrix = [[1,0,0,0], [0,1,0,0], [0,0,1,0], [0,0,0,1]]  # row-major, instead of the three above
+//! color = [0.8, 0.8, 0.8]   # linear RGB
+//! # ambient / diffuse / specular / shininess: default to [light]'s
+//!
+//! [[clip_plane]]            # up to 6; each keeps the side its normal points into
+//! point = [0, 0, 0]         # world
+//! normal = [1, 0, 0]
+//!
+//! [crop]                    # axis-aligned crop box (world coordinates)
+//! min = [-50, -50, -50]
+//! max = [50, 50, 50]
 //! ```
 
+use crate::geometry::{Geometry, Material, Mesh, MeshInstance};
 use crate::render::{
-    BlendMode, Camera, Gradients, Light, RaycastStage, RenderSettings, ToneMap, ValueMap,
+    BlendMode, Camera, ClipPlane, ClipState, Gradients, Light, RaycastStage, RenderSettings,
+    ToneMap, ValueMap,
 };
 use crate::tf::{ControlPoint, TransferFunction};
 use crate::volume::{DType, Generated, GeneratedKind, RawSpec, Volume};
@@ -143,6 +166,48 @@ pub struct RenderSection {
     pub raycast_stage: Option<RaycastStage>,
     pub gradients: Option<Gradients>,
     pub lod_bias: Option<f64>,
+    pub iso_value: Option<f64>,
+    pub iso_refine: Option<u32>,
+}
+
+/// A mesh scale: one factor or one per axis.
+#[derive(Debug, Deserialize, Clone, Copy)]
+#[serde(untagged)]
+pub enum Scale {
+    Uniform(f64),
+    Axes([f64; 3]),
+}
+
+#[derive(Debug, Default, Deserialize, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct MeshSection {
+    pub file: Option<String>,
+    pub shape: Option<String>,
+    pub segments: Option<u32>,
+    pub translate: Option<[f64; 3]>,
+    pub rotate: Option<[f64; 3]>,
+    pub scale: Option<Scale>,
+    /// Row-major 4x4 (mesh -> world), instead of translate/rotate/scale.
+    pub matrix: Option<[[f64; 4]; 4]>,
+    pub color: Option<[f64; 3]>,
+    pub ambient: Option<f64>,
+    pub diffuse: Option<f64>,
+    pub specular: Option<f64>,
+    pub shininess: Option<f64>,
+}
+
+#[derive(Debug, Deserialize, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct ClipPlaneSection {
+    pub point: [f64; 3],
+    pub normal: [f64; 3],
+}
+
+#[derive(Debug, Deserialize, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct CropSection {
+    pub min: [f64; 3],
+    pub max: [f64; 3],
 }
 
 /// The scene file as written.
@@ -159,6 +224,11 @@ pub struct SceneFile {
     pub light: LightSection,
     #[serde(default)]
     pub render: RenderSection,
+    #[serde(default)]
+    pub mesh: Vec<MeshSection>,
+    #[serde(default)]
+    pub clip_plane: Vec<ClipPlaneSection>,
+    pub crop: Option<CropSection>,
 }
 
 /// A scene ready to render.
@@ -173,6 +243,8 @@ pub struct Scene {
     pub settings: RenderSettings,
     /// The camera section, to re-derive orbit cameras (bench).
     pub camera_spec: CameraSection,
+    /// The scene's opaque meshes in world space (`None`: no geometry pass).
+    pub geometry: Option<std::sync::Arc<Geometry>>,
 }
 
 /// The built-in default scene: a generated 3D Shepp-Logan phantom.
@@ -254,6 +326,22 @@ struct Ctx<'a> {
 }
 
 impl Ctx<'_> {
+    /// An error about the k-th (0-based) `[[table]]`, naming its line.
+    fn table_err(&self, table: &str, k: usize, msg: impl std::fmt::Display) -> anyhow::Error {
+        let header = format!("[[{table}]]");
+        let line = self
+            .text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| l.trim().starts_with(&header))
+            .nth(k)
+            .map(|(i, _)| i + 1);
+        match line {
+            Some(l) => anyhow!("{}: line {l}: [[{table}]] #{}: {msg}", self.name, k + 1),
+            None => anyhow!("{}: [[{table}]] #{}: {msg}", self.name, k + 1),
+        }
+    }
+
     fn err(&self, section: &str, key: &str, msg: impl std::fmt::Display) -> anyhow::Error {
         match line_of(self.text, section, key) {
             Some(l) => anyhow!("{}: line {l}: [{section}] {key}: {msg}", self.name),
@@ -449,6 +537,8 @@ impl Scene {
             raycast_stage: r.raycast_stage.unwrap_or(d.raycast_stage),
             gradients: r.gradients.unwrap_or(d.gradients),
             lod_bias: r.lod_bias.unwrap_or(d.lod_bias),
+            iso_value: r.iso_value.unwrap_or(d.iso_value),
+            iso_refine: r.iso_refine.unwrap_or(d.iso_refine),
             ..d
         };
         if let Err(e) = settings.validate() {
@@ -459,6 +549,8 @@ impl Scene {
                 "early_termination",
                 "exposure",
                 "opacity_unit",
+                "iso_value",
+                "iso_refine",
             ]
             .into_iter()
             .find(|k| e.contains(k))
@@ -508,7 +600,111 @@ impl Scene {
 
         let camera =
             camera_from(&file.camera, &volume, 0.0).map_err(|e| cx.err("camera", e.0, e.1))?;
+
+        // Clip planes and crop box.
+        let mut settings = settings;
+        let mut clip = ClipState::default();
+        for (k, c) in file.clip_plane.iter().enumerate() {
+            let pl = ClipPlane::new(DVec3::from(c.point), DVec3::from(c.normal))
+                .map_err(|e| cx.table_err("clip_plane", k, e))?;
+            clip.planes.push(pl);
+        }
+        if let Some(c) = &file.crop {
+            clip.crop = Some((DVec3::from(c.min), DVec3::from(c.max)));
+        }
+        if let Err(e) = clip.validate() {
+            let k = if clip.planes.len() > crate::render::MAX_CLIP_PLANES {
+                cx.table_err("clip_plane", crate::render::MAX_CLIP_PLANES, e)
+            } else {
+                cx.err("crop", "min", e)
+            };
+            bail!(k);
+        }
+        settings.clip = clip;
+
+        // Meshes.
+        let mut instances = Vec::new();
+        for (k, m) in file.mesh.iter().enumerate() {
+            let mesh = match (&m.file, &m.shape) {
+                (Some(f), None) => {
+                    let path = resolve(f)?;
+                    crate::geometry::load_mesh(&path)
+                        .map_err(|e| cx.table_err("mesh", k, e))?
+                }
+                (None, Some(sh)) => {
+                    let n = m.segments.unwrap_or(48);
+                    if !(3..=4096).contains(&n) {
+                        bail!(cx.table_err("mesh", k, format!("segments {n} must be in 3..=4096")));
+                    }
+                    match sh.as_str() {
+                        "cube" => Mesh::cube(),
+                        "sphere" => Mesh::sphere(n),
+                        "cylinder" => Mesh::cylinder(n),
+                        other => bail!(cx.table_err(
+                            "mesh",
+                            k,
+                            format!("unknown shape '{other}' (cube, sphere, cylinder)")
+                        )),
+                    }
+                }
+                _ => bail!(cx.table_err("mesh", k, "give exactly one of `file` or `shape`")),
+            };
+            let transform = if let Some(mx) = m.matrix {
+                if m.translate.is_some() || m.rotate.is_some() || m.scale.is_some() {
+                    bail!(cx.table_err(
+                        "mesh",
+                        k,
+                        "give either `matrix` or translate/rotate/scale"
+                    ));
+                }
+                glam::DMat4::from_cols_array_2d(&mx).transpose()
+            } else {
+                let sc = match m.scale {
+                    None => DVec3::ONE,
+                    Some(Scale::Uniform(x)) => DVec3::splat(x),
+                    Some(Scale::Axes(a)) => DVec3::from(a),
+                };
+                crate::geometry::transform(
+                    DVec3::from(m.translate.unwrap_or([0.0; 3])),
+                    DVec3::from(m.rotate.unwrap_or([0.0; 3])),
+                    sc,
+                )
+            };
+            let material = Material {
+                color: m.color.unwrap_or(Material::default().color),
+                ambient: m.ambient.unwrap_or(light.ambient),
+                diffuse: m.diffuse.unwrap_or(light.diffuse),
+                specular: m.specular.unwrap_or(light.specular),
+                shininess: m.shininess.unwrap_or(light.shininess),
+            };
+            let vals = material
+                .color
+                .iter()
+                .chain(&[material.ambient, material.diffuse, material.specular, material.shininess])
+                .copied()
+                .collect::<Vec<f64>>();
+            if vals.iter().any(|x| !x.is_finite() || *x < 0.0) {
+                bail!(cx.table_err(
+                    "mesh",
+                    k,
+                    "color and material parameters must be finite and >= 0"
+                ));
+            }
+            instances.push(MeshInstance {
+                mesh,
+                transform,
+                material,
+            });
+        }
+        let geometry = if instances.is_empty() {
+            None
+        } else {
+            Some(std::sync::Arc::new(
+                Geometry::new(&instances).map_err(|e| anyhow!("{name}: [[mesh]]: {e}"))?,
+            ))
+        };
         Ok(Scene {
+            geometry,
             name: name.to_string(),
             volume,
             tf,
@@ -534,6 +730,7 @@ impl Scene {
             light: &self.light,
             settings,
             split_passes: false,
+            geometry: self.geometry.as_deref(),
         }
     }
 

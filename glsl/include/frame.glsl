@@ -22,4 +22,10 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 cam_forward;    // xyz: unit view direction; w: near distance
     ivec4 cells;         // xyz: empty-space-skipping cells per axis; w: cell edge (voxels)
     vec4 lod;            // x: pixel footprint per unit distance (2 tan(fov/2) / height); y: level bias; z: coarsest level; w: smallest spacing
+    // Clip state (src/render/clip.rs): planes keep dot(n, p) + w >= 0.
+    ivec4 clip_info;     // x: number of clip planes; y: crop box on
+    vec4 clip_planes[6]; // xyz: unit normal; w: offset
+    vec4 crop_min;       // xyz: crop box min (world); w: 1 if on
+    vec4 crop_max;       // xyz: crop box max
+    vec4 iso;            // x: isosurface value (stored units); y: refinement iterations
 };

@@ -5,7 +5,9 @@
 // for the HDR compositing buffer and the number of samples taken.
 //
 // Specialization: DTYPE (volume.glsl), BLEND 0 = emission-absorption DVR,
-// 1 = maximum intensity projection; SHADING; PREINT; JITTER.
+// 1 = maximum intensity projection, 2 = first isosurface hit (bisection
+// refinement, opaque, coloured by the TF at the iso value); SHADING;
+// PREINT; JITTER.
 
 #include "volume.glsl"
 #include "tf.glsl"
@@ -32,6 +34,37 @@ float jitter(uvec2 p, uint frame) {
     v = ((v >> ((v >> 28u) + 4u)) ^ v) * 277803737u;
     v = (v >> 22u) ^ v;
     return float(v >> 8) * (1.0 / 16777216.0);
+}
+
+// Isosurface refinement: the crossing of iso.x between ta (value va) and tb
+// (value vb, on the other side) by iso.y bisection steps and a final secant
+// step inside the last bracket (error ~ (h / 2^iso.y)^2 |f''| / |f'|).
+float refine_hit(vec3 dir, float ta, float va, float tb, float vb) {
+    bool sa = va >= iso.x;
+    int iters = int(iso.y);
+    for (int i = 0; i < iters; i++) {
+        float tm = 0.5 * (ta + tb);
+        float vm = sample_volume(eye.xyz + dir * tm);
+        if ((vm >= iso.x) == sa) {
+            ta = tm;
+            va = vm;
+        } else {
+            tb = tm;
+            vb = vm;
+        }
+    }
+    float d = vb - va;
+    return d != 0.0 ? clamp(ta + (iso.x - va) / d * (tb - ta), ta, tb) : 0.5 * (ta + tb);
+}
+
+// The shaded isosurface at eye distance th.
+vec4 iso_hit(vec3 dir, float th) {
+    vec3 p = eye.xyz + dir * th;
+    vec3 col = tf_lookup(iso.x).rgb;
+    if (SHADING) {
+        col = shade(col, 1.0, gradient_brick(brick_at(p), p), -dir);
+    }
+    return vec4(col, 1.0);
 }
 
 vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
@@ -63,6 +96,14 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
     float mx = -3.4e38;
     bool need_prev = true;
     float prev = 0.0;
+    // Isosurface: the last evaluated position and value. Skipped cells hold
+    // no crossing (their range excludes iso.x), so a crossing is bracketed
+    // by the last evaluated point and the next sample taken; `iso_pending`:
+    // the last sample was inside an occupied cell, so the first sample past
+    // it is taken even where it lies in a skipped cell.
+    float iso_t = t_start;
+    float iso_v = BLEND == 2u ? sample_volume(eye.xyz + dir * t_start) : 0.0;
+    bool iso_pending = false;
     while (n < max_steps) {
         float t = t_in + (offset + k) * h;
         if (t >= t_end) break;
@@ -74,6 +115,19 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
         float t_exit = t + exit_distance(p, dir, clo, chi);
         float k_end = max(ceil((min(t_exit, t_end) - t_in) / h - offset), k + 1.0);
         if (!occupied) {
+            if (BLEND == 2u && iso_pending) {
+                float v = sample_volume(p);
+                n++;
+                if ((v >= iso.x) != (iso_v >= iso.x)) {
+                    float th = refine_hit(dir, iso_t, iso_v, t, v);
+                    samples = n;
+                    t_opaque = th;
+                    return iso_hit(dir, th);
+                }
+                iso_t = t;
+                iso_v = v;
+                iso_pending = false;
+            }
             k = k_end;
             need_prev = true;
             continue;
@@ -92,6 +146,23 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
             n++;
             if (BLEND == 1u) {
                 mx = max(mx, sample_brick(b, p));
+                continue;
+            }
+            if (BLEND == 2u) {
+                float v = sample_brick(b, p);
+                if ((v >= iso.x) != (iso_v >= iso.x)) {
+                    // The bracket starts at the previous grid point at the
+                    // latest: everything between it and iso_t is crossing-free.
+                    float ta = max(iso_t, t - h);
+                    float va = ta == iso_t ? iso_v : sample_volume(eye.xyz + dir * ta);
+                    float th = refine_hit(dir, ta, va, t, v);
+                    samples = n;
+                    t_opaque = th;
+                    return iso_hit(dir, th);
+                }
+                iso_t = t;
+                iso_v = v;
+                iso_pending = true;
                 continue;
             }
             vec4 c;
@@ -126,6 +197,16 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
     if (BLEND == 1u) {
         vec4 tf = n > 0u ? tf_lookup(mx) : vec4(0.0);
         acc = vec4(tf.rgb * tf.a, tf.a);
+    }
+    if (BLEND == 2u && iso_t < t_end) {
+        // A crossing between the last evaluated point and the ray's end.
+        float v = sample_volume(eye.xyz + dir * t_end);
+        if ((v >= iso.x) != (iso_v >= iso.x)) {
+            float th = refine_hit(dir, iso_t, iso_v, t_end, v);
+            samples = n;
+            t_opaque = th;
+            return iso_hit(dir, th);
+        }
     }
     samples = n;
     return acc;

@@ -92,8 +92,10 @@ Brick brick_at(vec3 p) {
 }
 
 // Raw (stored) value at world position p inside brick k.
+// EMPTY bricks (never sampled by DVR) hold a value on their side of the
+// isosurface for the isosurface mode's bracketing.
 float sample_brick(Brick k, vec3 p) {
-    if (k.entry == ENTRY_CONST) return k.value;
+    if (k.entry >= ENTRY_CONST) return k.value;
     int S = slots.y;
     vec3 x = clamp(p * k.scale + k.offset, vec3(0.0), vec3(float(S - 1)));
     ivec3 i0 = min(ivec3(floor(x)), ivec3(S - 2));
@@ -113,6 +115,11 @@ float sample_brick(Brick k, vec3 p) {
     float c01 = mix(c001, c101, f.x);
     float c11 = mix(c011, c111, f.x);
     return mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
+}
+
+// Raw value at any world position (its own brick lookup).
+float sample_volume(vec3 p) {
+    return sample_brick(brick_at(p), p);
 }
 
 vec3 grad_voxel(uint g) {
@@ -144,7 +151,7 @@ vec3 gradient_pool_brick(Brick k, vec3 p) {
 // Central differences over one level-0 voxel spacing per axis, read within
 // brick k (its apron holds the neighbours): raw units per world unit.
 vec3 gradient_brick(Brick k, vec3 p) {
-    if (k.entry == ENTRY_CONST) return vec3(0.0);
+    if (k.entry >= ENTRY_CONST) return vec3(0.0);
     if (GRAD_POOL) return gradient_pool_brick(k, p);
     vec3 s = spacing.xyz;
     return vec3(

@@ -1,11 +1,20 @@
 #version 460
+// variants: GEOMETRY
 // Tone-map pass (lecture: "HDR Volume Rendering"): composites the HDR
 // compositing buffer over the background, applies exposure and the tone-map
 // operator (0 clamp, 1 Reinhard, 2 ACES fit [Narkowicz 2015]) and encodes
-// sRGB into the 8-bit output image.
+// sRGB into the 8-bit output image. With GEOMETRY it first blends the
+// volume over the opaque geometry (lecture: "blending into the final
+// image"): C = C_vol + (1 - a_vol) C_geom, written back to the compositing
+// buffer so the HDR output holds the blended image.
 layout(local_size_x = 8, local_size_y = 8) in;
 #include "frame.glsl"
+#ifdef GEOMETRY
+layout(set = 0, binding = 1, rgba32f) uniform image2D compositing_buffer;
+layout(set = 0, binding = 3, rgba32f) readonly uniform image2D geometry_color_image;
+#else
 layout(set = 0, binding = 1, rgba32f) readonly uniform image2D compositing_buffer;
+#endif
 layout(set = 0, binding = 2, rgba8) writeonly uniform image2D output_image;
 
 vec3 srgb_encode(vec3 c) {
@@ -23,6 +32,10 @@ void main() {
     uvec2 px = gl_GlobalInvocationID.xy;
     if (px.x >= size.x || px.y >= size.y) return;
     vec4 c = imageLoad(compositing_buffer, ivec2(px));
+#ifdef GEOMETRY
+    c += (1.0 - c.a) * imageLoad(geometry_color_image, ivec2(px));
+    imageStore(compositing_buffer, ivec2(px), c);
+#endif
     vec3 rgb = c.rgb + (1.0 - c.a) * background.rgb;
     float a = c.a + (1.0 - c.a) * background.a;
     rgb = tonemap(rgb * post.x, uint(post.y));

@@ -1,9 +1,16 @@
 #version 460
+// variants: GEOMETRY
 // Ray length image: from the ray start to the farthest back face (the exact
-// distance to this face's plane; the depth test keeps the farthest).
+// distance to this face's plane; the depth test keeps the farthest), cut at
+// the clip region's exit and, with GEOMETRY, at the opaque geometry's ray
+// parameter (lecture: "modified ray length image").
 #include "frame.glsl"
 #include "pixel_ray.glsl"
 layout(set = 0, binding = 2, rgba32f) readonly uniform image2D ray_start_image;
+#ifdef GEOMETRY
+// Eye distance of the nearest mesh surface along the pixel ray (3e38: none).
+layout(set = 0, binding = 3, r32f) readonly uniform image2D geometry_t_image;
+#endif
 layout(location = 0) flat in int face_axis;
 layout(location = 1) flat in float face_plane;
 layout(location = 0) out float ray_length;
@@ -14,6 +21,10 @@ void main() {
     float t_exit = plane_distance(dir, face_axis, face_plane);
     vec3 p = eye.xyz + dir * t_exit;
     vec4 s = imageLoad(ray_start_image, ivec2(gl_FragCoord.xy));
-    ray_length = max(t_exit - distance(s.xyz, eye.xyz), 0.0);
+    float t_end = min(t_exit, clip_interval(eye.xyz, dir).y);
+#ifdef GEOMETRY
+    t_end = min(t_end, imageLoad(geometry_t_image, ivec2(gl_FragCoord.xy)).r);
+#endif
+    ray_length = max(t_end - distance(s.xyz, eye.xyz), 0.0);
     gl_FragDepth = depth_of(p);
 }

@@ -2,7 +2,8 @@
 // Ray start position image, steps 2 and 3 of "Moving Into The Volume (2)":
 // FACE 0 (nearest front faces, colour + depth): where the ray crosses this
 // face, or the near plane if that is behind it; FACE 1 (nearest back faces,
-// depth only): where it crosses this face.
+// depth only): where it crosses this face. A front face before the clip
+// region's entry starts the ray at the entry instead.
 #include "frame.glsl"
 #include "pixel_ray.glsl"
 layout(constant_id = 10) const uint FACE = 0;
@@ -14,7 +15,9 @@ void main() {
     float t_near;
     pixel_ray(gl_FragCoord.xy, dir, t_near);
     float t = plane_distance(dir, face_axis, face_plane);
-    vec3 p = eye.xyz + dir * (FACE == 0u ? max(t, t_near) : t);
-    ray_start = vec4(p, 1.0);
-    gl_FragDepth = depth_of(p);
+    vec2 c = clip_interval(eye.xyz, dir);
+    float tf = FACE == 0u ? max(t, t_near) : t;
+    // Depth orders the faces; the start itself is cut to the clip region.
+    ray_start = vec4(eye.xyz + dir * max(tf, min(c.x, 1e30)), c.x < c.y ? 1.0 : 0.0);
+    gl_FragDepth = depth_of(eye.xyz + dir * tf);
 }

@@ -1,8 +1,11 @@
 //! The CPU reference renderer: the GPU's optical model in f64.
 //!
 //! Rays are the camera's pixel-centre rays, clipped exactly against the
-//! volume box and the near plane (the analytic twin of the rasterized ray
-//! start and ray length images). Each ray's length L is cut into
+//! volume box, the near plane, the clip region (planes and crop box) and
+//! the nearest opaque mesh hit (f64 ray-triangle intersection through a
+//! BVH, between the near and far planes) — the analytic twin of the
+//! rasterized ray start, ray length and geometry images; the volume is
+//! blended over the lit mesh, C = C_vol + (1 - a_vol) C_geom. Each ray's length L is cut into
 //! n = ceil(L / h_ref) equal segments, each sampled at its midpoint:
 //! alpha = 1 - (1 - a)^(L/n / unit), colour TF(s) * alpha, optionally
 //! Blinn-Phong shaded with central-difference gradients (one voxel spacing,
@@ -21,6 +24,7 @@
 use crate::render::{
     gradient_eps, light_direction, shading, BlendMode, Camera, Light, RenderSettings, ValueMap,
 };
+use crate::geometry::Geometry;
 use crate::tf::TransferFunction;
 use crate::volume::Volume;
 use glam::DVec3;
@@ -115,6 +119,7 @@ pub fn render(
     camera: &Camera,
     light: &Light,
     settings: &RenderSettings,
+    geometry: Option<&Geometry>,
     opts: &ReferenceOptions,
     progress: &(dyn Fn(u32) + Sync),
 ) -> Result<ReferenceImage, String> {
@@ -143,7 +148,9 @@ pub fn render(
                     let y = ((ci * chunk_rows + ri) as u32) * stride;
                     for (xi, px) in row.iter_mut().enumerate() {
                         let x = xi as u32 * stride;
-                        *px = trace(volume, tf, value_map, camera, light, settings, opts, x, y);
+                        *px = trace(
+                            volume, tf, value_map, camera, light, settings, geometry, opts, x, y,
+                        );
                     }
                     let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
                     progress(n);
@@ -159,7 +166,10 @@ pub fn render(
     })
 }
 
-/// One pixel of the reference image.
+/// One pixel of the reference image: the volume over [a, b] (the ray
+/// inside the volume box, beyond the near plane, inside the clip region,
+/// in front of the nearest mesh hit), blended over the mesh's lit colour:
+/// C = C_vol + (1 - a_vol) C_geom.
 #[allow(clippy::too_many_arguments)]
 pub fn trace(
     volume: &Volume,
@@ -168,19 +178,68 @@ pub fn trace(
     camera: &Camera,
     light: &Light,
     s: &RenderSettings,
+    geometry: Option<&Geometry>,
     opts: &ReferenceOptions,
     x: u32,
     y: u32,
 ) -> [f64; 4] {
     let dir = camera.ray_dir(x as f64, y as f64, s.width, s.height);
     let fwd = camera.basis().2;
+    // The near and far planes are at distances `near` and `far` along the view axis.
+    let t_near = camera.near / dir.dot(fwd);
+    let t_far = camera.far / dir.dot(fwd);
+    let hit = geometry.and_then(|g| g.intersect(camera.eye, dir, t_near, t_far));
+    let geom = match hit {
+        Some(h) => {
+            let m = geometry.unwrap().materials[h.material];
+            let c = shading::blinn_phong(
+                m.color,
+                1.0,
+                h.normal,
+                -dir,
+                light_direction(light, camera),
+                light.intensity,
+                [m.ambient, m.diffuse, m.specular, m.shininess],
+            );
+            [c[0], c[1], c[2], 1.0]
+        }
+        None => [0.0; 4],
+    };
+    let t_geom = hit.map(|h| h.t).unwrap_or(f64::INFINITY);
+    let vol = trace_volume(volume, tf, vm, camera, light, s, opts, dir, t_near, t_geom);
+    let k = 1.0 - vol[3];
+    [
+        vol[0] + k * geom[0],
+        vol[1] + k * geom[1],
+        vol[2] + k * geom[2],
+        vol[3] + k * geom[3],
+    ]
+}
+
+#[allow(clippy::too_many_arguments)]
+fn trace_volume(
+    volume: &Volume,
+    tf: &TransferFunction,
+    vm: ValueMap,
+    camera: &Camera,
+    light: &Light,
+    s: &RenderSettings,
+    opts: &ReferenceOptions,
+    dir: DVec3,
+    t_near: f64,
+    t_geom: f64,
+) -> [f64; 4] {
     let Some((t_in, t_out)) = ray_box(camera.eye, dir, volume.box_min(), volume.box_max()) else {
         return [0.0; 4];
     };
-    // The near plane is at distance `near` along the view axis.
-    let t_near = camera.near / dir.dot(fwd);
+    // The sample grid's origin: where the ray enters the box beyond the
+    // near plane (the GPU's convention; clipping and geometry only bound
+    // which samples are taken).
     let t0 = t_in.max(t_near);
-    if t_out <= t0 {
+    let (c0, c1) = s.clip.interval(camera.eye, dir);
+    let a = t0.max(c0);
+    let b = t_out.min(c1).min(t_geom);
+    if b <= a {
         return [0.0; 4];
     }
     let field = |p: DVec3| -> f64 {
@@ -189,20 +248,23 @@ pub fn trace(
             _ => volume.sample(p),
         }
     };
-    let len = t_out - t0;
     let h_ref = opts.step * crate::render::min_spacing(volume);
-    // Sample positions (distance from t0) and the segment length each stands for.
-    let (n, seg, first) = match opts.discrete {
+    // Sample distances from the eye and the segment length each stands for.
+    let (ts, seg): (Vec<f64>, f64) = match opts.discrete {
         Some(hd) => {
+            // As the GPU without jitter: t_k = t0 + (k + 1/2) h, a <= t_k < b.
             let h = hd * crate::render::min_spacing(volume);
-            // t_k = (k + 1/2) h < len  <=>  k < len/h - 1/2
-            let n = (len / h - 0.5).ceil().max(0.0) as usize;
-            (n, h, 0.5 * h)
+            let k0 = ((a - t0) / h - 0.5).ceil().max(0.0) as usize;
+            let ts = (k0..)
+                .map(|k| t0 + (k as f64 + 0.5) * h)
+                .take_while(|&t| t < b)
+                .collect();
+            (ts, h)
         }
         None => {
-            let n = (len / h_ref).ceil().max(1.0) as usize;
-            let seg = len / n as f64;
-            (n, seg, 0.5 * seg)
+            let n = ((b - a) / h_ref).ceil().max(1.0) as usize;
+            let seg = (b - a) / n as f64;
+            ((0..n).map(|k| a + (k as f64 + 0.5) * seg).collect(), seg)
         }
     };
     let stop = if opts.discrete.is_some() {
@@ -212,57 +274,104 @@ pub fn trace(
     };
     let unit = s.unit(volume);
     let to_phys = |raw: f64| vm.slope * raw + vm.intercept;
-    if s.blend == BlendMode::Mip {
-        let mut mx = f64::NEG_INFINITY;
-        if opts.discrete.is_some() {
-            for k in 0..n {
-                mx = mx.max(field(camera.eye + dir * (t0 + first + k as f64 * seg)));
-            }
-            if n == 0 {
-                return [0.0; 4];
-            }
-        } else {
-            for k in 0..=n {
-                // Endpoints included: the max over the whole segment.
-                let t = t0 + len * k as f64 / n as f64;
-                mx = mx.max(field(camera.eye + dir * t));
-            }
-        }
-        let (c, a) = tf.eval(to_phys(mx));
-        return [c[0] * a, c[1] * a, c[2] * a, a];
-    }
     let l = light_direction(light, camera);
     let eps = gradient_eps(volume);
     let sp = volume.spacing;
     let view = -dir;
-    let mut acc = [0f64; 4];
-    for k in 0..n {
-        let p = camera.eye + dir * (t0 + first + k as f64 * seg);
-        let raw = field(p);
-        let (c, a) = tf.eval(to_phys(raw));
-        let alpha = crate::tf::correct_opacity(a, seg, unit);
-        if alpha <= 0.0 {
-            continue;
+    let gradient = |p: DVec3| {
+        DVec3::new(
+            (field(p + DVec3::X * sp[0]) - field(p - DVec3::X * sp[0])) / (2.0 * sp[0]),
+            (field(p + DVec3::Y * sp[1]) - field(p - DVec3::Y * sp[1])) / (2.0 * sp[1]),
+            (field(p + DVec3::Z * sp[2]) - field(p - DVec3::Z * sp[2])) / (2.0 * sp[2]),
+        )
+    };
+    match s.blend {
+        BlendMode::Mip => {
+            let mut mx = f64::NEG_INFINITY;
+            if opts.discrete.is_some() {
+                for &t in &ts {
+                    mx = mx.max(field(camera.eye + dir * t));
+                }
+                if ts.is_empty() {
+                    return [0.0; 4];
+                }
+            } else {
+                // Endpoints included: the max over the whole interval.
+                let n = ts.len();
+                for k in 0..=n {
+                    let t = a + (b - a) * k as f64 / n as f64;
+                    mx = mx.max(field(camera.eye + dir * t));
+                }
+            }
+            let (c, al) = tf.eval(to_phys(mx));
+            [c[0] * al, c[1] * al, c[2] * al, al]
         }
-        let mut col = [c[0] * alpha, c[1] * alpha, c[2] * alpha];
-        if s.shading {
-            let g = DVec3::new(
-                (field(p + DVec3::X * sp[0]) - field(p - DVec3::X * sp[0])) / (2.0 * sp[0]),
-                (field(p + DVec3::Y * sp[1]) - field(p - DVec3::Y * sp[1])) / (2.0 * sp[1]),
-                (field(p + DVec3::Z * sp[2]) - field(p - DVec3::Z * sp[2])) / (2.0 * sp[2]),
-            );
-            col = shading::shade(col, alpha, g, view, l, light, eps);
+        BlendMode::Iso => {
+            // The first sign change of f - iso from the value at a, over the
+            // points a, the samples, b; refined by 60 bisection steps (f64).
+            let iso = s.iso_value;
+            let side = |v: f64| to_phys(v) >= iso;
+            let mut pts = Vec::with_capacity(ts.len() + 2);
+            pts.push(a);
+            if opts.discrete.is_some() {
+                pts.extend(&ts);
+            } else {
+                // Fine march: the segment boundaries.
+                let n = ts.len();
+                pts.extend((1..n).map(|k| a + (b - a) * k as f64 / n as f64));
+            }
+            pts.push(b);
+            let s0 = side(field(camera.eye + dir * a));
+            for w in pts.windows(2) {
+                let v1 = field(camera.eye + dir * w[1]);
+                if side(v1) != s0 {
+                    let (mut lo, mut hi) = (w[0], w[1]);
+                    for _ in 0..60 {
+                        let m = 0.5 * (lo + hi);
+                        if side(field(camera.eye + dir * m)) == s0 {
+                            lo = m;
+                        } else {
+                            hi = m;
+                        }
+                    }
+                    let p = camera.eye + dir * (0.5 * (lo + hi));
+                    let (c, _) = tf.eval(iso);
+                    let col = if s.shading {
+                        shading::shade(c, 1.0, gradient(p), view, l, light, eps)
+                    } else {
+                        c
+                    };
+                    return [col[0], col[1], col[2], 1.0];
+                }
+            }
+            [0.0; 4]
         }
-        let t = 1.0 - acc[3];
-        acc[0] += t * col[0];
-        acc[1] += t * col[1];
-        acc[2] += t * col[2];
-        acc[3] += t * alpha;
-        if acc[3] >= stop {
-            break;
+        BlendMode::Dvr => {
+            let mut acc = [0f64; 4];
+            for &t in &ts {
+                let p = camera.eye + dir * t;
+                let raw = field(p);
+                let (c, al) = tf.eval(to_phys(raw));
+                let alpha = crate::tf::correct_opacity(al, seg, unit);
+                if alpha <= 0.0 {
+                    continue;
+                }
+                let mut col = [c[0] * alpha, c[1] * alpha, c[2] * alpha];
+                if s.shading {
+                    col = shading::shade(col, alpha, gradient(p), view, l, light, eps);
+                }
+                let k = 1.0 - acc[3];
+                acc[0] += k * col[0];
+                acc[1] += k * col[1];
+                acc[2] += k * col[2];
+                acc[3] += k * alpha;
+                if acc[3] >= stop {
+                    break;
+                }
+            }
+            acc
         }
     }
-    acc
 }
 
 /// Error of a GPU frame (associated RGBA, before background) against a
@@ -378,6 +487,7 @@ mod tests {
                 &cam,
                 &Light::default(),
                 &s,
+                None,
                 &o,
                 &|_| {},
             )

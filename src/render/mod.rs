@@ -7,9 +7,11 @@
 //! frame uses and cached by their specialization constants.
 
 pub mod camera;
+pub mod clip;
 pub mod shading;
 
 pub use camera::Camera;
+pub use clip::{ClipPlane, ClipState, MAX_CLIP_PLANES};
 pub use shading::Light;
 
 impl Default for RaycastStage {
@@ -46,6 +48,9 @@ pub enum BlendMode {
     Dvr,
     /// Maximum intensity projection (the TF colours the maximum).
     Mip,
+    /// The first crossing of `iso_value` along the ray, refined by
+    /// bisection, opaque, coloured by the TF's colour at the iso value.
+    Iso,
 }
 
 /// Which shader stage runs the ray caster. Measured on lavapipe (2 cores,
@@ -128,6 +133,12 @@ pub struct RenderSettings {
     /// Empty-space skipping (TF classification of bricks and cells). Off:
     /// the plain bounding-box ray caster, every sample taken.
     pub skipping: bool,
+    /// Isosurface value in data units (`BlendMode::Iso`).
+    pub iso_value: f64,
+    /// Bisection steps refining an isosurface hit.
+    pub iso_refine: u32,
+    /// Clip planes and crop box.
+    pub clip: ClipState,
 }
 
 impl Default for RenderSettings {
@@ -153,6 +164,9 @@ impl Default for RenderSettings {
             gradients: Gradients::Precomputed,
             occlusion_culling: true,
             skipping: true,
+            iso_value: 0.5,
+            iso_refine: 10,
+            clip: ClipState::default(),
         }
     }
 }
@@ -211,7 +225,13 @@ impl RenderSettings {
         if self.tf_size < 2 || self.preint_size < 2 {
             return Err("table sizes must be at least 2".into());
         }
-        Ok(())
+        if !self.iso_value.is_finite() {
+            return Err(format!("iso_value {} must be finite", self.iso_value));
+        }
+        if self.iso_refine > 40 {
+            return Err(format!("iso_refine {} must be at most 40", self.iso_refine));
+        }
+        self.clip.validate()
     }
 }
 
@@ -257,6 +277,9 @@ pub struct FrameOutput {
     pub frame_ms: f64,
     /// Out-of-core: what the feedback after this frame loaded for the next.
     pub feedback: Option<crate::residency::FeedbackStats>,
+    /// With meshes: the ray parameter (eye distance) of the nearest mesh
+    /// surface per pixel, 3.4e38 where none.
+    pub geometry_t: Option<Vec<f32>>,
 }
 
 impl FrameOutput {
@@ -291,7 +314,30 @@ struct Targets {
     samples: Buffer,
     readback_hdr: Buffer,
     readback_ldr: Buffer,
+    /// Only for frames with meshes.
+    geometry: Option<GeometryTargets>,
 }
+
+/// The geometry pass's outputs: lit colour (alpha 1 where covered) and
+/// the ray parameter of the nearest surface (3.4e38 where none).
+struct GeometryTargets {
+    color: Image,
+    t: Image,
+    readback_t: Buffer,
+}
+
+/// Geometry buffers on the device (world-space triangles of the scene).
+struct GeometryBuffers {
+    positions: Buffer,
+    normals: Buffer,
+    indices: Buffer,
+    materials: Buffer,
+    triangles: u32,
+    hash: u64,
+}
+
+/// The clear value of the geometry ray-parameter image: no surface.
+pub const NO_GEOMETRY_T: f32 = 3.4e38;
 
 impl Targets {
     /// Makes the depth image ready for a pass that clears it, after any
@@ -310,10 +356,40 @@ impl Targets {
         );
     }
 
-    fn new(gpu: &Gpu, width: u32, height: u32) -> GpuResult<Self> {
+    fn new(gpu: &Gpu, width: u32, height: u32, with_geometry: bool) -> GpuResult<Self> {
         let att_storage = vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::STORAGE;
         let px = width as u64 * height as u64;
+        let geometry = if with_geometry {
+            Some(GeometryTargets {
+                color: Image::new_2d(
+                    gpu,
+                    "geometry_color",
+                    width,
+                    height,
+                    vk::Format::R32G32B32A32_SFLOAT,
+                    att_storage,
+                )?,
+                t: Image::new_2d(
+                    gpu,
+                    "geometry_ray_parameter",
+                    width,
+                    height,
+                    vk::Format::R32_SFLOAT,
+                    att_storage | vk::ImageUsageFlags::TRANSFER_SRC,
+                )?,
+                readback_t: Buffer::new(
+                    gpu,
+                    "readback_geometry_ray_parameter",
+                    px * 4,
+                    vk::BufferUsageFlags::TRANSFER_DST,
+                    MemoryLocation::GpuToCpu,
+                )?,
+            })
+        } else {
+            None
+        };
         Ok(Targets {
+            geometry,
             width,
             height,
             ray_start: Image::new_2d(
@@ -418,6 +494,10 @@ pub struct Renderer {
     tonemap: Option<Pipeline>,
     occlusion: Option<Occlusion>,
     timestamps: Timestamps,
+    /// Meshes: buffers and the pipelines that exist only with geometry
+    /// (mesh pass, ray length cut at the geometry, blend + tone map).
+    geometry: Option<GeometryBuffers>,
+    geometry_pipelines: Option<[Pipeline; 3]>,
 }
 
 /// What one frame renders.
@@ -430,9 +510,11 @@ pub struct Frame<'a> {
     pub settings: &'a RenderSettings,
     /// Submit each pass separately and time it by wall clock (benchmarks).
     pub split_passes: bool,
+    /// Opaque meshes in the volume (`None` or empty: no geometry pass).
+    pub geometry: Option<&'a crate::geometry::Geometry>,
 }
 
-const UBO_WORDS: usize = 108;
+const UBO_WORDS: usize = 148;
 
 /// Candidate bricks per frame for occlusion culling (more: culling is
 /// skipped that frame and every brick counts as visible).
@@ -442,6 +524,8 @@ pub const MAX_OCCLUSION_QUERIES: u32 = 8192;
 /// tested against it with one occlusion query each.
 struct Occlusion {
     depth: Pipeline,
+    /// The opaque depth including the meshes (frames with geometry).
+    depth_geometry: Option<Pipeline>,
     boxes: Pipeline,
     queries: crate::gpu::OcclusionQueries,
     box_buffer: Buffer,
@@ -525,6 +609,8 @@ impl Renderer {
             tonemap: None,
             occlusion: None,
             timestamps: Timestamps::new(gpu, 8)?,
+            geometry: None,
+            geometry_pipelines: None,
         })
     }
 
@@ -654,11 +740,145 @@ impl Renderer {
         )?;
         self.occlusion = Some(Occlusion {
             depth,
+            depth_geometry: None,
             boxes,
             queries,
             box_buffer,
             boxes_cpu: Vec::new(),
         });
+        Ok(())
+    }
+
+    fn ensure_occlusion_geometry(&mut self) -> GpuResult<()> {
+        let gpu = self.gpu.clone();
+        let o = self.occlusion.as_mut().unwrap();
+        if o.depth_geometry.is_none() {
+            o.depth_geometry = Some(Pipeline::graphics(
+                &gpu,
+                "occlusion_opaque_depth (with geometry)",
+                shaders::RAYCAST_FULLSCREEN_VERT,
+                shaders::OCCLUSION_DEPTH_FRAG_GEOMETRY,
+                &[BK::UniformBuffer, BK::StorageBuffer, BK::StorageImage],
+                &[],
+                &GraphicsDesc {
+                    cull: vk::CullModeFlags::NONE,
+                    depth_test: true,
+                    depth_write: true,
+                    depth_compare: vk::CompareOp::ALWAYS,
+                    color_formats: vec![],
+                    color_write: false,
+                    depth_format: Some(vk::Format::D32_SFLOAT),
+                },
+            )?);
+        }
+        Ok(())
+    }
+
+    /// Uploads the scene's meshes (when they changed) and creates the
+    /// pipelines that only frames with geometry use.
+    fn ensure_geometry(&mut self, g: &crate::geometry::Geometry) -> GpuResult<()> {
+        use std::hash::{Hash, Hasher};
+        let mut hasher = std::collections::hash_map::DefaultHasher::new();
+        for p in g.positions.iter().chain(g.normals.iter()) {
+            for x in p {
+                x.to_bits().hash(&mut hasher);
+            }
+        }
+        g.triangles.hash(&mut hasher);
+        for m in &g.materials {
+            for x in m.color.iter().chain(&[m.ambient, m.diffuse, m.specular, m.shininess]) {
+                x.to_bits().hash(&mut hasher);
+            }
+        }
+        let hash = hasher.finish();
+        if self.geometry.as_ref().map(|b| b.hash) != Some(hash) {
+            self.geometry = None;
+            let gpu = &self.gpu;
+            let usage = vk::BufferUsageFlags::STORAGE_BUFFER;
+            let f4 = |v: &[[f32; 4]]| -> Vec<u8> { v.iter().flatten().flat_map(|x| x.to_le_bytes()).collect() };
+            let idx: Vec<u8> = g.triangles.iter().flatten().flat_map(|x| x.to_le_bytes()).collect();
+            let mats: Vec<f32> = g
+                .materials
+                .iter()
+                .flat_map(|m| {
+                    [
+                        m.color[0], m.color[1], m.color[2], 0.0, m.ambient, m.diffuse, m.specular,
+                        m.shininess,
+                    ]
+                    .map(|x| x as f32)
+                })
+                .collect();
+            self.geometry = Some(GeometryBuffers {
+                positions: Buffer::upload(gpu, "mesh_positions", &f4(&g.positions), usage)?,
+                normals: Buffer::upload(gpu, "mesh_normals", &f4(&g.normals), usage)?,
+                indices: Buffer::upload(gpu, "mesh_indices", &idx, usage)?,
+                materials: Buffer::upload(gpu, "mesh_materials", &f32_bytes(&mats), usage)?,
+                triangles: g.triangles.len() as u32,
+                hash,
+            });
+        }
+        if self.geometry_pipelines.is_none() {
+            let gpu = &self.gpu;
+            let mesh = Pipeline::graphics(
+                gpu,
+                "geometry (opaque meshes)",
+                shaders::GEOMETRY_MESH_VERT,
+                shaders::GEOMETRY_MESH_FRAG,
+                &[
+                    BK::UniformBuffer,
+                    BK::StorageBuffer,
+                    BK::StorageBuffer,
+                    BK::StorageBuffer,
+                    BK::StorageBuffer,
+                ],
+                &[],
+                &GraphicsDesc {
+                    // Two-sided: meshes may be open or wound either way.
+                    cull: vk::CullModeFlags::NONE,
+                    depth_test: true,
+                    depth_write: true,
+                    depth_compare: vk::CompareOp::LESS,
+                    color_formats: vec![vk::Format::R32G32B32A32_SFLOAT, vk::Format::R32_SFLOAT],
+                    color_write: true,
+                    depth_format: Some(vk::Format::D32_SFLOAT),
+                },
+            )?;
+            let length = Pipeline::graphics(
+                gpu,
+                "raysetup_ray_length (cut at the geometry)",
+                shaders::RAYSETUP_BOX_VERT,
+                shaders::RAYSETUP_LENGTH_FRAG_GEOMETRY,
+                &[
+                    BK::UniformBuffer,
+                    BK::StorageBuffer,
+                    BK::StorageImage,
+                    BK::StorageImage,
+                ],
+                &[],
+                &GraphicsDesc {
+                    cull: vk::CullModeFlags::FRONT,
+                    depth_test: true,
+                    depth_write: true,
+                    depth_compare: vk::CompareOp::GREATER,
+                    color_formats: vec![vk::Format::R32_SFLOAT],
+                    color_write: true,
+                    depth_format: Some(vk::Format::D32_SFLOAT),
+                },
+            )?;
+            let blend = Pipeline::compute(
+                gpu,
+                "blend + tonemap",
+                shaders::POST_TONEMAP_COMP_GEOMETRY,
+                &[
+                    BK::UniformBuffer,
+                    BK::StorageImage,
+                    BK::StorageImage,
+                    BK::StorageImage,
+                ],
+                &[],
+            )?;
+            self.geometry_pipelines = Some([mesh, length, blend]);
+        }
         Ok(())
     }
 
@@ -740,7 +960,14 @@ impl Renderer {
         if !self.raycast.contains_key(&key) {
             let spec: Vec<Spec> = vec![
                 (0, self.dtype_code),
-                (1, if key.blend == BlendMode::Mip { 1 } else { 0 }),
+                (
+                    1,
+                    match key.blend {
+                        BlendMode::Dvr => 0,
+                        BlendMode::Mip => 1,
+                        BlendMode::Iso => 2,
+                    },
+                ),
                 (2, key.shading as u32),
                 (3, key.preint as u32),
                 (4, key.jitter as u32),
@@ -913,6 +1140,11 @@ impl Renderer {
         {
             w[104 + k] = (v as f32).to_bits();
         }
+        w[108..144].copy_from_slice(&s.clip.uniform_words());
+        // The iso value in stored units (the ray caster compares raw samples).
+        let iso_raw = (s.iso_value - f.value_map.intercept) / f.value_map.slope;
+        w[144] = (iso_raw as f32).to_bits();
+        w[145] = (s.iso_refine as f32).to_bits();
         let bytes: Vec<u8> = w.iter().flat_map(|x| x.to_le_bytes()).collect();
         self.frame_ubo.write(0, &bytes)
     }
@@ -939,7 +1171,7 @@ impl Renderer {
             feedback: false,
             grad_pool: false,
             blend: s.blend,
-            shading: s.shading && s.blend == BlendMode::Dvr,
+            shading: s.shading && s.blend != BlendMode::Mip,
             preint: s.preintegrated && s.blend == BlendMode::Dvr,
             jitter: s.jitter,
         };
@@ -948,8 +1180,22 @@ impl Renderer {
         self.ensure_tf(f.tf, s.tf_size, corrected)?;
         key.grad_pool = key.shading && s.gradients == Gradients::Precomputed;
         self.residency.set_gradients(key.grad_pool)?;
-        self.residency
-            .classify(f.volume, f.tf, f.value_map, s.blend, s.skipping)?;
+        self.residency.classify(
+            f.volume,
+            f.tf,
+            f.value_map,
+            crate::residency::ClassifyMode {
+                blend: s.blend,
+                skipping: s.skipping,
+                iso_value: s.iso_value,
+                clip: &s.clip,
+            },
+        )?;
+        let geometry = f.geometry.filter(|g| !g.is_empty());
+        if let Some(g) = geometry {
+            self.ensure_geometry(g)?;
+        }
+        let has_geom = geometry.is_some();
         key.feedback = self.residency.classification.out_of_core;
         if self.boxes_generation != self.residency.generation {
             let data: Vec<f32> = self.residency.boxes.iter().flatten().cloned().collect();
@@ -973,9 +1219,11 @@ impl Renderer {
             )?;
         }
         self.ensure_pipelines(key)?;
-        if self.targets.as_ref().map(|t| (t.width, t.height)) != Some((s.width, s.height)) {
+        if self.targets.as_ref().map(|t| (t.width, t.height, t.geometry.is_some()))
+            != Some((s.width, s.height, has_geom))
+        {
             self.targets = None;
-            self.targets = Some(Targets::new(&self.gpu, s.width, s.height)?);
+            self.targets = Some(Targets::new(&self.gpu, s.width, s.height, has_geom)?);
         }
         self.write_uniforms(f)?;
 
@@ -994,6 +1242,9 @@ impl Renderer {
         };
         if let Some(c) = &occ_candidates {
             self.ensure_occlusion()?;
+            if has_geom {
+                self.ensure_occlusion_geometry()?;
+            }
             let boxes: Vec<[f32; 8]> = c
                 .iter()
                 .map(|&i| self.residency.brick_box(f.volume, i))
@@ -1010,22 +1261,67 @@ impl Renderer {
         if let (Some(o), Some(t)) = (self.occlusion.as_ref(), self.targets.as_ref()) {
             o.depth
                 .bind_resources(&[Bind::Buffer(&self.frame_ubo), Bind::Buffer(&t.samples)]);
+            if let (Some(dg), Some(gt)) = (o.depth_geometry.as_ref(), t.geometry.as_ref()) {
+                dg.bind_resources(&[
+                    Bind::Buffer(&self.frame_ubo),
+                    Bind::Buffer(&t.samples),
+                    Bind::Image(&gt.t),
+                ]);
+            }
             o.boxes
                 .bind_resources(&[Bind::Buffer(&self.frame_ubo), Bind::Buffer(&o.box_buffer)]);
         }
         let t = self.targets.as_ref().unwrap();
         let [near, back, front, length] = self.raysetup.as_ref().unwrap();
         let raycast = &self.raycast[&key];
-        let tonemap = self.tonemap.as_ref().unwrap();
         let ubo = &self.frame_ubo;
         near.bind_resources(&[Bind::Buffer(ubo)]);
         back.bind_resources(&[Bind::Buffer(ubo), Bind::Buffer(&self.boxes)]);
         front.bind_resources(&[Bind::Buffer(ubo), Bind::Buffer(&self.boxes)]);
-        length.bind_resources(&[
-            Bind::Buffer(ubo),
-            Bind::Buffer(&self.boxes),
-            Bind::Image(&t.ray_start),
-        ]);
+        // With meshes: the geometry pass, the ray length cut at the
+        // geometry, and the blend before tone mapping.
+        let geom = match (has_geom, &self.geometry_pipelines, &self.geometry, &t.geometry) {
+            (true, Some(p), Some(b), Some(gt)) => Some((p, b, gt)),
+            _ => None,
+        };
+        let (length, tonemap) = match geom {
+            Some(([mesh, length_g, blend], b, gt)) => {
+                mesh.bind_resources(&[
+                    Bind::Buffer(ubo),
+                    Bind::Buffer(&b.positions),
+                    Bind::Buffer(&b.normals),
+                    Bind::Buffer(&b.indices),
+                    Bind::Buffer(&b.materials),
+                ]);
+                length_g.bind_resources(&[
+                    Bind::Buffer(ubo),
+                    Bind::Buffer(&self.boxes),
+                    Bind::Image(&t.ray_start),
+                    Bind::Image(&gt.t),
+                ]);
+                blend.bind_resources(&[
+                    Bind::Buffer(ubo),
+                    Bind::Image(&t.compositing),
+                    Bind::Image(&t.output),
+                    Bind::Image(&gt.color),
+                ]);
+                (length_g, blend)
+            }
+            None => {
+                length.bind_resources(&[
+                    Bind::Buffer(ubo),
+                    Bind::Buffer(&self.boxes),
+                    Bind::Image(&t.ray_start),
+                ]);
+                let tm = self.tonemap.as_ref().unwrap();
+                tm.bind_resources(&[
+                    Bind::Buffer(ubo),
+                    Bind::Image(&t.compositing),
+                    Bind::Image(&t.output),
+                ]);
+                (length, tm)
+            }
+        };
         let pre = if key.preint {
             self.preint_table.as_ref().unwrap()
         } else {
@@ -1056,11 +1352,6 @@ impl Renderer {
         binds.push(Bind::Buffer(&t.samples));
         binds.push(Bind::Buffer(&self.residency.feedback));
         raycast.bind_resources(&binds);
-        tonemap.bind_resources(&[
-            Bind::Buffer(ubo),
-            Bind::Image(&t.compositing),
-            Bind::Image(&t.output),
-        ]);
 
         let gpu = self.gpu.clone();
         let d = &gpu.device;
@@ -1070,6 +1361,50 @@ impl Renderer {
         use vk::AccessFlags2 as A;
         use vk::PipelineStageFlags2 as S;
 
+        let rec_geometry = |cmd: vk::CommandBuffer, ts: &mut Timestamps| unsafe {
+            let Some(([mesh, _, _], b, gt)) = geom else {
+                return;
+            };
+            ts.write(cmd, "geometry", false);
+            for img in [&gt.color, &gt.t] {
+                img.barrier(
+                    cmd,
+                    vk::ImageLayout::UNDEFINED,
+                    vk::ImageLayout::GENERAL,
+                    S::ALL_COMMANDS,
+                    A::MEMORY_READ | A::MEMORY_WRITE,
+                    S::COLOR_ATTACHMENT_OUTPUT,
+                    A::COLOR_ATTACHMENT_WRITE | A::COLOR_ATTACHMENT_READ,
+                );
+            }
+            t.discard_depth(cmd);
+            begin_pass(
+                d,
+                cmd,
+                w,
+                h,
+                &[
+                    (&gt.color, Some([0.0; 4])),
+                    (&gt.t, Some([NO_GEOMETRY_T, 0.0, 0.0, 0.0])),
+                ],
+                Some((&t.depth, 1.0)),
+            );
+            mesh.bind(cmd);
+            d.cmd_draw(cmd, 3 * b.triangles, 1, 0, 0);
+            d.cmd_end_rendering(cmd);
+            for img in [&gt.color, &gt.t] {
+                img.barrier(
+                    cmd,
+                    vk::ImageLayout::GENERAL,
+                    vk::ImageLayout::GENERAL,
+                    S::COLOR_ATTACHMENT_OUTPUT,
+                    A::COLOR_ATTACHMENT_WRITE,
+                    S::FRAGMENT_SHADER | S::COMPUTE_SHADER,
+                    A::SHADER_STORAGE_READ,
+                );
+            }
+            ts.write(cmd, "geometry", true);
+        };
         let rec_raysetup = |cmd: vk::CommandBuffer, ts: &mut Timestamps| unsafe {
             ts.write(cmd, "ray setup", false);
             for img in [&t.ray_start, &t.ray_length] {
@@ -1091,7 +1426,7 @@ impl Renderer {
                     cmd,
                     w,
                     h,
-                    Some((color, true)),
+                    &[(color, Some([0.0; 4]))],
                     Some((&t.depth, clear_depth)),
                 )
             };
@@ -1180,7 +1515,7 @@ impl Renderer {
                     (S::COMPUTE_SHADER, A::SHADER_STORAGE_WRITE)
                 }
                 RaycastStage::Fragment => {
-                    begin_pass(d, cmd, w, h, Some((&t.compositing, false)), None);
+                    begin_pass(d, cmd, w, h, &[(&t.compositing, None)], None);
                     raycast.bind(cmd);
                     d.cmd_draw(cmd, 3, 1, 0, 0);
                     d.cmd_end_rendering(cmd);
@@ -1208,7 +1543,7 @@ impl Renderer {
             ts.write(cmd, "ray cast", true);
         };
         let rec_post = |cmd: vk::CommandBuffer, ts: &mut Timestamps| unsafe {
-            ts.write(cmd, "tone map", false);
+            ts.write(cmd, "blend + tone map", false);
             t.output.barrier(
                 cmd,
                 vk::ImageLayout::UNDEFINED,
@@ -1220,7 +1555,7 @@ impl Renderer {
             );
             tonemap.bind(cmd);
             d.cmd_dispatch(cmd, groups.0, groups.1, 1);
-            ts.write(cmd, "tone map", true);
+            ts.write(cmd, "blend + tone map", true);
         };
         let rec_readback = |cmd: vk::CommandBuffer, ts: &mut Timestamps| {
             ts.write(cmd, "readback", false);
@@ -1237,6 +1572,18 @@ impl Renderer {
             }
             t.compositing.copy_to_buffer(cmd, &t.readback_hdr);
             t.output.copy_to_buffer(cmd, &t.readback_ldr);
+            if let Some((_, _, gt)) = geom {
+                gt.t.barrier(
+                    cmd,
+                    vk::ImageLayout::GENERAL,
+                    vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+                    S::FRAGMENT_SHADER | S::COMPUTE_SHADER,
+                    A::SHADER_STORAGE_READ,
+                    S::COPY,
+                    A::TRANSFER_READ,
+                );
+                gt.t.copy_to_buffer(cmd, &gt.readback_t);
+            }
             memory_barrier(
                 &gpu,
                 cmd,
@@ -1263,8 +1610,11 @@ impl Renderer {
                 A::SHADER_STORAGE_READ,
             );
             t.discard_depth(cmd);
-            begin_pass(d, cmd, w, h, None, Some((&t.depth, 1.0)));
-            o.depth.bind(cmd);
+            begin_pass(d, cmd, w, h, &[], Some((&t.depth, 1.0)));
+            match (&o.depth_geometry, has_geom) {
+                (Some(dg), true) => dg.bind(cmd),
+                _ => o.depth.bind(cmd),
+            }
             d.cmd_draw(cmd, 3, 1, 0, 0);
             o.boxes.bind(cmd);
             for k in 0..c.len() as u32 {
@@ -1277,14 +1627,27 @@ impl Renderer {
         };
         let mut pass_ms = Vec::new();
         if f.split_passes {
-            let passes: [(&str, &dyn Fn(vk::CommandBuffer, &mut Timestamps)); 5] = [
+            let passes: [(&str, &dyn Fn(vk::CommandBuffer, &mut Timestamps)); 6] = [
+                ("geometry", &rec_geometry),
                 ("ray setup", &rec_raysetup),
                 ("ray cast", &rec_raycast),
                 ("occlusion", &rec_occlusion),
-                ("tone map", &rec_post),
+                (
+                    if has_geom {
+                        "blend + tone map"
+                    } else {
+                        "tone map"
+                    },
+                    &rec_post,
+                ),
                 ("readback", &rec_readback),
             ];
             for (name, rec) in passes {
+                if (name == "geometry" && !has_geom)
+                    || (name == "occlusion" && occ_candidates.is_none())
+                {
+                    continue;
+                }
                 let dt = gpu.submit(name, |cmd| {
                     ts.reset(cmd);
                     rec(cmd, ts)
@@ -1292,8 +1655,9 @@ impl Renderer {
                 pass_ms.push((name.to_string(), dt.as_secs_f64() * 1e3));
             }
         } else {
-            gpu.submit("frame (ray setup, ray cast, tone map, readback)", |cmd| {
+            gpu.submit("frame (geometry, ray setup, ray cast, blend, tone map, readback)", |cmd| {
                 ts.reset(cmd);
+                rec_geometry(cmd, ts);
                 rec_raysetup(cmd, ts);
                 rec_raycast(cmd, ts);
                 rec_occlusion(cmd, ts);
@@ -1318,6 +1682,15 @@ impl Renderer {
             })
             .collect();
         let ldr = t.readback_ldr.read()?.to_vec();
+        let geometry_t = match geom {
+            Some((_, _, gt)) => Some(
+                gt.readback_t.read()?[..(w as usize * h as usize * 4)]
+                    .chunks_exact(4)
+                    .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                    .collect(),
+            ),
+            None => None,
+        };
         let samples: Vec<u32> = t.samples.read()?[..(w as usize * h as usize * 4)]
             .chunks_exact(4)
             .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
@@ -1355,6 +1728,7 @@ impl Renderer {
             gpu_ms,
             frame_ms: t_frame.elapsed().as_secs_f64() * 1e3,
             feedback,
+            geometry_t,
         })
     }
 
@@ -1393,21 +1767,31 @@ impl Renderer {
             for b in [&t.samples, &t.readback_hdr, &t.readback_ldr] {
                 v.push((b.name.clone(), b.size));
             }
+            if let Some(g) = &t.geometry {
+                v.push((g.color.name.clone(), g.color.width as u64 * g.color.height as u64 * 16));
+                v.push((g.t.name.clone(), g.t.width as u64 * g.t.height as u64 * 4));
+                v.push((g.readback_t.name.clone(), g.readback_t.size));
+            }
+        }
+        if let Some(g) = &self.geometry {
+            for b in [&g.positions, &g.normals, &g.indices, &g.materials] {
+                v.push((b.name.clone(), b.size));
+            }
         }
         v
     }
 }
 
-/// Begins dynamic rendering over the whole image with an optional colour
-/// target (cleared to zero, or left undefined when every pixel is written)
-/// and an optional depth target cleared to `depth`, and sets the viewport
-/// and scissor to the image.
+/// Begins dynamic rendering over the whole image with colour targets
+/// (each cleared to its value, or left undefined with `None` when every
+/// pixel is written) and an optional depth target cleared to `depth`, and
+/// sets the viewport and scissor to the image.
 unsafe fn begin_pass(
     d: &ash::Device,
     cmd: vk::CommandBuffer,
     width: u32,
     height: u32,
-    color: Option<(&Image, bool)>,
+    color: &[(&Image, Option<[f32; 4]>)],
     depth: Option<(&Image, f32)>,
 ) {
     let area = vk::Rect2D {
@@ -1420,14 +1804,16 @@ unsafe fn begin_pass(
             vk::RenderingAttachmentInfo::default()
                 .image_view(img.view)
                 .image_layout(vk::ImageLayout::GENERAL)
-                .load_op(if *clear {
+                .load_op(if clear.is_some() {
                     vk::AttachmentLoadOp::CLEAR
                 } else {
                     vk::AttachmentLoadOp::DONT_CARE
                 })
                 .store_op(vk::AttachmentStoreOp::STORE)
                 .clear_value(vk::ClearValue {
-                    color: vk::ClearColorValue { float32: [0.0; 4] },
+                    color: vk::ClearColorValue {
+                        float32: clear.unwrap_or([0.0; 4]),
+                    },
                 })
         })
         .collect();

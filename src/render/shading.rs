@@ -1,5 +1,6 @@
-//! Blinn-Phong on a volume sample, the CPU twin of `glsl/include/shading.glsl`
-//! (a test pins the two together through GPU-vs-reference images).
+//! Blinn-Phong on a volume sample or a mesh surface, the CPU twin of
+//! `glsl/include/shading.glsl` (tests pin the two together through
+//! GPU-vs-reference images).
 
 use glam::DVec3;
 
@@ -28,6 +29,33 @@ impl Default for Light {
     }
 }
 
+/// Two-sided Blinn-Phong: unit normal `n` is flipped toward `view` (unit,
+/// toward the eye); `l` points toward the light; `c` is the associated
+/// colour with alpha `a`; k = (ambient, diffuse, specular, shininess).
+pub fn blinn_phong(
+    c: [f64; 3],
+    a: f64,
+    n: DVec3,
+    view: DVec3,
+    l: DVec3,
+    intensity: f64,
+    k: [f64; 4],
+) -> [f64; 3] {
+    let n = if n.dot(view) < 0.0 { -n } else { n };
+    let ndl = n.dot(l);
+    let diff = ndl.max(0.0);
+    let hv = l + view;
+    let spec = if ndl > 0.0 && hv.length_squared() > 1e-12 {
+        n.dot(hv.normalize()).max(0.0).powf(k[3])
+    } else {
+        0.0
+    };
+    let kd = k[0] + k[1] * diff;
+    let s = k[2] * a * spec;
+    let i = intensity;
+    [i * (c[0] * kd + s), i * (c[1] * kd + s), i * (c[2] * kd + s)]
+}
+
 /// Shades associated colour `c` with alpha `a` at a sample with gradient
 /// `grad`; `view` points toward the eye, `l` toward the light;
 /// gradients of length <= `eps` have no direction.
@@ -46,19 +74,6 @@ pub fn shade(
         let k = i * (light.ambient + light.diffuse);
         return [c[0] * k, c[1] * k, c[2] * k];
     }
-    let mut n = -grad / g;
-    if n.dot(view) < 0.0 {
-        n = -n;
-    }
-    let ndl = n.dot(l);
-    let diff = ndl.max(0.0);
-    let hv = l + view;
-    let spec = if ndl > 0.0 && hv.length_squared() > 1e-12 {
-        n.dot(hv.normalize()).max(0.0).powf(light.shininess)
-    } else {
-        0.0
-    };
-    let k = light.ambient + light.diffuse * diff;
-    let s = light.specular * a * spec;
-    [i * (c[0] * k + s), i * (c[1] * k + s), i * (c[2] * k + s)]
+    let k = [light.ambient, light.diffuse, light.specular, light.shininess];
+    blinn_phong(c, a, -grad / g, view, l, i, k)
 }

@@ -16,7 +16,8 @@
 //! budget.
 
 use crate::gpu::{Buffer, Gpu, GpuError, GpuResult};
-use crate::render::{BlendMode, ValueMap};
+use crate::render::{BlendMode, ClipState, ValueMap};
+use glam::DVec3;
 use crate::tf::TransferFunction;
 use crate::volume::brick::{BrickLayout, BrickSource, Pyramid};
 use crate::volume::Volume;
@@ -44,6 +45,28 @@ pub fn entry_resident(slot: u32, level: u32) -> u32 {
 
 /// Maximum TF opacity over data values [lo, hi] (piecewise linear: the
 /// end points and the control points between them).
+/// What a classification depends on.
+#[derive(Clone, Debug, PartialEq)]
+struct ClassifyKey {
+    tf: TransferFunction,
+    vm: ValueMap,
+    blend: BlendMode,
+    skipping: bool,
+    iso: u64,
+    clip: ClipState,
+}
+
+/// How bricks and cells are classified.
+#[derive(Clone, Copy, Debug)]
+pub struct ClassifyMode<'a> {
+    pub blend: BlendMode,
+    /// Off: every brick in the clip region is active (the plain ray caster).
+    pub skipping: bool,
+    /// Isosurface value (data units) for `BlendMode::Iso`.
+    pub iso_value: f64,
+    pub clip: &'a ClipState,
+}
+
 pub fn max_opacity(tf: &TransferFunction, lo: f64, hi: f64) -> f64 {
     let mut m = tf.eval(lo).1.max(tf.eval(hi).1);
     for p in &tf.points {
@@ -132,7 +155,7 @@ pub struct Residency {
     pub classification: Classification,
     pub uploaded_bytes: u64,
     pub last_upload_bytes: u64,
-    classified_for: Option<(TransferFunction, ValueMap, BlendMode, bool)>,
+    classified_for: Option<ClassifyKey>,
     /// Incremented by every classification that changed the index.
     pub generation: u64,
     /// Bricks evicted from the pool to make room.
@@ -334,10 +357,22 @@ impl Residency {
         volume: &Volume,
         tf: &TransferFunction,
         vm: ValueMap,
-        blend: BlendMode,
-        skipping: bool,
+        mode: ClassifyMode,
     ) -> GpuResult<()> {
-        let key = (tf.clone(), vm, blend, skipping);
+        let blend = mode.blend;
+        let skipping = mode.skipping;
+        let key = ClassifyKey {
+            tf: tf.clone(),
+            vm,
+            blend,
+            skipping,
+            iso: if blend == BlendMode::Iso {
+                mode.iso_value.to_bits()
+            } else {
+                0
+            },
+            clip: mode.clip.clone(),
+        };
         if self.classified_for.as_ref() == Some(&key) {
             self.last_upload_bytes = 0;
             return Ok(());
@@ -345,16 +380,44 @@ impl Residency {
         let layout = self.source.layout().clone();
         let n = layout.brick_count(0);
         let phys = |v: f64| vm.slope * v + vm.intercept;
-        for (i, &(mn, mx)) in self.source.brick_min_max().iter().enumerate() {
+        let iso = mode.iso_value;
+        // Whether a value range [mn, mx] (stored units) can contribute:
+        // DVR: non-zero opacity somewhere in the range; isosurface: the range
+        // holds the iso value; MIP takes the maximum along the ray before the
+        // TF, so every range can hold it; without skipping (the plain
+        // bounding-box ray caster, for comparison) everything is sampled.
+        let contributes = |mn: f64, mx: f64| {
             let (a, b) = (phys(mn), phys(mx));
-            // MIP takes the maximum along the ray before the TF: every brick
-            // can hold it, so MIP skips nothing.
-            // MIP takes the maximum along the ray before the TF, and without
-            // skipping (the plain bounding-box ray caster, for comparison)
-            // every brick is sampled.
-            self.active[i] =
-                !skipping || blend == BlendMode::Mip || max_opacity(tf, a.min(b), a.max(b)) > 0.0;
+            let (a, b) = (a.min(b), a.max(b));
+            !skipping
+                || match blend {
+                    BlendMode::Mip => true,
+                    BlendMode::Iso => a <= iso && iso <= b,
+                    BlendMode::Dvr => max_opacity(tf, a, b) > 0.0,
+                }
+        };
+        let clip = mode.clip;
+        let (vlo, sp) = (volume.box_min(), volume.spacing);
+        let dims0 = layout.levels[0].dims;
+        // World box of the voxel-index region [a, b) (clamped to the volume).
+        let region = |a: [usize; 3], b: [usize; 3]| {
+            let lo = v3(|k| vlo[k] + a[k] as f64 * sp[k]);
+            let hi = v3(|k| vlo[k] + b[k].min(dims0[k]) as f64 * sp[k]);
+            (lo, hi)
+        };
+        for (i, &(mn, mx)) in self.source.brick_min_max().iter().enumerate() {
+            let c = layout.brick_coords(0, i);
+            let bs = layout.brick;
+            let (lo, hi) = region(
+                [c[0] * bs, c[1] * bs, c[2] * bs],
+                [(c[0] + 1) * bs, (c[1] + 1) * bs, (c[2] + 1) * bs],
+            );
+            self.active[i] = contributes(mn, mx) && clip.box_may_be_kept(lo, hi);
             self.constant[i] = (mn == mx).then_some(mn as f32);
+            // Inactive bricks are never sampled by DVR; the isosurface
+            // mode's brackets may touch them and read this value, which is
+            // on the brick's side of the iso value.
+            self.values[i] = mn as f32;
         }
         let top = layout.levels.len() - 1;
         let want0 = self.needed(0);
@@ -431,26 +494,37 @@ impl Residency {
                         x += 1;
                     }
                     let (b0, b1) = ([x0, y, z], [x, y + 1, z + 1]);
-                    let mut bx = [0f32; 8];
-                    for a in 0..3 {
-                        bx[a] = (lo[a] + (b0[a] * bs) as f64 * sp[a]) as f32;
-                        bx[4 + a] = (lo[a] + ((b1[a] * bs).min(dims[a])) as f64 * sp[a]) as f32;
+                    let blo = v3(|a| lo[a] + (b0[a] * bs) as f64 * sp[a]);
+                    let bhi = v3(|a| lo[a] + ((b1[a] * bs).min(dims[a])) as f64 * sp[a]);
+                    // The proxy is cut to the crop box (exactly: both are
+                    // axis-aligned); clip planes cut the rays (ray setup).
+                    if let Some((l, h)) = clip.crop_box(blo, bhi) {
+                        let mut bx = [0f32; 8];
+                        for a in 0..3 {
+                            bx[a] = l[a] as f32;
+                            bx[4 + a] = h[a] as f32;
+                        }
+                        self.boxes.push(bx);
                     }
-                    self.boxes.push(bx);
                 }
             }
         }
         let vb: Vec<u8> = self.values.iter().flat_map(|e| e.to_le_bytes()).collect();
         self.index_values.fill_from(&vb)?;
+        let cg = self.source.cell_grid();
+        let ce = self.source.cell();
         let cells: Vec<u8> = self
             .source
             .cell_min_max()
             .iter()
-            .flat_map(|&(mn, mx)| {
-                let (a, b) = (phys(mn), phys(mx));
-                let on = !skipping
-                    || blend == BlendMode::Mip
-                    || max_opacity(tf, a.min(b), a.max(b)) > 0.0;
+            .enumerate()
+            .flat_map(|(i, &(mn, mx))| {
+                let c = [i % cg[0], (i / cg[0]) % cg[1], i / (cg[0] * cg[1])];
+                let (l, h) = region(
+                    [c[0] * ce, c[1] * ce, c[2] * ce],
+                    [(c[0] + 1) * ce, (c[1] + 1) * ce, (c[2] + 1) * ce],
+                );
+                let on = contributes(mn, mx) && clip.box_may_be_kept(l, h);
                 (on as u32).to_le_bytes()
             })
             .collect();
@@ -773,4 +847,8 @@ impl Residency {
         );
         v
     }
+}
+
+fn v3(f: impl Fn(usize) -> f64) -> DVec3 {
+    DVec3::new(f(0), f(1), f(2))
 }

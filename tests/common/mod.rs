@@ -40,6 +40,7 @@ pub struct Case<'a> {
     pub camera: Camera,
     pub light: Light,
     pub settings: RenderSettings,
+    pub geometry: Option<&'a rtvg::geometry::Geometry>,
 }
 
 impl<'a> Case<'a> {
@@ -56,6 +57,7 @@ impl<'a> Case<'a> {
             camera,
             light: Light::default(),
             settings,
+            geometry: None,
         }
     }
 
@@ -68,6 +70,7 @@ impl<'a> Case<'a> {
             light: &self.light,
             settings: &self.settings,
             split_passes: false,
+            geometry: self.geometry,
         })
         .expect("render")
     }
@@ -80,6 +83,7 @@ impl<'a> Case<'a> {
             &self.camera,
             &self.light,
             &self.settings,
+            self.geometry,
             opts,
             &|_| {},
         )

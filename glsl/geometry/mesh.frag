@@ -1,0 +1,46 @@
+#version 460
+// Mesh fragments: the exact ray parameter of the pixel ray's hit with this
+// fragment's triangle plane (not un-projected depth: D32 depth at
+// near = distance/1000 is only good to ~1e-2 world units), the normal
+// interpolated at that hit with the same barycentrics as the CPU reference,
+// and Blinn-Phong with the mesh's material under the scene light.
+// Outputs: the geometry colour (alpha 1) and the geometry ray parameter.
+#include "frame.glsl"
+#include "pixel_ray.glsl"
+#include "shading.glsl"
+layout(std430, set = 0, binding = 1) readonly buffer Positions { vec4 positions[]; };
+layout(std430, set = 0, binding = 2) readonly buffer Normals { vec4 normals[]; };
+layout(std430, set = 0, binding = 3) readonly buffer Indices { uint indices[]; };
+// Per material: colour (rgb) and (ambient, diffuse, specular, shininess).
+layout(std430, set = 0, binding = 4) readonly buffer Materials { vec4 materials[]; };
+layout(location = 0) flat in uint triangle;
+layout(location = 0) out vec4 geometry_color;
+layout(location = 1) out float geometry_t;
+void main() {
+    vec3 dir;
+    float t_near;
+    pixel_ray(gl_FragCoord.xy, dir, t_near);
+    uint i0 = indices[3u * triangle], i1 = indices[3u * triangle + 1u], i2 = indices[3u * triangle + 2u];
+    vec4 a = positions[i0];
+    vec3 e1 = positions[i1].xyz - a.xyz;
+    vec3 e2 = positions[i2].xyz - a.xyz;
+    vec3 fn = cross(e1, e2);
+    // Ray-plane distance relative to a vertex (no cancellation against the
+    // eye's absolute coordinates); edge-on fragments fall back to the
+    // closest point of the plane along the ray's direction.
+    float dn = dot(fn, dir);
+    vec3 s = eye.xyz - a.xyz;
+    float t = abs(dn) > 1e-30 ? -dot(fn, s) / dn : max(t_near, 0.0);
+    // Barycentrics of the hit (Moller-Trumbore, as the reference).
+    vec3 q = cross(dir, e2);
+    float det = dot(e1, q);
+    vec3 r = cross(s, e1);
+    float u = det != 0.0 ? dot(s, q) / det : 0.0;
+    float v = det != 0.0 ? dot(dir, r) / det : 0.0;
+    vec3 n = normals[i0].xyz * (1.0 - u - v) + normals[i1].xyz * u + normals[i2].xyz * v;
+    n = dot(n, n) > 1e-12 ? normalize(n) : normalize(fn);
+    uint m = uint(a.w);
+    vec4 k = materials[2u * m + 1u];
+    geometry_color = vec4(blinn_phong(materials[2u * m].rgb, 1.0, n, -dir, k), 1.0);
+    geometry_t = t;
+}

@@ -1,0 +1,144 @@
+//! Bounding-volume hierarchy over the scene's triangles for the CPU
+//! reference: median split of centroids along the longest axis, leaves of
+//! at most 4 triangles, nearest-hit traversal with an explicit stack.
+
+use super::{ray_triangle, Geometry};
+use glam::DVec3;
+
+#[derive(Clone, Debug, Default)]
+struct Node {
+    lo: DVec3,
+    hi: DVec3,
+    /// Leaf: first triangle in `order`; inner: index of the left child (right = left + 1).
+    first: u32,
+    /// Triangles in a leaf; 0 for inner nodes.
+    count: u32,
+}
+
+#[derive(Clone, Debug, Default)]
+pub(super) struct Bvh {
+    nodes: Vec<Node>,
+    order: Vec<u32>,
+}
+
+const LEAF: usize = 4;
+
+impl Bvh {
+    pub(super) fn build(g: &Geometry) -> Bvh {
+        let n = g.triangles.len();
+        if n == 0 {
+            return Bvh::default();
+        }
+        let tris: Vec<[DVec3; 3]> = (0..n).map(|k| g.triangle(k)).collect();
+        let cent: Vec<DVec3> = tris.iter().map(|t| (t[0] + t[1] + t[2]) / 3.0).collect();
+        let mut b = Bvh {
+            nodes: vec![Node::default()],
+            order: (0..n as u32).collect(),
+        };
+        // (node, start, end) to split.
+        let mut work = vec![(0usize, 0usize, n)];
+        while let Some((ni, s, e)) = work.pop() {
+            let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+            let (mut clo, mut chi) = (lo, hi);
+            for &k in &b.order[s..e] {
+                for p in &tris[k as usize] {
+                    lo = lo.min(*p);
+                    hi = hi.max(*p);
+                }
+                clo = clo.min(cent[k as usize]);
+                chi = chi.max(cent[k as usize]);
+            }
+            b.nodes[ni].lo = lo;
+            b.nodes[ni].hi = hi;
+            let ext = chi - clo;
+            if e - s <= LEAF || ext.max_element() <= 0.0 {
+                b.nodes[ni].first = s as u32;
+                b.nodes[ni].count = (e - s) as u32;
+                continue;
+            }
+            let axis = if ext.x >= ext.y && ext.x >= ext.z {
+                0
+            } else if ext.y >= ext.z {
+                1
+            } else {
+                2
+            };
+            let mid = (s + e) / 2;
+            b.order[s..e].select_nth_unstable_by(mid - s, |&a, &c| {
+                cent[a as usize][axis].total_cmp(&cent[c as usize][axis])
+            });
+            let left = b.nodes.len();
+            b.nodes.push(Node::default());
+            b.nodes.push(Node::default());
+            b.nodes[ni].first = left as u32;
+            b.nodes[ni].count = 0;
+            work.push((left, s, mid));
+            work.push((left + 1, mid, e));
+        }
+        b
+    }
+
+    /// Nearest (triangle, t, u, v) with t in [t_min, t_max].
+    pub(super) fn intersect(
+        &self,
+        g: &Geometry,
+        o: DVec3,
+        d: DVec3,
+        t_min: f64,
+        t_max: f64,
+    ) -> Option<(usize, f64, f64, f64)> {
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let inv = d.recip();
+        let mut best: Option<(usize, f64, f64, f64)> = None;
+        let mut far = t_max;
+        let mut stack = vec![0usize];
+        while let Some(ni) = stack.pop() {
+            let n = &self.nodes[ni];
+            if !slab(o, inv, n.lo, n.hi, t_min, far) {
+                continue;
+            }
+            if n.count > 0 {
+                for &k in &self.order[n.first as usize..(n.first + n.count) as usize] {
+                    if let Some((t, u, v)) = ray_triangle(o, d, &g.triangle(k as usize)) {
+                        if t >= t_min && t <= far {
+                            far = t;
+                            best = Some((k as usize, t, u, v));
+                        }
+                    }
+                }
+            } else {
+                stack.push(n.first as usize);
+                stack.push(n.first as usize + 1);
+            }
+        }
+        best
+    }
+}
+
+/// Whether the ray meets box [lo, hi] within [t0, t1] (inclusive, padded
+/// by a relative 1e-9 so hits on a face of a flat box are not lost).
+fn slab(o: DVec3, inv: DVec3, lo: DVec3, hi: DVec3, t0: f64, t1: f64) -> bool {
+    let pad = 1e-9 * (hi - lo).max_element().max(1e-300);
+    let (mut a, mut b) = (t0, t1);
+    for k in 0..3 {
+        let (l, h) = (lo[k] - pad, hi[k] + pad);
+        if inv[k].is_infinite() {
+            if o[k] < l || o[k] > h {
+                return false;
+            }
+            continue;
+        }
+        let (mut ta, mut tb) = ((l - o[k]) * inv[k], (h - o[k]) * inv[k]);
+        if ta > tb {
+            std::mem::swap(&mut ta, &mut tb);
+        }
+        a = a.max(ta);
+        b = b.min(tb);
+        if a > b {
+            return false;
+        }
+    }
+    true
+}

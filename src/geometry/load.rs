@@ -1,0 +1,240 @@
+//! Mesh files: Wavefront OBJ (tobj) and PLY, ASCII or binary (ply-rs-bw).
+//! Polygons are fanned into triangles; faces with fewer than three
+//! vertices, indices out of range, non-finite coordinates and empty meshes
+//! are errors that name the file.
+
+use super::Mesh;
+use glam::DVec3;
+use std::path::Path;
+
+/// Loads an `.obj` or `.ply` file.
+pub fn load_mesh(path: &Path) -> Result<Mesh, String> {
+    let name = path.display().to_string();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
+    if !path.exists() {
+        return Err(format!("{name}: no such mesh file"));
+    }
+    let mesh = match ext.as_deref() {
+        Some("obj") => load_obj(path, &name)?,
+        Some("ply") => load_ply(path, &name)?,
+        _ => {
+            return Err(format!(
+                "{name}: unknown mesh format (expected .obj or .ply)"
+            ))
+        }
+    };
+    mesh.validate()?;
+    Ok(mesh)
+}
+
+/// Fans polygon `face` (vertex indices) into triangles.
+fn fan(name: &str, face_no: usize, face: &[u32], out: &mut Vec<[u32; 3]>) -> Result<(), String> {
+    if face.len() < 3 {
+        return Err(format!(
+            "{name}: face {face_no} has {} vertices; faces need at least 3 (points and lines are not surfaces)",
+            face.len()
+        ));
+    }
+    for k in 1..face.len() - 1 {
+        out.push([face[0], face[k], face[k + 1]]);
+    }
+    Ok(())
+}
+
+fn load_obj(path: &Path, name: &str) -> Result<Mesh, String> {
+    let text = std::fs::read(path).map_err(|e| format!("{name}: {e}"))?;
+    // Faces with fewer than three vertices are an error here; tobj would
+    // silently keep them as points or lines.
+    for (ln, line) in text.split(|&b| b == b'\n').enumerate() {
+        let line = String::from_utf8_lossy(line);
+        let mut it = line.split_whitespace();
+        match it.next() {
+            Some("f") => {
+                let n = it.count();
+                if n < 3 {
+                    return Err(format!(
+                        "{name}: line {}: a face with {n} vertices; faces need at least 3",
+                        ln + 1
+                    ));
+                }
+            }
+            Some("l") | Some("p") => {
+                return Err(format!(
+                    "{name}: line {}: points and lines are not surfaces (only faces are rendered)",
+                    ln + 1
+                ))
+            }
+            _ => {}
+        }
+    }
+    let opts = tobj::LoadOptions {
+        single_index: true,
+        triangulate: false,
+        ignore_points: false,
+        ignore_lines: false,
+        ..Default::default()
+    };
+    let mut reader = std::io::BufReader::new(&text[..]);
+    let (models, _) = tobj::load_obj_buf(&mut reader, &opts, |_| {
+        // Materials come from the scene file, not from .mtl files.
+        Ok(Default::default())
+    })
+    .map_err(|e| format!("{name}: OBJ: {e}"))?;
+    let mut mesh = Mesh {
+        name: name.to_string(),
+        ..Default::default()
+    };
+    let mut normals: Vec<DVec3> = Vec::new();
+    let mut all_normals = true;
+    let mut face_no = 0;
+    for m in &models {
+        let m = &m.mesh;
+        let base = mesh.positions.len() as u32;
+        let np = m.positions.len() / 3;
+        for k in 0..np {
+            mesh.positions.push(DVec3::new(
+                m.positions[3 * k] as f64,
+                m.positions[3 * k + 1] as f64,
+                m.positions[3 * k + 2] as f64,
+            ));
+        }
+        if m.normals.len() == m.positions.len() && !m.normals.is_empty() {
+            for k in 0..np {
+                normals.push(DVec3::new(
+                    m.normals[3 * k] as f64,
+                    m.normals[3 * k + 1] as f64,
+                    m.normals[3 * k + 2] as f64,
+                ));
+            }
+        } else {
+            all_normals = false;
+        }
+        let arities: Vec<u32> = if m.face_arities.is_empty() {
+            vec![3; m.indices.len() / 3]
+        } else {
+            m.face_arities.clone()
+        };
+        let mut at = 0usize;
+        for a in arities {
+            face_no += 1;
+            let a = a as usize;
+            if at + a > m.indices.len() {
+                return Err(format!("{name}: face {face_no} is truncated"));
+            }
+            let face: Vec<u32> = m.indices[at..at + a].iter().map(|&i| i + base).collect();
+            fan(name, face_no, &face, &mut mesh.triangles)?;
+            at += a;
+        }
+    }
+    if all_normals && !normals.is_empty() && normals.len() == mesh.positions.len() {
+        mesh.normals = Some(normals);
+    }
+    Ok(mesh)
+}
+
+fn load_ply(path: &Path, name: &str) -> Result<Mesh, String> {
+    use ply_rs_bw::parser::Parser;
+    use ply_rs_bw::ply::{DefaultElement, Property};
+    let f = std::fs::File::open(path).map_err(|e| format!("{name}: {e}"))?;
+    let mut r = std::io::BufReader::new(f);
+    let p = Parser::<DefaultElement>::new();
+    let ply = p
+        .read_ply(&mut r)
+        .map_err(|e| format!("{name}: PLY: {e} (truncated or malformed?)"))?;
+    for (el, decl) in &ply.header.elements {
+        let got = ply.payload.get(el).map(|v| v.len()).unwrap_or(0);
+        if got != decl.count {
+            return Err(format!(
+                "{name}: PLY element '{el}': header declares {} but the file holds {got} (truncated?)",
+                decl.count
+            ));
+        }
+    }
+    let scalar = |p: &Property| -> Option<f64> {
+        Some(match *p {
+            Property::Char(v) => v as f64,
+            Property::UChar(v) => v as f64,
+            Property::Short(v) => v as f64,
+            Property::UShort(v) => v as f64,
+            Property::Int(v) => v as f64,
+            Property::UInt(v) => v as f64,
+            Property::Float(v) => v as f64,
+            Property::Double(v) => v,
+            _ => return None,
+        })
+    };
+    let list = |p: &Property| -> Option<Vec<i64>> {
+        Some(match p {
+            Property::ListChar(v) => v.iter().map(|&x| x as i64).collect(),
+            Property::ListUChar(v) => v.iter().map(|&x| x as i64).collect(),
+            Property::ListShort(v) => v.iter().map(|&x| x as i64).collect(),
+            Property::ListUShort(v) => v.iter().map(|&x| x as i64).collect(),
+            Property::ListInt(v) => v.iter().map(|&x| x as i64).collect(),
+            Property::ListUInt(v) => v.iter().map(|&x| x as i64).collect(),
+            _ => return None,
+        })
+    };
+    let verts = ply
+        .payload
+        .get("vertex")
+        .ok_or_else(|| format!("{name}: PLY has no 'vertex' element"))?;
+    let mut mesh = Mesh {
+        name: name.to_string(),
+        ..Default::default()
+    };
+    let has_normals = verts
+        .first()
+        .map(|v| v.contains_key("nx") && v.contains_key("ny") && v.contains_key("nz"))
+        .unwrap_or(false);
+    let mut normals = Vec::new();
+    for (i, v) in verts.iter().enumerate() {
+        let get = |k: &str| -> Result<f64, String> {
+            v.get(k).and_then(scalar).ok_or_else(|| {
+                format!(
+                    "{name}: PLY vertex {} has no scalar property '{k}'",
+                    i + 1
+                )
+            })
+        };
+        mesh.positions
+            .push(DVec3::new(get("x")?, get("y")?, get("z")?));
+        if has_normals {
+            normals.push(DVec3::new(get("nx")?, get("ny")?, get("nz")?));
+        }
+    }
+    if has_normals {
+        mesh.normals = Some(normals);
+    }
+    let faces = ply
+        .payload
+        .get("face")
+        .ok_or_else(|| format!("{name}: PLY has no 'face' element (point clouds are not surfaces)"))?;
+    for (k, f) in faces.iter().enumerate() {
+        let idx = f
+            .get("vertex_indices")
+            .or_else(|| f.get("vertex_index"))
+            .and_then(list)
+            .ok_or_else(|| {
+                format!(
+                    "{name}: PLY face {} has no 'vertex_indices' list",
+                    k + 1
+                )
+            })?;
+        let mut face = Vec::with_capacity(idx.len());
+        for i in idx {
+            if i < 0 || i >= mesh.positions.len() as i64 {
+                return Err(format!(
+                    "{name}: PLY face {} refers to vertex {i} of {}",
+                    k + 1,
+                    mesh.positions.len()
+                ));
+            }
+            face.push(i as u32);
+        }
+        fan(name, k + 1, &face, &mut mesh.triangles)?;
+    }
+    Ok(mesh)
+}
