@@ -56,8 +56,11 @@ pub struct BenchRow {
     /// Samples the plain ray caster takes per sample taken here (1 = no gain).
     pub effective_per_taken: f64,
     pub frame_ms: f64,
+    /// The mesh pass (0 without meshes).
+    pub geometry_ms: f64,
     pub raysetup_ms: f64,
     pub raycast_ms: f64,
+    /// Blend over the geometry (with meshes) and tone map.
     pub tonemap_ms: f64,
     pub readback_ms: f64,
     /// GPU timestamps of the same passes (real GPUs; lavapipe's read ~0 for compute).
@@ -258,7 +261,7 @@ fn bench_one(
             gpu_rc.push(*t);
         }
     }
-    let mut passes: [Vec<f64>; 4] = Default::default();
+    let mut passes: [Vec<f64>; 5] = Default::default();
     for i in 0..opts.frames.clamp(1, 3) {
         let out = frame(renderer, i, true)?;
         // By name: out of core the split frame also has an occlusion pass.
@@ -266,8 +269,9 @@ fn bench_one(
             let k = match name.as_str() {
                 "ray setup" => 0,
                 "ray cast" => 1,
-                "tone map" => 2,
+                "tone map" | "blend + tone map" => 2,
                 "readback" => 3,
+                "geometry" => 4,
                 _ => continue,
             };
             passes[k].push(*t);
@@ -281,6 +285,11 @@ fn bench_one(
         skipping: skip,
         effective_per_taken: 1.0,
         frame_ms,
+        geometry_ms: if passes[4].is_empty() {
+            0.0
+        } else {
+            median(&mut passes[4])
+        },
         raysetup_ms: median(&mut passes[0]),
         raycast_ms: median(&mut passes[1]),
         tonemap_ms: median(&mut passes[2]),
@@ -321,15 +330,16 @@ impl BenchReport {
             self.bricks.resident,
             self.bricks.level
         );
-        s += "  step  preint  skip  eff/taken  frame ms  setup ms  cast ms  tonemap ms  readback ms  Msamples/frame  Msamples/s      RMSE       max  PSNR dB  converge  upload MiB/frame\n";
+        s += "  step  preint  skip  eff/taken  frame ms  geom ms  setup ms  cast ms  blend+tm ms  readback ms  Msamples/frame  Msamples/s      RMSE       max  PSNR dB  converge  upload MiB/frame\n";
         for r in &self.rows {
             s += &format!(
-                "{:>6} {:>7} {:>5} {:>10.2} {:>9.1} {:>9.1} {:>8.1} {:>11.1} {:>12.1} {:>15.2} {:>11.1} {:>9.5} {:>9.4} {:>8.2} {:>9} {:>8.2} (max {:.2})\n",
+                "{:>6} {:>7} {:>5} {:>10.2} {:>9.1} {:>8.1} {:>9.1} {:>8.1} {:>12.1} {:>12.1} {:>15.2} {:>11.1} {:>9.5} {:>9.4} {:>8.2} {:>9} {:>8.2} (max {:.2})\n",
                 r.step,
                 if r.preintegrated { "yes" } else { "no" },
                 if r.skipping { "yes" } else { "no" },
                 r.effective_per_taken,
                 r.frame_ms,
+                r.geometry_ms,
                 r.raysetup_ms,
                 r.raycast_ms,
                 r.tonemap_ms,
@@ -349,11 +359,11 @@ impl BenchReport {
 
     pub fn csv(&self) -> String {
         let mut s = String::from(
-            "scene,device,width,height,step,preintegrated,skipping,effective_per_taken,frame_ms,raysetup_ms,raycast_ms,tonemap_ms,readback_ms,samples_per_frame,msamples_per_s,rmse,max_error,psnr_db,frames_to_converge,upload_bytes_median,upload_bytes_max\n",
+            "scene,device,width,height,step,preintegrated,skipping,effective_per_taken,frame_ms,geometry_ms,raysetup_ms,raycast_ms,tonemap_ms,readback_ms,samples_per_frame,msamples_per_s,rmse,max_error,psnr_db,frames_to_converge,upload_bytes_median,upload_bytes_max\n",
         );
         for r in &self.rows {
             s += &format!(
-                "{},{},{},{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{},{:.3},{:.6},{:.6},{:.3},{},{},{}\n",
+                "{},{},{},{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{},{:.3},{:.6},{:.6},{:.3},{},{},{}\n",
                 self.scene.replace(',', ";"),
                 self.device.replace(',', ";"),
                 self.width,
@@ -363,6 +373,7 @@ impl BenchReport {
                 r.skipping,
                 r.effective_per_taken,
                 r.frame_ms,
+                r.geometry_ms,
                 r.raysetup_ms,
                 r.raycast_ms,
                 r.tonemap_ms,

@@ -46,9 +46,18 @@ struct Overrides {
     /// Shading on/off (overrides [render] shading).
     #[arg(long)]
     shading: Option<bool>,
-    /// Blend mode dvr|mip (overrides [render] blend).
+    /// Blend mode dvr|mip|iso (overrides [render] blend).
     #[arg(long, value_parser = parse_blend)]
     blend: Option<BlendMode>,
+    /// Isosurface value in data units for --blend iso (overrides [render] iso_value).
+    #[arg(long)]
+    iso_value: Option<f64>,
+    /// Ignore the scene's meshes (no geometry pass).
+    #[arg(long)]
+    no_meshes: bool,
+    /// Ignore the scene's clip planes and crop box.
+    #[arg(long)]
+    no_clip: bool,
     /// Pre-integrated TF on/off (overrides [render] preintegrated).
     #[arg(long)]
     preintegrated: Option<bool>,
@@ -244,7 +253,8 @@ fn parse_blend(s: &str) -> std::result::Result<BlendMode, String> {
     match s {
         "dvr" => Ok(BlendMode::Dvr),
         "mip" => Ok(BlendMode::Mip),
-        _ => Err(format!("blend '{s}' must be dvr or mip")),
+        "iso" => Ok(BlendMode::Iso),
+        _ => Err(format!("blend '{s}' must be dvr, mip or iso")),
     }
 }
 
@@ -275,6 +285,15 @@ fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
     }
     if let Some(b) = over.blend {
         scene.settings.blend = b;
+    }
+    if let Some(v) = over.iso_value {
+        scene.settings.iso_value = v;
+    }
+    if over.no_meshes {
+        scene.geometry = None;
+    }
+    if over.no_clip {
+        scene.settings.clip = Default::default();
     }
     if let Some(p) = over.preintegrated {
         scene.settings.preintegrated = p;

@@ -87,8 +87,12 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
     // ray enters the volume box beyond the near plane (the CPU reference's
     // convention). The ray start/length images only bound which k are taken.
     float t_in = max(ray_box(dir, box_min.xyz, box_max.xyz).x, t_near);
-    float t_start = distance(start.xyz, eye.xyz);
-    float t_end = t_start + len;
+    // Never before the box entry: at a silhouette the rasterizer may cover a
+    // back face but no front face, and the start is then the near-plane
+    // fill, outside the volume (the isosurface mode reads the field there).
+    float t_image = distance(start.xyz, eye.xyz);
+    float t_end = t_image + len;
+    float t_start = max(t_image, t_in);
     float k = max(ceil((t_start - t_in) / h - offset), 0.0);
     uint n = 0u;
     uint max_steps = uint(march.w);
