@@ -75,7 +75,6 @@ fn load_obj(path: &Path, name: &str) -> Result<Mesh, String> {
         triangulate: false,
         ignore_points: false,
         ignore_lines: false,
-        ..Default::default()
     };
     let mut reader = std::io::BufReader::new(&text[..]);
     let (models, _) = tobj::load_obj_buf(&mut reader, &opts, |_| {
