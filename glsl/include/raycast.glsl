@@ -108,94 +108,108 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
     float iso_t = t_start;
     float iso_v = BLEND == 2u ? sample_volume(eye.xyz + dir * t_start) : 0.0;
     bool iso_pending = false;
+    // One flat loop over samples: an iteration either skips an empty cell
+    // or takes one sample (entering a new cell or brick first when the
+    // sample has left the current one). SIMD lanes (pixels) stay in step far
+    // better than with a nested per-cell sample loop, whose inner trip
+    // counts differ between neighbouring rays.
+    float k_cell_end = -1.0;
+    Brick b;
+    b.lo = vec3(1.0);
+    b.hi = vec3(0.0);
     while (n < max_steps) {
         float t = t_in + (offset + k) * h;
         if (t >= t_end) break;
         vec3 p = eye.xyz + dir * t;
-        // Empty-space skipping by cells (finer than bricks): the samples of
-        // this cell are those with T_k < T_exit (and < t_end).
-        vec3 clo, chi;
-        bool occupied = cell_at(p, clo, chi);
-        float t_exit = t + exit_distance(p, dir, clo, chi);
-        float k_end = max(ceil((min(t_exit, t_end) - t_in) / h - offset), k + 1.0);
-        if (!occupied) {
-            if (BLEND == 2u && iso_pending) {
-                float v = sample_volume(p);
-                n++;
-                if ((v >= iso.x) != (iso_v >= iso.x)) {
-                    float th = refine_hit(dir, iso_t, iso_v, t, v);
-                    samples = n;
-                    t_opaque = th;
-                    return iso_hit(dir, th);
+        if (k >= k_cell_end) {
+            // Empty-space skipping by cells (finer than bricks): the samples
+            // of this cell are those with T_k < T_exit (and < t_end).
+            vec3 clo, chi;
+            bool occupied = cell_at(p, clo, chi);
+            float t_exit = t + exit_distance(p, dir, clo, chi);
+            k_cell_end = max(ceil((min(t_exit, t_end) - t_in) / h - offset), k + 1.0);
+            if (!occupied) {
+                if (BLEND == 2u && iso_pending) {
+                    float v = sample_volume(p);
+                    n++;
+                    if ((v >= iso.x) != (iso_v >= iso.x)) {
+                        float th = refine_hit(dir, iso_t, iso_v, t, v);
+                        samples = n;
+                        t_opaque = th;
+                        return iso_hit(dir, th);
+                    }
+                    iso_t = t;
+                    iso_v = v;
+                    iso_pending = false;
                 }
-                iso_t = t;
-                iso_v = v;
-                iso_pending = false;
+                k = k_cell_end;
+                need_prev = true;
+                continue;
             }
-            k = k_end;
-            need_prev = true;
+            // The cell centre picks the brick (cells never straddle bricks).
+            vec3 cc = 0.5 * (clo + chi);
+            if (any(lessThan(cc, b.lo)) || any(greaterThanEqual(cc, b.hi))) {
+                b = brick_at(cc);
+                if (FEEDBACK) {
+                    // Screen-space error: the coarsest level whose voxels
+                    // project to at most one pixel here (plus the bias).
+                    // Farther samples of the brick want coarser levels, so
+                    // its first sample gives this ray's minimum.
+                    float footprint = t * lod.x / lod.w;
+                    uint want = uint(clamp(floor(log2(max(footprint, 1.0)) + lod.y), 0.0, lod.z));
+                    atomicMin(brick_feedback[b.index], want);
+                }
+            }
+        }
+        k += 1.0;
+        n++;
+        if (BLEND == 1u) {
+            mx = max(mx, sample_brick(b, p));
             continue;
         }
-        Brick b = brick_at(p);
-        if (FEEDBACK) {
-            // Screen-space error: the coarsest level whose voxels project to
-            // at most one pixel here (plus the bias).
-            float footprint = t * lod.x / lod.w;
-            uint want = uint(clamp(floor(log2(max(footprint, 1.0)) + lod.y), 0.0, lod.z));
-            atomicMin(brick_feedback[b.index], want);
-        }
-        for (; k < k_end && n < max_steps; k += 1.0) {
-            t = t_in + (offset + k) * h;
-            p = eye.xyz + dir * t;
-            n++;
-            if (BLEND == 1u) {
-                mx = max(mx, sample_brick(b, p));
-                continue;
-            }
-            if (BLEND == 2u) {
-                float v = sample_brick(b, p);
-                if ((v >= iso.x) != (iso_v >= iso.x)) {
-                    // The bracket starts at the previous grid point at the
-                    // latest: everything between it and iso_t is crossing-free.
-                    float ta = max(iso_t, t - h);
-                    float va = ta == iso_t ? iso_v : sample_volume(eye.xyz + dir * ta);
-                    float th = refine_hit(dir, ta, va, t, v);
-                    samples = n;
-                    t_opaque = th;
-                    return iso_hit(dir, th);
-                }
-                iso_t = t;
-                iso_v = v;
-                iso_pending = true;
-                continue;
-            }
-            vec4 c;
-            if (PREINT) {
-                // The sample at t stands for the segment [t - h/2, t + h/2]
-                // (as a point sample does), looked up by its end values.
-                if (need_prev) {
-                    prev = sample_brick(b, p - dir * (0.5 * h));
-                    need_prev = false;
-                }
-                // Shading stays at the midpoint p, where the segment is centred.
-                float raw = sample_brick(b, p + dir * (0.5 * h));
-                c = preint_lookup(prev, raw);
-                prev = raw;
-            } else {
-                // The DVR table holds opacities corrected for this step.
-                vec4 tf = tf_lookup(sample_brick(b, p));
-                c = vec4(tf.rgb * tf.a, tf.a);
-            }
-            if (c.a <= 0.0) continue;
-            if (SHADING) {
-                c.rgb = shade(c.rgb, c.a, gradient_brick(b, p), view);
-            }
-            acc += (1.0 - acc.a) * c;
-            if (acc.a >= march.z) {
+        if (BLEND == 2u) {
+            float v = sample_brick(b, p);
+            if ((v >= iso.x) != (iso_v >= iso.x)) {
+                // The bracket starts at the previous grid point at the
+                // latest: everything between it and iso_t is crossing-free.
+                float ta = max(iso_t, t - h);
+                float va = ta == iso_t ? iso_v : sample_volume(eye.xyz + dir * ta);
+                float th = refine_hit(dir, ta, va, t, v);
                 samples = n;
-                t_opaque = t;
-                return acc;
+                t_opaque = th;
+                return iso_hit(dir, th);
             }
+            iso_t = t;
+            iso_v = v;
+            iso_pending = true;
+            continue;
+        }
+        vec4 c;
+        if (PREINT) {
+            // The sample at t stands for the segment [t - h/2, t + h/2]
+            // (as a point sample does), looked up by its end values.
+            if (need_prev) {
+                prev = sample_brick(b, p - dir * (0.5 * h));
+                need_prev = false;
+            }
+            // Shading stays at the midpoint p, where the segment is centred.
+            float raw = sample_brick(b, p + dir * (0.5 * h));
+            c = preint_lookup(prev, raw);
+            prev = raw;
+        } else {
+            // The DVR table holds opacities corrected for this step.
+            vec4 tf = tf_lookup(sample_brick(b, p));
+            c = vec4(tf.rgb * tf.a, tf.a);
+        }
+        if (c.a <= 0.0) continue;
+        if (SHADING) {
+            c.rgb = shade(c.rgb, c.a, gradient_brick(b, p), view);
+        }
+        acc += (1.0 - acc.a) * c;
+        if (acc.a >= march.z) {
+            samples = n;
+            t_opaque = t;
+            return acc;
         }
     }
     if (BLEND == 1u) {
