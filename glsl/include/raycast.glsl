@@ -90,9 +90,14 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
     // Never before the box entry: at a silhouette the rasterizer may cover a
     // back face but no front face, and the start is then the near-plane
     // fill, outside the volume (the isosurface mode reads the field there).
+    // The image holds the eye where no front face was drawn (the near-plane
+    // fill: t_in is beyond the near plane); starts move to the clip
+    // region's entry (the length pass already cut the end at its exit).
     float t_image = distance(start.xyz, eye.xyz);
     float t_end = t_image + len;
-    float t_start = max(t_image, t_in);
+    vec2 clip = clip_interval(eye.xyz, dir);
+    if (!(clip.x < clip.y)) return vec4(0.0);
+    float t_start = max(max(t_image, t_in), clip.x);
     float k = max(ceil((t_start - t_in) / h - offset), 0.0);
     uint n = 0u;
     uint max_steps = uint(march.w);

@@ -1,5 +1,5 @@
 //! The frame: ray setup (ray start position and ray length images from the
-//! proxy geometry, with near-plane fill), ray casting into the HDR
+//! proxy geometry, camera inside handled as a near-plane fill), ray casting into the HDR
 //! compositing buffer, tone mapping, readback.
 //!
 //! Lecture: "Enhancements (1)/(2)", "Moving Into The Volume (1)/(2)",
@@ -489,7 +489,7 @@ pub struct Renderer {
     preint_cache: Option<(TransferFunction, (f64, f64), usize, u64, u64)>,
     dummy: Buffer,
     targets: Option<Targets>,
-    raysetup: Option<[Pipeline; 4]>,
+    raysetup: Option<[Pipeline; 3]>,
     raycast: HashMap<RaycastKey, Pipeline>,
     tonemap: Option<Pipeline>,
     occlusion: Option<Occlusion>,
@@ -887,23 +887,6 @@ impl Renderer {
         if self.raysetup.is_none() {
             let rgba = vk::Format::R32G32B32A32_SFLOAT;
             let d32 = Some(vk::Format::D32_SFLOAT);
-            let near = Pipeline::graphics(
-                gpu,
-                "raysetup_near_plane",
-                shaders::RAYSETUP_NEAR_VERT,
-                shaders::RAYSETUP_NEAR_FRAG,
-                &[BK::UniformBuffer],
-                &[],
-                &GraphicsDesc {
-                    cull: vk::CullModeFlags::NONE,
-                    depth_test: false,
-                    depth_write: false,
-                    depth_compare: vk::CompareOp::ALWAYS,
-                    color_formats: vec![rgba],
-                    color_write: true,
-                    depth_format: d32,
-                },
-            )?;
             let back = Pipeline::graphics(
                 gpu,
                 "raysetup_nearest_back_faces",
@@ -955,7 +938,7 @@ impl Renderer {
                     depth_format: d32,
                 },
             )?;
-            self.raysetup = Some([near, back, front, length]);
+            self.raysetup = Some([back, front, length]);
         }
         if !self.raycast.contains_key(&key) {
             let spec: Vec<Spec> = vec![
@@ -1272,10 +1255,22 @@ impl Renderer {
                 .bind_resources(&[Bind::Buffer(&self.frame_ubo), Bind::Buffer(&o.box_buffer)]);
         }
         let t = self.targets.as_ref().unwrap();
-        let [near, back, front, length] = self.raysetup.as_ref().unwrap();
+        let [back, front, length] = self.raysetup.as_ref().unwrap();
         let raycast = &self.raycast[&key];
         let ubo = &self.frame_ubo;
-        near.bind_resources(&[Bind::Buffer(ubo)]);
+        let eye32 = f.camera.eye.to_array().map(|x| x as f32);
+        // The nearest-back-faces pass matters only where the near plane can
+        // cut a proxy box (the camera inside or next to one): otherwise the
+        // nearest front face is always the ray's entry.
+        let need_back = {
+            let tn = (0.5 * f.camera.fov_y.to_radians()).tan();
+            let aspect = s.width as f64 / s.height as f64;
+            let r = f.camera.near * (1.0 + tn * tn * (1.0 + aspect * aspect)).sqrt() * 1.01 + 1e-6;
+            let e = f.camera.eye;
+            self.residency.boxes.iter().any(|b| {
+                (0..3).all(|a| e[a] >= b[a] as f64 - r && e[a] <= b[4 + a] as f64 + r)
+            })
+        };
         back.bind_resources(&[Bind::Buffer(ubo), Bind::Buffer(&self.boxes)]);
         front.bind_resources(&[Bind::Buffer(ubo), Bind::Buffer(&self.boxes)]);
         // With meshes: the geometry pass, the ray length cut at the
@@ -1420,24 +1415,28 @@ impl Renderer {
             }
             let depth_barrier = |cmd| t.discard_depth(cmd);
             depth_barrier(cmd);
-            let begin = |cmd, color: &Image, clear_depth: f32| {
+            let begin = |cmd, color: &Image, clear: [f32; 4], clear_depth: f32| {
                 begin_pass(
                     d,
                     cmd,
                     w,
                     h,
-                    &[(color, Some([0.0; 4]))],
+                    &[(color, Some(clear))],
                     Some((&t.depth, clear_depth)),
                 )
             };
             // Ray start position image (lecture: "Moving Into The Volume (2)"):
-            // 1. the whole near plane, 2. nearest back faces into depth only,
-            // 3. nearest front faces in front of them overwrite the start.
-            begin(cmd, &t.ray_start, 1.0);
-            near.bind(cmd);
-            d.cmd_draw(cmd, 3, 1, 0, 0);
-            back.bind(cmd);
-            d.cmd_draw(cmd, 36, boxes, 0, 0);
+            // 1. the whole near plane: the image is cleared to the eye, which
+            //    the ray caster moves to the near plane (and the clip region's
+            //    entry) exactly as a rasterized near-plane fill would, without
+            //    a full-screen pass; 2. nearest back faces into depth only,
+            //    needed only when the near plane may be inside a proxy box;
+            //    3. nearest front faces in front of them overwrite the start.
+            begin(cmd, &t.ray_start, [eye32[0], eye32[1], eye32[2], 1.0], 1.0);
+            if need_back {
+                back.bind(cmd);
+                d.cmd_draw(cmd, 36, boxes, 0, 0);
+            }
             front.bind(cmd);
             d.cmd_draw(cmd, 36, boxes, 0, 0);
             d.cmd_end_rendering(cmd);
@@ -1452,7 +1451,7 @@ impl Renderer {
             );
             depth_barrier(cmd);
             // Ray length image: farthest back faces (the exit point).
-            begin(cmd, &t.ray_length, 0.0);
+            begin(cmd, &t.ray_length, [0.0; 4], 0.0);
             length.bind(cmd);
             d.cmd_draw(cmd, 36, boxes, 0, 0);
             d.cmd_end_rendering(cmd);
