@@ -21,8 +21,10 @@ layout(constant_id = 0) const uint DTYPE = 0; // 0 u8, 1 u16, 2 i16, 3 f32
 layout(std430, set = 0, binding = 1) readonly buffer BrickPool { uint brick_pool[]; };
 layout(std430, set = 0, binding = 6) readonly buffer IndexTexture { uint index_texture[]; };
 layout(std430, set = 0, binding = 7) readonly buffer IndexValues { float index_values[]; };
-// Empty-space skipping at a finer grain than the bricks: 1 where a sample
-// inside the cell can be non-transparent under the current TF.
+// Empty-space skipping at a finer grain than the bricks: per cell 0 where a
+// sample inside can be non-transparent under the current TF, else the
+// chessboard distance d (in cells) to the nearest such cell, so the
+// (2d - 1)^3 block of cells around it is empty (space leaping).
 layout(std430, set = 0, binding = 8) readonly buffer SkipCells { uint skip_cells[]; };
 
 // Precomputed gradients (GRAD_POOL): per slot voxel the central difference
@@ -32,14 +34,17 @@ layout(constant_id = 6) const bool GRAD_POOL = false;
 layout(std430, set = 0, binding = 9) readonly buffer GradientPool { uint gradient_pool[]; };
 layout(std430, set = 0, binding = 10) readonly buffer GradientScales { float gradient_scales[]; };
 
-// The skipping cell holding world position p: whether it is occupied and
-// its world box.
+// The skipping cell holding world position p: whether it is occupied, and
+// its world box, or for an empty cell the world box of the empty block
+// around it.
 bool cell_at(vec3 p, out vec3 lo, out vec3 hi) {
     vec3 x0 = (p - box_min.xyz) / spacing.xyz;
     ivec3 c = clamp(ivec3(floor(x0 / float(cells.w))), ivec3(0), cells.xyz - 1);
-    lo = box_min.xyz + vec3(c * cells.w) * spacing.xyz;
-    hi = min(box_min.xyz + vec3((c + 1) * cells.w) * spacing.xyz, box_max.xyz);
-    return skip_cells[uint(c.x) + uint(cells.x) * (uint(c.y) + uint(cells.y) * uint(c.z))] != 0u;
+    uint d = skip_cells[uint(c.x) + uint(cells.x) * (uint(c.y) + uint(cells.y) * uint(c.z))];
+    int r = max(int(d) - 1, 0);
+    lo = box_min.xyz + vec3((c - r) * cells.w) * spacing.xyz;
+    hi = min(box_min.xyz + vec3((c + 1 + r) * cells.w) * spacing.xyz, box_max.xyz);
+    return d == 0u;
 }
 
 const uint ENTRY_EMPTY = 0xFFFFFFFFu;

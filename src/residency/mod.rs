@@ -513,20 +513,23 @@ impl Residency {
         self.index_values.fill_from(&vb)?;
         let cg = self.source.cell_grid();
         let ce = self.source.cell();
-        let cells: Vec<u8> = self
+        let on: Vec<bool> = self
             .source
             .cell_min_max()
             .iter()
             .enumerate()
-            .flat_map(|(i, &(mn, mx))| {
+            .map(|(i, &(mn, mx))| {
                 let c = [i % cg[0], (i / cg[0]) % cg[1], i / (cg[0] * cg[1])];
                 let (l, h) = region(
                     [c[0] * ce, c[1] * ce, c[2] * ce],
                     [(c[0] + 1) * ce, (c[1] + 1) * ce, (c[2] + 1) * ce],
                 );
-                let on = contributes(mn, mx) && clip.box_may_be_kept(l, h);
-                (on as u32).to_le_bytes()
+                contributes(mn, mx) && clip.box_may_be_kept(l, h)
             })
+            .collect();
+        let cells: Vec<u8> = empty_distance(&on, cg)
+            .into_iter()
+            .flat_map(|d| d.to_le_bytes())
             .collect();
         self.skip_grid.fill_from(&cells)?;
         self.classification.out_of_core = out_of_core;
@@ -849,6 +852,87 @@ impl Residency {
     }
 }
 
+/// Chessboard distance (in cells) from every cell to the nearest occupied
+/// cell, 0 for occupied ones: a cell with distance d is the centre of a
+/// (2d - 1)^3 block of empty cells, which a ray crosses in one step (space
+/// leaping). Cells outside the grid count as empty. Exact for the
+/// chessboard metric with the two-pass 3x3x3 chamfer; capped at 255.
+pub fn empty_distance(occupied: &[bool], g: [usize; 3]) -> Vec<u32> {
+    const CAP: u32 = 255;
+    let idx = |x: usize, y: usize, z: usize| x + g[0] * (y + g[1] * z);
+    let mut d: Vec<u32> = occupied.iter().map(|&o| if o { 0 } else { CAP }).collect();
+    let pass = |d: &mut Vec<u32>, forward: bool| {
+        let order = |n: usize, i: usize| if forward { i } else { n - 1 - i };
+        for zi in 0..g[2] {
+            let z = order(g[2], zi);
+            for yi in 0..g[1] {
+                let y = order(g[1], yi);
+                for xi in 0..g[0] {
+                    let x = order(g[0], xi);
+                    let mut best = d[idx(x, y, z)];
+                    if best == 0 {
+                        continue;
+                    }
+                    for dz in -1i64..=1 {
+                        for dy in -1i64..=1 {
+                            for dx in -1i64..=1 {
+                                // Only neighbours already visited in this pass.
+                                let lin = dx + 3 * (dy + 3 * dz);
+                                if (forward && lin >= 0) || (!forward && lin <= 0) {
+                                    continue;
+                                }
+                                let (nx, ny, nz) = (x as i64 + dx, y as i64 + dy, z as i64 + dz);
+                                if nx < 0
+                                    || ny < 0
+                                    || nz < 0
+                                    || nx >= g[0] as i64
+                                    || ny >= g[1] as i64
+                                    || nz >= g[2] as i64
+                                {
+                                    continue;
+                                }
+                                let v = d[idx(nx as usize, ny as usize, nz as usize)];
+                                best = best.min(v.saturating_add(1));
+                            }
+                        }
+                    }
+                    d[idx(x, y, z)] = best.min(CAP);
+                }
+            }
+        }
+    };
+    pass(&mut d, true);
+    pass(&mut d, false);
+    d
+}
+
 fn v3(f: impl Fn(usize) -> f64) -> DVec3 {
     DVec3::new(f(0), f(1), f(2))
+}
+
+#[cfg(test)]
+mod distance_tests {
+    use super::empty_distance;
+
+    #[test]
+    fn empty_distance_is_the_chessboard_distance() {
+        let g = [7, 5, 6];
+        let n = g[0] * g[1] * g[2];
+        let occ: Vec<bool> = (0..n).map(|i| (i * 7919 + 13) % 37 == 0).collect();
+        let d = empty_distance(&occ, g);
+        let at = |i: usize| [i % g[0], (i / g[0]) % g[1], i / (g[0] * g[1])];
+        for i in 0..n {
+            let a = at(i);
+            let brute = (0..n)
+                .filter(|&j| occ[j])
+                .map(|j| {
+                    let b = at(j);
+                    (0..3).map(|k| a[k].abs_diff(b[k])).max().unwrap() as u32
+                })
+                .min()
+                .unwrap_or(255)
+                .min(255);
+            assert_eq!(d[i], brute, "cell {a:?}");
+        }
+    }
 }
