@@ -216,25 +216,30 @@ fn bench_one(
     settings.step = step;
     settings.preintegrated = pre;
     settings.skipping = skip;
-    let frame = |renderer: &mut Renderer, i: usize, split: bool| {
+    // Timed frames read back what a viewer shows (the 8-bit image, as
+    // VTK's timed frames do) and the sample counts; the error frame also
+    // reads the HDR buffer.
+    let frame_with = |renderer: &mut Renderer, i: usize, split: bool, hdr: bool| {
         let mut s = settings.clone();
         s.frame_index = i as u32;
         let cam = scene.orbited(i as f64 * opts.orbit_per_frame);
         renderer.render(&Frame {
             split_passes: split,
+            readback_hdr: hdr,
             ..scene.frame(&cam, &s)
         })
     };
+    let frame = |renderer: &mut Renderer, i: usize, split: bool| frame_with(renderer, i, split, false);
     // Error: the first camera (the reference's), jitter as configured, once
     // the out-of-core working set has converged for it.
-    let mut first = frame(renderer, 0, false)?;
+    let mut first = frame_with(renderer, 0, false, true)?;
     let mut frames_to_converge = 0;
     while let Some(fb) = first.feedback {
         if fb.converged() || frames_to_converge >= 64 {
             break;
         }
         frames_to_converge += 1;
-        first = frame(renderer, 0, false)?;
+        first = frame_with(renderer, 0, false, true)?;
     }
     let error = match ref_img {
         Some(r) => compare(&first.hdr, first.width, r, scene.settings.background),

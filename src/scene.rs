@@ -731,6 +731,7 @@ impl Scene {
             settings,
             split_passes: false,
             geometry: self.geometry.as_deref(),
+            readback_hdr: true,
         }
     }
 

@@ -21,24 +21,7 @@ use std::path::Path;
 const PARITY_RMSE: f64 = 2e-3;
 const PARITY_P99: f64 = 5e-3;
 
-fn discrete(step: f64) -> ReferenceOptions {
-    ReferenceOptions {
-        discrete: Some(step),
-        threads: 2,
-        ..Default::default()
-    }
-}
 
-fn orbit(v: &Volume, az: f64, el: f64) -> Camera {
-    let r = 0.5 * v.extent().length();
-    Camera::orbit(
-        DVec3::ZERO,
-        az,
-        el,
-        1.1 * r / (15f64.to_radians()).sin(),
-        30.0,
-    )
-}
 
 fn bricked(gpu: &rtvg::gpu::Gpu, v: &Volume, brick: usize) -> Renderer {
     Renderer::with_options(

@@ -39,18 +39,7 @@ fn ml(n: usize) -> Volume {
     .unwrap()
 }
 
-fn discrete(step: f64) -> ReferenceOptions {
-    ReferenceOptions {
-        discrete: Some(step),
-        threads: 2,
-        ..Default::default()
-    }
-}
 
-fn orbit(v: &Volume, az: f64, el: f64) -> Camera {
-    let r = 0.5 * v.extent().length();
-    Camera::orbit(DVec3::ZERO, az, el, 1.1 * r / 15f64.to_radians().sin(), 30.0)
-}
 
 fn placed(mesh: Mesh, t: DMat4, color: [f64; 3]) -> MeshInstance {
     MeshInstance {

@@ -21,16 +21,6 @@ fn ml(dims: [usize; 3], spacing: [f64; 3]) -> Volume {
     .unwrap()
 }
 
-fn orbit(v: &Volume, az: f64, el: f64) -> Camera {
-    let r = 0.5 * v.extent().length();
-    Camera::orbit(
-        DVec3::ZERO,
-        az,
-        el,
-        1.1 * r / (15f64.to_radians()).sin(),
-        30.0,
-    )
-}
 
 // Parity tolerances for the GPU against the reference sampling the same
 // positions (`ReferenceOptions::discrete`), so only arithmetic differs:
@@ -51,13 +41,6 @@ fn orbit(v: &Volume, az: f64, el: f64) -> Camera {
 const PARITY_RMSE: f64 = 2e-3;
 const PARITY_P99: f64 = 5e-3;
 
-fn discrete(step: f64) -> ReferenceOptions {
-    ReferenceOptions {
-        discrete: Some(step),
-        threads: 2,
-        ..Default::default()
-    }
-}
 
 #[test]
 fn dvr_matches_reference_marschner_lobb_unshaded_and_shaded() {

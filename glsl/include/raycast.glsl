@@ -67,6 +67,16 @@ vec4 iso_hit(vec3 dir, float th) {
     return vec4(col, 1.0);
 }
 
+// A crossing between (ta, va) and (tb, vb): refine it, report where the ray
+// became opaque, return the shaded surface.
+vec4 iso_finish(vec3 dir, float ta, float va, float tb, float vb, uint n,
+                out uint samples, out float t_opaque) {
+    float th = refine_hit(dir, ta, va, tb, vb);
+    samples = n;
+    t_opaque = th;
+    return iso_hit(dir, th);
+}
+
 vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
     ivec2 ip = ivec2(px);
     vec4 start = imageLoad(ray_start_image, ip);
@@ -138,10 +148,7 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
                     float v = sample_volume(p);
                     n++;
                     if ((v >= iso.x) != (iso_v >= iso.x)) {
-                        float th = refine_hit(dir, iso_t, iso_v, t, v);
-                        samples = n;
-                        t_opaque = th;
-                        return iso_hit(dir, th);
+                        return iso_finish(dir, iso_t, iso_v, t, v, n, samples, t_opaque);
                     }
                     iso_t = t;
                     iso_v = v;
@@ -179,10 +186,7 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
                 // latest: everything between it and iso_t is crossing-free.
                 float ta = max(iso_t, t - h);
                 float va = ta == iso_t ? iso_v : sample_volume(eye.xyz + dir * ta);
-                float th = refine_hit(dir, ta, va, t, v);
-                samples = n;
-                t_opaque = th;
-                return iso_hit(dir, th);
+                return iso_finish(dir, ta, va, t, v, n, samples, t_opaque);
             }
             iso_t = t;
             iso_v = v;
@@ -225,10 +229,7 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
         // A crossing between the last evaluated point and the ray's end.
         float v = sample_volume(eye.xyz + dir * t_end);
         if ((v >= iso.x) != (iso_v >= iso.x)) {
-            float th = refine_hit(dir, iso_t, iso_v, t_end, v);
-            samples = n;
-            t_opaque = th;
-            return iso_hit(dir, th);
+            return iso_finish(dir, iso_t, iso_v, t_end, v, n, samples, t_opaque);
         }
     }
     samples = n;

@@ -512,6 +512,10 @@ pub struct Frame<'a> {
     pub split_passes: bool,
     /// Opaque meshes in the volume (`None` or empty: no geometry pass).
     pub geometry: Option<&'a crate::geometry::Geometry>,
+    /// Read the HDR compositing buffer back into `FrameOutput::hdr` (off:
+    /// only the 8-bit image and the sample counts come back, as a viewer
+    /// or VTK's timed frames do; `hdr` is then empty).
+    pub readback_hdr: bool,
 }
 
 const UBO_WORDS: usize = 148;
@@ -1353,6 +1357,7 @@ impl Renderer {
         let ts = &mut self.timestamps;
         let boxes = self.box_count;
         let (w, h) = (s.width, s.height);
+        let want_hdr = f.readback_hdr;
         use vk::AccessFlags2 as A;
         use vk::PipelineStageFlags2 as S;
 
@@ -1361,17 +1366,7 @@ impl Renderer {
                 return;
             };
             ts.write(cmd, "geometry", false);
-            for img in [&gt.color, &gt.t] {
-                img.barrier(
-                    cmd,
-                    vk::ImageLayout::UNDEFINED,
-                    vk::ImageLayout::GENERAL,
-                    S::ALL_COMMANDS,
-                    A::MEMORY_READ | A::MEMORY_WRITE,
-                    S::COLOR_ATTACHMENT_OUTPUT,
-                    A::COLOR_ATTACHMENT_WRITE | A::COLOR_ATTACHMENT_READ,
-                );
-            }
+            attachments_ready(cmd, &[&gt.color, &gt.t]);
             t.discard_depth(cmd);
             begin_pass(
                 d,
@@ -1387,32 +1382,12 @@ impl Renderer {
             mesh.bind(cmd);
             d.cmd_draw(cmd, 3 * b.triangles, 1, 0, 0);
             d.cmd_end_rendering(cmd);
-            for img in [&gt.color, &gt.t] {
-                img.barrier(
-                    cmd,
-                    vk::ImageLayout::GENERAL,
-                    vk::ImageLayout::GENERAL,
-                    S::COLOR_ATTACHMENT_OUTPUT,
-                    A::COLOR_ATTACHMENT_WRITE,
-                    S::FRAGMENT_SHADER | S::COMPUTE_SHADER,
-                    A::SHADER_STORAGE_READ,
-                );
-            }
+            attachments_written(cmd, &[&gt.color, &gt.t]);
             ts.write(cmd, "geometry", true);
         };
         let rec_raysetup = |cmd: vk::CommandBuffer, ts: &mut Timestamps| unsafe {
             ts.write(cmd, "ray setup", false);
-            for img in [&t.ray_start, &t.ray_length] {
-                img.barrier(
-                    cmd,
-                    vk::ImageLayout::UNDEFINED,
-                    vk::ImageLayout::GENERAL,
-                    S::ALL_COMMANDS,
-                    A::MEMORY_READ | A::MEMORY_WRITE,
-                    S::COLOR_ATTACHMENT_OUTPUT,
-                    A::COLOR_ATTACHMENT_WRITE | A::COLOR_ATTACHMENT_READ,
-                );
-            }
+            attachments_ready(cmd, &[&t.ray_start, &t.ray_length]);
             let depth_barrier = |cmd| t.discard_depth(cmd);
             depth_barrier(cmd);
             let begin = |cmd, color: &Image, clear: [f32; 4], clear_depth: f32| {
@@ -1440,30 +1415,14 @@ impl Renderer {
             front.bind(cmd);
             d.cmd_draw(cmd, 36, boxes, 0, 0);
             d.cmd_end_rendering(cmd);
-            t.ray_start.barrier(
-                cmd,
-                vk::ImageLayout::GENERAL,
-                vk::ImageLayout::GENERAL,
-                S::COLOR_ATTACHMENT_OUTPUT,
-                A::COLOR_ATTACHMENT_WRITE,
-                S::FRAGMENT_SHADER | S::COMPUTE_SHADER,
-                A::SHADER_STORAGE_READ,
-            );
+            attachments_written(cmd, &[&t.ray_start]);
             depth_barrier(cmd);
             // Ray length image: farthest back faces (the exit point).
             begin(cmd, &t.ray_length, [0.0; 4], 0.0);
             length.bind(cmd);
             d.cmd_draw(cmd, 36, boxes, 0, 0);
             d.cmd_end_rendering(cmd);
-            t.ray_length.barrier(
-                cmd,
-                vk::ImageLayout::GENERAL,
-                vk::ImageLayout::GENERAL,
-                S::COLOR_ATTACHMENT_OUTPUT,
-                A::COLOR_ATTACHMENT_WRITE,
-                S::COMPUTE_SHADER | S::FRAGMENT_SHADER,
-                A::SHADER_STORAGE_READ,
-            );
+            attachments_written(cmd, &[&t.ray_length]);
             ts.write(cmd, "ray setup", true);
         };
         let groups = ((w + 7) / 8, (h + 7) / 8);
@@ -1569,7 +1528,9 @@ impl Renderer {
                     A::TRANSFER_READ,
                 );
             }
-            t.compositing.copy_to_buffer(cmd, &t.readback_hdr);
+            if want_hdr {
+                t.compositing.copy_to_buffer(cmd, &t.readback_hdr);
+            }
             t.output.copy_to_buffer(cmd, &t.readback_ldr);
             if let Some((_, _, gt)) = geom {
                 gt.t.barrier(
@@ -1670,7 +1631,7 @@ impl Renderer {
             ts.read_ms()
         };
 
-        let hdr_bytes = t.readback_hdr.read()?;
+        let hdr_bytes: &[u8] = if want_hdr { t.readback_hdr.read()? } else { &[] };
         let hdr: Vec<[f32; 4]> = hdr_bytes
             .chunks_exact(16)
             .map(|c| {
@@ -1778,6 +1739,41 @@ impl Renderer {
             }
         }
         v
+    }
+}
+
+/// Colour attachments about to be rendered (contents discarded).
+fn attachments_ready(cmd: vk::CommandBuffer, images: &[&Image]) {
+    use vk::AccessFlags2 as A;
+    use vk::PipelineStageFlags2 as S;
+    for img in images {
+        img.barrier(
+            cmd,
+            vk::ImageLayout::UNDEFINED,
+            vk::ImageLayout::GENERAL,
+            S::ALL_COMMANDS,
+            A::MEMORY_READ | A::MEMORY_WRITE,
+            S::COLOR_ATTACHMENT_OUTPUT,
+            A::COLOR_ATTACHMENT_WRITE | A::COLOR_ATTACHMENT_READ,
+        );
+    }
+}
+
+/// Colour attachments just rendered, next read as storage images by
+/// fragment or compute shaders.
+fn attachments_written(cmd: vk::CommandBuffer, images: &[&Image]) {
+    use vk::AccessFlags2 as A;
+    use vk::PipelineStageFlags2 as S;
+    for img in images {
+        img.barrier(
+            cmd,
+            vk::ImageLayout::GENERAL,
+            vk::ImageLayout::GENERAL,
+            S::COLOR_ATTACHMENT_OUTPUT,
+            A::COLOR_ATTACHMENT_WRITE,
+            S::FRAGMENT_SHADER | S::COMPUTE_SHADER,
+            A::SHADER_STORAGE_READ,
+        );
     }
 }
 

@@ -71,6 +71,7 @@ impl<'a> Case<'a> {
             settings: &self.settings,
             split_passes: false,
             geometry: self.geometry,
+            readback_hdr: true,
         })
         .expect("render")
     }
@@ -89,6 +90,28 @@ impl<'a> Case<'a> {
         )
         .expect("reference")
     }
+}
+
+/// The reference sampling exactly the GPU's positions (parity tests).
+pub fn discrete(step: f64) -> ReferenceOptions {
+    ReferenceOptions {
+        discrete: Some(step),
+        threads: 2,
+        ..Default::default()
+    }
+}
+
+/// A camera orbiting the volume's centre at a distance that fits it in a
+/// 30-degree view with a 10 % margin.
+pub fn orbit(v: &Volume, az: f64, el: f64) -> Camera {
+    let r = 0.5 * v.extent().length();
+    Camera::orbit(
+        glam::DVec3::ZERO,
+        az,
+        el,
+        1.1 * r / (15f64.to_radians()).sin(),
+        30.0,
+    )
 }
 
 /// Test settings: small image, no jitter, no early termination.
