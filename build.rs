@@ -6,7 +6,7 @@
 //! A shader whose first lines contain `// variants: NAME [NAME ...]` is also
 //! compiled once per NAME with `#define NAME`, as `IDENT_NAME` (for bindings
 //! that exist only in some frames: a pipeline never declares a resource the
-//! scene does not use).
+//! scene does not use); `A+B` defines both, as `IDENT_A_B`.
 
 use std::path::{Path, PathBuf};
 
@@ -81,7 +81,7 @@ fn main() {
             .collect();
         let mut builds = vec![(ident.clone(), None)];
         for v in &variants {
-            builds.push((format!("{ident}_{v}"), Some(v.clone())));
+            builds.push((format!("{ident}_{}", v.replace('+', "_")), Some(v.clone())));
         }
         for (name, define) in builds {
             match compile(&compiler, &source, kind, path, &glsl, define.as_deref()) {
@@ -92,7 +92,9 @@ fn main() {
                     out_rs.push_str(&format!(
                         "/// SPIR-V of `glsl/{}`{}.\npub const {}: &[u8] = include_bytes!(\"{}\");\n",
                         rel.display(),
-                        define.map(|d| format!(" with `#define {d}`")).unwrap_or_default(),
+                        define
+                            .map(|d| format!(" with `#define {}`", d.replace('+', "`, `#define ")))
+                            .unwrap_or_default(),
                         name,
                         spv.display()
                     ));
@@ -137,7 +139,7 @@ fn compile(
     );
     opts.set_optimization_level(shaderc::OptimizationLevel::Performance);
     opts.set_generate_debug_info();
-    if let Some(d) = define {
+    for d in define.iter().flat_map(|d| d.split('+')) {
         opts.add_macro_definition(d, Some("1"));
     }
     let inc_dir = include_dir.clone();

@@ -1,5 +1,5 @@
 #version 460
-// variants: GEOMETRY
+// variants: GEOMETRY RASTER_DEPTH GEOMETRY+RASTER_DEPTH
 // Ray length image: from the ray start to the farthest back face (the exact
 // distance to this face's plane; the depth test keeps the farthest), cut at
 // the clip region's exit and, with GEOMETRY, at the opaque geometry's ray
@@ -26,5 +26,8 @@ void main() {
     t_end = min(t_end, imageLoad(geometry_t_image, ivec2(gl_FragCoord.xy)).r);
 #endif
     ray_length = max(t_end - distance(s.xyz, eye.xyz), 0.0);
+#ifndef RASTER_DEPTH
+    // Exact depth orders faces through or near the eye (camera inside).
     gl_FragDepth = depth_of(p);
+#endif
 }

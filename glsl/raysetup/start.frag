@@ -1,7 +1,10 @@
 #version 460
+// variants: RASTER_DEPTH
 // Ray start position image, steps 2 and 3 of "Moving Into The Volume (2)":
 // FACE 0 (nearest front faces, colour + depth): where the ray crosses this
-// face, or the near plane if that is behind it; FACE 1 (nearest back faces,
+// face, or the near plane if that is behind it (RASTER_DEPTH: ordered by the
+// rasterized depth, which keeps early depth testing; used when no proxy box
+// comes near the eye, so no face passes through it); FACE 1 (nearest back faces,
 // depth only): where it crosses this face. A front face before the clip
 // region's entry starts the ray at the entry instead.
 #include "frame.glsl"
@@ -19,5 +22,7 @@ void main() {
     float tf = FACE == 0u ? max(t, t_near) : t;
     // Depth orders the faces; the start itself is cut to the clip region.
     ray_start = vec4(eye.xyz + dir * max(tf, min(c.x, 1e30)), c.x < c.y ? 1.0 : 0.0);
+#ifndef RASTER_DEPTH
     gl_FragDepth = depth_of(eye.xyz + dir * tf);
+#endif
 }

@@ -489,7 +489,9 @@ pub struct Renderer {
     preint_cache: Option<(TransferFunction, (f64, f64), usize, u64, u64)>,
     dummy: Buffer,
     targets: Option<Targets>,
-    raysetup: Option<[Pipeline; 3]>,
+    /// Nearest back faces; nearest front faces and ray length with exact
+    /// depth (the near plane may cut a proxy box) and with rasterized depth.
+    raysetup: Option<[Pipeline; 5]>,
     raycast: HashMap<RaycastKey, Pipeline>,
     tonemap: Option<Pipeline>,
     occlusion: Option<Occlusion>,
@@ -497,7 +499,7 @@ pub struct Renderer {
     /// Meshes: buffers and the pipelines that exist only with geometry
     /// (mesh pass, ray length cut at the geometry, blend + tone map).
     geometry: Option<GeometryBuffers>,
-    geometry_pipelines: Option<[Pipeline; 3]>,
+    geometry_pipelines: Option<[Pipeline; 4]>,
 }
 
 /// What one frame renders.
@@ -847,27 +849,29 @@ impl Renderer {
                     depth_format: Some(vk::Format::D32_SFLOAT),
                 },
             )?;
-            let length = Pipeline::graphics(
-                gpu,
+            let length = |name: &str, frag: &[u8]| {
+                Pipeline::graphics(
+                    gpu,
+                    name,
+                    shaders::RAYSETUP_BOX_VERT,
+                    frag,
+                    &[
+                        BK::UniformBuffer,
+                        BK::StorageBuffer,
+                        BK::StorageImage,
+                        BK::StorageImage,
+                    ],
+                    &[],
+                    &length_desc(),
+                )
+            };
+            let length_exact = length(
                 "raysetup_ray_length (cut at the geometry)",
-                shaders::RAYSETUP_BOX_VERT,
                 shaders::RAYSETUP_LENGTH_FRAG_GEOMETRY,
-                &[
-                    BK::UniformBuffer,
-                    BK::StorageBuffer,
-                    BK::StorageImage,
-                    BK::StorageImage,
-                ],
-                &[],
-                &GraphicsDesc {
-                    cull: vk::CullModeFlags::FRONT,
-                    depth_test: true,
-                    depth_write: true,
-                    depth_compare: vk::CompareOp::GREATER,
-                    color_formats: vec![vk::Format::R32_SFLOAT],
-                    color_write: true,
-                    depth_format: Some(vk::Format::D32_SFLOAT),
-                },
+            )?;
+            let length_raster = length(
+                "raysetup_ray_length (cut at the geometry, rasterized depth)",
+                shaders::RAYSETUP_LENGTH_FRAG_GEOMETRY_RASTER_DEPTH,
             )?;
             let blend = Pipeline::compute(
                 gpu,
@@ -881,7 +885,7 @@ impl Renderer {
                 ],
                 &[],
             )?;
-            self.geometry_pipelines = Some([mesh, length, blend]);
+            self.geometry_pipelines = Some([mesh, length_exact, blend, length_raster]);
         }
         Ok(())
     }
@@ -908,41 +912,48 @@ impl Renderer {
                     depth_format: d32,
                 },
             )?;
-            let front = Pipeline::graphics(
-                gpu,
-                "raysetup_nearest_front_faces",
-                shaders::RAYSETUP_BOX_VERT,
-                shaders::RAYSETUP_START_FRAG,
-                &[BK::UniformBuffer, BK::StorageBuffer],
-                &[],
-                &GraphicsDesc {
-                    cull: vk::CullModeFlags::BACK,
-                    depth_test: true,
-                    depth_write: true,
-                    depth_compare: vk::CompareOp::LESS,
-                    color_formats: vec![rgba],
-                    color_write: true,
-                    depth_format: d32,
-                },
+            let front_desc = GraphicsDesc {
+                cull: vk::CullModeFlags::BACK,
+                depth_test: true,
+                depth_write: true,
+                depth_compare: vk::CompareOp::LESS,
+                color_formats: vec![rgba],
+                color_write: true,
+                depth_format: d32,
+            };
+            let front = |name: &str, frag: &[u8]| {
+                Pipeline::graphics(
+                    gpu,
+                    name,
+                    shaders::RAYSETUP_BOX_VERT,
+                    frag,
+                    &[BK::UniformBuffer, BK::StorageBuffer],
+                    &[],
+                    &front_desc,
+                )
+            };
+            let length = |name: &str, frag: &[u8]| {
+                Pipeline::graphics(
+                    gpu,
+                    name,
+                    shaders::RAYSETUP_BOX_VERT,
+                    frag,
+                    &[BK::UniformBuffer, BK::StorageBuffer, BK::StorageImage],
+                    &[],
+                    &length_desc(),
+                )
+            };
+            let front_exact = front("raysetup_nearest_front_faces", shaders::RAYSETUP_START_FRAG)?;
+            let front_raster = front(
+                "raysetup_nearest_front_faces (rasterized depth)",
+                shaders::RAYSETUP_START_FRAG_RASTER_DEPTH,
             )?;
-            let length = Pipeline::graphics(
-                gpu,
-                "raysetup_ray_length",
-                shaders::RAYSETUP_BOX_VERT,
-                shaders::RAYSETUP_LENGTH_FRAG,
-                &[BK::UniformBuffer, BK::StorageBuffer, BK::StorageImage],
-                &[],
-                &GraphicsDesc {
-                    cull: vk::CullModeFlags::FRONT,
-                    depth_test: true,
-                    depth_write: true,
-                    depth_compare: vk::CompareOp::GREATER,
-                    color_formats: vec![vk::Format::R32_SFLOAT],
-                    color_write: true,
-                    depth_format: d32,
-                },
+            let length_exact = length("raysetup_ray_length", shaders::RAYSETUP_LENGTH_FRAG)?;
+            let length_raster = length(
+                "raysetup_ray_length (rasterized depth)",
+                shaders::RAYSETUP_LENGTH_FRAG_RASTER_DEPTH,
             )?;
-            self.raysetup = Some([back, front, length]);
+            self.raysetup = Some([back, front_exact, length_exact, front_raster, length_raster]);
         }
         if !self.raycast.contains_key(&key) {
             let spec: Vec<Spec> = vec![
@@ -1259,7 +1270,8 @@ impl Renderer {
                 .bind_resources(&[Bind::Buffer(&self.frame_ubo), Bind::Buffer(&o.box_buffer)]);
         }
         let t = self.targets.as_ref().unwrap();
-        let [back, front, length] = self.raysetup.as_ref().unwrap();
+        let [back, front_exact, length_exact, front_raster, length_raster] =
+            self.raysetup.as_ref().unwrap();
         let raycast = &self.raycast[&key];
         let ubo = &self.frame_ubo;
         let eye32 = f.camera.eye.to_array().map(|x| x as f32);
@@ -1275,6 +1287,14 @@ impl Renderer {
                 (0..3).all(|a| e[a] >= b[a] as f64 - r && e[a] <= b[4 + a] as f64 + r)
             })
         };
+        // Exact depth (written by the fragment shader) only where faces may
+        // pass through or near the eye; otherwise rasterized depth, which
+        // keeps early depth tests (bonsai 512^2: ray setup 22 -> 11 ms).
+        let (front, length) = if need_back {
+            (front_exact, length_exact)
+        } else {
+            (front_raster, length_raster)
+        };
         back.bind_resources(&[Bind::Buffer(ubo), Bind::Buffer(&self.boxes)]);
         front.bind_resources(&[Bind::Buffer(ubo), Bind::Buffer(&self.boxes)]);
         // With meshes: the geometry pass, the ray length cut at the
@@ -1284,7 +1304,12 @@ impl Renderer {
             _ => None,
         };
         let (length, tonemap) = match geom {
-            Some(([mesh, length_g, blend], b, gt)) => {
+            Some(([mesh, length_g_exact, blend, length_g_raster], b, gt)) => {
+                let length_g = if need_back {
+                    length_g_exact
+                } else {
+                    length_g_raster
+                };
                 mesh.bind_resources(&[
                     Bind::Buffer(ubo),
                     Bind::Buffer(&b.positions),
@@ -1362,7 +1387,7 @@ impl Renderer {
         use vk::PipelineStageFlags2 as S;
 
         let rec_geometry = |cmd: vk::CommandBuffer, ts: &mut Timestamps| unsafe {
-            let Some(([mesh, _, _], b, gt)) = geom else {
+            let Some(([mesh, ..], b, gt)) = geom else {
                 return;
             };
             ts.write(cmd, "geometry", false);
@@ -1739,6 +1764,19 @@ impl Renderer {
             }
         }
         v
+    }
+}
+
+/// The ray length pass: farthest back faces (depth cleared to 0, GREATER).
+fn length_desc() -> GraphicsDesc {
+    GraphicsDesc {
+        cull: vk::CullModeFlags::FRONT,
+        depth_test: true,
+        depth_write: true,
+        depth_compare: vk::CompareOp::GREATER,
+        color_formats: vec![vk::Format::R32_SFLOAT],
+        color_write: true,
+        depth_format: Some(vk::Format::D32_SFLOAT),
     }
 }
 
