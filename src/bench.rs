@@ -68,6 +68,9 @@ pub struct BenchRow {
     pub samples_per_frame: u64,
     pub msamples_per_s: f64,
     pub error: ImageError,
+    /// Out of core: active bricks the occlusion queries found hidden (median
+    /// over the timed frames; 0 in core or with culling off).
+    pub culled_bricks: usize,
     /// Out-of-core: frames from a cold pool until the feedback converged
     /// (0 when everything is resident after classification).
     pub frames_to_converge: usize,
@@ -257,9 +260,11 @@ fn bench_one(
     let mut samples = Vec::new();
     let mut gpu_rc = Vec::new();
     let mut uploads = Vec::new();
+    let mut culled = Vec::new();
     for i in 0..opts.frames {
         let out = frame(renderer, i, false)?;
         uploads.push(out.feedback.map(|f| f.uploaded_bytes).unwrap_or(0) as f64);
+        culled.push(out.feedback.map(|f| f.culled).unwrap_or(0) as f64);
         ms.push(out.frame_ms);
         samples.push(out.total_samples() as f64);
         if let Some((_, t)) = out.gpu_ms.iter().find(|(n, _)| n == "ray cast") {
@@ -308,6 +313,7 @@ fn bench_one(
         msamples_per_s: spf / (frame_ms * 1e-3) / 1e6,
         error,
         frames_to_converge,
+        culled_bricks: median(&mut culled) as usize,
         upload_bytes_max: uploads.iter().cloned().fold(0.0, f64::max) as u64,
         upload_bytes_median: median(&mut uploads) as u64,
     })
@@ -335,10 +341,10 @@ impl BenchReport {
             self.bricks.resident,
             self.bricks.level
         );
-        s += "  step  preint  skip  eff/taken  frame ms  geom ms  setup ms  cast ms  blend+tm ms  readback ms  Msamples/frame  Msamples/s      RMSE       max  PSNR dB  converge  upload MiB/frame\n";
+        s += "  step  preint  skip  eff/taken  frame ms  geom ms  setup ms  cast ms  blend+tm ms  readback ms  Msamples/frame  Msamples/s      RMSE       max  PSNR dB  converge  culled  upload MiB/frame\n";
         for r in &self.rows {
             s += &format!(
-                "{:>6} {:>7} {:>5} {:>10.2} {:>9.1} {:>8.1} {:>9.1} {:>8.1} {:>12.1} {:>12.1} {:>15.2} {:>11.1} {:>9.5} {:>9.4} {:>8.2} {:>9} {:>8.2} (max {:.2})\n",
+                "{:>6} {:>7} {:>5} {:>10.2} {:>9.1} {:>8.1} {:>9.1} {:>8.1} {:>12.1} {:>12.1} {:>15.2} {:>11.1} {:>9.5} {:>9.4} {:>8.2} {:>9} {:>7} {:>8.2} (max {:.2})\n",
                 r.step,
                 if r.preintegrated { "yes" } else { "no" },
                 if r.skipping { "yes" } else { "no" },
@@ -355,6 +361,7 @@ impl BenchReport {
                 r.error.max,
                 r.error.psnr,
                 r.frames_to_converge,
+                r.culled_bricks,
                 r.upload_bytes_median as f64 / (1 << 20) as f64,
                 r.upload_bytes_max as f64 / (1 << 20) as f64
             );

@@ -52,6 +52,12 @@ struct Overrides {
     /// Isosurface value in data units for --blend iso (overrides [render] iso_value).
     #[arg(long)]
     iso_value: Option<f64>,
+    /// Shading gradients precomputed|on-the-fly (overrides [render] gradients).
+    #[arg(long, value_parser = parse_gradients)]
+    gradients: Option<rtvg::render::Gradients>,
+    /// Out of core: occlusion-query culling of hidden bricks on/off (default on).
+    #[arg(long)]
+    culling: Option<bool>,
     /// Ignore the scene's meshes (no geometry pass).
     #[arg(long)]
     no_meshes: bool,
@@ -249,6 +255,14 @@ fn parse_stage(s: &str) -> std::result::Result<RaycastStage, String> {
     }
 }
 
+fn parse_gradients(s: &str) -> std::result::Result<rtvg::render::Gradients, String> {
+    match s {
+        "precomputed" => Ok(rtvg::render::Gradients::Precomputed),
+        "on-the-fly" => Ok(rtvg::render::Gradients::OnTheFly),
+        _ => Err(format!("gradients '{s}' must be precomputed or on-the-fly")),
+    }
+}
+
 fn parse_blend(s: &str) -> std::result::Result<BlendMode, String> {
     match s {
         "dvr" => Ok(BlendMode::Dvr),
@@ -288,6 +302,12 @@ fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
     }
     if let Some(v) = over.iso_value {
         scene.settings.iso_value = v;
+    }
+    if let Some(g) = over.gradients {
+        scene.settings.gradients = g;
+    }
+    if let Some(c) = over.culling {
+        scene.settings.occlusion_culling = c;
     }
     if over.no_meshes {
         scene.geometry = None;
