@@ -487,7 +487,8 @@ mod tests {
             .collect();
         // Slot (x, y, z) = level voxel (2 - 1 + x, -1 + y, -1 + z), clamped.
         let at = |x: usize, y: usize, z: usize| f[x + s * (y + s * z)];
-        assert_eq!(at(1, 1, 1), (2 + 5 * 0 + 20 * 0) as f32);
+        // Value x + 5 y + 20 z at level voxel (2, 0, 0).
+        assert_eq!(at(1, 1, 1), 2.0);
         assert_eq!(at(0, 0, 0), 1.0); // x=1, y,z clamped to 0
         assert_eq!(at(3, 2, 2), (4 + 5 + 20) as f32);
         // min/max include the apron: brick [1,0,0] spans x 1..=4, y 0..=2, z 0..=2.
