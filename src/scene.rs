@@ -62,7 +62,7 @@
 //! # iso_refine = 10         # bisection steps refining each isosurface hit
 //!
 //! [[mesh]]                  # opaque triangle meshes in the volume (any number)
-//! file = "probe.obj"        # .obj or .ply (ASCII or binary); or instead:
+//! file = "probe.obj"        # .obj, .ply (ASCII or binary), .gltf / .glb; or instead:
 //! # shape = "cube"          # cube (edge 1), sphere (diameter 1), cylinder (diameter 1, height 1, along z)
 //! # segments = 48           # sphere / cylinder tessellation
 //! translate = [0, 0, 0]     # world units (the volume is centred on the origin)

@@ -6,7 +6,6 @@ mod common;
 
 use common::*;
 use glam::DVec3;
-use rtvg::reference::ReferenceOptions;
 use rtvg::render::{Camera, Renderer, RendererOptions};
 use rtvg::tf::{ControlPoint, TransferFunction};
 use rtvg::volume::{Generated, GeneratedKind, Volume, VoxelData};

@@ -7,7 +7,6 @@ mod common;
 use common::*;
 use glam::{DMat4, DVec3};
 use rtvg::geometry::{load_mesh, transform, Geometry, Material, Mesh, MeshInstance};
-use rtvg::reference::ReferenceOptions;
 use rtvg::render::{
     BlendMode, Camera, ClipPlane, ClipState, FrameOutput, Renderer, RendererOptions,
     NO_GEOMETRY_T,
@@ -456,6 +455,57 @@ fn obj_and_ply_load_the_same_cube() {
     let ascii = tmp("cube_ascii.ply");
     std::fs::write(&ascii, a).unwrap();
     same_surface(&load_mesh(&ascii).unwrap(), &Mesh::cube());
+}
+
+/// A glTF cube (external .bin: 8 f32 positions, 36 u16 indices) under a
+/// node scaled by 2 whose child is translated by 0.25 in x; `mode` 4 =
+/// triangles.
+fn gltf_cube(name: &str, mode: u32, truncate: usize) -> PathBuf {
+    let c = Mesh::cube();
+    let mut bin = Vec::new();
+    for p in &c.positions {
+        for x in [p.x, p.y, p.z] {
+            bin.extend((x as f32).to_le_bytes());
+        }
+    }
+    for t in &c.triangles {
+        for &i in t {
+            bin.extend((i as u16).to_le_bytes());
+        }
+    }
+    let len = bin.len();
+    bin.truncate(len - truncate);
+    let bin_name = format!("{name}.bin");
+    std::fs::write(tmp(&bin_name), &bin).unwrap();
+    let json = format!(
+        r#"{{"asset": {{"version": "2.0"}}, "scene": 0,
+  "scenes": [{{"nodes": [0]}}],
+  "nodes": [{{"scale": [2, 2, 2], "children": [1]}}, {{"translation": [0.25, 0, 0], "mesh": 0}}],
+  "meshes": [{{"primitives": [{{"attributes": {{"POSITION": 0}}, "indices": 1, "mode": {mode}}}]}}],
+  "buffers": [{{"uri": "{bin_name}", "byteLength": {len}}}],
+  "bufferViews": [{{"buffer": 0, "byteOffset": 0, "byteLength": 96}}, {{"buffer": 0, "byteOffset": 96, "byteLength": 72}}],
+  "accessors": [
+    {{"bufferView": 0, "componentType": 5126, "count": 8, "type": "VEC3", "min": [-0.5, -0.5, -0.5], "max": [0.5, 0.5, 0.5]}},
+    {{"bufferView": 1, "componentType": 5123, "count": 36, "type": "SCALAR"}}]}}"#
+    );
+    let p = tmp(&format!("{name}.gltf"));
+    std::fs::write(&p, json).unwrap();
+    p
+}
+
+#[test]
+fn gltf_loads_with_node_transforms() {
+    let m = load_mesh(&gltf_cube("cube", 4, 0)).unwrap();
+    assert_eq!(m.triangles.len(), 12);
+    let g = Geometry::new(&[placed(m, DMat4::IDENTITY, [1.0; 3])]).unwrap();
+    let (lo, hi) = g.bounds();
+    // world = scale(2) * translate(0.25 x): x in [-0.5, 1.5], y, z in [-1, 1].
+    assert!((lo - DVec3::new(-0.5, -1.0, -1.0)).length() < 1e-6, "{lo}");
+    assert!((hi - DVec3::new(1.5, 1.0, 1.0)).length() < 1e-6, "{hi}");
+    let e = load_mesh(&gltf_cube("lines", 1, 0)).unwrap_err();
+    assert!(e.contains("lines.gltf") && e.contains("only triangle lists"), "{e}");
+    let e = load_mesh(&gltf_cube("short", 4, 10)).unwrap_err();
+    assert!(e.contains("short.gltf") && e.contains("buffers"), "{e}");
 }
 
 #[test]

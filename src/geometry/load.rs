@@ -1,4 +1,6 @@
-//! Mesh files: Wavefront OBJ (tobj) and PLY, ASCII or binary (ply-rs-bw).
+//! Mesh files: Wavefront OBJ (tobj), PLY, ASCII or binary (ply-rs-bw), and
+//! glTF 2.0 (`.gltf` + buffers or `.glb`, the gltf crate: the default
+//! scene's triangle primitives with their node transforms).
 //! Polygons are fanned into triangles; faces with fewer than three
 //! vertices, indices out of range, non-finite coordinates and empty meshes
 //! are errors that name the file.
@@ -20,9 +22,10 @@ pub fn load_mesh(path: &Path) -> Result<Mesh, String> {
     let mesh = match ext.as_deref() {
         Some("obj") => load_obj(path, &name)?,
         Some("ply") => load_ply(path, &name)?,
+        Some("gltf" | "glb") => load_gltf(path, &name)?,
         _ => {
             return Err(format!(
-                "{name}: unknown mesh format (expected .obj or .ply)"
+                "{name}: unknown mesh format (expected .obj, .ply, .gltf or .glb)"
             ))
         }
     };
@@ -234,6 +237,96 @@ fn load_ply(path: &Path, name: &str) -> Result<Mesh, String> {
             face.push(i as u32);
         }
         fan(name, k + 1, &face, &mut mesh.triangles)?;
+    }
+    Ok(mesh)
+}
+
+fn load_gltf(path: &Path, name: &str) -> Result<Mesh, String> {
+    let gltf::Gltf { document, blob } =
+        gltf::Gltf::open(path).map_err(|e| format!("{name}: glTF: {e}"))?;
+    // Buffers only: materials and textures come from the scene file.
+    let buffers = gltf::import_buffers(&document, path.parent(), blob)
+        .map_err(|e| format!("{name}: glTF buffers: {e} (missing or truncated .bin?)"))?;
+    let scene = document
+        .default_scene()
+        .or_else(|| document.scenes().next())
+        .ok_or_else(|| format!("{name}: glTF has no scene"))?;
+    let mut mesh = Mesh {
+        name: name.to_string(),
+        ..Default::default()
+    };
+    let mut normals: Vec<glam::DVec3> = Vec::new();
+    let mut all_normals = true;
+    // The accessor readers index the buffers; a malformed file must not
+    // take the process down, so any panic inside becomes an error.
+    let read = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> Result<(), String> {
+        let mut stack: Vec<(gltf::Node, glam::DMat4)> =
+            scene.nodes().map(|n| (n, glam::DMat4::IDENTITY)).collect();
+        while let Some((node, parent)) = stack.pop() {
+            let m = node.transform().matrix();
+            let local = glam::DMat4::from_cols_array_2d(&m.map(|c| c.map(|x| x as f64)));
+            let world = parent * local;
+            for child in node.children() {
+                stack.push((child, world));
+            }
+            let Some(gm) = node.mesh() else { continue };
+            let nmat = glam::DMat3::from_mat4(world).inverse().transpose();
+            for prim in gm.primitives() {
+                if prim.mode() != gltf::mesh::Mode::Triangles {
+                    return Err(format!(
+                        "{name}: glTF mesh {} has a {:?} primitive; only triangle lists are surfaces",
+                        gm.index(),
+                        prim.mode()
+                    ));
+                }
+                let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
+                let pos: Vec<[f32; 3]> = reader
+                    .read_positions()
+                    .ok_or_else(|| format!("{name}: glTF primitive without POSITION"))?
+                    .collect();
+                let base = mesh.positions.len() as u32;
+                for p in &pos {
+                    let v = glam::DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+                    mesh.positions.push(world.transform_point3(v));
+                }
+                match reader.read_normals() {
+                    Some(ns) => {
+                        for n in ns {
+                            let v = glam::DVec3::new(n[0] as f64, n[1] as f64, n[2] as f64);
+                            normals.push(nmat * v);
+                        }
+                    }
+                    None => all_normals = false,
+                }
+                let idx: Vec<u32> = match reader.read_indices() {
+                    Some(i) => i.into_u32().collect(),
+                    None => (0..pos.len() as u32).collect(),
+                };
+                if let Some(&i) = idx.iter().find(|&&i| i as usize >= pos.len()) {
+                    return Err(format!(
+                        "{name}: glTF primitive refers to vertex {i} of {}",
+                        pos.len()
+                    ));
+                }
+                if idx.len() % 3 != 0 {
+                    return Err(format!(
+                        "{name}: glTF triangle list with {} indices (not a multiple of 3)",
+                        idx.len()
+                    ));
+                }
+                for t in idx.chunks_exact(3) {
+                    mesh.triangles.push([t[0] + base, t[1] + base, t[2] + base]);
+                }
+            }
+        }
+        Ok(())
+    }));
+    match read {
+        Ok(r) => r?,
+        Err(_) => return Err(format!("{name}: glTF accessors point outside their buffers")),
+    }
+    if all_normals && normals.len() == mesh.positions.len() && !normals.is_empty() {
+        mesh.normals = Some(normals);
     }
     Ok(mesh)
 }
