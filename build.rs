@@ -168,7 +168,13 @@ fn compile(
         ))
     });
     compiler
-        .compile_into_spirv(source, kind, &path.display().to_string(), "main", Some(&opts))
+        .compile_into_spirv(
+            source,
+            kind,
+            &path.display().to_string(),
+            "main",
+            Some(&opts),
+        )
         .map(|a| a.as_binary_u8().to_vec())
         .map_err(|e| match define {
             Some(d) => format!("{e} (with #define {d})"),

@@ -232,7 +232,8 @@ fn bench_one(
             ..scene.frame(&cam, &s)
         })
     };
-    let frame = |renderer: &mut Renderer, i: usize, split: bool| frame_with(renderer, i, split, false);
+    let frame =
+        |renderer: &mut Renderer, i: usize, split: bool| frame_with(renderer, i, split, false);
     // Error: the first camera (the reference's), jitter as configured, once
     // the out-of-core working set has converged for it.
     let mut first = frame_with(renderer, 0, false, true)?;

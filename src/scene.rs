@@ -628,8 +628,7 @@ impl Scene {
             let mesh = match (&m.file, &m.shape) {
                 (Some(f), None) => {
                     let path = resolve(f)?;
-                    crate::geometry::load_mesh(&path)
-                        .map_err(|e| cx.table_err("mesh", k, e))?
+                    crate::geometry::load_mesh(&path).map_err(|e| cx.table_err("mesh", k, e))?
                 }
                 (None, Some(sh)) => {
                     let n = m.segments.unwrap_or(48);
@@ -680,7 +679,12 @@ impl Scene {
             let vals = material
                 .color
                 .iter()
-                .chain(&[material.ambient, material.diffuse, material.specular, material.shininess])
+                .chain(&[
+                    material.ambient,
+                    material.diffuse,
+                    material.specular,
+                    material.shininess,
+                ])
                 .copied()
                 .collect::<Vec<f64>>();
             if vals.iter().any(|x| !x.is_finite() || *x < 0.0) {

@@ -20,8 +20,6 @@ use std::path::Path;
 const PARITY_RMSE: f64 = 2e-3;
 const PARITY_P99: f64 = 5e-3;
 
-
-
 fn bricked(gpu: &rtvg::gpu::Gpu, v: &Volume, brick: usize) -> Renderer {
     Renderer::with_options(
         gpu,

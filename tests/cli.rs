@@ -173,13 +173,21 @@ fn bench_prints_table_and_csv() {
     // Skipping drops only transparent samples: the same error as plain.
     let rows: Vec<Vec<&str>> = c.lines().skip(1).map(|l| l.split(',').collect()).collect();
     let col = |name: &str| {
-        c.lines().next().unwrap().split(',').position(|h| h == name).unwrap()
+        c.lines()
+            .next()
+            .unwrap()
+            .split(',')
+            .position(|h| h == name)
+            .unwrap()
     };
     let (skip, rmse) = (col("skipping"), col("rmse"));
     for pair in rows.chunks(2) {
         assert_eq!(pair[0][skip], "true");
         assert_eq!(pair[1][skip], "false");
-        let (a, b): (f64, f64) = (pair[0][rmse].parse().unwrap(), pair[1][rmse].parse().unwrap());
+        let (a, b): (f64, f64) = (
+            pair[0][rmse].parse().unwrap(),
+            pair[1][rmse].parse().unwrap(),
+        );
         assert!(
             (a - b).abs() < 1e-4,
             "skipping changed the error: {a} vs {b}"

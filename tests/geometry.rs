@@ -8,8 +8,7 @@ use common::*;
 use glam::{DMat4, DVec3};
 use rtvg::geometry::{load_mesh, transform, Geometry, Material, Mesh, MeshInstance};
 use rtvg::render::{
-    BlendMode, Camera, ClipPlane, ClipState, FrameOutput, Renderer, RendererOptions,
-    NO_GEOMETRY_T,
+    BlendMode, Camera, ClipPlane, ClipState, FrameOutput, Renderer, RendererOptions, NO_GEOMETRY_T,
 };
 use rtvg::volume::{Generated, GeneratedKind, Volume};
 use std::path::PathBuf;
@@ -37,8 +36,6 @@ fn ml(n: usize) -> Volume {
     .build()
     .unwrap()
 }
-
-
 
 fn placed(mesh: Mesh, t: DMat4, color: [f64; 3]) -> MeshInstance {
     MeshInstance {
@@ -185,7 +182,10 @@ fn cube_half_inside_the_volume_camera_outside_and_inside() {
             let (worst, mismatch) = depth_error(&case, &g, &out);
             eprintln!("cube {label}: depth error {worst:.2e}, {mismatch} coverage mismatches");
             assert!(worst < 1e-3 * 0.5, "{label}: depth error {worst}");
-            assert!(mismatch <= MAX_SILHOUETTE_MISMATCH, "{label}: {mismatch} silhouette mismatches");
+            assert!(
+                mismatch <= MAX_SILHOUETTE_MISMATCH,
+                "{label}: {mismatch} silhouette mismatches"
+            );
             // The geometry must change the picture where it is (a test that
             // cannot pass without the geometry pass).
             let mut plain = Case::new(&v, &tf, cam, case.settings.clone());
@@ -197,7 +197,10 @@ fn cube_half_inside_the_volume_camera_outside_and_inside() {
                 .zip(&p.hdr)
                 .filter(|(a, b)| (a[0] - b[0]).abs() > 0.05)
                 .count();
-            assert!(changed > 100, "{label}: the cube changes only {changed} pixels");
+            assert!(
+                changed > 100,
+                "{label}: the cube changes only {changed} pixels"
+            );
         }
     }
     drop(r);
@@ -243,8 +246,8 @@ fn mesh_on_a_brick_face_covering_the_view_and_behind_the_volume() {
     check("quad covering the view", &case, &out, 0.5);
 
     // A quad behind the volume: the volume composites over it.
-    let back = Geometry::new(&[quad(-cam.eye.normalize() * 40.0, right * 100.0, up * 100.0)])
-        .unwrap();
+    let back =
+        Geometry::new(&[quad(-cam.eye.normalize() * 40.0, right * 100.0, up * 100.0)]).unwrap();
     case.geometry = Some(&back);
     let out = case.render(&mut r);
     assert_eq!(covered(&out), 48 * 48);
@@ -287,18 +290,28 @@ fn clip_plane_through_the_camera_and_crop_box_inside_one_brick() {
     check("clip plane through the eye", &case, &out, 0.5);
     let (a, b) = (visible(&full), visible(&out));
     eprintln!("visible pixels: {a} unclipped, {b} with the plane");
-    assert!(b > a / 4 && b < 3 * a / 4, "the plane should hide about half: {b} of {a}");
+    assert!(
+        b > a / 4 && b < 3 * a / 4,
+        "the plane should hide about half: {b} of {a}"
+    );
 
     // A clip plane through the volume with a mesh and with the camera inside.
     let mut case = Case::new(&v, &tf, cam, s.clone());
     case.settings.clip = ClipState {
-        planes: vec![ClipPlane::new(DVec3::new(2.0, 0.0, 0.0), DVec3::new(-1.0, 0.2, 0.1)).unwrap()],
+        planes: vec![
+            ClipPlane::new(DVec3::new(2.0, 0.0, 0.0), DVec3::new(-1.0, 0.2, 0.1)).unwrap(),
+        ],
         crop: None,
     };
     let g = Geometry::new(&[cube(DVec3::new(5.0, 5.0, 0.0), 10.0)]).unwrap();
     case.geometry = Some(&g);
     let out = case.render(&mut r);
-    check("clip plane through the volume, with a mesh", &case, &out, 0.5);
+    check(
+        "clip plane through the volume, with a mesh",
+        &case,
+        &out,
+        0.5,
+    );
     case.camera = Camera {
         eye: DVec3::new(-8.0, -15.0, 2.0),
         target: DVec3::new(0.0, 5.0, 0.0),
@@ -321,7 +334,10 @@ fn clip_plane_through_the_camera_and_crop_box_inside_one_brick() {
     let out = case.render(&mut r);
     assert_eq!(r.residency.classification.active, 1);
     assert_eq!(r.residency.boxes.len(), 1);
-    assert_eq!(r.residency.boxes[0], [-3.0, -3.0, -3.0, 0.0, 3.0, 3.0, 3.0, 0.0]);
+    assert_eq!(
+        r.residency.boxes[0],
+        [-3.0, -3.0, -3.0, 0.0, 3.0, 3.0, 3.0, 0.0]
+    );
     assert!(visible(&out) > 20, "the crop box shows nothing");
     check("crop box inside one brick", &case, &out, 0.5);
     drop(r);
@@ -356,12 +372,21 @@ fn isosurface_and_mip_with_geometry() {
             case.geometry = Some(&g);
             let out = case.render(&mut r);
             assert!(covered(&out) > 100);
-            check(&format!("{blend:?} shading={shading} with meshes"), &case, &out, 0.5);
+            check(
+                &format!("{blend:?} shading={shading} with meshes"),
+                &case,
+                &out,
+                0.5,
+            );
             if blend == BlendMode::Iso {
                 // Opaque surfaces: alpha 1 where the isosurface or a mesh is hit.
                 let hits = out.hdr.iter().filter(|p| p[3] == 1.0).count();
                 let meshes = covered(&out);
-                assert!(hits > meshes + 200, "isosurface adds {} pixels", hits - meshes);
+                assert!(
+                    hits > meshes + 200,
+                    "isosurface adds {} pixels",
+                    hits - meshes
+                );
             }
         }
     }
@@ -503,7 +528,10 @@ fn gltf_loads_with_node_transforms() {
     assert!((lo - DVec3::new(-0.5, -1.0, -1.0)).length() < 1e-6, "{lo}");
     assert!((hi - DVec3::new(1.5, 1.0, 1.0)).length() < 1e-6, "{hi}");
     let e = load_mesh(&gltf_cube("lines", 1, 0)).unwrap_err();
-    assert!(e.contains("lines.gltf") && e.contains("only triangle lists"), "{e}");
+    assert!(
+        e.contains("lines.gltf") && e.contains("only triangle lists"),
+        "{e}"
+    );
     let e = load_mesh(&gltf_cube("short", 4, 10)).unwrap_err();
     assert!(e.contains("short.gltf") && e.contains("buffers"), "{e}");
 }
@@ -515,7 +543,10 @@ fn bad_mesh_files_give_clear_errors() {
         std::fs::write(&p, bytes).unwrap();
         let e = load_mesh(&p).expect_err(name);
         eprintln!("{name}: {e}");
-        assert!(e.contains(name), "{name}: the error does not name the file: {e}");
+        assert!(
+            e.contains(name),
+            "{name}: the error does not name the file: {e}"
+        );
         assert!(
             e.to_lowercase().contains(expect),
             "{name}: expected '{expect}' in: {e}"
@@ -532,16 +563,25 @@ fn bad_mesh_files_give_clear_errors() {
     let cut = &CUBE_OBJ[..CUBE_OBJ.len() - 6];
     case("truncated.obj", cut.as_bytes(), "face");
     // Non-triangles: lines and points are not surfaces.
-    case("lines.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nl 1 2\n", "not surfaces");
-    let points = ply_header("ascii", 1, 0, false)
-        .replace("element face 0\nproperty list uchar int vertex_indices\n", "")
-        + "0 0 0\n";
+    case(
+        "lines.obj",
+        b"v 0 0 0\nv 1 0 0\nv 0 1 0\nl 1 2\n",
+        "not surfaces",
+    );
+    let points = ply_header("ascii", 1, 0, false).replace(
+        "element face 0\nproperty list uchar int vertex_indices\n",
+        "",
+    ) + "0 0 0\n";
     case("points.ply", points.as_bytes(), "no 'face' element");
     let mut two = ply_header("ascii", 3, 1, false);
     two += "0 0 0\n1 0 0\n0 1 0\n2 0 1\n";
     case("two_vertex_face.ply", two.as_bytes(), "at least 3");
     // NaN and infinite vertices.
-    case("nan.obj", b"v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n", "not finite");
+    case(
+        "nan.obj",
+        b"v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n",
+        "not finite",
+    );
     let mut b = cube_ply_binary();
     let at = b.len() - 12 * 13 - 6 * 4 * 4; // x of the 5th vertex
     b[at..at + 4].copy_from_slice(&f32::NAN.to_le_bytes());
@@ -568,14 +608,29 @@ fn scene_mesh_and_clip_errors_name_the_table_and_line() {
             .expect_err(extra)
             .to_string();
         eprintln!("{e}");
-        assert!(e.contains("s.toml") && e.contains(expect), "expected '{expect}' in: {e}");
+        assert!(
+            e.contains("s.toml") && e.contains(expect),
+            "expected '{expect}' in: {e}"
+        );
     };
-    bad("\n[[mesh]]\nshape = \"cube\"\ncolour = [1, 0, 0]\n", "colour");
-    bad("\n[[mesh]]\nshape = \"cone\"\n", "line 5: [[mesh]] #1: unknown shape 'cone'");
+    bad(
+        "\n[[mesh]]\nshape = \"cube\"\ncolour = [1, 0, 0]\n",
+        "colour",
+    );
+    bad(
+        "\n[[mesh]]\nshape = \"cone\"\n",
+        "line 5: [[mesh]] #1: unknown shape 'cone'",
+    );
     bad("\n[[mesh]]\nfile = \"nowhere.obj\"\n", "no such mesh file");
     bad("\n[[mesh]]\nshape = \"cube\"\nscale = 0.0\n", "singular");
-    bad("\n[[mesh]]\nshape = \"cube\"\nfile = \"a.obj\"\n", "exactly one");
-    bad("\n[[clip_plane]]\npoint = [0, 0, 0]\nnormal = [0, 0, 0]\n", "non-zero");
+    bad(
+        "\n[[mesh]]\nshape = \"cube\"\nfile = \"a.obj\"\n",
+        "exactly one",
+    );
+    bad(
+        "\n[[clip_plane]]\npoint = [0, 0, 0]\nnormal = [0, 0, 0]\n",
+        "non-zero",
+    );
     bad("\n[crop]\nmin = [1, 1, 1]\nmax = [0, 2, 2]\n", "min <= max");
     let seven = "\n[[clip_plane]]\npoint = [0, 0, 0]\nnormal = [1, 0, 0]\n".repeat(7);
     bad(&seven, "at most 6");
@@ -591,6 +646,8 @@ fn scene_mesh_and_clip_errors_name_the_table_and_line() {
     assert!(s.settings.clip.crop.is_some());
     // The matrix is row-major: translation in the last column.
     let (lo, hi) = s.geometry.as_ref().unwrap().bounds();
-    assert!((hi.x - 11.0).abs() < 1e-6 && lo.x < -2.0, "bounds {lo} {hi}");
+    assert!(
+        (hi.x - 11.0).abs() < 1e-6 && lo.x < -2.0,
+        "bounds {lo} {hi}"
+    );
 }
-

@@ -21,7 +21,6 @@ fn ml(dims: [usize; 3], spacing: [f64; 3]) -> Volume {
     .unwrap()
 }
 
-
 // Parity tolerances for the GPU against the reference sampling the same
 // positions (`ReferenceOptions::discrete`), so only arithmetic differs:
 // - f32 vs f64: each composited sample adds a relative rounding error of a
@@ -40,7 +39,6 @@ fn ml(dims: [usize; 3], spacing: [f64; 3]) -> Volume {
 // ray), so the max is not bounded; the p99 is.
 const PARITY_RMSE: f64 = 2e-3;
 const PARITY_P99: f64 = 5e-3;
-
 
 #[test]
 fn dvr_matches_reference_marschner_lobb_unshaded_and_shaded() {

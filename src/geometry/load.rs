@@ -194,12 +194,9 @@ fn load_ply(path: &Path, name: &str) -> Result<Mesh, String> {
     let mut normals = Vec::new();
     for (i, v) in verts.iter().enumerate() {
         let get = |k: &str| -> Result<f64, String> {
-            v.get(k).and_then(scalar).ok_or_else(|| {
-                format!(
-                    "{name}: PLY vertex {} has no scalar property '{k}'",
-                    i + 1
-                )
-            })
+            v.get(k)
+                .and_then(scalar)
+                .ok_or_else(|| format!("{name}: PLY vertex {} has no scalar property '{k}'", i + 1))
         };
         mesh.positions
             .push(DVec3::new(get("x")?, get("y")?, get("z")?));
@@ -210,21 +207,15 @@ fn load_ply(path: &Path, name: &str) -> Result<Mesh, String> {
     if has_normals {
         mesh.normals = Some(normals);
     }
-    let faces = ply
-        .payload
-        .get("face")
-        .ok_or_else(|| format!("{name}: PLY has no 'face' element (point clouds are not surfaces)"))?;
+    let faces = ply.payload.get("face").ok_or_else(|| {
+        format!("{name}: PLY has no 'face' element (point clouds are not surfaces)")
+    })?;
     for (k, f) in faces.iter().enumerate() {
         let idx = f
             .get("vertex_indices")
             .or_else(|| f.get("vertex_index"))
             .and_then(list)
-            .ok_or_else(|| {
-                format!(
-                    "{name}: PLY face {} has no 'vertex_indices' list",
-                    k + 1
-                )
-            })?;
+            .ok_or_else(|| format!("{name}: PLY face {} has no 'vertex_indices' list", k + 1))?;
         let mut face = Vec::with_capacity(idx.len());
         for i in idx {
             if i < 0 || i >= mesh.positions.len() as i64 {
@@ -323,7 +314,11 @@ fn load_gltf(path: &Path, name: &str) -> Result<Mesh, String> {
     }));
     match read {
         Ok(r) => r?,
-        Err(_) => return Err(format!("{name}: glTF accessors point outside their buffers")),
+        Err(_) => {
+            return Err(format!(
+                "{name}: glTF accessors point outside their buffers"
+            ))
+        }
     }
     if all_normals && normals.len() == mesh.positions.len() && !normals.is_empty() {
         mesh.normals = Some(normals);

@@ -21,10 +21,10 @@
 //! so its own error is at most ~1/8 of that step's error; the test
 //! `reference_converges` measures it by halving h_ref (Richardson).
 
+use crate::geometry::Geometry;
 use crate::render::{
     gradient_eps, light_direction, shading, BlendMode, Camera, Light, RenderSettings, ValueMap,
 };
-use crate::geometry::Geometry;
 use crate::tf::TransferFunction;
 use crate::volume::Volume;
 use glam::DVec3;

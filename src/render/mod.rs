@@ -792,7 +792,11 @@ impl Renderer {
         }
         g.triangles.hash(&mut hasher);
         for m in &g.materials {
-            for x in m.color.iter().chain(&[m.ambient, m.diffuse, m.specular, m.shininess]) {
+            for x in m
+                .color
+                .iter()
+                .chain(&[m.ambient, m.diffuse, m.specular, m.shininess])
+            {
                 x.to_bits().hash(&mut hasher);
             }
         }
@@ -801,14 +805,27 @@ impl Renderer {
             self.geometry = None;
             let gpu = &self.gpu;
             let usage = vk::BufferUsageFlags::STORAGE_BUFFER;
-            let f4 = |v: &[[f32; 4]]| -> Vec<u8> { v.iter().flatten().flat_map(|x| x.to_le_bytes()).collect() };
-            let idx: Vec<u8> = g.triangles.iter().flatten().flat_map(|x| x.to_le_bytes()).collect();
+            let f4 = |v: &[[f32; 4]]| -> Vec<u8> {
+                v.iter().flatten().flat_map(|x| x.to_le_bytes()).collect()
+            };
+            let idx: Vec<u8> = g
+                .triangles
+                .iter()
+                .flatten()
+                .flat_map(|x| x.to_le_bytes())
+                .collect();
             let mats: Vec<f32> = g
                 .materials
                 .iter()
                 .flat_map(|m| {
                     [
-                        m.color[0], m.color[1], m.color[2], 0.0, m.ambient, m.diffuse, m.specular,
+                        m.color[0],
+                        m.color[1],
+                        m.color[2],
+                        0.0,
+                        m.ambient,
+                        m.diffuse,
+                        m.specular,
                         m.shininess,
                     ]
                     .map(|x| x as f32)
@@ -1217,7 +1234,10 @@ impl Renderer {
             )?;
         }
         self.ensure_pipelines(key)?;
-        if self.targets.as_ref().map(|t| (t.width, t.height, t.geometry.is_some()))
+        if self
+            .targets
+            .as_ref()
+            .map(|t| (t.width, t.height, t.geometry.is_some()))
             != Some((s.width, s.height, has_geom))
         {
             self.targets = None;
@@ -1283,9 +1303,10 @@ impl Renderer {
             let aspect = s.width as f64 / s.height as f64;
             let r = f.camera.near * (1.0 + tn * tn * (1.0 + aspect * aspect)).sqrt() * 1.01 + 1e-6;
             let e = f.camera.eye;
-            self.residency.boxes.iter().any(|b| {
-                (0..3).all(|a| e[a] >= b[a] as f64 - r && e[a] <= b[4 + a] as f64 + r)
-            })
+            self.residency
+                .boxes
+                .iter()
+                .any(|b| (0..3).all(|a| e[a] >= b[a] as f64 - r && e[a] <= b[4 + a] as f64 + r))
         };
         // Exact depth (written by the fragment shader) only where faces may
         // pass through or near the eye; otherwise rasterized depth, which
@@ -1299,7 +1320,12 @@ impl Renderer {
         front.bind_resources(&[Bind::Buffer(ubo), Bind::Buffer(&self.boxes)]);
         // With meshes: the geometry pass, the ray length cut at the
         // geometry, and the blend before tone mapping.
-        let geom = match (has_geom, &self.geometry_pipelines, &self.geometry, &t.geometry) {
+        let geom = match (
+            has_geom,
+            &self.geometry_pipelines,
+            &self.geometry,
+            &t.geometry,
+        ) {
             (true, Some(p), Some(b), Some(gt)) => Some((p, b, gt)),
             _ => None,
         };
@@ -1640,15 +1666,18 @@ impl Renderer {
                 pass_ms.push((name.to_string(), dt.as_secs_f64() * 1e3));
             }
         } else {
-            gpu.submit("frame (geometry, ray setup, ray cast, blend, tone map, readback)", |cmd| {
-                ts.reset(cmd);
-                rec_geometry(cmd, ts);
-                rec_raysetup(cmd, ts);
-                rec_raycast(cmd, ts);
-                rec_occlusion(cmd, ts);
-                rec_post(cmd, ts);
-                rec_readback(cmd, ts);
-            })?;
+            gpu.submit(
+                "frame (geometry, ray setup, ray cast, blend, tone map, readback)",
+                |cmd| {
+                    ts.reset(cmd);
+                    rec_geometry(cmd, ts);
+                    rec_raysetup(cmd, ts);
+                    rec_raycast(cmd, ts);
+                    rec_occlusion(cmd, ts);
+                    rec_post(cmd, ts);
+                    rec_readback(cmd, ts);
+                },
+            )?;
         }
         let gpu_ms = if f.split_passes {
             Vec::new()
@@ -1656,7 +1685,11 @@ impl Renderer {
             ts.read_ms()
         };
 
-        let hdr_bytes: &[u8] = if want_hdr { t.readback_hdr.read()? } else { &[] };
+        let hdr_bytes: &[u8] = if want_hdr {
+            t.readback_hdr.read()?
+        } else {
+            &[]
+        };
         let hdr: Vec<[f32; 4]> = hdr_bytes
             .chunks_exact(16)
             .map(|c| {
@@ -1753,7 +1786,10 @@ impl Renderer {
                 v.push((b.name.clone(), b.size));
             }
             if let Some(g) = &t.geometry {
-                v.push((g.color.name.clone(), g.color.width as u64 * g.color.height as u64 * 16));
+                v.push((
+                    g.color.name.clone(),
+                    g.color.width as u64 * g.color.height as u64 * 16,
+                ));
                 v.push((g.t.name.clone(), g.t.width as u64 * g.t.height as u64 * 4));
                 v.push((g.readback_t.name.clone(), g.readback_t.size));
             }

@@ -53,7 +53,11 @@ pub fn blinn_phong(
     let kd = k[0] + k[1] * diff;
     let s = k[2] * a * spec;
     let i = intensity;
-    [i * (c[0] * kd + s), i * (c[1] * kd + s), i * (c[2] * kd + s)]
+    [
+        i * (c[0] * kd + s),
+        i * (c[1] * kd + s),
+        i * (c[2] * kd + s),
+    ]
 }
 
 /// Shades associated colour `c` with alpha `a` at a sample with gradient
@@ -74,6 +78,11 @@ pub fn shade(
         let k = i * (light.ambient + light.diffuse);
         return [c[0] * k, c[1] * k, c[2] * k];
     }
-    let k = [light.ambient, light.diffuse, light.specular, light.shininess];
+    let k = [
+        light.ambient,
+        light.diffuse,
+        light.specular,
+        light.shininess,
+    ];
     blinn_phong(c, a, -grad / g, view, l, i, k)
 }

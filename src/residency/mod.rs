@@ -17,11 +17,11 @@
 
 use crate::gpu::{Buffer, Gpu, GpuError, GpuResult};
 use crate::render::{BlendMode, ClipState, ValueMap};
-use glam::DVec3;
 use crate::tf::TransferFunction;
 use crate::volume::brick::{BrickLayout, BrickSource, Pyramid};
 use crate::volume::Volume;
 use ash::vk;
+use glam::DVec3;
 
 pub mod plot;
 pub mod report;
