@@ -212,6 +212,9 @@ pub struct Geometry {
     pub triangles: Vec<[u32; 3]>,
     pub materials: Vec<Material>,
     bvh: bvh::Bvh,
+    /// Hash of everything the GPU buffers hold (computed once, at baking),
+    /// so a renderer re-uploads only when the geometry changed.
+    hash: u64,
 }
 
 /// The nearest intersection of a ray with the geometry.
@@ -272,11 +275,31 @@ impl Geometry {
             return Err("the scene's meshes have too many vertices".into());
         }
         g.bvh = bvh::Bvh::build(&g);
+        g.hash = {
+            use std::hash::{Hash, Hasher};
+            let mut h = std::collections::hash_map::DefaultHasher::new();
+            for p in g.positions.iter().chain(g.normals.iter()) {
+                p.map(f32::to_bits).hash(&mut h);
+            }
+            g.triangles.hash(&mut h);
+            for m in &g.materials {
+                m.color.map(f64::to_bits).hash(&mut h);
+                [m.ambient, m.diffuse, m.specular, m.shininess]
+                    .map(f64::to_bits)
+                    .hash(&mut h);
+            }
+            h.finish()
+        };
         Ok(g)
     }
 
     pub fn is_empty(&self) -> bool {
         self.triangles.is_empty()
+    }
+
+    /// Hash of the baked vertices, triangles and materials.
+    pub fn content_hash(&self) -> u64 {
+        self.hash
     }
 
     pub fn vertex(&self, i: u32) -> DVec3 {

@@ -277,8 +277,8 @@ pub struct FrameOutput {
     pub frame_ms: f64,
     /// Out-of-core: what the feedback after this frame loaded for the next.
     pub feedback: Option<crate::residency::FeedbackStats>,
-    /// With meshes: the ray parameter (eye distance) of the nearest mesh
-    /// surface per pixel, 3.4e38 where none.
+    /// With meshes and `readback_hdr`: the ray parameter (eye distance) of
+    /// the nearest mesh surface per pixel, 3.4e38 where none.
     pub geometry_t: Option<Vec<f32>>,
 }
 
@@ -514,9 +514,10 @@ pub struct Frame<'a> {
     pub split_passes: bool,
     /// Opaque meshes in the volume (`None` or empty: no geometry pass).
     pub geometry: Option<&'a crate::geometry::Geometry>,
-    /// Read the HDR compositing buffer back into `FrameOutput::hdr` (off:
-    /// only the 8-bit image and the sample counts come back, as a viewer
-    /// or VTK's timed frames do; `hdr` is then empty).
+    /// Read the HDR compositing buffer (and with meshes the geometry ray
+    /// parameters) back into `FrameOutput` (off: only the 8-bit image and
+    /// the sample counts come back, as a viewer or VTK's timed frames do;
+    /// `hdr` is then empty).
     pub readback_hdr: bool,
 }
 
@@ -783,24 +784,7 @@ impl Renderer {
     /// Uploads the scene's meshes (when they changed) and creates the
     /// pipelines that only frames with geometry use.
     fn ensure_geometry(&mut self, g: &crate::geometry::Geometry) -> GpuResult<()> {
-        use std::hash::{Hash, Hasher};
-        let mut hasher = std::collections::hash_map::DefaultHasher::new();
-        for p in g.positions.iter().chain(g.normals.iter()) {
-            for x in p {
-                x.to_bits().hash(&mut hasher);
-            }
-        }
-        g.triangles.hash(&mut hasher);
-        for m in &g.materials {
-            for x in m
-                .color
-                .iter()
-                .chain(&[m.ambient, m.diffuse, m.specular, m.shininess])
-            {
-                x.to_bits().hash(&mut hasher);
-            }
-        }
-        let hash = hasher.finish();
+        let hash = g.content_hash();
         if self.geometry.as_ref().map(|b| b.hash) != Some(hash) {
             self.geometry = None;
             let gpu = &self.gpu;
@@ -1583,7 +1567,7 @@ impl Renderer {
                 t.compositing.copy_to_buffer(cmd, &t.readback_hdr);
             }
             t.output.copy_to_buffer(cmd, &t.readback_ldr);
-            if let Some((_, _, gt)) = geom {
+            if let (Some((_, _, gt)), true) = (geom, want_hdr) {
                 gt.t.barrier(
                     cmd,
                     vk::ImageLayout::GENERAL,
@@ -1701,13 +1685,13 @@ impl Renderer {
             .collect();
         let ldr = t.readback_ldr.read()?.to_vec();
         let geometry_t = match geom {
-            Some((_, _, gt)) => Some(
+            Some((_, _, gt)) if want_hdr => Some(
                 gt.readback_t.read()?[..(w as usize * h as usize * 4)]
                     .chunks_exact(4)
                     .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
                     .collect(),
             ),
-            None => None,
+            _ => None,
         };
         let samples: Vec<u32> = t.samples.read()?[..(w as usize * h as usize * 4)]
             .chunks_exact(4)
