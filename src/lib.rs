@@ -9,6 +9,7 @@
 pub mod bench;
 pub mod geometry;
 pub mod gpu;
+pub mod model;
 pub mod output;
 pub mod reference;
 pub mod render;

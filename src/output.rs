@@ -43,9 +43,16 @@ pub fn write_png(path: &Path, frame: &FrameOutput) -> Result<()> {
 pub fn write_exr(path: &Path, frame: &FrameOutput, background: [f64; 4]) -> Result<()> {
     let px = frame.over_background(background);
     let w = frame.width as usize;
-    exr::prelude::write_rgba_file(path, w, frame.height as usize, |x, y| {
+    use exr::prelude::*;
+    let channels = SpecificChannels::rgba(|Vec2(x, y): Vec2<usize>| {
         let p = px[y * w + x];
         (p[0], p[1], p[2], p[3])
-    })
-    .with_context(|| format!("{}: cannot write EXR", path.display()))
+    });
+    // Sequential: parallel compression writes the chunks in completion
+    // order, so the same image gave different files.
+    Image::from_channels((w, frame.height as usize), channels)
+        .write()
+        .non_parallel()
+        .to_file(path)
+        .with_context(|| format!("{}: cannot write EXR", path.display()))
 }

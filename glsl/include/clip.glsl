@@ -1,4 +1,4 @@
-// The clip state (src/render/clip.rs): up to 6 clip planes and a crop box
+// The clip state (src/model/clip.rs): up to 6 clip planes and a crop box
 // in the frame uniforms. One function, taking any ray origin, so the ray
 // setup, the ray caster and later the light passes (shadow rays) clip alike.
 // The parameter interval of the ray o + t dir inside the clip region (crop

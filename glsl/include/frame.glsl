@@ -1,5 +1,6 @@
-// Per-frame parameters shared by every pass (std140; mirrored by
-// `FrameUniforms` in src/render/frame.rs — keep the two in step).
+// Per-frame parameters shared by every pass (std140). Mirrored member by
+// member by `FrameUniforms` in src/render/uniforms.rs; a test compares the
+// names and offsets compiled here with the Rust struct.
 layout(std140, set = 0, binding = 0) uniform Frame {
     mat4 view_proj;      // world -> Vulkan clip space
     mat4 inv_view_proj;  // clip -> world
@@ -22,7 +23,7 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 cam_forward;    // xyz: unit view direction; w: near distance
     ivec4 cells;         // xyz: empty-space-skipping cells per axis; w: cell edge (voxels)
     vec4 lod;            // x: pixel footprint per unit distance (2 tan(fov/2) / height); y: level bias; z: coarsest level; w: smallest spacing
-    // Clip state (src/render/clip.rs): planes keep dot(n, p) + w >= 0.
+    // Clip state (src/model/clip.rs): planes keep dot(n, p) + w >= 0.
     ivec4 clip_info;     // x: number of clip planes; y: crop box on
     vec4 clip_planes[6]; // xyz: unit normal; w: offset
     vec4 crop_min;       // xyz: crop box min (world); w: 1 if on

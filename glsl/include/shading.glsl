@@ -1,4 +1,4 @@
-// Blinn-Phong (same formula as src/render/shading.rs), two-sided: the unit
+// Blinn-Phong (same formula as src/model/shading.rs), two-sided: the unit
 // normal n is flipped toward the viewer; c is the associated (premultiplied)
 // colour with alpha a; k = (ambient, diffuse, specular, shininess).
 //   lit = I (c (ka + kd max(n.l, 0)) + ks a max(n.h, 0)^shininess [n.l > 0])

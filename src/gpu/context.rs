@@ -629,7 +629,7 @@ pub struct Timestamps {
 
 impl Timestamps {
     pub fn new(gpu: &Gpu, max_passes: u32) -> GpuResult<Self> {
-        let count = max_passes * 2;
+        let count = max_passes.max(1) * 2;
         let pool = unsafe {
             gpu.device
                 .create_query_pool(
@@ -647,6 +647,22 @@ impl Timestamps {
             count,
             labels: Vec::new(),
         })
+    }
+
+    /// Room for at least `passes` timed passes (the pool is recreated when
+    /// it is smaller; call outside any recording).
+    pub fn ensure(&mut self, passes: u32) -> GpuResult<()> {
+        if passes * 2 <= self.count {
+            return Ok(());
+        }
+        let bigger = Timestamps::new(&self.gpu, passes.max(1))?;
+        *self = bigger;
+        Ok(())
+    }
+
+    /// Timestamp pairs the pool holds.
+    pub fn capacity(&self) -> u32 {
+        self.count / 2
     }
 
     pub fn supported(&self) -> bool {
@@ -695,7 +711,8 @@ impl Timestamps {
         if !self.supported() || self.labels.is_empty() {
             return Vec::new();
         }
-        let n = (self.labels.len() * 2) as usize;
+        // Passes past the pool's size were not timed (`ensure` sizes it).
+        let n = (self.labels.len() * 2).min(self.count as usize);
         let mut data = vec![0u64; n];
         let ok = unsafe {
             self.gpu.device.get_query_pool_results(
@@ -716,6 +733,7 @@ impl Timestamps {
         };
         self.labels
             .iter()
+            .take(n / 2)
             .enumerate()
             .map(|(i, l)| {
                 let dt = (data[2 * i + 1] & mask).wrapping_sub(data[2 * i] & mask) & mask;

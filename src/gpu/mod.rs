@@ -7,11 +7,17 @@
 //! what they own on drop, so every object has exactly one owner and teardown
 //! order is enforced by reference counting: the device goes last.
 
+pub mod access;
+mod commands;
 mod context;
+pub mod graph;
 mod pipeline;
+pub mod reflect;
 mod resources;
 
+pub use access::{Access, Stages};
 pub use context::*;
+pub use graph::{overwrites, uses, Graph, GraphTimes, Submission, Use};
 pub use pipeline::*;
 pub use resources::*;
 

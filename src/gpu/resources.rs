@@ -13,6 +13,8 @@ pub struct Buffer {
     alloc: Option<Allocation>,
     pub size: u64,
     pub name: String,
+    /// Last access, for the frame graph's barriers.
+    pub(crate) tracked: super::access::Tracked,
 }
 
 fn alloc_err(what: &str) -> impl FnOnce(gpu_allocator::AllocationError) -> GpuError + '_ {
@@ -86,6 +88,7 @@ impl Buffer {
                 alloc: Some(alloc),
                 size,
                 name: name.to_string(),
+                tracked: Default::default(),
             })
         }
     }
@@ -260,6 +263,8 @@ pub struct Image {
     pub format: vk::Format,
     pub aspect: vk::ImageAspectFlags,
     pub name: String,
+    /// Last access and layout, for the frame graph's barriers.
+    pub(crate) tracked: super::access::Tracked,
 }
 
 impl Image {
@@ -307,6 +312,7 @@ impl Image {
                 format,
                 aspect,
                 name: name.to_string(),
+                tracked: Default::default(),
             })
         }
     }

@@ -22,7 +22,7 @@
 //! `reference_converges` measures it by halving h_ref (Richardson).
 
 use crate::geometry::Geometry;
-use crate::render::{
+use crate::model::{
     gradient_eps, light_direction, shading, BlendMode, Camera, Light, RenderSettings, ValueMap,
 };
 use crate::tf::TransferFunction;
@@ -248,12 +248,12 @@ fn trace_volume(
             _ => volume.sample(p),
         }
     };
-    let h_ref = opts.step * crate::render::min_spacing(volume);
+    let h_ref = opts.step * crate::model::min_spacing(volume);
     // Sample distances from the eye and the segment length each stands for.
     let (ts, seg): (Vec<f64>, f64) = match opts.discrete {
         Some(hd) => {
             // As the GPU without jitter: t_k = t0 + (k + 1/2) h, a <= t_k < b.
-            let h = hd * crate::render::min_spacing(volume);
+            let h = hd * crate::model::min_spacing(volume);
             let k0 = ((a - t0) / h - 0.5).ceil().max(0.0) as usize;
             let ts = (k0..)
                 .map(|k| t0 + (k as f64 + 0.5) * h)

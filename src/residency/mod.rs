@@ -16,7 +16,7 @@
 //! budget.
 
 use crate::gpu::{Buffer, Gpu, GpuError, GpuResult};
-use crate::render::{BlendMode, ClipState, ValueMap};
+use crate::model::{BlendMode, ClipState, ValueMap};
 use crate::tf::TransferFunction;
 use crate::volume::brick::{BrickLayout, BrickSource, Pyramid};
 use crate::volume::Volume;

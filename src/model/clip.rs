@@ -146,30 +146,6 @@ impl ClipState {
         };
         (0..3).all(|k| l[k] <= h[k]).then_some((l, h))
     }
-
-    /// Uniform words: [count, has_crop, 0, 0], 6 planes (n, offset), crop
-    /// min (w 1 if on), crop max.
-    pub fn uniform_words(&self) -> [u32; 36] {
-        let mut w = [0u32; 36];
-        w[0] = self.planes.len() as u32;
-        w[1] = self.crop.is_some() as u32;
-        for (i, p) in self.planes.iter().enumerate() {
-            for (k, v) in [p.normal.x, p.normal.y, p.normal.z, p.offset]
-                .into_iter()
-                .enumerate()
-            {
-                w[4 + 4 * i + k] = (v as f32).to_bits();
-            }
-        }
-        if let Some((lo, hi)) = self.crop {
-            for k in 0..3 {
-                w[28 + k] = (lo[k] as f32).to_bits();
-                w[32 + k] = (hi[k] as f32).to_bits();
-            }
-            w[31] = 1f32.to_bits();
-        }
-        w
-    }
 }
 
 #[cfg(test)]

@@ -1,0 +1,14 @@
+//! CPU definitions shared by the GPU passes, residency and the CPU
+//! reference: the camera, the clip state, the shading model and the frame
+//! settings (blend mode, value map, tone map). No GPU types, so every
+//! layer above can use them without import cycles.
+
+pub mod camera;
+pub mod clip;
+pub mod settings;
+pub mod shading;
+
+pub use camera::Camera;
+pub use clip::{ClipPlane, ClipState, MAX_CLIP_PLANES};
+pub use settings::*;
+pub use shading::Light;

@@ -1,0 +1,238 @@
+//! Everything about a frame except the volume, the TF and the camera:
+//! blend mode, shading, steps, tone mapping, value map, and the helpers
+//! that turn them into world units. Shared by the GPU passes, residency
+//! (classification) and the CPU reference.
+
+use super::{Camera, ClipState, Light};
+use crate::volume::Volume;
+use glam::DVec3;
+
+/// How samples along a ray are combined.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BlendMode {
+    /// Front-to-back emission-absorption compositing.
+    Dvr,
+    /// Maximum intensity projection (the TF colours the maximum).
+    Mip,
+    /// The first crossing of `iso_value` along the ray, refined by
+    /// bisection, opaque, coloured by the TF's colour at the iso value.
+    Iso,
+}
+
+/// Which shader stage runs the ray caster. Measured on lavapipe (2 cores,
+/// bonsai 256^3 u8 at 512x512, step 0.5, unshaded; see the comment at
+/// `RaycastStage::default`): the faster one is the default.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RaycastStage {
+    /// A compute shader in 8x8 tiles writing the compositing buffer as a storage image.
+    Compute,
+    /// A fragment shader on a full-screen triangle writing it as a colour attachment.
+    Fragment,
+}
+
+/// Where shading gets its gradients.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Gradients {
+    /// Central differences precomputed per voxel (16-bit) in a second pool
+    /// and filtered trilinearly: one extra fetch group per sample instead
+    /// of six trilinear samples; costs 8 bytes per voxel of the budget.
+    Precomputed,
+    /// Six extra trilinear samples per shaded sample; no extra memory.
+    OnTheFly,
+}
+
+/// Tone-map operator applied to the HDR image before 8-bit output.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ToneMap {
+    Clamp,
+    Reinhard,
+    Aces,
+}
+
+impl ToneMap {
+    pub(crate) fn code(self) -> f32 {
+        match self {
+            ToneMap::Clamp => 0.0,
+            ToneMap::Reinhard => 1.0,
+            ToneMap::Aces => 2.0,
+        }
+    }
+}
+
+/// Everything about a frame except the volume, the TF and the camera.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RenderSettings {
+    pub width: u32,
+    pub height: u32,
+    /// Sample distance in voxels (of the smallest spacing).
+    pub step: f64,
+    pub blend: BlendMode,
+    pub shading: bool,
+    pub preintegrated: bool,
+    pub jitter: bool,
+    /// Rays stop once their accumulated alpha reaches this.
+    pub early_termination: f64,
+    pub background: [f64; 4],
+    pub exposure: f64,
+    pub tonemap: ToneMap,
+    /// World length the TF opacities refer to; `None` = smallest spacing.
+    pub opacity_unit: Option<f64>,
+    /// Seeds the jitter pattern (the bench varies it per frame).
+    pub frame_index: u32,
+    /// Entries of the 1D TF table.
+    pub tf_size: usize,
+    /// Side of the pre-integrated table.
+    pub preint_size: usize,
+    /// Shader stage of the ray caster.
+    pub raycast_stage: RaycastStage,
+    /// Out-of-core level bias in levels (negative: finer than one voxel per
+    /// pixel; -64 asks for full resolution everywhere).
+    pub lod_bias: f64,
+    /// Gradient source for shading.
+    pub gradients: Gradients,
+    /// Out of core: test brick boxes against this frame's opaque depth with
+    /// occlusion queries; hidden bricks are not requested and are evicted first.
+    pub occlusion_culling: bool,
+    /// Empty-space skipping (TF classification of bricks and cells). Off:
+    /// the plain bounding-box ray caster, every sample taken.
+    pub skipping: bool,
+    /// Isosurface value in data units (`BlendMode::Iso`).
+    pub iso_value: f64,
+    /// Bisection steps refining an isosurface hit.
+    pub iso_refine: u32,
+    /// Clip planes and crop box.
+    pub clip: ClipState,
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        RenderSettings {
+            width: 512,
+            height: 512,
+            step: 0.5,
+            blend: BlendMode::Dvr,
+            shading: true,
+            preintegrated: false,
+            jitter: true,
+            early_termination: 0.99,
+            background: [0.0, 0.0, 0.0, 1.0],
+            exposure: 1.0,
+            tonemap: ToneMap::Clamp,
+            opacity_unit: None,
+            frame_index: 0,
+            tf_size: 4096,
+            preint_size: 256,
+            raycast_stage: RaycastStage::default(),
+            lod_bias: 0.0,
+            gradients: Gradients::Precomputed,
+            occlusion_culling: true,
+            skipping: true,
+            iso_value: 0.5,
+            iso_refine: 10,
+            clip: ClipState::default(),
+        }
+    }
+}
+
+/// The mapping of stored voxel values to the TF's data values
+/// (physical = slope * stored + intercept, e.g. DICOM rescale to HU).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ValueMap {
+    pub slope: f64,
+    pub intercept: f64,
+}
+
+impl Default for ValueMap {
+    fn default() -> Self {
+        ValueMap {
+            slope: 1.0,
+            intercept: 0.0,
+        }
+    }
+}
+
+impl RenderSettings {
+    pub fn step_world(&self, volume: &Volume) -> f64 {
+        self.step * min_spacing(volume)
+    }
+    pub fn unit(&self, volume: &Volume) -> f64 {
+        self.opacity_unit.unwrap_or_else(|| min_spacing(volume))
+    }
+    pub fn validate(&self) -> Result<(), String> {
+        if self.width == 0 || self.height == 0 || self.width > 16384 || self.height > 16384 {
+            return Err(format!(
+                "image size {}x{} must be within 1..=16384",
+                self.width, self.height
+            ));
+        }
+        if !(self.step > 0.0 && self.step.is_finite() && self.step >= 1e-3) {
+            return Err(format!(
+                "step {} must be a finite number >= 0.001 voxels",
+                self.step
+            ));
+        }
+        if !(self.early_termination > 0.0 && self.early_termination <= 1.0) {
+            return Err(format!(
+                "early_termination {} must be in (0, 1]",
+                self.early_termination
+            ));
+        }
+        if !(self.exposure.is_finite() && self.exposure > 0.0) {
+            return Err(format!("exposure {} must be positive", self.exposure));
+        }
+        if let Some(u) = self.opacity_unit {
+            if !(u > 0.0 && u.is_finite()) {
+                return Err(format!("opacity_unit {u} must be positive"));
+            }
+        }
+        if self.tf_size < 2 || self.preint_size < 2 {
+            return Err("table sizes must be at least 2".into());
+        }
+        if !self.iso_value.is_finite() {
+            return Err(format!("iso_value {} must be finite", self.iso_value));
+        }
+        if self.iso_refine > 40 {
+            return Err(format!("iso_refine {} must be at most 40", self.iso_refine));
+        }
+        self.clip.validate()
+    }
+}
+
+pub fn min_spacing(v: &Volume) -> f64 {
+    v.spacing.iter().cloned().fold(f64::INFINITY, f64::min)
+}
+
+/// Light direction toward the light for a camera (headlight when unset).
+pub fn light_direction(light: &Light, camera: &Camera) -> DVec3 {
+    light
+        .direction
+        .map(|d| d.normalize())
+        .unwrap_or_else(|| -camera.basis().2)
+}
+
+/// Zero-gradient threshold: a gradient below 1e-6 of the value range per
+/// voxel has no meaningful direction (f32 differences of equal values are
+/// exactly zero; rounding noise of large values stays below this).
+pub fn gradient_eps(v: &Volume) -> f64 {
+    let r = (v.range.1 - v.range.0)
+        .abs()
+        .max(v.range.1.abs())
+        .max(1e-30);
+    1e-6 * r / min_spacing(v)
+}
+
+impl Default for RaycastStage {
+    /// Fragment: on lavapipe (2 cores, bonsai 256^3 u8 bricked 32^3 with
+    /// empty-space skipping, 512x512, step 0.5, unshaded, 31.8 M samples)
+    /// the fragment stage took 485 / 485 ms per frame against 639 / 622 ms
+    /// for the 8x8 compute shader (alternating runs), 1.3x faster; the
+    /// project's lavapipe notes measured the same order without bricking
+    /// (374 vs 423 ms). Both stages share glsl/include/raycast.glsl.
+    fn default() -> Self {
+        RaycastStage::Fragment
+    }
+}

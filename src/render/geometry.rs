@@ -1,0 +1,158 @@
+//! Geometry pass (lecture: "Enhancements (2)", polygonal geometry): the
+//! scene's opaque meshes rasterized with depth, lit by the scene light, into
+//! the geometry colour image and the geometry ray-parameter image — the
+//! exact distance along the pixel ray to the fragment's triangle plane
+//! (`glsl/geometry/`). Exists only when the scene has meshes.
+
+use super::targets::NO_GEOMETRY_T;
+use super::{f32_bytes, FrameIo};
+use crate::geometry::Geometry;
+use crate::gpu::{
+    overwrites, uses, Access, BindingKind as BK, Buffer, Gpu, GpuResult, Graph, GraphicsDesc,
+    Pipeline, Stages,
+};
+use crate::shaders;
+use ash::vk;
+
+/// The scene's triangles on the device (world space).
+struct MeshBuffers {
+    positions: Buffer,
+    normals: Buffer,
+    indices: Buffer,
+    materials: Buffer,
+    triangles: u32,
+    hash: u64,
+}
+
+pub struct GeometryPass {
+    mesh: Pipeline,
+    meshes: Option<MeshBuffers>,
+}
+
+impl GeometryPass {
+    pub fn new(gpu: &Gpu) -> GpuResult<Self> {
+        let mesh = Pipeline::graphics(
+            gpu,
+            "geometry (opaque meshes)",
+            shaders::GEOMETRY_MESH_VERT,
+            shaders::GEOMETRY_MESH_FRAG,
+            &[
+                BK::UniformBuffer,
+                BK::StorageBuffer,
+                BK::StorageBuffer,
+                BK::StorageBuffer,
+                BK::StorageBuffer,
+            ],
+            &[],
+            &GraphicsDesc {
+                // Two-sided: meshes may be open or wound either way.
+                cull: vk::CullModeFlags::NONE,
+                depth_test: true,
+                depth_write: true,
+                depth_compare: vk::CompareOp::LESS,
+                color_formats: vec![vk::Format::R32G32B32A32_SFLOAT, vk::Format::R32_SFLOAT],
+                color_write: true,
+                depth_format: Some(vk::Format::D32_SFLOAT),
+            },
+        )?;
+        Ok(GeometryPass { mesh, meshes: None })
+    }
+
+    /// Uploads the meshes when they changed (by content hash).
+    pub fn upload(&mut self, gpu: &Gpu, g: &Geometry) -> GpuResult<()> {
+        let hash = g.content_hash();
+        if self.meshes.as_ref().map(|b| b.hash) == Some(hash) {
+            return Ok(());
+        }
+        self.meshes = None;
+        let usage = vk::BufferUsageFlags::STORAGE_BUFFER;
+        let f4 = |v: &[[f32; 4]]| -> Vec<u8> {
+            v.iter().flatten().flat_map(|x| x.to_le_bytes()).collect()
+        };
+        let idx: Vec<u8> = g
+            .triangles
+            .iter()
+            .flatten()
+            .flat_map(|x| x.to_le_bytes())
+            .collect();
+        let mats: Vec<f32> = g
+            .materials
+            .iter()
+            .flat_map(|m| {
+                [
+                    m.color[0],
+                    m.color[1],
+                    m.color[2],
+                    0.0,
+                    m.ambient,
+                    m.diffuse,
+                    m.specular,
+                    m.shininess,
+                ]
+                .map(|x| x as f32)
+            })
+            .collect();
+        self.meshes = Some(MeshBuffers {
+            positions: Buffer::upload(gpu, "mesh_positions", &f4(&g.positions), usage)?,
+            normals: Buffer::upload(gpu, "mesh_normals", &f4(&g.normals), usage)?,
+            indices: Buffer::upload(gpu, "mesh_indices", &idx, usage)?,
+            materials: Buffer::upload(gpu, "mesh_materials", &f32_bytes(&mats), usage)?,
+            triangles: g.triangles.len() as u32,
+            hash,
+        });
+        Ok(())
+    }
+
+    /// Adds the pass (call after `upload`, with geometry targets).
+    pub fn add<'a>(&'a self, graph: &mut Graph<'a>, io: &FrameIo<'a>) {
+        let (Some(m), Some(gt)) = (self.meshes.as_ref(), io.targets.geometry.as_ref()) else {
+            panic!("geometry pass added without uploaded meshes or geometry targets");
+        };
+        let t = io.targets;
+        self.mesh.bind_resources(&[
+            crate::gpu::Bind::Buffer(io.uniforms),
+            crate::gpu::Bind::Buffer(&m.positions),
+            crate::gpu::Bind::Buffer(&m.normals),
+            crate::gpu::Bind::Buffer(&m.indices),
+            crate::gpu::Bind::Buffer(&m.materials),
+        ]);
+        let gpu = io.gpu;
+        let (w, h) = (t.width, t.height);
+        let mesh = &self.mesh;
+        graph.pass("geometry").step(
+            &[
+                overwrites(&gt.color, Access::ColorAttachment),
+                overwrites(&gt.t, Access::ColorAttachment),
+                overwrites(&t.depth, Access::DepthAttachment),
+                uses(&m.positions, Access::StorageRead(Stages::Graphics)),
+                uses(&m.normals, Access::StorageRead(Stages::Fragment)),
+                uses(&m.indices, Access::StorageRead(Stages::Graphics)),
+                uses(&m.materials, Access::StorageRead(Stages::Fragment)),
+            ],
+            move |cmd| {
+                gpu.begin_rendering(
+                    cmd,
+                    w,
+                    h,
+                    &[
+                        (&gt.color, Some([0.0; 4])),
+                        (&gt.t, Some([NO_GEOMETRY_T, 0.0, 0.0, 0.0])),
+                    ],
+                    Some((&t.depth, 1.0)),
+                );
+                mesh.bind(cmd);
+                gpu.draw(cmd, 3 * m.triangles, 1, 0);
+                gpu.end_rendering(cmd);
+            },
+        );
+    }
+
+    /// Device bytes of the mesh buffers, by name.
+    pub fn memory(&self) -> Vec<(String, u64)> {
+        self.meshes
+            .iter()
+            .flat_map(|g| [&g.positions, &g.normals, &g.indices, &g.materials])
+            .map(|b| (b.name.clone(), b.size))
+            .collect()
+    }
+}

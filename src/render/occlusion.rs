@@ -1,0 +1,189 @@
+//! Occlusion-query visibility culling out of core (lecture: "Occlusion
+//! Culling" for octree ray casting): the depth at which each ray became
+//! opaque (written by the ray caster, and the meshes' depth) goes into a
+//! depth buffer, and the box of every active non-constant brick is drawn
+//! against it inside one occlusion query each (`glsl/occlusion/`). Bricks
+//! whose box passes no sample are hidden: residency does not request them
+//! and evicts them first. Runs only out of core with culling on.
+
+use super::FrameIo;
+use crate::gpu::{
+    overwrites, uses, Access, Bind, BindingKind as BK, Buffer, Gpu, GpuResult, Graph, GraphicsDesc,
+    OcclusionQueries, Pipeline, Stages,
+};
+use crate::residency::Residency;
+use crate::shaders;
+use crate::volume::Volume;
+use ash::vk;
+use glam::DVec3;
+use gpu_allocator::MemoryLocation;
+
+/// Candidate bricks per frame for occlusion culling (more: culling is
+/// skipped that frame and every brick counts as visible).
+pub const MAX_OCCLUSION_QUERIES: u32 = 8192;
+
+pub struct Occlusion {
+    opaque_depth: Pipeline,
+    /// The opaque depth including the meshes (frames with geometry).
+    opaque_depth_geometry: Option<Pipeline>,
+    brick_boxes: Pipeline,
+    queries: OcclusionQueries,
+    candidate_boxes: Buffer,
+    /// This frame's candidates: finest-level brick index and its box.
+    candidates: Vec<(usize, [f32; 8])>,
+}
+
+fn depth_desc(depth_write: bool, depth_compare: vk::CompareOp) -> GraphicsDesc {
+    GraphicsDesc {
+        cull: vk::CullModeFlags::NONE,
+        depth_test: true,
+        depth_write,
+        depth_compare,
+        color_formats: vec![],
+        color_write: false,
+        depth_format: Some(vk::Format::D32_SFLOAT),
+    }
+}
+
+impl Occlusion {
+    pub fn new(gpu: &Gpu) -> GpuResult<Self> {
+        Ok(Occlusion {
+            opaque_depth: Pipeline::graphics(
+                gpu,
+                "occlusion_opaque_depth",
+                shaders::RAYCAST_FULLSCREEN_VERT,
+                shaders::OCCLUSION_DEPTH_FRAG,
+                &[BK::UniformBuffer, BK::StorageBuffer],
+                &[],
+                &depth_desc(true, vk::CompareOp::ALWAYS),
+            )?,
+            opaque_depth_geometry: None,
+            brick_boxes: Pipeline::graphics(
+                gpu,
+                "occlusion_brick_boxes",
+                shaders::OCCLUSION_BOXES_VERT,
+                shaders::OCCLUSION_BOXES_FRAG,
+                &[BK::UniformBuffer, BK::StorageBuffer],
+                &[],
+                &depth_desc(false, vk::CompareOp::LESS),
+            )?,
+            queries: OcclusionQueries::new(gpu, MAX_OCCLUSION_QUERIES)?,
+            candidate_boxes: Buffer::new(
+                gpu,
+                "occlusion_candidate_boxes",
+                MAX_OCCLUSION_QUERIES as u64 * 32,
+                vk::BufferUsageFlags::STORAGE_BUFFER,
+                MemoryLocation::CpuToGpu,
+            )?,
+            candidates: Vec::new(),
+        })
+    }
+
+    pub fn ensure_geometry(&mut self, gpu: &Gpu) -> GpuResult<()> {
+        if self.opaque_depth_geometry.is_none() {
+            self.opaque_depth_geometry = Some(Pipeline::graphics(
+                gpu,
+                "occlusion_opaque_depth (with geometry)",
+                shaders::RAYCAST_FULLSCREEN_VERT,
+                shaders::OCCLUSION_DEPTH_FRAG_GEOMETRY,
+                &[BK::UniformBuffer, BK::StorageBuffer, BK::StorageImage],
+                &[],
+                &depth_desc(true, vk::CompareOp::ALWAYS),
+            )?);
+        }
+        Ok(())
+    }
+
+    /// The candidates of this frame: every active non-constant finest
+    /// brick, up to the query pool's size; `None` when there are none or
+    /// too many (no culling this frame).
+    pub fn candidates(residency: &Residency) -> Option<Vec<usize>> {
+        let c: Vec<usize> = (0..residency.entries.len())
+            .filter(|&i| {
+                let e = residency.entries[i];
+                e != crate::residency::ENTRY_EMPTY && e & crate::residency::ENTRY_CONST == 0
+            })
+            .collect();
+        (!c.is_empty() && c.len() <= MAX_OCCLUSION_QUERIES as usize).then_some(c)
+    }
+
+    /// Writes the candidates' boxes for this frame's queries.
+    pub fn prepare(
+        &mut self,
+        residency: &Residency,
+        volume: &Volume,
+        candidates: &[usize],
+    ) -> GpuResult<()> {
+        self.candidates = candidates
+            .iter()
+            .map(|&i| (i, residency.brick_box(volume, i)))
+            .collect();
+        let bytes: Vec<u8> = self
+            .candidates
+            .iter()
+            .flat_map(|(_, b)| b.iter())
+            .flat_map(|x| x.to_le_bytes())
+            .collect();
+        self.candidate_boxes.write(0, &bytes)
+    }
+
+    pub fn add<'a>(&'a self, graph: &mut Graph<'a>, io: &FrameIo<'a>, geometry: bool) {
+        let t = io.targets;
+        let ubo = io.uniforms;
+        let mut step_uses = vec![
+            overwrites(&t.depth, Access::DepthAttachment),
+            uses(&t.samples, Access::StorageRead(Stages::Fragment)),
+            uses(&self.candidate_boxes, Access::StorageRead(Stages::Vertex)),
+        ];
+        let depth = match (&self.opaque_depth_geometry, geometry) {
+            (Some(dg), true) => {
+                let gt = &t.geometry.as_ref().expect("geometry targets").t;
+                dg.bind_resources(&[Bind::Buffer(ubo), Bind::Buffer(&t.samples), Bind::Image(gt)]);
+                step_uses.push(uses(gt, Access::StorageRead(Stages::Fragment)));
+                dg
+            }
+            (None, true) => panic!("occlusion with geometry before ensure_geometry"),
+            _ => {
+                self.opaque_depth
+                    .bind_resources(&[Bind::Buffer(ubo), Bind::Buffer(&t.samples)]);
+                &self.opaque_depth
+            }
+        };
+        self.brick_boxes
+            .bind_resources(&[Bind::Buffer(ubo), Bind::Buffer(&self.candidate_boxes)]);
+        let gpu = io.gpu;
+        let (w, h) = (t.width, t.height);
+        let n = self.candidates.len() as u32;
+        graph.pass("occlusion").step(&step_uses, move |cmd| {
+            self.queries.reset(cmd);
+            gpu.begin_rendering(cmd, w, h, &[], Some((&t.depth, 1.0)));
+            depth.bind(cmd);
+            gpu.draw(cmd, 3, 1, 0);
+            self.brick_boxes.bind(cmd);
+            for k in 0..n {
+                self.queries.begin(cmd, k);
+                gpu.draw(cmd, 36, 1, k);
+                self.queries.end(cmd, k);
+            }
+            gpu.end_rendering(cmd);
+        });
+    }
+
+    /// After the frame: which finest bricks are visible (every brick not a
+    /// candidate counts as visible).
+    pub fn visibility(&self, bricks: usize, eye: DVec3) -> GpuResult<Vec<bool>> {
+        let passed = self.queries.read(self.candidates.len() as u32)?;
+        let mut vis = vec![true; bricks];
+        for (k, (i, bx)) in self.candidates.iter().enumerate() {
+            let inside =
+                (0..3).all(|a| eye[a] >= bx[a] as f64 - 1e-6 && eye[a] <= bx[4 + a] as f64 + 1e-6);
+            // A box holding the eye is visible whatever its faces show.
+            vis[*i] = passed[k] > 0 || inside;
+        }
+        Ok(vis)
+    }
+
+    pub fn memory(&self) -> Vec<(String, u64)> {
+        vec![(self.candidate_boxes.name.clone(), self.candidate_boxes.size)]
+    }
+}

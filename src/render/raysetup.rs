@@ -1,0 +1,305 @@
+//! Ray setup (lecture: "Enhancements (2)", "Moving Into The Volume (1)/(2)"):
+//! the ray start position image and the ray length image rasterized from
+//! the faces of the active bricks' boxes (`glsl/raysetup/`).
+//!
+//! Ray start: the image is cleared to the eye (the near-plane fill without
+//! a full-screen pass: the ray caster moves such starts to the near plane
+//! and the clip region's entry, exactly what a rasterized near plane would
+//! hold); the nearest back faces go into depth only, and only when the near
+//! plane can cut a proxy box; then the nearest front faces in front of them
+//! overwrite the start. Ray length: the farthest back faces, cut at the
+//! clip region's exit and (with meshes) at the geometry's ray parameter —
+//! the modified ray length image.
+//!
+//! Faces are ordered by a depth the fragment shader writes from the exact
+//! ray-plane distance only when a face may pass through or near the eye;
+//! otherwise by rasterized depth, which keeps early depth tests (bonsai
+//! 512^2 on lavapipe: ray setup 22 -> 11 ms).
+
+use super::{f32_bytes, FrameIo};
+use crate::gpu::{
+    overwrites, uses, Access, Bind, BindingKind as BK, Buffer, Gpu, GpuResult, Graph, GraphicsDesc,
+    Pipeline, Stages,
+};
+use crate::model::{Camera, RenderSettings};
+use crate::residency::Residency;
+use crate::shaders;
+use ash::vk;
+use gpu_allocator::MemoryLocation;
+
+/// Ray-length pipelines whose rays stop at the geometry's ray parameter.
+struct CutAtGeometry {
+    exact: Pipeline,
+    raster: Pipeline,
+}
+
+pub struct RaySetup {
+    /// Nearest back faces, depth only (exact depth).
+    back_faces: Pipeline,
+    front_faces_exact: Pipeline,
+    front_faces_raster: Pipeline,
+    length_exact: Pipeline,
+    length_raster: Pipeline,
+    /// Only for frames with meshes.
+    cut_at_geometry: Option<CutAtGeometry>,
+    /// The active bricks' boxes (merged runs), as residency last built them.
+    proxy_boxes: Buffer,
+    box_count: u32,
+    boxes_generation: u64,
+}
+
+/// Which ray-setup variant a frame needs.
+#[derive(Clone, Copy, Debug)]
+pub struct RaySetupMode {
+    /// The near plane can cut a proxy box: back-face pass and exact depth.
+    pub near_plane_cuts: bool,
+    /// Cut ray lengths at the geometry's ray parameter.
+    pub geometry: bool,
+}
+
+/// The ray-length pass: farthest back faces (depth cleared to 0, GREATER).
+fn length_desc() -> GraphicsDesc {
+    GraphicsDesc {
+        cull: vk::CullModeFlags::FRONT,
+        depth_test: true,
+        depth_write: true,
+        depth_compare: vk::CompareOp::GREATER,
+        color_formats: vec![vk::Format::R32_SFLOAT],
+        color_write: true,
+        depth_format: Some(vk::Format::D32_SFLOAT),
+    }
+}
+
+fn length_pipeline(gpu: &Gpu, name: &str, frag: &[u8], geometry: bool) -> GpuResult<Pipeline> {
+    let mut kinds = vec![BK::UniformBuffer, BK::StorageBuffer, BK::StorageImage];
+    if geometry {
+        kinds.push(BK::StorageImage);
+    }
+    Pipeline::graphics(
+        gpu,
+        name,
+        shaders::RAYSETUP_BOX_VERT,
+        frag,
+        &kinds,
+        &[],
+        &length_desc(),
+    )
+}
+
+impl RaySetup {
+    pub fn new(gpu: &Gpu) -> GpuResult<Self> {
+        let rgba = vk::Format::R32G32B32A32_SFLOAT;
+        let d32 = Some(vk::Format::D32_SFLOAT);
+        let back_faces = Pipeline::graphics(
+            gpu,
+            "raysetup_nearest_back_faces",
+            shaders::RAYSETUP_BOX_VERT,
+            shaders::RAYSETUP_START_FRAG,
+            &[BK::UniformBuffer, BK::StorageBuffer],
+            &[(10, 1)],
+            &GraphicsDesc {
+                cull: vk::CullModeFlags::FRONT,
+                depth_test: true,
+                depth_write: true,
+                depth_compare: vk::CompareOp::LESS,
+                color_formats: vec![rgba],
+                color_write: false,
+                depth_format: d32,
+            },
+        )?;
+        let front_desc = GraphicsDesc {
+            cull: vk::CullModeFlags::BACK,
+            depth_test: true,
+            depth_write: true,
+            depth_compare: vk::CompareOp::LESS,
+            color_formats: vec![rgba],
+            color_write: true,
+            depth_format: d32,
+        };
+        let front = |name: &str, frag: &[u8]| {
+            Pipeline::graphics(
+                gpu,
+                name,
+                shaders::RAYSETUP_BOX_VERT,
+                frag,
+                &[BK::UniformBuffer, BK::StorageBuffer],
+                &[],
+                &front_desc,
+            )
+        };
+        Ok(RaySetup {
+            back_faces,
+            front_faces_exact: front("raysetup_nearest_front_faces", shaders::RAYSETUP_START_FRAG)?,
+            front_faces_raster: front(
+                "raysetup_nearest_front_faces (rasterized depth)",
+                shaders::RAYSETUP_START_FRAG_RASTER_DEPTH,
+            )?,
+            length_exact: length_pipeline(
+                gpu,
+                "raysetup_ray_length",
+                shaders::RAYSETUP_LENGTH_FRAG,
+                false,
+            )?,
+            length_raster: length_pipeline(
+                gpu,
+                "raysetup_ray_length (rasterized depth)",
+                shaders::RAYSETUP_LENGTH_FRAG_RASTER_DEPTH,
+                false,
+            )?,
+            cut_at_geometry: None,
+            proxy_boxes: Buffer::new(
+                gpu,
+                "proxy_boxes",
+                32,
+                vk::BufferUsageFlags::STORAGE_BUFFER,
+                MemoryLocation::GpuOnly,
+            )?,
+            box_count: 0,
+            boxes_generation: 0,
+        })
+    }
+
+    /// Creates the ray-length pipelines that cut rays at the geometry.
+    pub fn ensure_geometry(&mut self, gpu: &Gpu) -> GpuResult<()> {
+        if self.cut_at_geometry.is_none() {
+            self.cut_at_geometry = Some(CutAtGeometry {
+                exact: length_pipeline(
+                    gpu,
+                    "raysetup_ray_length (cut at the geometry)",
+                    shaders::RAYSETUP_LENGTH_FRAG_GEOMETRY,
+                    true,
+                )?,
+                raster: length_pipeline(
+                    gpu,
+                    "raysetup_ray_length (cut at the geometry, rasterized depth)",
+                    shaders::RAYSETUP_LENGTH_FRAG_GEOMETRY_RASTER_DEPTH,
+                    true,
+                )?,
+            });
+        }
+        Ok(())
+    }
+
+    /// Uploads the proxy boxes when residency rebuilt them.
+    pub fn update_boxes(&mut self, gpu: &Gpu, residency: &Residency) -> GpuResult<()> {
+        if self.boxes_generation == residency.generation {
+            return Ok(());
+        }
+        let data: Vec<f32> = residency.boxes.iter().flatten().cloned().collect();
+        self.box_count = residency.boxes.len() as u32;
+        if !data.is_empty() {
+            self.proxy_boxes = Buffer::upload(
+                gpu,
+                "proxy_boxes",
+                &f32_bytes(&data),
+                vk::BufferUsageFlags::STORAGE_BUFFER,
+            )?;
+        }
+        self.boxes_generation = residency.generation;
+        Ok(())
+    }
+
+    /// The nearest-back-faces pass matters only where the near plane can
+    /// cut a proxy box (the camera inside or next to one): otherwise the
+    /// nearest front face is always the ray's entry.
+    pub fn near_plane_cuts(camera: &Camera, s: &RenderSettings, residency: &Residency) -> bool {
+        let tn = (0.5 * camera.fov_y.to_radians()).tan();
+        let aspect = s.width as f64 / s.height as f64;
+        let r = camera.near * (1.0 + tn * tn * (1.0 + aspect * aspect)).sqrt() * 1.01 + 1e-6;
+        let e = camera.eye;
+        residency
+            .boxes
+            .iter()
+            .any(|b| (0..3).all(|a| e[a] >= b[a] as f64 - r && e[a] <= b[4 + a] as f64 + r))
+    }
+
+    pub fn add<'a>(&'a self, graph: &mut Graph<'a>, io: &FrameIo<'a>, mode: RaySetupMode) {
+        let t = io.targets;
+        let ubo = io.uniforms;
+        let (front, length) = match (mode.near_plane_cuts, &self.cut_at_geometry, mode.geometry) {
+            (true, Some(g), true) => (&self.front_faces_exact, &g.exact),
+            (false, Some(g), true) => (&self.front_faces_raster, &g.raster),
+            (true, _, false) => (&self.front_faces_exact, &self.length_exact),
+            (false, _, false) => (&self.front_faces_raster, &self.length_raster),
+            (_, None, true) => panic!("ray setup with geometry before ensure_geometry"),
+        };
+        let boxes = &self.proxy_boxes;
+        self.back_faces
+            .bind_resources(&[Bind::Buffer(ubo), Bind::Buffer(boxes)]);
+        front.bind_resources(&[Bind::Buffer(ubo), Bind::Buffer(boxes)]);
+        let geometry_t = if mode.geometry {
+            let gt = &t.geometry.as_ref().expect("geometry targets").t;
+            length.bind_resources(&[
+                Bind::Buffer(ubo),
+                Bind::Buffer(boxes),
+                Bind::Image(&t.ray_start),
+                Bind::Image(gt),
+            ]);
+            Some(gt)
+        } else {
+            length.bind_resources(&[
+                Bind::Buffer(ubo),
+                Bind::Buffer(boxes),
+                Bind::Image(&t.ray_start),
+            ]);
+            None
+        };
+        let gpu = io.gpu;
+        let (w, h, n) = (t.width, t.height, self.box_count);
+        let eye = io.eye;
+        let back = mode.near_plane_cuts.then_some(&self.back_faces);
+        let mut length_uses = vec![
+            overwrites(&t.ray_length, Access::ColorAttachment),
+            overwrites(&t.depth, Access::DepthAttachment),
+            uses(&t.ray_start, Access::StorageRead(Stages::Fragment)),
+            uses(boxes, Access::StorageRead(Stages::Vertex)),
+        ];
+        if let Some(gt) = geometry_t {
+            length_uses.push(uses(gt, Access::StorageRead(Stages::Fragment)));
+        }
+        graph
+            .pass("ray setup")
+            .step(
+                &[
+                    overwrites(&t.ray_start, Access::ColorAttachment),
+                    overwrites(&t.depth, Access::DepthAttachment),
+                    uses(boxes, Access::StorageRead(Stages::Vertex)),
+                ],
+                move |cmd| {
+                    // 1. the near plane (the clear), 2. nearest back faces
+                    // into depth, 3. nearest front faces in front of them.
+                    gpu.begin_rendering(
+                        cmd,
+                        w,
+                        h,
+                        &[(&t.ray_start, Some([eye[0], eye[1], eye[2], 1.0]))],
+                        Some((&t.depth, 1.0)),
+                    );
+                    if let Some(back) = back {
+                        back.bind(cmd);
+                        gpu.draw(cmd, 36, n, 0);
+                    }
+                    front.bind(cmd);
+                    gpu.draw(cmd, 36, n, 0);
+                    gpu.end_rendering(cmd);
+                },
+            )
+            .step(&length_uses, move |cmd| {
+                // Ray length image: the farthest back faces (the exit).
+                gpu.begin_rendering(
+                    cmd,
+                    w,
+                    h,
+                    &[(&t.ray_length, Some([0.0; 4]))],
+                    Some((&t.depth, 0.0)),
+                );
+                length.bind(cmd);
+                gpu.draw(cmd, 36, n, 0);
+                gpu.end_rendering(cmd);
+            });
+    }
+
+    pub fn memory(&self) -> Vec<(String, u64)> {
+        vec![(self.proxy_boxes.name.clone(), self.proxy_boxes.size)]
+    }
+}

@@ -1,0 +1,206 @@
+//! The frame uniform block, `Frame` in `glsl/include/frame.glsl`: camera,
+//! volume box, TF mapping, march parameters, light, tone map, brick and
+//! cell grids, level-of-detail terms, the clip state and the isosurface.
+//! One `#[repr(C)]` struct with the GLSL block's member names; the test
+//! below reads the names and offsets from the compiled SPIR-V of every
+//! shader that uses the block and fails on any difference.
+
+use super::Frame;
+use crate::model::{gradient_eps, light_direction, min_spacing, ClipState, MAX_CLIP_PLANES};
+use crate::residency::Residency;
+use glam::{DVec3, IVec4, Mat4, UVec4, Vec4};
+
+crate::gpu_block! {
+    /// Per-frame parameters shared by every pass (std140).
+    pub struct FrameUniforms {
+        /// World -> Vulkan clip space.
+        pub view_proj: Mat4,
+        /// Clip -> world.
+        pub inv_view_proj: Mat4,
+        /// xyz: camera position (world); w: near distance.
+        pub eye: Vec4,
+        /// xyz: world min corner of the volume box.
+        pub box_min: Vec4,
+        /// xyz: world max corner.
+        pub box_max: Vec4,
+        /// xyz: voxel spacing (world); w: zero-gradient threshold.
+        pub spacing: Vec4,
+        /// xyz: voxel dims; w: TF table size.
+        pub dims: IVec4,
+        /// x: TF domain lo, y: 1/(hi-lo), z: slope, w: intercept
+        /// (physical = slope*raw + intercept).
+        pub tf_map: Vec4,
+        /// x: step h (world), y: opacity unit (world), z: early-termination
+        /// alpha, w: max steps.
+        pub march: Vec4,
+        /// xyz: unit vector toward the light (world); w: intensity.
+        pub light_dir: Vec4,
+        /// x: ambient, y: diffuse, z: specular, w: shininess.
+        pub light_k: Vec4,
+        /// rgba, linear.
+        pub background: Vec4,
+        /// x: exposure, y: tone-map operator, z: pre-integration table
+        /// size, w: frame index.
+        pub post: Vec4,
+        /// x: width, y: height.
+        pub size: UVec4,
+        /// xyz: virtual bricks per axis (finest level); w: brick payload edge.
+        pub bricks: IVec4,
+        /// x: apron A; y: slot edge S = B + 2A; z: S^3.
+        pub slots: IVec4,
+        /// xyz: camera right * tan(fov/2) * aspect.
+        pub cam_right: Vec4,
+        /// xyz: camera up * tan(fov/2).
+        pub cam_up: Vec4,
+        /// xyz: unit view direction; w: near distance.
+        pub cam_forward: Vec4,
+        /// xyz: empty-space-skipping cells per axis; w: cell edge (voxels).
+        pub cells: IVec4,
+        /// x: pixel footprint per unit distance (2 tan(fov/2) / height);
+        /// y: level bias; z: coarsest level; w: smallest spacing.
+        pub lod: Vec4,
+        /// x: number of clip planes; y: crop box on.
+        pub clip_info: IVec4,
+        /// xyz: unit normal; w: offset (planes keep dot(n, p) + w >= 0).
+        pub clip_planes: [Vec4; MAX_CLIP_PLANES],
+        /// xyz: crop box min (world); w: 1 if on.
+        pub crop_min: Vec4,
+        /// xyz: crop box max.
+        pub crop_max: Vec4,
+        /// x: isosurface value (stored units); y: refinement iterations.
+        pub iso: Vec4,
+    }
+}
+
+fn v4(v: DVec3, w: f64) -> Vec4 {
+    Vec4::new(v.x as f32, v.y as f32, v.z as f32, w as f32)
+}
+
+fn f4(a: [f64; 4]) -> Vec4 {
+    Vec4::from_array(a.map(|x| x as f32))
+}
+
+fn i4(a: [usize; 3], w: usize) -> IVec4 {
+    IVec4::new(a[0] as i32, a[1] as i32, a[2] as i32, w as i32)
+}
+
+impl FrameUniforms {
+    /// The block for frame `f`.
+    pub fn new(f: &Frame, residency: &Residency) -> Self {
+        let s = f.settings;
+        let v = f.volume;
+        let cam = f.camera;
+        let vp = cam.view_proj(s.width, s.height);
+        let (d0, d1) = f.tf.domain();
+        let h = s.step_world(v);
+        let max_steps = (v.extent().length() / h).ceil() + 2.0;
+        let l = light_direction(f.light, cam);
+        let lt = f.light;
+        let lay = residency.layout();
+        let src = &residency.source;
+        let (right, up, forward) = cam.basis();
+        let tn = (0.5 * cam.fov_y.to_radians()).tan();
+        let aspect = s.width as f64 / s.height as f64;
+        let top = (src.layout().levels.len() - 1) as f64;
+        let pix = 2.0 * tn / s.height as f64;
+        // The iso value in stored units (the ray caster compares raw samples).
+        let iso_raw = (s.iso_value - f.value_map.intercept) / f.value_map.slope;
+        let mut u = FrameUniforms {
+            view_proj: vp.as_mat4(),
+            inv_view_proj: vp.inverse().as_mat4(),
+            eye: v4(cam.eye, cam.near),
+            box_min: v4(v.box_min(), 0.0),
+            box_max: v4(v.box_max(), 0.0),
+            spacing: v4(DVec3::from_array(v.spacing), gradient_eps(v)),
+            dims: i4(v.dims, s.tf_size),
+            tf_map: f4([
+                d0,
+                1.0 / (d1 - d0),
+                f.value_map.slope,
+                f.value_map.intercept,
+            ]),
+            march: f4([h, s.unit(v), s.early_termination, max_steps]),
+            light_dir: v4(l, lt.intensity),
+            light_k: f4([lt.ambient, lt.diffuse, lt.specular, lt.shininess]),
+            background: f4(s.background),
+            post: f4([
+                s.exposure,
+                s.tonemap.code() as f64,
+                s.preint_size as f64,
+                s.frame_index as f64,
+            ]),
+            size: UVec4::new(s.width, s.height, 0, 0),
+            bricks: i4(lay.levels[0].grid, lay.brick),
+            slots: IVec4::new(
+                lay.apron as i32,
+                lay.slot_edge() as i32,
+                lay.slot_voxels() as i32,
+                0,
+            ),
+            cam_right: v4(right * (tn * aspect), 0.0),
+            cam_up: v4(up * tn, 0.0),
+            cam_forward: v4(forward, cam.near),
+            cells: i4(src.cell_grid(), src.cell()),
+            lod: f4([pix, s.lod_bias, top, min_spacing(v)]),
+            iso: f4([iso_raw, s.iso_refine as f64, 0.0, 0.0]),
+            ..Default::default()
+        };
+        u.set_clip(&s.clip);
+        u
+    }
+
+    /// The clip state's members (`glsl/include/clip.glsl`).
+    fn set_clip(&mut self, c: &ClipState) {
+        self.clip_info = IVec4::new(c.planes.len() as i32, c.crop.is_some() as i32, 0, 0);
+        for (dst, p) in self.clip_planes.iter_mut().zip(&c.planes) {
+            *dst = v4(p.normal, p.offset);
+        }
+        if let Some((lo, hi)) = c.crop {
+            self.crop_min = v4(lo, 1.0);
+            self.crop_max = v4(hi, 0.0);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::FrameUniforms;
+    use crate::gpu::reflect::check_block;
+    use crate::shaders;
+
+    /// Every shader that includes frame.glsl, by name.
+    const USERS: &[(&str, &[u8])] = &[
+        ("raycast/raycast.frag", shaders::RAYCAST_RAYCAST_FRAG),
+        ("raycast/raycast.comp", shaders::RAYCAST_RAYCAST_COMP),
+        ("raysetup/box.vert", shaders::RAYSETUP_BOX_VERT),
+        ("raysetup/start.frag", shaders::RAYSETUP_START_FRAG),
+        (
+            "raysetup/length.frag",
+            shaders::RAYSETUP_LENGTH_FRAG_GEOMETRY,
+        ),
+        ("geometry/mesh.vert", shaders::GEOMETRY_MESH_VERT),
+        ("geometry/mesh.frag", shaders::GEOMETRY_MESH_FRAG),
+        ("occlusion/boxes.vert", shaders::OCCLUSION_BOXES_VERT),
+        (
+            "occlusion/depth.frag",
+            shaders::OCCLUSION_DEPTH_FRAG_GEOMETRY,
+        ),
+        ("post/tonemap.comp", shaders::POST_TONEMAP_COMP_GEOMETRY),
+    ];
+
+    #[test]
+    fn frame_block_matches_the_spirv() {
+        for (name, spv) in USERS {
+            check_block(spv, name, "Frame", FrameUniforms::MEMBERS).unwrap();
+        }
+        assert_eq!(std::mem::size_of::<FrameUniforms>(), 148 * 4);
+    }
+
+    #[test]
+    fn a_moved_member_is_caught() {
+        // The check itself must be able to fail: swap two members.
+        let mut m = FrameUniforms::MEMBERS.to_vec();
+        m.swap(2, 3);
+        assert!(check_block(shaders::RAYCAST_RAYCAST_FRAG, "raycast.frag", "Frame", &m).is_err());
+    }
+}

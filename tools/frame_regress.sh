@@ -1,0 +1,49 @@
+#!/usr/bin/env bash
+# Renders every shipped scene in the frame's variants (stages, blend modes,
+# shading, pre-integration, out of core, meshes, clipping) to EXR and PNG in
+# DIR, so two builds can be compared byte for byte:
+#   tools/frame_regress.sh target/release/rtvg target/regress-before
+#   tools/frame_regress.sh target/release/rtvg target/regress-after
+#   diff -r target/regress-before target/regress-after   (no output: identical)
+# Needs RTVG_DATA pointing at the shared volumes for the file-backed scenes
+# (those are skipped without it). Images are 96x96 to keep it quick.
+set -euo pipefail
+bin=${1:?usage: frame_regress.sh RTVG_BINARY OUT_DIR}
+out=${2:?usage: frame_regress.sh RTVG_BINARY OUT_DIR}
+cd "$(dirname "$0")/.."
+mkdir -p "$out"
+run() {
+  local name=$1; shift
+  for ext in exr png; do
+    "$bin" --validate render "$@" --size 96x96 -o "$out/$name.$ext" >"$out/$name.$ext.log" 2>&1 \
+      || { echo "FAILED: $name $*"; cat "$out/$name.$ext.log"; exit 1; }
+    # The log holds timings; keep only the validation line for comparison.
+    grep -E '^validation' "$out/$name.$ext.log" >"$out/$name.$ext.val" || true
+    rm -f "$out/$name.$ext.log"
+  done
+  echo "ok $name"
+}
+run default
+run default-compute --stage compute
+run default-mip --blend mip
+run default-iso --blend iso --iso-value 0.3
+run default-unshaded --shading false
+run default-preint --preintegrated true
+run default-otf --gradients on-the-fly
+run default-ooc --brick-budget 1MiB --brick-size 16
+run default-ooc-compute --brick-budget 1MiB --brick-size 16 --stage compute
+run ml tools/scenes/marschner-lobb.toml
+run sphere tools/scenes/sphere-sdf.toml
+run sphere-iso tools/scenes/sphere-sdf.toml --blend iso
+if [ -n "${RTVG_DATA:-}" ]; then
+  run bonsai tools/scenes/bonsai.toml
+  run bonsai-compute tools/scenes/bonsai.toml --stage compute
+  run head-probe tools/scenes/head_probe.toml
+  run head-probe-compute tools/scenes/head_probe.toml --stage compute
+  run head-probe-iso tools/scenes/head_probe.toml --blend iso --iso-value 300
+  run head-probe-mip tools/scenes/head_probe.toml --blend mip
+  run head-probe-ooc tools/scenes/head_probe.toml --brick-budget 8MiB
+  run head-probe-ooc-noclip tools/scenes/head_probe.toml --brick-budget 8MiB --no-clip
+  run head-ooc tools/scenes/vhf_head_ct.toml --brick-budget 8MiB
+  run engine tools/scenes/engine.toml
+fi
