@@ -59,6 +59,7 @@ fn main() {
 
     let compiler = shaderc::Compiler::new().expect("shaderc compiler");
     let mut out_rs = String::new();
+    let mut all = String::new();
     let mut errors = Vec::new();
     for path in &files {
         let rel = path.strip_prefix(&glsl).unwrap();
@@ -89,6 +90,14 @@ fn main() {
                     let spv = PathBuf::from(std::env::var("OUT_DIR").unwrap())
                         .join(format!("{}.spv", name.to_lowercase()));
                     std::fs::write(&spv, spv_bytes).unwrap();
+                    all.push_str(&format!(
+                        "    (\"{}{}\", {name}),\n",
+                        rel.display(),
+                        define
+                            .as_deref()
+                            .map(|d| format!(" #define {d}"))
+                            .unwrap_or_default()
+                    ));
                     out_rs.push_str(&format!(
                         "/// SPIR-V of `glsl/{}`{}.\npub const {}: &[u8] = include_bytes!(\"{}\");\n",
                         rel.display(),
@@ -119,6 +128,11 @@ fn main() {
             errors.join("\n")
         );
     }
+    // Every module by its source path (and define): the interface tests
+    // check each one against the Rust declarations.
+    out_rs.push_str(&format!(
+        "/// Every compiled module: (path under glsl/ [#define NAME], SPIR-V).\npub const ALL: &[(&str, &[u8])] = &[\n{all}];\n"
+    ));
     let out = PathBuf::from(std::env::var("OUT_DIR").unwrap()).join("shaders.rs");
     std::fs::write(out, out_rs).unwrap();
 }

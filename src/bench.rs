@@ -405,6 +405,37 @@ impl BenchReport {
     }
 }
 
+crate::gpu_block! {
+    /// `Params` of `glsl/bench/storage.comp`.
+    pub struct StorageBenchParams {
+        pub eye: glam::Vec4,
+        /// right * tan(fov/2) * aspect.
+        pub cam_right: glam::Vec4,
+        /// up * tan(fov/2).
+        pub cam_up: glam::Vec4,
+        /// w: near.
+        pub cam_forward: glam::Vec4,
+        pub box_min: glam::Vec4,
+        pub box_max: glam::Vec4,
+        pub spacing: glam::Vec4,
+        pub dims: glam::IVec4,
+        /// lo, 1/(hi-lo), table size, step h (world).
+        pub tf_map: glam::Vec4,
+        pub size: glam::UVec4,
+    }
+}
+
+use crate::gpu::{binding, BindingDecl, BindingKind as BK};
+/// Set 0 of `glsl/bench/storage.comp`.
+pub const STORAGE_BENCH_PARAMS: &[BindingDecl] = &[binding("Params", 0, BK::UniformBuffer)];
+/// Set 2 of `glsl/bench/storage.comp`.
+pub const STORAGE_BENCH_BINDINGS: &[BindingDecl] = &[
+    binding("Voxels", 0, BK::StorageBuffer),
+    binding("volume_tex", 1, BK::SampledImage),
+    binding("Tf", 2, BK::StorageBuffer),
+    binding("Out", 3, BK::StorageBuffer),
+];
+
 /// `rtvg bench-storage`: the plain ray caster with the volume in a storage
 /// buffer (filtered by hand) against a sampled 3D image (filtered by the
 /// sampler), alternating `frames` runs of each. Returns (variant, median ms)
@@ -415,8 +446,11 @@ pub fn storage_bench(
     scene: &Scene,
     frames: usize,
 ) -> anyhow::Result<(Vec<(String, f64)>, f64)> {
-    use crate::gpu::{Bind, BindingKind as BK, Buffer, Image3D, Pipeline, Sampler};
+    use crate::gpu::{
+        Bind, Buffer, DescriptorSet, Image3D, Pipeline, Sampler, SetLayout, SET_FRAME, SET_PASS,
+    };
     use ash::vk;
+    use glam::{IVec4, UVec4, Vec4};
     use gpu_allocator::MemoryLocation;
     let v = &scene.volume;
     let crate::volume::VoxelData::U8(bytes) = &v.data else {
@@ -478,47 +512,43 @@ pub fn storage_bench(
         vk::BufferUsageFlags::STORAGE_BUFFER,
         MemoryLocation::GpuToCpu,
     )?;
-    let mut ubo = Buffer::new(
-        gpu,
-        "bench_params",
-        160,
-        vk::BufferUsageFlags::UNIFORM_BUFFER,
-        MemoryLocation::CpuToGpu,
-    )?;
     let cam = &scene.camera;
     let (r, u, f) = cam.basis();
     let tn = (0.5 * cam.fov_y.to_radians()).tan();
     let aspect = s.width as f64 / s.height as f64;
+    let v4 = |a: [f64; 4]| Vec4::from_array(a.map(|x| x as f32));
     let (lo, hi) = (v.box_min(), v.box_max());
-    let mut p: Vec<u8> = Vec::new();
-    let mut v4 = |a: [f64; 4]| p.extend(a.iter().flat_map(|x| (*x as f32).to_le_bytes()));
-    v4([cam.eye.x, cam.eye.y, cam.eye.z, 0.0]);
-    v4([r.x * tn * aspect, r.y * tn * aspect, r.z * tn * aspect, 0.0]);
-    v4([u.x * tn, u.y * tn, u.z * tn, 0.0]);
-    v4([f.x, f.y, f.z, cam.near]);
-    v4([lo.x, lo.y, lo.z, 0.0]);
-    v4([hi.x, hi.y, hi.z, 0.0]);
-    v4([v.spacing[0], v.spacing[1], v.spacing[2], 0.0]);
-    for d in dims {
-        p.extend_from_slice(&d.to_le_bytes());
-    }
-    p.extend_from_slice(&0u32.to_le_bytes());
-    p.extend(
-        [domain.0, 1.0 / (domain.1 - domain.0), n as f64, h]
-            .iter()
-            .flat_map(|x| (*x as f32).to_le_bytes()),
-    );
-    for x in [s.width, s.height, 0, 0] {
-        p.extend_from_slice(&x.to_le_bytes());
-    }
-    ubo.write(0, &p)?;
-    let kinds = [
-        BK::UniformBuffer,
-        BK::StorageBuffer,
-        BK::SampledImage,
-        BK::StorageBuffer,
-        BK::StorageBuffer,
-    ];
+    let params = StorageBenchParams {
+        eye: v4([cam.eye.x, cam.eye.y, cam.eye.z, 0.0]),
+        cam_right: v4([r.x * tn * aspect, r.y * tn * aspect, r.z * tn * aspect, 0.0]),
+        cam_up: v4([u.x * tn, u.y * tn, u.z * tn, 0.0]),
+        cam_forward: v4([f.x, f.y, f.z, cam.near]),
+        box_min: v4([lo.x, lo.y, lo.z, 0.0]),
+        box_max: v4([hi.x, hi.y, hi.z, 0.0]),
+        spacing: v4([v.spacing[0], v.spacing[1], v.spacing[2], 0.0]),
+        dims: IVec4::new(dims[0] as i32, dims[1] as i32, dims[2] as i32, 0),
+        tf_map: v4([domain.0, 1.0 / (domain.1 - domain.0), n as f64, h]),
+        size: UVec4::new(s.width, s.height, 0, 0),
+    };
+    let mut ubo = Buffer::new(
+        gpu,
+        "bench_params",
+        std::mem::size_of::<StorageBenchParams>() as u64,
+        vk::BufferUsageFlags::UNIFORM_BUFFER,
+        MemoryLocation::CpuToGpu,
+    )?;
+    ubo.write(0, params.bytes())?;
+    let params_layout = SetLayout::new(gpu, "bench_params", SET_FRAME, STORAGE_BENCH_PARAMS)?;
+    let layout = SetLayout::new(gpu, "bench_storage", SET_PASS, STORAGE_BENCH_BINDINGS)?;
+    let params_set = DescriptorSet::new(gpu, &params_layout, "bench_params")?;
+    params_set.write(&[("Params", Bind::Buffer(&ubo))]);
+    let set = DescriptorSet::new(gpu, &layout, "bench_storage")?;
+    set.write(&[
+        ("Voxels", Bind::Buffer(&vox)),
+        ("volume_tex", Bind::Sampled(&tex, &sampler)),
+        ("Tf", Bind::Buffer(&tf)),
+        ("Out", Bind::Buffer(&out)),
+    ]);
     let names = [
         "storage buffer, trilinear by hand",
         "sampled 3D image, sampler trilinear",
@@ -529,25 +559,15 @@ pub fn storage_bench(
                 gpu,
                 names[k as usize],
                 crate::shaders::BENCH_STORAGE_COMP,
-                &kinds,
+                &[&params_layout, &layout],
                 &[(0, k)],
             )
         })
         .collect::<Result<_, _>>()?;
-    for pl in &pipes {
-        pl.bind_resources(&[
-            Bind::Buffer(&ubo),
-            Bind::Buffer(&vox),
-            Bind::Sampled(&tex, &sampler),
-            Bind::Buffer(&tf),
-            Bind::Buffer(&out),
-        ]);
-    }
-    let groups = (s.width.div_ceil(8), s.height.div_ceil(8));
     let run = |pl: &Pipeline| -> crate::gpu::GpuResult<(f64, Vec<[f32; 4]>)> {
-        let dt = gpu.submit("bench-storage ray cast", |cmd| unsafe {
-            pl.bind(cmd);
-            gpu.device.cmd_dispatch(cmd, groups.0, groups.1, 1);
+        let dt = gpu.submit("bench-storage ray cast", |cmd| {
+            pl.bind(cmd, &[&params_set, &set]);
+            gpu.dispatch_8x8(cmd, s.width, s.height);
             crate::gpu::memory_barrier(
                 gpu,
                 cmd,

@@ -6,6 +6,7 @@
 layout(local_size_x = 8, local_size_y = 8) in;
 layout(constant_id = 0) const uint STORAGE = 0;
 
+// Mirrored by `StorageBenchParams` in src/bench.rs (a test compares them).
 layout(std140, set = 0, binding = 0) uniform Params {
     vec4 eye;
     vec4 cam_right;   // right * tan(fov/2) * aspect
@@ -18,10 +19,10 @@ layout(std140, set = 0, binding = 0) uniform Params {
     vec4 tf_map;      // lo, 1/(hi-lo), table size, step h (world)
     uvec4 size;
 };
-layout(std430, set = 0, binding = 1) readonly buffer Voxels { uint voxels[]; };
-layout(set = 0, binding = 2) uniform sampler3D volume_tex;
-layout(std430, set = 0, binding = 3) readonly buffer Tf { vec4 tf_table[]; };
-layout(std430, set = 0, binding = 4) writeonly buffer Out { vec4 out_rgba[]; };
+layout(std430, set = 2, binding = 0) readonly buffer Voxels { uint voxels[]; };
+layout(set = 2, binding = 1) uniform sampler3D volume_tex;
+layout(std430, set = 2, binding = 2) readonly buffer Tf { vec4 tf_table[]; };
+layout(std430, set = 2, binding = 3) writeonly buffer Out { vec4 out_rgba[]; };
 
 float voxel(ivec3 c) {
     uint idx = uint(c.x) + uint(dims.x) * (uint(c.y) + uint(dims.y) * uint(c.z));

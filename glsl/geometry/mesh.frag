@@ -8,11 +8,11 @@
 #include "frame.glsl"
 #include "pixel_ray.glsl"
 #include "shading.glsl"
-layout(std430, set = 0, binding = 1) readonly buffer Positions { vec4 positions[]; };
-layout(std430, set = 0, binding = 2) readonly buffer Normals { vec4 normals[]; };
-layout(std430, set = 0, binding = 3) readonly buffer Indices { uint indices[]; };
+layout(std430, set = 2, binding = 0) readonly buffer Positions { vec4 positions[]; };
+layout(std430, set = 2, binding = 1) readonly buffer Normals { vec4 normals[]; };
+layout(std430, set = 2, binding = 2) readonly buffer Indices { uint indices[]; };
 // Per material: colour (rgb) and (ambient, diffuse, specular, shininess).
-layout(std430, set = 0, binding = 4) readonly buffer Materials { vec4 materials[]; };
+layout(std430, set = 2, binding = 3) readonly buffer Materials { vec4 materials[]; };
 layout(location = 0) flat in uint triangle;
 layout(location = 0) out vec4 geometry_color;
 layout(location = 1) out float geometry_t;

@@ -3,8 +3,8 @@
 // non-indexed draw of 3 vertices per triangle, positions fetched through
 // the index buffer (world space, baked on the CPU).
 #include "frame.glsl"
-layout(std430, set = 0, binding = 1) readonly buffer Positions { vec4 positions[]; };
-layout(std430, set = 0, binding = 3) readonly buffer Indices { uint indices[]; };
+layout(std430, set = 2, binding = 0) readonly buffer Positions { vec4 positions[]; };
+layout(std430, set = 2, binding = 2) readonly buffer Indices { uint indices[]; };
 // Triangle index (all three vertices agree, so the provoking one is right).
 layout(location = 0) flat out uint triangle;
 void main() {

@@ -7,7 +7,8 @@
 // Specialization: DTYPE (volume.glsl), BLEND 0 = emission-absorption DVR,
 // 1 = maximum intensity projection, 2 = first isosurface hit (bisection
 // refinement, opaque, coloured by the TF at the iso value); SHADING;
-// PREINT; JITTER.
+// JITTER; FEEDBACK. Defines (the bindings differ): PREINT (pre-integrated
+// table), GRAD_POOL (precomputed gradients, volume.glsl).
 
 #include "volume.glsl"
 #include "tf.glsl"
@@ -16,16 +17,15 @@
 
 layout(constant_id = 1) const uint BLEND = 0;
 layout(constant_id = 2) const bool SHADING = false;
-layout(constant_id = 3) const bool PREINT = false;
 layout(constant_id = 4) const bool JITTER = true;
 // Out-of-core: record per visited brick the level its samples need.
 layout(constant_id = 5) const bool FEEDBACK = false;
 
-// The entry point defines FEEDBACK_BINDING (after its own bindings).
-layout(std430, set = 0, binding = FEEDBACK_BINDING) buffer BrickFeedback { uint brick_feedback[]; };
+// Set 1 (the volume, owned by residency; src/residency/mod.rs VOLUME_BINDINGS).
+layout(std430, set = 1, binding = 6) buffer BrickFeedback { uint brick_feedback[]; };
 
-layout(set = 0, binding = 4, rgba32f) readonly uniform image2D ray_start_image;
-layout(set = 0, binding = 5, r32f) readonly uniform image2D ray_length_image;
+layout(set = 2, binding = 2, rgba32f) readonly uniform image2D ray_start_image;
+layout(set = 2, binding = 3, r32f) readonly uniform image2D ray_length_image;
 
 // Interleaved sampling offset in [0, 1): a hash of pixel and frame (pcg).
 float jitter(uvec2 p, uint frame) {
@@ -194,7 +194,8 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
             continue;
         }
         vec4 c;
-        if (PREINT) {
+#ifdef PREINT
+        {
             // The sample at t stands for the segment [t - h/2, t + h/2]
             // (as a point sample does), looked up by its end values.
             if (need_prev) {
@@ -205,11 +206,14 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
             float raw = sample_brick(b, p + dir * (0.5 * h));
             c = preint_lookup(prev, raw);
             prev = raw;
-        } else {
+        }
+#else
+        {
             // The DVR table holds opacities corrected for this step.
             vec4 tf = tf_lookup(sample_brick(b, p));
             c = vec4(tf.rgb * tf.a, tf.a);
         }
+#endif
         if (c.a <= 0.0) continue;
         if (SHADING) {
             c.rgb = shade(c.rgb, c.a, gradient_brick(b, p), view);

@@ -18,21 +18,23 @@
 
 layout(constant_id = 0) const uint DTYPE = 0; // 0 u8, 1 u16, 2 i16, 3 f32
 
-layout(std430, set = 0, binding = 1) readonly buffer BrickPool { uint brick_pool[]; };
-layout(std430, set = 0, binding = 6) readonly buffer IndexTexture { uint index_texture[]; };
-layout(std430, set = 0, binding = 7) readonly buffer IndexValues { float index_values[]; };
+layout(std430, set = 1, binding = 0) readonly buffer BrickPool { uint brick_pool[]; };
+layout(std430, set = 1, binding = 1) readonly buffer IndexTexture { uint index_texture[]; };
+layout(std430, set = 1, binding = 2) readonly buffer IndexValues { float index_values[]; };
 // Empty-space skipping at a finer grain than the bricks: per cell 0 where a
 // sample inside can be non-transparent under the current TF, else the
 // chessboard distance d (in cells) to the nearest such cell, so the
 // (2d - 1)^3 block of cells around it is empty (space leaping).
-layout(std430, set = 0, binding = 8) readonly buffer SkipCells { uint skip_cells[]; };
+layout(std430, set = 1, binding = 3) readonly buffer SkipCells { uint skip_cells[]; };
 
 // Precomputed gradients (GRAD_POOL): per slot voxel the central difference
 // in stored units per level voxel, i16 x, y, z, pad (2 words), scaled by the
-// slot's gradient_scales entry / 32767.
-layout(constant_id = 6) const bool GRAD_POOL = false;
-layout(std430, set = 0, binding = 9) readonly buffer GradientPool { uint gradient_pool[]; };
-layout(std430, set = 0, binding = 10) readonly buffer GradientScales { float gradient_scales[]; };
+// slot's gradient_scales entry / 32767. A #define, not a specialization
+// constant: without it the buffers do not exist (no binding, no dummy).
+#ifdef GRAD_POOL
+layout(std430, set = 1, binding = 4) readonly buffer GradientPool { uint gradient_pool[]; };
+layout(std430, set = 1, binding = 5) readonly buffer GradientScales { float gradient_scales[]; };
+#endif
 
 // The skipping cell holding world position p: whether it is occupied, and
 // its world box, or for an empty cell the world box of the empty block
@@ -127,6 +129,7 @@ float sample_volume(vec3 p) {
     return sample_brick(brick_at(p), p);
 }
 
+#ifdef GRAD_POOL
 vec3 grad_voxel(uint g) {
     uint a = gradient_pool[2u * g];
     uint b = gradient_pool[2u * g + 1u];
@@ -152,12 +155,15 @@ vec3 gradient_pool_brick(Brick k, vec3 p) {
     // Stored units per level voxel -> per world unit.
     return q * scale * k.step / spacing.xyz;
 }
+#endif
 
 // Central differences over one level-0 voxel spacing per axis, read within
 // brick k (its apron holds the neighbours): raw units per world unit.
 vec3 gradient_brick(Brick k, vec3 p) {
     if (k.entry >= ENTRY_CONST) return vec3(0.0);
-    if (GRAD_POOL) return gradient_pool_brick(k, p);
+#ifdef GRAD_POOL
+    return gradient_pool_brick(k, p);
+#endif
     vec3 s = spacing.xyz;
     return vec3(
         sample_brick(k, p + vec3(s.x, 0, 0)) - sample_brick(k, p - vec3(s.x, 0, 0)),

@@ -6,9 +6,9 @@
 // with GEOMETRY, the opaque meshes' ray parameter.
 #include "frame.glsl"
 #include "pixel_ray.glsl"
-layout(std430, set = 0, binding = 1) readonly buffer Samples { uint samples_taken[]; };
+layout(std430, set = 2, binding = 0) readonly buffer Samples { uint samples_taken[]; };
 #ifdef GEOMETRY
-layout(set = 0, binding = 2, r32f) readonly uniform image2D geometry_t_image;
+layout(set = 2, binding = 1, r32f) readonly uniform image2D geometry_t_image;
 #endif
 void main() {
     uvec2 px = uvec2(gl_FragCoord.xy);

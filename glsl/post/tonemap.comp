@@ -10,12 +10,12 @@
 layout(local_size_x = 8, local_size_y = 8) in;
 #include "frame.glsl"
 #ifdef GEOMETRY
-layout(set = 0, binding = 1, rgba32f) uniform image2D compositing_buffer;
-layout(set = 0, binding = 3, rgba32f) readonly uniform image2D geometry_color_image;
+layout(set = 2, binding = 0, rgba32f) uniform image2D compositing_buffer;
+layout(set = 2, binding = 2, rgba32f) readonly uniform image2D geometry_color_image;
 #else
-layout(set = 0, binding = 1, rgba32f) readonly uniform image2D compositing_buffer;
+layout(set = 2, binding = 0, rgba32f) readonly uniform image2D compositing_buffer;
 #endif
-layout(set = 0, binding = 2, rgba8) writeonly uniform image2D output_image;
+layout(set = 2, binding = 1, rgba8) writeonly uniform image2D output_image;
 
 vec3 srgb_encode(vec3 c) {
     c = clamp(c, 0.0, 1.0);

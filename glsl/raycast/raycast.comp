@@ -1,13 +1,13 @@
 #version 460
+// variants: GRAD_POOL PREINT GRAD_POOL+PREINT
 // GPU ray casting, compute entry point (8x8 tiles): see glsl/include/raycast.glsl.
 layout(local_size_x = 8, local_size_y = 8) in;
 
 #include "frame.glsl"
-#define FEEDBACK_BINDING 13
 #include "raycast.glsl"
 
-layout(set = 0, binding = 11, rgba32f) writeonly uniform image2D compositing_buffer;
-layout(std430, set = 0, binding = 12) buffer Samples { uint samples_taken[]; };
+layout(set = 2, binding = 5, rgba32f) writeonly uniform image2D compositing_buffer;
+layout(std430, set = 2, binding = 4) buffer Samples { uint samples_taken[]; };
 
 void main() {
     uvec2 px = gl_GlobalInvocationID.xy;

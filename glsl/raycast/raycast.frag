@@ -1,11 +1,11 @@
 #version 460
+// variants: GRAD_POOL PREINT GRAD_POOL+PREINT
 // GPU ray casting, fragment entry point (a full-screen triangle writes the
 // compositing buffer as its colour attachment): see glsl/include/raycast.glsl.
 #include "frame.glsl"
-#define FEEDBACK_BINDING 12
 #include "raycast.glsl"
 
-layout(std430, set = 0, binding = 11) buffer Samples { uint samples_taken[]; };
+layout(std430, set = 2, binding = 4) buffer Samples { uint samples_taken[]; };
 layout(location = 0) out vec4 compositing_buffer;
 
 void main() {

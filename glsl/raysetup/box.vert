@@ -2,7 +2,7 @@
 // Proxy geometry for ray setup: instance i is the axis-aligned box
 // boxes[2i]..boxes[2i+1] (world), 36 vertices, outward faces counter-clockwise.
 #include "frame.glsl"
-layout(std430, set = 0, binding = 1) readonly buffer Boxes { vec4 boxes[]; };
+layout(std430, set = 2, binding = 0) readonly buffer Boxes { vec4 boxes[]; };
 // The face's plane: axis (0, 1, 2) and coordinate. Faces in CUBE order:
 // -x, +x, -y, +y, -z, +z (6 vertices each).
 layout(location = 0) flat out int face_axis;

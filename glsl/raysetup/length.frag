@@ -6,10 +6,10 @@
 // parameter (lecture: "modified ray length image").
 #include "frame.glsl"
 #include "pixel_ray.glsl"
-layout(set = 0, binding = 2, rgba32f) readonly uniform image2D ray_start_image;
+layout(set = 2, binding = 1, rgba32f) readonly uniform image2D ray_start_image;
 #ifdef GEOMETRY
 // Eye distance of the nearest mesh surface along the pixel ray (3e38: none).
-layout(set = 0, binding = 3, r32f) readonly uniform image2D geometry_t_image;
+layout(set = 2, binding = 2, r32f) readonly uniform image2D geometry_t_image;
 #endif
 layout(location = 0) flat in int face_axis;
 layout(location = 1) flat in float face_plane;

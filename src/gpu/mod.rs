@@ -10,6 +10,7 @@
 pub mod access;
 mod commands;
 mod context;
+pub mod descriptors;
 pub mod graph;
 mod pipeline;
 pub mod reflect;
@@ -17,6 +18,10 @@ mod resources;
 
 pub use access::{Access, Stages};
 pub use context::*;
+pub use descriptors::{
+    binding, optional, Bind, BindingDecl, BindingKind, CachedSet, DescriptorSet, SetLayout,
+    SET_FRAME, SET_PASS, SET_VOLUME,
+};
 pub use graph::{overwrites, uses, Graph, GraphTimes, Submission, Use};
 pub use pipeline::*;
 pub use resources::*;

@@ -1,25 +1,11 @@
-//! Shader modules, descriptor sets and pipelines (compute and dynamic-rendering
-//! graphics). Variants are chosen with specialization constants.
+//! Shader modules and pipelines (compute and dynamic-rendering graphics)
+//! over the set layouts of their owners (`descriptors.rs`). Variants are
+//! chosen with specialization constants.
 
-use super::{vk_err, Buffer, Gpu, GpuResult, Image};
+use super::descriptors::{check_bindings, BindingDecl, DescriptorSet, SetLayout};
+use super::{vk_err, Gpu, GpuResult};
 use ash::vk;
-
-/// What a descriptor binding holds; binding `i` of set 0 is `kinds[i]`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum BindingKind {
-    StorageBuffer,
-    UniformBuffer,
-    StorageImage,
-    /// A sampled image with its sampler (combined image sampler).
-    SampledImage,
-}
-
-/// A resource bound to a binding.
-pub enum Bind<'a> {
-    Buffer(&'a Buffer),
-    Image(&'a Image),
-    Sampled(&'a super::Image3D, &'a super::Sampler),
-}
+use std::sync::Arc;
 
 /// A specialization constant: (constant_id, 32-bit value).
 pub type Spec = (u32, u32);
@@ -36,26 +22,15 @@ pub struct GraphicsDesc {
     pub depth_format: Option<vk::Format>,
 }
 
-/// A pipeline with its layout and one descriptor set.
+/// A pipeline with its layout over the set layouts of its owners.
 pub struct Pipeline {
     gpu: Gpu,
     pub raw: vk::Pipeline,
     pub layout: vk::PipelineLayout,
-    set_layout: vk::DescriptorSetLayout,
-    pool: vk::DescriptorPool,
-    pub set: vk::DescriptorSet,
+    /// Kept alive as long as the layout that refers to them.
+    _sets: Vec<Arc<SetLayout>>,
     bind_point: vk::PipelineBindPoint,
-    kinds: Vec<BindingKind>,
     pub name: String,
-}
-
-fn descriptor_type(k: BindingKind) -> vk::DescriptorType {
-    match k {
-        BindingKind::StorageBuffer => vk::DescriptorType::STORAGE_BUFFER,
-        BindingKind::UniformBuffer => vk::DescriptorType::UNIFORM_BUFFER,
-        BindingKind::StorageImage => vk::DescriptorType::STORAGE_IMAGE,
-        BindingKind::SampledImage => vk::DescriptorType::COMBINED_IMAGE_SAMPLER,
-    }
 }
 
 fn spirv_words(spv: &[u8]) -> Vec<u32> {
@@ -88,109 +63,49 @@ impl Drop for ShaderModule<'_> {
     }
 }
 
-struct Layouts {
-    set_layout: vk::DescriptorSetLayout,
-    layout: vk::PipelineLayout,
-    pool: vk::DescriptorPool,
-    set: vk::DescriptorSet,
-}
-
-unsafe fn make_layouts(
+/// The pipeline layout over `sets` (gaps filled with empty layouts),
+/// after checking every shader's resources against the sets' declarations.
+fn make_layout(
     gpu: &Gpu,
     name: &str,
-    kinds: &[BindingKind],
-    stages: vk::ShaderStageFlags,
-) -> GpuResult<Layouts> {
-    let d = &gpu.device;
-    let bindings: Vec<_> = kinds
+    shaders: &[(&str, &[u8])],
+    sets: &[&Arc<SetLayout>],
+) -> GpuResult<(vk::PipelineLayout, Vec<Arc<SetLayout>>)> {
+    let decls: Vec<(u32, &[BindingDecl])> = sets
         .iter()
-        .enumerate()
-        .map(|(i, &k)| {
-            vk::DescriptorSetLayoutBinding::default()
-                .binding(i as u32)
-                .descriptor_type(descriptor_type(k))
-                .descriptor_count(1)
-                .stage_flags(stages)
-        })
+        .map(|l| (l.set, l.bindings.as_slice()))
         .collect();
-    let set_layout = d
-        .create_descriptor_set_layout(
-            &vk::DescriptorSetLayoutCreateInfo::default().bindings(&bindings),
-            None,
-        )
-        .map_err(vk_err(format!(
-            "creating descriptor set layout of '{name}'"
-        )))?;
-    let sl = [set_layout];
-    let layout = match d.create_pipeline_layout(
-        &vk::PipelineLayoutCreateInfo::default().set_layouts(&sl),
-        None,
-    ) {
-        Ok(l) => l,
-        Err(e) => {
-            d.destroy_descriptor_set_layout(set_layout, None);
-            return Err(vk_err(format!("creating pipeline layout of '{name}'"))(e));
-        }
-    };
-    let mut sizes: Vec<vk::DescriptorPoolSize> = Vec::new();
-    for &k in kinds {
-        let ty = descriptor_type(k);
-        match sizes.iter_mut().find(|s| s.ty == ty) {
-            Some(s) => s.descriptor_count += 1,
-            None => sizes.push(vk::DescriptorPoolSize {
-                ty,
-                descriptor_count: 1,
-            }),
+    for (stage, spv) in shaders {
+        if let Err(e) = check_bindings(spv, &format!("pipeline '{name}' ({stage})"), &decls) {
+            // A shader and its Rust declaration disagree: a bug, not a
+            // condition the caller can handle.
+            panic!("{e}");
         }
     }
-    if sizes.is_empty() {
-        sizes.push(vk::DescriptorPoolSize {
-            ty: vk::DescriptorType::STORAGE_BUFFER,
-            descriptor_count: 1,
-        });
+    let n = sets.iter().map(|l| l.set + 1).max().unwrap_or(0);
+    let mut all: Vec<Arc<SetLayout>> = Vec::new();
+    for k in 0..n {
+        match sets.iter().find(|l| l.set == k) {
+            Some(l) => all.push((*l).clone()),
+            None => all.push(SetLayout::new(
+                gpu,
+                &format!("{name} (unused set)"),
+                k,
+                &[],
+            )?),
+        }
     }
-    let pool = match d.create_descriptor_pool(
-        &vk::DescriptorPoolCreateInfo::default()
-            .max_sets(1)
-            .pool_sizes(&sizes),
-        None,
-    ) {
-        Ok(p) => p,
-        Err(e) => {
-            d.destroy_pipeline_layout(layout, None);
-            d.destroy_descriptor_set_layout(set_layout, None);
-            return Err(vk_err(format!("creating descriptor pool of '{name}'"))(e));
-        }
+    let raws: Vec<vk::DescriptorSetLayout> = all.iter().map(|l| l.raw).collect();
+    let layout = unsafe {
+        gpu.device
+            .create_pipeline_layout(
+                &vk::PipelineLayoutCreateInfo::default().set_layouts(&raws),
+                None,
+            )
+            .map_err(vk_err(format!("creating pipeline layout of '{name}'")))?
     };
-    let set = match d.allocate_descriptor_sets(
-        &vk::DescriptorSetAllocateInfo::default()
-            .descriptor_pool(pool)
-            .set_layouts(&sl),
-    ) {
-        Ok(s) => s[0],
-        Err(e) => {
-            d.destroy_descriptor_pool(pool, None);
-            d.destroy_pipeline_layout(layout, None);
-            d.destroy_descriptor_set_layout(set_layout, None);
-            return Err(vk_err(format!("allocating descriptor set of '{name}'"))(e));
-        }
-    };
-    gpu.set_name(set_layout, &format!("{name} (set layout)"));
     gpu.set_name(layout, &format!("{name} (layout)"));
-    gpu.set_name(pool, &format!("{name} (descriptor pool)"));
-    gpu.set_name(set, &format!("{name} (descriptor set)"));
-    Ok(Layouts {
-        set_layout,
-        layout,
-        pool,
-        set,
-    })
-}
-
-unsafe fn destroy_layouts(gpu: &Gpu, l: &Layouts) {
-    gpu.device.destroy_descriptor_pool(l.pool, None);
-    gpu.device.destroy_pipeline_layout(l.layout, None);
-    gpu.device.destroy_descriptor_set_layout(l.set_layout, None);
+    Ok((layout, all))
 }
 
 struct SpecData {
@@ -218,12 +133,12 @@ impl Pipeline {
         gpu: &Gpu,
         name: &str,
         spv: &[u8],
-        kinds: &[BindingKind],
+        sets: &[&Arc<SetLayout>],
         spec: &[Spec],
     ) -> GpuResult<Self> {
         let module = ShaderModule::new(gpu, name, spv)?;
+        let (layout, sets) = make_layout(gpu, name, &[("cs", spv)], sets)?;
         unsafe {
-            let l = make_layouts(gpu, name, kinds, vk::ShaderStageFlags::COMPUTE)?;
             let sd = spec_data(spec);
             let si = vk::SpecializationInfo::default()
                 .map_entries(&sd.entries)
@@ -235,7 +150,7 @@ impl Pipeline {
                 .specialization_info(&si);
             let info = [vk::ComputePipelineCreateInfo::default()
                 .stage(stage)
-                .layout(l.layout)];
+                .layout(layout)];
             let raw =
                 match gpu
                     .device
@@ -243,7 +158,7 @@ impl Pipeline {
                 {
                     Ok(p) => p[0],
                     Err((_, e)) => {
-                        destroy_layouts(gpu, &l);
+                        gpu.device.destroy_pipeline_layout(layout, None);
                         return Err(vk_err(format!("creating compute pipeline '{name}'"))(e));
                     }
                 };
@@ -251,12 +166,9 @@ impl Pipeline {
             Ok(Self {
                 gpu: gpu.clone(),
                 raw,
-                layout: l.layout,
-                set_layout: l.set_layout,
-                pool: l.pool,
-                set: l.set,
+                layout,
+                _sets: sets,
                 bind_point: vk::PipelineBindPoint::COMPUTE,
-                kinds: kinds.to_vec(),
                 name: name.to_string(),
             })
         }
@@ -270,19 +182,14 @@ impl Pipeline {
         name: &str,
         vs: &[u8],
         fs: &[u8],
-        kinds: &[BindingKind],
+        sets: &[&Arc<SetLayout>],
         spec: &[Spec],
         desc: &GraphicsDesc,
     ) -> GpuResult<Self> {
         let vmod = ShaderModule::new(gpu, &format!("{name} (vs)"), vs)?;
         let fmod = ShaderModule::new(gpu, &format!("{name} (fs)"), fs)?;
+        let (layout, sets) = make_layout(gpu, name, &[("vs", vs), ("fs", fs)], sets)?;
         unsafe {
-            let l = make_layouts(
-                gpu,
-                name,
-                kinds,
-                vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
-            )?;
             let sd = spec_data(spec);
             let si = vk::SpecializationInfo::default()
                 .map_entries(&sd.entries)
@@ -342,7 +249,7 @@ impl Pipeline {
                 .depth_stencil_state(&ds)
                 .color_blend_state(&cb)
                 .dynamic_state(&dy)
-                .layout(l.layout)
+                .layout(layout)
                 .push_next(&mut ri)];
             let raw =
                 match gpu
@@ -351,7 +258,7 @@ impl Pipeline {
                 {
                     Ok(p) => p[0],
                     Err((_, e)) => {
-                        destroy_layouts(gpu, &l);
+                        gpu.device.destroy_pipeline_layout(layout, None);
                         return Err(vk_err(format!("creating graphics pipeline '{name}'"))(e));
                     }
                 };
@@ -359,98 +266,31 @@ impl Pipeline {
             Ok(Self {
                 gpu: gpu.clone(),
                 raw,
-                layout: l.layout,
-                set_layout: l.set_layout,
-                pool: l.pool,
-                set: l.set,
+                layout,
+                _sets: sets,
                 bind_point: vk::PipelineBindPoint::GRAPHICS,
-                kinds: kinds.to_vec(),
                 name: name.to_string(),
             })
         }
     }
 
-    /// Points the descriptor set at `binds` (binding i = binds[i]). Only call
-    /// while no submitted work uses this pipeline (rtvg waits per submit).
-    pub fn bind_resources(&self, binds: &[Bind]) {
-        assert_eq!(
-            binds.len(),
-            self.kinds.len(),
-            "pipeline '{}': binding count mismatch",
-            self.name
-        );
-        let mut buf_infos = Vec::new();
-        let mut img_infos = Vec::new();
-        for b in binds {
-            match b {
-                Bind::Buffer(buf) => buf_infos.push([buf.descriptor()]),
-                Bind::Image(img) => img_infos.push([vk::DescriptorImageInfo {
-                    sampler: vk::Sampler::null(),
-                    image_view: img.view,
-                    image_layout: vk::ImageLayout::GENERAL,
-                }]),
-                Bind::Sampled(img, smp) => img_infos.push([vk::DescriptorImageInfo {
-                    sampler: smp.raw,
-                    image_view: img.view,
-                    image_layout: vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
-                }]),
-            }
-        }
-        let (mut bi, mut ii) = (0, 0);
-        let mut writes = Vec::new();
-        for (i, (b, &k)) in binds.iter().zip(&self.kinds).enumerate() {
-            let w = vk::WriteDescriptorSet::default()
-                .dst_set(self.set)
-                .dst_binding(i as u32)
-                .descriptor_type(descriptor_type(k));
-            let w = match b {
-                Bind::Buffer(_) => {
-                    assert!(
-                        k != BindingKind::StorageImage,
-                        "pipeline '{}': binding {i} wants an image",
-                        self.name
-                    );
-                    bi += 1;
-                    w.buffer_info(&buf_infos[bi - 1])
-                }
-                Bind::Image(_) => {
-                    assert!(
-                        k == BindingKind::StorageImage,
-                        "pipeline '{}': binding {i} wants a storage image",
-                        self.name
-                    );
-                    ii += 1;
-                    w.image_info(&img_infos[ii - 1])
-                }
-                Bind::Sampled(..) => {
-                    assert!(
-                        k == BindingKind::SampledImage,
-                        "pipeline '{}': binding {i} wants a sampled image",
-                        self.name
-                    );
-                    ii += 1;
-                    w.image_info(&img_infos[ii - 1])
-                }
-            };
-            writes.push(w);
-        }
-        unsafe { self.gpu.device.update_descriptor_sets(&writes, &[]) };
-    }
-
-    /// Binds the pipeline and its descriptor set.
-    pub fn bind(&self, cmd: vk::CommandBuffer) {
+    /// Binds the pipeline and descriptor sets (each at its layout's set
+    /// number).
+    pub fn bind(&self, cmd: vk::CommandBuffer, sets: &[&DescriptorSet]) {
         unsafe {
             self.gpu
                 .device
                 .cmd_bind_pipeline(cmd, self.bind_point, self.raw);
-            self.gpu.device.cmd_bind_descriptor_sets(
-                cmd,
-                self.bind_point,
-                self.layout,
-                0,
-                &[self.set],
-                &[],
-            );
+            for s in sets {
+                self.gpu.device.cmd_bind_descriptor_sets(
+                    cmd,
+                    self.bind_point,
+                    self.layout,
+                    s.layout.set,
+                    &[s.raw],
+                    &[],
+                );
+            }
         }
     }
 }
@@ -459,15 +299,53 @@ impl Drop for Pipeline {
     fn drop(&mut self) {
         unsafe {
             self.gpu.device.destroy_pipeline(self.raw, None);
-            destroy_layouts(
-                &self.gpu,
-                &Layouts {
-                    set_layout: self.set_layout,
-                    layout: self.layout,
-                    pool: self.pool,
-                    set: self.set,
-                },
-            );
+            self.gpu.device.destroy_pipeline_layout(self.layout, None);
         }
+    }
+}
+
+/// A pipeline with its own pass-local set (set 2), whose layout holds the
+/// bindings of `pass` that its shaders declare.
+pub struct PassPipeline {
+    pub pipeline: Pipeline,
+    pub set: super::CachedSet,
+}
+
+impl PassPipeline {
+    #[allow(clippy::too_many_arguments)]
+    pub fn graphics(
+        gpu: &Gpu,
+        name: &str,
+        vs: &[u8],
+        fs: &[u8],
+        shared: &[&Arc<SetLayout>],
+        pass: &[BindingDecl],
+        spec: &[Spec],
+        desc: &GraphicsDesc,
+    ) -> GpuResult<Self> {
+        let layout = SetLayout::for_shaders(gpu, name, super::SET_PASS, pass, &[vs, fs])?;
+        let mut sets = shared.to_vec();
+        sets.push(&layout);
+        Ok(PassPipeline {
+            pipeline: Pipeline::graphics(gpu, name, vs, fs, &sets, spec, desc)?,
+            set: super::CachedSet::new(gpu, &layout, name),
+        })
+    }
+
+    pub fn compute(
+        gpu: &Gpu,
+        name: &str,
+        cs: &[u8],
+        shared: &[&Arc<SetLayout>],
+        pass: &[BindingDecl],
+        spec: &[Spec],
+    ) -> GpuResult<Self> {
+        let layout = SetLayout::for_shaders(gpu, name, super::SET_PASS, pass, &[cs])?;
+        let mut sets = shared.to_vec();
+        sets.push(&layout);
+        Ok(PassPipeline {
+            pipeline: Pipeline::compute(gpu, name, cs, &sets, spec)?,
+            set: super::CachedSet::new(gpu, &layout, name),
+        })
     }
 }

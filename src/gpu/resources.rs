@@ -15,6 +15,14 @@ pub struct Buffer {
     pub name: String,
     /// Last access, for the frame graph's barriers.
     pub(crate) tracked: super::access::Tracked,
+    /// Unique for the process's lifetime (handles may be reused).
+    pub id: u64,
+}
+
+/// A fresh object id.
+pub(crate) fn next_id() -> u64 {
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+    NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
 }
 
 fn alloc_err(what: &str) -> impl FnOnce(gpu_allocator::AllocationError) -> GpuError + '_ {
@@ -89,6 +97,7 @@ impl Buffer {
                 size,
                 name: name.to_string(),
                 tracked: Default::default(),
+                id: next_id(),
             })
         }
     }
@@ -265,6 +274,8 @@ pub struct Image {
     pub name: String,
     /// Last access and layout, for the frame graph's barriers.
     pub(crate) tracked: super::access::Tracked,
+    /// Unique for the process's lifetime (handles may be reused).
+    pub id: u64,
 }
 
 impl Image {
@@ -313,6 +324,7 @@ impl Image {
                 aspect,
                 name: name.to_string(),
                 tracked: Default::default(),
+                id: next_id(),
             })
         }
     }

@@ -8,11 +8,12 @@ use super::targets::NO_GEOMETRY_T;
 use super::{f32_bytes, FrameIo};
 use crate::geometry::Geometry;
 use crate::gpu::{
-    overwrites, uses, Access, BindingKind as BK, Buffer, Gpu, GpuResult, Graph, GraphicsDesc,
-    Pipeline, Stages,
+    binding, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, CachedSet,
+    Gpu, GpuResult, Graph, GraphicsDesc, Pipeline, SetLayout, Stages, SET_PASS,
 };
 use crate::shaders;
 use ash::vk;
+use std::sync::Arc;
 
 /// The scene's triangles on the device (world space).
 struct MeshBuffers {
@@ -24,25 +25,29 @@ struct MeshBuffers {
     hash: u64,
 }
 
+/// Set 2 of the mesh pipeline (`glsl/geometry/mesh.*`).
+pub const GEOMETRY_BINDINGS: &[BindingDecl] = &[
+    binding("Positions", 0, BK::StorageBuffer),
+    binding("Normals", 1, BK::StorageBuffer),
+    binding("Indices", 2, BK::StorageBuffer),
+    binding("Materials", 3, BK::StorageBuffer),
+];
+
 pub struct GeometryPass {
     mesh: Pipeline,
+    set: CachedSet,
     meshes: Option<MeshBuffers>,
 }
 
 impl GeometryPass {
-    pub fn new(gpu: &Gpu) -> GpuResult<Self> {
+    pub fn new(gpu: &Gpu, frame: &Arc<SetLayout>) -> GpuResult<Self> {
+        let layout = SetLayout::new(gpu, "geometry", SET_PASS, GEOMETRY_BINDINGS)?;
         let mesh = Pipeline::graphics(
             gpu,
             "geometry (opaque meshes)",
             shaders::GEOMETRY_MESH_VERT,
             shaders::GEOMETRY_MESH_FRAG,
-            &[
-                BK::UniformBuffer,
-                BK::StorageBuffer,
-                BK::StorageBuffer,
-                BK::StorageBuffer,
-                BK::StorageBuffer,
-            ],
+            &[frame, &layout],
             &[],
             &GraphicsDesc {
                 // Two-sided: meshes may be open or wound either way.
@@ -55,7 +60,11 @@ impl GeometryPass {
                 depth_format: Some(vk::Format::D32_SFLOAT),
             },
         )?;
-        Ok(GeometryPass { mesh, meshes: None })
+        Ok(GeometryPass {
+            mesh,
+            set: CachedSet::new(gpu, &layout, "geometry"),
+            meshes: None,
+        })
     }
 
     /// Uploads the meshes when they changed (by content hash).
@@ -104,18 +113,18 @@ impl GeometryPass {
     }
 
     /// Adds the pass (call after `upload`, with geometry targets).
-    pub fn add<'a>(&'a self, graph: &mut Graph<'a>, io: &FrameIo<'a>) {
+    pub fn add<'a>(&'a self, graph: &mut Graph<'a>, io: &FrameIo<'a>) -> GpuResult<()> {
         let (Some(m), Some(gt)) = (self.meshes.as_ref(), io.targets.geometry.as_ref()) else {
             panic!("geometry pass added without uploaded meshes or geometry targets");
         };
         let t = io.targets;
-        self.mesh.bind_resources(&[
-            crate::gpu::Bind::Buffer(io.uniforms),
-            crate::gpu::Bind::Buffer(&m.positions),
-            crate::gpu::Bind::Buffer(&m.normals),
-            crate::gpu::Bind::Buffer(&m.indices),
-            crate::gpu::Bind::Buffer(&m.materials),
-        ]);
+        let set = self.set.get(&[
+            ("Positions", Bind::Buffer(&m.positions)),
+            ("Normals", Bind::Buffer(&m.normals)),
+            ("Indices", Bind::Buffer(&m.indices)),
+            ("Materials", Bind::Buffer(&m.materials)),
+        ])?;
+        let frame_set = io.frame_set;
         let gpu = io.gpu;
         let (w, h) = (t.width, t.height);
         let mesh = &self.mesh;
@@ -140,11 +149,12 @@ impl GeometryPass {
                     ],
                     Some((&t.depth, 1.0)),
                 );
-                mesh.bind(cmd);
+                mesh.bind(cmd, &[frame_set, &set]);
                 gpu.draw(cmd, 3 * m.triangles, 1, 0);
                 gpu.end_rendering(cmd);
             },
         );
+        Ok(())
     }
 
     /// Device bytes of the mesh buffers, by name.

@@ -23,7 +23,10 @@ pub use crate::model::*;
 pub use occlusion::MAX_OCCLUSION_QUERIES;
 pub use targets::NO_GEOMETRY_T;
 
-use crate::gpu::{Buffer, Gpu, GpuResult, Graph, Submission, Timestamps};
+use crate::gpu::{
+    Bind, Buffer, DescriptorSet, Gpu, GpuResult, Graph, SetLayout, Submission, Timestamps,
+    SET_FRAME,
+};
 use crate::residency::Residency;
 use crate::tf::TransferFunction;
 use crate::volume::Volume;
@@ -35,6 +38,7 @@ use post::Post;
 use raycast::{Raycast, RaycastKey};
 use raysetup::{RaySetup, RaySetupMode};
 use readback::ReadbackMode;
+use std::sync::Arc;
 use std::time::Instant;
 use tables::TfTables;
 use targets::Targets;
@@ -125,7 +129,8 @@ impl Default for RendererOptions {
 /// resources.
 pub struct FrameIo<'a> {
     pub gpu: &'a Gpu,
-    pub uniforms: &'a Buffer,
+    /// Set 0: the frame uniforms.
+    pub frame_set: &'a DescriptorSet,
     pub targets: &'a Targets,
     pub residency: &'a Residency,
     /// The camera position (f32), the ray start image's clear value.
@@ -147,6 +152,8 @@ pub struct Renderer {
     volume_spacing: [f64; 3],
     pub residency: Residency,
     frame_uniforms: Buffer,
+    frame_layout: Arc<SetLayout>,
+    frame_set: DescriptorSet,
     tables: TfTables,
     targets: Option<Targets>,
     raysetup: RaySetup,
@@ -185,17 +192,32 @@ impl Renderer {
             MemoryLocation::CpuToGpu,
         )?;
         let dtype_code = residency.source.dtype().gpu_code();
+        let frame_layout = SetLayout::new(gpu, "frame", SET_FRAME, uniforms::FRAME_BINDINGS)?;
+        let frame_set = DescriptorSet::new(gpu, &frame_layout, "frame")?;
+        frame_set.write(&[("Frame", Bind::Buffer(&frame_uniforms))]);
+        let raysetup = RaySetup::new(gpu, &frame_layout)?;
+        let raycast = Raycast::new(
+            dtype_code,
+            &frame_layout,
+            [
+                residency.volume_layout(false),
+                residency.volume_layout(true),
+            ],
+        )?;
+        let post = Post::new(gpu, &frame_layout)?;
         Ok(Renderer {
             gpu: gpu.clone(),
             volume_dims: volume.dims,
             volume_spacing: volume.spacing,
             residency,
             frame_uniforms,
+            frame_layout,
+            frame_set,
             tables: TfTables::default(),
             targets: None,
-            raysetup: RaySetup::new(gpu)?,
-            raycast: Raycast::new(gpu, dtype_code)?,
-            post: Post::new(gpu)?,
+            raysetup,
+            raycast,
+            post,
             geometry: None,
             occlusion: None,
             extra: Vec::new(),
@@ -264,12 +286,12 @@ impl Renderer {
         let meshes = f.geometry.filter(|g| !g.is_empty());
         if let Some(g) = meshes {
             if self.geometry.is_none() {
-                self.geometry = Some(GeometryPass::new(&gpu)?);
+                self.geometry = Some(GeometryPass::new(&gpu, &self.frame_layout)?);
             }
             if let Some(p) = self.geometry.as_mut() {
                 p.upload(&gpu, g)?;
             }
-            self.raysetup.ensure_geometry(&gpu)?;
+            self.raysetup.ensure_geometry(&gpu, &self.frame_layout)?;
             self.post.ensure_geometry(&gpu)?;
         }
         let with_geometry = meshes.is_some();
@@ -303,7 +325,7 @@ impl Renderer {
         };
         if let Some(c) = &culling {
             if self.occlusion.is_none() {
-                self.occlusion = Some(Occlusion::new(&gpu)?);
+                self.occlusion = Some(Occlusion::new(&gpu, &self.frame_layout)?);
             }
             if let Some(o) = self.occlusion.as_mut() {
                 if with_geometry {
@@ -313,13 +335,15 @@ impl Renderer {
             }
         }
 
+        self.residency.update_volume_set()?;
+
         // The frame's passes.
         let Some(targets) = self.targets.as_ref() else {
             unreachable!("targets were just created")
         };
         let io = FrameIo {
             gpu: &gpu,
-            uniforms: &self.frame_uniforms,
+            frame_set: &self.frame_set,
             targets,
             residency: &self.residency,
             eye: f.camera.eye.to_array().map(|x| x as f32),
@@ -331,18 +355,18 @@ impl Renderer {
         };
         let mut graph = Graph::new();
         if let (true, Some(p)) = (with_geometry, self.geometry.as_ref()) {
-            p.add(&mut graph, &io);
+            p.add(&mut graph, &io)?;
         }
         let mode = RaySetupMode {
             near_plane_cuts: RaySetup::near_plane_cuts(f.camera, s, &self.residency),
             geometry: with_geometry,
         };
-        self.raysetup.add(&mut graph, &io, mode);
-        self.raycast.add(&mut graph, &io, key, &self.tables);
+        self.raysetup.add(&mut graph, &io, mode)?;
+        self.raycast.add(&mut graph, &io, key, &self.tables)?;
         if let (Some(_), Some(o)) = (&culling, self.occlusion.as_ref()) {
-            o.add(&mut graph, &io, with_geometry);
+            o.add(&mut graph, &io, with_geometry)?;
         }
-        self.post.add(&mut graph, &io, with_geometry);
+        self.post.add(&mut graph, &io, with_geometry)?;
         for p in &self.extra {
             p.add(&mut graph, &io);
         }
@@ -408,4 +432,100 @@ impl Renderer {
 
 pub(crate) fn f32_bytes(v: &[f32]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+/// The shader interfaces against the Rust declarations, without a GPU:
+/// every compiled module's descriptor bindings (by name, set and number)
+/// and its uniform blocks (by member name and offset).
+#[cfg(test)]
+mod interface_tests {
+    use crate::gpu::descriptors::check_bindings;
+    use crate::gpu::reflect::{block_members, check_block};
+    use crate::gpu::BindingDecl;
+    use crate::residency::VOLUME_BINDINGS;
+    use crate::shaders::ALL;
+
+    /// The set layouts a shader is used with, by its path under glsl/.
+    fn sets_of(path: &str) -> Vec<(u32, &'static [BindingDecl])> {
+        let frame = (0, super::uniforms::FRAME_BINDINGS);
+        let volume = (1, VOLUME_BINDINGS);
+        let pass = |d| vec![frame, volume, (2, d)];
+        let file = path.split(' ').next().unwrap_or(path);
+        match file {
+            f if f.starts_with("raysetup/") => pass(super::raysetup::RAYSETUP_BINDINGS),
+            f if f.starts_with("geometry/") => pass(super::geometry::GEOMETRY_BINDINGS),
+            f if f.starts_with("raycast/") => pass(super::raycast::RAYCAST_BINDINGS),
+            "occlusion/depth.frag" => pass(super::occlusion::OPAQUE_DEPTH_BINDINGS),
+            f if f.starts_with("occlusion/boxes.") => pass(super::occlusion::BRICK_BOX_BINDINGS),
+            f if f.starts_with("post/") => pass(super::post::POST_BINDINGS),
+            "bench/storage.comp" => vec![
+                (0, crate::bench::STORAGE_BENCH_PARAMS),
+                (2, crate::bench::STORAGE_BENCH_BINDINGS),
+            ],
+            _ => panic!("glsl/{path}: no set layouts declared for this shader (add it here)"),
+        }
+    }
+
+    #[test]
+    fn every_shader_binding_matches_its_declaration() {
+        let mut errors = Vec::new();
+        for (path, spv) in ALL {
+            if let Err(e) = check_bindings(spv, path, &sets_of(path)) {
+                errors.push(e);
+            }
+        }
+        assert!(errors.is_empty(), "{}", errors.join("\n"));
+        assert!(ALL.len() >= 25, "only {} shaders compiled", ALL.len());
+    }
+
+    #[test]
+    fn a_misnumbered_binding_is_caught() {
+        let mut wrong = super::raycast::RAYCAST_BINDINGS.to_vec();
+        wrong.swap(2, 3);
+        let (a, b) = (wrong[2].binding, wrong[3].binding);
+        wrong[2].binding = b;
+        wrong[3].binding = a;
+        let wrong: &'static [BindingDecl] = Box::leak(wrong.into_boxed_slice());
+        let sets = [
+            (0, super::uniforms::FRAME_BINDINGS),
+            (1, VOLUME_BINDINGS),
+            (2, wrong),
+        ];
+        let e = check_bindings(crate::shaders::RAYCAST_RAYCAST_FRAG, "raycast.frag", &sets);
+        assert!(
+            e.is_err(),
+            "swapped ray start / ray length bindings not caught"
+        );
+        // A resource no layout declares.
+        let e = check_bindings(
+            crate::shaders::RAYCAST_RAYCAST_FRAG,
+            "raycast.frag",
+            &sets[..2],
+        );
+        assert!(e.is_err());
+    }
+
+    #[test]
+    fn every_uniform_block_matches_its_struct() {
+        let mut checked = 0;
+        for (path, spv) in ALL {
+            if block_members(spv, "Frame").unwrap().is_some() {
+                check_block(spv, path, "Frame", super::uniforms::FrameUniforms::MEMBERS).unwrap();
+                checked += 1;
+            }
+            if block_members(spv, "Params").unwrap().is_some() {
+                check_block(
+                    spv,
+                    path,
+                    "Params",
+                    crate::bench::StorageBenchParams::MEMBERS,
+                )
+                .unwrap();
+                checked += 1;
+            }
+        }
+        // Every pass's shaders but the full-screen vertex shader and the
+        // empty fragment shader of the occlusion boxes use the frame block.
+        assert!(checked >= 20, "only {checked} blocks found");
+    }
 }

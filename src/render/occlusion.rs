@@ -8,8 +8,8 @@
 
 use super::FrameIo;
 use crate::gpu::{
-    overwrites, uses, Access, Bind, BindingKind as BK, Buffer, Gpu, GpuResult, Graph, GraphicsDesc,
-    OcclusionQueries, Pipeline, Stages,
+    binding, optional, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, Gpu,
+    GpuResult, Graph, GraphicsDesc, OcclusionQueries, PassPipeline, SetLayout, Stages,
 };
 use crate::residency::Residency;
 use crate::shaders;
@@ -17,16 +17,28 @@ use crate::volume::Volume;
 use ash::vk;
 use glam::DVec3;
 use gpu_allocator::MemoryLocation;
+use std::sync::Arc;
 
 /// Candidate bricks per frame for occlusion culling (more: culling is
 /// skipped that frame and every brick counts as visible).
 pub const MAX_OCCLUSION_QUERIES: u32 = 8192;
 
+/// Set 2 of the opaque-depth pipeline (`glsl/occlusion/depth.frag`).
+pub const OPAQUE_DEPTH_BINDINGS: &[BindingDecl] = &[
+    binding("Samples", 0, BK::StorageBuffer),
+    // Only with meshes.
+    optional("geometry_t_image", 1, BK::StorageImage),
+];
+
+/// Set 2 of the brick-box pipeline (`glsl/occlusion/boxes.vert`).
+pub const BRICK_BOX_BINDINGS: &[BindingDecl] = &[binding("Boxes", 0, BK::StorageBuffer)];
+
 pub struct Occlusion {
-    opaque_depth: Pipeline,
+    frame_layout: Arc<SetLayout>,
+    opaque_depth: PassPipeline,
     /// The opaque depth including the meshes (frames with geometry).
-    opaque_depth_geometry: Option<Pipeline>,
-    brick_boxes: Pipeline,
+    opaque_depth_geometry: Option<PassPipeline>,
+    brick_boxes: PassPipeline,
     queries: OcclusionQueries,
     candidate_boxes: Buffer,
     /// This frame's candidates: finest-level brick index and its box.
@@ -46,24 +58,26 @@ fn depth_desc(depth_write: bool, depth_compare: vk::CompareOp) -> GraphicsDesc {
 }
 
 impl Occlusion {
-    pub fn new(gpu: &Gpu) -> GpuResult<Self> {
+    pub fn new(gpu: &Gpu, frame: &Arc<SetLayout>) -> GpuResult<Self> {
         Ok(Occlusion {
-            opaque_depth: Pipeline::graphics(
+            opaque_depth: PassPipeline::graphics(
                 gpu,
                 "occlusion_opaque_depth",
                 shaders::RAYCAST_FULLSCREEN_VERT,
                 shaders::OCCLUSION_DEPTH_FRAG,
-                &[BK::UniformBuffer, BK::StorageBuffer],
+                &[frame],
+                OPAQUE_DEPTH_BINDINGS,
                 &[],
                 &depth_desc(true, vk::CompareOp::ALWAYS),
             )?,
             opaque_depth_geometry: None,
-            brick_boxes: Pipeline::graphics(
+            brick_boxes: PassPipeline::graphics(
                 gpu,
                 "occlusion_brick_boxes",
                 shaders::OCCLUSION_BOXES_VERT,
                 shaders::OCCLUSION_BOXES_FRAG,
-                &[BK::UniformBuffer, BK::StorageBuffer],
+                &[frame],
+                BRICK_BOX_BINDINGS,
                 &[],
                 &depth_desc(false, vk::CompareOp::LESS),
             )?,
@@ -76,17 +90,19 @@ impl Occlusion {
                 MemoryLocation::CpuToGpu,
             )?,
             candidates: Vec::new(),
+            frame_layout: frame.clone(),
         })
     }
 
     pub fn ensure_geometry(&mut self, gpu: &Gpu) -> GpuResult<()> {
         if self.opaque_depth_geometry.is_none() {
-            self.opaque_depth_geometry = Some(Pipeline::graphics(
+            self.opaque_depth_geometry = Some(PassPipeline::graphics(
                 gpu,
                 "occlusion_opaque_depth (with geometry)",
                 shaders::RAYCAST_FULLSCREEN_VERT,
                 shaders::OCCLUSION_DEPTH_FRAG_GEOMETRY,
-                &[BK::UniformBuffer, BK::StorageBuffer, BK::StorageImage],
+                &[&self.frame_layout],
+                OPAQUE_DEPTH_BINDINGS,
                 &[],
                 &depth_desc(true, vk::CompareOp::ALWAYS),
             )?);
@@ -127,39 +143,46 @@ impl Occlusion {
         self.candidate_boxes.write(0, &bytes)
     }
 
-    pub fn add<'a>(&'a self, graph: &mut Graph<'a>, io: &FrameIo<'a>, geometry: bool) {
+    pub fn add<'a>(
+        &'a self,
+        graph: &mut Graph<'a>,
+        io: &FrameIo<'a>,
+        geometry: bool,
+    ) -> GpuResult<()> {
         let t = io.targets;
-        let ubo = io.uniforms;
         let mut step_uses = vec![
             overwrites(&t.depth, Access::DepthAttachment),
             uses(&t.samples, Access::StorageRead(Stages::Fragment)),
             uses(&self.candidate_boxes, Access::StorageRead(Stages::Vertex)),
         ];
+        let mut depth_binds = vec![("Samples", Bind::Buffer(&t.samples))];
         let depth = match (&self.opaque_depth_geometry, geometry) {
             (Some(dg), true) => {
                 let gt = &t.geometry.as_ref().expect("geometry targets").t;
-                dg.bind_resources(&[Bind::Buffer(ubo), Bind::Buffer(&t.samples), Bind::Image(gt)]);
+                depth_binds.push(("geometry_t_image", Bind::Image(gt)));
                 step_uses.push(uses(gt, Access::StorageRead(Stages::Fragment)));
                 dg
             }
             (None, true) => panic!("occlusion with geometry before ensure_geometry"),
-            _ => {
-                self.opaque_depth
-                    .bind_resources(&[Bind::Buffer(ubo), Bind::Buffer(&t.samples)]);
-                &self.opaque_depth
-            }
+            _ => &self.opaque_depth,
         };
-        self.brick_boxes
-            .bind_resources(&[Bind::Buffer(ubo), Bind::Buffer(&self.candidate_boxes)]);
+        let depth_set = depth.set.get(&depth_binds)?;
+        let boxes_set = self
+            .brick_boxes
+            .set
+            .get(&[("Boxes", Bind::Buffer(&self.candidate_boxes))])?;
+        let frame_set = io.frame_set;
         let gpu = io.gpu;
         let (w, h) = (t.width, t.height);
         let n = self.candidates.len() as u32;
         graph.pass("occlusion").step(&step_uses, move |cmd| {
             self.queries.reset(cmd);
             gpu.begin_rendering(cmd, w, h, &[], Some((&t.depth, 1.0)));
-            depth.bind(cmd);
+            depth.pipeline.bind(cmd, &[frame_set, &depth_set]);
             gpu.draw(cmd, 3, 1, 0);
-            self.brick_boxes.bind(cmd);
+            self.brick_boxes
+                .pipeline
+                .bind(cmd, &[frame_set, &boxes_set]);
             for k in 0..n {
                 self.queries.begin(cmd, k);
                 gpu.draw(cmd, 36, 1, k);
@@ -167,6 +190,7 @@ impl Occlusion {
             }
             gpu.end_rendering(cmd);
         });
+        Ok(())
     }
 
     /// After the frame: which finest bricks are visible (every brick not a

@@ -6,42 +6,51 @@
 
 use super::FrameIo;
 use crate::gpu::{
-    overwrites, uses, Access, Bind, BindingKind as BK, Gpu, GpuResult, Graph, Pipeline, Stages,
+    binding, optional, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Gpu,
+    GpuResult, Graph, PassPipeline, SetLayout, Stages,
 };
 use crate::shaders;
+use std::sync::Arc;
+
+/// Set 2 of the tone-map pipelines (`glsl/post/tonemap.comp`).
+pub const POST_BINDINGS: &[BindingDecl] = &[
+    binding("compositing_buffer", 0, BK::StorageImage),
+    binding("output_image", 1, BK::StorageImage),
+    // Only with meshes.
+    optional("geometry_color_image", 2, BK::StorageImage),
+];
 
 pub struct Post {
-    tonemap: Pipeline,
+    frame_layout: Arc<SetLayout>,
+    tonemap: PassPipeline,
     /// Blend over the geometry, then tone map (frames with meshes).
-    blend_tonemap: Option<Pipeline>,
+    blend_tonemap: Option<PassPipeline>,
 }
 
 impl Post {
-    pub fn new(gpu: &Gpu) -> GpuResult<Self> {
+    pub fn new(gpu: &Gpu, frame: &Arc<SetLayout>) -> GpuResult<Self> {
         Ok(Post {
-            tonemap: Pipeline::compute(
+            tonemap: PassPipeline::compute(
                 gpu,
                 "tonemap",
                 shaders::POST_TONEMAP_COMP,
-                &[BK::UniformBuffer, BK::StorageImage, BK::StorageImage],
+                &[frame],
+                POST_BINDINGS,
                 &[],
             )?,
             blend_tonemap: None,
+            frame_layout: frame.clone(),
         })
     }
 
     pub fn ensure_geometry(&mut self, gpu: &Gpu) -> GpuResult<()> {
         if self.blend_tonemap.is_none() {
-            self.blend_tonemap = Some(Pipeline::compute(
+            self.blend_tonemap = Some(PassPipeline::compute(
                 gpu,
                 "blend + tonemap",
                 shaders::POST_TONEMAP_COMP_GEOMETRY,
-                &[
-                    BK::UniformBuffer,
-                    BK::StorageImage,
-                    BK::StorageImage,
-                    BK::StorageImage,
-                ],
+                &[&self.frame_layout],
+                POST_BINDINGS,
                 &[],
             )?);
         }
@@ -57,42 +66,44 @@ impl Post {
         }
     }
 
-    pub fn add<'a>(&'a self, graph: &mut Graph<'a>, io: &FrameIo<'a>, geometry: bool) {
+    pub fn add<'a>(
+        &'a self,
+        graph: &mut Graph<'a>,
+        io: &FrameIo<'a>,
+        geometry: bool,
+    ) -> GpuResult<()> {
         let t = io.targets;
-        let ubo = io.uniforms;
         let c = Stages::Compute;
         let mut step_uses = vec![overwrites(&t.output, Access::StorageWrite(c))];
+        let mut binds = vec![
+            ("compositing_buffer", Bind::Image(&t.compositing)),
+            ("output_image", Bind::Image(&t.output)),
+        ];
         let pipeline = if geometry {
             let p = self
                 .blend_tonemap
                 .as_ref()
                 .expect("blend before Post::ensure_geometry");
             let gt = t.geometry.as_ref().expect("geometry targets");
-            p.bind_resources(&[
-                Bind::Buffer(ubo),
-                Bind::Image(&t.compositing),
-                Bind::Image(&t.output),
-                Bind::Image(&gt.color),
-            ]);
+            binds.push(("geometry_color_image", Bind::Image(&gt.color)));
             step_uses.push(uses(&t.compositing, Access::StorageWrite(c)));
             step_uses.push(uses(&gt.color, Access::StorageRead(c)));
             p
         } else {
-            self.tonemap.bind_resources(&[
-                Bind::Buffer(ubo),
-                Bind::Image(&t.compositing),
-                Bind::Image(&t.output),
-            ]);
             step_uses.push(uses(&t.compositing, Access::StorageRead(c)));
             &self.tonemap
         };
+        let set = pipeline.set.get(&binds)?;
+        let pipeline = &pipeline.pipeline;
+        let frame_set = io.frame_set;
         let gpu = io.gpu;
         let (w, h) = (t.width, t.height);
         graph
             .pass(Post::name(geometry))
             .step(&step_uses, move |cmd| {
-                pipeline.bind(cmd);
+                pipeline.bind(cmd, &[frame_set, &set]);
                 gpu.dispatch_8x8(cmd, w, h);
             });
+        Ok(())
     }
 }

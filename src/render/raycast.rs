@@ -11,14 +11,14 @@
 use super::tables::TfTables;
 use super::FrameIo;
 use crate::gpu::{
-    overwrites, uses, Access, Bind, BindingKind as BK, Buffer, Gpu, GpuResult, Graph, GraphicsDesc,
-    Pipeline, Spec, Stages,
+    binding, optional, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Gpu,
+    GpuResult, Graph, GraphicsDesc, PassPipeline, SetLayout, Spec, Stages,
 };
 use crate::model::{BlendMode, RaycastStage};
 use crate::shaders;
 use ash::vk;
-use gpu_allocator::MemoryLocation;
 use std::collections::HashMap;
+use std::sync::Arc;
 
 /// What selects a ray-caster pipeline.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -34,25 +34,39 @@ pub struct RaycastKey {
     pub jitter: bool,
 }
 
+/// Set 2 of the ray caster (`glsl/include/tf.glsl`, `glsl/include/raycast.glsl`,
+/// `glsl/raycast/`); the volume is set 1 (`residency::VOLUME_BINDINGS`).
+pub const RAYCAST_BINDINGS: &[BindingDecl] = &[
+    binding("TfTable", 0, BK::StorageBuffer),
+    // Only with pre-integration.
+    optional("PreTable", 1, BK::StorageBuffer),
+    binding("ray_start_image", 2, BK::StorageImage),
+    binding("ray_length_image", 3, BK::StorageImage),
+    binding("Samples", 4, BK::StorageBuffer),
+    // Only for the compute stage (the fragment stage writes it as its
+    // colour attachment).
+    optional("compositing_buffer", 5, BK::StorageImage),
+];
+
 pub struct Raycast {
     dtype_code: u32,
-    pipelines: HashMap<RaycastKey, Pipeline>,
-    /// Bound where a variant declares a binding it does not read.
-    unused_binding: Buffer,
+    pipelines: HashMap<RaycastKey, PassPipeline>,
+    frame_layout: Arc<SetLayout>,
+    /// Set 1 without and with the gradient pool.
+    volume_layouts: [Arc<SetLayout>; 2],
 }
 
 impl Raycast {
-    pub fn new(gpu: &Gpu, dtype_code: u32) -> GpuResult<Self> {
+    pub fn new(
+        dtype_code: u32,
+        frame: &Arc<SetLayout>,
+        volume: [&Arc<SetLayout>; 2],
+    ) -> GpuResult<Self> {
         Ok(Raycast {
             dtype_code,
             pipelines: HashMap::new(),
-            unused_binding: Buffer::new(
-                gpu,
-                "unused_binding",
-                16,
-                vk::BufferUsageFlags::STORAGE_BUFFER,
-                MemoryLocation::GpuOnly,
-            )?,
+            frame_layout: frame.clone(),
+            volume_layouts: volume.map(|l| l.clone()),
         })
     }
 
@@ -72,10 +86,8 @@ impl Raycast {
                 },
             ),
             (2, key.shading as u32),
-            (3, key.preint as u32),
             (4, key.jitter as u32),
             (5, key.feedback as u32),
-            (6, key.grad_pool as u32),
         ];
         let name = format!(
             "raycast ({:?}, {:?}{}{}{}{})",
@@ -86,32 +98,35 @@ impl Raycast {
             if key.preint { ", pre-integrated" } else { "" },
             if key.jitter { ", jittered" } else { "" }
         );
-        let mut kinds = vec![
-            BK::UniformBuffer,
-            BK::StorageBuffer,
-            BK::StorageBuffer,
-            BK::StorageBuffer,
-            BK::StorageImage,
-            BK::StorageImage,
-            BK::StorageBuffer,
-            BK::StorageBuffer,
-            BK::StorageBuffer,
-            BK::StorageBuffer,
-            BK::StorageBuffer,
+        let shared = [
+            &self.frame_layout,
+            &self.volume_layouts[key.grad_pool as usize],
         ];
+        use shaders::*;
         let p = match key.stage {
             RaycastStage::Compute => {
-                kinds.extend([BK::StorageImage, BK::StorageBuffer, BK::StorageBuffer]);
-                Pipeline::compute(gpu, &name, shaders::RAYCAST_RAYCAST_COMP, &kinds, &spec)?
+                let cs = match (key.grad_pool, key.preint) {
+                    (false, false) => RAYCAST_RAYCAST_COMP,
+                    (true, false) => RAYCAST_RAYCAST_COMP_GRAD_POOL,
+                    (false, true) => RAYCAST_RAYCAST_COMP_PREINT,
+                    (true, true) => RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT,
+                };
+                PassPipeline::compute(gpu, &name, cs, &shared, RAYCAST_BINDINGS, &spec)?
             }
             RaycastStage::Fragment => {
-                kinds.extend([BK::StorageBuffer, BK::StorageBuffer]);
-                Pipeline::graphics(
+                let fs = match (key.grad_pool, key.preint) {
+                    (false, false) => RAYCAST_RAYCAST_FRAG,
+                    (true, false) => RAYCAST_RAYCAST_FRAG_GRAD_POOL,
+                    (false, true) => RAYCAST_RAYCAST_FRAG_PREINT,
+                    (true, true) => RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT,
+                };
+                PassPipeline::graphics(
                     gpu,
                     &name,
-                    shaders::RAYCAST_FULLSCREEN_VERT,
-                    shaders::RAYCAST_RAYCAST_FRAG,
-                    &kinds,
+                    RAYCAST_FULLSCREEN_VERT,
+                    fs,
+                    &shared,
+                    RAYCAST_BINDINGS,
                     &spec,
                     &GraphicsDesc {
                         cull: vk::CullModeFlags::NONE,
@@ -136,41 +151,32 @@ impl Raycast {
         io: &FrameIo<'a>,
         key: RaycastKey,
         tables: &'a TfTables,
-    ) {
+    ) -> GpuResult<()> {
         let pipeline = self
             .pipelines
             .get(&key)
             .expect("ray-caster pipeline used before Raycast::ensure");
         let t = io.targets;
         let r = io.residency;
-        let unused = &self.unused_binding;
-        let pre = if key.preint {
-            tables.preint().expect("pre-integration table")
-        } else {
-            unused
-        };
         let tf = tables.tf().expect("TF table");
-        let gradient_pool = r.gradient_pool.as_ref().unwrap_or(unused);
-        let gradient_scale = r.gradient_scale.as_ref().unwrap_or(unused);
+        let pre = key
+            .preint
+            .then(|| tables.preint().expect("pre-integration table"));
         let mut binds = vec![
-            Bind::Buffer(io.uniforms),
-            Bind::Buffer(&r.pool),
-            Bind::Buffer(tf),
-            Bind::Buffer(pre),
-            Bind::Image(&t.ray_start),
-            Bind::Image(&t.ray_length),
-            Bind::Buffer(&r.index),
-            Bind::Buffer(&r.index_values),
-            Bind::Buffer(&r.skip_grid),
-            Bind::Buffer(gradient_pool),
-            Bind::Buffer(gradient_scale),
+            ("TfTable", Bind::Buffer(tf)),
+            ("ray_start_image", Bind::Image(&t.ray_start)),
+            ("ray_length_image", Bind::Image(&t.ray_length)),
+            ("Samples", Bind::Buffer(&t.samples)),
         ];
-        if key.stage == RaycastStage::Compute {
-            binds.push(Bind::Image(&t.compositing));
+        if let Some(pre) = pre {
+            binds.push(("PreTable", Bind::Buffer(pre)));
         }
-        binds.push(Bind::Buffer(&t.samples));
-        binds.push(Bind::Buffer(&r.feedback));
-        pipeline.bind_resources(&binds);
+        if key.stage == RaycastStage::Compute {
+            binds.push(("compositing_buffer", Bind::Image(&t.compositing)));
+        }
+        let set = pipeline.set.get(&binds)?;
+        let (frame_set, volume_set) = (io.frame_set, r.volume_set());
+        let pipeline = &pipeline.pipeline;
 
         let gpu = io.gpu;
         let (w, h) = (t.width, t.height);
@@ -189,12 +195,12 @@ impl Raycast {
             uses(&r.index_values, Access::StorageRead(stages)),
             uses(&r.skip_grid, Access::StorageRead(stages)),
         ];
-        if key.preint {
+        if let Some(pre) = pre {
             cast_uses.push(uses(pre, Access::StorageRead(stages)));
         }
-        if key.grad_pool {
-            cast_uses.push(uses(gradient_pool, Access::StorageRead(stages)));
-            cast_uses.push(uses(gradient_scale, Access::StorageRead(stages)));
+        if let (true, Some(g), Some(s)) = (key.grad_pool, &r.gradient_pool, &r.gradient_scale) {
+            cast_uses.push(uses(g, Access::StorageRead(stages)));
+            cast_uses.push(uses(s, Access::StorageRead(stages)));
         }
         let pass = graph.pass("ray cast");
         if key.feedback {
@@ -205,17 +211,21 @@ impl Raycast {
             });
             cast_uses.push(uses(fb, Access::StorageWrite(stages)));
         }
-        pass.step(&cast_uses, move |cmd| match key.stage {
-            RaycastStage::Compute => {
-                pipeline.bind(cmd);
-                gpu.dispatch_8x8(cmd, w, h);
-            }
-            RaycastStage::Fragment => {
-                gpu.begin_rendering(cmd, w, h, &[(&t.compositing, None)], None);
-                pipeline.bind(cmd);
-                gpu.draw(cmd, 3, 1, 0);
-                gpu.end_rendering(cmd);
+        pass.step(&cast_uses, move |cmd| {
+            let sets = [frame_set, volume_set, &*set];
+            match key.stage {
+                RaycastStage::Compute => {
+                    pipeline.bind(cmd, &sets);
+                    gpu.dispatch_8x8(cmd, w, h);
+                }
+                RaycastStage::Fragment => {
+                    gpu.begin_rendering(cmd, w, h, &[(&t.compositing, None)], None);
+                    pipeline.bind(cmd, &sets);
+                    gpu.draw(cmd, 3, 1, 0);
+                    gpu.end_rendering(cmd);
+                }
             }
         });
+        Ok(())
     }
 }

@@ -18,28 +18,38 @@
 
 use super::{f32_bytes, FrameIo};
 use crate::gpu::{
-    overwrites, uses, Access, Bind, BindingKind as BK, Buffer, Gpu, GpuResult, Graph, GraphicsDesc,
-    Pipeline, Stages,
+    binding, optional, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, Gpu,
+    GpuResult, Graph, GraphicsDesc, PassPipeline, SetLayout, Stages,
 };
 use crate::model::{Camera, RenderSettings};
 use crate::residency::Residency;
 use crate::shaders;
 use ash::vk;
 use gpu_allocator::MemoryLocation;
+use std::sync::Arc;
 
 /// Ray-length pipelines whose rays stop at the geometry's ray parameter.
 struct CutAtGeometry {
-    exact: Pipeline,
-    raster: Pipeline,
+    exact: PassPipeline,
+    raster: PassPipeline,
 }
+
+/// Set 2 of every ray-setup pipeline (`glsl/raysetup/`).
+pub const RAYSETUP_BINDINGS: &[BindingDecl] = &[
+    binding("Boxes", 0, BK::StorageBuffer),
+    // Read by the ray-length passes.
+    binding("ray_start_image", 1, BK::StorageImage),
+    // Only where rays stop at the geometry.
+    optional("geometry_t_image", 2, BK::StorageImage),
+];
 
 pub struct RaySetup {
     /// Nearest back faces, depth only (exact depth).
-    back_faces: Pipeline,
-    front_faces_exact: Pipeline,
-    front_faces_raster: Pipeline,
-    length_exact: Pipeline,
-    length_raster: Pipeline,
+    back_faces: PassPipeline,
+    front_faces_exact: PassPipeline,
+    front_faces_raster: PassPipeline,
+    length_exact: PassPipeline,
+    length_raster: PassPipeline,
     /// Only for frames with meshes.
     cut_at_geometry: Option<CutAtGeometry>,
     /// The active bricks' boxes (merged runs), as residency last built them.
@@ -70,32 +80,35 @@ fn length_desc() -> GraphicsDesc {
     }
 }
 
-fn length_pipeline(gpu: &Gpu, name: &str, frag: &[u8], geometry: bool) -> GpuResult<Pipeline> {
-    let mut kinds = vec![BK::UniformBuffer, BK::StorageBuffer, BK::StorageImage];
-    if geometry {
-        kinds.push(BK::StorageImage);
-    }
-    Pipeline::graphics(
+fn length_pipeline(
+    gpu: &Gpu,
+    name: &str,
+    frag: &[u8],
+    frame: &Arc<SetLayout>,
+) -> GpuResult<PassPipeline> {
+    PassPipeline::graphics(
         gpu,
         name,
         shaders::RAYSETUP_BOX_VERT,
         frag,
-        &kinds,
+        &[frame],
+        RAYSETUP_BINDINGS,
         &[],
         &length_desc(),
     )
 }
 
 impl RaySetup {
-    pub fn new(gpu: &Gpu) -> GpuResult<Self> {
+    pub fn new(gpu: &Gpu, frame: &Arc<SetLayout>) -> GpuResult<Self> {
         let rgba = vk::Format::R32G32B32A32_SFLOAT;
         let d32 = Some(vk::Format::D32_SFLOAT);
-        let back_faces = Pipeline::graphics(
+        let back_faces = PassPipeline::graphics(
             gpu,
             "raysetup_nearest_back_faces",
             shaders::RAYSETUP_BOX_VERT,
             shaders::RAYSETUP_START_FRAG,
-            &[BK::UniformBuffer, BK::StorageBuffer],
+            &[frame],
+            RAYSETUP_BINDINGS,
             &[(10, 1)],
             &GraphicsDesc {
                 cull: vk::CullModeFlags::FRONT,
@@ -117,12 +130,13 @@ impl RaySetup {
             depth_format: d32,
         };
         let front = |name: &str, frag: &[u8]| {
-            Pipeline::graphics(
+            PassPipeline::graphics(
                 gpu,
                 name,
                 shaders::RAYSETUP_BOX_VERT,
                 frag,
-                &[BK::UniformBuffer, BK::StorageBuffer],
+                &[frame],
+                RAYSETUP_BINDINGS,
                 &[],
                 &front_desc,
             )
@@ -138,13 +152,13 @@ impl RaySetup {
                 gpu,
                 "raysetup_ray_length",
                 shaders::RAYSETUP_LENGTH_FRAG,
-                false,
+                frame,
             )?,
             length_raster: length_pipeline(
                 gpu,
                 "raysetup_ray_length (rasterized depth)",
                 shaders::RAYSETUP_LENGTH_FRAG_RASTER_DEPTH,
-                false,
+                frame,
             )?,
             cut_at_geometry: None,
             proxy_boxes: Buffer::new(
@@ -160,20 +174,20 @@ impl RaySetup {
     }
 
     /// Creates the ray-length pipelines that cut rays at the geometry.
-    pub fn ensure_geometry(&mut self, gpu: &Gpu) -> GpuResult<()> {
+    pub fn ensure_geometry(&mut self, gpu: &Gpu, frame: &Arc<SetLayout>) -> GpuResult<()> {
         if self.cut_at_geometry.is_none() {
             self.cut_at_geometry = Some(CutAtGeometry {
                 exact: length_pipeline(
                     gpu,
                     "raysetup_ray_length (cut at the geometry)",
                     shaders::RAYSETUP_LENGTH_FRAG_GEOMETRY,
-                    true,
+                    frame,
                 )?,
                 raster: length_pipeline(
                     gpu,
                     "raysetup_ray_length (cut at the geometry, rasterized depth)",
                     shaders::RAYSETUP_LENGTH_FRAG_GEOMETRY_RASTER_DEPTH,
-                    true,
+                    frame,
                 )?,
             });
         }
@@ -213,9 +227,13 @@ impl RaySetup {
             .any(|b| (0..3).all(|a| e[a] >= b[a] as f64 - r && e[a] <= b[4 + a] as f64 + r))
     }
 
-    pub fn add<'a>(&'a self, graph: &mut Graph<'a>, io: &FrameIo<'a>, mode: RaySetupMode) {
+    pub fn add<'a>(
+        &'a self,
+        graph: &mut Graph<'a>,
+        io: &FrameIo<'a>,
+        mode: RaySetupMode,
+    ) -> GpuResult<()> {
         let t = io.targets;
-        let ubo = io.uniforms;
         let (front, length) = match (mode.near_plane_cuts, &self.cut_at_geometry, mode.geometry) {
             (true, Some(g), true) => (&self.front_faces_exact, &g.exact),
             (false, Some(g), true) => (&self.front_faces_raster, &g.raster),
@@ -224,30 +242,24 @@ impl RaySetup {
             (_, None, true) => panic!("ray setup with geometry before ensure_geometry"),
         };
         let boxes = &self.proxy_boxes;
-        self.back_faces
-            .bind_resources(&[Bind::Buffer(ubo), Bind::Buffer(boxes)]);
-        front.bind_resources(&[Bind::Buffer(ubo), Bind::Buffer(boxes)]);
-        let geometry_t = if mode.geometry {
-            let gt = &t.geometry.as_ref().expect("geometry targets").t;
-            length.bind_resources(&[
-                Bind::Buffer(ubo),
-                Bind::Buffer(boxes),
-                Bind::Image(&t.ray_start),
-                Bind::Image(gt),
-            ]);
-            Some(gt)
-        } else {
-            length.bind_resources(&[
-                Bind::Buffer(ubo),
-                Bind::Buffer(boxes),
-                Bind::Image(&t.ray_start),
-            ]);
-            None
-        };
+        let geometry_t = mode
+            .geometry
+            .then(|| &t.geometry.as_ref().expect("geometry targets").t);
+        let mut binds = vec![
+            ("Boxes", Bind::Buffer(boxes)),
+            ("ray_start_image", Bind::Image(&t.ray_start)),
+        ];
+        if let Some(gt) = geometry_t {
+            binds.push(("geometry_t_image", Bind::Image(gt)));
+        }
+        let front_set = front.set.get(&binds)?;
+        let length_set = length.set.get(&binds)?;
+        let back = mode.near_plane_cuts.then_some(&self.back_faces);
+        let back_set = back.map(|b| b.set.get(&binds)).transpose()?;
+        let frame_set = io.frame_set;
         let gpu = io.gpu;
         let (w, h, n) = (t.width, t.height, self.box_count);
         let eye = io.eye;
-        let back = mode.near_plane_cuts.then_some(&self.back_faces);
         let mut length_uses = vec![
             overwrites(&t.ray_length, Access::ColorAttachment),
             overwrites(&t.depth, Access::DepthAttachment),
@@ -275,11 +287,11 @@ impl RaySetup {
                         &[(&t.ray_start, Some([eye[0], eye[1], eye[2], 1.0]))],
                         Some((&t.depth, 1.0)),
                     );
-                    if let Some(back) = back {
-                        back.bind(cmd);
+                    if let (Some(back), Some(set)) = (back, &back_set) {
+                        back.pipeline.bind(cmd, &[frame_set, set]);
                         gpu.draw(cmd, 36, n, 0);
                     }
-                    front.bind(cmd);
+                    front.pipeline.bind(cmd, &[frame_set, &front_set]);
                     gpu.draw(cmd, 36, n, 0);
                     gpu.end_rendering(cmd);
                 },
@@ -293,10 +305,11 @@ impl RaySetup {
                     &[(&t.ray_length, Some([0.0; 4]))],
                     Some((&t.depth, 0.0)),
                 );
-                length.bind(cmd);
+                length.pipeline.bind(cmd, &[frame_set, &length_set]);
                 gpu.draw(cmd, 36, n, 0);
                 gpu.end_rendering(cmd);
             });
+        Ok(())
     }
 
     pub fn memory(&self) -> Vec<(String, u64)> {

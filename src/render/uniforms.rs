@@ -6,9 +6,13 @@
 //! shader that uses the block and fails on any difference.
 
 use super::Frame;
+use crate::gpu::{binding, BindingDecl, BindingKind};
 use crate::model::{gradient_eps, light_direction, min_spacing, ClipState, MAX_CLIP_PLANES};
 use crate::residency::Residency;
 use glam::{DVec3, IVec4, Mat4, UVec4, Vec4};
+
+/// Set 0, the frame (owned by the renderer).
+pub const FRAME_BINDINGS: &[BindingDecl] = &[binding("Frame", 0, BindingKind::UniformBuffer)];
 
 crate::gpu_block! {
     /// Per-frame parameters shared by every pass (std140).
@@ -168,31 +172,8 @@ mod tests {
     use crate::gpu::reflect::check_block;
     use crate::shaders;
 
-    /// Every shader that includes frame.glsl, by name.
-    const USERS: &[(&str, &[u8])] = &[
-        ("raycast/raycast.frag", shaders::RAYCAST_RAYCAST_FRAG),
-        ("raycast/raycast.comp", shaders::RAYCAST_RAYCAST_COMP),
-        ("raysetup/box.vert", shaders::RAYSETUP_BOX_VERT),
-        ("raysetup/start.frag", shaders::RAYSETUP_START_FRAG),
-        (
-            "raysetup/length.frag",
-            shaders::RAYSETUP_LENGTH_FRAG_GEOMETRY,
-        ),
-        ("geometry/mesh.vert", shaders::GEOMETRY_MESH_VERT),
-        ("geometry/mesh.frag", shaders::GEOMETRY_MESH_FRAG),
-        ("occlusion/boxes.vert", shaders::OCCLUSION_BOXES_VERT),
-        (
-            "occlusion/depth.frag",
-            shaders::OCCLUSION_DEPTH_FRAG_GEOMETRY,
-        ),
-        ("post/tonemap.comp", shaders::POST_TONEMAP_COMP_GEOMETRY),
-    ];
-
     #[test]
-    fn frame_block_matches_the_spirv() {
-        for (name, spv) in USERS {
-            check_block(spv, name, "Frame", FrameUniforms::MEMBERS).unwrap();
-        }
+    fn frame_block_size() {
         assert_eq!(std::mem::size_of::<FrameUniforms>(), 148 * 4);
     }
 

@@ -15,7 +15,10 @@
 //! bounded by maxStorageBufferRange (128 MiB on lavapipe) as well as by the
 //! budget.
 
-use crate::gpu::{Buffer, Gpu, GpuError, GpuResult};
+use crate::gpu::{
+    binding, optional, Bind, BindingDecl, BindingKind as BK, Buffer, DescriptorSet, Gpu, GpuError,
+    GpuResult, SetLayout, SET_VOLUME,
+};
 use crate::model::{BlendMode, ClipState, ValueMap};
 use crate::tf::TransferFunction;
 use crate::volume::brick::{BrickLayout, BrickSource, Pyramid};
@@ -113,6 +116,20 @@ impl FeedbackStats {
     }
 }
 
+/// Set 1, the volume, as the ray caster reads it (`glsl/include/volume.glsl`,
+/// `glsl/include/raycast.glsl`): written when residency replaces one of
+/// these buffers, not per frame.
+pub const VOLUME_BINDINGS: &[BindingDecl] = &[
+    binding("BrickPool", 0, BK::StorageBuffer),
+    binding("IndexTexture", 1, BK::StorageBuffer),
+    binding("IndexValues", 2, BK::StorageBuffer),
+    binding("SkipCells", 3, BK::StorageBuffer),
+    // Only with precomputed gradients (shading).
+    optional("GradientPool", 4, BK::StorageBuffer),
+    optional("GradientScales", 5, BK::StorageBuffer),
+    binding("BrickFeedback", 6, BK::StorageBuffer),
+];
+
 /// Brick pool + index texture for one volume.
 pub struct Residency {
     gpu: Gpu,
@@ -160,6 +177,10 @@ pub struct Residency {
     pub generation: u64,
     /// Bricks evicted from the pool to make room.
     pub evictions: u64,
+    /// Set 1's layout without and with the gradient pool.
+    volume_layouts: [std::sync::Arc<SetLayout>; 2],
+    /// Set 1 and the buffers it was written with.
+    volume_set: Option<(DescriptorSet, Vec<u64>)>,
 }
 
 /// Picks the brick edge: 32, or the volume's largest dimension rounded up
@@ -251,6 +272,20 @@ impl Residency {
             classified_for: None,
             generation: 0,
             evictions: 0,
+            volume_layouts: [
+                SetLayout::new(
+                    gpu,
+                    "volume",
+                    SET_VOLUME,
+                    &VOLUME_BINDINGS
+                        .iter()
+                        .filter(|d| !d.optional)
+                        .copied()
+                        .collect::<Vec<_>>(),
+                )?,
+                SetLayout::new(gpu, "volume (gradients)", SET_VOLUME, VOLUME_BINDINGS)?,
+            ],
+            volume_set: None,
             source,
         })
     }
@@ -326,6 +361,48 @@ impl Residency {
 
     pub fn layout(&self) -> &BrickLayout {
         self.source.layout()
+    }
+
+    /// The volume's descriptor set (set 1), made anew only when one of its
+    /// buffers was replaced (pool resized, gradients switched).
+    pub fn update_volume_set(&mut self) -> GpuResult<()> {
+        let mut binds = vec![
+            ("BrickPool", &self.pool),
+            ("IndexTexture", &self.index),
+            ("IndexValues", &self.index_values),
+            ("SkipCells", &self.skip_grid),
+            ("BrickFeedback", &self.feedback),
+        ];
+        if let (Some(g), Some(s)) = (&self.gradient_pool, &self.gradient_scale) {
+            binds.push(("GradientPool", g));
+            binds.push(("GradientScales", s));
+        }
+        let handles: Vec<u64> = binds.iter().map(|(_, b)| b.id).collect();
+        if self.volume_set.as_ref().map(|(_, h)| h) == Some(&handles) {
+            return Ok(());
+        }
+        // A new set rather than a rewrite: bindings left out must not keep
+        // pointing at destroyed buffers.
+        let layout = &self.volume_layouts[self.gradient_pool.is_some() as usize];
+        let set = DescriptorSet::new(&self.gpu, layout, "volume")?;
+        let writes: Vec<(&str, Bind)> = binds.iter().map(|(n, b)| (*n, Bind::Buffer(b))).collect();
+        set.write(&writes);
+        self.volume_set = Some((set, handles));
+        Ok(())
+    }
+
+    /// Set 1's layout, with or without the gradient pool.
+    pub fn volume_layout(&self, gradients: bool) -> &std::sync::Arc<SetLayout> {
+        &self.volume_layouts[gradients as usize]
+    }
+
+    /// Set 1 as last made by `update_volume_set`.
+    pub fn volume_set(&self) -> &DescriptorSet {
+        &self
+            .volume_set
+            .as_ref()
+            .expect("Residency::volume_set before update_volume_set")
+            .0
     }
 
     /// The level-`l` brick covering finest brick `i`.
