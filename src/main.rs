@@ -76,6 +76,11 @@ struct Overrides {
     /// Brick-pool budget, e.g. 256MiB, 1GiB, 64M (default 256MiB; also bounded by the device).
     #[arg(long, value_parser = parse_bytes)]
     brick_budget: Option<u64>,
+    /// Frames kept in flight, 1 or 2: with 2 the next frame is recorded and
+    /// submitted while the GPU runs the previous one (out-of-core feedback is
+    /// read a frame late); the converged image is the same.
+    #[arg(long, default_value_t = 1)]
+    frames_in_flight: usize,
 }
 
 impl Overrides {
@@ -84,6 +89,7 @@ impl Overrides {
         RendererOptions {
             brick_size: self.brick_size,
             brick_budget: self.brick_budget.unwrap_or(d.brick_budget),
+            frames_in_flight: self.frames_in_flight,
         }
     }
 }
@@ -691,9 +697,34 @@ fn run(cli: Cli) -> Result<()> {
                 // A second frame shows the steady-state time (pipelines
                 // compiled); out of core, frames go on until the working set
                 // has converged for this view.
-                let mut second = r.render(&frame)?;
-                let mut frames = 2;
-                while second.feedback.map(|f| !f.converged()).unwrap_or(false) && frames < 64 {
+                let converged = |o: &rtvg::render::FrameOutput| {
+                    o.feedback.map(|f| f.converged()).unwrap_or(true)
+                };
+                let mut frames = 1;
+                let mut second = if r.frames_in_flight() > 1 {
+                    // Frames in flight until one comes back converged; the
+                    // frames still in flight then hold the final state.
+                    let mut last = None;
+                    while frames < 64 {
+                        if let Some(out) = r.render_pipelined(&frame)? {
+                            frames += 1;
+                            let done = converged(&out);
+                            last = Some(out);
+                            if done {
+                                break;
+                            }
+                        }
+                    }
+                    for out in r.flush()? {
+                        frames += 1;
+                        last = Some(out);
+                    }
+                    last.expect("frames were rendered")
+                } else {
+                    frames += 1;
+                    r.render(&frame)?
+                };
+                while !converged(&second) && frames < 64 {
                     second = r.render(&frame)?;
                     frames += 1;
                 }

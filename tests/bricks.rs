@@ -357,6 +357,7 @@ fn budget_smaller_than_the_volume_uses_a_coarser_level() {
     let opts = RendererOptions {
         brick_size: Some(16),
         brick_budget: (10 * slot) as u64,
+        ..Default::default()
     };
     let mut r = Renderer::with_options(&gpu, &v, &opts).unwrap();
     let case = Case::new(&v, &tf, orbit(&v, 30.0, 20.0), settings(40, 40, 0.5));
@@ -398,6 +399,7 @@ fn out_of_core_converges_within_budget_to_the_reference() {
         &RendererOptions {
             brick_size: Some(16),
             brick_budget: budget,
+            ..Default::default()
         },
     )
     .unwrap();
@@ -572,6 +574,7 @@ fn virtual_1024_cubed_volume_renders_within_budget_and_converges() {
         &RendererOptions {
             brick_size: Some(32),
             brick_budget: budget,
+            ..Default::default()
         },
     )
     .unwrap();
@@ -662,6 +665,7 @@ fn occlusion_culling_finds_hidden_bricks_and_never_changes_the_converged_image()
     let opts = RendererOptions {
         brick_size: Some(8),
         brick_budget: (150 * slot) as u64,
+        ..Default::default()
     };
     let cam = orbit(&v, 35.0, 25.0);
     let mut images = Vec::new();

@@ -129,7 +129,9 @@ pub struct GpuShared {
     pub fragment_stores: bool,
     counters: Box<ValidationCounters>,
     validation: bool,
-    command_pool: Mutex<vk::CommandPool>,
+    pub(crate) command_pool: Mutex<vk::CommandPool>,
+    /// Submissions in flight and objects whose destruction waits for them.
+    pub(crate) submits: Mutex<super::frames::SubmitState>,
 }
 
 /// The GPU context: cheap to clone.
@@ -483,6 +485,7 @@ impl Gpu {
             counters,
             validation: opts.validate,
             command_pool: Mutex::new(pool),
+            submits: Default::default(),
         }));
         gpu.set_name(pool, "command_pool");
         Ok(gpu)
@@ -534,11 +537,14 @@ impl Gpu {
 
     /// Records commands with `record`, submits them, waits for completion and
     /// returns the wall time from submit to fence. `pass` names the work for
-    /// error messages (device loss, out of memory).
+    /// error messages (device loss, out of memory). Waits first for every
+    /// submission in flight (`submit_async`), so what this writes is never
+    /// read by a frame still running.
     pub fn submit<F>(&self, pass: &str, record: F) -> GpuResult<Duration>
     where
         F: FnOnce(vk::CommandBuffer),
     {
+        self.wait_all()?;
         let d = &self.device;
         unsafe {
             let pool = self.command_pool.lock().unwrap();
@@ -593,6 +599,7 @@ impl Drop for GpuShared {
     fn drop(&mut self) {
         unsafe {
             let _ = self.device.device_wait_idle();
+            self.drain_deferred();
             let pool = *self.command_pool.lock().unwrap();
             self.device.destroy_command_pool(pool, None);
             // The allocator must go before the device. Report leaks ourselves:

@@ -289,8 +289,10 @@ impl DescriptorSet {
 }
 
 impl Drop for DescriptorSet {
+    /// Deferred while work is in flight (it may still bind the set).
     fn drop(&mut self) {
-        unsafe { self.gpu.device.destroy_descriptor_pool(self.pool, None) };
+        self.gpu
+            .destroy_later(super::frames::Deferred::DescriptorPool(self.pool));
     }
 }
 

@@ -148,6 +148,25 @@ impl<'a> Graph<'a> {
         self.passes.iter().map(|p| p.name.as_str()).collect()
     }
 
+    /// Records every pass in order into one command buffer and submits it
+    /// without waiting (frames in flight); read the timestamps after
+    /// `Gpu::wait` on the ticket.
+    pub fn submit(
+        self,
+        gpu: &Gpu,
+        timestamps: &mut Timestamps,
+        frame_label: &str,
+    ) -> GpuResult<super::Ticket> {
+        timestamps.ensure(self.passes.len() as u32)?;
+        let passes = self.passes;
+        gpu.submit_async(frame_label, |cmd| {
+            timestamps.reset(cmd);
+            for p in passes {
+                record_pass(gpu, cmd, timestamps, p);
+            }
+        })
+    }
+
     /// Records and submits every pass in order (waiting for completion),
     /// with the barriers derived from the declared uses.
     pub fn run(

@@ -11,6 +11,7 @@ pub mod access;
 mod commands;
 mod context;
 pub mod descriptors;
+mod frames;
 pub mod graph;
 mod pipeline;
 pub mod reflect;
@@ -22,6 +23,7 @@ pub use descriptors::{
     binding, optional, Bind, BindingDecl, BindingKind, CachedSet, DescriptorSet, SetLayout,
     SET_FRAME, SET_PASS, SET_VOLUME,
 };
+pub use frames::Ticket;
 pub use graph::{overwrites, uses, Graph, GraphTimes, Submission, Use};
 pub use pipeline::*;
 pub use resources::*;

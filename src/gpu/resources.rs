@@ -181,10 +181,11 @@ impl Buffer {
 }
 
 impl Drop for Buffer {
+    /// Deferred while work is in flight (it may still use the buffer).
     fn drop(&mut self) {
-        unsafe { self.gpu.device.destroy_buffer(self.raw, None) };
         if let Some(a) = self.alloc.take() {
-            let _ = self.gpu.allocator.lock().unwrap().free(a);
+            self.gpu
+                .destroy_later(super::frames::Deferred::Buffer(self.raw, a));
         }
     }
 }
@@ -398,13 +399,11 @@ pub fn subresource(aspect: vk::ImageAspectFlags) -> vk::ImageSubresourceRange {
 }
 
 impl Drop for Image {
+    /// Deferred while work is in flight (it may still use the image).
     fn drop(&mut self) {
-        unsafe {
-            self.gpu.device.destroy_image_view(self.view, None);
-            self.gpu.device.destroy_image(self.raw, None);
-        }
         if let Some(a) = self.alloc.take() {
-            let _ = self.gpu.allocator.lock().unwrap().free(a);
+            self.gpu
+                .destroy_later(super::frames::Deferred::Image(self.raw, self.view, a));
         }
     }
 }

@@ -24,7 +24,7 @@ pub use occlusion::MAX_OCCLUSION_QUERIES;
 pub use targets::NO_GEOMETRY_T;
 
 use crate::gpu::{
-    Bind, Buffer, DescriptorSet, Gpu, GpuResult, Graph, SetLayout, Submission, Timestamps,
+    Bind, Buffer, DescriptorSet, Gpu, GpuResult, Graph, SetLayout, Submission, Ticket, Timestamps,
     SET_FRAME,
 };
 use crate::residency::Residency;
@@ -41,7 +41,7 @@ use readback::ReadbackMode;
 use std::sync::Arc;
 use std::time::Instant;
 use tables::TfTables;
-use targets::Targets;
+use targets::{HostTargets, Targets};
 
 /// Result of one frame.
 #[derive(Clone, Debug, Default)]
@@ -114,6 +114,10 @@ pub struct RendererOptions {
     pub brick_size: Option<usize>,
     /// Brick-pool byte budget (also bounded by the device).
     pub brick_budget: u64,
+    /// Frames `render_pipelined` keeps in flight (1 or 2): with 2 the next
+    /// frame is recorded and submitted while the GPU runs the previous one,
+    /// and out-of-core feedback is read one frame late.
+    pub frames_in_flight: usize,
 }
 
 impl Default for RendererOptions {
@@ -121,17 +125,25 @@ impl Default for RendererOptions {
         RendererOptions {
             brick_size: None,
             brick_budget: 256 << 20,
+            frames_in_flight: 1,
         }
     }
 }
+
+/// Most frames in flight.
+pub const MAX_FRAMES_IN_FLIGHT: usize = 2;
 
 /// What the passes of one frame read and write, besides their own
 /// resources.
 pub struct FrameIo<'a> {
     pub gpu: &'a Gpu,
-    /// Set 0: the frame uniforms.
+    /// Set 0: the frame uniforms of this frame's slot.
     pub frame_set: &'a DescriptorSet,
     pub targets: &'a Targets,
+    /// This frame's slot: what the host reads back after it completes.
+    pub host: &'a HostTargets,
+    /// The frame slot (0 .. frames in flight).
+    pub slot: usize,
     pub residency: &'a Residency,
     /// The camera position (f32), the ray start image's clear value.
     pub eye: [f32; 3],
@@ -144,6 +156,28 @@ pub trait ExtraPass {
     fn add<'a>(&'a self, graph: &mut Graph<'a>, io: &FrameIo<'a>);
 }
 
+/// What exists once per frame in flight on the renderer's side: the frame
+/// uniforms (written by the host before the frame) and its timestamps
+/// (read after it).
+struct FrameSlot {
+    uniforms: Buffer,
+    set: DescriptorSet,
+    timestamps: Timestamps,
+}
+
+/// A frame submitted and not yet read back.
+struct Pending {
+    ticket: Ticket,
+    slot: usize,
+    started: Instant,
+    width: u32,
+    height: u32,
+    readback: ReadbackMode,
+    culling: bool,
+    eye: glam::DVec3,
+    pass_ms: Vec<(String, f64)>,
+}
+
 /// GPU volume renderer for one volume; creates what frames need when a
 /// frame first needs it.
 pub struct Renderer {
@@ -151,9 +185,10 @@ pub struct Renderer {
     volume_dims: [usize; 3],
     volume_spacing: [f64; 3],
     pub residency: Residency,
-    frame_uniforms: Buffer,
     frame_layout: Arc<SetLayout>,
-    frame_set: DescriptorSet,
+    slots: Vec<FrameSlot>,
+    next_slot: usize,
+    pending: std::collections::VecDeque<Pending>,
     tables: TfTables,
     targets: Option<Targets>,
     raysetup: RaySetup,
@@ -164,7 +199,6 @@ pub struct Renderer {
     /// Only out of core with culling.
     occlusion: Option<Occlusion>,
     extra: Vec<Box<dyn ExtraPass>>,
-    timestamps: Timestamps,
 }
 
 impl Renderer {
@@ -183,18 +217,44 @@ impl Renderer {
                 "brick size {brick} must be a power of two in 2..=256"
             )));
         }
-        let residency = Residency::new(gpu, volume, brick, opts.brick_budget)?;
-        let frame_uniforms = Buffer::new(
-            gpu,
-            "frame_uniforms",
-            std::mem::size_of::<uniforms::FrameUniforms>() as u64,
-            vk::BufferUsageFlags::UNIFORM_BUFFER,
-            MemoryLocation::CpuToGpu,
-        )?;
+        if !(1..=MAX_FRAMES_IN_FLIGHT).contains(&opts.frames_in_flight) {
+            return Err(crate::gpu::GpuError::Limit(format!(
+                "frames in flight {} must be 1..={MAX_FRAMES_IN_FLIGHT}",
+                opts.frames_in_flight
+            )));
+        }
+        let n = opts.frames_in_flight;
+        let mut residency = Residency::new(gpu, volume, brick, opts.brick_budget)?;
+        residency.set_frames_in_flight(n)?;
         let dtype_code = residency.source.dtype().gpu_code();
         let frame_layout = SetLayout::new(gpu, "frame", SET_FRAME, uniforms::FRAME_BINDINGS)?;
-        let frame_set = DescriptorSet::new(gpu, &frame_layout, "frame")?;
-        frame_set.write(&[("Frame", Bind::Buffer(&frame_uniforms))]);
+        let slots = (0..n)
+            .map(|k| {
+                let name = |s: &str| {
+                    if n > 1 {
+                        format!("{s} (frame {k})")
+                    } else {
+                        s.to_string()
+                    }
+                };
+                let uniforms = Buffer::new(
+                    gpu,
+                    &name("frame_uniforms"),
+                    std::mem::size_of::<uniforms::FrameUniforms>() as u64,
+                    vk::BufferUsageFlags::UNIFORM_BUFFER,
+                    MemoryLocation::CpuToGpu,
+                )?;
+                let set = DescriptorSet::new(gpu, &frame_layout, &name("frame"))?;
+                set.write(&[("Frame", Bind::Buffer(&uniforms))]);
+                // Sized from the pass count by the graph.
+                let timestamps = Timestamps::new(gpu, 1)?;
+                Ok(FrameSlot {
+                    uniforms,
+                    set,
+                    timestamps,
+                })
+            })
+            .collect::<GpuResult<Vec<_>>>()?;
         let raysetup = RaySetup::new(gpu, &frame_layout)?;
         let raycast = Raycast::new(
             dtype_code,
@@ -210,9 +270,10 @@ impl Renderer {
             volume_dims: volume.dims,
             volume_spacing: volume.spacing,
             residency,
-            frame_uniforms,
             frame_layout,
-            frame_set,
+            slots,
+            next_slot: 0,
+            pending: Default::default(),
             tables: TfTables::default(),
             targets: None,
             raysetup,
@@ -221,8 +282,6 @@ impl Renderer {
             geometry: None,
             occlusion: None,
             extra: Vec::new(),
-            // Sized from the pass count by the graph.
-            timestamps: Timestamps::new(gpu, 1)?,
         })
     }
 
@@ -231,13 +290,58 @@ impl Renderer {
         self.extra.push(pass);
     }
 
-    /// Timestamp pairs the query pool holds now (grown to the pass count).
+    /// Timestamp pairs the query pools hold now (grown to the pass count).
     pub fn timestamp_capacity(&self) -> u32 {
-        self.timestamps.capacity()
+        self.slots
+            .iter()
+            .map(|s| s.timestamps.capacity())
+            .min()
+            .unwrap_or(0)
     }
 
-    /// Renders one frame and reads it back.
+    /// Frames `render_pipelined` keeps in flight.
+    pub fn frames_in_flight(&self) -> usize {
+        self.slots.len()
+    }
+
+    /// Renders one frame and reads it back (any frames still in flight
+    /// are finished first; their outputs are dropped — call `flush`
+    /// first to keep them).
     pub fn render(&mut self, f: &Frame) -> GpuResult<FrameOutput> {
+        while !self.pending.is_empty() {
+            self.finish_oldest()?;
+        }
+        self.submit(f)?;
+        self.finish_oldest()
+    }
+
+    /// Submits a frame without waiting for it. Keeps at most
+    /// `frames_in_flight` frames in flight: when that many are, the oldest
+    /// is finished first and its output returned.
+    pub fn render_pipelined(&mut self, f: &Frame) -> GpuResult<Option<FrameOutput>> {
+        let out = if self.pending.len() >= self.slots.len() {
+            Some(self.finish_oldest()?)
+        } else {
+            None
+        };
+        self.submit(f)?;
+        Ok(out)
+    }
+
+    /// Finishes every frame in flight, oldest first.
+    pub fn flush(&mut self) -> GpuResult<Vec<FrameOutput>> {
+        let mut v = Vec::new();
+        while !self.pending.is_empty() {
+            v.push(self.finish_oldest()?);
+        }
+        Ok(v)
+    }
+
+    /// Prepares what frame `f` needs (TF tables, classification, pipelines,
+    /// targets, uniforms), builds its passes and submits them. Updates of
+    /// device data outside the frame (uploads) go through `Gpu::submit`,
+    /// which first waits for the frames in flight.
+    fn submit(&mut self, f: &Frame) -> GpuResult<()> {
         assert_eq!(
             f.volume.dims, self.volume_dims,
             "Renderer::render: a different volume than the one uploaded"
@@ -246,9 +350,11 @@ impl Renderer {
             f.volume.spacing, self.volume_spacing,
             "Renderer::render: volume spacing changed"
         );
-        let t_frame = Instant::now();
+        let started = Instant::now();
         let s = f.settings;
         let gpu = self.gpu.clone();
+        let slot = self.next_slot;
+        self.next_slot = (slot + 1) % self.slots.len();
 
         // What this frame needs: the TF tables, the classification, the
         // pipelines and targets of the passes it runs.
@@ -313,10 +419,16 @@ impl Renderer {
             != Some((s.width, s.height, with_geometry))
         {
             self.targets = None;
-            self.targets = Some(Targets::new(&gpu, s.width, s.height, with_geometry)?);
+            self.targets = Some(Targets::new(
+                &gpu,
+                s.width,
+                s.height,
+                with_geometry,
+                self.slots.len(),
+            )?);
         }
         let block = uniforms::FrameUniforms::new(f, &self.residency);
-        self.frame_uniforms.write(0, block.bytes())?;
+        self.slots[slot].uniforms.write(0, block.bytes())?;
         // Occlusion culling (out of core).
         let culling = if key.feedback && s.occlusion_culling {
             Occlusion::candidates(&self.residency)
@@ -325,26 +437,32 @@ impl Renderer {
         };
         if let Some(c) = &culling {
             if self.occlusion.is_none() {
-                self.occlusion = Some(Occlusion::new(&gpu, &self.frame_layout)?);
+                self.occlusion = Some(Occlusion::new(&gpu, &self.frame_layout, self.slots.len())?);
             }
             if let Some(o) = self.occlusion.as_mut() {
                 if with_geometry {
                     o.ensure_geometry(&gpu)?;
                 }
-                o.prepare(&self.residency, f.volume, c)?;
+                o.prepare(slot, &self.residency, f.volume, c)?;
             }
         }
-
-        self.residency.update_volume_set()?;
+        self.residency.update_volume_set(slot)?;
 
         // The frame's passes.
         let Some(targets) = self.targets.as_ref() else {
             unreachable!("targets were just created")
         };
+        let FrameSlot {
+            set: frame_set,
+            timestamps,
+            ..
+        } = &mut self.slots[slot];
         let io = FrameIo {
             gpu: &gpu,
-            frame_set: &self.frame_set,
+            frame_set: &*frame_set,
             targets,
+            host: &targets.host[slot],
+            slot,
             residency: &self.residency,
             eye: f.camera.eye.to_array().map(|x| x as f32),
         };
@@ -371,34 +489,68 @@ impl Renderer {
             p.add(&mut graph, &io);
         }
         readback::add(&mut graph, &io, &readback);
-        let submission = if f.split_passes {
-            Submission::PerPass
-        } else {
-            Submission::Once
-        };
         let label = format!("frame ({})", graph.pass_names().join(", "));
-        let times = graph.run(&gpu, &mut self.timestamps, submission, &label)?;
+        let (ticket, pass_ms) = if f.split_passes {
+            // Per-pass submissions, each timed by wall clock (benchmarks).
+            let times = graph.run(&gpu, timestamps, Submission::PerPass, &label)?;
+            (Ticket::COMPLETE, times.pass_ms)
+        } else {
+            (graph.submit(&gpu, timestamps, &label)?, Vec::new())
+        };
+        self.pending.push_back(Pending {
+            ticket,
+            slot,
+            started,
+            width: s.width,
+            height: s.height,
+            readback,
+            culling: culling.is_some(),
+            eye: f.camera.eye,
+            pass_ms,
+        });
+        Ok(())
+    }
 
-        // After the frame: results, occlusion visibility, feedback.
-        let data = readback::read(&io, &readback)?;
-        let visible = match (&culling, self.occlusion.as_ref()) {
-            (Some(_), Some(o)) => Some(o.visibility(self.residency.entries.len(), f.camera.eye)?),
+    /// Waits for the oldest frame in flight and reads it back: results,
+    /// timestamps, occlusion visibility, then the out-of-core feedback
+    /// update (uploads for the next frames).
+    fn finish_oldest(&mut self) -> GpuResult<FrameOutput> {
+        let p = self
+            .pending
+            .pop_front()
+            .expect("finish_oldest with no frame in flight");
+        self.gpu.wait(p.ticket)?;
+        let slot = p.slot;
+        let Some(targets) = self.targets.as_ref() else {
+            unreachable!("a frame was submitted without targets")
+        };
+        let data = readback::read(targets, &targets.host[slot], &p.readback)?;
+        let gpu_ms = if p.pass_ms.is_empty() {
+            self.slots[slot].timestamps.read_ms()
+        } else {
+            Vec::new()
+        };
+        let visible = match (p.culling, self.occlusion.as_ref()) {
+            (true, Some(o)) => Some(o.visibility(slot, self.residency.entries.len(), p.eye)?),
             _ => None,
         };
-        let feedback = if key.feedback {
-            Some(self.residency.update_from_feedback(visible.as_deref())?)
+        let feedback = if p.readback.feedback {
+            Some(
+                self.residency
+                    .update_from_feedback(slot, visible.as_deref())?,
+            )
         } else {
             None
         };
         Ok(FrameOutput {
-            width: s.width,
-            height: s.height,
+            width: p.width,
+            height: p.height,
             hdr: data.hdr,
             ldr: data.ldr,
             samples: data.samples,
-            pass_ms: times.pass_ms,
-            gpu_ms: times.gpu_ms,
-            frame_ms: t_frame.elapsed().as_secs_f64() * 1e3,
+            pass_ms: p.pass_ms,
+            gpu_ms,
+            frame_ms: p.started.elapsed().as_secs_f64() * 1e3,
             feedback,
             geometry_t: data.geometry_t,
         })
@@ -415,7 +567,9 @@ impl Renderer {
     pub fn memory_report(&self) -> Vec<(String, u64)> {
         let mut v = self.residency.memory();
         v.extend(self.raysetup.memory());
-        v.push((self.frame_uniforms.name.clone(), self.frame_uniforms.size));
+        for slot in &self.slots {
+            v.push((slot.uniforms.name.clone(), slot.uniforms.size));
+        }
         v.extend(self.tables.memory());
         if let Some(t) = &self.targets {
             v.extend(t.memory());
@@ -427,6 +581,13 @@ impl Renderer {
             v.extend(o.memory());
         }
         v
+    }
+}
+
+impl Drop for Renderer {
+    /// Frames still in flight finish before their resources go.
+    fn drop(&mut self) {
+        let _ = self.gpu.wait_all();
     }
 }
 

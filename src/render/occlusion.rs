@@ -39,9 +39,15 @@ pub struct Occlusion {
     /// The opaque depth including the meshes (frames with geometry).
     opaque_depth_geometry: Option<PassPipeline>,
     brick_boxes: PassPipeline,
+    /// One per frame in flight.
+    slots: Vec<OcclusionSlot>,
+}
+
+/// One frame's queries: written by the host before the frame, read after.
+struct OcclusionSlot {
     queries: OcclusionQueries,
     candidate_boxes: Buffer,
-    /// This frame's candidates: finest-level brick index and its box.
+    /// The frame's candidates: finest-level brick index and its box.
     candidates: Vec<(usize, [f32; 8])>,
 }
 
@@ -58,7 +64,22 @@ fn depth_desc(depth_write: bool, depth_compare: vk::CompareOp) -> GraphicsDesc {
 }
 
 impl Occlusion {
-    pub fn new(gpu: &Gpu, frame: &Arc<SetLayout>) -> GpuResult<Self> {
+    pub fn new(gpu: &Gpu, frame: &Arc<SetLayout>, slots: usize) -> GpuResult<Self> {
+        let slots = (0..slots.max(1))
+            .map(|_| {
+                Ok(OcclusionSlot {
+                    queries: OcclusionQueries::new(gpu, MAX_OCCLUSION_QUERIES)?,
+                    candidate_boxes: Buffer::new(
+                        gpu,
+                        "occlusion_candidate_boxes",
+                        MAX_OCCLUSION_QUERIES as u64 * 32,
+                        vk::BufferUsageFlags::STORAGE_BUFFER,
+                        MemoryLocation::CpuToGpu,
+                    )?,
+                    candidates: Vec::new(),
+                })
+            })
+            .collect::<GpuResult<Vec<_>>>()?;
         Ok(Occlusion {
             opaque_depth: PassPipeline::graphics(
                 gpu,
@@ -81,15 +102,7 @@ impl Occlusion {
                 &[],
                 &depth_desc(false, vk::CompareOp::LESS),
             )?,
-            queries: OcclusionQueries::new(gpu, MAX_OCCLUSION_QUERIES)?,
-            candidate_boxes: Buffer::new(
-                gpu,
-                "occlusion_candidate_boxes",
-                MAX_OCCLUSION_QUERIES as u64 * 32,
-                vk::BufferUsageFlags::STORAGE_BUFFER,
-                MemoryLocation::CpuToGpu,
-            )?,
-            candidates: Vec::new(),
+            slots,
             frame_layout: frame.clone(),
         })
     }
@@ -123,24 +136,31 @@ impl Occlusion {
         (!c.is_empty() && c.len() <= MAX_OCCLUSION_QUERIES as usize).then_some(c)
     }
 
-    /// Writes the candidates' boxes for this frame's queries.
+    /// Frames in flight this pass has room for.
+    pub fn frames_in_flight(&self) -> usize {
+        self.slots.len()
+    }
+
+    /// Writes the candidates' boxes for the queries of frame slot `slot`.
     pub fn prepare(
         &mut self,
+        slot: usize,
         residency: &Residency,
         volume: &Volume,
         candidates: &[usize],
     ) -> GpuResult<()> {
-        self.candidates = candidates
+        let o = &mut self.slots[slot];
+        o.candidates = candidates
             .iter()
             .map(|&i| (i, residency.brick_box(volume, i)))
             .collect();
-        let bytes: Vec<u8> = self
+        let bytes: Vec<u8> = o
             .candidates
             .iter()
             .flat_map(|(_, b)| b.iter())
             .flat_map(|x| x.to_le_bytes())
             .collect();
-        self.candidate_boxes.write(0, &bytes)
+        o.candidate_boxes.write(0, &bytes)
     }
 
     pub fn add<'a>(
@@ -150,12 +170,13 @@ impl Occlusion {
         geometry: bool,
     ) -> GpuResult<()> {
         let t = io.targets;
+        let o = &self.slots[io.slot];
         let mut step_uses = vec![
             overwrites(&t.depth, Access::DepthAttachment),
-            uses(&t.samples, Access::StorageRead(Stages::Fragment)),
-            uses(&self.candidate_boxes, Access::StorageRead(Stages::Vertex)),
+            uses(&io.host.samples, Access::StorageRead(Stages::Fragment)),
+            uses(&o.candidate_boxes, Access::StorageRead(Stages::Vertex)),
         ];
-        let mut depth_binds = vec![("Samples", Bind::Buffer(&t.samples))];
+        let mut depth_binds = vec![("Samples", Bind::Buffer(&io.host.samples))];
         let depth = match (&self.opaque_depth_geometry, geometry) {
             (Some(dg), true) => {
                 let gt = &t.geometry.as_ref().expect("geometry targets").t;
@@ -170,13 +191,13 @@ impl Occlusion {
         let boxes_set = self
             .brick_boxes
             .set
-            .get(&[("Boxes", Bind::Buffer(&self.candidate_boxes))])?;
+            .get(&[("Boxes", Bind::Buffer(&o.candidate_boxes))])?;
         let frame_set = io.frame_set;
         let gpu = io.gpu;
         let (w, h) = (t.width, t.height);
-        let n = self.candidates.len() as u32;
+        let n = o.candidates.len() as u32;
         graph.pass("occlusion").step(&step_uses, move |cmd| {
-            self.queries.reset(cmd);
+            o.queries.reset(cmd);
             gpu.begin_rendering(cmd, w, h, &[], Some((&t.depth, 1.0)));
             depth.pipeline.bind(cmd, &[frame_set, &depth_set]);
             gpu.draw(cmd, 3, 1, 0);
@@ -184,9 +205,9 @@ impl Occlusion {
                 .pipeline
                 .bind(cmd, &[frame_set, &boxes_set]);
             for k in 0..n {
-                self.queries.begin(cmd, k);
+                o.queries.begin(cmd, k);
                 gpu.draw(cmd, 36, 1, k);
-                self.queries.end(cmd, k);
+                o.queries.end(cmd, k);
             }
             gpu.end_rendering(cmd);
         });
@@ -195,10 +216,11 @@ impl Occlusion {
 
     /// After the frame: which finest bricks are visible (every brick not a
     /// candidate counts as visible).
-    pub fn visibility(&self, bricks: usize, eye: DVec3) -> GpuResult<Vec<bool>> {
-        let passed = self.queries.read(self.candidates.len() as u32)?;
+    pub fn visibility(&self, slot: usize, bricks: usize, eye: DVec3) -> GpuResult<Vec<bool>> {
+        let o = &self.slots[slot];
+        let passed = o.queries.read(o.candidates.len() as u32)?;
         let mut vis = vec![true; bricks];
-        for (k, (i, bx)) in self.candidates.iter().enumerate() {
+        for (k, (i, bx)) in o.candidates.iter().enumerate() {
             let inside =
                 (0..3).all(|a| eye[a] >= bx[a] as f64 - 1e-6 && eye[a] <= bx[4 + a] as f64 + 1e-6);
             // A box holding the eye is visible whatever its faces show.
@@ -208,6 +230,9 @@ impl Occlusion {
     }
 
     pub fn memory(&self) -> Vec<(String, u64)> {
-        vec![(self.candidate_boxes.name.clone(), self.candidate_boxes.size)]
+        self.slots
+            .iter()
+            .map(|o| (o.candidate_boxes.name.clone(), o.candidate_boxes.size))
+            .collect()
     }
 }

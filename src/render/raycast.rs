@@ -166,7 +166,7 @@ impl Raycast {
             ("TfTable", Bind::Buffer(tf)),
             ("ray_start_image", Bind::Image(&t.ray_start)),
             ("ray_length_image", Bind::Image(&t.ray_length)),
-            ("Samples", Bind::Buffer(&t.samples)),
+            ("Samples", Bind::Buffer(&io.host.samples)),
         ];
         if let Some(pre) = pre {
             binds.push(("PreTable", Bind::Buffer(pre)));
@@ -175,7 +175,7 @@ impl Raycast {
             binds.push(("compositing_buffer", Bind::Image(&t.compositing)));
         }
         let set = pipeline.set.get(&binds)?;
-        let (frame_set, volume_set) = (io.frame_set, r.volume_set());
+        let (frame_set, volume_set) = (io.frame_set, r.volume_set(io.slot));
         let pipeline = &pipeline.pipeline;
 
         let gpu = io.gpu;
@@ -188,7 +188,7 @@ impl Raycast {
             uses(&t.ray_start, Access::StorageRead(stages)),
             uses(&t.ray_length, Access::StorageRead(stages)),
             overwrites(&t.compositing, compositing),
-            overwrites(&t.samples, Access::StorageWrite(stages)),
+            overwrites(&io.host.samples, Access::StorageWrite(stages)),
             uses(&r.pool, Access::StorageRead(stages)),
             uses(tf, Access::StorageRead(stages)),
             uses(&r.index, Access::StorageRead(stages)),
@@ -205,7 +205,7 @@ impl Raycast {
         let pass = graph.pass("ray cast");
         if key.feedback {
             // Clear the feedback (u32::MAX = brick not visited).
-            let fb = &r.feedback;
+            let fb = &r.feedback[io.slot];
             pass.step(&[overwrites(fb, Access::TransferDst)], move |cmd| {
                 gpu.fill_buffer(cmd, fb, u32::MAX)
             });

@@ -3,10 +3,12 @@
 //! buffers; the sample counts and (out of core) the brick feedback are
 //! made visible to the host. After the frame, `read` decodes them.
 
+use super::targets::{HostTargets, Targets};
 use super::FrameIo;
 use crate::gpu::{overwrites, uses, Access, GpuResult, Graph, Use};
 
 /// What comes back to the host.
+#[derive(Clone, Copy, Debug)]
 pub struct ReadbackMode {
     /// The HDR compositing buffer (and with meshes the geometry ray
     /// parameters); off, only the 8-bit image and the sample counts.
@@ -26,51 +28,55 @@ pub struct ReadbackData {
 
 pub fn add<'a>(graph: &mut Graph<'a>, io: &FrameIo<'a>, mode: &ReadbackMode) {
     let t = io.targets;
-    let gt = t.geometry.as_ref().filter(|_| mode.geometry && mode.hdr);
+    let h = io.host;
+    let gt = t
+        .geometry
+        .as_ref()
+        .zip(h.readback_t.as_ref())
+        .filter(|_| mode.geometry && mode.hdr);
     let mut copy_uses = vec![
         uses(&t.output, Access::TransferSrc),
-        overwrites(&t.readback_ldr, Access::TransferDst),
+        overwrites(&h.readback_ldr, Access::TransferDst),
     ];
     if mode.hdr {
         copy_uses.push(uses(&t.compositing, Access::TransferSrc));
-        copy_uses.push(overwrites(&t.readback_hdr, Access::TransferDst));
+        copy_uses.push(overwrites(&h.readback_hdr, Access::TransferDst));
     }
-    if let Some(gt) = gt {
+    if let Some((gt, rt)) = gt {
         copy_uses.push(uses(&gt.t, Access::TransferSrc));
-        copy_uses.push(overwrites(&gt.readback_t, Access::TransferDst));
+        copy_uses.push(overwrites(rt, Access::TransferDst));
     }
     let mut host: Vec<Use> = vec![
-        uses(&t.readback_ldr, Access::HostRead),
-        uses(&t.samples, Access::HostRead),
+        uses(&h.readback_ldr, Access::HostRead),
+        uses(&h.samples, Access::HostRead),
     ];
     if mode.hdr {
-        host.push(uses(&t.readback_hdr, Access::HostRead));
+        host.push(uses(&h.readback_hdr, Access::HostRead));
     }
-    if let Some(gt) = gt {
-        host.push(uses(&gt.readback_t, Access::HostRead));
+    if let Some((_, rt)) = gt {
+        host.push(uses(rt, Access::HostRead));
     }
     if mode.feedback {
-        host.push(uses(&io.residency.feedback, Access::HostRead));
+        host.push(uses(&io.residency.feedback[io.slot], Access::HostRead));
     }
     let want_hdr = mode.hdr;
     graph
         .pass("readback")
         .step(&copy_uses, move |cmd| {
             if want_hdr {
-                t.compositing.copy_to_buffer(cmd, &t.readback_hdr);
+                t.compositing.copy_to_buffer(cmd, &h.readback_hdr);
             }
-            t.output.copy_to_buffer(cmd, &t.readback_ldr);
-            if let Some(gt) = gt {
-                gt.t.copy_to_buffer(cmd, &gt.readback_t);
+            t.output.copy_to_buffer(cmd, &h.readback_ldr);
+            if let Some((gt, rt)) = gt {
+                gt.t.copy_to_buffer(cmd, rt);
             }
         })
         // Barriers only: everything the host reads after the fence.
         .step(&host, |_| {});
 }
 
-/// Decodes what the frame read back.
-pub fn read(io: &FrameIo, mode: &ReadbackMode) -> GpuResult<ReadbackData> {
-    let t = io.targets;
+/// Decodes what a completed frame read back into its slot's buffers.
+pub fn read(t: &Targets, h: &HostTargets, mode: &ReadbackMode) -> GpuResult<ReadbackData> {
     let px = t.width as usize * t.height as usize;
     let f32s = |b: &[u8]| -> Vec<f32> {
         b.chunks_exact(4)
@@ -78,24 +84,24 @@ pub fn read(io: &FrameIo, mode: &ReadbackMode) -> GpuResult<ReadbackData> {
             .collect()
     };
     let hdr = if mode.hdr {
-        f32s(t.readback_hdr.read()?)
+        f32s(h.readback_hdr.read()?)
             .chunks_exact(4)
             .map(|c| [c[0], c[1], c[2], c[3]])
             .collect()
     } else {
         Vec::new()
     };
-    let geometry_t = match t.geometry.as_ref() {
-        Some(gt) if mode.geometry && mode.hdr => Some(f32s(&gt.readback_t.read()?[..px * 4])),
+    let geometry_t = match h.readback_t.as_ref() {
+        Some(rt) if mode.geometry && mode.hdr => Some(f32s(&rt.read()?[..px * 4])),
         _ => None,
     };
-    let samples = t.samples.read()?[..px * 4]
+    let samples = h.samples.read()?[..px * 4]
         .chunks_exact(4)
         .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
         .collect();
     Ok(ReadbackData {
         hdr,
-        ldr: t.readback_ldr.read()?.to_vec(),
+        ldr: h.readback_ldr.read()?.to_vec(),
         samples,
         geometry_t,
     })

@@ -1,8 +1,11 @@
 //! The frame's images and buffers, sized by the image: ray start position
 //! and ray length images, the depth buffer shared by the rasterized
-//! passes, the HDR compositing buffer, the 8-bit output image, the
-//! per-pixel sample counts, the readback buffers and, only for scenes with
-//! meshes, the geometry colour and ray-parameter images.
+//! passes, the HDR compositing buffer, the 8-bit output image and, only
+//! for scenes with meshes, the geometry colour and ray-parameter images.
+//! What the host reads (sample counts, readback buffers) exists once per
+//! frame in flight (`HostTargets`), so a frame's results stay readable
+//! while the next frame runs; the images are shared, ordered by the
+//! barriers the frame graph derives across submissions.
 
 use crate::gpu::{Buffer, Gpu, GpuResult, Image};
 use ash::vk;
@@ -16,11 +19,10 @@ pub struct Targets {
     pub depth: Image,
     pub compositing: Image,
     pub output: Image,
-    pub samples: Buffer,
-    pub readback_hdr: Buffer,
-    pub readback_ldr: Buffer,
     /// Only for frames with meshes.
     pub geometry: Option<GeometryTargets>,
+    /// One per frame in flight.
+    pub host: Vec<HostTargets>,
 }
 
 /// The geometry pass's outputs: lit colour (alpha 1 where covered) and
@@ -28,119 +30,107 @@ pub struct Targets {
 pub struct GeometryTargets {
     pub color: Image,
     pub t: Image,
-    pub readback_t: Buffer,
+}
+
+/// What one frame in flight hands back to the host.
+pub struct HostTargets {
+    /// Per pixel: the samples taken, then the eye distance at which the
+    /// ray became opaque (occlusion culling).
+    pub samples: Buffer,
+    pub readback_hdr: Buffer,
+    pub readback_ldr: Buffer,
+    /// With meshes: the geometry ray parameters.
+    pub readback_t: Option<Buffer>,
 }
 
 /// The clear value of the geometry ray-parameter image: no surface.
 pub const NO_GEOMETRY_T: f32 = 3.4e38;
 
 impl Targets {
-    pub fn new(gpu: &Gpu, width: u32, height: u32, with_geometry: bool) -> GpuResult<Self> {
+    pub fn new(
+        gpu: &Gpu,
+        width: u32,
+        height: u32,
+        with_geometry: bool,
+        slots: usize,
+    ) -> GpuResult<Self> {
         let att_storage = vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::STORAGE;
         let px = width as u64 * height as u64;
+        let image =
+            |name: &str, format, usage| Image::new_2d(gpu, name, width, height, format, usage);
+        let rgba32 = vk::Format::R32G32B32A32_SFLOAT;
         let geometry = if with_geometry {
             Some(GeometryTargets {
-                color: Image::new_2d(
-                    gpu,
-                    "geometry_color",
-                    width,
-                    height,
-                    vk::Format::R32G32B32A32_SFLOAT,
-                    att_storage,
-                )?,
-                t: Image::new_2d(
-                    gpu,
+                color: image("geometry_color", rgba32, att_storage)?,
+                t: image(
                     "geometry_ray_parameter",
-                    width,
-                    height,
                     vk::Format::R32_SFLOAT,
                     att_storage | vk::ImageUsageFlags::TRANSFER_SRC,
-                )?,
-                readback_t: Buffer::new(
-                    gpu,
-                    "readback_geometry_ray_parameter",
-                    px * 4,
-                    vk::BufferUsageFlags::TRANSFER_DST,
-                    MemoryLocation::GpuToCpu,
                 )?,
             })
         } else {
             None
         };
+        let readback = |name: &str, bytes: u64, usage| {
+            Buffer::new(gpu, name, bytes, usage, MemoryLocation::GpuToCpu)
+        };
+        let dst = vk::BufferUsageFlags::TRANSFER_DST;
+        let host = (0..slots.max(1))
+            .map(|k| {
+                let n = |s: &str| {
+                    if slots > 1 {
+                        format!("{s} (frame {k})")
+                    } else {
+                        s.to_string()
+                    }
+                };
+                Ok(HostTargets {
+                    samples: readback(
+                        &n("samples_taken"),
+                        px * 8,
+                        vk::BufferUsageFlags::STORAGE_BUFFER,
+                    )?,
+                    readback_hdr: readback(&n("readback_hdr"), px * 16, dst)?,
+                    readback_ldr: readback(&n("readback_ldr"), px * 4, dst)?,
+                    readback_t: if with_geometry {
+                        Some(readback(
+                            &n("readback_geometry_ray_parameter"),
+                            px * 4,
+                            dst,
+                        )?)
+                    } else {
+                        None
+                    },
+                })
+            })
+            .collect::<GpuResult<Vec<_>>>()?;
         Ok(Targets {
             geometry,
             width,
             height,
-            ray_start: Image::new_2d(
-                gpu,
-                "ray_start_image",
-                width,
-                height,
-                vk::Format::R32G32B32A32_SFLOAT,
-                att_storage,
-            )?,
-            ray_length: Image::new_2d(
-                gpu,
-                "ray_length_image",
-                width,
-                height,
-                vk::Format::R32_SFLOAT,
-                att_storage,
-            )?,
-            depth: Image::new_2d(
-                gpu,
+            ray_start: image("ray_start_image", rgba32, att_storage)?,
+            ray_length: image("ray_length_image", vk::Format::R32_SFLOAT, att_storage)?,
+            depth: image(
                 "raysetup_depth",
-                width,
-                height,
                 vk::Format::D32_SFLOAT,
                 vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT,
             )?,
-            compositing: Image::new_2d(
-                gpu,
+            compositing: image(
                 "compositing_buffer",
-                width,
-                height,
-                vk::Format::R32G32B32A32_SFLOAT,
+                rgba32,
                 vk::ImageUsageFlags::STORAGE
                     | vk::ImageUsageFlags::TRANSFER_SRC
                     | vk::ImageUsageFlags::COLOR_ATTACHMENT,
             )?,
-            output: Image::new_2d(
-                gpu,
+            output: image(
                 "output_image",
-                width,
-                height,
                 vk::Format::R8G8B8A8_UNORM,
                 vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::TRANSFER_SRC,
             )?,
-            // Per pixel: the samples taken, then the eye distance at which the
-            // ray became opaque (occlusion culling).
-            samples: Buffer::new(
-                gpu,
-                "samples_taken",
-                px * 8,
-                vk::BufferUsageFlags::STORAGE_BUFFER,
-                MemoryLocation::GpuToCpu,
-            )?,
-            readback_hdr: Buffer::new(
-                gpu,
-                "readback_hdr",
-                px * 16,
-                vk::BufferUsageFlags::TRANSFER_DST,
-                MemoryLocation::GpuToCpu,
-            )?,
-            readback_ldr: Buffer::new(
-                gpu,
-                "readback_ldr",
-                px * 4,
-                vk::BufferUsageFlags::TRANSFER_DST,
-                MemoryLocation::GpuToCpu,
-            )?,
+            host,
         })
     }
-}
 
-impl Targets {
     /// Device bytes of each target, by name.
     pub fn memory(&self) -> Vec<(String, u64)> {
         let mut v = Vec::new();
@@ -160,13 +150,17 @@ impl Targets {
         ] {
             v.push(img(i));
         }
-        for b in [&self.samples, &self.readback_hdr, &self.readback_ldr] {
-            v.push((b.name.clone(), b.size));
-        }
         if let Some(g) = &self.geometry {
             v.push(img(&g.color));
             v.push(img(&g.t));
-            v.push((g.readback_t.name.clone(), g.readback_t.size));
+        }
+        for h in &self.host {
+            for b in [&h.samples, &h.readback_hdr, &h.readback_ldr]
+                .into_iter()
+                .chain(&h.readback_t)
+            {
+                v.push((b.name.clone(), b.size));
+            }
         }
         v
     }

@@ -141,8 +141,9 @@ pub struct Residency {
     /// One u32 per skipping cell: 1 where a sample can be non-transparent.
     pub skip_grid: Buffer,
     /// Desired level per finest brick, written by the ray caster
-    /// (atomicMin; u32::MAX = not visited) in out-of-core mode.
-    pub feedback: Buffer,
+    /// (atomicMin; u32::MAX = not visited) in out-of-core mode; one per
+    /// frame in flight, read when that frame completes.
+    pub feedback: Vec<Buffer>,
     pub slots: usize,
     /// Most slots the budget and the device allow.
     pub max_slots: usize,
@@ -179,8 +180,8 @@ pub struct Residency {
     pub evictions: u64,
     /// Set 1's layout without and with the gradient pool.
     volume_layouts: [std::sync::Arc<SetLayout>; 2],
-    /// Set 1 and the buffers it was written with.
-    volume_set: Option<(DescriptorSet, Vec<u64>)>,
+    /// Set 1 per frame in flight and the buffers it was written with.
+    volume_sets: Vec<Option<(DescriptorSet, Vec<u64>)>>,
 }
 
 /// Picks the brick edge: 32, or the volume's largest dimension rounded up
@@ -246,7 +247,7 @@ impl Residency {
             index: storage(gpu, "index_texture", n * 4, GpuOnly)?,
             index_values: storage(gpu, "index_constant_values", n * 4, GpuOnly)?,
             skip_grid: storage(gpu, "skip_cells", source.cell_min_max().len() * 4, GpuOnly)?,
-            feedback: storage(gpu, "brick_feedback", n * 4, GpuToCpu)?,
+            feedback: vec![storage(gpu, "brick_feedback", n * 4, GpuToCpu)?],
             gpu: gpu.clone(),
             slots: 1,
             max_slots,
@@ -285,7 +286,7 @@ impl Residency {
                 )?,
                 SetLayout::new(gpu, "volume (gradients)", SET_VOLUME, VOLUME_BINDINGS)?,
             ],
-            volume_set: None,
+            volume_sets: vec![None],
             source,
         })
     }
@@ -363,22 +364,48 @@ impl Residency {
         self.source.layout()
     }
 
-    /// The volume's descriptor set (set 1), made anew only when one of its
-    /// buffers was replaced (pool resized, gradients switched).
-    pub fn update_volume_set(&mut self) -> GpuResult<()> {
+    /// Room for `n` frames in flight: one feedback buffer and one set 1
+    /// each.
+    pub fn set_frames_in_flight(&mut self, n: usize) -> GpuResult<()> {
+        let n = n.max(1);
+        let bricks = self.source.layout().brick_count(0);
+        while self.feedback.len() < n {
+            let name = format!("brick_feedback (frame {})", self.feedback.len());
+            self.feedback.push(storage(
+                &self.gpu,
+                &name,
+                bricks * 4,
+                gpu_allocator::MemoryLocation::GpuToCpu,
+            )?);
+            self.volume_sets.push(None);
+        }
+        self.feedback.truncate(n);
+        self.volume_sets.truncate(n);
+        Ok(())
+    }
+
+    /// Frames in flight residency has room for.
+    pub fn frames_in_flight(&self) -> usize {
+        self.feedback.len()
+    }
+
+    /// The volume's descriptor set (set 1) of frame slot `slot`, made anew
+    /// only when one of its buffers was replaced (pool resized, gradients
+    /// switched).
+    pub fn update_volume_set(&mut self, slot: usize) -> GpuResult<()> {
         let mut binds = vec![
             ("BrickPool", &self.pool),
             ("IndexTexture", &self.index),
             ("IndexValues", &self.index_values),
             ("SkipCells", &self.skip_grid),
-            ("BrickFeedback", &self.feedback),
+            ("BrickFeedback", &self.feedback[slot]),
         ];
         if let (Some(g), Some(s)) = (&self.gradient_pool, &self.gradient_scale) {
             binds.push(("GradientPool", g));
             binds.push(("GradientScales", s));
         }
         let handles: Vec<u64> = binds.iter().map(|(_, b)| b.id).collect();
-        if self.volume_set.as_ref().map(|(_, h)| h) == Some(&handles) {
+        if self.volume_sets[slot].as_ref().map(|(_, h)| h) == Some(&handles) {
             return Ok(());
         }
         // A new set rather than a rewrite: bindings left out must not keep
@@ -387,7 +414,7 @@ impl Residency {
         let set = DescriptorSet::new(&self.gpu, layout, "volume")?;
         let writes: Vec<(&str, Bind)> = binds.iter().map(|(n, b)| (*n, Bind::Buffer(b))).collect();
         set.write(&writes);
-        self.volume_set = Some((set, handles));
+        self.volume_sets[slot] = Some((set, handles));
         Ok(())
     }
 
@@ -396,10 +423,9 @@ impl Residency {
         &self.volume_layouts[gradients as usize]
     }
 
-    /// Set 1 as last made by `update_volume_set`.
-    pub fn volume_set(&self) -> &DescriptorSet {
-        &self
-            .volume_set
+    /// Set 1 of frame slot `slot` as last made by `update_volume_set`.
+    pub fn volume_set(&self, slot: usize) -> &DescriptorSet {
+        &self.volume_sets[slot]
             .as_ref()
             .expect("Residency::volume_set before update_volume_set")
             .0
@@ -700,14 +726,18 @@ impl Residency {
     /// bytes), evicting the least recently used unpinned bricks that the
     /// frame did not use, and rewrites the index.
     /// `visible`: per finest brick, the occlusion queries' verdict.
-    pub fn update_from_feedback(&mut self, visible: Option<&[bool]>) -> GpuResult<FeedbackStats> {
+    /// `slot`: the frame slot whose feedback buffer holds the requests.
+    pub fn update_from_feedback(
+        &mut self,
+        slot: usize,
+        visible: Option<&[bool]>,
+    ) -> GpuResult<FeedbackStats> {
         let mut st = FeedbackStats::default();
         if !self.classification.out_of_core {
             return Ok(st);
         }
         self.frame += 1;
-        let mut fb: Vec<u32> = self
-            .feedback
+        let mut fb: Vec<u32> = self.feedback[slot]
             .read()?
             .chunks_exact(4)
             .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
@@ -917,8 +947,8 @@ impl Residency {
             (self.index.name.clone(), self.index.size),
             (self.index_values.name.clone(), self.index_values.size),
             (self.skip_grid.name.clone(), self.skip_grid.size),
-            (self.feedback.name.clone(), self.feedback.size),
         ];
+        v.extend(self.feedback.iter().map(|b| (b.name.clone(), b.size)));
         v.extend(
             self.gradient_pool
                 .iter()
