@@ -99,6 +99,17 @@ impl Gpu {
         };
     }
 
+    /// Copies regions between buffers.
+    pub fn copy_buffer(
+        &self,
+        cmd: vk::CommandBuffer,
+        src: vk::Buffer,
+        dst: vk::Buffer,
+        regions: &[vk::BufferCopy],
+    ) {
+        unsafe { self.device.cmd_copy_buffer(cmd, src, dst, regions) };
+    }
+
     /// Fills a whole buffer with a 32-bit word.
     pub fn fill_buffer(&self, cmd: vk::CommandBuffer, buf: &Buffer, word: u32) {
         unsafe {

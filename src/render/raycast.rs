@@ -198,9 +198,9 @@ impl Raycast {
         if let Some(pre) = pre {
             cast_uses.push(uses(pre, Access::StorageRead(stages)));
         }
-        if let (true, Some(g), Some(s)) = (key.grad_pool, &r.gradient_pool, &r.gradient_scale) {
-            cast_uses.push(uses(g, Access::StorageRead(stages)));
-            cast_uses.push(uses(s, Access::StorageRead(stages)));
+        if let (true, Some(g)) = (key.grad_pool, &r.gradient_pool) {
+            cast_uses.push(uses(&g.pool, Access::StorageRead(stages)));
+            cast_uses.push(uses(&g.scales, Access::StorageRead(stages)));
         }
         let pass = graph.pass("ray cast");
         if key.feedback {

@@ -130,6 +130,13 @@ pub const VOLUME_BINDINGS: &[BindingDecl] = &[
     binding("BrickFeedback", 6, BK::StorageBuffer),
 ];
 
+/// Precomputed gradients (shading): a second pool with the same slots, 8
+/// bytes per voxel (i16 x, y, z, pad), and one f32 scale per slot.
+pub struct GradientPool {
+    pub pool: Buffer,
+    pub scales: Buffer,
+}
+
 /// Brick pool + index texture for one volume.
 pub struct Residency {
     gpu: Gpu,
@@ -151,8 +158,7 @@ pub struct Residency {
     /// Precomputed gradients (shading): a second pool with the same slots,
     /// 8 bytes per voxel (i16 x, y, z, pad), and one f32 scale per slot.
     pub gradients: bool,
-    pub gradient_pool: Option<Buffer>,
-    pub gradient_scale: Option<Buffer>,
+    pub gradient_pool: Option<GradientPool>,
     pub budget: u64,
     /// Bytes uploaded at most per feedback update (out-of-core mode).
     pub upload_limit: u64,
@@ -254,7 +260,6 @@ impl Residency {
             slot_bytes,
             gradients: false,
             gradient_pool: None,
-            gradient_scale: None,
             budget,
             upload_limit: 32 << 20,
             entries: vec![ENTRY_EMPTY; n],
@@ -336,21 +341,22 @@ impl Residency {
     fn resize_pool(&mut self, slots: usize) -> GpuResult<()> {
         self.pool = Self::make_pool(&self.gpu, slots, self.slot_bytes)?;
         if self.gradients {
-            self.gradient_pool = Some(storage(
-                &self.gpu,
-                "gradient_pool",
-                slots * self.gradient_slot_bytes(),
-                gpu_allocator::MemoryLocation::GpuOnly,
-            )?);
-            self.gradient_scale = Some(storage(
-                &self.gpu,
-                "gradient_scales",
-                slots * 4,
-                gpu_allocator::MemoryLocation::CpuToGpu,
-            )?);
+            self.gradient_pool = Some(GradientPool {
+                pool: storage(
+                    &self.gpu,
+                    "gradient_pool",
+                    slots * self.gradient_slot_bytes(),
+                    gpu_allocator::MemoryLocation::GpuOnly,
+                )?,
+                scales: storage(
+                    &self.gpu,
+                    "gradient_scales",
+                    slots * 4,
+                    gpu_allocator::MemoryLocation::CpuToGpu,
+                )?,
+            });
         } else {
             self.gradient_pool = None;
-            self.gradient_scale = None;
         }
         self.slots = slots;
         self.slot_owner = vec![None; slots];
@@ -400,9 +406,9 @@ impl Residency {
             ("SkipCells", &self.skip_grid),
             ("BrickFeedback", &self.feedback[slot]),
         ];
-        if let (Some(g), Some(s)) = (&self.gradient_pool, &self.gradient_scale) {
-            binds.push(("GradientPool", g));
-            binds.push(("GradientScales", s));
+        if let Some(g) = &self.gradient_pool {
+            binds.push(("GradientPool", &g.pool));
+            binds.push(("GradientScales", &g.scales));
         }
         let handles: Vec<u64> = binds.iter().map(|(_, b)| b.id).collect();
         if self.volume_sets[slot].as_ref().map(|(_, h)| h) == Some(&handles) {
@@ -883,12 +889,12 @@ impl Residency {
                 });
             }
             let (src, dst) = (staging.raw, self.pool.raw);
-            self.gpu.submit("brick upload", |cmd| unsafe {
-                self.gpu.device.cmd_copy_buffer(cmd, src, dst, &regions);
+            self.gpu.submit("brick upload", |cmd| {
+                self.gpu.copy_buffer(cmd, src, dst, &regions)
             })?;
             let mut n = (batch.len() * self.slot_bytes) as u64;
-            if self.gradients {
-                let gb = self.gradient_slot_bytes();
+            let gb = self.gradient_slot_bytes();
+            if let Some(g) = self.gradient_pool.as_mut() {
                 let mut gstaging = Buffer::new(
                     &self.gpu,
                     "gradient_upload_staging",
@@ -901,18 +907,16 @@ impl Residency {
                     let coords = self.source.layout().brick_coords(l, b);
                     let scale = self.source.gradient_bytes(l, coords, &mut bytes);
                     gstaging.write(k * gb, &bytes)?;
-                    if let Some(sc) = self.gradient_scale.as_mut() {
-                        sc.write(s * 4, &scale.to_le_bytes())?;
-                    }
+                    g.scales.write(s * 4, &scale.to_le_bytes())?;
                     gregions.push(vk::BufferCopy {
                         src_offset: (k * gb) as u64,
                         dst_offset: (s * gb) as u64,
                         size: gb as u64,
                     });
                 }
-                let (gsrc, gdst) = (gstaging.raw, self.gradient_pool.as_ref().unwrap().raw);
-                self.gpu.submit("gradient upload", |cmd| unsafe {
-                    self.gpu.device.cmd_copy_buffer(cmd, gsrc, gdst, &gregions);
+                let (gsrc, gdst) = (gstaging.raw, g.pool.raw);
+                self.gpu.submit("gradient upload", |cmd| {
+                    self.gpu.copy_buffer(cmd, gsrc, gdst, &gregions)
                 })?;
                 n += (batch.len() * gb) as u64;
             }
@@ -949,12 +953,11 @@ impl Residency {
             (self.skip_grid.name.clone(), self.skip_grid.size),
         ];
         v.extend(self.feedback.iter().map(|b| (b.name.clone(), b.size)));
-        v.extend(
-            self.gradient_pool
-                .iter()
-                .chain(self.gradient_scale.iter())
-                .map(|b| (b.name.clone(), b.size)),
-        );
+        if let Some(g) = &self.gradient_pool {
+            for b in [&g.pool, &g.scales] {
+                v.push((b.name.clone(), b.size));
+            }
+        }
         v
     }
 }

@@ -1,0 +1,138 @@
+//! `rtvg bench`: Speed against error: step sweep with per-pass timings and error vs the CPU reference.
+
+#[allow(unused_imports)]
+use super::*;
+
+#[derive(Args)]
+pub struct BenchArgs {
+    pub scene: Option<PathBuf>,
+    /// Step sizes in voxels, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "0.25,0.5,1,2")]
+    pub steps: Vec<f64>,
+    /// Timed frames per configuration (after warm-up).
+    #[arg(long, default_value_t = 8)]
+    pub frames: usize,
+    /// Warm-up frames per configuration.
+    #[arg(long, default_value_t = 2)]
+    pub warmup: usize,
+    /// Skip the pre-integrated rows.
+    #[arg(long)]
+    pub no_preint: bool,
+    /// Reference step in voxels.
+    #[arg(long, default_value_t = 1.0 / 16.0)]
+    pub ref_step: f64,
+    /// Reference at every N-th pixel (default: about 128 x 128 reference pixels).
+    #[arg(long)]
+    pub ref_stride: Option<u32>,
+    /// Reference field: trilinear (the voxels) or analytic (generated volumes only).
+    #[arg(long, default_value = "trilinear")]
+    pub ref_field: String,
+    /// Timing only: skip the CPU reference and the error columns.
+    #[arg(long)]
+    pub no_error: bool,
+    /// Skip the plain (no empty-space skipping) comparison rows.
+    #[arg(long)]
+    pub no_plain: bool,
+    /// Write the table as CSV here.
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
+    /// Write the report as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Also write the memory report (JSON) here.
+    #[arg(long)]
+    pub mem_report: Option<PathBuf>,
+    #[command(flatten)]
+    pub over: Overrides,
+}
+
+pub fn run(gpu_args: &GpuArgs, args: BenchArgs) -> Result<()> {
+    let BenchArgs {
+        scene,
+        steps,
+        frames,
+        warmup,
+        no_preint,
+        ref_step,
+        ref_stride,
+        ref_field,
+        no_error,
+        no_plain,
+        csv,
+        json,
+        mem_report,
+        over,
+    } = args;
+    let scene = load_scene(scene.as_deref(), &over)?;
+    if steps.is_empty() || steps.iter().any(|s| !(*s >= 1e-3)) {
+        bail!("--steps must be positive numbers (voxels)");
+    }
+    let field = match ref_field.as_str() {
+        "trilinear" => FieldSource::Trilinear,
+        "analytic" => FieldSource::Analytic,
+        f => bail!("--ref-field '{f}': use trilinear or analytic"),
+    };
+    let stride =
+        ref_stride.unwrap_or((scene.settings.width.max(scene.settings.height) / 128).max(1));
+    let opts = BenchOptions {
+        steps,
+        frames: frames.max(1),
+        warmup,
+        preintegrated: !no_preint && scene.settings.blend == BlendMode::Dvr,
+        reference: ReferenceOptions {
+            step: ref_step,
+            field,
+            stride,
+            ..Default::default()
+        },
+        no_error,
+        compare_plain: !no_plain,
+        renderer: over.renderer(),
+        mem_report: mem_report.is_some(),
+        ..Default::default()
+    };
+    let gpu = gpu_from(&gpu_args)?;
+    struct Bars {
+        reference: ProgressBar,
+        configs: ProgressBar,
+    }
+    impl benchmarks::Progress for Bars {
+        fn reference_rows(&self, done: u32, total: u32) {
+            self.reference.set_length(total as u64);
+            self.reference.set_position(done as u64);
+        }
+        fn config(&self, done: usize, total: usize, label: &str) {
+            self.reference.finish_and_clear();
+            self.configs.set_length(total as u64);
+            self.configs.set_position(done as u64);
+            if !label.is_empty() {
+                self.configs.set_message(label.to_string());
+            }
+        }
+    }
+    let style =
+        ProgressStyle::with_template("{msg:24} [{bar:30}] {pos}/{len} ({elapsed})").unwrap();
+    let bars = Bars {
+        reference: ProgressBar::new(1)
+            .with_style(style.clone())
+            .with_message("CPU reference rows"),
+        configs: ProgressBar::new(1)
+            .with_style(style)
+            .with_message("configurations"),
+    };
+    let report = benchmarks::run(&gpu, &scene, &opts, &bars)?;
+    bars.configs.finish_and_clear();
+    print!("{}", report.table());
+    if let Some(p) = csv {
+        std::fs::write(&p, report.csv())
+            .with_context(|| format!("{}: cannot write CSV", p.display()))?;
+        println!("wrote {}", p.display());
+    }
+    if let Some(p) = json {
+        write_json(&p, &report)?;
+    }
+    if let (Some(p), Some(m)) = (mem_report, &report.memory) {
+        write_json(&p, m)?;
+    }
+    finish(gpu)
+}

@@ -1,0 +1,276 @@
+//! The command line: shared arguments, overrides, parsers and helpers;
+//! one file per subcommand.
+
+pub use anyhow::{bail, Context, Result};
+pub use clap::{Args, Parser, Subcommand};
+pub use indicatif::{ProgressBar, ProgressStyle};
+pub use rtvg::bench::{self as benchmarks, BenchOptions};
+pub use rtvg::gpu::{Gpu, GpuOptions};
+pub use rtvg::reference::{FieldSource, ReferenceOptions};
+pub use rtvg::render::{BlendMode, RaycastStage, Renderer, RendererOptions};
+pub use rtvg::scene::Scene;
+pub use rtvg::volume::{DType, RawSpec, Volume};
+pub use std::path::{Path, PathBuf};
+pub use std::time::Instant;
+
+pub mod bench;
+pub mod bench_storage;
+pub mod convert;
+pub mod devices;
+pub mod info;
+pub mod mem;
+pub mod reference;
+pub mod render;
+
+#[derive(Parser)]
+#[command(
+    name = "rtvg",
+    version,
+    about = "Vulkan-native real-time volume renderer"
+)]
+pub struct Cli {
+    #[command(flatten)]
+    pub gpu: GpuArgs,
+    #[command(subcommand)]
+    pub cmd: Cmd,
+}
+
+#[derive(Args, Clone)]
+pub struct GpuArgs {
+    /// Device index or name substring (see `rtvg devices`); default: a GPU, else lavapipe.
+    #[arg(long, global = true, env = "RTVG_DEVICE")]
+    pub gpu: Option<String>,
+    /// Enable the Khronos validation layer (+ synchronization validation); also RTVG_VALIDATE=1.
+    #[arg(long, global = true)]
+    pub validate: bool,
+}
+
+#[derive(Args, Clone, Default)]
+pub struct Overrides {
+    /// Image size WxH (overrides the scene's [render] width/height).
+    #[arg(long, value_parser = parse_size)]
+    pub size: Option<(u32, u32)>,
+    /// Sample distance in voxels (overrides [render] step).
+    #[arg(long)]
+    pub step: Option<f64>,
+    /// Shading on/off (overrides [render] shading).
+    #[arg(long)]
+    pub shading: Option<bool>,
+    /// Blend mode dvr|mip|iso (overrides [render] blend).
+    #[arg(long, value_parser = parse_blend)]
+    pub blend: Option<BlendMode>,
+    /// Isosurface value in data units for --blend iso (overrides [render] iso_value).
+    #[arg(long)]
+    pub iso_value: Option<f64>,
+    /// Shading gradients precomputed|on-the-fly (overrides [render] gradients).
+    #[arg(long, value_parser = parse_gradients)]
+    pub gradients: Option<rtvg::render::Gradients>,
+    /// Out of core: occlusion-query culling of hidden bricks on/off (default on).
+    #[arg(long)]
+    pub culling: Option<bool>,
+    /// Ignore the scene's meshes (no geometry pass).
+    #[arg(long)]
+    pub no_meshes: bool,
+    /// Ignore the scene's clip planes and crop box.
+    #[arg(long)]
+    pub no_clip: bool,
+    /// Pre-integrated TF on/off (overrides [render] preintegrated).
+    #[arg(long)]
+    pub preintegrated: Option<bool>,
+    /// Ray-caster shader stage compute|fragment (overrides [render] raycast_stage).
+    #[arg(long, value_parser = parse_stage)]
+    pub stage: Option<RaycastStage>,
+    /// Brick payload edge in voxels, a power of two (default: 32, smaller for tiny volumes).
+    #[arg(long)]
+    pub brick_size: Option<usize>,
+    /// Brick-pool budget, e.g. 256MiB, 1GiB, 64M (default 256MiB; also bounded by the device).
+    #[arg(long, value_parser = parse_bytes)]
+    pub brick_budget: Option<u64>,
+    /// Frames kept in flight, 1 or 2: with 2 the next frame is recorded and
+    /// submitted while the GPU runs the previous one (out-of-core feedback is
+    /// read a frame late); the converged image is the same.
+    #[arg(long, default_value_t = 1)]
+    pub frames_in_flight: usize,
+}
+
+impl Overrides {
+    fn renderer(&self) -> RendererOptions {
+        let d = RendererOptions::default();
+        RendererOptions {
+            brick_size: self.brick_size,
+            brick_budget: self.brick_budget.unwrap_or(d.brick_budget),
+            frames_in_flight: self.frames_in_flight,
+        }
+    }
+}
+
+pub fn parse_bytes(s: &str) -> std::result::Result<u64, String> {
+    let t = s.trim();
+    let split = t
+        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .unwrap_or(t.len());
+    let (num, unit) = t.split_at(split);
+    let v: f64 = num
+        .parse()
+        .map_err(|_| format!("'{s}' is not a size like 256MiB"))?;
+    let mult: u64 = match unit.trim().to_ascii_lowercase().as_str() {
+        "" | "b" => 1,
+        "k" | "kb" | "kib" => 1 << 10,
+        "m" | "mb" | "mib" => 1 << 20,
+        "g" | "gb" | "gib" => 1 << 30,
+        u => return Err(format!("'{s}': unknown unit '{u}' (use B, KiB, MiB, GiB)")),
+    };
+    let b = v * mult as f64;
+    if !(b >= 1.0 && b < 1e15) {
+        return Err(format!("'{s}' is not a usable size"));
+    }
+    Ok(b as u64)
+}
+
+pub fn parse_size(s: &str) -> std::result::Result<(u32, u32), String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("size '{s}' must be WxH, e.g. 512x512"))?;
+    Ok((
+        w.parse()
+            .map_err(|_| format!("width '{w}' is not a number"))?,
+        h.parse()
+            .map_err(|_| format!("height '{h}' is not a number"))?,
+    ))
+}
+
+pub fn parse_stage(s: &str) -> std::result::Result<RaycastStage, String> {
+    match s {
+        "compute" => Ok(RaycastStage::Compute),
+        "fragment" => Ok(RaycastStage::Fragment),
+        _ => Err(format!("stage '{s}' must be compute or fragment")),
+    }
+}
+
+pub fn parse_gradients(s: &str) -> std::result::Result<rtvg::render::Gradients, String> {
+    match s {
+        "precomputed" => Ok(rtvg::render::Gradients::Precomputed),
+        "on-the-fly" => Ok(rtvg::render::Gradients::OnTheFly),
+        _ => Err(format!("gradients '{s}' must be precomputed or on-the-fly")),
+    }
+}
+
+pub fn parse_blend(s: &str) -> std::result::Result<BlendMode, String> {
+    match s {
+        "dvr" => Ok(BlendMode::Dvr),
+        "mip" => Ok(BlendMode::Mip),
+        "iso" => Ok(BlendMode::Iso),
+        _ => Err(format!("blend '{s}' must be dvr, mip or iso")),
+    }
+}
+
+pub fn spinner(msg: &str) -> ProgressBar {
+    let pb = ProgressBar::new_spinner();
+    pb.set_style(ProgressStyle::with_template("{spinner} {msg} ({elapsed})").unwrap());
+    pb.set_message(msg.to_string());
+    pb.enable_steady_tick(std::time::Duration::from_millis(120));
+    pb
+}
+
+pub fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
+    let pb = spinner("loading scene");
+    let mut scene = match path {
+        Some(p) => Scene::load(p)?,
+        None => Scene::default_scene()?,
+    };
+    pb.finish_and_clear();
+    if let Some((w, h)) = over.size {
+        scene.settings.width = w;
+        scene.settings.height = h;
+    }
+    if let Some(s) = over.step {
+        scene.settings.step = s;
+    }
+    if let Some(s) = over.shading {
+        scene.settings.shading = s;
+    }
+    if let Some(b) = over.blend {
+        scene.settings.blend = b;
+    }
+    if let Some(v) = over.iso_value {
+        scene.settings.iso_value = v;
+    }
+    if let Some(g) = over.gradients {
+        scene.settings.gradients = g;
+    }
+    if let Some(c) = over.culling {
+        scene.settings.occlusion_culling = c;
+    }
+    if over.no_meshes {
+        scene.geometry = None;
+    }
+    if over.no_clip {
+        scene.settings.clip = Default::default();
+    }
+    if let Some(p) = over.preintegrated {
+        scene.settings.preintegrated = p;
+    }
+    if let Some(st) = over.stage {
+        scene.settings.raycast_stage = st;
+    }
+    scene
+        .settings
+        .validate()
+        .map_err(|e| anyhow::anyhow!("command line: {e}"))?;
+    Ok(scene)
+}
+
+pub fn gpu_from(args: &GpuArgs) -> Result<Gpu> {
+    let mut opts = GpuOptions::from_env();
+    opts.validate |= args.validate;
+    if args.gpu.is_some() {
+        opts.device = args.gpu.clone();
+    }
+    Ok(Gpu::new(&opts)?)
+}
+
+/// Reports validation messages; an error if any were counted.
+pub fn finish(gpu: Gpu) -> Result<()> {
+    let rep = gpu.validation_report();
+    drop(gpu);
+    if rep.enabled {
+        eprintln!(
+            "validation: {} errors, {} warnings, {} performance warnings",
+            rep.errors, rep.warnings, rep.performance_warnings
+        );
+        if !rep.is_clean() {
+            bail!("validation reported problems");
+        }
+    }
+    Ok(())
+}
+
+pub fn write_json<T: serde::Serialize>(p: &Path, v: &T) -> Result<()> {
+    std::fs::write(p, serde_json::to_string_pretty(v)?)
+        .with_context(|| format!("{}: cannot write JSON", p.display()))?;
+    println!("wrote {}", p.display());
+    Ok(())
+}
+
+#[derive(Subcommand)]
+pub enum Cmd {
+    /// Render a scene (default: the built-in scene) to PNG or EXR.
+    Render(render::RenderArgs),
+    /// Memory profile of the brick pool and every device allocation after one frame.
+    Mem(mem::MemArgs),
+    /// Speed against error: step sweep with per-pass timings and error vs the CPU reference.
+    Bench(bench::BenchArgs),
+    /// Render a scene with the CPU reference renderer (f64, fine steps) to PNG or EXR.
+    Reference(reference::ReferenceArgs),
+    /// Measure volume storage on this device: storage buffer + trilinear by
+    /// hand (rtvg's choice) vs sampled 3D image + sampler trilinear (u8 volumes).
+    BenchStorage(bench_storage::BenchStorageArgs),
+    /// Print a volume's dims, type, spacing, value range and histogram.
+    Info(info::InfoArgs),
+    /// List Vulkan devices and whether rtvg can use them.
+    Devices,
+    /// Convert a volume: OUT.rtvgb bricks it into a cache in one streaming pass
+    /// (memory stays bounded; renders out of core, loads instantly); OUT.nrrd
+    /// writes gzip NRRD.
+    Convert(convert::ConvertArgs),
+}

@@ -1,0 +1,104 @@
+//! `rtvg render`: Render a scene (default: the built-in scene) to PNG or EXR.
+
+#[allow(unused_imports)]
+use super::*;
+
+#[derive(Args)]
+pub struct RenderArgs {
+    /// Scene TOML; omitted: the built-in default scene.
+    pub scene: Option<PathBuf>,
+    /// Output image (.png 8-bit sRGB, .exr linear float).
+    #[arg(short, long, default_value = "rtvg.png")]
+    pub output: PathBuf,
+    /// Also write the memory report (JSON) here.
+    #[arg(long)]
+    pub mem_report: Option<PathBuf>,
+    #[command(flatten)]
+    pub over: Overrides,
+}
+
+pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
+    let RenderArgs {
+        scene,
+        output,
+        mem_report,
+        over,
+    } = args;
+    let scene = load_scene(scene.as_deref(), &over)?;
+    let gpu = gpu_from(&gpu_args)?;
+    let t0 = Instant::now();
+    let out = {
+        let mut r = Renderer::with_options(&gpu, &scene.volume, &over.renderer())?;
+        let upload_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let frame = scene.frame(&scene.camera, &scene.settings);
+        let pb = spinner("rendering (first frame compiles pipelines)");
+        let first = r.render(&frame)?;
+        pb.finish_and_clear();
+        // A second frame shows the steady-state time (pipelines
+        // compiled); out of core, frames go on until the working set
+        // has converged for this view.
+        let converged =
+            |o: &rtvg::render::FrameOutput| o.feedback.map(|f| f.converged()).unwrap_or(true);
+        let mut frames = 1;
+        let mut second = if r.frames_in_flight() > 1 {
+            // Frames in flight until one comes back converged; the
+            // frames still in flight then hold the final state.
+            let mut last = None;
+            while frames < 64 {
+                if let Some(out) = r.render_pipelined(&frame)? {
+                    frames += 1;
+                    let done = converged(&out);
+                    last = Some(out);
+                    if done {
+                        break;
+                    }
+                }
+            }
+            for out in r.flush()? {
+                frames += 1;
+                last = Some(out);
+            }
+            last.expect("frames were rendered")
+        } else {
+            frames += 1;
+            r.render(&frame)?
+        };
+        while !converged(&second) && frames < 64 {
+            second = r.render(&frame)?;
+            frames += 1;
+        }
+        if second.feedback.is_some() {
+            println!(
+                "out of core: {} frames to converge, {:.2} MiB uploaded",
+                frames - 1,
+                r.residency.uploaded_bytes as f64 / (1 << 20) as f64
+            );
+        }
+        println!(
+                "rendered {} at {}x{} on {}: bricking + setup {:.1} ms, first frame {:.1} ms, frame {:.1} ms, {:.2} M samples",
+                scene.name,
+                second.width,
+                second.height,
+                gpu.device_name,
+                upload_ms,
+                first.frame_ms,
+                second.frame_ms,
+                second.total_samples() as f64 / 1e6
+            );
+        for (n, t) in &second.gpu_ms {
+            println!("  gpu {n}: {t:.2} ms");
+        }
+        let c = r.residency.classification;
+        println!(
+            "  bricks: {} virtual, {} active, {} empty, {} constant, {} resident at level {}",
+            c.bricks, c.active, c.empty, c.constant, c.resident, c.level
+        );
+        if let Some(p) = &mem_report {
+            write_json(p, &r.mem_report())?;
+        }
+        second
+    };
+    rtvg::output::write_image(&output, &out, scene.settings.background)?;
+    println!("wrote {}", output.display());
+    finish(gpu)
+}
