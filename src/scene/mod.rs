@@ -1,0 +1,339 @@
+//! The TOML scene file. Every table rejects unknown keys (naming the key
+//! and its line); values are checked after parsing and errors name the key
+//! and its line. Paths are relative to the scene file.
+//!
+//! ```toml
+//! [volume]                  # exactly one of `file` or `generate`
+//! file = "bonsai.nrrd"      # .nrrd/.nhdr, .mhd/.mha, or raw (+ FILE.json or dims/dtype below)
+//! # generate = { kind = "marschner-lobb" }   # sphere {radius}, torus {major, minor},
+//! #                                          # marschner-lobb, slab {density}, shepp-logan
+//! # dims = [128, 128, 128]  # generated grid, or a headerless raw file's dims
+//! # dtype = "u8"            # headerless raw files: u8 | u16 | i16 | f32
+//! # spacing = [1, 1, 1]     # overrides the file's spacing (world units per voxel)
+//! # virtual = true          # generated only: never store voxels, evaluate bricks on upload
+//! slope = 1.0               # data value = slope * stored + intercept (e.g. DICOM rescale to HU)
+//! intercept = 0.0
+//!
+//! [transfer_function]       # one of `preset`, `points` or `file`
+//! preset = "ct-bone"        # ct-bone, ct-soft-tissue, ct-lung, ct-skin, grayscale, hot, sdf-shell
+//! # points = [[value, r, g, b, opacity], ...]   # data values (or window coordinates, see below)
+//! # window = 2000.0        # with level: points/presets span [level - window/2, level + window/2]
+//! # level = 800.0
+//! # file = "map.json"       # ParaView colour-map JSON; `name` picks one from an array
+//! # name = "Cool to Warm"
+//! # opacity = 0.5           # ParaView maps without "Points": opacity ramp 0 -> this
+//!
+//! [camera]                  # orbit (default) or look-at when `eye` is given
+//! azimuth = 30.0            # degrees about +z from +x
+//! elevation = 20.0          # degrees above the xy plane
+//! # distance = 400.0        # world units from the target; default: fits the volume
+//! # target = [0, 0, 0]      # the volume is centred on the origin
+//! # eye = [0, -300, 0]      # look-at mode
+//! # up = [0, 0, 1]
+//! fov = 30.0                # vertical, degrees
+//! # near = 0.1              # default: distance / 1000
+//! # far = 10000.0
+//!
+//! [light]                   # Blinn-Phong; omit `direction` for a headlight
+//! # direction = [1, 1, 1]   # toward the light (world)
+//! intensity = 1.0
+//! ambient = 0.25
+//! diffuse = 0.7
+//! specular = 0.3
+//! shininess = 32.0
+//!
+//! [render]
+//! width = 512
+//! height = 512
+//! step = 0.5                # sample distance in voxels of the smallest spacing
+//! blend = "dvr"             # dvr | mip
+//! shading = true            # gradient + Blinn-Phong
+//! preintegrated = false     # pre-integrated TF table (equal error at larger steps)
+//! jitter = true             # interleaved-sampling ray start offsets
+//! early_termination = 0.99  # stop a ray at this alpha
+//! background = [0, 0, 0, 1] # linear RGBA
+//! exposure = 1.0
+//! tonemap = "clamp"         # clamp | reinhard | aces
+//! # opacity_unit = 1.0      # world length TF opacities refer to (default: smallest spacing)
+//! # raycast_stage = "fragment" # fragment | compute: the shader stage running the ray caster
+//! # gradients = "precomputed"  # precomputed (16-bit pool, 8 B/voxel) | on-the-fly (6 extra samples)
+//! # lod_bias = 0.0             # out of core: levels finer (<0) or coarser (>0) than 1 voxel/pixel
+//! # iso_value = 0.5         # blend = "iso": the isosurface's data value
+//! # iso_refine = 10         # bisection steps refining each isosurface hit
+//!
+//! [[mesh]]                  # opaque triangle meshes in the volume (any number)
+//! file = "probe.obj"        # .obj, .ply (ASCII or binary), .gltf / .glb; or instead:
+//! # shape = "cube"          # cube (edge 1), sphere (diameter 1), cylinder (diameter 1, height 1, along z)
+//! # segments = 48           # sphere / cylinder tessellation
+//! translate = [0, 0, 0]     # world units (the volume is centred on the origin)
+//! rotate = [0, 0, 0]        # degrees about x, then y, then z
+//! scale = 1.0               # or [sx, sy, sz]
+//! # matrix = [[1,0,0,0], [0,1,0,0], [0,0,1,0], [0,0,0,1]]  # row-major, instead of the three above
+//! color = [0.8, 0.8, 0.8]   # linear RGB
+//! # ambient / diffuse / specular / shininess: default to [light]'s
+//!
+//! [[clip_plane]]            # up to 6; each keeps the side its normal points into
+//! point = [0, 0, 0]         # world
+//! normal = [1, 0, 0]
+//!
+//! [crop]                    # axis-aligned crop box (world coordinates)
+//! min = [-50, -50, -50]
+//! max = [50, 50, 50]
+//! ```
+
+mod camera;
+mod clip;
+mod light;
+mod mesh;
+mod render;
+mod tf;
+mod volume;
+
+pub use camera::{camera_from, CameraSection};
+pub use clip::{ClipPlaneSection, CropSection};
+pub use light::LightSection;
+pub use mesh::{MeshSection, Scale};
+pub use render::RenderSection;
+pub use tf::TfSection;
+pub use volume::VolumeSection;
+
+use crate::geometry::Geometry;
+use crate::model::{Camera, Light, RenderSettings, ValueMap};
+use crate::tf::TransferFunction;
+use crate::volume::Volume;
+use anyhow::{anyhow, Context, Result};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// The scene file as written.
+#[derive(Debug, Default, Deserialize, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct SceneFile {
+    #[serde(default)]
+    pub volume: VolumeSection,
+    #[serde(default)]
+    pub transfer_function: TfSection,
+    #[serde(default)]
+    pub camera: CameraSection,
+    #[serde(default)]
+    pub light: LightSection,
+    #[serde(default)]
+    pub render: RenderSection,
+    #[serde(default)]
+    pub mesh: Vec<MeshSection>,
+    #[serde(default)]
+    pub clip_plane: Vec<ClipPlaneSection>,
+    pub crop: Option<CropSection>,
+}
+
+/// A scene ready to render.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    pub name: String,
+    pub volume: Volume,
+    pub tf: TransferFunction,
+    pub value_map: ValueMap,
+    pub camera: Camera,
+    pub light: Light,
+    pub settings: RenderSettings,
+    /// The camera section, to re-derive orbit cameras (bench).
+    pub camera_spec: CameraSection,
+    /// The scene's opaque meshes in world space (`None`: no geometry pass).
+    pub geometry: Option<std::sync::Arc<Geometry>>,
+}
+
+/// The built-in default scene: a generated 3D Shepp-Logan phantom.
+pub const DEFAULT_SCENE: &str = r#"
+[volume]
+generate = { kind = "shepp-logan" }
+dims = [128, 128, 128]
+
+[transfer_function]
+points = [
+  [0.00, 0.0, 0.0, 0.0, 0.000],
+  [0.18, 0.9, 0.5, 0.3, 0.000],
+  [0.22, 0.9, 0.5, 0.3, 0.000],
+  [0.26, 0.3, 0.7, 1.0, 0.010],
+  [0.30, 0.3, 1.0, 0.5, 0.400],
+  [0.34, 1.0, 0.8, 0.3, 0.400],
+  [0.45, 1.0, 0.9, 0.6, 0.000],
+  [0.90, 1.0, 1.0, 1.0, 0.000],
+  [1.00, 1.0, 1.0, 1.0, 0.060],
+]
+
+[camera]
+azimuth = 35.0
+elevation = 25.0
+fov = 30.0
+
+[render]
+width = 512
+height = 512
+step = 0.5
+shading = true
+background = [0.02, 0.02, 0.03, 1.0]
+"#;
+
+/// Expands `${NAME}` from the environment (scenes for shared data use
+/// `${RTVG_DATA}`); an unset variable is an error naming it.
+pub(crate) fn expand_env(p: &str) -> std::result::Result<String, String> {
+    let mut out = String::new();
+    let mut rest = p;
+    while let Some(i) = rest.find("${") {
+        out.push_str(&rest[..i]);
+        let end = rest[i..]
+            .find('}')
+            .ok_or_else(|| format!("unclosed '${{' in path '{p}'"))?;
+        let var = &rest[i + 2..i + end];
+        let val = std::env::var(var).map_err(|_| {
+            format!("path '{p}' uses ${{{var}}}, which is not set (e.g. export {var}=/path/to/volumes; see tools/fetch-data.sh)")
+        })?;
+        out.push_str(&val);
+        rest = &rest[i + end + 1..];
+    }
+    out.push_str(rest);
+    Ok(out)
+}
+
+/// Finds the 1-based line of `key` inside `[section]` of a TOML text.
+fn line_of(text: &str, section: &str, key: &str) -> Option<usize> {
+    let mut in_section = section.is_empty();
+    for (i, line) in text.lines().enumerate() {
+        let t = line.trim();
+        if t.starts_with('[') {
+            in_section = t.trim_matches(|c| c == '[' || c == ']').trim() == section;
+            continue;
+        }
+        if in_section {
+            if let Some((k, _)) = t.split_once('=') {
+                if k.trim() == key {
+                    return Some(i + 1);
+                }
+            }
+        }
+    }
+    None
+}
+
+/// Where errors point: the scene's name and text (for line numbers).
+pub(crate) struct Ctx<'a> {
+    pub name: &'a str,
+    pub text: &'a str,
+}
+
+impl Ctx<'_> {
+    /// An error about the k-th (0-based) `[[table]]`, naming its line.
+    pub(crate) fn table_err(
+        &self,
+        table: &str,
+        k: usize,
+        msg: impl std::fmt::Display,
+    ) -> anyhow::Error {
+        let header = format!("[[{table}]]");
+        let line = self
+            .text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| l.trim().starts_with(&header))
+            .nth(k)
+            .map(|(i, _)| i + 1);
+        match line {
+            Some(l) => anyhow!("{}: line {l}: [[{table}]] #{}: {msg}", self.name, k + 1),
+            None => anyhow!("{}: [[{table}]] #{}: {msg}", self.name, k + 1),
+        }
+    }
+
+    pub(crate) fn err(
+        &self,
+        section: &str,
+        key: &str,
+        msg: impl std::fmt::Display,
+    ) -> anyhow::Error {
+        match line_of(self.text, section, key) {
+            Some(l) => anyhow!("{}: line {l}: [{section}] {key}: {msg}", self.name),
+            None => anyhow!("{}: [{section}] {key}: {msg}", self.name),
+        }
+    }
+}
+
+impl Scene {
+    /// Loads a scene file.
+    pub fn load(path: &Path) -> Result<Scene> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("{}: cannot read scene", path.display()))?;
+        Self::parse(
+            &text,
+            &path.display().to_string(),
+            path.parent().unwrap_or(Path::new(".")),
+        )
+    }
+
+    /// The built-in default scene.
+    pub fn default_scene() -> Result<Scene> {
+        Self::parse(DEFAULT_SCENE, "built-in default scene", Path::new("."))
+    }
+
+    /// Parses a scene from text; `name` labels errors, `dir` resolves paths.
+    pub fn parse(text: &str, name: &str, dir: &Path) -> Result<Scene> {
+        let file: SceneFile = toml::from_str(text).map_err(|e| {
+            // toml's message names the key, line and column.
+            anyhow!("{name}: {}", e.to_string().trim_end())
+        })?;
+        let cx = Ctx { name, text };
+        let resolve = |p: &str| -> Result<PathBuf> {
+            let p = &expand_env(p).map_err(|e| anyhow!("{name}: {e}"))?;
+            let pp = Path::new(p);
+            Ok(if pp.is_absolute() {
+                pp.to_path_buf()
+            } else {
+                dir.join(pp)
+            })
+        };
+
+        let (volume, value_map) = volume::build(&file.volume, &cx, &resolve)?;
+        let tf = tf::build(&file.transfer_function, &cx, &resolve, &volume, value_map)?;
+        let mut settings = render::build(&file.render, &cx)?;
+        let light = light::build(&file.light, &cx)?;
+        let camera =
+            camera_from(&file.camera, &volume, 0.0).map_err(|e| cx.err("camera", e.0, e.1))?;
+        settings.clip = clip::build(&file.clip_plane, file.crop.as_ref(), &cx)?;
+        let geometry = mesh::build(&file.mesh, &cx, &resolve, &light)?;
+
+        Ok(Scene {
+            geometry,
+            name: name.to_string(),
+            volume,
+            tf,
+            value_map,
+            camera,
+            light,
+            settings,
+            camera_spec: file.camera,
+        })
+    }
+
+    /// A frame of this scene seen by `camera` with `settings` (one submission).
+    pub fn frame<'a>(
+        &'a self,
+        camera: &'a Camera,
+        settings: &'a RenderSettings,
+    ) -> crate::render::Frame<'a> {
+        crate::render::Frame {
+            volume: &self.volume,
+            tf: &self.tf,
+            value_map: self.value_map,
+            camera,
+            light: &self.light,
+            settings,
+            split_passes: false,
+            geometry: self.geometry.as_deref(),
+            readback_hdr: true,
+        }
+    }
+
+    /// The camera turned by `extra_azimuth` degrees (orbit cameras), for
+    /// the bench's slowly orbiting camera.
+    pub fn orbited(&self, extra_azimuth: f64) -> Camera {
+        camera_from(&self.camera_spec, &self.volume, extra_azimuth).unwrap_or(self.camera)
+    }
+}

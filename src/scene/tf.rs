@@ -1,0 +1,100 @@
+//! The `[transfer_function]` table: a preset, control points or a ParaView colour map, with an optional window/level.
+
+use super::Ctx;
+use crate::model::ValueMap;
+use crate::tf::{ControlPoint, TransferFunction};
+use crate::volume::Volume;
+use anyhow::{anyhow, bail, Result};
+use serde::Deserialize;
+use std::path::PathBuf;
+
+#[derive(Debug, Default, Deserialize, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct TfSection {
+    pub preset: Option<String>,
+    pub points: Option<Vec<[f64; 5]>>,
+    pub window: Option<f64>,
+    pub level: Option<f64>,
+    pub file: Option<String>,
+    pub name: Option<String>,
+    pub opacity: Option<f64>,
+}
+
+pub(crate) fn build(
+    t: &TfSection,
+    cx: &Ctx,
+    resolve: &dyn Fn(&str) -> Result<PathBuf>,
+    volume: &Volume,
+    value_map: ValueMap,
+) -> Result<TransferFunction> {
+    let name = cx.name;
+    let phys_range = {
+        let a = value_map.slope * volume.range.0 + value_map.intercept;
+        let b = value_map.slope * volume.range.1 + value_map.intercept;
+        (a.min(b), a.max(b))
+    };
+    // Transfer function.
+    let count = [t.preset.is_some(), t.points.is_some(), t.file.is_some()]
+        .iter()
+        .filter(|&&b| b)
+        .count();
+    if count > 1 {
+        bail!("{name}: [transfer_function] give only one of `preset`, `points`, `file`");
+    }
+    let wl = match (t.window, t.level) {
+        (Some(w), Some(l)) => Some((w, l)),
+        (None, None) => None,
+        _ => bail!(cx.err(
+            "transfer_function",
+            "window",
+            "`window` and `level` go together"
+        )),
+    };
+    let tf = if let Some(p) = &t.preset {
+        let (pts, w0, l0) = TransferFunction::preset(p, phys_range).ok_or_else(|| {
+            cx.err(
+                "transfer_function",
+                "preset",
+                format!(
+                    "unknown preset '{p}' (known: {})",
+                    crate::tf::PRESETS.join(", ")
+                ),
+            )
+        })?;
+        let (w, l) = wl.unwrap_or((w0, l0));
+        TransferFunction::windowed(&pts, w, l)
+            .map_err(|e| cx.err("transfer_function", "window", e))?
+    } else if let Some(points) = &t.points {
+        let pts: Vec<ControlPoint> = points
+            .iter()
+            .map(|p| ControlPoint {
+                value: p[0],
+                color: [p[1], p[2], p[3]],
+                opacity: p[4],
+            })
+            .collect();
+        match wl {
+            Some((w, l)) => TransferFunction::windowed(&pts, w, l),
+            None => TransferFunction::new(pts),
+        }
+        .map_err(|e| cx.err("transfer_function", "points", e))?
+    } else if let Some(f) = &t.file {
+        let tfp = resolve(f)?;
+        let mut tf =
+            TransferFunction::from_paraview_json(&tfp, t.name.as_deref(), t.opacity.unwrap_or(0.5))
+                .map_err(|e| cx.err("transfer_function", "file", e))?;
+        if let Some((w, l)) = wl {
+            // Re-map the colour map's own range onto the window.
+            let (lo, hi) = tf.domain();
+            for p in &mut tf.points {
+                p.value = l - 0.5 * w + (p.value - lo) / (hi - lo) * w;
+            }
+        }
+        tf
+    } else {
+        let (pts, w, l) = TransferFunction::preset("grayscale", phys_range).unwrap();
+        TransferFunction::windowed(&pts, w, l).map_err(|e| anyhow!("{name}: {e}"))?
+    };
+
+    Ok(tf)
+}

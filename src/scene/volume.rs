@@ -1,0 +1,95 @@
+//! The `[volume]` table: a file (NRRD, MHD/MHA, raw + sidecar or dims/dtype) or a generated field, its spacing and value map.
+
+use super::Ctx;
+use crate::model::ValueMap;
+use crate::volume::{DType, Generated, GeneratedKind, RawSpec, Volume};
+use anyhow::{bail, Result};
+use serde::Deserialize;
+use std::path::PathBuf;
+
+#[derive(Debug, Default, Deserialize, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct VolumeSection {
+    pub file: Option<String>,
+    pub generate: Option<GeneratedKind>,
+    pub dims: Option<[usize; 3]>,
+    pub dtype: Option<DType>,
+    pub spacing: Option<[f64; 3]>,
+    pub endian: Option<String>,
+    pub offset: Option<u64>,
+    pub slope: Option<f64>,
+    pub intercept: Option<f64>,
+    /// Generated volumes only: never store the voxels; bricks are evaluated
+    /// from the field when uploaded (volumes far larger than memory).
+    #[serde(rename = "virtual")]
+    pub virtual_: Option<bool>,
+}
+
+pub(crate) fn build(
+    v: &VolumeSection,
+    cx: &Ctx,
+    resolve: &dyn Fn(&str) -> Result<PathBuf>,
+) -> Result<(Volume, ValueMap)> {
+    let name = cx.name;
+    // Volume.
+    let mut volume = match (&v.file, &v.generate) {
+        (Some(_), Some(_)) => bail!(cx.err(
+            "volume",
+            "generate",
+            "give either `file` or `generate`, not both"
+        )),
+        (None, None) => bail!("{name}: [volume] needs `file` or `generate`"),
+        (None, Some(kind)) => {
+            let dims = v.dims.unwrap_or([128, 128, 128]);
+            let g = Generated {
+                kind: *kind,
+                dims,
+                spacing: v.spacing.unwrap_or([1.0; 3]),
+            };
+            g.build().map_err(|e| cx.err("volume", "dims", e))?
+        }
+        (Some(f), None) => {
+            if v.virtual_.is_some() {
+                bail!(cx.err("volume", "virtual", "only generated volumes can be virtual"));
+            }
+            let path = resolve(f)?;
+            let raw = match (v.dims, v.dtype) {
+                (Some(dims), Some(dtype)) => Some(RawSpec {
+                    dims,
+                    dtype,
+                    spacing: v.spacing.unwrap_or([1.0; 3]),
+                    endian: v.endian.clone().unwrap_or_else(|| "little".into()),
+                    offset: v.offset.unwrap_or(0),
+                }),
+                (None, None) => None,
+                _ => bail!(cx.err(
+                    "volume",
+                    "dims",
+                    "a headerless raw file needs both `dims` and `dtype`"
+                )),
+            };
+            let mut vol =
+                Volume::open(&path, raw.as_ref()).map_err(|e| cx.err("volume", "file", e))?;
+            if let Some(sp) = v.spacing {
+                crate::volume::check_spacing(&path, sp)
+                    .map_err(|e| cx.err("volume", "spacing", e))?;
+                vol.spacing = sp;
+            }
+            vol
+        }
+    };
+    if volume.name.is_empty() {
+        volume.name = name.to_string();
+    }
+    let value_map = ValueMap {
+        slope: v.slope.unwrap_or(1.0),
+        intercept: v.intercept.unwrap_or(0.0),
+    };
+    if !(value_map.slope.is_finite() && value_map.slope != 0.0) {
+        bail!(cx.err("volume", "slope", "must be finite and non-zero"));
+    }
+    if !value_map.intercept.is_finite() {
+        bail!(cx.err("volume", "intercept", "must be finite"));
+    }
+    Ok((volume, value_map))
+}
