@@ -48,14 +48,14 @@ pub fn run(gpu_args: &GpuArgs, args: MemArgs) -> Result<()> {
                 let az = 360.0 * i as f64 / path as f64;
                 let cam = scene.orbited(az);
                 let before = r.residency.uploaded_bytes;
-                let ev = r.residency.evictions;
+                let ev = r.residency.evictions();
                 let out = r.render(&scene.frame(&cam, &scene.settings))?;
                 rep.path.push(rtvg::residency::PathFrame::new(
                     &r.residency,
                     i,
                     az,
                     r.residency.uploaded_bytes - before,
-                    (r.residency.evictions - ev) as usize,
+                    (r.residency.evictions() - ev) as usize,
                     out.frame_ms,
                 ));
                 bar.inc(1);

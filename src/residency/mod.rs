@@ -28,7 +28,9 @@ use glam::DVec3;
 
 pub mod plot;
 pub mod report;
+pub mod slots;
 pub use report::{MemReport, PathFrame};
+use slots::SlotPool;
 
 /// Index entry of a virtual brick no sample needs (TF opacity zero over its
 /// value range): rays skip it in one step.
@@ -169,11 +171,7 @@ pub struct Residency {
     constant: Vec<Option<f32>>,
     /// Which (level, brick) occupies each slot, when it was last used, and
     /// whether it may be evicted.
-    slot_owner: Vec<Option<(usize, usize)>>,
-    slot_used: Vec<u64>,
-    slot_pinned: Vec<bool>,
-    resident: std::collections::HashMap<(usize, usize), usize>,
-    frame: u64,
+    slot_pool: SlotPool<(usize, usize)>,
     /// Active finest-level bricks as world boxes (min, max).
     pub boxes: Vec<[f32; 8]>,
     pub classification: Classification,
@@ -182,8 +180,6 @@ pub struct Residency {
     classified_for: Option<ClassifyKey>,
     /// Incremented by every classification that changed the index.
     pub generation: u64,
-    /// Bricks evicted from the pool to make room.
-    pub evictions: u64,
     /// Set 1's layout without and with the gradient pool.
     volume_layouts: [std::sync::Arc<SetLayout>; 2],
     /// Set 1 per frame in flight and the buffers it was written with.
@@ -234,7 +230,7 @@ impl Residency {
         let layout = source.layout();
         let slot_bytes = layout.slot_voxels() * source.dtype().size();
         let range = gpu.limits().max_storage_buffer_range as u64;
-        let cap = budget.min(range) / slot_bytes as u64;
+        let cap = slots::slots_for_budget(budget.min(range), slot_bytes) as u64;
         if cap == 0 {
             return Err(GpuError::Limit(format!(
                 "brick budget {} bytes holds no {}^3 brick slot of {slot_bytes} bytes",
@@ -266,18 +262,13 @@ impl Residency {
             values: vec![0.0; n],
             active: vec![false; n],
             constant: vec![None; n],
-            slot_owner: vec![None],
-            slot_used: vec![0],
-            slot_pinned: vec![false],
-            resident: Default::default(),
-            frame: 0,
+            slot_pool: SlotPool::new(1),
             boxes: Vec::new(),
             classification: Classification::default(),
             uploaded_bytes: 0,
             last_upload_bytes: 0,
             classified_for: None,
             generation: 0,
-            evictions: 0,
             volume_layouts: [
                 SetLayout::new(
                     gpu,
@@ -326,7 +317,7 @@ impl Residency {
         } else {
             u64::MAX
         });
-        let cap = (self.budget / per_slot as u64).min(by_range) as usize;
+        let cap = (slots::slots_for_budget(self.budget, per_slot) as u64).min(by_range) as usize;
         if cap == 0 {
             return Err(GpuError::Limit(format!(
                 "brick budget {} bytes holds no brick slot with gradients ({per_slot} bytes)",
@@ -359,10 +350,7 @@ impl Residency {
             self.gradient_pool = None;
         }
         self.slots = slots;
-        self.slot_owner = vec![None; slots];
-        self.slot_used = vec![0; slots];
-        self.slot_pinned = vec![false; slots];
-        self.resident.clear();
+        self.slot_pool.reset(slots);
         Ok(())
     }
 
@@ -540,11 +528,12 @@ impl Residency {
             let keep: std::collections::HashSet<usize> = want0.iter().copied().collect();
             self.release(|l, b| l == 0 && keep.contains(&b));
             for &b in &want0 {
-                if !self.resident.contains_key(&(0, b)) {
+                if !self.slot_pool.contains(&(0, b)) {
                     let s = self
+                        .slot_pool
                         .free_slot()
                         .expect("free slot (pool sized to the classification)");
-                    self.place(s, 0, b, false);
+                    self.slot_pool.place(s, (0, b), false);
                     uploads.push((0, b, s));
                 }
             }
@@ -564,17 +553,16 @@ impl Residency {
             }
             let pinset: std::collections::HashSet<usize> = pin.iter().copied().collect();
             for s in 0..self.slots {
-                self.slot_pinned[s] =
-                    matches!(self.slot_owner[s], Some((l, b)) if l == top && pinset.contains(&b));
+                let pin = matches!(self.slot_pool.owner(s), Some((l, b)) if l == top && pinset.contains(&b));
+                self.slot_pool.set_pinned(s, pin);
             }
             for &b in &pin {
-                if !self.resident.contains_key(&(top, b)) {
-                    let s = match self.free_slot().or_else(|| self.lru_slot()) {
+                if !self.slot_pool.contains(&(top, b)) {
+                    let s = match self.slot_pool.take_slot() {
                         Some(s) => s,
                         None => unreachable!("pinned set checked against the pool size"),
                     };
-                    self.evict(s);
-                    self.place(s, top, b, true);
+                    self.slot_pool.place(s, (top, b), true);
                     uploads.push((top, b, s));
                 }
             }
@@ -648,41 +636,8 @@ impl Residency {
         Ok(())
     }
 
-    fn free_slot(&self) -> Option<usize> {
-        self.slot_owner.iter().position(|o| o.is_none())
-    }
-
-    /// The least recently used slot that is not pinned and was not used in
-    /// the current frame.
-    fn lru_slot(&self) -> Option<usize> {
-        (0..self.slots)
-            .filter(|&s| !self.slot_pinned[s] && self.slot_used[s] < self.frame)
-            .min_by_key(|&s| self.slot_used[s])
-    }
-
-    fn place(&mut self, s: usize, l: usize, b: usize, pinned: bool) {
-        self.slot_owner[s] = Some((l, b));
-        self.slot_used[s] = self.frame;
-        self.slot_pinned[s] = pinned;
-        self.resident.insert((l, b), s);
-    }
-
-    fn evict(&mut self, s: usize) {
-        if let Some(k) = self.slot_owner[s].take() {
-            self.resident.remove(&k);
-            self.evictions += 1;
-        }
-        self.slot_pinned[s] = false;
-    }
-
     fn release(&mut self, keep: impl Fn(usize, usize) -> bool) {
-        for s in 0..self.slots {
-            if let Some((l, b)) = self.slot_owner[s] {
-                if !keep(l, b) {
-                    self.evict(s);
-                }
-            }
-        }
+        self.slot_pool.release(|(l, b)| keep(l, b));
     }
 
     /// Rewrites the index: empty, constant, or the finest resident level of
@@ -705,8 +660,11 @@ impl Residency {
                 self.values[i] = v;
                 ENTRY_CONST
             } else {
-                let found = (0..lay.levels.len())
-                    .find_map(|l| self.resident.get(&(l, self.coarse(i, l))).map(|&s| (l, s)));
+                let found = (0..lay.levels.len()).find_map(|l| {
+                    self.slot_pool
+                        .slot_of(&(l, self.coarse(i, l)))
+                        .map(|s| (l, s))
+                });
                 match found {
                     Some((l, s)) => {
                         finest = finest.min(l);
@@ -720,7 +678,7 @@ impl Residency {
                 c.active += 1;
             }
         }
-        c.resident = self.resident.len();
+        c.resident = self.slot_pool.occupied();
         c.level = if finest == usize::MAX { 0 } else { finest };
         self.classification = c;
         let eb: Vec<u8> = self.entries.iter().flat_map(|e| e.to_le_bytes()).collect();
@@ -742,7 +700,7 @@ impl Residency {
         if !self.classification.out_of_core {
             return Ok(st);
         }
-        self.frame += 1;
+        self.slot_pool.next_frame();
         let mut fb: Vec<u32> = self.feedback[slot]
             .read()?
             .chunks_exact(4)
@@ -764,8 +722,8 @@ impl Residency {
                     fb[i] = u32::MAX;
                     if e != ENTRY_EMPTY && e & ENTRY_CONST == 0 {
                         let s = (e & ((1 << SLOT_BITS) - 1)) as usize;
-                        if !used_by_visible[s] && !self.slot_pinned[s] {
-                            self.slot_used[s] = 0;
+                        if !used_by_visible[s] && !self.slot_pool.is_pinned(s) {
+                            self.slot_pool.age(s);
                         }
                     }
                 }
@@ -786,7 +744,7 @@ impl Residency {
         // More than the pool holds: coarsen the finest requests a level at a
         // time until the set fits beside the pinned bricks, so the view
         // converges at uniform quality within the budget.
-        let pinned = self.slot_pinned.iter().filter(|&&p| p).count();
+        let pinned = self.slot_pool.pinned_count();
         let capacity = self.slots.saturating_sub(pinned).max(1);
         while requested.len() > capacity {
             let finest = requested.iter().map(|r| r.0).min().unwrap_or(top);
@@ -815,8 +773,8 @@ impl Residency {
         // Everything a ray reads this frame counts as used: the requested
         // bricks and the finer resident ones the index points at instead.
         for &(l, b) in &requested {
-            if let Some(&s) = self.resident.get(&(l, b)) {
-                self.slot_used[s] = self.frame;
+            if let Some(s) = self.slot_pool.slot_of(&(l, b)) {
+                self.slot_pool.touch(s);
             }
         }
         for (i, &l) in fb.iter().enumerate() {
@@ -824,7 +782,7 @@ impl Residency {
             {
                 let s = (self.entries[i] & ((1 << SLOT_BITS) - 1)) as usize;
                 if s < self.slots {
-                    self.slot_used[s] = self.frame;
+                    self.slot_pool.touch(s);
                 }
             }
         }
@@ -832,26 +790,25 @@ impl Residency {
         let mut missing: Vec<(usize, usize)> = requested
             .iter()
             .copied()
-            .filter(|k| !self.resident.contains_key(k))
+            .filter(|k| !self.slot_pool.contains(k))
             .collect();
         missing.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
-        let evictions_before = self.evictions;
+        let evictions_before = self.slot_pool.evictions();
         let mut uploads = Vec::new();
         let per_frame = (self.upload_limit / self.slot_bytes as u64).max(1) as usize;
         for &(l, b) in &missing {
             if uploads.len() >= per_frame {
                 break;
             }
-            let Some(s) = self.free_slot().or_else(|| self.lru_slot()) else {
+            let Some(s) = self.slot_pool.take_slot() else {
                 break;
             };
-            self.evict(s);
-            self.place(s, l, b, false);
+            self.slot_pool.place(s, (l, b), false);
             uploads.push((l, b, s));
         }
         st.uploaded_bricks = uploads.len();
         st.missing = missing.len() - uploads.len();
-        st.evicted = (self.evictions - evictions_before) as usize;
+        st.evicted = (self.slot_pool.evictions() - evictions_before) as usize;
         self.upload(&uploads)?;
         st.uploaded_bytes = self.last_upload_bytes;
         if !uploads.is_empty() {
@@ -939,9 +896,14 @@ impl Residency {
         bx
     }
 
+    /// Bricks evicted from the pool so far (to make room or released).
+    pub fn evictions(&self) -> u64 {
+        self.slot_pool.evictions()
+    }
+
     /// (level, brick index) of each slot's brick, or None for a free slot.
     pub fn slot_owners(&self) -> impl Iterator<Item = Option<(usize, usize)>> + '_ {
-        self.slot_owner.iter().copied()
+        self.slot_pool.owners()
     }
 
     /// Bytes held on the device, by name.

@@ -139,7 +139,7 @@ impl MemReport {
             index_texture_bytes: r.index.size + r.index_values.size,
             uploaded_bytes_total: r.uploaded_bytes,
             uploaded_bytes_last_frame: r.last_upload_bytes,
-            evictions: r.evictions,
+            evictions: r.evictions(),
             allocated_bytes_total: allocations.iter().map(|a| a.bytes).sum(),
             allocations,
             path: Vec::new(),
