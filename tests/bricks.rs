@@ -454,7 +454,7 @@ fn out_of_core_converges_within_budget_to_the_reference() {
     );
     // Orbit: other bricks come into view, least recently used ones leave,
     // the pool never exceeds the budget, and every view converges.
-    let evictions_before = r.residency.evictions;
+    let evictions_before = r.residency.evictions();
     for az in [120.0, 210.0, 300.0] {
         let mut case = Case::new(
             &v,
@@ -482,7 +482,7 @@ fn out_of_core_converges_within_budget_to_the_reference() {
         assert!(done, "az {az}: did not converge");
     }
     assert!(
-        r.residency.evictions > evictions_before,
+        r.residency.evictions() > evictions_before,
         "orbiting evicted nothing"
     );
     drop(r);
