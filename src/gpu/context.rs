@@ -8,7 +8,7 @@ use std::ffi::{c_void, CStr, CString};
 use std::mem::ManuallyDrop;
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
 
@@ -545,53 +545,8 @@ impl Gpu {
         F: FnOnce(vk::CommandBuffer),
     {
         self.wait_all()?;
-        let d = &self.device;
-        unsafe {
-            let pool = self.command_pool.lock().unwrap();
-            let cmd = d
-                .allocate_command_buffers(
-                    &vk::CommandBufferAllocateInfo::default()
-                        .command_pool(*pool)
-                        .level(vk::CommandBufferLevel::PRIMARY)
-                        .command_buffer_count(1),
-                )
-                .map_err(vk_err(format!("allocating a command buffer for {pass}")))?[0];
-            let fence = match d.create_fence(&vk::FenceCreateInfo::default(), None) {
-                Ok(f) => f,
-                Err(e) => {
-                    d.free_command_buffers(*pool, &[cmd]);
-                    return Err(vk_err(format!("creating a fence for {pass}"))(e));
-                }
-            };
-            self.set_name(cmd, &format!("commands: {pass}"));
-            self.set_name(fence, &format!("fence: {pass}"));
-            let result = (|| {
-                d.begin_command_buffer(
-                    cmd,
-                    &vk::CommandBufferBeginInfo::default()
-                        .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT),
-                )
-                .map_err(vk_err(pass))?;
-                record(cmd);
-                d.end_command_buffer(cmd).map_err(vk_err(pass))?;
-                let cmds = [vk::CommandBufferSubmitInfo::default().command_buffer(cmd)];
-                let submit = [vk::SubmitInfo2::default().command_buffer_infos(&cmds)];
-                let t0 = Instant::now();
-                d.queue_submit2(self.queue, &submit, fence)
-                    .map_err(vk_err(pass))?;
-                // A bounded wait: a hung device becomes an error, not a hang.
-                match d.wait_for_fences(&[fence], true, 600_000_000_000) {
-                    Ok(()) => Ok(t0.elapsed()),
-                    Err(vk::Result::TIMEOUT) => Err(GpuError::DeviceLost {
-                        pass: format!("{pass} (no completion after 600 s)"),
-                    }),
-                    Err(e) => Err(vk_err(pass)(e)),
-                }
-            })();
-            d.destroy_fence(fence, None);
-            d.free_command_buffers(*pool, &[cmd]);
-            result
-        }
+        let ticket = self.submit_async(pass, record)?;
+        self.wait(ticket)
     }
 }
 

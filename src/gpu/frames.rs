@@ -86,14 +86,19 @@ impl super::Gpu {
                 d.end_command_buffer(cmd).map_err(vk_err(label))?;
                 let cmds = [vk::CommandBufferSubmitInfo::default().command_buffer(cmd)];
                 let submit = [vk::SubmitInfo2::default().command_buffer_infos(&cmds)];
+                let t0 = Instant::now();
                 d.queue_submit2(self.queue, &submit, fence)
                     .map_err(vk_err(label))
+                    .map(|_| t0)
             })();
-            if let Err(e) = result {
-                d.destroy_fence(fence, None);
-                d.free_command_buffers(*pool, &[cmd]);
-                return Err(e);
-            }
+            let submitted_at = match result {
+                Ok(t0) => t0,
+                Err(e) => {
+                    d.destroy_fence(fence, None);
+                    d.free_command_buffers(*pool, &[cmd]);
+                    return Err(e);
+                }
+            };
             let mut st = self.submits.lock().unwrap();
             st.submitted += 1;
             let serial = st.submitted;
@@ -102,7 +107,7 @@ impl super::Gpu {
                 cmd,
                 fence,
                 label: label.to_string(),
-                submitted_at: Instant::now(),
+                submitted_at,
             });
             Ok(Ticket(serial))
         }
