@@ -341,3 +341,102 @@ fn bench_storage_compares_buffer_and_sampled_image() {
     // roughly (a wrong texture coordinate convention would not).
     assert!(diff < 0.1, "buffer and image disagree by {diff}");
 }
+
+/// A device selection that matches nothing is an error exit with a
+/// message, not a crash (the loader must outlive the instance's cleanup).
+#[test]
+fn unknown_device_is_an_error_not_a_crash() {
+    for sel in ["99", "no-such-device"] {
+        let o = rtvg()
+            .args(["--gpu", sel, "render", "-o"])
+            .arg(tmp("nodevice.png"))
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "--gpu {sel}: {stderr}");
+        assert!(stderr.contains("matches no device"), "{stderr}");
+        assert!(!tmp("nodevice.png").exists());
+    }
+}
+
+/// Outputs never overwrite an input, never leave a partial file, and are
+/// checked before the work starts.
+#[test]
+fn outputs_are_checked_and_never_destroy_inputs() {
+    let dir = tmp("outputs");
+    std::fs::create_dir_all(&dir).unwrap();
+    let nrrd = dir.join("small.nrrd");
+    // A 4x3x2 u8 volume with an attached raw payload.
+    let mut bytes =
+        b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 4 3 2\nencoding: raw\n\n".to_vec();
+    bytes.extend((0..24u8).map(|i| i * 10));
+    std::fs::write(&nrrd, &bytes).unwrap();
+    let cache = dir.join("small.rtvgb");
+    let o = rtvg()
+        .arg("convert")
+        .arg(&nrrd)
+        .arg(&cache)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let original = std::fs::read(&cache).unwrap();
+    // Output = input, by the same path, another spelling and a hard link.
+    let link = dir.join("link.rtvgb");
+    let _ = std::fs::remove_file(&link);
+    std::fs::hard_link(&cache, &link).unwrap();
+    let spelled = dir.join(".").join("small.rtvgb");
+    for out in [&cache, &spelled, &link] {
+        let o = rtvg().arg("convert").arg(&cache).arg(out).output().unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "convert onto its input succeeded");
+        assert!(stderr.contains("the output is the input"), "{stderr}");
+        assert_eq!(
+            std::fs::read(&cache).unwrap(),
+            original,
+            "the input changed"
+        );
+    }
+    // A brick cache is not silently written as a header-only NRRD.
+    let back = dir.join("back.nrrd");
+    let o = rtvg()
+        .arg("convert")
+        .arg(&cache)
+        .arg(&back)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(!back.exists(), "a partial NRRD was left behind");
+    // A failing conversion leaves an existing output untouched and no
+    // temporary file.
+    let truncated = dir.join("truncated.nrrd");
+    std::fs::write(&truncated, &bytes[..bytes.len() - 5]).unwrap();
+    let o = rtvg()
+        .arg("convert")
+        .arg(&truncated)
+        .arg(&cache)
+        .output()
+        .unwrap();
+    assert!(!o.status.success(), "a truncated NRRD converted");
+    assert_eq!(std::fs::read(&cache).unwrap(), original);
+    let leftovers: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".partial-"))
+        .collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+    // Output checks come before the work: no rendering for a missing
+    // directory or an unknown extension.
+    for bad in ["no/such/dir/x.png", "x.jpg"] {
+        let o = rtvg()
+            .args(["render", "--size", "8x8", "-o"])
+            .arg(dir.join(bad))
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{bad}: {stderr}");
+        assert!(
+            !stderr.contains("rendered"),
+            "{bad}: rendered before failing: {stderr}"
+        );
+    }
+}

@@ -63,6 +63,10 @@ pub fn run(gpu_args: &GpuArgs, args: BenchArgs) -> Result<()> {
         mem_report,
         over,
     } = args;
+    let inputs: Vec<&Path> = scene.iter().map(|p| p.as_path()).collect();
+    for p in csv.iter().chain(&json).chain(&mem_report) {
+        rtvg::output::check_output(p, &inputs)?;
+    }
     let scene = load_scene(scene.as_deref(), &over)?;
     if steps.is_empty() || steps.iter().any(|s| !(*s >= 1e-3)) {
         bail!("--steps must be positive numbers (voxels)");
@@ -124,7 +128,8 @@ pub fn run(gpu_args: &GpuArgs, args: BenchArgs) -> Result<()> {
     bars.configs.finish_and_clear();
     print!("{}", report.table());
     if let Some(p) = csv {
-        std::fs::write(&p, report.csv())
+        let text = report.csv();
+        rtvg::output::write_atomic(&p, |tmp| Ok(std::fs::write(tmp, &text)?))
             .with_context(|| format!("{}: cannot write CSV", p.display()))?;
         println!("wrote {}", p.display());
     }

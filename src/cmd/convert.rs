@@ -18,6 +18,7 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         output,
         brick_size,
     } = args;
+    rtvg::output::check_output(&output, &[&input])?;
     let is_cache = output
         .extension()
         .map(|e| e.eq_ignore_ascii_case("rtvgb"))
@@ -33,9 +34,17 @@ pub fn run(args: ConvertArgs) -> Result<()> {
             .unwrap(),
         );
         let t0 = Instant::now();
-        let h = rtvg::volume::cache::convert(&input, &output, None, brick_size, &|d, n| {
-            bar.set_length(n as u64);
-            bar.set_position(d as u64);
+        let h = rtvg::output::write_atomic(&output, |tmp| {
+            Ok(rtvg::volume::cache::convert(
+                &input,
+                tmp,
+                None,
+                brick_size,
+                &|d, n| {
+                    bar.set_length(n as u64);
+                    bar.set_position(d as u64);
+                },
+            )?)
         })?;
         bar.finish_and_clear();
         let size = std::fs::metadata(&output).map(|m| m.len()).unwrap_or(0);
@@ -53,8 +62,14 @@ pub fn run(args: ConvertArgs) -> Result<()> {
     }
     let pb = spinner(&format!("reading {}", input.display()));
     let v = Volume::open(&input, None)?;
+    if v.cache.is_some() {
+        bail!(
+            "{}: a brick cache holds bricks, not a volume to write as NRRD; convert the volume it was made from",
+            input.display()
+        );
+    }
     pb.set_message(format!("writing {}", output.display()));
-    v.write_nrrd(&output, true)?;
+    rtvg::output::write_atomic(&output, |tmp| Ok(v.write_nrrd(tmp, true)?))?;
     pb.finish_and_clear();
     println!("wrote {} ({:?} {})", output.display(), v.dims, v.dtype());
     Ok(())

@@ -31,6 +31,10 @@ pub fn run(gpu_args: &GpuArgs, args: MemArgs) -> Result<()> {
     if plot.is_some() && path == 0 {
         bail!("--plot needs --path N (frames of the camera path)");
     }
+    let inputs: Vec<&Path> = scene.iter().map(|p| p.as_path()).collect();
+    for p in json.iter().chain(&plot) {
+        rtvg::output::check_output(p, &inputs)?;
+    }
     let scene = load_scene(scene.as_deref(), &over)?;
     let gpu = gpu_from(&gpu_args)?;
     {
@@ -70,7 +74,7 @@ pub fn run(gpu_args: &GpuArgs, args: MemArgs) -> Result<()> {
                 );
         }
         if let Some(p) = &plot {
-            rep.plot(p)
+            rtvg::output::write_atomic(p, |tmp| Ok(rep.plot(tmp)?))
                 .with_context(|| format!("{}: cannot write the plot", p.display()))?;
             println!("wrote {}", p.display());
         }

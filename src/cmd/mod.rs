@@ -246,7 +246,8 @@ pub fn finish(gpu: Gpu) -> Result<()> {
 }
 
 pub fn write_json<T: serde::Serialize>(p: &Path, v: &T) -> Result<()> {
-    std::fs::write(p, serde_json::to_string_pretty(v)?)
+    let text = serde_json::to_string_pretty(v)?;
+    rtvg::output::write_atomic(p, |tmp| Ok(std::fs::write(tmp, &text)?))
         .with_context(|| format!("{}: cannot write JSON", p.display()))?;
     println!("wrote {}", p.display());
     Ok(())

@@ -26,6 +26,9 @@ pub fn run(args: ReferenceArgs) -> Result<()> {
         ref_field,
         over,
     } = args;
+    rtvg::output::check_image_path(&output)?;
+    let inputs: Vec<&Path> = scene.iter().map(|p| p.as_path()).collect();
+    rtvg::output::check_output(&output, &inputs)?;
     let scene = load_scene(scene.as_deref(), &over)?;
     let field = match ref_field.as_str() {
         "trilinear" => FieldSource::Trilinear,

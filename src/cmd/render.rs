@@ -24,6 +24,13 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
         mem_report,
         over,
     } = args;
+    // Outputs are checked before any work (and are never the inputs).
+    rtvg::output::check_image_path(&output)?;
+    let inputs: Vec<&Path> = scene.iter().map(|p| p.as_path()).collect();
+    rtvg::output::check_output(&output, &inputs)?;
+    if let Some(p) = &mem_report {
+        rtvg::output::check_output(p, &inputs)?;
+    }
     let scene = load_scene(scene.as_deref(), &over)?;
     let gpu = gpu_from(&gpu_args)?;
     let t0 = Instant::now();

@@ -292,8 +292,10 @@ impl Gpu {
         let entry = load_entry()?;
         unsafe {
             let instance = create_instance(&entry, opts.validate)?;
-            // From here on, clean up the instance on any error.
-            match Self::with_instance(entry, instance.clone(), opts) {
+            // From here on, clean up the instance on any error. The entry
+            // (the loaded Vulkan loader) must outlive that cleanup: a clone
+            // goes into the context, this one is dropped last.
+            match Self::with_instance(entry.clone(), instance.clone(), opts) {
                 Ok(g) => Ok(g),
                 Err(e) => {
                     instance.destroy_instance(None);
