@@ -12,6 +12,10 @@
 use std::path::Path;
 
 /// One control point: data value, colour (linear RGB in [0, 1]), opacity.
+/// Narrowest TF domain relative to its magnitude that the GPU's f32 table
+/// lookup resolves to better than 1 % (`TransferFunction::new`).
+pub const MIN_RELATIVE_WIDTH: f64 = 1e-5;
+
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ControlPoint {
     pub value: f64,
@@ -80,6 +84,18 @@ impl TransferFunction {
             }
         }
         points.sort_by(|a, b| a.value.partial_cmp(&b.value).unwrap());
+        let (lo, hi) = (points[0].value, points[points.len() - 1].value);
+        // The GPU maps data values to table coordinates in f32: (v - lo) /
+        // (hi - lo) carries an error of ~6e-8 |v| / (hi - lo) of the table,
+        // so a domain narrower than MIN_RELATIVE_WIDTH of its magnitude
+        // would be resolved worse than 1 % (1e-5 -> 0.6 %).
+        let width = hi - lo;
+        let magnitude = lo.abs().max(hi.abs());
+        if width > 0.0 && width < MIN_RELATIVE_WIDTH * magnitude {
+            return Err(format!(
+                "control points span [{lo}, {hi}], narrower than {MIN_RELATIVE_WIDTH:e} of their magnitude: the GPU's f32 table lookup cannot resolve it (widen the points or rescale the data with slope/intercept)"
+            ));
+        }
         Ok(Self { points })
     }
 
@@ -110,7 +126,11 @@ impl TransferFunction {
             color: [r, g, b],
             opacity: a,
         };
-        let full = ((range.1 - range.0).max(1e-12), 0.5 * (range.0 + range.1));
+        // The volume's range; for a constant volume (a 1x1x1 one, say) a
+        // window around its value wide enough for the f32 lookup
+        // (MIN_RELATIVE_WIDTH), so the value sits mid-window and shows.
+        let mid = 0.5 * (range.0 + range.1);
+        let full = ((range.1 - range.0).max(mid.abs() * 1e-3).max(1e-6), mid);
         Some(match name {
             // Window [-200, 1800] HU: soft tissue transparent, bone opaque white.
             "ct-bone" => (
