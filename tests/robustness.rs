@@ -106,3 +106,110 @@ fn unresolvable_tf_domain_is_an_error() {
     assert!(e.contains("narrower than"), "{e}");
     assert!(e.contains("points"), "the error does not name the key: {e}");
 }
+
+/// User-set near planes from 1e-7 of the camera distance up: no holes (the
+/// GPU matches the reference sampling the same positions).
+#[test]
+fn tiny_near_planes_cut_no_holes() {
+    let gpu = gpu();
+    let dir = scene_dir();
+    for (k, near) in [1e-7, 1e-6, 5e-4, 1e-2].into_iter().enumerate() {
+        for inside in [false, true] {
+            let eye = if inside {
+                "[0, -5, 3]"
+            } else {
+                "[0, -130, 45]"
+            };
+            let text = format!(
+                "[volume]\ngenerate = {{ kind = \"marschner-lobb\" }}\ndims = [48, 48, 48]\n\
+                 [transfer_function]\npoints = [[0, 0.2, 0.4, 0.9, 0.0], [0.5, 0.9, 0.8, 0.3, 0.3], [1, 1, 1, 1, 0.6]]\n\
+                 [camera]\neye = {eye}\nnear = {near}\nfov = 40\n\
+                 [render]\nwidth = 32\nheight = 32\njitter = false\nearly_termination = 1.0\nshading = false\n"
+            );
+            let scene = Scene::parse(&text, &format!("near{k}"), &dir).unwrap();
+            // Many proxy boxes (bricks of 8): faces ordered by depth.
+            let opts = rtvg::render::RendererOptions {
+                brick_size: Some(8),
+                ..Default::default()
+            };
+            let mut r = Renderer::with_options(&gpu, &scene.volume, &opts).unwrap();
+            let case = Case::new(
+                &scene.volume,
+                &scene.tf,
+                scene.camera,
+                scene.settings.clone(),
+            );
+            let out = case.render(&mut r);
+            let reference = case.reference(&discrete(scene.settings.step));
+            let st = stats(diffs(&out, &reference));
+            eprintln!(
+                "near {near:e} ({}): rmse {:.2e} p99 {:.2e} max {:.2e}",
+                if inside { "inside" } else { "outside" },
+                st.rmse,
+                st.p99,
+                st.max
+            );
+            assert!(
+                st.rmse < PARITY_RMSE && st.p99 < PARITY_P99,
+                "near {near}: rmse {} p99 {}",
+                st.rmse,
+                st.p99
+            );
+            drop(r);
+        }
+    }
+    finish(gpu);
+}
+
+/// A camera far away with a narrow field of view: no cracks along brick
+/// seams up to the documented limit (the GPU matches the reference), and
+/// beyond it an error naming the limit, not a cracked image.
+#[test]
+fn far_camera_has_no_seams() {
+    let gpu = gpu();
+    let dir = scene_dir();
+    let far = "[volume]\ngenerate = { kind = \"marschner-lobb\" }\ndims = [48, 48, 48]\n\
+               [camera]\ndistance = 4.8e5\nfov = 0.012\n";
+    let e = Scene::parse(far, "far.toml", &dir).unwrap_err().to_string();
+    assert!(
+        e.contains("distance") && e.contains("voxels from the volume"),
+        "{e}"
+    );
+    for (dist, fov) in [(4.8e4, 0.12), (2.4e5, 0.024)] {
+        let text = format!(
+            "[volume]\ngenerate = {{ kind = \"marschner-lobb\" }}\ndims = [48, 48, 48]\n\
+             [transfer_function]\npoints = [[0, 0.2, 0.4, 0.9, 0.0], [0.5, 0.9, 0.8, 0.3, 0.3], [1, 1, 1, 1, 0.6]]\n\
+             [camera]\ndistance = {dist}\nfov = {fov}\nazimuth = 30\nelevation = 20\n\
+             [render]\nwidth = 32\nheight = 32\njitter = false\nearly_termination = 1.0\nshading = false\n"
+        );
+        let scene = Scene::parse(&text, "far", &dir).unwrap();
+        let opts = rtvg::render::RendererOptions {
+            brick_size: Some(8),
+            ..Default::default()
+        };
+        let mut r = Renderer::with_options(&gpu, &scene.volume, &opts).unwrap();
+        let case = Case::new(
+            &scene.volume,
+            &scene.tf,
+            scene.camera,
+            scene.settings.clone(),
+        );
+        let out = case.render(&mut r);
+        let reference = case.reference(&discrete(scene.settings.step));
+        let st = stats(diffs(&out, &reference));
+        let covered = reference.pixels.iter().filter(|p| p[3] > 0.01).count();
+        eprintln!(
+            "distance {dist:e}, fov {fov}: {covered} covered pixels, rmse {:.2e} p99 {:.2e} max {:.2e}",
+            st.rmse, st.p99, st.max
+        );
+        assert!(covered > 200, "the volume does not fill the view");
+        assert!(
+            st.rmse < PARITY_RMSE && st.p99 < PARITY_P99,
+            "distance {dist}: rmse {} p99 {}",
+            st.rmse,
+            st.p99
+        );
+        drop(r);
+    }
+    finish(gpu);
+}

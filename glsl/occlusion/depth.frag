@@ -17,7 +17,7 @@ void main() {
     t = min(t, imageLoad(geometry_t_image, ivec2(px)).r);
 #endif
     if (!(t < 3.0e38)) {
-        gl_FragDepth = 1.0;
+        gl_FragDepth = 0.0;  // the far plane (reversed depth)
         return;
     }
     vec3 dir;

@@ -73,15 +73,20 @@ impl Camera {
         )
     }
 
-    /// Vulkan projection: clip y down, depth 0 at `near`, 1 at `far`.
+    /// Vulkan projection: clip y down, reversed depth: 1 at `near`, 0 at
+    /// `far` (depth = n (f - d) / ((f - n) d) at eye distance d along the
+    /// view axis). Floating-point depth is densest near 0, so reversed Z
+    /// resolves faces at any distance however small the near plane: with
+    /// the conventional mapping, near = 1e-7 of a distance of 130 put every
+    /// face at depth 1 - 8e-10, which rounds to 1.0 in D32 (holes).
     pub fn proj(&self, aspect: f64) -> DMat4 {
         let t = 1.0 / (0.5 * self.fov_y.to_radians()).tan();
         let (n, f) = (self.near, self.far);
         DMat4::from_cols(
             DVec4::new(t / aspect, 0.0, 0.0, 0.0),
             DVec4::new(0.0, -t, 0.0, 0.0),
-            DVec4::new(0.0, 0.0, f / (n - f), -1.0),
-            DVec4::new(0.0, 0.0, n * f / (n - f), 0.0),
+            DVec4::new(0.0, 0.0, n / (f - n), -1.0),
+            DVec4::new(0.0, 0.0, n * f / (f - n), 0.0),
         )
     }
 
@@ -131,6 +136,9 @@ mod tests {
             assert!((nx - (2.0 * (x + 0.5) / w as f64 - 1.0)).abs() < 1e-12);
             assert!((ny - (2.0 * (y + 0.5) / h as f64 - 1.0)).abs() < 1e-12);
             assert!(q.z / q.w > 0.0 && q.z / q.w < 1.0);
+            // Reversed depth: nearer points have larger depth.
+            let q2 = vp * (c.eye + c.ray_dir(x, y, w, h) * 4.0).extend(1.0);
+            assert!(q2.z / q2.w < q.z / q.w);
         }
     }
 }

@@ -206,6 +206,28 @@ pub fn min_spacing(v: &Volume) -> f64 {
     v.spacing.iter().cloned().fold(f64::INFINITY, f64::min)
 }
 
+/// Farthest camera, in voxels of the smallest spacing from the volume's
+/// centre, that the GPU's f32 ray positions resolve: a position near the
+/// volume computed from an eye at distance D carries a rounding error of
+/// ~D 2^-24, which must stay below 1/64 voxel. Measured (48^3
+/// Marschner-Lobb, bricks of 8, tests/robustness.rs): 4.8e4 voxels away
+/// RMSE 4e-5 against the reference; 4.8e5 voxels away RMSE 1.8e-3 with
+/// seam pixels up to 0.055 off; 4.8e6 away RMSE 8e-3, cracked. Beyond the
+/// limit rtvg refuses the camera instead of rendering cracks.
+pub const MAX_CAMERA_DISTANCE_VOXELS: f64 = (1u64 << 24) as f64 / 64.0;
+
+/// Checks that `camera` is near enough for f32 ray positions
+/// (`MAX_CAMERA_DISTANCE_VOXELS`).
+pub fn check_camera_precision(camera: &Camera, v: &Volume) -> Result<(), String> {
+    let d = camera.eye.length() / min_spacing(v);
+    if d > MAX_CAMERA_DISTANCE_VOXELS {
+        return Err(format!(
+            "the camera is {d:.3e} voxels from the volume's centre, farther than the {MAX_CAMERA_DISTANCE_VOXELS:.3e} that f32 ray positions resolve to 1/64 voxel; move it closer and narrow the field of view instead"
+        ));
+    }
+    Ok(())
+}
+
 /// Light direction toward the light for a camera (headlight when unset).
 pub fn light_direction(light: &Light, camera: &Camera) -> DVec3 {
     light

@@ -4,7 +4,7 @@
 //! exact distance along the pixel ray to the fragment's triangle plane
 //! (`glsl/geometry/`). Exists only when the scene has meshes.
 
-use super::targets::NO_GEOMETRY_T;
+use super::targets::{depth, NO_GEOMETRY_T};
 use super::{f32_bytes, FrameIo};
 use crate::geometry::Geometry;
 use crate::gpu::{
@@ -54,7 +54,7 @@ impl GeometryPass {
                 cull: vk::CullModeFlags::NONE,
                 depth_test: true,
                 depth_write: true,
-                depth_compare: vk::CompareOp::LESS,
+                depth_compare: depth::NEAREST_WINS,
                 color_formats: vec![vk::Format::R32G32B32A32_SFLOAT, vk::Format::R32_SFLOAT],
                 color_write: true,
                 depth_format: Some(vk::Format::D32_SFLOAT),
@@ -147,7 +147,7 @@ impl GeometryPass {
                         (&gt.color, Some([0.0; 4])),
                         (&gt.t, Some([NO_GEOMETRY_T, 0.0, 0.0, 0.0])),
                     ],
-                    Some((&t.depth, 1.0)),
+                    Some((&t.depth, depth::FAR)),
                 );
                 mesh.bind(cmd, &[frame_set, &set]);
                 gpu.draw(cmd, 3 * m.triangles, 1, 0);

@@ -352,6 +352,8 @@ impl Renderer {
         );
         let started = Instant::now();
         let s = f.settings;
+        crate::model::check_camera_precision(f.camera, f.volume)
+            .map_err(crate::gpu::GpuError::Limit)?;
         let gpu = self.gpu.clone();
         let slot = self.next_slot;
         self.next_slot = (slot + 1) % self.slots.len();

@@ -6,6 +6,7 @@
 //! whose box passes no sample are hidden: residency does not request them
 //! and evicts them first. Runs only out of core with culling on.
 
+use super::targets::depth;
 use super::FrameIo;
 use crate::gpu::{
     binding, optional, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, Gpu,
@@ -100,7 +101,7 @@ impl Occlusion {
                 &[frame],
                 BRICK_BOX_BINDINGS,
                 &[],
-                &depth_desc(false, vk::CompareOp::LESS),
+                &depth_desc(false, depth::NEAREST_WINS),
             )?,
             slots,
             frame_layout: frame.clone(),
@@ -198,7 +199,7 @@ impl Occlusion {
         let n = o.candidates.len() as u32;
         graph.pass("occlusion").step(&step_uses, move |cmd| {
             o.queries.reset(cmd);
-            gpu.begin_rendering(cmd, w, h, &[], Some((&t.depth, 1.0)));
+            gpu.begin_rendering(cmd, w, h, &[], Some((&t.depth, depth::FAR)));
             depth.pipeline.bind(cmd, &[frame_set, &depth_set]);
             gpu.draw(cmd, 3, 1, 0);
             self.brick_boxes

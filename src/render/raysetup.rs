@@ -16,6 +16,7 @@
 //! otherwise by rasterized depth, which keeps early depth tests (bonsai
 //! 512^2 on lavapipe: ray setup 22 -> 11 ms).
 
+use super::targets::depth;
 use super::{f32_bytes, FrameIo};
 use crate::gpu::{
     binding, optional, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, Gpu,
@@ -67,13 +68,13 @@ pub struct RaySetupMode {
     pub geometry: bool,
 }
 
-/// The ray-length pass: farthest back faces (depth cleared to 0, GREATER).
+/// The ray-length pass: farthest back faces win.
 fn length_desc() -> GraphicsDesc {
     GraphicsDesc {
         cull: vk::CullModeFlags::FRONT,
         depth_test: true,
         depth_write: true,
-        depth_compare: vk::CompareOp::GREATER,
+        depth_compare: depth::FARTHEST_WINS,
         color_formats: vec![vk::Format::R32_SFLOAT],
         color_write: true,
         depth_format: Some(vk::Format::D32_SFLOAT),
@@ -114,7 +115,7 @@ impl RaySetup {
                 cull: vk::CullModeFlags::FRONT,
                 depth_test: true,
                 depth_write: true,
-                depth_compare: vk::CompareOp::LESS,
+                depth_compare: depth::NEAREST_WINS,
                 color_formats: vec![rgba],
                 color_write: false,
                 depth_format: d32,
@@ -124,7 +125,7 @@ impl RaySetup {
             cull: vk::CullModeFlags::BACK,
             depth_test: true,
             depth_write: true,
-            depth_compare: vk::CompareOp::LESS,
+            depth_compare: depth::NEAREST_WINS,
             color_formats: vec![rgba],
             color_write: true,
             depth_format: d32,
@@ -285,7 +286,7 @@ impl RaySetup {
                         w,
                         h,
                         &[(&t.ray_start, Some([eye[0], eye[1], eye[2], 1.0]))],
-                        Some((&t.depth, 1.0)),
+                        Some((&t.depth, depth::FAR)),
                     );
                     if let (Some(back), Some(set)) = (back, &back_set) {
                         back.pipeline.bind(cmd, &[frame_set, set]);
@@ -303,7 +304,7 @@ impl RaySetup {
                     w,
                     h,
                     &[(&t.ray_length, Some([0.0; 4]))],
-                    Some((&t.depth, 0.0)),
+                    Some((&t.depth, depth::NEAR)),
                 );
                 length.pipeline.bind(cmd, &[frame_set, &length_set]);
                 gpu.draw(cmd, 36, n, 0);

@@ -43,6 +43,20 @@ pub struct HostTargets {
     pub readback_t: Option<Buffer>,
 }
 
+/// Depth conventions of every rasterized pass (reversed Z, `Camera::proj`:
+/// 1 at the near plane, 0 at the far plane).
+pub mod depth {
+    use ash::vk;
+    /// The nearest fragment wins.
+    pub const NEAREST_WINS: vk::CompareOp = vk::CompareOp::GREATER;
+    /// The farthest fragment wins.
+    pub const FARTHEST_WINS: vk::CompareOp = vk::CompareOp::LESS;
+    /// Clear value for `NEAREST_WINS` (nothing yet: as far as it gets).
+    pub const FAR: f32 = 0.0;
+    /// Clear value for `FARTHEST_WINS`.
+    pub const NEAR: f32 = 1.0;
+}
+
 /// The clear value of the geometry ray-parameter image: no surface.
 pub const NO_GEOMETRY_T: f32 = 3.4e38;
 

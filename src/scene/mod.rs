@@ -296,6 +296,14 @@ impl Scene {
         let light = light::build(&file.light, &cx)?;
         let camera =
             camera_from(&file.camera, &volume, 0.0).map_err(|e| cx.err("camera", e.0, e.1))?;
+        crate::model::check_camera_precision(&camera, &volume).map_err(|e| {
+            let key = if file.camera.eye.is_some() {
+                "eye"
+            } else {
+                "distance"
+            };
+            cx.err("camera", key, e)
+        })?;
         settings.clip = clip::build(&file.clip_plane, file.crop.as_ref(), &cx)?;
         let geometry = mesh::build(&file.mesh, &cx, &resolve, &light)?;
 
