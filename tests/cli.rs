@@ -440,3 +440,36 @@ fn outputs_are_checked_and_never_destroy_inputs() {
         );
     }
 }
+
+/// The shipped virtual scene (a 2048^3 field, 32 GiB as f32) renders out of
+/// core from bricks evaluated on upload: `virtual = true` is honoured.
+#[test]
+fn shipped_virtual_scene_renders_out_of_core() {
+    let out = tmp("virtual.png");
+    let o = rtvg()
+        .args([
+            "render",
+            "tools/scenes/virtual-2048.toml",
+            "--size",
+            "48x48",
+        ])
+        .args(["--brick-budget", "32MiB", "-o"])
+        .arg(&out)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stdout}\n{stderr}");
+    assert!(stdout.contains("out of core"), "{stdout}");
+    assert!(
+        stderr.contains("validation: 0 errors, 0 warnings, 0 performance warnings"),
+        "{stderr}"
+    );
+    let img = image::open(&out).unwrap().to_rgba8();
+    let lit = img
+        .pixels()
+        .filter(|p| p[3] > 0 && p[0] as u32 + p[1] as u32 + p[2] as u32 > 30)
+        .count();
+    assert!(lit > 100, "only {lit} lit pixels");
+}

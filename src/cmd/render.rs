@@ -74,12 +74,19 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
             second = r.render(&frame)?;
             frames += 1;
         }
-        if second.feedback.is_some() {
-            println!(
-                "out of core: {} frames to converge, {:.2} MiB uploaded",
-                frames - 1,
-                r.residency.uploaded_bytes as f64 / (1 << 20) as f64
-            );
+        if let Some(fb) = second.feedback {
+            if fb.converged() {
+                println!(
+                    "out of core: {} frames to converge, {:.2} MiB uploaded",
+                    frames - 1,
+                    r.residency.uploaded_bytes as f64 / (1 << 20) as f64
+                );
+            } else {
+                eprintln!(
+                    "rtvg: warning: out of core, not converged after {frames} frames: {} requested bricks still missing, {} uploaded by the last frame; the image is coarser than the view asks for (raise --brick-budget)",
+                    fb.missing, fb.uploaded_bricks
+                );
+            }
         }
         println!(
                 "rendered {} at {}x{} on {}: bricking + setup {:.1} ms, first frame {:.1} ms, frame {:.1} ms, {:.2} M samples",

@@ -46,7 +46,14 @@ pub(crate) fn build(
                 dims,
                 spacing: v.spacing.unwrap_or([1.0; 3]),
             };
-            g.build().map_err(|e| cx.err("volume", "dims", e))?
+            // Virtual: never stored, bricks evaluated from the field when
+            // uploaded (volumes far larger than memory).
+            if v.virtual_ == Some(true) {
+                g.build_virtual()
+            } else {
+                g.build()
+            }
+            .map_err(|e| cx.err("volume", "dims", e))?
         }
         (Some(f), None) => {
             if v.virtual_.is_some() {
