@@ -213,3 +213,84 @@ fn far_camera_has_no_seams() {
     }
     finish(gpu);
 }
+
+/// The same field scaled over the whole f32 range (subnormal to 1e30), with
+/// a TF scaled alike, shaded and unshaded: the image is the same as at
+/// scale 1 and matches the reference (gradients, zero-gradient threshold and
+/// table lookups are scale-invariant).
+#[test]
+fn value_scale_from_subnormal_to_huge() {
+    use rtvg::tf::{ControlPoint, TransferFunction};
+    use rtvg::volume::{Generated, GeneratedKind, Volume, VoxelData};
+    let gpu = gpu();
+    let base = Generated {
+        kind: GeneratedKind::MarschnerLobb,
+        dims: [24; 3],
+        spacing: [1.0; 3],
+    }
+    .build()
+    .unwrap();
+    let VoxelData::F32(f) = &base.data else {
+        unreachable!()
+    };
+    let mut first: Option<Vec<[f32; 4]>> = None;
+    for scale in [1.0f64, 1e-40, 1e-18, 1e25, 1e30] {
+        let data: Vec<f32> = f.iter().map(|&x| (x as f64 * scale) as f32).collect();
+        let v = Volume::new(
+            std::path::Path::new("scaled"),
+            [24; 3],
+            [1.0; 3],
+            VoxelData::F32(data),
+        )
+        .unwrap();
+        let cp = |t: f64, c: [f64; 3], a: f64| ControlPoint {
+            value: t * scale,
+            color: c,
+            opacity: a,
+        };
+        let tf = TransferFunction::new(vec![
+            cp(0.0, [0.1, 0.1, 0.8], 0.0),
+            cp(0.5, [0.9, 0.6, 0.2], 0.3),
+            cp(1.0, [1.0, 1.0, 1.0], 0.6),
+        ])
+        .unwrap();
+        for shading in [false, true] {
+            let mut r = Renderer::new(&gpu, &v).unwrap();
+            let mut s = settings(24, 24, 0.5);
+            s.shading = shading;
+            s.gradients = rtvg::render::Gradients::OnTheFly;
+            let case = Case::new(&v, &tf, orbit(&v, 30.0, 20.0), s);
+            let out = case.render(&mut r);
+            let st = stats(diffs(&out, &case.reference(&discrete(0.5))));
+            let covered = out.hdr.iter().filter(|p| p[3] > 0.01).count();
+            eprintln!(
+                "scale {scale:e} shading {shading}: {covered} covered, rmse {:.2e} p99 {:.2e}",
+                st.rmse, st.p99
+            );
+            assert!(covered > 100, "scale {scale:e}: empty image");
+            assert!(
+                st.rmse < PARITY_RMSE && st.p99 < PARITY_P99,
+                "scale {scale:e} shading {shading}: rmse {} p99 {}",
+                st.rmse,
+                st.p99
+            );
+            if !shading {
+                match &first {
+                    None => first = Some(out.hdr.clone()),
+                    Some(f1) => {
+                        let d = f1
+                            .iter()
+                            .zip(&out.hdr)
+                            .map(|(a, b)| (0..4).map(|c| (a[c] - b[c]).abs()).fold(0f32, f32::max))
+                            .fold(0f32, f32::max);
+                        // Subnormal values keep fewer significant bits
+                        // (1e-40 has ~16): relative error ~2^-16 in value.
+                        assert!(d < 1e-3, "scale {scale:e}: differs from scale 1 by {d}");
+                    }
+                }
+            }
+            drop(r);
+        }
+    }
+    finish(gpu);
+}

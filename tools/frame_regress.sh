@@ -5,6 +5,8 @@
 #   tools/frame_regress.sh target/release/rtvg target/regress-before
 #   tools/frame_regress.sh target/release/rtvg target/regress-after
 #   diff -r target/regress-before target/regress-after   (no output: identical)
+#   cargo run --release --example exr_diff -- target/regress-before target/regress-after
+#                                      (RMSE and largest difference per EXR)
 # Needs RTVG_DATA pointing at the shared volumes for the file-backed scenes
 # (those are skipped without it). Images are 96x96 to keep it quick.
 set -euo pipefail

@@ -9,7 +9,7 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 box_max;        // xyz: world max corner
     vec4 spacing;        // xyz: voxel spacing (world); w: zero-gradient threshold
     ivec4 dims;          // xyz: voxel dims; w: TF table size
-    vec4 tf_map;         // x: TF domain lo, y: 1/(hi-lo), z: slope, w: intercept (physical = slope*raw + intercept)
+    vec4 tf_map;         // TF table coordinate in [0, 1] of an uploaded value v: x v + y (value map, TF domain, value_scale folded)
     vec4 march;          // x: step h (world), y: opacity unit (world), z: early-termination alpha, w: max steps
     vec4 light_dir;      // xyz: unit vector toward the light (world); w: intensity
     vec4 light_k;        // x: ambient, y: diffuse, z: specular, w: shininess
@@ -28,5 +28,5 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 clip_planes[6]; // xyz: unit normal; w: offset
     vec4 crop_min;       // xyz: crop box min (world); w: 1 if on
     vec4 crop_max;       // xyz: crop box max
-    vec4 iso;            // x: isosurface value (stored units); y: refinement iterations
+    vec4 iso;            // x: isosurface value (uploaded units); y: refinement iterations
 };

@@ -10,8 +10,7 @@ layout(std430, set = 2, binding = 1) readonly buffer PreTable { vec4 pre_table[]
 
 // Table coordinate in [0, n-1] of raw value `raw` for a table of n entries.
 float tf_coord(float raw, float n) {
-    float phys = tf_map.z * raw + tf_map.w;
-    return clamp((phys - tf_map.x) * tf_map.y, 0.0, 1.0) * (n - 1.0);
+    return clamp(tf_map.x * raw + tf_map.y, 0.0, 1.0) * (n - 1.0);
 }
 
 vec4 tf_lookup(float raw) {

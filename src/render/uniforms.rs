@@ -31,8 +31,10 @@ crate::gpu_block! {
         pub spacing: Vec4,
         /// xyz: voxel dims; w: TF table size.
         pub dims: IVec4,
-        /// x: TF domain lo, y: 1/(hi-lo), z: slope, w: intercept
-        /// (physical = slope*raw + intercept).
+        /// The TF table coordinate in [0, 1] of an uploaded voxel value v:
+        /// x v + y (the value map, the TF domain and the upload's
+        /// `value_scale` folded together, so no intermediate leaves the
+        /// f32 range); z, w unused.
         pub tf_map: Vec4,
         /// x: step h (world), y: opacity unit (world), z: early-termination
         /// alpha, w: max steps.
@@ -109,19 +111,23 @@ impl FrameUniforms {
         let pix = 2.0 * tn / s.height as f64;
         // The iso value in stored units (the ray caster compares raw samples).
         let iso_raw = (s.iso_value - f.value_map.intercept) / f.value_map.slope;
+        // Uploaded voxels are the stored ones times this power of two.
+        let vs = residency.value_scale as f64;
         let mut u = FrameUniforms {
             view_proj: vp.as_mat4(),
             inv_view_proj: vp.inverse().as_mat4(),
             eye: v4(cam.eye, cam.near),
             box_min: v4(v.box_min(), 0.0),
             box_max: v4(v.box_max(), 0.0),
-            spacing: v4(DVec3::from_array(v.spacing), gradient_eps(v)),
+            spacing: v4(DVec3::from_array(v.spacing), gradient_eps(v) * vs),
             dims: i4(v.dims, s.tf_size),
+            // coordinate = (slope raw + intercept - d0) / (d1 - d0), raw =
+            // uploaded / vs.
             tf_map: f4([
-                d0,
-                1.0 / (d1 - d0),
-                f.value_map.slope,
-                f.value_map.intercept,
+                f.value_map.slope / (vs * (d1 - d0)),
+                (f.value_map.intercept - d0) / (d1 - d0),
+                0.0,
+                0.0,
             ]),
             march: f4([h, s.unit(v), s.early_termination, max_steps]),
             light_dir: v4(l, lt.intensity),
@@ -146,7 +152,7 @@ impl FrameUniforms {
             cam_forward: v4(forward, cam.near),
             cells: i4(src.cell_grid(), src.cell()),
             lod: f4([pix, s.lod_bias, top, min_spacing(v)]),
-            iso: f4([iso_raw, s.iso_refine as f64, 0.0, 0.0]),
+            iso: f4([iso_raw * vs, s.iso_refine as f64, 0.0, 0.0]),
             ..Default::default()
         };
         u.set_clip(&s.clip);

@@ -164,6 +164,13 @@ pub struct Residency {
     pub budget: u64,
     /// Bytes uploaded at most per feedback update (out-of-core mode).
     pub upload_limit: u64,
+    /// The power of two f32 voxels are multiplied by on upload, bringing
+    /// the largest |value| into [1, 2): the GPU flushes subnormals to zero
+    /// and overflows on differences of values near 3e38, so a field of
+    /// 1e-40 or 1e30 is uploaded as one near 1. Exact (a power of two);
+    /// the TF mapping, iso value and zero-gradient threshold in the frame
+    /// uniforms carry the same factor. 1 for integer voxel types.
+    pub value_scale: f32,
     /// CPU copy of the index.
     pub entries: Vec<u32>,
     values: Vec<f32>,
@@ -184,6 +191,26 @@ pub struct Residency {
     volume_layouts: [std::sync::Arc<SetLayout>; 2],
     /// Set 1 per frame in flight and the buffers it was written with.
     volume_sets: Vec<Option<(DescriptorSet, Vec<u64>)>>,
+}
+
+/// The power of two that brings the largest |value| of an f32 volume with
+/// range `range` into [1, 2) (`Residency::value_scale`); 1 for other types
+/// and for an all-zero volume.
+pub fn value_scale(dtype: crate::volume::DType, range: (f64, f64)) -> f32 {
+    let m = range.0.abs().max(range.1.abs());
+    if dtype != crate::volume::DType::F32 || !(m > 0.0 && m.is_finite()) {
+        return 1.0;
+    }
+    // 2^-floor(log2 m), computed from the exponent to stay exact.
+    let e = m.log2().floor() as i32;
+    (2f64).powi(-e.clamp(-126, 126)) as f32
+}
+
+fn scale_f32_words(bytes: &mut [u8], s: f32) {
+    for w in bytes.chunks_exact_mut(4) {
+        let v = f32::from_le_bytes([w[0], w[1], w[2], w[3]]) * s;
+        w.copy_from_slice(&v.to_le_bytes());
+    }
 }
 
 /// Picks the brick edge: 32, or the volume's largest dimension rounded up
@@ -258,6 +285,7 @@ impl Residency {
             gradient_pool: None,
             budget,
             upload_limit: 32 << 20,
+            value_scale: value_scale(source.dtype(), volume.range),
             entries: vec![ENTRY_EMPTY; n],
             values: vec![0.0; n],
             active: vec![false; n],
@@ -606,7 +634,11 @@ impl Residency {
                 }
             }
         }
-        let vb: Vec<u8> = self.values.iter().flat_map(|e| e.to_le_bytes()).collect();
+        let vb: Vec<u8> = self
+            .values
+            .iter()
+            .flat_map(|e| (e * self.value_scale).to_le_bytes())
+            .collect();
         self.index_values.fill_from(&vb)?;
         let cg = self.source.cell_grid();
         let ce = self.source.cell();
@@ -826,6 +858,7 @@ impl Residency {
         }
         let per_batch = ((64usize << 20) / self.slot_bytes).max(1);
         let mut bytes = Vec::new();
+        let value_scale = self.value_scale;
         for batch in uploads.chunks(per_batch) {
             let mut staging = Buffer::new(
                 &self.gpu,
@@ -838,6 +871,9 @@ impl Residency {
             for (k, &(l, b, s)) in batch.iter().enumerate() {
                 let coords = self.source.layout().brick_coords(l, b);
                 self.source.brick_bytes(l, coords, &mut bytes);
+                if self.value_scale != 1.0 {
+                    scale_f32_words(&mut bytes, self.value_scale);
+                }
                 staging.write(k * self.slot_bytes, &bytes)?;
                 regions.push(vk::BufferCopy {
                     src_offset: (k * self.slot_bytes) as u64,
@@ -862,7 +898,7 @@ impl Residency {
                 let mut gregions = Vec::new();
                 for (k, &(l, b, s)) in batch.iter().enumerate() {
                     let coords = self.source.layout().brick_coords(l, b);
-                    let scale = self.source.gradient_bytes(l, coords, &mut bytes);
+                    let scale = self.source.gradient_bytes(l, coords, &mut bytes) * value_scale;
                     gstaging.write(k * gb, &bytes)?;
                     g.scales.write(s * 4, &scale.to_le_bytes())?;
                     gregions.push(vk::BufferCopy {
