@@ -294,3 +294,98 @@ fn value_scale_from_subnormal_to_huge() {
     }
     finish(gpu);
 }
+
+/// Rays exactly in the plane of an outer face (the face seen edge-on): the
+/// row of pixels whose rays graze the face matches the reference, no
+/// dropped row or column.
+#[test]
+fn faces_seen_exactly_edge_on() {
+    let gpu = gpu();
+    let dir = scene_dir();
+    // 16^3 voxels of spacing 1: the box is [-8, 8]^3. Height 33: pixel row
+    // 16's rays have no vertical component, so with the eye at z = 8 they
+    // lie in the top face's plane; width 33 does the same for column 16 and
+    // the face y = 8 with the eye at y = 8.
+    for (eye, target) in [
+        ("[-40, 0.3, 8]", "[0, 0.3, 8]"),
+        ("[-40, 8, 0.3]", "[0, 8, 0.3]"),
+        ("[-40, 8, 8]", "[0, 8, 8]"),
+    ] {
+        let text = format!(
+            "[volume]\ngenerate = {{ kind = \"slab\", density = 0.05 }}\ndims = [16, 16, 16]\n\
+             [transfer_function]\npoints = [[0, 1, 1, 1, 0.3], [1, 1, 1, 1, 0.3]]\n\
+             [camera]\neye = {eye}\ntarget = {target}\nfov = 40\n\
+             [render]\nwidth = 33\nheight = 33\njitter = false\nearly_termination = 1.0\nshading = false\n"
+        );
+        let scene = Scene::parse(&text, "edge", &dir).unwrap();
+        // Bricks of 4: the grazed face is made of many proxy faces.
+        let opts = rtvg::render::RendererOptions {
+            brick_size: Some(4),
+            ..Default::default()
+        };
+        let mut r = Renderer::with_options(&gpu, &scene.volume, &opts).unwrap();
+        let case = Case::new(&scene.volume, &scene.tf, scene.camera, scene.settings.clone());
+        let out = case.render(&mut r);
+        let reference = case.reference(&discrete(scene.settings.step));
+        let mut bad = Vec::new();
+        for y in 0..33u32 {
+            for x in 0..33u32 {
+                let g = out.hdr[(y * 33 + x) as usize][3] as f64;
+                let rf = reference.pixels[(y * 33 + x) as usize][3];
+                if (g - rf).abs() > 0.02 {
+                    bad.push((x, y, g, rf));
+                }
+            }
+        }
+        eprintln!("eye {eye}: {} pixels differ: {:?}", bad.len(), &bad[..bad.len().min(6)]);
+        assert!(bad.is_empty(), "eye {eye}: {} pixels differ", bad.len());
+        drop(r);
+    }
+    finish(gpu);
+}
+
+/// TF opacities from 1e-12 to 1 - 1e-9 (and exactly 1): the GPU matches the
+/// reference; nothing is lost to f32 rounding of 1 - a.
+#[test]
+fn opacities_near_zero_and_one() {
+    use rtvg::tf::{ControlPoint, TransferFunction};
+    let gpu = gpu();
+    let v = rtvg::volume::Generated {
+        kind: rtvg::volume::GeneratedKind::MarschnerLobb,
+        dims: [20; 3],
+        spacing: [1.0; 3],
+    }
+    .build()
+    .unwrap();
+    let mut r = Renderer::new(&gpu, &v).unwrap();
+    for a in [1e-12, 1e-6, 0.5, 1.0 - 1e-6, 1.0 - 1e-9, 1.0] {
+        let tf = TransferFunction::new(vec![
+            ControlPoint {
+                value: 0.0,
+                color: [0.2, 0.5, 0.9],
+                opacity: a,
+            },
+            ControlPoint {
+                value: 1.0,
+                color: [1.0, 0.8, 0.3],
+                opacity: a,
+            },
+        ])
+        .unwrap();
+        for step in [0.5, 2.0] {
+            let case = Case::new(&v, &tf, orbit(&v, 30.0, 20.0), settings(20, 20, step));
+            let out = case.render(&mut r);
+            let reference = case.reference(&discrete(step));
+            let st = stats(diffs(&out, &reference));
+            eprintln!("opacity {a:e} step {step}: rmse {:.2e} max {:.2e}", st.rmse, st.max);
+            assert!(
+                st.rmse < PARITY_RMSE && st.p99 < PARITY_P99,
+                "opacity {a}: rmse {} p99 {}",
+                st.rmse,
+                st.p99
+            );
+        }
+    }
+    drop(r);
+    finish(gpu);
+}
