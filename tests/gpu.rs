@@ -46,21 +46,43 @@ fn dvr_matches_reference_marschner_lobb_unshaded_and_shaded() {
     let v = ml([41, 41, 41], [1.0; 3]);
     let tf = smooth_tf(0.0, 1.0, 0.3);
     let mut r = Renderer::new(&gpu, &v).unwrap();
-    for shading in [false, true] {
+    let grads = [
+        rtvg::render::Gradients::OnTheFly,
+        rtvg::render::Gradients::Precomputed,
+    ];
+    for (shading, gradients) in [(false, grads[0]), (true, grads[0]), (true, grads[1])] {
         let mut s = settings(64, 64, 0.5);
         s.shading = shading;
+        s.gradients = gradients;
         let case = Case::new(&v, &tf, orbit(&v, 30.0, 20.0), s);
         let out = case.render(&mut r);
         let st = stats(diffs(&out, &case.reference(&discrete(0.5))));
         eprintln!(
-            "ML shading={shading}: rmse {:.2e} p99 {:.2e} max {:.2e}",
+            "ML shading={shading} {gradients:?}: rmse {:.2e} p99 {:.2e} max {:.2e}",
             st.rmse, st.p99, st.max
         );
         assert!(out.hdr.iter().any(|p| p[3] > 0.2), "image is empty");
-        // Shading multiplies colours by at most ka + kd + ks = 1.25: same bounds.
+        // Shading multiplies colours by at most ka + kd + ks = 1.25: the same
+        // bounds hold for gradients computed like the reference's
+        // (on-the-fly). The default precomputed pool stores each component
+        // as round(G / scale * 32767), scale = the slot's largest |G|, so
+        // each component is off by <= scale / 65534 and the unit normal by
+        // <= sqrt(3) scale / (65534 |G|). Blinn-Phong changes by at most
+        // kd |dn| + ks n_s |dn| (shininess 32, ks 0.3: ~10 |dn|) per
+        // sample. Where |G| >= scale / 100 (all but the flattest 1 % of
+        // samples of this smooth field) that is <= 10 * 1.7 * 100 / 65534
+        // ~ 2.6e-2 of one sample's colour, times its opacity (<= 0.3 * 0.5
+        // step-corrected ~ 0.16): 4e-3 per ray at worst, ~1e-3 typical; the
+        // flattest samples shade to the ambient term either way. So RMSE <
+        // 2e-3 still, and p99 < 5e-3 + 4e-3.
+        let p99 = if gradients == grads[1] {
+            PARITY_P99 + 4e-3
+        } else {
+            PARITY_P99
+        };
         assert!(
-            st.rmse < PARITY_RMSE && st.p99 < PARITY_P99,
-            "rmse {} p99 {}",
+            st.rmse < PARITY_RMSE && st.p99 < p99,
+            "{gradients:?}: rmse {} p99 {}",
             st.rmse,
             st.p99
         );
@@ -441,6 +463,65 @@ fn tiny_volume_and_transparent_and_opaque_tfs() {
     assert!(hit
         .iter()
         .all(|(p, &n)| p[3] == 1.0 && n == 1 && p.iter().all(|c| c.is_finite())));
+    drop(r);
+    finish(gpu);
+}
+
+#[test]
+fn jitter_moves_samples_and_its_average_converges() {
+    // Interleaved sampling offsets the ray start by a per-pixel, per-frame
+    // fraction of the step. If it works: (1) frames with different indices
+    // differ; (2) the average over frames integrates between the samples, so
+    // at a large step (2 voxels) the mean of 16 jittered frames is much
+    // closer to the continuous reference than the unjittered image, whose
+    // error is the step's bias (wood grain). If jitter did nothing, the
+    // average would equal the unjittered image and (2) would fail.
+    let gpu = gpu();
+    let v = ml([32, 32, 32], [1.0; 3]);
+    let tf = smooth_tf(0.0, 1.0, 0.5);
+    let mut r = Renderer::new(&gpu, &v).unwrap();
+    let cam = orbit(&v, 25.0, 15.0);
+    let reference = Case::new(&v, &tf, cam, settings(40, 40, 2.0)).reference(&ReferenceOptions {
+        field: FieldSource::Trilinear,
+        threads: 2,
+        ..Default::default()
+    });
+    let mut s = settings(40, 40, 2.0);
+    let plain = Case::new(&v, &tf, cam, s.clone()).render(&mut r);
+    s.jitter = true;
+    let n = 16;
+    let mut mean = vec![[0f32; 4]; plain.hdr.len()];
+    let mut frames = Vec::new();
+    for k in 0..n {
+        s.frame_index = k;
+        let out = Case::new(&v, &tf, cam, s.clone()).render(&mut r);
+        for (m, p) in mean.iter_mut().zip(&out.hdr) {
+            for c in 0..4 {
+                m[c] += p[c] / n as f32;
+            }
+        }
+        frames.push(out.hdr);
+    }
+    let changed = frames[0]
+        .iter()
+        .zip(&frames[1])
+        .filter(|(a, b)| (a[3] - b[3]).abs() > 1e-4)
+        .count();
+    assert!(
+        changed > 100,
+        "jitter does not change the image ({changed} pixels)"
+    );
+    let e_plain = stats(diffs(&plain, &reference)).rmse;
+    let avg = rtvg::render::FrameOutput {
+        hdr: mean,
+        ..plain.clone()
+    };
+    let e_avg = stats(diffs(&avg, &reference)).rmse;
+    eprintln!("step 2: unjittered rmse {e_plain:.4}, mean of {n} jittered frames {e_avg:.4}");
+    assert!(
+        e_avg < 0.5 * e_plain,
+        "the jittered average does not converge"
+    );
     drop(r);
     finish(gpu);
 }

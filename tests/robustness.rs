@@ -324,7 +324,12 @@ fn faces_seen_exactly_edge_on() {
             ..Default::default()
         };
         let mut r = Renderer::with_options(&gpu, &scene.volume, &opts).unwrap();
-        let case = Case::new(&scene.volume, &scene.tf, scene.camera, scene.settings.clone());
+        let case = Case::new(
+            &scene.volume,
+            &scene.tf,
+            scene.camera,
+            scene.settings.clone(),
+        );
         let out = case.render(&mut r);
         let reference = case.reference(&discrete(scene.settings.step));
         let mut bad = Vec::new();
@@ -337,7 +342,11 @@ fn faces_seen_exactly_edge_on() {
                 }
             }
         }
-        eprintln!("eye {eye}: {} pixels differ: {:?}", bad.len(), &bad[..bad.len().min(6)]);
+        eprintln!(
+            "eye {eye}: {} pixels differ: {:?}",
+            bad.len(),
+            &bad[..bad.len().min(6)]
+        );
         assert!(bad.is_empty(), "eye {eye}: {} pixels differ", bad.len());
         drop(r);
     }
@@ -377,7 +386,10 @@ fn opacities_near_zero_and_one() {
             let out = case.render(&mut r);
             let reference = case.reference(&discrete(step));
             let st = stats(diffs(&out, &reference));
-            eprintln!("opacity {a:e} step {step}: rmse {:.2e} max {:.2e}", st.rmse, st.max);
+            eprintln!(
+                "opacity {a:e} step {step}: rmse {:.2e} max {:.2e}",
+                st.rmse, st.max
+            );
             assert!(
                 st.rmse < PARITY_RMSE && st.p99 < PARITY_P99,
                 "opacity {a}: rmse {} p99 {}",
