@@ -525,3 +525,49 @@ fn jitter_moves_samples_and_its_average_converges() {
     drop(r);
     finish(gpu);
 }
+
+#[test]
+fn eight_bit_output_matches_the_cpu_tone_map() {
+    // The tone-map pass against its CPU twin (rtvg::model::tonemap) applied
+    // to the GPU's own HDR buffer: background, exposure, every operator and
+    // sRGB. f32 vs f64 and the unorm8 conversion's rounding differ by at
+    // most one level (both round to nearest; pow in f32 is good to ~1e-6
+    // relative, far below half a level, except right at a rounding edge).
+    use rtvg::model::tonemap::ldr_pixel;
+    use rtvg::render::ToneMap;
+    let gpu = gpu();
+    let v = ml([24, 24, 24], [1.0; 3]);
+    let tf = smooth_tf(0.0, 1.0, 0.6);
+    let mut r = Renderer::new(&gpu, &v).unwrap();
+    for (op, exposure, bg) in [
+        (ToneMap::Clamp, 1.0, [0.0, 0.0, 0.0, 1.0]),
+        (ToneMap::Clamp, 3.0, [0.2, 0.1, 0.05, 1.0]),
+        (ToneMap::Reinhard, 2.0, [0.5, 0.5, 0.5, 0.5]),
+        (ToneMap::Aces, 0.7, [0.02, 0.02, 0.03, 1.0]),
+    ] {
+        let mut s = settings(32, 32, 0.5);
+        s.shading = true;
+        s.tonemap = op;
+        s.exposure = exposure;
+        s.background = bg;
+        let out = Case::new(&v, &tf, orbit(&v, 30.0, 20.0), s).render(&mut r);
+        let mut worst = 0i32;
+        let mut distinct = std::collections::HashSet::new();
+        for (i, p) in out.hdr.iter().enumerate() {
+            let want = ldr_pixel(*p, bg, exposure, op);
+            for c in 0..4 {
+                let d = (out.ldr[4 * i + c] as i32 - want[c] as i32).abs();
+                worst = worst.max(d);
+            }
+            distinct.insert(want);
+        }
+        eprintln!(
+            "{op:?} exposure {exposure}: largest 8-bit difference {worst}, {} distinct colours",
+            distinct.len()
+        );
+        assert!(distinct.len() > 20, "{op:?}: the image is nearly uniform");
+        assert!(worst <= 1, "{op:?}: 8-bit output off by {worst} levels");
+    }
+    drop(r);
+    finish(gpu);
+}

@@ -292,11 +292,21 @@ fn generated_fields_are_exact_at_voxel_centres() {
 
 #[test]
 fn shared_data_volumes_load_when_present() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
+    // RTVG_DATA, else the project's shared data beside the checkout. Under
+    // CI (which has the shared data) an absent file is a failure, not a
+    // silent pass; elsewhere the test says it skipped.
+    let dir = std::env::var_os("RTVG_DATA")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
     let p = dir.join("ironprot.nrrd");
     if !p.exists() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "{} is absent under CI (set RTVG_DATA)",
+            p.display()
+        );
         eprintln!(
-            "skipped: {} is absent (the same reader paths are covered on generated files above)",
+            "SKIPPED: {} is absent (the same reader paths are covered on generated files above)",
             p.display()
         );
         return;

@@ -7,6 +7,7 @@ pub mod camera;
 pub mod clip;
 pub mod settings;
 pub mod shading;
+pub mod tonemap;
 
 pub use camera::Camera;
 pub use clip::{ClipPlane, ClipState, MAX_CLIP_PLANES};
