@@ -360,17 +360,71 @@ fn budget_smaller_than_the_volume_uses_a_coarser_level() {
         ..Default::default()
     };
     let mut r = Renderer::with_options(&gpu, &v, &opts).unwrap();
-    let case = Case::new(&v, &tf, orbit(&v, 30.0, 20.0), settings(40, 40, 0.5));
-    let out = case.render(&mut r);
+    let mut s = settings(40, 40, 0.5);
+    // The same opacity unit for the fine and the coarse volume below.
+    s.opacity_unit = Some(1.0);
+    // Full resolution asked everywhere: coarsened uniformly to what fits.
+    s.lod_bias = -64.0;
+    let case = Case::new(&v, &tf, orbit(&v, 30.0, 20.0), s.clone());
+    let mut out = case.render(&mut r);
+    for _ in 0..16 {
+        if out.feedback.map(|f| f.converged()).unwrap_or(true) {
+            break;
+        }
+        out = case.render(&mut r);
+    }
+    assert!(out.feedback.unwrap().converged(), "did not converge");
     let c = r.residency.classification;
-    assert!(c.level >= 1 && c.resident <= 10, "{c:?}");
+    assert!(c.level == 1 && c.resident <= 10, "{c:?}");
     assert!(r.residency.pool.size <= opts.brick_budget);
     assert!(out.hdr.iter().any(|p| p[3] > 0.2));
-    // A 2x coarser Marschner-Lobb is a blurred version: error well above the
-    // parity tolerance but bounded by the signal (alpha <= 1).
-    let st = stats(diffs(&out, &case.reference(&discrete(0.5))));
-    eprintln!("coarse level {}: rmse {:.3}", c.level, st.rmse);
-    assert!(st.rmse < 0.2);
+    // Level 1 is the 2x box filter of the voxels: build it here,
+    // independently of the pyramid (coarse voxel = mean of its 2x2x2 fine
+    // voxels, spacing 2: same box, coarse centres on the fine 2i + 1), and
+    // render its reference at the same world step (0.25 of spacing 2). The
+    // GPU at level 1 must match it within the parity bounds.
+    let VoxelData::F32(f) = &v.data else {
+        unreachable!()
+    };
+    let mut coarse = Vec::with_capacity(32 * 32 * 32);
+    for z in 0..32 {
+        for y in 0..32 {
+            for x in 0..32 {
+                let mut sum = 0f64;
+                for (dx, dy, dz) in (0..8).map(|k| (k & 1, (k >> 1) & 1, k >> 2)) {
+                    sum += f[(2 * x + dx) + 64 * ((2 * y + dy) + 64 * (2 * z + dz))] as f64;
+                }
+                coarse.push((sum / 8.0) as f32);
+            }
+        }
+    }
+    let cv = Volume::new(
+        Path::new("level1"),
+        [32; 3],
+        [2.0; 3],
+        VoxelData::F32(coarse),
+    )
+    .unwrap();
+    let mut cs = s.clone();
+    cs.step = 0.25;
+    let st = stats(diffs(
+        &out,
+        &Case::new(&cv, &tf, case.camera, cs).reference(&discrete(0.25)),
+    ));
+    eprintln!(
+        "level {} vs the box-filtered reference: rmse {:.2e} p99 {:.2e}",
+        c.level, st.rmse, st.p99
+    );
+    // tests/gpu.rs derives these parity bounds (f32 arithmetic, the TF table).
+    assert!(
+        st.rmse < 2e-3 && st.p99 < 5e-3,
+        "rmse {} p99 {}",
+        st.rmse,
+        st.p99
+    );
+    // And level 1 is not level 0: against the fine reference it is off.
+    let fine = stats(diffs(&out, &case.reference(&discrete(0.5))));
+    assert!(fine.rmse > 10.0 * st.rmse, "level 1 renders like level 0");
     drop(r);
     finish(gpu);
 }
@@ -853,5 +907,26 @@ fn convert_streams_a_volume_larger_than_the_memory_limit() {
         img.get_pixel(24, 24),
         img.get_pixel(0, 0),
         "the shell is missing"
+    );
+    // The same scene from the NRRD in memory (no memory limit), with the same
+    // budget: the same bricks reach the pool, so the image is identical.
+    let scene_mem = dir.join("big_mem.toml");
+    std::fs::write(
+        &scene_mem,
+        "[volume]\nfile = \"big.nrrd\"\n[transfer_function]\npreset = \"sdf-shell\"\n[render]\nwidth = 48\nheight = 48\n",
+    )
+    .unwrap();
+    let png_mem = dir.join("big_mem.png");
+    let o = std::process::Command::new(exe)
+        .args(["--validate", "render", "--brick-budget", "2MiB", "-o"])
+        .arg(&png_mem)
+        .arg(&scene_mem)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let img_mem = image::open(&png_mem).unwrap().to_rgba8();
+    assert!(
+        img.as_raw() == img_mem.as_raw(),
+        "the cache-backed render differs from the in-memory one"
     );
 }
