@@ -620,7 +620,21 @@ fn virtual_1024_cubed_volume_renders_within_budget_and_converges() {
     };
     let v = big.build_virtual().unwrap();
     assert!(v.is_virtual());
-    let tf = smooth_tf(0.0, 1.0, 0.3);
+    // Transparent below 0.62: bricks whose conservative range (one field
+    // evaluation per brick plus the gradient bound) stays below it are
+    // empty, so the classification of a virtual volume is exercised.
+    let cp = |value: f64, color: [f64; 3], opacity: f64| ControlPoint {
+        value,
+        color,
+        opacity,
+    };
+    let tf = TransferFunction::new(vec![
+        cp(0.0, [0.1, 0.1, 0.8], 0.0),
+        cp(0.62, [0.2, 0.6, 0.9], 0.0),
+        cp(0.8, [0.9, 0.6, 0.2], 0.3),
+        cp(1.0, [1.0, 0.9, 0.8], 0.3),
+    ])
+    .unwrap();
     let budget = 16u64 << 20;
     let mut r = Renderer::with_options(
         &gpu,
@@ -657,7 +671,16 @@ fn virtual_1024_cubed_volume_renders_within_budget_and_converges() {
     }
     let out = last.unwrap();
     assert!(out.feedback.unwrap().converged(), "did not converge");
-    assert_eq!(r.residency.classification.level, 4);
+    let c = r.residency.classification;
+    eprintln!(
+        "classification: {} bricks, {} active, {} empty",
+        c.bricks, c.active, c.empty
+    );
+    assert!(
+        c.empty > 0 && c.active < c.bricks,
+        "no brick classified empty: {c:?}"
+    );
+    assert_eq!(c.level, 4);
     let small = Generated {
         kind: GeneratedKind::MarschnerLobb,
         dims: [64; 3],
