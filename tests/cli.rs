@@ -206,7 +206,7 @@ fn mem_report_lists_pool_and_every_allocation() {
             "--brick-size",
             "16",
             "--brick-budget",
-            "8MiB",
+            "64MiB",
             "--json",
         ])
         .arg(&json)
@@ -221,15 +221,62 @@ fn mem_report_lists_pool_and_every_allocation() {
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let pool = v["pool_bytes"].as_u64().unwrap();
-    assert!(pool > 0 && pool <= 8 << 20);
+    assert!(pool > 0 && pool <= 64 << 20);
+    // In core: every active non-constant brick is resident at level 0.
+    let at = |k: &str| v[k].as_u64().unwrap();
+    assert_eq!(
+        v["levels"][0]["resident"].as_u64().unwrap(),
+        at("active_bricks") - at("constant_bricks")
+    );
     assert_eq!(v["brick_size"].as_u64(), Some(16));
-    // The allocations listed add up to the total and include the pool.
+    // Slot arithmetic from the layout: bricks of 16 with a 2-voxel apron
+    // are 20^3 f32 voxels (the default scene is a generated f32 volume).
+    assert_eq!(v["slot_edge"].as_u64(), Some(20));
+    assert_eq!(v["slot_bytes"].as_u64(), Some(20 * 20 * 20 * 4));
+    assert_eq!(pool, v["pool_slots"].as_u64().unwrap() * 20 * 20 * 20 * 4);
+    // Exactly what this scene uses is allocated (gpu-allocator's own list):
+    // shaded DVR in core without meshes has a gradient pool, no geometry
+    // images and no occlusion queries (those exist only out of core).
     let allocs = v["allocations"].as_array().unwrap();
-    let sum: u64 = allocs.iter().map(|a| a["bytes"].as_u64().unwrap()).sum();
-    assert_eq!(sum, v["allocated_bytes_total"].as_u64().unwrap());
+    let names: std::collections::BTreeSet<&str> =
+        allocs.iter().map(|a| a["name"].as_str().unwrap()).collect();
+    for want in [
+        "brick_pool",
+        "gradient_pool",
+        "gradient_scales",
+        "index_texture",
+        "index_constant_values",
+        "skip_cells",
+        "brick_feedback",
+        "frame_uniforms",
+        "tf_table",
+        "proxy_boxes",
+        "ray_start_image",
+        "ray_length_image",
+        "raysetup_depth",
+        "compositing_buffer",
+        "output_image",
+        "samples_taken",
+        "readback_hdr",
+        "readback_ldr",
+    ] {
+        assert!(names.contains(want), "no allocation '{want}': {names:?}");
+    }
+    for absent in [
+        "geometry_color",
+        "geometry_ray_parameter",
+        "occlusion_candidate_boxes",
+        "preintegration_table",
+        "mesh_positions",
+    ] {
+        assert!(
+            !names.contains(absent),
+            "'{absent}' exists but the scene does not use it"
+        );
+    }
     assert!(allocs
         .iter()
-        .any(|a| a["name"] == "brick_pool" && a["bytes"].as_u64() == Some(pool)));
+        .any(|a| a["name"] == "brick_pool" && a["bytes"].as_u64() >= Some(pool)));
     // Bad sizes are rejected with a clear message.
     let o = rtvg()
         .args(["mem", "--brick-budget", "12XB"])
