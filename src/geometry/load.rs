@@ -19,6 +19,10 @@ pub fn load_mesh(path: &Path) -> Result<Mesh, String> {
     if !path.exists() {
         return Err(format!("{name}: no such mesh file"));
     }
+    // A FIFO would block, a device never ends.
+    if !path.is_file() {
+        return Err(format!("{name}: not a regular file"));
+    }
     let mesh = match ext.as_deref() {
         Some("obj") => load_obj(path, &name)?,
         Some("ply") => load_ply(path, &name)?,
@@ -251,14 +255,26 @@ fn load_gltf(path: &Path, name: &str) -> Result<Mesh, String> {
     // The accessor readers index the buffers; a malformed file must not
     // take the process down, so any panic inside becomes an error.
     let read = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> Result<(), String> {
-        let mut stack: Vec<(gltf::Node, glam::DMat4)> =
-            scene.nodes().map(|n| (n, glam::DMat4::IDENTITY)).collect();
-        while let Some((node, parent)) = stack.pop() {
+        // The node graph is walked with its depth: a node that is its own
+        // ancestor (a cycle) would otherwise be walked forever.
+        const MAX_DEPTH: usize = 256;
+        let mut stack: Vec<(gltf::Node, glam::DMat4, usize)> = scene
+            .nodes()
+            .map(|n| (n, glam::DMat4::IDENTITY, 0))
+            .collect();
+        let mut visited = 0usize;
+        while let Some((node, parent, depth)) = stack.pop() {
+            visited += 1;
+            if depth > MAX_DEPTH || visited > 1_000_000 {
+                return Err(format!(
+                    "{name}: glTF node hierarchy deeper than {MAX_DEPTH} or over a million node instances (a cycle?)"
+                ));
+            }
             let m = node.transform().matrix();
             let local = glam::DMat4::from_cols_array_2d(&m.map(|c| c.map(|x| x as f64)));
             let world = parent * local;
             for child in node.children() {
-                stack.push((child, world));
+                stack.push((child, world, depth + 1));
             }
             let Some(gm) = node.mesh() else { continue };
             let nmat = glam::DMat3::from_mat4(world).inverse().transpose();

@@ -101,7 +101,7 @@ use crate::geometry::Geometry;
 use crate::model::{Camera, Light, RenderSettings, ValueMap};
 use crate::tf::TransferFunction;
 use crate::volume::Volume;
-use anyhow::{anyhow, Context, Result};
+use anyhow::{anyhow, Result};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -259,8 +259,8 @@ impl Ctx<'_> {
 impl Scene {
     /// Loads a scene file.
     pub fn load(path: &Path) -> Result<Scene> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("{}: cannot read scene", path.display()))?;
+        // The error names the file and what is wrong with it.
+        let text = crate::volume::read_text_bounded(path, 16 << 20)?;
         Self::parse(
             &text,
             &path.display().to_string(),

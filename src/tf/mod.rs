@@ -222,7 +222,7 @@ impl TransferFunction {
         name: Option<&str>,
         default_opacity: f64,
     ) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let text = crate::volume::read_text_bounded(path, 64 << 20).map_err(|e| e.to_string())?;
         let json: serde_json::Value = serde_json::from_str(&text)
             .map_err(|e| format!("{}: not valid JSON: {e}", path.display()))?;
         let entries: Vec<&serde_json::Value> = match &json {

@@ -275,7 +275,7 @@ pub fn write_cache(
 
 /// Reads a cache's header.
 pub fn read_header(path: &Path) -> VolumeResult<CacheHeader> {
-    let f = std::fs::File::open(path).map_err(io_err(path))?;
+    let f = super::open_regular(path)?;
     let mut r = std::io::BufReader::new(f);
     let mut magic = String::new();
     r.read_line(&mut magic).map_err(io_err(path))?;
@@ -318,7 +318,7 @@ pub struct CacheBricks {
 impl CacheBricks {
     pub fn open(path: &Path) -> VolumeResult<CacheBricks> {
         let header = read_header(path)?;
-        let mut file = std::fs::File::open(path).map_err(io_err(path))?;
+        let mut file = super::open_regular(path)?;
         let layout = BrickLayout::new(header.dims, header.brick, header.apron);
         let cell = SKIP_CELL.min(header.brick);
         let d = header.dims;

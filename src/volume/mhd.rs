@@ -9,20 +9,18 @@ use super::{
     VoxelData,
 };
 use std::collections::HashMap;
-use std::io::{BufRead, BufReader, Read};
+use std::io::{BufReader, Read};
 use std::path::Path;
 
 pub fn read(path: &Path) -> VolumeResult<Volume> {
-    let file = std::fs::File::open(path).map_err(io_err(path))?;
+    let file = super::open_regular(path)?;
     let mut r = BufReader::new(file);
     let mut fields: HashMap<String, String> = HashMap::new();
     let mut line_no = 0;
     loop {
-        let mut line = String::new();
-        let n = r.read_line(&mut line).map_err(io_err(path))?;
-        if n == 0 {
+        let Some(line) = super::read_header_line(&mut r, path, "MetaImage")? else {
             break;
-        }
+        };
         line_no += 1;
         if line_no > 1000 {
             return Err(invalid(
@@ -127,8 +125,7 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
             ));
         }
         let dp = relative_to(path, df);
-        let f = std::fs::File::open(&dp)
-            .map_err(|e| invalid(path, format!("data file '{}': {e}", dp.display())))?;
+        let f = super::open_regular(&dp).map_err(|e| invalid(path, format!("data file: {e}")))?;
         Box::new(BufReader::new(f))
     };
     let nbytes = n * dtype.size();

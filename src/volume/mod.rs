@@ -196,6 +196,80 @@ pub(crate) fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> VolumeError 
     }
 }
 
+/// Longest header line a reader accepts: a file without newlines (a binary
+/// file, /dev/zero) is rejected after this many bytes instead of being read
+/// into one line.
+pub const MAX_HEADER_LINE: usize = 64 << 10;
+
+/// Opens `path` for reading if it is a regular file: a FIFO would block the
+/// open, a device (/dev/zero) never ends, a directory is no volume.
+pub fn open_regular(path: &Path) -> VolumeResult<std::fs::File> {
+    let meta = std::fs::metadata(path).map_err(io_err(path))?;
+    if !meta.is_file() {
+        let what = if meta.is_dir() {
+            "a directory"
+        } else {
+            "not a regular file (a device, FIFO or socket)"
+        };
+        return Err(invalid(
+            path,
+            format!("is {what}; rtvg reads regular files"),
+        ));
+    }
+    std::fs::File::open(path).map_err(io_err(path))
+}
+
+/// Reads a whole regular text file of at most `limit` bytes (scene files,
+/// sidecars, colour maps), checked before reading.
+pub fn read_text_bounded(path: &Path, limit: u64) -> VolumeResult<String> {
+    let f = open_regular(path)?;
+    let len = f.metadata().map_err(io_err(path))?.len();
+    if len > limit {
+        return Err(invalid(
+            path,
+            format!(
+                "is {len} bytes, more than the {limit} bytes a text file of this kind may have"
+            ),
+        ));
+    }
+    let mut s = String::new();
+    std::io::Read::read_to_string(&mut std::io::Read::take(f, limit + 1), &mut s).map_err(|e| {
+        if e.kind() == std::io::ErrorKind::InvalidData {
+            invalid(path, "is not UTF-8 text")
+        } else {
+            io_err(path)(e)
+        }
+    })?;
+    Ok(s)
+}
+
+/// Reads one header line (without its newline) of at most MAX_HEADER_LINE
+/// bytes; `None` at the end of the file. `what` names the format for the
+/// error ("NRRD", "MetaImage").
+pub(crate) fn read_header_line(
+    r: &mut impl std::io::BufRead,
+    path: &Path,
+    what: &str,
+) -> VolumeResult<Option<String>> {
+    use std::io::{BufRead, Read};
+    let mut buf = Vec::new();
+    let n = Read::take(&mut *r, MAX_HEADER_LINE as u64 + 1)
+        .read_until(b'\n', &mut buf)
+        .map_err(io_err(path))?;
+    if n == 0 {
+        return Ok(None);
+    }
+    if buf.last() != Some(&b'\n') && n > MAX_HEADER_LINE {
+        return Err(invalid(
+            path,
+            format!("a header line is longer than {MAX_HEADER_LINE} bytes: not a {what} file?"),
+        ));
+    }
+    let s = String::from_utf8(buf)
+        .map_err(|_| invalid(path, format!("not a {what} file (its header is not text)")))?;
+    Ok(Some(s.trim_end_matches(['\n', '\r']).to_string()))
+}
+
 /// Largest accepted extent along one axis (also bounded by the device).
 pub const MAX_DIM: usize = 1 << 16;
 

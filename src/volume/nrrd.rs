@@ -8,7 +8,7 @@ use super::{
     VoxelData,
 };
 use std::collections::HashMap;
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{BufReader, Read, Write};
 use std::path::Path;
 
 /// A volume file opened for streaming: its geometry and a reader positioned
@@ -36,11 +36,22 @@ pub fn open_stream(path: &Path) -> VolumeResult<Stream> {
 type Parsed = ([usize; 3], [f64; 3], DType, bool, Box<dyn Read>, bool);
 
 fn parse(path: &Path) -> VolumeResult<Parsed> {
-    let file = std::fs::File::open(path).map_err(io_err(path))?;
+    let file = super::open_regular(path)?;
     let mut r = BufReader::new(file);
-    let mut magic = String::new();
-    r.read_line(&mut magic).map_err(io_err(path))?;
-    if !magic.starts_with("NRRD000") {
+    // The magic is checked on raw bytes: a binary file is "not an NRRD
+    // file", not a UTF-8 complaint or a search for a newline.
+    let mut magic = Vec::new();
+    Read::take(&mut r, 7)
+        .read_to_end(&mut magic)
+        .map_err(io_err(path))?;
+    if magic != b"NRRD000" {
+        return Err(invalid(
+            path,
+            "not an NRRD file (first line must start with NRRD000)",
+        ));
+    }
+    let first = super::read_header_line(&mut r, path, "NRRD")?.unwrap_or_default();
+    if first.len() > 8 {
         return Err(invalid(
             path,
             "not an NRRD file (first line must start with NRRD000)",
@@ -49,13 +60,11 @@ fn parse(path: &Path) -> VolumeResult<Parsed> {
     let mut fields: HashMap<String, (String, usize)> = HashMap::new();
     let mut line_no = 1;
     loop {
-        let mut line = String::new();
-        let n = r.read_line(&mut line).map_err(io_err(path))?;
-        line_no += 1;
-        if n == 0 {
+        let Some(line) = super::read_header_line(&mut r, path, "NRRD")? else {
             break; // end of file: detached header
-        }
-        let line = line.trim_end_matches(['\n', '\r']);
+        };
+        line_no += 1;
+        let line = line.as_str();
         if line.is_empty() {
             break;
         }
@@ -200,9 +209,8 @@ fn parse(path: &Path) -> VolumeResult<Parsed> {
                 ));
             }
             let dp = relative_to(path, df);
-            let f = std::fs::File::open(&dp).map_err(|e| {
-                invalid(path, format!("detached data file '{}': {e}", dp.display()))
-            })?;
+            let f = super::open_regular(&dp)
+                .map_err(|e| invalid(path, format!("detached data file: {e}")))?;
             Box::new(BufReader::new(f))
         }
         None => Box::new(r),
@@ -293,15 +301,14 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
 fn check_trailing(path: &Path, r: &mut dyn Read, attached: bool) -> VolumeResult<()> {
     let mut extra = [0u8; 1];
     if attached && r.read(&mut extra).map_err(io_err(path))? > 0 {
-        let mut rest = Vec::new();
-        let more = r
-            .take(1 << 30)
-            .read_to_end(&mut rest)
-            .map_err(io_err(path))?;
+        // Counted up to 1 MiB: the excess is reported, not read.
+        let more =
+            std::io::copy(&mut r.take(1 << 20), &mut std::io::sink()).map_err(io_err(path))?;
         return Err(invalid(
             path,
             format!(
-                "header/size mismatch: {} bytes follow the voxels the header describes",
+                "header/size mismatch: {}{} bytes follow the voxels the header describes",
+                if more >= 1 << 20 { "more than " } else { "" },
                 more + 1
             ),
         ));

@@ -51,7 +51,7 @@ pub fn open_stream(
         None => match sidecar(path) {
             None => return Ok(None),
             Some(sc) => {
-                let text = std::fs::read_to_string(&sc).map_err(io_err(&sc))?;
+                let text = super::read_text_bounded(&sc, 1 << 20)?;
                 owned = serde_json::from_str::<RawSpec>(&text)
                     .map_err(|e| invalid(&sc, format!("bad raw sidecar: {e}")))?;
                 &owned
@@ -69,9 +69,12 @@ pub fn open_stream(
         }
     };
     let n = super::check_dims_streamed(path, spec.dims)?;
-    let mut f = std::fs::File::open(path).map_err(io_err(path))?;
+    let mut f = super::open_regular(path)?;
     let len = f.metadata().map_err(io_err(path))?.len();
-    let need = spec.offset + (n * spec.dtype.size()) as u64;
+    let need = (n as u64)
+        .checked_mul(spec.dtype.size() as u64)
+        .and_then(|b| b.checked_add(spec.offset))
+        .ok_or_else(|| invalid(path, "the header's size overflows 64 bits"))?;
     if len != need {
         return Err(invalid(
             path,
