@@ -136,3 +136,95 @@ fn gltf_node_cycles_are_errors() {
     eprintln!("glTF cycle: {e}");
     assert!(e.contains("cycle.gltf"), "{e}");
 }
+
+/// Brick caches are validated like any foreign file: every damaged header
+/// field and a truncated file are errors naming the problem, never a panic
+/// or a read past the end; a good cache's histogram is the source's.
+#[test]
+fn damaged_brick_caches_are_errors() {
+    let d = dir();
+    let nrrd = d.join("src.nrrd");
+    let mut bytes =
+        b"NRRD0004\ntype: uint16\ndimension: 3\nsizes: 20 12 9\nendian: little\nencoding: raw\n\n"
+            .to_vec();
+    bytes.extend((0..20 * 12 * 9u32).flat_map(|i| (((i * 37) % 4000) as u16).to_le_bytes()));
+    std::fs::write(&nrrd, &bytes).unwrap();
+    let cache = d.join("good.rtvgb");
+    rtvg::volume::cache::convert(&nrrd, &cache, None, 8, &|_, _| {}).unwrap();
+    let good = std::fs::read(&cache).unwrap();
+    // The real histogram, streamed from the cache.
+    let hc = Volume::open(&cache, None).unwrap().histogram(32).unwrap();
+    let hn = Volume::open(&nrrd, None).unwrap().histogram(32).unwrap();
+    assert_eq!(hc, hn, "the cache's histogram differs from its source's");
+    assert_eq!(hc.iter().sum::<u64>(), 20 * 12 * 9);
+    // The header: magic line, JSON line, spaces up to the first array.
+    let nl1 = good.iter().position(|&b| b == b'\n').unwrap();
+    let nl2 = nl1 + 1 + good[nl1 + 1..].iter().position(|&b| b == b'\n').unwrap();
+    let room = nl2 + 1 + good[nl2 + 1..].iter().take_while(|&&b| b == b' ').count();
+    let header: serde_json::Value = serde_json::from_slice(&good[nl1 + 1..nl2]).unwrap();
+    let with = |edit: &dyn Fn(&mut serde_json::Value)| -> Vec<u8> {
+        let mut h = header.clone();
+        edit(&mut h);
+        let json = serde_json::to_string(&h).unwrap();
+        let mut out = good[..nl1 + 1].to_vec();
+        out.extend(json.as_bytes());
+        out.push(b'\n');
+        assert!(out.len() <= room, "edited header does not fit");
+        out.resize(room, b' ');
+        out.extend(&good[room..]);
+        out
+    };
+    let cases: Vec<(&str, Vec<u8>)> = vec![
+        ("brick 0", with(&|h| h["brick"] = 0.into())),
+        ("brick 3", with(&|h| h["brick"] = 3.into())),
+        ("apron 99", with(&|h| h["apron"] = 99.into())),
+        ("dims 0", with(&|h| h["dims"][1] = 0.into())),
+        ("dims huge", with(&|h| h["dims"][0] = (1u64 << 40).into())),
+        ("spacing 0", with(&|h| h["spacing"][2] = 0.0.into())),
+        (
+            "range reversed",
+            with(&|h| h["range"] = serde_json::json!([5.0, 1.0])),
+        ),
+        (
+            "one level offset missing",
+            with(&|h| {
+                h["level_offsets"].as_array_mut().unwrap().pop();
+            }),
+        ),
+        (
+            "level offset into the header",
+            with(&|h| h["level_offsets"][0] = 3.into()),
+        ),
+        (
+            "level offset past the end",
+            with(&|h| h["level_offsets"][1] = (1u64 << 50).into()),
+        ),
+        (
+            "brick table overflow",
+            with(&|h| h["brick_table"] = u64::MAX.into()),
+        ),
+        (
+            "cell table past the end",
+            with(&|h| {
+                let off = h["cell_table"].as_u64().unwrap();
+                h["cell_table"] = (off + 64).into()
+            }),
+        ),
+        ("truncated", good[..good.len() - 100].to_vec()),
+        ("header only", good[..room].to_vec()),
+        ("bad magic", {
+            let mut b = good.clone();
+            b[0] = b'X';
+            b
+        }),
+    ];
+    for (what, bytes) in cases {
+        let p = d.join("bad.rtvgb");
+        std::fs::write(&p, &bytes).unwrap();
+        let e = open_err(&format!("cache: {what}"), &p);
+        assert!(
+            e.contains("bad.rtvgb"),
+            "{what}: the error does not name the file: {e}"
+        );
+    }
+}

@@ -72,7 +72,7 @@ pub fn run(args: InfoArgs) -> Result<()> {
         e.x, e.y, e.z
     );
     println!("  range     {} .. {}", v.range.0, v.range.1);
-    let h = v.histogram(16);
+    let h = v.histogram(16)?;
     let n = v.voxel_count() as f64;
     let w = (v.range.1 - v.range.0) / 16.0;
     println!("  histogram (16 bins):");

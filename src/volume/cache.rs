@@ -13,7 +13,7 @@
 
 use super::brick::{BrickLayout, BrickSource, SKIP_CELL};
 use super::{invalid, io_err, DType, VolumeResult};
-use std::io::{BufRead, Read, Seek, SeekFrom, Write};
+use std::io::{Read, Seek, SeekFrom, Write};
 use std::os::unix::fs::FileExt;
 use std::path::Path;
 
@@ -277,30 +277,106 @@ pub fn write_cache(
 pub fn read_header(path: &Path) -> VolumeResult<CacheHeader> {
     let f = super::open_regular(path)?;
     let mut r = std::io::BufReader::new(f);
-    let mut magic = String::new();
-    r.read_line(&mut magic).map_err(io_err(path))?;
+    let magic = super::read_header_line(&mut r, path, "brick cache")?.unwrap_or_default();
     if magic.trim_end() != MAGIC {
         return Err(invalid(path, "not an rtvg brick cache (bad magic)"));
     }
-    let mut json = String::new();
-    r.read_line(&mut json).map_err(io_err(path))?;
+    let json = super::read_header_line(&mut r, path, "brick cache")?.unwrap_or_default();
     let h: CacheHeader = serde_json::from_str(json.trim())
         .map_err(|e| invalid(path, format!("bad cache header: {e}")))?;
+    let header_end = r.stream_position().map_err(io_err(path))?;
     let len = r.get_mut().seek(SeekFrom::End(0)).map_err(io_err(path))?;
-    let cells = BrickLayout::new(h.dims, h.brick, h.apron);
-    let cg: usize = h
-        .dims
-        .iter()
-        .map(|d| d.div_ceil(SKIP_CELL.min(h.brick)))
-        .product();
-    let need = h.cell_table + (cg * 16) as u64;
-    if len < need || h.level_offsets.len() != cells.levels.len() {
+    validate_header(path, &h, header_end, len)?;
+    Ok(h)
+}
+
+/// Every header field of a cache against what it implies and the file's
+/// size: a foreign or damaged file is an error naming the field, never a
+/// panic, a huge allocation or a read past the end.
+fn validate_header(path: &Path, h: &CacheHeader, header_end: u64, len: u64) -> VolumeResult<()> {
+    super::check_dims_streamed(path, h.dims)?;
+    super::check_spacing(path, h.spacing)?;
+    if !(2..=256).contains(&h.brick) || !h.brick.is_power_of_two() {
         return Err(invalid(
             path,
-            format!("truncated or inconsistent cache: {len} bytes, header needs {need}"),
+            format!(
+                "cache header: brick {} is not a power of two in 2..=256",
+                h.brick
+            ),
         ));
     }
-    Ok(h)
+    if h.apron > h.brick {
+        return Err(invalid(
+            path,
+            format!(
+                "cache header: apron {} exceeds the brick {}",
+                h.apron, h.brick
+            ),
+        ));
+    }
+    if !(h.range.0.is_finite() && h.range.1.is_finite() && h.range.0 <= h.range.1) {
+        return Err(invalid(
+            path,
+            format!(
+                "cache header: value range {:?} is not finite and ordered",
+                h.range
+            ),
+        ));
+    }
+    let lay = BrickLayout::new(h.dims, h.brick, h.apron);
+    if h.level_offsets.len() != lay.levels.len() {
+        return Err(invalid(
+            path,
+            format!(
+                "cache header: {} level offsets, but dims {:?} in bricks of {} make {} levels",
+                h.level_offsets.len(),
+                h.dims,
+                h.brick,
+                lay.levels.len()
+            ),
+        ));
+    }
+    // Each table must lie inside the file after the header, in order and
+    // without overlap: the levels' voxel arrays, then the brick and cell
+    // min/max tables.
+    let size = h.dtype.size() as u64;
+    let mut spans: Vec<(String, u64, u64)> = lay
+        .levels
+        .iter()
+        .zip(&h.level_offsets)
+        .enumerate()
+        .map(|(l, (info, &off))| {
+            let n = info.dims.iter().map(|&d| d as u64).product::<u64>();
+            (format!("level {l}"), off, n.saturating_mul(size))
+        })
+        .collect();
+    let cells: u64 = h
+        .dims
+        .iter()
+        .map(|d| d.div_ceil(SKIP_CELL.min(h.brick)) as u64)
+        .product();
+    spans.push((
+        "brick table".into(),
+        h.brick_table,
+        lay.brick_count(0) as u64 * 16,
+    ));
+    spans.push(("cell table".into(), h.cell_table, cells * 16));
+    let mut at = header_end;
+    for (what, off, bytes) in spans {
+        let end = off.checked_add(bytes);
+        match end {
+            Some(end) if off >= at && end <= len => at = end,
+            _ => {
+                return Err(invalid(
+                    path,
+                    format!(
+                        "truncated or inconsistent cache: the {what} ({bytes} bytes at offset {off}) does not fit a file of {len} bytes after the data before it (ends at {at})"
+                    ),
+                ))
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Bricks read from a cache file on demand.
@@ -342,6 +418,18 @@ impl CacheBricks {
             };
         let brick_mm = read_table(&mut file, header.brick_table, layout.brick_count(0))?;
         let cell_mm = read_table(&mut file, header.cell_table, cell_grid.iter().product())?;
+        for (what, t) in [("brick", &brick_mm), ("cell", &cell_mm)] {
+            if let Some((i, r)) = t
+                .iter()
+                .enumerate()
+                .find(|(_, (a, z))| !(a.is_finite() && z.is_finite() && a <= z))
+            {
+                return Err(invalid(
+                    path,
+                    format!("damaged cache: {what} {i} has the range {r:?}"),
+                ));
+            }
+        }
         Ok(CacheBricks {
             file,
             header,
@@ -351,6 +439,32 @@ impl CacheBricks {
             brick_mm,
             cell_mm,
         })
+    }
+
+    /// Calls `f` with every full-resolution voxel value, reading the level-0
+    /// array in chunks of 16 MiB (memory stays bounded).
+    pub fn for_each_voxel(&self, mut f: impl FnMut(f64)) -> std::io::Result<()> {
+        let sz = self.header.dtype.size();
+        let d = self.layout.levels[0].dims;
+        let total = (d[0] * d[1] * d[2] * sz) as u64;
+        let off = self.header.level_offsets[0];
+        let chunk = (16usize << 20) / sz * sz;
+        let mut buf = vec![0u8; chunk];
+        let mut at = 0u64;
+        while at < total {
+            let n = ((total - at) as usize).min(chunk);
+            self.file.read_exact_at(&mut buf[..n], off + at)?;
+            for c in buf[..n].chunks_exact(sz) {
+                f(match self.header.dtype {
+                    DType::U8 => c[0] as f64,
+                    DType::U16 => u16::from_le_bytes([c[0], c[1]]) as f64,
+                    DType::I16 => i16::from_le_bytes([c[0], c[1]]) as f64,
+                    DType::F32 => f32::from_le_bytes([c[0], c[1], c[2], c[3]]) as f64,
+                });
+            }
+            at += n as u64;
+        }
+        Ok(())
     }
 
     /// Level-l voxels of the box [lo, lo + n) (indices may lie outside the

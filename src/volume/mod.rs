@@ -517,20 +517,36 @@ impl Volume {
         c0 * (1.0 - f[2]) + c1 * f[2]
     }
 
-    /// A histogram of `bins` bins over the value range.
-    pub fn histogram(&self, bins: usize) -> Vec<u64> {
-        let mut h = vec![0u64; bins.max(1)];
+    /// A histogram of `bins` bins over the value range, of every voxel:
+    /// from memory, or streamed from a brick cache's full-resolution level.
+    /// A virtual generated volume has no stored voxels: an error.
+    pub fn histogram(&self, bins: usize) -> VolumeResult<Vec<u64>> {
+        let bins = bins.max(1);
+        let mut h = vec![0u64; bins];
         let (lo, hi) = self.range;
         let scale = if hi > lo {
             (bins as f64) / (hi - lo)
         } else {
             0.0
         };
-        for i in 0..self.data.len() {
-            let b = ((self.data.get(i) - lo) * scale) as usize;
+        let mut add = |v: f64| {
+            let b = ((v - lo) * scale).max(0.0) as usize;
             h[b.min(bins - 1)] += 1;
+        };
+        if let (true, Some(c)) = (self.data.is_empty(), &self.cache) {
+            let path = Path::new(&self.name);
+            c.for_each_voxel(&mut add).map_err(io_err(path))?;
+        } else if self.is_virtual() {
+            return Err(invalid(
+                Path::new(&self.name),
+                "a virtual generated volume stores no voxels to count",
+            ));
+        } else {
+            for i in 0..self.data.len() {
+                add(self.data.get(i));
+            }
         }
-        h
+        Ok(h)
     }
 
     /// Writes the volume as an NRRD file (raw or gzip); used by `rtvg convert`
