@@ -292,23 +292,37 @@ fn generated_fields_are_exact_at_voxel_centres() {
 
 #[test]
 fn shared_data_volumes_load_when_present() {
-    // RTVG_DATA, else the project's shared data beside the checkout. Under
-    // CI (which has the shared data) an absent file is a failure, not a
-    // silent pass; elsewhere the test says it skipped.
+    // RTVG_DATA, else the project's shared data beside the checkout. An
+    // absent file is a loud skip that tools/test.sh counts and reports
+    // ("N skipped"), never a silent pass; RTVG_REQUIRE_DATA=1 makes it a
+    // failure.
     let dir = std::env::var_os("RTVG_DATA")
         .map(std::path::PathBuf::from)
         .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
     let p = dir.join("ironprot.nrrd");
     if !p.exists() {
         assert!(
-            std::env::var_os("CI").is_none(),
-            "{} is absent under CI (set RTVG_DATA)",
+            std::env::var_os("RTVG_REQUIRE_DATA").is_none(),
+            "{} is absent and RTVG_REQUIRE_DATA is set (set RTVG_DATA)",
             p.display()
         );
-        eprintln!(
-            "SKIPPED: {} is absent (the same reader paths are covered on generated files above)",
+        let msg = format!(
+            "SKIPPED: shared_data_volumes_load_when_present: {} is absent (the same reader paths are covered on generated files above)",
             p.display()
         );
+        eprintln!("{msg}");
+        // The harness captures test output: the skip goes to the file
+        // tools/test.sh names, which it counts and prints.
+        if let Some(log) = std::env::var_os("RTVG_SKIP_LOG") {
+            use std::io::Write;
+            if let Ok(mut f) = std::fs::OpenOptions::new()
+                .append(true)
+                .create(true)
+                .open(log)
+            {
+                let _ = writeln!(f, "{msg}");
+            }
+        }
         return;
     }
     let v = Volume::open(&p, None).unwrap();

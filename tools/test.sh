@@ -28,6 +28,8 @@ if [ "${#bins[@]}" -eq 0 ]; then
   exit 1
 fi
 log="$(mktemp)"
+# Tests that cannot run here (shared data absent) append a line to this.
+export RTVG_SKIP_LOG="$(mktemp)"
 status=0
 timed_out=()
 for bin in "${bins[@]}"; do
@@ -48,10 +50,19 @@ done
 passed=$(awk '/^test result:/ { for (i = 1; i <= NF; i++) if ($(i+1) ~ /^passed/) s += $i } END { print s + 0 }' "$log")
 failed=$(awk '/^test result:/ { for (i = 1; i <= NF; i++) if ($(i+1) ~ /^failed/) s += $i } END { print s + 0 }' "$log")
 failed=$((failed + ${#timed_out[@]}))
-rm -f "$log"
+skips=$(cat "$RTVG_SKIP_LOG")
+skipped=$(grep -c '^SKIPPED: ' "$RTVG_SKIP_LOG" || true)
+rm -f "$log" "$RTVG_SKIP_LOG"
+# A skipped test returns early and counts as passed in its harness.
+passed=$((passed - skipped))
 if [ "${#timed_out[@]}" -gt 0 ]; then
   echo "tools/test.sh: timed out: ${timed_out[*]}"
 fi
 echo "tools/test.sh: suite finished in $(( $(date +%s) - start )) s"
-echo "${passed:-0} passed, ${failed:-0} failed"
+if [ "${skipped:-0}" -gt 0 ]; then
+  printf '%s\n' "$skips" | sed 's/^/tools\/test.sh: /'
+  echo "${passed:-0} passed, ${failed:-0} failed, ${skipped} skipped"
+else
+  echo "${passed:-0} passed, ${failed:-0} failed"
+fi
 exit "$status"
