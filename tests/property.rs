@@ -1,0 +1,235 @@
+//! A property test of the GPU renderer against the CPU reference: random
+//! valid scenes from fixed seeds — dims 1..=40 per axis, anisotropic
+//! spacings from 1e-3 to 1e3, values scaled over 1e-30..1e30 with offsets,
+//! random piecewise-linear TFs, cameras outside and inside the volume,
+//! shading on or off, DVR or MIP, a clip plane or a crop box now and then,
+//! bricks of 4 to 32 — each rendered small on the GPU and by the reference
+//! sampling the GPU's positions, and held to the parity bound derived in
+//! tests/gpu.rs (only f32 arithmetic and the 4096-entry TF table differ).
+//!
+//! CI runs `RTVG_PROPERTY_CASES` cases (default 24); `tools/property_sweep.sh`
+//! runs more. A failure prints its seed; each becomes a named regression
+//! test below.
+
+mod common;
+
+use common::*;
+use glam::DVec3;
+use rtvg::model::{BlendMode, Camera, ClipPlane, Gradients};
+use rtvg::render::{Renderer, RendererOptions};
+use rtvg::tf::{ControlPoint, TransferFunction};
+use rtvg::volume::{Generated, GeneratedKind, Volume, VoxelData};
+use std::path::Path;
+
+/// xorshift64*: small, fixed and reproducible.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
+    }
+    fn unit(&mut self) -> f64 {
+        (self.next() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
+    }
+    fn int(&mut self, lo: usize, hi: usize) -> usize {
+        lo + (self.next() % (hi - lo + 1) as u64) as usize
+    }
+    fn chance(&mut self, p: f64) -> bool {
+        self.unit() < p
+    }
+}
+
+struct Drawn {
+    volume: Volume,
+    tf: TransferFunction,
+    camera: Camera,
+    settings: rtvg::render::RenderSettings,
+    brick: usize,
+    summary: String,
+}
+
+fn draw(seed: u64) -> Drawn {
+    let mut g = Rng(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1);
+    for _ in 0..4 {
+        g.next();
+    }
+    let dims = [g.int(1, 40), g.int(1, 40), g.int(1, 40)];
+    let base = 10f64.powf(g.range(-3.0, 3.0));
+    let spacing = [
+        base * g.range(0.5, 2.0),
+        base * g.range(0.5, 2.0),
+        base * g.range(0.5, 2.0),
+    ];
+    let field = Generated {
+        kind: GeneratedKind::MarschnerLobb,
+        dims,
+        spacing,
+    }
+    .build()
+    .unwrap();
+    let VoxelData::F32(f) = &field.data else {
+        unreachable!()
+    };
+    let scale = 10f64.powf(g.range(-30.0, 30.0));
+    let offset = scale * g.range(-2.0, 2.0);
+    let data: Vec<f32> = f
+        .iter()
+        .map(|&x| (x as f64 * scale + offset) as f32)
+        .collect();
+    let volume = Volume::new(Path::new("property"), dims, spacing, VoxelData::F32(data)).unwrap();
+    // A TF over the data's range (a little beyond), 2..=5 points.
+    let (lo, hi) = (offset, offset + scale);
+    let n = g.int(2, 5);
+    let mut pts: Vec<ControlPoint> = (0..n)
+        .map(|k| ControlPoint {
+            value: lo + (hi - lo) * (k as f64 / (n - 1) as f64 + g.range(-0.1, 0.1)),
+            color: [g.unit(), g.unit(), g.unit()],
+            opacity: if g.chance(0.2) {
+                0.0
+            } else {
+                g.range(0.0, 0.6)
+            },
+        })
+        .collect();
+    pts.sort_by(|a, b| a.value.partial_cmp(&b.value).unwrap());
+    let tf = TransferFunction::new(pts).unwrap();
+    let r = 0.5 * volume.extent().length();
+    let inside = g.chance(0.25);
+    let dist = if inside {
+        r * g.range(0.05, 0.4)
+    } else {
+        r * g.range(1.8, 6.0)
+    };
+    let fov = g.range(15.0, 60.0);
+    let mut camera = Camera::orbit(
+        DVec3::ZERO,
+        g.range(0.0, 360.0),
+        g.range(-80.0, 80.0),
+        dist,
+        fov,
+    );
+    camera.near = (dist * 1e-3).max(r * 1e-6);
+    camera.far = dist * 10.0 + 4.0 * r;
+    let mut settings = settings(24, 24, g.range(0.3, 1.5));
+    settings.shading = g.chance(0.5);
+    settings.gradients = if g.chance(0.5) {
+        Gradients::OnTheFly
+    } else {
+        Gradients::Precomputed
+    };
+    settings.blend = if g.chance(0.2) {
+        BlendMode::Mip
+    } else {
+        BlendMode::Dvr
+    };
+    if g.chance(0.3) {
+        let p = DVec3::new(g.range(-0.3, 0.3), g.range(-0.3, 0.3), g.range(-0.3, 0.3)) * r;
+        let nrm = DVec3::new(g.range(-1.0, 1.0), g.range(-1.0, 1.0), g.range(-1.0, 1.0));
+        if let Ok(pl) = ClipPlane::new(p, nrm) {
+            settings.clip.planes.push(pl);
+        }
+    } else if g.chance(0.2) {
+        let e = volume.extent() * 0.5;
+        settings.clip.crop = Some((-e * g.range(0.2, 0.9), e * g.range(0.2, 0.9)));
+    }
+    let brick = [4, 8, 16, 32][g.int(0, 3)];
+    let summary = format!(
+        "dims {dims:?} spacing {:.2e} scale {scale:.1e} {} camera {} shading {} {:?} {:?} clip {} brick {brick}",
+        base,
+        n,
+        if inside { "inside" } else { "outside" },
+        settings.shading,
+        settings.gradients,
+        settings.blend,
+        settings.clip.planes.len() + settings.clip.crop.is_some() as usize,
+    );
+    Drawn {
+        volume,
+        tf,
+        camera,
+        settings,
+        brick,
+        summary,
+    }
+}
+
+/// The parity bounds of tests/gpu.rs; with precomputed gradients the p99
+/// allows the 16-bit quantization derived there (+4e-3).
+fn check(gpu: &rtvg::gpu::Gpu, seed: u64) -> Result<(String, bool), String> {
+    let d = draw(seed);
+    let opts = RendererOptions {
+        brick_size: Some(d.brick),
+        ..Default::default()
+    };
+    let mut r = Renderer::with_options(gpu, &d.volume, &opts).map_err(|e| e.to_string())?;
+    let case = Case::new(&d.volume, &d.tf, d.camera, d.settings.clone());
+    let out = case.render(&mut r);
+    let st = stats(diffs(&out, &case.reference(&discrete(d.settings.step))));
+    let p99 = if d.settings.shading && d.settings.gradients == Gradients::Precomputed {
+        5e-3 + 4e-3
+    } else {
+        5e-3
+    };
+    let covered = out.hdr.iter().filter(|p| p[3] > 1e-3).count();
+    let line = format!(
+        "seed {seed}: {} -> {covered} px covered, rmse {:.2e} p99 {:.2e}",
+        d.summary, st.rmse, st.p99
+    );
+    if out.hdr.iter().any(|p| p.iter().any(|c| !c.is_finite())) {
+        return Err(format!("{line}: non-finite pixels"));
+    }
+    if st.rmse < 2e-3 && st.p99 < p99 {
+        Ok((line, covered > 20))
+    } else {
+        Err(line)
+    }
+}
+
+#[test]
+fn random_scenes_match_the_reference() {
+    let gpu = gpu();
+    let cases: u64 = std::env::var("RTVG_PROPERTY_CASES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(24);
+    let first: u64 = std::env::var("RTVG_PROPERTY_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1);
+    let mut failures = Vec::new();
+    let mut visible = 0;
+    for seed in first..first + cases {
+        match check(&gpu, seed) {
+            Ok((line, shows)) => {
+                visible += shows as u64;
+                eprintln!("{line}")
+            }
+            Err(line) => {
+                eprintln!("FAIL {line}");
+                failures.push(line);
+            }
+        }
+    }
+    eprintln!(
+        "property: {} of {cases} cases within the bound (seeds {first}..{}), {visible} with a visible image",
+        cases as usize - failures.len(),
+        first + cases
+    );
+    assert!(
+        failures.is_empty(),
+        "failing seeds:\n{}",
+        failures.join("\n")
+    );
+    // Not vacuous: most drawn scenes show something.
+    assert!(
+        2 * visible >= cases,
+        "only {visible} of {cases} scenes were visible"
+    );
+    finish(gpu);
+}
