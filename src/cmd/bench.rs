@@ -63,6 +63,13 @@ pub fn run(gpu_args: &GpuArgs, args: BenchArgs) -> Result<()> {
         mem_report,
         over,
     } = args;
+    // Counts that scale the run time, bounded before any work.
+    if frames > 10_000 || warmup > 10_000 || steps.len() > 64 {
+        bail!("--frames and --warmup must be at most 10000 and --steps at most 64 values");
+    }
+    if let Some(bad) = steps.iter().find(|s| !(s.is_finite() && **s >= 1e-3)) {
+        bail!("--steps: {bad} must be a finite number >= 0.001 voxels");
+    }
     let inputs: Vec<&Path> = scene.iter().map(|p| p.as_path()).collect();
     for p in csv.iter().chain(&json).chain(&mem_report) {
         rtvg::output::check_output(p, &inputs)?;

@@ -29,6 +29,9 @@ use crate::tf::TransferFunction;
 use crate::volume::Volume;
 use glam::DVec3;
 
+/// Most samples one reference image may take (see `render`).
+pub const MAX_REFERENCE_SAMPLES: f64 = 1e12;
+
 /// Which field the reference integrates.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FieldSource {
@@ -129,8 +132,22 @@ pub fn render(
             volume.name
         ));
     }
-    if !(opts.step > 0.0) || opts.stride == 0 {
+    if !(opts.step > 0.0 && opts.step.is_finite()) || opts.stride == 0 {
         return Err("reference step must be positive and stride at least 1".into());
+    }
+    // The work is bounded before it starts: samples per ray (the volume's
+    // diagonal over the step) times rays. At ~1e8 f64 samples per second
+    // per core, MAX_REFERENCE_SAMPLES is hours, not a hang.
+    let per_ray = volume.extent().length() / (opts.step * crate::model::min_spacing(volume));
+    let rays = (settings.width.div_ceil(opts.stride) as f64)
+        * (settings.height.div_ceil(opts.stride) as f64);
+    if per_ray * rays > MAX_REFERENCE_SAMPLES {
+        return Err(format!(
+            "the reference would take {:.1e} samples ({:.0} per ray over {:.0} rays), more than the {MAX_REFERENCE_SAMPLES:.0e} it accepts: use a larger --ref-step or --ref-stride",
+            per_ray * rays,
+            per_ray,
+            rays
+        ));
     }
     let stride = opts.stride;
     let (w, h) = (settings.width, settings.height);

@@ -51,8 +51,11 @@ pub(crate) fn build(
             }
             (None, Some(sh)) => {
                 let n = m.segments.unwrap_or(48);
-                if !(3..=4096).contains(&n) {
-                    bail!(cx.table_err("mesh", k, format!("segments {n} must be in 3..=4096")));
+                // 1024 segments make a sphere of 2 million triangles
+                // (~200 MB with the reference's BVH); beyond that a shape
+                // is a memory hazard, not a smoother mesh.
+                if !(3..=1024).contains(&n) {
+                    bail!(cx.table_err("mesh", k, format!("segments {n} must be in 3..=1024")));
                 }
                 match sh.as_str() {
                     "cube" => Mesh::cube(),
