@@ -458,7 +458,7 @@ impl Gpu {
         })
         .map_err(|source| GpuError::Alloc {
             what: "the allocator".into(),
-            source,
+            error: source,
         })?;
         let pool = device
             .create_command_pool(

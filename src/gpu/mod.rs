@@ -52,11 +52,10 @@ pub enum GpuError {
         what: String,
         result: ash::vk::Result,
     },
-    #[error("gpu-allocator failed while allocating '{what}': {source}")]
+    #[error("gpu-allocator failed while allocating '{what}': {error}")]
     Alloc {
         what: String,
-        #[source]
-        source: gpu_allocator::AllocationError,
+        error: gpu_allocator::AllocationError,
     },
     #[error("{0}")]
     Limit(String),

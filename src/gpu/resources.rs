@@ -30,9 +30,9 @@ fn alloc_err(what: &str) -> impl FnOnce(gpu_allocator::AllocationError) -> GpuEr
         gpu_allocator::AllocationError::OutOfMemory => GpuError::OutOfMemory {
             what: format!("allocating '{what}'"),
         },
-        source => GpuError::Alloc {
+        error => GpuError::Alloc {
             what: what.to_string(),
-            source,
+            error,
         },
     }
 }

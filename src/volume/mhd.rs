@@ -139,7 +139,10 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
     let bytes = if compressed {
         let mut dec = flate2::read::ZlibDecoder::new(reader);
         read_exact_named(path, &mut dec, nbytes).map_err(|e| match e {
-            super::VolumeError::Io { path, source } => super::VolumeError::Invalid {
+            super::VolumeError::Io {
+                path,
+                error: source,
+            } => super::VolumeError::Invalid {
                 path,
                 msg: format!("compressed data is corrupt or truncated: {source}"),
             },

@@ -172,12 +172,10 @@ impl VoxelData {
 pub enum VolumeError {
     #[error("{path}: {msg}")]
     Invalid { path: String, msg: String },
-    #[error("{path}: {source}")]
-    Io {
-        path: String,
-        #[source]
-        source: std::io::Error,
-    },
+    /// The OS error is part of the message, not a separate source: the CLI
+    /// prints the whole chain, which would repeat it.
+    #[error("{path}: {error}")]
+    Io { path: String, error: std::io::Error },
 }
 
 pub type VolumeResult<T> = std::result::Result<T, VolumeError>;
@@ -190,9 +188,9 @@ pub(crate) fn invalid(path: &Path, msg: impl Into<String>) -> VolumeError {
 }
 
 pub(crate) fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> VolumeError + '_ {
-    move |source| VolumeError::Io {
+    move |error| VolumeError::Io {
         path: path.display().to_string(),
-        source,
+        error,
     }
 }
 

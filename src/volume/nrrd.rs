@@ -279,7 +279,10 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
     let (dims, spacing, dtype, big_endian, mut reader, check_tail) = parse(path)?;
     let nbytes = check_dims(path, dims, dtype)? * dtype.size();
     let bytes = read_exact_named(path, &mut reader, nbytes).map_err(|e| match e {
-        super::VolumeError::Io { path, source } => super::VolumeError::Invalid {
+        super::VolumeError::Io {
+            path,
+            error: source,
+        } => super::VolumeError::Invalid {
             path,
             msg: format!("data is corrupt or truncated: {source}"),
         },
