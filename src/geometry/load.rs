@@ -236,9 +236,118 @@ fn load_ply(path: &Path, name: &str) -> Result<Mesh, String> {
     Ok(mesh)
 }
 
+/// Checks every index a glTF's JSON makes into its arrays before the gltf
+/// crate sees it: its validation indexes accessors unchecked (found by
+/// fuzzing: a POSITION attribute naming a missing accessor panicked).
+fn check_gltf_indices(name: &str, bytes: &[u8]) -> Result<(), String> {
+    // The JSON chunk of a .glb, or the whole file.
+    let json: &[u8] = if bytes.starts_with(b"glTF") {
+        let len = bytes
+            .get(12..16)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize)
+            .ok_or_else(|| format!("{name}: truncated glb header"))?;
+        bytes
+            .get(20..20usize.saturating_add(len))
+            .ok_or_else(|| format!("{name}: truncated glb JSON chunk"))?
+    } else {
+        bytes
+    };
+    let v: serde_json::Value =
+        serde_json::from_slice(json).map_err(|e| format!("{name}: glTF: not valid JSON: {e}"))?;
+    let count = |k: &str| {
+        v.get(k)
+            .and_then(|a| a.as_array())
+            .map(|a| a.len())
+            .unwrap_or(0)
+    };
+    let check = |what: &str, idx: &serde_json::Value, array: &str| -> Result<(), String> {
+        match idx.as_u64() {
+            Some(i) if (i as usize) < count(array) => Ok(()),
+            _ => Err(format!(
+                "{name}: glTF {what} refers to {array}[{idx}], which does not exist ({} {array})",
+                count(array)
+            )),
+        }
+    };
+    let items = |k: &str| -> Vec<&serde_json::Value> {
+        v.get(k)
+            .and_then(|a| a.as_array())
+            .map(|a| a.iter().collect())
+            .unwrap_or_default()
+    };
+    for m in items("meshes") {
+        for p in m
+            .get("primitives")
+            .and_then(|p| p.as_array())
+            .into_iter()
+            .flatten()
+        {
+            if let Some(attrs) = p.get("attributes").and_then(|a| a.as_object()) {
+                for a in attrs.values() {
+                    check("primitive attribute", a, "accessors")?;
+                }
+            }
+            if let Some(i) = p.get("indices") {
+                check("primitive indices", i, "accessors")?;
+            }
+            for t in p
+                .get("targets")
+                .and_then(|t| t.as_array())
+                .into_iter()
+                .flatten()
+            {
+                for a in t.as_object().into_iter().flat_map(|o| o.values()) {
+                    check("morph target", a, "accessors")?;
+                }
+            }
+        }
+    }
+    for a in items("accessors") {
+        if let Some(b) = a.get("bufferView") {
+            check("accessor", b, "bufferViews")?;
+        }
+    }
+    for b in items("bufferViews") {
+        if let Some(i) = b.get("buffer") {
+            check("bufferView", i, "buffers")?;
+        }
+    }
+    for n in items("nodes") {
+        if let Some(m) = n.get("mesh") {
+            check("node", m, "meshes")?;
+        }
+        for c in n
+            .get("children")
+            .and_then(|c| c.as_array())
+            .into_iter()
+            .flatten()
+        {
+            check("node child", c, "nodes")?;
+        }
+    }
+    for s in items("scenes") {
+        for n in s
+            .get("nodes")
+            .and_then(|c| c.as_array())
+            .into_iter()
+            .flatten()
+        {
+            check("scene", n, "nodes")?;
+        }
+    }
+    if let Some(s) = v.get("scene") {
+        check("default scene", s, "scenes")?;
+    }
+    Ok(())
+}
+
 fn load_gltf(path: &Path, name: &str) -> Result<Mesh, String> {
-    let gltf::Gltf { document, blob } =
-        gltf::Gltf::open(path).map_err(|e| format!("{name}: glTF: {e}"))?;
+    let bytes = std::fs::read(path).map_err(|e| format!("{name}: {e}"))?;
+    check_gltf_indices(name, &bytes)?;
+    // The parser is a dependency: any panic left in it becomes an error.
+    let gltf::Gltf { document, blob } = std::panic::catch_unwind(|| gltf::Gltf::from_slice(&bytes))
+        .map_err(|_| format!("{name}: malformed glTF (the glTF parser failed)"))?
+        .map_err(|e| format!("{name}: glTF: {e}"))?;
     // Buffers only: materials and textures come from the scene file.
     let buffers = gltf::import_buffers(&document, path.parent(), blob)
         .map_err(|e| format!("{name}: glTF buffers: {e} (missing or truncated .bin?)"))?;
