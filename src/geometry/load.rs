@@ -289,6 +289,28 @@ fn check_gltf_indices(name: &str, bytes: &[u8]) -> Result<(), String> {
             }
             if let Some(i) = p.get("indices") {
                 check("primitive indices", i, "accessors")?;
+                // The readers assume integer scalars (a float index
+                // accessor hit an unreachable!() in the gltf crate).
+                let acc = &v["accessors"][i.as_u64().unwrap_or(0) as usize];
+                let ct = acc.get("componentType").and_then(|c| c.as_u64());
+                let ty = acc.get("type").and_then(|t| t.as_str());
+                if !matches!(ct, Some(5121 | 5123 | 5125)) || ty != Some("SCALAR") {
+                    return Err(format!(
+                        "{name}: glTF primitive indices must be an unsigned-integer SCALAR accessor (componentType {ct:?}, type {ty:?})"
+                    ));
+                }
+            }
+            for (sem, want) in [("POSITION", "VEC3"), ("NORMAL", "VEC3")] {
+                if let Some(a) = p.get("attributes").and_then(|a| a.get(sem)) {
+                    let acc = &v["accessors"][a.as_u64().unwrap_or(0) as usize];
+                    let ct = acc.get("componentType").and_then(|c| c.as_u64());
+                    let ty = acc.get("type").and_then(|t| t.as_str());
+                    if ct != Some(5126) || ty != Some(want) {
+                        return Err(format!(
+                            "{name}: glTF {sem} must be a float {want} accessor (componentType {ct:?}, type {ty:?})"
+                        ));
+                    }
+                }
             }
             for t in p
                 .get("targets")
