@@ -239,7 +239,7 @@ fn load_ply(path: &Path, name: &str) -> Result<Mesh, String> {
 /// Checks every index a glTF's JSON makes into its arrays before the gltf
 /// crate sees it: its validation indexes accessors unchecked (found by
 /// fuzzing: a POSITION attribute naming a missing accessor panicked).
-fn check_gltf_indices(name: &str, bytes: &[u8]) -> Result<(), String> {
+fn check_gltf_indices(name: &str, bytes: &[u8], base: &Path) -> Result<(), String> {
     // The JSON chunk of a .glb, or the whole file.
     let json: &[u8] = if bytes.starts_with(b"glTF") {
         let len = bytes
@@ -360,12 +360,62 @@ fn check_gltf_indices(name: &str, bytes: &[u8]) -> Result<(), String> {
     if let Some(s) = v.get("scene") {
         check("default scene", s, "scenes")?;
     }
+    // Buffer URIs: data URIs, or files beside the glTF that are regular
+    // and of a bounded size. The crate unwraps its percent-decoding (a
+    // '%ca' panicked) and reads a file to its end (/dev/zero never ends).
+    for b in items("buffers") {
+        let Some(uri) = b.get("uri").and_then(|u| u.as_str()) else {
+            continue;
+        };
+        if uri.starts_with("data:") {
+            continue;
+        }
+        let decoded = percent_decode(uri).ok_or_else(|| {
+            format!("{name}: glTF buffer uri '{uri}' is not valid percent-encoded UTF-8")
+        })?;
+        let rel = decoded
+            .strip_prefix("file://")
+            .or_else(|| decoded.strip_prefix("file:"))
+            .unwrap_or(&decoded);
+        if decoded.contains("://") && !decoded.starts_with("file:") {
+            return Err(format!(
+                "{name}: glTF buffer uri '{uri}': only data URIs and files are read"
+            ));
+        }
+        let p = base.join(rel);
+        let meta = std::fs::metadata(&p)
+            .map_err(|e| format!("{name}: glTF buffer '{}': {e}", p.display()))?;
+        if !meta.is_file() || meta.len() > 1 << 30 {
+            return Err(format!(
+                "{name}: glTF buffer '{}' is not a regular file of at most 1 GiB",
+                p.display()
+            ));
+        }
+    }
     Ok(())
+}
+
+/// Decodes %XX escapes; `None` for a malformed escape or non-UTF-8 result.
+fn percent_decode(s: &str) -> Option<String> {
+    let b = s.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        if b[i] == b'%' {
+            let hex = std::str::from_utf8(b.get(i + 1..i + 3)?).ok()?;
+            out.push(u8::from_str_radix(hex, 16).ok()?);
+            i += 3;
+        } else {
+            out.push(b[i]);
+            i += 1;
+        }
+    }
+    String::from_utf8(out).ok()
 }
 
 fn load_gltf(path: &Path, name: &str) -> Result<Mesh, String> {
     let bytes = std::fs::read(path).map_err(|e| format!("{name}: {e}"))?;
-    check_gltf_indices(name, &bytes)?;
+    check_gltf_indices(name, &bytes, path.parent().unwrap_or(Path::new(".")))?;
     // The parser is a dependency: any panic left in it becomes an error.
     let gltf::Gltf { document, blob } = std::panic::catch_unwind(|| gltf::Gltf::from_slice(&bytes))
         .map_err(|_| format!("{name}: malformed glTF (the glTF parser failed)"))?
