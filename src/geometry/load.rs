@@ -141,7 +141,54 @@ fn load_obj(path: &Path, name: &str) -> Result<Mesh, String> {
     Ok(mesh)
 }
 
+/// Element counts in a PLY header, checked against the file's size before
+/// the parser allocates for them: every element occupies at least one byte
+/// (fuzzing found `element vertex 8155555555` with no properties making the
+/// parser push 8e9 empty records).
+fn check_ply_header(path: &Path, name: &str) -> Result<(), String> {
+    use std::io::{BufRead, Read};
+    let f = std::fs::File::open(path).map_err(|e| format!("{name}: {e}"))?;
+    let len = f.metadata().map_err(|e| format!("{name}: {e}"))?.len();
+    let mut r = std::io::BufReader::new(f.take(64 << 10));
+    let mut line = Vec::new();
+    loop {
+        line.clear();
+        if r.read_until(b'\n', &mut line)
+            .map_err(|e| format!("{name}: {e}"))?
+            == 0
+        {
+            return Err(format!(
+                "{name}: PLY header without end_header in its first 64 KiB"
+            ));
+        }
+        let text = String::from_utf8_lossy(&line);
+        let mut it = text.split_whitespace();
+        match it.next() {
+            Some("end_header") => return Ok(()),
+            Some("element") => {
+                let count = it
+                    .nth(1)
+                    .and_then(|c| c.parse::<u64>().ok())
+                    .ok_or_else(|| {
+                        format!(
+                            "{name}: PLY '{}': expected 'element NAME COUNT'",
+                            text.trim()
+                        )
+                    })?;
+                if count > len {
+                    return Err(format!(
+                        "{name}: PLY '{}' declares more elements than the file has bytes ({len})",
+                        text.trim()
+                    ));
+                }
+            }
+            _ => {}
+        }
+    }
+}
+
 fn load_ply(path: &Path, name: &str) -> Result<Mesh, String> {
+    check_ply_header(path, name)?;
     use ply_rs_bw::parser::Parser;
     use ply_rs_bw::ply::{DefaultElement, Property};
     let f = std::fs::File::open(path).map_err(|e| format!("{name}: {e}"))?;
