@@ -405,14 +405,7 @@ pub struct ImageError {
 }
 
 /// sRGB encoding of a linear value in [0, 1] (as the tone-map pass).
-pub fn srgb_encode(c: f64) -> f64 {
-    let c = c.clamp(0.0, 1.0);
-    if c < 0.0031308 {
-        12.92 * c
-    } else {
-        1.055 * c.powf(1.0 / 2.4) - 0.055
-    }
-}
+pub use crate::model::tonemap::srgb_encode;
 
 /// Compares `gpu` (full-resolution associated RGBA) with `reference`.
 pub fn compare(
