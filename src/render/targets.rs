@@ -70,6 +70,24 @@ impl Targets {
     ) -> GpuResult<Self> {
         let att_storage = vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::STORAGE;
         let px = width as u64 * height as u64;
+        // Checked before allocating: per pixel the images take 44 bytes
+        // (+20 with meshes) and each frame slot's host buffers 28 (+4).
+        let per_px = 44
+            + 28 * slots.max(1) as u64
+            + if with_geometry {
+                20 + 4 * slots as u64
+            } else {
+                0
+            };
+        let need = px * per_px;
+        let limit = crate::volume::memory_limit_bytes();
+        if need > limit {
+            return Err(crate::gpu::GpuError::Limit(format!(
+                "an image of {width}x{height} needs {:.1} GiB of frame targets, more than the {:.1} GiB of memory available (RTVG_MAX_VOLUME_BYTES); render a smaller image",
+                need as f64 / (1u64 << 30) as f64,
+                limit as f64 / (1u64 << 30) as f64
+            )));
+        }
         let image =
             |name: &str, format, usage| Image::new_2d(gpu, name, width, height, format, usage);
         let rgba32 = vk::Format::R32G32B32A32_SFLOAT;
