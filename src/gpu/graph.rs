@@ -176,20 +176,17 @@ impl<'a> Graph<'a> {
         submission: Submission,
         frame_label: &str,
     ) -> GpuResult<GraphTimes> {
-        timestamps.ensure(self.passes.len() as u32)?;
         let mut times = GraphTimes::default();
         match submission {
             Submission::Once => {
-                let passes = self.passes;
-                gpu.submit(frame_label, |cmd| {
-                    timestamps.reset(cmd);
-                    for p in passes {
-                        record_pass(gpu, cmd, timestamps, p);
-                    }
-                })?;
+                // The asynchronous path, waited for at once.
+                gpu.wait_all()?;
+                let ticket = self.submit(gpu, timestamps, frame_label)?;
+                gpu.wait(ticket)?;
                 times.gpu_ms = timestamps.read_ms();
             }
             Submission::PerPass => {
+                timestamps.ensure(self.passes.len() as u32)?;
                 for p in self.passes {
                     let name = p.name.clone();
                     let dt = gpu.submit(&name, |cmd| {
