@@ -162,20 +162,26 @@ fn tiny_near_planes_cut_no_holes() {
 }
 
 /// A camera far away with a narrow field of view: no cracks along brick
-/// seams up to the documented limit (the GPU matches the reference), and
-/// beyond it an error naming the limit, not a cracked image.
+/// seams up to the documented limit (the GPU matches the reference: rays
+/// anchored next to the volume, faces ordered exactly), 1e5 volume extents
+/// and far beyond, and past the limit an error naming it, not a wrong image.
 #[test]
 fn far_camera_has_no_seams() {
     let gpu = gpu();
     let dir = scene_dir();
+    // 48 voxels: 2.4e12 voxels is past MAX_CAMERA_DISTANCE_VOXELS (2^40).
     let far = "[volume]\ngenerate = { kind = \"marschner-lobb\" }\ndims = [48, 48, 48]\n\
-               [camera]\ndistance = 4.8e5\nfov = 0.012\n";
+               [camera]\ndistance = 2.4e12\nfov = 2.4e-9\n";
     let e = Scene::parse(far, "far.toml", &dir).unwrap_err().to_string();
     assert!(
         e.contains("distance") && e.contains("voxels from the volume"),
         "{e}"
     );
-    for (dist, fov) in [(4.8e4, 0.12), (2.4e5, 0.024)] {
+    // 1e3, 1e5 (the camera distance of the far-camera report, where rays
+    // from the eye cracked) and 1e9 volume extents; the field of view keeps
+    // the volume at the same size in the image.
+    for dist in [4.8e4f64, 4.8e6, 4.8e10] {
+        let fov = 5760.0 / dist;
         let text = format!(
             "[volume]\ngenerate = {{ kind = \"marschner-lobb\" }}\ndims = [48, 48, 48]\n\
              [transfer_function]\npoints = [[0, 0.2, 0.4, 0.9, 0.0], [0.5, 0.9, 0.8, 0.3, 0.3], [1, 1, 1, 1, 0.6]]\n\

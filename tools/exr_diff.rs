@@ -47,18 +47,31 @@ fn main() {
         }
         match (read(&pa), read(&pb)) {
             (Ok(x), Ok(y)) if x.0 == y.0 && x.1 == y.1 => {
-                let (mut se, mut max, mut k) = (0f64, 0f64, 0usize);
-                for (p, q) in x.2.iter().zip(&y.2) {
+                let (mut se, mut max, mut k, mut at) = (0f64, 0f64, 0usize, 0usize);
+                let mut over = 0usize;
+                for (i, (p, q)) in x.2.iter().zip(&y.2).enumerate() {
+                    let mut pixel_max = 0f64;
                     for c in 0..4 {
                         let d = (p[c] as f64 - q[c] as f64).abs();
                         se += d * d;
-                        max = max.max(d);
+                        pixel_max = pixel_max.max(d);
                         k += 1;
                     }
+                    if pixel_max > max {
+                        max = pixel_max;
+                        at = i;
+                    }
+                    over += (pixel_max > 1e-3) as usize;
                 }
                 let rmse = (se / k.max(1) as f64).sqrt();
                 worst = worst.max(max);
-                println!("{:32} rmse {rmse:.2e}  max {max:.2e}", n.to_string_lossy());
+                let w = x.0.max(1);
+                println!(
+                    "{:32} rmse {rmse:.2e}  max {max:.2e} at ({}, {})  {over} px > 1e-3",
+                    n.to_string_lossy(),
+                    at % w,
+                    at / w
+                );
             }
             (Ok(_), Ok(_)) => println!("{:32} sizes differ", n.to_string_lossy()),
             (Err(e), _) | (_, Err(e)) => println!("{e}"),

@@ -17,20 +17,19 @@ layout(location = 0) flat in uint triangle;
 layout(location = 0) out vec4 geometry_color;
 layout(location = 1) out float geometry_t;
 void main() {
-    vec3 dir;
-    float t_near;
-    pixel_ray(gl_FragCoord.xy, dir, t_near);
+    Ray ray = pixel_ray(gl_FragCoord.xy);
+    vec3 dir = ray.dir;
     uint i0 = indices[3u * triangle], i1 = indices[3u * triangle + 1u], i2 = indices[3u * triangle + 2u];
     vec4 a = positions[i0];
     vec3 e1 = positions[i1].xyz - a.xyz;
     vec3 e2 = positions[i2].xyz - a.xyz;
     vec3 fn = cross(e1, e2);
     // Ray-plane distance relative to a vertex (no cancellation against the
-    // eye's absolute coordinates); edge-on fragments fall back to the
+    // ray origin's absolute coordinates); edge-on fragments fall back to the
     // closest point of the plane along the ray's direction.
     float dn = dot(fn, dir);
-    vec3 s = eye.xyz - a.xyz;
-    float t = abs(dn) > 1e-30 ? -dot(fn, s) / dn : max(t_near, 0.0);
+    vec3 s = ray.o - a.xyz;
+    float t = abs(dn) > 1e-30 ? -dot(fn, s) / dn : ray.t_near;
     // Barycentrics of the hit (Moller-Trumbore, as the reference).
     vec3 q = cross(dir, e2);
     float det = dot(e1, q);

@@ -4,7 +4,7 @@
 layout(std140, set = 0, binding = 0) uniform Frame {
     mat4 view_proj;      // world -> Vulkan clip space
     mat4 inv_view_proj;  // clip -> world
-    vec4 eye;            // xyz: camera position (world); w: near distance
+    vec4 eye;            // xyz: camera position (world; rays start from ray_anchor instead); w: near distance
     vec4 box_min;        // xyz: world min corner of the volume box
     vec4 box_max;        // xyz: world max corner
     vec4 spacing;        // xyz: voxel spacing (world); w: zero-gradient threshold
@@ -29,4 +29,6 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 crop_min;       // xyz: crop box min (world); w: 1 if on
     vec4 crop_max;       // xyz: crop box max
     vec4 iso;            // x: isosurface value (uploaded units); y: refinement iterations
+    vec4 ray_anchor;     // xyz: the eye's foot on the anchor plane (through the volume centre, normal to the view); w: the plane's distance ahead of the eye (pixel_ray.glsl)
+    vec4 face_order;     // x: 0.25 / R, R bounding |t| of the volume box on every pixel ray (pixel_ray.glsl face_depth)
 };

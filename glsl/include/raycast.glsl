@@ -39,12 +39,12 @@ float jitter(uvec2 p, uint frame) {
 // Isosurface refinement: the crossing of iso.x between ta (value va) and tb
 // (value vb, on the other side) by iso.y bisection steps and a final secant
 // step inside the last bracket (error ~ (h / 2^iso.y)^2 |f''| / |f'|).
-float refine_hit(vec3 dir, float ta, float va, float tb, float vb) {
+float refine_hit(Ray r, float ta, float va, float tb, float vb) {
     bool sa = va >= iso.x;
     int iters = int(iso.y);
     for (int i = 0; i < iters; i++) {
         float tm = 0.5 * (ta + tb);
-        float vm = sample_volume(eye.xyz + dir * tm);
+        float vm = sample_volume(r.o + r.dir * tm);
         if ((vm >= iso.x) == sa) {
             ta = tm;
             va = vm;
@@ -57,24 +57,24 @@ float refine_hit(vec3 dir, float ta, float va, float tb, float vb) {
     return d != 0.0 ? clamp(ta + (iso.x - va) / d * (tb - ta), ta, tb) : 0.5 * (ta + tb);
 }
 
-// The shaded isosurface at eye distance th.
-vec4 iso_hit(vec3 dir, float th) {
-    vec3 p = eye.xyz + dir * th;
+// The shaded isosurface at ray parameter th.
+vec4 iso_hit(Ray r, float th) {
+    vec3 p = r.o + r.dir * th;
     vec3 col = tf_lookup(iso.x).rgb;
     if (SHADING) {
-        col = shade(col, 1.0, gradient_brick(brick_at(p), p), -dir);
+        col = shade(col, 1.0, gradient_brick(brick_at(p), p), -r.dir);
     }
     return vec4(col, 1.0);
 }
 
 // A crossing between (ta, va) and (tb, vb): refine it, report where the ray
 // became opaque, return the shaded surface.
-vec4 iso_finish(vec3 dir, float ta, float va, float tb, float vb, uint n,
+vec4 iso_finish(Ray r, float ta, float va, float tb, float vb, uint n,
                 out uint samples, out float t_opaque) {
-    float th = refine_hit(dir, ta, va, tb, vb);
+    float th = refine_hit(r, ta, va, tb, vb);
     samples = n;
     t_opaque = th;
-    return iso_hit(dir, th);
+    return iso_hit(r, th);
 }
 
 vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
@@ -86,26 +86,25 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
     if (!(len > 0.0) || start.w == 0.0) {
         return vec4(0.0);
     }
-    vec3 dir;
-    float t_near;
-    pixel_ray(vec2(px) + 0.5, dir, t_near);
+    Ray r = pixel_ray(vec2(px) + 0.5);
+    vec3 dir = r.dir;
     vec3 view = -dir;
     float h = march.x;
     float offset = JITTER ? jitter(px, uint(post.w)) : 0.5;
     // The sample grid does not depend on which bricks are active: samples sit
-    // at eye distances T_k = t_in + (offset + k) h, where t_in is where the
+    // at parameters T_k = t_in + (offset + k) h, where t_in is where the
     // ray enters the volume box beyond the near plane (the CPU reference's
     // convention). The ray start/length images only bound which k are taken.
-    float t_in = max(ray_box(dir, box_min.xyz, box_max.xyz).x, t_near);
+    float t_in = max(ray_box(r, box_min.xyz, box_max.xyz).x, r.t_near);
     // Never before the box entry: at a silhouette the rasterizer may cover a
     // back face but no front face, and the start is then the near-plane
     // fill, outside the volume (the isosurface mode reads the field there).
     // The image holds the eye where no front face was drawn (the near-plane
     // fill: t_in is beyond the near plane); starts move to the clip
     // region's entry (the length pass already cut the end at its exit).
-    float t_image = distance(start.xyz, eye.xyz);
+    float t_image = dot(start.xyz - r.o, dir);
     float t_end = t_image + len;
-    vec2 clip = clip_interval(eye.xyz, dir);
+    vec2 clip = clip_interval(r.o, dir);
     if (!(clip.x < clip.y)) return vec4(0.0);
     float t_start = max(max(t_image, t_in), clip.x);
     float k = max(ceil((t_start - t_in) / h - offset), 0.0);
@@ -121,7 +120,7 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
     // the last sample was inside an occupied cell, so the first sample past
     // it is taken even where it lies in a skipped cell.
     float iso_t = t_start;
-    float iso_v = BLEND == 2u ? sample_volume(eye.xyz + dir * t_start) : 0.0;
+    float iso_v = BLEND == 2u ? sample_volume(r.o + dir * t_start) : 0.0;
     bool iso_pending = false;
     // One flat loop over samples: an iteration either skips an empty cell
     // or takes one sample (entering a new cell or brick first when the
@@ -135,7 +134,7 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
     while (n < max_steps) {
         float t = t_in + (offset + k) * h;
         if (t >= t_end) break;
-        vec3 p = eye.xyz + dir * t;
+        vec3 p = r.o + dir * t;
         if (k >= k_cell_end) {
             // Empty-space skipping by cells (finer than bricks): the samples
             // of this cell are those with T_k < T_exit (and < t_end).
@@ -148,7 +147,7 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
                     float v = sample_volume(p);
                     n++;
                     if ((v >= iso.x) != (iso_v >= iso.x)) {
-                        return iso_finish(dir, iso_t, iso_v, t, v, n, samples, t_opaque);
+                        return iso_finish(r, iso_t, iso_v, t, v, n, samples, t_opaque);
                     }
                     iso_t = t;
                     iso_v = v;
@@ -167,7 +166,7 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
                     // project to at most one pixel here (plus the bias).
                     // Farther samples of the brick want coarser levels, so
                     // its first sample gives this ray's minimum.
-                    float footprint = t * lod.x / lod.w;
+                    float footprint = (r.t_o + t) * lod.x / lod.w;
                     uint want = uint(clamp(floor(log2(max(footprint, 1.0)) + lod.y), 0.0, lod.z));
                     atomicMin(brick_feedback[b.index], want);
                 }
@@ -185,8 +184,8 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
                 // The bracket starts at the previous grid point at the
                 // latest: everything between it and iso_t is crossing-free.
                 float ta = max(iso_t, t - h);
-                float va = ta == iso_t ? iso_v : sample_volume(eye.xyz + dir * ta);
-                return iso_finish(dir, ta, va, t, v, n, samples, t_opaque);
+                float va = ta == iso_t ? iso_v : sample_volume(r.o + dir * ta);
+                return iso_finish(r, ta, va, t, v, n, samples, t_opaque);
             }
             iso_t = t;
             iso_v = v;
@@ -231,9 +230,9 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
     }
     if (BLEND == 2u && iso_t < t_end) {
         // A crossing between the last evaluated point and the ray's end.
-        float v = sample_volume(eye.xyz + dir * t_end);
+        float v = sample_volume(r.o + dir * t_end);
         if ((v >= iso.x) != (iso_v >= iso.x)) {
-            return iso_finish(dir, iso_t, iso_v, t_end, v, n, samples, t_opaque);
+            return iso_finish(r, iso_t, iso_v, t_end, v, n, samples, t_opaque);
         }
     }
     samples = n;

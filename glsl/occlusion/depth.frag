@@ -1,7 +1,7 @@
 #version 460
 // variants: GEOMETRY
 // Occlusion culling, step 1: the depth buffer of this frame's opaque
-// content, from the eye distance at which each ray reached the
+// content, from the ray parameter (pixel_ray.glsl) at which each ray reached the
 // early-termination alpha (stored after the sample counts; +inf: none) and,
 // with GEOMETRY, the opaque meshes' ray parameter.
 #include "frame.glsl"
@@ -20,8 +20,6 @@ void main() {
         gl_FragDepth = 0.0;  // the far plane (reversed depth)
         return;
     }
-    vec3 dir;
-    float t_near;
-    pixel_ray(gl_FragCoord.xy, dir, t_near);
-    gl_FragDepth = depth_of(eye.xyz + dir * t);
+    Ray r = pixel_ray(gl_FragCoord.xy);
+    gl_FragDepth = depth_of(r.o + r.dir * t);
 }

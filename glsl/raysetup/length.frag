@@ -8,26 +8,26 @@
 #include "pixel_ray.glsl"
 layout(set = 2, binding = 1, rgba32f) readonly uniform image2D ray_start_image;
 #ifdef GEOMETRY
-// Eye distance of the nearest mesh surface along the pixel ray (3e38: none).
+// Parameter (pixel_ray.glsl) of the nearest mesh surface along the pixel ray (3e38: none).
 layout(set = 2, binding = 2, r32f) readonly uniform image2D geometry_t_image;
 #endif
 layout(location = 0) flat in int face_axis;
 layout(location = 1) flat in float face_plane;
 layout(location = 0) out float ray_length;
 void main() {
-    vec3 dir;
-    float t_near;
-    pixel_ray(gl_FragCoord.xy, dir, t_near);
-    float t_exit = plane_distance(dir, face_axis, face_plane);
-    vec3 p = eye.xyz + dir * t_exit;
+    Ray r = pixel_ray(gl_FragCoord.xy);
+    float t_exit = plane_distance(r, face_axis, face_plane);
     vec4 s = imageLoad(ray_start_image, ivec2(gl_FragCoord.xy));
-    float t_end = min(t_exit, clip_interval(eye.xyz, dir).y);
+    float t_end = min(t_exit, clip_interval(r.o, r.dir).y);
 #ifdef GEOMETRY
     t_end = min(t_end, imageLoad(geometry_t_image, ivec2(gl_FragCoord.xy)).r);
 #endif
-    ray_length = max(t_end - distance(s.xyz, eye.xyz), 0.0);
+    // The start's parameter (the clear value, the eye, gives -t_o).
+    ray_length = max(t_end - dot(s.xyz - r.o, r.dir), 0.0);
 #ifndef RASTER_DEPTH
-    // Exact depth orders faces through or near the eye (camera inside).
-    gl_FragDepth = depth_of(p);
+    // Exact order: faces through or near the eye (camera inside), and the
+    // faces of a far camera, closer along the ray than rasterized depth
+    // resolves (raysetup.rs exact_order).
+    gl_FragDepth = face_depth(r, t_exit);
 #endif
 }

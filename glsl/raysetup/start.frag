@@ -4,7 +4,9 @@
 // FACE 0 (nearest front faces, colour + depth): where the ray crosses this
 // face, or the near plane if that is behind it (RASTER_DEPTH: ordered by the
 // rasterized depth, which keeps early depth testing; used when no proxy box
-// comes near the eye, so no face passes through it); FACE 1 (nearest back faces,
+// comes near the eye, so no face passes through it, and the camera is near
+// enough for rasterized depth to order the faces; otherwise face_depth,
+// exact along the ray); FACE 1 (nearest back faces,
 // depth only): where it crosses this face. A front face before the clip
 // region's entry starts the ray at the entry instead.
 #include "frame.glsl"
@@ -14,15 +16,13 @@ layout(location = 0) flat in int face_axis;
 layout(location = 1) flat in float face_plane;
 layout(location = 0) out vec4 ray_start;
 void main() {
-    vec3 dir;
-    float t_near;
-    pixel_ray(gl_FragCoord.xy, dir, t_near);
-    float t = plane_distance(dir, face_axis, face_plane);
-    vec2 c = clip_interval(eye.xyz, dir);
-    float tf = FACE == 0u ? max(t, t_near) : t;
+    Ray r = pixel_ray(gl_FragCoord.xy);
+    float t = plane_distance(r, face_axis, face_plane);
+    vec2 c = clip_interval(r.o, r.dir);
+    float tf = FACE == 0u ? max(t, r.t_near) : t;
     // Depth orders the faces; the start itself is cut to the clip region.
-    ray_start = vec4(eye.xyz + dir * max(tf, min(c.x, 1e30)), c.x < c.y ? 1.0 : 0.0);
+    ray_start = vec4(r.o + r.dir * max(tf, min(c.x, 1e30)), c.x < c.y ? 1.0 : 0.0);
 #ifndef RASTER_DEPTH
-    gl_FragDepth = depth_of(eye.xyz + dir * tf);
+    gl_FragDepth = face_depth(r, tf);
 #endif
 }

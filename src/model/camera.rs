@@ -52,6 +52,23 @@ impl Camera {
         (r, u, f)
     }
 
+    /// The anchor plane of the GPU's pixel rays (`glsl/include/pixel_ray.glsl`):
+    /// through `centre`, perpendicular to the view direction. Returns the
+    /// eye's foot on it and its signed distance ahead of the eye; rays are
+    /// parameterized from their crossing of this plane, so positions near
+    /// the volume stay exact in f32 however far the eye is.
+    pub fn ray_anchor(&self, centre: DVec3) -> (DVec3, f64) {
+        let f = self.basis().2;
+        let d = (centre - self.eye).dot(f);
+        (self.eye + f * d, d)
+    }
+
+    /// Eye distance at which the ray through pixel (x, y) crosses the
+    /// anchor plane `d` ahead of the eye (`ray_anchor`).
+    pub fn anchor_distance(&self, d: f64, x: f64, y: f64, width: u32, height: u32) -> f64 {
+        d / self.ray_dir(x, y, width, height).dot(self.basis().2)
+    }
+
     /// Unit direction of the ray through the centre of pixel (x, y).
     pub fn ray_dir(&self, x: f64, y: f64, width: u32, height: u32) -> DVec3 {
         let (r, u, f) = self.basis();

@@ -207,22 +207,26 @@ pub fn min_spacing(v: &Volume) -> f64 {
 }
 
 /// Farthest camera, in voxels of the smallest spacing from the volume's
-/// centre, that the GPU's f32 ray positions resolve: a position near the
-/// volume computed from an eye at distance D carries a rounding error of
-/// ~D 2^-24, which must stay below 1/64 voxel. Measured (48^3
-/// Marschner-Lobb, bricks of 8, tests/robustness.rs): 4.8e4 voxels away
-/// RMSE 4e-5 against the reference; 4.8e5 voxels away RMSE 1.8e-3 with
-/// seam pixels up to 0.055 off; 4.8e6 away RMSE 8e-3, cracked. Beyond the
-/// limit rtvg refuses the camera instead of rendering cracks.
-pub const MAX_CAMERA_DISTANCE_VOXELS: f64 = (1u64 << 24) as f64 / 64.0;
+/// centre. The GPU's rays start from their crossing of a plane through the
+/// volume (`Camera::ray_anchor`, glsl/include/pixel_ray.glsl) and faces are
+/// ordered by their exact ray parameters for far cameras
+/// (`RaySetup::exact_order`), so no f32 quantity near the volume carries
+/// the eye distance D's rounding; what remains is the f64 camera basis and
+/// anchor, D 2^-53, 2^-13 voxel at this limit. Measured (48^3
+/// Marschner-Lobb, bricks of 8, tests/robustness.rs): GPU against the
+/// reference RMSE 9e-8 at 4.8e4 voxels away, 2.6e-7 at 4.8e6 (1e5
+/// extents), 3.1e-7 at 4.8e10, 7.6e-6 at 4.8e12, 1.9e-2 at 4.8e15 (where
+/// the f64 reference itself has lost 0.5 voxel). Beyond the limit rtvg
+/// refuses the camera instead of rendering a wrong image.
+pub const MAX_CAMERA_DISTANCE_VOXELS: f64 = (1u64 << 40) as f64;
 
-/// Checks that `camera` is near enough for f32 ray positions
-/// (`MAX_CAMERA_DISTANCE_VOXELS`).
+/// Checks that `camera` is within `MAX_CAMERA_DISTANCE_VOXELS`.
 pub fn check_camera_precision(camera: &Camera, v: &Volume) -> Result<(), String> {
-    let d = camera.eye.length() / min_spacing(v);
+    let centre = 0.5 * (v.box_min() + v.box_max());
+    let d = (camera.eye - centre).length() / min_spacing(v);
     if d > MAX_CAMERA_DISTANCE_VOXELS {
         return Err(format!(
-            "the camera is {d:.3e} voxels from the volume's centre, farther than the {MAX_CAMERA_DISTANCE_VOXELS:.3e} that f32 ray positions resolve to 1/64 voxel; move it closer and narrow the field of view instead"
+            "the camera is {d:.3e} voxels from the volume's centre, farther than the {MAX_CAMERA_DISTANCE_VOXELS:.3e} (2^40) within which its f64 position resolves the volume to 1/8192 voxel; move it closer and narrow the field of view instead"
         ));
     }
     Ok(())

@@ -175,6 +175,10 @@ struct Pending {
     readback: ReadbackMode,
     culling: bool,
     eye: glam::DVec3,
+    /// The camera and its anchor plane's distance (`Camera::ray_anchor`):
+    /// the GPU's geometry ray parameters are relative to that plane.
+    camera: Camera,
+    anchor: f64,
     pass_ms: Vec<(String, f64)>,
 }
 
@@ -477,8 +481,15 @@ impl Renderer {
         if let (true, Some(p)) = (with_geometry, self.geometry.as_ref()) {
             p.add(&mut graph, &io)?;
         }
+        let near_plane_cuts = RaySetup::near_plane_cuts(f.camera, s, &self.residency);
         let mode = RaySetupMode {
-            near_plane_cuts: RaySetup::near_plane_cuts(f.camera, s, &self.residency),
+            near_plane_cuts,
+            exact_order: RaySetup::exact_order(
+                near_plane_cuts,
+                f.camera,
+                0.5 * (f.volume.box_min() + f.volume.box_max()),
+                crate::model::min_spacing(f.volume),
+            ),
             geometry: with_geometry,
         };
         self.raysetup.add(&mut graph, &io, mode)?;
@@ -508,6 +519,11 @@ impl Renderer {
             readback,
             culling: culling.is_some(),
             eye: f.camera.eye,
+            camera: *f.camera,
+            anchor: f
+                .camera
+                .ray_anchor(0.5 * (f.volume.box_min() + f.volume.box_max()))
+                .1,
             pass_ms,
         });
         Ok(())
@@ -554,7 +570,17 @@ impl Renderer {
             gpu_ms,
             frame_ms: p.started.elapsed().as_secs_f64() * 1e3,
             feedback,
-            geometry_t: data.geometry_t,
+            geometry_t: data.geometry_t.map(|mut gt| {
+                // From the anchor plane back to eye distances.
+                for (i, t) in gt.iter_mut().enumerate() {
+                    if *t < 3.0e38 {
+                        let (x, y) = ((i as u32 % p.width) as f64, (i as u32 / p.width) as f64);
+                        let t_o = p.camera.anchor_distance(p.anchor, x, y, p.width, p.height);
+                        *t = (*t as f64 + t_o) as f32;
+                    }
+                }
+                gt
+            }),
         })
     }
 

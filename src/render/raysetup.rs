@@ -62,8 +62,12 @@ pub struct RaySetup {
 /// Which ray-setup variant a frame needs.
 #[derive(Clone, Copy, Debug)]
 pub struct RaySetupMode {
-    /// The near plane can cut a proxy box: back-face pass and exact depth.
+    /// The near plane can cut a proxy box: the back-face pass.
     pub near_plane_cuts: bool,
+    /// Faces ordered by their exact ray parameters, not rasterized depth:
+    /// where the near plane cuts a proxy box, and for a far camera
+    /// (`RaySetup::exact_order`).
+    pub exact_order: bool,
     /// Cut ray lengths at the geometry's ray parameter.
     pub geometry: bool,
 }
@@ -228,6 +232,19 @@ impl RaySetup {
             .any(|b| (0..3).all(|a| e[a] >= b[a] as f64 - r && e[a] <= b[4 + a] as f64 + r))
     }
 
+    /// Whether a frame orders faces by their exact ray parameters: where
+    /// the near plane cuts a proxy box (faces through or near the eye), and
+    /// where rasterized depth cannot tell faces apart. Rasterized depth is
+    /// near / (eye distance) in f32: it resolves eye distances D to about
+    /// D 2^-24, so faces of adjacent bricks less than that apart along a ray
+    /// tie or swap (a far camera's rays lose up to that much of their path
+    /// at brick corners; tests/robustness.rs). Beyond 2^18 voxels of the
+    /// smallest spacing (1/64 voxel) the exact order is used; it resolves
+    /// ray parameters to ~2^-22 of the volume's depth whatever D is.
+    pub fn exact_order(near_plane_cuts: bool, camera: &Camera, volume_centre: glam::DVec3, min_spacing: f64) -> bool {
+        near_plane_cuts || (camera.eye - volume_centre).length() > (1u64 << 18) as f64 * min_spacing
+    }
+
     pub fn add<'a>(
         &'a self,
         graph: &mut Graph<'a>,
@@ -235,7 +252,7 @@ impl RaySetup {
         mode: RaySetupMode,
     ) -> GpuResult<()> {
         let t = io.targets;
-        let (front, length) = match (mode.near_plane_cuts, &self.cut_at_geometry, mode.geometry) {
+        let (front, length) = match (mode.exact_order, &self.cut_at_geometry, mode.geometry) {
             (true, Some(g), true) => (&self.front_faces_exact, &g.exact),
             (false, Some(g), true) => (&self.front_faces_raster, &g.raster),
             (true, _, false) => (&self.front_faces_exact, &self.length_exact),

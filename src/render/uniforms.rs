@@ -75,6 +75,15 @@ crate::gpu_block! {
         pub crop_max: Vec4,
         /// x: isosurface value (stored units); y: refinement iterations.
         pub iso: Vec4,
+        /// xyz: the eye's foot on the anchor plane (through the volume's
+        /// centre, perpendicular to the view); w: the plane's signed
+        /// distance ahead of the eye (`Camera::ray_anchor`; rays are
+        /// parameterized from their crossing of it, pixel_ray.glsl).
+        pub ray_anchor: Vec4,
+        /// x: 0.25 / R, R bounding |t| of every point of the volume box on
+        /// every pixel ray: exact face ordering writes depth 0.5 - x t
+        /// (pixel_ray.glsl `face_depth`).
+        pub face_order: Vec4,
     }
 }
 
@@ -111,6 +120,15 @@ impl FrameUniforms {
         let pix = 2.0 * tn / s.height as f64;
         // The iso value in stored units (the ray caster compares raw samples).
         let iso_raw = (s.iso_value - f.value_map.intercept) / f.value_map.slope;
+        let centre = 0.5 * (v.box_min() + v.box_max());
+        let (foot, d) = cam.ray_anchor(centre);
+        // A box point p on a pixel ray lies at t = dot(p - c, forward) /
+        // dot(dir, forward) from the anchor plane; the corner pixel's ray
+        // has the smallest dot(dir, forward).
+        let half = 0.5 * (v.box_max() - v.box_min());
+        let depth_extent = half.dot(forward.abs());
+        let cos_min = 1.0 / (1.0 + tn * tn * (1.0 + aspect * aspect)).sqrt();
+        let r_order = (depth_extent / cos_min * 1.001).max(f64::MIN_POSITIVE.sqrt());
         // Uploaded voxels are the stored ones times this power of two.
         let vs = residency.value_scale as f64;
         let mut u = FrameUniforms {
@@ -153,6 +171,8 @@ impl FrameUniforms {
             cells: i4(src.cell_grid(), src.cell()),
             lod: f4([pix, s.lod_bias, top, min_spacing(v)]),
             iso: f4([iso_raw * vs, s.iso_refine as f64, 0.0, 0.0]),
+            ray_anchor: v4(foot, d),
+            face_order: f4([0.25 / r_order, 0.0, 0.0, 0.0]),
             ..Default::default()
         };
         u.set_clip(&s.clip);
@@ -180,7 +200,7 @@ mod tests {
 
     #[test]
     fn frame_block_size() {
-        assert_eq!(std::mem::size_of::<FrameUniforms>(), 148 * 4);
+        assert_eq!(std::mem::size_of::<FrameUniforms>(), 156 * 4);
     }
 
     #[test]
