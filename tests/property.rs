@@ -3,9 +3,12 @@
 //! spacings from 1e-3 to 1e3, values scaled over 1e-30..1e30 with offsets,
 //! random piecewise-linear TFs, cameras outside and inside the volume,
 //! shading on or off, DVR or MIP, a clip plane or a crop box now and then,
-//! bricks of 4 to 32 — each rendered small on the GPU and by the reference
-//! sampling the GPU's positions, and held to the parity bound derived in
-//! tests/gpu.rs (only f32 arithmetic and the 4096-entry TF table differ).
+//! opaque meshes (rotated boxes and quads in, around or through the volume)
+//! now and then, bricks of 4 to 32 — each rendered small on the GPU and by
+//! the reference sampling the GPU's positions, and held to the parity bound
+//! derived in tests/gpu.rs (only f32 arithmetic and the 4096-entry TF table
+//! differ); pixels on a mesh silhouette, where rasterized coverage and the
+//! exact intersection may disagree, are counted instead (tests/geometry.rs).
 //!
 //! CI runs `RTVG_PROPERTY_CASES` cases (default 24); `tools/property_sweep.sh`
 //! runs more. A failure prints its seed; each becomes a named regression
@@ -15,8 +18,9 @@ mod common;
 
 use common::*;
 use glam::DVec3;
+use rtvg::geometry::{transform, Geometry, Material, Mesh, MeshInstance};
 use rtvg::model::{BlendMode, Camera, ClipPlane, Gradients};
-use rtvg::render::{Renderer, RendererOptions};
+use rtvg::render::{Renderer, RendererOptions, NO_GEOMETRY_T};
 use rtvg::tf::{ControlPoint, TransferFunction};
 use rtvg::volume::{Generated, GeneratedKind, Volume, VoxelData};
 use std::path::Path;
@@ -51,7 +55,50 @@ struct Drawn {
     camera: Camera,
     settings: rtvg::render::RenderSettings,
     brick: usize,
+    geometry: Option<Geometry>,
     summary: String,
+}
+
+/// Coverage mismatches allowed per image (tests/geometry.rs: ~silhouette
+/// px / 128 expected; silhouettes in a 24^2 image are < 200 px long).
+const MAX_SILHOUETTE_MISMATCH: usize = 8;
+
+/// 1..=2 opaque meshes: boxes of any orientation and size from 5% to 80% of
+/// the volume's radius r, or quads, centred anywhere within 0.8 r.
+fn draw_meshes(g: &mut Rng, r: f64) -> Geometry {
+    let n = g.int(1, 2);
+    let instances: Vec<MeshInstance> = (0..n)
+        .map(|_| {
+            let c = DVec3::new(g.range(-0.8, 0.8), g.range(-0.8, 0.8), g.range(-0.8, 0.8)) * r;
+            let rot = DVec3::new(g.range(0.0, 360.0), g.range(0.0, 360.0), g.range(0.0, 360.0));
+            let e = r * g.range(0.05, 0.8);
+            let mesh = if g.chance(0.5) {
+                Mesh::cube()
+            } else {
+                Mesh {
+                    name: "quad".into(),
+                    positions: vec![
+                        DVec3::new(-0.5, -0.5, 0.0),
+                        DVec3::new(0.5, -0.5, 0.0),
+                        DVec3::new(0.5, 0.5, 0.0),
+                        DVec3::new(-0.5, 0.5, 0.0),
+                    ],
+                    normals: None,
+                    triangles: vec![[0, 1, 2], [0, 2, 3]],
+                }
+            };
+            let scale = DVec3::new(e * g.range(0.5, 2.0), e * g.range(0.5, 2.0), e * g.range(0.5, 2.0));
+            MeshInstance {
+                mesh,
+                transform: transform(c, rot, scale),
+                material: Material {
+                    color: [g.unit(), g.unit(), g.unit()],
+                    ..Default::default()
+                },
+            }
+        })
+        .collect();
+    Geometry::new(&instances).unwrap()
 }
 
 fn draw(seed: u64) -> Drawn {
@@ -139,8 +186,9 @@ fn draw(seed: u64) -> Drawn {
         settings.clip.crop = Some((-e * g.range(0.2, 0.9), e * g.range(0.2, 0.9)));
     }
     let brick = [4, 8, 16, 32][g.int(0, 3)];
+    let geometry = g.chance(0.3).then(|| draw_meshes(&mut g, r));
     let summary = format!(
-        "dims {dims:?} spacing {:.2e} scale {scale:.1e} {} camera {} shading {} {:?} {:?} clip {} brick {brick}",
+        "dims {dims:?} spacing {:.2e} scale {scale:.1e} {} camera {} shading {} {:?} {:?} clip {} mesh triangles {} brick {brick}",
         base,
         n,
         if inside { "inside" } else { "outside" },
@@ -148,6 +196,7 @@ fn draw(seed: u64) -> Drawn {
         settings.gradients,
         settings.blend,
         settings.clip.planes.len() + settings.clip.crop.is_some() as usize,
+        geometry.as_ref().map_or(0, |g| g.triangles.len()),
     );
     Drawn {
         volume,
@@ -155,6 +204,7 @@ fn draw(seed: u64) -> Drawn {
         camera,
         settings,
         brick,
+        geometry,
         summary,
     }
 }
@@ -168,21 +218,54 @@ fn check(gpu: &rtvg::gpu::Gpu, seed: u64) -> Result<(String, bool), String> {
         ..Default::default()
     };
     let mut r = Renderer::with_options(gpu, &d.volume, &opts).map_err(|e| e.to_string())?;
-    let case = Case::new(&d.volume, &d.tf, d.camera, d.settings.clone());
+    let mut case = Case::new(&d.volume, &d.tf, d.camera, d.settings.clone());
+    case.geometry = d.geometry.as_ref();
     let out = case.render(&mut r);
-    let st = stats(diffs(&out, &case.reference(&discrete(d.settings.step))));
+    let reference = case.reference(&discrete(d.settings.step));
+    assert_eq!(reference.stride, 1);
+    // Silhouette pixels (coverage differs between the GPU's rasterized mesh
+    // and the reference's exact intersection) are counted, not compared.
+    let (w, h) = (d.settings.width, d.settings.height);
+    let cam = &d.camera;
+    let fwd = cam.basis().2;
+    let mut silhouette = 0;
+    let mut dv = Vec::new();
+    for y in 0..h {
+        for x in 0..w {
+            let i = (y * w + x) as usize;
+            if let (Some(g), Some(gt)) = (case.geometry, out.geometry_t.as_ref()) {
+                let dir = cam.ray_dir(x as f64, y as f64, w, h);
+                let (tn, tf) = (cam.near / dir.dot(fwd), cam.far / dir.dot(fwd));
+                if g.intersect(cam.eye, dir, tn, tf).is_some() != (gt[i] < NO_GEOMETRY_T) {
+                    silhouette += 1;
+                    continue;
+                }
+            }
+            for c in 0..4 {
+                dv.push((out.hdr[i][c] as f64 - reference.pixels[i][c]).abs());
+            }
+        }
+    }
+    let st = stats(dv);
     let p99 = if d.settings.shading && d.settings.gradients == Gradients::Precomputed {
         5e-3 + 4e-3
     } else {
         5e-3
     };
     let covered = out.hdr.iter().filter(|p| p[3] > 1e-3).count();
+    let mesh_px = out
+        .geometry_t
+        .as_ref()
+        .map_or(0, |gt| gt.iter().filter(|&&t| t < NO_GEOMETRY_T).count());
     let line = format!(
-        "seed {seed}: {} -> {covered} px covered, rmse {:.2e} p99 {:.2e}",
+        "seed {seed}: {} -> {covered} px covered ({mesh_px} by meshes, {silhouette} on a silhouette), rmse {:.2e} p99 {:.2e}",
         d.summary, st.rmse, st.p99
     );
     if out.hdr.iter().any(|p| p.iter().any(|c| !c.is_finite())) {
         return Err(format!("{line}: non-finite pixels"));
+    }
+    if silhouette > MAX_SILHOUETTE_MISMATCH {
+        return Err(format!("{line}: {silhouette} pixels differ in mesh coverage"));
     }
     if st.rmse < 2e-3 && st.p99 < p99 {
         Ok((line, covered > 20))
