@@ -1,6 +1,7 @@
 //! A property test of the GPU renderer against the CPU reference: random
 //! valid scenes from fixed seeds — dims 1..=40 per axis, anisotropic
-//! spacings from 1e-3 to 1e3, values scaled over 1e-30..1e30 with offsets,
+//! spacings from 1e-7 to 1e17, values scaled over 1e-40..3e37 (subnormal
+//! to ~1e38 with the offsets),
 //! random piecewise-linear TFs, cameras outside and inside the volume,
 //! shading on or off, DVR or MIP, a clip plane or a crop box now and then,
 //! opaque meshes (rotated boxes and quads in, around or through the volume)
@@ -107,7 +108,7 @@ fn draw(seed: u64) -> Drawn {
         g.next();
     }
     let dims = [g.int(1, 40), g.int(1, 40), g.int(1, 40)];
-    let base = 10f64.powf(g.range(-3.0, 3.0));
+    let base = 10f64.powf(g.range(-7.0, 17.0));
     let spacing = [
         base * g.range(0.5, 2.0),
         base * g.range(0.5, 2.0),
@@ -123,7 +124,7 @@ fn draw(seed: u64) -> Drawn {
     let VoxelData::F32(f) = &field.data else {
         unreachable!()
     };
-    let scale = 10f64.powf(g.range(-30.0, 30.0));
+    let scale = 10f64.powf(g.range(-40.0, 37.5));
     let offset = scale * g.range(-2.0, 2.0);
     let data: Vec<f32> = f
         .iter()
@@ -315,4 +316,35 @@ fn random_scenes_match_the_reference() {
         "only {visible} of {cases} scenes were visible"
     );
     finish(gpu);
+}
+
+/// Runs named regression seeds: each failed before the fix its test names.
+fn regression(seeds: &[u64]) {
+    let gpu = gpu();
+    let mut failures = Vec::new();
+    for &seed in seeds {
+        match check(&gpu, seed) {
+            Ok((line, _)) => eprintln!("{line}"),
+            Err(line) => failures.push(line),
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    finish(gpu);
+}
+
+/// Spacings from 1e9 to 6e16 with meshes: the mesh shader's ray-plane and
+/// barycentric products of three world lengths overflowed f32 (missing or
+/// wrong mesh pixels, up to 247 coverage mismatches); edges are now scaled
+/// by a power of two near the longest edge first (glsl/geometry/mesh.frag).
+#[test]
+fn mesh_intersection_products_at_spacings_to_1e17() {
+    regression(&[15, 29, 30, 41, 85, 95, 113, 126, 137, 145, 149, 154]);
+}
+
+/// Spacing 4.8e16, values scaled by 6e23, shaded: the world-unit gradient
+/// and its threshold left the f32 range (RMSE 0.34); gradients are now in
+/// uploaded units per smallest voxel spacing (glsl/include/volume.glsl).
+#[test]
+fn shading_gradients_at_spacing_5e16() {
+    regression(&[87]);
 }

@@ -21,15 +21,25 @@ void main() {
     vec3 dir = ray.dir;
     uint i0 = indices[3u * triangle], i1 = indices[3u * triangle + 1u], i2 = indices[3u * triangle + 2u];
     vec4 a = positions[i0];
+    // Edges and the vertex-to-origin vector in units of a power of two near
+    // the longest edge (exact scaling: barycentrics unchanged, t scaled
+    // back), so products of two or three lengths stay within f32 for
+    // triangles from 1e-7 to 1e18 world units across.
     vec3 e1 = positions[i1].xyz - a.xyz;
     vec3 e2 = positions[i2].xyz - a.xyz;
+    vec3 m3 = max(abs(e1), abs(e2));
+    int ex;
+    frexp(max(max(m3.x, m3.y), max(m3.z, 1e-37)), ex);
+    float unit = ldexp(1.0, ex);
+    e1 = e1 / unit;
+    e2 = e2 / unit;
     vec3 fn = cross(e1, e2);
     // Ray-plane distance relative to a vertex (no cancellation against the
     // ray origin's absolute coordinates); edge-on fragments fall back to the
     // closest point of the plane along the ray's direction.
     float dn = dot(fn, dir);
-    vec3 s = ray.o - a.xyz;
-    float t = abs(dn) > 1e-30 ? -dot(fn, s) / dn : ray.t_near;
+    vec3 s = (ray.o - a.xyz) / unit;
+    float t = abs(dn) > 1e-30 ? -dot(fn, s) / dn * unit : ray.t_near;
     // Barycentrics of the hit (Moller-Trumbore, as the reference).
     vec3 q = cross(dir, e2);
     float det = dot(e1, q);

@@ -7,7 +7,7 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 eye;            // xyz: camera position (world; rays start from ray_anchor instead); w: near distance
     vec4 box_min;        // xyz: world min corner of the volume box
     vec4 box_max;        // xyz: world max corner
-    vec4 spacing;        // xyz: voxel spacing (world); w: zero-gradient threshold
+    vec4 spacing;        // xyz: voxel spacing (world); w: zero-gradient threshold (uploaded units per smallest spacing)
     ivec4 dims;          // xyz: voxel dims; w: TF table size
     vec4 tf_map;         // TF table coordinate in [0, 1] of an uploaded value v: x v + y (value map, TF domain, value_scale folded)
     vec4 march;          // x: step h (world), y: opacity unit (world), z: early-termination alpha, w: max steps

@@ -152,13 +152,16 @@ vec3 gradient_pool_brick(Brick k, vec3 p) {
     vec3 c11 = mix(grad_voxel(g + dz + dy), grad_voxel(g + dz + dy + 1u), f.x);
     vec3 q = mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
     float scale = gradient_scales[k.base / uint(slots.z)] / 32767.0;
-    // Stored units per level voxel -> per world unit.
-    return q * scale * k.step / spacing.xyz;
+    // Stored units per level voxel -> per smallest level-0 voxel spacing.
+    return q * scale * k.step * (lod.w / spacing.xyz);
 }
 #endif
 
 // Central differences over one level-0 voxel spacing per axis, read within
-// brick k (its apron holds the neighbours): raw units per world unit.
+// brick k (its apron holds the neighbours): uploaded units per smallest
+// voxel spacing (lod.w), not per world unit, so the gradient's magnitude
+// stays within f32 for spacings from 1e-7 to 1e17 (a world-unit gradient of
+// 1e30-scaled values over 1e-7 spacings would overflow in length()).
 vec3 gradient_brick(Brick k, vec3 p) {
     if (k.entry >= ENTRY_CONST) return vec3(0.0);
 #ifdef GRAD_POOL
@@ -168,7 +171,7 @@ vec3 gradient_brick(Brick k, vec3 p) {
     return vec3(
         sample_brick(k, p + vec3(s.x, 0, 0)) - sample_brick(k, p - vec3(s.x, 0, 0)),
         sample_brick(k, p + vec3(0, s.y, 0)) - sample_brick(k, p - vec3(0, s.y, 0)),
-        sample_brick(k, p + vec3(0, 0, s.z)) - sample_brick(k, p - vec3(0, 0, s.z))) / (2.0 * s);
+        sample_brick(k, p + vec3(0, 0, s.z)) - sample_brick(k, p - vec3(0, 0, s.z))) / (2.0 * (s / lod.w));
 }
 
 // Distance along the ray from p to where it leaves box [lo, hi].

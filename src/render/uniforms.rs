@@ -27,7 +27,8 @@ crate::gpu_block! {
         pub box_min: Vec4,
         /// xyz: world max corner.
         pub box_max: Vec4,
-        /// xyz: voxel spacing (world); w: zero-gradient threshold.
+        /// xyz: voxel spacing (world); w: zero-gradient threshold (uploaded
+        /// units per smallest voxel spacing).
         pub spacing: Vec4,
         /// xyz: voxel dims; w: TF table size.
         pub dims: IVec4,
@@ -137,7 +138,12 @@ impl FrameUniforms {
             eye: v4(cam.eye, cam.near),
             box_min: v4(v.box_min(), 0.0),
             box_max: v4(v.box_max(), 0.0),
-            spacing: v4(DVec3::from_array(v.spacing), gradient_eps(v) * vs),
+            // The threshold in the shaders' gradient units: uploaded values
+            // per smallest voxel spacing (glsl/include/volume.glsl).
+            spacing: v4(
+                DVec3::from_array(v.spacing),
+                gradient_eps(v) * min_spacing(v) * vs,
+            ),
             dims: i4(v.dims, s.tf_size),
             // coordinate = (slope raw + intercept - d0) / (d1 - d0), raw =
             // uploaded / vs.
