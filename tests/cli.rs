@@ -520,3 +520,58 @@ fn shipped_virtual_scene_renders_out_of_core() {
         .count();
     assert!(lit > 100, "only {lit} lit pixels");
 }
+
+/// One rule for TF values in every table: an opacity outside [0, 1] or a
+/// colour outside [0, 1e6] is an error naming the key and the value in
+/// scene points, ParaView JSON (`RGBPoints`, `Points`) and the `opacity`
+/// key alike (ParaView opacities used to be clamped silently), and a
+/// window over a one-value colour map is checked, not divided by zero.
+#[test]
+fn tf_values_follow_one_rule_in_every_table() {
+    use rtvg::scene::Scene;
+    let dir = std::env::temp_dir().join(format!("rtvg-tf-rule-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let head = "[volume]\ngenerate = { kind = \"sphere\" }\ndims = [8, 8, 8]\n[transfer_function]\n";
+    let json = |name: &str, body: &str| {
+        std::fs::write(dir.join(name), body).unwrap();
+        name.to_string()
+    };
+    let ok = json("ok.json", r#"[{"Name": "m", "RGBPoints": [0, 0, 0, 1, 1, 1, 0, 0]}]"#);
+    let bad_points = json(
+        "bad_points.json",
+        r#"[{"Name": "m", "RGBPoints": [0, 0, 0, 1, 1, 1, 0, 0], "Points": [0, 0, 0.5, 0, 1, 1.5, 0.5, 0]}]"#,
+    );
+    let bad_rgb = json("bad_rgb.json", r#"[{"Name": "m", "RGBPoints": [0, 0, 0, 1, 1, -1, 0, 0]}]"#);
+    let one = json("one.json", r#"[{"Name": "m", "RGBPoints": [0.3, 1, 0, 0]}]"#);
+    let cases: Vec<(String, &[&str])> = vec![
+        (
+            "points = [[0, 0, 0, 0, 0], [1, 1, 1, 1, 1.5]]\n".into(),
+            &["points", "opacity 1.5", "[0, 1]"],
+        ),
+        (
+            "points = [[0, 0, 0, 0, 0], [1, 2e6, 1, 1, 1]]\n".into(),
+            &["points", "2000000", "[0, 1e6]"],
+        ),
+        (format!("file = \"{bad_points}\"\n"), &["file", "bad_points.json", "opacity 1.5", "[0, 1]"]),
+        (format!("file = \"{bad_rgb}\"\n"), &["file", "bad_rgb.json", "-1", "[0, 1e6]"]),
+        (format!("file = \"{ok}\"\nopacity = 1.5\n"), &["opacity", "line 6", "[0, 1]"]),
+        (format!("file = \"{ok}\"\nwindow = -2\nlevel = 0\n"), &["window", "positive"]),
+    ];
+    for (tf, want) in &cases {
+        let text = format!("{head}{tf}");
+        let e = match Scene::parse(&text, "tf.toml", &dir) {
+            Ok(_) => panic!("accepted:\n{text}"),
+            Err(e) => format!("{e:#}"),
+        };
+        for w in *want {
+            assert!(e.contains(w), "{text}\n-> {e}\n(missing {w:?})");
+        }
+    }
+    // Valid maps still load; a one-value map under a window sits at the level.
+    let s = Scene::parse(&format!("{head}file = \"{ok}\"\nopacity = 1\n"), "tf.toml", &dir).unwrap();
+    assert_eq!(s.tf.points.last().unwrap().opacity, 1.0);
+    let s = Scene::parse(&format!("{head}file = \"{one}\"\nwindow = 2\nlevel = 5\n"), "tf.toml", &dir)
+        .unwrap();
+    assert!(s.tf.points.iter().all(|p| p.value == 5.0), "{:?}", s.tf.points);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -60,9 +60,34 @@ struct Drawn {
     summary: String,
 }
 
-/// Coverage mismatches allowed per image (tests/geometry.rs: ~silhouette
-/// px / 128 expected; silhouettes in a 24^2 image are < 200 px long).
+/// Silhouette and crease pixels allowed per image: a pixel centre lies
+/// within 1/256 px of a line with probability 2/256 per px of its length
+/// (tests/geometry.rs), and edges in a 24^2 image are < 300 px long: ~2
+/// expected, 8 allowed.
 const MAX_SILHOUETTE_MISMATCH: usize = 8;
+
+/// Whether pixel (x, y)'s centre lies within the rasterizer's sub-pixel
+/// precision (1/256 px) of a mesh silhouette or crease: the exact rays
+/// that far off the centre see a different surface (coverage, material or
+/// shading normal), so the GPU's rasterized choice of triangle may
+/// legitimately differ from the reference's.
+fn on_mesh_edge(g: &Geometry, cam: &Camera, x: u32, y: u32, w: u32, h: u32) -> bool {
+    let fwd = cam.basis().2;
+    let hit = |dx: f64, dy: f64| {
+        let dir = cam.ray_dir(x as f64 + dx, y as f64 + dy, w, h);
+        let (tn, tf) = (cam.near / dir.dot(fwd), cam.far / dir.dot(fwd));
+        g.intersect(cam.eye, dir, tn, tf)
+    };
+    let c = hit(0.0, 0.0);
+    let d = 1.0 / 256.0;
+    [(d, 0.0), (-d, 0.0), (0.0, d), (0.0, -d)].iter().any(|&(dx, dy)| {
+        match (&c, hit(dx, dy)) {
+            (None, None) => false,
+            (Some(a), Some(b)) => a.material != b.material || (a.normal - b.normal).length() > 1e-3,
+            _ => true,
+        }
+    })
+}
 
 /// 1..=2 opaque meshes: boxes of any orientation and size from 5% to 80% of
 /// the volume's radius r, or quads, centred anywhere within 0.8 r.
@@ -224,8 +249,9 @@ fn check(gpu: &rtvg::gpu::Gpu, seed: u64) -> Result<(String, bool), String> {
     let out = case.render(&mut r);
     let reference = case.reference(&discrete(d.settings.step));
     assert_eq!(reference.stride, 1);
-    // Silhouette pixels (coverage differs between the GPU's rasterized mesh
-    // and the reference's exact intersection) are counted, not compared.
+    // Silhouette and crease pixels (coverage or the surface hit may differ
+    // between the GPU's rasterized mesh and the reference's exact
+    // intersection) are counted, not compared.
     let (w, h) = (d.settings.width, d.settings.height);
     let cam = &d.camera;
     let fwd = cam.basis().2;
@@ -237,7 +263,9 @@ fn check(gpu: &rtvg::gpu::Gpu, seed: u64) -> Result<(String, bool), String> {
             if let (Some(g), Some(gt)) = (case.geometry, out.geometry_t.as_ref()) {
                 let dir = cam.ray_dir(x as f64, y as f64, w, h);
                 let (tn, tf) = (cam.near / dir.dot(fwd), cam.far / dir.dot(fwd));
-                if g.intersect(cam.eye, dir, tn, tf).is_some() != (gt[i] < NO_GEOMETRY_T) {
+                if g.intersect(cam.eye, dir, tn, tf).is_some() != (gt[i] < NO_GEOMETRY_T)
+                    || on_mesh_edge(g, cam, x, y, w, h)
+                {
                     silhouette += 1;
                     continue;
                 }
@@ -266,7 +294,7 @@ fn check(gpu: &rtvg::gpu::Gpu, seed: u64) -> Result<(String, bool), String> {
         return Err(format!("{line}: non-finite pixels"));
     }
     if silhouette > MAX_SILHOUETTE_MISMATCH {
-        return Err(format!("{line}: {silhouette} pixels differ in mesh coverage"));
+        return Err(format!("{line}: {silhouette} pixels on a mesh silhouette or crease"));
     }
     if st.rmse < 2e-3 && st.p99 < p99 {
         Ok((line, covered > 20))
@@ -347,4 +375,14 @@ fn mesh_intersection_products_at_spacings_to_1e17() {
 #[test]
 fn shading_gradients_at_spacing_5e16() {
     regression(&[87]);
+}
+
+/// A pixel centre on a box mesh's crease, seen nearly edge-on: the GPU's
+/// rasterizer gave it one face, the reference's exact intersection the
+/// other (shaded 0.31 against 0.46). Not a renderer error but sub-pixel
+/// precision, as at silhouettes: such pixels are now found by offsetting
+/// the exact ray 1/256 px (`on_mesh_edge`) and counted, not compared.
+#[test]
+fn mesh_crease_pixels_are_counted_not_compared() {
+    regression(&[983]);
 }

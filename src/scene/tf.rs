@@ -80,17 +80,35 @@ pub(crate) fn build(
         .map_err(|e| cx.err("transfer_function", "points", e))?
     } else if let Some(f) = &t.file {
         let tfp = resolve(f)?;
-        let mut tf =
-            TransferFunction::from_paraview_json(&tfp, t.name.as_deref(), t.opacity.unwrap_or(0.5))
-                .map_err(|e| cx.err("transfer_function", "file", e))?;
-        if let Some((w, l)) = wl {
-            // Re-map the colour map's own range onto the window.
-            let (lo, hi) = tf.domain();
-            for p in &mut tf.points {
-                p.value = l - 0.5 * w + (p.value - lo) / (hi - lo) * w;
-            }
+        let opacity = t.opacity.unwrap_or(0.5);
+        if !(0.0..=1.0).contains(&opacity) {
+            return Err(cx.err(
+                "transfer_function",
+                "opacity",
+                format!("opacity {opacity} must be in [0, 1]"),
+            ));
         }
-        tf
+        let tf = TransferFunction::from_paraview_json(&tfp, t.name.as_deref(), opacity)
+            .map_err(|e| cx.err("transfer_function", "file", e))?;
+        match wl {
+            // Re-map the colour map's own range onto the window, through
+            // the same checks as presets and points (a map of one value
+            // sits at the level).
+            Some((w, l)) => {
+                let (lo, hi) = tf.domain();
+                let norm: Vec<ControlPoint> = tf
+                    .points
+                    .iter()
+                    .map(|p| ControlPoint {
+                        value: if hi > lo { (p.value - lo) / (hi - lo) } else { 0.5 },
+                        ..*p
+                    })
+                    .collect();
+                TransferFunction::windowed(&norm, w, l)
+                    .map_err(|e| cx.err("transfer_function", "window", e))?
+            }
+            None => tf,
+        }
     } else {
         let (pts, w, l) = TransferFunction::preset("grayscale", phys_range).unwrap();
         TransferFunction::windowed(&pts, w, l).map_err(|e| anyhow!("{name}: {e}"))?

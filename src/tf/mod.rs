@@ -71,7 +71,7 @@ impl TransferFunction {
             for c in p.color {
                 if !(0.0..=1e6).contains(&c) || !c.is_finite() {
                     return Err(format!(
-                        "control point at {}: colour component {c} must be finite and >= 0",
+                        "control point at {}: colour component {c} must be in [0, 1e6]",
                         p.value
                     ));
                 }
@@ -271,6 +271,16 @@ impl TransferFunction {
         }
         let colors: Vec<(f64, [f64; 3])> =
             rgb.chunks(4).map(|c| (c[0], [c[1], c[2], c[3]])).collect();
+        // The same rules as a scene's control points, checked on the map's
+        // own points (before interpolation merges them).
+        for (x, c) in &colors {
+            if !x.is_finite() || c.iter().any(|v| !(0.0..=1e6).contains(v)) {
+                return Err(format!(
+                    "{}: RGBPoints at {x}: colour {c:?} must be finite, in [0, 1e6]",
+                    path.display()
+                ));
+            }
+        }
         let (x0, x1) = (colors[0].0, colors[colors.len() - 1].0);
         let opac: Vec<(f64, f64)> = match nums("Points")? {
             Some(p) if p.len() >= 4 && p.len() % 4 == 0 => {
@@ -287,6 +297,14 @@ impl TransferFunction {
             }
             None => vec![(x0, 0.0), (x1, default_opacity)],
         };
+        for &(x, o) in &opac {
+            if !x.is_finite() || !(0.0..=1.0).contains(&o) {
+                return Err(format!(
+                    "{}: Points at {x}: opacity {o} must be in [0, 1]",
+                    path.display()
+                ));
+            }
+        }
         let lerp_c = |x: f64| -> [f64; 3] { lerp_table(&colors, x) };
         let lerp_o = |x: f64| -> f64 {
             lerp_table(
@@ -309,6 +327,8 @@ impl TransferFunction {
                 .map(|x| ControlPoint {
                     value: x,
                     color: lerp_c(x),
+                    // Interpolated from values in [0, 1]: the clamp only
+                    // removes rounding.
                     opacity: lerp_o(x).clamp(0.0, 1.0),
                 })
                 .collect(),
