@@ -521,6 +521,30 @@ fn shipped_virtual_scene_renders_out_of_core() {
     assert!(lit > 100, "only {lit} lit pixels");
 }
 
+/// Virtual volumes too large for their tables: a clear error naming the
+/// table and the limit, before anything is allocated (a 65 536^3 virtual
+/// volume used to abort allocating 137 GB of cell min/max tables).
+#[test]
+fn virtual_volumes_beyond_the_tables_are_errors() {
+    for (dims, want) in [
+        ("65536, 65536, 65536", "brick index"),
+        ("65536, 65536, 16", "skip-cell grid"),
+    ] {
+        let p = tmp(&format!("huge-{}.toml", want.replace(' ', "-")));
+        std::fs::write(
+            &p,
+            format!(
+                "[volume]\ngenerate = {{ kind = \"sphere\" }}\ndims = [{dims}]\nvirtual = true\n[render]\nwidth = 16\nheight = 16\n"
+            ),
+        )
+        .unwrap();
+        let o = rtvg().args(["render", "-o"]).arg(tmp("huge.png")).arg(&p).output().unwrap();
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{e}");
+        assert!(e.contains(want) && e.contains("maxStorageBufferRange"), "{e}");
+    }
+}
+
 /// One rule for TF values in every table: an opacity outside [0, 1] or a
 /// colour outside [0, 1e6] is an error naming the key and the value in
 /// scene points, ParaView JSON (`RGBPoints`, `Points`) and the `opacity`

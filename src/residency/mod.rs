@@ -244,8 +244,48 @@ impl Residency {
     /// Bricks `volume` and creates the pool for at most `budget` bytes (also
     /// bounded by the device's storage-buffer range); nothing is uploaded
     /// until `classify`.
+    /// Checks, before anything is allocated, that the per-brick and
+    /// per-cell tables of `volume` bricked by `brick` fit: on the host
+    /// (brick and cell min/max, the index and residency state: ~45 bytes
+    /// per brick, 16 per 8^3 cell, within the memory limit, `RTVG_MAX_VOLUME_BYTES`)
+    /// and on the device (index, constant values, feedback and skip cells,
+    /// 4 bytes per brick or cell, each within maxStorageBufferRange). A
+    /// virtual 65 536^3 volume would otherwise allocate 137 GB of cell
+    /// tables before any error.
+    fn check_tables(gpu: &Gpu, volume: &Volume, brick: usize, apron: usize) -> GpuResult<()> {
+        let layout = crate::volume::brick::BrickLayout::new(volume.dims, brick, apron);
+        let cell = crate::volume::brick::SKIP_CELL.min(brick);
+        let bricks = layout.brick_count(0) as u64;
+        let cells: u64 = volume.dims.iter().map(|&d| d.div_ceil(cell) as u64).product();
+        let range = gpu.limits().max_storage_buffer_range as u64;
+        let dims = volume.dims;
+        let advice = [
+            "use larger bricks (--brick-size) or a smaller volume",
+            "its 8^3 skipping cells do not depend on the brick size: use a smaller volume or a device with a larger limit",
+        ];
+        for ((what, n), advice) in [("brick index", bricks), ("skip-cell grid", cells)].into_iter().zip(advice) {
+            if n * 4 > range {
+                return Err(GpuError::Limit(format!(
+                    "a {}x{}x{} volume in bricks of {brick} needs a {what} of {n} entries ({} MiB), more than this device binds as one storage buffer ({} MiB, maxStorageBufferRange); {advice}",
+                    dims[0], dims[1], dims[2], (n * 4) >> 20, range >> 20
+                )));
+            }
+        }
+        let host = bricks * 45 + cells * 16;
+        let limit = crate::volume::memory_limit_bytes();
+        if host > limit {
+            return Err(GpuError::Limit(format!(
+                "a {}x{}x{} volume in bricks of {brick} needs {:.1} GiB of brick and cell tables, more than the {:.1} GiB of memory available (RTVG_MAX_VOLUME_BYTES)",
+                dims[0], dims[1], dims[2], host as f64 / (1u64 << 30) as f64, limit as f64 / (1u64 << 30) as f64
+            )));
+        }
+        Ok(())
+    }
+
     pub fn new(gpu: &Gpu, volume: &Volume, brick: usize, budget: u64) -> GpuResult<Self> {
         let apron = crate::volume::brick::DEFAULT_APRON;
+        let brick = volume.cache.as_ref().map_or(brick, |c| c.layout().brick);
+        Self::check_tables(gpu, volume, brick, apron)?;
         let source: std::sync::Arc<dyn BrickSource> = match (&volume.cache, &volume.analytic) {
             // A cache keeps its own brick size: bricks are read from disk.
             (Some(c), _) => c.clone(),
