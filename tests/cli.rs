@@ -543,6 +543,17 @@ fn virtual_volumes_beyond_the_tables_are_errors() {
         assert_eq!(o.status.code(), Some(1), "{e}");
         assert!(e.contains(want) && e.contains("maxStorageBufferRange"), "{e}");
     }
+    // Stored, the same field exceeds memory: the advice is `virtual`.
+    let p = tmp("huge-stored.toml");
+    std::fs::write(
+        &p,
+        "[volume]\ngenerate = { kind = \"sphere\" }\ndims = [65536, 65536, 65536]\n",
+    )
+    .unwrap();
+    let o = rtvg().args(["render", "-o"]).arg(tmp("huge.png")).arg(&p).output().unwrap();
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(e.contains("line 3") && e.contains("virtual = true"), "{e}");
 }
 
 /// One rule for TF values in every table: an opacity outside [0, 1] or a

@@ -158,7 +158,12 @@ impl Generated {
     pub fn build(&self) -> VolumeResult<Volume> {
         let label = format!("generated:{}", self.kind.name());
         let path = Path::new(&label);
-        let n = super::check_dims(path, self.dims, super::DType::F32)?;
+        let n = super::check_dims_or(
+            path,
+            self.dims,
+            super::DType::F32,
+            "set `virtual = true` in [volume]: bricks are then evaluated from the field when uploaded",
+        )?;
         super::check_spacing(path, self.spacing)?;
         let [nx, ny, nz] = self.dims;
         let mut data = Vec::with_capacity(n);

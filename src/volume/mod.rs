@@ -299,6 +299,21 @@ pub fn memory_limit_bytes() -> u64 {
 
 /// Checks dims and returns the voxel count, or an error naming the file.
 pub fn check_dims(path: &Path, dims: [usize; 3], dtype: DType) -> VolumeResult<usize> {
+    check_dims_or(
+        path,
+        dims,
+        dtype,
+        "`rtvg convert IN OUT.rtvgb` bricks it in one streaming pass for out-of-core rendering",
+    )
+}
+
+/// `check_dims` with the advice given when the volume exceeds memory.
+pub(crate) fn check_dims_or(
+    path: &Path,
+    dims: [usize; 3],
+    dtype: DType,
+    advice: &str,
+) -> VolumeResult<usize> {
     let n = check_dims_streamed(path, dims)?;
     let bytes = (n as u64).saturating_mul(dtype.size() as u64);
     let limit = memory_limit_bytes();
@@ -306,8 +321,7 @@ pub fn check_dims(path: &Path, dims: [usize; 3], dtype: DType) -> VolumeResult<u
         return Err(invalid(
             path,
             format!(
-                "volume of {dims:?} {dtype} needs {} MiB but only {} MiB of memory is available \
-                 (`rtvg convert IN OUT.rtvgb` bricks it in one streaming pass for out-of-core rendering)",
+                "volume of {dims:?} {dtype} needs {} MiB but only {} MiB of memory is available ({advice})",
                 bytes >> 20,
                 limit >> 20
             ),
