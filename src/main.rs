@@ -22,6 +22,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Cmd::Reference(a) => cmd::reference::run(a),
         Cmd::BenchStorage(a) => cmd::bench_storage::run(&cli.gpu, a),
         Cmd::Info(a) => cmd::info::run(a),
+        Cmd::Scene(a) => cmd::scene::run(a),
         Cmd::Devices => cmd::devices::run(),
         Cmd::Convert(a) => cmd::convert::run(a),
     }

@@ -610,3 +610,58 @@ fn tf_values_follow_one_rule_in_every_table() {
     assert!(s.tf.points.iter().all(|p| p.value == 5.0), "{:?}", s.tf.points);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `rtvg scene` prints the scene as resolved: a preset under window/level
+/// becomes control points in data units (after slope/intercept), the orbit
+/// camera an eye, the headlight a direction; `--write-volume` writes the
+/// voxels as the scene read them (a headerless raw file with the scene's
+/// dims, dtype and spacing) to a NRRD that reads back identical.
+#[test]
+fn scene_prints_what_rtvg_resolved() {
+    let dir = std::env::temp_dir().join(format!("rtvg-scene-cmd-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let raw: Vec<u8> = (0..4 * 3 * 2).map(|i| (i * 10) as u8).collect();
+    std::fs::write(dir.join("v.raw"), &raw).unwrap();
+    let scene = dir.join("s.toml");
+    std::fs::write(
+        &scene,
+        "[volume]\nfile = \"v.raw\"\ndims = [4, 3, 2]\ndtype = \"u8\"\nspacing = [1, 2, 3]\nintercept = -1000\n\
+         [transfer_function]\npreset = \"grayscale\"\nwindow = 100\nlevel = -950\n[render]\nwidth = 8\nheight = 8\n",
+    )
+    .unwrap();
+    let json = dir.join("s.json");
+    let nrrd = dir.join("v.nrrd");
+    let o = rtvg()
+        .arg("scene")
+        .arg(&scene)
+        .arg("--json")
+        .arg(&json)
+        .arg("--write-volume")
+        .arg(&nrrd)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(v["volume"]["dims"], serde_json::json!([4, 3, 2]));
+    assert_eq!(v["volume"]["spacing"], serde_json::json!([1.0, 2.0, 3.0]));
+    assert_eq!(v["volume"]["intercept"], -1000.0);
+    // The window [-1000, -900] in data units, whatever the preset's own
+    // coordinates are.
+    let pts = v["transfer_function"]["points"].as_array().unwrap();
+    let first = pts[0][0].as_f64().unwrap();
+    let last = pts[pts.len() - 1][0].as_f64().unwrap();
+    assert!((first + 1000.0).abs() < 1e-9 && (last + 900.0).abs() < 1e-9, "{pts:?}");
+    let dir_len: f64 = v["light"]["direction"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c.as_f64().unwrap().powi(2))
+        .sum();
+    assert!((dir_len - 1.0).abs() < 1e-9);
+    assert_eq!(v["render"]["opacity_unit_world"], 1.0);
+    let back = rtvg::volume::Volume::open(&nrrd, None).unwrap();
+    assert_eq!(back.dims, [4, 3, 2]);
+    assert_eq!(back.spacing, [1.0, 2.0, 3.0]);
+    assert_eq!(back.data.to_gpu_bytes()[..raw.len()], raw[..]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

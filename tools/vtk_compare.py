@@ -1,34 +1,51 @@
 #!/usr/bin/env python3
-"""Side-by-side timing and error of rtvg and VTK on the same scene.
+"""rtvg against VTK on equal terms: speed at the same step, each renderer's
+error against its own converged image, and the speed ratio at equal error.
 
-Renders an rtvg scene (volume, transfer function, camera, image size, sample
-distance, shading) with VTK's vtkFixedPointVolumeRayCastMapper (the fastest
-VTK path on a CPU-only machine; --gpu-mapper adds vtkOpenGLGPUVolumeRayCastMapper
-on Mesa's llvmpipe through EGL) and with `rtvg bench`, alternating the runs of
-the two so machine noise cancels, and prints seconds per frame and the error of
-each against rtvg's CPU reference image (`rtvg reference`), on the 8-bit sRGB
-output (RMSE in 8-bit units and PSNR).
+For every scene (or, with --suite, every volume in $RTVG_DATA, default
+../shared/data, through tools/scenes/NAME.toml), shaded and unshaded:
+
+  (a) ms per frame of both renderers at each step of --steps (voxels of the
+      smallest spacing), medians of --rounds alternating rounds, with the
+      same-step speed ratio's spread over the rounds;
+  (b) self-convergence error: PSNR of each renderer's 8-bit image at that
+      step against its OWN converged image -- rtvg against `rtvg reference`
+      (f64, step --ref-step), VTK against VTK at step --vtk-ref-step;
+  (c) the speed ratio at equal self-error: for each VTK step, VTK's time
+      over rtvg's time interpolated (log time, linear in PSNR) at the same
+      self-PSNR ("<=" / ">=" where rtvg's steps do not bracket it);
+  (d) the cross-model difference: PSNR of rtvg's converged image against
+      VTK's -- what the two models disagree on (vertex- vs cell-centred
+      samples, gradient estimators, lighting), which no step removes.
+
+The scene comes from `rtvg scene --json` (the TF's control points in data
+units whatever form the file used: points, presets, window/level, ParaView
+JSON; camera, light, opacity unit) and the voxels from `rtvg scene
+--write-volume` (any format rtvg reads, as the scene resolved it), so VTK
+renders exactly what rtvg reads.
 
 Setup (once):  python3 -m venv target/vtk-venv && target/vtk-venv/bin/pip install vtk numpy
-Run:           target/vtk-venv/bin/python tools/vtk_compare.py tools/scenes/bonsai.toml [--shading false]
+Run:           target/vtk-venv/bin/python tools/vtk_compare.py tools/scenes/bonsai.toml
+               target/vtk-venv/bin/python tools/vtk_compare.py --suite --json target/vtk-suite.json
 
-Conventions matched (see the project's peer notes): VTK places voxel i at
+Conventions matched (the project's peer notes): VTK places voxel i at
 origin + i * spacing, rtvg at the centre of cell i of a box centred on the
 origin, so VTK's origin is -extent/2 + spacing/2; VTK's scalar opacity is per
-ScalarOpacityUnitDistance = rtvg's opacity unit (the smallest spacing); the
-camera's view angle is vertical in both; VTK's Phong coefficients are set to
-the scene's light; auto-adjusted sample distances and jittering are off.
+ScalarOpacityUnitDistance = rtvg's opacity unit; the camera's view angle is
+vertical in both; VTK's Phong coefficients are the scene's; auto-adjusted
+sample distances and jittering are off; VTK's linear 8-bit output is
+sRGB-encoded as rtvg's is before any comparison.
 """
 import argparse
 import gzip
 import json
+import math
 import os
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
-import tomllib
 
 import numpy as np
 
@@ -40,7 +57,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def read_nrrd(path):
-    """Minimal NRRD reader (the subset rtvg's example volumes use)."""
+    """The gzip NRRD `rtvg convert` writes (attached data, x fastest)."""
     with open(path, "rb") as f:
         raw = f.read()
     head, _, body = raw.partition(b"\n\n")
@@ -57,144 +74,115 @@ def read_nrrd(path):
     if fields.get("endian", "little") == "big":
         dt = dt.newbyteorder(">")
     sizes = [int(s) for s in fields["sizes"].split()]
-    if "data file" in fields:
-        with open(os.path.join(os.path.dirname(path), fields["data file"]), "rb") as f:
-            body = f.read()
     if fields.get("encoding", "raw") in ("gzip", "gz"):
         body = gzip.decompress(body)
-    spacing = [1.0, 1.0, 1.0]
-    if "spacings" in fields:
-        spacing = [float(s) for s in fields["spacings"].split()]
-    elif "space directions" in fields:
-        vecs = fields["space directions"].replace("(", " ").replace(")", " ").split()
-        vs = [np.array([float(c) for c in v.split(",")]) for v in vecs if v != "none"]
-        spacing = [float(np.linalg.norm(v)) for v in vs]
     n = sizes[0] * sizes[1] * sizes[2]
     data = np.frombuffer(body[: n * dt.itemsize], dtype=dt).astype(dt.newbyteorder("="))
-    return data.reshape(sizes[2], sizes[1], sizes[0]), spacing
+    return data.reshape(sizes[2], sizes[1], sizes[0])
 
 
-def expand(path, scene_dir):
-    p = os.path.expandvars(path)
-    if "${" in p:
-        sys.exit(f"{path}: set the environment variable it names (e.g. RTVG_DATA)")
-    return p if os.path.isabs(p) else os.path.join(scene_dir, p)
+def run(cmd, **kw):
+    p = subprocess.run(cmd, capture_output=True, text=True, **kw)
+    if p.returncode != 0:
+        sys.exit(f"{' '.join(cmd)}\n{p.stdout}{p.stderr}")
+    return p
 
 
-def tf_points(tfs, vrange):
-    """The scene's transfer function as (value, r, g, b, a) points: explicit
-    points, or the preset the rtvg binary would pick (asked from `rtvg`)."""
-    if "points" in tfs and "window" not in tfs:
-        return [tuple(p) for p in tfs["points"]]
-    sys.exit("vtk_compare: only scenes with explicit [transfer_function] points are supported")
+class Vtk:
+    """One VTK pipeline for a resolved scene; render(step) times frames."""
 
+    def __init__(self, scene, data, gpu_mapper):
+        v, tf, cam, light, r = (scene[k] for k in ("volume", "transfer_function", "camera", "light", "render"))
+        self.w, self.h = r["width"], r["height"]
+        spacing = v["spacing"]
+        self.min_spacing = min(spacing)
+        nz, ny, nx = data.shape
+        img = vtk.vtkImageData()
+        img.SetDimensions(nx, ny, nz)
+        img.SetSpacing(*spacing)
+        img.SetOrigin(*[lo + s / 2 for lo, s in zip(v["box_min"], spacing)])
+        img.GetPointData().SetScalars(numpy_support.numpy_to_vtk(data.ravel(order="C"), deep=True))
+        ctf = vtk.vtkColorTransferFunction()
+        otf = vtk.vtkPiecewiseFunction()
+        for val, cr, cg, cb, a in tf["points"]:
+            raw = (val - v["intercept"]) / v["slope"]
+            ctf.AddRGBPoint(raw, cr, cg, cb)
+            otf.AddPoint(raw, a)
+        prop = vtk.vtkVolumeProperty()
+        prop.SetColor(ctf)
+        prop.SetScalarOpacity(otf)
+        prop.SetScalarOpacityUnitDistance(r["opacity_unit_world"])
+        prop.SetInterpolationTypeToLinear()
+        if r["shading"]:
+            prop.ShadeOn()
+            prop.SetAmbient(light["ambient"])
+            prop.SetDiffuse(light["diffuse"])
+            prop.SetSpecular(light["specular"])
+            prop.SetSpecularPower(light["shininess"])
+        else:
+            prop.ShadeOff()
+        self.gpu = gpu_mapper
+        m = vtk.vtkOpenGLGPUVolumeRayCastMapper() if gpu_mapper else vtk.vtkFixedPointVolumeRayCastMapper()
+        m.SetInputData(img)
+        m.SetAutoAdjustSampleDistances(0)
+        m.SetLockSampleDistanceToInputSpacing(0)
+        if gpu_mapper:
+            m.SetUseJittering(0)
+        else:
+            m.SetImageSampleDistance(1.0)
+        self.mapper = m
+        actor = vtk.vtkVolume()
+        actor.SetMapper(m)
+        actor.SetProperty(prop)
+        ren = vtk.vtkRenderer()
+        ren.AddVolume(actor)
+        ren.SetBackground(*r["background"][:3])
+        win = vtk.vtkRenderWindow()
+        win.SetOffScreenRendering(1)
+        win.AddRenderer(ren)
+        win.SetSize(self.w, self.h)
+        c = ren.GetActiveCamera()
+        c.SetPosition(*cam["eye"])
+        c.SetFocalPoint(*cam["target"])
+        c.SetViewUp(*cam["up"])
+        c.SetViewAngle(cam["fov_y"])
+        ren.ResetCameraClippingRange()
+        self.cam, self.ren, self.win = c, ren, win
+        self.grab = vtk.vtkWindowToImageFilter()
+        self.grab.SetInput(win)
+        self.grab.SetInputBufferTypeToRGB()
+        self.grab.ReadFrontBufferOff()
 
-def vtk_render(scene, scene_dir, width, height, step, shading, frames, gpu_mapper):
-    vol = scene["volume"]
-    data, spacing = read_nrrd(expand(vol["file"], scene_dir))
-    if "spacing" in vol:
-        spacing = vol["spacing"]
-    slope, intercept = vol.get("slope", 1.0), vol.get("intercept", 0.0)
-    nz, ny, nx = data.shape
-    img = vtk.vtkImageData()
-    img.SetDimensions(nx, ny, nz)
-    img.SetSpacing(*spacing)
-    extent = [nx * spacing[0], ny * spacing[1], nz * spacing[2]]
-    img.SetOrigin(*[-e / 2 + s / 2 for e, s in zip(extent, spacing)])
-    arr = numpy_support.numpy_to_vtk(data.ravel(order="C"), deep=True)
-    img.GetPointData().SetScalars(arr)
+    def frame(self):
+        self.win.Render()
+        self.grab.Modified()
+        self.grab.Update()
 
-    pts = tf_points(scene.get("transfer_function", {}), None)
-    ctf = vtk.vtkColorTransferFunction()
-    otf = vtk.vtkPiecewiseFunction()
-    for v, r, g, b, a in pts:
-        raw = (v - intercept) / slope
-        ctf.AddRGBPoint(raw, r, g, b)
-        otf.AddPoint(raw, a)
-    prop = vtk.vtkVolumeProperty()
-    prop.SetColor(ctf)
-    prop.SetScalarOpacity(otf)
-    prop.SetScalarOpacityUnitDistance(min(spacing))
-    prop.SetInterpolationTypeToLinear()
-    light = scene.get("light", {})
-    if shading:
-        prop.ShadeOn()
-        prop.SetAmbient(light.get("ambient", 0.25))
-        prop.SetDiffuse(light.get("diffuse", 0.7))
-        prop.SetSpecular(light.get("specular", 0.3))
-        prop.SetSpecularPower(light.get("shininess", 32.0))
-    else:
-        prop.ShadeOff()
+    def image(self):
+        out = self.grab.GetOutput()
+        pix = numpy_support.vtk_to_numpy(out.GetPointData().GetScalars()).reshape(self.h, self.w, -1)
+        return srgb_encode(pix[::-1, :, :3])
 
-    mapper = vtk.vtkOpenGLGPUVolumeRayCastMapper() if gpu_mapper else vtk.vtkFixedPointVolumeRayCastMapper()
-    mapper.SetInputData(img)
-    mapper.SetAutoAdjustSampleDistances(0)
-    mapper.SetSampleDistance(step * min(spacing))
-    if not gpu_mapper:
-        mapper.SetImageSampleDistance(1.0)
-        mapper.SetLockSampleDistanceToInputSpacing(0)
-    else:
-        mapper.SetUseJittering(0)
-        mapper.SetLockSampleDistanceToInputSpacing(0)
-    actor = vtk.vtkVolume()
-    actor.SetMapper(mapper)
-    actor.SetProperty(prop)
-    ren = vtk.vtkRenderer()
-    ren.AddVolume(actor)
-    bg = scene.get("render", {}).get("background", [0, 0, 0, 1])
-    ren.SetBackground(*bg[:3])
-    win = vtk.vtkRenderWindow()
-    win.SetOffScreenRendering(1)
-    win.AddRenderer(ren)
-    win.SetSize(width, height)
-
-    cam_spec = scene.get("camera", {})
-    cam = ren.GetActiveCamera()
-    fov = cam_spec.get("fov", 30.0)
-    target = cam_spec.get("target", [0, 0, 0])
-    if "eye" in cam_spec:
-        eye, up = cam_spec["eye"], cam_spec.get("up", [0, 0, 1])
-    else:
-        import math
-        az, el = math.radians(cam_spec.get("azimuth", 30.0)), math.radians(cam_spec.get("elevation", 20.0))
-        radius = 0.5 * math.sqrt(sum(e * e for e in extent))
-        dist = cam_spec.get("distance", 1.05 * radius / math.sin(math.radians(fov) / 2))
-        eye = [target[0] + dist * math.cos(el) * math.cos(az), target[1] + dist * math.cos(el) * math.sin(az),
-               target[2] + dist * math.sin(el)]
-        up = [0, 0, 1]
-    cam.SetPosition(*eye)
-    cam.SetFocalPoint(*target)
-    cam.SetViewUp(*up)
-    cam.SetViewAngle(fov)
-    ren.ResetCameraClippingRange()
-
-    grab = vtk.vtkWindowToImageFilter()
-    grab.SetInput(win)
-    grab.SetInputBufferTypeToRGB()
-    grab.ReadFrontBufferOff()
-    win.Render()  # warm-up: builds the mapper's tables
-    times = []
-    for i in range(frames):
-        cam.Azimuth(0.5 if i else 0.0)
-        t0 = time.perf_counter()
-        win.Render()
-        grab.Modified()
-        grab.Update()
-        times.append(time.perf_counter() - t0)
-    cam.Azimuth(-0.5 * (frames - 1))
-    win.Render()
-    grab.Modified()
-    grab.Update()
-    out = grab.GetOutput()
-    pix = numpy_support.vtk_to_numpy(out.GetPointData().GetScalars()).reshape(height, width, -1)[::-1, :, :3]
-    return statistics.median(times), srgb_encode(pix)
+    def render(self, step, frames):
+        """Median ms per frame over `frames` frames turning 0.5 degrees each
+        (as `rtvg bench`), after one warm-up; then the image at the start."""
+        self.mapper.SetSampleDistance(step * self.min_spacing)
+        self.frame()
+        times = []
+        for _ in range(frames):
+            self.cam.Azimuth(0.5)
+            t0 = time.perf_counter()
+            self.frame()
+            times.append((time.perf_counter() - t0) * 1e3)
+        self.cam.Azimuth(-0.5 * frames)
+        self.ren.ResetCameraClippingRange()
+        self.frame()
+        return statistics.median(times), self.image()
 
 
 def srgb_encode(lin8):
     """VTK composites linear values and writes them to the 8-bit framebuffer
-    as they are; rtvg and its reference encode the same linear values as
-    sRGB. Encode VTK's output the same way before comparing (the blending
-    math is linear in both)."""
+    as they are; rtvg encodes the same linear values as sRGB."""
     c = lin8.astype(np.float64) / 255.0
     s = np.where(c <= 0.0031308, 12.92 * c, 1.055 * np.power(c, 1.0 / 2.4) - 0.055)
     return np.round(np.clip(s, 0, 1) * 255.0).astype(np.uint8)
@@ -210,71 +198,179 @@ def read_png(path):
     return a[::-1, :, :3]
 
 
-def err(a, b):
+def psnr(a, b):
     d = a.astype(np.float64) - b.astype(np.float64)
     rmse = float(np.sqrt(np.mean(d * d)))
-    psnr = float("inf") if rmse == 0 else 20 * np.log10(255.0 / rmse)
-    return rmse, psnr
+    return float("inf") if rmse == 0 else 20 * math.log10(255.0 / rmse)
+
+
+def at_equal_error(points, target):
+    """rtvg's ms at self-PSNR `target` from (psnr, ms) points: log-linear
+    interpolation between the two points that bracket it; outside them the
+    nearest point and a bound ('>=' when even rtvg's largest step is more
+    accurate, so rtvg would be faster still; '<=' when its finest is not
+    accurate enough)."""
+    pts = sorted((p, t) for p, t in points if math.isfinite(p))
+    if not pts:
+        return None, "?"
+    if target <= pts[0][0]:
+        return pts[0][1], ">="
+    if target >= pts[-1][0]:
+        return pts[-1][1], "<="
+    for (p0, t0), (p1, t1) in zip(pts, pts[1:]):
+        if p0 <= target <= p1:
+            f = (target - p0) / (p1 - p0) if p1 > p0 else 0.0
+            return math.exp(math.log(t0) + f * (math.log(t1) - math.log(t0))), "="
+    return None, "?"
+
+
+def compare(args, scene_path, shading, tmp):
+    common = ["--size", args.size, "--shading", "true" if shading else "false"]
+    sj = os.path.join(tmp, "scene.json")
+    nrrd = os.path.join(tmp, "volume.nrrd")
+    run([args.rtvg, "scene", scene_path, "--json", sj, "--write-volume", nrrd] + common)
+    with open(sj) as f:
+        scene = json.load(f)
+    data = read_nrrd(nrrd)
+    steps = [float(s) for s in args.steps.split(",")]
+    label = f"{os.path.basename(scene_path)} {'shaded' if shading else 'unshaded'}"
+    print(f"\n== {label}: {scene['volume']['dims']} {scene['volume']['dtype']}, {args.size}", flush=True)
+    ref_png = os.path.join(tmp, "rtvg-reference.png")
+    t0 = time.perf_counter()
+    run([args.rtvg, "reference", scene_path, "-o", ref_png, "--ref-step", str(args.ref_step)] + common)
+    print(f"  rtvg reference (step {args.ref_step}) in {time.perf_counter() - t0:.0f} s", flush=True)
+    rtvg_ref = read_png(ref_png)
+    v = Vtk(scene, data, args.gpu_mapper)
+    t0 = time.perf_counter()
+    _, vtk_ref = v.render(args.vtk_ref_step, 1)
+    print(f"  VTK converged (step {args.vtk_ref_step}) in {time.perf_counter() - t0:.0f} s", flush=True)
+    rt = {s: [] for s in steps}
+    vt = {s: [] for s in steps}
+    vtk_img = {}
+    bj = os.path.join(tmp, "bench.json")
+    for r in range(args.rounds):
+        def rtvg_round():
+            run([args.rtvg, "bench", scene_path, "--no-error", "--no-preint", "--no-plain", "--steps", args.steps,
+                 "--frames", str(args.frames), "--warmup", "1", "--json", bj] + common)
+            with open(bj) as f:
+                rows = json.load(f)["rows"]
+            for row in rows:
+                if row["skipping"] and not row["preintegrated"]:
+                    s = min(steps, key=lambda x: abs(x - row["step"]))
+                    rt[s].append(row["frame_ms"])
+
+        def vtk_round():
+            for s in steps:
+                ms, img = v.render(s, args.frames)
+                vt[s].append(ms)
+                vtk_img[s] = img
+
+        first, second = (rtvg_round, vtk_round) if r % 2 == 0 else (vtk_round, rtvg_round)
+        first()
+        second()
+        print(f"  round {r + 1}: " + ", ".join(f"{s}: {rt[s][-1]:.0f}/{vt[s][-1]:.0f} ms" for s in steps),
+              flush=True)
+    rows = []
+    for s in steps:
+        png = os.path.join(tmp, f"rtvg-{s}.png")
+        run([args.rtvg, "render", scene_path, "--step", str(s), "-o", png] + common)
+        ratios = [b / a for a, b in zip(rt[s], vt[s])]
+        rows.append({
+            "step": s,
+            "rtvg_ms": statistics.median(rt[s]), "vtk_ms": statistics.median(vt[s]),
+            "rtvg_self_psnr": psnr(read_png(png), rtvg_ref), "vtk_self_psnr": psnr(vtk_img[s], vtk_ref),
+            "same_step_ratio": statistics.median(vt[s]) / statistics.median(rt[s]),
+            "ratio_spread": [min(ratios), max(ratios)],
+        })
+    curve = [(row["rtvg_self_psnr"], row["rtvg_ms"]) for row in rows]
+    for row in rows:
+        t, how = at_equal_error(curve, row["vtk_self_psnr"])
+        row["rtvg_ms_at_vtk_error"] = t
+        row["equal_error_ratio"] = row["vtk_ms"] / t if t else None
+        row["equal_error_bound"] = how
+    cross = psnr(rtvg_ref, vtk_ref)
+    print(f"  {'step':>5} | {'rtvg ms':>8} {'self dB':>7} | {'VTK ms':>8} {'self dB':>7} | same-step ratio (rounds)"
+          f" | equal-error ratio")
+    for row in rows:
+        eq = (f"{row['equal_error_bound'] if row['equal_error_bound'] != '=' else ''}"
+              f"{row['equal_error_ratio']:.2f}x" if row["equal_error_ratio"] else "?")
+        print(f"  {row['step']:>5} | {row['rtvg_ms']:8.1f} {row['rtvg_self_psnr']:7.2f} | {row['vtk_ms']:8.1f} "
+              f"{row['vtk_self_psnr']:7.2f} | {row['same_step_ratio']:.2f}x ({row['ratio_spread'][0]:.2f}-"
+              f"{row['ratio_spread'][1]:.2f}) | {eq} (rtvg {row['rtvg_ms_at_vtk_error']:.1f} ms at VTK's error)")
+    print(f"  cross-model: rtvg converged vs VTK converged PSNR {cross:.2f} dB", flush=True)
+    for name, img in (("vtk-reference", vtk_ref),) + tuple((f"vtk-{s}", vtk_img[s]) for s in steps):
+        save_png(os.path.join(tmp, name + ".png"), img)
+    return {"scene": scene_path, "shading": shading, "size": args.size, "dims": scene["volume"]["dims"],
+            "dtype": scene["volume"]["dtype"], "cross_model_psnr": cross, "rounds": args.rounds,
+            "frames": args.frames, "rows": rows, "images": tmp}
+
+
+def save_png(path, pix):
+    out = vtk.vtkImageData()
+    h, w, _ = pix.shape
+    out.SetDimensions(w, h, 1)
+    out.GetPointData().SetScalars(numpy_support.numpy_to_vtk(np.ascontiguousarray(pix[::-1]).reshape(-1, 3), deep=True))
+    wr = vtk.vtkPNGWriter()
+    wr.SetFileName(path)
+    wr.SetInputData(out)
+    wr.Write()
+
+
+def suite_scenes(data_dir):
+    with open(os.path.join(data_dir, "index.json")) as f:
+        names = [e["name"] for e in json.load(f)]
+    scenes = []
+    for n in names:
+        p = os.path.join(ROOT, "tools", "scenes", n + ".toml")
+        if not os.path.exists(p):
+            sys.exit(f"--suite: no scene tools/scenes/{n}.toml for the volume {n}")
+        scenes.append(p)
+    return scenes
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("scene")
+    ap.add_argument("scenes", nargs="*")
+    ap.add_argument("--suite", action="store_true", help="every volume in $RTVG_DATA (default ../shared/data)")
     ap.add_argument("--size", default="512x512")
-    ap.add_argument("--step", type=float, default=0.5, help="sample distance in voxels")
-    ap.add_argument("--rtvg-step", type=float, default=None,
-                    help="rtvg's sample distance if different (compare at equal error: rtvg's larger step against VTK's)")
-    ap.add_argument("--shading", default=None, help="true|false (default: the scene's)")
-    ap.add_argument("--frames", type=int, default=5)
+    ap.add_argument("--steps", default="0.25,0.5,1,2,4", help="sample distances in voxels, both renderers")
+    ap.add_argument("--shading", default="both", choices=["both", "true", "false"])
+    ap.add_argument("--frames", type=int, default=3, help="timed frames per step and round")
     ap.add_argument("--rounds", type=int, default=3, help="alternating rounds of rtvg and VTK")
+    ap.add_argument("--ref-step", type=float, default=1.0 / 16.0, help="rtvg reference step (voxels)")
+    ap.add_argument("--vtk-ref-step", type=float, default=1.0 / 16.0, help="VTK's converged-image step (voxels)")
     ap.add_argument("--gpu-mapper", action="store_true", help="VTK's GPU mapper (llvmpipe) instead of the CPU one")
     ap.add_argument("--rtvg", default=os.path.join(ROOT, "target", "release", "rtvg"))
-    ap.add_argument("--ref-step", type=float, default=1.0 / 16.0)
+    ap.add_argument("--json", help="write every row here")
     args = ap.parse_args()
-    w, h = (int(x) for x in args.size.split("x"))
-    with open(args.scene, "rb") as f:
-        scene = tomllib.load(f)
-    scene_dir = os.path.dirname(os.path.abspath(args.scene))
-    shading = scene.get("render", {}).get("shading", True) if args.shading is None else args.shading == "true"
-    rstep = args.rtvg_step or args.step
-    common = ["--size", args.size, "--shading", "true" if shading else "false"]
-    tmp = tempfile.mkdtemp(prefix="rtvg-vtk-")
-    ref_png = os.path.join(tmp, "reference.png")
-    print(f"reference: rtvg reference (step {args.ref_step} voxel) ...", flush=True)
-    subprocess.run([args.rtvg, "reference", args.scene, "-o", ref_png, "--ref-step", str(args.ref_step)] + common,
-                   check=True, stdout=subprocess.DEVNULL)
-    ref = read_png(ref_png)
-    rtvg_png = os.path.join(tmp, "rtvg.png")
-    rt_times, vtk_times = [], []
-    vtk_pix = None
-    for r in range(args.rounds):
-        out = subprocess.run([args.rtvg, "bench", args.scene, "--no-error", "--no-preint", "--steps", str(rstep),
-                              "--frames", str(args.frames), "--json", os.path.join(tmp, "b.json")] + common,
-                             check=True, capture_output=True, text=True)
-        with open(os.path.join(tmp, "b.json")) as f:
-            rt_times.append(json.load(f)["rows"][0]["frame_ms"] / 1e3)
-        t, vtk_pix = vtk_render(scene, scene_dir, w, h, args.step, shading, args.frames, args.gpu_mapper)
-        vtk_times.append(t)
-        print(f"round {r + 1}: rtvg {rt_times[-1]:.3f} s/frame, VTK {t:.3f} s/frame", flush=True)
-    subprocess.run([args.rtvg, "render", args.scene, "-o", rtvg_png, "--step", str(rstep)] + common, check=True,
-                   stdout=subprocess.DEVNULL)
-    rt_pix = read_png(rtvg_png)
-    e_rt, e_vtk, e_rv = err(rt_pix, ref), err(vtk_pix, ref), err(rt_pix, vtk_pix)
+    data_dir = os.environ.setdefault("RTVG_DATA", os.path.normpath(os.path.join(ROOT, "..", "shared", "data")))
+    scenes = list(args.scenes) + (suite_scenes(data_dir) if args.suite else [])
+    if not scenes:
+        ap.error("give scenes or --suite")
+    shadings = {"both": [False, True], "true": [True], "false": [False]}[args.shading]
+    results = []
+    for sp in scenes:
+        for sh in shadings:
+            results.append(compare(args, sp, sh, tempfile.mkdtemp(prefix="rtvg-vtk-")))
+            if args.json:
+                with open(args.json, "w") as f:
+                    json.dump(results, f, indent=1)
     mapper = "vtkOpenGLGPUVolumeRayCastMapper (llvmpipe)" if args.gpu_mapper else "vtkFixedPointVolumeRayCastMapper"
-    mrt, mvtk = statistics.median(rt_times), statistics.median(vtk_times)
-    print(f"\nscene {args.scene} at {args.size}, {'shaded' if shading else 'unshaded'}")
-    print(f"  rtvg (lavapipe), step {rstep}: {mrt * 1e3:8.1f} ms/frame   error vs reference: RMSE {e_rt[0]:.2f}/255, PSNR {e_rt[1]:.2f} dB")
-    print(f"  VTK {mapper}, step {args.step}: {mvtk * 1e3:8.1f} ms/frame   error vs reference: RMSE {e_vtk[0]:.2f}/255, PSNR {e_vtk[1]:.2f} dB")
-    print(f"  rtvg vs VTK image difference: RMSE {e_rv[0]:.2f}/255, PSNR {e_rv[1]:.2f} dB")
-    print(f"  speed ratio (VTK / rtvg): {mvtk / mrt:.2f}x (medians of {args.rounds} alternating rounds)")
-    print(f"  images in {tmp}")
-    out = vtk.vtkImageData()
-    out.SetDimensions(w, h, 1)
-    out.GetPointData().SetScalars(numpy_support.numpy_to_vtk(np.ascontiguousarray(vtk_pix[::-1]).reshape(-1, 3), deep=True))
-    wr = vtk.vtkPNGWriter()
-    wr.SetFileName(os.path.join(tmp, "vtk.png"))
-    wr.SetInputData(out)
-    wr.Write()
+    print(f"\nsummary (VTK {mapper}; ratios are VTK ms / rtvg ms, > 1: rtvg faster)")
+    print(f"  {'scene':<22} {'shading':<8} {'same step 0.5':>14} {'equal error @VTK 0.5':>21} "
+          f"{'@VTK 1':>9} {'cross-model dB':>15}")
+    for res in results:
+        by = {row["step"]: row for row in res["rows"]}
+
+        def eq(s):
+            row = by.get(s)
+            if not row or not row["equal_error_ratio"]:
+                return "-"
+            b = row["equal_error_bound"]
+            return f"{b if b != '=' else ''}{row['equal_error_ratio']:.2f}x"
+        same = f"{by[0.5]['same_step_ratio']:.2f}x" if 0.5 in by else "-"
+        print(f"  {os.path.basename(res['scene']):<22} {'on' if res['shading'] else 'off':<8} {same:>14} "
+              f"{eq(0.5):>21} {eq(1.0):>9} {res['cross_model_psnr']:>15.2f}")
 
 
 if __name__ == "__main__":

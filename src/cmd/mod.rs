@@ -21,6 +21,7 @@ pub mod info;
 pub mod mem;
 pub mod reference;
 pub mod render;
+pub mod scene;
 
 #[derive(Parser)]
 #[command(
@@ -266,6 +267,9 @@ pub enum Cmd {
     /// Measure volume storage on this device: storage buffer + trilinear by
     /// hand (rtvg's choice) vs sampled 3D image + sampler trilinear (u8 volumes).
     BenchStorage(bench_storage::BenchStorageArgs),
+    /// The scene as rtvg resolves it (volume, value map, TF control points in
+    /// data units, camera, light, render settings) as JSON.
+    Scene(scene::SceneArgs),
     /// Print a volume's dims, type, spacing, value range and histogram.
     Info(info::InfoArgs),
     /// List Vulkan devices and whether rtvg can use them.
