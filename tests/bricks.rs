@@ -425,6 +425,39 @@ fn budget_smaller_than_the_volume_uses_a_coarser_level() {
     // And level 1 is not level 0: against the fine reference it is off.
     let fine = stats(diffs(&out, &case.reference(&discrete(0.5))));
     assert!(fine.rmse > 10.0 * st.rmse, "level 1 renders like level 0");
+    // The user is told, with the budget that would have held the view: that
+    // budget must converge at the level asked for, with no coarsening.
+    let fb = out.feedback.unwrap();
+    let note = r.residency.coarsening_note(&fb).expect("a coarsening note");
+    eprintln!("note: {note}");
+    assert!(fb.coarsened >= 1 && note.contains("--brick-budget"), "{note}");
+    let need = ((fb.wanted + fb.pinned) * slot) as u64;
+    drop(r);
+    let mut r = Renderer::with_options(
+        &gpu,
+        &v,
+        &RendererOptions {
+            brick_budget: need,
+            ..opts
+        },
+    )
+    .unwrap();
+    let mut out = case.render(&mut r);
+    for _ in 0..16 {
+        if out.feedback.map(|f| f.converged()).unwrap_or(true) {
+            break;
+        }
+        out = case.render(&mut r);
+    }
+    // That budget holds the whole view at level 0 (here: everything, so the
+    // volume is in core and there is no feedback at all).
+    if let Some(fb) = out.feedback {
+        assert!(fb.converged() && fb.coarsened == 0, "{fb:?}");
+        assert!(r.residency.coarsening_note(&fb).is_none());
+    }
+    assert_eq!(r.residency.classification.level, 0);
+    let st = stats(diffs(&out, &case.reference(&discrete(0.5))));
+    assert!(st.rmse < 2e-3 && st.p99 < 5e-3, "{}", st.rmse);
     drop(r);
     finish(gpu);
 }

@@ -81,6 +81,9 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
                     frames - 1,
                     r.residency.uploaded_bytes as f64 / (1 << 20) as f64
                 );
+                if let Some(note) = r.residency.coarsening_note(&fb) {
+                    eprintln!("rtvg: note: {note}");
+                }
             } else {
                 eprintln!(
                     "rtvg: warning: out of core, not converged after {frames} frames: {} requested bricks still missing, {} uploaded by the last frame; the image is coarser than the view asks for (raise --brick-budget)",

@@ -66,6 +66,8 @@ impl Residency {
         // converges at uniform quality within the budget.
         let pinned = self.slot_pool.pinned_count();
         let capacity = self.slots.saturating_sub(pinned).max(1);
+        st.wanted = requested.len();
+        st.pinned = pinned;
         while requested.len() > capacity {
             let finest = requested.iter().map(|r| r.0).min().unwrap_or(top);
             if finest >= top {
@@ -88,6 +90,7 @@ impl Residency {
                 .collect();
             requested.sort_unstable();
             requested.dedup();
+            st.coarsened += 1;
         }
         st.requested = requested.len();
         // Everything a ray reads this frame counts as used: the requested

@@ -111,6 +111,13 @@ pub struct FeedbackStats {
     pub missing: usize,
     /// Active bricks the occlusion queries found hidden behind opaque content.
     pub culled: usize,
+    /// (level, brick) pairs the view asked for before coarsening to fit.
+    pub wanted: usize,
+    /// Pinned (always resident) bricks beside them.
+    pub pinned: usize,
+    /// Levels the requests were coarsened by to fit the pool (0: the view
+    /// got the levels it asked for).
+    pub coarsened: usize,
 }
 
 impl FeedbackStats {
@@ -367,6 +374,52 @@ impl Residency {
     }
 
     /// Bytes of one gradient slot.
+    /// When the view's requests were coarsened to fit (`st.coarsened > 0`):
+    /// what it asked for, the budget that would have held it, and the
+    /// cheaper option where there is one, as one sentence for the user.
+    pub fn coarsening_note(&self, st: &FeedbackStats) -> Option<String> {
+        if st.coarsened == 0 {
+            return None;
+        }
+        // MiB rounded up, to two decimals below 10 MiB.
+        let mib = |b: u64| {
+            let m = b as f64 / (1u64 << 20) as f64;
+            if m < 10.0 {
+                format!("{:.2}", (m * 100.0).ceil() / 100.0)
+            } else {
+                format!("{:.0}", m.ceil())
+            }
+        };
+        let grad = if self.gradients { self.gradient_slot_bytes() as u64 } else { 0 };
+        let per_slot = self.slot_bytes as u64 + grad;
+        let need_slots = (st.wanted + st.pinned) as u64;
+        let need = need_slots * per_slot;
+        let range = self.gpu.limits().max_storage_buffer_range as u64;
+        let mut s = format!(
+            "the view converged {} level(s) coarser than it asks for: it wants {} bricks, the pool holds {} within the {} MiB budget; --brick-budget {}MiB would hold them",
+            st.coarsened,
+            need_slots,
+            self.slots,
+            mib(self.budget),
+            mib(need)
+        );
+        if need_slots * self.slot_bytes as u64 > range || (grad > 0 && need_slots * grad > range) {
+            s += &format!(
+                ", but one pool binding is limited to {} MiB on this device (maxStorageBufferRange), so no budget reaches it here",
+                mib(range)
+            );
+        }
+        if grad > 0 && need_slots * self.slot_bytes as u64 <= self.budget.min(range) {
+            s += "; --gradients on-the-fly (8 bytes per voxel less) fits them in the current budget";
+        } else if grad > 0 {
+            s += &format!(
+                "; with --gradients on-the-fly {}MiB would",
+                mib(need_slots * self.slot_bytes as u64)
+            );
+        }
+        Some(s)
+    }
+
     pub fn gradient_slot_bytes(&self) -> usize {
         self.source.layout().slot_voxels() * 8
     }
