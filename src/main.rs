@@ -7,6 +7,12 @@ use clap::Parser;
 use cmd::{Cli, Cmd};
 
 fn main() {
+    // Output piped into `head` and closed: end quietly like other Unix
+    // tools, not with a panic from println!.
+    #[cfg(unix)]
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     if let Err(e) = run(cli) {
         eprintln!("rtvg: error: {e:#}");

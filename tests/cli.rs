@@ -665,3 +665,44 @@ fn scene_prints_what_rtvg_resolved() {
     assert_eq!(back.data.to_gpu_bytes()[..raw.len()], raw[..]);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `info` gives what choosing a threshold needs: percentiles (exact for
+/// integer data), the background peak, a log-scaled histogram; a sidecar's
+/// ignored keys are a note; and output piped into a reader that stops
+/// early ends the process quietly (it used to panic on EPIPE).
+#[test]
+fn info_percentiles_peak_and_closed_pipes() {
+    let p = tmp("info-pct.nrrd");
+    let mut data = vec![0u8; 1000];
+    for (i, d) in data.iter_mut().enumerate() {
+        if i % 10 == 0 {
+            *d = 200;
+        }
+    }
+    rtvg::volume::Volume::new(&p, [10, 10, 10], [1.0; 3], rtvg::volume::VoxelData::U8(data))
+        .unwrap()
+        .write_nrrd(&p, false)
+        .unwrap();
+    let o = rtvg().arg("info").arg(&p).output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{out}");
+    assert!(out.contains("percentiles 1% 0,") && out.contains("95% 200"), "{out}");
+    assert!(out.contains("peak      0 (90.0% of the voxels"), "{out}");
+    let bins = out
+        .lines()
+        .filter(|l| l.starts_with("    ") && l.contains(" .. "))
+        .count();
+    assert_eq!(bins, 32, "{out}");
+    // A closed pipe: no panic message.
+    let mut child = rtvg()
+        .arg("info")
+        .arg(&p)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!e.contains("panicked"), "{e}");
+}

@@ -332,3 +332,86 @@ fn shared_data_volumes_load_when_present() {
     assert_eq!(h.dims, [64, 64, 93]);
     assert_eq!(h.spacing, [3.2, 3.2, 1.5]);
 }
+
+/// Sidecars: descriptive keys (`source`, `license`) are ignored with a note
+/// naming them, known keys with bad values are errors naming the key; a
+/// missing spacing is a note that 1, 1, 1 is assumed (sidecar, NRRD, MHD),
+/// and none when the file gives one.
+#[test]
+fn sidecar_extra_keys_and_missing_spacing_are_notes() {
+    let v = Volume::new(Path::new("x"), [2, 2, 2], [1.4, 1.4, 2.5], VoxelData::U8(vec![7; 8])).unwrap();
+    let p = tmp("extra.raw");
+    std::fs::write(&p, bytes_le(&v)).unwrap();
+    let side = format!("{}.json", p.display());
+    std::fs::write(
+        &side,
+        r#"{"dims": [2, 2, 2], "dtype": "u8", "spacing": [1.4, 1.4, 2.5], "source": "a scanner", "license": "CC0"}"#,
+    )
+    .unwrap();
+    let r = Volume::open(&p, None).unwrap();
+    same(&v, &r);
+    assert_eq!(r.notes.len(), 1, "{:?}", r.notes);
+    assert!(
+        r.notes[0].contains("source") && r.notes[0].contains("license") && r.notes[0].contains("ignored"),
+        "{:?}",
+        r.notes
+    );
+    // A known key with a bad value is still an error naming it.
+    std::fs::write(&side, r#"{"dims": [2, 2, 2], "dtype": "u9", "source": "x"}"#).unwrap();
+    let e = Volume::open(&p, None).unwrap_err().to_string();
+    assert!(e.contains("extra.raw.json") && e.contains("u9"), "{e}");
+    // No spacing: a note, 1, 1, 1.
+    std::fs::write(&side, r#"{"dims": [2, 2, 2], "dtype": "u8"}"#).unwrap();
+    let r = Volume::open(&p, None).unwrap();
+    assert_eq!(r.spacing, [1.0; 3]);
+    assert!(r.notes.len() == 1 && r.notes[0].contains("1, 1, 1 assumed"), "{:?}", r.notes);
+    // NRRD without spacings: a note; with them: none.
+    let nrrd = tmp("nospacing.nrrd");
+    let mut f = std::fs::File::create(&nrrd).unwrap();
+    f.write_all(b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n\n").unwrap();
+    f.write_all(&[7u8; 8]).unwrap();
+    drop(f);
+    let r = Volume::open(&nrrd, None).unwrap();
+    assert!(r.notes.len() == 1 && r.notes[0].contains("spacings"), "{:?}", r.notes);
+    let with = tmp("withspacing.nrrd");
+    v.write_nrrd(&with, false).unwrap();
+    assert!(Volume::open(&with, None).unwrap().notes.is_empty());
+    // MHD without ElementSpacing.
+    let mhd = tmp("nospacing.mha");
+    let mut f = std::fs::File::create(&mhd).unwrap();
+    f.write_all(b"ObjectType = Image\nNDims = 3\nDimSize = 2 2 2\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n").unwrap();
+    f.write_all(&[7u8; 8]).unwrap();
+    drop(f);
+    let r = Volume::open(&mhd, None).unwrap();
+    assert!(r.notes.len() == 1 && r.notes[0].contains("ElementSpacing"), "{:?}", r.notes);
+}
+
+/// `dims`/`dtype` in the scene for a file that also has a sidecar: the
+/// sidecar's spacing is kept (a 1.41 x 1.41 x 2.5 CT rendered squashed when
+/// the scene's spec silently replaced it with 1, 1, 1), and a dims conflict
+/// is a note.
+#[test]
+fn scene_raw_spec_keeps_the_sidecar_spacing() {
+    let dir = std::env::temp_dir().join(format!("rtvg-raw-scene-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("ct.raw"), [3u8; 2 * 2 * 4]).unwrap();
+    std::fs::write(
+        dir.join("ct.raw.json"),
+        r#"{"dims": [2, 2, 4], "dtype": "u8", "spacing": [1.41, 1.41, 2.5], "source": "x"}"#,
+    )
+    .unwrap();
+    let text = "[volume]\nfile = \"ct.raw\"\ndims = [2, 2, 4]\ndtype = \"u8\"\n";
+    let s = rtvg::scene::Scene::parse(text, "s.toml", &dir).unwrap();
+    assert_eq!(s.volume.spacing, [1.41, 1.41, 2.5]);
+    assert!(s.volume.notes.iter().any(|n| n.contains("source")), "{:?}", s.volume.notes);
+    // The scene's own spacing wins, and answers a missing one.
+    let text2 = format!("{text}spacing = [1, 1, 2]\n");
+    let s = rtvg::scene::Scene::parse(&text2, "s.toml", &dir).unwrap();
+    assert_eq!(s.volume.spacing, [1.0, 1.0, 2.0]);
+    // Scene dims that differ from the sidecar's: a note says which won.
+    std::fs::write(dir.join("ct.raw.json"), r#"{"dims": [4, 2, 2], "dtype": "u8", "spacing": [1, 1, 1]}"#).unwrap();
+    let s = rtvg::scene::Scene::parse(text, "s.toml", &dir).unwrap();
+    assert_eq!(s.volume.dims, [2, 2, 4]);
+    assert!(s.volume.notes.iter().any(|n| n.contains("override")), "{:?}", s.volume.notes);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -17,6 +17,17 @@ pub struct InfoArgs {
     pub spacing: Option<Vec<f64>>,
 }
 
+/// A value with the digits it needs (integers as integers).
+fn fmt_value(x: f64) -> String {
+    if x == x.round() && x.abs() < 1e15 {
+        format!("{x:.0}")
+    } else if x != 0.0 && (x.abs() < 1e-3 || x.abs() >= 1e6) {
+        format!("{x:.4e}")
+    } else {
+        format!("{x:.4}")
+    }
+}
+
 pub fn run(args: InfoArgs) -> Result<()> {
     let InfoArgs {
         volume,
@@ -49,6 +60,9 @@ pub fn run(args: InfoArgs) -> Result<()> {
     let pb = spinner(&format!("reading {}", volume.display()));
     let v = Volume::open(&volume, raw.as_ref())?;
     pb.finish_and_clear();
+    for n in &v.notes {
+        eprintln!("rtvg: note: {n}");
+    }
     println!("{}", volume.display());
     println!(
         "  dims      {} x {} x {} ({} voxels)",
@@ -72,18 +86,76 @@ pub fn run(args: InfoArgs) -> Result<()> {
         e.x, e.y, e.z
     );
     println!("  range     {} .. {}", v.range.0, v.range.1);
-    let h = v.histogram(16)?;
+    // A fine histogram gives the percentiles and the background peak; the
+    // printed one has 32 bins with log-scaled bars, so a structure holding
+    // 0.1 % of the voxels is as visible as the background holding 99 %.
+    // Integer data up to 65 536 distinct values: one bin per value, exact
+    // percentiles; otherwise 4096 bins, interpolated within a bin.
+    let (lo, hi) = v.range;
+    let exact = v.dtype() != DType::F32 && hi - lo <= 65535.0;
+    let fine_bins = if exact { (hi - lo) as usize + 1 } else { 4096 };
+    let fine = v.histogram(fine_bins)?;
     let n = v.voxel_count() as f64;
-    let w = (v.range.1 - v.range.0) / 16.0;
-    println!("  histogram (16 bins):");
-    for (i, c) in h.iter().enumerate() {
-        let lo = v.range.0 + w * i as f64;
-        let bar = "#".repeat(((*c as f64 / n) * 200.0).ceil().min(50.0) as usize);
+    let fw = if exact { 1.0 } else { (hi - lo) / fine_bins as f64 };
+    let value_at = |q: f64| -> f64 {
+        let target = q * n;
+        let mut acc = 0f64;
+        for (i, &c) in fine.iter().enumerate() {
+            if acc + c as f64 >= target && c > 0 {
+                if exact {
+                    return lo + i as f64;
+                }
+                let f = ((target - acc) / c as f64).clamp(0.0, 1.0);
+                return lo + fw * (i as f64 + f);
+            }
+            acc += c as f64;
+        }
+        hi
+    };
+    let qs = [0.01, 0.05, 0.25, 0.5, 0.75, 0.95, 0.99, 0.999];
+    let pct: Vec<String> = qs
+        .iter()
+        .map(|&q| format!("{}% {}", q * 100.0, fmt_value(value_at(q))))
+        .collect();
+    println!("  percentiles {}", pct.join(", "));
+    let (peak, peak_count) = fine
+        .iter()
+        .enumerate()
+        .max_by_key(|(_, &c)| c)
+        .map(|(i, &c)| (lo + fw * (i as f64 + if exact { 0.0 } else { 0.5 }), c))
+        .unwrap_or((lo, 0));
+    if exact {
         println!(
-            "    {:>12.2} .. {:>12.2} {:>6.2}% {bar}",
-            lo,
-            lo + w,
-            100.0 * *c as f64 / n
+            "  peak      {} ({:.1}% of the voxels hold this value: usually the background)",
+            fmt_value(peak),
+            100.0 * peak_count as f64 / n
+        );
+    } else {
+        println!(
+            "  peak      {} ({:.1}% of the voxels within {} of it: usually the background)",
+            fmt_value(peak),
+            100.0 * peak_count as f64 / n,
+            fmt_value(0.5 * fw)
+        );
+    }
+    const BINS: usize = 32;
+    let h = v.histogram(BINS)?;
+    let w = (hi - lo) / BINS as f64;
+    let top = h.iter().cloned().max().unwrap_or(1).max(1) as f64;
+    println!("  histogram ({BINS} bins; bar length grows with log(count)):");
+    for (i, c) in h.iter().enumerate() {
+        let b0 = lo + w * i as f64;
+        let len = if *c == 0 {
+            0
+        } else {
+            (1.0 + 40.0 * ((*c as f64).ln() / top.ln().max(1e-9))).round().clamp(1.0, 41.0) as usize
+        };
+        println!(
+            "    {:>12} .. {:>12} {:>8.4}% {}",
+            fmt_value(b0),
+            fmt_value(b0 + w),
+            100.0 * *c as f64 / n,
+            "#".repeat(len)
         );
     }
     Ok(())

@@ -180,6 +180,9 @@ pub fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
         None => Scene::default_scene()?,
     };
     pb.finish_and_clear();
+    for n in &scene.volume.notes {
+        eprintln!("rtvg: note: {n}");
+    }
     if let Some((w, h)) = over.size {
         scene.settings.width = w;
         scene.settings.height = h;

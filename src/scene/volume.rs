@@ -60,14 +60,52 @@ pub(crate) fn build(
                 bail!(cx.err("volume", "virtual", "only generated volumes can be virtual"));
             }
             let path = resolve(f)?;
+            // With dims and dtype in the scene, a sidecar beside the file
+            // still supplies what the scene leaves out (spacing, endian,
+            // offset), rather than 1, 1, 1 silently replacing its spacing.
+            let mut notes = Vec::new();
             let raw = match (v.dims, v.dtype) {
-                (Some(dims), Some(dtype)) => Some(RawSpec {
-                    dims,
-                    dtype,
-                    spacing: v.spacing.unwrap_or([1.0; 3]),
-                    endian: v.endian.clone().unwrap_or_else(|| "little".into()),
-                    offset: v.offset.unwrap_or(0),
-                }),
+                (Some(dims), Some(dtype)) => {
+                    let side = match crate::volume::sidecar(&path) {
+                        Some(sc) => {
+                            let (spec, n) = crate::volume::read_sidecar(&sc)
+                                .map_err(|e| cx.err("volume", "file", e))?;
+                            if spec.dims != dims || spec.dtype != dtype {
+                                notes.push(format!(
+                                    "{}: the scene's dims {dims:?} / dtype {dtype} override the sidecar's {:?} / {}",
+                                    sc.display(),
+                                    spec.dims,
+                                    spec.dtype
+                                ));
+                            }
+                            notes.extend(n.into_iter().filter(|m| !(v.spacing.is_some() && m.contains("no spacing"))));
+                            Some(spec)
+                        }
+                        None => {
+                            if v.spacing.is_none() {
+                                notes.push(crate::volume::no_spacing_note(
+                                    &path,
+                                    "headerless, no sidecar and no `spacing` in the scene",
+                                ));
+                            }
+                            None
+                        }
+                    };
+                    Some(RawSpec {
+                        dims,
+                        dtype,
+                        spacing: v
+                            .spacing
+                            .or(side.as_ref().map(|s| s.spacing))
+                            .unwrap_or([1.0; 3]),
+                        endian: v
+                            .endian
+                            .clone()
+                            .or(side.as_ref().map(|s| s.endian.clone()))
+                            .unwrap_or_else(|| "little".into()),
+                        offset: v.offset.or(side.as_ref().map(|s| s.offset)).unwrap_or(0),
+                    })
+                }
                 (None, None) => None,
                 _ => bail!(cx.err(
                     "volume",
@@ -77,10 +115,13 @@ pub(crate) fn build(
             };
             let mut vol =
                 Volume::open(&path, raw.as_ref()).map_err(|e| cx.err("volume", "file", e))?;
+            vol.notes.extend(notes);
             if let Some(sp) = v.spacing {
                 crate::volume::check_spacing(&path, sp)
                     .map_err(|e| cx.err("volume", "spacing", e))?;
                 vol.spacing = sp;
+                // The scene's spacing answers a missing one.
+                vol.notes.retain(|m| !m.contains("no spacing"));
             }
             vol
         }

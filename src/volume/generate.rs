@@ -256,6 +256,7 @@ impl Generated {
             range: self.kind.value_bounds(),
             analytic: Some(*self),
             cache: None,
+            notes: Vec::new(),
         })
     }
 }

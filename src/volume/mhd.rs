@@ -88,6 +88,7 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
     }
     let n = check_dims(path, dims, dtype)?;
     let mut spacing = [1.0; 3];
+    let spacing_given = get("ElementSpacing").or_else(|| get("ElementSize")).is_some();
     if let Some(s) = get("ElementSpacing").or_else(|| get("ElementSize")) {
         let v: Vec<f64> = s
             .split_whitespace()
@@ -151,10 +152,15 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
     } else {
         read_exact_named(path, &mut reader, nbytes)?
     };
-    Volume::new(
+    let mut v = Volume::new(
         path,
         dims,
         spacing,
         VoxelData::from_bytes(dtype, &bytes, big_endian),
-    )
+    )?;
+    if !spacing_given {
+        v.notes
+            .push(super::no_spacing_note(path, "no `ElementSpacing` or `ElementSize`"));
+    }
+    Ok(v)
 }

@@ -15,7 +15,7 @@ mod nrrd;
 mod raw;
 
 pub use generate::{Generated, GeneratedKind};
-pub use raw::RawSpec;
+pub use raw::{read_sidecar, sidecar, RawSpec};
 
 use glam::DVec3;
 use std::path::{Path, PathBuf};
@@ -380,6 +380,17 @@ pub struct Volume {
     /// Present for volumes read from a brick cache (`.rtvgb`): the voxels
     /// stay on disk and bricks are read when uploaded.
     pub cache: Option<std::sync::Arc<cache::CacheBricks>>,
+    /// What the reader assumed or ignored (no spacing in the file, unknown
+    /// sidecar keys): the CLI prints each once as a note.
+    pub notes: Vec<String>,
+}
+
+/// The note for a file that gives no spacing.
+pub(crate) fn no_spacing_note(path: &Path, looked_for: &str) -> String {
+    format!(
+        "{}: no spacing ({looked_for}): 1, 1, 1 assumed; set `spacing` in the scene's [volume] if the voxels are not cubes",
+        path.display()
+    )
 }
 
 impl Volume {
@@ -410,6 +421,7 @@ impl Volume {
             range,
             analytic: None,
             cache: None,
+            notes: Vec::new(),
         })
     }
 
@@ -495,6 +507,7 @@ impl Volume {
             range: h.range,
             analytic: None,
             cache: Some(std::sync::Arc::new(c)),
+            notes: Vec::new(),
         })
     }
 

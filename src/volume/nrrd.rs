@@ -26,14 +26,16 @@ pub fn open_stream(path: &Path) -> VolumeResult<Stream> {
     let (dims, spacing, dtype, big_endian, reader, _) = parse(path)?;
     Ok(Stream {
         dims,
-        spacing,
+        spacing: spacing.unwrap_or([1.0; 3]),
         dtype,
         big_endian,
         reader,
     })
 }
 
-type Parsed = ([usize; 3], [f64; 3], DType, bool, Box<dyn Read>, bool);
+/// dims, spacing (None: the header gives none), dtype, big endian, the data
+/// reader, whether trailing data must be checked.
+type Parsed = ([usize; 3], Option<[f64; 3]>, DType, bool, Box<dyn Read>, bool);
 
 fn parse(path: &Path) -> VolumeResult<Parsed> {
     let file = super::open_regular(path)?;
@@ -127,6 +129,7 @@ fn parse(path: &Path) -> VolumeResult<Parsed> {
     let n = super::check_dims_streamed(path, dims)?;
 
     let mut spacing = [1.0f64; 3];
+    let given = get("spacings").is_some() || get("space directions").is_some();
     if let Some(s) = get("spacings") {
         let vals: Vec<&str> = s.split_whitespace().skip(skip_axis).collect();
         if vals.len() != 3 {
@@ -178,6 +181,7 @@ fn parse(path: &Path) -> VolumeResult<Parsed> {
         spacing = [vecs[0], vecs[1], vecs[2]];
     }
     super::check_spacing(path, spacing)?;
+    let spacing = given.then_some(spacing);
 
     let big_endian = match get("endian") {
         None => false,
@@ -291,12 +295,17 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
     if check_tail {
         check_trailing(path, &mut reader, true)?;
     }
-    Volume::new(
+    let mut v = Volume::new(
         path,
         dims,
-        spacing,
+        spacing.unwrap_or([1.0; 3]),
         VoxelData::from_bytes(dtype, &bytes, big_endian),
-    )
+    )?;
+    if spacing.is_none() {
+        v.notes
+            .push(super::no_spacing_note(path, "no `spacings` or `space directions`"));
+    }
+    Ok(v)
 }
 
 /// Raw attached data must not be longer than the header says (a size

@@ -31,7 +31,47 @@ fn little() -> String {
     "little".into()
 }
 
-fn sidecar(path: &Path) -> Option<PathBuf> {
+/// The keys a sidecar may set; others (`source`, `license`, ...) are
+/// descriptive and ignored with a note.
+const SIDECAR_KEYS: [&str; 5] = ["dims", "dtype", "spacing", "endian", "offset"];
+
+/// Reads a sidecar: the spec from its known keys (bad values are errors
+/// naming the key), and notes for the unknown keys ignored and a missing
+/// spacing.
+pub fn read_sidecar(sc: &Path) -> VolumeResult<(RawSpec, Vec<String>)> {
+    let text = super::read_text_bounded(sc, 1 << 20)?;
+    let value: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| invalid(sc, format!("bad raw sidecar: not valid JSON: {e}")))?;
+    let serde_json::Value::Object(mut map) = value else {
+        return Err(invalid(sc, "bad raw sidecar: expected a JSON object"));
+    };
+    let mut notes = Vec::new();
+    let unknown: Vec<String> = map
+        .keys()
+        .filter(|k| !SIDECAR_KEYS.contains(&k.as_str()))
+        .cloned()
+        .collect();
+    if !unknown.is_empty() {
+        for k in &unknown {
+            map.remove(k);
+        }
+        notes.push(format!(
+            "{}: ignored the sidecar keys {} (rtvg reads {})",
+            sc.display(),
+            unknown.join(", "),
+            SIDECAR_KEYS.join(", ")
+        ));
+    }
+    if !map.contains_key("spacing") {
+        notes.push(super::no_spacing_note(sc, "no `spacing` key"));
+    }
+    let spec = serde_json::from_value::<RawSpec>(serde_json::Value::Object(map))
+        .map_err(|e| invalid(sc, format!("bad raw sidecar: {e}")))?;
+    Ok((spec, notes))
+}
+
+/// The sidecar of a headerless file, if there is one.
+pub fn sidecar(path: &Path) -> Option<PathBuf> {
     let a = PathBuf::from(format!("{}.json", path.display()));
     if a.exists() {
         return Some(a);
@@ -51,9 +91,7 @@ pub fn open_stream(
         None => match sidecar(path) {
             None => return Ok(None),
             Some(sc) => {
-                let text = super::read_text_bounded(&sc, 1 << 20)?;
-                owned = serde_json::from_str::<RawSpec>(&text)
-                    .map_err(|e| invalid(&sc, format!("bad raw sidecar: {e}")))?;
+                owned = read_sidecar(&sc)?.0;
                 &owned
             }
         },
@@ -101,10 +139,16 @@ pub fn read(path: &Path, spec: Option<&RawSpec>) -> VolumeResult<Volume> {
     })?;
     let nbytes = check_dims(path, st.dims, st.dtype)? * st.dtype.size();
     let bytes = read_exact_named(path, &mut st.reader, nbytes)?;
-    Volume::new(
+    let mut v = Volume::new(
         path,
         st.dims,
         st.spacing,
         VoxelData::from_bytes(st.dtype, &bytes, st.big_endian),
-    )
+    )?;
+    if spec.is_none() {
+        if let Some(sc) = sidecar(path) {
+            v.notes = read_sidecar(&sc)?.1;
+        }
+    }
+    Ok(v)
 }
