@@ -415,3 +415,31 @@ fn scene_raw_spec_keeps_the_sidecar_spacing() {
     assert!(s.volume.notes.iter().any(|n| n.contains("override")), "{:?}", s.volume.notes);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A CT preset on data that cannot be Hounsfield units (no air near -1000)
+/// is a note with the likely fix; HU data, or a preset placed by
+/// window/level, gets none.
+#[test]
+fn ct_preset_on_non_hu_data_is_a_note() {
+    let dir = std::env::temp_dir().join(format!("rtvg-hu-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let vals: Vec<u8> = [0u16, 1000, 2000, 4000]
+        .iter()
+        .flat_map(|v| v.to_le_bytes())
+        .collect();
+    std::fs::write(dir.join("ct.raw"), &vals).unwrap();
+    std::fs::write(dir.join("ct.raw.json"), r#"{"dims": [2, 2, 1], "dtype": "u16", "spacing": [1, 1, 1]}"#).unwrap();
+    let scene = |extra: &str| {
+        let text = format!("[volume]\nfile = \"ct.raw\"\n{extra}[transfer_function]\npreset = \"ct-bone\"\n");
+        rtvg::scene::Scene::parse(&text, "ct.toml", &dir).unwrap().volume.notes
+    };
+    let n = scene("");
+    assert!(
+        n.iter().any(|m| m.contains("Hounsfield") && m.contains("intercept = -1024")),
+        "{n:?}"
+    );
+    assert!(scene("intercept = -1024\n").is_empty());
+    let text = "[volume]\nfile = \"ct.raw\"\n[transfer_function]\npreset = \"ct-bone\"\nwindow = 2000\nlevel = 1500\n";
+    assert!(rtvg::scene::Scene::parse(text, "ct.toml", &dir).unwrap().volume.notes.is_empty());
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -290,8 +290,11 @@ impl Scene {
             })
         };
 
-        let (volume, value_map) = volume::build(&file.volume, &cx, &resolve)?;
+        let (mut volume, value_map) = volume::build(&file.volume, &cx, &resolve)?;
         let tf = tf::build(&file.transfer_function, &cx, &resolve, &volume, value_map)?;
+        if let Some(n) = tf::hounsfield_note(&file.transfer_function, &cx, &volume, value_map) {
+            volume.notes.push(n);
+        }
         let mut settings = render::build(&file.render, &cx)?;
         let light = light::build(&file.light, &cx)?;
         let camera =

@@ -20,6 +20,43 @@ pub struct TfSection {
     pub opacity: Option<f64>,
 }
 
+/// A CT preset (Hounsfield units) on data that cannot be HU: CT of a head
+/// or body holds air near -1000 HU, so data (after slope/intercept) whose
+/// minimum is above -200 is most likely stored with an offset (0..4095 for
+/// -1024..3071) or rescaled (u8). Only for a preset at its own window.
+pub(crate) fn hounsfield_note(
+    t: &TfSection,
+    cx: &Ctx,
+    volume: &Volume,
+    value_map: ValueMap,
+) -> Option<String> {
+    let p = t.preset.as_deref()?;
+    if !p.starts_with("ct-") || t.window.is_some() {
+        return None;
+    }
+    let a = value_map.slope * volume.range.0 + value_map.intercept;
+    let b = value_map.slope * volume.range.1 + value_map.intercept;
+    let (lo, hi) = (a.min(b), a.max(b));
+    if lo <= -200.0 {
+        return None;
+    }
+    let hint = if lo >= 0.0 && hi <= 255.0 {
+        "data within 0..255 (8-bit or normalized) is not HU: use `points` with `window`/`level` over its range".to_string()
+    } else if lo >= 0.0 {
+        format!(
+            "if it is CT stored with an offset, set `intercept = -1024` in [volume] (data {lo}..{hi} would become {}..{}); otherwise use `window`/`level`",
+            lo - 1024.0,
+            hi - 1024.0
+        )
+    } else {
+        "use `window`/`level` to place the preset on this data".to_string()
+    };
+    Some(format!(
+        "{}: [transfer_function] preset '{p}' is in Hounsfield units (air near -1000) but the data spans {lo}..{hi}: {hint}",
+        cx.name
+    ))
+}
+
 pub(crate) fn build(
     t: &TfSection,
     cx: &Ctx,
