@@ -443,3 +443,47 @@ fn ct_preset_on_non_hu_data_is_a_note() {
     assert!(rtvg::scene::Scene::parse(text, "ct.toml", &dir).unwrap().volume.notes.is_empty());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The default orbit camera frames the bricks the TF makes active: a small
+/// object in a corner of a large empty volume is centred and its brick
+/// fills the view; giving `distance` (or `target`/`eye`) keeps the
+/// whole-volume framing; a TF that shows everything frames the whole
+/// volume.
+#[test]
+fn default_camera_frames_the_active_bricks() {
+    let dir = std::env::temp_dir().join(format!("rtvg-frame-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let n = 128usize;
+    let mut v = vec![0u8; n * n * n];
+    // A 4^3 object at voxels 100..104 on every axis: only brick 3 (voxels
+    // 96..128, apron 94..) holds it.
+    for z in 100..104 {
+        for y in 100..104 {
+            for x in 100..104 {
+                v[x + n * (y + n * z)] = 200;
+            }
+        }
+    }
+    std::fs::write(dir.join("obj.raw"), &v).unwrap();
+    std::fs::write(dir.join("obj.raw.json"), r#"{"dims": [128, 128, 128], "dtype": "u8", "spacing": [1, 1, 1]}"#).unwrap();
+    let tf = "[transfer_function]\npoints = [[0, 0, 0, 0, 0], [100, 1, 1, 1, 0], [200, 1, 1, 1, 0.8]]\n";
+    let parse = |cam: &str| {
+        let text = format!("[volume]\nfile = \"obj.raw\"\n{tf}[camera]\nfov = 30\n{cam}");
+        rtvg::scene::Scene::parse(&text, "obj.toml", &dir).unwrap()
+    };
+    let s = parse("");
+    // Box min -64: brick 3 spans world 32..64, centre 48.
+    let t = s.camera.target;
+    assert!((t - glam::DVec3::splat(48.0)).length() < 1e-9, "{t:?}");
+    let fit = 1.05 * 0.5 * (32.0f64 * 3f64.sqrt()) / 15f64.to_radians().sin();
+    let d = (s.camera.eye - t).length();
+    assert!((d - fit).abs() < 1e-9, "distance {d}, expected {fit}");
+    // The whole-volume framing when the scene places the camera.
+    let s = parse("distance = 500\n");
+    assert_eq!(s.camera.target, glam::DVec3::ZERO);
+    // A TF with opacity everywhere frames the whole volume.
+    let text = "[volume]\nfile = \"obj.raw\"\n[transfer_function]\npoints = [[0, 1, 1, 1, 0.1], [200, 1, 1, 1, 0.8]]\n";
+    let s = rtvg::scene::Scene::parse(text, "obj.toml", &dir).unwrap();
+    assert_eq!(s.camera.target, glam::DVec3::ZERO);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

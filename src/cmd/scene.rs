@@ -86,6 +86,9 @@ pub fn run(args: SceneArgs) -> Result<()> {
             "fov_y": c.fov_y,
             "near": c.near,
             "far": c.far,
+            // The visible content's box a default orbit camera frames
+            // (null: the whole volume).
+            "framing": s.framing.map(|(lo, hi)| [v3(lo), v3(hi)]),
         },
         "light": {
             "direction": v3(light_direction(l, c)),

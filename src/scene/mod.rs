@@ -138,6 +138,9 @@ pub struct Scene {
     pub settings: RenderSettings,
     /// The camera section, to re-derive orbit cameras (bench).
     pub camera_spec: CameraSection,
+    /// The box of visible content a default orbit camera frames
+    /// (`camera::visible_box`; `None`: the whole volume).
+    pub framing: Option<(glam::DVec3, glam::DVec3)>,
     /// The scene's opaque meshes in world space (`None`: no geometry pass).
     pub geometry: Option<std::sync::Arc<Geometry>>,
 }
@@ -297,8 +300,16 @@ impl Scene {
         }
         let mut settings = render::build(&file.render, &cx)?;
         let light = light::build(&file.light, &cx)?;
-        let camera =
-            camera_from(&file.camera, &volume, 0.0).map_err(|e| cx.err("camera", e.0, e.1))?;
+        let framing = if file.camera.eye.is_none()
+            && file.camera.target.is_none()
+            && file.camera.distance.is_none()
+        {
+            camera::visible_box(&volume, &tf, value_map)
+        } else {
+            None
+        };
+        let camera = camera_from(&file.camera, &volume, 0.0, framing)
+            .map_err(|e| cx.err("camera", e.0, e.1))?;
         crate::model::check_camera_precision(&camera, &volume).map_err(|e| {
             let key = if file.camera.eye.is_some() {
                 "eye"
@@ -320,6 +331,7 @@ impl Scene {
             light,
             settings,
             camera_spec: file.camera,
+            framing,
         })
     }
 
@@ -345,6 +357,7 @@ impl Scene {
     /// The camera turned by `extra_azimuth` degrees (orbit cameras), for
     /// the bench's slowly orbiting camera.
     pub fn orbited(&self, extra_azimuth: f64) -> Camera {
-        camera_from(&self.camera_spec, &self.volume, extra_azimuth).unwrap_or(self.camera)
+        camera_from(&self.camera_spec, &self.volume, extra_azimuth, self.framing)
+            .unwrap_or(self.camera)
     }
 }
