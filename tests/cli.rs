@@ -706,3 +706,64 @@ fn info_percentiles_peak_and_closed_pipes() {
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(!e.contains("panicked"), "{e}");
 }
+
+/// A volume file alone renders (`rtvg render VOLUME`), `rtvg scene VOLUME`
+/// writes the scene it used as a scene file that renders the identical
+/// image, and `--tf` / `--window` / `--level` replace or place the TF.
+#[test]
+fn render_a_volume_file_without_a_scene() {
+    let dir = std::env::temp_dir().join(format!("rtvg-bare-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let vol = dir.join("torus.nrrd");
+    rtvg::volume::Generated {
+        kind: rtvg::volume::GeneratedKind::Torus {
+            major: 0.5,
+            minor: 0.2,
+        },
+        dims: [24, 24, 24],
+        spacing: [1.0, 1.0, 1.5],
+    }
+    .build()
+    .unwrap()
+    .write_nrrd(&vol, true)
+    .unwrap();
+    let png = dir.join("bare.png");
+    let o = rtvg()
+        .args(["render", "--size", "32x32", "-o"])
+        .arg(&png)
+        .arg(&vol)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = rtvg().arg("scene").arg(&vol).args(["--size", "32x32"]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let toml = dir.join("bare.toml");
+    std::fs::write(&toml, &o.stdout).unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("[transfer_function]") && text.contains("spacing = [1, 1, 1.5]"), "{text}");
+    let png2 = dir.join("from-scene.png");
+    let o = rtvg().args(["render", "-o"]).arg(&png2).arg(&toml).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        image::open(&png).unwrap().to_rgba8().as_raw(),
+        image::open(&png2).unwrap().to_rgba8().as_raw(),
+        "the written scene renders differently"
+    );
+    // --tf and --window/--level, read back through `rtvg scene --json`.
+    let js = dir.join("tf.json");
+    let o = rtvg()
+        .arg("scene")
+        .arg(&vol)
+        .args(["--tf", "hot", "--window", "2", "--level", "-3", "--json"])
+        .arg(&js)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&js).unwrap()).unwrap();
+    let pts = v["transfer_function"]["points"].as_array().unwrap();
+    assert_eq!(pts[0][0].as_f64().unwrap(), -4.0, "{pts:?}");
+    assert_eq!(pts[pts.len() - 1][0].as_f64().unwrap(), -2.0, "{pts:?}");
+    let o = rtvg().arg("scene").arg(&vol).args(["--window", "2"]).output().unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--level"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -87,6 +87,17 @@ pub struct Overrides {
     /// Brick-pool budget, e.g. 256MiB, 1GiB, 64M (default 256MiB; also bounded by the device).
     #[arg(long, value_parser = parse_bytes)]
     pub brick_budget: Option<u64>,
+    /// Transfer function: a preset name (ct-bone, grayscale, ...) or a
+    /// ParaView colour-map JSON file (replaces the scene's).
+    #[arg(long)]
+    pub tf: Option<String>,
+    /// Window width in data units (with --level): places the TF's points
+    /// (or the preset) on [level - window/2, level + window/2].
+    #[arg(long, allow_negative_numbers = true)]
+    pub window: Option<f64>,
+    /// Window centre in data units (with --window).
+    #[arg(long, allow_negative_numbers = true)]
+    pub level: Option<f64>,
     /// Frames kept in flight, 1 or 2: with 2 the next frame is recorded and
     /// submitted while the GPU runs the previous one (out-of-core feedback is
     /// read a frame late); the converged image is the same.
@@ -173,11 +184,55 @@ pub fn spinner(msg: &str) -> ProgressBar {
     pb
 }
 
+/// Whether `p` names a scene file (.toml) rather than a volume.
+pub fn is_scene_file(p: &Path) -> bool {
+    p.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("toml"))
+}
+
+/// Loads a scene file, or makes a scene from a volume file alone; the
+/// command line's TF options adjust the `[transfer_function]` table.
 pub fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
+    if over.window.is_some() != over.level.is_some() {
+        bail!("command line: --window and --level go together");
+    }
+    let tf_file = match &over.tf {
+        Some(t) if t.to_ascii_lowercase().ends_with(".json") => Some(
+            std::fs::canonicalize(t)
+                .with_context(|| format!("--tf {t}: the colour-map file cannot be read"))?
+                .display()
+                .to_string(),
+        ),
+        _ => None,
+    };
+    let edit = |t: &mut rtvg::scene::TfSection| {
+        if let Some(name) = &over.tf {
+            *t = rtvg::scene::TfSection {
+                window: t.window,
+                level: t.level,
+                ..Default::default()
+            };
+            match &tf_file {
+                Some(f) => t.file = Some(f.clone()),
+                None => t.preset = Some(name.clone()),
+            }
+        }
+        if let (Some(w), Some(l)) = (over.window, over.level) {
+            t.window = Some(w);
+            t.level = Some(l);
+        }
+    };
     let pb = spinner("loading scene");
     let mut scene = match path {
-        Some(p) => Scene::load(p)?,
-        None => Scene::default_scene()?,
+        Some(p) if is_scene_file(p) => Scene::load_with_tf(p, edit)?,
+        Some(p) => Scene::for_volume(p, edit)?,
+        None => Scene::parse_with_tf(
+            rtvg::scene::DEFAULT_SCENE,
+            "built-in default scene",
+            Path::new("."),
+            edit,
+        )?,
     };
     pb.finish_and_clear();
     for n in &scene.volume.notes {

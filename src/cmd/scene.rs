@@ -1,9 +1,10 @@
 //! `rtvg scene`: the scene as rtvg resolves it — volume, value map, the
 //! transfer function's control points in data units (whatever form the
 //! file gave: points, a preset, window/level, ParaView JSON), the camera,
-//! the light's direction, the render settings — as JSON. For checking what
-//! a scene file means, and for tools that set up another renderer with the
-//! same scene (`tools/vtk_compare.py`).
+//! the light's direction, the render settings — as a commented scene file
+//! on standard output (`rtvg scene VOLUME > s.toml` starts a scene from a
+//! bare volume), or as JSON (`--json`) for tools that set up another
+//! renderer with the same scene (`tools/vtk_compare.py`).
 
 #[allow(unused_imports)]
 use super::*;
@@ -13,7 +14,8 @@ use serde_json::json;
 #[derive(Args)]
 pub struct SceneArgs {
     pub scene: Option<PathBuf>,
-    /// Write the JSON here instead of standard output.
+    /// Write the resolved scene as JSON here (instead of the scene file on
+    /// standard output).
     #[arg(long)]
     pub json: Option<PathBuf>,
     /// Also write the volume as the scene resolved it (stored values, the
@@ -120,10 +122,106 @@ pub fn run(args: SceneArgs) -> Result<()> {
         },
         "meshes": s.geometry.as_ref().map_or(0, |g| g.triangles.len()),
     });
-    let text = serde_json::to_string_pretty(&value)?;
     match json {
         Some(out) => write_json(&out, &value)?,
-        None => println!("{text}"),
+        None => print!("{}", scene_toml(&s, scene.as_deref())),
     }
     Ok(())
+}
+
+/// The resolved scene as a scene file, every value explicit and commented.
+fn scene_toml(s: &Scene, from: Option<&Path>) -> String {
+    let v = &s.volume;
+    let c = &s.camera;
+    let l = &s.light;
+    let st = &s.settings;
+    let f3 = |a: [f64; 3]| format!("[{}, {}, {}]", a[0], a[1], a[2]);
+    let d3 = |d: glam::DVec3| f3([d.x, d.y, d.z]);
+    let q = |p: &Path| toml_str(&p.display().to_string());
+    let mut t = String::new();
+    t += &format!(
+        "# Written by `rtvg scene {}`: the scene as rtvg resolved it, every value\n# explicit. Edit freely; the README lists every key.\n\n",
+        from.map_or("(default scene)".to_string(), |p| p.display().to_string())
+    );
+    t += "[volume]\n";
+    match (&v.path, &v.analytic) {
+        (Some(p), _) => {
+            t += &format!("file = {}\n", q(p));
+            let ext = p.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+            if !matches!(ext.as_str(), "nrrd" | "nhdr" | "mhd" | "mha" | "rtvgb") {
+                t += &format!("dims = [{}, {}, {}]       # headerless raw\ndtype = \"{}\"\n", v.dims[0], v.dims[1], v.dims[2], v.dtype());
+            }
+        }
+        (None, Some(g)) => {
+            t += &format!(
+                "# a generated field ({}); copy `generate = {{ ... }}` from the original scene\ngenerate = {{ kind = \"{}\" }}\ndims = [{}, {}, {}]\n",
+                g.kind.name(),
+                g.kind.name(),
+                v.dims[0],
+                v.dims[1],
+                v.dims[2]
+            );
+            if v.is_virtual() {
+                t += "virtual = true\n";
+            }
+        }
+        (None, None) => t += "# (a volume with no file)\n",
+    }
+    t += &format!("spacing = {}     # world units per voxel\n", f3(v.spacing));
+    let (a, b) = (
+        s.value_map.slope * v.range.0 + s.value_map.intercept,
+        s.value_map.slope * v.range.1 + s.value_map.intercept,
+    );
+    t += &format!(
+        "slope = {}                # data = slope * stored + intercept (stored {}..{}, data {}..{})\nintercept = {}\n\n",
+        s.value_map.slope, v.range.0, v.range.1, a.min(b), a.max(b), s.value_map.intercept
+    );
+    t += "[transfer_function]      # [value (data units), r, g, b, opacity], resolved from the scene's TF\npoints = [\n";
+    for p in &s.tf.points {
+        t += &format!("  [{}, {}, {}, {}, {}],\n", p.value, p.color[0], p.color[1], p.color[2], p.opacity);
+    }
+    t += "]\n\n";
+    t += &format!(
+        "[camera]                 # look-at, as resolved (an orbit scene can use azimuth/elevation/distance instead)\neye = {}\ntarget = {}\nup = {}\nfov = {}                # vertical, degrees\nnear = {}\nfar = {}\n\n",
+        d3(c.eye), d3(c.target), d3(c.up), c.fov_y, c.near, c.far
+    );
+    t += "[light]                  # Blinn-Phong\n";
+    match l.direction {
+        Some(d) => t += &format!("direction = {}   # toward the light (world)\n", d3(d)),
+        None => t += "# direction = [1, 1, 1]  # omitted: a headlight\n",
+    }
+    t += &format!(
+        "intensity = {}\nambient = {}\ndiffuse = {}\nspecular = {}\nshininess = {}\n\n",
+        l.intensity, l.ambient, l.diffuse, l.specular, l.shininess
+    );
+    let lower = |x: String| x.to_lowercase();
+    t += &format!(
+        "[render]\nwidth = {}\nheight = {}\nstep = {}               # voxels of the smallest spacing\nblend = \"{}\"\nshading = {}\npreintegrated = {}\njitter = {}\nearly_termination = {}\nbackground = [{}, {}, {}, {}]\nexposure = {}\ntonemap = \"{}\"\ngradients = \"{}\"\n",
+        st.width,
+        st.height,
+        st.step,
+        lower(format!("{:?}", st.blend)),
+        st.shading,
+        st.preintegrated,
+        st.jitter,
+        st.early_termination,
+        st.background[0],
+        st.background[1],
+        st.background[2],
+        st.background[3],
+        st.exposure,
+        lower(format!("{:?}", st.tonemap)),
+        if st.gradients == rtvg::render::Gradients::OnTheFly { "on-the-fly" } else { "precomputed" },
+    );
+    if st.blend == BlendMode::Iso {
+        t += &format!("iso_value = {}\niso_refine = {}\n", st.iso_value, st.iso_refine);
+    }
+    if !st.clip.planes.is_empty() || st.clip.crop.is_some() || s.geometry.is_some() {
+        t += "\n# The original scene's [[clip_plane]], [crop] and [[mesh]] tables are not repeated here.\n";
+    }
+    t
+}
+
+fn toml_str(s: &str) -> String {
+    toml::Value::String(s.to_string()).to_string()
 }

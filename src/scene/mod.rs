@@ -262,13 +262,31 @@ impl Ctx<'_> {
 impl Scene {
     /// Loads a scene file.
     pub fn load(path: &Path) -> Result<Scene> {
+        Self::load_with_tf(path, |_| {})
+    }
+
+    /// `load` with the TF table adjusted first (see `parse_with_tf`).
+    pub fn load_with_tf(path: &Path, edit_tf: impl FnOnce(&mut TfSection)) -> Result<Scene> {
         // The error names the file and what is wrong with it.
         let text = crate::volume::read_text_bounded(path, 16 << 20)?;
-        Self::parse(
+        Self::parse_with_tf(
             &text,
             &path.display().to_string(),
             path.parent().unwrap_or(Path::new(".")),
+            edit_tf,
         )
+    }
+
+    /// A scene made from a volume file alone (`rtvg render VOLUME`): the
+    /// file with every other table at its default (the default TF, the
+    /// camera framing the active bricks). `edit_tf` adjusts the TF table.
+    pub fn for_volume(path: &Path, edit_tf: impl FnOnce(&mut TfSection)) -> Result<Scene> {
+        let abs = std::fs::canonicalize(path).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+        let text = format!(
+            "[volume]\nfile = {}\n",
+            toml::Value::String(abs.display().to_string())
+        );
+        Self::parse_with_tf(&text, &path.display().to_string(), Path::new("/"), edit_tf)
     }
 
     /// The built-in default scene.
@@ -278,10 +296,22 @@ impl Scene {
 
     /// Parses a scene from text; `name` labels errors, `dir` resolves paths.
     pub fn parse(text: &str, name: &str, dir: &Path) -> Result<Scene> {
-        let file: SceneFile = toml::from_str(text).map_err(|e| {
+        Self::parse_with_tf(text, name, dir, |_| {})
+    }
+
+    /// `parse` with the `[transfer_function]` table adjusted first (the
+    /// command line's `--tf`, `--window`, `--level`).
+    pub fn parse_with_tf(
+        text: &str,
+        name: &str,
+        dir: &Path,
+        edit_tf: impl FnOnce(&mut TfSection),
+    ) -> Result<Scene> {
+        let mut file: SceneFile = toml::from_str(text).map_err(|e| {
             // toml's message names the key, line and column.
             anyhow!("{name}: {}", e.to_string().trim_end())
         })?;
+        edit_tf(&mut file.transfer_function);
         let cx = Ctx { name, text };
         let resolve = |p: &str| -> Result<PathBuf> {
             let p = &expand_env(p).map_err(|e| anyhow!("{name}: {e}"))?;

@@ -257,6 +257,7 @@ impl Generated {
             analytic: Some(*self),
             cache: None,
             notes: Vec::new(),
+            path: None,
         })
     }
 }

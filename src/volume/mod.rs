@@ -383,6 +383,8 @@ pub struct Volume {
     /// What the reader assumed or ignored (no spacing in the file, unknown
     /// sidecar keys): the CLI prints each once as a note.
     pub notes: Vec<String>,
+    /// The file it was read from (`Volume::open`).
+    pub path: Option<std::path::PathBuf>,
 }
 
 /// The note for a file that gives no spacing.
@@ -422,6 +424,7 @@ impl Volume {
             analytic: None,
             cache: None,
             notes: Vec::new(),
+            path: None,
         })
     }
 
@@ -436,12 +439,14 @@ impl Volume {
             .and_then(|e| e.to_str())
             .unwrap_or("")
             .to_ascii_lowercase();
-        match ext.as_str() {
+        let mut v = match ext.as_str() {
             "rtvgb" => Volume::from_cache(path),
             "nrrd" | "nhdr" => nrrd::read(path),
             "mhd" | "mha" => mhd::read(path),
             _ => raw::read(path, raw),
-        }
+        }?;
+        v.path = Some(path.to_path_buf());
+        Ok(v)
     }
 
     pub fn dtype(&self) -> DType {
@@ -508,6 +513,7 @@ impl Volume {
             analytic: None,
             cache: Some(std::sync::Arc::new(c)),
             notes: Vec::new(),
+            path: None,
         })
     }
 
