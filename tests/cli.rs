@@ -767,3 +767,63 @@ fn render_a_volume_file_without_a_scene() {
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--level"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The automatic TF on every volume of the shared data (none of them was
+/// used to tune it beyond the rule in `scene::tf::auto`): `rtvg render
+/// VOLUME` with no scene shows something (2..98 % of the pixels differ
+/// from the background) and not a solid block (luminance spread over the
+/// covered pixels). Skipped loudly when the data is absent.
+#[test]
+fn auto_tf_shows_every_shared_volume() {
+    let dir = std::env::var_os("RTVG_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
+    let index = dir.join("index.json");
+    let Ok(text) = std::fs::read_to_string(&index) else {
+        assert!(
+            std::env::var_os("RTVG_REQUIRE_DATA").is_none(),
+            "{} is absent and RTVG_REQUIRE_DATA is set",
+            index.display()
+        );
+        let msg = format!("SKIPPED: auto_tf_shows_every_shared_volume: {} is absent", index.display());
+        eprintln!("{msg}");
+        if let Some(log) = std::env::var_os("RTVG_SKIP_LOG") {
+            use std::io::Write;
+            if let Ok(mut f) = std::fs::OpenOptions::new().append(true).create(true).open(log) {
+                let _ = writeln!(f, "{msg}");
+            }
+        }
+        return;
+    };
+    let entries: Vec<serde_json::Value> = serde_json::from_str(&text).unwrap();
+    let mut report = Vec::new();
+    for e in &entries {
+        let name = e["name"].as_str().unwrap();
+        let vol = dir.join(format!("{name}.nrrd"));
+        let png = tmp(&format!("auto-{name}.png"));
+        let o = rtvg()
+            .args(["render", "--size", "64x64", "-o"])
+            .arg(&png)
+            .arg(&vol)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{name}: {err}");
+        let note = err.lines().find(|l| l.contains("automatic TF")).unwrap_or("(no note)").to_string();
+        let img = image::open(&png).unwrap().to_rgba8();
+        let lum: Vec<f64> = img
+            .pixels()
+            .map(|p| (0.2126 * p[0] as f64 + 0.7152 * p[1] as f64 + 0.0722 * p[2] as f64) / 255.0)
+            .collect();
+        let covered: Vec<f64> = lum.iter().cloned().filter(|&l| l > 10.0 / 255.0).collect();
+        let coverage = covered.len() as f64 / lum.len() as f64;
+        let mean = covered.iter().sum::<f64>() / covered.len().max(1) as f64;
+        let spread = (covered.iter().map(|l| (l - mean).powi(2)).sum::<f64>() / covered.len().max(1) as f64).sqrt();
+        report.push(format!("{name}: coverage {:.1}%, luminance spread {spread:.3}; {note}", 100.0 * coverage));
+        assert!(
+            (0.02..=0.98).contains(&coverage) && spread > 0.02,
+            "{name}: coverage {coverage:.3}, spread {spread:.3} ({note})"
+        );
+    }
+    eprintln!("{}", report.join("\n"));
+}

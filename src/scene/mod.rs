@@ -324,7 +324,10 @@ impl Scene {
         };
 
         let (mut volume, value_map) = volume::build(&file.volume, &cx, &resolve)?;
-        let tf = tf::build(&file.transfer_function, &cx, &resolve, &volume, value_map)?;
+        let (tf, auto_note) = tf::build(&file.transfer_function, &cx, &resolve, &volume, value_map)?;
+        if let Some(n) = auto_note {
+            volume.notes.push(format!("{name}: {n}"));
+        }
         if let Some(n) = tf::hounsfield_note(&file.transfer_function, &cx, &volume, value_map) {
             volume.notes.push(n);
         }

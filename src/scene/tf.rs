@@ -57,13 +57,119 @@ pub(crate) fn hounsfield_note(
     ))
 }
 
+/// The automatic TF (`preset = "auto"`, the default without a TF), as
+/// normalized control points and the (window, level) that places them, plus
+/// a sentence saying what it chose. From a 1024-bin histogram of the data:
+/// the background is the most common value if it holds more than 20 % of
+/// the voxels (air in CT, empty space in simulations); the rest of the
+/// voxels, on the far side of it, set the window from their 2nd to their
+/// 99.5th percentile; over it opacity ramps from 0 to 0.7 and colour from
+/// a dark red-brown through beige to white, so the densest structures are
+/// the brightest and most opaque (a background on the high side flips the
+/// ramp). Volumes without stored voxels or a range fall back to the
+/// grayscale preset.
+pub(crate) fn auto(
+    volume: &Volume,
+    value_map: ValueMap,
+    phys_range: (f64, f64),
+) -> Option<(Vec<ControlPoint>, f64, f64, String)> {
+    const BINS: usize = 1024;
+    let (lo, hi) = volume.range;
+    if !(hi > lo) {
+        return None;
+    }
+    let h = volume.histogram(BINS).ok()?;
+    let n: u64 = h.iter().sum();
+    if n == 0 {
+        return None;
+    }
+    // Data value at the centre and edges of stored bin i (slope may be < 0).
+    let w = (hi - lo) / BINS as f64;
+    let data = |x: f64| value_map.slope * x + value_map.intercept;
+    let (peak, &pc) = h.iter().enumerate().max_by_key(|(_, &c)| c)?;
+    let background = pc as f64 > 0.2 * n as f64;
+    // Foreground bins: beyond the background peak (two bins of margin) on
+    // the side holding more of the range, or every bin.
+    let high_side = peak < BINS / 2;
+    let fg: Vec<usize> = if background {
+        if high_side {
+            (peak + 3..BINS).collect()
+        } else {
+            (0..peak.saturating_sub(2)).collect()
+        }
+    } else {
+        (0..BINS).collect()
+    };
+    let total: u64 = fg.iter().map(|&i| h[i]).sum();
+    let (mut a, mut b) = (phys_range.0, phys_range.1);
+    if total > 0 {
+        // Percentiles in stored order.
+        let pick = |q: f64| -> f64 {
+            let target = q * total as f64;
+            let mut acc = 0f64;
+            for &i in &fg {
+                acc += h[i] as f64;
+                if acc >= target {
+                    return lo + w * (i as f64 + 0.5);
+                }
+            }
+            lo + w * (*fg.last().unwrap() as f64 + 0.5)
+        };
+        let (s0, s1) = (pick(0.02), pick(0.995));
+        let (d0, d1) = (data(s0), data(s1));
+        a = d0.min(d1);
+        b = d0.max(d1);
+    }
+    // At least 1e-3 of the range wide (a narrow foreground stays visible).
+    let min_w = 1e-3 * (phys_range.1 - phys_range.0);
+    if b - a < min_w {
+        let c = 0.5 * (a + b);
+        a = c - 0.5 * min_w;
+        b = c + 0.5 * min_w;
+    }
+    // Opacity rises away from the background (toward denser material when
+    // the background is low in data units, as air in CT).
+    let rising = !background || 0.5 * (a + b) >= data(lo + w * (peak as f64 + 0.5));
+    let ramp: [(f64, [f64; 3], f64); 4] = [
+        (0.0, [0.30, 0.10, 0.05], 0.0),
+        (0.15, [0.55, 0.25, 0.15], 0.05),
+        (0.6, [0.90, 0.75, 0.55], 0.35),
+        (1.0, [1.0, 1.0, 1.0], 0.7),
+    ];
+    let pts: Vec<ControlPoint> = ramp
+        .iter()
+        .map(|&(x, c, o)| ControlPoint {
+            value: if rising { x } else { 1.0 - x },
+            color: c,
+            opacity: o,
+        })
+        .collect();
+    let what = if background {
+        format!(
+            "background peak at {:.6} ({:.1}% of the voxels)",
+            data(lo + w * (peak as f64 + 0.5)),
+            100.0 * pc as f64 / n as f64
+        )
+    } else {
+        "no background peak".to_string()
+    };
+    Some((
+        pts,
+        b - a,
+        0.5 * (a + b),
+        format!(
+            "automatic TF: {what}; opacity 0 -> 0.7 over {a:.6} .. {b:.6} (2nd-99.5th percentiles of the other voxels); set [transfer_function] or --tf to choose another"
+        ),
+    ))
+}
+
 pub(crate) fn build(
     t: &TfSection,
     cx: &Ctx,
     resolve: &dyn Fn(&str) -> Result<PathBuf>,
     volume: &Volume,
     value_map: ValueMap,
-) -> Result<TransferFunction> {
+) -> Result<(TransferFunction, Option<String>)> {
     let name = cx.name;
     let phys_range = {
         let a = value_map.slope * volume.range.0 + value_map.intercept;
@@ -87,13 +193,27 @@ pub(crate) fn build(
             "`window` and `level` go together"
         )),
     };
+    let auto_wanted = t.preset.as_deref() == Some("auto") || count == 0;
+    if auto_wanted {
+        let (pts, w0, l0, what) = match auto(volume, value_map, phys_range) {
+            Some((p, w, l, what)) => (p, w, l, Some(what)),
+            None => {
+                let (p, w, l) = TransferFunction::preset("grayscale", phys_range).unwrap();
+                (p, w, l, None)
+            }
+        };
+        let (w, l) = wl.unwrap_or((w0, l0));
+        let tf = TransferFunction::windowed(&pts, w, l)
+            .map_err(|e| cx.err("transfer_function", "preset", e))?;
+        return Ok((tf, what));
+    }
     let tf = if let Some(p) = &t.preset {
         let (pts, w0, l0) = TransferFunction::preset(p, phys_range).ok_or_else(|| {
             cx.err(
                 "transfer_function",
                 "preset",
                 format!(
-                    "unknown preset '{p}' (known: {})",
+                    "unknown preset '{p}' (known: auto, {})",
                     crate::tf::PRESETS.join(", ")
                 ),
             )
@@ -151,5 +271,5 @@ pub(crate) fn build(
         TransferFunction::windowed(&pts, w, l).map_err(|e| anyhow!("{name}: {e}"))?
     };
 
-    Ok(tf)
+    Ok((tf, None))
 }
