@@ -9,6 +9,22 @@ fn rtvg() -> Command {
     c
 }
 
+/// A generated torus written to `path` as gzip NRRD (returned too).
+fn torus_nrrd(path: &std::path::Path, dims: [usize; 3], spacing: [f64; 3]) -> rtvg::volume::Volume {
+    let v = rtvg::volume::Generated {
+        kind: rtvg::volume::GeneratedKind::Torus {
+            major: 0.5,
+            minor: 0.2,
+        },
+        dims,
+        spacing,
+    }
+    .build()
+    .unwrap();
+    v.write_nrrd(path, true).unwrap();
+    v
+}
+
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("rtvg-cli-{}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
@@ -125,17 +141,7 @@ fn scene_typo_and_bad_values_name_key_and_line() {
 #[test]
 fn info_and_devices() {
     let p = tmp("info.nrrd");
-    let v = rtvg::volume::Generated {
-        kind: rtvg::volume::GeneratedKind::Torus {
-            major: 0.5,
-            minor: 0.2,
-        },
-        dims: [12, 10, 8],
-        spacing: [1.0, 1.0, 2.0],
-    }
-    .build()
-    .unwrap();
-    v.write_nrrd(&p, true).unwrap();
+    torus_nrrd(&p, [12, 10, 8], [1.0, 1.0, 2.0]);
     let o = rtvg().arg("info").arg(&p).output().unwrap();
     let s = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -715,18 +721,7 @@ fn render_a_volume_file_without_a_scene() {
     let dir = std::env::temp_dir().join(format!("rtvg-bare-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let vol = dir.join("torus.nrrd");
-    rtvg::volume::Generated {
-        kind: rtvg::volume::GeneratedKind::Torus {
-            major: 0.5,
-            minor: 0.2,
-        },
-        dims: [24, 24, 24],
-        spacing: [1.0, 1.0, 1.5],
-    }
-    .build()
-    .unwrap()
-    .write_nrrd(&vol, true)
-    .unwrap();
+    torus_nrrd(&vol, [24, 24, 24], [1.0, 1.0, 1.5]);
     let png = dir.join("bare.png");
     let o = rtvg()
         .args(["render", "--size", "32x32", "-o"])
