@@ -699,6 +699,27 @@ fn info_percentiles_peak_and_closed_pipes() {
         .filter(|l| l.starts_with("    ") && l.contains(" .. "))
         .count();
     assert_eq!(bins, 32, "{out}");
+    // --plot: a PNG histogram, with a scene's TF opacity over it.
+    let png = tmp("info-hist.png");
+    let o = rtvg().arg("info").arg(&p).arg("--plot").arg(&png).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let a = image::open(&png).unwrap().to_rgb8();
+    assert_eq!(a.dimensions(), (900, 340));
+    let scene = tmp("info-hist.toml");
+    std::fs::write(
+        &scene,
+        format!(
+            "[volume]\nfile = {:?}\n[transfer_function]\npoints = [[0, 0, 0, 0, 0], [200, 1, 1, 1, 1]]\n",
+            p.display().to_string()
+        ),
+    )
+    .unwrap();
+    let png2 = tmp("info-hist-tf.png");
+    let o = rtvg().arg("info").arg(&scene).arg("--plot").arg(&png2).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The TF curve adds pixels in its own colour (the second series').
+    let count = |img: &image::RgbImage| img.pixels().filter(|q| q.0 == [70, 160, 230]).count();
+    assert!(count(&image::open(&png2).unwrap().to_rgb8()) > count(&a) + 100);
     // A closed pipe: no panic message.
     let mut child = rtvg()
         .arg("info")

@@ -15,6 +15,53 @@ pub struct InfoArgs {
     /// Spacing X,Y,Z of a headerless raw file.
     #[arg(long, value_delimiter = ',')]
     pub spacing: Option<Vec<f64>>,
+    /// Draw the histogram (log counts over data values, 256 bins) to this
+    /// PNG; given a scene instead of a volume, its TF's opacity is drawn
+    /// over it.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+}
+
+/// The histogram as a PNG: log10(1 + count) over 256 bins of data values,
+/// and a scene's TF opacity (scaled to the plot's height) over it.
+fn plot_histogram(
+    v: &Volume,
+    tf: Option<&(rtvg::tf::TransferFunction, rtvg::model::ValueMap)>,
+    path: &Path,
+) -> Result<()> {
+    use rtvg::residency::plot::{plot_png, Panel};
+    const BINS: usize = 256;
+    let h = v.histogram(BINS)?;
+    let (lo, hi) = v.range;
+    let vm = tf.map_or(rtvg::model::ValueMap::default(), |t| t.1);
+    let data = |s: f64| vm.slope * s + vm.intercept;
+    let w = (hi - lo) / BINS as f64;
+    let logs: Vec<f64> = h.iter().map(|&c| (1.0 + c as f64).log10()).collect();
+    let top = logs.iter().cloned().fold(0.0, f64::max).max(1.0);
+    let mut series = vec![("LOG10 COUNT", logs)];
+    if let Some((t, _)) = tf {
+        let op: Vec<f64> = (0..BINS)
+            .map(|i| t.eval(data(lo + w * (i as f64 + 0.5))).1 * top)
+            .collect();
+        series.push(("TF OPACITY", op));
+    }
+    let title = format!("HISTOGRAM OF {}", v.name.to_uppercase());
+    plot_png(
+        path,
+        &title,
+        &[Panel {
+            title: if tf.is_some() {
+                "LOG10 VOXEL COUNT PER BIN. TF OPACITY: 1 AT THE TOP COUNT"
+            } else {
+                "LOG10 VOXEL COUNT PER BIN"
+            },
+            series,
+            x: Some(("VALUE", data(lo + 0.5 * w), data(hi - 0.5 * w))),
+        }],
+    )
+    .with_context(|| format!("{}: cannot write the plot", path.display()))?;
+    println!("wrote {}", path.display());
+    Ok(())
 }
 
 /// A value with the digits it needs (integers as integers).
@@ -34,7 +81,12 @@ pub fn run(args: InfoArgs) -> Result<()> {
         dims,
         dtype,
         spacing,
+        plot,
     } = args;
+    if let Some(p) = &plot {
+        rtvg::output::check_image_path(p)?;
+        rtvg::output::check_output(p, &[volume.as_path()])?;
+    }
     let raw = match (dims, dtype) {
         (Some(d), Some(t)) => {
             if d.len() != 3 {
@@ -58,7 +110,13 @@ pub fn run(args: InfoArgs) -> Result<()> {
         _ => bail!("--dims and --dtype go together"),
     };
     let pb = spinner(&format!("reading {}", volume.display()));
-    let v = Volume::open(&volume, raw.as_ref())?;
+    // A scene: its volume (as the scene reads it) and its TF for the plot.
+    let (v, tf) = if is_scene_file(&volume) {
+        let s = Scene::load(&volume)?;
+        (s.volume, Some((s.tf, s.value_map)))
+    } else {
+        (Volume::open(&volume, raw.as_ref())?, None)
+    };
     pb.finish_and_clear();
     for n in &v.notes {
         eprintln!("rtvg: note: {n}");
@@ -157,6 +215,9 @@ pub fn run(args: InfoArgs) -> Result<()> {
             100.0 * *c as f64 / n,
             "#".repeat(len)
         );
+    }
+    if let Some(p) = &plot {
+        plot_histogram(&v, tf.as_ref(), p)?;
     }
     Ok(())
 }

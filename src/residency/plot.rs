@@ -93,6 +93,9 @@ fn line(img: &mut RgbImage, x0: i32, y0: i32, x1: i32, y1: i32, c: Rgb<u8>) {
 pub struct Panel<'a> {
     pub title: &'a str,
     pub series: Vec<(&'a str, Vec<f64>)>,
+    /// The x axis: its label and the values at the first and last sample
+    /// (`None`: sample indices labelled "frame").
+    pub x: Option<(&'a str, f64, f64)>,
 }
 
 const COLORS: [[u8; 3]; 8] = [
@@ -139,12 +142,25 @@ pub fn plot_png(path: &std::path::Path, title: &str, panels: &[Panel]) -> image:
             text(&mut img, 4, y - 5, &label, 2, axis);
         }
         for t in 0..=4 {
-            let f = (n - 1) * t / 4;
             let x = x0 + (x1 - x0) * t as i32 / 4;
             line(&mut img, x, y1, x, y1 + 4, axis);
-            text(&mut img, x - 4, y1 + 8, &f.to_string(), 2, axis);
+            let label = match p.x {
+                None => ((n - 1) * t / 4).to_string(),
+                Some((_, a, b)) => {
+                    let v = a + (b - a) * t as f64 / 4.0;
+                    if v == v.round() && v.abs() < 1e6 {
+                        format!("{v:.0}")
+                    } else if v.abs() >= 1e4 || (v != 0.0 && v.abs() < 1e-2) {
+                        format!("{v:.2e}").to_uppercase()
+                    } else {
+                        format!("{v:.2}")
+                    }
+                }
+            };
+            text(&mut img, x - 4, y1 + 8, &label, 2, axis);
         }
-        text(&mut img, x1 - 40, y1 + 22, "FRAME", 2, axis);
+        let xl = p.x.map_or("FRAME", |x| x.0);
+        text(&mut img, x1 - 6 * xl.len() as i32, y1 + 22, xl, 2, axis);
         for (si, (name, vals)) in p.series.iter().enumerate() {
             let c = Rgb(COLORS[si % COLORS.len()]);
             let px = |i: usize| x0 + ((x1 - x0) as f64 * i as f64 / (n - 1) as f64) as i32;

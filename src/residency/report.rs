@@ -188,10 +188,12 @@ impl MemReport {
                 Panel {
                     title: "OCCUPIED SLOTS BY LEVEL",
                     series: occ,
+                    x: None,
                 },
                 Panel {
                     title: "UPLOADED MIB AND EVICTED BRICKS PER FRAME",
                     series: uploads,
+                    x: None,
                 },
             ],
         )
