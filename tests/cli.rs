@@ -843,3 +843,19 @@ fn auto_tf_shows_every_shared_volume() {
     }
     eprintln!("{}", report.join("\n"));
 }
+
+/// Long work reports progress: with stderr not a terminal (as here), plain
+/// lines at every tenth instead of a bar (`reference`; `convert`, `bench`,
+/// `mem --path` and out-of-core convergence use the same `Bar`).
+#[test]
+fn progress_is_plain_lines_off_a_terminal() {
+    let o = rtvg()
+        .args(["reference", "--size", "20x20", "--ref-step", "0.5", "-o"])
+        .arg(tmp("progress.png"))
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{e}");
+    assert!(e.contains("CPU reference rows: 50%") && e.contains("CPU reference rows: 100% (20/20)"), "{e}");
+    assert_eq!(e.matches("CPU reference rows: 100%").count(), 1, "{e}");
+}

@@ -104,35 +104,24 @@ pub fn run(gpu_args: &GpuArgs, args: BenchArgs) -> Result<()> {
     };
     let gpu = gpu_from(&gpu_args)?;
     struct Bars {
-        reference: ProgressBar,
-        configs: ProgressBar,
+        reference: Bar,
+        configs: Bar,
     }
     impl benchmarks::Progress for Bars {
         fn reference_rows(&self, done: u32, total: u32) {
-            self.reference.set_length(total as u64);
-            self.reference.set_position(done as u64);
+            self.reference.set(done as u64, total as u64);
         }
-        fn config(&self, done: usize, total: usize, label: &str) {
-            self.reference.finish_and_clear();
-            self.configs.set_length(total as u64);
-            self.configs.set_position(done as u64);
-            if !label.is_empty() {
-                self.configs.set_message(label.to_string());
-            }
+        fn config(&self, done: usize, total: usize, _label: &str) {
+            self.reference.finish();
+            self.configs.set(done as u64, total as u64);
         }
     }
-    let style =
-        ProgressStyle::with_template("{msg:24} [{bar:30}] {pos}/{len} ({elapsed})").unwrap();
     let bars = Bars {
-        reference: ProgressBar::new(1)
-            .with_style(style.clone())
-            .with_message("CPU reference rows"),
-        configs: ProgressBar::new(1)
-            .with_style(style)
-            .with_message("configurations"),
+        reference: Bar::new("CPU reference rows", 1),
+        configs: Bar::new("configurations", 1),
     };
     let report = benchmarks::run(&gpu, &scene, &opts, &bars)?;
-    bars.configs.finish_and_clear();
+    bars.configs.finish();
     print!("{}", report.table());
     if let Some(p) = csv {
         let text = report.csv();

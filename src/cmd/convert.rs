@@ -27,12 +27,7 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         if !(4..=256).contains(&brick_size) || !brick_size.is_power_of_two() {
             bail!("--brick-size {brick_size} must be a power of two in 4..=256");
         }
-        let bar = ProgressBar::new(1).with_style(
-            ProgressStyle::with_template(
-                "bricking slices [{bar:30}] {pos}/{len} ({elapsed}, eta {eta})",
-            )
-            .unwrap(),
-        );
+        let bar = Bar::new("bricking slices", 1);
         let t0 = Instant::now();
         let h = rtvg::output::write_atomic(&output, |tmp| {
             Ok(rtvg::volume::cache::convert(
@@ -41,12 +36,11 @@ pub fn run(args: ConvertArgs) -> Result<()> {
                 None,
                 brick_size,
                 &|d, n| {
-                    bar.set_length(n as u64);
-                    bar.set_position(d as u64);
+                    bar.set(d as u64, n as u64);
                 },
             )?)
         })?;
-        bar.finish_and_clear();
+        bar.finish();
         let size = std::fs::metadata(&output).map(|m| m.len()).unwrap_or(0);
         println!(
             "wrote {} ({:?} {}, {} levels, bricks of {}^3, {:.1} MiB) in {:.1} s",

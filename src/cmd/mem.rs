@@ -44,10 +44,7 @@ pub fn run(gpu_args: &GpuArgs, args: MemArgs) -> Result<()> {
         pb.finish_and_clear();
         let mut rep = r.mem_report();
         if path > 0 {
-            let bar = ProgressBar::new(path as u64).with_style(
-                ProgressStyle::with_template("camera path [{bar:30}] {pos}/{len} ({elapsed})")
-                    .unwrap(),
-            );
+            let bar = Bar::new("camera path", path as u64);
             for i in 0..path {
                 let az = 360.0 * i as f64 / path as f64;
                 let cam = scene.orbited(az);
@@ -62,9 +59,9 @@ pub fn run(gpu_args: &GpuArgs, args: MemArgs) -> Result<()> {
                     (r.residency.evictions() - ev) as usize,
                     out.frame_ms,
                 ));
-                bar.inc(1);
+                bar.inc();
             }
-            bar.finish_and_clear();
+            bar.finish();
             let up: Vec<u64> = rep.path.iter().map(|f| f.uploaded_bytes).collect();
             println!(
                     "camera path of {path} frames: uploads {:.2} MiB total, max {:.2} MiB in one frame, {} evictions",

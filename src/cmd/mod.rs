@@ -176,6 +176,59 @@ pub fn parse_blend(s: &str) -> std::result::Result<BlendMode, String> {
     }
 }
 
+/// Progress of long work: a bar on a terminal; plain lines on stderr at
+/// every tenth otherwise (logs, CI, pipes), so the work is never silent.
+pub struct Bar {
+    bar: ProgressBar,
+    plain: bool,
+    label: String,
+    tenth: std::sync::atomic::AtomicI64,
+}
+
+impl Bar {
+    pub fn new(label: &str, len: u64) -> Bar {
+        use std::io::IsTerminal;
+        let plain = !std::io::stderr().is_terminal();
+        let bar = if plain {
+            ProgressBar::hidden()
+        } else {
+            ProgressBar::new(len).with_style(
+                ProgressStyle::with_template("{msg:28} [{bar:30}] {pos}/{len} ({elapsed}, eta {eta})")
+                    .unwrap(),
+            )
+        };
+        bar.set_message(label.to_string());
+        bar.set_length(len);
+        Bar {
+            bar,
+            plain,
+            label: label.to_string(),
+            tenth: std::sync::atomic::AtomicI64::new(-1),
+        }
+    }
+
+    /// Position `pos` of `len`.
+    pub fn set(&self, pos: u64, len: u64) {
+        self.bar.set_length(len);
+        self.bar.set_position(pos);
+        if self.plain && len > 0 {
+            let t = (10 * pos.min(len) / len) as i64;
+            if t > self.tenth.fetch_max(t, std::sync::atomic::Ordering::Relaxed) {
+                eprintln!("{}: {}% ({pos}/{len})", self.label, 10 * t);
+            }
+        }
+    }
+
+    pub fn inc(&self) {
+        let len = self.bar.length().unwrap_or(0);
+        self.set(self.bar.position() + 1, len);
+    }
+
+    pub fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
+}
+
 pub fn spinner(msg: &str) -> ProgressBar {
     let pb = ProgressBar::new_spinner();
     pb.set_style(ProgressStyle::with_template("{spinner} {msg} ({elapsed})").unwrap());

@@ -43,12 +43,8 @@ pub fn run(args: ReferenceArgs) -> Result<()> {
         field,
         ..Default::default()
     };
-    let pb = ProgressBar::new(scene.settings.height as u64).with_style(
-        ProgressStyle::with_template(
-            "CPU reference rows [{bar:30}] {pos}/{len} ({elapsed}, eta {eta})",
-        )
-        .unwrap(),
-    );
+    let rows = scene.settings.height as u64;
+    let pb = Bar::new("CPU reference rows", rows);
     let t0 = Instant::now();
     let img = rtvg::reference::render(
         &scene.volume,
@@ -59,10 +55,10 @@ pub fn run(args: ReferenceArgs) -> Result<()> {
         &scene.settings,
         scene.geometry.as_deref(),
         &opts,
-        &|n| pb.set_position(n as u64),
+        &|n| pb.set(n as u64, rows),
     )
     .map_err(anyhow::Error::msg)?;
-    pb.finish_and_clear();
+    pb.finish();
     let s = &scene.settings;
     let hdr: Vec<[f32; 4]> = img
         .pixels

@@ -70,9 +70,14 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
             frames += 1;
             r.render(&frame)?
         };
-        while !converged(&second) && frames < 64 {
-            second = r.render(&frame)?;
-            frames += 1;
+        if !converged(&second) {
+            let bar = Bar::new("out of core: converging (frames)", 64);
+            while !converged(&second) && frames < 64 {
+                second = r.render(&frame)?;
+                frames += 1;
+                bar.set(frames as u64, 64);
+            }
+            bar.finish();
         }
         if let Some(fb) = second.feedback {
             if fb.converged() {
