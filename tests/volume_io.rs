@@ -487,3 +487,88 @@ fn default_camera_frames_the_active_bricks() {
     assert_eq!(s.camera.target, glam::DVec3::ZERO);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Writes a NIfTI-1 single file: dims, datatype code, pixdim, rescale,
+/// optional sform rows, the voxels as little- or big-endian bytes.
+fn write_nifti(path: &Path, dims: [i16; 3], datatype: i16, pixdim: [f32; 3], scl: (f32, f32), sform: Option<[[f32; 4]; 3]>, voxels: &[u8], big: bool) {
+    let mut h = vec![0u8; 352];
+    let put_i32 = |h: &mut Vec<u8>, o: usize, v: i32| h[o..o + 4].copy_from_slice(&if big { v.to_be_bytes() } else { v.to_le_bytes() });
+    let put_i16 = |h: &mut Vec<u8>, o: usize, v: i16| h[o..o + 2].copy_from_slice(&if big { v.to_be_bytes() } else { v.to_le_bytes() });
+    let put_f32 = |h: &mut Vec<u8>, o: usize, v: f32| h[o..o + 4].copy_from_slice(&if big { v.to_be_bytes() } else { v.to_le_bytes() });
+    put_i32(&mut h, 0, 348);
+    put_i16(&mut h, 40, 3);
+    for (k, d) in dims.iter().enumerate() {
+        put_i16(&mut h, 42 + 2 * k, *d);
+    }
+    for k in 3..7 {
+        put_i16(&mut h, 42 + 2 * k, 1);
+    }
+    put_i16(&mut h, 70, datatype);
+    put_f32(&mut h, 76, 1.0);
+    for (k, p) in pixdim.iter().enumerate() {
+        put_f32(&mut h, 80 + 4 * k, *p);
+    }
+    put_f32(&mut h, 108, 352.0);
+    put_f32(&mut h, 112, scl.0);
+    put_f32(&mut h, 116, scl.1);
+    if let Some(rows) = sform {
+        put_i16(&mut h, 254, 1);
+        for (r, row) in rows.iter().enumerate() {
+            for (c, v) in row.iter().enumerate() {
+                put_f32(&mut h, 280 + 16 * r + 4 * c, *v);
+            }
+        }
+    }
+    h[344..348].copy_from_slice(b"n+1\0");
+    h.extend_from_slice(voxels);
+    if path.to_string_lossy().ends_with(".gz") {
+        let mut e = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+        e.write_all(&h).unwrap();
+        std::fs::write(path, e.finish().unwrap()).unwrap();
+    } else {
+        std::fs::write(path, h).unwrap();
+    }
+}
+
+/// NIfTI-1 (`.nii`, `.nii.gz`, either byte order): dims, spacing from
+/// pixdim, voxels, and scl_slope/scl_inter as the scene's default value
+/// map (CT in HU: a ct preset then needs no intercept); an sform that flips
+/// an axis is a note (not applied); bad files are errors naming the file.
+#[test]
+fn nifti_reads_with_rescale_and_orientation_note() {
+    let vals: Vec<i16> = (0..24).map(|i| i * 100).collect();
+    for (name, big) in [("ct.nii", false), ("ct_be.nii", true), ("ct.nii.gz", false)] {
+        let p = tmp(name);
+        let bytes: Vec<u8> = vals.iter().flat_map(|v| if big { v.to_be_bytes() } else { v.to_le_bytes() }).collect();
+        let flip = [[-0.7, 0.0, 0.0, 0.0], [0.0, 0.7, 0.0, 0.0], [0.0, 0.0, 2.5, 0.0]];
+        write_nifti(&p, [4, 3, 2], 4, [0.7, 0.7, 2.5], (1.0, -1024.0), Some(flip), &bytes, big);
+        let v = Volume::open(&p, None).unwrap();
+        assert_eq!(v.dims, [4, 3, 2]);
+        assert_eq!(v.spacing, [0.7f32 as f64, 0.7f32 as f64, 2.5]);
+        assert_eq!(v.value_map, Some((1.0, -1024.0)));
+        assert_eq!(v.range, (0.0, 2300.0));
+        assert!(v.notes.iter().any(|n| n.contains("sform")), "{name}: {:?}", v.notes);
+        assert_eq!(v.voxel(3, 2, 1), 2300.0);
+    }
+    // The rescale becomes the scene's value map: a CT preset sees HU.
+    let dir = tmp("").parent().unwrap().to_path_buf();
+    let text = format!("[volume]\nfile = {:?}\n[transfer_function]\npreset = \"ct-bone\"\n", tmp("ct.nii").display().to_string());
+    let s = rtvg::scene::Scene::parse(&text, "nii.toml", &dir).unwrap();
+    assert_eq!((s.value_map.slope, s.value_map.intercept), (1.0, -1024.0));
+    assert!(!s.volume.notes.iter().any(|n| n.contains("Hounsfield")), "{:?}", s.volume.notes);
+    // Errors: a bad magic, NIfTI-2, an unsupported datatype, truncation.
+    let bad = tmp("bad.nii");
+    let mut b = vec![0u8; 400];
+    b[0..4].copy_from_slice(&348i32.to_le_bytes());
+    std::fs::write(&bad, &b).unwrap();
+    assert!(err_of(&bad).contains("magic"), "{}", err_of(&bad));
+    b[0..4].copy_from_slice(&540i32.to_le_bytes());
+    std::fs::write(&bad, &b).unwrap();
+    assert!(err_of(&bad).contains("NIfTI-2"), "{}", err_of(&bad));
+    write_nifti(&bad, [2, 2, 2], 64, [1.0; 3], (0.0, 0.0), None, &[0; 64], false);
+    assert!(err_of(&bad).contains("datatype 64"), "{}", err_of(&bad));
+    write_nifti(&bad, [2, 2, 2], 2, [1.0; 3], (0.0, 0.0), None, &[0; 5], false);
+    assert!(err_of(&bad).contains("truncated"), "{}", err_of(&bad));
+    std::fs::write(&bad, b"tiny").unwrap();
+    assert!(err_of(&bad).contains("NIfTI"), "{}", err_of(&bad));
+}

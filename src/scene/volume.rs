@@ -129,9 +129,11 @@ pub(crate) fn build(
     if volume.name.is_empty() {
         volume.name = name.to_string();
     }
+    // The scene's slope/intercept, else the file's own rescale (NIfTI).
+    let (fs, fi) = volume.value_map.unwrap_or((1.0, 0.0));
     let value_map = ValueMap {
-        slope: v.slope.unwrap_or(1.0),
-        intercept: v.intercept.unwrap_or(0.0),
+        slope: v.slope.unwrap_or(fs),
+        intercept: v.intercept.unwrap_or(fi),
     };
     if !(value_map.slope.is_finite() && value_map.slope != 0.0) {
         bail!(cx.err("volume", "slope", "must be finite and non-zero"));

@@ -258,6 +258,7 @@ impl Generated {
             cache: None,
             notes: Vec::new(),
             path: None,
+            value_map: None,
         })
     }
 }

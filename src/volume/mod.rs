@@ -11,6 +11,7 @@ pub mod brick;
 pub mod cache;
 pub mod generate;
 mod mhd;
+mod nifti;
 mod nrrd;
 mod raw;
 
@@ -385,6 +386,9 @@ pub struct Volume {
     pub notes: Vec<String>,
     /// The file it was read from (`Volume::open`).
     pub path: Option<std::path::PathBuf>,
+    /// The file's own rescale (slope, intercept) to data units (NIfTI
+    /// `scl_slope`/`scl_inter`): the scene's default value map.
+    pub value_map: Option<(f64, f64)>,
 }
 
 /// The note for a file that gives no spacing.
@@ -425,6 +429,7 @@ impl Volume {
             cache: None,
             notes: Vec::new(),
             path: None,
+            value_map: None,
         })
     }
 
@@ -439,7 +444,10 @@ impl Volume {
             .and_then(|e| e.to_str())
             .unwrap_or("")
             .to_ascii_lowercase();
+        let lower = path.to_string_lossy().to_ascii_lowercase();
+        let nii = lower.ends_with(".nii") || lower.ends_with(".nii.gz");
         let mut v = match ext.as_str() {
+            _ if nii => nifti::read(path),
             "rtvgb" => Volume::from_cache(path),
             "nrrd" | "nhdr" => nrrd::read(path),
             "mhd" | "mha" => mhd::read(path),
@@ -514,6 +522,7 @@ impl Volume {
             cache: Some(std::sync::Arc::new(c)),
             notes: Vec::new(),
             path: None,
+            value_map: None,
         })
     }
 
