@@ -45,6 +45,7 @@ fn limit_memory() {
 pub const TARGETS: &[(&str, fn(&[u8]))] = &[
     ("nrrd", nrrd),
     ("mhd", mhd),
+    ("nifti", nifti),
     ("raw_sidecar", raw_sidecar),
     ("brick_cache", brick_cache),
     ("scene", scene),
@@ -64,6 +65,13 @@ pub fn nrrd(data: &[u8]) {
 pub fn mhd(data: &[u8]) {
     limit_memory();
     with_file("fuzz.mha", data, |p| {
+        let _ = crate::volume::Volume::open(p, None);
+    });
+}
+
+pub fn nifti(data: &[u8]) {
+    limit_memory();
+    with_file("fuzz.nii", data, |p| {
         let _ = crate::volume::Volume::open(p, None);
     });
 }
