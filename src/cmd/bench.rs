@@ -5,6 +5,7 @@ use super::*;
 
 #[derive(Args)]
 pub struct BenchArgs {
+    /// A scene file (.toml) or a volume file alone (default: the built-in scene).
     pub scene: Option<PathBuf>,
     /// Step sizes in voxels, comma-separated.
     #[arg(long, value_delimiter = ',', default_value = "0.25,0.5,1,2")]

@@ -5,6 +5,7 @@ use super::*;
 
 #[derive(Args)]
 pub struct BenchStorageArgs {
+    /// A scene file (.toml) or a volume file alone (default: the built-in scene).
     pub scene: Option<PathBuf>,
     /// Timed runs of each variant (alternating).
     #[arg(long, default_value_t = 5)]

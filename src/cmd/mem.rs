@@ -5,6 +5,7 @@ use super::*;
 
 #[derive(Args)]
 pub struct MemArgs {
+    /// A scene file (.toml) or a volume file alone (default: the built-in scene).
     pub scene: Option<PathBuf>,
     /// Write the report as JSON here.
     #[arg(long)]

@@ -5,6 +5,7 @@ use super::*;
 
 #[derive(Args)]
 pub struct ReferenceArgs {
+    /// A scene file (.toml) or a volume file alone (default: the built-in scene).
     pub scene: Option<PathBuf>,
     #[arg(short, long, default_value = "rtvg-reference.png")]
     pub output: PathBuf,

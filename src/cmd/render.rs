@@ -5,7 +5,7 @@ use super::*;
 
 #[derive(Args)]
 pub struct RenderArgs {
-    /// Scene TOML; omitted: the built-in default scene.
+    /// A scene file (.toml) or a volume file alone (default: the built-in scene).
     pub scene: Option<PathBuf>,
     /// Output image (.png 8-bit sRGB, .exr linear float).
     #[arg(short, long, default_value = "rtvg.png")]

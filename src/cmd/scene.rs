@@ -13,6 +13,7 @@ use serde_json::json;
 
 #[derive(Args)]
 pub struct SceneArgs {
+    /// A scene file (.toml) or a volume file alone (default: the built-in scene).
     pub scene: Option<PathBuf>,
     /// Write the resolved scene as JSON here (instead of the scene file on
     /// standard output).
