@@ -15,7 +15,7 @@
 //! intercept = 0.0
 //!
 //! [transfer_function]       # one of `preset`, `points` or `file`
-//! preset = "ct-bone"        # ct-bone, ct-soft-tissue, ct-lung, ct-skin, grayscale, hot, sdf-shell
+//! preset = "ct-bone"        # auto (the default), ct-bone, ct-soft-tissue, ct-lung, ct-skin, grayscale, hot, sdf-shell
 //! # points = [[value, r, g, b, opacity], ...]   # data values (or window coordinates, see below)
 //! # window = 2000.0        # with level: points/presets span [level - window/2, level + window/2]
 //! # level = 800.0
@@ -26,7 +26,7 @@
 //! [camera]                  # orbit (default) or look-at when `eye` is given
 //! azimuth = 30.0            # degrees about +z from +x
 //! elevation = 20.0          # degrees above the xy plane
-//! # distance = 400.0        # world units from the target; default: fits the volume
+//! # distance = 400.0        # world units from the target; default: fits the bricks the TF makes active
 //! # target = [0, 0, 0]      # the volume is centred on the origin
 //! # eye = [0, -300, 0]      # look-at mode
 //! # up = [0, 0, 1]
