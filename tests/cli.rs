@@ -781,6 +781,13 @@ fn render_a_volume_file_without_a_scene() {
     assert_eq!(pts[pts.len() - 1][0].as_f64().unwrap(), -2.0, "{pts:?}");
     let o = rtvg().arg("scene").arg(&vol).args(["--window", "2"]).output().unwrap();
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--level"));
+    // A bad volume file alone: the reader's error naming the file, no line
+    // of a scene the user never wrote.
+    let bad = dir.join("bad.nii");
+    std::fs::write(&bad, b"garbage").unwrap();
+    let o = rtvg().args(["render", "-o"]).arg(dir.join("x.png")).arg(&bad).output().unwrap();
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && e.contains("bad.nii") && e.contains("NIfTI") && !e.contains("line"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -222,6 +222,10 @@ fn line_of(text: &str, section: &str, key: &str) -> Option<usize> {
 pub(crate) struct Ctx<'a> {
     pub name: &'a str,
     pub text: &'a str,
+    /// The text was made by rtvg (`Scene::for_volume`), not written by the
+    /// user: errors name no line, and the volume's own errors (which name
+    /// the file) stand alone.
+    pub synthetic: bool,
 }
 
 impl Ctx<'_> {
@@ -252,6 +256,13 @@ impl Ctx<'_> {
         key: &str,
         msg: impl std::fmt::Display,
     ) -> anyhow::Error {
+        if self.synthetic {
+            return if section == "volume" {
+                anyhow!("{msg}")
+            } else {
+                anyhow!("{}: {key}: {msg}", self.name)
+            };
+        }
         match line_of(self.text, section, key) {
             Some(l) => anyhow!("{}: line {l}: [{section}] {key}: {msg}", self.name),
             None => anyhow!("{}: [{section}] {key}: {msg}", self.name),
@@ -286,7 +297,7 @@ impl Scene {
             "[volume]\nfile = {}\n",
             toml::Value::String(abs.display().to_string())
         );
-        Self::parse_with_tf(&text, &path.display().to_string(), Path::new("/"), edit_tf)
+        Self::parse_inner(&text, "command line", Path::new("/"), edit_tf, true)
     }
 
     /// The built-in default scene.
@@ -307,12 +318,26 @@ impl Scene {
         dir: &Path,
         edit_tf: impl FnOnce(&mut TfSection),
     ) -> Result<Scene> {
+        Self::parse_inner(text, name, dir, edit_tf, false)
+    }
+
+    fn parse_inner(
+        text: &str,
+        name: &str,
+        dir: &Path,
+        edit_tf: impl FnOnce(&mut TfSection),
+        synthetic: bool,
+    ) -> Result<Scene> {
         let mut file: SceneFile = toml::from_str(text).map_err(|e| {
             // toml's message names the key, line and column.
             anyhow!("{name}: {}", e.to_string().trim_end())
         })?;
         edit_tf(&mut file.transfer_function);
-        let cx = Ctx { name, text };
+        let cx = Ctx {
+            name,
+            text,
+            synthetic,
+        };
         let resolve = |p: &str| -> Result<PathBuf> {
             let p = &expand_env(p).map_err(|e| anyhow!("{name}: {e}"))?;
             let pp = Path::new(p);
