@@ -430,7 +430,10 @@ fn budget_smaller_than_the_volume_uses_a_coarser_level() {
     let fb = out.feedback.unwrap();
     let note = r.residency.coarsening_note(&fb).expect("a coarsening note");
     eprintln!("note: {note}");
-    assert!(fb.coarsened >= 1 && note.contains("--brick-budget"), "{note}");
+    assert!(
+        fb.coarsened >= 1 && note.contains("--brick-budget"),
+        "{note}"
+    );
     let need = ((fb.wanted + fb.pinned) * slot) as u64;
     drop(r);
     let mut r = Renderer::with_options(

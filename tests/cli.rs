@@ -544,10 +544,18 @@ fn virtual_volumes_beyond_the_tables_are_errors() {
             ),
         )
         .unwrap();
-        let o = rtvg().args(["render", "-o"]).arg(tmp("huge.png")).arg(&p).output().unwrap();
+        let o = rtvg()
+            .args(["render", "-o"])
+            .arg(tmp("huge.png"))
+            .arg(&p)
+            .output()
+            .unwrap();
         let e = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(1), "{e}");
-        assert!(e.contains(want) && e.contains("maxStorageBufferRange"), "{e}");
+        assert!(
+            e.contains(want) && e.contains("maxStorageBufferRange"),
+            "{e}"
+        );
     }
     // Stored, the same field exceeds memory: the advice is `virtual`.
     let p = tmp("huge-stored.toml");
@@ -556,7 +564,12 @@ fn virtual_volumes_beyond_the_tables_are_errors() {
         "[volume]\ngenerate = { kind = \"sphere\" }\ndims = [65536, 65536, 65536]\n",
     )
     .unwrap();
-    let o = rtvg().args(["render", "-o"]).arg(tmp("huge.png")).arg(&p).output().unwrap();
+    let o = rtvg()
+        .args(["render", "-o"])
+        .arg(tmp("huge.png"))
+        .arg(&p)
+        .output()
+        .unwrap();
     let e = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{e}");
     assert!(e.contains("line 3") && e.contains("virtual = true"), "{e}");
@@ -572,18 +585,28 @@ fn tf_values_follow_one_rule_in_every_table() {
     use rtvg::scene::Scene;
     let dir = std::env::temp_dir().join(format!("rtvg-tf-rule-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let head = "[volume]\ngenerate = { kind = \"sphere\" }\ndims = [8, 8, 8]\n[transfer_function]\n";
+    let head =
+        "[volume]\ngenerate = { kind = \"sphere\" }\ndims = [8, 8, 8]\n[transfer_function]\n";
     let json = |name: &str, body: &str| {
         std::fs::write(dir.join(name), body).unwrap();
         name.to_string()
     };
-    let ok = json("ok.json", r#"[{"Name": "m", "RGBPoints": [0, 0, 0, 1, 1, 1, 0, 0]}]"#);
+    let ok = json(
+        "ok.json",
+        r#"[{"Name": "m", "RGBPoints": [0, 0, 0, 1, 1, 1, 0, 0]}]"#,
+    );
     let bad_points = json(
         "bad_points.json",
         r#"[{"Name": "m", "RGBPoints": [0, 0, 0, 1, 1, 1, 0, 0], "Points": [0, 0, 0.5, 0, 1, 1.5, 0.5, 0]}]"#,
     );
-    let bad_rgb = json("bad_rgb.json", r#"[{"Name": "m", "RGBPoints": [0, 0, 0, 1, 1, -1, 0, 0]}]"#);
-    let one = json("one.json", r#"[{"Name": "m", "RGBPoints": [0.3, 1, 0, 0]}]"#);
+    let bad_rgb = json(
+        "bad_rgb.json",
+        r#"[{"Name": "m", "RGBPoints": [0, 0, 0, 1, 1, -1, 0, 0]}]"#,
+    );
+    let one = json(
+        "one.json",
+        r#"[{"Name": "m", "RGBPoints": [0.3, 1, 0, 0]}]"#,
+    );
     let cases: Vec<(String, &[&str])> = vec![
         (
             "points = [[0, 0, 0, 0, 0], [1, 1, 1, 1, 1.5]]\n".into(),
@@ -593,10 +616,22 @@ fn tf_values_follow_one_rule_in_every_table() {
             "points = [[0, 0, 0, 0, 0], [1, 2e6, 1, 1, 1]]\n".into(),
             &["points", "2000000", "[0, 1e6]"],
         ),
-        (format!("file = \"{bad_points}\"\n"), &["file", "bad_points.json", "opacity 1.5", "[0, 1]"]),
-        (format!("file = \"{bad_rgb}\"\n"), &["file", "bad_rgb.json", "-1", "[0, 1e6]"]),
-        (format!("file = \"{ok}\"\nopacity = 1.5\n"), &["opacity", "line 6", "[0, 1]"]),
-        (format!("file = \"{ok}\"\nwindow = -2\nlevel = 0\n"), &["window", "positive"]),
+        (
+            format!("file = \"{bad_points}\"\n"),
+            &["file", "bad_points.json", "opacity 1.5", "[0, 1]"],
+        ),
+        (
+            format!("file = \"{bad_rgb}\"\n"),
+            &["file", "bad_rgb.json", "-1", "[0, 1e6]"],
+        ),
+        (
+            format!("file = \"{ok}\"\nopacity = 1.5\n"),
+            &["opacity", "line 6", "[0, 1]"],
+        ),
+        (
+            format!("file = \"{ok}\"\nwindow = -2\nlevel = 0\n"),
+            &["window", "positive"],
+        ),
     ];
     for (tf, want) in &cases {
         let text = format!("{head}{tf}");
@@ -609,11 +644,24 @@ fn tf_values_follow_one_rule_in_every_table() {
         }
     }
     // Valid maps still load; a one-value map under a window sits at the level.
-    let s = Scene::parse(&format!("{head}file = \"{ok}\"\nopacity = 1\n"), "tf.toml", &dir).unwrap();
+    let s = Scene::parse(
+        &format!("{head}file = \"{ok}\"\nopacity = 1\n"),
+        "tf.toml",
+        &dir,
+    )
+    .unwrap();
     assert_eq!(s.tf.points.last().unwrap().opacity, 1.0);
-    let s = Scene::parse(&format!("{head}file = \"{one}\"\nwindow = 2\nlevel = 5\n"), "tf.toml", &dir)
-        .unwrap();
-    assert!(s.tf.points.iter().all(|p| p.value == 5.0), "{:?}", s.tf.points);
+    let s = Scene::parse(
+        &format!("{head}file = \"{one}\"\nwindow = 2\nlevel = 5\n"),
+        "tf.toml",
+        &dir,
+    )
+    .unwrap();
+    assert!(
+        s.tf.points.iter().all(|p| p.value == 5.0),
+        "{:?}",
+        s.tf.points
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -647,7 +695,8 @@ fn scene_prints_what_rtvg_resolved() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert_eq!(v["volume"]["dims"], serde_json::json!([4, 3, 2]));
     assert_eq!(v["volume"]["spacing"], serde_json::json!([1.0, 2.0, 3.0]));
     assert_eq!(v["volume"]["intercept"], -1000.0);
@@ -656,7 +705,10 @@ fn scene_prints_what_rtvg_resolved() {
     let pts = v["transfer_function"]["points"].as_array().unwrap();
     let first = pts[0][0].as_f64().unwrap();
     let last = pts[pts.len() - 1][0].as_f64().unwrap();
-    assert!((first + 1000.0).abs() < 1e-9 && (last + 900.0).abs() < 1e-9, "{pts:?}");
+    assert!(
+        (first + 1000.0).abs() < 1e-9 && (last + 900.0).abs() < 1e-9,
+        "{pts:?}"
+    );
     let dir_len: f64 = v["light"]["direction"]
         .as_array()
         .unwrap()
@@ -685,14 +737,22 @@ fn info_percentiles_peak_and_closed_pipes() {
             *d = 200;
         }
     }
-    rtvg::volume::Volume::new(&p, [10, 10, 10], [1.0; 3], rtvg::volume::VoxelData::U8(data))
-        .unwrap()
-        .write_nrrd(&p, false)
-        .unwrap();
+    rtvg::volume::Volume::new(
+        &p,
+        [10, 10, 10],
+        [1.0; 3],
+        rtvg::volume::VoxelData::U8(data),
+    )
+    .unwrap()
+    .write_nrrd(&p, false)
+    .unwrap();
     let o = rtvg().arg("info").arg(&p).output().unwrap();
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{out}");
-    assert!(out.contains("percentiles 1% 0,") && out.contains("95% 200"), "{out}");
+    assert!(
+        out.contains("percentiles 1% 0,") && out.contains("95% 200"),
+        "{out}"
+    );
     assert!(out.contains("peak      0 (90.0% of the voxels"), "{out}");
     let bins = out
         .lines()
@@ -701,7 +761,13 @@ fn info_percentiles_peak_and_closed_pipes() {
     assert_eq!(bins, 32, "{out}");
     // --plot: a PNG histogram, with a scene's TF opacity over it.
     let png = tmp("info-hist.png");
-    let o = rtvg().arg("info").arg(&p).arg("--plot").arg(&png).output().unwrap();
+    let o = rtvg()
+        .arg("info")
+        .arg(&p)
+        .arg("--plot")
+        .arg(&png)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let a = image::open(&png).unwrap().to_rgb8();
     assert_eq!(a.dimensions(), (900, 340));
@@ -715,7 +781,13 @@ fn info_percentiles_peak_and_closed_pipes() {
     )
     .unwrap();
     let png2 = tmp("info-hist-tf.png");
-    let o = rtvg().arg("info").arg(&scene).arg("--plot").arg(&png2).output().unwrap();
+    let o = rtvg()
+        .arg("info")
+        .arg(&scene)
+        .arg("--plot")
+        .arg(&png2)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // The TF curve adds pixels in its own colour (the second series').
     let count = |img: &image::RgbImage| img.pixels().filter(|q| q.0 == [70, 160, 230]).count();
@@ -751,14 +823,27 @@ fn render_a_volume_file_without_a_scene() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let o = rtvg().arg("scene").arg(&vol).args(["--size", "32x32"]).output().unwrap();
+    let o = rtvg()
+        .arg("scene")
+        .arg(&vol)
+        .args(["--size", "32x32"])
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let toml = dir.join("bare.toml");
     std::fs::write(&toml, &o.stdout).unwrap();
     let text = String::from_utf8_lossy(&o.stdout);
-    assert!(text.contains("[transfer_function]") && text.contains("spacing = [1, 1, 1.5]"), "{text}");
+    assert!(
+        text.contains("[transfer_function]") && text.contains("spacing = [1, 1, 1.5]"),
+        "{text}"
+    );
     let png2 = dir.join("from-scene.png");
-    let o = rtvg().args(["render", "-o"]).arg(&png2).arg(&toml).output().unwrap();
+    let o = rtvg()
+        .args(["render", "-o"])
+        .arg(&png2)
+        .arg(&toml)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(
         image::open(&png).unwrap().to_rgba8().as_raw(),
@@ -775,19 +860,33 @@ fn render_a_volume_file_without_a_scene() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&js).unwrap()).unwrap();
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&js).unwrap()).unwrap();
     let pts = v["transfer_function"]["points"].as_array().unwrap();
     assert_eq!(pts[0][0].as_f64().unwrap(), -4.0, "{pts:?}");
     assert_eq!(pts[pts.len() - 1][0].as_f64().unwrap(), -2.0, "{pts:?}");
-    let o = rtvg().arg("scene").arg(&vol).args(["--window", "2"]).output().unwrap();
+    let o = rtvg()
+        .arg("scene")
+        .arg(&vol)
+        .args(["--window", "2"])
+        .output()
+        .unwrap();
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--level"));
     // A bad volume file alone: the reader's error naming the file, no line
     // of a scene the user never wrote.
     let bad = dir.join("bad.nii");
     std::fs::write(&bad, b"garbage").unwrap();
-    let o = rtvg().args(["render", "-o"]).arg(dir.join("x.png")).arg(&bad).output().unwrap();
+    let o = rtvg()
+        .args(["render", "-o"])
+        .arg(dir.join("x.png"))
+        .arg(&bad)
+        .output()
+        .unwrap();
     let e = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && e.contains("bad.nii") && e.contains("NIfTI") && !e.contains("line"), "{e}");
+    assert!(
+        !o.status.success() && e.contains("bad.nii") && e.contains("NIfTI") && !e.contains("line"),
+        "{e}"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -808,11 +907,18 @@ fn auto_tf_shows_every_shared_volume() {
             "{} is absent and RTVG_REQUIRE_DATA is set",
             index.display()
         );
-        let msg = format!("SKIPPED: auto_tf_shows_every_shared_volume: {} is absent", index.display());
+        let msg = format!(
+            "SKIPPED: auto_tf_shows_every_shared_volume: {} is absent",
+            index.display()
+        );
         eprintln!("{msg}");
         if let Some(log) = std::env::var_os("RTVG_SKIP_LOG") {
             use std::io::Write;
-            if let Ok(mut f) = std::fs::OpenOptions::new().append(true).create(true).open(log) {
+            if let Ok(mut f) = std::fs::OpenOptions::new()
+                .append(true)
+                .create(true)
+                .open(log)
+            {
                 let _ = writeln!(f, "{msg}");
             }
         }
@@ -832,7 +938,11 @@ fn auto_tf_shows_every_shared_volume() {
             .unwrap();
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(o.status.success(), "{name}: {err}");
-        let note = err.lines().find(|l| l.contains("automatic TF")).unwrap_or("(no note)").to_string();
+        let note = err
+            .lines()
+            .find(|l| l.contains("automatic TF"))
+            .unwrap_or("(no note)")
+            .to_string();
         let img = image::open(&png).unwrap().to_rgba8();
         let lum: Vec<f64> = img
             .pixels()
@@ -841,8 +951,13 @@ fn auto_tf_shows_every_shared_volume() {
         let covered: Vec<f64> = lum.iter().cloned().filter(|&l| l > 10.0 / 255.0).collect();
         let coverage = covered.len() as f64 / lum.len() as f64;
         let mean = covered.iter().sum::<f64>() / covered.len().max(1) as f64;
-        let spread = (covered.iter().map(|l| (l - mean).powi(2)).sum::<f64>() / covered.len().max(1) as f64).sqrt();
-        report.push(format!("{name}: coverage {:.1}%, luminance spread {spread:.3}; {note}", 100.0 * coverage));
+        let spread = (covered.iter().map(|l| (l - mean).powi(2)).sum::<f64>()
+            / covered.len().max(1) as f64)
+            .sqrt();
+        report.push(format!(
+            "{name}: coverage {:.1}%, luminance spread {spread:.3}; {note}",
+            100.0 * coverage
+        ));
         assert!(
             (0.02..=0.98).contains(&coverage) && spread > 0.02,
             "{name}: coverage {coverage:.3}, spread {spread:.3} ({note})"
@@ -863,6 +978,9 @@ fn progress_is_plain_lines_off_a_terminal() {
         .unwrap();
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{e}");
-    assert!(e.contains("CPU reference rows: 50%") && e.contains("CPU reference rows: 100% (20/20)"), "{e}");
+    assert!(
+        e.contains("CPU reference rows: 50%") && e.contains("CPU reference rows: 100% (20/20)"),
+        "{e}"
+    );
     assert_eq!(e.matches("CPU reference rows: 100%").count(), 1, "{e}");
 }

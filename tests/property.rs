@@ -80,13 +80,13 @@ fn on_mesh_edge(g: &Geometry, cam: &Camera, x: u32, y: u32, w: u32, h: u32) -> b
     };
     let c = hit(0.0, 0.0);
     let d = 1.0 / 256.0;
-    [(d, 0.0), (-d, 0.0), (0.0, d), (0.0, -d)].iter().any(|&(dx, dy)| {
-        match (&c, hit(dx, dy)) {
+    [(d, 0.0), (-d, 0.0), (0.0, d), (0.0, -d)]
+        .iter()
+        .any(|&(dx, dy)| match (&c, hit(dx, dy)) {
             (None, None) => false,
             (Some(a), Some(b)) => a.material != b.material || (a.normal - b.normal).length() > 1e-3,
             _ => true,
-        }
-    })
+        })
 }
 
 /// 1..=2 opaque meshes: boxes of any orientation and size from 5% to 80% of
@@ -96,7 +96,11 @@ fn draw_meshes(g: &mut Rng, r: f64) -> Geometry {
     let instances: Vec<MeshInstance> = (0..n)
         .map(|_| {
             let c = DVec3::new(g.range(-0.8, 0.8), g.range(-0.8, 0.8), g.range(-0.8, 0.8)) * r;
-            let rot = DVec3::new(g.range(0.0, 360.0), g.range(0.0, 360.0), g.range(0.0, 360.0));
+            let rot = DVec3::new(
+                g.range(0.0, 360.0),
+                g.range(0.0, 360.0),
+                g.range(0.0, 360.0),
+            );
             let e = r * g.range(0.05, 0.8);
             let mesh = if g.chance(0.5) {
                 Mesh::cube()
@@ -113,7 +117,11 @@ fn draw_meshes(g: &mut Rng, r: f64) -> Geometry {
                     triangles: vec![[0, 1, 2], [0, 2, 3]],
                 }
             };
-            let scale = DVec3::new(e * g.range(0.5, 2.0), e * g.range(0.5, 2.0), e * g.range(0.5, 2.0));
+            let scale = DVec3::new(
+                e * g.range(0.5, 2.0),
+                e * g.range(0.5, 2.0),
+                e * g.range(0.5, 2.0),
+            );
             MeshInstance {
                 mesh,
                 transform: transform(c, rot, scale),
@@ -294,7 +302,9 @@ fn check(gpu: &rtvg::gpu::Gpu, seed: u64) -> Result<(String, bool), String> {
         return Err(format!("{line}: non-finite pixels"));
     }
     if silhouette > MAX_SILHOUETTE_MISMATCH {
-        return Err(format!("{line}: {silhouette} pixels on a mesh silhouette or crease"));
+        return Err(format!(
+            "{line}: {silhouette} pixels on a mesh silhouette or crease"
+        ));
     }
     if st.rmse < 2e-3 && st.p99 < p99 {
         Ok((line, covered > 20))

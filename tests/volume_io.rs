@@ -339,7 +339,13 @@ fn shared_data_volumes_load_when_present() {
 /// and none when the file gives one.
 #[test]
 fn sidecar_extra_keys_and_missing_spacing_are_notes() {
-    let v = Volume::new(Path::new("x"), [2, 2, 2], [1.4, 1.4, 2.5], VoxelData::U8(vec![7; 8])).unwrap();
+    let v = Volume::new(
+        Path::new("x"),
+        [2, 2, 2],
+        [1.4, 1.4, 2.5],
+        VoxelData::U8(vec![7; 8]),
+    )
+    .unwrap();
     let p = tmp("extra.raw");
     std::fs::write(&p, bytes_le(&v)).unwrap();
     let side = format!("{}.json", p.display());
@@ -352,27 +358,42 @@ fn sidecar_extra_keys_and_missing_spacing_are_notes() {
     same(&v, &r);
     assert_eq!(r.notes.len(), 1, "{:?}", r.notes);
     assert!(
-        r.notes[0].contains("source") && r.notes[0].contains("license") && r.notes[0].contains("ignored"),
+        r.notes[0].contains("source")
+            && r.notes[0].contains("license")
+            && r.notes[0].contains("ignored"),
         "{:?}",
         r.notes
     );
     // A known key with a bad value is still an error naming it.
-    std::fs::write(&side, r#"{"dims": [2, 2, 2], "dtype": "u9", "source": "x"}"#).unwrap();
+    std::fs::write(
+        &side,
+        r#"{"dims": [2, 2, 2], "dtype": "u9", "source": "x"}"#,
+    )
+    .unwrap();
     let e = Volume::open(&p, None).unwrap_err().to_string();
     assert!(e.contains("extra.raw.json") && e.contains("u9"), "{e}");
     // No spacing: a note, 1, 1, 1.
     std::fs::write(&side, r#"{"dims": [2, 2, 2], "dtype": "u8"}"#).unwrap();
     let r = Volume::open(&p, None).unwrap();
     assert_eq!(r.spacing, [1.0; 3]);
-    assert!(r.notes.len() == 1 && r.notes[0].contains("1, 1, 1 assumed"), "{:?}", r.notes);
+    assert!(
+        r.notes.len() == 1 && r.notes[0].contains("1, 1, 1 assumed"),
+        "{:?}",
+        r.notes
+    );
     // NRRD without spacings: a note; with them: none.
     let nrrd = tmp("nospacing.nrrd");
     let mut f = std::fs::File::create(&nrrd).unwrap();
-    f.write_all(b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n\n").unwrap();
+    f.write_all(b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n\n")
+        .unwrap();
     f.write_all(&[7u8; 8]).unwrap();
     drop(f);
     let r = Volume::open(&nrrd, None).unwrap();
-    assert!(r.notes.len() == 1 && r.notes[0].contains("spacings"), "{:?}", r.notes);
+    assert!(
+        r.notes.len() == 1 && r.notes[0].contains("spacings"),
+        "{:?}",
+        r.notes
+    );
     let with = tmp("withspacing.nrrd");
     v.write_nrrd(&with, false).unwrap();
     assert!(Volume::open(&with, None).unwrap().notes.is_empty());
@@ -383,7 +404,11 @@ fn sidecar_extra_keys_and_missing_spacing_are_notes() {
     f.write_all(&[7u8; 8]).unwrap();
     drop(f);
     let r = Volume::open(&mhd, None).unwrap();
-    assert!(r.notes.len() == 1 && r.notes[0].contains("ElementSpacing"), "{:?}", r.notes);
+    assert!(
+        r.notes.len() == 1 && r.notes[0].contains("ElementSpacing"),
+        "{:?}",
+        r.notes
+    );
 }
 
 /// `dims`/`dtype` in the scene for a file that also has a sidecar: the
@@ -403,16 +428,28 @@ fn scene_raw_spec_keeps_the_sidecar_spacing() {
     let text = "[volume]\nfile = \"ct.raw\"\ndims = [2, 2, 4]\ndtype = \"u8\"\n";
     let s = rtvg::scene::Scene::parse(text, "s.toml", &dir).unwrap();
     assert_eq!(s.volume.spacing, [1.41, 1.41, 2.5]);
-    assert!(s.volume.notes.iter().any(|n| n.contains("source")), "{:?}", s.volume.notes);
+    assert!(
+        s.volume.notes.iter().any(|n| n.contains("source")),
+        "{:?}",
+        s.volume.notes
+    );
     // The scene's own spacing wins, and answers a missing one.
     let text2 = format!("{text}spacing = [1, 1, 2]\n");
     let s = rtvg::scene::Scene::parse(&text2, "s.toml", &dir).unwrap();
     assert_eq!(s.volume.spacing, [1.0, 1.0, 2.0]);
     // Scene dims that differ from the sidecar's: a note says which won.
-    std::fs::write(dir.join("ct.raw.json"), r#"{"dims": [4, 2, 2], "dtype": "u8", "spacing": [1, 1, 1]}"#).unwrap();
+    std::fs::write(
+        dir.join("ct.raw.json"),
+        r#"{"dims": [4, 2, 2], "dtype": "u8", "spacing": [1, 1, 1]}"#,
+    )
+    .unwrap();
     let s = rtvg::scene::Scene::parse(text, "s.toml", &dir).unwrap();
     assert_eq!(s.volume.dims, [2, 2, 4]);
-    assert!(s.volume.notes.iter().any(|n| n.contains("override")), "{:?}", s.volume.notes);
+    assert!(
+        s.volume.notes.iter().any(|n| n.contains("override")),
+        "{:?}",
+        s.volume.notes
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -428,19 +465,33 @@ fn ct_preset_on_non_hu_data_is_a_note() {
         .flat_map(|v| v.to_le_bytes())
         .collect();
     std::fs::write(dir.join("ct.raw"), &vals).unwrap();
-    std::fs::write(dir.join("ct.raw.json"), r#"{"dims": [2, 2, 1], "dtype": "u16", "spacing": [1, 1, 1]}"#).unwrap();
+    std::fs::write(
+        dir.join("ct.raw.json"),
+        r#"{"dims": [2, 2, 1], "dtype": "u16", "spacing": [1, 1, 1]}"#,
+    )
+    .unwrap();
     let scene = |extra: &str| {
-        let text = format!("[volume]\nfile = \"ct.raw\"\n{extra}[transfer_function]\npreset = \"ct-bone\"\n");
-        rtvg::scene::Scene::parse(&text, "ct.toml", &dir).unwrap().volume.notes
+        let text = format!(
+            "[volume]\nfile = \"ct.raw\"\n{extra}[transfer_function]\npreset = \"ct-bone\"\n"
+        );
+        rtvg::scene::Scene::parse(&text, "ct.toml", &dir)
+            .unwrap()
+            .volume
+            .notes
     };
     let n = scene("");
     assert!(
-        n.iter().any(|m| m.contains("Hounsfield") && m.contains("intercept = -1024")),
+        n.iter()
+            .any(|m| m.contains("Hounsfield") && m.contains("intercept = -1024")),
         "{n:?}"
     );
     assert!(scene("intercept = -1024\n").is_empty());
     let text = "[volume]\nfile = \"ct.raw\"\n[transfer_function]\npreset = \"ct-bone\"\nwindow = 2000\nlevel = 1500\n";
-    assert!(rtvg::scene::Scene::parse(text, "ct.toml", &dir).unwrap().volume.notes.is_empty());
+    assert!(rtvg::scene::Scene::parse(text, "ct.toml", &dir)
+        .unwrap()
+        .volume
+        .notes
+        .is_empty());
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -465,8 +516,13 @@ fn default_camera_frames_the_active_bricks() {
         }
     }
     std::fs::write(dir.join("obj.raw"), &v).unwrap();
-    std::fs::write(dir.join("obj.raw.json"), r#"{"dims": [128, 128, 128], "dtype": "u8", "spacing": [1, 1, 1]}"#).unwrap();
-    let tf = "[transfer_function]\npoints = [[0, 0, 0, 0, 0], [100, 1, 1, 1, 0], [200, 1, 1, 1, 0.8]]\n";
+    std::fs::write(
+        dir.join("obj.raw.json"),
+        r#"{"dims": [128, 128, 128], "dtype": "u8", "spacing": [1, 1, 1]}"#,
+    )
+    .unwrap();
+    let tf =
+        "[transfer_function]\npoints = [[0, 0, 0, 0, 0], [100, 1, 1, 1, 0], [200, 1, 1, 1, 0.8]]\n";
     let parse = |cam: &str| {
         let text = format!("[volume]\nfile = \"obj.raw\"\n{tf}[camera]\nfov = 30\n{cam}");
         rtvg::scene::Scene::parse(&text, "obj.toml", &dir).unwrap()
@@ -490,11 +546,38 @@ fn default_camera_frames_the_active_bricks() {
 
 /// Writes a NIfTI-1 single file: dims, datatype code, pixdim, rescale,
 /// optional sform rows, the voxels as little- or big-endian bytes.
-fn write_nifti(path: &Path, dims: [i16; 3], datatype: i16, pixdim: [f32; 3], scl: (f32, f32), sform: Option<[[f32; 4]; 3]>, voxels: &[u8], big: bool) {
+fn write_nifti(
+    path: &Path,
+    dims: [i16; 3],
+    datatype: i16,
+    pixdim: [f32; 3],
+    scl: (f32, f32),
+    sform: Option<[[f32; 4]; 3]>,
+    voxels: &[u8],
+    big: bool,
+) {
     let mut h = vec![0u8; 352];
-    let put_i32 = |h: &mut Vec<u8>, o: usize, v: i32| h[o..o + 4].copy_from_slice(&if big { v.to_be_bytes() } else { v.to_le_bytes() });
-    let put_i16 = |h: &mut Vec<u8>, o: usize, v: i16| h[o..o + 2].copy_from_slice(&if big { v.to_be_bytes() } else { v.to_le_bytes() });
-    let put_f32 = |h: &mut Vec<u8>, o: usize, v: f32| h[o..o + 4].copy_from_slice(&if big { v.to_be_bytes() } else { v.to_le_bytes() });
+    let put_i32 = |h: &mut Vec<u8>, o: usize, v: i32| {
+        h[o..o + 4].copy_from_slice(&if big {
+            v.to_be_bytes()
+        } else {
+            v.to_le_bytes()
+        })
+    };
+    let put_i16 = |h: &mut Vec<u8>, o: usize, v: i16| {
+        h[o..o + 2].copy_from_slice(&if big {
+            v.to_be_bytes()
+        } else {
+            v.to_le_bytes()
+        })
+    };
+    let put_f32 = |h: &mut Vec<u8>, o: usize, v: f32| {
+        h[o..o + 4].copy_from_slice(&if big {
+            v.to_be_bytes()
+        } else {
+            v.to_le_bytes()
+        })
+    };
     put_i32(&mut h, 0, 348);
     put_i16(&mut h, 40, 3);
     for (k, d) in dims.iter().enumerate() {
@@ -539,23 +622,56 @@ fn nifti_reads_with_rescale_and_orientation_note() {
     let vals: Vec<i16> = (0..24).map(|i| i * 100).collect();
     for (name, big) in [("ct.nii", false), ("ct_be.nii", true), ("ct.nii.gz", false)] {
         let p = tmp(name);
-        let bytes: Vec<u8> = vals.iter().flat_map(|v| if big { v.to_be_bytes() } else { v.to_le_bytes() }).collect();
-        let flip = [[-0.7, 0.0, 0.0, 0.0], [0.0, 0.7, 0.0, 0.0], [0.0, 0.0, 2.5, 0.0]];
-        write_nifti(&p, [4, 3, 2], 4, [0.7, 0.7, 2.5], (1.0, -1024.0), Some(flip), &bytes, big);
+        let bytes: Vec<u8> = vals
+            .iter()
+            .flat_map(|v| {
+                if big {
+                    v.to_be_bytes()
+                } else {
+                    v.to_le_bytes()
+                }
+            })
+            .collect();
+        let flip = [
+            [-0.7, 0.0, 0.0, 0.0],
+            [0.0, 0.7, 0.0, 0.0],
+            [0.0, 0.0, 2.5, 0.0],
+        ];
+        write_nifti(
+            &p,
+            [4, 3, 2],
+            4,
+            [0.7, 0.7, 2.5],
+            (1.0, -1024.0),
+            Some(flip),
+            &bytes,
+            big,
+        );
         let v = Volume::open(&p, None).unwrap();
         assert_eq!(v.dims, [4, 3, 2]);
         assert_eq!(v.spacing, [0.7f32 as f64, 0.7f32 as f64, 2.5]);
         assert_eq!(v.value_map, Some((1.0, -1024.0)));
         assert_eq!(v.range, (0.0, 2300.0));
-        assert!(v.notes.iter().any(|n| n.contains("sform")), "{name}: {:?}", v.notes);
+        assert!(
+            v.notes.iter().any(|n| n.contains("sform")),
+            "{name}: {:?}",
+            v.notes
+        );
         assert_eq!(v.voxel(3, 2, 1), 2300.0);
     }
     // The rescale becomes the scene's value map: a CT preset sees HU.
     let dir = tmp("").parent().unwrap().to_path_buf();
-    let text = format!("[volume]\nfile = {:?}\n[transfer_function]\npreset = \"ct-bone\"\n", tmp("ct.nii").display().to_string());
+    let text = format!(
+        "[volume]\nfile = {:?}\n[transfer_function]\npreset = \"ct-bone\"\n",
+        tmp("ct.nii").display().to_string()
+    );
     let s = rtvg::scene::Scene::parse(&text, "nii.toml", &dir).unwrap();
     assert_eq!((s.value_map.slope, s.value_map.intercept), (1.0, -1024.0));
-    assert!(!s.volume.notes.iter().any(|n| n.contains("Hounsfield")), "{:?}", s.volume.notes);
+    assert!(
+        !s.volume.notes.iter().any(|n| n.contains("Hounsfield")),
+        "{:?}",
+        s.volume.notes
+    );
     // Errors: a bad magic, NIfTI-2, an unsupported datatype, truncation.
     let bad = tmp("bad.nii");
     let mut b = vec![0u8; 400];
@@ -565,9 +681,27 @@ fn nifti_reads_with_rescale_and_orientation_note() {
     b[0..4].copy_from_slice(&540i32.to_le_bytes());
     std::fs::write(&bad, &b).unwrap();
     assert!(err_of(&bad).contains("NIfTI-2"), "{}", err_of(&bad));
-    write_nifti(&bad, [2, 2, 2], 64, [1.0; 3], (0.0, 0.0), None, &[0; 64], false);
+    write_nifti(
+        &bad,
+        [2, 2, 2],
+        64,
+        [1.0; 3],
+        (0.0, 0.0),
+        None,
+        &[0; 64],
+        false,
+    );
     assert!(err_of(&bad).contains("datatype 64"), "{}", err_of(&bad));
-    write_nifti(&bad, [2, 2, 2], 2, [1.0; 3], (0.0, 0.0), None, &[0; 5], false);
+    write_nifti(
+        &bad,
+        [2, 2, 2],
+        2,
+        [1.0; 3],
+        (0.0, 0.0),
+        None,
+        &[0; 5],
+        false,
+    );
     assert!(err_of(&bad).contains("truncated"), "{}", err_of(&bad));
     std::fs::write(&bad, b"tiny").unwrap();
     assert!(err_of(&bad).contains("NIfTI"), "{}", err_of(&bad));

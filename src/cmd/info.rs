@@ -154,7 +154,11 @@ pub fn run(args: InfoArgs) -> Result<()> {
     let fine_bins = if exact { (hi - lo) as usize + 1 } else { 4096 };
     let fine = v.histogram(fine_bins)?;
     let n = v.voxel_count() as f64;
-    let fw = if exact { 1.0 } else { (hi - lo) / fine_bins as f64 };
+    let fw = if exact {
+        1.0
+    } else {
+        (hi - lo) / fine_bins as f64
+    };
     let value_at = |q: f64| -> f64 {
         let target = q * n;
         let mut acc = 0f64;
@@ -206,7 +210,9 @@ pub fn run(args: InfoArgs) -> Result<()> {
         let len = if *c == 0 {
             0
         } else {
-            (1.0 + 40.0 * ((*c as f64).ln() / top.ln().max(1e-9))).round().clamp(1.0, 41.0) as usize
+            (1.0 + 40.0 * ((*c as f64).ln() / top.ln().max(1e-9)))
+                .round()
+                .clamp(1.0, 41.0) as usize
         };
         println!(
             "    {:>12} .. {:>12} {:>8.4}% {}",

@@ -193,8 +193,10 @@ impl Bar {
             ProgressBar::hidden()
         } else {
             ProgressBar::new(len).with_style(
-                ProgressStyle::with_template("{msg:28} [{bar:30}] {pos}/{len} ({elapsed}, eta {eta})")
-                    .unwrap(),
+                ProgressStyle::with_template(
+                    "{msg:28} [{bar:30}] {pos}/{len} ({elapsed}, eta {eta})",
+                )
+                .unwrap(),
             )
         };
         bar.set_message(label.to_string());
@@ -213,7 +215,10 @@ impl Bar {
         self.bar.set_position(pos);
         if self.plain && len > 0 {
             let t = (10 * pos.min(len) / len) as i64;
-            if t > self.tenth.fetch_max(t, std::sync::atomic::Ordering::Relaxed) {
+            if t > self
+                .tenth
+                .fetch_max(t, std::sync::atomic::Ordering::Relaxed)
+            {
                 eprintln!("{}: {}% ({pos}/{len})", self.label, 10 * t);
             }
         }

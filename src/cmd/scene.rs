@@ -148,9 +148,19 @@ fn scene_toml(s: &Scene, from: Option<&Path>) -> String {
     match (&v.path, &v.analytic) {
         (Some(p), _) => {
             t += &format!("file = {}\n", q(p));
-            let ext = p.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+            let ext = p
+                .extension()
+                .and_then(|e| e.to_str())
+                .unwrap_or("")
+                .to_ascii_lowercase();
             if !matches!(ext.as_str(), "nrrd" | "nhdr" | "mhd" | "mha" | "rtvgb") {
-                t += &format!("dims = [{}, {}, {}]       # headerless raw\ndtype = \"{}\"\n", v.dims[0], v.dims[1], v.dims[2], v.dtype());
+                t += &format!(
+                    "dims = [{}, {}, {}]       # headerless raw\ndtype = \"{}\"\n",
+                    v.dims[0],
+                    v.dims[1],
+                    v.dims[2],
+                    v.dtype()
+                );
             }
         }
         (None, Some(g)) => {
@@ -179,7 +189,10 @@ fn scene_toml(s: &Scene, from: Option<&Path>) -> String {
     );
     t += "[transfer_function]      # [value (data units), r, g, b, opacity], resolved from the scene's TF\npoints = [\n";
     for p in &s.tf.points {
-        t += &format!("  [{}, {}, {}, {}, {}],\n", p.value, p.color[0], p.color[1], p.color[2], p.opacity);
+        t += &format!(
+            "  [{}, {}, {}, {}, {}],\n",
+            p.value, p.color[0], p.color[1], p.color[2], p.opacity
+        );
     }
     t += "]\n\n";
     t += &format!(
@@ -215,7 +228,10 @@ fn scene_toml(s: &Scene, from: Option<&Path>) -> String {
         if st.gradients == rtvg::render::Gradients::OnTheFly { "on-the-fly" } else { "precomputed" },
     );
     if st.blend == BlendMode::Iso {
-        t += &format!("iso_value = {}\niso_refine = {}\n", st.iso_value, st.iso_refine);
+        t += &format!(
+            "iso_value = {}\niso_refine = {}\n",
+            st.iso_value, st.iso_refine
+        );
     }
     if !st.clip.planes.is_empty() || st.clip.crop.is_some() || s.geometry.is_some() {
         t += "\n# The original scene's [[clip_plane]], [crop] and [[mesh]] tables are not repeated here.\n";

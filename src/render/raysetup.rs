@@ -241,7 +241,12 @@ impl RaySetup {
     /// at brick corners; tests/robustness.rs). Beyond 2^18 voxels of the
     /// smallest spacing (1/64 voxel) the exact order is used; it resolves
     /// ray parameters to ~2^-22 of the volume's depth whatever D is.
-    pub fn exact_order(near_plane_cuts: bool, camera: &Camera, volume_centre: glam::DVec3, min_spacing: f64) -> bool {
+    pub fn exact_order(
+        near_plane_cuts: bool,
+        camera: &Camera,
+        volume_centre: glam::DVec3,
+        min_spacing: f64,
+    ) -> bool {
         near_plane_cuts || (camera.eye - volume_centre).length() > (1u64 << 18) as f64 * min_spacing
     }
 

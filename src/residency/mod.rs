@@ -263,14 +263,21 @@ impl Residency {
         let layout = crate::volume::brick::BrickLayout::new(volume.dims, brick, apron);
         let cell = crate::volume::brick::SKIP_CELL.min(brick);
         let bricks = layout.brick_count(0) as u64;
-        let cells: u64 = volume.dims.iter().map(|&d| d.div_ceil(cell) as u64).product();
+        let cells: u64 = volume
+            .dims
+            .iter()
+            .map(|&d| d.div_ceil(cell) as u64)
+            .product();
         let range = gpu.limits().max_storage_buffer_range as u64;
         let dims = volume.dims;
         let advice = [
             "use larger bricks (--brick-size) or a smaller volume",
             "its 8^3 skipping cells do not depend on the brick size: use a smaller volume or a device with a larger limit",
         ];
-        for ((what, n), advice) in [("brick index", bricks), ("skip-cell grid", cells)].into_iter().zip(advice) {
+        for ((what, n), advice) in [("brick index", bricks), ("skip-cell grid", cells)]
+            .into_iter()
+            .zip(advice)
+        {
             if n * 4 > range {
                 return Err(GpuError::Limit(format!(
                     "a {}x{}x{} volume in bricks of {brick} needs a {what} of {n} entries ({} MiB), more than this device binds as one storage buffer ({} MiB, maxStorageBufferRange); {advice}",
@@ -390,7 +397,11 @@ impl Residency {
                 format!("{:.0}", m.ceil())
             }
         };
-        let grad = if self.gradients { self.gradient_slot_bytes() as u64 } else { 0 };
+        let grad = if self.gradients {
+            self.gradient_slot_bytes() as u64
+        } else {
+            0
+        };
         let per_slot = self.slot_bytes as u64 + grad;
         let need_slots = (st.wanted + st.pinned) as u64;
         let need = need_slots * per_slot;
@@ -410,7 +421,8 @@ impl Residency {
             );
         }
         if grad > 0 && need_slots * self.slot_bytes as u64 <= self.budget.min(range) {
-            s += "; --gradients on-the-fly (8 bytes per voxel less) fits them in the current budget";
+            s +=
+                "; --gradients on-the-fly (8 bytes per voxel less) fits them in the current budget";
         } else if grad > 0 {
             s += &format!(
                 "; with --gradients on-the-fly {}MiB would",

@@ -38,7 +38,11 @@ pub fn visible_box(
         None => (32, brick_min_max(volume, 32, DEFAULT_APRON)),
     };
     let d = volume.dims;
-    let g = [d[0].div_ceil(brick), d[1].div_ceil(brick), d[2].div_ceil(brick)];
+    let g = [
+        d[0].div_ceil(brick),
+        d[1].div_ceil(brick),
+        d[2].div_ceil(brick),
+    ];
     let (mut bmin, mut bmax) = ([usize::MAX; 3], [0usize; 3]);
     for (i, &(mn, mx)) in mm.iter().enumerate() {
         let phys = |x: f64| value_map.slope * x + value_map.intercept;
@@ -70,9 +74,14 @@ pub fn visible_box(
 /// the pyramid's level 0 and a brick cache's table hold them).
 fn brick_min_max(volume: &Volume, brick: usize, apron: usize) -> Vec<(f64, f64)> {
     let d = volume.dims;
-    let g = [d[0].div_ceil(brick), d[1].div_ceil(brick), d[2].div_ceil(brick)];
+    let g = [
+        d[0].div_ceil(brick),
+        d[1].div_ceil(brick),
+        d[2].div_ceil(brick),
+    ];
     let mut out = Vec::with_capacity(g[0] * g[1] * g[2]);
-    let span = |b: usize, k: usize| (b * brick).saturating_sub(apron)..((b + 1) * brick + apron).min(d[k]);
+    let span =
+        |b: usize, k: usize| (b * brick).saturating_sub(apron)..((b + 1) * brick + apron).min(d[k]);
     for bz in 0..g[2] {
         for by in 0..g[1] {
             for bx in 0..g[0] {

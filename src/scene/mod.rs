@@ -349,7 +349,8 @@ impl Scene {
         };
 
         let (mut volume, value_map) = volume::build(&file.volume, &cx, &resolve)?;
-        let (tf, auto_note) = tf::build(&file.transfer_function, &cx, &resolve, &volume, value_map)?;
+        let (tf, auto_note) =
+            tf::build(&file.transfer_function, &cx, &resolve, &volume, value_map)?;
         if let Some(n) = auto_note {
             volume.notes.push(format!("{name}: {n}"));
         }

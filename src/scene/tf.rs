@@ -257,7 +257,11 @@ pub(crate) fn build(
                     .points
                     .iter()
                     .map(|p| ControlPoint {
-                        value: if hi > lo { (p.value - lo) / (hi - lo) } else { 0.5 },
+                        value: if hi > lo {
+                            (p.value - lo) / (hi - lo)
+                        } else {
+                            0.5
+                        },
                         ..*p
                     })
                     .collect();

@@ -78,7 +78,10 @@ pub(crate) fn build(
                                     spec.dtype
                                 ));
                             }
-                            notes.extend(n.into_iter().filter(|m| !(v.spacing.is_some() && m.contains("no spacing"))));
+                            notes
+                                .extend(n.into_iter().filter(|m| {
+                                    !(v.spacing.is_some() && m.contains("no spacing"))
+                                }));
                             Some(spec)
                         }
                         None => {

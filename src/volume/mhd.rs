@@ -88,7 +88,9 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
     }
     let n = check_dims(path, dims, dtype)?;
     let mut spacing = [1.0; 3];
-    let spacing_given = get("ElementSpacing").or_else(|| get("ElementSize")).is_some();
+    let spacing_given = get("ElementSpacing")
+        .or_else(|| get("ElementSize"))
+        .is_some();
     if let Some(s) = get("ElementSpacing").or_else(|| get("ElementSize")) {
         let v: Vec<f64> = s
             .split_whitespace()
@@ -159,8 +161,10 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
         VoxelData::from_bytes(dtype, &bytes, big_endian),
     )?;
     if !spacing_given {
-        v.notes
-            .push(super::no_spacing_note(path, "no `ElementSpacing` or `ElementSize`"));
+        v.notes.push(super::no_spacing_note(
+            path,
+            "no `ElementSpacing` or `ElementSize`",
+        ));
     }
     Ok(v)
 }

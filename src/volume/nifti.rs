@@ -16,17 +16,19 @@ const HEADER: usize = 348;
 
 pub fn read(path: &Path) -> VolumeResult<Volume> {
     let file = super::open_regular(path)?;
-    let gz = path
-        .to_string_lossy()
-        .to_ascii_lowercase()
-        .ends_with(".gz");
+    let gz = path.to_string_lossy().to_ascii_lowercase().ends_with(".gz");
     let mut r: Box<dyn Read> = if gz {
-        Box::new(flate2::read::MultiGzDecoder::new(std::io::BufReader::new(file)))
+        Box::new(flate2::read::MultiGzDecoder::new(std::io::BufReader::new(
+            file,
+        )))
     } else {
         Box::new(std::io::BufReader::new(file))
     };
     let h = read_exact_named(path, &mut r, HEADER).map_err(|_| {
-        invalid(path, "not a NIfTI file: shorter than the 348-byte NIfTI-1 header")
+        invalid(
+            path,
+            "not a NIfTI file: shorter than the 348-byte NIfTI-1 header",
+        )
     })?;
     let le = i32::from_le_bytes([h[0], h[1], h[2], h[3]]);
     let be = i32::from_be_bytes([h[0], h[1], h[2], h[3]]);
@@ -73,11 +75,17 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
     if !(3..=7).contains(&ndim) || !extra {
         return Err(invalid(
             path,
-            format!("only 3D scalar volumes are supported (dim[0] = {ndim}, dims {:?})", &dim[..ndim.clamp(0, 7) as usize]),
+            format!(
+                "only 3D scalar volumes are supported (dim[0] = {ndim}, dims {:?})",
+                &dim[..ndim.clamp(0, 7) as usize]
+            ),
         ));
     }
     if dim[..3].iter().any(|&d| d <= 0) {
-        return Err(invalid(path, format!("dims {:?} must be positive", &dim[..3])));
+        return Err(invalid(
+            path,
+            format!("dims {:?} must be positive", &dim[..3]),
+        ));
     }
     let dims = [dim[0] as usize, dim[1] as usize, dim[2] as usize];
     let dtype = match i16_at(70) {
@@ -85,12 +93,12 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
         4 => DType::I16,
         512 => DType::U16,
         16 => DType::F32,
-        t => {
-            return Err(invalid(
-                path,
-                format!("datatype {t} is not supported (uint8 = 2, int16 = 4, uint16 = 512, float32 = 16)"),
-            ))
-        }
+        t => return Err(invalid(
+            path,
+            format!(
+                "datatype {t} is not supported (uint8 = 2, int16 = 4, uint16 = 512, float32 = 16)"
+            ),
+        )),
     };
     let mut spacing = [1.0f64; 3];
     let mut spacing_given = true;
@@ -105,7 +113,10 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
     super::check_spacing(path, spacing)?;
     let vox_offset = f32_at(108);
     if !(vox_offset.is_finite() && vox_offset >= HEADER as f32 && vox_offset < 1e9) {
-        return Err(invalid(path, format!("vox_offset {vox_offset} must be at least 348")));
+        return Err(invalid(
+            path,
+            format!("vox_offset {vox_offset} must be at least 348"),
+        ));
     }
     let n = check_dims(path, dims, dtype)?;
     // Extensions between the header and the data: skipped, bounded.
@@ -114,9 +125,17 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
         .map_err(|_| invalid(path, format!("truncated before vox_offset {vox_offset}")))?;
     let nbytes = n * dtype.size();
     let bytes = read_exact_named(path, &mut r, nbytes).map_err(|_| {
-        invalid(path, format!("truncated data: expected {nbytes} bytes after vox_offset"))
+        invalid(
+            path,
+            format!("truncated data: expected {nbytes} bytes after vox_offset"),
+        )
     })?;
-    let mut v = Volume::new(path, dims, spacing, VoxelData::from_bytes(dtype, &bytes, big))?;
+    let mut v = Volume::new(
+        path,
+        dims,
+        spacing,
+        VoxelData::from_bytes(dtype, &bytes, big),
+    )?;
     let (slope, inter) = (f32_at(112) as f64, f32_at(116) as f64);
     if slope.is_finite() && slope != 0.0 && inter.is_finite() && (slope != 1.0 || inter != 0.0) {
         v.value_map = Some((slope, inter));
@@ -132,7 +151,8 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
         let row = |o: usize| [f32_at(o), f32_at(o + 4), f32_at(o + 8)];
         let m = [row(280), row(296), row(312)];
         let diag_positive = (0..3).all(|k| m[k][k] > 0.0)
-            && (0..3).all(|i| (0..3).all(|j| i == j || m[i][j].abs() < 1e-6 * m[i][i].abs().max(1e-30)));
+            && (0..3)
+                .all(|i| (0..3).all(|j| i == j || m[i][j].abs() < 1e-6 * m[i][i].abs().max(1e-30)));
         if !diag_positive {
             v.notes.push(format!(
                 "{}: the sform maps voxel axes to world axes {:?} (rows); rtvg shows the voxels in storage order (x fastest), without that rotation or flip",

@@ -35,7 +35,14 @@ pub fn open_stream(path: &Path) -> VolumeResult<Stream> {
 
 /// dims, spacing (None: the header gives none), dtype, big endian, the data
 /// reader, whether trailing data must be checked.
-type Parsed = ([usize; 3], Option<[f64; 3]>, DType, bool, Box<dyn Read>, bool);
+type Parsed = (
+    [usize; 3],
+    Option<[f64; 3]>,
+    DType,
+    bool,
+    Box<dyn Read>,
+    bool,
+);
 
 fn parse(path: &Path) -> VolumeResult<Parsed> {
     let file = super::open_regular(path)?;
@@ -302,8 +309,10 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
         VoxelData::from_bytes(dtype, &bytes, big_endian),
     )?;
     if spacing.is_none() {
-        v.notes
-            .push(super::no_spacing_note(path, "no `spacings` or `space directions`"));
+        v.notes.push(super::no_spacing_note(
+            path,
+            "no `spacings` or `space directions`",
+        ));
     }
     Ok(v)
 }
