@@ -1,5 +1,7 @@
 //! Whole-program checks of the `rtvg` binary (validation on).
 
+mod common;
+
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -897,31 +899,10 @@ fn render_a_volume_file_without_a_scene() {
 /// covered pixels). Skipped loudly when the data is absent.
 #[test]
 fn auto_tf_shows_every_shared_volume() {
-    let dir = std::env::var_os("RTVG_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
+    let dir = common::shared_data_dir();
     let index = dir.join("index.json");
     let Ok(text) = std::fs::read_to_string(&index) else {
-        assert!(
-            std::env::var_os("RTVG_REQUIRE_DATA").is_none(),
-            "{} is absent and RTVG_REQUIRE_DATA is set",
-            index.display()
-        );
-        let msg = format!(
-            "SKIPPED: auto_tf_shows_every_shared_volume: {} is absent",
-            index.display()
-        );
-        eprintln!("{msg}");
-        if let Some(log) = std::env::var_os("RTVG_SKIP_LOG") {
-            use std::io::Write;
-            if let Ok(mut f) = std::fs::OpenOptions::new()
-                .append(true)
-                .create(true)
-                .open(log)
-            {
-                let _ = writeln!(f, "{msg}");
-            }
-        }
+        common::skip("auto_tf_shows_every_shared_volume", &index, "");
         return;
     };
     let entries: Vec<serde_json::Value> = serde_json::from_str(&text).unwrap();

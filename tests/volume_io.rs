@@ -1,6 +1,8 @@
 //! Readers on files the tests write, and every bad-input case: each must be
 //! a clear error naming the file and the problem (no panic, no hang).
 
+mod common;
+
 use rtvg::volume::{DType, Generated, GeneratedKind, RawSpec, Volume, VoxelData};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -292,37 +294,15 @@ fn generated_fields_are_exact_at_voxel_centres() {
 
 #[test]
 fn shared_data_volumes_load_when_present() {
-    // RTVG_DATA, else the project's shared data beside the checkout. An
-    // absent file is a loud skip that tools/test.sh counts and reports
-    // ("N skipped"), never a silent pass; RTVG_REQUIRE_DATA=1 makes it a
-    // failure.
-    let dir = std::env::var_os("RTVG_DATA")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
+    // An absent file is a loud skip (common::skip), never a silent pass.
+    let dir = common::shared_data_dir();
     let p = dir.join("ironprot.nrrd");
     if !p.exists() {
-        assert!(
-            std::env::var_os("RTVG_REQUIRE_DATA").is_none(),
-            "{} is absent and RTVG_REQUIRE_DATA is set (set RTVG_DATA)",
-            p.display()
+        common::skip(
+            "shared_data_volumes_load_when_present",
+            &p,
+            " (the same reader paths are covered on generated files above)",
         );
-        let msg = format!(
-            "SKIPPED: shared_data_volumes_load_when_present: {} is absent (the same reader paths are covered on generated files above)",
-            p.display()
-        );
-        eprintln!("{msg}");
-        // The harness captures test output: the skip goes to the file
-        // tools/test.sh names, which it counts and prints.
-        if let Some(log) = std::env::var_os("RTVG_SKIP_LOG") {
-            use std::io::Write;
-            if let Ok(mut f) = std::fs::OpenOptions::new()
-                .append(true)
-                .create(true)
-                .open(log)
-            {
-                let _ = writeln!(f, "{msg}");
-            }
-        }
         return;
     }
     let v = Volume::open(&p, None).unwrap();

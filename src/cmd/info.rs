@@ -24,15 +24,41 @@ pub struct InfoArgs {
 
 /// The histogram as a PNG: log10(1 + count) over 256 bins of data values,
 /// and a scene's TF opacity (scaled to the plot's height) over it.
+/// `fine` (bins of the range, one per integer value when `exact`) regrouped
+/// into `n` equal bins of [lo, hi], as `Volume::histogram(n)` would count
+/// them: one scan of the volume serves every histogram `info` shows.
+fn rebin(fine: &[u64], exact: bool, (lo, hi): (f64, f64), n: usize) -> Vec<u64> {
+    let mut out = vec![0u64; n];
+    let scale = if hi > lo { n as f64 / (hi - lo) } else { 0.0 };
+    let fw = if exact {
+        1.0
+    } else {
+        (hi - lo) / fine.len() as f64
+    };
+    for (i, &c) in fine.iter().enumerate() {
+        // An exact bin is its value; a fine bin's centre lies in the bin
+        // its voxels fall into when n divides the fine count.
+        let v = if exact {
+            i as f64
+        } else {
+            (i as f64 + 0.5) * fw
+        };
+        out[((v * scale) as usize).min(n - 1)] += c;
+    }
+    out
+}
+
 fn plot_histogram(
     v: &Volume,
+    fine: &[u64],
+    exact: bool,
     tf: Option<&(rtvg::tf::TransferFunction, rtvg::model::ValueMap)>,
     path: &Path,
 ) -> Result<()> {
     use rtvg::residency::plot::{plot_png, Panel};
     const BINS: usize = 256;
-    let h = v.histogram(BINS)?;
     let (lo, hi) = v.range;
+    let h = rebin(fine, exact, v.range, BINS);
     let vm = tf.map_or(rtvg::model::ValueMap::default(), |t| t.1);
     let data = |s: f64| vm.slope * s + vm.intercept;
     let w = (hi - lo) / BINS as f64;
@@ -201,7 +227,7 @@ pub fn run(args: InfoArgs) -> Result<()> {
         );
     }
     const BINS: usize = 32;
-    let h = v.histogram(BINS)?;
+    let h = rebin(&fine, exact, v.range, BINS);
     let w = (hi - lo) / BINS as f64;
     let top = h.iter().cloned().max().unwrap_or(1).max(1) as f64;
     println!("  histogram ({BINS} bins; bar length grows with log(count)):");
@@ -223,7 +249,7 @@ pub fn run(args: InfoArgs) -> Result<()> {
         );
     }
     if let Some(p) = &plot {
-        plot_histogram(&v, tf.as_ref(), p)?;
+        plot_histogram(&v, &fine, exact, tf.as_ref(), p)?;
     }
     Ok(())
 }

@@ -174,7 +174,6 @@ struct Pending {
     height: u32,
     readback: ReadbackMode,
     culling: bool,
-    eye: glam::DVec3,
     /// The camera and its anchor plane's distance (`Camera::ray_anchor`):
     /// the GPU's geometry ray parameters are relative to that plane.
     camera: Camera,
@@ -518,7 +517,6 @@ impl Renderer {
             height: s.height,
             readback,
             culling: culling.is_some(),
-            eye: f.camera.eye,
             camera: *f.camera,
             anchor: f
                 .camera
@@ -549,7 +547,9 @@ impl Renderer {
             Vec::new()
         };
         let visible = match (p.culling, self.occlusion.as_ref()) {
-            (true, Some(o)) => Some(o.visibility(slot, self.residency.entries.len(), p.eye)?),
+            (true, Some(o)) => {
+                Some(o.visibility(slot, self.residency.entries.len(), p.camera.eye)?)
+            }
             _ => None,
         };
         let feedback = if p.readback.feedback {

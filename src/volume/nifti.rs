@@ -93,12 +93,14 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
         4 => DType::I16,
         512 => DType::U16,
         16 => DType::F32,
-        t => return Err(invalid(
-            path,
-            format!(
+        t => {
+            return Err(invalid(
+                path,
+                format!(
                 "datatype {t} is not supported (uint8 = 2, int16 = 4, uint16 = 512, float32 = 16)"
             ),
-        )),
+            ))
+        }
     };
     let mut spacing = [1.0f64; 3];
     let mut spacing_given = true;

@@ -175,3 +175,35 @@ pub fn smooth_tf(lo: f64, hi: f64, amax: f64) -> TransferFunction {
     ])
     .unwrap()
 }
+
+/// The shared test volumes: RTVG_DATA, else the project's shared data
+/// beside the checkout.
+pub fn shared_data_dir() -> std::path::PathBuf {
+    std::env::var_os("RTVG_DATA")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"))
+}
+
+/// A loud skip for a test whose input `missing` is absent: never a silent
+/// pass. RTVG_REQUIRE_DATA=1 makes it a failure; the message goes to
+/// stderr and to the file RTVG_SKIP_LOG names (the harness captures test
+/// output), which tools/test.sh counts and prints ("N skipped").
+pub fn skip(test: &str, missing: &std::path::Path, why: &str) {
+    assert!(
+        std::env::var_os("RTVG_REQUIRE_DATA").is_none(),
+        "{} is absent and RTVG_REQUIRE_DATA is set (set RTVG_DATA)",
+        missing.display()
+    );
+    let msg = format!("SKIPPED: {test}: {} is absent{why}", missing.display());
+    eprintln!("{msg}");
+    if let Some(log) = std::env::var_os("RTVG_SKIP_LOG") {
+        use std::io::Write;
+        if let Ok(mut f) = std::fs::OpenOptions::new()
+            .append(true)
+            .create(true)
+            .open(log)
+        {
+            let _ = writeln!(f, "{msg}");
+        }
+    }
+}
