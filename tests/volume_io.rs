@@ -596,7 +596,7 @@ fn write_nifti(
 /// NIfTI-1 (`.nii`, `.nii.gz`, either byte order): dims, spacing from
 /// pixdim, voxels, and scl_slope/scl_inter as the scene's default value
 /// map (CT in HU: a ct preset then needs no intercept); an sform that flips
-/// an axis is a note (not applied); bad files are errors naming the file.
+/// an axis is applied (shown RAS+); bad files are errors naming the file.
 #[test]
 fn nifti_reads_with_rescale_and_orientation_note() {
     let vals: Vec<i16> = (0..24).map(|i| i * 100).collect();
@@ -632,12 +632,12 @@ fn nifti_reads_with_rescale_and_orientation_note() {
         assert_eq!(v.spacing, [0.7f32 as f64, 0.7f32 as f64, 2.5]);
         assert_eq!(v.value_map, Some((1.0, -1024.0)));
         assert_eq!(v.range, (0.0, 2300.0));
-        assert!(
-            v.notes.iter().any(|n| n.contains("sform")),
-            "{name}: {:?}",
-            v.notes
-        );
-        assert_eq!(v.voxel(3, 2, 1), 2300.0);
+        // The sform's x axis runs toward Left: shown flipped (RAS+).
+        let o = v.orientation.as_ref().unwrap();
+        assert_eq!((o.codes().as_str(), o.applied), ("LAS", true), "{name}");
+        assert_eq!(v.voxel(0, 2, 1), 2300.0);
+        assert_eq!(v.voxel(3, 0, 0), 0.0);
+        assert!(v.notes.is_empty(), "{name}: {:?}", v.notes);
     }
     // The rescale becomes the scene's value map: a CT preset sees HU.
     let dir = tmp("").parent().unwrap().to_path_buf();
@@ -660,7 +660,18 @@ fn nifti_reads_with_rescale_and_orientation_note() {
     assert!(err_of(&bad).contains("magic"), "{}", err_of(&bad));
     b[0..4].copy_from_slice(&540i32.to_le_bytes());
     std::fs::write(&bad, &b).unwrap();
-    assert!(err_of(&bad).contains("NIfTI-2"), "{}", err_of(&bad));
+    assert!(
+        err_of(&bad).contains("truncated NIfTI-2 header"),
+        "{}",
+        err_of(&bad)
+    );
+    b.resize(600, 0);
+    std::fs::write(&bad, &b).unwrap();
+    assert!(
+        err_of(&bad).contains("magic is not n+2"),
+        "{}",
+        err_of(&bad)
+    );
     write_nifti(
         &bad,
         [2, 2, 2],
@@ -685,4 +696,116 @@ fn nifti_reads_with_rescale_and_orientation_note() {
     assert!(err_of(&bad).contains("truncated"), "{}", err_of(&bad));
     std::fs::write(&bad, b"tiny").unwrap();
     assert!(err_of(&bad).contains("NIfTI"), "{}", err_of(&bad));
+}
+
+/// Writes a NIfTI-2 single file (540-byte header, little-endian): f32
+/// voxels, pixdim, and a qform (quaternion b, c, d and qfac).
+fn write_nifti2(
+    path: &Path,
+    dims: [i64; 3],
+    pixdim: [f64; 3],
+    quat: [f64; 3],
+    qfac: f64,
+    vals: &[f32],
+) {
+    let mut h = vec![0u8; 544];
+    h[0..4].copy_from_slice(&540i32.to_le_bytes());
+    h[4..12].copy_from_slice(b"n+2\0\r\n\x1a\n");
+    h[12..14].copy_from_slice(&16i16.to_le_bytes());
+    h[14..16].copy_from_slice(&32i16.to_le_bytes());
+    let put_i64 = |h: &mut Vec<u8>, o: usize, v: i64| h[o..o + 8].copy_from_slice(&v.to_le_bytes());
+    let put_f64 = |h: &mut Vec<u8>, o: usize, v: f64| h[o..o + 8].copy_from_slice(&v.to_le_bytes());
+    put_i64(&mut h, 16, 3);
+    for k in 0..7 {
+        put_i64(&mut h, 24 + 8 * k, if k < 3 { dims[k] } else { 1 });
+    }
+    put_f64(&mut h, 104, qfac);
+    for k in 0..3 {
+        put_f64(&mut h, 112 + 8 * k, pixdim[k]);
+    }
+    put_i64(&mut h, 168, 544);
+    put_f64(&mut h, 176, 1.0);
+    h[344..348].copy_from_slice(&1i32.to_le_bytes()); // qform_code
+    for k in 0..3 {
+        put_f64(&mut h, 352 + 8 * k, quat[k]);
+    }
+    for v in vals {
+        h.extend_from_slice(&v.to_le_bytes());
+    }
+    std::fs::write(path, h).unwrap();
+}
+
+/// NIfTI-2 with a qform: a 90° turn about z (quaternion d = sin 45°)
+/// makes storage i point Anterior and j Left, so the volume is shown with
+/// x = reversed j, y = i; qfac -1 reverses k as well. Every voxel is
+/// checked at its display position, and spacing follows its axis.
+#[test]
+fn nifti2_qform_is_applied_as_permutation_and_flips() {
+    let dims = [4usize, 3, 2];
+    let vals: Vec<f32> = (0..24).map(|v| v as f32).collect();
+    let s = std::f64::consts::FRAC_1_SQRT_2;
+    for (name, qfac) in [("q.nii", 1.0), ("qneg.nii", -1.0)] {
+        let p = tmp(name);
+        write_nifti2(&p, [4, 3, 2], [0.5, 0.75, 2.0], [0.0, 0.0, s], qfac, &vals);
+        let v = Volume::open(&p, None).unwrap();
+        let o = v.orientation.as_ref().unwrap();
+        let codes = if qfac > 0.0 { "ALS" } else { "ALI" };
+        assert_eq!(o.codes(), codes);
+        assert!(o.oblique_deg < 1e-6, "{}", o.oblique_deg);
+        assert_eq!(v.dims, [3, 4, 2]);
+        assert_eq!(v.spacing, [0.75, 0.5, 2.0]);
+        for k in 0..dims[2] {
+            for j in 0..dims[1] {
+                for i in 0..dims[0] {
+                    let old = (i + 4 * (j + 3 * k)) as f64;
+                    let z = if qfac > 0.0 { k } else { 1 - k };
+                    assert_eq!(v.voxel(2 - j, i, z), old, "{name} ({i}, {j}, {k})");
+                }
+            }
+        }
+        // `orientation = "storage"` keeps the file's order.
+        let text = format!(
+            "[volume]\nfile = {:?}\norientation = \"storage\"\n",
+            p.display().to_string()
+        );
+        let sc = rtvg::scene::Scene::parse(&text, "s.toml", Path::new("/")).unwrap();
+        assert_eq!(sc.volume.dims, [4, 3, 2]);
+        assert_eq!(sc.volume.voxel(3, 2, 1), 23.0);
+        assert!(!sc.volume.orientation.as_ref().unwrap().applied);
+    }
+    // A typo in the key's value is an error naming it.
+    let text = format!(
+        "[volume]\nfile = {:?}\norientation = \"ras\"\n",
+        tmp("q.nii").display().to_string()
+    );
+    let e = format!(
+        "{:#}",
+        rtvg::scene::Scene::parse(&text, "s.toml", Path::new("/")).unwrap_err()
+    );
+    assert!(e.contains("orientation") && e.contains("\"ras\""), "{e}");
+    // An oblique sform (20° about x) is rounded, with a note giving the angle.
+    let t = 20f32.to_radians();
+    let p = tmp("oblique.nii");
+    write_nifti(
+        &p,
+        [2, 2, 2],
+        2,
+        [1.0; 3],
+        (1.0, 0.0),
+        Some([
+            [1.0, 0.0, 0.0, 0.0],
+            [0.0, t.cos(), -t.sin(), 0.0],
+            [0.0, t.sin(), t.cos(), 0.0],
+        ]),
+        &[0, 1, 2, 3, 4, 5, 6, 7],
+        false,
+    );
+    let v = Volume::open(&p, None).unwrap();
+    assert!(
+        v.notes
+            .iter()
+            .any(|n| n.contains("oblique") && n.contains("20.0°")),
+        "{:?}",
+        v.notes
+    );
 }

@@ -170,6 +170,24 @@ pub fn run(args: InfoArgs) -> Result<()> {
         e.x, e.y, e.z
     );
     println!("  range     {} .. {}", v.range.0, v.range.1);
+    if let Some((a, b)) = v.value_map {
+        println!(
+            "  rescale   data = {a} * stored + {b} (the file's; data {} .. {})",
+            fmt_value((a * v.range.0 + b).min(a * v.range.1 + b)),
+            fmt_value((a * v.range.0 + b).max(a * v.range.1 + b))
+        );
+    }
+    match &v.orientation {
+        Some(o) => println!("  orientation {}", o.describe()),
+        None if v.path.as_deref().is_some_and(|p| {
+            let l = p.to_string_lossy().to_ascii_lowercase();
+            l.ends_with(".nii") || l.ends_with(".nii.gz") || p.is_dir()
+        }) =>
+        {
+            println!("  orientation none in the file: storage order (x = i, y = j, z = k)")
+        }
+        None => {}
+    }
     // A fine histogram gives the percentiles and the background peak; the
     // printed one has 32 bins with log-scaled bars, so a structure holding
     // 0.1 % of the voxels is as visible as the background holding 99 %.

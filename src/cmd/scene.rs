@@ -146,14 +146,16 @@ fn scene_toml(s: &Scene, from: Option<&Path>) -> String {
     );
     t += "[volume]\n";
     match (&v.path, &v.analytic) {
+        _ if !v.sources.is_empty() => {
+            t += "files = [                # a DICOM series, slice by slice\n";
+            for f in &v.sources {
+                t += &format!("  {},\n", q(f));
+            }
+            t += "]\n";
+        }
         (Some(p), _) => {
             t += &format!("file = {}\n", q(p));
-            let ext = p
-                .extension()
-                .and_then(|e| e.to_str())
-                .unwrap_or("")
-                .to_ascii_lowercase();
-            if !matches!(ext.as_str(), "nrrd" | "nhdr" | "mhd" | "mha" | "rtvgb") {
+            if !rtvg::volume::has_header(p) {
                 t += &format!(
                     "dims = [{}, {}, {}]       # headerless raw\ndtype = \"{}\"\n",
                     v.dims[0],
@@ -177,6 +179,13 @@ fn scene_toml(s: &Scene, from: Option<&Path>) -> String {
             }
         }
         (None, None) => t += "# (a volume with no file)\n",
+    }
+    if let Some(o) = &v.orientation {
+        t += &format!(
+            "orientation = {}   # \"anatomical\": RAS+ from the file's axes; \"storage\": as stored. File axes: {}\n",
+            if o.applied { "\"anatomical\"" } else { "\"storage\"" },
+            o.describe()
+        );
     }
     t += &format!("spacing = {}     # world units per voxel\n", f3(v.spacing));
     let (a, b) = (

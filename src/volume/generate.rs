@@ -259,6 +259,8 @@ impl Generated {
             notes: Vec::new(),
             path: None,
             value_map: None,
+            orientation: None,
+            sources: Vec::new(),
         })
     }
 }

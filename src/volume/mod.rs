@@ -9,13 +9,16 @@
 
 pub mod brick;
 pub mod cache;
+pub mod dicom;
 pub mod generate;
 mod mhd;
 mod nifti;
 mod nrrd;
+pub mod orient;
 mod raw;
 
 pub use generate::{Generated, GeneratedKind};
+pub use orient::Orientation;
 pub use raw::{read_sidecar, sidecar, RawSpec};
 
 use glam::DVec3;
@@ -389,6 +392,30 @@ pub struct Volume {
     /// The file's own rescale (slope, intercept) to data units (NIfTI
     /// `scl_slope`/`scl_inter`): the scene's default value map.
     pub value_map: Option<(f64, f64)>,
+    /// Anatomical orientation of the storage axes (NIfTI, DICOM), and
+    /// whether the voxels were reordered into RAS+ (`Volume::open`).
+    pub orientation: Option<Orientation>,
+    /// The slice files of a DICOM series read from a list (`files`).
+    pub sources: Vec<PathBuf>,
+}
+
+/// Whether `path` is read by a format with its own header (everything but
+/// headerless raw, which needs dims and dtype from a sidecar or a scene).
+pub fn has_header(path: &Path) -> bool {
+    let lower = path.to_string_lossy().to_ascii_lowercase();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    path.is_dir()
+        || lower.ends_with(".nii")
+        || lower.ends_with(".nii.gz")
+        || matches!(
+            ext.as_str(),
+            "nrrd" | "nhdr" | "mhd" | "mha" | "rtvgb" | "dcm" | "dicom" | "ima"
+        )
+        || dicom::is_dicom(path)
 }
 
 /// The note for a file that gives no spacing.
@@ -430,12 +457,47 @@ impl Volume {
             notes: Vec::new(),
             path: None,
             value_map: None,
+            orientation: None,
+            sources: Vec::new(),
         })
     }
 
     /// Reads a volume file, choosing the reader by extension
     /// (.nrrd/.nhdr, .mhd/.mha, otherwise raw with a JSON sidecar).
     pub fn open(path: &Path, raw: Option<&RawSpec>) -> VolumeResult<Volume> {
+        Volume::open_oriented(path, raw, true)
+    }
+
+    /// `open`, choosing whether a file's anatomical orientation (NIfTI
+    /// sform/qform, DICOM ImageOrientationPatient) reorders the voxels into
+    /// RAS+ (`reorient`) or leaves them in storage order.
+    pub fn open_oriented(
+        path: &Path,
+        raw: Option<&RawSpec>,
+        reorient: bool,
+    ) -> VolumeResult<Volume> {
+        let mut v = Volume::open_storage(path, raw)?;
+        if reorient {
+            v.reorient();
+        }
+        Ok(v)
+    }
+
+    /// A DICOM series from a list of slice files (the scene's `files`).
+    pub fn open_dicom_files(files: &[PathBuf], reorient: bool) -> VolumeResult<Volume> {
+        let name = files
+            .first()
+            .and_then(|f| f.parent())
+            .unwrap_or(Path::new("files"));
+        let mut v = dicom::read_files(name, files)?;
+        v.sources = files.to_vec();
+        if reorient {
+            v.reorient();
+        }
+        Ok(v)
+    }
+
+    fn open_storage(path: &Path, raw: Option<&RawSpec>) -> VolumeResult<Volume> {
         if !path.exists() {
             return Err(invalid(path, "file not found"));
         }
@@ -447,10 +509,13 @@ impl Volume {
         let lower = path.to_string_lossy().to_ascii_lowercase();
         let nii = lower.ends_with(".nii") || lower.ends_with(".nii.gz");
         let mut v = match ext.as_str() {
+            _ if path.is_dir() => dicom::read(path),
             _ if nii => nifti::read(path),
+            "dcm" | "dicom" | "ima" => dicom::read(path),
             "rtvgb" => Volume::from_cache(path),
             "nrrd" | "nhdr" => nrrd::read(path),
             "mhd" | "mha" => mhd::read(path),
+            _ if dicom::is_dicom(path) => dicom::read(path),
             _ => raw::read(path, raw),
         }?;
         v.path = Some(path.to_path_buf());
@@ -523,6 +588,8 @@ impl Volume {
             notes: Vec::new(),
             path: None,
             value_map: None,
+            orientation: None,
+            sources: Vec::new(),
         })
     }
 

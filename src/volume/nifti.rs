@@ -1,18 +1,116 @@
-//! NIfTI-1 reader (`.nii`, `.nii.gz`; single file, `n+1` magic): the
-//! 348-byte header in either byte order (told apart by `sizeof_hdr`),
-//! `dim` 3 (or 4 with a fourth axis of 1), `datatype` uint8 / int16 /
-//! uint16 / float32, `pixdim` 1–3 as the spacing, `vox_offset`, and
-//! `scl_slope` / `scl_inter` as the volume's value map (so CT comes out in
-//! Hounsfield units unless the scene sets slope/intercept). Orientation:
-//! voxels are taken in storage order (x fastest); the qform/sform affine
-//! is not applied (a note says so when it flips or permutes the axes).
-//! NIfTI-2 and the `.hdr`/`.img` pair are errors naming what to do.
+//! NIfTI reader (`.nii`, `.nii.gz`; single file): NIfTI-1 (348-byte
+//! header, `n+1`) and NIfTI-2 (540-byte header, `n+2`), in either byte
+//! order (told apart by `sizeof_hdr`); `dim` 3 (or more with extra axes of
+//! 1), `datatype` uint8 / int16 / uint16 / float32, `pixdim` 1–3 as the
+//! spacing, `vox_offset`, and `scl_slope` / `scl_inter` as the volume's
+//! value map (so CT comes out in Hounsfield units unless the scene sets
+//! slope/intercept). Orientation: the sform (if `sform_code` > 0) or the
+//! qform (if `qform_code` > 0) gives each storage axis's RAS direction,
+//! which `Volume::open` applies as axis permutations and flips
+//! (`orient.rs`). The `.hdr`/`.img` pair is an error naming what to do.
 
+use super::orient::Orientation;
 use super::{check_dims, invalid, read_exact_named, DType, Volume, VolumeResult, VoxelData};
+use glam::DVec3;
 use std::io::Read;
 use std::path::Path;
 
-const HEADER: usize = 348;
+/// Field offsets of the two header versions.
+struct Layout {
+    size: usize,
+    version: u8,
+    dim: usize,
+    datatype: usize,
+    pixdim: usize,
+    vox_offset: usize,
+    scl: usize,
+    qform_code: usize,
+    sform_code: usize,
+    quatern: usize,
+    srow: usize,
+    magic: usize,
+}
+
+const NIFTI1: Layout = Layout {
+    size: 348,
+    version: 1,
+    dim: 40,
+    datatype: 70,
+    pixdim: 76,
+    vox_offset: 108,
+    scl: 112,
+    qform_code: 252,
+    sform_code: 254,
+    quatern: 256,
+    srow: 280,
+    magic: 344,
+};
+
+const NIFTI2: Layout = Layout {
+    size: 540,
+    version: 2,
+    dim: 16,
+    datatype: 12,
+    pixdim: 104,
+    vox_offset: 168,
+    scl: 176,
+    qform_code: 344,
+    sform_code: 348,
+    quatern: 352,
+    srow: 400,
+    magic: 4,
+};
+
+/// The header bytes with typed, byte-order-aware field access.
+struct Header<'a> {
+    h: &'a [u8],
+    big: bool,
+    l: &'a Layout,
+}
+
+impl Header<'_> {
+    fn bytes<const N: usize>(&self, o: usize) -> [u8; N] {
+        let mut b = [0u8; N];
+        b.copy_from_slice(&self.h[o..o + N]);
+        if self.big {
+            b.reverse();
+        }
+        b
+    }
+    fn i16(&self, o: usize) -> i16 {
+        i16::from_le_bytes(self.bytes(o))
+    }
+    fn i32(&self, o: usize) -> i32 {
+        i32::from_le_bytes(self.bytes(o))
+    }
+    /// An integer field: i16 in NIfTI-1, i64 in NIfTI-2.
+    fn int(&self, o: usize, k: usize) -> i64 {
+        match self.l.version {
+            1 => self.i16(o + 2 * k) as i64,
+            _ => i64::from_le_bytes(self.bytes(o + 8 * k)),
+        }
+    }
+    /// A real field: f32 in NIfTI-1, f64 in NIfTI-2.
+    fn real(&self, o: usize, k: usize) -> f64 {
+        match self.l.version {
+            1 => f32::from_le_bytes(self.bytes(o + 4 * k)) as f64,
+            _ => f64::from_le_bytes(self.bytes(o + 8 * k)),
+        }
+    }
+    /// The xform codes: i16 in NIfTI-1, i32 in NIfTI-2.
+    fn code(&self, o: usize) -> i32 {
+        match self.l.version {
+            1 => self.i16(o) as i32,
+            _ => self.i32(o),
+        }
+    }
+    fn vox_offset(&self) -> f64 {
+        match self.l.version {
+            1 => self.real(self.l.vox_offset, 0),
+            _ => i64::from_le_bytes(self.bytes(self.l.vox_offset)) as f64,
+        }
+    }
+}
 
 pub fn read(path: &Path) -> VolumeResult<Volume> {
     let file = super::open_regular(path)?;
@@ -24,7 +122,7 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
     } else {
         Box::new(std::io::BufReader::new(file))
     };
-    let h = read_exact_named(path, &mut r, HEADER).map_err(|_| {
+    let mut h = read_exact_named(path, &mut r, NIFTI1.size).map_err(|_| {
         invalid(
             path,
             "not a NIfTI file: shorter than the 348-byte NIfTI-1 header",
@@ -32,45 +130,40 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
     })?;
     let le = i32::from_le_bytes([h[0], h[1], h[2], h[3]]);
     let be = i32::from_be_bytes([h[0], h[1], h[2], h[3]]);
-    let big = match (le, be) {
-        (348, _) => false,
-        (_, 348) => true,
-        (540, _) | (_, 540) => {
+    let (l, big) = match (le, be) {
+        (348, _) => (&NIFTI1, false),
+        (_, 348) => (&NIFTI1, true),
+        (540, _) => (&NIFTI2, false),
+        (_, 540) => (&NIFTI2, true),
+        _ => {
             return Err(invalid(
                 path,
-                "NIfTI-2 is not supported (convert it to NIfTI-1 or NRRD)",
+                "not a NIfTI file (sizeof_hdr is neither 348 nor 540)",
             ))
         }
-        _ => return Err(invalid(path, "not a NIfTI-1 file (sizeof_hdr is not 348)")),
     };
-    let i16_at = |o: usize| {
-        let b = [h[o], h[o + 1]];
-        if big {
-            i16::from_be_bytes(b)
-        } else {
-            i16::from_le_bytes(b)
-        }
-    };
-    let f32_at = |o: usize| {
-        let b = [h[o], h[o + 1], h[o + 2], h[o + 3]];
-        if big {
-            f32::from_be_bytes(b)
-        } else {
-            f32::from_le_bytes(b)
-        }
-    };
-    let magic = &h[344..348];
-    if magic == b"ni1\0" {
+    if l.size > h.len() {
+        let rest = read_exact_named(path, &mut r, l.size - h.len())
+            .map_err(|_| invalid(path, "truncated NIfTI-2 header (shorter than 540 bytes)"))?;
+        h.extend_from_slice(&rest);
+    }
+    let hd = Header { h: &h, big, l };
+    let v = l.version;
+    let magic = &h[l.magic..l.magic + 4];
+    if magic == format!("ni{v}\0").as_bytes() {
         return Err(invalid(
             path,
             "a .hdr/.img NIfTI pair is not supported: save it as a single .nii file",
         ));
     }
-    if magic != b"n+1\0" {
-        return Err(invalid(path, "not a NIfTI-1 file (magic is not n+1)"));
+    if magic != format!("n+{v}\0").as_bytes() {
+        return Err(invalid(
+            path,
+            format!("not a NIfTI-{v} file (magic is not n+{v})"),
+        ));
     }
-    let ndim = i16_at(40);
-    let dim: Vec<i64> = (1..=7).map(|k| i16_at(40 + 2 * k) as i64).collect();
+    let ndim = hd.int(l.dim, 0);
+    let dim: Vec<i64> = (1..=7).map(|k| hd.int(l.dim, k)).collect();
     let extra = dim[3..(ndim.clamp(3, 7) as usize)].iter().all(|&d| d == 1);
     if !(3..=7).contains(&ndim) || !extra {
         return Err(invalid(
@@ -81,14 +174,14 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
             ),
         ));
     }
-    if dim[..3].iter().any(|&d| d <= 0) {
+    if dim[..3].iter().any(|&d| d <= 0 || d > u32::MAX as i64) {
         return Err(invalid(
             path,
             format!("dims {:?} must be positive", &dim[..3]),
         ));
     }
     let dims = [dim[0] as usize, dim[1] as usize, dim[2] as usize];
-    let dtype = match i16_at(70) {
+    let dtype = match hd.i16(l.datatype) {
         2 => DType::U8,
         4 => DType::I16,
         512 => DType::U16,
@@ -104,25 +197,25 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
     };
     let mut spacing = [1.0f64; 3];
     let mut spacing_given = true;
-    for a in 0..3 {
-        let p = f32_at(80 + 4 * a).abs() as f64;
+    for (a, s) in spacing.iter_mut().enumerate() {
+        let p = hd.real(l.pixdim, a + 1).abs();
         if p.is_finite() && p > 0.0 {
-            spacing[a] = p;
+            *s = p;
         } else {
             spacing_given = false;
         }
     }
     super::check_spacing(path, spacing)?;
-    let vox_offset = f32_at(108);
-    if !(vox_offset.is_finite() && vox_offset >= HEADER as f32 && vox_offset < 1e9) {
+    let vox_offset = hd.vox_offset();
+    if !(vox_offset.is_finite() && vox_offset >= l.size as f64 && vox_offset < 1e9) {
         return Err(invalid(
             path,
-            format!("vox_offset {vox_offset} must be at least 348"),
+            format!("vox_offset {vox_offset} must be at least {}", l.size),
         ));
     }
     let n = check_dims(path, dims, dtype)?;
     // Extensions between the header and the data: skipped, bounded.
-    let skip = vox_offset as usize - HEADER;
+    let skip = vox_offset as usize - l.size;
     read_exact_named(path, &mut r, skip)
         .map_err(|_| invalid(path, format!("truncated before vox_offset {vox_offset}")))?;
     let nbytes = n * dtype.size();
@@ -132,45 +225,83 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
             format!("truncated data: expected {nbytes} bytes after vox_offset"),
         )
     })?;
-    let mut v = Volume::new(
+    let mut vol = Volume::new(
         path,
         dims,
         spacing,
         VoxelData::from_bytes(dtype, &bytes, big),
     )?;
-    let (slope, inter) = (f32_at(112) as f64, f32_at(116) as f64);
+    let (slope, inter) = (hd.real(l.scl, 0), hd.real(l.scl, 1));
     if slope.is_finite() && slope != 0.0 && inter.is_finite() && (slope != 1.0 || inter != 0.0) {
-        v.value_map = Some((slope, inter));
+        vol.value_map = Some((slope, inter));
     }
     if !spacing_given {
-        v.notes
+        vol.notes
             .push(super::no_spacing_note(path, "pixdim[1..3] missing or zero"));
     }
-    // The sform (or qform) axes: a note when they flip or permute storage
-    // order, which rtvg does not apply.
-    let (qform, sform) = (i16_at(252), i16_at(254));
-    if sform > 0 {
-        let row = |o: usize| [f32_at(o), f32_at(o + 4), f32_at(o + 8)];
-        let m = [row(280), row(296), row(312)];
-        let diag_positive = (0..3).all(|k| m[k][k] > 0.0)
-            && (0..3)
-                .all(|i| (0..3).all(|j| i == j || m[i][j].abs() < 1e-6 * m[i][i].abs().max(1e-30)));
-        if !diag_positive {
-            v.notes.push(format!(
-                "{}: the sform maps voxel axes to world axes {:?} (rows); rtvg shows the voxels in storage order (x fastest), without that rotation or flip",
+    vol.orientation = orientation(&hd);
+    if let Some(o) = &vol.orientation {
+        if o.oblique_deg > 0.5 {
+            vol.notes.push(format!(
+                "{}: the {} is oblique: axes rounded to the nearest anatomical axis by up to {:.1}° (rtvg applies only axis permutations and flips)",
                 path.display(),
-                m
+                o.source,
+                o.oblique_deg
             ));
         }
-    } else if qform > 0 {
-        let (b, c, d) = (f32_at(256), f32_at(260), f32_at(264));
-        let qfac = f32_at(76);
-        if b.abs() > 1e-6 || c.abs() > 1e-6 || d.abs() > 1e-6 || qfac < 0.0 {
-            v.notes.push(format!(
-                "{}: the qform rotates or flips the voxel axes (quaternion {b}, {c}, {d}, qfac {qfac}); rtvg shows the voxels in storage order",
-                path.display()
-            ));
-        }
+    } else if hd.code(l.sform_code) > 0 || hd.code(l.qform_code) > 0 {
+        vol.notes.push(format!(
+            "{}: the sform/qform is degenerate (zero or parallel axes): shown in storage order",
+            path.display()
+        ));
     }
-    Ok(v)
+    Ok(vol)
+}
+
+/// The RAS directions of the storage axes: the sform's columns when
+/// `sform_code` > 0, else the qform's rotation (quaternion b, c, d with
+/// a = sqrt(1 - b² - c² - d²), k reversed when qfac = pixdim[0] < 0).
+fn orientation(hd: &Header) -> Option<Orientation> {
+    let l = hd.l;
+    if hd.code(l.sform_code) > 0 {
+        let m = |r: usize, c: usize| hd.real(l.srow, 4 * r + c);
+        let col = |c: usize| DVec3::new(m(0, c), m(1, c), m(2, c));
+        return Orientation::from_columns([col(0), col(1), col(2)], "sform");
+    }
+    if hd.code(l.qform_code) > 0 {
+        let (b, c, d) = (
+            hd.real(l.quatern, 0),
+            hd.real(l.quatern, 1),
+            hd.real(l.quatern, 2),
+        );
+        if !(b.is_finite() && c.is_finite() && d.is_finite()) {
+            return None;
+        }
+        let a = (1.0 - (b * b + c * c + d * d)).max(0.0).sqrt();
+        let r = [
+            [
+                a * a + b * b - c * c - d * d,
+                2.0 * (b * c - a * d),
+                2.0 * (b * d + a * c),
+            ],
+            [
+                2.0 * (b * c + a * d),
+                a * a + c * c - b * b - d * d,
+                2.0 * (c * d - a * b),
+            ],
+            [
+                2.0 * (b * d - a * c),
+                2.0 * (c * d + a * b),
+                a * a + d * d - c * c - b * b,
+            ],
+        ];
+        let qfac = if hd.real(l.pixdim, 0) < 0.0 {
+            -1.0
+        } else {
+            1.0
+        };
+        let col = |k: usize| DVec3::new(r[0][k], r[1][k], r[2][k]);
+        return Orientation::from_columns([col(0), col(1), qfac * col(2)], "qform");
+    }
+    None
 }

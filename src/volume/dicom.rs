@@ -1,0 +1,611 @@
+//! DICOM reader: a series of single-frame slices (a folder, a list of
+//! files, or one slice whose folder holds the rest) or one multi-frame
+//! file, assembled into a volume.
+//!
+//! - Files are recognised by the `DICM` magic after the 128-byte preamble;
+//!   in a folder, other files (DICOMDIR, text, thumbnails) are skipped with
+//!   a note counting them.
+//! - Several series in one folder: the one with the most slices is read and
+//!   a note names the others (put one in a folder of its own, or list its
+//!   files in the scene's `files`, to read it).
+//! - Slices are sorted by their ImagePositionPatient along the slice normal
+//!   (the cross product of the ImageOrientationPatient row and column
+//!   directions), or by InstanceNumber when positions are missing (with a
+//!   note). The slice spacing is the median distance between neighbours;
+//!   a gap (a step over 1.5× the median: missing slices) and uneven steps
+//!   are notes, two slices at one position an error naming both files.
+//! - In-plane spacing from PixelSpacing (row spacing is y, column spacing
+//!   x); slice spacing from positions, else SpacingBetweenSlices, else
+//!   SliceThickness, else 1 with a note.
+//! - RescaleSlope/Intercept shared by all slices become the volume's value
+//!   map (CT comes out in HU, as with NIfTI's scl_slope/scl_inter); slices
+//!   with different rescales are rescaled each and stored as f32.
+//! - Pixels: 8 or 16 bits allocated, signed or unsigned, any bits stored
+//!   (masked and sign-extended), 32-bit integers converted to f32;
+//!   transfer syntaxes native, deflated, RLE and JPEG (baseline and
+//!   lossless). Others (JPEG 2000, JPEG-LS) are an error naming the
+//!   syntax and a tool that converts it (`gdcmconv --raw`, `dcmdjpeg`).
+//! - Orientation: the row, column and slice directions (LPS) become RAS
+//!   directions for `Volume::reorient`.
+
+use super::orient::Orientation;
+use super::{check_dims, invalid, DType, Volume, VolumeResult, VoxelData};
+use dicom_dictionary_std::tags;
+use dicom_object::{DefaultDicomObject, OpenFileOptions, Tag};
+use glam::DVec3;
+use std::path::{Path, PathBuf};
+
+/// At most this many files in a folder are looked at.
+const MAX_FILES: usize = 100_000;
+
+/// Whether `path` is a DICOM file (`DICM` after the 128-byte preamble).
+pub fn is_dicom(path: &Path) -> bool {
+    let mut b = [0u8; 132];
+    match std::fs::File::open(path) {
+        Ok(mut f) => std::io::Read::read_exact(&mut f, &mut b).is_ok() && &b[128..132] == b"DICM",
+        Err(_) => false,
+    }
+}
+
+/// The header of one image file.
+#[derive(Clone, Debug)]
+struct Slice {
+    path: PathBuf,
+    series: String,
+    description: String,
+    rows: usize,
+    cols: usize,
+    frames: usize,
+    position: Option<DVec3>,
+    /// LPS directions of increasing column (x) and row (y) index.
+    dirs: Option<(DVec3, DVec3)>,
+    /// (column spacing = x, row spacing = y).
+    pixel_spacing: Option<[f64; 2]>,
+    between: Option<f64>,
+    thickness: Option<f64>,
+    rescale: (f64, f64),
+    instance: Option<i64>,
+    bits_allocated: u16,
+    bits_stored: u16,
+    signed: bool,
+    samples: u16,
+    photometric: String,
+    transfer_syntax: String,
+}
+
+fn open(path: &Path, until_pixels: bool) -> VolumeResult<DefaultDicomObject> {
+    let opts = OpenFileOptions::new();
+    let opts = if until_pixels {
+        opts.read_until(tags::PIXEL_DATA)
+    } else {
+        opts
+    };
+    opts.open_file(path)
+        .map_err(|e| invalid(path, format!("not a readable DICOM file: {e}")))
+}
+
+fn get_str(o: &DefaultDicomObject, tag: Tag) -> Option<String> {
+    let e = o.element_opt(tag).ok()??;
+    let s = e.to_str().ok()?.trim().trim_end_matches('\0').to_string();
+    (!s.is_empty()).then_some(s)
+}
+
+fn get_floats(o: &DefaultDicomObject, tag: Tag) -> Option<Vec<f64>> {
+    let e = o.element_opt(tag).ok()??;
+    let v = e.to_multi_float64().ok()?;
+    (!v.is_empty() && v.iter().all(|x| x.is_finite())).then_some(v)
+}
+
+fn get_int(o: &DefaultDicomObject, tag: Tag) -> Option<i64> {
+    o.element_opt(tag).ok()??.to_int::<i64>().ok()
+}
+
+/// Reads the header of an image file (`None`: a DICOM file with no image,
+/// such as a DICOMDIR or a report).
+fn read_header(path: &Path) -> VolumeResult<Option<Slice>> {
+    let o = open(path, true)?;
+    let (Some(rows), Some(cols)) = (get_int(&o, tags::ROWS), get_int(&o, tags::COLUMNS)) else {
+        return Ok(None);
+    };
+    if !(1..=65535).contains(&rows) || !(1..=65535).contains(&cols) {
+        return Err(invalid(
+            path,
+            format!("Rows {rows} × Columns {cols} must be in 1..65535"),
+        ));
+    }
+    let v3 = |v: &[f64]| DVec3::new(v[0], v[1], v[2]);
+    let position = get_floats(&o, tags::IMAGE_POSITION_PATIENT)
+        .filter(|v| v.len() == 3)
+        .map(|v| v3(&v));
+    let dirs = get_floats(&o, tags::IMAGE_ORIENTATION_PATIENT)
+        .filter(|v| v.len() == 6)
+        .map(|v| (v3(&v[0..3]), v3(&v[3..6])));
+    let pixel_spacing = get_floats(&o, tags::PIXEL_SPACING)
+        .filter(|v| v.len() == 2 && v[0] > 0.0 && v[1] > 0.0)
+        .map(|v| [v[1], v[0]]);
+    let positive = |t: Tag| {
+        get_floats(&o, t)
+            .and_then(|v| v.first().copied())
+            .filter(|&x| x > 0.0)
+    };
+    let slope = get_floats(&o, tags::RESCALE_SLOPE)
+        .and_then(|v| v.first().copied())
+        .filter(|&s| s != 0.0)
+        .unwrap_or(1.0);
+    let intercept = get_floats(&o, tags::RESCALE_INTERCEPT)
+        .and_then(|v| v.first().copied())
+        .unwrap_or(0.0);
+    let bits_allocated = get_int(&o, tags::BITS_ALLOCATED).unwrap_or(16) as u16;
+    Ok(Some(Slice {
+        path: path.to_path_buf(),
+        series: get_str(&o, tags::SERIES_INSTANCE_UID).unwrap_or_default(),
+        description: get_str(&o, tags::SERIES_DESCRIPTION).unwrap_or_default(),
+        rows: rows as usize,
+        cols: cols as usize,
+        frames: get_int(&o, tags::NUMBER_OF_FRAMES).unwrap_or(1).max(1) as usize,
+        position,
+        dirs,
+        pixel_spacing,
+        between: positive(tags::SPACING_BETWEEN_SLICES),
+        thickness: positive(tags::SLICE_THICKNESS),
+        rescale: (slope, intercept),
+        instance: get_int(&o, tags::INSTANCE_NUMBER),
+        bits_allocated,
+        bits_stored: get_int(&o, tags::BITS_STORED)
+            .map(|b| b as u16)
+            .unwrap_or(bits_allocated),
+        signed: get_int(&o, tags::PIXEL_REPRESENTATION) == Some(1),
+        samples: get_int(&o, tags::SAMPLES_PER_PIXEL).unwrap_or(1) as u16,
+        photometric: get_str(&o, tags::PHOTOMETRIC_INTERPRETATION).unwrap_or_default(),
+        transfer_syntax: o
+            .meta()
+            .transfer_syntax()
+            .trim_end_matches('\0')
+            .to_string(),
+    }))
+}
+
+/// A volume from a folder of slices, or from one file: a multi-frame
+/// volume, or a slice whose folder holds the rest of its series.
+pub fn read(path: &Path) -> VolumeResult<Volume> {
+    if path.is_dir() {
+        return read_dir(path, None);
+    }
+    let Some(first) = read_header(path)? else {
+        return Err(invalid(path, "a DICOM file with no image (Rows/Columns)"));
+    };
+    if first.frames > 1 {
+        return read_series(path, vec![first], Vec::new());
+    }
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty());
+    let dir = dir.unwrap_or(Path::new("."));
+    let mut v = read_dir(dir, Some(&first))?;
+    if v.dims[2] > 1 {
+        v.notes.push(format!(
+            "{}: one slice of a series: read its {} slices in {}",
+            path.display(),
+            v.dims[2],
+            dir.display()
+        ));
+    }
+    Ok(v)
+}
+
+/// A series from a list of files (the scene's `files`), named by `name`.
+pub fn read_files(name: &Path, files: &[PathBuf]) -> VolumeResult<Volume> {
+    if files.is_empty() {
+        return Err(invalid(name, "`files` lists no DICOM files"));
+    }
+    let mut slices = Vec::new();
+    for f in files {
+        if !f.is_file() {
+            return Err(invalid(f, "file not found (listed in `files`)"));
+        }
+        if !is_dicom(f) {
+            return Err(invalid(
+                f,
+                "not a DICOM file (no DICM magic after the 128-byte preamble)",
+            ));
+        }
+        match read_header(f)? {
+            Some(s) => slices.push(s),
+            None => return Err(invalid(f, "a DICOM file with no image (Rows/Columns)")),
+        }
+    }
+    let (slices, notes) = pick_series(name, slices)?;
+    read_series(name, slices, notes)
+}
+
+fn read_dir(dir: &Path, like: Option<&Slice>) -> VolumeResult<Volume> {
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(super::io_err(dir))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .collect();
+    entries.sort();
+    if entries.len() > MAX_FILES {
+        return Err(invalid(
+            dir,
+            format!(
+                "holds {} entries, more than the {MAX_FILES} rtvg looks at",
+                entries.len()
+            ),
+        ));
+    }
+    let (mut skipped, mut subdirs) = (0usize, Vec::new());
+    let mut slices = Vec::new();
+    for p in &entries {
+        if p.is_dir() {
+            subdirs.push(p.clone());
+            continue;
+        }
+        if !is_dicom(p) {
+            skipped += 1;
+            continue;
+        }
+        match read_header(p)? {
+            Some(s) => {
+                if like.is_none_or(|l| l.series == s.series) {
+                    slices.push(s)
+                }
+            }
+            None => skipped += 1,
+        }
+    }
+    if slices.is_empty() {
+        let mut msg = "no DICOM image files in this folder".to_string();
+        let with: Vec<String> = subdirs
+            .iter()
+            .filter(|d| {
+                std::fs::read_dir(d)
+                    .map(|r| {
+                        r.filter_map(|e| e.ok())
+                            .take(64)
+                            .any(|e| is_dicom(&e.path()))
+                    })
+                    .unwrap_or(false)
+            })
+            .take(4)
+            .map(|d| d.display().to_string())
+            .collect();
+        if !with.is_empty() {
+            msg += &format!("; these subfolders hold some: {}", with.join(", "));
+        }
+        return Err(invalid(dir, msg));
+    }
+    let (slices, mut notes) = pick_series(dir, slices)?;
+    if skipped > 0 {
+        notes.push(format!(
+            "{}: skipped {skipped} file(s) that are not DICOM images",
+            dir.display()
+        ));
+    }
+    let mut v = read_series(dir, slices, notes)?;
+    v.path = Some(dir.to_path_buf());
+    Ok(v)
+}
+
+/// Keeps the series with the most slices; notes the others.
+fn pick_series(name: &Path, slices: Vec<Slice>) -> VolumeResult<(Vec<Slice>, Vec<String>)> {
+    let mut groups: Vec<(String, Vec<Slice>)> = Vec::new();
+    for s in slices {
+        match groups.iter_mut().find(|g| g.0 == s.series) {
+            Some(g) => g.1.push(s),
+            None => groups.push((s.series.clone(), vec![s])),
+        }
+    }
+    groups.sort_by(|a, b| b.1.len().cmp(&a.1.len()).then(a.0.cmp(&b.0)));
+    let mut notes = Vec::new();
+    if groups.len() > 1 {
+        let others: Vec<String> = groups[1..]
+            .iter()
+            .map(|(uid, s)| {
+                let d = &s[0].description;
+                if d.is_empty() {
+                    format!("{uid} ({} slices)", s.len())
+                } else {
+                    format!("{uid} \"{d}\" ({} slices)", s.len())
+                }
+            })
+            .collect();
+        notes.push(format!(
+            "{}: {} series here: read {} ({} slices); left out {} (give one its own folder, or list its files in the scene's `files`, to read it)",
+            name.display(),
+            groups.len(),
+            groups[0].0,
+            groups[0].1.len(),
+            others.join(", ")
+        ));
+    }
+    Ok((groups.swap_remove(0).1, notes))
+}
+
+fn read_series(
+    name: &Path,
+    mut slices: Vec<Slice>,
+    mut notes: Vec<String>,
+) -> VolumeResult<Volume> {
+    let first = slices[0].clone();
+    let multi = first.frames > 1;
+    if multi && slices.len() > 1 {
+        return Err(invalid(
+            &slices[1].path,
+            "a series mixing multi-frame files with others: give the multi-frame file alone",
+        ));
+    }
+    // Every slice must match the first in size, pixel format, orientation
+    // and pixel spacing.
+    for s in &slices[1..] {
+        let differ = |what: &str, a: String, b: String| {
+            invalid(
+                &s.path,
+                format!(
+                    "{what} {a} differs from {b} in {} (the series' first slice)",
+                    first.path.display()
+                ),
+            )
+        };
+        if (s.cols, s.rows) != (first.cols, first.rows) {
+            return Err(differ(
+                "size",
+                format!("{}×{}", s.cols, s.rows),
+                format!("{}×{}", first.cols, first.rows),
+            ));
+        }
+        if (s.bits_allocated, s.signed, s.samples)
+            != (first.bits_allocated, first.signed, first.samples)
+        {
+            return Err(differ(
+                "pixel format (bits allocated, signed, samples)",
+                format!("{:?}", (s.bits_allocated, s.signed, s.samples)),
+                format!("{:?}", (first.bits_allocated, first.signed, first.samples)),
+            ));
+        }
+        if let (Some(a), Some(b)) = (s.dirs, first.dirs) {
+            if a.0.dot(b.0) < 0.9999 || a.1.dot(b.1) < 0.9999 {
+                return Err(differ(
+                    "ImageOrientationPatient",
+                    format!("{:?}", [a.0, a.1]),
+                    format!("{:?}", [b.0, b.1]),
+                ));
+            }
+        }
+        if let (Some(a), Some(b)) = (s.pixel_spacing, first.pixel_spacing) {
+            if (a[0] - b[0]).abs() > 1e-4 * b[0] || (a[1] - b[1]).abs() > 1e-4 * b[1] {
+                return Err(differ("PixelSpacing", format!("{a:?}"), format!("{b:?}")));
+            }
+        }
+    }
+    if first.samples != 1 {
+        return Err(invalid(
+            &first.path,
+            format!(
+                "{} samples per pixel ({}): only greyscale images make a volume",
+                first.samples, first.photometric
+            ),
+        ));
+    }
+    if !matches!(first.bits_allocated, 8 | 16 | 32) {
+        return Err(invalid(
+            &first.path,
+            format!("BitsAllocated {} is not 8, 16 or 32", first.bits_allocated),
+        ));
+    }
+    // The slice normal, and the order along it.
+    let normal = first
+        .dirs
+        .map(|(r, c)| r.cross(c))
+        .filter(|n| n.length() > 0.5);
+    let mut z_spacing = None;
+    if !multi {
+        let all_pos = slices.iter().all(|s| s.position.is_some());
+        if let (Some(n), true) = (normal, all_pos) {
+            let key = |s: &Slice| s.position.unwrap().dot(n);
+            slices.sort_by(|a, b| key(a).total_cmp(&key(b)));
+            let z: Vec<f64> = slices.iter().map(key).collect();
+            if slices.len() > 1 {
+                let mut d: Vec<f64> = z.windows(2).map(|w| w[1] - w[0]).collect();
+                let tol = 1e-3 * (z[z.len() - 1] - z[0]).abs().max(1e-6) / z.len() as f64;
+                if let Some(k) = d.iter().position(|&x| x <= tol) {
+                    return Err(invalid(
+                        &slices[k + 1].path,
+                        format!(
+                            "at the same position ({:.4} along the slice normal) as {}: a duplicate slice, or two series with one SeriesInstanceUID",
+                            z[k],
+                            slices[k].path.display()
+                        ),
+                    ));
+                }
+                let steps = d.clone();
+                d.sort_by(f64::total_cmp);
+                let median = d[d.len() / 2];
+                z_spacing = Some(median);
+                let gaps: Vec<String> = steps
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, &x)| x > 1.5 * median)
+                    .map(|(k, x)| format!("{:.3} → {:.3} ({x:.3})", z[k], z[k + 1]))
+                    .collect();
+                if !gaps.is_empty() {
+                    notes.push(format!(
+                        "{}: {} gap(s) in the slice positions (missing slices?): {}{}; slices are {median:.4} apart elsewhere and rtvg spaces all evenly, so what lies beyond a gap is shifted",
+                        name.display(),
+                        gaps.len(),
+                        gaps.iter().take(4).cloned().collect::<Vec<_>>().join(", "),
+                        if gaps.len() > 4 { ", …" } else { "" }
+                    ));
+                } else if d[d.len() - 1] - d[0] > 0.01 * median {
+                    notes.push(format!(
+                        "{}: slice spacing varies from {:.4} to {:.4}; the median {median:.4} is used",
+                        name.display(),
+                        d[0],
+                        d[d.len() - 1]
+                    ));
+                }
+            }
+        } else {
+            slices.sort_by_key(|s| s.instance.unwrap_or(i64::MAX));
+            if slices.len() > 1 {
+                notes.push(format!(
+                    "{}: no ImagePositionPatient/ImageOrientationPatient on every slice: ordered by InstanceNumber, orientation unknown",
+                    name.display()
+                ));
+            }
+        }
+    }
+    let nz = if multi { first.frames } else { slices.len() };
+    let z_spacing = match z_spacing.or(first.between).or(first.thickness) {
+        Some(z) => z,
+        None => {
+            if nz > 1 {
+                notes.push(super::no_spacing_note(
+                    name,
+                    "no slice positions, SpacingBetweenSlices or SliceThickness",
+                ));
+            }
+            1.0
+        }
+    };
+    let [sx, sy] = match first.pixel_spacing {
+        Some(p) => p,
+        None => {
+            notes.push(super::no_spacing_note(name, "no PixelSpacing"));
+            [1.0, 1.0]
+        }
+    };
+    let dims = [first.cols, first.rows, nz];
+    let rescales_agree = slices.iter().all(|s| s.rescale == first.rescale);
+    let dtype = match (first.bits_allocated, first.signed) {
+        _ if !rescales_agree => DType::F32,
+        (8, false) => DType::U8,
+        (8, true) | (16, true) => DType::I16,
+        (16, false) => DType::U16,
+        _ => DType::F32,
+    };
+    check_dims(name, dims, dtype)?;
+    // Decode.
+    let per = first.cols * first.rows;
+    let mut store_u8 = Vec::new();
+    let mut store_u16 = Vec::new();
+    let mut store_i16 = Vec::new();
+    let mut store_f32 = Vec::new();
+    for s in &slices {
+        let vals = decode(s, per * if multi { first.frames } else { 1 })?;
+        match dtype {
+            DType::U8 => store_u8.extend(vals.iter().map(|&v| v as u8)),
+            DType::U16 => store_u16.extend(vals.iter().map(|&v| v as u16)),
+            DType::I16 => store_i16.extend(vals.iter().map(|&v| v as i16)),
+            DType::F32 if rescales_agree => store_f32.extend(vals.iter().map(|&v| v as f32)),
+            DType::F32 => {
+                let (a, b) = s.rescale;
+                store_f32.extend(vals.iter().map(|&v| (a * v + b) as f32))
+            }
+        }
+    }
+    let data = match dtype {
+        DType::U8 => VoxelData::U8(store_u8),
+        DType::U16 => VoxelData::U16(store_u16),
+        DType::I16 => VoxelData::I16(store_i16),
+        DType::F32 => VoxelData::F32(store_f32),
+    };
+    let mut v = Volume::new(name, dims, [sx, sy, z_spacing], data)?;
+    if rescales_agree {
+        if first.rescale != (1.0, 0.0) {
+            v.value_map = Some(first.rescale);
+        }
+    } else {
+        notes.push(format!(
+            "{}: RescaleSlope/Intercept differ between slices: each slice rescaled, stored as f32",
+            name.display()
+        ));
+    }
+    if first.photometric == "MONOCHROME1" {
+        notes.push(format!(
+            "{}: MONOCHROME1 (low values display white): values are used as stored",
+            name.display()
+        ));
+    }
+    if let (Some((r, c)), Some(n)) = (first.dirs, normal) {
+        // LPS → RAS: negate x and y.
+        let ras = |d: DVec3| DVec3::new(-d.x, -d.y, d.z);
+        v.orientation =
+            Orientation::from_columns([ras(r), ras(c), ras(n)], "ImageOrientationPatient");
+        if let Some(o) = &v.orientation {
+            if o.oblique_deg > 0.5 {
+                notes.push(format!(
+                    "{}: oblique slices: axes rounded to the nearest anatomical axis by up to {:.1}° (rtvg applies only axis permutations and flips)",
+                    name.display(),
+                    o.oblique_deg
+                ));
+            }
+        }
+    }
+    v.notes.extend(notes);
+    Ok(v)
+}
+
+/// A slice's (or a multi-frame file's) stored values, `n` of them,
+/// masked to BitsStored and sign-extended.
+fn decode(s: &Slice, n: usize) -> VolumeResult<Vec<f64>> {
+    use dicom_pixeldata::PixelDecoder;
+    let o = open(&s.path, false)?;
+    let px = o.decode_pixel_data().map_err(|e| {
+        let ts = &s.transfer_syntax;
+        let name = dicom_transfer_name(ts);
+        invalid(
+            &s.path,
+            format!(
+                "cannot decode the pixel data ({e}); transfer syntax {ts}{name}: rtvg reads native, deflated, RLE and JPEG baseline/lossless; convert others with `gdcmconv --raw IN OUT` or `dcmdjpeg IN OUT`"
+            ),
+        )
+    })?;
+    let bytes = px.data();
+    let ba = s.bits_allocated as usize / 8;
+    if bytes.len() < n * ba {
+        return Err(invalid(
+            &s.path,
+            format!(
+                "truncated pixel data: {} bytes for {n} pixels of {ba} bytes",
+                bytes.len()
+            ),
+        ));
+    }
+    let bits = (s.bits_stored as u32).clamp(1, 8 * ba as u32);
+    let mask: u64 = if bits >= 64 {
+        u64::MAX
+    } else {
+        (1u64 << bits) - 1
+    };
+    let sign = 1u64 << (bits - 1);
+    let val = |u: u64| -> f64 {
+        let u = u & mask;
+        if s.signed && u & sign != 0 {
+            u as f64 - (mask as f64 + 1.0)
+        } else {
+            u as f64
+        }
+    };
+    Ok(match ba {
+        1 => bytes[..n].iter().map(|&b| val(b as u64)).collect(),
+        2 => bytes[..2 * n]
+            .chunks_exact(2)
+            .map(|c| val(u16::from_ne_bytes([c[0], c[1]]) as u64))
+            .collect(),
+        _ => bytes[..4 * n]
+            .chunks_exact(4)
+            .map(|c| val(u32::from_ne_bytes([c[0], c[1], c[2], c[3]]) as u64))
+            .collect(),
+    })
+}
+
+fn dicom_transfer_name(uid: &str) -> &'static str {
+    match uid {
+        "1.2.840.10008.1.2.4.90" => " (JPEG 2000 lossless)",
+        "1.2.840.10008.1.2.4.91" => " (JPEG 2000)",
+        "1.2.840.10008.1.2.4.80" => " (JPEG-LS lossless)",
+        "1.2.840.10008.1.2.4.81" => " (JPEG-LS near-lossless)",
+        "1.2.840.10008.1.2.4.201" | "1.2.840.10008.1.2.4.202" | "1.2.840.10008.1.2.4.203" => {
+            " (HTJ2K)"
+        }
+        _ => "",
+    }
+}
