@@ -965,3 +965,58 @@ fn progress_is_plain_lines_off_a_terminal() {
     );
     assert_eq!(e.matches("CPU reference rows: 100%").count(), 1, "{e}");
 }
+
+/// A DICOM folder on the command line: `rtvg info` prints the series'
+/// orientation and rescale, `rtvg render` draws it with no scene (auto TF),
+/// and `rtvg scene` writes a scene that reads it back to the same picture.
+#[test]
+fn dicom_folder_info_render_scene() {
+    let dir = std::env::temp_dir().join(format!("rtvg-cli-dcm-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let series = dir.join("series");
+    common::dicom::write_series(&series, "1.2.3.7", &[0, 1, 2, 3, 4, 5, 6, 7], |_| {
+        (1.0, -1024.0)
+    });
+    let o = rtvg().arg("info").arg(&series).output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.contains("dims      5 x 4 x 8"), "{out}");
+    assert!(out.contains("spacing   0.7 x 0.5 x 2.5"), "{out}");
+    assert!(
+        out.contains("orientation LPS (from the ImageOrientationPatient")
+            && out.contains("i, j flipped"),
+        "{out}"
+    );
+    assert!(out.contains("rescale   data = 1 * stored + -1024"), "{out}");
+    let png = dir.join("d.png");
+    let o = rtvg()
+        .args(["render", "--size", "48x48", "-o"])
+        .arg(&png)
+        .arg(&series)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let toml = dir.join("d.toml");
+    let o = rtvg().arg("scene").arg(&series).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(
+        text.contains("orientation = \"anatomical\"") && !text.contains("dims ="),
+        "{text}"
+    );
+    std::fs::write(&toml, &text).unwrap();
+    let png2 = dir.join("d2.png");
+    let o = rtvg()
+        .args(["render", "--size", "48x48", "-o"])
+        .arg(&png2)
+        .arg(&toml)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        image::open(&png).unwrap().to_rgba8().as_raw(),
+        image::open(&png2).unwrap().to_rgba8().as_raw(),
+        "the written scene renders differently"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

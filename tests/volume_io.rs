@@ -3,6 +3,8 @@
 
 mod common;
 
+use common::dicom::{dcm_value, write_dcm, write_series, DcmSlice};
+
 use rtvg::volume::{DType, Generated, GeneratedKind, RawSpec, Volume, VoxelData};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -808,4 +810,144 @@ fn nifti2_qform_is_applied_as_permutation_and_flips() {
         "{:?}",
         v.notes
     );
+}
+
+/// A DICOM series from a folder: slices sorted by position (not by file
+/// name), PixelSpacing as (row = y, column = x), slice spacing from the
+/// positions, 12-bit signed pixels masked and sign-extended, the shared
+/// rescale as the value map (HU), LPS shown as RAS+ (i and j flipped);
+/// other files and another series skipped with notes naming them.
+#[test]
+fn dicom_series_from_a_folder() {
+    let dir = tmp("dcm-series");
+    let _ = std::fs::remove_dir_all(&dir);
+    write_series(&dir, "1.2.3.1", &[0, 1, 2, 3, 4, 5], |_| (1.0, -1024.0));
+    write_series(&dir.join("other"), "1.2.3.9", &[0], |_| (1.0, 0.0));
+    std::fs::rename(dir.join("other").join("IM0100"), dir.join("scout")).unwrap();
+    std::fs::write(dir.join("README.txt"), "not an image").unwrap();
+    let v = Volume::open(&dir, None).unwrap();
+    assert_eq!(v.dims, [5, 4, 6]);
+    assert_eq!(v.spacing, [0.7, 0.5, 2.5]);
+    assert_eq!(v.dtype(), DType::I16);
+    assert_eq!(v.value_map, Some((1.0, -1024.0)));
+    let o = v.orientation.as_ref().unwrap();
+    assert_eq!((o.codes().as_str(), o.applied), ("LPS", true));
+    for k in 0..6 {
+        for j in 0..4 {
+            for i in 0..5 {
+                assert_eq!(
+                    v.voxel(4 - i, 3 - j, k),
+                    dcm_value(i, j, k) as f64,
+                    "({i}, {j}, {k})"
+                );
+            }
+        }
+    }
+    let notes = v.notes.join("\n");
+    assert!(notes.contains("skipped 1 file"), "{notes}");
+    assert!(
+        notes.contains("2 series") && notes.contains("1.2.3.9 (1 slices)"),
+        "{notes}"
+    );
+    assert!(!notes.contains("gap"), "{notes}");
+    // One slice given: its folder's series is read, with a note.
+    let one = Volume::open(&dir.join("IM0098"), None).unwrap();
+    assert_eq!(one.dims, [5, 4, 6]);
+    assert!(
+        one.notes
+            .iter()
+            .any(|n| n.contains("one slice of a series")),
+        "{:?}",
+        one.notes
+    );
+    // The scene's `files` list, in any order; orientation "storage".
+    let files: Vec<String> = [3, 0, 5, 1, 4, 2]
+        .iter()
+        .map(|k| {
+            format!(
+                "{:?}",
+                dir.join(format!("IM{:04}", 100 - k)).display().to_string()
+            )
+        })
+        .collect();
+    let text = format!(
+        "[volume]\nfiles = [{}]\norientation = \"storage\"\n",
+        files.join(", ")
+    );
+    let s = rtvg::scene::Scene::parse(&text, "d.toml", Path::new("/")).unwrap();
+    assert_eq!(s.volume.dims, [5, 4, 6]);
+    assert_eq!(s.volume.voxel(1, 2, 3), dcm_value(1, 2, 3) as f64);
+    assert_eq!((s.value_map.slope, s.value_map.intercept), (1.0, -1024.0));
+    assert_eq!(s.volume.sources.len(), 6);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Hard series: a gap (a missing slice) and slices with their own rescale
+/// are notes (values rescaled per slice into f32); a duplicate position,
+/// a slice of another size, a truncated file and a folder without images
+/// are errors naming the file.
+#[test]
+fn dicom_series_gaps_rescales_and_errors() {
+    let dir = tmp("dcm-gap");
+    let _ = std::fs::remove_dir_all(&dir);
+    write_series(&dir, "1.2.3.2", &[0, 1, 2, 4, 5], |k| {
+        (1.0 + k as f64, -10.0 * k as f64)
+    });
+    let v = Volume::open(&dir, None).unwrap();
+    assert_eq!(v.dims, [5, 4, 5]);
+    assert_eq!(v.spacing[2], 2.5);
+    assert_eq!(v.dtype(), DType::F32);
+    assert_eq!(v.value_map, None);
+    let notes = v.notes.join("\n");
+    assert!(
+        notes.contains("1 gap(s)") && notes.contains("35.000 → 40.000 (5.000)"),
+        "{notes}"
+    );
+    assert!(notes.contains("differ between slices"), "{notes}");
+    // Slice 3 of the volume is file k = 4: rescaled by its own slope 5, intercept -40.
+    assert_eq!(v.voxel(4, 3, 3), 5.0 * dcm_value(0, 0, 4) as f64 - 40.0);
+    // A duplicate position.
+    write_series(&dir.join("dup"), "1.2.3.3", &[0, 1], |_| (1.0, 0.0));
+    std::fs::copy(dir.join("dup/IM0099"), dir.join("dup/copy")).unwrap();
+    let e = err_of(&dir.join("dup"));
+    assert!(e.contains("same position") && e.contains("IM0099"), "{e}");
+    // A slice of another size.
+    let odd = dir.join("odd");
+    write_series(&odd, "1.2.3.4", &[0, 1], |_| (1.0, 0.0));
+    write_dcm(
+        &odd.join("small"),
+        &DcmSlice {
+            series: "1.2.3.4",
+            position: Some([-10.0, 20.0, 40.0]),
+            iop: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+            rescale: (1.0, 0.0),
+            instance: 9,
+            cols: 2,
+            rows: 2,
+            values: vec![0; 4],
+        },
+    );
+    let e = err_of(&odd);
+    assert!(
+        e.contains("small") && e.contains("size 2×2 differs from 5×4"),
+        "{e}"
+    );
+    // A truncated slice.
+    let tr = dir.join("trunc");
+    write_series(&tr, "1.2.3.5", &[0, 1], |_| (1.0, 0.0));
+    let f = tr.join("IM0100");
+    let b = std::fs::read(&f).unwrap();
+    std::fs::write(&f, &b[..b.len() - 11]).unwrap();
+    let e = err_of(&tr);
+    assert!(e.contains("IM0100"), "{e}");
+    // No images, with a subfolder that has some.
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(empty.join("series1")).unwrap();
+    std::fs::copy(odd.join("small"), empty.join("series1/a")).unwrap();
+    let e = err_of(&empty);
+    assert!(
+        e.contains("no DICOM image files") && e.contains("series1"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -80,8 +80,12 @@ fn open(path: &Path, until_pixels: bool) -> VolumeResult<DefaultDicomObject> {
     } else {
         opts
     };
-    opts.open_file(path)
-        .map_err(|e| invalid(path, format!("not a readable DICOM file: {e}")))
+    opts.open_file(path).map_err(|e| {
+        invalid(
+            path,
+            format!("not a readable DICOM file (truncated or corrupt): {e}"),
+        )
+    })
 }
 
 fn get_str(o: &DefaultDicomObject, tag: Tag) -> Option<String> {

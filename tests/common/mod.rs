@@ -2,6 +2,8 @@
 //! image statistics and the teardown check (validation clean, no leaks).
 #![allow(dead_code)]
 
+pub mod dicom;
+
 use rtvg::gpu::{Gpu, GpuOptions};
 use rtvg::reference::{self, ReferenceImage, ReferenceOptions};
 use rtvg::render::{Camera, Frame, FrameOutput, Light, RenderSettings, Renderer, ValueMap};
