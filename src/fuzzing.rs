@@ -46,6 +46,7 @@ pub const TARGETS: &[(&str, fn(&[u8]))] = &[
     ("nrrd", nrrd),
     ("mhd", mhd),
     ("nifti", nifti),
+    ("dicom", dicom),
     ("raw_sidecar", raw_sidecar),
     ("brick_cache", brick_cache),
     ("scene", scene),
@@ -72,6 +73,15 @@ pub fn mhd(data: &[u8]) {
 pub fn nifti(data: &[u8]) {
     limit_memory();
     with_file("fuzz.nii", data, |p| {
+        let _ = crate::volume::Volume::open(p, None);
+    });
+}
+
+/// One DICOM file (a slice, whose folder holds only it, or a multi-frame
+/// file).
+pub fn dicom(data: &[u8]) {
+    limit_memory();
+    with_file("fuzz.dcm", data, |p| {
         let _ = crate::volume::Volume::open(p, None);
     });
 }

@@ -951,3 +951,34 @@ fn dicom_series_gaps_rescales_and_errors() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// DICOM files written by another implementation (pydicom, the seeds of
+/// the `dicom` fuzz target): explicit and implicit VR little endian and RLE
+/// lossless single slices, and an 8-bit multi-frame file, each checked
+/// voxel by voxel against the formula that made it (LPS: shown with i and
+/// j reversed).
+#[test]
+fn dicom_files_from_another_writer() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/fuzz/corpus/dicom");
+    for name in ["i16_explicit.dcm", "i16_implicit.dcm", "i16_rle.dcm"] {
+        let v = Volume::open(&dir.join(name), None).unwrap();
+        assert_eq!((v.dims, v.dtype()), ([5, 4, 1], DType::I16), "{name}");
+        assert_eq!(v.spacing, [0.7, 0.5, 2.0], "{name}");
+        assert_eq!(v.value_map, Some((1.0, -1024.0)), "{name}");
+        for j in 0..4 {
+            for i in 0..5 {
+                let want = ((5 * j + i) * 37) as f64 - 300.0;
+                assert_eq!(v.voxel(4 - i, 3 - j, 0), want, "{name} ({i}, {j})");
+            }
+        }
+    }
+    let v = Volume::open(&dir.join("u8_multiframe.dcm"), None).unwrap();
+    assert_eq!((v.dims, v.dtype()), ([5, 4, 3], DType::U8));
+    for f in 0..3 {
+        for j in 0..4 {
+            for i in 0..5 {
+                assert_eq!(v.voxel(4 - i, 3 - j, f), (20 * f + 5 * j + i) as f64);
+            }
+        }
+    }
+}

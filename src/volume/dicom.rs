@@ -248,7 +248,7 @@ fn read_dir(dir: &Path, like: Option<&Slice>) -> VolumeResult<Volume> {
         }
         match read_header(p)? {
             Some(s) => {
-                if like.is_none_or(|l| l.series == s.series) {
+                if like.is_none_or(|l| l.series == s.series && s.frames == 1) {
                     slices.push(s)
                 }
             }
