@@ -63,7 +63,9 @@ pub(crate) fn hounsfield_note(
 /// the background is the most common value if it holds more than 20 % of
 /// the voxels (air in CT, empty space in simulations); the rest of the
 /// voxels, on the far side of it, set the window from their 2nd to their
-/// 99.5th percentile; over it opacity ramps from 0 to 0.7 and colour from
+/// 99.5th percentile. Without such a peak, Otsu's threshold splits
+/// background from structure and the window runs from it to the 99.5th
+/// percentile above it; over it opacity ramps from 0 to 0.7 and colour from
 /// a dark red-brown through beige to white, so the densest structures are
 /// the brightest and most opaque (a background on the high side flips the
 /// ramp). Volumes without stored voxels or a range fall back to the
@@ -91,12 +93,19 @@ pub(crate) fn auto(
     // Foreground bins: beyond the background peak (two bins of margin) on
     // the side holding more of the range, or every bin.
     let high_side = peak < BINS / 2;
+    // Without a dominant background (noisy air, a scan cropped tight), the
+    // background is the lower class of Otsu's threshold (the split that
+    // maximizes the between-class variance of the histogram): a CT's air
+    // and noise below, tissue above.
+    let otsu = if background { None } else { otsu(&h) };
     let fg: Vec<usize> = if background {
         if high_side {
             (peak + 3..BINS).collect()
         } else {
             (0..peak.saturating_sub(2)).collect()
         }
+    } else if let Some(t) = otsu {
+        (t..BINS).collect()
     } else {
         (0..BINS).collect()
     };
@@ -115,7 +124,12 @@ pub(crate) fn auto(
             }
             lo + w * (*fg.last().unwrap() as f64 + 0.5)
         };
-        let (s0, s1) = (pick(0.02), pick(0.995));
+        // Above an Otsu threshold the ramp starts at the threshold itself.
+        let s0 = match otsu {
+            Some(t) => lo + w * t as f64,
+            None => pick(0.02),
+        };
+        let s1 = pick(0.995);
         let (d0, d1) = (data(s0), data(s1));
         a = d0.min(d1);
         b = d0.max(d1);
@@ -144,10 +158,33 @@ pub(crate) fn auto(
             opacity: o,
         })
         .collect();
-    let what = if background {
+    // Integer data: the peak bin's one stored value (bins are narrower
+    // than 1 up to 1024 distinct values), not its centre.
+    let integer = volume.dtype() != crate::volume::DType::F32;
+    let peak_stored = if integer {
+        (lo + w * peak as f64).ceil()
+    } else {
+        lo + w * (peak as f64 + 0.5)
+    };
+    let g = |x: f64| {
+        let s = format!("{:.4e}", x);
+        let v: f64 = s.parse().unwrap_or(x);
+        if v != 0.0 && (v.abs() >= 1e6 || v.abs() < 1e-3) {
+            s
+        } else {
+            format!("{v}")
+        }
+    };
+    let what = if let Some(t) = otsu {
         format!(
-            "background peak at {:.6} ({:.1}% of the voxels)",
-            data(lo + w * (peak as f64 + 0.5)),
+            "no background peak; Otsu threshold {} ({:.1}% of the voxels below it)",
+            g(data(lo + w * t as f64)),
+            100.0 * h[..t].iter().sum::<u64>() as f64 / n as f64
+        )
+    } else if background {
+        format!(
+            "background peak at {} ({:.1}% of the voxels)",
+            g(data(peak_stored)),
             100.0 * pc as f64 / n as f64
         )
     } else {
@@ -158,9 +195,40 @@ pub(crate) fn auto(
         b - a,
         0.5 * (a + b),
         format!(
-            "automatic TF: {what}; opacity 0 -> 0.7 over {a:.6} .. {b:.6} (2nd-99.5th percentiles of the other voxels); set [transfer_function] or --tf to choose another"
+            "automatic TF: {what}; opacity 0 -> 0.7 over {} .. {} ({}); set [transfer_function] or --tf to choose another",
+            g(a),
+            g(b),
+            if otsu.is_some() {
+                "the threshold to the 99.5th percentile above it"
+            } else {
+                "2nd-99.5th percentiles of the other voxels"
+            }
         ),
     ))
+}
+
+/// Otsu's threshold of a histogram: the first bin of the upper class that
+/// maximizes the between-class variance; `None` for fewer than two
+/// occupied bins.
+fn otsu(h: &[u64]) -> Option<usize> {
+    let n: f64 = h.iter().map(|&c| c as f64).sum();
+    let sum: f64 = h.iter().enumerate().map(|(i, &c)| i as f64 * c as f64).sum();
+    let (mut w0, mut s0) = (0f64, 0f64);
+    let mut best = (0f64, None);
+    for (t, &c) in h.iter().enumerate().take(h.len() - 1) {
+        w0 += c as f64;
+        s0 += t as f64 * c as f64;
+        let w1 = n - w0;
+        if w0 == 0.0 || w1 == 0.0 {
+            continue;
+        }
+        let d = s0 / w0 - (sum - s0) / w1;
+        let v = w0 * w1 * d * d;
+        if v > best.0 {
+            best = (v, Some(t + 1));
+        }
+    }
+    best.1
 }
 
 pub(crate) fn build(

@@ -76,7 +76,7 @@ pub(crate) fn build(
                 "generate",
                 "give either `file` or `generate`, not both"
             )),
-            (None, None) => bail!("{name}: [volume] needs `file` or `generate`"),
+            (None, None) => bail!("{name}: [volume] needs `file`, `files` or `generate`"),
             (None, Some(kind)) => {
                 let dims = v.dims.unwrap_or([128, 128, 128]);
                 let g = Generated {
