@@ -212,7 +212,11 @@ pub(crate) fn auto(
 /// occupied bins.
 fn otsu(h: &[u64]) -> Option<usize> {
     let n: f64 = h.iter().map(|&c| c as f64).sum();
-    let sum: f64 = h.iter().enumerate().map(|(i, &c)| i as f64 * c as f64).sum();
+    let sum: f64 = h
+        .iter()
+        .enumerate()
+        .map(|(i, &c)| i as f64 * c as f64)
+        .sum();
     let (mut w0, mut s0) = (0f64, 0f64);
     let mut best = (0f64, None);
     for (t, &c) in h.iter().enumerate().take(h.len() - 1) {

@@ -19,7 +19,9 @@
 //!   SliceThickness, else 1 with a note.
 //! - RescaleSlope/Intercept shared by all slices become the volume's value
 //!   map (CT comes out in HU, as with NIfTI's scl_slope/scl_inter); slices
-//!   with different rescales are rescaled each and stored as f32.
+//!   with different rescales are rescaled each and stored as f32. RT dose:
+//!   DoseGridScaling as the slope, GridFrameOffsetVector as the frames'
+//!   spacing.
 //! - Pixels: 8 or 16 bits allocated, signed or unsigned, any bits stored
 //!   (masked and sign-extended), 32-bit integers converted to f32;
 //!   transfer syntaxes native, deflated, RLE and JPEG (baseline and
@@ -71,6 +73,9 @@ struct Slice {
     samples: u16,
     photometric: String,
     transfer_syntax: String,
+    /// Multi-frame RT dose: the frames' offsets along the normal
+    /// (GridFrameOffsetVector).
+    frame_offsets: Option<Vec<f64>>,
 }
 
 fn open(path: &Path, until_pixels: bool) -> VolumeResult<DefaultDicomObject> {
@@ -81,10 +86,17 @@ fn open(path: &Path, until_pixels: bool) -> VolumeResult<DefaultDicomObject> {
         opts
     };
     opts.open_file(path).map_err(|e| {
-        invalid(
-            path,
-            format!("not a readable DICOM file (truncated or corrupt): {e}"),
-        )
+        if is_dicom(path) {
+            invalid(
+                path,
+                format!("not a readable DICOM file (truncated or corrupt): {e}"),
+            )
+        } else {
+            invalid(
+                path,
+                format!("not a DICOM file: no DICM magic after a 128-byte preamble (a bare data set without the file meta group is not read; `dcmconv` or `gdcmconv` writes a proper file) ({e})"),
+            )
+        }
     })
 }
 
@@ -132,9 +144,14 @@ fn read_header(path: &Path) -> VolumeResult<Option<Slice>> {
             .and_then(|v| v.first().copied())
             .filter(|&x| x > 0.0)
     };
+    // RT dose scales its integers by DoseGridScaling (to Gy) instead.
+    let dose = get_floats(&o, tags::DOSE_GRID_SCALING)
+        .and_then(|v| v.first().copied())
+        .filter(|&s| s > 0.0);
     let slope = get_floats(&o, tags::RESCALE_SLOPE)
         .and_then(|v| v.first().copied())
         .filter(|&s| s != 0.0)
+        .or(dose)
         .unwrap_or(1.0);
     let intercept = get_floats(&o, tags::RESCALE_INTERCEPT)
         .and_then(|v| v.first().copied())
@@ -166,6 +183,7 @@ fn read_header(path: &Path) -> VolumeResult<Option<Slice>> {
             .transfer_syntax()
             .trim_end_matches('\0')
             .to_string(),
+        frame_offsets: get_floats(&o, tags::GRID_FRAME_OFFSET_VECTOR),
     }))
 }
 
@@ -400,6 +418,25 @@ fn read_series(
         .map(|(r, c)| r.cross(c))
         .filter(|n| n.length() > 0.5);
     let mut z_spacing = None;
+    // The slice axis's direction along the normal: reversed for frames at
+    // decreasing offsets.
+    let mut k_sign = 1.0;
+    if multi {
+        if let Some(off) = first
+            .frame_offsets
+            .as_ref()
+            .filter(|o| o.len() == first.frames)
+        {
+            let mut d: Vec<f64> = off.windows(2).map(|w| (w[1] - w[0]).abs()).collect();
+            d.sort_by(f64::total_cmp);
+            if d[0] > 0.0 {
+                z_spacing = Some(d[d.len() / 2]);
+                if off[1] < off[0] {
+                    k_sign = -1.0;
+                }
+            }
+        }
+    }
     if !multi {
         let all_pos = slices.iter().all(|s| s.position.is_some());
         if let (Some(n), true) = (normal, all_pos) {
@@ -522,6 +559,13 @@ fn read_series(
             name.display()
         ));
     }
+    if !first.photometric.starts_with("MONOCHROME") && !first.photometric.is_empty() {
+        notes.push(format!(
+            "{}: PhotometricInterpretation {}: the stored values (e.g. palette indices) are rendered as they are",
+            name.display(),
+            first.photometric
+        ));
+    }
     if first.photometric == "MONOCHROME1" {
         notes.push(format!(
             "{}: MONOCHROME1 (low values display white): values are used as stored",
@@ -532,7 +576,7 @@ fn read_series(
         // LPS → RAS: negate x and y.
         let ras = |d: DVec3| DVec3::new(-d.x, -d.y, d.z);
         v.orientation =
-            Orientation::from_columns([ras(r), ras(c), ras(n)], "ImageOrientationPatient");
+            Orientation::from_columns([ras(r), ras(c), ras(k_sign * n)], "ImageOrientationPatient");
         if let Some(o) = &v.orientation {
             if o.oblique_deg > 0.5 {
                 notes.push(format!(
@@ -594,6 +638,16 @@ fn decode(s: &Slice, n: usize) -> VolumeResult<Vec<f64>> {
             .chunks_exact(2)
             .map(|c| val(u16::from_ne_bytes([c[0], c[1]]) as u64))
             .collect(),
+        // Explicit VR big endian: the parser swapped the OW words, not
+        // the 32-bit values they make up.
+        _ if s.transfer_syntax == "1.2.840.10008.1.2.2" => bytes[..4 * n]
+            .chunks_exact(4)
+            .map(|c| {
+                let hi = u16::from_ne_bytes([c[0], c[1]]) as u64;
+                let lo = u16::from_ne_bytes([c[2], c[3]]) as u64;
+                val(hi << 16 | lo)
+            })
+            .collect(),
         _ => bytes[..4 * n]
             .chunks_exact(4)
             .map(|c| val(u32::from_ne_bytes([c[0], c[1], c[2], c[3]]) as u64))
@@ -603,6 +657,7 @@ fn decode(s: &Slice, n: usize) -> VolumeResult<Vec<f64>> {
 
 fn dicom_transfer_name(uid: &str) -> &'static str {
     match uid {
+        "1.2.840.10008.1.2.4.51" => " (JPEG extended, 12-bit)",
         "1.2.840.10008.1.2.4.90" => " (JPEG 2000 lossless)",
         "1.2.840.10008.1.2.4.91" => " (JPEG 2000)",
         "1.2.840.10008.1.2.4.80" => " (JPEG-LS lossless)",
