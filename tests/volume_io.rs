@@ -982,3 +982,54 @@ fn dicom_files_from_another_writer() {
         }
     }
 }
+
+/// DICOM files whose declared lengths lie: a pixel data element declaring
+/// almost 4 GiB in a 1 kB file, and sequences nested 40 deep, are errors
+/// naming the file and the byte, before the parser allocates what a length
+/// says (it would zero-fill 4 GiB) or recurses per level.
+#[test]
+fn dicom_lying_lengths_and_deep_nesting_are_errors() {
+    let dir = tmp("dcm-lies");
+    let _ = std::fs::remove_dir_all(&dir);
+    write_series(&dir, "1.2.3.8", &[0], |_| (1.0, 0.0));
+    let good = std::fs::read(dir.join("IM0100")).unwrap();
+    // Pixel data: (7FE0,0010) OW, 2 reserved bytes, 4-byte length.
+    let at = good
+        .windows(8)
+        .position(|w| w == [0xE0, 0x7F, 0x10, 0x00, b'O', b'W', 0, 0])
+        .unwrap();
+    let mut lie = good.clone();
+    lie[at + 8..at + 12].copy_from_slice(&0xFFFF_FFF0u32.to_le_bytes());
+    let p = dir.join("lie.dcm");
+    std::fs::write(&p, &lie).unwrap();
+    let e = err_of(&p);
+    assert!(
+        e.contains("lie.dcm") && e.contains("(7FE0,0010) declares 4294967280 bytes"),
+        "{e}"
+    );
+    // The end of the meta group (explicit VR LE, group 0002).
+    let mut m = 132;
+    while good[m..m + 2] == [2, 0] {
+        let long = &good[m + 4..m + 6] == b"OB";
+        m += if long {
+            12 + u32::from_le_bytes(good[m + 8..m + 12].try_into().unwrap()) as usize
+        } else {
+            8 + u16::from_le_bytes(good[m + 6..m + 8].try_into().unwrap()) as usize
+        };
+    }
+    let mut deep = good[..m].to_vec();
+    for _ in 0..40 {
+        deep.extend_from_slice(&[
+            0x08, 0x00, 0x15, 0x11, b'S', b'Q', 0, 0, 0xFF, 0xFF, 0xFF, 0xFF,
+        ]);
+        deep.extend_from_slice(&[0xFE, 0xFF, 0x00, 0xE0, 0xFF, 0xFF, 0xFF, 0xFF]);
+    }
+    let p = dir.join("deep.dcm");
+    std::fs::write(&p, &deep).unwrap();
+    let e = err_of(&p);
+    assert!(
+        e.contains("deep.dcm") && e.contains("nested deeper than 32"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -33,6 +33,7 @@
 use super::orient::Orientation;
 use super::{check_dims, invalid, DType, Volume, VolumeResult, VoxelData};
 use dicom_dictionary_std::tags;
+use dicom_object::file::ReadPreamble;
 use dicom_object::{DefaultDicomObject, OpenFileOptions, Tag};
 use glam::DVec3;
 use std::path::{Path, PathBuf};
@@ -79,25 +80,43 @@ struct Slice {
 }
 
 fn open(path: &Path, until_pixels: bool) -> VolumeResult<DefaultDicomObject> {
-    let opts = OpenFileOptions::new();
+    let bytes = read_checked(path)?;
+    let opts = OpenFileOptions::new().read_preamble(ReadPreamble::Never);
     let opts = if until_pixels {
         opts.read_until(tags::PIXEL_DATA)
     } else {
         opts
     };
-    opts.open_file(path).map_err(|e| {
-        if is_dicom(path) {
-            invalid(
-                path,
-                format!("not a readable DICOM file (truncated or corrupt): {e}"),
-            )
-        } else {
-            invalid(
-                path,
-                format!("not a DICOM file: no DICM magic after a 128-byte preamble (a bare data set without the file meta group is not read; `dcmconv` or `gdcmconv` writes a proper file) ({e})"),
-            )
-        }
+    opts.from_reader(&bytes[128..]).map_err(|e| {
+        invalid(
+            path,
+            format!("not a readable DICOM file (truncated or corrupt): {e}"),
+        )
     })
+}
+
+/// The file's bytes, after `dicom_check` (every declared length fits).
+fn read_checked(path: &Path) -> VolumeResult<Vec<u8>> {
+    let f = super::open_regular(path)?;
+    let len = f.metadata().map_err(super::io_err(path))?.len();
+    let limit = super::memory_limit_bytes();
+    if len > limit {
+        return Err(invalid(
+            path,
+            format!("is {len} bytes, more than the memory limit of {limit} bytes"),
+        ));
+    }
+    let mut bytes = Vec::with_capacity(len as usize);
+    std::io::Read::read_to_end(&mut std::io::Read::take(f, len), &mut bytes)
+        .map_err(super::io_err(path))?;
+    if !(bytes.len() >= 132 && &bytes[128..132] == b"DICM") {
+        return Err(invalid(
+            path,
+            "not a DICOM file: no DICM magic after a 128-byte preamble (a bare data set without the file meta group is not read; `dcmconv` or `gdcmconv` writes a proper file)",
+        ));
+    }
+    super::dicom_check::check(path, &bytes)?;
+    Ok(bytes)
 }
 
 fn get_str(o: &DefaultDicomObject, tag: Tag) -> Option<String> {

@@ -10,6 +10,7 @@
 pub mod brick;
 pub mod cache;
 pub mod dicom;
+mod dicom_check;
 pub mod generate;
 mod mhd;
 mod nifti;
