@@ -376,7 +376,7 @@ fn budget_smaller_than_the_volume_uses_a_coarser_level() {
     assert!(out.feedback.unwrap().converged(), "did not converge");
     let c = r.residency.classification;
     assert!(c.level == 1 && c.resident <= 10, "{c:?}");
-    assert!(r.residency.pool.size <= opts.brick_budget);
+    assert!(r.residency.pool_bytes() <= opts.brick_budget);
     assert!(out.hdr.iter().any(|p| p[3] > 0.2));
     // Level 1 is the 2x box filter of the voxels: build it here,
     // independently of the pyramid (coarse voxel = mean of its 2x2x2 fine
@@ -503,9 +503,9 @@ fn out_of_core_converges_within_budget_to_the_reference() {
         let out = case.render(&mut r);
         assert!(r.residency.classification.out_of_core);
         assert!(
-            r.residency.pool.size <= budget,
+            r.residency.pool_bytes() <= budget,
             "frame {f}: pool {} > budget {budget}",
-            r.residency.pool.size
+            r.residency.pool_bytes()
         );
         let fb = out.feedback.expect("out-of-core frames report feedback");
         eprintln!(
@@ -556,7 +556,7 @@ fn out_of_core_converges_within_budget_to_the_reference() {
         let mut done = false;
         for _ in 0..16 {
             let out = case.render(&mut r);
-            assert!(r.residency.pool.size <= budget);
+            assert!(r.residency.pool_bytes() <= budget);
             if out.feedback.unwrap().converged() {
                 let st = stats(diffs(&out, &case.reference(&discrete(0.5))));
                 assert!(
@@ -691,7 +691,7 @@ fn virtual_1024_cubed_volume_renders_within_budget_and_converges() {
         let out = case.render(&mut r);
         assert!(r.residency.classification.out_of_core);
         assert!(
-            r.residency.pool.size <= budget,
+            r.residency.pool_bytes() <= budget,
             "frame {f}: pool over budget"
         );
         let fb = out.feedback.unwrap();
@@ -988,4 +988,98 @@ fn convert_streams_a_volume_larger_than_the_memory_limit() {
         img.as_raw() == img_mem.as_raw(),
         "the cache-backed render differs from the in-memory one"
     );
+}
+
+/// A pool spanning several storage buffers (one binding holds at most
+/// maxStorageBufferRange bytes) renders exactly what one buffer does: the
+/// same voxels, fetched from buffer slot / slots_per_buffer. The binding
+/// limit is lowered so a small volume needs 2, 3 and 4 buffers, unshaded
+/// and shaded with precomputed gradients (whose 8-byte voxels split the
+/// pool at a quarter of the slots); images must be bit-identical, the
+/// buffers must each fit the limit and together hold every slot. A budget
+/// beyond four buffers is capped at four (here: a coarser level), not an
+/// error.
+#[test]
+fn pool_spanning_several_buffers_renders_identically() {
+    let gpu = gpu();
+    let v = Generated {
+        kind: GeneratedKind::MarschnerLobb,
+        dims: [40, 36, 30],
+        spacing: [1.0, 1.2, 0.9],
+    }
+    .build()
+    .unwrap();
+    let tf = smooth_tf(0.0, 1.0, 0.4);
+    for shading in [false, true] {
+        let mut s = settings(40, 40, 0.5);
+        s.shading = shading;
+        let mut case = Case::new(&v, &tf, orbit(&v, 140.0, 25.0), s);
+        case.settings.gradients = rtvg::render::Gradients::Precomputed;
+        let mut one = bricked(&gpu, &v, 8);
+        let base = case.render(&mut one);
+        assert!(base.hdr.iter().filter(|p| p[3] > 0.1).count() > 100);
+        let slots = one.residency.slots;
+        assert_eq!(one.residency.pool.len(), 1);
+        // Bytes per slot of the pool that splits first.
+        let per_slot = if shading {
+            one.residency.gradient_slot_bytes()
+        } else {
+            one.residency.slot_bytes
+        } as u64;
+        drop(one);
+        for buffers in [2usize, 3, 4] {
+            let limit = per_slot * slots.div_ceil(buffers) as u64;
+            let mut r = Renderer::with_options(
+                &gpu,
+                &v,
+                &RendererOptions {
+                    brick_size: Some(8),
+                    pool_binding_bytes: Some(limit),
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+            let out = case.render(&mut r);
+            let res = &r.residency;
+            assert_eq!(res.pool.len(), buffers, "shading {shading}");
+            assert_eq!(res.slots, slots);
+            assert!(res.pool.iter().all(|b| b.size <= limit));
+            assert_eq!(res.pool_bytes(), (slots * res.slot_bytes) as u64);
+            if shading {
+                let g = res.gradient_pool.as_ref().unwrap();
+                assert_eq!(g.pool.len(), buffers);
+                assert!(g.pool.iter().all(|b| b.size <= limit));
+            }
+            assert!(
+                out.hdr == base.hdr,
+                "{buffers} pool buffers (shading {shading}) differ from one"
+            );
+            eprintln!("shading {shading}: {buffers} buffers of <= {limit} bytes: identical");
+        }
+    }
+    // Room for a quarter of the slots per buffer, and a budget for all:
+    // four buffers cap the pool; the view converges coarser, validly.
+    let mut s = settings(40, 40, 0.5);
+    s.shading = false;
+    let case = Case::new(&v, &tf, orbit(&v, 140.0, 25.0), s);
+    let mut one = bricked(&gpu, &v, 8);
+    let _ = case.render(&mut one);
+    let (slots, slot_bytes) = (one.residency.slots, one.residency.slot_bytes as u64);
+    drop(one);
+    let limit = slot_bytes * (slots as u64 / 8).max(1);
+    let mut r = Renderer::with_options(
+        &gpu,
+        &v,
+        &RendererOptions {
+            brick_size: Some(8),
+            pool_binding_bytes: Some(limit),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let _ = case.render(&mut r);
+    assert!(r.residency.pool.len() <= 4);
+    assert!(r.residency.slots <= 4 * (slots / 8).max(1));
+    drop(r);
+    finish(gpu);
 }

@@ -17,7 +17,7 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 post;           // x: exposure, y: tone-map operator, z: pre-integration table size, w: frame index
     uvec4 size;          // x: width, y: height
     ivec4 bricks;        // xyz: virtual bricks per axis (finest level); w: brick payload edge B (voxels)
-    ivec4 slots;         // x: apron A; y: slot edge S = B + 2A; z: S^3
+    ivec4 slots;         // x: apron A; y: slot edge S = B + 2A; z: S^3; w: slots per pool buffer
     vec4 cam_right;      // xyz: camera right * tan(fov/2) * aspect
     vec4 cam_up;         // xyz: camera up * tan(fov/2)
     vec4 cam_forward;    // xyz: unit view direction; w: near distance

@@ -1,6 +1,6 @@
 // Volume access through the brick pool and the index texture (lecture:
-// "Single-Pass Octree Ray-Casting"). The pool is one storage buffer of
-// fixed-size slots, each a brick of S^3 voxels (payload B^3 + apron A on
+// "Single-Pass Octree Ray-Casting"). The pool is one storage buffer (or
+// up to four, below) of fixed-size slots, each a brick of S^3 voxels (payload B^3 + apron A on
 // every side) packed in 32-bit words (u8: 4 per word, u16/i16: 2, f32: 1).
 // The index holds one entry per virtual brick of the finest level: the pool
 // slot and pyramid level representing it, or EMPTY (skip), or CONST.
@@ -18,7 +18,29 @@
 
 layout(constant_id = 0) const uint DTYPE = 0; // 0 u8, 1 u16, 2 i16, 3 f32
 
+// The pool spans POOL_BINDINGS storage buffers (a #define, POOLS2..4:
+// one binding holds at most maxStorageBufferRange bytes, 128 MiB on
+// lavapipe): slot s lives in buffer s / slots.w at local slot s % slots.w.
+// With one buffer (the usual case) nothing here branches.
+#if defined(POOLS4)
+#define POOL_BINDINGS 4
+#elif defined(POOLS3)
+#define POOL_BINDINGS 3
+#elif defined(POOLS2)
+#define POOL_BINDINGS 2
+#else
+#define POOL_BINDINGS 1
+#endif
 layout(std430, set = 1, binding = 0) readonly buffer BrickPool { uint brick_pool[]; };
+#if POOL_BINDINGS > 1
+layout(std430, set = 1, binding = 7) readonly buffer BrickPool1 { uint brick_pool_1[]; };
+#endif
+#if POOL_BINDINGS > 2
+layout(std430, set = 1, binding = 8) readonly buffer BrickPool2 { uint brick_pool_2[]; };
+#endif
+#if POOL_BINDINGS > 3
+layout(std430, set = 1, binding = 9) readonly buffer BrickPool3 { uint brick_pool_3[]; };
+#endif
 layout(std430, set = 1, binding = 1) readonly buffer IndexTexture { uint index_texture[]; };
 layout(std430, set = 1, binding = 2) readonly buffer IndexValues { float index_values[]; };
 // Empty-space skipping at a finer grain than the bricks: per cell 0 where a
@@ -34,6 +56,15 @@ layout(std430, set = 1, binding = 3) readonly buffer SkipCells { uint skip_cells
 #ifdef GRAD_POOL
 layout(std430, set = 1, binding = 4) readonly buffer GradientPool { uint gradient_pool[]; };
 layout(std430, set = 1, binding = 5) readonly buffer GradientScales { float gradient_scales[]; };
+#if POOL_BINDINGS > 1
+layout(std430, set = 1, binding = 10) readonly buffer GradientPool1 { uint gradient_pool_1[]; };
+#endif
+#if POOL_BINDINGS > 2
+layout(std430, set = 1, binding = 11) readonly buffer GradientPool2 { uint gradient_pool_2[]; };
+#endif
+#if POOL_BINDINGS > 3
+layout(std430, set = 1, binding = 12) readonly buffer GradientPool3 { uint gradient_pool_3[]; };
+#endif
 #endif
 
 // The skipping cell holding world position p: whether it is occupied, and
@@ -52,22 +83,31 @@ bool cell_at(vec3 p, out vec3 lo, out vec3 hi) {
 const uint ENTRY_EMPTY = 0xFFFFFFFFu;
 const uint ENTRY_CONST = 0x80000000u;
 
-float pool_voxel(uint g) {
-    if (DTYPE == 0u) {
-        return float((brick_pool[g >> 2] >> ((g & 3u) * 8u)) & 0xffu);
-    } else if (DTYPE == 1u) {
-        return float((brick_pool[g >> 1] >> ((g & 1u) * 16u)) & 0xffffu);
-    } else if (DTYPE == 2u) {
-        return float(bitfieldExtract(int(brick_pool[g >> 1]), int((g & 1u) * 16u), 16));
-    }
-    return uintBitsToFloat(brick_pool[g]);
-}
+// Voxel g of pool buffer P (a buffer's array, so the macros below can
+// name each binding; GLSL passes no buffers to functions). DTYPE is a
+// specialization constant: the selects fold away.
+#define POOL_VOXEL(P, g) (DTYPE == 0u ? float((P[(g) >> 2] >> (((g) & 3u) * 8u)) & 0xffu) \
+    : DTYPE == 1u ? float((P[(g) >> 1] >> (((g) & 1u) * 16u)) & 0xffffu) \
+    : DTYPE == 2u ? float(bitfieldExtract(int(P[(g) >> 1]), int(((g) & 1u) * 16u), 16)) \
+    : uintBitsToFloat(P[g]))
+
+// The eight corners of a trilinear cell from buffer P. With several
+// buffers the choice of buffer is one branch per sample, not per fetch
+// (per-fetch branches cost 23% with two buffers and 150% with four on
+// lavapipe, shaded engine).
+#define FETCH8(P) { \
+    c000 = POOL_VOXEL(P, g); c100 = POOL_VOXEL(P, g + 1u); \
+    c010 = POOL_VOXEL(P, g + dy); c110 = POOL_VOXEL(P, g + dy + 1u); \
+    c001 = POOL_VOXEL(P, g + dz); c101 = POOL_VOXEL(P, g + dz + 1u); \
+    c011 = POOL_VOXEL(P, g + dz + dy); c111 = POOL_VOXEL(P, g + dz + dy + 1u); }
 
 // A ray's current brick: how to turn a world position into slot coordinates.
 struct Brick {
     uint index;     // finest-level virtual brick
     uint entry;     // index entry
-    uint base;      // first voxel of the slot in the pool
+    uint slot;      // pool slot (all buffers)
+    uint buf;       // pool buffer holding the slot
+    uint base;      // first voxel of the slot in its buffer
     vec3 scale;     // slot voxels per world unit
     vec3 offset;    // slot coordinate of world position 0
     float value;    // CONST bricks: the value
@@ -89,7 +129,23 @@ Brick brick_at(vec3 p) {
     uint level = (k.entry >> 24) & 0x3fu;
     float s = 1.0 / float(1u << level);
     ivec3 c = b >> int(level);
-    k.base = (k.entry & 0xFFFFFFu) * uint(slots.z);
+    k.slot = k.entry & 0xFFFFFFu;
+#if POOL_BINDINGS > 1
+    // Compares, not a division (integer division is scalarized per lane
+    // on CPU SIMD: it cost 20% of an unshaded frame).
+    uint spb = uint(slots.w);
+    k.buf = uint(k.slot >= spb);
+#if POOL_BINDINGS > 2
+    k.buf += uint(k.slot >= 2u * spb);
+#endif
+#if POOL_BINDINGS > 3
+    k.buf += uint(k.slot >= 3u * spb);
+#endif
+    k.base = (k.slot - k.buf * spb) * uint(slots.z);
+#else
+    k.buf = 0u;
+    k.base = k.slot * uint(slots.z);
+#endif
     k.step = s;
     // Level-l voxel coordinate: x_l = (x_0 + 1/2) / 2^l - 1/2 with x_0 the
     // cell-centred level-0 coordinate (x0 - 1/2); slot = x_l - c B + A.
@@ -109,14 +165,17 @@ float sample_brick(Brick k, vec3 p) {
     vec3 f = x - vec3(i0);
     uint g = k.base + uint(i0.x) + uint(S) * (uint(i0.y) + uint(S) * uint(i0.z));
     uint dy = uint(S), dz = uint(S * S);
-    float c000 = pool_voxel(g);
-    float c100 = pool_voxel(g + 1u);
-    float c010 = pool_voxel(g + dy);
-    float c110 = pool_voxel(g + dy + 1u);
-    float c001 = pool_voxel(g + dz);
-    float c101 = pool_voxel(g + dz + 1u);
-    float c011 = pool_voxel(g + dz + dy);
-    float c111 = pool_voxel(g + dz + dy + 1u);
+    float c000, c100, c010, c110, c001, c101, c011, c111;
+#if POOL_BINDINGS > 3
+    if (k.buf == 3u) FETCH8(brick_pool_3) else
+#endif
+#if POOL_BINDINGS > 2
+    if (k.buf == 2u) FETCH8(brick_pool_2) else
+#endif
+#if POOL_BINDINGS > 1
+    if (k.buf == 1u) FETCH8(brick_pool_1) else
+#endif
+    FETCH8(brick_pool)
     float c00 = mix(c000, c100, f.x);
     float c10 = mix(c010, c110, f.x);
     float c01 = mix(c001, c101, f.x);
@@ -130,12 +189,16 @@ float sample_volume(vec3 p) {
 }
 
 #ifdef GRAD_POOL
-vec3 grad_voxel(uint g) {
-    uint a = gradient_pool[2u * g];
-    uint b = gradient_pool[2u * g + 1u];
-    return vec3(float(bitfieldExtract(int(a), 0, 16)), float(bitfieldExtract(int(a), 16, 16)),
-                float(bitfieldExtract(int(b), 0, 16)));
-}
+// Voxel g of gradient pool buffer P (the same split as the brick pool).
+#define GRAD_VOXEL(P, g) vec3(float(bitfieldExtract(int(P[2u * (g)]), 0, 16)), \
+    float(bitfieldExtract(int(P[2u * (g)]), 16, 16)), \
+    float(bitfieldExtract(int(P[2u * (g) + 1u]), 0, 16)))
+#define GRAD_TRILINEAR(P) { \
+    vec3 c00 = mix(GRAD_VOXEL(P, g), GRAD_VOXEL(P, g + 1u), f.x); \
+    vec3 c10 = mix(GRAD_VOXEL(P, g + dy), GRAD_VOXEL(P, g + dy + 1u), f.x); \
+    vec3 c01 = mix(GRAD_VOXEL(P, g + dz), GRAD_VOXEL(P, g + dz + 1u), f.x); \
+    vec3 c11 = mix(GRAD_VOXEL(P, g + dz + dy), GRAD_VOXEL(P, g + dz + dy + 1u), f.x); \
+    q = mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z); }
 
 // Trilinear interpolation of the precomputed gradients: equals the central
 // difference of the trilinear field over one voxel of the brick's level.
@@ -146,12 +209,18 @@ vec3 gradient_pool_brick(Brick k, vec3 p) {
     vec3 f = x - vec3(i0);
     uint g = k.base + uint(i0.x) + uint(S) * (uint(i0.y) + uint(S) * uint(i0.z));
     uint dy = uint(S), dz = uint(S * S);
-    vec3 c00 = mix(grad_voxel(g), grad_voxel(g + 1u), f.x);
-    vec3 c10 = mix(grad_voxel(g + dy), grad_voxel(g + dy + 1u), f.x);
-    vec3 c01 = mix(grad_voxel(g + dz), grad_voxel(g + dz + 1u), f.x);
-    vec3 c11 = mix(grad_voxel(g + dz + dy), grad_voxel(g + dz + dy + 1u), f.x);
-    vec3 q = mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
-    float scale = gradient_scales[k.base / uint(slots.z)] / 32767.0;
+    vec3 q;
+#if POOL_BINDINGS > 3
+    if (k.buf == 3u) GRAD_TRILINEAR(gradient_pool_3) else
+#endif
+#if POOL_BINDINGS > 2
+    if (k.buf == 2u) GRAD_TRILINEAR(gradient_pool_2) else
+#endif
+#if POOL_BINDINGS > 1
+    if (k.buf == 1u) GRAD_TRILINEAR(gradient_pool_1) else
+#endif
+    GRAD_TRILINEAR(gradient_pool)
+    float scale = gradient_scales[k.slot] / 32767.0;
     // Stored units per level voxel -> per smallest level-0 voxel spacing.
     return q * scale * k.step * (lod.w / spacing.xyz);
 }

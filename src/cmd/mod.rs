@@ -87,6 +87,11 @@ pub struct Overrides {
     /// Brick-pool budget, e.g. 256MiB, 1GiB, 64M (default 256MiB; also bounded by the device).
     #[arg(long, value_parser = parse_bytes)]
     pub brick_budget: Option<u64>,
+    /// Bytes one brick-pool buffer holds, e.g. 32MiB (default: the device's
+    /// maxStorageBufferRange, 128 MiB on lavapipe): a larger pool spans up to
+    /// four buffers. Lower it to measure or test that path on small volumes.
+    #[arg(long, value_parser = parse_bytes)]
+    pub pool_binding: Option<u64>,
     /// Transfer function: a preset name (ct-bone, grayscale, ...) or a
     /// ParaView colour-map JSON file (replaces the scene's).
     #[arg(long)]
@@ -112,6 +117,7 @@ impl Overrides {
             brick_size: self.brick_size,
             brick_budget: self.brick_budget.unwrap_or(d.brick_budget),
             frames_in_flight: self.frames_in_flight,
+            pool_binding_bytes: self.pool_binding,
         }
     }
 }

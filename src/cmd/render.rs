@@ -79,6 +79,9 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
             }
             bar.finish();
         }
+        if let Some(note) = r.residency.pool_note() {
+            eprintln!("rtvg: note: {note}");
+        }
         if let Some(fb) = second.feedback {
             if fb.converged() {
                 println!(

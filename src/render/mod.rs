@@ -118,6 +118,10 @@ pub struct RendererOptions {
     /// frame is recorded and submitted while the GPU runs the previous one,
     /// and out-of-core feedback is read one frame late.
     pub frames_in_flight: usize,
+    /// Bytes one brick-pool buffer may hold (default and at most the
+    /// device's maxStorageBufferRange): a pool beyond it spans up to four
+    /// buffers. Smaller values exercise that path on small volumes.
+    pub pool_binding_bytes: Option<u64>,
 }
 
 impl Default for RendererOptions {
@@ -126,6 +130,7 @@ impl Default for RendererOptions {
             brick_size: None,
             brick_budget: 256 << 20,
             frames_in_flight: 1,
+            pool_binding_bytes: None,
         }
     }
 }
@@ -227,7 +232,13 @@ impl Renderer {
             )));
         }
         let n = opts.frames_in_flight;
-        let mut residency = Residency::new(gpu, volume, brick, opts.brick_budget)?;
+        let mut residency = Residency::new(
+            gpu,
+            volume,
+            brick,
+            opts.brick_budget,
+            opts.pool_binding_bytes,
+        )?;
         residency.set_frames_in_flight(n)?;
         let dtype_code = residency.source.dtype().gpu_code();
         let frame_layout = SetLayout::new(gpu, "frame", SET_FRAME, uniforms::FRAME_BINDINGS)?;
@@ -259,14 +270,7 @@ impl Renderer {
             })
             .collect::<GpuResult<Vec<_>>>()?;
         let raysetup = RaySetup::new(gpu, &frame_layout)?;
-        let raycast = Raycast::new(
-            dtype_code,
-            &frame_layout,
-            [
-                residency.volume_layout(false),
-                residency.volume_layout(true),
-            ],
-        )?;
+        let raycast = Raycast::new(dtype_code, &frame_layout, residency.volume_layouts())?;
         let post = Post::new(gpu, &frame_layout)?;
         Ok(Renderer {
             gpu: gpu.clone(),
@@ -389,6 +393,7 @@ impl Renderer {
             stage,
             feedback: self.residency.classification.out_of_core,
             grad_pool,
+            pools: self.residency.pool.len() as u8,
             blend: s.blend,
             shading,
             preint: s.preintegrated && s.blend == BlendMode::Dvr,

@@ -28,6 +28,8 @@ pub struct RaycastKey {
     pub feedback: bool,
     /// Shade with the precomputed gradient pool.
     pub grad_pool: bool,
+    /// Buffers the brick pool spans (1..=4).
+    pub pools: u8,
     pub blend: BlendMode,
     pub shading: bool,
     pub preint: bool,
@@ -52,21 +54,21 @@ pub struct Raycast {
     dtype_code: u32,
     pipelines: HashMap<RaycastKey, PassPipeline>,
     frame_layout: Arc<SetLayout>,
-    /// Set 1 without and with the gradient pool.
-    volume_layouts: [Arc<SetLayout>; 2],
+    /// Set 1 layouts, as `Residency::volume_layout` indexes them.
+    volume_layouts: Vec<Arc<SetLayout>>,
 }
 
 impl Raycast {
     pub fn new(
         dtype_code: u32,
         frame: &Arc<SetLayout>,
-        volume: [&Arc<SetLayout>; 2],
+        volume: &[Arc<SetLayout>],
     ) -> GpuResult<Self> {
         Ok(Raycast {
             dtype_code,
             pipelines: HashMap::new(),
             frame_layout: frame.clone(),
-            volume_layouts: volume.map(|l| l.clone()),
+            volume_layouts: volume.to_vec(),
         })
     }
 
@@ -90,35 +92,64 @@ impl Raycast {
             (5, key.feedback as u32),
         ];
         let name = format!(
-            "raycast ({:?}, {:?}{}{}{}{})",
+            "raycast ({:?}, {:?}{}{}{}{}{})",
             key.stage,
             key.blend,
             if key.grad_pool { ", gradient pool" } else { "" },
+            if key.pools > 1 {
+                format!(", {} pool buffers", key.pools)
+            } else {
+                String::new()
+            },
             if key.shading { ", shaded" } else { "" },
             if key.preint { ", pre-integrated" } else { "" },
             if key.jitter { ", jittered" } else { "" }
         );
         let shared = [
             &self.frame_layout,
-            &self.volume_layouts[key.grad_pool as usize],
+            &self.volume_layouts[2 * (key.pools.clamp(1, 4) as usize - 1) + key.grad_pool as usize],
         ];
         use shaders::*;
         let p = match key.stage {
             RaycastStage::Compute => {
-                let cs = match (key.grad_pool, key.preint) {
-                    (false, false) => RAYCAST_RAYCAST_COMP,
-                    (true, false) => RAYCAST_RAYCAST_COMP_GRAD_POOL,
-                    (false, true) => RAYCAST_RAYCAST_COMP_PREINT,
-                    (true, true) => RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT,
+                let cs = match (key.grad_pool, key.preint, key.pools) {
+                    (false, false, 1) => RAYCAST_RAYCAST_COMP,
+                    (true, false, 1) => RAYCAST_RAYCAST_COMP_GRAD_POOL,
+                    (false, true, 1) => RAYCAST_RAYCAST_COMP_PREINT,
+                    (true, true, 1) => RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT,
+                    (false, false, 2) => RAYCAST_RAYCAST_COMP_POOLS2,
+                    (true, false, 2) => RAYCAST_RAYCAST_COMP_GRAD_POOL_POOLS2,
+                    (false, true, 2) => RAYCAST_RAYCAST_COMP_PREINT_POOLS2,
+                    (true, true, 2) => RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT_POOLS2,
+                    (false, false, 3) => RAYCAST_RAYCAST_COMP_POOLS3,
+                    (true, false, 3) => RAYCAST_RAYCAST_COMP_GRAD_POOL_POOLS3,
+                    (false, true, 3) => RAYCAST_RAYCAST_COMP_PREINT_POOLS3,
+                    (true, true, 3) => RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT_POOLS3,
+                    (false, false, _) => RAYCAST_RAYCAST_COMP_POOLS4,
+                    (true, false, _) => RAYCAST_RAYCAST_COMP_GRAD_POOL_POOLS4,
+                    (false, true, _) => RAYCAST_RAYCAST_COMP_PREINT_POOLS4,
+                    (true, true, _) => RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT_POOLS4,
                 };
                 PassPipeline::compute(gpu, &name, cs, &shared, RAYCAST_BINDINGS, &spec)?
             }
             RaycastStage::Fragment => {
-                let fs = match (key.grad_pool, key.preint) {
-                    (false, false) => RAYCAST_RAYCAST_FRAG,
-                    (true, false) => RAYCAST_RAYCAST_FRAG_GRAD_POOL,
-                    (false, true) => RAYCAST_RAYCAST_FRAG_PREINT,
-                    (true, true) => RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT,
+                let fs = match (key.grad_pool, key.preint, key.pools) {
+                    (false, false, 1) => RAYCAST_RAYCAST_FRAG,
+                    (true, false, 1) => RAYCAST_RAYCAST_FRAG_GRAD_POOL,
+                    (false, true, 1) => RAYCAST_RAYCAST_FRAG_PREINT,
+                    (true, true, 1) => RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT,
+                    (false, false, 2) => RAYCAST_RAYCAST_FRAG_POOLS2,
+                    (true, false, 2) => RAYCAST_RAYCAST_FRAG_GRAD_POOL_POOLS2,
+                    (false, true, 2) => RAYCAST_RAYCAST_FRAG_PREINT_POOLS2,
+                    (true, true, 2) => RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT_POOLS2,
+                    (false, false, 3) => RAYCAST_RAYCAST_FRAG_POOLS3,
+                    (true, false, 3) => RAYCAST_RAYCAST_FRAG_GRAD_POOL_POOLS3,
+                    (false, true, 3) => RAYCAST_RAYCAST_FRAG_PREINT_POOLS3,
+                    (true, true, 3) => RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT_POOLS3,
+                    (false, false, _) => RAYCAST_RAYCAST_FRAG_POOLS4,
+                    (true, false, _) => RAYCAST_RAYCAST_FRAG_GRAD_POOL_POOLS4,
+                    (false, true, _) => RAYCAST_RAYCAST_FRAG_PREINT_POOLS4,
+                    (true, true, _) => RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT_POOLS4,
                 };
                 PassPipeline::graphics(
                     gpu,
@@ -189,17 +220,21 @@ impl Raycast {
             uses(&t.ray_length, Access::StorageRead(stages)),
             overwrites(&t.compositing, compositing),
             overwrites(&io.host.samples, Access::StorageWrite(stages)),
-            uses(&r.pool, Access::StorageRead(stages)),
             uses(tf, Access::StorageRead(stages)),
             uses(&r.index, Access::StorageRead(stages)),
             uses(&r.index_values, Access::StorageRead(stages)),
             uses(&r.skip_grid, Access::StorageRead(stages)),
         ];
+        for b in &r.pool {
+            cast_uses.push(uses(b, Access::StorageRead(stages)));
+        }
         if let Some(pre) = pre {
             cast_uses.push(uses(pre, Access::StorageRead(stages)));
         }
         if let (true, Some(g)) = (key.grad_pool, &r.gradient_pool) {
-            cast_uses.push(uses(&g.pool, Access::StorageRead(stages)));
+            for b in &g.pool {
+                cast_uses.push(uses(b, Access::StorageRead(stages)));
+            }
             cast_uses.push(uses(&g.scales, Access::StorageRead(stages)));
         }
         let pass = graph.pass("ray cast");

@@ -169,7 +169,7 @@ impl FrameUniforms {
                 lay.apron as i32,
                 lay.slot_edge() as i32,
                 lay.slot_voxels() as i32,
-                0,
+                residency.slots_per_buffer as i32,
             ),
             cam_right: v4(right * (tn * aspect), 0.0),
             cam_up: v4(up * tn, 0.0),

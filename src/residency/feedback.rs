@@ -158,7 +158,9 @@ impl Residency {
                 vk::BufferUsageFlags::TRANSFER_SRC,
                 gpu_allocator::MemoryLocation::CpuToGpu,
             )?;
-            let mut regions = Vec::new();
+            // Regions per destination pool buffer.
+            let spb = self.slots_per_buffer;
+            let mut regions = vec![Vec::new(); self.pool.len()];
             for (k, &(l, b, s)) in batch.iter().enumerate() {
                 let coords = self.source.layout().brick_coords(l, b);
                 self.source.brick_bytes(l, coords, &mut bytes);
@@ -166,15 +168,20 @@ impl Residency {
                     scale_f32_words(&mut bytes, self.value_scale);
                 }
                 staging.write(k * self.slot_bytes, &bytes)?;
-                regions.push(vk::BufferCopy {
+                regions[s / spb].push(vk::BufferCopy {
                     src_offset: (k * self.slot_bytes) as u64,
-                    dst_offset: (s * self.slot_bytes) as u64,
+                    dst_offset: ((s % spb) * self.slot_bytes) as u64,
                     size: self.slot_bytes as u64,
                 });
             }
-            let (src, dst) = (staging.raw, self.pool.raw);
+            let src = staging.raw;
+            let dsts: Vec<vk::Buffer> = self.pool.iter().map(|b| b.raw).collect();
             self.gpu.submit("brick upload", |cmd| {
-                self.gpu.copy_buffer(cmd, src, dst, &regions)
+                for (dst, r) in dsts.iter().zip(&regions) {
+                    if !r.is_empty() {
+                        self.gpu.copy_buffer(cmd, src, *dst, r);
+                    }
+                }
             })?;
             let mut n = (batch.len() * self.slot_bytes) as u64;
             let gb = self.gradient_slot_bytes();
@@ -186,21 +193,26 @@ impl Residency {
                     vk::BufferUsageFlags::TRANSFER_SRC,
                     gpu_allocator::MemoryLocation::CpuToGpu,
                 )?;
-                let mut gregions = Vec::new();
+                let mut gregions = vec![Vec::new(); g.pool.len()];
                 for (k, &(l, b, s)) in batch.iter().enumerate() {
                     let coords = self.source.layout().brick_coords(l, b);
                     let scale = self.source.gradient_bytes(l, coords, &mut bytes) * value_scale;
                     gstaging.write(k * gb, &bytes)?;
                     g.scales.write(s * 4, &scale.to_le_bytes())?;
-                    gregions.push(vk::BufferCopy {
+                    gregions[s / spb].push(vk::BufferCopy {
                         src_offset: (k * gb) as u64,
-                        dst_offset: (s * gb) as u64,
+                        dst_offset: ((s % spb) * gb) as u64,
                         size: gb as u64,
                     });
                 }
-                let (gsrc, gdst) = (gstaging.raw, g.pool.raw);
+                let gsrc = gstaging.raw;
+                let gdsts: Vec<vk::Buffer> = g.pool.iter().map(|b| b.raw).collect();
                 self.gpu.submit("gradient upload", |cmd| {
-                    self.gpu.copy_buffer(cmd, gsrc, gdst, &gregions)
+                    for (dst, r) in gdsts.iter().zip(&gregions) {
+                        if !r.is_empty() {
+                            self.gpu.copy_buffer(cmd, gsrc, *dst, r);
+                        }
+                    }
                 })?;
                 n += (batch.len() * gb) as u64;
             }

@@ -11,9 +11,11 @@
 //! The pool is a storage buffer rather than a 3D texture, filtered by hand
 //! with exact weights: lavapipe's sampler filters 8-bit textures with 8-bit
 //! weights (up to 0.030 of difference in the image), for 3-7% of speed
-//! (`rtvg bench-storage`; figures in glsl/include/volume.glsl). Its size is
-//! bounded by maxStorageBufferRange (128 MiB on lavapipe) as well as by the
-//! budget.
+//! (`rtvg bench-storage`; figures in glsl/include/volume.glsl). One
+//! binding holds at most maxStorageBufferRange bytes (128 MiB on
+//! lavapipe): a larger pool spans up to `MAX_POOL_BINDINGS` buffers, each a
+//! binding of its own, slot s in buffer s / slots_per_buffer (the shader
+//! variants POOLS2..4; one buffer, the usual case, has no branch).
 
 use crate::gpu::{
     binding, optional, Bind, BindingDecl, BindingKind as BK, Buffer, DescriptorSet, Gpu, GpuError,
@@ -132,6 +134,13 @@ impl FeedbackStats {
 /// these buffers, not per frame.
 pub const VOLUME_BINDINGS: &[BindingDecl] = &[
     binding("BrickPool", 0, BK::StorageBuffer),
+    // Only for a pool of more than one buffer.
+    optional("BrickPool1", 7, BK::StorageBuffer),
+    optional("BrickPool2", 8, BK::StorageBuffer),
+    optional("BrickPool3", 9, BK::StorageBuffer),
+    optional("GradientPool1", 10, BK::StorageBuffer),
+    optional("GradientPool2", 11, BK::StorageBuffer),
+    optional("GradientPool3", 12, BK::StorageBuffer),
     binding("IndexTexture", 1, BK::StorageBuffer),
     binding("IndexValues", 2, BK::StorageBuffer),
     binding("SkipCells", 3, BK::StorageBuffer),
@@ -141,10 +150,36 @@ pub const VOLUME_BINDINGS: &[BindingDecl] = &[
     binding("BrickFeedback", 6, BK::StorageBuffer),
 ];
 
-/// Precomputed gradients (shading): a second pool with the same slots, 8
-/// bytes per voxel (i16 x, y, z, pad), and one f32 scale per slot.
+/// Most storage buffers one pool spans (bindings BrickPool, BrickPool1..3).
+pub const MAX_POOL_BINDINGS: usize = 4;
+
+/// Set 1's binding names of pool buffer b.
+const BRICK_POOL_NAMES: [&str; MAX_POOL_BINDINGS] =
+    ["BrickPool", "BrickPool1", "BrickPool2", "BrickPool3"];
+const GRADIENT_POOL_NAMES: [&str; MAX_POOL_BINDINGS] = [
+    "GradientPool",
+    "GradientPool1",
+    "GradientPool2",
+    "GradientPool3",
+];
+
+/// Whether set 1 with (or without) gradients and `pools` pool buffers has
+/// the binding `name`.
+fn volume_binding_used(name: &str, grad: bool, pools: usize) -> bool {
+    if let Some(b) = BRICK_POOL_NAMES.iter().position(|&n| n == name) {
+        return b < pools;
+    }
+    if let Some(b) = GRADIENT_POOL_NAMES.iter().position(|&n| n == name) {
+        return grad && b < pools;
+    }
+    name != "GradientScales" || grad
+}
+
+/// Precomputed gradients (shading): a second pool with the same slots (and
+/// the same split into buffers), 8 bytes per voxel (i16 x, y, z, pad), and
+/// one f32 scale per slot.
 pub struct GradientPool {
-    pub pool: Buffer,
+    pub pool: Vec<Buffer>,
     pub scales: Buffer,
 }
 
@@ -153,7 +188,12 @@ pub struct Residency {
     gpu: Gpu,
     /// Where bricks come from (in-memory pyramid or a generated field).
     pub source: std::sync::Arc<dyn BrickSource>,
-    pub pool: Buffer,
+    /// The pool's buffers: slot s in `pool[s / slots_per_buffer]`.
+    pub pool: Vec<Buffer>,
+    pub slots_per_buffer: usize,
+    /// Bytes one pool binding may hold (maxStorageBufferRange, or less for
+    /// tests: `RendererOptions::pool_binding_bytes`).
+    pub pool_binding_bytes: u64,
     pub index: Buffer,
     pub index_values: Buffer,
     /// One u32 per skipping cell: 1 where a sample can be non-transparent.
@@ -196,8 +236,9 @@ pub struct Residency {
     classified_for: Option<ClassifyKey>,
     /// Incremented by every classification that changed the index.
     pub generation: u64,
-    /// Set 1's layout without and with the gradient pool.
-    volume_layouts: [std::sync::Arc<SetLayout>; 2],
+    /// Set 1's layouts: without and with the gradient pool, for 1..=4
+    /// pool buffers (`volume_layout`).
+    volume_layouts: Vec<std::sync::Arc<SetLayout>>,
     /// Set 1 per frame in flight and the buffers it was written with.
     volume_sets: Vec<Option<(DescriptorSet, Vec<u64>)>>,
 }
@@ -296,7 +337,13 @@ impl Residency {
         Ok(())
     }
 
-    pub fn new(gpu: &Gpu, volume: &Volume, brick: usize, budget: u64) -> GpuResult<Self> {
+    pub fn new(
+        gpu: &Gpu,
+        volume: &Volume,
+        brick: usize,
+        budget: u64,
+        pool_binding_bytes: Option<u64>,
+    ) -> GpuResult<Self> {
         let apron = crate::volume::brick::DEFAULT_APRON;
         let brick = volume.cache.as_ref().map_or(brick, |c| c.layout().brick);
         Self::check_tables(gpu, volume, brick, apron)?;
@@ -312,8 +359,12 @@ impl Residency {
         };
         let layout = source.layout();
         let slot_bytes = layout.slot_voxels() * source.dtype().size();
-        let range = gpu.limits().max_storage_buffer_range as u64;
-        let cap = slots::slots_for_budget(budget.min(range), slot_bytes) as u64;
+        let device_range = gpu.limits().max_storage_buffer_range as u64;
+        let range = pool_binding_bytes.unwrap_or(device_range).min(device_range);
+        // Up to MAX_POOL_BINDINGS buffers of whole slots within the range.
+        let per_binding = range / slot_bytes as u64;
+        let cap = (slots::slots_for_budget(budget, slot_bytes) as u64)
+            .min(per_binding * MAX_POOL_BINDINGS as u64);
         if cap == 0 {
             return Err(GpuError::Limit(format!(
                 "brick budget {} bytes holds no {}^3 brick slot of {slot_bytes} bytes",
@@ -325,10 +376,26 @@ impl Residency {
         // slot and grows to what the classification needs, up to the cap.
         let max_slots = (cap as usize).min(layout.brick_count(0));
         let n = layout.brick_count(0);
-        let _ = range;
         use gpu_allocator::MemoryLocation::{GpuOnly, GpuToCpu};
+        let mut volume_layouts = Vec::new();
+        for pools in 1..=MAX_POOL_BINDINGS {
+            for grad in [false, true] {
+                let decls: Vec<BindingDecl> = VOLUME_BINDINGS
+                    .iter()
+                    .filter(|d| volume_binding_used(d.name, grad, pools))
+                    .copied()
+                    .collect();
+                let name = format!(
+                    "volume ({pools} pool buffer(s){})",
+                    if grad { ", gradients" } else { "" }
+                );
+                volume_layouts.push(SetLayout::new(gpu, &name, SET_VOLUME, &decls)?);
+            }
+        }
         Ok(Residency {
-            pool: Self::make_pool(gpu, 1, slot_bytes)?,
+            pool: vec![Self::make_pool(gpu, 0, 1, slot_bytes)?],
+            slots_per_buffer: 1,
+            pool_binding_bytes: range,
             index: storage(gpu, "index_texture", n * 4, GpuOnly)?,
             index_values: storage(gpu, "index_constant_values", n * 4, GpuOnly)?,
             skip_grid: storage(gpu, "skip_cells", source.cell_min_max().len() * 4, GpuOnly)?,
@@ -353,31 +420,66 @@ impl Residency {
             last_upload_bytes: 0,
             classified_for: None,
             generation: 0,
-            volume_layouts: [
-                SetLayout::new(
-                    gpu,
-                    "volume",
-                    SET_VOLUME,
-                    &VOLUME_BINDINGS
-                        .iter()
-                        .filter(|d| !d.optional)
-                        .copied()
-                        .collect::<Vec<_>>(),
-                )?,
-                SetLayout::new(gpu, "volume (gradients)", SET_VOLUME, VOLUME_BINDINGS)?,
-            ],
+            volume_layouts,
             volume_sets: vec![None],
             source,
         })
     }
 
-    fn make_pool(gpu: &Gpu, slots: usize, slot_bytes: usize) -> GpuResult<Buffer> {
+    fn make_pool(gpu: &Gpu, b: usize, slots: usize, slot_bytes: usize) -> GpuResult<Buffer> {
+        let name = if b == 0 {
+            "brick_pool".to_string()
+        } else {
+            format!("brick_pool[{b}]")
+        };
         storage(
             gpu,
-            "brick_pool",
+            &name,
             slots * slot_bytes,
             gpu_allocator::MemoryLocation::GpuOnly,
         )
+    }
+
+    /// Slots one pool buffer holds: whole slots within the binding range,
+    /// for the brick pool and (with gradients) the gradient pool.
+    fn slots_per_binding(&self) -> usize {
+        let by = |b: usize| (self.pool_binding_bytes / b as u64) as usize;
+        let mut n = by(self.slot_bytes);
+        if self.gradients {
+            n = n.min(by(self.gradient_slot_bytes()));
+        }
+        n.max(1)
+    }
+
+    /// When the pool spans several buffers: how many, why, what it costs
+    /// and the cheaper option, as one sentence for the user.
+    pub fn pool_note(&self) -> Option<String> {
+        let n = self.pool.len();
+        if n < 2 {
+            return None;
+        }
+        let mib = |b: u64| b as f64 / (1u64 << 20) as f64;
+        let mut s = format!(
+            "the brick pool spans {n} storage buffers ({:.0} MiB{}; one binding holds at most {:.0} MiB on this device): every sample picks its buffer, at a cost that grows with the number of buffers on lavapipe (measured on the engine CT: +13% per frame with 2 buffers, +50% with 4; +34% and +81% shaded with precomputed gradients)",
+            mib(self.pool_bytes()),
+            self.gradient_pool.as_ref().map_or(String::new(), |g| format!(
+                " and {:.0} MiB of gradients",
+                mib(g.pool.iter().map(|b| b.size).sum())
+            )),
+            mib(self.pool_binding_bytes)
+        );
+        if self.gradients {
+            let plain = ((self.slots * self.slot_bytes) as u64).div_ceil(self.pool_binding_bytes);
+            s += &format!(
+                "; --gradients on-the-fly needs {plain} buffer(s) but computes every gradient from 6 extra fetches"
+            );
+        }
+        Some(s)
+    }
+
+    /// Bytes held by the brick pool's buffers together.
+    pub fn pool_bytes(&self) -> u64 {
+        self.pool.iter().map(|b| b.size).sum()
     }
 
     /// Bytes of one gradient slot.
@@ -405,7 +507,7 @@ impl Residency {
         let per_slot = self.slot_bytes as u64 + grad;
         let need_slots = (st.wanted + st.pinned) as u64;
         let need = need_slots * per_slot;
-        let range = self.gpu.limits().max_storage_buffer_range as u64;
+        let range = self.pool_binding_bytes * MAX_POOL_BINDINGS as u64;
         let mut s = format!(
             "the view converged {} level(s) coarser than it asks for: it wants {} bricks, the pool holds {} within the {} MiB budget; --brick-budget {}MiB would hold them",
             st.coarsened,
@@ -416,8 +518,8 @@ impl Residency {
         );
         if need_slots * self.slot_bytes as u64 > range || (grad > 0 && need_slots * grad > range) {
             s += &format!(
-                ", but one pool binding is limited to {} MiB on this device (maxStorageBufferRange), so no budget reaches it here",
-                mib(range)
+                ", but the pool is limited to {MAX_POOL_BINDINGS} bindings of {} MiB on this device (maxStorageBufferRange), so no budget reaches it here",
+                mib(self.pool_binding_bytes)
             );
         }
         if grad > 0 && need_slots * self.slot_bytes as u64 <= self.budget.min(range) {
@@ -445,13 +547,13 @@ impl Residency {
         }
         self.gradients = on;
         let per_slot = self.slot_bytes + if on { self.gradient_slot_bytes() } else { 0 };
-        let range = self.gpu.limits().max_storage_buffer_range as u64;
-        // Each pool is one binding: both must fit the device's range.
+        let range = self.pool_binding_bytes;
+        // Each pool spans at most MAX_POOL_BINDINGS buffers within the range.
         let by_range = (range / self.slot_bytes as u64).min(if on {
             range / self.gradient_slot_bytes() as u64
         } else {
             u64::MAX
-        });
+        }) * MAX_POOL_BINDINGS as u64;
         let cap = (slots::slots_for_budget(self.budget, per_slot) as u64).min(by_range) as usize;
         if cap == 0 {
             return Err(GpuError::Limit(format!(
@@ -465,15 +567,40 @@ impl Residency {
     }
 
     fn resize_pool(&mut self, slots: usize) -> GpuResult<()> {
-        self.pool = Self::make_pool(&self.gpu, slots, self.slot_bytes)?;
+        // Whole buffers of `per` slots, the last holding the rest: never an
+        // empty buffer.
+        let per = self.slots_per_binding();
+        let buffers = slots.div_ceil(per);
+        assert!(
+            buffers <= MAX_POOL_BINDINGS,
+            "pool of {slots} slots needs {buffers} buffers (max_slots caps it)"
+        );
+        let spb = if buffers == 1 { slots } else { per };
+        let sizes: Vec<usize> = (0..buffers).map(|b| spb.min(slots - b * spb)).collect();
+        self.pool = Vec::new();
+        self.gradient_pool = None;
+        for (b, &n) in sizes.iter().enumerate() {
+            self.pool
+                .push(Self::make_pool(&self.gpu, b, n, self.slot_bytes)?);
+        }
+        self.slots_per_buffer = spb;
         if self.gradients {
-            self.gradient_pool = Some(GradientPool {
-                pool: storage(
+            let mut pool = Vec::new();
+            for (b, &n) in sizes.iter().enumerate() {
+                let name = if b == 0 {
+                    "gradient_pool".to_string()
+                } else {
+                    format!("gradient_pool[{b}]")
+                };
+                pool.push(storage(
                     &self.gpu,
-                    "gradient_pool",
-                    slots * self.gradient_slot_bytes(),
+                    &name,
+                    n * self.gradient_slot_bytes(),
                     gpu_allocator::MemoryLocation::GpuOnly,
-                )?,
+                )?);
+            }
+            self.gradient_pool = Some(GradientPool {
+                pool,
                 scales: storage(
                     &self.gpu,
                     "gradient_scales",
@@ -481,8 +608,6 @@ impl Residency {
                     gpu_allocator::MemoryLocation::CpuToGpu,
                 )?,
             });
-        } else {
-            self.gradient_pool = None;
         }
         self.slots = slots;
         self.slot_pool.reset(slots);
@@ -522,15 +647,22 @@ impl Residency {
     /// only when one of its buffers was replaced (pool resized, gradients
     /// switched).
     pub fn update_volume_set(&mut self, slot: usize) -> GpuResult<()> {
-        let mut binds = vec![
-            ("BrickPool", &self.pool),
+        let mut binds: Vec<(&str, &Buffer)> = self
+            .pool
+            .iter()
+            .enumerate()
+            .map(|(b, buf)| (BRICK_POOL_NAMES[b], buf))
+            .collect();
+        binds.extend([
             ("IndexTexture", &self.index),
             ("IndexValues", &self.index_values),
             ("SkipCells", &self.skip_grid),
             ("BrickFeedback", &self.feedback[slot]),
-        ];
+        ]);
         if let Some(g) = &self.gradient_pool {
-            binds.push(("GradientPool", &g.pool));
+            for (b, buf) in g.pool.iter().enumerate() {
+                binds.push((GRADIENT_POOL_NAMES[b], buf));
+            }
             binds.push(("GradientScales", &g.scales));
         }
         let handles: Vec<u64> = binds.iter().map(|(_, b)| b.id).collect();
@@ -539,7 +671,7 @@ impl Residency {
         }
         // A new set rather than a rewrite: bindings left out must not keep
         // pointing at destroyed buffers.
-        let layout = &self.volume_layouts[self.gradient_pool.is_some() as usize];
+        let layout = self.volume_layout(self.gradient_pool.is_some(), self.pool.len());
         let set = DescriptorSet::new(&self.gpu, layout, "volume")?;
         let writes: Vec<(&str, Bind)> = binds.iter().map(|(n, b)| (*n, Bind::Buffer(b))).collect();
         set.write(&writes);
@@ -547,9 +679,15 @@ impl Residency {
         Ok(())
     }
 
-    /// Set 1's layout, with or without the gradient pool.
-    pub fn volume_layout(&self, gradients: bool) -> &std::sync::Arc<SetLayout> {
-        &self.volume_layouts[gradients as usize]
+    /// Set 1's layout, with or without the gradient pool, for a pool of
+    /// `pools` buffers (1..=MAX_POOL_BINDINGS).
+    pub fn volume_layout(&self, gradients: bool, pools: usize) -> &std::sync::Arc<SetLayout> {
+        &self.volume_layouts[2 * (pools.clamp(1, MAX_POOL_BINDINGS) - 1) + gradients as usize]
+    }
+
+    /// Every set 1 layout, indexed as `volume_layout` does.
+    pub fn volume_layouts(&self) -> &[std::sync::Arc<SetLayout>] {
+        &self.volume_layouts
     }
 
     /// Set 1 of frame slot `slot` as last made by `update_volume_set`.
@@ -585,15 +723,16 @@ impl Residency {
 
     /// Bytes held on the device, by name.
     pub fn memory(&self) -> Vec<(String, u64)> {
-        let mut v = vec![
-            (self.pool.name.clone(), self.pool.size),
+        let mut v: Vec<(String, u64)> =
+            self.pool.iter().map(|b| (b.name.clone(), b.size)).collect();
+        v.extend([
             (self.index.name.clone(), self.index.size),
             (self.index_values.name.clone(), self.index_values.size),
             (self.skip_grid.name.clone(), self.skip_grid.size),
-        ];
+        ]);
         v.extend(self.feedback.iter().map(|b| (b.name.clone(), b.size)));
         if let Some(g) = &self.gradient_pool {
-            for b in [&g.pool, &g.scales] {
+            for b in g.pool.iter().chain([&g.scales]) {
                 v.push((b.name.clone(), b.size));
             }
         }

@@ -128,7 +128,7 @@ impl MemReport {
             slot_bytes: r.slot_bytes,
             budget_bytes: r.budget,
             pool_slots: r.slots,
-            pool_bytes: r.pool.size,
+            pool_bytes: r.pool_bytes(),
             occupied_slots: occupied,
             resident_bytes: (occupied * r.slot_bytes) as u64,
             levels,
