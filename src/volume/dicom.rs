@@ -615,17 +615,39 @@ fn read_series(
 fn decode(s: &Slice, n: usize) -> VolumeResult<Vec<f64>> {
     use dicom_pixeldata::PixelDecoder;
     let o = open(&s.path, false)?;
-    let px = o.decode_pixel_data().map_err(|e| {
-        let ts = &s.transfer_syntax;
-        let name = dicom_transfer_name(ts);
-        invalid(
-            &s.path,
-            format!(
-                "cannot decode the pixel data ({e}); transfer syntax {ts}{name}: rtvg reads native, deflated, RLE and JPEG baseline/lossless; convert others with `gdcmconv --raw IN OUT` or `dcmdjpeg IN OUT`"
-            ),
-        )
-    })?;
-    let bytes = px.data();
+    let rle;
+    let decoded;
+    let bytes: &[u8] = if s.transfer_syntax == RLE_LOSSLESS {
+        // rtvg's own RLE decoder: every length checked (the library's
+        // indexed past a short segment on a fuzzed file).
+        let frags = o
+            .element(tags::PIXEL_DATA)
+            .ok()
+            .and_then(|e| e.value().fragments())
+            .ok_or_else(|| invalid(&s.path, "RLE pixel data without fragments"))?;
+        rle = decode_rle(s, frags)?;
+        &rle
+    } else {
+        decoded = guarded(|| o.decode_pixel_data())
+            .map_err(|p| {
+                invalid(
+                    &s.path,
+                    format!("the pixel data decoder failed on this file ({p}): corrupt data?"),
+                )
+            })?
+            .map_err(|e| {
+                let ts = &s.transfer_syntax;
+                let name = dicom_transfer_name(ts);
+                invalid(
+                    &s.path,
+                    format!(
+                        "cannot decode the pixel data ({e}); transfer syntax {ts}{name}: rtvg reads native, deflated, RLE and JPEG baseline/lossless; convert others with `gdcmconv --raw IN OUT` or `dcmdjpeg IN OUT`"
+                    ),
+                )
+            })?;
+        decoded.data()
+    };
+
     let ba = s.bits_allocated as usize / 8;
     if bytes.len() < n * ba {
         return Err(invalid(
@@ -671,6 +693,128 @@ fn decode(s: &Slice, n: usize) -> VolumeResult<Vec<f64>> {
             .chunks_exact(4)
             .map(|c| val(u32::from_ne_bytes([c[0], c[1], c[2], c[3]]) as u64))
             .collect(),
+    })
+}
+
+const RLE_LOSSLESS: &str = "1.2.840.10008.1.2.5";
+
+/// RLE Lossless (PS3.5 annex G), one fragment per frame: a 64-byte header
+/// (segment count, then 15 segment offsets) and one PackBits segment per
+/// byte of a sample, most significant first. Returns the frames as
+/// little-endian samples. Greyscale only (one sample per pixel: the caller
+/// has checked).
+fn decode_rle(s: &Slice, frags: &[Vec<u8>]) -> VolumeResult<Vec<u8>> {
+    let ba = (s.bits_allocated / 8) as usize;
+    let px = s.rows * s.cols;
+    let bad = |f: usize, m: String| invalid(&s.path, format!("RLE frame {f}: {m}"));
+    if frags.len() < s.frames {
+        return Err(invalid(
+            &s.path,
+            format!(
+                "RLE pixel data has {} fragments for {} frames",
+                frags.len(),
+                s.frames
+            ),
+        ));
+    }
+    let mut out = vec![0u8; s.frames * px * ba];
+    let mut plane = vec![0u8; px];
+    for f in 0..s.frames {
+        let frag = &frags[f];
+        if frag.len() < 64 {
+            return Err(bad(
+                f,
+                format!("{} bytes, shorter than the 64-byte header", frag.len()),
+            ));
+        }
+        let word = |i: usize| u32::from_le_bytes([frag[i], frag[i + 1], frag[i + 2], frag[i + 3]]);
+        let nseg = word(0) as usize;
+        if nseg != ba {
+            return Err(bad(
+                f,
+                format!(
+                    "{nseg} segments, expected {ba} (one per byte of a {}-bit sample)",
+                    8 * ba
+                ),
+            ));
+        }
+        for k in 0..nseg {
+            let start = word(4 + 4 * k) as usize;
+            let end = if k + 1 < nseg {
+                word(8 + 4 * k) as usize
+            } else {
+                frag.len()
+            };
+            if !(64 <= start && start <= end && end <= frag.len()) {
+                return Err(bad(
+                    f,
+                    format!(
+                        "segment {k} spans bytes {start}..{end} of a {}-byte fragment",
+                        frag.len()
+                    ),
+                ));
+            }
+            // PackBits: n >= 0 copies n + 1 bytes, -127..-1 repeats the next
+            // byte 1 - n times, -128 is a no-op.
+            let seg = &frag[start..end];
+            let (mut i, mut o) = (0usize, 0usize);
+            while o < px && i < seg.len() {
+                let n = seg[i] as i8;
+                i += 1;
+                if n >= 0 {
+                    let c = (n as usize + 1).min(px - o).min(seg.len() - i);
+                    plane[o..o + c].copy_from_slice(&seg[i..i + c]);
+                    i += n as usize + 1;
+                    o += c;
+                } else if n != -128 {
+                    let Some(&b) = seg.get(i) else { break };
+                    i += 1;
+                    let c = (1 - n as isize) as usize;
+                    let c = c.min(px - o);
+                    plane[o..o + c].fill(b);
+                    o += c;
+                }
+            }
+            if o < px {
+                return Err(bad(
+                    f,
+                    format!("segment {k} decodes to {o} of {px} bytes (truncated?)"),
+                ));
+            }
+            // Segment k holds byte ba - 1 - k (little-endian position).
+            let byte = ba - 1 - k;
+            let base = f * px * ba;
+            for (p, &b) in plane.iter().enumerate() {
+                out[base + p * ba + byte] = b;
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Runs a third-party decoder, turning a panic on malformed data into an
+/// error (the panic's message) instead of a crash; the panic is not
+/// printed.
+fn guarded<T>(f: impl FnOnce() -> T) -> Result<T, String> {
+    use std::cell::Cell;
+    thread_local!(static QUIET: Cell<bool> = const { Cell::new(false) });
+    static HOOK: std::sync::Once = std::sync::Once::new();
+    HOOK.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !QUIET.with(|q| q.get()) {
+                previous(info)
+            }
+        }));
+    });
+    QUIET.with(|q| q.set(true));
+    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+    QUIET.with(|q| q.set(false));
+    r.map_err(|p| {
+        p.downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| p.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "a panic".to_string())
     })
 }
 
