@@ -1083,3 +1083,98 @@ fn pool_spanning_several_buffers_renders_identically() {
     drop(r);
     finish(gpu);
 }
+
+/// Corner-packed slots (each voxel stored with its +x, +y, +x+y
+/// neighbours, so a sample reads 2 or 4 words instead of 8 voxels) hold the
+/// same values as storage-order slots and are read with the same trilinear
+/// arithmetic: images are bit-identical for u8, u16 and i16, unshaded and
+/// shaded with on-the-fly and precomputed gradients, across brick seams.
+/// Packing is what the default budget picks; a budget that holds the
+/// working set only in storage order gets storage order.
+#[test]
+fn corner_packed_slots_render_identically() {
+    let gpu = gpu();
+    let base = Generated {
+        kind: GeneratedKind::MarschnerLobb,
+        dims: [37, 29, 23],
+        spacing: [1.0, 1.3, 0.8],
+    }
+    .build()
+    .unwrap();
+    let VoxelData::F32(f) = &base.data else {
+        unreachable!()
+    };
+    let p = Path::new("packed");
+    let vols = [
+        (
+            VoxelData::U8(f.iter().map(|x| (x * 255.0).round() as u8).collect()),
+            1.0 / 255.0,
+            0.0,
+        ),
+        (
+            VoxelData::U16(f.iter().map(|x| (x * 65535.0).round() as u16).collect()),
+            1.0 / 65535.0,
+            0.0,
+        ),
+        (
+            VoxelData::I16(
+                f.iter()
+                    .map(|x| (x * 60000.0 - 30000.0).round() as i16)
+                    .collect(),
+            ),
+            1.0 / 60000.0,
+            0.5,
+        ),
+    ];
+    let tf = smooth_tf(0.0, 1.0, 0.35);
+    for (data, slope, intercept) in vols {
+        let v = Volume::new(p, base.dims, base.spacing, data).unwrap();
+        let dtype = v.dtype();
+        for (shading, gradients) in [
+            (false, rtvg::render::Gradients::OnTheFly),
+            (true, rtvg::render::Gradients::OnTheFly),
+            (true, rtvg::render::Gradients::Precomputed),
+        ] {
+            let mut s = settings(48, 40, 0.5);
+            s.shading = shading;
+            s.gradients = gradients;
+            let mut case = Case::new(&v, &tf, orbit(&v, 25.0, 15.0), s);
+            case.value_map = rtvg::render::ValueMap { slope, intercept };
+            let mut packed = bricked(&gpu, &v, 8);
+            let a = case.render(&mut packed);
+            assert!(packed.residency.packed, "{dtype}: the default budget packs");
+            assert!(a.hdr.iter().filter(|p| p[3] > 0.1).count() > 100);
+            // A budget of exactly the storage-order working set.
+            let res = &packed.residency;
+            let grad = if res.gradient_pool.is_some() {
+                res.gradient_slot_bytes()
+            } else {
+                0
+            };
+            let budget = (res.slots * (res.plain_slot_bytes() + grad)) as u64;
+            drop(packed);
+            let mut plain = Renderer::with_options(
+                &gpu,
+                &v,
+                &RendererOptions {
+                    brick_size: Some(8),
+                    brick_budget: budget,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+            let b = case.render(&mut plain);
+            assert!(
+                !plain.residency.packed,
+                "{dtype}: this budget holds only storage order"
+            );
+            assert_eq!(plain.residency.classification.level, 0);
+            assert!(
+                a.hdr == b.hdr,
+                "{dtype} shading {shading} {gradients:?}: packed and storage order differ"
+            );
+            eprintln!("{dtype} shading {shading} {gradients:?}: packed == storage order");
+        }
+    }
+    finish(gpu);
+}

@@ -17,6 +17,12 @@
 // outside the volume repeat the edge voxels).
 
 layout(constant_id = 0) const uint DTYPE = 0; // 0 u8, 1 u16, 2 i16, 3 f32
+// Corner-packed slots (integer types, when the working set fits the budget
+// so): the word(s) of voxel (x, y, z) hold it and its +x, +y and +x+y
+// neighbours (u8: one word, 8 bits each; u16/i16: two words, x pair then
+// the y + 1 pair), so a trilinear sample reads 2 (u8) or 4 (16-bit) words
+// instead of 8 voxels.
+layout(constant_id = 6) const bool PACKED = false;
 
 // The pool spans POOL_BINDINGS storage buffers (a #define, POOLS2..4:
 // one binding holds at most maxStorageBufferRange bytes, 128 MiB on
@@ -95,11 +101,25 @@ const uint ENTRY_CONST = 0x80000000u;
 // buffers the choice of buffer is one branch per sample, not per fetch
 // (per-fetch branches cost 23% with two buffers and 150% with four on
 // lavapipe, shaded engine).
+// Corner-packed: the four corners of the cell's z-face at voxel g.
+#define U8_QUAD(P, g, a, b, c, d) { uint w = P[g]; \
+    a = float(w & 0xffu); b = float((w >> 8) & 0xffu); \
+    c = float((w >> 16) & 0xffu); d = float(w >> 24); }
+#define U16_PAIR(P, i, a, b) { uint w = P[i]; \
+    if (DTYPE == 2u) { a = float(bitfieldExtract(int(w), 0, 16)); b = float(bitfieldExtract(int(w), 16, 16)); } \
+    else { a = float(w & 0xffffu); b = float(w >> 16); } }
 #define FETCH8(P) { \
+    if (PACKED && DTYPE == 0u) { \
+        U8_QUAD(P, g, c000, c100, c010, c110) \
+        U8_QUAD(P, g + dz, c001, c101, c011, c111) \
+    } else if (PACKED) { \
+        U16_PAIR(P, 2u * g, c000, c100) U16_PAIR(P, 2u * g + 1u, c010, c110) \
+        U16_PAIR(P, 2u * (g + dz), c001, c101) U16_PAIR(P, 2u * (g + dz) + 1u, c011, c111) \
+    } else { \
     c000 = POOL_VOXEL(P, g); c100 = POOL_VOXEL(P, g + 1u); \
     c010 = POOL_VOXEL(P, g + dy); c110 = POOL_VOXEL(P, g + dy + 1u); \
     c001 = POOL_VOXEL(P, g + dz); c101 = POOL_VOXEL(P, g + dz + 1u); \
-    c011 = POOL_VOXEL(P, g + dz + dy); c111 = POOL_VOXEL(P, g + dz + dy + 1u); }
+    c011 = POOL_VOXEL(P, g + dz + dy); c111 = POOL_VOXEL(P, g + dz + dy + 1u); } }
 
 // A ray's current brick: how to turn a world position into slot coordinates.
 struct Brick {

@@ -92,6 +92,11 @@ pub struct Overrides {
     /// four buffers. Lower it to measure or test that path on small volumes.
     #[arg(long, value_parser = parse_bytes)]
     pub pool_binding: Option<u64>,
+    /// Corner-packed brick slots (integer volumes) where the working set
+    /// fits the budget so: true (default) or false (storage order: a
+    /// quarter of the pool memory, slower sampling).
+    #[arg(long, action = clap::ArgAction::Set, default_value_t = true)]
+    pub packing: bool,
     /// Transfer function: a preset name (ct-bone, grayscale, ...) or a
     /// ParaView colour-map JSON file (replaces the scene's).
     #[arg(long)]
@@ -118,6 +123,7 @@ impl Overrides {
             brick_budget: self.brick_budget.unwrap_or(d.brick_budget),
             frames_in_flight: self.frames_in_flight,
             pool_binding_bytes: self.pool_binding,
+            packing: self.packing,
         }
     }
 }

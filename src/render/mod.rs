@@ -122,6 +122,11 @@ pub struct RendererOptions {
     /// device's maxStorageBufferRange): a pool beyond it spans up to four
     /// buffers. Smaller values exercise that path on small volumes.
     pub pool_binding_bytes: Option<u64>,
+    /// Corner-packed brick slots where the working set fits the budget so
+    /// (integer types: 4x the u8 and 4x the 16-bit bytes per voxel, for 2
+    /// or 4 word reads per sample instead of 8 voxels); false keeps storage
+    /// order.
+    pub packing: bool,
 }
 
 impl Default for RendererOptions {
@@ -131,6 +136,7 @@ impl Default for RendererOptions {
             brick_budget: 256 << 20,
             frames_in_flight: 1,
             pool_binding_bytes: None,
+            packing: true,
         }
     }
 }
@@ -239,6 +245,7 @@ impl Renderer {
             opts.brick_budget,
             opts.pool_binding_bytes,
         )?;
+        residency.allow_packing = opts.packing;
         residency.set_frames_in_flight(n)?;
         let dtype_code = residency.source.dtype().gpu_code();
         let frame_layout = SetLayout::new(gpu, "frame", SET_FRAME, uniforms::FRAME_BINDINGS)?;
@@ -394,6 +401,7 @@ impl Renderer {
             feedback: self.residency.classification.out_of_core,
             grad_pool,
             pools: self.residency.pool.len() as u8,
+            packed: self.residency.packed,
             blend: s.blend,
             shading,
             preint: s.preintegrated && s.blend == BlendMode::Dvr,

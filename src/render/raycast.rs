@@ -30,6 +30,8 @@ pub struct RaycastKey {
     pub grad_pool: bool,
     /// Buffers the brick pool spans (1..=4).
     pub pools: u8,
+    /// Corner-packed slots (`Residency::packed`).
+    pub packed: bool,
     pub blend: BlendMode,
     pub shading: bool,
     pub preint: bool,
@@ -90,12 +92,14 @@ impl Raycast {
             (2, key.shading as u32),
             (4, key.jitter as u32),
             (5, key.feedback as u32),
+            (6, key.packed as u32),
         ];
         let name = format!(
-            "raycast ({:?}, {:?}{}{}{}{}{})",
+            "raycast ({:?}, {:?}{}{}{}{}{}{})",
             key.stage,
             key.blend,
             if key.grad_pool { ", gradient pool" } else { "" },
+            if key.packed { ", corner-packed" } else { "" },
             if key.pools > 1 {
                 format!(", {} pool buffers", key.pools)
             } else {

@@ -98,6 +98,7 @@ impl Residency {
         }
         let top = layout.levels.len() - 1;
         let want0 = self.needed(0);
+        self.choose_packing(want0.len())?;
         let out_of_core = want0.len() > self.max_slots;
         let mut uploads: Vec<(usize, usize, usize)> = Vec::new();
         if !out_of_core {

@@ -149,6 +149,8 @@ impl Residency {
         }
         let per_batch = ((64usize << 20) / self.slot_bytes).max(1);
         let mut bytes = Vec::new();
+        let mut packed = Vec::new();
+        let (edge, dtype) = (self.source.layout().slot_edge(), self.source.dtype());
         let value_scale = self.value_scale;
         for batch in uploads.chunks(per_batch) {
             let mut staging = Buffer::new(
@@ -167,7 +169,12 @@ impl Residency {
                 if self.value_scale != 1.0 {
                     scale_f32_words(&mut bytes, self.value_scale);
                 }
-                staging.write(k * self.slot_bytes, &bytes)?;
+                if self.packed {
+                    super::pack_corners(&bytes, edge, dtype, &mut packed);
+                    staging.write(k * self.slot_bytes, &packed)?;
+                } else {
+                    staging.write(k * self.slot_bytes, &bytes)?;
+                }
                 regions[s / spb].push(vk::BufferCopy {
                     src_offset: (k * self.slot_bytes) as u64,
                     dst_offset: ((s % spb) * self.slot_bytes) as u64,

@@ -191,6 +191,13 @@ pub struct Residency {
     /// The pool's buffers: slot s in `pool[s / slots_per_buffer]`.
     pub pool: Vec<Buffer>,
     pub slots_per_buffer: usize,
+    /// Corner-packed slots (`glsl/include/volume.glsl`, PACKED): each voxel
+    /// stored with its +x, +y, +x+y neighbours, 4 (u8) or 8 (16-bit) bytes
+    /// per voxel, so a sample reads 2 or 4 words instead of 8 voxels.
+    /// Chosen by `classify` when the working set fits the budget so.
+    pub packed: bool,
+    /// Whether `classify` may choose packed slots (`RendererOptions::packing`).
+    pub allow_packing: bool,
     /// Bytes one pool binding may hold (maxStorageBufferRange, or less for
     /// tests: `RendererOptions::pool_binding_bytes`).
     pub pool_binding_bytes: u64,
@@ -254,6 +261,53 @@ pub fn value_scale(dtype: crate::volume::DType, range: (f64, f64)) -> f32 {
     // 2^-floor(log2 m), computed from the exponent to stay exact.
     let e = m.log2().floor() as i32;
     (2f64).powi(-e.clamp(-126, 126)) as f32
+}
+
+/// A slot's voxels (`bytes`, S^3 little-endian values of `dtype`) in the
+/// corner-packed layout: per voxel (x, y, z) the values at (x, y), (x+1, y),
+/// (x, y+1), (x+1, y+1) of its z-plane, clamped at the slot's edge (never a
+/// cell's base corner there): u8 one word of four bytes, u16/i16 two words
+/// of two halves.
+pub fn pack_corners(bytes: &[u8], s: usize, dtype: crate::volume::DType, out: &mut Vec<u8>) {
+    use crate::volume::DType;
+    out.clear();
+    let at = |x: usize, y: usize, z: usize| x.min(s - 1) + s * (y.min(s - 1) + s * z);
+    match dtype {
+        DType::U8 => {
+            out.reserve(4 * s * s * s);
+            for z in 0..s {
+                for y in 0..s {
+                    for x in 0..s {
+                        out.extend_from_slice(&[
+                            bytes[at(x, y, z)],
+                            bytes[at(x + 1, y, z)],
+                            bytes[at(x, y + 1, z)],
+                            bytes[at(x + 1, y + 1, z)],
+                        ]);
+                    }
+                }
+            }
+        }
+        DType::U16 | DType::I16 => {
+            out.reserve(8 * s * s * s);
+            let v = |i: usize| [bytes[2 * i], bytes[2 * i + 1]];
+            for z in 0..s {
+                for y in 0..s {
+                    for x in 0..s {
+                        for i in [
+                            at(x, y, z),
+                            at(x + 1, y, z),
+                            at(x, y + 1, z),
+                            at(x + 1, y + 1, z),
+                        ] {
+                            out.extend_from_slice(&v(i));
+                        }
+                    }
+                }
+            }
+        }
+        DType::F32 => out.extend_from_slice(bytes),
+    }
 }
 
 fn scale_f32_words(bytes: &mut [u8], s: f32) {
@@ -395,6 +449,8 @@ impl Residency {
         Ok(Residency {
             pool: vec![Self::make_pool(gpu, 0, 1, slot_bytes)?],
             slots_per_buffer: 1,
+            packed: false,
+            allow_packing: true,
             pool_binding_bytes: range,
             index: storage(gpu, "index_texture", n * 4, GpuOnly)?,
             index_values: storage(gpu, "index_constant_values", n * 4, GpuOnly)?,
@@ -475,6 +531,62 @@ impl Residency {
             );
         }
         Some(s)
+    }
+
+    /// Bytes of one slot in storage order (the voxels' own type).
+    pub fn plain_slot_bytes(&self) -> usize {
+        self.source.layout().slot_voxels() * self.source.dtype().size()
+    }
+
+    /// Bytes of one corner-packed slot, for the types that pack.
+    pub fn packed_slot_bytes(&self) -> Option<usize> {
+        use crate::volume::DType;
+        let v = self.source.layout().slot_voxels();
+        match self.source.dtype() {
+            DType::U8 => Some(4 * v),
+            DType::U16 | DType::I16 => Some(8 * v),
+            DType::F32 => None,
+        }
+    }
+
+    /// Most slots of `slot_bytes` (plus their gradient slots when on)
+    /// that the budget and four pool bindings hold, and no more than the
+    /// bricks there are.
+    fn max_slots_for(&self, slot_bytes: usize) -> usize {
+        let grad = if self.gradients {
+            self.gradient_slot_bytes()
+        } else {
+            0
+        };
+        let range = self.pool_binding_bytes;
+        let by_range = (range / slot_bytes as u64).min(if grad > 0 {
+            range / grad as u64
+        } else {
+            u64::MAX
+        }) * MAX_POOL_BINDINGS as u64;
+        let by_budget = slots::slots_for_budget(self.budget, slot_bytes + grad) as u64;
+        (by_budget.min(by_range) as usize).min(self.source.layout().brick_count(0))
+    }
+
+    /// Picks corner-packed slots when `want` level-0 bricks fit the budget
+    /// packed (integer types), storage order otherwise; a change rebuilds
+    /// the pool (everything is uploaded again).
+    pub(crate) fn choose_packing(&mut self, want: usize) -> GpuResult<()> {
+        let packed = self.allow_packing
+            && self
+                .packed_slot_bytes()
+                .is_some_and(|pb| want <= self.max_slots_for(pb));
+        if packed == self.packed {
+            return Ok(());
+        }
+        self.packed = packed;
+        self.slot_bytes = if packed {
+            self.packed_slot_bytes().unwrap()
+        } else {
+            self.plain_slot_bytes()
+        };
+        self.max_slots = self.max_slots_for(self.slot_bytes).max(1);
+        self.resize_pool(1)
     }
 
     /// Bytes held by the brick pool's buffers together.
