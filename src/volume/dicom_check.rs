@@ -201,23 +201,33 @@ impl Walk<'_> {
     }
 }
 
-/// Explicit VRs with a 2-byte reserved field and a 4-byte length.
+/// Explicit VRs with a 2-byte reserved field and a 4-byte length: all but
+/// the 21 with a 16-bit length (PS3.5 7.1.2), unknown VRs included (the
+/// parser reads those as UN, whose length is 32-bit).
 fn long_vr(v: &[u8]) -> bool {
-    matches!(
+    !matches!(
         v,
-        b"OB"
-            | b"OD"
-            | b"OF"
-            | b"OL"
-            | b"OV"
-            | b"OW"
-            | b"SQ"
-            | b"SV"
-            | b"UC"
-            | b"UN"
-            | b"UR"
-            | b"UT"
-            | b"UV"
+        b"AE"
+            | b"AS"
+            | b"AT"
+            | b"CS"
+            | b"DA"
+            | b"DS"
+            | b"DT"
+            | b"FL"
+            | b"FD"
+            | b"IS"
+            | b"LO"
+            | b"LT"
+            | b"PN"
+            | b"SH"
+            | b"SL"
+            | b"SS"
+            | b"ST"
+            | b"TM"
+            | b"UI"
+            | b"UL"
+            | b"US"
     )
 }
 
