@@ -68,6 +68,11 @@ pub struct MemReport {
     pub apron: usize,
     pub slot_edge: usize,
     pub slot_bytes: usize,
+    /// Slots are corner-packed (each voxel with its +x, +y, +x+y
+    /// neighbours) rather than in storage order.
+    pub corner_packed: bool,
+    /// Storage buffers the pool spans.
+    pub pool_buffers: usize,
     pub budget_bytes: u64,
     pub pool_slots: usize,
     pub pool_bytes: u64,
@@ -126,6 +131,8 @@ impl MemReport {
             apron: lay.apron,
             slot_edge: lay.slot_edge(),
             slot_bytes: r.slot_bytes,
+            corner_packed: r.packed,
+            pool_buffers: r.pool.len(),
             budget_bytes: r.budget,
             pool_slots: r.slots,
             pool_bytes: r.pool_bytes(),
@@ -202,7 +209,7 @@ impl MemReport {
     pub fn text(&self) -> String {
         let mib = |b: u64| b as f64 / (1 << 20) as f64;
         let mut s = format!(
-            "memory on {}\n  volume          {:?} {} = {:.2} MiB\n  bricks          {}^3 payload + {} apron = {}^3 slots of {} bytes\n",
+            "memory on {}\n  volume          {:?} {} = {:.2} MiB\n  bricks          {}^3 payload + {} apron = {}^3 slots of {} bytes{}\n",
             self.device,
             self.volume_dims,
             self.volume_dtype,
@@ -210,12 +217,22 @@ impl MemReport {
             self.brick_size,
             self.apron,
             self.slot_edge,
-            self.slot_bytes
+            self.slot_bytes,
+            if self.corner_packed {
+                ", corner-packed (each voxel with its +x, +y, +x+y neighbours: 4x the bytes, 2 or 4 reads per sample instead of 8)"
+            } else {
+                ""
+            }
         );
         s += &format!(
-            "  brick pool      {} slots = {:.2} MiB (budget {:.2} MiB), {} occupied = {:.2} MiB resident ({:.1}% of the volume's bytes)\n",
+            "  brick pool      {} slots = {:.2} MiB{} (budget {:.2} MiB), {} occupied = {:.2} MiB resident ({:.1}% of the volume's bytes)\n",
             self.pool_slots,
             mib(self.pool_bytes),
+            if self.pool_buffers > 1 {
+                format!(" in {} buffers", self.pool_buffers)
+            } else {
+                String::new()
+            },
             mib(self.budget_bytes),
             self.occupied_slots,
             mib(self.resident_bytes),
