@@ -121,6 +121,23 @@ impl Walk<'_> {
                         ),
                     )
                 })?;
+            // Binary numbers of a fixed size: a length that is not a
+            // multiple of it desynchronizes the parser (it reads whole
+            // values only and takes the rest as the next element).
+            let size = match vr {
+                Some(VR::FD | VR::OD | VR::SV | VR::UV | VR::OV) => 8,
+                Some(VR::FL | VR::OF | VR::SL | VR::UL | VR::OL | VR::AT) => 4,
+                Some(VR::SS | VR::US | VR::OW) => 2,
+                _ => 1,
+            };
+            if len % size != 0 {
+                return Err(self.err(
+                    at,
+                    format!(
+                        "element ({group:04X},{elem:04X}) declares {len} bytes, not a multiple of its {size}-byte values"
+                    ),
+                ));
+            }
             if vr == Some(VR::SQ) && len > 0 {
                 let mut p = value;
                 self.items(&mut p, stop, depth + 1, false, explicit)?;
