@@ -1033,3 +1033,33 @@ fn dicom_lying_lengths_and_deep_nesting_are_errors() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The automatic TF on a generated signed distance field is the sdf-shell
+/// preset (an opaque shell at distance 0, clear inside and far outside),
+/// not the histogram rule, which would make the far outside the densest
+/// material (a solid block); other generated fields keep the rule.
+#[test]
+fn auto_tf_on_a_generated_sdf_is_a_shell_at_zero() {
+    for kind in ["sphere", "torus"] {
+        let text = format!("[volume]\ngenerate = {{ kind = \"{kind}\" }}\ndims = [32, 32, 32]\n");
+        let s = rtvg::scene::Scene::parse(&text, "sdf.toml", Path::new("/")).unwrap();
+        assert!(s.tf.eval(0.0).1 > 0.5, "{kind}: opaque at distance 0");
+        assert_eq!(s.tf.eval(0.3).1, 0.0, "{kind}: clear outside");
+        assert_eq!(s.tf.eval(-0.3).1, 0.0, "{kind}: clear inside");
+        assert!(
+            s.volume
+                .notes
+                .iter()
+                .any(|n| n.contains("signed distance field")),
+            "{:?}",
+            s.volume.notes
+        );
+    }
+    let text = "[volume]\ngenerate = { kind = \"marschner-lobb\" }\ndims = [32, 32, 32]\n";
+    let s = rtvg::scene::Scene::parse(text, "ml.toml", Path::new("/")).unwrap();
+    assert!(s
+        .volume
+        .notes
+        .iter()
+        .any(|n| n.contains("Otsu") || n.contains("background peak")));
+}

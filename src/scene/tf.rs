@@ -266,6 +266,29 @@ pub(crate) fn build(
         )),
     };
     let auto_wanted = t.preset.as_deref() == Some("auto") || count == 0;
+    // A generated signed distance field says what it is: its surface is
+    // the zero level, which the sdf-shell preset shows (the histogram rule
+    // would make the far outside the densest material, a solid block).
+    let sdf = volume.analytic.as_ref().filter(|g| {
+        matches!(
+            g.kind,
+            crate::volume::GeneratedKind::Sphere { .. }
+                | crate::volume::GeneratedKind::Torus { .. }
+        )
+    });
+    if let (true, Some(g)) = (auto_wanted, sdf) {
+        let (pts, w0, l0) = TransferFunction::preset("sdf-shell", phys_range).unwrap();
+        let (w, l) = wl.unwrap_or((w0, l0));
+        let tf = TransferFunction::windowed(&pts, w, l)
+            .map_err(|e| cx.err("transfer_function", "preset", e))?;
+        return Ok((
+            tf,
+            Some(format!(
+                "automatic TF: a signed distance field (generated {}): the sdf-shell preset, an opaque shell at distance 0; set [transfer_function] or --tf to choose another",
+                g.kind.name()
+            )),
+        ));
+    }
     if auto_wanted {
         let (pts, w0, l0, what) = match auto(volume, value_map, phys_range) {
             Some((p, w, l, what)) => (p, w, l, Some(what)),
