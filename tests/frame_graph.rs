@@ -122,6 +122,7 @@ fn two_frames_in_flight_converge_to_the_identical_image() {
             brick_size: Some(16),
             brick_budget: (40 * slot) as u64,
             frames_in_flight,
+            ..Default::default()
         };
         let mut r = Renderer::with_options(&gpu, &v, &opts).unwrap();
         // Two bricks per feedback update: convergence takes many frames,
