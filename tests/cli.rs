@@ -11,6 +11,26 @@ fn rtvg() -> Command {
     c
 }
 
+/// `rtvg render [--size SIZE] -o png input`, which must succeed.
+fn render_ok(png: &std::path::Path, input: &std::path::Path, size: Option<&str>) {
+    let mut c = rtvg();
+    c.arg("render");
+    if let Some(sz) = size {
+        c.args(["--size", sz]);
+    }
+    let o = c.arg("-o").arg(png).arg(input).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// Two PNGs hold the same pixels.
+fn assert_same_png(a: &std::path::Path, b: &std::path::Path) {
+    assert_eq!(
+        image::open(a).unwrap().to_rgba8().as_raw(),
+        image::open(b).unwrap().to_rgba8().as_raw(),
+        "the written scene renders differently"
+    );
+}
+
 /// A generated torus written to `path` as gzip NRRD (returned too).
 fn torus_nrrd(path: &std::path::Path, dims: [usize; 3], spacing: [f64; 3]) -> rtvg::volume::Volume {
     let v = rtvg::volume::Generated {
@@ -818,13 +838,7 @@ fn render_a_volume_file_without_a_scene() {
     let vol = dir.join("torus.nrrd");
     torus_nrrd(&vol, [24, 24, 24], [1.0, 1.0, 1.5]);
     let png = dir.join("bare.png");
-    let o = rtvg()
-        .args(["render", "--size", "32x32", "-o"])
-        .arg(&png)
-        .arg(&vol)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    render_ok(&png, &vol, Some("32x32"));
     let o = rtvg()
         .arg("scene")
         .arg(&vol)
@@ -840,18 +854,8 @@ fn render_a_volume_file_without_a_scene() {
         "{text}"
     );
     let png2 = dir.join("from-scene.png");
-    let o = rtvg()
-        .args(["render", "-o"])
-        .arg(&png2)
-        .arg(&toml)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(
-        image::open(&png).unwrap().to_rgba8().as_raw(),
-        image::open(&png2).unwrap().to_rgba8().as_raw(),
-        "the written scene renders differently"
-    );
+    render_ok(&png2, &toml, None);
+    assert_same_png(&png, &png2);
     // --tf and --window/--level, read back through `rtvg scene --json`.
     let js = dir.join("tf.json");
     let o = rtvg()
@@ -989,13 +993,7 @@ fn dicom_folder_info_render_scene() {
     );
     assert!(out.contains("rescale   data = 1 * stored + -1024"), "{out}");
     let png = dir.join("d.png");
-    let o = rtvg()
-        .args(["render", "--size", "48x48", "-o"])
-        .arg(&png)
-        .arg(&series)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    render_ok(&png, &series, Some("48x48"));
     let toml = dir.join("d.toml");
     let o = rtvg().arg("scene").arg(&series).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -1006,17 +1004,7 @@ fn dicom_folder_info_render_scene() {
     );
     std::fs::write(&toml, &text).unwrap();
     let png2 = dir.join("d2.png");
-    let o = rtvg()
-        .args(["render", "--size", "48x48", "-o"])
-        .arg(&png2)
-        .arg(&toml)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(
-        image::open(&png).unwrap().to_rgba8().as_raw(),
-        image::open(&png2).unwrap().to_rgba8().as_raw(),
-        "the written scene renders differently"
-    );
+    render_ok(&png2, &toml, Some("48x48"));
+    assert_same_png(&png, &png2);
     std::fs::remove_dir_all(&dir).unwrap();
 }
