@@ -76,6 +76,24 @@ fn nrrd_detached_big_endian_space_directions() {
          space directions: (0.5,0,0) (0,1.5,0) (0,0,2)\nendian: big\nencoding: raw\ndata file: det.raw\n",
     )
     .unwrap();
+    // LPS: shown as RAS+, i and j reversed; storage order on request.
+    let o = Volume::open(&hdr, None).unwrap();
+    assert_eq!(o.orientation.as_ref().unwrap().codes(), "LPS");
+    for k in 0..3 {
+        for j in 0..4 {
+            for i in 0..5 {
+                assert_eq!(o.voxel(4 - i, 3 - j, k), v.voxel(i, j, k));
+            }
+        }
+    }
+    same(&v, &Volume::open_oriented(&hdr, None, false).unwrap());
+    // A non-anatomical space keeps storage order.
+    std::fs::write(
+        &hdr,
+        "NRRD0005\ntype: short\ndimension: 3\nsizes: 5 4 3\nspace: 3D-right-handed\n\
+         space directions: (0.5,0,0) (0,1.5,0) (0,0,2)\nendian: big\nencoding: raw\ndata file: det.raw\n",
+    )
+    .unwrap();
     same(&v, &Volume::open(&hdr, None).unwrap());
 }
 
@@ -879,6 +897,14 @@ fn dicom_series_from_a_folder() {
     assert_eq!(s.volume.voxel(1, 2, 3), dcm_value(1, 2, 3) as f64);
     assert_eq!((s.value_map.slope, s.value_map.intercept), (1.0, -1024.0));
     assert_eq!(s.volume.sources.len(), 6);
+    // A brick cache of the series keeps the orientation applied and the
+    // rescale (a converted CT stays in HU).
+    let cache = tmp("dcm-series.rtvgb");
+    rtvg::volume::cache::convert(&dir, &cache, None, 4, &|_, _| {}).unwrap();
+    let c = Volume::open(&cache, None).unwrap();
+    assert_eq!(c.dims, [5, 4, 6]);
+    assert_eq!(c.value_map, Some((1.0, -1024.0)));
+    assert_eq!(c.voxel(4 - 1, 3 - 2, 3), dcm_value(1, 2, 3) as f64);
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

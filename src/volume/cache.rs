@@ -31,6 +31,11 @@ pub struct CacheHeader {
     pub level_offsets: Vec<u64>,
     pub brick_table: u64,
     pub cell_table: u64,
+    /// The source file's own rescale (slope, intercept) to data units
+    /// (NIfTI scl_*, DICOM RescaleSlope/Intercept), kept so a converted CT
+    /// stays in HU; absent in caches written before it existed.
+    #[serde(default)]
+    pub value_map: Option<(f64, f64)>,
 }
 
 /// Min/max of the bricks (apron A) or cells (border 1) whose extended
@@ -123,6 +128,7 @@ pub fn write_cache(
     dtype: DType,
     brick: usize,
     apron: usize,
+    value_map: Option<(f64, f64)>,
     next_slice: &mut dyn FnMut(&mut Vec<f64>) -> VolumeResult<bool>,
     progress: &dyn Fn(usize),
 ) -> VolumeResult<CacheHeader> {
@@ -259,6 +265,7 @@ pub fn write_cache(
         level_offsets: offsets,
         brick_table: off,
         cell_table: off + bt.len() as u64,
+        value_map,
     };
     let mut line = format!("{MAGIC}\n{}\n", serde_json::to_string(&header).unwrap());
     if line.len() as u64 > header_room {
@@ -594,7 +601,19 @@ pub fn convert(
         .to_ascii_lowercase();
     let apron = super::brick::DEFAULT_APRON;
     let stream: Option<(super::nrrd::Stream, bool)> = match ext.as_str() {
-        "nrrd" | "nhdr" => Some((super::nrrd::open_stream(input)?, true)),
+        // An NRRD whose anatomical orientation reorders the voxels is read
+        // whole (and reoriented) when it fits in memory; larger ones stream
+        // in storage order.
+        "nrrd" | "nhdr" => {
+            let st = super::nrrd::open_stream(input)?;
+            let reorders = st.orientation.as_ref().is_some_and(|o| !o.is_identity());
+            let bytes = (st.dims[0] * st.dims[1] * st.dims[2] * st.dtype.size()) as u64;
+            if reorders && bytes <= super::memory_limit_bytes() {
+                None
+            } else {
+                Some((st, true))
+            }
+        }
         "mhd" | "mha" | "rtvgb" => None,
         _ => super::raw::open_stream(input, raw)?.map(|s| (s, true)),
     };
@@ -631,6 +650,7 @@ pub fn convert(
                 dtype,
                 brick,
                 apron,
+                None,
                 &mut next,
                 &|d| progress(d, dims[2]),
             )
@@ -655,6 +675,7 @@ pub fn convert(
                 v.dtype(),
                 brick,
                 apron,
+                v.value_map,
                 &mut next,
                 &|d| progress(d, dims[2]),
             )

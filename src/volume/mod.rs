@@ -588,7 +588,7 @@ impl Volume {
             cache: Some(std::sync::Arc::new(c)),
             notes: Vec::new(),
             path: None,
-            value_map: None,
+            value_map: h.value_map,
             orientation: None,
             sources: Vec::new(),
         })

@@ -19,22 +19,27 @@ pub struct Stream {
     pub dtype: DType,
     pub big_endian: bool,
     pub reader: Box<dyn Read>,
+    /// The anatomical orientation the header gives (not applied: a stream
+    /// is read in storage order).
+    pub orientation: Option<super::orient::Orientation>,
 }
 
 /// Opens an NRRD for streaming (raw or gzip, attached or detached data).
 pub fn open_stream(path: &Path) -> VolumeResult<Stream> {
-    let (dims, spacing, dtype, big_endian, reader, _) = parse(path)?;
+    let (dims, spacing, dtype, big_endian, reader, _, orientation) = parse(path)?;
     Ok(Stream {
         dims,
         spacing: spacing.unwrap_or([1.0; 3]),
         dtype,
         big_endian,
         reader,
+        orientation,
     })
 }
 
 /// dims, spacing (None: the header gives none), dtype, big endian, the data
-/// reader, whether trailing data must be checked.
+/// reader, whether trailing data must be checked, the anatomical
+/// orientation.
 type Parsed = (
     [usize; 3],
     Option<[f64; 3]>,
@@ -42,6 +47,7 @@ type Parsed = (
     bool,
     Box<dyn Read>,
     bool,
+    Option<super::orient::Orientation>,
 );
 
 fn parse(path: &Path) -> VolumeResult<Parsed> {
@@ -136,6 +142,8 @@ fn parse(path: &Path) -> VolumeResult<Parsed> {
     let n = super::check_dims_streamed(path, dims)?;
 
     let mut spacing = [1.0f64; 3];
+    // The axis vectors of `space directions`, for the orientation.
+    let mut axes: Vec<glam::DVec3> = Vec::new();
     let given = get("spacings").is_some() || get("space directions").is_some();
     if let Some(s) = get("spacings") {
         let vals: Vec<&str> = s.split_whitespace().skip(skip_axis).collect();
@@ -174,6 +182,9 @@ fn parse(path: &Path) -> VolumeResult<Parsed> {
                 })
                 .collect::<VolumeResult<_>>()?;
             vecs.push(comps.iter().map(|c| c * c).sum::<f64>().sqrt());
+            if comps.len() == 3 {
+                axes.push(glam::DVec3::new(comps[0], comps[1], comps[2]));
+            }
             rest = &rest[start + end + 1..];
         }
         if vecs.len() != 3 {
@@ -189,6 +200,25 @@ fn parse(path: &Path) -> VolumeResult<Parsed> {
     }
     super::check_spacing(path, spacing)?;
     let spacing = given.then_some(spacing);
+    // An anatomical `space` makes the directions RAS directions (LPS and
+    // LAS negate x and y, or x); other spaces (scanner-xyz,
+    // 3D-right-handed) give no orientation.
+    let sign = match get("space").map(|s| s.trim().to_ascii_lowercase()) {
+        Some(s) if s == "right-anterior-superior" || s == "ras" => Some([1.0, 1.0, 1.0]),
+        Some(s) if s == "left-posterior-superior" || s == "lps" => Some([-1.0, -1.0, 1.0]),
+        Some(s) if s == "left-anterior-superior" || s == "las" => Some([-1.0, 1.0, 1.0]),
+        _ => None,
+    };
+    let orientation = match (sign, axes.len()) {
+        (Some(sg), 3) => {
+            let ras = |d: glam::DVec3| d * glam::DVec3::from_array(sg);
+            super::orient::Orientation::from_columns(
+                [ras(axes[0]), ras(axes[1]), ras(axes[2])],
+                "NRRD space directions",
+            )
+        }
+        _ => None,
+    };
 
     let big_endian = match get("endian") {
         None => false,
@@ -264,6 +294,7 @@ fn parse(path: &Path) -> VolumeResult<Parsed> {
                     big_endian,
                     Box::new(std::io::Cursor::new(all)),
                     false,
+                    orientation,
                 ));
             }
             reader
@@ -283,11 +314,12 @@ fn parse(path: &Path) -> VolumeResult<Parsed> {
         big_endian,
         reader,
         attached && encoding == "raw",
+        orientation,
     ))
 }
 
 pub fn read(path: &Path) -> VolumeResult<Volume> {
-    let (dims, spacing, dtype, big_endian, mut reader, check_tail) = parse(path)?;
+    let (dims, spacing, dtype, big_endian, mut reader, check_tail, orientation) = parse(path)?;
     let nbytes = check_dims(path, dims, dtype)? * dtype.size();
     let bytes = read_exact_named(path, &mut reader, nbytes).map_err(|e| match e {
         super::VolumeError::Io {
@@ -312,6 +344,14 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
         v.notes.push(super::no_spacing_note(
             path,
             "no `spacings` or `space directions`",
+        ));
+    }
+    v.orientation = orientation;
+    if let Some(o) = v.orientation.as_ref().filter(|o| o.oblique_deg > 0.5) {
+        v.notes.push(format!(
+            "{}: the space directions are oblique: axes rounded to the nearest anatomical axis by up to {:.1}° (rtvg applies only axis permutations and flips)",
+            path.display(),
+            o.oblique_deg
         ));
     }
     Ok(v)

@@ -126,6 +126,7 @@ pub fn open_stream(
         dtype: spec.dtype,
         big_endian: big,
         reader: Box::new(std::io::BufReader::new(f)),
+        orientation: None,
     }))
 }
 
