@@ -3,8 +3,10 @@
 //! and its line. Paths are relative to the scene file.
 //!
 //! ```toml
-//! [volume]                  # exactly one of `file` or `generate`
-//! file = "bonsai.nrrd"      # .nrrd/.nhdr, .mhd/.mha, or raw (+ FILE.json or dims/dtype below)
+//! [volume]                  # exactly one of `file`, `files` or `generate`
+//! file = "bonsai.nrrd"      # .nrrd/.nhdr, .mhd/.mha, .nii/.nii.gz, DICOM (a folder or a file), or raw (+ FILE.json or dims/dtype below)
+//! # files = ["IM1", "IM2"]  # a DICOM series as a list of slices (any order)
+//! # orientation = "anatomical"  # NIfTI/DICOM/NRRD: voxels reordered into RAS+ (default), or "storage"
 //! # generate = { kind = "marschner-lobb" }   # sphere {radius}, torus {major, minor},
 //! #                                          # marschner-lobb, slab {density}, shepp-logan
 //! # dims = [128, 128, 128]  # generated grid, or a headerless raw file's dims
