@@ -18,6 +18,9 @@ const UNDEFINED: u32 = 0xFFFF_FFFF;
 
 struct Walk<'a> {
     b: &'a [u8],
+    /// File offset of b[0] (reported positions are file offsets), or None
+    /// for an inflated data set.
+    base: Option<usize>,
     big: bool,
     path: &'a Path,
 }
@@ -30,7 +33,11 @@ enum Stop {
 
 impl Walk<'_> {
     fn err(&self, at: usize, msg: impl std::fmt::Display) -> super::VolumeError {
-        invalid(self.path, format!("malformed DICOM at byte {at}: {msg}"))
+        let at = match self.base {
+            Some(b) => format!("at byte {}", b + at),
+            None => format!("at byte {at} of the inflated data set"),
+        };
+        invalid(self.path, format!("malformed DICOM {at}: {msg}"))
     }
     fn u16(&self, p: usize, big: bool) -> Option<u16> {
         let s = self.b.get(p..p + 2)?;
@@ -260,37 +267,47 @@ pub fn check(path: &Path, b: &[u8]) -> VolumeResult<()> {
     // The meta group: explicit VR little endian, group 0002.
     let meta = Walk {
         b,
+        base: Some(0),
         big: false,
         path,
     };
+    // The parser reads (0002,0000) first, then elements of any group until
+    // the bytes read reach its value; the data set starts there.
     let mut pos = 132;
     let mut ts = String::new();
-    while meta.u16(pos, false) == Some(0x0002) {
+    let short = |at: usize| meta.err(at, "truncated meta group");
+    if meta.u16(132, false) != Some(0x0002)
+        || meta.u16(134, false) != Some(0x0000)
+        || b.get(136..138) != Some(b"UL")
+        || meta.u16(138, false) != Some(4)
+    {
+        return Err(meta.err(
+            132,
+            "the meta group does not start with its group length (0002,0000) UL",
+        ));
+    }
+    let group_length = meta.u32(140, false).ok_or_else(|| short(140))? as usize;
+    pos += 12;
+    let meta_start = pos;
+    while pos - meta_start < group_length {
         let at = pos;
-        let elem = meta.u16(at + 2, false).unwrap_or(0);
-        let v = b
-            .get(at + 4..at + 6)
-            .ok_or_else(|| meta.err(at, "truncated meta group"))?;
+        let group = meta.u16(at, false).ok_or_else(|| short(at))?;
+        let elem = meta.u16(at + 2, false).ok_or_else(|| short(at))?;
+        let v = b.get(at + 4..at + 6).ok_or_else(|| short(at))?;
         let (len, value) = if long_vr(v) {
             let l = meta.u32(at + 8, false);
-            (
-                l.ok_or_else(|| meta.err(at, "truncated meta group"))? as usize,
-                at + 12,
-            )
+            (l.ok_or_else(|| short(at))? as usize, at + 12)
         } else {
             let l = meta.u16(at + 6, false);
-            (
-                l.ok_or_else(|| meta.err(at, "truncated meta group"))? as usize,
-                at + 8,
-            )
+            (l.ok_or_else(|| short(at))? as usize, at + 8)
         };
         let stop = value.checked_add(len).filter(|&s| s <= b.len()).ok_or_else(|| {
             meta.err(
                 at,
-                format!("meta element (0002,{elem:04X}) declares {len} bytes, past the end of the file"),
+                format!("meta element ({group:04X},{elem:04X}) declares {len} bytes, past the end of the file"),
             )
         })?;
-        if elem == 0x0010 {
+        if (group, elem) == (0x0002, 0x0010) {
             ts = String::from_utf8_lossy(&b[value..stop])
                 .trim_end_matches(['\0', ' '])
                 .to_string();
@@ -320,6 +337,7 @@ pub fn check(path: &Path, b: &[u8]) -> VolumeResult<()> {
     };
     let w = Walk {
         b: body,
+        base: (!deflated).then_some(pos),
         big: ts == "1.2.840.10008.1.2.2",
         path,
     };
