@@ -87,9 +87,12 @@ impl Walk<'_> {
             }
             let (vr, len, value) = if explicit {
                 let v = self.b.get(at + 4..at + 6).ok_or_else(short)?;
+                // Unknown VRs are UN to the parser (so an undefined
+                // length holds implicit VR).
                 let vr = std::str::from_utf8(v)
                     .ok()
-                    .and_then(|s| s.parse::<VR>().ok());
+                    .and_then(|s| s.parse::<VR>().ok())
+                    .or(Some(VR::UN));
                 if long_vr(v) {
                     (vr, self.u32(at + 8, self.big).ok_or_else(short)?, at + 12)
                 } else {
