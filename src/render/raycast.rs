@@ -52,6 +52,62 @@ pub const RAYCAST_BINDINGS: &[BindingDecl] = &[
     optional("compositing_buffer", 5, BK::StorageImage),
 ];
 
+/// The ray caster's SPIR-V variants by pool buffers (1..=4), then
+/// `grad_pool + 2 * preint` (`glsl/raycast/*`: `// variants:`).
+type Variants = [[&'static [u8]; 4]; 4];
+
+macro_rules! variants {
+    ($base:ident, $g:ident, $p:ident, $gp:ident, $($pools:ident, $gpools:ident, $ppools:ident, $gppools:ident),*) => {
+        [
+            [shaders::$base, shaders::$g, shaders::$p, shaders::$gp],
+            $([shaders::$pools, shaders::$gpools, shaders::$ppools, shaders::$gppools]),*
+        ]
+    };
+}
+
+const RAYCAST_COMP: Variants = variants!(
+    RAYCAST_RAYCAST_COMP,
+    RAYCAST_RAYCAST_COMP_GRAD_POOL,
+    RAYCAST_RAYCAST_COMP_PREINT,
+    RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT,
+    RAYCAST_RAYCAST_COMP_POOLS2,
+    RAYCAST_RAYCAST_COMP_GRAD_POOL_POOLS2,
+    RAYCAST_RAYCAST_COMP_PREINT_POOLS2,
+    RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT_POOLS2,
+    RAYCAST_RAYCAST_COMP_POOLS3,
+    RAYCAST_RAYCAST_COMP_GRAD_POOL_POOLS3,
+    RAYCAST_RAYCAST_COMP_PREINT_POOLS3,
+    RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT_POOLS3,
+    RAYCAST_RAYCAST_COMP_POOLS4,
+    RAYCAST_RAYCAST_COMP_GRAD_POOL_POOLS4,
+    RAYCAST_RAYCAST_COMP_PREINT_POOLS4,
+    RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT_POOLS4
+);
+
+const RAYCAST_FRAG: Variants = variants!(
+    RAYCAST_RAYCAST_FRAG,
+    RAYCAST_RAYCAST_FRAG_GRAD_POOL,
+    RAYCAST_RAYCAST_FRAG_PREINT,
+    RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT,
+    RAYCAST_RAYCAST_FRAG_POOLS2,
+    RAYCAST_RAYCAST_FRAG_GRAD_POOL_POOLS2,
+    RAYCAST_RAYCAST_FRAG_PREINT_POOLS2,
+    RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT_POOLS2,
+    RAYCAST_RAYCAST_FRAG_POOLS3,
+    RAYCAST_RAYCAST_FRAG_GRAD_POOL_POOLS3,
+    RAYCAST_RAYCAST_FRAG_PREINT_POOLS3,
+    RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT_POOLS3,
+    RAYCAST_RAYCAST_FRAG_POOLS4,
+    RAYCAST_RAYCAST_FRAG_GRAD_POOL_POOLS4,
+    RAYCAST_RAYCAST_FRAG_PREINT_POOLS4,
+    RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT_POOLS4
+);
+
+/// The variant `key` needs from `table`.
+fn variant(table: &Variants, key: RaycastKey) -> &'static [u8] {
+    table[key.pools.clamp(1, 4) as usize - 1][key.grad_pool as usize + 2 * key.preint as usize]
+}
+
 pub struct Raycast {
     dtype_code: u32,
     pipelines: HashMap<RaycastKey, PassPipeline>,
@@ -116,45 +172,11 @@ impl Raycast {
         use shaders::*;
         let p = match key.stage {
             RaycastStage::Compute => {
-                let cs = match (key.grad_pool, key.preint, key.pools) {
-                    (false, false, 1) => RAYCAST_RAYCAST_COMP,
-                    (true, false, 1) => RAYCAST_RAYCAST_COMP_GRAD_POOL,
-                    (false, true, 1) => RAYCAST_RAYCAST_COMP_PREINT,
-                    (true, true, 1) => RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT,
-                    (false, false, 2) => RAYCAST_RAYCAST_COMP_POOLS2,
-                    (true, false, 2) => RAYCAST_RAYCAST_COMP_GRAD_POOL_POOLS2,
-                    (false, true, 2) => RAYCAST_RAYCAST_COMP_PREINT_POOLS2,
-                    (true, true, 2) => RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT_POOLS2,
-                    (false, false, 3) => RAYCAST_RAYCAST_COMP_POOLS3,
-                    (true, false, 3) => RAYCAST_RAYCAST_COMP_GRAD_POOL_POOLS3,
-                    (false, true, 3) => RAYCAST_RAYCAST_COMP_PREINT_POOLS3,
-                    (true, true, 3) => RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT_POOLS3,
-                    (false, false, _) => RAYCAST_RAYCAST_COMP_POOLS4,
-                    (true, false, _) => RAYCAST_RAYCAST_COMP_GRAD_POOL_POOLS4,
-                    (false, true, _) => RAYCAST_RAYCAST_COMP_PREINT_POOLS4,
-                    (true, true, _) => RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT_POOLS4,
-                };
+                let cs = variant(&RAYCAST_COMP, key);
                 PassPipeline::compute(gpu, &name, cs, &shared, RAYCAST_BINDINGS, &spec)?
             }
             RaycastStage::Fragment => {
-                let fs = match (key.grad_pool, key.preint, key.pools) {
-                    (false, false, 1) => RAYCAST_RAYCAST_FRAG,
-                    (true, false, 1) => RAYCAST_RAYCAST_FRAG_GRAD_POOL,
-                    (false, true, 1) => RAYCAST_RAYCAST_FRAG_PREINT,
-                    (true, true, 1) => RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT,
-                    (false, false, 2) => RAYCAST_RAYCAST_FRAG_POOLS2,
-                    (true, false, 2) => RAYCAST_RAYCAST_FRAG_GRAD_POOL_POOLS2,
-                    (false, true, 2) => RAYCAST_RAYCAST_FRAG_PREINT_POOLS2,
-                    (true, true, 2) => RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT_POOLS2,
-                    (false, false, 3) => RAYCAST_RAYCAST_FRAG_POOLS3,
-                    (true, false, 3) => RAYCAST_RAYCAST_FRAG_GRAD_POOL_POOLS3,
-                    (false, true, 3) => RAYCAST_RAYCAST_FRAG_PREINT_POOLS3,
-                    (true, true, 3) => RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT_POOLS3,
-                    (false, false, _) => RAYCAST_RAYCAST_FRAG_POOLS4,
-                    (true, false, _) => RAYCAST_RAYCAST_FRAG_GRAD_POOL_POOLS4,
-                    (false, true, _) => RAYCAST_RAYCAST_FRAG_PREINT_POOLS4,
-                    (true, true, _) => RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT_POOLS4,
-                };
+                let fs = variant(&RAYCAST_FRAG, key);
                 PassPipeline::graphics(
                     gpu,
                     &name,

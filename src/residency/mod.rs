@@ -1,5 +1,5 @@
-//! GPU-side bricks: the brick pool (fixed-size slots in one storage
-//! buffer), the index texture (one entry per virtual brick of the finest
+//! GPU-side bricks: the brick pool (fixed-size slots in up to four storage
+//! buffers), the index texture (one entry per virtual brick of the finest
 //! level: which pool slot and level represent it, or empty, or constant),
 //! transfer-function classification from per-brick min/max, the proxy boxes
 //! of the active bricks, and the memory report.
@@ -499,12 +499,18 @@ impl Residency {
     /// Slots one pool buffer holds: whole slots within the binding range,
     /// for the brick pool and (with gradients) the gradient pool.
     fn slots_per_binding(&self) -> usize {
+        self.slots_per_binding_for(self.slot_bytes).max(1)
+    }
+
+    /// Slots of `slot_bytes` (and their gradient slots when on) one pool
+    /// buffer holds.
+    fn slots_per_binding_for(&self, slot_bytes: usize) -> usize {
         let by = |b: usize| (self.pool_binding_bytes / b as u64) as usize;
-        let mut n = by(self.slot_bytes);
+        let mut n = by(slot_bytes);
         if self.gradients {
             n = n.min(by(self.gradient_slot_bytes()));
         }
-        n.max(1)
+        n
     }
 
     /// When the pool spans several buffers: how many, why, what it costs
@@ -558,14 +564,11 @@ impl Residency {
         } else {
             0
         };
-        let range = self.pool_binding_bytes;
-        let by_range = (range / slot_bytes as u64).min(if grad > 0 {
-            range / grad as u64
-        } else {
-            u64::MAX
-        }) * MAX_POOL_BINDINGS as u64;
-        let by_budget = slots::slots_for_budget(self.budget, slot_bytes + grad) as u64;
-        (by_budget.min(by_range) as usize).min(self.source.layout().brick_count(0))
+        let by_range = self.slots_per_binding_for(slot_bytes) * MAX_POOL_BINDINGS;
+        let by_budget = slots::slots_for_budget(self.budget, slot_bytes + grad);
+        by_budget
+            .min(by_range)
+            .min(self.source.layout().brick_count(0))
     }
 
     /// Picks corner-packed slots when `want` level-0 bricks fit the budget
@@ -658,22 +661,15 @@ impl Residency {
             return Ok(());
         }
         self.gradients = on;
-        let per_slot = self.slot_bytes + if on { self.gradient_slot_bytes() } else { 0 };
-        let range = self.pool_binding_bytes;
-        // Each pool spans at most MAX_POOL_BINDINGS buffers within the range.
-        let by_range = (range / self.slot_bytes as u64).min(if on {
-            range / self.gradient_slot_bytes() as u64
-        } else {
-            u64::MAX
-        }) * MAX_POOL_BINDINGS as u64;
-        let cap = (slots::slots_for_budget(self.budget, per_slot) as u64).min(by_range) as usize;
+        let cap = self.max_slots_for(self.slot_bytes);
         if cap == 0 {
+            let per_slot = self.slot_bytes + if on { self.gradient_slot_bytes() } else { 0 };
             return Err(GpuError::Limit(format!(
                 "brick budget {} bytes holds no brick slot with gradients ({per_slot} bytes)",
                 self.budget
             )));
         }
-        self.max_slots = cap.min(self.source.layout().brick_count(0));
+        self.max_slots = cap;
         self.classified_for = None;
         self.resize_pool(1)
     }
