@@ -583,14 +583,22 @@ fn out_of_core_converges_within_budget_to_the_reference() {
 fn precomputed_gradients_equal_on_the_fly_gradients() {
     // Trilinear interpolation of per-voxel central differences equals the
     // central difference of the trilinear field over one voxel (the stencil
-    // shifts whole), so the two gradient sources differ only by the 16-bit
-    // quantization: per component <= scale / 65534 with scale the slot's
-    // largest component. Shading is Lipschitz in the normal with constant
-    // <= kd + ks * shininess (the specular lobe's slope), so colours differ
-    // by ~ (0.7 + 0.3 * 32) * sqrt(3) / 65534 * (scale / |g|) per sample; on
-    // this smooth field scale / |g| stays below ~50 at the samples that
-    // carry opacity, bounding the difference by ~1.4e-2 at worst and far
-    // less on average: RMSE < 2e-3, p99 < 5e-3 (the parity bounds).
+    // shifts whole), so the two gradient sources differ only by the
+    // pool's quantization (encode_gradients): per component at most M / 255
+    // at each corner, M that corner's largest |component|, uniformly
+    // distributed in +-M / 255 (RMS M / (255 sqrt 3)). Shading is Lipschitz
+    // in the unit normal with constant kd + ks * max_theta d/dtheta
+    // cos^32(theta) = 0.7 + 0.3 * 3.46 = 1.74, and the normal moves by the
+    // gradient error's part across g over |g|; on this smooth field the
+    // corners' M stays within ~2 |g| at samples carrying opacity. Worst
+    // case per sample 1.74 * sqrt(3) * 2 / 255 = 2.4e-2 (all eight corners
+    // rounding the same way); RMS, two transverse components of RMS
+    // 2 / (255 sqrt 3) |g| each, trilinear weights only shrinking it:
+    // 1.74 * sqrt(2) * 2 / (255 sqrt 3) = 1.1e-2 per sample at most, times
+    // opacity and less where the lobe is flat: RMSE < 2e-3, p99 < 5e-3 (the
+    // parity bounds). Measured: RMSE 1.3e-4, p99 4.4e-4 (the 16-bit format
+    // before it, relative to the slot's largest gradient: 1.0e-6, 4.1e-6,
+    // at twice the memory and fetches).
     let gpu = gpu();
     let v = Generated {
         kind: GeneratedKind::MarschnerLobb,

@@ -56,8 +56,10 @@ layout(std430, set = 1, binding = 2) readonly buffer IndexValues { float index_v
 layout(std430, set = 1, binding = 3) readonly buffer SkipCells { uint skip_cells[]; };
 
 // Precomputed gradients (GRAD_POOL): per slot voxel the central difference
-// in stored units per level voxel, i16 x, y, z, pad (2 words), scaled by the
-// slot's gradient_scales entry / 32767. A #define, not a specialization
+// in stored units per level voxel, one word in a shared-exponent format
+// (src/volume/brick.rs encode_gradients): 9-bit two's complement x, y, z
+// mantissas in bits 0-26 and an exponent e in bits 27-31, a component being
+// m 2^-e / 255 times the slot's gradient_scales entry. A #define, not a specialization
 // constant: without it the buffers do not exist (no binding, no dummy).
 #ifdef GRAD_POOL
 layout(std430, set = 1, binding = 4) readonly buffer GradientPool { uint gradient_pool[]; };
@@ -210,9 +212,12 @@ float sample_volume(vec3 p) {
 
 #ifdef GRAD_POOL
 // Voxel g of gradient pool buffer P (the same split as the brick pool).
-#define GRAD_VOXEL(P, g) vec3(float(bitfieldExtract(int(P[2u * (g)]), 0, 16)), \
-    float(bitfieldExtract(int(P[2u * (g)]), 16, 16)), \
-    float(bitfieldExtract(int(P[2u * (g) + 1u]), 0, 16)))
+// One word: three sign-extended 9-bit fields, times 2^-e built as a float
+// (exponent field 127 - e, always a normal number).
+#define GRAD_WORD(w) (vec3(float(bitfieldExtract(int(w), 0, 9)), \
+    float(bitfieldExtract(int(w), 9, 9)), float(bitfieldExtract(int(w), 18, 9))) \
+    * uintBitsToFloat((127u - ((w) >> 27)) << 23))
+#define GRAD_VOXEL(P, g) GRAD_WORD(P[g])
 #define GRAD_TRILINEAR(P) { \
     vec3 c00 = mix(GRAD_VOXEL(P, g), GRAD_VOXEL(P, g + 1u), f.x); \
     vec3 c10 = mix(GRAD_VOXEL(P, g + dy), GRAD_VOXEL(P, g + dy + 1u), f.x); \
@@ -240,7 +245,7 @@ vec3 gradient_pool_brick(Brick k, vec3 p) {
     if (k.buf == 1u) GRAD_TRILINEAR(gradient_pool_1) else
 #endif
     GRAD_TRILINEAR(gradient_pool)
-    float scale = gradient_scales[k.slot] / 32767.0;
+    float scale = gradient_scales[k.slot] / 255.0;
     // Stored units per level voxel -> per smallest level-0 voxel spacing.
     return q * scale * k.step * (lod.w / spacing.xyz);
 }

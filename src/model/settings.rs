@@ -38,7 +38,7 @@ pub enum RaycastStage {
 pub enum Gradients {
     /// Central differences precomputed per voxel (16-bit) in a second pool
     /// and filtered trilinearly: one extra fetch group per sample instead
-    /// of six trilinear samples; costs 8 bytes per voxel of the budget.
+    /// of six trilinear samples; costs 4 bytes per voxel of the budget.
     Precomputed,
     /// Six extra trilinear samples per shaded sample; no extra memory.
     OnTheFly,

@@ -176,8 +176,8 @@ fn volume_binding_used(name: &str, grad: bool, pools: usize) -> bool {
 }
 
 /// Precomputed gradients (shading): a second pool with the same slots (and
-/// the same split into buffers), 8 bytes per voxel (i16 x, y, z, pad), and
-/// one f32 scale per slot.
+/// the same split into buffers), 4 bytes per voxel (a shared-exponent
+/// word, `crate::volume::brick::encode_gradients`), and one f32 scale per slot.
 pub struct GradientPool {
     pub pool: Vec<Buffer>,
     pub scales: Buffer,
@@ -214,7 +214,7 @@ pub struct Residency {
     pub max_slots: usize,
     pub slot_bytes: usize,
     /// Precomputed gradients (shading): a second pool with the same slots,
-    /// 8 bytes per voxel (i16 x, y, z, pad), and one f32 scale per slot.
+    /// 4 bytes per voxel, and one f32 scale per slot.
     pub gradients: bool,
     pub gradient_pool: Option<GradientPool>,
     pub budget: u64,
@@ -639,7 +639,7 @@ impl Residency {
         }
         if grad > 0 && need_slots * self.slot_bytes as u64 <= self.budget.min(range) {
             s +=
-                "; --gradients on-the-fly (8 bytes per voxel less) fits them in the current budget";
+                "; --gradients on-the-fly (4 bytes per voxel less) fits them in the current budget";
         } else if grad > 0 {
             s += &format!(
                 "; with --gradients on-the-fly {}MiB would",
@@ -650,7 +650,7 @@ impl Residency {
     }
 
     pub fn gradient_slot_bytes(&self) -> usize {
-        self.source.layout().slot_voxels() * 8
+        self.source.layout().slot_voxels() * 4
     }
 
     /// Switches precomputed gradients on or off. The budget covers both

@@ -58,7 +58,7 @@
 //! tonemap = "clamp"         # clamp | reinhard | aces
 //! # opacity_unit = 1.0      # world length TF opacities refer to (default: smallest spacing)
 //! # raycast_stage = "fragment" # fragment | compute: the shader stage running the ray caster
-//! # gradients = "precomputed"  # precomputed (16-bit pool, 8 B/voxel) | on-the-fly (6 extra samples)
+//! # gradients = "precomputed"  # precomputed (shared-exponent pool, 4 B/voxel) | on-the-fly (6 extra samples)
 //! # lod_bias = 0.0             # out of core: levels finer (<0) or coarser (>0) than 1 voxel/pixel
 //! # iso_value = 0.5         # blend = "iso": the isosurface's data value
 //! # iso_refine = 10         # bisection steps refining each isosurface hit

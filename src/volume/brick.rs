@@ -203,10 +203,8 @@ pub trait BrickSource: Send + Sync {
     /// a one-voxel shift moves the whole trilinear stencil, trilinear
     /// interpolation of G equals the central difference of the trilinear
     /// field over one voxel (the reference's gradient) exactly, up to the
-    /// 16-bit quantization: each component is stored as round(G / scale *
-    /// 32767) with scale = the slot's largest |component| (returned), so the
-    /// error per component is at most scale / 65534. Output: x, y, z, 0 as
-    /// i16 little-endian, slot_edge^3 voxels.
+    /// quantization of [`encode_gradients`] (one word per voxel; returns
+    /// the slot's scale), slot_edge^3 voxels.
     fn gradient_bytes(&self, l: usize, b: [usize; 3], out: &mut Vec<u8>) -> f32 {
         out.clear();
         let lay = self.layout();
@@ -220,7 +218,7 @@ pub trait BrickSource: Send + Sync {
             self.voxel(l, cx, cy, cz)
         };
         let n = (s * s * s) as usize;
-        let mut g = Vec::with_capacity(n);
+        let mut g: Vec<[f64; 3]> = Vec::with_capacity(n);
         let mut scale = 0f64;
         for z in 0..s {
             let gz = b[2] as isize * bs - a + z;
@@ -238,16 +236,74 @@ pub trait BrickSource: Send + Sync {
                 }
             }
         }
-        let scale = if scale > 0.0 { scale } else { 1.0 };
-        out.reserve(n * 8);
-        for v in g {
-            for c in v {
-                out.extend_from_slice(&((c / scale * 32767.0).round() as i16).to_le_bytes());
-            }
-            out.extend_from_slice(&0i16.to_le_bytes());
-        }
-        scale as f32
+        encode_gradients(&g, scale, out)
     }
+}
+
+/// Mantissa magnitude of the gradient encoding: components are 9-bit two's
+/// complement in [-255, 255].
+pub const GRADIENT_MANTISSA: f64 = 255.0;
+/// Largest shared exponent (5 bits).
+pub const GRADIENT_MAX_EXPONENT: i32 = 31;
+
+/// Encodes a slot's gradients as one little-endian u32 per voxel, a shared
+/// exponent format (`glsl/include/volume.glsl`, GRAD_VOXEL): bits 0-8, 9-17
+/// and 18-26 hold x, y, z as 9-bit two's complement mantissas m, bits
+/// 27-31 an exponent e, and a component is m * scale * 2^-e / 255 with
+/// `scale` the slot's largest |component| (returned; `max_abs`, 1 if 0).
+/// e is the largest exponent <= 31 with M 2^e <= scale, M the voxel's
+/// largest |component|, so M 2^e > scale / 2 (below 2^-31 scale, e = 31):
+/// the quantum scale 2^-e / 255 is < 2M / 255 and each component is off by
+/// at most M / 255 (half a quantum), relative to the voxel's own gradient.
+/// The previous format (i16 per component relative to the slot's scale,
+/// 8 bytes per voxel) was off by up to scale / 65534: the same for voxels
+/// with M = scale / 256, better above, far worse for the weak gradients of
+/// a slot that also holds a strong edge. One word per voxel halves the
+/// fetches and the gradient pool (measured in the README).
+pub fn encode_gradients(g: &[[f64; 3]], max_abs: f64, out: &mut Vec<u8>) -> f32 {
+    let scale = if max_abs > 0.0 && max_abs.is_finite() {
+        max_abs
+    } else {
+        1.0
+    };
+    out.clear();
+    out.reserve(g.len() * 4);
+    for v in g {
+        let m = v[0].abs().max(v[1].abs()).max(v[2].abs());
+        let e = if m > 0.0 {
+            // floor(log2(scale / m)), corrected for rounding in log2.
+            let mut e = (scale / m)
+                .log2()
+                .floor()
+                .clamp(0.0, GRADIENT_MAX_EXPONENT as f64) as i32;
+            while e > 0 && m * f64::powi(2.0, e) > scale {
+                e -= 1;
+            }
+            while e < GRADIENT_MAX_EXPONENT && m * f64::powi(2.0, e + 1) <= scale {
+                e += 1;
+            }
+            e
+        } else {
+            GRADIENT_MAX_EXPONENT
+        };
+        let q = f64::powi(2.0, e) / scale * GRADIENT_MANTISSA;
+        let mut w = (e as u32) << 27;
+        for (i, c) in v.iter().enumerate() {
+            let mi = (c * q).round().clamp(-GRADIENT_MANTISSA, GRADIENT_MANTISSA) as i32;
+            w |= ((mi as u32) & 0x1ff) << (9 * i);
+        }
+        out.extend_from_slice(&w.to_le_bytes());
+    }
+    scale as f32
+}
+
+/// Decodes one voxel of [`encode_gradients`] (the shader's GRAD_VOXEL, in
+/// f64), in units of the slot's scale.
+pub fn decode_gradient(w: u32) -> [f64; 3] {
+    let e = (w >> 27) as i32;
+    let f = f64::powi(2.0, -e) / GRADIENT_MANTISSA;
+    let c = |i: u32| (((w >> (9 * i)) & 0x1ff) as i32) << 23 >> 23;
+    [c(0) as f64 * f, c(1) as f64 * f, c(2) as f64 * f]
 }
 
 impl BrickSource for Pyramid {
@@ -413,6 +469,69 @@ impl Pyramid {
 mod tests {
     use super::*;
     use std::path::Path;
+
+    #[test]
+    fn gradient_encoding_is_within_half_a_quantum_of_each_voxel() {
+        // The bound of encode_gradients: each component within M / 255 of
+        // the input (M the voxel's largest |component|), signs kept, zero
+        // exact, and gradients down to 2^-31 of the slot scale kept
+        // relative to themselves; below that, within scale 2^-31 / 510.
+        let scale = 1000.0;
+        let mut g = vec![
+            [scale, -scale, 0.0],
+            [0.0, 0.0, 0.0],
+            [-scale, 0.3, 1e-3],
+            [1e-7, -2e-7, 3e-7],
+            [scale * 2f64.powi(-31), 0.0, -1e-20],
+            [1e-30, -1e-30, 0.0],
+            [scale / 2.0, scale / 2.0 - 1e-9, 0.0],
+        ];
+        // A deterministic spread of magnitudes and directions.
+        let mut x = 12345u64;
+        for _ in 0..2000 {
+            let mut c = [0.0; 3];
+            for v in &mut c {
+                x = x
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                let u = (x >> 11) as f64 / (1u64 << 53) as f64;
+                *v = (u - 0.5) * 2.0;
+            }
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let mag = scale * 2f64.powf(-((x >> 40) as f64 / 16777216.0) * 40.0);
+            g.push(c.map(|v| v * mag));
+        }
+        let mut out = Vec::new();
+        let s = encode_gradients(&g, scale, &mut out) as f64;
+        assert_eq!(s, scale);
+        assert_eq!(out.len(), g.len() * 4);
+        for (i, v) in g.iter().enumerate() {
+            let w = u32::from_le_bytes(out[4 * i..4 * i + 4].try_into().unwrap());
+            let d = decode_gradient(w).map(|c| c * s);
+            let m = v[0].abs().max(v[1].abs()).max(v[2].abs());
+            // Half a quantum, f64 rounding aside.
+            let bound = (m / 255.0).max(scale * 2f64.powi(-31) / 510.0) * (1.0 + 1e-12);
+            for k in 0..3 {
+                let err = (d[k] - v[k]).abs();
+                assert!(
+                    err <= bound,
+                    "voxel {i} {v:?}: component {k} decoded {} (error {err:e} > {bound:e})",
+                    d[k]
+                );
+                if v[k].abs() > bound {
+                    assert_eq!(d[k].signum(), v[k].signum(), "voxel {i}: sign of {k}");
+                }
+            }
+        }
+        assert_eq!(
+            decode_gradient(u32::from_le_bytes(out[4..8].try_into().unwrap())),
+            [0.0; 3]
+        );
+        // A zero or non-finite slot maximum encodes against scale 1.
+        assert_eq!(encode_gradients(&[[0.0; 3]], 0.0, &mut out), 1.0);
+    }
 
     #[test]
     fn layout_levels_end_in_one_brick() {

@@ -572,15 +572,7 @@ impl BrickSource for CacheBricks {
                 }
             }
         }
-        let scale = if scale > 0.0 { scale } else { 1.0 };
-        out.clear();
-        for c in g {
-            for k in c {
-                out.extend_from_slice(&((k / scale * 32767.0).round() as i16).to_le_bytes());
-            }
-            out.extend_from_slice(&0i16.to_le_bytes());
-        }
-        scale as f32
+        super::brick::encode_gradients(&g, scale, out)
     }
 }
 
