@@ -434,18 +434,34 @@ pub const STORAGE_BENCH_BINDINGS: &[BindingDecl] = &[
     binding("volume_tex", 1, BK::SampledImage),
     binding("Tf", 2, BK::StorageBuffer),
     binding("Out", 3, BK::StorageBuffer),
+    binding("Samples", 4, BK::StorageBuffer),
 ];
+
+/// One variant of `rtvg bench-storage`.
+pub struct StorageBenchRow {
+    pub name: String,
+    /// Median ms per frame.
+    pub ms: f64,
+    /// Samples taken per frame.
+    pub samples: u64,
+}
+
+impl StorageBenchRow {
+    pub fn msamples_per_s(&self) -> f64 {
+        self.samples as f64 / (self.ms * 1e-3) / 1e6
+    }
+}
 
 /// `rtvg bench-storage`: the plain ray caster with the volume in a storage
 /// buffer (filtered by hand) against a sampled 3D image (filtered by the
-/// sampler), alternating `frames` runs of each. Returns (variant, median ms)
-/// and the largest difference between their images (the sampler's filter
-/// weight precision).
+/// sampler), alternating `frames` runs of each. Returns each variant's
+/// median ms and samples per frame, and the largest difference between
+/// their images (the sampler's filter weight precision).
 pub fn storage_bench(
     gpu: &Gpu,
     scene: &Scene,
     frames: usize,
-) -> anyhow::Result<(Vec<(String, f64)>, f64)> {
+) -> anyhow::Result<(Vec<StorageBenchRow>, f64)> {
     use crate::gpu::{
         Bind, Buffer, DescriptorSet, Image3D, Pipeline, Sampler, SetLayout, SET_FRAME, SET_PASS,
     };
@@ -512,6 +528,13 @@ pub fn storage_bench(
         vk::BufferUsageFlags::STORAGE_BUFFER,
         MemoryLocation::GpuToCpu,
     )?;
+    let samples = Buffer::new(
+        gpu,
+        "bench_samples",
+        px * 4,
+        vk::BufferUsageFlags::STORAGE_BUFFER,
+        MemoryLocation::GpuToCpu,
+    )?;
     let cam = &scene.camera;
     let (r, u, f) = cam.basis();
     let tn = (0.5 * cam.fov_y.to_radians()).tan();
@@ -548,6 +571,7 @@ pub fn storage_bench(
         ("volume_tex", Bind::Sampled(&tex, &sampler)),
         ("Tf", Bind::Buffer(&tf)),
         ("Out", Bind::Buffer(&out)),
+        ("Samples", Bind::Buffer(&samples)),
     ]);
     let names = [
         "storage buffer, trilinear by hand",
@@ -564,7 +588,7 @@ pub fn storage_bench(
             )
         })
         .collect::<Result<_, _>>()?;
-    let run = |pl: &Pipeline| -> crate::gpu::GpuResult<(f64, Vec<[f32; 4]>)> {
+    let run = |pl: &Pipeline| -> crate::gpu::GpuResult<(f64, Vec<[f32; 4]>, u64)> {
         let dt = gpu.submit("bench-storage ray cast", |cmd| {
             pl.bind(cmd, &[&params_set, &set]);
             gpu.dispatch_8x8(cmd, s.width, s.height);
@@ -587,11 +611,16 @@ pub fn storage_bench(
                 [g(0), g(1), g(2), g(3)]
             })
             .collect();
-        Ok((dt.as_secs_f64() * 1e3, img))
+        let taken = samples
+            .read()?
+            .chunks_exact(4)
+            .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]) as u64)
+            .sum();
+        Ok((dt.as_secs_f64() * 1e3, img, taken))
     };
     // Warm-up (pipelines compile at the first dispatch), then alternate.
-    let a0 = run(&pipes[0])?.1;
-    let b0 = run(&pipes[1])?.1;
+    let (_, a0, na) = run(&pipes[0])?;
+    let (_, b0, nb) = run(&pipes[1])?;
     let diff = a0
         .iter()
         .zip(&b0)
@@ -604,7 +633,11 @@ pub fn storage_bench(
         }
     }
     let res = (0..2)
-        .map(|k| (names[k].to_string(), median(&mut times[k])))
+        .map(|k| StorageBenchRow {
+            name: names[k].to_string(),
+            ms: median(&mut times[k]),
+            samples: [na, nb][k],
+        })
         .collect();
     Ok((res, diff))
 }

@@ -23,6 +23,8 @@ layout(std430, set = 2, binding = 0) readonly buffer Voxels { uint voxels[]; };
 layout(set = 2, binding = 1) uniform sampler3D volume_tex;
 layout(std430, set = 2, binding = 2) readonly buffer Tf { vec4 tf_table[]; };
 layout(std430, set = 2, binding = 3) writeonly buffer Out { vec4 out_rgba[]; };
+// Samples taken per pixel (samples per second against rtvg's bricked loop).
+layout(std430, set = 2, binding = 4) writeonly buffer Samples { uint out_samples[]; };
 
 float voxel(ivec3 c) {
     uint idx = uint(c.x) + uint(dims.x) * (uint(c.y) + uint(dims.y) * uint(c.z));
@@ -57,7 +59,9 @@ void main() {
     vec4 acc = vec4(0.0);
     float h = tf_map.w;
     float n = tf_map.z;
+    uint taken = 0u;
     for (float t = t0 + 0.5 * h; t < t1; t += h) {
+        taken++;
         float s = sample_volume(eye.xyz + dir * t);
         float x = clamp((s - tf_map.x) * tf_map.y, 0.0, 1.0) * (n - 1.0);
         int i = min(int(x), int(n) - 2);
@@ -66,4 +70,5 @@ void main() {
         if (acc.a >= 0.99) break;
     }
     out_rgba[px.y * size.x + px.x] = acc;
+    out_samples[px.y * size.x + px.x] = taken;
 }

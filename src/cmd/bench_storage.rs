@@ -27,8 +27,14 @@ pub fn run(gpu_args: &GpuArgs, args: BenchStorageArgs) -> Result<()> {
             "volume storage on {} ({}x{}, step {} voxel, unshaded, no skipping, medians of {frames} alternating runs):",
             gpu.device_name, scene.settings.width, scene.settings.height, scene.settings.step
         );
-    for (name, ms) in &rows {
-        println!("  {name:40} {ms:8.1} ms per frame");
+    for r in &rows {
+        println!(
+            "  {:40} {:8.1} ms per frame, {:.2} M samples, {:.1} M samples/s",
+            r.name,
+            r.ms,
+            r.samples as f64 / 1e6,
+            r.msamples_per_s()
+        );
     }
     println!("  largest difference between the two images: {diff:.5} (linear RGBA)");
     finish(gpu)
