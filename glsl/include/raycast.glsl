@@ -6,7 +6,9 @@
 //
 // Specialization: DTYPE (volume.glsl), BLEND 0 = emission-absorption DVR,
 // 1 = maximum intensity projection, 2 = first isosurface hit (bisection
-// refinement, opaque, coloured by the TF at the iso value); SHADING;
+// refinement, opaque, coloured by the TF at the iso value), 3 = hybrid
+// (every crossing of up to four isosurfaces composited with its opacity,
+// unshaded DVR behind the first crossing); SHADING;
 // JITTER; FEEDBACK. Defines (the bindings differ): PREINT (pre-integrated
 // table), GRAD_POOL (precomputed gradients, volume.glsl).
 
@@ -36,16 +38,16 @@ float jitter(uvec2 p, uint frame) {
     return float(v >> 8) * (1.0 / 16777216.0);
 }
 
-// Isosurface refinement: the crossing of iso.x between ta (value va) and tb
-// (value vb, on the other side) by iso.y bisection steps and a final secant
-// step inside the last bracket (error ~ (h / 2^iso.y)^2 |f''| / |f'|).
-float refine_hit(Ray r, float ta, float va, float tb, float vb) {
-    bool sa = va >= iso.x;
+// Isosurface refinement: the crossing of value iv between ta (value va)
+// and tb (value vb, on the other side) by iso.y bisection steps and a final
+// secant step inside the last bracket (error ~ (h / 2^iso.y)^2 |f''| / |f'|).
+float refine_hit(Ray r, float ta, float va, float tb, float vb, float iv) {
+    bool sa = va >= iv;
     int iters = int(iso.y);
     for (int i = 0; i < iters; i++) {
         float tm = 0.5 * (ta + tb);
         float vm = sample_volume(r.o + r.dir * tm);
-        if ((vm >= iso.x) == sa) {
+        if ((vm >= iv) == sa) {
             ta = tm;
             va = vm;
         } else {
@@ -54,7 +56,7 @@ float refine_hit(Ray r, float ta, float va, float tb, float vb) {
         }
     }
     float d = vb - va;
-    return d != 0.0 ? clamp(ta + (iso.x - va) / d * (tb - ta), ta, tb) : 0.5 * (ta + tb);
+    return d != 0.0 ? clamp(ta + (iv - va) / d * (tb - ta), ta, tb) : 0.5 * (ta + tb);
 }
 
 // The shaded isosurface at ray parameter th.
@@ -71,10 +73,52 @@ vec4 iso_hit(Ray r, float th) {
 // became opaque, return the shaded surface.
 vec4 iso_finish(Ray r, float ta, float va, float tb, float vb, uint n,
                 out uint samples, out float t_opaque) {
-    float th = refine_hit(r, ta, va, tb, vb);
+    float th = refine_hit(r, ta, va, tb, vb, iso.x);
     samples = n;
     t_opaque = th;
     return iso_hit(r, th);
+}
+
+// Hybrid: whether any surface's value lies between a and b (a crossing).
+bool hybrid_crossed(float a, float b) {
+    bvec4 sa = greaterThanEqual(vec4(a), hybrid_values);
+    bvec4 sb = greaterThanEqual(vec4(b), hybrid_values);
+    bvec4 live = lessThan(vec4(0.0, 1.0, 2.0, 3.0), vec4(iso.z));
+    return any(bvec4(uvec4(notEqual(sa, sb)) & uvec4(live)));
+}
+
+// Hybrid: the surfaces crossed between (ta, va) and (tb, vb), each refined,
+// shaded in its colour and composited with its opacity, nearest first.
+void hybrid_surfaces(Ray r, float ta, float va, float tb, float vb, inout vec4 acc) {
+    float th[4];
+    int id[4];
+    int m = 0;
+    for (int j = 0; j < int(iso.z); j++) {
+        float iv = hybrid_values[j];
+        if ((va >= iv) != (vb >= iv)) {
+            float t = refine_hit(r, ta, va, tb, vb, iv);
+            // Insertion by t (at most four).
+            int i = m;
+            while (i > 0 && th[i - 1] > t) {
+                th[i] = th[i - 1];
+                id[i] = id[i - 1];
+                i--;
+            }
+            th[i] = t;
+            id[i] = j;
+            m++;
+        }
+    }
+    for (int i = 0; i < m; i++) {
+        int j = id[i];
+        float a = hybrid_opacity[j];
+        vec3 col = hybrid_colors[j].rgb * a;
+        if (SHADING) {
+            vec3 p = r.o + r.dir * th[i];
+            col = shade(col, a, gradient_brick(brick_at(p), p), -r.dir);
+        }
+        acc += (1.0 - acc.a) * vec4(col, a);
+    }
 }
 
 vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
@@ -120,8 +164,10 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
     // the last sample was inside an occupied cell, so the first sample past
     // it is taken even where it lies in a skipped cell.
     float iso_t = t_start;
-    float iso_v = BLEND == 2u ? sample_volume(r.o + dir * t_start) : 0.0;
+    float iso_v = BLEND >= 2u ? sample_volume(r.o + dir * t_start) : 0.0;
     bool iso_pending = false;
+    // Hybrid: whether a surface has been crossed (DVR counts behind it).
+    bool behind = false;
     // One flat loop over samples: an iteration either skips an empty cell
     // or takes one sample (entering a new cell or brick first when the
     // sample has left the current one). SIMD lanes (pixels) stay in step far
@@ -148,6 +194,24 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
                     n++;
                     if ((v >= iso.x) != (iso_v >= iso.x)) {
                         return iso_finish(r, iso_t, iso_v, t, v, n, samples, t_opaque);
+                    }
+                    iso_t = t;
+                    iso_v = v;
+                    iso_pending = false;
+                }
+                if (BLEND == 3u && iso_pending) {
+                    // The skipped cell holds no surface and no opacity:
+                    // only the crossing into it is left to find.
+                    float v = sample_volume(p);
+                    n++;
+                    if (hybrid_crossed(iso_v, v)) {
+                        hybrid_surfaces(r, iso_t, iso_v, t, v, acc);
+                        behind = true;
+                        if (acc.a >= march.z) {
+                            samples = n;
+                            t_opaque = t;
+                            return acc;
+                        }
                     }
                     iso_t = t;
                     iso_v = v;
@@ -192,6 +256,31 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
             iso_pending = true;
             continue;
         }
+        if (BLEND == 3u) {
+            float v = sample_brick(b, p);
+            if (hybrid_crossed(iso_v, v)) {
+                // As for BLEND 2: nothing crosses between iso_t and t - h.
+                float ta = max(iso_t, t - h);
+                float va = ta == iso_t ? iso_v : sample_volume(r.o + dir * ta);
+                hybrid_surfaces(r, ta, va, t, v, acc);
+                behind = true;
+            }
+            iso_t = t;
+            iso_v = v;
+            iso_pending = true;
+            if (behind) {
+                // Unshaded DVR behind the first crossing (the table's
+                // opacities are corrected for the step).
+                vec4 tf = tf_lookup(v);
+                acc += (1.0 - acc.a) * vec4(tf.rgb * tf.a, tf.a);
+            }
+            if (acc.a >= march.z) {
+                samples = n;
+                t_opaque = t;
+                return acc;
+            }
+            continue;
+        }
         vec4 c;
 #ifdef PREINT
         {
@@ -233,6 +322,13 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
         float v = sample_volume(r.o + dir * t_end);
         if ((v >= iso.x) != (iso_v >= iso.x)) {
             return iso_finish(r, iso_t, iso_v, t_end, v, n, samples, t_opaque);
+        }
+    }
+    if (BLEND == 3u && iso_t < t_end) {
+        // Crossings between the last evaluated point and the ray's end.
+        float v = sample_volume(r.o + dir * t_end);
+        if (hybrid_crossed(iso_v, v)) {
+            hybrid_surfaces(r, iso_t, iso_v, t_end, v, acc);
         }
     }
     samples = n;

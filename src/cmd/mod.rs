@@ -57,7 +57,7 @@ pub struct Overrides {
     /// Shading on/off (overrides [render] shading).
     #[arg(long)]
     pub shading: Option<bool>,
-    /// Blend mode dvr|mip|iso (overrides [render] blend).
+    /// Blend mode dvr|mip|iso|hybrid (overrides [render] blend; hybrid needs the scene's [[isosurface]] tables).
     #[arg(long, value_parser = parse_blend)]
     pub blend: Option<BlendMode>,
     /// Isosurface value in data units for --blend iso (overrides [render] iso_value).
@@ -184,7 +184,8 @@ pub fn parse_blend(s: &str) -> std::result::Result<BlendMode, String> {
         "dvr" => Ok(BlendMode::Dvr),
         "mip" => Ok(BlendMode::Mip),
         "iso" => Ok(BlendMode::Iso),
-        _ => Err(format!("blend '{s}' must be dvr, mip or iso")),
+        "hybrid" => Ok(BlendMode::Hybrid),
+        _ => Err(format!("blend '{s}' must be dvr, mip, iso or hybrid")),
     }
 }
 
@@ -319,6 +320,12 @@ pub fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
         scene.settings.shading = s;
     }
     if let Some(b) = over.blend {
+        if b == BlendMode::Hybrid && scene.settings.isosurfaces.is_empty() {
+            bail!(
+                "--blend hybrid: {} has no [[isosurface]] tables (value, opacity, color) to render",
+                scene.name
+            );
+        }
         scene.settings.blend = b;
     }
     if let Some(v) = over.iso_value {

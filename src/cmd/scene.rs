@@ -118,6 +118,11 @@ pub fn run(args: SceneArgs) -> Result<()> {
             "tonemap": format!("{:?}", st.tonemap).to_lowercase(),
             "gradients": format!("{:?}", st.gradients).to_lowercase(),
             "iso_value": st.iso_value,
+            "isosurfaces": st.isosurfaces.iter().map(|i| serde_json::json!({
+                "value": i.value,
+                "opacity": i.opacity,
+                "color": i.color.unwrap_or_else(|| s.tf.eval(i.value).0),
+            })).collect::<Vec<_>>(),
             "clip_planes": st.clip.planes.len(),
             "crop": st.clip.crop.is_some(),
         },
@@ -236,11 +241,20 @@ fn scene_toml(s: &Scene, from: Option<&Path>) -> String {
         lower(format!("{:?}", st.tonemap)),
         if st.gradients == rtvg::render::Gradients::OnTheFly { "on-the-fly" } else { "precomputed" },
     );
-    if st.blend == BlendMode::Iso {
+    if st.blend == BlendMode::Iso || st.blend == BlendMode::Hybrid {
         t += &format!(
             "iso_value = {}\niso_refine = {}\n",
             st.iso_value, st.iso_refine
         );
+    }
+    for i in &st.isosurfaces {
+        t += &format!(
+            "\n[[isosurface]]\nvalue = {}\nopacity = {}\n",
+            i.value, i.opacity
+        );
+        if let Some(c) = i.color {
+            t += &format!("color = [{}, {}, {}]\n", c[0], c[1], c[2]);
+        }
     }
     if !st.clip.planes.is_empty() || st.clip.crop.is_some() || s.geometry.is_some() {
         t += "\n# The original scene's [[clip_plane]], [crop] and [[mesh]] tables are not repeated here.\n";

@@ -18,7 +18,29 @@ pub enum BlendMode {
     /// The first crossing of `iso_value` along the ray, refined by
     /// bisection, opaque, coloured by the TF's colour at the iso value.
     Iso,
+    /// Hybrid ray casting (lecture: "Hybrid Ray-Casting"): every crossing
+    /// of one of `isosurfaces` along the ray is a surface, refined by
+    /// bisection, shaded (with `shading`) in its colour and composited with
+    /// its opacity; behind the first crossing the volume is composited by
+    /// unshaded DVR with the TF, its transmittance starting at what the
+    /// surfaces left (1 - iso opacity after one surface). In front of the
+    /// first crossing only surfaces count.
+    Hybrid,
 }
+
+/// One isosurface of `BlendMode::Hybrid`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Isosurface {
+    /// Data value (after the value map).
+    pub value: f64,
+    /// Opacity of one crossing, in [0, 1].
+    pub opacity: f64,
+    /// Linear RGB; `None`: the TF's colour at `value`.
+    pub color: Option<[f64; 3]>,
+}
+
+/// Most isosurfaces in one hybrid frame (the frame uniforms hold four).
+pub const MAX_ISOSURFACES: usize = 4;
 
 /// Which shader stage runs the ray caster. Measured on lavapipe (2 cores,
 /// bonsai 256^3 u8 at 512x512, step 0.5, unshaded; see the comment at
@@ -36,7 +58,7 @@ pub enum RaycastStage {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Deserialize, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Gradients {
-    /// Central differences precomputed per voxel (16-bit) in a second pool
+    /// Central differences precomputed per voxel (one shared-exponent word) in a second pool
     /// and filtered trilinearly: one extra fetch group per sample instead
     /// of six trilinear samples; costs 4 bytes per voxel of the budget.
     Precomputed,
@@ -104,6 +126,8 @@ pub struct RenderSettings {
     pub iso_value: f64,
     /// Bisection steps refining an isosurface hit.
     pub iso_refine: u32,
+    /// The surfaces of `BlendMode::Hybrid`, 1 to `MAX_ISOSURFACES`.
+    pub isosurfaces: Vec<Isosurface>,
     /// Clip planes and crop box.
     pub clip: ClipState,
 }
@@ -133,6 +157,7 @@ impl Default for RenderSettings {
             skipping: true,
             iso_value: 0.5,
             iso_refine: 10,
+            isosurfaces: Vec::new(),
             clip: ClipState::default(),
         }
     }
@@ -197,6 +222,41 @@ impl RenderSettings {
         }
         if self.iso_refine > 40 {
             return Err(format!("iso_refine {} must be at most 40", self.iso_refine));
+        }
+        if self.isosurfaces.len() > MAX_ISOSURFACES {
+            return Err(format!(
+                "isosurface: {} surfaces, at most {MAX_ISOSURFACES}",
+                self.isosurfaces.len()
+            ));
+        }
+        if self.blend == BlendMode::Hybrid && self.isosurfaces.is_empty() {
+            return Err("isosurface: blend = \"hybrid\" needs at least one [[isosurface]]".into());
+        }
+        for (k, i) in self.isosurfaces.iter().enumerate() {
+            if !i.value.is_finite() {
+                return Err(format!(
+                    "isosurface {}: value {} must be finite",
+                    k + 1,
+                    i.value
+                ));
+            }
+            if !(0.0..=1.0).contains(&i.opacity) {
+                return Err(format!(
+                    "isosurface {}: opacity {} must be within [0, 1]",
+                    k + 1,
+                    i.opacity
+                ));
+            }
+            if let Some(c) = i.color {
+                if c.iter()
+                    .any(|x| !(x.is_finite() && (0.0..=1e6).contains(x)))
+                {
+                    return Err(format!(
+                        "isosurface {}: color {c:?} must be finite, within [0, 1e6]",
+                        k + 1
+                    ));
+                }
+            }
         }
         self.clip.validate()
     }

@@ -363,6 +363,85 @@ fn trace_volume(
             }
             [0.0; 4]
         }
+        BlendMode::Hybrid => {
+            // Brackets between consecutive points a, the samples, b (the
+            // GPU's convention: the crossings in front of a sample are
+            // composited before it); each crossing refined by 60 bisection
+            // steps (f64), nearest first; DVR samples count behind the
+            // first crossing, unshaded.
+            let mut pts = Vec::with_capacity(ts.len() + 2);
+            pts.push(a);
+            pts.extend(&ts);
+            pts.push(b);
+            let surfaces: Vec<(f64, f64, [f64; 3])> = s
+                .isosurfaces
+                .iter()
+                .map(|i| {
+                    (
+                        i.value,
+                        i.opacity,
+                        i.color.unwrap_or_else(|| tf.eval(i.value).0),
+                    )
+                })
+                .collect();
+            let mut acc = [0f64; 4];
+            let mut behind = false;
+            let composite = |acc: &mut [f64; 4], col: [f64; 3], al: f64| {
+                let k = 1.0 - acc[3];
+                acc[0] += k * col[0];
+                acc[1] += k * col[1];
+                acc[2] += k * col[2];
+                acc[3] += k * al;
+            };
+            let mut v0 = to_phys(field(camera.eye + dir * a));
+            for (i, w) in pts.windows(2).enumerate() {
+                let raw1 = field(camera.eye + dir * w[1]);
+                let v1 = to_phys(raw1);
+                let mut hits: Vec<(f64, usize)> = Vec::new();
+                for (j, &(iv, _, _)) in surfaces.iter().enumerate() {
+                    let s0 = v0 >= iv;
+                    if (v1 >= iv) != s0 {
+                        let (mut lo, mut hi) = (w[0], w[1]);
+                        for _ in 0..60 {
+                            let m = 0.5 * (lo + hi);
+                            if (to_phys(field(camera.eye + dir * m)) >= iv) == s0 {
+                                lo = m;
+                            } else {
+                                hi = m;
+                            }
+                        }
+                        hits.push((0.5 * (lo + hi), j));
+                    }
+                }
+                hits.sort_by(|x, y| x.0.total_cmp(&y.0));
+                for (t, j) in hits {
+                    let (_, al, c) = surfaces[j];
+                    let mut col = [c[0] * al, c[1] * al, c[2] * al];
+                    if s.shading {
+                        let p = camera.eye + dir * t;
+                        col = shading::shade(col, al, gradient(p), view, l, light, eps);
+                    }
+                    composite(&mut acc, col, al);
+                    behind = true;
+                    if acc[3] >= stop {
+                        return acc;
+                    }
+                }
+                // pts[i + 1] is a sample unless it is b.
+                if behind && i + 1 < pts.len() - 1 {
+                    let (c, al) = tf.eval(v1);
+                    let alpha = crate::tf::correct_opacity(al, seg, unit);
+                    if alpha > 0.0 {
+                        composite(&mut acc, [c[0] * alpha, c[1] * alpha, c[2] * alpha], alpha);
+                        if acc[3] >= stop {
+                            return acc;
+                        }
+                    }
+                }
+                v0 = v1;
+            }
+            acc
+        }
         BlendMode::Dvr => {
             let mut acc = [0f64; 4];
             for &t in &ts {

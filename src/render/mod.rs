@@ -380,11 +380,12 @@ impl Renderer {
             s.raycast_stage
         };
         let shading = s.shading && s.blend != BlendMode::Mip;
-        let corrected =
-            (s.blend == BlendMode::Dvr).then(|| (s.step_world(f.volume), s.unit(f.volume)));
+        let corrected = matches!(s.blend, BlendMode::Dvr | BlendMode::Hybrid)
+            .then(|| (s.step_world(f.volume), s.unit(f.volume)));
         self.tables.ensure_tf(&gpu, f.tf, s.tf_size, corrected)?;
         let grad_pool = shading && s.gradients == Gradients::Precomputed;
         self.residency.set_gradients(grad_pool)?;
+        let iso_values: Vec<f64> = s.isosurfaces.iter().map(|i| i.value).collect();
         self.residency.classify(
             f.volume,
             f.tf,
@@ -393,6 +394,7 @@ impl Renderer {
                 blend: s.blend,
                 skipping: s.skipping,
                 iso_value: s.iso_value,
+                iso_values: &iso_values,
                 clip: &s.clip,
             },
         )?;

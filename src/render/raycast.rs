@@ -143,6 +143,7 @@ impl Raycast {
                     BlendMode::Dvr => 0,
                     BlendMode::Mip => 1,
                     BlendMode::Iso => 2,
+                    BlendMode::Hybrid => 3,
                 },
             ),
             (2, key.shading as u32),

@@ -7,7 +7,10 @@
 
 use super::Frame;
 use crate::gpu::{binding, BindingDecl, BindingKind};
-use crate::model::{gradient_eps, light_direction, min_spacing, ClipState, MAX_CLIP_PLANES};
+use crate::model::{
+    gradient_eps, light_direction, min_spacing, BlendMode, ClipState, MAX_CLIP_PLANES,
+    MAX_ISOSURFACES,
+};
 use crate::residency::Residency;
 use glam::{DVec3, IVec4, Mat4, UVec4, Vec4};
 
@@ -74,7 +77,8 @@ crate::gpu_block! {
         pub crop_min: Vec4,
         /// xyz: crop box max.
         pub crop_max: Vec4,
-        /// x: isosurface value (stored units); y: refinement iterations.
+        /// x: isosurface value (uploaded units); y: refinement iterations;
+        /// z: number of hybrid surfaces.
         pub iso: Vec4,
         /// xyz: the eye's foot on the anchor plane (through the volume's
         /// centre, perpendicular to the view); w: the plane's signed
@@ -85,6 +89,12 @@ crate::gpu_block! {
         /// every pixel ray: exact face ordering writes depth 0.5 - x t
         /// (pixel_ray.glsl `face_depth`).
         pub face_order: Vec4,
+        /// Hybrid surfaces (`iso.z` of them): values in uploaded units.
+        pub hybrid_values: Vec4,
+        /// Opacity of one crossing of each surface.
+        pub hybrid_opacity: Vec4,
+        /// Linear RGB of each surface.
+        pub hybrid_colors: [Vec4; MAX_ISOSURFACES],
     }
 }
 
@@ -176,12 +186,28 @@ impl FrameUniforms {
             cam_forward: v4(forward, cam.near),
             cells: i4(src.cell_grid(), src.cell()),
             lod: f4([pix, s.lod_bias, top, min_spacing(v)]),
-            iso: f4([iso_raw * vs, s.iso_refine as f64, 0.0, 0.0]),
+            iso: f4([
+                iso_raw * vs,
+                s.iso_refine as f64,
+                if s.blend == BlendMode::Hybrid {
+                    s.isosurfaces.len().min(MAX_ISOSURFACES) as f64
+                } else {
+                    0.0
+                },
+                0.0,
+            ]),
             ray_anchor: v4(foot, d),
             face_order: f4([0.25 / r_order, 0.0, 0.0, 0.0]),
             ..Default::default()
         };
         u.set_clip(&s.clip);
+        for (k, i) in s.isosurfaces.iter().take(MAX_ISOSURFACES).enumerate() {
+            let raw = (i.value - f.value_map.intercept) / f.value_map.slope;
+            u.hybrid_values[k] = raw as f32 * vs as f32;
+            u.hybrid_opacity[k] = i.opacity as f32;
+            let c = i.color.unwrap_or_else(|| f.tf.eval(i.value).0);
+            u.hybrid_colors[k] = f4([c[0], c[1], c[2], 0.0]);
+        }
         u
     }
 
@@ -206,7 +232,7 @@ mod tests {
 
     #[test]
     fn frame_block_size() {
-        assert_eq!(std::mem::size_of::<FrameUniforms>(), 156 * 4);
+        assert_eq!(std::mem::size_of::<FrameUniforms>(), 180 * 4);
     }
 
     #[test]

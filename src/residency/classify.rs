@@ -43,10 +43,10 @@ impl Residency {
             vm,
             blend,
             skipping,
-            iso: if blend == BlendMode::Iso {
-                mode.iso_value.to_bits()
-            } else {
-                0
+            iso: match blend {
+                BlendMode::Iso => vec![mode.iso_value.to_bits()],
+                BlendMode::Hybrid => mode.iso_values.iter().map(|v| v.to_bits()).collect(),
+                _ => Vec::new(),
             },
             clip: mode.clip.clone(),
         };
@@ -71,6 +71,12 @@ impl Residency {
                     BlendMode::Mip => true,
                     BlendMode::Iso => a <= iso && iso <= b,
                     BlendMode::Dvr => max_opacity(tf, a, b) > 0.0,
+                    // A surface may cross the cell, or the volume behind
+                    // the first crossing may show through it.
+                    BlendMode::Hybrid => {
+                        max_opacity(tf, a, b) > 0.0
+                            || mode.iso_values.iter().any(|&v| a <= v && v <= b)
+                    }
                 }
         };
         let clip = mode.clip;

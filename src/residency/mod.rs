@@ -61,7 +61,7 @@ struct ClassifyKey {
     vm: ValueMap,
     blend: BlendMode,
     skipping: bool,
-    iso: u64,
+    iso: Vec<u64>,
     clip: ClipState,
 }
 
@@ -73,6 +73,8 @@ pub struct ClassifyMode<'a> {
     pub skipping: bool,
     /// Isosurface value (data units) for `BlendMode::Iso`.
     pub iso_value: f64,
+    /// The surfaces' values (data units) for `BlendMode::Hybrid`.
+    pub iso_values: &'a [f64],
     pub clip: &'a ClipState,
 }
 

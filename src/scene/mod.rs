@@ -48,7 +48,7 @@
 //! width = 512
 //! height = 512
 //! step = 0.5                # sample distance in voxels of the smallest spacing
-//! blend = "dvr"             # dvr | mip
+//! blend = "dvr"             # dvr | mip | iso | hybrid (isosurfaces + DVR behind them)
 //! shading = true            # gradient + Blinn-Phong
 //! preintegrated = false     # pre-integrated TF table (equal error at larger steps)
 //! jitter = true             # interleaved-sampling ray start offsets
@@ -78,6 +78,11 @@
 //! point = [0, 0, 0]         # world
 //! normal = [1, 0, 0]
 //!
+//! [[isosurface]]            # blend = "hybrid": up to 4, each crossing composited front to back
+//! value = 0.5               # data value (after the value map)
+//! opacity = 0.4             # per crossing (default 1)
+//! # color = [1, 0.9, 0.8]   # linear RGB (default: the TF's colour at value)
+//!
 //! [crop]                    # axis-aligned crop box (world coordinates)
 //! min = [-50, -50, -50]
 //! max = [50, 50, 50]
@@ -95,7 +100,7 @@ pub use camera::{camera_from, CameraSection};
 pub use clip::{ClipPlaneSection, CropSection};
 pub use light::LightSection;
 pub use mesh::{MeshSection, Scale};
-pub use render::RenderSection;
+pub use render::{IsosurfaceSection, RenderSection};
 pub use tf::TfSection;
 pub use volume::VolumeSection;
 
@@ -126,6 +131,8 @@ pub struct SceneFile {
     #[serde(default)]
     pub clip_plane: Vec<ClipPlaneSection>,
     pub crop: Option<CropSection>,
+    #[serde(default)]
+    pub isosurface: Vec<IsosurfaceSection>,
 }
 
 /// A scene ready to render.
@@ -360,6 +367,7 @@ impl Scene {
             volume.notes.push(n);
         }
         let mut settings = render::build(&file.render, &cx)?;
+        settings.isosurfaces = render::isosurfaces(&file.isosurface, settings.blend, &cx)?;
         let light = light::build(&file.light, &cx)?;
         let framing = if file.camera.eye.is_none()
             && file.camera.target.is_none()

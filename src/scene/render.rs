@@ -1,7 +1,9 @@
 //! The `[render]` table: image size, step, blend mode, shading, tone mapping and the other frame settings.
 
 use super::Ctx;
-use crate::model::{BlendMode, Gradients, RaycastStage, RenderSettings, ToneMap};
+use crate::model::{
+    BlendMode, Gradients, Isosurface, RaycastStage, RenderSettings, ToneMap, MAX_ISOSURFACES,
+};
 use anyhow::{bail, Result};
 use serde::Deserialize;
 
@@ -27,6 +29,63 @@ pub struct RenderSection {
     pub iso_refine: Option<u32>,
 }
 
+/// One `[[isosurface]]` table (`blend = "hybrid"`).
+#[derive(Debug, Deserialize, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct IsosurfaceSection {
+    /// Data value (after the value map).
+    pub value: f64,
+    /// Opacity of each crossing (default 1: opaque).
+    pub opacity: Option<f64>,
+    /// Linear RGB (default: the TF's colour at `value`).
+    pub color: Option<[f64; 3]>,
+}
+
+/// The `[[isosurface]]` tables: each checked on its own (the error names
+/// its table), then against the blend mode.
+pub(crate) fn isosurfaces(
+    t: &[IsosurfaceSection],
+    blend: BlendMode,
+    cx: &Ctx,
+) -> Result<Vec<Isosurface>> {
+    if t.len() > MAX_ISOSURFACES {
+        bail!(cx.table_err(
+            "isosurface",
+            MAX_ISOSURFACES,
+            format!("at most {MAX_ISOSURFACES} isosurfaces")
+        ));
+    }
+    let mut out = Vec::new();
+    for (k, i) in t.iter().enumerate() {
+        let iso = Isosurface {
+            value: i.value,
+            opacity: i.opacity.unwrap_or(1.0),
+            color: i.color,
+        };
+        let one = RenderSettings {
+            isosurfaces: vec![iso],
+            ..RenderSettings::default()
+        };
+        if let Err(e) = one.validate() {
+            // "isosurface 1: opacity ...": drop the position, the error names the table.
+            let msg = e
+                .split_once(": ")
+                .map_or(e.as_str(), |(_, m)| m)
+                .to_string();
+            bail!(cx.table_err("isosurface", k, msg));
+        }
+        out.push(iso);
+    }
+    if blend == BlendMode::Hybrid && out.is_empty() {
+        bail!(cx.err(
+            "render",
+            "blend",
+            "blend = \"hybrid\" needs at least one [[isosurface]] table (value, opacity, color)"
+        ));
+    }
+    Ok(out)
+}
+
 pub(crate) fn build(r: &RenderSection, cx: &Ctx) -> Result<RenderSettings> {
     // Render settings.
     let d = RenderSettings::default();
@@ -50,7 +109,16 @@ pub(crate) fn build(r: &RenderSection, cx: &Ctx) -> Result<RenderSettings> {
         iso_refine: r.iso_refine.unwrap_or(d.iso_refine),
         ..d
     };
-    if let Err(e) = settings.validate() {
+    // The isosurfaces come from their own tables (checked by `isosurfaces`).
+    let without_surfaces = RenderSettings {
+        blend: if settings.blend == BlendMode::Hybrid {
+            BlendMode::Dvr
+        } else {
+            settings.blend
+        },
+        ..settings.clone()
+    };
+    if let Err(e) = without_surfaces.validate() {
         let key = [
             "width",
             "height",

@@ -1,0 +1,264 @@
+//! Hybrid ray casting (`blend = "hybrid"`; lecture: "Hybrid Ray-Casting"):
+//! every crossing of an isosurface is composited with its opacity, and the
+//! volume counts only behind the first crossing. Validation on.
+
+mod common;
+
+use common::*;
+use rtvg::model::{BlendMode, Isosurface};
+use rtvg::render::{Renderer, RendererOptions};
+use rtvg::tf::{ControlPoint, TransferFunction};
+use rtvg::volume::{Generated, GeneratedKind, Volume};
+
+// The parity bounds of tests/gpu.rs and tests/bricks.rs (same positions as
+// the discrete reference, f32 arithmetic, the 4096-entry TF table). The
+// surfaces add the refinement: the GPU's 10 bisection steps and a secant
+// step leave the crossing within (h / 2^10)^2 |f''| / |f'| of the root,
+// ~1e-7 voxel for these distance fields (|f''| / |f'| <= 1 / minor radius),
+// against the reference's 60 steps in f64: no visible term. Both use the
+// same brackets (consecutive samples; skipped cells hold no crossing), so
+// a grazing ray that crosses a surface twice within one step is missed by
+// both alike.
+const PARITY_RMSE: f64 = 2e-3;
+const PARITY_P99: f64 = 5e-3;
+
+fn bricked(gpu: &rtvg::gpu::Gpu, v: &Volume, brick: usize) -> Renderer {
+    Renderer::with_options(
+        gpu,
+        v,
+        &RendererOptions {
+            brick_size: Some(brick),
+            ..Default::default()
+        },
+    )
+    .unwrap()
+}
+
+fn cp(value: f64, color: [f64; 3], opacity: f64) -> ControlPoint {
+    ControlPoint {
+        value,
+        color,
+        opacity,
+    }
+}
+
+fn surfaces() -> Vec<Isosurface> {
+    vec![
+        Isosurface {
+            value: 0.0,
+            opacity: 0.3,
+            color: Some([0.6, 0.75, 1.0]),
+        },
+        Isosurface {
+            value: -0.08,
+            opacity: 0.5,
+            // The TF's colour at the value.
+            color: None,
+        },
+    ]
+}
+
+#[test]
+fn hybrid_matches_the_reference_at_the_same_samples() {
+    let gpu = gpu();
+    let v = Generated {
+        kind: GeneratedKind::Torus {
+            major: 0.55,
+            minor: 0.3,
+        },
+        dims: [44, 40, 28],
+        spacing: [1.0, 1.1, 0.9],
+    }
+    .build()
+    .unwrap();
+    // Opacity only in the core (below -0.12): cells outside the torus hold
+    // neither a surface nor opacity and are skipped.
+    let tf = TransferFunction::new(vec![
+        cp(-0.3, [1.0, 0.55, 0.1], 0.6),
+        cp(-0.12, [1.0, 0.3, 0.05], 0.0),
+        cp(1.0, [0.0, 0.0, 0.0], 0.0),
+    ])
+    .unwrap();
+    let mut r = bricked(&gpu, &v, 8);
+    for shading in [false, true] {
+        for (az, el) in [(30.0, 35.0), (100.0, 5.0)] {
+            let mut s = settings(64, 64, 0.5);
+            s.blend = BlendMode::Hybrid;
+            s.shading = shading;
+            s.isosurfaces = surfaces();
+            let case = Case::new(&v, &tf, orbit(&v, az, el), s);
+            let out = case.render(&mut r);
+            let st = stats(diffs(&out, &case.reference(&discrete(0.5))));
+            eprintln!(
+                "hybrid shading {shading} az {az} el {el}: rmse {:.2e} p99 {:.2e} max {:.2e}",
+                st.rmse, st.p99, st.max
+            );
+            assert!(
+                st.rmse < PARITY_RMSE && st.p99 < PARITY_P99,
+                "shading {shading}, az {az}: rmse {} p99 {}",
+                st.rmse,
+                st.p99
+            );
+            let covered = out.hdr.iter().filter(|p| p[3] > 0.1).count();
+            assert!(covered > 150, "only {covered} pixels show the torus");
+        }
+    }
+    let cls = r.residency.classification;
+    assert!(
+        cls.empty > 0,
+        "no brick was skipped: classification ignores the surfaces' ranges? {cls:?}"
+    );
+    drop(r);
+    finish(gpu);
+}
+
+/// Rays through a sphere-distance volume and their distance from its centre.
+fn ray_offsets(case: &Case, w: u32, h: u32) -> Vec<f64> {
+    (0..w * h)
+        .map(|i| {
+            let (x, y) = ((i % w) as f64, (i / w) as f64);
+            let d = case.camera.ray_dir(x, y, w, h);
+            // Distance from the origin (the volume's centre) to the ray.
+            case.camera.eye.cross(d).length() / d.length()
+        })
+        .collect()
+}
+
+#[test]
+fn surfaces_leave_one_minus_their_opacity_and_nothing_counts_in_front() {
+    // Exact cases, independent of the step: a sphere distance field of
+    // world radius R with one surface at 0 of opacity a = 0.4 and colour c.
+    // (1) A TF that is zero everywhere: a ray through the sphere crosses
+    // twice, so alpha = 1 - (1 - a)^2 = 0.64 and colour = c a + (1 - a) c a
+    // = 0.64 c; a ray that misses it composites nothing.
+    // (2) A TF of constant non-zero opacity everywhere: rays that miss the
+    // sphere still composite nothing (the volume counts only behind the
+    // first crossing), rays through it at least the first surface's 0.4.
+    // Pixels within 0.8 R or beyond 1.2 R of the centre are judged, so the
+    // trilinear field's surface, off the exact sphere by O(h^2 / R), and
+    // the silhouette (two crossings in one step) stay out of it.
+    let gpu = gpu();
+    let v = Generated {
+        kind: GeneratedKind::Sphere { radius: 0.6 },
+        dims: [32, 32, 32],
+        spacing: [1.0, 1.0, 1.0],
+    }
+    .build()
+    .unwrap();
+    let radius = 0.6 * 16.0;
+    let c = [0.9, 0.5, 0.2];
+    let zero = TransferFunction::new(vec![
+        cp(-1.0, [1.0, 1.0, 1.0], 0.0),
+        cp(1.0, [1.0, 1.0, 1.0], 0.0),
+    ])
+    .unwrap();
+    let constant = TransferFunction::new(vec![
+        cp(-1.0, [0.2, 0.9, 0.3], 0.2),
+        cp(2.0, [0.2, 0.9, 0.3], 0.2),
+    ])
+    .unwrap();
+    let mut r = bricked(&gpu, &v, 8);
+    for (name, tf) in [("zero TF", &zero), ("constant TF", &constant)] {
+        for step in [0.5, 2.0] {
+            let mut s = settings(48, 48, step);
+            s.blend = BlendMode::Hybrid;
+            s.isosurfaces = vec![Isosurface {
+                value: 0.0,
+                opacity: 0.4,
+                color: Some(c),
+            }];
+            let case = Case::new(&v, tf, orbit(&v, 20.0, 15.0), s);
+            let out = case.render(&mut r);
+            let offs = ray_offsets(&case, 48, 48);
+            let (mut inside, mut outside) = (0, 0);
+            for (p, &d) in out.hdr.iter().zip(&offs) {
+                if d < 0.8 * radius {
+                    inside += 1;
+                    if tf == &zero {
+                        assert!(
+                            (p[3] - 0.64).abs() < 1e-5,
+                            "{name} step {step}: alpha {}",
+                            p[3]
+                        );
+                        for k in 0..3 {
+                            let want = 0.64 * c[k] as f32;
+                            assert!(
+                                (p[k] - want).abs() < 1e-5,
+                                "{name} step {step}: channel {k} {} (want {want})",
+                                p[k]
+                            );
+                        }
+                    } else {
+                        assert!(p[3] >= 0.4 - 1e-6, "{name} step {step}: alpha {}", p[3]);
+                    }
+                } else if d > 1.2 * radius {
+                    outside += 1;
+                    assert_eq!(*p, [0.0; 4], "{name} step {step}: a ray missing the sphere");
+                }
+            }
+            assert!(
+                inside > 100 && outside > 100,
+                "{inside} inside, {outside} outside"
+            );
+            if tf == &constant {
+                // Behind the surface the constant medium does count.
+                let deep = out
+                    .hdr
+                    .iter()
+                    .zip(&offs)
+                    .filter(|(_, &d)| d < 0.8 * radius)
+                    .all(|(p, _)| p[3] > 0.64);
+                assert!(deep, "{name} step {step}: no DVR behind the first crossing");
+            }
+        }
+    }
+    drop(r);
+    finish(gpu);
+}
+
+#[test]
+fn isosurface_tables_are_checked() {
+    let base = "[volume]\ngenerate = { kind = \"sphere\" }\ndims = [8, 8, 8]\n\n[render]\nblend = \"hybrid\"\n";
+    let dir = std::path::Path::new(".");
+    let parse = |t: &str| rtvg::scene::Scene::parse(t, "hybrid.toml", dir);
+    let ok = parse(&format!(
+        "{base}\n[[isosurface]]\nvalue = 0.0\nopacity = 0.25\n\n[[isosurface]]\nvalue = -0.1\ncolor = [1, 0, 0]\n"
+    ))
+    .unwrap();
+    assert_eq!(ok.settings.isosurfaces.len(), 2);
+    assert_eq!(
+        ok.settings.isosurfaces[1].opacity, 1.0,
+        "opacity defaults to 1"
+    );
+    let cases = [
+        (base.to_string(), "needs at least one [[isosurface]]"),
+        (
+            format!("{base}\n[[isosurface]]\nvalue = 0.0\nopacity = 1.5\n"),
+            "[[isosurface]] #1: opacity 1.5 must be within [0, 1]",
+        ),
+        (
+            format!("{base}\n[[isosurface]]\nvalue = 0.0\n\n[[isosurface]]\nvalue = nan\n"),
+            "[[isosurface]] #2: value NaN must be finite",
+        ),
+        (
+            format!("{base}\n[[isosurface]]\nvalue = 0.0\ncolor = [1, -1, 0]\n"),
+            "color [1.0, -1.0, 0.0] must be finite, within [0, 1e6]",
+        ),
+        (
+            format!("{base}\n[[isosurface]]\nvalue = 0.0\nopactiy = 0.5\n"),
+            "opactiy",
+        ),
+        (
+            format!("{base}{}", "\n[[isosurface]]\nvalue = 0.0\n".repeat(5)),
+            "at most 4 isosurfaces",
+        ),
+    ];
+    for (text, want) in cases {
+        let e = format!("{:#}", parse(&text).err().expect(want));
+        assert!(e.contains(want), "error {e:?} lacks {want:?}");
+        assert!(
+            e.contains("hybrid.toml"),
+            "error {e:?} does not name the file"
+        );
+    }
+}
