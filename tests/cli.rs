@@ -1008,3 +1008,38 @@ fn dicom_folder_info_render_scene() {
     assert_same_png(&png, &png2);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn blend_hybrid_without_isosurfaces_is_an_error_naming_the_scene() {
+    let p = tmp("no_surfaces.toml");
+    std::fs::write(
+        &p,
+        "[volume]\ngenerate = { kind = \"sphere\" }\ndims = [8, 8, 8]\n\n[render]\nwidth = 16\nheight = 16\n",
+    )
+    .unwrap();
+    let o = rtvg()
+        .args(["render", "--blend", "hybrid", "-o"])
+        .arg(tmp("hybrid.png"))
+        .arg(&p)
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        e.contains("--blend hybrid")
+            && e.contains("no_surfaces.toml")
+            && e.contains("[[isosurface]]"),
+        "{e}"
+    );
+    // With a table the same command renders.
+    let mut text = std::fs::read_to_string(&p).unwrap();
+    text += "\n[[isosurface]]\nvalue = 0.0\nopacity = 0.5\n";
+    std::fs::write(&p, text).unwrap();
+    let o = rtvg()
+        .args(["render", "--blend", "hybrid", "-o"])
+        .arg(tmp("hybrid.png"))
+        .arg(&p)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
