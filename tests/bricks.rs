@@ -20,18 +20,6 @@ use std::path::Path;
 const PARITY_RMSE: f64 = 2e-3;
 const PARITY_P99: f64 = 5e-3;
 
-fn bricked(gpu: &rtvg::gpu::Gpu, v: &Volume, brick: usize) -> Renderer {
-    Renderer::with_options(
-        gpu,
-        v,
-        &RendererOptions {
-            brick_size: Some(brick),
-            ..Default::default()
-        },
-    )
-    .unwrap()
-}
-
 #[test]
 fn bricks_are_seamless_for_values_and_gradients() {
     let gpu = gpu();

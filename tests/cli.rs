@@ -11,6 +11,24 @@ fn rtvg() -> Command {
     c
 }
 
+/// Writes `text` to the scene file `p` and runs `rtvg render ARGS -o x.png
+/// p`: whether it succeeded, and its stderr.
+fn render_scene(p: &std::path::Path, text: &str, args: &[&str]) -> (bool, String) {
+    std::fs::write(p, text).unwrap();
+    let o = rtvg()
+        .arg("render")
+        .args(args)
+        .arg("-o")
+        .arg(tmp("x.png"))
+        .arg(p)
+        .output()
+        .unwrap();
+    (
+        o.status.success(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
 /// `rtvg render [--size SIZE] -o png input`, which must succeed.
 fn render_ok(png: &std::path::Path, input: &std::path::Path, size: Option<&str>) {
     let mut c = rtvg();
@@ -94,66 +112,38 @@ fn render_default_scene_png_and_exr() {
 #[test]
 fn scene_typo_and_bad_values_name_key_and_line() {
     let p = tmp("typo.toml");
-    std::fs::write(
+    let (ok, e) = render_scene(
         &p,
         "[volume]\ngenerate = { kind = \"sphere\" }\ndims = [8, 8, 8]\n\n[render]\nstpe = 0.5\n",
-    )
-    .unwrap();
-    let o = rtvg()
-        .args(["render", "-o"])
-        .arg(tmp("x.png"))
-        .arg(&p)
-        .output()
-        .unwrap();
-    let e = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success());
+        &[],
+    );
+    assert!(!ok);
     assert!(
         e.contains("typo.toml") && e.contains("stpe") && e.contains("line 6"),
         "{e}"
     );
 
-    std::fs::write(
+    let (ok, e) = render_scene(
         &p,
         "[volume]\ngenerate = { kind = \"sphere\" }\ndims = [8, 8, 8]\n[render]\nstep = -1.0\n",
-    )
-    .unwrap();
-    let o = rtvg()
-        .args(["render", "-o"])
-        .arg(tmp("x.png"))
-        .arg(&p)
-        .output()
-        .unwrap();
-    let e = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success());
+        &[],
+    );
+    assert!(!ok);
     assert!(
         e.contains("typo.toml") && e.contains("line 5") && e.contains("step"),
         "{e}"
     );
 
-    std::fs::write(&p, "[volume]\nfile = \"nothere.nrrd\"\n").unwrap();
-    let o = rtvg()
-        .args(["render", "-o"])
-        .arg(tmp("x.png"))
-        .arg(&p)
-        .output()
-        .unwrap();
-    let e = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success());
+    let (ok, e) = render_scene(&p, "[volume]\nfile = \"nothere.nrrd\"\n", &[]);
+    assert!(!ok);
     assert!(e.contains("nothere.nrrd") && e.contains("not found"), "{e}");
 
-    std::fs::write(
+    let (ok, e) = render_scene(
         &p,
         "[volume]\ngenerate = { kind = \"sphere\" }\n[transfer_function]\npreset = \"ct-bones\"\n",
-    )
-    .unwrap();
-    let o = rtvg()
-        .args(["render", "-o"])
-        .arg(tmp("x.png"))
-        .arg(&p)
-        .output()
-        .unwrap();
-    let e = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success());
+        &[],
+    );
+    assert!(!ok);
     assert!(
         e.contains("ct-bones") && e.contains("line 4") && e.contains("ct-bone,"),
         "{e}"
@@ -1012,19 +1002,9 @@ fn dicom_folder_info_render_scene() {
 #[test]
 fn blend_hybrid_without_isosurfaces_is_an_error_naming_the_scene() {
     let p = tmp("no_surfaces.toml");
-    std::fs::write(
-        &p,
-        "[volume]\ngenerate = { kind = \"sphere\" }\ndims = [8, 8, 8]\n\n[render]\nwidth = 16\nheight = 16\n",
-    )
-    .unwrap();
-    let o = rtvg()
-        .args(["render", "--blend", "hybrid", "-o"])
-        .arg(tmp("hybrid.png"))
-        .arg(&p)
-        .output()
-        .unwrap();
-    let e = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success());
+    let text = "[volume]\ngenerate = { kind = \"sphere\" }\ndims = [8, 8, 8]\n\n[render]\nwidth = 16\nheight = 16\n";
+    let (ok, e) = render_scene(&p, text, &["--blend", "hybrid"]);
+    assert!(!ok);
     assert!(
         e.contains("--blend hybrid")
             && e.contains("no_surfaces.toml")
@@ -1032,14 +1012,7 @@ fn blend_hybrid_without_isosurfaces_is_an_error_naming_the_scene() {
         "{e}"
     );
     // With a table the same command renders.
-    let mut text = std::fs::read_to_string(&p).unwrap();
-    text += "\n[[isosurface]]\nvalue = 0.0\nopacity = 0.5\n";
-    std::fs::write(&p, text).unwrap();
-    let o = rtvg()
-        .args(["render", "--blend", "hybrid", "-o"])
-        .arg(tmp("hybrid.png"))
-        .arg(&p)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = format!("{text}\n[[isosurface]]\nvalue = 0.0\nopacity = 0.5\n");
+    let (ok, e) = render_scene(&p, &text, &["--blend", "hybrid"]);
+    assert!(ok, "{e}");
 }

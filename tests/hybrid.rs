@@ -6,9 +6,8 @@ mod common;
 
 use common::*;
 use rtvg::model::{BlendMode, Isosurface};
-use rtvg::render::{Renderer, RendererOptions};
 use rtvg::tf::{ControlPoint, TransferFunction};
-use rtvg::volume::{Generated, GeneratedKind, Volume};
+use rtvg::volume::{Generated, GeneratedKind};
 
 // The parity bounds of tests/gpu.rs and tests/bricks.rs (same positions as
 // the discrete reference, f32 arithmetic, the 4096-entry TF table). The
@@ -21,18 +20,6 @@ use rtvg::volume::{Generated, GeneratedKind, Volume};
 // both alike.
 const PARITY_RMSE: f64 = 2e-3;
 const PARITY_P99: f64 = 5e-3;
-
-fn bricked(gpu: &rtvg::gpu::Gpu, v: &Volume, brick: usize) -> Renderer {
-    Renderer::with_options(
-        gpu,
-        v,
-        &RendererOptions {
-            brick_size: Some(brick),
-            ..Default::default()
-        },
-    )
-    .unwrap()
-}
 
 fn cp(value: f64, color: [f64; 3], opacity: f64) -> ControlPoint {
     ControlPoint {

@@ -116,6 +116,20 @@ pub fn orbit(v: &Volume, az: f64, el: f64) -> Camera {
     )
 }
 
+/// A renderer with bricks of `brick` voxels (small bricks exercise seams,
+/// skipping and several slots on small volumes).
+pub fn bricked(gpu: &Gpu, v: &Volume, brick: usize) -> Renderer {
+    Renderer::with_options(
+        gpu,
+        v,
+        &rtvg::render::RendererOptions {
+            brick_size: Some(brick),
+            ..Default::default()
+        },
+    )
+    .unwrap()
+}
+
 /// Test settings: small image, no jitter, no early termination.
 pub fn settings(w: u32, h: u32, step: f64) -> RenderSettings {
     RenderSettings {
