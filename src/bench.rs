@@ -252,6 +252,9 @@ fn bench_one(
             max: f64::NAN,
             psnr: f64::NAN,
             pixels: 0,
+            missed: 0,
+            extra: 0,
+            covered: 0,
         },
     };
     for i in 0..opts.warmup {
@@ -342,10 +345,10 @@ impl BenchReport {
             self.bricks.resident,
             self.bricks.level
         );
-        s += "  step  preint  skip  eff/taken  frame ms  geom ms  setup ms  cast ms  blend+tm ms  readback ms  Msamples/frame  Msamples/s      RMSE       max  PSNR dB  converge  culled  upload MiB/frame\n";
+        s += "  step  preint  skip  eff/taken  frame ms  geom ms  setup ms  cast ms  blend+tm ms  readback ms  Msamples/frame  Msamples/s      RMSE       max  PSNR dB  converge  culled  upload MiB/frame  missed/extra of covered px\n";
         for r in &self.rows {
             s += &format!(
-                "{:>6} {:>7} {:>5} {:>10.2} {:>9.1} {:>8.1} {:>9.1} {:>8.1} {:>12.1} {:>12.1} {:>15.2} {:>11.1} {:>9.5} {:>9.4} {:>8.2} {:>9} {:>7} {:>8.2} (max {:.2})\n",
+                "{:>6} {:>7} {:>5} {:>10.2} {:>9.1} {:>8.1} {:>9.1} {:>8.1} {:>12.1} {:>12.1} {:>15.2} {:>11.1} {:>9.5} {:>9.4} {:>8.2} {:>9} {:>7} {:>8.2} (max {:.2}) {:>7}/{} of {}\n",
                 r.step,
                 if r.preintegrated { "yes" } else { "no" },
                 if r.skipping { "yes" } else { "no" },
@@ -364,7 +367,10 @@ impl BenchReport {
                 r.frames_to_converge,
                 r.culled_bricks,
                 r.upload_bytes_median as f64 / (1 << 20) as f64,
-                r.upload_bytes_max as f64 / (1 << 20) as f64
+                r.upload_bytes_max as f64 / (1 << 20) as f64,
+                r.error.missed,
+                r.error.extra,
+                r.error.covered
             );
         }
         s
@@ -372,11 +378,11 @@ impl BenchReport {
 
     pub fn csv(&self) -> String {
         let mut s = String::from(
-            "scene,device,width,height,step,preintegrated,skipping,effective_per_taken,frame_ms,geometry_ms,raysetup_ms,raycast_ms,tonemap_ms,readback_ms,samples_per_frame,msamples_per_s,rmse,max_error,psnr_db,frames_to_converge,upload_bytes_median,upload_bytes_max\n",
+            "scene,device,width,height,step,preintegrated,skipping,effective_per_taken,frame_ms,geometry_ms,raysetup_ms,raycast_ms,tonemap_ms,readback_ms,samples_per_frame,msamples_per_s,rmse,max_error,psnr_db,frames_to_converge,upload_bytes_median,upload_bytes_max,missed_pixels,extra_pixels\n",
         );
         for r in &self.rows {
             s += &format!(
-                "{},{},{},{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{},{:.3},{:.6},{:.6},{:.3},{},{},{}\n",
+                "{},{},{},{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{},{:.3},{:.6},{:.6},{:.3},{},{},{},{},{}\n",
                 self.scene.replace(',', ";"),
                 self.device.replace(',', ";"),
                 self.width,
@@ -398,7 +404,9 @@ impl BenchReport {
                 r.error.psnr,
                 r.frames_to_converge,
                 r.upload_bytes_median as f64 / (1 << 20) as f64,
-                r.upload_bytes_max as f64 / (1 << 20) as f64
+                r.upload_bytes_max as f64 / (1 << 20) as f64,
+                r.error.missed,
+                r.error.extra
             );
         }
         s

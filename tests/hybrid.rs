@@ -240,6 +240,11 @@ fn isosurface_tables_are_checked() {
             "at most 4 isosurfaces",
         ),
     ];
+    // The one-voxel shell's parameters are checked too.
+    let shell =
+        parse("[volume]\ngenerate = { kind = \"shell\", thickness = 0.0 }\ndims = [8, 8, 8]\n");
+    let e = format!("{:#}", shell.err().expect("thickness 0"));
+    assert!(e.contains("shell thickness 0 must be positive"), "{e}");
     for (text, want) in cases {
         let e = format!("{:#}", parse(&text).err().expect(want));
         assert!(e.contains(want), "error {e:?} lacks {want:?}");

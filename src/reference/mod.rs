@@ -481,6 +481,14 @@ pub struct ImageError {
     /// PSNR of the 8-bit sRGB output over the background, in dB.
     pub psnr: f64,
     pub pixels: usize,
+    /// Pixels the reference covers (alpha > 1e-6) that the GPU leaves
+    /// empty (alpha <= 1e-6): features the sampling missed, e.g. a thin
+    /// isosurface between two samples.
+    pub missed: usize,
+    /// Pixels the GPU covers that the reference leaves empty.
+    pub extra: usize,
+    /// Pixels the reference covers.
+    pub covered: usize,
 }
 
 /// sRGB encoding of a linear value in [0, 1] (as the tone-map pass).
@@ -497,11 +505,16 @@ pub fn compare(
     let mut mx: f64 = 0.0;
     let mut se8 = 0.0;
     let mut count = 0usize;
+    let (mut missed, mut extra, mut covered) = (0usize, 0usize, 0usize);
     for r in 0..reference.rows() {
         for c in 0..reference.cols() {
             let (x, y) = (c * reference.stride, r * reference.stride);
             let g = gpu[(y * width + x) as usize];
             let rf = reference.pixels[(r * reference.cols() + c) as usize];
+            let (gc, rc) = (g[3] as f64 > 1e-6, rf[3] > 1e-6);
+            missed += (rc && !gc) as usize;
+            covered += rc as usize;
+            extra += (gc && !rc) as usize;
             for ch in 0..4 {
                 let d = g[ch] as f64 - rf[ch];
                 se += d * d;
@@ -528,6 +541,9 @@ pub fn compare(
         max: mx,
         psnr,
         pixels: count,
+        missed,
+        extra,
+        covered,
     }
 }
 
@@ -536,6 +552,21 @@ mod tests {
     use super::*;
     use crate::tf::ControlPoint;
     use crate::volume::{Generated, GeneratedKind};
+
+    #[test]
+    fn compare_counts_missed_and_extra_coverage() {
+        // 2x2 reference: covered, covered, empty, empty; the GPU misses the
+        // second pixel and covers the fourth (alpha 1e-6 is empty).
+        let r = ReferenceImage {
+            width: 2,
+            height: 2,
+            stride: 1,
+            pixels: vec![[0.5; 4], [0.2, 0.2, 0.2, 0.3], [0.0; 4], [0.0; 4]],
+        };
+        let g = [[0.5f32; 4], [0.0, 0.0, 0.0, 1e-6], [0.0; 4], [0.1; 4]];
+        let e = compare(&g, 2, &r, [0.0, 0.0, 0.0, 1.0]);
+        assert_eq!((e.missed, e.extra, e.covered, e.pixels), (1, 1, 2, 4));
+    }
 
     /// The reference's own error at the default h_ref = 1/16 voxel,
     /// estimated by halving h_ref: for a first-order (kinked TF) integrand

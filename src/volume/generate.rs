@@ -28,6 +28,17 @@ pub enum GeneratedKind {
         #[serde(default = "default_minor")]
         minor: f64,
     },
+    /// A thin spherical shell: 1 - |(|q| - radius)| / thickness, at least
+    /// 0 (a tent of half-width `thickness` around the sphere of radius
+    /// `radius`, normalized units). With iso value 0.5 the surface is two
+    /// spheres `thickness` apart: thickness 2 / dims is one voxel, the
+    /// one-voxel feature point sampling misses at large steps.
+    Shell {
+        #[serde(default = "default_radius")]
+        radius: f64,
+        #[serde(default = "default_thickness")]
+        thickness: f64,
+    },
     /// The Marschner-Lobb test signal (fM = 6, alpha = 0.25), values in [0, 1].
     MarschnerLobb,
     /// Constant `density` everywhere: a slab whose transmittance along a ray
@@ -43,6 +54,9 @@ pub enum GeneratedKind {
 
 fn default_radius() -> f64 {
     0.6
+}
+fn default_thickness() -> f64 {
+    1.0 / 32.0
 }
 fn default_major() -> f64 {
     0.55
@@ -85,6 +99,9 @@ impl GeneratedKind {
                 let d = (q.x * q.x + q.y * q.y).sqrt() - major;
                 (d * d + q.z * q.z).sqrt() - minor
             }
+            GeneratedKind::Shell { radius, thickness } => {
+                (1.0 - (q.length() - radius).abs() / thickness).max(0.0)
+            }
             GeneratedKind::MarschnerLobb => {
                 let (fm, alpha) = (6.0, 0.25);
                 let r = (q.x * q.x + q.y * q.y).sqrt();
@@ -109,10 +126,41 @@ impl GeneratedKind {
         }
     }
 
+    /// The parameters' domain: finite radii, a positive shell thickness.
+    pub fn check(&self) -> Result<(), String> {
+        let finite = |name: &str, v: f64| {
+            if v.is_finite() {
+                Ok(())
+            } else {
+                Err(format!("{} {name} {v} must be finite", self.name()))
+            }
+        };
+        match *self {
+            GeneratedKind::Sphere { radius } => finite("radius", radius),
+            GeneratedKind::Torus { major, minor } => {
+                finite("major", major)?;
+                finite("minor", minor)
+            }
+            GeneratedKind::Shell { radius, thickness } => {
+                finite("radius", radius)?;
+                if thickness > 0.0 && thickness.is_finite() {
+                    Ok(())
+                } else {
+                    Err(format!(
+                        "shell thickness {thickness} must be positive and finite"
+                    ))
+                }
+            }
+            GeneratedKind::Slab { density } => finite("density", density),
+            GeneratedKind::MarschnerLobb | GeneratedKind::SheppLogan => Ok(()),
+        }
+    }
+
     pub fn name(&self) -> &'static str {
         match self {
             GeneratedKind::Sphere { .. } => "sphere",
             GeneratedKind::Torus { .. } => "torus",
+            GeneratedKind::Shell { .. } => "shell",
             GeneratedKind::MarschnerLobb => "marschner-lobb",
             GeneratedKind::Slab { .. } => "slab",
             GeneratedKind::SheppLogan => "shepp-logan",
@@ -165,6 +213,7 @@ impl Generated {
             "set `virtual = true` in [volume]: bricks are then evaluated from the field when uploaded",
         )?;
         super::check_spacing(path, self.spacing)?;
+        self.kind.check().map_err(|e| super::invalid(path, e))?;
         let [nx, ny, nz] = self.dims;
         let mut data = Vec::with_capacity(n);
         for k in 0..nz {
@@ -195,6 +244,7 @@ impl GeneratedKind {
     pub fn lipschitz(&self) -> Option<f64> {
         match self {
             GeneratedKind::Sphere { .. } | GeneratedKind::Torus { .. } => Some(1.0),
+            GeneratedKind::Shell { thickness, .. } => Some(1.0 / thickness),
             GeneratedKind::MarschnerLobb => {
                 let (fm, alpha) = (6.0, 0.25);
                 Some((PI / 2.0 + alpha * 2.0 * PI * fm * PI / 2.0) / (2.0 * (1.0 + alpha)))
@@ -211,7 +261,7 @@ impl GeneratedKind {
             GeneratedKind::Torus { major, minor } => {
                 (-minor, (2.0f64.sqrt() + major).hypot(1.0) - minor)
             }
-            GeneratedKind::MarschnerLobb => (0.0, 1.0),
+            GeneratedKind::MarschnerLobb | GeneratedKind::Shell { .. } => (0.0, 1.0),
             GeneratedKind::Slab { density } => (density, density),
             GeneratedKind::SheppLogan => (0.0, 1.0),
         }
@@ -248,6 +298,7 @@ impl Generated {
             }
         }
         super::check_spacing(path, self.spacing)?;
+        self.kind.check().map_err(|e| super::invalid(path, e))?;
         Ok(Volume {
             name: label,
             dims: self.dims,
