@@ -368,6 +368,8 @@ fn isosurface_and_mip_with_geometry() {
             s.blend = blend;
             s.shading = shading;
             s.iso_value = 0.5;
+            // Parity with the reference's point sampling: no adaptive sampling.
+            s.iso_min_step = 0.0;
             let mut case = Case::new(&v, &tf, orbit(&v, 40.0, 30.0), s);
             case.geometry = Some(&g);
             let out = case.render(&mut r);

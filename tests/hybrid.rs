@@ -6,6 +6,7 @@ mod common;
 
 use common::*;
 use rtvg::model::{BlendMode, Isosurface};
+use rtvg::render::Renderer;
 use rtvg::tf::{ControlPoint, TransferFunction};
 use rtvg::volume::{Generated, GeneratedKind};
 
@@ -73,6 +74,8 @@ fn hybrid_matches_the_reference_at_the_same_samples() {
             s.blend = BlendMode::Hybrid;
             s.shading = shading;
             s.isosurfaces = surfaces();
+            // Parity with the reference's point sampling: no adaptive sampling.
+            s.iso_min_step = 0.0;
             let case = Case::new(&v, &tf, orbit(&v, az, el), s);
             let out = case.render(&mut r);
             let st = stats(diffs(&out, &case.reference(&discrete(0.5))));
@@ -253,4 +256,81 @@ fn isosurface_tables_are_checked() {
             "error {e:?} does not name the file"
         );
     }
+}
+
+#[test]
+fn adaptive_sampling_finds_a_one_voxel_shell_that_point_sampling_misses() {
+    // A shell one voxel thick (a tent of half-width 1 voxel, iso 0.5) on a
+    // 64^3 grid, first-hit isosurface, against the converged reference
+    // (1/16 voxel). Point sampling at step h misses the rays whose two
+    // crossings fall between samples. Adaptive sampling halves the
+    // intervals whose ends could reach the iso value under the cell's
+    // slope bound (value range per voxel, summed over the ray's direction
+    // cosines) down to iso_min_step, so within the cells the grid visits it
+    // finds every crossing pair farther apart than that; what it still
+    // misses are rays that pass a shell cell between two samples without
+    // one in it. Measured at 96^2: point sampling misses 0 / 74 / 297 of
+    // the 716 covered pixels at steps 1 / 2 / 4, adaptive sampling 0 / 0 /
+    // 0 (and at 256^2, `rtvg bench tools/scenes/shell.toml`, 0 of 5563 at
+    // steps 0.5 to 4). Asserted: no hit the reference lacks (a hit needs a
+    // sign change of the field), at most 1 % of the covered pixels missed,
+    // and at most a quarter of point sampling's misses at steps 2 and 4.
+    let gpu = gpu();
+    let v = Generated {
+        kind: GeneratedKind::Shell {
+            radius: 0.6,
+            thickness: 2.0 / 64.0,
+        },
+        dims: [64, 64, 64],
+        spacing: [1.0, 1.0, 1.0],
+    }
+    .build()
+    .unwrap();
+    let tf = TransferFunction::new(vec![
+        cp(0.0, [0.9, 0.8, 0.6], 0.0),
+        cp(1.0, [0.9, 0.8, 0.6], 1.0),
+    ])
+    .unwrap();
+    let mut r = Renderer::new(&gpu, &v).unwrap();
+    let mut s = settings(96, 96, 1.0);
+    s.blend = BlendMode::Iso;
+    s.iso_value = 0.5;
+    let mut case = Case::new(&v, &tf, orbit(&v, 30.0, 20.0), s);
+    let reference = case.reference(&rtvg::reference::ReferenceOptions {
+        threads: 2,
+        ..Default::default()
+    });
+    for step in [1.0, 2.0, 4.0] {
+        let mut missed = [0usize; 2];
+        let mut covered = 0;
+        for (i, min_step) in [0.0, 0.125].into_iter().enumerate() {
+            case.settings.step = step;
+            case.settings.iso_min_step = min_step;
+            let out = case.render(&mut r);
+            let e = rtvg::reference::compare(&out.hdr, 96, &reference, [0.0, 0.0, 0.0, 1.0]);
+            eprintln!(
+                "step {step}, iso_min_step {min_step}: missed {} extra {} of {} covered",
+                e.missed, e.extra, e.covered
+            );
+            assert!(e.covered > 300);
+            covered = e.covered;
+            assert_eq!(e.extra, 0, "step {step}: hits the reference lacks");
+            missed[i] = e.missed;
+        }
+        assert!(missed[1] <= missed[0], "step {step}: {missed:?}");
+        assert!(
+            100 * missed[1] <= covered,
+            "step {step}: {missed:?} of {covered}"
+        );
+        if step >= 2.0 {
+            assert!(
+                4 * missed[1] <= missed[0],
+                "step {step}: adaptive sampling missed {} against {}",
+                missed[1],
+                missed[0]
+            );
+        }
+    }
+    drop(r);
+    finish(gpu);
 }

@@ -28,7 +28,7 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 clip_planes[6]; // xyz: unit normal; w: offset
     vec4 crop_min;       // xyz: crop box min (world); w: 1 if on
     vec4 crop_max;       // xyz: crop box max
-    vec4 iso;            // x: isosurface value (uploaded units); y: refinement iterations; z: hybrid surfaces
+    vec4 iso;            // x: isosurface value (uploaded units); y: refinement iterations; z: hybrid surfaces; w: adaptive sampling's shortest interval (world; 0: off)
     vec4 ray_anchor;     // xyz: the eye's foot on the anchor plane (through the volume centre, normal to the view); w: the plane's distance ahead of the eye (pixel_ray.glsl)
     vec4 face_order;     // x: 0.25 / R, R bounding |t| of the volume box on every pixel ray (pixel_ray.glsl face_depth)
     // Hybrid ray casting (raycast.glsl, BLEND 3): iso.z surfaces.

@@ -121,6 +121,94 @@ void hybrid_surfaces(Ray r, float ta, float va, float tb, float vb, inout vec4 a
     }
 }
 
+// Isosurface modes: whether a crossing lies between values a and b.
+bool iso_crossed(float a, float b) {
+    return BLEND == 3u ? hybrid_crossed(a, b) : (a >= iso.x) != (b >= iso.x);
+}
+
+// Isosurface modes: whether, with the field's slope along the ray at most
+// `reach` / length, an interval whose ends hold a and b (on the same side
+// of every surface) can reach a surface: the field stays above
+// (a + b - reach) / 2 and below (a + b + reach) / 2 (two cones from the
+// ends), so a surface value v is reachable iff |a - v| + |b - v| <= reach.
+bool iso_reachable(float a, float b, float reach) {
+    if (BLEND != 3u) return abs(a - iso.x) + abs(b - iso.x) <= reach;
+    for (int j = 0; j < int(iso.z); j++) {
+        if (abs(a - hybrid_values[j]) + abs(b - hybrid_values[j]) <= reach) return true;
+    }
+    return false;
+}
+
+// Adaptive sampling of an interval whose ends (ta, va), (tb, vb) show no
+// crossing: a surface may still be crossed twice in between (a thin shell,
+// a grazing ray). The parts whose ends can reach a surface under the slope
+// bound L (value per world unit along the ray) are halved, nearest first,
+// down to iso.w (world) and at most 5 levels. Returns true with the first
+// part that brackets a crossing in (ta, va, tb, vb).
+bool iso_subdivide(Ray r, inout float ta, inout float va, inout float tb, inout float vb,
+                   float L, inout uint n) {
+    float st_t[6];
+    float st_v[6];
+    st_t[0] = tb;
+    st_v[0] = vb;
+    int sp = 1;
+    float lo_t = ta, lo_v = va;
+    while (sp > 0) {
+        float hi_t = st_t[sp - 1], hi_v = st_v[sp - 1];
+        float len = hi_t - lo_t;
+        if (sp < 6 && len > iso.w && iso_reachable(lo_v, hi_v, L * len)) {
+            float mt = 0.5 * (lo_t + hi_t);
+            float mv = sample_volume(r.o + r.dir * mt);
+            n++;
+            if (iso_crossed(lo_v, mv)) {
+                ta = lo_t;
+                va = lo_v;
+                tb = mt;
+                vb = mv;
+                return true;
+            }
+            st_t[sp] = mt;
+            st_v[sp] = mv;
+            sp++;
+        } else {
+            lo_t = hi_t;
+            lo_v = hi_v;
+            sp--;
+        }
+    }
+    return false;
+}
+
+// Isosurface modes: the crossings between (ta, va) and (tb, vb), the
+// interval adaptively sampled when its ends show none (L > 0, iso.w > 0).
+// BLEND 2: returns true with the first crossing's bracket in (ta, va, tb,
+// vb). BLEND 3: composites every crossing into acc, nearest first (sets
+// `behind`), and returns false.
+bool iso_scan(Ray r, inout float ta, inout float va, inout float tb, inout float vb,
+              float L, inout uint n, inout vec4 acc, inout bool behind) {
+    float end_t = tb, end_v = vb;
+    for (int guard = 0; guard < 8; guard++) {
+        float a_t = ta, a_v = va, b_t = end_t, b_v = end_v;
+        bool found = iso_crossed(a_v, b_v)
+            || (L > 0.0 && iso.w > 0.0 && iso_subdivide(r, a_t, a_v, b_t, b_v, L, n));
+        if (!found) return false;
+        if (BLEND == 2u) {
+            ta = a_t;
+            va = a_v;
+            tb = b_t;
+            vb = b_v;
+            return true;
+        }
+        hybrid_surfaces(r, a_t, a_v, b_t, b_v, acc);
+        behind = true;
+        if (b_t >= end_t || acc.a >= march.z) return false;
+        // Go on behind this bracket.
+        ta = b_t;
+        va = b_v;
+    }
+    return false;
+}
+
 vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
     ivec2 ip = ivec2(px);
     vec4 start = imageLoad(ray_start_image, ip);
@@ -168,6 +256,13 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
     bool iso_pending = false;
     // Hybrid: whether a surface has been crossed (DVR counts behind it).
     bool behind = false;
+    // Adaptive sampling (iso.w > 0): the current occupied cell's entry and
+    // exit along the ray and slope bound, and those of the cell holding the
+    // last sample; `slope` turns a bound per voxel into one on the
+    // trilinear field's slope along the ray (sum of |dir_i| / spacing_i).
+    float cell_t0 = 0.0, cell_t1 = 0.0, cell_range = 0.0;
+    float prev_t1 = 0.0, prev_range = 0.0;
+    float slope = dot(abs(dir), 1.0 / spacing.xyz);
     // One flat loop over samples: an iteration either skips an empty cell
     // or takes one sample (entering a new cell or brick first when the
     // sample has left the current one). SIMD lanes (pixels) stay in step far
@@ -177,7 +272,14 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
     Brick b;
     b.lo = vec3(1.0);
     b.hi = vec3(0.0);
-    while (n < max_steps) {
+    // The loop's guard counts iterations, not samples (refinement and
+    // adaptive sampling take extra ones): at most one per grid sample and
+    // one per skipped block, and a ray crosses fewer cells than the grid's
+    // cells per axis summed.
+    uint iterations = 0u;
+    uint max_iterations = max_steps + uint(cells.x + cells.y + cells.z) + 2u;
+    while (iterations < max_iterations) {
+        iterations++;
         float t = t_in + (offset + k) * h;
         if (t >= t_end) break;
         vec3 p = r.o + dir * t;
@@ -185,33 +287,36 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
             // Empty-space skipping by cells (finer than bricks): the samples
             // of this cell are those with T_k < T_exit (and < t_end).
             vec3 clo, chi;
-            bool occupied = cell_at(p, clo, chi);
+            float range;
+            bool occupied = cell_at(p, clo, chi, range);
             float t_exit = t + exit_distance(p, dir, clo, chi);
+            if (BLEND >= 2u && occupied) {
+                cell_t0 = max(t - exit_distance(p, -dir, clo, chi), iso_t);
+                cell_t1 = t_exit;
+                cell_range = range;
+            }
             k_cell_end = max(ceil((min(t_exit, t_end) - t_in) / h - offset), k + 1.0);
             if (!occupied) {
-                if (BLEND == 2u && iso_pending) {
-                    float v = sample_volume(p);
-                    n++;
-                    if ((v >= iso.x) != (iso_v >= iso.x)) {
-                        return iso_finish(r, iso_t, iso_v, t, v, n, samples, t_opaque);
-                    }
-                    iso_t = t;
-                    iso_v = v;
-                    iso_pending = false;
-                }
-                if (BLEND == 3u && iso_pending) {
+                if (BLEND >= 2u && iso_pending) {
                     // The skipped cell holds no surface and no opacity:
-                    // only the crossing into it is left to find.
+                    // only the crossing into it is left to find, between
+                    // the last sample and its exit from the occupied cells.
                     float v = sample_volume(p);
                     n++;
-                    if (hybrid_crossed(iso_v, v)) {
-                        hybrid_surfaces(r, iso_t, iso_v, t, v, acc);
-                        behind = true;
-                        if (acc.a >= march.z) {
-                            samples = n;
-                            t_opaque = t;
-                            return acc;
-                        }
+                    float ta = iso_t, va = iso_v, tb = t, vb = v, L = 0.0;
+                    if (iso.w > 0.0 && !iso_crossed(iso_v, v) && prev_t1 < t) {
+                        tb = prev_t1;
+                        vb = sample_volume(r.o + dir * tb);
+                        n++;
+                        L = prev_range * slope;
+                    }
+                    if (iso_scan(r, ta, va, tb, vb, L, n, acc, behind)) {
+                        return iso_finish(r, ta, va, tb, vb, n, samples, t_opaque);
+                    }
+                    if (BLEND == 3u && acc.a >= march.z) {
+                        samples = n;
+                        t_opaque = t;
+                        return acc;
                     }
                     iso_t = t;
                     iso_v = v;
@@ -242,42 +347,47 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
             mx = max(mx, sample_brick(b, p));
             continue;
         }
-        if (BLEND == 2u) {
+        if (BLEND >= 2u) {
             float v = sample_brick(b, p);
-            if ((v >= iso.x) != (iso_v >= iso.x)) {
+            // The interval from the last evaluated point: consecutive
+            // samples, or, entering from skipped cells (which hold no
+            // crossing), this cell's part of it.
+            bool consecutive = iso_pending && iso_t >= t - 1.5 * h;
+            float ta = iso_t, va = iso_v, L = 0.0;
+            if (consecutive) {
+                L = max(prev_range, cell_range) * slope;
+            } else if (iso.w > 0.0) {
+                ta = max(iso_t, cell_t0);
+                va = ta == iso_t ? iso_v : sample_volume(r.o + dir * ta);
+                n += ta == iso_t ? 0u : 1u;
+                L = cell_range * slope;
+            } else if (iso_crossed(iso_v, v)) {
                 // The bracket starts at the previous grid point at the
                 // latest: everything between it and iso_t is crossing-free.
-                float ta = max(iso_t, t - h);
-                float va = ta == iso_t ? iso_v : sample_volume(r.o + dir * ta);
-                return iso_finish(r, ta, va, t, v, n, samples, t_opaque);
+                ta = max(iso_t, t - h);
+                va = ta == iso_t ? iso_v : sample_volume(r.o + dir * ta);
+            }
+            float tb = t, vb = v;
+            if (iso_scan(r, ta, va, tb, vb, L, n, acc, behind)) {
+                return iso_finish(r, ta, va, tb, vb, n, samples, t_opaque);
             }
             iso_t = t;
             iso_v = v;
             iso_pending = true;
-            continue;
-        }
-        if (BLEND == 3u) {
-            float v = sample_brick(b, p);
-            if (hybrid_crossed(iso_v, v)) {
-                // As for BLEND 2: nothing crosses between iso_t and t - h.
-                float ta = max(iso_t, t - h);
-                float va = ta == iso_t ? iso_v : sample_volume(r.o + dir * ta);
-                hybrid_surfaces(r, ta, va, t, v, acc);
-                behind = true;
-            }
-            iso_t = t;
-            iso_v = v;
-            iso_pending = true;
-            if (behind) {
-                // Unshaded DVR behind the first crossing (the table's
-                // opacities are corrected for the step).
-                vec4 tf = tf_lookup(v);
-                acc += (1.0 - acc.a) * vec4(tf.rgb * tf.a, tf.a);
-            }
-            if (acc.a >= march.z) {
-                samples = n;
-                t_opaque = t;
-                return acc;
+            prev_t1 = cell_t1;
+            prev_range = cell_range;
+            if (BLEND == 3u) {
+                if (behind) {
+                    // Unshaded DVR behind the first crossing (the table's
+                    // opacities are corrected for the step).
+                    vec4 tf = tf_lookup(v);
+                    acc += (1.0 - acc.a) * vec4(tf.rgb * tf.a, tf.a);
+                }
+                if (acc.a >= march.z) {
+                    samples = n;
+                    t_opaque = t;
+                    return acc;
+                }
             }
             continue;
         }
@@ -317,18 +427,14 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
         vec4 tf = n > 0u ? tf_lookup(mx) : vec4(0.0);
         acc = vec4(tf.rgb * tf.a, tf.a);
     }
-    if (BLEND == 2u && iso_t < t_end) {
-        // A crossing between the last evaluated point and the ray's end.
+    if (BLEND >= 2u && iso_t < t_end) {
+        // Crossings between the last evaluated point and the ray's end
+        // (adaptively sampled where the end lies in the last sample's cell).
         float v = sample_volume(r.o + dir * t_end);
-        if ((v >= iso.x) != (iso_v >= iso.x)) {
-            return iso_finish(r, iso_t, iso_v, t_end, v, n, samples, t_opaque);
-        }
-    }
-    if (BLEND == 3u && iso_t < t_end) {
-        // Crossings between the last evaluated point and the ray's end.
-        float v = sample_volume(r.o + dir * t_end);
-        if (hybrid_crossed(iso_v, v)) {
-            hybrid_surfaces(r, iso_t, iso_v, t_end, v, acc);
+        float ta = iso_t, va = iso_v, tb = t_end, vb = v;
+        float L = iso_pending && t_end <= prev_t1 ? prev_range * slope : 0.0;
+        if (iso_scan(r, ta, va, tb, vb, L, n, acc, behind)) {
+            return iso_finish(r, ta, va, tb, vb, n, samples, t_opaque);
         }
     }
     samples = n;

@@ -49,10 +49,14 @@ layout(std430, set = 1, binding = 9) readonly buffer BrickPool3 { uint brick_poo
 #endif
 layout(std430, set = 1, binding = 1) readonly buffer IndexTexture { uint index_texture[]; };
 layout(std430, set = 1, binding = 2) readonly buffer IndexValues { float index_values[]; };
-// Empty-space skipping at a finer grain than the bricks: per cell 0 where a
-// sample inside can be non-transparent under the current TF, else the
-// chessboard distance d (in cells) to the nearest such cell, so the
-// (2d - 1)^3 block of cells around it is empty (space leaping).
+// Empty-space skipping at a finer grain than the bricks: per cell, where a
+// sample inside can be non-transparent under the current TF (or hold an
+// isosurface), minus a bound on the difference of two adjacent voxels that
+// its trilinear samples read (uploaded units; the cell's value range where
+// the source has no edge differences) as an f32: the sign bit marks the
+// cell occupied; else the chessboard distance d (in cells) to the nearest
+// such cell, so the (2d - 1)^3 block of cells around it is empty (space
+// leaping).
 layout(std430, set = 1, binding = 3) readonly buffer SkipCells { uint skip_cells[]; };
 
 // Precomputed gradients (GRAD_POOL): per slot voxel the central difference
@@ -75,17 +79,20 @@ layout(std430, set = 1, binding = 12) readonly buffer GradientPool3 { uint gradi
 #endif
 #endif
 
-// The skipping cell holding world position p: whether it is occupied, and
-// its world box, or for an empty cell the world box of the empty block
-// around it.
-bool cell_at(vec3 p, out vec3 lo, out vec3 hi) {
+// The skipping cell holding world position p: whether it is occupied, its
+// slope bound (occupied cells; 0 otherwise: the largest difference of two
+// adjacent voxels, |df/dx_i| <= range / spacing_i), and its world box, or
+// for an empty cell the world box of the empty block around it.
+bool cell_at(vec3 p, out vec3 lo, out vec3 hi, out float range) {
     vec3 x0 = (p - box_min.xyz) / spacing.xyz;
     ivec3 c = clamp(ivec3(floor(x0 / float(cells.w))), ivec3(0), cells.xyz - 1);
     uint d = skip_cells[uint(c.x) + uint(cells.x) * (uint(c.y) + uint(cells.y) * uint(c.z))];
-    int r = max(int(d) - 1, 0);
+    bool occupied = d >= 0x80000000u;
+    range = occupied ? -uintBitsToFloat(d) : 0.0;
+    int r = occupied ? 0 : max(int(d) - 1, 0);
     lo = box_min.xyz + vec3((c - r) * cells.w) * spacing.xyz;
     hi = min(box_min.xyz + vec3((c + 1 + r) * cells.w) * spacing.xyz, box_max.xyz);
-    return d == 0u;
+    return occupied;
 }
 
 const uint ENTRY_EMPTY = 0xFFFFFFFFu;

@@ -243,8 +243,8 @@ fn scene_toml(s: &Scene, from: Option<&Path>) -> String {
     );
     if st.blend == BlendMode::Iso || st.blend == BlendMode::Hybrid {
         t += &format!(
-            "iso_value = {}\niso_refine = {}\n",
-            st.iso_value, st.iso_refine
+            "iso_value = {}\niso_refine = {}\niso_min_step = {}\n",
+            st.iso_value, st.iso_refine, st.iso_min_step
         );
     }
     for i in &st.isosurfaces {

@@ -126,6 +126,12 @@ pub struct RenderSettings {
     pub iso_value: f64,
     /// Bisection steps refining an isosurface hit.
     pub iso_refine: u32,
+    /// Isosurface modes: adaptive sampling between two samples where the
+    /// field's slope bound (each cell's value range per voxel) lets it
+    /// reach a surface although both samples lie on one side (a thin shell,
+    /// a grazing ray): such intervals are halved down to this length in
+    /// voxels (of the smallest spacing). 0: off (point sampling only).
+    pub iso_min_step: f64,
     /// The surfaces of `BlendMode::Hybrid`, 1 to `MAX_ISOSURFACES`.
     pub isosurfaces: Vec<Isosurface>,
     /// Clip planes and crop box.
@@ -157,6 +163,7 @@ impl Default for RenderSettings {
             skipping: true,
             iso_value: 0.5,
             iso_refine: 10,
+            iso_min_step: 0.125,
             isosurfaces: Vec::new(),
             clip: ClipState::default(),
         }
@@ -222,6 +229,12 @@ impl RenderSettings {
         }
         if self.iso_refine > 40 {
             return Err(format!("iso_refine {} must be at most 40", self.iso_refine));
+        }
+        if !(self.iso_min_step >= 0.0 && self.iso_min_step.is_finite()) {
+            return Err(format!(
+                "iso_min_step {} must be finite and >= 0 (0: no adaptive sampling)",
+                self.iso_min_step
+            ));
         }
         if self.isosurfaces.len() > MAX_ISOSURFACES {
             return Err(format!(

@@ -78,7 +78,8 @@ crate::gpu_block! {
         /// xyz: crop box max.
         pub crop_max: Vec4,
         /// x: isosurface value (uploaded units); y: refinement iterations;
-        /// z: number of hybrid surfaces.
+        /// z: number of hybrid surfaces; w: adaptive sampling's shortest
+        /// interval (world; 0: off).
         pub iso: Vec4,
         /// xyz: the eye's foot on the anchor plane (through the volume's
         /// centre, perpendicular to the view); w: the plane's signed
@@ -194,7 +195,7 @@ impl FrameUniforms {
                 } else {
                     0.0
                 },
-                0.0,
+                s.iso_min_step * min_spacing(v),
             ]),
             ray_anchor: v4(foot, d),
             face_order: f4([0.25 / r_order, 0.0, 0.0, 0.0]),

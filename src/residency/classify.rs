@@ -215,8 +215,32 @@ impl Residency {
                 contributes(mn, mx) && clip.box_may_be_kept(l, h)
             })
             .collect();
+        // Occupied cells hold minus a bound on the difference of adjacent
+        // voxels (uploaded units) as an f32, so their sign bit marks them
+        // and the isosurface modes bound the field's slope there
+        // (glsl/include/volume.glsl cell_at): the source's edge
+        // differences where it has them (computed on first use, so only
+        // for the isosurface modes), else the cell's value range; empty
+        // cells hold their distance (< 2^31).
+        let vs = self.value_scale as f64;
+        let ranges = self.source.cell_min_max();
+        let slopes = matches!(blend, BlendMode::Iso | BlendMode::Hybrid)
+            .then(|| self.source.cell_slopes())
+            .flatten();
         let cells: Vec<u8> = empty_distance(&on, cg)
             .into_iter()
+            .enumerate()
+            .map(|(i, d)| {
+                if d == 0 {
+                    let bound = match slopes {
+                        Some(s) => s[i],
+                        None => (ranges[i].1 - ranges[i].0).abs(),
+                    };
+                    (-(bound * vs) as f32).to_bits() | 0x8000_0000
+                } else {
+                    d
+                }
+            })
             .flat_map(|d| d.to_le_bytes())
             .collect();
         self.skip_grid.fill_from(&cells)?;

@@ -62,6 +62,7 @@
 //! # lod_bias = 0.0             # out of core: levels finer (<0) or coarser (>0) than 1 voxel/pixel
 //! # iso_value = 0.5         # blend = "iso": the isosurface's data value
 //! # iso_refine = 10         # bisection steps refining each isosurface hit
+//! # iso_min_step = 0.125    # iso/hybrid: adaptive sampling down to this (voxels; 0: off)
 //!
 //! [[mesh]]                  # opaque triangle meshes in the volume (any number)
 //! file = "probe.obj"        # .obj, .ply (ASCII or binary), .gltf / .glb; or instead:

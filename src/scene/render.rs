@@ -27,6 +27,7 @@ pub struct RenderSection {
     pub lod_bias: Option<f64>,
     pub iso_value: Option<f64>,
     pub iso_refine: Option<u32>,
+    pub iso_min_step: Option<f64>,
 }
 
 /// One `[[isosurface]]` table (`blend = "hybrid"`).
@@ -107,6 +108,7 @@ pub(crate) fn build(r: &RenderSection, cx: &Ctx) -> Result<RenderSettings> {
         lod_bias: r.lod_bias.unwrap_or(d.lod_bias),
         iso_value: r.iso_value.unwrap_or(d.iso_value),
         iso_refine: r.iso_refine.unwrap_or(d.iso_refine),
+        iso_min_step: r.iso_min_step.unwrap_or(d.iso_min_step),
         ..d
     };
     // The isosurfaces come from their own tables (checked by `isosurfaces`).
@@ -128,6 +130,7 @@ pub(crate) fn build(r: &RenderSection, cx: &Ctx) -> Result<RenderSettings> {
             "opacity_unit",
             "iso_value",
             "iso_refine",
+            "iso_min_step",
         ]
         .into_iter()
         .find(|k| e.contains(k))

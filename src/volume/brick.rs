@@ -109,6 +109,9 @@ pub struct Pyramid {
     /// Per level-0 cell: (min, max) over the cell plus one voxel on every
     /// side (what a trilinear sample inside the cell reads).
     pub cell_min_max: Vec<(f64, f64)>,
+    /// Per level-0 cell: the slope bound of `BrickSource::cell_slopes`,
+    /// computed on first use (the isosurface modes).
+    pub cell_slope: std::sync::OnceLock<Vec<f64>>,
 }
 
 /// Edge of the skipping cells: 8 voxels (or the brick, if smaller). Finer
@@ -166,6 +169,15 @@ pub trait BrickSource: Send + Sync {
     fn cell_min_max(&self) -> &[(f64, f64)];
     /// Stored value of level-l voxel (x, y, z) (indices within the level).
     fn voxel(&self, l: usize, x: usize, y: usize, z: usize) -> f64;
+    /// Per level-0 cell, where known: the largest |difference| of two
+    /// voxels adjacent along an axis among those a trilinear sample inside
+    /// the cell reads, which bounds the field's partial derivatives there
+    /// (|df/dx_i| <= s / spacing_i: within a voxel cell df/dx_i is a
+    /// bilinear blend of its four x_i edge differences). `None`: the
+    /// isosurface modes use the cell's value range, a looser bound.
+    fn cell_slopes(&self) -> Option<&[f64]> {
+        None
+    }
 
     /// The slot contents of brick b at level l: slot_edge^3 voxels, x
     /// fastest, little-endian in `dtype`; voxels outside the volume repeat
@@ -329,6 +341,9 @@ impl BrickSource for Pyramid {
         let d = self.layout.levels[l].dims;
         self.levels[l].get(x + d[0] * (y + d[1] * z))
     }
+    fn cell_slopes(&self) -> Option<&[f64]> {
+        Some(self.cell_slope.get_or_init(|| self.cell_edge_differences()))
+    }
     fn brick_bytes(&self, l: usize, b: [usize; 3], out: &mut Vec<u8>) {
         Pyramid::brick_bytes(self, l, b, out)
     }
@@ -358,6 +373,7 @@ impl Pyramid {
             cell,
             cell_grid,
             cell_min_max: Vec::new(),
+            cell_slope: std::sync::OnceLock::new(),
         };
         p.cell_min_max = p.cell_ranges();
         p.min_max = (0..p.layout.levels.len())
@@ -408,6 +424,53 @@ impl Pyramid {
                                 let e = &mut out[cx + g[0] * (cy + g[1] * cz)];
                                 e.0 = e.0.min(v);
                                 e.1 = e.1.max(v);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// Per level-0 cell, the largest |v(x + e_a) - v(x)| over voxels x in
+    /// the cell's extended range (the cell plus a one-voxel border, as in
+    /// `cell_ranges`) and axes a: a superset of the edges the cell's
+    /// trilinear samples read, so a valid bound.
+    fn cell_edge_differences(&self) -> Vec<f64> {
+        let (c, g) = (self.cell, self.cell_grid);
+        let d = self.layout.levels[0].dims;
+        let data = &self.levels[0];
+        let at = |x: usize, y: usize, z: usize| data.get(x + d[0] * (y + d[1] * z));
+        let mut out = vec![0f64; g[0] * g[1] * g[2]];
+        for z in 0..d[2] {
+            let cz0 = (z + 1) / c;
+            let cz1 = if z >= 1 { (z - 1) / c } else { 0 };
+            for y in 0..d[1] {
+                let cy0 = (y + 1) / c;
+                let cy1 = if y >= 1 { (y - 1) / c } else { 0 };
+                for x in 0..d[0] {
+                    let v = at(x, y, z);
+                    let mut m = 0f64;
+                    if x + 1 < d[0] {
+                        m = m.max((at(x + 1, y, z) - v).abs());
+                    }
+                    if y + 1 < d[1] {
+                        m = m.max((at(x, y + 1, z) - v).abs());
+                    }
+                    if z + 1 < d[2] {
+                        m = m.max((at(x, y, z + 1) - v).abs());
+                    }
+                    if m == 0.0 {
+                        continue;
+                    }
+                    let cx0 = (x + 1) / c;
+                    let cx1 = if x >= 1 { (x - 1) / c } else { 0 };
+                    for cz in cz1.min(cz0)..=cz0.max(cz1).min(g[2] - 1) {
+                        for cy in cy1.min(cy0)..=cy0.max(cy1).min(g[1] - 1) {
+                            for cx in cx1.min(cx0)..=cx0.max(cx1).min(g[0] - 1) {
+                                let e = &mut out[cx + g[0] * (cy + g[1] * cz)];
+                                *e = e.max(m);
                             }
                         }
                     }
