@@ -360,6 +360,15 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
                 ta = max(iso_t, cell_t0);
                 va = ta == iso_t ? iso_v : sample_volume(r.o + dir * ta);
                 n += ta == iso_t ? 0u : 1u;
+                if (ta > iso_t) {
+                    // Before this cell lie skipped cells, or cells the grid
+                    // passed between two samples: their crossings first
+                    // (sign changes only, no slope bound there).
+                    float a_t = iso_t, a_v = iso_v, b_t = ta, b_v = va;
+                    if (iso_scan(r, a_t, a_v, b_t, b_v, 0.0, n, acc, behind)) {
+                        return iso_finish(r, a_t, a_v, b_t, b_v, n, samples, t_opaque);
+                    }
+                }
                 L = cell_range * slope;
             } else if (iso_crossed(iso_v, v)) {
                 // The bracket starts at the previous grid point at the
