@@ -114,6 +114,24 @@ pub struct Pyramid {
     pub cell_slope: std::sync::OnceLock<Vec<f64>>,
 }
 
+/// Calls `f` with the index of every cell (edge `c`, grid `g`) whose
+/// extended range, [c k - 1, c (k + 1)] per axis (the cell and a one-voxel
+/// border), holds voxel `v`.
+fn cells_holding(v: [usize; 3], c: usize, g: [usize; 3], mut f: impl FnMut(usize)) {
+    let span = |i: usize, n: usize| {
+        let hi = (i + 1) / c;
+        let lo = if i >= 1 { (i - 1) / c } else { 0 };
+        lo.min(hi)..=hi.max(lo).min(n - 1)
+    };
+    for cz in span(v[2], g[2]) {
+        for cy in span(v[1], g[1]) {
+            for cx in span(v[0], g[0]) {
+                f(cx + g[0] * (cy + g[1] * cz));
+            }
+        }
+    }
+}
+
 /// Edge of the skipping cells: 8 voxels (or the brick, if smaller). Finer
 /// than the bricks, so storage keeps the low apron overhead of large bricks
 /// (32^3 + 2 x 2: 1.42x) while skipping has the granularity of small ones
@@ -407,26 +425,15 @@ impl Pyramid {
         let data = &self.levels[0];
         let mut out = vec![(f64::INFINITY, f64::NEG_INFINITY); g[0] * g[1] * g[2]];
         for z in 0..d[2] {
-            // Cells whose extended z range [cz c - 1, (cz + 1) c] holds z.
-            let cz0 = (z + 1) / c;
-            let cz1 = if z >= 1 { (z - 1) / c } else { 0 };
             for y in 0..d[1] {
-                let cy0 = (y + 1) / c;
-                let cy1 = if y >= 1 { (y - 1) / c } else { 0 };
                 let row = d[0] * (y + d[1] * z);
                 for x in 0..d[0] {
                     let v = data.get(row + x);
-                    let cx0 = (x + 1) / c;
-                    let cx1 = if x >= 1 { (x - 1) / c } else { 0 };
-                    for cz in cz1.min(cz0)..=cz0.max(cz1).min(g[2] - 1) {
-                        for cy in cy1.min(cy0)..=cy0.max(cy1).min(g[1] - 1) {
-                            for cx in cx1.min(cx0)..=cx0.max(cx1).min(g[0] - 1) {
-                                let e = &mut out[cx + g[0] * (cy + g[1] * cz)];
-                                e.0 = e.0.min(v);
-                                e.1 = e.1.max(v);
-                            }
-                        }
-                    }
+                    cells_holding([x, y, z], c, g, |i| {
+                        let e = &mut out[i];
+                        e.0 = e.0.min(v);
+                        e.1 = e.1.max(v);
+                    });
                 }
             }
         }
@@ -444,11 +451,7 @@ impl Pyramid {
         let at = |x: usize, y: usize, z: usize| data.get(x + d[0] * (y + d[1] * z));
         let mut out = vec![0f64; g[0] * g[1] * g[2]];
         for z in 0..d[2] {
-            let cz0 = (z + 1) / c;
-            let cz1 = if z >= 1 { (z - 1) / c } else { 0 };
             for y in 0..d[1] {
-                let cy0 = (y + 1) / c;
-                let cy1 = if y >= 1 { (y - 1) / c } else { 0 };
                 for x in 0..d[0] {
                     let v = at(x, y, z);
                     let mut m = 0f64;
@@ -461,18 +464,8 @@ impl Pyramid {
                     if z + 1 < d[2] {
                         m = m.max((at(x, y, z + 1) - v).abs());
                     }
-                    if m == 0.0 {
-                        continue;
-                    }
-                    let cx0 = (x + 1) / c;
-                    let cx1 = if x >= 1 { (x - 1) / c } else { 0 };
-                    for cz in cz1.min(cz0)..=cz0.max(cz1).min(g[2] - 1) {
-                        for cy in cy1.min(cy0)..=cy0.max(cy1).min(g[1] - 1) {
-                            for cx in cx1.min(cx0)..=cx0.max(cx1).min(g[0] - 1) {
-                                let e = &mut out[cx + g[0] * (cy + g[1] * cz)];
-                                *e = e.max(m);
-                            }
-                        }
+                    if m > 0.0 {
+                        cells_holding([x, y, z], c, g, |i| out[i] = out[i].max(m));
                     }
                 }
             }
@@ -617,6 +610,48 @@ mod tests {
         );
         for w in l.levels.windows(2) {
             assert_eq!(w[1].dims[0], w[0].dims[0].div_ceil(2));
+        }
+    }
+
+    #[test]
+    fn cell_slopes_bound_the_edges_each_cell_reads() {
+        // Against brute force: every edge (x, x + e_a) with x in a cell's
+        // extended range [8 c - 1, 8 (c + 1)] counts for that cell, so the
+        // bound covers every edge a trilinear sample inside the cell reads
+        // (lower corner index 8 c - 1 ..= 8 (c + 1) - 1).
+        let dims = [20, 9, 17];
+        let data: Vec<f32> = (0..20 * 9 * 17)
+            .map(|i| ((i * 7919) % 1000) as f32)
+            .collect();
+        let v = Volume::new(Path::new("t"), dims, [1.0; 3], VoxelData::F32(data)).unwrap();
+        let p = Pyramid::build(&v, 16, 2);
+        let slopes = p.cell_slopes().unwrap();
+        let g = p.cell_grid;
+        for cz in 0..g[2] {
+            for cy in 0..g[1] {
+                for cx in 0..g[0] {
+                    let r =
+                        |c: usize, n: usize| (c * 8).saturating_sub(1)..((c + 1) * 8 + 1).min(n);
+                    let mut m = 0f64;
+                    for z in r(cz, 17) {
+                        for y in r(cy, 9) {
+                            for x in r(cx, 20) {
+                                let a = v.voxel(x, y, z);
+                                for (nx, ny, nz) in [(x + 1, y, z), (x, y + 1, z), (x, y, z + 1)] {
+                                    if nx < 20 && ny < 9 && nz < 17 {
+                                        m = m.max((v.voxel(nx, ny, nz) - a).abs());
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    assert_eq!(
+                        slopes[cx + g[0] * (cy + g[1] * cz)],
+                        m,
+                        "cell {cx} {cy} {cz}"
+                    );
+                }
+            }
         }
     }
 
