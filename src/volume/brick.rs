@@ -613,18 +613,23 @@ mod tests {
         }
     }
 
+    /// A 20 x 9 x 17 volume of scrambled values, bricked by 16 (cells of 8).
+    fn scrambled_20x9x17() -> (Volume, Pyramid) {
+        let data: Vec<f32> = (0..20 * 9 * 17)
+            .map(|i| ((i * 7919) % 1000) as f32)
+            .collect();
+        let v = Volume::new(Path::new("t"), [20, 9, 17], [1.0; 3], VoxelData::F32(data)).unwrap();
+        let p = Pyramid::build(&v, 16, 2);
+        (v, p)
+    }
+
     #[test]
     fn cell_slopes_bound_the_edges_each_cell_reads() {
         // Against brute force: every edge (x, x + e_a) with x in a cell's
         // extended range [8 c - 1, 8 (c + 1)] counts for that cell, so the
         // bound covers every edge a trilinear sample inside the cell reads
         // (lower corner index 8 c - 1 ..= 8 (c + 1) - 1).
-        let dims = [20, 9, 17];
-        let data: Vec<f32> = (0..20 * 9 * 17)
-            .map(|i| ((i * 7919) % 1000) as f32)
-            .collect();
-        let v = Volume::new(Path::new("t"), dims, [1.0; 3], VoxelData::F32(data)).unwrap();
-        let p = Pyramid::build(&v, 16, 2);
+        let (v, p) = scrambled_20x9x17();
         let slopes = p.cell_slopes().unwrap();
         let g = p.cell_grid;
         for cz in 0..g[2] {
@@ -657,12 +662,7 @@ mod tests {
 
     #[test]
     fn cell_ranges_cover_the_cell_and_a_one_voxel_border() {
-        let dims = [20, 9, 17];
-        let data: Vec<f32> = (0..20 * 9 * 17)
-            .map(|i| ((i * 7919) % 1000) as f32)
-            .collect();
-        let v = Volume::new(Path::new("t"), dims, [1.0; 3], VoxelData::F32(data)).unwrap();
-        let p = Pyramid::build(&v, 16, 2);
+        let (v, p) = scrambled_20x9x17();
         assert_eq!(p.cell, 8);
         for cz in 0..p.cell_grid[2] {
             for cy in 0..p.cell_grid[1] {
