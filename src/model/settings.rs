@@ -39,6 +39,27 @@ pub struct Isosurface {
     pub color: Option<[f64; 3]>,
 }
 
+impl Isosurface {
+    /// The rules for one surface: a finite value, opacity in [0, 1], colour
+    /// finite within [0, 1e6] (the TF tables' rule).
+    pub fn validate(&self) -> Result<(), String> {
+        if !self.value.is_finite() {
+            return Err(format!("value {} must be finite", self.value));
+        }
+        if !(0.0..=1.0).contains(&self.opacity) {
+            return Err(format!("opacity {} must be within [0, 1]", self.opacity));
+        }
+        if let Some(c) = self.color {
+            if c.iter()
+                .any(|x| !(x.is_finite() && (0.0..=1e6).contains(x)))
+            {
+                return Err(format!("color {c:?} must be finite, within [0, 1e6]"));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Most isosurfaces in one hybrid frame (the frame uniforms hold four).
 pub const MAX_ISOSURFACES: usize = 4;
 
@@ -246,30 +267,8 @@ impl RenderSettings {
             return Err("isosurface: blend = \"hybrid\" needs at least one [[isosurface]]".into());
         }
         for (k, i) in self.isosurfaces.iter().enumerate() {
-            if !i.value.is_finite() {
-                return Err(format!(
-                    "isosurface {}: value {} must be finite",
-                    k + 1,
-                    i.value
-                ));
-            }
-            if !(0.0..=1.0).contains(&i.opacity) {
-                return Err(format!(
-                    "isosurface {}: opacity {} must be within [0, 1]",
-                    k + 1,
-                    i.opacity
-                ));
-            }
-            if let Some(c) = i.color {
-                if c.iter()
-                    .any(|x| !(x.is_finite() && (0.0..=1e6).contains(x)))
-                {
-                    return Err(format!(
-                        "isosurface {}: color {c:?} must be finite, within [0, 1e6]",
-                        k + 1
-                    ));
-                }
-            }
+            i.validate()
+                .map_err(|e| format!("isosurface {}: {e}", k + 1))?;
         }
         self.clip.validate()
     }

@@ -63,18 +63,8 @@ pub(crate) fn isosurfaces(
             opacity: i.opacity.unwrap_or(1.0),
             color: i.color,
         };
-        let one = RenderSettings {
-            isosurfaces: vec![iso],
-            ..RenderSettings::default()
-        };
-        if let Err(e) = one.validate() {
-            // "isosurface 1: opacity ...": drop the position, the error names the table.
-            let msg = e
-                .split_once(": ")
-                .map_or(e.as_str(), |(_, m)| m)
-                .to_string();
-            bail!(cx.table_err("isosurface", k, msg));
-        }
+        iso.validate()
+            .map_err(|e| cx.table_err("isosurface", k, e))?;
         out.push(iso);
     }
     if blend == BlendMode::Hybrid && out.is_empty() {
