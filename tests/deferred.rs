@@ -9,7 +9,7 @@ mod common;
 use common::{finish, gpu, orbit, settings};
 use glam::DVec3;
 use rtvg::model::curvature::curvature;
-use rtvg::model::{BlendMode, IsoShading};
+use rtvg::model::{BlendMode, IsoReconstruction, IsoShading};
 use rtvg::render::{Camera, Frame, FrameOutput, Light, Renderer, ValueMap};
 use rtvg::tf::{ControlPoint, TransferFunction};
 use rtvg::volume::{Generated, GeneratedKind, Volume};
@@ -86,10 +86,24 @@ fn iso_settings(w: u32, shading: IsoShading) -> rtvg::render::RenderSettings {
 ///   (within two voxels of the surface) with Hessian weights summing to
 ///   <= 4 in magnitude: 4 * 100 * 2^-24 * 4 ~ 1e-4 per Hessian entry and
 ///   about as much on k (|g| ~ 1): 2e-4 per voxel;
-/// - hit: the refinement (10 bisection steps of a 0.5-voxel bracket and a
-///   secant step) puts the hit within 5e-4 voxel of the crossing along the
-///   ray, so |f_trilinear(hit)| <= 5e-4 |df/dt| <= 5e-4 (an SDF: |g| ~ 1),
-///   the 1e-3 voxel target;
+/// - hit (the default, Catmull-Rom): two Newton steps from the trilinear
+///   hit (within 0.019 voxel, below) leave (|f''| / 2|f'|) e^2 <=
+///   (1/12) / 2 * 0.019^2 = 1.5e-5 voxel after the first and nothing
+///   after the second; f32 rounding adds the position's (ulp 7.6e-6 at
+///   coordinates <= 96, sqrt(3) of it) and the 64-tap sum's (64 * 2^-24 *
+///   sum|w| 1.5 * |phi| <= 3 voxels: 1.7e-5): within 1e-4 voxel of the
+///   Catmull-Rom level set (|f_CR| / |grad f_CR|);
+/// - hit vs the analytic torus: the Catmull-Rom error, at most 0.016 *
+///   sum_a |d3 phi / dx_a^3| (src/volume/cubic.rs), and a distance
+///   field's third derivatives at its surface are products of its
+///   curvatures: per axis <= 1.155 k_t^2 (the tube's cylinder-like part,
+///   max of 3 cos sin^2) + 2 k_t k_r (the ring's turn), k_t = 1/12, |k_r|
+///   <= 1/14.4: 0.016 * 3 * (0.00802 + 0.01157) = 9.4e-4 voxel, the
+///   issue's 1e-3 target;
+/// - hit with `iso_reconstruction = "trilinear"`: 10 bisection steps of a
+///   0.5-voxel bracket and a secant step put it within 5e-4 voxel of the
+///   trilinear level set; against the analytic torus the trilinear error
+///   (1/8) sum_a |d2 phi / dx_a^2| <= (1/8)(1/12 + 1/14.4) = 0.019 voxel;
 /// - direction of k1 (around the tube) within 2 degrees where k1 - k2 >=
 ///   1/30: the direction's error is |dG12| / (k1 - k2) <= 1e-3 / (1/30)
 ///   radians ~ 1.7 degrees.
@@ -108,6 +122,13 @@ fn torus_curvature_at_every_hit() {
     let cam = orbit(&v, 30.0, 35.0);
     let out = render(&mut r, &v, &cam, &iso_settings(96, IsoShading::Deferred));
     let aov = out.aov.as_ref().expect("aov");
+    // The distance (voxels = world units here) from p to the level set of
+    // a reconstruction with value and world gradient (v, g): |v| / |g|.
+    let off = |(f, g): (f64, DVec3)| f.abs() / g.length();
+    let tube_off = |p: DVec3| {
+        let rho = (p.x * p.x + p.y * p.y).sqrt();
+        ((rho - major).hypot(p.z) - minor).abs()
+    };
     let mut hits = 0;
     let (mut worst_exact, mut worst_twin, mut worst_hit, mut worst_dir) =
         (0.0f64, 0.0f64, 0.0f64, 0.0f64);
@@ -146,8 +167,8 @@ fn torus_curvature_at_every_hit() {
             .atan2(gn.dot(cc.normal))
             .to_degrees();
         worst_normal = worst_normal.max(ang);
-        worst_hit = worst_hit.max(v.sample(p).abs());
-        worst_surface = worst_surface.max((tube - minor).abs());
+        worst_hit = worst_hit.max(off(v.catmull_rom_voxel(p - v.box_min() - 0.5)));
+        worst_surface = worst_surface.max(tube_off(p));
         // k1 is around the tube: its direction is normal to the ring
         // direction (-y, x, 0) / rho.
         if e1 - e2 >= 1.0 / 30.0 {
@@ -157,7 +178,7 @@ fn torus_curvature_at_every_hit() {
         }
     }
     println!(
-        "torus: {hits} hits; curvature vs closed form {:.3} % of 1/minor, vs CPU twin {worst_twin:.2e} per voxel; hit off the trilinear level set {worst_hit:.2e}; k1 direction {worst_dir:.3} degrees",
+        "torus: {hits} hits; curvature vs closed form {:.3} % of 1/minor, vs CPU twin {worst_twin:.2e} per voxel; hit off the Catmull-Rom level set {worst_hit:.2e} voxel; k1 direction {worst_dir:.3} degrees",
         100.0 * worst_exact
     );
     assert!(hits > 600, "{hits} hits");
@@ -171,13 +192,9 @@ fn torus_curvature_at_every_hit() {
         "curvature vs CPU twin: {worst_twin:.2e} per voxel"
     );
     assert!(
-        worst_hit < 5e-4,
-        "hit off the trilinear level set by {worst_hit:.2e}"
+        worst_hit < 1e-4,
+        "hit off the Catmull-Rom level set by {worst_hit:.2e} voxel"
     );
-    // Against the analytic torus the reconstruction dominates: trilinear
-    // interpolation of phi errs by at most (1/8) sum_i |d2 phi / dx_i^2|
-    // (unit voxels), and near the surface sum_i |d_ii phi| <= |k1| + |k2| <=
-    // 1/12 + 1/14.4 (the tube and the inner equator): 0.019 voxel.
     println!("torus: hit vs the analytic surface {worst_surface:.2e} voxel; normal vs CPU twin {worst_normal:.2e} degrees");
     // The gradient's f32 error (tests/cubic.rs: 1.5 * 100 * 2^-24 * M with
     // M <= 0.1, the field's magnitude within two voxels of the surface in
@@ -188,8 +205,29 @@ fn torus_curvature_at_every_hit() {
         "normal vs CPU twin {worst_normal:.2e} degrees"
     );
     assert!(
-        worst_surface < 0.019,
-        "hit off the analytic torus by {worst_surface:.3e}"
+        worst_surface < 9.4e-4,
+        "hit off the analytic torus by {worst_surface:.3e} voxel"
+    );
+    // The trilinear level set.
+    let mut s = iso_settings(96, IsoShading::Deferred);
+    s.iso_reconstruction = IsoReconstruction::Trilinear;
+    let out = render(&mut r, &v, &cam, &s);
+    let aov = out.aov.as_ref().expect("aov");
+    let (mut lin_hit, mut lin_surface) = (0.0f64, 0.0f64);
+    for h in aov.hit.iter().filter(|h| h[3] != 0.0) {
+        let p = DVec3::new(h[0] as f64, h[1] as f64, h[2] as f64);
+        let c = v.cubic(p); // only for the gradient's length ~ |grad trilinear|
+        lin_hit = lin_hit.max(v.sample(p).abs() / c.gradient.length());
+        lin_surface = lin_surface.max(tube_off(p));
+    }
+    println!("torus, trilinear: hit off the trilinear level set {lin_hit:.2e} voxel, vs the analytic surface {lin_surface:.2e} voxel");
+    assert!(
+        lin_hit < 5e-4,
+        "hit off the trilinear level set by {lin_hit:.2e}"
+    );
+    assert!(
+        lin_surface < 0.019,
+        "hit off the analytic torus by {lin_surface:.3e}"
     );
     assert!(
         worst_dir < 2.0,

@@ -136,9 +136,15 @@ fn sphere_tracing_a_field_that_is_no_distance_field() {
     .unwrap();
     let tf = tf();
     let mut r = Renderer::new(&gpu, &v).unwrap();
-    let marched = render(&mut r, &v, &tf, &iso(64, 0.25, false, 0.5), false);
-    let traced = render(&mut r, &v, &tf, &iso(64, 0.25, true, 0.5), true);
-    let case = common::Case::new(&v, &tf, orbit(&v, 30.0, 35.0), iso(64, 0.25, false, 0.5));
+    // On the trilinear level set: what is checked is which crossing the
+    // tracer finds (the Catmull-Rom polish moves hits off it).
+    let trilinear = |sdf: bool| rtvg::render::RenderSettings {
+        iso_reconstruction: rtvg::model::IsoReconstruction::Trilinear,
+        ..iso(64, 0.25, sdf, 0.5)
+    };
+    let marched = render(&mut r, &v, &tf, &trilinear(false), false);
+    let traced = render(&mut r, &v, &tf, &trilinear(true), true);
+    let case = common::Case::new(&v, &tf, orbit(&v, 30.0, 35.0), trilinear(false));
     let reference = case.reference(&rtvg::reference::ReferenceOptions {
         stride: 1,
         threads: 2,

@@ -22,30 +22,8 @@ layout(set = 2, binding = 0, rgba32f) readonly uniform image2D hit_image;
 layout(set = 2, binding = 1, rgba32f) writeonly uniform image2D normal_image;
 layout(set = 2, binding = 2, rgba32f) writeonly uniform image2D direction_image;
 
-// Voxel g of pool buffer P in either slot layout (corner-packed slots hold
-// the voxel in the low byte / half of its word(s)).
-#define SLOT_VOXEL(P, g) (!PACKED ? POOL_VOXEL(P, g) \
-    : DTYPE == 0u ? float(P[g] & 0xffu) \
-    : DTYPE == 2u ? float(bitfieldExtract(int(P[2u * (g)]), 0, 16)) \
-    : float(P[2u * (g)] & 0xffffu))
-
 Brick tap_brick;
-float slot_tap(int i, int j, int k) {
-    int S = slots.y;
-    ivec3 c = clamp(ivec3(i, j, k), ivec3(0), ivec3(S - 1));
-    uint g = tap_brick.base + uint(c.x) + uint(S) * (uint(c.y) + uint(S) * uint(c.z));
-#if POOL_BINDINGS > 3
-    if (tap_brick.buf == 3u) return SLOT_VOXEL(brick_pool_3, g);
-#endif
-#if POOL_BINDINGS > 2
-    if (tap_brick.buf == 2u) return SLOT_VOXEL(brick_pool_2, g);
-#endif
-#if POOL_BINDINGS > 1
-    if (tap_brick.buf == 1u) return SLOT_VOXEL(brick_pool_1, g);
-#endif
-    return SLOT_VOXEL(brick_pool, g);
-}
-#define CUBIC_TAP(i, j, k) slot_tap(i, j, k)
+#define CUBIC_TAP(i, j, k) slot_voxel(tap_brick, ivec3(i, j, k))
 #include "cubic.glsl"
 
 void main() {

@@ -32,7 +32,46 @@ void cubic_weights(float t, out vec4 w0, out vec4 w1, out vec4 w2) {
     w2 = vec4(s, 3.0 * t - 2.0, 1.0 - 3.0 * t, t);
 }
 
+// Catmull-Rom weights of taps i-1 .. i+2 at fraction t (the interpolating
+// cubic: third order, see src/volume/cubic.rs) and their derivatives.
+void catmull_rom_weights(float t, out vec4 w0, out vec4 w1) {
+    float t2 = t * t, t3 = t2 * t;
+    w0 = 0.5 * vec4(-t3 + 2.0 * t2 - t, 3.0 * t3 - 5.0 * t2 + 2.0, -3.0 * t3 + 4.0 * t2 + t, t3 - t2);
+    w1 = 0.5 * vec4(-3.0 * t2 + 4.0 * t - 1.0, 9.0 * t2 - 10.0 * t, -9.0 * t2 + 8.0 * t + 1.0, 3.0 * t2 - 2.0 * t);
+}
+
 #ifdef CUBIC_TAP
+// The tri-cubic Catmull-Rom interpolant at voxel coordinate x: value, and
+// gradient (per voxel) in g. 64 taps, the CPU twin's catmull_rom_at.
+float catmull_rom_taps(vec3 x, out vec3 g) {
+    vec3 f = floor(x);
+    vec3 t = x - f;
+    ivec3 i = ivec3(f) - 1;
+    vec4 x0, x1, y0, y1, z0, z1;
+    catmull_rom_weights(t.x, x0, x1);
+    catmull_rom_weights(t.y, y0, y1);
+    catmull_rom_weights(t.z, z0, z1);
+    float v = 0.0;
+    g = vec3(0.0);
+    for (int c = 0; c < 4; c++) {
+        float s00 = 0.0, s10 = 0.0, s01 = 0.0;
+        for (int b = 0; b < 4; b++) {
+            float r0 = 0.0, r1 = 0.0;
+            for (int a = 0; a < 4; a++) {
+                float f = CUBIC_TAP(i.x + a, i.y + b, i.z + c);
+                r0 += f * x0[a];
+                r1 += f * x1[a];
+            }
+            s00 += r0 * y0[b];
+            s10 += r1 * y0[b];
+            s01 += r0 * y1[b];
+        }
+        v += s00 * z0[c];
+        g += vec3(s10 * z0[c], s01 * z0[c], s00 * z1[c]);
+    }
+    return v;
+}
+
 Cubic cubic_taps(vec3 x) {
     vec3 f = floor(x);
     vec3 t = x - f;

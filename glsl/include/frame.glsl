@@ -36,4 +36,5 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 hybrid_opacity; // per surface: opacity of a crossing
     vec4 hybrid_colors[4]; // per surface: rgb, linear
     vec4 sdf;            // sphere tracing (raycast.glsl sdf_trace): x: bound on adjacent voxels' difference (uploaded units); y: 1 on
+    vec4 iso_polish;     // x: Newton steps polishing isosurface hits onto the Catmull-Rom interpolant (raycast.glsl polish_hit; 0: off)
 };

@@ -38,10 +38,37 @@ float jitter(uvec2 p, uint frame) {
     return float(v >> 8) * (1.0 / 16777216.0);
 }
 
+// Hit polish (IsoReconstruction::CatmullRom): iso_polish.x Newton steps
+// along the ray onto the level set of the tri-cubic Catmull-Rom
+// interpolant, 64 taps from the hit's brick each (2-voxel apron). From the
+// trilinear hit (within ~|f''| / 8 voxel of it) Newton converges
+// quadratically; a step longer than half a voxel (no such surface near, a
+// vanishing slope along the ray) or a hit in a constant brick keeps the
+// point reached. src/reference/mod.rs polish_hit is the f64 twin.
+Brick polish_brick;
+#define CUBIC_TAP(i, j, k) slot_voxel(polish_brick, ivec3(i, j, k))
+#include "cubic.glsl"
+
+float polish_hit(Ray r, float th, float iv) {
+    for (int i = 0; i < int(iso_polish.x); i++) {
+        vec3 p = r.o + r.dir * th;
+        polish_brick = brick_at(p);
+        if (polish_brick.entry >= ENTRY_CONST) break;
+        vec3 g;
+        float v = catmull_rom_taps(p * polish_brick.scale + polish_brick.offset, g);
+        vec3 dx = r.dir * polish_brick.scale;  // slot voxels per unit of t
+        float dt = (iv - v) / dot(g, dx);
+        if (!(abs(dt) * length(dx) <= 0.5)) break;
+        th += dt;
+    }
+    return th;
+}
+
 // Isosurface refinement: the crossing of value iv between ta (value va)
 // and tb (value vb, on the other side) by iso.y bisection steps and a final
-// secant step inside the last bracket (error ~ (h / 2^iso.y)^2 |f''| / |f'|).
-float refine_hit(Ray r, float ta, float va, float tb, float vb, float iv) {
+// secant step inside the last bracket (error ~ (h / 2^iso.y)^2 |f''| / |f'|),
+// then polished onto the Catmull-Rom level set where asked.
+float refine_hit_linear(Ray r, float ta, float va, float tb, float vb, float iv) {
     bool sa = va >= iv;
     int iters = int(iso.y);
     for (int i = 0; i < iters; i++) {
@@ -57,6 +84,11 @@ float refine_hit(Ray r, float ta, float va, float tb, float vb, float iv) {
     }
     float d = vb - va;
     return d != 0.0 ? clamp(ta + (iv - va) / d * (tb - ta), ta, tb) : 0.5 * (ta + tb);
+}
+
+float refine_hit(Ray r, float ta, float va, float tb, float vb, float iv) {
+    float th = refine_hit_linear(r, ta, va, tb, vb, iv);
+    return iso_polish.x > 0.0 ? polish_hit(r, th, iv) : th;
 }
 
 // The shaded isosurface at ray parameter th.

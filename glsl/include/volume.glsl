@@ -212,6 +212,32 @@ float sample_brick(Brick k, vec3 p) {
     return mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
 }
 
+// Voxel g of pool buffer P in either slot layout (corner-packed slots hold
+// the voxel in the low byte / half of its word(s)).
+#define SLOT_VOXEL(P, g) (!PACKED ? POOL_VOXEL(P, g) \
+    : DTYPE == 0u ? float(P[g] & 0xffu) \
+    : DTYPE == 2u ? float(bitfieldExtract(int(P[2u * (g)]), 0, 16)) \
+    : float(P[2u * (g)] & 0xffffu))
+
+// Voxel c (slot coordinates, clamped to the slot) of resident brick k: the
+// taps of the tri-cubic filters (a point in the payload reads within the
+// 2-voxel apron).
+float slot_voxel(Brick k, ivec3 c) {
+    int S = slots.y;
+    c = clamp(c, ivec3(0), ivec3(S - 1));
+    uint g = k.base + uint(c.x) + uint(S) * (uint(c.y) + uint(S) * uint(c.z));
+#if POOL_BINDINGS > 3
+    if (k.buf == 3u) return SLOT_VOXEL(brick_pool_3, g);
+#endif
+#if POOL_BINDINGS > 2
+    if (k.buf == 2u) return SLOT_VOXEL(brick_pool_2, g);
+#endif
+#if POOL_BINDINGS > 1
+    if (k.buf == 1u) return SLOT_VOXEL(brick_pool_1, g);
+#endif
+    return SLOT_VOXEL(brick_pool, g);
+}
+
 // Raw value at any world position (its own brick lookup).
 float sample_volume(vec3 p) {
     return sample_brick(brick_at(p), p);

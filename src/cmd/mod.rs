@@ -87,6 +87,11 @@ pub struct Overrides {
     /// deferred runs the intersection, tri-cubic curvature and shading passes.
     #[arg(long, value_parser = parse_iso_shading)]
     pub iso_shading: Option<rtvg::model::IsoShading>,
+    /// Isosurface reconstruction catmull-rom|trilinear for --blend iso and hybrid
+    /// (overrides [render] iso_reconstruction): catmull-rom polishes each hit
+    /// onto the tri-cubic interpolant's level set (third order; 2-voxel apron).
+    #[arg(long, value_parser = parse_iso_reconstruction)]
+    pub iso_reconstruction: Option<rtvg::model::IsoReconstruction>,
     /// Ray-caster shader stage compute|fragment (overrides [render] raycast_stage).
     #[arg(long, value_parser = parse_stage)]
     pub stage: Option<RaycastStage>,
@@ -187,6 +192,16 @@ pub fn parse_iso_shading(s: &str) -> std::result::Result<rtvg::model::IsoShading
         "march" => Ok(rtvg::model::IsoShading::March),
         "deferred" => Ok(rtvg::model::IsoShading::Deferred),
         _ => Err(format!("'{s}': expected march or deferred")),
+    }
+}
+
+pub fn parse_iso_reconstruction(
+    s: &str,
+) -> std::result::Result<rtvg::model::IsoReconstruction, String> {
+    match s {
+        "catmull-rom" => Ok(rtvg::model::IsoReconstruction::CatmullRom),
+        "trilinear" => Ok(rtvg::model::IsoReconstruction::Trilinear),
+        _ => Err(format!("'{s}': expected catmull-rom or trilinear")),
     }
 }
 
@@ -381,6 +396,9 @@ pub fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
     }
     if let Some(i) = over.iso_shading {
         scene.settings.iso_shading = i;
+    }
+    if let Some(i) = over.iso_reconstruction {
+        scene.settings.iso_reconstruction = i;
     }
     scene
         .settings

@@ -246,8 +246,14 @@ fn scene_toml(s: &Scene, from: Option<&Path>) -> String {
     );
     if st.blend == BlendMode::Iso || st.blend == BlendMode::Hybrid {
         t += &format!(
-            "iso_value = {}\niso_refine = {}\niso_min_step = {}\n",
-            st.iso_value, st.iso_refine, st.iso_min_step
+            "iso_value = {}\niso_refine = {}\niso_min_step = {}\niso_reconstruction = \"{}\"\n",
+            st.iso_value,
+            st.iso_refine,
+            st.iso_min_step,
+            match st.iso_reconstruction {
+                rtvg::model::IsoReconstruction::CatmullRom => "catmull-rom",
+                rtvg::model::IsoReconstruction::Trilinear => "trilinear",
+            }
         );
         if st.blend == BlendMode::Iso {
             t += &format!(

@@ -93,6 +93,36 @@ pub enum IsoShading {
     Deferred,
 }
 
+/// Which reconstruction's level set the isosurface modes (`BlendMode::Iso`,
+/// `BlendMode::Hybrid`) hit.
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Deserialize, serde::Serialize,
+)]
+#[serde(rename_all = "kebab-case")]
+pub enum IsoReconstruction {
+    /// The trilinear field's: the march's bracket refined by bisection and
+    /// a secant step (error against a smooth field's surface at most
+    /// |f''| / 8 voxel^2 per axis: 1.3e-2 voxel on a sphere of radius 19).
+    Trilinear,
+    /// The tri-cubic Catmull-Rom interpolant's (`src/volume/cubic.rs`):
+    /// the trilinear hit polished by two Newton steps along the ray, 64
+    /// taps each from the hit's brick (needs the 2-voxel apron). Third
+    /// order: error at most 0.016 |f'''| voxel^3 per axis (1.6e-4 voxel on
+    /// the same sphere).
+    #[default]
+    CatmullRom,
+}
+
+impl IsoReconstruction {
+    /// Newton steps polishing a trilinear hit onto this level set.
+    pub fn polish_steps(self) -> u32 {
+        match self {
+            IsoReconstruction::Trilinear => 0,
+            IsoReconstruction::CatmullRom => 2,
+        }
+    }
+}
+
 /// Where shading gets its gradients.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Deserialize, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
@@ -175,6 +205,8 @@ pub struct RenderSettings {
     pub isosurfaces: Vec<Isosurface>,
     /// Where `BlendMode::Iso` shades its hit.
     pub iso_shading: IsoShading,
+    /// Which reconstruction's level set the isosurface modes hit.
+    pub iso_reconstruction: IsoReconstruction,
     /// The volume is a signed distance field (`[volume] sdf = true`): the
     /// isosurface mode sphere-traces it, each step max(h, |f - iso| / L)
     /// with L the trilinear field's slope bound along the ray (the largest
@@ -213,6 +245,7 @@ impl Default for RenderSettings {
             iso_min_step: 0.125,
             isosurfaces: Vec::new(),
             iso_shading: IsoShading::March,
+            iso_reconstruction: IsoReconstruction::CatmullRom,
             sphere_tracing: false,
             clip: ClipState::default(),
         }

@@ -322,6 +322,34 @@ fn trace_volume(
             (field(p + DVec3::Z * sp[2]) - field(p - DVec3::Z * sp[2])) / (2.0 * sp[2]),
         )
     };
+    // The GPU's hit polish (glsl/include/raycast.glsl polish_hit) in f64,
+    // iterated to convergence instead of its two steps: Newton along the
+    // ray onto the Catmull-Rom interpolant's level set of data value iv,
+    // each step at most half a voxel. The analytic field's hits are exact.
+    let polish = |t: f64, iv: f64| -> f64 {
+        let analytic = opts.field == FieldSource::Analytic && volume.analytic.is_some();
+        if s.iso_reconstruction.polish_steps() == 0 || analytic {
+            return t;
+        }
+        let raw = (iv - vm.intercept) / vm.slope;
+        let inv = DVec3::from(volume.spacing).recip();
+        let dx = dir * inv; // voxels per unit of t
+        let mut t = t;
+        for _ in 0..60 {
+            let x = (camera.eye + dir * t - volume.box_min()) * inv - 0.5;
+            let (v, g) = volume.catmull_rom_voxel(x);
+            let dt = (raw - v) / g.dot(dx);
+            let len = dt.abs() * dx.length();
+            if !(len <= 0.5) {
+                break;
+            }
+            t += dt;
+            if len < 1e-14 {
+                break;
+            }
+        }
+        t
+    };
     match s.blend {
         BlendMode::Mip => {
             let mut mx = f64::NEG_INFINITY;
@@ -371,7 +399,7 @@ fn trace_volume(
                             hi = m;
                         }
                     }
-                    let p = camera.eye + dir * (0.5 * (lo + hi));
+                    let p = camera.eye + dir * polish(0.5 * (lo + hi), iso);
                     *hit = Some((p, !s0));
                     let (c, _) = tf.eval(iso);
                     // Deferred shading: the tri-cubic B-spline's gradient
@@ -441,7 +469,7 @@ fn trace_volume(
                                 hi = m;
                             }
                         }
-                        hits.push((0.5 * (lo + hi), j));
+                        hits.push((polish(0.5 * (lo + hi), iv), j));
                     }
                 }
                 hits.sort_by(|x, y| x.0.total_cmp(&y.0));

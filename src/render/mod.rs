@@ -137,9 +137,10 @@ pub struct RendererOptions {
     pub packing: bool,
     /// Voxels of apron around each brick's payload: 2 (the default) serves
     /// every filter (trilinear samples read 1 voxel beyond a brick,
-    /// central differences and the tri-cubic B-spline 2); 1 serves frames
+    /// central differences and the tri-cubic splines 2); 1 serves frames
     /// that only sample trilinearly (unshaded, MIP, shaded from the
-    /// precomputed gradient pool, not the deferred isosurface pipeline),
+    /// precomputed gradient pool, not the deferred isosurface pipeline,
+    /// isosurfaces on the trilinear level set),
     /// with slots of (B + 2)^3 instead of (B + 4)^3 voxels. A frame that
     /// needs more than the renderer has is an error. Brick caches keep
     /// the apron they were made with.
@@ -151,7 +152,9 @@ impl RendererOptions {
     pub fn apron_for(s: &RenderSettings) -> usize {
         let shaded = s.shading && s.blend != BlendMode::Mip;
         let deferred = s.blend == BlendMode::Iso && s.iso_shading == IsoShading::Deferred;
-        if deferred || (shaded && s.gradients == Gradients::OnTheFly) {
+        let polished = matches!(s.blend, BlendMode::Iso | BlendMode::Hybrid)
+            && s.iso_reconstruction.polish_steps() > 0;
+        if deferred || polished || (shaded && s.gradients == Gradients::OnTheFly) {
             2
         } else {
             1
@@ -412,7 +415,7 @@ impl Renderer {
         let apron = self.residency.layout().apron;
         if RendererOptions::apron_for(s) > apron {
             return Err(crate::gpu::GpuError::Limit(format!(
-                "this frame needs bricks with a 2-voxel apron (central-difference gradients or the tri-cubic filter) but the renderer has {apron}: create it with RendererOptions::apron = 2 (the CLI chooses it from the scene; --apron 2)"
+                "this frame needs bricks with a 2-voxel apron (central-difference gradients, the tri-cubic filter or Catmull-Rom isosurfaces) but the renderer has {apron}: create it with RendererOptions::apron = 2 (the CLI chooses it from the scene; --apron 2)"
             )));
         }
         crate::model::check_camera_precision(f.camera, f.volume)

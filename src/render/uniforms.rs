@@ -99,6 +99,9 @@ crate::gpu_block! {
         /// Sphere tracing (`RenderSettings::sphere_tracing`): x: bound on
         /// the difference of two adjacent voxels (uploaded units); y: 1 on.
         pub sdf: Vec4,
+        /// x: Newton steps polishing isosurface hits onto the Catmull-Rom
+        /// interpolant (`IsoReconstruction::polish_steps`; 0: off).
+        pub iso_polish: Vec4,
     }
 }
 
@@ -208,6 +211,16 @@ impl FrameUniforms {
                 0.0,
                 0.0,
             ]),
+            iso_polish: f4([
+                if matches!(s.blend, BlendMode::Iso | BlendMode::Hybrid) {
+                    s.iso_reconstruction.polish_steps() as f64
+                } else {
+                    0.0
+                },
+                0.0,
+                0.0,
+                0.0,
+            ]),
             ..Default::default()
         };
         u.set_clip(&s.clip);
@@ -242,7 +255,7 @@ mod tests {
 
     #[test]
     fn frame_block_size() {
-        assert_eq!(std::mem::size_of::<FrameUniforms>(), 184 * 4);
+        assert_eq!(std::mem::size_of::<FrameUniforms>(), 188 * 4);
     }
 
     #[test]

@@ -65,6 +65,8 @@
 //! # iso_min_step = 0.125    # iso/hybrid: adaptive sampling down to this (voxels; 0: off)
 //! # iso_shading = "march"   # blend = "iso": march (shaded in the ray caster) | deferred
 //!                           # (intersection image -> tri-cubic curvature pass -> shading pass)
+//! # iso_reconstruction = "catmull-rom" # iso/hybrid: the surface hit: catmull-rom (trilinear hit
+//!                           # polished onto the tri-cubic interpolant; 2-voxel apron) | trilinear
 //!
 //! [[mesh]]                  # opaque triangle meshes in the volume (any number)
 //! file = "probe.obj"        # .obj, .ply (ASCII or binary), .gltf / .glb; or instead:

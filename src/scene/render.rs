@@ -2,8 +2,8 @@
 
 use super::Ctx;
 use crate::model::{
-    BlendMode, Gradients, IsoShading, Isosurface, RaycastStage, RenderSettings, ToneMap,
-    MAX_ISOSURFACES,
+    BlendMode, Gradients, IsoReconstruction, IsoShading, Isosurface, RaycastStage, RenderSettings,
+    ToneMap, MAX_ISOSURFACES,
 };
 use anyhow::{bail, Result};
 use serde::Deserialize;
@@ -30,6 +30,7 @@ pub struct RenderSection {
     pub iso_refine: Option<u32>,
     pub iso_min_step: Option<f64>,
     pub iso_shading: Option<IsoShading>,
+    pub iso_reconstruction: Option<IsoReconstruction>,
 }
 
 /// One `[[isosurface]]` table (`blend = "hybrid"`).
@@ -102,6 +103,7 @@ pub(crate) fn build(r: &RenderSection, cx: &Ctx) -> Result<RenderSettings> {
         iso_refine: r.iso_refine.unwrap_or(d.iso_refine),
         iso_min_step: r.iso_min_step.unwrap_or(d.iso_min_step),
         iso_shading: r.iso_shading.unwrap_or(d.iso_shading),
+        iso_reconstruction: r.iso_reconstruction.unwrap_or(d.iso_reconstruction),
         ..d
     };
     // The isosurfaces come from their own tables (checked by `isosurfaces`).

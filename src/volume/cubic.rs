@@ -14,6 +14,15 @@
 //! O(h^4), sigma^2 = 1/3 voxel^2 per axis (the kernel's variance). Its
 //! first and second derivatives are the derivatives of that smoothed field
 //! (the spline is C2), which is what makes curvature from it continuous.
+//!
+//! The Catmull-Rom spline (`catmull_rom_at`) interpolates instead: it
+//! passes through the voxels and reproduces quadratics, so its error on a
+//! smooth field is third order, per axis t (t - 1/2)(t - 1) f''' / 3 at
+//! fraction t (at most 0.0481 / 3 = 0.016 |f'''| voxel^3), against the
+//! trilinear's t (1 - t) f'' / 2 (at most |f''| / 8). The isosurface modes
+//! polish their hits onto its level set (`IsoReconstruction::CatmullRom`);
+//! it is only C1, so derivatives of second order (curvature) stay with the
+//! B-spline.
 
 use super::Volume;
 use glam::{DMat3, DVec3};
@@ -96,7 +105,72 @@ pub fn cubic_at(voxel: impl Fn(i64, i64, i64) -> f64, x: DVec3) -> CubicSample {
     }
 }
 
+/// The four Catmull-Rom weights of taps i-1 .. i+2 at fraction t in
+/// [0, 1), and their derivatives in t.
+pub fn catmull_rom_weights(t: f64) -> [[f64; 4]; 2] {
+    let (t2, t3) = (t * t, t * t * t);
+    [
+        [
+            0.5 * (-t3 + 2.0 * t2 - t),
+            0.5 * (3.0 * t3 - 5.0 * t2 + 2.0),
+            0.5 * (-3.0 * t3 + 4.0 * t2 + t),
+            0.5 * (t3 - t2),
+        ],
+        [
+            0.5 * (-3.0 * t2 + 4.0 * t - 1.0),
+            0.5 * (9.0 * t2 - 10.0 * t),
+            0.5 * (-9.0 * t2 + 8.0 * t + 1.0),
+            0.5 * (3.0 * t2 - 2.0 * t),
+        ],
+    ]
+}
+
+/// The tri-cubic Catmull-Rom interpolant at voxel coordinate x over
+/// `voxel(i, j, k)` (64 taps, as `cubic_at`): value and gradient per voxel.
+pub fn catmull_rom_at(voxel: impl Fn(i64, i64, i64) -> f64, x: DVec3) -> (f64, DVec3) {
+    let f = x.floor();
+    let t = x - f;
+    let (i, j, k) = (f.x as i64, f.y as i64, f.z as i64);
+    let (wx, wy, wz) = (
+        catmull_rom_weights(t.x),
+        catmull_rom_weights(t.y),
+        catmull_rom_weights(t.z),
+    );
+    let mut value = 0.0;
+    let mut g = DVec3::ZERO;
+    for c in 0..4 {
+        for b in 0..4 {
+            for a in 0..4 {
+                let v = voxel(i - 1 + a as i64, j - 1 + b as i64, k - 1 + c as i64);
+                value += v * wx[0][a] * wy[0][b] * wz[0][c];
+                g += v * DVec3::new(
+                    wx[1][a] * wy[0][b] * wz[0][c],
+                    wx[0][a] * wy[1][b] * wz[0][c],
+                    wx[0][a] * wy[0][b] * wz[1][c],
+                );
+            }
+        }
+    }
+    (value, g)
+}
+
 impl Volume {
+    /// The Catmull-Rom interpolant at voxel coordinate x, taps clamped to
+    /// the grid (what the aprons hold): value and gradient per voxel.
+    pub fn catmull_rom_voxel(&self, x: DVec3) -> (f64, DVec3) {
+        let d = self.dims.map(|n| n as i64 - 1);
+        catmull_rom_at(
+            |i, j, k| {
+                self.voxel(
+                    i.clamp(0, d[0]) as usize,
+                    j.clamp(0, d[1]) as usize,
+                    k.clamp(0, d[2]) as usize,
+                )
+            },
+            x,
+        )
+    }
+
     /// The reconstruction at voxel coordinate x (voxel i centred at i),
     /// taps clamped to the grid; derivatives per voxel.
     pub fn cubic_voxel(&self, x: DVec3) -> CubicSample {
@@ -131,6 +205,47 @@ impl Volume {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Catmull-Rom: unit partition, interpolation at the voxels, the
+    /// derivative weights the derivative of the value weights, and
+    /// quadratics reproduced exactly with their gradients.
+    #[test]
+    fn catmull_rom_interpolates_and_reproduces_quadratics() {
+        for n in 0..=16 {
+            let t = n as f64 / 16.0;
+            let w = catmull_rom_weights(t);
+            assert!((w[0].iter().sum::<f64>() - 1.0).abs() < 1e-15);
+            assert!(w[1].iter().sum::<f64>().abs() < 1e-14);
+            let e = 1e-6;
+            let (a, b) = (catmull_rom_weights(t - e), catmull_rom_weights(t + e));
+            for i in 0..4 {
+                assert!(((b[0][i] - a[0][i]) / (2.0 * e) - w[1][i]).abs() < 1e-8);
+            }
+        }
+        assert_eq!(catmull_rom_weights(0.0)[0], [0.0, 1.0, 0.0, 0.0]);
+        let q = |x: f64, y: f64, z: f64| {
+            0.3 * x * x - 0.2 * y * y + 0.1 * z * z + 0.5 * x * y - 0.7 * y * z
+                + 0.4 * x * z
+                + 2.0 * x
+                - y
+                + 3.0
+        };
+        for p in [DVec3::new(3.3, 4.7, 5.1), DVec3::new(2.99, 7.5, 4.01)] {
+            let (v, g) = catmull_rom_at(|i, j, k| q(i as f64, j as f64, k as f64), p);
+            assert!((v - q(p.x, p.y, p.z)).abs() < 1e-12, "{v}");
+            let ge = DVec3::new(
+                0.6 * p.x + 0.5 * p.y + 0.4 * p.z + 2.0,
+                -0.4 * p.y + 0.5 * p.x - 0.7 * p.z - 1.0,
+                0.2 * p.z - 0.7 * p.y + 0.4 * p.x,
+            );
+            assert!((g - ge).length() < 1e-12, "{g} vs {ge}");
+        }
+        // A cubic is not reproduced: the error is t (t - 1/2) (t - 1) f''' / 3.
+        let t = 0.25;
+        let (v, _) = catmull_rom_at(|i, _, _| (i as f64).powi(3), DVec3::new(3.0 + t, 0.0, 0.0));
+        let expect = (3.0 + t).powi(3) + t * (t - 0.5) * (t - 1.0) * 6.0 / 3.0;
+        assert!((v - expect).abs() < 1e-12, "{v} vs {expect}");
+    }
 
     #[test]
     fn weights_partition_unity_and_derivatives_sum_to_zero() {
