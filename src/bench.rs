@@ -240,6 +240,8 @@ fn bench_one(
     // Timed frames read back what a viewer shows (the 8-bit image, as
     // VTK's timed frames do) and the sample counts; the error frame also
     // reads the HDR buffer.
+    let deferred = settings.blend == crate::model::BlendMode::Iso
+        && settings.iso_shading == crate::model::IsoShading::Deferred;
     let frame_with = |renderer: &mut Renderer, i: usize, split: bool, hdr: bool| {
         let mut s = settings.clone();
         s.frame_index = i as u32;
@@ -249,7 +251,7 @@ fn bench_one(
             readback_hdr: hdr,
             // The error frame of a deferred isosurface also reads the
             // hit, normal and curvature images (the geometric errors).
-            readback_aov: hdr,
+            readback_aov: hdr && deferred,
             ..scene.frame(&cam, &s)
         })
     };
@@ -278,12 +280,40 @@ fn bench_one(
             covered: 0,
         },
     };
-    let iso_errors = match (ref_img, first.aov.as_ref()) {
+    let mut iso_err = match (ref_img, first.aov.as_ref()) {
         (Some(r), Some(aov)) if !r.iso_hits.is_empty() => {
             Some(iso_errors(scene, r, aov, first.width))
         }
         _ => None,
     };
+    // One-pass isosurface and hybrid frames shade their hits in the march
+    // and write no image of them: their hit and normal errors come from
+    // the probe (`Frame::readback_aov` on such a frame: the same ray
+    // caster, cast_ray in glsl/include/raycast.glsl, with the frame's
+    // blend, shading and jitter, as a compute pass that also writes the
+    // first hit and the gradient its shading used), against the
+    // reference's first hit and its central-difference gradient there.
+    // They compute no curvature ("-").
+    let one_pass_iso = matches!(
+        settings.blend,
+        crate::model::BlendMode::Iso | crate::model::BlendMode::Hybrid
+    ) && !deferred;
+    if let (Some(r), true) = (ref_img, one_pass_iso) {
+        if !r.iso_hits.is_empty() {
+            let mut s = settings.clone();
+            s.frame_index = 0;
+            let cam = scene.orbited(0.0);
+            let out = renderer.render(&Frame {
+                split_passes: false,
+                readback_hdr: false,
+                readback_aov: true,
+                ..scene.frame(&cam, &s)
+            })?;
+            if let Some(aov) = out.aov.as_ref() {
+                iso_err = Some(probe_errors(scene, r, aov, out.width, settings.shading));
+            }
+        }
+    }
     for i in 0..opts.warmup {
         frame(renderer, i + 1, false)?;
     }
@@ -341,7 +371,7 @@ fn bench_one(
         raycast_ms: median(&mut passes[1]),
         tonemap_ms: median(&mut passes[2]),
         readback_ms: median(&mut passes[3]),
-        iso_errors,
+        iso_errors: iso_err,
         deferred_ms: (!passes[5].is_empty())
             .then(|| (median(&mut passes[5]), median(&mut passes[6]))),
         gpu_raycast_ms: if gpu_rc.is_empty() {
@@ -386,7 +416,10 @@ impl BenchReport {
             self.bricks.resident,
             self.bricks.level
         );
-        let deferred = self.rows.iter().any(|r| r.deferred_ms.is_some());
+        let deferred = self
+            .rows
+            .iter()
+            .any(|r| r.deferred_ms.is_some() || r.iso_errors.is_some());
         s += "  step  preint  skip  eff/taken  frame ms  geom ms  setup ms  cast ms  blend+tm ms  readback ms  Msamples/frame  Msamples/s      RMSE       max  PSNR dB  converge  culled  upload MiB/frame  missed/extra of covered px";
         s += if deferred {
             "  curv ms  shade ms  hit p99 vox  normal p99 deg  curv p99 /vox\n"
@@ -420,17 +453,19 @@ impl BenchReport {
                 r.error.covered
             );
             if deferred {
+                // "-": not measured for this row (not NaN in a table).
+                let col = |x: f64, w: usize, e: bool| match (x.is_nan(), e) {
+                    (true, _) => format!(" {:>w$}", "-"),
+                    (false, true) => format!(" {x:>w$.2e}"),
+                    (false, false) => format!(" {x:>w$.1}"),
+                };
                 let (c, sh) = r.deferred_ms.unwrap_or((f64::NAN, f64::NAN));
-                s += &format!(" {c:>8.1} {sh:>9.1}");
-                match r.iso_errors {
-                    Some(e) => {
-                        s += &format!(
-                            " {:>12.2e} {:>15.2e} {:>14.2e}",
-                            e.hit_vox, e.normal_deg, e.curvature_per_vox
-                        )
-                    }
-                    None => s += "            -               -              -",
-                }
+                s += &col(c, 8, false);
+                s += &col(sh, 9, false);
+                let e = r.iso_errors;
+                s += &col(e.map_or(f64::NAN, |e| e.hit_vox), 12, true);
+                s += &col(e.map_or(f64::NAN, |e| e.normal_deg), 15, true);
+                s += &col(e.map_or(f64::NAN, |e| e.curvature_per_vox), 14, true);
             }
             s += "\n";
         }
@@ -551,19 +586,65 @@ fn iso_errors(
             }
         }
     }
-    let p99 = |v: &mut Vec<f64>| {
-        if v.is_empty() {
-            return f64::NAN;
-        }
-        v.sort_by(|a, b| a.total_cmp(b));
-        v[((v.len() - 1) as f64 * 0.99).round() as usize]
-    };
     IsoErrors {
         pixels: dh.len(),
         hit_vox: p99(&mut dh),
         normal_deg: p99(&mut dn),
         curvature_per_vox: p99(&mut dk),
     }
+}
+
+/// The probe of a one-pass `iso` or `hybrid` frame against the reference
+/// at its pixels where both hit: the hit's distance from the reference's
+/// (voxels of the smallest spacing) and, shaded, the angle between the
+/// gradient the march shaded with and the reference's central
+/// differences of the trilinear field at its hit (degrees), 99th
+/// percentiles; no curvature (NaN).
+fn probe_errors(
+    scene: &Scene,
+    r: &reference::ReferenceImage,
+    aov: &crate::render::deferred::Aov,
+    width: u32,
+    shaded: bool,
+) -> IsoErrors {
+    let v = &scene.volume;
+    let h = crate::model::min_spacing(v);
+    let field = |p: glam::DVec3| v.sample(p);
+    let (mut dh, mut dn) = (Vec::new(), Vec::new());
+    for row in 0..r.rows() {
+        for col in 0..r.cols() {
+            let Some((p, _)) = r.iso_hits[(row * r.cols() + col) as usize] else {
+                continue;
+            };
+            let i = (row * r.stride * width + col * r.stride) as usize;
+            let g = aov.hit[i];
+            if g[3] == 0.0 {
+                continue;
+            }
+            let gp = glam::DVec3::new(g[0] as f64, g[1] as f64, g[2] as f64);
+            dh.push((gp - p).length() / h);
+            let n = aov.normal_k1[i];
+            let gn = glam::DVec3::new(n[0] as f64, n[1] as f64, n[2] as f64);
+            let rg = reference::central_gradient(&field, v.spacing, p);
+            if shaded && gn.length_squared() > 0.0 && rg.length_squared() > 0.0 {
+                dn.push(rg.cross(gn).length().atan2(rg.dot(gn)).to_degrees());
+            }
+        }
+    }
+    IsoErrors {
+        pixels: dh.len(),
+        hit_vox: p99(&mut dh),
+        normal_deg: p99(&mut dn),
+        curvature_per_vox: f64::NAN,
+    }
+}
+
+fn p99(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[((v.len() - 1) as f64 * 0.99).round() as usize]
 }
 
 /// A bench kernel's uniform block (set 0) and resources (set 2), and its

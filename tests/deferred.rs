@@ -86,10 +86,10 @@ fn iso_settings(w: u32, shading: IsoShading) -> rtvg::render::RenderSettings {
 ///   (within two voxels of the surface) with Hessian weights summing to
 ///   <= 4 in magnitude: 4 * 100 * 2^-24 * 4 ~ 1e-4 per Hessian entry and
 ///   about as much on k (|g| ~ 1): 2e-4 per voxel;
-/// - hit (the default, Catmull-Rom): two Newton steps from the trilinear
-///   hit (within 0.019 voxel, below) leave (|f''| / 2|f'|) e^2 <=
-///   (1/12) / 2 * 0.019^2 = 1.5e-5 voxel after the first and nothing
-///   after the second; f32 rounding adds the position's (ulp 7.6e-6 at
+/// - hit (the default, Catmull-Rom): Newton steps from the trilinear hit
+///   (within 0.019 voxel, below) leave (|f''| / 2|f'|) e^2 <= (1/12) / 2
+///   * 0.019^2 = 1.5e-5 voxel after the first and nothing after the
+///   second and third; f32 rounding adds the position's (ulp 7.6e-6 at
 ///   coordinates <= 96, sqrt(3) of it) and the 64-tap sum's (64 * 2^-24 *
 ///   sum|w| 1.5 * |phi| <= 3 voxels: 1.7e-5): within 1e-4 voxel of the
 ///   Catmull-Rom level set (|f_CR| / |grad f_CR|);
@@ -451,6 +451,128 @@ fn zero_gradient_at_a_cone_apex_stays_finite() {
         assert!(out.hdr.iter().all(|p| p.iter().all(|x| x.is_finite())));
         assert!(aov.hit.iter().filter(|h| h[3] != 0.0).count() > 100);
     }
+    drop(r);
+    finish(gpu);
+}
+
+/// The probe (`Frame::readback_aov` on a one-pass `iso` or `hybrid`
+/// frame, what `rtvg bench` measures those rows with): its image is the
+/// one-pass frame's, its hits are the deferred intersection pass's, and
+/// its gradient is the march's central differences at the hit.
+///
+/// Tolerances:
+/// - image: the same cast_ray compiled as the compute probe and as the
+///   fragment-stage ray caster: equal up to f32 rounding of the shading
+///   (1e-6 of colours <= 1);
+/// - hit: the same march and refinement: bit-identical to the deferred
+///   intersection pass's (shading does not enter the march);
+/// - gradient: against f64 central differences of the trilinear field at
+///   the same (f32) point, the six trilinear samples' f32 rounding: the
+///   sample positions p +- s carry half an ulp at coordinates <= 64
+///   (3.8e-6 voxel) times the slope 1/32 per voxel, 1.2e-7 per sample,
+///   over the difference's 2 voxels against |g| = 1/32: 4e-6 rad, 2.2e-4
+///   degrees; asserted 1e-3 degrees;
+/// - hybrid: each first crossing within 1e-4 voxel of the Catmull-Rom
+///   level set (the torus test's derivation), and the crossings found on
+///   the same pixels as the iso mode's (the same adaptive sampling).
+#[test]
+fn probe_reports_the_one_pass_hit_and_shading_gradient() {
+    let gpu = gpu();
+    let v = sdf(
+        GeneratedKind::Torus {
+            major: 0.55,
+            minor: 0.25,
+        },
+        64,
+    );
+    let mut r = common::bricked(&gpu, &v, 16);
+    let cam = orbit(&v, 30.0, 35.0);
+    let tf = shell_tf();
+    let mut frame = |s: &rtvg::render::RenderSettings, aov: bool| {
+        r.render(&Frame {
+            volume: &v,
+            tf: &tf,
+            value_map: ValueMap::default(),
+            camera: &cam,
+            light: &Light::default(),
+            settings: s,
+            split_passes: false,
+            geometry: None,
+            readback_hdr: true,
+            readback_aov: aov,
+        })
+        .unwrap()
+    };
+    let mut s = iso_settings(64, IsoShading::March);
+    s.gradients = rtvg::model::Gradients::OnTheFly;
+    let plain = frame(&s, false);
+    assert!(plain.aov.is_none());
+    let probe = frame(&s, true);
+    let deferred = frame(&iso_settings(64, IsoShading::Deferred), true);
+    let worst_image = plain
+        .hdr
+        .iter()
+        .zip(&probe.hdr)
+        .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
+        .fold(0.0f32, f32::max);
+    let pa = probe.aov.as_ref().expect("probe aov");
+    let da = deferred.aov.as_ref().expect("deferred aov");
+    assert_eq!(
+        pa.hit, da.hit,
+        "probe hits differ from the intersection pass's"
+    );
+    let field = |p: DVec3| v.sample(p);
+    let (mut hits, mut worst_angle) = (0, 0.0f64);
+    for (h, n) in pa.hit.iter().zip(&pa.normal_k1) {
+        if h[3] == 0.0 {
+            continue;
+        }
+        hits += 1;
+        let p = DVec3::new(h[0] as f64, h[1] as f64, h[2] as f64);
+        let g = DVec3::new(n[0] as f64, n[1] as f64, n[2] as f64);
+        let c = rtvg::reference::central_gradient(&field, v.spacing, p);
+        worst_angle = worst_angle.max(c.cross(g).length().atan2(c.dot(g)).to_degrees());
+    }
+    assert!(pa.direction_k2.iter().all(|d| *d == [0.0; 4]));
+    // Hybrid: one surface at the zero level.
+    let mut hs = settings(64, 64, 0.5);
+    hs.blend = BlendMode::Hybrid;
+    hs.isosurfaces = vec![rtvg::model::Isosurface {
+        value: 0.0,
+        opacity: 0.6,
+        color: Some([0.9, 0.5, 0.2]),
+    }];
+    let hybrid = frame(&hs, true);
+    let ha = hybrid.aov.as_ref().expect("hybrid probe aov");
+    let (mut hybrid_hits, mut worst_level, mut differ) = (0, 0.0f64, 0);
+    for (h, d) in ha.hit.iter().zip(&da.hit) {
+        differ += ((h[3] == 0.0) != (d[3] == 0.0)) as usize;
+        if h[3] == 0.0 {
+            continue;
+        }
+        hybrid_hits += 1;
+        assert_eq!(h[3], -1.0, "from the positive side");
+        let p = DVec3::new(h[0] as f64, h[1] as f64, h[2] as f64);
+        let (f, g) = v.catmull_rom_voxel(p - v.box_min() - 0.5);
+        worst_level = worst_level.max(f.abs() / g.length());
+    }
+    println!(
+        "probe: {hits} hits; image vs one-pass {worst_image:.2e}; gradient vs CPU central differences {worst_angle:.2e} degrees; hybrid: {hybrid_hits} first crossings, off the Catmull-Rom level set {worst_level:.2e} voxel, {differ} pixels differ from iso"
+    );
+    assert!(hits > 300, "{hits} hits");
+    assert!(
+        worst_image < 1e-6,
+        "probe image differs by {worst_image:.2e}"
+    );
+    assert!(
+        worst_angle < 1e-3,
+        "gradient off by {worst_angle:.2e} degrees"
+    );
+    assert!(
+        worst_level < 1e-4,
+        "hybrid crossing off by {worst_level:.2e} voxel"
+    );
+    assert_eq!(differ, 0, "hybrid and iso hit different pixels");
     drop(r);
     finish(gpu);
 }

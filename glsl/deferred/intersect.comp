@@ -1,5 +1,5 @@
 #version 460
-// variants: POOLS2 POOLS3 POOLS4
+// variants: POOLS2 POOLS3 POOLS4 GRAD_POOL GRAD_POOL+POOLS2 GRAD_POOL+POOLS3 GRAD_POOL+POOLS4
 // Deferred isosurface pipeline, stage 1 (lecture: "Pipeline Stages #1"):
 // the ray caster in isosurface mode (BLEND 2, unshaded) over the active
 // blocks, writing the intersection image: the refined hit's world position
@@ -8,13 +8,22 @@
 // compositing buffer (shaded by glsl/deferred/shade.comp). The hit's ray
 // parameter goes to the samples buffer as in the one-pass ray caster
 // (occlusion culling; depth for the meshes is the ray length's).
+//
+// PROBE: the same pass for a one-pass `iso` or `hybrid` frame asked for
+// its AOVs (`rtvg bench`'s error frame): the frame's own blend and
+// shading (GRAD_POOL variants: gradients from the pool, as the one-pass
+// caster reads them), the first surface's hit, and in probe_image the
+// gradient its shading used (xyz; 0 unshaded). The compositing buffer
+// holds the one-pass image.
 layout(local_size_x = 8, local_size_y = 8) in;
+layout(constant_id = 7) const bool PROBE = false;
 
 #include "frame.glsl"
 #include "raycast.glsl"
 
 layout(set = 2, binding = 5, rgba32f) writeonly uniform image2D compositing_buffer;
 layout(set = 2, binding = 6, rgba32f) writeonly uniform image2D hit_image;
+layout(set = 2, binding = 7, rgba32f) writeonly uniform image2D probe_image;
 layout(std430, set = 2, binding = 4) buffer Samples { uint samples_taken[]; };
 
 void main() {
@@ -25,6 +34,7 @@ void main() {
     vec4 acc = cast_ray(px, n, t_opaque);
     imageStore(compositing_buffer, ivec2(px), acc);
     imageStore(hit_image, ivec2(px), vec4(iso_hit_pos, iso_hit_side));
+    if (PROBE) imageStore(probe_image, ivec2(px), vec4(iso_hit_grad, 0.0));
     samples_taken[px.y * size.x + px.x] = n;
     samples_taken[size.x * size.y + px.y * size.x + px.x] = floatBitsToUint(t_opaque);
 }

@@ -42,9 +42,14 @@ float jitter(uvec2 p, uint frame) {
 // along the ray onto the level set of the tri-cubic Catmull-Rom
 // interpolant, 64 taps from the hit's brick each (2-voxel apron). From the
 // trilinear hit (within ~|f''| / 8 voxel of it) Newton converges
-// quadratically; a step longer than half a voxel (no such surface near, a
-// vanishing slope along the ray) or a hit in a constant brick keeps the
-// point reached. src/reference/mod.rs polish_hit is the f64 twin.
+// quadratically. (An exit after a step shorter than 1e-4 voxel measured
+// the same as two steps on the head CT, but only with spirv-opt's passes:
+// 8.5e-4 voxel off the reference at the 99th percentile, against 4.3e-5
+// without them or without the exit; fixed steps are exact in both builds.)
+// A step longer than half a voxel
+// (no such surface near, a vanishing slope along the ray) or a hit in a
+// constant brick keeps the point reached. The f64 twin is `polish` in
+// src/reference/mod.rs (iterated to convergence).
 Brick polish_brick;
 #define CUBIC_TAP(i, j, k) slot_voxel(polish_brick, ivec3(i, j, k))
 #include "cubic.glsl"
@@ -91,21 +96,24 @@ float refine_hit(Ray r, float ta, float va, float tb, float vb, float iv) {
     return iso_polish.x > 0.0 ? polish_hit(r, th, iv) : th;
 }
 
+// The isosurface modes' first hit for the deferred pipeline and the probe
+// (glsl/deferred/intersect.comp): world position and side (+1: the ray
+// comes from the lower values, -1: from the higher ones, 0: no hit), and
+// the gradient its shading used (0: unshaded).
+vec3 iso_hit_pos = vec3(0.0);
+float iso_hit_side = 0.0;
+vec3 iso_hit_grad = vec3(0.0);
+
 // The shaded isosurface at ray parameter th.
 vec4 iso_hit(Ray r, float th) {
     vec3 p = r.o + r.dir * th;
     vec3 col = tf_lookup(iso.x).rgb;
     if (SHADING) {
-        col = shade(col, 1.0, gradient_brick(brick_at(p), p), -r.dir);
+        iso_hit_grad = gradient_brick(brick_at(p), p);
+        col = shade(col, 1.0, iso_hit_grad, -r.dir);
     }
     return vec4(col, 1.0);
 }
-
-// The isosurface mode's hit for the deferred pipeline
-// (glsl/deferred/intersect.comp): world position and side (+1: the ray
-// comes from the lower values, -1: from the higher ones, 0: no hit).
-vec3 iso_hit_pos = vec3(0.0);
-float iso_hit_side = 0.0;
 
 // A crossing between (ta, va) and (tb, vb): refine it, report where the ray
 // became opaque, return the shaded surface.
@@ -153,9 +161,17 @@ void hybrid_surfaces(Ray r, float ta, float va, float tb, float vb, inout vec4 a
         int j = id[i];
         float a = hybrid_opacity[j];
         vec3 col = hybrid_colors[j].rgb * a;
+        vec3 p = r.o + r.dir * th[i];
+        vec3 g = vec3(0.0);
         if (SHADING) {
-            vec3 p = r.o + r.dir * th[i];
-            col = shade(col, a, gradient_brick(brick_at(p), p), -r.dir);
+            g = gradient_brick(brick_at(p), p);
+            col = shade(col, a, g, -r.dir);
+        }
+        if (iso_hit_side == 0.0) {
+            // The ray's first crossing (the probe's hit).
+            iso_hit_pos = p;
+            iso_hit_side = va < hybrid_values[j] ? 1.0 : -1.0;
+            iso_hit_grad = g;
         }
         acc += (1.0 - acc.a) * vec4(col, a);
     }

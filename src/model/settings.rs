@@ -105,8 +105,10 @@ pub enum IsoReconstruction {
     /// |f''| / 8 voxel^2 per axis: 1.3e-2 voxel on a sphere of radius 19).
     Trilinear,
     /// The tri-cubic Catmull-Rom interpolant's (`src/volume/cubic.rs`):
-    /// the trilinear hit polished by two Newton steps along the ray, 64
-    /// taps each from the hit's brick (needs the 2-voxel apron). Third
+    /// the trilinear hit polished by three Newton steps along the ray (on
+    /// the head CT's bone two left 8.5e-4 voxel to the converged hit at
+    /// the 99th percentile, three 4.3e-5), 64 taps each from the hit's
+    /// brick (needs the 2-voxel apron). Third
     /// order: error at most 0.016 |f'''| voxel^3 per axis (1.6e-4 voxel on
     /// the same sphere).
     #[default]
@@ -118,7 +120,7 @@ impl IsoReconstruction {
     pub fn polish_steps(self) -> u32 {
         match self {
             IsoReconstruction::Trilinear => 0,
-            IsoReconstruction::CatmullRom => 2,
+            IsoReconstruction::CatmullRom => 3,
         }
     }
 }

@@ -81,9 +81,9 @@ pub struct ReferenceImage {
     pub stride: u32,
     /// Row-major over the strided grid.
     pub pixels: Vec<[f64; 4]>,
-    /// `BlendMode::Iso`: per pixel of the grid, the first hit (world, f64
-    /// bisection) and whether the ray came from the lower values; empty
-    /// in the other modes.
+    /// `BlendMode::Iso` and `Hybrid`: per pixel of the grid, the first hit
+    /// (world, f64 bisection and polish) and whether the ray came from the
+    /// lower values; empty in the other modes.
     pub iso_hits: Vec<Option<(DVec3, bool)>>,
 }
 
@@ -181,7 +181,7 @@ pub fn render(
             });
         }
     });
-    let iso_hits = if settings.blend == BlendMode::Iso {
+    let iso_hits = if matches!(settings.blend, BlendMode::Iso | BlendMode::Hybrid) {
         pixels.iter().map(|p| p.1).collect()
     } else {
         Vec::new()
@@ -315,13 +315,7 @@ fn trace_volume(
     let eps = gradient_eps(volume);
     let sp = volume.spacing;
     let view = -dir;
-    let gradient = |p: DVec3| {
-        DVec3::new(
-            (field(p + DVec3::X * sp[0]) - field(p - DVec3::X * sp[0])) / (2.0 * sp[0]),
-            (field(p + DVec3::Y * sp[1]) - field(p - DVec3::Y * sp[1])) / (2.0 * sp[1]),
-            (field(p + DVec3::Z * sp[2]) - field(p - DVec3::Z * sp[2])) / (2.0 * sp[2]),
-        )
-    };
+    let gradient = |p: DVec3| central_gradient(&field, sp, p);
     // The GPU's hit polish (glsl/include/raycast.glsl polish_hit) in f64,
     // iterated to convergence instead of its two steps: Newton along the
     // ray onto the Catmull-Rom interpolant's level set of data value iv,
@@ -473,6 +467,9 @@ fn trace_volume(
                     }
                 }
                 hits.sort_by(|x, y| x.0.total_cmp(&y.0));
+                if let (None, Some(&(t, j))) = (*hit, hits.first()) {
+                    *hit = Some((camera.eye + dir * t, v0 < surfaces[j].0));
+                }
                 for (t, j) in hits {
                     let (_, al, c) = surfaces[j];
                     let mut col = [c[0] * al, c[1] * al, c[2] * al];
@@ -527,6 +524,16 @@ fn trace_volume(
             acc
         }
     }
+}
+
+/// Central differences of `field` over one voxel spacing per axis at p:
+/// the reference's shading gradient (stored units per world unit).
+pub fn central_gradient(field: &impl Fn(DVec3) -> f64, sp: [f64; 3], p: DVec3) -> DVec3 {
+    DVec3::new(
+        (field(p + DVec3::X * sp[0]) - field(p - DVec3::X * sp[0])) / (2.0 * sp[0]),
+        (field(p + DVec3::Y * sp[1]) - field(p - DVec3::Y * sp[1])) / (2.0 * sp[1]),
+        (field(p + DVec3::Z * sp[2]) - field(p - DVec3::Z * sp[2])) / (2.0 * sp[2]),
+    )
 }
 
 /// Error of a GPU frame (associated RGBA, before background) against a

@@ -40,12 +40,21 @@ const CURVATURE_COMP: [&[u8]; 4] = [
     shaders::DEFERRED_CURVATURE_COMP_POOLS4,
 ];
 
-/// The intersection pass by pool buffers (1..=4).
-pub(crate) const INTERSECT_COMP: [&[u8]; 4] = [
-    shaders::DEFERRED_INTERSECT_COMP,
-    shaders::DEFERRED_INTERSECT_COMP_POOLS2,
-    shaders::DEFERRED_INTERSECT_COMP_POOLS3,
-    shaders::DEFERRED_INTERSECT_COMP_POOLS4,
+/// The intersection pass by gradient pool (the probe of shaded one-pass
+/// frames), then pool buffers (1..=4).
+pub(crate) const INTERSECT_COMP: [[&[u8]; 4]; 2] = [
+    [
+        shaders::DEFERRED_INTERSECT_COMP,
+        shaders::DEFERRED_INTERSECT_COMP_POOLS2,
+        shaders::DEFERRED_INTERSECT_COMP_POOLS3,
+        shaders::DEFERRED_INTERSECT_COMP_POOLS4,
+    ],
+    [
+        shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL,
+        shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL_POOLS2,
+        shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL_POOLS3,
+        shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL_POOLS4,
+    ],
 ];
 
 /// The images between the stages (rgba32f each):
@@ -139,7 +148,8 @@ impl Deferred {
     }
 
     /// Decodes slot `slot`'s AOV readback (after its frame completed).
-    pub fn read_aov(&self, slot: usize) -> GpuResult<Aov> {
+    /// `probe`: only hit and normal were copied (direction: zeros).
+    pub fn read_aov(&self, slot: usize, probe: bool) -> GpuResult<Aov> {
         let b = self.aov[slot]
             .as_ref()
             .expect("read_aov without ensure_aov");
@@ -155,10 +165,15 @@ impl Deferred {
                 })
                 .collect())
         };
+        let hit = dec(&b[0])?;
         Ok(Aov {
-            hit: dec(&b[0])?,
             normal_k1: dec(&b[1])?,
-            direction_k2: dec(&b[2])?,
+            direction_k2: if probe {
+                vec![[0.0; 4]; hit.len()]
+            } else {
+                dec(&b[2])?
+            },
+            hit,
         })
     }
 
@@ -229,7 +244,9 @@ impl Deferred {
         Ok(())
     }
 
-    /// Adds the curvature and shading passes (after the intersection pass).
+    /// Adds the curvature and shading passes (after the intersection pass);
+    /// `probe`: neither (the intersection pass was a one-pass frame's
+    /// probe), only the hit and normal images' readback.
     pub fn add<'a>(
         &'a self,
         graph: &mut Graph<'a>,
@@ -237,11 +254,15 @@ impl Deferred {
         pools: u8,
         packed: bool,
         aov: bool,
+        probe: bool,
     ) -> GpuResult<()> {
         let d = self
             .targets
             .as_ref()
             .expect("Deferred::add before Deferred::ensure");
+        if probe {
+            return self.add_readback(graph, io, d, 2);
+        }
         let curv = self
             .curvature
             .get(&(pools.clamp(1, 4), packed))
@@ -288,26 +309,39 @@ impl Deferred {
             gpu.dispatch_8x8(cmd, w, h);
         });
         if aov {
-            let b = self.aov[io.slot]
-                .as_ref()
-                .expect("AOV readback before Deferred::ensure_aov");
-            let imgs = [&d.hit, &d.normal, &d.direction];
-            let mut copy = Vec::new();
-            let mut host = Vec::new();
-            for (img, buf) in imgs.iter().zip(b) {
-                copy.push(uses(*img, Access::TransferSrc));
-                copy.push(overwrites(buf, Access::TransferDst));
-                host.push(uses(buf, Access::HostRead));
-            }
-            graph
-                .pass("aov readback")
-                .step(&copy, move |cmd| {
-                    for (img, buf) in imgs.iter().zip(b) {
-                        img.copy_to_buffer(cmd, buf);
-                    }
-                })
-                .step(&host, |_| {});
+            self.add_readback(graph, io, d, 3)?;
         }
+        Ok(())
+    }
+
+    /// The first `n` images (hit, normal, direction) to the frame slot's
+    /// host buffers.
+    fn add_readback<'a>(
+        &'a self,
+        graph: &mut Graph<'a>,
+        io: &FrameIo<'a>,
+        d: &'a DeferredTargets,
+        n: usize,
+    ) -> GpuResult<()> {
+        let b = self.aov[io.slot]
+            .as_ref()
+            .expect("AOV readback before Deferred::ensure_aov");
+        let imgs = [&d.hit, &d.normal, &d.direction];
+        let mut copy = Vec::new();
+        let mut host = Vec::new();
+        for (img, buf) in imgs.iter().zip(b).take(n) {
+            copy.push(uses(*img, Access::TransferSrc));
+            copy.push(overwrites(buf, Access::TransferDst));
+            host.push(uses(buf, Access::HostRead));
+        }
+        graph
+            .pass("aov readback")
+            .step(&copy, move |cmd| {
+                for (img, buf) in imgs.iter().zip(b).take(n) {
+                    img.copy_to_buffer(cmd, buf);
+                }
+            })
+            .step(&host, |_| {});
         Ok(())
     }
 }

@@ -68,7 +68,10 @@ pub struct FrameOutput {
     /// the nearest mesh surface per pixel, 3.4e38 where none.
     pub geometry_t: Option<Vec<f32>>,
     /// Deferred isosurface frames with `readback_aov`: the intersection,
-    /// normal and curvature images.
+    /// normal and curvature images. One-pass `iso` and `hybrid` frames
+    /// with `readback_aov` (the probe): the first surface's hit and, in
+    /// `normal_k1`'s xyz, the gradient its shading used (not normalized;
+    /// zero unshaded), k and directions zero.
     pub aov: Option<deferred::Aov>,
 }
 
@@ -111,7 +114,10 @@ pub struct Frame<'a> {
     /// `hdr` is then empty).
     pub readback_hdr: bool,
     /// Deferred isosurface frames: read the hit, normal and curvature
-    /// images back into `FrameOutput::aov` (ignored otherwise).
+    /// images back into `FrameOutput::aov`. One-pass `iso` and `hybrid`
+    /// frames: run the ray caster as the probe (the intersection pass,
+    /// compute, with the frame's blend and shading) and read back its
+    /// first hit and shading gradient. Ignored otherwise.
     pub readback_aov: bool,
 }
 
@@ -221,6 +227,8 @@ struct Pending {
     culling: bool,
     /// Read the deferred images back.
     aov: bool,
+    /// The frame was a one-pass frame's probe (`Deferred::read_aov`).
+    probe: bool,
     /// The camera and its anchor plane's distance (`Camera::ray_anchor`):
     /// the GPU's geometry ray parameters are relative to that plane.
     camera: Camera,
@@ -367,6 +375,11 @@ impl Renderer {
     /// Renders one frame and reads it back (any frames still in flight
     /// are finished first; their outputs are dropped — call `flush`
     /// first to keep them).
+    /// Voxels of apron around the bricks' payloads (`RendererOptions::apron`).
+    pub fn apron(&self) -> usize {
+        self.residency.layout().apron
+    }
+
     pub fn render(&mut self, f: &Frame) -> GpuResult<FrameOutput> {
         while !self.pending.is_empty() {
             self.finish_oldest()?;
@@ -433,6 +446,11 @@ impl Renderer {
         };
         let deferred =
             s.blend == BlendMode::Iso && s.iso_shading == crate::model::IsoShading::Deferred;
+        // A one-pass isosurface frame asked for its AOVs runs its ray
+        // caster as the probe (the intersection pass with the frame's own
+        // blend and shading): hit and shading gradient.
+        let probe =
+            f.readback_aov && !deferred && matches!(s.blend, BlendMode::Iso | BlendMode::Hybrid);
         // Deferred frames shade in their own pass (from the curvature
         // pass's normals): the intersection pass is unshaded.
         let shading = s.shading && s.blend != BlendMode::Mip && !deferred;
@@ -464,7 +482,8 @@ impl Renderer {
             shading,
             preint: s.preintegrated && s.blend == BlendMode::Dvr,
             jitter: s.jitter,
-            deferred,
+            deferred: deferred || probe,
+            probe,
         };
         let meshes = f.geometry.filter(|g| !g.is_empty());
         if let Some(g) = meshes {
@@ -489,7 +508,7 @@ impl Renderer {
             )?;
         }
         self.raycast.ensure(&gpu, key)?;
-        if deferred {
+        if deferred || probe {
             if self.deferred.is_none() {
                 self.deferred = Some(Deferred::new(
                     &gpu,
@@ -585,13 +604,20 @@ impl Renderer {
             geometry: with_geometry,
         };
         self.raysetup.add(&mut graph, &io, mode)?;
-        let deferred_pass = self.deferred.as_ref().filter(|_| deferred);
+        let deferred_pass = self.deferred.as_ref().filter(|_| deferred || probe);
         let hit = deferred_pass
             .and_then(|d| d.targets.as_ref())
-            .map(|t| &t.hit);
+            .map(|t| (&t.hit, &t.normal));
         self.raycast.add(&mut graph, &io, key, &self.tables, hit)?;
         if let Some(d) = deferred_pass {
-            d.add(&mut graph, &io, key.pools, key.packed, f.readback_aov)?;
+            d.add(
+                &mut graph,
+                &io,
+                key.pools,
+                key.packed,
+                f.readback_aov,
+                probe,
+            )?;
         }
         if let (Some(_), Some(o)) = (&culling, self.occlusion.as_ref()) {
             o.add(&mut graph, &io, with_geometry)?;
@@ -617,7 +643,8 @@ impl Renderer {
             height: s.height,
             readback,
             culling: culling.is_some(),
-            aov: deferred && f.readback_aov,
+            aov: (deferred || probe) && f.readback_aov,
+            probe,
             camera: *f.camera,
             anchor: f
                 .camera
@@ -672,7 +699,7 @@ impl Renderer {
             frame_ms: p.started.elapsed().as_secs_f64() * 1e3,
             feedback,
             aov: match (p.aov, self.deferred.as_ref()) {
-                (true, Some(d)) => Some(d.read_aov(slot)?),
+                (true, Some(d)) => Some(d.read_aov(slot, p.probe)?),
                 _ => None,
             },
             geometry_t: data.geometry_t.map(|mut gt| {

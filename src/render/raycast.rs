@@ -39,6 +39,10 @@ pub struct RaycastKey {
     /// The deferred isosurface pipeline's intersection pass
     /// (`glsl/deferred/intersect.comp`, compute): writes the hit image.
     pub deferred: bool,
+    /// With `deferred`: the intersection pass as the probe of a one-pass
+    /// `iso` or `hybrid` frame (its blend and shading; the shading's
+    /// gradient to the normal image).
+    pub probe: bool,
 }
 
 /// Set 2 of the ray caster (`glsl/include/tf.glsl`, `glsl/include/raycast.glsl`,
@@ -55,6 +59,7 @@ pub const RAYCAST_BINDINGS: &[BindingDecl] = &[
     optional("compositing_buffer", 5, BK::StorageImage),
     // Only for the deferred intersection pass.
     optional("hit_image", 6, BK::StorageImage),
+    optional("probe_image", 7, BK::StorageImage),
 ];
 
 /// The ray caster's SPIR-V variants by pool buffers (1..=4), then
@@ -155,6 +160,7 @@ impl Raycast {
             (4, key.jitter as u32),
             (5, key.feedback as u32),
             (6, key.packed as u32),
+            (7, key.probe as u32),
         ];
         let name = format!(
             "raycast ({:?}, {:?}{}{}{}{}{}{})",
@@ -178,7 +184,8 @@ impl Raycast {
         use shaders::*;
         let p = match key.stage {
             _ if key.deferred => {
-                let cs = super::deferred::INTERSECT_COMP[key.pools.clamp(1, 4) as usize - 1];
+                let cs = super::deferred::INTERSECT_COMP[key.grad_pool as usize]
+                    [key.pools.clamp(1, 4) as usize - 1];
                 let name = format!("deferred intersection{}", &name["raycast".len()..]);
                 PassPipeline::compute(gpu, &name, cs, &shared, RAYCAST_BINDINGS, &spec)?
             }
@@ -219,7 +226,7 @@ impl Raycast {
         io: &FrameIo<'a>,
         key: RaycastKey,
         tables: &'a TfTables,
-        hit: Option<&'a crate::gpu::Image>,
+        hit: Option<(&'a crate::gpu::Image, &'a crate::gpu::Image)>,
     ) -> GpuResult<()> {
         let pipeline = self
             .pipelines
@@ -243,8 +250,9 @@ impl Raycast {
         if key.stage == RaycastStage::Compute || key.deferred {
             binds.push(("compositing_buffer", Bind::Image(&t.compositing)));
         }
-        if let Some(hit) = hit {
+        if let Some((hit, probe)) = hit {
             binds.push(("hit_image", Bind::Image(hit)));
+            binds.push(("probe_image", Bind::Image(probe)));
         }
         let set = pipeline.set.get(&binds)?;
         let (frame_set, volume_set) = (io.frame_set, r.volume_set(io.slot));
@@ -270,8 +278,11 @@ impl Raycast {
         for b in &r.pool {
             cast_uses.push(uses(b, Access::StorageRead(stages)));
         }
-        if let Some(hit) = hit {
+        if let Some((hit, probe)) = hit {
             cast_uses.push(overwrites(hit, Access::StorageWrite(stages)));
+            // Declared in every intersection pass: the binding is there
+            // (written only by the probe), so the graph orders it anyway.
+            cast_uses.push(overwrites(probe, Access::StorageWrite(stages)));
         }
         if let Some(pre) = pre {
             cast_uses.push(uses(pre, Access::StorageRead(stages)));
