@@ -1244,3 +1244,83 @@ fn convert_mesh_to_sdf_and_sphere_trace_it() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("--sdf"), "{err}");
 }
+
+/// `[style]` and its command-line options: a styled render works (and
+/// switches the iso scene to the deferred pipeline); typos, bad values
+/// and styles outside the deferred isosurface are errors naming the key
+/// and line or the option.
+#[test]
+fn style_table_and_options_are_checked() {
+    let scene = |style: &str, render: &str| {
+        format!(
+            "[volume]\ngenerate = {{ kind = \"torus\" }}\ndims = [24, 24, 24]\n[render]\nwidth = 32\nheight = 32\nblend = \"iso\"\niso_value = 0.0\n{render}\n[style]\n{style}\n"
+        )
+    };
+    let p = tmp("style.toml");
+    let (ok, e) = render_scene(
+        &p,
+        &scene(
+            "curvature_map = \"mean\"\ntone = true\ncontours = \"kindlmann\"",
+            "",
+        ),
+        &[],
+    );
+    assert!(ok, "{e}");
+    let (ok, e) = render_scene(
+        &p,
+        &scene("curvature_map = \"mean\"", ""),
+        &["--contours", "plain", "--tone", "true"],
+    );
+    assert!(ok, "{e}");
+    for (style, render, args, expect) in [
+        ("curvature_mapp = \"mean\"", "", &[][..], "curvature_mapp"),
+        ("curvature_map = \"meen\"", "", &[][..], "meen"),
+        (
+            "curvature_map = \"mean\"\ncurvature_range = [1, -1]",
+            "",
+            &[][..],
+            "line 12: [style] curvature_range",
+        ),
+        (
+            "curvature_map = \"mean\"\ncurvature_colormap = \"viridis\"",
+            "",
+            &[][..],
+            "curvature_colormap: 'viridis' is no colour map",
+        ),
+        (
+            "contours = \"kindlman\"",
+            "",
+            &[][..],
+            "[style] contours: 'kindlman'",
+        ),
+        (
+            "contours = \"plain\"\ncontour_threshold = 2",
+            "",
+            &[][..],
+            "contour_threshold",
+        ),
+        (
+            "tone = true",
+            "iso_shading = \"march\"",
+            &[][..],
+            "[style] needs iso_shading = \"deferred\"",
+        ),
+        (
+            "tone = true",
+            "",
+            &["--blend", "dvr"][..],
+            "[style] needs blend = \"iso\"",
+        ),
+        (
+            "",
+            "",
+            &["--curvature-map", "mena"][..],
+            "--curvature-map 'mena'",
+        ),
+    ] {
+        let (ok, e) = render_scene(&p, &scene(style, render), args);
+        assert!(!ok, "{style} {args:?}: succeeded");
+        assert!(e.contains(expect), "{style} {args:?}: {e}");
+        assert!(!e.contains("panicked"), "{e}");
+    }
+}

@@ -87,8 +87,8 @@ fn iso_settings(w: u32, shading: IsoShading) -> rtvg::render::RenderSettings {
 ///   <= 4 in magnitude: 4 * 100 * 2^-24 * 4 ~ 1e-4 per Hessian entry and
 ///   about as much on k (|g| ~ 1): 2e-4 per voxel;
 /// - hit (the default, Catmull-Rom): Newton steps from the trilinear hit
-///   (within 0.019 voxel, below) leave (|f''| / 2|f'|) e^2 <= (1/12) / 2
-///   * 0.019^2 = 1.5e-5 voxel after the first and nothing after the
+///   (within 0.019 voxel, below) leave (|f''| / 2|f'|) e^2 <= (1/24)
+///   0.019^2 = 1.5e-5 voxel after the first and nothing after the
 ///   second and third; f32 rounding adds the position's (ulp 7.6e-6 at
 ///   coordinates <= 96, sqrt(3) of it) and the 64-tap sum's (64 * 2^-24 *
 ///   sum|w| 1.5 * |phi| <= 3 voxels: 1.7e-5): within 1e-4 voxel of the

@@ -1,27 +1,67 @@
 #version 460
 // Deferred isosurface pipeline, stage 3 (lecture: "Pipeline Stages #3"):
-// Blinn-Phong from the curvature pass's normals, over the unshaded surface
-// colour the intersection pass left in the compositing buffer. Hits without
-// a normal (zero gradient) get the one-pass caster's rule: lit = I c (ka +
-// kd). The illustrative styles read the same images.
+// lights the hits from the curvature pass's images, over the unshaded
+// surface colour the intersection pass left in the compositing buffer:
+// Blinn-Phong, or the styles of glsl/include/illustrate.glsl (a curvature
+// colour map replacing the surface colour, tone shading instead of
+// Blinn-Phong, contours over both). Hits without a normal (zero gradient)
+// get the one-pass caster's rule: lit = I c (ka + kd), and no style.
 layout(local_size_x = 8, local_size_y = 8) in;
 
 #include "frame.glsl"
 #include "shading.glsl"
 #include "pixel_ray.glsl"
+#include "illustrate.glsl"
 
 layout(set = 2, binding = 0, rgba32f) readonly uniform image2D hit_image;
 layout(set = 2, binding = 1, rgba32f) readonly uniform image2D normal_image;
 layout(set = 2, binding = 2, rgba32f) uniform image2D compositing_buffer;
+layout(set = 2, binding = 3, rgba32f) readonly uniform image2D direction_image;
+// The curvature colour map (style.x > 0; style_range.z entries of linear
+// RGB); otherwise the TF table is bound here and not read.
+layout(std430, set = 2, binding = 4) readonly buffer CurvatureTable { vec4 curvature_table[]; };
+
+vec3 curvature_color(float m) {
+    float n = style_range.z;
+    float t = clamp((m - style_range.x) / (style_range.y - style_range.x), 0.0, 1.0);
+    if (isnan(t)) t = 0.0;
+    float x = t * (n - 1.0);
+    int i = min(int(floor(x)), int(n) - 2);
+    float f = x - float(i);
+    return mix(curvature_table[i].rgb, curvature_table[i + 1].rgb, f);
+}
 
 void main() {
     uvec2 px = gl_GlobalInvocationID.xy;
     if (px.x >= size.x || px.y >= size.y) return;
-    if (imageLoad(hit_image, ivec2(px)).w == 0.0) return;
+    vec4 hit = imageLoad(hit_image, ivec2(px));
+    if (hit.w == 0.0) return;
     vec4 c = imageLoad(compositing_buffer, ivec2(px));
-    vec3 n = imageLoad(normal_image, ivec2(px)).xyz;
+    vec4 nk = imageLoad(normal_image, ivec2(px));
+    vec3 n = nk.xyz;
     vec3 view = -pixel_ray(vec2(px) + 0.5).dir;
-    vec3 lit = dot(n, n) > 0.0 ? blinn_phong(c.rgb, c.a, n, view, light_k)
-                               : light_dir.w * c.rgb * (light_k.x + light_k.y);
+    bool has_n = dot(n, n) > 0.0;
+    vec3 base = c.rgb;
+    vec4 dk = vec4(0.0);
+    if (has_n && (style.x > 0.0 || style.y > 0.0)) dk = imageLoad(direction_image, ivec2(px));
+    if (has_n && style.x > 0.0) base = c.a * curvature_color(curvature_measure(uint(style.x), nk.w, dk.w));
+    vec3 lit;
+    if (style_range.w > 0.0) {
+        lit = base;  // shading off: the styles' colours unlit
+    } else if (!has_n) {
+        lit = light_dir.w * base * (light_k.x + light_k.y);
+    } else if (style.w > 0.0) {
+        lit = c.a * tone_shade(base, n, view);
+    } else {
+        lit = blinn_phong(base, c.a, n, view, light_k);
+    }
+    if (has_n && style.y > 0.0) {
+        float kv;
+        bool has_kv = view_curvature(n, dk.xyz, nk.w, dk.w, view, kv);
+        // World units per pixel at the hit: the footprint per unit of
+        // depth along the view axis times the depth.
+        float footprint = lod.x * dot(hit.xyz - eye.xyz, cam_forward.xyz);
+        if (on_contour(abs(dot(n, view)), has_kv, kv, footprint)) lit = c.a * contour_color.rgb;
+    }
     imageStore(compositing_buffer, ivec2(px), vec4(lit, c.a));
 }

@@ -37,4 +37,10 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 hybrid_colors[4]; // per surface: rgb, linear
     vec4 sdf;            // sphere tracing (raycast.glsl sdf_trace): x: bound on adjacent voxels' difference (uploaded units); y: 1 on
     vec4 iso_polish;     // x: Newton steps polishing isosurface hits onto the Catmull-Rom interpolant (raycast.glsl polish_hit; 0: off)
+    // Deferred styles (illustrate.glsl, src/model/illustrate.rs).
+    vec4 style;          // x: curvature measure (0: no map); y: contours (0 off, 1 Kindlmann, 2 plain); z: contour pixels / |n.v| threshold; w: tone shading on
+    vec4 style_range;    // x, y: the measure's range; z: colour table entries; w: 1 unlit (shading off)
+    vec4 contour_color;  // rgb, linear
+    vec4 tone_warm;      // rgb: warm colour; w: beta (warm + beta c)
+    vec4 tone_cool;      // rgb: cool colour; w: alpha (cool + alpha c)
 };

@@ -92,6 +92,29 @@ pub struct Overrides {
     /// onto the tri-cubic interpolant's level set (third order; 2-voxel apron).
     #[arg(long, value_parser = parse_iso_reconstruction)]
     pub iso_reconstruction: Option<rtvg::model::IsoReconstruction>,
+    /// Deferred isosurface style: colour by a curvature measure
+    /// k1|k2|mean|gaussian|curvedness|shape-index, or none (overrides [style] curvature_map;
+    /// implies --iso-shading deferred).
+    #[arg(long)]
+    pub curvature_map: Option<String>,
+    /// The curvature measure's range MIN,MAX (per world unit; default: +-1/4 per voxel).
+    #[arg(long, value_parser = parse_range)]
+    pub curvature_range: Option<(f64, f64)>,
+    /// Curvature colour map: coolwarm|grayscale|hot or a ParaView FILE.json.
+    #[arg(long)]
+    pub curvature_colormap: Option<String>,
+    /// Deferred isosurface style: Gooch warm-cool tone shading instead of Blinn-Phong.
+    #[arg(long)]
+    pub tone: Option<bool>,
+    /// Deferred isosurface style: contours none|kindlmann|plain (overrides [style] contours).
+    #[arg(long)]
+    pub contours: Option<String>,
+    /// Kindlmann contour thickness in pixels (default 1.5).
+    #[arg(long)]
+    pub contour_thickness: Option<f64>,
+    /// Plain contour threshold on |n.v| (default 0.25).
+    #[arg(long)]
+    pub contour_threshold: Option<f64>,
     /// Ray-caster shader stage compute|fragment (overrides [render] raycast_stage).
     #[arg(long, value_parser = parse_stage)]
     pub stage: Option<RaycastStage>,
@@ -203,6 +226,18 @@ pub fn parse_iso_reconstruction(
         "trilinear" => Ok(rtvg::model::IsoReconstruction::Trilinear),
         _ => Err(format!("'{s}': expected catmull-rom or trilinear")),
     }
+}
+
+pub fn parse_range(s: &str) -> std::result::Result<(f64, f64), String> {
+    let (a, b) = s
+        .split_once(',')
+        .ok_or_else(|| format!("'{s}': expected MIN,MAX"))?;
+    let f = |x: &str| {
+        x.trim()
+            .parse::<f64>()
+            .map_err(|_| format!("'{x}' is not a number"))
+    };
+    Ok((f(a)?, f(b)?))
 }
 
 pub fn parse_stage(s: &str) -> std::result::Result<RaycastStage, String> {
@@ -400,11 +435,103 @@ pub fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
     if let Some(i) = over.iso_reconstruction {
         scene.settings.iso_reconstruction = i;
     }
+    apply_style(&mut scene, over)?;
     scene
         .settings
         .validate()
         .map_err(|e| anyhow::anyhow!("command line: {e}"))?;
     Ok(scene)
+}
+
+/// The command line's `[style]` overrides, through the scene's own
+/// `[style]` rules (`rtvg::scene::style::build`: ranges, colour maps,
+/// defaults and their errors); a style switches an `iso` scene to the
+/// deferred pipeline.
+fn apply_style(scene: &mut Scene, over: &Overrides) -> Result<()> {
+    use rtvg::model::illustrate::ContourMode;
+    let any = over.curvature_map.is_some()
+        || over.curvature_range.is_some()
+        || over.curvature_colormap.is_some()
+        || over.tone.is_some()
+        || over.contours.is_some()
+        || over.contour_thickness.is_some()
+        || over.contour_threshold.is_some();
+    if !any {
+        return Ok(());
+    }
+    let st = &scene.settings.style;
+    // The scene's style as a [style] table, the command line on top.
+    let mut t = rtvg::scene::style::StyleSection {
+        curvature_map: st.curvature_map.as_ref().map(|m| m.measure),
+        curvature_range: st.curvature_map.as_ref().map(|m| [m.range.0, m.range.1]),
+        curvature_colormap: st.curvature_map.as_ref().map(|m| m.source.clone()),
+        tone: Some(st.tone.is_some()),
+        tone_warm: st.tone.map(|x| x.warm),
+        tone_cool: st.tone.map(|x| x.cool),
+        tone_alpha: st.tone.map(|x| x.alpha),
+        tone_beta: st.tone.map(|x| x.beta),
+        contours: st.contours.map(|c| match c.mode {
+            ContourMode::Kindlmann { .. } => "kindlmann".to_string(),
+            ContourMode::Plain { .. } => "plain".to_string(),
+        }),
+        contour_thickness: st.contours.and_then(|c| match c.mode {
+            ContourMode::Kindlmann { thickness } => Some(thickness),
+            _ => None,
+        }),
+        contour_threshold: st.contours.and_then(|c| match c.mode {
+            ContourMode::Plain { threshold } => Some(threshold),
+            _ => None,
+        }),
+        contour_color: st.contours.map(|c| c.color),
+    };
+    if let Some(m) = &over.curvature_map {
+        if m == "none" {
+            t.curvature_map = None;
+            t.curvature_range = None;
+            t.curvature_colormap = None;
+        } else {
+            let measure: rtvg::model::illustrate::CurvatureMeasure =
+                serde::Deserialize::deserialize(serde::de::value::StrDeserializer::<
+                    serde::de::value::Error,
+                >::new(m))
+                .map_err(|_| {
+                    anyhow::anyhow!(
+                        "--curvature-map '{m}': expected k1, k2, mean, gaussian, curvedness, shape-index or none"
+                    )
+                })?;
+            if t.curvature_map != Some(measure) {
+                t.curvature_range = None;
+            }
+            t.curvature_map = Some(measure);
+        }
+    }
+    if let Some((a, b)) = over.curvature_range {
+        t.curvature_range = Some([a, b]);
+    }
+    if let Some(c) = &over.curvature_colormap {
+        t.curvature_colormap = Some(c.clone());
+    }
+    if let Some(b) = over.tone {
+        t.tone = Some(b);
+    }
+    if let Some(c) = &over.contours {
+        t.contours = Some(c.clone());
+    }
+    if over.contour_thickness.is_some() {
+        t.contour_thickness = over.contour_thickness;
+    }
+    if over.contour_threshold.is_some() {
+        t.contour_threshold = over.contour_threshold;
+    }
+    let h = rtvg::model::min_spacing(&scene.volume);
+    scene.settings.style = rtvg::scene::style::build_command_line(&t, h)?;
+    if !scene.settings.style.is_plain()
+        && scene.settings.blend == BlendMode::Iso
+        && over.iso_shading.is_none()
+    {
+        scene.settings.iso_shading = rtvg::model::IsoShading::Deferred;
+    }
+    Ok(())
 }
 
 pub fn gpu_from(args: &GpuArgs) -> Result<Gpu> {

@@ -271,6 +271,39 @@ fn scene_toml(s: &Scene, from: Option<&Path>) -> String {
             t += &format!("color = [{}, {}, {}]\n", c[0], c[1], c[2]);
         }
     }
+    let sty = &st.style;
+    if !sty.is_plain() {
+        t += "\n[style]\n";
+        if let Some(m) = &sty.curvature_map {
+            t += &format!(
+                "curvature_map = \"{}\"\ncurvature_range = [{}, {}]\ncurvature_colormap = {}\n",
+                m.measure.name(),
+                m.range.0,
+                m.range.1,
+                toml_str(&m.source)
+            );
+        }
+        if let Some(x) = &sty.tone {
+            t += &format!(
+                "tone = true\ntone_warm = [{}, {}, {}]\ntone_cool = [{}, {}, {}]\ntone_alpha = {}\ntone_beta = {}\n",
+                x.warm[0], x.warm[1], x.warm[2], x.cool[0], x.cool[1], x.cool[2], x.alpha, x.beta
+            );
+        }
+        if let Some(c) = &sty.contours {
+            t += &match c.mode {
+                rtvg::model::illustrate::ContourMode::Kindlmann { thickness } => {
+                    format!("contours = \"kindlmann\"\ncontour_thickness = {thickness}\n")
+                }
+                rtvg::model::illustrate::ContourMode::Plain { threshold } => {
+                    format!("contours = \"plain\"\ncontour_threshold = {threshold}\n")
+                }
+            };
+            t += &format!(
+                "contour_color = [{}, {}, {}]\n",
+                c.color[0], c.color[1], c.color[2]
+            );
+        }
+    }
     if !st.clip.planes.is_empty() || st.clip.crop.is_some() || s.geometry.is_some() {
         t += "\n# The original scene's [[clip_plane]], [crop] and [[mesh]] tables are not repeated here.\n";
     }

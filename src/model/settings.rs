@@ -209,6 +209,9 @@ pub struct RenderSettings {
     pub iso_shading: IsoShading,
     /// Which reconstruction's level set the isosurface modes hit.
     pub iso_reconstruction: IsoReconstruction,
+    /// Illustrative styles of the deferred isosurface's shading pass
+    /// (`[style]`; needs `iso_shading = "deferred"`).
+    pub style: crate::model::illustrate::Style,
     /// The volume is a signed distance field (`[volume] sdf = true`): the
     /// isosurface mode sphere-traces it, each step max(h, |f - iso| / L)
     /// with L the trilinear field's slope bound along the ray (the largest
@@ -248,6 +251,7 @@ impl Default for RenderSettings {
             isosurfaces: Vec::new(),
             iso_shading: IsoShading::March,
             iso_reconstruction: IsoReconstruction::CatmullRom,
+            style: Default::default(),
             sphere_tracing: false,
             clip: ClipState::default(),
         }
@@ -310,6 +314,14 @@ impl RenderSettings {
         }
         if !self.iso_value.is_finite() {
             return Err(format!("iso_value {} must be finite", self.iso_value));
+        }
+        if !self.style.is_plain()
+            && !(self.blend == BlendMode::Iso && self.iso_shading == IsoShading::Deferred)
+        {
+            return Err(
+                "[style] needs blend = \"iso\" with iso_shading = \"deferred\" (the styles read the curvature pass's images)"
+                    .to_string(),
+            );
         }
         if self.iso_refine > 40 {
             return Err(format!("iso_refine {} must be at most 40", self.iso_refine));

@@ -334,7 +334,7 @@ fn trace_volume(
             let (v, g) = volume.catmull_rom_voxel(x);
             let dt = (raw - v) / g.dot(dx);
             let len = dt.abs() * dx.length();
-            if !(len <= 0.5) {
+            if len.is_nan() || len > 0.5 {
                 break;
             }
             t += dt;
@@ -401,6 +401,10 @@ fn trace_volume(
                     // like the central differences.
                     let deferred = s.iso_shading == crate::model::IsoShading::Deferred
                         && !(opts.field == FieldSource::Analytic && volume.analytic.is_some());
+                    if deferred && !s.style.is_plain() {
+                        let col = styled(volume, s, camera, light, l, view, p, !s0, c);
+                        return [col[0], col[1], col[2], 1.0];
+                    }
                     let g = if deferred {
                         volume.cubic(p).gradient
                     } else {
@@ -524,6 +528,69 @@ fn trace_volume(
             acc
         }
     }
+}
+
+/// The deferred shading pass's styles at hit p (glsl/deferred/shade.comp)
+/// from the f64 tri-cubic curvature there: the curvature map's colour,
+/// tone shading or Blinn-Phong (unlit without `shading`), contours over
+/// them. `lower`: the ray came from the lower values.
+#[allow(clippy::too_many_arguments)]
+fn styled(
+    volume: &Volume,
+    s: &RenderSettings,
+    camera: &Camera,
+    light: &Light,
+    l: DVec3,
+    view: DVec3,
+    p: DVec3,
+    lower: bool,
+    c: [f64; 3],
+) -> [f64; 3] {
+    use crate::model::illustrate::{on_contour, tone_shade, view_curvature};
+    let cs = volume.cubic(p);
+    let i = light.intensity;
+    let Some(k) = crate::model::curvature::curvature(cs.gradient, cs.hessian, lower) else {
+        // No normal: the one-pass caster's rule, no style.
+        if !s.shading {
+            return c;
+        }
+        let f = i * (light.ambient + light.diffuse);
+        return [c[0] * f, c[1] * f, c[2] * f];
+    };
+    let st = &s.style;
+    let base = match &st.curvature_map {
+        Some(m) => m.color(m.measure.eval(k.k1, k.k2)),
+        None => c,
+    };
+    let mut col = if !s.shading {
+        base
+    } else if let Some(t) = &st.tone {
+        tone_shade(t, base, k.normal, view, l, i)
+    } else {
+        shading::blinn_phong(
+            base,
+            1.0,
+            k.normal,
+            view,
+            l,
+            i,
+            [
+                light.ambient,
+                light.diffuse,
+                light.specular,
+                light.shininess,
+            ],
+        )
+    };
+    if let Some(ct) = &st.contours {
+        let kv = view_curvature(k.normal, k.dir1, k.k1, k.k2, view);
+        let pix = 2.0 * (0.5 * camera.fov_y.to_radians()).tan() / s.height as f64;
+        let footprint = pix * (p - camera.eye).dot(camera.basis().2);
+        if on_contour(ct, k.normal.dot(view).abs(), kv, footprint) {
+            col = ct.color;
+        }
+    }
+    col
 }
 
 /// Central differences of `field` over one voxel spacing per axis at p:

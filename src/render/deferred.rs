@@ -30,6 +30,8 @@ pub const SHADE_BINDINGS: &[BindingDecl] = &[
     binding("hit_image", 0, BK::StorageImage),
     binding("normal_image", 1, BK::StorageImage),
     binding("compositing_buffer", 2, BK::StorageImage),
+    binding("direction_image", 3, BK::StorageImage),
+    binding("CurvatureTable", 4, BK::StorageBuffer),
 ];
 
 /// The curvature pass by pool buffers (1..=4).
@@ -79,6 +81,9 @@ pub struct Deferred {
     curvature: std::collections::HashMap<(u8, bool), PassPipeline>,
     shade: PassPipeline,
     pub targets: Option<DeferredTargets>,
+    /// The curvature colour map's table (only while a style uses one)
+    /// and the colours it holds.
+    curvature_table: Option<(Buffer, Vec<[f64; 3]>)>,
     /// Per frame slot, only once a frame asked for them: host copies of
     /// the three images (hit, normal + k1, direction + k2).
     aov: Vec<Option<[Buffer; 3]>>,
@@ -117,8 +122,49 @@ impl Deferred {
                 &[],
             )?,
             targets: None,
+            curvature_table: None,
             aov: Vec::new(),
         })
+    }
+
+    /// The style's curvature colour table on the device (none without a
+    /// curvature map).
+    pub fn ensure_style(
+        &mut self,
+        gpu: &Gpu,
+        style: &crate::model::illustrate::Style,
+    ) -> GpuResult<()> {
+        let Some(m) = &style.curvature_map else {
+            self.curvature_table = None;
+            return Ok(());
+        };
+        if self.curvature_table.as_ref().map(|t| &t.1) == Some(&m.table) {
+            return Ok(());
+        }
+        let data: Vec<f32> = m
+            .table
+            .iter()
+            .flat_map(|c| [c[0] as f32, c[1] as f32, c[2] as f32, 1.0])
+            .collect();
+        let bytes: Vec<u8> = data.iter().flat_map(|x| x.to_le_bytes()).collect();
+        match &self.curvature_table {
+            Some((buf, old)) if old.len() == m.table.len() => buf.fill_from(&bytes)?,
+            _ => {
+                self.curvature_table = Some((
+                    Buffer::upload(
+                        gpu,
+                        "curvature_table",
+                        &bytes,
+                        vk::BufferUsageFlags::STORAGE_BUFFER,
+                    )?,
+                    Vec::new(),
+                ))
+            }
+        }
+        if let Some(t) = self.curvature_table.as_mut() {
+            t.1 = m.table.clone();
+        }
+        Ok(())
     }
 
     /// Creates slot `slot`'s host buffers for the images (once).
@@ -190,6 +236,9 @@ impl Deferred {
                 v.push((n.to_string(), b));
             }
         }
+        if let Some((b, _)) = &self.curvature_table {
+            v.push((b.name.clone(), b.size));
+        }
         for b in self.aov.iter().flatten().flatten() {
             v.push((b.name.clone(), b.size));
         }
@@ -246,7 +295,10 @@ impl Deferred {
 
     /// Adds the curvature and shading passes (after the intersection pass);
     /// `probe`: neither (the intersection pass was a one-pass frame's
-    /// probe), only the hit and normal images' readback.
+    /// probe), only the hit and normal images' readback; `lit`: the
+    /// shading pass runs (shading on, or a style: unshaded frames without
+    /// one keep the intersection pass's flat colour, as the reference).
+    #[allow(clippy::too_many_arguments)]
     pub fn add<'a>(
         &'a self,
         graph: &mut Graph<'a>,
@@ -255,6 +307,8 @@ impl Deferred {
         packed: bool,
         aov: bool,
         probe: bool,
+        lit: bool,
+        tf_table: &'a Buffer,
     ) -> GpuResult<()> {
         let d = self
             .targets
@@ -293,21 +347,30 @@ impl Deferred {
             gpu.dispatch_8x8(cmd, w, h);
         });
         let t = io.targets;
+        // Without a curvature map the shader reads no table: the TF
+        // table fills the binding.
+        let table = self.curvature_table.as_ref().map_or(tf_table, |t| &t.0);
         let sset = self.shade.set.get(&[
             ("hit_image", Bind::Image(&d.hit)),
             ("normal_image", Bind::Image(&d.normal)),
             ("compositing_buffer", Bind::Image(&t.compositing)),
+            ("direction_image", Bind::Image(&d.direction)),
+            ("CurvatureTable", Bind::Buffer(table)),
         ])?;
         let su = vec![
             uses(&d.hit, Access::StorageRead(c)),
             uses(&d.normal, Access::StorageRead(c)),
+            uses(&d.direction, Access::StorageRead(c)),
+            uses(table, Access::StorageRead(c)),
             uses(&t.compositing, Access::StorageWrite(c)),
         ];
         let shade = &self.shade.pipeline;
-        graph.pass("shade").step(&su, move |cmd| {
-            shade.bind(cmd, &[frame_set, &*sset]);
-            gpu.dispatch_8x8(cmd, w, h);
-        });
+        if lit {
+            graph.pass("shade").step(&su, move |cmd| {
+                shade.bind(cmd, &[frame_set, &*sset]);
+                gpu.dispatch_8x8(cmd, w, h);
+            });
+        }
         if aov {
             self.add_readback(graph, io, d, 3)?;
         }

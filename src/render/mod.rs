@@ -519,6 +519,7 @@ impl Renderer {
             }
             if let Some(d) = self.deferred.as_mut() {
                 d.ensure(&gpu, s.width, s.height, key.pools, key.packed)?;
+                d.ensure_style(&gpu, &s.style)?;
                 if f.readback_aov {
                     d.ensure_aov(&gpu, slot)?;
                 }
@@ -610,6 +611,7 @@ impl Renderer {
             .map(|t| (&t.hit, &t.normal));
         self.raycast.add(&mut graph, &io, key, &self.tables, hit)?;
         if let Some(d) = deferred_pass {
+            let tf_table = self.tables.tf().expect("TF table");
             d.add(
                 &mut graph,
                 &io,
@@ -617,6 +619,8 @@ impl Renderer {
                 key.packed,
                 f.readback_aov,
                 probe,
+                s.shading || !s.style.is_plain(),
+                tf_table,
             )?;
         }
         if let (Some(_), Some(o)) = (&culling, self.occlusion.as_ref()) {

@@ -102,6 +102,19 @@ crate::gpu_block! {
         /// x: Newton steps polishing isosurface hits onto the Catmull-Rom
         /// interpolant (`IsoReconstruction::polish_steps`; 0: off).
         pub iso_polish: Vec4,
+        /// Deferred styles (`RenderSettings::style`): x: curvature
+        /// measure code (0: no map); y: contours (0 off, 1 Kindlmann, 2
+        /// plain); z: contour pixels or |n.v| threshold; w: tone on.
+        pub style: Vec4,
+        /// x, y: the measure's range; z: colour table entries; w: 1
+        /// unlit (`shading` off).
+        pub style_range: Vec4,
+        /// rgb: contour colour.
+        pub contour_color: Vec4,
+        /// rgb: warm colour; w: beta.
+        pub tone_warm: Vec4,
+        /// rgb: cool colour; w: alpha.
+        pub tone_cool: Vec4,
     }
 }
 
@@ -223,6 +236,8 @@ impl FrameUniforms {
             ]),
             ..Default::default()
         };
+        u.set_style(&s.style);
+        u.style_range.w = (!s.shading) as u8 as f32;
         u.set_clip(&s.clip);
         for (k, i) in s.isosurfaces.iter().take(MAX_ISOSURFACES).enumerate() {
             let raw = (i.value - f.value_map.intercept) / f.value_map.slope;
@@ -235,6 +250,32 @@ impl FrameUniforms {
     }
 
     /// The clip state's members (`glsl/include/clip.glsl`).
+    fn set_style(&mut self, st: &crate::model::illustrate::Style) {
+        use crate::model::illustrate::ContourMode;
+        let (mode, param) = match st.contours.map(|c| c.mode) {
+            None => (0.0, 0.0),
+            Some(ContourMode::Kindlmann { thickness }) => (1.0, thickness),
+            Some(ContourMode::Plain { threshold }) => (2.0, threshold),
+        };
+        let map = st.curvature_map.as_ref();
+        self.style = f4([
+            map.map_or(0.0, |m| m.measure.code() as f64),
+            mode,
+            param,
+            st.tone.is_some() as u8 as f64,
+        ]);
+        if let Some(m) = map {
+            self.style_range = f4([m.range.0, m.range.1, m.table.len() as f64, 0.0]);
+        }
+        if let Some(c) = st.contours {
+            self.contour_color = f4([c.color[0], c.color[1], c.color[2], 0.0]);
+        }
+        if let Some(t) = st.tone {
+            self.tone_warm = f4([t.warm[0], t.warm[1], t.warm[2], t.beta]);
+            self.tone_cool = f4([t.cool[0], t.cool[1], t.cool[2], t.alpha]);
+        }
+    }
+
     fn set_clip(&mut self, c: &ClipState) {
         self.clip_info = IVec4::new(c.planes.len() as i32, c.crop.is_some() as i32, 0, 0);
         for (dst, p) in self.clip_planes.iter_mut().zip(&c.planes) {
@@ -255,7 +296,7 @@ mod tests {
 
     #[test]
     fn frame_block_size() {
-        assert_eq!(std::mem::size_of::<FrameUniforms>(), 188 * 4);
+        assert_eq!(std::mem::size_of::<FrameUniforms>(), 208 * 4);
     }
 
     #[test]

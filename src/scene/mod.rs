@@ -98,6 +98,7 @@ mod clip;
 mod light;
 mod mesh;
 mod render;
+pub mod style;
 mod tf;
 mod volume;
 
@@ -110,10 +111,10 @@ pub use tf::TfSection;
 pub use volume::VolumeSection;
 
 use crate::geometry::Geometry;
-use crate::model::{Camera, Light, RenderSettings, ValueMap};
+use crate::model::{BlendMode, Camera, Light, RenderSettings, ValueMap};
 use crate::tf::TransferFunction;
 use crate::volume::Volume;
-use anyhow::{anyhow, Result};
+use anyhow::{anyhow, bail, Result};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -138,6 +139,7 @@ pub struct SceneFile {
     pub crop: Option<CropSection>,
     #[serde(default)]
     pub isosurface: Vec<IsosurfaceSection>,
+    pub style: Option<style::StyleSection>,
 }
 
 /// A scene ready to render.
@@ -374,6 +376,23 @@ impl Scene {
         let mut settings = render::build(&file.render, &cx)?;
         settings.sphere_tracing = file.volume.sdf.unwrap_or(false);
         settings.isosurfaces = render::isosurfaces(&file.isosurface, settings.blend, &cx)?;
+        if let Some(t) = &file.style {
+            settings.style = style::build(t, &cx, &resolve, crate::model::min_spacing(&volume))?;
+            if !settings.style.is_plain() {
+                // The styles read the deferred pipeline's curvature images.
+                if settings.blend != BlendMode::Iso {
+                    bail!(cx.err(
+                        "render",
+                        "blend",
+                        "[style] needs blend = \"iso\" (the deferred isosurface pipeline)"
+                    ));
+                }
+                if file.render.iso_shading == Some(crate::model::IsoShading::March) {
+                    bail!(cx.err("render", "iso_shading", "[style] needs iso_shading = \"deferred\" (the styles read the curvature pass's images)"));
+                }
+                settings.iso_shading = crate::model::IsoShading::Deferred;
+            }
+        }
         let light = light::build(&file.light, &cx)?;
         let framing = if file.camera.eye.is_none()
             && file.camera.target.is_none()

@@ -127,6 +127,7 @@ pub fn catmull_rom_weights(t: f64) -> [[f64; 4]; 2] {
 
 /// The tri-cubic Catmull-Rom interpolant at voxel coordinate x over
 /// `voxel(i, j, k)` (64 taps, as `cubic_at`): value and gradient per voxel.
+#[allow(clippy::needless_range_loop)]
 pub fn catmull_rom_at(voxel: impl Fn(i64, i64, i64) -> f64, x: DVec3) -> (f64, DVec3) {
     let f = x.floor();
     let t = x - f;

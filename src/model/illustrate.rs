@@ -1,0 +1,342 @@
+//! Illustrative styles of the deferred isosurface's shading pass (lecture:
+//! "Pipeline Stage #3", "Color Coding Scalar Curvature Measures",
+//! thickness-controlled contours [Kindlmann et al. 03], tone shading
+//! [Gooch et al. 98]), from the curvature pass's images: the unit normal,
+//! k1 >= k2 and the k1 direction at each hit. The CPU twin of
+//! `glsl/include/illustrate.glsl`; the reference shades with it from its
+//! f64 curvature, so `rtvg bench` measures each style's error.
+
+use glam::DVec3;
+
+/// A scalar measure of the principal curvatures (per world unit).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CurvatureMeasure {
+    K1,
+    K2,
+    /// (k1 + k2) / 2.
+    Mean,
+    /// k1 k2.
+    Gaussian,
+    /// sqrt((k1^2 + k2^2) / 2) [Koenderink & van Doorn 92].
+    Curvedness,
+    /// (2 / pi) atan2(k1 + k2, k1 - k2) in [-1, 1]: 1 a cap (convex
+    /// umbilic), 0.5 a ridge, 0 a saddle, -0.5 a valley (rut), -1 a cup;
+    /// 0 on a plane.
+    ShapeIndex,
+}
+
+impl CurvatureMeasure {
+    pub fn code(self) -> u32 {
+        match self {
+            CurvatureMeasure::K1 => 1,
+            CurvatureMeasure::K2 => 2,
+            CurvatureMeasure::Mean => 3,
+            CurvatureMeasure::Gaussian => 4,
+            CurvatureMeasure::Curvedness => 5,
+            CurvatureMeasure::ShapeIndex => 6,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            CurvatureMeasure::K1 => "k1",
+            CurvatureMeasure::K2 => "k2",
+            CurvatureMeasure::Mean => "mean",
+            CurvatureMeasure::Gaussian => "gaussian",
+            CurvatureMeasure::Curvedness => "curvedness",
+            CurvatureMeasure::ShapeIndex => "shape-index",
+        }
+    }
+
+    /// The measure of (k1, k2), k1 >= k2.
+    pub fn eval(self, k1: f64, k2: f64) -> f64 {
+        match self {
+            CurvatureMeasure::K1 => k1,
+            CurvatureMeasure::K2 => k2,
+            CurvatureMeasure::Mean => 0.5 * (k1 + k2),
+            CurvatureMeasure::Gaussian => k1 * k2,
+            CurvatureMeasure::Curvedness => (0.5 * (k1 * k1 + k2 * k2)).sqrt(),
+            CurvatureMeasure::ShapeIndex => {
+                if k1 == 0.0 && k2 == 0.0 {
+                    0.0
+                } else {
+                    std::f64::consts::FRAC_2_PI * (k1 + k2).atan2(k1 - k2)
+                }
+            }
+        }
+    }
+}
+
+/// Colour from a curvature measure through a colour map over `range`
+/// (clamped at the ends); the colour replaces the surface's before
+/// lighting.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CurvatureMap {
+    pub measure: CurvatureMeasure,
+    pub range: (f64, f64),
+    /// Linear RGB at `TABLE` evenly spaced points over `range`.
+    pub table: Vec<[f64; 3]>,
+    /// Where the colours come from (for messages and the scene dump).
+    pub source: String,
+}
+
+/// Entries of a curvature colour table.
+pub const CURVATURE_TABLE: usize = 256;
+
+impl CurvatureMap {
+    /// The colour at measure value m: linear interpolation of the table,
+    /// the GPU's lookup (glsl/include/illustrate.glsl).
+    pub fn color(&self, m: f64) -> [f64; 3] {
+        let n = self.table.len();
+        let (lo, hi) = self.range;
+        let t = ((m - lo) / (hi - lo)).clamp(0.0, 1.0);
+        let t = if t.is_nan() { 0.0 } else { t };
+        let x = t * (n - 1) as f64;
+        let i = (x.floor() as usize).min(n - 2);
+        let f = x - i as f64;
+        let (a, b) = (self.table[i], self.table[i + 1]);
+        [
+            a[0] + (b[0] - a[0]) * f,
+            a[1] + (b[1] - a[1]) * f,
+            a[2] + (b[2] - a[2]) * f,
+        ]
+    }
+
+    /// A table sampled from colour control points (x in [0, 1], rgb).
+    pub fn table_from(points: &[(f64, [f64; 3])]) -> Vec<[f64; 3]> {
+        (0..CURVATURE_TABLE)
+            .map(|k| {
+                let x = k as f64 / (CURVATURE_TABLE - 1) as f64;
+                let j = points
+                    .windows(2)
+                    .position(|w| x <= w[1].0)
+                    .unwrap_or(points.len() - 2);
+                let (a, b) = (points[j], points[j + 1]);
+                let f = if b.0 > a.0 {
+                    ((x - a.0) / (b.0 - a.0)).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                [
+                    a.1[0] + (b.1[0] - a.1[0]) * f,
+                    a.1[1] + (b.1[1] - a.1[1]) * f,
+                    a.1[2] + (b.1[2] - a.1[2]) * f,
+                ]
+            })
+            .collect()
+    }
+
+    /// Built-in colour maps: `coolwarm` (Moreland's diverging map: blue,
+    /// grey, red: negative, zero, positive measures), `grayscale`, `hot`.
+    pub fn builtin(name: &str) -> Option<Vec<[f64; 3]>> {
+        let pts: &[(f64, [f64; 3])] = match name {
+            "coolwarm" => &[
+                (0.0, [0.2298, 0.2987, 0.7537]),
+                (0.5, [0.8654, 0.8654, 0.8654]),
+                (1.0, [0.7057, 0.0156, 0.1502]),
+            ],
+            "grayscale" => &[(0.0, [0.0; 3]), (1.0, [1.0; 3])],
+            "hot" => &[
+                (0.0, [0.0, 0.0, 0.0]),
+                (0.4, [0.9, 0.0, 0.0]),
+                (0.8, [1.0, 0.9, 0.0]),
+                (1.0, [1.0, 1.0, 1.0]),
+            ],
+            _ => return None,
+        };
+        Some(Self::table_from(pts))
+    }
+}
+
+/// Tone shading [Gooch et al. 98]: with t = (1 + n.l) / 2 the colour is
+/// t k_warm + (1 - t) k_cool, k_cool = cool + alpha c, k_warm = warm +
+/// beta c (c the surface's colour), times the light's intensity; no
+/// highlight. Hue, not darkness, shows the orientation, so the shadowed
+/// side keeps its detail.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ToneShading {
+    pub warm: [f64; 3],
+    pub cool: [f64; 3],
+    pub alpha: f64,
+    pub beta: f64,
+}
+
+impl Default for ToneShading {
+    fn default() -> Self {
+        // Gooch et al.'s values: b = y = 0.4, alpha = 0.2, beta = 0.6.
+        ToneShading {
+            warm: [0.4, 0.4, 0.0],
+            cool: [0.0, 0.0, 0.4],
+            alpha: 0.2,
+            beta: 0.6,
+        }
+    }
+}
+
+/// Contours at the silhouettes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ContourMode {
+    /// Where |n.v| <= sqrt(T k_v (2 - T k_v)), T the thickness in world
+    /// units at the hit (`thickness` pixels times the pixel's footprint
+    /// there), k_v the normal curvature along the view direction's
+    /// tangent part [Kindlmann et al. 03]: on a surface of radius 1/k_v
+    /// at the silhouette, the band's projected width is exactly T, so
+    /// contours keep `thickness` pixels whatever the curvature (T k_v
+    /// clamped to 1; no contour where k_v <= 0, the surface there curving
+    /// toward the viewer).
+    Kindlmann { thickness: f64 },
+    /// Where |n.v| <= threshold: bands that widen where the surface is
+    /// flat along the view and vanish where it is sharply curved.
+    Plain { threshold: f64 },
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Contours {
+    pub mode: ContourMode,
+    /// Linear RGB replacing the shaded colour on a contour.
+    pub color: [f64; 3],
+}
+
+/// The styles of a deferred isosurface frame (`[style]`); all off by
+/// default (Blinn-Phong).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Style {
+    pub curvature_map: Option<CurvatureMap>,
+    pub tone: Option<ToneShading>,
+    pub contours: Option<Contours>,
+}
+
+impl Style {
+    pub fn is_plain(&self) -> bool {
+        self.curvature_map.is_none() && self.tone.is_none() && self.contours.is_none()
+    }
+}
+
+/// The normal curvature along the tangent part of `view` (unit, toward
+/// the eye) at a point with unit normal n, k1 direction e1 (unit,
+/// tangent) and principal curvatures k1, k2 (Euler's formula k1 cos^2 +
+/// k2 sin^2 of the angle to e1); None where the view is along the normal
+/// (no tangent part: no silhouette).
+pub fn view_curvature(n: DVec3, e1: DVec3, k1: f64, k2: f64, view: DVec3) -> Option<f64> {
+    let w = view - view.dot(n) * n;
+    let l2 = w.length_squared();
+    if l2 <= 1e-24 {
+        return None;
+    }
+    let c = w.dot(e1);
+    let c2 = (c * c / l2).min(1.0);
+    Some(k1 * c2 + k2 * (1.0 - c2))
+}
+
+/// Whether a hit is on a contour: `ndv` = |n.v|, `kv` the view
+/// curvature, `footprint` world units per pixel at the hit.
+pub fn on_contour(c: &Contours, ndv: f64, kv: Option<f64>, footprint: f64) -> bool {
+    match c.mode {
+        ContourMode::Plain { threshold } => ndv <= threshold,
+        ContourMode::Kindlmann { thickness } => match kv {
+            Some(k) if k > 0.0 => {
+                let tk = (thickness * footprint * k).min(1.0);
+                ndv <= (tk * (2.0 - tk)).sqrt()
+            }
+            _ => false,
+        },
+    }
+}
+
+/// Tone shading of colour c with unit normal n (flipped toward `view`)
+/// and light direction l.
+pub fn tone_shade(
+    t: &ToneShading,
+    c: [f64; 3],
+    n: DVec3,
+    view: DVec3,
+    l: DVec3,
+    i: f64,
+) -> [f64; 3] {
+    let n = if n.dot(view) < 0.0 { -n } else { n };
+    let s = 0.5 * (1.0 + n.dot(l));
+    let mut o = [0.0; 3];
+    for k in 0..3 {
+        let cool = t.cool[k] + t.alpha * c[k];
+        let warm = t.warm[k] + t.beta * c[k];
+        o[k] = i * (s * warm + (1.0 - s) * cool);
+    }
+    o
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn measures_of_known_shapes() {
+        let si = CurvatureMeasure::ShapeIndex;
+        assert!((si.eval(1.0, 1.0) - 1.0).abs() < 1e-15, "cap");
+        assert!((si.eval(-1.0, -1.0) + 1.0).abs() < 1e-15, "cup");
+        assert!((si.eval(1.0, 0.0) - 0.5).abs() < 1e-15, "ridge");
+        assert!((si.eval(0.0, -1.0) + 0.5).abs() < 1e-15, "valley");
+        assert_eq!(si.eval(1.0, -1.0), 0.0, "saddle");
+        assert_eq!(si.eval(0.0, 0.0), 0.0, "plane");
+        assert_eq!(CurvatureMeasure::Gaussian.eval(0.5, -2.0), -1.0);
+        assert_eq!(CurvatureMeasure::Mean.eval(0.5, -2.0), -0.75);
+        assert!((CurvatureMeasure::Curvedness.eval(3.0, -4.0) - 12.5f64.sqrt()).abs() < 1e-15);
+    }
+
+    #[test]
+    fn colour_table_ends_and_middle() {
+        let m = CurvatureMap {
+            measure: CurvatureMeasure::Mean,
+            range: (-1.0, 1.0),
+            table: CurvatureMap::builtin("grayscale").unwrap(),
+            source: "grayscale".into(),
+        };
+        assert_eq!(m.color(-5.0), [0.0; 3]);
+        assert_eq!(m.color(5.0), [1.0; 3]);
+        let c = m.color(0.0);
+        assert!((c[0] - 0.5).abs() < 1e-12, "{c:?}");
+        assert_eq!(m.color(f64::NAN), [0.0; 3]);
+    }
+
+    /// A sphere of radius R seen at the silhouette: the band |n.v| <=
+    /// sqrt(Tk(2 - Tk)) ends where the projected distance from the
+    /// silhouette, R (1 - cos phi), equals T.
+    #[test]
+    fn kindlmann_band_projects_to_the_thickness() {
+        let r = 10.0;
+        let c = Contours {
+            mode: ContourMode::Kindlmann { thickness: 2.0 },
+            color: [0.0; 3],
+        };
+        // Points on the circle at angle phi from the silhouette (view +z).
+        let view = DVec3::Z;
+        let mut edge = None;
+        for k in 0..100_000 {
+            let phi = k as f64 * 1e-5;
+            let n = DVec3::new(phi.cos(), 0.0, phi.sin());
+            let kv = view_curvature(n, DVec3::Y, 1.0 / r, 1.0 / r, view);
+            if !on_contour(&c, n.dot(view).abs(), kv, 1.0) {
+                edge = Some(r * (1.0 - phi.cos()));
+                break;
+            }
+        }
+        let w = edge.expect("the band ends");
+        assert!((w - 2.0).abs() < 1e-3, "projected width {w}");
+    }
+
+    #[test]
+    fn tone_spans_cool_to_warm() {
+        let t = ToneShading::default();
+        let l = DVec3::X;
+        let lit = tone_shade(&t, [1.0; 3], DVec3::X, DVec3::Z, l, 1.0);
+        let dark = tone_shade(&t, [1.0; 3], -DVec3::X + DVec3::Z * 1e-9, DVec3::Z, l, 1.0);
+        assert!(
+            (lit[0] - 1.0).abs() < 1e-12 && (lit[2] - 0.6).abs() < 1e-12,
+            "{lit:?}"
+        );
+        assert!(
+            (dark[0] - 0.2).abs() < 1e-6 && (dark[2] - 0.6).abs() < 1e-6,
+            "{dark:?}"
+        );
+    }
+}

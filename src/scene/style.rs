@@ -1,0 +1,194 @@
+//! The `[style]` table: illustrative styles of the deferred isosurface's
+//! shading pass (`src/model/illustrate.rs`): a curvature colour map, tone
+//! shading, contours.
+
+use super::Ctx;
+use crate::model::illustrate::{
+    ContourMode, Contours, CurvatureMap, CurvatureMeasure, Style, ToneShading, CURVATURE_TABLE,
+};
+use anyhow::{bail, Result};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Default, Deserialize, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct StyleSection {
+    pub curvature_map: Option<CurvatureMeasure>,
+    pub curvature_range: Option<[f64; 2]>,
+    pub curvature_colormap: Option<String>,
+    pub tone: Option<bool>,
+    pub tone_warm: Option<[f64; 3]>,
+    pub tone_cool: Option<[f64; 3]>,
+    pub tone_alpha: Option<f64>,
+    pub tone_beta: Option<f64>,
+    pub contours: Option<String>,
+    pub contour_thickness: Option<f64>,
+    pub contour_threshold: Option<f64>,
+    pub contour_color: Option<[f64; 3]>,
+}
+
+/// The default range of a measure: +-1/4 per voxel of the smallest
+/// spacing `h` (a radius of 4 voxels at the ends) for k1, k2 and the mean,
+/// its square for the Gaussian, [0, 1/4] per voxel for the curvedness,
+/// [-1, 1] for the shape index.
+pub fn default_range(m: CurvatureMeasure, h: f64) -> (f64, f64) {
+    let k = 0.25 / h;
+    match m {
+        CurvatureMeasure::K1 | CurvatureMeasure::K2 | CurvatureMeasure::Mean => (-k, k),
+        CurvatureMeasure::Gaussian => (-k * k, k * k),
+        CurvatureMeasure::Curvedness => (0.0, k),
+        CurvatureMeasure::ShapeIndex => (-1.0, 1.0),
+    }
+}
+
+/// A colour map by name (`coolwarm`, `grayscale`, `hot`) or a ParaView
+/// JSON file (its colours over its own range), as `CURVATURE_TABLE`
+/// entries.
+pub fn colormap(
+    name: &str,
+    resolve: &dyn Fn(&str) -> Result<PathBuf>,
+) -> Result<Vec<[f64; 3]>, String> {
+    if let Some(t) = CurvatureMap::builtin(name) {
+        return Ok(t);
+    }
+    if !name.ends_with(".json") {
+        return Err(format!(
+            "'{name}' is no colour map: coolwarm, grayscale, hot or a ParaView .json file"
+        ));
+    }
+    let path = resolve(name).map_err(|e| e.to_string())?;
+    let tf = crate::tf::TransferFunction::from_paraview_json(Path::new(&path), None, 1.0)?;
+    let (lo, hi) = tf.domain();
+    Ok((0..CURVATURE_TABLE)
+        .map(|k| {
+            tf.eval(lo + (hi - lo) * k as f64 / (CURVATURE_TABLE - 1) as f64)
+                .0
+        })
+        .collect())
+}
+
+fn color3(c: [f64; 3]) -> bool {
+    c.iter().all(|x| x.is_finite() && *x >= 0.0)
+}
+
+/// `build` for the command line: errors name the option, paths are
+/// relative to the working directory.
+pub fn build_command_line(t: &StyleSection, h: f64) -> Result<Style> {
+    let cx = Ctx {
+        name: "command line",
+        text: "",
+        synthetic: true,
+    };
+    let resolve = |p: &str| -> Result<PathBuf> { Ok(PathBuf::from(p)) };
+    build(t, &cx, &resolve, h)
+}
+
+pub(crate) fn build(
+    t: &StyleSection,
+    cx: &Ctx,
+    resolve: &dyn Fn(&str) -> Result<PathBuf>,
+    h: f64,
+) -> Result<Style> {
+    let mut st = Style::default();
+    if let Some(m) = t.curvature_map {
+        let range = match t.curvature_range {
+            Some([a, b]) => {
+                if !(a.is_finite() && b.is_finite() && a < b) {
+                    bail!(cx.err(
+                        "style",
+                        "curvature_range",
+                        format!("[{a}, {b}] must be finite with min < max")
+                    ));
+                }
+                (a, b)
+            }
+            None => default_range(m, h),
+        };
+        let name = t.curvature_colormap.as_deref().unwrap_or("coolwarm");
+        let table =
+            colormap(name, resolve).map_err(|e| cx.err("style", "curvature_colormap", e))?;
+        st.curvature_map = Some(CurvatureMap {
+            measure: m,
+            range,
+            table,
+            source: name.to_string(),
+        });
+    } else if t.curvature_range.is_some() || t.curvature_colormap.is_some() {
+        let key = if t.curvature_range.is_some() {
+            "curvature_range"
+        } else {
+            "curvature_colormap"
+        };
+        bail!(cx.err(
+            "style",
+            key,
+            "needs curvature_map (k1, k2, mean, gaussian, curvedness, shape-index)"
+        ));
+    }
+    let tone_keys = t.tone_warm.is_some()
+        || t.tone_cool.is_some()
+        || t.tone_alpha.is_some()
+        || t.tone_beta.is_some();
+    if t.tone.unwrap_or(tone_keys) {
+        let d = ToneShading::default();
+        let tone = ToneShading {
+            warm: t.tone_warm.unwrap_or(d.warm),
+            cool: t.tone_cool.unwrap_or(d.cool),
+            alpha: t.tone_alpha.unwrap_or(d.alpha),
+            beta: t.tone_beta.unwrap_or(d.beta),
+        };
+        for (k, c) in [("tone_warm", tone.warm), ("tone_cool", tone.cool)] {
+            if !color3(c) {
+                bail!(cx.err("style", k, "components must be finite and >= 0"));
+            }
+        }
+        for (k, v) in [("tone_alpha", tone.alpha), ("tone_beta", tone.beta)] {
+            if !(v.is_finite() && v >= 0.0) {
+                bail!(cx.err("style", k, format!("{v} must be finite and >= 0")));
+            }
+        }
+        st.tone = Some(tone);
+    }
+    let mode = match t.contours.as_deref() {
+        None | Some("none") => None,
+        Some("kindlmann") => {
+            let px = t.contour_thickness.unwrap_or(1.5);
+            if !(px.is_finite() && px > 0.0 && px <= 1e4) {
+                bail!(cx.err(
+                    "style",
+                    "contour_thickness",
+                    format!("{px} must be in (0, 1e4] pixels")
+                ));
+            }
+            Some(ContourMode::Kindlmann { thickness: px })
+        }
+        Some("plain") => {
+            let th = t.contour_threshold.unwrap_or(0.25);
+            if !(th.is_finite() && (0.0..=1.0).contains(&th)) {
+                bail!(cx.err(
+                    "style",
+                    "contour_threshold",
+                    format!("{th} must be in [0, 1] (|n.v|)")
+                ));
+            }
+            Some(ContourMode::Plain { threshold: th })
+        }
+        Some(other) => bail!(cx.err(
+            "style",
+            "contours",
+            format!("'{other}': expected none, kindlmann or plain")
+        )),
+    };
+    if let Some(mode) = mode {
+        let color = t.contour_color.unwrap_or([0.0; 3]);
+        if !color3(color) {
+            bail!(cx.err(
+                "style",
+                "contour_color",
+                "components must be finite and >= 0"
+            ));
+        }
+        st.contours = Some(Contours { mode, color });
+    }
+    Ok(st)
+}

@@ -1,0 +1,234 @@
+//! Illustrative styles of the deferred shading pass (`[style]`): each
+//! against the CPU reference (which shades with the f64 tri-cubic
+//! curvature at its own hit), and the contours' thickness against the
+//! Kindlmann prediction.
+
+mod common;
+
+use common::{finish, gpu, orbit};
+use glam::DVec3;
+use rtvg::model::illustrate::{
+    ContourMode, Contours, CurvatureMap, CurvatureMeasure, Style, ToneShading,
+};
+use rtvg::model::{BlendMode, IsoShading};
+use rtvg::render::{Camera, FrameOutput, RenderSettings, Renderer};
+use rtvg::tf::{ControlPoint, TransferFunction};
+use rtvg::volume::{Generated, GeneratedKind, Volume};
+
+fn sdf(kind: GeneratedKind, n: usize) -> Volume {
+    Generated {
+        kind,
+        dims: [n, n, n],
+        spacing: [1.0, 1.0, 1.0],
+    }
+    .build()
+    .unwrap()
+}
+
+fn shell_tf() -> TransferFunction {
+    let cp = |value| ControlPoint {
+        value,
+        color: [0.9, 0.8, 0.6],
+        opacity: 1.0,
+    };
+    TransferFunction::new(vec![cp(-1.0), cp(1.0)]).unwrap()
+}
+
+fn styled(w: u32, style: Style) -> RenderSettings {
+    let mut s = common::settings(w, w, 0.5);
+    s.blend = BlendMode::Iso;
+    s.iso_value = 0.0;
+    s.shading = true;
+    s.iso_shading = IsoShading::Deferred;
+    s.iso_min_step = 0.0;
+    s.style = style;
+    s
+}
+
+const GREEN: [f64; 3] = [0.0, 1.0, 0.0];
+
+fn is_contour(p: &[f32; 4]) -> bool {
+    p[0] == 0.0 && p[1] == 1.0 && p[2] == 0.0
+}
+
+/// Every style on the torus against the reference.
+///
+/// Tolerances: the smooth styles move with the normal as Blinn-Phong does
+/// (tests/deferred.rs: 1.3e-3 per channel from the normal's f32 error and
+/// the hit's offset), and a colour map's colour with the measure by the
+/// table's slope (<= 2.6 per unit of the range for coolwarm) times the
+/// measure's error over the range: curvature within 2e-7 per voxel of the
+/// reference's (the CPU twin's 1.3e-7 and a hit 1e-5 voxel away on a
+/// surface whose curvature changes by 1/144 per voxel), 3e-6 for a range
+/// of 0.2 per voxel: 1.3e-3 in all. Contours are a threshold: a pixel
+/// flips only where |n.v| lies within the normal's error (~1e-4 rad) of
+/// the band's edge, about one pixel in 10^4 of the image: at most 2 of
+/// 4096.
+#[test]
+fn styles_match_the_reference() {
+    let gpu = gpu();
+    let v = sdf(
+        GeneratedKind::Torus {
+            major: 0.55,
+            minor: 0.25,
+        },
+        48,
+    );
+    let mut r = Renderer::new(&gpu, &v).unwrap();
+    let tf = shell_tf();
+    let cam = orbit(&v, 30.0, 35.0);
+    let map = |m: CurvatureMeasure, range| {
+        Some(CurvatureMap {
+            measure: m,
+            range,
+            table: CurvatureMap::builtin("coolwarm").unwrap(),
+            source: "coolwarm".into(),
+        })
+    };
+    let cases: Vec<(&str, Style)> = vec![
+        (
+            "mean curvature map",
+            Style {
+                curvature_map: map(CurvatureMeasure::Mean, (-0.1, 0.1)),
+                ..Default::default()
+            },
+        ),
+        (
+            "shape index map + tone",
+            Style {
+                curvature_map: map(CurvatureMeasure::ShapeIndex, (-1.0, 1.0)),
+                tone: Some(ToneShading::default()),
+                ..Default::default()
+            },
+        ),
+        (
+            "tone + kindlmann contours",
+            Style {
+                tone: Some(ToneShading::default()),
+                contours: Some(Contours {
+                    mode: ContourMode::Kindlmann { thickness: 2.0 },
+                    color: GREEN,
+                }),
+                ..Default::default()
+            },
+        ),
+        (
+            "plain contours",
+            Style {
+                contours: Some(Contours {
+                    mode: ContourMode::Plain { threshold: 0.3 },
+                    color: GREEN,
+                }),
+                ..Default::default()
+            },
+        ),
+    ];
+    for (name, style) in cases {
+        let contours = style.contours.is_some();
+        let s = styled(64, style);
+        let case = common::Case::new(&v, &tf, cam, s);
+        let out = case.render(&mut r);
+        let reference = case.reference(&common::discrete(0.5));
+        let d = common::diffs(&out, &reference);
+        let flipped = d
+            .chunks(4)
+            .filter(|px| px.iter().any(|x| *x > 1.3e-3))
+            .count();
+        let contour_px = out.hdr.iter().filter(|p| is_contour(p)).count();
+        let smooth: Vec<f64> = d
+            .chunks(4)
+            .zip(&out.hdr)
+            .filter(|(_, p)| !is_contour(p))
+            .flat_map(|(px, _)| px.iter().copied())
+            .collect();
+        let st = common::stats(smooth);
+        println!(
+            "{name}: max {:.2e} rmse {:.2e} off the contours; {contour_px} contour px, {flipped} px beyond 1.3e-3",
+            st.max, st.rmse
+        );
+        if contours {
+            assert!(contour_px > 20, "{name}: {contour_px} contour pixels");
+            assert!(flipped <= 2, "{name}: {flipped} pixels differ");
+        } else {
+            assert_eq!(contour_px, 0);
+            assert!(st.max < 1.3e-3, "{name}: max {:.2e}", st.max);
+        }
+    }
+    drop(r);
+    finish(gpu);
+}
+
+/// Contour widths on a sphere seen from two distances (radius 40 and 20
+/// pixels on screen): Kindlmann's band projects to `thickness` pixels
+/// whatever the radius (src/model/illustrate.rs: R (1 - cos phi) = T at
+/// its edge), the plain band |n.v| <= t to R (1 - sqrt(1 - t^2)) pixels,
+/// proportional to the radius. Widths are measured along the image's
+/// centre row and column (4 crossings), so quantization is +-1 pixel.
+#[test]
+fn kindlmann_contours_keep_their_thickness() {
+    let gpu = gpu();
+    let v = sdf(GeneratedKind::Sphere { radius: 0.6 }, 48);
+    let radius = 0.6 * 24.0;
+    let mut r = Renderer::new(&gpu, &v).unwrap();
+    let tf = shell_tf();
+    let w = 128u32;
+    let fov = 30.0f64;
+    // Distance at which the sphere's silhouette has radius `px` pixels.
+    let cam_at = |px: f64| {
+        let tan_half = (0.5 * fov.to_radians()).tan();
+        let sin_a = px / (0.5 * w as f64) * tan_half;
+        let alpha = sin_a.atan();
+        Camera::orbit(DVec3::ZERO, 20.0, 10.0, radius / alpha.sin(), fov)
+    };
+    let widths = |out: &FrameOutput| -> Vec<usize> {
+        let at = |x: u32, y: u32| is_contour(&out.hdr[(y * w + x) as usize]);
+        let run = |pts: Vec<(u32, u32)>| pts.iter().take_while(|&&(x, y)| !at(x, y)).count();
+        let (c, n) = (w / 2, w);
+        let mut v = Vec::new();
+        for pts in [
+            (0..n).map(|x| (x, c)).collect::<Vec<_>>(),
+            (0..n).rev().map(|x| (x, c)).collect(),
+            (0..n).map(|y| (c, y)).collect(),
+            (0..n).rev().map(|y| (c, y)).collect(),
+        ] {
+            let start = run(pts.clone());
+            let len = pts[start..].iter().take_while(|&&(x, y)| at(x, y)).count();
+            v.push(len);
+        }
+        v
+    };
+    let t = 3.0;
+    let mut report = Vec::new();
+    for px in [40.0, 20.0] {
+        let cam = cam_at(px);
+        for (mode, expect) in [
+            (ContourMode::Kindlmann { thickness: t }, t),
+            (
+                ContourMode::Plain { threshold: 0.5 },
+                px * (1.0 - (1.0f64 - 0.25).sqrt()),
+            ),
+        ] {
+            let s = styled(
+                w,
+                Style {
+                    contours: Some(Contours { mode, color: GREEN }),
+                    ..Default::default()
+                },
+            );
+            let case = common::Case::new(&v, &tf, cam, s);
+            let ws = widths(&case.render(&mut r));
+            report.push(format!(
+                "{mode:?} at {px} px: widths {ws:?}, expected {expect:.2}"
+            ));
+            for &wd in &ws {
+                assert!(
+                    (wd as f64 - expect).abs() <= 1.0,
+                    "{mode:?} at radius {px} px: widths {ws:?}, expected {expect:.2}"
+                );
+            }
+        }
+    }
+    println!("{}", report.join("\n"));
+    drop(r);
+    finish(gpu);
+}
