@@ -543,6 +543,40 @@ pub struct IsoErrors {
     pub curvature_per_vox: f64,
 }
 
+/// Calls `f(reference hit, ray came from the lower values, device pixel
+/// index, device hit)` at the reference's pixels where both hit.
+fn both_hits(
+    r: &reference::ReferenceImage,
+    aov: &crate::render::deferred::Aov,
+    width: u32,
+    mut f: impl FnMut(glam::DVec3, bool, usize, glam::DVec3),
+) {
+    for row in 0..r.rows() {
+        for col in 0..r.cols() {
+            let Some((p, lower)) = r.iso_hits[(row * r.cols() + col) as usize] else {
+                continue;
+            };
+            let i = (row * r.stride * width + col * r.stride) as usize;
+            let g = aov.hit[i];
+            if g[3] != 0.0 {
+                f(
+                    p,
+                    lower,
+                    i,
+                    glam::DVec3::new(g[0] as f64, g[1] as f64, g[2] as f64),
+                );
+            }
+        }
+    }
+}
+
+/// The angle between two directions in degrees: atan2 of the cross and
+/// dot products, not acos (the f32 normal's length error alone would read
+/// as 0.02 degrees through acos near 1).
+fn angle_deg(a: glam::DVec3, b: glam::DVec3) -> f64 {
+    a.cross(b).length().atan2(a.dot(b)).to_degrees()
+}
+
 /// The reference's hits at its pixels: the f64 tri-cubic gradient, Hessian
 /// and curvature there (`Volume::cubic`, `curvature`), against the
 /// device's AOVs.
@@ -554,38 +588,19 @@ fn iso_errors(
 ) -> IsoErrors {
     let h = crate::model::min_spacing(&scene.volume);
     let (mut dh, mut dn, mut dk) = (Vec::new(), Vec::new(), Vec::new());
-    for row in 0..r.rows() {
-        for col in 0..r.cols() {
-            let Some((p, lower)) = r.iso_hits[(row * r.cols() + col) as usize] else {
-                continue;
-            };
-            let i = (row * r.stride * width + col * r.stride) as usize;
-            let g = aov.hit[i];
-            if g[3] == 0.0 {
-                continue;
-            }
-            let gp = glam::DVec3::new(g[0] as f64, g[1] as f64, g[2] as f64);
-            dh.push((gp - p).length() / h);
-            let c = scene.volume.cubic(p);
-            let (n, d) = (aov.normal_k1[i], aov.direction_k2[i]);
-            let gn = glam::DVec3::new(n[0] as f64, n[1] as f64, n[2] as f64);
-            if let (Some(k), true) = (
-                crate::model::curvature::curvature(c.gradient, c.hessian, lower),
-                gn.length_squared() > 0.0,
-            ) {
-                // atan2, not acos: the f32 normal's length error alone
-                // would read as 0.02 degrees through acos near 1.
-                dn.push(
-                    k.normal
-                        .cross(gn)
-                        .length()
-                        .atan2(k.normal.dot(gn))
-                        .to_degrees(),
-                );
-                dk.push(((n[3] as f64 - k.k1).abs().max((d[3] as f64 - k.k2).abs())) * h);
-            }
+    both_hits(r, aov, width, |p, lower, i, gp| {
+        dh.push((gp - p).length() / h);
+        let c = scene.volume.cubic(p);
+        let (n, d) = (aov.normal_k1[i], aov.direction_k2[i]);
+        let gn = glam::DVec3::new(n[0] as f64, n[1] as f64, n[2] as f64);
+        if let (Some(k), true) = (
+            crate::model::curvature::curvature(c.gradient, c.hessian, lower),
+            gn.length_squared() > 0.0,
+        ) {
+            dn.push(angle_deg(k.normal, gn));
+            dk.push(((n[3] as f64 - k.k1).abs().max((d[3] as f64 - k.k2).abs())) * h);
         }
-    }
+    });
     IsoErrors {
         pixels: dh.len(),
         hit_vox: p99(&mut dh),
@@ -611,26 +626,15 @@ fn probe_errors(
     let h = crate::model::min_spacing(v);
     let field = |p: glam::DVec3| v.sample(p);
     let (mut dh, mut dn) = (Vec::new(), Vec::new());
-    for row in 0..r.rows() {
-        for col in 0..r.cols() {
-            let Some((p, _)) = r.iso_hits[(row * r.cols() + col) as usize] else {
-                continue;
-            };
-            let i = (row * r.stride * width + col * r.stride) as usize;
-            let g = aov.hit[i];
-            if g[3] == 0.0 {
-                continue;
-            }
-            let gp = glam::DVec3::new(g[0] as f64, g[1] as f64, g[2] as f64);
-            dh.push((gp - p).length() / h);
-            let n = aov.normal_k1[i];
-            let gn = glam::DVec3::new(n[0] as f64, n[1] as f64, n[2] as f64);
-            let rg = reference::central_gradient(&field, v.spacing, p);
-            if shaded && gn.length_squared() > 0.0 && rg.length_squared() > 0.0 {
-                dn.push(rg.cross(gn).length().atan2(rg.dot(gn)).to_degrees());
-            }
+    both_hits(r, aov, width, |p, _, i, gp| {
+        dh.push((gp - p).length() / h);
+        let n = aov.normal_k1[i];
+        let gn = glam::DVec3::new(n[0] as f64, n[1] as f64, n[2] as f64);
+        let rg = reference::central_gradient(&field, v.spacing, p);
+        if shaded && gn.length_squared() > 0.0 && rg.length_squared() > 0.0 {
+            dn.push(angle_deg(rg, gn));
         }
-    }
+    });
     IsoErrors {
         pixels: dh.len(),
         hit_vox: p99(&mut dh),

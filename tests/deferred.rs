@@ -6,39 +6,12 @@
 
 mod common;
 
-use common::{finish, gpu, orbit, settings};
+use common::{finish, gpu, orbit, sdf, settings, shell_tf};
 use glam::DVec3;
 use rtvg::model::curvature::curvature;
 use rtvg::model::{BlendMode, IsoReconstruction, IsoShading};
 use rtvg::render::{Camera, Frame, FrameOutput, Light, Renderer, ValueMap};
-use rtvg::tf::{ControlPoint, TransferFunction};
-use rtvg::volume::{Generated, GeneratedKind, Volume};
-
-fn sdf(kind: GeneratedKind, n: usize) -> Volume {
-    Generated {
-        kind,
-        dims: [n, n, n],
-        spacing: [1.0, 1.0, 1.0],
-    }
-    .build()
-    .unwrap()
-}
-
-fn shell_tf() -> TransferFunction {
-    TransferFunction::new(vec![
-        ControlPoint {
-            value: -1.0,
-            color: [0.9, 0.8, 0.6],
-            opacity: 1.0,
-        },
-        ControlPoint {
-            value: 1.0,
-            color: [0.9, 0.8, 0.6],
-            opacity: 1.0,
-        },
-    ])
-    .unwrap()
-}
+use rtvg::volume::{GeneratedKind, Volume};
 
 fn render(
     r: &mut Renderer,

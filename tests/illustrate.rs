@@ -5,34 +5,14 @@
 
 mod common;
 
-use common::{finish, gpu, orbit};
+use common::{finish, gpu, orbit, sdf, shell_tf};
 use glam::DVec3;
 use rtvg::model::illustrate::{
     ContourMode, Contours, CurvatureMap, CurvatureMeasure, Style, ToneShading,
 };
 use rtvg::model::{BlendMode, IsoShading};
 use rtvg::render::{Camera, FrameOutput, RenderSettings, Renderer};
-use rtvg::tf::{ControlPoint, TransferFunction};
-use rtvg::volume::{Generated, GeneratedKind, Volume};
-
-fn sdf(kind: GeneratedKind, n: usize) -> Volume {
-    Generated {
-        kind,
-        dims: [n, n, n],
-        spacing: [1.0, 1.0, 1.0],
-    }
-    .build()
-    .unwrap()
-}
-
-fn shell_tf() -> TransferFunction {
-    let cp = |value| ControlPoint {
-        value,
-        color: [0.9, 0.8, 0.6],
-        opacity: 1.0,
-    };
-    TransferFunction::new(vec![cp(-1.0), cp(1.0)]).unwrap()
-}
+use rtvg::volume::GeneratedKind;
 
 fn styled(w: u32, style: Style) -> RenderSettings {
     let mut s = common::settings(w, w, 0.5);

@@ -228,3 +228,25 @@ pub fn skip(test: &str, missing: &std::path::Path, why: &str) {
         }
     }
 }
+
+/// A generated field at n^3 voxels of unit spacing (world units = voxels).
+pub fn sdf(kind: rtvg::volume::GeneratedKind, n: usize) -> Volume {
+    rtvg::volume::Generated {
+        kind,
+        dims: [n, n, n],
+        spacing: [1.0, 1.0, 1.0],
+    }
+    .build()
+    .unwrap()
+}
+
+/// One opaque colour over [-1, 1]: a distance field's zero level set in
+/// the isosurface modes.
+pub fn shell_tf() -> TransferFunction {
+    let cp = |value| ControlPoint {
+        value,
+        color: [0.9, 0.8, 0.6],
+        opacity: 1.0,
+    };
+    TransferFunction::new(vec![cp(-1.0), cp(1.0)]).unwrap()
+}
