@@ -1294,6 +1294,24 @@ fn style_table_and_options_are_checked() {
             "[style] contours: 'kindlman'",
         ),
         (
+            "curvature_tf = \"ridgez\"",
+            "",
+            &[][..],
+            "'ridgez' is no curvature TF",
+        ),
+        (
+            "curvature_tf = \"missing.png\"",
+            "",
+            &[][..],
+            "missing.png: cannot be read as an image",
+        ),
+        (
+            "curvature_tf_range = 0.1",
+            "",
+            &[][..],
+            "curvature_tf_range: needs curvature_tf",
+        ),
+        (
             "contours = \"plain\"\ncontour_threshold = 2",
             "",
             &[][..],

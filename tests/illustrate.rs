@@ -8,11 +8,11 @@ mod common;
 use common::{finish, gpu, orbit, sdf, shell_tf};
 use glam::DVec3;
 use rtvg::model::illustrate::{
-    ContourMode, Contours, CurvatureMap, CurvatureMeasure, Style, ToneShading,
+    ContourMode, Contours, CurvatureMap, CurvatureMeasure, CurvatureTf, Style, ToneShading,
 };
 use rtvg::model::{BlendMode, IsoShading};
 use rtvg::render::{Camera, FrameOutput, RenderSettings, Renderer};
-use rtvg::volume::GeneratedKind;
+use rtvg::volume::{GeneratedKind, Volume};
 
 fn styled(w: u32, style: Style) -> RenderSettings {
     let mut s = common::settings(w, w, 0.5);
@@ -66,6 +66,13 @@ fn styles_match_the_reference() {
         })
     };
     let cases: Vec<(&str, Style)> = vec![
+        (
+            "ridges-valleys curvature TF",
+            Style {
+                curvature_tf: CurvatureTf::preset("ridges-valleys", 0.15),
+                ..Default::default()
+            },
+        ),
         (
             "mean curvature map",
             Style {
@@ -209,6 +216,129 @@ fn kindlmann_contours_keep_their_thickness() {
         }
     }
     println!("{}", report.join("\n"));
+    drop(r);
+    finish(gpu);
+}
+
+/// The `ridges` 2D curvature TF on a rounded cube (half size 12, edges and
+/// corners rounded with radius 4 voxels: k1 = 1/4 on the edges and
+/// corners, 0 on the faces) and on a torus (96^3, minor radius 12: k1 =
+/// 1/12 everywhere, no ridge at K = 0.3, whose ramp starts at K/2 = 0.15).
+///
+/// Classified by the analytic feature at each device hit (an axis with
+/// |p_a| > 8 is "out"; one out: a face, two: an edge, three: a corner):
+/// edges and corners must show the ridge colour exactly (k1 = 0.25 >=
+/// 3K/4 = 0.225 where the alpha ramp reaches 1, against the tri-cubic
+/// curvature's 1.4 % error at radius 4, tools/curvature_error.rs), faces
+/// must keep their shading bit for bit (k1 = 0 <= K/2: alpha 0). The
+/// exact curvature jumps from 0 to 1/4 where a face meets an edge and the
+/// B-spline (support +-2 voxels) smooths the jump (k2 jumps where an edge
+/// meets a corner), so hits within 2 voxels of a junction (|p_a| within
+/// 2 of 8 on any axis) are counted, not asserted.
+#[test]
+fn ridges_on_a_rounded_cube_and_none_on_a_torus() {
+    let gpu = gpu();
+    let n = 40usize;
+    let (b, rr) = (12.0f64, 4.0f64);
+    let c = b - rr;
+    let field = |p: DVec3| {
+        let q = p.abs() - DVec3::splat(c);
+        q.max(DVec3::ZERO).length() + q.max_element().min(0.0) - rr
+    };
+    let mut data = Vec::with_capacity(n * n * n);
+    for k in 0..n {
+        for j in 0..n {
+            for i in 0..n {
+                let p = DVec3::new(i as f64, j as f64, k as f64) + 0.5 - 0.5 * n as f64;
+                data.push(field(p) as f32);
+            }
+        }
+    }
+    let cube = Volume::new(
+        std::path::Path::new("rounded cube"),
+        [n, n, n],
+        [1.0, 1.0, 1.0],
+        rtvg::volume::VoxelData::F32(data),
+    )
+    .unwrap();
+    let tf = shell_tf();
+    let ridges = Style {
+        curvature_tf: CurvatureTf::preset("ridges", 0.3),
+        ..Default::default()
+    };
+    let frame = |r: &mut Renderer, v: &Volume, s: &RenderSettings, cam: Camera| {
+        r.render(&rtvg::render::Frame {
+            volume: v,
+            tf: &tf,
+            value_map: rtvg::render::ValueMap::default(),
+            camera: &cam,
+            light: &rtvg::render::Light::default(),
+            settings: s,
+            split_passes: false,
+            geometry: None,
+            readback_hdr: true,
+            readback_aov: true,
+        })
+        .unwrap()
+    };
+    let mut r = Renderer::new(&gpu, &cube).unwrap();
+    let cam = orbit(&cube, 30.0, 25.0);
+    let styled_out = frame(&mut r, &cube, &styled(128, ridges.clone()), cam);
+    let plain_out = frame(&mut r, &cube, &styled(128, Style::default()), cam);
+    let aov = styled_out.aov.as_ref().unwrap();
+    // mix(lit, ridge, 1) may round: within 1e-6 of the ridge colour.
+    let ridge_px = |p: &[f32; 4]| (0..3).all(|k| (p[k] - 0.05).abs() < 1e-6);
+    let (mut edges, mut faces, mut missed, mut false_px, mut near) = (0, 0, 0, 0, 0);
+    for i in 0..aov.hit.len() {
+        let h = aov.hit[i];
+        if h[3] == 0.0 {
+            continue;
+        }
+        let p = DVec3::new(h[0] as f64, h[1] as f64, h[2] as f64).abs();
+        let out = (0..3).filter(|&a| p[a] > c).count();
+        // Distance (along the coordinate) to the nearest face/edge junction.
+        let junction = (0..3)
+            .map(|a| (p[a] - c).abs())
+            .fold(f64::INFINITY, f64::min);
+        let (sty, pl) = (&styled_out.hdr[i], &plain_out.hdr[i]);
+        if junction < 2.0 {
+            near += 1;
+            continue;
+        }
+        if out >= 2 {
+            edges += 1;
+            missed += (!ridge_px(sty)) as usize;
+        } else {
+            faces += 1;
+            false_px += (sty != pl) as usize;
+        }
+    }
+    drop(r);
+    // The torus: no ridge pixel at all.
+    let torus = sdf(
+        GeneratedKind::Torus {
+            major: 0.55,
+            minor: 0.25,
+        },
+        96,
+    );
+    let mut r = Renderer::new(&gpu, &torus).unwrap();
+    let tcam = orbit(&torus, 30.0, 35.0);
+    let ts = frame(&mut r, &torus, &styled(64, ridges), tcam);
+    let tp = frame(&mut r, &torus, &styled(64, Style::default()), tcam);
+    let torus_hits = ts.hdr.iter().filter(|p| p[3] > 0.0).count();
+    let torus_changed = ts.hdr.iter().zip(&tp.hdr).filter(|(a, b)| a != b).count();
+
+    println!(
+        "rounded cube: {edges} edge/corner hits ({missed} missed), {faces} face hits ({false_px} false), {near} within 2 voxels of a junction; torus: {torus_hits} hits, {torus_changed} changed"
+    );
+    assert!(
+        edges > 150 && faces > 500,
+        "{edges} edge, {faces} face hits"
+    );
+    assert_eq!(missed, 0, "ridge pixels missed on the edges");
+    assert_eq!(false_px, 0, "faces marked");
+    assert_eq!(torus_changed, 0, "ridges on a torus");
     drop(r);
     finish(gpu);
 }

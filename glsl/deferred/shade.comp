@@ -20,6 +20,28 @@ layout(set = 2, binding = 3, rgba32f) readonly uniform image2D direction_image;
 // The curvature colour map (style.x > 0; style_range.z entries of linear
 // RGB); otherwise the TF table is bound here and not read.
 layout(std430, set = 2, binding = 4) readonly buffer CurvatureTable { vec4 curvature_table[]; };
+// The 2D curvature TF (curvature_tf.x > 0; row-major RGBA from (-K, -K));
+// otherwise the TF table fills the binding.
+layout(std430, set = 2, binding = 5) readonly buffer CurvatureTf { vec4 curvature_tf_table[]; };
+
+vec4 curvature_tf_at(int x, int y) {
+    int w = int(curvature_tf.z), h = int(curvature_tf.w);
+    return curvature_tf_table[min(y, h - 1) * w + min(x, w - 1)];
+}
+
+// Bilinear over the table, clamped (src/model/illustrate.rs lookup).
+vec4 curvature_tf_lookup(float k1, float k2) {
+    float K = curvature_tf.y;
+    vec2 t = clamp((vec2(k1, k2) + K) / (2.0 * K), 0.0, 1.0);
+    if (isnan(t.x)) t.x = 0.5;
+    if (isnan(t.y)) t.y = 0.5;
+    vec2 x = t * (curvature_tf.zw - 1.0);
+    ivec2 i = min(ivec2(floor(x)), max(ivec2(curvature_tf.zw) - 2, ivec2(0)));
+    vec2 f = min(x - vec2(i), vec2(1.0));
+    vec4 lo = mix(curvature_tf_at(i.x, i.y), curvature_tf_at(i.x + 1, i.y), f.x);
+    vec4 hi = mix(curvature_tf_at(i.x, i.y + 1), curvature_tf_at(i.x + 1, i.y + 1), f.x);
+    return mix(lo, hi, f.y);
+}
 
 vec3 curvature_color(float m) {
     float n = style_range.z;
@@ -43,7 +65,7 @@ void main() {
     bool has_n = dot(n, n) > 0.0;
     vec3 base = c.rgb;
     vec4 dk = vec4(0.0);
-    if (has_n && (style.x > 0.0 || style.y > 0.0)) dk = imageLoad(direction_image, ivec2(px));
+    if (has_n && (style.x > 0.0 || style.y > 0.0 || curvature_tf.x > 0.0)) dk = imageLoad(direction_image, ivec2(px));
     if (has_n && style.x > 0.0) base = c.a * curvature_color(curvature_measure(uint(style.x), nk.w, dk.w));
     vec3 lit;
     if (style_range.w > 0.0) {
@@ -54,6 +76,10 @@ void main() {
         lit = c.a * tone_shade(base, n, view);
     } else {
         lit = blinn_phong(base, c.a, n, view, light_k);
+    }
+    if (has_n && curvature_tf.x > 0.0) {
+        vec4 t = curvature_tf_lookup(nk.w, dk.w);
+        lit = mix(lit, c.a * t.rgb, t.a);
     }
     if (has_n && style.y > 0.0) {
         float kv;

@@ -103,6 +103,13 @@ pub struct Overrides {
     /// Curvature colour map: coolwarm|grayscale|hot or a ParaView FILE.json.
     #[arg(long)]
     pub curvature_colormap: Option<String>,
+    /// Deferred isosurface style: a 2D curvature TF over (k1, k2):
+    /// ridges|valleys|ridges-valleys|FILE.png|none (overrides [style] curvature_tf).
+    #[arg(long)]
+    pub curvature_tf: Option<String>,
+    /// The 2D curvature TF's half range K (per world unit; default 1/4 per voxel).
+    #[arg(long)]
+    pub curvature_tf_range: Option<f64>,
     /// Deferred isosurface style: Gooch warm-cool tone shading instead of Blinn-Phong.
     #[arg(long)]
     pub tone: Option<bool>,
@@ -452,6 +459,8 @@ fn apply_style(scene: &mut Scene, over: &Overrides) -> Result<()> {
     let any = over.curvature_map.is_some()
         || over.curvature_range.is_some()
         || over.curvature_colormap.is_some()
+        || over.curvature_tf.is_some()
+        || over.curvature_tf_range.is_some()
         || over.tone.is_some()
         || over.contours.is_some()
         || over.contour_thickness.is_some()
@@ -465,6 +474,8 @@ fn apply_style(scene: &mut Scene, over: &Overrides) -> Result<()> {
         curvature_map: st.curvature_map.as_ref().map(|m| m.measure),
         curvature_range: st.curvature_map.as_ref().map(|m| [m.range.0, m.range.1]),
         curvature_colormap: st.curvature_map.as_ref().map(|m| m.source.clone()),
+        curvature_tf: st.curvature_tf.as_ref().map(|t| t.source.clone()),
+        curvature_tf_range: st.curvature_tf.as_ref().map(|t| t.range),
         tone: Some(st.tone.is_some()),
         tone_warm: st.tone.map(|x| x.warm),
         tone_cool: st.tone.map(|x| x.cool),
@@ -510,6 +521,17 @@ fn apply_style(scene: &mut Scene, over: &Overrides) -> Result<()> {
     }
     if let Some(c) = &over.curvature_colormap {
         t.curvature_colormap = Some(c.clone());
+    }
+    match over.curvature_tf.as_deref() {
+        Some("none") => {
+            t.curvature_tf = None;
+            t.curvature_tf_range = None;
+        }
+        Some(n) => t.curvature_tf = Some(n.to_string()),
+        None => {}
+    }
+    if over.curvature_tf_range.is_some() {
+        t.curvature_tf_range = over.curvature_tf_range;
     }
     if let Some(b) = over.tone {
         t.tone = Some(b);

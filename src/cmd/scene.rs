@@ -283,6 +283,13 @@ fn scene_toml(s: &Scene, from: Option<&Path>) -> String {
                 toml_str(&m.source)
             );
         }
+        if let Some(x) = &sty.curvature_tf {
+            t += &format!(
+                "curvature_tf = {}\ncurvature_tf_range = {}\n",
+                toml_str(&x.source),
+                x.range
+            );
+        }
         if let Some(x) = &sty.tone {
             t += &format!(
                 "tone = true\ntone_warm = [{}, {}, {}]\ntone_cool = [{}, {}, {}]\ntone_alpha = {}\ntone_beta = {}\n",

@@ -149,6 +149,87 @@ impl CurvatureMap {
     }
 }
 
+/// A 2D transfer function over (k1, k2) [Hadwiger et al. 03, "Curvature
+/// Transfer Functions"]: an RGBA table over [-K, K]^2 (k1 along x, k2
+/// along y from -K), interpolated bilinearly and clamped at the edges;
+/// its colour is blended over the lit surface by its alpha, so regions of
+/// zero alpha keep the base shading.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CurvatureTf {
+    /// K: the table spans [-K, K] per world unit on both axes.
+    pub range: f64,
+    pub width: usize,
+    pub height: usize,
+    /// Row-major from (k1, k2) = (-K, -K); linear RGB, alpha.
+    pub table: Vec<[f64; 4]>,
+    pub source: String,
+}
+
+/// Edge of a preset's table.
+pub const CURVATURE_TF_SIZE: usize = 64;
+
+impl CurvatureTf {
+    /// The RGBA at (k1, k2): bilinear over the table (the GPU's lookup).
+    pub fn lookup(&self, k1: f64, k2: f64) -> [f64; 4] {
+        let coord = |k: f64, n: usize| {
+            let t = ((k + self.range) / (2.0 * self.range)).clamp(0.0, 1.0);
+            let x = if t.is_nan() { 0.5 } else { t } * (n - 1) as f64;
+            let i = (x.floor() as usize).min(n.saturating_sub(2));
+            (i, (x - i as f64).min(1.0))
+        };
+        let (i, fx) = coord(k1, self.width);
+        let (j, fy) = coord(k2, self.height);
+        let at = |x: usize, y: usize| {
+            self.table[y.min(self.height - 1) * self.width + x.min(self.width - 1)]
+        };
+        let (a, b, c, d) = (at(i, j), at(i + 1, j), at(i, j + 1), at(i + 1, j + 1));
+        let mut o = [0.0; 4];
+        for k in 0..4 {
+            let lo = a[k] + (b[k] - a[k]) * fx;
+            let hi = c[k] + (d[k] - c[k]) * fx;
+            o[k] = lo + (hi - lo) * fy;
+        }
+        o
+    }
+
+    /// Presets over [-K, K]^2: `ridges` (dark where k1 >= K/2: the
+    /// surface bends sharply convex across a line), `valleys` (light
+    /// where k2 <= -K/2: sharply concave), `ridges-valleys` (both); alpha
+    /// ramps linearly from K/2 to 3K/4 (so the table's bilinear lookup
+    /// reproduces it up to the table's spacing), zero elsewhere.
+    pub fn preset(name: &str, range: f64) -> Option<CurvatureTf> {
+        let (ridges, valleys) = match name {
+            "ridges" => (true, false),
+            "valleys" => (false, true),
+            "ridges-valleys" => (true, true),
+            _ => return None,
+        };
+        let n = CURVATURE_TF_SIZE;
+        let ramp = |x: f64| ((x - 0.5) / 0.25).clamp(0.0, 1.0);
+        let mut table = Vec::with_capacity(n * n);
+        for j in 0..n {
+            let k2 = -1.0 + 2.0 * j as f64 / (n - 1) as f64;
+            for i in 0..n {
+                let k1 = -1.0 + 2.0 * i as f64 / (n - 1) as f64;
+                let r = if ridges { ramp(k1) } else { 0.0 };
+                let v = if valleys { ramp(-k2) } else { 0.0 };
+                table.push(if r >= v {
+                    [0.05, 0.05, 0.05, r]
+                } else {
+                    [0.95, 0.95, 0.95, v]
+                });
+            }
+        }
+        Some(CurvatureTf {
+            range,
+            width: n,
+            height: n,
+            table,
+            source: name.to_string(),
+        })
+    }
+}
+
 /// Tone shading [Gooch et al. 98]: with t = (1 + n.l) / 2 the colour is
 /// t k_warm + (1 - t) k_cool, k_cool = cool + alpha c, k_warm = warm +
 /// beta c (c the surface's colour), times the light's intensity; no
@@ -203,13 +284,17 @@ pub struct Contours {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Style {
     pub curvature_map: Option<CurvatureMap>,
+    pub curvature_tf: Option<CurvatureTf>,
     pub tone: Option<ToneShading>,
     pub contours: Option<Contours>,
 }
 
 impl Style {
     pub fn is_plain(&self) -> bool {
-        self.curvature_map.is_none() && self.tone.is_none() && self.contours.is_none()
+        self.curvature_map.is_none()
+            && self.curvature_tf.is_none()
+            && self.tone.is_none()
+            && self.contours.is_none()
     }
 }
 
@@ -322,6 +407,25 @@ mod tests {
         }
         let w = edge.expect("the band ends");
         assert!((w - 2.0).abs() < 1e-3, "projected width {w}");
+    }
+
+    #[test]
+    fn curvature_tf_preset_marks_ridges_and_valleys() {
+        let k = 0.2;
+        let t = CurvatureTf::preset("ridges-valleys", k).unwrap();
+        assert_eq!(t.lookup(0.0, 0.0)[3], 0.0, "a plane keeps its shading");
+        assert_eq!(t.lookup(0.08, -0.08)[3], 0.0, "below K/2");
+        let r = t.lookup(0.19, 0.0);
+        assert!(r[3] == 1.0 && r[0] < 0.1, "ridge {r:?}");
+        let v = t.lookup(0.0, -0.19);
+        assert!(v[3] == 1.0 && v[0] > 0.9, "valley {v:?}");
+        // Clamped beyond the range, finite for NaN.
+        assert_eq!(t.lookup(5.0, 0.0), r);
+        assert!(t.lookup(f64::NAN, f64::NAN).iter().all(|x| x.is_finite()));
+        // The ramp between K/2 and 3K/4 within a table cell's
+        // interpolation (cell 2K/63): at 5K/8 alpha 1/2 +- 0.05.
+        let m = t.lookup(0.625 * k, 0.0)[3];
+        assert!((m - 0.5).abs() < 0.05, "{m}");
     }
 
     #[test]

@@ -582,6 +582,12 @@ fn styled(
             ],
         )
     };
+    if let Some(t) = &st.curvature_tf {
+        let q = t.lookup(k.k1, k.k2);
+        for c in 0..3 {
+            col[c] += (q[c] - col[c]) * q[3];
+        }
+    }
     if let Some(ct) = &st.contours {
         let kv = view_curvature(k.normal, k.dir1, k.k1, k.k2, view);
         let pix = 2.0 * (0.5 * camera.fov_y.to_radians()).tan() / s.height as f64;

@@ -32,6 +32,7 @@ pub const SHADE_BINDINGS: &[BindingDecl] = &[
     binding("compositing_buffer", 2, BK::StorageImage),
     binding("direction_image", 3, BK::StorageImage),
     binding("CurvatureTable", 4, BK::StorageBuffer),
+    binding("CurvatureTf", 5, BK::StorageBuffer),
 ];
 
 /// The curvature pass by pool buffers (1..=4).
@@ -84,6 +85,8 @@ pub struct Deferred {
     /// The curvature colour map's table (only while a style uses one)
     /// and the colours it holds.
     curvature_table: Option<(Buffer, Vec<[f64; 3]>)>,
+    /// The 2D curvature TF's table (only while a style uses one).
+    curvature_tf: Option<(Buffer, Vec<[f64; 4]>)>,
     /// Per frame slot, only once a frame asked for them: host copies of
     /// the three images (hit, normal + k1, direction + k2).
     aov: Vec<Option<[Buffer; 3]>>,
@@ -123,6 +126,7 @@ impl Deferred {
             )?,
             targets: None,
             curvature_table: None,
+            curvature_tf: None,
             aov: Vec::new(),
         })
     }
@@ -134,6 +138,28 @@ impl Deferred {
         gpu: &Gpu,
         style: &crate::model::illustrate::Style,
     ) -> GpuResult<()> {
+        match &style.curvature_tf {
+            None => self.curvature_tf = None,
+            Some(t) if self.curvature_tf.as_ref().map(|x| &x.1) != Some(&t.table) => {
+                let bytes: Vec<u8> = t
+                    .table
+                    .iter()
+                    .flat_map(|c| c.map(|x| x as f32))
+                    .flat_map(|x| x.to_le_bytes())
+                    .collect();
+                // A new buffer: the table changes only with the scene.
+                self.curvature_tf = Some((
+                    Buffer::upload(
+                        gpu,
+                        "curvature_tf_table",
+                        &bytes,
+                        vk::BufferUsageFlags::STORAGE_BUFFER,
+                    )?,
+                    t.table.clone(),
+                ));
+            }
+            Some(_) => {}
+        }
         let Some(m) = &style.curvature_map else {
             self.curvature_table = None;
             return Ok(());
@@ -237,6 +263,9 @@ impl Deferred {
             }
         }
         if let Some((b, _)) = &self.curvature_table {
+            v.push((b.name.clone(), b.size));
+        }
+        if let Some((b, _)) = &self.curvature_tf {
             v.push((b.name.clone(), b.size));
         }
         for b in self.aov.iter().flatten().flatten() {
@@ -350,18 +379,21 @@ impl Deferred {
         // Without a curvature map the shader reads no table: the TF
         // table fills the binding.
         let table = self.curvature_table.as_ref().map_or(tf_table, |t| &t.0);
+        let table2 = self.curvature_tf.as_ref().map_or(tf_table, |t| &t.0);
         let sset = self.shade.set.get(&[
             ("hit_image", Bind::Image(&d.hit)),
             ("normal_image", Bind::Image(&d.normal)),
             ("compositing_buffer", Bind::Image(&t.compositing)),
             ("direction_image", Bind::Image(&d.direction)),
             ("CurvatureTable", Bind::Buffer(table)),
+            ("CurvatureTf", Bind::Buffer(table2)),
         ])?;
         let su = vec![
             uses(&d.hit, Access::StorageRead(c)),
             uses(&d.normal, Access::StorageRead(c)),
             uses(&d.direction, Access::StorageRead(c)),
             uses(table, Access::StorageRead(c)),
+            uses(table2, Access::StorageRead(c)),
             uses(&t.compositing, Access::StorageWrite(c)),
         ];
         let shade = &self.shade.pipeline;

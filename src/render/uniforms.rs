@@ -115,6 +115,9 @@ crate::gpu_block! {
         pub tone_warm: Vec4,
         /// rgb: cool colour; w: alpha.
         pub tone_cool: Vec4,
+        /// x: 1 on; y: K (the 2D table spans [-K, K]^2); z, w: width,
+        /// height.
+        pub curvature_tf: Vec4,
     }
 }
 
@@ -270,6 +273,9 @@ impl FrameUniforms {
         if let Some(c) = st.contours {
             self.contour_color = f4([c.color[0], c.color[1], c.color[2], 0.0]);
         }
+        if let Some(t) = &st.curvature_tf {
+            self.curvature_tf = f4([1.0, t.range, t.width as f64, t.height as f64]);
+        }
         if let Some(t) = st.tone {
             self.tone_warm = f4([t.warm[0], t.warm[1], t.warm[2], t.beta]);
             self.tone_cool = f4([t.cool[0], t.cool[1], t.cool[2], t.alpha]);
@@ -296,7 +302,7 @@ mod tests {
 
     #[test]
     fn frame_block_size() {
-        assert_eq!(std::mem::size_of::<FrameUniforms>(), 208 * 4);
+        assert_eq!(std::mem::size_of::<FrameUniforms>(), 212 * 4);
     }
 
     #[test]

@@ -4,7 +4,8 @@
 
 use super::Ctx;
 use crate::model::illustrate::{
-    ContourMode, Contours, CurvatureMap, CurvatureMeasure, Style, ToneShading, CURVATURE_TABLE,
+    ContourMode, Contours, CurvatureMap, CurvatureMeasure, CurvatureTf, Style, ToneShading,
+    CURVATURE_TABLE,
 };
 use anyhow::{bail, Result};
 use serde::Deserialize;
@@ -16,6 +17,8 @@ pub struct StyleSection {
     pub curvature_map: Option<CurvatureMeasure>,
     pub curvature_range: Option<[f64; 2]>,
     pub curvature_colormap: Option<String>,
+    pub curvature_tf: Option<String>,
+    pub curvature_tf_range: Option<f64>,
     pub tone: Option<bool>,
     pub tone_warm: Option<[f64; 3]>,
     pub tone_cool: Option<[f64; 3]>,
@@ -65,6 +68,63 @@ pub fn colormap(
                 .0
         })
         .collect())
+}
+
+/// A 2D curvature TF by preset (`ridges`, `valleys`, `ridges-valleys`) or
+/// from an image (PNG or any format `image` reads: x from k1 = -K at the
+/// left to +K at the right, y from k2 = -K at the bottom to +K at the
+/// top; sRGB colours to linear, alpha as stored; at most 1024 a side).
+pub fn curvature_tf(
+    name: &str,
+    range: f64,
+    resolve: &dyn Fn(&str) -> Result<PathBuf>,
+) -> Result<CurvatureTf, String> {
+    if let Some(t) = CurvatureTf::preset(name, range) {
+        return Ok(t);
+    }
+    let lower = name.to_ascii_lowercase();
+    if ![".png", ".tga", ".bmp", ".tif", ".tiff"]
+        .iter()
+        .any(|e| lower.ends_with(e))
+    {
+        return Err(format!(
+            "'{name}' is no curvature TF: ridges, valleys, ridges-valleys or an image (.png)"
+        ));
+    }
+    let path = resolve(name).map_err(|e| e.to_string())?;
+    let img = image::open(&path)
+        .map_err(|e| format!("{}: cannot be read as an image: {e}", path.display()))?
+        .to_rgba8();
+    let (w, h) = img.dimensions();
+    if w < 2 || h < 2 || w > 1024 || h > 1024 {
+        return Err(format!(
+            "{}: {w}x{h} pixels: a curvature TF image needs 2 to 1024 pixels a side",
+            path.display()
+        ));
+    }
+    let lin = |c: u8| {
+        let s = c as f64 / 255.0;
+        if s <= 0.04045 {
+            s / 12.92
+        } else {
+            ((s + 0.055) / 1.055).powf(2.4)
+        }
+    };
+    let mut table = Vec::with_capacity((w * h) as usize);
+    for y in 0..h {
+        for x in 0..w {
+            // Row 0 of the table is k2 = -K: the image's bottom row.
+            let p = img.get_pixel(x, h - 1 - y).0;
+            table.push([lin(p[0]), lin(p[1]), lin(p[2]), p[3] as f64 / 255.0]);
+        }
+    }
+    Ok(CurvatureTf {
+        range,
+        width: w as usize,
+        height: h as usize,
+        table,
+        source: name.to_string(),
+    })
 }
 
 fn color3(c: [f64; 3]) -> bool {
@@ -123,6 +183,24 @@ pub(crate) fn build(
             "style",
             key,
             "needs curvature_map (k1, k2, mean, gaussian, curvedness, shape-index)"
+        ));
+    }
+    if let Some(name) = &t.curvature_tf {
+        let k = t.curvature_tf_range.unwrap_or(0.25 / h);
+        if !(k.is_finite() && k > 0.0) {
+            bail!(cx.err(
+                "style",
+                "curvature_tf_range",
+                format!("{k} must be finite and > 0 (per world unit)")
+            ));
+        }
+        st.curvature_tf =
+            Some(curvature_tf(name, k, resolve).map_err(|e| cx.err("style", "curvature_tf", e))?);
+    } else if t.curvature_tf_range.is_some() {
+        bail!(cx.err(
+            "style",
+            "curvature_tf_range",
+            "needs curvature_tf (ridges, valleys, ridges-valleys or an image)"
         ));
     }
     let tone_keys = t.tone_warm.is_some()
@@ -191,4 +269,30 @@ pub(crate) fn build(
         st.contours = Some(Contours { mode, color });
     }
     Ok(st)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An image TF: x runs over k1 from the left, y over k2 from the
+    /// bottom; sRGB to linear; alpha as stored.
+    #[test]
+    fn image_curvature_tf_orientation() {
+        let dir = std::env::temp_dir().join(format!("rtvg-ctf-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("ctf.png");
+        let mut img = image::RgbaImage::new(2, 2);
+        img.put_pixel(0, 1, image::Rgba([255, 0, 0, 255])); // bottom left: (-K, -K)
+        img.put_pixel(1, 0, image::Rgba([0, 0, 255, 128])); // top right: (K, K)
+        img.save(&p).unwrap();
+        let resolve = |s: &str| -> Result<PathBuf> { Ok(dir.join(s)) };
+        let t = curvature_tf("ctf.png", 0.5, &resolve).unwrap();
+        assert_eq!(t.lookup(-0.5, -0.5), [1.0, 0.0, 0.0, 1.0]);
+        let q = t.lookup(0.5, 0.5);
+        assert_eq!(&q[..3], &[0.0, 0.0, 1.0]);
+        assert!((q[3] - 128.0 / 255.0).abs() < 1e-12);
+        assert_eq!(t.lookup(0.5, -0.5), [0.0; 4]);
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }
