@@ -1257,10 +1257,11 @@ fn style_table_and_options_are_checked() {
         )
     };
     let p = tmp("style.toml");
+    image::RgbImage::new(16, 8).save(tmp("wide.png")).unwrap();
     let (ok, e) = render_scene(
         &p,
         &scene(
-            "curvature_map = \"mean\"\ntone = true\ncontours = \"kindlmann\"",
+            "curvature_map = \"mean\"\ntone = true\ncontours = \"kindlmann\"\nsphere_map = \"toon\"",
             "",
         ),
         &[],
@@ -1310,6 +1311,18 @@ fn style_table_and_options_are_checked() {
             "",
             &[][..],
             "curvature_tf_range: needs curvature_tf",
+        ),
+        (
+            "sphere_map = \"chrome\"",
+            "",
+            &[][..],
+            "'chrome' is no sphere map",
+        ),
+        (
+            "sphere_map = \"wide.png\"",
+            "",
+            &[][..],
+            "a lit sphere map is square",
         ),
         (
             "contours = \"plain\"\ncontour_threshold = 2",

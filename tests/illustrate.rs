@@ -8,7 +8,8 @@ mod common;
 use common::{finish, gpu, orbit, sdf, shell_tf};
 use glam::DVec3;
 use rtvg::model::illustrate::{
-    ContourMode, Contours, CurvatureMap, CurvatureMeasure, CurvatureTf, Style, ToneShading,
+    ContourMode, Contours, CurvatureMap, CurvatureMeasure, CurvatureTf, SphereMap, Style,
+    ToneShading,
 };
 use rtvg::model::{BlendMode, IsoShading};
 use rtvg::render::{Camera, FrameOutput, RenderSettings, Renderer};
@@ -66,6 +67,17 @@ fn styles_match_the_reference() {
         })
     };
     let cases: Vec<(&str, Style)> = vec![
+        (
+            "metal sphere map + contours",
+            Style {
+                sphere_map: SphereMap::builtin("metal"),
+                contours: Some(Contours {
+                    mode: ContourMode::Kindlmann { thickness: 1.5 },
+                    color: GREEN,
+                }),
+                ..Default::default()
+            },
+        ),
         (
             "ridges-valleys curvature TF",
             Style {
@@ -339,6 +351,67 @@ fn ridges_on_a_rounded_cube_and_none_on_a_torus() {
     assert_eq!(missed, 0, "ridge pixels missed on the edges");
     assert_eq!(false_px, 0, "faces marked");
     assert_eq!(torus_changed, 0, "ridges on a torus");
+    drop(r);
+    finish(gpu);
+}
+
+/// A sphere seen from 200 radii away (nearly orthographic) with the clay
+/// lit sphere map reproduces the map: the pixel at disc coordinates (sx,
+/// sy) (units of the projected radius, y up) shows the map's bilinear
+/// colour at (sx, sy), the orthographic sphere's eye-space normal there.
+///
+/// Tolerance: the perspective rays diverge by up to alpha = asin(1/200) =
+/// 5e-3 rad from the orthographic ones, which moves the eye-space normal
+/// at a pixel by at most alpha; the clay map's colour changes by at most
+/// 2.4 per unit of normal (diffuse 0.75 * 0.8 plus the highlight 0.15 *
+/// 16 at its steepest), so 0.012; the tri-cubic normal of a sphere of
+/// radius 19 voxels (1e-4) and the bilinear lookup's f32 rounding add
+/// well under 1e-3: 0.013.
+#[test]
+fn sphere_map_on_a_far_sphere_reproduces_the_map() {
+    let gpu = gpu();
+    let v = sdf(GeneratedKind::Sphere { radius: 0.6 }, 64);
+    let radius: f64 = 0.6 * 32.0;
+    let mut r = Renderer::new(&gpu, &v).unwrap();
+    let tf = shell_tf();
+    let w = 96u32;
+    let d = 200.0 * radius;
+    let alpha = (radius / d).asin();
+    let rho = 0.4 * w as f64; // the disc's radius in pixels
+    let fov = 2.0 * (alpha.tan() * 0.5 * w as f64 / rho).atan().to_degrees();
+    let cam = Camera::orbit(DVec3::ZERO, 20.0, 10.0, d, fov);
+    let map = SphereMap::builtin("clay").unwrap();
+    let s = styled(
+        w,
+        Style {
+            sphere_map: Some(map.clone()),
+            ..Default::default()
+        },
+    );
+    let case = common::Case::new(&v, &tf, cam, s);
+    let out = case.render(&mut r);
+    let (mut worst, mut n) = (0.0f64, 0);
+    for y in 0..w {
+        for x in 0..w {
+            let p = out.hdr[(y * w + x) as usize];
+            let sx = (x as f64 + 0.5 - 0.5 * w as f64) / rho;
+            let sy = -(y as f64 + 0.5 - 0.5 * w as f64) / rho;
+            if sx * sx + sy * sy > 0.95 * 0.95 {
+                continue;
+            }
+            assert_eq!(p[3], 1.0, "a hit inside the disc at ({x}, {y}): {p:?}");
+            let e = map.lookup(sx, sy);
+            worst = worst.max(
+                (0..3)
+                    .map(|k| (p[k] as f64 - e[k]).abs())
+                    .fold(0.0, f64::max),
+            );
+            n += 1;
+        }
+    }
+    println!("far sphere with the clay map: {n} pixels, worst {worst:.2e} against the map");
+    assert!(n > 4000, "{n} pixels");
+    assert!(worst < 0.013, "worst {worst:.3e}");
     drop(r);
     finish(gpu);
 }

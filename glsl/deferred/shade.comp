@@ -24,6 +24,25 @@ layout(std430, set = 2, binding = 4) readonly buffer CurvatureTable { vec4 curva
 // otherwise the TF table fills the binding.
 layout(std430, set = 2, binding = 5) readonly buffer CurvatureTf { vec4 curvature_tf_table[]; };
 
+// The lit sphere map (sphere_map.x > 0; row-major RGB from the top left);
+// otherwise the TF table fills the binding.
+layout(std430, set = 2, binding = 6) readonly buffer SphereMap { vec4 sphere_map_table[]; };
+
+// Bilinear at eye-space normal (nx, ny), pixel-centred, clamped
+// (src/model/illustrate.rs SphereMap::lookup).
+vec3 sphere_map_lookup(vec2 ne) {
+    float n = sphere_map.y;
+    vec2 x = clamp(vec2(0.5 + 0.5 * ne.x, 0.5 - 0.5 * ne.y) * n - 0.5, 0.0, n - 1.0);
+    if (isnan(x.x)) x.x = 0.0;
+    if (isnan(x.y)) x.y = 0.0;
+    ivec2 i = min(ivec2(floor(x)), ivec2(int(n) - 2));
+    vec2 f = x - vec2(i);
+    int w = int(n);
+    vec3 a = sphere_map_table[i.y * w + i.x].rgb, b = sphere_map_table[i.y * w + i.x + 1].rgb;
+    vec3 c = sphere_map_table[(i.y + 1) * w + i.x].rgb, d = sphere_map_table[(i.y + 1) * w + i.x + 1].rgb;
+    return mix(mix(a, b, f.x), mix(c, d, f.x), f.y);
+}
+
 vec4 curvature_tf_at(int x, int y) {
     int w = int(curvature_tf.z), h = int(curvature_tf.w);
     return curvature_tf_table[min(y, h - 1) * w + min(x, w - 1)];
@@ -72,6 +91,9 @@ void main() {
         lit = base;  // shading off: the styles' colours unlit
     } else if (!has_n) {
         lit = light_dir.w * base * (light_k.x + light_k.y);
+    } else if (sphere_map.x > 0.0) {
+        vec3 nv = dot(n, view) < 0.0 ? -n : n;
+        lit = c.a * sphere_map_lookup(vec2(dot(nv, normalize(cam_right.xyz)), dot(nv, normalize(cam_up.xyz))));
     } else if (style.w > 0.0) {
         lit = c.a * tone_shade(base, n, view);
     } else {

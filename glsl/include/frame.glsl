@@ -44,4 +44,5 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 tone_warm;      // rgb: warm colour; w: beta (warm + beta c)
     vec4 tone_cool;      // rgb: cool colour; w: alpha (cool + alpha c)
     vec4 curvature_tf;   // x: 1 on; y: K (the table spans [-K, K]^2 over (k1, k2)); z, w: table width, height
+    vec4 sphere_map;     // x: 1 on (a lit sphere map replaces the lighting); y: its edge in pixels
 };

@@ -110,6 +110,10 @@ pub struct Overrides {
     /// The 2D curvature TF's half range K (per world unit; default 1/4 per voxel).
     #[arg(long)]
     pub curvature_tf_range: Option<f64>,
+    /// Deferred isosurface style: a lit sphere map clay|metal|toon|FILE.png|none
+    /// (replaces the lighting; overrides [style] sphere_map).
+    #[arg(long)]
+    pub sphere_map: Option<String>,
     /// Deferred isosurface style: Gooch warm-cool tone shading instead of Blinn-Phong.
     #[arg(long)]
     pub tone: Option<bool>,
@@ -461,6 +465,7 @@ fn apply_style(scene: &mut Scene, over: &Overrides) -> Result<()> {
         || over.curvature_colormap.is_some()
         || over.curvature_tf.is_some()
         || over.curvature_tf_range.is_some()
+        || over.sphere_map.is_some()
         || over.tone.is_some()
         || over.contours.is_some()
         || over.contour_thickness.is_some()
@@ -476,6 +481,7 @@ fn apply_style(scene: &mut Scene, over: &Overrides) -> Result<()> {
         curvature_colormap: st.curvature_map.as_ref().map(|m| m.source.clone()),
         curvature_tf: st.curvature_tf.as_ref().map(|t| t.source.clone()),
         curvature_tf_range: st.curvature_tf.as_ref().map(|t| t.range),
+        sphere_map: st.sphere_map.as_ref().map(|m| m.source.clone()),
         tone: Some(st.tone.is_some()),
         tone_warm: st.tone.map(|x| x.warm),
         tone_cool: st.tone.map(|x| x.cool),
@@ -532,6 +538,11 @@ fn apply_style(scene: &mut Scene, over: &Overrides) -> Result<()> {
     }
     if over.curvature_tf_range.is_some() {
         t.curvature_tf_range = over.curvature_tf_range;
+    }
+    match over.sphere_map.as_deref() {
+        Some("none") => t.sphere_map = None,
+        Some(n) => t.sphere_map = Some(n.to_string()),
+        None => {}
     }
     if let Some(b) = over.tone {
         t.tone = Some(b);

@@ -290,6 +290,9 @@ fn scene_toml(s: &Scene, from: Option<&Path>) -> String {
                 x.range
             );
         }
+        if let Some(x) = &sty.sphere_map {
+            t += &format!("sphere_map = {}\n", toml_str(&x.source));
+        }
         if let Some(x) = &sty.tone {
             t += &format!(
                 "tone = true\ntone_warm = [{}, {}, {}]\ntone_cool = [{}, {}, {}]\ntone_alpha = {}\ntone_beta = {}\n",

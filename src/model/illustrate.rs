@@ -230,6 +230,118 @@ impl CurvatureTf {
     }
 }
 
+/// A lit sphere map [Sloan et al. 01]: the picture of a shaded sphere,
+/// indexed by the eye-space normal (x right, y up), so the light and the
+/// material are what the picture shows and turn with the camera. The
+/// square image's inscribed disc is used: pixel (x, y) (row 0 at the top)
+/// holds the sphere's colour where its normal is ((x + 1/2) / size * 2 -
+/// 1, 1 - (y + 1/2) / size * 2, ...). Looked up bilinearly, clamped to
+/// the image; the colour replaces the lit one.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SphereMap {
+    pub size: usize,
+    /// Row-major from the top-left, linear RGB.
+    pub table: Vec<[f64; 3]>,
+    pub source: String,
+}
+
+/// Edge of a built-in sphere map.
+pub const SPHERE_MAP_SIZE: usize = 128;
+
+impl SphereMap {
+    /// The colour for eye-space normal components (nx, ny) (the normal
+    /// flipped toward the viewer): bilinear at the pixel-centred position.
+    pub fn lookup(&self, nx: f64, ny: f64) -> [f64; 3] {
+        let n = self.size;
+        let coord = |t: f64| {
+            let x = (t * n as f64 - 0.5).clamp(0.0, (n - 1) as f64);
+            let x = if x.is_nan() { 0.0 } else { x };
+            let i = (x.floor() as usize).min(n - 2);
+            (i, x - i as f64)
+        };
+        let (i, fx) = coord(0.5 + 0.5 * nx);
+        let (j, fy) = coord(0.5 - 0.5 * ny);
+        let at = |x: usize, y: usize| self.table[y * n + x];
+        let (a, b, c, d) = (at(i, j), at(i + 1, j), at(i, j + 1), at(i + 1, j + 1));
+        let mut o = [0.0; 3];
+        for k in 0..3 {
+            let lo = a[k] + (b[k] - a[k]) * fx;
+            let hi = c[k] + (d[k] - c[k]) * fx;
+            o[k] = lo + (hi - lo) * fy;
+        }
+        o
+    }
+
+    /// Built-in spheres, rendered here: `clay` (warm grey, soft
+    /// Blinn-Phong, light from the upper left), `metal` (dark base, a
+    /// sharp highlight and a bright rim), `toon` (three flat bands and a
+    /// white highlight).
+    pub fn builtin(name: &str) -> Option<SphereMap> {
+        let n = SPHERE_MAP_SIZE;
+        let l = DVec3::new(-0.4, 0.5, 0.77).normalize();
+        let shade = |nn: DVec3| -> [f64; 3] {
+            let ndl = nn.dot(l).max(0.0);
+            let h = (l + DVec3::Z).normalize();
+            let ndh = nn.dot(h).max(0.0);
+            match name {
+                "clay" => {
+                    let c = [0.80, 0.70, 0.60];
+                    let s = 0.15 * ndh.powf(16.0);
+                    c.map(|x| x * (0.25 + 0.75 * ndl) + s)
+                }
+                "metal" => {
+                    let rim = (1.0 - nn.z).powi(3);
+                    let s = ndh.powf(64.0);
+                    [0.15, 0.16, 0.18].map(|x| x + 0.35 * ndl * x / 0.15 * 0.4 + s + 0.5 * rim)
+                }
+                _ => {
+                    let band: f64 = if ndl > 0.75 {
+                        1.0
+                    } else if ndl > 0.35 {
+                        0.65
+                    } else {
+                        0.3
+                    };
+                    let s = if ndh > 0.97 { 1.0 } else { 0.0 };
+                    [0.30f64, 0.55, 0.85].map(|x| (x * band).max(s))
+                }
+            }
+        };
+        if !matches!(name, "clay" | "metal" | "toon") {
+            return None;
+        }
+        let mut table = Vec::with_capacity(n * n);
+        for y in 0..n {
+            for x in 0..n {
+                let nx = (x as f64 + 0.5) / n as f64 * 2.0 - 1.0;
+                let ny = 1.0 - (y as f64 + 0.5) / n as f64 * 2.0;
+                // Outside the disc: the rim's normal (the lookup clamps
+                // there only at grazing normals).
+                let r2 = nx * nx + ny * ny;
+                let (px, py) = if r2 > 1.0 {
+                    (nx / r2.sqrt(), ny / r2.sqrt())
+                } else {
+                    (nx, ny)
+                };
+                let nz = (1.0 - px * px - py * py).max(0.0).sqrt();
+                table.push(shade(DVec3::new(px, py, nz)));
+            }
+        }
+        Some(SphereMap {
+            size: n,
+            table,
+            source: name.to_string(),
+        })
+    }
+}
+
+/// The eye-space (x right, y up) components of unit normal n flipped
+/// toward `view`, for a camera with unit right and up vectors.
+pub fn eye_normal(n: DVec3, view: DVec3, right: DVec3, up: DVec3) -> (f64, f64) {
+    let n = if n.dot(view) < 0.0 { -n } else { n };
+    (n.dot(right), n.dot(up))
+}
+
 /// Tone shading [Gooch et al. 98]: with t = (1 + n.l) / 2 the colour is
 /// t k_warm + (1 - t) k_cool, k_cool = cool + alpha c, k_warm = warm +
 /// beta c (c the surface's colour), times the light's intensity; no
@@ -285,6 +397,7 @@ pub struct Contours {
 pub struct Style {
     pub curvature_map: Option<CurvatureMap>,
     pub curvature_tf: Option<CurvatureTf>,
+    pub sphere_map: Option<SphereMap>,
     pub tone: Option<ToneShading>,
     pub contours: Option<Contours>,
 }
@@ -293,6 +406,7 @@ impl Style {
     pub fn is_plain(&self) -> bool {
         self.curvature_map.is_none()
             && self.curvature_tf.is_none()
+            && self.sphere_map.is_none()
             && self.tone.is_none()
             && self.contours.is_none()
     }
@@ -426,6 +540,25 @@ mod tests {
         // interpolation (cell 2K/63): at 5K/8 alpha 1/2 +- 0.05.
         let m = t.lookup(0.625 * k, 0.0)[3];
         assert!((m - 0.5).abs() < 0.05, "{m}");
+    }
+
+    #[test]
+    fn sphere_map_lookup_at_pixel_centres() {
+        let m = SphereMap::builtin("clay").unwrap();
+        let n = m.size;
+        // The centre of pixel (x, y) returns that pixel.
+        for (x, y) in [(64usize, 64usize), (10, 70), (100, 20)] {
+            let nx = (x as f64 + 0.5) / n as f64 * 2.0 - 1.0;
+            let ny = 1.0 - (y as f64 + 0.5) / n as f64 * 2.0;
+            let c = m.lookup(nx, ny);
+            let e = m.table[y * n + x];
+            assert!(
+                (0..3).all(|k| (c[k] - e[k]).abs() < 1e-12),
+                "{c:?} vs {e:?}"
+            );
+        }
+        assert!(m.lookup(f64::NAN, 2.0).iter().all(|x| x.is_finite()));
+        assert!(SphereMap::builtin("plastic").is_none());
     }
 
     #[test]

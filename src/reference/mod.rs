@@ -564,6 +564,10 @@ fn styled(
     };
     let mut col = if !s.shading {
         base
+    } else if let Some(m) = &st.sphere_map {
+        let (right, up, _) = camera.basis();
+        let (nx, ny) = crate::model::illustrate::eye_normal(k.normal, view, right, up);
+        m.lookup(nx, ny)
     } else if let Some(t) = &st.tone {
         tone_shade(t, base, k.normal, view, l, i)
     } else {

@@ -33,6 +33,7 @@ pub const SHADE_BINDINGS: &[BindingDecl] = &[
     binding("direction_image", 3, BK::StorageImage),
     binding("CurvatureTable", 4, BK::StorageBuffer),
     binding("CurvatureTf", 5, BK::StorageBuffer),
+    binding("SphereMap", 6, BK::StorageBuffer),
 ];
 
 /// The curvature pass by pool buffers (1..=4).
@@ -87,6 +88,8 @@ pub struct Deferred {
     curvature_table: Option<(Buffer, Vec<[f64; 3]>)>,
     /// The 2D curvature TF's table (only while a style uses one).
     curvature_tf: Option<(Buffer, Vec<[f64; 4]>)>,
+    /// The lit sphere map (only while a style uses one).
+    sphere_map: Option<(Buffer, Vec<[f64; 3]>)>,
     /// Per frame slot, only once a frame asked for them: host copies of
     /// the three images (hit, normal + k1, direction + k2).
     aov: Vec<Option<[Buffer; 3]>>,
@@ -127,6 +130,7 @@ impl Deferred {
             targets: None,
             curvature_table: None,
             curvature_tf: None,
+            sphere_map: None,
             aov: Vec::new(),
         })
     }
@@ -138,6 +142,27 @@ impl Deferred {
         gpu: &Gpu,
         style: &crate::model::illustrate::Style,
     ) -> GpuResult<()> {
+        match &style.sphere_map {
+            None => self.sphere_map = None,
+            Some(m) if self.sphere_map.as_ref().map(|x| &x.1) != Some(&m.table) => {
+                let bytes: Vec<u8> = m
+                    .table
+                    .iter()
+                    .flat_map(|c| [c[0] as f32, c[1] as f32, c[2] as f32, 1.0])
+                    .flat_map(|x| x.to_le_bytes())
+                    .collect();
+                self.sphere_map = Some((
+                    Buffer::upload(
+                        gpu,
+                        "sphere_map",
+                        &bytes,
+                        vk::BufferUsageFlags::STORAGE_BUFFER,
+                    )?,
+                    m.table.clone(),
+                ));
+            }
+            Some(_) => {}
+        }
         match &style.curvature_tf {
             None => self.curvature_tf = None,
             Some(t) if self.curvature_tf.as_ref().map(|x| &x.1) != Some(&t.table) => {
@@ -268,6 +293,9 @@ impl Deferred {
         if let Some((b, _)) = &self.curvature_tf {
             v.push((b.name.clone(), b.size));
         }
+        if let Some((b, _)) = &self.sphere_map {
+            v.push((b.name.clone(), b.size));
+        }
         for b in self.aov.iter().flatten().flatten() {
             v.push((b.name.clone(), b.size));
         }
@@ -380,6 +408,7 @@ impl Deferred {
         // table fills the binding.
         let table = self.curvature_table.as_ref().map_or(tf_table, |t| &t.0);
         let table2 = self.curvature_tf.as_ref().map_or(tf_table, |t| &t.0);
+        let table3 = self.sphere_map.as_ref().map_or(tf_table, |t| &t.0);
         let sset = self.shade.set.get(&[
             ("hit_image", Bind::Image(&d.hit)),
             ("normal_image", Bind::Image(&d.normal)),
@@ -387,6 +416,7 @@ impl Deferred {
             ("direction_image", Bind::Image(&d.direction)),
             ("CurvatureTable", Bind::Buffer(table)),
             ("CurvatureTf", Bind::Buffer(table2)),
+            ("SphereMap", Bind::Buffer(table3)),
         ])?;
         let su = vec![
             uses(&d.hit, Access::StorageRead(c)),
@@ -394,6 +424,7 @@ impl Deferred {
             uses(&d.direction, Access::StorageRead(c)),
             uses(table, Access::StorageRead(c)),
             uses(table2, Access::StorageRead(c)),
+            uses(table3, Access::StorageRead(c)),
             uses(&t.compositing, Access::StorageWrite(c)),
         ];
         let shade = &self.shade.pipeline;

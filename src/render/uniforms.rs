@@ -118,6 +118,8 @@ crate::gpu_block! {
         /// x: 1 on; y: K (the 2D table spans [-K, K]^2); z, w: width,
         /// height.
         pub curvature_tf: Vec4,
+        /// x: 1 on (a lit sphere map); y: its edge in pixels.
+        pub sphere_map: Vec4,
     }
 }
 
@@ -276,6 +278,9 @@ impl FrameUniforms {
         if let Some(t) = &st.curvature_tf {
             self.curvature_tf = f4([1.0, t.range, t.width as f64, t.height as f64]);
         }
+        if let Some(m) = &st.sphere_map {
+            self.sphere_map = f4([1.0, m.size as f64, 0.0, 0.0]);
+        }
         if let Some(t) = st.tone {
             self.tone_warm = f4([t.warm[0], t.warm[1], t.warm[2], t.beta]);
             self.tone_cool = f4([t.cool[0], t.cool[1], t.cool[2], t.alpha]);
@@ -302,7 +307,7 @@ mod tests {
 
     #[test]
     fn frame_block_size() {
-        assert_eq!(std::mem::size_of::<FrameUniforms>(), 212 * 4);
+        assert_eq!(std::mem::size_of::<FrameUniforms>(), 216 * 4);
     }
 
     #[test]

@@ -4,8 +4,8 @@
 
 use super::Ctx;
 use crate::model::illustrate::{
-    ContourMode, Contours, CurvatureMap, CurvatureMeasure, CurvatureTf, Style, ToneShading,
-    CURVATURE_TABLE,
+    ContourMode, Contours, CurvatureMap, CurvatureMeasure, CurvatureTf, SphereMap, Style,
+    ToneShading, CURVATURE_TABLE,
 };
 use anyhow::{bail, Result};
 use serde::Deserialize;
@@ -19,6 +19,7 @@ pub struct StyleSection {
     pub curvature_colormap: Option<String>,
     pub curvature_tf: Option<String>,
     pub curvature_tf_range: Option<f64>,
+    pub sphere_map: Option<String>,
     pub tone: Option<bool>,
     pub tone_warm: Option<[f64; 3]>,
     pub tone_cool: Option<[f64; 3]>,
@@ -127,6 +128,61 @@ pub fn curvature_tf(
     })
 }
 
+/// A lit sphere map by name (`clay`, `metal`, `toon`) or from a square
+/// image (8 to 2048 pixels a side, sRGB; the inscribed disc is the
+/// sphere: what lies outside it is read only at grazing normals).
+pub fn sphere_map(
+    name: &str,
+    resolve: &dyn Fn(&str) -> Result<PathBuf>,
+) -> Result<SphereMap, String> {
+    if let Some(m) = SphereMap::builtin(name) {
+        return Ok(m);
+    }
+    let lower = name.to_ascii_lowercase();
+    if ![".png", ".jpg", ".jpeg", ".tga", ".bmp", ".tif", ".tiff"]
+        .iter()
+        .any(|e| lower.ends_with(e))
+    {
+        return Err(format!(
+            "'{name}' is no sphere map: clay, metal, toon or an image (.png)"
+        ));
+    }
+    let path = resolve(name).map_err(|e| e.to_string())?;
+    let img = image::open(&path)
+        .map_err(|e| format!("{}: cannot be read as an image: {e}", path.display()))?
+        .to_rgb8();
+    let (w, h) = img.dimensions();
+    if w != h {
+        return Err(format!(
+            "{}: {w}x{h} pixels: a lit sphere map is square (the sphere's disc inscribed)",
+            path.display()
+        ));
+    }
+    if !(8..=2048).contains(&w) {
+        return Err(format!(
+            "{}: {w}x{h} pixels: a lit sphere map needs 8 to 2048 pixels a side",
+            path.display()
+        ));
+    }
+    let lin = |c: u8| {
+        let s = c as f64 / 255.0;
+        if s <= 0.04045 {
+            s / 12.92
+        } else {
+            ((s + 0.055) / 1.055).powf(2.4)
+        }
+    };
+    let table = img
+        .pixels()
+        .map(|p| [lin(p.0[0]), lin(p.0[1]), lin(p.0[2])])
+        .collect();
+    Ok(SphereMap {
+        size: w as usize,
+        table,
+        source: name.to_string(),
+    })
+}
+
 fn color3(c: [f64; 3]) -> bool {
     c.iter().all(|x| x.is_finite() && *x >= 0.0)
 }
@@ -202,6 +258,10 @@ pub(crate) fn build(
             "curvature_tf_range",
             "needs curvature_tf (ridges, valleys, ridges-valleys or an image)"
         ));
+    }
+    if let Some(name) = &t.sphere_map {
+        st.sphere_map =
+            Some(sphere_map(name, resolve).map_err(|e| cx.err("style", "sphere_map", e))?);
     }
     let tone_keys = t.tone_warm.is_some()
         || t.tone_cool.is_some()
