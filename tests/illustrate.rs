@@ -415,3 +415,79 @@ fn sphere_map_on_a_far_sphere_reproduces_the_map() {
     drop(r);
     finish(gpu);
 }
+
+/// Kindlmann contours on a torus (96^3, tube radius 12, ring 26.4 voxels)
+/// seen from 35 degrees above its plane: along the rows through the
+/// middle of the image the outer silhouette is nearly vertical, so a
+/// row's run of contour pixels from the background inward is the band's
+/// width. There the view's tangent part runs across the tube and the ring
+/// at once, so k_v lies between the ring's and the tube's curvature and
+/// changes along the silhouette; the prediction (src/model/illustrate.rs)
+/// is a width of `thickness` pixels wherever k_v is locally constant
+/// across the band, +-1 pixel of quantization (and the band's slant over
+/// the rows used, under 1/2 pixel).
+#[test]
+fn kindlmann_contours_on_a_torus_keep_their_thickness() {
+    let gpu = gpu();
+    let v = sdf(
+        GeneratedKind::Torus {
+            major: 0.55,
+            minor: 0.25,
+        },
+        96,
+    );
+    let mut r = Renderer::new(&gpu, &v).unwrap();
+    let tf = shell_tf();
+    let w = 128u32;
+    let cam = orbit(&v, 30.0, 35.0);
+    let t = 3.0;
+    let s = styled(
+        w,
+        Style {
+            contours: Some(Contours {
+                mode: ContourMode::Kindlmann { thickness: t },
+                color: GREEN,
+            }),
+            ..Default::default()
+        },
+    );
+    let out = common::Case::new(&v, &tf, cam, s).render(&mut r);
+    let at = |x: u32, y: u32| out.hdr[(y * w + x) as usize];
+    // The rows where the torus's left and right extremes lie: those with
+    // hits reaching within 1 pixel of the leftmost (rightmost) hit column.
+    let rows: Vec<(u32, u32, u32)> = (0..w)
+        .filter_map(|y| {
+            let xs: Vec<u32> = (0..w).filter(|&x| at(x, y)[3] > 0.0).collect();
+            Some((y, *xs.first()?, *xs.last()?))
+        })
+        .collect();
+    let left = rows.iter().map(|r| r.1).min().unwrap();
+    let right = rows.iter().map(|r| r.2).max().unwrap();
+    let mut widths = Vec::new();
+    for &(y, x0, x1) in &rows {
+        if x0 <= left + 1 {
+            widths.push(
+                (0..)
+                    .take_while(|&k| x0 + k < w && is_contour(&at(x0 + k, y)))
+                    .count(),
+            );
+        }
+        if x1 + 1 >= right {
+            widths.push(
+                (0..)
+                    .take_while(|&k| k <= x1 && is_contour(&at(x1 - k, y)))
+                    .count(),
+            );
+        }
+    }
+    println!("torus outer silhouette: Kindlmann {t} px widths {widths:?}");
+    assert!(widths.len() >= 4, "{widths:?}");
+    for &wd in &widths {
+        assert!(
+            (wd as f64 - t).abs() <= 1.0,
+            "widths {widths:?}, expected {t}"
+        );
+    }
+    drop(r);
+    finish(gpu);
+}
