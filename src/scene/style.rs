@@ -72,7 +72,7 @@ pub fn colormap(
 }
 
 /// A 2D curvature TF by preset (`ridges`, `valleys`, `ridges-valleys`) or
-/// from an image (PNG or any format `image` reads: x from k1 = -K at the
+/// from a PNG (x from k1 = -K at the
 /// left to +K at the right, y from k2 = -K at the bottom to +K at the
 /// top; sRGB colours to linear, alpha as stored; at most 1024 a side).
 pub fn curvature_tf(
@@ -84,18 +84,12 @@ pub fn curvature_tf(
         return Ok(t);
     }
     let lower = name.to_ascii_lowercase();
-    if ![".png", ".tga", ".bmp", ".tif", ".tiff"]
-        .iter()
-        .any(|e| lower.ends_with(e))
-    {
+    if !lower.ends_with(".png") {
         return Err(format!(
             "'{name}' is no curvature TF: ridges, valleys, ridges-valleys or an image (.png)"
         ));
     }
-    let path = resolve(name).map_err(|e| e.to_string())?;
-    let img = image::open(&path)
-        .map_err(|e| format!("{}: cannot be read as an image: {e}", path.display()))?
-        .to_rgba8();
+    let (img, path) = read_image(name, resolve)?;
     let (w, h) = img.dimensions();
     if w < 2 || h < 2 || w > 1024 || h > 1024 {
         return Err(format!(
@@ -103,20 +97,17 @@ pub fn curvature_tf(
             path.display()
         ));
     }
-    let lin = |c: u8| {
-        let s = c as f64 / 255.0;
-        if s <= 0.04045 {
-            s / 12.92
-        } else {
-            ((s + 0.055) / 1.055).powf(2.4)
-        }
-    };
     let mut table = Vec::with_capacity((w * h) as usize);
     for y in 0..h {
         for x in 0..w {
             // Row 0 of the table is k2 = -K: the image's bottom row.
             let p = img.get_pixel(x, h - 1 - y).0;
-            table.push([lin(p[0]), lin(p[1]), lin(p[2]), p[3] as f64 / 255.0]);
+            table.push([
+                srgb_linear(p[0]),
+                srgb_linear(p[1]),
+                srgb_linear(p[2]),
+                p[3] as f64 / 255.0,
+            ]);
         }
     }
     Ok(CurvatureTf {
@@ -129,7 +120,7 @@ pub fn curvature_tf(
 }
 
 /// A lit sphere map by name (`clay`, `metal`, `toon`) or from a square
-/// image (8 to 2048 pixels a side, sRGB; the inscribed disc is the
+/// PNG (8 to 2048 pixels a side, sRGB; the inscribed disc is the
 /// sphere: what lies outside it is read only at grazing normals).
 pub fn sphere_map(
     name: &str,
@@ -139,18 +130,12 @@ pub fn sphere_map(
         return Ok(m);
     }
     let lower = name.to_ascii_lowercase();
-    if ![".png", ".jpg", ".jpeg", ".tga", ".bmp", ".tif", ".tiff"]
-        .iter()
-        .any(|e| lower.ends_with(e))
-    {
+    if !lower.ends_with(".png") {
         return Err(format!(
             "'{name}' is no sphere map: clay, metal, toon or an image (.png)"
         ));
     }
-    let path = resolve(name).map_err(|e| e.to_string())?;
-    let img = image::open(&path)
-        .map_err(|e| format!("{}: cannot be read as an image: {e}", path.display()))?
-        .to_rgb8();
+    let (img, path) = read_image(name, resolve)?;
     let (w, h) = img.dimensions();
     if w != h {
         return Err(format!(
@@ -164,23 +149,43 @@ pub fn sphere_map(
             path.display()
         ));
     }
-    let lin = |c: u8| {
-        let s = c as f64 / 255.0;
-        if s <= 0.04045 {
-            s / 12.92
-        } else {
-            ((s + 0.055) / 1.055).powf(2.4)
-        }
-    };
     let table = img
         .pixels()
-        .map(|p| [lin(p.0[0]), lin(p.0[1]), lin(p.0[2])])
+        .map(|p| {
+            [
+                srgb_linear(p.0[0]),
+                srgb_linear(p.0[1]),
+                srgb_linear(p.0[2]),
+            ]
+        })
         .collect();
     Ok(SphereMap {
         size: w as usize,
         table,
         source: name.to_string(),
     })
+}
+
+/// An sRGB 8-bit component as linear.
+fn srgb_linear(c: u8) -> f64 {
+    let s = c as f64 / 255.0;
+    if s <= 0.04045 {
+        s / 12.92
+    } else {
+        ((s + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// The PNG `name` resolves to, as RGBA8, or an error naming the file.
+fn read_image(
+    name: &str,
+    resolve: &dyn Fn(&str) -> Result<PathBuf>,
+) -> Result<(image::RgbaImage, PathBuf), String> {
+    let path = resolve(name).map_err(|e| e.to_string())?;
+    let img = image::open(&path)
+        .map_err(|e| format!("{}: cannot be read as an image: {e}", path.display()))?
+        .to_rgba8();
+    Ok((img, path))
 }
 
 fn color3(c: [f64; 3]) -> bool {
