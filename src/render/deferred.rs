@@ -135,87 +135,37 @@ impl Deferred {
         })
     }
 
-    /// The style's curvature colour table on the device (none without a
-    /// curvature map).
+    /// The style's tables on the device (curvature colour map, 2D
+    /// curvature TF, lit sphere map): each exists only while the style
+    /// uses it and is uploaded again only when its entries change (with
+    /// the scene, not per frame).
     pub fn ensure_style(
         &mut self,
         gpu: &Gpu,
         style: &crate::model::illustrate::Style,
     ) -> GpuResult<()> {
-        match &style.sphere_map {
-            None => self.sphere_map = None,
-            Some(m) if self.sphere_map.as_ref().map(|x| &x.1) != Some(&m.table) => {
-                let bytes: Vec<u8> = m
-                    .table
-                    .iter()
-                    .flat_map(|c| [c[0] as f32, c[1] as f32, c[2] as f32, 1.0])
-                    .flat_map(|x| x.to_le_bytes())
-                    .collect();
-                self.sphere_map = Some((
-                    Buffer::upload(
-                        gpu,
-                        "sphere_map",
-                        &bytes,
-                        vk::BufferUsageFlags::STORAGE_BUFFER,
-                    )?,
-                    m.table.clone(),
-                ));
-            }
-            Some(_) => {}
-        }
-        match &style.curvature_tf {
-            None => self.curvature_tf = None,
-            Some(t) if self.curvature_tf.as_ref().map(|x| &x.1) != Some(&t.table) => {
-                let bytes: Vec<u8> = t
-                    .table
-                    .iter()
-                    .flat_map(|c| c.map(|x| x as f32))
-                    .flat_map(|x| x.to_le_bytes())
-                    .collect();
-                // A new buffer: the table changes only with the scene.
-                self.curvature_tf = Some((
-                    Buffer::upload(
-                        gpu,
-                        "curvature_tf_table",
-                        &bytes,
-                        vk::BufferUsageFlags::STORAGE_BUFFER,
-                    )?,
-                    t.table.clone(),
-                ));
-            }
-            Some(_) => {}
-        }
-        let Some(m) = &style.curvature_map else {
-            self.curvature_table = None;
-            return Ok(());
-        };
-        if self.curvature_table.as_ref().map(|t| &t.1) == Some(&m.table) {
-            return Ok(());
-        }
-        let data: Vec<f32> = m
-            .table
-            .iter()
-            .flat_map(|c| [c[0] as f32, c[1] as f32, c[2] as f32, 1.0])
-            .collect();
-        let bytes: Vec<u8> = data.iter().flat_map(|x| x.to_le_bytes()).collect();
-        match &self.curvature_table {
-            Some((buf, old)) if old.len() == m.table.len() => buf.fill_from(&bytes)?,
-            _ => {
-                self.curvature_table = Some((
-                    Buffer::upload(
-                        gpu,
-                        "curvature_table",
-                        &bytes,
-                        vk::BufferUsageFlags::STORAGE_BUFFER,
-                    )?,
-                    Vec::new(),
-                ))
-            }
-        }
-        if let Some(t) = self.curvature_table.as_mut() {
-            t.1 = m.table.clone();
-        }
-        Ok(())
+        let rgb = |c: &[f64; 3]| [c[0] as f32, c[1] as f32, c[2] as f32, 1.0];
+        ensure_table(
+            &mut self.curvature_table,
+            gpu,
+            "curvature_table",
+            style.curvature_map.as_ref().map(|m| &m.table[..]),
+            rgb,
+        )?;
+        ensure_table(
+            &mut self.curvature_tf,
+            gpu,
+            "curvature_tf_table",
+            style.curvature_tf.as_ref().map(|t| &t.table[..]),
+            |c: &[f64; 4]| c.map(|x| x as f32),
+        )?;
+        ensure_table(
+            &mut self.sphere_map,
+            gpu,
+            "sphere_map",
+            style.sphere_map.as_ref().map(|m| &m.table[..]),
+            rgb,
+        )
     }
 
     /// Creates slot `slot`'s host buffers for the images (once).
@@ -470,4 +420,30 @@ impl Deferred {
             .step(&host, |_| {});
         Ok(())
     }
+}
+
+/// A style table in `slot`: none without `table`; uploaded (rgba32f per
+/// entry) when `table` differs from the entries it holds.
+fn ensure_table<T: Clone + PartialEq>(
+    slot: &mut Option<(Buffer, Vec<T>)>,
+    gpu: &Gpu,
+    name: &str,
+    table: Option<&[T]>,
+    rgba: impl Fn(&T) -> [f32; 4],
+) -> GpuResult<()> {
+    let Some(table) = table else {
+        *slot = None;
+        return Ok(());
+    };
+    if slot.as_ref().is_some_and(|s| s.1 == table) {
+        return Ok(());
+    }
+    let bytes: Vec<u8> = table
+        .iter()
+        .flat_map(|c| rgba(c))
+        .flat_map(|x| x.to_le_bytes())
+        .collect();
+    let buf = Buffer::upload(gpu, name, &bytes, vk::BufferUsageFlags::STORAGE_BUFFER)?;
+    *slot = Some((buf, table.to_vec()));
+    Ok(())
 }

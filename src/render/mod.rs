@@ -375,11 +375,6 @@ impl Renderer {
     /// Renders one frame and reads it back (any frames still in flight
     /// are finished first; their outputs are dropped — call `flush`
     /// first to keep them).
-    /// Voxels of apron around the bricks' payloads (`RendererOptions::apron`).
-    pub fn apron(&self) -> usize {
-        self.residency.layout().apron
-    }
-
     pub fn render(&mut self, f: &Frame) -> GpuResult<FrameOutput> {
         while !self.pending.is_empty() {
             self.finish_oldest()?;
