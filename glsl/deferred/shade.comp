@@ -31,13 +31,10 @@ layout(std430, set = 2, binding = 6) readonly buffer SphereMap { vec4 sphere_map
 // Bilinear at eye-space normal (nx, ny), pixel-centred, clamped
 // (src/model/illustrate.rs SphereMap::lookup).
 vec3 sphere_map_lookup(vec2 ne) {
-    float n = sphere_map.y;
-    vec2 x = clamp(vec2(0.5 + 0.5 * ne.x, 0.5 - 0.5 * ne.y) * n - 0.5, 0.0, n - 1.0);
-    if (isnan(x.x)) x.x = 0.0;
-    if (isnan(x.y)) x.y = 0.0;
-    ivec2 i = min(ivec2(floor(x)), ivec2(int(n) - 2));
-    vec2 f = x - vec2(i);
-    int w = int(n);
+    ivec2 i;
+    vec2 f;
+    sphere_map_taps(ne, sphere_map.y, i, f);
+    int w = int(sphere_map.y);
     vec3 a = sphere_map_table[i.y * w + i.x].rgb, b = sphere_map_table[i.y * w + i.x + 1].rgb;
     vec3 c = sphere_map_table[(i.y + 1) * w + i.x].rgb, d = sphere_map_table[(i.y + 1) * w + i.x + 1].rgb;
     return mix(mix(a, b, f.x), mix(c, d, f.x), f.y);

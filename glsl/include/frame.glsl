@@ -45,4 +45,6 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 tone_cool;      // rgb: cool colour; w: alpha (cool + alpha c)
     vec4 curvature_tf;   // x: 1 on; y: K (the table spans [-K, K]^2 over (k1, k2)); z, w: table width, height
     vec4 sphere_map;     // x: 1 on (a lit sphere map replaces the lighting); y: its edge in pixels
+    // Style TFs of DVR and hybrid frames (style.glsl, src/model/illustrate.rs StyleTf).
+    vec4 style_tf;       // x: nodes (0: off); y: layer edge (pixels); z: gradient of a full-normal lookup (uploaded units per smallest spacing); w: style contour thickness (pixels; 0 off)
 };

@@ -45,3 +45,14 @@ vec3 tone_shade(vec3 c, vec3 n, vec3 view) {
     vec3 warm = tone_warm.rgb + tone_warm.w * c;  // w: beta
     return light_dir.w * (s * warm + (1.0 - s) * cool);
 }
+
+// A lit sphere map's bilinear taps at eye-space normal (nx, ny) for a map
+// n pixels a side: the top-left texel i and the weights f (pixel-centred,
+// clamped; src/model/illustrate.rs SphereMap::lookup).
+void sphere_map_taps(vec2 ne, float n, out ivec2 i, out vec2 f) {
+    vec2 x = clamp(vec2(0.5 + 0.5 * ne.x, 0.5 - 0.5 * ne.y) * n - 0.5, 0.0, n - 1.0);
+    if (isnan(x.x)) x.x = 0.0;
+    if (isnan(x.y)) x.y = 0.0;
+    i = min(ivec2(floor(x)), ivec2(int(n) - 2));
+    f = x - vec2(i);
+}

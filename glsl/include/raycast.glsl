@@ -8,17 +8,22 @@
 // 1 = maximum intensity projection, 2 = first isosurface hit (bisection
 // refinement, opaque, coloured by the TF at the iso value), 3 = hybrid
 // (every crossing of up to four isosurfaces composited with its opacity,
-// unshaded DVR behind the first crossing); SHADING;
-// JITTER; FEEDBACK. Defines (the bindings differ): PREINT (pre-integrated
+// unshaded DVR behind the first crossing); SHADING; STYLE (style TFs,
+// style.glsl); JITTER; FEEDBACK. Defines (the bindings differ): PREINT (pre-integrated
 // table), GRAD_POOL (precomputed gradients, volume.glsl).
 
 #include "volume.glsl"
 #include "tf.glsl"
 #include "shading.glsl"
 #include "pixel_ray.glsl"
+#include "illustrate.glsl"
+#include "style.glsl"
 
 layout(constant_id = 1) const uint BLEND = 0;
 layout(constant_id = 2) const bool SHADING = false;
+// A style TF (style.glsl) colours DVR samples and hybrid surfaces; the TF
+// table's .r holds node coordinates then.
+layout(constant_id = 8) const bool STYLE = false;
 layout(constant_id = 4) const bool JITTER = true;
 // Out-of-core: record per visited brick the level its samples need.
 layout(constant_id = 5) const bool FEEDBACK = false;
@@ -163,7 +168,12 @@ void hybrid_surfaces(Ray r, float ta, float va, float tb, float vb, inout vec4 a
         vec3 col = hybrid_colors[j].rgb * a;
         vec3 p = r.o + r.dir * th[i];
         vec3 g = vec3(0.0);
-        if (SHADING) {
+        if (STYLE) {
+            // The style at the surface's value, no contours.
+            g = gradient_brick(brick_at(p), p);
+            col = a * style_blend(tf_lookup(hybrid_values[j]).r,
+                                  style_position(g, vec3(0.0), false, -r.dir, p));
+        } else if (SHADING) {
             g = gradient_brick(brick_at(p), p);
             col = shade(col, a, g, -r.dir);
         }
@@ -491,9 +501,11 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
             if (BLEND == 3u) {
                 if (behind) {
                     // Unshaded DVR behind the first crossing (the table's
-                    // opacities are corrected for the step).
+                    // opacities are corrected for the step), or styled.
                     vec4 tf = tf_lookup(v);
-                    acc += (1.0 - acc.a) * vec4(tf.rgb * tf.a, tf.a);
+                    vec3 col = tf.rgb;
+                    if (STYLE && tf.a > 0.0) col = style_sample(b, p, dir, k - 1.0, tf.r);
+                    acc += (1.0 - acc.a) * vec4(col * tf.a, tf.a);
                 }
                 if (acc.a >= march.z) {
                     samples = n;
@@ -504,6 +516,7 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
             continue;
         }
         vec4 c;
+        float style_f = 0.0;
 #ifdef PREINT
         {
             // The sample at t stands for the segment [t - h/2, t + h/2]
@@ -522,10 +535,14 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
             // The DVR table holds opacities corrected for this step.
             vec4 tf = tf_lookup(sample_brick(b, p));
             c = vec4(tf.rgb * tf.a, tf.a);
+            style_f = tf.r;
         }
 #endif
         if (c.a <= 0.0) continue;
-        if (SHADING) {
+        if (STYLE) {
+            // k was advanced past this sample.
+            c.rgb = c.a * style_sample(b, p, dir, k - 1.0, style_f);
+        } else if (SHADING) {
             c.rgb = shade(c.rgb, c.a, gradient_brick(b, p), view);
         }
         acc += (1.0 - acc.a) * c;

@@ -126,6 +126,17 @@ pub struct Overrides {
     /// Plain contour threshold on |n.v| (default 0.25).
     #[arg(long)]
     pub contour_threshold: Option<f64>,
+    /// DVR and hybrid style TF: nodes VALUE:STYLE,... (data values, increasing;
+    /// styles clay|metal|toon|FILE.png), or none (overrides [style] style_tf).
+    #[arg(long)]
+    pub style_tf: Option<String>,
+    /// Gradient magnitude (data units per voxel) from which a styled sample's
+    /// lit-sphere lookup uses its full normal (default: 1 % of the TF's domain).
+    #[arg(long)]
+    pub style_gradient: Option<f64>,
+    /// DVR and hybrid style contours --contour-thickness pixels thick (true|false).
+    #[arg(long)]
+    pub style_contours: Option<bool>,
     /// Ray-caster shader stage compute|fragment (overrides [render] raycast_stage).
     #[arg(long, value_parser = parse_stage)]
     pub stage: Option<RaycastStage>,
@@ -469,7 +480,10 @@ fn apply_style(scene: &mut Scene, over: &Overrides) -> Result<()> {
         || over.tone.is_some()
         || over.contours.is_some()
         || over.contour_thickness.is_some()
-        || over.contour_threshold.is_some();
+        || over.contour_threshold.is_some()
+        || over.style_tf.is_some()
+        || over.style_gradient.is_some()
+        || over.style_contours.is_some();
     if !any {
         return Ok(());
     }
@@ -500,7 +514,21 @@ fn apply_style(scene: &mut Scene, over: &Overrides) -> Result<()> {
             _ => None,
         }),
         contour_color: st.contours.map(|c| c.color),
+        style_tf: st.style_tf.as_ref().map(|t| {
+            t.nodes
+                .iter()
+                .map(|&(value, l)| rtvg::scene::style::StyleNodeSection {
+                    value,
+                    style: t.layers[l].source.clone(),
+                })
+                .collect()
+        }),
+        style_gradient: st.style_gradient,
+        style_contours: Some(st.style_contours.is_some()),
     };
+    if let Some(px) = st.style_contours {
+        t.contour_thickness.get_or_insert(px);
+    }
     if let Some(m) = &over.curvature_map {
         if m == "none" {
             t.curvature_map = None;
@@ -538,6 +566,35 @@ fn apply_style(scene: &mut Scene, over: &Overrides) -> Result<()> {
     }
     if over.curvature_tf_range.is_some() {
         t.curvature_tf_range = over.curvature_tf_range;
+    }
+    match over.style_tf.as_deref() {
+        Some("none") => t.style_tf = None,
+        Some(list) => {
+            let mut nodes = Vec::new();
+            for item in list.split(',') {
+                let parsed = item.split_once(':').and_then(|(v, st)| {
+                    let v: f64 = v.trim().parse().ok()?;
+                    Some(rtvg::scene::style::StyleNodeSection {
+                        value: v,
+                        style: st.trim().to_string(),
+                    })
+                });
+                match parsed {
+                    Some(n) => nodes.push(n),
+                    None => anyhow::bail!(
+                        "--style-tf '{item}': expected VALUE:STYLE (e.g. 200:clay,800:metal)"
+                    ),
+                }
+            }
+            t.style_tf = Some(nodes);
+        }
+        None => {}
+    }
+    if over.style_gradient.is_some() {
+        t.style_gradient = over.style_gradient;
+    }
+    if let Some(b) = over.style_contours {
+        t.style_contours = Some(b);
     }
     match over.sphere_map.as_deref() {
         Some("none") => t.sphere_map = None,

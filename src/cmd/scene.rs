@@ -299,6 +299,22 @@ fn scene_toml(s: &Scene, from: Option<&Path>) -> String {
                 x.warm[0], x.warm[1], x.warm[2], x.cool[0], x.cool[1], x.cool[2], x.alpha, x.beta
             );
         }
+        if let Some(x) = &sty.style_tf {
+            t += "style_tf = [\n";
+            for &(value, l) in &x.nodes {
+                t += &format!(
+                    "    {{ value = {value}, style = {} }},\n",
+                    toml_str(&x.layers[l].source)
+                );
+            }
+            t += "]\n";
+        }
+        if let Some(g) = sty.style_gradient {
+            t += &format!("style_gradient = {g}\n");
+        }
+        if let Some(px) = sty.style_contours {
+            t += &format!("style_contours = true\ncontour_thickness = {px}\n");
+        }
         if let Some(c) = &sty.contours {
             t += &match c.mode {
                 rtvg::model::illustrate::ContourMode::Kindlmann { thickness } => {

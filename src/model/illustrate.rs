@@ -272,6 +272,27 @@ impl SphereMap {
         o
     }
 
+    /// This map at `edge` pixels a side (bilinear at the new pixel
+    /// centres; itself when the size matches).
+    pub fn resampled(&self, edge: usize) -> SphereMap {
+        if edge == self.size {
+            return self.clone();
+        }
+        let mut table = Vec::with_capacity(edge * edge);
+        for y in 0..edge {
+            for x in 0..edge {
+                let nx = (x as f64 + 0.5) / edge as f64 * 2.0 - 1.0;
+                let ny = 1.0 - (y as f64 + 0.5) / edge as f64 * 2.0;
+                table.push(self.lookup(nx, ny));
+            }
+        }
+        SphereMap {
+            size: edge,
+            table,
+            source: self.source.clone(),
+        }
+    }
+
     /// Built-in spheres, rendered here: `clay` (warm grey, soft
     /// Blinn-Phong, light from the upper left), `metal` (dark base, a
     /// sharp highlight and a bright rim), `toon` (three flat bands and a
@@ -333,6 +354,136 @@ impl SphereMap {
             source: name.to_string(),
         })
     }
+}
+
+/// A style transfer function [Bruckner & Groeller 07] for DVR and hybrid
+/// frames: nodes over the data value, each naming a style (a lit sphere
+/// map); a sample's colour is its two neighbouring nodes' styles looked
+/// up at its eye-space normal and mixed linearly by its position between
+/// them (constant beyond the end nodes). Opacity stays the 1D TF's.
+/// Stored as the lecture's three textures (glsl/include/style.glsl): the
+/// TF table holds each entry's node coordinate (node index plus the
+/// fraction toward the next) beside its opacity, a 1D table maps nodes
+/// to layers, and the layers (all `size` a side) form a 2D x N array.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StyleTf {
+    /// Node values (data units, strictly increasing) and their layers.
+    pub nodes: Vec<(f64, usize)>,
+    /// The distinct styles, all the same size.
+    pub layers: Vec<SphereMap>,
+}
+
+impl StyleTf {
+    /// Nodes (value, style) with styles deduplicated into layers, each
+    /// resampled (bilinear at pixel centres) to the largest edge.
+    pub fn new(nodes: Vec<(f64, SphereMap)>) -> Result<StyleTf, String> {
+        if nodes.is_empty() {
+            return Err("a style transfer function needs at least one node".into());
+        }
+        for w in nodes.windows(2) {
+            if !(w[1].0 > w[0].0) {
+                return Err(format!(
+                    "node values must increase: {} then {}",
+                    w[0].0, w[1].0
+                ));
+            }
+        }
+        if let Some((v, _)) = nodes.iter().find(|(v, _)| !v.is_finite()) {
+            return Err(format!("node value {v} is not finite"));
+        }
+        let edge = nodes.iter().map(|(_, m)| m.size).max().unwrap_or(2);
+        let mut layers: Vec<SphereMap> = Vec::new();
+        let mut out = Vec::with_capacity(nodes.len());
+        for (v, m) in nodes {
+            let i = match layers.iter().position(|l| l.source == m.source) {
+                Some(i) => i,
+                None => {
+                    layers.push(m.resampled(edge));
+                    layers.len() - 1
+                }
+            };
+            out.push((v, i));
+        }
+        Ok(StyleTf { nodes: out, layers })
+    }
+
+    /// One style everywhere (a sphere map in a DVR or hybrid frame).
+    pub fn single(m: &SphereMap) -> StyleTf {
+        StyleTf {
+            nodes: vec![(0.0, 0)],
+            layers: vec![m.clone()],
+        }
+    }
+
+    /// The node coordinate of data value v: i + (v - v_i) / (v_{i+1} -
+    /// v_i) between nodes i and i + 1, clamped to [0, nodes - 1].
+    pub fn node_coord(&self, v: f64) -> f64 {
+        node_coord(&self.nodes, v)
+    }
+
+    /// The blended style at node coordinate f and eye-space lookup
+    /// position (x, y): layers of nodes floor(f) and floor(f) + 1 mixed
+    /// by the fraction.
+    pub fn color(&self, f: f64, x: f64, y: f64) -> [f64; 3] {
+        let m = self.nodes.len();
+        let f = f.clamp(0.0, (m - 1) as f64);
+        let i = (f.floor() as usize).min(m - 1);
+        let j = (i + 1).min(m - 1);
+        let t = f - i as f64;
+        let a = self.layers[self.nodes[i].1].lookup(x, y);
+        let b = self.layers[self.nodes[j].1].lookup(x, y);
+        [0, 1, 2].map(|k| a[k] + (b[k] - a[k]) * t)
+    }
+}
+
+/// `StyleTf::node_coord` over nodes (value, layer).
+pub fn node_coord(n: &[(f64, usize)], v: f64) -> f64 {
+    if n.is_empty() || !(v > n[0].0) {
+        return 0.0;
+    }
+    for (i, w) in n.windows(2).enumerate() {
+        if v < w[1].0 {
+            return i as f64 + (v - w[0].0) / (w[1].0 - w[0].0);
+        }
+    }
+    (n.len() - 1) as f64
+}
+
+/// A DVR sample's lit-sphere lookup position: the eye-space normal
+/// (x, y) of the unit normal flipped toward the viewer, its radius scaled
+/// by w = min(1, |g| / g0) (weak gradients, whose direction is noise,
+/// look up toward the map's centre, the view-facing colour; w = 0 at a
+/// zero gradient), then, with style contours, pushed out toward the rim
+/// by the lecture's rule: with s = sqrt(k(2 - k)), k = min(1, T k_v), T
+/// the contour thickness in world units and k_v the view curvature
+/// estimate, where |n.v| <= s, delta = 1 - min(1, (s - |n.v|) / s) and
+/// r' = min(1, r / delta).
+pub fn style_lookup_position(ne: (f64, f64), w: f64, ndv: f64, contour: Option<f64>) -> (f64, f64) {
+    let (x, y) = (ne.0 * w, ne.1 * w);
+    let Some(k) = contour else {
+        return (x, y);
+    };
+    let k = k.clamp(0.0, 1.0);
+    let s = (k * (2.0 - k)).sqrt();
+    let r = (x * x + y * y).sqrt();
+    if !(s > 0.0) || ndv > s || r == 0.0 {
+        return (x, y);
+    }
+    let delta = 1.0 - ((s - ndv) / s).min(1.0);
+    let r2 = if delta > 0.0 { (r / delta).min(1.0) } else { 1.0 };
+    (x * r2 / r, y * r2 / r)
+}
+
+/// The style contours' view curvature estimate [Bruckner & Groeller 07]:
+/// the angle between the gradients at two successive samples along the
+/// ray divided by the step (per world unit); 0 where either vanishes.
+pub fn angle_curvature(g_prev: DVec3, g: DVec3, step: f64) -> f64 {
+    let c = g_prev.cross(g).length();
+    let d = g_prev.dot(g);
+    if c == 0.0 && d == 0.0 {
+        return 0.0;
+    }
+    c.atan2(d) / step
 }
 
 /// The eye-space (x right, y up) components of unit normal n flipped
@@ -400,15 +551,78 @@ pub struct Style {
     pub sphere_map: Option<SphereMap>,
     pub tone: Option<ToneShading>,
     pub contours: Option<Contours>,
+    /// DVR and hybrid frames: a style TF (without one, `sphere_map` is
+    /// the one style).
+    pub style_tf: Option<StyleTf>,
+    /// DVR and hybrid styles: the gradient magnitude (data units per voxel
+    /// of the smallest spacing) from which a sample's lookup uses its full
+    /// normal (`style_lookup_position`); None: 1 % of the TF's domain.
+    pub style_gradient: Option<f64>,
+    /// DVR and hybrid styles: style contours this many pixels thick.
+    pub style_contours: Option<f64>,
 }
 
 impl Style {
+    /// No style at all.
     pub fn is_plain(&self) -> bool {
-        self.curvature_map.is_none()
-            && self.curvature_tf.is_none()
-            && self.sphere_map.is_none()
-            && self.tone.is_none()
-            && self.contours.is_none()
+        !self.deferred_only() && self.sphere_map.is_none() && self.volume_only().is_none()
+    }
+
+    /// Styles only the deferred isosurface pipeline has (they read its
+    /// curvature images).
+    pub fn deferred_only(&self) -> bool {
+        self.curvature_map.is_some()
+            || self.curvature_tf.is_some()
+            || self.tone.is_some()
+            || self.contours.is_some()
+    }
+
+    /// The key of a style only DVR and hybrid frames have, if any.
+    pub fn volume_only(&self) -> Option<&'static str> {
+        if self.style_tf.is_some() {
+            Some("style_tf")
+        } else if self.style_contours.is_some() {
+            Some("style_contours")
+        } else if self.style_gradient.is_some() {
+            Some("style_gradient")
+        } else {
+            None
+        }
+    }
+
+    /// `style_gradient`, or 1 % of the TF's domain (data units) per voxel.
+    pub fn style_gradient_or(&self, domain: (f64, f64)) -> f64 {
+        self.style_gradient
+            .unwrap_or(0.01 * (domain.1 - domain.0).abs())
+            .max(1e-300)
+    }
+
+    /// The nodes and layers of `volume_styles` without copying a map.
+    pub fn volume_style_parts(&self) -> Option<(Vec<(f64, usize)>, Vec<&SphereMap>)> {
+        match (&self.style_tf, &self.sphere_map) {
+            (Some(t), _) => Some((t.nodes.clone(), t.layers.iter().collect())),
+            (None, Some(m)) => Some((vec![(0.0, 0)], vec![m])),
+            _ => None,
+        }
+    }
+
+    /// (nodes, layer edge) of `volume_styles` without building it.
+    pub fn volume_style_shape(&self) -> Option<(usize, usize)> {
+        match (&self.style_tf, &self.sphere_map) {
+            (Some(t), _) => Some((t.nodes.len(), t.layers[0].size)),
+            (None, Some(m)) => Some((1, m.size)),
+            _ => None,
+        }
+    }
+
+    /// The style TF of a DVR or hybrid frame: `style_tf`, or the sphere
+    /// map as the one style.
+    pub fn volume_styles(&self) -> Option<std::borrow::Cow<'_, StyleTf>> {
+        match (&self.style_tf, &self.sphere_map) {
+            (Some(t), _) => Some(std::borrow::Cow::Borrowed(t)),
+            (None, Some(m)) => Some(std::borrow::Cow::Owned(StyleTf::single(m))),
+            _ => None,
+        }
     }
 }
 

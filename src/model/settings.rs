@@ -315,8 +315,15 @@ impl RenderSettings {
         if !self.iso_value.is_finite() {
             return Err(format!("iso_value {} must be finite", self.iso_value));
         }
-        if !self.style.is_plain()
-            && !(self.blend == BlendMode::Iso && self.iso_shading == IsoShading::Deferred)
+        let volume_blend = matches!(self.blend, BlendMode::Dvr | BlendMode::Hybrid);
+        if let (Some(key), false) = (self.style.volume_only(), volume_blend) {
+            return Err(format!(
+                "[style] {key} needs blend = \"dvr\" or \"hybrid\""
+            ));
+        }
+        let deferred = self.blend == BlendMode::Iso && self.iso_shading == IsoShading::Deferred;
+        if (self.style.deferred_only() || (self.style.sphere_map.is_some() && !volume_blend))
+            && !deferred
         {
             return Err(
                 "[style] needs blend = \"iso\" with iso_shading = \"deferred\" (the styles read the curvature pass's images)"

@@ -27,6 +27,7 @@ use crate::geometry::Geometry;
 use crate::model::{
     gradient_eps, light_direction, shading, BlendMode, Camera, Light, RenderSettings, ValueMap,
 };
+use crate::model::illustrate::StyleTf;
 use crate::tf::TransferFunction;
 use crate::volume::Volume;
 use glam::DVec3;
@@ -155,6 +156,11 @@ pub fn render(
             rays
         ));
     }
+    // DVR and hybrid style TFs (built once: a sphere map's one style is a copy).
+    let styles = matches!(settings.blend, BlendMode::Dvr | BlendMode::Hybrid)
+        .then(|| settings.style.volume_styles())
+        .flatten();
+    let styles = styles.as_deref();
     let stride = opts.stride;
     let (w, h) = (settings.width, settings.height);
     let cols = w.div_ceil(stride);
@@ -172,7 +178,8 @@ pub fn render(
                     for (xi, px) in row.iter_mut().enumerate() {
                         let x = xi as u32 * stride;
                         *px = trace(
-                            volume, tf, value_map, camera, light, settings, geometry, opts, x, y,
+                            volume, tf, value_map, camera, light, settings, geometry, opts,
+                            styles, x, y,
                         );
                     }
                     let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
@@ -210,6 +217,7 @@ pub fn trace(
     s: &RenderSettings,
     geometry: Option<&Geometry>,
     opts: &ReferenceOptions,
+    styles: Option<&StyleTf>,
     x: u32,
     y: u32,
 ) -> ([f64; 4], Option<(DVec3, bool)>) {
@@ -238,7 +246,7 @@ pub fn trace(
     let t_geom = hit.map(|h| h.t).unwrap_or(f64::INFINITY);
     let mut hit = None;
     let vol = trace_volume(
-        volume, tf, vm, camera, light, s, opts, dir, t_near, t_geom, &mut hit,
+        volume, tf, vm, camera, light, s, opts, styles, dir, t_near, t_geom, &mut hit,
     );
     let k = 1.0 - vol[3];
     (
@@ -261,6 +269,7 @@ fn trace_volume(
     light: &Light,
     s: &RenderSettings,
     opts: &ReferenceOptions,
+    styles: Option<&StyleTf>,
     dir: DVec3,
     t_near: f64,
     t_geom: f64,
@@ -316,6 +325,37 @@ fn trace_volume(
     let sp = volume.spacing;
     let view = -dir;
     let gradient = |p: DVec3| central_gradient(&field, sp, p);
+    // Style TFs (glsl/include/style.glsl): a sample's style colour at
+    // data value `phys` from its gradient and, with style contours, the
+    // gradient one render step back along the ray (clamped to the box).
+    let (right, up, fwd) = camera.basis();
+    let h_render = s.step_world(volume);
+    let pix = 2.0 * (0.5 * camera.fov_y.to_radians()).tan() / s.height as f64;
+    let g0 = s.style.style_gradient_or(tf.domain())
+        / vm.slope.abs()
+        / crate::model::min_spacing(volume);
+    let style_color = |st: &StyleTf, phys: f64, p: DVec3, contour: bool| -> [f64; 3] {
+        use crate::model::illustrate::{angle_curvature, eye_normal, style_lookup_position};
+        let g = gradient(p);
+        let gl = g.length();
+        let pos = if gl > eps {
+            let n = -g / gl;
+            let w = (gl / g0).min(1.0);
+            let ne = eye_normal(n, view, right, up);
+            let k = match (contour, s.style.style_contours) {
+                (true, Some(px)) => {
+                    let q = (p - dir * h_render).clamp(volume.box_min(), volume.box_max());
+                    let kv = angle_curvature(gradient(q), g, h_render);
+                    Some(px * pix * (p - camera.eye).dot(fwd) * kv)
+                }
+                _ => None,
+            };
+            style_lookup_position(ne, w, n.dot(view).abs(), k)
+        } else {
+            (0.0, 0.0)
+        };
+        st.color(st.node_coord(phys), pos.0, pos.1)
+    };
     // The GPU's hit polish (glsl/include/raycast.glsl polish_hit) in f64,
     // iterated to convergence instead of its two steps: Newton along the
     // ray onto the Catmull-Rom interpolant's level set of data value iv,
@@ -475,9 +515,12 @@ fn trace_volume(
                     *hit = Some((camera.eye + dir * t, v0 < surfaces[j].0));
                 }
                 for (t, j) in hits {
-                    let (_, al, c) = surfaces[j];
+                    let (iv, al, c) = surfaces[j];
                     let mut col = [c[0] * al, c[1] * al, c[2] * al];
-                    if s.shading {
+                    if let Some(st) = styles {
+                        let q = style_color(st, iv, camera.eye + dir * t, false);
+                        col = q.map(|x| x * al);
+                    } else if s.shading {
                         let p = camera.eye + dir * t;
                         col = shading::shade(col, al, gradient(p), view, l, light, eps);
                     }
@@ -489,9 +532,12 @@ fn trace_volume(
                 }
                 // pts[i + 1] is a sample unless it is b.
                 if behind && i + 1 < pts.len() - 1 {
-                    let (c, al) = tf.eval(v1);
+                    let (mut c, al) = tf.eval(v1);
                     let alpha = crate::tf::correct_opacity(al, seg, unit);
                     if alpha > 0.0 {
+                        if let Some(st) = styles {
+                            c = style_color(st, v1, camera.eye + dir * w[1], true);
+                        }
                         composite(&mut acc, [c[0] * alpha, c[1] * alpha, c[2] * alpha], alpha);
                         if acc[3] >= stop {
                             return acc;
@@ -513,7 +559,9 @@ fn trace_volume(
                     continue;
                 }
                 let mut col = [c[0] * alpha, c[1] * alpha, c[2] * alpha];
-                if s.shading {
+                if let Some(st) = styles {
+                    col = style_color(st, to_phys(raw), p, true).map(|x| x * alpha);
+                } else if s.shading {
                     col = shading::shade(col, alpha, gradient(p), view, l, light, eps);
                 }
                 let k = 1.0 - acc[3];

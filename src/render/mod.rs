@@ -451,8 +451,22 @@ impl Renderer {
         let shading = s.shading && s.blend != BlendMode::Mip && !deferred;
         let corrected = matches!(s.blend, BlendMode::Dvr | BlendMode::Hybrid)
             .then(|| (s.step_world(f.volume), s.unit(f.volume)));
-        self.tables.ensure_tf(&gpu, f.tf, s.tf_size, corrected)?;
-        let grad_pool = shading && s.gradients == Gradients::Precomputed;
+        // Style TFs colour DVR samples and hybrid surfaces from their
+        // gradients (shaded or not: the styles are the lighting).
+        let style_parts = matches!(s.blend, BlendMode::Dvr | BlendMode::Hybrid)
+            .then(|| s.style.volume_style_parts())
+            .flatten();
+        let style = style_parts.is_some();
+        self.tables.ensure_tf(
+            &gpu,
+            f.tf,
+            s.tf_size,
+            corrected,
+            style_parts.as_ref().map(|p| &p.0[..]),
+        )?;
+        self.tables
+            .ensure_styles(&gpu, style.then_some(&s.style))?;
+        let grad_pool = (shading || style) && s.gradients == Gradients::Precomputed;
         self.residency.set_gradients(grad_pool)?;
         let iso_values: Vec<f64> = s.isosurfaces.iter().map(|i| i.value).collect();
         self.residency.classify(
@@ -475,7 +489,9 @@ impl Renderer {
             packed: self.residency.packed,
             blend: s.blend,
             shading,
-            preint: s.preintegrated && s.blend == BlendMode::Dvr,
+            style,
+            // Pre-integrated tables hold TF colours: style TFs sample.
+            preint: s.preintegrated && s.blend == BlendMode::Dvr && !style,
             jitter: s.jitter,
             deferred: deferred || probe,
             probe,

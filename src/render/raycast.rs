@@ -34,6 +34,8 @@ pub struct RaycastKey {
     pub packed: bool,
     pub blend: BlendMode,
     pub shading: bool,
+    /// A style TF colours DVR samples and hybrid surfaces.
+    pub style: bool,
     pub preint: bool,
     pub jitter: bool,
     /// The deferred isosurface pipeline's intersection pass
@@ -60,6 +62,10 @@ pub const RAYCAST_BINDINGS: &[BindingDecl] = &[
     // Only for the deferred intersection pass.
     optional("hit_image", 6, BK::StorageImage),
     optional("probe_image", 7, BK::StorageImage),
+    // Style TFs (glsl/include/style.glsl); the TF table fills them
+    // otherwise (read only with the STYLE constant).
+    binding("StyleIndex", 8, BK::StorageBuffer),
+    binding("StyleMaps", 9, BK::StorageBuffer),
 ];
 
 /// The ray caster's SPIR-V variants by pool buffers (1..=4), then
@@ -161,9 +167,10 @@ impl Raycast {
             (5, key.feedback as u32),
             (6, key.packed as u32),
             (7, key.probe as u32),
+            (8, key.style as u32),
         ];
         let name = format!(
-            "raycast ({:?}, {:?}{}{}{}{}{}{})",
+            "raycast ({:?}, {:?}{}{}{}{}{}{}{})",
             key.stage,
             key.blend,
             if key.grad_pool { ", gradient pool" } else { "" },
@@ -174,6 +181,7 @@ impl Raycast {
                 String::new()
             },
             if key.shading { ", shaded" } else { "" },
+            if key.style { ", styled" } else { "" },
             if key.preint { ", pre-integrated" } else { "" },
             if key.jitter { ", jittered" } else { "" }
         );
@@ -238,8 +246,14 @@ impl Raycast {
         let pre = key
             .preint
             .then(|| tables.preint().expect("pre-integration table"));
+        let (style_index, style_maps) = match (key.style, tables.styles()) {
+            (true, Some(st)) => st,
+            _ => (tf, tf),
+        };
         let mut binds = vec![
             ("TfTable", Bind::Buffer(tf)),
+            ("StyleIndex", Bind::Buffer(style_index)),
+            ("StyleMaps", Bind::Buffer(style_maps)),
             ("ray_start_image", Bind::Image(&t.ray_start)),
             ("ray_length_image", Bind::Image(&t.ray_length)),
             ("Samples", Bind::Buffer(&io.host.samples)),
@@ -286,6 +300,10 @@ impl Raycast {
         }
         if let Some(pre) = pre {
             cast_uses.push(uses(pre, Access::StorageRead(stages)));
+        }
+        if key.style {
+            cast_uses.push(uses(style_index, Access::StorageRead(stages)));
+            cast_uses.push(uses(style_maps, Access::StorageRead(stages)));
         }
         if let (true, Some(g)) = (key.grad_pool, &r.gradient_pool) {
             for b in &g.pool {

@@ -7,7 +7,13 @@ use crate::gpu::{Buffer, Gpu, GpuResult};
 use crate::tf::TransferFunction;
 use ash::vk;
 
-type TfKey = (TransferFunction, (f64, f64), usize, Option<(u64, u64)>);
+type TfKey = (
+    TransferFunction,
+    (f64, f64),
+    usize,
+    Option<(u64, u64)>,
+    Option<Vec<(u64, usize)>>,
+);
 type PreintKey = (TransferFunction, (f64, f64), usize, u64, u64);
 
 #[derive(Default)]
@@ -16,7 +22,12 @@ pub struct TfTables {
     tf_key: Option<TfKey>,
     preint: Option<Buffer>,
     preint_key: Option<PreintKey>,
+    /// Style TFs: the node-to-layer table and the layers
+    /// (`glsl/include/style.glsl`), with what they were built from.
+    styles: Option<(Buffer, Buffer, StyleKey)>,
 }
+
+type StyleKey = (Vec<usize>, Vec<String>, usize);
 
 impl TfTables {
     pub fn tf(&self) -> Option<&Buffer> {
@@ -25,6 +36,47 @@ impl TfTables {
 
     pub fn preint(&self) -> Option<&Buffer> {
         self.preint.as_ref()
+    }
+
+    /// The style TF's node-to-layer table and layer array.
+    pub fn styles(&self) -> Option<(&Buffer, &Buffer)> {
+        self.styles.as_ref().map(|(a, b, _)| (a, b))
+    }
+
+    /// The style TF's tables for `style` (DVR and hybrid), or none.
+    pub fn ensure_styles(
+        &mut self,
+        gpu: &Gpu,
+        style: Option<&crate::model::illustrate::Style>,
+    ) -> GpuResult<()> {
+        let Some((nodes, layers)) = style.and_then(|s| s.volume_style_parts()) else {
+            self.styles = None;
+            return Ok(());
+        };
+        let key: StyleKey = (
+            nodes.iter().map(|n| n.1).collect(),
+            layers.iter().map(|l| l.source.clone()).collect(),
+            layers[0].size,
+        );
+        if self.styles.as_ref().is_some_and(|s| s.2 == key) {
+            return Ok(());
+        }
+        let index: Vec<f32> = nodes
+            .iter()
+            .flat_map(|n| [n.1 as f32, 0.0, 0.0, 0.0])
+            .collect();
+        let maps: Vec<f32> = layers
+            .iter()
+            .flat_map(|l| l.table.iter())
+            .flat_map(|c| [c[0] as f32, c[1] as f32, c[2] as f32, 1.0])
+            .collect();
+        let usage = vk::BufferUsageFlags::STORAGE_BUFFER;
+        self.styles = Some((
+            Buffer::upload(gpu, "style_index", &f32_bytes(&index), usage)?,
+            Buffer::upload(gpu, "style_maps", &f32_bytes(&maps), usage)?,
+            key,
+        ));
+        Ok(())
     }
 
     /// The 1D TF table. For DVR the opacities are stored already corrected
@@ -38,6 +90,7 @@ impl TfTables {
         tf: &TransferFunction,
         n: usize,
         corrected: Option<(f64, f64)>,
+        style_nodes: Option<&[(f64, usize)]>,
     ) -> GpuResult<()> {
         let domain = tf.domain();
         let key = (
@@ -45,11 +98,22 @@ impl TfTables {
             domain,
             n,
             corrected.map(|(h, u)| (h.to_bits(), u.to_bits())),
+            style_nodes.map(|s| s.iter().map(|x| (x.0.to_bits(), x.1)).collect()),
         );
         if self.tf_key.as_ref() == Some(&key) {
             return Ok(());
         }
         let mut entries = tf.table(n, domain);
+        if let Some(nodes) = style_nodes {
+            // Style TFs: .r holds the entry's node coordinate (the
+            // lecture's "node indices and opacities"), .gb unused.
+            for (k, e) in entries.iter_mut().enumerate() {
+                let v = domain.0 + (domain.1 - domain.0) * k as f64 / (n - 1).max(1) as f64;
+                e[0] = crate::model::illustrate::node_coord(nodes, v) as f32;
+                e[1] = 0.0;
+                e[2] = 0.0;
+            }
+        }
         if let Some((h, unit)) = corrected {
             for e in &mut entries {
                 e[3] = crate::tf::correct_opacity(e[3] as f64, h, unit) as f32;
@@ -110,6 +174,7 @@ impl TfTables {
         self.tf()
             .into_iter()
             .chain(self.preint())
+            .chain(self.styles().into_iter().flat_map(|(a, b)| [a, b]))
             .map(|b| (b.name.clone(), b.size))
             .collect()
     }

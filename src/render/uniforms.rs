@@ -120,6 +120,10 @@ crate::gpu_block! {
         pub curvature_tf: Vec4,
         /// x: 1 on (a lit sphere map); y: its edge in pixels.
         pub sphere_map: Vec4,
+        /// Style TFs (DVR, hybrid): x: nodes (0 off); y: layer edge;
+        /// z: gradient magnitude of a full-normal lookup (uploaded units
+        /// per smallest spacing); w: style contour pixels (0 off).
+        pub style_tf: Vec4,
     }
 }
 
@@ -243,6 +247,19 @@ impl FrameUniforms {
         };
         u.set_style(&s.style);
         u.style_range.w = (!s.shading) as u8 as f32;
+        if let (true, Some(t)) = (
+            matches!(s.blend, BlendMode::Dvr | BlendMode::Hybrid),
+            s.style.volume_style_shape(),
+        ) {
+            // Data units per voxel -> uploaded units per smallest spacing.
+            let g0 = s.style.style_gradient_or(f.tf.domain()) / f.value_map.slope.abs() * vs;
+            u.style_tf = f4([
+                t.0 as f64,
+                t.1 as f64,
+                g0,
+                s.style.style_contours.unwrap_or(0.0),
+            ]);
+        }
         u.set_clip(&s.clip);
         for (k, i) in s.isosurfaces.iter().take(MAX_ISOSURFACES).enumerate() {
             let raw = (i.value - f.value_map.intercept) / f.value_map.slope;
@@ -307,7 +324,7 @@ mod tests {
 
     #[test]
     fn frame_block_size() {
-        assert_eq!(std::mem::size_of::<FrameUniforms>(), 216 * 4);
+        assert_eq!(std::mem::size_of::<FrameUniforms>(), 220 * 4);
     }
 
     #[test]

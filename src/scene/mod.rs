@@ -378,7 +378,23 @@ impl Scene {
         settings.isosurfaces = render::isosurfaces(&file.isosurface, settings.blend, &cx)?;
         if let Some(t) = &file.style {
             settings.style = style::build(t, &cx, &resolve, crate::model::min_spacing(&volume))?;
-            if !settings.style.is_plain() {
+            let st = &settings.style;
+            let volume_blend = matches!(settings.blend, BlendMode::Dvr | BlendMode::Hybrid);
+            if let (Some(key), false) = (st.volume_only(), volume_blend) {
+                bail!(cx.err(
+                    "style",
+                    key,
+                    "needs blend = \"dvr\" or \"hybrid\" (style TFs colour the volume's samples; deferred isosurfaces take sphere_map)"
+                ));
+            }
+            if st.sphere_map.is_some() && settings.blend == BlendMode::Mip {
+                bail!(cx.err(
+                    "style",
+                    "sphere_map",
+                    "needs blend = \"dvr\", \"hybrid\" or \"iso\" (a maximum intensity projection has no normal)"
+                ));
+            }
+            if st.deferred_only() || (st.sphere_map.is_some() && settings.blend == BlendMode::Iso) {
                 // The styles read the deferred pipeline's curvature images.
                 if settings.blend != BlendMode::Iso {
                     bail!(cx.err(

@@ -1,11 +1,12 @@
-//! The `[style]` table: illustrative styles of the deferred isosurface's
-//! shading pass (`src/model/illustrate.rs`): a curvature colour map, tone
-//! shading, contours.
+//! The `[style]` table: illustrative styles (`src/model/illustrate.rs`):
+//! for deferred isosurfaces a curvature colour map, a 2D curvature TF,
+//! tone shading, contours and a lit sphere map; for DVR and hybrid frames
+//! a lit sphere map or a style TF, with style contours.
 
 use super::Ctx;
 use crate::model::illustrate::{
     ContourMode, Contours, CurvatureMap, CurvatureMeasure, CurvatureTf, SphereMap, Style,
-    ToneShading, CURVATURE_TABLE,
+    StyleTf, ToneShading, CURVATURE_TABLE,
 };
 use anyhow::{bail, Result};
 use serde::Deserialize;
@@ -29,6 +30,17 @@ pub struct StyleSection {
     pub contour_thickness: Option<f64>,
     pub contour_threshold: Option<f64>,
     pub contour_color: Option<[f64; 3]>,
+    pub style_tf: Option<Vec<StyleNodeSection>>,
+    pub style_gradient: Option<f64>,
+    pub style_contours: Option<bool>,
+}
+
+/// One node of `style_tf`: a data value and the style (sphere map) there.
+#[derive(Debug, Default, Deserialize, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct StyleNodeSection {
+    pub value: f64,
+    pub style: String,
 }
 
 /// The default range of a measure: +-1/4 per voxel of the smallest
@@ -332,6 +344,51 @@ pub(crate) fn build(
             ));
         }
         st.contours = Some(Contours { mode, color });
+    }
+    if let Some(nodes) = &t.style_tf {
+        let mut built = Vec::with_capacity(nodes.len());
+        for (i, n) in nodes.iter().enumerate() {
+            let m = sphere_map(&n.style, resolve)
+                .map_err(|e| cx.err("style", "style_tf", format!("node {}: {e}", i + 1)))?;
+            built.push((n.value, m));
+        }
+        if built.len() > 256 {
+            bail!(cx.err(
+                "style",
+                "style_tf",
+                format!("{} nodes: at most 256", built.len())
+            ));
+        }
+        st.style_tf =
+            Some(StyleTf::new(built).map_err(|e| cx.err("style", "style_tf", e))?);
+    }
+    if let Some(g) = t.style_gradient {
+        if !(g.is_finite() && g > 0.0) {
+            bail!(cx.err(
+                "style",
+                "style_gradient",
+                format!("{g} must be finite and > 0 (data units per voxel)")
+            ));
+        }
+        st.style_gradient = Some(g);
+    }
+    if t.style_contours == Some(true) {
+        if st.style_tf.is_none() && st.sphere_map.is_none() {
+            bail!(cx.err(
+                "style",
+                "style_contours",
+                "needs style_tf or sphere_map (the contours push the lit-sphere lookup out)"
+            ));
+        }
+        let px = t.contour_thickness.unwrap_or(1.5);
+        if !(px.is_finite() && px > 0.0 && px <= 1e4) {
+            bail!(cx.err(
+                "style",
+                "contour_thickness",
+                format!("{px} must be in (0, 1e4] pixels")
+            ));
+        }
+        st.style_contours = Some(px);
     }
     Ok(st)
 }
