@@ -264,3 +264,132 @@ fn dvr_and_hybrid_styles_match_the_reference() {
     drop(r);
     finish(gpu);
 }
+
+/// A lit sphere map whose colour is the lookup radius (grey r, clamped
+/// to 1): a styled pixel's colour over its alpha is the radius its
+/// samples looked up at.
+fn radius_map() -> SphereMap {
+    let n = 128;
+    let mut table = Vec::with_capacity(n * n);
+    for y in 0..n {
+        for x in 0..n {
+            let nx = (x as f64 + 0.5) / n as f64 * 2.0 - 1.0;
+            let ny = 1.0 - (y as f64 + 0.5) / n as f64 * 2.0;
+            let r = (nx * nx + ny * ny).sqrt().min(1.0);
+            table.push([r; 3]);
+        }
+    }
+    SphereMap {
+        size: n,
+        table,
+        source: "radius".into(),
+    }
+}
+
+/// Style contours against Kindlmann's (item 3) on a sphere seen from two
+/// distances (silhouette radius 40 and 20 pixels): DVR of an opaque
+/// sphere (opacity 1 inside the distance field's zero level set) styled
+/// by `radius_map`, so each pixel's colour is its pushed lookup radius r'.
+/// The rule pushes r' to 1 where r s >= |n.v| (r = sqrt(1 - (n.v)^2),
+/// s = sqrt(k (2 - k)), k = T k_v): Kindlmann's band |n.v| <= s narrowed
+/// by the factor r, so with the angle estimate k_v ~ 1/R (the gradients
+/// of a sphere's distance field are radial: two samples h apart near the
+/// silhouette differ by h / R) its projected width is R (1 - r_edge) with
+/// |n.v| = s r at its edge, ~T (1 - 2.5 T / R) pixels: 2.6 and 2.3 for
+/// T = 3 at R = 40 and 20, whatever the radius as Kindlmann's. A pixel
+/// counts as rim where r' >= 0.985 (the map's outermost texel centres lie
+/// at radius 1 - 1/128 along the axes, so r' = 1 reads 0.992 there; the
+/// 1.5 % margin widens the band by as much); without contours that needs
+/// r >= 0.985, |n.v| <= 0.17, a band of R (1 - 0.985) <= 0.6 pixels: at
+/// most 1 pixel counted. Widths along the centre row and
+/// column (4 crossings), +-1 pixel of quantization, plus the first
+/// opaque sample's offset inside the surface (up to one step, 0.5 voxel
+/// = 0.7 to 1.4 pixels here, moves where a row meets the sphere):
+/// within 2 pixels of the prediction.
+#[test]
+fn style_contours_keep_their_thickness_like_kindlmanns() {
+    use rtvg::model::illustrate::{ContourMode, Contours};
+    let gpu = gpu();
+    let v = common::sdf(GeneratedKind::Sphere { radius: 0.6 }, 48);
+    let radius = 0.6 * 24.0;
+    let mut r = Renderer::new(&gpu, &v).unwrap();
+    let cp = |value, opacity| ControlPoint {
+        value,
+        color: [1.0; 3],
+        opacity,
+    };
+    let tf = TransferFunction::new(vec![cp(-1.0, 1.0), cp(0.0, 1.0), cp(0.01, 0.0), cp(1.0, 0.0)])
+        .unwrap();
+    let w = 128u32;
+    let fov = 30.0f64;
+    let cam_at = |px: f64| {
+        let tan_half = (0.5 * fov.to_radians()).tan();
+        let alpha = (px / (0.5 * w as f64) * tan_half).atan();
+        Camera::orbit(glam::DVec3::ZERO, 20.0, 10.0, radius / alpha.sin(), fov)
+    };
+    let widths = |at: &dyn Fn(u32, u32) -> bool| -> Vec<usize> {
+        let (c, n) = (w / 2, w);
+        let mut out = Vec::new();
+        for pts in [
+            (0..n).map(|x| (x, c)).collect::<Vec<_>>(),
+            (0..n).rev().map(|x| (x, c)).collect(),
+            (0..n).map(|y| (c, y)).collect(),
+            (0..n).rev().map(|y| (c, y)).collect(),
+        ] {
+            let start = pts.iter().take_while(|&&(x, y)| !at(x, y)).count();
+            out.push(pts[start..].iter().take_while(|&&(x, y)| at(x, y)).count());
+        }
+        out
+    };
+    let t = 3.0;
+    let mut report = Vec::new();
+    for px in [40.0, 20.0] {
+        let cam = cam_at(px);
+        let expect = t * (1.0 - 2.5 * t / px);
+        for contours in [true, false] {
+            let mut s = common::settings(w, w, 0.5);
+            s.style = Style {
+                sphere_map: Some(radius_map()),
+                style_contours: contours.then_some(t),
+                ..Default::default()
+            };
+            let out = Case::new(&v, &tf, cam, s).render(&mut r);
+            let rim = |x: u32, y: u32| {
+                let p = out.hdr[(y * w + x) as usize];
+                p[3] > 0.5 && p[0] / p[3] >= 0.985
+            };
+            let ws = widths(&rim);
+            report.push(format!(
+                "style contours {contours} at {px} px: widths {ws:?}, expected {}",
+                if contours { format!("{expect:.2}") } else { "0".into() }
+            ));
+            for &wd in &ws {
+                if contours {
+                    assert!((wd as f64 - expect).abs() <= 2.0, "{}", report.last().unwrap());
+                } else {
+                    assert!(wd <= 1, "{}", report.last().unwrap());
+                }
+            }
+        }
+        // Kindlmann's contours on the deferred isosurface, same view.
+        let mut s = common::settings(w, w, 0.5);
+        s.blend = BlendMode::Iso;
+        s.iso_value = 0.0;
+        s.shading = true;
+        s.iso_shading = rtvg::model::IsoShading::Deferred;
+        s.iso_min_step = 0.0;
+        s.style = Style {
+            contours: Some(Contours {
+                mode: ContourMode::Kindlmann { thickness: t },
+                color: [0.0, 1.0, 0.0],
+            }),
+            ..Default::default()
+        };
+        let out = Case::new(&v, &common::shell_tf(), cam, s).render(&mut r);
+        let green = |x: u32, y: u32| out.hdr[(y * w + x) as usize][..3] == [0.0, 1.0, 0.0];
+        report.push(format!("kindlmann at {px} px: widths {:?}, expected {t}", widths(&green)));
+    }
+    println!("{}", report.join("\n"));
+    drop(r);
+    finish(gpu);
+}
