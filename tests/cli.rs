@@ -1354,4 +1354,52 @@ fn style_table_and_options_are_checked() {
         assert!(e.contains(expect), "{style} {args:?}: {e}");
         assert!(!e.contains("panicked"), "{e}");
     }
+    // DVR and hybrid styles: style TFs, sphere maps, style contours.
+    let dvr = |style: &str| {
+        format!(
+            "[volume]\ngenerate = {{ kind = \"torus\" }}\ndims = [24, 24, 24]\n[render]\nwidth = 32\nheight = 32\nblend = \"dvr\"\n[style]\n{style}\n"
+        )
+    };
+    let two = "style_tf = [{ value = -0.5, style = \"clay\" }, { value = 0.5, style = \"metal\" }]";
+    let (ok, e) = render_scene(&p, &dvr(&format!("{two}\nstyle_contours = true")), &[]);
+    assert!(ok, "{e}");
+    let (ok, e) = render_scene(
+        &p,
+        &dvr(""),
+        &["--style-tf", "-0.2:toon,0.3:clay", "--style-contours", "true", "--style-gradient", "0.01"],
+    );
+    assert!(ok, "{e}");
+    for (style, args, expect) in [
+        (
+            "style_tf = [{ value = 0.5, style = \"clay\" }, { value = -0.5, style = \"metal\" }]",
+            &[][..],
+            "[style] style_tf: node values must increase",
+        ),
+        (
+            "style_tf = [{ value = 0.5, style = \"chrom\" }]",
+            &[][..],
+            "node 1: 'chrom' is no sphere map",
+        ),
+        (
+            "style_tf = [{ value = 0.5, styel = \"clay\" }]",
+            &[][..],
+            "styel",
+        ),
+        ("style_contours = true", &[][..], "style_contours: needs style_tf or sphere_map"),
+        (
+            "sphere_map = \"clay\"\nstyle_gradient = -1",
+            &[][..],
+            "style_gradient: -1 must be finite and > 0",
+        ),
+        ("", &["--style-tf", "0.5"][..], "--style-tf '0.5': expected VALUE:STYLE"),
+        ("sphere_map = \"clay\"", &["--blend", "mip"][..], "style"),
+        (two, &["--blend", "iso"][..], "style_tf needs blend = \"dvr\" or \"hybrid\""),
+    ] {
+        let (ok, e) = render_scene(&p, &dvr(style), args);
+        assert!(!ok, "{style} {args:?}: succeeded");
+        assert!(e.contains(expect), "{style} {args:?}: {e}");
+        assert!(!e.contains("panicked"), "{e}");
+    }
+    let (ok, e) = render_scene(&p, &scene(two, ""), &[]);
+    assert!(!ok && e.contains("[style] style_tf: needs blend = \"dvr\" or \"hybrid\""), "{e}");
 }

@@ -161,6 +161,54 @@ fn tiny_near_planes_cut_no_holes() {
     finish(gpu);
 }
 
+/// User-set far planes end the rays where they cut the volume (in front
+/// of it, through it, behind it): the GPU matches the reference sampling
+/// the same positions; rays whose back faces lie beyond the far plane
+/// keep their front part (they used to be dropped whole: the rasterizer
+/// clipped the back faces that give the ray length).
+#[test]
+fn far_planes_cut_the_volume_like_the_reference() {
+    let gpu = gpu();
+    let dir = scene_dir();
+    // The eye is 137.6 from the centre; the box reaches ~33 either side.
+    for far in [100.0, 125.0, 137.6, 160.0, 400.0] {
+        let text = format!(
+            "[volume]\ngenerate = {{ kind = \"marschner-lobb\" }}\ndims = [48, 48, 48]\n\
+             [transfer_function]\npoints = [[0, 0.2, 0.4, 0.9, 0.0], [0.5, 0.9, 0.8, 0.3, 0.3], [1, 1, 1, 1, 0.6]]\n\
+             [camera]\neye = [0, -130, 45]\nfar = {far}\nfov = 40\n\
+             [render]\nwidth = 32\nheight = 32\njitter = false\nearly_termination = 1.0\nshading = false\n"
+        );
+        let scene = Scene::parse(&text, "far", &dir).unwrap();
+        let opts = rtvg::render::RendererOptions {
+            brick_size: Some(8),
+            ..Default::default()
+        };
+        let mut r = Renderer::with_options(&gpu, &scene.volume, &opts).unwrap();
+        let case = Case::new(&scene.volume, &scene.tf, scene.camera, scene.settings.clone());
+        let out = case.render(&mut r);
+        let reference = case.reference(&discrete(scene.settings.step));
+        let st = stats(diffs(&out, &reference));
+        let covered = out.hdr.iter().filter(|p| p[3] > 0.01).count();
+        eprintln!(
+            "far {far}: {covered} px covered; rmse {:.2e} p99 {:.2e} max {:.2e}",
+            st.rmse, st.p99, st.max
+        );
+        assert!(
+            st.rmse < PARITY_RMSE && st.p99 < PARITY_P99,
+            "far {far}: rmse {} p99 {}",
+            st.rmse,
+            st.p99
+        );
+        if far == 100.0 {
+            assert_eq!(covered, 0, "far {far}: the volume lies beyond it");
+        } else {
+            assert!(covered > 300, "far {far}: {covered} px");
+        }
+        drop(r);
+    }
+    finish(gpu);
+}
+
 /// A camera far away with a narrow field of view: no cracks along brick
 /// seams up to the documented limit (the GPU matches the reference: rays
 /// anchored next to the volume, faces ordered exactly), 1e5 volume extents

@@ -40,6 +40,8 @@ void main() {
     float dn = dot(fn, dir);
     vec3 s = (ray.o - a.xyz) / unit;
     float t = abs(dn) > 1e-30 ? -dot(fn, s) / dn * unit : ray.t_near;
+    // Beyond the camera's far plane (view_proj's lies beyond the volume box).
+    if (t > ray.t_far) discard;
     // Barycentrics of the hit (Moller-Trumbore, as the reference).
     vec3 q = cross(dir, e2);
     float det = dot(e1, q);

@@ -18,7 +18,7 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     uvec4 size;          // x: width, y: height
     ivec4 bricks;        // xyz: virtual bricks per axis (finest level); w: brick payload edge B (voxels)
     ivec4 slots;         // x: apron A; y: slot edge S = B + 2A; z: S^3; w: slots per pool buffer
-    vec4 cam_right;      // xyz: camera right * tan(fov/2) * aspect
+    vec4 cam_right;      // xyz: camera right * tan(fov/2) * aspect; w: the camera's far distance (rays and meshes end there; view_proj's far plane lies beyond the volume box)
     vec4 cam_up;         // xyz: camera up * tan(fov/2)
     vec4 cam_forward;    // xyz: unit view direction; w: near distance
     ivec4 cells;         // xyz: empty-space-skipping cells per axis; w: cell edge (voxels)

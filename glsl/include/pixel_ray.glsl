@@ -24,6 +24,7 @@ struct Ray {
     vec3 dir;     // unit direction
     float t_o;    // eye distance of o (the eye is at t = -t_o)
     float t_near; // the near plane's parameter (relative to o)
+    float t_far;  // the far plane's parameter (relative to o)
 };
 
 Ray pixel_ray(vec2 frag) {
@@ -36,6 +37,7 @@ Ray pixel_ray(vec2 frag) {
     r.t_o = ray_anchor.w * len;
     // Eye distance near / dot(dir, forward) = near len, less t_o.
     r.t_near = (cam_forward.w - ray_anchor.w) * len;
+    r.t_far = (cam_right.w - ray_anchor.w) * len;
     return r;
 }
 

@@ -345,7 +345,9 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
     // fill: t_in is beyond the near plane); starts move to the clip
     // region's entry (the length pass already cut the end at its exit).
     float t_image = dot(start.xyz - r.o, dir);
-    float t_end = t_image + len;
+    // The far plane ends the ray (the rasterized passes' far plane lies
+    // beyond the volume box, so back faces it cuts still give lengths).
+    float t_end = min(t_image + len, r.t_far);
     vec2 clip = clip_interval(r.o, dir);
     if (!(clip.x < clip.y)) return vec4(0.0);
     float t_start = max(max(t_image, t_in), clip.x);

@@ -128,7 +128,7 @@ pub struct Overrides {
     pub contour_threshold: Option<f64>,
     /// DVR and hybrid style TF: nodes VALUE:STYLE,... (data values, increasing;
     /// styles clay|metal|toon|FILE.png), or none (overrides [style] style_tf).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub style_tf: Option<String>,
     /// Gradient magnitude (data units per voxel) from which a styled sample's
     /// lit-sphere lookup uses its full normal (default: 1 % of the TF's domain).

@@ -245,8 +245,20 @@ pub fn trace(
     };
     let t_geom = hit.map(|h| h.t).unwrap_or(f64::INFINITY);
     let mut hit = None;
+    // The far plane ends the ray as it ends meshes.
     let vol = trace_volume(
-        volume, tf, vm, camera, light, s, opts, styles, dir, t_near, t_geom, &mut hit,
+        volume,
+        tf,
+        vm,
+        camera,
+        light,
+        s,
+        opts,
+        styles,
+        dir,
+        t_near,
+        t_geom.min(t_far),
+        &mut hit,
     );
     let k = 1.0 - vol[3];
     (

@@ -58,7 +58,8 @@ crate::gpu_block! {
         pub bricks: IVec4,
         /// x: apron A; y: slot edge S = B + 2A; z: S^3.
         pub slots: IVec4,
-        /// xyz: camera right * tan(fov/2) * aspect.
+        /// xyz: camera right * tan(fov/2) * aspect; w: the camera's far
+        /// distance (rays and meshes end there).
         pub cam_right: Vec4,
         /// xyz: camera up * tan(fov/2).
         pub cam_up: Vec4,
@@ -145,7 +146,6 @@ impl FrameUniforms {
         let s = f.settings;
         let v = f.volume;
         let cam = f.camera;
-        let vp = cam.view_proj(s.width, s.height);
         let (d0, d1) = f.tf.domain();
         let h = s.step_world(v);
         let max_steps = (v.extent().length() / h).ceil() + 2.0;
@@ -169,6 +169,15 @@ impl FrameUniforms {
         let depth_extent = half.dot(forward.abs());
         let cos_min = 1.0 / (1.0 + tn * tn * (1.0 + aspect * aspect)).sqrt();
         let r_order = (depth_extent / cos_min * 1.001).max(f64::MIN_POSITIVE.sqrt());
+        // Rasterized passes use a far plane beyond the volume box: a
+        // camera far plane that cuts the box would clip the back faces and
+        // leave those rays without a length. The camera's far plane ends
+        // rays in the ray caster and meshes in their fragment shader
+        // (cam_right.w), as it ends them in the reference.
+        let mut raster = *cam;
+        let box_far = (centre - cam.eye).dot(forward) + depth_extent;
+        raster.far = cam.far.max(box_far * 1.001 + cam.near);
+        let vp = raster.view_proj(s.width, s.height);
         // Uploaded voxels are the stored ones times this power of two.
         let vs = residency.value_scale as f64;
         let mut u = FrameUniforms {
@@ -210,7 +219,7 @@ impl FrameUniforms {
                 lay.slot_voxels() as i32,
                 residency.slots_per_buffer as i32,
             ),
-            cam_right: v4(right * (tn * aspect), 0.0),
+            cam_right: v4(right * (tn * aspect), cam.far),
             cam_up: v4(up * tn, 0.0),
             cam_forward: v4(forward, cam.near),
             cells: i4(src.cell_grid(), src.cell()),
