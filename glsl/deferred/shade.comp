@@ -4,7 +4,8 @@
 // surface colour the intersection pass left in the compositing buffer:
 // Blinn-Phong, or the styles of glsl/include/illustrate.glsl (a curvature
 // colour map replacing the surface colour, tone shading instead of
-// Blinn-Phong, contours over both). Hits without a normal (zero gradient)
+// Blinn-Phong, contours over both, the curvature flow's texture over
+// all). Hits without a normal (zero gradient)
 // get the one-pass caster's rule: lit = I c (ka + kd), and no style.
 layout(local_size_x = 8, local_size_y = 8) in;
 
@@ -27,6 +28,9 @@ layout(std430, set = 2, binding = 5) readonly buffer CurvatureTf { vec4 curvatur
 // The lit sphere map (sphere_map.x > 0; row-major RGB from the top left);
 // otherwise the TF table fills the binding.
 layout(std430, set = 2, binding = 6) readonly buffer SphereMap { vec4 sphere_map_table[]; };
+// The curvature flow's texture in .x (flow.x > 0; glsl/deferred/flow.comp);
+// otherwise the hit image fills the binding.
+layout(set = 2, binding = 7, rgba32f) readonly uniform image2D flow_image;
 
 // Bilinear at eye-space normal (nx, ny), pixel-centred, clamped
 // (src/model/illustrate.rs SphereMap::lookup).
@@ -107,6 +111,11 @@ void main() {
         // depth along the view axis times the depth.
         float footprint = lod.x * dot(hit.xyz - eye.xyz, cam_forward.xyz);
         if (on_contour(abs(dot(n, view)), has_kv, kv, footprint)) lit = c.a * contour_color.rgb;
+    }
+    if (flow.x > 0.0) {
+        // Curvature flow over everything (src/model/illustrate.rs CurvatureFlow::factor).
+        float f = imageLoad(flow_image, ivec2(px)).x;
+        lit *= 2.0 * clamp(0.5 + flow_shade.x * (f - 0.5), 0.0, 1.0);
     }
     imageStore(compositing_buffer, ivec2(px), vec4(lit, c.a));
 }

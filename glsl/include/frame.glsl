@@ -45,6 +45,9 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 tone_cool;      // rgb: cool colour; w: alpha (cool + alpha c)
     vec4 curvature_tf;   // x: 1 on; y: K (the table spans [-K, K]^2 over (k1, k2)); z, w: table width, height
     vec4 sphere_map;     // x: 1 on (a lit sphere map replaces the lighting); y: its edge in pixels
+    // Curvature flow (glsl/deferred/flow.comp, src/model/illustrate.rs CurvatureFlow).
+    vec4 flow;           // x: 0 off, 1 along the k1 direction, 2 along k2; y: noise blend a; z: advection length (pixels)
+    vec4 flow_shade;     // x: contrast (the shading pass multiplies by 2 clamp(1/2 + x (F - 1/2), 0, 1))
     // Style TFs of DVR and hybrid frames (style.glsl, src/model/illustrate.rs StyleTf).
     vec4 style_tf;       // x: nodes (0: off); y: layer edge (pixels); z: gradient of a full-normal lookup (uploaded units per smallest spacing); w: style contour thickness (pixels; 0 off)
 };

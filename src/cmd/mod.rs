@@ -126,6 +126,10 @@ pub struct Overrides {
     /// Plain contour threshold on |n.v| (default 0.25).
     #[arg(long)]
     pub contour_threshold: Option<f64>,
+    /// Deferred isosurface style: curvature flow, noise advected along the
+    /// k1|k2 principal direction in screen space, or none (overrides [style] curvature_flow).
+    #[arg(long)]
+    pub curvature_flow: Option<String>,
     /// DVR and hybrid style TF: nodes VALUE:STYLE,... (data values, increasing;
     /// styles clay|metal|toon|FILE.png), or none (overrides [style] style_tf).
     #[arg(long, allow_hyphen_values = true)]
@@ -481,6 +485,7 @@ fn apply_style(scene: &mut Scene, over: &Overrides) -> Result<()> {
         || over.contours.is_some()
         || over.contour_thickness.is_some()
         || over.contour_threshold.is_some()
+        || over.curvature_flow.is_some()
         || over.style_tf.is_some()
         || over.style_gradient.is_some()
         || over.style_contours.is_some();
@@ -514,6 +519,13 @@ fn apply_style(scene: &mut Scene, over: &Overrides) -> Result<()> {
             _ => None,
         }),
         contour_color: st.contours.map(|c| c.color),
+        curvature_flow: st
+            .curvature_flow
+            .map(|f| if f.along_k2 { "k2" } else { "k1" }.to_string()),
+        flow_blend: st.curvature_flow.map(|f| f.blend),
+        flow_length: st.curvature_flow.map(|f| f.length),
+        flow_contrast: st.curvature_flow.map(|f| f.contrast),
+        flow_iterations: st.curvature_flow.map(|f| f.iterations),
         style_tf: st.style_tf.as_ref().map(|t| {
             t.nodes
                 .iter()
@@ -566,6 +578,17 @@ fn apply_style(scene: &mut Scene, over: &Overrides) -> Result<()> {
     }
     if over.curvature_tf_range.is_some() {
         t.curvature_tf_range = over.curvature_tf_range;
+    }
+    match over.curvature_flow.as_deref() {
+        Some("none") => {
+            t.curvature_flow = None;
+            t.flow_blend = None;
+            t.flow_length = None;
+            t.flow_contrast = None;
+            t.flow_iterations = None;
+        }
+        Some(d) => t.curvature_flow = Some(d.to_string()),
+        None => {}
     }
     match over.style_tf.as_deref() {
         Some("none") => t.style_tf = None,

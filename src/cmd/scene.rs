@@ -299,6 +299,16 @@ fn scene_toml(s: &Scene, from: Option<&Path>) -> String {
                 x.warm[0], x.warm[1], x.warm[2], x.cool[0], x.cool[1], x.cool[2], x.alpha, x.beta
             );
         }
+        if let Some(f) = &sty.curvature_flow {
+            t += &format!(
+                "curvature_flow = \"{}\"\nflow_blend = {}\nflow_length = {}\nflow_contrast = {}\nflow_iterations = {}\n",
+                if f.along_k2 { "k2" } else { "k1" },
+                f.blend,
+                f.length,
+                f.contrast,
+                f.iterations
+            );
+        }
         if let Some(x) = &sty.style_tf {
             t += "style_tf = [\n";
             for &(value, l) in &x.nodes {

@@ -356,6 +356,151 @@ impl SphereMap {
     }
 }
 
+/// Curvature flow (lecture: "Visualizing Curvature Directions" [van Wijk
+/// 03, Laramee et al. 03]): a principal direction field projected into
+/// screen space and a dense noise texture advected along it, iteration
+/// after iteration, in a history image that persists across frames:
+///   F_{i+1}(x) = (1 - a) (F_i(x + L d(x)) + F_i(x - L d(x))) / 2 + a N(x)
+/// with d the unit screen direction of the field at the pixel's hit, L
+/// the advection length in pixels, N a fixed white noise and F_0 = N.
+/// Advecting both ways makes the sign of the (sign-free) principal
+/// direction irrelevant and leaves no net transport: the map is a
+/// contraction by 1 - a, so F converges geometrically to the steady
+/// texture F* = a sum_j (1 - a)^j K^j N (K the two-way advection), noise
+/// smeared along the field lines over ~L / sqrt(a) pixels, and does not
+/// drift. Taps are bilinear; one that reads a pixel without a hit (or
+/// outside the image) is replaced by F_i(x). The shading pass multiplies
+/// the lit colour by 2 clamp(1/2 + contrast (F - 1/2), 0, 1).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CurvatureFlow {
+    /// Follow the k2 direction (along the least curvature: a cylinder's
+    /// axis) instead of the k1 direction.
+    pub along_k2: bool,
+    /// a: the noise's weight per iteration.
+    pub blend: f64,
+    /// L, pixels.
+    pub length: f64,
+    pub contrast: f64,
+    /// Iterations per frame (the history persists between frames).
+    pub iterations: usize,
+}
+
+/// Distance to the steady texture below which the flow counts as
+/// converged (a quarter of an 8-bit step).
+pub const FLOW_TOLERANCE: f64 = 1.0 / 1024.0;
+
+impl Default for CurvatureFlow {
+    fn default() -> Self {
+        CurvatureFlow {
+            along_k2: false,
+            blend: 0.1,
+            length: 3.0,
+            contrast: 4.0,
+            iterations: 8,
+        }
+    }
+}
+
+impl CurvatureFlow {
+    /// Iterations after which |F - F*| <= FLOW_TOLERANCE everywhere:
+    /// |F_0 - F*| <= 1 (values in [0, 1]) shrinks by 1 - a per iteration.
+    pub fn iterations_to_converge(&self) -> usize {
+        (FLOW_TOLERANCE.ln() / (1.0 - self.blend).ln()).ceil().max(1.0) as usize
+    }
+
+    /// The shading pass's factor for texture value f.
+    pub fn factor(&self, f: f64) -> f64 {
+        2.0 * (0.5 + self.contrast * (f - 0.5)).clamp(0.0, 1.0)
+    }
+}
+
+/// The flow's white noise at pixel (x, y) in [0, 1) (a pcg hash, as
+/// glsl/deferred/flow.comp).
+pub fn flow_noise(x: u32, y: u32) -> f64 {
+    let mut v = x
+        .wrapping_mul(1973)
+        .wrapping_add(y.wrapping_mul(9277))
+        .wrapping_add(0x9e37_79b9);
+    v = v.wrapping_mul(747_796_405).wrapping_add(2_891_336_453);
+    v = ((v >> ((v >> 28) + 4)) ^ v).wrapping_mul(277_803_737);
+    v = (v >> 22) ^ v;
+    (v >> 8) as f64 / 16_777_216.0
+}
+
+/// The unit screen direction (pixels, y down) of world direction e at
+/// point p for a camera with eye, unit basis (right, up, forward) and
+/// tan(fov/2) tn, image w x h: the derivative of the projection along e,
+/// normalized; zero where e projects to (almost) nothing.
+#[allow(clippy::too_many_arguments)]
+pub fn screen_direction(
+    p: DVec3,
+    e: DVec3,
+    eye: DVec3,
+    basis: (DVec3, DVec3, DVec3),
+    tn: f64,
+    w: u32,
+    h: u32,
+) -> (f64, f64) {
+    let (r, u, f) = basis;
+    let q = p - eye;
+    let (qr, qu, qf) = (q.dot(r), q.dot(u), q.dot(f));
+    let (er, eu, ef) = (e.dot(r), e.dot(u), e.dot(f));
+    let aspect = w as f64 / h as f64;
+    // d(ndc) / d(eps) of q + eps e, then to pixels (y down).
+    let dx = (er * qf - qr * ef) / (qf * qf) / (tn * aspect) * 0.5 * w as f64;
+    let dy = -(eu * qf - qu * ef) / (qf * qf) / tn * 0.5 * h as f64;
+    let l = (dx * dx + dy * dy).sqrt();
+    // Less than 1e-3 pixel per unit of e at this depth's footprint scale:
+    // the direction runs along the view.
+    let pix = 2.0 * tn * qf / h as f64;
+    if !(l * pix > 1e-3) {
+        return (0.0, 0.0);
+    }
+    (dx / l, dy / l)
+}
+
+/// One flow iteration over a w x h image: `hit` marks pixels with a hit,
+/// `dir` their screen directions, `f` the history (F_i, replaced by
+/// F_{i+1}).
+pub fn flow_iterate(flow: &CurvatureFlow, w: u32, h: u32, hit: &[bool], dir: &[(f64, f64)], f: &mut Vec<f64>) {
+    let (wi, hi) = (w as i64, h as i64);
+    let prev = f.clone();
+    let tap = |x: i64, y: i64| -> Option<f64> {
+        if x < 0 || y < 0 || x >= wi || y >= hi || !hit[(y * wi + x) as usize] {
+            return None;
+        }
+        Some(prev[(y * wi + x) as usize])
+    };
+    let bilinear = |cx: f64, cy: f64| -> Option<f64> {
+        let (x0, y0) = (cx.floor(), cy.floor());
+        let (fx, fy) = (cx - x0, cy - y0);
+        let (x0, y0) = (x0 as i64, y0 as i64);
+        let a = tap(x0, y0)?;
+        let b = tap(x0 + 1, y0)?;
+        let c = tap(x0, y0 + 1)?;
+        let d = tap(x0 + 1, y0 + 1)?;
+        let lo = a + (b - a) * fx;
+        let hi = c + (d - c) * fx;
+        Some(lo + (hi - lo) * fy)
+    };
+    for y in 0..h {
+        for x in 0..w {
+            let i = (y * w + x) as usize;
+            if !hit[i] {
+                f[i] = flow_noise(x, y);
+                continue;
+            }
+            let (dx, dy) = dir[i];
+            let own = prev[i];
+            let (px, py) = (x as f64 + flow.length * dx, y as f64 + flow.length * dy);
+            let (mx, my) = (x as f64 - flow.length * dx, y as f64 - flow.length * dy);
+            let a = bilinear(px, py).unwrap_or(own);
+            let b = bilinear(mx, my).unwrap_or(own);
+            f[i] = (1.0 - flow.blend) * 0.5 * (a + b) + flow.blend * flow_noise(x, y);
+        }
+    }
+}
+
 /// A style transfer function [Bruckner & Groeller 07] for DVR and hybrid
 /// frames: nodes over the data value, each naming a style (a lit sphere
 /// map); a sample's colour is its two neighbouring nodes' styles looked
@@ -551,6 +696,8 @@ pub struct Style {
     pub sphere_map: Option<SphereMap>,
     pub tone: Option<ToneShading>,
     pub contours: Option<Contours>,
+    /// Deferred isosurfaces: curvature flow.
+    pub curvature_flow: Option<CurvatureFlow>,
     /// DVR and hybrid frames: a style TF (without one, `sphere_map` is
     /// the one style).
     pub style_tf: Option<StyleTf>,
@@ -575,6 +722,7 @@ impl Style {
             || self.curvature_tf.is_some()
             || self.tone.is_some()
             || self.contours.is_some()
+            || self.curvature_flow.is_some()
     }
 
     /// The key of a style only DVR and hybrid frames have, if any.

@@ -34,7 +34,31 @@ pub const SHADE_BINDINGS: &[BindingDecl] = &[
     binding("CurvatureTable", 4, BK::StorageBuffer),
     binding("CurvatureTf", 5, BK::StorageBuffer),
     binding("SphereMap", 6, BK::StorageBuffer),
+    binding("flow_image", 7, BK::StorageImage),
 ];
+
+/// Set 2 of `glsl/deferred/flow.comp`.
+pub const FLOW_BINDINGS: &[BindingDecl] = &[
+    binding("hit_image", 0, BK::StorageImage),
+    binding("normal_image", 1, BK::StorageImage),
+    binding("direction_image", 2, BK::StorageImage),
+    binding("flow_prev", 3, BK::StorageImage),
+    binding("flow_next", 4, BK::StorageImage),
+];
+
+/// The curvature flow's history (`CurvatureFlow`): two images the
+/// iterations ping-pong between (`a` holds the texture after each frame's
+/// even number of iterations), kept across frames while the view and the
+/// flow's parameters stay the same.
+pub struct FlowState {
+    pub a: Image,
+    pub b: Image,
+    /// What the history was built for: the camera, the image size and the
+    /// flow's parameters (bit patterns).
+    key: Vec<u64>,
+    /// Iterations the history holds.
+    pub iterations: usize,
+}
 
 /// The curvature pass by pool buffers (1..=4).
 const CURVATURE_COMP: [&[u8]; 4] = [
@@ -82,6 +106,15 @@ pub struct Deferred {
     /// By pool buffers and corner packing.
     curvature: std::collections::HashMap<(u8, bool), PassPipeline>,
     shade: PassPipeline,
+    /// The flow iteration, and its variant reading the noise as history.
+    flow_pass: Option<[PassPipeline; 2]>,
+    /// The b -> a iteration's set (the pipelines' own sets serve a -> b:
+    /// each cache always sees the same images, so no set is rewritten
+    /// while a frame uses it).
+    flow_back_set: Option<crate::gpu::CachedSet>,
+    pub flow: Option<FlowState>,
+    /// This frame's flow iterations and whether it resets the history.
+    flow_frame: (usize, bool),
     pub targets: Option<DeferredTargets>,
     /// The curvature colour map's table (only while a style uses one)
     /// and the colours it holds.
@@ -127,6 +160,10 @@ impl Deferred {
                 SHADE_BINDINGS,
                 &[],
             )?,
+            flow_pass: None,
+            flow_back_set: None,
+            flow: None,
+            flow_frame: (0, false),
             targets: None,
             curvature_table: None,
             curvature_tf: None,
@@ -166,6 +203,77 @@ impl Deferred {
             style.sphere_map.as_ref().map(|m| &m.table[..]),
             rgb,
         )
+    }
+
+    /// The curvature flow's pipeline and history for this frame (none
+    /// without a flow): `key` identifies the view; a new one resets the
+    /// history. Returns whether this frame resets it.
+    pub fn ensure_flow(
+        &mut self,
+        gpu: &Gpu,
+        flow: Option<&crate::model::illustrate::CurvatureFlow>,
+        key: Vec<u64>,
+    ) -> GpuResult<bool> {
+        let Some(fl) = flow else {
+            self.flow = None;
+            self.flow_frame = (0, false);
+            return Ok(false);
+        };
+        if self.flow_pass.is_none() {
+            let p = |name: &str, reset: bool| {
+                PassPipeline::compute(
+                    gpu,
+                    name,
+                    shaders::DEFERRED_FLOW_COMP,
+                    &[&self.frame_layout],
+                    FLOW_BINDINGS,
+                    &[(0, reset as u32)],
+                )
+            };
+            let pair = [
+                p("curvature flow", false)?,
+                p("curvature flow (reset)", true)?,
+            ];
+            self.flow_back_set = Some(crate::gpu::CachedSet::new(
+                gpu,
+                pair[0].set.layout(),
+                "curvature flow (b -> a)",
+            ));
+            self.flow_pass = Some(pair);
+        }
+        let t = self.targets.as_ref().expect("ensure_flow before ensure");
+        let (w, h) = (t.width, t.height);
+        let reset = self.flow.as_ref().is_none_or(|f| f.key != key || f.a.width != w || f.a.height != h);
+        if reset {
+            let fresh = self.flow.as_ref().is_none_or(|f| f.a.width != w || f.a.height != h);
+            if fresh {
+                self.flow = None;
+                let usage = vk::ImageUsageFlags::STORAGE;
+                let f = vk::Format::R32G32B32A32_SFLOAT;
+                self.flow = Some(FlowState {
+                    a: Image::new_2d(gpu, "flow_history_a", w, h, f, usage)?,
+                    b: Image::new_2d(gpu, "flow_history_b", w, h, f, usage)?,
+                    key: key.clone(),
+                    iterations: 0,
+                });
+            }
+            if let Some(f) = self.flow.as_mut() {
+                f.key = key;
+                f.iterations = 0;
+            }
+        }
+        // An even count: the texture ends in `a`.
+        let n = fl.iterations.max(1).div_ceil(2) * 2;
+        if let Some(f) = self.flow.as_mut() {
+            f.iterations += n;
+        }
+        self.flow_frame = (n, reset);
+        Ok(reset)
+    }
+
+    /// Iterations the curvature flow's history holds (0 without one).
+    pub fn flow_iterations(&self) -> usize {
+        self.flow.as_ref().map_or(0, |f| f.iterations)
     }
 
     /// Creates slot `slot`'s host buffers for the images (once).
@@ -245,6 +353,11 @@ impl Deferred {
         }
         if let Some((b, _)) = &self.sphere_map {
             v.push((b.name.clone(), b.size));
+        }
+        if let Some(f) = &self.flow {
+            let b = f.a.width as u64 * f.a.height as u64 * 16;
+            v.push(("flow_history_a".to_string(), b));
+            v.push(("flow_history_b".to_string(), b));
         }
         for b in self.aov.iter().flatten().flatten() {
             v.push((b.name.clone(), b.size));
@@ -353,6 +466,41 @@ impl Deferred {
             pipeline.bind(cmd, &[frame_set, volume_set, &*set]);
             gpu.dispatch_8x8(cmd, w, h);
         });
+        // Curvature flow: the frame's iterations, a -> b -> a ...
+        if let (Some(fs), Some(fp), (n, _)) = (&self.flow, &self.flow_pass, self.flow_frame) {
+            let set_for = |cache: &'a crate::gpu::CachedSet, src: &'a Image, dst: &'a Image| {
+                cache.get(&[
+                    ("hit_image", Bind::Image(&d.hit)),
+                    ("normal_image", Bind::Image(&d.normal)),
+                    ("direction_image", Bind::Image(&d.direction)),
+                    ("flow_prev", Bind::Image(src)),
+                    ("flow_next", Bind::Image(dst)),
+                ])
+            };
+            let pass = graph.pass("curvature flow");
+            for i in 0..n {
+                let (src, dst) = if i % 2 == 0 { (&fs.a, &fs.b) } else { (&fs.b, &fs.a) };
+                // The first iteration after a reset reads the noise.
+                let p = &fp[(i == 0 && self.flow_frame.1) as usize];
+                let cache = match (i % 2, &self.flow_back_set) {
+                    (1, Some(b)) => b,
+                    _ => &p.set,
+                };
+                let set = set_for(cache, src, dst)?;
+                let pipe = &p.pipeline;
+                let fu = vec![
+                    uses(&d.hit, Access::StorageRead(c)),
+                    uses(&d.normal, Access::StorageRead(c)),
+                    uses(&d.direction, Access::StorageRead(c)),
+                    uses(src, Access::StorageRead(c)),
+                    overwrites(dst, Access::StorageWrite(c)),
+                ];
+                pass.step(&fu, move |cmd| {
+                    pipe.bind(cmd, &[frame_set, &*set]);
+                    gpu.dispatch_8x8(cmd, w, h);
+                });
+            }
+        }
         let t = io.targets;
         // Without a curvature map the shader reads no table: the TF
         // table fills the binding.
@@ -367,6 +515,10 @@ impl Deferred {
             ("CurvatureTable", Bind::Buffer(table)),
             ("CurvatureTf", Bind::Buffer(table2)),
             ("SphereMap", Bind::Buffer(table3)),
+            (
+                "flow_image",
+                Bind::Image(self.flow.as_ref().map_or(&d.hit, |f| &f.a)),
+            ),
         ])?;
         let su = vec![
             uses(&d.hit, Access::StorageRead(c)),
@@ -376,6 +528,7 @@ impl Deferred {
             uses(table2, Access::StorageRead(c)),
             uses(table3, Access::StorageRead(c)),
             uses(&t.compositing, Access::StorageWrite(c)),
+            uses(self.flow.as_ref().map_or(&d.hit, |f| &f.a), Access::StorageRead(c)),
         ];
         let shade = &self.shade.pipeline;
         if lit {

@@ -367,6 +367,12 @@ impl Renderer {
             .unwrap_or(0)
     }
 
+    /// Curvature flow iterations the history holds (after the frames
+    /// rendered so far for this view; 0 without a flow).
+    pub fn flow_iterations(&self) -> usize {
+        self.deferred.as_ref().map_or(0, |d| d.flow_iterations())
+    }
+
     /// Frames `render_pipelined` keeps in flight.
     pub fn frames_in_flight(&self) -> usize {
         self.slots.len()
@@ -531,6 +537,21 @@ impl Renderer {
             if let Some(d) = self.deferred.as_mut() {
                 d.ensure(&gpu, s.width, s.height, key.pools, key.packed)?;
                 d.ensure_style(&gpu, &s.style)?;
+                // The flow's history holds for one view of one surface.
+                let c = f.camera;
+                let mut key: Vec<u64> = [c.eye, c.target, c.up]
+                    .iter()
+                    .flat_map(|v| v.to_array())
+                    .chain([c.fov_y, s.iso_value, f.value_map.slope, f.value_map.intercept])
+                    .chain(f.volume.spacing)
+                    .chain([f.volume.range.0, f.volume.range.1])
+                    .map(f64::to_bits)
+                    .collect();
+                key.extend(f.volume.dims.map(|x| x as u64));
+                if let Some(fl) = &s.style.curvature_flow {
+                    key.extend([fl.blend.to_bits(), fl.length.to_bits(), fl.along_k2 as u64]);
+                }
+                d.ensure_flow(&gpu, s.style.curvature_flow.as_ref().filter(|_| deferred), key)?;
                 if f.readback_aov {
                     d.ensure_aov(&gpu, slot)?;
                 }
@@ -539,6 +560,7 @@ impl Renderer {
             // No image exists unless the frame uses it.
             if let Some(d) = self.deferred.as_mut() {
                 d.targets = None;
+                d.flow = None;
             }
         }
         if self

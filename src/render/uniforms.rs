@@ -121,6 +121,11 @@ crate::gpu_block! {
         pub curvature_tf: Vec4,
         /// x: 1 on (a lit sphere map); y: its edge in pixels.
         pub sphere_map: Vec4,
+        /// Curvature flow: x: 0 off, 1 k1 direction, 2 k2; y: blend a;
+        /// z: advection length (pixels).
+        pub flow: Vec4,
+        /// x: the flow's contrast in the shading pass.
+        pub flow_shade: Vec4,
         /// Style TFs (DVR, hybrid): x: nodes (0 off); y: layer edge;
         /// z: gradient magnitude of a full-normal lookup (uploaded units
         /// per smallest spacing); w: style contour pixels (0 off).
@@ -307,6 +312,10 @@ impl FrameUniforms {
         if let Some(m) = &st.sphere_map {
             self.sphere_map = f4([1.0, m.size as f64, 0.0, 0.0]);
         }
+        if let Some(c) = st.curvature_flow {
+            self.flow = f4([1.0 + c.along_k2 as u8 as f64, c.blend, c.length, 0.0]);
+            self.flow_shade = f4([c.contrast, 0.0, 0.0, 0.0]);
+        }
         if let Some(t) = st.tone {
             self.tone_warm = f4([t.warm[0], t.warm[1], t.warm[2], t.beta]);
             self.tone_cool = f4([t.cool[0], t.cool[1], t.cool[2], t.alpha]);
@@ -333,7 +342,7 @@ mod tests {
 
     #[test]
     fn frame_block_size() {
-        assert_eq!(std::mem::size_of::<FrameUniforms>(), 220 * 4);
+        assert_eq!(std::mem::size_of::<FrameUniforms>(), 228 * 4);
     }
 
     #[test]

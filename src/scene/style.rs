@@ -5,8 +5,8 @@
 
 use super::Ctx;
 use crate::model::illustrate::{
-    ContourMode, Contours, CurvatureMap, CurvatureMeasure, CurvatureTf, SphereMap, Style,
-    StyleTf, ToneShading, CURVATURE_TABLE,
+    ContourMode, Contours, CurvatureFlow, CurvatureMap, CurvatureMeasure, CurvatureTf, SphereMap,
+    Style, StyleTf, ToneShading, CURVATURE_TABLE,
 };
 use anyhow::{bail, Result};
 use serde::Deserialize;
@@ -30,6 +30,11 @@ pub struct StyleSection {
     pub contour_thickness: Option<f64>,
     pub contour_threshold: Option<f64>,
     pub contour_color: Option<[f64; 3]>,
+    pub curvature_flow: Option<String>,
+    pub flow_blend: Option<f64>,
+    pub flow_length: Option<f64>,
+    pub flow_contrast: Option<f64>,
+    pub flow_iterations: Option<usize>,
     pub style_tf: Option<Vec<StyleNodeSection>>,
     pub style_gradient: Option<f64>,
     pub style_contours: Option<bool>,
@@ -344,6 +349,63 @@ pub(crate) fn build(
             ));
         }
         st.contours = Some(Contours { mode, color });
+    }
+    let flow_keys = [
+        ("flow_blend", t.flow_blend.is_some()),
+        ("flow_length", t.flow_length.is_some()),
+        ("flow_contrast", t.flow_contrast.is_some()),
+        ("flow_iterations", t.flow_iterations.is_some()),
+    ];
+    match t.curvature_flow.as_deref() {
+        None | Some("none") => {
+            if let Some((k, _)) = flow_keys.iter().find(|k| k.1) {
+                bail!(cx.err("style", k, "needs curvature_flow (k1 or k2)"));
+            }
+        }
+        Some(dir @ ("k1" | "k2")) => {
+            let d = CurvatureFlow::default();
+            let fl = CurvatureFlow {
+                along_k2: dir == "k2",
+                blend: t.flow_blend.unwrap_or(d.blend),
+                length: t.flow_length.unwrap_or(d.length),
+                contrast: t.flow_contrast.unwrap_or(d.contrast),
+                iterations: t.flow_iterations.unwrap_or(d.iterations),
+            };
+            if !(fl.blend.is_finite() && fl.blend >= 1e-3 && fl.blend <= 1.0) {
+                bail!(cx.err(
+                    "style",
+                    "flow_blend",
+                    format!("{} must be in [0.001, 1] (the noise's weight per iteration)", fl.blend)
+                ));
+            }
+            if !(fl.length.is_finite() && fl.length > 0.0 && fl.length <= 64.0) {
+                bail!(cx.err(
+                    "style",
+                    "flow_length",
+                    format!("{} must be in (0, 64] pixels", fl.length)
+                ));
+            }
+            if !(fl.contrast.is_finite() && fl.contrast > 0.0 && fl.contrast <= 1e3) {
+                bail!(cx.err(
+                    "style",
+                    "flow_contrast",
+                    format!("{} must be in (0, 1000]", fl.contrast)
+                ));
+            }
+            if !(1..=1024).contains(&fl.iterations) {
+                bail!(cx.err(
+                    "style",
+                    "flow_iterations",
+                    format!("{} must be in 1..=1024 (per frame)", fl.iterations)
+                ));
+            }
+            st.curvature_flow = Some(fl);
+        }
+        Some(other) => bail!(cx.err(
+            "style",
+            "curvature_flow",
+            format!("'{other}': expected k1, k2 or none")
+        )),
     }
     if let Some(nodes) = &t.style_tf {
         let mut built = Vec::with_capacity(nodes.len());
