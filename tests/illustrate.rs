@@ -491,3 +491,166 @@ fn kindlmann_contours_on_a_torus_keep_their_thickness() {
     drop(r);
     finish(gpu);
 }
+
+fn flow_settings(w: u32, fl: rtvg::model::illustrate::CurvatureFlow) -> RenderSettings {
+    let mut s = styled(
+        w,
+        Style {
+            curvature_flow: Some(fl),
+            ..Default::default()
+        },
+    );
+    // Unlit: the image is the TF colour times the flow's factor.
+    s.shading = false;
+    s
+}
+
+/// Renders frames until the flow's history holds at least `need`
+/// iterations; returns the last frame and the iterations.
+fn render_flow(r: &mut Renderer, case: &common::Case, need: usize) -> (FrameOutput, usize) {
+    let mut out = case.render(r);
+    while r.flow_iterations() < need {
+        out = case.render(r);
+    }
+    (out, r.flow_iterations())
+}
+
+/// The curvature flow on the torus against the reference's twin
+/// (f64 curvature, the same iteration count from the same noise).
+///
+/// Tolerance: the flow is a contraction by 1 - a per iteration, so a
+/// per-iteration perturbation e leaves at most e / a in F. The GPU's
+/// directions differ from the reference's by its normal's and
+/// directions' f32 error (~1e-4 rad, tests/deferred.rs) and its hits by
+/// 1e-5 voxel: taps move by L 1e-4 = 3e-4 pixel, F changes by |grad F| <=
+/// ~0.5 per pixel (white noise smoothed) times that, 1.5e-4 per
+/// iteration, 1.5e-3 in F, times 2 contrast = 8 in the factor and the
+/// colour <= 0.9: 1.1e-2 at a pixel at worst; typically far less. Where
+/// the two disagree on a hit (silhouette pixels, within rounding of the
+/// surface's edge) taps fall back differently and the difference spreads
+/// along the field lines: those are counted, not bounded. Asserted: RMSE
+/// < 2e-3 and p99 < 1.1e-2 over the image.
+#[test]
+fn curvature_flow_matches_the_reference() {
+    use rtvg::model::illustrate::CurvatureFlow;
+    let gpu = gpu();
+    let v = sdf(
+        GeneratedKind::Torus {
+            major: 0.55,
+            minor: 0.25,
+        },
+        48,
+    );
+    let mut r = Renderer::new(&gpu, &v).unwrap();
+    let tf = shell_tf();
+    let fl = CurvatureFlow::default();
+    let case = common::Case::new(&v, &tf, orbit(&v, 30.0, 35.0), flow_settings(64, fl));
+    let (out, n) = render_flow(&mut r, &case, fl.iterations_to_converge());
+    let reference = case.reference(&rtvg::reference::ReferenceOptions {
+        flow_iterations: Some(n),
+        ..common::discrete(0.5)
+    });
+    let st = common::stats(common::diffs(&out, &reference));
+    println!(
+        "curvature flow ({n} iterations): rmse {:.2e} p99 {:.2e} max {:.2e}",
+        st.rmse, st.p99, st.max
+    );
+    assert!(st.rmse < 2e-3 && st.p99 < 1.1e-2, "rmse {:.2e} p99 {:.2e}", st.rmse, st.p99);
+    drop(r);
+    finish(gpu);
+}
+
+/// A cylinder (radius 10 voxels, axis along z, seen from the side with z
+/// up) with the flow along the k2 direction (k2 = 0: the axis): the
+/// steady texture is streaked along the axis (image columns) and white
+/// across. The two-way advection's kernel after j iterations is a random
+/// walk of j steps of variance 4.67 pixels^2 (taps at 1, 2, 3 pixels
+/// either way), j geometric with mean (1 - a) / a = 9: spread 6.5 pixels
+/// along the axis, none across (the taps lie on the pixel's column where
+/// the axis projects vertically: the centre columns). So the normalized autocorrelation over a central window is
+/// high along the axis at lag 4 and near 0 across at lag 1. Asserted:
+/// > 0.5 along, < 0.2 across. Once converged, frames do not drift: after
+/// n iterations |F_n - F*| <= (1 - a)^n, so 24 more iterations change F
+/// by at most 2 (1 - a)^n, the colour by that times 2 contrast 0.9.
+#[test]
+fn curvature_flow_on_a_cylinder_streaks_along_the_axis_and_holds_still() {
+    use rtvg::model::illustrate::CurvatureFlow;
+    let gpu = gpu();
+    let n = 48usize;
+    let mut d = Vec::with_capacity(n * n * n);
+    for _z in 0..n {
+        for y in 0..n {
+            for x in 0..n {
+                let (px, py) = (x as f64 + 0.5 - 24.0, y as f64 + 0.5 - 24.0);
+                d.push(((px * px + py * py).sqrt() - 10.0) as f32);
+            }
+        }
+    }
+    let v = Volume::new(
+        std::path::Path::new("cylinder"),
+        [n, n, n],
+        [1.0; 3],
+        rtvg::volume::VoxelData::F32(d),
+    )
+    .unwrap();
+    let mut r = Renderer::new(&gpu, &v).unwrap();
+    let cp = |value| rtvg::tf::ControlPoint {
+        value,
+        color: [0.9, 0.8, 0.6],
+        opacity: 1.0,
+    };
+    let tf = rtvg::tf::TransferFunction::new(vec![cp(-20.0), cp(20.0)]).unwrap();
+    let fl = CurvatureFlow {
+        along_k2: true,
+        ..Default::default()
+    };
+    let w = 96u32;
+    let cam = orbit(&v, 0.0, 0.0);
+    let case = common::Case::new(&v, &tf, cam, flow_settings(w, fl));
+    let (out, iters) = render_flow(&mut r, &case, fl.iterations_to_converge());
+    // The factor 2 clamp(...) over the TF colour's red.
+    let g = |x: u32, y: u32| out.hdr[(y * w + x) as usize][0] as f64 / 0.9;
+    // A central window on the cylinder's front (its silhouette lies at
+    // ~10 / (distance tan 15) of the half width).
+    let (x0, x1, y0, y1) = (w / 2 - 8, w / 2 + 8, w / 2 - 20, w / 2 + 20);
+    let mut vals = Vec::new();
+    for y in y0..y1 {
+        for x in x0..x1 {
+            assert!(out.hdr[(y * w + x) as usize][3] == 1.0, "pixel {x} {y} misses the cylinder");
+            vals.push(g(x, y));
+        }
+    }
+    let mean = vals.iter().sum::<f64>() / vals.len() as f64;
+    let corr = |dx: u32, dy: u32| -> f64 {
+        let (mut num, mut den) = (0.0, 0.0);
+        for y in y0..y1 - dy {
+            for x in x0..x1 - dx {
+                let a = g(x, y) - mean;
+                num += a * (g(x + dx, y + dy) - mean);
+                den += a * a;
+            }
+        }
+        num / den
+    };
+    let along = corr(0, 4);
+    let across = corr(1, 0);
+    println!(
+        "cylinder, flow along the axis ({iters} iterations): autocorrelation along the axis at lag 4 {along:.3}, across at lag 1 {across:.3}; lags 1..8 along {:?}",
+        (1..=8).map(|k| format!("{:.2}", corr(0, k))).collect::<Vec<_>>()
+    );
+    assert!(along > 0.5, "along {along}");
+    assert!(across.abs() < 0.2, "across {across}");
+    // No drift: 24 more iterations.
+    let before = out.hdr.clone();
+    let (after, iters2) = render_flow(&mut r, &case, iters + 24);
+    let change = before
+        .iter()
+        .zip(&after.hdr)
+        .flat_map(|(a, b)| (0..3).map(move |k| (a[k] - b[k]).abs() as f64))
+        .fold(0.0, f64::max);
+    let bound = 2.0 * (1.0 - fl.blend).powi(iters as i32) * 2.0 * fl.contrast * 0.9 + 1e-5;
+    println!("after {iters2} iterations: largest change {change:.2e} (bound {bound:.2e})");
+    assert!(change <= bound, "drift {change:.2e} > {bound:.2e}");
+    drop(r);
+    finish(gpu);
+}

@@ -5,9 +5,9 @@
 // direction projected into screen space, from the history image
 // flow_prev to flow_next (src/model/illustrate.rs CurvatureFlow, the CPU
 // twin flow_iterate):
-//   F'(x) = (1 - a) (F(x + L d) + F(x - L d)) / 2 + a N(x)
-// Bilinear taps; a tap reading a pixel without a hit (or outside the
-// image) is replaced by F(x). RESET: the first iteration after the view
+//   F'(x) = (1 - a) / (2m) sum_{k=1..m} (F(x + k L/m d) + F(x - k L/m d)) + a N(x)
+// Bilinear taps; a texel without a hit (or outside the image) reads as
+// F(x). RESET: the first iteration after the view
 // changed reads the noise as its history (F_0 = N). Parameters: flow (x:
 // 1 k1 direction, 2 k2 direction; y: a; z: L pixels).
 layout(local_size_x = 8, local_size_y = 8) in;
@@ -35,19 +35,20 @@ float history(ivec2 p) {
     return RESET ? flow_noise(uvec2(p)) : imageLoad(flow_prev, p).x;
 }
 
-// F at continuous pixel position c, or `own` where a tap has no hit.
+// F of texel i, or `own` where it has no hit or lies outside the image.
+float texel(ivec2 i, float own) {
+    if (any(lessThan(i, ivec2(0))) || any(greaterThanEqual(i, ivec2(size.xy)))) return own;
+    return imageLoad(hit_image, i).w == 0.0 ? own : history(i);
+}
+
+// F at continuous pixel position c, bilinear (texel's substitute keeps it
+// continuous across a silhouette).
 float tap(vec2 c, float own) {
     vec2 c0 = floor(c);
     vec2 f = c - c0;
     ivec2 i = ivec2(c0);
-    ivec2 sz = ivec2(size.xy);
-    if (any(lessThan(i, ivec2(0))) || any(greaterThanEqual(i + 1, sz))) return own;
-    if (imageLoad(hit_image, i).w == 0.0 || imageLoad(hit_image, i + ivec2(1, 0)).w == 0.0
-        || imageLoad(hit_image, i + ivec2(0, 1)).w == 0.0 || imageLoad(hit_image, i + ivec2(1, 1)).w == 0.0) {
-        return own;
-    }
-    float lo = mix(history(i), history(i + ivec2(1, 0)), f.x);
-    float hi = mix(history(i + ivec2(0, 1)), history(i + ivec2(1, 1)), f.x);
+    float lo = mix(texel(i, own), texel(i + ivec2(1, 0), own), f.x);
+    float hi = mix(texel(i + ivec2(0, 1), own), texel(i + ivec2(1, 1), own), f.x);
     return mix(lo, hi, f.y);
 }
 
@@ -78,7 +79,12 @@ void main() {
     d = l * pix > 1e-3 ? d / l : vec2(0.0);
     float own = history(ip);
     vec2 c = vec2(px);
-    float a = tap(c + flow.z * d, own);
-    float b = tap(c - flow.z * d, own);
-    imageStore(flow_next, ip, vec4((1.0 - flow.y) * 0.5 * (a + b) + flow.y * n, 0.0, 0.0, 0.0));
+    // m = ceil(L) taps a side, at most a pixel apart (flow_taps).
+    int m = clamp(int(ceil(flow.z)), 1, 64);
+    float sum = 0.0;
+    for (int k = 1; k <= m; k++) {
+        float s = float(k) * flow.z / float(m);
+        sum += tap(c + s * d, own) + tap(c - s * d, own);
+    }
+    imageStore(flow_next, ip, vec4((1.0 - flow.y) * sum / float(2 * m) + flow.y * n, 0.0, 0.0, 0.0));
 }

@@ -360,15 +360,20 @@ impl SphereMap {
 /// 03, Laramee et al. 03]): a principal direction field projected into
 /// screen space and a dense noise texture advected along it, iteration
 /// after iteration, in a history image that persists across frames:
-///   F_{i+1}(x) = (1 - a) (F_i(x + L d(x)) + F_i(x - L d(x))) / 2 + a N(x)
+///   F_{i+1}(x) = (1 - a) / (2m) sum_{k=1..m} (F_i(x + k L/m d(x))
+///                + F_i(x - k L/m d(x))) + a N(x)
 /// with d the unit screen direction of the field at the pixel's hit, L
-/// the advection length in pixels, N a fixed white noise and F_0 = N.
+/// the advection length in pixels, m = ceil(L) taps a side (at most one
+/// pixel apart: single taps L away would couple only pixels a multiple of
+/// L apart along a field that runs along the pixel grid, three
+/// interleaved textures for L = 3), N a fixed white noise and F_0 = N.
 /// Advecting both ways makes the sign of the (sign-free) principal
 /// direction irrelevant and leaves no net transport: the map is a
 /// contraction by 1 - a, so F converges geometrically to the steady
 /// texture F* = a sum_j (1 - a)^j K^j N (K the two-way advection), noise
-/// smeared along the field lines over ~L / sqrt(a) pixels, and does not
-/// drift. Taps are bilinear; one that reads a pixel without a hit (or
+/// smeared along the field lines (K's variance L^2 (m + 1)(2m + 1) /
+/// (6 m^2) per iteration, over (1 - a) / a iterations on average: 6.5
+/// pixels at the defaults), and does not drift. Taps are bilinear; one that reads a pixel without a hit (or
 /// outside the image) is replaced by F_i(x). The shading pass multiplies
 /// the lit colour by 2 clamp(1/2 + contrast (F - 1/2), 0, 1).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -412,6 +417,12 @@ impl CurvatureFlow {
     pub fn factor(&self, f: f64) -> f64 {
         2.0 * (0.5 + self.contrast * (f - 0.5)).clamp(0.0, 1.0)
     }
+}
+
+/// Taps a side of the flow's advection over L pixels: ceil(L), at most
+/// one pixel apart.
+pub fn flow_taps(length: f64) -> usize {
+    (length.ceil() as usize).clamp(1, 64)
 }
 
 /// The flow's white noise at pixel (x, y) in [0, 1) (a pcg hash, as
@@ -471,17 +482,16 @@ pub fn flow_iterate(flow: &CurvatureFlow, w: u32, h: u32, hit: &[bool], dir: &[(
         }
         Some(prev[(y * wi + x) as usize])
     };
-    let bilinear = |cx: f64, cy: f64| -> Option<f64> {
+    // Bilinear, a tap without a hit read as `own` (continuous in the
+    // position: a tap's weight goes to 0 where it stops counting).
+    let bilinear = |cx: f64, cy: f64, own: f64| -> f64 {
         let (x0, y0) = (cx.floor(), cy.floor());
         let (fx, fy) = (cx - x0, cy - y0);
         let (x0, y0) = (x0 as i64, y0 as i64);
-        let a = tap(x0, y0)?;
-        let b = tap(x0 + 1, y0)?;
-        let c = tap(x0, y0 + 1)?;
-        let d = tap(x0 + 1, y0 + 1)?;
-        let lo = a + (b - a) * fx;
-        let hi = c + (d - c) * fx;
-        Some(lo + (hi - lo) * fy)
+        let t = |x, y| tap(x, y).unwrap_or(own);
+        let lo = t(x0, y0) + (t(x0 + 1, y0) - t(x0, y0)) * fx;
+        let hi = t(x0, y0 + 1) + (t(x0 + 1, y0 + 1) - t(x0, y0 + 1)) * fx;
+        lo + (hi - lo) * fy
     };
     for y in 0..h {
         for x in 0..w {
@@ -492,11 +502,15 @@ pub fn flow_iterate(flow: &CurvatureFlow, w: u32, h: u32, hit: &[bool], dir: &[(
             }
             let (dx, dy) = dir[i];
             let own = prev[i];
-            let (px, py) = (x as f64 + flow.length * dx, y as f64 + flow.length * dy);
-            let (mx, my) = (x as f64 - flow.length * dx, y as f64 - flow.length * dy);
-            let a = bilinear(px, py).unwrap_or(own);
-            let b = bilinear(mx, my).unwrap_or(own);
-            f[i] = (1.0 - flow.blend) * 0.5 * (a + b) + flow.blend * flow_noise(x, y);
+            let m = flow_taps(flow.length);
+            let mut sum = 0.0;
+            for k in 1..=m {
+                let s = k as f64 * flow.length / m as f64;
+                let (cx, cy) = (x as f64, y as f64);
+                sum += bilinear(cx + s * dx, cy + s * dy, own);
+                sum += bilinear(cx - s * dx, cy - s * dy, own);
+            }
+            f[i] = (1.0 - flow.blend) * sum / (2 * m) as f64 + flow.blend * flow_noise(x, y);
         }
     }
 }

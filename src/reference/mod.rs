@@ -57,6 +57,10 @@ pub struct ReferenceOptions {
     /// early-termination alpha) instead of integrating the continuous
     /// model. For parity tests that isolate everything but the sampling.
     pub discrete: Option<f64>,
+    /// Curvature flow (deferred isosurfaces): iterations of the flow's
+    /// twin (src/model/illustrate.rs flow_iterate) from the noise; None:
+    /// until converged (`CurvatureFlow::iterations_to_converge`).
+    pub flow_iterations: Option<usize>,
 }
 
 impl Default for ReferenceOptions {
@@ -69,6 +73,7 @@ impl Default for ReferenceOptions {
                 .map(|n| n.get())
                 .unwrap_or(2),
             discrete: None,
+            flow_iterations: None,
         }
     }
 }
@@ -188,11 +193,57 @@ pub fn render(
             });
         }
     });
-    let iso_hits = if matches!(settings.blend, BlendMode::Iso | BlendMode::Hybrid) {
-        pixels.iter().map(|p| p.1).collect()
-    } else {
-        Vec::new()
-    };
+    let iso_hits: Vec<Option<(DVec3, bool)>> =
+        if matches!(settings.blend, BlendMode::Iso | BlendMode::Hybrid) {
+            pixels.iter().map(|p| p.1).collect()
+        } else {
+            Vec::new()
+        };
+    let flow = settings.style.curvature_flow.filter(|_| {
+        settings.blend == BlendMode::Iso
+            && settings.iso_shading == crate::model::IsoShading::Deferred
+    });
+    if let Some(fl) = flow {
+        // The flow's texture over the whole image (glsl/deferred/flow.comp):
+        // the principal direction at each hit from the f64 curvature.
+        if stride != 1 {
+            return Err("the curvature flow's reference needs every pixel (stride 1)".into());
+        }
+        let basis = camera.basis();
+        let tn = (0.5 * camera.fov_y.to_radians()).tan();
+        let hit: Vec<bool> = iso_hits.iter().map(|h| h.is_some()).collect();
+        let dir: Vec<(f64, f64)> = iso_hits
+            .iter()
+            .map(|hh| {
+                let Some((p, lower)) = *hh else {
+                    return (0.0, 0.0);
+                };
+                let c = volume.cubic(p);
+                match crate::model::curvature::curvature(c.gradient, c.hessian, lower) {
+                    Some(k) => {
+                        let e = if fl.along_k2 { k.dir2 } else { k.dir1 };
+                        crate::model::illustrate::screen_direction(p, e, camera.eye, basis, tn, w, h)
+                    }
+                    None => (0.0, 0.0),
+                }
+            })
+            .collect();
+        let mut f: Vec<f64> = (0..h)
+            .flat_map(|y| (0..w).map(move |x| crate::model::illustrate::flow_noise(x, y)))
+            .collect();
+        let n = opts.flow_iterations.unwrap_or_else(|| fl.iterations_to_converge());
+        for _ in 0..n {
+            crate::model::illustrate::flow_iterate(&fl, w, h, &hit, &dir, &mut f);
+        }
+        for (i, px) in pixels.iter_mut().enumerate() {
+            if hit[i] {
+                let k = fl.factor(f[i]);
+                for c in 0..3 {
+                    px.0[c] *= k;
+                }
+            }
+        }
+    }
     Ok(ReferenceImage {
         width: w,
         height: h,
