@@ -68,6 +68,9 @@ pub struct BenchRow {
     /// Deferred isosurface frames: the curvature and shading passes (the
     /// intersection pass is `raycast_ms`).
     pub deferred_ms: Option<(f64, f64)>,
+    /// Deferred isosurfaces with curvature flow: the flow pass's
+    /// iterations per frame (all of them, ms).
+    pub flow_ms: Option<f64>,
     /// Deferred isosurface frames: hit, normal and curvature against the
     /// reference's f64 hit and tri-cubic curvature there.
     pub iso_errors: Option<IsoErrors>,
@@ -134,6 +137,14 @@ pub fn run(
     } else {
         let rows = scene.settings.height.div_ceil(opts.reference.stride);
         let cb = |n: u32| progress.reference_rows(n, rows);
+        // The curvature flow: the iterations the error frame's history
+        // holds (frames of an even count until converged).
+        let mut ropts = opts.reference.clone();
+        if let Some(fl) = scene.settings.style.curvature_flow {
+            let per = fl.iterations.max(1).div_ceil(2) * 2;
+            ropts.flow_iterations = Some(fl.iterations_to_converge().div_ceil(per) * per);
+        }
+        let opts_reference = &ropts;
         reference::render(
             &scene.volume,
             &scene.tf,
@@ -142,7 +153,7 @@ pub fn run(
             &scene.light,
             &scene.settings,
             scene.geometry.as_deref(),
-            &opts.reference,
+            opts_reference,
             &cb,
         )
         .map_err(anyhow::Error::msg)
@@ -260,6 +271,13 @@ fn bench_one(
     // Error: the first camera (the reference's), jitter as configured, once
     // the out-of-core working set has converged for it.
     let mut first = frame_with(renderer, 0, false, true)?;
+    // The curvature flow: the error frame once its history converged
+    // (each step starts a new history: the flow's key holds the step).
+    if let (Some(fl), true) = (settings.style.curvature_flow, deferred) {
+        while renderer.flow_iterations() < fl.iterations_to_converge() {
+            first = frame_with(renderer, 0, false, true)?;
+        }
+    }
     let mut frames_to_converge = 0;
     while let Some(fb) = first.feedback {
         if fb.converged() || frames_to_converge >= 64 {
@@ -336,7 +354,7 @@ fn bench_one(
             gpu_rc.push(*t);
         }
     }
-    let mut passes: [Vec<f64>; 7] = Default::default();
+    let mut passes: [Vec<f64>; 8] = Default::default();
     for i in 0..opts.frames.clamp(1, 3) {
         let out = frame(renderer, i, true)?;
         // By name: out of core the split frame also has an occlusion pass.
@@ -349,6 +367,7 @@ fn bench_one(
                 "geometry" => 4,
                 "curvature" => 5,
                 "shade" => 6,
+                "curvature flow" => 7,
                 _ => continue,
             };
             passes[k].push(*t);
@@ -372,6 +391,7 @@ fn bench_one(
         tonemap_ms: median(&mut passes[2]),
         readback_ms: median(&mut passes[3]),
         iso_errors: iso_err,
+        flow_ms: (!passes[7].is_empty()).then(|| median(&mut passes[7])),
         deferred_ms: (!passes[5].is_empty())
             .then(|| (median(&mut passes[5]), median(&mut passes[6]))),
         gpu_raycast_ms: if gpu_rc.is_empty() {
@@ -421,11 +441,13 @@ impl BenchReport {
             .iter()
             .any(|r| r.deferred_ms.is_some() || r.iso_errors.is_some());
         s += "  step  preint  skip  eff/taken  frame ms  geom ms  setup ms  cast ms  blend+tm ms  readback ms  Msamples/frame  Msamples/s      RMSE       max  PSNR dB  converge  culled  upload MiB/frame  missed/extra of covered px";
+        let flow = self.rows.iter().any(|r| r.flow_ms.is_some());
         s += if deferred {
-            "  curv ms  shade ms  hit p99 vox  normal p99 deg  curv p99 /vox\n"
+            "  curv ms  shade ms  hit p99 vox  normal p99 deg  curv p99 /vox"
         } else {
-            "\n"
+            ""
         };
+        s += if flow { "  flow ms\n" } else { "\n" };
         for r in &self.rows {
             s += &format!(
                 "{:>6} {:>7} {:>5} {:>10.2} {:>9.1} {:>8.1} {:>9.1} {:>8.1} {:>12.1} {:>12.1} {:>15.2} {:>11.1} {:>9.5} {:>9.4} {:>8.2} {:>9} {:>7} {:>8.2} (max {:.2}) {:>7}/{} of {}",
@@ -466,6 +488,9 @@ impl BenchReport {
                 s += &col(e.map_or(f64::NAN, |e| e.hit_vox), 12, true);
                 s += &col(e.map_or(f64::NAN, |e| e.normal_deg), 15, true);
                 s += &col(e.map_or(f64::NAN, |e| e.curvature_per_vox), 14, true);
+            }
+            if flow {
+                s += &format!(" {:>8.1}", r.flow_ms.unwrap_or(f64::NAN));
             }
             s += "\n";
         }

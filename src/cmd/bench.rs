@@ -84,8 +84,16 @@ pub fn run(gpu_args: &GpuArgs, args: BenchArgs) -> Result<()> {
         "analytic" => FieldSource::Analytic,
         f => bail!("--ref-field '{f}': use trilinear or analytic"),
     };
-    let stride =
-        ref_stride.unwrap_or((scene.settings.width.max(scene.settings.height) / 128).max(1));
+    // The curvature flow's reference runs over the whole image.
+    let flow = scene.settings.style.curvature_flow.is_some();
+    if flow && ref_stride.is_some_and(|s| s != 1) {
+        bail!("--ref-stride: the curvature flow's reference needs every pixel (stride 1)");
+    }
+    let stride = if flow {
+        1
+    } else {
+        ref_stride.unwrap_or((scene.settings.width.max(scene.settings.height) / 128).max(1))
+    };
     let opts = BenchOptions {
         steps,
         frames: frames.max(1),

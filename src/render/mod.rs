@@ -542,7 +542,7 @@ impl Renderer {
                 let mut key: Vec<u64> = [c.eye, c.target, c.up]
                     .iter()
                     .flat_map(|v| v.to_array())
-                    .chain([c.fov_y, s.iso_value, f.value_map.slope, f.value_map.intercept])
+                    .chain([c.fov_y, s.iso_value, s.step, f.value_map.slope, f.value_map.intercept])
                     .chain(f.volume.spacing)
                     .chain([f.volume.range.0, f.volume.range.1])
                     .map(f64::to_bits)
