@@ -28,6 +28,7 @@ fn sets_of(path: &str) -> Vec<(u32, &'static [BindingDecl])> {
         "deferred/intersect.comp" => pass(super::raycast::RAYCAST_BINDINGS),
         "deferred/curvature.comp" => pass(super::deferred::CURVATURE_BINDINGS),
         "deferred/shade.comp" => vec![frame, (2, super::deferred::SHADE_BINDINGS)],
+        "deferred/flow.comp" => vec![frame, (2, super::deferred::FLOW_BINDINGS)],
         "bench/cubic.comp" => vec![
             (0, crate::bench::cubic::CUBIC_BENCH_PARAMS),
             (2, crate::bench::cubic::CUBIC_BENCH_BINDINGS),
