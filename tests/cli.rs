@@ -1366,7 +1366,14 @@ fn style_table_and_options_are_checked() {
     let (ok, e) = render_scene(
         &p,
         &dvr(""),
-        &["--style-tf", "-0.2:toon,0.3:clay", "--style-contours", "true", "--style-gradient", "0.01"],
+        &[
+            "--style-tf",
+            "-0.2:toon,0.3:clay",
+            "--style-contours",
+            "true",
+            "--style-gradient",
+            "0.01",
+        ],
     );
     assert!(ok, "{e}");
     for (style, args, expect) in [
@@ -1385,15 +1392,27 @@ fn style_table_and_options_are_checked() {
             &[][..],
             "styel",
         ),
-        ("style_contours = true", &[][..], "style_contours: needs style_tf or sphere_map"),
+        (
+            "style_contours = true",
+            &[][..],
+            "style_contours: needs style_tf or sphere_map",
+        ),
         (
             "sphere_map = \"clay\"\nstyle_gradient = -1",
             &[][..],
             "style_gradient: -1 must be finite and > 0",
         ),
-        ("", &["--style-tf", "0.5"][..], "--style-tf '0.5': expected VALUE:STYLE"),
+        (
+            "",
+            &["--style-tf", "0.5"][..],
+            "--style-tf '0.5': expected VALUE:STYLE",
+        ),
         ("sphere_map = \"clay\"", &["--blend", "mip"][..], "style"),
-        (two, &["--blend", "iso"][..], "style_tf needs blend = \"dvr\" or \"hybrid\""),
+        (
+            two,
+            &["--blend", "iso"][..],
+            "style_tf needs blend = \"dvr\" or \"hybrid\"",
+        ),
     ] {
         let (ok, e) = render_scene(&p, &dvr(style), args);
         assert!(!ok, "{style} {args:?}: succeeded");
@@ -1401,5 +1420,8 @@ fn style_table_and_options_are_checked() {
         assert!(!e.contains("panicked"), "{e}");
     }
     let (ok, e) = render_scene(&p, &scene(two, ""), &[]);
-    assert!(!ok && e.contains("[style] style_tf: needs blend = \"dvr\" or \"hybrid\""), "{e}");
+    assert!(
+        !ok && e.contains("[style] style_tf: needs blend = \"dvr\" or \"hybrid\""),
+        "{e}"
+    );
 }

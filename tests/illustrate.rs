@@ -555,7 +555,12 @@ fn curvature_flow_matches_the_reference() {
         "curvature flow ({n} iterations): rmse {:.2e} p99 {:.2e} max {:.2e}",
         st.rmse, st.p99, st.max
     );
-    assert!(st.rmse < 2e-3 && st.p99 < 1.1e-2, "rmse {:.2e} p99 {:.2e}", st.rmse, st.p99);
+    assert!(
+        st.rmse < 2e-3 && st.p99 < 1.1e-2,
+        "rmse {:.2e} p99 {:.2e}",
+        st.rmse,
+        st.p99
+    );
     drop(r);
     finish(gpu);
 }
@@ -567,9 +572,10 @@ fn curvature_flow_matches_the_reference() {
 /// walk of j steps of variance 4.67 pixels^2 (taps at 1, 2, 3 pixels
 /// either way), j geometric with mean (1 - a) / a = 9: spread 6.5 pixels
 /// along the axis, none across (the taps lie on the pixel's column where
-/// the axis projects vertically: the centre columns). So the normalized autocorrelation over a central window is
-/// high along the axis at lag 4 and near 0 across at lag 1. Asserted:
-/// > 0.5 along, < 0.2 across. Once converged, frames do not drift: after
+/// the axis projects vertically: the centre columns). So the normalized
+/// autocorrelation over a central window is high along the axis at lag 4
+/// and near 0 across at lag 1. Asserted: above 0.5 along, below 0.2 in
+/// magnitude across. Once converged, frames do not drift: after
 /// n iterations |F_n - F*| <= (1 - a)^n, so 24 more iterations change F
 /// by at most 2 (1 - a)^n, the colour by that times 2 contrast 0.9.
 #[test]
@@ -616,7 +622,10 @@ fn curvature_flow_on_a_cylinder_streaks_along_the_axis_and_holds_still() {
     let mut vals = Vec::new();
     for y in y0..y1 {
         for x in x0..x1 {
-            assert!(out.hdr[(y * w + x) as usize][3] == 1.0, "pixel {x} {y} misses the cylinder");
+            assert!(
+                out.hdr[(y * w + x) as usize][3] == 1.0,
+                "pixel {x} {y} misses the cylinder"
+            );
             vals.push(g(x, y));
         }
     }

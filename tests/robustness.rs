@@ -184,7 +184,12 @@ fn far_planes_cut_the_volume_like_the_reference() {
             ..Default::default()
         };
         let mut r = Renderer::with_options(&gpu, &scene.volume, &opts).unwrap();
-        let case = Case::new(&scene.volume, &scene.tf, scene.camera, scene.settings.clone());
+        let case = Case::new(
+            &scene.volume,
+            &scene.tf,
+            scene.camera,
+            scene.settings.clone(),
+        );
         let out = case.render(&mut r);
         let reference = case.reference(&discrete(scene.settings.step));
         let st = stats(diffs(&out, &reference));

@@ -74,7 +74,12 @@ fn style_tf_blends_linearly_between_nodes() {
     let tf = flat_tf(0.0, 63.0, 0.3);
     let a = rim_map("a", [0.9, 0.5, 0.1]);
     let b = rim_map("b", [0.1, 0.4, 0.9]);
-    let st = StyleTf::new(vec![(16.0, a.clone()), (32.0, b.clone()), (48.0, a.clone())]).unwrap();
+    let st = StyleTf::new(vec![
+        (16.0, a.clone()),
+        (32.0, b.clone()),
+        (48.0, a.clone()),
+    ])
+    .unwrap();
     assert_eq!(st.layers.len(), 2, "node styles share layers");
     let mut s = common::settings(64, 64, 0.5);
     s.style = Style {
@@ -126,7 +131,10 @@ fn style_tf_blends_linearly_between_nodes() {
                     .map(|k| (p[k] as f64 / p[3] as f64 - q[k]).abs())
                     .fold(0.0, f64::max);
                 worst_node = worst_node.max(ep);
-                assert!(ep < 1.5e-3 + 0.48 * (f - f.round()).abs(), "at a node: {ep:.2e}");
+                assert!(
+                    ep < 1.5e-3 + 0.48 * (f - f.round()).abs(),
+                    "at a node: {ep:.2e}"
+                );
             } else if ((f - f.floor()) - 0.5).abs() * 16.0 < 0.05 {
                 mids_seen += 1;
                 worst_mid = worst_mid.max(e);
@@ -318,8 +326,13 @@ fn style_contours_keep_their_thickness_like_kindlmanns() {
         color: [1.0; 3],
         opacity,
     };
-    let tf = TransferFunction::new(vec![cp(-1.0, 1.0), cp(0.0, 1.0), cp(0.01, 0.0), cp(1.0, 0.0)])
-        .unwrap();
+    let tf = TransferFunction::new(vec![
+        cp(-1.0, 1.0),
+        cp(0.0, 1.0),
+        cp(0.01, 0.0),
+        cp(1.0, 0.0),
+    ])
+    .unwrap();
     let w = 128u32;
     let fov = 30.0f64;
     let cam_at = |px: f64| {
@@ -361,11 +374,19 @@ fn style_contours_keep_their_thickness_like_kindlmanns() {
             let ws = widths(&rim);
             report.push(format!(
                 "style contours {contours} at {px} px: widths {ws:?}, expected {}",
-                if contours { format!("{expect:.2}") } else { "0".into() }
+                if contours {
+                    format!("{expect:.2}")
+                } else {
+                    "0".into()
+                }
             ));
             for &wd in &ws {
                 if contours {
-                    assert!((wd as f64 - expect).abs() <= 2.0, "{}", report.last().unwrap());
+                    assert!(
+                        (wd as f64 - expect).abs() <= 2.0,
+                        "{}",
+                        report.last().unwrap()
+                    );
                 } else {
                     assert!(wd <= 1, "{}", report.last().unwrap());
                 }
@@ -387,7 +408,10 @@ fn style_contours_keep_their_thickness_like_kindlmanns() {
         };
         let out = Case::new(&v, &common::shell_tf(), cam, s).render(&mut r);
         let green = |x: u32, y: u32| out.hdr[(y * w + x) as usize][..3] == [0.0, 1.0, 0.0];
-        report.push(format!("kindlmann at {px} px: widths {:?}, expected {t}", widths(&green)));
+        report.push(format!(
+            "kindlmann at {px} px: widths {:?}, expected {t}",
+            widths(&green)
+        ));
     }
     println!("{}", report.join("\n"));
     drop(r);

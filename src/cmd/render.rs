@@ -128,7 +128,10 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
             while r.flow_iterations() < need {
                 second = r.render(&frame)?;
                 frames += 1;
-                bar.set((r.flow_iterations() / (fl.iterations.max(1).div_ceil(2) * 2)) as u64, total as u64);
+                bar.set(
+                    (r.flow_iterations() / (fl.iterations.max(1).div_ceil(2) * 2)) as u64,
+                    total as u64,
+                );
             }
             bar.finish();
             println!(

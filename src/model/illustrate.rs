@@ -410,7 +410,9 @@ impl CurvatureFlow {
     /// Iterations after which |F - F*| <= FLOW_TOLERANCE everywhere:
     /// |F_0 - F*| <= 1 (values in [0, 1]) shrinks by 1 - a per iteration.
     pub fn iterations_to_converge(&self) -> usize {
-        (FLOW_TOLERANCE.ln() / (1.0 - self.blend).ln()).ceil().max(1.0) as usize
+        (FLOW_TOLERANCE.ln() / (1.0 - self.blend).ln())
+            .ceil()
+            .max(1.0) as usize
     }
 
     /// The shading pass's factor for texture value f.
@@ -473,9 +475,16 @@ pub fn screen_direction(
 /// One flow iteration over a w x h image: `hit` marks pixels with a hit,
 /// `dir` their screen directions, `f` the history (F_i, replaced by
 /// F_{i+1}).
-pub fn flow_iterate(flow: &CurvatureFlow, w: u32, h: u32, hit: &[bool], dir: &[(f64, f64)], f: &mut Vec<f64>) {
+pub fn flow_iterate(
+    flow: &CurvatureFlow,
+    w: u32,
+    h: u32,
+    hit: &[bool],
+    dir: &[(f64, f64)],
+    f: &mut [f64],
+) {
     let (wi, hi) = (w as i64, h as i64);
-    let prev = f.clone();
+    let prev = f.to_vec();
     let tap = |x: i64, y: i64| -> Option<f64> {
         if x < 0 || y < 0 || x >= wi || y >= hi || !hit[(y * wi + x) as usize] {
             return None;
@@ -629,7 +638,11 @@ pub fn style_lookup_position(ne: (f64, f64), w: f64, ndv: f64, contour: Option<f
         return (x, y);
     }
     let delta = 1.0 - ((s - ndv) / s).min(1.0);
-    let r2 = if delta > 0.0 { (r / delta).min(1.0) } else { 1.0 };
+    let r2 = if delta > 0.0 {
+        (r / delta).min(1.0)
+    } else {
+        1.0
+    };
     (x * r2 / r, y * r2 / r)
 }
 

@@ -317,9 +317,7 @@ impl RenderSettings {
         }
         let volume_blend = matches!(self.blend, BlendMode::Dvr | BlendMode::Hybrid);
         if let (Some(key), false) = (self.style.volume_only(), volume_blend) {
-            return Err(format!(
-                "[style] {key} needs blend = \"dvr\" or \"hybrid\""
-            ));
+            return Err(format!("[style] {key} needs blend = \"dvr\" or \"hybrid\""));
         }
         let deferred = self.blend == BlendMode::Iso && self.iso_shading == IsoShading::Deferred;
         if (self.style.deferred_only() || (self.style.sphere_map.is_some() && !volume_blend))

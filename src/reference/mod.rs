@@ -24,10 +24,10 @@
 pub mod curvature;
 
 use crate::geometry::Geometry;
+use crate::model::illustrate::StyleTf;
 use crate::model::{
     gradient_eps, light_direction, shading, BlendMode, Camera, Light, RenderSettings, ValueMap,
 };
-use crate::model::illustrate::StyleTf;
 use crate::tf::TransferFunction;
 use crate::volume::Volume;
 use glam::DVec3;
@@ -183,8 +183,8 @@ pub fn render(
                     for (xi, px) in row.iter_mut().enumerate() {
                         let x = xi as u32 * stride;
                         *px = trace(
-                            volume, tf, value_map, camera, light, settings, geometry, opts,
-                            styles, x, y,
+                            volume, tf, value_map, camera, light, settings, geometry, opts, styles,
+                            x, y,
                         );
                     }
                     let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
@@ -222,7 +222,9 @@ pub fn render(
                 match crate::model::curvature::curvature(c.gradient, c.hessian, lower) {
                     Some(k) => {
                         let e = if fl.along_k2 { k.dir2 } else { k.dir1 };
-                        crate::model::illustrate::screen_direction(p, e, camera.eye, basis, tn, w, h)
+                        crate::model::illustrate::screen_direction(
+                            p, e, camera.eye, basis, tn, w, h,
+                        )
                     }
                     None => (0.0, 0.0),
                 }
@@ -231,7 +233,9 @@ pub fn render(
         let mut f: Vec<f64> = (0..h)
             .flat_map(|y| (0..w).map(move |x| crate::model::illustrate::flow_noise(x, y)))
             .collect();
-        let n = opts.flow_iterations.unwrap_or_else(|| fl.iterations_to_converge());
+        let n = opts
+            .flow_iterations
+            .unwrap_or_else(|| fl.iterations_to_converge());
         for _ in 0..n {
             crate::model::illustrate::flow_iterate(&fl, w, h, &hit, &dir, &mut f);
         }
@@ -394,9 +398,8 @@ fn trace_volume(
     let (right, up, fwd) = camera.basis();
     let h_render = s.step_world(volume);
     let pix = 2.0 * (0.5 * camera.fov_y.to_radians()).tan() / s.height as f64;
-    let g0 = s.style.style_gradient_or(tf.domain())
-        / vm.slope.abs()
-        / crate::model::min_spacing(volume);
+    let g0 =
+        s.style.style_gradient_or(tf.domain()) / vm.slope.abs() / crate::model::min_spacing(volume);
     let style_color = |st: &StyleTf, phys: f64, p: DVec3, contour: bool| -> [f64; 3] {
         use crate::model::illustrate::{angle_curvature, eye_normal, style_lookup_position};
         let g = gradient(p);

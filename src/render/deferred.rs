@@ -243,9 +243,15 @@ impl Deferred {
         }
         let t = self.targets.as_ref().expect("ensure_flow before ensure");
         let (w, h) = (t.width, t.height);
-        let reset = self.flow.as_ref().is_none_or(|f| f.key != key || f.a.width != w || f.a.height != h);
+        let reset = self
+            .flow
+            .as_ref()
+            .is_none_or(|f| f.key != key || f.a.width != w || f.a.height != h);
         if reset {
-            let fresh = self.flow.as_ref().is_none_or(|f| f.a.width != w || f.a.height != h);
+            let fresh = self
+                .flow
+                .as_ref()
+                .is_none_or(|f| f.a.width != w || f.a.height != h);
             if fresh {
                 self.flow = None;
                 let usage = vk::ImageUsageFlags::STORAGE;
@@ -479,7 +485,11 @@ impl Deferred {
             };
             let pass = graph.pass("curvature flow");
             for i in 0..n {
-                let (src, dst) = if i % 2 == 0 { (&fs.a, &fs.b) } else { (&fs.b, &fs.a) };
+                let (src, dst) = if i % 2 == 0 {
+                    (&fs.a, &fs.b)
+                } else {
+                    (&fs.b, &fs.a)
+                };
                 // The first iteration after a reset reads the noise.
                 let p = &fp[(i == 0 && self.flow_frame.1) as usize];
                 let cache = match (i % 2, &self.flow_back_set) {
@@ -528,7 +538,10 @@ impl Deferred {
             uses(table2, Access::StorageRead(c)),
             uses(table3, Access::StorageRead(c)),
             uses(&t.compositing, Access::StorageWrite(c)),
-            uses(self.flow.as_ref().map_or(&d.hit, |f| &f.a), Access::StorageRead(c)),
+            uses(
+                self.flow.as_ref().map_or(&d.hit, |f| &f.a),
+                Access::StorageRead(c),
+            ),
         ];
         let shade = &self.shade.pipeline;
         if lit {
@@ -593,7 +606,7 @@ fn ensure_table<T: Clone + PartialEq>(
     }
     let bytes: Vec<u8> = table
         .iter()
-        .flat_map(|c| rgba(c))
+        .flat_map(&rgba)
         .flat_map(|x| x.to_le_bytes())
         .collect();
     let buf = Buffer::upload(gpu, name, &bytes, vk::BufferUsageFlags::STORAGE_BUFFER)?;

@@ -470,8 +470,7 @@ impl Renderer {
             corrected,
             style_parts.as_ref().map(|p| &p.0[..]),
         )?;
-        self.tables
-            .ensure_styles(&gpu, style.then_some(&s.style))?;
+        self.tables.ensure_styles(&gpu, style.then_some(&s.style))?;
         let grad_pool = (shading || style) && s.gradients == Gradients::Precomputed;
         self.residency.set_gradients(grad_pool)?;
         let iso_values: Vec<f64> = s.isosurfaces.iter().map(|i| i.value).collect();
@@ -542,7 +541,13 @@ impl Renderer {
                 let mut key: Vec<u64> = [c.eye, c.target, c.up]
                     .iter()
                     .flat_map(|v| v.to_array())
-                    .chain([c.fov_y, s.iso_value, s.step, f.value_map.slope, f.value_map.intercept])
+                    .chain([
+                        c.fov_y,
+                        s.iso_value,
+                        s.step,
+                        f.value_map.slope,
+                        f.value_map.intercept,
+                    ])
                     .chain(f.volume.spacing)
                     .chain([f.volume.range.0, f.volume.range.1])
                     .map(f64::to_bits)
@@ -551,7 +556,11 @@ impl Renderer {
                 if let Some(fl) = &s.style.curvature_flow {
                     key.extend([fl.blend.to_bits(), fl.length.to_bits(), fl.along_k2 as u64]);
                 }
-                d.ensure_flow(&gpu, s.style.curvature_flow.as_ref().filter(|_| deferred), key)?;
+                d.ensure_flow(
+                    &gpu,
+                    s.style.curvature_flow.as_ref().filter(|_| deferred),
+                    key,
+                )?;
                 if f.readback_aov {
                     d.ensure_aov(&gpu, slot)?;
                 }

@@ -375,7 +375,10 @@ pub(crate) fn build(
                 bail!(cx.err(
                     "style",
                     "flow_blend",
-                    format!("{} must be in [0.001, 1] (the noise's weight per iteration)", fl.blend)
+                    format!(
+                        "{} must be in [0.001, 1] (the noise's weight per iteration)",
+                        fl.blend
+                    )
                 ));
             }
             if !(fl.length.is_finite() && fl.length > 0.0 && fl.length <= 64.0) {
@@ -421,8 +424,7 @@ pub(crate) fn build(
                 format!("{} nodes: at most 256", built.len())
             ));
         }
-        st.style_tf =
-            Some(StyleTf::new(built).map_err(|e| cx.err("style", "style_tf", e))?);
+        st.style_tf = Some(StyleTf::new(built).map_err(|e| cx.err("style", "style_tf", e))?);
     }
     if let Some(g) = t.style_gradient {
         if !(g.is_finite() && g > 0.0) {
