@@ -1273,6 +1273,15 @@ fn style_table_and_options_are_checked() {
         &["--contours", "plain", "--tone", "true"],
     );
     assert!(ok, "{e}");
+    let (ok, e) = render_scene(
+        &p,
+        &scene(
+            "curvature_tf_regions = [{ k1 = [0.05, 1], k2 = [-1, 1], color = [0.1, 0.1, 0.1] }, { k1 = [-1, 1], k2 = [-1, -0.05], color = [1, 1, 1], opacity = 0.5 }]",
+            "",
+        ),
+        &["--tone", "true"],
+    );
+    assert!(ok, "{e}");
     for (style, render, args, expect) in [
         ("curvature_mapp = \"mean\"", "", &[][..], "curvature_mapp"),
         ("curvature_map = \"meen\"", "", &[][..], "meen"),
@@ -1311,6 +1320,24 @@ fn style_table_and_options_are_checked() {
             "",
             &[][..],
             "curvature_tf_range: needs curvature_tf",
+        ),
+        (
+            "curvature_tf_regions = [{ k1 = [0.2, 0.1], k2 = [-1, 1], color = [1, 0, 0] }]",
+            "",
+            &[][..],
+            "curvature_tf_regions: region 1: k1 [0.2, 0.1] must be finite with min <= max",
+        ),
+        (
+            "curvature_tf_regions = [{ k1 = [0.1, 0.2], k2 = [-1, 1], colour = [1, 0, 0] }]",
+            "",
+            &[][..],
+            "colour",
+        ),
+        (
+            "curvature_tf = \"ridges\"\ncurvature_tf_regions = []",
+            "",
+            &[][..],
+            "not both",
         ),
         (
             "sphere_map = \"chrome\"",

@@ -32,9 +32,13 @@ vec3 style_blend(float f, vec2 pos) {
     f = clamp(f, 0.0, float(m - 1));
     int i = min(int(floor(f)), m - 1);
     int j = min(i + 1, m - 1);
-    vec3 a = style_layer_lookup(int(style_index[i].x), pos);
-    vec3 b = style_layer_lookup(int(style_index[j].x), pos);
-    return mix(a, b, f - float(i));
+    float t = f - float(i);
+    int la = int(style_index[i].x), lb = int(style_index[j].x);
+    vec3 a = style_layer_lookup(la, pos);
+    // One style (a sphere map alone, beyond the end nodes, nodes sharing
+    // a layer): one lookup.
+    if (la == lb || t == 0.0) return a;
+    return mix(a, style_layer_lookup(lb, pos), t);
 }
 
 // The lookup position of gradient g (uploaded units per smallest spacing)

@@ -498,7 +498,26 @@ fn apply_style(scene: &mut Scene, over: &Overrides) -> Result<()> {
         curvature_map: st.curvature_map.as_ref().map(|m| m.measure),
         curvature_range: st.curvature_map.as_ref().map(|m| [m.range.0, m.range.1]),
         curvature_colormap: st.curvature_map.as_ref().map(|m| m.source.clone()),
-        curvature_tf: st.curvature_tf.as_ref().map(|t| t.source.clone()),
+        curvature_tf: st
+            .curvature_tf
+            .as_ref()
+            .filter(|t| t.regions.is_empty())
+            .map(|t| t.source.clone()),
+        curvature_tf_regions: st
+            .curvature_tf
+            .as_ref()
+            .filter(|t| !t.regions.is_empty())
+            .map(|t| {
+                t.regions
+                    .iter()
+                    .map(|r| rtvg::scene::style::RegionSection {
+                        k1: [r.k1.0, r.k1.1],
+                        k2: [r.k2.0, r.k2.1],
+                        color: r.color,
+                        opacity: Some(r.opacity),
+                    })
+                    .collect()
+            }),
         curvature_tf_range: st.curvature_tf.as_ref().map(|t| t.range),
         sphere_map: st.sphere_map.as_ref().map(|m| m.source.clone()),
         tone: Some(st.tone.is_some()),
@@ -572,8 +591,12 @@ fn apply_style(scene: &mut Scene, over: &Overrides) -> Result<()> {
         Some("none") => {
             t.curvature_tf = None;
             t.curvature_tf_range = None;
+            t.curvature_tf_regions = None;
         }
-        Some(n) => t.curvature_tf = Some(n.to_string()),
+        Some(n) => {
+            t.curvature_tf = Some(n.to_string());
+            t.curvature_tf_regions = None;
+        }
         None => {}
     }
     if over.curvature_tf_range.is_some() {

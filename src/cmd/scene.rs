@@ -284,11 +284,19 @@ fn scene_toml(s: &Scene, from: Option<&Path>) -> String {
             );
         }
         if let Some(x) = &sty.curvature_tf {
-            t += &format!(
-                "curvature_tf = {}\ncurvature_tf_range = {}\n",
-                toml_str(&x.source),
-                x.range
-            );
+            if x.regions.is_empty() {
+                t += &format!("curvature_tf = {}\n", toml_str(&x.source));
+            } else {
+                t += "curvature_tf_regions = [\n";
+                for r in &x.regions {
+                    t += &format!(
+                        "    {{ k1 = [{}, {}], k2 = [{}, {}], color = [{}, {}, {}], opacity = {} }},\n",
+                        r.k1.0, r.k1.1, r.k2.0, r.k2.1, r.color[0], r.color[1], r.color[2], r.opacity
+                    );
+                }
+                t += "]\n";
+            }
+            t += &format!("curvature_tf_range = {}\n", x.range);
         }
         if let Some(x) = &sty.sphere_map {
             t += &format!("sphere_map = {}\n", toml_str(&x.source));

@@ -163,7 +163,23 @@ pub struct CurvatureTf {
     /// Row-major from (k1, k2) = (-K, -K); linear RGB, alpha.
     pub table: Vec<[f64; 4]>,
     pub source: String,
+    /// The analytic regions it was painted from (`from_regions`; empty
+    /// for presets and images).
+    pub regions: Vec<CurvatureRegion>,
 }
+
+/// A rectangle of the (k1, k2) plane (per world unit, inclusive) painted
+/// one colour with one opacity.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CurvatureRegion {
+    pub k1: (f64, f64),
+    pub k2: (f64, f64),
+    pub color: [f64; 3],
+    pub opacity: f64,
+}
+
+/// Edge of a table painted from regions.
+pub const CURVATURE_REGION_TABLE: usize = 128;
 
 /// Edge of a preset's table.
 pub const CURVATURE_TF_SIZE: usize = 64;
@@ -226,7 +242,39 @@ impl CurvatureTf {
             height: n,
             table,
             source: name.to_string(),
+            regions: Vec::new(),
         })
+    }
+
+    /// A table over [-K, K]^2 painted from analytic regions: each entry
+    /// (at the grid points the lookup interpolates between) takes the
+    /// last region holding its (k1, k2), alpha 0 outside all (the base
+    /// shading). Edges are as sharp as the table's spacing 2K / 127.
+    pub fn from_regions(regions: &[CurvatureRegion], range: f64) -> CurvatureTf {
+        let n = CURVATURE_REGION_TABLE;
+        let mut table = Vec::with_capacity(n * n);
+        for j in 0..n {
+            let k2 = range * (-1.0 + 2.0 * j as f64 / (n - 1) as f64);
+            for i in 0..n {
+                let k1 = range * (-1.0 + 2.0 * i as f64 / (n - 1) as f64);
+                let hit = regions
+                    .iter()
+                    .rev()
+                    .find(|r| (r.k1.0..=r.k1.1).contains(&k1) && (r.k2.0..=r.k2.1).contains(&k2));
+                table.push(match hit {
+                    Some(r) => [r.color[0], r.color[1], r.color[2], r.opacity],
+                    None => [0.0; 4],
+                });
+            }
+        }
+        CurvatureTf {
+            range,
+            width: n,
+            height: n,
+            table,
+            source: "regions".to_string(),
+            regions: regions.to_vec(),
+        }
     }
 }
 
@@ -929,6 +977,40 @@ mod tests {
         // interpolation (cell 2K/63): at 5K/8 alpha 1/2 +- 0.05.
         let m = t.lookup(0.625 * k, 0.0)[3];
         assert!((m - 0.5).abs() < 0.05, "{m}");
+    }
+
+    #[test]
+    fn curvature_regions_paint_their_rectangles() {
+        let red = CurvatureRegion {
+            k1: (0.1, 1.0),
+            k2: (-1.0, 1.0),
+            color: [1.0, 0.0, 0.0],
+            opacity: 1.0,
+        };
+        let blue = CurvatureRegion {
+            k1: (-1.0, 1.0),
+            k2: (-1.0, -0.1),
+            color: [0.0, 0.0, 1.0],
+            opacity: 0.5,
+        };
+        let t = CurvatureTf::from_regions(&[red, blue], 0.2);
+        assert_eq!(t.lookup(0.15, 0.0), [1.0, 0.0, 0.0, 1.0], "inside red only");
+        assert_eq!(
+            t.lookup(0.0, -0.15),
+            [0.0, 0.0, 1.0, 0.5],
+            "inside blue only"
+        );
+        assert_eq!(
+            t.lookup(0.15, -0.15),
+            [0.0, 0.0, 1.0, 0.5],
+            "the later region wins"
+        );
+        assert_eq!(t.lookup(0.0, 0.0), [0.0; 4], "outside: the base shading");
+        assert_eq!(
+            t.lookup(5.0, 5.0),
+            [1.0, 0.0, 0.0, 1.0],
+            "clamped at the edge"
+        );
     }
 
     #[test]

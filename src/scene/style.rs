@@ -5,8 +5,8 @@
 
 use super::Ctx;
 use crate::model::illustrate::{
-    ContourMode, Contours, CurvatureFlow, CurvatureMap, CurvatureMeasure, CurvatureTf, SphereMap,
-    Style, StyleTf, ToneShading, CURVATURE_TABLE,
+    ContourMode, Contours, CurvatureFlow, CurvatureMap, CurvatureMeasure, CurvatureRegion,
+    CurvatureTf, SphereMap, Style, StyleTf, ToneShading, CURVATURE_TABLE,
 };
 use anyhow::{bail, Result};
 use serde::Deserialize;
@@ -20,6 +20,7 @@ pub struct StyleSection {
     pub curvature_colormap: Option<String>,
     pub curvature_tf: Option<String>,
     pub curvature_tf_range: Option<f64>,
+    pub curvature_tf_regions: Option<Vec<RegionSection>>,
     pub sphere_map: Option<String>,
     pub tone: Option<bool>,
     pub tone_warm: Option<[f64; 3]>,
@@ -38,6 +39,16 @@ pub struct StyleSection {
     pub style_tf: Option<Vec<StyleNodeSection>>,
     pub style_gradient: Option<f64>,
     pub style_contours: Option<bool>,
+}
+
+/// One rectangle of `curvature_tf_regions` (per world unit).
+#[derive(Debug, Default, Deserialize, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct RegionSection {
+    pub k1: [f64; 2],
+    pub k2: [f64; 2],
+    pub color: [f64; 3],
+    pub opacity: Option<f64>,
 }
 
 /// One node of `style_tf`: a data value and the style (sphere map) there.
@@ -133,6 +144,7 @@ pub fn curvature_tf(
         height: h as usize,
         table,
         source: name.to_string(),
+        regions: Vec::new(),
     })
 }
 
@@ -263,7 +275,59 @@ pub(crate) fn build(
             "needs curvature_map (k1, k2, mean, gaussian, curvedness, shape-index)"
         ));
     }
-    if let Some(name) = &t.curvature_tf {
+    if let (Some(_), Some(_)) = (&t.curvature_tf, &t.curvature_tf_regions) {
+        bail!(cx.err(
+            "style",
+            "curvature_tf_regions",
+            "give curvature_tf or curvature_tf_regions, not both"
+        ));
+    }
+    if let Some(regions) = &t.curvature_tf_regions {
+        let k = t.curvature_tf_range.unwrap_or(0.25 / h);
+        if !(k.is_finite() && k > 0.0) {
+            bail!(cx.err(
+                "style",
+                "curvature_tf_range",
+                format!("{k} must be finite and > 0 (per world unit)")
+            ));
+        }
+        let mut rs = Vec::with_capacity(regions.len());
+        for (i, r) in regions.iter().enumerate() {
+            let ok_range = |a: [f64; 2]| a[0].is_finite() && a[1].is_finite() && a[0] <= a[1];
+            let opacity = r.opacity.unwrap_or(1.0);
+            let bad = if !ok_range(r.k1) {
+                Some(format!(
+                    "k1 [{}, {}] must be finite with min <= max",
+                    r.k1[0], r.k1[1]
+                ))
+            } else if !ok_range(r.k2) {
+                Some(format!(
+                    "k2 [{}, {}] must be finite with min <= max",
+                    r.k2[0], r.k2[1]
+                ))
+            } else if !color3(r.color) {
+                Some("color components must be finite and >= 0".to_string())
+            } else if !(0.0..=1.0).contains(&opacity) {
+                Some(format!("opacity {opacity} must be in [0, 1]"))
+            } else {
+                None
+            };
+            if let Some(e) = bad {
+                bail!(cx.err(
+                    "style",
+                    "curvature_tf_regions",
+                    format!("region {}: {e}", i + 1)
+                ));
+            }
+            rs.push(CurvatureRegion {
+                k1: (r.k1[0], r.k1[1]),
+                k2: (r.k2[0], r.k2[1]),
+                color: r.color,
+                opacity,
+            });
+        }
+        st.curvature_tf = Some(CurvatureTf::from_regions(&rs, k));
+    } else if let Some(name) = &t.curvature_tf {
         let k = t.curvature_tf_range.unwrap_or(0.25 / h);
         if !(k.is_finite() && k > 0.0) {
             bail!(cx.err(
