@@ -257,22 +257,7 @@ fn ridges_on_a_rounded_cube_and_none_on_a_torus() {
         let q = p.abs() - DVec3::splat(c);
         q.max(DVec3::ZERO).length() + q.max_element().min(0.0) - rr
     };
-    let mut data = Vec::with_capacity(n * n * n);
-    for k in 0..n {
-        for j in 0..n {
-            for i in 0..n {
-                let p = DVec3::new(i as f64, j as f64, k as f64) + 0.5 - 0.5 * n as f64;
-                data.push(field(p) as f32);
-            }
-        }
-    }
-    let cube = Volume::new(
-        std::path::Path::new("rounded cube"),
-        [n, n, n],
-        [1.0, 1.0, 1.0],
-        rtvg::volume::VoxelData::F32(data),
-    )
-    .unwrap();
+    let cube = common::field_volume("rounded cube", n, field);
     let tf = shell_tf();
     let ridges = Style {
         curvature_tf: CurvatureTf::preset("ridges", 0.3),
@@ -582,23 +567,7 @@ fn curvature_flow_matches_the_reference() {
 fn curvature_flow_on_a_cylinder_streaks_along_the_axis_and_holds_still() {
     use rtvg::model::illustrate::CurvatureFlow;
     let gpu = gpu();
-    let n = 48usize;
-    let mut d = Vec::with_capacity(n * n * n);
-    for _z in 0..n {
-        for y in 0..n {
-            for x in 0..n {
-                let (px, py) = (x as f64 + 0.5 - 24.0, y as f64 + 0.5 - 24.0);
-                d.push(((px * px + py * py).sqrt() - 10.0) as f32);
-            }
-        }
-    }
-    let v = Volume::new(
-        std::path::Path::new("cylinder"),
-        [n, n, n],
-        [1.0; 3],
-        rtvg::volume::VoxelData::F32(d),
-    )
-    .unwrap();
+    let v = common::field_volume("cylinder", 48, |p| (p.x * p.x + p.y * p.y).sqrt() - 10.0);
     let mut r = Renderer::new(&gpu, &v).unwrap();
     let cp = |value| rtvg::tf::ControlPoint {
         value,

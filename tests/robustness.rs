@@ -107,6 +107,45 @@ fn unresolvable_tf_domain_is_an_error() {
     assert!(e.contains("points"), "the error does not name the key: {e}");
 }
 
+/// The Marschner-Lobb field (48^3, bricks of 8: many proxy boxes, faces
+/// ordered by depth) under `camera` (the scene's [camera] keys) at 32^2:
+/// the GPU frame, the reference sampling the same positions, and their
+/// differences.
+fn ml_under_camera(
+    gpu: &rtvg::gpu::Gpu,
+    dir: &Path,
+    name: &str,
+    camera: &str,
+) -> (
+    rtvg::render::FrameOutput,
+    rtvg::reference::ReferenceImage,
+    Stats,
+) {
+    let text = format!(
+        "[volume]\ngenerate = {{ kind = \"marschner-lobb\" }}\ndims = [48, 48, 48]\n\
+         [transfer_function]\npoints = [[0, 0.2, 0.4, 0.9, 0.0], [0.5, 0.9, 0.8, 0.3, 0.3], [1, 1, 1, 1, 0.6]]\n\
+         [camera]\n{camera}\n\
+         [render]\nwidth = 32\nheight = 32\njitter = false\nearly_termination = 1.0\nshading = false\n"
+    );
+    let scene = Scene::parse(&text, name, dir).unwrap();
+    let opts = rtvg::render::RendererOptions {
+        brick_size: Some(8),
+        ..Default::default()
+    };
+    let mut r = Renderer::with_options(gpu, &scene.volume, &opts).unwrap();
+    let case = Case::new(
+        &scene.volume,
+        &scene.tf,
+        scene.camera,
+        scene.settings.clone(),
+    );
+    let out = case.render(&mut r);
+    let reference = case.reference(&discrete(scene.settings.step));
+    let st = stats(diffs(&out, &reference));
+    drop(r);
+    (out, reference, st)
+}
+
 /// User-set near planes from 1e-7 of the camera distance up: no holes (the
 /// GPU matches the reference sampling the same positions).
 #[test]
@@ -120,28 +159,12 @@ fn tiny_near_planes_cut_no_holes() {
             } else {
                 "[0, -130, 45]"
             };
-            let text = format!(
-                "[volume]\ngenerate = {{ kind = \"marschner-lobb\" }}\ndims = [48, 48, 48]\n\
-                 [transfer_function]\npoints = [[0, 0.2, 0.4, 0.9, 0.0], [0.5, 0.9, 0.8, 0.3, 0.3], [1, 1, 1, 1, 0.6]]\n\
-                 [camera]\neye = {eye}\nnear = {near}\nfov = 40\n\
-                 [render]\nwidth = 32\nheight = 32\njitter = false\nearly_termination = 1.0\nshading = false\n"
+            let (_, _, st) = ml_under_camera(
+                &gpu,
+                &dir,
+                &format!("near{k}"),
+                &format!("eye = {eye}\nnear = {near}\nfov = 40"),
             );
-            let scene = Scene::parse(&text, &format!("near{k}"), &dir).unwrap();
-            // Many proxy boxes (bricks of 8): faces ordered by depth.
-            let opts = rtvg::render::RendererOptions {
-                brick_size: Some(8),
-                ..Default::default()
-            };
-            let mut r = Renderer::with_options(&gpu, &scene.volume, &opts).unwrap();
-            let case = Case::new(
-                &scene.volume,
-                &scene.tf,
-                scene.camera,
-                scene.settings.clone(),
-            );
-            let out = case.render(&mut r);
-            let reference = case.reference(&discrete(scene.settings.step));
-            let st = stats(diffs(&out, &reference));
             eprintln!(
                 "near {near:e} ({}): rmse {:.2e} p99 {:.2e} max {:.2e}",
                 if inside { "inside" } else { "outside" },
@@ -155,7 +178,6 @@ fn tiny_near_planes_cut_no_holes() {
                 st.rmse,
                 st.p99
             );
-            drop(r);
         }
     }
     finish(gpu);
@@ -172,27 +194,12 @@ fn far_planes_cut_the_volume_like_the_reference() {
     let dir = scene_dir();
     // The eye is 137.6 from the centre; the box reaches ~33 either side.
     for far in [100.0, 125.0, 137.6, 160.0, 400.0] {
-        let text = format!(
-            "[volume]\ngenerate = {{ kind = \"marschner-lobb\" }}\ndims = [48, 48, 48]\n\
-             [transfer_function]\npoints = [[0, 0.2, 0.4, 0.9, 0.0], [0.5, 0.9, 0.8, 0.3, 0.3], [1, 1, 1, 1, 0.6]]\n\
-             [camera]\neye = [0, -130, 45]\nfar = {far}\nfov = 40\n\
-             [render]\nwidth = 32\nheight = 32\njitter = false\nearly_termination = 1.0\nshading = false\n"
+        let (out, reference, st) = ml_under_camera(
+            &gpu,
+            &dir,
+            "far",
+            &format!("eye = [0, -130, 45]\nfar = {far}\nfov = 40"),
         );
-        let scene = Scene::parse(&text, "far", &dir).unwrap();
-        let opts = rtvg::render::RendererOptions {
-            brick_size: Some(8),
-            ..Default::default()
-        };
-        let mut r = Renderer::with_options(&gpu, &scene.volume, &opts).unwrap();
-        let case = Case::new(
-            &scene.volume,
-            &scene.tf,
-            scene.camera,
-            scene.settings.clone(),
-        );
-        let out = case.render(&mut r);
-        let reference = case.reference(&discrete(scene.settings.step));
-        let st = stats(diffs(&out, &reference));
         let covered = out.hdr.iter().filter(|p| p[3] > 0.01).count();
         eprintln!(
             "far {far}: {covered} px covered; rmse {:.2e} p99 {:.2e} max {:.2e}",
@@ -209,7 +216,6 @@ fn far_planes_cut_the_volume_like_the_reference() {
         } else {
             assert!(covered > 300, "far {far}: {covered} px");
         }
-        drop(r);
     }
     finish(gpu);
 }
@@ -235,27 +241,12 @@ fn far_camera_has_no_seams() {
     // the volume at the same size in the image.
     for dist in [4.8e4f64, 4.8e6, 4.8e10] {
         let fov = 5760.0 / dist;
-        let text = format!(
-            "[volume]\ngenerate = {{ kind = \"marschner-lobb\" }}\ndims = [48, 48, 48]\n\
-             [transfer_function]\npoints = [[0, 0.2, 0.4, 0.9, 0.0], [0.5, 0.9, 0.8, 0.3, 0.3], [1, 1, 1, 1, 0.6]]\n\
-             [camera]\ndistance = {dist}\nfov = {fov}\nazimuth = 30\nelevation = 20\n\
-             [render]\nwidth = 32\nheight = 32\njitter = false\nearly_termination = 1.0\nshading = false\n"
+        let (out, reference, st) = ml_under_camera(
+            &gpu,
+            &dir,
+            "far",
+            &format!("distance = {dist}\nfov = {fov}\nazimuth = 30\nelevation = 20"),
         );
-        let scene = Scene::parse(&text, "far", &dir).unwrap();
-        let opts = rtvg::render::RendererOptions {
-            brick_size: Some(8),
-            ..Default::default()
-        };
-        let mut r = Renderer::with_options(&gpu, &scene.volume, &opts).unwrap();
-        let case = Case::new(
-            &scene.volume,
-            &scene.tf,
-            scene.camera,
-            scene.settings.clone(),
-        );
-        let out = case.render(&mut r);
-        let reference = case.reference(&discrete(scene.settings.step));
-        let st = stats(diffs(&out, &reference));
         let covered = reference.pixels.iter().filter(|p| p[3] > 0.01).count();
         eprintln!(
             "distance {dist:e}, fov {fov}: {covered} covered pixels, rmse {:.2e} p99 {:.2e} max {:.2e}",
@@ -268,7 +259,6 @@ fn far_camera_has_no_seams() {
             st.rmse,
             st.p99
         );
-        drop(r);
     }
     finish(gpu);
 }

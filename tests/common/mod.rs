@@ -240,6 +240,27 @@ pub fn sdf(kind: rtvg::volume::GeneratedKind, n: usize) -> Volume {
     .unwrap()
 }
 
+/// An f32 volume of n^3 unit voxels sampling `field` at the voxel
+/// centres, relative to the volume's centre.
+pub fn field_volume(name: &str, n: usize, field: impl Fn(glam::DVec3) -> f64) -> Volume {
+    let mut data = Vec::with_capacity(n * n * n);
+    for k in 0..n {
+        for j in 0..n {
+            for i in 0..n {
+                let p = glam::DVec3::new(i as f64, j as f64, k as f64) + 0.5 - 0.5 * n as f64;
+                data.push(field(p) as f32);
+            }
+        }
+    }
+    Volume::new(
+        std::path::Path::new(name),
+        [n, n, n],
+        [1.0; 3],
+        rtvg::volume::VoxelData::F32(data),
+    )
+    .unwrap()
+}
+
 /// One opaque colour over [-1, 1]: a distance field's zero level set in
 /// the isosurface modes.
 pub fn shell_tf() -> TransferFunction {
