@@ -5,6 +5,7 @@
 //! CPU reference.
 
 pub mod cubic;
+pub mod phase;
 
 use crate::gpu::{Gpu, GpuResult};
 use crate::reference::{self, compare, FieldSource, ImageError, ReferenceOptions};

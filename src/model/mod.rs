@@ -7,6 +7,7 @@ pub mod camera;
 pub mod clip;
 pub mod curvature;
 pub mod illustrate;
+pub mod phase;
 pub mod settings;
 pub mod shading;
 pub mod tonemap;

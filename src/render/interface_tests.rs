@@ -29,6 +29,10 @@ fn sets_of(path: &str) -> Vec<(u32, &'static [BindingDecl])> {
         "deferred/curvature.comp" => pass(super::deferred::CURVATURE_BINDINGS),
         "deferred/shade.comp" => vec![frame, (2, super::deferred::SHADE_BINDINGS)],
         "deferred/flow.comp" => vec![frame, (2, super::deferred::FLOW_BINDINGS)],
+        "bench/phase.comp" => vec![
+            (0, crate::bench::phase::PHASE_EVAL_PARAMS),
+            (2, crate::bench::phase::PHASE_EVAL_BINDINGS),
+        ],
         "bench/cubic.comp" => vec![
             (0, crate::bench::cubic::CUBIC_BENCH_PARAMS),
             (2, crate::bench::cubic::CUBIC_BENCH_BINDINGS),
@@ -90,6 +94,16 @@ fn every_uniform_block_matches_its_struct() {
                 path,
                 "CubicParams",
                 crate::bench::cubic::CubicBenchParams::MEMBERS,
+            )
+            .unwrap();
+            checked += 1;
+        }
+        if block_members(spv, "PhaseParams").unwrap().is_some() {
+            check_block(
+                spv,
+                path,
+                "PhaseParams",
+                crate::bench::phase::PhaseEvalParams::MEMBERS,
             )
             .unwrap();
             checked += 1;
