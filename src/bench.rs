@@ -142,8 +142,7 @@ pub fn run(
         // holds (frames of an even count until converged).
         let mut ropts = opts.reference.clone();
         if let Some(fl) = scene.settings.style.curvature_flow {
-            let per = fl.iterations.max(1).div_ceil(2) * 2;
-            ropts.flow_iterations = Some(fl.iterations_to_converge().div_ceil(per) * per);
+            ropts.flow_iterations = Some(fl.frames_to_converge() * fl.iterations_per_frame());
         }
         let opts_reference = &ropts;
         reference::render(

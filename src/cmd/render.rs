@@ -123,22 +123,18 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
             scene.settings.blend == rtvg::model::BlendMode::Iso,
         ) {
             let need = fl.iterations_to_converge();
-            let total = need.div_ceil(fl.iterations.max(1).div_ceil(2) * 2);
+            let (per, total) = (fl.iterations_per_frame(), fl.frames_to_converge());
             let bar = Bar::new("curvature flow: converging (frames)", total as u64);
             while r.flow_iterations() < need {
                 second = r.render(&frame)?;
                 frames += 1;
-                bar.set(
-                    (r.flow_iterations() / (fl.iterations.max(1).div_ceil(2) * 2)) as u64,
-                    total as u64,
-                );
+                bar.set((r.flow_iterations() / per) as u64, total as u64);
             }
             bar.finish();
             println!(
-                "curvature flow: converged after {} iterations ({} frames of {}; within {:.1e} of the steady texture: (1 - {})^{} <= 1/1024)",
+                "curvature flow: converged after {} iterations ({} frames of {per}; within {:.1e} of the steady texture: (1 - {})^{} <= 1/1024)",
                 r.flow_iterations(),
-                r.flow_iterations() / (fl.iterations.max(1).div_ceil(2) * 2),
-                fl.iterations.max(1).div_ceil(2) * 2,
+                r.flow_iterations() / per,
                 (1.0 - fl.blend).powi(r.flow_iterations() as i32),
                 fl.blend,
                 r.flow_iterations()

@@ -463,6 +463,18 @@ impl CurvatureFlow {
             .max(1.0) as usize
     }
 
+    /// Iterations one frame runs: `iterations` rounded up to an even
+    /// count (the ping-pong history ends each frame in the same image).
+    pub fn iterations_per_frame(&self) -> usize {
+        self.iterations.max(1).div_ceil(2) * 2
+    }
+
+    /// Frames from a reset until converged.
+    pub fn frames_to_converge(&self) -> usize {
+        self.iterations_to_converge()
+            .div_ceil(self.iterations_per_frame())
+    }
+
     /// The shading pass's factor for texture value f.
     pub fn factor(&self, f: f64) -> f64 {
         2.0 * (0.5 + self.contrast * (f - 0.5)).clamp(0.0, 1.0)
@@ -831,11 +843,8 @@ impl Style {
 
     /// (nodes, layer edge) of `volume_styles` without building it.
     pub fn volume_style_shape(&self) -> Option<(usize, usize)> {
-        match (&self.style_tf, &self.sphere_map) {
-            (Some(t), _) => Some((t.nodes.len(), t.layers[0].size)),
-            (None, Some(m)) => Some((1, m.size)),
-            _ => None,
-        }
+        self.volume_style_parts()
+            .map(|(nodes, layers)| (nodes.len(), layers[0].size))
     }
 
     /// The style TF of a DVR or hybrid frame: `style_tf`, or the sphere

@@ -212,13 +212,14 @@ impl Deferred {
         &mut self,
         gpu: &Gpu,
         flow: Option<&crate::model::illustrate::CurvatureFlow>,
-        key: Vec<u64>,
-    ) -> GpuResult<bool> {
+        key: impl FnOnce() -> Vec<u64>,
+    ) -> GpuResult<()> {
         let Some(fl) = flow else {
             self.flow = None;
             self.flow_frame = (0, false);
-            return Ok(false);
+            return Ok(());
         };
+        let key = key();
         if self.flow_pass.is_none() {
             let p = |name: &str, reset: bool| {
                 PassPipeline::compute(
@@ -243,38 +244,35 @@ impl Deferred {
         }
         let t = self.targets.as_ref().expect("ensure_flow before ensure");
         let (w, h) = (t.width, t.height);
-        let reset = self
+        if self
             .flow
             .as_ref()
-            .is_none_or(|f| f.key != key || f.a.width != w || f.a.height != h);
-        if reset {
-            let fresh = self
-                .flow
-                .as_ref()
-                .is_none_or(|f| f.a.width != w || f.a.height != h);
-            if fresh {
-                self.flow = None;
-                let usage = vk::ImageUsageFlags::STORAGE;
-                let f = vk::Format::R32G32B32A32_SFLOAT;
-                self.flow = Some(FlowState {
-                    a: Image::new_2d(gpu, "flow_history_a", w, h, f, usage)?,
-                    b: Image::new_2d(gpu, "flow_history_b", w, h, f, usage)?,
-                    key: key.clone(),
-                    iterations: 0,
-                });
-            }
-            if let Some(f) = self.flow.as_mut() {
+            .is_none_or(|f| f.a.width != w || f.a.height != h)
+        {
+            self.flow = None;
+            let usage = vk::ImageUsageFlags::STORAGE;
+            let f = vk::Format::R32G32B32A32_SFLOAT;
+            self.flow = Some(FlowState {
+                a: Image::new_2d(gpu, "flow_history_a", w, h, f, usage)?,
+                b: Image::new_2d(gpu, "flow_history_b", w, h, f, usage)?,
+                key: Vec::new(),
+                iterations: 0,
+            });
+        }
+        let n = fl.iterations_per_frame();
+        let mut reset = false;
+        if let Some(f) = self.flow.as_mut() {
+            // New images hold no history (iterations 0); a new view
+            // starts one.
+            reset = f.iterations == 0 || f.key != key;
+            if reset {
                 f.key = key;
                 f.iterations = 0;
             }
-        }
-        // An even count: the texture ends in `a`.
-        let n = fl.iterations.max(1).div_ceil(2) * 2;
-        if let Some(f) = self.flow.as_mut() {
             f.iterations += n;
         }
         self.flow_frame = (n, reset);
-        Ok(reset)
+        Ok(())
     }
 
     /// Iterations the curvature flow's history holds (0 without one).

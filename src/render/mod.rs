@@ -536,31 +536,32 @@ impl Renderer {
             if let Some(d) = self.deferred.as_mut() {
                 d.ensure(&gpu, s.width, s.height, key.pools, key.packed)?;
                 d.ensure_style(&gpu, &s.style)?;
-                // The flow's history holds for one view of one surface.
-                let c = f.camera;
-                let mut key: Vec<u64> = [c.eye, c.target, c.up]
-                    .iter()
-                    .flat_map(|v| v.to_array())
-                    .chain([
-                        c.fov_y,
-                        s.iso_value,
-                        s.step,
-                        f.value_map.slope,
-                        f.value_map.intercept,
-                    ])
-                    .chain(f.volume.spacing)
-                    .chain([f.volume.range.0, f.volume.range.1])
-                    .map(f64::to_bits)
-                    .collect();
-                key.extend(f.volume.dims.map(|x| x as u64));
-                if let Some(fl) = &s.style.curvature_flow {
-                    key.extend([fl.blend.to_bits(), fl.length.to_bits(), fl.along_k2 as u64]);
-                }
-                d.ensure_flow(
-                    &gpu,
-                    s.style.curvature_flow.as_ref().filter(|_| deferred),
-                    key,
-                )?;
+                // The flow's history holds for one view of one surface
+                // (the key is built only for frames with a flow).
+                let flow = s.style.curvature_flow.as_ref().filter(|_| deferred);
+                let key = || {
+                    let c = f.camera;
+                    let mut key: Vec<u64> = [c.eye, c.target, c.up]
+                        .iter()
+                        .flat_map(|v| v.to_array())
+                        .chain([
+                            c.fov_y,
+                            s.iso_value,
+                            s.step,
+                            f.value_map.slope,
+                            f.value_map.intercept,
+                        ])
+                        .chain(f.volume.spacing)
+                        .chain([f.volume.range.0, f.volume.range.1])
+                        .map(f64::to_bits)
+                        .collect();
+                    key.extend(f.volume.dims.map(|x| x as u64));
+                    if let Some(fl) = flow {
+                        key.extend([fl.blend.to_bits(), fl.length.to_bits(), fl.along_k2 as u64]);
+                    }
+                    key
+                };
+                d.ensure_flow(&gpu, flow, key)?;
                 if f.readback_aov {
                     d.ensure_aov(&gpu, slot)?;
                 }
