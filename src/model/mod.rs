@@ -8,6 +8,7 @@ pub mod clip;
 pub mod curvature;
 pub mod illustrate;
 pub mod phase;
+pub mod scatter;
 pub mod settings;
 pub mod shading;
 pub mod tonemap;

@@ -220,6 +220,10 @@ pub struct RenderSettings {
     pub sphere_tracing: bool,
     /// Clip planes and crop box.
     pub clip: ClipState,
+    /// Volume illumination (`[scattering]`, src/model/scatter.rs): DVR
+    /// samples lit by lights through a phase function instead of
+    /// Blinn-Phong; `None`: the emission-absorption model.
+    pub scattering: Option<crate::model::scatter::Scattering>,
 }
 
 impl Default for RenderSettings {
@@ -254,6 +258,7 @@ impl Default for RenderSettings {
             style: Default::default(),
             sphere_tracing: false,
             clip: ClipState::default(),
+            scattering: None,
         }
     }
 }

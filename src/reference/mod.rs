@@ -61,6 +61,10 @@ pub struct ReferenceOptions {
     /// twin (src/model/illustrate.rs flow_iterate) from the noise; None:
     /// until converged (`CurvatureFlow::iterations_to_converge`).
     pub flow_iterations: Option<usize>,
+    /// Volume illumination: the shadow rays' step in voxels of the
+    /// smallest spacing (midpoint rule, f64, toward each light from every
+    /// non-transparent sample).
+    pub shadow_step: f64,
 }
 
 impl Default for ReferenceOptions {
@@ -74,6 +78,7 @@ impl Default for ReferenceOptions {
                 .unwrap_or(2),
             discrete: None,
             flow_iterations: None,
+            shadow_step: 0.25,
         }
     }
 }
@@ -150,7 +155,18 @@ pub fn render(
     // The work is bounded before it starts: samples per ray (the volume's
     // diagonal over the step) times rays. At ~1e8 f64 samples per second
     // per core, MAX_REFERENCE_SAMPLES is hours, not a hang.
-    let per_ray = volume.extent().length() / (opts.step * crate::model::min_spacing(volume));
+    let mut per_ray = volume.extent().length() / (opts.step * crate::model::min_spacing(volume));
+    if let Some(sc) = &settings.scattering {
+        if !(opts.shadow_step > 0.0 && opts.shadow_step.is_finite()) {
+            return Err("reference shadow step must be positive".into());
+        }
+        if sc.shadows != crate::model::scatter::Shadows::None {
+            // A shadow ray per light from every sample (at most).
+            per_ray *= 1.0
+                + sc.lights.len() as f64 * volume.extent().length()
+                    / (opts.shadow_step * crate::model::min_spacing(volume));
+        }
+    }
     let rays = (settings.width.div_ceil(opts.stride) as f64)
         * (settings.height.div_ceil(opts.stride) as f64);
     if per_ray * rays > MAX_REFERENCE_SAMPLES {
@@ -422,6 +438,39 @@ fn trace_volume(
         };
         st.color(st.node_coord(phys), pos.0, pos.1)
     };
+    // Volume illumination: the transmittance from p toward light i, by a
+    // shadow ray marched in f64 (midpoint rule, steps of at most
+    // `shadow_step` voxels) through the volume box and the clip region, up
+    // to a point light; 0 once the optical depth passes 60 (e^-60 ~ 1e-26).
+    let h_shadow = opts.shadow_step * crate::model::min_spacing(volume);
+    let transmittance = |sc: &crate::model::scatter::Scattering, i: usize, p: DVec3| -> f64 {
+        if sc.shadows == crate::model::scatter::Shadows::None {
+            return 1.0;
+        }
+        let (l, _, dist) = sc.lights[i].at(p);
+        let Some((_, t1)) = ray_box(p, l, volume.box_min(), volume.box_max()) else {
+            return 1.0;
+        };
+        let (c0, c1) = s.clip.interval(p, l);
+        let (ta, tb) = (c0.max(0.0), t1.min(c1).min(dist));
+        if tb <= ta {
+            return 1.0;
+        }
+        let n = ((tb - ta) / h_shadow).ceil().max(1.0) as usize;
+        let seg = (tb - ta) / n as f64;
+        let mut tau = 0.0;
+        for k in 0..n {
+            let q = p + l * (ta + (k as f64 + 0.5) * seg);
+            let a = tf.eval(to_phys(field(q))).1;
+            if a > 0.0 {
+                tau += crate::tf::extinction(a, unit) * seg;
+                if tau > 60.0 {
+                    return 0.0;
+                }
+            }
+        }
+        (-tau).exp()
+    };
     // The GPU's hit polish (glsl/include/raycast.glsl polish_hit) in f64,
     // iterated to convergence instead of its two steps: Newton along the
     // ray onto the Catmull-Rom interpolant's level set of data value iv,
@@ -625,7 +674,11 @@ fn trace_volume(
                     continue;
                 }
                 let mut col = [c[0] * alpha, c[1] * alpha, c[2] * alpha];
-                if let Some(st) = styles {
+                if let Some(sc) = &s.scattering {
+                    col = sc
+                        .source(c, p, view, |i| transmittance(sc, i, p))
+                        .map(|x| x * alpha);
+                } else if let Some(st) = styles {
                     col = style_color(st, to_phys(raw), p, true).map(|x| x * alpha);
                 } else if s.shading {
                     col = shading::shade(col, alpha, gradient(p), view, l, light, eps);

@@ -91,6 +91,21 @@
 //! [crop]                    # axis-aligned crop box (world coordinates)
 //! min = [-50, -50, -50]
 //! max = [50, 50, 50]
+//!
+//! [scattering]              # volume illumination (blend = "dvr"; replaces Blinn-Phong shading)
+//! phase = "hg"              # isotropic (default) | hg | two-term-hg | cornette-shanks
+//! g = 0.3                   # mean cosine (> 0 forward); two-term-hg: g (0.8), g2 (-0.3), weight (0.8)
+//! albedo = [1, 1, 1]        # times the TF colour: the scattering albedo per RGB channel
+//! emission = 0.0            # emitted radiance per unit TF colour (1 and no lights: emission-absorption)
+//! ambient = 0.0             # isotropic unshadowed ambient radiance
+//! shadows = "volume"        # volume (shadow volume over the active bricks) | none (unattenuated light)
+//! shadow_cell = 2           # shadow-volume lattice spacing (voxels, power of two)
+//! shadow_step = 0.5         # shadow-ray step (voxels)
+//!
+//! [[light_source]]          # up to 4 (any implies [scattering] with its defaults)
+//! direction = [1, 0, 1]     # directional light, toward it (world); or instead:
+//! # position = [0, 0, 200]  # point light (world), 1/r^2 falloff
+//! intensity = [4, 4, 4]     # HDR: irradiance (directional) or radiant intensity per sr (point); or one number
 //! ```
 
 mod camera;
@@ -98,6 +113,7 @@ mod clip;
 mod light;
 mod mesh;
 mod render;
+pub mod scatter;
 pub mod style;
 mod tf;
 mod volume;
@@ -140,6 +156,9 @@ pub struct SceneFile {
     #[serde(default)]
     pub isosurface: Vec<IsosurfaceSection>,
     pub style: Option<style::StyleSection>,
+    pub scattering: Option<scatter::ScatteringSection>,
+    #[serde(default)]
+    pub light_source: Vec<scatter::LightSourceSection>,
 }
 
 /// A scene ready to render.
@@ -408,6 +427,40 @@ impl Scene {
                 }
                 settings.iso_shading = crate::model::IsoShading::Deferred;
             }
+        }
+        if file.scattering.is_some() || !file.light_source.is_empty() {
+            let sc = scatter::build(
+                &file.scattering.clone().unwrap_or_default(),
+                &file.light_source,
+                &cx,
+            )?;
+            if settings.blend != BlendMode::Dvr {
+                bail!(cx.err(
+                    "render",
+                    "blend",
+                    "[scattering] lights DVR samples: needs blend = \"dvr\""
+                ));
+            }
+            if file.style.is_some() {
+                bail!(
+                    "{name}: [style] and [scattering] do not combine (both light the volume's samples)"
+                );
+            }
+            if settings.preintegrated {
+                bail!(cx.err(
+                    "render",
+                    "preintegrated",
+                    "pre-integrated tables hold TF colours, not scattered light: set preintegrated = false with [scattering]"
+                ));
+            }
+            if !file.mesh.is_empty() {
+                bail!(cx.table_err(
+                    "mesh",
+                    0,
+                    "meshes in a [scattering] scene are not supported yet (their shadows in the volume are not modelled)"
+                ));
+            }
+            settings.scattering = Some(sc);
         }
         let light = light::build(&file.light, &cx)?;
         let framing = if file.camera.eye.is_none()

@@ -1,0 +1,247 @@
+//! The scattering model of volume illumination (lecture: "Physical Model
+//! of Radiative Transfer", "Volume Rendering Equation", "Volume
+//! Illumination – Attenuation", "Volumetric Shadows", "Volume Illumination
+//! – Scattering"). Shared by the GPU passes (`glsl/include/scatter.glsl`,
+//! `glsl/light/`) and the CPU reference.
+//!
+//! The optical model: the TF's opacity a per `unit` gives the extinction
+//! sigma_t = -ln(1 - a) / unit (`tf::extinction`: the emission-absorption
+//! model's attenuation, unchanged); the TF colour times `albedo` gives the
+//! single-scattering albedo rho per RGB channel (sigma_s = rho sigma_t);
+//! `emission` times the TF colour gives emitted radiance. Along a view ray
+//! with unit direction w toward the eye the radiance is
+//!
+//!   L = int T_eye(t) sigma_t(x) S(x) dt,
+//!   S(x) = e c(x) + rho(x) (A + sum_l E_l(x) T_l(x) p(-l . w)),
+//!
+//! with T_eye the transmittance from the eye to x, T_l the transmittance
+//! from x toward light l (1 without shadows; the volume's extinction
+//! inside the box and the clip region, up to a point light), E_l the
+//! light's irradiance at x (a directional light's `intensity`, a point
+//! light's intensity / r^2), p the phase function of the angle between the
+//! light's direction of travel (-l) and w, and A an isotropic, unshadowed
+//! ambient radiance. Discretized per step h exactly like emission and
+//! absorption: a sample contributes alpha S with alpha = 1 - exp(-sigma_t
+//! h), so `emission = 1` without lights is the emission-absorption model.
+
+use super::phase::PhaseFunction;
+use glam::DVec3;
+
+/// Lights of one scene at most (the frame uniforms hold them).
+pub const MAX_SCATTER_LIGHTS: usize = 4;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LightKind {
+    /// Parallel light arriving from `toward` (unit, pointing to the light).
+    Directional { toward: DVec3 },
+    /// Light from a point (world), falling off as 1 / r^2.
+    Point { position: DVec3 },
+}
+
+/// A light of the scattering model with an HDR RGB intensity: a
+/// directional light's irradiance, a point light's radiant intensity (per
+/// steradian), as Mitsuba's `directional` and `point` emitters.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LightSource {
+    pub kind: LightKind,
+    pub intensity: [f64; 3],
+}
+
+impl LightSource {
+    /// At world position p: the unit direction toward the light, the
+    /// irradiance factor (1 or 1 / r^2) and the distance to the light
+    /// (infinite for a directional light).
+    pub fn at(&self, p: DVec3) -> (DVec3, f64, f64) {
+        match self.kind {
+            LightKind::Directional { toward } => (toward, 1.0, f64::INFINITY),
+            LightKind::Point { position } => {
+                let d = position - p;
+                let r = d.length();
+                if r > 0.0 {
+                    (d / r, 1.0 / (r * r), r)
+                } else {
+                    // At the light itself: no direction, no finite irradiance.
+                    (DVec3::Z, 0.0, 0.0)
+                }
+            }
+        }
+    }
+}
+
+/// How light reaches a sample.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Shadows {
+    /// Every point sees every light unattenuated.
+    None,
+    /// A shadow volume: the optical depth toward each light on a lattice
+    /// of `cell` voxels over the active bricks (`glsl/light/shadow.comp`),
+    /// marched with steps of `step` voxels, interpolated trilinearly.
+    Volume { cell: u32, step: f64 },
+}
+
+impl Shadows {
+    /// The shadow volume's defaults: one lattice point per 2 voxels, half
+    /// a voxel per step.
+    pub const DEFAULT_CELL: u32 = 2;
+    pub const DEFAULT_STEP: f64 = 0.5;
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scattering {
+    pub lights: Vec<LightSource>,
+    pub phase: PhaseFunction,
+    /// Multiplies the TF colour into the albedo (each in [0, 1]).
+    pub albedo: [f64; 3],
+    /// Emitted radiance per unit TF colour.
+    pub emission: f64,
+    /// Isotropic ambient radiance (unshadowed), scattered by the albedo.
+    pub ambient: f64,
+    pub shadows: Shadows,
+}
+
+impl Default for Scattering {
+    fn default() -> Self {
+        Scattering {
+            lights: Vec::new(),
+            phase: PhaseFunction::Isotropic,
+            albedo: [1.0; 3],
+            emission: 0.0,
+            ambient: 0.0,
+            shadows: Shadows::Volume {
+                cell: Shadows::DEFAULT_CELL,
+                step: Shadows::DEFAULT_STEP,
+            },
+        }
+    }
+}
+
+impl Scattering {
+    /// Checks every parameter; errors name the setting.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.lights.len() > MAX_SCATTER_LIGHTS {
+            return Err(format!(
+                "{} lights: at most {MAX_SCATTER_LIGHTS}",
+                self.lights.len()
+            ));
+        }
+        self.phase.validate().map_err(|e| format!("phase: {e}"))?;
+        for (i, l) in self.lights.iter().enumerate() {
+            if !l
+                .intensity
+                .iter()
+                .all(|x| x.is_finite() && *x >= 0.0 && *x <= 1e30)
+            {
+                return Err(format!(
+                    "light {}: intensity {:?} must be finite, >= 0 and <= 1e30",
+                    i + 1,
+                    l.intensity
+                ));
+            }
+            match l.kind {
+                LightKind::Directional { toward } => {
+                    if !(toward.is_finite() && (toward.length() - 1.0).abs() < 1e-9) {
+                        return Err(format!("light {}: direction must be a unit vector", i + 1));
+                    }
+                }
+                LightKind::Point { position } => {
+                    if !position.is_finite() {
+                        return Err(format!("light {}: position must be finite", i + 1));
+                    }
+                }
+            }
+        }
+        if !self.albedo.iter().all(|x| (0.0..=1.0).contains(x)) {
+            return Err(format!("albedo {:?} must lie in [0, 1]", self.albedo));
+        }
+        for (k, x) in [("emission", self.emission), ("ambient", self.ambient)] {
+            if !(x.is_finite() && x >= 0.0 && x <= 1e30) {
+                return Err(format!("{k} = {x} must be finite, >= 0 and <= 1e30"));
+            }
+        }
+        if let Shadows::Volume { cell, step } = self.shadows {
+            if !(cell.is_power_of_two() && cell <= 64) {
+                return Err(format!(
+                    "shadow_cell = {cell} must be a power of two in 1..=64 voxels"
+                ));
+            }
+            if !(step.is_finite() && (1.0 / 64.0..=64.0).contains(&step)) {
+                return Err(format!(
+                    "shadow_step = {step} must lie in [1/64, 64] voxels"
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The per-channel albedo of TF colour c.
+    pub fn albedo_of(&self, c: [f64; 3]) -> [f64; 3] {
+        [0, 1, 2].map(|i| (c[i] * self.albedo[i]).clamp(0.0, 1.0))
+    }
+
+    /// The source S(x) per unit extinction (see the module comment) of a
+    /// sample with TF colour `c` at p, seen along `view` (unit, toward the
+    /// eye), with `transmittance(light index, p)` toward each light.
+    pub fn source(
+        &self,
+        c: [f64; 3],
+        p: DVec3,
+        view: DVec3,
+        transmittance: impl Fn(usize) -> f64,
+    ) -> [f64; 3] {
+        let rho = self.albedo_of(c);
+        let mut lin = [self.ambient; 3];
+        for (i, l) in self.lights.iter().enumerate() {
+            let (toward, e, _) = l.at(p);
+            if e == 0.0 {
+                continue;
+            }
+            let t = transmittance(i);
+            if t == 0.0 {
+                continue;
+            }
+            let f = e * t * self.phase.eval(-toward.dot(view));
+            for (k, x) in lin.iter_mut().enumerate() {
+                *x += f * l.intensity[k];
+            }
+        }
+        [0, 1, 2].map(|k| self.emission * c[k].max(0.0) + rho[k] * lin[k])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn emission_alone_is_the_tf_colour_and_lights_add_through_the_phase() {
+        let mut s = Scattering {
+            emission: 1.0,
+            shadows: Shadows::None,
+            ..Default::default()
+        };
+        let c = [0.2, 0.5, 0.9];
+        assert_eq!(s.source(c, DVec3::ZERO, DVec3::Z, |_| 1.0), c);
+        s.emission = 0.0;
+        s.phase = PhaseFunction::HenyeyGreenstein { g: 0.5 };
+        s.lights.push(LightSource {
+            kind: LightKind::Directional { toward: -DVec3::Z },
+            intensity: [2.0; 3],
+        });
+        // Lit from behind the sample as seen from the eye (+z): light
+        // travels along +z toward the eye, mu = 1, HG's forward peak.
+        let peak = s.phase.eval(1.0);
+        let got = s.source(c, DVec3::ZERO, DVec3::Z, |_| 0.5);
+        for k in 0..3 {
+            assert!((got[k] - c[k] * 2.0 * 0.5 * peak).abs() < 1e-12);
+        }
+        // A point light 2 away: 1 / r^2.
+        s.lights[0].kind = LightKind::Point {
+            position: DVec3::new(0.0, 0.0, -2.0),
+        };
+        let got = s.source(c, DVec3::ZERO, DVec3::Z, |_| 1.0);
+        assert!((got[0] - c[0] * 2.0 * 0.25 * peak).abs() < 1e-12);
+        assert!(s.validate().is_ok());
+        s.albedo = [1.5, 0.0, 0.0];
+        assert!(s.validate().unwrap_err().contains("albedo"));
+    }
+}

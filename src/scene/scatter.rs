@@ -1,0 +1,203 @@
+//! The `[scattering]` table and the `[[light_source]]` tables: volume
+//! illumination (`src/model/scatter.rs`).
+
+use super::Ctx;
+use crate::model::phase::PhaseFunction;
+use crate::model::scatter::{LightKind, LightSource, Scattering, Shadows, MAX_SCATTER_LIGHTS};
+use anyhow::{bail, Result};
+use glam::DVec3;
+use serde::Deserialize;
+
+#[derive(Debug, Default, Deserialize, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct ScatteringSection {
+    pub phase: Option<String>,
+    pub g: Option<f64>,
+    pub g2: Option<f64>,
+    pub weight: Option<f64>,
+    pub albedo: Option<[f64; 3]>,
+    pub emission: Option<f64>,
+    pub ambient: Option<f64>,
+    pub shadows: Option<String>,
+    pub shadow_cell: Option<u32>,
+    pub shadow_step: Option<f64>,
+}
+
+#[derive(Debug, Default, Deserialize, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct LightSourceSection {
+    pub direction: Option<[f64; 3]>,
+    pub position: Option<[f64; 3]>,
+    pub intensity: Option<Intensity>,
+}
+
+/// An RGB intensity or one value for all three channels.
+#[derive(Debug, Deserialize, Clone, Copy)]
+#[serde(untagged)]
+pub enum Intensity {
+    Gray(f64),
+    Rgb([f64; 3]),
+}
+
+impl Intensity {
+    pub fn rgb(self) -> [f64; 3] {
+        match self {
+            Intensity::Gray(x) => [x; 3],
+            Intensity::Rgb(c) => c,
+        }
+    }
+}
+
+/// The phase function from `phase` and its parameters.
+pub fn phase(
+    name: &str,
+    g: Option<f64>,
+    g2: Option<f64>,
+    w: Option<f64>,
+) -> Result<PhaseFunction, String> {
+    let p = match name {
+        "isotropic" => PhaseFunction::Isotropic,
+        "hg" | "henyey-greenstein" => PhaseFunction::HenyeyGreenstein {
+            g: g.unwrap_or(0.0),
+        },
+        "two-term-hg" => PhaseFunction::TwoTermHg {
+            g1: g.unwrap_or(0.8),
+            g2: g2.unwrap_or(-0.3),
+            w: w.unwrap_or(0.8),
+        },
+        "cornette-shanks" => PhaseFunction::CornetteShanks {
+            g: g.unwrap_or(0.0),
+        },
+        other => {
+            return Err(format!(
+                "unknown phase function {other:?} (isotropic, hg, two-term-hg, cornette-shanks)"
+            ))
+        }
+    };
+    p.validate()?;
+    Ok(p)
+}
+
+pub(crate) fn build(
+    s: &ScatteringSection,
+    lights: &[LightSourceSection],
+    cx: &Ctx,
+) -> Result<Scattering> {
+    let name = s
+        .phase
+        .as_deref()
+        .unwrap_or(if s.g.is_some() { "hg" } else { "isotropic" });
+    if name == "isotropic" && s.g.is_some() {
+        bail!(cx.err(
+            "scattering",
+            "g",
+            "the isotropic phase function takes no g (phase = \"hg\")"
+        ));
+    }
+    if name != "two-term-hg" {
+        for (k, v) in [("g2", s.g2), ("weight", s.weight)] {
+            if v.is_some() {
+                bail!(cx.err("scattering", k, "only phase = \"two-term-hg\" takes it"));
+            }
+        }
+    }
+    let phase = phase(name, s.g, s.g2, s.weight).map_err(|e| {
+        let key = if s.phase.is_some() && e.starts_with("unknown") {
+            "phase"
+        } else if e.starts_with("w ") {
+            "weight"
+        } else {
+            "g"
+        };
+        cx.err("scattering", key, e)
+    })?;
+    let d = Scattering::default();
+    let shadows = match s.shadows.as_deref().unwrap_or("volume") {
+        "none" => Shadows::None,
+        "volume" => Shadows::Volume {
+            cell: s.shadow_cell.unwrap_or(Shadows::DEFAULT_CELL),
+            step: s.shadow_step.unwrap_or(Shadows::DEFAULT_STEP),
+        },
+        other => bail!(cx.err(
+            "scattering",
+            "shadows",
+            format!("unknown shadow method {other:?} (none, volume)")
+        )),
+    };
+    if shadows == Shadows::None {
+        for (k, set) in [
+            ("shadow_cell", s.shadow_cell.is_some()),
+            ("shadow_step", s.shadow_step.is_some()),
+        ] {
+            if set {
+                bail!(cx.err("scattering", k, "only shadows = \"volume\" takes it"));
+            }
+        }
+    }
+    if lights.len() > MAX_SCATTER_LIGHTS {
+        bail!(cx.table_err(
+            "light_source",
+            MAX_SCATTER_LIGHTS,
+            format!("at most {MAX_SCATTER_LIGHTS} light sources")
+        ));
+    }
+    let mut out = Vec::new();
+    for (k, l) in lights.iter().enumerate() {
+        let kind = match (l.direction, l.position) {
+            (Some(dv), None) => {
+                let dv = DVec3::from(dv);
+                if !dv.is_finite() || dv.length() < 1e-12 {
+                    bail!(cx.table_err("light_source", k, "direction must be a finite non-zero vector (toward the light)"));
+                }
+                LightKind::Directional { toward: dv.normalize() }
+            }
+            (None, Some(p)) => {
+                let p = DVec3::from(p);
+                if !p.is_finite() {
+                    bail!(cx.table_err("light_source", k, "position must be finite"));
+                }
+                LightKind::Point { position: p }
+            }
+            _ => bail!(cx.table_err(
+                "light_source",
+                k,
+                "give exactly one of direction (a directional light, toward it) and position (a point light)"
+            )),
+        };
+        let intensity = l.intensity.map(Intensity::rgb).unwrap_or([1.0; 3]);
+        out.push(LightSource { kind, intensity });
+        let one = Scattering {
+            lights: out.clone(),
+            ..d.clone()
+        };
+        if let Err(e) = one.validate() {
+            bail!(cx.table_err(
+                "light_source",
+                k,
+                e.trim_start_matches(&format!("light {}: ", k + 1))
+            ));
+        }
+    }
+    let sc = Scattering {
+        lights: out,
+        phase,
+        albedo: s.albedo.unwrap_or(d.albedo),
+        emission: s.emission.unwrap_or(d.emission),
+        ambient: s.ambient.unwrap_or(d.ambient),
+        shadows,
+    };
+    if let Err(e) = sc.validate() {
+        let key = [
+            "albedo",
+            "emission",
+            "ambient",
+            "shadow_cell",
+            "shadow_step",
+        ]
+        .into_iter()
+        .find(|k| e.starts_with(k))
+        .unwrap_or("phase");
+        bail!(cx.err("scattering", key, e));
+    }
+    Ok(sc)
+}
