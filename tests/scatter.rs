@@ -135,3 +135,177 @@ fn reference_single_scattering_matches_the_slab_closed_form() {
         );
     }
 }
+
+/// A smooth ball of density (a Gaussian of 6 voxels) in 32^3 voxels,
+/// coloured by a ramp TF: a medium that shadows itself.
+fn ball() -> (rtvg::volume::Volume, TransferFunction) {
+    let v = field_volume("ball", 32, |p| (-p.length_squared() / (2.0 * 36.0)).exp());
+    let cp = |value, color, opacity| ControlPoint {
+        value,
+        color,
+        opacity,
+    };
+    let tf = TransferFunction::new(vec![
+        cp(0.0, [0.9, 0.5, 0.3], 0.0),
+        cp(0.3, [0.9, 0.7, 0.4], 0.04),
+        cp(1.0, [0.8, 0.9, 1.0], 0.25),
+    ])
+    .unwrap();
+    (v, tf)
+}
+
+fn lit(shadows: Shadows, toward: DVec3) -> Scattering {
+    Scattering {
+        lights: vec![
+            LightSource {
+                kind: LightKind::Directional {
+                    toward: toward.normalize(),
+                },
+                intensity: [2.0, 1.8, 1.5],
+            },
+            LightSource {
+                kind: LightKind::Point {
+                    position: DVec3::new(-30.0, 10.0, 25.0),
+                },
+                intensity: [900.0, 1000.0, 1200.0],
+            },
+        ],
+        phase: PhaseFunction::HenyeyGreenstein { g: 0.4 },
+        albedo: [0.9, 0.9, 0.9],
+        emission: 0.05,
+        ambient: 0.02,
+        shadows,
+    }
+}
+
+/// Relative RMSE of the colour channels: RMSE over the RMS of the reference.
+fn relative_rmse(
+    gpu: &rtvg::render::FrameOutput,
+    r: &rtvg::reference::ReferenceImage,
+) -> (f64, f64) {
+    let (mut e2, mut r2, mut mx) = (0.0, 0.0, 0.0f64);
+    for (g, rf) in gpu.hdr.iter().zip(&r.pixels) {
+        for c in 0..3 {
+            let d = g[c] as f64 - rf[c];
+            e2 += d * d;
+            r2 += rf[c] * rf[c];
+            mx = mx.max(d.abs());
+        }
+    }
+    ((e2 / r2).sqrt(), mx)
+}
+
+/// Unattenuated single scattering: the GPU against the reference sampling
+/// the same positions (`discrete`). Both evaluate the same sums; the GPU
+/// in f32 with the TF through its 4096-entry table (corrected opacities
+/// interpolated, |error| < 1e-7 per sample, tables.rs) and its phase
+/// function twin (relative 2.6e-5 worst, tests/phase.rs): 1e-4 relative
+/// RMSE and 1e-3 of the brightest channel bound them with a margin.
+#[test]
+fn unshadowed_scattering_matches_the_reference() {
+    let gpu = gpu();
+    {
+        let (v, tf) = ball();
+        let mut r = bricked(&gpu, &v, 8);
+        let mut st = settings(48, 48, 0.5);
+        st.scattering = Some(lit(Shadows::None, DVec3::new(1.0, 0.5, 1.0)));
+        let case = Case::new(&v, &tf, orbit(&v, 30.0, 20.0), st);
+        let out = case.render(&mut r);
+        let rf = case.reference(&discrete(0.5));
+        let (rel, mx) = relative_rmse(&out, &rf);
+        let peak = rf
+            .pixels
+            .iter()
+            .flat_map(|p| p[..3].to_vec())
+            .fold(0.0, f64::max);
+        println!("unshadowed: relative RMSE {rel:.2e}, max {mx:.2e} of peak {peak:.3}");
+        assert!(
+            r.shadow_volume().is_none(),
+            "no shadow volume without shadows"
+        );
+        assert!(rel < 1e-4 && mx < 1e-3 * peak);
+    }
+    finish(gpu);
+}
+
+/// Shadows through the shadow volume against the reference's f64 shadow
+/// rays (same view samples, `discrete`): the target is 1 %
+/// relative RMSE at the default settings (lattice every 2 voxels, steps of
+/// half a voxel). The optical depth is smooth here, so the lattice's
+/// trilinear interpolation errs by ~ c^2 |tau''| / 8 (c = 2 voxels): with
+/// tau'' ~ tau / sigma^2 (sigma = 6 voxels) that is ~1.4 % of tau, and of
+/// the transmittance e^-tau ~1.4 % tau e^-tau <= 0.5 %; the shadow step's
+/// midpoint error is ~ (h^2 / 24) |sigma_t''| L, far below. Then: a camera
+/// move reuses the pool, a light move recomputes it, and the pool's
+/// memory is what its layout says.
+#[test]
+fn shadow_volume_matches_the_reference_and_is_reused() {
+    let gpu = gpu();
+    {
+        let (v, tf) = ball();
+        let mut r = bricked(&gpu, &v, 8);
+        let mut st = settings(48, 48, 0.5);
+        st.scattering = Some(lit(
+            Shadows::Volume { cell: 2, step: 0.5 },
+            DVec3::new(1.0, 0.5, 1.0),
+        ));
+        let case = Case::new(&v, &tf, orbit(&v, 30.0, 20.0), st.clone());
+        let out = case.render(&mut r);
+        let rf = case.reference(&discrete(0.5));
+        let (rel, mx) = relative_rmse(&out, &rf);
+        // Without shadows the image differs by far more than that.
+        let mut free = case.settings.clone();
+        free.scattering = Some(lit(Shadows::None, DVec3::new(1.0, 0.5, 1.0)));
+        let unshadowed = Case::new(&v, &tf, case.camera, free).reference(&discrete(0.5));
+        let (shadow_effect, _) = relative_rmse(&out, &unshadowed);
+        let (lay, n) = r.shadow_volume().expect("a shadow volume");
+        println!(
+            "shadow volume (cell 2, step 0.5): relative RMSE {rel:.2e}, max {mx:.2e}; unshadowed differs by {shadow_effect:.2e}; {} slots x {} points x {} lights",
+            lay.slots, lay.points, lay.lights
+        );
+        assert!(rel < 0.01, "relative RMSE {rel:.3e} >= 1 %");
+        assert!(shadow_effect > 10.0 * rel, "the shadows matter here");
+        assert_eq!(n, 1);
+        // The camera moves: the pool stays.
+        let mut moved = Case::new(&v, &tf, orbit(&v, 75.0, -10.0), st.clone());
+        let out2 = moved.render(&mut r);
+        assert_eq!(
+            r.shadow_volume().unwrap().1,
+            1,
+            "a camera move reuses the shadow volume"
+        );
+        let (rel2, _) = relative_rmse(&out2, &moved.reference(&discrete(0.5)));
+        println!("after a camera move: relative RMSE {rel2:.2e}");
+        assert!(rel2 < 0.01);
+        // The light moves: the pool is recomputed.
+        moved.settings.scattering = Some(lit(
+            Shadows::Volume { cell: 2, step: 0.5 },
+            DVec3::new(-1.0, 0.2, 0.3),
+        ));
+        let out3 = moved.render(&mut r);
+        assert_eq!(
+            r.shadow_volume().unwrap().1,
+            2,
+            "a light move recomputes it"
+        );
+        let (rel3, _) = relative_rmse(&out3, &moved.reference(&discrete(0.5)));
+        println!("after a light move: relative RMSE {rel3:.2e}");
+        assert!(rel3 < 0.01);
+        let mem = r.memory_report();
+        let pool = mem
+            .iter()
+            .find(|(n, _)| n == "shadow_pool")
+            .expect("listed")
+            .1;
+        assert_eq!(pool, lay.pool_bytes());
+        // A frame without shadows drops it.
+        moved.settings.scattering = None;
+        moved.render(&mut r);
+        assert!(r.shadow_volume().is_none());
+        assert!(!r
+            .memory_report()
+            .iter()
+            .any(|(n, _)| n.starts_with("shadow")));
+    }
+    finish(gpu);
+}

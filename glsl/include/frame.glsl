@@ -50,4 +50,12 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 flow_shade;     // x: contrast (the shading pass multiplies by 2 clamp(1/2 + x (F - 1/2), 0, 1))
     // Style TFs of DVR and hybrid frames (style.glsl, src/model/illustrate.rs StyleTf).
     vec4 style_tf;       // x: nodes (0: off); y: layer edge (pixels); z: gradient of a full-normal lookup (uploaded units per smallest spacing); w: style contour thickness (pixels; 0 off)
+    // Volume illumination (scatter.glsl, src/model/scatter.rs).
+    vec4 scatter;        // x: lights (0: off); y: shadows (0 none, 1 shadow volume); z: emission; w: ambient radiance
+    vec4 scatter_albedo; // rgb: multiplies the TF colour into the albedo; w: phase function kind (phase.glsl)
+    vec4 scatter_phase;  // xyz: the phase function's parameters
+    vec4 light_pos[4];   // xyz: toward a directional light (unit) or a point light's position; w: 0 directional, 1 point
+    vec4 light_rgb[4];   // rgb: HDR intensity (irradiance, or intensity per steradian)
+    vec4 shadow;         // shadow volume: x: lattice spacing (voxels); y: points per brick edge; z: points per brick; w: slots per light
+    vec4 shadow_march;   // x: shadow-ray step (world); y: most steps; z: TF table entries of the extinction table
 };

@@ -9,7 +9,7 @@
 // refinement, opaque, coloured by the TF at the iso value), 3 = hybrid
 // (every crossing of up to four isosurfaces composited with its opacity,
 // unshaded DVR behind the first crossing); SHADING; STYLE (style TFs,
-// style.glsl); JITTER; FEEDBACK. Defines (the bindings differ): PREINT (pre-integrated
+// style.glsl); SCATTER (volume illumination of DVR, scatter.glsl); JITTER; FEEDBACK. Defines (the bindings differ): PREINT (pre-integrated
 // table), GRAD_POOL (precomputed gradients, volume.glsl).
 
 #include "volume.glsl"
@@ -18,6 +18,7 @@
 #include "pixel_ray.glsl"
 #include "illustrate.glsl"
 #include "style.glsl"
+#include "scatter.glsl"
 
 layout(constant_id = 1) const uint BLEND = 0;
 layout(constant_id = 2) const bool SHADING = false;
@@ -519,6 +520,7 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
         }
         vec4 c;
         float style_f = 0.0;
+        vec3 tf_rgb = vec3(0.0);
 #ifdef PREINT
         {
             // The sample at t stands for the segment [t - h/2, t + h/2]
@@ -538,10 +540,13 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
             vec4 tf = tf_lookup(sample_brick(b, p));
             c = vec4(tf.rgb * tf.a, tf.a);
             style_f = tf.r;
+            tf_rgb = tf.rgb;
         }
 #endif
         if (c.a <= 0.0) continue;
-        if (STYLE) {
+        if (SCATTER > 0u) {
+            c.rgb = c.a * scatter_source(b.index, b.lo, p, view, tf_rgb);
+        } else if (STYLE) {
             // k was advanced past this sample.
             c.rgb = c.a * style_sample(b, p, dir, k - 1.0, style_f);
         } else if (SHADING) {

@@ -91,6 +91,11 @@ impl Gpu {
         };
     }
 
+    /// Dispatches x * y * z workgroups.
+    pub fn dispatch(&self, cmd: vk::CommandBuffer, x: u32, y: u32, z: u32) {
+        unsafe { self.device.cmd_dispatch(cmd, x, y, z) };
+    }
+
     /// Dispatches enough 8x8 workgroups to cover a `width` x `height` image.
     pub fn dispatch_8x8(&self, cmd: vk::CommandBuffer, width: u32, height: u32) {
         unsafe {

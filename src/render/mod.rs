@@ -11,6 +11,7 @@
 
 pub mod deferred;
 pub mod geometry;
+pub mod light;
 pub mod occlusion;
 pub mod post;
 pub mod raycast;
@@ -258,6 +259,8 @@ pub struct Renderer {
     occlusion: Option<Occlusion>,
     /// Only for deferred isosurface frames.
     deferred: Option<Deferred>,
+    /// Only for frames with volume illumination through a shadow volume.
+    shadow: Option<light::ShadowVolume>,
     extra: Vec<Box<dyn ExtraPass>>,
 }
 
@@ -349,6 +352,7 @@ impl Renderer {
             geometry: None,
             occlusion: None,
             deferred: None,
+            shadow: None,
             extra: Vec::new(),
         })
     }
@@ -371,6 +375,12 @@ impl Renderer {
     /// rendered so far for this view; 0 without a flow).
     pub fn flow_iterations(&self) -> usize {
         self.deferred.as_ref().map_or(0, |d| d.flow_iterations())
+    }
+
+    /// The shadow volume's layout and how often it was computed (frames
+    /// with one).
+    pub fn shadow_volume(&self) -> Option<(light::ShadowLayout, u64)> {
+        self.shadow.as_ref().map(|sv| (sv.layout, sv.computed))
     }
 
     /// Frames `render_pipelined` keeps in flight.
@@ -454,7 +464,9 @@ impl Renderer {
             f.readback_aov && !deferred && matches!(s.blend, BlendMode::Iso | BlendMode::Hybrid);
         // Deferred frames shade in their own pass (from the curvature
         // pass's normals): the intersection pass is unshaded.
-        let shading = s.shading && s.blend != BlendMode::Mip && !deferred;
+        // Volume illumination lights DVR samples instead of Blinn-Phong.
+        let scatter = s.scattering.as_ref().filter(|_| s.blend == BlendMode::Dvr);
+        let shading = s.shading && s.blend != BlendMode::Mip && !deferred && scatter.is_none();
         let corrected = matches!(s.blend, BlendMode::Dvr | BlendMode::Hybrid)
             .then(|| (s.step_world(f.volume), s.unit(f.volume)));
         // Style TFs colour DVR samples and hybrid surfaces from their
@@ -462,7 +474,7 @@ impl Renderer {
         let style_parts = matches!(s.blend, BlendMode::Dvr | BlendMode::Hybrid)
             .then(|| s.style.volume_style_parts())
             .flatten();
-        let style = style_parts.is_some();
+        let style = style_parts.is_some() && scatter.is_none();
         self.tables.ensure_tf(
             &gpu,
             f.tf,
@@ -496,7 +508,12 @@ impl Renderer {
             shading,
             style,
             // Pre-integrated tables hold TF colours: style TFs sample.
-            preint: s.preintegrated && s.blend == BlendMode::Dvr && !style,
+            preint: s.preintegrated && s.blend == BlendMode::Dvr && !style && scatter.is_none(),
+            scatter: match scatter.map(|sc| sc.shadows) {
+                None => 0,
+                Some(crate::model::scatter::Shadows::None) => 1,
+                Some(_) => 2,
+            },
             jitter: s.jitter,
             deferred: deferred || probe,
             probe,
@@ -588,7 +605,27 @@ impl Renderer {
                 self.slots.len(),
             )?);
         }
-        let block = uniforms::FrameUniforms::new(f, &self.residency);
+        if let (2, Some(sc)) = (key.scatter, scatter) {
+            if self.shadow.is_none() {
+                self.shadow = Some(light::ShadowVolume::new(
+                    &gpu,
+                    self.residency.source.dtype().gpu_code(),
+                    &self.frame_layout,
+                    self.residency.volume_layouts(),
+                )?);
+            }
+            if let Some(sv) = self.shadow.as_mut() {
+                sv.prepare(&gpu, f, sc, &self.residency, key.pools, key.packed)?;
+            }
+        } else {
+            // No shadow volume exists unless the frame uses it.
+            self.shadow = None;
+        }
+        let compute_shadow = self.shadow.as_mut().is_some_and(|sv| sv.take_stale());
+        let mut block = uniforms::FrameUniforms::new(f, &self.residency);
+        if let Some(sv) = &self.shadow {
+            block.shadow = sv.layout.uniform();
+        }
         self.slots[slot].uniforms.write(0, block.bytes())?;
         // Occlusion culling (out of core).
         let culling = if key.feedback && s.occlusion_culling {
@@ -652,7 +689,17 @@ impl Renderer {
         let hit = deferred_pass
             .and_then(|d| d.targets.as_ref())
             .map(|t| (&t.hit, &t.normal));
-        self.raycast.add(&mut graph, &io, key, &self.tables, hit)?;
+        if let (true, Some(sv)) = (compute_shadow, self.shadow.as_ref()) {
+            sv.add(&mut graph, &io, key.pools, key.packed)?;
+        }
+        self.raycast.add(
+            &mut graph,
+            &io,
+            key,
+            &self.tables,
+            hit,
+            self.shadow.as_ref().map(|sv| (&sv.index, &sv.pool)),
+        )?;
         if let Some(d) = deferred_pass {
             let tf_table = self.tables.tf().expect("TF table");
             d.add(
@@ -789,6 +836,9 @@ impl Renderer {
         }
         if let Some(d) = &self.deferred {
             v.extend(d.memory());
+        }
+        if let Some(sv) = &self.shadow {
+            v.extend(sv.memory());
         }
         v
     }

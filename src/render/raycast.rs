@@ -37,6 +37,9 @@ pub struct RaycastKey {
     /// A style TF colours DVR samples and hybrid surfaces.
     pub style: bool,
     pub preint: bool,
+    /// Volume illumination of DVR samples: 0 off, 1 unattenuated light,
+    /// 2 through the shadow volume (`glsl/include/scatter.glsl`).
+    pub scatter: u8,
     pub jitter: bool,
     /// The deferred isosurface pipeline's intersection pass
     /// (`glsl/deferred/intersect.comp`, compute): writes the hit image.
@@ -66,6 +69,10 @@ pub const RAYCAST_BINDINGS: &[BindingDecl] = &[
     // otherwise (read only with the STYLE constant).
     binding("StyleIndex", 8, BK::StorageBuffer),
     binding("StyleMaps", 9, BK::StorageBuffer),
+    // The shadow volume (glsl/include/scatter.glsl, src/render/light.rs);
+    // the TF table fills them otherwise (read only with SCATTER = 2).
+    binding("ShadowIndex", 10, BK::StorageBuffer),
+    binding("ShadowPool", 11, BK::StorageBuffer),
 ];
 
 /// The ray caster's SPIR-V variants by pool buffers (1..=4), then
@@ -168,9 +175,10 @@ impl Raycast {
             (6, key.packed as u32),
             (7, key.probe as u32),
             (8, key.style as u32),
+            (9, key.scatter as u32),
         ];
         let name = format!(
-            "raycast ({:?}, {:?}{}{}{}{}{}{}{})",
+            "raycast ({:?}, {:?}{}{}{}{}{}{}{}{})",
             key.stage,
             key.blend,
             if key.grad_pool { ", gradient pool" } else { "" },
@@ -182,6 +190,11 @@ impl Raycast {
             },
             if key.shading { ", shaded" } else { "" },
             if key.style { ", styled" } else { "" },
+            match key.scatter {
+                1 => ", scattering",
+                2 => ", scattering with the shadow volume",
+                _ => "",
+            },
             if key.preint { ", pre-integrated" } else { "" },
             if key.jitter { ", jittered" } else { "" }
         );
@@ -235,6 +248,7 @@ impl Raycast {
         key: RaycastKey,
         tables: &'a TfTables,
         hit: Option<(&'a crate::gpu::Image, &'a crate::gpu::Image)>,
+        shadow: Option<(&'a crate::gpu::Buffer, &'a crate::gpu::Buffer)>,
     ) -> GpuResult<()> {
         let pipeline = self
             .pipelines
@@ -250,8 +264,14 @@ impl Raycast {
             (true, Some(st)) => st,
             _ => (tf, tf),
         };
+        let (shadow_index, shadow_pool) = match (key.scatter, shadow) {
+            (2, Some(sv)) => sv,
+            _ => (tf, tf),
+        };
         let mut binds = vec![
             ("TfTable", Bind::Buffer(tf)),
+            ("ShadowIndex", Bind::Buffer(shadow_index)),
+            ("ShadowPool", Bind::Buffer(shadow_pool)),
             ("StyleIndex", Bind::Buffer(style_index)),
             ("StyleMaps", Bind::Buffer(style_maps)),
             ("ray_start_image", Bind::Image(&t.ray_start)),
@@ -300,6 +320,10 @@ impl Raycast {
         }
         if let Some(pre) = pre {
             cast_uses.push(uses(pre, Access::StorageRead(stages)));
+        }
+        if key.scatter == 2 {
+            cast_uses.push(uses(shadow_index, Access::StorageRead(stages)));
+            cast_uses.push(uses(shadow_pool, Access::StorageRead(stages)));
         }
         if key.style {
             cast_uses.push(uses(style_index, Access::StorageRead(stages)));

@@ -7,6 +7,7 @@
 
 use super::Frame;
 use crate::gpu::{binding, BindingDecl, BindingKind};
+use crate::model::scatter::{LightKind, Shadows, MAX_SCATTER_LIGHTS};
 use crate::model::{
     gradient_eps, light_direction, min_spacing, BlendMode, ClipState, MAX_CLIP_PLANES,
     MAX_ISOSURFACES,
@@ -130,6 +131,26 @@ crate::gpu_block! {
         /// z: gradient magnitude of a full-normal lookup (uploaded units
         /// per smallest spacing); w: style contour pixels (0 off).
         pub style_tf: Vec4,
+        /// Volume illumination (`RenderSettings::scattering`): x: lights
+        /// (0: off); y: shadows (0 none, 1 shadow volume); z: emission;
+        /// w: ambient radiance.
+        pub scatter: Vec4,
+        /// rgb: the albedo's multiplier of the TF colour; w: phase kind.
+        pub scatter_albedo: Vec4,
+        /// xyz: phase parameters (`PhaseFunction::gpu_params`).
+        pub scatter_phase: Vec4,
+        /// xyz: toward a directional light or a point light's position;
+        /// w: 0 directional, 1 point.
+        pub light_pos: [Vec4; MAX_SCATTER_LIGHTS],
+        /// rgb: HDR intensity.
+        pub light_rgb: [Vec4; MAX_SCATTER_LIGHTS],
+        /// The shadow volume's layout (`light::ShadowVolume`): x: lattice
+        /// spacing (voxels); y: points per brick edge; z: points per
+        /// brick; w: slots per light.
+        pub shadow: Vec4,
+        /// x: shadow-ray step (world); y: most steps; z: extinction table
+        /// entries.
+        pub shadow_march: Vec4,
     }
 }
 
@@ -275,6 +296,34 @@ impl FrameUniforms {
             ]);
         }
         u.set_clip(&s.clip);
+        if let Some(sc) = s.scattering.as_ref().filter(|_| s.blend == BlendMode::Dvr) {
+            let shadowed = matches!(sc.shadows, Shadows::Volume { .. });
+            u.scatter = f4([
+                sc.lights.len().min(MAX_SCATTER_LIGHTS) as f64,
+                shadowed as u8 as f64,
+                sc.emission,
+                sc.ambient,
+            ]);
+            let (kind, q) = sc.phase.gpu_params();
+            u.scatter_albedo = f4([sc.albedo[0], sc.albedo[1], sc.albedo[2], kind as f64]);
+            u.scatter_phase = f4([q[0], q[1], q[2], 0.0]);
+            for (k, l) in sc.lights.iter().take(MAX_SCATTER_LIGHTS).enumerate() {
+                u.light_pos[k] = match l.kind {
+                    LightKind::Directional { toward } => v4(toward, 0.0),
+                    LightKind::Point { position } => v4(position, 1.0),
+                };
+                u.light_rgb[k] = f4([l.intensity[0], l.intensity[1], l.intensity[2], 0.0]);
+            }
+            if let Shadows::Volume { step, .. } = sc.shadows {
+                let hs = step * min_spacing(v);
+                u.shadow_march = f4([
+                    hs,
+                    (v.extent().length() / hs).ceil() + 2.0,
+                    s.tf_size as f64,
+                    0.0,
+                ]);
+            }
+        }
         for (k, i) in s.isosurfaces.iter().take(MAX_ISOSURFACES).enumerate() {
             let raw = (i.value - f.value_map.intercept) / f.value_map.slope;
             u.hybrid_values[k] = raw as f32 * vs as f32;
@@ -342,7 +391,7 @@ mod tests {
 
     #[test]
     fn frame_block_size() {
-        assert_eq!(std::mem::size_of::<FrameUniforms>(), 228 * 4);
+        assert_eq!(std::mem::size_of::<FrameUniforms>(), 280 * 4);
     }
 
     #[test]

@@ -729,6 +729,15 @@ impl Residency {
         Ok(())
     }
 
+    /// The active finest-level bricks (those whose samples can be
+    /// non-transparent, constant ones included), by virtual index.
+    pub fn active_bricks(&self) -> Vec<u32> {
+        (0..self.active.len())
+            .filter(|&i| self.active[i])
+            .map(|i| i as u32)
+            .collect()
+    }
+
     pub fn layout(&self) -> &BrickLayout {
         self.source.layout()
     }

@@ -1,0 +1,52 @@
+// Volume illumination in the ray caster (src/model/scatter.rs; the
+// lecture's "Volume Illumination – Scattering"): a DVR sample's source S =
+// e c + rho (A + sum_l E_l T_l p(-l . w)) per unit extinction, composited
+// as alpha S. SCATTER (constant_id 9): 0 off, 1 every light unattenuated,
+// 2 T_l from the shadow volume (glsl/light/shadow.comp): per active brick
+// a lattice of shadow.y^3 optical depths toward each light, shadow.x
+// voxels apart from the brick's corner, interpolated trilinearly (the
+// lattice includes the brick's faces, so no apron is needed).
+
+#include "phase.glsl"
+#include "lights.glsl"
+
+layout(constant_id = 9) const uint SCATTER = 0;
+
+// Set 2 of the ray caster: the shadow slot of each finest-level virtual
+// brick and the optical depths (light-major: light, slot, point).
+layout(std430, set = 2, binding = 10) readonly buffer ShadowIndex { uint shadow_index[]; };
+layout(std430, set = 2, binding = 11) readonly buffer ShadowPool { float shadow_pool[]; };
+
+// The optical depth toward light li at p, in the virtual brick whose
+// finest-level index is `brick` and world min corner `lo`.
+float shadow_depth(uint brick, vec3 lo, vec3 p, int li) {
+    uint slot = shadow_index[brick];
+    if (slot == 0xFFFFFFFFu) return 0.0;
+    int e = int(shadow.y);
+    vec3 u = clamp((p - lo) / (spacing.xyz * shadow.x), vec3(0.0), vec3(float(e - 1)));
+    ivec3 i = min(ivec3(u), ivec3(e - 2));
+    vec3 f = u - vec3(i);
+    uint base = (uint(li) * uint(shadow.w) + slot) * uint(shadow.z)
+        + uint(i.x + e * (i.y + e * i.z));
+    uint dy = uint(e), dz = uint(e * e);
+    float c00 = mix(shadow_pool[base], shadow_pool[base + 1u], f.x);
+    float c10 = mix(shadow_pool[base + dy], shadow_pool[base + dy + 1u], f.x);
+    float c01 = mix(shadow_pool[base + dz], shadow_pool[base + dz + 1u], f.x);
+    float c11 = mix(shadow_pool[base + dz + dy], shadow_pool[base + dz + dy + 1u], f.x);
+    return mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
+}
+
+// S of a sample with TF colour c at p in brick (index, lo), seen along
+// `view` (unit, toward the eye).
+vec3 scatter_source(uint brick, vec3 lo, vec3 p, vec3 view, vec3 c) {
+    vec3 rho = clamp(c * scatter_albedo.rgb, 0.0, 1.0);
+    vec3 lin = vec3(scatter.w);
+    for (int i = 0; i < int(scatter.x); i++) {
+        float e;
+        vec3 l = light_toward(i, p, e);
+        float t = SCATTER == 2u ? exp(-shadow_depth(brick, lo, p, i)) : 1.0;
+        lin += (e * t * phase_eval(uint(scatter_albedo.w), scatter_phase.xyz, -dot(l, view)))
+            * light_rgb[i].rgb;
+    }
+    return scatter.z * max(c, vec3(0.0)) + rho * lin;
+}

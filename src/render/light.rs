@@ -1,0 +1,350 @@
+//! The light passes (lecture: "Volumetric Shadows (1)/(2)"): the shadow
+//! volume, `glsl/light/shadow.comp`. Exists only for frames whose scene
+//! asks for `[scattering] shadows = "volume"`.
+//!
+//! A bricked pool of its own: one slot per active brick of the volume
+//! (constant ones included; empty bricks hold no sample that scatters),
+//! each a lattice of (B / c + 1)^3 optical depths toward each light, c
+//! voxels apart (`shadow_cell`) from the brick's corner with both faces
+//! included, so the ray caster interpolates inside one slot (no apron to
+//! copy). The index maps each finest-level virtual brick to its slot (or
+//! none). Recomputed only when what it depends on changes — the lights,
+//! the TF, the value map, the opacity unit, the clip state, the shadow
+//! step and lattice, the active set or the bricks' contents (uploads) —
+//! so moving the camera reuses it.
+
+use super::FrameIo;
+use crate::gpu::{
+    binding, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, Gpu, GpuError,
+    GpuResult, Graph, PassPipeline, SetLayout, Stages,
+};
+use crate::model::scatter::{LightKind, Scattering, Shadows};
+use crate::residency::Residency;
+use crate::shaders;
+use ash::vk;
+use glam::Vec4;
+use gpu_allocator::MemoryLocation;
+use std::collections::HashMap;
+use std::sync::Arc;
+
+/// Set 2 of `glsl/light/shadow.comp`.
+pub const SHADOW_BINDINGS: &[BindingDecl] = &[
+    binding("Extinction", 0, BK::StorageBuffer),
+    binding("ShadowBricks", 1, BK::StorageBuffer),
+    binding("ShadowOut", 2, BK::StorageBuffer),
+];
+
+const SHADOW_COMP: [&[u8]; 4] = [
+    shaders::LIGHT_SHADOW_COMP,
+    shaders::LIGHT_SHADOW_COMP_POOLS2,
+    shaders::LIGHT_SHADOW_COMP_POOLS3,
+    shaders::LIGHT_SHADOW_COMP_POOLS4,
+];
+
+/// Where the optical depths lie in the pool.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ShadowLayout {
+    /// Lattice spacing in voxels.
+    pub cell: u32,
+    /// Lattice points per brick edge (B / cell + 1).
+    pub edge: u32,
+    /// Points per slot (edge^3).
+    pub points: u32,
+    /// Slots (active bricks) per light.
+    pub slots: u32,
+    pub lights: u32,
+}
+
+impl ShadowLayout {
+    /// The `shadow` member of the frame uniforms.
+    pub fn uniform(&self) -> Vec4 {
+        Vec4::new(
+            self.cell as f32,
+            self.edge as f32,
+            self.points as f32,
+            self.slots as f32,
+        )
+    }
+
+    pub fn pool_bytes(&self) -> u64 {
+        self.points as u64 * self.slots as u64 * self.lights as u64 * 4
+    }
+}
+
+pub struct ShadowVolume {
+    dtype_code: u32,
+    frame_layout: Arc<SetLayout>,
+    volume_layouts: Vec<Arc<SetLayout>>,
+    pipelines: HashMap<(u8, bool), PassPipeline>,
+    /// Per finest-level virtual brick: its slot, or u32::MAX.
+    pub index: Buffer,
+    /// The optical depths (light-major: light, slot, point).
+    pub pool: Buffer,
+    /// The virtual brick of each slot.
+    bricks: Buffer,
+    /// sigma_t per TF table entry (per world unit).
+    extinction: Buffer,
+    pub layout: ShadowLayout,
+    /// What the pool was computed for.
+    key: Vec<u64>,
+    /// The pool's contents are out of date: the next frame computes them.
+    stale: bool,
+    /// Times the pool was computed.
+    pub computed: u64,
+}
+
+/// Everything the optical depths depend on, as bits.
+fn key_of(f: &super::Frame, sc: &Scattering, residency: &Residency) -> Vec<u64> {
+    let s = f.settings;
+    let mut k: Vec<u64> = Vec::new();
+    let mut push = |x: f64| k.push(x.to_bits());
+    for l in &sc.lights {
+        match l.kind {
+            LightKind::Directional { toward } => {
+                push(0.0);
+                toward.to_array().into_iter().for_each(&mut push);
+            }
+            LightKind::Point { position } => {
+                push(1.0);
+                position.to_array().into_iter().for_each(&mut push);
+            }
+        }
+    }
+    if let Shadows::Volume { cell, step } = sc.shadows {
+        push(cell as f64);
+        push(step);
+    }
+    let (d0, d1) = f.tf.domain();
+    for p in &f.tf.points {
+        push(p.value);
+        push(p.opacity);
+    }
+    for x in [
+        d0,
+        d1,
+        f.value_map.slope,
+        f.value_map.intercept,
+        s.unit(f.volume),
+        s.tf_size as f64,
+    ] {
+        push(x);
+    }
+    for p in &s.clip.planes {
+        p.normal.to_array().into_iter().for_each(&mut push);
+        push(p.offset);
+    }
+    if let Some((lo, hi)) = s.clip.crop {
+        lo.to_array().into_iter().for_each(&mut push);
+        hi.to_array().into_iter().for_each(&mut push);
+    }
+    k.push(residency.generation);
+    k.push(residency.uploaded_bytes);
+    k.push(s.skipping as u64);
+    k
+}
+
+impl ShadowVolume {
+    pub fn new(
+        gpu: &Gpu,
+        dtype_code: u32,
+        frame: &Arc<SetLayout>,
+        volume: &[Arc<SetLayout>],
+    ) -> GpuResult<Self> {
+        let small = |name: &str| {
+            Buffer::new(
+                gpu,
+                name,
+                4,
+                vk::BufferUsageFlags::STORAGE_BUFFER,
+                MemoryLocation::GpuOnly,
+            )
+        };
+        Ok(ShadowVolume {
+            dtype_code,
+            frame_layout: frame.clone(),
+            volume_layouts: volume.to_vec(),
+            pipelines: HashMap::new(),
+            index: small("shadow_index")?,
+            pool: small("shadow_pool")?,
+            bricks: small("shadow_bricks")?,
+            extinction: small("shadow_extinction")?,
+            layout: ShadowLayout {
+                cell: 1,
+                edge: 2,
+                points: 8,
+                slots: 0,
+                lights: 0,
+            },
+            key: Vec::new(),
+            stale: true,
+            computed: 0,
+        })
+    }
+
+    /// Whether the next frame recomputes the pool.
+    pub fn stale(&self) -> bool {
+        self.stale
+    }
+
+    /// Brings the pool's layout and inputs up to date for frame `f`
+    /// (after the classification); marks it stale when they changed.
+    pub fn prepare(
+        &mut self,
+        gpu: &Gpu,
+        f: &super::Frame,
+        sc: &Scattering,
+        residency: &Residency,
+        pools: u8,
+        packed: bool,
+    ) -> GpuResult<()> {
+        let Shadows::Volume { cell, .. } = sc.shadows else {
+            unreachable!("ShadowVolume::prepare without a shadow volume")
+        };
+        let pools = pools.clamp(1, 4);
+        if !self.pipelines.contains_key(&(pools, packed)) {
+            let shared = [
+                &self.frame_layout,
+                &self.volume_layouts[2 * (pools as usize - 1)],
+            ];
+            let p = PassPipeline::compute(
+                gpu,
+                &format!(
+                    "shadow volume ({pools} pool buffer{}{})",
+                    if pools > 1 { "s" } else { "" },
+                    if packed { ", corner-packed" } else { "" }
+                ),
+                SHADOW_COMP[pools as usize - 1],
+                &shared,
+                SHADOW_BINDINGS,
+                &[(0, self.dtype_code), (6, packed as u32)],
+            )?;
+            self.pipelines.insert((pools, packed), p);
+        }
+        let key = key_of(f, sc, residency);
+        if key == self.key {
+            return Ok(());
+        }
+        let brick = residency.layout().brick as u32;
+        let cell = cell.min(brick);
+        let edge = brick / cell + 1;
+        let active = residency.active_bricks();
+        let layout = ShadowLayout {
+            cell,
+            edge,
+            points: edge * edge * edge,
+            slots: active.len() as u32,
+            lights: sc.lights.len() as u32,
+        };
+        let groups = gpu.limits().max_compute_work_group_count[1];
+        if layout.slots > groups {
+            return Err(GpuError::Limit(format!(
+                "the shadow volume has {} active bricks, more than one dispatch covers ({groups}): use larger bricks (--brick-size)",
+                layout.slots
+            )));
+        }
+        let limit = gpu.limits().max_storage_buffer_range as u64;
+        if layout.pool_bytes() > limit {
+            return Err(GpuError::Limit(format!(
+                "the shadow volume needs {:.1} MiB ({} bricks x {} points x {} lights), more than one storage buffer binds ({:.1} MiB): raise [scattering] shadow_cell (now {cell})",
+                layout.pool_bytes() as f64 / 1048576.0,
+                layout.slots,
+                layout.points,
+                layout.lights,
+                limit as f64 / 1048576.0
+            )));
+        }
+        let usage = vk::BufferUsageFlags::STORAGE_BUFFER;
+        if layout.pool_bytes().max(4) != self.pool.size {
+            self.pool = Buffer::new(
+                gpu,
+                "shadow_pool",
+                layout.pool_bytes(),
+                usage,
+                MemoryLocation::GpuOnly,
+            )?;
+        }
+        let mut index = vec![u32::MAX; residency.entries.len()];
+        for (slot, &b) in active.iter().enumerate() {
+            index[b as usize] = slot as u32;
+        }
+        let u32_bytes = |v: &[u32]| -> Vec<u8> { v.iter().flat_map(|x| x.to_le_bytes()).collect() };
+        self.index = Buffer::upload(gpu, "shadow_index", &u32_bytes(&index), usage)?;
+        self.bricks = Buffer::upload(gpu, "shadow_bricks", &u32_bytes(&active), usage)?;
+        // sigma_t at the TF table's entries (tf::extinction in f64).
+        let n = f.settings.tf_size;
+        let unit = f.settings.unit(f.volume);
+        let ext: Vec<f32> =
+            f.tf.table(n, f.tf.domain())
+                .iter()
+                .map(|e| crate::tf::extinction(e[3] as f64, unit) as f32)
+                .collect();
+        self.extinction = Buffer::upload(gpu, "shadow_extinction", &super::f32_bytes(&ext), usage)?;
+        self.layout = layout;
+        self.key = key;
+        self.stale = true;
+        Ok(())
+    }
+
+    /// Whether this frame computes the pool (it was stale); it is then
+    /// up to date once the frame has run.
+    pub fn take_stale(&mut self) -> bool {
+        let s = self.stale;
+        if s {
+            self.stale = false;
+            self.computed += 1;
+        }
+        s
+    }
+
+    /// Adds the pass that computes the pool (frames where `take_stale`
+    /// said so).
+    pub fn add<'a>(
+        &'a self,
+        graph: &mut Graph<'a>,
+        io: &FrameIo<'a>,
+        pools: u8,
+        packed: bool,
+    ) -> GpuResult<()> {
+        let lay = self.layout;
+        if lay.slots == 0 || lay.lights == 0 {
+            return Ok(());
+        }
+        let p = self
+            .pipelines
+            .get(&(pools.clamp(1, 4), packed))
+            .expect("shadow pipeline before ShadowVolume::prepare");
+        let set = p.set.get(&[
+            ("Extinction", Bind::Buffer(&self.extinction)),
+            ("ShadowBricks", Bind::Buffer(&self.bricks)),
+            ("ShadowOut", Bind::Buffer(&self.pool)),
+        ])?;
+        let r = io.residency;
+        let c = Stages::Compute;
+        let mut u = vec![
+            overwrites(&self.pool, Access::StorageWrite(c)),
+            uses(&self.extinction, Access::StorageRead(c)),
+            uses(&self.bricks, Access::StorageRead(c)),
+            uses(&r.index, Access::StorageRead(c)),
+            uses(&r.index_values, Access::StorageRead(c)),
+            uses(&r.skip_grid, Access::StorageRead(c)),
+        ];
+        for b in &r.pool {
+            u.push(uses(b, Access::StorageRead(c)));
+        }
+        let (frame_set, volume_set) = (io.frame_set, r.volume_set(io.slot));
+        let gpu = io.gpu;
+        let pipeline = &p.pipeline;
+        graph.pass("shadow volume").step(&u, move |cmd| {
+            pipeline.bind(cmd, &[frame_set, volume_set, &*set]);
+            gpu.dispatch(cmd, lay.points.div_ceil(64), lay.slots, lay.lights);
+        });
+        Ok(())
+    }
+
+    pub fn memory(&self) -> Vec<(String, u64)> {
+        [&self.pool, &self.index, &self.bricks, &self.extinction]
+            .iter()
+            .map(|b| (b.name.clone(), b.size))
+            .collect()
+    }
+}
