@@ -29,6 +29,7 @@ fn sets_of(path: &str) -> Vec<(u32, &'static [BindingDecl])> {
         "deferred/curvature.comp" => pass(super::deferred::CURVATURE_BINDINGS),
         "deferred/shade.comp" => vec![frame, (2, super::deferred::SHADE_BINDINGS)],
         "deferred/flow.comp" => vec![frame, (2, super::deferred::FLOW_BINDINGS)],
+        "light/shadow.comp" => pass(super::light::SHADOW_BINDINGS),
         "bench/phase.comp" => vec![
             (0, crate::bench::phase::PHASE_EVAL_PARAMS),
             (2, crate::bench::phase::PHASE_EVAL_BINDINGS),
