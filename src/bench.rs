@@ -31,6 +31,9 @@ pub struct BenchOptions {
     /// Also run every configuration without empty-space skipping (the
     /// plain bounding-box ray caster) for the side-by-side comparison.
     pub compare_plain: bool,
+    /// Volume illumination with a shadow volume: lattice spacings (voxels)
+    /// to sweep; empty: the scene's.
+    pub shadow_cells: Vec<u32>,
 }
 
 impl Default for BenchOptions {
@@ -46,6 +49,7 @@ impl Default for BenchOptions {
             renderer: RendererOptions::default(),
             mem_report: false,
             compare_plain: true,
+            shadow_cells: Vec::new(),
         }
     }
 }
@@ -89,6 +93,38 @@ pub struct BenchRow {
     /// Out-of-core: median and largest bytes uploaded per frame while orbiting.
     pub upload_bytes_median: u64,
     pub upload_bytes_max: u64,
+    /// Volume illumination with a shadow volume: its lattice spacing
+    /// (voxels), the wall time of its pass (split frames), and the frame
+    /// time while the light moves (the pool recomputed every frame; the
+    /// camera's frame time is `frame_ms`).
+    pub shadow: Option<ShadowRow>,
+}
+
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct ShadowRow {
+    pub cell: u32,
+    pub shadow_ms: f64,
+    pub light_move_ms: f64,
+    pub pool_bytes: u64,
+}
+
+/// The scattering lights turned by `deg` degrees about the volume's z axis
+/// through the origin (directions and point-light positions).
+pub fn turn_lights(s: &mut crate::model::RenderSettings, deg: f64) {
+    use crate::model::scatter::LightKind;
+    let q = glam::DQuat::from_rotation_z(deg.to_radians());
+    if let Some(sc) = s.scattering.as_mut() {
+        for l in &mut sc.lights {
+            l.kind = match l.kind {
+                LightKind::Directional { toward } => LightKind::Directional {
+                    toward: (q * toward).normalize(),
+                },
+                LightKind::Point { position } => LightKind::Point {
+                    position: q * position,
+                },
+            };
+        }
+    }
 }
 
 #[derive(Clone, Debug, serde::Serialize)]
@@ -171,38 +207,50 @@ pub fn run(
     } else {
         vec![true]
     };
-    let total = opts.steps.len() * modes.len() * skips.len();
+    let shadowed = matches!(
+        scene.settings.scattering.as_ref().map(|sc| sc.shadows),
+        Some(crate::model::scatter::Shadows::Volume { .. })
+    );
+    let cells: Vec<Option<u32>> = if shadowed && !opts.shadow_cells.is_empty() {
+        opts.shadow_cells.iter().map(|&c| Some(c)).collect()
+    } else {
+        vec![None]
+    };
+    let total = cells.len() * opts.steps.len() * modes.len() * skips.len();
     let mut done = 0;
-    for &step in &opts.steps {
-        for &pre in &modes {
-            let mut pair = Vec::new();
-            for &skip in &skips {
-                progress.config(
-                    done,
-                    total,
-                    &format!(
-                        "step {step}{}{}",
-                        if pre { " pre-integrated" } else { "" },
-                        if skip { "" } else { " plain" }
-                    ),
-                );
-                pair.push(bench_one(
-                    &mut renderer,
-                    scene,
-                    opts,
-                    step,
-                    pre,
-                    skip,
-                    ref_img.as_ref(),
-                )?);
-                done += 1;
-                progress.config(done, total, "");
+    for &cell in &cells {
+        for &step in &opts.steps {
+            for &pre in &modes {
+                let mut pair = Vec::new();
+                for &skip in &skips {
+                    progress.config(
+                        done,
+                        total,
+                        &format!(
+                            "step {step}{}{}",
+                            if pre { " pre-integrated" } else { "" },
+                            if skip { "" } else { " plain" }
+                        ),
+                    );
+                    pair.push(bench_one(
+                        &mut renderer,
+                        scene,
+                        opts,
+                        step,
+                        pre,
+                        skip,
+                        cell,
+                        ref_img.as_ref(),
+                    )?);
+                    done += 1;
+                    progress.config(done, total, "");
+                }
+                if pair.len() == 2 {
+                    let plain = pair[1].samples_per_frame.max(1) as f64;
+                    pair[0].effective_per_taken = plain / pair[0].samples_per_frame.max(1) as f64;
+                }
+                rows.extend(pair);
             }
-            if pair.len() == 2 {
-                let plain = pair[1].samples_per_frame.max(1) as f64;
-                pair[0].effective_per_taken = plain / pair[0].samples_per_frame.max(1) as f64;
-            }
-            rows.extend(pair);
         }
     }
     Ok(BenchReport {
@@ -210,9 +258,10 @@ pub fn run(
         device: gpu.device_name.clone(),
         width: scene.settings.width,
         height: scene.settings.height,
-        shading: scene.settings.shading,
+        // Volume illumination replaces Blinn-Phong.
+        shading: scene.settings.shading && scene.settings.scattering.is_none(),
         blend: format!(
-            "{}{}",
+            "{}{}{}",
             format!("{:?}", scene.settings.blend).to_lowercase(),
             if scene.settings.blend == crate::model::BlendMode::Iso
                 && scene.settings.iso_shading == crate::model::IsoShading::Deferred
@@ -220,6 +269,16 @@ pub fn run(
                 " (deferred: intersection, tri-cubic curvature, shading passes)"
             } else {
                 ""
+            },
+            match scene.settings.scattering.as_ref().map(|sc| (sc.lights.len(), sc.shadows)) {
+                Some((n, crate::model::scatter::Shadows::None)) => {
+                    format!(" + single scattering ({n} light(s), unshadowed)")
+                }
+                Some((n, crate::model::scatter::Shadows::Volume { step, .. })) => format!(
+                    " + single scattering ({n} light(s), shadow volume, shadow step {step} voxel; reference shadow rays every {} voxel)",
+                    opts.reference.shadow_step
+                ),
+                None => String::new(),
             }
         ),
         reference_step: opts.reference.step,
@@ -235,6 +294,7 @@ pub fn run(
     })
 }
 
+#[allow(clippy::too_many_arguments)]
 fn bench_one(
     renderer: &mut Renderer,
     scene: &Scene,
@@ -242,12 +302,18 @@ fn bench_one(
     step: f64,
     pre: bool,
     skip: bool,
+    shadow_cell: Option<u32>,
     ref_img: Option<&reference::ReferenceImage>,
 ) -> GpuResult<BenchRow> {
     let mut settings = scene.settings.clone();
     settings.step = step;
     settings.preintegrated = pre;
     settings.skipping = skip;
+    if let (Some(c), Some(sc)) = (shadow_cell, settings.scattering.as_mut()) {
+        if let crate::model::scatter::Shadows::Volume { cell, .. } = &mut sc.shadows {
+            *cell = c;
+        }
+    }
     // Timed frames read back what a viewer shows (the 8-bit image, as
     // VTK's timed frames do) and the sample counts; the error frame also
     // reads the HDR buffer.
@@ -373,9 +439,44 @@ fn bench_one(
             passes[k].push(*t);
         }
     }
+    // Moving the light: each frame recomputes the shadow volume.
+    let shadow = match renderer.shadow_volume() {
+        Some((lay, _)) => {
+            let mut lm = Vec::new();
+            let mut sm = Vec::new();
+            for i in 0..opts.frames.clamp(1, 3) {
+                for split in [false, true] {
+                    let mut s = settings.clone();
+                    turn_lights(&mut s, 0.5 * (2 * i + split as usize + 1) as f64);
+                    let cam = scene.orbited(0.0);
+                    let out = renderer.render(&Frame {
+                        split_passes: split,
+                        readback_hdr: false,
+                        ..scene.frame(&cam, &s)
+                    })?;
+                    if split {
+                        if let Some((_, t)) = out.pass_ms.iter().find(|(n, _)| n == "shadow volume")
+                        {
+                            sm.push(*t);
+                        }
+                    } else {
+                        lm.push(out.frame_ms);
+                    }
+                }
+            }
+            Some(ShadowRow {
+                cell: lay.cell,
+                shadow_ms: median(&mut sm),
+                light_move_ms: median(&mut lm),
+                pool_bytes: lay.pool_bytes(),
+            })
+        }
+        None => None,
+    };
     let frame_ms = median(&mut ms);
     let spf = median(&mut samples);
     Ok(BenchRow {
+        shadow,
         step,
         preintegrated: pre,
         skipping: skip,
@@ -447,7 +548,13 @@ impl BenchReport {
         } else {
             ""
         };
-        s += if flow { "  flow ms\n" } else { "\n" };
+        let light = self.rows.iter().any(|r| r.shadow.is_some());
+        s += if flow { "  flow ms" } else { "" };
+        s += if light {
+            "  shadow cell  shadow ms  light-move ms  shadow MiB\n"
+        } else {
+            "\n"
+        };
         for r in &self.rows {
             s += &format!(
                 "{:>6} {:>7} {:>5} {:>10.2} {:>9.1} {:>8.1} {:>9.1} {:>8.1} {:>12.1} {:>12.1} {:>15.2} {:>11.1} {:>9.5} {:>9.4} {:>8.2} {:>9} {:>7} {:>8.2} (max {:.2}) {:>7}/{} of {}",
@@ -491,6 +598,15 @@ impl BenchReport {
             }
             if flow {
                 s += &format!(" {:>8.1}", r.flow_ms.unwrap_or(f64::NAN));
+            }
+            if let Some(sh) = r.shadow {
+                s += &format!(
+                    " {:>12} {:>10.1} {:>14.1} {:>11.2}",
+                    sh.cell,
+                    sh.shadow_ms,
+                    sh.light_move_ms,
+                    sh.pool_bytes as f64 / (1 << 20) as f64
+                );
             }
             s += "\n";
         }

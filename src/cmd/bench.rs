@@ -43,6 +43,11 @@ pub struct BenchArgs {
     /// Also write the memory report (JSON) here.
     #[arg(long)]
     pub mem_report: Option<PathBuf>,
+    /// Volume illumination with a shadow volume: lattice spacings to
+    /// sweep (voxels, powers of two, comma-separated; default: the scene's
+    /// shadow_cell).
+    #[arg(long, value_delimiter = ',')]
+    pub shadow_cells: Vec<u32>,
     #[command(flatten)]
     pub over: Overrides,
 }
@@ -62,8 +67,15 @@ pub fn run(gpu_args: &GpuArgs, args: BenchArgs) -> Result<()> {
         csv,
         json,
         mem_report,
+        shadow_cells,
         over,
     } = args;
+    if let Some(bad) = shadow_cells
+        .iter()
+        .find(|c| !(c.is_power_of_two() && **c <= 64))
+    {
+        bail!("--shadow-cells: {bad} must be a power of two in 1..=64 voxels");
+    }
     // Counts that scale the run time, bounded before any work.
     if frames > 10_000 || warmup > 10_000 || steps.len() > 64 {
         bail!("--frames and --warmup must be at most 10000 and --steps at most 64 values");
@@ -76,6 +88,14 @@ pub fn run(gpu_args: &GpuArgs, args: BenchArgs) -> Result<()> {
         rtvg::output::check_output(p, &inputs)?;
     }
     let scene = load_scene(scene.as_deref(), &over)?;
+    if !shadow_cells.is_empty()
+        && !matches!(
+            scene.settings.scattering.as_ref().map(|sc| sc.shadows),
+            Some(rtvg::model::scatter::Shadows::Volume { .. })
+        )
+    {
+        bail!("--shadow-cells: the scene has no shadow volume ([scattering] shadows = \"volume\")");
+    }
     if steps.is_empty() || steps.iter().any(|s| !(*s >= 1e-3)) {
         bail!("--steps must be positive numbers (voxels)");
     }
@@ -98,7 +118,11 @@ pub fn run(gpu_args: &GpuArgs, args: BenchArgs) -> Result<()> {
         steps,
         frames: frames.max(1),
         warmup,
-        preintegrated: !no_preint && scene.settings.blend == BlendMode::Dvr,
+        // Pre-integrated tables hold TF colours, not scattered light.
+        preintegrated: !no_preint
+            && scene.settings.blend == BlendMode::Dvr
+            && scene.settings.scattering.is_none(),
+        shadow_cells,
         reference: ReferenceOptions {
             step: ref_step,
             field,

@@ -75,7 +75,15 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
             readback_aov: aov.is_some(),
             ..scene.frame(&scene.camera, &scene.settings)
         };
-        let pb = spinner("rendering (first frame compiles pipelines)");
+        let shadowed = matches!(
+            scene.settings.scattering.as_ref().map(|sc| sc.shadows),
+            Some(rtvg::model::scatter::Shadows::Volume { .. })
+        );
+        let pb = spinner(if shadowed {
+            "rendering (first frame compiles pipelines and computes the shadow volume)"
+        } else {
+            "rendering (first frame compiles pipelines)"
+        });
         let first = r.render(&frame)?;
         pb.finish_and_clear();
         // A second frame shows the steady-state time (pipelines
@@ -179,6 +187,16 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
             "  bricks: {} virtual, {} active, {} empty, {} constant, {} resident at level {}",
             c.bricks, c.active, c.empty, c.constant, c.resident, c.level
         );
+        if let Some((lay, _)) = r.shadow_volume() {
+            println!(
+                "  shadow volume: {} slots x {}^3 points (every {} voxels) x {} light(s) = {:.2} MiB, computed in the first frame and reused by camera moves",
+                lay.slots,
+                lay.edge,
+                lay.cell,
+                lay.lights,
+                lay.pool_bytes() as f64 / (1 << 20) as f64
+            );
+        }
         if let Some(p) = &mem_report {
             write_json(p, &r.mem_report())?;
         }

@@ -814,7 +814,19 @@ impl Renderer {
     pub fn mem_report(&self) -> crate::residency::MemReport {
         let bytes = (self.volume_dims.iter().product::<usize>()
             * self.residency.source.dtype().size()) as u64;
-        crate::residency::MemReport::new(&self.gpu, &self.residency, bytes)
+        let mut m = crate::residency::MemReport::new(&self.gpu, &self.residency, bytes);
+        m.shadow_volume =
+            self.shadow
+                .as_ref()
+                .map(|sv| crate::residency::report::ShadowVolumeReport {
+                    cell: sv.layout.cell,
+                    points_per_slot: sv.layout.points,
+                    slots: sv.layout.slots,
+                    lights: sv.layout.lights,
+                    pool_bytes: sv.layout.pool_bytes(),
+                    computed: sv.computed,
+                });
+        m
     }
 
     /// Bytes held on the device by this renderer, by name.

@@ -91,9 +91,26 @@ pub struct MemReport {
     /// Per frame of a camera path (`rtvg mem --path N`).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub path: Vec<PathFrame>,
+    /// Volume illumination: the shadow volume's pool (frames with one).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shadow_volume: Option<ShadowVolumeReport>,
     /// Every live device allocation (gpu-allocator), by name.
     pub allocations: Vec<Allocation>,
     pub allocated_bytes_total: u64,
+}
+
+/// The shadow volume's pool (src/render/light.rs).
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct ShadowVolumeReport {
+    /// Lattice spacing (voxels).
+    pub cell: u32,
+    pub points_per_slot: u32,
+    /// One slot per active brick.
+    pub slots: u32,
+    pub lights: u32,
+    pub pool_bytes: u64,
+    /// Times it was computed so far.
+    pub computed: u64,
 }
 
 impl MemReport {
@@ -147,6 +164,7 @@ impl MemReport {
             uploaded_bytes_total: r.uploaded_bytes,
             uploaded_bytes_last_frame: r.last_upload_bytes,
             evictions: r.evictions(),
+            shadow_volume: None,
             allocated_bytes_total: allocations.iter().map(|a| a.bytes).sum(),
             allocations,
             path: Vec::new(),
@@ -259,6 +277,19 @@ impl MemReport {
             mib(self.uploaded_bytes_last_frame),
             self.evictions
         );
+        if let Some(sv) = &self.shadow_volume {
+            s += &format!(
+                "  shadow volume   {} slots (one per active brick) x {} points (lattice every {} voxels) x {} light{} = {:.2} MiB, computed {} time{}\n",
+                sv.slots,
+                sv.points_per_slot,
+                sv.cell,
+                sv.lights,
+                if sv.lights == 1 { "" } else { "s" },
+                mib(sv.pool_bytes),
+                sv.computed,
+                if sv.computed == 1 { "" } else { "s" }
+            );
+        }
         s += &format!(
             "  device allocations ({:.2} MiB):\n",
             mib(self.allocated_bytes_total)
