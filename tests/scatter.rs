@@ -309,3 +309,165 @@ fn shadow_volume_matches_the_reference_and_is_reused() {
     }
     finish(gpu);
 }
+
+/// The clip region cuts the light's path too: with a plane removing the
+/// half of the ball that faces the light, the kept half is lit through
+/// nothing but itself, as in the reference (whose shadow rays are cut to
+/// the clip interval). The same 1 % bound as above (the same lattice and
+/// step); and the clipped shadows differ from the unclipped ones by far
+/// more, so the cut is seen.
+#[test]
+fn clip_planes_cut_the_lights_path() {
+    let gpu = gpu();
+    {
+        let (v, tf) = ball();
+        let mut r = bricked(&gpu, &v, 8);
+        let toward = DVec3::new(1.0, 0.0, 0.2);
+        let mut st = settings(48, 48, 0.5);
+        st.scattering = Some(lit(Shadows::Volume { cell: 2, step: 0.5 }, toward));
+        st.scattering.as_mut().unwrap().lights.truncate(1);
+        // Keep x <= 0: the half away from the light.
+        st.clip = rtvg::model::ClipState {
+            planes: vec![rtvg::model::ClipPlane::new(DVec3::ZERO, -DVec3::X).unwrap()],
+            crop: None,
+        };
+        let cam = orbit(&v, 200.0, 25.0);
+        let case = Case::new(&v, &tf, cam, st.clone());
+        let out = case.render(&mut r);
+        let rf = case.reference(&discrete(0.5));
+        let (rel, mx) = relative_rmse(&out, &rf);
+        let mut whole = st.clone();
+        whole.clip = Default::default();
+        let full = Case::new(&v, &tf, cam, whole).reference(&discrete(0.5));
+        let (vs_full, _) = relative_rmse(&out, &full);
+        println!("clip plane facing the light: relative RMSE {rel:.2e}, max {mx:.2e}; unclipped image differs by {vs_full:.2e}");
+        assert!(rel < 0.01, "relative RMSE {rel:.3e}");
+        assert!(vs_full > 10.0 * rel);
+    }
+    finish(gpu);
+}
+
+/// The reference's twin of the shadow volume (`shadow_lattice`): its f64
+/// shadow rays from the GPU's lattice points, at the GPU's shadow step
+/// (the same midpoint rule, so the same positions), interpolated like the
+/// GPU, and the view sampled at the GPU's positions (`discrete`).
+fn lattice_twin(cell: u32) -> ReferenceOptions {
+    ReferenceOptions {
+        shadow_step: 0.5,
+        shadow_lattice: Some(cell),
+        ..discrete(0.5)
+    }
+}
+
+/// Hard cases: a fully transparent TF (no active brick: an empty shadow
+/// volume, a black image), a fully opaque one (extinction clamped at
+/// tf::MAX_OPACITY, 13.8 per voxel: light dies within a voxel) lit by a
+/// directional light and by a point light 9 voxels above its top face, a
+/// point light inside the volume and one on a brick face. The GPU against
+/// the lattice twin (same lattice, step and view samples, in f64): the
+/// difference is f32 arithmetic and the 4096-entry tables; T = e^-tau
+/// carries tau's relative f32 error times tau (<= 60 * 6e-8 ~ 4e-6) and the
+/// interpolated extinction table's (< 1e-4 relative), so 1e-3 relative RMSE
+/// bounds it. The lattice itself is then measured against exact shadow
+/// rays and printed: with the opaque medium and the near point light the
+/// optical depth is steep (32 per voxel) and curved on the lattice's scale
+/// (the light's direction turns within a few voxels), so no shadow volume
+/// a voxel or more apart resolves it (a limit of the method, reported, not
+/// hidden: half-angle slicing and deep shadow maps are the other
+/// shadow methods).
+#[test]
+fn scattering_hard_cases() {
+    let gpu = gpu();
+    {
+        let (v, ball_tf) = ball();
+        let mut r = bricked(&gpu, &v, 8);
+        let cam = orbit(&v, 30.0, 20.0);
+        let flat = |a: f64| constant_tf([0.7, 0.8, 0.9], a);
+        // Bright enough to dominate the emission and ambient terms.
+        let one = |kind: LightKind, cell: u32| {
+            let mut s = lit(Shadows::Volume { cell, step: 0.5 }, DVec3::Z);
+            let intensity = match kind {
+                LightKind::Directional { .. } => [3.0; 3],
+                LightKind::Point { .. } => [900.0; 3],
+            };
+            s.lights = vec![LightSource { kind, intensity }];
+            s
+        };
+        let dir = LightKind::Directional {
+            toward: DVec3::new(0.3, 0.2, 1.0).normalize(),
+        };
+        let point = |p: DVec3| LightKind::Point { position: p };
+        let above = point(DVec3::new(-30.0, 10.0, 25.0));
+        let cases: Vec<(&str, TransferFunction, Scattering)> = vec![
+            (
+                "transparent TF",
+                flat(0.0),
+                lit(Shadows::Volume { cell: 2, step: 0.5 }, DVec3::Z),
+            ),
+            (
+                "opaque TF, directional light, cell 2",
+                flat(1.0),
+                one(dir, 2),
+            ),
+            (
+                "opaque TF, directional light, cell 1",
+                flat(1.0),
+                one(dir, 1),
+            ),
+            (
+                "opaque TF, point light above, cell 2",
+                flat(1.0),
+                one(above, 2),
+            ),
+            (
+                "opaque TF, point light above, cell 1",
+                flat(1.0),
+                one(above, 1),
+            ),
+            (
+                "point light inside",
+                ball_tf.clone(),
+                one(point(DVec3::new(3.3, -2.1, 1.7)), 2),
+            ),
+            (
+                "point light on a brick face",
+                ball_tf.clone(),
+                one(point(DVec3::new(0.0, 4.0, -8.0)), 2),
+            ),
+        ];
+        for (name, tf, sc) in cases {
+            let Shadows::Volume { cell, .. } = sc.shadows else {
+                unreachable!()
+            };
+            let mut st = settings(40, 40, 0.5);
+            st.scattering = Some(sc);
+            let case = Case::new(&v, &tf, cam, st);
+            let out = case.render(&mut r);
+            assert!(
+                out.hdr.iter().all(|p| p.iter().all(|x| x.is_finite())),
+                "{name}: finite"
+            );
+            let twin = case.reference(&lattice_twin(cell));
+            let peak = twin
+                .pixels
+                .iter()
+                .flat_map(|p| p[..3].to_vec())
+                .fold(0.0, f64::max);
+            if name == "transparent TF" {
+                assert_eq!(peak, 0.0);
+                assert!(out.hdr.iter().all(|p| *p == [0.0; 4]));
+                assert_eq!(r.shadow_volume().unwrap().0.slots, 0);
+                println!("{name}: black, 0 shadow slots");
+                continue;
+            }
+            let (rel, mx) = relative_rmse(&out, &twin);
+            let exact = case.reference(&discrete(0.5));
+            let (lattice, _) = relative_rmse(&out, &exact);
+            println!(
+                "{name}: GPU vs the lattice twin: relative RMSE {rel:.2e}, max {mx:.2e} of peak {peak:.3}; vs exact shadow rays {lattice:.2e}"
+            );
+            assert!(rel < 1e-3, "{name}: relative RMSE {rel:.3e}");
+        }
+    }
+    finish(gpu);
+}

@@ -65,6 +65,13 @@ pub struct ReferenceOptions {
     /// smallest spacing (midpoint rule, f64, toward each light from every
     /// non-transparent sample).
     pub shadow_step: f64,
+    /// `Some(cell)`: the shadow volume's twin instead of a shadow ray per
+    /// sample: the optical depths of the f64 shadow rays from the points
+    /// of the GPU's lattice (every `cell` voxels from the box's min
+    /// corner, src/render/light.rs) interpolated trilinearly, as
+    /// glsl/include/scatter.glsl does. For parity tests that isolate the
+    /// lattice's interpolation error from everything else.
+    pub shadow_lattice: Option<u32>,
 }
 
 impl Default for ReferenceOptions {
@@ -79,6 +86,7 @@ impl Default for ReferenceOptions {
             discrete: None,
             flow_iterations: None,
             shadow_step: 0.25,
+            shadow_lattice: None,
         }
     }
 }
@@ -443,18 +451,15 @@ fn trace_volume(
     // `shadow_step` voxels) through the volume box and the clip region, up
     // to a point light; 0 once the optical depth passes 60 (e^-60 ~ 1e-26).
     let h_shadow = opts.shadow_step * crate::model::min_spacing(volume);
-    let transmittance = |sc: &crate::model::scatter::Scattering, i: usize, p: DVec3| -> f64 {
-        if sc.shadows == crate::model::scatter::Shadows::None {
-            return 1.0;
-        }
+    let depth = |sc: &crate::model::scatter::Scattering, i: usize, p: DVec3| -> f64 {
         let (l, _, dist) = sc.lights[i].at(p);
-        let Some((_, t1)) = ray_box(p, l, volume.box_min(), volume.box_max()) else {
-            return 1.0;
+        let Some((t0, t1)) = ray_box(p, l, volume.box_min(), volume.box_max()) else {
+            return 0.0;
         };
         let (c0, c1) = s.clip.interval(p, l);
-        let (ta, tb) = (c0.max(0.0), t1.min(c1).min(dist));
+        let (ta, tb) = (c0.max(0.0).max(t0), t1.min(c1).min(dist));
         if tb <= ta {
-            return 1.0;
+            return 0.0;
         }
         let n = ((tb - ta) / h_shadow).ceil().max(1.0) as usize;
         let seg = (tb - ta) / n as f64;
@@ -465,11 +470,41 @@ fn trace_volume(
             if a > 0.0 {
                 tau += crate::tf::extinction(a, unit) * seg;
                 if tau > 60.0 {
-                    return 0.0;
+                    return tau;
                 }
             }
         }
-        (-tau).exp()
+        tau
+    };
+    let transmittance = |sc: &crate::model::scatter::Scattering, i: usize, p: DVec3| -> f64 {
+        if sc.shadows == crate::model::scatter::Shadows::None {
+            return 1.0;
+        }
+        let tau = match opts.shadow_lattice {
+            None => depth(sc, i, p),
+            Some(cell) => {
+                let c = DVec3::from(volume.spacing) * cell as f64;
+                let u = (p - volume.box_min()) / c;
+                let i0 = u.floor();
+                let f = u - i0;
+                let mut acc = 0.0;
+                for k in 0..8 {
+                    let d = DVec3::new((k & 1) as f64, ((k >> 1) & 1) as f64, (k >> 2) as f64);
+                    let w = [0, 1, 2]
+                        .iter()
+                        .fold(1.0, |w, &a| w * if d[a] > 0.0 { f[a] } else { 1.0 - f[a] });
+                    if w > 0.0 {
+                        acc += w * depth(sc, i, volume.box_min() + (i0 + d) * c);
+                    }
+                }
+                acc
+            }
+        };
+        if tau > 60.0 {
+            0.0
+        } else {
+            (-tau).exp()
+        }
     };
     // The GPU's hit polish (glsl/include/raycast.glsl polish_hit) in f64,
     // iterated to convergence instead of its two steps: Newton along the
