@@ -1452,3 +1452,104 @@ fn style_table_and_options_are_checked() {
         "{e}"
     );
 }
+
+/// `[scattering]` and `[[light_source]]`: a lit scene renders (and `rtvg
+/// render` reports its shadow volume); typos and bad values name the key
+/// or the table and its line; combinations the model does not cover yet
+/// are errors that say why.
+#[test]
+fn scattering_tables_are_checked() {
+    let scene = |scatter: &str, lights: &str, render: &str| {
+        format!(
+            "[volume]\ngenerate = {{ kind = \"marschner-lobb\" }}\ndims = [24, 24, 24]\n[render]\nwidth = 32\nheight = 32\n{render}\n[scattering]\n{scatter}\n{lights}"
+        )
+    };
+    let light = "[[light_source]]\ndirection = [1, 0, 1]\nintensity = [3, 3, 3]\n";
+    let p = tmp("scatter.toml");
+    std::fs::write(&p, scene("phase = \"hg\"\ng = 0.5", light, "")).unwrap();
+    let o = rtvg()
+        .arg("render")
+        .arg("-o")
+        .arg(tmp("scatter.png"))
+        .arg(&p)
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.contains("shadow volume:"), "{out}");
+    for (scatter, lights, render, expect) in [
+        ("phse = \"hg\"", light, "", "phse"),
+        (
+            "phase = \"hgg\"",
+            light,
+            "",
+            "line 9: [scattering] phase: unknown phase function \"hgg\"",
+        ),
+        (
+            "phase = \"hg\"\ng = 1.5",
+            light,
+            "",
+            "line 10: [scattering] g: g = 1.5 must lie in",
+        ),
+        (
+            "g2 = 0.3",
+            light,
+            "",
+            "[scattering] g2: only phase = \"two-term-hg\"",
+        ),
+        ("albedo = [1.2, 0, 0]", light, "", "[scattering] albedo"),
+        ("emission = -1", light, "", "[scattering] emission"),
+        (
+            "shadows = \"maps\"",
+            light,
+            "",
+            "unknown shadow method \"maps\"",
+        ),
+        ("shadow_cell = 3", light, "", "[scattering] shadow_cell"),
+        (
+            "shadows = \"none\"\nshadow_step = 1",
+            light,
+            "",
+            "only shadows = \"volume\"",
+        ),
+        (
+            "",
+            "[[light_source]]\nintensity = 2\n",
+            "",
+            "line 10: [[light_source]] #1: give exactly one of direction",
+        ),
+        (
+            "",
+            "[[light_source]]\ndirection = [0, 0, 0]\n",
+            "",
+            "[[light_source]] #1: direction must be a finite non-zero vector",
+        ),
+        (
+            "",
+            "[[light_source]]\nposition = [0, 0, 0]\nintensity = [1, -1, 1]\n",
+            "",
+            "[[light_source]] #1: intensity",
+        ),
+        ("", "[[light_source]]\npositon = [0, 0, 0]\n", "", "positon"),
+        (
+            "",
+            light,
+            "blend = \"mip\"",
+            "[render] blend: [scattering] lights DVR samples",
+        ),
+        (
+            "",
+            light,
+            "preintegrated = true",
+            "[render] preintegrated: pre-integrated tables hold TF colours",
+        ),
+    ] {
+        let (ok, e) = render_scene(&p, &scene(scatter, lights, render), &[]);
+        assert!(!ok, "{scatter} / {lights} / {render} rendered");
+        assert!(e.contains(expect), "{scatter} / {lights} / {render}: {e}");
+        assert!(e.contains("scatter.toml"), "{e}");
+    }
+    let lights5 = light.repeat(5);
+    let (ok, e) = render_scene(&p, &scene("", &lights5, ""), &[]);
+    assert!(!ok && e.contains("at most 4 light sources"), "{e}");
+}
