@@ -471,3 +471,56 @@ fn scattering_hard_cases() {
     }
     finish(gpu);
 }
+
+/// Half-angle slicing against the reference's exact single scattering
+/// (continuous: view samples every 1/16 voxel, f64 shadow rays), with the
+/// light behind the viewer (slices composited front to back), behind the
+/// volume (back to front) and from the side, beside the ray caster through
+/// the shadow volume at the same step. Half-angle samples each ray where
+/// it meets the slices (spacing d / |s . dir| >= the step), so both carry
+/// the view step's error; the light is resampled from the light buffer
+/// slice by slice. The target: 1 % relative RMSE.
+#[test]
+fn half_angle_slicing_matches_the_reference() {
+    let gpu = gpu();
+    {
+        let (v, tf) = ball();
+        let mut r = bricked(&gpu, &v, 8);
+        let cam = orbit(&v, 30.0, 20.0);
+        let view = (DVec3::ZERO - cam.eye).normalize();
+        for (name, toward) in [
+            (
+                "light behind the viewer",
+                -view + DVec3::new(0.2, -0.3, 0.1),
+            ),
+            ("light behind the volume", view + DVec3::new(0.1, 0.3, -0.2)),
+            ("light from the side", view.cross(DVec3::Z) + 0.3 * view),
+        ] {
+            let mut sc = lit(Shadows::HalfAngle { texel: 1.0 }, toward);
+            sc.lights.truncate(1);
+            let mut st = settings(48, 48, 0.5);
+            st.scattering = Some(sc.clone());
+            let case = Case::new(&v, &tf, cam, st.clone());
+            let out = case.render(&mut r);
+            let g = r.half_angle().expect("half-angle geometry");
+            let exact = case.reference(&ReferenceOptions {
+                threads: 2,
+                ..Default::default()
+            });
+            let (rel, mx) = relative_rmse(&out, &exact);
+            let mut sv = st.clone();
+            sv.scattering.as_mut().unwrap().shadows = Shadows::Volume { cell: 2, step: 0.5 };
+            let out_sv = Case::new(&v, &tf, cam, sv).render(&mut r);
+            let (rel_sv, _) = relative_rmse(&out_sv, &exact);
+            println!(
+                "half-angle, {name} ({}): {} slices, light buffer {}x{}: relative RMSE {rel:.2e}, max {mx:.2e}; the shadow volume's ray caster {rel_sv:.2e}",
+                if g.front_to_back { "front to back" } else { "back to front" },
+                g.slices,
+                g.width,
+                g.height
+            );
+            assert!(rel < 0.01, "{name}: relative RMSE {rel:.3e}");
+        }
+    }
+    finish(gpu);
+}

@@ -18,18 +18,11 @@ layout(local_size_x = 64) in;
 #include "pixel_ray.glsl"
 #include "lights.glsl"
 
-// Set 2 of this pass (light::SHADOW_BINDINGS).
-layout(std430, set = 2, binding = 0) readonly buffer Extinction { float extinction_table[]; };
+#include "extinction.glsl"
+
+// Set 2 of this pass (light::SHADOW_BINDINGS; binding 0: extinction.glsl).
 layout(std430, set = 2, binding = 1) readonly buffer ShadowBricks { uint shadow_bricks[]; };
 layout(std430, set = 2, binding = 2) writeonly buffer ShadowOut { float shadow_out[]; };
-
-// sigma_t (per world unit) at raw value v: the table interpolated linearly.
-float extinction_at(float raw) {
-    float n = shadow_march.z;
-    float x = clamp(tf_map.x * raw + tf_map.y, 0.0, 1.0) * (n - 1.0);
-    int i = min(int(x), int(n) - 2);
-    return mix(extinction_table[i], extinction_table[i + 1], x - float(i));
-}
 
 // Optical depth from p toward the light (unit l, distance `dist`).
 float optical_depth(vec3 p, vec3 l, float dist) {

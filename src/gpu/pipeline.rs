@@ -65,6 +65,12 @@ impl Drop for ShaderModule<'_> {
 
 /// The pipeline layout over `sets` (gaps filled with empty layouts),
 /// after checking every shader's resources against the sets' declarations.
+/// Bytes of push constants every pipeline layout holds.
+pub const PUSH_BYTES: u32 = 16;
+const PUSH_STAGES: vk::ShaderStageFlags = vk::ShaderStageFlags::from_raw(
+    vk::ShaderStageFlags::ALL_GRAPHICS.as_raw() | vk::ShaderStageFlags::COMPUTE.as_raw(),
+);
+
 fn make_layout(
     gpu: &Gpu,
     name: &str,
@@ -96,10 +102,20 @@ fn make_layout(
         }
     }
     let raws: Vec<vk::DescriptorSetLayout> = all.iter().map(|l| l.raw).collect();
+    // Every layout has PUSH_BYTES of push constants for all stages (a
+    // pass's per-dispatch words, e.g. the slice index of half-angle
+    // slicing; `Pipeline::push`); shaders that declare none ignore them.
+    let push = [vk::PushConstantRange {
+        stage_flags: PUSH_STAGES,
+        offset: 0,
+        size: PUSH_BYTES,
+    }];
     let layout = unsafe {
         gpu.device
             .create_pipeline_layout(
-                &vk::PipelineLayoutCreateInfo::default().set_layouts(&raws),
+                &vk::PipelineLayoutCreateInfo::default()
+                    .set_layouts(&raws)
+                    .push_constant_ranges(&push),
                 None,
             )
             .map_err(vk_err(format!("creating pipeline layout of '{name}'")))?
@@ -272,6 +288,16 @@ impl Pipeline {
                 name: name.to_string(),
             })
         }
+    }
+
+    /// Sets the push constants (four words; see `PUSH_BYTES`).
+    pub fn push(&self, cmd: vk::CommandBuffer, words: [u32; 4]) {
+        let bytes: Vec<u8> = words.iter().flat_map(|w| w.to_le_bytes()).collect();
+        unsafe {
+            self.gpu
+                .device
+                .cmd_push_constants(cmd, self.layout, PUSH_STAGES, 0, &bytes)
+        };
     }
 
     /// Binds the pipeline and descriptor sets (each at its layout's set

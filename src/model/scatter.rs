@@ -77,6 +77,12 @@ pub enum Shadows {
     /// of `cell` voxels over the active bricks (`glsl/light/shadow.comp`),
     /// marched with steps of `step` voxels, interpolated trilinearly.
     Volume { cell: u32, step: f64 },
+    /// Half-angle slicing [Kniss et al. 03] (`glsl/light/half_eye.comp`,
+    /// `half_light.comp`): slices perpendicular to the half-angle vector,
+    /// each composited into the eye buffer and then into a light buffer
+    /// of optical depths (`texel` voxels per texel), one directional
+    /// light.
+    HalfAngle { texel: f64 },
 }
 
 impl Shadows {
@@ -84,6 +90,8 @@ impl Shadows {
     /// a voxel per step.
     pub const DEFAULT_CELL: u32 = 2;
     pub const DEFAULT_STEP: f64 = 0.5;
+    /// The half-angle light buffer's default texel (voxels).
+    pub const DEFAULT_TEXEL: f64 = 1.0;
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -156,6 +164,20 @@ impl Scattering {
         for (k, x) in [("emission", self.emission), ("ambient", self.ambient)] {
             if !(x.is_finite() && x >= 0.0 && x <= 1e30) {
                 return Err(format!("{k} = {x} must be finite, >= 0 and <= 1e30"));
+            }
+        }
+        if let Shadows::HalfAngle { texel } = self.shadows {
+            if !(texel.is_finite() && (1.0 / 16.0..=64.0).contains(&texel)) {
+                return Err(format!(
+                    "light_texel = {texel} must lie in [1/16, 64] voxels"
+                ));
+            }
+            if self.lights.len() != 1
+                || !matches!(self.lights[0].kind, LightKind::Directional { .. })
+            {
+                return Err(
+                    "half-angle slicing takes exactly one light, a directional one (shadows = \"volume\" takes up to four, point lights too)".into(),
+                );
             }
         }
         if let Shadows::Volume { cell, step } = self.shadows {

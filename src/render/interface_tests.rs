@@ -30,6 +30,8 @@ fn sets_of(path: &str) -> Vec<(u32, &'static [BindingDecl])> {
         "deferred/shade.comp" => vec![frame, (2, super::deferred::SHADE_BINDINGS)],
         "deferred/flow.comp" => vec![frame, (2, super::deferred::FLOW_BINDINGS)],
         "light/shadow.comp" => pass(super::light::SHADOW_BINDINGS),
+        "light/half_eye.comp" => pass(super::halfangle::HALF_EYE_BINDINGS),
+        "light/half_light.comp" => pass(super::halfangle::HALF_LIGHT_BINDINGS),
         "bench/phase.comp" => vec![
             (0, crate::bench::phase::PHASE_EVAL_PARAMS),
             (2, crate::bench::phase::PHASE_EVAL_BINDINGS),

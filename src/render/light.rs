@@ -143,6 +143,24 @@ fn key_of(f: &super::Frame, sc: &Scattering, residency: &Residency) -> Vec<u64> 
     k
 }
 
+/// sigma_t (per world unit) at the TF table's entries, tf::extinction in
+/// f64 (`glsl/include/extinction.glsl`).
+pub fn extinction_table(gpu: &Gpu, f: &super::Frame, name: &str) -> GpuResult<Buffer> {
+    let n = f.settings.tf_size;
+    let unit = f.settings.unit(f.volume);
+    let ext: Vec<f32> =
+        f.tf.table(n, f.tf.domain())
+            .iter()
+            .map(|e| crate::tf::extinction(e[3] as f64, unit) as f32)
+            .collect();
+    Buffer::upload(
+        gpu,
+        name,
+        &super::f32_bytes(&ext),
+        vk::BufferUsageFlags::STORAGE_BUFFER,
+    )
+}
+
 impl ShadowVolume {
     pub fn new(
         gpu: &Gpu,
@@ -270,15 +288,7 @@ impl ShadowVolume {
         let u32_bytes = |v: &[u32]| -> Vec<u8> { v.iter().flat_map(|x| x.to_le_bytes()).collect() };
         self.index = Buffer::upload(gpu, "shadow_index", &u32_bytes(&index), usage)?;
         self.bricks = Buffer::upload(gpu, "shadow_bricks", &u32_bytes(&active), usage)?;
-        // sigma_t at the TF table's entries (tf::extinction in f64).
-        let n = f.settings.tf_size;
-        let unit = f.settings.unit(f.volume);
-        let ext: Vec<f32> =
-            f.tf.table(n, f.tf.domain())
-                .iter()
-                .map(|e| crate::tf::extinction(e[3] as f64, unit) as f32)
-                .collect();
-        self.extinction = Buffer::upload(gpu, "shadow_extinction", &super::f32_bytes(&ext), usage)?;
+        self.extinction = extinction_table(gpu, f, "shadow_extinction")?;
         self.layout = layout;
         self.key = key;
         self.stale = true;

@@ -11,6 +11,7 @@
 
 pub mod deferred;
 pub mod geometry;
+pub mod halfangle;
 pub mod light;
 pub mod occlusion;
 pub mod post;
@@ -261,6 +262,8 @@ pub struct Renderer {
     deferred: Option<Deferred>,
     /// Only for frames with volume illumination through a shadow volume.
     shadow: Option<light::ShadowVolume>,
+    /// Only for frames lit by half-angle slicing.
+    half: Option<halfangle::HalfAngle>,
     extra: Vec<Box<dyn ExtraPass>>,
 }
 
@@ -353,6 +356,7 @@ impl Renderer {
             occlusion: None,
             deferred: None,
             shadow: None,
+            half: None,
             extra: Vec::new(),
         })
     }
@@ -381,6 +385,11 @@ impl Renderer {
     /// with one).
     pub fn shadow_volume(&self) -> Option<(light::ShadowLayout, u64)> {
         self.shadow.as_ref().map(|sv| (sv.layout, sv.computed))
+    }
+
+    /// Half-angle slicing's slices and light buffer (frames with it).
+    pub fn half_angle(&self) -> Option<halfangle::HalfAngleGeometry> {
+        self.half.as_ref().and_then(|h| h.geometry)
     }
 
     /// Frames `render_pipelined` keeps in flight.
@@ -512,7 +521,8 @@ impl Renderer {
             scatter: match scatter.map(|sc| sc.shadows) {
                 None => 0,
                 Some(crate::model::scatter::Shadows::None) => 1,
-                Some(_) => 2,
+                Some(crate::model::scatter::Shadows::Volume { .. }) => 2,
+                Some(crate::model::scatter::Shadows::HalfAngle { .. }) => 3,
             },
             jitter: s.jitter,
             deferred: deferred || probe,
@@ -540,7 +550,9 @@ impl Renderer {
                 s.unit(f.volume),
             )?;
         }
-        self.raycast.ensure(&gpu, key)?;
+        if key.scatter != 3 {
+            self.raycast.ensure(&gpu, key)?;
+        }
         if deferred || probe {
             if self.deferred.is_none() {
                 self.deferred = Some(Deferred::new(
@@ -621,10 +633,28 @@ impl Renderer {
             // No shadow volume exists unless the frame uses it.
             self.shadow = None;
         }
+        if let (3, Some(sc)) = (key.scatter, scatter) {
+            if self.half.is_none() {
+                self.half = Some(halfangle::HalfAngle::new(
+                    &gpu,
+                    self.residency.source.dtype().gpu_code(),
+                    &self.frame_layout,
+                    self.residency.volume_layouts(),
+                )?);
+            }
+            if let Some(h) = self.half.as_mut() {
+                h.prepare(&gpu, f, sc, &self.residency, key.pools, key.packed)?;
+            }
+        } else {
+            self.half = None;
+        }
         let compute_shadow = self.shadow.as_mut().is_some_and(|sv| sv.take_stale());
         let mut block = uniforms::FrameUniforms::new(f, &self.residency);
         if let Some(sv) = &self.shadow {
             block.shadow = sv.layout.uniform();
+        }
+        if let Some(g) = self.half.as_ref().and_then(|h| h.geometry) {
+            g.set_uniforms(&mut block);
         }
         self.slots[slot].uniforms.write(0, block.bytes())?;
         // Occlusion culling (out of core).
@@ -692,14 +722,19 @@ impl Renderer {
         if let (true, Some(sv)) = (compute_shadow, self.shadow.as_ref()) {
             sv.add(&mut graph, &io, key.pools, key.packed)?;
         }
-        self.raycast.add(
-            &mut graph,
-            &io,
-            key,
-            &self.tables,
-            hit,
-            self.shadow.as_ref().map(|sv| (&sv.index, &sv.pool)),
-        )?;
+        if let (3, Some(h)) = (key.scatter, self.half.as_ref()) {
+            let tf_table = self.tables.tf().expect("TF table");
+            h.add(&mut graph, &io, tf_table, key.pools, key.packed)?;
+        } else {
+            self.raycast.add(
+                &mut graph,
+                &io,
+                key,
+                &self.tables,
+                hit,
+                self.shadow.as_ref().map(|sv| (&sv.index, &sv.pool)),
+            )?;
+        }
         if let Some(d) = deferred_pass {
             let tf_table = self.tables.tf().expect("TF table");
             d.add(
@@ -851,6 +886,9 @@ impl Renderer {
         }
         if let Some(sv) = &self.shadow {
             v.extend(sv.memory());
+        }
+        if let Some(h) = &self.half {
+            v.extend(h.memory());
         }
         v
     }

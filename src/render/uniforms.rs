@@ -151,6 +151,18 @@ crate::gpu_block! {
         /// x: shadow-ray step (world); y: most steps; z: extinction table
         /// entries.
         pub shadow_march: Vec4,
+        /// Half-angle slicing (`halfangle::HalfAngleGeometry`): xyz:
+        /// unit slice normal; w: slice spacing (world).
+        pub half_angle: Vec4,
+        /// x: slice 0's front plane offset; y: slices; z: spacing along
+        /// the light's travel; w: 1 on.
+        pub half_range: Vec4,
+        /// xyz: the light buffer's corner; w: texel edge (world).
+        pub light_origin: Vec4,
+        /// xyz: the buffer's x axis; w: width (texels).
+        pub light_u: Vec4,
+        /// xyz: its y axis; w: height (texels).
+        pub light_v: Vec4,
     }
 }
 
@@ -314,14 +326,19 @@ impl FrameUniforms {
                 };
                 u.light_rgb[k] = f4([l.intensity[0], l.intensity[1], l.intensity[2], 0.0]);
             }
-            if let Shadows::Volume { step, .. } = sc.shadows {
-                let hs = step * min_spacing(v);
-                u.shadow_march = f4([
-                    hs,
-                    (v.extent().length() / hs).ceil() + 2.0,
-                    s.tf_size as f64,
-                    0.0,
-                ]);
+            match sc.shadows {
+                Shadows::Volume { step, .. } => {
+                    let hs = step * min_spacing(v);
+                    u.shadow_march = f4([
+                        hs,
+                        (v.extent().length() / hs).ceil() + 2.0,
+                        s.tf_size as f64,
+                        0.0,
+                    ]);
+                }
+                // The extinction table's entries (half-angle slicing).
+                Shadows::HalfAngle { .. } => u.shadow_march.z = s.tf_size as f32,
+                Shadows::None => {}
             }
         }
         for (k, i) in s.isosurfaces.iter().take(MAX_ISOSURFACES).enumerate() {
@@ -391,7 +408,7 @@ mod tests {
 
     #[test]
     fn frame_block_size() {
-        assert_eq!(std::mem::size_of::<FrameUniforms>(), 280 * 4);
+        assert_eq!(std::mem::size_of::<FrameUniforms>(), 300 * 4);
     }
 
     #[test]

@@ -21,6 +21,7 @@ pub struct ScatteringSection {
     pub shadows: Option<String>,
     pub shadow_cell: Option<u32>,
     pub shadow_step: Option<f64>,
+    pub light_texel: Option<f64>,
 }
 
 #[derive(Debug, Default, Deserialize, Clone)]
@@ -118,13 +119,23 @@ pub(crate) fn build(
             cell: s.shadow_cell.unwrap_or(Shadows::DEFAULT_CELL),
             step: s.shadow_step.unwrap_or(Shadows::DEFAULT_STEP),
         },
+        "half-angle" => Shadows::HalfAngle {
+            texel: s.light_texel.unwrap_or(Shadows::DEFAULT_TEXEL),
+        },
         other => bail!(cx.err(
             "scattering",
             "shadows",
-            format!("unknown shadow method {other:?} (none, volume)")
+            format!("unknown shadow method {other:?} (none, volume, half-angle)")
         )),
     };
-    if shadows == Shadows::None {
+    if s.light_texel.is_some() && !matches!(shadows, Shadows::HalfAngle { .. }) {
+        bail!(cx.err(
+            "scattering",
+            "light_texel",
+            "only shadows = \"half-angle\" takes it"
+        ));
+    }
+    if !matches!(shadows, Shadows::Volume { .. }) {
         for (k, set) in [
             ("shadow_cell", s.shadow_cell.is_some()),
             ("shadow_step", s.shadow_step.is_some()),

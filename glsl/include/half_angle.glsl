@@ -1,0 +1,34 @@
+// Half-angle slicing [Kniss et al. 03] (lecture: "Half-angle slicing";
+// src/render/halfangle.rs): the light buffer of optical depths, a
+// W x H grid (light_u.w x light_v.w) of texels light_origin.w wide on the
+// plane through light_origin spanned by light_u, light_v, perpendicular
+// to the light's travel. Texel (i, j) holds the depth accumulated along
+// the light's travel up to the current slice, at the centre
+// light_origin + (i + 1/2) w u + (j + 1/2) w v.
+
+layout(push_constant) uniform Slice {
+    uint k;      // the slice
+    uint first;  // 1: the first slice (nothing accumulated yet)
+} slice;
+
+// Set 2, binding 2 of both half-angle passes.
+layout(std430, set = 2, binding = 2) buffer LightBuffer { float light_tau[]; };
+
+// The plane offset of slice k's centre.
+float slice_offset(uint k) {
+    return half_range.x + (float(k) + 0.5) * half_angle.w;
+}
+
+// The light buffer at world position p, bilinear, clamped to its edge.
+float light_depth(vec3 p) {
+    int w = int(light_u.w), h = int(light_v.w);
+    vec3 d = p - light_origin.xyz;
+    vec2 u = vec2(dot(d, light_u.xyz), dot(d, light_v.xyz)) / light_origin.w - 0.5;
+    u = clamp(u, vec2(0.0), vec2(float(w - 1), float(h - 1)));
+    ivec2 i = min(ivec2(u), ivec2(max(w - 2, 0), max(h - 2, 0)));
+    vec2 f = u - vec2(i);
+    int i1 = min(i.x + 1, w - 1), j1 = min(i.y + 1, h - 1);
+    float a = mix(light_tau[i.y * w + i.x], light_tau[i.y * w + i1], f.x);
+    float b = mix(light_tau[j1 * w + i.x], light_tau[j1 * w + i1], f.x);
+    return mix(a, b, f.y);
+}

@@ -1,0 +1,85 @@
+#version 460
+// variants: POOLS2 POOLS3 POOLS4
+// Half-angle slicing, the eye half of slice `slice.k`
+// (glsl/include/half_angle.glsl): each pixel's ray meets the slice's plane
+// at p; inside the ray's interval (the ray start/length images, the near
+// and far planes, the clip region: the ray caster's interval) the sample
+// is lit by the light buffer (the slices before it, plus half its own
+// slab: the slab's midpoint) and composited with the spacing along this
+// ray, d / |s . dir|: front to back where the ray meets the slices in
+// increasing distance (s . dir > 0), back to front otherwise. Slices run
+// from the light's side, so eye and light see the same samples once.
+layout(local_size_x = 8, local_size_y = 8) in;
+
+#include "frame.glsl"
+#include "volume.glsl"
+#include "pixel_ray.glsl"
+#include "phase.glsl"
+#include "extinction.glsl"
+#include "half_angle.glsl"
+
+// Set 2 (halfangle::HALF_EYE_BINDINGS; 0: extinction.glsl, 2: half_angle.glsl).
+layout(std430, set = 2, binding = 1) readonly buffer TfTable { vec4 tf_table[]; };
+layout(set = 2, binding = 3, rgba32f) readonly uniform image2D ray_start_image;
+layout(set = 2, binding = 4, r32f) readonly uniform image2D ray_length_image;
+layout(set = 2, binding = 5, rgba32f) uniform image2D compositing_buffer;
+layout(std430, set = 2, binding = 6) buffer Samples { uint samples_taken[]; };
+
+// The TF colour at raw value v (the table's rgb; its alpha is unused here).
+vec3 tf_color(float raw) {
+    float n = float(dims.w);
+    float x = clamp(tf_map.x * raw + tf_map.y, 0.0, 1.0) * (n - 1.0);
+    int i = min(int(x), dims.w - 2);
+    return mix(tf_table[i].rgb, tf_table[i + 1].rgb, x - float(i));
+}
+
+// 1 - e^-x without cancellation for small x.
+float one_minus_exp(float x) {
+    return x < 1e-3 ? x * (1.0 - 0.5 * x * (1.0 - x / 3.0)) : 1.0 - exp(-x);
+}
+
+void main() {
+    uvec2 px = gl_GlobalInvocationID.xy;
+    if (px.x >= size.x || px.y >= size.y) return;
+    ivec2 ip = ivec2(px);
+    uint idx = px.y * size.x + px.x;
+    bool first = slice.first != 0u;
+    vec4 acc = first ? vec4(0.0) : imageLoad(compositing_buffer, ip);
+    uint n = first ? 0u : samples_taken[idx];
+    if (first) samples_taken[size.x * size.y + idx] = floatBitsToUint(3.4e38);
+    vec4 start = imageLoad(ray_start_image, ip);
+    float len = imageLoad(ray_length_image, ip).r;
+    if (len > 0.0 && start.w != 0.0 && float(slice.k) < half_range.y) {
+        Ray r = pixel_ray(vec2(px) + 0.5);
+        float sd = dot(half_angle.xyz, r.dir);
+        vec2 clip = clip_interval(r.o, r.dir);
+        if (abs(sd) > 1e-6 && clip.x < clip.y) {
+            float t_in = max(ray_box(r, box_min.xyz, box_max.xyz).x, r.t_near);
+            float t_image = dot(start.xyz - r.o, r.dir);
+            float t_end = min(t_image + len, r.t_far);
+            float t_start = max(max(t_image, t_in), clip.x);
+            float t = (slice_offset(slice.k) - dot(half_angle.xyz, r.o)) / sd;
+            if (t >= t_start && t < t_end) {
+                vec3 p = r.o + r.dir * t;
+                float raw = sample_volume(p);
+                float sig = extinction_at(raw);
+                n++;
+                if (sig > 0.0) {
+                    float a = one_minus_exp(sig * half_angle.w / abs(sd));
+                    vec3 c = tf_color(raw);
+                    vec3 view = -r.dir;
+                    vec3 l = light_pos[0].xyz;
+                    float tr = exp(-(light_depth(p) + 0.5 * sig * half_range.z));
+                    vec3 rho = clamp(c * scatter_albedo.rgb, 0.0, 1.0);
+                    vec3 lin = vec3(scatter.w)
+                        + tr * phase_eval(uint(scatter_albedo.w), scatter_phase.xyz, -dot(l, view))
+                        * light_rgb[0].rgb;
+                    vec4 s = vec4(a * (scatter.z * max(c, vec3(0.0)) + rho * lin), a);
+                    acc = sd > 0.0 ? acc + (1.0 - acc.a) * s : s + (1.0 - a) * acc;
+                }
+            }
+        }
+    }
+    imageStore(compositing_buffer, ip, acc);
+    samples_taken[idx] = n;
+}

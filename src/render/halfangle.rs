@@ -1,0 +1,397 @@
+//! Half-angle slicing [Kniss et al. 03] (lecture: "Half-angle slicing",
+//! "Volumetric Shadows (2)"): replaces the ray cast pass of frames with
+//! `[scattering] shadows = "half-angle"`. Slices perpendicular to the
+//! half-angle vector s — the normalized sum of the view direction and the
+//! light's travel when they make less than 90 degrees, else of the light's
+//! travel and the reversed view — are processed from the light's side;
+//! each is first composited into the eye buffer (the compositing buffer:
+//! front to back where a pixel's ray meets the slices in increasing
+//! distance, back to front otherwise), lit by the light buffer, then added
+//! to the light buffer (`glsl/light/half_eye.comp`, `half_light.comp`), so
+//! eye and light see the same samples once. The slices span only the
+//! active bricks' boxes (their range along s), and each pixel samples a
+//! slice only inside its ray's interval (the ray setup's start and length,
+//! cut to the active bricks, the clip region and the near and far
+//! planes), each light texel only inside the box and the clip region and
+//! outside empty bricks. The light buffer holds optical depths (bilinear
+//! lookups of depth, not of transmittance, as the shadow volume).
+//!
+//! Slice spacing: d = h |s . w_v| for the view step h along the central
+//! view direction w_v (|s . w_v| >= cos 45 degrees), so the central ray's
+//! samples are h apart; along the light the slab is d / (s . w_l).
+
+use super::FrameIo;
+use crate::gpu::{
+    binding, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, Gpu, GpuError,
+    GpuResult, Graph, PassPipeline, SetLayout, Stages,
+};
+use crate::model::scatter::{LightKind, Scattering, Shadows};
+use crate::residency::Residency;
+use crate::shaders;
+use ash::vk;
+use glam::{DVec3, Vec4};
+use gpu_allocator::MemoryLocation;
+use std::collections::HashMap;
+use std::sync::Arc;
+
+/// Set 2 of `glsl/light/half_light.comp`.
+pub const HALF_LIGHT_BINDINGS: &[BindingDecl] = &[
+    binding("Extinction", 0, BK::StorageBuffer),
+    binding("LightBuffer", 2, BK::StorageBuffer),
+];
+
+/// Set 2 of `glsl/light/half_eye.comp`.
+pub const HALF_EYE_BINDINGS: &[BindingDecl] = &[
+    binding("Extinction", 0, BK::StorageBuffer),
+    binding("TfTable", 1, BK::StorageBuffer),
+    binding("LightBuffer", 2, BK::StorageBuffer),
+    binding("ray_start_image", 3, BK::StorageImage),
+    binding("ray_length_image", 4, BK::StorageImage),
+    binding("compositing_buffer", 5, BK::StorageImage),
+    binding("Samples", 6, BK::StorageBuffer),
+];
+
+const HALF_EYE_COMP: [&[u8]; 4] = [
+    shaders::LIGHT_HALF_EYE_COMP,
+    shaders::LIGHT_HALF_EYE_COMP_POOLS2,
+    shaders::LIGHT_HALF_EYE_COMP_POOLS3,
+    shaders::LIGHT_HALF_EYE_COMP_POOLS4,
+];
+
+const HALF_LIGHT_COMP: [&[u8]; 4] = [
+    shaders::LIGHT_HALF_LIGHT_COMP,
+    shaders::LIGHT_HALF_LIGHT_COMP_POOLS2,
+    shaders::LIGHT_HALF_LIGHT_COMP_POOLS3,
+    shaders::LIGHT_HALF_LIGHT_COMP_POOLS4,
+];
+
+/// Most light-buffer texels (64 Mi: 256 MiB of depths).
+pub const MAX_LIGHT_TEXELS: u64 = 1 << 26;
+
+/// The slices and the light buffer of one frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HalfAngleGeometry {
+    /// Unit slice normal (s . w_l > 0).
+    pub s: DVec3,
+    /// Slice spacing (world).
+    pub d: f64,
+    /// Plane offset dot(s, x) of slice 0's front.
+    pub c0: f64,
+    pub slices: u32,
+    /// Slab length along the light's travel.
+    pub d_light: f64,
+    /// Whether the view and the light make less than 90 degrees (the
+    /// central ray composites front to back).
+    pub front_to_back: bool,
+    pub origin: DVec3,
+    pub u: DVec3,
+    pub v: DVec3,
+    /// Texel edge (world).
+    pub texel: f64,
+    pub width: u32,
+    pub height: u32,
+}
+
+impl HalfAngleGeometry {
+    /// For frame `f` lit by `sc` (half-angle slicing, one directional
+    /// light) over the active bricks' boxes.
+    pub fn new(f: &super::Frame, sc: &Scattering, residency: &Residency) -> GpuResult<Self> {
+        let Shadows::HalfAngle { texel } = sc.shadows else {
+            unreachable!("HalfAngleGeometry without half-angle slicing")
+        };
+        let Some(LightKind::Directional { toward }) = sc.lights.first().map(|l| l.kind) else {
+            return Err(GpuError::Limit(
+                "half-angle slicing needs one directional light".into(),
+            ));
+        };
+        let wl = -toward.normalize();
+        let wv = f.camera.basis().2;
+        let front_to_back = wv.dot(wl) >= 0.0;
+        let s = if front_to_back { wv + wl } else { wl - wv }.normalize();
+        let h = f.settings.step_world(f.volume);
+        let d = h * s.dot(wv).abs();
+        let d_light = d / s.dot(wl);
+        // Light-space axes perpendicular to the light's travel.
+        let helper = if wl.x.abs() < 0.9 { DVec3::X } else { DVec3::Y };
+        let u = wl.cross(helper).normalize();
+        let v = wl.cross(u);
+        let (mut cmin, mut cmax) = (f64::INFINITY, f64::NEG_INFINITY);
+        let (mut umin, mut umax, mut vmin, mut vmax) = (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        );
+        for b in &residency.boxes {
+            for k in 0..8 {
+                let p = DVec3::new(
+                    b[if k & 1 == 0 { 0 } else { 4 }] as f64,
+                    b[if k & 2 == 0 { 1 } else { 5 }] as f64,
+                    b[if k & 4 == 0 { 2 } else { 6 }] as f64,
+                );
+                cmin = cmin.min(s.dot(p));
+                cmax = cmax.max(s.dot(p));
+                umin = umin.min(u.dot(p));
+                umax = umax.max(u.dot(p));
+                vmin = vmin.min(v.dot(p));
+                vmax = vmax.max(v.dot(p));
+            }
+        }
+        let texel = texel * crate::model::min_spacing(f.volume);
+        if residency.boxes.is_empty() {
+            return Ok(HalfAngleGeometry {
+                s,
+                d,
+                c0: 0.0,
+                slices: 0,
+                d_light,
+                front_to_back,
+                origin: DVec3::ZERO,
+                u,
+                v,
+                texel,
+                width: 1,
+                height: 1,
+            });
+        }
+        let slices = ((cmax - cmin) / d).ceil().max(1.0);
+        let width = ((umax - umin) / texel).ceil().max(1.0);
+        let height = ((vmax - vmin) / texel).ceil().max(1.0);
+        if width * height > MAX_LIGHT_TEXELS as f64 || slices > 1e6 {
+            return Err(GpuError::Limit(format!(
+                "half-angle slicing would need a {width}x{height} light buffer and {slices} slices: raise [scattering] light_texel or the step"
+            )));
+        }
+        Ok(HalfAngleGeometry {
+            s,
+            d,
+            c0: cmin,
+            slices: slices as u32,
+            d_light,
+            front_to_back,
+            origin: u * umin + v * vmin,
+            u,
+            v,
+            texel,
+            width: width as u32,
+            height: height as u32,
+        })
+    }
+
+    /// Sets the half-angle members of the frame uniforms.
+    pub fn set_uniforms(&self, u: &mut super::uniforms::FrameUniforms) {
+        let v4 = |v: DVec3, w: f64| Vec4::new(v.x as f32, v.y as f32, v.z as f32, w as f32);
+        u.half_angle = v4(self.s, self.d);
+        u.half_range = Vec4::new(self.c0 as f32, self.slices as f32, self.d_light as f32, 1.0);
+        u.light_origin = v4(self.origin, self.texel);
+        u.light_u = v4(self.u, self.width as f64);
+        u.light_v = v4(self.v, self.height as f64);
+    }
+
+    pub fn light_bytes(&self) -> u64 {
+        self.width as u64 * self.height as u64 * 4
+    }
+}
+
+pub struct HalfAngle {
+    dtype_code: u32,
+    frame_layout: Arc<SetLayout>,
+    volume_layouts: Vec<Arc<SetLayout>>,
+    /// (eye, light) pipelines by pool buffers and packing.
+    pipelines: HashMap<(u8, bool), (PassPipeline, PassPipeline)>,
+    pub light_buffer: Buffer,
+    extinction: Buffer,
+    extinction_key: Option<(crate::tf::TransferFunction, usize, u64)>,
+    pub geometry: Option<HalfAngleGeometry>,
+}
+
+impl HalfAngle {
+    pub fn new(
+        gpu: &Gpu,
+        dtype_code: u32,
+        frame: &Arc<SetLayout>,
+        volume: &[Arc<SetLayout>],
+    ) -> GpuResult<Self> {
+        let small = |name: &str| {
+            Buffer::new(
+                gpu,
+                name,
+                4,
+                vk::BufferUsageFlags::STORAGE_BUFFER,
+                MemoryLocation::GpuOnly,
+            )
+        };
+        Ok(HalfAngle {
+            dtype_code,
+            frame_layout: frame.clone(),
+            volume_layouts: volume.to_vec(),
+            pipelines: HashMap::new(),
+            light_buffer: small("half_angle_light_buffer")?,
+            extinction: small("half_angle_extinction")?,
+            extinction_key: None,
+            geometry: None,
+        })
+    }
+
+    /// Pipelines, the slices' geometry, the light buffer and the
+    /// extinction table for frame `f`.
+    pub fn prepare(
+        &mut self,
+        gpu: &Gpu,
+        f: &super::Frame,
+        sc: &Scattering,
+        residency: &Residency,
+        pools: u8,
+        packed: bool,
+    ) -> GpuResult<()> {
+        if residency.classification.out_of_core {
+            return Err(GpuError::Limit(
+                "half-angle slicing needs every active brick resident (the volume is out of core here): raise --brick-budget, or use shadows = \"volume\"".into(),
+            ));
+        }
+        let pools = pools.clamp(1, 4);
+        if !self.pipelines.contains_key(&(pools, packed)) {
+            let shared = [
+                &self.frame_layout,
+                &self.volume_layouts[2 * (pools as usize - 1)],
+            ];
+            let spec = [(0, self.dtype_code), (6, packed as u32)];
+            let name = |what: &str| {
+                format!(
+                    "half-angle {what} ({pools} pool buffer{}{})",
+                    if pools > 1 { "s" } else { "" },
+                    if packed { ", corner-packed" } else { "" }
+                )
+            };
+            let eye = PassPipeline::compute(
+                gpu,
+                &name("eye"),
+                HALF_EYE_COMP[pools as usize - 1],
+                &shared,
+                HALF_EYE_BINDINGS,
+                &spec,
+            )?;
+            let light = PassPipeline::compute(
+                gpu,
+                &name("light"),
+                HALF_LIGHT_COMP[pools as usize - 1],
+                &shared,
+                HALF_LIGHT_BINDINGS,
+                &spec,
+            )?;
+            self.pipelines.insert((pools, packed), (eye, light));
+        }
+        let g = HalfAngleGeometry::new(f, sc, residency)?;
+        if g.light_bytes().max(4) != self.light_buffer.size {
+            self.light_buffer = Buffer::new(
+                gpu,
+                "half_angle_light_buffer",
+                g.light_bytes(),
+                vk::BufferUsageFlags::STORAGE_BUFFER,
+                MemoryLocation::GpuOnly,
+            )?;
+        }
+        let key = (
+            f.tf.clone(),
+            f.settings.tf_size,
+            f.settings.unit(f.volume).to_bits(),
+        );
+        if self.extinction_key.as_ref() != Some(&key) {
+            self.extinction = super::light::extinction_table(gpu, f, "half_angle_extinction")?;
+            self.extinction_key = Some(key);
+        }
+        self.geometry = Some(g);
+        Ok(())
+    }
+
+    /// Adds the pass: per slice the eye half, then the light half.
+    pub fn add<'a>(
+        &'a self,
+        graph: &mut Graph<'a>,
+        io: &FrameIo<'a>,
+        tf: &'a Buffer,
+        pools: u8,
+        packed: bool,
+    ) -> GpuResult<()> {
+        let g = self.geometry.expect("HalfAngle::add before prepare");
+        let (eye, light) = self
+            .pipelines
+            .get(&(pools.clamp(1, 4), packed))
+            .expect("half-angle pipelines before prepare");
+        let t = io.targets;
+        let eye_set = eye.set.get(&[
+            ("Extinction", Bind::Buffer(&self.extinction)),
+            ("TfTable", Bind::Buffer(tf)),
+            ("LightBuffer", Bind::Buffer(&self.light_buffer)),
+            ("ray_start_image", Bind::Image(&t.ray_start)),
+            ("ray_length_image", Bind::Image(&t.ray_length)),
+            ("compositing_buffer", Bind::Image(&t.compositing)),
+            ("Samples", Bind::Buffer(&io.host.samples)),
+        ])?;
+        let light_set = light.set.get(&[
+            ("Extinction", Bind::Buffer(&self.extinction)),
+            ("LightBuffer", Bind::Buffer(&self.light_buffer)),
+        ])?;
+        let r = io.residency;
+        let c = Stages::Compute;
+        let mut volume_uses = vec![
+            uses(&self.extinction, Access::StorageRead(c)),
+            uses(&r.index, Access::StorageRead(c)),
+            uses(&r.index_values, Access::StorageRead(c)),
+        ];
+        for b in &r.pool {
+            volume_uses.push(uses(b, Access::StorageRead(c)));
+        }
+        let (frame_set, volume_set) = (io.frame_set, r.volume_set(io.slot));
+        let gpu = io.gpu;
+        let (w, h) = (t.width, t.height);
+        let pass = graph.pass("half-angle slicing");
+        // At least one eye slice: it clears the eye buffer and the counts.
+        for k in 0..g.slices.max(1) {
+            let first = (k == 0) as u32;
+            let mut eu = volume_uses.clone();
+            eu.extend([
+                uses(tf, Access::StorageRead(c)),
+                uses(&t.ray_start, Access::StorageRead(c)),
+                uses(&t.ray_length, Access::StorageRead(c)),
+                uses(&self.light_buffer, Access::StorageRead(c)),
+            ]);
+            if k == 0 {
+                eu.push(overwrites(&t.compositing, Access::StorageWrite(c)));
+                eu.push(overwrites(&io.host.samples, Access::StorageWrite(c)));
+            } else {
+                eu.push(uses(&t.compositing, Access::StorageWrite(c)));
+                eu.push(uses(&io.host.samples, Access::StorageWrite(c)));
+            }
+            let (ep, es) = (&eye.pipeline, eye_set.clone());
+            pass.step(&eu, move |cmd| {
+                ep.bind(cmd, &[frame_set, volume_set, &*es]);
+                ep.push(cmd, [k, first, 0, 0]);
+                gpu.dispatch_8x8(cmd, w, h);
+            });
+            if g.slices == 0 {
+                break;
+            }
+            let mut lu = volume_uses.clone();
+            lu.push(if k == 0 {
+                overwrites(&self.light_buffer, Access::StorageWrite(c))
+            } else {
+                uses(&self.light_buffer, Access::StorageWrite(c))
+            });
+            let (lp, ls) = (&light.pipeline, light_set.clone());
+            pass.step(&lu, move |cmd| {
+                lp.bind(cmd, &[frame_set, volume_set, &*ls]);
+                lp.push(cmd, [k, first, 0, 0]);
+                gpu.dispatch_8x8(cmd, g.width, g.height);
+            });
+        }
+        Ok(())
+    }
+
+    pub fn memory(&self) -> Vec<(String, u64)> {
+        [&self.light_buffer, &self.extinction]
+            .iter()
+            .map(|b| (b.name.clone(), b.size))
+            .collect()
+    }
+}
