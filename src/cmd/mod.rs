@@ -141,6 +141,11 @@ pub struct Overrides {
     /// DVR and hybrid style contours --contour-thickness pixels thick (true|false).
     #[arg(long)]
     pub style_contours: Option<bool>,
+    /// Volume illumination's shadows none|volume|half-angle (overrides
+    /// [scattering] shadows; the scene needs [scattering] or a
+    /// [[light_source]]).
+    #[arg(long)]
+    pub shadows: Option<String>,
     /// Ray-caster shader stage compute|fragment (overrides [render] raycast_stage).
     #[arg(long, value_parser = parse_stage)]
     pub stage: Option<RaycastStage>,
@@ -460,6 +465,34 @@ pub fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
     }
     if let Some(i) = over.iso_reconstruction {
         scene.settings.iso_reconstruction = i;
+    }
+    if let Some(m) = &over.shadows {
+        use rtvg::model::scatter::Shadows;
+        let Some(sc) = scene.settings.scattering.as_mut() else {
+            bail!(
+                "--shadows: {} has no [scattering] table or [[light_source]] (volume illumination)",
+                scene.name
+            );
+        };
+        sc.shadows = match m.as_str() {
+            "none" => Shadows::None,
+            "volume" => match sc.shadows {
+                s @ Shadows::Volume { .. } => s,
+                _ => Shadows::Volume {
+                    cell: Shadows::DEFAULT_CELL,
+                    step: Shadows::DEFAULT_STEP,
+                },
+            },
+            "half-angle" => match sc.shadows {
+                s @ Shadows::HalfAngle { .. } => s,
+                _ => Shadows::HalfAngle {
+                    texel: Shadows::DEFAULT_TEXEL,
+                },
+            },
+            other => bail!("--shadows '{other}': use none, volume or half-angle"),
+        };
+        sc.validate()
+            .map_err(|e| anyhow::anyhow!("--shadows {m}: {e}"))?;
     }
     apply_style(&mut scene, over)?;
     scene
