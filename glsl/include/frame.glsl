@@ -64,4 +64,6 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 light_origin;   // xyz: the light buffer's corner (world); w: texel edge (world)
     vec4 light_u;        // xyz: unit axis of the buffer's x (perpendicular to the light's travel); w: width (texels)
     vec4 light_v;        // xyz: unit axis of its y; w: height (texels)
+    vec4 half_lo;        // xyz: the active bricks' bounding box min (world)
+    vec4 half_hi;        // xyz: its max
 };

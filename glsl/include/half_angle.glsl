@@ -9,7 +9,13 @@
 layout(push_constant) uniform Slice {
     uint k;      // the slice
     uint first;  // 1: the first slice (nothing accumulated yet)
+    uint origin; // the dispatch's first pixel or texel: x | y << 16 (its rectangle)
 } slice;
+
+// The pixel or texel of this invocation.
+uvec2 slice_item() {
+    return gl_GlobalInvocationID.xy + uvec2(slice.origin & 0xffffu, slice.origin >> 16);
+}
 
 // Set 2, binding 2 of both half-angle passes.
 layout(std430, set = 2, binding = 2) buffer LightBuffer { float light_tau[]; };

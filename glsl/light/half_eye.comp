@@ -39,7 +39,7 @@ float one_minus_exp(float x) {
 }
 
 void main() {
-    uvec2 px = gl_GlobalInvocationID.xy;
+    uvec2 px = slice_item();
     if (px.x >= size.x || px.y >= size.y) return;
     ivec2 ip = ivec2(px);
     uint idx = px.y * size.x + px.x;
@@ -47,20 +47,24 @@ void main() {
     vec4 acc = first ? vec4(0.0) : imageLoad(compositing_buffer, ip);
     uint n = first ? 0u : samples_taken[idx];
     if (first) samples_taken[size.x * size.y + idx] = floatBitsToUint(3.4e38);
-    vec4 start = imageLoad(ray_start_image, ip);
-    float len = imageLoad(ray_length_image, ip).r;
-    if (len > 0.0 && start.w != 0.0 && float(slice.k) < half_range.y) {
-        Ray r = pixel_ray(vec2(px) + 0.5);
-        float sd = dot(half_angle.xyz, r.dir);
+    // The slice's point on this pixel's ray first (arithmetic only): rays
+    // that meet it outside the active bricks' box read no image.
+    Ray r = pixel_ray(vec2(px) + 0.5);
+    float sd = dot(half_angle.xyz, r.dir);
+    float t = (slice_offset(slice.k) - dot(half_angle.xyz, r.o)) / sd;
+    vec3 p = r.o + r.dir * t;
+    bool near_box = abs(sd) > 1e-6 && float(slice.k) < half_range.y
+        && all(greaterThanEqual(p, half_lo.xyz)) && all(lessThanEqual(p, half_hi.xyz));
+    if (near_box) {
+        vec4 start = imageLoad(ray_start_image, ip);
+        float len = imageLoad(ray_length_image, ip).r;
         vec2 clip = clip_interval(r.o, r.dir);
-        if (abs(sd) > 1e-6 && clip.x < clip.y) {
+        if (len > 0.0 && start.w != 0.0 && clip.x < clip.y) {
             float t_in = max(ray_box(r, box_min.xyz, box_max.xyz).x, r.t_near);
             float t_image = dot(start.xyz - r.o, r.dir);
             float t_end = min(t_image + len, r.t_far);
             float t_start = max(max(t_image, t_in), clip.x);
-            float t = (slice_offset(slice.k) - dot(half_angle.xyz, r.o)) / sd;
             if (t >= t_start && t < t_end) {
-                vec3 p = r.o + r.dir * t;
                 float raw = sample_volume(p);
                 float sig = extinction_at(raw);
                 n++;

@@ -16,7 +16,7 @@ layout(local_size_x = 8, local_size_y = 8) in;
 #include "half_angle.glsl"
 
 void main() {
-    uvec2 q = gl_GlobalInvocationID.xy;
+    uvec2 q = slice_item();
     uint w = uint(light_u.w), h = uint(light_v.w);
     if (q.x >= w || q.y >= h) return;
     uint idx = q.y * w + q.x;
@@ -27,11 +27,13 @@ void main() {
     float sl = dot(half_angle.xyz, wl);
     float t = (slice_offset(slice.k) - dot(half_angle.xyz, o)) / sl;
     vec3 p = o + wl * t;
-    vec2 c = clip_interval(o, wl);
-    if (all(greaterThanEqual(p, box_min.xyz)) && all(lessThanEqual(p, box_max.xyz))
-        && t >= c.x && t <= c.y) {
-        Brick b = brick_at(p);
-        if (b.entry != ENTRY_EMPTY) tau += extinction_at(sample_brick(b, p)) * half_range.z;
+    if (all(greaterThanEqual(p, max(box_min.xyz, half_lo.xyz)))
+        && all(lessThanEqual(p, min(box_max.xyz, half_hi.xyz)))) {
+        vec2 c = clip_interval(o, wl);
+        if (t >= c.x && t <= c.y) {
+            Brick b = brick_at(p);
+            if (b.entry != ENTRY_EMPTY) tau += extinction_at(sample_brick(b, p)) * half_range.z;
+        }
     }
     light_tau[idx] = tau;
 }

@@ -90,9 +90,103 @@ pub struct HalfAngleGeometry {
     pub texel: f64,
     pub width: u32,
     pub height: u32,
+    /// The active bricks' bounding box (world).
+    pub lo: DVec3,
+    pub hi: DVec3,
+    /// World -> clip of the frame's camera and its image size (the
+    /// slices' screen rectangles).
+    pub view_proj: glam::DMat4,
+    pub image: (u32, u32),
 }
 
+/// A rectangle of pixels or texels: origin and size.
+pub type Rect = [u32; 4];
+
 impl HalfAngleGeometry {
+    /// The points where slice k's centre plane cuts the active bricks'
+    /// bounding box's edges.
+    fn slice_polygon(&self, k: u32) -> Vec<DVec3> {
+        let c = self.c0 + (k as f64 + 0.5) * self.d;
+        let corner = |i: usize| {
+            DVec3::new(
+                if i & 1 == 0 { self.lo.x } else { self.hi.x },
+                if i & 2 == 0 { self.lo.y } else { self.hi.y },
+                if i & 4 == 0 { self.lo.z } else { self.hi.z },
+            )
+        };
+        let mut pts = Vec::new();
+        for a in 0..8usize {
+            for bit in [1usize, 2, 4] {
+                if a & bit != 0 {
+                    continue;
+                }
+                let (p, q) = (corner(a), corner(a | bit));
+                let (sp, sq) = (self.s.dot(p) - c, self.s.dot(q) - c);
+                if (sp <= 0.0) != (sq <= 0.0) {
+                    pts.push(p + (q - p) * (sp / (sp - sq)));
+                }
+            }
+        }
+        pts
+    }
+
+    /// The pixels and the light texels slice k can touch: the bounding
+    /// rectangles of its polygon, a pixel or texel of margin each side;
+    /// the whole image when a point lies at or behind the eye plane.
+    pub fn slice_rects(&self, k: u32) -> (Rect, Rect) {
+        let pts = self.slice_polygon(k);
+        if pts.is_empty() {
+            return ([0, 0, 0, 0], [0, 0, 0, 0]);
+        }
+        let clamp_rect = |x0: f64, y0: f64, x1: f64, y1: f64, w: u32, h: u32| -> Rect {
+            let x0 = (x0.floor() - 1.0).clamp(0.0, w as f64) as u32;
+            let y0 = (y0.floor() - 1.0).clamp(0.0, h as f64) as u32;
+            let x1 = (x1.ceil() + 1.0).clamp(0.0, w as f64) as u32;
+            let y1 = (y1.ceil() + 1.0).clamp(0.0, h as f64) as u32;
+            [x0, y0, x1.saturating_sub(x0), y1.saturating_sub(y0)]
+        };
+        let (w, h) = self.image;
+        let mut e = [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        let mut behind = false;
+        for p in &pts {
+            let q = self.view_proj * p.extend(1.0);
+            if q.w <= 1e-9 * q.truncate().length().max(1.0) {
+                behind = true;
+                break;
+            }
+            let (x, y) = (
+                (q.x / q.w + 1.0) * 0.5 * w as f64,
+                (q.y / q.w + 1.0) * 0.5 * h as f64,
+            );
+            e = [e[0].min(x), e[1].min(y), e[2].max(x), e[3].max(y)];
+        }
+        let eye = if behind {
+            [0, 0, w, h]
+        } else {
+            clamp_rect(e[0], e[1], e[2], e[3], w, h)
+        };
+        let mut l = [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        for p in &pts {
+            let d = *p - self.origin;
+            let (x, y) = (d.dot(self.u) / self.texel, d.dot(self.v) / self.texel);
+            l = [l[0].min(x), l[1].min(y), l[2].max(x), l[3].max(y)];
+        }
+        (
+            eye,
+            clamp_rect(l[0], l[1], l[2], l[3], self.width, self.height),
+        )
+    }
+
     /// For frame `f` lit by `sc` (half-angle slicing, one directional
     /// light) over the active bricks' boxes.
     pub fn new(f: &super::Frame, sc: &Scattering, residency: &Residency) -> GpuResult<Self> {
@@ -138,6 +232,13 @@ impl HalfAngleGeometry {
             }
         }
         let texel = texel * crate::model::min_spacing(f.volume);
+        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        for b in &residency.boxes {
+            lo = lo.min(DVec3::new(b[0] as f64, b[1] as f64, b[2] as f64));
+            hi = hi.max(DVec3::new(b[4] as f64, b[5] as f64, b[6] as f64));
+        }
+        let view_proj = f.camera.view_proj(f.settings.width, f.settings.height);
+        let image = (f.settings.width, f.settings.height);
         if residency.boxes.is_empty() {
             return Ok(HalfAngleGeometry {
                 s,
@@ -152,6 +253,10 @@ impl HalfAngleGeometry {
                 texel,
                 width: 1,
                 height: 1,
+                lo: DVec3::ZERO,
+                hi: DVec3::ZERO,
+                view_proj,
+                image,
             });
         }
         let slices = ((cmax - cmin) / d).ceil().max(1.0);
@@ -175,6 +280,10 @@ impl HalfAngleGeometry {
             texel,
             width: width as u32,
             height: height as u32,
+            lo,
+            hi,
+            view_proj,
+            image,
         })
     }
 
@@ -186,6 +295,10 @@ impl HalfAngleGeometry {
         u.light_origin = v4(self.origin, self.texel);
         u.light_u = v4(self.u, self.width as f64);
         u.light_v = v4(self.v, self.height as f64);
+        // A little beyond the box (f32 positions at its faces).
+        let pad = DVec3::splat(1e-4 * (self.hi - self.lo).max_element().max(1e-30));
+        u.half_lo = v4(self.lo - pad, 0.0);
+        u.half_hi = v4(self.hi + pad, 0.0);
     }
 
     pub fn light_bytes(&self) -> u64 {
@@ -349,6 +462,13 @@ impl HalfAngle {
         // At least one eye slice: it clears the eye buffer and the counts.
         for k in 0..g.slices.max(1) {
             let first = (k == 0) as u32;
+            // The first slice covers everything (it clears the buffers);
+            // the others only their rectangles.
+            let (mut er, mut lr) = g.slice_rects(k);
+            if k == 0 {
+                er = [0, 0, w, h];
+                lr = [0, 0, g.width, g.height];
+            }
             let mut eu = volume_uses.clone();
             eu.extend([
                 uses(tf, Access::StorageRead(c)),
@@ -364,10 +484,13 @@ impl HalfAngle {
                 eu.push(uses(&io.host.samples, Access::StorageWrite(c)));
             }
             let (ep, es) = (&eye.pipeline, eye_set.clone());
+            if er[2] == 0 || er[3] == 0 {
+                er = [0, 0, 0, 0];
+            }
             pass.step(&eu, move |cmd| {
                 ep.bind(cmd, &[frame_set, volume_set, &*es]);
-                ep.push(cmd, [k, first, 0, 0]);
-                gpu.dispatch_8x8(cmd, w, h);
+                ep.push(cmd, [k, first, er[0] | (er[1] << 16), 0]);
+                gpu.dispatch_8x8(cmd, er[2], er[3]);
             });
             if g.slices == 0 {
                 break;
@@ -381,8 +504,8 @@ impl HalfAngle {
             let (lp, ls) = (&light.pipeline, light_set.clone());
             pass.step(&lu, move |cmd| {
                 lp.bind(cmd, &[frame_set, volume_set, &*ls]);
-                lp.push(cmd, [k, first, 0, 0]);
-                gpu.dispatch_8x8(cmd, g.width, g.height);
+                lp.push(cmd, [k, first, lr[0] | (lr[1] << 16), 0]);
+                gpu.dispatch_8x8(cmd, lr[2], lr[3]);
             });
         }
         Ok(())

@@ -163,6 +163,10 @@ crate::gpu_block! {
         pub light_u: Vec4,
         /// xyz: its y axis; w: height (texels).
         pub light_v: Vec4,
+        /// xyz: the active bricks' bounding box min (world).
+        pub half_lo: Vec4,
+        /// xyz: its max.
+        pub half_hi: Vec4,
     }
 }
 
@@ -408,7 +412,7 @@ mod tests {
 
     #[test]
     fn frame_block_size() {
-        assert_eq!(std::mem::size_of::<FrameUniforms>(), 300 * 4);
+        assert_eq!(std::mem::size_of::<FrameUniforms>(), 308 * 4);
     }
 
     #[test]
