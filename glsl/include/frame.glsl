@@ -66,4 +66,5 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 light_v;        // xyz: unit axis of its y; w: height (texels)
     vec4 half_lo;        // xyz: the active bricks' bounding box min (world)
     vec4 half_hi;        // xyz: its max
+    vec4 half_ms;        // multiple-scattering approximation: x: 1 on; y: the indirect light's blur radius per slab (texels); z: forward fraction (1 + <mu>) / 2 of scattered light
 };

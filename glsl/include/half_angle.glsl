@@ -10,6 +10,7 @@ layout(push_constant) uniform Slice {
     uint k;      // the slice
     uint first;  // 1: the first slice (nothing accumulated yet)
     uint origin; // the dispatch's first pixel or texel: x | y << 16 (its rectangle)
+    uint parity; // the indirect light buffer holding the slices before this one (0: A, 1: B)
 } slice;
 
 // The pixel or texel of this invocation.
@@ -19,6 +20,34 @@ uvec2 slice_item() {
 
 // Set 2, binding 2 of both half-angle passes.
 layout(std430, set = 2, binding = 2) buffer LightBuffer { float light_tau[]; };
+
+// The multiple-scattering approximation's indirect light (rgb, relative
+// to the light's intensity), ping-ponged between slices.
+layout(std430, set = 2, binding = 7) buffer IndirectA { vec4 indirect_a[]; };
+layout(std430, set = 2, binding = 8) buffer IndirectB { vec4 indirect_b[]; };
+
+vec3 indirect_texel(uint which, int i) {
+    return which == 0u ? indirect_a[i].rgb : indirect_b[i].rgb;
+}
+
+// The indirect light of buffer `which` at texel coordinate u (texel
+// centres at integers), bilinear, clamped to the buffer's edge.
+vec3 indirect_bilinear(uint which, vec2 u) {
+    int w = int(light_u.w), h = int(light_v.w);
+    u = clamp(u, vec2(0.0), vec2(float(w - 1), float(h - 1)));
+    ivec2 i = min(ivec2(u), ivec2(max(w - 2, 0), max(h - 2, 0)));
+    vec2 f = u - vec2(i);
+    int i1 = min(i.x + 1, w - 1), j1 = min(i.y + 1, h - 1);
+    vec3 a = mix(indirect_texel(which, i.y * w + i.x), indirect_texel(which, i.y * w + i1), f.x);
+    vec3 b = mix(indirect_texel(which, j1 * w + i.x), indirect_texel(which, j1 * w + i1), f.x);
+    return mix(a, b, f.y);
+}
+
+// The texel coordinate of world position p.
+vec2 light_coord(vec3 p) {
+    vec3 d = p - light_origin.xyz;
+    return vec2(dot(d, light_u.xyz), dot(d, light_v.xyz)) / light_origin.w - 0.5;
+}
 
 // The plane offset of slice k's centre.
 float slice_offset(uint k) {

@@ -78,6 +78,11 @@ void main() {
                     vec3 lin = vec3(scatter.w)
                         + tr * phase_eval(uint(scatter_albedo.w), scatter_phase.xyz, -dot(l, view))
                         * light_rgb[0].rgb;
+                    if (half_ms.x > 0.0 && !first) {
+                        // The indirect light, scattered isotropically.
+                        lin += indirect_bilinear(slice.parity, light_coord(p)) * PHASE_INV_4PI
+                            * light_rgb[0].rgb;
+                    }
                     vec4 s = vec4(a * (scatter.z * max(c, vec3(0.0)) + rho * lin), a);
                     acc = sd > 0.0 ? acc + (1.0 - acc.a) * s : s + (1.0 - a) * acc;
                 }

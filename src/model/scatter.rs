@@ -105,6 +105,13 @@ pub struct Scattering {
     /// Isotropic ambient radiance (unshadowed), scattered by the albedo.
     pub ambient: f64,
     pub shadows: Shadows,
+    /// The multiple-scattering approximation of half-angle slicing
+    /// [Kniss et al. 03]: `Some(cone)` carries an indirect light in the
+    /// light buffer, blurred slice by slice over a cone of half-angle
+    /// `cone` degrees around the light's travel and attenuated per RGB
+    /// channel by absorption alone (chromatic: light changes colour as it
+    /// travels); see `glsl/light/half_light.comp`.
+    pub multiple: Option<f64>,
 }
 
 impl Default for Scattering {
@@ -119,6 +126,7 @@ impl Default for Scattering {
                 cell: Shadows::DEFAULT_CELL,
                 step: Shadows::DEFAULT_STEP,
             },
+            multiple: None,
         }
     }
 }
@@ -178,6 +186,16 @@ impl Scattering {
                 return Err(
                     "half-angle slicing takes exactly one light, a directional one (shadows = \"volume\" takes up to four, point lights too)".into(),
                 );
+            }
+        }
+        if let Some(cone) = self.multiple {
+            if !matches!(self.shadows, Shadows::HalfAngle { .. }) {
+                return Err("multiple_scattering needs shadows = \"half-angle\" (the light buffer carries the indirect light)".into());
+            }
+            if !(cone.is_finite() && (0.0..=60.0).contains(&cone)) {
+                return Err(format!(
+                    "indirect_cone = {cone} must lie in [0, 60] degrees"
+                ));
             }
         }
         if let Shadows::Volume { cell, step } = self.shadows {

@@ -37,7 +37,10 @@ use std::sync::Arc;
 /// Set 2 of `glsl/light/half_light.comp`.
 pub const HALF_LIGHT_BINDINGS: &[BindingDecl] = &[
     binding("Extinction", 0, BK::StorageBuffer),
+    binding("TfTable", 1, BK::StorageBuffer),
     binding("LightBuffer", 2, BK::StorageBuffer),
+    binding("IndirectA", 7, BK::StorageBuffer),
+    binding("IndirectB", 8, BK::StorageBuffer),
 ];
 
 /// Set 2 of `glsl/light/half_eye.comp`.
@@ -49,6 +52,8 @@ pub const HALF_EYE_BINDINGS: &[BindingDecl] = &[
     binding("ray_length_image", 4, BK::StorageImage),
     binding("compositing_buffer", 5, BK::StorageImage),
     binding("Samples", 6, BK::StorageBuffer),
+    binding("IndirectA", 7, BK::StorageBuffer),
+    binding("IndirectB", 8, BK::StorageBuffer),
 ];
 
 const HALF_EYE_COMP: [&[u8]; 4] = [
@@ -97,6 +102,10 @@ pub struct HalfAngleGeometry {
     /// slices' screen rectangles).
     pub view_proj: glam::DMat4,
     pub image: (u32, u32),
+    /// The multiple-scattering approximation: the indirect light's blur
+    /// radius per slab (texels) and the forward fraction of scattered
+    /// light, (1 + <mu>) / 2.
+    pub multiple: Option<(f64, f64)>,
 }
 
 /// A rectangle of pixels or texels: origin and size.
@@ -238,6 +247,12 @@ impl HalfAngleGeometry {
             hi = hi.max(DVec3::new(b[4] as f64, b[5] as f64, b[6] as f64));
         }
         let view_proj = f.camera.view_proj(f.settings.width, f.settings.height);
+        let multiple = sc.multiple.map(|cone| {
+            (
+                d_light * cone.to_radians().tan() / texel,
+                0.5 * (1.0 + sc.phase.mean_cosine()),
+            )
+        });
         let image = (f.settings.width, f.settings.height);
         if residency.boxes.is_empty() {
             return Ok(HalfAngleGeometry {
@@ -257,6 +272,7 @@ impl HalfAngleGeometry {
                 hi: DVec3::ZERO,
                 view_proj,
                 image,
+                multiple,
             });
         }
         let slices = ((cmax - cmin) / d).ceil().max(1.0);
@@ -284,6 +300,7 @@ impl HalfAngleGeometry {
             hi,
             view_proj,
             image,
+            multiple,
         })
     }
 
@@ -299,6 +316,9 @@ impl HalfAngleGeometry {
         let pad = DVec3::splat(1e-4 * (self.hi - self.lo).max_element().max(1e-30));
         u.half_lo = v4(self.lo - pad, 0.0);
         u.half_hi = v4(self.hi + pad, 0.0);
+        if let Some((r, fwd)) = self.multiple {
+            u.half_ms = Vec4::new(1.0, r as f32, fwd as f32, 0.0);
+        }
     }
 
     pub fn light_bytes(&self) -> u64 {
@@ -313,6 +333,9 @@ pub struct HalfAngle {
     /// (eye, light) pipelines by pool buffers and packing.
     pipelines: HashMap<(u8, bool), (PassPipeline, PassPipeline)>,
     pub light_buffer: Buffer,
+    /// The indirect light, ping-ponged (multiple scattering; 16 bytes
+    /// otherwise).
+    pub indirect: [Buffer; 2],
     extinction: Buffer,
     extinction_key: Option<(crate::tf::TransferFunction, usize, u64)>,
     pub geometry: Option<HalfAngleGeometry>,
@@ -329,7 +352,7 @@ impl HalfAngle {
             Buffer::new(
                 gpu,
                 name,
-                4,
+                16,
                 vk::BufferUsageFlags::STORAGE_BUFFER,
                 MemoryLocation::GpuOnly,
             )
@@ -340,6 +363,10 @@ impl HalfAngle {
             volume_layouts: volume.to_vec(),
             pipelines: HashMap::new(),
             light_buffer: small("half_angle_light_buffer")?,
+            indirect: [
+                small("half_angle_indirect_a")?,
+                small("half_angle_indirect_b")?,
+            ],
             extinction: small("half_angle_extinction")?,
             extinction_key: None,
             geometry: None,
@@ -404,6 +431,23 @@ impl HalfAngle {
                 MemoryLocation::GpuOnly,
             )?;
         }
+        let ib = if g.multiple.is_some() {
+            g.light_bytes() * 4
+        } else {
+            16
+        };
+        if ib != self.indirect[0].size {
+            let mk = |name: &str| {
+                Buffer::new(
+                    gpu,
+                    name,
+                    ib,
+                    vk::BufferUsageFlags::STORAGE_BUFFER,
+                    MemoryLocation::GpuOnly,
+                )
+            };
+            self.indirect = [mk("half_angle_indirect_a")?, mk("half_angle_indirect_b")?];
+        }
         let key = (
             f.tf.clone(),
             f.settings.tf_size,
@@ -440,10 +484,15 @@ impl HalfAngle {
             ("ray_length_image", Bind::Image(&t.ray_length)),
             ("compositing_buffer", Bind::Image(&t.compositing)),
             ("Samples", Bind::Buffer(&io.host.samples)),
+            ("IndirectA", Bind::Buffer(&self.indirect[0])),
+            ("IndirectB", Bind::Buffer(&self.indirect[1])),
         ])?;
         let light_set = light.set.get(&[
             ("Extinction", Bind::Buffer(&self.extinction)),
+            ("TfTable", Bind::Buffer(tf)),
             ("LightBuffer", Bind::Buffer(&self.light_buffer)),
+            ("IndirectA", Bind::Buffer(&self.indirect[0])),
+            ("IndirectB", Bind::Buffer(&self.indirect[1])),
         ])?;
         let r = io.residency;
         let c = Stages::Compute;
@@ -465,9 +514,14 @@ impl HalfAngle {
             // The first slice covers everything (it clears the buffers);
             // the others only their rectangles.
             let (mut er, mut lr) = g.slice_rects(k);
+            // With the indirect light every light slice covers the whole
+            // buffer: the ping-pong's destination must hold this slice's
+            // light everywhere (the blur spreads it outside the slice too).
+            if k == 0 || g.multiple.is_some() {
+                lr = [0, 0, g.width, g.height];
+            }
             if k == 0 {
                 er = [0, 0, w, h];
-                lr = [0, 0, g.width, g.height];
             }
             let mut eu = volume_uses.clone();
             eu.extend([
@@ -476,6 +530,13 @@ impl HalfAngle {
                 uses(&t.ray_length, Access::StorageRead(c)),
                 uses(&self.light_buffer, Access::StorageRead(c)),
             ]);
+            // The shaders pick the indirect buffer at run time (the slice's
+            // parity; none without the approximation): declare both, as
+            // the descriptors bind both (synchronization validation
+            // assumes every statically used binding is accessed).
+            for b in &self.indirect {
+                eu.push(uses(b, Access::StorageRead(c)));
+            }
             if k == 0 {
                 eu.push(overwrites(&t.compositing, Access::StorageWrite(c)));
                 eu.push(overwrites(&io.host.samples, Access::StorageWrite(c)));
@@ -489,13 +550,23 @@ impl HalfAngle {
             }
             pass.step(&eu, move |cmd| {
                 ep.bind(cmd, &[frame_set, volume_set, &*es]);
-                ep.push(cmd, [k, first, er[0] | (er[1] << 16), 0]);
+                ep.push(cmd, [k, first, er[0] | (er[1] << 16), k % 2]);
                 gpu.dispatch_8x8(cmd, er[2], er[3]);
             });
             if g.slices == 0 {
                 break;
             }
             let mut lu = volume_uses.clone();
+            lu.push(uses(tf, Access::StorageRead(c)));
+            {
+                for b in &self.indirect {
+                    lu.push(if k == 0 {
+                        overwrites(b, Access::StorageWrite(c))
+                    } else {
+                        uses(b, Access::StorageWrite(c))
+                    });
+                }
+            }
             lu.push(if k == 0 {
                 overwrites(&self.light_buffer, Access::StorageWrite(c))
             } else {
@@ -504,7 +575,7 @@ impl HalfAngle {
             let (lp, ls) = (&light.pipeline, light_set.clone());
             pass.step(&lu, move |cmd| {
                 lp.bind(cmd, &[frame_set, volume_set, &*ls]);
-                lp.push(cmd, [k, first, lr[0] | (lr[1] << 16), 0]);
+                lp.push(cmd, [k, first, lr[0] | (lr[1] << 16), k % 2]);
                 gpu.dispatch_8x8(cmd, lr[2], lr[3]);
             });
         }
@@ -512,9 +583,14 @@ impl HalfAngle {
     }
 
     pub fn memory(&self) -> Vec<(String, u64)> {
-        [&self.light_buffer, &self.extinction]
-            .iter()
-            .map(|b| (b.name.clone(), b.size))
-            .collect()
+        [
+            &self.light_buffer,
+            &self.indirect[0],
+            &self.indirect[1],
+            &self.extinction,
+        ]
+        .iter()
+        .map(|b| (b.name.clone(), b.size))
+        .collect()
     }
 }

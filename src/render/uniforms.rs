@@ -167,6 +167,9 @@ crate::gpu_block! {
         pub half_lo: Vec4,
         /// xyz: its max.
         pub half_hi: Vec4,
+        /// Multiple-scattering approximation: x: 1 on; y: blur radius per
+        /// slab (texels); z: forward fraction of scattered light.
+        pub half_ms: Vec4,
     }
 }
 
@@ -412,7 +415,7 @@ mod tests {
 
     #[test]
     fn frame_block_size() {
-        assert_eq!(std::mem::size_of::<FrameUniforms>(), 308 * 4);
+        assert_eq!(std::mem::size_of::<FrameUniforms>(), 312 * 4);
     }
 
     #[test]

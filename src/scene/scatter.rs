@@ -22,6 +22,8 @@ pub struct ScatteringSection {
     pub shadow_cell: Option<u32>,
     pub shadow_step: Option<f64>,
     pub light_texel: Option<f64>,
+    pub multiple_scattering: Option<bool>,
+    pub indirect_cone: Option<f64>,
 }
 
 #[derive(Debug, Default, Deserialize, Clone)]
@@ -78,6 +80,9 @@ pub fn phase(
     p.validate()?;
     Ok(p)
 }
+
+/// The indirect light's default cone half-angle (degrees).
+pub const DEFAULT_CONE: f64 = 15.0;
 
 pub(crate) fn build(
     s: &ScatteringSection,
@@ -196,6 +201,15 @@ pub(crate) fn build(
         emission: s.emission.unwrap_or(d.emission),
         ambient: s.ambient.unwrap_or(d.ambient),
         shadows,
+        multiple: match (s.multiple_scattering, s.indirect_cone) {
+            (Some(true), c) => Some(c.unwrap_or(DEFAULT_CONE)),
+            (_, Some(_)) => bail!(cx.err(
+                "scattering",
+                "indirect_cone",
+                "only multiple_scattering = true takes it"
+            )),
+            _ => None,
+        },
     };
     if let Err(e) = sc.validate() {
         let key = [
