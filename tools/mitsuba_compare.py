@@ -21,6 +21,11 @@ Usage:
   pip install mitsuba numpy            (3.9.x; scalar_rgb works as installed)
   cargo build --release
   python3 tools/mitsuba_compare.py [--size 64] [--spp 2048] [--block 8] [--point]
+      the CPU reference against single scattering (max_depth 2)
+  python3 tools/mitsuba_compare.py --gpu volume|half-angle [--full]
+      the GPU render instead (--full: against Mitsuba's multiple scattering)
+  python3 tools/mitsuba_compare.py --multiple [--albedo R,G,B]
+      the half-angle multiple-scattering approximation against max_depth -1
 
 Writes its inputs and images under target/mitsuba/ and prints the
 agreement: block-mean relative RMSE (over blocks with signal), the largest
@@ -68,6 +73,15 @@ def main():
     ap.add_argument("--block", type=int, default=8, help="block edge for block means (px)")
     ap.add_argument("--g", type=float, default=0.4, help="HG asymmetry")
     ap.add_argument("--point", action="store_true", help="add a point light")
+    ap.add_argument("--gpu", choices=["volume", "half-angle"],
+                    help="compare rtvg's GPU render with this shadow method instead of its CPU reference")
+    ap.add_argument("--multiple", action="store_true",
+                    help="multiple scattering: Mitsuba's full volpath (max_depth -1) against rtvg's half-angle "
+                         "multiple-scattering approximation (implies --gpu half-angle)")
+    ap.add_argument("--full", action="store_true",
+                    help="Mitsuba's full volpath (max_depth -1) whatever rtvg renders (e.g. single scattering: "
+                         "what ignoring multiple scattering costs)")
+    ap.add_argument("--albedo", default="0.9,0.7,0.5", help="scattering albedo r,g,b")
     ap.add_argument("--rtvg", default="target/release/rtvg")
     ap.add_argument("--out", default="target/mitsuba")
     a = ap.parse_args()
@@ -84,7 +98,12 @@ def main():
     vol_path = os.path.join(a.out, "blobs.nrrd")
     write_nrrd(vol_path, sig)
     vmax = float(sig.max()) * 1.0001
-    albedo = [0.9, 0.7, 0.5]
+    albedo = [float(x) for x in a.albedo.split(",")]
+    if a.multiple:
+        a.full = True
+        a.gpu = "half-angle"
+    if a.point and a.gpu == "half-angle":
+        sys.exit("--point: half-angle slicing takes one directional light")
     toward = np.array([0.6, 0.3, 0.75])
     toward /= np.linalg.norm(toward)
     irradiance = [3.0, 3.0, 3.0]
@@ -125,7 +144,8 @@ background = [0, 0, 0, 0]
 [scattering]
 phase = "hg"
 g = {a.g}
-shadows = "volume"
+shadows = "{a.gpu or 'volume'}"
+{"multiple_scattering = true" if a.multiple else ""}
 
 {lights}"""
     scene_path = os.path.join(a.out, "blobs.toml")
@@ -133,7 +153,10 @@ shadows = "volume"
         f.write(scene)
     ref_exr = os.path.join(a.out, "rtvg_reference.exr")
     t0 = time.time()
-    subprocess.run([a.rtvg, "reference", scene_path, "-o", ref_exr], check=True)
+    if a.gpu:
+        subprocess.run([a.rtvg, "render", scene_path, "-o", ref_exr], check=True)
+    else:
+        subprocess.run([a.rtvg, "reference", scene_path, "-o", ref_exr], check=True)
     t_ref = time.time() - t0
     # Read before rendering: after mi.render, Bitmap I/O of the scalar
     # variant was seen to block (Mitsuba 3.9.1 on this machine's Debian 12).
@@ -155,7 +178,7 @@ shadows = "volume"
     }
     scene_dict = {
         "type": "scene",
-        "integrator": {"type": "volpath", "max_depth": 2},
+        "integrator": {"type": "volpath", "max_depth": -1 if a.full else 2},
         "sensor": {
             "type": "perspective",
             "fov": fov,
@@ -216,6 +239,9 @@ shadows = "volume"
         "spp": a.spp,
         "block": a.block,
         "point_light": a.point,
+        "rtvg": "reference" if not a.gpu else a.gpu,
+        "multiple": a.multiple,
+        "albedo": albedo,
         "blocks_with_signal": int(signal.sum()),
         "block_relative_rmse": rel,
         "mitsuba_noise_floor": noise,
@@ -226,11 +252,12 @@ shadows = "volume"
     }
     with open(os.path.join(a.out, "agreement.json"), "w") as f:
         json.dump(report, f, indent=2)
+    what = "rtvg reference" if not a.gpu else f"rtvg GPU ({a.gpu}{', multiple-scattering approximation' if a.multiple else ''})"
     print(
-        f"rtvg reference vs Mitsuba 3 volpath (max_depth 2), {a.size}x{a.size}, {a.spp} spp, "
+        f"{what} vs Mitsuba 3 volpath (max_depth {-1 if a.full else 2}), albedo {albedo}, {a.size}x{a.size}, {a.spp} spp, "
         f"{a.block}x{a.block} blocks ({int(signal.sum())} with signal):\n"
         f"  block-mean relative RMSE {rel:.4f} (Mitsuba noise floor {noise:.4f}), worst block {worst:.4f}, "
-        f"image mean {mean_rel:+.4f}\n"
+        f"image mean (Mitsuba / rtvg - 1) {mean_rel:+.4f}\n"
         f"  time: rtvg reference {t_ref:.1f} s, Mitsuba {t_mi:.1f} s; wrote {a.out}/"
     )
 
