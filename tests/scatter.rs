@@ -176,6 +176,7 @@ fn lit(shadows: Shadows, toward: DVec3) -> Scattering {
         ambient: 0.02,
         shadows,
         multiple: None,
+        surface: None,
     }
 }
 
@@ -613,6 +614,67 @@ fn multiple_scattering_approximation_adds_light_that_reddens() {
         let (rl, rf) = (ratio(lit), ratio(far));
         println!("multiple scattering: added {added:.3}; red/blue of the added light: lit side {rl:.3}, far side {rf:.3}");
         assert!(rf > rl, "the indirect light reddens with depth");
+    }
+    finish(gpu);
+}
+
+/// Surface shading on one TF range ("surface shading on the leaves
+/// only"): the ball's dense core is Blinn-Phong shaded, the rest lit by
+/// scattering; the ray caster (on-the-fly gradients, the reference's
+/// central differences) against the reference at the same samples, and
+/// half-angle slicing against the continuous reference (the bounds of the
+/// tests above); the shaded core differs from the all-scattering image.
+#[test]
+fn surface_shading_on_a_tf_range() {
+    let gpu = gpu();
+    {
+        let (v, tf) = ball();
+        let mut r = bricked(&gpu, &v, 8);
+        let cam = orbit(&v, 30.0, 20.0);
+        let mut sc = lit(
+            Shadows::Volume { cell: 2, step: 0.5 },
+            DVec3::new(1.0, 0.5, 1.0),
+        );
+        sc.surface = Some((0.7, 1.0));
+        let mut st = settings(48, 48, 0.5);
+        st.gradients = rtvg::model::Gradients::OnTheFly;
+        st.scattering = Some(sc.clone());
+        let case = Case::new(&v, &tf, cam, st.clone());
+        let out = case.render(&mut r);
+        let (rel, mx) = relative_rmse(&out, &case.reference(&discrete(0.5)));
+        let mut plain = st.clone();
+        plain.scattering.as_mut().unwrap().surface = None;
+        let (differs, _) = relative_rmse(
+            &out,
+            &Case::new(&v, &tf, cam, plain).reference(&discrete(0.5)),
+        );
+        println!("surface shading, shadow volume: relative RMSE {rel:.2e}, max {mx:.2e}; all-scattering image differs by {differs:.2e}");
+        assert!(rel < 0.01, "relative RMSE {rel:.3e}");
+        assert!(differs > 10.0 * rel);
+        // The TF range's edge is a jump of the integrand (surface shading
+        // on one side, scattering on the other): its sampling error is
+        // O(h): measured 2.9e-2 (half-angle) and 3.3e-2 (ray caster) at
+        // h = 1/2 against the continuous reference, so at h = 1/8 a
+        // quarter of that, below the 1 % bound.
+        let mut half = st.clone();
+        half.step = 0.125;
+        let hs = half.scattering.as_mut().unwrap();
+        hs.shadows = Shadows::HalfAngle { texel: 1.0 };
+        hs.lights.truncate(1);
+        let case = Case::new(&v, &tf, cam, half);
+        let out = case.render(&mut r);
+        let exact = case.reference(&ReferenceOptions {
+            threads: 2,
+            ..Default::default()
+        });
+        let (rel, mx) = relative_rmse(&out, &exact);
+        // The ray caster at the same step against the same reference.
+        let mut rc = case.settings.clone();
+        rc.scattering.as_mut().unwrap().shadows = Shadows::Volume { cell: 2, step: 0.5 };
+        let out_rc = Case::new(&v, &tf, cam, rc).render(&mut r);
+        let (rel_rc, _) = relative_rmse(&out_rc, &exact);
+        println!("surface shading, half-angle: relative RMSE {rel:.2e}, max {mx:.2e}; the ray caster at the same step {rel_rc:.2e}");
+        assert!(rel < 0.01, "relative RMSE {rel:.3e}");
     }
     finish(gpu);
 }

@@ -66,5 +66,6 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 light_v;        // xyz: unit axis of its y; w: height (texels)
     vec4 half_lo;        // xyz: the active bricks' bounding box min (world)
     vec4 half_hi;        // xyz: its max
+    vec4 scatter_surface; // surface shading on a TF range: x, y: its TF table coordinates in [0, 1]; z: 1 on
     vec4 half_ms;        // multiple-scattering approximation: x: 1 on; y: the indirect light's blur radius per slab (texels); z: forward fraction (1 + <mu>) / 2 of scattered light
 };

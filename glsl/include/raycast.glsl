@@ -545,7 +545,14 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
 #endif
         if (c.a <= 0.0) continue;
         if (SCATTER > 0u) {
-            c.rgb = c.a * scatter_source(b.index, b.lo, p, view, tf_rgb);
+            float coord = tf_map.x * sample_brick(b, p) + tf_map.y;
+            if (SHADING && scatter_surface.z > 0.0 && coord >= scatter_surface.x
+                && coord <= scatter_surface.y) {
+                // Surface shading on the scene's TF range (Blinn-Phong).
+                c.rgb = shade(c.rgb, c.a, gradient_brick(b, p), view);
+            } else {
+                c.rgb = c.a * scatter_source(b.index, b.lo, p, view, tf_rgb);
+            }
         } else if (STYLE) {
             // k was advanced past this sample.
             c.rgb = c.a * style_sample(b, p, dir, k - 1.0, style_f);

@@ -17,6 +17,19 @@ layout(local_size_x = 8, local_size_y = 8) in;
 #include "phase.glsl"
 #include "extinction.glsl"
 #include "half_angle.glsl"
+#include "shading.glsl"
+
+// Central differences over one voxel spacing (volume.glsl gradient_brick's
+// units: uploaded values per smallest spacing), each tap its own brick.
+vec3 gradient_at(vec3 p) {
+    Brick k = brick_at(p);
+    if (k.entry >= ENTRY_CONST) return vec3(0.0);
+    vec3 s = spacing.xyz;
+    return vec3(
+        sample_volume(p + vec3(s.x, 0, 0)) - sample_volume(p - vec3(s.x, 0, 0)),
+        sample_volume(p + vec3(0, s.y, 0)) - sample_volume(p - vec3(0, s.y, 0)),
+        sample_volume(p + vec3(0, 0, s.z)) - sample_volume(p - vec3(0, 0, s.z))) / (2.0 * (s / lod.w));
+}
 
 // Set 2 (halfangle::HALF_EYE_BINDINGS; 0: extinction.glsl, 2: half_angle.glsl).
 layout(std430, set = 2, binding = 1) readonly buffer TfTable { vec4 tf_table[]; };
@@ -84,6 +97,12 @@ void main() {
                             * light_rgb[0].rgb;
                     }
                     vec4 s = vec4(a * (scatter.z * max(c, vec3(0.0)) + rho * lin), a);
+                    float coord = tf_map.x * raw + tf_map.y;
+                    if (scatter_surface.z > 0.0 && coord >= scatter_surface.x
+                        && coord <= scatter_surface.y) {
+                        // Surface shading on the scene's TF range (Blinn-Phong).
+                        s.rgb = shade(c * a, a, gradient_at(p), view);
+                    }
                     acc = sd > 0.0 ? acc + (1.0 - acc.a) * s : s + (1.0 - a) * acc;
                 }
             }

@@ -112,6 +112,11 @@ pub struct Scattering {
     /// channel by absorption alone (chromatic: light changes colour as it
     /// travels); see `glsl/light/half_light.comp`.
     pub multiple: Option<f64>,
+    /// Surface shading on one TF range (lecture: "surface shading on the
+    /// leaves only"): samples whose data value lies in [lo, hi] are lit
+    /// by Blinn-Phong with the `[light]` table (gradient shading, as DVR
+    /// without scattering), the rest by the scattering model.
+    pub surface: Option<(f64, f64)>,
 }
 
 impl Default for Scattering {
@@ -127,6 +132,7 @@ impl Default for Scattering {
                 step: Shadows::DEFAULT_STEP,
             },
             multiple: None,
+            surface: None,
         }
     }
 }
@@ -188,6 +194,13 @@ impl Scattering {
                 );
             }
         }
+        if let Some((lo, hi)) = self.surface {
+            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                return Err(format!(
+                    "surface_range [{lo}, {hi}] must be finite and increasing"
+                ));
+            }
+        }
         if let Some(cone) = self.multiple {
             if !matches!(self.shadows, Shadows::HalfAngle { .. }) {
                 return Err("multiple_scattering needs shadows = \"half-angle\" (the light buffer carries the indirect light)".into());
@@ -211,6 +224,11 @@ impl Scattering {
             }
         }
         Ok(())
+    }
+
+    /// Whether a sample of data value v is surface-shaded.
+    pub fn surface_shaded(&self, v: f64) -> bool {
+        self.surface.is_some_and(|(lo, hi)| v >= lo && v <= hi)
     }
 
     /// The per-channel albedo of TF colour c.

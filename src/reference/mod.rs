@@ -709,7 +709,13 @@ fn trace_volume(
                     continue;
                 }
                 let mut col = [c[0] * alpha, c[1] * alpha, c[2] * alpha];
-                if let Some(sc) = &s.scattering {
+                if s.scattering
+                    .as_ref()
+                    .is_some_and(|sc| sc.surface_shaded(to_phys(raw)))
+                {
+                    // Surface shading on the scattering model's TF range.
+                    col = shading::shade(col, alpha, gradient(p), view, l, light, eps);
+                } else if let Some(sc) = &s.scattering {
                     col = sc
                         .source(c, p, view, |i| transmittance(sc, i, p))
                         .map(|x| x * alpha);

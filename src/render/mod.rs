@@ -475,7 +475,15 @@ impl Renderer {
         // pass's normals): the intersection pass is unshaded.
         // Volume illumination lights DVR samples instead of Blinn-Phong.
         let scatter = s.scattering.as_ref().filter(|_| s.blend == BlendMode::Dvr);
-        let shading = s.shading && s.blend != BlendMode::Mip && !deferred && scatter.is_none();
+        // Surface shading on a TF range keeps gradients for those samples
+        // (half-angle slicing takes its own central differences).
+        let shading = match scatter {
+            None => s.shading && s.blend != BlendMode::Mip && !deferred,
+            Some(sc) => {
+                sc.surface.is_some()
+                    && !matches!(sc.shadows, crate::model::scatter::Shadows::HalfAngle { .. })
+            }
+        };
         let corrected = matches!(s.blend, BlendMode::Dvr | BlendMode::Hybrid)
             .then(|| (s.step_world(f.volume), s.unit(f.volume)));
         // Style TFs colour DVR samples and hybrid surfaces from their

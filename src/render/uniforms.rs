@@ -167,6 +167,9 @@ crate::gpu_block! {
         pub half_lo: Vec4,
         /// xyz: its max.
         pub half_hi: Vec4,
+        /// Surface shading on a TF range (`Scattering::surface`): x, y: its
+        /// TF table coordinates; z: 1 on.
+        pub scatter_surface: Vec4,
         /// Multiple-scattering approximation: x: 1 on; y: blur radius per
         /// slab (texels); z: forward fraction of scattered light.
         pub half_ms: Vec4,
@@ -323,6 +326,9 @@ impl FrameUniforms {
                 sc.emission,
                 sc.ambient,
             ]);
+            if let Some((lo, hi)) = sc.surface {
+                u.scatter_surface = f4([(lo - d0) / (d1 - d0), (hi - d0) / (d1 - d0), 1.0, 0.0]);
+            }
             let (kind, q) = sc.phase.gpu_params();
             u.scatter_albedo = f4([sc.albedo[0], sc.albedo[1], sc.albedo[2], kind as f64]);
             u.scatter_phase = f4([q[0], q[1], q[2], 0.0]);
@@ -415,7 +421,7 @@ mod tests {
 
     #[test]
     fn frame_block_size() {
-        assert_eq!(std::mem::size_of::<FrameUniforms>(), 312 * 4);
+        assert_eq!(std::mem::size_of::<FrameUniforms>(), 316 * 4);
     }
 
     #[test]

@@ -24,6 +24,7 @@ pub struct ScatteringSection {
     pub light_texel: Option<f64>,
     pub multiple_scattering: Option<bool>,
     pub indirect_cone: Option<f64>,
+    pub surface_range: Option<[f64; 2]>,
 }
 
 #[derive(Debug, Default, Deserialize, Clone)]
@@ -210,6 +211,7 @@ pub(crate) fn build(
             )),
             _ => None,
         },
+        surface: s.surface_range.map(|r| (r[0], r[1])),
     };
     if let Err(e) = sc.validate() {
         let key = [
@@ -218,10 +220,19 @@ pub(crate) fn build(
             "ambient",
             "shadow_cell",
             "shadow_step",
+            "light_texel",
+            "indirect_cone",
+            "surface_range",
         ]
         .into_iter()
         .find(|k| e.starts_with(k))
-        .unwrap_or("phase");
+        .unwrap_or(if e.starts_with("half-angle") {
+            "shadows"
+        } else if e.starts_with("multiple") {
+            "multiple_scattering"
+        } else {
+            "phase"
+        });
         bail!(cx.err("scattering", key, e));
     }
     Ok(sc)
