@@ -6,6 +6,12 @@
 // the light's travel up to the current slice, at the centre
 // light_origin + (i + 1/2) w u + (j + 1/2) w v.
 
+// Specialization: MULTIPLE, the multiple-scattering approximation's
+// indirect light (half_ms); SURFACE, surface shading on a TF range
+// (scatter_surface). Off, their code is compiled out.
+layout(constant_id = 10) const bool MULTIPLE = false;
+layout(constant_id = 11) const bool SURFACE = false;
+
 layout(push_constant) uniform Slice {
     uint k;      // the slice
     uint first;  // 1: the first slice (nothing accumulated yet)

@@ -91,14 +91,14 @@ void main() {
                     vec3 lin = vec3(scatter.w)
                         + tr * phase_eval(uint(scatter_albedo.w), scatter_phase.xyz, -dot(l, view))
                         * light_rgb[0].rgb;
-                    if (half_ms.x > 0.0 && !first) {
+                    if (MULTIPLE && !first) {
                         // The indirect light, scattered isotropically.
                         lin += indirect_bilinear(slice.parity, light_coord(p)) * PHASE_INV_4PI
                             * light_rgb[0].rgb;
                     }
                     vec4 s = vec4(a * (scatter.z * max(c, vec3(0.0)) + rho * lin), a);
                     float coord = tf_map.x * raw + tf_map.y;
-                    if (scatter_surface.z > 0.0 && coord >= scatter_surface.x
+                    if (SURFACE && coord >= scatter_surface.x
                         && coord <= scatter_surface.y) {
                         // Surface shading on the scene's TF range (Blinn-Phong).
                         s.rgb = shade(c * a, a, gradient_at(p), view);

@@ -86,5 +86,5 @@ void main() {
         }
     }
     light_tau[idx] = tau;
-    if (half_ms.x > 0.0) indirect_step(q, idx, tau_prev, inside, p);
+    if (MULTIPLE) indirect_step(q, idx, tau_prev, inside, p);
 }

@@ -70,6 +70,8 @@ const HALF_LIGHT_COMP: [&[u8]; 4] = [
     shaders::LIGHT_HALF_LIGHT_COMP_POOLS4,
 ];
 
+type PipelineKey = (u8, bool, bool, bool);
+
 /// Most light-buffer texels (64 Mi: 256 MiB of depths).
 pub const MAX_LIGHT_TEXELS: u64 = 1 << 26;
 
@@ -330,8 +332,9 @@ pub struct HalfAngle {
     dtype_code: u32,
     frame_layout: Arc<SetLayout>,
     volume_layouts: Vec<Arc<SetLayout>>,
-    /// (eye, light) pipelines by pool buffers and packing.
-    pipelines: HashMap<(u8, bool), (PassPipeline, PassPipeline)>,
+    /// (eye, light) pipelines by pool buffers, packing, the indirect light
+    /// and surface shading (specialization constants 10, 11).
+    pipelines: HashMap<PipelineKey, (PassPipeline, PassPipeline)>,
     pub light_buffer: Buffer,
     /// The indirect light, ping-ponged (multiple scattering; 16 bytes
     /// otherwise).
@@ -339,6 +342,8 @@ pub struct HalfAngle {
     extinction: Buffer,
     extinction_key: Option<(crate::tf::TransferFunction, usize, u64)>,
     pub geometry: Option<HalfAngleGeometry>,
+    /// The pipelines this frame uses.
+    key: Option<PipelineKey>,
 }
 
 impl HalfAngle {
@@ -370,6 +375,7 @@ impl HalfAngle {
             extinction: small("half_angle_extinction")?,
             extinction_key: None,
             geometry: None,
+            key: None,
         })
     }
 
@@ -390,12 +396,19 @@ impl HalfAngle {
             ));
         }
         let pools = pools.clamp(1, 4);
-        if !self.pipelines.contains_key(&(pools, packed)) {
+        let pkey = (pools, packed, sc.multiple.is_some(), sc.surface.is_some());
+        self.key = Some(pkey);
+        if !self.pipelines.contains_key(&pkey) {
             let shared = [
                 &self.frame_layout,
                 &self.volume_layouts[2 * (pools as usize - 1)],
             ];
-            let spec = [(0, self.dtype_code), (6, packed as u32)];
+            let spec = [
+                (0, self.dtype_code),
+                (6, packed as u32),
+                (10, pkey.2 as u32),
+                (11, pkey.3 as u32),
+            ];
             let name = |what: &str| {
                 format!(
                     "half-angle {what} ({pools} pool buffer{}{})",
@@ -419,7 +432,7 @@ impl HalfAngle {
                 HALF_LIGHT_BINDINGS,
                 &spec,
             )?;
-            self.pipelines.insert((pools, packed), (eye, light));
+            self.pipelines.insert(pkey, (eye, light));
         }
         let g = HalfAngleGeometry::new(f, sc, residency)?;
         if g.light_bytes().max(4) != self.light_buffer.size {
@@ -471,9 +484,11 @@ impl HalfAngle {
         packed: bool,
     ) -> GpuResult<()> {
         let g = self.geometry.expect("HalfAngle::add before prepare");
+        let key = self.key.expect("HalfAngle::add before prepare");
+        debug_assert_eq!((key.0, key.1), (pools.clamp(1, 4), packed));
         let (eye, light) = self
             .pipelines
-            .get(&(pools.clamp(1, 4), packed))
+            .get(&key)
             .expect("half-angle pipelines before prepare");
         let t = io.targets;
         let eye_set = eye.set.get(&[
