@@ -431,7 +431,7 @@ fn bench_one(
         for (name, t) in &out.pass_ms {
             let k = match name.as_str() {
                 "ray setup" => 0,
-                "ray cast" | "intersection" => 1,
+                "ray cast" | "intersection" | "half-angle slicing" => 1,
                 "tone map" | "blend + tone map" => 2,
                 "readback" => 3,
                 "geometry" => 4,

@@ -1465,6 +1465,7 @@ fn scattering_tables_are_checked() {
         )
     };
     let light = "[[light_source]]\ndirection = [1, 0, 1]\nintensity = [3, 3, 3]\n";
+    let two_lights = light.repeat(2);
     let p = tmp("scatter.toml");
     std::fs::write(&p, scene("phase = \"hg\"\ng = 0.5", light, "")).unwrap();
     let o = rtvg()
@@ -1477,6 +1478,17 @@ fn scattering_tables_are_checked() {
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(out.contains("shadow volume:"), "{out}");
+    // The method from the command line.
+    let (ok, e) = render_scene(&p, &scene("", light, ""), &["--shadows", "half-angle"]);
+    assert!(ok, "{e}");
+    let (ok, e) = render_scene(&p, &scene("", light, ""), &["--shadows", "maps"]);
+    assert!(
+        !ok && e.contains("--shadows 'maps': use none, volume or half-angle"),
+        "{e}"
+    );
+    let no_light = "[volume]\ngenerate = { kind = \"marschner-lobb\" }\ndims = [24, 24, 24]\n";
+    let (ok, e) = render_scene(&p, no_light, &["--shadows", "none"]);
+    assert!(!ok && e.contains("has no [scattering] table"), "{e}");
     for (scatter, lights, render, expect) in [
         ("phse = \"hg\"", light, "", "phse"),
         (
@@ -1542,6 +1554,54 @@ fn scattering_tables_are_checked() {
             light,
             "preintegrated = true",
             "[render] preintegrated: pre-integrated tables hold TF colours",
+        ),
+        (
+            "shadows = \"half-angle\"",
+            "[[light_source]]\nposition = [0, 0, 40]\n",
+            "",
+            "[scattering] shadows: half-angle slicing takes exactly one light, a directional one",
+        ),
+        (
+            "shadows = \"half-angle\"",
+            two_lights.as_str(),
+            "",
+            "half-angle slicing takes exactly one light",
+        ),
+        (
+            "light_texel = 2",
+            light,
+            "",
+            "[scattering] light_texel: only shadows = \"half-angle\"",
+        ),
+        (
+            "shadows = \"half-angle\"\nlight_texel = 0",
+            light,
+            "",
+            "[scattering] light_texel: light_texel = 0 must lie in",
+        ),
+        (
+            "multiple_scattering = true",
+            light,
+            "",
+            "[scattering] multiple_scattering: multiple_scattering needs shadows = \"half-angle\"",
+        ),
+        (
+            "indirect_cone = 10",
+            light,
+            "",
+            "[scattering] indirect_cone: only multiple_scattering = true",
+        ),
+        (
+            "shadows = \"half-angle\"\nmultiple_scattering = true\nindirect_cone = 80",
+            light,
+            "",
+            "[scattering] indirect_cone: indirect_cone = 80",
+        ),
+        (
+            "surface_range = [1, 0]",
+            light,
+            "",
+            "[scattering] surface_range",
         ),
     ] {
         let (ok, e) = render_scene(&p, &scene(scatter, lights, render), &[]);

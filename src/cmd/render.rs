@@ -197,6 +197,23 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
                 lay.pool_bytes() as f64 / (1 << 20) as f64
             );
         }
+        if let Some(g) = r.half_angle() {
+            println!(
+                "  half-angle slicing: {} slices {:.3} apart ({}), light buffer {}x{} texels of {:.3} = {:.2} MiB{}",
+                g.slices,
+                g.d,
+                if g.front_to_back { "front to back" } else { "back to front" },
+                g.width,
+                g.height,
+                g.texel,
+                g.light_bytes() as f64 / (1 << 20) as f64,
+                if g.multiple.is_some() {
+                    " (+ 2 indirect-light buffers of 4x that)"
+                } else {
+                    ""
+                }
+            );
+        }
         if let Some(p) = &mem_report {
             write_json(p, &r.mem_report())?;
         }

@@ -98,9 +98,14 @@
 //! albedo = [1, 1, 1]        # times the TF colour: the scattering albedo per RGB channel
 //! emission = 0.0            # emitted radiance per unit TF colour (1 and no lights: emission-absorption)
 //! ambient = 0.0             # isotropic unshadowed ambient radiance
-//! shadows = "volume"        # volume (shadow volume over the active bricks) | none (unattenuated light)
+//! shadows = "volume"        # volume (shadow volume over the active bricks) | half-angle (slicing,
+//!                           # one directional light) | none (unattenuated light)
 //! shadow_cell = 2           # shadow-volume lattice spacing (voxels, power of two)
 //! shadow_step = 0.5         # shadow-ray step (voxels)
+//! # light_texel = 1.0       # half-angle light-buffer texel (voxels)
+//! # multiple_scattering = false  # half-angle: the multiple-scattering approximation
+//! # indirect_cone = 15      # its cone half-angle (degrees)
+//! # surface_range = [50, 95]  # data values Blinn-Phong shaded with [light] instead
 //!
 //! [[light_source]]          # up to 4 (any implies [scattering] with its defaults)
 //! direction = [1, 0, 1]     # directional light, toward it (world); or instead:
