@@ -544,6 +544,8 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
         }
 #endif
         if (c.a <= 0.0) continue;
+#ifndef PREINT
+        // (Scattering never runs pre-integrated: its variants leave it out.)
         if (SCATTER > 0u) {
             float coord = tf_map.x * sample_brick(b, p) + tf_map.y;
             if (SHADING && scatter_surface.z > 0.0 && coord >= scatter_surface.x
@@ -553,7 +555,9 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
             } else {
                 c.rgb = c.a * scatter_source(b.index, b.lo, p, view, tf_rgb);
             }
-        } else if (STYLE) {
+        } else
+#endif
+        if (STYLE) {
             // k was advanced past this sample.
             c.rgb = c.a * style_sample(b, p, dir, k - 1.0, style_f);
         } else if (SHADING) {

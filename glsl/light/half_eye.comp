@@ -21,14 +21,21 @@ layout(local_size_x = 8, local_size_y = 8) in;
 
 // Central differences over one voxel spacing (volume.glsl gradient_brick's
 // units: uploaded values per smallest spacing), each tap its own brick.
+// One loop over the six taps: one inlined sample_volume, not six (the
+// optimizer's time grows with the inlined fetch code).
 vec3 gradient_at(vec3 p) {
     Brick k = brick_at(p);
     if (k.entry >= ENTRY_CONST) return vec3(0.0);
     vec3 s = spacing.xyz;
-    return vec3(
-        sample_volume(p + vec3(s.x, 0, 0)) - sample_volume(p - vec3(s.x, 0, 0)),
-        sample_volume(p + vec3(0, s.y, 0)) - sample_volume(p - vec3(0, s.y, 0)),
-        sample_volume(p + vec3(0, 0, s.z)) - sample_volume(p - vec3(0, 0, s.z))) / (2.0 * (s / lod.w));
+    vec3 g = vec3(0.0);
+    for (int i = 0; i < 6; i++) {
+        int a = i >> 1;
+        float sign = (i & 1) == 0 ? 1.0 : -1.0;
+        vec3 o = vec3(0.0);
+        o[a] = sign * s[a];
+        g[a] += sign * sample_volume(p + o);
+    }
+    return g / (2.0 * (s / lod.w));
 }
 
 // Set 2 (halfangle::HALF_EYE_BINDINGS; 0: extinction.glsl, 2: half_angle.glsl).

@@ -34,7 +34,7 @@ vec3 tf_color(float raw) {
 // it going forward: the chromatic attenuation of the lecture's wax
 // example), and adds the forward fraction of what the slab scatters out
 // of the direct beam, rho (1 - e^-sigma_t d) e^-tau half_ms.z.
-void indirect_step(uvec2 q, uint idx, float tau_prev, bool inside, vec3 p) {
+void indirect_step(uvec2 q, uint idx, float tau_prev, bool sampled, float raw) {
     uint src = slice.parity, dst = 1u - slice.parity;
     vec3 j = vec3(0.0);
     if (slice.first == 0u) {
@@ -44,16 +44,12 @@ void indirect_step(uvec2 q, uint idx, float tau_prev, bool inside, vec3 p) {
             + 0.125 * (indirect_bilinear(src, u + vec2(r, 0.0)) + indirect_bilinear(src, u - vec2(r, 0.0))
                        + indirect_bilinear(src, u + vec2(0.0, r)) + indirect_bilinear(src, u - vec2(0.0, r)));
     }
-    if (inside) {
-        Brick b = brick_at(p);
-        if (b.entry != ENTRY_EMPTY) {
-            float raw = sample_brick(b, p);
-            float sig = extinction_at(raw);
-            vec3 rho = clamp(tf_color(raw) * scatter_albedo.rgb, 0.0, 1.0);
-            float dl = half_range.z;
-            j = j * exp(-sig * (1.0 - rho) * dl)
-                + rho * (1.0 - exp(-sig * dl)) * exp(-tau_prev) * half_ms.z;
-        }
+    if (sampled) {
+        float sig = extinction_at(raw);
+        vec3 rho = clamp(tf_color(raw) * scatter_albedo.rgb, 0.0, 1.0);
+        float dl = half_range.z;
+        j = j * exp(-sig * (1.0 - rho) * dl)
+            + rho * (1.0 - exp(-sig * dl)) * exp(-tau_prev) * half_ms.z;
     }
     if (dst == 0u) {
         indirect_a[idx] = vec4(j, 0.0);
@@ -75,16 +71,20 @@ void main() {
     float t = (slice_offset(slice.k) - dot(half_angle.xyz, o)) / sl;
     vec3 p = o + wl * t;
     float tau_prev = tau;
-    bool inside = false;
+    bool sampled = false;
+    float raw = 0.0;
     if (all(greaterThanEqual(p, max(box_min.xyz, half_lo.xyz)))
         && all(lessThanEqual(p, min(box_max.xyz, half_hi.xyz)))) {
         vec2 c = clip_interval(o, wl);
         if (t >= c.x && t <= c.y) {
-            inside = true;
             Brick b = brick_at(p);
-            if (b.entry != ENTRY_EMPTY) tau += extinction_at(sample_brick(b, p)) * half_range.z;
+            if (b.entry != ENTRY_EMPTY) {
+                raw = sample_brick(b, p);
+                sampled = true;
+                tau += extinction_at(raw) * half_range.z;
+            }
         }
     }
     light_tau[idx] = tau;
-    if (MULTIPLE) indirect_step(q, idx, tau_prev, inside, p);
+    if (MULTIPLE) indirect_step(q, idx, tau_prev, sampled, raw);
 }
