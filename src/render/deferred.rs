@@ -456,12 +456,8 @@ impl Deferred {
             uses(&d.hit, Access::StorageRead(c)),
             overwrites(&d.normal, Access::StorageWrite(c)),
             overwrites(&d.direction, Access::StorageWrite(c)),
-            uses(&r.index, Access::StorageRead(c)),
-            uses(&r.index_values, Access::StorageRead(c)),
         ];
-        for b in &r.pool {
-            cu.push(uses(b, Access::StorageRead(c)));
-        }
+        cu.extend(r.sampled_by(c, false));
         let (frame_set, volume_set) = (io.frame_set, r.volume_set(io.slot));
         let gpu = io.gpu;
         let (w, h) = (d.width, d.height);

@@ -511,14 +511,8 @@ impl HalfAngle {
         ])?;
         let r = io.residency;
         let c = Stages::Compute;
-        let mut volume_uses = vec![
-            uses(&self.extinction, Access::StorageRead(c)),
-            uses(&r.index, Access::StorageRead(c)),
-            uses(&r.index_values, Access::StorageRead(c)),
-        ];
-        for b in &r.pool {
-            volume_uses.push(uses(b, Access::StorageRead(c)));
-        }
+        let mut volume_uses = vec![uses(&self.extinction, Access::StorageRead(c))];
+        volume_uses.extend(r.sampled_by(c, false));
         let (frame_set, volume_set) = (io.frame_set, r.volume_set(io.slot));
         let gpu = io.gpu;
         let (w, h) = (t.width, t.height);

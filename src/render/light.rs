@@ -334,13 +334,8 @@ impl ShadowVolume {
             overwrites(&self.pool, Access::StorageWrite(c)),
             uses(&self.extinction, Access::StorageRead(c)),
             uses(&self.bricks, Access::StorageRead(c)),
-            uses(&r.index, Access::StorageRead(c)),
-            uses(&r.index_values, Access::StorageRead(c)),
-            uses(&r.skip_grid, Access::StorageRead(c)),
         ];
-        for b in &r.pool {
-            u.push(uses(b, Access::StorageRead(c)));
-        }
+        u.extend(r.sampled_by(c, true));
         let (frame_set, volume_set) = (io.frame_set, r.volume_set(io.slot));
         let gpu = io.gpu;
         let pipeline = &p.pipeline;

@@ -305,13 +305,8 @@ impl Raycast {
             overwrites(&t.compositing, compositing),
             overwrites(&io.host.samples, Access::StorageWrite(stages)),
             uses(tf, Access::StorageRead(stages)),
-            uses(&r.index, Access::StorageRead(stages)),
-            uses(&r.index_values, Access::StorageRead(stages)),
-            uses(&r.skip_grid, Access::StorageRead(stages)),
         ];
-        for b in &r.pool {
-            cast_uses.push(uses(b, Access::StorageRead(stages)));
-        }
+        cast_uses.extend(r.sampled_by(stages, true));
         if let Some((hit, probe)) = hit {
             cast_uses.push(overwrites(hit, Access::StorageWrite(stages)));
             // Declared in every intersection pass: the binding is there

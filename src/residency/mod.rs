@@ -729,6 +729,26 @@ impl Residency {
         Ok(())
     }
 
+    /// What a pass that samples the volume reads (set 1): the index, the
+    /// constant bricks' values, every pool buffer and, with `cells`, the
+    /// skipping cells, for the frame graph's barriers.
+    pub fn sampled_by(&self, stages: crate::gpu::Stages, cells: bool) -> Vec<crate::gpu::Use<'_>> {
+        use crate::gpu::{uses, Access};
+        let mut u = vec![
+            uses(&self.index, Access::StorageRead(stages)),
+            uses(&self.index_values, Access::StorageRead(stages)),
+        ];
+        if cells {
+            u.push(uses(&self.skip_grid, Access::StorageRead(stages)));
+        }
+        u.extend(
+            self.pool
+                .iter()
+                .map(|b| uses(b, Access::StorageRead(stages))),
+        );
+        u
+    }
+
     /// The active finest-level bricks (those whose samples can be
     /// non-transparent, constant ones included), by virtual index.
     pub fn active_bricks(&self) -> Vec<u32> {
