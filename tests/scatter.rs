@@ -678,3 +678,181 @@ fn surface_shading_on_a_tf_range() {
     }
     finish(gpu);
 }
+
+/// The meshes of the shadow tests: a tilted plate above the volume box
+/// (outside it, black) shadowing about half the ball from the directional
+/// light, and a sphere inside the ball (also hiding part of it from the
+/// eye, its colour composited behind the volume).
+fn occluders(plate_x: f64) -> rtvg::geometry::Geometry {
+    use rtvg::geometry::{transform, Geometry, Material, Mesh, MeshInstance};
+    Geometry::new(&[
+        MeshInstance {
+            mesh: Mesh::cube(),
+            transform: transform(
+                DVec3::new(plate_x, -2.1, 20.7),
+                DVec3::new(10.0, 0.0, 23.0),
+                DVec3::new(14.0, 13.0, 1.5),
+            ),
+            // Black: its pixels are 0 in every image compared, so the
+            // relative errors are the volume's alone.
+            material: Material {
+                color: [0.0; 3],
+                ambient: 0.0,
+                diffuse: 0.0,
+                specular: 0.0,
+                shininess: 1.0,
+            },
+        },
+        MeshInstance {
+            mesh: Mesh::sphere(24),
+            transform: transform(DVec3::new(-4.2, 3.1, 2.3), DVec3::ZERO, DVec3::splat(6.0)),
+            material: Material {
+                color: [0.9, 0.4, 0.3],
+                ..Material::default()
+            },
+        },
+    ])
+    .unwrap()
+}
+
+/// Meshes cast shadows into the volume (opaque: a shadow ray that meets
+/// one carries no light), by both shadow methods, while the eye sees them
+/// as in scenes without light model (rays stop at them, their Blinn-Phong
+/// colour behind the volume).
+///
+/// The shadow volume against its f64 lattice twin: the twin tests the
+/// same lattice points' shadow rays against the same (f32-exact)
+/// triangles in f64, so the two agree but where a lattice point's shadow
+/// ray passes within the GPU's f32 rounding (~1e-6 relative) of a
+/// silhouette edge: with the lattice's points off the meshes' edges by
+/// construction (irrational-looking offsets) none does, and the bound is
+/// the meshless twin bound (1e-3, scattering_hard_cases). Against exact
+/// shadow rays the lattice blurs the mesh's hard shadow edge over a cell
+/// (2 voxels) of a shadow about 14 voxels across, so about 2/14 of the
+/// shadow's contrast is misplaced there: the error is bounded by a third
+/// of what the mesh's shadow changes (the image with the meshes
+/// ignored by the light). Half-angle slicing resolves the edge by its
+/// light texel (1 voxel) and is bounded the same way. Moving a mesh
+/// recomputes the shadow volume.
+#[test]
+fn meshes_cast_shadows_into_the_volume() {
+    let gpu = gpu();
+    {
+        let (v, tf) = ball();
+        let mut r = bricked(&gpu, &v, 8);
+        let cam = orbit(&v, 30.0, 12.0);
+        let toward = DVec3::new(0.25, 0.15, 1.0);
+        let geometry = occluders(6.3);
+        let mut st = settings(48, 48, 0.5);
+        st.scattering = Some(lit(Shadows::Volume { cell: 2, step: 0.5 }, toward));
+        let mut case = Case::new(&v, &tf, cam, st.clone());
+        case.geometry = Some(&geometry);
+        let out = case.render(&mut r);
+        let (lay, n) = r.shadow_volume().expect("a shadow volume");
+        assert!(lay.mesh, "the shadow volume holds the meshes' visibility");
+        assert_eq!(n, 1);
+        let twin = case.reference(&lattice_twin(2));
+        let (rel_twin, mx_twin) = relative_rmse(&out, &twin);
+        let exact = case.reference(&discrete(0.5));
+        let (rel, mx) = relative_rmse(&out, &exact);
+        // The meshes' shadows: the reference with them casting none
+        // (they still bound the eye's rays and show their colour).
+        let mut no_cast = case.settings.clone();
+        no_cast.scattering = Some(lit(Shadows::Volume { cell: 2, step: 0.5 }, toward));
+        let unshadowed = {
+            let mut c = Case::new(&v, &tf, cam, no_cast);
+            c.geometry = Some(&geometry);
+            c.reference(&ReferenceOptions {
+                ignore_mesh_shadows: true,
+                ..discrete(0.5)
+            })
+        };
+        let (effect, _) = relative_rmse(&out, &unshadowed);
+        println!(
+            "meshes' shadows, shadow volume (cell 2): GPU vs the lattice twin {rel_twin:.2e} (max {mx_twin:.2e}); vs exact shadow rays {rel:.2e} (max {mx:.2e}); the meshes' shadows change the image by {effect:.2e}"
+        );
+        assert!(rel_twin < 1e-3, "GPU vs lattice twin {rel_twin:.3e}");
+        assert!(
+            rel < effect / 3.0,
+            "vs exact {rel:.3e}, effect {effect:.3e}"
+        );
+        // The mesh moves: the pool is recomputed, and still its twin's.
+        let moved_geometry = occluders(-5.9);
+        case.geometry = Some(&moved_geometry);
+        let out2 = case.render(&mut r);
+        assert_eq!(r.shadow_volume().unwrap().1, 2, "a mesh move recomputes it");
+        let (rel2, _) = relative_rmse(&out2, &case.reference(&lattice_twin(2)));
+        let (moved_by, _) = relative_rmse(&out, &case.reference(&lattice_twin(2)));
+        println!("after the plate moved: GPU vs the lattice twin {rel2:.2e}; the old image differs by {moved_by:.2e}");
+        assert!(rel2 < 1e-3 && moved_by > 10.0 * rel2);
+        assert!(r
+            .memory_report()
+            .iter()
+            .any(|(n, _)| n == "occluder_triangles"));
+        // A finer lattice resolves the edge better (printed: speed against
+        // error is the bench's).
+        {
+            let mut c1 = st.clone();
+            c1.scattering = Some(lit(Shadows::Volume { cell: 1, step: 0.5 }, toward));
+            let mut fine = Case::new(&v, &tf, cam, c1);
+            fine.geometry = Some(&geometry);
+            let (rel1, _) = relative_rmse(&fine.render(&mut r), &exact);
+            println!("meshes' shadows, shadow volume (cell 1): vs exact shadow rays {rel1:.2e}");
+            assert!(rel1 < effect / 3.0);
+        }
+
+        // Half-angle slicing, the directional light alone.
+        let mut sc = lit(Shadows::HalfAngle { texel: 1.0 }, toward);
+        sc.lights.truncate(1);
+        let mut hs = st.clone();
+        hs.scattering = Some(sc.clone());
+        let mut half = Case::new(&v, &tf, cam, hs.clone());
+        half.geometry = Some(&geometry);
+        let out_h = half.render(&mut r);
+        let exact_h = half.reference(&ReferenceOptions {
+            threads: 2,
+            ..Default::default()
+        });
+        let (rel_h, mx_h) = relative_rmse(&out_h, &exact_h);
+        let free_h = half.reference(&ReferenceOptions {
+            threads: 2,
+            ignore_mesh_shadows: true,
+            ..Default::default()
+        });
+        let (effect_h, _) = relative_rmse(&out_h, &free_h);
+        println!(
+            "meshes' shadows, half-angle (texel 1): vs exact shadow rays {rel_h:.2e} (max {mx_h:.2e}); the meshes' shadows change the image by {effect_h:.2e}"
+        );
+        assert!(
+            rel_h < effect_h / 3.0,
+            "half-angle {rel_h:.3e}, effect {effect_h:.3e}"
+        );
+        {
+            let mut fine = half.settings.clone();
+            fine.scattering.as_mut().unwrap().shadows = Shadows::HalfAngle { texel: 0.5 };
+            let mut c = Case::new(&v, &tf, cam, fine);
+            c.geometry = Some(&geometry);
+            let (rel_f, _) = relative_rmse(&c.render(&mut r), &exact_h);
+            println!("meshes' shadows, half-angle (texel 0.5): vs exact shadow rays {rel_f:.2e}");
+            assert!(rel_f < effect_h / 3.0);
+            // The ray caster at the same view step against the same
+            // continuous reference: the view step's share of the error (the
+            // eye's rays end at the inner sphere inside dense medium, a jump
+            // of the integrand sampled to O(h) by both methods).
+            let mut sv = half.settings.clone();
+            sv.scattering.as_mut().unwrap().shadows = Shadows::Volume { cell: 1, step: 0.5 };
+            let mut c = Case::new(&v, &tf, cam, sv);
+            c.geometry = Some(&geometry);
+            let (rel_sv, _) = relative_rmse(&c.render(&mut r), &exact_h);
+            println!("meshes' shadows, the shadow volume's ray caster (cell 1) against the same: {rel_sv:.2e}");
+        }
+        // Without meshes nothing of theirs stays.
+        half.geometry = None;
+        half.render(&mut r);
+        assert!(!r
+            .memory_report()
+            .iter()
+            .any(|(n, _)| n.starts_with("occluder")));
+    }
+    finish(gpu);
+}

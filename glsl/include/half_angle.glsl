@@ -8,9 +8,11 @@
 
 // Specialization: MULTIPLE, the multiple-scattering approximation's
 // indirect light (half_ms); SURFACE, surface shading on a TF range
-// (scatter_surface). Off, their code is compiled out.
+// (scatter_surface); MESH, the scene's meshes shadow the volume
+// (MeshDepth, glsl/light/half_mesh.comp). Off, their code is compiled out.
 layout(constant_id = 10) const bool MULTIPLE = false;
 layout(constant_id = 11) const bool SURFACE = false;
+layout(constant_id = 12) const bool MESH = false;
 
 layout(push_constant) uniform Slice {
     uint k;      // the slice
@@ -31,6 +33,10 @@ layout(std430, set = 2, binding = 2) buffer LightBuffer { float light_tau[]; };
 // to the light's intensity), ping-ponged between slices.
 layout(std430, set = 2, binding = 7) buffer IndirectA { vec4 indirect_a[]; };
 layout(std430, set = 2, binding = 8) buffer IndirectB { vec4 indirect_b[]; };
+
+// Per light texel: the ray parameter (from the texel's centre along the
+// light's travel) of the first mesh its ray meets (3.4e38: none).
+layout(std430, set = 2, binding = 9) readonly buffer MeshDepth { float mesh_t[]; };
 
 vec3 indirect_texel(uint which, int i) {
     return which == 0u ? indirect_a[i].rgb : indirect_b[i].rgb;
@@ -71,5 +77,23 @@ float light_depth(vec3 p) {
     int i1 = min(i.x + 1, w - 1), j1 = min(i.y + 1, h - 1);
     float a = mix(light_tau[i.y * w + i.x], light_tau[i.y * w + i1], f.x);
     float b = mix(light_tau[j1 * w + i.x], light_tau[j1 * w + i1], f.x);
+    return mix(a, b, f.y);
+}
+
+// The meshes' visibility of the light at world position p: the four
+// nearest texels' tests (p before the texel ray's first mesh hit along
+// the light's travel) weighted bilinearly, as light_depth weights depths
+// (a shadow edge blurred over one texel, as the volume's are).
+float mesh_visibility(vec3 p) {
+    int w = int(light_u.w), h = int(light_v.w);
+    vec3 d = p - light_origin.xyz;
+    vec2 u = vec2(dot(d, light_u.xyz), dot(d, light_v.xyz)) / light_origin.w - 0.5;
+    float tp = dot(d, -light_pos[0].xyz);
+    u = clamp(u, vec2(0.0), vec2(float(w - 1), float(h - 1)));
+    ivec2 i = min(ivec2(u), ivec2(max(w - 2, 0), max(h - 2, 0)));
+    vec2 f = u - vec2(i);
+    int i1 = min(i.x + 1, w - 1), j1 = min(i.y + 1, h - 1);
+    float a = mix(tp < mesh_t[i.y * w + i.x] ? 1.0 : 0.0, tp < mesh_t[i.y * w + i1] ? 1.0 : 0.0, f.x);
+    float b = mix(tp < mesh_t[j1 * w + i.x] ? 1.0 : 0.0, tp < mesh_t[j1 * w + i1] ? 1.0 : 0.0, f.x);
     return mix(a, b, f.y);
 }

@@ -6,34 +6,49 @@
 // a lattice of shadow.y^3 optical depths toward each light, shadow.x
 // voxels apart from the brick's corner, interpolated trilinearly (the
 // lattice includes the brick's faces, so no apron is needed).
+// SHADOW_MESH (constant_id 12): the pool also holds each lattice point's
+// visibility past the scene's meshes (glsl/light/shadow.comp),
+// interpolated trilinearly and multiplied into the transmittance.
 
 #include "phase.glsl"
 #include "lights.glsl"
 
 layout(constant_id = 9) const uint SCATTER = 0;
+layout(constant_id = 12) const bool SHADOW_MESH = false;
 
 // Set 2 of the ray caster: the shadow slot of each finest-level virtual
 // brick and the optical depths (light-major: light, slot, point).
 layout(std430, set = 2, binding = 10) readonly buffer ShadowIndex { uint shadow_index[]; };
 layout(std430, set = 2, binding = 11) readonly buffer ShadowPool { float shadow_pool[]; };
 
-// The optical depth toward light li at p, in the virtual brick whose
-// finest-level index is `brick` and world min corner `lo`.
-float shadow_depth(uint brick, vec3 lo, vec3 p, int li) {
-    uint slot = shadow_index[brick];
-    if (slot == 0xFFFFFFFFu) return 0.0;
-    int e = int(shadow.y);
-    vec3 u = clamp((p - lo) / (spacing.xyz * shadow.x), vec3(0.0), vec3(float(e - 1)));
-    ivec3 i = min(ivec3(u), ivec3(e - 2));
-    vec3 f = u - vec3(i);
-    uint base = (uint(li) * uint(shadow.w) + slot) * uint(shadow.z)
-        + uint(i.x + e * (i.y + e * i.z));
+// The pool's value at lattice coordinate u (trilinear; base: the
+// cell's first point, e points per edge).
+float shadow_lattice(uint base, vec3 f, int e) {
     uint dy = uint(e), dz = uint(e * e);
     float c00 = mix(shadow_pool[base], shadow_pool[base + 1u], f.x);
     float c10 = mix(shadow_pool[base + dy], shadow_pool[base + dy + 1u], f.x);
     float c01 = mix(shadow_pool[base + dz], shadow_pool[base + dz + 1u], f.x);
     float c11 = mix(shadow_pool[base + dz + dy], shadow_pool[base + dz + dy + 1u], f.x);
     return mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
+}
+
+// The transmittance toward light li at p, in the virtual brick whose
+// finest-level index is `brick` and world min corner `lo`: e^-depth,
+// times the meshes' visibility with SHADOW_MESH.
+float shadow_transmittance(uint brick, vec3 lo, vec3 p, int li) {
+    uint slot = shadow_index[brick];
+    if (slot == 0xFFFFFFFFu) return 1.0;
+    int e = int(shadow.y);
+    vec3 u = clamp((p - lo) / (spacing.xyz * shadow.x), vec3(0.0), vec3(float(e - 1)));
+    ivec3 i = min(ivec3(u), ivec3(e - 2));
+    vec3 f = u - vec3(i);
+    uint base = (uint(li) * uint(shadow.w) + slot) * uint(shadow.z)
+        + uint(i.x + e * (i.y + e * i.z));
+    float t = exp(-shadow_lattice(base, f, e));
+    if (SHADOW_MESH) {
+        t *= shadow_lattice(base + uint(scatter.x) * uint(shadow.w) * uint(shadow.z), f, e);
+    }
+    return t;
 }
 
 // S of a sample with TF colour c at p in brick (index, lo), seen along
@@ -44,7 +59,7 @@ vec3 scatter_source(uint brick, vec3 lo, vec3 p, vec3 view, vec3 c) {
     for (int i = 0; i < int(scatter.x); i++) {
         float e;
         vec3 l = light_toward(i, p, e);
-        float t = SCATTER == 2u ? exp(-shadow_depth(brick, lo, p, i)) : 1.0;
+        float t = SCATTER == 2u ? shadow_transmittance(brick, lo, p, i) : 1.0;
         lin += (e * t * phase_eval(uint(scatter_albedo.w), scatter_phase.xyz, -dot(l, view)))
             * light_rgb[i].rgb;
     }

@@ -38,7 +38,7 @@ vec3 gradient_at(vec3 p) {
     return g / (2.0 * (s / lod.w));
 }
 
-// Set 2 (halfangle::HALF_EYE_BINDINGS; 0: extinction.glsl, 2: half_angle.glsl).
+// Set 2 (halfangle::HALF_EYE_BINDINGS; 0: extinction.glsl, 2, 7, 8, 9: half_angle.glsl).
 layout(std430, set = 2, binding = 1) readonly buffer TfTable { vec4 tf_table[]; };
 layout(set = 2, binding = 3, rgba32f) readonly uniform image2D ray_start_image;
 layout(set = 2, binding = 4, r32f) readonly uniform image2D ray_length_image;
@@ -94,6 +94,7 @@ void main() {
                     vec3 view = -r.dir;
                     vec3 l = light_pos[0].xyz;
                     float tr = exp(-(light_depth(p) + 0.5 * sig * half_range.z));
+                    if (MESH) tr *= mesh_visibility(p);
                     vec3 rho = clamp(c * scatter_albedo.rgb, 0.0, 1.0);
                     vec3 lin = vec3(scatter.w)
                         + tr * phase_eval(uint(scatter_albedo.w), scatter_phase.xyz, -dot(l, view))

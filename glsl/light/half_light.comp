@@ -15,7 +15,7 @@ layout(local_size_x = 8, local_size_y = 8) in;
 #include "extinction.glsl"
 #include "half_angle.glsl"
 
-// Set 2 (halfangle::HALF_LIGHT_BINDINGS; 0: extinction.glsl, 2, 7, 8: half_angle.glsl).
+// Set 2 (halfangle::HALF_LIGHT_BINDINGS; 0: extinction.glsl, 2, 7, 8, 9: half_angle.glsl).
 layout(std430, set = 2, binding = 1) readonly buffer TfTable { vec4 tf_table[]; };
 
 vec3 tf_color(float raw) {
@@ -34,7 +34,7 @@ vec3 tf_color(float raw) {
 // it going forward: the chromatic attenuation of the lecture's wax
 // example), and adds the forward fraction of what the slab scatters out
 // of the direct beam, rho (1 - e^-sigma_t d) e^-tau half_ms.z.
-void indirect_step(uvec2 q, uint idx, float tau_prev, bool sampled, float raw) {
+void indirect_step(uvec2 q, uint idx, float tau_prev, bool sampled, float raw, bool blocked) {
     uint src = slice.parity, dst = 1u - slice.parity;
     vec3 j = vec3(0.0);
     if (slice.first == 0u) {
@@ -51,6 +51,7 @@ void indirect_step(uvec2 q, uint idx, float tau_prev, bool sampled, float raw) {
         j = j * exp(-sig * (1.0 - rho) * dl)
             + rho * (1.0 - exp(-sig * dl)) * exp(-tau_prev) * half_ms.z;
     }
+    if (blocked) j = vec3(0.0);
     if (dst == 0u) {
         indirect_a[idx] = vec4(j, 0.0);
     } else {
@@ -86,5 +87,8 @@ void main() {
         }
     }
     light_tau[idx] = tau;
-    if (MULTIPLE) indirect_step(q, idx, tau_prev, sampled, raw);
+    // Beyond the texel ray's first mesh the light is gone: no indirect
+    // light goes on past it (the direct light's visibility is the eye
+    // half's mesh_visibility).
+    if (MULTIPLE) indirect_step(q, idx, tau_prev, sampled, raw, MESH && mesh_t[idx] <= t);
 }

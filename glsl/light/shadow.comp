@@ -9,8 +9,11 @@
 // light's position, n = ceil(L / h) equal segments sampled at their
 // midpoints (the CPU reference's rule, src/reference/mod.rs), the
 // extinction from the TF's opacity (tf::extinction, a table over the TF
-// domain), empty skipping cells crossed in one step. Written once per
-// light or TF change; camera moves reuse it.
+// domain), empty skipping cells crossed in one step. With MESH the
+// scene's meshes occlude the light (glsl/include/occluders.glsl): each
+// point's visibility, 1 or 0, follows the depths (light, slot, point
+// again), interpolated apart from them. Written once per light, TF or
+// mesh change; camera moves reuse it.
 layout(local_size_x = 64) in;
 
 #include "frame.glsl"
@@ -20,7 +23,13 @@ layout(local_size_x = 64) in;
 
 #include "extinction.glsl"
 
-// Set 2 of this pass (light::SHADOW_BINDINGS; binding 0: extinction.glsl).
+layout(constant_id = 12) const bool MESH = false;
+#define OCCLUDER_NODES 3
+#define OCCLUDER_TRIANGLES 4
+#include "occluders.glsl"
+
+// Set 2 of this pass (light::SHADOW_BINDINGS; binding 0: extinction.glsl,
+// 3 and 4: occluders.glsl).
 layout(std430, set = 2, binding = 1) readonly buffer ShadowBricks { uint shadow_bricks[]; };
 layout(std430, set = 2, binding = 2) writeonly buffer ShadowOut { float shadow_out[]; };
 
@@ -77,5 +86,10 @@ void main() {
     float le;
     vec3 l = light_toward(li, p, le);
     float dist = light_pos[li].w == 0.0 ? 3.4e38 : length(light_pos[li].xyz - p);
-    shadow_out[(uint(li) * uint(shadow.w) + slot) * points + pt] = optical_depth(p, l, dist);
+    uint at = (uint(li) * uint(shadow.w) + slot) * points + pt;
+    shadow_out[at] = optical_depth(p, l, dist);
+    if (MESH) {
+        uint visibility = uint(scatter.x) * uint(shadow.w) * points;
+        shadow_out[visibility + at] = occluded(p, l, dist) ? 0.0 : 1.0;
+    }
 }

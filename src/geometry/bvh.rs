@@ -163,6 +163,57 @@ impl Bvh {
     }
 }
 
+impl Bvh {
+    /// The hierarchy for the GPU's occlusion tests (`glsl/include/occluders.glsl`):
+    /// per node two vec4s, (lo, first) and (hi, count) with `first` and
+    /// `count` as u32 bits (inner nodes: count 0, children first and
+    /// first + 1); per triangle, in leaf order, three vec4s (its vertices).
+    /// Boxes are padded outward by 1e-5 of the scene's extent (covering
+    /// the f32 slab test's rounding); vertices are the baked f32 ones.
+    pub(super) fn flatten(&self, g: &Geometry) -> (Vec<f32>, Vec<f32>, usize) {
+        let Some(root) = self.nodes.first() else {
+            return (Vec::new(), Vec::new(), 0);
+        };
+        let pad = 1e-5 * (root.hi - root.lo).max_element().max(1e-30);
+        let mut nodes = Vec::with_capacity(self.nodes.len() * 8);
+        for n in &self.nodes {
+            let (lo, hi) = (n.lo - pad, n.hi + pad);
+            nodes.extend([
+                lo.x as f32,
+                lo.y as f32,
+                lo.z as f32,
+                f32::from_bits(n.first),
+            ]);
+            nodes.extend([
+                hi.x as f32,
+                hi.y as f32,
+                hi.z as f32,
+                f32::from_bits(n.count),
+            ]);
+        }
+        let mut tris = Vec::with_capacity(self.order.len() * 12);
+        for &k in &self.order {
+            let t = g.triangles[k as usize];
+            for i in t {
+                let p = g.positions[i as usize];
+                tris.extend([p[0], p[1], p[2], 0.0]);
+            }
+        }
+        // The deepest leaf (the GPU traversal's stack holds depth + 1).
+        let mut depth = 0;
+        let mut work = vec![(0usize, 0usize)];
+        while let Some((ni, d)) = work.pop() {
+            depth = depth.max(d);
+            let n = &self.nodes[ni];
+            if n.count == 0 {
+                work.push((n.first as usize, d + 1));
+                work.push((n.first as usize + 1, d + 1));
+            }
+        }
+        (nodes, tris, depth)
+    }
+}
+
 /// Whether the ray meets box [lo, hi] within [t0, t1] (inclusive, padded
 /// by a relative 1e-9 so hits on a face of a flat box are not lost).
 fn slab(o: DVec3, inv: DVec3, lo: DVec3, hi: DVec3, t0: f64, t1: f64) -> bool {

@@ -350,6 +350,21 @@ impl Geometry {
         })
     }
 
+    /// The bounding-volume hierarchy and its triangles as the GPU's
+    /// occlusion tests read them (`glsl/include/occluders.glsl`): node
+    /// floats, triangle floats, and the tree's depth.
+    pub fn occluder_arrays(&self) -> (Vec<f32>, Vec<f32>, usize) {
+        self.bvh.flatten(self)
+    }
+
+    /// Whether any triangle meets the ray within [t_min, t_max] (the
+    /// shadow rays of volume illumination: meshes are opaque).
+    pub fn occludes(&self, origin: DVec3, dir: DVec3, t_min: f64, t_max: f64) -> bool {
+        self.bvh
+            .intersect(self, origin, dir, t_min, t_max)
+            .is_some()
+    }
+
     /// Device bytes of the geometry buffers (positions, normals, indices, materials).
     pub fn device_bytes(&self) -> u64 {
         (self.positions.len() * 32 + self.triangles.len() * 12 + self.materials.len() * 32) as u64

@@ -72,6 +72,10 @@ pub struct ReferenceOptions {
     /// glsl/include/scatter.glsl does. For parity tests that isolate the
     /// lattice's interpolation error from everything else.
     pub shadow_lattice: Option<u32>,
+    /// Volume illumination: the meshes cast no shadows (they still stop
+    /// the eye's rays and show their colour). For tests that measure
+    /// what the meshes' shadows change.
+    pub ignore_mesh_shadows: bool,
 }
 
 impl Default for ReferenceOptions {
@@ -87,6 +91,7 @@ impl Default for ReferenceOptions {
             flow_iterations: None,
             shadow_step: 0.25,
             shadow_lattice: None,
+            ignore_mesh_shadows: false,
         }
     }
 }
@@ -334,6 +339,7 @@ pub fn trace(
         s,
         opts,
         styles,
+        geometry,
         dir,
         t_near,
         t_geom.min(t_far),
@@ -361,6 +367,7 @@ fn trace_volume(
     s: &RenderSettings,
     opts: &ReferenceOptions,
     styles: Option<&StyleTf>,
+    geometry: Option<&Geometry>,
     dir: DVec3,
     t_near: f64,
     t_geom: f64,
@@ -449,7 +456,9 @@ fn trace_volume(
     // Volume illumination: the transmittance from p toward light i, by a
     // shadow ray marched in f64 (midpoint rule, steps of at most
     // `shadow_step` voxels) through the volume box and the clip region, up
-    // to a point light; 0 once the optical depth passes 60 (e^-60 ~ 1e-26).
+    // to a point light; 0 once the optical depth passes 60 (e^-60 ~ 1e-26)
+    // or where a mesh lies on the way (meshes are opaque: the ray's
+    // whole length toward the light, inside the volume box or not).
     let h_shadow = opts.shadow_step * crate::model::min_spacing(volume);
     let depth = |sc: &crate::model::scatter::Scattering, i: usize, p: DVec3| -> f64 {
         let (l, _, dist) = sc.lights[i].at(p);
@@ -476,34 +485,60 @@ fn trace_volume(
         }
         tau
     };
+    let visible = |sc: &crate::model::scatter::Scattering, i: usize, p: DVec3| -> f64 {
+        match geometry {
+            Some(g) if !g.is_empty() && !opts.ignore_mesh_shadows => {
+                let (l, _, dist) = sc.lights[i].at(p);
+                if g.occludes(p, l, 0.0, dist) {
+                    0.0
+                } else {
+                    1.0
+                }
+            }
+            _ => 1.0,
+        }
+    };
     let transmittance = |sc: &crate::model::scatter::Scattering, i: usize, p: DVec3| -> f64 {
         if sc.shadows == crate::model::scatter::Shadows::None {
             return 1.0;
         }
+        // The meshes' visibility: exact, or the lattice's (trilinear, as
+        // the shadow volume holds it beside the depths).
+        let vis;
         let tau = match opts.shadow_lattice {
-            None => depth(sc, i, p),
+            None => {
+                vis = visible(sc, i, p);
+                if vis == 0.0 {
+                    return 0.0;
+                }
+                depth(sc, i, p)
+            }
             Some(cell) => {
                 let c = DVec3::from(volume.spacing) * cell as f64;
                 let u = (p - volume.box_min()) / c;
                 let i0 = u.floor();
                 let f = u - i0;
                 let mut acc = 0.0;
+                let mut v = 0.0;
                 for k in 0..8 {
                     let d = DVec3::new((k & 1) as f64, ((k >> 1) & 1) as f64, (k >> 2) as f64);
                     let w = [0, 1, 2]
                         .iter()
                         .fold(1.0, |w, &a| w * if d[a] > 0.0 { f[a] } else { 1.0 - f[a] });
                     if w > 0.0 {
-                        acc += w * depth(sc, i, volume.box_min() + (i0 + d) * c);
+                        let q = volume.box_min() + (i0 + d) * c;
+                        acc += w * depth(sc, i, q);
+                        v += w * visible(sc, i, q);
                     }
                 }
+                vis = v;
                 acc
             }
         };
         if tau > 60.0 {
             0.0
         } else {
-            (-tau).exp()
+            vis * (-tau).exp()
         }
     };
     // The GPU's hit polish (glsl/include/raycast.glsl polish_hit) in f64,

@@ -41,6 +41,14 @@ pub const HALF_LIGHT_BINDINGS: &[BindingDecl] = &[
     binding("LightBuffer", 2, BK::StorageBuffer),
     binding("IndirectA", 7, BK::StorageBuffer),
     binding("IndirectB", 8, BK::StorageBuffer),
+    binding("MeshDepth", 9, BK::StorageBuffer),
+];
+
+/// Set 2 of `glsl/light/half_mesh.comp`.
+pub const HALF_MESH_BINDINGS: &[BindingDecl] = &[
+    binding("OccluderNodes", 0, BK::StorageBuffer),
+    binding("OccluderTriangles", 1, BK::StorageBuffer),
+    binding("MeshDepth", 9, BK::StorageBuffer),
 ];
 
 /// Set 2 of `glsl/light/half_eye.comp`.
@@ -54,6 +62,7 @@ pub const HALF_EYE_BINDINGS: &[BindingDecl] = &[
     binding("Samples", 6, BK::StorageBuffer),
     binding("IndirectA", 7, BK::StorageBuffer),
     binding("IndirectB", 8, BK::StorageBuffer),
+    binding("MeshDepth", 9, BK::StorageBuffer),
 ];
 
 const HALF_EYE_COMP: [&[u8]; 4] = [
@@ -70,7 +79,8 @@ const HALF_LIGHT_COMP: [&[u8]; 4] = [
     shaders::LIGHT_HALF_LIGHT_COMP_POOLS4,
 ];
 
-type PipelineKey = (u8, bool, bool, bool);
+/// Pool buffers, packing, the indirect light, surface shading, mesh shadows.
+type PipelineKey = (u8, bool, bool, bool, bool);
 
 /// Most light-buffer texels (64 Mi: 256 MiB of depths).
 pub const MAX_LIGHT_TEXELS: u64 = 1 << 26;
@@ -104,6 +114,10 @@ pub struct HalfAngleGeometry {
     /// slices' screen rectangles).
     pub view_proj: glam::DMat4,
     pub image: (u32, u32),
+    /// With meshes: the ray parameter, from the light buffer's plane along
+    /// the light's travel, of a plane before every mesh (their shadow
+    /// rays start there).
+    pub mesh_start: Option<f64>,
     /// The multiple-scattering approximation: the indirect light's blur
     /// radius per slab (texels) and the forward fraction of scattered
     /// light, (1 + <mu>) / 2.
@@ -200,7 +214,12 @@ impl HalfAngleGeometry {
 
     /// For frame `f` lit by `sc` (half-angle slicing, one directional
     /// light) over the active bricks' boxes.
-    pub fn new(f: &super::Frame, sc: &Scattering, residency: &Residency) -> GpuResult<Self> {
+    pub fn new(
+        f: &super::Frame,
+        sc: &Scattering,
+        residency: &Residency,
+        meshes: Option<&crate::geometry::Geometry>,
+    ) -> GpuResult<Self> {
         let Shadows::HalfAngle { texel } = sc.shadows else {
             unreachable!("HalfAngleGeometry without half-angle slicing")
         };
@@ -256,6 +275,23 @@ impl HalfAngleGeometry {
             )
         });
         let image = (f.settings.width, f.settings.height);
+        let mesh_start = meshes.map(|g| {
+            let (lo, hi) = g.bounds();
+            let start = (0..8)
+                .map(|k| {
+                    let p = DVec3::new(
+                        if k & 1 == 0 { lo.x } else { hi.x },
+                        if k & 2 == 0 { lo.y } else { hi.y },
+                        if k & 4 == 0 { lo.z } else { hi.z },
+                    );
+                    wl.dot(p)
+                })
+                .fold(f64::INFINITY, f64::min);
+            // Relative to the light plane (origin u umin + v vmin: on the
+            // plane through 0 perpendicular to the light), a little before
+            // the nearest corner.
+            start - 1e-3 * (hi - lo).max_element().max(texel)
+        });
         if residency.boxes.is_empty() {
             return Ok(HalfAngleGeometry {
                 s,
@@ -274,6 +310,7 @@ impl HalfAngleGeometry {
                 hi: DVec3::ZERO,
                 view_proj,
                 image,
+                mesh_start,
                 multiple,
             });
         }
@@ -302,6 +339,7 @@ impl HalfAngleGeometry {
             hi,
             view_proj,
             image,
+            mesh_start,
             multiple,
         })
     }
@@ -335,7 +373,13 @@ pub struct HalfAngle {
     /// (eye, light) pipelines by pool buffers, packing, the indirect light
     /// and surface shading (specialization constants 10, 11).
     pipelines: HashMap<PipelineKey, (PassPipeline, PassPipeline)>,
+    /// The meshes' first hits per light texel (`glsl/light/half_mesh.comp`),
+    /// created for the first frame with meshes.
+    mesh_pipeline: Option<PassPipeline>,
     pub light_buffer: Buffer,
+    /// Per light texel, the ray parameter of the first mesh hit (16 bytes
+    /// without meshes).
+    pub mesh_depth: Buffer,
     /// The indirect light, ping-ponged (multiple scattering; 16 bytes
     /// otherwise).
     pub indirect: [Buffer; 2],
@@ -367,7 +411,9 @@ impl HalfAngle {
             frame_layout: frame.clone(),
             volume_layouts: volume.to_vec(),
             pipelines: HashMap::new(),
+            mesh_pipeline: None,
             light_buffer: small("half_angle_light_buffer")?,
+            mesh_depth: small("half_angle_mesh_depth")?,
             indirect: [
                 small("half_angle_indirect_a")?,
                 small("half_angle_indirect_b")?,
@@ -389,6 +435,7 @@ impl HalfAngle {
         residency: &Residency,
         pools: u8,
         packed: bool,
+        meshes: Option<&crate::geometry::Geometry>,
     ) -> GpuResult<()> {
         if residency.classification.out_of_core {
             return Err(GpuError::Limit(
@@ -396,7 +443,13 @@ impl HalfAngle {
             ));
         }
         let pools = pools.clamp(1, 4);
-        let pkey = (pools, packed, sc.multiple.is_some(), sc.surface.is_some());
+        let pkey = (
+            pools,
+            packed,
+            sc.multiple.is_some(),
+            sc.surface.is_some(),
+            meshes.is_some(),
+        );
         self.key = Some(pkey);
         if !self.pipelines.contains_key(&pkey) {
             let shared = [
@@ -408,12 +461,14 @@ impl HalfAngle {
                 (6, packed as u32),
                 (10, pkey.2 as u32),
                 (11, pkey.3 as u32),
+                (12, pkey.4 as u32),
             ];
             let name = |what: &str| {
                 format!(
-                    "half-angle {what} ({pools} pool buffer{}{})",
+                    "half-angle {what} ({pools} pool buffer{}{}{})",
                     if pools > 1 { "s" } else { "" },
-                    if packed { ", corner-packed" } else { "" }
+                    if packed { ", corner-packed" } else { "" },
+                    if pkey.4 { ", mesh shadows" } else { "" }
                 )
             };
             let eye = PassPipeline::compute(
@@ -434,7 +489,31 @@ impl HalfAngle {
             )?;
             self.pipelines.insert(pkey, (eye, light));
         }
-        let g = HalfAngleGeometry::new(f, sc, residency)?;
+        if meshes.is_some() && self.mesh_pipeline.is_none() {
+            self.mesh_pipeline = Some(PassPipeline::compute(
+                gpu,
+                "half-angle mesh depth",
+                shaders::LIGHT_HALF_MESH_COMP,
+                &[&self.frame_layout],
+                HALF_MESH_BINDINGS,
+                &[],
+            )?);
+        }
+        let g = HalfAngleGeometry::new(f, sc, residency, meshes)?;
+        let mb = if meshes.is_some() {
+            g.light_bytes()
+        } else {
+            16
+        };
+        if mb.max(4) != self.mesh_depth.size {
+            self.mesh_depth = Buffer::new(
+                gpu,
+                "half_angle_mesh_depth",
+                mb,
+                vk::BufferUsageFlags::STORAGE_BUFFER,
+                MemoryLocation::GpuOnly,
+            )?;
+        }
         if g.light_bytes().max(4) != self.light_buffer.size {
             self.light_buffer = Buffer::new(
                 gpu,
@@ -482,6 +561,7 @@ impl HalfAngle {
         tf: &'a Buffer,
         pools: u8,
         packed: bool,
+        occluders: Option<&'a super::light::Occluders>,
     ) -> GpuResult<()> {
         let g = self.geometry.expect("HalfAngle::add before prepare");
         let key = self.key.expect("HalfAngle::add before prepare");
@@ -501,6 +581,7 @@ impl HalfAngle {
             ("Samples", Bind::Buffer(&io.host.samples)),
             ("IndirectA", Bind::Buffer(&self.indirect[0])),
             ("IndirectB", Bind::Buffer(&self.indirect[1])),
+            ("MeshDepth", Bind::Buffer(&self.mesh_depth)),
         ])?;
         let light_set = light.set.get(&[
             ("Extinction", Bind::Buffer(&self.extinction)),
@@ -508,6 +589,7 @@ impl HalfAngle {
             ("LightBuffer", Bind::Buffer(&self.light_buffer)),
             ("IndirectA", Bind::Buffer(&self.indirect[0])),
             ("IndirectB", Bind::Buffer(&self.indirect[1])),
+            ("MeshDepth", Bind::Buffer(&self.mesh_depth)),
         ])?;
         let r = io.residency;
         let c = Stages::Compute;
@@ -517,6 +599,26 @@ impl HalfAngle {
         let gpu = io.gpu;
         let (w, h) = (t.width, t.height);
         let pass = graph.pass("half-angle slicing");
+        if let (Some(o), Some(mp), Some(start)) = (occluders, &self.mesh_pipeline, g.mesh_start) {
+            let set = mp.set.get(&[
+                ("OccluderNodes", Bind::Buffer(&o.nodes)),
+                ("OccluderTriangles", Bind::Buffer(&o.triangles)),
+                ("MeshDepth", Bind::Buffer(&self.mesh_depth)),
+            ])?;
+            let (p, lw, lh) = (&mp.pipeline, g.width, g.height);
+            pass.step(
+                &[
+                    uses(&o.nodes, Access::StorageRead(c)),
+                    uses(&o.triangles, Access::StorageRead(c)),
+                    overwrites(&self.mesh_depth, Access::StorageWrite(c)),
+                ],
+                move |cmd| {
+                    p.bind(cmd, &[frame_set, &*set]);
+                    p.push(cmd, [(start as f32).to_bits(), 0, 0, 0]);
+                    gpu.dispatch_8x8(cmd, lw, lh);
+                },
+            );
+        }
         // At least one eye slice: it clears the eye buffer and the counts.
         for k in 0..g.slices.max(1) {
             let first = (k == 0) as u32;
@@ -538,6 +640,7 @@ impl HalfAngle {
                 uses(&t.ray_start, Access::StorageRead(c)),
                 uses(&t.ray_length, Access::StorageRead(c)),
                 uses(&self.light_buffer, Access::StorageRead(c)),
+                uses(&self.mesh_depth, Access::StorageRead(c)),
             ]);
             // The shaders pick the indirect buffer at run time (the slice's
             // parity; none without the approximation): declare both, as
@@ -567,6 +670,7 @@ impl HalfAngle {
             }
             let mut lu = volume_uses.clone();
             lu.push(uses(tf, Access::StorageRead(c)));
+            lu.push(uses(&self.mesh_depth, Access::StorageRead(c)));
             {
                 for b in &self.indirect {
                     lu.push(if k == 0 {
@@ -596,6 +700,7 @@ impl HalfAngle {
             &self.light_buffer,
             &self.indirect[0],
             &self.indirect[1],
+            &self.mesh_depth,
             &self.extinction,
         ]
         .iter()

@@ -32,6 +32,7 @@ fn sets_of(path: &str) -> Vec<(u32, &'static [BindingDecl])> {
         "light/shadow.comp" => pass(super::light::SHADOW_BINDINGS),
         "light/half_eye.comp" => pass(super::halfangle::HALF_EYE_BINDINGS),
         "light/half_light.comp" => pass(super::halfangle::HALF_LIGHT_BINDINGS),
+        "light/half_mesh.comp" => vec![frame, (2, super::halfangle::HALF_MESH_BINDINGS)],
         "bench/phase.comp" => vec![
             (0, crate::bench::phase::PHASE_EVAL_PARAMS),
             (2, crate::bench::phase::PHASE_EVAL_BINDINGS),

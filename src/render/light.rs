@@ -14,6 +14,7 @@
 //! so moving the camera reuses it.
 
 use super::FrameIo;
+use crate::geometry::Geometry;
 use crate::gpu::{
     binding, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, Gpu, GpuError,
     GpuResult, Graph, PassPipeline, SetLayout, Stages,
@@ -32,7 +33,72 @@ pub const SHADOW_BINDINGS: &[BindingDecl] = &[
     binding("Extinction", 0, BK::StorageBuffer),
     binding("ShadowBricks", 1, BK::StorageBuffer),
     binding("ShadowOut", 2, BK::StorageBuffer),
+    binding("OccluderNodes", 3, BK::StorageBuffer),
+    binding("OccluderTriangles", 4, BK::StorageBuffer),
 ];
+
+/// The scene's meshes as occluders of the light
+/// (`glsl/include/occluders.glsl`): its bounding-volume hierarchy and
+/// triangles on the device. Exists only for frames whose meshes shadow a
+/// lit volume (shadow volume or half-angle slicing).
+pub struct Occluders {
+    pub nodes: Buffer,
+    pub triangles: Buffer,
+    /// The geometry's content hash.
+    pub hash: u64,
+}
+
+impl Occluders {
+    /// Uploads `g`'s hierarchy (again only when the geometry changed).
+    pub fn ensure(slot: &mut Option<Occluders>, gpu: &Gpu, g: &Geometry) -> GpuResult<()> {
+        if slot.as_ref().map(|o| o.hash) == Some(g.content_hash()) {
+            return Ok(());
+        }
+        *slot = None;
+        let (nodes, tris, depth) = g.occluder_arrays();
+        // The traversal's stack (occluders.glsl OCCLUDER_STACK) holds depth + 1 nodes.
+        if depth + 1 > 40 {
+            return Err(GpuError::Limit(format!(
+                "the meshes' hierarchy is {depth} levels deep, more than the GPU's occlusion test holds (39)"
+            )));
+        }
+        let limit = gpu.limits().max_storage_buffer_range as u64;
+        if tris.len() as u64 * 4 > limit {
+            return Err(GpuError::Limit(format!(
+                "the meshes' {} triangles need {:.1} MiB as occluders, more than one storage buffer binds ({:.1} MiB)",
+                g.triangles.len(),
+                tris.len() as f64 * 4.0 / 1048576.0,
+                limit as f64 / 1048576.0
+            )));
+        }
+        let usage = vk::BufferUsageFlags::STORAGE_BUFFER;
+        *slot = Some(Occluders {
+            nodes: Buffer::upload(gpu, "occluder_nodes", &super::f32_bytes(&nodes), usage)?,
+            triangles: Buffer::upload(gpu, "occluder_triangles", &super::f32_bytes(&tris), usage)?,
+            hash: g.content_hash(),
+        });
+        Ok(())
+    }
+
+    pub fn memory(&self) -> Vec<(String, u64)> {
+        [&self.nodes, &self.triangles]
+            .iter()
+            .map(|b| (b.name.clone(), b.size))
+            .collect()
+    }
+}
+
+/// A 16-byte buffer bound where a pass reads occluders and the frame has
+/// none (fewer than two vec4s: no mesh, occluders.glsl).
+pub fn no_occluders(gpu: &Gpu, name: &str) -> GpuResult<Buffer> {
+    Buffer::new(
+        gpu,
+        name,
+        16,
+        vk::BufferUsageFlags::STORAGE_BUFFER,
+        MemoryLocation::GpuOnly,
+    )
+}
 
 const SHADOW_COMP: [&[u8]; 4] = [
     shaders::LIGHT_SHADOW_COMP,
@@ -53,6 +119,8 @@ pub struct ShadowLayout {
     /// Slots (active bricks) per light.
     pub slots: u32,
     pub lights: u32,
+    /// Each point's visibility past the scene's meshes follows the depths.
+    pub mesh: bool,
 }
 
 impl ShadowLayout {
@@ -67,7 +135,7 @@ impl ShadowLayout {
     }
 
     pub fn pool_bytes(&self) -> u64 {
-        self.points as u64 * self.slots as u64 * self.lights as u64 * 4
+        self.points as u64 * self.slots as u64 * self.lights as u64 * 4 * (1 + self.mesh as u64)
     }
 }
 
@@ -75,7 +143,8 @@ pub struct ShadowVolume {
     dtype_code: u32,
     frame_layout: Arc<SetLayout>,
     volume_layouts: Vec<Arc<SetLayout>>,
-    pipelines: HashMap<(u8, bool), PassPipeline>,
+    /// By pool buffers, packing and mesh occlusion.
+    pipelines: HashMap<(u8, bool, bool), PassPipeline>,
     /// Per finest-level virtual brick: its slot, or u32::MAX.
     pub index: Buffer,
     /// The optical depths (light-major: light, slot, point).
@@ -84,6 +153,8 @@ pub struct ShadowVolume {
     bricks: Buffer,
     /// sigma_t per TF table entry (per world unit).
     extinction: Buffer,
+    /// Bound as the occluders of frames without meshes.
+    no_occluders: Buffer,
     pub layout: ShadowLayout,
     /// What the pool was computed for.
     key: Vec<u64>,
@@ -94,7 +165,12 @@ pub struct ShadowVolume {
 }
 
 /// Everything the optical depths depend on, as bits.
-fn key_of(f: &super::Frame, sc: &Scattering, residency: &Residency) -> Vec<u64> {
+fn key_of(
+    f: &super::Frame,
+    sc: &Scattering,
+    residency: &Residency,
+    occluders: Option<&Occluders>,
+) -> Vec<u64> {
     let s = f.settings;
     let mut k: Vec<u64> = Vec::new();
     let mut push = |x: f64| k.push(x.to_bits());
@@ -140,6 +216,7 @@ fn key_of(f: &super::Frame, sc: &Scattering, residency: &Residency) -> Vec<u64> 
     k.push(residency.generation);
     k.push(residency.uploaded_bytes);
     k.push(s.skipping as u64);
+    k.push(occluders.map_or(0, |o| o.hash));
     k
 }
 
@@ -186,12 +263,14 @@ impl ShadowVolume {
             pool: small("shadow_pool")?,
             bricks: small("shadow_bricks")?,
             extinction: small("shadow_extinction")?,
+            no_occluders: no_occluders(gpu, "shadow_no_occluders")?,
             layout: ShadowLayout {
                 cell: 1,
                 edge: 2,
                 points: 8,
                 slots: 0,
                 lights: 0,
+                mesh: false,
             },
             key: Vec::new(),
             stale: true,
@@ -214,12 +293,14 @@ impl ShadowVolume {
         residency: &Residency,
         pools: u8,
         packed: bool,
+        occluders: Option<&Occluders>,
     ) -> GpuResult<()> {
         let Shadows::Volume { cell, .. } = sc.shadows else {
             unreachable!("ShadowVolume::prepare without a shadow volume")
         };
         let pools = pools.clamp(1, 4);
-        if !self.pipelines.contains_key(&(pools, packed)) {
+        let mesh = occluders.is_some();
+        if !self.pipelines.contains_key(&(pools, packed, mesh)) {
             let shared = [
                 &self.frame_layout,
                 &self.volume_layouts[2 * (pools as usize - 1)],
@@ -227,18 +308,19 @@ impl ShadowVolume {
             let p = PassPipeline::compute(
                 gpu,
                 &format!(
-                    "shadow volume ({pools} pool buffer{}{})",
+                    "shadow volume ({pools} pool buffer{}{}{})",
                     if pools > 1 { "s" } else { "" },
-                    if packed { ", corner-packed" } else { "" }
+                    if packed { ", corner-packed" } else { "" },
+                    if mesh { ", mesh occluders" } else { "" }
                 ),
                 SHADOW_COMP[pools as usize - 1],
                 &shared,
                 SHADOW_BINDINGS,
-                &[(0, self.dtype_code), (6, packed as u32)],
+                &[(0, self.dtype_code), (6, packed as u32), (12, mesh as u32)],
             )?;
-            self.pipelines.insert((pools, packed), p);
+            self.pipelines.insert((pools, packed, mesh), p);
         }
-        let key = key_of(f, sc, residency);
+        let key = key_of(f, sc, residency, occluders);
         if key == self.key {
             return Ok(());
         }
@@ -252,6 +334,7 @@ impl ShadowVolume {
             points: edge * edge * edge,
             slots: active.len() as u32,
             lights: sc.lights.len() as u32,
+            mesh,
         };
         let groups = gpu.limits().max_compute_work_group_count[1];
         if layout.slots > groups {
@@ -263,11 +346,12 @@ impl ShadowVolume {
         let limit = gpu.limits().max_storage_buffer_range as u64;
         if layout.pool_bytes() > limit {
             return Err(GpuError::Limit(format!(
-                "the shadow volume needs {:.1} MiB ({} bricks x {} points x {} lights), more than one storage buffer binds ({:.1} MiB): raise [scattering] shadow_cell (now {cell})",
+                "the shadow volume needs {:.1} MiB ({} bricks x {} points x {} lights{}), more than one storage buffer binds ({:.1} MiB): raise [scattering] shadow_cell (now {cell})",
                 layout.pool_bytes() as f64 / 1048576.0,
                 layout.slots,
                 layout.points,
                 layout.lights,
+                if mesh { ", depth and mesh visibility" } else { "" },
                 limit as f64 / 1048576.0
             )));
         }
@@ -314,19 +398,27 @@ impl ShadowVolume {
         io: &FrameIo<'a>,
         pools: u8,
         packed: bool,
+        occluders: Option<&'a Occluders>,
     ) -> GpuResult<()> {
         let lay = self.layout;
         if lay.slots == 0 || lay.lights == 0 {
             return Ok(());
         }
+        debug_assert_eq!(lay.mesh, occluders.is_some());
         let p = self
             .pipelines
-            .get(&(pools.clamp(1, 4), packed))
+            .get(&(pools.clamp(1, 4), packed, lay.mesh))
             .expect("shadow pipeline before ShadowVolume::prepare");
+        let (nodes, tris) = match occluders {
+            Some(o) => (&o.nodes, &o.triangles),
+            None => (&self.no_occluders, &self.no_occluders),
+        };
         let set = p.set.get(&[
             ("Extinction", Bind::Buffer(&self.extinction)),
             ("ShadowBricks", Bind::Buffer(&self.bricks)),
             ("ShadowOut", Bind::Buffer(&self.pool)),
+            ("OccluderNodes", Bind::Buffer(nodes)),
+            ("OccluderTriangles", Bind::Buffer(tris)),
         ])?;
         let r = io.residency;
         let c = Stages::Compute;
@@ -334,7 +426,11 @@ impl ShadowVolume {
             overwrites(&self.pool, Access::StorageWrite(c)),
             uses(&self.extinction, Access::StorageRead(c)),
             uses(&self.bricks, Access::StorageRead(c)),
+            uses(nodes, Access::StorageRead(c)),
         ];
+        if occluders.is_some() {
+            u.push(uses(tris, Access::StorageRead(c)));
+        }
         u.extend(r.sampled_by(c, true));
         let (frame_set, volume_set) = (io.frame_set, r.volume_set(io.slot));
         let gpu = io.gpu;
@@ -347,9 +443,15 @@ impl ShadowVolume {
     }
 
     pub fn memory(&self) -> Vec<(String, u64)> {
-        [&self.pool, &self.index, &self.bricks, &self.extinction]
-            .iter()
-            .map(|b| (b.name.clone(), b.size))
-            .collect()
+        [
+            &self.pool,
+            &self.index,
+            &self.bricks,
+            &self.extinction,
+            &self.no_occluders,
+        ]
+        .iter()
+        .map(|b| (b.name.clone(), b.size))
+        .collect()
     }
 }

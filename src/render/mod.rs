@@ -264,6 +264,8 @@ pub struct Renderer {
     shadow: Option<light::ShadowVolume>,
     /// Only for frames lit by half-angle slicing.
     half: Option<halfangle::HalfAngle>,
+    /// Only for frames whose meshes shadow a lit volume.
+    occluders: Option<light::Occluders>,
     extra: Vec<Box<dyn ExtraPass>>,
 }
 
@@ -357,6 +359,7 @@ impl Renderer {
             deferred: None,
             shadow: None,
             half: None,
+            occluders: None,
             extra: Vec::new(),
         })
     }
@@ -515,7 +518,7 @@ impl Renderer {
                 clip: &s.clip,
             },
         )?;
-        let key = RaycastKey {
+        let mut key = RaycastKey {
             stage,
             feedback: self.residency.classification.out_of_core,
             grad_pool,
@@ -532,11 +535,19 @@ impl Renderer {
                 Some(crate::model::scatter::Shadows::Volume { .. }) => 2,
                 Some(crate::model::scatter::Shadows::HalfAngle { .. }) => 3,
             },
+            mesh_shadows: false,
             jitter: s.jitter,
             deferred: deferred || probe,
             probe,
         };
         let meshes = f.geometry.filter(|g| !g.is_empty());
+        // Meshes occlude the light of a lit volume with shadows.
+        let occluding = meshes.filter(|_| matches!(key.scatter, 2 | 3));
+        key.mesh_shadows = key.scatter == 2 && occluding.is_some();
+        match occluding {
+            Some(g) => light::Occluders::ensure(&mut self.occluders, &gpu, g)?,
+            None => self.occluders = None,
+        }
         if let Some(g) = meshes {
             if self.geometry.is_none() {
                 self.geometry = Some(GeometryPass::new(&gpu, &self.frame_layout)?);
@@ -635,7 +646,15 @@ impl Renderer {
                 )?);
             }
             if let Some(sv) = self.shadow.as_mut() {
-                sv.prepare(&gpu, f, sc, &self.residency, key.pools, key.packed)?;
+                sv.prepare(
+                    &gpu,
+                    f,
+                    sc,
+                    &self.residency,
+                    key.pools,
+                    key.packed,
+                    self.occluders.as_ref(),
+                )?;
             }
         } else {
             // No shadow volume exists unless the frame uses it.
@@ -651,7 +670,15 @@ impl Renderer {
                 )?);
             }
             if let Some(h) = self.half.as_mut() {
-                h.prepare(&gpu, f, sc, &self.residency, key.pools, key.packed)?;
+                h.prepare(
+                    &gpu,
+                    f,
+                    sc,
+                    &self.residency,
+                    key.pools,
+                    key.packed,
+                    occluding,
+                )?;
             }
         } else {
             self.half = None;
@@ -728,11 +755,24 @@ impl Renderer {
             .and_then(|d| d.targets.as_ref())
             .map(|t| (&t.hit, &t.normal));
         if let (true, Some(sv)) = (compute_shadow, self.shadow.as_ref()) {
-            sv.add(&mut graph, &io, key.pools, key.packed)?;
+            sv.add(
+                &mut graph,
+                &io,
+                key.pools,
+                key.packed,
+                self.occluders.as_ref(),
+            )?;
         }
         if let (3, Some(h)) = (key.scatter, self.half.as_ref()) {
             let tf_table = self.tables.tf().expect("TF table");
-            h.add(&mut graph, &io, tf_table, key.pools, key.packed)?;
+            h.add(
+                &mut graph,
+                &io,
+                tf_table,
+                key.pools,
+                key.packed,
+                self.occluders.as_ref(),
+            )?;
         } else {
             self.raycast.add(
                 &mut graph,
@@ -897,6 +937,9 @@ impl Renderer {
         }
         if let Some(h) = &self.half {
             v.extend(h.memory());
+        }
+        if let Some(o) = &self.occluders {
+            v.extend(o.memory());
         }
         v
     }

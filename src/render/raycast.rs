@@ -40,6 +40,9 @@ pub struct RaycastKey {
     /// Volume illumination of DVR samples: 0 off, 1 unattenuated light,
     /// 2 through the shadow volume (`glsl/include/scatter.glsl`).
     pub scatter: u8,
+    /// With `scatter` 2: the shadow volume holds the meshes' visibility
+    /// (specialization constant 12).
+    pub mesh_shadows: bool,
     pub jitter: bool,
     /// The deferred isosurface pipeline's intersection pass
     /// (`glsl/deferred/intersect.comp`, compute): writes the hit image.
@@ -176,6 +179,7 @@ impl Raycast {
             (7, key.probe as u32),
             (8, key.style as u32),
             (9, key.scatter as u32),
+            (12, key.mesh_shadows as u32),
         ];
         let name = format!(
             "raycast ({:?}, {:?}{}{}{}{}{}{}{}{})",
@@ -192,6 +196,7 @@ impl Raycast {
             if key.style { ", styled" } else { "" },
             match key.scatter {
                 1 => ", scattering",
+                2 if key.mesh_shadows => ", scattering with the shadow volume and mesh shadows",
                 2 => ", scattering with the shadow volume",
                 _ => "",
             },

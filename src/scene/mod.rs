@@ -458,13 +458,6 @@ impl Scene {
                     "pre-integrated tables hold TF colours, not scattered light: set preintegrated = false with [scattering]"
                 ));
             }
-            if !file.mesh.is_empty() {
-                bail!(cx.table_err(
-                    "mesh",
-                    0,
-                    "meshes in a [scattering] scene are not supported yet (their shadows in the volume are not modelled)"
-                ));
-            }
             settings.scattering = Some(sc);
         }
         let light = light::build(&file.light, &cx)?;
