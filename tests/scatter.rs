@@ -136,6 +136,124 @@ fn reference_single_scattering_matches_the_slab_closed_form() {
     }
 }
 
+/// Single scattering in a sphere of constant extinction s (radius r,
+/// centred at the origin), albedo rho, lit by a directional light of
+/// irradiance e toward +z, along the pixel ray eye + t d: a point x
+/// inside sees the light through the chord c(x) = -x.z + sqrt(r^2 -
+/// x.x^2 - x.y^2) (analytic), so
+///   L = s rho e p(mu) integral over [t1, t2] of exp(-s (t - t1) - s c(x(t))) dt,
+///   alpha = 1 - exp(-s (t2 - t1)),
+/// the integral by composite Simpson over 20000 panels (the integrand is
+/// smooth inside; at the terminator c has a square-root endpoint, whose
+/// share of the panel error is ~ s h^1.5 ~ 1e-6 relative).
+fn sphere_closed_form(eye: DVec3, d: DVec3, r: f64, s: f64, e: f64, p: f64) -> (f64, f64) {
+    let b = eye.dot(d);
+    let disc = b * b - (eye.length_squared() - r * r);
+    if disc <= 0.0 {
+        return (0.0, 0.0);
+    }
+    let (t1, t2) = (-b - disc.sqrt(), -b + disc.sqrt());
+    let f = |t: f64| {
+        let x = eye + d * t;
+        let c = -x.z + (r * r - x.x * x.x - x.y * x.y).max(0.0).sqrt();
+        (-s * (t - t1) - s * c).exp()
+    };
+    let n = 20000;
+    let h = (t2 - t1) / n as f64;
+    let mut acc = f(t1) + f(t2);
+    for k in 1..n {
+        acc += f(t1 + k as f64 * h) * if k % 2 == 1 { 4.0 } else { 2.0 };
+    }
+    (s * e * p * acc * h / 3.0, -(-s * (t2 - t1)).exp_m1())
+}
+
+/// The reference against the sphere's closed form (the analytic distance
+/// field of a generated sphere, FieldSource::Analytic, a TF of constant
+/// opacity inside and none outside), lit from behind the camera, from
+/// behind the sphere and from 45 degrees (HG g = 0.6): a curved boundary
+/// for the view and the shadow rays, where the slab's was flat. The
+/// boundary is a jump of the integrand, which the midpoint rule samples to
+/// within half a segment: the view ray's entry and exit err by at most
+/// (h / 2) s rho e p(mu) each (h = 1/16 voxel), alpha by (h / 2) s each;
+/// a shadow ray's optical depth by (h_s / 2) s at its exit (h_s = 1/4
+/// voxel), so its transmittance relatively by that, over a view path of
+/// optical depth at most s (t2 - t1) times the same constants. The test
+/// bounds each pixel by that sum (plus 1e-6 of the peak for the closed
+/// form's quadrature) and prints the worst ratio.
+#[test]
+fn reference_single_scattering_matches_the_sphere_closed_form() {
+    let v = sdf(rtvg::volume::GeneratedKind::Sphere { radius: 0.6 }, 32);
+    let r = 0.6 * 16.0;
+    let (color, a) = ([0.8, 0.6, 0.4], 0.05);
+    let cp = |value, opacity| ControlPoint {
+        value,
+        color,
+        opacity,
+    };
+    let tf = TransferFunction::new(vec![cp(-2.0, a), cp(-1e-9, a), cp(1e-9, 0.0), cp(2.0, 0.0)])
+        .unwrap();
+    let s = -(1.0f64 - a).ln();
+    let sc = slab_scattering(0.6);
+    let (h, hs) = (1.0 / 16.0, 0.25);
+    for (name, el) in [
+        ("lit from behind the camera", 70.0),
+        ("lit from behind the sphere", -70.0),
+        ("lit from 45 degrees", 45.0),
+    ] {
+        // Framing the sphere (a 30-degree view, 15 % margin).
+        let cam = rtvg::model::Camera::orbit(
+            DVec3::ZERO,
+            20.0,
+            el,
+            1.15 * r / 15f64.to_radians().sin(),
+            30.0,
+        );
+        let mut st = settings(24, 24, 0.5);
+        st.scattering = Some(sc.clone());
+        let case = Case::new(&v, &tf, cam, st.clone());
+        let rf = case.reference(&ReferenceOptions {
+            field: rtvg::reference::FieldSource::Analytic,
+            step: h,
+            shadow_step: hs,
+            threads: 2,
+            ..Default::default()
+        });
+        let mut worst_ratio: f64 = 0.0;
+        let mut worst: f64 = 0.0;
+        let mut peak: f64 = 0.0;
+        let mut lit = 0;
+        let mut rows = Vec::new();
+        for y in 0..st.height {
+            for x in 0..st.width {
+                let d = cam.ray_dir(x as f64, y as f64, st.width, st.height);
+                let pm = sc.phase.eval(d.z);
+                let (l, alpha) = sphere_closed_form(cam.eye, d, r, s, 3.0, pm);
+                peak = peak.max(l);
+                lit += (alpha > 0.0) as usize;
+                rows.push((x, y, pm, l, alpha));
+            }
+        }
+        for (x, y, pm, l, alpha) in rows {
+            let got = rf.pixels[(y * st.width + x) as usize];
+            let path = -(1.0 - alpha).max(1e-300).ln(); // s (t2 - t1)
+            let k = s * 3.0 * pm;
+            // Entry and exit of the view ray; the shadow rays' relative
+            // error (h_s / 2) s over at most k (t2 - t1) = k path / s.
+            let bound_l = 2.0 * (h / 2.0) * k + (hs / 2.0) * k * path + 1e-6 * peak;
+            let bound_a = 2.0 * (h / 2.0) * s + 1e-12;
+            for c in 0..3 {
+                let want = color[c] * l;
+                worst_ratio = worst_ratio.max((got[c] - want).abs() / (color[c] * bound_l));
+                worst = worst.max((got[c] - want).abs());
+            }
+            worst_ratio = worst_ratio.max((got[3] - alpha).abs() / bound_a);
+        }
+        println!("sphere of constant density, {name}: worst {worst:.2e} of peak {peak:.4}, {worst_ratio:.3} of its bound; {lit} pixels meet the sphere");
+        assert!(lit > 100 && peak > 1e-3);
+        assert!(worst_ratio <= 1.0, "{name}: {worst_ratio:.3} of the bound");
+    }
+}
+
 /// A smooth ball of density (a Gaussian of 6 voxels) in 32^3 voxels,
 /// coloured by a ramp TF: a medium that shadows itself.
 fn ball() -> (rtvg::volume::Volume, TransferFunction) {

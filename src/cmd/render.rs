@@ -189,11 +189,16 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
         );
         if let Some((lay, _)) = r.shadow_volume() {
             println!(
-                "  shadow volume: {} slots x {}^3 points (every {} voxels) x {} light(s) = {:.2} MiB, computed in the first frame and reused by camera moves",
+                "  shadow volume: {} slots x {}^3 points (every {} voxels) x {} light(s){} = {:.2} MiB, computed in the first frame and reused by camera moves",
                 lay.slots,
                 lay.edge,
                 lay.cell,
                 lay.lights,
+                if lay.mesh {
+                    " x (optical depth, mesh visibility)"
+                } else {
+                    ""
+                },
                 lay.pool_bytes() as f64 / (1 << 20) as f64
             );
         }
@@ -207,11 +212,21 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
                 g.height,
                 g.texel,
                 g.light_bytes() as f64 / (1 << 20) as f64,
-                if g.multiple.is_some() {
-                    " (+ 2 indirect-light buffers of 4x that)"
-                } else {
-                    ""
+                match (g.multiple.is_some(), g.mesh_start.is_some()) {
+                    (true, true) =>
+                        " (+ 2 indirect-light buffers of 4x that, + the meshes' first hits, as large)",
+                    (true, false) => " (+ 2 indirect-light buffers of 4x that)",
+                    (false, true) => " (+ the meshes' first hits, as large)",
+                    (false, false) => "",
                 }
+            );
+        }
+        if let Some((nodes, tris)) = r.occluders() {
+            println!(
+                "  mesh occluders: {} triangles in {} hierarchy nodes = {:.2} MiB (the meshes cast shadows into the volume)",
+                tris,
+                nodes,
+                r.occluder_bytes() as f64 / (1 << 20) as f64
             );
         }
         if let Some(p) = &mem_report {

@@ -906,10 +906,26 @@ impl Renderer {
                     points_per_slot: sv.layout.points,
                     slots: sv.layout.slots,
                     lights: sv.layout.lights,
+                    mesh_visibility: sv.layout.mesh,
                     pool_bytes: sv.layout.pool_bytes(),
                     computed: sv.computed,
                 });
         m
+    }
+
+    /// The meshes as occluders of the light (frames whose meshes shadow
+    /// a lit volume): hierarchy nodes and triangles.
+    pub fn occluders(&self) -> Option<(u64, u64)> {
+        self.occluders
+            .as_ref()
+            .map(|o| (o.nodes.size / 32, o.triangles.size / 48))
+    }
+
+    /// Device bytes of the occluders (0 without).
+    pub fn occluder_bytes(&self) -> u64 {
+        self.occluders
+            .as_ref()
+            .map_or(0, |o| o.nodes.size + o.triangles.size)
     }
 
     /// Bytes held on the device by this renderer, by name.

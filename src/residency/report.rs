@@ -108,6 +108,8 @@ pub struct ShadowVolumeReport {
     /// One slot per active brick.
     pub slots: u32,
     pub lights: u32,
+    /// Each point's visibility past the scene's meshes follows the depths.
+    pub mesh_visibility: bool,
     pub pool_bytes: u64,
     /// Times it was computed so far.
     pub computed: u64,
@@ -279,12 +281,17 @@ impl MemReport {
         );
         if let Some(sv) = &self.shadow_volume {
             s += &format!(
-                "  shadow volume   {} slots (one per active brick) x {} points (lattice every {} voxels) x {} light{} = {:.2} MiB, computed {} time{}\n",
+                "  shadow volume   {} slots (one per active brick) x {} points (lattice every {} voxels) x {} light{}{} = {:.2} MiB, computed {} time{}\n",
                 sv.slots,
                 sv.points_per_slot,
                 sv.cell,
                 sv.lights,
                 if sv.lights == 1 { "" } else { "s" },
+                if sv.mesh_visibility {
+                    " x (depth, mesh visibility)"
+                } else {
+                    ""
+                },
                 mib(sv.pool_bytes),
                 sv.computed,
                 if sv.computed == 1 { "" } else { "s" }
