@@ -117,6 +117,7 @@ fn main() {
         .min(jobs.len().max(1));
     let next = std::sync::atomic::AtomicUsize::new(0);
     let mut results: Vec<Option<Result<Vec<u8>, String>>> = (0..jobs.len()).map(|_| None).collect();
+    let mut seconds = vec![0.0f64; jobs.len()];
     std::thread::scope(|scope| {
         let handles: Vec<_> = (0..threads)
             .map(|_| {
@@ -127,6 +128,7 @@ fn main() {
                     loop {
                         let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                         let Some(j) = jobs.get(i) else { break };
+                        let t0 = std::time::Instant::now();
                         let r = compile(
                             &compiler,
                             &j.source,
@@ -135,18 +137,39 @@ fn main() {
                             glsl,
                             j.define.as_deref(),
                         );
-                        done.push((i, r));
+                        done.push((i, r, t0.elapsed().as_secs_f64()));
                     }
                     done
                 })
             })
             .collect();
         for h in handles {
-            for (i, r) in h.join().expect("shader compile thread") {
+            for (i, r, t) in h.join().expect("shader compile thread") {
                 results[i] = Some(r);
+                seconds[i] = t;
             }
         }
     });
+    // Each module's compile time, slowest first, in OUT_DIR/shader-times.txt
+    // (and as build warnings with RTVG_SHADER_TIMES=1): where the build's
+    // minutes go.
+    {
+        let mut order: Vec<usize> = (0..jobs.len()).collect();
+        order.sort_by(|&a, &b| seconds[b].total_cmp(&seconds[a]));
+        let total: f64 = seconds.iter().sum();
+        let mut txt = format!("{total:.1} s in {} modules\n", jobs.len());
+        for &i in &order {
+            txt.push_str(&format!("{:8.2} s  {}\n", seconds[i], jobs[i].name));
+        }
+        let dir = PathBuf::from(std::env::var("OUT_DIR").unwrap());
+        std::fs::write(dir.join("shader-times.txt"), &txt).unwrap();
+        println!("cargo:rerun-if-env-changed=RTVG_SHADER_TIMES");
+        if std::env::var_os("RTVG_SHADER_TIMES").is_some() {
+            for l in txt.lines().take(25) {
+                println!("cargo:warning={l}");
+            }
+        }
+    }
     let mut out_rs = String::new();
     let mut all = String::new();
     let mut errors = Vec::new();

@@ -1481,6 +1481,29 @@ fn scattering_tables_are_checked() {
     // The method from the command line.
     let (ok, e) = render_scene(&p, &scene("", light, ""), &["--shadows", "half-angle"]);
     assert!(ok, "{e}");
+    // Meshes cast shadows into the lit volume, by both methods: the
+    // shadow volume holds their visibility, `rtvg render` lists them.
+    let mesh = "[[mesh]]\nshape = \"cube\"\ntranslate = [0, 0, 14]\nscale = [10, 10, 1]\n";
+    for method in ["volume", "half-angle"] {
+        std::fs::write(&p, scene("", &format!("{light}{mesh}"), "")).unwrap();
+        let o = rtvg()
+            .arg("render")
+            .arg("--shadows")
+            .arg(method)
+            .arg("-o")
+            .arg(tmp("scatter-mesh.png"))
+            .arg(&p)
+            .output()
+            .unwrap();
+        let out = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(out.contains("mesh occluders: 12 triangles"), "{out}");
+        if method == "volume" {
+            assert!(out.contains("x (optical depth, mesh visibility)"), "{out}");
+        } else {
+            assert!(out.contains("the meshes' first hits"), "{out}");
+        }
+    }
     let (ok, e) = render_scene(&p, &scene("", light, ""), &["--shadows", "maps"]);
     assert!(
         !ok && e.contains("--shadows 'maps': use none, volume or half-angle"),
