@@ -194,7 +194,7 @@ fn far_planes_cut_the_volume_like_the_reference() {
     let dir = scene_dir();
     // The eye is 137.6 from the centre; the box reaches ~33 either side.
     for far in [100.0, 125.0, 137.6, 160.0, 400.0] {
-        let (out, reference, st) = ml_under_camera(
+        let (out, _reference, st) = ml_under_camera(
             &gpu,
             &dir,
             "far",
@@ -241,7 +241,7 @@ fn far_camera_has_no_seams() {
     // the volume at the same size in the image.
     for dist in [4.8e4f64, 4.8e6, 4.8e10] {
         let fov = 5760.0 / dist;
-        let (out, reference, st) = ml_under_camera(
+        let (_out, reference, st) = ml_under_camera(
             &gpu,
             &dir,
             "far",

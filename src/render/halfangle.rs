@@ -397,15 +397,7 @@ impl HalfAngle {
         frame: &Arc<SetLayout>,
         volume: &[Arc<SetLayout>],
     ) -> GpuResult<Self> {
-        let small = |name: &str| {
-            Buffer::new(
-                gpu,
-                name,
-                16,
-                vk::BufferUsageFlags::STORAGE_BUFFER,
-                MemoryLocation::GpuOnly,
-            )
-        };
+        let small = |name: &str| super::light::placeholder(gpu, name);
         Ok(HalfAngle {
             dtype_code,
             frame_layout: frame.clone(),

@@ -88,9 +88,10 @@ impl Occluders {
     }
 }
 
-/// A 16-byte buffer bound where a pass reads occluders and the frame has
-/// none (fewer than two vec4s: no mesh, occluders.glsl).
-pub fn no_occluders(gpu: &Gpu, name: &str) -> GpuResult<Buffer> {
+/// A 16-byte storage buffer bound where a pass's shader declares a buffer
+/// the frame does not use (e.g. the occluders of a frame without meshes:
+/// fewer than two vec4s is no mesh, occluders.glsl).
+pub fn placeholder(gpu: &Gpu, name: &str) -> GpuResult<Buffer> {
     Buffer::new(
         gpu,
         name,
@@ -263,7 +264,7 @@ impl ShadowVolume {
             pool: small("shadow_pool")?,
             bricks: small("shadow_bricks")?,
             extinction: small("shadow_extinction")?,
-            no_occluders: no_occluders(gpu, "shadow_no_occluders")?,
+            no_occluders: placeholder(gpu, "shadow_no_occluders")?,
             layout: ShadowLayout {
                 cell: 1,
                 edge: 2,
