@@ -294,20 +294,11 @@ vec3 gradient_brick(Brick k, vec3 p) {
 #ifdef GRAD_POOL
     return gradient_pool_brick(k, p);
 #endif
-    // One loop over the six taps (+x, -x, +y, ...): one inlined
-    // sample_brick per call site instead of six (spirv-opt's time grows
-    // with the inlined fetch code: minutes over the ray caster's variants).
-    // Bit-identical to (f(p + s_a) - f(p - s_a)) per axis: the masked
-    // terms add exact zeros, and 0 + x - y rounds as x - y.
     vec3 s = spacing.xyz;
-    vec3 g = vec3(0.0);
-    for (int i = 0; i < 6; i++) {
-        int a = i >> 1;
-        float sign = (i & 1) == 0 ? 1.0 : -1.0;
-        vec3 mask = vec3(a == 0 ? 1.0 : 0.0, a == 1 ? 1.0 : 0.0, a == 2 ? 1.0 : 0.0);
-        g += mask * (sign * sample_brick(k, p + sign * s * mask));
-    }
-    return g / (2.0 * (s / lod.w));
+    return vec3(
+        sample_brick(k, p + vec3(s.x, 0, 0)) - sample_brick(k, p - vec3(s.x, 0, 0)),
+        sample_brick(k, p + vec3(0, s.y, 0)) - sample_brick(k, p - vec3(0, s.y, 0)),
+        sample_brick(k, p + vec3(0, 0, s.z)) - sample_brick(k, p - vec3(0, 0, s.z))) / (2.0 * (s / lod.w));
 }
 
 // Distance along the ray from p to where it leaves box [lo, hi].
