@@ -221,7 +221,7 @@ fn reference_single_scattering_matches_the_sphere_closed_form() {
         let mut worst_ratio: f64 = 0.0;
         let mut worst: f64 = 0.0;
         let mut peak: f64 = 0.0;
-        let mut lit = 0;
+        let mut covered = 0;
         let mut rows = Vec::new();
         for y in 0..st.height {
             for x in 0..st.width {
@@ -229,7 +229,7 @@ fn reference_single_scattering_matches_the_sphere_closed_form() {
                 let pm = sc.phase.eval(d.z);
                 let (l, alpha) = sphere_closed_form(cam.eye, d, r, s, 3.0, pm);
                 peak = peak.max(l);
-                lit += (alpha > 0.0) as usize;
+                covered += (alpha > 0.0) as usize;
                 rows.push((x, y, pm, l, alpha));
             }
         }
@@ -248,8 +248,8 @@ fn reference_single_scattering_matches_the_sphere_closed_form() {
             }
             worst_ratio = worst_ratio.max((got[3] - alpha).abs() / bound_a);
         }
-        println!("sphere of constant density, {name}: worst {worst:.2e} of peak {peak:.4}, {worst_ratio:.3} of its bound; {lit} pixels meet the sphere");
-        assert!(lit > 100 && peak > 1e-3);
+        println!("sphere of constant density, {name}: worst {worst:.2e} of peak {peak:.4}, {worst_ratio:.3} of its bound; {covered} pixels meet the sphere");
+        assert!(covered > 100 && peak > 1e-3);
         assert!(worst_ratio <= 1.0, "{name}: {worst_ratio:.3} of the bound");
     }
 }

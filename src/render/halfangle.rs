@@ -366,6 +366,20 @@ impl HalfAngleGeometry {
     }
 }
 
+/// Reallocates `buf` (device-local storage) when it is not `bytes` long.
+fn sized(gpu: &Gpu, buf: &mut Buffer, name: &str, bytes: u64) -> GpuResult<()> {
+    if buf.size != bytes {
+        *buf = Buffer::new(
+            gpu,
+            name,
+            bytes,
+            vk::BufferUsageFlags::STORAGE_BUFFER,
+            MemoryLocation::GpuOnly,
+        )?;
+    }
+    Ok(())
+}
+
 pub struct HalfAngle {
     dtype_code: u32,
     frame_layout: Arc<SetLayout>,
@@ -497,41 +511,21 @@ impl HalfAngle {
         } else {
             16
         };
-        if mb.max(4) != self.mesh_depth.size {
-            self.mesh_depth = Buffer::new(
-                gpu,
-                "half_angle_mesh_depth",
-                mb,
-                vk::BufferUsageFlags::STORAGE_BUFFER,
-                MemoryLocation::GpuOnly,
-            )?;
-        }
-        if g.light_bytes().max(4) != self.light_buffer.size {
-            self.light_buffer = Buffer::new(
-                gpu,
-                "half_angle_light_buffer",
-                g.light_bytes(),
-                vk::BufferUsageFlags::STORAGE_BUFFER,
-                MemoryLocation::GpuOnly,
-            )?;
-        }
+        sized(gpu, &mut self.mesh_depth, "half_angle_mesh_depth", mb)?;
+        sized(
+            gpu,
+            &mut self.light_buffer,
+            "half_angle_light_buffer",
+            g.light_bytes(),
+        )?;
         let ib = if g.multiple.is_some() {
             g.light_bytes() * 4
         } else {
             16
         };
-        if ib != self.indirect[0].size {
-            let mk = |name: &str| {
-                Buffer::new(
-                    gpu,
-                    name,
-                    ib,
-                    vk::BufferUsageFlags::STORAGE_BUFFER,
-                    MemoryLocation::GpuOnly,
-                )
-            };
-            self.indirect = [mk("half_angle_indirect_a")?, mk("half_angle_indirect_b")?];
-        }
+        let [a, b] = &mut self.indirect;
+        sized(gpu, a, "half_angle_indirect_a", ib)?;
+        sized(gpu, b, "half_angle_indirect_b", ib)?;
         let key = (
             f.tf.clone(),
             f.settings.tf_size,
