@@ -278,6 +278,10 @@ pub fn run(
                     " + single scattering ({n} light(s), shadow volume, shadow step {step} voxel; reference shadow rays every {} voxel)",
                     opts.reference.shadow_step
                 ),
+                Some((n, crate::model::scatter::Shadows::Deep { epsilon, resolution, step, .. })) => format!(
+                    " + single scattering ({n} light(s), deep shadow map epsilon {epsilon}, {resolution}^2 texels, shadow step {step} voxel; reference shadow rays every {} voxel)",
+                    opts.reference.shadow_step
+                ),
                 Some((_, crate::model::scatter::Shadows::HalfAngle { texel })) => format!(
                     " + single scattering (half-angle slicing, light buffer texel {texel} voxel; reference shadow rays every {} voxel)",
                     opts.reference.shadow_step

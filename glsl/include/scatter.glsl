@@ -9,6 +9,8 @@
 // SHADOW_MESH (constant_id 12): the pool also holds each lattice point's
 // visibility past the scene's meshes (glsl/light/shadow.comp),
 // interpolated trilinearly and multiplied into the transmittance.
+// SCATTER 4: T_l from the deep shadow map (glsl/include/dsm.glsl, bound
+// at the same two bindings: its index and its node pool).
 
 #include "phase.glsl"
 #include "lights.glsl"
@@ -20,6 +22,10 @@ layout(constant_id = 12) const bool SHADOW_MESH = false;
 // brick and the optical depths (light-major: light, slot, point).
 layout(std430, set = 2, binding = 10) readonly buffer ShadowIndex { uint shadow_index[]; };
 layout(std430, set = 2, binding = 11) readonly buffer ShadowPool { float shadow_pool[]; };
+
+#define DSM_WORD(i) shadow_index[i]
+#define DSM_NODE(i) shadow_pool[i]
+#include "dsm.glsl"
 
 // The pool's value at lattice coordinate u (trilinear; base: the
 // cell's first point, e points per edge).
@@ -59,7 +65,8 @@ vec3 scatter_source(uint brick, vec3 lo, vec3 p, vec3 view, vec3 c) {
     for (int i = 0; i < int(scatter.x); i++) {
         float e;
         vec3 l = light_toward(i, p, e);
-        float t = SCATTER == 2u ? shadow_transmittance(brick, lo, p, i) : 1.0;
+        float t = SCATTER == 2u ? shadow_transmittance(brick, lo, p, i)
+            : SCATTER == 4u ? dsm_transmittance(i, p) : 1.0;
         lin += (e * t * phase_eval(uint(scatter_albedo.w), scatter_phase.xyz, -dot(l, view)))
             * light_rgb[i].rgb;
     }

@@ -141,11 +141,24 @@ pub struct Overrides {
     /// DVR and hybrid style contours --contour-thickness pixels thick (true|false).
     #[arg(long)]
     pub style_contours: Option<bool>,
-    /// Volume illumination's shadows none|volume|half-angle (overrides
+    /// Volume illumination's shadows none|volume|half-angle|deep (overrides
     /// [scattering] shadows; the scene needs [scattering] or a
     /// [[light_source]]).
     #[arg(long)]
     pub shadows: Option<String>,
+    /// The deep shadow map's node-brick budget in MiB (overrides
+    /// [scattering] dsm_budget_mib; shadows = "deep"). When the map does
+    /// not fit, it is rebuilt with epsilon doubled (reported).
+    #[arg(long)]
+    pub dsm_budget: Option<f64>,
+    /// The deep shadow map's error bound on accumulated opacity (overrides
+    /// [scattering] dsm_epsilon).
+    #[arg(long)]
+    pub dsm_epsilon: Option<f64>,
+    /// The deep shadow map's texels per side (per cube face for a point
+    /// light; overrides [scattering] dsm_resolution).
+    #[arg(long)]
+    pub dsm_resolution: Option<u32>,
     /// Ray-caster shader stage compute|fragment (overrides [render] raycast_stage).
     #[arg(long, value_parser = parse_stage)]
     pub stage: Option<RaycastStage>,
@@ -489,10 +502,44 @@ pub fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
                     texel: Shadows::DEFAULT_TEXEL,
                 },
             },
-            other => bail!("--shadows '{other}': use none, volume or half-angle"),
+            "deep" => match sc.shadows {
+                s @ Shadows::Deep { .. } => s,
+                _ => Shadows::deep(),
+            },
+            other => bail!("--shadows '{other}': use none, volume, half-angle or deep"),
         };
         sc.validate()
             .map_err(|e| anyhow::anyhow!("--shadows {m}: {e}"))?;
+    }
+    if over.dsm_budget.is_some() || over.dsm_epsilon.is_some() || over.dsm_resolution.is_some() {
+        use rtvg::model::scatter::Shadows;
+        let Some(Shadows::Deep {
+            epsilon,
+            resolution,
+            budget,
+            ..
+        }) = scene.settings.scattering.as_mut().map(|sc| &mut sc.shadows)
+        else {
+            bail!(
+                "--dsm-budget, --dsm-epsilon, --dsm-resolution: {} has no deep shadow map ([scattering] shadows = \"deep\", or --shadows deep)",
+                scene.name
+            );
+        };
+        if let Some(m) = over.dsm_budget {
+            if !(m.is_finite() && (0.0625..=1048576.0).contains(&m)) {
+                bail!("--dsm-budget {m}: must lie in [1/16, 1048576] MiB");
+            }
+            *budget = (m * 1048576.0) as u64;
+        }
+        if let Some(e) = over.dsm_epsilon {
+            *epsilon = e;
+        }
+        if let Some(r) = over.dsm_resolution {
+            *resolution = r;
+        }
+        if let Some(sc) = scene.settings.scattering.as_ref() {
+            sc.validate().map_err(|e| anyhow::anyhow!("--dsm-*: {e}"))?;
+        }
     }
     apply_style(&mut scene, over)?;
     scene

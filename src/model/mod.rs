@@ -6,6 +6,7 @@
 pub mod camera;
 pub mod clip;
 pub mod curvature;
+pub mod dsm;
 pub mod illustrate;
 pub mod phase;
 pub mod scatter;

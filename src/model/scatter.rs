@@ -83,6 +83,21 @@ pub enum Shadows {
     /// of optical depths (`texel` voxels per texel), one directional
     /// light.
     HalfAngle { texel: f64 },
+    /// A deep shadow map per light [Lokovic and Veach 00; the lecture's
+    /// GPU deep shadow maps] (`glsl/light/dsm_build.comp`,
+    /// `src/render/dsm.rs`): rays from the light per texel of a map of
+    /// `resolution`^2 texels (six cube faces for a point light), marched
+    /// with steps of `step` voxels, each ray's accumulated opacity
+    /// compressed to a piecewise-linear node list within `epsilon` of
+    /// every sample, stored in node bricks of one tile (`tile`^2 texels)
+    /// and one layer each, allocated on demand within `budget` bytes.
+    Deep {
+        epsilon: f64,
+        resolution: u32,
+        tile: u32,
+        step: f64,
+        budget: u64,
+    },
 }
 
 impl Shadows {
@@ -92,6 +107,25 @@ impl Shadows {
     pub const DEFAULT_STEP: f64 = 0.5;
     /// The half-angle light buffer's default texel (voxels).
     pub const DEFAULT_TEXEL: f64 = 1.0;
+    /// The deep shadow map's defaults: V within 0.01 of every sample (the
+    /// shadow volume's accuracy target), 512^2 texels per map or cube
+    /// face, tiles of 16^2 texels, half a voxel per step, 256 MiB of node
+    /// bricks at most.
+    pub const DEFAULT_EPSILON: f64 = 0.01;
+    pub const DEFAULT_RESOLUTION: u32 = 512;
+    pub const DEFAULT_TILE: u32 = 16;
+    pub const DEFAULT_BUDGET: u64 = 256 << 20;
+
+    /// The deep shadow map with every default.
+    pub fn deep() -> Shadows {
+        Shadows::Deep {
+            epsilon: Self::DEFAULT_EPSILON,
+            resolution: Self::DEFAULT_RESOLUTION,
+            tile: Self::DEFAULT_TILE,
+            step: Self::DEFAULT_STEP,
+            budget: Self::DEFAULT_BUDGET,
+        }
+    }
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -208,6 +242,36 @@ impl Scattering {
             if !(cone.is_finite() && (0.0..=60.0).contains(&cone)) {
                 return Err(format!(
                     "indirect_cone = {cone} must lie in [0, 60] degrees"
+                ));
+            }
+        }
+        if let Shadows::Deep {
+            epsilon,
+            resolution,
+            tile,
+            step,
+            budget,
+        } = self.shadows
+        {
+            if !(epsilon.is_finite() && (1e-5..=0.5).contains(&epsilon)) {
+                return Err(format!("dsm_epsilon = {epsilon} must lie in [1e-5, 0.5]"));
+            }
+            if ![8, 16, 32].contains(&tile) {
+                return Err(format!("dsm_tile = {tile} must be 8, 16 or 32 texels"));
+            }
+            if !(16..=8192).contains(&resolution) || resolution % tile != 0 {
+                return Err(format!(
+                    "dsm_resolution = {resolution} must lie in 16..=8192 and be a multiple of dsm_tile ({tile})"
+                ));
+            }
+            if !(step.is_finite() && (1.0 / 64.0..=64.0).contains(&step)) {
+                return Err(format!(
+                    "shadow_step = {step} must lie in [1/64, 64] voxels"
+                ));
+            }
+            if !(1 << 16..=1 << 40).contains(&budget) {
+                return Err(format!(
+                    "the deep shadow map's budget {budget} bytes must lie in 64 KiB..=1 TiB"
                 ));
             }
         }

@@ -166,7 +166,7 @@ pub struct ShadowVolume {
 }
 
 /// Everything the optical depths depend on, as bits.
-fn key_of(
+pub(crate) fn key_of(
     f: &super::Frame,
     sc: &Scattering,
     residency: &Residency,

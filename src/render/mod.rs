@@ -10,6 +10,7 @@
 //! uses and kept by name (and the ray caster's by its variant key).
 
 pub mod deferred;
+pub mod dsm;
 pub mod geometry;
 pub mod halfangle;
 pub mod light;
@@ -264,6 +265,8 @@ pub struct Renderer {
     shadow: Option<light::ShadowVolume>,
     /// Only for frames lit by half-angle slicing.
     half: Option<halfangle::HalfAngle>,
+    /// Only for frames lit through deep shadow maps.
+    dsm: Option<dsm::DeepShadowMap>,
     /// Only for frames whose meshes shadow a lit volume.
     occluders: Option<light::Occluders>,
     extra: Vec<Box<dyn ExtraPass>>,
@@ -359,6 +362,7 @@ impl Renderer {
             deferred: None,
             shadow: None,
             half: None,
+            dsm: None,
             occluders: None,
             extra: Vec::new(),
         })
@@ -388,6 +392,11 @@ impl Renderer {
     /// with one).
     pub fn shadow_volume(&self) -> Option<(light::ShadowLayout, u64)> {
         self.shadow.as_ref().map(|sv| (sv.layout, sv.computed))
+    }
+
+    /// What the deep shadow map's last build made (frames with one).
+    pub fn deep_shadow_map(&self) -> Option<&dsm::DsmStats> {
+        self.dsm.as_ref().map(|d| &d.stats)
     }
 
     /// Half-angle slicing's slices and light buffer (frames with it).
@@ -534,6 +543,7 @@ impl Renderer {
                 Some(crate::model::scatter::Shadows::None) => 1,
                 Some(crate::model::scatter::Shadows::Volume { .. }) => 2,
                 Some(crate::model::scatter::Shadows::HalfAngle { .. }) => 3,
+                Some(crate::model::scatter::Shadows::Deep { .. }) => 4,
             },
             mesh_shadows: false,
             jitter: s.jitter,
@@ -542,7 +552,7 @@ impl Renderer {
         };
         let meshes = f.geometry.filter(|g| !g.is_empty());
         // Meshes occlude the light of a lit volume with shadows.
-        let occluding = meshes.filter(|_| matches!(key.scatter, 2 | 3));
+        let occluding = meshes.filter(|_| matches!(key.scatter, 2 | 3 | 4));
         key.mesh_shadows = key.scatter == 2 && occluding.is_some();
         match occluding {
             Some(g) => light::Occluders::ensure(&mut self.occluders, &gpu, g)?,
@@ -683,6 +693,19 @@ impl Renderer {
         } else {
             self.half = None;
         }
+        if key.scatter == 4 {
+            if self.dsm.is_none() {
+                self.dsm = Some(dsm::DeepShadowMap::new(
+                    &gpu,
+                    self.residency.source.dtype().gpu_code(),
+                    &self.frame_layout,
+                    self.residency.volume_layouts(),
+                )?);
+            }
+        } else {
+            // No deep shadow map exists unless the frame uses it.
+            self.dsm = None;
+        }
         let compute_shadow = self.shadow.as_mut().is_some_and(|sv| sv.take_stale());
         let mut block = uniforms::FrameUniforms::new(f, &self.residency);
         if let Some(sv) = &self.shadow {
@@ -734,6 +757,11 @@ impl Renderer {
             geometry: with_geometry,
             feedback: key.feedback,
         };
+        if let (Some(sc), Some(d)) = (scatter.filter(|_| key.scatter == 4), self.dsm.as_mut()) {
+            // Built (layer by layer, synchronously) before the frame when
+            // what it depends on changed.
+            d.ensure(&io, f, sc, key.pools, key.packed, self.occluders.as_ref())?;
+        }
         let mut graph = Graph::new();
         if let (true, Some(p)) = (with_geometry, self.geometry.as_ref()) {
             p.add(&mut graph, &io)?;
@@ -780,7 +808,11 @@ impl Renderer {
                 key,
                 &self.tables,
                 hit,
-                self.shadow.as_ref().map(|sv| (&sv.index, &sv.pool)),
+                match (self.shadow.as_ref(), self.dsm.as_ref()) {
+                    (Some(sv), _) => Some((&sv.index, &sv.pool)),
+                    (None, Some(d)) => Some((&d.index, &d.nodes)),
+                    _ => None,
+                },
             )?;
         }
         if let Some(d) = deferred_pass {
@@ -910,6 +942,7 @@ impl Renderer {
                     pool_bytes: sv.layout.pool_bytes(),
                     computed: sv.computed,
                 });
+        m.deep_shadow_map = self.dsm.as_ref().map(|d| d.stats.clone());
         m
     }
 
@@ -946,6 +979,9 @@ impl Renderer {
             v.extend(o.memory());
         }
         if let Some(d) = &self.deferred {
+            v.extend(d.memory());
+        }
+        if let Some(d) = &self.dsm {
             v.extend(d.memory());
         }
         if let Some(sv) = &self.shadow {

@@ -38,7 +38,8 @@ pub struct RaycastKey {
     pub style: bool,
     pub preint: bool,
     /// Volume illumination of DVR samples: 0 off, 1 unattenuated light,
-    /// 2 through the shadow volume (`glsl/include/scatter.glsl`).
+    /// 2 through the shadow volume (`glsl/include/scatter.glsl`), 4
+    /// through deep shadow maps (`glsl/include/dsm.glsl`).
     pub scatter: u8,
     /// With `scatter` 2: the shadow volume holds the meshes' visibility
     /// (specialization constant 12).
@@ -198,6 +199,7 @@ impl Raycast {
                 1 => ", scattering",
                 2 if key.mesh_shadows => ", scattering with the shadow volume and mesh shadows",
                 2 => ", scattering with the shadow volume",
+                4 => ", scattering with deep shadow maps",
                 _ => "",
             },
             if key.preint { ", pre-integrated" } else { "" },
@@ -270,7 +272,7 @@ impl Raycast {
             _ => (tf, tf),
         };
         let (shadow_index, shadow_pool) = match (key.scatter, shadow) {
-            (2, Some(sv)) => sv,
+            (2 | 4, Some(sv)) => sv,
             _ => (tf, tf),
         };
         let mut binds = vec![
@@ -321,7 +323,7 @@ impl Raycast {
         if let Some(pre) = pre {
             cast_uses.push(uses(pre, Access::StorageRead(stages)));
         }
-        if key.scatter == 2 {
+        if matches!(key.scatter, 2 | 4) {
             cast_uses.push(uses(shadow_index, Access::StorageRead(stages)));
             cast_uses.push(uses(shadow_pool, Access::StorageRead(stages)));
         }

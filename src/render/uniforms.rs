@@ -340,7 +340,7 @@ impl FrameUniforms {
                 u.light_rgb[k] = f4([l.intensity[0], l.intensity[1], l.intensity[2], 0.0]);
             }
             match sc.shadows {
-                Shadows::Volume { step, .. } => {
+                Shadows::Volume { step, .. } | Shadows::Deep { step, .. } => {
                     let hs = step * min_spacing(v);
                     u.shadow_march = f4([
                         hs,

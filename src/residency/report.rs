@@ -94,6 +94,9 @@ pub struct MemReport {
     /// Volume illumination: the shadow volume's pool (frames with one).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub shadow_volume: Option<ShadowVolumeReport>,
+    /// Volume illumination: the deep shadow map (frames with one).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub deep_shadow_map: Option<crate::render::dsm::DsmStats>,
     /// Every live device allocation (gpu-allocator), by name.
     pub allocations: Vec<Allocation>,
     pub allocated_bytes_total: u64,
@@ -167,6 +170,7 @@ impl MemReport {
             uploaded_bytes_last_frame: r.last_upload_bytes,
             evictions: r.evictions(),
             shadow_volume: None,
+            deep_shadow_map: None,
             allocated_bytes_total: allocations.iter().map(|a| a.bytes).sum(),
             allocations,
             path: Vec::new(),

@@ -22,6 +22,10 @@ pub struct ScatteringSection {
     pub shadow_cell: Option<u32>,
     pub shadow_step: Option<f64>,
     pub light_texel: Option<f64>,
+    pub dsm_epsilon: Option<f64>,
+    pub dsm_resolution: Option<u32>,
+    pub dsm_tile: Option<u32>,
+    pub dsm_budget_mib: Option<f64>,
     pub multiple_scattering: Option<bool>,
     pub indirect_cone: Option<f64>,
     pub surface_range: Option<[f64; 2]>,
@@ -128,12 +132,44 @@ pub(crate) fn build(
         "half-angle" => Shadows::HalfAngle {
             texel: s.light_texel.unwrap_or(Shadows::DEFAULT_TEXEL),
         },
+        "deep" => {
+            let budget = match s.dsm_budget_mib {
+                None => Shadows::DEFAULT_BUDGET,
+                Some(m) if m.is_finite() && (0.0625..=1048576.0).contains(&m) => {
+                    (m * 1048576.0) as u64
+                }
+                Some(m) => bail!(cx.err(
+                    "scattering",
+                    "dsm_budget_mib",
+                    format!("{m} must lie in [1/16, 1048576] MiB")
+                )),
+            };
+            Shadows::Deep {
+                epsilon: s.dsm_epsilon.unwrap_or(Shadows::DEFAULT_EPSILON),
+                resolution: s.dsm_resolution.unwrap_or(Shadows::DEFAULT_RESOLUTION),
+                tile: s.dsm_tile.unwrap_or(Shadows::DEFAULT_TILE),
+                step: s.shadow_step.unwrap_or(Shadows::DEFAULT_STEP),
+                budget,
+            }
+        }
         other => bail!(cx.err(
             "scattering",
             "shadows",
-            format!("unknown shadow method {other:?} (none, volume, half-angle)")
+            format!("unknown shadow method {other:?} (none, volume, half-angle, deep)")
         )),
     };
+    if !matches!(shadows, Shadows::Deep { .. }) {
+        for (k, set) in [
+            ("dsm_epsilon", s.dsm_epsilon.is_some()),
+            ("dsm_resolution", s.dsm_resolution.is_some()),
+            ("dsm_tile", s.dsm_tile.is_some()),
+            ("dsm_budget_mib", s.dsm_budget_mib.is_some()),
+        ] {
+            if set {
+                bail!(cx.err("scattering", k, "only shadows = \"deep\" takes it"));
+            }
+        }
+    }
     if s.light_texel.is_some() && !matches!(shadows, Shadows::HalfAngle { .. }) {
         bail!(cx.err(
             "scattering",
@@ -141,15 +177,20 @@ pub(crate) fn build(
             "only shadows = \"half-angle\" takes it"
         ));
     }
-    if !matches!(shadows, Shadows::Volume { .. }) {
-        for (k, set) in [
-            ("shadow_cell", s.shadow_cell.is_some()),
-            ("shadow_step", s.shadow_step.is_some()),
-        ] {
-            if set {
-                bail!(cx.err("scattering", k, "only shadows = \"volume\" takes it"));
-            }
-        }
+    if !matches!(shadows, Shadows::Volume { .. }) && s.shadow_cell.is_some() {
+        bail!(cx.err(
+            "scattering",
+            "shadow_cell",
+            "only shadows = \"volume\" takes it"
+        ));
+    }
+    if !matches!(shadows, Shadows::Volume { .. } | Shadows::Deep { .. }) && s.shadow_step.is_some()
+    {
+        bail!(cx.err(
+            "scattering",
+            "shadow_step",
+            "only shadows = \"volume\" or \"deep\" takes it"
+        ));
     }
     if lights.len() > MAX_SCATTER_LIGHTS {
         bail!(cx.table_err(

@@ -1,0 +1,124 @@
+// The deep shadow map (lecture: "GPU Deep Shadow Maps for Volumes", "DSM
+// Memory Management"; src/render/dsm.rs): per light one map plane (a
+// directional light) or six cube faces (a point light), each R x R
+// texels in tiles of T x T. Each texel holds a piecewise-linear list of
+// nodes (depth along its light ray, accumulated opacity V), stored in
+// layers of NODES per texel: one node brick per (tile, layer), addressed
+// through the index table (the "second index texture"). The includer
+// defines DSM_WORD(i) (the index buffer, uint) and, for lookups,
+// DSM_NODE(i) (the node pool, float).
+//
+// Index buffer words (DsmHeader in src/render/dsm.rs):
+//   0..3: the first face of light 0..3
+//   4: T (texels per tile edge), 5: layers per tile at most,
+//   6: where the table starts (words), 7: nodes per layer,
+//   8: epsilon (float bits), 9: faces, 10, 11: unused
+//   12 + 16 f: face f: (origin.xyz, R), (u.xyz, tiles per edge),
+//     (v.xyz, first tile), (w.xyz, kind: 0 orthographic, 1 cube face)
+//   table: per tile, per layer, the node brick's slot or 0xFFFFFFFF.
+// Orthographic face: texel (i, j)'s ray starts at origin + (i + 1/2) u +
+// (j + 1/2) v and runs along w (unit, the light's travel); depth is
+// measured along w from the map plane. Cube face: rays from the light
+// (origin) through w + s u + t v, s, t in [-1, 1]; depth is the distance
+// from the light.
+
+const uint DSM_NONE = 0xFFFFFFFFu;
+const float DSM_END = 3.4e38;
+
+vec4 dsm_h(uint face, uint j) {
+    uint b = 12u + 16u * face + 4u * j;
+    return uintBitsToFloat(uvec4(DSM_WORD(b), DSM_WORD(b + 1u), DSM_WORD(b + 2u), DSM_WORD(b + 3u)));
+}
+
+// Texel (i, j) of `face`: its ray's origin and unit direction.
+void dsm_texel_ray(uint face, uvec2 t, out vec3 o, out vec3 dir) {
+    vec4 h0 = dsm_h(face, 0u), h1 = dsm_h(face, 1u), h2 = dsm_h(face, 2u), h3 = dsm_h(face, 3u);
+    vec2 c = vec2(t) + 0.5;
+    if (h3.w == 0.0) {
+        o = h0.xyz + c.x * h1.xyz + c.y * h2.xyz;
+        dir = h3.xyz;
+    } else {
+        vec2 st = c / h0.w * 2.0 - 1.0;
+        o = h0.xyz;
+        dir = normalize(h3.xyz + st.x * h1.xyz + st.y * h2.xyz);
+    }
+}
+
+#ifdef DSM_NODE
+// The face of light li that sees p; p's continuous texel coordinate c
+// (texel centres at integers) and its depth z. False at a point light's
+// own position.
+bool dsm_project(int li, vec3 p, out uint face, out vec2 c, out float z) {
+    face = DSM_WORD(uint(li));
+    vec4 h0 = dsm_h(face, 0u), h3 = dsm_h(face, 3u);
+    vec3 d = p - h0.xyz;
+    if (h3.w == 0.0) {
+        vec3 u = dsm_h(face, 1u).xyz, v = dsm_h(face, 2u).xyz;
+        c = vec2(dot(d, u) / dot(u, u), dot(d, v) / dot(v, v)) - 0.5;
+        z = dot(d, h3.xyz);
+        return true;
+    }
+    vec3 a = abs(d);
+    int axis = a.x >= a.y && a.x >= a.z ? 0 : (a.y >= a.z ? 1 : 2);
+    face += uint(2 * axis) + (d[axis] < 0.0 ? 1u : 0u);
+    float m = a[axis];
+    if (!(m > 0.0)) return false;
+    vec3 u = dsm_h(face, 1u).xyz, v = dsm_h(face, 2u).xyz;
+    float r = dsm_h(face, 0u).w;
+    c = (vec2(dot(d, u), dot(d, v)) / m * 0.5 + 0.5) * r - 0.5;
+    z = length(d);
+    return true;
+}
+
+// Texel t of `face`: its node list's value at depth z (search and lerp:
+// layers are skipped by their last node, then the nodes in order).
+float dsm_texel(uint face, ivec2 t, float z) {
+    uint tile = DSM_WORD(4u), layers = DSM_WORD(5u), table = DSM_WORD(6u), k = DSM_WORD(7u);
+    vec4 h1 = dsm_h(face, 1u);
+    uint id = uint(dsm_h(face, 2u).w) + (uint(t.y) / tile) * uint(h1.w)
+        + uint(t.x) / tile;
+    uint local = (uint(t.y) % tile) * tile + uint(t.x) % tile;
+    float pz = 0.0, pv = 0.0;
+    bool first = true;
+    for (uint l = 0u; l < layers; l++) {
+        uint slot = DSM_WORD(table + id * layers + l);
+        if (slot == DSM_NONE) return pv;
+        uint base = ((slot * tile * tile) + local) * k * 2u;
+        float last = DSM_NODE(base + 2u * (k - 1u));
+        if (z > last && last < DSM_END) {
+            pz = last;
+            pv = DSM_NODE(base + 2u * (k - 1u) + 1u);
+            first = false;
+            continue;
+        }
+        for (uint j = 0u; j < k; j++) {
+            float nz = DSM_NODE(base + 2u * j), nv = DSM_NODE(base + 2u * j + 1u);
+            if (z <= nz) {
+                if (first) return nz < DSM_END ? nv : 0.0;
+                return nz > pz && nz < DSM_END ? mix(pv, nv, (z - pz) / (nz - pz)) : pv;
+            }
+            pz = nz;
+            pv = nv;
+            first = false;
+        }
+    }
+    return pv;
+}
+
+// The transmittance toward light li at p: 1 - V, V interpolated
+// bilinearly between the four nearest texels' lists at p's depth.
+float dsm_transmittance(int li, vec3 p) {
+    uint face;
+    vec2 c;
+    float z;
+    if (!dsm_project(li, p, face, c, z)) return 1.0;
+    float r = dsm_h(face, 0u).w;
+    vec2 cc = clamp(c, vec2(0.0), vec2(r - 1.0));
+    ivec2 i = min(ivec2(cc), ivec2(int(r) - 2));
+    vec2 f = cc - vec2(i);
+    float v00 = dsm_texel(face, i, z), v10 = dsm_texel(face, i + ivec2(1, 0), z);
+    float v01 = dsm_texel(face, i + ivec2(0, 1), z), v11 = dsm_texel(face, i + ivec2(1, 1), z);
+    float v = mix(mix(v00, v10, f.x), mix(v01, v11, f.x), f.y);
+    return 1.0 - clamp(v, 0.0, 1.0);
+}
+#endif

@@ -1,0 +1,804 @@
+//! Deep shadow maps (lecture: "Deep Shadow Maps", "GPU Deep Shadow Maps
+//! for Volumes", "DSM Compression", "GPU DSM Construction", "DSM Memory
+//! Management"): `glsl/light/dsm_build.comp` builds, `glsl/include/dsm.glsl`
+//! looks up. Exists only for frames whose scene asks for `[scattering]
+//! shadows = "deep"`.
+//!
+//! Per light one map (a directional light: an orthographic plane fitted to
+//! the active bricks' projection; a point light: six cube faces around it),
+//! R x R texels in tiles of T x T. Each texel's ray from the light is
+//! marched through the volume and its accumulated opacity compressed on the
+//! fly into nodes (src/model/dsm.rs), NODES_PER_LAYER per layer. Memory is
+//! managed here, not by the driver: a node brick holds one layer of one
+//! tile; the index table (the "second index texture") maps (tile, layer) to
+//! its brick's slot in the node pool; bricks come from a slot pool
+//! (`residency::slots::SlotPool`) within a byte budget. Construction goes
+//! tile by tile and layer by layer: only tiles that see an active brick get
+//! a first layer; after each layer a per-tile counter (a workgroup atomic,
+//! read back) says how many texels need another, and only those tiles get
+//! one. When the budget refuses a brick the map is rebuilt with epsilon
+//! doubled (reported, never silent); rebuilt only when the lights, the TF,
+//! the clip state, the residency or the meshes change: a camera move reuses
+//! it.
+
+use super::FrameIo;
+use crate::gpu::{
+    binding, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, Gpu, GpuError,
+    GpuResult, Graph, PassPipeline, SetLayout, Stages, Submission, Timestamps,
+};
+use crate::model::scatter::{LightKind, Scattering, Shadows};
+use crate::residency::slots::SlotPool;
+use crate::residency::Residency;
+use crate::shaders;
+use ash::vk;
+use glam::DVec3;
+use gpu_allocator::MemoryLocation;
+use std::collections::HashMap;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Set 2 of `glsl/light/dsm_build.comp`.
+pub const DSM_BUILD_BINDINGS: &[BindingDecl] = &[
+    binding("Extinction", 0, BK::StorageBuffer),
+    binding("DsmIndex", 1, BK::StorageBuffer),
+    binding("DsmNodes", 2, BK::StorageBuffer),
+    binding("DsmState", 3, BK::StorageBuffer),
+    binding("DsmWork", 4, BK::StorageBuffer),
+    binding("DsmNeed", 5, BK::StorageBuffer),
+    binding("OccluderNodes", 6, BK::StorageBuffer),
+    binding("OccluderTriangles", 7, BK::StorageBuffer),
+];
+
+const BUILD_COMP: [&[u8]; 4] = [
+    shaders::LIGHT_DSM_BUILD_COMP,
+    shaders::LIGHT_DSM_BUILD_COMP_POOLS2,
+    shaders::LIGHT_DSM_BUILD_COMP_POOLS3,
+    shaders::LIGHT_DSM_BUILD_COMP_POOLS4,
+];
+
+/// Nodes per texel per layer (a node brick holds T^2 texels x this).
+pub const NODES_PER_LAYER: u32 = 4;
+/// Layers per tile at most (the index table's depth): 256 nodes per texel.
+pub const MAX_LAYERS: u32 = 64;
+/// Index words before the faces (glsl/include/dsm.glsl).
+const HEADER_WORDS: usize = 12;
+const FACE_WORDS: usize = 16;
+/// Floats of a texel's state between layers.
+const STATE_FLOATS: u64 = 8;
+/// Rebuilds with epsilon doubled before the budget's refusal is an error.
+const MAX_RETRIES: u32 = 8;
+
+/// One map face on the CPU (the index buffer's face record).
+#[derive(Clone, Copy, Debug)]
+pub struct Face {
+    pub light: usize,
+    /// Orthographic (a directional light's map) or a cube face.
+    pub ortho: bool,
+    pub origin: DVec3,
+    pub u: DVec3,
+    pub v: DVec3,
+    pub w: DVec3,
+    pub first_tile: u32,
+    pub resolution: u32,
+}
+
+/// What the last build made (`rtvg render`, `rtvg mem`).
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct DsmStats {
+    pub lights: usize,
+    pub faces: usize,
+    pub resolution: u32,
+    pub tile: u32,
+    pub nodes_per_layer: u32,
+    /// Tiles of every face, and those that see an active brick (the rest
+    /// cost nothing).
+    pub tiles: u32,
+    pub tiles_built: u32,
+    /// Tiles by layer count: `layer_histogram[l]` tiles have l + 1 layers.
+    pub layer_histogram: Vec<u32>,
+    /// Node bricks allocated on demand (one per built tile and layer).
+    pub bricks_used: u32,
+    /// Bricks the budget would still hold.
+    pub bricks_free: u64,
+    pub brick_bytes: u64,
+    pub budget_bytes: u64,
+    /// Bricks the budget refused in builds that were then redone with a
+    /// larger epsilon.
+    pub refused: u64,
+    /// The scene's epsilon and the one the map was built with.
+    pub epsilon_asked: f64,
+    pub epsilon: f64,
+    pub node_bytes: u64,
+    pub index_bytes: u64,
+    /// Layer dispatches of the last build (all its attempts).
+    pub layer_passes: u32,
+    pub build_ms: f64,
+    /// Times the map was built so far.
+    pub builds: u64,
+}
+
+impl DsmStats {
+    /// Node-list layers per built tile, on average.
+    pub fn mean_layers(&self) -> f64 {
+        if self.tiles_built == 0 {
+            return 0.0;
+        }
+        self.bricks_used as f64 / self.tiles_built as f64
+    }
+}
+
+pub struct DeepShadowMap {
+    dtype_code: u32,
+    frame_layout: Arc<SetLayout>,
+    volume_layouts: Vec<Arc<SetLayout>>,
+    /// By pool buffers, packing and mesh occlusion.
+    pipelines: HashMap<(u8, bool, bool), PassPipeline>,
+    /// Header, faces and the (tile, layer) -> slot table.
+    pub index: Buffer,
+    /// The node bricks: slot s holds T^2 texels x NODES_PER_LAYER x (z, V).
+    pub nodes: Buffer,
+    extinction: Buffer,
+    no_occluders: Buffer,
+    slots: SlotPool<(u32, u32)>,
+    pub faces: Vec<Face>,
+    key: Vec<u64>,
+    pub stats: DsmStats,
+}
+
+/// Unit vectors a, b completing unit w to a right-handed frame.
+fn basis(w: DVec3) -> (DVec3, DVec3) {
+    let helper = if w.x.abs() < 0.9 { DVec3::X } else { DVec3::Y };
+    let a = w.cross(helper).normalize();
+    (a, w.cross(a))
+}
+
+/// The faces of every light, fitted to the active bricks' boxes.
+pub fn faces_for(sc: &Scattering, boxes: &[[DVec3; 2]], resolution: u32, tile: u32) -> Vec<Face> {
+    let per = resolution / tile;
+    let mut faces = Vec::new();
+    let mut first = 0u32;
+    let corners = |b: [DVec3; 2]| {
+        (0..8).map(move |c| {
+            DVec3::new(
+                if c & 1 == 0 { b[0].x } else { b[1].x },
+                if c & 2 == 0 { b[0].y } else { b[1].y },
+                if c & 4 == 0 { b[0].z } else { b[1].z },
+            )
+        })
+    };
+    for (li, l) in sc.lights.iter().enumerate() {
+        match l.kind {
+            LightKind::Directional { toward } => {
+                let w = -toward;
+                let (a, b) = basis(w);
+                let (mut x0, mut x1, mut y0, mut y1, mut d0) =
+                    (f64::MAX, f64::MIN, f64::MAX, f64::MIN, f64::MAX);
+                for bx in boxes {
+                    for p in corners(*bx) {
+                        x0 = x0.min(p.dot(a));
+                        x1 = x1.max(p.dot(a));
+                        y0 = y0.min(p.dot(b));
+                        y1 = y1.max(p.dot(b));
+                        d0 = d0.min(p.dot(w));
+                    }
+                }
+                if boxes.is_empty() {
+                    (x0, x1, y0, y1, d0) = (0.0, 1.0, 0.0, 1.0, 0.0);
+                }
+                // Square texels; one texel of margin on each side, so a
+                // sample on a brick's face interpolates texels that saw it.
+                let side = (x1 - x0).max(y1 - y0).max(1e-9);
+                let texel = side / (resolution - 2) as f64;
+                let half = 0.5 * resolution as f64 * texel;
+                let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+                faces.push(Face {
+                    light: li,
+                    ortho: true,
+                    origin: a * (cx - half) + b * (cy - half) + w * (d0 - texel),
+                    u: a * texel,
+                    v: b * texel,
+                    w,
+                    first_tile: first,
+                    resolution,
+                });
+                first += per * per;
+            }
+            LightKind::Point { position } => {
+                for f in 0..6 {
+                    let axis = f / 2;
+                    let sign = if f % 2 == 0 { 1.0 } else { -1.0 };
+                    let e = |i: usize| DVec3::AXES[i % 3];
+                    faces.push(Face {
+                        light: li,
+                        ortho: false,
+                        origin: position,
+                        u: e(axis + 1),
+                        v: e(axis + 2),
+                        w: e(axis) * sign,
+                        first_tile: first,
+                        resolution,
+                    });
+                    first += per * per;
+                }
+            }
+        }
+    }
+    faces
+}
+
+/// Tiles of `f` (ids relative to the face) that see any of `boxes`:
+/// the texel rectangle of each box's projected corners, widened by a
+/// texel for the bilinear lookup. A box that reaches behind a cube face's
+/// plane through the light covers the whole face (conservative).
+pub fn tiles_seen(f: &Face, boxes: &[[DVec3; 2]], resolution: u32, tile: u32) -> Vec<bool> {
+    let per = (resolution / tile) as usize;
+    let r = resolution as f64;
+    let mut seen = vec![false; per * per];
+    let mut mark = |c0: [f64; 2], c1: [f64; 2]| {
+        let lo = |c: f64| ((c - 1.0).floor().clamp(0.0, r - 1.0) as usize) / tile as usize;
+        let hi = |c: f64| ((c + 1.0).ceil().clamp(0.0, r - 1.0) as usize) / tile as usize;
+        for ty in lo(c0[1])..=hi(c1[1]) {
+            for tx in lo(c0[0])..=hi(c1[0]) {
+                seen[ty * per + tx] = true;
+            }
+        }
+    };
+    for b in boxes {
+        let mut c0 = [f64::MAX; 2];
+        let mut c1 = [f64::MIN; 2];
+        let mut behind = 0;
+        let mut front = 0;
+        for c in 0..8 {
+            let p = DVec3::new(
+                if c & 1 == 0 { b[0].x } else { b[1].x },
+                if c & 2 == 0 { b[0].y } else { b[1].y },
+                if c & 4 == 0 { b[0].z } else { b[1].z },
+            );
+            let d = p - f.origin;
+            let t = if f.ortho {
+                [
+                    d.dot(f.u) / f.u.length_squared(),
+                    d.dot(f.v) / f.v.length_squared(),
+                ]
+            } else {
+                let m = d.dot(f.w);
+                if m <= 1e-9 * d.length().max(1e-30) {
+                    behind += 1;
+                    continue;
+                }
+                front += 1;
+                [
+                    (d.dot(f.u) / m * 0.5 + 0.5) * r,
+                    (d.dot(f.v) / m * 0.5 + 0.5) * r,
+                ]
+            };
+            for i in 0..2 {
+                c0[i] = c0[i].min(t[i] - 0.5);
+                c1[i] = c1[i].max(t[i] - 0.5);
+            }
+        }
+        if !f.ortho && front == 0 {
+            continue;
+        }
+        if behind > 0 {
+            mark([0.0, 0.0], [r, r]);
+        } else if c1[0] >= -1.0 && c1[1] >= -1.0 && c0[0] <= r && c0[1] <= r {
+            mark(c0, c1);
+        }
+    }
+    seen
+}
+
+/// Everything the map depends on, as bits (the shadow volume's key and
+/// the map's own parameters).
+fn key_of(
+    f: &super::Frame,
+    sc: &Scattering,
+    residency: &Residency,
+    occluders: Option<&super::light::Occluders>,
+) -> Vec<u64> {
+    let mut k = super::light::key_of(f, sc, residency, occluders);
+    if let Shadows::Deep {
+        epsilon,
+        resolution,
+        tile,
+        step,
+        budget,
+    } = sc.shadows
+    {
+        k.extend([
+            epsilon.to_bits(),
+            resolution as u64,
+            tile as u64,
+            step.to_bits(),
+            budget,
+        ]);
+    }
+    k
+}
+
+impl DeepShadowMap {
+    pub fn new(
+        gpu: &Gpu,
+        dtype_code: u32,
+        frame: &Arc<SetLayout>,
+        volume: &[Arc<SetLayout>],
+    ) -> GpuResult<Self> {
+        let small = |name: &str| {
+            Buffer::new(
+                gpu,
+                name,
+                4,
+                vk::BufferUsageFlags::STORAGE_BUFFER,
+                MemoryLocation::GpuOnly,
+            )
+        };
+        Ok(DeepShadowMap {
+            dtype_code,
+            frame_layout: frame.clone(),
+            volume_layouts: volume.to_vec(),
+            pipelines: HashMap::new(),
+            index: small("dsm_index")?,
+            nodes: small("dsm_nodes")?,
+            extinction: small("dsm_extinction")?,
+            no_occluders: super::light::placeholder(gpu, "dsm_no_occluders")?,
+            slots: SlotPool::new(0),
+            faces: Vec::new(),
+            key: Vec::new(),
+            stats: DsmStats::default(),
+        })
+    }
+
+    /// Builds the map for frame `f` if what it depends on changed
+    /// (synchronously: one submission per layer, each read back). The
+    /// frame's uniforms and volume set must be written.
+    pub fn ensure(
+        &mut self,
+        io: &FrameIo,
+        f: &super::Frame,
+        sc: &Scattering,
+        pools: u8,
+        packed: bool,
+        occluders: Option<&super::light::Occluders>,
+    ) -> GpuResult<bool> {
+        let Shadows::Deep {
+            epsilon,
+            resolution,
+            tile,
+            budget,
+            ..
+        } = sc.shadows
+        else {
+            unreachable!("DeepShadowMap::ensure without a deep shadow map")
+        };
+        let residency = io.residency;
+        let key = key_of(f, sc, residency, occluders);
+        if key == self.key {
+            return Ok(false);
+        }
+        let gpu = io.gpu;
+        let pools = pools.clamp(1, 4);
+        let mesh = occluders.is_some();
+        if !self.pipelines.contains_key(&(pools, packed, mesh)) {
+            let shared = [
+                &self.frame_layout,
+                &self.volume_layouts[2 * (pools as usize - 1)],
+            ];
+            let p = PassPipeline::compute(
+                gpu,
+                &format!(
+                    "deep shadow map ({pools} pool buffer{}{}{})",
+                    if pools > 1 { "s" } else { "" },
+                    if packed { ", corner-packed" } else { "" },
+                    if mesh { ", mesh occluders" } else { "" }
+                ),
+                BUILD_COMP[pools as usize - 1],
+                &shared,
+                DSM_BUILD_BINDINGS,
+                &[(0, self.dtype_code), (6, packed as u32), (12, mesh as u32)],
+            )?;
+            self.pipelines.insert((pools, packed, mesh), p);
+        }
+        let started = Instant::now();
+        self.extinction = super::light::extinction_table(gpu, f, "dsm_extinction")?;
+        let boxes: Vec<[DVec3; 2]> = residency
+            .active_bricks()
+            .iter()
+            .map(|&b| {
+                let x = residency.brick_box(f.volume, b as usize);
+                [
+                    DVec3::new(x[0] as f64, x[1] as f64, x[2] as f64),
+                    DVec3::new(x[4] as f64, x[5] as f64, x[6] as f64),
+                ]
+            })
+            .collect();
+        let faces = faces_for(sc, &boxes, resolution, tile);
+        let per = resolution / tile;
+        let tiles_total = faces.len() as u32 * per * per;
+        // The tiles that see an active brick, in order.
+        let mut built: Vec<u32> = Vec::new();
+        for face in &faces {
+            for (i, s) in tiles_seen(face, &boxes, resolution, tile)
+                .iter()
+                .enumerate()
+            {
+                if *s {
+                    built.push(face.first_tile + i as u32);
+                }
+            }
+        }
+        let brick_bytes = (tile * tile * NODES_PER_LAYER * 8) as u64;
+        let limit = gpu.limits().max_storage_buffer_range as u64;
+        let budget_slots = (budget.min(limit) / brick_bytes) as usize;
+        let mut eps = epsilon;
+        let mut refused = 0u64;
+        let mut passes = 0u32;
+        let mut attempt = 0;
+        let (table, layers, used) = loop {
+            match self.build_once(
+                io,
+                &faces,
+                &built,
+                tiles_total,
+                tile,
+                eps,
+                budget_slots,
+                pools,
+                packed,
+                occluders,
+                &mut passes,
+            )? {
+                Ok(done) => break done,
+                Err(r) => {
+                    refused += r;
+                    attempt += 1;
+                    if attempt > MAX_RETRIES || eps * 2.0 > 0.5 {
+                        return Err(GpuError::Limit(format!(
+                            "the deep shadow map does not fit its budget ({:.1} MiB of node bricks) even with epsilon {eps}: raise --dsm-budget, lower dsm_resolution (now {resolution}) or raise dsm_epsilon",
+                            (budget_slots as u64 * brick_bytes) as f64 / 1048576.0
+                        )));
+                    }
+                    eps *= 2.0;
+                }
+            }
+        };
+        // The final index: header, faces, table.
+        let words = header_words(&faces, tile, eps);
+        let mut all = words;
+        all.extend(&table);
+        let bytes: Vec<u8> = all.iter().flat_map(|x| x.to_le_bytes()).collect();
+        self.index = Buffer::upload(
+            gpu,
+            "dsm_index",
+            &bytes,
+            vk::BufferUsageFlags::STORAGE_BUFFER,
+        )?;
+        let mut hist = vec![0u32; MAX_LAYERS as usize];
+        for &n in &layers {
+            if n > 0 {
+                hist[n as usize - 1] += 1;
+            }
+        }
+        while hist.len() > 1 && hist[hist.len() - 1] == 0 {
+            hist.pop();
+        }
+        self.stats = DsmStats {
+            lights: sc.lights.len(),
+            faces: faces.len(),
+            resolution,
+            tile,
+            nodes_per_layer: NODES_PER_LAYER,
+            tiles: tiles_total,
+            tiles_built: built.len() as u32,
+            layer_histogram: hist,
+            bricks_used: used as u32,
+            bricks_free: (budget_slots - used) as u64,
+            brick_bytes,
+            budget_bytes: budget,
+            refused,
+            epsilon_asked: epsilon,
+            epsilon: eps,
+            node_bytes: self.nodes.size,
+            index_bytes: self.index.size,
+            layer_passes: passes,
+            build_ms: started.elapsed().as_secs_f64() * 1e3,
+            builds: self.stats.builds + 1,
+        };
+        self.faces = faces;
+        self.key = key;
+        Ok(true)
+    }
+
+    /// One build at `eps`: Ok((table, layers per built tile, bricks used)), or Err(the
+    /// bricks the budget refused).
+    #[allow(clippy::too_many_arguments)]
+    fn build_once(
+        &mut self,
+        io: &FrameIo,
+        faces: &[Face],
+        built: &[u32],
+        tiles_total: u32,
+        tile: u32,
+        eps: f64,
+        budget_slots: usize,
+        pools: u8,
+        packed: bool,
+        occluders: Option<&super::light::Occluders>,
+        passes: &mut u32,
+    ) -> GpuResult<Result<(Vec<u32>, Vec<u32>, usize), u64>> {
+        let gpu = io.gpu;
+        let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
+        let mut table = vec![u32::MAX; (tiles_total * MAX_LAYERS) as usize];
+        let mut layers = vec![0u32; built.len()];
+        self.slots.reset(budget_slots);
+        let brick_floats = (tile * tile * NODES_PER_LAYER * 2) as u64;
+        // The header (the build reads faces and epsilon from it).
+        let words = header_words(faces, tile, eps);
+        let bytes: Vec<u8> = words.iter().flat_map(|x| x.to_le_bytes()).collect();
+        self.index = Buffer::upload(gpu, "dsm_index", &bytes, storage)?;
+        if built.is_empty() {
+            self.nodes = Buffer::new(gpu, "dsm_nodes", 4, storage, MemoryLocation::GpuOnly)?;
+            return Ok(Ok((table, layers, 0)));
+        }
+        let texels = (tile * tile) as u64;
+        let state = Buffer::new(
+            gpu,
+            "dsm_state",
+            built.len() as u64 * texels * STATE_FLOATS * 4,
+            storage,
+            MemoryLocation::GpuOnly,
+        )?;
+        let mut work = Buffer::new(
+            gpu,
+            "dsm_work",
+            built.len() as u64 * 16,
+            storage,
+            MemoryLocation::CpuToGpu,
+        )?;
+        let need = Buffer::new(
+            gpu,
+            "dsm_need",
+            built.len() as u64 * 4,
+            storage,
+            MemoryLocation::GpuToCpu,
+        )?;
+        let usage =
+            storage | vk::BufferUsageFlags::TRANSFER_SRC | vk::BufferUsageFlags::TRANSFER_DST;
+        let mut capacity = (built.len() as u64 * 2).min(budget_slots as u64).max(1);
+        self.nodes = Buffer::new(
+            gpu,
+            "dsm_nodes",
+            capacity * brick_floats * 4,
+            usage,
+            MemoryLocation::GpuOnly,
+        )?;
+        let mut todo: Vec<usize> = (0..built.len()).collect();
+        let mut next_slot = 0usize;
+        for layer in 0..MAX_LAYERS {
+            if todo.is_empty() {
+                break;
+            }
+            // Bricks on demand: one per tile that needs this layer.
+            let need_now = todo.len();
+            if next_slot + need_now > budget_slots {
+                return Ok(Err((next_slot + need_now - budget_slots) as u64));
+            }
+            if (next_slot + need_now) as u64 > capacity {
+                let grown = ((next_slot + need_now) as u64)
+                    .max(capacity * 2)
+                    .min(budget_slots as u64);
+                let bigger = Buffer::new(
+                    gpu,
+                    "dsm_nodes",
+                    grown * brick_floats * 4,
+                    usage,
+                    MemoryLocation::GpuOnly,
+                )?;
+                copy(gpu, &self.nodes, &bigger, capacity * brick_floats * 4)?;
+                self.nodes = bigger;
+                capacity = grown;
+            }
+            let mut items: Vec<u32> = Vec::with_capacity(4 * todo.len());
+            for &i in &todo {
+                let slot = next_slot;
+                next_slot += 1;
+                self.slots.place(slot, (built[i], layer), true);
+                table[(built[i] * MAX_LAYERS + layer) as usize] = slot as u32;
+                layers[i] = layer + 1;
+                items.extend([i as u32, built[i], layer, slot as u32]);
+            }
+            work.write(
+                0,
+                &items
+                    .iter()
+                    .flat_map(|x| x.to_le_bytes())
+                    .collect::<Vec<u8>>(),
+            )?;
+            self.dispatch(
+                io,
+                &state,
+                &work,
+                &need,
+                todo.len() as u32,
+                pools,
+                packed,
+                occluders,
+            )?;
+            *passes += 1;
+            let counts = need.read()?;
+            let mut next = Vec::new();
+            for (w, &i) in todo.iter().enumerate() {
+                let c = u32::from_le_bytes(counts[4 * w..4 * w + 4].try_into().unwrap());
+                if c > 0 {
+                    next.push(i);
+                }
+            }
+            todo = next;
+        }
+        if !todo.is_empty() {
+            // Texels that need more than MAX_LAYERS layers: as a refusal.
+            return Ok(Err(todo.len() as u64));
+        }
+        // Shrink the pool to the bricks used.
+        let used = next_slot as u64;
+        if used < capacity {
+            let exact = Buffer::new(
+                gpu,
+                "dsm_nodes",
+                used.max(1) * brick_floats * 4,
+                usage,
+                MemoryLocation::GpuOnly,
+            )?;
+            copy(gpu, &self.nodes, &exact, used * brick_floats * 4)?;
+            self.nodes = exact;
+        }
+        Ok(Ok((table, layers, next_slot)))
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn dispatch(
+        &self,
+        io: &FrameIo,
+        state: &Buffer,
+        work: &Buffer,
+        need: &Buffer,
+        groups: u32,
+        pools: u8,
+        packed: bool,
+        occluders: Option<&super::light::Occluders>,
+    ) -> GpuResult<()> {
+        let p = self
+            .pipelines
+            .get(&(pools, packed, occluders.is_some()))
+            .expect("DSM pipeline before ensure");
+        let (onodes, otris) = match occluders {
+            Some(o) => (&o.nodes, &o.triangles),
+            None => (&self.no_occluders, &self.no_occluders),
+        };
+        let set = p.set.get(&[
+            ("Extinction", Bind::Buffer(&self.extinction)),
+            ("DsmIndex", Bind::Buffer(&self.index)),
+            ("DsmNodes", Bind::Buffer(&self.nodes)),
+            ("DsmState", Bind::Buffer(state)),
+            ("DsmWork", Bind::Buffer(work)),
+            ("DsmNeed", Bind::Buffer(need)),
+            ("OccluderNodes", Bind::Buffer(onodes)),
+            ("OccluderTriangles", Bind::Buffer(otris)),
+        ])?;
+        let c = Stages::Compute;
+        let mut u = vec![
+            uses(&self.extinction, Access::StorageRead(c)),
+            uses(&self.index, Access::StorageRead(c)),
+            uses(&self.nodes, Access::StorageWrite(c)),
+            uses(state, Access::StorageWrite(c)),
+            uses(work, Access::StorageRead(c)),
+            overwrites(need, Access::StorageWrite(c)),
+            uses(onodes, Access::StorageRead(c)),
+        ];
+        if occluders.is_some() {
+            u.push(uses(otris, Access::StorageRead(c)));
+        }
+        u.extend(io.residency.sampled_by(c, true));
+        let (frame_set, volume_set) = (io.frame_set, io.residency.volume_set(io.slot));
+        let gpu = io.gpu;
+        let pipeline = &p.pipeline;
+        let mut graph = Graph::new();
+        graph
+            .pass("deep shadow map layer")
+            .step(&u, move |cmd| {
+                pipeline.bind(cmd, &[frame_set, volume_set, &*set]);
+                gpu.dispatch(cmd, groups, 1, 1);
+            })
+            .step(&[uses(need, Access::HostRead)], |_| {});
+        let mut ts = Timestamps::new(gpu, 1)?;
+        graph.run(gpu, &mut ts, Submission::Once, "deep shadow map layer")?;
+        Ok(())
+    }
+
+    pub fn memory(&self) -> Vec<(String, u64)> {
+        [
+            &self.nodes,
+            &self.index,
+            &self.extinction,
+            &self.no_occluders,
+        ]
+        .iter()
+        .map(|b| (b.name.clone(), b.size))
+        .collect()
+    }
+}
+
+/// Copies the first `bytes` of `src` into `dst` (growing or shrinking the
+/// node pool).
+fn copy(gpu: &Gpu, src: &Buffer, dst: &Buffer, bytes: u64) -> GpuResult<()> {
+    if bytes == 0 {
+        return Ok(());
+    }
+    let mut graph = Graph::new();
+    let (s, d) = (src.raw, dst.raw);
+    graph.pass("deep shadow map pool copy").step(
+        &[
+            uses(src, Access::TransferSrc),
+            overwrites(dst, Access::TransferDst),
+        ],
+        move |cmd| {
+            gpu.copy_buffer(
+                cmd,
+                s,
+                d,
+                &[vk::BufferCopy {
+                    src_offset: 0,
+                    dst_offset: 0,
+                    size: bytes,
+                }],
+            )
+        },
+    );
+    let mut ts = Timestamps::new(gpu, 1)?;
+    graph.run(gpu, &mut ts, Submission::Once, "deep shadow map pool copy")?;
+    Ok(())
+}
+
+/// The index buffer's header and faces (glsl/include/dsm.glsl).
+fn header_words(faces: &[Face], tile: u32, eps: f64) -> Vec<u32> {
+    let mut w = vec![0u32; HEADER_WORDS + FACE_WORDS * faces.len()];
+    let mut li = usize::MAX;
+    for (i, f) in faces.iter().enumerate() {
+        if f.light != li {
+            li = f.light;
+            w[li] = i as u32;
+        }
+    }
+    w[4] = tile;
+    w[5] = MAX_LAYERS;
+    w[6] = (HEADER_WORDS + FACE_WORDS * faces.len()) as u32;
+    w[7] = NODES_PER_LAYER;
+    w[8] = (eps as f32).to_bits();
+    w[9] = faces.len() as u32;
+    for (i, f) in faces.iter().enumerate() {
+        let b = HEADER_WORDS + FACE_WORDS * i;
+        let res = f.resolution;
+        let rec = [
+            f.origin.x,
+            f.origin.y,
+            f.origin.z,
+            res as f64,
+            f.u.x,
+            f.u.y,
+            f.u.z,
+            (res / tile) as f64,
+            f.v.x,
+            f.v.y,
+            f.v.z,
+            f.first_tile as f64,
+            f.w.x,
+            f.w.y,
+            f.w.z,
+            if f.ortho { 0.0 } else { 1.0 },
+        ];
+        for (k, x) in rec.iter().enumerate() {
+            w[b + k] = (*x as f32).to_bits();
+        }
+    }
+    w
+}
