@@ -10,7 +10,7 @@
 // the active bricks crossed in one step), and compresses V = 1 -
 // exp(-tau) on the fly (src/model/dsm.rs is the CPU twin): a node when a
 // sample leaves the cone of slopes that keep every sample since the last
-// node within epsilon. When the layer's NODES are full the ray pauses
+// node within epsilon (placed on the cone's edge away from that sample). When the layer's NODES are full the ray pauses
 // (DsmState holds where it is) and the tile asks for another layer:
 // DsmNeed[workgroup] counts its texels that need one (a workgroup atomic
 // counter read back by the CPU, which allocates the next layer's bricks
@@ -182,7 +182,9 @@ bool build_texel(uint face, uvec2 t, uint st, uint layer, uint out_base) {
             r.lo = clo;
             r.hi = chi;
         } else {
-            float nv = r.v0 + 0.5 * (r.lo + r.hi) * (r.zp - r.z0);
+            // A node at the last sample, on the cone's edge away from the
+            // sample that left it.
+            float nv = r.v0 + ((v - eps - r.v0) / dz > r.hi ? r.lo : r.hi) * (r.zp - r.z0);
             j = emit(out_base, j, r.zp, nv);
             r.z0 = r.zp;
             r.v0 = nv;

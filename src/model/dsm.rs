@@ -6,8 +6,12 @@
 //! The rule is the lecture's (after Lokovic and Veach 2000): keep a running
 //! segment from the last node; every new sample narrows the cone of slopes
 //! that keep all samples since the node within ε; when a sample empties the
-//! cone, a node goes at the previous sample, on the cone's middle slope,
-//! and a new segment starts there. This is the CPU twin of
+//! cone, a node goes at the previous sample, on the cone's edge away from
+//! the sample that emptied it, and a new segment starts there. (The cone's
+//! middle slope, the textbook choice, starts each segment on the
+//! function: for a smooth bend that costs 4 / (2 + sqrt 2) = 1.17x the
+//! optimal node count; the edge starts it ε off, on the side the function
+//! bends away from, and reaches the optimum: see the exponential test.) This is the CPU twin of
 //! `glsl/light/dsm_build.comp` (which runs it in f32, one ray per texel,
 //! and pauses whenever a layer of `NODES_PER_LAYER` nodes is full).
 
@@ -51,8 +55,16 @@ impl Compressor {
             self.hi = hi;
         } else {
             // The sample leaves every segment that fits the samples since
-            // the node: a node at the previous sample, on the cone's middle.
-            let nv = self.v0 + 0.5 * (self.lo + self.hi) * (self.zp - self.z0);
+            // the node: a node at the previous sample, on the cone's edge
+            // away from the sample (the function bends toward the sample,
+            // so the next segment starts eps off it on the other side and
+            // spans the whole band).
+            let s = if (v - self.eps - self.v0) / dz > self.hi {
+                self.lo
+            } else {
+                self.hi
+            };
+            let nv = self.v0 + s * (self.zp - self.z0);
             self.nodes.push((self.zp, nv));
             self.z0 = self.zp;
             self.v0 = nv;
@@ -165,27 +177,43 @@ mod tests {
 
     #[test]
     fn exponential_attenuation_takes_the_optimal_number_of_nodes() {
-        // V = 1 - exp(-sigma z). A segment that keeps a convex function
-        // within +-eps spans L with |V''| L^2 / 8 = 2 eps, so the optimal
-        // count of segments tends to int sqrt(|V''| / (16 eps)) dz =
-        // (1 - exp(-sigma Z / 2)) / (2 sqrt(eps)) over [0, Z] as eps -> 0
-        // (V'' = -sigma^2 exp(-sigma z)). The greedy cone reaches it up to
-        // its start and end (a node at most on each side of the optimum's
-        // per segment), so the count lies within 2 of the optimum + 1.
-        for (sigma, eps) in [(0.1, 1e-2), (0.1, 1e-3), (0.05, 1e-4), (0.5, 1e-4)] {
+        // V = 1 - exp(-sigma z). Locally V bends with curvature c = |V''|;
+        // a segment within +-eps of it spans at most L = 4 sqrt(eps / c)
+        // (the best line is eps off at both ends and in the middle:
+        // c L^2 / 16 = eps), so the optimal count of segments tends to
+        // int sqrt(c / (16 eps)) dz = (1 - exp(-sigma Z / 2)) /
+        // (2 sqrt(eps)) over [0, Z] as eps -> 0 (c = sigma^2 exp(-sigma
+        // z)): a lower bound up to one segment. The greedy segment that
+        // starts eps off the curve on the side it bends away from (d =
+        // eps) and ends where the cone empties spans (sqrt(2 c (d + eps))
+        // + sqrt(4 c eps)) / c = L, the optimum, but for the samples'
+        // spacing h (a node lands on the last sample that fits: at most h
+        // early, a relative loss below h / L_min with L_min = 4 sqrt(eps)
+        // / sigma), the first segment (it starts on the curve, d = 0) and
+        // the last (cut by the ray's end): within optimum (1 + h / L_min)
+        // + 2. With the cone's middle (d = 0 every time) the count would
+        // be 1.17x the optimum, outside this for the cases with eps <= 1e-4.
+        for (sigma, eps) in [(0.1, 1e-2), (0.1, 1e-3), (0.05, 1e-4), (0.5, 1e-4), (0.02, 1e-5), (0.2, 1e-3)] {
             let z_end = 200.0;
-            let n = (z_end / 0.25) as usize;
-            let zs: Vec<f64> = (0..=n).map(|k| k as f64 * 0.25).collect();
+            let h = 0.01;
+            let n = (z_end / h) as usize;
+            let zs: Vec<f64> = (0..=n).map(|k| k as f64 * h).collect();
             let vs: Vec<f64> = zs.iter().map(|&z| 1.0 - (-sigma * z).exp()).collect();
             let nodes = compress(eps, &zs, &vs);
             check_bound(eps, &zs, &vs, &nodes);
             let optimal = (1.0 - (-sigma * z_end / 2.0).exp()) / (2.0 * eps.sqrt());
             let segments = (nodes.len() - 1) as f64;
+            let l_min = 4.0 * eps.sqrt() / sigma;
             assert!(
-                (segments - optimal).abs() <= 0.1 * optimal + 2.0,
+                segments >= optimal - 1.0 && segments <= optimal * (1.0 + h / l_min) + 2.0,
                 "sigma {sigma} eps {eps}: {segments} segments, optimum {optimal:.1}"
             );
         }
+        // At a renderer's spacing (h = 0.25, the bound's L_min down to
+        // 0.08) the bound still holds at every sample.
+        let zs: Vec<f64> = (0..=800).map(|k| k as f64 * 0.25).collect();
+        let vs: Vec<f64> = zs.iter().map(|&z| 1.0 - (-0.5 * z).exp()).collect();
+        check_bound(1e-4, &zs, &vs, &compress(1e-4, &zs, &vs));
     }
 
     #[test]
