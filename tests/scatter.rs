@@ -974,3 +974,266 @@ fn meshes_cast_shadows_into_the_volume() {
     }
     finish(gpu);
 }
+
+fn deep(epsilon: f64, resolution: u32) -> Shadows {
+    Shadows::Deep {
+        epsilon,
+        resolution,
+        tile: 16,
+        step: 0.5,
+        budget: Shadows::DEFAULT_BUDGET,
+    }
+}
+
+/// Deep shadow maps against the reference's exact f64 shadow rays (same
+/// view samples): the ball lit by a directional light (an orthographic
+/// map) and a point light outside the box (cube faces, of which only those
+/// that see the volume get tiles). The map's error at a view sample is the
+/// compression's (|V error| <= epsilon at every light sample, so |T
+/// error| <= epsilon = 0.01 there), the light step's (the midpoint rule
+/// along the light ray and the lerp between nodes: ~ h^2 |V''| / 8 ~
+/// 1e-4 for this smooth ball) and the map's bilinear interpolation across
+/// texels (128^2 over the ball's ~55-voxel projection: 0.43 voxel
+/// texels, ~ c^2 |V''| / 8 ~ 1e-3). The image's relative RMSE is bounded
+/// by the transmittance's worst relative error where the light matters:
+/// the 1 % target. Then: a camera move reuses the map, a light
+/// move rebuilds it, a smaller epsilon errs less with more nodes, and the
+/// node pool holds exactly the bricks the build allocated.
+#[test]
+fn deep_shadow_map_matches_the_reference_and_is_reused() {
+    let gpu = gpu();
+    {
+        let (v, tf) = ball();
+        let mut r = bricked(&gpu, &v, 8);
+        let mut st = settings(48, 48, 0.5);
+        let toward = DVec3::new(1.0, 0.5, 1.0);
+        st.scattering = Some(lit(deep(0.01, 128), toward));
+        let case = Case::new(&v, &tf, orbit(&v, 30.0, 20.0), st.clone());
+        let out = case.render(&mut r);
+        let rf = case.reference(&discrete(0.5));
+        let (rel, mx) = relative_rmse(&out, &rf);
+        let mut free = case.settings.clone();
+        free.scattering = Some(lit(Shadows::None, toward));
+        let unshadowed = Case::new(&v, &tf, case.camera, free).reference(&discrete(0.5));
+        let (shadow_effect, _) = relative_rmse(&out, &unshadowed);
+        let s = r.deep_shadow_map().expect("a deep shadow map").clone();
+        println!(
+            "deep shadow map (epsilon 0.01, 128^2, tiles 16^2): relative RMSE {rel:.2e}, max {mx:.2e}; unshadowed differs by {shadow_effect:.2e}; {} faces, {} of {} tiles built, {} node bricks ({:.1} layers per tile), {:.3} MiB, built in {:.0} ms over {} layer passes",
+            s.faces,
+            s.tiles_built,
+            s.tiles,
+            s.bricks_used,
+            s.mean_layers(),
+            s.node_bytes as f64 / 1048576.0,
+            s.build_ms,
+            s.layer_passes
+        );
+        assert!(rel < 0.01, "relative RMSE {rel:.3e} >= 1 %");
+        assert!(shadow_effect > 10.0 * rel, "the shadows matter here");
+        assert_eq!(s.builds, 1);
+        assert_eq!(s.faces, 7, "one orthographic map and six cube faces");
+        assert!(
+            s.tiles_built < s.tiles,
+            "cube faces that do not see the volume cost nothing"
+        );
+        assert_eq!(
+            s.layer_histogram
+                .iter()
+                .enumerate()
+                .map(|(l, &n)| (l as u32 + 1) * n)
+                .sum::<u32>(),
+            s.bricks_used
+        );
+        let mem = r.memory_report();
+        let nodes = mem
+            .iter()
+            .find(|(n, _)| n == "dsm_nodes")
+            .expect("listed")
+            .1;
+        assert_eq!(nodes, s.bricks_used as u64 * s.brick_bytes);
+        assert!(
+            !mem.iter().any(|(n, _)| n == "dsm_state"),
+            "the build's state is gone"
+        );
+        // The camera moves: the map stays.
+        let moved = Case::new(&v, &tf, orbit(&v, 75.0, -10.0), st.clone());
+        let out2 = moved.render(&mut r);
+        assert_eq!(
+            r.deep_shadow_map().unwrap().builds,
+            1,
+            "a camera move reuses the map"
+        );
+        let (rel2, _) = relative_rmse(&out2, &moved.reference(&discrete(0.5)));
+        println!("after a camera move: relative RMSE {rel2:.2e}");
+        assert!(rel2 < 0.01);
+        // The light moves: rebuilt.
+        let mut lit2 = moved;
+        lit2.settings.scattering = Some(lit(deep(0.01, 128), DVec3::new(-1.0, 0.2, 0.3)));
+        let out3 = lit2.render(&mut r);
+        assert_eq!(
+            r.deep_shadow_map().unwrap().builds,
+            2,
+            "a light move rebuilds it"
+        );
+        let (rel3, _) = relative_rmse(&out3, &lit2.reference(&discrete(0.5)));
+        println!("after a light move: relative RMSE {rel3:.2e}");
+        assert!(rel3 < 0.01);
+        // Epsilon trades nodes for error.
+        let mut last = (f64::MAX, 0u32);
+        for eps in [0.1, 0.03, 0.003] {
+            let mut c = Case::new(&v, &tf, case.camera, st.clone());
+            c.settings.scattering = Some(lit(deep(eps, 128), toward));
+            let o = c.render(&mut r);
+            let (e, _) = relative_rmse(&o, &rf);
+            let s = r.deep_shadow_map().unwrap();
+            println!(
+                "epsilon {eps}: relative RMSE {e:.2e}, {} node bricks, {:.3} MiB",
+                s.bricks_used,
+                s.node_bytes as f64 / 1048576.0
+            );
+            assert!(e < last.0 && s.bricks_used >= last.1, "epsilon {eps}");
+            last = (e, s.bricks_used);
+        }
+        // A frame without shadows drops it.
+        lit2.settings.scattering = None;
+        lit2.render(&mut r);
+        assert!(r.deep_shadow_map().is_none());
+        assert!(!r.memory_report().iter().any(|(n, _)| n.starts_with("dsm")));
+    }
+    finish(gpu);
+}
+
+/// Checks every texel of a slab's map lit straight down an axis (rays
+/// along -z through a constant medium: V = 1 - exp(-s (z - a)) exactly at
+/// every light sample, the midpoint rule being exact for a constant):
+/// the GPU's node list lies within `eps` of V at every sample, plus f32
+/// rounding (tau summed over <= 50 segments: 50 x 6e-8 relative of tau <=
+/// 1, node depths ~30 rounded to 2e-6 times the slope s <= 0.031, the
+/// cone's arithmetic; 2e-5 bounds it), and holds as many nodes as the f64
+/// CPU twin compressing the same samples, give or take one (a sample
+/// within f32 rounding of the cone's edge). Returns the most nodes per
+/// texel.
+fn check_slab_map(r: &rtvg::render::Renderer, v: &rtvg::volume::Volume, s: f64, eps: f64) -> usize {
+    let data = r.read_deep_shadow_map().expect("a map").expect("read back");
+    let f = &data.faces[0];
+    let res = f.resolution;
+    let (lo, hi) = (v.box_min(), v.box_max());
+    let len = hi.z - lo.z;
+    let n = (len / 0.5).ceil();
+    let seg = len / n;
+    let (mut checked, mut most, mut worst, mut count_diff) = (0, 0, 0.0f64, 0i64);
+    for y in 0..res {
+        for x in 0..res {
+            let c = f.origin + f.u * (x as f64 + 0.5) + f.v * (y as f64 + 0.5);
+            // Texels whose ray runs within a texel of the box's sides may
+            // graze it: skipped.
+            let t = f.u.length();
+            if c.x < lo.x + t || c.x > hi.x - t || c.y < lo.y + t || c.y > hi.y - t {
+                continue;
+            }
+            let nodes: Vec<(f64, f64)> = data
+                .texel_nodes(0, x, y)
+                .iter()
+                .map(|&(z, v)| (z as f64, v as f64))
+                .collect();
+            assert!(nodes.len() >= 2, "texel ({x}, {y}) over the slab has nodes");
+            let a = nodes[0].0;
+            let zs: Vec<f64> = (0..=n as usize).map(|k| a + k as f64 * seg).collect();
+            let vs: Vec<f64> = zs.iter().map(|&z| 1.0 - (-s * (z - a)).exp()).collect();
+            for (&z, &want) in zs.iter().zip(&vs) {
+                let e = (rtvg::model::dsm::eval(&nodes, z) - want).abs();
+                worst = worst.max(e);
+                assert!(
+                    e <= eps + 2e-5,
+                    "texel ({x}, {y}), z {z}: error {e:.3e} > epsilon {eps}"
+                );
+            }
+            let cpu = rtvg::model::dsm::compress(eps, &zs, &vs).len() as i64;
+            count_diff = count_diff.max((cpu - nodes.len() as i64).abs());
+            most = most.max(nodes.len());
+            checked += 1;
+        }
+    }
+    println!(
+        "slab lit along -z, epsilon {eps}: {checked} texels checked, worst {worst:.3e}, up to {most} nodes per texel, node counts within {count_diff} of the CPU twin"
+    );
+    assert!(checked > 100);
+    assert!(count_diff <= 1);
+    most
+}
+
+/// The GPU's node lists against the compression's bound and its CPU twin
+/// (a light exactly along an axis), at epsilons that need one to several
+/// layers of 4 nodes; then a budget too small for the asked epsilon: the
+/// map is rebuilt with epsilon doubled until it fits (reported in the
+/// stats and holding the raised bound), and a budget too small for any
+/// epsilon is an error that says what to change.
+#[test]
+fn deep_shadow_map_nodes_hold_the_bound() {
+    let gpu = gpu();
+    {
+        let n = 24;
+        let v = field_volume("slab", n, |_| 0.5);
+        let a = 0.03;
+        let tf = constant_tf([0.8, 0.6, 0.4], a);
+        let mut r = bricked(&gpu, &v, 8);
+        let mut st = settings(16, 16, 0.5);
+        let s = rtvg::tf::extinction(a, st.unit(&v));
+        let mut sc = slab_scattering(0.0);
+        for eps in [1e-2, 1e-3, 1e-4] {
+            sc.shadows = Shadows::Deep {
+                epsilon: eps,
+                resolution: 64,
+                tile: 16,
+                step: 0.5,
+                budget: Shadows::DEFAULT_BUDGET,
+            };
+            st.scattering = Some(sc.clone());
+            Case::new(&v, &tf, orbit(&v, 30.0, 20.0), st.clone()).render(&mut r);
+            let most = check_slab_map(&r, &v, s, eps);
+            let stats = r.deep_shadow_map().unwrap();
+            assert_eq!(stats.epsilon, eps);
+            if eps == 1e-4 {
+                assert!(most > 8, "several layers per texel");
+                assert!(stats.layer_histogram.len() > 2);
+            }
+        }
+        // 64 KiB: 8 bricks of 16^2 texels x 4 nodes, for 4 tiles.
+        sc.shadows = Shadows::Deep {
+            epsilon: 1e-4,
+            resolution: 32,
+            tile: 16,
+            step: 0.5,
+            budget: 64 << 10,
+        };
+        st.scattering = Some(sc.clone());
+        Case::new(&v, &tf, orbit(&v, 30.0, 20.0), st.clone()).render(&mut r);
+        let stats = r.deep_shadow_map().unwrap().clone();
+        println!(
+            "budget 64 KiB: epsilon raised from {} to {}, {} bricks refused, {} used, {} free",
+            stats.epsilon_asked, stats.epsilon, stats.refused, stats.bricks_used, stats.bricks_free
+        );
+        assert!(stats.epsilon > 1e-4 && stats.refused > 0);
+        assert!(stats.bricks_used <= 8);
+        check_slab_map(&r, &v, s, stats.epsilon);
+        sc.shadows = Shadows::Deep {
+            epsilon: 1e-3,
+            resolution: 512,
+            tile: 8,
+            step: 0.5,
+            budget: 64 << 10,
+        };
+        st.scattering = Some(sc.clone());
+        let err = Case::new(&v, &tf, orbit(&v, 30.0, 20.0), st.clone())
+            .try_render(&mut r)
+            .err()
+            .expect("does not fit")
+            .to_string();
+        println!("budget too small: {err}");
+        assert!(
+            err.contains("--dsm-budget") && err.contains("dsm_resolution"),
+            "{err}"
+        );
+    }
+    finish(gpu);
+}

@@ -193,7 +193,14 @@ mod tests {
         // the last (cut by the ray's end): within optimum (1 + h / L_min)
         // + 2. With the cone's middle (d = 0 every time) the count would
         // be 1.17x the optimum, outside this for the cases with eps <= 1e-4.
-        for (sigma, eps) in [(0.1, 1e-2), (0.1, 1e-3), (0.05, 1e-4), (0.5, 1e-4), (0.02, 1e-5), (0.2, 1e-3)] {
+        for (sigma, eps) in [
+            (0.1, 1e-2),
+            (0.1, 1e-3),
+            (0.05, 1e-4),
+            (0.5, 1e-4),
+            (0.02, 1e-5),
+            (0.2, 1e-3),
+        ] {
             let z_end = 200.0;
             let h = 0.01;
             let n = (z_end / h) as usize;

@@ -454,7 +454,7 @@ impl DeepShadowMap {
                     attempt += 1;
                     if attempt > MAX_RETRIES || eps * 2.0 > 0.5 {
                         return Err(GpuError::Limit(format!(
-                            "the deep shadow map does not fit its budget ({:.1} MiB of node bricks) even with epsilon {eps}: raise --dsm-budget, lower dsm_resolution (now {resolution}) or raise dsm_epsilon",
+                            "the deep shadow map does not fit its budget ({:.3} MiB of node bricks) even with epsilon {eps}: raise --dsm-budget, lower dsm_resolution (now {resolution}) or raise dsm_epsilon",
                             (budget_slots as u64 * brick_bytes) as f64 / 1048576.0
                         )));
                     }
@@ -471,7 +471,7 @@ impl DeepShadowMap {
             gpu,
             "dsm_index",
             &bytes,
-            vk::BufferUsageFlags::STORAGE_BUFFER,
+            vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_SRC,
         )?;
         let mut hist = vec![0u32; MAX_LAYERS as usize];
         for &n in &layers {
@@ -537,7 +537,13 @@ impl DeepShadowMap {
         let bytes: Vec<u8> = words.iter().flat_map(|x| x.to_le_bytes()).collect();
         self.index = Buffer::upload(gpu, "dsm_index", &bytes, storage)?;
         if built.is_empty() {
-            self.nodes = Buffer::new(gpu, "dsm_nodes", 4, storage, MemoryLocation::GpuOnly)?;
+            self.nodes = Buffer::new(
+                gpu,
+                "dsm_nodes",
+                4,
+                storage | vk::BufferUsageFlags::TRANSFER_SRC,
+                MemoryLocation::GpuOnly,
+            )?;
             return Ok(Ok((table, layers, 0)));
         }
         let texels = (tile * tile) as u64;
@@ -715,6 +721,59 @@ impl DeepShadowMap {
         Ok(())
     }
 
+    /// The index buffer's words and the node pool's floats, read back
+    /// (tests, debugging; see `DsmData::texel_nodes`).
+    pub fn read(&self, gpu: &Gpu) -> GpuResult<DsmData> {
+        let read = |b: &Buffer| -> GpuResult<Vec<u8>> {
+            let host = Buffer::new(
+                gpu,
+                "dsm readback",
+                b.size,
+                vk::BufferUsageFlags::TRANSFER_DST,
+                MemoryLocation::GpuToCpu,
+            )?;
+            let mut graph = Graph::new();
+            let (s, d, n) = (b.raw, host.raw, b.size);
+            graph
+                .pass("deep shadow map readback")
+                .step(
+                    &[
+                        uses(b, Access::TransferSrc),
+                        overwrites(&host, Access::TransferDst),
+                    ],
+                    move |cmd| {
+                        gpu.copy_buffer(
+                            cmd,
+                            s,
+                            d,
+                            &[vk::BufferCopy {
+                                src_offset: 0,
+                                dst_offset: 0,
+                                size: n,
+                            }],
+                        )
+                    },
+                )
+                .step(&[uses(&host, Access::HostRead)], |_| {});
+            let mut ts = Timestamps::new(gpu, 1)?;
+            graph.run(gpu, &mut ts, Submission::Once, "deep shadow map readback")?;
+            Ok(host.read()?.to_vec())
+        };
+        let words = read(&self.index)?;
+        let nodes = read(&self.nodes)?;
+        Ok(DsmData {
+            index: words
+                .chunks_exact(4)
+                .map(|c| u32::from_le_bytes(c.try_into().unwrap()))
+                .collect(),
+            nodes: nodes
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+                .collect(),
+            faces: self.faces.clone(),
+        })
+    }
+
     pub fn memory(&self) -> Vec<(String, u64)> {
         [
             &self.nodes,
@@ -725,6 +784,42 @@ impl DeepShadowMap {
         .iter()
         .map(|b| (b.name.clone(), b.size))
         .collect()
+    }
+}
+
+/// A deep shadow map read back to the host.
+pub struct DsmData {
+    pub index: Vec<u32>,
+    pub nodes: Vec<f32>,
+    pub faces: Vec<Face>,
+}
+
+impl DsmData {
+    /// Texel (x, y) of face `f`: its node list (z, V) up to the end
+    /// marker, walking its layers as `glsl/include/dsm.glsl` does.
+    pub fn texel_nodes(&self, f: usize, x: u32, y: u32) -> Vec<(f32, f32)> {
+        let w = &self.index;
+        let (tile, layers, table, k) = (w[4], w[5], w[6] as usize, w[7]);
+        let face = &self.faces[f];
+        let per = face.resolution / tile;
+        let id = face.first_tile + (y / tile) * per + x / tile;
+        let local = (y % tile) * tile + x % tile;
+        let mut out = Vec::new();
+        for l in 0..layers {
+            let slot = w[table + (id * layers + l) as usize];
+            if slot == u32::MAX {
+                break;
+            }
+            let base = ((slot * tile * tile + local) * k * 2) as usize;
+            for j in 0..k as usize {
+                let (z, v) = (self.nodes[base + 2 * j], self.nodes[base + 2 * j + 1]);
+                if z >= 3.4e38 {
+                    return out;
+                }
+                out.push((z, v));
+            }
+        }
+        out
     }
 }
 

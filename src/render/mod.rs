@@ -399,6 +399,14 @@ impl Renderer {
         self.dsm.as_ref().map(|d| &d.stats)
     }
 
+    /// The deep shadow map read back (frames with one; tests, debugging).
+    pub fn read_deep_shadow_map(&self) -> Option<GpuResult<dsm::DsmData>> {
+        self.dsm.as_ref().map(|d| {
+            self.gpu.wait_all()?;
+            d.read(&self.gpu)
+        })
+    }
+
     /// Half-angle slicing's slices and light buffer (frames with it).
     pub fn half_angle(&self) -> Option<halfangle::HalfAngleGeometry> {
         self.half.as_ref().and_then(|h| h.geometry)
