@@ -1104,16 +1104,21 @@ fn deep_shadow_map_matches_the_reference_and_is_reused() {
 }
 
 /// Checks every texel of a slab's map lit straight down an axis (rays
-/// along -z through a constant medium: V = 1 - exp(-s (z - a)) exactly at
-/// every light sample, the midpoint rule being exact for a constant):
-/// the GPU's node list lies within `eps` of V at every sample, plus f32
-/// rounding (tau summed over <= 50 segments: 50 x 6e-8 relative of tau <=
-/// 1, node depths ~30 rounded to 2e-6 times the slope s <= 0.031, the
-/// cone's arithmetic; 2e-5 bounds it), and holds as many nodes as the f64
-/// CPU twin compressing the same samples, give or take one (a sample
-/// within f32 rounding of the cone's edge). Returns the most nodes per
-/// texel.
-fn check_slab_map(r: &rtvg::render::Renderer, v: &rtvg::volume::Volume, s: f64, eps: f64) -> usize {
+/// along -z; `sigma(z)` the extinction at world height z): the GPU's node
+/// list's transmittance e^-tau lies within `eps` of the f64 midpoint
+/// rule's at every light sample, plus f32 rounding (tau summed over <= 50
+/// segments: 50 x 6e-8 relative of tau <= 5, node depths ~30 rounded to
+/// 2e-6 times the slope <= 0.36, the cone's and the band's arithmetic,
+/// the extinction table's lerp over 4096 entries ~1e-8; 2e-5 bounds it),
+/// and holds as many nodes as the f64 CPU twin compressing the same
+/// samples, give or take one (a sample within f32 rounding of the cone's
+/// edge). Returns the most nodes per texel.
+fn check_slab_map(
+    r: &rtvg::render::Renderer,
+    v: &rtvg::volume::Volume,
+    sigma: &dyn Fn(f64) -> f64,
+    eps: f64,
+) -> usize {
     let data = r.read_deep_shadow_map().expect("a map").expect("read back");
     let f = &data.faces[0];
     let res = f.resolution;
@@ -1121,6 +1126,11 @@ fn check_slab_map(r: &rtvg::render::Renderer, v: &rtvg::volume::Volume, s: f64, 
     let len = hi.z - lo.z;
     let n = (len / 0.5).ceil();
     let seg = len / n;
+    let mut taus = vec![0.0];
+    for j in 0..n as usize {
+        let prev = taus[j];
+        taus.push(prev + sigma(hi.z - (j as f64 + 0.5) * seg) * seg);
+    }
     let (mut checked, mut most, mut worst, mut count_diff) = (0, 0, 0.0f64, 0i64);
     for y in 0..res {
         for x in 0..res {
@@ -1139,23 +1149,22 @@ fn check_slab_map(r: &rtvg::render::Renderer, v: &rtvg::volume::Volume, s: f64, 
             assert!(nodes.len() >= 2, "texel ({x}, {y}) over the slab has nodes");
             let a = nodes[0].0;
             let zs: Vec<f64> = (0..=n as usize).map(|k| a + k as f64 * seg).collect();
-            let vs: Vec<f64> = zs.iter().map(|&z| 1.0 - (-s * (z - a)).exp()).collect();
-            for (&z, &want) in zs.iter().zip(&vs) {
-                let e = (rtvg::model::dsm::eval(&nodes, z) - want).abs();
+            for (&z, &tau) in zs.iter().zip(&taus) {
+                let e = ((-rtvg::model::dsm::eval(&nodes, z)).exp() - (-tau).exp()).abs();
                 worst = worst.max(e);
                 assert!(
                     e <= eps + 2e-5,
                     "texel ({x}, {y}), z {z}: error {e:.3e} > epsilon {eps}"
                 );
             }
-            let cpu = rtvg::model::dsm::compress(eps, &zs, &vs).len() as i64;
+            let cpu = rtvg::model::dsm::compress_optical_depth(eps, &zs, &taus).len() as i64;
             count_diff = count_diff.max((cpu - nodes.len() as i64).abs());
             most = most.max(nodes.len());
             checked += 1;
         }
     }
     println!(
-        "slab lit along -z, epsilon {eps}: {checked} texels checked, worst {worst:.3e}, up to {most} nodes per texel, node counts within {count_diff} of the CPU twin"
+        "slab lit along -z, epsilon {eps}: {checked} texels checked, worst transmittance error {worst:.3e}, up to {most} nodes per texel, node counts within {count_diff} of the CPU twin"
     );
     assert!(checked > 100);
     assert!(count_diff <= 1);
@@ -1163,11 +1172,13 @@ fn check_slab_map(r: &rtvg::render::Renderer, v: &rtvg::volume::Volume, s: f64, 
 }
 
 /// The GPU's node lists against the compression's bound and its CPU twin
-/// (a light exactly along an axis), at epsilons that need one to several
-/// layers of 4 nodes; then a budget too small for the asked epsilon: the
-/// map is rebuilt with epsilon doubled until it fits (reported in the
-/// stats and holding the raised bound), and a budget too small for any
-/// epsilon is an error that says what to change.
+/// (a light exactly along an axis): a constant slab (tau linear in depth:
+/// two nodes per texel, exact, at any epsilon) and a slab whose density
+/// rises with depth (several layers of 4 nodes at small epsilons); then a
+/// budget too small for the asked epsilon: the map is rebuilt with
+/// epsilon doubled until it fits (reported in the stats and holding the
+/// raised bound), and a budget too small for any epsilon is an error that
+/// says what to change.
 #[test]
 fn deep_shadow_map_nodes_hold_the_bound() {
     let gpu = gpu();
@@ -1178,51 +1189,64 @@ fn deep_shadow_map_nodes_hold_the_bound() {
         let tf = constant_tf([0.8, 0.6, 0.4], a);
         let mut r = bricked(&gpu, &v, 8);
         let mut st = settings(16, 16, 0.5);
-        let s = rtvg::tf::extinction(a, st.unit(&v));
+        let unit = st.unit(&v);
+        let s = rtvg::tf::extinction(a, unit);
         let mut sc = slab_scattering(0.0);
-        for eps in [1e-2, 1e-3, 1e-4] {
-            sc.shadows = Shadows::Deep {
-                epsilon: eps,
-                resolution: 64,
-                tile: 16,
-                step: 0.5,
-                budget: Shadows::DEFAULT_BUDGET,
-            };
+        let deep_at = |epsilon, resolution, tile, budget| Shadows::Deep {
+            epsilon,
+            resolution,
+            tile,
+            step: 0.5,
+            budget,
+        };
+        for eps in [1e-2, 1e-4] {
+            sc.shadows = deep_at(eps, 64, 16, Shadows::DEFAULT_BUDGET);
             st.scattering = Some(sc.clone());
             Case::new(&v, &tf, orbit(&v, 30.0, 20.0), st.clone()).render(&mut r);
-            let most = check_slab_map(&r, &v, s, eps);
-            let stats = r.deep_shadow_map().unwrap();
-            assert_eq!(stats.epsilon, eps);
+            let most = check_slab_map(&r, &v, &|_| s, eps);
+            assert_eq!(most, 2, "a constant medium: two nodes");
+            assert_eq!(r.deep_shadow_map().unwrap().epsilon, eps);
+        }
+        // Density rising with depth: the field is linear in z (0.5 + z / n
+        // at the voxel centres, clamped beyond the outer centres as the
+        // trilinear sample is), the TF's opacity linear in the value.
+        let rising = field_volume("rising slab", n, |p| 0.5 + p.z / n as f64);
+        let cp = |value, opacity| ControlPoint {
+            value,
+            color: [0.8, 0.6, 0.4],
+            opacity,
+        };
+        let ramp = TransferFunction::new(vec![cp(0.0, 0.0), cp(1.0, 0.3)]).unwrap();
+        let mut r2 = bricked(&gpu, &rising, 8);
+        let (zc0, zc1) = (rising.box_min().z + 0.5, rising.box_max().z - 0.5);
+        let sigma = |z: f64| {
+            let value = 0.5 + z.clamp(zc0, zc1) / n as f64;
+            rtvg::tf::extinction(ramp.eval(value).1, unit)
+        };
+        for eps in [1e-2, 1e-3, 1e-4] {
+            sc.shadows = deep_at(eps, 64, 16, Shadows::DEFAULT_BUDGET);
+            st.scattering = Some(sc.clone());
+            Case::new(&rising, &ramp, orbit(&rising, 30.0, 20.0), st.clone()).render(&mut r2);
+            let most = check_slab_map(&r2, &rising, &sigma, eps);
+            let stats = r2.deep_shadow_map().unwrap();
             if eps == 1e-4 {
-                assert!(most > 8, "several layers per texel");
-                assert!(stats.layer_histogram.len() > 2);
+                assert!(most > 4, "more than a layer per texel");
+                assert!(stats.layer_histogram.len() > 1);
             }
         }
         // 64 KiB: 8 bricks of 16^2 texels x 4 nodes, for 4 tiles.
-        sc.shadows = Shadows::Deep {
-            epsilon: 1e-4,
-            resolution: 32,
-            tile: 16,
-            step: 0.5,
-            budget: 64 << 10,
-        };
+        sc.shadows = deep_at(1e-5, 32, 16, 64 << 10);
         st.scattering = Some(sc.clone());
-        Case::new(&v, &tf, orbit(&v, 30.0, 20.0), st.clone()).render(&mut r);
-        let stats = r.deep_shadow_map().unwrap().clone();
+        Case::new(&rising, &ramp, orbit(&rising, 30.0, 20.0), st.clone()).render(&mut r2);
+        let stats = r2.deep_shadow_map().unwrap().clone();
         println!(
             "budget 64 KiB: epsilon raised from {} to {}, {} bricks refused, {} used, {} free",
             stats.epsilon_asked, stats.epsilon, stats.refused, stats.bricks_used, stats.bricks_free
         );
-        assert!(stats.epsilon > 1e-4 && stats.refused > 0);
+        assert!(stats.epsilon > 1e-5 && stats.refused > 0);
         assert!(stats.bricks_used <= 8);
-        check_slab_map(&r, &v, s, stats.epsilon);
-        sc.shadows = Shadows::Deep {
-            epsilon: 1e-3,
-            resolution: 512,
-            tile: 8,
-            step: 0.5,
-            budget: 64 << 10,
-        };
+        check_slab_map(&r2, &rising, &sigma, stats.epsilon);
+        sc.shadows = deep_at(1e-3, 512, 8, 64 << 10);
         st.scattering = Some(sc.clone());
         let err = Case::new(&v, &tf, orbit(&v, 30.0, 20.0), st.clone())
             .try_render(&mut r)
@@ -1234,6 +1258,106 @@ fn deep_shadow_map_nodes_hold_the_bound() {
             err.contains("--dsm-budget") && err.contains("dsm_resolution"),
             "{err}"
         );
+    }
+    finish(gpu);
+}
+
+/// Hard cases for deep shadow maps, against exact f64 shadow rays at the
+/// same view samples, beside the shadow volume at lattice 1 (its finest):
+/// a fully opaque TF (light dies within a voxel of the surface) lit
+/// obliquely and by a point light above the top face, a point light inside
+/// the ball (inside the box: all six cube faces see it), a grazing light
+/// (1 degree above the xy plane), and a fully transparent TF (no active
+/// brick: no tile is built, the image is black). The map follows each
+/// light ray (optical depth exact along it for a constant medium) where
+/// the lattice interpolates across it; across texels it interpolates too
+/// (128^2 texels, 0.43 voxel, against light that dies within 0.1 voxel in
+/// the opaque medium, so neither method meets 1 % there: the box's edges,
+/// where neighbouring texels enter through different faces). Each case
+/// must meet the 1 % target or beat the shadow volume's finest lattice.
+#[test]
+fn deep_shadow_map_hard_cases() {
+    let gpu = gpu();
+    {
+        let (v, ball_tf) = ball();
+        let mut r = bricked(&gpu, &v, 8);
+        let cam = orbit(&v, 30.0, 20.0);
+        let flat = |a: f64| constant_tf([0.7, 0.8, 0.9], a);
+        let one = |kind: LightKind, shadows: Shadows| {
+            let mut s = lit(shadows, DVec3::Z);
+            let intensity = match kind {
+                LightKind::Directional { .. } => [3.0; 3],
+                LightKind::Point { .. } => [900.0; 3],
+            };
+            s.lights = vec![LightSource { kind, intensity }];
+            s
+        };
+        let dir = |d: DVec3| LightKind::Directional {
+            toward: d.normalize(),
+        };
+        let point = |p: DVec3| LightKind::Point { position: p };
+        let cases: Vec<(&str, TransferFunction, LightKind)> = vec![
+            (
+                "opaque TF, oblique light",
+                flat(1.0),
+                dir(DVec3::new(0.3, 0.2, 1.0)),
+            ),
+            (
+                "opaque TF, point light above",
+                flat(1.0),
+                point(DVec3::new(-30.0, 10.0, 25.0)),
+            ),
+            (
+                "point light inside",
+                ball_tf.clone(),
+                point(DVec3::new(3.3, -2.1, 1.7)),
+            ),
+            (
+                "grazing light",
+                ball_tf.clone(),
+                dir(DVec3::new(1.0, 0.3, 0.0175)),
+            ),
+            ("transparent TF", flat(0.0), dir(DVec3::new(0.3, 0.2, 1.0))),
+        ];
+        for (name, tf, kind) in cases {
+            let mut st = settings(40, 40, 0.5);
+            st.scattering = Some(one(kind, deep(0.01, 128)));
+            let case = Case::new(&v, &tf, cam, st.clone());
+            let out = case.render(&mut r);
+            assert!(
+                out.hdr.iter().all(|p| p.iter().all(|x| x.is_finite())),
+                "{name}: finite"
+            );
+            let s = r.deep_shadow_map().unwrap().clone();
+            if name == "transparent TF" {
+                assert!(out.hdr.iter().all(|p| *p == [0.0; 4]));
+                assert_eq!(s.tiles_built, 0);
+                assert_eq!(s.bricks_used, 0);
+                println!("{name}: black, no tile built");
+                continue;
+            }
+            let exact = case.reference(&discrete(0.5));
+            let (rel, mx) = relative_rmse(&out, &exact);
+            let mut sv = st.clone();
+            sv.scattering = Some(one(kind, Shadows::Volume { cell: 1, step: 0.5 }));
+            let out_sv = Case::new(&v, &tf, cam, sv).render(&mut r);
+            let (rel_sv, _) = relative_rmse(&out_sv, &exact);
+            println!(
+                "{name}: deep shadow map vs exact shadow rays {rel:.2e} (max {mx:.2e}), shadow volume (cell 1) {rel_sv:.2e}; {} of {} tiles built, {} node bricks",
+                s.tiles_built, s.tiles, s.bricks_used
+            );
+            assert!(
+                rel < 0.01 || rel < rel_sv,
+                "{name}: {rel:.3e} (shadow volume {rel_sv:.3e})"
+            );
+            if name == "point light inside" {
+                assert_eq!(s.faces, 6);
+                assert_eq!(
+                    s.tiles_built, s.tiles,
+                    "every face sees the volume around the light"
+                );
+            }
+        }
     }
     finish(gpu);
 }

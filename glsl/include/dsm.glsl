@@ -2,7 +2,8 @@
 // Memory Management"; src/render/dsm.rs): per light one map plane (a
 // directional light) or six cube faces (a point light), each R x R
 // texels in tiles of T x T. Each texel holds a piecewise-linear list of
-// nodes (depth along its light ray, accumulated opacity V), stored in
+// nodes (depth along its light ray, optical depth tau: V = 1 - e^-tau
+// within epsilon at every light sample, src/model/dsm.rs), stored in
 // layers of NODES per texel: one node brick per (tile, layer), addressed
 // through the index table (the "second index texture"). The includer
 // defines DSM_WORD(i) (the index buffer, uint) and, for lookups,
@@ -70,7 +71,7 @@ bool dsm_project(int li, vec3 p, out uint face, out vec2 c, out float z) {
     return true;
 }
 
-// Texel t of `face`: its node list's value at depth z (search and lerp:
+// Texel t of `face`: its node list's optical depth at z (search and lerp:
 // layers are skipped by their last node, then the nodes in order).
 float dsm_texel(uint face, ivec2 t, float z) {
     uint tile = DSM_WORD(4u), layers = DSM_WORD(5u), table = DSM_WORD(6u), k = DSM_WORD(7u);
@@ -105,8 +106,15 @@ float dsm_texel(uint face, ivec2 t, float z) {
     return pv;
 }
 
-// The transmittance toward light li at p: 1 - V, V interpolated
-// bilinearly between the four nearest texels' lists at p's depth.
+// The transmittance toward light li at p from the four nearest texels'
+// lists at p's depth, weighted bilinearly: the weight of the texels no
+// mesh blocks (tau >= 30: the build's dark node; the medium's depth never
+// gets there, rays end where T < epsilon / 1000) times e^- their mean
+// optical depth. Interpolating tau, not e^-tau, is exact for a planar
+// entry face of a constant medium seen obliquely (each texel's depth at
+// a point is linear across texels), where interpolating T lets the
+// texel that enters the medium last light the surface; the mesh
+// visibility apart, as the shadow volume keeps it.
 float dsm_transmittance(int li, vec3 p) {
     uint face;
     vec2 c;
@@ -116,9 +124,16 @@ float dsm_transmittance(int li, vec3 p) {
     vec2 cc = clamp(c, vec2(0.0), vec2(r - 1.0));
     ivec2 i = min(ivec2(cc), ivec2(int(r) - 2));
     vec2 f = cc - vec2(i);
-    float v00 = dsm_texel(face, i, z), v10 = dsm_texel(face, i + ivec2(1, 0), z);
-    float v01 = dsm_texel(face, i + ivec2(0, 1), z), v11 = dsm_texel(face, i + ivec2(1, 1), z);
-    float v = mix(mix(v00, v10, f.x), mix(v01, v11, f.x), f.y);
-    return 1.0 - clamp(v, 0.0, 1.0);
+    float vis = 0.0, tau = 0.0;
+    for (int c = 0; c < 4; c++) {
+        ivec2 o = ivec2(c & 1, c >> 1);
+        float w = (o.x == 1 ? f.x : 1.0 - f.x) * (o.y == 1 ? f.y : 1.0 - f.y);
+        float d = dsm_texel(face, i + o, z);
+        if (d < 30.0) {
+            vis += w;
+            tau += w * d;
+        }
+    }
+    return vis > 0.0 ? clamp(vis * exp(-tau / vis), 0.0, 1.0) : 0.0;
 }
 #endif

@@ -8,14 +8,17 @@
 // light's rays start at the light), n = ceil(L / h) equal segments
 // sampled at their midpoints as the shadow volume does (empty blocks of
 // the active bricks crossed in one step), and compresses V = 1 -
-// exp(-tau) on the fly (src/model/dsm.rs is the CPU twin): a node when a
-// sample leaves the cone of slopes that keep every sample since the last
-// node within epsilon (placed on the cone's edge away from that sample). When the layer's NODES are full the ray pauses
+// exp(-tau) on the fly (src/model/dsm.rs is the CPU twin), storing the
+// optical depth tau at the nodes: a node when a sample leaves the cone of
+// slopes that keep every sample since the last node within its band (the
+// depths whose transmittance lies within epsilon of the sample's), placed
+// on the cone's edge away from that sample. When the layer's NODES are full the ray pauses
 // (DsmState holds where it is) and the tile asks for another layer:
 // DsmNeed[workgroup] counts its texels that need one (a workgroup atomic
 // counter read back by the CPU, which allocates the next layer's bricks
-// only for those tiles). With MESH a ray ends at its first mesh hit,
-// where V becomes 1. The ray stops where T < epsilon / 1000.
+// only for those tiles). With MESH a ray ends at its first mesh hit:
+// after the medium's last node there, a node of tau = 60 at the same
+// depth (the lookup reads tau >= 30 as blocked by a mesh). The ray stops where T < epsilon / 1000.
 layout(local_size_x = 64) in;
 
 #include "frame.glsl"
@@ -112,9 +115,9 @@ bool build_texel(uint face, uvec2 t, uint st, uint layer, uint out_base) {
             return false;
         }
         if (hit <= a) {
-            j = emit(out_base, 0u, a, 1.0);
-            pad(out_base, j, k, 1.0);
-            save(st, LightRay(-1.0, 0.0, a, 1.0, 0.0, 0.0, a, 1.0));
+            j = emit(out_base, 0u, a, 60.0);
+            pad(out_base, j, k, 60.0);
+            save(st, LightRay(-1.0, 0.0, a, 60.0, 0.0, 0.0, a, 60.0));
             return false;
         }
         r = LightRay(0.0, 0.0, a, 0.0, -3.4e38, 3.4e38, a, 0.0);
@@ -136,11 +139,21 @@ bool build_texel(uint face, uvec2 t, uint st, uint layer, uint out_base) {
             return true;
         }
         if (r.k >= n) {
-            // The last node at the last sample.
+            // The last node at the last sample (on the cone's middle, or
+            // its bounded edge).
             if (r.zp > r.z0) {
-                r.v0 = r.v0 + 0.5 * (r.lo + r.hi) * (r.zp - r.z0);
+                float s = abs(r.hi) >= 1e30 ? r.lo : 0.5 * (r.lo + r.hi);
+                r.v0 = r.v0 + s * (r.zp - r.z0);
                 r.z0 = r.zp;
                 j = emit(out_base, j, r.z0, r.v0);
+                continue;
+            }
+            // A mesh ended the ray: a node at the same depth, dark (the
+            // lookup takes depths beyond it as blocked).
+            if (MESH && r.zp >= hit && r.v0 < 59.0) {
+                r.v0 = 60.0;
+                j = emit(out_base, j, r.z0, r.v0);
+                continue;
             }
             pad(out_base, j, k, r.v0);
             r.k = -1.0;
@@ -163,34 +176,42 @@ bool build_texel(uint face, uvec2 t, uint st, uint layer, uint out_base) {
         } else {
             r.tau += extinction_at(sample_volume(q)) * seg;
             r.k += 1.0;
-            v = 1.0 - exp(-r.tau);
+            v = r.tau;
         }
         z = a + r.k * seg;
         // The ray ends (r.k = n) where the light is gone, or at a mesh.
         if (exp(-r.tau) < cutoff) r.k = n;
         if (z >= hit) {
+            // The medium's depth up to the mesh; the dark node follows.
             z = hit;
-            v = 1.0;
             r.k = n;
         }
         if (!(z > r.zp)) continue;
-        // The cone (src/model/dsm.rs Compressor::push).
+        // The sample's band of optical depths whose transmittance lies
+        // within epsilon of its own (src/model/dsm.rs depth_band), and the
+        // cone (Compressor::push_band).
+        float tr = exp(-v);
+        float blo = -log(tr + eps);
+        float bhi = tr > eps ? -log(tr - eps) : 3.4e38;
         float dz = z - r.z0;
-        float clo = max(r.lo, (v - eps - r.v0) / dz);
-        float chi = min(r.hi, (v + eps - r.v0) / dz);
+        float slo = (blo - r.v0) / dz, shi = (bhi - r.v0) / dz;
+        float clo = max(r.lo, slo);
+        float chi = min(r.hi, shi);
         if (clo <= chi) {
             r.lo = clo;
             r.hi = chi;
         } else {
             // A node at the last sample, on the cone's edge away from the
-            // sample that left it.
-            float nv = r.v0 + ((v - eps - r.v0) / dz > r.hi ? r.lo : r.hi) * (r.zp - r.z0);
+            // sample that left it (an unbounded edge: the other one).
+            float s = slo > r.hi ? r.lo : r.hi;
+            if (abs(s) >= 1e30) s = slo > r.hi ? r.hi : r.lo;
+            float nv = r.v0 + s * (r.zp - r.z0);
             j = emit(out_base, j, r.zp, nv);
             r.z0 = r.zp;
             r.v0 = nv;
             dz = z - r.z0;
-            r.lo = (v - eps - r.v0) / dz;
-            r.hi = (v + eps - r.v0) / dz;
+            r.lo = (blo - r.v0) / dz;
+            r.hi = (bhi - r.v0) / dz;
         }
         r.zp = z;
         r.vp = v;

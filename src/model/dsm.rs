@@ -11,9 +11,17 @@
 //! middle slope, the textbook choice, starts each segment on the
 //! function: for a smooth bend that costs 4 / (2 + sqrt 2) = 1.17x the
 //! optimal node count; the edge starts it ε off, on the side the function
-//! bends away from, and reaches the optimum: see the exponential test.) This is the CPU twin of
-//! `glsl/light/dsm_build.comp` (which runs it in f32, one ray per texel,
-//! and pauses whenever a layer of `NODES_PER_LAYER` nodes is full).
+//! bends away from, and reaches the optimum: see the exponential test.)
+//!
+//! The deep shadow map keeps the bound on V (equivalently on the
+//! transmittance T = 1 - V) but stores the optical depth tau = -ln T at its
+//! nodes (`compress_optical_depth`): each sample's band of depths whose T
+//! lies within ε of the sample's. Lerping tau between nodes follows a
+//! light that decays exponentially across a step (a dense medium); lerping
+//! V does not (light lerped linearly to 0 over a step where it dies in a
+//! tenth of it), and a constant medium takes two nodes. This is the CPU
+//! twin of `glsl/light/dsm_build.comp` (which runs it in f32, one ray per
+//! texel, and pauses whenever a layer of `NODES_PER_LAYER` nodes is full).
 
 /// Incremental compressor of one ray's samples.
 #[derive(Clone, Debug)]
@@ -45,32 +53,39 @@ impl Compressor {
         }
     }
 
-    /// The next sample (z strictly increasing).
+    /// The next sample (z strictly increasing), to be kept within eps.
     pub fn push(&mut self, z: f64, v: f64) {
+        self.push_band(z, v - self.eps, v + self.eps);
+    }
+
+    /// The next sample as a band [lo, hi] the list must pass through at
+    /// z (hi may be infinite).
+    pub fn push_band(&mut self, z: f64, lo: f64, hi: f64) {
         let dz = z - self.z0;
-        let lo = self.lo.max((v - self.eps - self.v0) / dz);
-        let hi = self.hi.min((v + self.eps - self.v0) / dz);
-        if lo <= hi {
-            self.lo = lo;
-            self.hi = hi;
+        let (slo, shi) = ((lo - self.v0) / dz, (hi - self.v0) / dz);
+        let (clo, chi) = (self.lo.max(slo), self.hi.min(shi));
+        if clo <= chi {
+            self.lo = clo;
+            self.hi = chi;
         } else {
             // The sample leaves every segment that fits the samples since
             // the node: a node at the previous sample, on the cone's edge
             // away from the sample (the function bends toward the sample,
             // so the next segment starts eps off it on the other side and
             // spans the whole band).
-            let s = if (v - self.eps - self.v0) / dz > self.hi {
-                self.lo
-            } else {
-                self.hi
-            };
+            let mut s = if slo > self.hi { self.lo } else { self.hi };
+            if !s.is_finite() {
+                // An unbounded edge (every sample since the node is dark
+                // to within eps): the other one.
+                s = if slo > self.hi { self.hi } else { self.lo };
+            }
             let nv = self.v0 + s * (self.zp - self.z0);
             self.nodes.push((self.zp, nv));
             self.z0 = self.zp;
             self.v0 = nv;
             let dz = z - self.z0;
-            self.lo = (v - self.eps - self.v0) / dz;
-            self.hi = (v + self.eps - self.v0) / dz;
+            self.lo = (lo - self.v0) / dz;
+            self.hi = (hi - self.v0) / dz;
         }
         self.zp = z;
     }
@@ -78,7 +93,12 @@ impl Compressor {
     /// Ends the ray: the last node at the last sample.
     pub fn finish(mut self) -> Vec<(f64, f64)> {
         if self.zp > self.z0 {
-            let nv = self.v0 + 0.5 * (self.lo + self.hi) * (self.zp - self.z0);
+            let s = if self.hi.is_finite() {
+                0.5 * (self.lo + self.hi)
+            } else {
+                self.lo
+            };
+            let nv = self.v0 + s * (self.zp - self.z0);
             self.nodes.push((self.zp, nv));
         }
         self.nodes
@@ -106,6 +126,32 @@ pub fn eval(nodes: &[(f64, f64)], z: f64) -> f64 {
         }
     }
     nodes[nodes.len() - 1].1
+}
+
+/// The band of optical depths whose transmittance lies within eps of
+/// e^-tau (unbounded above where e^-tau <= eps): what the deep shadow map
+/// keeps at every sample, so that |T - T~| = |V - V~| <= eps there.
+pub fn depth_band(eps: f64, tau: f64) -> (f64, f64) {
+    let t = (-tau).exp();
+    let lo = -(t + eps).ln();
+    let hi = if t > eps {
+        -(t - eps).ln()
+    } else {
+        f64::INFINITY
+    };
+    (lo, hi)
+}
+
+/// Compresses optical depths `taus` at `zs` (the first is the ray's start,
+/// tau 0) so that the transmittance e^-tau of the list lies within eps of
+/// every sample's (the deep shadow map's rule, `glsl/light/dsm_build.comp`).
+pub fn compress_optical_depth(eps: f64, zs: &[f64], taus: &[f64]) -> Vec<(f64, f64)> {
+    let mut c = Compressor::new(eps, zs[0], taus[0]);
+    for (&z, &tau) in zs.iter().zip(taus).skip(1) {
+        let (lo, hi) = depth_band(eps, tau);
+        c.push_band(z, lo, hi);
+    }
+    c.finish()
 }
 
 /// Compresses samples `zs`, `vs` (the first is the ray's start).
@@ -221,6 +267,45 @@ mod tests {
         let zs: Vec<f64> = (0..=800).map(|k| k as f64 * 0.25).collect();
         let vs: Vec<f64> = zs.iter().map(|&z| 1.0 - (-0.5 * z).exp()).collect();
         check_bound(1e-4, &zs, &vs, &compress(1e-4, &zs, &vs));
+    }
+
+    #[test]
+    fn optical_depth_lists_bound_the_transmittance() {
+        // A constant medium: tau is linear, so two nodes hold it exactly
+        // however dense (sigma up to 13.8 per unit, the opaque TF's), where
+        // a list of V = 1 - e^-tau would need a node per few samples and
+        // still lerp light across a step where it decays exponentially.
+        for sigma in [0.03, 1.0, 13.8] {
+            let zs: Vec<f64> = (0..=40).map(|k| k as f64 * 0.5).collect();
+            let taus: Vec<f64> = zs.iter().map(|&z| sigma * z).collect();
+            let nodes = compress_optical_depth(1e-3, &zs, &taus);
+            assert_eq!(nodes.len(), 2, "sigma {sigma}: {nodes:?}");
+        }
+        // A varying medium: the transmittance bound holds at every sample,
+        // with fewer nodes than V's list needs at the same eps (the band
+        // widens as the light fades).
+        let zs: Vec<f64> = (0..=400).map(|k| k as f64 * 0.25).collect();
+        let sigma = |z: f64| 0.05 * (1.0 + (z / 7.0).sin());
+        let mut taus = vec![0.0];
+        for k in 1..zs.len() {
+            let prev = taus[k - 1];
+            taus.push(prev + sigma(zs[k] - 0.125) * 0.25);
+        }
+        for eps in [1e-2, 1e-3, 1e-4] {
+            let nodes = compress_optical_depth(eps, &zs, &taus);
+            for (&z, &tau) in zs.iter().zip(&taus) {
+                let e = ((-eval(&nodes, z)).exp() - (-tau).exp()).abs();
+                assert!(e <= eps * (1.0 + 1e-9), "eps {eps}, z {z}: {e:.3e}");
+            }
+            let vs: Vec<f64> = taus.iter().map(|t| 1.0 - (-t).exp()).collect();
+            let v_nodes = compress(eps, &zs, &vs);
+            assert!(
+                nodes.len() <= v_nodes.len(),
+                "eps {eps}: {} optical-depth nodes, {} opacity nodes",
+                nodes.len(),
+                v_nodes.len()
+            );
+        }
     }
 
     #[test]
