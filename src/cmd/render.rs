@@ -75,12 +75,11 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
             readback_aov: aov.is_some(),
             ..scene.frame(&scene.camera, &scene.settings)
         };
-        let shadowed = matches!(
-            scene.settings.scattering.as_ref().map(|sc| sc.shadows),
-            Some(rtvg::model::scatter::Shadows::Volume { .. })
-        );
-        let pb = spinner(if shadowed {
+        let shadows = scene.settings.scattering.as_ref().map(|sc| sc.shadows);
+        let pb = spinner(if matches!(shadows, Some(rtvg::model::scatter::Shadows::Volume { .. })) {
             "rendering (first frame compiles pipelines and computes the shadow volume)"
+        } else if matches!(shadows, Some(rtvg::model::scatter::Shadows::Deep { .. })) {
+            "rendering (first frame compiles pipelines and builds the deep shadow map)"
         } else {
             "rendering (first frame compiles pipelines)"
         });
@@ -219,6 +218,32 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
                     (false, true) => " (+ the meshes' first hits, as large)",
                     (false, false) => "",
                 }
+            );
+        }
+        if let Some(d) = r.deep_shadow_map() {
+            println!(
+                "  deep shadow map: {} face(s) of {}^2 texels, {} of {} tiles of {}^2 built, {} node bricks of {} nodes per texel ({:.2} layers per tile), epsilon {}{} = {:.2} MiB nodes + {:.2} MiB index, built in {:.1} ms over {} layer passes and reused by camera moves",
+                d.faces,
+                d.resolution,
+                d.tiles_built,
+                d.tiles,
+                d.tile,
+                d.bricks_used,
+                d.nodes_per_layer,
+                d.mean_layers(),
+                d.epsilon,
+                if d.epsilon > d.epsilon_asked {
+                    format!(
+                        " (raised from {}: the budget refused {} bricks)",
+                        d.epsilon_asked, d.refused
+                    )
+                } else {
+                    String::new()
+                },
+                d.node_bytes as f64 / (1 << 20) as f64,
+                d.index_bytes as f64 / (1 << 20) as f64,
+                d.build_ms,
+                d.layer_passes
             );
         }
         if let Some((nodes, tris)) = r.occluders() {

@@ -283,6 +283,41 @@ impl MemReport {
             mib(self.uploaded_bytes_last_frame),
             self.evictions
         );
+        if let Some(d) = &self.deep_shadow_map {
+            s += &format!(
+                "  deep shadow map {} face(s) x {}^2 texels, tiles of {}^2: {} of {} built (the rest see no active brick), layers per tile {}\n                  node bricks: {} used ({} B each, {} nodes per texel), {} free in the budget of {:.2} MiB, {} refused{}\n                  {:.2} MiB nodes + {:.3} MiB index, epsilon {}, built {} time{} ({:.1} ms, {} layer passes)\n",
+                d.faces,
+                d.resolution,
+                d.tile,
+                d.tiles_built,
+                d.tiles,
+                d.layer_histogram
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, &n)| n > 0)
+                    .map(|(l, n)| format!("{}: {n} tiles", l + 1))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                d.bricks_used,
+                d.brick_bytes,
+                d.nodes_per_layer,
+                d.bricks_free,
+                mib(d.budget_bytes),
+                d.refused,
+                if d.epsilon > d.epsilon_asked {
+                    format!(" (epsilon raised from {})", d.epsilon_asked)
+                } else {
+                    String::new()
+                },
+                mib(d.node_bytes),
+                mib(d.index_bytes),
+                d.epsilon,
+                d.builds,
+                if d.builds == 1 { "" } else { "s" },
+                d.build_ms,
+                d.layer_passes
+            );
+        }
         if let Some(sv) = &self.shadow_volume {
             s += &format!(
                 "  shadow volume   {} slots (one per active brick) x {} points (lattice every {} voxels) x {} light{}{} = {:.2} MiB, computed {} time{}\n",
