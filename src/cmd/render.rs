@@ -76,13 +76,15 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
             ..scene.frame(&scene.camera, &scene.settings)
         };
         let shadows = scene.settings.scattering.as_ref().map(|sc| sc.shadows);
-        let pb = spinner(if matches!(shadows, Some(rtvg::model::scatter::Shadows::Volume { .. })) {
-            "rendering (first frame compiles pipelines and computes the shadow volume)"
-        } else if matches!(shadows, Some(rtvg::model::scatter::Shadows::Deep { .. })) {
-            "rendering (first frame compiles pipelines and builds the deep shadow map)"
-        } else {
-            "rendering (first frame compiles pipelines)"
-        });
+        let pb = spinner(
+            if matches!(shadows, Some(rtvg::model::scatter::Shadows::Volume { .. })) {
+                "rendering (first frame compiles pipelines and computes the shadow volume)"
+            } else if matches!(shadows, Some(rtvg::model::scatter::Shadows::Deep { .. })) {
+                "rendering (first frame compiles pipelines and builds the deep shadow map)"
+            } else {
+                "rendering (first frame compiles pipelines)"
+            },
+        );
         let first = r.render(&frame)?;
         pb.finish_and_clear();
         // A second frame shows the steady-state time (pipelines
