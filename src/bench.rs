@@ -34,6 +34,9 @@ pub struct BenchOptions {
     /// Volume illumination with a shadow volume: lattice spacings (voxels)
     /// to sweep; empty: the scene's.
     pub shadow_cells: Vec<u32>,
+    /// Volume illumination through deep shadow maps: (epsilon,
+    /// resolution) pairs to sweep (default: the scene's).
+    pub dsm: Vec<(f64, u32)>,
 }
 
 impl Default for BenchOptions {
@@ -50,6 +53,7 @@ impl Default for BenchOptions {
             mem_report: false,
             compare_plain: true,
             shadow_cells: Vec::new(),
+            dsm: Vec::new(),
         }
     }
 }
@@ -98,6 +102,10 @@ pub struct BenchRow {
     /// time while the light moves (the pool recomputed every frame; the
     /// camera's frame time is `frame_ms`).
     pub shadow: Option<ShadowRow>,
+    /// Volume illumination through deep shadow maps: the map's settings,
+    /// build and light-move times, memory.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dsm: Option<DsmRow>,
 }
 
 #[derive(Clone, Copy, Debug, serde::Serialize)]
@@ -110,6 +118,29 @@ pub struct ShadowRow {
 
 /// The scattering lights turned by `deg` degrees about the volume's z axis
 /// through the origin (directions and point-light positions).
+/// A deep shadow map's bench columns.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct DsmRow {
+    /// The epsilon asked and the one built (raised when the budget refused).
+    pub epsilon: f64,
+    pub epsilon_built: f64,
+    pub resolution: u32,
+    /// Median build time over light moves (each rebuilds the map).
+    pub build_ms: f64,
+    pub light_move_ms: f64,
+    pub node_bytes: u64,
+    pub bricks: u32,
+    pub mean_layers: f64,
+}
+
+/// One configuration of the shadow sweep.
+#[derive(Clone, Copy, Debug)]
+enum ShadowSweep {
+    Scene,
+    Cell(u32),
+    Deep(f64, u32),
+}
+
 pub fn turn_lights(s: &mut crate::model::RenderSettings, deg: f64) {
     use crate::model::scatter::LightKind;
     let q = glam::DQuat::from_rotation_z(deg.to_radians());
@@ -207,14 +238,20 @@ pub fn run(
     } else {
         vec![true]
     };
-    let shadowed = matches!(
-        scene.settings.scattering.as_ref().map(|sc| sc.shadows),
-        Some(crate::model::scatter::Shadows::Volume { .. })
-    );
-    let cells: Vec<Option<u32>> = if shadowed && !opts.shadow_cells.is_empty() {
-        opts.shadow_cells.iter().map(|&c| Some(c)).collect()
-    } else {
-        vec![None]
+    let shadows = scene.settings.scattering.as_ref().map(|sc| sc.shadows);
+    let cells: Vec<ShadowSweep> = match shadows {
+        Some(crate::model::scatter::Shadows::Volume { .. }) if !opts.shadow_cells.is_empty() => {
+            opts.shadow_cells
+                .iter()
+                .map(|&c| ShadowSweep::Cell(c))
+                .collect()
+        }
+        Some(crate::model::scatter::Shadows::Deep { .. }) if !opts.dsm.is_empty() => opts
+            .dsm
+            .iter()
+            .map(|&(e, r)| ShadowSweep::Deep(e, r))
+            .collect(),
+        _ => vec![ShadowSweep::Scene],
     };
     let total = cells.len() * opts.steps.len() * modes.len() * skips.len();
     let mut done = 0;
@@ -310,16 +347,30 @@ fn bench_one(
     step: f64,
     pre: bool,
     skip: bool,
-    shadow_cell: Option<u32>,
+    sweep: ShadowSweep,
     ref_img: Option<&reference::ReferenceImage>,
 ) -> GpuResult<BenchRow> {
     let mut settings = scene.settings.clone();
     settings.step = step;
     settings.preintegrated = pre;
     settings.skipping = skip;
-    if let (Some(c), Some(sc)) = (shadow_cell, settings.scattering.as_mut()) {
-        if let crate::model::scatter::Shadows::Volume { cell, .. } = &mut sc.shadows {
-            *cell = c;
+    if let Some(sc) = settings.scattering.as_mut() {
+        match (sweep, &mut sc.shadows) {
+            (ShadowSweep::Cell(c), crate::model::scatter::Shadows::Volume { cell, .. }) => {
+                *cell = c
+            }
+            (
+                ShadowSweep::Deep(e, r),
+                crate::model::scatter::Shadows::Deep {
+                    epsilon,
+                    resolution,
+                    ..
+                },
+            ) => {
+                *epsilon = e;
+                *resolution = r;
+            }
+            _ => {}
         }
     }
     // Timed frames read back what a viewer shows (the 8-bit image, as
@@ -481,9 +532,49 @@ fn bench_one(
         }
         None => None,
     };
+    // Moving the light: each frame rebuilds the deep shadow map.
+    let dsm = match renderer.deep_shadow_map().cloned() {
+        Some(first_build) => {
+            let mut lm = Vec::new();
+            let mut bm = Vec::new();
+            for i in 0..opts.frames.clamp(1, 3) {
+                let mut s = settings.clone();
+                turn_lights(&mut s, 0.5 * (i + 1) as f64);
+                let cam = scene.orbited(0.0);
+                let out = renderer.render(&Frame {
+                    readback_hdr: false,
+                    ..scene.frame(&cam, &s)
+                })?;
+                lm.push(out.frame_ms);
+                if let Some(d) = renderer.deep_shadow_map() {
+                    bm.push(d.build_ms);
+                }
+            }
+            let (e, r) = match settings.scattering.as_ref().map(|sc| sc.shadows) {
+                Some(crate::model::scatter::Shadows::Deep {
+                    epsilon,
+                    resolution,
+                    ..
+                }) => (epsilon, resolution),
+                _ => (f64::NAN, 0),
+            };
+            Some(DsmRow {
+                epsilon: e,
+                epsilon_built: first_build.epsilon,
+                resolution: r,
+                build_ms: median(&mut bm),
+                light_move_ms: median(&mut lm),
+                node_bytes: first_build.node_bytes,
+                bricks: first_build.bricks_used,
+                mean_layers: first_build.mean_layers(),
+            })
+        }
+        None => None,
+    };
     let frame_ms = median(&mut ms);
     let spf = median(&mut samples);
     Ok(BenchRow {
+        dsm,
         shadow,
         step,
         preintegrated: pre,
@@ -557,9 +648,15 @@ impl BenchReport {
             ""
         };
         let light = self.rows.iter().any(|r| r.shadow.is_some());
+        let deep = self.rows.iter().any(|r| r.dsm.is_some());
         s += if flow { "  flow ms" } else { "" };
         s += if light {
-            "  shadow cell  shadow ms  light-move ms  shadow MiB\n"
+            "  shadow cell  shadow ms  light-move ms  shadow MiB"
+        } else {
+            ""
+        };
+        s += if deep {
+            "  dsm eps  (built)  dsm res  build ms  light-move ms  DSM MiB  bricks  layers/tile\n"
         } else {
             "\n"
         };
@@ -614,6 +711,19 @@ impl BenchReport {
                     sh.shadow_ms,
                     sh.light_move_ms,
                     sh.pool_bytes as f64 / (1 << 20) as f64
+                );
+            }
+            if let Some(d) = r.dsm {
+                s += &format!(
+                    " {:>8} {:>8} {:>8} {:>9.1} {:>14.1} {:>8.2} {:>7} {:>12.2}",
+                    d.epsilon,
+                    d.epsilon_built,
+                    d.resolution,
+                    d.build_ms,
+                    d.light_move_ms,
+                    d.node_bytes as f64 / (1 << 20) as f64,
+                    d.bricks,
+                    d.mean_layers
                 );
             }
             s += "\n";

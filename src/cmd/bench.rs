@@ -48,6 +48,14 @@ pub struct BenchArgs {
     /// shadow_cell).
     #[arg(long, value_delimiter = ',')]
     pub shadow_cells: Vec<u32>,
+    /// Volume illumination through deep shadow maps: epsilons to sweep
+    /// (comma-separated; default: the scene's dsm_epsilon).
+    #[arg(long, value_delimiter = ',')]
+    pub dsm_epsilons: Vec<f64>,
+    /// Deep shadow map resolutions to sweep (texels per side,
+    /// comma-separated; default: the scene's dsm_resolution).
+    #[arg(long, value_delimiter = ',')]
+    pub dsm_resolutions: Vec<u32>,
     #[command(flatten)]
     pub over: Overrides,
 }
@@ -68,6 +76,8 @@ pub fn run(gpu_args: &GpuArgs, args: BenchArgs) -> Result<()> {
         json,
         mem_report,
         shadow_cells,
+        dsm_epsilons,
+        dsm_resolutions,
         over,
     } = args;
     if let Some(bad) = shadow_cells
@@ -96,6 +106,42 @@ pub fn run(gpu_args: &GpuArgs, args: BenchArgs) -> Result<()> {
     {
         bail!("--shadow-cells: the scene has no shadow volume ([scattering] shadows = \"volume\")");
     }
+    let dsm = match scene.settings.scattering.as_ref().map(|sc| sc.shadows) {
+        Some(rtvg::model::scatter::Shadows::Deep {
+            epsilon,
+            resolution,
+            ..
+        }) => {
+            let es = if dsm_epsilons.is_empty() { vec![epsilon] } else { dsm_epsilons };
+            let rs = if dsm_resolutions.is_empty() { vec![resolution] } else { dsm_resolutions };
+            if es.len() * rs.len() > 64 {
+                bail!("--dsm-epsilons x --dsm-resolutions: at most 64 combinations");
+            }
+            let mut v = Vec::new();
+            for &r in &rs {
+                for &e in &es {
+                    let mut sc = scene.settings.scattering.clone().unwrap();
+                    if let rtvg::model::scatter::Shadows::Deep {
+                        epsilon,
+                        resolution,
+                        ..
+                    } = &mut sc.shadows
+                    {
+                        *epsilon = e;
+                        *resolution = r;
+                    }
+                    sc.validate()
+                        .map_err(|err| anyhow::anyhow!("--dsm-epsilons {e} / --dsm-resolutions {r}: {err}"))?;
+                    v.push((e, r));
+                }
+            }
+            v
+        }
+        _ if !dsm_epsilons.is_empty() || !dsm_resolutions.is_empty() => bail!(
+            "--dsm-epsilons, --dsm-resolutions: the scene has no deep shadow map ([scattering] shadows = \"deep\", or --shadows deep)"
+        ),
+        _ => Vec::new(),
+    };
     if steps.is_empty() || steps.iter().any(|s| !(*s >= 1e-3)) {
         bail!("--steps must be positive numbers (voxels)");
     }
@@ -123,6 +169,7 @@ pub fn run(gpu_args: &GpuArgs, args: BenchArgs) -> Result<()> {
             && scene.settings.blend == BlendMode::Dvr
             && scene.settings.scattering.is_none(),
         shadow_cells,
+        dsm,
         reference: ReferenceOptions {
             step: ref_step,
             field,
