@@ -17,6 +17,15 @@ pub struct MemArgs {
     /// Draw the camera path's occupancy and uploads into this PNG.
     #[arg(long)]
     pub plot: Option<PathBuf>,
+    /// Also turn the lights through N positions (360/N degrees each about
+    /// the volume's vertical axis) and record the deep shadow map each
+    /// builds (scenes with shadows = "deep").
+    #[arg(long, default_value_t = 0)]
+    pub light_path: usize,
+    /// Draw the light path's deep shadow maps (bricks, tiles, MiB,
+    /// layers, build ms) into this PNG.
+    #[arg(long)]
+    pub light_plot: Option<PathBuf>,
     #[command(flatten)]
     pub over: Overrides,
 }
@@ -27,16 +36,35 @@ pub fn run(gpu_args: &GpuArgs, args: MemArgs) -> Result<()> {
         json,
         path,
         plot,
+        light_path,
+        light_plot,
         over,
     } = args;
     if plot.is_some() && path == 0 {
         bail!("--plot needs --path N (frames of the camera path)");
     }
+    if light_plot.is_some() && light_path == 0 {
+        bail!("--light-plot needs --light-path N (light positions)");
+    }
+    if path > 100_000 || light_path > 100_000 {
+        bail!("--path and --light-path take at most 100000 frames");
+    }
     let inputs: Vec<&Path> = scene.iter().map(|p| p.as_path()).collect();
-    for p in json.iter().chain(&plot) {
+    for p in json.iter().chain(&plot).chain(&light_plot) {
         rtvg::output::check_output(p, &inputs)?;
     }
     let scene = load_scene(scene.as_deref(), &over)?;
+    if light_path > 0
+        && !matches!(
+            scene.settings.scattering.as_ref().map(|sc| sc.shadows),
+            Some(rtvg::model::scatter::Shadows::Deep { .. })
+        )
+    {
+        bail!(
+            "--light-path: {} has no deep shadow map ([scattering] shadows = \"deep\", or --shadows deep)",
+            scene.name
+        );
+    }
     let gpu = gpu_from(&gpu_args)?;
     {
         let mut r = Renderer::with_options(&gpu, &scene.volume, &over.renderer(&scene.settings))?;
@@ -70,6 +98,49 @@ pub fn run(gpu_args: &GpuArgs, args: MemArgs) -> Result<()> {
                     up.iter().max().copied().unwrap_or(0) as f64 / (1 << 20) as f64,
                     rep.path.iter().map(|f| f.evicted).sum::<usize>()
                 );
+        }
+        if light_path > 0 {
+            let bar = Bar::new("light path", light_path as u64);
+            for i in 0..light_path {
+                let deg = 360.0 * i as f64 / light_path as f64;
+                let mut s = scene.settings.clone();
+                rtvg::bench::turn_lights(&mut s, deg);
+                r.render(&scene.frame(&scene.camera, &s))?;
+                if let Some(d) = r.deep_shadow_map() {
+                    rep.light_path.push(rtvg::residency::LightPathFrame {
+                        index: i,
+                        degrees: deg,
+                        tiles_built: d.tiles_built,
+                        bricks_used: d.bricks_used,
+                        node_bytes: d.node_bytes,
+                        mean_layers: d.mean_layers(),
+                        epsilon: d.epsilon,
+                        refused: d.refused,
+                        build_ms: d.build_ms,
+                    });
+                }
+                bar.inc();
+            }
+            bar.finish();
+            let lp = &rep.light_path;
+            let most = lp.iter().map(|f| f.node_bytes).max().unwrap_or(0);
+            let least = lp.iter().map(|f| f.node_bytes).min().unwrap_or(0);
+            let mut ms: Vec<f64> = lp.iter().map(|f| f.build_ms).collect();
+            ms.sort_by(f64::total_cmp);
+            println!(
+                "light path of {light_path} positions: deep shadow map {:.2} to {:.2} MiB of node bricks, {} to {} tiles built, build {:.1} ms median, epsilon raised at {} positions",
+                least as f64 / (1 << 20) as f64,
+                most as f64 / (1 << 20) as f64,
+                lp.iter().map(|f| f.tiles_built).min().unwrap_or(0),
+                lp.iter().map(|f| f.tiles_built).max().unwrap_or(0),
+                ms.get(ms.len() / 2).copied().unwrap_or(0.0),
+                lp.iter().filter(|f| f.refused > 0).count()
+            );
+        }
+        if let Some(p) = &light_plot {
+            rtvg::output::write_atomic(p, |tmp| Ok(rep.plot_light_path(tmp)?))
+                .with_context(|| format!("{}: cannot write the plot", p.display()))?;
+            println!("wrote {}", p.display());
         }
         if let Some(p) = &plot {
             rtvg::output::write_atomic(p, |tmp| Ok(rep.plot(tmp)?))

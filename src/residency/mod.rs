@@ -33,7 +33,7 @@ mod feedback;
 pub mod plot;
 pub mod report;
 pub mod slots;
-pub use report::{MemReport, PathFrame};
+pub use report::{LightPathFrame, MemReport, PathFrame};
 use slots::SlotPool;
 
 /// Index entry of a virtual brick no sample needs (TF opacity zero over its

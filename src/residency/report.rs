@@ -97,9 +97,28 @@ pub struct MemReport {
     /// Volume illumination: the deep shadow map (frames with one).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub deep_shadow_map: Option<crate::render::dsm::DsmStats>,
+    /// Per light position of a light path (`rtvg mem --light-path N`):
+    /// the deep shadow map each built.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub light_path: Vec<LightPathFrame>,
     /// Every live device allocation (gpu-allocator), by name.
     pub allocations: Vec<Allocation>,
     pub allocated_bytes_total: u64,
+}
+
+/// One light position of `rtvg mem --light-path`.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct LightPathFrame {
+    pub index: usize,
+    /// The lights turned by this many degrees.
+    pub degrees: f64,
+    pub tiles_built: u32,
+    pub bricks_used: u32,
+    pub node_bytes: u64,
+    pub mean_layers: f64,
+    pub epsilon: f64,
+    pub refused: u64,
+    pub build_ms: f64,
 }
 
 /// The shadow volume's pool (src/render/light.rs).
@@ -171,6 +190,7 @@ impl MemReport {
             evictions: r.evictions(),
             shadow_volume: None,
             deep_shadow_map: None,
+            light_path: Vec::new(),
             allocated_bytes_total: allocations.iter().map(|a| a.bytes).sum(),
             allocations,
             path: Vec::new(),
@@ -178,6 +198,50 @@ impl MemReport {
     }
 
     /// The occupancy and upload plot of the camera path.
+    /// The light path's deep shadow maps (the camera path plot's twin):
+    /// node bricks and tiles built, node MiB and layers per tile, build ms.
+    pub fn plot_light_path(&self, path: &std::path::Path) -> image::ImageResult<()> {
+        use super::plot::{plot_png, Panel};
+        let f = &self.light_path;
+        let col = |g: &dyn Fn(&LightPathFrame) -> f64| f.iter().map(g).collect::<Vec<f64>>();
+        let last = f.last().map_or(0.0, |x| x.degrees);
+        let x = Some(("LIGHT DEGREES", 0.0, last));
+        let panels = [
+            Panel {
+                title: "NODE BRICKS AND TILES BUILT",
+                series: vec![
+                    ("BRICKS", col(&|x| x.bricks_used as f64)),
+                    ("TILES", col(&|x| x.tiles_built as f64)),
+                ],
+                x,
+            },
+            Panel {
+                title: "NODE MIB AND LAYERS PER TILE",
+                series: vec![
+                    ("MIB", col(&|x| x.node_bytes as f64 / (1 << 20) as f64)),
+                    ("LAYERS", col(&|x| x.mean_layers)),
+                ],
+                x,
+            },
+            Panel {
+                title: "BUILD MS",
+                series: vec![("BUILD MS", col(&|x| x.build_ms))],
+                x,
+            },
+        ];
+        let title = match &self.deep_shadow_map {
+            Some(d) => format!(
+                "DEEP SHADOW MAP: {} FACES OF {} TEXELS, BRICKS OF {} KIB, BUDGET {:.0} MIB",
+                d.faces,
+                d.resolution,
+                d.brick_bytes / 1024,
+                d.budget_bytes as f64 / (1 << 20) as f64
+            ),
+            None => "DEEP SHADOW MAP".to_string(),
+        };
+        plot_png(path, &title, &panels)
+    }
+
     pub fn plot(&self, path: &std::path::Path) -> image::ImageResult<()> {
         use super::plot::{plot_png, Panel};
         let levels = self.levels.len();
