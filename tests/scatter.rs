@@ -1361,3 +1361,94 @@ fn deep_shadow_map_hard_cases() {
     }
     finish(gpu);
 }
+
+/// An isosurface lit by the scattering lights through deep shadow maps
+/// (`RenderSettings::iso_lit`): a torus lit from low beside it (the near
+/// side of the ring shadows the far side) by a directional and a point
+/// light, against the reference's exact shadow rays (from the same
+/// offset point, through the same solid: the torus's inside as an opaque
+/// medium). A hit's shadow is a step across the solid's silhouette seen
+/// from the light, which the map blurs over about a texel (0.29 voxel at
+/// 256^2) plus a light step (0.5 voxel): ~0.6 pixel at this view (64^2
+/// over ~55 voxels). So a pixel errs by a large fraction only on a shadow
+/// edge: such pixels must be under a tenth of the pixels the shadows
+/// darken by as much (an edge band of < 1 pixel along shadows tens of
+/// pixels across; the shadows darken over 5 % of the torus here), and the
+/// mean brightness within 1 % of the reference's.
+/// Then the iso value moves: the solid changes, the map is rebuilt.
+#[test]
+fn deep_shadow_maps_light_an_isosurface() {
+    let gpu = gpu();
+    {
+        let v = sdf(
+            rtvg::volume::GeneratedKind::Torus {
+                major: 0.55,
+                minor: 0.25,
+            },
+            48,
+        );
+        let tf = shell_tf();
+        let mut r = bricked(&gpu, &v, 16);
+        let mut st = settings(96, 96, 0.5);
+        st.blend = rtvg::model::BlendMode::Iso;
+        st.iso_value = 0.0;
+        st.shading = true;
+        let mut sc = lit(deep(0.01, 256), DVec3::new(1.0, 0.2, 0.18));
+        sc.lights[1].kind = LightKind::Point {
+            position: DVec3::new(-40.0, 5.0, 12.0),
+        };
+        st.scattering = Some(sc);
+        assert!(st.iso_lit());
+        let mut case = Case::new(&v, &tf, orbit(&v, 20.0, 50.0), st.clone());
+        let mut builds = 0;
+        for iso in [0.0, 0.05] {
+            case.settings.iso_value = iso;
+            let out = case.render(&mut r);
+            let rf = case.reference(&discrete(0.5));
+            let free = case.reference(&ReferenceOptions {
+                ignore_iso_shadows: true,
+                ..discrete(0.5)
+            });
+            let peak = rf.pixels.iter().map(|p| p[0]).fold(0.0, f64::max);
+            let (mut bad, mut shadowed, mut covered) = (0, 0, 0);
+            let (mut mg, mut mr) = (0.0, 0.0);
+            for ((g, p), u) in out.hdr.iter().zip(&rf.pixels).zip(&free.pixels) {
+                if p[3] > 0.0 {
+                    covered += 1;
+                }
+                for c in 0..3 {
+                    mg += g[c] as f64;
+                    mr += p[c];
+                }
+                if (g[0] as f64 - p[0]).abs() > 0.1 * peak {
+                    bad += 1;
+                }
+                if u[0] - p[0] > 0.1 * peak {
+                    shadowed += 1;
+                }
+            }
+            let (rel, mx) = relative_rmse(&out, &rf);
+            let s = r.deep_shadow_map().expect("a map").clone();
+            println!(
+                "lit torus, iso {iso} (deep shadow map 256^2, epsilon 0.01): {bad} pixels off by > 10 % of the peak, {shadowed} darkened by the shadows, of {covered}; mean {:.4} of the reference's; relative RMSE {rel:.2e} (max {mx:.2e}); {} of {} tiles built, {} node bricks",
+                mg / mr,
+                s.tiles_built,
+                s.tiles,
+                s.bricks_used
+            );
+            assert!(shadowed > covered / 20, "the torus shadows itself");
+            assert!(
+                10 * bad < shadowed,
+                "iso {iso}: {bad} bad pixels, {shadowed} shadowed"
+            );
+            assert!(
+                (mg / mr - 1.0).abs() < 0.01,
+                "iso {iso}: mean {:.4}",
+                mg / mr
+            );
+            assert!(s.builds > builds, "iso {iso}: built for this iso value");
+            builds = s.builds;
+        }
+    }
+    finish(gpu);
+}

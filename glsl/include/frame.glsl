@@ -57,7 +57,7 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 light_pos[4];   // xyz: toward a directional light (unit) or a point light's position; w: 0 directional, 1 point
     vec4 light_rgb[4];   // rgb: HDR intensity (irradiance, or intensity per steradian)
     vec4 shadow;         // shadow volume: x: lattice spacing (voxels); y: points per brick edge; z: points per brick; w: slots per light
-    vec4 shadow_march;   // x: shadow-ray step (world); y: most steps; z: TF table entries of the extinction table
+    vec4 shadow_march;   // x: shadow-ray step (world); y: most steps; z: TF table entries of the extinction table; w: lit isosurface's shadow offset (world)
     // Half-angle slicing (glsl/light/half_*.comp, src/render/halfangle.rs).
     vec4 half_angle;     // xyz: unit slice normal s (s . light travel > 0); w: slice spacing d (world)
     vec4 half_range;     // x: plane offset c of slice 0's front (dot(s, x)); y: slices; z: d along the light's travel (d / s.w_l); w: 1 on

@@ -116,7 +116,8 @@ vec4 iso_hit(Ray r, float th) {
     vec3 col = tf_lookup(iso.x).rgb;
     if (SHADING) {
         iso_hit_grad = gradient_brick(brick_at(p), p);
-        col = shade(col, 1.0, iso_hit_grad, -r.dir);
+        col = SCATTER == 4u ? iso_lit(col, iso_hit_grad, -r.dir, p)
+                            : shade(col, 1.0, iso_hit_grad, -r.dir);
     }
     return vec4(col, 1.0);
 }

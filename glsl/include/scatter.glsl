@@ -72,3 +72,30 @@ vec3 scatter_source(uint brick, vec3 lo, vec3 p, vec3 view, vec3 c) {
     }
     return scatter.z * max(c, vec3(0.0)) + rho * lin;
 }
+
+// A one-pass isosurface lit by the scattering model's lights through deep
+// shadow maps (RenderSettings::iso_lit; SCATTER 4 in the isosurface mode):
+// Blinn-Phong per light (two-sided, the [light] table's coefficients),
+// each light's diffuse and specular terms times its irradiance factor, its
+// RGB intensity and its transmittance from the map at p offset along the
+// normal toward the light by shadow_march.w; the [light] ambient term
+// unshadowed. The CPU twin is iso_lit in src/reference/mod.rs.
+vec3 iso_lit(vec3 c, vec3 grad, vec3 view, vec3 p) {
+    vec4 k = light_k;
+    vec3 lin = c * (k.x * light_dir.w);
+    float g = length(grad);
+    if (g <= spacing.w) return lin;
+    vec3 n = -grad / g;
+    if (dot(n, view) < 0.0) n = -n;
+    for (int i = 0; i < int(scatter.x); i++) {
+        float e;
+        vec3 l = light_toward(i, p, e);
+        float ndl = dot(n, l);
+        if (!(ndl > 0.0)) continue;
+        float t = dsm_transmittance(i, p + n * shadow_march.w);
+        vec3 hv = l + view;
+        float spec = dot(hv, hv) > 1e-12 ? pow(max(dot(n, normalize(hv)), 0.0), k.w) : 0.0;
+        lin += (e * t) * light_rgb[i].rgb * (c * (k.y * ndl) + vec3(k.z * spec));
+    }
+    return lin;
+}

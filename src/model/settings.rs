@@ -271,6 +271,26 @@ pub struct ValueMap {
     pub intercept: f64,
 }
 
+/// Which side of a lit isosurface is solid (casts shadows): the side the
+/// volume's eight corner voxels are not on, mostly (a CT's bone lies above
+/// its iso value, a signed distance field's inside below); true: values
+/// >= iso.
+pub fn iso_solid_above(volume: &Volume, vm: ValueMap, iso: f64) -> bool {
+    let [nx, ny, nz] = volume.dims;
+    let mut below = 0;
+    for c in 0..8 {
+        let (i, j, k) = (
+            if c & 1 == 0 { 0 } else { nx - 1 },
+            if c & 2 == 0 { 0 } else { ny - 1 },
+            if c & 4 == 0 { 0 } else { nz - 1 },
+        );
+        if vm.slope * volume.voxel(i, j, k) + vm.intercept < iso {
+            below += 1;
+        }
+    }
+    below >= 4
+}
+
 impl Default for ValueMap {
     fn default() -> Self {
         ValueMap {
@@ -281,6 +301,46 @@ impl Default for ValueMap {
 }
 
 impl RenderSettings {
+    /// The scattering model where it lights this frame: DVR samples, or
+    /// (`iso_lit`) a one-pass isosurface through deep shadow maps.
+    pub fn scatter_lit(&self) -> Option<&crate::model::scatter::Scattering> {
+        self.scattering
+            .as_ref()
+            .filter(|_| self.blend == BlendMode::Dvr || self.iso_lit())
+    }
+
+    /// A one-pass isosurface lit by the scattering model's lights through
+    /// deep shadow maps (`[scattering] shadows = "deep"` in the isosurface
+    /// mode): Blinn-Phong per light source with the `[light]` table's
+    /// coefficients, each light's diffuse and specular terms times its
+    /// transmittance from the map at the hit (offset by `iso_shadow_bias`
+    /// along the normal), the `[light]` ambient term unshadowed; the map
+    /// holds the solid (the side `iso_solid_above` picks) as an opaque
+    /// medium.
+    pub fn iso_lit(&self) -> bool {
+        self.blend == BlendMode::Iso
+            && self.iso_shading != crate::model::IsoShading::Deferred
+            && matches!(
+                self.scattering.as_ref().map(|sc| sc.shadows),
+                Some(crate::model::scatter::Shadows::Deep { .. })
+            )
+    }
+
+    /// The normal offset of an isosurface hit's shadow lookup (world):
+    /// 1.5 times the larger of the light step and the map's texel bound
+    /// (the box's diagonal over the resolution), so a surface does not
+    /// shadow itself where neighbouring texels' rays enter it earlier.
+    pub fn iso_shadow_bias(&self, volume: &Volume) -> f64 {
+        match self.scattering.as_ref().map(|sc| sc.shadows) {
+            Some(crate::model::scatter::Shadows::Deep {
+                resolution, step, ..
+            }) => {
+                1.5 * (step * min_spacing(volume)).max(volume.extent().length() / resolution as f64)
+            }
+            _ => 0.0,
+        }
+    }
+
     pub fn step_world(&self, volume: &Volume) -> f64 {
         self.step * min_spacing(volume)
     }

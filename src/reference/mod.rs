@@ -76,6 +76,9 @@ pub struct ReferenceOptions {
     /// the eye's rays and show their colour). For tests that measure
     /// what the meshes' shadows change.
     pub ignore_mesh_shadows: bool,
+    /// Lights a lit isosurface unshadowed (how much its shadows change the
+    /// image).
+    pub ignore_iso_shadows: bool,
 }
 
 impl Default for ReferenceOptions {
@@ -92,6 +95,7 @@ impl Default for ReferenceOptions {
             shadow_step: 0.25,
             shadow_lattice: None,
             ignore_mesh_shadows: false,
+            ignore_iso_shadows: false,
         }
     }
 }
@@ -460,6 +464,8 @@ fn trace_volume(
     // or where a mesh lies on the way (meshes are opaque: the ray's
     // whole length toward the light, inside the volume box or not).
     let h_shadow = opts.shadow_step * crate::model::min_spacing(volume);
+    let iso_solid = s.iso_lit();
+    let solid_above = iso_solid && crate::model::settings::iso_solid_above(volume, vm, s.iso_value);
     let depth = |sc: &crate::model::scatter::Scattering, i: usize, p: DVec3| -> f64 {
         let (l, _, dist) = sc.lights[i].at(p);
         let Some((t0, t1)) = ray_box(p, l, volume.box_min(), volume.box_max()) else {
@@ -475,7 +481,13 @@ fn trace_volume(
         let mut tau = 0.0;
         for k in 0..n {
             let q = p + l * (ta + (k as f64 + 0.5) * seg);
-            let a = tf.eval(to_phys(field(q))).1;
+            // The lit isosurface's shadows: the solid (values >= iso) as
+            // an opaque medium (its map's, light::extinction_table).
+            let a = if iso_solid {
+                ((to_phys(field(q)) >= s.iso_value) == solid_above) as u8 as f64
+            } else {
+                tf.eval(to_phys(field(q))).1
+            };
             if a > 0.0 {
                 tau += crate::tf::extinction(a, unit) * seg;
                 if tau > 60.0 {
@@ -497,6 +509,54 @@ fn trace_volume(
             }
             _ => 1.0,
         }
+    };
+    // The lit isosurface (RenderSettings::iso_lit; glsl/include/scatter.glsl
+    // iso_lit): Blinn-Phong per light source, its diffuse and specular
+    // terms times the exact transmittance from the hit offset along the
+    // normal by iso_shadow_bias; the [light] ambient unshadowed.
+    let iso_lit = |sc: &crate::model::scatter::Scattering,
+                   c: [f64; 3],
+                   g: DVec3,
+                   view: DVec3,
+                   p: DVec3|
+     -> [f64; 3] {
+        let ka = light.ambient * light.intensity;
+        let mut lin = [c[0] * ka, c[1] * ka, c[2] * ka];
+        let gl = g.length();
+        if gl <= eps {
+            return lin;
+        }
+        let mut n = -g / gl;
+        if n.dot(view) < 0.0 {
+            n = -n;
+        }
+        let bias = s.iso_shadow_bias(volume);
+        for (i, ls) in sc.lights.iter().enumerate() {
+            let (l, e, _) = ls.at(p);
+            let ndl = n.dot(l);
+            if !(ndl > 0.0) {
+                continue;
+            }
+            let q = p + n * bias;
+            let t = if opts.ignore_iso_shadows {
+                1.0
+            } else {
+                visible(sc, i, q) * (-depth(sc, i, q)).exp()
+            };
+            let hv = l + view;
+            let spec = if hv.length_squared() > 1e-12 {
+                n.dot(hv.normalize()).max(0.0).powf(light.shininess)
+            } else {
+                0.0
+            };
+            for ch in 0..3 {
+                lin[ch] += e
+                    * t
+                    * ls.intensity[ch]
+                    * (c[ch] * light.diffuse * ndl + light.specular * spec);
+            }
+        }
+        lin
     };
     let transmittance = |sc: &crate::model::scatter::Scattering, i: usize, p: DVec3| -> f64 {
         if sc.shadows == crate::model::scatter::Shadows::None {
@@ -635,10 +695,10 @@ fn trace_volume(
                     } else {
                         gradient(p)
                     };
-                    let col = if s.shading {
-                        shading::shade(c, 1.0, g, view, l, light, eps)
-                    } else {
-                        c
+                    let col = match s.scatter_lit() {
+                        Some(sc) if s.iso_lit() => iso_lit(sc, c, g, view, p),
+                        _ if s.shading => shading::shade(c, 1.0, g, view, l, light, eps),
+                        _ => c,
                     };
                     return [col[0], col[1], col[2], 1.0];
                 }

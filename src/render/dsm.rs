@@ -131,8 +131,9 @@ pub struct DeepShadowMap {
     dtype_code: u32,
     frame_layout: Arc<SetLayout>,
     volume_layouts: Vec<Arc<SetLayout>>,
-    /// By pool buffers, packing and mesh occlusion.
-    pipelines: HashMap<(u8, bool, bool), PassPipeline>,
+    /// By pool buffers, packing, mesh occlusion and set 1's gradient
+    /// pool (a frame whose volume set holds one binds its layout).
+    pipelines: HashMap<(u8, bool, bool, bool), PassPipeline>,
     /// Header, faces and the (tile, layer) -> slot table.
     pub index: Buffer,
     /// The node bricks: slot s holds T^2 texels x NODES_PER_LAYER x (z, V).
@@ -379,10 +380,11 @@ impl DeepShadowMap {
         let gpu = io.gpu;
         let pools = pools.clamp(1, 4);
         let mesh = occluders.is_some();
-        if !self.pipelines.contains_key(&(pools, packed, mesh)) {
+        let grad = residency.gradient_pool.is_some();
+        if !self.pipelines.contains_key(&(pools, packed, mesh, grad)) {
             let shared = [
                 &self.frame_layout,
-                &self.volume_layouts[2 * (pools as usize - 1)],
+                &self.volume_layouts[2 * (pools as usize - 1) + grad as usize],
             ];
             let p = PassPipeline::compute(
                 gpu,
@@ -397,7 +399,7 @@ impl DeepShadowMap {
                 DSM_BUILD_BINDINGS,
                 &[(0, self.dtype_code), (6, packed as u32), (12, mesh as u32)],
             )?;
-            self.pipelines.insert((pools, packed, mesh), p);
+            self.pipelines.insert((pools, packed, mesh, grad), p);
         }
         let started = Instant::now();
         self.extinction = super::light::extinction_table(gpu, f, "dsm_extinction")?;
@@ -675,7 +677,12 @@ impl DeepShadowMap {
     ) -> GpuResult<()> {
         let p = self
             .pipelines
-            .get(&(pools, packed, occluders.is_some()))
+            .get(&(
+                pools,
+                packed,
+                occluders.is_some(),
+                io.residency.gradient_pool.is_some(),
+            ))
             .expect("DSM pipeline before ensure");
         let (onodes, otris) = match occluders {
             Some(o) => (&o.nodes, &o.triangles),

@@ -144,8 +144,9 @@ pub struct ShadowVolume {
     dtype_code: u32,
     frame_layout: Arc<SetLayout>,
     volume_layouts: Vec<Arc<SetLayout>>,
-    /// By pool buffers, packing and mesh occlusion.
-    pipelines: HashMap<(u8, bool, bool), PassPipeline>,
+    /// By pool buffers, packing, mesh occlusion and set 1's gradient
+    /// pool (a frame whose volume set holds one binds its layout).
+    pipelines: HashMap<(u8, bool, bool, bool), PassPipeline>,
     /// Per finest-level virtual brick: its slot, or u32::MAX.
     pub index: Buffer,
     /// The optical depths (light-major: light, slot, point).
@@ -214,6 +215,9 @@ pub(crate) fn key_of(
         lo.to_array().into_iter().for_each(&mut push);
         hi.to_array().into_iter().for_each(&mut push);
     }
+    // The lit isosurface's map holds the solid at the iso value.
+    k.push(s.iso_lit() as u64);
+    k.push(s.iso_value.to_bits());
     k.push(residency.generation);
     k.push(residency.uploaded_bytes);
     k.push(s.skipping as u64);
@@ -222,15 +226,33 @@ pub(crate) fn key_of(
 }
 
 /// sigma_t (per world unit) at the TF table's entries, tf::extinction in
-/// f64 (`glsl/include/extinction.glsl`).
+/// f64 (`glsl/include/extinction.glsl`). A lit isosurface's frame: its
+/// solid (the side `iso_solid_above` picks) as an opaque medium
+/// (tf::extinction(1)), nothing on the other side (the step spans one
+/// entry of the lerped table).
 pub fn extinction_table(gpu: &Gpu, f: &super::Frame, name: &str) -> GpuResult<Buffer> {
     let n = f.settings.tf_size;
     let unit = f.settings.unit(f.volume);
-    let ext: Vec<f32> =
+    let (d0, d1) = f.tf.domain();
+    let ext: Vec<f32> = if f.settings.iso_lit() {
+        let iso = f.settings.iso_value;
+        let above = crate::model::settings::iso_solid_above(f.volume, f.value_map, iso);
+        (0..n)
+            .map(|i| {
+                let v = d0 + (d1 - d0) * i as f64 / (n - 1).max(1) as f64;
+                if (v >= iso) == above {
+                    crate::tf::extinction(1.0, unit) as f32
+                } else {
+                    0.0
+                }
+            })
+            .collect()
+    } else {
         f.tf.table(n, f.tf.domain())
             .iter()
             .map(|e| crate::tf::extinction(e[3] as f64, unit) as f32)
-            .collect();
+            .collect()
+    };
     Buffer::upload(
         gpu,
         name,
@@ -301,10 +323,11 @@ impl ShadowVolume {
         };
         let pools = pools.clamp(1, 4);
         let mesh = occluders.is_some();
-        if !self.pipelines.contains_key(&(pools, packed, mesh)) {
+        let grad = residency.gradient_pool.is_some();
+        if !self.pipelines.contains_key(&(pools, packed, mesh, grad)) {
             let shared = [
                 &self.frame_layout,
-                &self.volume_layouts[2 * (pools as usize - 1)],
+                &self.volume_layouts[2 * (pools as usize - 1) + grad as usize],
             ];
             let p = PassPipeline::compute(
                 gpu,
@@ -319,7 +342,7 @@ impl ShadowVolume {
                 SHADOW_BINDINGS,
                 &[(0, self.dtype_code), (6, packed as u32), (12, mesh as u32)],
             )?;
-            self.pipelines.insert((pools, packed, mesh), p);
+            self.pipelines.insert((pools, packed, mesh, grad), p);
         }
         let key = key_of(f, sc, residency, occluders);
         if key == self.key {
@@ -408,7 +431,12 @@ impl ShadowVolume {
         debug_assert_eq!(lay.mesh, occluders.is_some());
         let p = self
             .pipelines
-            .get(&(pools.clamp(1, 4), packed, lay.mesh))
+            .get(&(
+                pools.clamp(1, 4),
+                packed,
+                lay.mesh,
+                io.residency.gradient_pool.is_some(),
+            ))
             .expect("shadow pipeline before ShadowVolume::prepare");
         let (nodes, tris) = match occluders {
             Some(o) => (&o.nodes, &o.triangles),

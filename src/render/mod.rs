@@ -494,11 +494,14 @@ impl Renderer {
         // Deferred frames shade in their own pass (from the curvature
         // pass's normals): the intersection pass is unshaded.
         // Volume illumination lights DVR samples instead of Blinn-Phong.
-        let scatter = s.scattering.as_ref().filter(|_| s.blend == BlendMode::Dvr);
+        let scatter = s.scatter_lit();
+        let iso_lit = s.iso_lit();
         // Surface shading on a TF range keeps gradients for those samples
         // (half-angle slicing takes its own central differences).
         let shading = match scatter {
             None => s.shading && s.blend != BlendMode::Mip && !deferred,
+            // The lit isosurface needs its gradient.
+            Some(_) if iso_lit => true,
             Some(sc) => {
                 sc.surface.is_some()
                     && !matches!(sc.shadows, crate::model::scatter::Shadows::HalfAngle { .. })

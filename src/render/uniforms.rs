@@ -149,7 +149,8 @@ crate::gpu_block! {
         /// brick; w: slots per light.
         pub shadow: Vec4,
         /// x: shadow-ray step (world); y: most steps; z: extinction table
-        /// entries.
+        /// entries; w: the lit isosurface's shadow lookup offset (world,
+        /// `RenderSettings::iso_shadow_bias`).
         pub shadow_march: Vec4,
         /// Half-angle slicing (`halfangle::HalfAngleGeometry`): xyz:
         /// unit slice normal; w: slice spacing (world).
@@ -318,7 +319,7 @@ impl FrameUniforms {
             ]);
         }
         u.set_clip(&s.clip);
-        if let Some(sc) = s.scattering.as_ref().filter(|_| s.blend == BlendMode::Dvr) {
+        if let Some(sc) = s.scatter_lit() {
             let shadowed = matches!(sc.shadows, Shadows::Volume { .. });
             u.scatter = f4([
                 sc.lights.len().min(MAX_SCATTER_LIGHTS) as f64,
@@ -346,7 +347,8 @@ impl FrameUniforms {
                         hs,
                         (v.extent().length() / hs).ceil() + 2.0,
                         s.tf_size as f64,
-                        0.0,
+                        // The lit isosurface's shadow lookup offset.
+                        s.iso_shadow_bias(v),
                     ]);
                 }
                 // The extinction table's entries (half-angle slicing).

@@ -439,11 +439,20 @@ impl Scene {
                 &file.light_source,
                 &cx,
             )?;
-            if settings.blend != BlendMode::Dvr {
+            let iso_deep = settings.blend == BlendMode::Iso
+                && matches!(sc.shadows, crate::model::scatter::Shadows::Deep { .. });
+            if settings.blend != BlendMode::Dvr && !iso_deep {
                 bail!(cx.err(
                     "render",
                     "blend",
-                    "[scattering] lights DVR samples: needs blend = \"dvr\""
+                    "[scattering] lights DVR samples (blend = \"dvr\"), or an isosurface through deep shadow maps (blend = \"iso\" with shadows = \"deep\")"
+                ));
+            }
+            if iso_deep && settings.iso_shading == crate::model::IsoShading::Deferred {
+                bail!(cx.err(
+                    "render",
+                    "iso_shading",
+                    "an isosurface lit through deep shadow maps shades in the ray caster: iso_shading = \"march\""
                 ));
             }
             if file.style.is_some() {
