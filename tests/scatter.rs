@@ -650,7 +650,9 @@ fn half_angle_slicing_matches_the_reference() {
 /// scattering exactly; with a high albedo it only adds light (every term
 /// is non-negative); with a chromatic albedo (red scatters, blue is
 /// absorbed) the indirect light reddens as it travels: the added light's
-/// red-to-blue ratio grows from the lit side to the far side.
+/// red-to-blue ratio grows from the lit side to the far side. Both
+/// carriers of the indirect light: half-angle slicing's light buffer and
+/// the deep shadow map's second, low-resolution map.
 #[test]
 fn multiple_scattering_approximation_adds_light_that_reddens() {
     let gpu = gpu();
@@ -671,67 +673,83 @@ fn multiple_scattering_approximation_adds_light_that_reddens() {
         let mut r = bricked(&gpu, &v, 8);
         let cam = orbit(&v, 90.0, 0.0);
         let toward = DVec3::new(1.0, 0.0, 0.0);
-        let frame = |r: &mut rtvg::render::Renderer, albedo: [f64; 3], multiple: Option<f64>| {
-            let mut sc = lit(Shadows::HalfAngle { texel: 1.0 }, toward);
-            sc.lights.truncate(1);
-            sc.emission = 0.0;
-            sc.ambient = 0.0;
-            sc.albedo = albedo;
-            sc.multiple = multiple;
-            let mut st = settings(48, 48, 0.5);
-            st.scattering = Some(sc);
-            Case::new(&v, &tf, cam, st).render(r)
-        };
-        let single = frame(&mut r, [0.0; 3], None);
-        let multi = frame(&mut r, [0.0; 3], Some(15.0));
-        assert_eq!(single.hdr, multi.hdr, "zero albedo: nothing to scatter");
-        let albedo = [0.99, 0.9, 0.6];
-        let single = frame(&mut r, albedo, None);
-        let multi = frame(&mut r, albedo, Some(15.0));
-        let (mut added, mut less) = (0.0, 0usize);
-        // Added light by screen column: the light arrives from +x, which
-        // is the image's left or right; compare the lit and far thirds.
-        let (w, h) = (48usize, 48usize);
-        let mut cols = vec![[0.0f64; 3]; w];
-        for y in 0..h {
-            for x in 0..w {
-                let (a, b) = (single.hdr[y * w + x], multi.hdr[y * w + x]);
-                for c in 0..3 {
-                    let d = (b[c] - a[c]) as f64;
-                    added += d;
-                    if d < -1e-6 {
-                        less += 1;
+        let mut added_by = Vec::new();
+        for method in [Shadows::HalfAngle { texel: 1.0 }, deep(0.01, 128)] {
+            let frame =
+                |r: &mut rtvg::render::Renderer, albedo: [f64; 3], multiple: Option<f64>| {
+                    let mut sc = lit(method, toward);
+                    sc.lights.truncate(1);
+                    sc.emission = 0.0;
+                    sc.ambient = 0.0;
+                    sc.albedo = albedo;
+                    sc.multiple = multiple;
+                    let mut st = settings(48, 48, 0.5);
+                    st.scattering = Some(sc);
+                    Case::new(&v, &tf, cam, st).render(r)
+                };
+            let single = frame(&mut r, [0.0; 3], None);
+            let multi = frame(&mut r, [0.0; 3], Some(15.0));
+            assert_eq!(single.hdr, multi.hdr, "zero albedo: nothing to scatter");
+            let albedo = [0.99, 0.9, 0.6];
+            let single = frame(&mut r, albedo, None);
+            let multi = frame(&mut r, albedo, Some(15.0));
+            let (mut added, mut less) = (0.0, 0usize);
+            // Added light by screen column: the light arrives from +x, which
+            // is the image's left or right; compare the lit and far thirds.
+            let (w, h) = (48usize, 48usize);
+            let mut cols = vec![[0.0f64; 3]; w];
+            for y in 0..h {
+                for x in 0..w {
+                    let (a, b) = (single.hdr[y * w + x], multi.hdr[y * w + x]);
+                    for c in 0..3 {
+                        let d = (b[c] - a[c]) as f64;
+                        added += d;
+                        if d < -1e-6 {
+                            less += 1;
+                        }
+                        cols[x][c] += d.max(0.0);
                     }
-                    cols[x][c] += d.max(0.0);
                 }
             }
+            assert!(
+                added > 0.0 && less == 0,
+                "added {added}, {less} channels darker"
+            );
+            let ratio = |xs: std::ops::Range<usize>| {
+                let (mut rr, mut bb) = (0.0, 0.0);
+                for x in xs {
+                    rr += cols[x][0];
+                    bb += cols[x][2];
+                }
+                rr / bb
+            };
+            // The world's +x on screen: project a point.
+            let px = |p: DVec3| {
+                let q = cam.view_proj(48, 48) * p.extend(1.0);
+                (q.x / q.w + 1.0) * 24.0
+            };
+            let plus_x_right = px(DVec3::new(10.0, 0.0, 0.0)) > px(DVec3::ZERO);
+            let (lit, far) = if plus_x_right {
+                (32..48, 0..16)
+            } else {
+                (0..16, 32..48)
+            };
+            let (rl, rf) = (ratio(lit), ratio(far));
+            println!("multiple scattering ({method:?}): added {added:.3}; red/blue of the added light: lit side {rl:.3}, far side {rf:.3}");
+            assert!(rf > rl, "the indirect light reddens with depth");
+            added_by.push(added);
         }
-        assert!(
-            added > 0.0 && less == 0,
-            "added {added}, {less} channels darker"
+        // The same model on two grids: half-angle's light buffer (1-voxel
+        // texels, slabs along the half-angle slices) and the deep shadow
+        // map's second map (16^2 texels over the ball's ~55-voxel
+        // projection, cubic cells along the light): the added light
+        // agrees to the grids' resolution of the cone's blur, a quarter.
+        let (ha, dsm) = (added_by[0], added_by[1]);
+        println!(
+            "added light: half-angle {ha:.3}, deep shadow map {dsm:.3} ({:+.1} %)",
+            100.0 * (dsm / ha - 1.0)
         );
-        let ratio = |xs: std::ops::Range<usize>| {
-            let (mut rr, mut bb) = (0.0, 0.0);
-            for x in xs {
-                rr += cols[x][0];
-                bb += cols[x][2];
-            }
-            rr / bb
-        };
-        // The world's +x on screen: project a point.
-        let px = |p: DVec3| {
-            let q = cam.view_proj(48, 48) * p.extend(1.0);
-            (q.x / q.w + 1.0) * 24.0
-        };
-        let plus_x_right = px(DVec3::new(10.0, 0.0, 0.0)) > px(DVec3::ZERO);
-        let (lit, far) = if plus_x_right {
-            (32..48, 0..16)
-        } else {
-            (0..16, 32..48)
-        };
-        let (rl, rf) = (ratio(lit), ratio(far));
-        println!("multiple scattering: added {added:.3}; red/blue of the added light: lit side {rl:.3}, far side {rf:.3}");
-        assert!(rf > rl, "the indirect light reddens with depth");
+        assert!((dsm / ha - 1.0).abs() < 0.25);
     }
     finish(gpu);
 }

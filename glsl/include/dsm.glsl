@@ -13,9 +13,13 @@
 //   0..3: the first face of light 0..3
 //   4: T (texels per tile edge), 5: layers per tile at most,
 //   6: where the table starts (words), 7: nodes per layer,
-//   8: epsilon (float bits), 9: faces, 10, 11: unused
-//   12 + 16 f: face f: (origin.xyz, R), (u.xyz, tiles per edge),
-//     (v.xyz, first tile), (w.xyz, kind: 0 orthographic, 1 cube face)
+//   8: epsilon (float bits), 9: faces, 10: the indirect grid's record
+//   (a face number, or 0xFFFFFFFF: none), 11: unused, 12: where the grid
+//   starts in the node pool (floats), 13: its slices, 14, 15: unused
+//   16 + 16 f: face f: (origin.xyz, R), (u.xyz, tiles per edge),
+//     (v.xyz, first tile), (w.xyz, kind: 0 orthographic, 1 cube face);
+//     the indirect grid's record: (origin.xyz, N), (u.xyz, blur radius in
+//     texels), (v.xyz, forward fraction), (w.xyz, first slice's depth)
 //   table: per tile, per layer, the node brick's slot or 0xFFFFFFFF.
 // Orthographic face: texel (i, j)'s ray starts at origin + (i + 1/2) u +
 // (j + 1/2) v and runs along w (unit, the light's travel); depth is
@@ -27,7 +31,7 @@ const uint DSM_NONE = 0xFFFFFFFFu;
 const float DSM_END = 3.4e38;
 
 vec4 dsm_h(uint face, uint j) {
-    uint b = 12u + 16u * face + 4u * j;
+    uint b = 16u + 16u * face + 4u * j;
     return uintBitsToFloat(uvec4(DSM_WORD(b), DSM_WORD(b + 1u), DSM_WORD(b + 2u), DSM_WORD(b + 3u)));
 }
 
@@ -46,6 +50,41 @@ void dsm_texel_ray(uint face, uvec2 t, out vec3 o, out vec3 dir) {
 }
 
 #ifdef DSM_NODE
+// Where the indirect grid starts in the node pool (floats).
+uint dsm_indirect_base() { return DSM_WORD(12u); }
+
+vec3 dsm_indirect_texel(uint base, uint n, uint k, ivec2 i) {
+    uint at = base + 4u * (k * n * n + uint(i.y) * n + uint(i.x));
+    return vec3(DSM_NODE(at), DSM_NODE(at + 1u), DSM_NODE(at + 2u));
+}
+
+// Slice k of the indirect grid at texel coordinate u (centres at
+// integers), bilinear, clamped to the grid.
+vec3 dsm_indirect_slice(uint base, uint n, uint k, vec2 u) {
+    vec2 c = clamp(u, vec2(0.0), vec2(float(n) - 1.0));
+    ivec2 i = min(ivec2(c), ivec2(int(n) - 2));
+    vec2 f = c - vec2(i);
+    vec3 a = mix(dsm_indirect_texel(base, n, k, i), dsm_indirect_texel(base, n, k, i + ivec2(1, 0)), f.x);
+    vec3 b = mix(dsm_indirect_texel(base, n, k, i + ivec2(0, 1)), dsm_indirect_texel(base, n, k, i + ivec2(1, 1)), f.x);
+    return mix(a, b, f.y);
+}
+
+// The indirect light at p (relative to the first light's intensity):
+// trilinear in the grid, slice k's values at its slab's centre; zero
+// without a grid.
+vec3 dsm_indirect(vec3 p) {
+    uint rec = DSM_WORD(10u);
+    if (rec == DSM_NONE) return vec3(0.0);
+    vec4 h0 = dsm_h(rec, 0u), h1 = dsm_h(rec, 1u), h2 = dsm_h(rec, 2u), h3 = dsm_h(rec, 3u);
+    uint n = uint(h0.w), d = DSM_WORD(13u), base = DSM_WORD(12u);
+    float dl = length(h1.xyz);
+    vec3 q = p - h0.xyz;
+    vec2 u = vec2(dot(q, h1.xyz), dot(q, h2.xyz)) / (dl * dl) - 0.5;
+    float z = clamp((dot(q, h3.xyz) - h3.w) / dl - 0.5, 0.0, float(d - 1u));
+    uint k0 = min(uint(z), d - 1u), k1 = min(k0 + 1u, d - 1u);
+    return mix(dsm_indirect_slice(base, n, k0, u), dsm_indirect_slice(base, n, k1, u), z - float(k0));
+}
+
 // The face of light li that sees p; p's continuous texel coordinate c
 // (texel centres at integers) and its depth z. False at a point light's
 // own position.

@@ -70,6 +70,12 @@ vec3 scatter_source(uint brick, vec3 lo, vec3 p, vec3 view, vec3 c) {
         lin += (e * t * phase_eval(uint(scatter_albedo.w), scatter_phase.xyz, -dot(l, view)))
             * light_rgb[i].rgb;
     }
+    if (SCATTER == 4u) {
+        // The multiple-scattering approximation's indirect light (the
+        // deep shadow map's second, low-resolution map), scattered
+        // isotropically.
+        lin += dsm_indirect(p) * PHASE_INV_4PI * light_rgb[0].rgb;
+    }
     return scatter.z * max(c, vec3(0.0)) + rho * lin;
 }
 

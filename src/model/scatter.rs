@@ -236,8 +236,19 @@ impl Scattering {
             }
         }
         if let Some(cone) = self.multiple {
-            if !matches!(self.shadows, Shadows::HalfAngle { .. }) {
-                return Err("multiple_scattering needs shadows = \"half-angle\" (the light buffer carries the indirect light)".into());
+            match self.shadows {
+                Shadows::HalfAngle { .. } => {}
+                Shadows::Deep { .. }
+                    if matches!(
+                        self.lights.first().map(|l| l.kind),
+                        Some(LightKind::Directional { .. })
+                    ) => {}
+                Shadows::Deep { .. } => {
+                    return Err("multiple_scattering with deep shadow maps carries the first light's indirect light: make it a directional light".into());
+                }
+                _ => {
+                    return Err("multiple_scattering needs shadows = \"half-angle\" (the light buffer carries the indirect light) or \"deep\" (a second, low-resolution map carries it)".into());
+                }
             }
             if !(cone.is_finite() && (0.0..=60.0).contains(&cone)) {
                 return Err(format!(

@@ -61,12 +61,52 @@ pub const NODES_PER_LAYER: u32 = 4;
 /// Layers per tile at most (the index table's depth): 256 nodes per texel.
 pub const MAX_LAYERS: u32 = 64;
 /// Index words before the faces (glsl/include/dsm.glsl).
-const HEADER_WORDS: usize = 12;
+const HEADER_WORDS: usize = 16;
 const FACE_WORDS: usize = 16;
 /// Floats of a texel's state between layers.
 const STATE_FLOATS: u64 = 8;
 /// Rebuilds with epsilon doubled before the budget's refusal is an error.
 const MAX_RETRIES: u32 = 8;
+
+/// The second, low-resolution regular map of the multiple-scattering
+/// approximation (`glsl/light/dsm_indirect.comp`): N x N texels of the
+/// first light's map plane, `slices` slabs along its travel, cubic cells.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct Grid {
+    #[serde(skip)]
+    pub origin: DVec3,
+    #[serde(skip)]
+    pub u: DVec3,
+    #[serde(skip)]
+    pub v: DVec3,
+    #[serde(skip)]
+    pub w: DVec3,
+    pub n: u32,
+    pub slices: u32,
+    /// The blur's tap distance (texels) per slab: tan(cone).
+    pub blur: f64,
+    /// The forward fraction of out-scattered light, (1 + g) / 2.
+    pub forward: f64,
+    /// Where it starts in the node pool (floats).
+    pub base: u32,
+    pub bytes: u64,
+}
+
+/// Set 2 of `glsl/light/dsm_indirect.comp`.
+pub const DSM_INDIRECT_BINDINGS: &[BindingDecl] = &[
+    binding("Extinction", 0, BK::StorageBuffer),
+    binding("DsmIndex", 1, BK::StorageBuffer),
+    binding("DsmNodes", 2, BK::StorageBuffer),
+    binding("DsmTau", 3, BK::StorageBuffer),
+    binding("TfTable", 4, BK::StorageBuffer),
+];
+
+const INDIRECT_COMP: [&[u8]; 4] = [
+    shaders::LIGHT_DSM_INDIRECT_COMP,
+    shaders::LIGHT_DSM_INDIRECT_COMP_POOLS2,
+    shaders::LIGHT_DSM_INDIRECT_COMP_POOLS3,
+    shaders::LIGHT_DSM_INDIRECT_COMP_POOLS4,
+];
 
 /// One map face on the CPU (the index buffer's face record).
 #[derive(Clone, Copy, Debug)]
@@ -115,6 +155,9 @@ pub struct DsmStats {
     pub build_ms: f64,
     /// Times the map was built so far.
     pub builds: u64,
+    /// The multiple-scattering approximation's second map (frames with
+    /// `multiple_scattering`).
+    pub indirect: Option<Grid>,
 }
 
 impl DsmStats {
@@ -134,6 +177,8 @@ pub struct DeepShadowMap {
     /// By pool buffers, packing, mesh occlusion and set 1's gradient
     /// pool (a frame whose volume set holds one binds its layout).
     pipelines: HashMap<(u8, bool, bool, bool), PassPipeline>,
+    /// The indirect grid's pass, by pool buffers, packing and gradient pool.
+    indirect_pipelines: HashMap<(u8, bool, bool), PassPipeline>,
     /// Header, faces and the (tile, layer) -> slot table.
     pub index: Buffer,
     /// The node bricks: slot s holds T^2 texels x NODES_PER_LAYER x (z, V).
@@ -315,6 +360,16 @@ fn key_of(
             budget,
         ]);
     }
+    // The indirect grid also depends on the albedo, the phase function's
+    // forward fraction, the cone and the TF's colours.
+    if let Some(cone) = sc.multiple {
+        k.push(cone.to_bits());
+        k.push(sc.phase.mean_cosine().to_bits());
+        k.extend(sc.albedo.map(f64::to_bits));
+        for p in &f.tf.points {
+            k.extend(p.color.map(f64::to_bits));
+        }
+    }
     k
 }
 
@@ -339,6 +394,7 @@ impl DeepShadowMap {
             frame_layout: frame.clone(),
             volume_layouts: volume.to_vec(),
             pipelines: HashMap::new(),
+            indirect_pipelines: HashMap::new(),
             index: small("dsm_index")?,
             nodes: small("dsm_nodes")?,
             extinction: small("dsm_extinction")?,
@@ -361,6 +417,7 @@ impl DeepShadowMap {
         pools: u8,
         packed: bool,
         occluders: Option<&super::light::Occluders>,
+        tf_table: &Buffer,
     ) -> GpuResult<bool> {
         let Shadows::Deep {
             epsilon,
@@ -464,8 +521,65 @@ impl DeepShadowMap {
                 }
             }
         };
+        // The multiple-scattering approximation's second map, after the
+        // node bricks in the pool.
+        let grid = match (sc.multiple, faces.first()) {
+            (Some(cone), Some(f0)) if f0.ortho && f0.light == 0 => {
+                let n = (resolution / 8).max(16);
+                let scale = resolution as f64 / n as f64;
+                let (u, v) = (f0.u * scale, f0.v * scale);
+                let dl = u.length();
+                let depth = boxes
+                    .iter()
+                    .flat_map(|b| {
+                        (0..8).map(move |c| {
+                            DVec3::new(
+                                if c & 1 == 0 { b[0].x } else { b[1].x },
+                                if c & 2 == 0 { b[0].y } else { b[1].y },
+                                if c & 4 == 0 { b[0].z } else { b[1].z },
+                            )
+                        })
+                    })
+                    .map(|p| (p - f0.origin).dot(f0.w))
+                    .fold(0.0, f64::max);
+                let slices = ((depth / dl).ceil() as u32).clamp(1, 4096);
+                let floats = 4 * n as u64 * n as u64 * slices as u64;
+                let base = (self.nodes.size / 4) as u32;
+                let bytes = floats * 4;
+                if self.nodes.size + bytes > gpu.limits().max_storage_buffer_range as u64 {
+                    return Err(GpuError::Limit(format!(
+                        "the deep shadow map's node bricks and its indirect light ({n}x{n}x{slices}) need more than one storage buffer binds: lower dsm_resolution (now {resolution})"
+                    )));
+                }
+                let usage = vk::BufferUsageFlags::STORAGE_BUFFER
+                    | vk::BufferUsageFlags::TRANSFER_SRC
+                    | vk::BufferUsageFlags::TRANSFER_DST;
+                let both = Buffer::new(
+                    gpu,
+                    "dsm_nodes",
+                    self.nodes.size + bytes,
+                    usage,
+                    MemoryLocation::GpuOnly,
+                )?;
+                copy(gpu, &self.nodes, &both, self.nodes.size)?;
+                self.nodes = both;
+                Some(Grid {
+                    origin: f0.origin,
+                    u,
+                    v,
+                    w: f0.w,
+                    n,
+                    slices,
+                    blur: cone.to_radians().tan(),
+                    forward: 0.5 * (1.0 + sc.phase.mean_cosine()),
+                    base,
+                    bytes,
+                })
+            }
+            _ => None,
+        };
         // The final index: header, faces, table.
-        let words = header_words(&faces, tile, eps);
+        let words = header_words(&faces, tile, eps, grid.as_ref());
         let mut all = words;
         all.extend(&table);
         let bytes: Vec<u8> = all.iter().flat_map(|x| x.to_le_bytes()).collect();
@@ -475,6 +589,9 @@ impl DeepShadowMap {
             &bytes,
             vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_SRC,
         )?;
+        if let Some(g) = &grid {
+            self.indirect(io, g, tf_table, pools, packed)?;
+        }
         let mut hist = vec![0u32; MAX_LAYERS as usize];
         for &n in &layers {
             if n > 0 {
@@ -505,6 +622,7 @@ impl DeepShadowMap {
             layer_passes: passes,
             build_ms: started.elapsed().as_secs_f64() * 1e3,
             builds: self.stats.builds + 1,
+            indirect: grid,
         };
         self.faces = faces;
         self.key = key;
@@ -535,7 +653,7 @@ impl DeepShadowMap {
         self.slots.reset(budget_slots);
         let brick_floats = (tile * tile * NODES_PER_LAYER * 2) as u64;
         // The header (the build reads faces and epsilon from it).
-        let words = header_words(faces, tile, eps);
+        let words = header_words(faces, tile, eps, None);
         let bytes: Vec<u8> = words.iter().flat_map(|x| x.to_le_bytes()).collect();
         self.index = Buffer::upload(gpu, "dsm_index", &bytes, storage)?;
         if built.is_empty() {
@@ -728,6 +846,78 @@ impl DeepShadowMap {
         Ok(())
     }
 
+    /// Runs the indirect grid's slices (one dispatch each, in order).
+    fn indirect(
+        &mut self,
+        io: &FrameIo,
+        g: &Grid,
+        tf_table: &Buffer,
+        pools: u8,
+        packed: bool,
+    ) -> GpuResult<()> {
+        let gpu = io.gpu;
+        let grad = io.residency.gradient_pool.is_some();
+        if !self.indirect_pipelines.contains_key(&(pools, packed, grad)) {
+            let shared = [
+                &self.frame_layout,
+                &self.volume_layouts[2 * (pools as usize - 1) + grad as usize],
+            ];
+            let p = PassPipeline::compute(
+                gpu,
+                &format!("deep shadow map indirect light ({pools} pool buffer(s))"),
+                INDIRECT_COMP[pools as usize - 1],
+                &shared,
+                DSM_INDIRECT_BINDINGS,
+                &[(0, self.dtype_code), (6, packed as u32)],
+            )?;
+            self.indirect_pipelines.insert((pools, packed, grad), p);
+        }
+        let p = &self.indirect_pipelines[&(pools, packed, grad)];
+        let tau = Buffer::new(
+            gpu,
+            "dsm_indirect_tau",
+            g.n as u64 * g.n as u64 * 4,
+            vk::BufferUsageFlags::STORAGE_BUFFER,
+            MemoryLocation::GpuOnly,
+        )?;
+        let set = p.set.get(&[
+            ("Extinction", Bind::Buffer(&self.extinction)),
+            ("DsmIndex", Bind::Buffer(&self.index)),
+            ("DsmNodes", Bind::Buffer(&self.nodes)),
+            ("DsmTau", Bind::Buffer(&tau)),
+            ("TfTable", Bind::Buffer(tf_table)),
+        ])?;
+        let c = Stages::Compute;
+        let mut u = vec![
+            uses(&self.extinction, Access::StorageRead(c)),
+            uses(&self.index, Access::StorageRead(c)),
+            uses(&self.nodes, Access::StorageWrite(c)),
+            uses(&tau, Access::StorageWrite(c)),
+            uses(tf_table, Access::StorageRead(c)),
+        ];
+        u.extend(io.residency.sampled_by(c, true));
+        let (frame_set, volume_set) = (io.frame_set, io.residency.volume_set(io.slot));
+        let pipeline = &p.pipeline;
+        let mut graph = Graph::new();
+        let pass = graph.pass("deep shadow map indirect light");
+        for k in 0..g.slices {
+            let set = set.clone();
+            pass.step(&u, move |cmd| {
+                pipeline.bind(cmd, &[frame_set, volume_set, &*set]);
+                pipeline.push(cmd, [k, 0, 0, 0]);
+                gpu.dispatch_8x8(cmd, g.n, g.n);
+            });
+        }
+        let mut ts = Timestamps::new(gpu, 1)?;
+        graph.run(
+            gpu,
+            &mut ts,
+            Submission::Once,
+            "deep shadow map indirect light",
+        )?;
+        Ok(())
+    }
+
     /// The index buffer's words and the node pool's floats, read back
     /// (tests, debugging; see `DsmData::texel_nodes`).
     pub fn read(&self, gpu: &Gpu) -> GpuResult<DsmData> {
@@ -862,8 +1052,9 @@ fn copy(gpu: &Gpu, src: &Buffer, dst: &Buffer, bytes: u64) -> GpuResult<()> {
 }
 
 /// The index buffer's header and faces (glsl/include/dsm.glsl).
-fn header_words(faces: &[Face], tile: u32, eps: f64) -> Vec<u32> {
-    let mut w = vec![0u32; HEADER_WORDS + FACE_WORDS * faces.len()];
+fn header_words(faces: &[Face], tile: u32, eps: f64, grid: Option<&Grid>) -> Vec<u32> {
+    let records = faces.len() + grid.is_some() as usize;
+    let mut w = vec![0u32; HEADER_WORDS + FACE_WORDS * records];
     let mut li = usize::MAX;
     for (i, f) in faces.iter().enumerate() {
         if f.light != li {
@@ -873,10 +1064,24 @@ fn header_words(faces: &[Face], tile: u32, eps: f64) -> Vec<u32> {
     }
     w[4] = tile;
     w[5] = MAX_LAYERS;
-    w[6] = (HEADER_WORDS + FACE_WORDS * faces.len()) as u32;
+    w[6] = (HEADER_WORDS + FACE_WORDS * records) as u32;
     w[7] = NODES_PER_LAYER;
     w[8] = (eps as f32).to_bits();
     w[9] = faces.len() as u32;
+    w[10] = u32::MAX;
+    if let Some(g) = grid {
+        w[10] = faces.len() as u32;
+        w[12] = g.base;
+        w[13] = g.slices;
+        let b = HEADER_WORDS + FACE_WORDS * faces.len();
+        let rec = [
+            g.origin.x, g.origin.y, g.origin.z, g.n as f64, g.u.x, g.u.y, g.u.z, g.blur, g.v.x,
+            g.v.y, g.v.z, g.forward, g.w.x, g.w.y, g.w.z, 0.0,
+        ];
+        for (k, x) in rec.iter().enumerate() {
+            w[b + k] = (*x as f32).to_bits();
+        }
+    }
     for (i, f) in faces.iter().enumerate() {
         let b = HEADER_WORDS + FACE_WORDS * i;
         let res = f.resolution;

@@ -31,6 +31,7 @@ fn sets_of(path: &str) -> Vec<(u32, &'static [BindingDecl])> {
         "deferred/flow.comp" => vec![frame, (2, super::deferred::FLOW_BINDINGS)],
         "light/shadow.comp" => pass(super::light::SHADOW_BINDINGS),
         "light/dsm_build.comp" => pass(super::dsm::DSM_BUILD_BINDINGS),
+        "light/dsm_indirect.comp" => pass(super::dsm::DSM_INDIRECT_BINDINGS),
         "light/half_eye.comp" => pass(super::halfangle::HALF_EYE_BINDINGS),
         "light/half_light.comp" => pass(super::halfangle::HALF_LIGHT_BINDINGS),
         "light/half_mesh.comp" => vec![frame, (2, super::halfangle::HALF_MESH_BINDINGS)],

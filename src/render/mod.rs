@@ -771,7 +771,16 @@ impl Renderer {
         if let (Some(sc), Some(d)) = (scatter.filter(|_| key.scatter == 4), self.dsm.as_mut()) {
             // Built (layer by layer, synchronously) before the frame when
             // what it depends on changed.
-            d.ensure(&io, f, sc, key.pools, key.packed, self.occluders.as_ref())?;
+            let tf_table = self.tables.tf().expect("TF table");
+            d.ensure(
+                &io,
+                f,
+                sc,
+                key.pools,
+                key.packed,
+                self.occluders.as_ref(),
+                tf_table,
+            )?;
         }
         let mut graph = Graph::new();
         if let (true, Some(p)) = (with_geometry, self.geometry.as_ref()) {
