@@ -247,6 +247,15 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
                 d.build_ms,
                 d.layer_passes
             );
+            if let Some(g) = d.indirect {
+                println!(
+                    "  deep shadow map's indirect light (multiple scattering): {}x{} texels x {} slices = {:.2} MiB in the node pool",
+                    g.n,
+                    g.n,
+                    g.slices,
+                    g.bytes as f64 / (1 << 20) as f64
+                );
+            }
         }
         if let Some((nodes, tris)) = r.occluders() {
             println!(

@@ -381,6 +381,15 @@ impl MemReport {
                 d.build_ms,
                 d.layer_passes
             );
+            if let Some(g) = d.indirect {
+                s += &format!(
+                    "                  indirect light (multiple scattering): {}x{} texels x {} slices = {:.2} MiB, in the node pool after the bricks\n",
+                    g.n,
+                    g.n,
+                    g.slices,
+                    mib(g.bytes)
+                );
+            }
         }
         if let Some(sv) = &self.shadow_volume {
             s += &format!(
