@@ -1481,10 +1481,52 @@ fn scattering_tables_are_checked() {
     // The method from the command line.
     let (ok, e) = render_scene(&p, &scene("", light, ""), &["--shadows", "half-angle"]);
     assert!(ok, "{e}");
+    // Deep shadow maps: `rtvg render` reports the map (and its budget's
+    // refusals), an isosurface takes them; their flags need them.
+    std::fs::write(
+        &p,
+        scene("shadows = \"deep\"\ndsm_resolution = 32", light, ""),
+    )
+    .unwrap();
+    let o = rtvg()
+        .args([
+            "render",
+            "--dsm-budget",
+            "0.0625",
+            "--dsm-epsilon",
+            "0.0001",
+            "-o",
+        ])
+        .arg(tmp("scatter-deep.png"))
+        .arg(&p)
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        out.contains("deep shadow map: 1 face(s) of 32^2 texels"),
+        "{out}"
+    );
+    assert!(
+        out.contains("(raised from 0.0001: the budget refused"),
+        "{out}"
+    );
+    let (ok, e) = render_scene(
+        &p,
+        &scene(
+            "shadows = \"deep\"",
+            light,
+            "blend = \"iso\"\niso_value = 0.5",
+        ),
+        &[],
+    );
+    assert!(ok, "{e}");
+    let (ok, e) = render_scene(&p, &scene("", light, ""), &["--dsm-budget", "16"]);
+    assert!(!ok && e.contains("has no deep shadow map"), "{e}");
     // Meshes cast shadows into the lit volume, by both methods: the
     // shadow volume holds their visibility, `rtvg render` lists them.
     let mesh = "[[mesh]]\nshape = \"cube\"\ntranslate = [0, 0, 14]\nscale = [10, 10, 1]\n";
-    for method in ["volume", "half-angle"] {
+    for method in ["volume", "half-angle", "deep"] {
         std::fs::write(&p, scene("", &format!("{light}{mesh}"), "")).unwrap();
         let o = rtvg()
             .arg("render")
@@ -1498,15 +1540,15 @@ fn scattering_tables_are_checked() {
         let out = String::from_utf8_lossy(&o.stdout);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         assert!(out.contains("mesh occluders: 12 triangles"), "{out}");
-        if method == "volume" {
-            assert!(out.contains("x (optical depth, mesh visibility)"), "{out}");
-        } else {
-            assert!(out.contains("the meshes' first hits"), "{out}");
+        match method {
+            "volume" => assert!(out.contains("x (optical depth, mesh visibility)"), "{out}"),
+            "half-angle" => assert!(out.contains("the meshes' first hits"), "{out}"),
+            _ => assert!(out.contains("deep shadow map: 1 face(s)"), "{out}"),
         }
     }
     let (ok, e) = render_scene(&p, &scene("", light, ""), &["--shadows", "maps"]);
     assert!(
-        !ok && e.contains("--shadows 'maps': use none, volume or half-angle"),
+        !ok && e.contains("--shadows 'maps': use none, volume, half-angle or deep"),
         "{e}"
     );
     let no_light = "[volume]\ngenerate = { kind = \"marschner-lobb\" }\ndims = [24, 24, 24]\n";
@@ -1625,6 +1667,54 @@ fn scattering_tables_are_checked() {
             light,
             "",
             "[scattering] surface_range",
+        ),
+        (
+            "shadows = \"deep\"\ndsm_epsilon = 0.9",
+            light,
+            "",
+            "[scattering] dsm_epsilon: dsm_epsilon = 0.9 must lie in",
+        ),
+        (
+            "shadows = \"deep\"\ndsm_tile = 12",
+            light,
+            "",
+            "[scattering] dsm_tile: dsm_tile = 12 must be 8, 16 or 32",
+        ),
+        (
+            "shadows = \"deep\"\ndsm_resolution = 100",
+            light,
+            "",
+            "[scattering] dsm_resolution: dsm_resolution = 100 must lie in 16..=8192 and be a multiple of dsm_tile (16)",
+        ),
+        (
+            "shadows = \"deep\"\ndsm_budget_mib = 0",
+            light,
+            "",
+            "[scattering] dsm_budget_mib: 0 must lie in",
+        ),
+        (
+            "shadows = \"volume\"\ndsm_epsilon = 0.01",
+            light,
+            "",
+            "[scattering] dsm_epsilon: only shadows = \"deep\"",
+        ),
+        (
+            "shadows = \"deep\"\nmultiple_scattering = true",
+            "[[light_source]]\nposition = [0, 0, 200]\nintensity = 2\n",
+            "",
+            "[scattering] multiple_scattering: multiple_scattering with deep shadow maps carries the first light's indirect light: make it a directional light",
+        ),
+        (
+            "shadows = \"deep\"",
+            light,
+            "blend = \"iso\"\niso_shading = \"deferred\"",
+            "[render] iso_shading: an isosurface lit through deep shadow maps shades in the ray caster",
+        ),
+        (
+            "shadows = \"volume\"",
+            light,
+            "blend = \"iso\"",
+            "[render] blend: [scattering] lights DVR samples (blend = \"dvr\"), or an isosurface through deep shadow maps",
         ),
     ] {
         let (ok, e) = render_scene(&p, &scene(scatter, lights, render), &[]);

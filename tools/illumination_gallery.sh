@@ -4,7 +4,9 @@
 # volume, half-angle slicing, the multiple-scattering approximation with
 # an achromatic and a chromatic albedo, surface shading on the leaves
 # only, a mesh (a plate above the crown) casting its shadow into the
-# volume, and the phase-function examples: HG (g = 0.6) lit from behind
+# volume (by the shadow volume, half-angle slicing and deep shadow maps),
+# deep shadow maps with their second map's indirect light, and the
+# phase-function examples: HG (g = 0.6) lit from behind
 # the viewer, from behind the volume and from 45 degrees, and a two-term
 # HG (the Mie-like forward lobe plus back-scattering) lit from behind the
 # volume. Writes target/gallery-light/*.png (and the scenes it rendered) and
@@ -37,6 +39,9 @@ cases=(
   "surface-on-leaves|phase = \"hg\"\ng = 0.3\nemission = 0.15\nshadows = \"volume\"\nsurface_range = [50, 95]"
   "mesh-shadow|phase = \"hg\"\ng = 0.3\nemission = 0.15\nshadows = \"volume\"||$plate"
   "mesh-shadow-half-angle|phase = \"hg\"\ng = 0.3\nemission = 0.15\nshadows = \"half-angle\"||$plate"
+  "deep-shadow-map|phase = \"hg\"\ng = 0.3\nemission = 0.15\nshadows = \"deep\""
+  "mesh-shadow-deep|phase = \"hg\"\ng = 0.3\nemission = 0.15\nshadows = \"deep\"||$plate"
+  "indirect-chromatic-deep|phase = \"hg\"\ng = 0.3\nemission = 0.15\nshadows = \"deep\"\nmultiple_scattering = true\nalbedo = [1.0, 0.8, 0.55]"
   "hg-lit-from-front|$hg6|[[light_source]]\ndirection = $front\nintensity = [9.0, 8.5, 7.5]|"
   "hg-lit-from-behind|$hg6|[[light_source]]\ndirection = $behind\nintensity = [9.0, 8.5, 7.5]|"
   "hg-lit-from-45|$hg6|[[light_source]]\ndirection = $side45\nintensity = [9.0, 8.5, 7.5]|"

@@ -264,11 +264,16 @@ pub(crate) fn build(
             "light_texel",
             "indirect_cone",
             "surface_range",
+            "dsm_epsilon",
+            "dsm_tile",
+            "dsm_resolution",
         ]
         .into_iter()
         .find(|k| e.starts_with(k))
         .unwrap_or(if e.starts_with("half-angle") {
             "shadows"
+        } else if e.starts_with("the deep shadow map's budget") {
+            "dsm_budget_mib"
         } else if e.starts_with("multiple") {
             "multiple_scattering"
         } else {
