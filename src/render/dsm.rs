@@ -177,8 +177,8 @@ pub struct DeepShadowMap {
     /// By pool buffers, packing, mesh occlusion and set 1's gradient
     /// pool (a frame whose volume set holds one binds its layout).
     pipelines: HashMap<(u8, bool, bool, bool), PassPipeline>,
-    /// The indirect grid's pass, by pool buffers, packing and gradient pool.
-    indirect_pipelines: HashMap<(u8, bool, bool), PassPipeline>,
+    /// The indirect grid's pass, by the same key (never mesh occluders).
+    indirect_pipelines: HashMap<(u8, bool, bool, bool), PassPipeline>,
     /// Header, faces and the (tile, layer) -> slot table.
     pub index: Buffer,
     /// The node bricks: slot s holds T^2 texels x NODES_PER_LAYER x (z, V).
@@ -438,26 +438,19 @@ impl DeepShadowMap {
         let pools = pools.clamp(1, 4);
         let mesh = occluders.is_some();
         let grad = residency.gradient_pool.is_some();
-        if !self.pipelines.contains_key(&(pools, packed, mesh, grad)) {
-            let shared = [
+        super::light::light_pipeline(
+            &mut self.pipelines,
+            gpu,
+            "deep shadow map",
+            &BUILD_COMP,
+            DSM_BUILD_BINDINGS,
+            [
                 &self.frame_layout,
                 &self.volume_layouts[2 * (pools as usize - 1) + grad as usize],
-            ];
-            let p = PassPipeline::compute(
-                gpu,
-                &format!(
-                    "deep shadow map ({pools} pool buffer{}{}{})",
-                    if pools > 1 { "s" } else { "" },
-                    if packed { ", corner-packed" } else { "" },
-                    if mesh { ", mesh occluders" } else { "" }
-                ),
-                BUILD_COMP[pools as usize - 1],
-                &shared,
-                DSM_BUILD_BINDINGS,
-                &[(0, self.dtype_code), (6, packed as u32), (12, mesh as u32)],
-            )?;
-            self.pipelines.insert((pools, packed, mesh, grad), p);
-        }
+            ],
+            self.dtype_code,
+            (pools, packed, mesh, grad),
+        )?;
         let started = Instant::now();
         self.extinction = super::light::extinction_table(gpu, f, "dsm_extinction")?;
         let boxes: Vec<[DVec3; 2]> = residency
@@ -857,22 +850,19 @@ impl DeepShadowMap {
     ) -> GpuResult<()> {
         let gpu = io.gpu;
         let grad = io.residency.gradient_pool.is_some();
-        if !self.indirect_pipelines.contains_key(&(pools, packed, grad)) {
-            let shared = [
+        let p = super::light::light_pipeline(
+            &mut self.indirect_pipelines,
+            gpu,
+            "deep shadow map indirect light",
+            &INDIRECT_COMP,
+            DSM_INDIRECT_BINDINGS,
+            [
                 &self.frame_layout,
                 &self.volume_layouts[2 * (pools as usize - 1) + grad as usize],
-            ];
-            let p = PassPipeline::compute(
-                gpu,
-                &format!("deep shadow map indirect light ({pools} pool buffer(s))"),
-                INDIRECT_COMP[pools as usize - 1],
-                &shared,
-                DSM_INDIRECT_BINDINGS,
-                &[(0, self.dtype_code), (6, packed as u32)],
-            )?;
-            self.indirect_pipelines.insert((pools, packed, grad), p);
-        }
-        let p = &self.indirect_pipelines[&(pools, packed, grad)];
+            ],
+            self.dtype_code,
+            (pools, packed, false, grad),
+        )?;
         let tau = Buffer::new(
             gpu,
             "dsm_indirect_tau",

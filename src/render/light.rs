@@ -88,6 +88,41 @@ impl Occluders {
     }
 }
 
+/// The compute pipeline of a light pass (`modules`: its shader by pool
+/// buffers) for (pools, packing, mesh occluders, set 1's gradient pool),
+/// made once into `cache`: specialization constants 0 (the voxel type),
+/// 6 (corner packing) and 12 (mesh occluders).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn light_pipeline<'c>(
+    cache: &'c mut HashMap<(u8, bool, bool, bool), PassPipeline>,
+    gpu: &Gpu,
+    name: &str,
+    modules: &[&[u8]; 4],
+    bindings: &[BindingDecl],
+    shared: [&Arc<SetLayout>; 2],
+    dtype_code: u32,
+    key: (u8, bool, bool, bool),
+) -> GpuResult<&'c PassPipeline> {
+    let (pools, packed, mesh, _) = key;
+    if !cache.contains_key(&key) {
+        let p = PassPipeline::compute(
+            gpu,
+            &format!(
+                "{name} ({pools} pool buffer{}{}{})",
+                if pools > 1 { "s" } else { "" },
+                if packed { ", corner-packed" } else { "" },
+                if mesh { ", mesh occluders" } else { "" }
+            ),
+            modules[pools as usize - 1],
+            &shared,
+            bindings,
+            &[(0, dtype_code), (6, packed as u32), (12, mesh as u32)],
+        )?;
+        cache.insert(key, p);
+    }
+    Ok(&cache[&key])
+}
+
 /// A 16-byte storage buffer bound where a pass's shader declares a buffer
 /// the frame does not use (e.g. the occluders of a frame without meshes:
 /// fewer than two vec4s is no mesh, occluders.glsl).
@@ -324,26 +359,19 @@ impl ShadowVolume {
         let pools = pools.clamp(1, 4);
         let mesh = occluders.is_some();
         let grad = residency.gradient_pool.is_some();
-        if !self.pipelines.contains_key(&(pools, packed, mesh, grad)) {
-            let shared = [
+        light_pipeline(
+            &mut self.pipelines,
+            gpu,
+            "shadow volume",
+            &SHADOW_COMP,
+            SHADOW_BINDINGS,
+            [
                 &self.frame_layout,
                 &self.volume_layouts[2 * (pools as usize - 1) + grad as usize],
-            ];
-            let p = PassPipeline::compute(
-                gpu,
-                &format!(
-                    "shadow volume ({pools} pool buffer{}{}{})",
-                    if pools > 1 { "s" } else { "" },
-                    if packed { ", corner-packed" } else { "" },
-                    if mesh { ", mesh occluders" } else { "" }
-                ),
-                SHADOW_COMP[pools as usize - 1],
-                &shared,
-                SHADOW_BINDINGS,
-                &[(0, self.dtype_code), (6, packed as u32), (12, mesh as u32)],
-            )?;
-            self.pipelines.insert((pools, packed, mesh, grad), p);
-        }
+            ],
+            self.dtype_code,
+            (pools, packed, mesh, grad),
+        )?;
         let key = key_of(f, sc, residency, occluders);
         if key == self.key {
             return Ok(());
