@@ -380,15 +380,7 @@ impl DeepShadowMap {
         frame: &Arc<SetLayout>,
         volume: &[Arc<SetLayout>],
     ) -> GpuResult<Self> {
-        let small = |name: &str| {
-            Buffer::new(
-                gpu,
-                name,
-                4,
-                vk::BufferUsageFlags::STORAGE_BUFFER,
-                MemoryLocation::GpuOnly,
-            )
-        };
+        let small = |name: &str| super::light::placeholder(gpu, name);
         Ok(DeepShadowMap {
             dtype_code,
             frame_layout: frame.clone(),
