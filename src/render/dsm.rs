@@ -546,7 +546,7 @@ impl DeepShadowMap {
                     usage,
                     MemoryLocation::GpuOnly,
                 )?;
-                copy(gpu, &self.nodes, &both, self.nodes.size)?;
+                copy(gpu, &self.nodes, &both, self.nodes.size, false)?;
                 self.nodes = both;
                 Some(Grid {
                     origin: f0.origin,
@@ -705,7 +705,13 @@ impl DeepShadowMap {
                     usage,
                     MemoryLocation::GpuOnly,
                 )?;
-                copy(gpu, &self.nodes, &bigger, capacity * brick_floats * 4)?;
+                copy(
+                    gpu,
+                    &self.nodes,
+                    &bigger,
+                    capacity * brick_floats * 4,
+                    false,
+                )?;
                 self.nodes = bigger;
                 capacity = grown;
             }
@@ -760,7 +766,7 @@ impl DeepShadowMap {
                 usage,
                 MemoryLocation::GpuOnly,
             )?;
-            copy(gpu, &self.nodes, &exact, used * brick_floats * 4)?;
+            copy(gpu, &self.nodes, &exact, used * brick_floats * 4, false)?;
             self.nodes = exact;
         }
         Ok(Ok((table, layers, next_slot)))
@@ -911,31 +917,7 @@ impl DeepShadowMap {
                 vk::BufferUsageFlags::TRANSFER_DST,
                 MemoryLocation::GpuToCpu,
             )?;
-            let mut graph = Graph::new();
-            let (s, d, n) = (b.raw, host.raw, b.size);
-            graph
-                .pass("deep shadow map readback")
-                .step(
-                    &[
-                        uses(b, Access::TransferSrc),
-                        overwrites(&host, Access::TransferDst),
-                    ],
-                    move |cmd| {
-                        gpu.copy_buffer(
-                            cmd,
-                            s,
-                            d,
-                            &[vk::BufferCopy {
-                                src_offset: 0,
-                                dst_offset: 0,
-                                size: n,
-                            }],
-                        )
-                    },
-                )
-                .step(&[uses(&host, Access::HostRead)], |_| {});
-            let mut ts = Timestamps::new(gpu, 1)?;
-            graph.run(gpu, &mut ts, Submission::Once, "deep shadow map readback")?;
+            copy(gpu, b, &host, b.size, true)?;
             Ok(host.read()?.to_vec())
         };
         let words = read(&self.index)?;
@@ -1003,14 +985,15 @@ impl DsmData {
 }
 
 /// Copies the first `bytes` of `src` into `dst` (growing or shrinking the
-/// node pool).
-fn copy(gpu: &Gpu, src: &Buffer, dst: &Buffer, bytes: u64) -> GpuResult<()> {
+/// node pool; with `host`, a host-visible `dst` the CPU reads next).
+fn copy(gpu: &Gpu, src: &Buffer, dst: &Buffer, bytes: u64, host: bool) -> GpuResult<()> {
     if bytes == 0 {
         return Ok(());
     }
     let mut graph = Graph::new();
     let (s, d) = (src.raw, dst.raw);
-    graph.pass("deep shadow map pool copy").step(
+    let pass = graph.pass("deep shadow map pool copy");
+    pass.step(
         &[
             uses(src, Access::TransferSrc),
             overwrites(dst, Access::TransferDst),
@@ -1028,6 +1011,9 @@ fn copy(gpu: &Gpu, src: &Buffer, dst: &Buffer, bytes: u64) -> GpuResult<()> {
             )
         },
     );
+    if host {
+        pass.step(&[uses(dst, Access::HostRead)], |_| {});
+    }
     let mut ts = Timestamps::new(gpu, 1)?;
     graph.run(gpu, &mut ts, Submission::Once, "deep shadow map pool copy")?;
     Ok(())
