@@ -5,7 +5,10 @@
 //! CPU reference.
 
 pub mod cubic;
+pub mod dsm;
 pub mod phase;
+
+pub use dsm::DsmRow;
 
 use crate::gpu::{Gpu, GpuResult};
 use crate::reference::{self, compare, FieldSource, ImageError, ReferenceOptions};
@@ -35,8 +38,8 @@ pub struct BenchOptions {
     /// to sweep; empty: the scene's.
     pub shadow_cells: Vec<u32>,
     /// Volume illumination through deep shadow maps: (epsilon,
-    /// resolution) pairs to sweep (default: the scene's).
-    pub dsm: Vec<(f64, u32)>,
+    /// resolution, tile) triples to sweep (default: the scene's).
+    pub dsm: Vec<(f64, u32, u32)>,
 }
 
 impl Default for BenchOptions {
@@ -116,31 +119,16 @@ pub struct ShadowRow {
     pub pool_bytes: u64,
 }
 
-/// The scattering lights turned by `deg` degrees about the volume's z axis
-/// through the origin (directions and point-light positions).
-/// A deep shadow map's bench columns.
-#[derive(Clone, Copy, Debug, serde::Serialize)]
-pub struct DsmRow {
-    /// The epsilon asked and the one built (raised when the budget refused).
-    pub epsilon: f64,
-    pub epsilon_built: f64,
-    pub resolution: u32,
-    /// Median build time over light moves (each rebuilds the map).
-    pub build_ms: f64,
-    pub light_move_ms: f64,
-    pub node_bytes: u64,
-    pub bricks: u32,
-    pub mean_layers: f64,
-}
-
 /// One configuration of the shadow sweep.
 #[derive(Clone, Copy, Debug)]
 enum ShadowSweep {
     Scene,
     Cell(u32),
-    Deep(f64, u32),
+    Deep(f64, u32, u32),
 }
 
+/// The scattering lights turned by `deg` degrees about the volume's z axis
+/// through the origin (directions and point-light positions).
 pub fn turn_lights(s: &mut crate::model::RenderSettings, deg: f64) {
     use crate::model::scatter::LightKind;
     let q = glam::DQuat::from_rotation_z(deg.to_radians());
@@ -249,7 +237,7 @@ pub fn run(
         Some(crate::model::scatter::Shadows::Deep { .. }) if !opts.dsm.is_empty() => opts
             .dsm
             .iter()
-            .map(|&(e, r)| ShadowSweep::Deep(e, r))
+            .map(|&(e, r, t)| ShadowSweep::Deep(e, r, t))
             .collect(),
         _ => vec![ShadowSweep::Scene],
     };
@@ -360,15 +348,17 @@ fn bench_one(
                 *cell = c
             }
             (
-                ShadowSweep::Deep(e, r),
+                ShadowSweep::Deep(e, r, t),
                 crate::model::scatter::Shadows::Deep {
                     epsilon,
                     resolution,
+                    tile,
                     ..
                 },
             ) => {
                 *epsilon = e;
                 *resolution = r;
+                *tile = t;
             }
             _ => {}
         }
@@ -533,44 +523,7 @@ fn bench_one(
         None => None,
     };
     // Moving the light: each frame rebuilds the deep shadow map.
-    let dsm = match renderer.deep_shadow_map().cloned() {
-        Some(first_build) => {
-            let mut lm = Vec::new();
-            let mut bm = Vec::new();
-            for i in 0..opts.frames.clamp(1, 3) {
-                let mut s = settings.clone();
-                turn_lights(&mut s, 0.5 * (i + 1) as f64);
-                let cam = scene.orbited(0.0);
-                let out = renderer.render(&Frame {
-                    readback_hdr: false,
-                    ..scene.frame(&cam, &s)
-                })?;
-                lm.push(out.frame_ms);
-                if let Some(d) = renderer.deep_shadow_map() {
-                    bm.push(d.build_ms);
-                }
-            }
-            let (e, r) = match settings.scattering.as_ref().map(|sc| sc.shadows) {
-                Some(crate::model::scatter::Shadows::Deep {
-                    epsilon,
-                    resolution,
-                    ..
-                }) => (epsilon, resolution),
-                _ => (f64::NAN, 0),
-            };
-            Some(DsmRow {
-                epsilon: e,
-                epsilon_built: first_build.epsilon,
-                resolution: r,
-                build_ms: median(&mut bm),
-                light_move_ms: median(&mut lm),
-                node_bytes: first_build.node_bytes,
-                bricks: first_build.bricks_used,
-                mean_layers: first_build.mean_layers(),
-            })
-        }
-        None => None,
-    };
+    let dsm = dsm::row(renderer, scene, &settings, opts)?;
     let frame_ms = median(&mut ms);
     let spf = median(&mut samples);
     Ok(BenchRow {
@@ -656,7 +609,7 @@ impl BenchReport {
             ""
         };
         s += if deep {
-            "  dsm eps  (built)  dsm res  build ms  light-move ms  DSM MiB  bricks  layers/tile\n"
+            "  dsm eps  (built)  dsm res  tile  build ms  light-move ms  DSM MiB  bricks  layers/tile  setup ms  box-rays ms  queries ms\n"
         } else {
             "\n"
         };
@@ -715,15 +668,19 @@ impl BenchReport {
             }
             if let Some(d) = r.dsm {
                 s += &format!(
-                    " {:>8} {:>8} {:>8} {:>9.1} {:>14.1} {:>8.2} {:>7} {:>12.2}",
+                    " {:>8} {:>8} {:>8} {:>5} {:>9.1} {:>14.1} {:>8.2} {:>7} {:>12.2} {:>9.1} {:>12.1} {:>11.1}",
                     d.epsilon,
                     d.epsilon_built,
                     d.resolution,
+                    d.tile,
                     d.build_ms,
                     d.light_move_ms,
                     d.node_bytes as f64 / (1 << 20) as f64,
                     d.bricks,
-                    d.mean_layers
+                    d.mean_layers,
+                    d.setup_ms,
+                    d.build_box_ms,
+                    d.build_query_ms
                 );
             }
             s += "\n";

@@ -1508,21 +1508,32 @@ fn scattering_tables_are_checked() {
         "{out}"
     );
     assert!(
+        out.contains("deep shadow map's light rays: from the active bricks' faces"),
+        "{out}"
+    );
+    assert!(
         out.contains("(raised from 0.0001: the budget refused"),
         "{out}"
     );
-    let (ok, e) = render_scene(
-        &p,
-        &scene(
-            "shadows = \"deep\"",
-            light,
-            "blend = \"iso\"\niso_value = 0.5",
-        ),
-        &[],
-    );
-    assert!(ok, "{e}");
+    for render in [
+        "blend = \"iso\"\niso_value = 0.5",
+        "blend = \"iso\"\niso_value = 0.5\niso_shading = \"deferred\"",
+        "blend = \"hybrid\"\n[[isosurface]]\nvalue = 0.5\nopacity = 0.4\n",
+    ] {
+        let (ok, e) = render_scene(&p, &scene("shadows = \"deep\"", light, render), &[]);
+        assert!(ok, "{render}: {e}");
+    }
     let (ok, e) = render_scene(&p, &scene("", light, ""), &["--dsm-budget", "16"]);
     assert!(!ok && e.contains("has no deep shadow map"), "{e}");
+    // The bench's sweeps are checked before any work.
+    std::fs::write(&p, scene("shadows = \"deep\"", light, "")).unwrap();
+    let o = rtvg()
+        .args(["bench", "--dsm-tiles", "16,12", "--steps", "1"])
+        .arg(&p)
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && e.contains("--dsm-tiles 12"), "{e}");
     // Meshes cast shadows into the lit volume, by both methods: the
     // shadow volume holds their visibility, `rtvg render` lists them.
     let mesh = "[[mesh]]\nshape = \"cube\"\ntranslate = [0, 0, 14]\nscale = [10, 10, 1]\n";
@@ -1702,19 +1713,19 @@ fn scattering_tables_are_checked() {
             "shadows = \"deep\"\nmultiple_scattering = true",
             "[[light_source]]\nposition = [0, 0, 200]\nintensity = 2\n",
             "",
-            "[scattering] multiple_scattering: multiple_scattering with deep shadow maps carries the first light's indirect light: make it a directional light",
-        ),
-        (
-            "shadows = \"deep\"",
-            light,
-            "blend = \"iso\"\niso_shading = \"deferred\"",
-            "[render] iso_shading: an isosurface lit through deep shadow maps shades in the ray caster",
+            "[scattering] multiple_scattering: multiple_scattering with deep shadow maps carries the directional lights' indirect light (a grid along each one's travel), and light #1 is a point light",
         ),
         (
             "shadows = \"volume\"",
             light,
             "blend = \"iso\"",
-            "[render] blend: [scattering] lights DVR samples (blend = \"dvr\"), or an isosurface through deep shadow maps",
+            "[render] blend: [scattering] lights DVR samples (blend = \"dvr\"), or isosurfaces through deep shadow maps",
+        ),
+        (
+            "shadows = \"half-angle\"",
+            light,
+            "blend = \"hybrid\"\n[[isosurface]]\nvalue = 0.5\n",
+            "[render] blend: [scattering] lights DVR samples (blend = \"dvr\"), or isosurfaces through deep shadow maps (blend = \"iso\" or \"hybrid\"",
         ),
     ] {
         let (ok, e) = render_scene(&p, &scene(scatter, lights, render), &[]);

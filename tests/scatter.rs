@@ -1112,6 +1112,49 @@ fn deep_shadow_map_matches_the_reference_and_is_reused() {
             assert!(e < last.0 && s.bricks_used >= last.1, "epsilon {eps}");
             last = (e, s.bricks_used);
         }
+        // The build's alternatives. The layer count by occlusion queries
+        // counts the same texels as the atomic counter, so it allocates
+        // the same bricks and the map is the same, word for word. The
+        // light's rays from the volume box instead of the active bricks'
+        // faces start their sample grids elsewhere (the same medium
+        // sampled at other midpoints): a map of its own, within the same
+        // bound of the reference.
+        let atomic = case.render(&mut r);
+        let da = r.read_deep_shadow_map().unwrap().unwrap();
+        let sa = r.deep_shadow_map().unwrap().clone();
+        assert!(
+            sa.ray_setup,
+            "lavapipe has fragment-stage atomics: the faces set up the rays"
+        );
+        r.dsm_build.layer_count = rtvg::render::dsm::LayerCount::OcclusionQuery;
+        let queried = case.render(&mut r);
+        let dq = r.read_deep_shadow_map().unwrap().unwrap();
+        let sq = r.deep_shadow_map().unwrap().clone();
+        assert_eq!(sq.builds, sa.builds + 1, "rebuilt with occlusion queries");
+        assert_eq!(
+            sq.layer_count,
+            rtvg::render::dsm::LayerCount::OcclusionQuery
+        );
+        assert_eq!(
+            (sq.bricks_used, &sq.layer_histogram),
+            (sa.bricks_used, &sa.layer_histogram)
+        );
+        assert!(da.index == dq.index && da.nodes == dq.nodes, "the same map");
+        assert_eq!(atomic.hdr, queried.hdr);
+        r.dsm_build = rtvg::render::dsm::BuildOptions {
+            ray_setup: false,
+            ..Default::default()
+        };
+        let boxed = case.render(&mut r);
+        let sb = r.deep_shadow_map().unwrap().clone();
+        assert!(!sb.ray_setup);
+        let (eb, _) = relative_rmse(&boxed, &rf);
+        println!(
+            "build alternatives (epsilon 0.01, 128^2): faces' ray setup + atomic count {:.1} ms (setup {:.1} ms), + occlusion queries {:.1} ms, volume-box rays {:.1} ms with relative RMSE {eb:.2e}",
+            sa.build_ms, sa.setup_ms, sq.build_ms, sb.build_ms
+        );
+        assert!(eb < 0.01);
+        r.dsm_build = Default::default();
         // A frame without shadows drops it.
         lit2.settings.scattering = None;
         lit2.render(&mut r);
@@ -1285,8 +1328,9 @@ fn deep_shadow_map_nodes_hold_the_bound() {
 /// a fully opaque TF (light dies within a voxel of the surface) lit
 /// obliquely and by a point light above the top face, a point light inside
 /// the ball (inside the box: all six cube faces see it), a grazing light
-/// (1 degree above the xy plane), and a fully transparent TF (no active
-/// brick: no tile is built, the image is black). The map follows each
+/// (1 degree above the xy plane), a fully transparent TF (no active
+/// brick: no tile is built, the image is black) and a one-voxel feature
+/// casting its shadow through a thin medium. The map follows each
 /// light ray (optical depth exact along it for a constant medium) where
 /// the lattice interpolates across it; across texels it interpolates too
 /// (128^2 texels, 0.43 voxel, against light that dies within 0.1 voxel in
@@ -1376,6 +1420,61 @@ fn deep_shadow_map_hard_cases() {
                 );
             }
         }
+        // A one-voxel feature: one opaque voxel in a thin medium casts a
+        // shadow tube (about two voxels across, the trilinear field's
+        // footprint) through it, at 128^2 about 4.6 texels across. Its
+        // share of the image: the reference without the voxel.
+        let spike = |with: bool| {
+            field_volume("spike", 32, move |p| {
+                if with && (p - DVec3::splat(0.5)).length() < 0.1 {
+                    1.0
+                } else {
+                    0.35
+                }
+            })
+        };
+        let tf = TransferFunction::new(vec![
+            ControlPoint {
+                value: 0.3,
+                color: [0.8, 0.8, 0.9],
+                opacity: 0.0,
+            },
+            ControlPoint {
+                value: 0.35,
+                color: [0.8, 0.8, 0.9],
+                opacity: 0.03,
+            },
+            ControlPoint {
+                value: 1.0,
+                color: [0.9, 0.6, 0.4],
+                opacity: 1.0,
+            },
+        ])
+        .unwrap();
+        let (sv_on, sv_off) = (spike(true), spike(false));
+        let mut r1 = bricked(&gpu, &sv_on, 8);
+        let light = dir(DVec3::new(0.3, 0.2, 1.0));
+        let mut st = settings(64, 64, 0.5);
+        st.scattering = Some(one(light, deep(0.01, 128)));
+        let cam = orbit(&sv_on, 60.0, 10.0);
+        let case = Case::new(&sv_on, &tf, cam, st.clone());
+        let out = case.render(&mut r1);
+        let exact = case.reference(&discrete(0.5));
+        let (rel, mx) = relative_rmse(&out, &exact);
+        let without = Case::new(&sv_off, &tf, cam, st.clone()).reference(&discrete(0.5));
+        let (effect, _) = relative_rmse(&out, &without);
+        let mut sv = st.clone();
+        sv.scattering = Some(one(light, Shadows::Volume { cell: 1, step: 0.5 }));
+        let (rel_sv, _) = relative_rmse(&Case::new(&sv_on, &tf, cam, sv).render(&mut r1), &exact);
+        println!(
+            "one-voxel feature: deep shadow map vs exact shadow rays {rel:.2e} (max {mx:.2e}), shadow volume (cell 1) {rel_sv:.2e}; the voxel and its shadow change the image by {effect:.2e}"
+        );
+        assert!(effect > 5.0 * rel, "the feature's shadow is resolved");
+        assert!(
+            rel < 0.01 || rel < rel_sv,
+            "{rel:.3e} (shadow volume {rel_sv:.3e})"
+        );
+        drop(r1);
     }
     finish(gpu);
 }
@@ -1419,8 +1518,15 @@ fn deep_shadow_maps_light_an_isosurface() {
         assert!(st.iso_lit());
         let mut case = Case::new(&v, &tf, orbit(&v, 20.0, 50.0), st.clone());
         let mut builds = 0;
-        for iso in [0.0, 0.05] {
+        // One-pass at two iso values, then the deferred pipeline (the
+        // curvature pass's normal).
+        for (iso, shading) in [
+            (0.0, rtvg::model::IsoShading::March),
+            (0.05, rtvg::model::IsoShading::March),
+            (0.05, rtvg::model::IsoShading::Deferred),
+        ] {
             case.settings.iso_value = iso;
+            case.settings.iso_shading = shading;
             let out = case.render(&mut r);
             let rf = case.reference(&discrete(0.5));
             let free = case.reference(&ReferenceOptions {
@@ -1448,7 +1554,7 @@ fn deep_shadow_maps_light_an_isosurface() {
             let (rel, mx) = relative_rmse(&out, &rf);
             let s = r.deep_shadow_map().expect("a map").clone();
             println!(
-                "lit torus, iso {iso} (deep shadow map 256^2, epsilon 0.01): {bad} pixels off by > 10 % of the peak, {shadowed} darkened by the shadows, of {covered}; mean {:.4} of the reference's; relative RMSE {rel:.2e} (max {mx:.2e}); {} of {} tiles built, {} node bricks",
+                "lit torus, iso {iso}, {shading:?} (deep shadow map 256^2, epsilon 0.01): {bad} pixels off by > 10 % of the peak, {shadowed} darkened by the shadows, of {covered}; mean {:.4} of the reference's; relative RMSE {rel:.2e} (max {mx:.2e}); {} of {} tiles built, {} node bricks",
                 mg / mr,
                 s.tiles_built,
                 s.tiles,
@@ -1464,9 +1570,382 @@ fn deep_shadow_maps_light_an_isosurface() {
                 "iso {iso}: mean {:.4}",
                 mg / mr
             );
-            assert!(s.builds > builds, "iso {iso}: built for this iso value");
+            // (The deferred frame drops the gradient pool, a residency
+            // change: it may build again.)
+            if shading == rtvg::model::IsoShading::March {
+                assert!(s.builds > builds, "iso {iso}: built for this iso value");
+            }
             builds = s.builds;
         }
+    }
+    finish(gpu);
+}
+
+/// Meshes receive shadows through deep shadow maps (RenderSettings::
+/// meshes_lit): lit by the scattering model's lights, each through the
+/// map's medium depth at the hit (offset along the normal) and the
+/// occluder hierarchy for the meshes' own shadows. A floor below the ball
+/// of medium takes the ball's soft shadow (through the map) and the hard
+/// shadows of a sphere outside the volume box and of one inside it (by
+/// the hierarchy, as the reference's exact shadow rays; the first's lies
+/// outside the map's footprint, where no medium is).
+///
+/// Against the reference's exact shadow rays from the same offset point:
+/// the map holds V within epsilon = 0.01 (1 % of a light's term), and its
+/// texels (0.21 world units) blur the medium's shadow edge over one
+/// texel, against the Gaussian ball's shadow penumbra of several voxels:
+/// well under 10 % of the peak except at the meshes' hard shadow edges,
+/// where the GPU's f32 hit (and so its offset point and shadow ray)
+/// differs from the f64 one by ~1e-5 and a pixel whose centre lies within
+/// that of an edge can flip, and at the meshes' silhouettes, whose
+/// coverage the rasterizer and the f64 intersection decide differently
+/// (one pixel here, off by the floor's full brightness: it dominates the
+/// RMSE, which is printed, not asserted). Those are a few pixels: the
+/// bound is a tenth of the pixels the shadows darken by more than 10 % of
+/// the peak, and the mean brightness within 1 %.
+#[test]
+fn deep_shadow_maps_shadow_meshes() {
+    use rtvg::geometry::{transform, Geometry, Material, Mesh, MeshInstance};
+    let gpu = gpu();
+    {
+        let (v, tf) = ball();
+        let mut r = bricked(&gpu, &v, 8);
+        let grey = Material {
+            color: [0.8, 0.8, 0.8],
+            ambient: 0.1,
+            diffuse: 0.8,
+            specular: 0.2,
+            shininess: 20.0,
+        };
+        let geometry = Geometry::new(&[
+            MeshInstance {
+                mesh: Mesh::cube(),
+                transform: transform(
+                    DVec3::new(0.0, 0.0, -20.0),
+                    DVec3::ZERO,
+                    DVec3::new(70.0, 70.0, 1.0),
+                ),
+                material: grey,
+            },
+            MeshInstance {
+                mesh: Mesh::sphere(24),
+                transform: transform(DVec3::new(24.3, 6.2, -9.1), DVec3::ZERO, DVec3::splat(7.4)),
+                material: Material {
+                    color: [0.9, 0.4, 0.3],
+                    ..Material::default()
+                },
+            },
+            MeshInstance {
+                mesh: Mesh::sphere(24),
+                transform: transform(DVec3::new(-9.2, 7.3, -6.1), DVec3::ZERO, DVec3::splat(6.2)),
+                material: grey,
+            },
+        ])
+        .unwrap();
+        let cam = rtvg::model::Camera::orbit(DVec3::new(2.0, 0.0, -14.0), 25.0, 45.0, 95.0, 40.0);
+        let mut st = settings(96, 96, 0.5);
+        let mut sc = lit(deep(0.01, 256), DVec3::new(0.25, 0.2, 1.0));
+        sc.lights[1].kind = LightKind::Point {
+            position: DVec3::new(-20.0, 25.0, 30.0),
+        };
+        sc.lights[1].intensity = [400.0, 420.0, 450.0];
+        st.scattering = Some(sc);
+        assert!(st.meshes_lit());
+        let mut case = Case::new(&v, &tf, cam, st);
+        case.geometry = Some(&geometry);
+        let out = case.render(&mut r);
+        let rf = case.reference(&discrete(0.5));
+        let free = case.reference(&ReferenceOptions {
+            ignore_iso_shadows: true,
+            ..discrete(0.5)
+        });
+        let peak = rf.pixels.iter().map(|p| p[1]).fold(0.0, f64::max);
+        let (mut bad, mut shadowed) = (0, 0);
+        let (mut mg, mut mr) = (0.0, 0.0);
+        for ((g, p), u) in out.hdr.iter().zip(&rf.pixels).zip(&free.pixels) {
+            for c in 0..3 {
+                mg += g[c] as f64;
+                mr += p[c];
+            }
+            if (g[1] as f64 - p[1]).abs() > 0.1 * peak {
+                bad += 1;
+            }
+            if u[1] - p[1] > 0.1 * peak {
+                shadowed += 1;
+            }
+        }
+        if let Ok(dir) = std::env::var("RTVG_DUMP") {
+            let img = |px: Vec<[f64; 3]>, name: &str| {
+                let mut im = image::RgbImage::new(96, 96);
+                for (i, p) in px.iter().enumerate() {
+                    let q = p.map(|x| (255.0 * (x / peak).clamp(0.0, 1.0)) as u8);
+                    im.put_pixel(i as u32 % 96, i as u32 / 96, image::Rgb(q));
+                }
+                im.save(format!("{dir}/{name}.png")).unwrap();
+            };
+            img(
+                out.hdr
+                    .iter()
+                    .map(|g| [g[0] as f64, g[1] as f64, g[2] as f64])
+                    .collect(),
+                "gpu",
+            );
+            img(
+                rf.pixels.iter().map(|p| [p[0], p[1], p[2]]).collect(),
+                "ref",
+            );
+            img(
+                free.pixels.iter().map(|p| [p[0], p[1], p[2]]).collect(),
+                "free",
+            );
+        }
+        let (rel, mx) = relative_rmse(&out, &rf);
+        let (effect, _) = relative_rmse(&out, &free);
+        let s = r.deep_shadow_map().expect("a map").clone();
+        println!(
+            "meshes lit through the deep shadow map (256^2, epsilon 0.01): {bad} of {} pixels off by > 10 % of the peak, {shadowed} darkened by the shadows; mean {:.4} of the reference's; relative RMSE {rel:.2e} (max {mx:.2e}), the shadows change the image by {effect:.2e}; {} of {} tiles built",
+            out.hdr.len(),
+            mg / mr,
+            s.tiles_built,
+            s.tiles,
+        );
+        assert!(shadowed > out.hdr.len() / 20, "the floor takes shadows");
+        assert!(10 * bad < shadowed, "{bad} bad pixels, {shadowed} shadowed");
+        assert!((mg / mr - 1.0).abs() < 0.01, "mean {:.4}", mg / mr);
+        // The ball's shadow alone (the meshes cast none onto each other in
+        // this reference): the map's share.
+        let mesh_free = case.reference(&ReferenceOptions {
+            ignore_mesh_shadows: true,
+            ..discrete(0.5)
+        });
+        let mesh_shadowed = mesh_free
+            .pixels
+            .iter()
+            .zip(&rf.pixels)
+            .filter(|(u, p)| u[1] - p[1] > 0.1 * peak)
+            .count();
+        println!(
+            "the meshes' shadows on each other darken {mesh_shadowed} pixels by > 10 % of the peak"
+        );
+        assert!(
+            mesh_shadowed >= 40,
+            "the spheres shadow the floor: {mesh_shadowed}"
+        );
+        // Without the light model the meshes are lit by [light] again and
+        // no lit pipeline is used.
+        case.settings.scattering = None;
+        let plain = case.render(&mut r);
+        let prf = case.reference(&discrete(0.5));
+        let ppeak = prf.pixels.iter().map(|p| p[1]).fold(0.0, f64::max);
+        let off = plain
+            .hdr
+            .iter()
+            .zip(&prf.pixels)
+            .filter(|(g, p)| (g[1] as f64 - p[1]).abs() > 0.1 * ppeak)
+            .count();
+        println!("meshes under [light] again: {off} pixels off by > 10 % of the peak");
+        // Only silhouette pixels, whose coverage the rasterizer and the
+        // f64 intersection may decide differently.
+        assert!(off <= 5, "plain meshes: {off} pixels off");
+    }
+    finish(gpu);
+}
+
+/// Hybrid frames lit through deep shadow maps (RenderSettings::hybrid_lit):
+/// the DVR samples behind the first crossing scatter the lights, each
+/// surface is lit as the lit isosurface times its opacity, and the map's
+/// light rays take the TF's medium plus -ln(1 - opacity) at each surface
+/// crossed (glsl/light/dsm_build.comp crossings_depth, the reference's
+/// shadow_depth). A torus with two translucent surfaces round an opaque
+/// core, lit by a directional and a point light.
+///
+/// Against the reference's exact shadow rays at the same view samples:
+/// the map holds V within epsilon = 0.01 and puts each crossing at the
+/// end of the light step it falls in (a step of tau, lerped over one
+/// step: 0.5 voxels), so a sample within a step of a surface's crossing
+/// along the light can be off by that crossing's share; the surfaces
+/// themselves are looked up off the surface (the normal offset). Those
+/// are a few pixels where the light grazes a surface: the bound is a
+/// tenth of the pixels the surfaces' and the medium's shadows darken by
+/// more than 10 % of the peak, and the mean brightness within 1 %; and a
+/// tenth of the pixels that the crossings along the light change by as
+/// much (the reference whose light rays pass the surfaces).
+#[test]
+fn deep_shadow_maps_light_hybrid_frames() {
+    use rtvg::model::Isosurface;
+    let gpu = gpu();
+    {
+        let v = rtvg::volume::Generated {
+            kind: rtvg::volume::GeneratedKind::Torus {
+                major: 0.55,
+                minor: 0.3,
+            },
+            dims: [44, 40, 28],
+            spacing: [1.0, 1.1, 0.9],
+        }
+        .build()
+        .unwrap();
+        let cp = |value, color, opacity| ControlPoint {
+            value,
+            color,
+            opacity,
+        };
+        let tf = TransferFunction::new(vec![
+            cp(-0.3, [1.0, 0.55, 0.1], 0.6),
+            cp(-0.12, [1.0, 0.3, 0.05], 0.0),
+            cp(1.0, [0.0, 0.0, 0.0], 0.0),
+        ])
+        .unwrap();
+        let mut r = bricked(&gpu, &v, 8);
+        let mut st = settings(80, 80, 0.5);
+        st.blend = rtvg::model::BlendMode::Hybrid;
+        st.shading = true;
+        st.iso_min_step = 0.0;
+        st.isosurfaces = vec![
+            Isosurface {
+                value: 0.0,
+                opacity: 0.3,
+                color: Some([0.6, 0.75, 1.0]),
+            },
+            Isosurface {
+                value: -0.08,
+                opacity: 0.5,
+                color: None,
+            },
+        ];
+        let mut sc = lit(deep(0.01, 256), DVec3::new(0.6, 0.3, 1.0));
+        sc.lights[1].kind = LightKind::Point {
+            position: DVec3::new(-45.0, 10.0, 20.0),
+        };
+        st.scattering = Some(sc);
+        assert!(st.hybrid_lit());
+        let case = Case::new(&v, &tf, orbit(&v, 30.0, 35.0), st);
+        let out = case.render(&mut r);
+        let rf = case.reference(&discrete(0.5));
+        let free = case.reference(&ReferenceOptions {
+            ignore_iso_shadows: true,
+            ..discrete(0.5)
+        });
+        let peak = rf.pixels.iter().map(|p| p[0]).fold(0.0, f64::max);
+        let count = |a: &[[f64; 4]], b: &dyn Fn(usize) -> f64| {
+            a.iter()
+                .enumerate()
+                .filter(|(i, p)| (b(*i) - p[0]).abs() > 0.1 * peak)
+                .count()
+        };
+        let bad = count(&rf.pixels, &|i| out.hdr[i][0] as f64);
+        let shadowed = count(&rf.pixels, &|i| free.pixels[i][0]);
+        let mean = |f: &dyn Fn(usize) -> f64| (0..rf.pixels.len()).map(f).sum::<f64>();
+        let m_ref = mean(&|i| rf.pixels[i][0] + rf.pixels[i][1] + rf.pixels[i][2]);
+        let m_gpu = mean(&|i| (out.hdr[i][0] + out.hdr[i][1] + out.hdr[i][2]) as f64);
+        let (rel, mx) = relative_rmse(&out, &rf);
+        println!(
+            "hybrid lit through the deep shadow map (256^2, epsilon 0.01): {bad} pixels off by > 10 % of the peak, {shadowed} darkened by the surfaces' shadows; mean {:.4} of the reference's; relative RMSE {rel:.2e} (max {mx:.2e})",
+            m_gpu / m_ref
+        );
+        assert!(shadowed > 50, "the surfaces take shadows: {shadowed}");
+        assert!(10 * bad < shadowed, "{bad} bad pixels, {shadowed} shadowed");
+        assert!(
+            (m_gpu / m_ref - 1.0).abs() < 0.01,
+            "mean {:.4}",
+            m_gpu / m_ref
+        );
+        // The crossings' share: the reference whose light rays pass the
+        // surfaces unattenuated.
+        let no_cross = case.reference(&ReferenceOptions {
+            light_ignores_surfaces: true,
+            ..discrete(0.5)
+        });
+        let crossing = count(&rf.pixels, &|i| no_cross.pixels[i][0]);
+        println!("the surfaces' crossings along the light change {crossing} pixels by > 10 % of the peak");
+        assert!(
+            10 * bad < crossing,
+            "{bad} bad pixels, {crossing} changed by the crossings"
+        );
+    }
+    finish(gpu);
+}
+
+/// Deep shadow maps carry every directional light's indirect light (one
+/// low-resolution grid along each one's travel). Without emission and
+/// ambient light a frame is linear in its lights: each light's map and
+/// grid are fitted to the active bricks alone (the same for a light alone
+/// or beside another), so the frame lit by two lights equals the sum of
+/// the frames lit by each, to f32 rounding of the sums (1e-5 relative
+/// bounds it with a margin), in either order. A frame that dropped the
+/// second light's grid would differ by that light's indirect light,
+/// printed beside (far above the bound).
+#[test]
+fn deep_shadow_maps_carry_every_directional_lights_indirect_light() {
+    let gpu = gpu();
+    {
+        let (v, tf) = ball();
+        let mut r = bricked(&gpu, &v, 8);
+        let cam = orbit(&v, 30.0, 20.0);
+        let a = (DVec3::new(1.0, 0.5, 1.0), [2.0, 1.8, 1.5]);
+        let b = (DVec3::new(-0.8, 0.3, 0.6), [0.9, 1.2, 1.6]);
+        let frame = |r: &mut rtvg::render::Renderer,
+                     lights: &[(DVec3, [f64; 3])],
+                     multiple: Option<f64>| {
+            let mut sc = lit(deep(0.01, 128), a.0);
+            sc.lights = lights
+                .iter()
+                .map(|&(d, intensity)| LightSource {
+                    kind: LightKind::Directional {
+                        toward: d.normalize(),
+                    },
+                    intensity,
+                })
+                .collect();
+            sc.emission = 0.0;
+            sc.ambient = 0.0;
+            sc.albedo = [0.95, 0.85, 0.6];
+            sc.multiple = multiple;
+            let mut st = settings(48, 48, 0.5);
+            st.scattering = Some(sc);
+            let out = Case::new(&v, &tf, cam, st).render(r);
+            let grids = r.deep_shadow_map().unwrap().indirect.len();
+            (out, grids)
+        };
+        let sum = |x: &rtvg::render::FrameOutput, y: &rtvg::render::FrameOutput| -> Vec<[f32; 4]> {
+            x.hdr
+                .iter()
+                .zip(&y.hdr)
+                .map(|(p, q)| [p[0] + q[0], p[1] + q[1], p[2] + q[2], 0.0])
+                .collect()
+        };
+        let rel = |x: &[[f32; 4]], y: &[[f32; 4]]| {
+            let (mut e, mut n) = (0.0f64, 0.0f64);
+            for (p, q) in x.iter().zip(y) {
+                for c in 0..3 {
+                    e += (p[c] as f64 - q[c] as f64).powi(2);
+                    n += (q[c] as f64).powi(2);
+                }
+            }
+            (e / n).sqrt()
+        };
+        let (ab, g_ab) = frame(&mut r, &[a, b], Some(15.0));
+        let (ba, _) = frame(&mut r, &[b, a], Some(15.0));
+        let (only_a, g_a) = frame(&mut r, &[a], Some(15.0));
+        let (only_b, _) = frame(&mut r, &[b], Some(15.0));
+        let (b_direct, _) = frame(&mut r, &[b], None);
+        assert_eq!((g_ab, g_a), (2, 1), "a grid per directional light");
+        let parts = sum(&only_a, &only_b);
+        let e_ab = rel(&ab.hdr, &parts);
+        let e_ba = rel(&ba.hdr, &parts);
+        let dropped = sum(&only_a, &b_direct);
+        let e_drop = rel(&dropped, &parts);
+        println!(
+            "two directional lights' indirect light: the frame against the sum of each light's {e_ab:.2e} ({e_ba:.2e} in the other order); without the second light's grid it would differ by {e_drop:.2e}"
+        );
+        assert!(
+            e_ab < 1e-5 && e_ba < 1e-5,
+            "superposition {e_ab:.3e}, {e_ba:.3e}"
+        );
+        assert!(
+            e_drop > 100.0 * e_ab.max(1e-7),
+            "the second grid matters: {e_drop:.3e}"
+        );
     }
     finish(gpu);
 }

@@ -1,4 +1,5 @@
 #version 460
+// variants: LIT
 // Deferred isosurface pipeline, stage 3 (lecture: "Pipeline Stages #3"):
 // lights the hits from the curvature pass's images, over the unshaded
 // surface colour the intersection pass left in the compositing buffer:
@@ -7,6 +8,12 @@
 // Blinn-Phong, contours over both, the curvature flow's texture over
 // all). Hits without a normal (zero gradient)
 // get the one-pass caster's rule: lit = I c (ka + kd), and no style.
+// LIT (an isosurface lit through deep shadow maps, RenderSettings::
+// iso_lit): the one-pass caster's iso_lit (glsl/include/scatter.glsl)
+// with the curvature pass's normal: Blinn-Phong per scattering light, its
+// diffuse and specular terms times the map's transmittance at the hit
+// offset along the normal, the [light] ambient term unshadowed (a hit
+// without a normal: the ambient term alone).
 layout(local_size_x = 8, local_size_y = 8) in;
 
 #include "frame.glsl"
@@ -31,6 +38,32 @@ layout(std430, set = 2, binding = 6) readonly buffer SphereMap { vec4 sphere_map
 // The curvature flow's texture in .x (flow.x > 0; glsl/deferred/flow.comp);
 // otherwise the hit image fills the binding.
 layout(set = 2, binding = 7, rgba32f) readonly uniform image2D flow_image;
+
+#ifdef LIT
+#include "lights.glsl"
+layout(std430, set = 2, binding = 8) readonly buffer DsmIndex { uint dsm_index[]; };
+layout(std430, set = 2, binding = 9) readonly buffer DsmNodes { float dsm_nodes[]; };
+#define DSM_WORD(i) dsm_index[i]
+#define DSM_NODE(i) dsm_nodes[i]
+#include "dsm.glsl"
+
+vec3 dsm_lit(vec3 c, float a, vec3 n, vec3 view, vec3 p) {
+    vec4 k = light_k;
+    vec3 lin = c * (k.x * light_dir.w);
+    if (dot(n, view) < 0.0) n = -n;
+    for (int i = 0; i < int(scatter.x); i++) {
+        float e;
+        vec3 l = light_toward(i, p, e);
+        float ndl = dot(n, l);
+        if (!(ndl > 0.0)) continue;
+        float t = dsm_transmittance(i, p + n * shadow_march.w);
+        vec3 hv = l + view;
+        float spec = dot(hv, hv) > 1e-12 ? pow(max(dot(n, normalize(hv)), 0.0), k.w) : 0.0;
+        lin += (e * t) * light_rgb[i].rgb * (c * (k.y * ndl) + vec3(k.z * a * spec));
+    }
+    return lin;
+}
+#endif
 
 // Bilinear at eye-space normal (nx, ny), pixel-centred, clamped
 // (src/model/illustrate.rs SphereMap::lookup).
@@ -88,6 +121,11 @@ void main() {
     if (has_n && (style.x > 0.0 || style.y > 0.0 || curvature_tf.x > 0.0)) dk = imageLoad(direction_image, ivec2(px));
     if (has_n && style.x > 0.0) base = c.a * curvature_color(curvature_measure(uint(style.x), nk.w, dk.w));
     vec3 lit;
+#ifdef LIT
+    lit = has_n ? dsm_lit(base, c.a, n, view, hit.xyz) : base * (light_k.x * light_dir.w);
+    imageStore(compositing_buffer, ivec2(px), vec4(lit, c.a));
+    return;
+#endif
     if (style_range.w > 0.0) {
         lit = base;  // shading off: the styles' colours unlit
     } else if (!has_n) {

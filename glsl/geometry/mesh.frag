@@ -1,13 +1,54 @@
 #version 460
+// variants: LIT
 // Mesh fragments: the exact ray parameter of the pixel ray's hit with this
 // fragment's triangle plane (not un-projected depth: D32 depth at
 // near = distance/1000 is only good to ~1e-2 world units), the normal
 // interpolated at that hit with the same barycentrics as the CPU reference,
 // and Blinn-Phong with the mesh's material under the scene light.
 // Outputs: the geometry colour (alpha 1) and the geometry ray parameter.
+// LIT (volume illumination through deep shadow maps, src/render/
+// geometry.rs): the mesh is lit by the scattering model's lights instead,
+// each light's Blinn-Phong diffuse and specular terms times its
+// transmittance at the hit offset along the normal toward the viewer:
+// the meshes' visibility by the occluder hierarchy (exact, as the
+// reference's) times the medium's from the deep shadow map (dsm_medium);
+// the [light] ambient term unshadowed. The CPU twin is mesh_lit in
+// src/reference/light.rs.
 #include "frame.glsl"
 #include "pixel_ray.glsl"
 #include "shading.glsl"
+#ifdef LIT
+#include "lights.glsl"
+layout(std430, set = 2, binding = 4) readonly buffer DsmIndex { uint dsm_index[]; };
+layout(std430, set = 2, binding = 5) readonly buffer DsmNodes { float dsm_nodes[]; };
+#define DSM_WORD(i) dsm_index[i]
+#define DSM_NODE(i) dsm_nodes[i]
+#include "dsm.glsl"
+#define OCCLUDER_NODES 6
+#define OCCLUDER_TRIANGLES 7
+#include "occluders.glsl"
+
+vec3 mesh_lit(vec3 c, vec3 n, vec3 view, vec3 p, vec4 k) {
+    vec3 lin = c * (k.x * light_dir.w);
+    if (dot(n, view) < 0.0) n = -n;
+    vec3 q = p + n * shadow_march.w;
+    for (int i = 0; i < int(scatter.x); i++) {
+        float e;
+        vec3 l = light_toward(i, p, e);
+        float ndl = dot(n, l);
+        if (!(ndl > 0.0)) continue;
+        float el;
+        vec3 lq = light_toward(i, q, el);
+        float dist = light_pos[i].w == 0.0 ? 3.0e38 : length(light_pos[i].xyz - q);
+        if (occluded(q, lq, dist)) continue;
+        float t = dsm_medium(i, q);
+        vec3 hv = l + view;
+        float spec = dot(hv, hv) > 1e-12 ? pow(max(dot(n, normalize(hv)), 0.0), k.w) : 0.0;
+        lin += (e * t) * light_rgb[i].rgb * (c * (k.y * ndl) + vec3(k.z * spec));
+    }
+    return lin;
+}
+#endif
 layout(std430, set = 2, binding = 0) readonly buffer Positions { vec4 positions[]; };
 layout(std430, set = 2, binding = 1) readonly buffer Normals { vec4 normals[]; };
 layout(std430, set = 2, binding = 2) readonly buffer Indices { uint indices[]; };
@@ -52,6 +93,10 @@ void main() {
     n = dot(n, n) > 1e-12 ? normalize(n) : normalize(fn);
     uint m = uint(a.w);
     vec4 k = materials[2u * m + 1u];
+#ifdef LIT
+    geometry_color = vec4(mesh_lit(materials[2u * m].rgb, n, -dir, ray.o + dir * t, k), 1.0);
+#else
     geometry_color = vec4(blinn_phong(materials[2u * m].rgb, 1.0, n, -dir, k), 1.0);
+#endif
     geometry_t = t;
 }

@@ -1,5 +1,5 @@
 // The deep shadow map (lecture: "GPU Deep Shadow Maps for Volumes", "DSM
-// Memory Management"; src/render/dsm.rs): per light one map plane (a
+// Memory Management"; src/render/dsm/): per light one map plane (a
 // directional light) or six cube faces (a point light), each R x R
 // texels in tiles of T x T. Each texel holds a piecewise-linear list of
 // nodes (depth along its light ray, optical depth tau: V = 1 - e^-tau
@@ -9,17 +9,20 @@
 // defines DSM_WORD(i) (the index buffer, uint) and, for lookups,
 // DSM_NODE(i) (the node pool, float).
 //
-// Index buffer words (DsmHeader in src/render/dsm.rs):
+// Index buffer words (header_words in src/render/dsm/layout.rs):
 //   0..3: the first face of light 0..3
 //   4: T (texels per tile edge), 5: layers per tile at most,
 //   6: where the table starts (words), 7: nodes per layer,
-//   8: epsilon (float bits), 9: faces, 10: the indirect grid's record
-//   (a face number, or 0xFFFFFFFF: none), 11: unused, 12: where the grid
-//   starts in the node pool (floats), 13: its slices, 14, 15: unused
+//   8: epsilon (float bits), 9: faces, 10: the first indirect grid's
+//   record (a face number, or 0xFFFFFFFF: none), 11: during the build,
+//   whether the ray setup is bound (glsl/light/dsm_build.comp), 12, 13:
+//   unused, 14: the indirect grids (one per directional light), 15: unused
 //   16 + 16 f: face f: (origin.xyz, R), (u.xyz, tiles per edge),
 //     (v.xyz, first tile), (w.xyz, kind: 0 orthographic, 1 cube face);
-//     the indirect grid's record: (origin.xyz, N), (u.xyz, blur radius in
-//     texels), (v.xyz, forward fraction), (w.xyz, first slice's depth)
+//     indirect grid g takes records 2g and 2g + 1 from word 10's: (origin.xyz,
+//     N), (u.xyz, blur radius in texels), (v.xyz, forward fraction),
+//     (w.xyz, first slice's depth); then words (where it starts in the
+//     node pool (floats), slices, its light)
 //   table: per tile, per layer, the node brick's slot or 0xFFFFFFFF.
 // Orthographic face: texel (i, j)'s ray starts at origin + (i + 1/2) u +
 // (j + 1/2) v and runs along w (unit, the light's travel); depth is
@@ -49,9 +52,14 @@ void dsm_texel_ray(uint face, uvec2 t, out vec3 o, out vec3 dir) {
     }
 }
 
+// The indirect grids (the multiple-scattering approximation's second,
+// low-resolution maps), grid g's record and its word j (0: where it
+// starts in the node pool, 1: slices, 2: its light).
+uint dsm_grids() { return DSM_WORD(10u) == DSM_NONE ? 0u : DSM_WORD(14u); }
+uint dsm_grid_rec(uint g) { return DSM_WORD(10u) + 2u * g; }
+uint dsm_grid_word(uint g, uint j) { return DSM_WORD(16u + 16u * (dsm_grid_rec(g) + 1u) + j); }
+
 #ifdef DSM_NODE
-// Where the indirect grid starts in the node pool (floats).
-uint dsm_indirect_base() { return DSM_WORD(12u); }
 
 vec3 dsm_indirect_texel(uint base, uint n, uint k, ivec2 i) {
     uint at = base + 4u * (k * n * n + uint(i.y) * n + uint(i.x));
@@ -69,14 +77,12 @@ vec3 dsm_indirect_slice(uint base, uint n, uint k, vec2 u) {
     return mix(a, b, f.y);
 }
 
-// The indirect light at p (relative to the first light's intensity):
-// trilinear in the grid, slice k's values at its slab's centre; zero
-// without a grid.
-vec3 dsm_indirect(vec3 p) {
-    uint rec = DSM_WORD(10u);
-    if (rec == DSM_NONE) return vec3(0.0);
+// Grid g's indirect light at p (relative to its light's intensity):
+// trilinear in the grid, slice k's values at its slab's centre.
+vec3 dsm_indirect(uint g, vec3 p) {
+    uint rec = dsm_grid_rec(g);
     vec4 h0 = dsm_h(rec, 0u), h1 = dsm_h(rec, 1u), h2 = dsm_h(rec, 2u), h3 = dsm_h(rec, 3u);
-    uint n = uint(h0.w), d = DSM_WORD(13u), base = DSM_WORD(12u);
+    uint n = uint(h0.w), d = dsm_grid_word(g, 1u), base = dsm_grid_word(g, 0u);
     float dl = length(h1.xyz);
     vec3 q = p - h0.xyz;
     vec2 u = vec2(dot(q, h1.xyz), dot(q, h2.xyz)) / (dl * dl) - 0.5;
@@ -110,13 +116,25 @@ bool dsm_project(int li, vec3 p, out uint face, out vec2 c, out float z) {
     return true;
 }
 
-// Texel t of `face`: its node list's optical depth at z (search and lerp:
+// What a face's texel lookups share (read once per lookup of four
+// texels): the header's tile edge, layers, table start and nodes per
+// layer, the face's tiles per edge and first tile.
+struct DsmFace {
+    uint tile, layers, table, k, per, first;
+};
+
+DsmFace dsm_face(uint face) {
+    return DsmFace(DSM_WORD(4u), DSM_WORD(5u), DSM_WORD(6u), DSM_WORD(7u),
+                   uint(dsm_h(face, 1u).w), uint(dsm_h(face, 2u).w));
+}
+
+// Texel t of face f: its node list's optical depth at z (search and lerp:
 // layers are skipped by their last node, then the nodes in order).
-float dsm_texel(uint face, ivec2 t, float z) {
-    uint tile = DSM_WORD(4u), layers = DSM_WORD(5u), table = DSM_WORD(6u), k = DSM_WORD(7u);
-    vec4 h1 = dsm_h(face, 1u);
-    uint id = uint(dsm_h(face, 2u).w) + (uint(t.y) / tile) * uint(h1.w)
-        + uint(t.x) / tile;
+// `medium`: the medium's depth alone, a mesh's dark node ignored (beyond
+// the mesh, the depth at its hit).
+float dsm_texel_in(DsmFace f, ivec2 t, float z, bool medium) {
+    uint tile = f.tile, layers = f.layers, table = f.table, k = f.k;
+    uint id = f.first + (uint(t.y) / tile) * f.per + uint(t.x) / tile;
     uint local = (uint(t.y) % tile) * tile + uint(t.x) % tile;
     float pz = 0.0, pv = 0.0;
     bool first = true;
@@ -125,7 +143,8 @@ float dsm_texel(uint face, ivec2 t, float z) {
         if (slot == DSM_NONE) return pv;
         uint base = ((slot * tile * tile) + local) * k * 2u;
         float last = DSM_NODE(base + 2u * (k - 1u));
-        if (z > last && last < DSM_END) {
+        if (z > last && last < DSM_END
+            && !(medium && DSM_NODE(base + 2u * (k - 1u) + 1u) >= 30.0)) {
             pz = last;
             pv = DSM_NODE(base + 2u * (k - 1u) + 1u);
             first = false;
@@ -133,6 +152,7 @@ float dsm_texel(uint face, ivec2 t, float z) {
         }
         for (uint j = 0u; j < k; j++) {
             float nz = DSM_NODE(base + 2u * j), nv = DSM_NODE(base + 2u * j + 1u);
+            if (medium && nv >= 30.0) return pv;
             if (z <= nz) {
                 if (first) return nz < DSM_END ? nv : 0.0;
                 return nz > pz && nz < DSM_END ? mix(pv, nv, (z - pz) / (nz - pz)) : pv;
@@ -143,6 +163,52 @@ float dsm_texel(uint face, ivec2 t, float z) {
         }
     }
     return pv;
+}
+
+// The four texels around p's projection into light li's map: the face,
+// p's continuous texel coordinate c and depth z, the first texel i and
+// the bilinear fractions f (clamped to the face). False at a point
+// light's own position.
+bool dsm_taps(int li, vec3 p, out uint face, out vec2 c, out float z, out ivec2 i, out vec2 f) {
+    if (!dsm_project(li, p, face, c, z)) return false;
+    float r = dsm_h(face, 0u).w;
+    vec2 cc = clamp(c, vec2(0.0), vec2(r - 1.0));
+    i = min(ivec2(cc), ivec2(int(r) - 2));
+    f = cc - vec2(i);
+    return true;
+}
+
+// Tap t (0..3: x then y) of the four: its offset and bilinear weight.
+ivec2 dsm_tap(int t, vec2 f, out float w) {
+    ivec2 o = ivec2(t & 1, t >> 1);
+    w = (o.x == 1 ? f.x : 1.0 - f.x) * (o.y == 1 ? f.y : 1.0 - f.y);
+    return o;
+}
+
+// The medium's transmittance toward light li at p, the meshes ignored
+// (their visibility is the caller's: mesh.frag traces the occluder
+// hierarchy): e^- the four nearest texels' medium depths weighted
+// bilinearly; 1 beyond an orthographic map's edge (the map covers every
+// ray that crosses an active brick).
+float dsm_medium(int li, vec3 p) {
+    uint face;
+    vec2 c, f;
+    float z;
+    ivec2 i;
+    if (!dsm_taps(li, p, face, c, z, i, f)) return 1.0;
+    float r = dsm_h(face, 0u).w;
+    if (dsm_h(face, 3u).w == 0.0
+        && (any(lessThan(c, vec2(-0.5))) || any(greaterThan(c, vec2(r - 0.5))))) {
+        return 1.0;
+    }
+    DsmFace fh = dsm_face(face);
+    float tau = 0.0;
+    for (int t = 0; t < 4; t++) {
+        float w;
+        ivec2 o = dsm_tap(t, f, w);
+        tau += w * dsm_texel_in(fh, i + o, z, true);
+    }
+    return clamp(exp(-tau), 0.0, 1.0);
 }
 
 // The transmittance toward light li at p from the four nearest texels'
@@ -156,18 +222,16 @@ float dsm_texel(uint face, ivec2 t, float z) {
 // visibility apart, as the shadow volume keeps it.
 float dsm_transmittance(int li, vec3 p) {
     uint face;
-    vec2 c;
+    vec2 c, f;
     float z;
-    if (!dsm_project(li, p, face, c, z)) return 1.0;
-    float r = dsm_h(face, 0u).w;
-    vec2 cc = clamp(c, vec2(0.0), vec2(r - 1.0));
-    ivec2 i = min(ivec2(cc), ivec2(int(r) - 2));
-    vec2 f = cc - vec2(i);
+    ivec2 i;
+    if (!dsm_taps(li, p, face, c, z, i, f)) return 1.0;
+    DsmFace fh = dsm_face(face);
     float vis = 0.0, tau = 0.0;
-    for (int c = 0; c < 4; c++) {
-        ivec2 o = ivec2(c & 1, c >> 1);
-        float w = (o.x == 1 ? f.x : 1.0 - f.x) * (o.y == 1 ? f.y : 1.0 - f.y);
-        float d = dsm_texel(face, i + o, z);
+    for (int t = 0; t < 4; t++) {
+        float w;
+        ivec2 o = dsm_tap(t, f, w);
+        float d = dsm_texel_in(fh, i + o, z, false);
         if (d < 30.0) {
             vis += w;
             tau += w * d;

@@ -175,6 +175,10 @@ void hybrid_surfaces(Ray r, float ta, float va, float tb, float vb, inout vec4 a
             g = gradient_brick(brick_at(p), p);
             col = a * style_blend(tf_lookup(hybrid_values[j]).r,
                                   style_position(g, vec3(0.0), false, -r.dir, p));
+        } else if (SCATTER == 4u) {
+            // Lit through deep shadow maps (RenderSettings::hybrid_lit).
+            g = gradient_brick(brick_at(p), p);
+            col = a * iso_lit(hybrid_colors[j].rgb, g, -r.dir, p);
         } else if (SHADING) {
             g = gradient_brick(brick_at(p), p);
             col = shade(col, a, g, -r.dir);
@@ -509,6 +513,8 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
                     vec4 tf = tf_lookup(v);
                     vec3 col = tf.rgb;
                     if (STYLE && tf.a > 0.0) col = style_sample(b, p, dir, k - 1.0, tf.r);
+                    // Lit through deep shadow maps: the scattered light.
+                    if (SCATTER == 4u && tf.a > 0.0) col = scatter_source(b.index, b.lo, p, view, tf.rgb);
                     acc += (1.0 - acc.a) * vec4(col * tf.a, tf.a);
                 }
                 if (acc.a >= march.z) {

@@ -72,9 +72,11 @@ vec3 scatter_source(uint brick, vec3 lo, vec3 p, vec3 view, vec3 c) {
     }
     if (SCATTER == 4u) {
         // The multiple-scattering approximation's indirect light (the
-        // deep shadow map's second, low-resolution map), scattered
-        // isotropically.
-        lin += dsm_indirect(p) * PHASE_INV_4PI * light_rgb[0].rgb;
+        // deep shadow map's second, low-resolution maps, one per
+        // directional light), scattered isotropically.
+        for (uint g = 0u; g < dsm_grids(); g++) {
+            lin += dsm_indirect(g, p) * PHASE_INV_4PI * light_rgb[dsm_grid_word(g, 2u)].rgb;
+        }
     }
     return scatter.z * max(c, vec3(0.0)) + rho * lin;
 }

@@ -1,11 +1,12 @@
 #version 460
 // variants: POOLS2 POOLS3 POOLS4
 // Deep-shadow-map construction (lecture: "GPU DSM Construction", "DSM
-// Compression"; src/render/dsm.rs, glsl/include/dsm.glsl): one layer of
+// Compression"; src/render/dsm/, glsl/include/dsm.glsl): one layer of
 // one tile per workgroup (DsmWork: the tile's place in the build, its
 // tile id, the layer, the node brick's slot). Each texel casts its ray
 // from the light through the volume box and the clip region (a point
-// light's rays start at the light), n = ceil(L / h) equal segments
+// light's rays start at the light), from where it enters the first active
+// brick to where it leaves the last (the ray setup, dsm_setup.*), n = ceil(L / h) equal segments
 // sampled at their midpoints as the shadow volume does (empty blocks of
 // the active bricks crossed in one step), and compresses V = 1 -
 // exp(-tau) on the fly (src/model/dsm.rs is the CPU twin), storing the
@@ -16,7 +17,8 @@
 // (DsmState holds where it is) and the tile asks for another layer:
 // DsmNeed[workgroup] counts its texels that need one (a workgroup atomic
 // counter read back by the CPU, which allocates the next layer's bricks
-// only for those tiles). With MESH a ray ends at its first mesh hit:
+// only for those tiles). Hybrid frames add each isosurface crossed
+// (crossings_depth). With MESH a ray ends at its first mesh hit:
 // after the medium's last node there, a node of tau = 60 at the same
 // depth (the lookup reads tau >= 30 as blocked by a mesh). The ray stops where T < epsilon / 1000.
 layout(local_size_x = 64) in;
@@ -40,13 +42,19 @@ layout(std430, set = 2, binding = 2) buffer DsmNodes { float dsm_nodes[]; };
 layout(std430, set = 2, binding = 3) buffer DsmState { float dsm_state[]; };
 layout(std430, set = 2, binding = 4) readonly buffer DsmWork { uint dsm_work[]; };
 layout(std430, set = 2, binding = 5) writeonly buffer DsmNeed { uint dsm_need[]; };
+// The light's ray setup (glsl/light/dsm_setup.*; bound when header word
+// 11 is 1): per face R x R entries, R x R first exits, R x R last exits
+// (float bits; an entry of 0xFFFFFFFF: none, a last exit of 0: no active
+// brick on the ray).
+layout(std430, set = 2, binding = 8) readonly buffer DsmSetup { uint dsm_setup[]; };
 
 #define DSM_WORD(i) dsm_index[i]
 #include "dsm.glsl"
 
 shared uint need_count;
 
-// The texel's state between layers (8 floats).
+// The texel's state between layers (9 floats, STATE_FLOATS in
+// src/render/dsm/).
 struct LightRay {
     float k;    // samples taken (< 0: the ray has ended)
     float tau;  // optical depth at the last sample
@@ -56,6 +64,7 @@ struct LightRay {
     float hi;
     float zp;   // the last sample
     float vp;
+    float raw;  // the last sample's value (hybrid frames' crossings)
 };
 
 void save(uint s, LightRay r) {
@@ -67,11 +76,25 @@ void save(uint s, LightRay r) {
     dsm_state[s + 5u] = r.hi;
     dsm_state[s + 6u] = r.zp;
     dsm_state[s + 7u] = r.vp;
+    dsm_state[s + 8u] = r.raw;
 }
 
 LightRay load(uint s) {
     return LightRay(dsm_state[s], dsm_state[s + 1u], dsm_state[s + 2u], dsm_state[s + 3u],
-               dsm_state[s + 4u], dsm_state[s + 5u], dsm_state[s + 6u], dsm_state[s + 7u]);
+               dsm_state[s + 4u], dsm_state[s + 5u], dsm_state[s + 6u], dsm_state[s + 7u],
+               dsm_state[s + 8u]);
+}
+
+// Hybrid frames (iso.z surfaces): the optical depth of the surfaces
+// crossed between values a and b, -ln(1 - opacity) each (at most 60: an
+// opaque surface), as the eye's rays composite a crossing.
+float crossings_depth(float a, float b) {
+    float d = 0.0;
+    for (int j = 0; j < int(iso.z); j++) {
+        float iv = hybrid_values[j];
+        if ((a >= iv) != (b >= iv)) d += min(-log(max(1.0 - hybrid_opacity[j], 1e-26)), 60.0);
+    }
+    return d;
 }
 
 // Writes the node; returns the next node's place.
@@ -102,6 +125,22 @@ bool build_texel(uint face, uvec2 t, uint st, uint layer, uint out_base) {
     vec2 c = clip_interval(o, l);
     float a = max(max(max(t0.x, max(t0.y, t0.z)), c.x), 0.0);
     float b = min(min(t1.x, min(t1.y, t1.z)), c.y);
+    if (DSM_WORD(11u) != 0u) {
+        // From the first active brick's face the ray enters to the last
+        // it leaves (a cube face's ray from inside a box: from the light).
+        uint r = uint(dsm_h(face, 0u).w);
+        uint at = face * r * r * 3u + t.y * r + t.x;
+        uint en = dsm_setup[at], first = dsm_setup[at + r * r], ex = dsm_setup[at + 2u * r * r];
+        if (ex == 0u) {
+            b = a;
+        } else {
+            // A first exit at or before the first entry (a brick the ray
+            // leaves where the next begins, or no entry): the ray starts
+            // inside an active brick, at the light.
+            if (en < first) a = max(a, uintBitsToFloat(en));
+            b = min(b, uintBitsToFloat(ex));
+        }
+    }
     // Where a mesh stops the light (from the light's side: an
     // orthographic ray's whole line before the volume).
     float hit = 3.4e38;
@@ -111,16 +150,17 @@ bool build_texel(uint face, uvec2 t, uint st, uint layer, uint out_base) {
     if (layer == 0u) {
         if (!(b > a)) {
             pad(out_base, 0u, k, 0.0);
-            save(st, LightRay(-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0));
+            save(st, LightRay(-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0));
             return false;
         }
         if (hit <= a) {
             j = emit(out_base, 0u, a, 60.0);
             pad(out_base, j, k, 60.0);
-            save(st, LightRay(-1.0, 0.0, a, 60.0, 0.0, 0.0, a, 60.0));
+            save(st, LightRay(-1.0, 0.0, a, 60.0, 0.0, 0.0, a, 60.0, 0.0));
             return false;
         }
-        r = LightRay(0.0, 0.0, a, 0.0, -3.4e38, 3.4e38, a, 0.0);
+        r = LightRay(0.0, 0.0, a, 0.0, -3.4e38, 3.4e38, a, 0.0,
+                     iso.z > 0.0 ? sample_volume(o + l * a) : 0.0);
         j = emit(out_base, 0u, a, 0.0);
     } else {
         r = load(st);
@@ -174,7 +214,15 @@ bool build_texel(uint face, uvec2 t, uint st, uint layer, uint out_base) {
             r.k = min(max(ceil((te - a) / seg - 0.5), r.k + 1.0), n);
             v = r.vp;
         } else {
-            r.tau += extinction_at(sample_volume(q)) * seg;
+            float sv = sample_volume(q);
+            r.tau += extinction_at(sv) * seg;
+            if (iso.z > 0.0) {
+                // Hybrid: the surfaces crossed since the last sample (the
+                // empty blocks between hold none: their ranges exclude
+                // the surfaces' values).
+                r.tau += crossings_depth(r.raw, sv);
+                r.raw = sv;
+            }
             r.k += 1.0;
             v = r.tau;
         }
@@ -241,7 +289,7 @@ void main() {
     uint count = 0u;
     for (uint local = gl_LocalInvocationIndex; local < tile * tile; local += 64u) {
         uvec2 t = tc + uvec2(local % tile, local / tile);
-        uint st = ((pos * tile * tile) + local) * 8u;
+        uint st = ((pos * tile * tile) + local) * 9u;
         uint out_base = ((slot * tile * tile) + local) * k * 2u;
         if (build_texel(face, t, st, layer, out_base)) count++;
     }

@@ -1,19 +1,20 @@
 #version 460
 // variants: POOLS2 POOLS3 POOLS4
 // The deep shadow map's second, low-resolution regular map (lecture:
-// "Scattering (1)(2)"; src/render/dsm.rs): the multiple-scattering
-// approximation's indirect light J (rgb, relative to the first light's
-// intensity) on a grid of N x N texels x D slices perpendicular to the
-// light's travel, one slice per dispatch (push constant: the slice), after
-// the full map. Each texel's ray along the light's travel crosses slice k's
+// "Scattering (1)(2)"; src/render/dsm/): the multiple-scattering
+// approximation's indirect light J (rgb, relative to its light's
+// intensity) on a grid of N x N texels x D slices perpendicular to a
+// directional light's travel (one grid per such light), one slice per
+// dispatch (push constants: the slice, the grid), after the full map. Each texel's ray along the light's travel crosses slice k's
 // slab (dl long, the grid's texel); as half-angle slicing's light half
 // does (glsl/light/half_light.comp), the slab blurs the slice before it
 // over the cone's spread (the centre and four taps r texels away, weights
 // 1/2 and 1/8), attenuates it by absorption alone, sigma_t (1 - rho) per
 // channel, and adds the forward fraction of what it scatters out of the
 // direct beam, rho (1 - e^-sigma_t dl) e^-tau fwd; tau, the direct beam's
-// optical depth along the texel's ray, goes on in DsmTau. The grid lies in
-// the node pool after the node bricks (its record: the index's word 10).
+// optical depth along the texel's ray, goes on in DsmTau. The grids lie in
+// the node pool after the node bricks (their records: from the index's
+// word 10, glsl/include/dsm.glsl).
 layout(local_size_x = 8, local_size_y = 8) in;
 
 #include "frame.glsl"
@@ -27,7 +28,7 @@ layout(std430, set = 2, binding = 2) buffer DsmNodes { float dsm_nodes[]; };
 layout(std430, set = 2, binding = 3) buffer DsmTau { float dsm_tau[]; };
 layout(std430, set = 2, binding = 4) readonly buffer TfTable { vec4 tf_table[]; };
 
-layout(push_constant) uniform Slice { uint k; } slice;
+layout(push_constant) uniform Slice { uint k; uint g; } slice;
 
 #define DSM_WORD(i) dsm_index[i]
 #define DSM_NODE(i) dsm_nodes[i]
@@ -41,9 +42,9 @@ vec3 tf_color(float raw) {
 }
 
 void main() {
-    uint rec = DSM_WORD(10u);
+    uint rec = dsm_grid_rec(slice.g);
     vec4 h0 = dsm_h(rec, 0u), h1 = dsm_h(rec, 1u), h2 = dsm_h(rec, 2u), h3 = dsm_h(rec, 3u);
-    uint n = uint(h0.w), d = DSM_WORD(11u), base = dsm_indirect_base();
+    uint n = uint(h0.w), base = dsm_grid_word(slice.g, 0u);
     uvec2 q = gl_GlobalInvocationID.xy;
     if (q.x >= n || q.y >= n) return;
     uint k = slice.k;

@@ -56,6 +56,10 @@ pub struct BenchArgs {
     /// comma-separated; default: the scene's dsm_resolution).
     #[arg(long, value_delimiter = ',')]
     pub dsm_resolutions: Vec<u32>,
+    /// Deep shadow map tile sizes to sweep (texels per tile edge, powers
+    /// of two, comma-separated; default: the scene's dsm_tile).
+    #[arg(long, value_delimiter = ',')]
+    pub dsm_tiles: Vec<u32>,
     #[command(flatten)]
     pub over: Overrides,
 }
@@ -78,6 +82,7 @@ pub fn run(gpu_args: &GpuArgs, args: BenchArgs) -> Result<()> {
         shadow_cells,
         dsm_epsilons,
         dsm_resolutions,
+        dsm_tiles,
         over,
     } = args;
     if let Some(bad) = shadow_cells
@@ -110,35 +115,44 @@ pub fn run(gpu_args: &GpuArgs, args: BenchArgs) -> Result<()> {
         Some(rtvg::model::scatter::Shadows::Deep {
             epsilon,
             resolution,
+            tile,
             ..
         }) => {
             let es = if dsm_epsilons.is_empty() { vec![epsilon] } else { dsm_epsilons };
             let rs = if dsm_resolutions.is_empty() { vec![resolution] } else { dsm_resolutions };
-            if es.len() * rs.len() > 64 {
-                bail!("--dsm-epsilons x --dsm-resolutions: at most 64 combinations");
+            let ts = if dsm_tiles.is_empty() { vec![tile] } else { dsm_tiles };
+            if es.len() * rs.len() * ts.len() > 64 {
+                bail!("--dsm-epsilons x --dsm-resolutions x --dsm-tiles: at most 64 combinations");
             }
             let mut v = Vec::new();
-            for &r in &rs {
-                for &e in &es {
-                    let mut sc = scene.settings.scattering.clone().unwrap();
-                    if let rtvg::model::scatter::Shadows::Deep {
-                        epsilon,
-                        resolution,
-                        ..
-                    } = &mut sc.shadows
-                    {
-                        *epsilon = e;
-                        *resolution = r;
+            for &t in &ts {
+                for &r in &rs {
+                    for &e in &es {
+                        let mut sc = scene.settings.scattering.clone().unwrap();
+                        if let rtvg::model::scatter::Shadows::Deep {
+                            epsilon,
+                            resolution,
+                            tile,
+                            ..
+                        } = &mut sc.shadows
+                        {
+                            *epsilon = e;
+                            *resolution = r;
+                            *tile = t;
+                        }
+                        sc.validate().map_err(|err| {
+                            anyhow::anyhow!(
+                                "--dsm-epsilons {e} / --dsm-resolutions {r} / --dsm-tiles {t}: {err}"
+                            )
+                        })?;
+                        v.push((e, r, t));
                     }
-                    sc.validate()
-                        .map_err(|err| anyhow::anyhow!("--dsm-epsilons {e} / --dsm-resolutions {r}: {err}"))?;
-                    v.push((e, r));
                 }
             }
             v
         }
-        _ if !dsm_epsilons.is_empty() || !dsm_resolutions.is_empty() => bail!(
-            "--dsm-epsilons, --dsm-resolutions: the scene has no deep shadow map ([scattering] shadows = \"deep\", or --shadows deep)"
+        _ if !dsm_epsilons.is_empty() || !dsm_resolutions.is_empty() || !dsm_tiles.is_empty() => bail!(
+            "--dsm-epsilons, --dsm-resolutions, --dsm-tiles: the scene has no deep shadow map ([scattering] shadows = \"deep\", or --shadows deep)"
         ),
         _ => Vec::new(),
     };

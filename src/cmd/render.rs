@@ -247,9 +247,17 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
                 d.build_ms,
                 d.layer_passes
             );
-            if let Some(g) = d.indirect {
+            if d.ray_setup {
                 println!(
-                    "  deep shadow map's indirect light (multiple scattering): {}x{} texels x {} slices = {:.2} MiB in the node pool",
+                    "  deep shadow map's light rays: from the active bricks' faces, rasterized into each face in {:.1} ms ({:.2} MiB during the build)",
+                    d.setup_ms,
+                    d.setup_bytes as f64 / (1 << 20) as f64
+                );
+            }
+            for g in &d.indirect {
+                println!(
+                    "  deep shadow map's indirect light (multiple scattering) of light {}: {}x{} texels x {} slices = {:.2} MiB in the node pool",
+                    g.light + 1,
                     g.n,
                     g.n,
                     g.slices,

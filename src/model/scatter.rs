@@ -85,7 +85,7 @@ pub enum Shadows {
     HalfAngle { texel: f64 },
     /// A deep shadow map per light [Lokovic and Veach 00; the lecture's
     /// GPU deep shadow maps] (`glsl/light/dsm_build.comp`,
-    /// `src/render/dsm.rs`): rays from the light per texel of a map of
+    /// `src/render/dsm/`): rays from the light per texel of a map of
     /// `resolution`^2 texels (six cube faces for a point light), marched
     /// with steps of `step` voxels, each ray's accumulated opacity
     /// compressed to a piecewise-linear node list within `epsilon` of
@@ -238,13 +238,14 @@ impl Scattering {
         if let Some(cone) = self.multiple {
             match self.shadows {
                 Shadows::HalfAngle { .. } => {}
-                Shadows::Deep { .. }
-                    if matches!(
-                        self.lights.first().map(|l| l.kind),
-                        Some(LightKind::Directional { .. })
-                    ) => {}
                 Shadows::Deep { .. } => {
-                    return Err("multiple_scattering with deep shadow maps carries the first light's indirect light: make it a directional light".into());
+                    if let Some(i) = self
+                        .lights
+                        .iter()
+                        .position(|l| matches!(l.kind, LightKind::Point { .. }))
+                    {
+                        return Err(format!("multiple_scattering with deep shadow maps carries the directional lights' indirect light (a grid along each one's travel), and light #{} is a point light: make it directional or turn multiple_scattering off", i + 1));
+                    }
                 }
                 _ => {
                     return Err("multiple_scattering needs shadows = \"half-angle\" (the light buffer carries the indirect light) or \"deep\" (a second, low-resolution map carries it)".into());

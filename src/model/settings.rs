@@ -306,12 +306,20 @@ impl RenderSettings {
     pub fn scatter_lit(&self) -> Option<&crate::model::scatter::Scattering> {
         self.scattering
             .as_ref()
-            .filter(|_| self.blend == BlendMode::Dvr || self.iso_lit())
+            .filter(|_| self.blend == BlendMode::Dvr || self.iso_lit() || self.hybrid_lit())
     }
 
-    /// A one-pass isosurface lit by the scattering model's lights through
-    /// deep shadow maps (`[scattering] shadows = "deep"` in the isosurface
-    /// mode): Blinn-Phong per light source with the `[light]` table's
+    /// Hybrid frames lit through deep shadow maps: DVR samples scatter the
+    /// lights as in DVR frames, each surface is lit as the lit isosurface
+    /// (`iso_lit`) times its opacity, and the light's rays take the TF's
+    /// medium plus -ln(1 - opacity) at each surface they cross.
+    pub fn hybrid_lit(&self) -> bool {
+        self.blend == BlendMode::Hybrid && self.meshes_lit()
+    }
+
+    /// An isosurface lit by the scattering model's lights through deep
+    /// shadow maps (`[scattering] shadows = "deep"` in the isosurface
+    /// mode; one-pass, or deferred with the curvature pass's normal): Blinn-Phong per light source with the `[light]` table's
     /// coefficients, each light's diffuse and specular terms times its
     /// transmittance from the map at the hit (offset by `iso_shadow_bias`
     /// along the normal), the `[light]` ambient term unshadowed; the map
@@ -319,11 +327,23 @@ impl RenderSettings {
     /// medium.
     pub fn iso_lit(&self) -> bool {
         self.blend == BlendMode::Iso
-            && self.iso_shading != crate::model::IsoShading::Deferred
             && matches!(
                 self.scattering.as_ref().map(|sc| sc.shadows),
                 Some(crate::model::scatter::Shadows::Deep { .. })
             )
+    }
+
+    /// Meshes lit by the scattering model's lights, receiving the
+    /// volume's shadows and each other's (frames lit through deep shadow
+    /// maps; `glsl/geometry/mesh.frag` LIT): Blinn-Phong per light with
+    /// the mesh's material, each light's diffuse and specular terms times
+    /// its transmittance at the hit offset by `iso_shadow_bias` along the
+    /// normal toward the viewer; the `[light]` ambient term unshadowed.
+    pub fn meshes_lit(&self) -> bool {
+        matches!(
+            self.scattering.as_ref().map(|sc| sc.shadows),
+            Some(crate::model::scatter::Shadows::Deep { .. })
+        )
     }
 
     /// The normal offset of an isosurface hit's shadow lookup (world):

@@ -22,6 +22,10 @@
 //! `reference_converges` measures it by halving h_ref (Richardson).
 
 pub mod curvature;
+mod light;
+
+pub use light::shadow_depth;
+use light::{field_at, mesh_lit, mesh_visibility};
 
 use crate::geometry::Geometry;
 use crate::model::illustrate::StyleTf;
@@ -76,9 +80,12 @@ pub struct ReferenceOptions {
     /// the eye's rays and show their colour). For tests that measure
     /// what the meshes' shadows change.
     pub ignore_mesh_shadows: bool,
-    /// Lights a lit isosurface unshadowed (how much its shadows change the
-    /// image).
+    /// Lights a lit isosurface and lit meshes unshadowed (how much their
+    /// shadows change the image).
     pub ignore_iso_shadows: bool,
+    /// Hybrid frames lit through deep shadow maps: the light's rays pass
+    /// the surfaces unattenuated (what their crossings change).
+    pub light_ignores_surfaces: bool,
 }
 
 impl Default for ReferenceOptions {
@@ -96,6 +103,7 @@ impl Default for ReferenceOptions {
             shadow_lattice: None,
             ignore_mesh_shadows: false,
             ignore_iso_shadows: false,
+            light_ignores_surfaces: false,
         }
     }
 }
@@ -318,15 +326,31 @@ pub fn trace(
     let geom = match hit {
         Some(h) => {
             let m = geometry.unwrap().materials[h.material];
-            let c = shading::blinn_phong(
-                m.color,
-                1.0,
-                h.normal,
-                -dir,
-                light_direction(light, camera),
-                light.intensity,
-                [m.ambient, m.diffuse, m.specular, m.shininess],
-            );
+            let c = match s.scattering.as_ref().filter(|_| s.meshes_lit()) {
+                Some(sc) => mesh_lit(
+                    volume,
+                    tf,
+                    vm,
+                    light,
+                    s,
+                    geometry,
+                    opts,
+                    sc,
+                    &m,
+                    h.normal,
+                    -dir,
+                    camera.eye + dir * h.t,
+                ),
+                None => shading::blinn_phong(
+                    m.color,
+                    1.0,
+                    h.normal,
+                    -dir,
+                    light_direction(light, camera),
+                    light.intensity,
+                    [m.ambient, m.diffuse, m.specular, m.shininess],
+                ),
+            };
             [c[0], c[1], c[2], 1.0]
         }
         None => [0.0; 4],
@@ -390,12 +414,7 @@ fn trace_volume(
     if b <= a {
         return [0.0; 4];
     }
-    let field = |p: DVec3| -> f64 {
-        match (opts.field, &volume.analytic) {
-            (FieldSource::Analytic, Some(g)) => g.eval_world(p),
-            _ => volume.sample(p),
-        }
-    };
+    let field = |p: DVec3| -> f64 { field_at(volume, opts, p) };
     let h_ref = opts.step * crate::model::min_spacing(volume);
     // Sample distances from the eye and the segment length each stands for.
     let (ts, seg): (Vec<f64>, f64) = match opts.discrete {
@@ -463,52 +482,11 @@ fn trace_volume(
     // to a point light; 0 once the optical depth passes 60 (e^-60 ~ 1e-26)
     // or where a mesh lies on the way (meshes are opaque: the ray's
     // whole length toward the light, inside the volume box or not).
-    let h_shadow = opts.shadow_step * crate::model::min_spacing(volume);
-    let iso_solid = s.iso_lit();
-    let solid_above = iso_solid && crate::model::settings::iso_solid_above(volume, vm, s.iso_value);
     let depth = |sc: &crate::model::scatter::Scattering, i: usize, p: DVec3| -> f64 {
-        let (l, _, dist) = sc.lights[i].at(p);
-        let Some((t0, t1)) = ray_box(p, l, volume.box_min(), volume.box_max()) else {
-            return 0.0;
-        };
-        let (c0, c1) = s.clip.interval(p, l);
-        let (ta, tb) = (c0.max(0.0).max(t0), t1.min(c1).min(dist));
-        if tb <= ta {
-            return 0.0;
-        }
-        let n = ((tb - ta) / h_shadow).ceil().max(1.0) as usize;
-        let seg = (tb - ta) / n as f64;
-        let mut tau = 0.0;
-        for k in 0..n {
-            let q = p + l * (ta + (k as f64 + 0.5) * seg);
-            // The lit isosurface's shadows: the solid (values >= iso) as
-            // an opaque medium (its map's, light::extinction_table).
-            let a = if iso_solid {
-                ((to_phys(field(q)) >= s.iso_value) == solid_above) as u8 as f64
-            } else {
-                tf.eval(to_phys(field(q))).1
-            };
-            if a > 0.0 {
-                tau += crate::tf::extinction(a, unit) * seg;
-                if tau > 60.0 {
-                    return tau;
-                }
-            }
-        }
-        tau
+        shadow_depth(volume, tf, vm, s, opts, sc, i, p)
     };
     let visible = |sc: &crate::model::scatter::Scattering, i: usize, p: DVec3| -> f64 {
-        match geometry {
-            Some(g) if !g.is_empty() && !opts.ignore_mesh_shadows => {
-                let (l, _, dist) = sc.lights[i].at(p);
-                if g.occludes(p, l, 0.0, dist) {
-                    0.0
-                } else {
-                    1.0
-                }
-            }
-            _ => 1.0,
-        }
+        mesh_visibility(geometry, opts, sc, i, p)
     };
     // The lit isosurface (RenderSettings::iso_lit; glsl/include/scatter.glsl
     // iso_lit): Blinn-Phong per light source, its diffuse and specular
@@ -765,6 +743,9 @@ fn trace_volume(
                     if let Some(st) = styles {
                         let q = style_color(st, iv, camera.eye + dir * t, false);
                         col = q.map(|x| x * al);
+                    } else if let Some(sc) = s.scattering.as_ref().filter(|_| s.hybrid_lit()) {
+                        let p = camera.eye + dir * t;
+                        col = iso_lit(sc, c, gradient(p), view, p).map(|x| x * al);
                     } else if s.shading {
                         let p = camera.eye + dir * t;
                         col = shading::shade(col, al, gradient(p), view, l, light, eps);
@@ -782,6 +763,9 @@ fn trace_volume(
                     if alpha > 0.0 {
                         if let Some(st) = styles {
                             c = style_color(st, v1, camera.eye + dir * w[1], true);
+                        } else if let Some(sc) = s.scattering.as_ref().filter(|_| s.hybrid_lit()) {
+                            let p = camera.eye + dir * w[1];
+                            c = sc.source(c, p, view, |i| transmittance(sc, i, p));
                         }
                         composite(&mut acc, [c[0] * alpha, c[1] * alpha, c[2] * alpha], alpha);
                         if acc[3] >= stop {

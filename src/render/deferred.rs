@@ -35,6 +35,9 @@ pub const SHADE_BINDINGS: &[BindingDecl] = &[
     binding("CurvatureTf", 5, BK::StorageBuffer),
     binding("SphereMap", 6, BK::StorageBuffer),
     binding("flow_image", 7, BK::StorageImage),
+    // The LIT variant's deep shadow map.
+    binding("DsmIndex", 8, BK::StorageBuffer),
+    binding("DsmNodes", 9, BK::StorageBuffer),
 ];
 
 /// Set 2 of `glsl/deferred/flow.comp`.
@@ -106,6 +109,8 @@ pub struct Deferred {
     /// By pool buffers and corner packing.
     curvature: std::collections::HashMap<(u8, bool), PassPipeline>,
     shade: PassPipeline,
+    /// Only for isosurfaces lit through deep shadow maps.
+    shade_lit: Option<PassPipeline>,
     /// The flow iteration, and its variant reading the noise as history.
     flow_pass: Option<[PassPipeline; 2]>,
     /// The b -> a iteration's set (the pipelines' own sets serve a -> b:
@@ -160,6 +165,7 @@ impl Deferred {
                 SHADE_BINDINGS,
                 &[],
             )?,
+            shade_lit: None,
             flow_pass: None,
             flow_back_set: None,
             flow: None,
@@ -170,6 +176,24 @@ impl Deferred {
             sphere_map: None,
             aov: Vec::new(),
         })
+    }
+
+    /// The shading pass lit through deep shadow maps (`lit`), made only
+    /// for such frames.
+    pub fn ensure_lit(&mut self, gpu: &Gpu, lit: bool) -> GpuResult<()> {
+        if !lit {
+            self.shade_lit = None;
+        } else if self.shade_lit.is_none() {
+            self.shade_lit = Some(PassPipeline::compute(
+                gpu,
+                "deferred shading (lit through the deep shadow map)",
+                shaders::DEFERRED_SHADE_COMP_LIT,
+                &[&self.frame_layout],
+                SHADE_BINDINGS,
+                &[],
+            )?);
+        }
+        Ok(())
     }
 
     /// The style's tables on the device (curvature colour map, 2D
@@ -433,6 +457,7 @@ impl Deferred {
         probe: bool,
         lit: bool,
         tf_table: &'a Buffer,
+        dsm: Option<(&'a Buffer, &'a Buffer)>,
     ) -> GpuResult<()> {
         let d = self
             .targets
@@ -511,7 +536,12 @@ impl Deferred {
         let table = self.curvature_table.as_ref().map_or(tf_table, |t| &t.0);
         let table2 = self.curvature_tf.as_ref().map_or(tf_table, |t| &t.0);
         let table3 = self.sphere_map.as_ref().map_or(tf_table, |t| &t.0);
-        let sset = self.shade.set.get(&[
+        let shade_pass = match (dsm, self.shade_lit.as_ref()) {
+            (Some(_), Some(p)) => p,
+            (None, _) => &self.shade,
+            (Some(_), None) => panic!("lit deferred shading without its pipeline"),
+        };
+        let mut offered = vec![
             ("hit_image", Bind::Image(&d.hit)),
             ("normal_image", Bind::Image(&d.normal)),
             ("compositing_buffer", Bind::Image(&t.compositing)),
@@ -523,8 +553,13 @@ impl Deferred {
                 "flow_image",
                 Bind::Image(self.flow.as_ref().map_or(&d.hit, |f| &f.a)),
             ),
-        ])?;
-        let su = vec![
+        ];
+        if let Some((index, nodes)) = dsm {
+            offered.push(("DsmIndex", Bind::Buffer(index)));
+            offered.push(("DsmNodes", Bind::Buffer(nodes)));
+        }
+        let sset = shade_pass.set.get(&offered)?;
+        let mut su = vec![
             uses(&d.hit, Access::StorageRead(c)),
             uses(&d.normal, Access::StorageRead(c)),
             uses(&d.direction, Access::StorageRead(c)),
@@ -537,7 +572,11 @@ impl Deferred {
                 Access::StorageRead(c),
             ),
         ];
-        let shade = &self.shade.pipeline;
+        if let Some((index, nodes)) = dsm {
+            su.push(uses(index, Access::StorageRead(c)));
+            su.push(uses(nodes, Access::StorageRead(c)));
+        }
+        let shade = &shade_pass.pipeline;
         if lit {
             graph.pass("shade").step(&su, move |cmd| {
                 shade.bind(cmd, &[frame_set, &*sset]);

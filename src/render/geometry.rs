@@ -2,14 +2,18 @@
 //! scene's opaque meshes rasterized with depth, lit by the scene light, into
 //! the geometry colour image and the geometry ray-parameter image — the
 //! exact distance along the pixel ray to the fragment's triangle plane
-//! (`glsl/geometry/`). Exists only when the scene has meshes.
+//! (`glsl/geometry/`). Exists only when the scene has meshes. In a volume
+//! lit through deep shadow maps the meshes receive the volume's shadows
+//! and each other's: the lit pipeline (`mesh.frag`'s LIT variant, made
+//! only for such frames) lights them by the scattering model's lights,
+//! each through the map's medium depth and the occluder hierarchy.
 
 use super::targets::{depth, NO_GEOMETRY_T};
 use super::{f32_bytes, FrameIo};
 use crate::geometry::Geometry;
 use crate::gpu::{
     binding, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, CachedSet,
-    Gpu, GpuResult, Graph, GraphicsDesc, Pipeline, SetLayout, Stages, SET_PASS,
+    Gpu, GpuResult, Graph, GraphicsDesc, PassPipeline, Pipeline, SetLayout, Stages, SET_PASS,
 };
 use crate::shaders;
 use ash::vk;
@@ -31,17 +35,51 @@ pub const GEOMETRY_BINDINGS: &[BindingDecl] = &[
     binding("Normals", 1, BK::StorageBuffer),
     binding("Indices", 2, BK::StorageBuffer),
     binding("Materials", 3, BK::StorageBuffer),
+    // The lit pipeline's: the deep shadow map and the occluders.
+    binding("DsmIndex", 4, BK::StorageBuffer),
+    binding("DsmNodes", 5, BK::StorageBuffer),
+    binding("OccluderNodes", 6, BK::StorageBuffer),
+    binding("OccluderTriangles", 7, BK::StorageBuffer),
 ];
+
+/// What the lit pipeline reads: the deep shadow map's index and node
+/// pool, and the meshes as occluders.
+pub struct MeshLight<'a> {
+    pub dsm_index: &'a Buffer,
+    pub dsm_nodes: &'a Buffer,
+    pub occluders: &'a super::light::Occluders,
+}
 
 pub struct GeometryPass {
     mesh: Pipeline,
     set: CachedSet,
+    /// Only for frames lit through deep shadow maps.
+    lit: Option<PassPipeline>,
     meshes: Option<MeshBuffers>,
+}
+
+fn mesh_desc() -> GraphicsDesc {
+    GraphicsDesc {
+        // Two-sided: meshes may be open or wound either way.
+        cull: vk::CullModeFlags::NONE,
+        depth_test: true,
+        depth_write: true,
+        depth_compare: depth::NEAREST_WINS,
+        color_formats: vec![vk::Format::R32G32B32A32_SFLOAT, vk::Format::R32_SFLOAT],
+        color_write: true,
+        depth_format: Some(vk::Format::D32_SFLOAT),
+    }
 }
 
 impl GeometryPass {
     pub fn new(gpu: &Gpu, frame: &Arc<SetLayout>) -> GpuResult<Self> {
-        let layout = SetLayout::new(gpu, "geometry", SET_PASS, GEOMETRY_BINDINGS)?;
+        let layout = SetLayout::for_shaders(
+            gpu,
+            "geometry",
+            SET_PASS,
+            GEOMETRY_BINDINGS,
+            &[shaders::GEOMETRY_MESH_VERT, shaders::GEOMETRY_MESH_FRAG],
+        )?;
         let mesh = Pipeline::graphics(
             gpu,
             "geometry (opaque meshes)",
@@ -49,22 +87,34 @@ impl GeometryPass {
             shaders::GEOMETRY_MESH_FRAG,
             &[frame, &layout],
             &[],
-            &GraphicsDesc {
-                // Two-sided: meshes may be open or wound either way.
-                cull: vk::CullModeFlags::NONE,
-                depth_test: true,
-                depth_write: true,
-                depth_compare: depth::NEAREST_WINS,
-                color_formats: vec![vk::Format::R32G32B32A32_SFLOAT, vk::Format::R32_SFLOAT],
-                color_write: true,
-                depth_format: Some(vk::Format::D32_SFLOAT),
-            },
+            &mesh_desc(),
         )?;
         Ok(GeometryPass {
             mesh,
             set: CachedSet::new(gpu, &layout, "geometry"),
+            lit: None,
             meshes: None,
         })
+    }
+
+    /// Makes the lit pipeline (`lit`: frames lit through deep shadow
+    /// maps) or drops it.
+    pub fn ensure_lit(&mut self, gpu: &Gpu, frame: &Arc<SetLayout>, lit: bool) -> GpuResult<()> {
+        if !lit {
+            self.lit = None;
+        } else if self.lit.is_none() {
+            self.lit = Some(PassPipeline::graphics(
+                gpu,
+                "geometry (meshes lit through the deep shadow map)",
+                shaders::GEOMETRY_MESH_VERT,
+                shaders::GEOMETRY_MESH_FRAG_LIT,
+                &[frame],
+                GEOMETRY_BINDINGS,
+                &[],
+                &mesh_desc(),
+            )?);
+        }
+        Ok(())
     }
 
     /// Uploads the meshes when they changed (by content hash).
@@ -112,48 +162,67 @@ impl GeometryPass {
         Ok(())
     }
 
-    /// Adds the pass (call after `upload`, with geometry targets).
-    pub fn add<'a>(&'a self, graph: &mut Graph<'a>, io: &FrameIo<'a>) -> GpuResult<()> {
+    /// Adds the pass (call after `upload`, with geometry targets; `light`
+    /// after `ensure_lit(.., true)`).
+    pub fn add<'a>(
+        &'a self,
+        graph: &mut Graph<'a>,
+        io: &FrameIo<'a>,
+        light: Option<MeshLight<'a>>,
+    ) -> GpuResult<()> {
         let (Some(m), Some(gt)) = (self.meshes.as_ref(), io.targets.geometry.as_ref()) else {
             panic!("geometry pass added without uploaded meshes or geometry targets");
         };
         let t = io.targets;
-        let set = self.set.get(&[
+        let mut offered = vec![
             ("Positions", Bind::Buffer(&m.positions)),
             ("Normals", Bind::Buffer(&m.normals)),
             ("Indices", Bind::Buffer(&m.indices)),
             ("Materials", Bind::Buffer(&m.materials)),
-        ])?;
+        ];
+        let mut reads = vec![
+            overwrites(&gt.color, Access::ColorAttachment),
+            overwrites(&gt.t, Access::ColorAttachment),
+            overwrites(&t.depth, Access::DepthAttachment),
+            uses(&m.positions, Access::StorageRead(Stages::Graphics)),
+            uses(&m.normals, Access::StorageRead(Stages::Fragment)),
+            uses(&m.indices, Access::StorageRead(Stages::Graphics)),
+            uses(&m.materials, Access::StorageRead(Stages::Fragment)),
+        ];
+        let (mesh, set) = match (&light, self.lit.as_ref()) {
+            (Some(l), Some(p)) => {
+                for (name, b) in [
+                    ("DsmIndex", l.dsm_index),
+                    ("DsmNodes", l.dsm_nodes),
+                    ("OccluderNodes", &l.occluders.nodes),
+                    ("OccluderTriangles", &l.occluders.triangles),
+                ] {
+                    offered.push((name, Bind::Buffer(b)));
+                    reads.push(uses(b, Access::StorageRead(Stages::Fragment)));
+                }
+                (&p.pipeline, p.set.get(&offered)?)
+            }
+            (None, _) => (&self.mesh, self.set.get(&offered)?),
+            (Some(_), None) => panic!("lit geometry pass added without its pipeline"),
+        };
         let frame_set = io.frame_set;
         let gpu = io.gpu;
         let (w, h) = (t.width, t.height);
-        let mesh = &self.mesh;
-        graph.pass("geometry").step(
-            &[
-                overwrites(&gt.color, Access::ColorAttachment),
-                overwrites(&gt.t, Access::ColorAttachment),
-                overwrites(&t.depth, Access::DepthAttachment),
-                uses(&m.positions, Access::StorageRead(Stages::Graphics)),
-                uses(&m.normals, Access::StorageRead(Stages::Fragment)),
-                uses(&m.indices, Access::StorageRead(Stages::Graphics)),
-                uses(&m.materials, Access::StorageRead(Stages::Fragment)),
-            ],
-            move |cmd| {
-                gpu.begin_rendering(
-                    cmd,
-                    w,
-                    h,
-                    &[
-                        (&gt.color, Some([0.0; 4])),
-                        (&gt.t, Some([NO_GEOMETRY_T, 0.0, 0.0, 0.0])),
-                    ],
-                    Some((&t.depth, depth::FAR)),
-                );
-                mesh.bind(cmd, &[frame_set, &set]);
-                gpu.draw(cmd, 3 * m.triangles, 1, 0);
-                gpu.end_rendering(cmd);
-            },
-        );
+        graph.pass("geometry").step(&reads, move |cmd| {
+            gpu.begin_rendering(
+                cmd,
+                w,
+                h,
+                &[
+                    (&gt.color, Some([0.0; 4])),
+                    (&gt.t, Some([NO_GEOMETRY_T, 0.0, 0.0, 0.0])),
+                ],
+                Some((&t.depth, depth::FAR)),
+            );
+            mesh.bind(cmd, &[frame_set, &set]);
+            gpu.draw(cmd, 3 * m.triangles, 1, 0);
+            gpu.end_rendering(cmd);
+        });
         Ok(())
     }
 

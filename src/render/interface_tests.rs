@@ -32,6 +32,8 @@ fn sets_of(path: &str) -> Vec<(u32, &'static [BindingDecl])> {
         "light/shadow.comp" => pass(super::light::SHADOW_BINDINGS),
         "light/dsm_build.comp" => pass(super::dsm::DSM_BUILD_BINDINGS),
         "light/dsm_indirect.comp" => pass(super::dsm::DSM_INDIRECT_BINDINGS),
+        f if f.starts_with("light/dsm_setup.") => vec![(2, super::dsm::DSM_SETUP_BINDINGS)],
+        f if f.starts_with("light/dsm_count.") => vec![(2, super::dsm::DSM_COUNT_BINDINGS)],
         "light/half_eye.comp" => pass(super::halfangle::HALF_EYE_BINDINGS),
         "light/half_light.comp" => pass(super::halfangle::HALF_LIGHT_BINDINGS),
         "light/half_mesh.comp" => vec![frame, (2, super::halfangle::HALF_MESH_BINDINGS)],

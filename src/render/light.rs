@@ -253,6 +253,13 @@ pub(crate) fn key_of(
     // The lit isosurface's map holds the solid at the iso value.
     k.push(s.iso_lit() as u64);
     k.push(s.iso_value.to_bits());
+    // Hybrid frames' light crosses their surfaces.
+    if s.blend == crate::model::BlendMode::Hybrid {
+        for i in &s.isosurfaces {
+            k.push(i.value.to_bits());
+            k.push(i.opacity.to_bits());
+        }
+    }
     k.push(residency.generation);
     k.push(residency.uploaded_bytes);
     k.push(s.skipping as u64);

@@ -267,6 +267,9 @@ pub struct Renderer {
     half: Option<halfangle::HalfAngle>,
     /// Only for frames lit through deep shadow maps.
     dsm: Option<dsm::DeepShadowMap>,
+    /// How deep shadow maps are built (the same map either way; for
+    /// measuring the alternatives).
+    pub dsm_build: dsm::BuildOptions,
     /// Only for frames whose meshes shadow a lit volume.
     occluders: Option<light::Occluders>,
     extra: Vec<Box<dyn ExtraPass>>,
@@ -363,6 +366,7 @@ impl Renderer {
             shadow: None,
             half: None,
             dsm: None,
+            dsm_build: dsm::BuildOptions::default(),
             occluders: None,
             extra: Vec::new(),
         })
@@ -495,13 +499,14 @@ impl Renderer {
         // pass's normals): the intersection pass is unshaded.
         // Volume illumination lights DVR samples instead of Blinn-Phong.
         let scatter = s.scatter_lit();
-        let iso_lit = s.iso_lit();
+        let iso_lit = s.iso_lit() || s.hybrid_lit();
         // Surface shading on a TF range keeps gradients for those samples
         // (half-angle slicing takes its own central differences).
         let shading = match scatter {
             None => s.shading && s.blend != BlendMode::Mip && !deferred,
-            // The lit isosurface needs its gradient.
-            Some(_) if iso_lit => true,
+            // The lit isosurfaces need their gradients (the deferred
+            // pipeline's shading pass takes the curvature pass's).
+            Some(_) if iso_lit => !deferred,
             Some(sc) => {
                 sc.surface.is_some()
                     && !matches!(sc.shadows, crate::model::scatter::Shadows::HalfAngle { .. })
@@ -575,6 +580,8 @@ impl Renderer {
             }
             if let Some(p) = self.geometry.as_mut() {
                 p.upload(&gpu, g)?;
+                // Meshes receive shadows through deep shadow maps.
+                p.ensure_lit(&gpu, &self.frame_layout, key.scatter == 4)?;
             }
             self.raysetup.ensure_geometry(&gpu, &self.frame_layout)?;
             self.post.ensure_geometry(&gpu)?;
@@ -605,6 +612,7 @@ impl Renderer {
             if let Some(d) = self.deferred.as_mut() {
                 d.ensure(&gpu, s.width, s.height, key.pools, key.packed)?;
                 d.ensure_style(&gpu, &s.style)?;
+                d.ensure_lit(&gpu, deferred && iso_lit)?;
                 // The flow's history holds for one view of one surface
                 // (the key is built only for frames with a flow).
                 let flow = s.style.curvature_flow.as_ref().filter(|_| deferred);
@@ -772,6 +780,7 @@ impl Renderer {
             // Built (layer by layer, synchronously) before the frame when
             // what it depends on changed.
             let tf_table = self.tables.tf().expect("TF table");
+            d.build = self.dsm_build;
             d.ensure(
                 &io,
                 f,
@@ -780,11 +789,20 @@ impl Renderer {
                 key.packed,
                 self.occluders.as_ref(),
                 tf_table,
+                self.raysetup.proxy_boxes(),
             )?;
         }
         let mut graph = Graph::new();
         if let (true, Some(p)) = (with_geometry, self.geometry.as_ref()) {
-            p.add(&mut graph, &io)?;
+            let light = match (self.dsm.as_ref(), self.occluders.as_ref()) {
+                (Some(d), Some(o)) => Some(geometry::MeshLight {
+                    dsm_index: &d.index,
+                    dsm_nodes: &d.nodes,
+                    occluders: o,
+                }),
+                _ => None,
+            };
+            p.add(&mut graph, &io, light)?;
         }
         let near_plane_cuts = RaySetup::near_plane_cuts(f.camera, s, &self.residency);
         let mode = RaySetupMode {
@@ -844,8 +862,12 @@ impl Renderer {
                 key.packed,
                 f.readback_aov,
                 probe,
-                s.shading || !s.style.is_plain(),
+                s.shading || !s.style.is_plain() || iso_lit,
                 tf_table,
+                self.dsm
+                    .as_ref()
+                    .filter(|_| iso_lit && !probe)
+                    .map(|m| (&m.index, &m.nodes)),
             )?;
         }
         if let (Some(_), Some(o)) = (&culling, self.occlusion.as_ref()) {

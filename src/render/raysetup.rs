@@ -104,6 +104,13 @@ fn length_pipeline(
 }
 
 impl RaySetup {
+    /// The active bricks' boxes (merged runs) and their count, as the
+    /// last `update_boxes` left them (the deep shadow map's ray setup
+    /// rasterizes them too).
+    pub fn proxy_boxes(&self) -> (&Buffer, u32) {
+        (&self.proxy_boxes, self.box_count)
+    }
+
     pub fn new(gpu: &Gpu, frame: &Arc<SetLayout>) -> GpuResult<Self> {
         let rgba = vk::Format::R32G32B32A32_SFLOAT;
         let d32 = Some(vk::Format::D32_SFLOAT);

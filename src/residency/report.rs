@@ -381,9 +381,20 @@ impl MemReport {
                 d.build_ms,
                 d.layer_passes
             );
-            if let Some(g) = d.indirect {
+            s += &if d.ray_setup {
+                format!(
+                    "                  light rays set up from the active bricks' faces ({:.1} ms, {:.2} MiB during the build)\n",
+                    d.setup_ms,
+                    mib(d.setup_bytes)
+                )
+            } else {
+                "                  light rays set up by the volume box (no fragment-stage atomics, or turned off)\n"
+                    .to_string()
+            };
+            for g in &d.indirect {
                 s += &format!(
-                    "                  indirect light (multiple scattering): {}x{} texels x {} slices = {:.2} MiB, in the node pool after the bricks\n",
+                    "                  indirect light (multiple scattering) of light {}: {}x{} texels x {} slices = {:.2} MiB, in the node pool after the bricks\n",
+                    g.light + 1,
                     g.n,
                     g.n,
                     g.slices,

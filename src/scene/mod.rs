@@ -439,20 +439,14 @@ impl Scene {
                 &file.light_source,
                 &cx,
             )?;
-            let iso_deep = settings.blend == BlendMode::Iso
-                && matches!(sc.shadows, crate::model::scatter::Shadows::Deep { .. });
-            if settings.blend != BlendMode::Dvr && !iso_deep {
+            let deep = matches!(sc.shadows, crate::model::scatter::Shadows::Deep { .. });
+            if settings.blend != BlendMode::Dvr
+                && !(deep && matches!(settings.blend, BlendMode::Iso | BlendMode::Hybrid))
+            {
                 bail!(cx.err(
                     "render",
                     "blend",
-                    "[scattering] lights DVR samples (blend = \"dvr\"), or an isosurface through deep shadow maps (blend = \"iso\" with shadows = \"deep\")"
-                ));
-            }
-            if iso_deep && settings.iso_shading == crate::model::IsoShading::Deferred {
-                bail!(cx.err(
-                    "render",
-                    "iso_shading",
-                    "an isosurface lit through deep shadow maps shades in the ray caster: iso_shading = \"march\""
+                    "[scattering] lights DVR samples (blend = \"dvr\"), or isosurfaces through deep shadow maps (blend = \"iso\" or \"hybrid\" with shadows = \"deep\")"
                 ));
             }
             if file.style.is_some() {

@@ -7,26 +7,34 @@
 //! Per light one map (a directional light: an orthographic plane fitted to
 //! the active bricks' projection; a point light: six cube faces around it),
 //! R x R texels in tiles of T x T. Each texel's ray from the light is
-//! marched through the volume and its accumulated opacity compressed on the
-//! fly into nodes (src/model/dsm.rs), NODES_PER_LAYER per layer. Memory is
+//! set up from the active bricks' faces rasterized into the face
+//! (`setup.rs`), marched through the volume and its accumulated opacity
+//! compressed on the fly into nodes (src/model/dsm.rs), NODES_PER_LAYER
+//! per layer. Memory is
 //! managed here, not by the driver: a node brick holds one layer of one
 //! tile; the index table (the "second index texture") maps (tile, layer) to
 //! its brick's slot in the node pool; bricks come from a slot pool
 //! (`residency::slots::SlotPool`) within a byte budget. Construction goes
 //! tile by tile and layer by layer: only tiles that see an active brick get
-//! a first layer; after each layer a per-tile counter (a workgroup atomic,
-//! read back) says how many texels need another, and only those tiles get
-//! one. When the budget refuses a brick the map is rebuilt with epsilon
+//! a first layer; after each layer a per-tile count (a workgroup atomic,
+//! read back, or occlusion queries: `BuildOptions`) says how many texels
+//! need another, and only those tiles get one. When the budget refuses a brick the map is rebuilt with epsilon
 //! doubled (reported, never silent); rebuilt only when the lights, the TF,
 //! the clip state, the residency or the meshes change: a camera move reuses
 //! it.
+
+mod layout;
+mod setup;
+
+pub use layout::*;
+use setup::no_attachments;
 
 use super::FrameIo;
 use crate::gpu::{
     binding, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, Gpu, GpuError,
     GpuResult, Graph, PassPipeline, SetLayout, Stages, Submission, Timestamps,
 };
-use crate::model::scatter::{LightKind, Scattering, Shadows};
+use crate::model::scatter::{Scattering, Shadows};
 use crate::residency::slots::SlotPool;
 use crate::residency::Residency;
 use crate::shaders;
@@ -47,6 +55,52 @@ pub const DSM_BUILD_BINDINGS: &[BindingDecl] = &[
     binding("DsmNeed", 5, BK::StorageBuffer),
     binding("OccluderNodes", 6, BK::StorageBuffer),
     binding("OccluderTriangles", 7, BK::StorageBuffer),
+    binding("DsmSetup", 8, BK::StorageBuffer),
+];
+
+/// Set 2 of `glsl/light/dsm_count.*` (the layer count by occlusion
+/// queries).
+pub const DSM_COUNT_BINDINGS: &[BindingDecl] = &[
+    binding("DsmIndex", 0, BK::StorageBuffer),
+    binding("DsmState", 1, BK::StorageBuffer),
+];
+
+/// How the build finds the tiles that need another layer.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub enum LayerCount {
+    /// A workgroup atomic counter in the build's dispatch, read back
+    /// (the default: measured faster, README "Deep shadow maps").
+    #[default]
+    Atomic,
+    /// An occlusion query per tile around a tile-sized draw whose
+    /// fragments pass where a texel's ray goes on (`glsl/light/
+    /// dsm_count.*`), as the lecture's GPU construction has it.
+    OcclusionQuery,
+}
+
+/// How the map is built (the same map either way; for measuring).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BuildOptions {
+    /// The light's rays start and end at the active bricks' faces
+    /// (rasterized); false: the volume box and the clip region alone.
+    pub ray_setup: bool,
+    pub layer_count: LayerCount,
+}
+
+impl Default for BuildOptions {
+    fn default() -> Self {
+        BuildOptions {
+            ray_setup: true,
+            layer_count: LayerCount::Atomic,
+        }
+    }
+}
+
+/// Set 2 of `glsl/light/dsm_setup.*` (the light's ray setup).
+pub const DSM_SETUP_BINDINGS: &[BindingDecl] = &[
+    binding("Boxes", 0, BK::StorageBuffer),
+    binding("DsmIndex", 1, BK::StorageBuffer),
+    binding("DsmSetup", 2, BK::StorageBuffer),
 ];
 
 const BUILD_COMP: [&[u8]; 4] = [
@@ -56,41 +110,10 @@ const BUILD_COMP: [&[u8]; 4] = [
     shaders::LIGHT_DSM_BUILD_COMP_POOLS4,
 ];
 
-/// Nodes per texel per layer (a node brick holds T^2 texels x this).
-pub const NODES_PER_LAYER: u32 = 4;
-/// Layers per tile at most (the index table's depth): 256 nodes per texel.
-pub const MAX_LAYERS: u32 = 64;
-/// Index words before the faces (glsl/include/dsm.glsl).
-const HEADER_WORDS: usize = 16;
-const FACE_WORDS: usize = 16;
 /// Floats of a texel's state between layers.
-const STATE_FLOATS: u64 = 8;
+const STATE_FLOATS: u64 = 9;
 /// Rebuilds with epsilon doubled before the budget's refusal is an error.
 const MAX_RETRIES: u32 = 8;
-
-/// The second, low-resolution regular map of the multiple-scattering
-/// approximation (`glsl/light/dsm_indirect.comp`): N x N texels of the
-/// first light's map plane, `slices` slabs along its travel, cubic cells.
-#[derive(Clone, Copy, Debug, serde::Serialize)]
-pub struct Grid {
-    #[serde(skip)]
-    pub origin: DVec3,
-    #[serde(skip)]
-    pub u: DVec3,
-    #[serde(skip)]
-    pub v: DVec3,
-    #[serde(skip)]
-    pub w: DVec3,
-    pub n: u32,
-    pub slices: u32,
-    /// The blur's tap distance (texels) per slab: tan(cone).
-    pub blur: f64,
-    /// The forward fraction of out-scattered light, (1 + g) / 2.
-    pub forward: f64,
-    /// Where it starts in the node pool (floats).
-    pub base: u32,
-    pub bytes: u64,
-}
 
 /// Set 2 of `glsl/light/dsm_indirect.comp`.
 pub const DSM_INDIRECT_BINDINGS: &[BindingDecl] = &[
@@ -107,20 +130,6 @@ const INDIRECT_COMP: [&[u8]; 4] = [
     shaders::LIGHT_DSM_INDIRECT_COMP_POOLS3,
     shaders::LIGHT_DSM_INDIRECT_COMP_POOLS4,
 ];
-
-/// One map face on the CPU (the index buffer's face record).
-#[derive(Clone, Copy, Debug)]
-pub struct Face {
-    pub light: usize,
-    /// Orthographic (a directional light's map) or a cube face.
-    pub ortho: bool,
-    pub origin: DVec3,
-    pub u: DVec3,
-    pub v: DVec3,
-    pub w: DVec3,
-    pub first_tile: u32,
-    pub resolution: u32,
-}
 
 /// What the last build made (`rtvg render`, `rtvg mem`).
 #[derive(Clone, Debug, Default, serde::Serialize)]
@@ -152,12 +161,21 @@ pub struct DsmStats {
     pub index_bytes: u64,
     /// Layer dispatches of the last build (all its attempts).
     pub layer_passes: u32,
+    /// The light's rays start and end at the active bricks' faces
+    /// rasterized into every face (false: the volume box and clip
+    /// region alone, on devices without fragment-stage atomics), the
+    /// pass's milliseconds and its transient buffer's bytes.
+    pub ray_setup: bool,
+    pub setup_ms: f64,
+    pub setup_bytes: u64,
+    /// How the tiles that need another layer were found.
+    pub layer_count: LayerCount,
     pub build_ms: f64,
     /// Times the map was built so far.
     pub builds: u64,
-    /// The multiple-scattering approximation's second map (frames with
-    /// `multiple_scattering`).
-    pub indirect: Option<Grid>,
+    /// The multiple-scattering approximation's second maps, one per
+    /// directional light (frames with `multiple_scattering`).
+    pub indirect: Vec<Grid>,
 }
 
 impl DsmStats {
@@ -179,6 +197,14 @@ pub struct DeepShadowMap {
     pipelines: HashMap<(u8, bool, bool, bool), PassPipeline>,
     /// The indirect grid's pass, by the same key (never mesh occluders).
     indirect_pipelines: HashMap<(u8, bool, bool, bool), PassPipeline>,
+    /// The light's ray setup (made by the first build that uses it).
+    setup_pipeline: Option<PassPipeline>,
+    /// The layer count by occlusion queries (made when first used).
+    count_pipeline: Option<PassPipeline>,
+    /// How the next builds go.
+    pub build: BuildOptions,
+    /// Per face the texels' entries and exits (during a build only).
+    setup: Buffer,
     /// Header, faces and the (tile, layer) -> slot table.
     pub index: Buffer,
     /// The node bricks: slot s holds T^2 texels x NODES_PER_LAYER x (z, V).
@@ -189,150 +215,6 @@ pub struct DeepShadowMap {
     pub faces: Vec<Face>,
     key: Vec<u64>,
     pub stats: DsmStats,
-}
-
-/// Unit vectors a, b completing unit w to a right-handed frame.
-fn basis(w: DVec3) -> (DVec3, DVec3) {
-    let helper = if w.x.abs() < 0.9 { DVec3::X } else { DVec3::Y };
-    let a = w.cross(helper).normalize();
-    (a, w.cross(a))
-}
-
-/// The faces of every light, fitted to the active bricks' boxes.
-pub fn faces_for(sc: &Scattering, boxes: &[[DVec3; 2]], resolution: u32, tile: u32) -> Vec<Face> {
-    let per = resolution / tile;
-    let mut faces = Vec::new();
-    let mut first = 0u32;
-    let corners = |b: [DVec3; 2]| {
-        (0..8).map(move |c| {
-            DVec3::new(
-                if c & 1 == 0 { b[0].x } else { b[1].x },
-                if c & 2 == 0 { b[0].y } else { b[1].y },
-                if c & 4 == 0 { b[0].z } else { b[1].z },
-            )
-        })
-    };
-    for (li, l) in sc.lights.iter().enumerate() {
-        match l.kind {
-            LightKind::Directional { toward } => {
-                let w = -toward;
-                let (a, b) = basis(w);
-                let (mut x0, mut x1, mut y0, mut y1, mut d0) =
-                    (f64::MAX, f64::MIN, f64::MAX, f64::MIN, f64::MAX);
-                for bx in boxes {
-                    for p in corners(*bx) {
-                        x0 = x0.min(p.dot(a));
-                        x1 = x1.max(p.dot(a));
-                        y0 = y0.min(p.dot(b));
-                        y1 = y1.max(p.dot(b));
-                        d0 = d0.min(p.dot(w));
-                    }
-                }
-                if boxes.is_empty() {
-                    (x0, x1, y0, y1, d0) = (0.0, 1.0, 0.0, 1.0, 0.0);
-                }
-                // Square texels; one texel of margin on each side, so a
-                // sample on a brick's face interpolates texels that saw it.
-                let side = (x1 - x0).max(y1 - y0).max(1e-9);
-                let texel = side / (resolution - 2) as f64;
-                let half = 0.5 * resolution as f64 * texel;
-                let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
-                faces.push(Face {
-                    light: li,
-                    ortho: true,
-                    origin: a * (cx - half) + b * (cy - half) + w * (d0 - texel),
-                    u: a * texel,
-                    v: b * texel,
-                    w,
-                    first_tile: first,
-                    resolution,
-                });
-                first += per * per;
-            }
-            LightKind::Point { position } => {
-                for f in 0..6 {
-                    let axis = f / 2;
-                    let sign = if f % 2 == 0 { 1.0 } else { -1.0 };
-                    let e = |i: usize| DVec3::AXES[i % 3];
-                    faces.push(Face {
-                        light: li,
-                        ortho: false,
-                        origin: position,
-                        u: e(axis + 1),
-                        v: e(axis + 2),
-                        w: e(axis) * sign,
-                        first_tile: first,
-                        resolution,
-                    });
-                    first += per * per;
-                }
-            }
-        }
-    }
-    faces
-}
-
-/// Tiles of `f` (ids relative to the face) that see any of `boxes`:
-/// the texel rectangle of each box's projected corners, widened by a
-/// texel for the bilinear lookup. A box that reaches behind a cube face's
-/// plane through the light covers the whole face (conservative).
-pub fn tiles_seen(f: &Face, boxes: &[[DVec3; 2]], resolution: u32, tile: u32) -> Vec<bool> {
-    let per = (resolution / tile) as usize;
-    let r = resolution as f64;
-    let mut seen = vec![false; per * per];
-    let mut mark = |c0: [f64; 2], c1: [f64; 2]| {
-        let lo = |c: f64| ((c - 1.0).floor().clamp(0.0, r - 1.0) as usize) / tile as usize;
-        let hi = |c: f64| ((c + 1.0).ceil().clamp(0.0, r - 1.0) as usize) / tile as usize;
-        for ty in lo(c0[1])..=hi(c1[1]) {
-            for tx in lo(c0[0])..=hi(c1[0]) {
-                seen[ty * per + tx] = true;
-            }
-        }
-    };
-    for b in boxes {
-        let mut c0 = [f64::MAX; 2];
-        let mut c1 = [f64::MIN; 2];
-        let mut behind = 0;
-        let mut front = 0;
-        for c in 0..8 {
-            let p = DVec3::new(
-                if c & 1 == 0 { b[0].x } else { b[1].x },
-                if c & 2 == 0 { b[0].y } else { b[1].y },
-                if c & 4 == 0 { b[0].z } else { b[1].z },
-            );
-            let d = p - f.origin;
-            let t = if f.ortho {
-                [
-                    d.dot(f.u) / f.u.length_squared(),
-                    d.dot(f.v) / f.v.length_squared(),
-                ]
-            } else {
-                let m = d.dot(f.w);
-                if m <= 1e-9 * d.length().max(1e-30) {
-                    behind += 1;
-                    continue;
-                }
-                front += 1;
-                [
-                    (d.dot(f.u) / m * 0.5 + 0.5) * r,
-                    (d.dot(f.v) / m * 0.5 + 0.5) * r,
-                ]
-            };
-            for i in 0..2 {
-                c0[i] = c0[i].min(t[i] - 0.5);
-                c1[i] = c1[i].max(t[i] - 0.5);
-            }
-        }
-        if !f.ortho && front == 0 {
-            continue;
-        }
-        if behind > 0 {
-            mark([0.0, 0.0], [r, r]);
-        } else if c1[0] >= -1.0 && c1[1] >= -1.0 && c0[0] <= r && c0[1] <= r {
-            mark(c0, c1);
-        }
-    }
-    seen
 }
 
 /// Everything the map depends on, as bits (the shadow volume's key and
@@ -387,6 +269,10 @@ impl DeepShadowMap {
             volume_layouts: volume.to_vec(),
             pipelines: HashMap::new(),
             indirect_pipelines: HashMap::new(),
+            setup_pipeline: None,
+            count_pipeline: None,
+            build: BuildOptions::default(),
+            setup: small("dsm_no_ray_setup")?,
             index: small("dsm_index")?,
             nodes: small("dsm_nodes")?,
             extinction: small("dsm_extinction")?,
@@ -400,7 +286,9 @@ impl DeepShadowMap {
 
     /// Builds the map for frame `f` if what it depends on changed
     /// (synchronously: one submission per layer, each read back). The
-    /// frame's uniforms and volume set must be written.
+    /// frame's uniforms and volume set must be written; `proxy`: the
+    /// active bricks' boxes (the camera's ray setup's) and their count.
+    #[allow(clippy::too_many_arguments)]
     pub fn ensure(
         &mut self,
         io: &FrameIo,
@@ -410,6 +298,7 @@ impl DeepShadowMap {
         packed: bool,
         occluders: Option<&super::light::Occluders>,
         tf_table: &Buffer,
+        proxy: (&Buffer, u32),
     ) -> GpuResult<bool> {
         let Shadows::Deep {
             epsilon,
@@ -422,7 +311,8 @@ impl DeepShadowMap {
             unreachable!("DeepShadowMap::ensure without a deep shadow map")
         };
         let residency = io.residency;
-        let key = key_of(f, sc, residency, occluders);
+        let mut key = key_of(f, sc, residency, occluders);
+        key.extend([self.build.ray_setup as u64, self.build.layer_count as u64]);
         if key == self.key {
             return Ok(false);
         }
@@ -471,6 +361,10 @@ impl DeepShadowMap {
                 }
             }
         }
+        let setup_started = Instant::now();
+        let ray_setup = !built.is_empty() && self.ray_setup(io, &faces, tile, proxy)?;
+        let setup_ms = setup_started.elapsed().as_secs_f64() * 1e3;
+        let setup_bytes = if ray_setup { self.setup.size } else { 0 };
         let brick_bytes = (tile * tile * NODES_PER_LAYER * 8) as u64;
         let limit = gpu.limits().max_storage_buffer_range as u64;
         let budget_slots = (budget.min(limit) / brick_bytes) as usize;
@@ -490,6 +384,7 @@ impl DeepShadowMap {
                 pools,
                 packed,
                 occluders,
+                ray_setup,
                 &mut passes,
             )? {
                 Ok(done) => break done,
@@ -506,10 +401,14 @@ impl DeepShadowMap {
                 }
             }
         };
-        // The multiple-scattering approximation's second map, after the
-        // node bricks in the pool.
-        let grid = match (sc.multiple, faces.first()) {
-            (Some(cone), Some(f0)) if f0.ortho && f0.light == 0 => {
+        // The ray setup's buffer exists only during the build.
+        self.setup = super::light::placeholder(gpu, "dsm_no_ray_setup")?;
+        // The multiple-scattering approximation's second maps (one per
+        // directional light), after the node bricks in the pool.
+        let mut grids: Vec<Grid> = Vec::new();
+        let mut base = self.nodes.size / 4;
+        if let Some(cone) = sc.multiple {
+            for f0 in faces.iter().filter(|f| f.ortho) {
                 let n = (resolution / 8).max(16);
                 let scale = resolution as f64 / n as f64;
                 let (u, v) = (f0.u * scale, f0.v * scale);
@@ -529,26 +428,8 @@ impl DeepShadowMap {
                     .fold(0.0, f64::max);
                 let slices = ((depth / dl).ceil() as u32).clamp(1, 4096);
                 let floats = 4 * n as u64 * n as u64 * slices as u64;
-                let base = (self.nodes.size / 4) as u32;
-                let bytes = floats * 4;
-                if self.nodes.size + bytes > gpu.limits().max_storage_buffer_range as u64 {
-                    return Err(GpuError::Limit(format!(
-                        "the deep shadow map's node bricks and its indirect light ({n}x{n}x{slices}) need more than one storage buffer binds: lower dsm_resolution (now {resolution})"
-                    )));
-                }
-                let usage = vk::BufferUsageFlags::STORAGE_BUFFER
-                    | vk::BufferUsageFlags::TRANSFER_SRC
-                    | vk::BufferUsageFlags::TRANSFER_DST;
-                let both = Buffer::new(
-                    gpu,
-                    "dsm_nodes",
-                    self.nodes.size + bytes,
-                    usage,
-                    MemoryLocation::GpuOnly,
-                )?;
-                copy(gpu, &self.nodes, &both, self.nodes.size, false)?;
-                self.nodes = both;
-                Some(Grid {
+                grids.push(Grid {
+                    light: f0.light,
                     origin: f0.origin,
                     u,
                     v,
@@ -557,14 +438,36 @@ impl DeepShadowMap {
                     slices,
                     blur: cone.to_radians().tan(),
                     forward: 0.5 * (1.0 + sc.phase.mean_cosine()),
-                    base,
-                    bytes,
-                })
+                    base: base as u32,
+                    bytes: floats * 4,
+                });
+                base += floats;
             }
-            _ => None,
-        };
-        // The final index: header, faces, table.
-        let words = header_words(&faces, tile, eps, grid.as_ref());
+        }
+        let grid_bytes: u64 = grids.iter().map(|g| g.bytes).sum();
+        if grid_bytes > 0 {
+            if self.nodes.size + grid_bytes > gpu.limits().max_storage_buffer_range as u64 {
+                return Err(GpuError::Limit(format!(
+                    "the deep shadow map's node bricks and its indirect light ({} grid(s), {:.1} MiB) need more than one storage buffer binds: lower dsm_resolution (now {resolution})",
+                    grids.len(),
+                    grid_bytes as f64 / 1048576.0
+                )));
+            }
+            let usage = vk::BufferUsageFlags::STORAGE_BUFFER
+                | vk::BufferUsageFlags::TRANSFER_SRC
+                | vk::BufferUsageFlags::TRANSFER_DST;
+            let both = Buffer::new(
+                gpu,
+                "dsm_nodes",
+                self.nodes.size + grid_bytes,
+                usage,
+                MemoryLocation::GpuOnly,
+            )?;
+            copy(gpu, &self.nodes, &both, self.nodes.size, false)?;
+            self.nodes = both;
+        }
+        // The final index: header, faces, grids, table.
+        let words = header_words(&faces, tile, eps, &grids);
         let mut all = words;
         all.extend(&table);
         let bytes: Vec<u8> = all.iter().flat_map(|x| x.to_le_bytes()).collect();
@@ -574,8 +477,8 @@ impl DeepShadowMap {
             &bytes,
             vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_SRC,
         )?;
-        if let Some(g) = &grid {
-            self.indirect(io, g, tf_table, pools, packed)?;
+        for (gi, g) in grids.iter().enumerate() {
+            self.indirect(io, gi as u32, g, tf_table, pools, packed)?;
         }
         let mut hist = vec![0u32; MAX_LAYERS as usize];
         for &n in &layers {
@@ -605,9 +508,13 @@ impl DeepShadowMap {
             node_bytes: self.nodes.size,
             index_bytes: self.index.size,
             layer_passes: passes,
+            ray_setup,
+            setup_ms,
+            setup_bytes,
+            layer_count: self.build.layer_count,
             build_ms: started.elapsed().as_secs_f64() * 1e3,
             builds: self.stats.builds + 1,
-            indirect: grid,
+            indirect: grids,
         };
         self.faces = faces;
         self.key = key;
@@ -629,16 +536,31 @@ impl DeepShadowMap {
         pools: u8,
         packed: bool,
         occluders: Option<&super::light::Occluders>,
+        ray_setup: bool,
         passes: &mut u32,
     ) -> GpuResult<Result<(Vec<u32>, Vec<u32>, usize), u64>> {
         let gpu = io.gpu;
+        if self.build.layer_count == LayerCount::OcclusionQuery && self.count_pipeline.is_none() {
+            self.count_pipeline = Some(PassPipeline::graphics(
+                gpu,
+                "deep shadow map layer count (occlusion queries)",
+                shaders::LIGHT_DSM_COUNT_VERT,
+                shaders::LIGHT_DSM_COUNT_FRAG,
+                &[],
+                DSM_COUNT_BINDINGS,
+                &[],
+                &no_attachments(),
+            )?);
+        }
         let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
         let mut table = vec![u32::MAX; (tiles_total * MAX_LAYERS) as usize];
         let mut layers = vec![0u32; built.len()];
         self.slots.reset(budget_slots);
         let brick_floats = (tile * tile * NODES_PER_LAYER * 2) as u64;
-        // The header (the build reads faces and epsilon from it).
-        let words = header_words(faces, tile, eps, None);
+        // The header (the build reads faces and epsilon from it, and
+        // whether the ray setup's entries and exits are bound).
+        let mut words = header_words(faces, tile, eps, &[]);
+        words[11] = ray_setup as u32;
         let bytes: Vec<u8> = words.iter().flat_map(|x| x.to_le_bytes()).collect();
         self.index = Buffer::upload(gpu, "dsm_index", &bytes, storage)?;
         if built.is_empty() {
@@ -683,6 +605,14 @@ impl DeepShadowMap {
             usage,
             MemoryLocation::GpuOnly,
         )?;
+        // One query per built tile, made once: each layer resets and uses
+        // the first of them.
+        let queries = match self.build.layer_count {
+            LayerCount::Atomic => None,
+            LayerCount::OcclusionQuery => {
+                Some(crate::gpu::OcclusionQueries::new(gpu, built.len() as u32)?)
+            }
+        };
         let mut todo: Vec<usize> = (0..built.len()).collect();
         let mut next_slot = 0usize;
         for layer in 0..MAX_LAYERS {
@@ -740,13 +670,20 @@ impl DeepShadowMap {
                 pools,
                 packed,
                 occluders,
+                queries.as_ref().map(|q| (q, &todo[..], tile)),
             )?;
             *passes += 1;
-            let counts = need.read()?;
+            let counts: Vec<u64> = match &queries {
+                None => need
+                    .read()?
+                    .chunks_exact(4)
+                    .map(|c| u32::from_le_bytes(c.try_into().unwrap()) as u64)
+                    .collect(),
+                Some(q) => q.read(todo.len() as u32)?,
+            };
             let mut next = Vec::new();
             for (w, &i) in todo.iter().enumerate() {
-                let c = u32::from_le_bytes(counts[4 * w..4 * w + 4].try_into().unwrap());
-                if c > 0 {
+                if counts[w] > 0 {
                     next.push(i);
                 }
             }
@@ -783,7 +720,13 @@ impl DeepShadowMap {
         pools: u8,
         packed: bool,
         occluders: Option<&super::light::Occluders>,
+        queries: Option<(&crate::gpu::OcclusionQueries, &[usize], u32)>,
     ) -> GpuResult<()> {
+        if queries.is_some() && self.count_pipeline.is_none() {
+            return Err(GpuError::Limit(
+                "the deep shadow map's occlusion-query count pipeline was not made".into(),
+            ));
+        }
         let p = self
             .pipelines
             .get(&(
@@ -806,9 +749,11 @@ impl DeepShadowMap {
             ("DsmNeed", Bind::Buffer(need)),
             ("OccluderNodes", Bind::Buffer(onodes)),
             ("OccluderTriangles", Bind::Buffer(otris)),
+            ("DsmSetup", Bind::Buffer(&self.setup)),
         ])?;
         let c = Stages::Compute;
         let mut u = vec![
+            uses(&self.setup, Access::StorageRead(c)),
             uses(&self.extinction, Access::StorageRead(c)),
             uses(&self.index, Access::StorageRead(c)),
             uses(&self.nodes, Access::StorageWrite(c)),
@@ -825,13 +770,44 @@ impl DeepShadowMap {
         let gpu = io.gpu;
         let pipeline = &p.pipeline;
         let mut graph = Graph::new();
-        graph
-            .pass("deep shadow map layer")
-            .step(&u, move |cmd| {
-                pipeline.bind(cmd, &[frame_set, volume_set, &*set]);
-                gpu.dispatch(cmd, groups, 1, 1);
-            })
-            .step(&[uses(need, Access::HostRead)], |_| {});
+        let pass = graph.pass("deep shadow map layer");
+        pass.step(&u, move |cmd| {
+            pipeline.bind(cmd, &[frame_set, volume_set, &*set]);
+            gpu.dispatch(cmd, groups, 1, 1);
+        });
+        match (queries, self.count_pipeline.as_ref()) {
+            (Some((q, todo, tile)), Some(cp)) => {
+                // The tiles' texels whose rays go on, by one occlusion
+                // query per tile (each a T x T draw).
+                let cset = cp.set.get(&[
+                    ("DsmIndex", Bind::Buffer(&self.index)),
+                    ("DsmState", Bind::Buffer(state)),
+                ])?;
+                let cpipe = &cp.pipeline;
+                let f = Stages::Fragment;
+                pass.step(
+                    &[
+                        uses(state, Access::StorageRead(f)),
+                        uses(&self.index, Access::StorageRead(f)),
+                    ],
+                    move |cmd| {
+                        q.reset(cmd);
+                        gpu.begin_rendering(cmd, tile, tile, &[], None);
+                        cpipe.bind(cmd, &[&*cset]);
+                        for (w, &i) in todo.iter().enumerate() {
+                            cpipe.push(cmd, [i as u32, 0, 0, 0]);
+                            q.begin(cmd, w as u32);
+                            gpu.draw(cmd, 3, 1, 0);
+                            q.end(cmd, w as u32);
+                        }
+                        gpu.end_rendering(cmd);
+                    },
+                );
+            }
+            _ => {
+                pass.step(&[uses(need, Access::HostRead)], |_| {});
+            }
+        }
         let mut ts = Timestamps::new(gpu, 1)?;
         graph.run(gpu, &mut ts, Submission::Once, "deep shadow map layer")?;
         Ok(())
@@ -841,6 +817,7 @@ impl DeepShadowMap {
     fn indirect(
         &mut self,
         io: &FrameIo,
+        gi: u32,
         g: &Grid,
         tf_table: &Buffer,
         pools: u8,
@@ -892,7 +869,7 @@ impl DeepShadowMap {
             let set = set.clone();
             pass.step(&u, move |cmd| {
                 pipeline.bind(cmd, &[frame_set, volume_set, &*set]);
-                pipeline.push(cmd, [k, 0, 0, 0]);
+                pipeline.push(cmd, [k, gi, 0, 0]);
                 gpu.dispatch_8x8(cmd, g.n, g.n);
             });
         }
@@ -948,42 +925,6 @@ impl DeepShadowMap {
     }
 }
 
-/// A deep shadow map read back to the host.
-pub struct DsmData {
-    pub index: Vec<u32>,
-    pub nodes: Vec<f32>,
-    pub faces: Vec<Face>,
-}
-
-impl DsmData {
-    /// Texel (x, y) of face `f`: its node list (z, V) up to the end
-    /// marker, walking its layers as `glsl/include/dsm.glsl` does.
-    pub fn texel_nodes(&self, f: usize, x: u32, y: u32) -> Vec<(f32, f32)> {
-        let w = &self.index;
-        let (tile, layers, table, k) = (w[4], w[5], w[6] as usize, w[7]);
-        let face = &self.faces[f];
-        let per = face.resolution / tile;
-        let id = face.first_tile + (y / tile) * per + x / tile;
-        let local = (y % tile) * tile + x % tile;
-        let mut out = Vec::new();
-        for l in 0..layers {
-            let slot = w[table + (id * layers + l) as usize];
-            if slot == u32::MAX {
-                break;
-            }
-            let base = ((slot * tile * tile + local) * k * 2) as usize;
-            for j in 0..k as usize {
-                let (z, v) = (self.nodes[base + 2 * j], self.nodes[base + 2 * j + 1]);
-                if z >= 3.4e38 {
-                    return out;
-                }
-                out.push((z, v));
-            }
-        }
-        out
-    }
-}
-
 /// Copies the first `bytes` of `src` into `dst` (growing or shrinking the
 /// node pool; with `host`, a host-visible `dst` the CPU reads next).
 fn copy(gpu: &Gpu, src: &Buffer, dst: &Buffer, bytes: u64, host: bool) -> GpuResult<()> {
@@ -1017,63 +958,4 @@ fn copy(gpu: &Gpu, src: &Buffer, dst: &Buffer, bytes: u64, host: bool) -> GpuRes
     let mut ts = Timestamps::new(gpu, 1)?;
     graph.run(gpu, &mut ts, Submission::Once, "deep shadow map pool copy")?;
     Ok(())
-}
-
-/// The index buffer's header and faces (glsl/include/dsm.glsl).
-fn header_words(faces: &[Face], tile: u32, eps: f64, grid: Option<&Grid>) -> Vec<u32> {
-    let records = faces.len() + grid.is_some() as usize;
-    let mut w = vec![0u32; HEADER_WORDS + FACE_WORDS * records];
-    let mut li = usize::MAX;
-    for (i, f) in faces.iter().enumerate() {
-        if f.light != li {
-            li = f.light;
-            w[li] = i as u32;
-        }
-    }
-    w[4] = tile;
-    w[5] = MAX_LAYERS;
-    w[6] = (HEADER_WORDS + FACE_WORDS * records) as u32;
-    w[7] = NODES_PER_LAYER;
-    w[8] = (eps as f32).to_bits();
-    w[9] = faces.len() as u32;
-    w[10] = u32::MAX;
-    if let Some(g) = grid {
-        w[10] = faces.len() as u32;
-        w[12] = g.base;
-        w[13] = g.slices;
-        let b = HEADER_WORDS + FACE_WORDS * faces.len();
-        let rec = [
-            g.origin.x, g.origin.y, g.origin.z, g.n as f64, g.u.x, g.u.y, g.u.z, g.blur, g.v.x,
-            g.v.y, g.v.z, g.forward, g.w.x, g.w.y, g.w.z, 0.0,
-        ];
-        for (k, x) in rec.iter().enumerate() {
-            w[b + k] = (*x as f32).to_bits();
-        }
-    }
-    for (i, f) in faces.iter().enumerate() {
-        let b = HEADER_WORDS + FACE_WORDS * i;
-        let res = f.resolution;
-        let rec = [
-            f.origin.x,
-            f.origin.y,
-            f.origin.z,
-            res as f64,
-            f.u.x,
-            f.u.y,
-            f.u.z,
-            (res / tile) as f64,
-            f.v.x,
-            f.v.y,
-            f.v.z,
-            f.first_tile as f64,
-            f.w.x,
-            f.w.y,
-            f.w.z,
-            if f.ortho { 0.0 } else { 1.0 },
-        ];
-        for (k, x) in rec.iter().enumerate() {
-            w[b + k] = (*x as f32).to_bits();
-        }
-    }
-    w
 }
