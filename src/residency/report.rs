@@ -231,8 +231,9 @@ impl MemReport {
         ];
         let title = match &self.deep_shadow_map {
             Some(d) => format!(
-                "DEEP SHADOW MAP: {} FACES OF {} TEXELS, BRICKS OF {} KIB, BUDGET {:.0} MIB",
+                "DEEP SHADOW MAP: {} FACE(S) {}X{}, {} KIB BRICKS, BUDGET {:.0} MIB",
                 d.faces,
+                d.resolution,
                 d.resolution,
                 d.brick_bytes / 1024,
                 d.budget_bytes as f64 / (1 << 20) as f64
