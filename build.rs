@@ -8,14 +8,80 @@
 //! that exist only in some frames: a pipeline never declares a resource the
 //! scene does not use); `A+B` defines both, as `IDENT_A_B`.
 //!
-//! The modules compile on every core, one shaderc compiler per thread;
-//! spirv-opt's performance passes take most of the time (about 5 s per ray
-//! caster variant). `RTVG_SHADER_OPT=zero cargo build` skips them for quick
-//! development builds (seconds instead of minutes); such a build sets
-//! `shaders::OPTIMIZED = false` and `rtvg bench` says so in its header, as
-//! its timings are not the product's.
+//! Optimization (`RTVG_SHADER_OPT`, README "Shader build"):
+//! - `lean` (the default): glslang's SPIR-V, then spirv-opt's per-function
+//!   clean-up passes (`LEAN_PASSES`: no inlining, no loop unrolling). The
+//!   drivers inline, unroll and optimize again when they build a pipeline
+//!   (lavapipe through NIR and LLVM), after the specialization constants
+//!   are known; exhaustive inlining here only multiplied every
+//!   specialized branch into each call site.
+//! - `performance`: shaderc's `-O` (spirv-opt's performance passes with
+//!   exhaustive inlining); modules several times larger and minutes of
+//!   build.
+//! - `zero`: glslang's output as it is.
+//!
+//! Modules are cached under `target/<profile>/shader-cache/` (or
+//! `RTVG_SHADER_CACHE`) by a hash of the preprocessed source (the file, its
+//! includes and defines), the stage, the mode and the pass list: an edit
+//! recompiles only the modules whose preprocessed text changed. The jobs run
+//! on every core, slowest first, one shaderc compiler per thread. Each
+//! module's compile time goes to `OUT_DIR/shader-times.txt` (and to build
+//! warnings with `RTVG_SHADER_TIMES=1`), with the cache's hits and misses.
+//!
+//! Debug information (`OpSource`/`OpLine`) is left out unless
+//! `RTVG_SHADER_DEBUG=1` (for a GPU debugger); the names (`OpName`) stay,
+//! as the interface checks read the binding names from them.
 
 use std::path::{Path, PathBuf};
+
+/// spirv-opt's passes for `lean`: each works within a function, so no
+/// call site is duplicated (measured in README "Shader build").
+const LEAN_PASSES: &[&str] = &[
+    "--eliminate-dead-functions",
+    "--private-to-local",
+    "--eliminate-local-single-block",
+    "--eliminate-local-single-store",
+    "--scalar-replacement=100",
+    "--convert-local-access-chains",
+    "--ssa-rewrite",
+    "--ccp",
+    "--simplify-instructions",
+    "--eliminate-dead-branches",
+    "--merge-blocks",
+    "--redundancy-elimination",
+    "--eliminate-dead-code-aggressive",
+    "--cfg-cleanup",
+    "--eliminate-dead-functions",
+];
+
+/// Bumped when the build's compilation changes in a way the key does not
+/// see (a new shaderc, a fixed pass).
+const CACHE_VERSION: u32 = 1;
+
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Mode {
+    Lean,
+    Performance,
+    Zero,
+}
+
+impl Mode {
+    fn from_env() -> Mode {
+        match std::env::var("RTVG_SHADER_OPT").as_deref() {
+            Ok("") | Ok("lean") | Err(_) => Mode::Lean,
+            Ok("performance") => Mode::Performance,
+            Ok("zero") => Mode::Zero,
+            Ok(v) => panic!("RTVG_SHADER_OPT={v}: expected lean, performance or zero"),
+        }
+    }
+    fn name(self) -> &'static str {
+        match self {
+            Mode::Lean => "lean",
+            Mode::Performance => "performance",
+            Mode::Zero => "zero",
+        }
+    }
+}
 
 fn collect(dir: &Path, out: &mut Vec<PathBuf>) {
     let mut entries: Vec<_> = std::fs::read_dir(dir)
@@ -39,43 +105,106 @@ fn collect(dir: &Path, out: &mut Vec<PathBuf>) {
     }
 }
 
+fn walk_all(dir: &Path, out: &mut Vec<PathBuf>) {
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            walk_all(&p, out);
+        } else {
+            out.push(p);
+        }
+    }
+}
+
+/// 128-bit FNV-1a: a cache key, not a security boundary (a collision
+/// would reuse a wrong module; at 2^-64 odds per pair it is not a concern).
+fn fnv128(parts: &[&[u8]]) -> String {
+    let mut h: u128 = 0x6c62272e07bb014262b821756295c58d;
+    for p in parts {
+        for &b in p.iter().chain((p.len() as u64).to_le_bytes().iter()) {
+            h ^= b as u128;
+            h = h.wrapping_mul(0x0000000001000000000000000000013B);
+        }
+    }
+    format!("{h:032x}")
+}
+
+struct Job {
+    path: PathBuf,
+    rel: PathBuf,
+    kind: shaderc::ShaderKind,
+    source: std::sync::Arc<String>,
+    name: String,
+    define: Option<String>,
+}
+
+/// How one job went: the module, or the compiler's message; whether the
+/// cache had it; seconds.
+struct Done {
+    spv: Result<Vec<u8>, String>,
+    hit: bool,
+    seconds: f64,
+}
+
 fn main() {
     let root = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").unwrap());
     let glsl = root.join("glsl");
+    let out_dir = PathBuf::from(std::env::var("OUT_DIR").unwrap());
     println!("cargo:rerun-if-changed=glsl");
     println!("cargo:rerun-if-changed=build.rs");
-    println!("cargo:rerun-if-env-changed=RTVG_SHADER_OPT");
+    for v in [
+        "RTVG_SHADER_OPT",
+        "RTVG_SHADER_CACHE",
+        "RTVG_SHADER_DEBUG",
+        "RTVG_SHADER_TIMES",
+        "SPIRV_OPT",
+    ] {
+        println!("cargo:rerun-if-env-changed={v}");
+    }
+    let mode = Mode::from_env();
+    let debug = std::env::var("RTVG_SHADER_DEBUG").map(|v| v == "1").unwrap_or(false);
 
     let mut files = Vec::new();
     collect(&glsl, &mut files);
     // Every file (includes too) retriggers the build when it changes.
     let mut all = Vec::new();
-    fn walk_all(dir: &Path, out: &mut Vec<PathBuf>) {
-        for e in std::fs::read_dir(dir).unwrap().flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                walk_all(&p, out);
-            } else {
-                out.push(p);
-            }
-        }
-    }
     walk_all(&glsl, &mut all);
     for p in &all {
         println!("cargo:rerun-if-changed={}", p.display());
     }
 
-    // Every (module, define) pair is one job; the jobs compile on as many
-    // threads as there are cores, one shaderc compiler per thread (the
-    // optimizer dominates: the ray caster's variants took minutes in turn).
-    struct Job {
-        path: PathBuf,
-        rel: PathBuf,
-        kind: shaderc::ShaderKind,
-        source: std::sync::Arc<String>,
-        name: String,
-        define: Option<String>,
-    }
+    // OUT_DIR is target/<profile>/build/rtvg-<hash>/out: the cache sits in
+    // target/<profile>/shader-cache, shared by every build of the profile.
+    let cache = std::env::var_os("RTVG_SHADER_CACHE")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            out_dir
+                .ancestors()
+                .nth(3)
+                .map(|p| p.join("shader-cache"))
+                .unwrap_or_else(|| out_dir.join("shader-cache"))
+        });
+    std::fs::create_dir_all(&cache)
+        .unwrap_or_else(|e| panic!("cannot create the shader cache {}: {e}", cache.display()));
+    let spirv_opt = std::env::var("SPIRV_OPT").unwrap_or_else(|_| "spirv-opt".into());
+    let opt_version = if mode == Mode::Lean {
+        match std::process::Command::new(&spirv_opt).arg("--version").output() {
+            Ok(o) if o.status.success() => String::from_utf8_lossy(&o.stdout).into_owned(),
+            _ => panic!(
+                "{spirv_opt} not found: the lean shader build runs spirv-opt \
+                 (Debian package spirv-tools; tools/setup.sh installs it), \
+                 or set RTVG_SHADER_OPT=zero"
+            ),
+        }
+    } else {
+        String::new()
+    };
+    let options_key = format!(
+        "v{CACHE_VERSION} mode={} debug={debug} passes={} spirv-opt={opt_version}",
+        mode.name(),
+        LEAN_PASSES.join(" ")
+    );
+
     let mut jobs = Vec::new();
     for path in &files {
         let rel = path.strip_prefix(&glsl).unwrap().to_path_buf();
@@ -111,59 +240,86 @@ fn main() {
             });
         }
     }
+    // Largest sources first (the ray casters), so that the last job to
+    // finish is a small one.
+    let mut order: Vec<usize> = (0..jobs.len()).collect();
+    order.sort_by_key(|&i| std::cmp::Reverse(jobs[i].source.len()));
+
     let threads = std::thread::available_parallelism()
         .map(|n| n.get())
         .unwrap_or(1)
         .min(jobs.len().max(1));
     let next = std::sync::atomic::AtomicUsize::new(0);
-    let mut results: Vec<Option<Result<Vec<u8>, String>>> = (0..jobs.len()).map(|_| None).collect();
-    let mut seconds = vec![0.0f64; jobs.len()];
+    let mut results: Vec<Option<Done>> = (0..jobs.len()).map(|_| None).collect();
+    let t_all = std::time::Instant::now();
     std::thread::scope(|scope| {
         let handles: Vec<_> = (0..threads)
             .map(|_| {
-                let (jobs, next, glsl) = (&jobs, &next, &glsl);
+                let (jobs, next, glsl, order) = (&jobs, &next, &glsl, &order);
+                let (cache, options_key, spirv_opt) = (&cache, &options_key, &spirv_opt);
                 scope.spawn(move || {
                     let compiler = shaderc::Compiler::new().expect("shaderc compiler");
                     let mut done = Vec::new();
                     loop {
-                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                        let Some(j) = jobs.get(i) else { break };
+                        let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(&i) = order.get(k) else { break };
+                        let j = &jobs[i];
                         let t0 = std::time::Instant::now();
-                        let r = compile(
-                            &compiler,
-                            &j.source,
-                            j.kind,
-                            &j.path,
-                            glsl,
-                            j.define.as_deref(),
+                        let r = build_module(
+                            &compiler, j, glsl, mode, debug, cache, options_key, spirv_opt,
                         );
-                        done.push((i, r, t0.elapsed().as_secs_f64()));
+                        let (spv, hit) = match r {
+                            Ok((s, hit)) => (Ok(s), hit),
+                            Err(e) => (Err(e), false),
+                        };
+                        done.push((
+                            i,
+                            Done {
+                                spv,
+                                hit,
+                                seconds: t0.elapsed().as_secs_f64(),
+                            },
+                        ));
                     }
                     done
                 })
             })
             .collect();
         for h in handles {
-            for (i, r, t) in h.join().expect("shader compile thread") {
-                results[i] = Some(r);
-                seconds[i] = t;
+            for (i, d) in h.join().expect("shader compile thread") {
+                results[i] = Some(d);
             }
         }
     });
-    // Each module's compile time, slowest first, in OUT_DIR/shader-times.txt
-    // (and as build warnings with RTVG_SHADER_TIMES=1): where the build's
-    // minutes go.
+    let results: Vec<Done> = results.into_iter().map(|r| r.expect("every job ran")).collect();
+    // Each module's compile time, slowest first: where the build's time goes.
     {
         let mut order: Vec<usize> = (0..jobs.len()).collect();
-        order.sort_by(|&a, &b| seconds[b].total_cmp(&seconds[a]));
-        let total: f64 = seconds.iter().sum();
-        let mut txt = format!("{total:.1} s in {} modules\n", jobs.len());
+        order.sort_by(|&a, &b| results[b].seconds.total_cmp(&results[a].seconds));
+        let total: f64 = results.iter().map(|r| r.seconds).sum();
+        let hits = results.iter().filter(|r| r.hit).count();
+        let bytes: usize = results
+            .iter()
+            .map(|r| r.spv.as_ref().map(|s| s.len()).unwrap_or(0))
+            .sum();
+        let mut txt = format!(
+            "{total:.1} CPU-s in {} modules ({} compiled, {hits} from the cache), {:.1} s wall on {threads} threads, mode {}, {:.2} MB of SPIR-V\n",
+            jobs.len(),
+            jobs.len() - hits,
+            t_all.elapsed().as_secs_f64(),
+            mode.name(),
+            bytes as f64 / 1e6
+        );
         for &i in &order {
-            txt.push_str(&format!("{:8.2} s  {}\n", seconds[i], jobs[i].name));
+            txt.push_str(&format!(
+                "{:8.2} s {:>9} B{}  {}\n",
+                results[i].seconds,
+                results[i].spv.as_ref().map(|s| s.len()).unwrap_or(0),
+                if results[i].hit { " (cached)" } else { "" },
+                jobs[i].name
+            ));
         }
-        let dir = PathBuf::from(std::env::var("OUT_DIR").unwrap());
-        std::fs::write(dir.join("shader-times.txt"), &txt).unwrap();
-        println!("cargo:rerun-if-env-changed=RTVG_SHADER_TIMES");
+        std::fs::write(out_dir.join("shader-times.txt"), &txt).unwrap();
         if std::env::var_os("RTVG_SHADER_TIMES").is_some() {
             for l in txt.lines().take(25) {
                 println!("cargo:warning={l}");
@@ -175,11 +331,13 @@ fn main() {
     let mut errors = Vec::new();
     for (j, r) in jobs.iter().zip(results) {
         let (name, define, rel) = (&j.name, &j.define, &j.rel);
-        match r.expect("every job ran") {
+        match r.spv {
             Ok(spv_bytes) => {
-                let spv = PathBuf::from(std::env::var("OUT_DIR").unwrap())
-                    .join(format!("{}.spv", name.to_lowercase()));
-                std::fs::write(&spv, spv_bytes).unwrap();
+                let spv = out_dir.join(format!("{}.spv", name.to_lowercase()));
+                // Rewritten only when it changed (its time stamp stays).
+                if std::fs::read(&spv).ok().as_deref() != Some(&spv_bytes[..]) {
+                    std::fs::write(&spv, &spv_bytes).unwrap();
+                }
                 all.push_str(&format!(
                     "    (\"{}{}\", {name}),\n",
                     rel.display(),
@@ -224,42 +382,40 @@ fn main() {
         "/// Every compiled module: (path under glsl/ [#define NAME], SPIR-V).\npub const ALL: &[(&str, &[u8])] = &[\n{all}];\n"
     ));
     out_rs.push_str(&format!(
-        "/// Whether spirv-opt's performance passes ran (`RTVG_SHADER_OPT` unset).\npub const OPTIMIZED: bool = {};\n",
-        !unoptimized()
+        "/// How the modules were optimized (`RTVG_SHADER_OPT`: lean, performance or zero).\npub const OPT_MODE: &str = \"{}\";\n",
+        mode.name()
     ));
-    let out = PathBuf::from(std::env::var("OUT_DIR").unwrap()).join("shaders.rs");
-    std::fs::write(out, out_rs).unwrap();
-}
-
-fn unoptimized() -> bool {
-    match std::env::var("RTVG_SHADER_OPT") {
-        Ok(v) if v == "zero" => true,
-        Ok(v) if v.is_empty() || v == "performance" => false,
-        Ok(v) => panic!("RTVG_SHADER_OPT={v}: expected zero or performance"),
-        Err(_) => false,
+    out_rs.push_str(&format!(
+        "/// Whether the modules had the product's optimization (`RTVG_SHADER_OPT` unset or `lean`).\npub const OPTIMIZED: bool = {};\n",
+        mode == Mode::Lean
+    ));
+    let out = out_dir.join("shaders.rs");
+    if std::fs::read_to_string(&out).ok().as_deref() != Some(out_rs.as_str()) {
+        std::fs::write(out, out_rs).unwrap();
     }
 }
 
-fn compile(
-    compiler: &shaderc::Compiler,
-    source: &str,
-    kind: shaderc::ShaderKind,
-    path: &Path,
+fn options<'a>(
     glsl: &Path,
     define: Option<&str>,
-) -> Result<Vec<u8>, String> {
+    mode: Mode,
+    debug: bool,
+) -> shaderc::CompileOptions<'a> {
     let include_dir = glsl.join("include");
     let mut opts = shaderc::CompileOptions::new().unwrap();
     opts.set_target_env(
         shaderc::TargetEnv::Vulkan,
         shaderc::EnvVersion::Vulkan1_3 as u32,
     );
-    if unoptimized() {
-        opts.set_optimization_level(shaderc::OptimizationLevel::Zero);
-    } else {
-        opts.set_optimization_level(shaderc::OptimizationLevel::Performance);
+    opts.set_optimization_level(match mode {
+        Mode::Performance => shaderc::OptimizationLevel::Performance,
+        Mode::Lean | Mode::Zero => shaderc::OptimizationLevel::Zero,
+    });
+    // -O strips the names the interface checks read: keep them with the
+    // debug information.
+    if debug || mode == Mode::Performance {
+        opts.set_generate_debug_info();
     }
-    opts.set_generate_debug_info();
     for d in define.iter().flat_map(|d| d.split('+')) {
         opts.add_macro_definition(d, Some("1"));
     }
@@ -288,17 +444,82 @@ fn compile(
             "#include \"{name}\" not found (searched glsl/include/)"
         ))
     });
-    compiler
-        .compile_into_spirv(
-            source,
-            kind,
-            &path.display().to_string(),
-            "main",
-            Some(&opts),
-        )
+    opts
+}
+
+/// One module: from the cache when its key is there, else compiled (and
+/// optimized) and stored. Returns the module and whether it was a hit.
+#[allow(clippy::too_many_arguments)]
+fn build_module(
+    compiler: &shaderc::Compiler,
+    j: &Job,
+    glsl: &Path,
+    mode: Mode,
+    debug: bool,
+    cache: &Path,
+    options_key: &str,
+    spirv_opt: &str,
+) -> Result<(Vec<u8>, bool), String> {
+    let tag = |e: String| match &j.define {
+        Some(d) => format!("{e} (with #define {d})"),
+        None => e,
+    };
+    let file = j.path.display().to_string();
+    let opts = options(glsl, j.define.as_deref(), mode, debug);
+    // The preprocessed text holds the includes and the defines' effect.
+    let pre = compiler
+        .preprocess(&j.source, &file, "main", Some(&opts))
+        .map_err(|e| tag(format!("{e}")))?;
+    let key = fnv128(&[
+        pre.as_text().as_bytes(),
+        format!("{:?}", j.kind).as_bytes(),
+        j.define.as_deref().unwrap_or("").as_bytes(),
+        options_key.as_bytes(),
+    ]);
+    let cached = cache.join(format!("{}-{key}.spv", j.name.to_lowercase()));
+    if let Ok(spv) = std::fs::read(&cached) {
+        if spv.len() >= 20 && spv.len() % 4 == 0 && spv[..4] == 0x0723_0203u32.to_le_bytes() {
+            return Ok((spv, true));
+        }
+    }
+    let mut spv = compiler
+        .compile_into_spirv(&j.source, j.kind, &file, "main", Some(&opts))
         .map(|a| a.as_binary_u8().to_vec())
-        .map_err(|e| match define {
-            Some(d) => format!("{e} (with #define {d})"),
-            None => format!("{e}"),
-        })
+        .map_err(|e| tag(format!("{e}")))?;
+    if mode == Mode::Lean {
+        spv = lean(&spv, spirv_opt, &cached).map_err(|e| tag(format!("{file}: {e}")))?;
+    }
+    // Written under a temporary name, then renamed: a build stopped midway
+    // leaves no half module under the key.
+    let tmp = cached.with_extension(format!("tmp{}", std::process::id()));
+    std::fs::write(&tmp, &spv).map_err(|e| format!("writing {}: {e}", tmp.display()))?;
+    std::fs::rename(&tmp, &cached).map_err(|e| format!("writing {}: {e}", cached.display()))?;
+    Ok((spv, false))
+}
+
+/// spirv-opt's `LEAN_PASSES` over a module (through files beside the cache
+/// entry).
+fn lean(spv: &[u8], spirv_opt: &str, cached: &Path) -> Result<Vec<u8>, String> {
+    let input = cached.with_extension(format!("in{}", std::process::id()));
+    let output = cached.with_extension(format!("out{}", std::process::id()));
+    std::fs::write(&input, spv).map_err(|e| format!("writing {}: {e}", input.display()))?;
+    let run = std::process::Command::new(spirv_opt)
+        .args(LEAN_PASSES)
+        .arg("--target-env=vulkan1.3")
+        .arg(&input)
+        .arg("-o")
+        .arg(&output)
+        .output();
+    let _ = std::fs::remove_file(&input);
+    let run = run.map_err(|e| format!("running {spirv_opt}: {e}"))?;
+    if !run.status.success() {
+        let _ = std::fs::remove_file(&output);
+        return Err(format!(
+            "{spirv_opt} failed: {}",
+            String::from_utf8_lossy(&run.stderr)
+        ));
+    }
+    let out = std::fs::read(&output).map_err(|e| format!("reading {}: {e}", output.display()));
+    let _ = std::fs::remove_file(&output);
+    out
 }

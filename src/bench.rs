@@ -575,9 +575,12 @@ impl BenchReport {
             "{}rtvg bench: {} on {} at {}x{}, {}{}; reference: {} field, step {} voxel, every {} px\n\
              bricks of {}^3: {} virtual, {} active, {} empty, {} constant, {} resident at level {}\n",
             if crate::shaders::OPTIMIZED {
-                ""
+                String::new()
             } else {
-                "note: shaders built with RTVG_SHADER_OPT=zero (no spirv-opt passes): timings are not the product's\n"
+                format!(
+                    "note: shaders built with RTVG_SHADER_OPT={}, not the product's lean build: timings are not the product's\n",
+                    crate::shaders::OPT_MODE
+                )
             },
             self.scene,
             self.device,

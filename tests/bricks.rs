@@ -2,7 +2,7 @@
 //! (the unbricked CPU reference is matched within the parity tolerances of
 //! tests/gpu.rs), empty space is skipped, and classification follows the TF.
 
-mod common;
+use crate::common;
 
 use common::*;
 use glam::DVec3;

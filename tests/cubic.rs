@@ -25,7 +25,7 @@
 //!   0.99 stored units were measured, ten times the weight bound): one unit
 //!   of an integer format (one stored unit) per fetch, times the same sums.
 
-mod common;
+use crate::common;
 
 use glam::DVec3;
 use rtvg::bench::cubic::{bench_points, cpu_twin, cubic_bench, CubicOut};

@@ -4,7 +4,7 @@
 //! inside the surface, a plane, no hit at all, a hit exactly on a brick
 //! face (bricks of 8 voxels: many faces on screen).
 
-mod common;
+use crate::common;
 
 use common::{finish, gpu, orbit, sdf, settings, shell_tf};
 use glam::DVec3;

@@ -3,7 +3,7 @@
 //! transition), and frames in flight converging to the identical image.
 //! Validation and synchronization validation on; every test ends clean.
 
-mod common;
+use crate::common;
 
 use ash::vk;
 use common::*;

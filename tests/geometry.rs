@@ -2,7 +2,7 @@
 //! reference extended with the same meshes and clip state (lavapipe or
 //! RTVG_DEVICE, validation on), and mesh-file errors.
 
-mod common;
+use crate::common;
 
 use common::*;
 use glam::{DMat4, DVec3};

@@ -1,7 +1,7 @@
 //! GPU tests on lavapipe (or RTVG_DEVICE), validation on: every test ends
 //! with `finish`, which fails on any validation message or leaked allocation.
 
-mod common;
+use crate::common;
 
 use common::*;
 use glam::DVec3;

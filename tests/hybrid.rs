@@ -2,7 +2,7 @@
 //! every crossing of an isosurface is composited with its opacity, and the
 //! volume counts only behind the first crossing. Validation on.
 
-mod common;
+use crate::common;
 
 use common::*;
 use rtvg::model::{BlendMode, Isosurface};

@@ -3,7 +3,7 @@
 //! curvature at its own hit), and the contours' thickness against the
 //! Kindlmann prediction.
 
-mod common;
+use crate::common;
 
 use common::{finish, gpu, orbit, sdf, shell_tf};
 use glam::DVec3;

@@ -3,7 +3,7 @@
 //! normalization, the mean cosines and the stability near |g| = 1).
 //! Validation on.
 
-mod common;
+use crate::common;
 
 use rtvg::model::phase::PhaseFunction;
 

@@ -15,7 +15,7 @@
 //! runs more. A failure prints its seed; each becomes a named regression
 //! test below.
 
-mod common;
+use crate::common;
 
 use common::*;
 use glam::DVec3;

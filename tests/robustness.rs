@@ -3,7 +3,7 @@
 //! planes, TF domains the GPU's f32 lookup cannot resolve (an error, not a
 //! silent image). Validation on; every test ends clean.
 
-mod common;
+use crate::common;
 
 use common::*;
 use rtvg::render::Renderer;

@@ -2,7 +2,7 @@
 //! scattering against closed forms, and the GPU (no shadows, shadow
 //! volume) against the reference, with the validation layer on.
 
-mod common;
+use crate::common;
 
 use common::*;
 use glam::DVec3;

@@ -2,7 +2,7 @@
 //! reference, its Lipschitz bound on a field that is no distance field,
 //! and exact distance fields of closed meshes (`rtvg convert --sdf`).
 
-mod common;
+use crate::common;
 
 use common::{finish, gpu, orbit, settings};
 use glam::DVec3;

@@ -4,7 +4,7 @@
 //! ramp whose every ray sees one value, and every mode against the CPU
 //! reference (the f64 twin in src/reference/mod.rs).
 
-mod common;
+use crate::common;
 
 use common::{diffs, discrete, finish, gpu, orbit, stats, Case};
 use rtvg::model::illustrate::{SphereMap, Style, StyleTf};

@@ -1,7 +1,7 @@
 //! Readers on files the tests write, and every bad-input case: each must be
 //! a clear error naming the file and the problem (no panic, no hang).
 
-mod common;
+use crate::common;
 
 use common::dicom::{dcm_value, write_dcm, write_series, DcmSlice};
 

@@ -30,7 +30,7 @@ fn main() {
     };
     let gpu = match Gpu::new(&GpuOptions {
         validate: true,
-        device: None,
+        ..Default::default()
     }) {
         Ok(g) => g,
         Err(e) => {

@@ -4,7 +4,7 @@
 # any validation error or warning).
 #
 # Every test binary runs, even after another failed, each under a time
-# limit (RTVG_TEST_TIMEOUT seconds, default 600): a hang is a failure that
+# limit (RTVG_TEST_TIMEOUT seconds, default 300): a hang is a failure that
 # names the binary, not a stuck CI. Under CI the device is pinned to
 # lavapipe (RTVG_DEVICE=llvmpipe) unless RTVG_DEVICE says otherwise.
 set -euo pipefail
@@ -16,9 +16,10 @@ export RUST_TEST_THREADS="${RUST_TEST_THREADS:-2}"
 if [ -n "${CI:-}" ]; then
   export RTVG_DEVICE="${RTVG_DEVICE:-llvmpipe}"
 fi
-limit="${RTVG_TEST_TIMEOUT:-600}"
+limit="${RTVG_TEST_TIMEOUT:-300}"
 start=$(date +%s)
 cargo build --release --locked --all-targets
+built=$(date +%s)
 # The test executables, as cargo built them.
 # (test harnesses only, in deps/: the rtvg binary is an artifact too.)
 mapfile -t bins < <(cargo test --release --locked --no-run --message-format=json 2>/dev/null \
@@ -32,13 +33,16 @@ log="$(mktemp)"
 export RTVG_SKIP_LOG="$(mktemp)"
 status=0
 timed_out=()
+times=()
 for bin in "${bins[@]}"; do
   name=$(basename "$bin")
   echo "     Running $name (limit ${limit} s)"
+  t0=$(date +%s)
   set +e
   timeout --kill-after=10 "$limit" "$bin" 2>&1 | tee -a "$log"
   rc=${PIPESTATUS[0]}
   set -e
+  times+=("${name%-*} $(( $(date +%s) - t0 )) s")
   if [ "$rc" -eq 124 ] || [ "$rc" -eq 137 ]; then
     echo "tools/test.sh: $name exceeded ${limit} s and was stopped"
     timed_out+=("$name")
@@ -58,6 +62,7 @@ passed=$((passed - skipped))
 if [ "${#timed_out[@]}" -gt 0 ]; then
   echo "tools/test.sh: timed out: ${timed_out[*]}"
 fi
+echo "tools/test.sh: build $(( built - start )) s; per test binary: $(IFS=,; echo "${times[*]}" | sed 's/,/, /g')"
 echo "tools/test.sh: suite finished in $(( $(date +%s) - start )) s"
 if [ "${skipped:-0}" -gt 0 ]; then
   printf '%s\n' "$skips" | sed 's/^/tools\/test.sh: /'

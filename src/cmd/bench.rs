@@ -7,18 +7,33 @@ use super::*;
 pub struct BenchArgs {
     /// A scene file (.toml) or a volume file alone (default: the built-in scene).
     pub scene: Option<PathBuf>,
-    /// Step sizes in voxels, comma-separated.
-    #[arg(long, value_delimiter = ',', default_value = "0.25,0.5,1,2")]
+    /// The whole sweep: steps 0.25,0.5,1,2, 8 timed frames after 2 warm-up
+    /// frames, with the plain (no skipping) and pre-integrated rows. The
+    /// default is a quick look (about a minute on 2 CPU cores with
+    /// lavapipe): steps 0.5,1, 4 frames after 1 warm-up, skipping rows only.
+    #[arg(long)]
+    pub full: bool,
+    /// Step sizes in voxels, comma-separated (default 0.5,1; with --full
+    /// 0.25,0.5,1,2).
+    #[arg(long, value_delimiter = ',')]
     pub steps: Vec<f64>,
-    /// Timed frames per configuration (after warm-up).
-    #[arg(long, default_value_t = 8)]
-    pub frames: usize,
-    /// Warm-up frames per configuration.
-    #[arg(long, default_value_t = 2)]
-    pub warmup: usize,
-    /// Skip the pre-integrated rows.
+    /// Timed frames per configuration, after warm-up (default 4; with
+    /// --full 8).
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// Warm-up frames per configuration (default 1; with --full 2).
+    #[arg(long)]
+    pub warmup: Option<usize>,
+    /// Add the pre-integrated rows (on with --full).
+    #[arg(long)]
+    pub preint: bool,
+    /// Skip the pre-integrated rows (with --full).
     #[arg(long)]
     pub no_preint: bool,
+    /// Add the plain (no empty-space skipping) comparison rows (on with
+    /// --full).
+    #[arg(long)]
+    pub plain: bool,
     /// Reference step in voxels.
     #[arg(long, default_value_t = 1.0 / 16.0)]
     pub ref_step: f64,
@@ -31,7 +46,8 @@ pub struct BenchArgs {
     /// Timing only: skip the CPU reference and the error columns.
     #[arg(long)]
     pub no_error: bool,
-    /// Skip the plain (no empty-space skipping) comparison rows.
+    /// Skip the plain (no empty-space skipping) comparison rows (with
+    /// --full).
     #[arg(long)]
     pub no_plain: bool,
     /// Write the table as CSV here.
@@ -67,10 +83,13 @@ pub struct BenchArgs {
 pub fn run(gpu_args: &GpuArgs, args: BenchArgs) -> Result<()> {
     let BenchArgs {
         scene,
+        full,
         steps,
         frames,
         warmup,
+        preint,
         no_preint,
+        plain,
         ref_step,
         ref_stride,
         ref_field,
@@ -85,6 +104,21 @@ pub fn run(gpu_args: &GpuArgs, args: BenchArgs) -> Result<()> {
         dsm_tiles,
         over,
     } = args;
+    let steps = match (steps.is_empty(), full) {
+        (false, _) => steps,
+        (true, false) => vec![0.5, 1.0],
+        (true, true) => vec![0.25, 0.5, 1.0, 2.0],
+    };
+    let frames = frames.unwrap_or(if full { 8 } else { 4 });
+    let warmup = warmup.unwrap_or(if full { 2 } else { 1 });
+    if preint && no_preint {
+        bail!("--preint and --no-preint: choose one");
+    }
+    if plain && no_plain {
+        bail!("--plain and --no-plain: choose one");
+    }
+    let with_preint = preint || (full && !no_preint);
+    let with_plain = plain || (full && !no_plain);
     if let Some(bad) = shadow_cells
         .iter()
         .find(|c| !(c.is_power_of_two() && **c <= 64))
@@ -179,7 +213,7 @@ pub fn run(gpu_args: &GpuArgs, args: BenchArgs) -> Result<()> {
         frames: frames.max(1),
         warmup,
         // Pre-integrated tables hold TF colours, not scattered light.
-        preintegrated: !no_preint
+        preintegrated: with_preint
             && scene.settings.blend == BlendMode::Dvr
             && scene.settings.scattering.is_none(),
         shadow_cells,
@@ -191,7 +225,7 @@ pub fn run(gpu_args: &GpuArgs, args: BenchArgs) -> Result<()> {
             ..Default::default()
         },
         no_error,
-        compare_plain: !no_plain,
+        compare_plain: with_plain,
         renderer: over.renderer(&scene.settings),
         mem_report: mem_report.is_some(),
         ..Default::default()

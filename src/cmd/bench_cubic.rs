@@ -33,7 +33,10 @@ pub fn run(gpu_args: &GpuArgs, args: BenchCubicArgs) -> Result<()> {
     let pts = benchmarks::cubic::bench_points(v.dims, points);
     let (rows, _) = benchmarks::cubic::cubic_bench(&gpu, v, &pts, frames)?;
     if !rtvg::shaders::OPTIMIZED {
-        println!("note: shaders built with RTVG_SHADER_OPT=zero (no spirv-opt passes): timings are not the product's");
+        println!(
+            "note: shaders built with RTVG_SHADER_OPT={}, not the product's lean build: timings are not the product's",
+            rtvg::shaders::OPT_MODE
+        );
     }
     println!(
         "tri-cubic B-spline value + gradient + Hessian on {} ({}, {}x{}x{} {} voxels, image {:?}, {} points, medians of {frames} alternating runs; errors against the CPU twin's f64 64-tap sum):",

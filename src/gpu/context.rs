@@ -20,6 +20,10 @@ pub struct GpuOptions {
     /// Device index or case-insensitive name substring; `None` picks a
     /// discrete or integrated GPU first and lavapipe otherwise.
     pub device: Option<String>,
+    /// Directory of the driver's pipeline cache file; `None`: the default
+    /// (`RTVG_PIPELINE_CACHE`, else the user's cache directory;
+    /// `pipeline_store.rs`).
+    pub pipeline_cache: Option<std::path::PathBuf>,
 }
 
 impl GpuOptions {
@@ -29,7 +33,11 @@ impl GpuOptions {
             .map(|v| !v.is_empty() && v != "0")
             .unwrap_or(false);
         let device = std::env::var("RTVG_DEVICE").ok().filter(|s| !s.is_empty());
-        Self { validate, device }
+        Self {
+            validate,
+            device,
+            pipeline_cache: None,
+        }
     }
 }
 
@@ -40,6 +48,17 @@ pub struct ValidationCounters {
     pub warnings: AtomicU32,
     pub performance_warnings: AtomicU32,
     pub messages: Mutex<Vec<String>>,
+}
+
+/// Validation errors and warnings of every context this process made
+/// (the tests' check that tearing a shared context down is clean).
+static PROCESS_VALIDATION_MESSAGES: std::sync::atomic::AtomicU64 =
+    std::sync::atomic::AtomicU64::new(0);
+
+/// Validation errors and warnings reported so far in this process, by all
+/// contexts, teardowns included.
+pub fn process_validation_messages() -> u64 {
+    PROCESS_VALIDATION_MESSAGES.load(Ordering::SeqCst)
 }
 
 /// A snapshot of [`ValidationCounters`].
@@ -86,6 +105,7 @@ unsafe extern "system" fn debug_callback(
     } else {
         return vk::FALSE;
     };
+    PROCESS_VALIDATION_MESSAGES.fetch_add(1, Ordering::SeqCst);
     eprintln!("[validation {kind}] {msg}");
     if let Ok(mut m) = counters.messages.lock() {
         if m.len() < 64 {
@@ -132,6 +152,9 @@ pub struct GpuShared {
     pub(crate) command_pool: Mutex<vk::CommandPool>,
     /// Submissions in flight and objects whose destruction waits for them.
     pub(crate) submits: Mutex<super::frames::SubmitState>,
+    /// Every pipeline made on this device, shared by its users, and the
+    /// driver's pipeline cache (`pipeline_store.rs`).
+    pub(crate) pipelines: ManuallyDrop<super::pipeline_store::PipelineStore>,
 }
 
 /// The GPU context: cheap to clone.
@@ -468,6 +491,20 @@ impl Gpu {
                 None,
             )
             .map_err(vk_err("creating the command pool"))?;
+        let pipelines = match super::pipeline_store::PipelineStore::new(
+            &device,
+            &properties,
+            super::pipeline_store::cache_dir(opts.pipeline_cache.as_deref()),
+        ) {
+            Ok(p) => p,
+            Err(e) => {
+                device.destroy_command_pool(pool, None);
+                drop(allocator);
+                device.destroy_device(None);
+                destroy_messenger(&debug_instance);
+                return Err(vk_err("creating the pipeline cache")(e));
+            }
+        };
         let gpu = Gpu(Arc::new(GpuShared {
             _entry: entry,
             instance,
@@ -488,6 +525,7 @@ impl Gpu {
             validation: opts.validate,
             command_pool: Mutex::new(pool),
             submits: Default::default(),
+            pipelines: ManuallyDrop::new(pipelines),
         }));
         gpu.set_name(pool, "command_pool");
         Ok(gpu)
@@ -517,6 +555,24 @@ impl Gpu {
             performance_warnings: c.performance_warnings.load(Ordering::SeqCst),
             messages: c.messages.lock().map(|m| m.clone()).unwrap_or_default(),
         }
+    }
+
+    /// Forgets the validation messages so far: a context shared by tests
+    /// one after another reports each test's own (`validation_report`).
+    pub fn reset_validation_report(&self) {
+        let c = &self.counters;
+        c.errors.store(0, Ordering::SeqCst);
+        c.warnings.store(0, Ordering::SeqCst);
+        c.performance_warnings.store(0, Ordering::SeqCst);
+        if let Ok(mut m) = c.messages.lock() {
+            m.clear();
+        }
+    }
+
+    /// Writes the driver's pipeline cache to its file now (it is also
+    /// written when the context goes).
+    pub fn save_pipeline_cache(&self) {
+        self.pipelines.save(&self.device);
     }
 
     /// Live gpu-allocator allocations (name, bytes): empty once every
@@ -557,6 +613,9 @@ impl Drop for GpuShared {
         unsafe {
             let _ = self.device.device_wait_idle();
             self.drain_deferred();
+            let device = self.device.clone();
+            self.pipelines.destroy(&device);
+            ManuallyDrop::drop(&mut self.pipelines);
             let pool = *self.command_pool.lock().unwrap();
             self.device.destroy_command_pool(pool, None);
             // The allocator must go before the device. Report leaks ourselves:

@@ -14,6 +14,7 @@ pub mod descriptors;
 mod frames;
 pub mod graph;
 mod pipeline;
+mod pipeline_store;
 pub mod reflect;
 mod resources;
 
@@ -26,6 +27,7 @@ pub use descriptors::{
 pub use frames::Ticket;
 pub use graph::{overwrites, uses, Graph, GraphTimes, Submission, Use};
 pub use pipeline::*;
+pub use pipeline_store::PipelineStats;
 pub use resources::*;
 
 /// Errors the caller cannot foresee: the driver, the device or its memory.

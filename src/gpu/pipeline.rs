@@ -1,8 +1,10 @@
 //! Shader modules and pipelines (compute and dynamic-rendering graphics)
 //! over the set layouts of their owners (`descriptors.rs`). Variants are
-//! chosen with specialization constants.
+//! chosen with specialization constants. Pipelines are made once per
+//! device and shared (`pipeline_store.rs`): a `Pipeline` is a handle.
 
 use super::descriptors::{check_bindings, BindingDecl, DescriptorSet, SetLayout};
+use super::pipeline_store::{spirv_hash, PipelineKey, PipelineObject};
 use super::{vk_err, Gpu, GpuResult};
 use ash::vk;
 use std::sync::Arc;
@@ -11,7 +13,7 @@ use std::sync::Arc;
 pub type Spec = (u32, u32);
 
 /// Fixed-function state of a graphics pipeline.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub struct GraphicsDesc {
     pub cull: vk::CullModeFlags,
     pub depth_test: bool,
@@ -27,10 +29,35 @@ pub struct Pipeline {
     gpu: Gpu,
     pub raw: vk::Pipeline,
     pub layout: vk::PipelineLayout,
-    /// Kept alive as long as the layout that refers to them.
-    _sets: Vec<Arc<SetLayout>>,
+    /// The shared objects (the device's store keeps them too).
+    _object: Arc<PipelineObject>,
     bind_point: vk::PipelineBindPoint,
     pub name: String,
+}
+
+fn key(
+    shaders: &[&[u8]],
+    sets: &[&Arc<SetLayout>],
+    spec: &[Spec],
+    graphics: Option<&GraphicsDesc>,
+) -> PipelineKey {
+    PipelineKey {
+        stages: shaders.iter().map(|s| spirv_hash(s)).collect(),
+        spec: spec.to_vec(),
+        sets: sets
+            .iter()
+            .map(|l| {
+                (
+                    l.set,
+                    l.bindings
+                        .iter()
+                        .map(|b| (b.name, b.binding, b.kind.descriptor_type().as_raw() as u32))
+                        .collect(),
+                )
+            })
+            .collect(),
+        graphics: graphics.map(|g| format!("{g:?}")),
+    }
 }
 
 fn spirv_words(spv: &[u8]) -> Vec<u32> {
@@ -152,8 +179,14 @@ impl Pipeline {
         sets: &[&Arc<SetLayout>],
         spec: &[Spec],
     ) -> GpuResult<Self> {
+        let key = key(&[spv], sets, spec, None);
+        let bind_point = vk::PipelineBindPoint::COMPUTE;
+        if let Some(object) = gpu.pipelines.get(&key) {
+            return Ok(Self::shared(gpu, object, bind_point, name));
+        }
+        let t0 = std::time::Instant::now();
         let module = ShaderModule::new(gpu, name, spv)?;
-        let (layout, sets) = make_layout(gpu, name, &[("cs", spv)], sets)?;
+        let (layout, _sets) = make_layout(gpu, name, &[("cs", spv)], sets)?;
         unsafe {
             let sd = spec_data(spec);
             let si = vk::SpecializationInfo::default()
@@ -170,7 +203,7 @@ impl Pipeline {
             let raw =
                 match gpu
                     .device
-                    .create_compute_pipelines(vk::PipelineCache::null(), &info, None)
+                    .create_compute_pipelines(gpu.pipelines.cache, &info, None)
                 {
                     Ok(p) => p[0],
                     Err((_, e)) => {
@@ -179,14 +212,30 @@ impl Pipeline {
                     }
                 };
             gpu.set_name(raw, name);
-            Ok(Self {
-                gpu: gpu.clone(),
-                raw,
-                layout,
-                _sets: sets,
-                bind_point: vk::PipelineBindPoint::COMPUTE,
-                name: name.to_string(),
-            })
+            let object = PipelineObject::new(&gpu.device, raw, layout);
+            let object = gpu
+                .pipelines
+                .insert(key, object, t0.elapsed().as_secs_f64());
+            if std::env::var_os("RTVG_PIPELINE_TIMES").is_some() {
+                eprintln!("rtvg:   ({name})");
+            }
+            Ok(Self::shared(gpu, object, bind_point, name))
+        }
+    }
+
+    fn shared(
+        gpu: &Gpu,
+        object: Arc<PipelineObject>,
+        bind_point: vk::PipelineBindPoint,
+        name: &str,
+    ) -> Self {
+        Self {
+            gpu: gpu.clone(),
+            raw: object.raw,
+            layout: object.layout,
+            _object: object,
+            bind_point,
+            name: name.to_string(),
         }
     }
 
@@ -202,9 +251,15 @@ impl Pipeline {
         spec: &[Spec],
         desc: &GraphicsDesc,
     ) -> GpuResult<Self> {
+        let key = key(&[vs, fs], sets, spec, Some(desc));
+        let bind_point = vk::PipelineBindPoint::GRAPHICS;
+        if let Some(object) = gpu.pipelines.get(&key) {
+            return Ok(Self::shared(gpu, object, bind_point, name));
+        }
+        let t0 = std::time::Instant::now();
         let vmod = ShaderModule::new(gpu, &format!("{name} (vs)"), vs)?;
         let fmod = ShaderModule::new(gpu, &format!("{name} (fs)"), fs)?;
-        let (layout, sets) = make_layout(gpu, name, &[("vs", vs), ("fs", fs)], sets)?;
+        let (layout, _sets) = make_layout(gpu, name, &[("vs", vs), ("fs", fs)], sets)?;
         unsafe {
             let sd = spec_data(spec);
             let si = vk::SpecializationInfo::default()
@@ -270,7 +325,7 @@ impl Pipeline {
             let raw =
                 match gpu
                     .device
-                    .create_graphics_pipelines(vk::PipelineCache::null(), &info, None)
+                    .create_graphics_pipelines(gpu.pipelines.cache, &info, None)
                 {
                     Ok(p) => p[0],
                     Err((_, e)) => {
@@ -279,14 +334,14 @@ impl Pipeline {
                     }
                 };
             gpu.set_name(raw, name);
-            Ok(Self {
-                gpu: gpu.clone(),
-                raw,
-                layout,
-                _sets: sets,
-                bind_point: vk::PipelineBindPoint::GRAPHICS,
-                name: name.to_string(),
-            })
+            let object = PipelineObject::new(&gpu.device, raw, layout);
+            let object = gpu
+                .pipelines
+                .insert(key, object, t0.elapsed().as_secs_f64());
+            if std::env::var_os("RTVG_PIPELINE_TIMES").is_some() {
+                eprintln!("rtvg:   ({name})");
+            }
+            Ok(Self::shared(gpu, object, bind_point, name))
         }
     }
 
@@ -317,15 +372,6 @@ impl Pipeline {
                     &[],
                 );
             }
-        }
-    }
-}
-
-impl Drop for Pipeline {
-    fn drop(&mut self) {
-        unsafe {
-            self.gpu.device.destroy_pipeline(self.raw, None);
-            self.gpu.device.destroy_pipeline_layout(self.layout, None);
         }
     }
 }

@@ -63,29 +63,21 @@ pub struct FlowState {
     pub iterations: usize,
 }
 
-/// The curvature pass by pool buffers (1..=4).
-const CURVATURE_COMP: [&[u8]; 4] = [
+
+/// By pool buffers (1..=4; `// variants:` in the shader).
+pub(crate) const CURVATURE_COMP: [&[u8]; 4] = [
     shaders::DEFERRED_CURVATURE_COMP,
     shaders::DEFERRED_CURVATURE_COMP_POOLS2,
     shaders::DEFERRED_CURVATURE_COMP_POOLS3,
     shaders::DEFERRED_CURVATURE_COMP_POOLS4,
 ];
 
-/// The intersection pass by gradient pool (the probe of shaded one-pass
-/// frames), then pool buffers (1..=4).
-pub(crate) const INTERSECT_COMP: [[&[u8]; 4]; 2] = [
-    [
-        shaders::DEFERRED_INTERSECT_COMP,
-        shaders::DEFERRED_INTERSECT_COMP_POOLS2,
-        shaders::DEFERRED_INTERSECT_COMP_POOLS3,
-        shaders::DEFERRED_INTERSECT_COMP_POOLS4,
-    ],
-    [
-        shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL,
-        shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL_POOLS2,
-        shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL_POOLS3,
-        shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL_POOLS4,
-    ],
+/// By pool buffers (1..=4; `// variants:` in the shader).
+pub(crate) const INTERSECT_COMP: [&[u8]; 4] = [
+    shaders::DEFERRED_INTERSECT_COMP,
+    shaders::DEFERRED_INTERSECT_COMP_POOLS2,
+    shaders::DEFERRED_INTERSECT_COMP_POOLS3,
+    shaders::DEFERRED_INTERSECT_COMP_POOLS4,
 ];
 
 /// The images between the stages (rgba32f each):
@@ -105,7 +97,7 @@ pub const DEFERRED_BYTES_PER_PIXEL: u64 = 48;
 pub struct Deferred {
     dtype_code: u32,
     frame_layout: Arc<SetLayout>,
-    volume_layouts: Vec<Arc<SetLayout>>,
+    volume_layout: Arc<SetLayout>,
     /// By pool buffers and corner packing.
     curvature: std::collections::HashMap<(u8, bool), PassPipeline>,
     shade: PassPipeline,
@@ -150,12 +142,12 @@ impl Deferred {
         gpu: &Gpu,
         dtype_code: u32,
         frame: &Arc<SetLayout>,
-        volume: &[Arc<SetLayout>],
+        volume: &Arc<SetLayout>,
     ) -> GpuResult<Self> {
         Ok(Deferred {
             dtype_code,
             frame_layout: frame.clone(),
-            volume_layouts: volume.to_vec(),
+            volume_layout: volume.clone(),
             curvature: Default::default(),
             shade: PassPipeline::compute(
                 gpu,
@@ -406,9 +398,9 @@ impl Deferred {
         if !self.curvature.contains_key(&(pools, packed)) {
             let shared = [
                 &self.frame_layout,
-                // The layout without the gradient pool (deferred frames
-                // shade from the curvature pass's normals).
-                &self.volume_layouts[2 * (pools as usize - 1)],
+                // Without the gradient pool (deferred frames shade from
+                // the curvature pass's normals): GRAD_POOL stays false.
+                &self.volume_layout,
             ];
             let p = PassPipeline::compute(
                 gpu,

@@ -65,14 +65,17 @@ pub const HALF_EYE_BINDINGS: &[BindingDecl] = &[
     binding("MeshDepth", 9, BK::StorageBuffer),
 ];
 
-const HALF_EYE_COMP: [&[u8]; 4] = [
+
+/// By pool buffers (1..=4; `// variants:` in the shader).
+pub(crate) const HALF_EYE_COMP: [&[u8]; 4] = [
     shaders::LIGHT_HALF_EYE_COMP,
     shaders::LIGHT_HALF_EYE_COMP_POOLS2,
     shaders::LIGHT_HALF_EYE_COMP_POOLS3,
     shaders::LIGHT_HALF_EYE_COMP_POOLS4,
 ];
 
-const HALF_LIGHT_COMP: [&[u8]; 4] = [
+/// By pool buffers (1..=4; `// variants:` in the shader).
+pub(crate) const HALF_LIGHT_COMP: [&[u8]; 4] = [
     shaders::LIGHT_HALF_LIGHT_COMP,
     shaders::LIGHT_HALF_LIGHT_COMP_POOLS2,
     shaders::LIGHT_HALF_LIGHT_COMP_POOLS3,
@@ -383,7 +386,7 @@ fn sized(gpu: &Gpu, buf: &mut Buffer, name: &str, bytes: u64) -> GpuResult<()> {
 pub struct HalfAngle {
     dtype_code: u32,
     frame_layout: Arc<SetLayout>,
-    volume_layouts: Vec<Arc<SetLayout>>,
+    volume_layout: Arc<SetLayout>,
     /// (eye, light) pipelines by pool buffers, packing, the indirect light
     /// and surface shading (specialization constants 10, 11).
     pipelines: HashMap<PipelineKey, (PassPipeline, PassPipeline)>,
@@ -409,13 +412,13 @@ impl HalfAngle {
         gpu: &Gpu,
         dtype_code: u32,
         frame: &Arc<SetLayout>,
-        volume: &[Arc<SetLayout>],
+        volume: &Arc<SetLayout>,
     ) -> GpuResult<Self> {
         let small = |name: &str| super::light::placeholder(gpu, name);
         Ok(HalfAngle {
             dtype_code,
             frame_layout: frame.clone(),
-            volume_layouts: volume.to_vec(),
+            volume_layout: volume.clone(),
             pipelines: HashMap::new(),
             mesh_pipeline: None,
             light_buffer: small("half_angle_light_buffer")?,
@@ -460,7 +463,7 @@ impl HalfAngle {
         if !self.pipelines.contains_key(&pkey) {
             let shared = [
                 &self.frame_layout,
-                &self.volume_layouts[2 * (pools as usize - 1)],
+                &self.volume_layout,
             ];
             let spec = [
                 (0, self.dtype_code),

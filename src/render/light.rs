@@ -97,7 +97,7 @@ pub(crate) fn light_pipeline<'c>(
     cache: &'c mut HashMap<(u8, bool, bool, bool), PassPipeline>,
     gpu: &Gpu,
     name: &str,
-    modules: &[&[u8]; 4],
+    modules: &[&'static [u8]; 4],
     bindings: &[BindingDecl],
     shared: [&Arc<SetLayout>; 2],
     dtype_code: u32,
@@ -136,7 +136,9 @@ pub fn placeholder(gpu: &Gpu, name: &str) -> GpuResult<Buffer> {
     )
 }
 
-const SHADOW_COMP: [&[u8]; 4] = [
+
+/// By pool buffers (1..=4; `// variants:` in the shader).
+pub(crate) const SHADOW_COMP: [&[u8]; 4] = [
     shaders::LIGHT_SHADOW_COMP,
     shaders::LIGHT_SHADOW_COMP_POOLS2,
     shaders::LIGHT_SHADOW_COMP_POOLS3,
@@ -178,7 +180,7 @@ impl ShadowLayout {
 pub struct ShadowVolume {
     dtype_code: u32,
     frame_layout: Arc<SetLayout>,
-    volume_layouts: Vec<Arc<SetLayout>>,
+    volume_layout: Arc<SetLayout>,
     /// By pool buffers, packing, mesh occlusion and set 1's gradient
     /// pool (a frame whose volume set holds one binds its layout).
     pipelines: HashMap<(u8, bool, bool, bool), PassPipeline>,
@@ -308,7 +310,7 @@ impl ShadowVolume {
         gpu: &Gpu,
         dtype_code: u32,
         frame: &Arc<SetLayout>,
-        volume: &[Arc<SetLayout>],
+        volume: &Arc<SetLayout>,
     ) -> GpuResult<Self> {
         let small = |name: &str| {
             Buffer::new(
@@ -322,7 +324,7 @@ impl ShadowVolume {
         Ok(ShadowVolume {
             dtype_code,
             frame_layout: frame.clone(),
-            volume_layouts: volume.to_vec(),
+            volume_layout: volume.clone(),
             pipelines: HashMap::new(),
             index: small("shadow_index")?,
             pool: small("shadow_pool")?,
@@ -374,7 +376,7 @@ impl ShadowVolume {
             SHADOW_BINDINGS,
             [
                 &self.frame_layout,
-                &self.volume_layouts[2 * (pools as usize - 1) + grad as usize],
+                &self.volume_layout,
             ],
             self.dtype_code,
             (pools, packed, mesh, grad),

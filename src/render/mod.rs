@@ -344,7 +344,7 @@ impl Renderer {
             })
             .collect::<GpuResult<Vec<_>>>()?;
         let raysetup = RaySetup::new(gpu, &frame_layout)?;
-        let raycast = Raycast::new(dtype_code, &frame_layout, residency.volume_layouts())?;
+        let raycast = Raycast::new(dtype_code, &frame_layout, residency.volume_layout())?;
         let post = Post::new(gpu, &frame_layout)?;
         Ok(Renderer {
             gpu: gpu.clone(),
@@ -606,7 +606,7 @@ impl Renderer {
                     &gpu,
                     self.residency.source.dtype().gpu_code(),
                     &self.frame_layout,
-                    self.residency.volume_layouts(),
+                    self.residency.volume_layout(),
                 )?);
             }
             if let Some(d) = self.deferred.as_mut() {
@@ -671,7 +671,7 @@ impl Renderer {
                     &gpu,
                     self.residency.source.dtype().gpu_code(),
                     &self.frame_layout,
-                    self.residency.volume_layouts(),
+                    self.residency.volume_layout(),
                 )?);
             }
             if let Some(sv) = self.shadow.as_mut() {
@@ -695,7 +695,7 @@ impl Renderer {
                     &gpu,
                     self.residency.source.dtype().gpu_code(),
                     &self.frame_layout,
-                    self.residency.volume_layouts(),
+                    self.residency.volume_layout(),
                 )?);
             }
             if let Some(h) = self.half.as_mut() {
@@ -718,7 +718,7 @@ impl Renderer {
                     &gpu,
                     self.residency.source.dtype().gpu_code(),
                     &self.frame_layout,
-                    self.residency.volume_layouts(),
+                    self.residency.volume_layout(),
                 )?);
             }
         } else {

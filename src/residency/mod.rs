@@ -18,7 +18,7 @@
 //! variants POOLS2..4; one buffer, the usual case, has no branch).
 
 use crate::gpu::{
-    binding, optional, Bind, BindingDecl, BindingKind as BK, Buffer, DescriptorSet, Gpu, GpuError,
+    binding, Bind, BindingDecl, BindingKind as BK, Buffer, DescriptorSet, Gpu, GpuError,
     GpuResult, SetLayout, SET_VOLUME,
 };
 use crate::model::{BlendMode, ClipState, ValueMap};
@@ -136,19 +136,22 @@ impl FeedbackStats {
 /// these buffers, not per frame.
 pub const VOLUME_BINDINGS: &[BindingDecl] = &[
     binding("BrickPool", 0, BK::StorageBuffer),
-    // Only for a pool of more than one buffer.
-    optional("BrickPool1", 7, BK::StorageBuffer),
-    optional("BrickPool2", 8, BK::StorageBuffer),
-    optional("BrickPool3", 9, BK::StorageBuffer),
-    optional("GradientPool1", 10, BK::StorageBuffer),
-    optional("GradientPool2", 11, BK::StorageBuffer),
-    optional("GradientPool3", 12, BK::StorageBuffer),
+    // A pool of fewer buffers binds its first buffer in the others, and a
+    // volume without precomputed gradients binds the pool and the index
+    // values in the gradients' bindings: the shaders' branches on the
+    // specialization constants POOL_COUNT and GRAD_POOL never read them
+    // (glsl/include/volume.glsl), and no buffer is made for them.
+    binding("BrickPool1", 7, BK::StorageBuffer),
+    binding("BrickPool2", 8, BK::StorageBuffer),
+    binding("BrickPool3", 9, BK::StorageBuffer),
+    binding("GradientPool1", 10, BK::StorageBuffer),
+    binding("GradientPool2", 11, BK::StorageBuffer),
+    binding("GradientPool3", 12, BK::StorageBuffer),
     binding("IndexTexture", 1, BK::StorageBuffer),
     binding("IndexValues", 2, BK::StorageBuffer),
     binding("SkipCells", 3, BK::StorageBuffer),
-    // Only with precomputed gradients (shading).
-    optional("GradientPool", 4, BK::StorageBuffer),
-    optional("GradientScales", 5, BK::StorageBuffer),
+    binding("GradientPool", 4, BK::StorageBuffer),
+    binding("GradientScales", 5, BK::StorageBuffer),
     binding("BrickFeedback", 6, BK::StorageBuffer),
 ];
 
@@ -165,17 +168,6 @@ const GRADIENT_POOL_NAMES: [&str; MAX_POOL_BINDINGS] = [
     "GradientPool3",
 ];
 
-/// Whether set 1 with (or without) gradients and `pools` pool buffers has
-/// the binding `name`.
-fn volume_binding_used(name: &str, grad: bool, pools: usize) -> bool {
-    if let Some(b) = BRICK_POOL_NAMES.iter().position(|&n| n == name) {
-        return b < pools;
-    }
-    if let Some(b) = GRADIENT_POOL_NAMES.iter().position(|&n| n == name) {
-        return grad && b < pools;
-    }
-    name != "GradientScales" || grad
-}
 
 /// Precomputed gradients (shading): a second pool with the same slots (and
 /// the same split into buffers), 4 bytes per voxel (a shared-exponent
@@ -251,7 +243,7 @@ pub struct Residency {
     pub generation: u64,
     /// Set 1's layouts: without and with the gradient pool, for 1..=4
     /// pool buffers (`volume_layout`).
-    volume_layouts: Vec<std::sync::Arc<SetLayout>>,
+    volume_layout: std::sync::Arc<SetLayout>,
     /// Set 1 per frame in flight and the buffers it was written with.
     volume_sets: Vec<Option<(DescriptorSet, Vec<u64>)>>,
 }
@@ -437,21 +429,7 @@ impl Residency {
         let max_slots = (cap as usize).min(layout.brick_count(0));
         let n = layout.brick_count(0);
         use gpu_allocator::MemoryLocation::{GpuOnly, GpuToCpu};
-        let mut volume_layouts = Vec::new();
-        for pools in 1..=MAX_POOL_BINDINGS {
-            for grad in [false, true] {
-                let decls: Vec<BindingDecl> = VOLUME_BINDINGS
-                    .iter()
-                    .filter(|d| volume_binding_used(d.name, grad, pools))
-                    .copied()
-                    .collect();
-                let name = format!(
-                    "volume ({pools} pool buffer(s){})",
-                    if grad { ", gradients" } else { "" }
-                );
-                volume_layouts.push(SetLayout::new(gpu, &name, SET_VOLUME, &decls)?);
-            }
-        }
+        let volume_layout = SetLayout::new(gpu, "volume", SET_VOLUME, VOLUME_BINDINGS)?;
         Ok(Residency {
             pool: vec![Self::make_pool(gpu, 0, 1, slot_bytes)?],
             slots_per_buffer: 1,
@@ -483,7 +461,7 @@ impl Residency {
             last_upload_bytes: 0,
             classified_for: None,
             generation: 0,
-            volume_layouts,
+            volume_layout,
             volume_sets: vec![None],
             source,
         })
@@ -791,11 +769,11 @@ impl Residency {
     /// only when one of its buffers was replaced (pool resized, gradients
     /// switched).
     pub fn update_volume_set(&mut self, slot: usize) -> GpuResult<()> {
-        let mut binds: Vec<(&str, &Buffer)> = self
-            .pool
-            .iter()
-            .enumerate()
-            .map(|(b, buf)| (BRICK_POOL_NAMES[b], buf))
+        // Bindings the volume has no buffer for hold one the same passes
+        // read anyway (VOLUME_BINDINGS).
+        let pool = |b: usize| self.pool.get(b).unwrap_or(&self.pool[0]);
+        let mut binds: Vec<(&str, &Buffer)> = (0..MAX_POOL_BINDINGS)
+            .map(|b| (BRICK_POOL_NAMES[b], pool(b)))
             .collect();
         binds.extend([
             ("IndexTexture", &self.index),
@@ -803,11 +781,19 @@ impl Residency {
             ("SkipCells", &self.skip_grid),
             ("BrickFeedback", &self.feedback[slot]),
         ]);
-        if let Some(g) = &self.gradient_pool {
-            for (b, buf) in g.pool.iter().enumerate() {
-                binds.push((GRADIENT_POOL_NAMES[b], buf));
+        match &self.gradient_pool {
+            Some(g) => {
+                for b in 0..MAX_POOL_BINDINGS {
+                    binds.push((GRADIENT_POOL_NAMES[b], g.pool.get(b).unwrap_or(&g.pool[0])));
+                }
+                binds.push(("GradientScales", &g.scales));
             }
-            binds.push(("GradientScales", &g.scales));
+            None => {
+                for name in GRADIENT_POOL_NAMES {
+                    binds.push((name, pool(0)));
+                }
+                binds.push(("GradientScales", &self.index_values));
+            }
         }
         let handles: Vec<u64> = binds.iter().map(|(_, b)| b.id).collect();
         if self.volume_sets[slot].as_ref().map(|(_, h)| h) == Some(&handles) {
@@ -815,23 +801,17 @@ impl Residency {
         }
         // A new set rather than a rewrite: bindings left out must not keep
         // pointing at destroyed buffers.
-        let layout = self.volume_layout(self.gradient_pool.is_some(), self.pool.len());
-        let set = DescriptorSet::new(&self.gpu, layout, "volume")?;
+        let set = DescriptorSet::new(&self.gpu, &self.volume_layout, "volume")?;
         let writes: Vec<(&str, Bind)> = binds.iter().map(|(n, b)| (*n, Bind::Buffer(b))).collect();
         set.write(&writes);
         self.volume_sets[slot] = Some((set, handles));
         Ok(())
     }
 
-    /// Set 1's layout, with or without the gradient pool, for a pool of
-    /// `pools` buffers (1..=MAX_POOL_BINDINGS).
-    pub fn volume_layout(&self, gradients: bool, pools: usize) -> &std::sync::Arc<SetLayout> {
-        &self.volume_layouts[2 * (pools.clamp(1, MAX_POOL_BINDINGS) - 1) + gradients as usize]
-    }
-
-    /// Every set 1 layout, indexed as `volume_layout` does.
-    pub fn volume_layouts(&self) -> &[std::sync::Arc<SetLayout>] {
-        &self.volume_layouts
+    /// Set 1's layout (one for every pool size, with or without
+    /// gradients: `VOLUME_BINDINGS`).
+    pub fn volume_layout(&self) -> &std::sync::Arc<SetLayout> {
+        &self.volume_layout
     }
 
     /// Set 1 of frame slot `slot` as last made by `update_volume_set`.

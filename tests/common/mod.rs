@@ -10,29 +10,63 @@ use rtvg::render::{Camera, Frame, FrameOutput, Light, RenderSettings, Renderer, 
 use rtvg::tf::{ControlPoint, TransferFunction};
 use rtvg::volume::Volume;
 
+/// Contexts no test is using: a test takes one (`gpu`) and gives it back
+/// when it checks out clean (`finish`), so the pipelines a test made serve
+/// the next one. Each context serves one test at a time: its validation
+/// report and live allocations are that test's alone.
+static IDLE: std::sync::Mutex<Vec<Gpu>> = std::sync::Mutex::new(Vec::new());
+
 /// A GPU context with the Khronos validation layer (and synchronization
-/// validation) on. Tests fail if the layer is missing: tools/test.sh
-/// installs it.
+/// validation) on, fresh or reused from a test that finished clean, with an
+/// empty validation report and no live allocation. Tests fail if the layer
+/// is missing: tools/test.sh installs it.
 pub fn gpu() -> Gpu {
+    if let Some(g) = IDLE.lock().unwrap_or_else(|e| e.into_inner()).pop() {
+        return g;
+    }
     let device = std::env::var("RTVG_DEVICE").ok().filter(|s| !s.is_empty());
-    match Gpu::new(&GpuOptions {
+    let g = match Gpu::new(&GpuOptions {
         validate: true,
         device,
+        // The driver's pipeline cache of the tests lives under target/.
+        pipeline_cache: Some(std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("pipeline-cache")),
     }) {
         Ok(g) => g,
         Err(e) => panic!("cannot create a validated Vulkan context: {e} (run tools/setup.sh)"),
+    };
+    static TEARDOWN: std::sync::Once = std::sync::Once::new();
+    TEARDOWN.call_once(|| unsafe {
+        libc::atexit(teardown);
+    });
+    g
+}
+
+/// At exit: the idle contexts go (device, allocator, instance), and any
+/// validation message their teardown raises (an object left undestroyed)
+/// fails the run.
+extern "C" fn teardown() {
+    let before = rtvg::gpu::process_validation_messages();
+    let idle: Vec<Gpu> = std::mem::take(&mut *IDLE.lock().unwrap_or_else(|e| e.into_inner()));
+    let n = idle.len();
+    drop(idle);
+    let raised = rtvg::gpu::process_validation_messages() - before;
+    if raised > 0 {
+        eprintln!("tests: tearing down {n} shared GPU context(s) raised {raised} validation message(s)");
+        unsafe { libc::_exit(1) };
     }
 }
 
-/// Asserts zero validation messages and no live allocations, then drops the
-/// context (device, allocator, instance).
+/// Asserts zero validation messages since `gpu()` and no live allocations,
+/// then hands the context to the next test.
 pub fn finish(gpu: Gpu) {
     let leaks = gpu.live_allocations();
     assert!(leaks.is_empty(), "leaked GPU allocations: {leaks:?}");
     let rep = gpu.validation_report();
     assert!(rep.enabled, "validation was not enabled");
     assert!(rep.is_clean(), "validation messages: {:#?}", rep.messages);
-    drop(gpu);
+    gpu.save_pipeline_cache();
+    gpu.reset_validation_report();
+    IDLE.lock().unwrap_or_else(|e| e.into_inner()).push(gpu);
 }
 
 pub struct Case<'a> {

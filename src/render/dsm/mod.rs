@@ -103,7 +103,9 @@ pub const DSM_SETUP_BINDINGS: &[BindingDecl] = &[
     binding("DsmSetup", 2, BK::StorageBuffer),
 ];
 
-const BUILD_COMP: [&[u8]; 4] = [
+
+/// By pool buffers (1..=4; `// variants:` in the shader).
+pub(crate) const BUILD_COMP: [&[u8]; 4] = [
     shaders::LIGHT_DSM_BUILD_COMP,
     shaders::LIGHT_DSM_BUILD_COMP_POOLS2,
     shaders::LIGHT_DSM_BUILD_COMP_POOLS3,
@@ -124,7 +126,9 @@ pub const DSM_INDIRECT_BINDINGS: &[BindingDecl] = &[
     binding("TfTable", 4, BK::StorageBuffer),
 ];
 
-const INDIRECT_COMP: [&[u8]; 4] = [
+
+/// By pool buffers (1..=4; `// variants:` in the shader).
+pub(crate) const INDIRECT_COMP: [&[u8]; 4] = [
     shaders::LIGHT_DSM_INDIRECT_COMP,
     shaders::LIGHT_DSM_INDIRECT_COMP_POOLS2,
     shaders::LIGHT_DSM_INDIRECT_COMP_POOLS3,
@@ -191,7 +195,7 @@ impl DsmStats {
 pub struct DeepShadowMap {
     dtype_code: u32,
     frame_layout: Arc<SetLayout>,
-    volume_layouts: Vec<Arc<SetLayout>>,
+    volume_layout: Arc<SetLayout>,
     /// By pool buffers, packing, mesh occlusion and set 1's gradient
     /// pool (a frame whose volume set holds one binds its layout).
     pipelines: HashMap<(u8, bool, bool, bool), PassPipeline>,
@@ -260,13 +264,13 @@ impl DeepShadowMap {
         gpu: &Gpu,
         dtype_code: u32,
         frame: &Arc<SetLayout>,
-        volume: &[Arc<SetLayout>],
+        volume: &Arc<SetLayout>,
     ) -> GpuResult<Self> {
         let small = |name: &str| super::light::placeholder(gpu, name);
         Ok(DeepShadowMap {
             dtype_code,
             frame_layout: frame.clone(),
-            volume_layouts: volume.to_vec(),
+            volume_layout: volume.clone(),
             pipelines: HashMap::new(),
             indirect_pipelines: HashMap::new(),
             setup_pipeline: None,
@@ -328,7 +332,7 @@ impl DeepShadowMap {
             DSM_BUILD_BINDINGS,
             [
                 &self.frame_layout,
-                &self.volume_layouts[2 * (pools as usize - 1) + grad as usize],
+                &self.volume_layout,
             ],
             self.dtype_code,
             (pools, packed, mesh, grad),
@@ -833,7 +837,7 @@ impl DeepShadowMap {
             DSM_INDIRECT_BINDINGS,
             [
                 &self.frame_layout,
-                &self.volume_layouts[2 * (pools as usize - 1) + grad as usize],
+                &self.volume_layout,
             ],
             self.dtype_code,
             (pools, packed, false, grad),
