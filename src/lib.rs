@@ -7,6 +7,7 @@
 //! `rtvg bench` for error; `scene` is the TOML scene format.
 
 pub mod bench;
+pub mod cli;
 pub mod fuzzing;
 pub mod geometry;
 pub mod gpu;

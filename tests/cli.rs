@@ -1,4 +1,6 @@
-//! Whole-program checks of the `rtvg` binary (validation on).
+//! Whole-program checks of the `rtvg` binary (validation on): end-to-end
+//! runs of the binary, and the scene and flag checks through the same
+//! entry point in process (`rtvg::cli::run_args`, `render_scene`).
 
 mod common;
 
@@ -11,22 +13,23 @@ fn rtvg() -> Command {
     c
 }
 
-/// Writes `text` to the scene file `p` and runs `rtvg render ARGS -o x.png
-/// p`: whether it succeeded, and its stderr.
+/// Writes `text` to the scene file `p` and runs `rtvg --validate render
+/// ARGS -o x.png p` in process (`rtvg::cli::run_args`, the binary's own
+/// parsing and checks): whether it succeeded, and the error as the binary
+/// prints it.
 fn render_scene(p: &std::path::Path, text: &str, args: &[&str]) -> (bool, String) {
     std::fs::write(p, text).unwrap();
-    let o = rtvg()
-        .arg("render")
-        .args(args)
-        .arg("-o")
-        .arg(tmp("x.png"))
-        .arg(p)
-        .output()
-        .unwrap();
-    (
-        o.status.success(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
+    let out = tmp(&format!(
+        "x-{}.png",
+        p.file_stem().unwrap_or_default().to_string_lossy()
+    ));
+    let mut argv: Vec<std::ffi::OsString> = vec!["rtvg".into(), "--validate".into(), "render".into()];
+    argv.extend(args.iter().map(|a| a.into()));
+    argv.extend(["-o".into(), out.into_os_string(), p.as_os_str().to_owned()]);
+    match rtvg::cli::run_args(argv) {
+        Ok(()) => (true, String::new()),
+        Err(e) => (false, format!("rtvg: error: {e:#}")),
+    }
 }
 
 /// `rtvg render [--size SIZE] -o png input`, which must succeed.
@@ -177,7 +180,8 @@ fn bench_prints_table_and_csv() {
     let csv = tmp("bench.csv");
     let o = rtvg()
         .args([
-            "bench", "--size", "48x48", "--steps", "1,2", "--frames", "2", "--warmup", "1", "--csv",
+            "bench", "--full", "--size", "48x48", "--steps", "1,2", "--frames", "2", "--warmup", "1",
+            "--csv",
         ])
         .arg(&csv)
         .output()

@@ -17,6 +17,9 @@ if [ -n "${CI:-}" ]; then
   export RTVG_DEVICE="${RTVG_DEVICE:-llvmpipe}"
 fi
 limit="${RTVG_TEST_TIMEOUT:-300}"
+# The driver's pipeline cache of everything the tests run (the binary's
+# runs included) lives under target/, not in the user's cache directory.
+export RTVG_PIPELINE_CACHE="${RTVG_PIPELINE_CACHE:-$PWD/target/pipeline-cache}"
 start=$(date +%s)
 cargo build --release --locked --all-targets
 built=$(date +%s)

@@ -1,5 +1,5 @@
 #version 460
-// variants: POOLS2 POOLS3 POOLS4
+// variants: POOLS2 POOLS3 POOLS4 GRAD_POOL GRAD_POOL+POOLS2 GRAD_POOL+POOLS3 GRAD_POOL+POOLS4
 // Deferred isosurface pipeline, stage 1 (lecture: "Pipeline Stages #1"):
 // the ray caster in isosurface mode (BLEND 2, unshaded) over the active
 // blocks, writing the intersection image: the refined hit's world position
@@ -11,7 +11,7 @@
 //
 // PROBE: the same pass for a one-pass `iso` or `hybrid` frame asked for
 // its AOVs (`rtvg bench`'s error frame): the frame's own blend and
-// shading (GRAD_POOL: gradients from the pool, as the one-pass
+// shading (GRAD_POOL variants: gradients from the pool, as the one-pass
 // caster reads them), the first surface's hit, and in probe_image the
 // gradient its shading used (xyz; 0 unshaded). The compositing buffer
 // holds the one-pass image.

@@ -9,7 +9,7 @@
 // refinement, opaque, coloured by the TF at the iso value), 3 = hybrid
 // (every crossing of up to four isosurfaces composited with its opacity,
 // unshaded DVR behind the first crossing); SHADING; STYLE (style TFs,
-// style.glsl); SCATTER (volume illumination of DVR, scatter.glsl); JITTER; FEEDBACK. Also PREINT (pre-integrated
+// style.glsl); SCATTER (volume illumination of DVR, scatter.glsl); JITTER; FEEDBACK. Defines (the bindings differ): PREINT (pre-integrated
 // table), GRAD_POOL (precomputed gradients, volume.glsl).
 
 #include "volume.glsl"
@@ -528,7 +528,8 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
         vec4 c;
         float style_f = 0.0;
         vec3 tf_rgb = vec3(0.0);
-        if (PREINT) {
+#ifdef PREINT
+        {
             // The sample at t stands for the segment [t - h/2, t + h/2]
             // (as a point sample does), looked up by its end values.
             if (need_prev) {
@@ -539,16 +540,20 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
             float raw = sample_brick(b, p + dir * (0.5 * h));
             c = preint_lookup(prev, raw);
             prev = raw;
-        } else {
+        }
+#else
+        {
             // The DVR table holds opacities corrected for this step.
             vec4 tf = tf_lookup(sample_brick(b, p));
             c = vec4(tf.rgb * tf.a, tf.a);
             style_f = tf.r;
             tf_rgb = tf.rgb;
         }
+#endif
         if (c.a <= 0.0) continue;
-        // (Scattering never runs pre-integrated.)
-        if (!PREINT && SCATTER > 0u) {
+#ifndef PREINT
+        // (Scattering never runs pre-integrated: its variants leave it out.)
+        if (SCATTER > 0u) {
             float coord = tf_map.x * sample_brick(b, p) + tf_map.y;
             if (SHADING && scatter_surface.z > 0.0 && coord >= scatter_surface.x
                 && coord <= scatter_surface.y) {
@@ -557,7 +562,9 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
             } else {
                 c.rgb = c.a * scatter_source(b.index, b.lo, p, view, tf_rgb);
             }
-        } else if (STYLE) {
+        } else
+#endif
+        if (STYLE) {
             // k was advanced past this sample.
             c.rgb = c.a * style_sample(b, p, dir, k - 1.0, style_f);
         } else if (SHADING) {

@@ -4,10 +4,9 @@
 // (exact weights). Same model as src/tf/mod.rs.
 
 layout(std430, set = 2, binding = 0) readonly buffer TfTable { vec4 tf_table[]; };
-// Pre-integration (a specialization constant; without it the pass binds
-// the TF table here, read by no branch that runs).
-layout(constant_id = 22) const bool PREINT = false;
+#ifdef PREINT
 layout(std430, set = 2, binding = 1) readonly buffer PreTable { vec4 pre_table[]; };
+#endif
 
 // Table coordinate in [0, n-1] of raw value `raw` for a table of n entries.
 float tf_coord(float raw, float n) {
@@ -21,6 +20,7 @@ vec4 tf_lookup(float raw) {
     return mix(tf_table[i], tf_table[i + 1], x - float(i));
 }
 
+#ifdef PREINT
 // Pre-integrated segment (front value sf, back value sb): associated colour and alpha.
 vec4 preint_lookup(float sf, float sb) {
     float n = post.z;
@@ -35,3 +35,4 @@ vec4 preint_lookup(float sf, float sb) {
     vec4 b = mix(pre_table[(j + 1) * ni + i], pre_table[(j + 1) * ni + i + 1], fx);
     return mix(a, b, fy);
 }
+#endif

@@ -27,12 +27,7 @@ layout(constant_id = 6) const bool PACKED = false;
 // The pool spans POOL_BINDINGS storage buffers (a #define, POOLS2..4:
 // one binding holds at most maxStorageBufferRange bytes, 128 MiB on
 // lavapipe): slot s lives in buffer s / slots.w at local slot s % slots.w.
-// With one buffer (the usual case) nothing here branches. A #define, not a
-// specialization constant: lavapipe (Mesa 22.3) compiles every buffer's
-// branch of each inlined sample before it folds the constant, 6.2 s
-// instead of 1.4 s for the shaded ray caster's pipeline; one descriptor
-// array indexed per lane needs shaderStorageBufferArrayNonUniformIndexing,
-// which lavapipe lacks (README "Shader build").
+// With one buffer (the usual case) nothing here branches.
 #if defined(POOLS4)
 #define POOL_BINDINGS 4
 #elif defined(POOLS3)
@@ -68,11 +63,16 @@ layout(std430, set = 1, binding = 3) readonly buffer SkipCells { uint skip_cells
 // in stored units per level voxel, one word in a shared-exponent format
 // (src/volume/brick.rs encode_gradients): 9-bit two's complement x, y, z
 // mantissas in bits 0-26 and an exponent e in bits 27-31, a component being
-// m 2^-e / 255 times the slot's gradient_scales entry. A specialization
-// constant: without a gradient pool the volume set binds the brick pool
-// and the index values in these bindings (read by no branch that runs), so
-// no buffer exists for them.
-layout(constant_id = 21) const bool GRAD_POOL = false;
+// m 2^-e / 255 times the slot's gradient_scales entry. A #define, not a specialization
+// constant: without it the buffers do not exist (no binding, no dummy).
+// Measured (tools/compare_builds.sh, lavapipe, Mesa 22.3): as specialization
+// constants over always-declared bindings, GRAD_POOL and PREINT doubled
+// the built-in scene's first frame (2.38 s against 1.21 s: lavapipe builds
+// every inlined branch before it folds the constant) and POOLS2..4 made the
+// shaded ray caster's pipeline 6.2 s instead of 1.4 s; one descriptor
+// array indexed per lane needs shaderStorageBufferArrayNonUniformIndexing,
+// which lavapipe lacks. So the variants stay modules (README "Shader build").
+#ifdef GRAD_POOL
 layout(std430, set = 1, binding = 4) readonly buffer GradientPool { uint gradient_pool[]; };
 layout(std430, set = 1, binding = 5) readonly buffer GradientScales { float gradient_scales[]; };
 #if POOL_BINDINGS > 1
@@ -83,6 +83,7 @@ layout(std430, set = 1, binding = 11) readonly buffer GradientPool2 { uint gradi
 #endif
 #if POOL_BINDINGS > 3
 layout(std430, set = 1, binding = 12) readonly buffer GradientPool3 { uint gradient_pool_3[]; };
+#endif
 #endif
 
 // The skipping cell holding world position p: whether it is occupied, its
@@ -249,6 +250,7 @@ float sample_volume(vec3 p) {
     return sample_brick(brick_at(p), p);
 }
 
+#ifdef GRAD_POOL
 // Voxel g of gradient pool buffer P (the same split as the brick pool).
 // One word: three sign-extended 9-bit fields, times 2^-e built as a float
 // (exponent field 127 - e, always a normal number).
@@ -287,6 +289,7 @@ vec3 gradient_pool_brick(Brick k, vec3 p) {
     // Stored units per level voxel -> per smallest level-0 voxel spacing.
     return q * scale * k.step * (lod.w / spacing.xyz);
 }
+#endif
 
 // Central differences over one level-0 voxel spacing per axis, read within
 // brick k (its apron holds the neighbours): uploaded units per smallest
@@ -295,7 +298,9 @@ vec3 gradient_pool_brick(Brick k, vec3 p) {
 // 1e30-scaled values over 1e-7 spacings would overflow in length()).
 vec3 gradient_brick(Brick k, vec3 p) {
     if (k.entry >= ENTRY_CONST) return vec3(0.0);
-    if (GRAD_POOL) return gradient_pool_brick(k, p);
+#ifdef GRAD_POOL
+    return gradient_pool_brick(k, p);
+#endif
     vec3 s = spacing.xyz;
     return vec3(
         sample_brick(k, p + vec3(s.x, 0, 0)) - sample_brick(k, p - vec3(s.x, 0, 0)),

@@ -63,21 +63,29 @@ pub struct FlowState {
     pub iterations: usize,
 }
 
-
-/// By pool buffers (1..=4; `// variants:` in the shader).
-pub(crate) const CURVATURE_COMP: [&[u8]; 4] = [
+/// The curvature pass by pool buffers (1..=4).
+const CURVATURE_COMP: [&[u8]; 4] = [
     shaders::DEFERRED_CURVATURE_COMP,
     shaders::DEFERRED_CURVATURE_COMP_POOLS2,
     shaders::DEFERRED_CURVATURE_COMP_POOLS3,
     shaders::DEFERRED_CURVATURE_COMP_POOLS4,
 ];
 
-/// By pool buffers (1..=4; `// variants:` in the shader).
-pub(crate) const INTERSECT_COMP: [&[u8]; 4] = [
-    shaders::DEFERRED_INTERSECT_COMP,
-    shaders::DEFERRED_INTERSECT_COMP_POOLS2,
-    shaders::DEFERRED_INTERSECT_COMP_POOLS3,
-    shaders::DEFERRED_INTERSECT_COMP_POOLS4,
+/// The intersection pass by gradient pool (the probe of shaded one-pass
+/// frames), then pool buffers (1..=4).
+pub(crate) const INTERSECT_COMP: [[&[u8]; 4]; 2] = [
+    [
+        shaders::DEFERRED_INTERSECT_COMP,
+        shaders::DEFERRED_INTERSECT_COMP_POOLS2,
+        shaders::DEFERRED_INTERSECT_COMP_POOLS3,
+        shaders::DEFERRED_INTERSECT_COMP_POOLS4,
+    ],
+    [
+        shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL,
+        shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL_POOLS2,
+        shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL_POOLS3,
+        shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL_POOLS4,
+    ],
 ];
 
 /// The images between the stages (rgba32f each):
@@ -398,8 +406,8 @@ impl Deferred {
         if !self.curvature.contains_key(&(pools, packed)) {
             let shared = [
                 &self.frame_layout,
-                // Without the gradient pool (deferred frames shade from
-                // the curvature pass's normals): GRAD_POOL stays false.
+                // Without the gradient pool's module (deferred frames
+                // shade from the curvature pass's normals).
                 &self.volume_layout,
             ];
             let p = PassPipeline::compute(

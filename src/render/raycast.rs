@@ -58,9 +58,8 @@ pub struct RaycastKey {
 /// `glsl/raycast/`); the volume is set 1 (`residency::VOLUME_BINDINGS`).
 pub const RAYCAST_BINDINGS: &[BindingDecl] = &[
     binding("TfTable", 0, BK::StorageBuffer),
-    // The pre-integrated table; the TF table fills it otherwise (read
-    // only with the PREINT constant).
-    binding("PreTable", 1, BK::StorageBuffer),
+    // Only with pre-integration.
+    optional("PreTable", 1, BK::StorageBuffer),
     binding("ray_start_image", 2, BK::StorageImage),
     binding("ray_length_image", 3, BK::StorageImage),
     binding("Samples", 4, BK::StorageBuffer),
@@ -80,21 +79,61 @@ pub const RAYCAST_BINDINGS: &[BindingDecl] = &[
     binding("ShadowPool", 11, BK::StorageBuffer),
 ];
 
-/// By pool buffers (1..=4; `// variants:` in the shader).
-pub(crate) const RAYCAST_COMP: [&[u8]; 4] = [
-    shaders::RAYCAST_RAYCAST_COMP,
-    shaders::RAYCAST_RAYCAST_COMP_POOLS2,
-    shaders::RAYCAST_RAYCAST_COMP_POOLS3,
-    shaders::RAYCAST_RAYCAST_COMP_POOLS4,
-];
+/// The ray caster's SPIR-V variants by pool buffers (1..=4), then
+/// `grad_pool + 2 * preint` (`glsl/raycast/*`: `// variants:`).
+type Variants = [[&'static [u8]; 4]; 4];
 
-/// By pool buffers (1..=4; `// variants:` in the shader).
-pub(crate) const RAYCAST_FRAG: [&[u8]; 4] = [
-    shaders::RAYCAST_RAYCAST_FRAG,
-    shaders::RAYCAST_RAYCAST_FRAG_POOLS2,
-    shaders::RAYCAST_RAYCAST_FRAG_POOLS3,
-    shaders::RAYCAST_RAYCAST_FRAG_POOLS4,
-];
+macro_rules! variants {
+    ($base:ident, $g:ident, $p:ident, $gp:ident, $($pools:ident, $gpools:ident, $ppools:ident, $gppools:ident),*) => {
+        [
+            [shaders::$base, shaders::$g, shaders::$p, shaders::$gp],
+            $([shaders::$pools, shaders::$gpools, shaders::$ppools, shaders::$gppools]),*
+        ]
+    };
+}
+
+const RAYCAST_COMP: Variants = variants!(
+    RAYCAST_RAYCAST_COMP,
+    RAYCAST_RAYCAST_COMP_GRAD_POOL,
+    RAYCAST_RAYCAST_COMP_PREINT,
+    RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT,
+    RAYCAST_RAYCAST_COMP_POOLS2,
+    RAYCAST_RAYCAST_COMP_GRAD_POOL_POOLS2,
+    RAYCAST_RAYCAST_COMP_PREINT_POOLS2,
+    RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT_POOLS2,
+    RAYCAST_RAYCAST_COMP_POOLS3,
+    RAYCAST_RAYCAST_COMP_GRAD_POOL_POOLS3,
+    RAYCAST_RAYCAST_COMP_PREINT_POOLS3,
+    RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT_POOLS3,
+    RAYCAST_RAYCAST_COMP_POOLS4,
+    RAYCAST_RAYCAST_COMP_GRAD_POOL_POOLS4,
+    RAYCAST_RAYCAST_COMP_PREINT_POOLS4,
+    RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT_POOLS4
+);
+
+const RAYCAST_FRAG: Variants = variants!(
+    RAYCAST_RAYCAST_FRAG,
+    RAYCAST_RAYCAST_FRAG_GRAD_POOL,
+    RAYCAST_RAYCAST_FRAG_PREINT,
+    RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT,
+    RAYCAST_RAYCAST_FRAG_POOLS2,
+    RAYCAST_RAYCAST_FRAG_GRAD_POOL_POOLS2,
+    RAYCAST_RAYCAST_FRAG_PREINT_POOLS2,
+    RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT_POOLS2,
+    RAYCAST_RAYCAST_FRAG_POOLS3,
+    RAYCAST_RAYCAST_FRAG_GRAD_POOL_POOLS3,
+    RAYCAST_RAYCAST_FRAG_PREINT_POOLS3,
+    RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT_POOLS3,
+    RAYCAST_RAYCAST_FRAG_POOLS4,
+    RAYCAST_RAYCAST_FRAG_GRAD_POOL_POOLS4,
+    RAYCAST_RAYCAST_FRAG_PREINT_POOLS4,
+    RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT_POOLS4
+);
+
+/// The variant `key` needs from `table`.
+fn variant(table: &Variants, key: RaycastKey) -> &'static [u8] {
+    table[key.pools.clamp(1, 4) as usize - 1][key.grad_pool as usize + 2 * key.preint as usize]
+}
 
 pub struct Raycast {
     dtype_code: u32,
@@ -142,8 +181,6 @@ impl Raycast {
             (8, key.style as u32),
             (9, key.scatter as u32),
             (12, key.mesh_shadows as u32),
-            (21, key.grad_pool as u32),
-            (22, key.preint as u32),
         ];
         let name = format!(
             "raycast ({:?}, {:?}{}{}{}{}{}{}{}{})",
@@ -175,16 +212,17 @@ impl Raycast {
         use shaders::*;
         let p = match key.stage {
             _ if key.deferred => {
-                let cs = super::deferred::INTERSECT_COMP[key.pools.clamp(1, 4) as usize - 1];
+                let cs = super::deferred::INTERSECT_COMP[key.grad_pool as usize]
+                    [key.pools.clamp(1, 4) as usize - 1];
                 let name = format!("deferred intersection{}", &name["raycast".len()..]);
                 PassPipeline::compute(gpu, &name, cs, &shared, RAYCAST_BINDINGS, &spec)?
             }
             RaycastStage::Compute => {
-                let cs = RAYCAST_COMP[key.pools.clamp(1, 4) as usize - 1];
+                let cs = variant(&RAYCAST_COMP, key);
                 PassPipeline::compute(gpu, &name, cs, &shared, RAYCAST_BINDINGS, &spec)?
             }
             RaycastStage::Fragment => {
-                let fs = RAYCAST_FRAG[key.pools.clamp(1, 4) as usize - 1];
+                let fs = variant(&RAYCAST_FRAG, key);
                 PassPipeline::graphics(
                     gpu,
                     &name,
@@ -247,7 +285,9 @@ impl Raycast {
             ("ray_length_image", Bind::Image(&t.ray_length)),
             ("Samples", Bind::Buffer(&io.host.samples)),
         ];
-        binds.push(("PreTable", Bind::Buffer(pre.unwrap_or(tf))));
+        if let Some(pre) = pre {
+            binds.push(("PreTable", Bind::Buffer(pre)));
+        }
         if key.stage == RaycastStage::Compute || key.deferred {
             binds.push(("compositing_buffer", Bind::Image(&t.compositing)));
         }

@@ -136,11 +136,11 @@ impl FeedbackStats {
 /// these buffers, not per frame.
 pub const VOLUME_BINDINGS: &[BindingDecl] = &[
     binding("BrickPool", 0, BK::StorageBuffer),
-    // A pool of fewer buffers binds its first buffer in the others, and a
-    // volume without precomputed gradients binds the pool and the index
-    // values in the gradients' bindings: the shaders' branches on the
-    // specialization constants POOL_COUNT and GRAD_POOL never read them
-    // (glsl/include/volume.glsl), and no buffer is made for them.
+    // One layout for every pool size, with or without gradients: a module
+    // declares only the bindings of its variant (POOLS2..4, GRAD_POOL in
+    // glsl/include/volume.glsl), and the set fills the others with buffers
+    // it has (the first pool buffer, the index values), so no buffer is
+    // made for them.
     binding("BrickPool1", 7, BK::StorageBuffer),
     binding("BrickPool2", 8, BK::StorageBuffer),
     binding("BrickPool3", 9, BK::StorageBuffer),

@@ -32,10 +32,10 @@ pub fn run(gpu_args: &GpuArgs, args: BenchCubicArgs) -> Result<()> {
     let v = &scene.volume;
     let pts = benchmarks::cubic::bench_points(v.dims, points);
     let (rows, _) = benchmarks::cubic::cubic_bench(&gpu, v, &pts, frames)?;
-    if !rtvg::shaders::OPTIMIZED {
+    if !crate::shaders::OPTIMIZED {
         println!(
             "note: shaders built with RTVG_SHADER_OPT={}, not the product's lean build: timings are not the product's",
-            rtvg::shaders::OPT_MODE
+            crate::shaders::OPT_MODE
         );
     }
     println!(

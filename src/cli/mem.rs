@@ -51,13 +51,13 @@ pub fn run(gpu_args: &GpuArgs, args: MemArgs) -> Result<()> {
     }
     let inputs: Vec<&Path> = scene.iter().map(|p| p.as_path()).collect();
     for p in json.iter().chain(&plot).chain(&light_plot) {
-        rtvg::output::check_output(p, &inputs)?;
+        crate::output::check_output(p, &inputs)?;
     }
     let scene = load_scene(scene.as_deref(), &over)?;
     if light_path > 0
         && !matches!(
             scene.settings.scattering.as_ref().map(|sc| sc.shadows),
-            Some(rtvg::model::scatter::Shadows::Deep { .. })
+            Some(crate::model::scatter::Shadows::Deep { .. })
         )
     {
         bail!(
@@ -80,7 +80,7 @@ pub fn run(gpu_args: &GpuArgs, args: MemArgs) -> Result<()> {
                 let before = r.residency.uploaded_bytes;
                 let ev = r.residency.evictions();
                 let out = r.render(&scene.frame(&cam, &scene.settings))?;
-                rep.path.push(rtvg::residency::PathFrame::new(
+                rep.path.push(crate::residency::PathFrame::new(
                     &r.residency,
                     i,
                     az,
@@ -104,10 +104,10 @@ pub fn run(gpu_args: &GpuArgs, args: MemArgs) -> Result<()> {
             for i in 0..light_path {
                 let deg = 360.0 * i as f64 / light_path as f64;
                 let mut s = scene.settings.clone();
-                rtvg::bench::turn_lights(&mut s, deg);
+                crate::bench::turn_lights(&mut s, deg);
                 r.render(&scene.frame(&scene.camera, &s))?;
                 if let Some(d) = r.deep_shadow_map() {
-                    rep.light_path.push(rtvg::residency::LightPathFrame {
+                    rep.light_path.push(crate::residency::LightPathFrame {
                         index: i,
                         degrees: deg,
                         tiles_built: d.tiles_built,
@@ -138,12 +138,12 @@ pub fn run(gpu_args: &GpuArgs, args: MemArgs) -> Result<()> {
             );
         }
         if let Some(p) = &light_plot {
-            rtvg::output::write_atomic(p, |tmp| Ok(rep.plot_light_path(tmp)?))
+            crate::output::write_atomic(p, |tmp| Ok(rep.plot_light_path(tmp)?))
                 .with_context(|| format!("{}: cannot write the plot", p.display()))?;
             println!("wrote {}", p.display());
         }
         if let Some(p) = &plot {
-            rtvg::output::write_atomic(p, |tmp| Ok(rep.plot(tmp)?))
+            crate::output::write_atomic(p, |tmp| Ok(rep.plot(tmp)?))
                 .with_context(|| format!("{}: cannot write the plot", p.display()))?;
             println!("wrote {}", p.display());
         }

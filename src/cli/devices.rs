@@ -4,7 +4,7 @@
 use super::*;
 
 pub fn run() -> Result<()> {
-    let devs = rtvg::gpu::list_devices()?;
+    let devs = crate::gpu::list_devices()?;
     if devs.is_empty() {
         println!("no Vulkan devices (install mesa-vulkan-drivers: tools/setup.sh)");
     }

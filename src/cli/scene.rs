@@ -8,7 +8,7 @@
 
 #[allow(unused_imports)]
 use super::*;
-use rtvg::model::light_direction;
+use crate::model::light_direction;
 use serde_json::json;
 
 #[derive(Args)]
@@ -37,7 +37,7 @@ pub fn run(args: SceneArgs) -> Result<()> {
     } = args;
     let inputs: Vec<&Path> = scene.iter().map(|p| p.as_path()).collect();
     for out in json.iter().chain(&write_volume) {
-        rtvg::output::check_output(out, &inputs)?;
+        crate::output::check_output(out, &inputs)?;
     }
     if let Some(out) = &write_volume {
         let ext = out.extension().and_then(|e| e.to_str()).unwrap_or("");
@@ -54,7 +54,7 @@ pub fn run(args: SceneArgs) -> Result<()> {
                 s.volume.name
             );
         }
-        rtvg::output::write_atomic(out, |tmp| Ok(s.volume.write_nrrd(tmp, true)?))?;
+        crate::output::write_atomic(out, |tmp| Ok(s.volume.write_nrrd(tmp, true)?))?;
         eprintln!("wrote {}", out.display());
     }
     let v = &s.volume;
@@ -160,7 +160,7 @@ fn scene_toml(s: &Scene, from: Option<&Path>) -> String {
         }
         (Some(p), _) => {
             t += &format!("file = {}\n", q(p));
-            if !rtvg::volume::has_header(p) {
+            if !crate::volume::has_header(p) {
                 t += &format!(
                     "dims = [{}, {}, {}]       # headerless raw\ndtype = \"{}\"\n",
                     v.dims[0],
@@ -242,7 +242,7 @@ fn scene_toml(s: &Scene, from: Option<&Path>) -> String {
         st.background[3],
         st.exposure,
         lower(format!("{:?}", st.tonemap)),
-        if st.gradients == rtvg::render::Gradients::OnTheFly { "on-the-fly" } else { "precomputed" },
+        if st.gradients == crate::render::Gradients::OnTheFly { "on-the-fly" } else { "precomputed" },
     );
     if st.blend == BlendMode::Iso || st.blend == BlendMode::Hybrid {
         t += &format!(
@@ -251,8 +251,8 @@ fn scene_toml(s: &Scene, from: Option<&Path>) -> String {
             st.iso_refine,
             st.iso_min_step,
             match st.iso_reconstruction {
-                rtvg::model::IsoReconstruction::CatmullRom => "catmull-rom",
-                rtvg::model::IsoReconstruction::Trilinear => "trilinear",
+                crate::model::IsoReconstruction::CatmullRom => "catmull-rom",
+                crate::model::IsoReconstruction::Trilinear => "trilinear",
             }
         );
         if st.blend == BlendMode::Iso {
@@ -335,10 +335,10 @@ fn scene_toml(s: &Scene, from: Option<&Path>) -> String {
         }
         if let Some(c) = &sty.contours {
             t += &match c.mode {
-                rtvg::model::illustrate::ContourMode::Kindlmann { thickness } => {
+                crate::model::illustrate::ContourMode::Kindlmann { thickness } => {
                     format!("contours = \"kindlmann\"\ncontour_thickness = {thickness}\n")
                 }
-                rtvg::model::illustrate::ContourMode::Plain { threshold } => {
+                crate::model::illustrate::ContourMode::Plain { threshold } => {
                     format!("contours = \"plain\"\ncontour_threshold = {threshold}\n")
                 }
             };

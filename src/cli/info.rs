@@ -52,14 +52,14 @@ fn plot_histogram(
     v: &Volume,
     fine: &[u64],
     exact: bool,
-    tf: Option<&(rtvg::tf::TransferFunction, rtvg::model::ValueMap)>,
+    tf: Option<&(crate::tf::TransferFunction, crate::model::ValueMap)>,
     path: &Path,
 ) -> Result<()> {
-    use rtvg::residency::plot::{plot_png, Panel};
+    use crate::residency::plot::{plot_png, Panel};
     const BINS: usize = 256;
     let (lo, hi) = v.range;
     let h = rebin(fine, exact, v.range, BINS);
-    let vm = tf.map_or(rtvg::model::ValueMap::default(), |t| t.1);
+    let vm = tf.map_or(crate::model::ValueMap::default(), |t| t.1);
     let data = |s: f64| vm.slope * s + vm.intercept;
     let w = (hi - lo) / BINS as f64;
     let logs: Vec<f64> = h.iter().map(|&c| (1.0 + c as f64).log10()).collect();
@@ -110,8 +110,8 @@ pub fn run(args: InfoArgs) -> Result<()> {
         plot,
     } = args;
     if let Some(p) = &plot {
-        rtvg::output::check_image_path(p)?;
-        rtvg::output::check_output(p, &[volume.as_path()])?;
+        crate::output::check_image_path(p)?;
+        crate::output::check_output(p, &[volume.as_path()])?;
     }
     let raw = match (dims, dtype) {
         (Some(d), Some(t)) => {

@@ -1,15 +1,18 @@
 //! The command line: shared arguments, overrides, parsers and helpers;
-//! one file per subcommand.
+//! one file per subcommand. `run` is what the binary runs; `run_args`
+//! parses and runs an argument list in process (the tests' entry point:
+//! a scene or flag error comes back as the error the binary prints after
+//! `rtvg: error: `).
 
 pub use anyhow::{bail, Context, Result};
 pub use clap::{Args, Parser, Subcommand};
 pub use indicatif::{ProgressBar, ProgressStyle};
-pub use rtvg::bench::{self as benchmarks, BenchOptions};
-pub use rtvg::gpu::{Gpu, GpuOptions};
-pub use rtvg::reference::{FieldSource, ReferenceOptions};
-pub use rtvg::render::{BlendMode, RaycastStage, Renderer, RendererOptions};
-pub use rtvg::scene::Scene;
-pub use rtvg::volume::{DType, RawSpec, Volume};
+pub use crate::bench::{self as benchmarks, BenchOptions};
+pub use crate::gpu::{Gpu, GpuOptions};
+pub use crate::reference::{FieldSource, ReferenceOptions};
+pub use crate::render::{BlendMode, RaycastStage, Renderer, RendererOptions};
+pub use crate::scene::Scene;
+pub use crate::volume::{DType, RawSpec, Volume};
 pub use std::path::{Path, PathBuf};
 pub use std::time::Instant;
 
@@ -23,6 +26,34 @@ pub mod mem;
 pub mod reference;
 pub mod render;
 pub mod scene;
+
+/// Runs one parsed command line.
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.cmd {
+        Cmd::Render(a) => render::run(&cli.gpu, a),
+        Cmd::Mem(a) => mem::run(&cli.gpu, a),
+        Cmd::Bench(a) => bench::run(&cli.gpu, a),
+        Cmd::Reference(a) => reference::run(a),
+        Cmd::BenchStorage(a) => bench_storage::run(&cli.gpu, a),
+        Cmd::BenchCubic(a) => bench_cubic::run(&cli.gpu, a),
+        Cmd::Info(a) => info::run(a),
+        Cmd::Scene(a) => scene::run(a),
+        Cmd::Devices => devices::run(),
+        Cmd::Convert(a) => convert::run(a),
+    }
+}
+
+/// Parses `args` (the program name first, as `std::env::args` gives it)
+/// and runs the command: the binary's behaviour without a process. A bad
+/// flag is an error holding clap's message.
+pub fn run_args<I, T>(args: I) -> Result<()>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    let cli = Cli::try_parse_from(args).map_err(|e| anyhow::anyhow!("{}", e.render()))?;
+    run(cli)
+}
 
 #[derive(Parser)]
 #[command(
@@ -66,7 +97,7 @@ pub struct Overrides {
     pub iso_value: Option<f64>,
     /// Shading gradients precomputed|on-the-fly (overrides [render] gradients).
     #[arg(long, value_parser = parse_gradients)]
-    pub gradients: Option<rtvg::render::Gradients>,
+    pub gradients: Option<crate::render::Gradients>,
     /// Out of core: occlusion-query culling of hidden bricks on/off (default on).
     #[arg(long)]
     pub culling: Option<bool>,
@@ -86,12 +117,12 @@ pub struct Overrides {
     /// Isosurface shading march|deferred for --blend iso (overrides [render] iso_shading):
     /// deferred runs the intersection, tri-cubic curvature and shading passes.
     #[arg(long, value_parser = parse_iso_shading)]
-    pub iso_shading: Option<rtvg::model::IsoShading>,
+    pub iso_shading: Option<crate::model::IsoShading>,
     /// Isosurface reconstruction catmull-rom|trilinear for --blend iso and hybrid
     /// (overrides [render] iso_reconstruction): catmull-rom polishes each hit
     /// onto the tri-cubic interpolant's level set (third order; 2-voxel apron).
     #[arg(long, value_parser = parse_iso_reconstruction)]
-    pub iso_reconstruction: Option<rtvg::model::IsoReconstruction>,
+    pub iso_reconstruction: Option<crate::model::IsoReconstruction>,
     /// Deferred isosurface style: colour by a curvature measure
     /// k1|k2|mean|gaussian|curvedness|shape-index, or none (overrides [style] curvature_map;
     /// implies --iso-shading deferred).
@@ -204,7 +235,7 @@ pub struct Overrides {
 impl Overrides {
     /// The renderer for `settings`: the apron its frames need unless
     /// `--apron` says otherwise.
-    fn renderer(&self, settings: &rtvg::render::RenderSettings) -> RendererOptions {
+    fn renderer(&self, settings: &crate::render::RenderSettings) -> RendererOptions {
         let d = RendererOptions::default();
         RendererOptions {
             brick_size: self.brick_size,
@@ -254,20 +285,20 @@ pub fn parse_size(s: &str) -> std::result::Result<(u32, u32), String> {
     ))
 }
 
-pub fn parse_iso_shading(s: &str) -> std::result::Result<rtvg::model::IsoShading, String> {
+pub fn parse_iso_shading(s: &str) -> std::result::Result<crate::model::IsoShading, String> {
     match s {
-        "march" => Ok(rtvg::model::IsoShading::March),
-        "deferred" => Ok(rtvg::model::IsoShading::Deferred),
+        "march" => Ok(crate::model::IsoShading::March),
+        "deferred" => Ok(crate::model::IsoShading::Deferred),
         _ => Err(format!("'{s}': expected march or deferred")),
     }
 }
 
 pub fn parse_iso_reconstruction(
     s: &str,
-) -> std::result::Result<rtvg::model::IsoReconstruction, String> {
+) -> std::result::Result<crate::model::IsoReconstruction, String> {
     match s {
-        "catmull-rom" => Ok(rtvg::model::IsoReconstruction::CatmullRom),
-        "trilinear" => Ok(rtvg::model::IsoReconstruction::Trilinear),
+        "catmull-rom" => Ok(crate::model::IsoReconstruction::CatmullRom),
+        "trilinear" => Ok(crate::model::IsoReconstruction::Trilinear),
         _ => Err(format!("'{s}': expected catmull-rom or trilinear")),
     }
 }
@@ -292,10 +323,10 @@ pub fn parse_stage(s: &str) -> std::result::Result<RaycastStage, String> {
     }
 }
 
-pub fn parse_gradients(s: &str) -> std::result::Result<rtvg::render::Gradients, String> {
+pub fn parse_gradients(s: &str) -> std::result::Result<crate::render::Gradients, String> {
     match s {
-        "precomputed" => Ok(rtvg::render::Gradients::Precomputed),
-        "on-the-fly" => Ok(rtvg::render::Gradients::OnTheFly),
+        "precomputed" => Ok(crate::render::Gradients::Precomputed),
+        "on-the-fly" => Ok(crate::render::Gradients::OnTheFly),
         _ => Err(format!("gradients '{s}' must be precomputed or on-the-fly")),
     }
 }
@@ -398,9 +429,9 @@ pub fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
         ),
         _ => None,
     };
-    let edit = |t: &mut rtvg::scene::TfSection| {
+    let edit = |t: &mut crate::scene::TfSection| {
         if let Some(name) = &over.tf {
-            *t = rtvg::scene::TfSection {
+            *t = crate::scene::TfSection {
                 window: t.window,
                 level: t.level,
                 ..Default::default()
@@ -420,7 +451,7 @@ pub fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
         Some(p) if is_scene_file(p) => Scene::load_with_tf(p, edit)?,
         Some(p) => Scene::for_volume(p, edit)?,
         None => Scene::parse_with_tf(
-            rtvg::scene::DEFAULT_SCENE,
+            crate::scene::DEFAULT_SCENE,
             "built-in default scene",
             Path::new("."),
             edit,
@@ -480,7 +511,7 @@ pub fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
         scene.settings.iso_reconstruction = i;
     }
     if let Some(m) = &over.shadows {
-        use rtvg::model::scatter::Shadows;
+        use crate::model::scatter::Shadows;
         let Some(sc) = scene.settings.scattering.as_mut() else {
             bail!(
                 "--shadows: {} has no [scattering] table or [[light_source]] (volume illumination)",
@@ -512,7 +543,7 @@ pub fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
             .map_err(|e| anyhow::anyhow!("--shadows {m}: {e}"))?;
     }
     if over.dsm_budget.is_some() || over.dsm_epsilon.is_some() || over.dsm_resolution.is_some() {
-        use rtvg::model::scatter::Shadows;
+        use crate::model::scatter::Shadows;
         let Some(Shadows::Deep {
             epsilon,
             resolution,
@@ -550,11 +581,11 @@ pub fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
 }
 
 /// The command line's `[style]` overrides, through the scene's own
-/// `[style]` rules (`rtvg::scene::style::build`: ranges, colour maps,
+/// `[style]` rules (`crate::scene::style::build`: ranges, colour maps,
 /// defaults and their errors); a style switches an `iso` scene to the
 /// deferred pipeline.
 fn apply_style(scene: &mut Scene, over: &Overrides) -> Result<()> {
-    use rtvg::model::illustrate::ContourMode;
+    use crate::model::illustrate::ContourMode;
     let any = over.curvature_map.is_some()
         || over.curvature_range.is_some()
         || over.curvature_colormap.is_some()
@@ -574,7 +605,7 @@ fn apply_style(scene: &mut Scene, over: &Overrides) -> Result<()> {
     }
     let st = &scene.settings.style;
     // The scene's style as a [style] table, the command line on top.
-    let mut t = rtvg::scene::style::StyleSection {
+    let mut t = crate::scene::style::StyleSection {
         curvature_map: st.curvature_map.as_ref().map(|m| m.measure),
         curvature_range: st.curvature_map.as_ref().map(|m| [m.range.0, m.range.1]),
         curvature_colormap: st.curvature_map.as_ref().map(|m| m.source.clone()),
@@ -590,7 +621,7 @@ fn apply_style(scene: &mut Scene, over: &Overrides) -> Result<()> {
             .map(|t| {
                 t.regions
                     .iter()
-                    .map(|r| rtvg::scene::style::RegionSection {
+                    .map(|r| crate::scene::style::RegionSection {
                         k1: [r.k1.0, r.k1.1],
                         k2: [r.k2.0, r.k2.1],
                         color: r.color,
@@ -628,7 +659,7 @@ fn apply_style(scene: &mut Scene, over: &Overrides) -> Result<()> {
         style_tf: st.style_tf.as_ref().map(|t| {
             t.nodes
                 .iter()
-                .map(|&(value, l)| rtvg::scene::style::StyleNodeSection {
+                .map(|&(value, l)| crate::scene::style::StyleNodeSection {
                     value,
                     style: t.layers[l].source.clone(),
                 })
@@ -646,7 +677,7 @@ fn apply_style(scene: &mut Scene, over: &Overrides) -> Result<()> {
             t.curvature_range = None;
             t.curvature_colormap = None;
         } else {
-            let measure: rtvg::model::illustrate::CurvatureMeasure =
+            let measure: crate::model::illustrate::CurvatureMeasure =
                 serde::Deserialize::deserialize(serde::de::value::StrDeserializer::<
                     serde::de::value::Error,
                 >::new(m))
@@ -700,7 +731,7 @@ fn apply_style(scene: &mut Scene, over: &Overrides) -> Result<()> {
             for item in list.split(',') {
                 let parsed = item.split_once(':').and_then(|(v, st)| {
                     let v: f64 = v.trim().parse().ok()?;
-                    Some(rtvg::scene::style::StyleNodeSection {
+                    Some(crate::scene::style::StyleNodeSection {
                         value: v,
                         style: st.trim().to_string(),
                     })
@@ -739,13 +770,13 @@ fn apply_style(scene: &mut Scene, over: &Overrides) -> Result<()> {
     if over.contour_threshold.is_some() {
         t.contour_threshold = over.contour_threshold;
     }
-    let h = rtvg::model::min_spacing(&scene.volume);
-    scene.settings.style = rtvg::scene::style::build_command_line(&t, h)?;
+    let h = crate::model::min_spacing(&scene.volume);
+    scene.settings.style = crate::scene::style::build_command_line(&t, h)?;
     if !scene.settings.style.is_plain()
         && scene.settings.blend == BlendMode::Iso
         && over.iso_shading.is_none()
     {
-        scene.settings.iso_shading = rtvg::model::IsoShading::Deferred;
+        scene.settings.iso_shading = crate::model::IsoShading::Deferred;
     }
     Ok(())
 }
@@ -777,7 +808,7 @@ pub fn finish(gpu: Gpu) -> Result<()> {
 
 pub fn write_json<T: serde::Serialize>(p: &Path, v: &T) -> Result<()> {
     let text = serde_json::to_string_pretty(v)?;
-    rtvg::output::write_atomic(p, |tmp| Ok(std::fs::write(tmp, &text)?))
+    crate::output::write_atomic(p, |tmp| Ok(std::fs::write(tmp, &text)?))
         .with_context(|| format!("{}: cannot write JSON", p.display()))?;
     println!("wrote {}", p.display());
     Ok(())

@@ -27,9 +27,9 @@ pub fn run(args: ReferenceArgs) -> Result<()> {
         ref_field,
         over,
     } = args;
-    rtvg::output::check_image_path(&output)?;
+    crate::output::check_image_path(&output)?;
     let inputs: Vec<&Path> = scene.iter().map(|p| p.as_path()).collect();
-    rtvg::output::check_output(&output, &inputs)?;
+    crate::output::check_output(&output, &inputs)?;
     let scene = load_scene(scene.as_deref(), &over)?;
     let field = match ref_field.as_str() {
         "trilinear" => FieldSource::Trilinear,
@@ -47,7 +47,7 @@ pub fn run(args: ReferenceArgs) -> Result<()> {
     let rows = scene.settings.height as u64;
     let pb = Bar::new("CPU reference rows", rows);
     let t0 = Instant::now();
-    let img = rtvg::reference::render(
+    let img = crate::reference::render(
         &scene.volume,
         &scene.tf,
         scene.value_map,
@@ -72,7 +72,7 @@ pub fn run(args: ReferenceArgs) -> Result<()> {
         .flat_map(|p| {
             let t = 1.0 - p[3] as f64;
             let enc = |c: f64, b: f64| {
-                (rtvg::reference::srgb_encode((c + t * b) * s.exposure) * 255.0).round() as u8
+                (crate::reference::srgb_encode((c + t * b) * s.exposure) * 255.0).round() as u8
             };
             [
                 enc(p[0] as f64, bg[0]),
@@ -82,14 +82,14 @@ pub fn run(args: ReferenceArgs) -> Result<()> {
             ]
         })
         .collect();
-    let frame = rtvg::render::FrameOutput {
+    let frame = crate::render::FrameOutput {
         width: s.width,
         height: s.height,
         hdr,
         ldr,
         ..Default::default()
     };
-    rtvg::output::write_image(&output, &frame, bg)?;
+    crate::output::write_image(&output, &frame, bg)?;
     println!(
         "reference of {} at {}x{}, step {} voxel: {:.1} s; wrote {}",
         scene.name,

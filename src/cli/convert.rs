@@ -50,8 +50,8 @@ fn convert_sdf(input: &Path, output: &Path, n: usize, margin: usize) -> Result<(
     if ext.as_deref() != Some("nrrd") {
         bail!("{}: --sdf writes an NRRD (.nrrd)", output.display());
     }
-    let mesh = rtvg::geometry::load_mesh(input).map_err(|e| anyhow::anyhow!(e))?;
-    let m = rtvg::geometry::sdf::SdfMesh::new(&mesh).map_err(|e| anyhow::anyhow!(e))?;
+    let mesh = crate::geometry::load_mesh(input).map_err(|e| anyhow::anyhow!(e))?;
+    let m = crate::geometry::sdf::SdfMesh::new(&mesh).map_err(|e| anyhow::anyhow!(e))?;
     for note in &m.notes {
         eprintln!("rtvg: note: {note}");
     }
@@ -95,9 +95,9 @@ fn convert_sdf(input: &Path, output: &Path, n: usize, margin: usize) -> Result<(
         }
     });
     bar.finish();
-    let mut v = Volume::new(output, dims, [h; 3], rtvg::volume::VoxelData::F32(data))?;
+    let mut v = Volume::new(output, dims, [h; 3], crate::volume::VoxelData::F32(data))?;
     v.name = output.display().to_string();
-    rtvg::output::write_atomic(output, |tmp| Ok(v.write_nrrd(tmp, true)?))?;
+    crate::output::write_atomic(output, |tmp| Ok(v.write_nrrd(tmp, true)?))?;
     println!(
         "wrote {} ({:?} f32, voxel {h:.6}, signed distance to {} triangles of {} in {:.1} s; range {:.4} .. {:.4}; the volume is centred on the mesh's bounds centre {:?})",
         output.display(),
@@ -121,7 +121,7 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         dims,
         margin,
     } = args;
-    rtvg::output::check_output(&output, &[&input])?;
+    crate::output::check_output(&output, &[&input])?;
     if sdf {
         return convert_sdf(&input, &output, dims, margin);
     }
@@ -141,8 +141,8 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         }
         let bar = Bar::new("bricking slices", 1);
         let t0 = Instant::now();
-        let h = rtvg::output::write_atomic(&output, |tmp| {
-            Ok(rtvg::volume::cache::convert(
+        let h = crate::output::write_atomic(&output, |tmp| {
+            Ok(crate::volume::cache::convert(
                 &input,
                 tmp,
                 None,
@@ -175,7 +175,7 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         );
     }
     pb.set_message(format!("writing {}", output.display()));
-    rtvg::output::write_atomic(&output, |tmp| Ok(v.write_nrrd(tmp, true)?))?;
+    crate::output::write_atomic(&output, |tmp| Ok(v.write_nrrd(tmp, true)?))?;
     pb.finish_and_clear();
     println!("wrote {} ({:?} {})", output.display(), v.dims, v.dtype());
     Ok(())

@@ -34,11 +34,11 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
         over,
     } = args;
     // Outputs are checked before any work (and are never the inputs).
-    rtvg::output::check_image_path(&output)?;
+    crate::output::check_image_path(&output)?;
     let inputs: Vec<&Path> = scene.iter().map(|p| p.as_path()).collect();
-    rtvg::output::check_output(&output, &inputs)?;
+    crate::output::check_output(&output, &inputs)?;
     if let Some(p) = &mem_report {
-        rtvg::output::check_output(p, &inputs)?;
+        crate::output::check_output(p, &inputs)?;
     }
     if let Some(p) = &aov {
         if p.extension()
@@ -48,7 +48,7 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
         {
             bail!("--aov {}: the AOV image is an EXR (.exr)", p.display());
         }
-        rtvg::output::check_output(p, &inputs)?;
+        crate::output::check_output(p, &inputs)?;
         if p == &output {
             bail!("--aov {}: the same file as --output", p.display());
         }
@@ -61,9 +61,9 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
                 format!("{:?}", scene.settings.blend).to_lowercase()
             );
         }
-        if scene.settings.iso_shading != rtvg::model::IsoShading::Deferred {
+        if scene.settings.iso_shading != crate::model::IsoShading::Deferred {
             eprintln!("rtvg: note: --aov: the isosurface is shaded by the deferred pipeline (iso_shading = \"deferred\")");
-            scene.settings.iso_shading = rtvg::model::IsoShading::Deferred;
+            scene.settings.iso_shading = crate::model::IsoShading::Deferred;
         }
     }
     let gpu = gpu_from(&gpu_args)?;
@@ -71,15 +71,15 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
     let out = {
         let mut r = Renderer::with_options(&gpu, &scene.volume, &over.renderer(&scene.settings))?;
         let upload_ms = t0.elapsed().as_secs_f64() * 1e3;
-        let frame = rtvg::render::Frame {
+        let frame = crate::render::Frame {
             readback_aov: aov.is_some(),
             ..scene.frame(&scene.camera, &scene.settings)
         };
         let shadows = scene.settings.scattering.as_ref().map(|sc| sc.shadows);
         let pb = spinner(
-            if matches!(shadows, Some(rtvg::model::scatter::Shadows::Volume { .. })) {
+            if matches!(shadows, Some(crate::model::scatter::Shadows::Volume { .. })) {
                 "rendering (first frame compiles pipelines and computes the shadow volume)"
-            } else if matches!(shadows, Some(rtvg::model::scatter::Shadows::Deep { .. })) {
+            } else if matches!(shadows, Some(crate::model::scatter::Shadows::Deep { .. })) {
                 "rendering (first frame compiles pipelines and builds the deep shadow map)"
             } else {
                 "rendering (first frame compiles pipelines)"
@@ -91,7 +91,7 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
         // compiled); out of core, frames go on until the working set
         // has converged for this view.
         let converged =
-            |o: &rtvg::render::FrameOutput| o.feedback.map(|f| f.converged()).unwrap_or(true);
+            |o: &crate::render::FrameOutput| o.feedback.map(|f| f.converged()).unwrap_or(true);
         let mut frames = 1;
         let mut second = if r.frames_in_flight() > 1 {
             // Frames in flight until one comes back converged; the
@@ -129,7 +129,7 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
         // steady texture (CurvatureFlow::iterations_to_converge).
         if let (Some(fl), true) = (
             scene.settings.style.curvature_flow,
-            scene.settings.blend == rtvg::model::BlendMode::Iso,
+            scene.settings.blend == crate::model::BlendMode::Iso,
         ) {
             let need = fl.iterations_to_converge();
             let (per, total) = (fl.iterations_per_frame(), fl.frames_to_converge());
@@ -278,14 +278,14 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
         }
         second
     };
-    rtvg::output::write_image(&output, &out, scene.settings.background)?;
+    crate::output::write_image(&output, &out, scene.settings.background)?;
     println!("wrote {}", output.display());
     if let Some(p) = &aov {
         let a = out
             .aov
             .as_ref()
             .expect("a deferred frame with readback_aov");
-        let s = rtvg::output::write_aov_exr(p, a, out.width, out.height, scene.camera.eye)?;
+        let s = crate::output::write_aov_exr(p, a, out.width, out.height, scene.camera.eye)?;
         println!("wrote {} ({s})", p.display());
     }
     finish(gpu)

@@ -134,19 +134,19 @@ pub fn run(gpu_args: &GpuArgs, args: BenchArgs) -> Result<()> {
     }
     let inputs: Vec<&Path> = scene.iter().map(|p| p.as_path()).collect();
     for p in csv.iter().chain(&json).chain(&mem_report) {
-        rtvg::output::check_output(p, &inputs)?;
+        crate::output::check_output(p, &inputs)?;
     }
     let scene = load_scene(scene.as_deref(), &over)?;
     if !shadow_cells.is_empty()
         && !matches!(
             scene.settings.scattering.as_ref().map(|sc| sc.shadows),
-            Some(rtvg::model::scatter::Shadows::Volume { .. })
+            Some(crate::model::scatter::Shadows::Volume { .. })
         )
     {
         bail!("--shadow-cells: the scene has no shadow volume ([scattering] shadows = \"volume\")");
     }
     let dsm = match scene.settings.scattering.as_ref().map(|sc| sc.shadows) {
-        Some(rtvg::model::scatter::Shadows::Deep {
+        Some(crate::model::scatter::Shadows::Deep {
             epsilon,
             resolution,
             tile,
@@ -163,7 +163,7 @@ pub fn run(gpu_args: &GpuArgs, args: BenchArgs) -> Result<()> {
                 for &r in &rs {
                     for &e in &es {
                         let mut sc = scene.settings.scattering.clone().unwrap();
-                        if let rtvg::model::scatter::Shadows::Deep {
+                        if let crate::model::scatter::Shadows::Deep {
                             epsilon,
                             resolution,
                             tile,
@@ -253,7 +253,7 @@ pub fn run(gpu_args: &GpuArgs, args: BenchArgs) -> Result<()> {
     print!("{}", report.table());
     if let Some(p) = csv {
         let text = report.csv();
-        rtvg::output::write_atomic(&p, |tmp| Ok(std::fs::write(tmp, &text)?))
+        crate::output::write_atomic(&p, |tmp| Ok(std::fs::write(tmp, &text)?))
             .with_context(|| format!("{}: cannot write CSV", p.display()))?;
         println!("wrote {}", p.display());
     }
