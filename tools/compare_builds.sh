@@ -9,8 +9,11 @@
 # deep shadow map (the last two need RTVG_DATA, the folder holding
 # bonsai.nrrd and vhf_head_ct.nrrd; skipped without it). Prints the median
 # of RUNS (default 3) per build and scene, and new / old.
-# RTVG_PIPELINE_CACHE is pointed at a fresh folder per run unless WARM=1
-# (then both builds keep their driver cache between runs).
+# Cold by default: every run starts with an empty driver pipeline cache
+# (RTVG_PIPELINE_CACHE) and an empty Mesa shader cache
+# (MESA_SHADER_CACHE_DIR, where lavapipe keeps what it compiled). WARM=1
+# gives each build its own two caches, filled by one untimed run first.
+# SIZE (default 256x256) sets the image.
 set -euo pipefail
 old=${1:?usage: compare_builds.sh OLD_RTVG NEW_RTVG [RUNS] [SCENE ...]}
 new=${2:?usage: compare_builds.sh OLD_RTVG NEW_RTVG [RUNS] [SCENE ...]}
@@ -40,9 +43,11 @@ for sc in "${scenes[@]}"; do
     for which in old new; do
       bin=$old; [ "$which" = new ] && bin=$new
       if [ "${WARM:-0}" = 1 ]; then
-        export RTVG_PIPELINE_CACHE="$tmp/cache-$which"
+        export RTVG_PIPELINE_CACHE="$tmp/cache-$which" MESA_SHADER_CACHE_DIR="$tmp/mesa-$which"
+        [ "$i" -eq 0 ] && "$bin" "${args[@]}" >/dev/null 2>&1
       else
-        rm -rf "$tmp/cache"; export RTVG_PIPELINE_CACHE="$tmp/cache"
+        rm -rf "$tmp/cache" "$tmp/mesa"
+        export RTVG_PIPELINE_CACHE="$tmp/cache" MESA_SHADER_CACHE_DIR="$tmp/mesa"
       fi
       line=$("$bin" "${args[@]}" 2>&1 | grep -m1 'first frame' || true)
       first=$(sed -E 's/.*first frame ([0-9.]+) ms.*/\1/' <<<"$line")

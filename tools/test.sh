@@ -20,6 +20,9 @@ limit="${RTVG_TEST_TIMEOUT:-300}"
 # The driver's pipeline cache of everything the tests run (the binary's
 # runs included) lives under target/, not in the user's cache directory.
 export RTVG_PIPELINE_CACHE="${RTVG_PIPELINE_CACHE:-$PWD/target/pipeline-cache}"
+# Likewise Mesa's shader cache (lavapipe keeps what it compiled there): a
+# fresh clone's run starts cold, as on a new machine.
+export MESA_SHADER_CACHE_DIR="${MESA_SHADER_CACHE_DIR:-$PWD/target/mesa-shader-cache}"
 start=$(date +%s)
 cargo build --release --locked --all-targets
 built=$(date +%s)
