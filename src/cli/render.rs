@@ -183,6 +183,14 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
         for (n, t) in &second.gpu_ms {
             println!("  gpu {n}: {t:.2} ms");
         }
+        let ps = gpu.pipeline_stats();
+        println!(
+            "  pipelines: {} created in {:.1} ms, {} reused; driver pipeline cache loaded: {} bytes",
+            ps.created,
+            ps.create_seconds * 1e3,
+            ps.reused,
+            ps.disk_bytes_loaded
+        );
         let c = r.residency.classification;
         println!(
             "  bricks: {} virtual, {} active, {} empty, {} constant, {} resident at level {}",

@@ -211,16 +211,26 @@ impl Pipeline {
                         return Err(vk_err(format!("creating compute pipeline '{name}'"))(e));
                     }
                 };
-            gpu.set_name(raw, name);
-            let object = PipelineObject::new(&gpu.device, raw, layout);
-            let object = gpu
-                .pipelines
-                .insert(key, object, t0.elapsed().as_secs_f64());
-            if std::env::var_os("RTVG_PIPELINE_TIMES").is_some() {
-                eprintln!("rtvg:   ({name})");
-            }
-            Ok(Self::shared(gpu, object, bind_point, name))
+            Ok(Self::stored(gpu, key, raw, layout, t0, bind_point, name))
         }
+    }
+
+    /// A pipeline just created, kept in the device's store.
+    fn stored(
+        gpu: &Gpu,
+        key: PipelineKey,
+        raw: vk::Pipeline,
+        layout: vk::PipelineLayout,
+        t0: std::time::Instant,
+        bind_point: vk::PipelineBindPoint,
+        name: &str,
+    ) -> Self {
+        gpu.set_name(raw, name);
+        let object = PipelineObject::new(&gpu.device, raw, layout);
+        let object = gpu
+            .pipelines
+            .insert(key, object, t0.elapsed().as_secs_f64(), name);
+        Self::shared(gpu, object, bind_point, name)
     }
 
     fn shared(
@@ -333,15 +343,7 @@ impl Pipeline {
                         return Err(vk_err(format!("creating graphics pipeline '{name}'"))(e));
                     }
                 };
-            gpu.set_name(raw, name);
-            let object = PipelineObject::new(&gpu.device, raw, layout);
-            let object = gpu
-                .pipelines
-                .insert(key, object, t0.elapsed().as_secs_f64());
-            if std::env::var_os("RTVG_PIPELINE_TIMES").is_some() {
-                eprintln!("rtvg:   ({name})");
-            }
-            Ok(Self::shared(gpu, object, bind_point, name))
+            Ok(Self::stored(gpu, key, raw, layout, t0, bind_point, name))
         }
     }
 

@@ -242,10 +242,11 @@ impl PipelineStore {
         key: PipelineKey,
         obj: PipelineObject,
         seconds: f64,
+        name: &str,
     ) -> Arc<PipelineObject> {
         self.created.fetch_add(1, Ordering::Relaxed);
         if std::env::var_os("RTVG_PIPELINE_TIMES").is_some() {
-            eprintln!("rtvg: pipeline created in {:.1} ms", seconds * 1e3);
+            eprintln!("rtvg: pipeline '{name}' created in {:.1} ms", seconds * 1e3);
         }
         self.create_nanos
             .fetch_add((seconds * 1e9) as u64, Ordering::Relaxed);
