@@ -54,6 +54,7 @@ extern "C" fn teardown() {
         eprintln!("tests: tearing down {n} shared GPU context(s) raised {raised} validation message(s)");
         unsafe { libc::_exit(1) };
     }
+    eprintln!("tests: {n} shared GPU context(s) torn down clean");
 }
 
 /// Asserts zero validation messages since `gpu()` and no live allocations,
