@@ -5,4 +5,4 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export RTVG_PROPERTY_CASES="${1:-400}" RTVG_PROPERTY_SEED="${2:-1}"
-cargo test --release --locked --test property -- --nocapture 2>&1 | grep -E '^(seed|FAIL|property:)|panicked'
+cargo test --release --locked --test suite_render property:: -- --nocapture 2>&1 | grep -E '^(seed|FAIL|property:)|panicked'
