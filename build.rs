@@ -162,7 +162,9 @@ fn main() {
         println!("cargo:rerun-if-env-changed={v}");
     }
     let mode = Mode::from_env();
-    let debug = std::env::var("RTVG_SHADER_DEBUG").map(|v| v == "1").unwrap_or(false);
+    let debug = std::env::var("RTVG_SHADER_DEBUG")
+        .map(|v| v == "1")
+        .unwrap_or(false);
 
     let mut files = Vec::new();
     collect(&glsl, &mut files);
@@ -188,7 +190,10 @@ fn main() {
         .unwrap_or_else(|e| panic!("cannot create the shader cache {}: {e}", cache.display()));
     let spirv_opt = std::env::var("SPIRV_OPT").unwrap_or_else(|_| "spirv-opt".into());
     let opt_version = if mode == Mode::Lean {
-        match std::process::Command::new(&spirv_opt).arg("--version").output() {
+        match std::process::Command::new(&spirv_opt)
+            .arg("--version")
+            .output()
+        {
             Ok(o) if o.status.success() => String::from_utf8_lossy(&o.stdout).into_owned(),
             _ => panic!(
                 "{spirv_opt} not found: the lean shader build runs spirv-opt \
@@ -266,7 +271,14 @@ fn main() {
                         let j = &jobs[i];
                         let t0 = std::time::Instant::now();
                         let r = build_module(
-                            &compiler, j, glsl, mode, debug, cache, options_key, spirv_opt,
+                            &compiler,
+                            j,
+                            glsl,
+                            mode,
+                            debug,
+                            cache,
+                            options_key,
+                            spirv_opt,
                         );
                         let (spv, hit) = match r {
                             Ok((s, hit)) => (Ok(s), hit),
@@ -291,7 +303,10 @@ fn main() {
             }
         }
     });
-    let results: Vec<Done> = results.into_iter().map(|r| r.expect("every job ran")).collect();
+    let results: Vec<Done> = results
+        .into_iter()
+        .map(|r| r.expect("every job ran"))
+        .collect();
     // Each module's compile time, slowest first: where the build's time goes.
     {
         let mut order: Vec<usize> = (0..jobs.len()).collect();

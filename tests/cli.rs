@@ -23,7 +23,8 @@ fn render_scene(p: &std::path::Path, text: &str, args: &[&str]) -> (bool, String
         "x-{}.png",
         p.file_stem().unwrap_or_default().to_string_lossy()
     ));
-    let mut argv: Vec<std::ffi::OsString> = vec!["rtvg".into(), "--validate".into(), "render".into()];
+    let mut argv: Vec<std::ffi::OsString> =
+        vec!["rtvg".into(), "--validate".into(), "render".into()];
     argv.extend(args.iter().map(|a| a.into()));
     argv.extend(["-o".into(), out.into_os_string(), p.as_os_str().to_owned()]);
     match rtvg::cli::run_args(argv) {
@@ -180,8 +181,8 @@ fn bench_prints_table_and_csv() {
     let csv = tmp("bench.csv");
     let o = rtvg()
         .args([
-            "bench", "--full", "--size", "48x48", "--steps", "1,2", "--frames", "2", "--warmup", "1",
-            "--csv",
+            "bench", "--full", "--size", "48x48", "--steps", "1,2", "--frames", "2", "--warmup",
+            "1", "--csv",
         ])
         .arg(&csv)
         .output()

@@ -4,15 +4,15 @@
 //! a scene or flag error comes back as the error the binary prints after
 //! `rtvg: error: `).
 
-pub use anyhow::{bail, Context, Result};
-pub use clap::{Args, Parser, Subcommand};
-pub use indicatif::{ProgressBar, ProgressStyle};
 pub use crate::bench::{self as benchmarks, BenchOptions};
 pub use crate::gpu::{Gpu, GpuOptions};
 pub use crate::reference::{FieldSource, ReferenceOptions};
 pub use crate::render::{BlendMode, RaycastStage, Renderer, RendererOptions};
 pub use crate::scene::Scene;
 pub use crate::volume::{DType, RawSpec, Volume};
+pub use anyhow::{bail, Context, Result};
+pub use clap::{Args, Parser, Subcommand};
+pub use indicatif::{ProgressBar, ProgressStyle};
 pub use std::path::{Path, PathBuf};
 pub use std::time::Instant;
 

@@ -200,17 +200,16 @@ impl Pipeline {
             let info = [vk::ComputePipelineCreateInfo::default()
                 .stage(stage)
                 .layout(layout)];
-            let raw =
-                match gpu
-                    .device
-                    .create_compute_pipelines(gpu.pipelines.cache, &info, None)
-                {
-                    Ok(p) => p[0],
-                    Err((_, e)) => {
-                        gpu.device.destroy_pipeline_layout(layout, None);
-                        return Err(vk_err(format!("creating compute pipeline '{name}'"))(e));
-                    }
-                };
+            let raw = match gpu
+                .device
+                .create_compute_pipelines(gpu.pipelines.cache, &info, None)
+            {
+                Ok(p) => p[0],
+                Err((_, e)) => {
+                    gpu.device.destroy_pipeline_layout(layout, None);
+                    return Err(vk_err(format!("creating compute pipeline '{name}'"))(e));
+                }
+            };
             Ok(Self::stored(gpu, key, raw, layout, t0, bind_point, name))
         }
     }
@@ -332,17 +331,16 @@ impl Pipeline {
                 .dynamic_state(&dy)
                 .layout(layout)
                 .push_next(&mut ri)];
-            let raw =
-                match gpu
-                    .device
-                    .create_graphics_pipelines(gpu.pipelines.cache, &info, None)
-                {
-                    Ok(p) => p[0],
-                    Err((_, e)) => {
-                        gpu.device.destroy_pipeline_layout(layout, None);
-                        return Err(vk_err(format!("creating graphics pipeline '{name}'"))(e));
-                    }
-                };
+            let raw = match gpu
+                .device
+                .create_graphics_pipelines(gpu.pipelines.cache, &info, None)
+            {
+                Ok(p) => p[0],
+                Err((_, e)) => {
+                    gpu.device.destroy_pipeline_layout(layout, None);
+                    return Err(vk_err(format!("creating graphics pipeline '{name}'"))(e));
+                }
+            };
             Ok(Self::stored(gpu, key, raw, layout, t0, bind_point, name))
         }
     }

@@ -129,7 +129,10 @@ pub fn cache_dir(explicit: Option<&Path>) -> Option<PathBuf> {
 /// Why the driver data does not belong to this device, if it does not.
 fn check_vk_header(data: &[u8], props: &vk::PhysicalDeviceProperties) -> Result<(), String> {
     if data.len() < 32 {
-        return Err(format!("{} bytes, shorter than Vulkan's header", data.len()));
+        return Err(format!(
+            "{} bytes, shorter than Vulkan's header",
+            data.len()
+        ));
     }
     let word = |i: usize| u32::from_le_bytes([data[i], data[i + 1], data[i + 2], data[i + 3]]);
     let (size, version, vendor, device) = (word(0), word(4), word(8), word(12));

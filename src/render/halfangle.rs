@@ -65,7 +65,6 @@ pub const HALF_EYE_BINDINGS: &[BindingDecl] = &[
     binding("MeshDepth", 9, BK::StorageBuffer),
 ];
 
-
 /// By pool buffers (1..=4; `// variants:` in the shader).
 pub(crate) const HALF_EYE_COMP: [&[u8]; 4] = [
     shaders::LIGHT_HALF_EYE_COMP,
@@ -461,10 +460,7 @@ impl HalfAngle {
         );
         self.key = Some(pkey);
         if !self.pipelines.contains_key(&pkey) {
-            let shared = [
-                &self.frame_layout,
-                &self.volume_layout,
-            ];
+            let shared = [&self.frame_layout, &self.volume_layout];
             let spec = [
                 (0, self.dtype_code),
                 (6, packed as u32),

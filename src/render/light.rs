@@ -136,7 +136,6 @@ pub fn placeholder(gpu: &Gpu, name: &str) -> GpuResult<Buffer> {
     )
 }
 
-
 /// By pool buffers (1..=4; `// variants:` in the shader).
 pub(crate) const SHADOW_COMP: [&[u8]; 4] = [
     shaders::LIGHT_SHADOW_COMP,
@@ -374,10 +373,7 @@ impl ShadowVolume {
             "shadow volume",
             &SHADOW_COMP,
             SHADOW_BINDINGS,
-            [
-                &self.frame_layout,
-                &self.volume_layout,
-            ],
+            [&self.frame_layout, &self.volume_layout],
             self.dtype_code,
             (pools, packed, mesh, grad),
         )?;

@@ -205,10 +205,7 @@ impl Raycast {
             if key.preint { ", pre-integrated" } else { "" },
             if key.jitter { ", jittered" } else { "" }
         );
-        let shared = [
-            &self.frame_layout,
-            &self.volume_layout,
-        ];
+        let shared = [&self.frame_layout, &self.volume_layout];
         use shaders::*;
         let p = match key.stage {
             _ if key.deferred => {

@@ -18,8 +18,8 @@
 //! variants POOLS2..4; one buffer, the usual case, has no branch).
 
 use crate::gpu::{
-    binding, Bind, BindingDecl, BindingKind as BK, Buffer, DescriptorSet, Gpu, GpuError,
-    GpuResult, SetLayout, SET_VOLUME,
+    binding, Bind, BindingDecl, BindingKind as BK, Buffer, DescriptorSet, Gpu, GpuError, GpuResult,
+    SetLayout, SET_VOLUME,
 };
 use crate::model::{BlendMode, ClipState, ValueMap};
 use crate::tf::TransferFunction;
@@ -167,7 +167,6 @@ const GRADIENT_POOL_NAMES: [&str; MAX_POOL_BINDINGS] = [
     "GradientPool2",
     "GradientPool3",
 ];
-
 
 /// Precomputed gradients (shading): a second pool with the same slots (and
 /// the same split into buffers), 4 bytes per voxel (a shared-exponent

@@ -29,7 +29,9 @@ pub fn gpu() -> Gpu {
         validate: true,
         device,
         // The driver's pipeline cache of the tests lives under target/.
-        pipeline_cache: Some(std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("pipeline-cache")),
+        pipeline_cache: Some(
+            std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("pipeline-cache"),
+        ),
     }) {
         Ok(g) => g,
         Err(e) => panic!("cannot create a validated Vulkan context: {e} (run tools/setup.sh)"),
@@ -51,7 +53,9 @@ extern "C" fn teardown() {
     drop(idle);
     let raised = rtvg::gpu::process_validation_messages() - before;
     if raised > 0 {
-        eprintln!("tests: tearing down {n} shared GPU context(s) raised {raised} validation message(s)");
+        eprintln!(
+            "tests: tearing down {n} shared GPU context(s) raised {raised} validation message(s)"
+        );
         unsafe { libc::_exit(1) };
     }
     eprintln!("tests: {n} shared GPU context(s) torn down clean");

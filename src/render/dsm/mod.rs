@@ -103,7 +103,6 @@ pub const DSM_SETUP_BINDINGS: &[BindingDecl] = &[
     binding("DsmSetup", 2, BK::StorageBuffer),
 ];
 
-
 /// By pool buffers (1..=4; `// variants:` in the shader).
 pub(crate) const BUILD_COMP: [&[u8]; 4] = [
     shaders::LIGHT_DSM_BUILD_COMP,
@@ -125,7 +124,6 @@ pub const DSM_INDIRECT_BINDINGS: &[BindingDecl] = &[
     binding("DsmTau", 3, BK::StorageBuffer),
     binding("TfTable", 4, BK::StorageBuffer),
 ];
-
 
 /// By pool buffers (1..=4; `// variants:` in the shader).
 pub(crate) const INDIRECT_COMP: [&[u8]; 4] = [
@@ -330,10 +328,7 @@ impl DeepShadowMap {
             "deep shadow map",
             &BUILD_COMP,
             DSM_BUILD_BINDINGS,
-            [
-                &self.frame_layout,
-                &self.volume_layout,
-            ],
+            [&self.frame_layout, &self.volume_layout],
             self.dtype_code,
             (pools, packed, mesh, grad),
         )?;
@@ -835,10 +830,7 @@ impl DeepShadowMap {
             "deep shadow map indirect light",
             &INDIRECT_COMP,
             DSM_INDIRECT_BINDINGS,
-            [
-                &self.frame_layout,
-                &self.volume_layout,
-            ],
+            [&self.frame_layout, &self.volume_layout],
             self.dtype_code,
             (pools, packed, false, grad),
         )?;
