@@ -13,7 +13,7 @@ use std::sync::Arc;
 pub type Spec = (u32, u32);
 
 /// Fixed-function state of a graphics pipeline.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug)]
 pub struct GraphicsDesc {
     pub cull: vk::CullModeFlags,
     pub depth_test: bool,

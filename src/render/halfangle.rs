@@ -66,7 +66,7 @@ pub const HALF_EYE_BINDINGS: &[BindingDecl] = &[
 ];
 
 /// By pool buffers (1..=4; `// variants:` in the shader).
-pub(crate) const HALF_EYE_COMP: [&[u8]; 4] = [
+const HALF_EYE_COMP: [&[u8]; 4] = [
     shaders::LIGHT_HALF_EYE_COMP,
     shaders::LIGHT_HALF_EYE_COMP_POOLS2,
     shaders::LIGHT_HALF_EYE_COMP_POOLS3,
@@ -74,7 +74,7 @@ pub(crate) const HALF_EYE_COMP: [&[u8]; 4] = [
 ];
 
 /// By pool buffers (1..=4; `// variants:` in the shader).
-pub(crate) const HALF_LIGHT_COMP: [&[u8]; 4] = [
+const HALF_LIGHT_COMP: [&[u8]; 4] = [
     shaders::LIGHT_HALF_LIGHT_COMP,
     shaders::LIGHT_HALF_LIGHT_COMP_POOLS2,
     shaders::LIGHT_HALF_LIGHT_COMP_POOLS3,

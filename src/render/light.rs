@@ -94,16 +94,16 @@ impl Occluders {
 /// 6 (corner packing) and 12 (mesh occluders).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn light_pipeline<'c>(
-    cache: &'c mut HashMap<(u8, bool, bool, bool), PassPipeline>,
+    cache: &'c mut HashMap<(u8, bool, bool), PassPipeline>,
     gpu: &Gpu,
     name: &str,
-    modules: &[&'static [u8]; 4],
+    modules: &[&[u8]; 4],
     bindings: &[BindingDecl],
     shared: [&Arc<SetLayout>; 2],
     dtype_code: u32,
-    key: (u8, bool, bool, bool),
+    key: (u8, bool, bool),
 ) -> GpuResult<&'c PassPipeline> {
-    let (pools, packed, mesh, _) = key;
+    let (pools, packed, mesh) = key;
     if !cache.contains_key(&key) {
         let p = PassPipeline::compute(
             gpu,
@@ -137,7 +137,7 @@ pub fn placeholder(gpu: &Gpu, name: &str) -> GpuResult<Buffer> {
 }
 
 /// By pool buffers (1..=4; `// variants:` in the shader).
-pub(crate) const SHADOW_COMP: [&[u8]; 4] = [
+const SHADOW_COMP: [&[u8]; 4] = [
     shaders::LIGHT_SHADOW_COMP,
     shaders::LIGHT_SHADOW_COMP_POOLS2,
     shaders::LIGHT_SHADOW_COMP_POOLS3,
@@ -180,9 +180,9 @@ pub struct ShadowVolume {
     dtype_code: u32,
     frame_layout: Arc<SetLayout>,
     volume_layout: Arc<SetLayout>,
-    /// By pool buffers, packing, mesh occlusion and set 1's gradient
-    /// pool (a frame whose volume set holds one binds its layout).
-    pipelines: HashMap<(u8, bool, bool, bool), PassPipeline>,
+    /// By pool buffers, packing and mesh occlusion (one set 1 layout
+    /// serves volumes with and without gradients).
+    pipelines: HashMap<(u8, bool, bool), PassPipeline>,
     /// Per finest-level virtual brick: its slot, or u32::MAX.
     pub index: Buffer,
     /// The optical depths (light-major: light, slot, point).
@@ -366,7 +366,6 @@ impl ShadowVolume {
         };
         let pools = pools.clamp(1, 4);
         let mesh = occluders.is_some();
-        let grad = residency.gradient_pool.is_some();
         light_pipeline(
             &mut self.pipelines,
             gpu,
@@ -375,7 +374,7 @@ impl ShadowVolume {
             SHADOW_BINDINGS,
             [&self.frame_layout, &self.volume_layout],
             self.dtype_code,
-            (pools, packed, mesh, grad),
+            (pools, packed, mesh),
         )?;
         let key = key_of(f, sc, residency, occluders);
         if key == self.key {
@@ -464,12 +463,7 @@ impl ShadowVolume {
         debug_assert_eq!(lay.mesh, occluders.is_some());
         let p = self
             .pipelines
-            .get(&(
-                pools.clamp(1, 4),
-                packed,
-                lay.mesh,
-                io.residency.gradient_pool.is_some(),
-            ))
+            .get(&(pools.clamp(1, 4), packed, lay.mesh))
             .expect("shadow pipeline before ShadowVolume::prepare");
         let (nodes, tris) = match occluders {
             Some(o) => (&o.nodes, &o.triangles),

@@ -240,8 +240,7 @@ pub struct Residency {
     classified_for: Option<ClassifyKey>,
     /// Incremented by every classification that changed the index.
     pub generation: u64,
-    /// Set 1's layouts: without and with the gradient pool, for 1..=4
-    /// pool buffers (`volume_layout`).
+    /// Set 1's layout, one for every variant (`VOLUME_BINDINGS`).
     volume_layout: std::sync::Arc<SetLayout>,
     /// Set 1 per frame in flight and the buffers it was written with.
     volume_sets: Vec<Option<(DescriptorSet, Vec<u64>)>>,

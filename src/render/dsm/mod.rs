@@ -104,7 +104,7 @@ pub const DSM_SETUP_BINDINGS: &[BindingDecl] = &[
 ];
 
 /// By pool buffers (1..=4; `// variants:` in the shader).
-pub(crate) const BUILD_COMP: [&[u8]; 4] = [
+const BUILD_COMP: [&[u8]; 4] = [
     shaders::LIGHT_DSM_BUILD_COMP,
     shaders::LIGHT_DSM_BUILD_COMP_POOLS2,
     shaders::LIGHT_DSM_BUILD_COMP_POOLS3,
@@ -126,7 +126,7 @@ pub const DSM_INDIRECT_BINDINGS: &[BindingDecl] = &[
 ];
 
 /// By pool buffers (1..=4; `// variants:` in the shader).
-pub(crate) const INDIRECT_COMP: [&[u8]; 4] = [
+const INDIRECT_COMP: [&[u8]; 4] = [
     shaders::LIGHT_DSM_INDIRECT_COMP,
     shaders::LIGHT_DSM_INDIRECT_COMP_POOLS2,
     shaders::LIGHT_DSM_INDIRECT_COMP_POOLS3,
@@ -194,11 +194,11 @@ pub struct DeepShadowMap {
     dtype_code: u32,
     frame_layout: Arc<SetLayout>,
     volume_layout: Arc<SetLayout>,
-    /// By pool buffers, packing, mesh occlusion and set 1's gradient
-    /// pool (a frame whose volume set holds one binds its layout).
-    pipelines: HashMap<(u8, bool, bool, bool), PassPipeline>,
+    /// By pool buffers, packing and mesh occlusion (one set 1 layout
+    /// serves volumes with and without gradients).
+    pipelines: HashMap<(u8, bool, bool), PassPipeline>,
     /// The indirect grid's pass, by the same key (never mesh occluders).
-    indirect_pipelines: HashMap<(u8, bool, bool, bool), PassPipeline>,
+    indirect_pipelines: HashMap<(u8, bool, bool), PassPipeline>,
     /// The light's ray setup (made by the first build that uses it).
     setup_pipeline: Option<PassPipeline>,
     /// The layer count by occlusion queries (made when first used).
@@ -321,7 +321,6 @@ impl DeepShadowMap {
         let gpu = io.gpu;
         let pools = pools.clamp(1, 4);
         let mesh = occluders.is_some();
-        let grad = residency.gradient_pool.is_some();
         super::light::light_pipeline(
             &mut self.pipelines,
             gpu,
@@ -330,7 +329,7 @@ impl DeepShadowMap {
             DSM_BUILD_BINDINGS,
             [&self.frame_layout, &self.volume_layout],
             self.dtype_code,
-            (pools, packed, mesh, grad),
+            (pools, packed, mesh),
         )?;
         let started = Instant::now();
         self.extinction = super::light::extinction_table(gpu, f, "dsm_extinction")?;
@@ -728,12 +727,7 @@ impl DeepShadowMap {
         }
         let p = self
             .pipelines
-            .get(&(
-                pools,
-                packed,
-                occluders.is_some(),
-                io.residency.gradient_pool.is_some(),
-            ))
+            .get(&(pools, packed, occluders.is_some()))
             .expect("DSM pipeline before ensure");
         let (onodes, otris) = match occluders {
             Some(o) => (&o.nodes, &o.triangles),
@@ -823,7 +817,6 @@ impl DeepShadowMap {
         packed: bool,
     ) -> GpuResult<()> {
         let gpu = io.gpu;
-        let grad = io.residency.gradient_pool.is_some();
         let p = super::light::light_pipeline(
             &mut self.indirect_pipelines,
             gpu,
@@ -832,7 +825,7 @@ impl DeepShadowMap {
             DSM_INDIRECT_BINDINGS,
             [&self.frame_layout, &self.volume_layout],
             self.dtype_code,
-            (pools, packed, false, grad),
+            (pools, packed, false),
         )?;
         let tau = Buffer::new(
             gpu,
