@@ -1,5 +1,5 @@
 //! What a compiled shader says about its interface, read from the SPIR-V
-//! (build.rs keeps the debug names: `set_generate_debug_info`): the member
+//! (build.rs keeps the names, `OpName`, in every shader build): the member
 //! names and byte offsets of a uniform or push-constant block, and the
 //! (set, binding) of every named resource. Tests compare them with the Rust
 //! side (`gpu_block!` structs, binding constants), so a layout that drifts
