@@ -28,11 +28,19 @@
 //! module's compile time goes to `OUT_DIR/shader-times.txt` (and to build
 //! warnings with `RTVG_SHADER_TIMES=1`), with the cache's hits and misses.
 //!
-//! Debug information (`OpSource`/`OpLine`) is left out unless
-//! `RTVG_SHADER_DEBUG=1` (for a GPU debugger); the names (`OpName`) stay,
-//! as the interface checks read the binding names from them.
+//! Reflection happens here: each module's bindings and block layouts are
+//! read once (`src/gpu/spirv.rs`, included below) into `INTERFACES`, which
+//! the runtime checks and the interface tests read. The embedded modules
+//! then carry no names (`OpName`/`OpMemberName` stripped) and no debug
+//! information (`OpSource`/`OpLine`), unless `RTVG_SHADER_DEBUG=1` keeps
+//! both for a GPU debugger (RenderDoc, Nsight), the one tool that reads
+//! them.
 
 use std::path::{Path, PathBuf};
+
+#[path = "src/gpu/spirv.rs"]
+#[allow(dead_code)]
+mod spirv;
 
 /// spirv-opt's passes for `lean`: each works within a function, so no
 /// call site is duplicated (measured in README "Shader build").
@@ -343,11 +351,24 @@ fn main() {
     }
     let mut out_rs = String::new();
     let mut all = String::new();
+    let mut interfaces = String::new();
     let mut errors = Vec::new();
+    let mut embedded_bytes = 0usize;
     for (j, r) in jobs.iter().zip(results) {
         let (name, define, rel) = (&j.name, &j.define, &j.rel);
-        match r.spv {
-            Ok(spv_bytes) => {
+        let module = r.spv.and_then(|spv| {
+            let tag = |e: String| format!("glsl/{}: {e}", rel.display());
+            let iface = spirv::interface(&spv).map_err(tag)?;
+            let embedded = if debug {
+                spv
+            } else {
+                spirv::strip_names(&spv).map_err(tag)?
+            };
+            Ok((iface, embedded))
+        });
+        match module {
+            Ok((iface, spv_bytes)) => {
+                embedded_bytes += spv_bytes.len();
                 let spv = out_dir.join(format!("{}.spv", name.to_lowercase()));
                 // Rewritten only when it changed (its time stamp stays).
                 if std::fs::read(&spv).ok().as_deref() != Some(&spv_bytes[..]) {
@@ -362,7 +383,7 @@ fn main() {
                         .unwrap_or_default()
                 ));
                 out_rs.push_str(&format!(
-                    "/// SPIR-V of `glsl/{}`{}.\npub const {}: &[u8] = include_bytes!(\"{}\");\n",
+                    "/// SPIR-V of `glsl/{}`{}.\npub static {}: &[u8] = include_bytes!(\"{}\");\n",
                     rel.display(),
                     define
                         .as_deref()
@@ -371,8 +392,32 @@ fn main() {
                     name,
                     spv.display()
                 ));
+                interfaces.push_str(&format!(
+                    "    StaticInterface {{\n        spv: {name},\n        bindings: &{:?},\n        blocks: &[{}],\n    }},\n",
+                    iface.bindings,
+                    iface
+                        .blocks
+                        .iter()
+                        .map(|(b, m)| format!("({b:?}, &{m:?})"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ));
             }
             Err(e) => errors.push(e),
+        }
+    }
+    {
+        use std::io::Write;
+        if let Ok(mut f) = std::fs::OpenOptions::new()
+            .append(true)
+            .open(out_dir.join("shader-times.txt"))
+        {
+            let _ = writeln!(
+                f,
+                "embedded: {:.2} MB of SPIR-V, names {}",
+                embedded_bytes as f64 / 1e6,
+                if debug { "kept (RTVG_SHADER_DEBUG)" } else { "stripped (reflected at build time)" }
+            );
         }
     }
     if !errors.is_empty() {
@@ -394,7 +439,17 @@ fn main() {
     // Every module by its source path (and define): the interface tests
     // check each one against the Rust declarations.
     out_rs.push_str(&format!(
-        "/// Every compiled module: (path under glsl/ [#define NAME], SPIR-V).\npub const ALL: &[(&str, &[u8])] = &[\n{all}];\n"
+        "/// Every compiled module: (path under glsl/ [#define NAME], SPIR-V).\npub static ALL: &[(&str, &[u8])] = &[\n{all}];\n"
+    ));
+    out_rs.push_str(&format!(
+        "/// Each module's interface, reflected at build time.\npub static INTERFACES: &[StaticInterface] = &[\n{interfaces}];\n"
+    ));
+    out_rs.push_str(&format!(
+        "/// Bytes of SPIR-V embedded (names {}).\npub const EMBEDDED_BYTES: usize = {embedded_bytes};\n",
+        if debug { "kept" } else { "stripped" }
+    ));
+    out_rs.push_str(&format!(
+        "/// Whether the modules keep their names and debug information (`RTVG_SHADER_DEBUG=1`).\npub const DEBUG_INFO: bool = {debug};\n"
     ));
     out_rs.push_str(&format!(
         "/// How the modules were optimized (`RTVG_SHADER_OPT`: lean, performance or zero).\npub const OPT_MODE: &str = \"{}\";\n",

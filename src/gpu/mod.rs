@@ -16,6 +16,7 @@ pub mod graph;
 mod pipeline;
 mod pipeline_store;
 pub mod reflect;
+pub mod spirv;
 mod resources;
 
 pub use access::{Access, Stages};

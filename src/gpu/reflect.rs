@@ -1,147 +1,38 @@
-//! What a compiled shader says about its interface, read from the SPIR-V
-//! (build.rs keeps the names, `OpName`, in every shader build): the member
-//! names and byte offsets of a uniform or push-constant block, and the
-//! (set, binding) of every named resource. Tests compare them with the Rust
-//! side (`gpu_block!` structs, binding constants), so a layout that drifts
-//! is a failing test, not a wrong image.
+//! What a compiled shader says about its interface: the member names and
+//! byte offsets of a uniform or push-constant block, and the (set, binding)
+//! of every named resource. build.rs reflects every module once
+//! (`spirv::interface`) and writes the table `shaders::INTERFACES`; the
+//! embedded modules carry no names (`OpName` is stripped unless
+//! `RTVG_SHADER_DEBUG=1`). A module that is not one of the embedded ones
+//! is parsed here, and must still have its names. Tests compare the
+//! interfaces with the Rust side (`gpu_block!` structs, binding
+//! constants), so a layout that drifts is a failing test, not a wrong
+//! image.
 
-use std::collections::HashMap;
+use super::spirv::{self, Interface, Members};
 
-const OP_NAME: u32 = 5;
-const OP_MEMBER_NAME: u32 = 6;
-const OP_VARIABLE: u32 = 59;
-const OP_DECORATE: u32 = 71;
-const OP_MEMBER_DECORATE: u32 = 72;
-const OP_TYPE_POINTER: u32 = 32;
-const DECORATION_BINDING: u32 = 33;
-const DECORATION_DESCRIPTOR_SET: u32 = 34;
-const DECORATION_OFFSET: u32 = 35;
-
-struct Module {
-    names: HashMap<u32, String>,
-    member_names: HashMap<(u32, u32), String>,
-    member_offsets: HashMap<(u32, u32), u32>,
-    bindings: HashMap<u32, u32>,
-    sets: HashMap<u32, u32>,
-    /// Variable id -> pointer type id.
-    variables: Vec<(u32, u32)>,
-    /// Pointer type id -> pointee type id.
-    pointers: HashMap<u32, u32>,
-}
-
-fn string(words: &[u32]) -> String {
-    let bytes: Vec<u8> = words.iter().flat_map(|w| w.to_le_bytes()).collect();
-    let end = bytes.iter().position(|&b| b == 0).unwrap_or(bytes.len());
-    String::from_utf8_lossy(&bytes[..end]).into_owned()
-}
-
-fn parse(spv: &[u8]) -> Result<Module, String> {
-    if spv.len() % 4 != 0 || spv.len() < 20 {
-        return Err(format!("not SPIR-V: {} bytes", spv.len()));
+/// The interface build.rs recorded for an embedded module (found by
+/// address: each `shaders::NAME` is one static), else the module's own.
+fn interface_of(spv: &[u8]) -> Result<Interface, String> {
+    match crate::shaders::interface(spv) {
+        Some(i) => Ok(i),
+        None => spirv::interface(spv),
     }
-    let words: Vec<u32> = spv
-        .chunks_exact(4)
-        .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-        .collect();
-    if words[0] != 0x0723_0203 {
-        return Err(format!("not SPIR-V: magic {:#x}", words[0]));
-    }
-    let mut m = Module {
-        names: HashMap::new(),
-        member_names: HashMap::new(),
-        member_offsets: HashMap::new(),
-        bindings: HashMap::new(),
-        sets: HashMap::new(),
-        variables: Vec::new(),
-        pointers: HashMap::new(),
-    };
-    let mut i = 5;
-    while i < words.len() {
-        let count = (words[i] >> 16) as usize;
-        let op = words[i] & 0xffff;
-        if count == 0 || i + count > words.len() {
-            return Err(format!("malformed SPIR-V instruction at word {i}"));
-        }
-        let a = &words[i + 1..i + count];
-        match op {
-            OP_NAME if a.len() >= 2 => {
-                m.names.insert(a[0], string(&a[1..]));
-            }
-            OP_MEMBER_NAME if a.len() >= 3 => {
-                m.member_names.insert((a[0], a[1]), string(&a[2..]));
-            }
-            OP_MEMBER_DECORATE if a.len() >= 4 && a[2] == DECORATION_OFFSET => {
-                m.member_offsets.insert((a[0], a[1]), a[3]);
-            }
-            OP_DECORATE if a.len() >= 3 && a[1] == DECORATION_BINDING => {
-                m.bindings.insert(a[0], a[2]);
-            }
-            OP_DECORATE if a.len() >= 3 && a[1] == DECORATION_DESCRIPTOR_SET => {
-                m.sets.insert(a[0], a[2]);
-            }
-            OP_TYPE_POINTER if a.len() >= 3 => {
-                m.pointers.insert(a[0], a[2]);
-            }
-            OP_VARIABLE if a.len() >= 3 => m.variables.push((a[1], a[0])),
-            _ => {}
-        }
-        i += count;
-    }
-    Ok(m)
 }
 
 /// The members (name, byte offset) of the block type named `block`, in
 /// member order; `None` when the module has no such block (unused blocks
 /// are removed by the compiler).
-pub fn block_members(spv: &[u8], block: &str) -> Result<Option<Vec<(String, u32)>>, String> {
-    let m = parse(spv)?;
-    let Some((&ty, _)) = m
-        .names
-        .iter()
-        .find(|(id, n)| n.as_str() == block && m.member_offsets.keys().any(|(t, _)| t == *id))
-    else {
-        return Ok(None);
-    };
-    let mut members: Vec<(u32, String, u32)> = m
-        .member_offsets
-        .iter()
-        .filter(|((t, _), _)| *t == ty)
-        .map(|(&(_, k), &off)| {
-            let name = m
-                .member_names
-                .get(&(ty, k))
-                .cloned()
-                .unwrap_or_else(|| format!("<member {k}>"));
-            (k, name, off)
-        })
-        .collect();
-    members.sort();
-    Ok(Some(members.into_iter().map(|(_, n, o)| (n, o)).collect()))
+pub fn block_members(spv: &[u8], block: &str) -> Result<Option<Members>, String> {
+    let i = interface_of(spv)?;
+    Ok(i.blocks.into_iter().find(|(n, _)| n == block).map(|(_, m)| m))
 }
 
 /// Every resource with a binding: (name, set, binding), where the name is
 /// the block's type name for buffers (`BrickPool`) and the variable's name
 /// for images (`ray_start_image`); sorted by (set, binding).
 pub fn bindings(spv: &[u8]) -> Result<Vec<(String, u32, u32)>, String> {
-    let m = parse(spv)?;
-    let mut out = Vec::new();
-    for &(var, ptr) in &m.variables {
-        let Some(&binding) = m.bindings.get(&var) else {
-            continue;
-        };
-        let set = m.sets.get(&var).copied().unwrap_or(0);
-        let pointee = m.pointers.get(&ptr).copied();
-        let block_name = pointee
-            .filter(|t| m.member_offsets.keys().any(|(ty, _)| ty == t))
-            .and_then(|t| m.names.get(&t));
-        let name = block_name
-            .or_else(|| m.names.get(&var))
-            .cloned()
-            .unwrap_or_else(|| format!("<id {var}>"));
-        out.push((name, set, binding));
-    }
-    out.sort_by_key(|(_, s, b)| (*s, *b));
-    Ok(out)
+    Ok(interface_of(spv)?.bindings)
 }
 
 /// Declares a `#[repr(C)]` uniform or push-constant block (std140-compatible

@@ -64,27 +64,27 @@ pub struct FlowState {
 }
 
 /// The curvature pass by pool buffers (1..=4).
-const CURVATURE_COMP: [&[u8]; 4] = [
-    shaders::DEFERRED_CURVATURE_COMP,
-    shaders::DEFERRED_CURVATURE_COMP_POOLS2,
-    shaders::DEFERRED_CURVATURE_COMP_POOLS3,
-    shaders::DEFERRED_CURVATURE_COMP_POOLS4,
+static CURVATURE_COMP: [&&[u8]; 4] = [
+    &shaders::DEFERRED_CURVATURE_COMP,
+    &shaders::DEFERRED_CURVATURE_COMP_POOLS2,
+    &shaders::DEFERRED_CURVATURE_COMP_POOLS3,
+    &shaders::DEFERRED_CURVATURE_COMP_POOLS4,
 ];
 
 /// The intersection pass by gradient pool (the probe of shaded one-pass
 /// frames), then pool buffers (1..=4).
-pub(crate) const INTERSECT_COMP: [[&[u8]; 4]; 2] = [
+pub(crate) static INTERSECT_COMP: [[&&[u8]; 4]; 2] = [
     [
-        shaders::DEFERRED_INTERSECT_COMP,
-        shaders::DEFERRED_INTERSECT_COMP_POOLS2,
-        shaders::DEFERRED_INTERSECT_COMP_POOLS3,
-        shaders::DEFERRED_INTERSECT_COMP_POOLS4,
+        &shaders::DEFERRED_INTERSECT_COMP,
+        &shaders::DEFERRED_INTERSECT_COMP_POOLS2,
+        &shaders::DEFERRED_INTERSECT_COMP_POOLS3,
+        &shaders::DEFERRED_INTERSECT_COMP_POOLS4,
     ],
     [
-        shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL,
-        shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL_POOLS2,
-        shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL_POOLS3,
-        shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL_POOLS4,
+        &shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL,
+        &shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL_POOLS2,
+        &shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL_POOLS3,
+        &shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL_POOLS4,
     ],
 ];
 

@@ -66,19 +66,19 @@ pub const HALF_EYE_BINDINGS: &[BindingDecl] = &[
 ];
 
 /// By pool buffers (1..=4; `// variants:` in the shader).
-const HALF_EYE_COMP: [&[u8]; 4] = [
-    shaders::LIGHT_HALF_EYE_COMP,
-    shaders::LIGHT_HALF_EYE_COMP_POOLS2,
-    shaders::LIGHT_HALF_EYE_COMP_POOLS3,
-    shaders::LIGHT_HALF_EYE_COMP_POOLS4,
+static HALF_EYE_COMP: [&&[u8]; 4] = [
+    &shaders::LIGHT_HALF_EYE_COMP,
+    &shaders::LIGHT_HALF_EYE_COMP_POOLS2,
+    &shaders::LIGHT_HALF_EYE_COMP_POOLS3,
+    &shaders::LIGHT_HALF_EYE_COMP_POOLS4,
 ];
 
 /// By pool buffers (1..=4; `// variants:` in the shader).
-const HALF_LIGHT_COMP: [&[u8]; 4] = [
-    shaders::LIGHT_HALF_LIGHT_COMP,
-    shaders::LIGHT_HALF_LIGHT_COMP_POOLS2,
-    shaders::LIGHT_HALF_LIGHT_COMP_POOLS3,
-    shaders::LIGHT_HALF_LIGHT_COMP_POOLS4,
+static HALF_LIGHT_COMP: [&&[u8]; 4] = [
+    &shaders::LIGHT_HALF_LIGHT_COMP,
+    &shaders::LIGHT_HALF_LIGHT_COMP_POOLS2,
+    &shaders::LIGHT_HALF_LIGHT_COMP_POOLS3,
+    &shaders::LIGHT_HALF_LIGHT_COMP_POOLS4,
 ];
 
 /// Pool buffers, packing, the indirect light, surface shading, mesh shadows.

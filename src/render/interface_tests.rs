@@ -131,3 +131,23 @@ fn every_uniform_block_matches_its_struct() {
     // empty fragment shader of the occlusion boxes use the frame block.
     assert!(checked >= 20, "only {checked} blocks found");
 }
+
+#[test]
+fn every_module_has_its_build_time_interface_and_no_names() {
+    assert_eq!(crate::shaders::INTERFACES.len(), ALL.len());
+    for (path, spv) in ALL {
+        assert!(
+            crate::shaders::interface(spv).is_some(),
+            "glsl/{path}: no interface recorded by build.rs"
+        );
+        // The names were read at build time and left out of the binary
+        // (kept only with RTVG_SHADER_DEBUG=1).
+        let stripped = crate::gpu::spirv::strip_names(spv).unwrap();
+        assert_eq!(
+            stripped.len() == spv.len(),
+            !crate::shaders::DEBUG_INFO,
+            "glsl/{path}: OpName present = {}",
+            stripped.len() != spv.len()
+        );
+    }
+}

@@ -97,7 +97,7 @@ pub(crate) fn light_pipeline<'c>(
     cache: &'c mut HashMap<(u8, bool, bool), PassPipeline>,
     gpu: &Gpu,
     name: &str,
-    modules: &[&[u8]; 4],
+    modules: &[&&[u8]; 4],
     bindings: &[BindingDecl],
     shared: [&Arc<SetLayout>; 2],
     dtype_code: u32,
@@ -137,11 +137,11 @@ pub fn placeholder(gpu: &Gpu, name: &str) -> GpuResult<Buffer> {
 }
 
 /// By pool buffers (1..=4; `// variants:` in the shader).
-const SHADOW_COMP: [&[u8]; 4] = [
-    shaders::LIGHT_SHADOW_COMP,
-    shaders::LIGHT_SHADOW_COMP_POOLS2,
-    shaders::LIGHT_SHADOW_COMP_POOLS3,
-    shaders::LIGHT_SHADOW_COMP_POOLS4,
+static SHADOW_COMP: [&&[u8]; 4] = [
+    &shaders::LIGHT_SHADOW_COMP,
+    &shaders::LIGHT_SHADOW_COMP_POOLS2,
+    &shaders::LIGHT_SHADOW_COMP_POOLS3,
+    &shaders::LIGHT_SHADOW_COMP_POOLS4,
 ];
 
 /// Where the optical depths lie in the pool.

@@ -81,18 +81,18 @@ pub const RAYCAST_BINDINGS: &[BindingDecl] = &[
 
 /// The ray caster's SPIR-V variants by pool buffers (1..=4), then
 /// `grad_pool + 2 * preint` (`glsl/raycast/*`: `// variants:`).
-type Variants = [[&'static [u8]; 4]; 4];
+type Variants = [[&'static &'static [u8]; 4]; 4];
 
 macro_rules! variants {
     ($base:ident, $g:ident, $p:ident, $gp:ident, $($pools:ident, $gpools:ident, $ppools:ident, $gppools:ident),*) => {
         [
-            [shaders::$base, shaders::$g, shaders::$p, shaders::$gp],
-            $([shaders::$pools, shaders::$gpools, shaders::$ppools, shaders::$gppools]),*
+            [&shaders::$base, &shaders::$g, &shaders::$p, &shaders::$gp],
+            $([&shaders::$pools, &shaders::$gpools, &shaders::$ppools, &shaders::$gppools]),*
         ]
     };
 }
 
-const RAYCAST_COMP: Variants = variants!(
+static RAYCAST_COMP: Variants = variants!(
     RAYCAST_RAYCAST_COMP,
     RAYCAST_RAYCAST_COMP_GRAD_POOL,
     RAYCAST_RAYCAST_COMP_PREINT,
@@ -111,7 +111,7 @@ const RAYCAST_COMP: Variants = variants!(
     RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT_POOLS4
 );
 
-const RAYCAST_FRAG: Variants = variants!(
+static RAYCAST_FRAG: Variants = variants!(
     RAYCAST_RAYCAST_FRAG,
     RAYCAST_RAYCAST_FRAG_GRAD_POOL,
     RAYCAST_RAYCAST_FRAG_PREINT,

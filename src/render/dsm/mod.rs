@@ -104,11 +104,11 @@ pub const DSM_SETUP_BINDINGS: &[BindingDecl] = &[
 ];
 
 /// By pool buffers (1..=4; `// variants:` in the shader).
-const BUILD_COMP: [&[u8]; 4] = [
-    shaders::LIGHT_DSM_BUILD_COMP,
-    shaders::LIGHT_DSM_BUILD_COMP_POOLS2,
-    shaders::LIGHT_DSM_BUILD_COMP_POOLS3,
-    shaders::LIGHT_DSM_BUILD_COMP_POOLS4,
+static BUILD_COMP: [&&[u8]; 4] = [
+    &shaders::LIGHT_DSM_BUILD_COMP,
+    &shaders::LIGHT_DSM_BUILD_COMP_POOLS2,
+    &shaders::LIGHT_DSM_BUILD_COMP_POOLS3,
+    &shaders::LIGHT_DSM_BUILD_COMP_POOLS4,
 ];
 
 /// Floats of a texel's state between layers.
@@ -126,11 +126,11 @@ pub const DSM_INDIRECT_BINDINGS: &[BindingDecl] = &[
 ];
 
 /// By pool buffers (1..=4; `// variants:` in the shader).
-const INDIRECT_COMP: [&[u8]; 4] = [
-    shaders::LIGHT_DSM_INDIRECT_COMP,
-    shaders::LIGHT_DSM_INDIRECT_COMP_POOLS2,
-    shaders::LIGHT_DSM_INDIRECT_COMP_POOLS3,
-    shaders::LIGHT_DSM_INDIRECT_COMP_POOLS4,
+static INDIRECT_COMP: [&&[u8]; 4] = [
+    &shaders::LIGHT_DSM_INDIRECT_COMP,
+    &shaders::LIGHT_DSM_INDIRECT_COMP_POOLS2,
+    &shaders::LIGHT_DSM_INDIRECT_COMP_POOLS3,
+    &shaders::LIGHT_DSM_INDIRECT_COMP_POOLS4,
 ];
 
 /// What the last build made (`rtvg render`, `rtvg mem`).
