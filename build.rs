@@ -416,7 +416,11 @@ fn main() {
                 f,
                 "embedded: {:.2} MB of SPIR-V, names {}",
                 embedded_bytes as f64 / 1e6,
-                if debug { "kept (RTVG_SHADER_DEBUG)" } else { "stripped (reflected at build time)" }
+                if debug {
+                    "kept (RTVG_SHADER_DEBUG)"
+                } else {
+                    "stripped (reflected at build time)"
+                }
             );
         }
     }

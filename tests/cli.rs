@@ -1,16 +1,75 @@
-//! Whole-program checks of the `rtvg` binary (validation on): end-to-end
-//! runs of the binary, and the scene and flag checks through the same
-//! entry point in process (`rtvg::cli::run_args`, `render_scene`).
+//! Whole-program checks of the `rtvg` command line (validation on). Eight
+//! runs of the binary end to end (`rtvg_process`: the default render, a
+//! conversion, a DICOM folder, the out-of-core scene, an unknown device's
+//! exit code, `devices`, progress off a terminal, a closed pipe); every
+//! other check runs the same entry point in process (`rtvg()`, through
+//! `rtvg::cli::run_captured`, which captures what the binary prints, and
+//! `render_scene`).
 
 mod common;
 
 use std::path::PathBuf;
 use std::process::Command;
 
-fn rtvg() -> Command {
+/// `rtvg --validate ARGS` as a process: for the end-to-end runs (exit
+/// codes, pipes, the working directory, progress off a terminal), about
+/// eight in this file.
+fn rtvg_process() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_rtvg"));
     c.arg("--validate");
     c
+}
+
+/// `rtvg --validate ARGS` in process (`rtvg::cli::run_captured`: the
+/// binary's parsing, checks and output, without a process), with the
+/// shape of `std::process::Command` so a check reads the same either way.
+struct InProcess(Vec<std::ffi::OsString>);
+
+struct Status(bool);
+
+impl Status {
+    fn success(&self) -> bool {
+        self.0
+    }
+    /// The binary's exit code: 0, or 1 after `rtvg: error: ...`.
+    fn code(&self) -> Option<i32> {
+        Some(if self.0 { 0 } else { 1 })
+    }
+}
+
+struct Output {
+    status: Status,
+    stdout: Vec<u8>,
+    stderr: Vec<u8>,
+}
+
+impl InProcess {
+    fn arg(&mut self, a: impl AsRef<std::ffi::OsStr>) -> &mut Self {
+        self.0.push(a.as_ref().to_owned());
+        self
+    }
+    fn args<I, S>(&mut self, args: I) -> &mut Self
+    where
+        I: IntoIterator<Item = S>,
+        S: AsRef<std::ffi::OsStr>,
+    {
+        for a in args {
+            self.arg(a);
+        }
+        self
+    }
+    fn output(&mut self) -> std::io::Result<Output> {
+        let c = rtvg::cli::run_captured(self.0.clone());
+        Ok(Output {
+            status: Status(c.success()),
+            stdout: c.stdout.into_bytes(),
+            stderr: c.stderr.into_bytes(),
+        })
+    }
+}
+
+fn rtvg() -> InProcess {
+    InProcess(vec!["rtvg".into(), "--validate".into()])
 }
 
 /// Writes `text` to the scene file `p` and runs `rtvg --validate render
@@ -79,13 +138,22 @@ fn tmp(name: &str) -> PathBuf {
 fn render_default_scene_png_and_exr() {
     for ext in ["png", "exr"] {
         let out = tmp(&format!("default.{ext}"));
-        let o = rtvg()
-            .args(["render", "--size", "96x80", "-o"])
-            .arg(&out)
-            .output()
-            .unwrap();
-        let stderr = String::from_utf8_lossy(&o.stderr);
-        assert!(o.status.success(), "rtvg render failed: {stderr}");
+        // The PNG from the binary (end to end), the EXR in process.
+        let args = ["render", "--size", "96x80", "-o"];
+        let (ok, stderr) = if ext == "png" {
+            let o = rtvg_process().args(args).arg(&out).output().unwrap();
+            (
+                o.status.success(),
+                String::from_utf8_lossy(&o.stderr).into_owned(),
+            )
+        } else {
+            let o = rtvg().args(args).arg(&out).output().unwrap();
+            (
+                o.status.success(),
+                String::from_utf8_lossy(&o.stderr).into_owned(),
+            )
+        };
+        assert!(ok, "rtvg render failed: {stderr}");
         assert!(
             stderr.contains("validation: 0 errors, 0 warnings, 0 performance warnings"),
             "{stderr}"
@@ -418,16 +486,34 @@ fn bench_storage_compares_buffer_and_sampled_image() {
 /// message, not a crash (the loader must outlive the instance's cleanup).
 #[test]
 fn unknown_device_is_an_error_not_a_crash() {
-    for sel in ["99", "no-such-device"] {
-        let o = rtvg()
-            .args(["--gpu", sel, "render", "-o"])
-            .arg(tmp("nodevice.png"))
-            .output()
-            .unwrap();
-        let stderr = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(1), "--gpu {sel}: {stderr}");
+    // One selection in process, the other as the binary (its exit code
+    // and a clean exit after the instance's cleanup).
+    for (sel, process) in [("99", false), ("no-such-device", true)] {
+        let out = tmp("nodevice.png");
+        let (code, stderr) = if process {
+            let o = rtvg_process()
+                .args(["--gpu", sel, "render", "-o"])
+                .arg(&out)
+                .output()
+                .unwrap();
+            (
+                o.status.code(),
+                String::from_utf8_lossy(&o.stderr).into_owned(),
+            )
+        } else {
+            let o = rtvg()
+                .args(["--gpu", sel, "render", "-o"])
+                .arg(&out)
+                .output()
+                .unwrap();
+            (
+                o.status.code(),
+                String::from_utf8_lossy(&o.stderr).into_owned(),
+            )
+        };
+        assert_eq!(code, Some(1), "--gpu {sel}: {stderr}");
         assert!(stderr.contains("matches no device"), "{stderr}");
-        assert!(!tmp("nodevice.png").exists());
+        assert!(!out.exists());
     }
 }
 
@@ -444,7 +530,8 @@ fn outputs_are_checked_and_never_destroy_inputs() {
     bytes.extend((0..24u8).map(|i| i * 10));
     std::fs::write(&nrrd, &bytes).unwrap();
     let cache = dir.join("small.rtvgb");
-    let o = rtvg()
+    // The first conversion end to end (the binary), the rest in process.
+    let o = rtvg_process()
         .arg("convert")
         .arg(&nrrd)
         .arg(&cache)
@@ -518,7 +605,7 @@ fn outputs_are_checked_and_never_destroy_inputs() {
 #[test]
 fn shipped_virtual_scene_renders_out_of_core() {
     let out = tmp("virtual.png");
-    let o = rtvg()
+    let o = rtvg_process()
         .args([
             "render",
             "tools/scenes/virtual-2048.toml",
@@ -812,7 +899,7 @@ fn info_percentiles_peak_and_closed_pipes() {
     let count = |img: &image::RgbImage| img.pixels().filter(|q| q.0 == [70, 160, 230]).count();
     assert!(count(&image::open(&png2).unwrap().to_rgb8()) > count(&a) + 100);
     // A closed pipe: no panic message.
-    let mut child = rtvg()
+    let mut child = rtvg_process()
         .arg("info")
         .arg(&p)
         .stdout(std::process::Stdio::piped())
@@ -953,7 +1040,7 @@ fn auto_tf_shows_every_shared_volume() {
 /// `mem --path` and out-of-core convergence use the same `Bar`).
 #[test]
 fn progress_is_plain_lines_off_a_terminal() {
-    let o = rtvg()
+    let o = rtvg_process()
         .args(["reference", "--size", "20x20", "--ref-step", "0.5", "-o"])
         .arg(tmp("progress.png"))
         .output()
@@ -990,7 +1077,14 @@ fn dicom_folder_info_render_scene() {
     );
     assert!(out.contains("rescale   data = 1 * stored + -1024"), "{out}");
     let png = dir.join("d.png");
-    render_ok(&png, &series, Some("48x48"));
+    // End to end: the binary reads the folder and renders it.
+    let o = rtvg_process()
+        .args(["render", "--size", "48x48", "-o"])
+        .arg(&png)
+        .arg(&series)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let toml = dir.join("d.toml");
     let o = rtvg().arg("scene").arg(&series).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

@@ -250,12 +250,12 @@ pub fn run(gpu_args: &GpuArgs, args: BenchArgs) -> Result<()> {
     };
     let report = benchmarks::run(&gpu, &scene, &opts, &bars)?;
     bars.configs.finish();
-    print!("{}", report.table());
+    out!("{}", report.table());
     if let Some(p) = csv {
         let text = report.csv();
         crate::output::write_atomic(&p, |tmp| Ok(std::fs::write(tmp, &text)?))
             .with_context(|| format!("{}: cannot write CSV", p.display()))?;
-        println!("wrote {}", p.display());
+        outln!("wrote {}", p.display());
     }
     if let Some(p) = json {
         write_json(&p, &report)?;

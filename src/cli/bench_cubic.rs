@@ -33,17 +33,17 @@ pub fn run(gpu_args: &GpuArgs, args: BenchCubicArgs) -> Result<()> {
     let pts = benchmarks::cubic::bench_points(v.dims, points);
     let (rows, _) = benchmarks::cubic::cubic_bench(&gpu, v, &pts, frames)?;
     if !crate::shaders::OPTIMIZED {
-        println!(
+        outln!(
             "note: shaders built with RTVG_SHADER_OPT={}, not the product's lean build: timings are not the product's",
             crate::shaders::OPT_MODE
         );
     }
-    println!(
+    outln!(
         "tri-cubic B-spline value + gradient + Hessian on {} ({}, {}x{}x{} {} voxels, image {:?}, {} points, medians of {frames} alternating runs; errors against the CPU twin's f64 64-tap sum):",
         gpu.device_name, v.name, v.dims[0], v.dims[1], v.dims[2], v.dtype(),
         benchmarks::cubic::image_format(v.dtype()).0, points
     );
-    println!(
+    outln!(
         "  {:36} {:>9} {:>10} {:>11} {:>11} {:>11} {:>13} {:>13}",
         "construction",
         "ms",
@@ -55,7 +55,7 @@ pub fn run(gpu_args: &GpuArgs, args: BenchCubicArgs) -> Result<()> {
         "curv err p99"
     );
     for r in &rows {
-        println!(
+        outln!(
             "  {:36} {:9.2} {:10.2} {:11.2e} {:11.2e} {:11.2e} {:13.2e} {:13.2e}",
             r.name,
             r.ms,
@@ -67,6 +67,6 @@ pub fn run(gpu_args: &GpuArgs, args: BenchCubicArgs) -> Result<()> {
             r.curvature_p99
         );
     }
-    println!("  (value err: max, relative to the value range; grad err: max relative; Hessian err: RMS relative, Frobenius; curv err: |dk| / (|k| + 1/64 per voxel))");
+    outln!("  (value err: max, relative to the value range; grad err: max relative; Hessian err: RMS relative, Frobenius; curv err: |dk| / (|k| + 1/64 per voxel))");
     finish(gpu)
 }

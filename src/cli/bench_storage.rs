@@ -23,12 +23,12 @@ pub fn run(gpu_args: &GpuArgs, args: BenchStorageArgs) -> Result<()> {
     let scene = load_scene(scene.as_deref(), &over)?;
     let gpu = gpu_from(&gpu_args)?;
     let (rows, diff) = benchmarks::storage_bench(&gpu, &scene, frames)?;
-    println!(
+    outln!(
             "volume storage on {} ({}x{}, step {} voxel, unshaded, no skipping, medians of {frames} alternating runs):",
             gpu.device_name, scene.settings.width, scene.settings.height, scene.settings.step
         );
     for r in &rows {
-        println!(
+        outln!(
             "  {:40} {:8.1} ms per frame, {:.2} M samples, {:.1} M samples/s",
             r.name,
             r.ms,
@@ -36,6 +36,6 @@ pub fn run(gpu_args: &GpuArgs, args: BenchStorageArgs) -> Result<()> {
             r.msamples_per_s()
         );
     }
-    println!("  largest difference between the two images: {diff:.5} (linear RGBA)");
+    outln!("  largest difference between the two images: {diff:.5} (linear RGBA)");
     finish(gpu)
 }

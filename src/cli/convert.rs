@@ -53,7 +53,7 @@ fn convert_sdf(input: &Path, output: &Path, n: usize, margin: usize) -> Result<(
     let mesh = crate::geometry::load_mesh(input).map_err(|e| anyhow::anyhow!(e))?;
     let m = crate::geometry::sdf::SdfMesh::new(&mesh).map_err(|e| anyhow::anyhow!(e))?;
     for note in &m.notes {
-        eprintln!("rtvg: note: {note}");
+        errln!("rtvg: note: {note}");
     }
     let (lo, hi) = m.bounds();
     let ext = hi - lo;
@@ -98,7 +98,7 @@ fn convert_sdf(input: &Path, output: &Path, n: usize, margin: usize) -> Result<(
     let mut v = Volume::new(output, dims, [h; 3], crate::volume::VoxelData::F32(data))?;
     v.name = output.display().to_string();
     crate::output::write_atomic(output, |tmp| Ok(v.write_nrrd(tmp, true)?))?;
-    println!(
+    outln!(
         "wrote {} ({:?} f32, voxel {h:.6}, signed distance to {} triangles of {} in {:.1} s; range {:.4} .. {:.4}; the volume is centred on the mesh's bounds centre {:?})",
         output.display(),
         dims,
@@ -154,7 +154,7 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         })?;
         bar.finish();
         let size = std::fs::metadata(&output).map(|m| m.len()).unwrap_or(0);
-        println!(
+        outln!(
             "wrote {} ({:?} {}, {} levels, bricks of {}^3, {:.1} MiB) in {:.1} s",
             output.display(),
             h.dims,
@@ -177,6 +177,6 @@ pub fn run(args: ConvertArgs) -> Result<()> {
     pb.set_message(format!("writing {}", output.display()));
     crate::output::write_atomic(&output, |tmp| Ok(v.write_nrrd(tmp, true)?))?;
     pb.finish_and_clear();
-    println!("wrote {} ({:?} {})", output.display(), v.dims, v.dtype());
+    outln!("wrote {} ({:?} {})", output.display(), v.dims, v.dtype());
     Ok(())
 }

@@ -6,10 +6,10 @@ use super::*;
 pub fn run() -> Result<()> {
     let devs = crate::gpu::list_devices()?;
     if devs.is_empty() {
-        println!("no Vulkan devices (install mesa-vulkan-drivers: tools/setup.sh)");
+        outln!("no Vulkan devices (install mesa-vulkan-drivers: tools/setup.sh)");
     }
     for d in devs {
-        println!(
+        outln!(
             "[{}] {} ({}, Vulkan {}) maxImageDimension3D {} maxStorageBufferRange {} MiB: {}",
             d.index,
             d.name,

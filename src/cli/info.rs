@@ -86,7 +86,7 @@ fn plot_histogram(
         }],
     )
     .with_context(|| format!("{}: cannot write the plot", path.display()))?;
-    println!("wrote {}", path.display());
+    outln!("wrote {}", path.display());
     Ok(())
 }
 
@@ -145,46 +145,50 @@ pub fn run(args: InfoArgs) -> Result<()> {
     };
     pb.finish_and_clear();
     for n in &v.notes {
-        eprintln!("rtvg: note: {n}");
+        errln!("rtvg: note: {n}");
     }
-    println!("{}", volume.display());
-    println!(
+    outln!("{}", volume.display());
+    outln!(
         "  dims      {} x {} x {} ({} voxels)",
         v.dims[0],
         v.dims[1],
         v.dims[2],
         v.voxel_count()
     );
-    println!(
+    outln!(
         "  type      {} ({} MiB)",
         v.dtype(),
         (v.voxel_count() * v.dtype().size()) >> 20
     );
-    println!(
+    outln!(
         "  spacing   {} x {} x {}",
-        v.spacing[0], v.spacing[1], v.spacing[2]
+        v.spacing[0],
+        v.spacing[1],
+        v.spacing[2]
     );
     let e = v.extent();
-    println!(
+    outln!(
         "  extent    {:.3} x {:.3} x {:.3} (world units)",
-        e.x, e.y, e.z
+        e.x,
+        e.y,
+        e.z
     );
-    println!("  range     {} .. {}", v.range.0, v.range.1);
+    outln!("  range     {} .. {}", v.range.0, v.range.1);
     if let Some((a, b)) = v.value_map {
-        println!(
+        outln!(
             "  rescale   data = {a} * stored + {b} (the file's; data {} .. {})",
             fmt_value((a * v.range.0 + b).min(a * v.range.1 + b)),
             fmt_value((a * v.range.0 + b).max(a * v.range.1 + b))
         );
     }
     match &v.orientation {
-        Some(o) => println!("  orientation {}", o.describe()),
+        Some(o) => outln!("  orientation {}", o.describe()),
         None if v.path.as_deref().is_some_and(|p| {
             let l = p.to_string_lossy().to_ascii_lowercase();
             l.ends_with(".nii") || l.ends_with(".nii.gz") || p.is_dir()
         }) =>
         {
-            println!("  orientation none in the file: storage order (x = i, y = j, z = k)")
+            outln!("  orientation none in the file: storage order (x = i, y = j, z = k)")
         }
         None => {}
     }
@@ -223,7 +227,7 @@ pub fn run(args: InfoArgs) -> Result<()> {
         .iter()
         .map(|&q| format!("{}% {}", q * 100.0, fmt_value(value_at(q))))
         .collect();
-    println!("  percentiles {}", pct.join(", "));
+    outln!("  percentiles {}", pct.join(", "));
     let (peak, peak_count) = fine
         .iter()
         .enumerate()
@@ -231,13 +235,13 @@ pub fn run(args: InfoArgs) -> Result<()> {
         .map(|(i, &c)| (lo + fw * (i as f64 + if exact { 0.0 } else { 0.5 }), c))
         .unwrap_or((lo, 0));
     if exact {
-        println!(
+        outln!(
             "  peak      {} ({:.1}% of the voxels hold this value: usually the background)",
             fmt_value(peak),
             100.0 * peak_count as f64 / n
         );
     } else {
-        println!(
+        outln!(
             "  peak      {} ({:.1}% of the voxels within {} of it: usually the background)",
             fmt_value(peak),
             100.0 * peak_count as f64 / n,
@@ -248,7 +252,7 @@ pub fn run(args: InfoArgs) -> Result<()> {
     let h = rebin(&fine, exact, v.range, BINS);
     let w = (hi - lo) / BINS as f64;
     let top = h.iter().cloned().max().unwrap_or(1).max(1) as f64;
-    println!("  histogram ({BINS} bins; bar length grows with log(count)):");
+    outln!("  histogram ({BINS} bins; bar length grows with log(count)):");
     for (i, c) in h.iter().enumerate() {
         let b0 = lo + w * i as f64;
         let len = if *c == 0 {
@@ -258,7 +262,7 @@ pub fn run(args: InfoArgs) -> Result<()> {
                 .round()
                 .clamp(1.0, 41.0) as usize
         };
-        println!(
+        outln!(
             "    {:>12} .. {:>12} {:>8.4}% {}",
             fmt_value(b0),
             fmt_value(b0 + w),

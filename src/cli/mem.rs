@@ -92,7 +92,7 @@ pub fn run(gpu_args: &GpuArgs, args: MemArgs) -> Result<()> {
             }
             bar.finish();
             let up: Vec<u64> = rep.path.iter().map(|f| f.uploaded_bytes).collect();
-            println!(
+            outln!(
                     "camera path of {path} frames: uploads {:.2} MiB total, max {:.2} MiB in one frame, {} evictions",
                     up.iter().sum::<u64>() as f64 / (1 << 20) as f64,
                     up.iter().max().copied().unwrap_or(0) as f64 / (1 << 20) as f64,
@@ -127,7 +127,7 @@ pub fn run(gpu_args: &GpuArgs, args: MemArgs) -> Result<()> {
             let least = lp.iter().map(|f| f.node_bytes).min().unwrap_or(0);
             let mut ms: Vec<f64> = lp.iter().map(|f| f.build_ms).collect();
             ms.sort_by(f64::total_cmp);
-            println!(
+            outln!(
                 "light path of {light_path} positions: deep shadow map {:.2} to {:.2} MiB of node bricks, {} to {} tiles built, build {:.1} ms median, epsilon raised at {} positions",
                 least as f64 / (1 << 20) as f64,
                 most as f64 / (1 << 20) as f64,
@@ -140,14 +140,14 @@ pub fn run(gpu_args: &GpuArgs, args: MemArgs) -> Result<()> {
         if let Some(p) = &light_plot {
             crate::output::write_atomic(p, |tmp| Ok(rep.plot_light_path(tmp)?))
                 .with_context(|| format!("{}: cannot write the plot", p.display()))?;
-            println!("wrote {}", p.display());
+            outln!("wrote {}", p.display());
         }
         if let Some(p) = &plot {
             crate::output::write_atomic(p, |tmp| Ok(rep.plot(tmp)?))
                 .with_context(|| format!("{}: cannot write the plot", p.display()))?;
-            println!("wrote {}", p.display());
+            outln!("wrote {}", p.display());
         }
-        print!("{}", rep.text());
+        out!("{}", rep.text());
         if let Some(p) = json {
             write_json(&p, &rep)?;
         }

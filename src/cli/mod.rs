@@ -2,7 +2,8 @@
 //! one file per subcommand. `run` is what the binary runs; `run_args`
 //! parses and runs an argument list in process (the tests' entry point:
 //! a scene or flag error comes back as the error the binary prints after
-//! `rtvg: error: `).
+//! `rtvg: error: `), and `run_captured` does the same with the command's
+//! output captured (`console`).
 
 pub use crate::bench::{self as benchmarks, BenchOptions};
 pub use crate::gpu::{Gpu, GpuOptions};
@@ -16,6 +17,8 @@ pub use indicatif::{ProgressBar, ProgressStyle};
 pub use std::path::{Path, PathBuf};
 pub use std::time::Instant;
 
+#[macro_use]
+pub mod console;
 pub mod bench;
 pub mod bench_cubic;
 pub mod bench_storage;
@@ -53,6 +56,16 @@ where
 {
     let cli = Cli::try_parse_from(args).map_err(|e| anyhow::anyhow!("{}", e.render()))?;
     run(cli)
+}
+
+/// `run_args` with the command's stdout and stderr captured (`console`):
+/// what the binary would print, and whether it would exit 0.
+pub fn run_captured<I, T>(args: I) -> console::Captured
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    console::capture(|| run_args(args))
 }
 
 #[derive(Parser)]
@@ -348,6 +361,9 @@ pub struct Bar {
     plain: bool,
     label: String,
     tenth: std::sync::atomic::AtomicI64,
+    /// Where the plain lines go (the console of the thread that made the
+    /// bar: worker threads report there too).
+    console: console::Console,
 }
 
 impl Bar {
@@ -371,6 +387,7 @@ impl Bar {
             plain,
             label: label.to_string(),
             tenth: std::sync::atomic::AtomicI64::new(-1),
+            console: console::Console::current(),
         }
     }
 
@@ -384,7 +401,8 @@ impl Bar {
                 .tenth
                 .fetch_max(t, std::sync::atomic::Ordering::Relaxed)
             {
-                eprintln!("{}: {}% ({pos}/{len})", self.label, 10 * t);
+                self.console
+                    .err(format_args!("{}: {}% ({pos}/{len})\n", self.label, 10 * t));
             }
         }
     }
@@ -459,7 +477,7 @@ pub fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
     };
     pb.finish_and_clear();
     for n in &scene.volume.notes {
-        eprintln!("rtvg: note: {n}");
+        errln!("rtvg: note: {n}");
     }
     if let Some((w, h)) = over.size {
         scene.settings.width = w;
@@ -795,9 +813,11 @@ pub fn finish(gpu: Gpu) -> Result<()> {
     let rep = gpu.validation_report();
     drop(gpu);
     if rep.enabled {
-        eprintln!(
+        errln!(
             "validation: {} errors, {} warnings, {} performance warnings",
-            rep.errors, rep.warnings, rep.performance_warnings
+            rep.errors,
+            rep.warnings,
+            rep.performance_warnings
         );
         if !rep.is_clean() {
             bail!("validation reported problems");
@@ -810,7 +830,7 @@ pub fn write_json<T: serde::Serialize>(p: &Path, v: &T) -> Result<()> {
     let text = serde_json::to_string_pretty(v)?;
     crate::output::write_atomic(p, |tmp| Ok(std::fs::write(tmp, &text)?))
         .with_context(|| format!("{}: cannot write JSON", p.display()))?;
-    println!("wrote {}", p.display());
+    outln!("wrote {}", p.display());
     Ok(())
 }
 

@@ -90,7 +90,7 @@ pub fn run(args: ReferenceArgs) -> Result<()> {
         ..Default::default()
     };
     crate::output::write_image(&output, &frame, bg)?;
-    println!(
+    outln!(
         "reference of {} at {}x{}, step {} voxel: {:.1} s; wrote {}",
         scene.name,
         s.width,

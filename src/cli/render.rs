@@ -62,7 +62,7 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
             );
         }
         if scene.settings.iso_shading != crate::model::IsoShading::Deferred {
-            eprintln!("rtvg: note: --aov: the isosurface is shaded by the deferred pipeline (iso_shading = \"deferred\")");
+            errln!("rtvg: note: --aov: the isosurface is shaded by the deferred pipeline (iso_shading = \"deferred\")");
             scene.settings.iso_shading = crate::model::IsoShading::Deferred;
         }
     }
@@ -140,7 +140,7 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
                 bar.set((r.flow_iterations() / per) as u64, total as u64);
             }
             bar.finish();
-            println!(
+            outln!(
                 "curvature flow: converged after {} iterations ({} frames of {per}; within {:.1e} of the steady texture: (1 - {})^{} <= 1/1024)",
                 r.flow_iterations(),
                 r.flow_iterations() / per,
@@ -150,26 +150,26 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
             );
         }
         if let Some(note) = r.residency.pool_note() {
-            eprintln!("rtvg: note: {note}");
+            errln!("rtvg: note: {note}");
         }
         if let Some(fb) = second.feedback {
             if fb.converged() {
-                println!(
+                outln!(
                     "out of core: {} frames to converge, {:.2} MiB uploaded",
                     frames - 1,
                     r.residency.uploaded_bytes as f64 / (1 << 20) as f64
                 );
                 if let Some(note) = r.residency.coarsening_note(&fb) {
-                    eprintln!("rtvg: note: {note}");
+                    errln!("rtvg: note: {note}");
                 }
             } else {
-                eprintln!(
+                errln!(
                     "rtvg: warning: out of core, not converged after {frames} frames: {} requested bricks still missing, {} uploaded by the last frame; the image is coarser than the view asks for (raise --brick-budget)",
                     fb.missing, fb.uploaded_bricks
                 );
             }
         }
-        println!(
+        outln!(
                 "rendered {} at {}x{} on {}: bricking + setup {:.1} ms, first frame {:.1} ms, frame {:.1} ms, {:.2} M samples",
                 scene.name,
                 second.width,
@@ -181,10 +181,10 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
                 second.total_samples() as f64 / 1e6
             );
         for (n, t) in &second.gpu_ms {
-            println!("  gpu {n}: {t:.2} ms");
+            outln!("  gpu {n}: {t:.2} ms");
         }
         let ps = gpu.pipeline_stats();
-        println!(
+        outln!(
             "  pipelines: {} created in {:.1} ms, {} reused; driver pipeline cache loaded: {} bytes",
             ps.created,
             ps.create_seconds * 1e3,
@@ -192,12 +192,17 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
             ps.disk_bytes_loaded
         );
         let c = r.residency.classification;
-        println!(
+        outln!(
             "  bricks: {} virtual, {} active, {} empty, {} constant, {} resident at level {}",
-            c.bricks, c.active, c.empty, c.constant, c.resident, c.level
+            c.bricks,
+            c.active,
+            c.empty,
+            c.constant,
+            c.resident,
+            c.level
         );
         if let Some((lay, _)) = r.shadow_volume() {
-            println!(
+            outln!(
                 "  shadow volume: {} slots x {}^3 points (every {} voxels) x {} light(s){} = {:.2} MiB, computed in the first frame and reused by camera moves",
                 lay.slots,
                 lay.edge,
@@ -212,7 +217,7 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
             );
         }
         if let Some(g) = r.half_angle() {
-            println!(
+            outln!(
                 "  half-angle slicing: {} slices {:.3} apart ({}), light buffer {}x{} texels of {:.3} = {:.2} MiB{}",
                 g.slices,
                 g.d,
@@ -231,7 +236,7 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
             );
         }
         if let Some(d) = r.deep_shadow_map() {
-            println!(
+            outln!(
                 "  deep shadow map: {} face(s) of {}^2 texels, {} of {} tiles of {}^2 built, {} node bricks of {} nodes per texel ({:.2} layers per tile), epsilon {}{} = {:.2} MiB nodes + {:.2} MiB index, built in {:.1} ms over {} layer passes and reused by camera moves",
                 d.faces,
                 d.resolution,
@@ -256,14 +261,14 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
                 d.layer_passes
             );
             if d.ray_setup {
-                println!(
+                outln!(
                     "  deep shadow map's light rays: from the active bricks' faces, rasterized into each face in {:.1} ms ({:.2} MiB during the build)",
                     d.setup_ms,
                     d.setup_bytes as f64 / (1 << 20) as f64
                 );
             }
             for g in &d.indirect {
-                println!(
+                outln!(
                     "  deep shadow map's indirect light (multiple scattering) of light {}: {}x{} texels x {} slices = {:.2} MiB in the node pool",
                     g.light + 1,
                     g.n,
@@ -274,7 +279,7 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
             }
         }
         if let Some((nodes, tris)) = r.occluders() {
-            println!(
+            outln!(
                 "  mesh occluders: {} triangles in {} hierarchy nodes = {:.2} MiB (the meshes cast shadows into the volume)",
                 tris,
                 nodes,
@@ -287,14 +292,14 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
         second
     };
     crate::output::write_image(&output, &out, scene.settings.background)?;
-    println!("wrote {}", output.display());
+    outln!("wrote {}", output.display());
     if let Some(p) = &aov {
         let a = out
             .aov
             .as_ref()
             .expect("a deferred frame with readback_aov");
         let s = crate::output::write_aov_exr(p, a, out.width, out.height, scene.camera.eye)?;
-        println!("wrote {} ({s})", p.display());
+        outln!("wrote {} ({s})", p.display());
     }
     finish(gpu)
 }

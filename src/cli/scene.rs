@@ -55,7 +55,7 @@ pub fn run(args: SceneArgs) -> Result<()> {
             );
         }
         crate::output::write_atomic(out, |tmp| Ok(s.volume.write_nrrd(tmp, true)?))?;
-        eprintln!("wrote {}", out.display());
+        errln!("wrote {}", out.display());
     }
     let v = &s.volume;
     let c = &s.camera;
@@ -130,7 +130,7 @@ pub fn run(args: SceneArgs) -> Result<()> {
     });
     match json {
         Some(out) => write_json(&out, &value)?,
-        None => print!("{}", scene_toml(&s, scene.as_deref())),
+        None => out!("{}", scene_toml(&s, scene.as_deref())),
     }
     Ok(())
 }

@@ -16,8 +16,8 @@ pub mod graph;
 mod pipeline;
 mod pipeline_store;
 pub mod reflect;
-pub mod spirv;
 mod resources;
+pub mod spirv;
 
 pub use access::{Access, Stages};
 pub use context::*;

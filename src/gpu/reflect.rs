@@ -25,7 +25,10 @@ fn interface_of(spv: &[u8]) -> Result<Interface, String> {
 /// are removed by the compiler).
 pub fn block_members(spv: &[u8], block: &str) -> Result<Option<Members>, String> {
     let i = interface_of(spv)?;
-    Ok(i.blocks.into_iter().find(|(n, _)| n == block).map(|(_, m)| m))
+    Ok(i.blocks
+        .into_iter()
+        .find(|(n, _)| n == block)
+        .map(|(_, m)| m))
 }
 
 /// Every resource with a binding: (name, set, binding), where the name is

@@ -90,6 +90,19 @@ const SHEPP_LOGAN: [(f64, [f64; 3], [f64; 3], f64); 10] = [
     (0.1, [0.023, 0.046, 0.02], [0.06, -0.605, 0.0], 0.0),
 ];
 
+/// `SHEPP_LOGAN` with each rotation's sine and cosine, computed once (the
+/// same values `eval` computed per ellipsoid and sample before).
+#[allow(clippy::type_complexity)]
+fn shepp_logan() -> &'static [(f64, [f64; 3], [f64; 3], f64, f64); 10] {
+    static TABLE: std::sync::OnceLock<[(f64, [f64; 3], [f64; 3], f64, f64); 10]> =
+        std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        SHEPP_LOGAN.map(|(rho, axes, c, phi)| {
+            (rho, axes, c, phi.to_radians().sin(), phi.to_radians().cos())
+        })
+    })
+}
+
 impl GeneratedKind {
     /// The exact field at normalized position q.
     pub fn eval(&self, q: DVec3) -> f64 {
@@ -111,8 +124,7 @@ impl GeneratedKind {
             GeneratedKind::Slab { density } => density,
             GeneratedKind::SheppLogan => {
                 let mut v = 0.0;
-                for (rho, axes, c, phi) in SHEPP_LOGAN {
-                    let (s, co) = (phi.to_radians().sin(), phi.to_radians().cos());
+                for &(rho, axes, c, s, co) in shepp_logan() {
                     let d = q - DVec3::from(c);
                     let x = co * d.x + s * d.y;
                     let y = -s * d.x + co * d.y;
@@ -215,19 +227,30 @@ impl Generated {
         super::check_spacing(path, self.spacing)?;
         self.kind.check().map_err(|e| super::invalid(path, e))?;
         let [nx, ny, nz] = self.dims;
-        let mut data = Vec::with_capacity(n);
-        for k in 0..nz {
-            for j in 0..ny {
-                for i in 0..nx {
-                    let q = DVec3::new(
-                        2.0 * (i as f64 + 0.5) / nx as f64 - 1.0,
-                        2.0 * (j as f64 + 0.5) / ny as f64 - 1.0,
-                        2.0 * (k as f64 + 0.5) / nz as f64 - 1.0,
-                    );
-                    data.push(self.voxel_value(q, [nx, ny, nz]) as f32);
-                }
+        let mut data = vec![0f32; n];
+        // Slabs of slices on every core (each voxel is computed alone, so
+        // the values do not depend on the split).
+        let threads = std::thread::available_parallelism()
+            .map(|t| t.get())
+            .unwrap_or(1)
+            .clamp(1, nz.max(1));
+        let slice = nx * ny;
+        let per = nz.div_ceil(threads).max(1);
+        std::thread::scope(|scope| {
+            for (t, chunk) in data.chunks_mut((per * slice).max(1)).enumerate() {
+                scope.spawn(move || {
+                    for (m, v) in chunk.iter_mut().enumerate() {
+                        let (i, j, k) = (m % nx, (m / nx) % ny, t * per + m / slice);
+                        let q = DVec3::new(
+                            2.0 * (i as f64 + 0.5) / nx as f64 - 1.0,
+                            2.0 * (j as f64 + 0.5) / ny as f64 - 1.0,
+                            2.0 * (k as f64 + 0.5) / nz as f64 - 1.0,
+                        );
+                        *v = self.voxel_value(q, [nx, ny, nz]) as f32;
+                    }
+                });
             }
-        }
+        });
         let mut v = Volume::new(path, self.dims, self.spacing, VoxelData::F32(data))?;
         v.name = label;
         v.analytic = Some(*self);
@@ -415,5 +438,52 @@ impl super::brick::BrickSource for GeneratedBricks {
     }
     fn voxel(&self, l: usize, x: usize, y: usize, z: usize) -> f64 {
         self.generated.level_voxel(l, x, y, z)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The slabs on several threads give each voxel exactly the value of
+    /// the voxel-by-voxel loop (odd dims: the last slab is short).
+    #[test]
+    fn build_matches_voxel_by_voxel() {
+        for kind in [GeneratedKind::SheppLogan, GeneratedKind::MarschnerLobb] {
+            let g = Generated {
+                kind,
+                dims: [17, 9, 7],
+                spacing: [1.0; 3],
+            };
+            let v = g.build().unwrap();
+            let VoxelData::F32(d) = &v.data else {
+                unreachable!()
+            };
+            let [nx, ny, nz] = g.dims;
+            let mut m = 0;
+            for k in 0..nz {
+                for j in 0..ny {
+                    for i in 0..nx {
+                        let q = DVec3::new(
+                            2.0 * (i as f64 + 0.5) / nx as f64 - 1.0,
+                            2.0 * (j as f64 + 0.5) / ny as f64 - 1.0,
+                            2.0 * (k as f64 + 0.5) / nz as f64 - 1.0,
+                        );
+                        assert_eq!(d[m].to_bits(), (g.voxel_value(q, g.dims) as f32).to_bits());
+                        m += 1;
+                    }
+                }
+            }
+        }
+    }
+
+    /// The hoisted rotation table is the one `eval` used to compute per
+    /// sample.
+    #[test]
+    fn shepp_logan_table_is_the_rotations() {
+        for (t, (_, _, _, phi)) in shepp_logan().iter().zip(SHEPP_LOGAN) {
+            assert_eq!(t.3, phi.to_radians().sin());
+            assert_eq!(t.4, phi.to_radians().cos());
+        }
     }
 }

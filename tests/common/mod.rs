@@ -122,19 +122,275 @@ impl<'a> Case<'a> {
         })
     }
 
+    /// The CPU reference of this case, from the cache under `target/`
+    /// when the same inputs were rendered before (`reference_cache`).
     pub fn reference(&self, opts: &ReferenceOptions) -> ReferenceImage {
-        reference::render(
-            self.volume,
-            self.tf,
-            self.value_map,
-            &self.camera,
-            &self.light,
-            &self.settings,
-            self.geometry,
-            opts,
-            &|_| {},
-        )
-        .expect("reference")
+        let render = || {
+            reference::render(
+                self.volume,
+                self.tf,
+                self.value_map,
+                &self.camera,
+                &self.light,
+                &self.settings,
+                self.geometry,
+                opts,
+                &|_| {},
+            )
+            .expect("reference")
+        };
+        let Some(key) = self.reference_key(opts) else {
+            return render();
+        };
+        let mode = reference_cache_mode();
+        if let Some(img) = reference_cache::load(key) {
+            if mode == CacheMode::Verify {
+                let fresh = render();
+                assert!(
+                    reference_cache::same(&img, &fresh),
+                    "the cached reference {key:032x} differs from a fresh one"
+                );
+            }
+            return img;
+        }
+        let img = render();
+        reference_cache::store(key, &img);
+        img
+    }
+
+    /// The hash of everything the reference reads: the library's source
+    /// (any change to rtvg renders every reference again), the volume's
+    /// description and voxels, the TF, value map, camera, light, settings,
+    /// geometry and options. `None` when the cache is off or the voxels
+    /// are not in memory (a brick cache on disk).
+    fn reference_key(&self, opts: &ReferenceOptions) -> Option<u128> {
+        if reference_cache_mode() == CacheMode::Off || self.volume.cache.is_some() {
+            return None;
+        }
+        let v = self.volume;
+        let mut h = reference_cache::Fnv128::new();
+        h.write(&reference_cache::source_hash().to_le_bytes());
+        h.write(
+            format!(
+                "{:?}|{:?}|{:?}|{:?}|{:?}|{:?}",
+                v.dims, v.spacing, v.range, v.analytic, v.value_map, v.orientation
+            )
+            .as_bytes(),
+        );
+        match &v.data {
+            rtvg::volume::VoxelData::U8(d) => h.write(d),
+            rtvg::volume::VoxelData::U16(d) => h.write(bytemuck::cast_slice(d)),
+            rtvg::volume::VoxelData::I16(d) => h.write(bytemuck::cast_slice(d)),
+            rtvg::volume::VoxelData::F32(d) => h.write(bytemuck::cast_slice(d)),
+        }
+        h.write(
+            format!(
+                "|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}",
+                v.data.dtype(),
+                self.tf,
+                self.value_map,
+                self.camera,
+                self.light,
+                self.settings,
+                opts
+            )
+            .as_bytes(),
+        );
+        h.write(format!("|{:?}", self.geometry).as_bytes());
+        Some(h.finish())
+    }
+}
+
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum CacheMode {
+    On,
+    Off,
+    Verify,
+}
+
+/// `RTVG_REFERENCE_CACHE`: unset or `on` (use and fill the cache), `off`
+/// (render every reference), `verify` (render every cached reference
+/// again and fail if it differs from the cache by a bit).
+fn reference_cache_mode() -> CacheMode {
+    match std::env::var("RTVG_REFERENCE_CACHE").as_deref() {
+        Ok("off") | Ok("0") => CacheMode::Off,
+        Ok("verify") => CacheMode::Verify,
+        _ => CacheMode::On,
+    }
+}
+
+/// CPU reference images by input hash, under `target/` (the test
+/// harness's `CARGO_TARGET_TMPDIR`): a reference costs seconds of f64 ray
+/// marching, and most tests' inputs do not change between runs.
+mod reference_cache {
+    use rtvg::reference::ReferenceImage;
+    use std::path::PathBuf;
+
+    const MAGIC: &[u8; 8] = b"RTVGREF1";
+
+    /// FNV-1a, 128 bits.
+    pub struct Fnv128(u128);
+
+    impl Fnv128 {
+        pub fn new() -> Self {
+            Fnv128(0x6c62272e07bb014262b821756295c58d)
+        }
+        pub fn write(&mut self, bytes: &[u8]) {
+            for &b in bytes {
+                self.0 ^= b as u128;
+                self.0 = self.0.wrapping_mul(0x0000000001000000000000000000013B);
+            }
+        }
+        pub fn finish(&self) -> u128 {
+            self.0
+        }
+    }
+
+    /// Every file under the crate's `src/` (paths and contents, in path
+    /// order), hashed once per process.
+    pub fn source_hash() -> u128 {
+        static HASH: std::sync::OnceLock<u128> = std::sync::OnceLock::new();
+        *HASH.get_or_init(|| {
+            fn walk(dir: &std::path::Path, out: &mut Vec<PathBuf>) {
+                let Ok(rd) = std::fs::read_dir(dir) else {
+                    return;
+                };
+                for e in rd.flatten() {
+                    let p = e.path();
+                    if p.is_dir() {
+                        walk(&p, out);
+                    } else {
+                        out.push(p);
+                    }
+                }
+            }
+            let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+            let mut files = Vec::new();
+            walk(&root.join("src"), &mut files);
+            files.sort();
+            let mut h = Fnv128::new();
+            for f in files {
+                h.write(
+                    f.strip_prefix(root)
+                        .unwrap_or(&f)
+                        .to_string_lossy()
+                        .as_bytes(),
+                );
+                h.write(&std::fs::read(&f).unwrap_or_default());
+            }
+            h.finish()
+        })
+    }
+
+    fn path(key: u128) -> PathBuf {
+        PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+            .join("reference-cache")
+            .join(format!("{key:032x}.bin"))
+    }
+
+    fn encode(img: &ReferenceImage) -> Vec<u8> {
+        let mut b = MAGIC.to_vec();
+        for v in [img.width, img.height, img.stride] {
+            b.extend(v.to_le_bytes());
+        }
+        b.extend((img.pixels.len() as u64).to_le_bytes());
+        for p in &img.pixels {
+            for c in p {
+                b.extend(c.to_le_bytes());
+            }
+        }
+        b.extend((img.iso_hits.len() as u64).to_le_bytes());
+        for h in &img.iso_hits {
+            match h {
+                None => b.push(0),
+                Some((p, lower)) => {
+                    b.push(1 + *lower as u8);
+                    for c in p.to_array() {
+                        b.extend(c.to_le_bytes());
+                    }
+                }
+            }
+        }
+        let mut sum = Fnv128::new();
+        sum.write(&b);
+        b.extend(sum.finish().to_le_bytes());
+        b
+    }
+
+    fn decode(b: &[u8]) -> Option<ReferenceImage> {
+        let body = b.get(..b.len().checked_sub(16)?)?;
+        let mut sum = Fnv128::new();
+        sum.write(body);
+        if sum.finish().to_le_bytes() != b[body.len()..] || !body.starts_with(MAGIC) {
+            return None;
+        }
+        let mut at = MAGIC.len();
+        let mut take = |n: usize| -> Option<&[u8]> {
+            let s = body.get(at..at + n)?;
+            at += n;
+            Some(s)
+        };
+        let u32_ = |s: &[u8]| u32::from_le_bytes(s.try_into().unwrap());
+        let u64_ = |s: &[u8]| u64::from_le_bytes(s.try_into().unwrap());
+        let f64_ = |s: &[u8]| f64::from_le_bytes(s.try_into().unwrap());
+        let width = u32_(take(4)?);
+        let height = u32_(take(4)?);
+        let stride = u32_(take(4)?);
+        let n = u64_(take(8)?) as usize;
+        let mut pixels = Vec::with_capacity(n.min(body.len() / 32));
+        for _ in 0..n {
+            let s = take(32)?;
+            pixels.push([0, 1, 2, 3].map(|c| f64_(&s[8 * c..8 * c + 8])));
+        }
+        let m = u64_(take(8)?) as usize;
+        let mut iso_hits = Vec::with_capacity(m.min(body.len()));
+        for _ in 0..m {
+            let tag = take(1)?[0];
+            iso_hits.push(match tag {
+                0 => None,
+                1 | 2 => {
+                    let s = take(24)?;
+                    let p = glam::DVec3::new(f64_(&s[0..8]), f64_(&s[8..16]), f64_(&s[16..24]));
+                    Some((p, tag == 2))
+                }
+                _ => return None,
+            });
+        }
+        Some(ReferenceImage {
+            width,
+            height,
+            stride,
+            pixels,
+            iso_hits,
+        })
+    }
+
+    /// The cached image, if a whole, undamaged one is there.
+    pub fn load(key: u128) -> Option<ReferenceImage> {
+        decode(&std::fs::read(path(key)).ok()?)
+    }
+
+    /// Stores the image (under a temporary name, then renamed: a test
+    /// stopped midway leaves no half entry). A cache that cannot be
+    /// written only costs time.
+    pub fn store(key: u128, img: &ReferenceImage) {
+        let p = path(key);
+        let Some(dir) = p.parent() else { return };
+        let _ = std::fs::create_dir_all(dir);
+        let tmp = p.with_extension(format!(
+            "tmp{}-{:?}",
+            std::process::id(),
+            std::thread::current().id()
+        ));
+        if std::fs::write(&tmp, encode(img)).is_ok() {
+            let _ = std::fs::rename(&tmp, &p);
+        }
+        let _ = std::fs::remove_file(&tmp);
+    }
+
+    /// Bit-identical images (NaN compared by its bits).
+    pub fn same(a: &ReferenceImage, b: &ReferenceImage) -> bool {
+        encode(a) == encode(b)
     }
 }
 
