@@ -1,5 +1,4 @@
 #version 460
-// variants: POOLS2 POOLS3 POOLS4
 // Deferred isosurface pipeline, stage 2 (lecture: "Pipeline Stages #2",
 // "Implicit Curvature via Convolution"): at each hit of the intersection
 // image, value derivatives of the tri-cubic B-spline (the direct 64 taps

@@ -1,5 +1,5 @@
 #version 460
-// variants: POOLS2 POOLS3 POOLS4 GRAD_POOL GRAD_POOL+POOLS2 GRAD_POOL+POOLS3 GRAD_POOL+POOLS4
+// variants: GRAD_POOL
 // Deferred isosurface pipeline, stage 1 (lecture: "Pipeline Stages #1"):
 // the ray caster in isosurface mode (BLEND 2, unshaded) over the active
 // blocks, writing the intersection image: the refined hit's world position

@@ -24,29 +24,22 @@ layout(constant_id = 0) const uint DTYPE = 0; // 0 u8, 1 u16, 2 i16, 3 f32
 // instead of 8 voxels.
 layout(constant_id = 6) const bool PACKED = false;
 
-// The pool spans POOL_BINDINGS storage buffers (a #define, POOLS2..4:
-// one binding holds at most maxStorageBufferRange bytes, 128 MiB on
-// lavapipe): slot s lives in buffer s / slots.w at local slot s % slots.w.
-// With one buffer (the usual case) nothing here branches.
-#if defined(POOLS4)
-#define POOL_BINDINGS 4
-#elif defined(POOLS3)
-#define POOL_BINDINGS 3
-#elif defined(POOLS2)
-#define POOL_BINDINGS 2
-#else
-#define POOL_BINDINGS 1
-#endif
-layout(std430, set = 1, binding = 0) readonly buffer BrickPool { uint brick_pool[]; };
-#if POOL_BINDINGS > 1
-layout(std430, set = 1, binding = 7) readonly buffer BrickPool1 { uint brick_pool_1[]; };
-#endif
-#if POOL_BINDINGS > 2
-layout(std430, set = 1, binding = 8) readonly buffer BrickPool2 { uint brick_pool_2[]; };
-#endif
-#if POOL_BINDINGS > 3
-layout(std430, set = 1, binding = 9) readonly buffer BrickPool3 { uint brick_pool_3[]; };
-#endif
+// The pool spans up to four storage buffers (one binding holds at most
+// maxStorageBufferRange bytes, 128 MiB on lavapipe): slot s lives in
+// buffer s / slots.w at local slot s % slots.w. The shaders reach the
+// buffers through their device addresses (PoolAddresses, one module for
+// any number of buffers; Vulkan 1.3's bufferDeviceAddress), so the one
+// trilinear fetch below serves them all. A device address has no bounds
+// check: brick_at clamps the slot to the pool (pool_slots), and every
+// voxel of a slot is inside its buffer.
+#extension GL_EXT_buffer_reference : require
+#extension GL_EXT_buffer_reference_uvec2 : require
+layout(buffer_reference, std430, buffer_reference_align = 4) readonly buffer PoolWords { uint words[]; };
+layout(std430, set = 1, binding = 7) readonly buffer PoolAddresses {
+    uvec2 brick_pool_address[4];
+    uvec2 gradient_pool_address[4];
+    uint pool_slots; // slots in all the buffers
+};
 layout(std430, set = 1, binding = 1) readonly buffer IndexTexture { uint index_texture[]; };
 layout(std430, set = 1, binding = 2) readonly buffer IndexValues { float index_values[]; };
 // Empty-space skipping at a finer grain than the bricks: per cell, where a
@@ -63,27 +56,16 @@ layout(std430, set = 1, binding = 3) readonly buffer SkipCells { uint skip_cells
 // in stored units per level voxel, one word in a shared-exponent format
 // (src/volume/brick.rs encode_gradients): 9-bit two's complement x, y, z
 // mantissas in bits 0-26 and an exponent e in bits 27-31, a component being
-// m 2^-e / 255 times the slot's gradient_scales entry. A #define, not a specialization
-// constant: without it the buffers do not exist (no binding, no dummy).
-// Measured (tools/compare_builds.sh, lavapipe, Mesa 22.3): as specialization
-// constants over always-declared bindings, GRAD_POOL and PREINT doubled
-// the built-in scene's first frame (2.38 s against 1.21 s: lavapipe builds
-// every inlined branch before it folds the constant) and POOLS2..4 made the
-// shaded ray caster's pipeline 6.2 s instead of 1.4 s; one descriptor
-// array indexed per lane needs shaderStorageBufferArrayNonUniformIndexing,
-// which lavapipe lacks. So the variants stay modules (README "Shader build").
+// m 2^-e / 255 times the slot's gradient_scales entry; the words are in
+// buffers split like the brick pool's (gradient_pool_address). A #define,
+// not a specialization constant: without it the scales' binding does not
+// exist. Measured (tools/compare_builds.sh, lavapipe, Mesa 22.3): as
+// specialization constants over always-declared bindings, GRAD_POOL and
+// PREINT doubled the built-in scene's first frame (2.38 s against 1.21 s:
+// lavapipe builds every inlined branch before it folds the constant). So
+// these variants stay modules (README "Shader build").
 #ifdef GRAD_POOL
-layout(std430, set = 1, binding = 4) readonly buffer GradientPool { uint gradient_pool[]; };
 layout(std430, set = 1, binding = 5) readonly buffer GradientScales { float gradient_scales[]; };
-#if POOL_BINDINGS > 1
-layout(std430, set = 1, binding = 10) readonly buffer GradientPool1 { uint gradient_pool_1[]; };
-#endif
-#if POOL_BINDINGS > 2
-layout(std430, set = 1, binding = 11) readonly buffer GradientPool2 { uint gradient_pool_2[]; };
-#endif
-#if POOL_BINDINGS > 3
-layout(std430, set = 1, binding = 12) readonly buffer GradientPool3 { uint gradient_pool_3[]; };
-#endif
 #endif
 
 // The skipping cell holding world position p: whether it is occupied, its
@@ -105,18 +87,16 @@ bool cell_at(vec3 p, out vec3 lo, out vec3 hi, out float range) {
 const uint ENTRY_EMPTY = 0xFFFFFFFFu;
 const uint ENTRY_CONST = 0x80000000u;
 
-// Voxel g of pool buffer P (a buffer's array, so the macros below can
-// name each binding; GLSL passes no buffers to functions). DTYPE is a
+// Voxel g of pool buffer P (a buffer's array: GLSL passes no buffer
+// contents to functions). DTYPE is a
 // specialization constant: the selects fold away.
 #define POOL_VOXEL(P, g) (DTYPE == 0u ? float((P[(g) >> 2] >> (((g) & 3u) * 8u)) & 0xffu) \
     : DTYPE == 1u ? float((P[(g) >> 1] >> (((g) & 1u) * 16u)) & 0xffffu) \
     : DTYPE == 2u ? float(bitfieldExtract(int(P[(g) >> 1]), int(((g) & 1u) * 16u), 16)) \
     : uintBitsToFloat(P[g]))
 
-// The eight corners of a trilinear cell from buffer P. With several
-// buffers the choice of buffer is one branch per sample, not per fetch
-// (per-fetch branches cost 23% with two buffers and 150% with four on
-// lavapipe, shaded engine).
+// The eight corners of a trilinear cell from buffer P (the slot's pool
+// buffer, chosen once per brick).
 // Corner-packed: the four corners of the cell's z-face at voxel g.
 #define U8_QUAD(P, g, a, b, c, d) { uint w = P[g]; \
     a = float(w & 0xffu); b = float((w >> 8) & 0xffu); \
@@ -166,22 +146,13 @@ Brick brick_at(vec3 p) {
     float s = 1.0 / float(1u << level);
     ivec3 c = b >> int(level);
     k.slot = k.entry & 0xFFFFFFu;
-#if POOL_BINDINGS > 1
     // Compares, not a division (integer division is scalarized per lane
-    // on CPU SIMD: it cost 20% of an unshaded frame).
+    // on CPU SIMD: it cost 20% of an unshaded frame). The slot clamped to
+    // the pool keeps every read of a stray entry inside a buffer.
     uint spb = uint(slots.w);
-    k.buf = uint(k.slot >= spb);
-#if POOL_BINDINGS > 2
-    k.buf += uint(k.slot >= 2u * spb);
-#endif
-#if POOL_BINDINGS > 3
-    k.buf += uint(k.slot >= 3u * spb);
-#endif
-    k.base = (k.slot - k.buf * spb) * uint(slots.z);
-#else
-    k.buf = 0u;
-    k.base = k.slot * uint(slots.z);
-#endif
+    uint slot = min(k.slot, max(pool_slots, 1u) - 1u);
+    k.buf = uint(slot >= spb) + uint(slot >= 2u * spb) + uint(slot >= 3u * spb);
+    k.base = (slot - k.buf * spb) * uint(slots.z);
     k.step = s;
     // Level-l voxel coordinate: x_l = (x_0 + 1/2) / 2^l - 1/2 with x_0 the
     // cell-centred level-0 coordinate (x0 - 1/2); slot = x_l - c B + A.
@@ -202,16 +173,8 @@ float sample_brick(Brick k, vec3 p) {
     uint g = k.base + uint(i0.x) + uint(S) * (uint(i0.y) + uint(S) * uint(i0.z));
     uint dy = uint(S), dz = uint(S * S);
     float c000, c100, c010, c110, c001, c101, c011, c111;
-#if POOL_BINDINGS > 3
-    if (k.buf == 3u) FETCH8(brick_pool_3) else
-#endif
-#if POOL_BINDINGS > 2
-    if (k.buf == 2u) FETCH8(brick_pool_2) else
-#endif
-#if POOL_BINDINGS > 1
-    if (k.buf == 1u) FETCH8(brick_pool_1) else
-#endif
-    FETCH8(brick_pool)
+    PoolWords pool = PoolWords(brick_pool_address[k.buf]);
+    FETCH8(pool.words)
     float c00 = mix(c000, c100, f.x);
     float c10 = mix(c010, c110, f.x);
     float c01 = mix(c001, c101, f.x);
@@ -233,16 +196,8 @@ float slot_voxel(Brick k, ivec3 c) {
     int S = slots.y;
     c = clamp(c, ivec3(0), ivec3(S - 1));
     uint g = k.base + uint(c.x) + uint(S) * (uint(c.y) + uint(S) * uint(c.z));
-#if POOL_BINDINGS > 3
-    if (k.buf == 3u) return SLOT_VOXEL(brick_pool_3, g);
-#endif
-#if POOL_BINDINGS > 2
-    if (k.buf == 2u) return SLOT_VOXEL(brick_pool_2, g);
-#endif
-#if POOL_BINDINGS > 1
-    if (k.buf == 1u) return SLOT_VOXEL(brick_pool_1, g);
-#endif
-    return SLOT_VOXEL(brick_pool, g);
+    PoolWords pool = PoolWords(brick_pool_address[k.buf]);
+    return SLOT_VOXEL(pool.words, g);
 }
 
 // Raw value at any world position (its own brick lookup).
@@ -275,16 +230,8 @@ vec3 gradient_pool_brick(Brick k, vec3 p) {
     uint g = k.base + uint(i0.x) + uint(S) * (uint(i0.y) + uint(S) * uint(i0.z));
     uint dy = uint(S), dz = uint(S * S);
     vec3 q;
-#if POOL_BINDINGS > 3
-    if (k.buf == 3u) GRAD_TRILINEAR(gradient_pool_3) else
-#endif
-#if POOL_BINDINGS > 2
-    if (k.buf == 2u) GRAD_TRILINEAR(gradient_pool_2) else
-#endif
-#if POOL_BINDINGS > 1
-    if (k.buf == 1u) GRAD_TRILINEAR(gradient_pool_1) else
-#endif
-    GRAD_TRILINEAR(gradient_pool)
+    PoolWords pool = PoolWords(gradient_pool_address[k.buf]);
+    GRAD_TRILINEAR(pool.words)
     float scale = gradient_scales[k.slot] / 255.0;
     // Stored units per level voxel -> per smallest level-0 voxel spacing.
     return q * scale * k.step * (lod.w / spacing.xyz);

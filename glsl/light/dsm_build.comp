@@ -1,5 +1,4 @@
 #version 460
-// variants: POOLS2 POOLS3 POOLS4
 // Deep-shadow-map construction (lecture: "GPU DSM Construction", "DSM
 // Compression"; src/render/dsm/, glsl/include/dsm.glsl): one layer of
 // one tile per workgroup (DsmWork: the tile's place in the build, its

@@ -1,5 +1,4 @@
 #version 460
-// variants: POOLS2 POOLS3 POOLS4
 // The deep shadow map's second, low-resolution regular map (lecture:
 // "Scattering (1)(2)"; src/render/dsm/): the multiple-scattering
 // approximation's indirect light J (rgb, relative to its light's

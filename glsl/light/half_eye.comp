@@ -1,5 +1,4 @@
 #version 460
-// variants: POOLS2 POOLS3 POOLS4
 // Half-angle slicing, the eye half of slice `slice.k`
 // (glsl/include/half_angle.glsl): each pixel's ray meets the slice's plane
 // at p; inside the ray's interval (the ray start/length images, the near

@@ -1,5 +1,4 @@
 #version 460
-// variants: POOLS2 POOLS3 POOLS4
 // Half-angle slicing, the light half of slice `slice.k`
 // (glsl/include/half_angle.glsl): each light-buffer texel's ray along the
 // light's travel meets the slice's plane at p; the slab of the slice

@@ -1,5 +1,4 @@
 #version 460
-// variants: POOLS2 POOLS3 POOLS4
 // The shadow volume (lecture: "Volumetric Shadows"; src/render/light.rs):
 // for each active brick (its slot's entry in ShadowBricks) and each point
 // of its lattice (shadow.y^3 points shadow.x voxels apart from the brick's

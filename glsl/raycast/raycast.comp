@@ -1,8 +1,5 @@
 #version 460
 // variants: GRAD_POOL PREINT GRAD_POOL+PREINT
-// variants: POOLS2 POOLS3 POOLS4 GRAD_POOL+POOLS2 GRAD_POOL+POOLS3 GRAD_POOL+POOLS4
-// variants: PREINT+POOLS2 PREINT+POOLS3 PREINT+POOLS4
-// variants: GRAD_POOL+PREINT+POOLS2 GRAD_POOL+PREINT+POOLS3 GRAD_POOL+PREINT+POOLS4
 // GPU ray casting, compute entry point (8x8 tiles): see glsl/include/raycast.glsl.
 layout(local_size_x = 8, local_size_y = 8) in;
 

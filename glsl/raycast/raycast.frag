@@ -1,8 +1,5 @@
 #version 460
 // variants: GRAD_POOL PREINT GRAD_POOL+PREINT
-// variants: POOLS2 POOLS3 POOLS4 GRAD_POOL+POOLS2 GRAD_POOL+POOLS3 GRAD_POOL+POOLS4
-// variants: PREINT+POOLS2 PREINT+POOLS3 PREINT+POOLS4
-// variants: GRAD_POOL+PREINT+POOLS2 GRAD_POOL+PREINT+POOLS3 GRAD_POOL+PREINT+POOLS4
 // GPU ray casting, fragment entry point (a full-screen triangle writes the
 // compositing buffer as its colour attachment): see glsl/include/raycast.glsl.
 #include "frame.glsl"

@@ -208,6 +208,12 @@ unsafe fn check_support(instance: &ash::Instance, pd: vk::PhysicalDevice) -> Res
     if f13.maintenance4 == vk::FALSE {
         return Err("maintenance4".into());
     }
+    let mut f12 = vk::PhysicalDeviceVulkan12Features::default();
+    let mut f2 = vk::PhysicalDeviceFeatures2::default().push_next(&mut f12);
+    instance.get_physical_device_features2(pd, &mut f2);
+    if f12.buffer_device_address == vk::FALSE {
+        return Err("bufferDeviceAddress".into());
+    }
     let families = instance.get_physical_device_queue_family_properties(pd);
     families
         .iter()
@@ -453,10 +459,14 @@ impl Gpu {
         let fragment_stores = supported.fragment_stores_and_atomics == vk::TRUE;
         let base =
             vk::PhysicalDeviceFeatures::default().fragment_stores_and_atomics(fragment_stores);
+        // Device addresses: the shaders reach the brick and gradient pools'
+        // buffers through them (glsl/include/volume.glsl).
+        let mut f12 = vk::PhysicalDeviceVulkan12Features::default().buffer_device_address(true);
         let dinfo = vk::DeviceCreateInfo::default()
             .queue_create_infos(&qinfo)
             .enabled_features(&base)
-            .push_next(&mut f13);
+            .push_next(&mut f13)
+            .push_next(&mut f12);
         let device = match instance.create_device(physical, &dinfo, None) {
             Ok(d) => d,
             Err(e) => {
@@ -476,7 +486,7 @@ impl Gpu {
                 d.log_leaks_on_shutdown = true;
                 d
             },
-            buffer_device_address: false,
+            buffer_device_address: true,
             allocation_sizes: Default::default(),
         })
         .map_err(|source| GpuError::Alloc {

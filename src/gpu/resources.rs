@@ -102,6 +102,17 @@ impl Buffer {
         }
     }
 
+    /// The buffer's device address, for shaders that reach it through a
+    /// buffer reference (the brick and gradient pools). The buffer must
+    /// have been created with `SHADER_DEVICE_ADDRESS` usage.
+    pub fn device_address(&self) -> u64 {
+        unsafe {
+            self.gpu
+                .device
+                .get_buffer_device_address(&vk::BufferDeviceAddressInfo::default().buffer(self.raw))
+        }
+    }
+
     /// A device-local buffer filled from `data` through a staging buffer.
     pub fn upload(
         gpu: &Gpu,

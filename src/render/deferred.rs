@@ -63,29 +63,11 @@ pub struct FlowState {
     pub iterations: usize,
 }
 
-/// The curvature pass by pool buffers (1..=4).
-static CURVATURE_COMP: [&&[u8]; 4] = [
-    &shaders::DEFERRED_CURVATURE_COMP,
-    &shaders::DEFERRED_CURVATURE_COMP_POOLS2,
-    &shaders::DEFERRED_CURVATURE_COMP_POOLS3,
-    &shaders::DEFERRED_CURVATURE_COMP_POOLS4,
-];
-
 /// The intersection pass by gradient pool (the probe of shaded one-pass
-/// frames), then pool buffers (1..=4).
-pub(crate) static INTERSECT_COMP: [[&&[u8]; 4]; 2] = [
-    [
-        &shaders::DEFERRED_INTERSECT_COMP,
-        &shaders::DEFERRED_INTERSECT_COMP_POOLS2,
-        &shaders::DEFERRED_INTERSECT_COMP_POOLS3,
-        &shaders::DEFERRED_INTERSECT_COMP_POOLS4,
-    ],
-    [
-        &shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL,
-        &shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL_POOLS2,
-        &shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL_POOLS3,
-        &shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL_POOLS4,
-    ],
+/// frames).
+pub(crate) static INTERSECT_COMP: [&&[u8]; 2] = [
+    &shaders::DEFERRED_INTERSECT_COMP,
+    &shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL,
 ];
 
 /// The images between the stages (rgba32f each):
@@ -418,7 +400,7 @@ impl Deferred {
                     if pools > 1 { "s" } else { "" },
                     if packed { ", corner-packed" } else { "" }
                 ),
-                CURVATURE_COMP[pools as usize - 1],
+                shaders::DEFERRED_CURVATURE_COMP,
                 &shared,
                 CURVATURE_BINDINGS,
                 &[(0, self.dtype_code), (6, packed as u32)],

@@ -65,21 +65,6 @@ pub const HALF_EYE_BINDINGS: &[BindingDecl] = &[
     binding("MeshDepth", 9, BK::StorageBuffer),
 ];
 
-/// By pool buffers (1..=4; `// variants:` in the shader).
-static HALF_EYE_COMP: [&&[u8]; 4] = [
-    &shaders::LIGHT_HALF_EYE_COMP,
-    &shaders::LIGHT_HALF_EYE_COMP_POOLS2,
-    &shaders::LIGHT_HALF_EYE_COMP_POOLS3,
-    &shaders::LIGHT_HALF_EYE_COMP_POOLS4,
-];
-
-/// By pool buffers (1..=4; `// variants:` in the shader).
-static HALF_LIGHT_COMP: [&&[u8]; 4] = [
-    &shaders::LIGHT_HALF_LIGHT_COMP,
-    &shaders::LIGHT_HALF_LIGHT_COMP_POOLS2,
-    &shaders::LIGHT_HALF_LIGHT_COMP_POOLS3,
-    &shaders::LIGHT_HALF_LIGHT_COMP_POOLS4,
-];
 
 /// Pool buffers, packing, the indirect light, surface shading, mesh shadows.
 type PipelineKey = (u8, bool, bool, bool, bool);
@@ -479,7 +464,7 @@ impl HalfAngle {
             let eye = PassPipeline::compute(
                 gpu,
                 &name("eye"),
-                HALF_EYE_COMP[pools as usize - 1],
+                shaders::LIGHT_HALF_EYE_COMP,
                 &shared,
                 HALF_EYE_BINDINGS,
                 &spec,
@@ -487,7 +472,7 @@ impl HalfAngle {
             let light = PassPipeline::compute(
                 gpu,
                 &name("light"),
-                HALF_LIGHT_COMP[pools as usize - 1],
+                shaders::LIGHT_HALF_LIGHT_COMP,
                 &shared,
                 HALF_LIGHT_BINDINGS,
                 &spec,

@@ -97,7 +97,7 @@ pub(crate) fn light_pipeline<'c>(
     cache: &'c mut HashMap<(u8, bool, bool), PassPipeline>,
     gpu: &Gpu,
     name: &str,
-    modules: &[&&[u8]; 4],
+    module: &[u8],
     bindings: &[BindingDecl],
     shared: [&Arc<SetLayout>; 2],
     dtype_code: u32,
@@ -113,7 +113,7 @@ pub(crate) fn light_pipeline<'c>(
                 if packed { ", corner-packed" } else { "" },
                 if mesh { ", mesh occluders" } else { "" }
             ),
-            modules[pools as usize - 1],
+            module,
             &shared,
             bindings,
             &[(0, dtype_code), (6, packed as u32), (12, mesh as u32)],
@@ -136,13 +136,6 @@ pub fn placeholder(gpu: &Gpu, name: &str) -> GpuResult<Buffer> {
     )
 }
 
-/// By pool buffers (1..=4; `// variants:` in the shader).
-static SHADOW_COMP: [&&[u8]; 4] = [
-    &shaders::LIGHT_SHADOW_COMP,
-    &shaders::LIGHT_SHADOW_COMP_POOLS2,
-    &shaders::LIGHT_SHADOW_COMP_POOLS3,
-    &shaders::LIGHT_SHADOW_COMP_POOLS4,
-];
 
 /// Where the optical depths lie in the pool.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -370,7 +363,7 @@ impl ShadowVolume {
             &mut self.pipelines,
             gpu,
             "shadow volume",
-            &SHADOW_COMP,
+            shaders::LIGHT_SHADOW_COMP,
             SHADOW_BINDINGS,
             [&self.frame_layout, &self.volume_layout],
             self.dtype_code,

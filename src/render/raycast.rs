@@ -79,60 +79,27 @@ pub const RAYCAST_BINDINGS: &[BindingDecl] = &[
     binding("ShadowPool", 11, BK::StorageBuffer),
 ];
 
-/// The ray caster's SPIR-V variants by pool buffers (1..=4), then
-/// `grad_pool + 2 * preint` (`glsl/raycast/*`: `// variants:`).
-type Variants = [[&'static &'static [u8]; 4]; 4];
+/// The ray caster's SPIR-V variants by `grad_pool + 2 * preint`
+/// (`glsl/raycast/*`: `// variants:`; any number of pool buffers).
+type Variants = [&'static &'static [u8]; 4];
 
-macro_rules! variants {
-    ($base:ident, $g:ident, $p:ident, $gp:ident, $($pools:ident, $gpools:ident, $ppools:ident, $gppools:ident),*) => {
-        [
-            [&shaders::$base, &shaders::$g, &shaders::$p, &shaders::$gp],
-            $([&shaders::$pools, &shaders::$gpools, &shaders::$ppools, &shaders::$gppools]),*
-        ]
-    };
-}
+static RAYCAST_COMP: Variants = [
+    &shaders::RAYCAST_RAYCAST_COMP,
+    &shaders::RAYCAST_RAYCAST_COMP_GRAD_POOL,
+    &shaders::RAYCAST_RAYCAST_COMP_PREINT,
+    &shaders::RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT,
+];
 
-static RAYCAST_COMP: Variants = variants!(
-    RAYCAST_RAYCAST_COMP,
-    RAYCAST_RAYCAST_COMP_GRAD_POOL,
-    RAYCAST_RAYCAST_COMP_PREINT,
-    RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT,
-    RAYCAST_RAYCAST_COMP_POOLS2,
-    RAYCAST_RAYCAST_COMP_GRAD_POOL_POOLS2,
-    RAYCAST_RAYCAST_COMP_PREINT_POOLS2,
-    RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT_POOLS2,
-    RAYCAST_RAYCAST_COMP_POOLS3,
-    RAYCAST_RAYCAST_COMP_GRAD_POOL_POOLS3,
-    RAYCAST_RAYCAST_COMP_PREINT_POOLS3,
-    RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT_POOLS3,
-    RAYCAST_RAYCAST_COMP_POOLS4,
-    RAYCAST_RAYCAST_COMP_GRAD_POOL_POOLS4,
-    RAYCAST_RAYCAST_COMP_PREINT_POOLS4,
-    RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT_POOLS4
-);
-
-static RAYCAST_FRAG: Variants = variants!(
-    RAYCAST_RAYCAST_FRAG,
-    RAYCAST_RAYCAST_FRAG_GRAD_POOL,
-    RAYCAST_RAYCAST_FRAG_PREINT,
-    RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT,
-    RAYCAST_RAYCAST_FRAG_POOLS2,
-    RAYCAST_RAYCAST_FRAG_GRAD_POOL_POOLS2,
-    RAYCAST_RAYCAST_FRAG_PREINT_POOLS2,
-    RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT_POOLS2,
-    RAYCAST_RAYCAST_FRAG_POOLS3,
-    RAYCAST_RAYCAST_FRAG_GRAD_POOL_POOLS3,
-    RAYCAST_RAYCAST_FRAG_PREINT_POOLS3,
-    RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT_POOLS3,
-    RAYCAST_RAYCAST_FRAG_POOLS4,
-    RAYCAST_RAYCAST_FRAG_GRAD_POOL_POOLS4,
-    RAYCAST_RAYCAST_FRAG_PREINT_POOLS4,
-    RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT_POOLS4
-);
+static RAYCAST_FRAG: Variants = [
+    &shaders::RAYCAST_RAYCAST_FRAG,
+    &shaders::RAYCAST_RAYCAST_FRAG_GRAD_POOL,
+    &shaders::RAYCAST_RAYCAST_FRAG_PREINT,
+    &shaders::RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT,
+];
 
 /// The variant `key` needs from `table`.
 fn variant(table: &Variants, key: RaycastKey) -> &'static [u8] {
-    table[key.pools.clamp(1, 4) as usize - 1][key.grad_pool as usize + 2 * key.preint as usize]
+    table[key.grad_pool as usize + 2 * key.preint as usize]
 }
 
 pub struct Raycast {
@@ -209,8 +176,7 @@ impl Raycast {
         use shaders::*;
         let p = match key.stage {
             _ if key.deferred => {
-                let cs = super::deferred::INTERSECT_COMP[key.grad_pool as usize]
-                    [key.pools.clamp(1, 4) as usize - 1];
+                let cs = super::deferred::INTERSECT_COMP[key.grad_pool as usize];
                 let name = format!("deferred intersection{}", &name["raycast".len()..]);
                 PassPipeline::compute(gpu, &name, cs, &shared, RAYCAST_BINDINGS, &spec)?
             }

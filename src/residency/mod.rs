@@ -135,38 +135,26 @@ impl FeedbackStats {
 /// `glsl/include/raycast.glsl`): written when residency replaces one of
 /// these buffers, not per frame.
 pub const VOLUME_BINDINGS: &[BindingDecl] = &[
-    binding("BrickPool", 0, BK::StorageBuffer),
-    // One layout for every pool size, with or without gradients: a module
-    // declares only the bindings of its variant (POOLS2..4, GRAD_POOL in
-    // glsl/include/volume.glsl), and the set fills the others with buffers
-    // it has (the first pool buffer, the index values), so no buffer is
-    // made for them.
-    binding("BrickPool1", 7, BK::StorageBuffer),
-    binding("BrickPool2", 8, BK::StorageBuffer),
-    binding("BrickPool3", 9, BK::StorageBuffer),
-    binding("GradientPool1", 10, BK::StorageBuffer),
-    binding("GradientPool2", 11, BK::StorageBuffer),
-    binding("GradientPool3", 12, BK::StorageBuffer),
+    // The brick and gradient pools' buffers are reached through their
+    // device addresses, listed here (glsl/include/volume.glsl): one module
+    // serves any number of pool buffers.
+    binding("PoolAddresses", 7, BK::StorageBuffer),
     binding("IndexTexture", 1, BK::StorageBuffer),
     binding("IndexValues", 2, BK::StorageBuffer),
     binding("SkipCells", 3, BK::StorageBuffer),
-    binding("GradientPool", 4, BK::StorageBuffer),
+    // One layout with or without gradients: without them the index
+    // values fill it (GRAD_POOL in volume.glsl reads it).
     binding("GradientScales", 5, BK::StorageBuffer),
     binding("BrickFeedback", 6, BK::StorageBuffer),
 ];
 
+/// Bytes of one `PoolAddresses` block: the brick pool's and the gradient
+/// pool's buffer addresses (4 + 4 u64) and the slot count (u32), padded.
+const POOL_ADDRESSES_BYTES: usize = 8 * 8 + 16;
+
 /// Most storage buffers one pool spans (bindings BrickPool, BrickPool1..3).
 pub const MAX_POOL_BINDINGS: usize = 4;
 
-/// Set 1's binding names of pool buffer b.
-const BRICK_POOL_NAMES: [&str; MAX_POOL_BINDINGS] =
-    ["BrickPool", "BrickPool1", "BrickPool2", "BrickPool3"];
-const GRADIENT_POOL_NAMES: [&str; MAX_POOL_BINDINGS] = [
-    "GradientPool",
-    "GradientPool1",
-    "GradientPool2",
-    "GradientPool3",
-];
 
 /// Precomputed gradients (shading): a second pool with the same slots (and
 /// the same split into buffers), 4 bytes per voxel (a shared-exponent
@@ -202,6 +190,10 @@ pub struct Residency {
     /// (atomicMin; u32::MAX = not visited) in out-of-core mode; one per
     /// frame in flight, read when that frame completes.
     pub feedback: Vec<Buffer>,
+    /// Per frame in flight: the pools' buffer addresses and slot count
+    /// (`PoolAddresses` in glsl/include/volume.glsl), written when that
+    /// frame's set 1 is made.
+    pub pool_addresses: Vec<Buffer>,
     pub slots: usize,
     /// Most slots the budget and the device allow.
     pub max_slots: usize,
@@ -338,6 +330,35 @@ fn storage(
     )
 }
 
+/// A pool buffer: read by the shaders through its device address.
+fn pool_storage(gpu: &Gpu, name: &str, bytes: usize) -> GpuResult<Buffer> {
+    Buffer::new(
+        gpu,
+        name,
+        bytes as u64,
+        vk::BufferUsageFlags::STORAGE_BUFFER
+            | vk::BufferUsageFlags::TRANSFER_DST
+            | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS,
+        gpu_allocator::MemoryLocation::GpuOnly,
+    )
+}
+
+/// One frame slot's `PoolAddresses` block (host-written when its set is
+/// made).
+fn pool_addresses(gpu: &Gpu, frame: usize) -> GpuResult<Buffer> {
+    let name = if frame == 0 {
+        "pool_addresses".to_string()
+    } else {
+        format!("pool_addresses (frame {frame})")
+    };
+    storage(
+        gpu,
+        &name,
+        POOL_ADDRESSES_BYTES,
+        gpu_allocator::MemoryLocation::CpuToGpu,
+    )
+}
+
 impl Residency {
     /// Bricks `volume` and creates the pool for at most `budget` bytes (also
     /// bounded by the device's storage-buffer range); nothing is uploaded
@@ -438,6 +459,7 @@ impl Residency {
             index_values: storage(gpu, "index_constant_values", n * 4, GpuOnly)?,
             skip_grid: storage(gpu, "skip_cells", source.cell_min_max().len() * 4, GpuOnly)?,
             feedback: vec![storage(gpu, "brick_feedback", n * 4, GpuToCpu)?],
+            pool_addresses: vec![pool_addresses(gpu, 0)?],
             gpu: gpu.clone(),
             slots: 1,
             max_slots,
@@ -471,12 +493,7 @@ impl Residency {
         } else {
             format!("brick_pool[{b}]")
         };
-        storage(
-            gpu,
-            &name,
-            slots * slot_bytes,
-            gpu_allocator::MemoryLocation::GpuOnly,
-        )
+        pool_storage(gpu, &name, slots * slot_bytes)
     }
 
     /// Slots one pool buffer holds: whole slots within the binding range,
@@ -683,11 +700,10 @@ impl Residency {
                 } else {
                     format!("gradient_pool[{b}]")
                 };
-                pool.push(storage(
+                pool.push(pool_storage(
                     &self.gpu,
                     &name,
                     n * self.gradient_slot_bytes(),
-                    gpu_allocator::MemoryLocation::GpuOnly,
                 )?);
             }
             self.gradient_pool = Some(GradientPool {
@@ -751,9 +767,12 @@ impl Residency {
                 bricks * 4,
                 gpu_allocator::MemoryLocation::GpuToCpu,
             )?);
+            self.pool_addresses
+                .push(pool_addresses(&self.gpu, self.pool_addresses.len())?);
             self.volume_sets.push(None);
         }
         self.feedback.truncate(n);
+        self.pool_addresses.truncate(n);
         self.volume_sets.truncate(n);
         Ok(())
     }
@@ -767,36 +786,62 @@ impl Residency {
     /// only when one of its buffers was replaced (pool resized, gradients
     /// switched).
     pub fn update_volume_set(&mut self, slot: usize) -> GpuResult<()> {
-        // Bindings the volume has no buffer for hold one the same passes
-        // read anyway (VOLUME_BINDINGS).
-        let pool = |b: usize| self.pool.get(b).unwrap_or(&self.pool[0]);
-        let mut binds: Vec<(&str, &Buffer)> = (0..MAX_POOL_BINDINGS)
-            .map(|b| (BRICK_POOL_NAMES[b], pool(b)))
-            .collect();
-        binds.extend([
+        let gradient_buffers: &[Buffer] = self
+            .gradient_pool
+            .as_ref()
+            .map(|g| &g.pool[..])
+            .unwrap_or(&[]);
+        // Without gradients the index values fill the scales' binding.
+        let scales = self
+            .gradient_pool
+            .as_ref()
+            .map(|g| &g.scales)
+            .unwrap_or(&self.index_values);
+        // The set is made anew when a bound buffer or a pool buffer (whose
+        // address the block holds) changed.
+        let handles: Vec<u64> = [
+            &self.pool_addresses[slot],
+            &self.index,
+            &self.index_values,
+            &self.skip_grid,
+            &self.feedback[slot],
+            scales,
+        ]
+        .iter()
+        .map(|b| b.id)
+        .chain(self.pool.iter().map(|b| b.id))
+        .chain(gradient_buffers.iter().map(|b| b.id))
+        .collect();
+        if self.volume_sets[slot].as_ref().map(|(_, h)| h) == Some(&handles) {
+            return Ok(());
+        }
+        let mut block = [0u8; POOL_ADDRESSES_BYTES];
+        let addr = |b: Option<&Buffer>| b.map(|b| b.device_address()).unwrap_or(0);
+        for k in 0..MAX_POOL_BINDINGS {
+            // Entries past the pool's buffers repeat the first (never read:
+            // the shaders clamp the slot to the pool).
+            let brick = addr(self.pool.get(k).or(self.pool.first()));
+            let grad = addr(gradient_buffers.get(k).or(gradient_buffers.first()));
+            block[8 * k..8 * k + 8].copy_from_slice(&brick.to_le_bytes());
+            block[32 + 8 * k..40 + 8 * k].copy_from_slice(&grad.to_le_bytes());
+        }
+        block[64..68].copy_from_slice(&(self.slots as u32).to_le_bytes());
+        // This frame slot's previous frame has completed (its fence), so
+        // nothing reads the block being written.
+        self.pool_addresses[slot].write(0, &block)?;
+        let scales = self
+            .gradient_pool
+            .as_ref()
+            .map(|g| &g.scales)
+            .unwrap_or(&self.index_values);
+        let binds: [(&str, &Buffer); 6] = [
+            ("PoolAddresses", &self.pool_addresses[slot]),
             ("IndexTexture", &self.index),
             ("IndexValues", &self.index_values),
             ("SkipCells", &self.skip_grid),
             ("BrickFeedback", &self.feedback[slot]),
-        ]);
-        match &self.gradient_pool {
-            Some(g) => {
-                for b in 0..MAX_POOL_BINDINGS {
-                    binds.push((GRADIENT_POOL_NAMES[b], g.pool.get(b).unwrap_or(&g.pool[0])));
-                }
-                binds.push(("GradientScales", &g.scales));
-            }
-            None => {
-                for name in GRADIENT_POOL_NAMES {
-                    binds.push((name, pool(0)));
-                }
-                binds.push(("GradientScales", &self.index_values));
-            }
-        }
-        let handles: Vec<u64> = binds.iter().map(|(_, b)| b.id).collect();
-        if self.volume_sets[slot].as_ref().map(|(_, h)| h) == Some(&handles) {
-            return Ok(());
-        }
+            ("GradientScales", scales),
+        ];
         // A new set rather than a rewrite: bindings left out must not keep
         // pointing at destroyed buffers.
         let set = DescriptorSet::new(&self.gpu, &self.volume_layout, "volume")?;

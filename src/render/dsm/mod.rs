@@ -103,13 +103,6 @@ pub const DSM_SETUP_BINDINGS: &[BindingDecl] = &[
     binding("DsmSetup", 2, BK::StorageBuffer),
 ];
 
-/// By pool buffers (1..=4; `// variants:` in the shader).
-static BUILD_COMP: [&&[u8]; 4] = [
-    &shaders::LIGHT_DSM_BUILD_COMP,
-    &shaders::LIGHT_DSM_BUILD_COMP_POOLS2,
-    &shaders::LIGHT_DSM_BUILD_COMP_POOLS3,
-    &shaders::LIGHT_DSM_BUILD_COMP_POOLS4,
-];
 
 /// Floats of a texel's state between layers.
 const STATE_FLOATS: u64 = 9;
@@ -125,13 +118,6 @@ pub const DSM_INDIRECT_BINDINGS: &[BindingDecl] = &[
     binding("TfTable", 4, BK::StorageBuffer),
 ];
 
-/// By pool buffers (1..=4; `// variants:` in the shader).
-static INDIRECT_COMP: [&&[u8]; 4] = [
-    &shaders::LIGHT_DSM_INDIRECT_COMP,
-    &shaders::LIGHT_DSM_INDIRECT_COMP_POOLS2,
-    &shaders::LIGHT_DSM_INDIRECT_COMP_POOLS3,
-    &shaders::LIGHT_DSM_INDIRECT_COMP_POOLS4,
-];
 
 /// What the last build made (`rtvg render`, `rtvg mem`).
 #[derive(Clone, Debug, Default, serde::Serialize)]
@@ -325,7 +311,7 @@ impl DeepShadowMap {
             &mut self.pipelines,
             gpu,
             "deep shadow map",
-            &BUILD_COMP,
+            shaders::LIGHT_DSM_BUILD_COMP,
             DSM_BUILD_BINDINGS,
             [&self.frame_layout, &self.volume_layout],
             self.dtype_code,
@@ -821,7 +807,7 @@ impl DeepShadowMap {
             &mut self.indirect_pipelines,
             gpu,
             "deep shadow map indirect light",
-            &INDIRECT_COMP,
+            shaders::LIGHT_DSM_INDIRECT_COMP,
             DSM_INDIRECT_BINDINGS,
             [&self.frame_layout, &self.volume_layout],
             self.dtype_code,
