@@ -1,4 +1,5 @@
 #version 460
+// variants: POOL_SPLIT
 // Deferred isosurface pipeline, stage 2 (lecture: "Pipeline Stages #2",
 // "Implicit Curvature via Convolution"): at each hit of the intersection
 // image, value derivatives of the tri-cubic B-spline (the direct 64 taps

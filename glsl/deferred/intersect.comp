@@ -1,5 +1,5 @@
 #version 460
-// variants: GRAD_POOL
+// variants: GRAD_POOL POOL_SPLIT GRAD_POOL+POOL_SPLIT
 // Deferred isosurface pipeline, stage 1 (lecture: "Pipeline Stages #1"):
 // the ray caster in isosurface mode (BLEND 2, unshaded) over the active
 // blocks, writing the intersection image: the refined hit's world position

@@ -26,12 +26,19 @@ layout(constant_id = 6) const bool PACKED = false;
 
 // The pool spans up to four storage buffers (one binding holds at most
 // maxStorageBufferRange bytes, 128 MiB on lavapipe): slot s lives in
-// buffer s / slots.w at local slot s % slots.w. The shaders reach the
-// buffers through their device addresses (PoolAddresses, one module for
-// any number of buffers; Vulkan 1.3's bufferDeviceAddress), so the one
-// trilinear fetch below serves them all. A device address has no bounds
-// check: brick_at clamps the slot to the pool (pool_slots), and every
-// voxel of a slot is inside its buffer.
+// buffer s / slots.w at local slot s % slots.w. The first buffer is bound
+// (BrickPool); the POOL_SPLIT variant (a #define: more than one buffer)
+// reaches the others through their device addresses (PoolAddresses;
+// Vulkan 1.3's bufferDeviceAddress), so one variant serves two to four
+// buffers. Not every buffer through its address: 64-bit per-lane
+// addresses cost lavapipe about 30 % of the built-in scene's frame
+// against the bound buffer's 32-bit offsets, and the address path as a
+// specialization constant made its first frame 1.28-1.39x slower (README
+// "Shader build"). A device address has no bounds check: brick_at clamps
+// the slot to the pool (pool_slots), and every voxel of a slot is inside
+// its buffer.
+layout(std430, set = 1, binding = 0) readonly buffer BrickPool { uint brick_pool[]; };
+#ifdef POOL_SPLIT
 #extension GL_EXT_buffer_reference : require
 #extension GL_EXT_buffer_reference_uvec2 : require
 layout(buffer_reference, std430, buffer_reference_align = 4) readonly buffer PoolWords { uint words[]; };
@@ -40,6 +47,7 @@ layout(std430, set = 1, binding = 7) readonly buffer PoolAddresses {
     uvec2 gradient_pool_address[4];
     uint pool_slots; // slots in all the buffers
 };
+#endif
 layout(std430, set = 1, binding = 1) readonly buffer IndexTexture { uint index_texture[]; };
 layout(std430, set = 1, binding = 2) readonly buffer IndexValues { float index_values[]; };
 // Empty-space skipping at a finer grain than the bricks: per cell, where a
@@ -65,6 +73,7 @@ layout(std430, set = 1, binding = 3) readonly buffer SkipCells { uint skip_cells
 // lavapipe builds every inlined branch before it folds the constant). So
 // these variants stay modules (README "Shader build").
 #ifdef GRAD_POOL
+layout(std430, set = 1, binding = 4) readonly buffer GradientPool { uint gradient_pool[]; };
 layout(std430, set = 1, binding = 5) readonly buffer GradientScales { float gradient_scales[]; };
 #endif
 
@@ -96,7 +105,7 @@ const uint ENTRY_CONST = 0x80000000u;
     : uintBitsToFloat(P[g]))
 
 // The eight corners of a trilinear cell from buffer P (the slot's pool
-// buffer, chosen once per brick).
+// buffer: one branch per sample, not per fetch).
 // Corner-packed: the four corners of the cell's z-face at voxel g.
 #define U8_QUAD(P, g, a, b, c, d) { uint w = P[g]; \
     a = float(w & 0xffu); b = float((w >> 8) & 0xffu); \
@@ -124,6 +133,12 @@ struct Brick {
     uint slot;      // pool slot (all buffers)
     uint buf;       // pool buffer holding the slot
     uint base;      // first voxel of the slot in its buffer
+#ifdef POOL_SPLIT
+    PoolWords pool; // that buffer
+#ifdef GRAD_POOL
+    PoolWords grad; // its gradient pool buffer
+#endif
+#endif
     vec3 scale;     // slot voxels per world unit
     vec3 offset;    // slot coordinate of world position 0
     float value;    // CONST bricks: the value
@@ -146,6 +161,7 @@ Brick brick_at(vec3 p) {
     float s = 1.0 / float(1u << level);
     ivec3 c = b >> int(level);
     k.slot = k.entry & 0xFFFFFFu;
+#ifdef POOL_SPLIT
     // Compares, not a division (integer division is scalarized per lane
     // on CPU SIMD: it cost 20% of an unshaded frame). The slot clamped to
     // the pool keeps every read of a stray entry inside a buffer.
@@ -153,6 +169,14 @@ Brick brick_at(vec3 p) {
     uint slot = min(k.slot, max(pool_slots, 1u) - 1u);
     k.buf = uint(slot >= spb) + uint(slot >= 2u * spb) + uint(slot >= 3u * spb);
     k.base = (slot - k.buf * spb) * uint(slots.z);
+    k.pool = PoolWords(brick_pool_address[k.buf]);
+#ifdef GRAD_POOL
+    k.grad = PoolWords(gradient_pool_address[k.buf]);
+#endif
+#else
+    k.buf = 0u;
+    k.base = k.slot * uint(slots.z);
+#endif
     k.step = s;
     // Level-l voxel coordinate: x_l = (x_0 + 1/2) / 2^l - 1/2 with x_0 the
     // cell-centred level-0 coordinate (x0 - 1/2); slot = x_l - c B + A.
@@ -173,8 +197,10 @@ float sample_brick(Brick k, vec3 p) {
     uint g = k.base + uint(i0.x) + uint(S) * (uint(i0.y) + uint(S) * uint(i0.z));
     uint dy = uint(S), dz = uint(S * S);
     float c000, c100, c010, c110, c001, c101, c011, c111;
-    PoolWords pool = PoolWords(brick_pool_address[k.buf]);
-    FETCH8(pool.words)
+#ifdef POOL_SPLIT
+    if (k.buf != 0u) FETCH8(k.pool.words) else
+#endif
+    FETCH8(brick_pool)
     float c00 = mix(c000, c100, f.x);
     float c10 = mix(c010, c110, f.x);
     float c01 = mix(c001, c101, f.x);
@@ -196,8 +222,10 @@ float slot_voxel(Brick k, ivec3 c) {
     int S = slots.y;
     c = clamp(c, ivec3(0), ivec3(S - 1));
     uint g = k.base + uint(c.x) + uint(S) * (uint(c.y) + uint(S) * uint(c.z));
-    PoolWords pool = PoolWords(brick_pool_address[k.buf]);
-    return SLOT_VOXEL(pool.words, g);
+#ifdef POOL_SPLIT
+    if (k.buf != 0u) return SLOT_VOXEL(k.pool.words, g);
+#endif
+    return SLOT_VOXEL(brick_pool, g);
 }
 
 // Raw value at any world position (its own brick lookup).
@@ -230,8 +258,10 @@ vec3 gradient_pool_brick(Brick k, vec3 p) {
     uint g = k.base + uint(i0.x) + uint(S) * (uint(i0.y) + uint(S) * uint(i0.z));
     uint dy = uint(S), dz = uint(S * S);
     vec3 q;
-    PoolWords pool = PoolWords(gradient_pool_address[k.buf]);
-    GRAD_TRILINEAR(pool.words)
+#ifdef POOL_SPLIT
+    if (k.buf != 0u) GRAD_TRILINEAR(k.grad.words) else
+#endif
+    GRAD_TRILINEAR(gradient_pool)
     float scale = gradient_scales[k.slot] / 255.0;
     // Stored units per level voxel -> per smallest level-0 voxel spacing.
     return q * scale * k.step * (lod.w / spacing.xyz);

@@ -1,4 +1,5 @@
 #version 460
+// variants: POOL_SPLIT
 // Deep-shadow-map construction (lecture: "GPU DSM Construction", "DSM
 // Compression"; src/render/dsm/, glsl/include/dsm.glsl): one layer of
 // one tile per workgroup (DsmWork: the tile's place in the build, its

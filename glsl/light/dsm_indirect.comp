@@ -1,4 +1,5 @@
 #version 460
+// variants: POOL_SPLIT
 // The deep shadow map's second, low-resolution regular map (lecture:
 // "Scattering (1)(2)"; src/render/dsm/): the multiple-scattering
 // approximation's indirect light J (rgb, relative to its light's

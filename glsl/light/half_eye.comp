@@ -1,4 +1,5 @@
 #version 460
+// variants: POOL_SPLIT
 // Half-angle slicing, the eye half of slice `slice.k`
 // (glsl/include/half_angle.glsl): each pixel's ray meets the slice's plane
 // at p; inside the ray's interval (the ray start/length images, the near

@@ -1,4 +1,5 @@
 #version 460
+// variants: POOL_SPLIT
 // Half-angle slicing, the light half of slice `slice.k`
 // (glsl/include/half_angle.glsl): each light-buffer texel's ray along the
 // light's travel meets the slice's plane at p; the slab of the slice

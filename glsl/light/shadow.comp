@@ -1,4 +1,5 @@
 #version 460
+// variants: POOL_SPLIT
 // The shadow volume (lecture: "Volumetric Shadows"; src/render/light.rs):
 // for each active brick (its slot's entry in ShadowBricks) and each point
 // of its lattice (shadow.y^3 points shadow.x voxels apart from the brick's

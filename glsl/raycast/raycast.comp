@@ -1,5 +1,5 @@
 #version 460
-// variants: GRAD_POOL PREINT GRAD_POOL+PREINT
+// variants: GRAD_POOL PREINT GRAD_POOL+PREINT POOL_SPLIT GRAD_POOL+POOL_SPLIT PREINT+POOL_SPLIT GRAD_POOL+PREINT+POOL_SPLIT
 // GPU ray casting, compute entry point (8x8 tiles): see glsl/include/raycast.glsl.
 layout(local_size_x = 8, local_size_y = 8) in;
 

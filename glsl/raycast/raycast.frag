@@ -1,5 +1,5 @@
 #version 460
-// variants: GRAD_POOL PREINT GRAD_POOL+PREINT
+// variants: GRAD_POOL PREINT GRAD_POOL+PREINT POOL_SPLIT GRAD_POOL+POOL_SPLIT PREINT+POOL_SPLIT GRAD_POOL+PREINT+POOL_SPLIT
 // GPU ray casting, fragment entry point (a full-screen triangle writes the
 // compositing buffer as its colour attachment): see glsl/include/raycast.glsl.
 #include "frame.glsl"

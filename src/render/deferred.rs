@@ -63,11 +63,24 @@ pub struct FlowState {
     pub iterations: usize,
 }
 
+/// The curvature pass by split pool (`POOL_SPLIT`: more than one pool
+/// buffer).
+static CURVATURE_COMP: [&&[u8]; 2] = [
+    &shaders::DEFERRED_CURVATURE_COMP,
+    &shaders::DEFERRED_CURVATURE_COMP_POOL_SPLIT,
+];
+
 /// The intersection pass by gradient pool (the probe of shaded one-pass
-/// frames).
-pub(crate) static INTERSECT_COMP: [&&[u8]; 2] = [
-    &shaders::DEFERRED_INTERSECT_COMP,
-    &shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL,
+/// frames), then split pool.
+pub(crate) static INTERSECT_COMP: [[&&[u8]; 2]; 2] = [
+    [
+        &shaders::DEFERRED_INTERSECT_COMP,
+        &shaders::DEFERRED_INTERSECT_COMP_POOL_SPLIT,
+    ],
+    [
+        &shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL,
+        &shaders::DEFERRED_INTERSECT_COMP_GRAD_POOL_POOL_SPLIT,
+    ],
 ];
 
 /// The images between the stages (rgba32f each):
@@ -400,7 +413,7 @@ impl Deferred {
                     if pools > 1 { "s" } else { "" },
                     if packed { ", corner-packed" } else { "" }
                 ),
-                shaders::DEFERRED_CURVATURE_COMP,
+                CURVATURE_COMP[(pools > 1) as usize],
                 &shared,
                 CURVATURE_BINDINGS,
                 &[(0, self.dtype_code), (6, packed as u32)],

@@ -464,7 +464,10 @@ impl HalfAngle {
             let eye = PassPipeline::compute(
                 gpu,
                 &name("eye"),
-                shaders::LIGHT_HALF_EYE_COMP,
+                [
+                    shaders::LIGHT_HALF_EYE_COMP,
+                    shaders::LIGHT_HALF_EYE_COMP_POOL_SPLIT,
+                ][(pools > 1) as usize],
                 &shared,
                 HALF_EYE_BINDINGS,
                 &spec,
@@ -472,7 +475,10 @@ impl HalfAngle {
             let light = PassPipeline::compute(
                 gpu,
                 &name("light"),
-                shaders::LIGHT_HALF_LIGHT_COMP,
+                [
+                    shaders::LIGHT_HALF_LIGHT_COMP,
+                    shaders::LIGHT_HALF_LIGHT_COMP_POOL_SPLIT,
+                ][(pools > 1) as usize],
                 &shared,
                 HALF_LIGHT_BINDINGS,
                 &spec,

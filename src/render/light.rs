@@ -88,8 +88,8 @@ impl Occluders {
     }
 }
 
-/// The compute pipeline of a light pass (`modules`: its shader by pool
-/// buffers) for (pools, packing, mesh occluders, set 1's gradient pool),
+/// The compute pipeline of a light pass (`modules`: its shader, then its
+/// `POOL_SPLIT` variant for more than one pool buffer) for (pools, packing, mesh occluders, set 1's gradient pool),
 /// made once into `cache`: specialization constants 0 (the voxel type),
 /// 6 (corner packing) and 12 (mesh occluders).
 #[allow(clippy::too_many_arguments)]
@@ -97,7 +97,7 @@ pub(crate) fn light_pipeline<'c>(
     cache: &'c mut HashMap<(u8, bool, bool), PassPipeline>,
     gpu: &Gpu,
     name: &str,
-    module: &[u8],
+    modules: [&[u8]; 2],
     bindings: &[BindingDecl],
     shared: [&Arc<SetLayout>; 2],
     dtype_code: u32,
@@ -113,7 +113,7 @@ pub(crate) fn light_pipeline<'c>(
                 if packed { ", corner-packed" } else { "" },
                 if mesh { ", mesh occluders" } else { "" }
             ),
-            module,
+            modules[(pools > 1) as usize],
             &shared,
             bindings,
             &[(0, dtype_code), (6, packed as u32), (12, mesh as u32)],
@@ -363,7 +363,7 @@ impl ShadowVolume {
             &mut self.pipelines,
             gpu,
             "shadow volume",
-            shaders::LIGHT_SHADOW_COMP,
+            [shaders::LIGHT_SHADOW_COMP, shaders::LIGHT_SHADOW_COMP_POOL_SPLIT],
             SHADOW_BINDINGS,
             [&self.frame_layout, &self.volume_layout],
             self.dtype_code,

@@ -79,27 +79,44 @@ pub const RAYCAST_BINDINGS: &[BindingDecl] = &[
     binding("ShadowPool", 11, BK::StorageBuffer),
 ];
 
-/// The ray caster's SPIR-V variants by `grad_pool + 2 * preint`
-/// (`glsl/raycast/*`: `// variants:`; any number of pool buffers).
-type Variants = [&'static &'static [u8]; 4];
+/// The ray caster's SPIR-V variants by split pool (`POOL_SPLIT`: more
+/// than one pool buffer), then `grad_pool + 2 * preint` (`glsl/raycast/*`:
+/// `// variants:`).
+type Variants = [[&'static &'static [u8]; 4]; 2];
 
 static RAYCAST_COMP: Variants = [
-    &shaders::RAYCAST_RAYCAST_COMP,
-    &shaders::RAYCAST_RAYCAST_COMP_GRAD_POOL,
-    &shaders::RAYCAST_RAYCAST_COMP_PREINT,
-    &shaders::RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT,
+    [
+        &shaders::RAYCAST_RAYCAST_COMP,
+        &shaders::RAYCAST_RAYCAST_COMP_GRAD_POOL,
+        &shaders::RAYCAST_RAYCAST_COMP_PREINT,
+        &shaders::RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT,
+    ],
+    [
+        &shaders::RAYCAST_RAYCAST_COMP_POOL_SPLIT,
+        &shaders::RAYCAST_RAYCAST_COMP_GRAD_POOL_POOL_SPLIT,
+        &shaders::RAYCAST_RAYCAST_COMP_PREINT_POOL_SPLIT,
+        &shaders::RAYCAST_RAYCAST_COMP_GRAD_POOL_PREINT_POOL_SPLIT,
+    ],
 ];
 
 static RAYCAST_FRAG: Variants = [
-    &shaders::RAYCAST_RAYCAST_FRAG,
-    &shaders::RAYCAST_RAYCAST_FRAG_GRAD_POOL,
-    &shaders::RAYCAST_RAYCAST_FRAG_PREINT,
-    &shaders::RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT,
+    [
+        &shaders::RAYCAST_RAYCAST_FRAG,
+        &shaders::RAYCAST_RAYCAST_FRAG_GRAD_POOL,
+        &shaders::RAYCAST_RAYCAST_FRAG_PREINT,
+        &shaders::RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT,
+    ],
+    [
+        &shaders::RAYCAST_RAYCAST_FRAG_POOL_SPLIT,
+        &shaders::RAYCAST_RAYCAST_FRAG_GRAD_POOL_POOL_SPLIT,
+        &shaders::RAYCAST_RAYCAST_FRAG_PREINT_POOL_SPLIT,
+        &shaders::RAYCAST_RAYCAST_FRAG_GRAD_POOL_PREINT_POOL_SPLIT,
+    ],
 ];
 
 /// The variant `key` needs from `table`.
 fn variant(table: &Variants, key: RaycastKey) -> &'static [u8] {
-    table[key.grad_pool as usize + 2 * key.preint as usize]
+    table[(key.pools > 1) as usize][key.grad_pool as usize + 2 * key.preint as usize]
 }
 
 pub struct Raycast {
@@ -176,7 +193,8 @@ impl Raycast {
         use shaders::*;
         let p = match key.stage {
             _ if key.deferred => {
-                let cs = super::deferred::INTERSECT_COMP[key.grad_pool as usize];
+                let cs =
+                    super::deferred::INTERSECT_COMP[key.grad_pool as usize][(key.pools > 1) as usize];
                 let name = format!("deferred intersection{}", &name["raycast".len()..]);
                 PassPipeline::compute(gpu, &name, cs, &shared, RAYCAST_BINDINGS, &spec)?
             }

@@ -13,9 +13,11 @@
 //! weights (up to 0.030 of difference in the image), for 3-7% of speed
 //! (`rtvg bench-storage`; figures in glsl/include/volume.glsl). One
 //! binding holds at most maxStorageBufferRange bytes (128 MiB on
-//! lavapipe): a larger pool spans up to `MAX_POOL_BINDINGS` buffers, each a
-//! binding of its own, slot s in buffer s / slots_per_buffer (the shader
-//! variants POOLS2..4; one buffer, the usual case, has no branch).
+//! lavapipe): a larger pool spans up to `MAX_POOL_BINDINGS` buffers, slot s
+//! in buffer s / slots_per_buffer. The first is bound; the shaders reach
+//! the others through their device addresses (`PoolAddresses`, with the
+//! specialization constant POOL_SPLIT; one buffer, the usual case, has no
+//! branch).
 
 use crate::gpu::{
     binding, Bind, BindingDecl, BindingKind as BK, Buffer, DescriptorSet, Gpu, GpuError, GpuResult,
@@ -135,15 +137,18 @@ impl FeedbackStats {
 /// `glsl/include/raycast.glsl`): written when residency replaces one of
 /// these buffers, not per frame.
 pub const VOLUME_BINDINGS: &[BindingDecl] = &[
-    // The brick and gradient pools' buffers are reached through their
-    // device addresses, listed here (glsl/include/volume.glsl): one module
-    // serves any number of pool buffers.
+    // The pool's first buffer is bound; the others are reached through
+    // their device addresses (PoolAddresses, read with POOL_SPLIT in
+    // glsl/include/volume.glsl): one module serves any number of buffers.
+    binding("BrickPool", 0, BK::StorageBuffer),
     binding("PoolAddresses", 7, BK::StorageBuffer),
     binding("IndexTexture", 1, BK::StorageBuffer),
     binding("IndexValues", 2, BK::StorageBuffer),
     binding("SkipCells", 3, BK::StorageBuffer),
-    // One layout with or without gradients: without them the index
-    // values fill it (GRAD_POOL in volume.glsl reads it).
+    // One layout with or without gradients: without them the brick
+    // pool and the index values fill these (GRAD_POOL in volume.glsl
+    // reads them).
+    binding("GradientPool", 4, BK::StorageBuffer),
     binding("GradientScales", 5, BK::StorageBuffer),
     binding("BrickFeedback", 6, BK::StorageBuffer),
 ];
@@ -190,10 +195,11 @@ pub struct Residency {
     /// (atomicMin; u32::MAX = not visited) in out-of-core mode; one per
     /// frame in flight, read when that frame completes.
     pub feedback: Vec<Buffer>,
-    /// Per frame in flight: the pools' buffer addresses and slot count
-    /// (`PoolAddresses` in glsl/include/volume.glsl), written when that
-    /// frame's set 1 is made.
-    pub pool_addresses: Vec<Buffer>,
+    /// Per frame in flight, for a pool of more than one buffer: the pools'
+    /// buffer addresses and slot count (`PoolAddresses` in
+    /// glsl/include/volume.glsl, read by the POOL_SPLIT variants), written
+    /// when that frame's set 1 is made; none for a pool of one buffer.
+    pub pool_addresses: Vec<Option<Buffer>>,
     pub slots: usize,
     /// Most slots the budget and the device allow.
     pub max_slots: usize,
@@ -459,7 +465,7 @@ impl Residency {
             index_values: storage(gpu, "index_constant_values", n * 4, GpuOnly)?,
             skip_grid: storage(gpu, "skip_cells", source.cell_min_max().len() * 4, GpuOnly)?,
             feedback: vec![storage(gpu, "brick_feedback", n * 4, GpuToCpu)?],
-            pool_addresses: vec![pool_addresses(gpu, 0)?],
+            pool_addresses: vec![None],
             gpu: gpu.clone(),
             slots: 1,
             max_slots,
@@ -767,8 +773,7 @@ impl Residency {
                 bricks * 4,
                 gpu_allocator::MemoryLocation::GpuToCpu,
             )?);
-            self.pool_addresses
-                .push(pool_addresses(&self.gpu, self.pool_addresses.len())?);
+            self.pool_addresses.push(None);
             self.volume_sets.push(None);
         }
         self.feedback.truncate(n);
@@ -786,6 +791,10 @@ impl Residency {
     /// only when one of its buffers was replaced (pool resized, gradients
     /// switched).
     pub fn update_volume_set(&mut self, slot: usize) -> GpuResult<()> {
+        let split = self.pool.len() > 1;
+        if split && self.pool_addresses[slot].is_none() {
+            self.pool_addresses[slot] = Some(pool_addresses(&self.gpu, slot)?);
+        }
         let gradient_buffers: &[Buffer] = self
             .gradient_pool
             .as_ref()
@@ -797,10 +806,19 @@ impl Residency {
             .as_ref()
             .map(|g| &g.scales)
             .unwrap_or(&self.index_values);
+        // Without a split the index values fill the addresses' binding
+        // (only the POOL_SPLIT variants declare it).
+        let addresses = match (split, &self.pool_addresses[slot]) {
+            (true, Some(b)) => b,
+            _ => &self.index_values,
+        };
         // The set is made anew when a bound buffer or a pool buffer (whose
         // address the block holds) changed.
+        let gradient_first = gradient_buffers.first().unwrap_or(&self.pool[0]);
         let handles: Vec<u64> = [
-            &self.pool_addresses[slot],
+            &self.pool[0],
+            gradient_first,
+            addresses,
             &self.index,
             &self.index_values,
             &self.skip_grid,
@@ -828,14 +846,23 @@ impl Residency {
         block[64..68].copy_from_slice(&(self.slots as u32).to_le_bytes());
         // This frame slot's previous frame has completed (its fence), so
         // nothing reads the block being written.
-        self.pool_addresses[slot].write(0, &block)?;
+        if let Some(b) = self.pool_addresses[slot].as_mut().filter(|_| split) {
+            b.write(0, &block)?;
+        }
+        let addresses = match (split, &self.pool_addresses[slot]) {
+            (true, Some(b)) => b,
+            _ => &self.index_values,
+        };
         let scales = self
             .gradient_pool
             .as_ref()
             .map(|g| &g.scales)
             .unwrap_or(&self.index_values);
-        let binds: [(&str, &Buffer); 6] = [
-            ("PoolAddresses", &self.pool_addresses[slot]),
+        let gradient_first = gradient_buffers.first().unwrap_or(&self.pool[0]);
+        let binds: [(&str, &Buffer); 8] = [
+            ("BrickPool", &self.pool[0]),
+            ("GradientPool", gradient_first),
+            ("PoolAddresses", addresses),
             ("IndexTexture", &self.index),
             ("IndexValues", &self.index_values),
             ("SkipCells", &self.skip_grid),

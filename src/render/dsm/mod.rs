@@ -311,7 +311,10 @@ impl DeepShadowMap {
             &mut self.pipelines,
             gpu,
             "deep shadow map",
-            shaders::LIGHT_DSM_BUILD_COMP,
+            [
+                shaders::LIGHT_DSM_BUILD_COMP,
+                shaders::LIGHT_DSM_BUILD_COMP_POOL_SPLIT,
+            ],
             DSM_BUILD_BINDINGS,
             [&self.frame_layout, &self.volume_layout],
             self.dtype_code,
@@ -807,7 +810,10 @@ impl DeepShadowMap {
             &mut self.indirect_pipelines,
             gpu,
             "deep shadow map indirect light",
-            shaders::LIGHT_DSM_INDIRECT_COMP,
+            [
+                shaders::LIGHT_DSM_INDIRECT_COMP,
+                shaders::LIGHT_DSM_INDIRECT_COMP_POOL_SPLIT,
+            ],
             DSM_INDIRECT_BINDINGS,
             [&self.frame_layout, &self.volume_layout],
             self.dtype_code,
