@@ -65,7 +65,6 @@ pub const HALF_EYE_BINDINGS: &[BindingDecl] = &[
     binding("MeshDepth", 9, BK::StorageBuffer),
 ];
 
-
 /// Pool buffers, packing, the indirect light, surface shading, mesh shadows.
 type PipelineKey = (u8, bool, bool, bool, bool);
 

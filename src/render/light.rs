@@ -136,7 +136,6 @@ pub fn placeholder(gpu: &Gpu, name: &str) -> GpuResult<Buffer> {
     )
 }
 
-
 /// Where the optical depths lie in the pool.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ShadowLayout {
@@ -363,7 +362,10 @@ impl ShadowVolume {
             &mut self.pipelines,
             gpu,
             "shadow volume",
-            [shaders::LIGHT_SHADOW_COMP, shaders::LIGHT_SHADOW_COMP_POOL_SPLIT],
+            [
+                shaders::LIGHT_SHADOW_COMP,
+                shaders::LIGHT_SHADOW_COMP_POOL_SPLIT,
+            ],
             SHADOW_BINDINGS,
             [&self.frame_layout, &self.volume_layout],
             self.dtype_code,

@@ -193,8 +193,8 @@ impl Raycast {
         use shaders::*;
         let p = match key.stage {
             _ if key.deferred => {
-                let cs =
-                    super::deferred::INTERSECT_COMP[key.grad_pool as usize][(key.pools > 1) as usize];
+                let cs = super::deferred::INTERSECT_COMP[key.grad_pool as usize]
+                    [(key.pools > 1) as usize];
                 let name = format!("deferred intersection{}", &name["raycast".len()..]);
                 PassPipeline::compute(gpu, &name, cs, &shared, RAYCAST_BINDINGS, &spec)?
             }

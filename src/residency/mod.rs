@@ -160,7 +160,6 @@ const POOL_ADDRESSES_BYTES: usize = 8 * 8 + 16;
 /// Most storage buffers one pool spans (bindings BrickPool, BrickPool1..3).
 pub const MAX_POOL_BINDINGS: usize = 4;
 
-
 /// Precomputed gradients (shading): a second pool with the same slots (and
 /// the same split into buffers), 4 bytes per voxel (a shared-exponent
 /// word, `crate::volume::brick::encode_gradients`), and one f32 scale per slot.
@@ -528,7 +527,7 @@ impl Residency {
         }
         let mib = |b: u64| b as f64 / (1u64 << 20) as f64;
         let mut s = format!(
-            "the brick pool spans {n} storage buffers ({:.0} MiB{}; one binding holds at most {:.0} MiB on this device): every sample picks its buffer, at a cost that grows with the number of buffers on lavapipe (measured on the engine CT: +13% per frame with 2 buffers, +50% with 4; +34% and +81% shaded with precomputed gradients)",
+            "the brick pool spans {n} storage buffers ({:.0} MiB{}; one binding holds at most {:.0} MiB on this device): every sample picks its buffer, and the buffers past the first are read through device addresses, at a cost on lavapipe (measured on the engine CT shaded with precomputed gradients, step 1: +22% per frame with 2 buffers, +11% with 4)",
             mib(self.pool_bytes()),
             self.gradient_pool.as_ref().map_or(String::new(), |g| format!(
                 " and {:.0} MiB of gradients",

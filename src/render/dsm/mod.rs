@@ -103,7 +103,6 @@ pub const DSM_SETUP_BINDINGS: &[BindingDecl] = &[
     binding("DsmSetup", 2, BK::StorageBuffer),
 ];
 
-
 /// Floats of a texel's state between layers.
 const STATE_FLOATS: u64 = 9;
 /// Rebuilds with epsilon doubled before the budget's refusal is an error.
@@ -117,7 +116,6 @@ pub const DSM_INDIRECT_BINDINGS: &[BindingDecl] = &[
     binding("DsmTau", 3, BK::StorageBuffer),
     binding("TfTable", 4, BK::StorageBuffer),
 ];
-
 
 /// What the last build made (`rtvg render`, `rtvg mem`).
 #[derive(Clone, Debug, Default, serde::Serialize)]
