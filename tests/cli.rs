@@ -72,6 +72,20 @@ fn rtvg() -> InProcess {
     InProcess(vec!["rtvg".into(), "--validate".into()])
 }
 
+/// `rtvg --validate ARGS` as the binary (`process`) or in process: the
+/// exit code, stdout and stderr.
+fn run_rtvg(process: bool, args: &[std::ffi::OsString]) -> (Option<i32>, String, String) {
+    let (code, out, err) = if process {
+        let o = rtvg_process().args(args).output().unwrap();
+        (o.status.code(), o.stdout, o.stderr)
+    } else {
+        let o = rtvg().args(args).output().unwrap();
+        (o.status.code(), o.stdout, o.stderr)
+    };
+    let text = |b: Vec<u8>| String::from_utf8_lossy(&b).into_owned();
+    (code, text(out), text(err))
+}
+
 /// Writes `text` to the scene file `p` and runs `rtvg --validate render
 /// ARGS -o x.png p` in process (`rtvg::cli::run_args`, the binary's own
 /// parsing and checks): whether it succeeded, and the error as the binary
@@ -139,20 +153,11 @@ fn render_default_scene_png_and_exr() {
     for ext in ["png", "exr"] {
         let out = tmp(&format!("default.{ext}"));
         // The PNG from the binary (end to end), the EXR in process.
-        let args = ["render", "--size", "96x80", "-o"];
-        let (ok, stderr) = if ext == "png" {
-            let o = rtvg_process().args(args).arg(&out).output().unwrap();
-            (
-                o.status.success(),
-                String::from_utf8_lossy(&o.stderr).into_owned(),
-            )
-        } else {
-            let o = rtvg().args(args).arg(&out).output().unwrap();
-            (
-                o.status.success(),
-                String::from_utf8_lossy(&o.stderr).into_owned(),
-            )
-        };
+        let mut args: Vec<std::ffi::OsString> =
+            ["render", "--size", "96x80", "-o"].map(Into::into).to_vec();
+        args.push(out.clone().into());
+        let (code, _, stderr) = run_rtvg(ext == "png", &args);
+        let ok = code == Some(0);
         assert!(ok, "rtvg render failed: {stderr}");
         assert!(
             stderr.contains("validation: 0 errors, 0 warnings, 0 performance warnings"),
@@ -490,27 +495,10 @@ fn unknown_device_is_an_error_not_a_crash() {
     // and a clean exit after the instance's cleanup).
     for (sel, process) in [("99", false), ("no-such-device", true)] {
         let out = tmp("nodevice.png");
-        let (code, stderr) = if process {
-            let o = rtvg_process()
-                .args(["--gpu", sel, "render", "-o"])
-                .arg(&out)
-                .output()
-                .unwrap();
-            (
-                o.status.code(),
-                String::from_utf8_lossy(&o.stderr).into_owned(),
-            )
-        } else {
-            let o = rtvg()
-                .args(["--gpu", sel, "render", "-o"])
-                .arg(&out)
-                .output()
-                .unwrap();
-            (
-                o.status.code(),
-                String::from_utf8_lossy(&o.stderr).into_owned(),
-            )
-        };
+        let mut args: Vec<std::ffi::OsString> =
+            ["--gpu", sel, "render", "-o"].map(Into::into).to_vec();
+        args.push(out.clone().into());
+        let (code, _, stderr) = run_rtvg(process, &args);
         assert_eq!(code, Some(1), "--gpu {sel}: {stderr}");
         assert!(stderr.contains("matches no device"), "{stderr}");
         assert!(!out.exists());

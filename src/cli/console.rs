@@ -40,11 +40,11 @@ impl Console {
                     .unwrap_or_else(|e| e.into_inner())
                     .write_fmt(args);
             }
+            // print! (not a raw handle): a test harness's capture sees it.
             None => {
                 use std::io::Write;
-                let mut o = std::io::stdout().lock();
-                let _ = o.write_fmt(args);
-                let _ = o.flush();
+                print!("{args}");
+                let _ = std::io::stdout().flush();
             }
         }
     }
@@ -60,10 +60,7 @@ impl Console {
                     .unwrap_or_else(|e| e.into_inner())
                     .write_fmt(args);
             }
-            None => {
-                use std::io::Write;
-                let _ = std::io::stderr().lock().write_fmt(args);
-            }
+            None => eprint!("{args}"),
         }
     }
 }
