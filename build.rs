@@ -8,7 +8,7 @@
 //! that exist only in some frames: a pipeline never declares a resource the
 //! scene does not use); `A+B` defines both, as `IDENT_A_B`.
 //!
-//! Optimization (`RTVG_SHADER_OPT`, README "Shader build"):
+//! Optimization (`RTVG_SHADER_OPT`, docs/build.md):
 //! - `lean` (the default): glslang's SPIR-V, then spirv-opt's per-function
 //!   clean-up passes (`LEAN_PASSES`: no inlining, no loop unrolling). The
 //!   drivers inline, unroll and optimize again when they build a pipeline
@@ -43,7 +43,7 @@ use std::path::{Path, PathBuf};
 mod spirv;
 
 /// spirv-opt's passes for `lean`: each works within a function, so no
-/// call site is duplicated (measured in README "Shader build").
+/// call site is duplicated (measured in docs/build.md).
 const LEAN_PASSES: &[&str] = &[
     "--eliminate-dead-functions",
     "--private-to-local",

@@ -33,8 +33,8 @@ layout(constant_id = 6) const bool PACKED = false;
 // buffers. Not every buffer through its address: 64-bit per-lane
 // addresses cost lavapipe about 30 % of the built-in scene's frame
 // against the bound buffer's 32-bit offsets, and the address path as a
-// specialization constant made its first frame 1.28-1.39x slower (README
-// "Shader build"). A device address has no bounds check: brick_at clamps
+// specialization constant made its first frame 1.28-1.39x slower
+// (docs/build.md). A device address has no bounds check: brick_at clamps
 // the slot to the pool (pool_slots), and every voxel of a slot is inside
 // its buffer.
 layout(std430, set = 1, binding = 0) readonly buffer BrickPool { uint brick_pool[]; };
@@ -71,7 +71,7 @@ layout(std430, set = 1, binding = 3) readonly buffer SkipCells { uint skip_cells
 // specialization constants over always-declared bindings, GRAD_POOL and
 // PREINT doubled the built-in scene's first frame (2.38 s against 1.21 s:
 // lavapipe builds every inlined branch before it folds the constant). So
-// these variants stay modules (README "Shader build").
+// these variants stay modules (docs/build.md).
 #ifdef GRAD_POOL
 layout(std430, set = 1, binding = 4) readonly buffer GradientPool { uint gradient_pool[]; };
 layout(std430, set = 1, binding = 5) readonly buffer GradientScales { float gradient_scales[]; };

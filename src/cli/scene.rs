@@ -146,7 +146,7 @@ fn scene_toml(s: &Scene, from: Option<&Path>) -> String {
     let q = |p: &Path| toml_str(&p.display().to_string());
     let mut t = String::new();
     t += &format!(
-        "# Written by `rtvg scene {}`: the scene as rtvg resolved it, every value\n# explicit. Edit freely; the README lists every key.\n\n",
+        "# Written by `rtvg scene {}`: the scene as rtvg resolved it, every value\n# explicit. Edit freely; docs/using.md lists every key.\n\n",
         from.map_or("(default scene)".to_string(), |p| p.display().to_string())
     );
     t += "[volume]\n";

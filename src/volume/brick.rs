@@ -289,7 +289,7 @@ pub const GRADIENT_MAX_EXPONENT: i32 = 31;
 /// 8 bytes per voxel) was off by up to scale / 65534: the same for voxels
 /// with M = scale / 256, better above, far worse for the weak gradients of
 /// a slot that also holds a strong edge. One word per voxel halves the
-/// fetches and the gradient pool (measured in the README).
+/// fetches and the gradient pool (measured in docs/vtk.md, "Where the time goes").
 pub fn encode_gradients(g: &[[f64; 3]], max_abs: f64, out: &mut Vec<u8>) -> f32 {
     let scale = if max_abs > 0.0 && max_abs.is_finite() {
         max_abs

@@ -69,7 +69,7 @@ pub const DSM_COUNT_BINDINGS: &[BindingDecl] = &[
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub enum LayerCount {
     /// A workgroup atomic counter in the build's dispatch, read back
-    /// (the default: measured faster, README "Deep shadow maps").
+    /// (the default: measured faster, docs/deep-shadow-maps.md).
     #[default]
     Atomic,
     /// An occlusion query per tile around a tile-sized draw whose
