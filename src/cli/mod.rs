@@ -84,7 +84,7 @@ pub struct Cli {
 #[derive(Args, Clone)]
 pub struct GpuArgs {
     /// Device index or name substring (see `rtvg devices`); default: a GPU, else lavapipe.
-    #[arg(long, global = true, env = "RTVG_DEVICE")]
+    #[arg(long, global = true, env = "RTVG_DEVICE", hide_env_values = true)]
     pub gpu: Option<String>,
     /// Enable the Khronos validation layer (+ synchronization validation); also RTVG_VALIDATE=1.
     #[arg(long, global = true)]
@@ -862,4 +862,60 @@ pub enum Cmd {
     /// (memory stays bounded; renders out of core, loads instantly); OUT.nrrd
     /// writes gzip NRRD.
     Convert(convert::ConvertArgs),
+}
+
+/// The command-line reference as Markdown (`docs/cli.md`): every command's
+/// `--help`, as clap renders it from the definitions above, at a fixed
+/// width. A unit test fails when the page drifts from the code.
+pub fn reference_markdown() -> String {
+    use clap::CommandFactory;
+    let mut root = Cli::command().term_width(100).max_term_width(100);
+    root.build();
+    let mut md = String::from(
+        "[README](../README.md) · [all pages](README.md)\n\n\
+         # Command-line reference\n\n\
+         Generated from the code (`rtvg::cli::reference_markdown`, clap's `--help`\n\
+         of every command); `RTVG_BLESS=1 cargo test --release --lib cli_reference`\n\
+         rewrites it, and the same test fails when it drifts. What the options do\n\
+         in depth: [using.md](using.md).\n\n",
+    );
+    let mut section = |title: &str, cmd: &mut clap::Command| {
+        md.push_str(&format!(
+            "## {title}\n\n```text\n{}\n```\n\n",
+            cmd.render_long_help().to_string().trim_end()
+        ));
+    };
+    section("rtvg", &mut root.clone());
+    let names: Vec<String> = root
+        .get_subcommands()
+        .map(|c| c.get_name().to_string())
+        .filter(|n| n != "help")
+        .collect();
+    for n in names {
+        let mut sub = root
+            .find_subcommand_mut(&n)
+            .expect("a listed subcommand")
+            .clone();
+        section(&format!("rtvg {n}"), &mut sub);
+    }
+    md
+}
+
+#[cfg(test)]
+mod reference_tests {
+    /// docs/cli.md is what the code says (`RTVG_BLESS=1` rewrites it).
+    #[test]
+    fn cli_reference_is_current() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/cli.md");
+        let want = super::reference_markdown();
+        if std::env::var_os("RTVG_BLESS").is_some() {
+            std::fs::write(&path, &want).unwrap();
+        }
+        let have = std::fs::read_to_string(&path).unwrap_or_default();
+        assert!(
+            have == want,
+            "docs/cli.md differs from the command line's definitions: run \
+             `RTVG_BLESS=1 cargo test --release --lib cli_reference` and commit it"
+        );
+    }
 }
