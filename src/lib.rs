@@ -20,3 +20,6 @@ pub mod scene;
 pub mod shaders;
 pub mod tf;
 pub mod volume;
+
+#[cfg(test)]
+mod layering_tests;

@@ -3,12 +3,7 @@
 //! checks in process).
 
 fn main() {
-    // Output piped into `head` and closed: end quietly like other Unix
-    // tools, not with a panic from println!.
-    #[cfg(unix)]
-    unsafe {
-        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
-    }
+    rtvg::gpu::os::default_sigpipe();
     let cli = <rtvg::cli::Cli as clap::Parser>::parse();
     if let Err(e) = rtvg::cli::run(cli) {
         eprintln!("rtvg: error: {e:#}");

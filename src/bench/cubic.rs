@@ -123,10 +123,7 @@ pub fn cubic_bench(
     let dtype = volume.dtype();
     let bytes = volume.data.to_gpu_bytes();
     let (format, scale) = image_format(dtype);
-    let props = unsafe {
-        gpu.instance
-            .get_physical_device_format_properties(gpu.physical, format)
-    };
+    let props = gpu.format_properties(format);
     if !props
         .optimal_tiling_features
         .contains(vk::FormatFeatureFlags::SAMPLED_IMAGE_FILTER_LINEAR)

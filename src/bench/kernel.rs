@@ -62,10 +62,7 @@ impl BenchKernel {
         let pl = &self.pipelines[k];
         let dt = gpu.submit("bench kernel", |cmd| {
             pl.bind(cmd, &[&self.params_set, &self.set]);
-            unsafe {
-                gpu.device
-                    .cmd_dispatch(cmd, groups[0], groups[1], groups[2])
-            };
+            gpu.dispatch(cmd, groups[0], groups[1], groups[2]);
             crate::gpu::memory_barrier(
                 gpu,
                 cmd,

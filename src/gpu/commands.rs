@@ -115,6 +115,29 @@ impl Gpu {
         unsafe { self.device.cmd_copy_buffer(cmd, src, dst, regions) };
     }
 
+    /// Fills `size` bytes of a buffer from byte `offset` with a 32-bit word.
+    pub fn fill_buffer_range(
+        &self,
+        cmd: vk::CommandBuffer,
+        buf: &Buffer,
+        offset: u64,
+        size: u64,
+        word: u32,
+    ) {
+        unsafe {
+            self.device
+                .cmd_fill_buffer(cmd, buf.raw, offset, size, word)
+        };
+    }
+
+    /// The device's support of `format` (`vkGetPhysicalDeviceFormatProperties`).
+    pub fn format_properties(&self, format: vk::Format) -> vk::FormatProperties {
+        unsafe {
+            self.instance
+                .get_physical_device_format_properties(self.physical, format)
+        }
+    }
+
     /// Fills a whole buffer with a 32-bit word.
     pub fn fill_buffer(&self, cmd: vk::CommandBuffer, buf: &Buffer, word: u32) {
         unsafe {

@@ -13,6 +13,7 @@ mod context;
 pub mod descriptors;
 mod frames;
 pub mod graph;
+pub mod os;
 mod pipeline;
 mod pipeline_store;
 pub mod reflect;

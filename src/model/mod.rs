@@ -7,6 +7,8 @@ pub mod camera;
 pub mod clip;
 pub mod curvature;
 pub mod dsm;
+pub mod dsm_layout;
+pub mod frame;
 pub mod illustrate;
 pub mod phase;
 pub mod scatter;
@@ -16,5 +18,6 @@ pub mod tonemap;
 
 pub use camera::Camera;
 pub use clip::{ClipPlane, ClipState, MAX_CLIP_PLANES};
+pub use frame::Frame;
 pub use settings::*;
 pub use shading::Light;

@@ -80,14 +80,9 @@ pub struct ClassifyMode<'a> {
     pub clip: &'a ClipState,
 }
 
+/// The TF's largest opacity over [lo, hi] (`TransferFunction::max_opacity`).
 pub fn max_opacity(tf: &TransferFunction, lo: f64, hi: f64) -> f64 {
-    let mut m = tf.eval(lo).1.max(tf.eval(hi).1);
-    for p in &tf.points {
-        if p.value > lo && p.value < hi {
-            m = m.max(p.opacity);
-        }
-    }
-    m
+    tf.max_opacity(lo, hi)
 }
 
 /// Counts of a classification.

@@ -96,7 +96,7 @@ pub struct MemReport {
     pub shadow_volume: Option<ShadowVolumeReport>,
     /// Volume illumination: the deep shadow map (frames with one).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub deep_shadow_map: Option<crate::render::dsm::DsmStats>,
+    pub deep_shadow_map: Option<crate::model::dsm_layout::DsmStats>,
     /// Per light position of a light path (`rtvg mem --light-path N`):
     /// the deep shadow map each built.
     #[serde(skip_serializing_if = "Vec::is_empty")]

@@ -47,7 +47,7 @@ pub fn visible_box(
     for (i, &(mn, mx)) in mm.iter().enumerate() {
         let phys = |x: f64| value_map.slope * x + value_map.intercept;
         let (a, b) = (phys(mn), phys(mx));
-        if crate::residency::max_opacity(tf, a.min(b), a.max(b)) > 0.0 {
+        if tf.max_opacity(a.min(b), a.max(b)) > 0.0 {
             let c = [i % g[0], (i / g[0]) % g[1], i / (g[0] * g[1])];
             for k in 0..3 {
                 bmin[k] = bmin[k].min(c[k]);

@@ -504,8 +504,8 @@ impl Scene {
         &'a self,
         camera: &'a Camera,
         settings: &'a RenderSettings,
-    ) -> crate::render::Frame<'a> {
-        crate::render::Frame {
+    ) -> crate::model::Frame<'a> {
+        crate::model::Frame {
             volume: &self.volume,
             tf: &self.tf,
             value_map: self.value_map,

@@ -60,6 +60,18 @@ pub const PRESETS: &[&str] = &[
 ];
 
 impl TransferFunction {
+    /// The largest opacity over the data range [lo, hi]: at its ends and
+    /// at every control point inside (the TF is piecewise linear).
+    pub fn max_opacity(&self, lo: f64, hi: f64) -> f64 {
+        let mut m = self.eval(lo).1.max(self.eval(hi).1);
+        for p in &self.points {
+            if p.value > lo && p.value < hi {
+                m = m.max(p.opacity);
+            }
+        }
+        m
+    }
+
     pub fn new(mut points: Vec<ControlPoint>) -> Result<Self, String> {
         if points.is_empty() {
             return Err("a transfer function needs at least one control point".into());

@@ -23,10 +23,9 @@
 //! the clip state, the residency or the meshes change: a camera move reuses
 //! it.
 
-mod layout;
 mod setup;
 
-pub use layout::*;
+pub use crate::model::dsm_layout::*;
 use setup::no_attachments;
 
 use super::FrameIo;
@@ -64,19 +63,6 @@ pub const DSM_COUNT_BINDINGS: &[BindingDecl] = &[
     binding("DsmIndex", 0, BK::StorageBuffer),
     binding("DsmState", 1, BK::StorageBuffer),
 ];
-
-/// How the build finds the tiles that need another layer.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
-pub enum LayerCount {
-    /// A workgroup atomic counter in the build's dispatch, read back
-    /// (the default: measured faster, docs/deep-shadow-maps.md).
-    #[default]
-    Atomic,
-    /// An occlusion query per tile around a tile-sized draw whose
-    /// fragments pass where a texel's ray goes on (`glsl/light/
-    /// dsm_count.*`), as the lecture's GPU construction has it.
-    OcclusionQuery,
-}
 
 /// How the map is built (the same map either way; for measuring).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -116,63 +102,6 @@ pub const DSM_INDIRECT_BINDINGS: &[BindingDecl] = &[
     binding("DsmTau", 3, BK::StorageBuffer),
     binding("TfTable", 4, BK::StorageBuffer),
 ];
-
-/// What the last build made (`rtvg render`, `rtvg mem`).
-#[derive(Clone, Debug, Default, serde::Serialize)]
-pub struct DsmStats {
-    pub lights: usize,
-    pub faces: usize,
-    pub resolution: u32,
-    pub tile: u32,
-    pub nodes_per_layer: u32,
-    /// Tiles of every face, and those that see an active brick (the rest
-    /// cost nothing).
-    pub tiles: u32,
-    pub tiles_built: u32,
-    /// Tiles by layer count: `layer_histogram[l]` tiles have l + 1 layers.
-    pub layer_histogram: Vec<u32>,
-    /// Node bricks allocated on demand (one per built tile and layer).
-    pub bricks_used: u32,
-    /// Bricks the budget would still hold.
-    pub bricks_free: u64,
-    pub brick_bytes: u64,
-    pub budget_bytes: u64,
-    /// Bricks the budget refused in builds that were then redone with a
-    /// larger epsilon.
-    pub refused: u64,
-    /// The scene's epsilon and the one the map was built with.
-    pub epsilon_asked: f64,
-    pub epsilon: f64,
-    pub node_bytes: u64,
-    pub index_bytes: u64,
-    /// Layer dispatches of the last build (all its attempts).
-    pub layer_passes: u32,
-    /// The light's rays start and end at the active bricks' faces
-    /// rasterized into every face (false: the volume box and clip
-    /// region alone, on devices without fragment-stage atomics), the
-    /// pass's milliseconds and its transient buffer's bytes.
-    pub ray_setup: bool,
-    pub setup_ms: f64,
-    pub setup_bytes: u64,
-    /// How the tiles that need another layer were found.
-    pub layer_count: LayerCount,
-    pub build_ms: f64,
-    /// Times the map was built so far.
-    pub builds: u64,
-    /// The multiple-scattering approximation's second maps, one per
-    /// directional light (frames with `multiple_scattering`).
-    pub indirect: Vec<Grid>,
-}
-
-impl DsmStats {
-    /// Node-list layers per built tile, on average.
-    pub fn mean_layers(&self) -> f64 {
-        if self.tiles_built == 0 {
-            return 0.0;
-        }
-        self.bricks_used as f64 / self.tiles_built as f64
-    }
-}
 
 pub struct DeepShadowMap {
     dtype_code: u32,

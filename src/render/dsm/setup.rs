@@ -90,20 +90,15 @@ impl DeepShadowMap {
         let mut graph = Graph::new();
         graph
             .pass("deep shadow map ray setup")
-            .step(
-                &[overwrites(setup, Access::TransferDst)],
-                move |cmd| unsafe {
-                    // Entries and first exits start at the largest bits
-                    // (atomicMin), last exits at 0 (atomicMax).
-                    for f in 0..n as u64 {
-                        let at = f * texels * 12;
-                        gpu.device
-                            .cmd_fill_buffer(cmd, setup.raw, at, texels * 8, u32::MAX);
-                        gpu.device
-                            .cmd_fill_buffer(cmd, setup.raw, at + texels * 8, texels * 4, 0);
-                    }
-                },
-            )
+            .step(&[overwrites(setup, Access::TransferDst)], move |cmd| {
+                // Entries and first exits start at the largest bits
+                // (atomicMin), last exits at 0 (atomicMax).
+                for f in 0..n as u64 {
+                    let at = f * texels * 12;
+                    gpu.fill_buffer_range(cmd, setup, at, texels * 8, u32::MAX);
+                    gpu.fill_buffer_range(cmd, setup, at + texels * 8, texels * 4, 0);
+                }
+            })
             .step(
                 &[
                     uses(setup, Access::StorageWrite(Stages::Fragment)),
