@@ -42,6 +42,10 @@ use std::path::{Path, PathBuf};
 #[allow(dead_code)]
 mod spirv;
 
+#[path = "src/gpu/spec_ids.rs"]
+#[allow(dead_code)]
+mod spec_ids;
+
 /// spirv-opt's passes for `lean`: each works within a function, so no
 /// call site is duplicated (measured in docs/build.md).
 const LEAN_PASSES: &[&str] = &[
@@ -160,6 +164,8 @@ fn main() {
     let out_dir = PathBuf::from(std::env::var("OUT_DIR").unwrap());
     println!("cargo:rerun-if-changed=glsl");
     println!("cargo:rerun-if-changed=build.rs");
+    println!("cargo:rerun-if-changed=src/gpu/spirv.rs");
+    println!("cargo:rerun-if-changed=src/gpu/spec_ids.rs");
     for v in [
         "RTVG_SHADER_OPT",
         "RTVG_SHADER_CACHE",
@@ -393,14 +399,15 @@ fn main() {
                     spv.display()
                 ));
                 interfaces.push_str(&format!(
-                    "    StaticInterface {{\n        spv: {name},\n        bindings: &{:?},\n        blocks: &[{}],\n    }},\n",
+                    "    StaticInterface {{\n        spv: {name},\n        bindings: &{:?},\n        blocks: &[{}],\n        spec: &{:?},\n    }},\n",
                     iface.bindings,
                     iface
                         .blocks
                         .iter()
                         .map(|(b, m)| format!("({b:?}, &{m:?})"))
                         .collect::<Vec<_>>()
-                        .join(", ")
+                        .join(", "),
+                    iface.spec
                 ));
             }
             Err(e) => errors.push(e),
@@ -492,6 +499,10 @@ fn options<'a>(
     }
     for d in define.iter().flat_map(|d| d.split('+')) {
         opts.add_macro_definition(d, Some("1"));
+    }
+    // The specialization constants' ids, one table for Rust and GLSL.
+    for (name, id) in spec_ids::ALL {
+        opts.add_macro_definition(&format!("SPEC_{name}"), Some(&id.to_string()));
     }
     let inc_dir = include_dir.clone();
     let glsl_dir = glsl.to_path_buf();

@@ -11,6 +11,8 @@ pub struct StaticInterface {
     pub bindings: &'static [(&'static str, u32, u32)],
     /// (block name, [(member name, byte offset)]), sorted by name.
     pub blocks: &'static [(&'static str, &'static [(&'static str, u32)])],
+    /// Specialization constants (name, id), sorted by id.
+    pub spec: &'static [(&'static str, u32)],
 }
 
 impl StaticInterface {
@@ -30,6 +32,11 @@ impl StaticInterface {
                         m.iter().map(|&(k, o)| (k.to_string(), o)).collect(),
                     )
                 })
+                .collect(),
+            spec: self
+                .spec
+                .iter()
+                .map(|&(n, id)| (n.to_string(), id))
                 .collect(),
         }
     }

@@ -12,8 +12,8 @@
 //   precision is the device's (8-bit fractions for unorm8 on lavapipe).
 // See glsl/include/cubic.glsl.
 layout(local_size_x = 64) in;
-layout(constant_id = 0) const uint VARIANT = 0;
-layout(constant_id = 1) const uint DTYPE = 3; // 0 u8, 1 u16, 2 i16, 3 f32
+layout(constant_id = SPEC_VARIANT) const uint VARIANT = 0;
+layout(constant_id = SPEC_DTYPE) const uint DTYPE = 3; // 0 u8, 1 u16, 2 i16, 3 f32
 
 // Mirrored by `CubicBenchParams` in src/bench/cubic.rs (a test compares them).
 layout(std140, set = 0, binding = 0) uniform CubicParams {

@@ -4,7 +4,7 @@
 // choice) or in a sampled 3D image with the sampler's trilinear filtering
 // (STORAGE 1), to measure which is faster on a device. u8 volumes.
 layout(local_size_x = 8, local_size_y = 8) in;
-layout(constant_id = 0) const uint STORAGE = 0;
+layout(constant_id = SPEC_STORAGE) const uint STORAGE = 0;
 
 // Mirrored by `StorageBenchParams` in src/bench.rs (a test compares them).
 layout(std140, set = 0, binding = 0) uniform Params {

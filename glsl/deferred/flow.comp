@@ -14,7 +14,7 @@ layout(local_size_x = 8, local_size_y = 8) in;
 
 #include "frame.glsl"
 
-layout(constant_id = 0) const bool RESET = false;
+layout(constant_id = SPEC_RESET) const bool RESET = false;
 
 layout(set = 2, binding = 0, rgba32f) readonly uniform image2D hit_image;
 layout(set = 2, binding = 1, rgba32f) readonly uniform image2D normal_image;

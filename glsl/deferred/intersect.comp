@@ -16,7 +16,7 @@
 // gradient its shading used (xyz; 0 unshaded). The compositing buffer
 // holds the one-pass image.
 layout(local_size_x = 8, local_size_y = 8) in;
-layout(constant_id = 7) const bool PROBE = false;
+layout(constant_id = SPEC_PROBE) const bool PROBE = false;
 
 #include "frame.glsl"
 #include "raycast.glsl"

@@ -10,9 +10,9 @@
 // indirect light (half_ms); SURFACE, surface shading on a TF range
 // (scatter_surface); MESH, the scene's meshes shadow the volume
 // (MeshDepth, glsl/light/half_mesh.comp). Off, their code is compiled out.
-layout(constant_id = 10) const bool MULTIPLE = false;
-layout(constant_id = 11) const bool SURFACE = false;
-layout(constant_id = 12) const bool MESH = false;
+layout(constant_id = SPEC_MULTIPLE) const bool MULTIPLE = false;
+layout(constant_id = SPEC_SURFACE) const bool SURFACE = false;
+layout(constant_id = SPEC_MESH) const bool MESH = false;
 
 layout(push_constant) uniform Slice {
     uint k;      // the slice

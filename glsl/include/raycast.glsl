@@ -20,14 +20,14 @@
 #include "style.glsl"
 #include "scatter.glsl"
 
-layout(constant_id = 1) const uint BLEND = 0;
-layout(constant_id = 2) const bool SHADING = false;
+layout(constant_id = SPEC_BLEND) const uint BLEND = 0;
+layout(constant_id = SPEC_SHADING) const bool SHADING = false;
 // A style TF (style.glsl) colours DVR samples and hybrid surfaces; the TF
 // table's .r holds node coordinates then.
-layout(constant_id = 8) const bool STYLE = false;
-layout(constant_id = 4) const bool JITTER = true;
+layout(constant_id = SPEC_STYLE) const bool STYLE = false;
+layout(constant_id = SPEC_JITTER) const bool JITTER = true;
 // Out-of-core: record per visited brick the level its samples need.
-layout(constant_id = 5) const bool FEEDBACK = false;
+layout(constant_id = SPEC_FEEDBACK) const bool FEEDBACK = false;
 
 // Set 1 (the volume, owned by residency; src/residency/mod.rs VOLUME_BINDINGS).
 layout(std430, set = 1, binding = 6) buffer BrickFeedback { uint brick_feedback[]; };

@@ -1,12 +1,12 @@
 // Volume illumination in the ray caster (src/model/scatter.rs; the
 // lecture's "Volume Illumination – Scattering"): a DVR sample's source S =
 // e c + rho (A + sum_l E_l T_l p(-l . w)) per unit extinction, composited
-// as alpha S. SCATTER (constant_id 9): 0 off, 1 every light unattenuated,
+// as alpha S. SCATTER (constant_id SPEC_SCATTER): 0 off, 1 every light unattenuated,
 // 2 T_l from the shadow volume (glsl/light/shadow.comp): per active brick
 // a lattice of shadow.y^3 optical depths toward each light, shadow.x
 // voxels apart from the brick's corner, interpolated trilinearly (the
 // lattice includes the brick's faces, so no apron is needed).
-// SHADOW_MESH (constant_id 12): the pool also holds each lattice point's
+// MESH (constant_id SPEC_MESH): the pool also holds each lattice point's
 // visibility past the scene's meshes (glsl/light/shadow.comp),
 // interpolated trilinearly and multiplied into the transmittance.
 // SCATTER 4: T_l from the deep shadow map (glsl/include/dsm.glsl, bound
@@ -15,8 +15,8 @@
 #include "phase.glsl"
 #include "lights.glsl"
 
-layout(constant_id = 9) const uint SCATTER = 0;
-layout(constant_id = 12) const bool SHADOW_MESH = false;
+layout(constant_id = SPEC_SCATTER) const uint SCATTER = 0;
+layout(constant_id = SPEC_MESH) const bool MESH = false;
 
 // Set 2 of the ray caster: the shadow slot of each finest-level virtual
 // brick and the optical depths (light-major: light, slot, point).
@@ -40,7 +40,7 @@ float shadow_lattice(uint base, vec3 f, int e) {
 
 // The transmittance toward light li at p, in the virtual brick whose
 // finest-level index is `brick` and world min corner `lo`: e^-depth,
-// times the meshes' visibility with SHADOW_MESH.
+// times the meshes' visibility with MESH.
 float shadow_transmittance(uint brick, vec3 lo, vec3 p, int li) {
     uint slot = shadow_index[brick];
     if (slot == 0xFFFFFFFFu) return 1.0;
@@ -51,7 +51,7 @@ float shadow_transmittance(uint brick, vec3 lo, vec3 p, int li) {
     uint base = (uint(li) * uint(shadow.w) + slot) * uint(shadow.z)
         + uint(i.x + e * (i.y + e * i.z));
     float t = exp(-shadow_lattice(base, f, e));
-    if (SHADOW_MESH) {
+    if (MESH) {
         t *= shadow_lattice(base + uint(scatter.x) * uint(shadow.w) * uint(shadow.z), f, e);
     }
     return t;

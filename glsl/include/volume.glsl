@@ -16,13 +16,13 @@
 // Conventions: cell-centred voxels, clamp to the edge voxels (the aprons
 // outside the volume repeat the edge voxels).
 
-layout(constant_id = 0) const uint DTYPE = 0; // 0 u8, 1 u16, 2 i16, 3 f32
+layout(constant_id = SPEC_DTYPE) const uint DTYPE = 0; // 0 u8, 1 u16, 2 i16, 3 f32
 // Corner-packed slots (integer types, when the working set fits the budget
 // so): the word(s) of voxel (x, y, z) hold it and its +x, +y and +x+y
 // neighbours (u8: one word, 8 bits each; u16/i16: two words, x pair then
 // the y + 1 pair), so a trilinear sample reads 2 (u8) or 4 (16-bit) words
 // instead of 8 voxels.
-layout(constant_id = 6) const bool PACKED = false;
+layout(constant_id = SPEC_PACKED) const bool PACKED = false;
 
 // The pool spans up to four storage buffers (one binding holds at most
 // maxStorageBufferRange bytes, 128 MiB on lavapipe): slot s lives in

@@ -30,7 +30,7 @@ layout(local_size_x = 64) in;
 
 #include "extinction.glsl"
 
-layout(constant_id = 12) const bool MESH = false;
+layout(constant_id = SPEC_MESH) const bool MESH = false;
 #define OCCLUDER_NODES 6
 #define OCCLUDER_TRIANGLES 7
 #include "occluders.glsl"

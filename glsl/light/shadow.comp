@@ -23,7 +23,7 @@ layout(local_size_x = 64) in;
 
 #include "extinction.glsl"
 
-layout(constant_id = 12) const bool MESH = false;
+layout(constant_id = SPEC_MESH) const bool MESH = false;
 #define OCCLUDER_NODES 3
 #define OCCLUDER_TRIANGLES 4
 #include "occluders.glsl"

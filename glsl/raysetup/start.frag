@@ -11,7 +11,7 @@
 // region's entry starts the ray at the entry instead.
 #include "frame.glsl"
 #include "pixel_ray.glsl"
-layout(constant_id = 10) const uint FACE = 0;
+layout(constant_id = SPEC_FACE) const uint FACE = 0;
 layout(location = 0) flat in int face_axis;
 layout(location = 1) flat in float face_plane;
 layout(location = 0) out vec4 ray_start;

@@ -169,11 +169,12 @@ pub fn cubic_bench(
         ),
         scale: glam::Vec4::new(scale, 0.0, 0.0, 0.0),
     };
+    use crate::gpu::spec_ids as ids;
     let variants: Vec<(&str, Vec<crate::gpu::Spec>)> = (0..3u32)
         .map(|k| {
             (
                 CUBIC_VARIANTS[k as usize],
-                vec![(0, k), (1, dtype.gpu_code())],
+                vec![(ids::VARIANT, k), (ids::DTYPE, dtype.gpu_code())],
             )
         })
         .collect();

@@ -167,7 +167,10 @@ pub fn storage_bench(
             ("Samples", Bind::Buffer(&samples)),
         ],
         crate::shaders::BENCH_STORAGE_COMP,
-        &[(names[0], vec![(0, 0)]), (names[1], vec![(0, 1)])],
+        &[
+            (names[0], vec![(crate::gpu::spec_ids::STORAGE, 0)]),
+            (names[1], vec![(crate::gpu::spec_ids::STORAGE, 1)]),
+        ],
     )?;
     let groups = [s.width.div_ceil(8), s.height.div_ceil(8), 1];
     let run = |k: usize| -> crate::gpu::GpuResult<(f64, Vec<[f32; 4]>, u64)> {

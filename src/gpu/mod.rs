@@ -18,6 +18,7 @@ mod pipeline;
 mod pipeline_store;
 pub mod reflect;
 mod resources;
+pub mod spec_ids;
 pub mod spirv;
 
 pub use access::{Access, Stages};

@@ -14,6 +14,7 @@ const OP_VARIABLE: u32 = 59;
 const OP_DECORATE: u32 = 71;
 const OP_MEMBER_DECORATE: u32 = 72;
 const OP_TYPE_POINTER: u32 = 32;
+const DECORATION_SPEC_ID: u32 = 1;
 const DECORATION_BINDING: u32 = 33;
 const DECORATION_DESCRIPTOR_SET: u32 = 34;
 const DECORATION_OFFSET: u32 = 35;
@@ -32,6 +33,8 @@ pub struct Interface {
     /// Every block type with explicit offsets (uniform, storage and push
     /// constant blocks), by name, sorted by name.
     pub blocks: Vec<(String, Members)>,
+    /// Specialization constants: (name, SpecId), sorted by id.
+    pub spec: Vec<(String, u32)>,
 }
 
 fn words(spv: &[u8]) -> Result<Vec<u32>, String> {
@@ -86,6 +89,7 @@ pub fn interface(spv: &[u8]) -> Result<Interface, String> {
     let mut member_offsets: HashMap<(u32, u32), u32> = HashMap::new();
     let mut bindings: HashMap<u32, u32> = HashMap::new();
     let mut sets: HashMap<u32, u32> = HashMap::new();
+    let mut spec_ids: Vec<(u32, u32)> = Vec::new();
     // Variable id -> pointer type id; pointer type id -> pointee type id.
     let mut variables: Vec<(u32, u32)> = Vec::new();
     let mut pointers: HashMap<u32, u32> = HashMap::new();
@@ -103,6 +107,9 @@ pub fn interface(spv: &[u8]) -> Result<Interface, String> {
             }
             OP_DECORATE if a.len() >= 3 && a[1] == DECORATION_BINDING => {
                 bindings.insert(a[0], a[2]);
+            }
+            OP_DECORATE if a.len() >= 3 && a[1] == DECORATION_SPEC_ID => {
+                spec_ids.push((a[0], a[2]));
             }
             OP_DECORATE if a.len() >= 3 && a[1] == DECORATION_DESCRIPTOR_SET => {
                 sets.insert(a[0], a[2]);
@@ -158,6 +165,15 @@ pub fn interface(spv: &[u8]) -> Result<Interface, String> {
         ));
     }
     out.blocks.sort();
+    for (c, id) in spec_ids {
+        let Some(name) = names.get(&c) else {
+            return Err(format!(
+                "the specialization constant {id} has no name (OpName stripped)"
+            ));
+        };
+        out.spec.push((name.clone(), id));
+    }
+    out.spec.sort_by_key(|(n, id)| (*id, n.clone()));
     Ok(out)
 }
 

@@ -9,6 +9,7 @@
 //! (`glsl/deferred/shade.comp`). The images exist only in such frames.
 
 use super::FrameIo;
+use crate::gpu::spec_ids as ids;
 use crate::gpu::{
     binding, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, Gpu,
     GpuResult, Graph, Image, PassPipeline, SetLayout, Stages,
@@ -247,7 +248,7 @@ impl Deferred {
                     shaders::DEFERRED_FLOW_COMP,
                     &[&self.frame_layout],
                     FLOW_BINDINGS,
-                    &[(0, reset as u32)],
+                    &[(ids::RESET, reset as u32)],
                 )
             };
             let pair = [
@@ -416,7 +417,7 @@ impl Deferred {
                 CURVATURE_COMP[(pools > 1) as usize],
                 &shared,
                 CURVATURE_BINDINGS,
-                &[(0, self.dtype_code), (6, packed as u32)],
+                &[(ids::DTYPE, self.dtype_code), (ids::PACKED, packed as u32)],
             )?;
             self.curvature.insert((pools, packed), p);
         }

@@ -21,6 +21,7 @@
 //! samples are h apart; along the light the slab is d / (s . w_l).
 
 use super::FrameIo;
+use crate::gpu::spec_ids as ids;
 use crate::gpu::{
     binding, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, Gpu, GpuError,
     GpuResult, Graph, PassPipeline, SetLayout, Stages,
@@ -446,11 +447,11 @@ impl HalfAngle {
         if !self.pipelines.contains_key(&pkey) {
             let shared = [&self.frame_layout, &self.volume_layout];
             let spec = [
-                (0, self.dtype_code),
-                (6, packed as u32),
-                (10, pkey.2 as u32),
-                (11, pkey.3 as u32),
-                (12, pkey.4 as u32),
+                (ids::DTYPE, self.dtype_code),
+                (ids::PACKED, packed as u32),
+                (ids::MULTIPLE, pkey.2 as u32),
+                (ids::SURFACE, pkey.3 as u32),
+                (ids::MESH, pkey.4 as u32),
             ];
             let name = |what: &str| {
                 format!(

@@ -151,3 +151,34 @@ fn every_module_has_its_build_time_interface_and_no_names() {
         );
     }
 }
+
+#[test]
+fn every_specialization_constant_has_its_tables_id() {
+    let mut errors = Vec::new();
+    let mut seen = 0;
+    for (path, spv) in ALL {
+        let iface = crate::shaders::interface(spv).unwrap();
+        for (name, id) in &iface.spec {
+            seen += 1;
+            match crate::gpu::spec_ids::ALL.iter().find(|(n, _)| n == name) {
+                Some((_, want)) if want == id => {}
+                Some((_, want)) => errors.push(format!(
+                    "glsl/{path}: {name} is id {id}, the table says {want}"
+                )),
+                None => errors.push(format!(
+                    "glsl/{path}: {name} (id {id}) is not in src/gpu/spec_ids.rs"
+                )),
+            }
+        }
+    }
+    assert!(seen > 20, "only {seen} specialization constants found");
+    assert!(errors.is_empty(), "{}", errors.join("\n"));
+    // One name per id.
+    let mut ids: Vec<u32> = crate::gpu::spec_ids::ALL
+        .iter()
+        .map(|(_, id)| *id)
+        .collect();
+    ids.sort();
+    ids.dedup();
+    assert_eq!(ids.len(), crate::gpu::spec_ids::ALL.len());
+}

@@ -15,6 +15,7 @@
 
 use super::FrameIo;
 use crate::geometry::Geometry;
+use crate::gpu::spec_ids as ids;
 use crate::gpu::{
     binding, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, Gpu, GpuError,
     GpuResult, Graph, PassPipeline, SetLayout, Stages,
@@ -116,7 +117,11 @@ pub(crate) fn light_pipeline<'c>(
             modules[(pools > 1) as usize],
             &shared,
             bindings,
-            &[(0, dtype_code), (6, packed as u32), (12, mesh as u32)],
+            &[
+                (ids::DTYPE, dtype_code),
+                (ids::PACKED, packed as u32),
+                (ids::MESH, mesh as u32),
+            ],
         )?;
         cache.insert(key, p);
     }

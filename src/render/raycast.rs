@@ -10,6 +10,7 @@
 
 use super::tables::TfTables;
 use super::FrameIo;
+use crate::gpu::spec_ids as ids;
 use crate::gpu::{
     binding, optional, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Gpu,
     GpuResult, Graph, GraphicsDesc, PassPipeline, SetLayout, Spec, Stages,
@@ -147,9 +148,9 @@ impl Raycast {
             return Ok(());
         }
         let spec: Vec<Spec> = vec![
-            (0, self.dtype_code),
+            (ids::DTYPE, self.dtype_code),
             (
-                1,
+                ids::BLEND,
                 match key.blend {
                     BlendMode::Dvr => 0,
                     BlendMode::Mip => 1,
@@ -157,14 +158,14 @@ impl Raycast {
                     BlendMode::Hybrid => 3,
                 },
             ),
-            (2, key.shading as u32),
-            (4, key.jitter as u32),
-            (5, key.feedback as u32),
-            (6, key.packed as u32),
-            (7, key.probe as u32),
-            (8, key.style as u32),
-            (9, key.scatter as u32),
-            (12, key.mesh_shadows as u32),
+            (ids::SHADING, key.shading as u32),
+            (ids::JITTER, key.jitter as u32),
+            (ids::FEEDBACK, key.feedback as u32),
+            (ids::PACKED, key.packed as u32),
+            (ids::PROBE, key.probe as u32),
+            (ids::STYLE, key.style as u32),
+            (ids::SCATTER, key.scatter as u32),
+            (ids::MESH, key.mesh_shadows as u32),
         ];
         let name = format!(
             "raycast ({:?}, {:?}{}{}{}{}{}{}{}{})",

@@ -18,6 +18,7 @@
 
 use super::targets::depth;
 use super::{f32_bytes, FrameIo};
+use crate::gpu::spec_ids as ids;
 use crate::gpu::{
     binding, optional, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, Gpu,
     GpuResult, Graph, GraphicsDesc, PassPipeline, SetLayout, Stages,
@@ -121,7 +122,7 @@ impl RaySetup {
             shaders::RAYSETUP_START_FRAG,
             &[frame],
             RAYSETUP_BINDINGS,
-            &[(10, 1)],
+            &[(ids::FACE, 1)],
             &GraphicsDesc {
                 cull: vk::CullModeFlags::FRONT,
                 depth_test: true,
