@@ -504,6 +504,9 @@ fn options<'a>(
     for (name, id) in spec_ids::ALL {
         opts.add_macro_definition(&format!("SPEC_{name}"), Some(&id.to_string()));
     }
+    for (name, v) in spec_ids::VALUES {
+        opts.add_macro_definition(name, Some(&format!("{v}u")));
+    }
     let inc_dir = include_dir.clone();
     let glsl_dir = glsl.to_path_buf();
     opts.set_include_callback(move |name, ty, from, _depth| {

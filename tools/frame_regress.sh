@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Renders every shipped scene in the frame's variants (stages, blend modes,
-# shading, pre-integration, out of core, meshes, clipping) to EXR and PNG in
+# Renders shipped scenes in the frame's variants (stages, blend modes,
+# shading, pre-integration, out of core, meshes, clipping, hybrid, styles,
+# curvature flow, volume illumination by every shadow method) to EXR and PNG in
 # DIR, so two builds can be compared byte for byte:
 #   tools/frame_regress.sh target/release/rtvg target/regress-before
 #   tools/frame_regress.sh target/release/rtvg target/regress-after
@@ -37,6 +38,11 @@ run default-ooc-compute --brick-budget 1MiB --brick-size 16 --stage compute
 run ml tools/scenes/marschner-lobb.toml
 run sphere tools/scenes/sphere-sdf.toml
 run sphere-iso tools/scenes/sphere-sdf.toml --blend iso
+# Hybrid frames, illustrative styles and the deferred isosurface with
+# curvature flow (generated volumes).
+run hybrid-torus tools/scenes/hybrid-torus.toml
+run torus-style tools/scenes/torus-style.toml
+run torus-flow tools/scenes/torus-flow.toml
 if [ -n "${RTVG_DATA:-}" ]; then
   run bonsai tools/scenes/bonsai.toml
   run bonsai-compute tools/scenes/bonsai.toml --stage compute
@@ -48,4 +54,11 @@ if [ -n "${RTVG_DATA:-}" ]; then
   run head-probe-ooc-noclip tools/scenes/head_probe.toml --brick-budget 8MiB --no-clip
   run head-ooc tools/scenes/vhf_head_ct.toml --brick-budget 8MiB
   run engine tools/scenes/engine.toml
+  run engine-style tools/scenes/engine-style.toml
+  # Volume illumination: unshadowed, the shadow volume, half-angle
+  # slicing and deep shadow maps.
+  run bonsai-light-unshadowed tools/scenes/bonsai-light.toml --shadows none
+  run bonsai-light tools/scenes/bonsai-light.toml
+  run bonsai-light-half-angle tools/scenes/bonsai-light.toml --shadows half-angle
+  run head-dsm tools/scenes/vhf_head_ct_dsm.toml
 fi

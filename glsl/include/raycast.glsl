@@ -116,7 +116,7 @@ vec4 iso_hit(Ray r, float th) {
     vec3 col = tf_lookup(iso.x).rgb;
     if (SHADING) {
         iso_hit_grad = gradient_brick(brick_at(p), p);
-        col = SCATTER == 4u ? iso_lit(col, iso_hit_grad, -r.dir, p)
+        col = SCATTER == SCATTER_DEEP ? iso_lit(col, iso_hit_grad, -r.dir, p)
                             : shade(col, 1.0, iso_hit_grad, -r.dir);
     }
     return vec4(col, 1.0);
@@ -175,7 +175,7 @@ void hybrid_surfaces(Ray r, float ta, float va, float tb, float vb, inout vec4 a
             g = gradient_brick(brick_at(p), p);
             col = a * style_blend(tf_lookup(hybrid_values[j]).r,
                                   style_position(g, vec3(0.0), false, -r.dir, p));
-        } else if (SCATTER == 4u) {
+        } else if (SCATTER == SCATTER_DEEP) {
             // Lit through deep shadow maps (RenderSettings::hybrid_lit).
             g = gradient_brick(brick_at(p), p);
             col = a * iso_lit(hybrid_colors[j].rgb, g, -r.dir, p);
@@ -195,7 +195,7 @@ void hybrid_surfaces(Ray r, float ta, float va, float tb, float vb, inout vec4 a
 
 // Isosurface modes: whether a crossing lies between values a and b.
 bool iso_crossed(float a, float b) {
-    return BLEND == 3u ? hybrid_crossed(a, b) : (a >= iso.x) != (b >= iso.x);
+    return BLEND == BLEND_HYBRID ? hybrid_crossed(a, b) : (a >= iso.x) != (b >= iso.x);
 }
 
 // Isosurface modes: whether, with the field's slope along the ray at most
@@ -204,7 +204,7 @@ bool iso_crossed(float a, float b) {
 // (a + b - reach) / 2 and below (a + b + reach) / 2 (two cones from the
 // ends), so a surface value v is reachable iff |a - v| + |b - v| <= reach.
 bool iso_reachable(float a, float b, float reach) {
-    if (BLEND != 3u) return abs(a - iso.x) + abs(b - iso.x) <= reach;
+    if (BLEND != BLEND_HYBRID) return abs(a - iso.x) + abs(b - iso.x) <= reach;
     for (int j = 0; j < int(iso.z); j++) {
         if (abs(a - hybrid_values[j]) + abs(b - hybrid_values[j]) <= reach) return true;
     }
@@ -264,7 +264,7 @@ bool iso_scan(Ray r, inout float ta, inout float va, inout float tb, inout float
         bool found = iso_crossed(a_v, b_v)
             || (L > 0.0 && iso.w > 0.0 && iso_subdivide(r, a_t, a_v, b_t, b_v, L, n));
         if (!found) return false;
-        if (BLEND == 2u) {
+        if (BLEND == BLEND_ISO) {
             ta = a_t;
             va = a_v;
             tb = b_t;
@@ -357,7 +357,7 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
     vec2 clip = clip_interval(r.o, dir);
     if (!(clip.x < clip.y)) return vec4(0.0);
     float t_start = max(max(t_image, t_in), clip.x);
-    if (BLEND == 2u && sdf.y > 0.0) {
+    if (BLEND == BLEND_ISO && sdf.y > 0.0) {
         return sdf_trace(r, t_start, t_end, samples, t_opaque);
     }
     float k = max(ceil((t_start - t_in) / h - offset), 0.0);
@@ -373,7 +373,7 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
     // the last sample was inside an occupied cell, so the first sample past
     // it is taken even where it lies in a skipped cell.
     float iso_t = t_start;
-    float iso_v = BLEND >= 2u ? sample_volume(r.o + dir * t_start) : 0.0;
+    float iso_v = BLEND >= BLEND_ISO ? sample_volume(r.o + dir * t_start) : 0.0;
     bool iso_pending = false;
     // Hybrid: whether a surface has been crossed (DVR counts behind it).
     bool behind = false;
@@ -411,14 +411,14 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
             float range;
             bool occupied = cell_at(p, clo, chi, range);
             float t_exit = t + exit_distance(p, dir, clo, chi);
-            if (BLEND >= 2u && occupied) {
+            if (BLEND >= BLEND_ISO && occupied) {
                 cell_t0 = max(t - exit_distance(p, -dir, clo, chi), iso_t);
                 cell_t1 = t_exit;
                 cell_range = range;
             }
             k_cell_end = max(ceil((min(t_exit, t_end) - t_in) / h - offset), k + 1.0);
             if (!occupied) {
-                if (BLEND >= 2u && iso_pending) {
+                if (BLEND >= BLEND_ISO && iso_pending) {
                     // The skipped cell holds no surface and no opacity:
                     // only the crossing into it is left to find, between
                     // the last sample and its exit from the occupied cells.
@@ -434,7 +434,7 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
                     if (iso_scan(r, ta, va, tb, vb, L, n, acc, behind)) {
                         return iso_finish(r, ta, va, tb, vb, n, samples, t_opaque);
                     }
-                    if (BLEND == 3u && acc.a >= march.z) {
+                    if (BLEND == BLEND_HYBRID && acc.a >= march.z) {
                         samples = n;
                         t_opaque = t;
                         return acc;
@@ -464,11 +464,11 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
         }
         k += 1.0;
         n++;
-        if (BLEND == 1u) {
+        if (BLEND == BLEND_MIP) {
             mx = max(mx, sample_brick(b, p));
             continue;
         }
-        if (BLEND >= 2u) {
+        if (BLEND >= BLEND_ISO) {
             float v = sample_brick(b, p);
             // The interval from the last evaluated point: consecutive
             // samples, or, entering from skipped cells (which hold no
@@ -506,7 +506,7 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
             iso_pending = true;
             prev_t1 = cell_t1;
             prev_range = cell_range;
-            if (BLEND == 3u) {
+            if (BLEND == BLEND_HYBRID) {
                 if (behind) {
                     // Unshaded DVR behind the first crossing (the table's
                     // opacities are corrected for the step), or styled.
@@ -514,7 +514,7 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
                     vec3 col = tf.rgb;
                     if (STYLE && tf.a > 0.0) col = style_sample(b, p, dir, k - 1.0, tf.r);
                     // Lit through deep shadow maps: the scattered light.
-                    if (SCATTER == 4u && tf.a > 0.0) col = scatter_source(b.index, b.lo, p, view, tf.rgb);
+                    if (SCATTER == SCATTER_DEEP && tf.a > 0.0) col = scatter_source(b.index, b.lo, p, view, tf.rgb);
                     acc += (1.0 - acc.a) * vec4(col * tf.a, tf.a);
                 }
                 if (acc.a >= march.z) {
@@ -553,7 +553,7 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
         if (c.a <= 0.0) continue;
 #ifndef PREINT
         // (Scattering never runs pre-integrated: its variants leave it out.)
-        if (SCATTER > 0u) {
+        if (SCATTER != SCATTER_OFF) {
             float coord = tf_map.x * sample_brick(b, p) + tf_map.y;
             if (SHADING && scatter_surface.z > 0.0 && coord >= scatter_surface.x
                 && coord <= scatter_surface.y) {
@@ -577,11 +577,11 @@ vec4 cast_ray(uvec2 px, out uint samples, out float t_opaque) {
             return acc;
         }
     }
-    if (BLEND == 1u) {
+    if (BLEND == BLEND_MIP) {
         vec4 tf = n > 0u ? tf_lookup(mx) : vec4(0.0);
         acc = vec4(tf.rgb * tf.a, tf.a);
     }
-    if (BLEND >= 2u && iso_t < t_end) {
+    if (BLEND >= BLEND_ISO && iso_t < t_end) {
         // Crossings between the last evaluated point and the ray's end
         // (adaptively sampled where the end lies in the last sample's cell).
         float v = sample_volume(r.o + dir * t_end);

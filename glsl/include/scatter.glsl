@@ -65,12 +65,12 @@ vec3 scatter_source(uint brick, vec3 lo, vec3 p, vec3 view, vec3 c) {
     for (int i = 0; i < int(scatter.x); i++) {
         float e;
         vec3 l = light_toward(i, p, e);
-        float t = SCATTER == 2u ? shadow_transmittance(brick, lo, p, i)
-            : SCATTER == 4u ? dsm_transmittance(i, p) : 1.0;
+        float t = SCATTER == SCATTER_SHADOW_VOLUME ? shadow_transmittance(brick, lo, p, i)
+            : SCATTER == SCATTER_DEEP ? dsm_transmittance(i, p) : 1.0;
         lin += (e * t * phase_eval(uint(scatter_albedo.w), scatter_phase.xyz, -dot(l, view)))
             * light_rgb[i].rgb;
     }
-    if (SCATTER == 4u) {
+    if (SCATTER == SCATTER_DEEP) {
         // The multiple-scattering approximation's indirect light (the
         // deep shadow map's second, low-resolution maps, one per
         // directional light), scattered isotropically.

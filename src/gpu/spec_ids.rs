@@ -4,7 +4,9 @@
 //! SPEC_DTYPE) const uint DTYPE = 0;`), records each module's constants
 //! (name, id) in `shaders::INTERFACES`, and a test checks every module
 //! against this table by name, as it does the bindings. Rust sets them
-//! as `(spec_ids::DTYPE, value)`. Plain std: no crate.
+//! as `(spec_ids::DTYPE, value)`. The values of the mode constants
+//! (`BLEND_*`, `SCATTER_*`) come from here too: build.rs defines each as a
+//! GLSL `uint` (`SCATTER == SCATTER_DEEP`). Plain std: no crate.
 
 macro_rules! spec_ids {
     ($($(#[doc = $doc:literal])* $name:ident = $id:literal,)*) => {
@@ -49,4 +51,34 @@ spec_ids! {
     STORAGE = 15,
     /// `rtvg bench-cubic`: the construction.
     VARIANT = 16,
+}
+
+macro_rules! mode_values {
+    ($($(#[doc = $doc:literal])* $name:ident = $v:literal,)*) => {
+        $($(#[doc = $doc])* pub const $name: u32 = $v;)*
+        /// Every mode value: (GLSL name, value).
+        pub const VALUES: &[(&str, u32)] = &[$((stringify!($name), $v)),*];
+    };
+}
+
+mode_values! {
+    /// `BLEND`: emission-absorption compositing.
+    BLEND_DVR = 0,
+    /// `BLEND`: maximum intensity projection.
+    BLEND_MIP = 1,
+    /// `BLEND`: the first isosurface hit.
+    BLEND_ISO = 2,
+    /// `BLEND`: isosurfaces with DVR behind them.
+    BLEND_HYBRID = 3,
+    /// `SCATTER`: no volume illumination.
+    SCATTER_OFF = 0,
+    /// `SCATTER`: every light unattenuated.
+    SCATTER_UNSHADOWED = 1,
+    /// `SCATTER`: through the shadow volume.
+    SCATTER_SHADOW_VOLUME = 2,
+    /// `SCATTER`: half-angle slicing (its own passes; the ray caster does
+    /// not run).
+    SCATTER_HALF_ANGLE = 3,
+    /// `SCATTER`: through deep shadow maps.
+    SCATTER_DEEP = 4,
 }

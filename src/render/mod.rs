@@ -39,7 +39,7 @@ use geometry::GeometryPass;
 use gpu_allocator::MemoryLocation;
 use occlusion::Occlusion;
 use post::Post;
-use raycast::{Raycast, RaycastKey};
+use raycast::{Raycast, RaycastKey, ScatterPath};
 use raysetup::{RaySetup, RaySetupMode};
 use readback::ReadbackMode;
 use std::sync::Arc;
@@ -528,13 +528,7 @@ impl Renderer {
             style,
             // Pre-integrated tables hold TF colours: style TFs sample.
             preint: s.preintegrated && s.blend == BlendMode::Dvr && !style && scatter.is_none(),
-            scatter: match scatter.map(|sc| sc.shadows) {
-                None => 0,
-                Some(crate::model::scatter::Shadows::None) => 1,
-                Some(crate::model::scatter::Shadows::Volume { .. }) => 2,
-                Some(crate::model::scatter::Shadows::HalfAngle { .. }) => 3,
-                Some(crate::model::scatter::Shadows::Deep { .. }) => 4,
-            },
+            scatter: ScatterPath::of(scatter),
             mesh_shadows: false,
             jitter: s.jitter,
             deferred: deferred || probe,
@@ -542,8 +536,8 @@ impl Renderer {
         };
         let meshes = f.geometry.filter(|g| !g.is_empty());
         // Meshes occlude the light of a lit volume with shadows.
-        let occluding = meshes.filter(|_| matches!(key.scatter, 2 | 3 | 4));
-        key.mesh_shadows = key.scatter == 2 && occluding.is_some();
+        let occluding = meshes.filter(|_| key.scatter.shadowed());
+        key.mesh_shadows = key.scatter == ScatterPath::ShadowVolume && occluding.is_some();
         match occluding {
             Some(g) => light::Occluders::ensure(&mut self.occluders, &gpu, g)?,
             None => self.occluders = None,
@@ -555,7 +549,11 @@ impl Renderer {
             if let Some(p) = self.geometry.as_mut() {
                 p.upload(&gpu, g)?;
                 // Meshes receive shadows through deep shadow maps.
-                p.ensure_lit(&gpu, &self.frame_layout, key.scatter == 4)?;
+                p.ensure_lit(
+                    &gpu,
+                    &self.frame_layout,
+                    key.scatter == ScatterPath::DeepShadowMap,
+                )?;
             }
             self.raysetup.ensure_geometry(&gpu, &self.frame_layout)?;
             self.post.ensure_geometry(&gpu)?;
@@ -571,7 +569,7 @@ impl Renderer {
                 s.unit(f.volume),
             )?;
         }
-        if key.scatter != 3 {
+        if key.scatter != ScatterPath::HalfAngle {
             self.raycast.ensure(&gpu, key)?;
         }
         if deferred || probe {
@@ -639,7 +637,7 @@ impl Renderer {
                 self.slots.len(),
             )?);
         }
-        if let (2, Some(sc)) = (key.scatter, scatter) {
+        if let (ScatterPath::ShadowVolume, Some(sc)) = (key.scatter, scatter) {
             if self.shadow.is_none() {
                 self.shadow = Some(light::ShadowVolume::new(
                     &gpu,
@@ -663,7 +661,7 @@ impl Renderer {
             // No shadow volume exists unless the frame uses it.
             self.shadow = None;
         }
-        if let (3, Some(sc)) = (key.scatter, scatter) {
+        if let (ScatterPath::HalfAngle, Some(sc)) = (key.scatter, scatter) {
             if self.half.is_none() {
                 self.half = Some(halfangle::HalfAngle::new(
                     &gpu,
@@ -686,7 +684,7 @@ impl Renderer {
         } else {
             self.half = None;
         }
-        if key.scatter == 4 {
+        if key.scatter == ScatterPath::DeepShadowMap {
             if self.dsm.is_none() {
                 self.dsm = Some(dsm::DeepShadowMap::new(
                     &gpu,
@@ -750,7 +748,10 @@ impl Renderer {
             geometry: with_geometry,
             feedback: key.feedback,
         };
-        if let (Some(sc), Some(d)) = (scatter.filter(|_| key.scatter == 4), self.dsm.as_mut()) {
+        if let (Some(sc), Some(d)) = (
+            scatter.filter(|_| key.scatter == ScatterPath::DeepShadowMap),
+            self.dsm.as_mut(),
+        ) {
             // Built (layer by layer, synchronously) before the frame when
             // what it depends on changed.
             let tf_table = self.tables.tf().expect("TF table");
@@ -803,7 +804,7 @@ impl Renderer {
                 self.occluders.as_ref(),
             )?;
         }
-        if let (3, Some(h)) = (key.scatter, self.half.as_ref()) {
+        if let (ScatterPath::HalfAngle, Some(h)) = (key.scatter, self.half.as_ref()) {
             let tf_table = self.tables.tf().expect("TF table");
             h.add(
                 &mut graph,

@@ -22,6 +22,54 @@ use std::collections::HashMap;
 use std::sync::Arc;
 
 /// What selects a ray-caster pipeline.
+/// How the ray caster lights the volume (`SCATTER` in
+/// glsl/include/scatter.glsl), from the scene's scattering table.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ScatterPath {
+    /// No volume illumination (Blinn-Phong or none).
+    Off,
+    /// Single scattering, every light unattenuated.
+    Unshadowed,
+    /// Through the shadow volume.
+    ShadowVolume,
+    /// Half-angle slicing: its own passes, the ray caster does not light.
+    HalfAngle,
+    /// Through deep shadow maps.
+    DeepShadowMap,
+}
+
+impl ScatterPath {
+    pub fn of(scatter: Option<&crate::model::scatter::Scattering>) -> Self {
+        use crate::model::scatter::Shadows;
+        match scatter.map(|sc| sc.shadows) {
+            None => ScatterPath::Off,
+            Some(Shadows::None) => ScatterPath::Unshadowed,
+            Some(Shadows::Volume { .. }) => ScatterPath::ShadowVolume,
+            Some(Shadows::HalfAngle { .. }) => ScatterPath::HalfAngle,
+            Some(Shadows::Deep { .. }) => ScatterPath::DeepShadowMap,
+        }
+    }
+
+    /// The `SCATTER` specialization constant's value (src/gpu/spec_ids.rs).
+    pub fn code(self) -> u32 {
+        match self {
+            ScatterPath::Off => ids::SCATTER_OFF,
+            ScatterPath::Unshadowed => ids::SCATTER_UNSHADOWED,
+            ScatterPath::ShadowVolume => ids::SCATTER_SHADOW_VOLUME,
+            ScatterPath::HalfAngle => ids::SCATTER_HALF_ANGLE,
+            ScatterPath::DeepShadowMap => ids::SCATTER_DEEP,
+        }
+    }
+
+    /// Whether the light is attenuated by the volume (and so by meshes).
+    pub fn shadowed(self) -> bool {
+        matches!(
+            self,
+            ScatterPath::ShadowVolume | ScatterPath::HalfAngle | ScatterPath::DeepShadowMap
+        )
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct RaycastKey {
     pub stage: RaycastStage,
@@ -41,7 +89,7 @@ pub struct RaycastKey {
     /// Volume illumination of DVR samples: 0 off, 1 unattenuated light,
     /// 2 through the shadow volume (`glsl/include/scatter.glsl`), 4
     /// through deep shadow maps (`glsl/include/dsm.glsl`).
-    pub scatter: u8,
+    pub scatter: ScatterPath,
     /// With `scatter` 2: the shadow volume holds the meshes' visibility
     /// (specialization constant 12).
     pub mesh_shadows: bool,
@@ -152,10 +200,10 @@ impl Raycast {
             (
                 ids::BLEND,
                 match key.blend {
-                    BlendMode::Dvr => 0,
-                    BlendMode::Mip => 1,
-                    BlendMode::Iso => 2,
-                    BlendMode::Hybrid => 3,
+                    BlendMode::Dvr => ids::BLEND_DVR,
+                    BlendMode::Mip => ids::BLEND_MIP,
+                    BlendMode::Iso => ids::BLEND_ISO,
+                    BlendMode::Hybrid => ids::BLEND_HYBRID,
                 },
             ),
             (ids::SHADING, key.shading as u32),
@@ -164,7 +212,7 @@ impl Raycast {
             (ids::PACKED, key.packed as u32),
             (ids::PROBE, key.probe as u32),
             (ids::STYLE, key.style as u32),
-            (ids::SCATTER, key.scatter as u32),
+            (ids::SCATTER, key.scatter.code()),
             (ids::MESH, key.mesh_shadows as u32),
         ];
         let name = format!(
@@ -181,11 +229,13 @@ impl Raycast {
             if key.shading { ", shaded" } else { "" },
             if key.style { ", styled" } else { "" },
             match key.scatter {
-                1 => ", scattering",
-                2 if key.mesh_shadows => ", scattering with the shadow volume and mesh shadows",
-                2 => ", scattering with the shadow volume",
-                4 => ", scattering with deep shadow maps",
-                _ => "",
+                ScatterPath::Unshadowed => ", scattering",
+                ScatterPath::ShadowVolume if key.mesh_shadows => {
+                    ", scattering with the shadow volume and mesh shadows"
+                }
+                ScatterPath::ShadowVolume => ", scattering with the shadow volume",
+                ScatterPath::DeepShadowMap => ", scattering with deep shadow maps",
+                ScatterPath::Off | ScatterPath::HalfAngle => "",
             },
             if key.preint { ", pre-integrated" } else { "" },
             if key.jitter { ", jittered" } else { "" }
@@ -254,7 +304,7 @@ impl Raycast {
             _ => (tf, tf),
         };
         let (shadow_index, shadow_pool) = match (key.scatter, shadow) {
-            (2 | 4, Some(sv)) => sv,
+            (ScatterPath::ShadowVolume | ScatterPath::DeepShadowMap, Some(sv)) => sv,
             _ => (tf, tf),
         };
         let mut binds = vec![
@@ -305,7 +355,10 @@ impl Raycast {
         if let Some(pre) = pre {
             cast_uses.push(uses(pre, Access::StorageRead(stages)));
         }
-        if matches!(key.scatter, 2 | 4) {
+        if matches!(
+            key.scatter,
+            ScatterPath::ShadowVolume | ScatterPath::DeepShadowMap
+        ) {
             cast_uses.push(uses(shadow_index, Access::StorageRead(stages)));
             cast_uses.push(uses(shadow_pool, Access::StorageRead(stages)));
         }
