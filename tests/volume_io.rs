@@ -1089,3 +1089,31 @@ fn auto_tf_on_a_generated_sdf_is_a_shell_at_zero() {
         .iter()
         .any(|n| n.contains("Otsu") || n.contains("background peak")));
 }
+
+/// A NIfTI-1 .hdr/.img pair (and an Analyze 7.5 one, big-endian) is an
+/// error that says so and how to convert it, whichever half is named; a
+/// .img beside no such header is read as raw and fails for want of dims.
+#[test]
+fn nifti_pairs_are_an_error_saying_so() {
+    for (name, big) in [("pair-le", false), ("pair-be", true)] {
+        let hdr = tmp(&format!("{name}.hdr"));
+        let img = tmp(&format!("{name}.img"));
+        let mut h = vec![0u8; 348];
+        let size = if big { 348u32.to_be_bytes() } else { 348u32.to_le_bytes() };
+        h[..4].copy_from_slice(&size);
+        h[344..348].copy_from_slice(b"ni1\0");
+        std::fs::write(&hdr, &h).unwrap();
+        std::fs::write(&img, [0u8; 64]).unwrap();
+        for p in [&hdr, &img] {
+            let e = Volume::open(p, None).unwrap_err().to_string();
+            assert!(
+                e.contains(".hdr/.img pair") && e.contains(".nii.gz") && e.contains(&*p.to_string_lossy()),
+                "{e}"
+            );
+        }
+    }
+    let lone = tmp("lone.img");
+    std::fs::write(&lone, [0u8; 64]).unwrap();
+    let e = Volume::open(&lone, None).unwrap_err().to_string();
+    assert!(!e.contains(".hdr/.img pair"), "{e}");
+}

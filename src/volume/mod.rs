@@ -207,6 +207,21 @@ pub const MAX_HEADER_LINE: usize = 64 << 10;
 
 /// Opens `path` for reading if it is a regular file: a FIFO would block the
 /// open, a device (/dev/zero) never ends, a directory is no volume.
+/// The header of a NIfTI-1 / Analyze 7.5 pair that `path` (`X.hdr` or
+/// `X.img`) belongs to: `X.hdr` when it is a regular file whose first word
+/// is 348, the header size, in either byte order.
+fn nifti_pair_header(path: &Path) -> Option<PathBuf> {
+    let hdr = path.with_extension("hdr");
+    let meta = std::fs::metadata(&hdr).ok()?;
+    if !meta.is_file() || meta.len() < 348 {
+        return None;
+    }
+    let mut first = [0u8; 4];
+    use std::io::Read;
+    std::fs::File::open(&hdr).ok()?.read_exact(&mut first).ok()?;
+    (u32::from_le_bytes(first) == 348 || u32::from_be_bytes(first) == 348).then_some(hdr)
+}
+
 pub fn open_regular(path: &Path) -> VolumeResult<std::fs::File> {
     let meta = std::fs::metadata(path).map_err(io_err(path))?;
     if !meta.is_file() {
@@ -518,6 +533,19 @@ impl Volume {
             "nrrd" | "nhdr" => nrrd::read(path),
             "mhd" | "mha" => mhd::read(path),
             _ if dicom::is_dicom(path) => dicom::read(path),
+            "hdr" | "img" if nifti_pair_header(path).is_some() => {
+                let hdr = nifti_pair_header(path).unwrap_or_default();
+                Err(invalid(
+                    path,
+                    format!(
+                        "a NIfTI-1 (or Analyze 7.5) .hdr/.img pair (header {}): rtvg reads single-file NIfTI; \
+                         convert the pair to .nii.gz, e.g. with nibabel: \
+                         nibabel.save(nibabel.load(\"{}\"), \"out.nii.gz\")",
+                        hdr.display(),
+                        hdr.display()
+                    ),
+                ))
+            }
             _ => raw::read(path, raw),
         }?;
         v.path = Some(path.to_path_buf());
