@@ -1099,7 +1099,11 @@ fn nifti_pairs_are_an_error_saying_so() {
         let hdr = tmp(&format!("{name}.hdr"));
         let img = tmp(&format!("{name}.img"));
         let mut h = vec![0u8; 348];
-        let size = if big { 348u32.to_be_bytes() } else { 348u32.to_le_bytes() };
+        let size = if big {
+            348u32.to_be_bytes()
+        } else {
+            348u32.to_le_bytes()
+        };
         h[..4].copy_from_slice(&size);
         h[344..348].copy_from_slice(b"ni1\0");
         std::fs::write(&hdr, &h).unwrap();
@@ -1107,7 +1111,9 @@ fn nifti_pairs_are_an_error_saying_so() {
         for p in [&hdr, &img] {
             let e = Volume::open(p, None).unwrap_err().to_string();
             assert!(
-                e.contains(".hdr/.img pair") && e.contains(".nii.gz") && e.contains(&*p.to_string_lossy()),
+                e.contains(".hdr/.img pair")
+                    && e.contains(".nii.gz")
+                    && e.contains(&*p.to_string_lossy()),
                 "{e}"
             );
         }

@@ -218,7 +218,10 @@ fn nifti_pair_header(path: &Path) -> Option<PathBuf> {
     }
     let mut first = [0u8; 4];
     use std::io::Read;
-    std::fs::File::open(&hdr).ok()?.read_exact(&mut first).ok()?;
+    std::fs::File::open(&hdr)
+        .ok()?
+        .read_exact(&mut first)
+        .ok()?;
     (u32::from_le_bytes(first) == 348 || u32::from_be_bytes(first) == 348).then_some(hdr)
 }
 
