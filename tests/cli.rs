@@ -211,6 +211,19 @@ fn scene_typo_and_bad_values_name_key_and_line() {
         "{e}"
     );
 
+    // A generated volume's bad spacing is reported under `spacing`, on its
+    // line (it was reported as `dims`).
+    let (ok, e) = render_scene(
+        &p,
+        "[volume]\ngenerate = { kind = \"sphere\" }\ndims = [8, 8, 8]\nspacing = [1, 0, 1]\n",
+        &[],
+    );
+    assert!(!ok);
+    assert!(
+        e.contains("line 4") && e.contains("spacing") && !e.contains("dims"),
+        "{e}"
+    );
+
     let (ok, e) = render_scene(&p, "[volume]\nfile = \"nothere.nrrd\"\n", &[]);
     assert!(!ok);
     assert!(e.contains("nothere.nrrd") && e.contains("not found"), "{e}");

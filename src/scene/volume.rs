@@ -87,6 +87,14 @@ pub(crate) fn build(
                     dims,
                     spacing: v.spacing.unwrap_or([1.0; 3]),
                 };
+                // Each error under its own key: the spacing, the field's
+                // parameters, then the grid.
+                crate::volume::check_spacing(
+                    Path::new(&format!("generated:{}", kind.name())),
+                    g.spacing,
+                )
+                .map_err(|e| cx.err("volume", "spacing", e))?;
+                kind.check().map_err(|e| cx.err("volume", "generate", e))?;
                 // Virtual: never stored, bricks evaluated from the field when
                 // uploaded (volumes far larger than memory).
                 if v.virtual_ == Some(true) {
