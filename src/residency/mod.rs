@@ -789,87 +789,83 @@ impl Residency {
         if split && self.pool_addresses[slot].is_none() {
             self.pool_addresses[slot] = Some(pool_addresses(&self.gpu, slot)?);
         }
-        let gradient_buffers: &[Buffer] = self
-            .gradient_pool
-            .as_ref()
-            .map(|g| &g.pool[..])
-            .unwrap_or(&[]);
-        // Without gradients the index values fill the scales' binding.
-        let scales = self
-            .gradient_pool
-            .as_ref()
-            .map(|g| &g.scales)
-            .unwrap_or(&self.index_values);
-        // Without a split the index values fill the addresses' binding
-        // (only the POOL_SPLIT variants declare it).
-        let addresses = match (split, &self.pool_addresses[slot]) {
-            (true, Some(b)) => b,
-            _ => &self.index_values,
-        };
         // The set is made anew when a bound buffer or a pool buffer (whose
         // address the block holds) changed.
-        let gradient_first = gradient_buffers.first().unwrap_or(&self.pool[0]);
-        let handles: Vec<u64> = [
-            &self.pool[0],
-            gradient_first,
-            addresses,
-            &self.index,
-            &self.index_values,
-            &self.skip_grid,
-            &self.feedback[slot],
-            scales,
-        ]
-        .iter()
-        .map(|b| b.id)
-        .chain(self.pool.iter().map(|b| b.id))
-        .chain(gradient_buffers.iter().map(|b| b.id))
-        .collect();
+        let gradient_buffers = self.gradient_pool.as_ref().map_or(&[][..], |g| &g.pool[..]);
+        let handles: Vec<u64> = self
+            .volume_binds(slot)
+            .iter()
+            .map(|(_, b)| b.id)
+            .chain(self.pool.iter().chain(gradient_buffers).map(|b| b.id))
+            .collect();
         if self.volume_sets[slot].as_ref().map(|(_, h)| h) == Some(&handles) {
             return Ok(());
         }
-        let mut block = [0u8; POOL_ADDRESSES_BYTES];
-        let addr = |b: Option<&Buffer>| b.map(|b| b.device_address()).unwrap_or(0);
-        for k in 0..MAX_POOL_BINDINGS {
-            // Entries past the pool's buffers repeat the first (never read:
-            // the shaders clamp the slot to the pool).
-            let brick = addr(self.pool.get(k).or(self.pool.first()));
-            let grad = addr(gradient_buffers.get(k).or(gradient_buffers.first()));
-            block[8 * k..8 * k + 8].copy_from_slice(&brick.to_le_bytes());
-            block[32 + 8 * k..40 + 8 * k].copy_from_slice(&grad.to_le_bytes());
+        if split {
+            let block = self.pool_address_block();
+            // This frame slot's previous frame has completed (its fence),
+            // so nothing reads the block being written.
+            if let Some(b) = self.pool_addresses[slot].as_mut() {
+                b.write(0, &block)?;
+            }
         }
-        block[64..68].copy_from_slice(&(self.slots as u32).to_le_bytes());
-        // This frame slot's previous frame has completed (its fence), so
-        // nothing reads the block being written.
-        if let Some(b) = self.pool_addresses[slot].as_mut().filter(|_| split) {
-            b.write(0, &block)?;
-        }
-        let addresses = match (split, &self.pool_addresses[slot]) {
-            (true, Some(b)) => b,
+        // A new set rather than a rewrite: bindings left out must not keep
+        // pointing at destroyed buffers.
+        let set = DescriptorSet::new(&self.gpu, &self.volume_layout, "volume")?;
+        let writes: Vec<(&str, Bind)> = self
+            .volume_binds(slot)
+            .iter()
+            .map(|(n, b)| (*n, Bind::Buffer(b)))
+            .collect();
+        set.write(&writes);
+        self.volume_sets[slot] = Some((set, handles));
+        Ok(())
+    }
+
+    /// Set 1's buffers for frame slot `slot`. Bindings a volume has no
+    /// buffer for hold one the set has anyway: without gradients the brick
+    /// pool and the index values fill the gradient bindings, and without a
+    /// split the index values fill `PoolAddresses` (only the POOL_SPLIT
+    /// variants declare it).
+    fn volume_binds(&self, slot: usize) -> [(&'static str, &Buffer); 8] {
+        let g = self.gradient_pool.as_ref();
+        let addresses = match &self.pool_addresses[slot] {
+            Some(b) if self.pool.len() > 1 => b,
             _ => &self.index_values,
         };
-        let scales = self
-            .gradient_pool
-            .as_ref()
-            .map(|g| &g.scales)
-            .unwrap_or(&self.index_values);
-        let gradient_first = gradient_buffers.first().unwrap_or(&self.pool[0]);
-        let binds: [(&str, &Buffer); 8] = [
+        [
             ("BrickPool", &self.pool[0]),
-            ("GradientPool", gradient_first),
+            ("GradientPool", g.map_or(&self.pool[0], |g| &g.pool[0])),
             ("PoolAddresses", addresses),
             ("IndexTexture", &self.index),
             ("IndexValues", &self.index_values),
             ("SkipCells", &self.skip_grid),
             ("BrickFeedback", &self.feedback[slot]),
-            ("GradientScales", scales),
-        ];
-        // A new set rather than a rewrite: bindings left out must not keep
-        // pointing at destroyed buffers.
-        let set = DescriptorSet::new(&self.gpu, &self.volume_layout, "volume")?;
-        let writes: Vec<(&str, Bind)> = binds.iter().map(|(n, b)| (*n, Bind::Buffer(b))).collect();
-        set.write(&writes);
-        self.volume_sets[slot] = Some((set, handles));
-        Ok(())
+            (
+                "GradientScales",
+                g.map_or(&self.index_values, |g| &g.scales),
+            ),
+        ]
+    }
+
+    /// The `PoolAddresses` block: the brick and gradient pools' buffer
+    /// addresses and the slot count. Entries past the pool's buffers
+    /// repeat the first (never read: the shaders clamp the slot to the
+    /// pool).
+    fn pool_address_block(&self) -> [u8; POOL_ADDRESSES_BYTES] {
+        let mut block = [0u8; POOL_ADDRESSES_BYTES];
+        let gradient_buffers = self.gradient_pool.as_ref().map_or(&[][..], |g| &g.pool[..]);
+        let addr = |bufs: &[Buffer], k: usize| {
+            bufs.get(k)
+                .or(bufs.first())
+                .map_or(0, |b| b.device_address())
+        };
+        for k in 0..MAX_POOL_BINDINGS {
+            block[8 * k..8 * k + 8].copy_from_slice(&addr(&self.pool, k).to_le_bytes());
+            block[32 + 8 * k..40 + 8 * k].copy_from_slice(&addr(gradient_buffers, k).to_le_bytes());
+        }
+        block[64..68].copy_from_slice(&(self.slots as u32).to_le_bytes());
+        block
     }
 
     /// Set 1's layout (one for every pool size, with or without
