@@ -7,8 +7,9 @@ use crate::common;
 
 use ash::vk;
 use common::*;
-use rtvg::gpu::{overwrites, uses, Access, Buffer, Graph, Stages};
-use rtvg::render::{ExtraPass, FrameIo, Renderer, RendererOptions};
+use rtvg::gpu::{overwrites, uses, Access, Buffer, GpuResult, Graph, Stages};
+use rtvg::render::feature::{Board, Feature};
+use rtvg::render::{FrameIo, Renderer, RendererOptions};
 use rtvg::volume::generate::{Generated, GeneratedKind};
 use std::rc::Rc;
 
@@ -20,8 +21,13 @@ struct CopyOutput {
     copy: Rc<Buffer>,
 }
 
-impl ExtraPass for CopyOutput {
-    fn add<'a>(&'a self, graph: &mut Graph<'a>, io: &FrameIo<'a>) {
+impl Feature for CopyOutput {
+    fn record<'a>(
+        &'a self,
+        graph: &mut Graph<'a>,
+        io: &FrameIo<'a>,
+        _board: &Board<'a>,
+    ) -> GpuResult<()> {
         let t = io.targets;
         let copy = &*self.copy;
         graph
@@ -42,6 +48,7 @@ impl ExtraPass for CopyOutput {
                 |_| {},
             );
         }
+        Ok(())
     }
 }
 

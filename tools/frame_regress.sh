@@ -10,6 +10,8 @@
 #                                      (RMSE and largest difference per EXR)
 # Needs RTVG_DATA pointing at the shared volumes for the file-backed scenes
 # (those are skipped without it). Images are 96x96 to keep it quick.
+# Every shipped scene in tools/scenes is rendered but cranium.toml, whose
+# raw file tools/fetch-data.sh downloads (not on a machine without it).
 set -euo pipefail
 bin=${1:?usage: frame_regress.sh RTVG_BINARY OUT_DIR}
 out=${2:?usage: frame_regress.sh RTVG_BINARY OUT_DIR}
@@ -43,6 +45,19 @@ run sphere-iso tools/scenes/sphere-sdf.toml --blend iso
 run hybrid-torus tools/scenes/hybrid-torus.toml
 run torus-style tools/scenes/torus-style.toml
 run torus-flow tools/scenes/torus-flow.toml
+# The deferred isosurface, adaptive sampling of a thin shell.
+run torus-sdf tools/scenes/torus-sdf.toml
+run shell tools/scenes/shell.toml
+# Volume illumination with a mesh: occluding the light (shadow volume,
+# half-angle slicing), lit and shadowed through deep shadow maps, and the
+# isosurface lit through them.
+run torus-light-unshadowed tools/scenes/torus-light.toml --shadows none
+run torus-light tools/scenes/torus-light.toml
+run torus-light-half-angle tools/scenes/torus-light.toml --shadows half-angle
+run torus-light-deep tools/scenes/torus-light.toml --shadows deep
+run torus-light-iso-deep tools/scenes/torus-light.toml --shadows deep --blend iso --iso-value 0.0
+# A virtual generated volume out of core.
+run virtual-2048 tools/scenes/virtual-2048.toml
 if [ -n "${RTVG_DATA:-}" ]; then
   run bonsai tools/scenes/bonsai.toml
   run bonsai-compute tools/scenes/bonsai.toml --stage compute
@@ -61,4 +76,9 @@ if [ -n "${RTVG_DATA:-}" ]; then
   run bonsai-light tools/scenes/bonsai-light.toml
   run bonsai-light-half-angle tools/scenes/bonsai-light.toml --shadows half-angle
   run head-dsm tools/scenes/vhf_head_ct_dsm.toml
+  run head-soft tools/scenes/vhf_head_ct_soft.toml
+  run headsq tools/scenes/headsq.toml
+  run hydrogen tools/scenes/hydrogen_orbital.toml
+  run ironprot tools/scenes/ironprot.toml
+  run tooth tools/scenes/tooth_u16.toml
 fi

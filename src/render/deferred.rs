@@ -8,6 +8,7 @@
 //! shading pass lights the hits from those images
 //! (`glsl/deferred/shade.comp`). The images exist only in such frames.
 
+use super::feature::{Board, Feature, Prepare};
 use super::FrameIo;
 use crate::gpu::spec_ids as ids;
 use crate::gpu::{
@@ -127,6 +128,21 @@ pub struct Deferred {
     /// Per frame slot, only once a frame asked for them: host copies of
     /// the three images (hit, normal + k1, direction + k2).
     aov: Vec<Option<[Buffer; 3]>>,
+    /// This frame's choices (set by `prepare`).
+    frame: DeferredFrame,
+}
+
+/// What one frame asks of the deferred pipeline.
+#[derive(Clone, Copy, Default)]
+struct DeferredFrame {
+    /// Read the images back.
+    aov: bool,
+    /// The intersection pass was a one-pass frame's probe.
+    probe: bool,
+    /// The shading pass shades (`FramePlan::deferred_shades`).
+    shades: bool,
+    /// The shading pass reads the deep shadow map.
+    lit: bool,
 }
 
 /// The deferred images of one frame on the host (`Frame::readback_aov`),
@@ -171,6 +187,7 @@ impl Deferred {
             curvature_tf: None,
             sphere_map: None,
             aov: Vec::new(),
+            frame: DeferredFrame::default(),
         })
     }
 
@@ -641,4 +658,84 @@ fn ensure_table<T: Clone + PartialEq>(
     let buf = Buffer::upload(gpu, name, &bytes, vk::BufferUsageFlags::STORAGE_BUFFER)?;
     *slot = Some((buf, table.to_vec()));
     Ok(())
+}
+
+/// The curvature flow's history holds for one view of one surface: the
+/// camera, the surface, the step, the value map, the volume and the flow.
+fn flow_key(f: &super::Frame, fl: &crate::model::illustrate::CurvatureFlow) -> Vec<u64> {
+    let (c, s) = (f.camera, f.settings);
+    let mut key: Vec<u64> = [c.eye, c.target, c.up]
+        .iter()
+        .flat_map(|v| v.to_array())
+        .chain([
+            c.fov_y,
+            s.iso_value,
+            s.step,
+            f.value_map.slope,
+            f.value_map.intercept,
+        ])
+        .chain(f.volume.spacing)
+        .chain([f.volume.range.0, f.volume.range.1])
+        .map(f64::to_bits)
+        .collect();
+    key.extend(f.volume.dims.map(|x| x as u64));
+    key.extend([fl.blend.to_bits(), fl.length.to_bits(), fl.along_k2 as u64]);
+    key
+}
+
+impl Feature for Deferred {
+    fn prepare(&mut self, cx: &Prepare, _board: &Board) -> GpuResult<()> {
+        let (f, plan, s) = (cx.frame, cx.plan, cx.frame.settings);
+        let deferred = plan.deferred();
+        self.ensure(
+            cx.gpu,
+            s.width,
+            s.height,
+            plan.pool.buffers,
+            plan.pool.packed,
+        )?;
+        self.ensure_style(cx.gpu, &s.style)?;
+        self.ensure_lit(cx.gpu, deferred && plan.lit_surfaces())?;
+        let flow = s.style.curvature_flow.as_ref().filter(|_| deferred);
+        self.ensure_flow(cx.gpu, flow, || {
+            flow.map_or(Vec::new(), |fl| flow_key(f, fl))
+        })?;
+        if plan.read_aov {
+            self.ensure_aov(cx.gpu, cx.slot)?;
+        }
+        self.frame = DeferredFrame {
+            aov: plan.read_aov,
+            probe: plan.probe,
+            shades: plan.deferred_shades(s),
+            lit: plan.lit_surfaces() && !plan.probe,
+        };
+        Ok(())
+    }
+    fn publish<'a>(&'a self, board: &mut Board<'a>) {
+        board.hit = self.targets.as_ref().map(|t| (&t.hit, &t.normal));
+    }
+    fn record<'a>(
+        &'a self,
+        graph: &mut Graph<'a>,
+        io: &FrameIo<'a>,
+        board: &Board<'a>,
+    ) -> GpuResult<()> {
+        let d = self.frame;
+        let pool = io.plan.pool;
+        let dsm = board.dsm.filter(|_| d.lit);
+        self.add(
+            graph,
+            io,
+            pool.buffers,
+            pool.packed,
+            d.aov,
+            d.probe,
+            d.shades,
+            board.tf(),
+            dsm,
+        )
+    }
+    fn memory(&self) -> Vec<(String, u64)> {
+        Deferred::memory(self)
+    }
 }

@@ -8,6 +8,7 @@
 //! only for such frames) lights them by the scattering model's lights,
 //! each through the map's medium depth and the occluder hierarchy.
 
+use super::feature::{Board, Feature, Prepare};
 use super::targets::{depth, NO_GEOMETRY_T};
 use super::{f32_bytes, FrameIo};
 use crate::geometry::Geometry;
@@ -233,5 +234,36 @@ impl GeometryPass {
             .flat_map(|g| [&g.positions, &g.normals, &g.indices, &g.materials])
             .map(|b| (b.name.clone(), b.size))
             .collect()
+    }
+}
+
+impl Feature for GeometryPass {
+    fn prepare(&mut self, cx: &Prepare, _board: &Board) -> GpuResult<()> {
+        self.upload(
+            cx.gpu,
+            cx.frame.geometry.expect("a geometry pass without meshes"),
+        )?;
+        // Meshes receive shadows through deep shadow maps.
+        let lit = cx.plan.meshes == crate::model::plan::Meshes::Lit;
+        self.ensure_lit(cx.gpu, cx.frame_layout, lit)
+    }
+    fn record<'a>(
+        &'a self,
+        graph: &mut Graph<'a>,
+        io: &FrameIo<'a>,
+        board: &Board<'a>,
+    ) -> GpuResult<()> {
+        let light = match (board.dsm, board.occluders) {
+            (Some((dsm_index, dsm_nodes)), Some(occluders)) => Some(MeshLight {
+                dsm_index,
+                dsm_nodes,
+                occluders,
+            }),
+            _ => None,
+        };
+        self.add(graph, io, light)
+    }
+    fn memory(&self) -> Vec<(String, u64)> {
+        GeometryPass::memory(self)
     }
 }

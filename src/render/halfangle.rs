@@ -20,6 +20,7 @@
 //! view direction w_v (|s . w_v| >= cos 45 degrees), so the central ray's
 //! samples are h apart; along the light the slab is d / (s . w_l).
 
+use super::feature::{Board, Feature, Prepare};
 use super::FrameIo;
 use crate::gpu::spec_ids as ids;
 use crate::gpu::{
@@ -682,5 +683,51 @@ impl HalfAngle {
         .iter()
         .map(|b| (b.name.clone(), b.size))
         .collect()
+    }
+}
+
+impl Feature for HalfAngle {
+    fn prepare(&mut self, cx: &Prepare, _board: &Board) -> GpuResult<()> {
+        let sc = cx
+            .frame
+            .settings
+            .scatter_lit()
+            .expect("half-angle slicing without scattering");
+        let pool = cx.plan.pool;
+        // Meshes occlude the light.
+        let meshes = cx.frame.geometry.filter(|_| cx.plan.has_meshes());
+        self.prepare(
+            cx.gpu,
+            cx.frame,
+            sc,
+            cx.residency,
+            pool.buffers,
+            pool.packed,
+            meshes,
+        )
+    }
+    fn uniforms(&self, u: &mut super::uniforms::FrameUniforms) {
+        if let Some(g) = self.geometry {
+            g.set_uniforms(u);
+        }
+    }
+    fn record<'a>(
+        &'a self,
+        graph: &mut Graph<'a>,
+        io: &FrameIo<'a>,
+        board: &Board<'a>,
+    ) -> GpuResult<()> {
+        let pool = io.plan.pool;
+        self.add(
+            graph,
+            io,
+            board.tf(),
+            pool.buffers,
+            pool.packed,
+            board.occluders,
+        )
+    }
+    fn memory(&self) -> Vec<(String, u64)> {
+        HalfAngle::memory(self)
     }
 }

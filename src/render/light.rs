@@ -13,6 +13,7 @@
 //! step and lattice, the active set or the bricks' contents (uploads) —
 //! so moving the camera reuses it.
 
+use super::feature::{Board, Feature, Prepare};
 use super::FrameIo;
 use crate::geometry::Geometry;
 use crate::gpu::spec_ids as ids;
@@ -47,6 +48,28 @@ pub struct Occluders {
     pub triangles: Buffer,
     /// The geometry's content hash.
     pub hash: u64,
+}
+
+/// The occluders as a feature of frames whose meshes shadow a lit volume.
+#[derive(Default)]
+pub struct MeshOccluders {
+    pub occluders: Option<Occluders>,
+}
+
+impl Feature for MeshOccluders {
+    fn prepare(&mut self, cx: &Prepare, _board: &Board) -> GpuResult<()> {
+        let g = cx.frame.geometry.expect("occluders without meshes");
+        Occluders::ensure(&mut self.occluders, cx.gpu, g)
+    }
+    fn publish<'a>(&'a self, board: &mut Board<'a>) {
+        board.occluders = self.occluders.as_ref();
+    }
+    fn record<'a>(&'a self, _: &mut Graph<'a>, _: &FrameIo<'a>, _: &Board<'a>) -> GpuResult<()> {
+        Ok(())
+    }
+    fn memory(&self) -> Vec<(String, u64)> {
+        self.occluders.as_ref().map_or(Vec::new(), |o| o.memory())
+    }
 }
 
 impl Occluders {
@@ -197,6 +220,8 @@ pub struct ShadowVolume {
     stale: bool,
     /// Times the pool was computed.
     pub computed: u64,
+    /// This frame computes the pool (it was stale when prepared).
+    compute: bool,
 }
 
 /// Everything the optical depths depend on, as bits.
@@ -338,6 +363,7 @@ impl ShadowVolume {
             key: Vec::new(),
             stale: true,
             computed: 0,
+            compute: false,
         })
     }
 
@@ -509,5 +535,59 @@ impl ShadowVolume {
         .iter()
         .map(|b| (b.name.clone(), b.size))
         .collect()
+    }
+}
+
+impl Feature for ShadowVolume {
+    fn prepare(&mut self, cx: &Prepare, board: &Board) -> GpuResult<()> {
+        let sc = cx
+            .frame
+            .settings
+            .scatter_lit()
+            .expect("a shadow volume without scattering");
+        let pool = cx.plan.pool;
+        self.prepare(
+            cx.gpu,
+            cx.frame,
+            sc,
+            cx.residency,
+            pool.buffers,
+            pool.packed,
+            board.occluders,
+        )?;
+        self.compute = self.take_stale();
+        Ok(())
+    }
+    fn uniforms(&self, u: &mut super::uniforms::FrameUniforms) {
+        u.shadow = self.layout.uniform();
+    }
+    fn publish<'a>(&'a self, board: &mut Board<'a>) {
+        board.light = Some((&self.index, &self.pool));
+    }
+    fn record<'a>(
+        &'a self,
+        graph: &mut Graph<'a>,
+        io: &FrameIo<'a>,
+        board: &Board<'a>,
+    ) -> GpuResult<()> {
+        if !self.compute {
+            return Ok(());
+        }
+        let pool = io.plan.pool;
+        self.add(graph, io, pool.buffers, pool.packed, board.occluders)
+    }
+    fn memory(&self) -> Vec<(String, u64)> {
+        ShadowVolume::memory(self)
+    }
+    fn report(&self, m: &mut crate::residency::MemReport) {
+        m.shadow_volume = Some(crate::residency::report::ShadowVolumeReport {
+            cell: self.layout.cell,
+            points_per_slot: self.layout.points,
+            slots: self.layout.slots,
+            lights: self.layout.lights,
+            mesh_visibility: self.layout.mesh,
+            pool_bytes: self.layout.pool_bytes(),
+            computed: self.computed,
+        });
     }
 }

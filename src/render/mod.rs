@@ -11,6 +11,7 @@
 
 pub mod deferred;
 pub mod dsm;
+pub mod feature;
 pub mod geometry;
 pub mod halfangle;
 pub mod light;
@@ -31,16 +32,14 @@ use crate::gpu::{
     Bind, Buffer, DescriptorSet, Gpu, GpuResult, Graph, SetLayout, Submission, Ticket, Timestamps,
     SET_FRAME,
 };
+use crate::model::plan::{GradientSource, PoolForm, StylePath};
 use crate::residency::Residency;
 use crate::volume::Volume;
 use ash::vk;
 use deferred::Deferred;
-use geometry::GeometryPass;
+pub use feature::Feature;
 use gpu_allocator::MemoryLocation;
 use occlusion::Occlusion;
-use post::Post;
-use raycast::{Raycast, RaycastKey, ScatterPath};
-use raysetup::{RaySetup, RaySetupMode};
 use readback::ReadbackMode;
 use std::sync::Arc;
 use std::time::Instant;
@@ -131,17 +130,10 @@ pub struct RendererOptions {
 }
 
 impl RendererOptions {
-    /// The apron a frame with these settings needs (see `apron`).
+    /// The apron a frame with these settings needs (see `apron`;
+    /// `FramePlan::apron`).
     pub fn apron_for(s: &RenderSettings) -> usize {
-        let shaded = s.shading && s.blend != BlendMode::Mip;
-        let deferred = s.blend == BlendMode::Iso && s.iso_shading == IsoShading::Deferred;
-        let polished = matches!(s.blend, BlendMode::Iso | BlendMode::Hybrid)
-            && s.iso_reconstruction.polish_steps() > 0;
-        if deferred || polished || (shaded && s.gradients == Gradients::OnTheFly) {
-            2
-        } else {
-            1
-        }
+        FramePlan::of(s, false, false).apron
     }
 }
 
@@ -175,13 +167,10 @@ pub struct FrameIo<'a> {
     pub residency: &'a Residency,
     /// The camera position (f32), the ray start image's clear value.
     pub eye: [f32; 3],
-}
-
-/// A pass added by the caller, after blend + tone map and before readback
-/// (tests; later the viewer's overlays). It owns its resources and declares
-/// their uses like the built-in passes.
-pub trait ExtraPass {
-    fn add<'a>(&'a self, graph: &mut Graph<'a>, io: &FrameIo<'a>);
+    /// The frame's plan.
+    pub plan: &'a FramePlan,
+    /// What comes back to the host.
+    pub readback: ReadbackMode,
 }
 
 /// What exists once per frame in flight on the renderer's side: the frame
@@ -213,6 +202,34 @@ struct Pending {
     pass_ms: Vec<(String, f64)>,
 }
 
+impl Pending {
+    fn new(
+        f: &Frame,
+        plan: &FramePlan,
+        ticket: Ticket,
+        slot: usize,
+        started: Instant,
+        readback: ReadbackMode,
+        pass_ms: Vec<(String, f64)>,
+    ) -> Pending {
+        let centre = 0.5 * (f.volume.box_min() + f.volume.box_max());
+        Pending {
+            ticket,
+            slot,
+            started,
+            width: f.settings.width,
+            height: f.settings.height,
+            readback,
+            culling: plan.culling(),
+            aov: plan.read_aov,
+            probe: plan.probe,
+            camera: *f.camera,
+            anchor: f.camera.ray_anchor(centre).1,
+            pass_ms,
+        }
+    }
+}
+
 /// GPU volume renderer for one volume; creates what frames need when a
 /// frame first needs it.
 pub struct Renderer {
@@ -226,27 +243,13 @@ pub struct Renderer {
     pending: std::collections::VecDeque<Pending>,
     tables: TfTables,
     targets: Option<Targets>,
-    raysetup: RaySetup,
-    raycast: Raycast,
-    post: Post,
-    /// Only for scenes with meshes.
-    geometry: Option<GeometryPass>,
-    /// Only out of core with culling.
-    occlusion: Option<Occlusion>,
-    /// Only for deferred isosurface frames.
-    deferred: Option<Deferred>,
-    /// Only for frames with volume illumination through a shadow volume.
-    shadow: Option<light::ShadowVolume>,
-    /// Only for frames lit by half-angle slicing.
-    half: Option<halfangle::HalfAngle>,
-    /// Only for frames lit through deep shadow maps.
-    dsm: Option<dsm::DeepShadowMap>,
+    /// The features of the last frame's plan, in its order.
+    features: Vec<(PassKind, Box<dyn Feature>)>,
     /// How deep shadow maps are built (the same map either way; for
     /// measuring the alternatives).
     pub dsm_build: dsm::BuildOptions,
-    /// Only for frames whose meshes shadow a lit volume.
-    occluders: Option<light::Occluders>,
-    extra: Vec<Box<dyn ExtraPass>>,
+    /// The caller's passes, after blend + tone map and before readback.
+    extra: Vec<Box<dyn Feature>>,
 }
 
 impl Renderer {
@@ -288,7 +291,6 @@ impl Renderer {
         )?;
         residency.allow_packing = opts.packing;
         residency.set_frames_in_flight(n)?;
-        let dtype_code = residency.source.dtype().gpu_code();
         let frame_layout = SetLayout::new(gpu, "frame", SET_FRAME, uniforms::FRAME_BINDINGS)?;
         let slots = (0..n)
             .map(|k| {
@@ -317,9 +319,6 @@ impl Renderer {
                 })
             })
             .collect::<GpuResult<Vec<_>>>()?;
-        let raysetup = RaySetup::new(gpu, &frame_layout)?;
-        let raycast = Raycast::new(dtype_code, &frame_layout, residency.volume_layout())?;
-        let post = Post::new(gpu, &frame_layout)?;
         Ok(Renderer {
             gpu: gpu.clone(),
             volume_dims: volume.dims,
@@ -331,23 +330,16 @@ impl Renderer {
             pending: Default::default(),
             tables: TfTables::default(),
             targets: None,
-            raysetup,
-            raycast,
-            post,
-            geometry: None,
-            occlusion: None,
-            deferred: None,
-            shadow: None,
-            half: None,
-            dsm: None,
+            features: Vec::new(),
             dsm_build: dsm::BuildOptions::default(),
-            occluders: None,
             extra: Vec::new(),
         })
     }
 
-    /// Appends a caller's pass to every later frame.
-    pub fn push_pass(&mut self, pass: Box<dyn ExtraPass>) {
+    /// Appends a caller's pass to every later frame (only its `record`
+    /// is called: it owns its resources and declares their uses like the
+    /// built-in passes).
+    pub fn push_pass(&mut self, pass: Box<dyn Feature>) {
         self.extra.push(pass);
     }
 
@@ -363,23 +355,25 @@ impl Renderer {
     /// Curvature flow iterations the history holds (after the frames
     /// rendered so far for this view; 0 without a flow).
     pub fn flow_iterations(&self) -> usize {
-        self.deferred.as_ref().map_or(0, |d| d.flow_iterations())
+        self.feature::<Deferred>()
+            .map_or(0, |d| d.flow_iterations())
     }
 
     /// The shadow volume's layout and how often it was computed (frames
     /// with one).
     pub fn shadow_volume(&self) -> Option<(light::ShadowLayout, u64)> {
-        self.shadow.as_ref().map(|sv| (sv.layout, sv.computed))
+        self.feature::<light::ShadowVolume>()
+            .map(|sv| (sv.layout, sv.computed))
     }
 
     /// What the deep shadow map's last build made (frames with one).
     pub fn deep_shadow_map(&self) -> Option<&dsm::DsmStats> {
-        self.dsm.as_ref().map(|d| &d.stats)
+        self.feature::<dsm::DeepShadowMap>().map(|d| &d.stats)
     }
 
     /// The deep shadow map read back (frames with one; tests, debugging).
     pub fn read_deep_shadow_map(&self) -> Option<GpuResult<dsm::DsmData>> {
-        self.dsm.as_ref().map(|d| {
+        self.feature::<dsm::DeepShadowMap>().map(|d| {
             self.gpu.wait_all()?;
             d.read(&self.gpu)
         })
@@ -387,7 +381,8 @@ impl Renderer {
 
     /// Half-angle slicing's slices and light buffer (frames with it).
     pub fn half_angle(&self) -> Option<halfangle::HalfAngleGeometry> {
-        self.half.as_ref().and_then(|h| h.geometry)
+        self.feature::<halfangle::HalfAngle>()
+            .and_then(|h| h.geometry)
     }
 
     /// Frames `render_pipelined` keeps in flight.
@@ -428,431 +423,84 @@ impl Renderer {
         Ok(v)
     }
 
-    /// Prepares what frame `f` needs (TF tables, classification, pipelines,
-    /// targets, uniforms), builds its passes and submits them. Updates of
-    /// device data outside the frame (uploads) go through `Gpu::submit`,
-    /// which first waits for the frames in flight.
+    /// Prepares what frame `f` needs and submits it: the plan, the
+    /// tables and the volume's classification, the targets, then every
+    /// feature the plan wants (`feature.rs`): prepare, uniforms, work
+    /// before the frame, and the frame graph. Updates of device data
+    /// outside the frame (uploads) go through `Gpu::submit`, which first
+    /// waits for the frames in flight.
     fn submit(&mut self, f: &Frame) -> GpuResult<()> {
         assert_eq!(
-            f.volume.dims, self.volume_dims,
+            (f.volume.dims, f.volume.spacing),
+            (self.volume_dims, self.volume_spacing),
             "Renderer::render: a different volume than the one uploaded"
         );
-        assert_eq!(
-            f.volume.spacing, self.volume_spacing,
-            "Renderer::render: volume spacing changed"
-        );
         let started = Instant::now();
-        let s = f.settings;
-        let apron = self.residency.layout().apron;
-        if RendererOptions::apron_for(s) > apron {
-            return Err(crate::gpu::GpuError::Limit(format!(
-                "this frame needs bricks with a 2-voxel apron (central-difference gradients, the tri-cubic filter or Catmull-Rom isosurfaces) but the renderer has {apron}: create it with RendererOptions::apron = 2 (the CLI chooses it from the scene; --apron 2)"
-            )));
-        }
-        crate::model::check_camera_precision(f.camera, f.volume)
-            .map_err(crate::gpu::GpuError::Limit)?;
+        let plan = self.plan(f)?;
         let gpu = self.gpu.clone();
         let slot = self.next_slot;
         self.next_slot = (slot + 1) % self.slots.len();
-
-        // What this frame needs: the TF tables, the classification, the
-        // pipelines and targets of the passes it runs.
-        let stage = if s.raycast_stage == RaycastStage::Fragment && !gpu.fragment_stores {
-            RaycastStage::Compute
-        } else {
-            s.raycast_stage
+        self.ensure_targets(f.settings, plan.has_meshes())?;
+        self.keep_features(&plan)?;
+        self.residency.update_volume_set(slot)?;
+        let cx = feature::Prepare {
+            gpu: &gpu,
+            frame: f,
+            plan: &plan,
+            frame_layout: &self.frame_layout,
+            residency: &self.residency,
+            tables: &self.tables,
+            slot,
+            slots: self.slots.len(),
+            dsm_build: self.dsm_build,
         };
-        let deferred =
-            s.blend == BlendMode::Iso && s.iso_shading == crate::model::IsoShading::Deferred;
-        // A one-pass isosurface frame asked for its AOVs runs its ray
-        // caster as the probe (the intersection pass with the frame's own
-        // blend and shading): hit and shading gradient.
-        let probe =
-            f.readback_aov && !deferred && matches!(s.blend, BlendMode::Iso | BlendMode::Hybrid);
-        // Deferred frames shade in their own pass (from the curvature
-        // pass's normals): the intersection pass is unshaded.
-        // Volume illumination lights DVR samples instead of Blinn-Phong.
-        let scatter = s.scatter_lit();
-        let iso_lit = s.iso_lit() || s.hybrid_lit();
-        // Surface shading on a TF range keeps gradients for those samples
-        // (half-angle slicing takes its own central differences).
-        let shading = match scatter {
-            None => s.shading && s.blend != BlendMode::Mip && !deferred,
-            // The lit isosurfaces need their gradients (the deferred
-            // pipeline's shading pass takes the curvature pass's).
-            Some(_) if iso_lit => !deferred,
-            Some(sc) => {
-                sc.surface.is_some()
-                    && !matches!(sc.shadows, crate::model::scatter::Shadows::HalfAngle { .. })
-            }
-        };
-        let corrected = matches!(s.blend, BlendMode::Dvr | BlendMode::Hybrid)
-            .then(|| (s.step_world(f.volume), s.unit(f.volume)));
-        // Style TFs colour DVR samples and hybrid surfaces from their
-        // gradients (shaded or not: the styles are the lighting).
-        let style_parts = matches!(s.blend, BlendMode::Dvr | BlendMode::Hybrid)
-            .then(|| s.style.volume_style_parts())
-            .flatten();
-        let style = style_parts.is_some() && scatter.is_none();
-        self.tables.ensure_tf(
-            &gpu,
-            f.tf,
-            s.tf_size,
-            corrected,
-            style_parts.as_ref().map(|p| &p.0[..]),
-        )?;
-        self.tables.ensure_styles(&gpu, style.then_some(&s.style))?;
-        let grad_pool = (shading || style) && s.gradients == Gradients::Precomputed;
-        self.residency.set_gradients(grad_pool)?;
-        let iso_values: Vec<f64> = s.isosurfaces.iter().map(|i| i.value).collect();
-        self.residency.classify(
-            f.volume,
-            f.tf,
-            f.value_map,
-            crate::residency::ClassifyMode {
-                blend: s.blend,
-                skipping: s.skipping,
-                iso_value: s.iso_value,
-                iso_values: &iso_values,
-                clip: &s.clip,
-            },
-        )?;
-        let mut key = RaycastKey {
-            stage,
-            feedback: self.residency.classification.out_of_core,
-            grad_pool,
-            pools: self.residency.pool.len() as u8,
-            packed: self.residency.packed,
-            blend: s.blend,
-            shading,
-            style,
-            // Pre-integrated tables hold TF colours: style TFs sample.
-            preint: s.preintegrated && s.blend == BlendMode::Dvr && !style && scatter.is_none(),
-            scatter: ScatterPath::of(scatter),
-            mesh_shadows: false,
-            jitter: s.jitter,
-            deferred: deferred || probe,
-            probe,
-        };
-        let meshes = f.geometry.filter(|g| !g.is_empty());
-        // Meshes occlude the light of a lit volume with shadows.
-        let occluding = meshes.filter(|_| key.scatter.shadowed());
-        key.mesh_shadows = key.scatter == ScatterPath::ShadowVolume && occluding.is_some();
-        match occluding {
-            Some(g) => light::Occluders::ensure(&mut self.occluders, &gpu, g)?,
-            None => self.occluders = None,
+        for i in 0..self.features.len() {
+            let (before, rest) = self.features.split_at_mut(i);
+            let (me, after) = rest.split_first_mut().expect("feature i");
+            let board = feature::board(&self.tables, before.iter().chain(after.iter()));
+            me.1.prepare(&cx, &board)?;
         }
-        if let Some(g) = meshes {
-            if self.geometry.is_none() {
-                self.geometry = Some(GeometryPass::new(&gpu, &self.frame_layout)?);
-            }
-            if let Some(p) = self.geometry.as_mut() {
-                p.upload(&gpu, g)?;
-                // Meshes receive shadows through deep shadow maps.
-                p.ensure_lit(
-                    &gpu,
-                    &self.frame_layout,
-                    key.scatter == ScatterPath::DeepShadowMap,
-                )?;
-            }
-            self.raysetup.ensure_geometry(&gpu, &self.frame_layout)?;
-            self.post.ensure_geometry(&gpu)?;
-        }
-        let with_geometry = meshes.is_some();
-        self.raysetup.update_boxes(&gpu, &self.residency)?;
-        if key.preint {
-            self.tables.ensure_preint(
-                &gpu,
-                f.tf,
-                s.preint_size,
-                s.step_world(f.volume),
-                s.unit(f.volume),
-            )?;
-        }
-        if key.scatter != ScatterPath::HalfAngle {
-            self.raycast.ensure(&gpu, key)?;
-        }
-        if deferred || probe {
-            if self.deferred.is_none() {
-                self.deferred = Some(Deferred::new(
-                    &gpu,
-                    self.residency.source.dtype().gpu_code(),
-                    &self.frame_layout,
-                    self.residency.volume_layout(),
-                )?);
-            }
-            if let Some(d) = self.deferred.as_mut() {
-                d.ensure(&gpu, s.width, s.height, key.pools, key.packed)?;
-                d.ensure_style(&gpu, &s.style)?;
-                d.ensure_lit(&gpu, deferred && iso_lit)?;
-                // The flow's history holds for one view of one surface
-                // (the key is built only for frames with a flow).
-                let flow = s.style.curvature_flow.as_ref().filter(|_| deferred);
-                let key = || {
-                    let c = f.camera;
-                    let mut key: Vec<u64> = [c.eye, c.target, c.up]
-                        .iter()
-                        .flat_map(|v| v.to_array())
-                        .chain([
-                            c.fov_y,
-                            s.iso_value,
-                            s.step,
-                            f.value_map.slope,
-                            f.value_map.intercept,
-                        ])
-                        .chain(f.volume.spacing)
-                        .chain([f.volume.range.0, f.volume.range.1])
-                        .map(f64::to_bits)
-                        .collect();
-                    key.extend(f.volume.dims.map(|x| x as u64));
-                    if let Some(fl) = flow {
-                        key.extend([fl.blend.to_bits(), fl.length.to_bits(), fl.along_k2 as u64]);
-                    }
-                    key
-                };
-                d.ensure_flow(&gpu, flow, key)?;
-                if f.readback_aov {
-                    d.ensure_aov(&gpu, slot)?;
-                }
-            }
-        } else if self.deferred.as_ref().is_some_and(|d| d.targets.is_some()) {
-            // No image exists unless the frame uses it.
-            if let Some(d) = self.deferred.as_mut() {
-                d.targets = None;
-                d.flow = None;
-            }
-        }
-        if self
-            .targets
-            .as_ref()
-            .map(|t| (t.width, t.height, t.geometry.is_some()))
-            != Some((s.width, s.height, with_geometry))
-        {
-            self.targets = None;
-            self.targets = Some(Targets::new(
-                &gpu,
-                s.width,
-                s.height,
-                with_geometry,
-                self.slots.len(),
-            )?);
-        }
-        if let (ScatterPath::ShadowVolume, Some(sc)) = (key.scatter, scatter) {
-            if self.shadow.is_none() {
-                self.shadow = Some(light::ShadowVolume::new(
-                    &gpu,
-                    self.residency.source.dtype().gpu_code(),
-                    &self.frame_layout,
-                    self.residency.volume_layout(),
-                )?);
-            }
-            if let Some(sv) = self.shadow.as_mut() {
-                sv.prepare(
-                    &gpu,
-                    f,
-                    sc,
-                    &self.residency,
-                    key.pools,
-                    key.packed,
-                    self.occluders.as_ref(),
-                )?;
-            }
-        } else {
-            // No shadow volume exists unless the frame uses it.
-            self.shadow = None;
-        }
-        if let (ScatterPath::HalfAngle, Some(sc)) = (key.scatter, scatter) {
-            if self.half.is_none() {
-                self.half = Some(halfangle::HalfAngle::new(
-                    &gpu,
-                    self.residency.source.dtype().gpu_code(),
-                    &self.frame_layout,
-                    self.residency.volume_layout(),
-                )?);
-            }
-            if let Some(h) = self.half.as_mut() {
-                h.prepare(
-                    &gpu,
-                    f,
-                    sc,
-                    &self.residency,
-                    key.pools,
-                    key.packed,
-                    occluding,
-                )?;
-            }
-        } else {
-            self.half = None;
-        }
-        if key.scatter == ScatterPath::DeepShadowMap {
-            if self.dsm.is_none() {
-                self.dsm = Some(dsm::DeepShadowMap::new(
-                    &gpu,
-                    self.residency.source.dtype().gpu_code(),
-                    &self.frame_layout,
-                    self.residency.volume_layout(),
-                )?);
-            }
-        } else {
-            // No deep shadow map exists unless the frame uses it.
-            self.dsm = None;
-        }
-        let compute_shadow = self.shadow.as_mut().is_some_and(|sv| sv.take_stale());
         let mut block = uniforms::FrameUniforms::new(f, &self.residency);
-        if let Some(sv) = &self.shadow {
-            block.shadow = sv.layout.uniform();
-        }
-        if let Some(g) = self.half.as_ref().and_then(|h| h.geometry) {
-            g.set_uniforms(&mut block);
+        for (_, p) in &self.features {
+            p.uniforms(&mut block);
         }
         self.slots[slot].uniforms.write(0, block.bytes())?;
-        // Occlusion culling (out of core).
-        let culling = if key.feedback && s.occlusion_culling {
-            Occlusion::candidates(&self.residency)
-        } else {
-            None
-        };
-        if let Some(c) = &culling {
-            if self.occlusion.is_none() {
-                self.occlusion = Some(Occlusion::new(&gpu, &self.frame_layout, self.slots.len())?);
-            }
-            if let Some(o) = self.occlusion.as_mut() {
-                if with_geometry {
-                    o.ensure_geometry(&gpu)?;
-                }
-                o.prepare(slot, &self.residency, f.volume, c)?;
-            }
-        }
-        self.residency.update_volume_set(slot)?;
 
-        // The frame's passes.
-        let Some(targets) = self.targets.as_ref() else {
-            unreachable!("targets were just created")
-        };
+        let targets = self.targets.as_ref().expect("targets were just made");
         let FrameSlot {
-            set: frame_set,
-            timestamps,
-            ..
+            set, timestamps, ..
         } = &mut self.slots[slot];
         let io = FrameIo {
             gpu: &gpu,
-            frame_set: &*frame_set,
+            frame_set: &*set,
             targets,
             host: &targets.host[slot],
             slot,
             residency: &self.residency,
             eye: f.camera.eye.to_array().map(|x| x as f32),
+            plan: &plan,
+            readback: ReadbackMode {
+                hdr: f.readback_hdr,
+                geometry: plan.has_meshes(),
+                feedback: plan.out_of_core(),
+            },
         };
-        let readback = ReadbackMode {
-            hdr: f.readback_hdr,
-            geometry: with_geometry,
-            feedback: key.feedback,
-        };
-        if let (Some(sc), Some(d)) = (
-            scatter.filter(|_| key.scatter == ScatterPath::DeepShadowMap),
-            self.dsm.as_mut(),
-        ) {
-            // Built (layer by layer, synchronously) before the frame when
-            // what it depends on changed.
-            let tf_table = self.tables.tf().expect("TF table");
-            d.build = self.dsm_build;
-            d.ensure(
-                &io,
-                f,
-                sc,
-                key.pools,
-                key.packed,
-                self.occluders.as_ref(),
-                tf_table,
-                self.raysetup.proxy_boxes(),
-            )?;
+        for i in 0..self.features.len() {
+            let (before, rest) = self.features.split_at_mut(i);
+            let (me, after) = rest.split_first_mut().expect("feature i");
+            let board = feature::board(&self.tables, before.iter().chain(after.iter()));
+            me.1.before_frame(&cx, &io, &board)?;
         }
+        let board = feature::board(&self.tables, &self.features);
         let mut graph = Graph::new();
-        if let (true, Some(p)) = (with_geometry, self.geometry.as_ref()) {
-            let light = match (self.dsm.as_ref(), self.occluders.as_ref()) {
-                (Some(d), Some(o)) => Some(geometry::MeshLight {
-                    dsm_index: &d.index,
-                    dsm_nodes: &d.nodes,
-                    occluders: o,
-                }),
-                _ => None,
-            };
-            p.add(&mut graph, &io, light)?;
+        for (kind, p) in &self.features {
+            if *kind == PassKind::Readback {
+                for x in &self.extra {
+                    x.record(&mut graph, &io, &board)?;
+                }
+            }
+            p.record(&mut graph, &io, &board)?;
         }
-        let near_plane_cuts = RaySetup::near_plane_cuts(f.camera, s, &self.residency);
-        let mode = RaySetupMode {
-            near_plane_cuts,
-            exact_order: RaySetup::exact_order(
-                near_plane_cuts,
-                f.camera,
-                0.5 * (f.volume.box_min() + f.volume.box_max()),
-                crate::model::min_spacing(f.volume),
-            ),
-            geometry: with_geometry,
-        };
-        self.raysetup.add(&mut graph, &io, mode)?;
-        let deferred_pass = self.deferred.as_ref().filter(|_| deferred || probe);
-        let hit = deferred_pass
-            .and_then(|d| d.targets.as_ref())
-            .map(|t| (&t.hit, &t.normal));
-        if let (true, Some(sv)) = (compute_shadow, self.shadow.as_ref()) {
-            sv.add(
-                &mut graph,
-                &io,
-                key.pools,
-                key.packed,
-                self.occluders.as_ref(),
-            )?;
-        }
-        if let (ScatterPath::HalfAngle, Some(h)) = (key.scatter, self.half.as_ref()) {
-            let tf_table = self.tables.tf().expect("TF table");
-            h.add(
-                &mut graph,
-                &io,
-                tf_table,
-                key.pools,
-                key.packed,
-                self.occluders.as_ref(),
-            )?;
-        } else {
-            self.raycast.add(
-                &mut graph,
-                &io,
-                key,
-                &self.tables,
-                hit,
-                match (self.shadow.as_ref(), self.dsm.as_ref()) {
-                    (Some(sv), _) => Some((&sv.index, &sv.pool)),
-                    (None, Some(d)) => Some((&d.index, &d.nodes)),
-                    _ => None,
-                },
-            )?;
-        }
-        if let Some(d) = deferred_pass {
-            let tf_table = self.tables.tf().expect("TF table");
-            d.add(
-                &mut graph,
-                &io,
-                key.pools,
-                key.packed,
-                f.readback_aov,
-                probe,
-                s.shading || !s.style.is_plain() || iso_lit,
-                tf_table,
-                self.dsm
-                    .as_ref()
-                    .filter(|_| iso_lit && !probe)
-                    .map(|m| (&m.index, &m.nodes)),
-            )?;
-        }
-        if let (Some(_), Some(o)) = (&culling, self.occlusion.as_ref()) {
-            o.add(&mut graph, &io, with_geometry)?;
-        }
-        self.post.add(&mut graph, &io, with_geometry)?;
-        for p in &self.extra {
-            p.add(&mut graph, &io);
-        }
-        readback::add(&mut graph, &io, &readback);
         let label = format!("frame ({})", graph.pass_names().join(", "));
         let (ticket, pass_ms) = if f.split_passes {
             // Per-pass submissions, each timed by wall clock (benchmarks).
@@ -861,24 +509,107 @@ impl Renderer {
         } else {
             (graph.submit(&gpu, timestamps, &label)?, Vec::new())
         };
-        self.pending.push_back(Pending {
-            ticket,
-            slot,
-            started,
-            width: s.width,
-            height: s.height,
-            readback,
-            culling: culling.is_some(),
-            aov: (deferred || probe) && f.readback_aov,
-            probe,
-            camera: *f.camera,
-            anchor: f
-                .camera
-                .ray_anchor(0.5 * (f.volume.box_min() + f.volume.box_max()))
-                .1,
-            pass_ms,
-        });
+        let readback = io.readback;
+        self.pending.push_back(Pending::new(
+            f, &plan, ticket, slot, started, readback, pass_ms,
+        ));
         Ok(())
+    }
+
+    /// The plan of frame `f` (`FramePlan::new`), checked against what the
+    /// renderer has (the bricks' apron), with the tables it needs and the
+    /// volume classified for it; then placed (the pool's form, out of
+    /// core, culling).
+    fn plan(&mut self, f: &Frame) -> GpuResult<FramePlan> {
+        let s = f.settings;
+        let mut plan = FramePlan::new(f).map_err(crate::gpu::GpuError::Limit)?;
+        let apron = self.residency.layout().apron;
+        if plan.apron > apron {
+            return Err(crate::gpu::GpuError::Limit(format!(
+                "this frame needs bricks with a 2-voxel apron (central-difference gradients, the tri-cubic filter or Catmull-Rom isosurfaces) but the renderer has {apron}: create it with RendererOptions::apron = 2 (the CLI chooses it from the scene; --apron 2)"
+            )));
+        }
+        let gpu = &self.gpu;
+        // Style TFs colour DVR samples and hybrid surfaces from their
+        // gradients (shaded or not: the styles are the lighting).
+        let style_parts = plan
+            .corrected()
+            .then(|| s.style.volume_style_parts())
+            .flatten();
+        let corrected = plan
+            .corrected()
+            .then(|| (s.step_world(f.volume), s.unit(f.volume)));
+        let nodes = style_parts.as_ref().map(|p| &p.0[..]);
+        self.tables
+            .ensure_tf(gpu, f.tf, s.tf_size, corrected, nodes)?;
+        let style = plan.style == StylePath::VolumeTf;
+        self.tables.ensure_styles(gpu, style.then_some(&s.style))?;
+        if plan.preintegrated() {
+            let (step, unit) = (s.step_world(f.volume), s.unit(f.volume));
+            self.tables
+                .ensure_preint(gpu, f.tf, s.preint_size, step, unit)?;
+        }
+        self.residency
+            .set_gradients(plan.gradients == GradientSource::Pool)?;
+        let iso_values: Vec<f64> = s.isosurfaces.iter().map(|i| i.value).collect();
+        let mode = crate::residency::ClassifyMode {
+            blend: s.blend,
+            skipping: s.skipping,
+            iso_value: s.iso_value,
+            iso_values: &iso_values,
+            clip: &s.clip,
+        };
+        self.residency.classify(f.volume, f.tf, f.value_map, mode)?;
+        let r = &self.residency;
+        let pool = PoolForm {
+            buffers: r.pool.len() as u8,
+            packed: r.packed,
+        };
+        let out_of_core = r.classification.out_of_core;
+        let culling = s.occlusion_culling && Occlusion::candidates(r).is_some();
+        plan.place(pool, out_of_core, out_of_core && culling);
+        Ok(plan)
+    }
+
+    /// The frame's targets, made again when the size or the meshes change.
+    fn ensure_targets(&mut self, s: &RenderSettings, geometry: bool) -> GpuResult<()> {
+        let want = (s.width, s.height, geometry);
+        if self
+            .targets
+            .as_ref()
+            .map(|t| (t.width, t.height, t.geometry.is_some()))
+            != Some(want)
+        {
+            self.targets = None;
+            let t = Targets::new(&self.gpu, s.width, s.height, geometry, self.slots.len())?;
+            self.targets = Some(t);
+        }
+        Ok(())
+    }
+
+    /// Keeps the features `plan` wants in its order, makes the missing
+    /// ones and drops the rest (no pass exists unless the frame uses it).
+    fn keep_features(&mut self, plan: &FramePlan) -> GpuResult<()> {
+        let mut old = std::mem::take(&mut self.features);
+        for kind in plan.passes() {
+            let p = match old.iter().position(|(k, _)| *k == kind) {
+                Some(i) => old.swap_remove(i).1,
+                None => feature::create(
+                    kind,
+                    &self.gpu,
+                    &self.frame_layout,
+                    &self.residency,
+                    self.slots.len(),
+                )?,
+            };
+            self.features.push((kind, p));
+        }
+        Ok(())
+    }
+
+    /// The feature of type `T`, if this renderer's last frame had it.
+    pub fn feature<T: Feature>(&self) -> Option<&T> {
+        feature::find(&self.features)
     }
 
     /// Waits for the oldest frame in flight and reads it back: results,
@@ -900,7 +631,7 @@ impl Renderer {
         } else {
             Vec::new()
         };
-        let visible = match (p.culling, self.occlusion.as_ref()) {
+        let visible = match (p.culling, self.feature::<Occlusion>()) {
             (true, Some(o)) => {
                 Some(o.visibility(slot, self.residency.entries.len(), p.camera.eye)?)
             }
@@ -924,7 +655,7 @@ impl Renderer {
             gpu_ms,
             frame_ms: p.started.elapsed().as_secs_f64() * 1e3,
             feedback,
-            aov: match (p.aov, self.deferred.as_ref()) {
+            aov: match (p.aov, self.feature::<Deferred>()) {
                 (true, Some(d)) => Some(d.read_aov(slot, p.probe)?),
                 _ => None,
             },
@@ -947,41 +678,30 @@ impl Renderer {
         let bytes = (self.volume_dims.iter().product::<usize>()
             * self.residency.source.dtype().size()) as u64;
         let mut m = crate::residency::MemReport::new(&self.gpu, &self.residency, bytes);
-        m.shadow_volume =
-            self.shadow
-                .as_ref()
-                .map(|sv| crate::residency::report::ShadowVolumeReport {
-                    cell: sv.layout.cell,
-                    points_per_slot: sv.layout.points,
-                    slots: sv.layout.slots,
-                    lights: sv.layout.lights,
-                    mesh_visibility: sv.layout.mesh,
-                    pool_bytes: sv.layout.pool_bytes(),
-                    computed: sv.computed,
-                });
-        m.deep_shadow_map = self.dsm.as_ref().map(|d| d.stats.clone());
+        for (_, p) in &self.features {
+            p.report(&mut m);
+        }
         m
     }
 
     /// The meshes as occluders of the light (frames whose meshes shadow
     /// a lit volume): hierarchy nodes and triangles.
     pub fn occluders(&self) -> Option<(u64, u64)> {
-        self.occluders
-            .as_ref()
+        self.feature::<light::MeshOccluders>()
+            .and_then(|o| o.occluders.as_ref())
             .map(|o| (o.nodes.size / 32, o.triangles.size / 48))
     }
 
     /// Device bytes of the occluders (0 without).
     pub fn occluder_bytes(&self) -> u64 {
-        self.occluders
-            .as_ref()
+        self.feature::<light::MeshOccluders>()
+            .and_then(|o| o.occluders.as_ref())
             .map_or(0, |o| o.nodes.size + o.triangles.size)
     }
 
     /// Bytes held on the device by this renderer, by name.
     pub fn memory_report(&self) -> Vec<(String, u64)> {
         let mut v = self.residency.memory();
-        v.extend(self.raysetup.memory());
         for slot in &self.slots {
             v.push((slot.uniforms.name.clone(), slot.uniforms.size));
         }
@@ -989,26 +709,8 @@ impl Renderer {
         if let Some(t) = &self.targets {
             v.extend(t.memory());
         }
-        if let Some(g) = &self.geometry {
-            v.extend(g.memory());
-        }
-        if let Some(o) = &self.occlusion {
-            v.extend(o.memory());
-        }
-        if let Some(d) = &self.deferred {
-            v.extend(d.memory());
-        }
-        if let Some(d) = &self.dsm {
-            v.extend(d.memory());
-        }
-        if let Some(sv) = &self.shadow {
-            v.extend(sv.memory());
-        }
-        if let Some(h) = &self.half {
-            v.extend(h.memory());
-        }
-        if let Some(o) = &self.occluders {
-            v.extend(o.memory());
+        for (_, p) in &self.features {
+            v.extend(p.memory());
         }
         v
     }

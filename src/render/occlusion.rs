@@ -6,6 +6,7 @@
 //! whose box passes no sample are hidden: residency does not request them
 //! and evicts them first. Runs only out of core with culling on.
 
+use super::feature::{Board, Feature, Prepare};
 use super::targets::depth;
 use super::FrameIo;
 use crate::gpu::{
@@ -235,5 +236,26 @@ impl Occlusion {
             .iter()
             .map(|o| (o.candidate_boxes.name.clone(), o.candidate_boxes.size))
             .collect()
+    }
+}
+
+impl Feature for Occlusion {
+    fn prepare(&mut self, cx: &Prepare, _board: &Board) -> GpuResult<()> {
+        if cx.plan.has_meshes() {
+            self.ensure_geometry(cx.gpu)?;
+        }
+        let c = Occlusion::candidates(cx.residency).expect("culling planned without candidates");
+        self.prepare(cx.slot, cx.residency, cx.frame.volume, &c)
+    }
+    fn record<'a>(
+        &'a self,
+        graph: &mut Graph<'a>,
+        io: &FrameIo<'a>,
+        _board: &Board<'a>,
+    ) -> GpuResult<()> {
+        self.add(graph, io, io.readback.geometry)
+    }
+    fn memory(&self) -> Vec<(String, u64)> {
+        Occlusion::memory(self)
     }
 }

@@ -4,6 +4,7 @@
 //! the compositing buffer; then background, exposure, the tone-map operator
 //! and sRGB into the 8-bit output image (`glsl/post/`).
 
+use super::feature::{Board, Feature, Prepare};
 use super::FrameIo;
 use crate::gpu::{
     binding, optional, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Gpu,
@@ -105,5 +106,22 @@ impl Post {
                 gpu.dispatch_8x8(cmd, w, h);
             });
         Ok(())
+    }
+}
+
+impl Feature for Post {
+    fn prepare(&mut self, cx: &Prepare, _board: &Board) -> GpuResult<()> {
+        if cx.plan.has_meshes() {
+            self.ensure_geometry(cx.gpu)?;
+        }
+        Ok(())
+    }
+    fn record<'a>(
+        &'a self,
+        graph: &mut Graph<'a>,
+        io: &FrameIo<'a>,
+        _board: &Board<'a>,
+    ) -> GpuResult<()> {
+        self.add(graph, io, io.readback.geometry)
     }
 }

@@ -8,6 +8,7 @@
 //! specialization constants; pipelines are created for the variants frames
 //! use and kept by their key.
 
+use super::feature::{Board, Feature, Prepare};
 use super::tables::TfTables;
 use super::FrameIo;
 use crate::gpu::spec_ids as ids;
@@ -15,7 +16,8 @@ use crate::gpu::{
     binding, optional, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Gpu,
     GpuResult, Graph, GraphicsDesc, PassPipeline, SetLayout, Spec, Stages,
 };
-use crate::model::{BlendMode, RaycastStage};
+use crate::model::plan::{FramePlan, GradientSource, Meshes, ShadowMethod, StylePath};
+use crate::model::{BlendMode, RaycastStage, RenderSettings};
 use crate::shaders;
 use ash::vk;
 use std::collections::HashMap;
@@ -39,14 +41,14 @@ pub enum ScatterPath {
 }
 
 impl ScatterPath {
-    pub fn of(scatter: Option<&crate::model::scatter::Scattering>) -> Self {
-        use crate::model::scatter::Shadows;
-        match scatter.map(|sc| sc.shadows) {
+    /// The path of a plan's shadow method (`FramePlan::shadows`).
+    pub fn of(shadows: Option<ShadowMethod>) -> Self {
+        match shadows {
             None => ScatterPath::Off,
-            Some(Shadows::None) => ScatterPath::Unshadowed,
-            Some(Shadows::Volume { .. }) => ScatterPath::ShadowVolume,
-            Some(Shadows::HalfAngle { .. }) => ScatterPath::HalfAngle,
-            Some(Shadows::Deep { .. }) => ScatterPath::DeepShadowMap,
+            Some(ShadowMethod::None) => ScatterPath::Unshadowed,
+            Some(ShadowMethod::ShadowVolume) => ScatterPath::ShadowVolume,
+            Some(ShadowMethod::HalfAngle) => ScatterPath::HalfAngle,
+            Some(ShadowMethod::DeepShadowMap) => ScatterPath::DeepShadowMap,
         }
     }
 
@@ -86,12 +88,12 @@ pub struct RaycastKey {
     /// A style TF colours DVR samples and hybrid surfaces.
     pub style: bool,
     pub preint: bool,
-    /// Volume illumination of DVR samples: 0 off, 1 unattenuated light,
-    /// 2 through the shadow volume (`glsl/include/scatter.glsl`), 4
-    /// through deep shadow maps (`glsl/include/dsm.glsl`).
+    /// Volume illumination of DVR samples: off, unattenuated light,
+    /// through the shadow volume (`glsl/include/scatter.glsl`) or through
+    /// deep shadow maps (`glsl/include/dsm.glsl`).
     pub scatter: ScatterPath,
-    /// With `scatter` 2: the shadow volume holds the meshes' visibility
-    /// (specialization constant 12).
+    /// Through the shadow volume: it holds the meshes' visibility
+    /// (specialization constant `MESH`).
     pub mesh_shadows: bool,
     pub jitter: bool,
     /// The deferred isosurface pipeline's intersection pass
@@ -101,6 +103,35 @@ pub struct RaycastKey {
     /// `iso` or `hybrid` frame (its blend and shading; the shading's
     /// gradient to the normal image).
     pub probe: bool,
+}
+
+impl RaycastKey {
+    /// The key of a frame with plan `plan` (settings `s`) on `gpu`: the
+    /// fragment stage where the device stores from fragment shaders.
+    pub fn of(plan: &FramePlan, s: &RenderSettings, gpu: &Gpu) -> RaycastKey {
+        let stage = if s.raycast_stage == RaycastStage::Fragment && !gpu.fragment_stores {
+            RaycastStage::Compute
+        } else {
+            s.raycast_stage
+        };
+        let scatter = ScatterPath::of(plan.shadows());
+        RaycastKey {
+            stage,
+            feedback: plan.out_of_core(),
+            grad_pool: plan.gradients == GradientSource::Pool,
+            pools: plan.pool.buffers,
+            packed: plan.pool.packed,
+            blend: plan.blend(),
+            shading: plan.ray_shading,
+            style: plan.style == StylePath::VolumeTf,
+            preint: plan.preintegrated(),
+            scatter,
+            mesh_shadows: scatter == ScatterPath::ShadowVolume && plan.meshes == Meshes::Occluding,
+            jitter: plan.jitter,
+            deferred: plan.intersection(),
+            probe: plan.probe,
+        }
+    }
 }
 
 /// Set 2 of the ray caster (`glsl/include/tf.glsl`, `glsl/include/raycast.glsl`,
@@ -170,6 +201,8 @@ fn variant(table: &Variants, key: RaycastKey) -> &'static [u8] {
 
 pub struct Raycast {
     dtype_code: u32,
+    /// This frame's key (set by `prepare`).
+    key: Option<RaycastKey>,
     pipelines: HashMap<RaycastKey, PassPipeline>,
     frame_layout: Arc<SetLayout>,
     /// Set 1's layout (`Residency::volume_layout`).
@@ -184,6 +217,7 @@ impl Raycast {
     ) -> GpuResult<Self> {
         Ok(Raycast {
             dtype_code,
+            key: None,
             pipelines: HashMap::new(),
             frame_layout: frame.clone(),
             volume_layout: volume.clone(),
@@ -405,5 +439,25 @@ impl Raycast {
             }
         });
         Ok(())
+    }
+}
+
+impl Feature for Raycast {
+    fn prepare(&mut self, cx: &Prepare, _board: &Board) -> GpuResult<()> {
+        let key = RaycastKey::of(cx.plan, cx.frame.settings, cx.gpu);
+        self.ensure(cx.gpu, key)?;
+        self.key = Some(key);
+        Ok(())
+    }
+
+    fn record<'a>(
+        &'a self,
+        graph: &mut Graph<'a>,
+        io: &FrameIo<'a>,
+        board: &Board<'a>,
+    ) -> GpuResult<()> {
+        let key = self.key.expect("Raycast::record before prepare");
+        let tables = board.tables.expect("tables on the board");
+        self.add(graph, io, key, tables, board.hit, board.light)
     }
 }

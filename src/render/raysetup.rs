@@ -16,6 +16,7 @@
 //! otherwise by rasterized depth, which keeps early depth tests (bonsai
 //! 512^2 on lavapipe: ray setup 22 -> 11 ms).
 
+use super::feature::{Board, Feature, Prepare};
 use super::targets::depth;
 use super::{f32_bytes, FrameIo};
 use crate::gpu::spec_ids as ids;
@@ -58,6 +59,8 @@ pub struct RaySetup {
     proxy_boxes: Buffer,
     box_count: u32,
     boxes_generation: u64,
+    /// This frame's variant (set by `prepare`).
+    mode: Option<RaySetupMode>,
 }
 
 /// Which ray-setup variant a frame needs.
@@ -183,6 +186,7 @@ impl RaySetup {
             )?,
             box_count: 0,
             boxes_generation: 0,
+            mode: None,
         })
     }
 
@@ -345,5 +349,46 @@ impl RaySetup {
 
     pub fn memory(&self) -> Vec<(String, u64)> {
         vec![(self.proxy_boxes.name.clone(), self.proxy_boxes.size)]
+    }
+}
+
+impl Feature for RaySetup {
+    fn prepare(&mut self, cx: &Prepare, _board: &Board) -> GpuResult<()> {
+        let (f, r) = (cx.frame, cx.residency);
+        let geometry = cx.plan.has_meshes();
+        if geometry {
+            self.ensure_geometry(cx.gpu, cx.frame_layout)?;
+        }
+        self.update_boxes(cx.gpu, r)?;
+        let near_plane_cuts = RaySetup::near_plane_cuts(f.camera, f.settings, r);
+        self.mode = Some(RaySetupMode {
+            near_plane_cuts,
+            exact_order: RaySetup::exact_order(
+                near_plane_cuts,
+                f.camera,
+                0.5 * (f.volume.box_min() + f.volume.box_max()),
+                crate::model::min_spacing(f.volume),
+            ),
+            geometry,
+        });
+        Ok(())
+    }
+    fn publish<'a>(&'a self, board: &mut Board<'a>) {
+        board.proxy_boxes = Some(self.proxy_boxes());
+    }
+    fn record<'a>(
+        &'a self,
+        graph: &mut Graph<'a>,
+        io: &FrameIo<'a>,
+        _board: &Board<'a>,
+    ) -> GpuResult<()> {
+        self.add(
+            graph,
+            io,
+            self.mode.expect("RaySetup::record before prepare"),
+        )
+    }
+    fn memory(&self) -> Vec<(String, u64)> {
+        RaySetup::memory(self)
     }
 }

@@ -3,6 +3,7 @@
 //! buffers; the sample counts and (out of core) the brick feedback are
 //! made visible to the host. After the frame, `read` decodes them.
 
+use super::feature::{Board, Feature};
 use super::targets::{HostTargets, Targets};
 use super::FrameIo;
 use crate::gpu::{overwrites, uses, Access, GpuResult, Graph, Use};
@@ -105,4 +106,19 @@ pub fn read(t: &Targets, h: &HostTargets, mode: &ReadbackMode) -> GpuResult<Read
         samples,
         geometry_t,
     })
+}
+
+/// Readback as the frame's last feature.
+pub struct Readback;
+
+impl Feature for Readback {
+    fn record<'a>(
+        &'a self,
+        graph: &mut Graph<'a>,
+        io: &FrameIo<'a>,
+        _board: &Board<'a>,
+    ) -> GpuResult<()> {
+        add(graph, io, &io.readback);
+        Ok(())
+    }
 }

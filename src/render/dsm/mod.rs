@@ -28,6 +28,7 @@ mod setup;
 pub use crate::model::dsm_layout::*;
 use setup::no_attachments;
 
+use super::feature::{Board, Feature, Prepare};
 use super::FrameIo;
 use crate::gpu::{
     binding, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, Gpu, GpuError,
@@ -866,4 +867,46 @@ fn copy(gpu: &Gpu, src: &Buffer, dst: &Buffer, bytes: u64, host: bool) -> GpuRes
     let mut ts = Timestamps::new(gpu, 1)?;
     graph.run(gpu, &mut ts, Submission::Once, "deep shadow map pool copy")?;
     Ok(())
+}
+
+impl Feature for DeepShadowMap {
+    fn prepare(&mut self, cx: &Prepare, _board: &Board) -> GpuResult<()> {
+        self.build = cx.dsm_build;
+        Ok(())
+    }
+    /// Built (layer by layer, synchronously) before the frame when what
+    /// it depends on changed.
+    fn before_frame(&mut self, cx: &Prepare, io: &FrameIo, board: &Board) -> GpuResult<()> {
+        let sc = cx
+            .frame
+            .settings
+            .scatter_lit()
+            .expect("a deep shadow map without scattering");
+        let pool = cx.plan.pool;
+        let proxy = board.proxy_boxes.expect("ray setup's boxes on the board");
+        self.ensure(
+            io,
+            cx.frame,
+            sc,
+            pool.buffers,
+            pool.packed,
+            board.occluders,
+            board.tf(),
+            proxy,
+        )?;
+        Ok(())
+    }
+    fn publish<'a>(&'a self, board: &mut Board<'a>) {
+        board.dsm = Some((&self.index, &self.nodes));
+        board.light = Some((&self.index, &self.nodes));
+    }
+    fn record<'a>(&'a self, _: &mut Graph<'a>, _: &FrameIo<'a>, _: &Board<'a>) -> GpuResult<()> {
+        Ok(())
+    }
+    fn memory(&self) -> Vec<(String, u64)> {
+        DeepShadowMap::memory(self)
+    }
+    fn report(&self, m: &mut crate::residency::MemReport) {
+        m.deep_shadow_map = Some(self.stats.clone());
+    }
 }
