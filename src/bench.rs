@@ -116,6 +116,8 @@ pub struct BenchRow {
     /// build and light-move times, memory.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub dsm: Option<DsmRow>,
+    /// The frames' plan (`FramePlan::summary`).
+    pub plan: String,
 }
 
 #[derive(Clone, Copy, Debug, serde::Serialize)]
@@ -529,11 +531,13 @@ fn bench_one(
         }
         None => None,
     };
+    let plan = renderer.plan().map_or(String::new(), |p| p.summary());
     // Moving the light: each frame rebuilds the deep shadow map.
     let dsm = dsm::row(renderer, scene, &settings, opts)?;
     let frame_ms = median(&mut ms);
     let spf = median(&mut samples);
     Ok(BenchRow {
+        plan,
         dsm,
         shadow,
         step,
@@ -599,6 +603,11 @@ impl BenchReport {
             self.bricks.resident,
             self.bricks.level
         );
+        let mut plans: Vec<&str> = self.rows.iter().map(|r| r.plan.as_str()).collect();
+        plans.dedup();
+        for p in plans {
+            s += &format!("plan: {p}\n");
+        }
         let deferred = self
             .rows
             .iter()

@@ -180,6 +180,9 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
                 second.frame_ms,
                 second.total_samples() as f64 / 1e6
             );
+        if let Some(p) = r.plan() {
+            outln!("  plan: {}", p.summary());
+        }
         for (n, t) in &second.gpu_ms {
             outln!("  gpu {n}: {t:.2} ms");
         }

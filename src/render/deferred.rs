@@ -15,6 +15,7 @@ use crate::gpu::{
     binding, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, Gpu,
     GpuResult, Graph, Image, PassPipeline, SetLayout, Stages,
 };
+use crate::model::plan::PoolForm;
 use crate::shaders;
 use ash::vk;
 use gpu_allocator::MemoryLocation;
@@ -407,14 +408,8 @@ impl Deferred {
     }
 
     /// Creates the curvature pipeline and the images this frame needs.
-    pub fn ensure(
-        &mut self,
-        gpu: &Gpu,
-        width: u32,
-        height: u32,
-        pools: u8,
-        packed: bool,
-    ) -> GpuResult<()> {
+    pub fn ensure(&mut self, gpu: &Gpu, width: u32, height: u32, pool: PoolForm) -> GpuResult<()> {
+        let (pools, packed) = (pool.buffers, pool.packed);
         let pools = pools.clamp(1, 4);
         if !self.curvature.contains_key(&(pools, packed)) {
             let shared = [
@@ -464,14 +459,14 @@ impl Deferred {
         &'a self,
         graph: &mut Graph<'a>,
         io: &FrameIo<'a>,
-        pools: u8,
-        packed: bool,
+        pool: PoolForm,
         aov: bool,
         probe: bool,
         lit: bool,
         tf_table: &'a Buffer,
         dsm: Option<(&'a Buffer, &'a Buffer)>,
     ) -> GpuResult<()> {
+        let (pools, packed) = (pool.buffers, pool.packed);
         let d = self
             .targets
             .as_ref()
@@ -687,13 +682,7 @@ impl Feature for Deferred {
     fn prepare(&mut self, cx: &Prepare, _board: &Board) -> GpuResult<()> {
         let (f, plan, s) = (cx.frame, cx.plan, cx.frame.settings);
         let deferred = plan.deferred();
-        self.ensure(
-            cx.gpu,
-            s.width,
-            s.height,
-            plan.pool.buffers,
-            plan.pool.packed,
-        )?;
+        self.ensure(cx.gpu, s.width, s.height, plan.pool)?;
         self.ensure_style(cx.gpu, &s.style)?;
         self.ensure_lit(cx.gpu, deferred && plan.lit_surfaces())?;
         let flow = s.style.curvature_flow.as_ref().filter(|_| deferred);
@@ -723,17 +712,7 @@ impl Feature for Deferred {
         let d = self.frame;
         let pool = io.plan.pool;
         let dsm = board.dsm.filter(|_| d.lit);
-        self.add(
-            graph,
-            io,
-            pool.buffers,
-            pool.packed,
-            d.aov,
-            d.probe,
-            d.shades,
-            board.tf(),
-            dsm,
-        )
+        self.add(graph, io, pool, d.aov, d.probe, d.shades, board.tf(), dsm)
     }
     fn memory(&self) -> Vec<(String, u64)> {
         Deferred::memory(self)

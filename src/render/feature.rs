@@ -168,6 +168,22 @@ pub fn board<'a>(
     b
 }
 
+/// Calls `f` on each feature in turn, mutably, with the board of all the
+/// others.
+pub fn each(
+    features: &mut [(PassKind, Box<dyn Feature>)],
+    tables: &TfTables,
+    mut f: impl FnMut(&mut dyn Feature, &Board) -> GpuResult<()>,
+) -> GpuResult<()> {
+    for i in 0..features.len() {
+        let (before, rest) = features.split_at_mut(i);
+        let (me, after) = rest.split_first_mut().expect("feature i exists");
+        let board = board(tables, before.iter().chain(after.iter()));
+        f(me.1.as_mut(), &board)?;
+    }
+    Ok(())
+}
+
 /// The feature of type `T` among `features`.
 pub fn find<T: Feature>(features: &[(PassKind, Box<dyn Feature>)]) -> Option<&T> {
     features

@@ -27,6 +27,7 @@ use crate::gpu::{
     binding, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, Gpu, GpuError,
     GpuResult, Graph, PassPipeline, SetLayout, Stages,
 };
+use crate::model::plan::PoolForm;
 use crate::model::scatter::{LightKind, Scattering, Shadows};
 use crate::residency::Residency;
 use crate::shaders;
@@ -427,10 +428,10 @@ impl HalfAngle {
         f: &super::Frame,
         sc: &Scattering,
         residency: &Residency,
-        pools: u8,
-        packed: bool,
+        pool: PoolForm,
         meshes: Option<&crate::geometry::Geometry>,
     ) -> GpuResult<()> {
+        let (pools, packed) = (pool.buffers, pool.packed);
         if residency.classification.out_of_core {
             return Err(GpuError::Limit(
                 "half-angle slicing needs every active brick resident (the volume is out of core here): raise --brick-budget, or use shadows = \"volume\"".into(),
@@ -536,10 +537,10 @@ impl HalfAngle {
         graph: &mut Graph<'a>,
         io: &FrameIo<'a>,
         tf: &'a Buffer,
-        pools: u8,
-        packed: bool,
+        pool: PoolForm,
         occluders: Option<&'a super::light::Occluders>,
     ) -> GpuResult<()> {
+        let (pools, packed) = (pool.buffers, pool.packed);
         let g = self.geometry.expect("HalfAngle::add before prepare");
         let key = self.key.expect("HalfAngle::add before prepare");
         debug_assert_eq!((key.0, key.1), (pools.clamp(1, 4), packed));
@@ -696,15 +697,7 @@ impl Feature for HalfAngle {
         let pool = cx.plan.pool;
         // Meshes occlude the light.
         let meshes = cx.frame.geometry.filter(|_| cx.plan.has_meshes());
-        self.prepare(
-            cx.gpu,
-            cx.frame,
-            sc,
-            cx.residency,
-            pool.buffers,
-            pool.packed,
-            meshes,
-        )
+        self.prepare(cx.gpu, cx.frame, sc, cx.residency, pool, meshes)
     }
     fn uniforms(&self, u: &mut super::uniforms::FrameUniforms) {
         if let Some(g) = self.geometry {
@@ -718,14 +711,7 @@ impl Feature for HalfAngle {
         board: &Board<'a>,
     ) -> GpuResult<()> {
         let pool = io.plan.pool;
-        self.add(
-            graph,
-            io,
-            board.tf(),
-            pool.buffers,
-            pool.packed,
-            board.occluders,
-        )
+        self.add(graph, io, board.tf(), pool, board.occluders)
     }
     fn memory(&self) -> Vec<(String, u64)> {
         HalfAngle::memory(self)

@@ -21,6 +21,7 @@ use crate::gpu::{
     binding, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, Gpu, GpuError,
     GpuResult, Graph, PassPipeline, SetLayout, Stages,
 };
+use crate::model::plan::PoolForm;
 use crate::model::scatter::{LightKind, Scattering, Shadows};
 use crate::residency::Residency;
 use crate::shaders;
@@ -380,10 +381,10 @@ impl ShadowVolume {
         f: &super::Frame,
         sc: &Scattering,
         residency: &Residency,
-        pools: u8,
-        packed: bool,
+        pool: PoolForm,
         occluders: Option<&Occluders>,
     ) -> GpuResult<()> {
+        let (pools, packed) = (pool.buffers, pool.packed);
         let Shadows::Volume { cell, .. } = sc.shadows else {
             unreachable!("ShadowVolume::prepare without a shadow volume")
         };
@@ -478,10 +479,10 @@ impl ShadowVolume {
         &'a self,
         graph: &mut Graph<'a>,
         io: &FrameIo<'a>,
-        pools: u8,
-        packed: bool,
+        pool: PoolForm,
         occluders: Option<&'a Occluders>,
     ) -> GpuResult<()> {
+        let (pools, packed) = (pool.buffers, pool.packed);
         let lay = self.layout;
         if lay.slots == 0 || lay.lights == 0 {
             return Ok(());
@@ -546,15 +547,7 @@ impl Feature for ShadowVolume {
             .scatter_lit()
             .expect("a shadow volume without scattering");
         let pool = cx.plan.pool;
-        self.prepare(
-            cx.gpu,
-            cx.frame,
-            sc,
-            cx.residency,
-            pool.buffers,
-            pool.packed,
-            board.occluders,
-        )?;
+        self.prepare(cx.gpu, cx.frame, sc, cx.residency, pool, board.occluders)?;
         self.compute = self.take_stale();
         Ok(())
     }
@@ -574,7 +567,7 @@ impl Feature for ShadowVolume {
             return Ok(());
         }
         let pool = io.plan.pool;
-        self.add(graph, io, pool.buffers, pool.packed, board.occluders)
+        self.add(graph, io, pool, board.occluders)
     }
     fn memory(&self) -> Vec<(String, u64)> {
         ShadowVolume::memory(self)

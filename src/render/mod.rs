@@ -250,6 +250,8 @@ pub struct Renderer {
     pub dsm_build: dsm::BuildOptions,
     /// The caller's passes, after blend + tone map and before readback.
     extra: Vec<Box<dyn Feature>>,
+    /// The plan of the last frame submitted.
+    last_plan: Option<FramePlan>,
 }
 
 impl Renderer {
@@ -333,6 +335,7 @@ impl Renderer {
             features: Vec::new(),
             dsm_build: dsm::BuildOptions::default(),
             extra: Vec::new(),
+            last_plan: None,
         })
     }
 
@@ -436,7 +439,7 @@ impl Renderer {
             "Renderer::render: a different volume than the one uploaded"
         );
         let started = Instant::now();
-        let plan = self.plan(f)?;
+        let plan = self.make_plan(f)?;
         let gpu = self.gpu.clone();
         let slot = self.next_slot;
         self.next_slot = (slot + 1) % self.slots.len();
@@ -454,12 +457,7 @@ impl Renderer {
             slots: self.slots.len(),
             dsm_build: self.dsm_build,
         };
-        for i in 0..self.features.len() {
-            let (before, rest) = self.features.split_at_mut(i);
-            let (me, after) = rest.split_first_mut().expect("feature i");
-            let board = feature::board(&self.tables, before.iter().chain(after.iter()));
-            me.1.prepare(&cx, &board)?;
-        }
+        feature::each(&mut self.features, &self.tables, |p, b| p.prepare(&cx, b))?;
         let mut block = uniforms::FrameUniforms::new(f, &self.residency);
         for (_, p) in &self.features {
             p.uniforms(&mut block);
@@ -485,12 +483,9 @@ impl Renderer {
                 feedback: plan.out_of_core(),
             },
         };
-        for i in 0..self.features.len() {
-            let (before, rest) = self.features.split_at_mut(i);
-            let (me, after) = rest.split_first_mut().expect("feature i");
-            let board = feature::board(&self.tables, before.iter().chain(after.iter()));
-            me.1.before_frame(&cx, &io, &board)?;
-        }
+        feature::each(&mut self.features, &self.tables, |p, b| {
+            p.before_frame(&cx, &io, b)
+        })?;
         let board = feature::board(&self.tables, &self.features);
         let mut graph = Graph::new();
         for (kind, p) in &self.features {
@@ -510,6 +505,7 @@ impl Renderer {
             (graph.submit(&gpu, timestamps, &label)?, Vec::new())
         };
         let readback = io.readback;
+        self.last_plan = Some(plan.clone());
         self.pending.push_back(Pending::new(
             f, &plan, ticket, slot, started, readback, pass_ms,
         ));
@@ -520,7 +516,7 @@ impl Renderer {
     /// renderer has (the bricks' apron), with the tables it needs and the
     /// volume classified for it; then placed (the pool's form, out of
     /// core, culling).
-    fn plan(&mut self, f: &Frame) -> GpuResult<FramePlan> {
+    fn make_plan(&mut self, f: &Frame) -> GpuResult<FramePlan> {
         let s = f.settings;
         let mut plan = FramePlan::new(f).map_err(crate::gpu::GpuError::Limit)?;
         let apron = self.residency.layout().apron;
@@ -607,6 +603,11 @@ impl Renderer {
         Ok(())
     }
 
+    /// The plan of the last frame submitted.
+    pub fn plan(&self) -> Option<&FramePlan> {
+        self.last_plan.as_ref()
+    }
+
     /// The feature of type `T`, if this renderer's last frame had it.
     pub fn feature<T: Feature>(&self) -> Option<&T> {
         feature::find(&self.features)
@@ -681,6 +682,10 @@ impl Renderer {
         for (_, p) in &self.features {
             p.report(&mut m);
         }
+        m.plan = self
+            .last_plan
+            .as_ref()
+            .map_or(String::new(), |p| p.summary());
         m
     }
 

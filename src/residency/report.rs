@@ -60,6 +60,10 @@ pub struct Allocation {
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct MemReport {
     pub device: String,
+    /// The last frame's plan (`FramePlan::summary`): what it computed and
+    /// which passes ran.
+    #[serde(skip_serializing_if = "String::is_empty")]
+    pub plan: String,
     pub volume_dims: [usize; 3],
     pub volume_dtype: String,
     /// Bytes of the volume's voxels at full resolution.
@@ -165,6 +169,7 @@ impl MemReport {
         let c = r.classification;
         MemReport {
             device: gpu.device_name.clone(),
+            plan: String::new(),
             volume_dims: lay.levels[0].dims,
             volume_dtype: r.source.dtype().to_string(),
             volume_bytes,
@@ -298,8 +303,13 @@ impl MemReport {
     pub fn text(&self) -> String {
         let mib = |b: u64| b as f64 / (1 << 20) as f64;
         let mut s = format!(
-            "memory on {}\n  volume          {:?} {} = {:.2} MiB\n  bricks          {}^3 payload + {} apron = {}^3 slots of {} bytes{}\n",
+            "memory on {}\n{}  volume          {:?} {} = {:.2} MiB\n  bricks          {}^3 payload + {} apron = {}^3 slots of {} bytes{}\n",
             self.device,
+            if self.plan.is_empty() {
+                String::new()
+            } else {
+                format!("  plan            {}\n", self.plan)
+            },
             self.volume_dims,
             self.volume_dtype,
             mib(self.volume_bytes),

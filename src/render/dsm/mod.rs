@@ -34,6 +34,7 @@ use crate::gpu::{
     binding, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, Gpu, GpuError,
     GpuResult, Graph, PassPipeline, SetLayout, Stages, Submission, Timestamps,
 };
+use crate::model::plan::PoolForm;
 use crate::model::scatter::{Scattering, Shadows};
 use crate::residency::slots::SlotPool;
 use crate::residency::Residency;
@@ -210,12 +211,12 @@ impl DeepShadowMap {
         io: &FrameIo,
         f: &super::Frame,
         sc: &Scattering,
-        pools: u8,
-        packed: bool,
+        pool: PoolForm,
         occluders: Option<&super::light::Occluders>,
         tf_table: &Buffer,
         proxy: (&Buffer, u32),
     ) -> GpuResult<bool> {
+        let (pools, packed) = (pool.buffers, pool.packed);
         let Shadows::Deep {
             epsilon,
             resolution,
@@ -296,8 +297,7 @@ impl DeepShadowMap {
                 tile,
                 eps,
                 budget_slots,
-                pools,
-                packed,
+                pool,
                 occluders,
                 ray_setup,
                 &mut passes,
@@ -393,7 +393,7 @@ impl DeepShadowMap {
             vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_SRC,
         )?;
         for (gi, g) in grids.iter().enumerate() {
-            self.indirect(io, gi as u32, g, tf_table, pools, packed)?;
+            self.indirect(io, gi as u32, g, tf_table, pool)?;
         }
         let mut hist = vec![0u32; MAX_LAYERS as usize];
         for &n in &layers {
@@ -448,8 +448,7 @@ impl DeepShadowMap {
         tile: u32,
         eps: f64,
         budget_slots: usize,
-        pools: u8,
-        packed: bool,
+        pool: PoolForm,
         occluders: Option<&super::light::Occluders>,
         ray_setup: bool,
         passes: &mut u32,
@@ -582,8 +581,7 @@ impl DeepShadowMap {
                 &work,
                 &need,
                 todo.len() as u32,
-                pools,
-                packed,
+                pool,
                 occluders,
                 queries.as_ref().map(|q| (q, &todo[..], tile)),
             )?;
@@ -632,11 +630,11 @@ impl DeepShadowMap {
         work: &Buffer,
         need: &Buffer,
         groups: u32,
-        pools: u8,
-        packed: bool,
+        pool: PoolForm,
         occluders: Option<&super::light::Occluders>,
         queries: Option<(&crate::gpu::OcclusionQueries, &[usize], u32)>,
     ) -> GpuResult<()> {
+        let (pools, packed) = (pool.buffers, pool.packed);
         if queries.is_some() && self.count_pipeline.is_none() {
             return Err(GpuError::Limit(
                 "the deep shadow map's occlusion-query count pipeline was not made".into(),
@@ -730,9 +728,9 @@ impl DeepShadowMap {
         gi: u32,
         g: &Grid,
         tf_table: &Buffer,
-        pools: u8,
-        packed: bool,
+        pool: PoolForm,
     ) -> GpuResult<()> {
+        let (pools, packed) = (pool.buffers, pool.packed);
         let gpu = io.gpu;
         let p = super::light::light_pipeline(
             &mut self.indirect_pipelines,
@@ -884,16 +882,7 @@ impl Feature for DeepShadowMap {
             .expect("a deep shadow map without scattering");
         let pool = cx.plan.pool;
         let proxy = board.proxy_boxes.expect("ray setup's boxes on the board");
-        self.ensure(
-            io,
-            cx.frame,
-            sc,
-            pool.buffers,
-            pool.packed,
-            board.occluders,
-            board.tf(),
-            proxy,
-        )?;
+        self.ensure(io, cx.frame, sc, pool, board.occluders, board.tf(), proxy)?;
         Ok(())
     }
     fn publish<'a>(&'a self, board: &mut Board<'a>) {
