@@ -10,6 +10,7 @@
 pub mod access;
 mod commands;
 mod context;
+pub mod declare;
 pub mod descriptors;
 mod frames;
 pub mod graph;
@@ -23,6 +24,7 @@ pub mod spirv;
 
 pub use access::{Access, Stages};
 pub use context::*;
+pub use declare::Decl;
 pub use descriptors::{
     binding, optional, Bind, BindingDecl, BindingKind, CachedSet, DescriptorSet, SetLayout,
     SET_FRAME, SET_PASS, SET_VOLUME,

@@ -13,8 +13,8 @@ use super::targets::{depth, NO_GEOMETRY_T};
 use super::{f32_bytes, FrameIo};
 use crate::geometry::Geometry;
 use crate::gpu::{
-    binding, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, CachedSet,
-    Gpu, GpuResult, Graph, GraphicsDesc, PassPipeline, Pipeline, SetLayout, Stages, SET_PASS,
+    binding, overwrites, Access, BindingDecl, BindingKind as BK, Buffer, CachedSet, Decl, Gpu,
+    GpuResult, Graph, GraphicsDesc, PassPipeline, Pipeline, SetLayout, Stages, SET_PASS,
 };
 use crate::shaders;
 use ash::vk;
@@ -175,37 +175,30 @@ impl GeometryPass {
             panic!("geometry pass added without uploaded meshes or geometry targets");
         };
         let t = io.targets;
-        let mut offered = vec![
-            ("Positions", Bind::Buffer(&m.positions)),
-            ("Normals", Bind::Buffer(&m.normals)),
-            ("Indices", Bind::Buffer(&m.indices)),
-            ("Materials", Bind::Buffer(&m.materials)),
-        ];
-        let mut reads = vec![
-            overwrites(&gt.color, Access::ColorAttachment),
-            overwrites(&gt.t, Access::ColorAttachment),
-            overwrites(&t.depth, Access::DepthAttachment),
-            uses(&m.positions, Access::StorageRead(Stages::Graphics)),
-            uses(&m.normals, Access::StorageRead(Stages::Fragment)),
-            uses(&m.indices, Access::StorageRead(Stages::Graphics)),
-            uses(&m.materials, Access::StorageRead(Stages::Fragment)),
-        ];
+        let (vertex, fragment) = (
+            Access::StorageRead(Stages::Graphics),
+            Access::StorageRead(Stages::Fragment),
+        );
+        let mut d = Decl::new();
+        d.uses(overwrites(&gt.color, Access::ColorAttachment))
+            .uses(overwrites(&gt.t, Access::ColorAttachment))
+            .uses(overwrites(&t.depth, Access::DepthAttachment))
+            .buffer("Positions", &m.positions, vertex)
+            .buffer("Normals", &m.normals, fragment)
+            .buffer("Indices", &m.indices, vertex)
+            .buffer("Materials", &m.materials, fragment);
         let (mesh, set) = match (&light, self.lit.as_ref()) {
             (Some(l), Some(p)) => {
-                for (name, b) in [
-                    ("DsmIndex", l.dsm_index),
-                    ("DsmNodes", l.dsm_nodes),
-                    ("OccluderNodes", &l.occluders.nodes),
-                    ("OccluderTriangles", &l.occluders.triangles),
-                ] {
-                    offered.push((name, Bind::Buffer(b)));
-                    reads.push(uses(b, Access::StorageRead(Stages::Fragment)));
-                }
-                (&p.pipeline, p.set.get(&offered)?)
+                d.buffer("DsmIndex", l.dsm_index, fragment)
+                    .buffer("DsmNodes", l.dsm_nodes, fragment)
+                    .buffer("OccluderNodes", &l.occluders.nodes, fragment)
+                    .buffer("OccluderTriangles", &l.occluders.triangles, fragment);
+                (&p.pipeline, p.set.get(&d.binds)?)
             }
-            (None, _) => (&self.mesh, self.set.get(&offered)?),
+            (None, _) => (&self.mesh, self.set.get(&d.binds)?),
             (Some(_), None) => panic!("lit geometry pass added without its pipeline"),
         };
+        let reads = d.uses;
         let frame_set = io.frame_set;
         let gpu = io.gpu;
         let (w, h) = (t.width, t.height);

@@ -18,8 +18,8 @@ use super::FrameIo;
 use crate::geometry::Geometry;
 use crate::gpu::spec_ids as ids;
 use crate::gpu::{
-    binding, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, Gpu, GpuError,
-    GpuResult, Graph, PassPipeline, SetLayout, Stages,
+    binding, Access, BindingDecl, BindingKind as BK, Buffer, Decl, Gpu, GpuError, GpuResult, Graph,
+    PassPipeline, SetLayout, Stages,
 };
 use crate::model::plan::PoolForm;
 use crate::model::scatter::{LightKind, Scattering, Shadows};
@@ -492,29 +492,27 @@ impl ShadowVolume {
             .pipelines
             .get(&(pools.clamp(1, 4), packed, lay.mesh))
             .expect("shadow pipeline before ShadowVolume::prepare");
-        let (nodes, tris) = match occluders {
-            Some(o) => (&o.nodes, &o.triangles),
-            None => (&self.no_occluders, &self.no_occluders),
-        };
-        let set = p.set.get(&[
-            ("Extinction", Bind::Buffer(&self.extinction)),
-            ("ShadowBricks", Bind::Buffer(&self.bricks)),
-            ("ShadowOut", Bind::Buffer(&self.pool)),
-            ("OccluderNodes", Bind::Buffer(nodes)),
-            ("OccluderTriangles", Bind::Buffer(tris)),
-        ])?;
         let r = io.residency;
         let c = Stages::Compute;
-        let mut u = vec![
-            overwrites(&self.pool, Access::StorageWrite(c)),
-            uses(&self.extinction, Access::StorageRead(c)),
-            uses(&self.bricks, Access::StorageRead(c)),
-            uses(nodes, Access::StorageRead(c)),
-        ];
-        if occluders.is_some() {
-            u.push(uses(tris, Access::StorageRead(c)));
-        }
-        u.extend(r.sampled_by(c, true));
+        let read = Access::StorageRead(c);
+        let mut d = Decl::new();
+        d.buffer_overwritten("ShadowOut", &self.pool, Access::StorageWrite(c))
+            .buffer("Extinction", &self.extinction, read)
+            .buffer("ShadowBricks", &self.bricks, read);
+        match occluders {
+            Some(o) => d.buffer("OccluderNodes", &o.nodes, read).buffer(
+                "OccluderTriangles",
+                &o.triangles,
+                read,
+            ),
+            // MESH = 0: no occluders read.
+            None => d
+                .filler("OccluderNodes", &self.no_occluders)
+                .filler("OccluderTriangles", &self.no_occluders),
+        };
+        d.uses_all(r.sampled_by(c, true));
+        let set = p.set.get(&d.binds)?;
+        let u = d.uses;
         let (frame_set, volume_set) = (io.frame_set, r.volume_set(io.slot));
         let gpu = io.gpu;
         let pipeline = &p.pipeline;

@@ -10,7 +10,7 @@ use super::feature::{Board, Feature, Prepare};
 use super::targets::depth;
 use super::FrameIo;
 use crate::gpu::{
-    binding, optional, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, Gpu,
+    binding, optional, overwrites, Access, BindingDecl, BindingKind as BK, Buffer, Decl, Gpu,
     GpuResult, Graph, GraphicsDesc, OcclusionQueries, PassPipeline, SetLayout, Stages,
 };
 use crate::residency::Residency;
@@ -173,27 +173,30 @@ impl Occlusion {
     ) -> GpuResult<()> {
         let t = io.targets;
         let o = &self.slots[io.slot];
-        let mut step_uses = vec![
-            overwrites(&t.depth, Access::DepthAttachment),
-            uses(&io.host.samples, Access::StorageRead(Stages::Fragment)),
-            uses(&o.candidate_boxes, Access::StorageRead(Stages::Vertex)),
-        ];
-        let mut depth_binds = vec![("Samples", Bind::Buffer(&io.host.samples))];
+        let fragment = Access::StorageRead(Stages::Fragment);
+        // The opaque depth's set, then the brick boxes'.
+        let mut d = Decl::new();
+        d.uses(overwrites(&t.depth, Access::DepthAttachment))
+            .buffer("Samples", &io.host.samples, fragment);
         let depth = match (&self.opaque_depth_geometry, geometry) {
             (Some(dg), true) => {
                 let gt = &t.geometry.as_ref().expect("geometry targets").t;
-                depth_binds.push(("geometry_t_image", Bind::Image(gt)));
-                step_uses.push(uses(gt, Access::StorageRead(Stages::Fragment)));
+                d.image("geometry_t_image", gt, fragment);
                 dg
             }
             (None, true) => panic!("occlusion with geometry before ensure_geometry"),
             _ => &self.opaque_depth,
         };
-        let depth_set = depth.set.get(&depth_binds)?;
-        let boxes_set = self
-            .brick_boxes
-            .set
-            .get(&[("Boxes", Bind::Buffer(&o.candidate_boxes))])?;
+        let depth_set = depth.set.get(&d.binds)?;
+        let mut b = Decl::new();
+        b.buffer(
+            "Boxes",
+            &o.candidate_boxes,
+            Access::StorageRead(Stages::Vertex),
+        );
+        let boxes_set = self.brick_boxes.set.get(&b.binds)?;
+        let mut step_uses = d.uses;
+        step_uses.extend(b.uses);
         let frame_set = io.frame_set;
         let gpu = io.gpu;
         let (w, h) = (t.width, t.height);

@@ -7,8 +7,8 @@
 use super::feature::{Board, Feature, Prepare};
 use super::FrameIo;
 use crate::gpu::{
-    binding, optional, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Gpu,
-    GpuResult, Graph, PassPipeline, SetLayout, Stages,
+    binding, optional, Access, BindingDecl, BindingKind as BK, Decl, Gpu, GpuResult, Graph,
+    PassPipeline, SetLayout, Stages,
 };
 use crate::shaders;
 use std::sync::Arc;
@@ -75,36 +75,35 @@ impl Post {
     ) -> GpuResult<()> {
         let t = io.targets;
         let c = Stages::Compute;
-        let mut step_uses = vec![overwrites(&t.output, Access::StorageWrite(c))];
-        let mut binds = vec![
-            ("compositing_buffer", Bind::Image(&t.compositing)),
-            ("output_image", Bind::Image(&t.output)),
-        ];
+        let (read, write) = (Access::StorageRead(c), Access::StorageWrite(c));
+        let mut d = Decl::new();
+        d.image_overwritten("output_image", &t.output, write);
         let pipeline = if geometry {
             let p = self
                 .blend_tonemap
                 .as_ref()
                 .expect("blend before Post::ensure_geometry");
             let gt = t.geometry.as_ref().expect("geometry targets");
-            binds.push(("geometry_color_image", Bind::Image(&gt.color)));
-            step_uses.push(uses(&t.compositing, Access::StorageWrite(c)));
-            step_uses.push(uses(&gt.color, Access::StorageRead(c)));
+            // The volume is blended over the meshes in place.
+            d.image("compositing_buffer", &t.compositing, write).image(
+                "geometry_color_image",
+                &gt.color,
+                read,
+            );
             p
         } else {
-            step_uses.push(uses(&t.compositing, Access::StorageRead(c)));
+            d.image("compositing_buffer", &t.compositing, read);
             &self.tonemap
         };
-        let set = pipeline.set.get(&binds)?;
+        let set = pipeline.set.get(&d.binds)?;
         let pipeline = &pipeline.pipeline;
         let frame_set = io.frame_set;
         let gpu = io.gpu;
         let (w, h) = (t.width, t.height);
-        graph
-            .pass(Post::name(geometry))
-            .step(&step_uses, move |cmd| {
-                pipeline.bind(cmd, &[frame_set, &set]);
-                gpu.dispatch_8x8(cmd, w, h);
-            });
+        graph.pass(Post::name(geometry)).step(&d.uses, move |cmd| {
+            pipeline.bind(cmd, &[frame_set, &set]);
+            gpu.dispatch_8x8(cmd, w, h);
+        });
         Ok(())
     }
 }

@@ -13,7 +13,7 @@ use super::tables::TfTables;
 use super::FrameIo;
 use crate::gpu::spec_ids as ids;
 use crate::gpu::{
-    binding, optional, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Gpu,
+    binding, optional, overwrites, uses, Access, BindingDecl, BindingKind as BK, Decl, Gpu,
     GpuResult, Graph, GraphicsDesc, PassPipeline, SetLayout, Spec, Stages,
 };
 use crate::model::plan::{FramePlan, GradientSource, Meshes, ShadowMethod, StylePath};
@@ -333,79 +333,63 @@ impl Raycast {
         let pre = key
             .preint
             .then(|| tables.preint().expect("pre-integration table"));
-        let (style_index, style_maps) = match (key.style, tables.styles()) {
-            (true, Some(st)) => st,
-            _ => (tf, tf),
-        };
-        let (shadow_index, shadow_pool) = match (key.scatter, shadow) {
-            (ScatterPath::ShadowVolume | ScatterPath::DeepShadowMap, Some(sv)) => sv,
-            _ => (tf, tf),
-        };
-        let mut binds = vec![
-            ("TfTable", Bind::Buffer(tf)),
-            ("ShadowIndex", Bind::Buffer(shadow_index)),
-            ("ShadowPool", Bind::Buffer(shadow_pool)),
-            ("StyleIndex", Bind::Buffer(style_index)),
-            ("StyleMaps", Bind::Buffer(style_maps)),
-            ("ray_start_image", Bind::Image(&t.ray_start)),
-            ("ray_length_image", Bind::Image(&t.ray_length)),
-            ("Samples", Bind::Buffer(&io.host.samples)),
-        ];
-        if let Some(pre) = pre {
-            binds.push(("PreTable", Bind::Buffer(pre)));
-        }
-        if key.stage == RaycastStage::Compute || key.deferred {
-            binds.push(("compositing_buffer", Bind::Image(&t.compositing)));
-        }
-        if let Some((hit, probe)) = hit {
-            binds.push(("hit_image", Bind::Image(hit)));
-            binds.push(("probe_image", Bind::Image(probe)));
-        }
-        let set = pipeline.set.get(&binds)?;
-        let (frame_set, volume_set) = (io.frame_set, r.volume_set(io.slot));
-        let pipeline = &pipeline.pipeline;
-
-        let gpu = io.gpu;
-        let (w, h) = (t.width, t.height);
         let (stages, compositing) = match key.stage {
             _ if key.deferred => (Stages::Compute, Access::StorageWrite(Stages::Compute)),
             RaycastStage::Compute => (Stages::Compute, Access::StorageWrite(Stages::Compute)),
             RaycastStage::Fragment => (Stages::Fragment, Access::ColorAttachment),
         };
-        let mut cast_uses = vec![
-            uses(&t.ray_start, Access::StorageRead(stages)),
-            uses(&t.ray_length, Access::StorageRead(stages)),
-            overwrites(&t.compositing, compositing),
-            overwrites(&io.host.samples, Access::StorageWrite(stages)),
-            uses(tf, Access::StorageRead(stages)),
-        ];
-        cast_uses.extend(r.sampled_by(stages, true));
-        if let Some((hit, probe)) = hit {
-            cast_uses.push(overwrites(hit, Access::StorageWrite(stages)));
-            // Declared in every intersection pass: the binding is there
-            // (written only by the probe), so the graph orders it anyway.
-            cast_uses.push(overwrites(probe, Access::StorageWrite(stages)));
-        }
+        let (read, write) = (Access::StorageRead(stages), Access::StorageWrite(stages));
+        let mut d = Decl::new();
+        d.buffer("TfTable", tf, read)
+            .image("ray_start_image", &t.ray_start, read)
+            .image("ray_length_image", &t.ray_length, read)
+            .buffer_overwritten("Samples", &io.host.samples, write);
         if let Some(pre) = pre {
-            cast_uses.push(uses(pre, Access::StorageRead(stages)));
+            d.buffer("PreTable", pre, read);
         }
-        if matches!(
-            key.scatter,
-            ScatterPath::ShadowVolume | ScatterPath::DeepShadowMap
-        ) {
-            cast_uses.push(uses(shadow_index, Access::StorageRead(stages)));
-            cast_uses.push(uses(shadow_pool, Access::StorageRead(stages)));
+        if key.stage == RaycastStage::Compute || key.deferred {
+            d.image_overwritten("compositing_buffer", &t.compositing, compositing);
+        } else {
+            // The fragment stage writes it as its colour attachment.
+            d.uses(overwrites(&t.compositing, compositing));
         }
-        if key.style {
-            cast_uses.push(uses(style_index, Access::StorageRead(stages)));
-            cast_uses.push(uses(style_maps, Access::StorageRead(stages)));
+        if let Some((hit, probe)) = hit {
+            d.image_overwritten("hit_image", hit, write)
+                // Declared in every intersection pass: the binding is
+                // there (written only by the probe), so the graph orders
+                // it anyway.
+                .image_overwritten("probe_image", probe, write);
         }
-        if let (true, Some(g)) = (key.grad_pool, &r.gradient_pool) {
-            for b in &g.pool {
-                cast_uses.push(uses(b, Access::StorageRead(stages)));
+        match (key.style, tables.styles()) {
+            (true, Some((index, maps))) => {
+                d.buffer("StyleIndex", index, read)
+                    .buffer("StyleMaps", maps, read);
             }
-            cast_uses.push(uses(&g.scales, Access::StorageRead(stages)));
+            _ => {
+                d.filler("StyleIndex", tf).filler("StyleMaps", tf);
+            }
         }
+        match (key.scatter, shadow) {
+            (ScatterPath::ShadowVolume | ScatterPath::DeepShadowMap, Some((index, pool))) => {
+                d.buffer("ShadowIndex", index, read)
+                    .buffer("ShadowPool", pool, read);
+            }
+            _ => {
+                d.filler("ShadowIndex", tf).filler("ShadowPool", tf);
+            }
+        }
+        d.uses_all(r.sampled_by(stages, true));
+        if let (true, Some(g)) = (key.grad_pool, &r.gradient_pool) {
+            // Set 1's (`Residency::update_volume_set`).
+            d.uses_all(g.pool.iter().map(|b| uses(b, read)));
+            d.uses(uses(&g.scales, read));
+        }
+        let set = pipeline.set.get(&d.binds)?;
+        let (frame_set, volume_set) = (io.frame_set, r.volume_set(io.slot));
+        let pipeline = &pipeline.pipeline;
+        let gpu = io.gpu;
+        let (w, h) = (t.width, t.height);
+        let mut cast_uses = d.uses;
         let pass = graph.pass(if key.deferred {
             "intersection"
         } else {
