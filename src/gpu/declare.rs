@@ -6,10 +6,13 @@
 //! A binding the shader variant does not read still needs a descriptor:
 //! lavapipe has no partially bound descriptor sets, so a set must be
 //! complete. Such a binding is declared with `filler`, naming what fills
-//! it; a filler is written to the set but is not a use, so the graph
-//! neither orders nor transitions it.
+//! it (a resource the step reads anyway where one fits). A filler is
+//! still declared as read: synchronization validation counts every
+//! statically used binding as accessed, whatever the specialization
+//! constants select. A resource is declared once per step even where it
+//! fills several bindings.
 
-use super::graph::{overwrites, uses, Use};
+use super::graph::{overwrites, uses, Res, Use};
 use super::{Access, Bind, Buffer, Image};
 
 #[derive(Default)]
@@ -76,9 +79,30 @@ impl<'a> Decl<'a> {
 
     /// Binding `name` filled with `b` only because the set must be
     /// complete: this variant's shader does not read it (see the module
-    /// header). Not a use.
-    pub fn filler(&mut self, name: &'static str, b: &'a Buffer) -> &mut Self {
+    /// header); declared read as `access` unless the step already uses `b`.
+    pub fn filler(&mut self, name: &'static str, b: &'a Buffer, access: Access) -> &mut Self {
         self.binds.push((name, Bind::Buffer(b)));
+        if !self
+            .uses
+            .iter()
+            .any(|u| matches!(u.res, Res::Buffer(x) if std::ptr::eq(x, b)))
+        {
+            self.uses.push(uses(b, access));
+        }
+        self
+    }
+
+    /// An image binding filled with `i` only because the set must be
+    /// complete (as `filler`).
+    pub fn filler_image(&mut self, name: &'static str, i: &'a Image, access: Access) -> &mut Self {
+        self.binds.push((name, Bind::Image(i)));
+        if !self
+            .uses
+            .iter()
+            .any(|u| matches!(u.res, Res::Image(x) if std::ptr::eq(x, i)))
+        {
+            self.uses.push(uses(i, access));
+        }
         self
     }
 }

@@ -12,7 +12,7 @@ use super::feature::{Board, Feature, Prepare};
 use super::FrameIo;
 use crate::gpu::spec_ids as ids;
 use crate::gpu::{
-    binding, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, Gpu,
+    binding, overwrites, uses, Access, BindingDecl, BindingKind as BK, Buffer, Decl, Gpu,
     GpuResult, Graph, Image, PassPipeline, SetLayout, Stages,
 };
 use crate::model::plan::PoolForm;
@@ -480,17 +480,14 @@ impl Deferred {
             .expect("curvature pipeline before Deferred::ensure");
         let r = io.residency;
         let c = Stages::Compute;
-        let set = curv.set.get(&[
-            ("hit_image", Bind::Image(&d.hit)),
-            ("normal_image", Bind::Image(&d.normal)),
-            ("direction_image", Bind::Image(&d.direction)),
-        ])?;
-        let mut cu = vec![
-            uses(&d.hit, Access::StorageRead(c)),
-            overwrites(&d.normal, Access::StorageWrite(c)),
-            overwrites(&d.direction, Access::StorageWrite(c)),
-        ];
-        cu.extend(r.sampled_by(c, false));
+        let (read, write) = (Access::StorageRead(c), Access::StorageWrite(c));
+        let mut cd = Decl::new();
+        cd.image("hit_image", &d.hit, read)
+            .image_overwritten("normal_image", &d.normal, write)
+            .image_overwritten("direction_image", &d.direction, write)
+            .uses_all(r.sampled_by(c, false));
+        let set = curv.set.get(&cd.binds)?;
+        let cu = cd.uses;
         let (frame_set, volume_set) = (io.frame_set, r.volume_set(io.slot));
         let gpu = io.gpu;
         let (w, h) = (d.width, d.height);
@@ -501,14 +498,15 @@ impl Deferred {
         });
         // Curvature flow: the frame's iterations, a -> b -> a ...
         if let (Some(fs), Some(fp), (n, _)) = (&self.flow, &self.flow_pass, self.flow_frame) {
-            let set_for = |cache: &'a crate::gpu::CachedSet, src: &'a Image, dst: &'a Image| {
-                cache.get(&[
-                    ("hit_image", Bind::Image(&d.hit)),
-                    ("normal_image", Bind::Image(&d.normal)),
-                    ("direction_image", Bind::Image(&d.direction)),
-                    ("flow_prev", Bind::Image(src)),
-                    ("flow_next", Bind::Image(dst)),
-                ])
+            // One iteration reads the curvature images and src, writes dst.
+            let decl = |src: &'a Image, dst: &'a Image| {
+                let mut fd = Decl::new();
+                fd.image("hit_image", &d.hit, read)
+                    .image("normal_image", &d.normal, read)
+                    .image("direction_image", &d.direction, read)
+                    .image("flow_prev", src, read)
+                    .image_overwritten("flow_next", dst, write);
+                fd
             };
             let pass = graph.pass("curvature flow");
             for i in 0..n {
@@ -523,67 +521,50 @@ impl Deferred {
                     (1, Some(b)) => b,
                     _ => &p.set,
                 };
-                let set = set_for(cache, src, dst)?;
+                let fd = decl(src, dst);
+                let set = cache.get(&fd.binds)?;
                 let pipe = &p.pipeline;
-                let fu = vec![
-                    uses(&d.hit, Access::StorageRead(c)),
-                    uses(&d.normal, Access::StorageRead(c)),
-                    uses(&d.direction, Access::StorageRead(c)),
-                    uses(src, Access::StorageRead(c)),
-                    overwrites(dst, Access::StorageWrite(c)),
-                ];
-                pass.step(&fu, move |cmd| {
+                pass.step(&fd.uses, move |cmd| {
                     pipe.bind(cmd, &[frame_set, &*set]);
                     gpu.dispatch_8x8(cmd, w, h);
                 });
             }
         }
-        let t = io.targets;
-        // Without a curvature map the shader reads no table: the TF
-        // table fills the binding.
-        let table = self.curvature_table.as_ref().map_or(tf_table, |t| &t.0);
-        let table2 = self.curvature_tf.as_ref().map_or(tf_table, |t| &t.0);
-        let table3 = self.sphere_map.as_ref().map_or(tf_table, |t| &t.0);
         let shade_pass = match (dsm, self.shade_lit.as_ref()) {
             (Some(_), Some(p)) => p,
             (None, _) => &self.shade,
             (Some(_), None) => panic!("lit deferred shading without its pipeline"),
         };
-        let mut offered = vec![
-            ("hit_image", Bind::Image(&d.hit)),
-            ("normal_image", Bind::Image(&d.normal)),
-            ("compositing_buffer", Bind::Image(&t.compositing)),
-            ("direction_image", Bind::Image(&d.direction)),
-            ("CurvatureTable", Bind::Buffer(table)),
-            ("CurvatureTf", Bind::Buffer(table2)),
-            ("SphereMap", Bind::Buffer(table3)),
-            (
-                "flow_image",
-                Bind::Image(self.flow.as_ref().map_or(&d.hit, |f| &f.a)),
-            ),
-        ];
-        if let Some((index, nodes)) = dsm {
-            offered.push(("DsmIndex", Bind::Buffer(index)));
-            offered.push(("DsmNodes", Bind::Buffer(nodes)));
+        let mut sd = Decl::new();
+        sd.image("hit_image", &d.hit, read)
+            .image("normal_image", &d.normal, read)
+            .image("direction_image", &d.direction, read)
+            .image("compositing_buffer", &io.targets.compositing, write);
+        // A style's table, or the TF table filling the binding where the
+        // frame has no such style (the shader reads no table then).
+        for (name, table) in [
+            ("CurvatureTable", &self.curvature_table),
+            ("SphereMap", &self.sphere_map),
+        ] {
+            match table {
+                Some((b, _)) => sd.buffer(name, b, read),
+                None => sd.filler(name, tf_table, read),
+            };
         }
-        let sset = shade_pass.set.get(&offered)?;
-        let mut su = vec![
-            uses(&d.hit, Access::StorageRead(c)),
-            uses(&d.normal, Access::StorageRead(c)),
-            uses(&d.direction, Access::StorageRead(c)),
-            uses(table, Access::StorageRead(c)),
-            uses(table2, Access::StorageRead(c)),
-            uses(table3, Access::StorageRead(c)),
-            uses(&t.compositing, Access::StorageWrite(c)),
-            uses(
-                self.flow.as_ref().map_or(&d.hit, |f| &f.a),
-                Access::StorageRead(c),
-            ),
-        ];
+        match &self.curvature_tf {
+            Some((b, _)) => sd.buffer("CurvatureTf", b, read),
+            None => sd.filler("CurvatureTf", tf_table, read),
+        };
+        match &self.flow {
+            Some(f) => sd.image("flow_image", &f.a, read),
+            None => sd.filler_image("flow_image", &d.hit, read),
+        };
         if let Some((index, nodes)) = dsm {
-            su.push(uses(index, Access::StorageRead(c)));
-            su.push(uses(nodes, Access::StorageRead(c)));
+            sd.buffer("DsmIndex", index, read)
+                .buffer("DsmNodes", nodes, read);
         }
+        let sset = shade_pass.set.get(&sd.binds)?;
+        let su = sd.uses;
         let shade = &shade_pass.pipeline;
         if lit {
             graph.pass("shade").step(&su, move |cmd| {

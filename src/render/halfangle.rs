@@ -24,8 +24,8 @@ use super::feature::{Board, Feature, Prepare};
 use super::FrameIo;
 use crate::gpu::spec_ids as ids;
 use crate::gpu::{
-    binding, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, Gpu, GpuError,
-    GpuResult, Graph, PassPipeline, SetLayout, Stages,
+    binding, Access, BindingDecl, BindingKind as BK, Buffer, Decl, Gpu, GpuError, GpuResult, Graph,
+    PassPipeline, SetLayout, Stages,
 };
 use crate::model::plan::PoolForm;
 use crate::model::scatter::{LightKind, Scattering, Shadows};
@@ -549,53 +549,68 @@ impl HalfAngle {
             .get(&key)
             .expect("half-angle pipelines before prepare");
         let t = io.targets;
-        let eye_set = eye.set.get(&[
-            ("Extinction", Bind::Buffer(&self.extinction)),
-            ("TfTable", Bind::Buffer(tf)),
-            ("LightBuffer", Bind::Buffer(&self.light_buffer)),
-            ("ray_start_image", Bind::Image(&t.ray_start)),
-            ("ray_length_image", Bind::Image(&t.ray_length)),
-            ("compositing_buffer", Bind::Image(&t.compositing)),
-            ("Samples", Bind::Buffer(&io.host.samples)),
-            ("IndirectA", Bind::Buffer(&self.indirect[0])),
-            ("IndirectB", Bind::Buffer(&self.indirect[1])),
-            ("MeshDepth", Bind::Buffer(&self.mesh_depth)),
-        ])?;
-        let light_set = light.set.get(&[
-            ("Extinction", Bind::Buffer(&self.extinction)),
-            ("TfTable", Bind::Buffer(tf)),
-            ("LightBuffer", Bind::Buffer(&self.light_buffer)),
-            ("IndirectA", Bind::Buffer(&self.indirect[0])),
-            ("IndirectB", Bind::Buffer(&self.indirect[1])),
-            ("MeshDepth", Bind::Buffer(&self.mesh_depth)),
-        ])?;
-        let r = io.residency;
         let c = Stages::Compute;
-        let mut volume_uses = vec![uses(&self.extinction, Access::StorageRead(c))];
-        volume_uses.extend(r.sampled_by(c, false));
+        let (read, write) = (Access::StorageRead(c), Access::StorageWrite(c));
+        // What slice k's steps bind and access: the first overwrites what
+        // it writes (it clears the buffers).
+        let written = |d: &mut Decl<'a>, name, b: &'a Buffer, k: u32| {
+            if k == 0 {
+                d.buffer_overwritten(name, b, write)
+            } else {
+                d.buffer(name, b, write)
+            };
+        };
+        let eye_decl = |k: u32| {
+            let mut d = Decl::new();
+            d.buffer("Extinction", &self.extinction, read)
+                .buffer("TfTable", tf, read)
+                .buffer("LightBuffer", &self.light_buffer, read)
+                .image("ray_start_image", &t.ray_start, read)
+                .image("ray_length_image", &t.ray_length, read)
+                // The shaders pick the indirect buffer at run time (the
+                // slice's parity; none without the approximation): both
+                // are declared, as the descriptors bind both.
+                .buffer("IndirectA", &self.indirect[0], read)
+                .buffer("IndirectB", &self.indirect[1], read)
+                .buffer("MeshDepth", &self.mesh_depth, read);
+            if k == 0 {
+                d.image_overwritten("compositing_buffer", &t.compositing, write);
+            } else {
+                d.image("compositing_buffer", &t.compositing, write);
+            }
+            written(&mut d, "Samples", &io.host.samples, k);
+            d
+        };
+        let light_decl = |k: u32| {
+            let mut d = Decl::new();
+            d.buffer("Extinction", &self.extinction, read)
+                .buffer("TfTable", tf, read)
+                .buffer("MeshDepth", &self.mesh_depth, read);
+            written(&mut d, "IndirectA", &self.indirect[0], k);
+            written(&mut d, "IndirectB", &self.indirect[1], k);
+            written(&mut d, "LightBuffer", &self.light_buffer, k);
+            d
+        };
+        let eye_set = eye.set.get(&eye_decl(0).binds)?;
+        let light_set = light.set.get(&light_decl(0).binds)?;
+        let r = io.residency;
+        let volume_uses = r.sampled_by(c, false);
         let (frame_set, volume_set) = (io.frame_set, r.volume_set(io.slot));
         let gpu = io.gpu;
         let (w, h) = (t.width, t.height);
         let pass = graph.pass("half-angle slicing");
         if let (Some(o), Some(mp), Some(start)) = (occluders, &self.mesh_pipeline, g.mesh_start) {
-            let set = mp.set.get(&[
-                ("OccluderNodes", Bind::Buffer(&o.nodes)),
-                ("OccluderTriangles", Bind::Buffer(&o.triangles)),
-                ("MeshDepth", Bind::Buffer(&self.mesh_depth)),
-            ])?;
+            let mut d = Decl::new();
+            d.buffer("OccluderNodes", &o.nodes, read)
+                .buffer("OccluderTriangles", &o.triangles, read)
+                .buffer_overwritten("MeshDepth", &self.mesh_depth, write);
+            let set = mp.set.get(&d.binds)?;
             let (p, lw, lh) = (&mp.pipeline, g.width, g.height);
-            pass.step(
-                &[
-                    uses(&o.nodes, Access::StorageRead(c)),
-                    uses(&o.triangles, Access::StorageRead(c)),
-                    overwrites(&self.mesh_depth, Access::StorageWrite(c)),
-                ],
-                move |cmd| {
-                    p.bind(cmd, &[frame_set, &*set]);
-                    p.push(cmd, [(start as f32).to_bits(), 0, 0, 0]);
-                    gpu.dispatch_8x8(cmd, lw, lh);
-                },
-            );
+            pass.step(&d.uses, move |cmd| {
+                p.bind(cmd, &[frame_set, &*set]);
+                p.push(cmd, [(start as f32).to_bits(), 0, 0, 0]);
+                gpu.dispatch_8x8(cmd, lw, lh);
+            });
         }
         // At least one eye slice: it clears the eye buffer and the counts.
         for k in 0..g.slices.max(1) {
@@ -613,27 +628,7 @@ impl HalfAngle {
                 er = [0, 0, w, h];
             }
             let mut eu = volume_uses.clone();
-            eu.extend([
-                uses(tf, Access::StorageRead(c)),
-                uses(&t.ray_start, Access::StorageRead(c)),
-                uses(&t.ray_length, Access::StorageRead(c)),
-                uses(&self.light_buffer, Access::StorageRead(c)),
-                uses(&self.mesh_depth, Access::StorageRead(c)),
-            ]);
-            // The shaders pick the indirect buffer at run time (the slice's
-            // parity; none without the approximation): declare both, as
-            // the descriptors bind both (synchronization validation
-            // assumes every statically used binding is accessed).
-            for b in &self.indirect {
-                eu.push(uses(b, Access::StorageRead(c)));
-            }
-            if k == 0 {
-                eu.push(overwrites(&t.compositing, Access::StorageWrite(c)));
-                eu.push(overwrites(&io.host.samples, Access::StorageWrite(c)));
-            } else {
-                eu.push(uses(&t.compositing, Access::StorageWrite(c)));
-                eu.push(uses(&io.host.samples, Access::StorageWrite(c)));
-            }
+            eu.extend(eye_decl(k).uses);
             let (ep, es) = (&eye.pipeline, eye_set.clone());
             if er[2] == 0 || er[3] == 0 {
                 er = [0, 0, 0, 0];
@@ -647,22 +642,7 @@ impl HalfAngle {
                 break;
             }
             let mut lu = volume_uses.clone();
-            lu.push(uses(tf, Access::StorageRead(c)));
-            lu.push(uses(&self.mesh_depth, Access::StorageRead(c)));
-            {
-                for b in &self.indirect {
-                    lu.push(if k == 0 {
-                        overwrites(b, Access::StorageWrite(c))
-                    } else {
-                        uses(b, Access::StorageWrite(c))
-                    });
-                }
-            }
-            lu.push(if k == 0 {
-                overwrites(&self.light_buffer, Access::StorageWrite(c))
-            } else {
-                uses(&self.light_buffer, Access::StorageWrite(c))
-            });
+            lu.extend(light_decl(k).uses);
             let (lp, ls) = (&light.pipeline, light_set.clone());
             pass.step(&lu, move |cmd| {
                 lp.bind(cmd, &[frame_set, volume_set, &*ls]);

@@ -506,9 +506,11 @@ impl ShadowVolume {
                 read,
             ),
             // MESH = 0: no occluders read.
-            None => d
-                .filler("OccluderNodes", &self.no_occluders)
-                .filler("OccluderTriangles", &self.no_occluders),
+            None => d.filler("OccluderNodes", &self.no_occluders, read).filler(
+                "OccluderTriangles",
+                &self.no_occluders,
+                read,
+            ),
         };
         d.uses_all(r.sampled_by(c, true));
         let set = p.set.get(&d.binds)?;

@@ -366,7 +366,8 @@ impl Raycast {
                     .buffer("StyleMaps", maps, read);
             }
             _ => {
-                d.filler("StyleIndex", tf).filler("StyleMaps", tf);
+                d.filler("StyleIndex", tf, read)
+                    .filler("StyleMaps", tf, read);
             }
         }
         match (key.scatter, shadow) {
@@ -375,7 +376,8 @@ impl Raycast {
                     .buffer("ShadowPool", pool, read);
             }
             _ => {
-                d.filler("ShadowIndex", tf).filler("ShadowPool", tf);
+                d.filler("ShadowIndex", tf, read)
+                    .filler("ShadowPool", tf, read);
             }
         }
         d.uses_all(r.sampled_by(stages, true));

@@ -21,7 +21,7 @@ use super::targets::depth;
 use super::{f32_bytes, FrameIo};
 use crate::gpu::spec_ids as ids;
 use crate::gpu::{
-    binding, optional, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, Gpu,
+    binding, optional, overwrites, Access, BindingDecl, BindingKind as BK, Buffer, Decl, Gpu,
     GpuResult, Graph, GraphicsDesc, PassPipeline, SetLayout, Stages,
 };
 use crate::model::{Camera, RenderSettings};
@@ -280,57 +280,57 @@ impl RaySetup {
         let geometry_t = mode
             .geometry
             .then(|| &t.geometry.as_ref().expect("geometry targets").t);
-        let mut binds = vec![
-            ("Boxes", Bind::Buffer(boxes)),
-            ("ray_start_image", Bind::Image(&t.ray_start)),
-        ];
+        let (vertex, fragment) = (
+            Access::StorageRead(Stages::Vertex),
+            Access::StorageRead(Stages::Fragment),
+        );
+        // The faces' steps write the ray start image as their attachment;
+        // the one set layout binds it anyway (the length pass reads it).
+        let mut faces = Decl::new();
+        faces
+            .uses(overwrites(&t.ray_start, Access::ColorAttachment))
+            .uses(overwrites(&t.depth, Access::DepthAttachment))
+            .buffer("Boxes", boxes, vertex)
+            .filler_image("ray_start_image", &t.ray_start, fragment);
+        let mut lengths = Decl::new();
+        lengths
+            .uses(overwrites(&t.ray_length, Access::ColorAttachment))
+            .uses(overwrites(&t.depth, Access::DepthAttachment))
+            .image("ray_start_image", &t.ray_start, fragment)
+            .buffer("Boxes", boxes, vertex);
         if let Some(gt) = geometry_t {
-            binds.push(("geometry_t_image", Bind::Image(gt)));
+            faces.filler_image("geometry_t_image", gt, fragment);
+            lengths.image("geometry_t_image", gt, fragment);
         }
-        let front_set = front.set.get(&binds)?;
-        let length_set = length.set.get(&binds)?;
+        let front_set = front.set.get(&faces.binds)?;
+        let length_set = length.set.get(&lengths.binds)?;
         let back = mode.near_plane_cuts.then_some(&self.back_faces);
-        let back_set = back.map(|b| b.set.get(&binds)).transpose()?;
+        let back_set = back.map(|b| b.set.get(&faces.binds)).transpose()?;
         let frame_set = io.frame_set;
         let gpu = io.gpu;
         let (w, h, n) = (t.width, t.height, self.box_count);
         let eye = io.eye;
-        let mut length_uses = vec![
-            overwrites(&t.ray_length, Access::ColorAttachment),
-            overwrites(&t.depth, Access::DepthAttachment),
-            uses(&t.ray_start, Access::StorageRead(Stages::Fragment)),
-            uses(boxes, Access::StorageRead(Stages::Vertex)),
-        ];
-        if let Some(gt) = geometry_t {
-            length_uses.push(uses(gt, Access::StorageRead(Stages::Fragment)));
-        }
+        let length_uses = lengths.uses;
         graph
             .pass("ray setup")
-            .step(
-                &[
-                    overwrites(&t.ray_start, Access::ColorAttachment),
-                    overwrites(&t.depth, Access::DepthAttachment),
-                    uses(boxes, Access::StorageRead(Stages::Vertex)),
-                ],
-                move |cmd| {
-                    // 1. the near plane (the clear), 2. nearest back faces
-                    // into depth, 3. nearest front faces in front of them.
-                    gpu.begin_rendering(
-                        cmd,
-                        w,
-                        h,
-                        &[(&t.ray_start, Some([eye[0], eye[1], eye[2], 1.0]))],
-                        Some((&t.depth, depth::FAR)),
-                    );
-                    if let (Some(back), Some(set)) = (back, &back_set) {
-                        back.pipeline.bind(cmd, &[frame_set, set]);
-                        gpu.draw(cmd, 36, n, 0);
-                    }
-                    front.pipeline.bind(cmd, &[frame_set, &front_set]);
+            .step(&faces.uses, move |cmd| {
+                // 1. the near plane (the clear), 2. nearest back faces
+                // into depth, 3. nearest front faces in front of them.
+                gpu.begin_rendering(
+                    cmd,
+                    w,
+                    h,
+                    &[(&t.ray_start, Some([eye[0], eye[1], eye[2], 1.0]))],
+                    Some((&t.depth, depth::FAR)),
+                );
+                if let (Some(back), Some(set)) = (back, &back_set) {
+                    back.pipeline.bind(cmd, &[frame_set, set]);
                     gpu.draw(cmd, 36, n, 0);
-                    gpu.end_rendering(cmd);
-                },
-            )
+                }
+                front.pipeline.bind(cmd, &[frame_set, &front_set]);
+                gpu.draw(cmd, 36, n, 0);
+                gpu.end_rendering(cmd);
+            })
             .step(&length_uses, move |cmd| {
                 // Ray length image: the farthest back faces (the exit).
                 gpu.begin_rendering(

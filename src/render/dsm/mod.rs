@@ -31,7 +31,7 @@ use setup::no_attachments;
 use super::feature::{Board, Feature, Prepare};
 use super::FrameIo;
 use crate::gpu::{
-    binding, overwrites, uses, Access, Bind, BindingDecl, BindingKind as BK, Buffer, Gpu, GpuError,
+    binding, overwrites, uses, Access, BindingDecl, BindingKind as BK, Buffer, Decl, Gpu, GpuError,
     GpuResult, Graph, PassPipeline, SetLayout, Stages, Submission, Timestamps,
 };
 use crate::model::plan::PoolForm;
@@ -644,35 +644,31 @@ impl DeepShadowMap {
             .pipelines
             .get(&(pools, packed, occluders.is_some()))
             .expect("DSM pipeline before ensure");
-        let (onodes, otris) = match occluders {
-            Some(o) => (&o.nodes, &o.triangles),
-            None => (&self.no_occluders, &self.no_occluders),
-        };
-        let set = p.set.get(&[
-            ("Extinction", Bind::Buffer(&self.extinction)),
-            ("DsmIndex", Bind::Buffer(&self.index)),
-            ("DsmNodes", Bind::Buffer(&self.nodes)),
-            ("DsmState", Bind::Buffer(state)),
-            ("DsmWork", Bind::Buffer(work)),
-            ("DsmNeed", Bind::Buffer(need)),
-            ("OccluderNodes", Bind::Buffer(onodes)),
-            ("OccluderTriangles", Bind::Buffer(otris)),
-            ("DsmSetup", Bind::Buffer(&self.setup)),
-        ])?;
         let c = Stages::Compute;
-        let mut u = vec![
-            uses(&self.setup, Access::StorageRead(c)),
-            uses(&self.extinction, Access::StorageRead(c)),
-            uses(&self.index, Access::StorageRead(c)),
-            uses(&self.nodes, Access::StorageWrite(c)),
-            uses(state, Access::StorageWrite(c)),
-            uses(work, Access::StorageRead(c)),
-            overwrites(need, Access::StorageWrite(c)),
-            uses(onodes, Access::StorageRead(c)),
-        ];
-        if occluders.is_some() {
-            u.push(uses(otris, Access::StorageRead(c)));
-        }
+        let (read, write) = (Access::StorageRead(c), Access::StorageWrite(c));
+        let mut d = Decl::new();
+        d.buffer("DsmSetup", &self.setup, read)
+            .buffer("Extinction", &self.extinction, read)
+            .buffer("DsmIndex", &self.index, read)
+            .buffer("DsmNodes", &self.nodes, write)
+            .buffer("DsmState", state, write)
+            .buffer("DsmWork", work, read)
+            .buffer_overwritten("DsmNeed", need, write);
+        match occluders {
+            Some(o) => d.buffer("OccluderNodes", &o.nodes, read).buffer(
+                "OccluderTriangles",
+                &o.triangles,
+                read,
+            ),
+            // MESH = 0: no occluders read.
+            None => d.filler("OccluderNodes", &self.no_occluders, read).filler(
+                "OccluderTriangles",
+                &self.no_occluders,
+                read,
+            ),
+        };
+        let set = p.set.get(&d.binds)?;
+        let mut u = d.uses;
         u.extend(io.residency.sampled_by(c, true));
         let (frame_set, volume_set) = (io.frame_set, io.residency.volume_set(io.slot));
         let gpu = io.gpu;
@@ -687,30 +683,24 @@ impl DeepShadowMap {
             (Some((q, todo, tile)), Some(cp)) => {
                 // The tiles' texels whose rays go on, by one occlusion
                 // query per tile (each a T x T draw).
-                let cset = cp.set.get(&[
-                    ("DsmIndex", Bind::Buffer(&self.index)),
-                    ("DsmState", Bind::Buffer(state)),
-                ])?;
+                let f = Access::StorageRead(Stages::Fragment);
+                let mut cd = Decl::new();
+                cd.buffer("DsmIndex", &self.index, f)
+                    .buffer("DsmState", state, f);
+                let cset = cp.set.get(&cd.binds)?;
                 let cpipe = &cp.pipeline;
-                let f = Stages::Fragment;
-                pass.step(
-                    &[
-                        uses(state, Access::StorageRead(f)),
-                        uses(&self.index, Access::StorageRead(f)),
-                    ],
-                    move |cmd| {
-                        q.reset(cmd);
-                        gpu.begin_rendering(cmd, tile, tile, &[], None);
-                        cpipe.bind(cmd, &[&*cset]);
-                        for (w, &i) in todo.iter().enumerate() {
-                            cpipe.push(cmd, [i as u32, 0, 0, 0]);
-                            q.begin(cmd, w as u32);
-                            gpu.draw(cmd, 3, 1, 0);
-                            q.end(cmd, w as u32);
-                        }
-                        gpu.end_rendering(cmd);
-                    },
-                );
+                pass.step(&cd.uses, move |cmd| {
+                    q.reset(cmd);
+                    gpu.begin_rendering(cmd, tile, tile, &[], None);
+                    cpipe.bind(cmd, &[&*cset]);
+                    for (w, &i) in todo.iter().enumerate() {
+                        cpipe.push(cmd, [i as u32, 0, 0, 0]);
+                        q.begin(cmd, w as u32);
+                        gpu.draw(cmd, 3, 1, 0);
+                        q.end(cmd, w as u32);
+                    }
+                    gpu.end_rendering(cmd);
+                });
             }
             _ => {
                 pass.step(&[uses(need, Access::HostRead)], |_| {});
@@ -752,21 +742,16 @@ impl DeepShadowMap {
             vk::BufferUsageFlags::STORAGE_BUFFER,
             MemoryLocation::GpuOnly,
         )?;
-        let set = p.set.get(&[
-            ("Extinction", Bind::Buffer(&self.extinction)),
-            ("DsmIndex", Bind::Buffer(&self.index)),
-            ("DsmNodes", Bind::Buffer(&self.nodes)),
-            ("DsmTau", Bind::Buffer(&tau)),
-            ("TfTable", Bind::Buffer(tf_table)),
-        ])?;
         let c = Stages::Compute;
-        let mut u = vec![
-            uses(&self.extinction, Access::StorageRead(c)),
-            uses(&self.index, Access::StorageRead(c)),
-            uses(&self.nodes, Access::StorageWrite(c)),
-            uses(&tau, Access::StorageWrite(c)),
-            uses(tf_table, Access::StorageRead(c)),
-        ];
+        let (read, write) = (Access::StorageRead(c), Access::StorageWrite(c));
+        let mut d = Decl::new();
+        d.buffer("Extinction", &self.extinction, read)
+            .buffer("DsmIndex", &self.index, read)
+            .buffer("DsmNodes", &self.nodes, write)
+            .buffer("DsmTau", &tau, write)
+            .buffer("TfTable", tf_table, read);
+        let set = p.set.get(&d.binds)?;
+        let mut u = d.uses;
         u.extend(io.residency.sampled_by(c, true));
         let (frame_set, volume_set) = (io.frame_set, io.residency.volume_set(io.slot));
         let pipeline = &p.pipeline;

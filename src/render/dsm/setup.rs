@@ -3,7 +3,7 @@
 
 use super::{header_words, DeepShadowMap, Face, DSM_SETUP_BINDINGS};
 use crate::gpu::{
-    overwrites, uses, Access, Bind, Buffer, GpuResult, Graph, PassPipeline, Stages, Submission,
+    overwrites, Access, Buffer, Decl, GpuResult, Graph, PassPipeline, Stages, Submission,
     Timestamps,
 };
 use crate::render::FrameIo;
@@ -79,11 +79,19 @@ impl DeepShadowMap {
         let words = header_words(faces, tile, 0.0, &[]);
         let hb: Vec<u8> = words.iter().flat_map(|x| x.to_le_bytes()).collect();
         self.index = Buffer::upload(gpu, "dsm_index", &hb, vk::BufferUsageFlags::STORAGE_BUFFER)?;
-        let set = p.set.get(&[
-            ("Boxes", Bind::Buffer(boxes)),
-            ("DsmIndex", Bind::Buffer(&self.index)),
-            ("DsmSetup", Bind::Buffer(&self.setup)),
-        ])?;
+        let mut d = Decl::new();
+        d.buffer(
+            "DsmSetup",
+            &self.setup,
+            Access::StorageWrite(Stages::Fragment),
+        )
+        .buffer(
+            "DsmIndex",
+            &self.index,
+            Access::StorageRead(Stages::Graphics),
+        )
+        .buffer("Boxes", boxes, Access::StorageRead(Stages::Vertex));
+        let set = p.set.get(&d.binds)?;
         let setup = &self.setup;
         let pipeline = &p.pipeline;
         let n = faces.len() as u32;
@@ -99,22 +107,15 @@ impl DeepShadowMap {
                     gpu.fill_buffer_range(cmd, setup, at + texels * 8, texels * 4, 0);
                 }
             })
-            .step(
-                &[
-                    uses(setup, Access::StorageWrite(Stages::Fragment)),
-                    uses(&self.index, Access::StorageRead(Stages::Graphics)),
-                    uses(boxes, Access::StorageRead(Stages::Vertex)),
-                ],
-                move |cmd| {
-                    gpu.begin_rendering(cmd, r, r, &[], None);
-                    pipeline.bind(cmd, &[&*set]);
-                    for f in 0..n {
-                        pipeline.push(cmd, [f, 0, 0, 0]);
-                        gpu.draw(cmd, 36, count, 0);
-                    }
-                    gpu.end_rendering(cmd);
-                },
-            );
+            .step(&d.uses, move |cmd| {
+                gpu.begin_rendering(cmd, r, r, &[], None);
+                pipeline.bind(cmd, &[&*set]);
+                for f in 0..n {
+                    pipeline.push(cmd, [f, 0, 0, 0]);
+                    gpu.draw(cmd, 36, count, 0);
+                }
+                gpu.end_rendering(cmd);
+            });
         let mut ts = Timestamps::new(gpu, 1)?;
         graph.run(gpu, &mut ts, Submission::Once, "deep shadow map ray setup")?;
         Ok(true)
