@@ -629,6 +629,6 @@ mod tests {
             s.scattering = Some(Scattering::default());
         });
         assert!(!p.preintegrated());
-        assert_eq!(p.shadows(), Some(ShadowMethod::None));
+        assert_eq!(p.shadows(), Some(ShadowMethod::ShadowVolume));
     }
 }

@@ -2,119 +2,13 @@
 //! and its line); values are checked after parsing and errors name the key
 //! and its line. Paths are relative to the scene file.
 //!
-//! ```toml
-//! [volume]                  # exactly one of `file`, `files` or `generate`
-//! file = "bonsai.nrrd"      # .nrrd/.nhdr, .mhd/.mha, .nii/.nii.gz, DICOM (a folder or a file), or raw (+ FILE.json or dims/dtype below)
-//! # files = ["IM1", "IM2"]  # a DICOM series as a list of slices (any order)
-//! # orientation = "anatomical"  # NIfTI/DICOM/NRRD: voxels reordered into RAS+ (default), or "storage"
-//! # generate = { kind = "marschner-lobb" }   # sphere {radius}, torus {major, minor},
-//! #                                          # marschner-lobb, slab {density}, shepp-logan
-//! # dims = [128, 128, 128]  # generated grid, or a headerless raw file's dims
-//! # dtype = "u8"            # headerless raw files: u8 | u16 | i16 | f32
-//! # spacing = [1, 1, 1]     # overrides the file's spacing (world units per voxel)
-//! # virtual = true          # generated only: never store voxels, evaluate bricks on upload
-//! slope = 1.0               # data value = slope * stored + intercept (e.g. DICOM rescale to HU)
-//! intercept = 0.0
-//!
-//! [transfer_function]       # one of `preset`, `points` or `file`
-//! preset = "ct-bone"        # auto (the default), ct-bone, ct-soft-tissue, ct-lung, ct-skin, grayscale, hot, sdf-shell
-//! # points = [[value, r, g, b, opacity], ...]   # data values (or window coordinates, see below)
-//! # window = 2000.0        # with level: points/presets span [level - window/2, level + window/2]
-//! # level = 800.0
-//! # file = "map.json"       # ParaView colour-map JSON; `name` picks one from an array
-//! # name = "Cool to Warm"
-//! # opacity = 0.5           # ParaView maps without "Points": opacity ramp 0 -> this
-//!
-//! [camera]                  # orbit (default) or look-at when `eye` is given
-//! azimuth = 30.0            # degrees about +z from +x
-//! elevation = 20.0          # degrees above the xy plane
-//! # distance = 400.0        # world units from the target; default: fits the bricks the TF makes active
-//! # target = [0, 0, 0]      # the volume is centred on the origin
-//! # eye = [0, -300, 0]      # look-at mode
-//! # up = [0, 0, 1]
-//! fov = 30.0                # vertical, degrees
-//! # near = 0.1              # default: distance / 1000
-//! # far = 10000.0
-//!
-//! [light]                   # Blinn-Phong; omit `direction` for a headlight
-//! # direction = [1, 1, 1]   # toward the light (world)
-//! intensity = 1.0
-//! ambient = 0.25
-//! diffuse = 0.7
-//! specular = 0.3
-//! shininess = 32.0
-//!
-//! [render]
-//! width = 512
-//! height = 512
-//! step = 0.5                # sample distance in voxels of the smallest spacing
-//! blend = "dvr"             # dvr | mip | iso | hybrid (isosurfaces + DVR behind them)
-//! shading = true            # gradient + Blinn-Phong
-//! preintegrated = false     # pre-integrated TF table (equal error at larger steps)
-//! jitter = true             # interleaved-sampling ray start offsets
-//! early_termination = 0.99  # stop a ray at this alpha
-//! background = [0, 0, 0, 1] # linear RGBA
-//! exposure = 1.0
-//! tonemap = "clamp"         # clamp | reinhard | aces
-//! # opacity_unit = 1.0      # world length TF opacities refer to (default: smallest spacing)
-//! # raycast_stage = "fragment" # fragment | compute: the shader stage running the ray caster
-//! # gradients = "precomputed"  # precomputed (shared-exponent pool, 4 B/voxel) | on-the-fly (6 extra samples)
-//! # lod_bias = 0.0             # out of core: levels finer (<0) or coarser (>0) than 1 voxel/pixel
-//! # iso_value = 0.5         # blend = "iso": the isosurface's data value
-//! # iso_refine = 10         # bisection steps refining each isosurface hit
-//! # iso_min_step = 0.125    # iso/hybrid: adaptive sampling down to this (voxels; 0: off)
-//! # iso_shading = "march"   # blend = "iso": march (shaded in the ray caster) | deferred
-//!                           # (intersection image -> tri-cubic curvature pass -> shading pass)
-//! # iso_reconstruction = "catmull-rom" # iso/hybrid: the surface hit: catmull-rom (trilinear hit
-//!                           # polished onto the tri-cubic interpolant; 2-voxel apron) | trilinear
-//!
-//! [[mesh]]                  # opaque triangle meshes in the volume (any number)
-//! file = "probe.obj"        # .obj, .ply (ASCII or binary), .gltf / .glb; or instead:
-//! # shape = "cube"          # cube (edge 1), sphere (diameter 1), cylinder (diameter 1, height 1, along z)
-//! # segments = 48           # sphere / cylinder tessellation
-//! translate = [0, 0, 0]     # world units (the volume is centred on the origin)
-//! rotate = [0, 0, 0]        # degrees about x, then y, then z
-//! scale = 1.0               # or [sx, sy, sz]
-//! # matrix = [[1,0,0,0], [0,1,0,0], [0,0,1,0], [0,0,0,1]]  # row-major, instead of the three above
-//! color = [0.8, 0.8, 0.8]   # linear RGB
-//! # ambient / diffuse / specular / shininess: default to [light]'s
-//!
-//! [[clip_plane]]            # up to 6; each keeps the side its normal points into
-//! point = [0, 0, 0]         # world
-//! normal = [1, 0, 0]
-//!
-//! [[isosurface]]            # blend = "hybrid": up to 4, each crossing composited front to back
-//! value = 0.5               # data value (after the value map)
-//! opacity = 0.4             # per crossing (default 1)
-//! # color = [1, 0.9, 0.8]   # linear RGB (default: the TF's colour at value)
-//!
-//! [crop]                    # axis-aligned crop box (world coordinates)
-//! min = [-50, -50, -50]
-//! max = [50, 50, 50]
-//!
-//! [scattering]              # volume illumination (blend = "dvr"; replaces Blinn-Phong shading)
-//! phase = "hg"              # isotropic (default) | hg | two-term-hg | cornette-shanks
-//! g = 0.3                   # mean cosine (> 0 forward); two-term-hg: g (0.8), g2 (-0.3), weight (0.8)
-//! albedo = [1, 1, 1]        # times the TF colour: the scattering albedo per RGB channel
-//! emission = 0.0            # emitted radiance per unit TF colour (1 and no lights: emission-absorption)
-//! ambient = 0.0             # isotropic unshadowed ambient radiance
-//! shadows = "volume"        # volume (shadow volume over the active bricks) | half-angle (slicing,
-//!                           # one directional light) | none (unattenuated light)
-//! shadow_cell = 2           # shadow-volume lattice spacing (voxels, power of two)
-//! shadow_step = 0.5         # shadow-ray step (voxels)
-//! # light_texel = 1.0       # half-angle light-buffer texel (voxels)
-//! # multiple_scattering = false  # half-angle: the multiple-scattering approximation
-//! # indirect_cone = 15      # its cone half-angle (degrees)
-//! # surface_range = [50, 95]  # data values Blinn-Phong shaded with [light] instead
-//!
-//! [[light_source]]          # up to 4 (any implies [scattering] with its defaults)
-//! direction = [1, 0, 1]     # directional light, toward it (world); or instead:
-//! # position = [0, 0, 200]  # point light (world), 1/r^2 falloff
-//! intensity = [4, 4, 4]     # HDR: irradiance (directional) or radiant intensity per sr (point); or one number
-//! ```
+//! Every key of every table, annotated: `keys::ANNOTATED` (and
+//! docs/scene-keys.md, generated from it; its tests check it against the
+//! tables' structs).
 
 mod camera;
 mod clip;
+pub mod keys;
 mod light;
 mod mesh;
 mod render;
