@@ -26,6 +26,11 @@ fn main() -> anyhow::Result<()> {
 
 fn probe(path: &str) -> anyhow::Result<()> {
     let sc = rtvg::scene::Scene::load(path.as_ref())?;
+    if sc.volume.is_virtual() {
+        // Its voxels are evaluated brick by brick on upload, never stored.
+        println!("{path}: skipped: a virtual generated volume has no stored voxels to classify");
+        return Ok(());
+    }
     let p = rtvg::volume::brick::Pyramid::build(&sc.volume, 32, 1);
     let unit = sc.settings.unit(&sc.volume);
     let sp = sc.volume.spacing;

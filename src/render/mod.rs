@@ -1,13 +1,17 @@
-//! The frame as passes. `Renderer::render` builds the frame's list of
-//! passes — geometry (only with meshes), ray setup, ray cast, occlusion
-//! (only out of core with culling), blend + tone map, readback — on the
-//! frame graph (`crate::gpu::graph`), which derives every barrier and
-//! layout transition from what each pass declares it reads and writes.
-//! One file per pass, beside its shaders in `glsl/<same name>/`.
+//! The GPU renderer. A frame is planned (`FramePlan`, src/model/plan.rs:
+//! what it computes, as enums), its tables and the volume's classification
+//! brought up to date, and then every feature the plan wants runs the same
+//! phases (`feature.rs`: prepare, uniforms, work before the frame, record)
+//! in the plan's order: occluders, deep shadow map, geometry, ray setup,
+//! shadow volume, ray cast or half-angle slicing, deferred isosurface,
+//! occlusion, blend + tone map, readback. The frame graph
+//! (`crate::gpu::graph`) derives every barrier and layout transition from
+//! what each pass declares. One file per feature, beside its shaders in
+//! `glsl/<same name>/`; docs/frame.md says how to add one.
 //!
 //! Lecture: "Enhancements (1)/(2)", "Moving Into The Volume (1)/(2)",
 //! "HDR Volume Rendering". Pipelines are created for the modes a frame
-//! uses and kept by name (and the ray caster's by its variant key).
+//! uses and shared through the device's pipeline store.
 
 pub mod deferred;
 pub mod dsm;

@@ -65,8 +65,25 @@ pub fn read_sidecar(sc: &Path) -> VolumeResult<(RawSpec, Vec<String>)> {
     if !map.contains_key("spacing") {
         notes.push(super::no_spacing_note(sc, "no `spacing` key"));
     }
-    let spec = serde_json::from_value::<RawSpec>(serde_json::Value::Object(map))
-        .map_err(|e| invalid(sc, format!("bad raw sidecar: {e}")))?;
+    // Each key on its own, so an error names it.
+    fn key<T: serde::de::DeserializeOwned>(
+        sc: &Path,
+        map: &serde_json::Map<String, serde_json::Value>,
+        k: &str,
+    ) -> VolumeResult<Option<T>> {
+        map.get(k)
+            .map(|v| serde_json::from_value::<T>(v.clone()))
+            .transpose()
+            .map_err(|e| invalid(sc, format!("bad raw sidecar: `{k}`: {e}")))
+    }
+    let missing = |k: &str| invalid(sc, format!("bad raw sidecar: no `{k}` key (rtvg reads {})", SIDECAR_KEYS.join(", ")));
+    let spec = RawSpec {
+        dims: key(sc, &map, "dims")?.ok_or_else(|| missing("dims"))?,
+        dtype: key(sc, &map, "dtype")?.ok_or_else(|| missing("dtype"))?,
+        spacing: key(sc, &map, "spacing")?.unwrap_or_else(one3),
+        endian: key(sc, &map, "endian")?.unwrap_or_else(little),
+        offset: key(sc, &map, "offset")?.unwrap_or(0),
+    };
     Ok((spec, notes))
 }
 
