@@ -981,6 +981,74 @@ fn render_a_volume_file_without_a_scene() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// `rtvg scene` writes back the tables it resolves beyond the volume, TF,
+/// camera, light and render settings: clip planes, the crop box, the
+/// scattering model and the light sources; the written scene renders the
+/// identical image.
+#[test]
+fn scene_writes_back_clipping_and_volume_illumination() {
+    let dir = std::env::temp_dir().join(format!("rtvg-scene-tables-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene = dir.join("lit.toml");
+    std::fs::write(
+        &scene,
+        r#"[volume]
+generate = { kind = "torus", major = 0.55, minor = 0.25 }
+dims = [24, 24, 24]
+[transfer_function]
+points = [[-0.25, 1.0, 0.8, 0.6, 0.9], [0.0, 0.9, 0.6, 0.3, 0.0], [1.0, 0, 0, 0, 0]]
+[render]
+width = 32
+height = 32
+[[clip_plane]]
+point = [0, 0, 1]
+normal = [0.2, 0.1, 1]
+[crop]
+min = [-20, -20, -20]
+max = [20, 8, 20]
+[scattering]
+phase = "two-term-hg"
+g = 0.7
+g2 = -0.2
+weight = 0.9
+emission = 0.1
+shadows = "volume"
+shadow_cell = 4
+surface_range = [-0.3, -0.2]
+[[light_source]]
+position = [0, 40, 10]
+intensity = [900, 800, 700]
+[[light_source]]
+direction = [0, 0, 1]
+intensity = 2.0
+"#,
+    )
+    .unwrap();
+    let o = rtvg().arg("scene").arg(&scene).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout).to_string();
+    for key in [
+        "[[clip_plane]]",
+        "[crop]",
+        "[scattering]",
+        "phase = \"two-term-hg\"",
+        "g2 = -0.2",
+        "shadow_cell = 4",
+        "surface_range",
+        "[[light_source]]",
+        "position = [0.0, 40.0, 10.0]",
+    ] {
+        assert!(text.contains(key), "{key} missing from\n{text}");
+    }
+    let written = dir.join("written.toml");
+    std::fs::write(&written, &text).unwrap();
+    let (a, b) = (dir.join("a.png"), dir.join("b.png"));
+    render_ok(&a, &scene, None);
+    render_ok(&b, &written, None);
+    assert_same_png(&a, &b);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 /// The automatic TF on every volume of the shared data (none of them was
 /// used to tune it beyond the rule in `scene::tf::auto`): `rtvg render
 /// VOLUME` with no scene shows something (2..98 % of the pixels differ

@@ -377,15 +377,27 @@ fn sidecar_extra_keys_and_missing_spacing_are_notes() {
     for (json, key) in [
         (r#"{"dims": [2, 2], "dtype": "u8"}"#, "`dims`"),
         (r#"{"dims": [2, 2, 2], "dtype": 8}"#, "`dtype`"),
-        (r#"{"dims": [2, 2, 2], "dtype": "u8", "offset": -4}"#, "`offset`"),
-        (r#"{"dims": [2, 2, 2], "dtype": "u8", "spacing": "1"}"#, "`spacing`"),
-        (r#"{"dims": [2, 2, 2], "dtype": "u8", "endian": 1}"#, "`endian`"),
+        (
+            r#"{"dims": [2, 2, 2], "dtype": "u8", "offset": -4}"#,
+            "`offset`",
+        ),
+        (
+            r#"{"dims": [2, 2, 2], "dtype": "u8", "spacing": "1"}"#,
+            "`spacing`",
+        ),
+        (
+            r#"{"dims": [2, 2, 2], "dtype": "u8", "endian": 1}"#,
+            "`endian`",
+        ),
         (r#"{"dtype": "u8"}"#, "`dims`"),
         (r#"{"dims": [2, 2, 2]}"#, "`dtype`"),
     ] {
         std::fs::write(&side, json).unwrap();
         let e = Volume::open(&p, None).unwrap_err().to_string();
-        assert!(e.contains("extra.raw.json") && e.contains(key), "{json}: {e}");
+        assert!(
+            e.contains("extra.raw.json") && e.contains(key),
+            "{json}: {e}"
+        );
     }
     // No spacing: a note, 1, 1, 1.
     std::fs::write(&side, r#"{"dims": [2, 2, 2], "dtype": "u8"}"#).unwrap();

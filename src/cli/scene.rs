@@ -146,7 +146,7 @@ fn scene_toml(s: &Scene, from: Option<&Path>) -> String {
     let q = |p: &Path| toml_str(&p.display().to_string());
     let mut t = String::new();
     t += &format!(
-        "# Written by `rtvg scene {}`: the scene as rtvg resolved it, every value\n# explicit. Edit freely; docs/using.md lists every key.\n\n",
+        "# Written by `rtvg scene {}`: the scene as rtvg resolved it, every value\n# explicit. Edit freely; docs/scene-keys.md lists every key.\n\n",
         from.map_or("(default scene)".to_string(), |p| p.display().to_string())
     );
     t += "[volume]\n";
@@ -348,10 +348,128 @@ fn scene_toml(s: &Scene, from: Option<&Path>) -> String {
             );
         }
     }
-    if !st.clip.planes.is_empty() || st.clip.crop.is_some() || s.geometry.is_some() {
-        t += "\n# The original scene's [[clip_plane]], [crop] and [[mesh]] tables are not repeated here.\n";
+    let more = resolved_tables(s);
+    if !more.is_empty() {
+        t += "\n";
+        t += &more;
+    }
+    if s.geometry.is_some() {
+        t += "\n# The original scene's [[mesh]] tables (files and transforms) are not repeated here.\n";
     }
     t
+}
+
+/// The clip planes, crop box, scattering and light sources as resolved,
+/// serialized as TOML tables (their keys are the scene's: `scene::keys`).
+fn resolved_tables(s: &Scene) -> String {
+    use crate::model::phase::PhaseFunction;
+    use crate::model::scatter::{LightKind, Shadows};
+    use toml::{Table, Value};
+    let num = |x: f64| Value::Float(x);
+    let arr = |v: &[f64]| Value::Array(v.iter().map(|&x| Value::Float(x)).collect());
+    let vec3 = |d: glam::DVec3| arr(&d.to_array());
+    let mut doc = Table::new();
+    let clip = &s.settings.clip;
+    if !clip.planes.is_empty() {
+        let planes = clip
+            .planes
+            .iter()
+            .map(|p| {
+                let mut t = Table::new();
+                // dot(normal, x) + offset = 0 through point -offset * normal.
+                t.insert("point".into(), vec3(-p.offset * p.normal));
+                t.insert("normal".into(), vec3(p.normal));
+                Value::Table(t)
+            })
+            .collect();
+        doc.insert("clip_plane".into(), Value::Array(planes));
+    }
+    if let Some((lo, hi)) = clip.crop {
+        let mut t = Table::new();
+        t.insert("min".into(), vec3(lo));
+        t.insert("max".into(), vec3(hi));
+        doc.insert("crop".into(), Value::Table(t));
+    }
+    if let Some(sc) = &s.settings.scattering {
+        let mut t = Table::new();
+        let mut put = |k: &str, v: Value| {
+            t.insert(k.to_string(), v);
+        };
+        let phase = match sc.phase {
+            PhaseFunction::Isotropic => "isotropic",
+            PhaseFunction::HenyeyGreenstein { g } => {
+                put("g", num(g));
+                "hg"
+            }
+            PhaseFunction::TwoTermHg { g1, g2, w } => {
+                put("g", num(g1));
+                put("g2", num(g2));
+                put("weight", num(w));
+                "two-term-hg"
+            }
+            PhaseFunction::CornetteShanks { g } => {
+                put("g", num(g));
+                "cornette-shanks"
+            }
+        };
+        put("phase", Value::String(phase.into()));
+        put("albedo", arr(&sc.albedo));
+        put("emission", num(sc.emission));
+        put("ambient", num(sc.ambient));
+        let shadows = match sc.shadows {
+            Shadows::None => "none",
+            Shadows::Volume { cell, step } => {
+                put("shadow_cell", Value::Integer(cell as i64));
+                put("shadow_step", num(step));
+                "volume"
+            }
+            Shadows::HalfAngle { texel } => {
+                put("light_texel", num(texel));
+                "half-angle"
+            }
+            Shadows::Deep {
+                epsilon,
+                resolution,
+                tile,
+                step,
+                budget,
+            } => {
+                put("dsm_epsilon", num(epsilon));
+                put("dsm_resolution", Value::Integer(resolution as i64));
+                put("dsm_tile", Value::Integer(tile as i64));
+                put("shadow_step", num(step));
+                put("dsm_budget_mib", num(budget as f64 / 1048576.0));
+                "deep"
+            }
+        };
+        put("shadows", Value::String(shadows.into()));
+        if let Some(cone) = sc.multiple {
+            put("multiple_scattering", Value::Boolean(true));
+            put("indirect_cone", num(cone));
+        }
+        if let Some((lo, hi)) = sc.surface {
+            put("surface_range", arr(&[lo, hi]));
+        }
+        doc.insert("scattering".into(), Value::Table(t));
+        let lights = sc
+            .lights
+            .iter()
+            .map(|l| {
+                let mut t = Table::new();
+                match l.kind {
+                    LightKind::Directional { toward } => t.insert("direction".into(), vec3(toward)),
+                    LightKind::Point { position } => t.insert("position".into(), vec3(position)),
+                };
+                t.insert("intensity".into(), arr(&l.intensity));
+                Value::Table(t)
+            })
+            .collect();
+        doc.insert("light_source".into(), Value::Array(lights));
+    }
+    if doc.is_empty() {
+        return String::new();
+    }
+    toml::to_string(&doc).unwrap_or_else(|e| format!("# (the tables could not be written: {e})\n"))
 }
 
 fn toml_str(s: &str) -> String {

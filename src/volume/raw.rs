@@ -76,7 +76,15 @@ pub fn read_sidecar(sc: &Path) -> VolumeResult<(RawSpec, Vec<String>)> {
             .transpose()
             .map_err(|e| invalid(sc, format!("bad raw sidecar: `{k}`: {e}")))
     }
-    let missing = |k: &str| invalid(sc, format!("bad raw sidecar: no `{k}` key (rtvg reads {})", SIDECAR_KEYS.join(", ")));
+    let missing = |k: &str| {
+        invalid(
+            sc,
+            format!(
+                "bad raw sidecar: no `{k}` key (rtvg reads {})",
+                SIDECAR_KEYS.join(", ")
+            ),
+        )
+    };
     let spec = RawSpec {
         dims: key(sc, &map, "dims")?.ok_or_else(|| missing("dims"))?,
         dtype: key(sc, &map, "dtype")?.ok_or_else(|| missing("dtype"))?,
