@@ -18,8 +18,9 @@ pub use storage::{
 };
 
 use crate::gpu::{Gpu, GpuResult};
+use crate::model::Frame;
 use crate::reference::{self, compare, FieldSource, ImageError, ReferenceOptions};
-use crate::render::{Frame, Renderer, RendererOptions};
+use crate::render::{Renderer, RendererOptions};
 use crate::residency::{Classification, MemReport};
 use crate::scene::Scene;
 

@@ -118,6 +118,17 @@ fn lower_layers_never_name_higher_ones_and_unsafe_stays_in_gpu() {
                     ));
                 }
             }
+            // One path per type: a layer uses the types of those below
+            // it but never re-exports them as its own.
+            let t = line.trim_start();
+            if t.starts_with("pub use crate::")
+                && !t.starts_with(&format!("pub use crate::{module}::"))
+            {
+                errors.push(format!(
+                    "src/{rel}:{n}: `{module}` re-exports another layer's items: {}",
+                    line.trim()
+                ));
+            }
             if module != "gpu" && line.contains("unsafe") {
                 errors.push(format!(
                     "src/{rel}:{n}: `unsafe` outside src/gpu/: {}",

@@ -6,7 +6,8 @@ use crate::common;
 
 use common::*;
 use glam::DVec3;
-use rtvg::render::{Camera, Renderer, RendererOptions};
+use rtvg::model::Camera;
+use rtvg::render::{Renderer, RendererOptions};
 use rtvg::tf::{ControlPoint, TransferFunction};
 use rtvg::volume::{Generated, GeneratedKind, Volume, VoxelData};
 use std::path::Path;
@@ -600,7 +601,7 @@ fn precomputed_gradients_equal_on_the_fly_gradients() {
     let mut s = settings(48, 48, 0.5);
     s.shading = true;
     let mut case = Case::new(&v, &tf, orbit(&v, 140.0, 25.0), s);
-    case.settings.gradients = rtvg::render::Gradients::Precomputed;
+    case.settings.gradients = rtvg::model::Gradients::Precomputed;
     let a = case.render(&mut r);
     let mem: u64 = r
         .memory_report()
@@ -613,7 +614,7 @@ fn precomputed_gradients_equal_on_the_fly_gradients() {
         (r.residency.slots * r.residency.gradient_slot_bytes()) as u64,
         "gradient pool not accounted"
     );
-    case.settings.gradients = rtvg::render::Gradients::OnTheFly;
+    case.settings.gradients = rtvg::model::Gradients::OnTheFly;
     let b = case.render(&mut r);
     assert!(
         r.residency.gradient_pool.is_none(),
@@ -1010,7 +1011,7 @@ fn pool_spanning_several_buffers_renders_identically() {
         let mut s = settings(40, 40, 0.5);
         s.shading = shading;
         let mut case = Case::new(&v, &tf, orbit(&v, 140.0, 25.0), s);
-        case.settings.gradients = rtvg::render::Gradients::Precomputed;
+        case.settings.gradients = rtvg::model::Gradients::Precomputed;
         let mut one = bricked(&gpu, &v, 8);
         let base = case.render(&mut one);
         assert!(base.hdr.iter().filter(|p| p[3] > 0.1).count() > 100);
@@ -1127,15 +1128,15 @@ fn corner_packed_slots_render_identically() {
         let v = Volume::new(p, base.dims, base.spacing, data).unwrap();
         let dtype = v.dtype();
         for (shading, gradients) in [
-            (false, rtvg::render::Gradients::OnTheFly),
-            (true, rtvg::render::Gradients::OnTheFly),
-            (true, rtvg::render::Gradients::Precomputed),
+            (false, rtvg::model::Gradients::OnTheFly),
+            (true, rtvg::model::Gradients::OnTheFly),
+            (true, rtvg::model::Gradients::Precomputed),
         ] {
             let mut s = settings(48, 40, 0.5);
             s.shading = shading;
             s.gradients = gradients;
             let mut case = Case::new(&v, &tf, orbit(&v, 25.0, 15.0), s);
-            case.value_map = rtvg::render::ValueMap { slope, intercept };
+            case.value_map = rtvg::model::ValueMap { slope, intercept };
             let mut packed = bricked(&gpu, &v, 8);
             let a = case.render(&mut packed);
             assert!(packed.residency.packed, "{dtype}: the default budget packs");
@@ -1236,7 +1237,7 @@ fn one_voxel_apron_renders_the_same_with_smaller_slots() {
     );
     let mut s = settings(16, 16, 0.5);
     s.shading = true;
-    s.gradients = rtvg::render::Gradients::OnTheFly;
+    s.gradients = rtvg::model::Gradients::OnTheFly;
     let case = Case::new(&v, &tf, orbit(&v, 30.0, 20.0), s);
     let e = case
         .try_render(&mut r1)

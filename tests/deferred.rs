@@ -10,14 +10,15 @@ use common::{finish, gpu, orbit, sdf, settings, shell_tf};
 use glam::DVec3;
 use rtvg::model::curvature::curvature;
 use rtvg::model::{BlendMode, IsoReconstruction, IsoShading};
-use rtvg::render::{Camera, Frame, FrameOutput, Light, Renderer, ValueMap};
+use rtvg::model::{Camera, Frame, Light, ValueMap};
+use rtvg::render::{FrameOutput, Renderer};
 use rtvg::volume::{GeneratedKind, Volume};
 
 fn render(
     r: &mut Renderer,
     v: &Volume,
     cam: &Camera,
-    s: &rtvg::render::RenderSettings,
+    s: &rtvg::model::RenderSettings,
 ) -> FrameOutput {
     let tf = shell_tf();
     r.render(&Frame {
@@ -35,7 +36,7 @@ fn render(
     .unwrap()
 }
 
-fn iso_settings(w: u32, shading: IsoShading) -> rtvg::render::RenderSettings {
+fn iso_settings(w: u32, shading: IsoShading) -> rtvg::model::RenderSettings {
     let mut s = settings(w, w, 0.5);
     s.blend = BlendMode::Iso;
     s.iso_value = 0.0;
@@ -461,7 +462,7 @@ fn probe_reports_the_one_pass_hit_and_shading_gradient() {
     let mut r = common::bricked(&gpu, &v, 16);
     let cam = orbit(&v, 30.0, 35.0);
     let tf = shell_tf();
-    let mut frame = |s: &rtvg::render::RenderSettings, aov: bool| {
+    let mut frame = |s: &rtvg::model::RenderSettings, aov: bool| {
         r.render(&Frame {
             volume: &v,
             tf: &tf,

@@ -138,7 +138,7 @@ fn two_frames_in_flight_converge_to_the_identical_image() {
         let mut s = settings(40, 40, 0.5);
         s.lod_bias = -64.0;
         let case = Case::new(&v, &tf, orbit(&v, 30.0, 20.0), s);
-        let frame = || rtvg::render::Frame {
+        let frame = || rtvg::model::Frame {
             volume: case.volume,
             tf: case.tf,
             value_map: case.value_map,

@@ -7,9 +7,8 @@ use crate::common;
 use common::*;
 use glam::{DMat4, DVec3};
 use rtvg::geometry::{load_mesh, transform, Geometry, Material, Mesh, MeshInstance};
-use rtvg::render::{
-    BlendMode, Camera, ClipPlane, ClipState, FrameOutput, Renderer, RendererOptions, NO_GEOMETRY_T,
-};
+use rtvg::model::{BlendMode, Camera, ClipPlane, ClipState};
+use rtvg::render::{FrameOutput, Renderer, RendererOptions, NO_GEOMETRY_T};
 use rtvg::volume::{Generated, GeneratedKind, Volume};
 use std::path::PathBuf;
 

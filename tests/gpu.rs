@@ -5,8 +5,9 @@ use crate::common;
 
 use common::*;
 use glam::DVec3;
+use rtvg::model::{BlendMode, Camera, RaycastStage, ValueMap};
 use rtvg::reference::{ray_box, FieldSource, ReferenceOptions};
-use rtvg::render::{BlendMode, Camera, RaycastStage, Renderer, ValueMap};
+use rtvg::render::Renderer;
 use rtvg::tf::{ControlPoint, TransferFunction};
 use rtvg::volume::{Generated, GeneratedKind, Volume, VoxelData};
 use std::path::Path;
@@ -47,8 +48,8 @@ fn dvr_matches_reference_marschner_lobb_unshaded_and_shaded() {
     let tf = smooth_tf(0.0, 1.0, 0.3);
     let mut r = Renderer::new(&gpu, &v).unwrap();
     let grads = [
-        rtvg::render::Gradients::OnTheFly,
-        rtvg::render::Gradients::Precomputed,
+        rtvg::model::Gradients::OnTheFly,
+        rtvg::model::Gradients::Precomputed,
     ];
     for (shading, gradients) in [(false, grads[0]), (true, grads[0]), (true, grads[1])] {
         let mut s = settings(64, 64, 0.5);
@@ -534,7 +535,7 @@ fn eight_bit_output_matches_the_cpu_tone_map() {
     // most one level (both round to nearest; pow in f32 is good to ~1e-6
     // relative, far below half a level, except right at a rounding edge).
     use rtvg::model::tonemap::ldr_pixel;
-    use rtvg::render::ToneMap;
+    use rtvg::model::ToneMap;
     let gpu = gpu();
     let v = ml([24, 24, 24], [1.0; 3]);
     let tf = smooth_tf(0.0, 1.0, 0.6);

@@ -12,7 +12,8 @@ use rtvg::model::illustrate::{
     ToneShading,
 };
 use rtvg::model::{BlendMode, IsoShading};
-use rtvg::render::{Camera, FrameOutput, RenderSettings, Renderer};
+use rtvg::model::{Camera, RenderSettings};
+use rtvg::render::{FrameOutput, Renderer};
 use rtvg::volume::{GeneratedKind, Volume};
 
 fn styled(w: u32, style: Style) -> RenderSettings {
@@ -264,12 +265,12 @@ fn ridges_on_a_rounded_cube_and_none_on_a_torus() {
         ..Default::default()
     };
     let frame = |r: &mut Renderer, v: &Volume, s: &RenderSettings, cam: Camera| {
-        r.render(&rtvg::render::Frame {
+        r.render(&rtvg::model::Frame {
             volume: v,
             tf: &tf,
-            value_map: rtvg::render::ValueMap::default(),
+            value_map: rtvg::model::ValueMap::default(),
             camera: &cam,
-            light: &rtvg::render::Light::default(),
+            light: &rtvg::model::Light::default(),
             settings: s,
             split_passes: false,
             geometry: None,

@@ -54,7 +54,7 @@ struct Drawn {
     volume: Volume,
     tf: TransferFunction,
     camera: Camera,
-    settings: rtvg::render::RenderSettings,
+    settings: rtvg::model::RenderSettings,
     brick: usize,
     geometry: Option<Geometry>,
     summary: String,

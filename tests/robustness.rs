@@ -307,7 +307,7 @@ fn value_scale_from_subnormal_to_huge() {
             let mut r = Renderer::new(&gpu, &v).unwrap();
             let mut s = settings(24, 24, 0.5);
             s.shading = shading;
-            s.gradients = rtvg::render::Gradients::OnTheFly;
+            s.gradients = rtvg::model::Gradients::OnTheFly;
             let case = Case::new(&v, &tf, orbit(&v, 30.0, 20.0), s);
             let out = case.render(&mut r);
             let st = stats(diffs(&out, &case.reference(&discrete(0.5))));

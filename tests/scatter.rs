@@ -1126,14 +1126,14 @@ fn deep_shadow_map_matches_the_reference_and_is_reused() {
             sa.ray_setup,
             "lavapipe has fragment-stage atomics: the faces set up the rays"
         );
-        r.dsm_build.layer_count = rtvg::render::dsm::LayerCount::OcclusionQuery;
+        r.dsm_build.layer_count = rtvg::model::dsm_layout::LayerCount::OcclusionQuery;
         let queried = case.render(&mut r);
         let dq = r.read_deep_shadow_map().unwrap().unwrap();
         let sq = r.deep_shadow_map().unwrap().clone();
         assert_eq!(sq.builds, sa.builds + 1, "rebuilt with occlusion queries");
         assert_eq!(
             sq.layer_count,
-            rtvg::render::dsm::LayerCount::OcclusionQuery
+            rtvg::model::dsm_layout::LayerCount::OcclusionQuery
         );
         assert_eq!(
             (sq.bricks_used, &sq.layer_histogram),

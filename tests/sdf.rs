@@ -9,8 +9,9 @@ use glam::DVec3;
 use rtvg::geometry::sdf::SdfMesh;
 use rtvg::geometry::Mesh;
 use rtvg::model::BlendMode;
+use rtvg::model::{Frame, Light, ValueMap};
 use rtvg::reference::compare;
-use rtvg::render::{Frame, FrameOutput, Light, Renderer, ValueMap};
+use rtvg::render::{FrameOutput, Renderer};
 use rtvg::tf::{ControlPoint, TransferFunction};
 use rtvg::volume::{Generated, GeneratedKind, Volume, VoxelData};
 
@@ -23,7 +24,7 @@ fn tf() -> TransferFunction {
     TransferFunction::new(vec![cp(-1.0), cp(1.0)]).unwrap()
 }
 
-fn iso(w: u32, step: f64, tracing: bool, value: f64) -> rtvg::render::RenderSettings {
+fn iso(w: u32, step: f64, tracing: bool, value: f64) -> rtvg::model::RenderSettings {
     let mut s = settings(w, w, step);
     s.blend = BlendMode::Iso;
     s.iso_value = value;
@@ -36,7 +37,7 @@ fn render(
     r: &mut Renderer,
     v: &Volume,
     tf: &TransferFunction,
-    s: &rtvg::render::RenderSettings,
+    s: &rtvg::model::RenderSettings,
     aov: bool,
 ) -> FrameOutput {
     let cam = orbit(v, 30.0, 35.0);
@@ -138,7 +139,7 @@ fn sphere_tracing_a_field_that_is_no_distance_field() {
     let mut r = Renderer::new(&gpu, &v).unwrap();
     // On the trilinear level set: what is checked is which crossing the
     // tracer finds (the Catmull-Rom polish moves hits off it).
-    let trilinear = |sdf: bool| rtvg::render::RenderSettings {
+    let trilinear = |sdf: bool| rtvg::model::RenderSettings {
         iso_reconstruction: rtvg::model::IsoReconstruction::Trilinear,
         ..iso(64, 0.25, sdf, 0.5)
     };

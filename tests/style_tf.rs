@@ -8,8 +8,9 @@ use crate::common;
 
 use common::{diffs, discrete, finish, gpu, orbit, stats, Case};
 use rtvg::model::illustrate::{SphereMap, Style, StyleTf};
+use rtvg::model::Camera;
 use rtvg::model::{BlendMode, Gradients, Isosurface};
-use rtvg::render::{Camera, Renderer};
+use rtvg::render::Renderer;
 use rtvg::tf::{ControlPoint, TransferFunction};
 use rtvg::volume::{Generated, GeneratedKind, Volume, VoxelData};
 use std::path::Path;

@@ -12,7 +12,8 @@
 use glam::DVec3;
 use rtvg::gpu::{Gpu, GpuOptions};
 use rtvg::model::{BlendMode, IsoReconstruction, IsoShading};
-use rtvg::render::{Camera, Frame, Light, RenderSettings, Renderer, ValueMap};
+use rtvg::model::{Camera, Frame, Light, RenderSettings, ValueMap};
+use rtvg::render::Renderer;
 use rtvg::tf::{ControlPoint, TransferFunction};
 use rtvg::volume::{Generated, GeneratedKind};
 

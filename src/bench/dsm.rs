@@ -3,9 +3,11 @@
 
 use super::{median, turn_lights, BenchOptions};
 use crate::gpu::GpuResult;
+use crate::model::dsm_layout::LayerCount;
+use crate::model::Frame;
 use crate::model::RenderSettings;
-use crate::render::dsm::{BuildOptions, LayerCount};
-use crate::render::{Frame, Renderer};
+use crate::render::dsm::BuildOptions;
+use crate::render::Renderer;
 use crate::scene::Scene;
 
 /// A deep shadow map's bench columns.

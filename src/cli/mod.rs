@@ -5,12 +5,13 @@
 //! `rtvg: error: `), and `run_captured` does the same with the command's
 //! output captured (`console`).
 
-pub use crate::bench::{self as benchmarks, BenchOptions};
-pub use crate::gpu::{Gpu, GpuOptions};
-pub use crate::reference::{FieldSource, ReferenceOptions};
-pub use crate::render::{BlendMode, RaycastStage, Renderer, RendererOptions};
-pub use crate::scene::Scene;
-pub use crate::volume::{DType, RawSpec, Volume};
+use crate::bench::{self as benchmarks, BenchOptions};
+use crate::gpu::{Gpu, GpuOptions};
+use crate::model::{BlendMode, RaycastStage};
+use crate::reference::{FieldSource, ReferenceOptions};
+use crate::render::{Renderer, RendererOptions};
+use crate::scene::Scene;
+use crate::volume::{DType, RawSpec, Volume};
 pub use anyhow::{bail, Context, Result};
 pub use clap::{Args, Parser, Subcommand};
 pub use indicatif::{ProgressBar, ProgressStyle};
@@ -110,7 +111,7 @@ pub struct Overrides {
     pub iso_value: Option<f64>,
     /// Shading gradients precomputed|on-the-fly (overrides [render] gradients).
     #[arg(long, value_parser = parse_gradients)]
-    pub gradients: Option<crate::render::Gradients>,
+    pub gradients: Option<crate::model::Gradients>,
     /// Out of core: occlusion-query culling of hidden bricks on/off (default on).
     #[arg(long)]
     pub culling: Option<bool>,
@@ -248,7 +249,7 @@ pub struct Overrides {
 impl Overrides {
     /// The renderer for `settings`: the apron its frames need unless
     /// `--apron` says otherwise.
-    fn renderer(&self, settings: &crate::render::RenderSettings) -> RendererOptions {
+    fn renderer(&self, settings: &crate::model::RenderSettings) -> RendererOptions {
         let d = RendererOptions::default();
         RendererOptions {
             brick_size: self.brick_size,
@@ -336,10 +337,10 @@ pub fn parse_stage(s: &str) -> std::result::Result<RaycastStage, String> {
     }
 }
 
-pub fn parse_gradients(s: &str) -> std::result::Result<crate::render::Gradients, String> {
+pub fn parse_gradients(s: &str) -> std::result::Result<crate::model::Gradients, String> {
     match s {
-        "precomputed" => Ok(crate::render::Gradients::Precomputed),
-        "on-the-fly" => Ok(crate::render::Gradients::OnTheFly),
+        "precomputed" => Ok(crate::model::Gradients::Precomputed),
+        "on-the-fly" => Ok(crate::model::Gradients::OnTheFly),
         _ => Err(format!("gradients '{s}' must be precomputed or on-the-fly")),
     }
 }

@@ -72,7 +72,7 @@ pub fn run(args: ReferenceArgs) -> Result<()> {
         .flat_map(|p| {
             let t = 1.0 - p[3] as f64;
             let enc = |c: f64, b: f64| {
-                (crate::reference::srgb_encode((c + t * b) * s.exposure) * 255.0).round() as u8
+                (crate::model::tonemap::srgb_encode((c + t * b) * s.exposure) * 255.0).round() as u8
             };
             [
                 enc(p[0] as f64, bg[0]),

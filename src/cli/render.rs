@@ -71,7 +71,7 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
     let out = {
         let mut r = Renderer::with_options(&gpu, &scene.volume, &over.renderer(&scene.settings))?;
         let upload_ms = t0.elapsed().as_secs_f64() * 1e3;
-        let frame = crate::render::Frame {
+        let frame = crate::model::Frame {
             readback_aov: aov.is_some(),
             ..scene.frame(&scene.camera, &scene.settings)
         };

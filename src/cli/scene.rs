@@ -242,7 +242,7 @@ fn scene_toml(s: &Scene, from: Option<&Path>) -> String {
         st.background[3],
         st.exposure,
         lower(format!("{:?}", st.tonemap)),
-        if st.gradients == crate::render::Gradients::OnTheFly { "on-the-fly" } else { "precomputed" },
+        if st.gradients == crate::model::Gradients::OnTheFly { "on-the-fly" } else { "precomputed" },
     );
     if st.blend == BlendMode::Iso || st.blend == BlendMode::Hybrid {
         t += &format!(

@@ -515,7 +515,7 @@ pub struct ImageError {
 }
 
 /// sRGB encoding of a linear value in [0, 1] (as the tone-map pass).
-pub use crate::model::tonemap::srgb_encode;
+use crate::model::tonemap::srgb_encode;
 
 /// Compares `gpu` (full-resolution associated RGBA) with `reference`.
 pub fn compare(

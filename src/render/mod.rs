@@ -28,7 +28,7 @@ pub mod tables;
 pub mod targets;
 pub mod uniforms;
 
-pub use crate::model::*;
+use crate::model::*;
 pub use occlusion::MAX_OCCLUSION_QUERIES;
 pub use targets::NO_GEOMETRY_T;
 
@@ -374,12 +374,12 @@ impl Renderer {
     }
 
     /// What the deep shadow map's last build made (frames with one).
-    pub fn deep_shadow_map(&self) -> Option<&dsm::DsmStats> {
+    pub fn deep_shadow_map(&self) -> Option<&crate::model::dsm_layout::DsmStats> {
         self.feature::<dsm::DeepShadowMap>().map(|d| &d.stats)
     }
 
     /// The deep shadow map read back (frames with one; tests, debugging).
-    pub fn read_deep_shadow_map(&self) -> Option<GpuResult<dsm::DsmData>> {
+    pub fn read_deep_shadow_map(&self) -> Option<GpuResult<crate::model::dsm_layout::DsmData>> {
         self.feature::<dsm::DeepShadowMap>().map(|d| {
             self.gpu.wait_all()?;
             d.read(&self.gpu)

@@ -5,8 +5,9 @@
 pub mod dicom;
 
 use rtvg::gpu::{Gpu, GpuOptions};
+use rtvg::model::{Camera, Frame, Light, RenderSettings, ValueMap};
 use rtvg::reference::{self, ReferenceImage, ReferenceOptions};
-use rtvg::render::{Camera, Frame, FrameOutput, Light, RenderSettings, Renderer, ValueMap};
+use rtvg::render::{FrameOutput, Renderer};
 use rtvg::tf::{ControlPoint, TransferFunction};
 use rtvg::volume::Volume;
 

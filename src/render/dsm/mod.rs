@@ -25,7 +25,7 @@
 
 mod setup;
 
-pub use crate::model::dsm_layout::*;
+use crate::model::dsm_layout::*;
 use setup::no_attachments;
 
 use super::feature::{Board, Feature, Prepare};
