@@ -395,22 +395,21 @@ fn bench_one(
         |renderer: &mut Renderer, i: usize, split: bool| frame_with(renderer, i, split, false);
     // Error: the first camera (the reference's), jitter as configured, once
     // the out-of-core working set has converged for it.
-    let mut first = frame_with(renderer, 0, false, true)?;
-    // The curvature flow: the error frame once its history converged
-    // (each step starts a new history: the flow's key holds the step).
-    if let (Some(fl), true) = (settings.style.curvature_flow, deferred) {
-        while renderer.flow_iterations() < fl.iterations_to_converge() {
-            first = frame_with(renderer, 0, false, true)?;
-        }
-    }
-    let mut frames_to_converge = 0;
-    while let Some(fb) = first.feedback {
-        if fb.converged() || frames_to_converge >= 64 {
-            break;
-        }
-        frames_to_converge += 1;
-        first = frame_with(renderer, 0, false, true)?;
-    }
+    let mut s0 = settings.clone();
+    s0.frame_index = 0;
+    let cam0 = scene.orbited(0.0);
+    let c = renderer.render_converged(
+        &Frame {
+            readback_hdr: true,
+            // The error frame of a deferred isosurface also reads the
+            // hit, normal and curvature images (the geometric errors).
+            readback_aov: deferred,
+            ..scene.frame(&cam0, &s0)
+        },
+        65,
+        |_, _| {},
+    )?;
+    let (first, frames_to_converge) = (c.output, c.feedback_frames);
     let error = match ref_img {
         Some(r) => compare(&first.hdr, first.width, r, scene.settings.background),
         None => ImageError {

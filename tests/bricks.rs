@@ -355,14 +355,12 @@ fn budget_smaller_than_the_volume_uses_a_coarser_level() {
     // Full resolution asked everywhere: coarsened uniformly to what fits.
     s.lod_bias = -64.0;
     let case = Case::new(&v, &tf, orbit(&v, 30.0, 20.0), s.clone());
-    let mut out = case.render(&mut r);
-    for _ in 0..16 {
-        if out.feedback.map(|f| f.converged()).unwrap_or(true) {
-            break;
-        }
-        out = case.render(&mut r);
-    }
-    assert!(out.feedback.unwrap().converged(), "did not converge");
+    let run = case.render_converged(&mut r, 17, |_, _| {});
+    assert!(
+        run.converged && run.output.feedback.is_some(),
+        "did not converge"
+    );
+    let out = run.output;
     let c = r.residency.classification;
     assert!(c.level == 1 && c.resident <= 10, "{c:?}");
     assert!(r.residency.pool_bytes() <= opts.brick_budget);
@@ -434,13 +432,7 @@ fn budget_smaller_than_the_volume_uses_a_coarser_level() {
         },
     )
     .unwrap();
-    let mut out = case.render(&mut r);
-    for _ in 0..16 {
-        if out.feedback.map(|f| f.converged()).unwrap_or(true) {
-            break;
-        }
-        out = case.render(&mut r);
-    }
+    let out = case.render_converged(&mut r, 17, |_, _| {}).output;
     // That budget holds the whole view at level 0 (here: everything, so the
     // volume is in core and there is no feedback at all).
     if let Some(fb) = out.feedback {

@@ -93,7 +93,7 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
         let converged =
             |o: &crate::render::FrameOutput| o.feedback.map(|f| f.converged()).unwrap_or(true);
         let mut frames = 1;
-        let mut second = if r.frames_in_flight() > 1 {
+        let pipelined = if r.frames_in_flight() > 1 {
             // Frames in flight until one comes back converged; the
             // frames still in flight then hold the final state.
             let mut last = None;
@@ -111,35 +111,36 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
                 frames += 1;
                 last = Some(out);
             }
-            last.expect("frames were rendered")
+            last
         } else {
-            frames += 1;
-            r.render(&frame)?
+            None
         };
-        if !converged(&second) {
-            let bar = Bar::new("out of core: converging (frames)", 64);
-            while !converged(&second) && frames < 64 {
-                second = r.render(&frame)?;
-                frames += 1;
-                bar.set(frames as u64, 64);
+        // The steady frame: out of core, once the working set converged
+        // for this view; with a curvature flow, once its history did.
+        let flow = scene
+            .settings
+            .style
+            .curvature_flow
+            .filter(|_| scene.settings.blend == crate::model::BlendMode::Iso);
+        // 64 frames for the working set, and what the flow needs.
+        let cap = flow.map_or(64, |fl| 64.max(fl.frames_to_converge() + 2));
+        let second = match pipelined {
+            Some(out) if converged(&out) && flow.is_none() => out,
+            _ => {
+                let bar = Bar::new(
+                    "converging (frames: out of core, curvature flow)",
+                    cap as u64,
+                );
+                let c = r.render_converged(&frame, cap - frames.min(cap - 1), |n, _| {
+                    bar.set((frames + n) as u64, cap as u64)
+                })?;
+                bar.finish();
+                frames += c.frames;
+                c.output
             }
-            bar.finish();
-        }
-        // Curvature flow: frames until the history has converged to the
-        // steady texture (CurvatureFlow::iterations_to_converge).
-        if let (Some(fl), true) = (
-            scene.settings.style.curvature_flow,
-            scene.settings.blend == crate::model::BlendMode::Iso,
-        ) {
-            let need = fl.iterations_to_converge();
-            let (per, total) = (fl.iterations_per_frame(), fl.frames_to_converge());
-            let bar = Bar::new("curvature flow: converging (frames)", total as u64);
-            while r.flow_iterations() < need {
-                second = r.render(&frame)?;
-                frames += 1;
-                bar.set((r.flow_iterations() / per) as u64, total as u64);
-            }
-            bar.finish();
+        };
+        if let Some(fl) = flow {
+            let per = fl.iterations_per_frame();
             outln!(
                 "curvature flow: converged after {} iterations ({} frames of {per}; within {:.1e} of the steady texture: (1 - {})^{} <= 1/1024)",
                 r.flow_iterations(),

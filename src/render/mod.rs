@@ -101,6 +101,20 @@ impl FrameOutput {
     }
 }
 
+/// What `Renderer::render_converged` returns.
+#[derive(Clone, Debug)]
+pub struct Converged {
+    /// The last frame.
+    pub output: FrameOutput,
+    /// Frames rendered.
+    pub frames: usize,
+    /// Of those, the frames rendered because the out-of-core working set
+    /// had not converged.
+    pub feedback_frames: usize,
+    /// Whether it converged within the frames allowed.
+    pub converged: bool,
+}
+
 /// How a renderer bricks and budgets its volume.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct RendererOptions {
@@ -419,6 +433,39 @@ impl Renderer {
         };
         self.submit(f)?;
         Ok(out)
+    }
+
+    /// Renders frame `f` until what carries over between frames has
+    /// converged for it — out of core, the brick working set (the
+    /// feedback requests nothing more); a curvature flow, its history
+    /// (`CurvatureFlow::iterations_to_converge`) — and at most
+    /// `max_frames` frames (at least one). `each` sees every frame as it
+    /// comes back. Shared by `rtvg render`, `rtvg bench` and the tests.
+    pub fn render_converged(
+        &mut self,
+        f: &Frame,
+        max_frames: usize,
+        mut each: impl FnMut(usize, &FrameOutput),
+    ) -> GpuResult<Converged> {
+        let deferred = FramePlan::of(f.settings, false, false).deferred();
+        let flow = f.settings.style.curvature_flow.filter(|_| deferred);
+        let need = flow.map_or(0, |fl| fl.iterations_to_converge());
+        let resident = |o: &FrameOutput| o.feedback.is_none_or(|fb| fb.converged());
+        let mut output = self.render(f)?;
+        let (mut frames, mut feedback_frames) = (1, 0);
+        each(frames, &output);
+        while frames < max_frames.max(1) && !(resident(&output) && self.flow_iterations() >= need) {
+            feedback_frames += !resident(&output) as usize;
+            output = self.render(f)?;
+            frames += 1;
+            each(frames, &output);
+        }
+        Ok(Converged {
+            converged: resident(&output) && self.flow_iterations() >= need,
+            output,
+            frames,
+            feedback_frames,
+        })
     }
 
     /// Finishes every frame in flight, oldest first.

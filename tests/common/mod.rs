@@ -107,9 +107,27 @@ impl<'a> Case<'a> {
         self.try_render(r).expect("render")
     }
 
+    /// Frames until the out-of-core working set (and a curvature flow)
+    /// converged, at most `max` (`Renderer::render_converged`); `each`
+    /// sees every frame.
+    pub fn render_converged(
+        &self,
+        r: &mut Renderer,
+        max: usize,
+        each: impl FnMut(usize, &FrameOutput),
+    ) -> rtvg::render::Converged {
+        r.render_converged(&self.frame(), max, each)
+            .expect("render")
+    }
+
     /// The frame, or the renderer's error.
     pub fn try_render(&self, r: &mut Renderer) -> rtvg::gpu::GpuResult<FrameOutput> {
-        r.render(&Frame {
+        r.render(&self.frame())
+    }
+
+    /// This case's frame.
+    pub fn frame(&self) -> Frame<'_> {
+        Frame {
             volume: self.volume,
             tf: self.tf,
             value_map: self.value_map,
@@ -120,7 +138,7 @@ impl<'a> Case<'a> {
             geometry: self.geometry,
             readback_hdr: true,
             readback_aov: false,
-        })
+        }
     }
 
     /// The CPU reference of this case, from the cache under `target/`
