@@ -1,10 +1,16 @@
 //! rtvg: a Vulkan-native real-time volume renderer.
 //!
-//! Modules follow the frame's data flow: `volume` (CPU data and readers) ->
-//! `tf` (transfer functions) -> `render` (ray setup, ray casting, tone
-//! mapping on the GPU through `gpu`) -> `output` (PNG/EXR). `reference` is
-//! the CPU renderer of the same optical model in f64, used by tests and
-//! `rtvg bench` for error; `scene` is the TOML scene format.
+//! Layers, lowest first (`src/layering_tests.rs` checks that no layer
+//! names one above it): `gpu` (every Vulkan object, the only `unsafe`);
+//! `volume` (voxels, readers, bricking), `tf` (transfer functions),
+//! `geometry` (meshes) and `model` (the frame plan, camera, settings and
+//! the optical models, shared by the GPU and the CPU); `residency` (the
+//! brick pool, index texture and out of core); then beside each other
+//! `render` (the frame's features on the GPU, over `residency`),
+//! `reference` (the CPU renderer of the same optical model in f64) and
+//! `scene` (the TOML scene file; it builds the model's values, never the
+//! renderer's); `bench` and `cli` on top (the commands, in the library so
+//! the tests run them in process). `output` writes PNG and EXR.
 
 pub mod bench;
 pub mod cli;

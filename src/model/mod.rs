@@ -1,7 +1,9 @@
 //! CPU definitions shared by the GPU passes, residency and the CPU
-//! reference: the camera, the clip state, the shading model and the frame
-//! settings (blend mode, value map, tone map). No GPU types, so every
-//! layer above can use them without import cycles.
+//! reference: the frame plan (`plan`: what a frame computes, as enums), the
+//! frame and its settings (blend mode, value map, tone map), the camera,
+//! the clip state, the shading and scattering models, phase functions,
+//! curvature and illustrative styles, and the deep shadow map's layout. No
+//! GPU types, so every layer above can use them without import cycles.
 
 pub mod camera;
 pub mod clip;

@@ -442,23 +442,10 @@ impl FramePlan {
 
     /// The features of this frame, in the order they run.
     pub fn passes(&self) -> Vec<PassKind> {
-        use PassKind::*;
-        [
-            Occluders,
-            DeepShadowMap,
-            Geometry,
-            RaySetup,
-            ShadowVolume,
-            RayCast,
-            HalfAngle,
-            Deferred,
-            Occlusion,
-            Post,
-            Readback,
-        ]
-        .into_iter()
-        .filter(|&k| self.wants(k))
-        .collect()
+        PassKind::ALL
+            .into_iter()
+            .filter(|&k| self.wants(k))
+            .collect()
     }
 
     /// One line for logs and reports, e.g. `dvr, blinn-phong, gradients
@@ -542,6 +529,21 @@ impl FramePlan {
 }
 
 impl PassKind {
+    /// Every feature, in the order a frame runs them (the enum's order).
+    pub const ALL: [PassKind; 11] = [
+        PassKind::Occluders,
+        PassKind::DeepShadowMap,
+        PassKind::Geometry,
+        PassKind::RaySetup,
+        PassKind::ShadowVolume,
+        PassKind::RayCast,
+        PassKind::HalfAngle,
+        PassKind::Deferred,
+        PassKind::Occlusion,
+        PassKind::Post,
+        PassKind::Readback,
+    ];
+
     pub fn name(self) -> &'static str {
         match self {
             PassKind::Occluders => "occluders",
@@ -568,6 +570,15 @@ mod tests {
         let mut s = RenderSettings::default();
         f(&mut s);
         FramePlan::of(&s, false, false)
+    }
+
+    #[test]
+    fn every_feature_is_listed_once_in_order() {
+        let mut sorted = PassKind::ALL;
+        sorted.sort();
+        assert_eq!(sorted, PassKind::ALL, "ALL follows the enum's order");
+        let names: std::collections::HashSet<_> = PassKind::ALL.iter().map(|k| k.name()).collect();
+        assert_eq!(names.len(), PassKind::ALL.len());
     }
 
     #[test]

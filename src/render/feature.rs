@@ -45,6 +45,17 @@ pub struct Prepare<'p> {
     pub dsm_build: super::dsm::BuildOptions,
 }
 
+impl Prepare<'_> {
+    /// The scattering model of a frame lit by it (the light features'
+    /// frames; `FramePlan::light`).
+    pub fn scattering(&self) -> &crate::model::scatter::Scattering {
+        self.frame
+            .settings
+            .scatter_lit()
+            .expect("a light feature in a frame without scattering")
+    }
+}
+
 /// The resources features hand each other within one frame: each is set
 /// by the feature that owns it (`publish`) and read by those after it.
 #[derive(Clone, Copy, Default)]

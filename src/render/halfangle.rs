@@ -669,11 +669,7 @@ impl HalfAngle {
 
 impl Feature for HalfAngle {
     fn prepare(&mut self, cx: &Prepare, _board: &Board) -> GpuResult<()> {
-        let sc = cx
-            .frame
-            .settings
-            .scatter_lit()
-            .expect("half-angle slicing without scattering");
+        let sc = cx.scattering();
         let pool = cx.plan.pool;
         // Meshes occlude the light.
         let meshes = cx.frame.geometry.filter(|_| cx.plan.has_meshes());

@@ -74,6 +74,27 @@ impl Feature for MeshOccluders {
 }
 
 impl Occluders {
+    /// Declares the occluders' bindings of a light pass: the meshes'
+    /// hierarchy and triangles, or `none` filling both where the frame has
+    /// no meshes (`MESH = 0`: the shader reads no occluders).
+    pub fn declare<'a>(
+        d: &mut crate::gpu::Decl<'a>,
+        occluders: Option<&'a Occluders>,
+        none: &'a Buffer,
+        read: Access,
+    ) {
+        match occluders {
+            Some(o) => d.buffer("OccluderNodes", &o.nodes, read).buffer(
+                "OccluderTriangles",
+                &o.triangles,
+                read,
+            ),
+            None => d
+                .filler("OccluderNodes", none, read)
+                .filler("OccluderTriangles", none, read),
+        };
+    }
+
     /// Uploads `g`'s hierarchy (again only when the geometry changed).
     pub fn ensure(slot: &mut Option<Occluders>, gpu: &Gpu, g: &Geometry) -> GpuResult<()> {
         if slot.as_ref().map(|o| o.hash) == Some(g.content_hash()) {
@@ -499,19 +520,7 @@ impl ShadowVolume {
         d.buffer_overwritten("ShadowOut", &self.pool, Access::StorageWrite(c))
             .buffer("Extinction", &self.extinction, read)
             .buffer("ShadowBricks", &self.bricks, read);
-        match occluders {
-            Some(o) => d.buffer("OccluderNodes", &o.nodes, read).buffer(
-                "OccluderTriangles",
-                &o.triangles,
-                read,
-            ),
-            // MESH = 0: no occluders read.
-            None => d.filler("OccluderNodes", &self.no_occluders, read).filler(
-                "OccluderTriangles",
-                &self.no_occluders,
-                read,
-            ),
-        };
+        Occluders::declare(&mut d, occluders, &self.no_occluders, read);
         d.uses_all(r.sampled_by(c, true));
         let set = p.set.get(&d.binds)?;
         let u = d.uses;
@@ -541,11 +550,7 @@ impl ShadowVolume {
 
 impl Feature for ShadowVolume {
     fn prepare(&mut self, cx: &Prepare, board: &Board) -> GpuResult<()> {
-        let sc = cx
-            .frame
-            .settings
-            .scatter_lit()
-            .expect("a shadow volume without scattering");
+        let sc = cx.scattering();
         let pool = cx.plan.pool;
         self.prepare(cx.gpu, cx.frame, sc, cx.residency, pool, board.occluders)?;
         self.compute = self.take_stale();

@@ -654,19 +654,7 @@ impl DeepShadowMap {
             .buffer("DsmState", state, write)
             .buffer("DsmWork", work, read)
             .buffer_overwritten("DsmNeed", need, write);
-        match occluders {
-            Some(o) => d.buffer("OccluderNodes", &o.nodes, read).buffer(
-                "OccluderTriangles",
-                &o.triangles,
-                read,
-            ),
-            // MESH = 0: no occluders read.
-            None => d.filler("OccluderNodes", &self.no_occluders, read).filler(
-                "OccluderTriangles",
-                &self.no_occluders,
-                read,
-            ),
-        };
+        super::light::Occluders::declare(&mut d, occluders, &self.no_occluders, read);
         let set = p.set.get(&d.binds)?;
         let mut u = d.uses;
         u.extend(io.residency.sampled_by(c, true));
@@ -860,11 +848,7 @@ impl Feature for DeepShadowMap {
     /// Built (layer by layer, synchronously) before the frame when what
     /// it depends on changed.
     fn before_frame(&mut self, cx: &Prepare, io: &FrameIo, board: &Board) -> GpuResult<()> {
-        let sc = cx
-            .frame
-            .settings
-            .scatter_lit()
-            .expect("a deep shadow map without scattering");
+        let sc = cx.scattering();
         let pool = cx.plan.pool;
         let proxy = board.proxy_boxes.expect("ray setup's boxes on the board");
         self.ensure(io, cx.frame, sc, pool, board.occluders, board.tf(), proxy)?;
