@@ -1169,6 +1169,38 @@ fn dicom_folder_info_render_scene() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// Command-line overrides are a patch on the scene file: the scene's own
+/// checks validate them, and the error names the flag (with its value)
+/// and the key it set, not the scene's line for that key.
+#[test]
+fn override_errors_name_the_flag_and_the_key() {
+    let p = tmp("patched.toml");
+    let text = "[volume]\ngenerate = { kind = \"sphere\" }\ndims = [8, 8, 8]\n\n[render]\nwidth = 16\nheight = 16\nstep = 0.5\n";
+    for (args, flag, key) in [
+        (&["--step", "0"][..], "--step 0", "[render] step"),
+        (&["--size", "0x16"][..], "--size 0x16", "[render] width"),
+        (
+            &["--iso-value", "NaN"][..],
+            "--iso-value nan",
+            "[render] iso_value",
+        ),
+    ] {
+        let (ok, e) = render_scene(&p, text, args);
+        assert!(!ok, "{args:?} succeeded");
+        assert!(
+            e.contains(flag)
+                && e.contains(key)
+                && e.contains("patched.toml")
+                && !e.contains("line "),
+            "{args:?}: {e}"
+        );
+    }
+    // A valid override renders, and the scene's own value still holds
+    // where no flag set it.
+    let (ok, e) = render_scene(&p, text, &["--step", "1"]);
+    assert!(ok, "{e}");
+}
+
 #[test]
 fn blend_hybrid_without_isosurfaces_is_an_error_naming_the_scene() {
     let p = tmp("no_surfaces.toml");
@@ -1603,10 +1635,12 @@ fn style_table_and_options_are_checked() {
             "--style-tf '0.5': expected VALUE:STYLE",
         ),
         ("sphere_map = \"clay\"", &["--blend", "mip"][..], "style"),
+        // The flag patches [render] blend before the scene is built, so
+        // the scene's own check names the style key it contradicts.
         (
             two,
             &["--blend", "iso"][..],
-            "style_tf needs blend = \"dvr\" or \"hybrid\"",
+            "[style] style_tf: needs blend = \"dvr\" or \"hybrid\"",
         ),
     ] {
         let (ok, e) = render_scene(&p, &dvr(style), args);
@@ -1727,7 +1761,8 @@ fn scattering_tables_are_checked() {
     }
     let (ok, e) = render_scene(&p, &scene("", light, ""), &["--shadows", "maps"]);
     assert!(
-        !ok && e.contains("--shadows 'maps': use none, volume, half-angle or deep"),
+        !ok && e.contains("--shadows maps (sets [scattering] shadows")
+            && e.contains("unknown shadow method \"maps\" (none, volume, half-angle, deep)"),
         "{e}"
     );
     let no_light = "[volume]\ngenerate = { kind = \"marschner-lobb\" }\ndims = [24, 24, 24]\n";

@@ -433,6 +433,134 @@ pub fn is_scene_file(p: &Path) -> bool {
         .is_some_and(|e| e.eq_ignore_ascii_case("toml"))
 }
 
+/// A value as the scene file spells it (`hybrid`, `on-the-fly`, `0.5`).
+fn shown<T: serde::Serialize>(v: &T) -> String {
+    match toml::Value::try_from(v) {
+        Ok(toml::Value::String(s)) => s,
+        Ok(other) => other.to_string(),
+        Err(_) => "?".into(),
+    }
+}
+
+/// The command line's overrides of scene keys as a patch on the scene file
+/// (`scene::Patch`): the scene's own checks validate them, and their errors
+/// name the flag. (`--culling`, `--dsm-*` and the style flags are applied
+/// to the built scene.)
+fn scene_patch(over: &Overrides, tf_file: Option<String>) -> crate::scene::Patch<'_> {
+    let mut p = crate::scene::Patch::default();
+    if let Some(name) = &over.tf {
+        let key = if tf_file.is_some() { "file" } else { "preset" };
+        p.set("transfer_function", key, format!("--tf {name}"), move |f| {
+            let t = &mut f.transfer_function;
+            *t = crate::scene::TfSection {
+                window: t.window,
+                level: t.level,
+                ..Default::default()
+            };
+            match tf_file {
+                Some(file) => t.file = Some(file),
+                None => t.preset = Some(name.clone()),
+            }
+        });
+    }
+    if let (Some(w), Some(l)) = (over.window, over.level) {
+        p.set(
+            "transfer_function",
+            "window",
+            format!("--window {w}"),
+            move |f| f.transfer_function.window = Some(w),
+        );
+        p.set(
+            "transfer_function",
+            "level",
+            format!("--level {l}"),
+            move |f| f.transfer_function.level = Some(l),
+        );
+    }
+    if let Some((w, h)) = over.size {
+        let flag = format!("--size {w}x{h}");
+        p.set("render", "width", flag.clone(), move |f| {
+            f.render.width = Some(w)
+        });
+        p.set("render", "height", flag, move |f| f.render.height = Some(h));
+    }
+    macro_rules! render_key {
+        ($field:ident, $key:literal, $flag:literal) => {
+            if let Some(v) = over.$field {
+                let flag = format!("{} {}", $flag, shown(&v));
+                p.set("render", $key, flag, move |f| f.render.$field = Some(v));
+            }
+        };
+    }
+    render_key!(step, "step", "--step");
+    render_key!(shading, "shading", "--shading");
+    render_key!(blend, "blend", "--blend");
+    render_key!(iso_value, "iso_value", "--iso-value");
+    render_key!(gradients, "gradients", "--gradients");
+    render_key!(preintegrated, "preintegrated", "--preintegrated");
+    render_key!(iso_shading, "iso_shading", "--iso-shading");
+    render_key!(
+        iso_reconstruction,
+        "iso_reconstruction",
+        "--iso-reconstruction"
+    );
+    if let Some(st) = over.stage {
+        p.set(
+            "render",
+            "raycast_stage",
+            format!("--stage {}", shown(&st)),
+            move |f| f.render.raycast_stage = Some(st),
+        );
+    }
+    if let Some(t) = over.sphere_tracing {
+        p.set("volume", "sdf", format!("--sphere-tracing {t}"), move |f| {
+            f.volume.sdf = Some(t)
+        });
+    }
+    if let Some(m) = over.shadows.clone() {
+        p.set(
+            "scattering",
+            "shadows",
+            format!("--shadows {m}"),
+            move |f| {
+                if f.scattering.is_none() && f.light_source.is_empty() {
+                    return; // an error once the scene is built
+                }
+                let sc = f.scattering.get_or_insert_with(Default::default);
+                // The keys of the other methods go with the method they set.
+                if m != "deep" {
+                    (
+                        sc.dsm_epsilon,
+                        sc.dsm_resolution,
+                        sc.dsm_tile,
+                        sc.dsm_budget_mib,
+                    ) = (None, None, None, None);
+                }
+                if m != "volume" {
+                    sc.shadow_cell = None;
+                }
+                if m != "volume" && m != "deep" {
+                    sc.shadow_step = None;
+                }
+                if m != "half-angle" {
+                    sc.light_texel = None;
+                }
+                sc.shadows = Some(m);
+            },
+        );
+    }
+    if over.no_meshes {
+        p.edit(|f| f.mesh.clear());
+    }
+    if over.no_clip {
+        p.edit(|f| {
+            f.clip_plane.clear();
+            f.crop = None;
+        });
+    }
+    p
+}
+
 /// Loads a scene file, or makes a scene from a volume file alone; the
 /// command line's TF options adjust the `[transfer_function]` table.
 pub fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
@@ -448,118 +576,30 @@ pub fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
         ),
         _ => None,
     };
-    let edit = |t: &mut crate::scene::TfSection| {
-        if let Some(name) = &over.tf {
-            *t = crate::scene::TfSection {
-                window: t.window,
-                level: t.level,
-                ..Default::default()
-            };
-            match &tf_file {
-                Some(f) => t.file = Some(f.clone()),
-                None => t.preset = Some(name.clone()),
-            }
-        }
-        if let (Some(w), Some(l)) = (over.window, over.level) {
-            t.window = Some(w);
-            t.level = Some(l);
-        }
-    };
+    let patch = scene_patch(over, tf_file);
     let pb = spinner("loading scene");
     let mut scene = match path {
-        Some(p) if is_scene_file(p) => Scene::load_with_tf(p, edit)?,
-        Some(p) => Scene::for_volume(p, edit)?,
-        None => Scene::parse_with_tf(
+        Some(p) if is_scene_file(p) => Scene::load_patched(p, patch)?,
+        Some(p) => Scene::for_volume(p, patch)?,
+        None => Scene::parse_patched(
             crate::scene::DEFAULT_SCENE,
             "built-in default scene",
             Path::new("."),
-            edit,
+            patch,
         )?,
     };
     pb.finish_and_clear();
     for n in &scene.volume.notes {
         errln!("rtvg: note: {n}");
     }
-    if let Some((w, h)) = over.size {
-        scene.settings.width = w;
-        scene.settings.height = h;
-    }
-    if let Some(s) = over.step {
-        scene.settings.step = s;
-    }
-    if let Some(s) = over.shading {
-        scene.settings.shading = s;
-    }
-    if let Some(b) = over.blend {
-        if b == BlendMode::Hybrid && scene.settings.isosurfaces.is_empty() {
-            bail!(
-                "--blend hybrid: {} has no [[isosurface]] tables (value, opacity, color) to render",
-                scene.name
-            );
-        }
-        scene.settings.blend = b;
-    }
-    if let Some(v) = over.iso_value {
-        scene.settings.iso_value = v;
-    }
-    if let Some(g) = over.gradients {
-        scene.settings.gradients = g;
-    }
     if let Some(c) = over.culling {
         scene.settings.occlusion_culling = c;
     }
-    if over.no_meshes {
-        scene.geometry = None;
-    }
-    if over.no_clip {
-        scene.settings.clip = Default::default();
-    }
-    if let Some(p) = over.preintegrated {
-        scene.settings.preintegrated = p;
-    }
-    if let Some(st) = over.stage {
-        scene.settings.raycast_stage = st;
-    }
-    if let Some(t) = over.sphere_tracing {
-        scene.settings.sphere_tracing = t;
-    }
-    if let Some(i) = over.iso_shading {
-        scene.settings.iso_shading = i;
-    }
-    if let Some(i) = over.iso_reconstruction {
-        scene.settings.iso_reconstruction = i;
-    }
-    if let Some(m) = &over.shadows {
-        use crate::model::scatter::Shadows;
-        let Some(sc) = scene.settings.scattering.as_mut() else {
-            bail!(
-                "--shadows: {} has no [scattering] table or [[light_source]] (volume illumination)",
-                scene.name
-            );
-        };
-        sc.shadows = match m.as_str() {
-            "none" => Shadows::None,
-            "volume" => match sc.shadows {
-                s @ Shadows::Volume { .. } => s,
-                _ => Shadows::Volume {
-                    cell: Shadows::DEFAULT_CELL,
-                    step: Shadows::DEFAULT_STEP,
-                },
-            },
-            "half-angle" => match sc.shadows {
-                s @ Shadows::HalfAngle { .. } => s,
-                _ => Shadows::HalfAngle {
-                    texel: Shadows::DEFAULT_TEXEL,
-                },
-            },
-            "deep" => match sc.shadows {
-                s @ Shadows::Deep { .. } => s,
-                _ => Shadows::deep(),
-            },
-            other => bail!("--shadows '{other}': use none, volume, half-angle or deep"),
-        };
-        sc.validate()
-            .map_err(|e| anyhow::anyhow!("--shadows {m}: {e}"))?;
+    if over.shadows.is_some() && scene.settings.scattering.is_none() {
+        bail!(
+            "--shadows: {} has no [scattering] table or [[light_source]] (volume illumination)",
+            scene.name
+        );
     }
     if over.dsm_budget.is_some() || over.dsm_epsilon.is_some() || over.dsm_resolution.is_some() {
         use crate::model::scatter::Shadows;

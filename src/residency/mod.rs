@@ -15,9 +15,9 @@
 //! binding holds at most maxStorageBufferRange bytes (128 MiB on
 //! lavapipe): a larger pool spans up to `MAX_POOL_BINDINGS` buffers, slot s
 //! in buffer s / slots_per_buffer. The first is bound; the shaders reach
-//! the others through their device addresses (`PoolAddresses`, with the
-//! specialization constant POOL_SPLIT; one buffer, the usual case, has no
-//! branch).
+//! the others through their device addresses (`PoolAddresses`, in each
+//! shader's `POOL_SPLIT` variant, a `#define` compiled as its own module;
+//! one buffer, the usual case, runs the variant without that code).
 
 use crate::gpu::{
     binding, Bind, BindingDecl, BindingKind as BK, Buffer, DescriptorSet, Gpu, GpuError, GpuResult,

@@ -160,6 +160,8 @@ pub(crate) struct Ctx<'a> {
     /// user: errors name no line, and the volume's own errors (which name
     /// the file) stand alone.
     pub synthetic: bool,
+    /// The keys a command-line patch set, with the flag that set each.
+    pub patched: Vec<(&'static str, &'static str, String)>,
 }
 
 impl Ctx<'_> {
@@ -190,6 +192,13 @@ impl Ctx<'_> {
         key: &str,
         msg: impl std::fmt::Display,
     ) -> anyhow::Error {
+        if let Some((_, _, flag)) = self
+            .patched
+            .iter()
+            .find(|(t, k, _)| *t == section && *k == key)
+        {
+            return anyhow!("{flag} (sets [{section}] {key} of {}): {msg}", self.name);
+        }
         if self.synthetic {
             return if section == "volume" {
                 anyhow!("{msg}")
@@ -204,34 +213,69 @@ impl Ctx<'_> {
     }
 }
 
+/// Command-line overrides as a patch on the scene file as written: the
+/// edits are applied to its tables before the scene is built, so the
+/// scene's own checks validate the values, and an error about a patched
+/// key names the flag that set it (each flag is an alias of a scene key).
+#[derive(Default)]
+pub struct Patch<'a> {
+    edits: Vec<Box<dyn FnOnce(&mut SceneFile) + 'a>>,
+    keys: Vec<(&'static str, &'static str, String)>,
+}
+
+impl<'a> Patch<'a> {
+    /// `flag` (as the user gave it, e.g. `--blend hybrid`) sets `[table]
+    /// key` through `edit`.
+    pub fn set(
+        &mut self,
+        table: &'static str,
+        key: &'static str,
+        flag: String,
+        edit: impl FnOnce(&mut SceneFile) + 'a,
+    ) {
+        self.keys.push((table, key, flag));
+        self.edits.push(Box::new(edit));
+    }
+
+    /// An edit of whole tables (dropping the meshes or the clip planes).
+    pub fn edit(&mut self, edit: impl FnOnce(&mut SceneFile) + 'a) {
+        self.edits.push(Box::new(edit));
+    }
+
+    /// The keys it sets, with their flags.
+    pub fn keys(&self) -> &[(&'static str, &'static str, String)] {
+        &self.keys
+    }
+}
+
 impl Scene {
     /// Loads a scene file.
     pub fn load(path: &Path) -> Result<Scene> {
-        Self::load_with_tf(path, |_| {})
+        Self::load_patched(path, Patch::default())
     }
 
-    /// `load` with the TF table adjusted first (see `parse_with_tf`).
-    pub fn load_with_tf(path: &Path, edit_tf: impl FnOnce(&mut TfSection)) -> Result<Scene> {
+    /// `load` with a command line's patch applied first (`Patch`).
+    pub fn load_patched(path: &Path, patch: Patch) -> Result<Scene> {
         // The error names the file and what is wrong with it.
         let text = crate::volume::read_text_bounded(path, 16 << 20)?;
-        Self::parse_with_tf(
+        Self::parse_patched(
             &text,
             &path.display().to_string(),
             path.parent().unwrap_or(Path::new(".")),
-            edit_tf,
+            patch,
         )
     }
 
     /// A scene made from a volume file alone (`rtvg render VOLUME`): the
     /// file with every other table at its default (the default TF, the
-    /// camera framing the active bricks). `edit_tf` adjusts the TF table.
-    pub fn for_volume(path: &Path, edit_tf: impl FnOnce(&mut TfSection)) -> Result<Scene> {
+    /// camera framing the active bricks), then `patch`.
+    pub fn for_volume(path: &Path, patch: Patch) -> Result<Scene> {
         let abs = std::fs::canonicalize(path).map_err(|e| anyhow!("{}: {e}", path.display()))?;
         let text = format!(
             "[volume]\nfile = {}\n",
             toml::Value::String(abs.display().to_string())
         );
-        Self::parse_inner(&text, "command line", Path::new("/"), edit_tf, true)
+        Self::parse_inner(&text, "command line", Path::new("/"), patch, true)
     }
 
     /// The built-in default scene.
@@ -241,36 +285,33 @@ impl Scene {
 
     /// Parses a scene from text; `name` labels errors, `dir` resolves paths.
     pub fn parse(text: &str, name: &str, dir: &Path) -> Result<Scene> {
-        Self::parse_with_tf(text, name, dir, |_| {})
+        Self::parse_patched(text, name, dir, Patch::default())
     }
 
-    /// `parse` with the `[transfer_function]` table adjusted first (the
-    /// command line's `--tf`, `--window`, `--level`).
-    pub fn parse_with_tf(
-        text: &str,
-        name: &str,
-        dir: &Path,
-        edit_tf: impl FnOnce(&mut TfSection),
-    ) -> Result<Scene> {
-        Self::parse_inner(text, name, dir, edit_tf, false)
+    /// `parse` with a command line's patch applied first.
+    pub fn parse_patched(text: &str, name: &str, dir: &Path, patch: Patch) -> Result<Scene> {
+        Self::parse_inner(text, name, dir, patch, false)
     }
 
     fn parse_inner(
         text: &str,
         name: &str,
         dir: &Path,
-        edit_tf: impl FnOnce(&mut TfSection),
+        patch: Patch,
         synthetic: bool,
     ) -> Result<Scene> {
         let mut file: SceneFile = toml::from_str(text).map_err(|e| {
             // toml's message names the key, line and column.
             anyhow!("{name}: {}", e.to_string().trim_end())
         })?;
-        edit_tf(&mut file.transfer_function);
+        for edit in patch.edits {
+            edit(&mut file);
+        }
         let cx = Ctx {
             name,
             text,
             synthetic,
+            patched: patch.keys,
         };
         let resolve = |p: &str| -> Result<PathBuf> {
             let p = &expand_env(p).map_err(|e| anyhow!("{name}: {e}"))?;

@@ -228,6 +228,7 @@ pub fn build_command_line(t: &StyleSection, h: f64) -> Result<Style> {
         name: "command line",
         text: "",
         synthetic: true,
+        patched: Vec::new(),
     };
     let resolve = |p: &str| -> Result<PathBuf> { Ok(PathBuf::from(p)) };
     build(t, &cx, &resolve, h)
