@@ -1725,8 +1725,13 @@ fn scattering_tables_are_checked() {
         let (ok, e) = render_scene(&p, &scene("shadows = \"deep\"", light, render), &[]);
         assert!(ok, "{render}: {e}");
     }
+    // The flag sets the scene's key, whose check says which method takes it.
     let (ok, e) = render_scene(&p, &scene("", light, ""), &["--dsm-budget", "16"]);
-    assert!(!ok && e.contains("has no deep shadow map"), "{e}");
+    assert!(
+        !ok && e.contains("--dsm-budget 16 (sets [scattering] dsm_budget_mib")
+            && e.contains("only shadows = \"deep\" takes it"),
+        "{e}"
+    );
     // The bench's sweeps are checked before any work.
     std::fs::write(&p, scene("shadows = \"deep\"", light, "")).unwrap();
     let o = rtvg()

@@ -444,8 +444,8 @@ fn shown<T: serde::Serialize>(v: &T) -> String {
 
 /// The command line's overrides of scene keys as a patch on the scene file
 /// (`scene::Patch`): the scene's own checks validate them, and their errors
-/// name the flag. (`--culling`, `--dsm-*` and the style flags are applied
-/// to the built scene.)
+/// name the flag. (`--culling` and the style flags are applied to the
+/// built scene.)
 fn scene_patch(over: &Overrides, tf_file: Option<String>) -> crate::scene::Patch<'_> {
     let mut p = crate::scene::Patch::default();
     if let Some(name) = &over.tf {
@@ -549,6 +549,50 @@ fn scene_patch(over: &Overrides, tf_file: Option<String>) -> crate::scene::Patch
             },
         );
     }
+    // The deep shadow map's keys (the scene's checks: only shadows =
+    // "deep" takes them, and their ranges).
+    fn dsm_key(
+        f: &mut crate::scene::SceneFile,
+    ) -> Option<&mut crate::scene::scatter::ScatteringSection> {
+        (f.scattering.is_some() || !f.light_source.is_empty())
+            .then(|| f.scattering.get_or_insert_with(Default::default))
+    }
+    if let Some(m) = over.dsm_budget {
+        p.set(
+            "scattering",
+            "dsm_budget_mib",
+            format!("--dsm-budget {m}"),
+            move |f| {
+                if let Some(sc) = dsm_key(f) {
+                    sc.dsm_budget_mib = Some(m);
+                }
+            },
+        );
+    }
+    if let Some(e) = over.dsm_epsilon {
+        p.set(
+            "scattering",
+            "dsm_epsilon",
+            format!("--dsm-epsilon {e}"),
+            move |f| {
+                if let Some(sc) = dsm_key(f) {
+                    sc.dsm_epsilon = Some(e);
+                }
+            },
+        );
+    }
+    if let Some(r) = over.dsm_resolution {
+        p.set(
+            "scattering",
+            "dsm_resolution",
+            format!("--dsm-resolution {r}"),
+            move |f| {
+                if let Some(sc) = dsm_key(f) {
+                    sc.dsm_resolution = Some(r);
+                }
+            },
+        );
+    }
     if over.no_meshes {
         p.edit(|f| f.mesh.clear());
     }
@@ -601,35 +645,13 @@ pub fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
             scene.name
         );
     }
-    if over.dsm_budget.is_some() || over.dsm_epsilon.is_some() || over.dsm_resolution.is_some() {
-        use crate::model::scatter::Shadows;
-        let Some(Shadows::Deep {
-            epsilon,
-            resolution,
-            budget,
-            ..
-        }) = scene.settings.scattering.as_mut().map(|sc| &mut sc.shadows)
-        else {
-            bail!(
-                "--dsm-budget, --dsm-epsilon, --dsm-resolution: {} has no deep shadow map ([scattering] shadows = \"deep\", or --shadows deep)",
-                scene.name
-            );
-        };
-        if let Some(m) = over.dsm_budget {
-            if !(m.is_finite() && (0.0625..=1048576.0).contains(&m)) {
-                bail!("--dsm-budget {m}: must lie in [1/16, 1048576] MiB");
-            }
-            *budget = (m * 1048576.0) as u64;
-        }
-        if let Some(e) = over.dsm_epsilon {
-            *epsilon = e;
-        }
-        if let Some(r) = over.dsm_resolution {
-            *resolution = r;
-        }
-        if let Some(sc) = scene.settings.scattering.as_ref() {
-            sc.validate().map_err(|e| anyhow::anyhow!("--dsm-*: {e}"))?;
-        }
+    let dsm =
+        over.dsm_budget.is_some() || over.dsm_epsilon.is_some() || over.dsm_resolution.is_some();
+    if dsm && scene.settings.scattering.is_none() {
+        bail!(
+            "--dsm-budget, --dsm-epsilon, --dsm-resolution: {} has no deep shadow map ([scattering] shadows = \"deep\", or --shadows deep)",
+            scene.name
+        );
     }
     apply_style(&mut scene, over)?;
     scene
