@@ -523,10 +523,9 @@ fn scene_patch(over: &Overrides, tf_file: Option<String>) -> crate::scene::Patch
             "shadows",
             format!("--shadows {m}"),
             move |f| {
-                if f.scattering.is_none() && f.light_source.is_empty() {
+                let Some(sc) = scattering_table(f) else {
                     return; // an error once the scene is built
-                }
-                let sc = f.scattering.get_or_insert_with(Default::default);
+                };
                 // The keys of the other methods go with the method they set.
                 if m != "deep" {
                     (
@@ -549,50 +548,36 @@ fn scene_patch(over: &Overrides, tf_file: Option<String>) -> crate::scene::Patch
             },
         );
     }
-    // The deep shadow map's keys (the scene's checks: only shadows =
-    // "deep" takes them, and their ranges).
-    fn dsm_key(
+    /// The `[scattering]` table of a scene with volume illumination (one
+    /// made with its defaults where only `[[light_source]]` tables imply
+    /// it); None without.
+    fn scattering_table(
         f: &mut crate::scene::SceneFile,
     ) -> Option<&mut crate::scene::scatter::ScatteringSection> {
         (f.scattering.is_some() || !f.light_source.is_empty())
             .then(|| f.scattering.get_or_insert_with(Default::default))
     }
-    if let Some(m) = over.dsm_budget {
-        p.set(
-            "scattering",
-            "dsm_budget_mib",
-            format!("--dsm-budget {m}"),
-            move |f| {
-                if let Some(sc) = dsm_key(f) {
-                    sc.dsm_budget_mib = Some(m);
-                }
-            },
-        );
+    // The deep shadow map's keys (the scene's checks: only shadows =
+    // "deep" takes them, and their ranges).
+    macro_rules! scattering_key {
+        ($field:ident, $key:ident, $flag:literal) => {
+            if let Some(v) = over.$field {
+                p.set(
+                    "scattering",
+                    stringify!($key),
+                    format!("{} {v}", $flag),
+                    move |f| {
+                        if let Some(sc) = scattering_table(f) {
+                            sc.$key = Some(v);
+                        }
+                    },
+                );
+            }
+        };
     }
-    if let Some(e) = over.dsm_epsilon {
-        p.set(
-            "scattering",
-            "dsm_epsilon",
-            format!("--dsm-epsilon {e}"),
-            move |f| {
-                if let Some(sc) = dsm_key(f) {
-                    sc.dsm_epsilon = Some(e);
-                }
-            },
-        );
-    }
-    if let Some(r) = over.dsm_resolution {
-        p.set(
-            "scattering",
-            "dsm_resolution",
-            format!("--dsm-resolution {r}"),
-            move |f| {
-                if let Some(sc) = dsm_key(f) {
-                    sc.dsm_resolution = Some(r);
-                }
-            },
-        );
-    }
+    scattering_key!(dsm_budget, dsm_budget_mib, "--dsm-budget");
+    scattering_key!(dsm_epsilon, dsm_epsilon, "--dsm-epsilon");
+    scattering_key!(dsm_resolution, dsm_resolution, "--dsm-resolution");
     if over.no_meshes {
         p.edit(|f| f.mesh.clear());
     }
