@@ -1,5 +1,8 @@
 //! The command line: shared arguments, overrides, parsers and helpers;
-//! one file per subcommand. `run` is what the binary runs; `run_args`
+//! one file per subcommand. Overrides of scene keys are a patch on the
+//! scene file (`scene_patch`, `scene::Patch`), applied before the scene is
+//! built so its checks validate them; the style flags and `--culling`
+//! still edit the built scene. `run` is what the binary runs; `run_args`
 //! parses and runs an argument list in process (the tests' entry point:
 //! a scene or flag error comes back as the error the binary prints after
 //! `rtvg: error: `), and `run_captured` does the same with the command's

@@ -1,6 +1,9 @@
 //! The transfer function on the device: the 1D table (opacities corrected
-//! for the step for DVR) and the pre-integrated table, rebuilt only when
-//! what they depend on changes (`glsl/include/tf.glsl`).
+//! for the step for DVR and hybrid frames), the pre-integrated table and
+//! the style TF's node index and sphere-map layers
+//! (`glsl/include/style.glsl`), each made only for frames that use it
+//! (`FramePlan`) and rebuilt only when what it depends on changes
+//! (`glsl/include/tf.glsl`). Every feature reads them from the board.
 
 use super::f32_bytes;
 use crate::gpu::{Buffer, Gpu, GpuResult};

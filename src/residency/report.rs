@@ -1,5 +1,7 @@
 //! The memory report of `rtvg mem` and `--mem-report`: where every device
-//! byte goes, with the brick pool broken down by level.
+//! byte goes, with the brick pool broken down by level, the last frame's
+//! plan (`FramePlan::summary`, as text), and what each feature adds
+//! (`Feature::report`: the shadow volume, the deep shadow map).
 
 use super::Residency;
 use crate::gpu::Gpu;
