@@ -117,11 +117,8 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
         };
         // The steady frame: out of core, once the working set converged
         // for this view; with a curvature flow, once its history did.
-        let flow = scene
-            .settings
-            .style
-            .curvature_flow
-            .filter(|_| scene.settings.blend == crate::model::BlendMode::Iso);
+        let deferred = crate::model::FramePlan::of(&scene.settings, false, false).deferred();
+        let flow = scene.settings.style.curvature_flow.filter(|_| deferred);
         // 64 frames for the working set, and what the flow needs.
         let cap = flow.map_or(64, |fl| 64.max(fl.frames_to_converge() + 2));
         let second = match pipelined {

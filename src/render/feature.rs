@@ -43,6 +43,8 @@ pub struct Prepare<'p> {
     pub slots: usize,
     /// How deep shadow maps are built.
     pub dsm_build: super::dsm::BuildOptions,
+    /// Out of core with culling: the bricks the occlusion queries test.
+    pub candidates: Option<&'p [usize]>,
 }
 
 impl Prepare<'_> {

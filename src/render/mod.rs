@@ -270,6 +270,8 @@ pub struct Renderer {
     extra: Vec<Box<dyn Feature>>,
     /// The plan of the last frame submitted.
     last_plan: Option<FramePlan>,
+    /// This frame's occlusion-culling candidates (out of core with culling).
+    candidates: Option<Vec<usize>>,
 }
 
 impl Renderer {
@@ -354,6 +356,7 @@ impl Renderer {
             dsm_build: dsm::BuildOptions::default(),
             extra: Vec::new(),
             last_plan: None,
+            candidates: None,
         })
     }
 
@@ -507,6 +510,7 @@ impl Renderer {
             slot,
             slots: self.slots.len(),
             dsm_build: self.dsm_build,
+            candidates: self.candidates.as_deref(),
         };
         feature::each(&mut self.features, &self.tables, |p, b| p.prepare(&cx, b))?;
         let mut block = uniforms::FrameUniforms::new(f, &self.residency);
@@ -613,8 +617,12 @@ impl Renderer {
             packed: r.packed,
         };
         let out_of_core = r.classification.out_of_core;
-        let culling = s.occlusion_culling && Occlusion::candidates(r).is_some();
-        plan.place(pool, out_of_core, out_of_core && culling);
+        // The culling candidates, found once: the plan says whether there
+        // are any, the occlusion feature queries them.
+        self.candidates = (out_of_core && s.occlusion_culling)
+            .then(|| Occlusion::candidates(r))
+            .flatten();
+        plan.place(pool, out_of_core, self.candidates.is_some());
         Ok(plan)
     }
 

@@ -247,8 +247,8 @@ impl Feature for Occlusion {
         if cx.plan.has_meshes() {
             self.ensure_geometry(cx.gpu)?;
         }
-        let c = Occlusion::candidates(cx.residency).expect("culling planned without candidates");
-        self.prepare(cx.slot, cx.residency, cx.frame.volume, &c)
+        let c = cx.candidates.expect("culling planned without candidates");
+        self.prepare(cx.slot, cx.residency, cx.frame.volume, c)
     }
     fn record<'a>(
         &'a self,

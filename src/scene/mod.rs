@@ -241,11 +241,6 @@ impl<'a> Patch<'a> {
     pub fn edit(&mut self, edit: impl FnOnce(&mut SceneFile) + 'a) {
         self.edits.push(Box::new(edit));
     }
-
-    /// The keys it sets, with their flags.
-    pub fn keys(&self) -> &[(&'static str, &'static str, String)] {
-        &self.keys
-    }
 }
 
 impl Scene {
