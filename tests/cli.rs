@@ -935,7 +935,7 @@ fn render_a_volume_file_without_a_scene() {
     std::fs::write(&toml, &o.stdout).unwrap();
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(
-        text.contains("[transfer_function]") && text.contains("spacing = [1, 1, 1.5]"),
+        text.contains("[transfer_function]") && text.contains("spacing = [1.0, 1.0, 1.5]"),
         "{text}"
     );
     let png2 = dir.join("from-scene.png");
@@ -1574,6 +1574,19 @@ fn style_table_and_options_are_checked() {
             "",
             &["--curvature-map", "mena"][..],
             "--curvature-map 'mena'",
+        ),
+        // Style flags patch [style] keys: the scene's check names both.
+        (
+            "curvature_map = \"mean\"",
+            "",
+            &["--curvature-range=1,-1"][..],
+            "--curvature-range 1,-1 (sets [style] curvature_range",
+        ),
+        (
+            "",
+            "",
+            &["--sphere-map", "missing.png"][..],
+            "--sphere-map missing.png: the file cannot be read",
         ),
     ] {
         let (ok, e) = render_scene(&p, &scene(style, render), args);

@@ -608,7 +608,8 @@ pub fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
         ),
         _ => None,
     };
-    let patch = scene_patch(over, tf_file);
+    let mut patch = scene_patch(over, tf_file);
+    style_patch(over, &mut patch)?;
     let pb = spinner("loading scene");
     let mut scene = match path {
         Some(p) if is_scene_file(p) => Scene::load_patched(p, patch)?,
@@ -641,7 +642,6 @@ pub fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
             scene.name
         );
     }
-    apply_style(&mut scene, over)?;
     scene
         .settings
         .validate()
@@ -649,102 +649,36 @@ pub fn load_scene(path: Option<&Path>, over: &Overrides) -> Result<Scene> {
     Ok(scene)
 }
 
-/// The command line's `[style]` overrides, through the scene's own
-/// `[style]` rules (`crate::scene::style::build`: ranges, colour maps,
-/// defaults and their errors); a style switches an `iso` scene to the
-/// deferred pipeline.
-fn apply_style(scene: &mut Scene, over: &Overrides) -> Result<()> {
-    use crate::model::illustrate::ContourMode;
-    let any = over.curvature_map.is_some()
-        || over.curvature_range.is_some()
-        || over.curvature_colormap.is_some()
-        || over.curvature_tf.is_some()
-        || over.curvature_tf_range.is_some()
-        || over.sphere_map.is_some()
-        || over.tone.is_some()
-        || over.contours.is_some()
-        || over.contour_thickness.is_some()
-        || over.contour_threshold.is_some()
-        || over.curvature_flow.is_some()
-        || over.style_tf.is_some()
-        || over.style_gradient.is_some()
-        || over.style_contours.is_some();
-    if !any {
-        return Ok(());
+/// A file named on the command line, relative to the working directory:
+/// its absolute path (the scene resolves paths relative to its own
+/// folder); a built-in name as given.
+fn cli_file(flag: &str, value: &str) -> Result<String> {
+    let lower = value.to_ascii_lowercase();
+    if !(lower.ends_with(".png") || lower.ends_with(".json")) {
+        return Ok(value.to_string());
     }
-    let st = &scene.settings.style;
-    // The scene's style as a [style] table, the command line on top.
-    let mut t = crate::scene::style::StyleSection {
-        curvature_map: st.curvature_map.as_ref().map(|m| m.measure),
-        curvature_range: st.curvature_map.as_ref().map(|m| [m.range.0, m.range.1]),
-        curvature_colormap: st.curvature_map.as_ref().map(|m| m.source.clone()),
-        curvature_tf: st
-            .curvature_tf
-            .as_ref()
-            .filter(|t| t.regions.is_empty())
-            .map(|t| t.source.clone()),
-        curvature_tf_regions: st
-            .curvature_tf
-            .as_ref()
-            .filter(|t| !t.regions.is_empty())
-            .map(|t| {
-                t.regions
-                    .iter()
-                    .map(|r| crate::scene::style::RegionSection {
-                        k1: [r.k1.0, r.k1.1],
-                        k2: [r.k2.0, r.k2.1],
-                        color: r.color,
-                        opacity: Some(r.opacity),
-                    })
-                    .collect()
-            }),
-        curvature_tf_range: st.curvature_tf.as_ref().map(|t| t.range),
-        sphere_map: st.sphere_map.as_ref().map(|m| m.source.clone()),
-        tone: Some(st.tone.is_some()),
-        tone_warm: st.tone.map(|x| x.warm),
-        tone_cool: st.tone.map(|x| x.cool),
-        tone_alpha: st.tone.map(|x| x.alpha),
-        tone_beta: st.tone.map(|x| x.beta),
-        contours: st.contours.map(|c| match c.mode {
-            ContourMode::Kindlmann { .. } => "kindlmann".to_string(),
-            ContourMode::Plain { .. } => "plain".to_string(),
-        }),
-        contour_thickness: st.contours.and_then(|c| match c.mode {
-            ContourMode::Kindlmann { thickness } => Some(thickness),
-            _ => None,
-        }),
-        contour_threshold: st.contours.and_then(|c| match c.mode {
-            ContourMode::Plain { threshold } => Some(threshold),
-            _ => None,
-        }),
-        contour_color: st.contours.map(|c| c.color),
-        curvature_flow: st
-            .curvature_flow
-            .map(|f| if f.along_k2 { "k2" } else { "k1" }.to_string()),
-        flow_blend: st.curvature_flow.map(|f| f.blend),
-        flow_length: st.curvature_flow.map(|f| f.length),
-        flow_contrast: st.curvature_flow.map(|f| f.contrast),
-        flow_iterations: st.curvature_flow.map(|f| f.iterations),
-        style_tf: st.style_tf.as_ref().map(|t| {
-            t.nodes
-                .iter()
-                .map(|&(value, l)| crate::scene::style::StyleNodeSection {
-                    value,
-                    style: t.layers[l].source.clone(),
-                })
-                .collect()
-        }),
-        style_gradient: st.style_gradient,
-        style_contours: Some(st.style_contours.is_some()),
-    };
-    if let Some(px) = st.style_contours {
-        t.contour_thickness.get_or_insert(px);
+    Ok(std::fs::canonicalize(value)
+        .with_context(|| format!("{flag} {value}: the file cannot be read"))?
+        .display()
+        .to_string())
+}
+
+/// The command line's `[style]` overrides as keys of the scene's `[style]`
+/// table, so the scene's own rules check them (ranges, colour maps,
+/// defaults, which blend modes take which style; a style switches an
+/// `iso` scene to the deferred pipeline). `none` removes a style.
+fn style_patch<'a>(over: &'a Overrides, p: &mut crate::scene::Patch<'a>) -> Result<()> {
+    use crate::scene::style::{StyleNodeSection, StyleSection};
+    fn table(f: &mut crate::scene::SceneFile) -> &mut StyleSection {
+        f.style.get_or_insert_with(Default::default)
     }
     if let Some(m) = &over.curvature_map {
+        let flag = format!("--curvature-map {m}");
         if m == "none" {
-            t.curvature_map = None;
-            t.curvature_range = None;
-            t.curvature_colormap = None;
+            p.set("style", "curvature_map", flag, |f| {
+                let t = table(f);
+                (t.curvature_map, t.curvature_range, t.curvature_colormap) = (None, None, None);
+            });
         } else {
             let measure: crate::model::illustrate::CurvatureMeasure =
                 serde::Deserialize::deserialize(serde::de::value::StrDeserializer::<
@@ -755,98 +689,162 @@ fn apply_style(scene: &mut Scene, over: &Overrides) -> Result<()> {
                         "--curvature-map '{m}': expected k1, k2, mean, gaussian, curvedness, shape-index or none"
                     )
                 })?;
-            if t.curvature_map != Some(measure) {
-                t.curvature_range = None;
-            }
-            t.curvature_map = Some(measure);
+            p.set("style", "curvature_map", flag, move |f| {
+                let t = table(f);
+                // The scene's range belongs to its measure.
+                if t.curvature_map != Some(measure) {
+                    t.curvature_range = None;
+                }
+                t.curvature_map = Some(measure);
+            });
         }
     }
     if let Some((a, b)) = over.curvature_range {
-        t.curvature_range = Some([a, b]);
+        p.set(
+            "style",
+            "curvature_range",
+            format!("--curvature-range {a},{b}"),
+            move |f| table(f).curvature_range = Some([a, b]),
+        );
     }
     if let Some(c) = &over.curvature_colormap {
-        t.curvature_colormap = Some(c.clone());
+        let v = cli_file("--curvature-colormap", c)?;
+        p.set(
+            "style",
+            "curvature_colormap",
+            format!("--curvature-colormap {c}"),
+            move |f| table(f).curvature_colormap = Some(v),
+        );
     }
-    match over.curvature_tf.as_deref() {
-        Some("none") => {
-            t.curvature_tf = None;
-            t.curvature_tf_range = None;
-            t.curvature_tf_regions = None;
-        }
-        Some(n) => {
-            t.curvature_tf = Some(n.to_string());
-            t.curvature_tf_regions = None;
-        }
-        None => {}
+    if let Some(n) = &over.curvature_tf {
+        let v = cli_file("--curvature-tf", n)?;
+        p.set(
+            "style",
+            "curvature_tf",
+            format!("--curvature-tf {n}"),
+            move |f| {
+                let t = table(f);
+                t.curvature_tf_regions = None;
+                if v == "none" {
+                    (t.curvature_tf, t.curvature_tf_range) = (None, None);
+                } else {
+                    t.curvature_tf = Some(v);
+                }
+            },
+        );
     }
-    if over.curvature_tf_range.is_some() {
-        t.curvature_tf_range = over.curvature_tf_range;
+    if let Some(k) = over.curvature_tf_range {
+        p.set(
+            "style",
+            "curvature_tf_range",
+            format!("--curvature-tf-range {k}"),
+            move |f| table(f).curvature_tf_range = Some(k),
+        );
     }
-    match over.curvature_flow.as_deref() {
-        Some("none") => {
-            t.curvature_flow = None;
-            t.flow_blend = None;
-            t.flow_length = None;
-            t.flow_contrast = None;
-            t.flow_iterations = None;
-        }
-        Some(d) => t.curvature_flow = Some(d.to_string()),
-        None => {}
+    if let Some(d) = &over.curvature_flow {
+        p.set(
+            "style",
+            "curvature_flow",
+            format!("--curvature-flow {d}"),
+            move |f| {
+                let t = table(f);
+                if d == "none" {
+                    t.curvature_flow = None;
+                    (t.flow_blend, t.flow_length, t.flow_contrast) = (None, None, None);
+                    t.flow_iterations = None;
+                } else {
+                    t.curvature_flow = Some(d.clone());
+                }
+            },
+        );
     }
-    match over.style_tf.as_deref() {
-        Some("none") => t.style_tf = None,
-        Some(list) => {
+    if let Some(list) = &over.style_tf {
+        let nodes = if list == "none" {
+            None
+        } else {
             let mut nodes = Vec::new();
             for item in list.split(',') {
-                let parsed = item.split_once(':').and_then(|(v, st)| {
-                    let v: f64 = v.trim().parse().ok()?;
-                    Some(crate::scene::style::StyleNodeSection {
-                        value: v,
-                        style: st.trim().to_string(),
-                    })
-                });
-                match parsed {
-                    Some(n) => nodes.push(n),
-                    None => anyhow::bail!(
-                        "--style-tf '{item}': expected VALUE:STYLE (e.g. 200:clay,800:metal)"
-                    ),
-                }
+                let Some((v, st)) = item.split_once(':') else {
+                    bail!("--style-tf '{item}': expected VALUE:STYLE (e.g. 200:clay,800:metal)");
+                };
+                let value: f64 = v.trim().parse().map_err(|_| {
+                    anyhow::anyhow!("--style-tf '{item}': '{}' is not a number", v.trim())
+                })?;
+                let style = cli_file("--style-tf", st.trim())?;
+                nodes.push(StyleNodeSection { value, style });
             }
-            t.style_tf = Some(nodes);
-        }
-        None => {}
+            Some(nodes)
+        };
+        p.set(
+            "style",
+            "style_tf",
+            format!("--style-tf {list}"),
+            move |f| table(f).style_tf = nodes,
+        );
     }
-    if over.style_gradient.is_some() {
-        t.style_gradient = over.style_gradient;
+    if let Some(g) = over.style_gradient {
+        p.set(
+            "style",
+            "style_gradient",
+            format!("--style-gradient {g}"),
+            move |f| table(f).style_gradient = Some(g),
+        );
     }
     if let Some(b) = over.style_contours {
-        t.style_contours = Some(b);
+        p.set(
+            "style",
+            "style_contours",
+            format!("--style-contours {b}"),
+            move |f| table(f).style_contours = Some(b),
+        );
     }
-    match over.sphere_map.as_deref() {
-        Some("none") => t.sphere_map = None,
-        Some(n) => t.sphere_map = Some(n.to_string()),
-        None => {}
+    if let Some(n) = &over.sphere_map {
+        let v = (n != "none")
+            .then(|| cli_file("--sphere-map", n))
+            .transpose()?;
+        p.set(
+            "style",
+            "sphere_map",
+            format!("--sphere-map {n}"),
+            move |f| table(f).sphere_map = v,
+        );
     }
     if let Some(b) = over.tone {
-        t.tone = Some(b);
+        p.set("style", "tone", format!("--tone {b}"), move |f| {
+            table(f).tone = Some(b)
+        });
     }
     if let Some(c) = &over.contours {
-        t.contours = Some(c.clone());
+        p.set("style", "contours", format!("--contours {c}"), move |f| {
+            table(f).contours = Some(c.clone())
+        });
     }
-    if over.contour_thickness.is_some() {
-        t.contour_thickness = over.contour_thickness;
+    if let Some(x) = over.contour_thickness {
+        p.set(
+            "style",
+            "contour_thickness",
+            format!("--contour-thickness {x}"),
+            move |f| table(f).contour_thickness = Some(x),
+        );
     }
-    if over.contour_threshold.is_some() {
-        t.contour_threshold = over.contour_threshold;
+    if let Some(x) = over.contour_threshold {
+        p.set(
+            "style",
+            "contour_threshold",
+            format!("--contour-threshold {x}"),
+            move |f| table(f).contour_threshold = Some(x),
+        );
     }
-    let h = crate::model::min_spacing(&scene.volume);
-    scene.settings.style = crate::scene::style::build_command_line(&t, h)?;
-    if !scene.settings.style.is_plain()
-        && scene.settings.blend == BlendMode::Iso
-        && over.iso_shading.is_none()
-    {
-        scene.settings.iso_shading = crate::model::IsoShading::Deferred;
-    }
+    // A style removed by `none` leaves no empty `[style]` table behind
+    // (which would still not combine with `[scattering]`).
+    p.edit(|f| {
+        if f.style
+            .as_ref()
+            .is_some_and(|t| toml::to_string(t).is_ok_and(|x| x.trim().is_empty()))
+        {
+            f.style = None;
+        }
+    });
     Ok(())
 }
 

@@ -3,9 +3,9 @@
 use crate::model::Camera;
 use crate::volume::Volume;
 use glam::DVec3;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Default, Deserialize, Clone)]
+#[derive(Debug, Default, Deserialize, Serialize, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct CameraSection {
     pub azimuth: Option<f64>,

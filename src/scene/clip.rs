@@ -4,16 +4,16 @@ use super::Ctx;
 use crate::model::{ClipPlane, ClipState, MAX_CLIP_PLANES};
 use anyhow::{bail, Result};
 use glam::DVec3;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Deserialize, Clone)]
+#[derive(Debug, Deserialize, Serialize, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct ClipPlaneSection {
     pub point: [f64; 3],
     pub normal: [f64; 3],
 }
 
-#[derive(Debug, Deserialize, Clone)]
+#[derive(Debug, Deserialize, Serialize, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct CropSection {
     pub min: [f64; 3],

@@ -4,9 +4,9 @@ use super::Ctx;
 use crate::model::Light;
 use anyhow::{bail, Result};
 use glam::DVec3;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Default, Deserialize, Clone)]
+#[derive(Debug, Default, Deserialize, Serialize, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct LightSection {
     pub direction: Option<[f64; 3]>,

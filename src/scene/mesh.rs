@@ -5,18 +5,18 @@ use crate::geometry::{Geometry, Material, Mesh, MeshInstance};
 use crate::model::Light;
 use anyhow::{anyhow, bail, Result};
 use glam::DVec3;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
 /// A mesh scale: one factor or one per axis.
-#[derive(Debug, Deserialize, Clone, Copy)]
+#[derive(Debug, Deserialize, Serialize, Clone, Copy)]
 #[serde(untagged)]
 pub enum Scale {
     Uniform(f64),
     Axes([f64; 3]),
 }
 
-#[derive(Debug, Default, Deserialize, Clone)]
+#[derive(Debug, Default, Deserialize, Serialize, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct MeshSection {
     pub file: Option<String>,

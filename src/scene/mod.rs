@@ -16,6 +16,7 @@ pub mod scatter;
 pub mod style;
 mod tf;
 mod volume;
+mod write;
 
 pub use camera::{camera_from, CameraSection};
 pub use clip::{ClipPlaneSection, CropSection};
@@ -30,11 +31,11 @@ use crate::model::{BlendMode, Camera, Light, RenderSettings, ValueMap};
 use crate::tf::TransferFunction;
 use crate::volume::Volume;
 use anyhow::{anyhow, bail, Result};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// The scene file as written.
-#[derive(Debug, Default, Deserialize, Clone)]
+#[derive(Debug, Default, Deserialize, Serialize, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct SceneFile {
     #[serde(default)]
@@ -47,16 +48,16 @@ pub struct SceneFile {
     pub light: LightSection,
     #[serde(default)]
     pub render: RenderSection,
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub mesh: Vec<MeshSection>,
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub clip_plane: Vec<ClipPlaneSection>,
     pub crop: Option<CropSection>,
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub isosurface: Vec<IsosurfaceSection>,
     pub style: Option<style::StyleSection>,
     pub scattering: Option<scatter::ScatteringSection>,
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub light_source: Vec<scatter::LightSourceSection>,
 }
 
@@ -70,8 +71,11 @@ pub struct Scene {
     pub camera: Camera,
     pub light: Light,
     pub settings: RenderSettings,
-    /// The camera section, to re-derive orbit cameras (bench).
-    pub camera_spec: CameraSection,
+    /// The scene file as built: the command line's patch applied and every
+    /// file path resolved (absolute, `${VAR}` expanded). `rtvg scene`
+    /// writes it back with the resolved values (`Scene::to_file`); the
+    /// bench re-derives orbit cameras from its `[camera]`.
+    pub spec: SceneFile,
     /// The box of visible content a default orbit camera frames
     /// (`camera::visible_box`; `None`: the whole volume).
     pub framing: Option<(glam::DVec3, glam::DVec3)>,
@@ -424,7 +428,7 @@ impl Scene {
             camera,
             light,
             settings,
-            camera_spec: file.camera,
+            spec: write::with_resolved_paths(file, &resolve),
             framing,
         })
     }
@@ -452,7 +456,7 @@ impl Scene {
     /// The camera turned by `extra_azimuth` degrees (orbit cameras), for
     /// the bench's slowly orbiting camera.
     pub fn orbited(&self, extra_azimuth: f64) -> Camera {
-        camera_from(&self.camera_spec, &self.volume, extra_azimuth, self.framing)
+        camera_from(&self.spec.camera, &self.volume, extra_azimuth, self.framing)
             .unwrap_or(self.camera)
     }
 }

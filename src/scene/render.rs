@@ -6,9 +6,9 @@ use crate::model::{
     ToneMap, MAX_ISOSURFACES,
 };
 use anyhow::{bail, Result};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Default, Deserialize, Clone)]
+#[derive(Debug, Default, Deserialize, Serialize, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct RenderSection {
     pub width: Option<u32>,
@@ -34,7 +34,7 @@ pub struct RenderSection {
 }
 
 /// One `[[isosurface]]` table (`blend = "hybrid"`).
-#[derive(Debug, Deserialize, Clone)]
+#[derive(Debug, Deserialize, Serialize, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct IsosurfaceSection {
     /// Data value (after the value map).

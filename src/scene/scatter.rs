@@ -6,9 +6,9 @@ use crate::model::phase::PhaseFunction;
 use crate::model::scatter::{LightKind, LightSource, Scattering, Shadows, MAX_SCATTER_LIGHTS};
 use anyhow::{bail, Result};
 use glam::DVec3;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Default, Deserialize, Clone)]
+#[derive(Debug, Default, Deserialize, Serialize, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct ScatteringSection {
     pub phase: Option<String>,
@@ -31,7 +31,7 @@ pub struct ScatteringSection {
     pub surface_range: Option<[f64; 2]>,
 }
 
-#[derive(Debug, Default, Deserialize, Clone)]
+#[derive(Debug, Default, Deserialize, Serialize, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct LightSourceSection {
     pub direction: Option<[f64; 3]>,
@@ -40,7 +40,7 @@ pub struct LightSourceSection {
 }
 
 /// An RGB intensity or one value for all three channels.
-#[derive(Debug, Deserialize, Clone, Copy)]
+#[derive(Debug, Deserialize, Serialize, Clone, Copy)]
 #[serde(untagged)]
 pub enum Intensity {
     Gray(f64),

@@ -9,10 +9,10 @@ use crate::model::illustrate::{
     CurvatureTf, SphereMap, Style, StyleTf, ToneShading, CURVATURE_TABLE,
 };
 use anyhow::{bail, Result};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-#[derive(Debug, Default, Deserialize, Clone)]
+#[derive(Debug, Default, Deserialize, Serialize, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct StyleSection {
     pub curvature_map: Option<CurvatureMeasure>,
@@ -42,7 +42,7 @@ pub struct StyleSection {
 }
 
 /// One rectangle of `curvature_tf_regions` (per world unit).
-#[derive(Debug, Default, Deserialize, Clone)]
+#[derive(Debug, Default, Deserialize, Serialize, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct RegionSection {
     pub k1: [f64; 2],
@@ -52,7 +52,7 @@ pub struct RegionSection {
 }
 
 /// One node of `style_tf`: a data value and the style (sphere map) there.
-#[derive(Debug, Default, Deserialize, Clone)]
+#[derive(Debug, Default, Deserialize, Serialize, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct StyleNodeSection {
     pub value: f64,
@@ -143,7 +143,7 @@ pub fn curvature_tf(
         width: w as usize,
         height: h as usize,
         table,
-        source: name.to_string(),
+        source: path.display().to_string(),
         regions: Vec::new(),
     })
 }
@@ -191,7 +191,7 @@ pub fn sphere_map(
     Ok(SphereMap {
         size: w as usize,
         table,
-        source: name.to_string(),
+        source: path.display().to_string(),
     })
 }
 
@@ -262,7 +262,12 @@ pub(crate) fn build(
             measure: m,
             range,
             table,
-            source: name.to_string(),
+            // A file by its resolved path (the scene written back reads
+            // the same file from anywhere), a built-in map by name.
+            source: match CurvatureMap::builtin(name) {
+                Some(_) => name.to_string(),
+                None => resolve(name)?.display().to_string(),
+            },
         });
     } else if t.curvature_range.is_some() || t.curvature_colormap.is_some() {
         let key = if t.curvature_range.is_some() {

@@ -5,10 +5,10 @@ use crate::model::ValueMap;
 use crate::tf::{ControlPoint, TransferFunction};
 use crate::volume::Volume;
 use anyhow::{anyhow, bail, Result};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
-#[derive(Debug, Default, Deserialize, Clone)]
+#[derive(Debug, Default, Deserialize, Serialize, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct TfSection {
     pub preset: Option<String>,

@@ -4,10 +4,10 @@ use super::Ctx;
 use crate::model::ValueMap;
 use crate::volume::{DType, Generated, GeneratedKind, RawSpec, Volume};
 use anyhow::{bail, Result};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-#[derive(Debug, Default, Deserialize, Clone)]
+#[derive(Debug, Default, Deserialize, Serialize, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct VolumeSection {
     pub file: Option<String>,
