@@ -1,10 +1,12 @@
-//! `rtvg scene`: the scene as rtvg resolves it — volume, value map, the
-//! transfer function's control points in data units (whatever form the
-//! file gave: points, a preset, window/level, ParaView JSON), the camera,
-//! the light's direction, the render settings — as a commented scene file
-//! on standard output (`rtvg scene VOLUME > s.toml` starts a scene from a
-//! bare volume), or as JSON (`--json`) for tools that set up another
-//! renderer with the same scene (`tools/vtk_compare.py`).
+//! `rtvg scene`: the scene as rtvg resolves it — the volume and its value
+//! map, the transfer function's control points in data units (whatever
+//! form the file gave: points, a preset, window/level, ParaView JSON), the
+//! camera as look-at, the light, the render settings, styles, clipping,
+//! illumination and meshes, every default explicit — serialized as a
+//! scene file on standard output (`Scene::to_toml`; `rtvg scene VOLUME >
+//! s.toml` starts a scene from a bare volume), or as JSON (`--json`) for
+//! tools that set up another renderer with the same scene
+//! (`tools/vtk_compare.py`).
 
 #[allow(unused_imports)]
 use super::*;
