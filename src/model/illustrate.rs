@@ -605,6 +605,28 @@ impl StyleTf {
     /// Nodes (value, style) with styles deduplicated into layers, each
     /// resampled (bilinear at pixel centres) to the largest edge.
     pub fn new(nodes: Vec<(f64, SphereMap)>) -> Result<StyleTf, String> {
+        let mut maps: Vec<SphereMap> = Vec::new();
+        let mut indexed = Vec::with_capacity(nodes.len());
+        for (v, m) in nodes {
+            let i = match maps.iter().position(|l| l.source == m.source) {
+                Some(i) => i,
+                None => {
+                    maps.push(m);
+                    maps.len() - 1
+                }
+            };
+            indexed.push((v, i));
+        }
+        Self::from_distinct(indexed, maps)
+    }
+
+    /// Nodes (value, index into `maps`) over distinct styles (one copy of
+    /// each image however many nodes name it), each resampled to the
+    /// largest edge.
+    pub fn from_distinct(
+        nodes: Vec<(f64, usize)>,
+        maps: Vec<SphereMap>,
+    ) -> Result<StyleTf, String> {
         if nodes.is_empty() {
             return Err("a style transfer function needs at least one node".into());
         }
@@ -619,20 +641,9 @@ impl StyleTf {
         if let Some((v, _)) = nodes.iter().find(|(v, _)| !v.is_finite()) {
             return Err(format!("node value {v} is not finite"));
         }
-        let edge = nodes.iter().map(|(_, m)| m.size).max().unwrap_or(2);
-        let mut layers: Vec<SphereMap> = Vec::new();
-        let mut out = Vec::with_capacity(nodes.len());
-        for (v, m) in nodes {
-            let i = match layers.iter().position(|l| l.source == m.source) {
-                Some(i) => i,
-                None => {
-                    layers.push(m.resampled(edge));
-                    layers.len() - 1
-                }
-            };
-            out.push((v, i));
-        }
-        Ok(StyleTf { nodes: out, layers })
+        let edge = maps.iter().map(|m| m.size).max().unwrap_or(2);
+        let layers = maps.iter().map(|m| m.resampled(edge)).collect();
+        Ok(StyleTf { nodes, layers })
     }
 
     /// One style everywhere (a sphere map in a DVR or hybrid frame).

@@ -240,8 +240,74 @@ pub(crate) fn build(
     resolve: &dyn Fn(&str) -> Result<PathBuf>,
     h: f64,
 ) -> Result<Style> {
-    let mut st = Style::default();
-    if let Some(m) = t.curvature_map {
+    let mut st = Style {
+        curvature_map: curvature_map_of(t, cx, resolve, h)?,
+        curvature_tf: curvature_tf_of(t, cx, resolve, h)?,
+        sphere_map: t
+            .sphere_map
+            .as_ref()
+            .map(|name| sphere_map(name, resolve).map_err(|e| cx.err("style", "sphere_map", e)))
+            .transpose()?,
+        tone: tone_of(t, cx)?,
+        contours: contours_of(t, cx)?,
+        curvature_flow: flow_of(t, cx)?,
+        style_tf: style_tf_of(t, cx, resolve)?,
+        ..Style::default()
+    };
+    if let Some(g) = t.style_gradient {
+        if !(g.is_finite() && g > 0.0) {
+            bail!(cx.err(
+                "style",
+                "style_gradient",
+                format!("{g} must be finite and > 0 (data units per voxel)")
+            ));
+        }
+        st.style_gradient = Some(g);
+    }
+    if t.style_contours == Some(true) {
+        if st.style_tf.is_none() && st.sphere_map.is_none() {
+            bail!(cx.err(
+                "style",
+                "style_contours",
+                "needs style_tf or sphere_map (the contours push the lit-sphere lookup out)"
+            ));
+        }
+        let px = t.contour_thickness.unwrap_or(1.5);
+        if !(px.is_finite() && px > 0.0 && px <= 1e4) {
+            bail!(cx.err(
+                "style",
+                "contour_thickness",
+                format!("{px} must be in (0, 1e4] pixels")
+            ));
+        }
+        st.style_contours = Some(px);
+    }
+    Ok(st)
+}
+
+/// `curvature_map`, `curvature_range` and `curvature_colormap`.
+fn curvature_map_of(
+    t: &StyleSection,
+    cx: &Ctx,
+    resolve: &dyn Fn(&str) -> Result<PathBuf>,
+    h: f64,
+) -> Result<Option<CurvatureMap>> {
+    let Some(m) = t.curvature_map else {
+        if t.curvature_range.is_some() || t.curvature_colormap.is_some() {
+            let key = if t.curvature_range.is_some() {
+                "curvature_range"
+            } else {
+                "curvature_colormap"
+            };
+            bail!(cx.err(
+                "style",
+                key,
+                "needs curvature_map (k1, k2, mean, gaussian, curvedness, shape-index)"
+            ));
+        }
+        return Ok(None);
+    };
+    {
         let range = match t.curvature_range {
             Some([a, b]) => {
                 if !(a.is_finite() && b.is_finite() && a < b) {
@@ -258,7 +324,7 @@ pub(crate) fn build(
         let name = t.curvature_colormap.as_deref().unwrap_or("coolwarm");
         let table =
             colormap(name, resolve).map_err(|e| cx.err("style", "curvature_colormap", e))?;
-        st.curvature_map = Some(CurvatureMap {
+        Ok(Some(CurvatureMap {
             measure: m,
             range,
             table,
@@ -268,19 +334,17 @@ pub(crate) fn build(
                 Some(_) => name.to_string(),
                 None => resolve(name)?.display().to_string(),
             },
-        });
-    } else if t.curvature_range.is_some() || t.curvature_colormap.is_some() {
-        let key = if t.curvature_range.is_some() {
-            "curvature_range"
-        } else {
-            "curvature_colormap"
-        };
-        bail!(cx.err(
-            "style",
-            key,
-            "needs curvature_map (k1, k2, mean, gaussian, curvedness, shape-index)"
-        ));
+        }))
     }
+}
+
+/// `curvature_tf`, `curvature_tf_regions` and `curvature_tf_range`.
+fn curvature_tf_of(
+    t: &StyleSection,
+    cx: &Ctx,
+    resolve: &dyn Fn(&str) -> Result<PathBuf>,
+    h: f64,
+) -> Result<Option<CurvatureTf>> {
     if let (Some(_), Some(_)) = (&t.curvature_tf, &t.curvature_tf_regions) {
         bail!(cx.err(
             "style",
@@ -332,7 +396,7 @@ pub(crate) fn build(
                 opacity,
             });
         }
-        st.curvature_tf = Some(CurvatureTf::from_regions(&rs, k));
+        return Ok(Some(CurvatureTf::from_regions(&rs, k)));
     } else if let Some(name) = &t.curvature_tf {
         let k = t.curvature_tf_range.unwrap_or(0.25 / h);
         if !(k.is_finite() && k > 0.0) {
@@ -342,8 +406,9 @@ pub(crate) fn build(
                 format!("{k} must be finite and > 0 (per world unit)")
             ));
         }
-        st.curvature_tf =
-            Some(curvature_tf(name, k, resolve).map_err(|e| cx.err("style", "curvature_tf", e))?);
+        return Ok(Some(
+            curvature_tf(name, k, resolve).map_err(|e| cx.err("style", "curvature_tf", e))?,
+        ));
     } else if t.curvature_tf_range.is_some() {
         bail!(cx.err(
             "style",
@@ -351,15 +416,19 @@ pub(crate) fn build(
             "needs curvature_tf (ridges, valleys, ridges-valleys or an image)"
         ));
     }
-    if let Some(name) = &t.sphere_map {
-        st.sphere_map =
-            Some(sphere_map(name, resolve).map_err(|e| cx.err("style", "sphere_map", e))?);
-    }
+    Ok(None)
+}
+
+/// `tone` and its colours and weights (tone shading, on when any is given).
+fn tone_of(t: &StyleSection, cx: &Ctx) -> Result<Option<ToneShading>> {
     let tone_keys = t.tone_warm.is_some()
         || t.tone_cool.is_some()
         || t.tone_alpha.is_some()
         || t.tone_beta.is_some();
-    if t.tone.unwrap_or(tone_keys) {
+    if !t.tone.unwrap_or(tone_keys) {
+        return Ok(None);
+    }
+    {
         let d = ToneShading::default();
         let tone = ToneShading {
             warm: t.tone_warm.unwrap_or(d.warm),
@@ -377,8 +446,12 @@ pub(crate) fn build(
                 bail!(cx.err("style", k, format!("{v} must be finite and >= 0")));
             }
         }
-        st.tone = Some(tone);
+        Ok(Some(tone))
     }
+}
+
+/// `contours` with its thickness or threshold and colour.
+fn contours_of(t: &StyleSection, cx: &Ctx) -> Result<Option<Contours>> {
     let mode = match t.contours.as_deref() {
         None | Some("none") => None,
         Some("kindlmann") => {
@@ -409,7 +482,10 @@ pub(crate) fn build(
             format!("'{other}': expected none, kindlmann or plain")
         )),
     };
-    if let Some(mode) = mode {
+    let Some(mode) = mode else {
+        return Ok(None);
+    };
+    {
         let color = t.contour_color.unwrap_or([0.0; 3]);
         if !color3(color) {
             bail!(cx.err(
@@ -418,19 +494,24 @@ pub(crate) fn build(
                 "components must be finite and >= 0"
             ));
         }
-        st.contours = Some(Contours { mode, color });
+        Ok(Some(Contours { mode, color }))
     }
+}
+
+/// `curvature_flow` and its `flow_*` keys.
+fn flow_of(t: &StyleSection, cx: &Ctx) -> Result<Option<CurvatureFlow>> {
     let flow_keys = [
         ("flow_blend", t.flow_blend.is_some()),
         ("flow_length", t.flow_length.is_some()),
         ("flow_contrast", t.flow_contrast.is_some()),
         ("flow_iterations", t.flow_iterations.is_some()),
     ];
-    match t.curvature_flow.as_deref() {
+    Ok(match t.curvature_flow.as_deref() {
         None | Some("none") => {
             if let Some((k, _)) = flow_keys.iter().find(|k| k.1) {
                 bail!(cx.err("style", k, "needs curvature_flow (k1 or k2)"));
             }
+            None
         }
         Some(dir @ ("k1" | "k2")) => {
             let d = CurvatureFlow::default();
@@ -472,59 +553,55 @@ pub(crate) fn build(
                     format!("{} must be in 1..=1024 (per frame)", fl.iterations)
                 ));
             }
-            st.curvature_flow = Some(fl);
+            Some(fl)
         }
         Some(other) => bail!(cx.err(
             "style",
             "curvature_flow",
             format!("'{other}': expected k1, k2 or none")
         )),
+    })
+}
+
+/// `style_tf`: its nodes' sphere maps. The node count is checked before
+/// any image is read, and an image named by several nodes is decoded once.
+fn style_tf_of(
+    t: &StyleSection,
+    cx: &Ctx,
+    resolve: &dyn Fn(&str) -> Result<PathBuf>,
+) -> Result<Option<StyleTf>> {
+    let Some(nodes) = &t.style_tf else {
+        return Ok(None);
+    };
+    if nodes.len() > 256 {
+        bail!(cx.err(
+            "style",
+            "style_tf",
+            format!("{} nodes: at most 256", nodes.len())
+        ));
     }
-    if let Some(nodes) = &t.style_tf {
-        let mut built = Vec::with_capacity(nodes.len());
-        for (i, n) in nodes.iter().enumerate() {
-            let m = sphere_map(&n.style, resolve)
-                .map_err(|e| cx.err("style", "style_tf", format!("node {}: {e}", i + 1)))?;
-            built.push((n.value, m));
-        }
-        if built.len() > 256 {
-            bail!(cx.err(
-                "style",
-                "style_tf",
-                format!("{} nodes: at most 256", built.len())
-            ));
-        }
-        st.style_tf = Some(StyleTf::new(built).map_err(|e| cx.err("style", "style_tf", e))?);
+    let mut maps: Vec<SphereMap> = Vec::new();
+    let mut indexed = Vec::with_capacity(nodes.len());
+    for (i, n) in nodes.iter().enumerate() {
+        let known = maps.iter().position(|m| {
+            m.source == n.style
+                || resolve(&n.style).is_ok_and(|p| m.source == p.display().to_string())
+        });
+        let k = match known {
+            Some(k) => k,
+            None => {
+                maps.push(
+                    sphere_map(&n.style, resolve)
+                        .map_err(|e| cx.err("style", "style_tf", format!("node {}: {e}", i + 1)))?,
+                );
+                maps.len() - 1
+            }
+        };
+        indexed.push((n.value, k));
     }
-    if let Some(g) = t.style_gradient {
-        if !(g.is_finite() && g > 0.0) {
-            bail!(cx.err(
-                "style",
-                "style_gradient",
-                format!("{g} must be finite and > 0 (data units per voxel)")
-            ));
-        }
-        st.style_gradient = Some(g);
-    }
-    if t.style_contours == Some(true) {
-        if st.style_tf.is_none() && st.sphere_map.is_none() {
-            bail!(cx.err(
-                "style",
-                "style_contours",
-                "needs style_tf or sphere_map (the contours push the lit-sphere lookup out)"
-            ));
-        }
-        let px = t.contour_thickness.unwrap_or(1.5);
-        if !(px.is_finite() && px > 0.0 && px <= 1e4) {
-            bail!(cx.err(
-                "style",
-                "contour_thickness",
-                format!("{px} must be in (0, 1e4] pixels")
-            ));
-        }
-        st.style_contours = Some(px);
-    }
-    Ok(st)
+    Ok(Some(
+        StyleTf::from_distinct(indexed, maps).map_err(|e| cx.err("style", "style_tf", e))?,
+    ))
 }
 
 #[cfg(test)]
@@ -549,6 +626,39 @@ mod tests {
         assert_eq!(&q[..3], &[0.0, 0.0, 1.0]);
         assert!((q[3] - 128.0 / 255.0).abs() < 1e-12);
         assert_eq!(t.lookup(0.5, -0.5), [0.0; 4]);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// A style TF's node count is checked before any image is read, and
+    /// nodes naming one image share one layer, read once.
+    #[test]
+    fn style_tf_nodes_share_their_images() {
+        let dir = std::env::temp_dir().join(format!("rtvg-stf-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        image::RgbImage::new(8, 8).save(dir.join("m.png")).unwrap();
+        let cx = Ctx {
+            name: "s.toml",
+            text: "",
+            synthetic: true,
+            patched: Vec::new(),
+        };
+        let resolve = |s: &str| -> Result<PathBuf> { Ok(dir.join(s)) };
+        let nodes = |n: usize, style: &str| StyleSection {
+            style_tf: Some(
+                (0..n)
+                    .map(|i| StyleNodeSection {
+                        value: i as f64,
+                        style: style.to_string(),
+                    })
+                    .collect(),
+            ),
+            ..Default::default()
+        };
+        let e = build(&nodes(300, "missing.png"), &cx, &resolve, 1.0).unwrap_err();
+        assert!(format!("{e:#}").contains("300 nodes: at most 256"), "{e:#}");
+        let st = build(&nodes(200, "m.png"), &cx, &resolve, 1.0).unwrap();
+        let tf = st.style_tf.unwrap();
+        assert_eq!((tf.nodes.len(), tf.layers.len()), (200, 1));
         std::fs::remove_dir_all(&dir).ok();
     }
 }
