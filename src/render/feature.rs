@@ -116,6 +116,11 @@ pub trait Feature: Any {
     }
     /// Its part of the memory report.
     fn report(&self, _m: &mut MemReport) {}
+    /// What it holds and made for the last frame, a line each, as `rtvg
+    /// render` prints it (none for passes with nothing to say).
+    fn describe(&self) -> Vec<String> {
+        Vec::new()
+    }
 }
 
 /// Creates the feature for `kind`.

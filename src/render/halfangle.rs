@@ -692,4 +692,26 @@ impl Feature for HalfAngle {
     fn memory(&self) -> Vec<(String, u64)> {
         HalfAngle::memory(self)
     }
+    fn describe(&self) -> Vec<String> {
+        let Some(g) = &self.geometry else {
+            return Vec::new();
+        };
+        vec![format!(
+            "half-angle slicing: {} slices {:.3} apart ({}), light buffer {}x{} texels of {:.3} = {:.2} MiB{}",
+            g.slices,
+            g.d,
+            if g.front_to_back { "front to back" } else { "back to front" },
+            g.width,
+            g.height,
+            g.texel,
+            g.light_bytes() as f64 / (1 << 20) as f64,
+            match (g.multiple.is_some(), g.mesh_start.is_some()) {
+                (true, true) =>
+                    " (+ 2 indirect-light buffers of 4x that, + the meshes' first hits, as large)",
+                (true, false) => " (+ 2 indirect-light buffers of 4x that)",
+                (false, true) => " (+ the meshes' first hits, as large)",
+                (false, false) => "",
+            }
+        )]
+    }
 }

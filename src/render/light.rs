@@ -71,6 +71,17 @@ impl Feature for MeshOccluders {
     fn memory(&self) -> Vec<(String, u64)> {
         self.occluders.as_ref().map_or(Vec::new(), |o| o.memory())
     }
+    fn describe(&self) -> Vec<String> {
+        let Some(o) = &self.occluders else {
+            return Vec::new();
+        };
+        vec![format!(
+            "mesh occluders: {} triangles in {} hierarchy nodes = {:.2} MiB (the meshes cast shadows into the volume)",
+            o.triangles.size / 48,
+            o.nodes.size / 32,
+            (o.nodes.size + o.triangles.size) as f64 / (1 << 20) as f64
+        )]
+    }
 }
 
 impl Occluders {
@@ -587,5 +598,21 @@ impl Feature for ShadowVolume {
             pool_bytes: self.layout.pool_bytes(),
             computed: self.computed,
         });
+    }
+    fn describe(&self) -> Vec<String> {
+        let lay = &self.layout;
+        vec![format!(
+            "shadow volume: {} slots x {}^3 points (every {} voxels) x {} light(s){} = {:.2} MiB, computed in the first frame and reused by camera moves",
+            lay.slots,
+            lay.edge,
+            lay.cell,
+            lay.lights,
+            if lay.mesh {
+                " x (optical depth, mesh visibility)"
+            } else {
+                ""
+            },
+            lay.pool_bytes() as f64 / (1 << 20) as f64
+        )]
     }
 }

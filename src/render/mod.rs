@@ -748,19 +748,13 @@ impl Renderer {
         m
     }
 
-    /// The meshes as occluders of the light (frames whose meshes shadow
-    /// a lit volume): hierarchy nodes and triangles.
-    pub fn occluders(&self) -> Option<(u64, u64)> {
-        self.feature::<light::MeshOccluders>()
-            .and_then(|o| o.occluders.as_ref())
-            .map(|o| (o.nodes.size / 32, o.triangles.size / 48))
-    }
-
-    /// Device bytes of the occluders (0 without).
-    pub fn occluder_bytes(&self) -> u64 {
-        self.feature::<light::MeshOccluders>()
-            .and_then(|o| o.occluders.as_ref())
-            .map_or(0, |o| o.nodes.size + o.triangles.size)
+    /// What each feature of the last frame holds and made, a line each
+    /// (`Feature::describe`), in the plan's order.
+    pub fn describe(&self) -> Vec<String> {
+        self.features
+            .iter()
+            .flat_map(|(_, p)| p.describe())
+            .collect()
     }
 
     /// Bytes held on the device by this renderer, by name.

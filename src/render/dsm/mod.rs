@@ -867,4 +867,50 @@ impl Feature for DeepShadowMap {
     fn report(&self, m: &mut crate::residency::MemReport) {
         m.deep_shadow_map = Some(self.stats.clone());
     }
+    fn describe(&self) -> Vec<String> {
+        let d = &self.stats;
+        let mib = |b: u64| b as f64 / (1 << 20) as f64;
+        let mut lines = vec![format!(
+            "deep shadow map: {} face(s) of {}^2 texels, {} of {} tiles of {}^2 built, {} node bricks of {} nodes per texel ({:.2} layers per tile), epsilon {}{} = {:.2} MiB nodes + {:.2} MiB index, built in {:.1} ms over {} layer passes and reused by camera moves",
+            d.faces,
+            d.resolution,
+            d.tiles_built,
+            d.tiles,
+            d.tile,
+            d.bricks_used,
+            d.nodes_per_layer,
+            d.mean_layers(),
+            d.epsilon,
+            if d.epsilon > d.epsilon_asked {
+                format!(
+                    " (raised from {}: the budget refused {} bricks)",
+                    d.epsilon_asked, d.refused
+                )
+            } else {
+                String::new()
+            },
+            mib(d.node_bytes),
+            mib(d.index_bytes),
+            d.build_ms,
+            d.layer_passes
+        )];
+        if d.ray_setup {
+            lines.push(format!(
+                "deep shadow map's light rays: from the active bricks' faces, rasterized into each face in {:.1} ms ({:.2} MiB during the build)",
+                d.setup_ms,
+                mib(d.setup_bytes)
+            ));
+        }
+        for g in &d.indirect {
+            lines.push(format!(
+                "deep shadow map's indirect light (multiple scattering) of light {}: {}x{} texels x {} slices = {:.2} MiB in the node pool",
+                g.light + 1,
+                g.n,
+                g.n,
+                g.slices,
+                mib(g.bytes)
+            ));
+        }
+        lines
+    }
 }
