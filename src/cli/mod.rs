@@ -1,8 +1,10 @@
 //! The command line: shared arguments, overrides, parsers and helpers;
 //! one file per subcommand. Overrides of scene keys are a patch on the
 //! scene file (`scene_patch`, `scene::Patch`), applied before the scene is
-//! built so its checks validate them; the style flags and `--culling`
-//! still edit the built scene. `run` is what the binary runs; `run_args`
+//! built so its checks validate them (`style_patch`: the `[style]` flags;
+//! files named on the command line are made absolute first). Only
+//! `--culling`, a renderer setting with no scene key, sets the built
+//! scene. `run` is what the binary runs; `run_args`
 //! parses and runs an argument list in process (the tests' entry point:
 //! a scene or flag error comes back as the error the binary prints after
 //! `rtvg: error: `), and `run_captured` does the same with the command's

@@ -1,6 +1,9 @@
 //! The light passes (lecture: "Volumetric Shadows (1)/(2)"): the shadow
-//! volume, `glsl/light/shadow.comp`. Exists only for frames whose scene
-//! asks for `[scattering] shadows = "volume"`.
+//! volume, `glsl/light/shadow.comp`, a feature only for frames whose scene
+//! asks for `[scattering] shadows = "volume"`; and the meshes as occluders
+//! of the light (`MeshOccluders`: their BVH and triangles on the device,
+//! for every light pass of a lit scene with meshes), which each light pass
+//! binds through `Occluders::declare`.
 //!
 //! A bricked pool of its own: one slot per active brick of the volume
 //! (constant ones included; empty bricks hold no sample that scatters),

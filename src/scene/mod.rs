@@ -1,6 +1,14 @@
 //! The TOML scene file. Every table rejects unknown keys (naming the key
 //! and its line); values are checked after parsing and errors name the key
-//! and its line. Paths are relative to the scene file.
+//! and its line. Paths are relative to the scene file. One file per table
+//! (`volume`, `tf`, `camera`, `light`, `render`, `style`, `scatter`,
+//! `clip`, `mesh`) turns its section into the model's types.
+//!
+//! The command line's overrides are a `Patch` of the parsed file, applied
+//! before anything is built, so the same checks validate them; an error
+//! from a patched key names the flag and the key it set. A built scene
+//! keeps its file (`Scene::spec`, paths resolved), and `write` serializes
+//! the resolved scene back as a scene file (`rtvg scene`).
 //!
 //! Every key of every table, annotated: `keys::ANNOTATED` (and
 //! docs/scene-keys.md, generated from it; its tests check it against the

@@ -1,6 +1,10 @@
 //! CPU-side volumes: `Volume` (dims, spacing, voxel type, value range), the
-//! readers (NRRD, MHD/MHA, headerless raw with a JSON sidecar) and the
-//! analytic generated fields used by tests and demos.
+//! readers (NRRD, MHD/MHA, NIfTI-1/2, DICOM series, headerless raw with a
+//! JSON sidecar), the orientation into RAS+ (`orient`), the brick cache
+//! (`.rtvgb`, `cache`: bricks and their min/max written once, read on
+//! demand), bricking (`brick`), the tri-cubic B-spline (`cubic`) and the
+//! analytic generated fields used by tests and demos (`generate`, virtual
+//! ones evaluated per brick).
 //!
 //! Conventions (shared with the GPU and the CPU reference): x fastest, then y,
 //! then z; cell-centred samples — voxel (i, j, k) sits at the centre of its
