@@ -6,7 +6,9 @@ fn main() {
     rtvg::gpu::os::default_sigpipe();
     let cli = <rtvg::cli::Cli as clap::Parser>::parse();
     if let Err(e) = rtvg::cli::run(cli) {
-        eprintln!("rtvg: error: {e:#}");
+        // Control characters a file put into the message are escaped.
+        let msg = format!("{e:#}");
+        eprintln!("rtvg: error: {}", rtvg::cli::console::printable(&msg));
         std::process::exit(1);
     }
 }

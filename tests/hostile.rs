@@ -228,3 +228,294 @@ fn damaged_brick_caches_are_errors() {
         );
     }
 }
+
+fn voxels(p: &Path) -> Vec<u8> {
+    let v = Volume::open(p, None).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    (0..v.data.len()).map(|i| v.data.get(i) as u8).collect()
+}
+
+/// Third round, the readers: skips that run past the data are errors (not
+/// a loop over end-of-file), junk in a skip is an error (not 0), `byte
+/// skip` applies to the decompressed stream with gzip, and `byte skip: -1`
+/// / `HeaderSize = -1` seek to the file's last bytes.
+#[test]
+fn skips_are_bounded_checked_and_applied() {
+    let d = dir().join("skips");
+    std::fs::create_dir_all(&d).unwrap();
+    let data: Vec<u8> = (1..=8).collect();
+    let head =
+        |extra: &str| format!("NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\n{extra}\n\n");
+    // line skip 1e12 over a file of two lines: an error at once.
+    let p = d.join("lines.nrrd");
+    let mut b = head("encoding: raw\nline skip: 1000000000000").into_bytes();
+    b.extend(b"one\ntwo\n");
+    std::fs::write(&p, b).unwrap();
+    let e = open_err("line skip 1e12", &p);
+    assert!(
+        e.contains("line skip") && e.contains("ends after 2 lines"),
+        "{e}"
+    );
+    // Junk skips.
+    for (key, val) in [
+        ("byte skip", "12x"),
+        ("line skip", "two"),
+        ("byte skip", "-7"),
+    ] {
+        let p = d.join("junk.nrrd");
+        let mut b = head(&format!("encoding: raw\n{key}: {val}")).into_bytes();
+        b.extend(&data);
+        std::fs::write(&p, b).unwrap();
+        let e = open_err(&format!("{key}: {val}"), &p);
+        assert!(e.contains(key) && e.contains(val), "{e}");
+    }
+    // byte skip with gzip: skipped in the decompressed stream.
+    let p = d.join("gz.nrrd");
+    let mut b = head("encoding: gzip\nbyte skip: 3").into_bytes();
+    let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+    std::io::Write::write_all(&mut gz, &[9, 9, 9]).unwrap();
+    std::io::Write::write_all(&mut gz, &data).unwrap();
+    b.extend(gz.finish().unwrap());
+    std::fs::write(&p, b).unwrap();
+    assert_eq!(voxels(&p), data, "gzip byte skip");
+    // byte skip -1 on a detached file: its last 8 bytes, however long.
+    let raw = d.join("tail.raw");
+    let mut big = vec![7u8; 1 << 20];
+    big.extend(&data);
+    std::fs::write(&raw, &big).unwrap();
+    let p = d.join("tail.nhdr");
+    std::fs::write(
+        &p,
+        head("encoding: raw\nbyte skip: -1\ndata file: tail.raw"),
+    )
+    .unwrap();
+    assert_eq!(voxels(&p), data, "byte skip -1");
+    std::fs::write(&raw, &data[..5]).unwrap();
+    let e = open_err("byte skip -1, 5 bytes", &p);
+    assert!(e.contains("truncated") && e.contains("found 5"), "{e}");
+    let p = d.join("gz-tail.nhdr");
+    std::fs::write(
+        &p,
+        head("encoding: gzip\nbyte skip: -1\ndata file: tail.raw"),
+    )
+    .unwrap();
+    let e = open_err("byte skip -1 with gzip", &p);
+    assert!(e.contains("byte skip -1") && e.contains("raw"), "{e}");
+    // MetaImage HeaderSize -1: the detached file's last bytes.
+    std::fs::write(&raw, &big).unwrap();
+    let mhd = |hs: &str| {
+        format!("NDims = 3\nDimSize = 2 2 2\nElementType = MET_UCHAR\nHeaderSize = {hs}\nElementDataFile = tail.raw\n")
+    };
+    let p = d.join("tail.mhd");
+    std::fs::write(&p, mhd("-1")).unwrap();
+    assert_eq!(voxels(&p), data, "HeaderSize -1");
+    std::fs::write(&p, mhd("1048576")).unwrap();
+    assert_eq!(voxels(&p), data, "HeaderSize 1048576");
+    for bad in ["x12", "-3"] {
+        std::fs::write(&p, mhd(bad)).unwrap();
+        let e = open_err(&format!("HeaderSize {bad}"), &p);
+        assert!(e.contains("HeaderSize") && e.contains(bad), "{e}");
+    }
+    std::fs::write(&p, mhd("2000000")).unwrap();
+    let e = open_err("HeaderSize past the end", &p);
+    assert!(e.contains("HeaderSize 2000000"), "{e}");
+}
+
+/// A FIFO in a folder read as a DICOM series is not opened (opening it
+/// would block); a damaged file of another series is skipped with a note.
+#[test]
+fn dicom_folders_skip_fifos() {
+    let d = dir().join("dicom-fifo");
+    std::fs::create_dir_all(&d).unwrap();
+    let fifo = d.join("pipe.dcm");
+    let _ = std::fs::remove_file(&fifo);
+    assert!(std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap()
+        .success());
+    std::fs::write(d.join("notes.txt"), b"not an image").unwrap();
+    let e = open_err("a folder with a FIFO", &d);
+    assert!(e.contains("no DICOM image files"), "{e}");
+}
+
+/// Control characters a file puts into an error (ESC, BEL) reach the
+/// terminal escaped: a file cannot drive it.
+#[test]
+fn errors_quote_control_characters_escaped() {
+    let d = dir();
+    let p = d.join("escape.nrrd");
+    std::fs::write(
+        &p,
+        b"NRRD0004\ntype: \x1b[2J\x1b]0;owned\x07\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n\n",
+    )
+    .unwrap();
+    let c = rtvg::cli::run_captured(["rtvg", "info", p.to_str().unwrap()]);
+    assert!(c.result.is_err(), "read a type of escapes");
+    assert!(
+        !c.stderr.contains('\x1b') && !c.stderr.contains('\x07'),
+        "{:?}",
+        c.stderr
+    );
+    assert!(c.stderr.contains("\\u{1b}[2J"), "{:?}", c.stderr);
+    let scene = d.join("escape.toml");
+    std::fs::write(
+        &scene,
+        "[volume]\ngenerate = { kind = \"sphere\" }\n\x1b[31m = 1\n",
+    )
+    .unwrap();
+    let c = rtvg::cli::run_captured(["rtvg", "scene", scene.to_str().unwrap()]);
+    assert!(c.result.is_err());
+    assert!(!c.stderr.contains('\x1b'), "{:?}", c.stderr);
+    let msg = rtvg::cli::console::printable("a\x1bb\tc\nd\x07");
+    assert_eq!(msg, "a\\u{1b}b\tc\nd\\u{7}");
+}
+
+/// The command line's bad values of this round: a reference stride of 0,
+/// an output format convert does not write, a cache converted into a
+/// cache, and an output that is a file the scene reads (a style image).
+/// Each is an error before any work, naming the option or the file.
+#[test]
+fn command_line_outputs_and_strides_are_checked() {
+    let d = dir().join("cli3");
+    std::fs::create_dir_all(&d).unwrap();
+    let run = |args: &[&str]| {
+        let mut a = vec!["rtvg"];
+        a.extend(args);
+        rtvg::cli::run_captured(a)
+    };
+    let e = run(&["bench", "--ref-stride", "0"])
+        .result
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("--ref-stride") && e.contains('0'), "{e}");
+    let nrrd = d.join("v.nrrd");
+    std::fs::write(
+        &nrrd,
+        b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n\n\x01\x02\x03\x04\x05\x06\x07\x08",
+    )
+    .unwrap();
+    let zarr = d.join("v.zarr");
+    let e = run(&["convert", nrrd.to_str().unwrap(), zarr.to_str().unwrap()])
+        .result
+        .unwrap_err();
+    let e = format!("{e:#}");
+    assert!(
+        e.contains(".nrrd") && e.contains(".rtvgb") && !zarr.exists(),
+        "{e}"
+    );
+    let cache = d.join("v.rtvgb");
+    assert!(
+        run(&["convert", nrrd.to_str().unwrap(), cache.to_str().unwrap()])
+            .result
+            .is_ok()
+    );
+    let again = d.join("w.rtvgb");
+    let e = run(&["convert", cache.to_str().unwrap(), again.to_str().unwrap()])
+        .result
+        .unwrap_err();
+    assert!(
+        format!("{e:#}").contains("already a brick cache") && !again.exists(),
+        "{e:#}"
+    );
+    let leftovers: Vec<_> = std::fs::read_dir(&d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .filter(|n| n.starts_with('.'))
+        .collect();
+    assert!(leftovers.is_empty(), "partial files left: {leftovers:?}");
+    // -o naming the scene's sphere map: refused, the image untouched.
+    let png = d.join("map.png");
+    image::RgbImage::from_pixel(8, 8, image::Rgb([200, 100, 50]))
+        .save(&png)
+        .unwrap();
+    let before = std::fs::read(&png).unwrap();
+    let scene = d.join("styled.toml");
+    std::fs::write(
+        &scene,
+        "[volume]\ngenerate = { kind = \"torus\" }\ndims = [8, 8, 8]\n[render]\nwidth = 8\nheight = 8\nblend = \"iso\"\niso_value = 0.0\n[style]\nsphere_map = \"map.png\"\n",
+    )
+    .unwrap();
+    for cmd in ["render", "reference"] {
+        let c = run(&[cmd, scene.to_str().unwrap(), "-o", png.to_str().unwrap()]);
+        let e = format!("{:#}", c.result.unwrap_err());
+        assert!(
+            e.contains("is the input") && e.contains("map.png"),
+            "{cmd}: {e}"
+        );
+        assert_eq!(
+            std::fs::read(&png).unwrap(),
+            before,
+            "{cmd} overwrote the sphere map"
+        );
+    }
+}
+
+/// Transfer functions: a control point of 6 numbers is an error naming
+/// it; a ParaView map written from high to low values reads as the same
+/// map written from low to high.
+#[test]
+fn tf_points_and_paraview_order_are_checked() {
+    let d = dir();
+    let text = "[volume]\ngenerate = { kind = \"sphere\" }\ndims = [8, 8, 8]\n[transfer_function]\npoints = [[-1, 0, 0, 0, 0], [1, 1, 1, 1, 1, 9]]\n";
+    let e = rtvg::scene::Scene::parse(text, "six.toml", &d).unwrap_err();
+    let e = format!("{e:#}");
+    assert!(
+        e.contains("points") && e.contains("point 2: 6 numbers"),
+        "{e}"
+    );
+    let write = |name: &str, rgb: &str, pts: &str| {
+        let p = d.join(name);
+        std::fs::write(
+            &p,
+            format!("[{{\"Name\": \"m\", \"RGBPoints\": [{rgb}], \"Points\": [{pts}]}}]"),
+        )
+        .unwrap();
+        rtvg::tf::TransferFunction::from_paraview_json(&p, None, 0.5).unwrap()
+    };
+    let up = write(
+        "up.json",
+        "0, 0, 0, 1, 0.5, 0, 1, 0, 1, 1, 0, 0",
+        "0, 0, 0.5, 0, 1, 0.8, 0.5, 0",
+    );
+    let down = write(
+        "down.json",
+        "1, 1, 0, 0, 0.5, 0, 1, 0, 0, 0, 0, 1",
+        "1, 0.8, 0.5, 0, 0, 0, 0.5, 0",
+    );
+    assert_eq!(format!("{:?}", up.points), format!("{:?}", down.points));
+    assert!(up.points.iter().any(|p| p.opacity > 0.5), "{:?}", up.points);
+}
+
+/// Files and folders rtvg does not read are named by what they are (a
+/// TIFF stack, a Zarr store, a VTK file), and the error lists every format
+/// it does read, NIfTI and DICOM included.
+#[test]
+fn unread_formats_are_named() {
+    let d = dir().join("formats");
+    let tiffs = d.join("stack");
+    std::fs::create_dir_all(&tiffs).unwrap();
+    for i in 0..3 {
+        std::fs::write(tiffs.join(format!("z{i}.tif")), b"II*\0\x08\0\0\0rest").unwrap();
+    }
+    let e = open_err("a TIFF stack", &tiffs);
+    assert!(e.contains("3 file(s)") && e.contains("TIFF"), "{e}");
+    let zarr = d.join("v.zarr");
+    std::fs::create_dir_all(&zarr).unwrap();
+    std::fs::write(zarr.join(".zgroup"), b"{\"zarr_format\": 2}").unwrap();
+    let e = open_err("a Zarr store", &zarr);
+    assert!(
+        e.contains("Zarr store") && e.contains("NIfTI") && e.contains("DICOM"),
+        "{e}"
+    );
+    let vtk = d.join("v.vtk");
+    std::fs::write(&vtk, b"# vtk DataFile Version 3.0\nvolume\nBINARY\n").unwrap();
+    let e = open_err("a legacy VTK file", &vtk);
+    assert!(e.contains("legacy VTK") && e.contains(".nii.gz"), "{e}");
+    let other = d.join("v.dat");
+    std::fs::write(&other, b"\x01\x02\x03 nothing known").unwrap();
+    let e = open_err("an unknown file", &other);
+    assert!(
+        e.contains("unknown format") && e.contains("NIfTI") && e.contains("DICOM"),
+        "{e}"
+    );
+}

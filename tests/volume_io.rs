@@ -729,7 +729,12 @@ fn nifti_reads_with_rescale_and_orientation_note() {
         &[0; 64],
         false,
     );
-    assert!(err_of(&bad).contains("datatype 64"), "{}", err_of(&bad));
+    // The type by its name, not only its code.
+    assert!(
+        err_of(&bad).contains("datatype 64 (float64)"),
+        "{}",
+        err_of(&bad)
+    );
     write_nifti(
         &bad,
         [2, 2, 2],
@@ -993,6 +998,21 @@ fn dicom_series_gaps_rescales_and_errors() {
     std::fs::write(&f, &b[..b.len() - 11]).unwrap();
     let e = err_of(&tr);
     assert!(e.contains("IM0100"), "{e}");
+    // Naming one slice of a series in a folder that also holds a damaged
+    // file of another series: the series reads, with a note naming the
+    // damaged file (a folder read whole still fails on it, above).
+    let mixed = dir.join("mixed");
+    write_series(&mixed, "1.2.3.6", &[0, 1, 2], |_| (1.0, 0.0));
+    std::fs::write(mixed.join("broken.dcm"), &b[..b.len() - 11]).unwrap();
+    let v = Volume::open(&mixed.join("IM0100"), None).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(v.dims, [5, 4, 3]);
+    assert!(
+        v.notes
+            .iter()
+            .any(|n| n.contains("skipped 1 damaged DICOM file") && n.contains("broken.dcm")),
+        "{:?}",
+        v.notes
+    );
     // No images, with a subfolder that has some.
     let empty = dir.join("empty");
     std::fs::create_dir_all(empty.join("series1")).unwrap();

@@ -38,7 +38,7 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 1.0 / 16.0)]
     pub ref_step: f64,
     /// Reference at every N-th pixel (default: about 128 x 128 reference pixels).
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     pub ref_stride: Option<u32>,
     /// Reference field: trilinear (the voxels) or analytic (generated volumes only).
     #[arg(long, default_value = "trilinear")]
@@ -137,6 +137,13 @@ pub fn run(gpu_args: &GpuArgs, args: BenchArgs) -> Result<()> {
         crate::output::check_output(p, &inputs)?;
     }
     let scene = load_scene(scene.as_deref(), &over)?;
+    let outs: Vec<&Path> = csv
+        .iter()
+        .chain(&json)
+        .chain(&mem_report)
+        .map(|p| p.as_path())
+        .collect();
+    check_scene_outputs(&scene, &outs)?;
     if !shadow_cells.is_empty()
         && !matches!(
             scene.settings.scattering.as_ref().map(|sc| sc.shadows),

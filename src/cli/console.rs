@@ -24,13 +24,37 @@ thread_local! {
 #[derive(Clone, Default)]
 pub struct Console(Option<Arc<Buffers>>);
 
+/// `s` safe for a terminal: control characters other than newline and tab
+/// (ESC, BEL, carriage return: what file contents quoted in an error could
+/// carry) written as escapes (`\u{1b}`), so a file cannot drive the
+/// user's terminal.
+pub fn printable(s: &str) -> std::borrow::Cow<'_, str> {
+    let bad = |c: char| c.is_control() && c != '\n' && c != '\t';
+    if !s.chars().any(bad) {
+        return std::borrow::Cow::Borrowed(s);
+    }
+    std::borrow::Cow::Owned(
+        s.chars()
+            .map(|c| {
+                if bad(c) {
+                    c.escape_default().collect()
+                } else {
+                    c.to_string()
+                }
+            })
+            .collect(),
+    )
+}
+
 impl Console {
     pub fn current() -> Console {
         Console(SINK.with(|s| s.borrow().clone()))
     }
 
-    /// Writes to stdout (or its buffer).
+    /// Writes to stdout (or its buffer), control characters escaped.
     pub fn out(&self, args: fmt::Arguments) {
+        let text = args.to_string();
+        let args = printable(&text);
         match &self.0 {
             Some(b) => {
                 use fmt::Write;
@@ -38,7 +62,7 @@ impl Console {
                     .out
                     .lock()
                     .unwrap_or_else(|e| e.into_inner())
-                    .write_fmt(args);
+                    .write_str(&args);
             }
             // print! (not a raw handle): a test harness's capture sees it.
             None => {
@@ -49,8 +73,10 @@ impl Console {
         }
     }
 
-    /// Writes to stderr (or its buffer).
+    /// Writes to stderr (or its buffer), control characters escaped.
     pub fn err(&self, args: fmt::Arguments) {
+        let text = args.to_string();
+        let args = printable(&text);
         match &self.0 {
             Some(b) => {
                 use fmt::Write;
@@ -58,7 +84,7 @@ impl Console {
                     .err
                     .lock()
                     .unwrap_or_else(|e| e.into_inner())
-                    .write_fmt(args);
+                    .write_str(&args);
             }
             None => eprint!("{args}"),
         }

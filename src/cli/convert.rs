@@ -122,6 +122,34 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         margin,
     } = args;
     crate::output::check_output(&output, &[&input])?;
+    // The output's format by its extension: what convert writes, or an
+    // error (never a gzip NRRD under another format's name).
+    let ext = output
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
+    if !matches!(ext.as_deref(), Some("nrrd" | "rtvgb")) {
+        bail!(
+            "{}: convert writes gzip NRRD (.nrrd) or a brick cache (.rtvgb){}",
+            output.display(),
+            if sdf { "; --sdf writes .nrrd" } else { "" }
+        );
+    }
+    if sdf && ext.as_deref() != Some("nrrd") {
+        bail!(
+            "{}: --sdf writes the distance field as NRRD (.nrrd)",
+            output.display()
+        );
+    }
+    let input_is_cache = input
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("rtvgb"));
+    if input_is_cache && ext.as_deref() == Some("rtvgb") {
+        bail!(
+            "{}: already a brick cache; convert the volume it was made from (a cache is read as it is)",
+            input.display()
+        );
+    }
     if sdf {
         return convert_sdf(&input, &output, dims, margin);
     }

@@ -54,6 +54,13 @@ pub fn run(gpu_args: &GpuArgs, args: MemArgs) -> Result<()> {
         crate::output::check_output(p, &inputs)?;
     }
     let scene = load_scene(scene.as_deref(), &over)?;
+    let outs: Vec<&Path> = json
+        .iter()
+        .chain(&plot)
+        .chain(&light_plot)
+        .map(|p| p.as_path())
+        .collect();
+    check_scene_outputs(&scene, &outs)?;
     if light_path > 0
         && !matches!(
             scene.settings.scattering.as_ref().map(|sc| sc.shadows),

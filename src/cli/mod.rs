@@ -850,6 +850,17 @@ fn style_patch<'a>(over: &'a Overrides, p: &mut crate::scene::Patch<'a>) -> Resu
     Ok(())
 }
 
+/// No output is a file the scene reads (its volume, colour maps, style
+/// images, meshes): checked once the scene is loaded and knows them.
+pub fn check_scene_outputs(scene: &Scene, outputs: &[&Path]) -> Result<()> {
+    let files = scene.input_files();
+    let inputs: Vec<&Path> = files.iter().map(|p| p.as_path()).collect();
+    for out in outputs {
+        crate::output::check_output(out, &inputs)?;
+    }
+    Ok(())
+}
+
 pub fn gpu_from(args: &GpuArgs) -> Result<Gpu> {
     let mut opts = GpuOptions::from_env();
     opts.validate |= args.validate;

@@ -31,6 +31,7 @@ pub fn run(args: ReferenceArgs) -> Result<()> {
     let inputs: Vec<&Path> = scene.iter().map(|p| p.as_path()).collect();
     crate::output::check_output(&output, &inputs)?;
     let scene = load_scene(scene.as_deref(), &over)?;
+    check_scene_outputs(&scene, &[&output])?;
     let field = match ref_field.as_str() {
         "trilinear" => FieldSource::Trilinear,
         "analytic" => FieldSource::Analytic,

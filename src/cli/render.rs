@@ -37,6 +37,11 @@ pub fn run(gpu_args: &GpuArgs, args: RenderArgs) -> Result<()> {
     let inputs: Vec<&Path> = scene.iter().map(|p| p.as_path()).collect();
     check_outputs(&output, mem_report.as_deref(), aov.as_deref(), &inputs)?;
     let mut scene = load_scene(scene.as_deref(), &over)?;
+    let outs: Vec<&Path> = std::iter::once(output.as_path())
+        .chain(mem_report.as_deref())
+        .chain(aov.as_deref())
+        .collect();
+    check_scene_outputs(&scene, &outs)?;
     if aov.is_some() {
         deferred_for_aov(&mut scene)?;
     }

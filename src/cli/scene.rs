@@ -48,6 +48,12 @@ pub fn run(args: SceneArgs) -> Result<()> {
         }
     }
     let s = load_scene(scene.as_deref(), &over)?;
+    let outs: Vec<&Path> = json
+        .iter()
+        .chain(&write_volume)
+        .map(|p| p.as_path())
+        .collect();
+    check_scene_outputs(&s, &outs)?;
     if let Some(out) = &write_volume {
         if s.volume.cache.is_some() || s.volume.is_virtual() {
             bail!(

@@ -85,6 +85,9 @@ pub struct ReferenceOptions {
     /// Hybrid frames lit through deep shadow maps: the light's rays pass
     /// the surfaces unattenuated (what their crossings change).
     pub light_ignores_surfaces: bool,
+    /// Bytes the image may take (None: the machine's free memory,
+    /// `volume::memory_limit_bytes`); above it `render` is an error.
+    pub memory_limit: Option<u64>,
 }
 
 impl Default for ReferenceOptions {
@@ -103,6 +106,7 @@ impl Default for ReferenceOptions {
             ignore_mesh_shadows: false,
             ignore_iso_shadows: false,
             light_ignores_surfaces: false,
+            memory_limit: None,
         }
     }
 }
@@ -210,7 +214,22 @@ pub fn render(
     let (w, h) = (settings.width, settings.height);
     let cols = w.div_ceil(stride);
     let rows = h.div_ceil(stride);
-    let mut pixels = vec![([0f64; 4], None); (cols * rows) as usize];
+    // The memory is bounded before it is taken: per pixel the traced
+    // colour and hit, the image's colour and hit, and the caller's 8-bit
+    // and float copies (an upper bound).
+    let px = cols as u64 * rows as u64;
+    let per_pixel = (2 * std::mem::size_of::<([f64; 4], Option<(DVec3, bool)>)>() + 32) as u64;
+    let limit = opts
+        .memory_limit
+        .unwrap_or_else(crate::volume::memory_limit_bytes);
+    if px * per_pixel > limit {
+        return Err(format!(
+            "a {w}x{h} reference (every {stride} px) needs {:.1} GiB, more than the {:.1} GiB this machine has free: use a smaller --size or a larger --ref-stride",
+            (px * per_pixel) as f64 / (1u64 << 30) as f64,
+            limit as f64 / (1u64 << 30) as f64
+        ));
+    }
+    let mut pixels = vec![([0f64; 4], None); px as usize];
     let threads = opts.threads.max(1);
     let done = std::sync::atomic::AtomicU32::new(0);
     let chunk_rows = rows.div_ceil(threads as u32).max(1) as usize;
@@ -590,6 +609,56 @@ mod tests {
         let g = [[0.5f32; 4], [0.0, 0.0, 0.0, 1e-6], [0.0; 4], [0.1; 4]];
         let e = compare(&g, 2, &r, [0.0, 0.0, 0.0, 1.0]);
         assert_eq!((e.missed, e.extra, e.covered, e.pixels), (1, 1, 2, 4));
+    }
+
+    /// The image's memory is checked before it is allocated: a 16384²
+    /// reference needs 2^28 pixels of 160 bytes (40 GiB), which a 1 GiB
+    /// limit refuses at once, naming the sizes and the options to change.
+    #[test]
+    fn reference_memory_is_bounded_before_allocation() {
+        let v = Generated {
+            kind: GeneratedKind::Sphere { radius: 0.5 },
+            dims: [4; 3],
+            spacing: [1.0; 3],
+        }
+        .build()
+        .unwrap();
+        let cp = |x: f64, a: f64| ControlPoint {
+            value: x,
+            color: [1.0; 3],
+            opacity: a,
+        };
+        let tf = TransferFunction::new(vec![cp(-1.0, 0.5), cp(1.0, 0.0)]).unwrap();
+        let s = RenderSettings {
+            width: 16384,
+            height: 16384,
+            ..Default::default()
+        };
+        let o = ReferenceOptions {
+            step: 4.0,
+            memory_limit: Some(1 << 30),
+            ..Default::default()
+        };
+        let cam = Camera::orbit(DVec3::ZERO, 30.0, 20.0, 20.0, 30.0);
+        let t0 = std::time::Instant::now();
+        let e = render(
+            &v,
+            &tf,
+            ValueMap::default(),
+            &cam,
+            &Light::default(),
+            &s,
+            None,
+            &o,
+            &|_| {},
+        )
+        .err()
+        .expect("a 40 GiB reference under a 1 GiB limit");
+        assert!(
+            e.contains("16384x16384") && e.contains("GiB") && e.contains("--ref-stride"),
+            "{e}"
+        );
+        assert!(t0.elapsed().as_secs_f64() < 1.0, "refused only after work");
     }
 
     /// The reference's own error at the default h_ref = 1/16 voxel,

@@ -12,7 +12,9 @@ use std::path::PathBuf;
 #[serde(deny_unknown_fields)]
 pub struct TfSection {
     pub preset: Option<String>,
-    pub points: Option<Vec<[f64; 5]>>,
+    /// `[value, r, g, b, opacity]` each (checked in `build`: a point of
+    /// any other length is an error naming it).
+    pub points: Option<Vec<Vec<f64>>>,
     pub window: Option<f64>,
     pub level: Option<f64>,
     pub file: Option<String>,
@@ -317,6 +319,17 @@ pub(crate) fn build(
         TransferFunction::windowed(&pts, w, l)
             .map_err(|e| cx.err("transfer_function", "window", e))?
     } else if let Some(points) = &t.points {
+        if let Some((i, p)) = points.iter().enumerate().find(|(_, p)| p.len() != 5) {
+            return Err(cx.err(
+                "transfer_function",
+                "points",
+                format!(
+                    "point {}: {} numbers; a control point is [value, r, g, b, opacity]",
+                    i + 1,
+                    p.len()
+                ),
+            ));
+        }
         let pts: Vec<ControlPoint> = points
             .iter()
             .map(|p| ControlPoint {

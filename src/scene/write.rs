@@ -72,7 +72,7 @@ impl Scene {
                 self.tf
                     .points
                     .iter()
-                    .map(|p| [p.value, p.color[0], p.color[1], p.color[2], p.opacity])
+                    .map(|p| vec![p.value, p.color[0], p.color[1], p.color[2], p.opacity])
                     .collect(),
             ),
             ..Default::default()
@@ -120,6 +120,38 @@ impl Scene {
             t.intensity = Some(Intensity::Rgb(l.intensity));
         }
         f
+    }
+
+    /// Every file the scene reads: the volume (its slices), the TF's colour
+    /// map, the style images and colour maps, the meshes (an output must
+    /// be none of them).
+    pub fn input_files(&self) -> Vec<PathBuf> {
+        let f = &self.spec;
+        let mut v: Vec<PathBuf> = self.volume.sources.clone();
+        v.extend(self.volume.path.clone());
+        let named = f
+            .volume
+            .file
+            .iter()
+            .chain(f.volume.files.iter().flatten())
+            .chain(&f.transfer_function.file)
+            .chain(f.mesh.iter().filter_map(|m| m.file.as_ref()));
+        v.extend(named.map(PathBuf::from));
+        let st = &self.settings.style;
+        let styles = st
+            .curvature_map
+            .iter()
+            .map(|m| &m.source)
+            .chain(st.curvature_tf.iter().map(|t| &t.source))
+            .chain(st.sphere_map.iter().map(|m| &m.source))
+            .chain(
+                st.style_tf
+                    .iter()
+                    .flat_map(|t| t.layers.iter().map(|l| &l.source)),
+            );
+        // Built-in maps are names, files are resolved paths.
+        v.extend(styles.map(PathBuf::from).filter(|p| p.is_absolute()));
+        v
     }
 
     /// `to_file` as TOML, under a comment saying where it came from.

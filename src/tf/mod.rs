@@ -281,7 +281,7 @@ impl TransferFunction {
                 rgb.len()
             ));
         }
-        let colors: Vec<(f64, [f64; 3])> =
+        let mut colors: Vec<(f64, [f64; 3])> =
             rgb.chunks(4).map(|c| (c[0], [c[1], c[2], c[3]])).collect();
         // The same rules as a scene's control points, checked on the map's
         // own points (before interpolation merges them).
@@ -293,8 +293,12 @@ impl TransferFunction {
                 ));
             }
         }
+        // In x order, as ParaView's transfer functions keep their points
+        // (a map written from high to low reads the same; a stable sort
+        // keeps the order of equal x, a step).
+        colors.sort_by(|a, b| a.0.total_cmp(&b.0));
         let (x0, x1) = (colors[0].0, colors[colors.len() - 1].0);
-        let opac: Vec<(f64, f64)> = match nums("Points")? {
+        let mut opac: Vec<(f64, f64)> = match nums("Points")? {
             Some(p) if p.len() >= 4 && p.len() % 4 == 0 => {
                 p.chunks(4).map(|c| (c[0], c[1])).collect()
             }
@@ -317,6 +321,7 @@ impl TransferFunction {
                 ));
             }
         }
+        opac.sort_by(|a, b| a.0.total_cmp(&b.0));
         let lerp_c = |x: f64| -> [f64; 3] { lerp_table(&colors, x) };
         let lerp_o = |x: f64| -> f64 {
             lerp_table(

@@ -43,6 +43,11 @@ const MAX_FILES: usize = 100_000;
 
 /// Whether `path` is a DICOM file (`DICM` after the 128-byte preamble).
 pub fn is_dicom(path: &Path) -> bool {
+    // Only regular files are opened: a FIFO would block the open, a device
+    // never end.
+    if !std::fs::metadata(path).is_ok_and(|m| m.is_file()) {
+        return false;
+    }
     let mut b = [0u8; 132];
     match std::fs::File::open(path) {
         Ok(mut f) => std::io::Read::read_exact(&mut f, &mut b).is_ok() && &b[128..132] == b"DICM",
@@ -274,6 +279,7 @@ fn read_dir(dir: &Path, like: Option<&Slice>) -> VolumeResult<Volume> {
     }
     let (mut skipped, mut subdirs) = (0usize, Vec::new());
     let mut slices = Vec::new();
+    let mut broken = Vec::new();
     for p in &entries {
         if p.is_dir() {
             subdirs.push(p.clone());
@@ -283,17 +289,49 @@ fn read_dir(dir: &Path, like: Option<&Slice>) -> VolumeResult<Volume> {
             skipped += 1;
             continue;
         }
-        match read_header(p)? {
-            Some(s) => {
+        // Reading the series of a named slice, a damaged file is skipped
+        // with a note: it may belong to another series, and one bad file
+        // does not spoil its neighbours (a slice missing inside the series
+        // is still a gap error). Reading a whole folder, it is an error.
+        match read_header(p) {
+            Ok(Some(s)) => {
                 if like.is_none_or(|l| l.series == s.series && s.frames == 1) {
                     slices.push(s)
                 }
             }
-            None => skipped += 1,
+            Ok(None) => skipped += 1,
+            Err(e) if like.is_some() => broken.push(e),
+            Err(e) => return Err(e),
         }
     }
     if slices.is_empty() {
+        if let Some(e) = broken.into_iter().next() {
+            return Err(e);
+        }
+        // What the folder is, or what it holds instead (a Zarr store, a
+        // TIFF stack, VTK files).
+        if let Some(kind) = super::sniff(dir) {
+            return Err(invalid(
+                dir,
+                format!(
+                    "{kind}, which rtvg does not read; rtvg reads {}",
+                    super::READ_FORMATS
+                ),
+            ));
+        }
+        let mut kinds: Vec<(&str, usize)> = Vec::new();
+        for p in entries.iter().filter(|p| !p.is_dir()).take(256) {
+            if let Some(k) = super::sniff(p) {
+                match kinds.iter_mut().find(|(n, _)| *n == k) {
+                    Some((_, c)) => *c += 1,
+                    None => kinds.push((k, 1)),
+                }
+            }
+        }
         let mut msg = "no DICOM image files in this folder".to_string();
+        if let Some((k, c)) = kinds.iter().max_by_key(|(_, c)| *c) {
+            msg += &format!("; it holds {c} file(s) of another kind, e.g. {k}");
+        }
         let with: Vec<String> = subdirs
             .iter()
             .filter(|d| {
@@ -314,6 +352,13 @@ fn read_dir(dir: &Path, like: Option<&Slice>) -> VolumeResult<Volume> {
         return Err(invalid(dir, msg));
     }
     let (slices, mut notes) = pick_series(dir, slices)?;
+    if let Some(first) = broken.first() {
+        notes.push(format!(
+            "{}: skipped {} damaged DICOM file(s), the first: {first}",
+            dir.display(),
+            broken.len()
+        ));
+    }
     if skipped > 0 {
         notes.push(format!(
             "{}: skipped {skipped} file(s) that are not DICOM images",

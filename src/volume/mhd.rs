@@ -114,30 +114,76 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
     };
     let big_endian = truthy("BinaryDataByteOrderMSB") || truthy("ElementByteOrderMSB");
     let compressed = truthy("CompressedData");
-    let header_size: i64 = get("HeaderSize")
-        .map(|s| s.parse().unwrap_or(0))
-        .unwrap_or(0);
+    // Bytes before the data: a count, or -1 (the data are the file's last
+    // bytes); junk is an error, not 0.
+    let header_size: i64 = match get("HeaderSize") {
+        None => 0,
+        Some(v) => v
+            .trim()
+            .parse()
+            .map_err(|_| invalid(path, format!("HeaderSize '{v}' is not an integer")))?,
+    };
+    if header_size < -1 {
+        return Err(invalid(
+            path,
+            format!("HeaderSize {header_size}: must be -1 (data at the end) or >= 0"),
+        ));
+    }
+    if header_size == -1 && compressed {
+        return Err(invalid(
+            path,
+            "HeaderSize -1 needs uncompressed data (a compressed stream has no known end)",
+        ));
+    }
     let df = req("ElementDataFile")?;
-    let mut reader: Box<dyn Read> = if df.eq_ignore_ascii_case("LOCAL") {
-        Box::new(r)
+    let local = df.eq_ignore_ascii_case("LOCAL");
+    if !local && (df.starts_with("LIST") || df.contains('%')) {
+        return Err(invalid(
+            path,
+            format!("ElementDataFile '{df}': multi-file data is not supported"),
+        ));
+    }
+    let dp = if local {
+        path.to_path_buf()
     } else {
-        if df.starts_with("LIST") || df.contains('%') {
+        relative_to(path, df)
+    };
+    let nbytes = n * dtype.size();
+    let mut reader: Box<dyn Read> = if header_size == -1 {
+        use std::io::{Seek, SeekFrom};
+        let mut f =
+            super::open_regular(&dp).map_err(|e| invalid(path, format!("data file: {e}")))?;
+        let len = f.metadata().map_err(io_err(&dp))?.len();
+        if len < nbytes as u64 {
             return Err(invalid(
                 path,
-                format!("ElementDataFile '{df}': multi-file data is not supported"),
+                format!(
+                    "truncated data: expected {nbytes} bytes, found {len} in {}",
+                    dp.display()
+                ),
             ));
         }
-        let dp = relative_to(path, df);
+        f.seek(SeekFrom::Start(len - nbytes as u64))
+            .map_err(io_err(&dp))?;
+        Box::new(BufReader::new(f))
+    } else if local {
+        Box::new(r)
+    } else {
         let f = super::open_regular(&dp).map_err(|e| invalid(path, format!("data file: {e}")))?;
         Box::new(BufReader::new(f))
     };
-    let nbytes = n * dtype.size();
     if header_size > 0 {
-        std::io::copy(
+        let skipped = std::io::copy(
             &mut reader.by_ref().take(header_size as u64),
             &mut std::io::sink(),
         )
         .map_err(io_err(path))?;
+        if skipped < header_size as u64 {
+            return Err(invalid(
+                path,
+                format!("HeaderSize {header_size}: the data file ends after {skipped} bytes"),
+            ));
+        }
     }
     let bytes = if compressed {
         let mut dec = flate2::read::ZlibDecoder::new(reader);

@@ -296,6 +296,59 @@ pub(crate) fn read_header_line(
     Ok(Some(s.trim_end_matches(['\n', '\r']).to_string()))
 }
 
+/// The formats rtvg reads, for errors about the ones it does not.
+pub const READ_FORMATS: &str =
+    "NRRD (.nrrd, .nhdr), MetaImage (.mhd, .mha), NIfTI-1/2 (.nii, .nii.gz), \
+     DICOM (files, a slice or its folder) and rtvg's brick caches (.rtvgb)";
+
+/// What a file (or folder) rtvg does not read is, by its first bytes or
+/// its layout: named in the error instead of a generic "unknown format".
+pub fn sniff(path: &Path) -> Option<&'static str> {
+    if path.is_dir() {
+        let has = |n: &str| path.join(n).exists();
+        if has(".zarray") || has(".zgroup") || has("zarr.json") || has(".zattrs") {
+            return Some("a Zarr store");
+        }
+        return None;
+    }
+    let mut b = [0u8; 512];
+    let n = {
+        let mut f = open_regular(path).ok()?;
+        let mut n = 0;
+        while n < b.len() {
+            match std::io::Read::read(&mut f, &mut b[n..]) {
+                Ok(0) | Err(_) => break,
+                Ok(k) => n += k,
+            }
+        }
+        n
+    };
+    let b = &b[..n];
+    let text = String::from_utf8_lossy(b);
+    Some(match b {
+        [b'I', b'I', 42, 0, ..]
+        | [b'M', b'M', 0, 42, ..]
+        | [b'I', b'I', 43, 0, ..]
+        | [b'M', b'M', 0, 43, ..] => "a TIFF image",
+        [0x89, b'P', b'N', b'G', ..] => "a PNG image",
+        [0xff, 0xd8, 0xff, ..] => "a JPEG image",
+        [0x89, b'H', b'D', b'F', ..] => "an HDF5 file",
+        [0x1f, 0x8b, ..] => "a gzip-compressed file",
+        [b'P', b'K', 3, 4, ..] => "a ZIP archive",
+        _ if text.starts_with("# vtk DataFile") => "a legacy VTK file",
+        _ if text.contains("<VTKFile") => "a VTK XML file",
+        _ if text.starts_with("ply") => "a PLY mesh",
+        _ if text.starts_with("solid")
+            || path
+                .extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("stl")) =>
+        {
+            "an STL mesh"
+        }
+        _ => return None,
+    })
+}
+
 /// Largest accepted extent along one axis (also bounded by the device).
 pub const MAX_DIM: usize = 1 << 16;
 

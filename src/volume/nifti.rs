@@ -187,12 +187,29 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
         512 => DType::U16,
         16 => DType::F32,
         t => {
+            // The NIfTI-1 codes by their names (nifti1.h).
+            let name = match t {
+                1 => "binary (1 bit)",
+                8 => "int32",
+                32 => "complex64",
+                64 => "float64",
+                128 => "rgb24",
+                256 => "int8",
+                768 => "uint32",
+                1024 => "int64",
+                1280 => "uint64",
+                1536 => "float128",
+                1792 => "complex128",
+                2048 => "complex256",
+                2304 => "rgba32",
+                _ => "not a NIfTI type",
+            };
             return Err(invalid(
                 path,
                 format!(
-                "datatype {t} is not supported (uint8 = 2, int16 = 4, uint16 = 512, float32 = 16)"
-            ),
-            ))
+                    "datatype {t} ({name}) is not supported: uint8, int16, uint16 and float32 are (`fslmaths IN OUT -odt float` or nibabel converts)"
+                ),
+            ));
         }
     };
     let mut spacing = [1.0f64; 3];

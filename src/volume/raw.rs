@@ -157,10 +157,17 @@ pub fn open_stream(
 
 pub fn read(path: &Path, spec: Option<&RawSpec>) -> VolumeResult<Volume> {
     let mut st = open_stream(path, spec)?.ok_or_else(|| {
+        let what = match super::sniff(path) {
+            Some(kind) => format!("{kind}, which rtvg does not read"),
+            None => "unknown format".to_string(),
+        };
         invalid(
             path,
-            "unknown format: not .nrrd/.nhdr/.mhd/.mha/.rtvgb and no JSON sidecar (FILE.json) found; \
-             give --dims X,Y,Z --dtype u8|u16|i16|f32 for a headerless raw file",
+            format!(
+                "{what}: rtvg reads {}; a headerless raw file needs a JSON sidecar (FILE.json) \
+                 or --dims X,Y,Z --dtype u8|u16|i16|f32",
+                super::READ_FORMATS
+            ),
         )
     })?;
     let nbytes = check_dims(path, st.dims, st.dtype)? * st.dtype.size();

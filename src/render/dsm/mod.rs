@@ -93,8 +93,6 @@ pub const DSM_SETUP_BINDINGS: &[BindingDecl] = &[
 
 /// Floats of a texel's state between layers.
 const STATE_FLOATS: u64 = 9;
-/// Rebuilds with epsilon doubled before the budget's refusal is an error.
-const MAX_RETRIES: u32 = 8;
 
 /// Set 2 of `glsl/light/dsm_indirect.comp`.
 pub const DSM_INDIRECT_BINDINGS: &[BindingDecl] = &[
@@ -287,7 +285,6 @@ impl DeepShadowMap {
         let mut eps = epsilon;
         let mut refused = 0u64;
         let mut passes = 0u32;
-        let mut attempt = 0;
         let (table, layers, used) = loop {
             match self.build_once(
                 io,
@@ -305,14 +302,15 @@ impl DeepShadowMap {
                 Ok(done) => break done,
                 Err(r) => {
                     refused += r;
-                    attempt += 1;
-                    if attempt > MAX_RETRIES || eps * 2.0 > 0.5 {
+                    // Epsilon doubles up to the largest the scene accepts,
+                    // 0.5 (from its smallest, 1e-5: at most 16 rebuilds).
+                    if eps >= 0.5 {
                         return Err(GpuError::Limit(format!(
                             "the deep shadow map does not fit its budget ({:.3} MiB of node bricks) even with epsilon {eps}: raise --dsm-budget, lower dsm_resolution (now {resolution}) or raise dsm_epsilon",
                             (budget_slots as u64 * brick_bytes) as f64 / 1048576.0
                         )));
                     }
-                    eps *= 2.0;
+                    eps = (eps * 2.0).min(0.5);
                 }
             }
         };
@@ -488,6 +486,18 @@ impl DeepShadowMap {
             return Ok(Ok((table, layers, 0)));
         }
         let texels = (tile * tile) as u64;
+        // The build keeps a state per texel of the tiles it builds: the
+        // device's largest storage buffer bounds the resolution.
+        let state_bytes = built.len() as u64 * texels * STATE_FLOATS * 4;
+        let range = gpu.limits().max_storage_buffer_range as u64;
+        if state_bytes > range {
+            return Err(GpuError::Limit(format!(
+                "dsm_resolution: the deep shadow map's build needs {:.0} MiB of per-texel state for its {} tiles of {tile}^2, more than this device's largest storage buffer ({:.0} MiB): lower dsm_resolution",
+                state_bytes as f64 / 1048576.0,
+                built.len(),
+                range as f64 / 1048576.0
+            )));
+        }
         let state = Buffer::new(
             gpu,
             "dsm_state",
