@@ -787,6 +787,28 @@ fn write_nifti2(
     std::fs::write(path, h).unwrap();
 }
 
+/// NIfTI-2's 64-bit dims and offsets out of range are errors that say the
+/// range, not "must be positive" or "at least 348".
+#[test]
+fn nifti2_huge_dims_and_offsets_say_their_range() {
+    let p = tmp("huge.nii");
+    write_nifti2(&p, [1 << 40, 2, 2], [1.0; 3], [0.0; 3], 1.0, &[0.0; 8]);
+    let e = err_of(&p);
+    assert!(
+        e.contains("1099511627776") && e.contains("1..=65536"),
+        "{e}"
+    );
+    write_nifti2(&p, [2, 2, 2], [1.0; 3], [0.0; 3], 1.0, &[0.0; 8]);
+    let mut b = std::fs::read(&p).unwrap();
+    b[168..176].copy_from_slice(&(1i64 << 40).to_le_bytes());
+    std::fs::write(&p, &b).unwrap();
+    let e = err_of(&p);
+    assert!(
+        e.contains("vox_offset 1099511627776") && e.contains("540..1e9"),
+        "{e}"
+    );
+}
+
 /// NIfTI-2 with a qform: a 90° turn about z (quaternion d = sin 45°)
 /// makes storage i point Anterior and j Left, so the volume is shown with
 /// x = reversed j, y = i; qfac -1 reverses k as well. Every voxel is

@@ -32,8 +32,9 @@ declare -A what=(
   [startup]="first and steady frames of OLD against RTVG, fresh processes, cold and warm caches"
   [frames-ab]="steady frame ms of OLD against RTVG, 4 scenes, alternating rounds"
   [vtk]="VTK's fixed-point ray caster against rtvg at the same step and at equal self-convergence error"
+  [vtk-quick]="the same on two volumes (headsq, engine) at 256^2, steps 0.5/1/2, 3 rounds (about 15 minutes)"
 )
-order=(frame-passes iso-deferred iso-sdf styles styles-head styles-dvr illumination half-angle dsm-bonsai dsm-head startup frames-ab vtk)
+order=(frame-passes iso-deferred iso-sdf styles styles-head styles-dvr illumination half-angle dsm-bonsai dsm-head startup frames-ab vtk-quick vtk)
 
 need_data() {
   for f in "$@"; do
@@ -108,12 +109,18 @@ measure_one() {
   frames-ab)
     [ -x "$old" ] || { echo "OLD=$old is not an rtvg binary" >&2; exit 3; }
     tools/bench_ab.sh "$old" "$rtvg" 3 ;;
-  vtk)
+  vtk | vtk-quick)
     [ -x target/vtk-venv/bin/python ] || {
       echo "needs target/vtk-venv: python3 -m venv target/vtk-venv && target/vtk-venv/bin/pip install vtk numpy" >&2
       exit 3
     }
-    target/vtk-venv/bin/python tools/vtk_compare.py --rtvg "$rtvg" --suite --steps 0.5,1,2,4,8 --rounds 3 --frames 3 ;;
+    if [ "$1" = vtk ]; then
+      target/vtk-venv/bin/python tools/vtk_compare.py --rtvg "$rtvg" --suite --steps 0.5,1,2,4,8 --rounds 3 --frames 3
+    else
+      need_data headsq.nrrd engine.nrrd
+      target/vtk-venv/bin/python tools/vtk_compare.py --rtvg "$rtvg" --size 256x256 --steps 0.5,1,2 \
+        --rounds 3 --frames 3 $s/headsq.toml $s/engine.toml
+    fi ;;
   *)
     echo "unknown figure '$1' (tools/figures.sh --list)" >&2
     exit 2 ;;

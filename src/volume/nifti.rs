@@ -174,10 +174,17 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
             ),
         ));
     }
-    if dim[..3].iter().any(|&d| d <= 0 || d > u32::MAX as i64) {
+    if dim[..3]
+        .iter()
+        .any(|&d| d <= 0 || d > super::MAX_DIM as i64)
+    {
         return Err(invalid(
             path,
-            format!("dims {:?} must be positive", &dim[..3]),
+            format!(
+                "dims {:?}: each must lie in 1..={} voxels",
+                &dim[..3],
+                super::MAX_DIM
+            ),
         ));
     }
     let dims = [dim[0] as usize, dim[1] as usize, dim[2] as usize];
@@ -227,14 +234,24 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
     if !(vox_offset.is_finite() && vox_offset >= l.size as f64 && vox_offset < 1e9) {
         return Err(invalid(
             path,
-            format!("vox_offset {vox_offset} must be at least {}", l.size),
+            format!(
+                "vox_offset {vox_offset} must lie in {}..1e9 (the header's size to a billion bytes of extensions)",
+                l.size
+            ),
         ));
     }
     let n = check_dims(path, dims, dtype)?;
     // Extensions between the header and the data: skipped, bounded.
-    let skip = vox_offset as usize - l.size;
-    read_exact_named(path, &mut r, skip)
-        .map_err(|_| invalid(path, format!("truncated before vox_offset {vox_offset}")))?;
+    // Streamed past, never held (a gzip stream can inflate to any size).
+    let skip = (vox_offset as usize - l.size) as u64;
+    let skipped = std::io::copy(&mut r.by_ref().take(skip), &mut std::io::sink())
+        .map_err(|e| invalid(path, format!("corrupt before vox_offset {vox_offset}: {e}")))?;
+    if skipped < skip {
+        return Err(invalid(
+            path,
+            format!("truncated before vox_offset {vox_offset}"),
+        ));
+    }
     let nbytes = n * dtype.size();
     let bytes = read_exact_named(path, &mut r, nbytes).map_err(|_| {
         invalid(

@@ -66,6 +66,140 @@ fn skip_line(r: &mut dyn Read) -> std::io::Result<bool> {
     }
 }
 
+/// The reader positioned at the first voxel: the attached data after the
+/// header (`r`) or the detached `data file`, past `line skip` lines and
+/// `byte skip` bytes (of the decompressed stream with gzip; -1: the last
+/// bytes, by seeking), decoded for gzip; and whether trailing data must be
+/// checked (attached raw data).
+fn data_reader<'a>(
+    path: &Path,
+    r: BufReader<std::fs::File>,
+    get: &dyn Fn(&str) -> Option<&'a str>,
+    n: usize,
+    dtype: DType,
+) -> VolumeResult<(Box<dyn Read>, bool)> {
+    let encoding = get("encoding").unwrap_or("raw").to_ascii_lowercase();
+    // Skips are counts: junk is an error, not 0.
+    let skip = |key: &str| -> VolumeResult<i64> {
+        match get(key) {
+            None => Ok(0),
+            Some(v) => v
+                .trim()
+                .parse::<i64>()
+                .map_err(|_| invalid(path, format!("{key} '{}' is not an integer", v))),
+        }
+    };
+    let byte_skip = skip("byte skip")?;
+    let line_skip = skip("line skip")?;
+    if byte_skip < -1 {
+        return Err(invalid(
+            path,
+            format!("byte skip {byte_skip}: must be -1 (data at the end) or >= 0"),
+        ));
+    }
+    if line_skip < 0 {
+        return Err(invalid(
+            path,
+            format!("line skip {line_skip}: must be >= 0"),
+        ));
+    }
+    let nbytes = n * dtype.size();
+
+    let data_file = get("data file").or_else(|| get("datafile"));
+    let data_path = match data_file {
+        Some(df) => {
+            if df.starts_with("LIST") || df.contains('%') {
+                return Err(invalid(
+                    path,
+                    format!("data file '{}': multi-file data is not supported", df),
+                ));
+            }
+            Some(relative_to(path, df))
+        }
+        None => None,
+    };
+    let gzip = match encoding.as_str() {
+        "raw" => false,
+        "gzip" | "gz" => true,
+        other => {
+            return Err(invalid(
+                path,
+                format!(
+                    "encoding '{}' is not supported (supported: raw, gzip)",
+                    other
+                ),
+            ));
+        }
+    };
+    if byte_skip == -1 {
+        // The data are the file's last bytes (raw only, per the format):
+        // seek there, without reading what comes before.
+        if gzip {
+            return Err(invalid(
+                path,
+                "byte skip -1 needs encoding raw (a compressed stream has no known end)",
+            ));
+        }
+        let dp = data_path.as_deref().unwrap_or(path);
+        let mut f =
+            super::open_regular(dp).map_err(|e| invalid(path, format!("data file: {e}")))?;
+        let len = f.metadata().map_err(io_err(dp))?.len();
+        if len < nbytes as u64 {
+            return Err(invalid(
+                path,
+                format!(
+                    "truncated data: expected {nbytes} bytes, found {len} in {}",
+                    dp.display()
+                ),
+            ));
+        }
+        use std::io::{Seek, SeekFrom};
+        f.seek(SeekFrom::Start(len - nbytes as u64))
+            .map_err(io_err(dp))?;
+        return Ok((Box::new(BufReader::new(f)), false));
+    }
+    let mut reader: Box<dyn Read> = match &data_path {
+        Some(dp) => {
+            let f = super::open_regular(dp)
+                .map_err(|e| invalid(path, format!("detached data file: {e}")))?;
+            Box::new(BufReader::new(f))
+        }
+        None => Box::new(r),
+    };
+    // Lines before the data (of the file as stored); the data ending first
+    // is an error, not a loop over end-of-file.
+    for done in 0..line_skip {
+        if !skip_line(&mut reader).map_err(io_err(path))? {
+            return Err(invalid(
+                path,
+                format!("line skip {line_skip}: the data ends after {done} lines"),
+            ));
+        }
+    }
+    let attached = data_path.is_none();
+    let mut reader: Box<dyn Read> = if gzip {
+        Box::new(flate2::read::MultiGzDecoder::new(reader))
+    } else {
+        reader
+    };
+    // Bytes before the data: of the decompressed stream with gzip (the
+    // format's rule), of the file with raw.
+    if byte_skip > 0 {
+        let skipped = std::io::copy(
+            &mut reader.by_ref().take(byte_skip as u64),
+            &mut std::io::sink(),
+        )
+        .map_err(io_err(path))?;
+        if skipped < byte_skip as u64 {
+            return Err(invalid(
+                path,
+                format!("byte skip {byte_skip}: the data ends after {skipped} bytes"),
+            ));
+        }
+    }
+    Ok((reader, attached && !gzip))
+}
+
 fn parse(path: &Path) -> VolumeResult<Parsed> {
     let file = super::open_regular(path)?;
     let mut r = BufReader::new(file);
@@ -247,140 +381,14 @@ fn parse(path: &Path) -> VolumeResult<Parsed> {
             ))
         }
     };
-    let encoding = get("encoding").unwrap_or("raw").to_ascii_lowercase();
-    // Skips are counts: junk is an error, not 0.
-    let skip = |key: &str| -> VolumeResult<i64> {
-        match get(key) {
-            None => Ok(0),
-            Some(v) => v
-                .trim()
-                .parse::<i64>()
-                .map_err(|_| invalid(path, format!("{key} '{}' is not an integer", v))),
-        }
-    };
-    let byte_skip = skip("byte skip")?;
-    let line_skip = skip("line skip")?;
-    if byte_skip < -1 {
-        return Err(invalid(
-            path,
-            format!("byte skip {byte_skip}: must be -1 (data at the end) or >= 0"),
-        ));
-    }
-    if line_skip < 0 {
-        return Err(invalid(
-            path,
-            format!("line skip {line_skip}: must be >= 0"),
-        ));
-    }
-    let nbytes = n * dtype.size();
-
-    let data_file = get("data file").or_else(|| get("datafile"));
-    let data_path = match data_file {
-        Some(df) => {
-            if df.starts_with("LIST") || df.contains('%') {
-                return Err(invalid(
-                    path,
-                    format!("data file '{}': multi-file data is not supported", df),
-                ));
-            }
-            Some(relative_to(path, df))
-        }
-        None => None,
-    };
-    let gzip = match encoding.as_str() {
-        "raw" => false,
-        "gzip" | "gz" => true,
-        other => {
-            return Err(invalid(
-                path,
-                format!(
-                    "encoding '{}' is not supported (supported: raw, gzip)",
-                    other
-                ),
-            ));
-        }
-    };
-    if byte_skip == -1 {
-        // The data are the file's last bytes (raw only, per the format):
-        // seek there, without reading what comes before.
-        if gzip {
-            return Err(invalid(
-                path,
-                "byte skip -1 needs encoding raw (a compressed stream has no known end)",
-            ));
-        }
-        let dp = data_path.as_deref().unwrap_or(path);
-        let mut f =
-            super::open_regular(dp).map_err(|e| invalid(path, format!("data file: {e}")))?;
-        let len = f.metadata().map_err(io_err(dp))?.len();
-        if len < nbytes as u64 {
-            return Err(invalid(
-                path,
-                format!(
-                    "truncated data: expected {nbytes} bytes, found {len} in {}",
-                    dp.display()
-                ),
-            ));
-        }
-        use std::io::{Seek, SeekFrom};
-        f.seek(SeekFrom::Start(len - nbytes as u64))
-            .map_err(io_err(dp))?;
-        return Ok((
-            dims,
-            spacing,
-            dtype,
-            big_endian,
-            Box::new(BufReader::new(f)),
-            false,
-            orientation,
-        ));
-    }
-    let mut reader: Box<dyn Read> = match &data_path {
-        Some(dp) => {
-            let f = super::open_regular(dp)
-                .map_err(|e| invalid(path, format!("detached data file: {e}")))?;
-            Box::new(BufReader::new(f))
-        }
-        None => Box::new(r),
-    };
-    // Lines before the data (of the file as stored); the data ending first
-    // is an error, not a loop over end-of-file.
-    for done in 0..line_skip {
-        if !skip_line(&mut reader).map_err(io_err(path))? {
-            return Err(invalid(
-                path,
-                format!("line skip {line_skip}: the data ends after {done} lines"),
-            ));
-        }
-    }
-    let attached = data_path.is_none();
-    let mut reader: Box<dyn Read> = if gzip {
-        Box::new(flate2::read::MultiGzDecoder::new(reader))
-    } else {
-        reader
-    };
-    // Bytes before the data: of the decompressed stream with gzip (the
-    // format's rule), of the file with raw.
-    if byte_skip > 0 {
-        let skipped = std::io::copy(
-            &mut reader.by_ref().take(byte_skip as u64),
-            &mut std::io::sink(),
-        )
-        .map_err(io_err(path))?;
-        if skipped < byte_skip as u64 {
-            return Err(invalid(
-                path,
-                format!("byte skip {byte_skip}: the data ends after {skipped} bytes"),
-            ));
-        }
-    }
+    let (reader, check_tail) = data_reader(path, r, &get, n, dtype)?;
     Ok((
         dims,
         spacing,
         dtype,
         big_endian,
         reader,
-        attached && encoding == "raw",
+        check_tail,
         orientation,
     ))
 }
