@@ -1307,6 +1307,22 @@ fn deep_shadow_map_nodes_hold_the_bound() {
         assert!(stats.epsilon > 1e-5 && stats.refused > 0);
         assert!(stats.bricks_used <= 8);
         check_slab_map(&r2, &rising, &sigma, stats.epsilon);
+        // 32 KiB: one brick per tile. The ramp fits one layer of nodes only
+        // at an epsilon beyond 1e-5 doubled eight times (0.00256): the
+        // doubling goes on, up to the largest epsilon a scene takes (0.5).
+        sc.shadows = deep_at(1e-5, 32, 16, 32 << 10);
+        st.scattering = Some(sc.clone());
+        Case::new(&rising, &ramp, orbit(&rising, 30.0, 20.0), st.clone()).render(&mut r2);
+        let stats = r2.deep_shadow_map().unwrap().clone();
+        println!(
+            "budget 32 KiB: epsilon raised from {} to {}, {} bricks refused, {} used",
+            stats.epsilon_asked, stats.epsilon, stats.refused, stats.bricks_used
+        );
+        assert!(
+            stats.epsilon > 1e-5 * 256.0 && stats.bricks_used <= 4,
+            "{stats:?}"
+        );
+        check_slab_map(&r2, &rising, &sigma, stats.epsilon);
         sc.shadows = deep_at(1e-3, 512, 8, 64 << 10);
         st.scattering = Some(sc.clone());
         let err = Case::new(&v, &tf, orbit(&v, 30.0, 20.0), st.clone())
