@@ -519,3 +519,75 @@ fn unread_formats_are_named() {
         "{e}"
     );
 }
+
+/// Data past what the header describes is a mismatch, for compressed and
+/// attached MetaImage data as for raw NRRD: more decompressed voxels,
+/// junk after a gzip stream, bytes after LOCAL data. Axes of `space
+/// directions` off a right angle are rendered as a box, with a note
+/// giving the angle.
+#[test]
+fn trailing_data_and_sheared_axes_are_reported() {
+    let d = dir().join("trailing");
+    std::fs::create_dir_all(&d).unwrap();
+    let gz = |bytes: &[u8]| {
+        let mut e = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+        std::io::Write::write_all(&mut e, bytes).unwrap();
+        e.finish().unwrap()
+    };
+    let head = "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: gzip\n\n";
+    let p = d.join("more.nrrd");
+    let mut b = head.as_bytes().to_vec();
+    b.extend(gz(&[1u8; 9]));
+    std::fs::write(&p, &b).unwrap();
+    let e = open_err("9 voxels for 8", &p);
+    assert!(
+        e.contains("mismatch") && e.contains("follow the voxels"),
+        "{e}"
+    );
+    let mut b = head.as_bytes().to_vec();
+    b.extend(gz(&[1u8; 8]));
+    b.extend(b"junk after the stream");
+    std::fs::write(&p, &b).unwrap();
+    let e = open_err("junk after gzip", &p);
+    assert!(e.contains("data after the voxels"), "{e}");
+    let mha = |extra: &[u8]| {
+        let mut b =
+            b"NDims = 3\nDimSize = 2 2 2\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n"
+                .to_vec();
+        b.extend([2u8; 8]);
+        b.extend(extra);
+        b
+    };
+    let p = d.join("local.mha");
+    std::fs::write(&p, mha(b"")).unwrap();
+    assert_eq!(voxels(&p), vec![2u8; 8]);
+    std::fs::write(&p, mha(b"\x05\x05")).unwrap();
+    let e = open_err("attached data past DimSize", &p);
+    assert!(
+        e.contains("mismatch") && e.contains("the attached data"),
+        "{e}"
+    );
+    // Sheared axes: a note with the angle, the volume still read.
+    let p = d.join("shear.nrrd");
+    let mut b = b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nspace: RAS\nspace directions: (1,0,0) (0.5,1,0) (0,0,1)\nencoding: raw\n\n".to_vec();
+    b.extend([3u8; 8]);
+    std::fs::write(&p, &b).unwrap();
+    let v = Volume::open(&p, None).unwrap();
+    assert!(
+        v.notes
+            .iter()
+            .any(|n| n.contains("not orthogonal") && n.contains("26.57°")),
+        "{:?}",
+        v.notes
+    );
+    let p = d.join("square.nrrd");
+    let mut b = b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nspace: RAS\nspace directions: (0,2,0) (1,0,0) (0,0,1)\nencoding: raw\n\n".to_vec();
+    b.extend([3u8; 8]);
+    std::fs::write(&p, &b).unwrap();
+    let v = Volume::open(&p, None).unwrap();
+    assert!(
+        !v.notes.iter().any(|n| n.contains("orthogonal")),
+        "{:?}",
+        v.notes
+    );
+}

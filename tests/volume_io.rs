@@ -686,6 +686,15 @@ fn nifti_reads_with_rescale_and_orientation_note() {
         assert_eq!(v.voxel(3, 0, 0), 0.0);
         assert!(v.notes.is_empty(), "{name}: {:?}", v.notes);
     }
+    // A plain file named .nii.gz and a gzipped one named .nii read as what
+    // they are (by the gzip magic), the same volume.
+    std::fs::copy(tmp("ct.nii"), tmp("plain.nii.gz")).unwrap();
+    std::fs::copy(tmp("ct.nii.gz"), tmp("packed.nii")).unwrap();
+    let v0 = Volume::open(&tmp("ct.nii"), None).unwrap();
+    for name in ["plain.nii.gz", "packed.nii"] {
+        let v = Volume::open(&tmp(name), None).unwrap_or_else(|e| panic!("{name}: {e}"));
+        same(&v, &v0);
+    }
     // The rescale becomes the scene's value map: a CT preset sees HU.
     let dir = tmp("").parent().unwrap().to_path_buf();
     let text = format!(
@@ -1035,6 +1044,34 @@ fn dicom_series_gaps_rescales_and_errors() {
         "{:?}",
         v.notes
     );
+    // ImageOrientationPatient stored unnormalized (ten times too long):
+    // read as the unit directions, the same volume and slice spacing as
+    // the series written with unit vectors.
+    let long = dir.join("long-iop");
+    std::fs::create_dir_all(&long).unwrap();
+    for k in 0..3usize {
+        write_dcm(
+            &long.join(format!("IM{:04}", 100 - k)),
+            &DcmSlice {
+                series: "1.2.3.7",
+                position: Some([-10.0, 20.0, 30.0 + 2.5 * k as f64]),
+                iop: [10.0, 0.0, 0.0, 0.0, 10.0, 0.0],
+                rescale: (1.0, 0.0),
+                instance: k as i32 + 1,
+                cols: 5,
+                rows: 4,
+                values: (0..20).map(|n| dcm_value(n % 5, n / 5, k)).collect(),
+            },
+        );
+    }
+    let unit = dir.join("unit-iop");
+    write_series(&unit, "1.2.3.8", &[0, 1, 2], |_| (1.0, 0.0));
+    let (a, b) = (
+        Volume::open(&long, None).unwrap(),
+        Volume::open(&unit, None).unwrap(),
+    );
+    assert_eq!(a.spacing[2], 2.5, "slice spacing from unnormalized IOP");
+    same(&a, &b);
     // No images, with a subfolder that has some.
     let empty = dir.join("empty");
     std::fs::create_dir_all(empty.join("series1")).unwrap();

@@ -157,9 +157,14 @@ fn read_header(path: &Path) -> VolumeResult<Option<Slice>> {
     let position = get_floats(&o, tags::IMAGE_POSITION_PATIENT)
         .filter(|v| v.len() == 3)
         .map(|v| v3(&v));
+    // The row and column directions as unit vectors (writers that store
+    // them unnormalized would otherwise scale the slice normal, and with
+    // it the slice spacing, and fail the comparison between slices).
     let dirs = get_floats(&o, tags::IMAGE_ORIENTATION_PATIENT)
-        .filter(|v| v.len() == 6)
-        .map(|v| (v3(&v[0..3]), v3(&v[3..6])));
+        .filter(|v| v.len() == 6 && v.iter().all(|x| x.is_finite()))
+        .map(|v| (v3(&v[0..3]), v3(&v[3..6])))
+        .filter(|(r, c)| r.length() > 1e-6 && c.length() > 1e-6)
+        .map(|(r, c)| (r.normalize(), c.normalize()));
     let pixel_spacing = get_floats(&o, tags::PIXEL_SPACING)
         .filter(|v| v.len() == 2 && v[0] > 0.0 && v[1] > 0.0)
         .map(|v| [v[1], v[0]]);

@@ -185,9 +185,21 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
             ));
         }
     }
+    // Attached (LOCAL) data ends where the header says: more voxels than
+    // DimSize describes is a mismatch, reported, not ignored.
+    let trailing = |r: &mut dyn Read, what: &str| -> VolumeResult<()> {
+        let mut b = [0u8; 1];
+        match r.read(&mut b) {
+            Ok(0) => Ok(()),
+            Ok(_) | Err(_) => Err(invalid(
+                path,
+                format!("header/size mismatch: {what} continues past the {nbytes} bytes DimSize and ElementType describe"),
+            )),
+        }
+    };
     let bytes = if compressed {
         let mut dec = flate2::read::ZlibDecoder::new(reader);
-        read_exact_named(path, &mut dec, nbytes).map_err(|e| match e {
+        let bytes = read_exact_named(path, &mut dec, nbytes).map_err(|e| match e {
             super::VolumeError::Io {
                 path,
                 error: source,
@@ -196,9 +208,15 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
                 msg: format!("compressed data is corrupt or truncated: {source}"),
             },
             e => e,
-        })?
+        })?;
+        trailing(&mut dec, "the decompressed data")?;
+        bytes
     } else {
-        read_exact_named(path, &mut reader, nbytes)?
+        let bytes = read_exact_named(path, &mut reader, nbytes)?;
+        if local && header_size != -1 {
+            trailing(&mut reader, "the attached data")?;
+        }
+        bytes
     };
     let mut v = Volume::new(
         path,

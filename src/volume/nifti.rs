@@ -113,8 +113,16 @@ impl Header<'_> {
 }
 
 pub fn read(path: &Path) -> VolumeResult<Volume> {
-    let file = super::open_regular(path)?;
-    let gz = path.to_string_lossy().to_ascii_lowercase().ends_with(".gz");
+    let mut file = super::open_regular(path)?;
+    // Compressed or not by the gzip magic, not the name: a plain .nii
+    // named .nii.gz (and the reverse) reads as what it is.
+    let mut magic = [0u8; 2];
+    let got = std::io::Read::read(&mut file, &mut magic).map_err(super::io_err(path))?;
+    {
+        use std::io::{Seek, SeekFrom};
+        file.seek(SeekFrom::Start(0)).map_err(super::io_err(path))?;
+    }
+    let gz = got == 2 && magic == [0x1f, 0x8b];
     let mut r: Box<dyn Read> = if gz {
         Box::new(flate2::read::MultiGzDecoder::new(std::io::BufReader::new(
             file,

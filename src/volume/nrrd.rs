@@ -26,7 +26,7 @@ pub struct Stream {
 
 /// Opens an NRRD for streaming (raw or gzip, attached or detached data).
 pub fn open_stream(path: &Path) -> VolumeResult<Stream> {
-    let (dims, spacing, dtype, big_endian, reader, _, orientation) = parse(path)?;
+    let (dims, spacing, dtype, big_endian, reader, _, orientation, _) = parse(path)?;
     Ok(Stream {
         dims,
         spacing: spacing.unwrap_or([1.0; 3]),
@@ -39,7 +39,7 @@ pub fn open_stream(path: &Path) -> VolumeResult<Stream> {
 
 /// dims, spacing (None: the header gives none), dtype, big endian, the data
 /// reader, whether trailing data must be checked, the anatomical
-/// orientation.
+/// orientation, notes on what the header says that rtvg does not apply.
 type Parsed = (
     [usize; 3],
     Option<[f64; 3]>,
@@ -48,6 +48,7 @@ type Parsed = (
     Box<dyn Read>,
     bool,
     Option<super::orient::Orientation>,
+    Vec<String>,
 );
 
 /// Reads through the next newline; false when the stream ended first
@@ -70,7 +71,7 @@ fn skip_line(r: &mut dyn Read) -> std::io::Result<bool> {
 /// header (`r`) or the detached `data file`, past `line skip` lines and
 /// `byte skip` bytes (of the decompressed stream with gzip; -1: the last
 /// bytes, by seeking), decoded for gzip; and whether trailing data must be
-/// checked (attached raw data).
+/// checked (attached data, raw or gzip).
 fn data_reader<'a>(
     path: &Path,
     r: BufReader<std::fs::File>,
@@ -197,7 +198,8 @@ fn data_reader<'a>(
             ));
         }
     }
-    Ok((reader, attached && !gzip))
+    // Attached data, raw or decompressed, ends where the header says.
+    Ok((reader, attached))
 }
 
 fn parse(path: &Path) -> VolumeResult<Parsed> {
@@ -381,6 +383,23 @@ fn parse(path: &Path) -> VolumeResult<Parsed> {
             ))
         }
     };
+    // Axes that are not at right angles: rtvg's voxels are boxes, so the
+    // volume is sheared back to one; said, with the angle.
+    let mut notes = Vec::new();
+    if axes.len() == 3 {
+        let mut worst = 0.0f64;
+        for (a, b) in [(0, 1), (0, 2), (1, 2)] {
+            let (u, v) = (axes[a].normalize_or_zero(), axes[b].normalize_or_zero());
+            worst = worst.max(90.0 - u.dot(v).abs().clamp(0.0, 1.0).acos().to_degrees());
+        }
+        if worst > 0.01 {
+            notes.push(format!(
+                "{}: the space directions are not orthogonal (two axes {:.2}° off a right angle): rendered as a box with the axes' lengths as spacing, the shear not applied",
+                path.display(),
+                worst
+            ));
+        }
+    }
     let (reader, check_tail) = data_reader(path, r, &get, n, dtype)?;
     Ok((
         dims,
@@ -390,11 +409,13 @@ fn parse(path: &Path) -> VolumeResult<Parsed> {
         reader,
         check_tail,
         orientation,
+        notes,
     ))
 }
 
 pub fn read(path: &Path) -> VolumeResult<Volume> {
-    let (dims, spacing, dtype, big_endian, mut reader, check_tail, orientation) = parse(path)?;
+    let (dims, spacing, dtype, big_endian, mut reader, check_tail, orientation, notes) =
+        parse(path)?;
     let nbytes = check_dims(path, dims, dtype)? * dtype.size();
     let bytes = read_exact_named(path, &mut reader, nbytes).map_err(|e| match e {
         super::VolumeError::Io {
@@ -422,6 +443,7 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
         ));
     }
     v.orientation = orientation;
+    v.notes.extend(notes);
     if let Some(o) = v.orientation.as_ref().filter(|o| o.oblique_deg > 0.5) {
         v.notes.push(format!(
             "{}: the space directions are oblique: axes rounded to the nearest anatomical axis by up to {:.1}° (rtvg applies only axis permutations and flips)",
@@ -436,10 +458,17 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
 /// mismatch): reports the excess instead of silently ignoring it.
 fn check_trailing(path: &Path, r: &mut dyn Read, attached: bool) -> VolumeResult<()> {
     let mut extra = [0u8; 1];
-    if attached && r.read(&mut extra).map_err(io_err(path))? > 0 {
+    // With gzip, bytes after the compressed stream that are not another
+    // gzip member fail to decode: trailing junk, reported as such.
+    let more_data = |e: std::io::Error| {
+        invalid(
+            path,
+            format!("data after the voxels the header describes ({e})"),
+        )
+    };
+    if attached && r.read(&mut extra).map_err(more_data)? > 0 {
         // Counted up to 1 MiB: the excess is reported, not read.
-        let more =
-            std::io::copy(&mut r.take(1 << 20), &mut std::io::sink()).map_err(io_err(path))?;
+        let more = std::io::copy(&mut r.take(1 << 20), &mut std::io::sink()).unwrap_or(0);
         return Err(invalid(
             path,
             format!(
