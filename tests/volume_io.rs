@@ -1044,6 +1044,22 @@ fn dicom_series_gaps_rescales_and_errors() {
         "{:?}",
         v.notes
     );
+    // A rescale that cannot map values is an error naming the tag and what
+    // the file holds, never NaN voxels or a silent slope of 1.
+    for (k, (slope, inter, expect)) in [
+        (f64::NAN, 0.0, "RescaleSlope 'NaN'"),
+        (f64::INFINITY, 0.0, "RescaleSlope 'inf'"),
+        (0.0, 0.0, "RescaleSlope 0 must be finite and non-zero"),
+        (1.0, f64::NAN, "RescaleIntercept 'NaN'"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let bad = dir.join(format!("bad-rescale-{k}"));
+        write_series(&bad, "1.2.3.9", &[0, 1], |_| (slope, inter));
+        let e = err_of(&bad);
+        assert!(e.contains(expect), "{expect}: {e}");
+    }
     // ImageOrientationPatient stored unnormalized (ten times too long):
     // read as the unit directions, the same volume and slice spacing as
     // the series written with unit vectors.

@@ -136,6 +136,23 @@ fn get_floats(o: &DefaultDicomObject, tag: Tag) -> Option<Vec<f64>> {
     (!v.is_empty() && v.iter().all(|x| x.is_finite())).then_some(v)
 }
 
+/// A number that must be usable where present: `Ok(None)` when absent,
+/// the value when it reads as a finite number, else an error with what
+/// the file holds.
+fn present_float(o: &DefaultDicomObject, tag: Tag) -> Result<Option<f64>, String> {
+    let Some(e) = o.element_opt(tag).ok().flatten() else {
+        return Ok(None);
+    };
+    match e.to_multi_float64() {
+        Ok(v) if v.is_empty() => Ok(None),
+        Ok(v) if v[0].is_finite() => Ok(Some(v[0])),
+        _ => Err(e
+            .to_str()
+            .map(|t| t.trim().to_string())
+            .unwrap_or_else(|_| "(unreadable)".into())),
+    }
+}
+
 fn get_int(o: &DefaultDicomObject, tag: Tag) -> Option<i64> {
     o.element_opt(tag).ok()??.to_int::<i64>().ok()
 }
@@ -177,15 +194,40 @@ fn read_header(path: &Path) -> VolumeResult<Option<Slice>> {
     let dose = get_floats(&o, tags::DOSE_GRID_SCALING)
         .and_then(|v| v.first().copied())
         .filter(|&s| s > 0.0);
-    let slope = get_floats(&o, tags::RESCALE_SLOPE)
-        .and_then(|v| v.first().copied())
-        .filter(|&s| s != 0.0)
-        .or(dose)
-        .unwrap_or(1.0);
-    let intercept = get_floats(&o, tags::RESCALE_INTERCEPT)
-        .and_then(|v| v.first().copied())
-        .unwrap_or(0.0);
+    let number = |tag: Tag, name: &str| {
+        present_float(&o, tag)
+            .map_err(|raw| invalid(path, format!("{name} '{raw}' is not a finite number")))
+    };
+    let slope = match number(tags::RESCALE_SLOPE, "RescaleSlope")? {
+        // RT dose scales by DoseGridScaling where a slope of 0 stands.
+        Some(s) if s == 0.0 && dose.is_some() => dose,
+        Some(s) => Some(s),
+        None => dose,
+    }
+    .unwrap_or(1.0);
+    let intercept = number(tags::RESCALE_INTERCEPT, "RescaleIntercept")?.unwrap_or(0.0);
+    // A rescale that cannot map stored values to data values is an error,
+    // never a volume of NaN, infinities or a silent 1.
+    if !(slope.is_finite() && slope != 0.0) {
+        return Err(invalid(
+            path,
+            format!("RescaleSlope {slope} must be finite and non-zero (remove or fix the tag, e.g. dcmodify -m \"(0028,1053)=1\")"),
+        ));
+    }
+    if !intercept.is_finite() {
+        return Err(invalid(
+            path,
+            format!("RescaleIntercept {intercept} must be finite"),
+        ));
+    }
     let bits_allocated = get_int(&o, tags::BITS_ALLOCATED).unwrap_or(16) as u16;
+    let bits_stored = get_int(&o, tags::BITS_STORED).unwrap_or(bits_allocated as i64);
+    if !(1..=bits_allocated as i64).contains(&bits_stored) {
+        return Err(invalid(
+            path,
+            format!("BitsStored {bits_stored} must lie in 1..=BitsAllocated ({bits_allocated})"),
+        ));
+    }
     Ok(Some(Slice {
         path: path.to_path_buf(),
         series: get_str(&o, tags::SERIES_INSTANCE_UID).unwrap_or_default(),
@@ -201,9 +243,7 @@ fn read_header(path: &Path) -> VolumeResult<Option<Slice>> {
         rescale: (slope, intercept),
         instance: get_int(&o, tags::INSTANCE_NUMBER),
         bits_allocated,
-        bits_stored: get_int(&o, tags::BITS_STORED)
-            .map(|b| b as u16)
-            .unwrap_or(bits_allocated),
+        bits_stored: bits_stored as u16,
         signed: get_int(&o, tags::PIXEL_REPRESENTATION) == Some(1),
         samples: get_int(&o, tags::SAMPLES_PER_PIXEL).unwrap_or(1) as u16,
         photometric: get_str(&o, tags::PHOTOMETRIC_INTERPRETATION).unwrap_or_default(),
