@@ -591,3 +591,45 @@ fn trailing_data_and_sheared_axes_are_reported() {
         v.notes
     );
 }
+
+/// `rtvg convert IN OUT.rtvgb` checks what the cache's reader would: a
+/// NaN voxel or a spacing of 0 is an error naming the input (not the
+/// cache's temporary file), and no cache is left behind.
+#[test]
+fn convert_names_the_input_for_its_content() {
+    let d = dir().join("convert-content");
+    std::fs::create_dir_all(&d).unwrap();
+    let nan = d.join("nan.nrrd");
+    let mut b =
+        b"NRRD0004\ntype: float\ndimension: 3\nsizes: 2 2 2\nendian: little\nencoding: raw\n\n"
+            .to_vec();
+    for v in [1.0f32, 2.0, 3.0, f32::NAN, 5.0, 6.0, 7.0, 8.0] {
+        b.extend(v.to_le_bytes());
+    }
+    std::fs::write(&nan, &b).unwrap();
+    let raw = d.join("zero.raw");
+    std::fs::write(&raw, [1u8; 8]).unwrap();
+    std::fs::write(
+        d.join("zero.json"),
+        r#"{"dims": [2, 2, 2], "dtype": "u8", "spacing": [0, 1, 1]}"#,
+    )
+    .unwrap();
+    for (input, expect) in [
+        (&nan, "voxel (1, 1, 0) is NaN"),
+        (&raw, "spacing 0 along axis 0"),
+    ] {
+        let out = d.join("out.rtvgb");
+        let c = rtvg::cli::run_captured([
+            "rtvg",
+            "convert",
+            input.to_str().unwrap(),
+            out.to_str().unwrap(),
+        ]);
+        let e = format!("{:#}", c.result.unwrap_err());
+        assert!(
+            e.starts_with(&input.display().to_string()) && e.contains(expect),
+            "{e}"
+        );
+        assert!(!out.exists() && !e.contains("partial"), "{e}");
+    }
+}

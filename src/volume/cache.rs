@@ -120,8 +120,12 @@ struct LevelWriter {
 
 /// Writes a cache from a stream of voxels (x fastest, then y, then z):
 /// `next_slice` fills one z slice of `dims[0] * dims[1]` stored values and
-/// returns false at the end. `progress(z)` reports slices done.
+/// returns false at the end. `progress(z)` reports slices done. Errors
+/// about the voxels name `input` (the volume they came from), errors
+/// writing name `path`.
+#[allow(clippy::too_many_arguments)]
 pub fn write_cache(
+    input: &Path,
     path: &Path,
     dims: [usize; 3],
     spacing: [f64; 3],
@@ -132,6 +136,9 @@ pub fn write_cache(
     next_slice: &mut dyn FnMut(&mut Vec<f64>) -> VolumeResult<bool>,
     progress: &dyn Fn(usize),
 ) -> VolumeResult<CacheHeader> {
+    // What the cache's reader checks, checked before it is written (a
+    // streamed source, e.g. a raw file's sidecar, is not checked whole).
+    super::check_spacing(input, spacing)?;
     let layout = BrickLayout::new(dims, brick, apron);
     let f = std::fs::File::create(path).map_err(io_err(path))?;
     // Reserve room for the header line (rewritten at the end).
@@ -215,17 +222,22 @@ pub fn write_cache(
     for z in 0..dims[2] {
         if !next_slice(&mut slice)? {
             return Err(invalid(
-                path,
-                format!("input ended after {z} of {} slices", dims[2]),
+                input,
+                format!("the data ended after {z} of {} slices", dims[2]),
             ));
         }
         if slice.len() != dims[0] * dims[1] {
-            return Err(invalid(path, "slice size mismatch"));
+            return Err(invalid(input, "slice size mismatch"));
         }
         if let Some(i) = slice.iter().position(|v| !v.is_finite()) {
             return Err(invalid(
-                path,
-                format!("voxel {} of slice {z} is NaN or infinite", i),
+                input,
+                format!(
+                    "voxel ({}, {}, {z}) is {} (NaN or infinite voxels are not rendered)",
+                    i % dims[0],
+                    i / dims[0],
+                    slice[i]
+                ),
             ));
         }
         for &v in &slice {
@@ -636,6 +648,7 @@ pub fn convert(
                 Ok(true)
             };
             write_cache(
+                input,
                 output,
                 dims,
                 st.spacing,
@@ -661,6 +674,7 @@ pub fn convert(
                 Ok(true)
             };
             write_cache(
+                input,
                 output,
                 dims,
                 v.spacing,
