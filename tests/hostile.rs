@@ -218,6 +218,46 @@ fn damaged_brick_caches_are_errors() {
             b
         }),
     ];
+    // Damage every field check passes: the brick table zeroed, every brick
+    // marked constant (min = max), the cell table zeroed; with the
+    // checksum, and without it (a cache written before it existed: the
+    // bricks' span against the header's range).
+    let table = |name: &str| header[name].as_u64().unwrap() as usize;
+    let (bt, ct) = (table("brick_table"), table("cell_table"));
+    let zeroed =
+        |b: &mut Vec<u8>, from: usize, to: usize| b[from..to].iter_mut().for_each(|x| *x = 0);
+    let mut quiet: Vec<(&str, Vec<u8>, &str)> = Vec::new();
+    let mut b = good.clone();
+    zeroed(&mut b, bt, ct);
+    quiet.push(("brick table zeroed", b, "checksum"));
+    let mut b = good.clone();
+    for i in (bt..ct).step_by(16) {
+        let lo: [u8; 8] = b[i..i + 8].try_into().unwrap();
+        b[i + 8..i + 16].copy_from_slice(&lo);
+    }
+    quiet.push(("every brick constant", b, "checksum"));
+    let mut b = good.clone();
+    let end = ct + (ct - bt).min(good.len() - ct);
+    zeroed(&mut b, ct, end.min(good.len()));
+    quiet.push(("cell table zeroed", b, "checksum"));
+    let old = with(&|h| {
+        h.as_object_mut().unwrap().remove("table_checksum");
+    });
+    let mut b = old.clone();
+    zeroed(&mut b, bt, ct);
+    quiet.push(("brick table zeroed, no checksum", b, "spans"));
+    for (what, bytes, expect) in quiet {
+        let p = d.join("quiet.rtvgb");
+        std::fs::write(&p, &bytes).unwrap();
+        let e = open_err(&format!("cache: {what}"), &p);
+        assert!(
+            e.contains("quiet.rtvgb") && e.contains("damaged cache") && e.contains(expect),
+            "{what}: {e}"
+        );
+    }
+    let p = d.join("old.rtvgb");
+    std::fs::write(&p, &old).unwrap();
+    Volume::open(&p, None).expect("a cache without a checksum still reads");
     for (what, bytes) in cases {
         let p = d.join("bad.rtvgb");
         std::fs::write(&p, &bytes).unwrap();

@@ -36,6 +36,23 @@ pub struct CacheHeader {
     /// stays in HU; absent in caches written before it existed.
     #[serde(default)]
     pub value_map: Option<(f64, f64)>,
+    /// FNV-1a over the brick table's then the cell table's f64 words:
+    /// damage that leaves every field valid (a zeroed table, every brick
+    /// marked constant) is found when the cache is opened. Absent in
+    /// caches written before it existed.
+    #[serde(default)]
+    pub table_checksum: Option<u64>,
+}
+
+/// FNV-1a over 64-bit words (the tables' f64 bits).
+fn checksum<'a>(tables: impl IntoIterator<Item = &'a (f64, f64)>) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &(a, b) in tables {
+        for w in [a.to_bits(), b.to_bits()] {
+            h = (h ^ w).wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    h
 }
 
 /// Min/max of the bricks (apron A) or cells (border 1) whose extended
@@ -278,6 +295,7 @@ pub fn write_cache(
         brick_table: off,
         cell_table: off + bt.len() as u64,
         value_map,
+        table_checksum: Some(checksum(bricks.mm.iter().chain(&cells.mm))),
     };
     let mut line = format!("{MAGIC}\n{}\n", serde_json::to_string(&header).unwrap());
     if line.len() as u64 > header_room {
@@ -448,6 +466,30 @@ impl CacheBricks {
                     format!("damaged cache: {what} {i} has the range {r:?}"),
                 ));
             }
+        }
+        if let Some(want) = header.table_checksum {
+            let got = checksum(brick_mm.iter().chain(&cell_mm));
+            if got != want {
+                return Err(invalid(
+                    path,
+                    format!("damaged cache: the brick and cell tables' checksum is {got:#018x}, the header says {want:#018x} (convert the volume again)"),
+                ));
+            }
+        }
+        // The bricks cover every voxel: their ranges span the header's.
+        let lo = brick_mm.iter().map(|r| r.0).fold(f64::INFINITY, f64::min);
+        let hi = brick_mm
+            .iter()
+            .map(|r| r.1)
+            .fold(f64::NEG_INFINITY, f64::max);
+        if (lo, hi) != header.range {
+            return Err(invalid(
+                path,
+                format!(
+                    "damaged cache: the brick table spans {lo}..{hi}, the header's range is {}..{} (convert the volume again)",
+                    header.range.0, header.range.1
+                ),
+            ));
         }
         Ok(CacheBricks {
             file,
