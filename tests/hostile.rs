@@ -673,3 +673,40 @@ fn convert_names_the_input_for_its_content() {
         assert!(!out.exists() && !e.contains("partial"), "{e}");
     }
 }
+
+/// Spacing so unequal that no camera can resolve the volume (slices 1e15
+/// apart with 0.5 mm pixels) is blamed on the spacing, not the camera.
+#[test]
+fn extreme_anisotropy_names_the_spacing() {
+    let d = dir();
+    let p = d.join("aniso.nrrd");
+    let mut b = b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 4 4 4\nspacings: 0.5 0.5 1e15\nencoding: raw\n\n".to_vec();
+    b.extend([9u8; 64]);
+    std::fs::write(&p, &b).unwrap();
+    let e = format!(
+        "{:#}",
+        rtvg::scene::Scene::for_volume(&p, Default::default()).unwrap_err()
+    );
+    assert!(
+        e.contains("aniso.nrrd") && e.contains("spacing") && !e.contains("camera is"),
+        "{e}"
+    );
+    let text = format!(
+        "[volume]\nfile = {:?}\nspacing = [1, 1, 1e14]\n",
+        p.display().to_string()
+    );
+    let e = format!(
+        "{:#}",
+        rtvg::scene::Scene::parse(&text, "s.toml", &d).unwrap_err()
+    );
+    assert!(
+        e.contains("line 3: [volume] spacing") && e.contains("too unequal"),
+        "{e}"
+    );
+    // Inside the range, nothing changes.
+    let text = format!(
+        "[volume]\nfile = {:?}\nspacing = [1, 1, 1e9]\n",
+        p.display().to_string()
+    );
+    rtvg::scene::Scene::parse(&text, "s.toml", &d).unwrap();
+}

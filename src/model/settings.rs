@@ -458,6 +458,22 @@ pub fn min_spacing(v: &Volume) -> f64 {
 pub const MAX_CAMERA_DISTANCE_VOXELS: f64 = (1u64 << 40) as f64;
 
 /// Checks that `camera` is within `MAX_CAMERA_DISTANCE_VOXELS`.
+/// A volume whose own extent, in voxels of its smallest spacing, reaches
+/// past the camera's range (half its diagonal beyond 2^40): no camera can
+/// resolve it, whatever its position; the spacing is the cause.
+pub fn check_volume_extent(v: &Volume) -> Result<(), String> {
+    let h = min_spacing(v);
+    let half = 0.5 * v.extent().length() / h;
+    if half > MAX_CAMERA_DISTANCE_VOXELS {
+        return Err(format!(
+            "the volume spans {:.3e} voxels of its smallest spacing ({h:e}; spacing {:?}): its far side lies beyond the {MAX_CAMERA_DISTANCE_VOXELS:.3e} (2^40) voxels within which ray positions resolve 1/8192 voxel from any camera; the spacing is extreme or its axes too unequal (check the file's spacing, or resample)",
+            2.0 * half,
+            v.spacing
+        ));
+    }
+    Ok(())
+}
+
 pub fn check_camera_precision(camera: &Camera, v: &Volume) -> Result<(), String> {
     let centre = 0.5 * (v.box_min() + v.box_max());
     let d = (camera.eye - centre).length() / min_spacing(v);

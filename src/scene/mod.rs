@@ -406,6 +406,21 @@ impl Scene {
             settings.scattering = Some(sc);
         }
         let light = light::build(&file.light, &cx)?;
+        // A volume no camera can resolve is the spacing's fault, said so
+        // before any camera is placed.
+        crate::model::check_volume_extent(&volume).map_err(|e| {
+            if file.volume.spacing.is_some() {
+                cx.err("volume", "spacing", e)
+            } else {
+                anyhow!(
+                    "{}: {e}",
+                    volume
+                        .path
+                        .as_ref()
+                        .map_or(name.to_string(), |p| p.display().to_string())
+                )
+            }
+        })?;
         let framing = if file.camera.eye.is_none()
             && file.camera.target.is_none()
             && file.camera.distance.is_none()
