@@ -710,3 +710,45 @@ fn extreme_anisotropy_names_the_spacing() {
     );
     rtvg::scene::Scene::parse(&text, "s.toml", &d).unwrap();
 }
+
+/// A glTF accessor that runs past its buffer view, or a view past its
+/// buffer, is an error naming the accessor and the sizes, not "a
+/// primitive without POSITION"; the same file with a buffer long enough
+/// loads.
+#[test]
+fn gltf_accessors_past_their_buffers_are_named() {
+    let d = dir();
+    // One triangle: 3 positions of 12 bytes in a 36-byte buffer.
+    let tri: Vec<u8> = [[0f32, 0., 0.], [1., 0., 0.], [0., 1., 0.]]
+        .iter()
+        .flat_map(|p| p.iter().flat_map(|c| c.to_le_bytes()))
+        .collect();
+    std::fs::write(d.join("tri.bin"), &tri).unwrap();
+    let gltf = |count: usize, view_len: usize| {
+        format!(
+            r#"{{"asset":{{"version":"2.0"}},"scene":0,"scenes":[{{"nodes":[0]}}],"nodes":[{{"mesh":0}}],
+            "meshes":[{{"primitives":[{{"attributes":{{"POSITION":0}}}}]}}],
+            "accessors":[{{"bufferView":0,"componentType":5126,"count":{count},"type":"VEC3","min":[0,0,0],"max":[1,1,0]}}],
+            "bufferViews":[{{"buffer":0,"byteLength":{view_len}}}],
+            "buffers":[{{"uri":"tri.bin","byteLength":36}}]}}"#
+        )
+    };
+    let p = d.join("acc.gltf");
+    std::fs::write(&p, gltf(3, 36)).unwrap();
+    rtvg::geometry::load_mesh(&p).expect("a good triangle");
+    for (count, view, expect) in [
+        (10, 36, "10 elements of 12 bytes"),
+        (3, 120, "runs past the end of buffer 0"),
+    ] {
+        std::fs::write(&p, gltf(count, view)).unwrap();
+        let pp = p.clone();
+        let e = within("glTF accessor", move || {
+            rtvg::geometry::load_mesh(&pp).map(|_| ())
+        })
+        .expect_err("loaded");
+        assert!(
+            e.contains("acc.gltf") && e.contains("POSITION accessor 0") && e.contains(expect),
+            "{count} {view}: {e}"
+        );
+    }
+}

@@ -514,6 +514,25 @@ fn load_gltf(path: &Path, name: &str) -> Result<Mesh, String> {
                         prim.mode()
                     ));
                 }
+                // Every accessor the primitive uses lies inside its view and
+                // buffer: one that does not is named as such (the reader
+                // would only say it found nothing).
+                let Some(position) = prim.get(&gltf::Semantic::Positions) else {
+                    return Err(format!("{name}: glTF primitive without POSITION"));
+                };
+                let used = std::iter::once(("POSITION", Some(position)))
+                    .chain(std::iter::once((
+                        "NORMAL",
+                        prim.get(&gltf::Semantic::Normals),
+                    )))
+                    .chain(std::iter::once(("indices", prim.indices())));
+                for (what, a) in used {
+                    if let Some(a) = a {
+                        accessor_in_bounds(&a, &buffers).map_err(|e| {
+                            format!("{name}: glTF {what} accessor {}: {e}", a.index())
+                        })?;
+                    }
+                }
                 let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
                 let pos: Vec<[f32; 3]> = reader
                     .read_positions()
@@ -568,4 +587,43 @@ fn load_gltf(path: &Path, name: &str) -> Result<Mesh, String> {
         mesh.normals = Some(normals);
     }
     Ok(mesh)
+}
+
+/// Whether an accessor's elements lie inside its buffer view and the view
+/// inside its buffer (glTF: offset + stride * (count - 1) + element size
+/// <= view length; view offset + length <= buffer length).
+fn accessor_in_bounds(a: &gltf::Accessor, buffers: &[gltf::buffer::Data]) -> Result<(), String> {
+    let Some(view) = a.view() else {
+        return Ok(()); // sparse only: the reader checks its own
+    };
+    let blen = buffers
+        .get(view.buffer().index())
+        .map(|d| d.0.len())
+        .ok_or_else(|| format!("its buffer {} is missing", view.buffer().index()))?;
+    let (voff, vlen) = (view.offset(), view.length());
+    if voff.checked_add(vlen).is_none_or(|end| end > blen) {
+        return Err(format!(
+            "its buffer view {} ({vlen} bytes at {voff}) runs past the end of buffer {} ({blen} bytes)",
+            view.index(),
+            view.buffer().index()
+        ));
+    }
+    let size = a.size();
+    let stride = view.stride().unwrap_or(size);
+    let count = a.count();
+    if count == 0 {
+        return Ok(());
+    }
+    let need = (count - 1)
+        .checked_mul(stride)
+        .and_then(|x| x.checked_add(size))
+        .and_then(|x| x.checked_add(a.offset()));
+    if need.is_none_or(|n| n > vlen) {
+        return Err(format!(
+            "{count} elements of {size} bytes (stride {stride}) at offset {} run past its buffer view {} ({vlen} bytes)",
+            a.offset(),
+            view.index()
+        ));
+    }
+    Ok(())
 }
