@@ -1245,3 +1245,55 @@ fn nifti_pairs_are_an_error_saying_so() {
     let e = Volume::open(&lone, None).unwrap_err().to_string();
     assert!(!e.contains(".hdr/.img pair"), "{e}");
 }
+
+/// A JPEG frame must be the image the header describes: a 5x4 frame in a
+/// DICOM whose Rows x Columns say 8 x 10 is an error naming both sizes
+/// (the decoder would pad it into the larger image).
+#[test]
+fn dicom_jpeg_frame_of_another_size_is_an_error() {
+    use dicom_core::value::{PixelFragmentSequence, Value};
+    use dicom_core::{dicom_value, DataElement, VR};
+    use dicom_dictionary_std::{tags, uids};
+    use dicom_object::{meta::FileMetaTableBuilder, InMemDicomObject};
+    // SOI, then a baseline frame header: precision 8, height 4, width 5,
+    // one component; then end of image (the size check comes first).
+    let jpeg = vec![
+        0xff, 0xd8, 0xff, 0xc0, 0x00, 0x0b, 0x08, 0x00, 0x04, 0x00, 0x05, 0x01, 0x01, 0x11, 0x00,
+        0xff, 0xd9,
+    ];
+    let el = vec![
+        DataElement::new(tags::SOP_CLASS_UID, VR::UI, uids::CT_IMAGE_STORAGE),
+        DataElement::new(tags::SOP_INSTANCE_UID, VR::UI, "1.2.826.0.1.3680043.9.77.1"),
+        DataElement::new(
+            tags::SERIES_INSTANCE_UID,
+            VR::UI,
+            "1.2.826.0.1.3680043.9.77",
+        ),
+        DataElement::new(tags::SAMPLES_PER_PIXEL, VR::US, dicom_value!(U16, 1)),
+        DataElement::new(tags::PHOTOMETRIC_INTERPRETATION, VR::CS, "MONOCHROME2"),
+        DataElement::new(tags::ROWS, VR::US, dicom_value!(U16, 8)),
+        DataElement::new(tags::COLUMNS, VR::US, dicom_value!(U16, 10)),
+        DataElement::new(tags::BITS_ALLOCATED, VR::US, dicom_value!(U16, 8)),
+        DataElement::new(tags::BITS_STORED, VR::US, dicom_value!(U16, 8)),
+        DataElement::new(tags::HIGH_BIT, VR::US, dicom_value!(U16, 7)),
+        DataElement::new(tags::PIXEL_REPRESENTATION, VR::US, dicom_value!(U16, 0)),
+        DataElement::new(
+            tags::PIXEL_DATA,
+            VR::OB,
+            Value::from(PixelFragmentSequence::new(vec![], vec![jpeg])),
+        ),
+    ];
+    let dir = tmp("jpeg-size");
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("small.dcm");
+    InMemDicomObject::from_element_iter(el)
+        .with_meta(FileMetaTableBuilder::new().transfer_syntax(uids::JPEG_BASELINE8_BIT))
+        .unwrap()
+        .write_to_file(&p)
+        .unwrap();
+    let e = err_of(&p);
+    assert!(
+        e.contains("small.dcm") && e.contains("a JPEG frame of 5x4 pixels") && e.contains("10x8"),
+        "{e}"
+    );
+}

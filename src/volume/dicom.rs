@@ -718,6 +718,27 @@ fn decode(s: &Slice, n: usize) -> VolumeResult<Vec<f64>> {
         rle = decode_rle(s, frags)?;
         &rle
     } else {
+        // A JPEG frame must be the image the header describes: a smaller
+        // one would be padded into Rows x Columns by the decoder.
+        if s.transfer_syntax.starts_with("1.2.840.10008.1.2.4.") {
+            let frags = o
+                .element(tags::PIXEL_DATA)
+                .ok()
+                .and_then(|e| e.value().fragments());
+            for f in frags.into_iter().flatten() {
+                if let Some((h, w)) = jpeg_frame_size(f) {
+                    if (h as usize, w as usize) != (s.rows, s.cols) {
+                        return Err(invalid(
+                            &s.path,
+                            format!(
+                                "a JPEG frame of {w}x{h} pixels in an image of Columns x Rows {}x{}",
+                                s.cols, s.rows
+                            ),
+                        ));
+                    }
+                }
+            }
+        }
         decoded = guarded(|| o.decode_pixel_data())
             .map_err(|p| {
                 invalid(
@@ -784,6 +805,39 @@ fn decode(s: &Slice, n: usize) -> VolumeResult<Vec<f64>> {
             .map(|c| val(u32::from_ne_bytes([c[0], c[1], c[2], c[3]]) as u64))
             .collect(),
     })
+}
+
+/// The (height, width) of the first JPEG frame header (SOF0..SOF15, not
+/// DHT, JPG or DAC) in a fragment that starts a JPEG stream; None for any
+/// other fragment.
+fn jpeg_frame_size(b: &[u8]) -> Option<(u16, u16)> {
+    if b.len() < 4 || b[0] != 0xff || b[1] != 0xd8 {
+        return None;
+    }
+    let mut i = 2;
+    while i + 4 <= b.len() {
+        if b[i] != 0xff {
+            return None;
+        }
+        let m = b[i + 1];
+        if m == 0xff {
+            i += 1; // fill byte
+            continue;
+        }
+        let len = u16::from_be_bytes([b[i + 2], b[i + 3]]) as usize;
+        if (0xc0..=0xcf).contains(&m) && !matches!(m, 0xc4 | 0xc8 | 0xcc) {
+            let f = b.get(i + 4..i + 9)?;
+            return Some((
+                u16::from_be_bytes([f[1], f[2]]),
+                u16::from_be_bytes([f[3], f[4]]),
+            ));
+        }
+        if m == 0xda || len < 2 {
+            return None; // scan data before any frame header
+        }
+        i += 2 + len;
+    }
+    None
 }
 
 const RLE_LOSSLESS: &str = "1.2.840.10008.1.2.5";
