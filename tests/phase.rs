@@ -7,17 +7,23 @@ use crate::common;
 
 use rtvg::model::phase::PhaseFunction;
 
-/// Relative difference per entry. Tolerance from f32: the parameters
-/// round to 2^-24 relative, so 1 - g carries 2^-24 / (1 - |g|) relative
-/// error and the density, ~(1 - g)^-2 at the peak (two such factors and a
-/// 3/2 power of the base), about 4 2^-24 / (1 - |g|); the arithmetic adds
-/// a few ulps (~8 2^-24). Bound: 2^-24 (16 + 4 / (1 - |g|max)) per entry.
+/// Relative difference per entry. Tolerance from f32: each asymmetry
+/// arrives as its complement a = 1 - |g| rounded to f32 (2^-24 relative,
+/// whatever |g|: near |g| = 1 too, where g itself in f32 would carry
+/// 2^-24 / (1 - |g|), 1.3 % at 0.999999); mu = k / 32 is exact. The
+/// numerator a (2 - a): 2 ulps on a's 1; the base a^2 + 2 (1 - a)(1 - m):
+/// at most 3 (a^2 doubles a's error) plus 3 roundings; b sqrt(b): 1.5x
+/// the base's 6 plus 2; the quotient and constant 2; Cornette-Shanks'
+/// (1 + mu^2) / (2 + g^2): 4 more. About 20 ulps: bound 2^-24 x 24 per
+/// entry, for every |g| up to the largest accepted (0.999999).
 #[test]
 fn device_phase_functions_equal_the_cpu_twin() {
     let gpu = common::gpu();
     let mut entries = Vec::new();
     let mut funcs = vec![PhaseFunction::Isotropic];
-    for g in [-0.999, -0.6, 0.0, 0.2, 0.76, 0.95, 0.999] {
+    for g in [
+        -0.999999, -0.999, -0.6, -0.0, 0.0, 0.2, 0.76, 0.95, 0.999, 0.999999,
+    ] {
         funcs.push(PhaseFunction::HenyeyGreenstein { g });
         funcs.push(PhaseFunction::CornetteShanks { g });
     }
@@ -36,13 +42,8 @@ fn device_phase_functions_equal_the_cpu_twin() {
     let mut worst = 0.0f64;
     for ((p, mu), d) in entries.iter().zip(&dev) {
         let c = p.eval(*mu);
-        let gmax = match *p {
-            PhaseFunction::Isotropic => 0.0,
-            PhaseFunction::HenyeyGreenstein { g } | PhaseFunction::CornetteShanks { g } => g.abs(),
-            PhaseFunction::TwoTermHg { g1, g2, .. } => g1.abs().max(g2.abs()),
-        };
         let rel = ((d - c) / c).abs();
-        let bound = 2f64.powi(-24) * (16.0 + 4.0 / (1.0 - gmax));
+        let bound = 2f64.powi(-24) * 24.0;
         worst = worst.max(rel);
         assert!(
             rel <= bound,

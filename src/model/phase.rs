@@ -97,13 +97,23 @@ impl PhaseFunction {
     }
 
     /// The GPU twin's encoding: kind (0 isotropic, 1 HG, 2 two-term HG, 3
-    /// Cornette-Shanks) and (g or g1, g2, w).
+    /// Cornette-Shanks) and (c or c1, c2, w), each asymmetry g as its
+    /// complement c = sign(g) (1 - |g|) computed here in f64: rounded to
+    /// f32, c keeps 2^-24 relative precision of 1 - |g| (g itself in f32
+    /// would lose it near |g| = 1; `glsl/include/phase.glsl`).
     pub fn gpu_params(&self) -> (u32, [f64; 3]) {
+        let c = |g: f64| {
+            if g.is_sign_negative() {
+                -(1.0 + g)
+            } else {
+                1.0 - g
+            }
+        };
         match *self {
             PhaseFunction::Isotropic => (0, [0.0; 3]),
-            PhaseFunction::HenyeyGreenstein { g } => (1, [g, 0.0, 1.0]),
-            PhaseFunction::TwoTermHg { g1, g2, w } => (2, [g1, g2, w]),
-            PhaseFunction::CornetteShanks { g } => (3, [g, 0.0, 1.0]),
+            PhaseFunction::HenyeyGreenstein { g } => (1, [c(g), 0.0, 1.0]),
+            PhaseFunction::TwoTermHg { g1, g2, w } => (2, [c(g1), c(g2), w]),
+            PhaseFunction::CornetteShanks { g } => (3, [c(g), 0.0, 1.0]),
         }
     }
 }
