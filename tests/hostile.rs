@@ -752,3 +752,29 @@ fn gltf_accessors_past_their_buffers_are_named() {
         );
     }
 }
+
+/// Tiny spacings: the default near plane scales with the volume (1e-4
+/// voxel of its smallest spacing at least, 1/1000 of the eye's distance),
+/// so a volume of spacing 1e-7 lies beyond it, for orbit and look-at
+/// cameras, and far volumes keep the near plane a thousandth of the way.
+#[test]
+fn default_near_plane_scales_with_the_volume() {
+    let d = dir();
+    for spacing in [1e-7, 1e-4, 1.0, 1e6] {
+        for camera in ["", "eye = [EYE, 0, 0]\ntarget = [0, 0, 0]\n"] {
+            let camera = camera.replace("EYE", &format!("{}", 60.0 * spacing));
+            let text = format!(
+                "[volume]\ngenerate = {{ kind = \"sphere\" }}\ndims = [16, 16, 16]\nspacing = [{spacing:e}, {spacing:e}, {spacing:e}]\n[camera]\n{camera}"
+            );
+            let s = rtvg::scene::Scene::parse(&text, "tiny.toml", &d).unwrap();
+            let c = s.camera;
+            let dist = (c.eye - s.volume.box_min().lerp(s.volume.box_max(), 0.5)).length();
+            let front = dist - 0.5 * s.volume.extent().length();
+            assert!(
+                c.near > 0.0 && c.near <= 1e-3 * dist * (1.0 + 1e-12) && c.near < front,
+                "spacing {spacing}: near {} against the volume's front at {front}",
+                c.near
+            );
+        }
+    }
+}

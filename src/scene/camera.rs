@@ -117,6 +117,11 @@ pub fn camera_from(
         return Err(("fov", format!("{fov} must be in (0, 179) degrees")));
     }
     let radius = 0.5 * volume.extent().length();
+    // The default near plane: 1/1000 of the eye's distance, at least 1e-4
+    // voxel of the smallest spacing (a floor in world units would clip,
+    // or hide, a volume of tiny spacing: 1e-4 is the whole of 100 voxels
+    // of spacing 1e-6).
+    let near_floor = 1e-4 * crate::model::min_spacing(volume);
     let framing = framing.filter(|_| c.target.is_none() && c.distance.is_none() && c.eye.is_none());
     let target = match (c.target, framing) {
         (Some(t), _) => DVec3::from(t),
@@ -134,7 +139,7 @@ pub fn camera_from(
             target,
             up,
             fov_y: fov,
-            near: (dist * 1e-3).max(1e-4),
+            near: (dist * 1e-3).max(near_floor),
             far: dist * 10.0 + 2.0 * radius + 1.0,
         }
     } else {
@@ -155,6 +160,7 @@ pub fn camera_from(
             fov,
         );
         cam.far = dist * 10.0 + 2.0 * radius + 1.0;
+        cam.near = (dist * 1e-3).max(near_floor);
         cam
     };
     if let Some(n) = c.near {
