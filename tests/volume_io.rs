@@ -1297,3 +1297,62 @@ fn dicom_jpeg_frame_of_another_size_is_an_error() {
         "{e}"
     );
 }
+
+/// `rtvg convert IN OUT.nrrd` keeps what the values mean and where they
+/// are: a NIfTI CT's rescale (intercept -1024) is applied (int16 HU; a
+/// fractional slope gives float32) and its orientation, applied at load,
+/// is written as RAS space; read back, every voxel is the source's data
+/// value at the same display position.
+#[test]
+fn convert_to_nrrd_keeps_rescale_and_orientation() {
+    let vals: Vec<i16> = (0..24).map(|i| i * 100).collect();
+    let bytes: Vec<u8> = vals.iter().flat_map(|v| v.to_le_bytes()).collect();
+    let flip = [
+        [-0.7, 0.0, 0.0, 0.0],
+        [0.0, 0.7, 0.0, 0.0],
+        [0.0, 0.0, 2.5, 0.0],
+    ];
+    for (name, scl, dtype) in [
+        ("hu.nii", (1.0, -1024.0), DType::I16),
+        ("frac.nii", (2.5, 0.5), DType::F32),
+    ] {
+        let src = tmp(name);
+        write_nifti(
+            &src,
+            [4, 3, 2],
+            4,
+            [0.7, 0.7, 2.5],
+            scl,
+            Some(flip),
+            &bytes,
+            false,
+        );
+        let out = tmp(&format!("{name}.nrrd"));
+        let c = rtvg::cli::run_captured([
+            "rtvg",
+            "convert",
+            src.to_str().unwrap(),
+            out.to_str().unwrap(),
+        ]);
+        assert!(c.result.is_ok(), "{:?} {}", c.result, c.stderr);
+        assert!(
+            c.stdout.contains("rescale") && c.stdout.contains("RAS+"),
+            "{}",
+            c.stdout
+        );
+        let a = Volume::open(&src, None).unwrap();
+        let b = Volume::open(&out, None).unwrap();
+        assert_eq!(
+            (b.dims, b.dtype(), b.value_map),
+            (a.dims, dtype, None),
+            "{name}"
+        );
+        assert_eq!(b.spacing, a.spacing);
+        let o = b.orientation.as_ref().expect("written as RAS space");
+        assert_eq!(o.codes(), "RAS", "{name}");
+        let (s, i) = a.value_map.unwrap();
+        for k in 0..a.voxel_count() {
+            assert_eq!(b.data.get(k), s * a.data.get(k) + i, "{name} voxel {k}");
+        }
+    }
+}

@@ -203,8 +203,24 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         );
     }
     pb.set_message(format!("writing {}", output.display()));
-    crate::output::write_atomic(&output, |tmp| Ok(v.write_nrrd(tmp, true)?))?;
+    // NRRD has no rescale: the values are written as data values, and an
+    // orientation applied at load is written as the RAS+ it made.
+    let (slope, inter) = v.value_map.unwrap_or((1.0, 0.0));
+    let w = v.with_rescale_applied()?;
+    crate::output::write_atomic(&output, |tmp| Ok(w.write_nrrd_anatomical(tmp, true)?))?;
     pb.finish_and_clear();
-    outln!("wrote {} ({:?} {})", output.display(), v.dims, v.dtype());
+    outln!("wrote {} ({:?} {})", output.display(), w.dims, w.dtype());
+    if (slope, inter) != (1.0, 0.0) {
+        outln!(
+            "  the file's rescale (slope {slope}, intercept {inter}) is applied: the NRRD holds data values ({})",
+            w.dtype()
+        );
+    }
+    if let Some(o) = w.orientation.as_ref().filter(|o| o.applied) {
+        outln!(
+            "  oriented from the file's {} into RAS+: written as space right-anterior-superior",
+            o.source
+        );
+    }
     Ok(())
 }

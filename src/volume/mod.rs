@@ -751,6 +751,43 @@ impl Volume {
     pub fn write_nrrd(&self, path: &Path, gzip: bool) -> VolumeResult<()> {
         nrrd::write(self, path, gzip)
     }
+
+    /// `write_nrrd`, with an orientation applied at load written as the
+    /// RAS+ space it made (`rtvg convert`).
+    pub fn write_nrrd_anatomical(&self, path: &Path, gzip: bool) -> VolumeResult<()> {
+        nrrd::write_anatomical(self, path, gzip)
+    }
+
+    /// The volume with its file's own rescale (NIfTI scl_*, DICOM
+    /// RescaleSlope/Intercept) applied to the voxels, so a format without
+    /// a rescale keeps what the values mean: int16 where slope 1 and an
+    /// integer intercept keep every value in range (CT in HU), float32
+    /// otherwise. Unchanged without a rescale.
+    pub fn with_rescale_applied(&self) -> VolumeResult<Volume> {
+        let Some((slope, inter)) = self.value_map.filter(|&m| m != (1.0, 0.0)) else {
+            return Ok(self.clone());
+        };
+        let n = self.data.len();
+        let phys = |i: usize| slope * self.data.get(i) + inter;
+        let (lo, hi) = (slope * self.range.0 + inter, slope * self.range.1 + inter);
+        let (lo, hi) = (lo.min(hi), lo.max(hi));
+        let int = slope == 1.0
+            && inter.fract() == 0.0
+            && self.dtype() != DType::F32
+            && lo >= i16::MIN as f64
+            && hi <= i16::MAX as f64;
+        let data = if int {
+            VoxelData::I16((0..n).map(|i| phys(i) as i16).collect())
+        } else {
+            VoxelData::F32((0..n).map(|i| phys(i) as f32).collect())
+        };
+        let path = self.path.clone().unwrap_or_default();
+        let mut v = Volume::new(&path, self.dims, self.spacing, data)?;
+        v.name = self.name.clone();
+        v.orientation = self.orientation.clone();
+        v.path = self.path.clone();
+        Ok(v)
+    }
 }
 
 fn value_range(path: &Path, data: &VoxelData) -> VolumeResult<(f64, f64)> {

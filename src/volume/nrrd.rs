@@ -481,7 +481,25 @@ fn check_trailing(path: &Path, r: &mut dyn Read, attached: bool) -> VolumeResult
     Ok(())
 }
 
+/// Writes `v` as NRRD with `spacings` (the stored voxels, storage order).
 pub fn write(v: &Volume, path: &Path, gzip: bool) -> VolumeResult<()> {
+    write_with(v, path, gzip, false)
+}
+
+/// `write`, and a volume shown in RAS+ (its orientation applied at load:
+/// voxels reordered into right, anterior, superior) says so: `space:
+/// right-anterior-superior` with axis-aligned `space directions`, which
+/// rtvg and other readers take as that orientation.
+pub fn write_anatomical(v: &Volume, path: &Path, gzip: bool) -> VolumeResult<()> {
+    write_with(
+        v,
+        path,
+        gzip,
+        v.orientation.as_ref().is_some_and(|o| o.applied),
+    )
+}
+
+fn write_with(v: &Volume, path: &Path, gzip: bool, ras: bool) -> VolumeResult<()> {
     let ty = match v.dtype() {
         DType::U8 => "uint8",
         DType::U16 => "uint16",
@@ -489,14 +507,19 @@ pub fn write(v: &Volume, path: &Path, gzip: bool) -> VolumeResult<()> {
         DType::F32 => "float",
     };
     let mut f = std::io::BufWriter::new(std::fs::File::create(path).map_err(io_err(path))?);
+    let [sx, sy, sz] = v.spacing;
+    let geometry = if ras {
+        format!(
+            "space: right-anterior-superior\nspace directions: ({sx},0,0) (0,{sy},0) (0,0,{sz})\n"
+        )
+    } else {
+        format!("spacings: {sx} {sy} {sz}\n")
+    };
     let header = format!(
-        "NRRD0004\n# written by rtvg\ntype: {ty}\ndimension: 3\nsizes: {} {} {}\nspacings: {} {} {}\nendian: little\nencoding: {}\n\n",
+        "NRRD0004\n# written by rtvg\ntype: {ty}\ndimension: 3\nsizes: {} {} {}\n{geometry}endian: little\nencoding: {}\n\n",
         v.dims[0],
         v.dims[1],
         v.dims[2],
-        v.spacing[0],
-        v.spacing[1],
-        v.spacing[2],
         if gzip { "gzip" } else { "raw" }
     );
     f.write_all(header.as_bytes()).map_err(io_err(path))?;
