@@ -778,3 +778,23 @@ fn default_near_plane_scales_with_the_volume() {
         }
     }
 }
+
+/// A step longer than the volume's diagonal would put every ray's first
+/// sample past the volume (a blank frame on the device only): an error
+/// naming `step` and the diagonal; a step up to the diagonal is accepted.
+#[test]
+fn steps_past_the_volume_are_errors() {
+    let d = dir();
+    let scene = |step: &str| {
+        format!("[volume]\ngenerate = {{ kind = \"sphere\" }}\ndims = [8, 8, 8]\n[render]\nstep = {step}\n")
+    };
+    let e = format!(
+        "{:#}",
+        rtvg::scene::Scene::parse(&scene("1e9"), "far.toml", &d).unwrap_err()
+    );
+    assert!(
+        e.contains("line 5: [render] step") && e.contains("diagonal (13.9 voxels)"),
+        "{e}"
+    );
+    rtvg::scene::Scene::parse(&scene("13.8"), "far.toml", &d).unwrap();
+}

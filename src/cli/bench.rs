@@ -137,6 +137,10 @@ pub fn run(gpu_args: &GpuArgs, args: BenchArgs) -> Result<()> {
         crate::output::check_output(p, &inputs)?;
     }
     let scene = load_scene(scene.as_deref(), &over)?;
+    for &s in &steps {
+        crate::model::check_step_fits(s, &scene.volume)
+            .map_err(|e| anyhow::anyhow!("--steps: {e}"))?;
+    }
     let outs: Vec<&Path> = csv
         .iter()
         .chain(&json)

@@ -458,6 +458,20 @@ pub fn min_spacing(v: &Volume) -> f64 {
 pub const MAX_CAMERA_DISTANCE_VOXELS: f64 = (1u64 << 40) as f64;
 
 /// Checks that `camera` is within `MAX_CAMERA_DISTANCE_VOXELS`.
+/// A step (voxels of the smallest spacing) no longer than the volume's
+/// diagonal: a longer one places a ray's first sample, half a step in,
+/// past the volume (a blank frame where the reference, integrating the
+/// continuous model, shows the volume).
+pub fn check_step_fits(step: f64, v: &Volume) -> Result<(), String> {
+    let diagonal = v.extent().length() / min_spacing(v);
+    if step > diagonal {
+        return Err(format!(
+            "{step} voxels is longer than the volume's diagonal ({diagonal:.1} voxels): no ray would take a sample inside it"
+        ));
+    }
+    Ok(())
+}
+
 /// A volume whose own extent, in voxels of its smallest spacing, reaches
 /// past the camera's range (half its diagonal beyond 2^40): no camera can
 /// resolve it, whatever its position; the spacing is the cause.

@@ -341,6 +341,8 @@ impl Scene {
         }
         let mut settings = render::build(&file.render, &cx)?;
         settings.sphere_tracing = file.volume.sdf.unwrap_or(false);
+        crate::model::check_step_fits(settings.step, &volume)
+            .map_err(|e| cx.err("render", "step", e))?;
         settings.isosurfaces = render::isosurfaces(&file.isosurface, settings.blend, &cx)?;
         if let Some(t) = &file.style {
             settings.style = style::build(t, &cx, &resolve, crate::model::min_spacing(&volume))?;
