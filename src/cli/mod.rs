@@ -674,6 +674,25 @@ fn style_patch<'a>(over: &'a Overrides, p: &mut crate::scene::Patch<'a>) -> Resu
     fn table(f: &mut crate::scene::SceneFile) -> &mut StyleSection {
         f.style.get_or_insert_with(Default::default)
     }
+    // The flags that set one `[style]` key to their value as given.
+    macro_rules! style_key {
+        ($field:ident, $flag:literal) => {
+            if let Some(v) = over.$field {
+                p.set(
+                    "style",
+                    stringify!($field),
+                    format!("{} {v}", $flag),
+                    move |f| table(f).$field = Some(v),
+                );
+            }
+        };
+    }
+    style_key!(curvature_tf_range, "--curvature-tf-range");
+    style_key!(style_gradient, "--style-gradient");
+    style_key!(style_contours, "--style-contours");
+    style_key!(tone, "--tone");
+    style_key!(contour_thickness, "--contour-thickness");
+    style_key!(contour_threshold, "--contour-threshold");
     if let Some(m) = &over.curvature_map {
         let flag = format!("--curvature-map {m}");
         if m == "none" {
@@ -735,14 +754,6 @@ fn style_patch<'a>(over: &'a Overrides, p: &mut crate::scene::Patch<'a>) -> Resu
             },
         );
     }
-    if let Some(k) = over.curvature_tf_range {
-        p.set(
-            "style",
-            "curvature_tf_range",
-            format!("--curvature-tf-range {k}"),
-            move |f| table(f).curvature_tf_range = Some(k),
-        );
-    }
     if let Some(d) = &over.curvature_flow {
         p.set(
             "style",
@@ -784,22 +795,6 @@ fn style_patch<'a>(over: &'a Overrides, p: &mut crate::scene::Patch<'a>) -> Resu
             move |f| table(f).style_tf = nodes,
         );
     }
-    if let Some(g) = over.style_gradient {
-        p.set(
-            "style",
-            "style_gradient",
-            format!("--style-gradient {g}"),
-            move |f| table(f).style_gradient = Some(g),
-        );
-    }
-    if let Some(b) = over.style_contours {
-        p.set(
-            "style",
-            "style_contours",
-            format!("--style-contours {b}"),
-            move |f| table(f).style_contours = Some(b),
-        );
-    }
     if let Some(n) = &over.sphere_map {
         let v = (n != "none")
             .then(|| cli_file("--sphere-map", n))
@@ -811,31 +806,10 @@ fn style_patch<'a>(over: &'a Overrides, p: &mut crate::scene::Patch<'a>) -> Resu
             move |f| table(f).sphere_map = v,
         );
     }
-    if let Some(b) = over.tone {
-        p.set("style", "tone", format!("--tone {b}"), move |f| {
-            table(f).tone = Some(b)
-        });
-    }
     if let Some(c) = &over.contours {
         p.set("style", "contours", format!("--contours {c}"), move |f| {
             table(f).contours = Some(c.clone())
         });
-    }
-    if let Some(x) = over.contour_thickness {
-        p.set(
-            "style",
-            "contour_thickness",
-            format!("--contour-thickness {x}"),
-            move |f| table(f).contour_thickness = Some(x),
-        );
-    }
-    if let Some(x) = over.contour_threshold {
-        p.set(
-            "style",
-            "contour_threshold",
-            format!("--contour-threshold {x}"),
-            move |f| table(f).contour_threshold = Some(x),
-        );
     }
     // A style removed by `none` leaves no empty `[style]` table behind
     // (which would still not combine with `[scattering]`).

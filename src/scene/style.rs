@@ -272,15 +272,7 @@ pub(crate) fn build(
                 "needs style_tf or sphere_map (the contours push the lit-sphere lookup out)"
             ));
         }
-        let px = t.contour_thickness.unwrap_or(1.5);
-        if !(px.is_finite() && px > 0.0 && px <= 1e4) {
-            bail!(cx.err(
-                "style",
-                "contour_thickness",
-                format!("{px} must be in (0, 1e4] pixels")
-            ));
-        }
-        st.style_contours = Some(px);
+        st.style_contours = Some(contour_thickness(t, cx)?);
     }
     Ok(st)
 }
@@ -450,21 +442,27 @@ fn tone_of(t: &StyleSection, cx: &Ctx) -> Result<Option<ToneShading>> {
     }
 }
 
+/// `contour_thickness` (default 1.5 pixels), for Kindlmann's contours and
+/// the style contours alike.
+fn contour_thickness(t: &StyleSection, cx: &Ctx) -> Result<f64> {
+    let px = t.contour_thickness.unwrap_or(1.5);
+    if !(px.is_finite() && px > 0.0 && px <= 1e4) {
+        bail!(cx.err(
+            "style",
+            "contour_thickness",
+            format!("{px} must be in (0, 1e4] pixels")
+        ));
+    }
+    Ok(px)
+}
+
 /// `contours` with its thickness or threshold and colour.
 fn contours_of(t: &StyleSection, cx: &Ctx) -> Result<Option<Contours>> {
     let mode = match t.contours.as_deref() {
         None | Some("none") => None,
-        Some("kindlmann") => {
-            let px = t.contour_thickness.unwrap_or(1.5);
-            if !(px.is_finite() && px > 0.0 && px <= 1e4) {
-                bail!(cx.err(
-                    "style",
-                    "contour_thickness",
-                    format!("{px} must be in (0, 1e4] pixels")
-                ));
-            }
-            Some(ContourMode::Kindlmann { thickness: px })
-        }
+        Some("kindlmann") => Some(ContourMode::Kindlmann {
+            thickness: contour_thickness(t, cx)?,
+        }),
         Some("plain") => {
             let th = t.contour_threshold.unwrap_or(0.25);
             if !(th.is_finite() && (0.0..=1.0).contains(&th)) {

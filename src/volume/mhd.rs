@@ -5,8 +5,7 @@
 //! `HeaderSize`.
 
 use super::{
-    check_dims, invalid, io_err, read_exact_named, relative_to, DType, Volume, VolumeResult,
-    VoxelData,
+    check_dims, invalid, read_exact_named, relative_to, DType, Volume, VolumeResult, VoxelData,
 };
 use std::collections::HashMap;
 use std::io::{BufReader, Read};
@@ -150,22 +149,7 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
     };
     let nbytes = n * dtype.size();
     let mut reader: Box<dyn Read> = if header_size == -1 {
-        use std::io::{Seek, SeekFrom};
-        let mut f =
-            super::open_regular(&dp).map_err(|e| invalid(path, format!("data file: {e}")))?;
-        let len = f.metadata().map_err(io_err(&dp))?.len();
-        if len < nbytes as u64 {
-            return Err(invalid(
-                path,
-                format!(
-                    "truncated data: expected {nbytes} bytes, found {len} in {}",
-                    dp.display()
-                ),
-            ));
-        }
-        f.seek(SeekFrom::Start(len - nbytes as u64))
-            .map_err(io_err(&dp))?;
-        Box::new(BufReader::new(f))
+        Box::new(super::open_tail(path, &dp, nbytes)?)
     } else if local {
         Box::new(r)
     } else {
@@ -173,17 +157,7 @@ pub fn read(path: &Path) -> VolumeResult<Volume> {
         Box::new(BufReader::new(f))
     };
     if header_size > 0 {
-        let skipped = std::io::copy(
-            &mut reader.by_ref().take(header_size as u64),
-            &mut std::io::sink(),
-        )
-        .map_err(io_err(path))?;
-        if skipped < header_size as u64 {
-            return Err(invalid(
-                path,
-                format!("HeaderSize {header_size}: the data file ends after {skipped} bytes"),
-            ));
-        }
+        super::skip_bytes(path, &mut reader, header_size as u64, "HeaderSize")?;
     }
     // Attached (LOCAL) data ends where the header says: more voxels than
     // DimSize describes is a mismatch, reported, not ignored.

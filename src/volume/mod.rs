@@ -296,6 +296,50 @@ pub(crate) fn read_header_line(
     Ok(Some(s.trim_end_matches(['\n', '\r']).to_string()))
 }
 
+/// The data file `data` positioned at its last `nbytes` bytes, by seeking
+/// (a header's "data at the end": NRRD `byte skip: -1`, MetaImage
+/// `HeaderSize = -1`); errors name the header `path`.
+pub(crate) fn open_tail(
+    path: &Path,
+    data: &Path,
+    nbytes: usize,
+) -> VolumeResult<std::io::BufReader<std::fs::File>> {
+    use std::io::{Seek, SeekFrom};
+    let mut f = open_regular(data).map_err(|e| invalid(path, format!("data file: {e}")))?;
+    let len = f.metadata().map_err(io_err(data))?.len();
+    if len < nbytes as u64 {
+        return Err(invalid(
+            path,
+            format!(
+                "truncated data: expected {nbytes} bytes, found {len} in {}",
+                data.display()
+            ),
+        ));
+    }
+    f.seek(SeekFrom::Start(len - nbytes as u64))
+        .map_err(io_err(data))?;
+    Ok(std::io::BufReader::new(f))
+}
+
+/// Reads past `n` bytes before the data (`key`: the header's name for
+/// them); the data ending first is an error.
+pub(crate) fn skip_bytes(
+    path: &Path,
+    r: &mut dyn std::io::Read,
+    n: u64,
+    key: &str,
+) -> VolumeResult<()> {
+    let skipped = std::io::copy(&mut std::io::Read::take(r, n), &mut std::io::sink())
+        .map_err(io_err(path))?;
+    if skipped < n {
+        return Err(invalid(
+            path,
+            format!("{key} {n}: the data ends after {skipped} bytes"),
+        ));
+    }
+    Ok(())
+}
+
 /// The formats rtvg reads, for errors about the ones it does not.
 pub const READ_FORMATS: &str =
     "NRRD (.nrrd, .nhdr), MetaImage (.mhd, .mha), NIfTI-1/2 (.nii, .nii.gz), \

@@ -142,22 +142,7 @@ fn data_reader<'a>(
             ));
         }
         let dp = data_path.as_deref().unwrap_or(path);
-        let mut f =
-            super::open_regular(dp).map_err(|e| invalid(path, format!("data file: {e}")))?;
-        let len = f.metadata().map_err(io_err(dp))?.len();
-        if len < nbytes as u64 {
-            return Err(invalid(
-                path,
-                format!(
-                    "truncated data: expected {nbytes} bytes, found {len} in {}",
-                    dp.display()
-                ),
-            ));
-        }
-        use std::io::{Seek, SeekFrom};
-        f.seek(SeekFrom::Start(len - nbytes as u64))
-            .map_err(io_err(dp))?;
-        return Ok((Box::new(BufReader::new(f)), false));
+        return Ok((Box::new(super::open_tail(path, dp, nbytes)?), false));
     }
     let mut reader: Box<dyn Read> = match &data_path {
         Some(dp) => {
@@ -186,17 +171,7 @@ fn data_reader<'a>(
     // Bytes before the data: of the decompressed stream with gzip (the
     // format's rule), of the file with raw.
     if byte_skip > 0 {
-        let skipped = std::io::copy(
-            &mut reader.by_ref().take(byte_skip as u64),
-            &mut std::io::sink(),
-        )
-        .map_err(io_err(path))?;
-        if skipped < byte_skip as u64 {
-            return Err(invalid(
-                path,
-                format!("byte skip {byte_skip}: the data ends after {skipped} bytes"),
-            ));
-        }
+        super::skip_bytes(path, &mut reader, byte_skip as u64, "byte skip")?;
     }
     // Attached data, raw or decompressed, ends where the header says.
     Ok((reader, attached))
